@@ -1,0 +1,1 @@
+//! MAVLink software-in-the-loop harness (filled by the SITL issue).

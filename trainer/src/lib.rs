@@ -1,0 +1,1 @@
+//! The TF-DQN trainer (filled by the trainer issue).

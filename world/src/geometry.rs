@@ -1,0 +1,126 @@
+//! Cylinders, line-of-sight occlusion and collision (the paper's `I` and `C`, done exactly).
+
+use nalgebra::{Vector2, Vector3};
+
+/// A vertical cylinder standing on the ground: a building, a tower, an overpass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cylinder {
+    /// Centre of the footprint, metres.
+    pub center: Vector2<f64>,
+    /// Footprint radius, metres.
+    pub radius_m: f64,
+    /// Height of the top above the ground, metres.
+    pub height_m: f64,
+}
+
+impl Cylinder {
+    /// A cylinder at `(x, y)` with radius `r` and height `h`.
+    pub fn new(x: f64, y: f64, r: f64, h: f64) -> Cylinder {
+        Cylinder {
+            center: Vector2::new(x, y),
+            radius_m: r,
+            height_m: h,
+        }
+    }
+
+    /// The paper's collision test `C`: horizontal distance `<= r` and `z <= h`.
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        let d2 = (p.xy() - self.center).norm_squared();
+        d2 <= self.radius_m * self.radius_m && p.z <= self.height_m
+    }
+
+    /// Whether the closed segment `a -> b` meets the solid cylinder
+    /// `{ |xy - c| <= r, 0 <= z <= h }`.
+    ///
+    /// This is the exact replacement for the paper's printed occlusion test
+    /// `I`. The segment is clipped to the slab `0 <= z <= h`, and the clipped
+    /// part is tested against the disk: the squared horizontal distance from
+    /// the centre is a quadratic in the segment parameter, so its minimum over
+    /// an interval is found in closed form.
+    pub fn blocks_segment(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        let d = b - a;
+        // Clip to 0 <= z <= h.
+        let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
+        if d.z.abs() < 1e-12 {
+            if a.z < 0.0 || a.z > self.height_m {
+                return false;
+            }
+        } else {
+            let ta = (0.0 - a.z) / d.z;
+            let tb = (self.height_m - a.z) / d.z;
+            let (lo, hi) = if ta < tb { (ta, tb) } else { (tb, ta) };
+            t0 = t0.max(lo);
+            t1 = t1.min(hi);
+            if t0 > t1 {
+                return false;
+            }
+        }
+        // Minimise |a.xy + t d.xy - c|^2 over [t0, t1].
+        let f = a.xy() - self.center;
+        let g = d.xy();
+        let gg = g.norm_squared();
+        let t_star = if gg < 1e-24 {
+            t0
+        } else {
+            (-f.dot(&g) / gg).clamp(t0, t1)
+        };
+        (f + g * t_star).norm_squared() <= self.radius_m * self.radius_m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z)
+    }
+
+    fn check_block(c: Cylinder, a: Vector3<f64>, b: Vector3<f64>, expected: bool) {
+        assert_eq!(c.blocks_segment(&a, &b), expected, "{c:?} {a:?} -> {b:?}");
+        assert_eq!(c.blocks_segment(&b, &a), expected, "reversed {c:?}");
+    }
+
+    #[test]
+    fn occlusion_hand_computed_cases() {
+        let c = Cylinder::new(10.0, 0.0, 2.0, 20.0);
+        // Straight through the middle at low height.
+        check_block(c, v(0.0, 0.0, 5.0), v(20.0, 0.0, 0.0), true);
+        // Passes 3 m to the side of a 2 m cylinder: clear.
+        check_block(c, v(0.0, 3.0, 5.0), v(20.0, 3.0, 0.0), false);
+        // Grazes at exactly the radius: counts as blocked (closed test).
+        check_block(c, v(0.0, 2.0, 5.0), v(20.0, 2.0, 5.0), true);
+        // Over the top: from 50 m at x=0 to the ground at x=20 the line is at
+        // z = 25 above the centre, above the 20 m top.
+        check_block(c, v(0.0, 0.0, 50.0), v(20.0, 0.0, 0.0), false);
+        // From 30 m: z at x=8 (entering the footprint) is 18 < 20: blocked.
+        check_block(c, v(0.0, 0.0, 30.0), v(20.0, 0.0, 0.0), true);
+        // Entirely beside the cylinder in xy.
+        check_block(c, v(0.0, 10.0, 5.0), v(5.0, 10.0, 0.0), false);
+        // Stops short of the cylinder.
+        check_block(c, v(0.0, 0.0, 5.0), v(7.9, 0.0, 0.0), false);
+        // Target under an overpass: segment starts inside the footprint at the ground.
+        check_block(c, v(10.0, 0.0, 0.0), v(30.0, 0.0, 60.0), true);
+        // Vertical segment straight down onto the roof from above is blocked.
+        check_block(c, v(10.0, 0.0, 30.0), v(10.0, 0.0, 0.0), true);
+        // Vertical segment beside the footprint is not.
+        check_block(c, v(13.0, 0.0, 30.0), v(13.0, 0.0, 0.0), false);
+    }
+
+    #[test]
+    fn occlusion_at_exact_top_height() {
+        // A horizontal segment exactly at the top passes through the closed solid.
+        let c = Cylinder::new(0.0, 0.0, 1.0, 10.0);
+        check_block(c, v(-5.0, 0.0, 10.0), v(5.0, 0.0, 10.0), true);
+        check_block(c, v(-5.0, 0.0, 10.001), v(5.0, 0.0, 10.001), false);
+    }
+
+    #[test]
+    fn collision_boundaries() {
+        let c = Cylinder::new(50.0, 50.0, 5.0, 30.0);
+        assert!(c.contains(&v(55.0, 50.0, 30.0)), "on the rim at the top height");
+        assert!(!c.contains(&v(55.01, 50.0, 10.0)), "just outside the radius");
+        assert!(!c.contains(&v(50.0, 50.0, 30.01)), "just above the top");
+        assert!(c.contains(&v(53.0, 54.0, 0.0)), "distance 5 exactly");
+    }
+}

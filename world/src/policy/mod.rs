@@ -1,0 +1,40 @@
+//! Policies: anything that picks a move from what the vehicle senses.
+//!
+//! The baselines here (`random`, `greedy`, `lookahead`) give a learned policy
+//! something honest to beat. A learned policy flown through the integer
+//! runtime implements the same trait elsewhere (the trainer crate).
+
+mod greedy;
+mod lookahead;
+mod random;
+
+pub use greedy::Greedy;
+pub use lookahead::Lookahead;
+pub use random::RandomPolicy;
+
+use crate::sense::Sensed;
+use crate::uav::Action;
+
+/// Counters a policy may report per episode; all zero unless it says otherwise.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PolicyCounters {
+    /// Moves the action shield replaced because they would collide or leave the arena.
+    pub shield_interventions: u64,
+}
+
+/// A controller that picks one discrete move per tick.
+pub trait Policy {
+    /// A short name for tables and JSON (`greedy`, `paper-n3.tfdqn`, ...).
+    fn name(&self) -> String;
+
+    /// Forget everything from the last episode; `episode_seed` seeds any randomness.
+    fn reset(&mut self, episode_seed: u64);
+
+    /// Pick the move for this tick from what the vehicle senses.
+    fn act(&mut self, sensed: &Sensed<'_>) -> Action;
+
+    /// This episode's counters so far.
+    fn counters(&self) -> PolicyCounters {
+        PolicyCounters::default()
+    }
+}
