@@ -1,3 +1,87 @@
-//! The tfdqn policy runtime (filled by the runtime issue).
+//! The tfdqn policy runtime: what would be flashed onto a flight controller.
+//!
+//! It loads a quantised Q-network from a postcard blob held in flash and
+//! picks one discrete move per tick. It has no `std`, no allocator, no clock
+//! and no randomness of its own, and it never panics on bytes it did not
+//! make.
+//!
+//! # Layers
+//!
+//! From the sensors to the move, each layer one module:
+//!
+//! 1. [`perception`]: what the vehicle knows at a tick ([`Perception`]):
+//!    own position, the target detection if any, the known obstacles, the
+//!    arena and the vehicle's rules. Untrusted: NaN and absurd values are
+//!    expected.
+//! 2. [`tracker`]: memory between detections ([`Tracker`]): last sighting,
+//!    its age `t_nv`, a velocity estimate.
+//! 3. [`observation`]: the observation contract. [`encode`] makes the
+//!    fixed-length, egocentric, normalised feature vector the network sees,
+//!    and [`OBS_SPEC_ID`] names the contract so a blob made for another one
+//!    is refused. The trainer, the evaluator and the SITL firmware all call
+//!    this one function.
+//! 4. [`wire`] and [`blob`]: the `.tfdqn` format and its loader. A blob is
+//!    decoded zero-copy from a `&'static [u8]` and validated completely
+//!    ([`Blob::load`]) before first use; every failure is its own
+//!    [`LoadError`] variant carrying the numbers that were wrong.
+//! 5. [`quant`] and [`network`]: integer inference in the TFLM / CMSIS-NN
+//!    scheme. The move is the argmax of the last layer's int32 accumulators,
+//!    so no float is needed past the input quantisation.
+//! 6. [`shield`]: masks moves that would collide or leave the arena or the
+//!    altitude band, so the best remaining move is flown.
+//! 7. [`agent`]: one tick of the flight loop, all of the above
+//!    ([`Agent::step`]).
+//!
+//! With the `std` feature, [`build`] adds the host side: float networks, the
+//! quantiser and blob writer the trainer exports through, and the reference
+//! implementation of the integer arithmetic the tests compare against bit for
+//! bit.
+//!
+//! # Memory
+//!
+//! Every buffer is on the stack or in the caller's statics, sized by the
+//! constants in [`limits`] ([`MAX_LAYERS`], [`MAX_WIDTH`], [`MAX_OBSTACLES`],
+//! ...). A full buffer is an error (`Perception::push_obstacle` hands the
+//! obstacle back), never a panic.
+//!
+//! # Example
+//!
+//! ```ignore
+//! static POLICY: &[u8] = include_bytes!("policy.tfdqn");
+//! let blob = runtime::Blob::load(POLICY)?;
+//! let mut agent = runtime::Agent::new(blob);
+//! loop {
+//!     let perception = read_sensors(tick);
+//!     let decision = agent.step(&perception);
+//!     fly(decision.action);
+//! }
+//! ```
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod action;
+pub mod agent;
+pub mod blob;
+pub mod error;
+pub mod limits;
+pub mod network;
+pub mod observation;
+pub mod perception;
+pub mod quant;
+pub mod shield;
+pub mod tracker;
+pub mod wire;
+
+#[cfg(feature = "std")]
+pub mod build;
+
+pub use action::{Action, ActionMask, ActionSet};
+pub use agent::{Agent, Decision};
+pub use blob::{Blob, DenseLayer, RawBlob};
+pub use error::{LayerField, LoadError};
+pub use limits::{DEFAULT_HIDDEN, K_NEAREST, MAX_ACTIONS, MAX_LAYERS, MAX_OBSTACLES, MAX_WIDTH};
+pub use network::QValues;
+pub use observation::{encode, Observation, FEATURE_NAMES, OBS_LEN, OBS_SPEC_ID};
+pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
+pub use tracker::Tracker;

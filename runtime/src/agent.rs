@@ -1,0 +1,116 @@
+//! One tick of the flight loop: perception in, move out.
+//!
+//! [`Agent`] owns the validated blob, the tracker and the shield switch, and
+//! is what the firmware and the simulator glue call each tick. It is the
+//! whole decide path: `Tracker::update`, `encode`, the integer forward pass,
+//! the shield.
+
+use crate::action::{Action, ActionMask};
+use crate::blob::Blob;
+use crate::network::QValues;
+use crate::observation::encode;
+use crate::perception::Perception;
+use crate::shield::safe_actions;
+use crate::tracker::Tracker;
+
+/// What the agent decided at one tick, with what it would have done unshielded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// The move to fly.
+    pub action: Action,
+    /// The network's own choice among the available moves.
+    pub greedy: Action,
+    /// Whether the shield replaced `greedy` with `action`.
+    pub shielded: bool,
+    /// Whether the shield found no safe move and let `greedy` through.
+    pub shield_gave_up: bool,
+    /// The quantised Q-values behind the choice.
+    pub q: QValues,
+}
+
+/// A policy blob flying a vehicle.
+#[derive(Clone, Debug)]
+pub struct Agent<'a> {
+    blob: Blob<'a>,
+    tracker: Tracker,
+    shield: bool,
+    shield_interventions: u32,
+}
+
+impl<'a> Agent<'a> {
+    /// An agent for `blob`, with the shield on (the firmware default).
+    pub fn new(blob: Blob<'a>) -> Agent<'a> {
+        Agent {
+            blob,
+            tracker: Tracker::new(),
+            shield: true,
+            shield_interventions: 0,
+        }
+    }
+
+    /// Turns the shield on or off.
+    pub fn set_shield(&mut self, on: bool) {
+        self.shield = on;
+    }
+
+    /// Whether the shield is on.
+    pub fn shield(&self) -> bool {
+        self.shield
+    }
+
+    /// The blob it flies.
+    pub fn blob(&self) -> &Blob<'a> {
+        &self.blob
+    }
+
+    /// Its target memory.
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// Times the shield replaced the network's move since the last reset.
+    pub fn shield_interventions(&self) -> u32 {
+        self.shield_interventions
+    }
+
+    /// Forgets the episode: tracker and counters.
+    pub fn reset(&mut self) {
+        self.tracker.reset();
+        self.shield_interventions = 0;
+    }
+
+    /// Decides this tick's move.
+    ///
+    /// `hold` is only chosen when the vehicle offers it
+    /// (`VehicleSpec::hold_enabled`), shield or not.
+    pub fn step(&mut self, p: &Perception) -> Decision {
+        self.tracker.update(p);
+        let obs = encode(p, &self.tracker);
+        let q = self.blob.q_values(&obs);
+        let set = self.blob.action_set();
+        let mut available = ActionMask::of_set(set);
+        if !p.vehicle.hold_enabled {
+            available = available.without(Action::Hold);
+        }
+        let greedy_idx = q.best_in(available).unwrap_or(0);
+        let mut idx = greedy_idx;
+        let mut shield_gave_up = false;
+        if self.shield {
+            match q.best_in(available.intersect(safe_actions(p, set))) {
+                Some(safe) => idx = safe,
+                None => shield_gave_up = true,
+            }
+        }
+        let shielded = idx != greedy_idx;
+        if shielded {
+            self.shield_interventions = self.shield_interventions.saturating_add(1);
+        }
+        Decision {
+            action: Action::from_index(idx).unwrap_or(Action::North),
+            greedy: Action::from_index(greedy_idx).unwrap_or(Action::North),
+            shielded,
+            shield_gave_up,
+            q,
+        }
+    }
+}

@@ -1,0 +1,419 @@
+//! Loading and validating a policy blob, zero-copy.
+//!
+//! Two views, after smoltcp's checked-packet pattern:
+//!
+//! - [`RawBlob::parse`] decodes the structure and locates the CRC, but
+//!   checks nothing else. `tfdqn inspect` uses it to show a damaged blob.
+//! - [`Blob::load`] does everything: structure, CRC, trailing bytes, then
+//!   every semantic check the inference code relies on. A [`Blob`] that
+//!   exists is safe to run: its accessors and [`Blob::q_values`] cannot
+//!   index out of bounds or overflow.
+//!
+//! Both borrow the weights from the input bytes (flash, `include_bytes!`):
+//! nothing is copied, nothing is allocated. Neither panics, whatever the bytes.
+
+use crate::action::ActionSet;
+use crate::error::{LayerField, LoadError};
+use crate::limits::{MAX_LAYERS, MAX_WIDTH};
+use crate::observation::{OBS_LEN, OBS_SPEC_ID};
+use crate::quant::requant_params_valid;
+use crate::wire::{self, Activation, Body, Header, LayerKind, Layers, Metadata, QuantParams, CRC32, CRC_LEN};
+
+fn postcard_error(err: postcard::Error, len: usize) -> LoadError {
+    match err {
+        postcard::Error::DeserializeUnexpectedEnd => LoadError::Truncated { len },
+        _ => LoadError::Malformed,
+    }
+}
+
+/// A blob whose structure decodes, with its CRC located but not judged.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawBlob<'a> {
+    /// Every field, as stored.
+    pub body: Body<'a, Layers<'a>>,
+    /// Bytes covered by the CRC (everything before the trailer).
+    pub body_len: usize,
+    /// CRC stored in the trailer.
+    pub stored_crc: u32,
+    /// CRC computed over the first `body_len` bytes.
+    pub computed_crc: u32,
+    /// Bytes after the trailer.
+    pub trailing: usize,
+}
+
+impl<'a> RawBlob<'a> {
+    /// Decodes the structure: magic, version, every field, the CRC trailer.
+    pub fn parse(bytes: &'a [u8]) -> Result<RawBlob<'a>, LoadError> {
+        let len = bytes.len();
+        let prefix = &bytes[..len.min(wire::MAGIC.len())];
+        if prefix != &wire::MAGIC[..prefix.len()] {
+            let mut found = [0u8; 4];
+            found[..prefix.len()].copy_from_slice(prefix);
+            return Err(LoadError::BadMagic { found });
+        }
+        // The header alone first, so a blob of another version is named as
+        // such rather than failing somewhere in a layout it does not have.
+        let (header, _) = postcard::take_from_bytes::<Header>(bytes).map_err(|e| postcard_error(e, len))?;
+        if header.version != wire::FORMAT_VERSION {
+            return Err(LoadError::UnsupportedVersion {
+                found: header.version,
+                supported: wire::FORMAT_VERSION,
+            });
+        }
+        let (body, rest) =
+            postcard::take_from_bytes::<Body<'a, Layers<'a>>>(bytes).map_err(|e| postcard_error(e, len))?;
+        let body_len = len - rest.len();
+        let Some((trailer, after)) = rest.split_first_chunk::<CRC_LEN>() else {
+            return Err(LoadError::Truncated { len });
+        };
+        Ok(RawBlob {
+            body,
+            body_len,
+            stored_crc: u32::from_le_bytes(*trailer),
+            computed_crc: CRC32.checksum(&bytes[..body_len]),
+            trailing: after.len(),
+        })
+    }
+
+    /// Whether the stored CRC matches the bytes.
+    pub fn crc_ok(&self) -> bool {
+        self.stored_crc == self.computed_crc
+    }
+}
+
+/// One validated fully connected layer, its arrays borrowed from the blob.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DenseLayer<'a> {
+    pub(crate) in_len: usize,
+    pub(crate) out_len: usize,
+    pub(crate) relu: bool,
+    pub(crate) weights: &'a [u8],
+    pub(crate) weight_scales: &'a [u8],
+    pub(crate) bias: &'a [u8],
+    pub(crate) multipliers: &'a [u8],
+    pub(crate) shifts: &'a [u8],
+    pub(crate) output: QuantParams,
+}
+
+// Both are only ever called on `chunks_exact(4)` items; the fallback keeps
+// them total without a panic path.
+fn le_i32(chunk: &[u8]) -> i32 {
+    <[u8; 4]>::try_from(chunk).map_or(0, i32::from_le_bytes)
+}
+
+fn le_f32(chunk: &[u8]) -> f32 {
+    <[u8; 4]>::try_from(chunk).map_or(0.0, f32::from_le_bytes)
+}
+
+impl<'a> DenseLayer<'a> {
+    /// Number of inputs.
+    pub fn in_len(&self) -> usize {
+        self.in_len
+    }
+
+    /// Number of outputs (channels).
+    pub fn out_len(&self) -> usize {
+        self.out_len
+    }
+
+    /// Whether the output is clamped at its zero point (ReLU).
+    pub fn relu(&self) -> bool {
+        self.relu
+    }
+
+    /// Output quantisation (for the last layer, the Q-value scale).
+    pub fn output(&self) -> QuantParams {
+        self.output
+    }
+
+    /// Weight of input `i` in channel `c` (both in range, else `None`).
+    pub fn weight(&self, c: usize, i: usize) -> Option<i8> {
+        if i >= self.in_len {
+            return None;
+        }
+        self.weights.get(c * self.in_len + i).map(|&b| i8::from_le_bytes([b]))
+    }
+
+    /// The int8 weights, row-major by channel, as stored.
+    pub fn weights(&self) -> impl Iterator<Item = i8> + 'a {
+        self.weights.iter().map(|&b| i8::from_le_bytes([b]))
+    }
+
+    /// Per-channel weight scales.
+    pub fn weight_scales(&self) -> impl Iterator<Item = f32> + 'a {
+        self.weight_scales.chunks_exact(4).map(le_f32)
+    }
+
+    /// Per-channel int32 biases.
+    pub fn biases(&self) -> impl Iterator<Item = i32> + 'a {
+        self.bias.chunks_exact(4).map(le_i32)
+    }
+
+    /// Per-channel Q31 multipliers (empty for the last layer).
+    pub fn multipliers(&self) -> impl Iterator<Item = i32> + 'a {
+        self.multipliers.chunks_exact(4).map(le_i32)
+    }
+
+    /// Per-channel shifts (empty for the last layer).
+    pub fn shifts(&self) -> impl Iterator<Item = i8> + 'a {
+        self.shifts.iter().map(|&b| i8::from_le_bytes([b]))
+    }
+
+    /// Weights plus biases.
+    pub fn param_count(&self) -> usize {
+        self.in_len * self.out_len + self.out_len
+    }
+
+    /// Multiply-accumulates per inference.
+    pub fn macs(&self) -> usize {
+        self.in_len * self.out_len
+    }
+}
+
+/// A validated policy blob, ready to decide.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Blob<'a> {
+    header: Header,
+    action_set: ActionSet,
+    input: QuantParams,
+    layers: heapless::Vec<DenseLayer<'a>, MAX_LAYERS>,
+    metadata: Metadata<'a>,
+    crc: u32,
+    len: usize,
+}
+
+fn scale_ok(s: f32) -> bool {
+    s.is_finite() && s > 0.0
+}
+
+fn check_len(layer: usize, field: LayerField, found: usize, expected: usize) -> Result<(), LoadError> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(LoadError::BufferLength {
+            layer,
+            field,
+            expected,
+            found,
+        })
+    }
+}
+
+impl<'a> Blob<'a> {
+    /// Loads and validates a blob completely; see the module docs.
+    pub fn load(bytes: &'a [u8]) -> Result<Blob<'a>, LoadError> {
+        let raw = RawBlob::parse(bytes)?;
+        if !raw.crc_ok() {
+            return Err(LoadError::BadCrc {
+                stored: raw.stored_crc,
+                computed: raw.computed_crc,
+            });
+        }
+        if raw.trailing != 0 {
+            return Err(LoadError::TrailingBytes { count: raw.trailing });
+        }
+        Blob::validate(raw, bytes.len())
+    }
+
+    fn validate(raw: RawBlob<'a>, len: usize) -> Result<Blob<'a>, LoadError> {
+        let Body {
+            header,
+            input,
+            layers,
+            metadata,
+        } = raw.body;
+        if header.spec_id != OBS_SPEC_ID {
+            return Err(LoadError::SpecMismatch {
+                found: header.spec_id,
+                expected: OBS_SPEC_ID,
+            });
+        }
+        if usize::from(header.obs_len) != OBS_LEN {
+            return Err(LoadError::ObsLenMismatch {
+                found: usize::from(header.obs_len),
+                expected: OBS_LEN,
+            });
+        }
+        let action_set =
+            ActionSet::from_wire(header.action_set).ok_or(LoadError::UnknownActionSet { found: header.action_set })?;
+        if !scale_ok(input.scale) {
+            return Err(LoadError::BadInputScale { scale: input.scale });
+        }
+        if layers.found == 0 {
+            return Err(LoadError::NoLayers);
+        }
+        if layers.found > MAX_LAYERS {
+            return Err(LoadError::TooManyLayers {
+                found: layers.found,
+                max: MAX_LAYERS,
+            });
+        }
+
+        let n_layers = layers.kept.len();
+        let mut fed = OBS_LEN;
+        let mut out = heapless::Vec::<DenseLayer<'a>, MAX_LAYERS>::new();
+        for (idx, l) in layers.kept.iter().enumerate() {
+            let last = idx + 1 == n_layers;
+            if LayerKind::from_wire(l.kind).is_none() {
+                return Err(LoadError::UnsupportedLayer { layer: idx, kind: l.kind });
+            }
+            let activation = Activation::from_wire(l.activation).ok_or(LoadError::UnsupportedActivation {
+                layer: idx,
+                activation: l.activation,
+            })?;
+            if last && activation != Activation::Identity {
+                return Err(LoadError::FinalActivation {
+                    activation: l.activation,
+                });
+            }
+            let (in_len, out_len) = (usize::from(l.in_len), usize::from(l.out_len));
+            if in_len == 0 || out_len == 0 {
+                return Err(LoadError::EmptyLayer { layer: idx });
+            }
+            for width in [in_len, out_len] {
+                if width > MAX_WIDTH {
+                    return Err(LoadError::TooWide {
+                        layer: idx,
+                        width,
+                        max: MAX_WIDTH,
+                    });
+                }
+            }
+            if in_len != fed {
+                return Err(LoadError::ShapeMismatch {
+                    layer: idx,
+                    expected: fed,
+                    found: in_len,
+                });
+            }
+            if last && out_len != action_set.len() {
+                return Err(LoadError::OutputMismatch {
+                    expected: action_set.len(),
+                    found: out_len,
+                });
+            }
+            let requant_channels = if last { 0 } else { out_len };
+            check_len(idx, LayerField::Weights, l.weights.len(), in_len * out_len)?;
+            check_len(idx, LayerField::WeightScales, l.weight_scales.len(), 4 * out_len)?;
+            check_len(idx, LayerField::Bias, l.bias.len(), 4 * out_len)?;
+            check_len(idx, LayerField::Multipliers, l.multipliers.len(), 4 * requant_channels)?;
+            check_len(idx, LayerField::Shifts, l.shifts.len(), requant_channels)?;
+            if !scale_ok(l.output.scale) {
+                return Err(LoadError::BadOutputScale {
+                    layer: idx,
+                    scale: l.output.scale,
+                });
+            }
+            let layer = DenseLayer {
+                in_len,
+                out_len,
+                relu: activation == Activation::Relu,
+                weights: l.weights,
+                weight_scales: l.weight_scales,
+                bias: l.bias,
+                multipliers: l.multipliers,
+                shifts: l.shifts,
+                output: l.output,
+            };
+            let first_scale = layer.weight_scales().next().unwrap_or(1.0);
+            for (channel, scale) in layer.weight_scales().enumerate() {
+                if !scale_ok(scale) {
+                    return Err(LoadError::BadWeightScale {
+                        layer: idx,
+                        channel,
+                        scale,
+                    });
+                }
+                // Argmax over raw accumulators is argmax over Q only when
+                // every channel shares one scale.
+                if last && scale.to_bits() != first_scale.to_bits() {
+                    return Err(LoadError::NonUniformOutputScale { channel });
+                }
+            }
+            if last && l.output.zero_point != 0 {
+                return Err(LoadError::OutputZeroPoint {
+                    found: l.output.zero_point,
+                });
+            }
+            for (channel, (m, s)) in layer.multipliers().zip(layer.shifts()).enumerate() {
+                if !requant_params_valid(m, s) {
+                    return Err(if m < 0 || (m != 0 && m < crate::quant::MIN_MULTIPLIER) {
+                        LoadError::MultiplierOutOfRange {
+                            layer: idx,
+                            channel,
+                            found: m,
+                        }
+                    } else {
+                        LoadError::ShiftOutOfRange {
+                            layer: idx,
+                            channel,
+                            found: s,
+                        }
+                    });
+                }
+            }
+            // Cannot fail: `kept` holds at most MAX_LAYERS.
+            if out.push(layer).is_err() {
+                return Err(LoadError::TooManyLayers {
+                    found: layers.found,
+                    max: MAX_LAYERS,
+                });
+            }
+            fed = out_len;
+        }
+        Ok(Blob {
+            header,
+            action_set,
+            input,
+            layers: out,
+            metadata,
+            crc: raw.stored_crc,
+            len,
+        })
+    }
+
+    /// The header as stored.
+    pub fn header(&self) -> Header {
+        self.header
+    }
+
+    /// The actions this network scores.
+    pub fn action_set(&self) -> ActionSet {
+        self.action_set
+    }
+
+    /// Quantisation of the observation.
+    pub fn input_quant(&self) -> QuantParams {
+        self.input
+    }
+
+    /// The layers, input first.
+    pub fn layers(&self) -> &[DenseLayer<'a>] {
+        &self.layers
+    }
+
+    /// Provenance.
+    pub fn metadata(&self) -> Metadata<'a> {
+        self.metadata
+    }
+
+    /// The verified CRC.
+    pub fn crc(&self) -> u32 {
+        self.crc
+    }
+
+    /// Size of the blob, bytes.
+    pub fn len_bytes(&self) -> usize {
+        self.len
+    }
+
+    /// Weights plus biases over all layers.
+    pub fn param_count(&self) -> usize {
+        self.layers.iter().map(DenseLayer::param_count).sum()
+    }
+
+    /// Multiply-accumulates per decision.
+    pub fn macs(&self) -> usize {
+        self.layers.iter().map(DenseLayer::macs).sum()
+    }
+}

@@ -1,0 +1,34 @@
+//! Every capacity of the runtime, in one place.
+//!
+//! All buffers in the crate are sized from these constants, so the memory a
+//! decision needs is known at compile time. A blob or a perception that asks
+//! for more is refused with an error that names the constant it exceeded.
+
+/// Most layers a policy blob may have.
+pub const MAX_LAYERS: usize = 4;
+
+/// Widest layer (input or output) a policy blob may have.
+///
+/// It sizes the two activation buffers of a decision. It also bounds the
+/// int32 accumulator: `MAX_WIDTH * 127 * 255` stays far below `i32::MAX`, so a
+/// dot product can never overflow whatever weights a blob carries.
+pub const MAX_WIDTH: usize = 128;
+
+/// Most actions a network may score (the paper's six moves plus `hold`).
+pub const MAX_ACTIONS: usize = 7;
+
+/// Most obstacles a [`crate::Perception`] can hold.
+pub const MAX_OBSTACLES: usize = 16;
+
+/// Obstacles the observation describes: the nearest `K_NEAREST` by clearance.
+pub const K_NEAREST: usize = 4;
+
+/// Hidden-layer widths of the default network. The trainer builds networks of
+/// this shape, and the budgets in the README are measured on it.
+pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];
+
+// The default network has to fit the capacities it is measured against.
+const _: () = assert!(DEFAULT_HIDDEN.len() + 1 <= MAX_LAYERS);
+const _: () = assert!(DEFAULT_HIDDEN[0] <= MAX_WIDTH && DEFAULT_HIDDEN[1] <= MAX_WIDTH);
+const _: () = assert!(crate::observation::OBS_LEN <= MAX_WIDTH);
+const _: () = assert!(K_NEAREST <= MAX_OBSTACLES);

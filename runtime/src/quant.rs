@@ -1,0 +1,147 @@
+//! Fixed-point arithmetic of the TFLM / CMSIS-NN int8 scheme.
+//!
+//! A real multiplier `m = s_in * s_w / s_out` is stored as a Q31 integer
+//! `M` in `[2^30, 2^31)` and a power-of-two `shift`, `m = M / 2^31 * 2^shift`.
+//! Requantising an int32 accumulator is then gemmlowp's two-step rounding:
+//! a saturating rounding doubling high multiply, then a rounding divide by a
+//! power of two. These functions are the runtime's; `crate::build::reference`
+//! holds an independent host-side version the tests compare bit for bit.
+
+/// Smallest shift a blob may carry (a right shift by 31).
+pub const MIN_SHIFT: i8 = -31;
+
+/// Largest shift a blob may carry (a left shift by 30), as in TFLM.
+pub const MAX_SHIFT: i8 = 30;
+
+/// Smallest non-zero Q31 multiplier: `frexp` mantissas are at least one half.
+pub const MIN_MULTIPLIER: i32 = 1 << 30;
+
+/// Whether `(multiplier, shift)` is a well-formed requantisation pair.
+pub fn requant_params_valid(multiplier: i32, shift: i8) -> bool {
+    (multiplier == 0 || multiplier >= MIN_MULTIPLIER) && (MIN_SHIFT..=MAX_SHIFT).contains(&shift)
+}
+
+/// `round(a * b / 2^31)`, saturating the one overflowing case `MIN * MIN`.
+///
+/// This is gemmlowp's `SaturatingRoundingDoublingHighMul`: add a nudge of
+/// one half (one half less one unit for negative products), then divide
+/// truncating towards zero.
+#[inline]
+pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
+    if a == i32::MIN && b == i32::MIN {
+        return i32::MAX;
+    }
+    let ab = i64::from(a) * i64::from(b);
+    let nudge: i64 = if ab >= 0 { 1 << 30 } else { 1 - (1 << 30) };
+    // |ab + nudge| < 2^62, and the quotient fits i32 except for MIN * MIN.
+    ((ab + nudge) / (1i64 << 31)) as i32
+}
+
+/// `x / 2^exponent`, rounding half away from zero (gemmlowp's `RoundingDivideByPOT`).
+///
+/// `exponent` is in `0..=31`; larger values are clamped to 31.
+#[inline]
+pub fn rounding_divide_by_pot(x: i32, exponent: u32) -> i32 {
+    let exponent = exponent.min(31);
+    let mask: i64 = (1i64 << exponent) - 1;
+    let x = i64::from(x);
+    let remainder = x & mask;
+    let threshold = (mask >> 1) + i64::from(x < 0);
+    ((x >> exponent) + i64::from(remainder > threshold)) as i32
+}
+
+/// `x * M / 2^31 * 2^shift`, the TFLM `MultiplyByQuantizedMultiplier`.
+///
+/// A left shift that would overflow saturates (TFLM leaves that case
+/// undefined; no blob the builder makes reaches it).
+#[inline]
+pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i8) -> i32 {
+    let left = shift.max(0) as u32;
+    let right = (-(shift.min(0) as i32)) as u32;
+    let shifted = (i64::from(x) << left.min(31)).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+    rounding_divide_by_pot(saturating_rounding_doubling_high_mul(shifted, multiplier), right)
+}
+
+/// Quantises one real value to int8 with `scale` and `zero_point`:
+/// `clamp(round(x / scale) + zp, -128, 127)`, rounding half away from zero.
+///
+/// A NaN quantises to the zero point (real 0), so a broken input cannot turn
+/// into an extreme activation.
+#[inline]
+pub fn quantize_f32(x: f32, scale: f32, zero_point: i8) -> i8 {
+    let q = libm::roundf(x / scale) + f32::from(zero_point);
+    if q.is_nan() {
+        return zero_point;
+    }
+    // Clamp in float first so the cast cannot saturate silently.
+    q.clamp(-128.0, 127.0) as i8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srdhm_known_values() {
+        assert_eq!(saturating_rounding_doubling_high_mul(i32::MIN, i32::MIN), i32::MAX);
+        // 0.5 * 0.5 in Q31 is 0.25.
+        assert_eq!(saturating_rounding_doubling_high_mul(1 << 30, 1 << 30), 1 << 29);
+        // 3 * 0.5 = 1.5 rounds up to 2; gemmlowp's negative nudge is one
+        // short of a half, so -1.5 rounds towards zero, to -1. TFLM and
+        // CMSIS-NN share this asymmetry, and bit-exactness means keeping it.
+        assert_eq!(saturating_rounding_doubling_high_mul(3, 1 << 30), 2);
+        assert_eq!(saturating_rounding_doubling_high_mul(-3, 1 << 30), -1);
+        assert_eq!(saturating_rounding_doubling_high_mul(-5, 1 << 30), -2);
+        assert_eq!(saturating_rounding_doubling_high_mul(0, i32::MAX), 0);
+    }
+
+    #[test]
+    fn rdbp_known_values() {
+        assert_eq!(rounding_divide_by_pot(5, 1), 3);
+        assert_eq!(rounding_divide_by_pot(-5, 1), -3);
+        assert_eq!(rounding_divide_by_pot(4, 1), 2);
+        assert_eq!(rounding_divide_by_pot(7, 2), 2);
+        assert_eq!(rounding_divide_by_pot(-7, 2), -2);
+        assert_eq!(rounding_divide_by_pot(i32::MIN, 31), -1);
+        assert_eq!(rounding_divide_by_pot(i32::MAX, 31), 1);
+        assert_eq!(rounding_divide_by_pot(123, 0), 123);
+        assert_eq!(rounding_divide_by_pot(-1, 40), 0);
+    }
+
+    #[test]
+    fn mbqm_known_values() {
+        // 0.75 = 0.75 * 2^0: 100 * 0.75 = 75.
+        let m = (0.75f64 * 2f64.powi(31)) as i32;
+        assert_eq!(multiply_by_quantized_multiplier(100, m, 0), 75);
+        // 0.75 * 2^-3 = 0.09375: 100 -> 9.375 -> 9.
+        assert_eq!(multiply_by_quantized_multiplier(100, m, -3), 9);
+        // 0.75 * 2^2 = 3.
+        assert_eq!(multiply_by_quantized_multiplier(100, m, 2), 300);
+        // Left-shift overflow saturates instead of wrapping; then
+        // (2^31 - 1)^2 / 2^31 is just above 2^31 - 2.
+        assert_eq!(multiply_by_quantized_multiplier(i32::MAX, i32::MAX, 30), i32::MAX - 1);
+        assert_eq!(multiply_by_quantized_multiplier(i32::MIN, i32::MAX, 30), i32::MIN + 1);
+    }
+
+    #[test]
+    fn quantize_saturates_and_rounds() {
+        assert_eq!(quantize_f32(0.0, 0.1, -5), -5);
+        assert_eq!(quantize_f32(0.25, 0.1, 0), 3);
+        assert_eq!(quantize_f32(-0.25, 0.1, 0), -3);
+        assert_eq!(quantize_f32(1e9, 0.1, 0), 127);
+        assert_eq!(quantize_f32(-1e9, 0.1, 0), -128);
+        assert_eq!(quantize_f32(f32::NAN, 0.1, 7), 7);
+        assert_eq!(quantize_f32(f32::INFINITY, 0.1, 7), 127);
+    }
+
+    #[test]
+    fn param_ranges() {
+        assert!(requant_params_valid(0, 0));
+        assert!(requant_params_valid(MIN_MULTIPLIER, MIN_SHIFT));
+        assert!(requant_params_valid(i32::MAX, MAX_SHIFT));
+        assert!(!requant_params_valid(MIN_MULTIPLIER - 1, 0));
+        assert!(!requant_params_valid(-5, 0));
+        assert!(!requant_params_valid(MIN_MULTIPLIER, 31));
+        assert!(!requant_params_valid(MIN_MULTIPLIER, -32));
+    }
+}

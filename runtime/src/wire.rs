@@ -1,0 +1,197 @@
+//! The `.tfdqn` policy blob format, field by field.
+//!
+//! A blob is the postcard encoding of [`Body`] followed by the CRC-32
+//! (ISO-HDLC, the `crc` crate's `CRC_32_ISO_HDLC`, as postcard's `use-crc`
+//! feature writes it) of every byte before it, little-endian. postcard adds
+//! no framing of its own, so the layout is exactly the fields below in order:
+//! integers as varints (zigzag for signed ones wider than a byte), `i8` and
+//! `u8` as one byte, `f32` as four little-endian bytes, byte slices and
+//! strings as a varint length and the bytes, a sequence as a varint count and
+//! its elements.
+//!
+//! Multi-byte arrays inside a layer (biases, multipliers, scales) are byte
+//! slices of fixed-width little-endian values, so the loader can borrow them
+//! straight from flash without copying or aligning them.
+//!
+//! Compatibility: [`FORMAT_VERSION`] changes whenever a field is added,
+//! removed or reordered. Byte-valued enums ([`crate::ActionSet`],
+//! [`LayerKind`], [`Activation`]) are stored by position: new variants are
+//! appended. The golden blob in `runtime/tests/data/` pins the format.
+
+use serde::{Deserialize, Serialize};
+
+use crate::limits::MAX_LAYERS;
+
+/// The first four bytes of every blob.
+pub const MAGIC: [u8; 4] = *b"TFDQ";
+
+/// The format version this runtime reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+
+/// Size of the CRC trailer, bytes.
+pub const CRC_LEN: usize = 4;
+
+/// The CRC used for the trailer: CRC-32/ISO-HDLC (zlib's, and postcard's).
+pub const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// What a blob says about itself before any layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    /// Always [`MAGIC`].
+    pub magic: [u8; 4],
+    /// Always [`FORMAT_VERSION`] for blobs this runtime reads.
+    pub version: u16,
+    /// The observation contract the network was trained on ([`crate::OBS_SPEC_ID`]).
+    pub spec_id: u32,
+    /// Length of the observation vector ([`crate::OBS_LEN`]).
+    pub obs_len: u16,
+    /// Which actions the network scores ([`crate::ActionSet`] by position).
+    pub action_set: u8,
+}
+
+/// Scale and zero point of an int8 tensor: `real = scale * (q - zero_point)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct QuantParams {
+    /// Real value of one step, positive and finite.
+    pub scale: f32,
+    /// The int8 value that stands for real zero.
+    pub zero_point: i8,
+}
+
+/// Layer kinds, stored by position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum LayerKind {
+    /// Fully connected: `y = W x + b`.
+    Dense = 0,
+}
+
+impl LayerKind {
+    /// The kind stored as `byte`, if this runtime knows it.
+    pub fn from_wire(byte: u8) -> Option<LayerKind> {
+        match byte {
+            0 => Some(LayerKind::Dense),
+            _ => None,
+        }
+    }
+}
+
+/// Activations, stored by position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Activation {
+    /// None: the output is the requantised accumulator.
+    Identity = 0,
+    /// ReLU, done as a clamp at the output zero point.
+    Relu = 1,
+}
+
+impl Activation {
+    /// The activation stored as `byte`, if this runtime knows it.
+    pub fn from_wire(byte: u8) -> Option<Activation> {
+        match byte {
+            0 => Some(Activation::Identity),
+            1 => Some(Activation::Relu),
+            _ => None,
+        }
+    }
+}
+
+/// One layer: descriptor, weights and requantisation, all borrowed.
+///
+/// For a layer with `out_len` channels and `in_len` inputs the byte slices
+/// hold: `weights` `out_len * in_len` int8 values, row `c` being output
+/// channel `c`; `weight_scales` `out_len` f32; `bias` `out_len` i32 at scale
+/// `s_in * s_w[c]`; `multipliers` `out_len` Q31 i32 and `shifts` `out_len`
+/// i8 (both empty for the last layer, whose int32 accumulators are the
+/// Q-values). `output` quantises the layer's output; for the last layer its
+/// scale dequantises the accumulators (`s_in * s_w`) and its zero point is 0.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Layer<'a> {
+    /// [`LayerKind`] by position.
+    pub kind: u8,
+    /// [`Activation`] by position.
+    pub activation: u8,
+    /// Number of inputs.
+    pub in_len: u16,
+    /// Number of outputs (channels).
+    pub out_len: u16,
+    /// int8 weights, row-major by output channel.
+    #[serde(borrow)]
+    pub weights: &'a [u8],
+    /// Per-channel weight scales, f32 little-endian.
+    #[serde(borrow)]
+    pub weight_scales: &'a [u8],
+    /// Per-channel int32 biases, little-endian.
+    #[serde(borrow)]
+    pub bias: &'a [u8],
+    /// Per-channel Q31 requantisation multipliers, i32 little-endian.
+    #[serde(borrow)]
+    pub multipliers: &'a [u8],
+    /// Per-channel requantisation shifts, i8 (positive is a left shift).
+    #[serde(borrow)]
+    pub shifts: &'a [u8],
+    /// Output quantisation.
+    pub output: QuantParams,
+}
+
+/// Where a blob came from; informative only, never used to decide.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Metadata<'a> {
+    /// Scenario the network was trained on.
+    pub scenario: &'a str,
+    /// Environment steps of training.
+    pub training_steps: u64,
+    /// Name and version of the tool that wrote the blob.
+    pub tool_version: &'a str,
+}
+
+/// The whole blob before its CRC. `L` is the layer sequence: a slice when
+/// writing, [`Layers`] when reading.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Body<'a, L> {
+    /// Magic, version, contract and action set.
+    pub header: Header,
+    /// Quantisation of the observation vector.
+    pub input: QuantParams,
+    /// The layers, input first.
+    pub layers: L,
+    /// Provenance.
+    #[serde(borrow)]
+    pub metadata: Metadata<'a>,
+}
+
+/// The layers read from a blob: the first [`MAX_LAYERS`] of them kept, the
+/// rest parsed (so the blob stays in step) and counted.
+///
+/// Counting instead of failing inside the deserializer lets the loader say
+/// `TooManyLayers { found, max }` with the real number.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Layers<'a> {
+    /// The first layers, at most [`MAX_LAYERS`].
+    pub kept: heapless::Vec<Layer<'a>, MAX_LAYERS>,
+    /// How many layers the blob holds.
+    pub found: usize,
+}
+
+impl<'de: 'a, 'a> Deserialize<'de> for Layers<'a> {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visit<'a>(core::marker::PhantomData<&'a ()>);
+        impl<'de: 'a, 'a> serde::de::Visitor<'de> for Visit<'a> {
+            type Value = Layers<'a>;
+            fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                f.write_str("a sequence of layers")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Layers<'a>, A::Error> {
+                let mut layers = Layers::default();
+                while let Some(layer) = seq.next_element::<Layer<'de>>()? {
+                    // A full buffer drops the layer; `found` still counts it.
+                    let _ = layers.kept.push(layer);
+                    layers.found += 1;
+                }
+                Ok(layers)
+            }
+        }
+        deserializer.deserialize_seq(Visit(core::marker::PhantomData))
+    }
+}
