@@ -90,9 +90,11 @@ mod tests {
         check_block(c, v(0.0, 3.0, 5.0), v(20.0, 3.0, 0.0), false);
         // Grazes at exactly the radius: counts as blocked (closed test).
         check_block(c, v(0.0, 2.0, 5.0), v(20.0, 2.0, 5.0), true);
-        // Over the top: from 50 m at x=0 to the ground at x=20 the line is at
-        // z = 25 above the centre, above the 20 m top.
-        check_block(c, v(0.0, 0.0, 50.0), v(20.0, 0.0, 0.0), false);
+        // Over the top: from 60 m at x=0 to the ground at x=20 the line is at
+        // z = 60 - 3x, so 24 m where it leaves the footprint (x=12), above the 20 m top.
+        check_block(c, v(0.0, 0.0, 60.0), v(20.0, 0.0, 0.0), false);
+        // From 50 m it is z = 50 - 2.5x: exactly 20 m at x=12, grazing the rim: blocked.
+        check_block(c, v(0.0, 0.0, 50.0), v(20.0, 0.0, 0.0), true);
         // From 30 m: z at x=8 (entering the footprint) is 18 < 20: blocked.
         check_block(c, v(0.0, 0.0, 30.0), v(20.0, 0.0, 0.0), true);
         // Entirely beside the cylinder in xy.

@@ -1,0 +1,248 @@
+//! The environment: one UAV, one target, buildings, stepped one tick at a time.
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::geometry::Cylinder;
+use crate::metrics::EpisodeTally;
+use crate::obstacles::{random_layout, Obstacle};
+use crate::reward::RewardBranch;
+use crate::reward::StepFacts;
+use crate::rng::{derive_seed, Rng};
+use crate::scenario::{CollisionMode, Scenario};
+use crate::sense::Sensed;
+use crate::target::Target;
+use crate::uav::{Action, Uav};
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepOutcome {
+    /// The world's own reward (Algorithm 1).
+    pub reward: f64,
+    /// The branch of Algorithm 1 that gave it.
+    pub branch: RewardBranch,
+    /// The target was visible: in the footprint, in sight, no collision.
+    pub visible: bool,
+    /// The episode is over (`t_max` reached, or a crash).
+    pub done: bool,
+}
+
+/// Seed streams of an episode, so that changing how one part draws numbers
+/// does not shift the others.
+mod stream {
+    pub const LAYOUT: u64 = 1;
+    pub const TARGET: u64 = 2;
+    pub const SENSOR: u64 = 3;
+}
+
+/// The simulator. Deterministic: [`World::reset`] with one seed gives the same
+/// episode bit for bit, whatever the policy's own randomness or the thread.
+#[derive(Clone, Debug)]
+pub struct World {
+    scenario: Scenario,
+    layout: Vec<Obstacle>,
+    obstacles_now: Vec<Cylinder>,
+    any_dynamic: bool,
+    uav: Uav,
+    target: Target,
+    tick: u32,
+    t_nv: u32,
+    target_rng: Rng,
+    sensor_rng: Rng,
+    detection: Option<Vector3<f64>>,
+    done: bool,
+    tally: EpisodeTally,
+}
+
+impl World {
+    /// A world for `scenario`, reset with seed 0.
+    pub fn new(scenario: Scenario) -> World {
+        let placeholder_target = Target { from: 0, to: 0, edge: 0, along_m: 0.0, speed: 0.0, hold_left: 0 };
+        let mut w = World {
+            layout: Vec::with_capacity(scenario.max_obstacles()),
+            obstacles_now: Vec::with_capacity(scenario.max_obstacles()),
+            any_dynamic: false,
+            uav: Uav { x_m: 0.0, y_m: 0.0, level: 0 },
+            target: placeholder_target,
+            tick: 0,
+            t_nv: 0,
+            target_rng: Rng::new(0),
+            sensor_rng: Rng::new(0),
+            detection: None,
+            done: false,
+            tally: EpisodeTally::default(),
+            scenario,
+        };
+        w.reset(0);
+        w
+    }
+
+    /// Start a new episode from `seed`.
+    pub fn reset(&mut self, seed: u64) {
+        let s = &self.scenario;
+        let mut layout_rng = Rng::new(derive_seed(seed, stream::LAYOUT));
+        self.target_rng = Rng::new(derive_seed(seed, stream::TARGET));
+        self.sensor_rng = Rng::new(derive_seed(seed, stream::SENSOR));
+
+        let start = if let Some(spec) = &s.layout {
+            // A new layout around a start junction drawn first. If the
+            // constraints cannot be met the episode keeps what was placed:
+            // never a panic, and still deterministic.
+            let start = layout_rng.below(s.roads.nodes().len() as u64) as usize;
+            let p: Vector2<f64> = s.roads.nodes()[start];
+            let _ = random_layout(spec, s.side_m, p, &mut layout_rng, &mut self.layout);
+            start
+        } else {
+            self.layout.clear();
+            self.layout.extend_from_slice(&s.obstacles);
+            s.start_nodes[layout_rng.below(s.start_nodes.len() as u64) as usize]
+        };
+        self.any_dynamic = self.layout.iter().any(Obstacle::is_dynamic);
+        self.obstacles_now.clear();
+        self.obstacles_now.extend(self.layout.iter().map(|o| o.at(0)));
+
+        self.target = Target::new(&s.roads, start, &s.target, &mut self.target_rng);
+        let p = s.roads.nodes()[start];
+        self.uav = Uav { x_m: p.x, y_m: p.y, level: s.start_level };
+        self.tick = 0;
+        self.t_nv = 0;
+        self.done = false;
+        self.tally = EpisodeTally::default();
+        let facts = self.facts();
+        self.detection = self.detect(&facts);
+    }
+
+    /// Advance one tick with `action`. After the episode is over this does
+    /// nothing and reports `done`.
+    ///
+    /// `Hold` stays in place even where the scenario turns it off; callers
+    /// that load a policy check its action set against the scenario's.
+    ///
+    /// Order within a tick: the UAV moves, the target moves, moving buildings
+    /// move, then Algorithm 1 scores the new state.
+    pub fn step(&mut self, action: Action) -> StepOutcome {
+        if self.done {
+            return StepOutcome { reward: 0.0, branch: RewardBranch::NotVisible, visible: false, done: true };
+        }
+        let s = &self.scenario;
+        self.uav = self.uav.apply(action, &s.uav, s.side_m);
+        self.target.step(&s.roads, &s.target, &mut self.target_rng);
+        self.tick += 1;
+        if self.any_dynamic {
+            for (now, o) in self.obstacles_now.iter_mut().zip(&self.layout) {
+                *now = o.at(self.tick);
+            }
+        }
+        let facts = self.facts();
+        let (reward, branch) = self.scenario.reward.reward(&facts, &mut self.t_nv);
+        let visible = branch == RewardBranch::Visible;
+        self.tally.record(&facts, reward, branch);
+        self.detection = self.detect(&facts);
+        self.done = self.tick >= self.scenario.t_max
+            || (facts.collided && self.scenario.on_collision == CollisionMode::End);
+        StepOutcome { reward, branch, visible, done: self.done }
+    }
+
+    fn facts(&self) -> StepFacts {
+        let uav = self.uav_position();
+        let target = self.target_position();
+        let collided = self.obstacles_now.iter().any(|c| c.contains(&uav));
+        let occluded = !collided && self.obstacles_now.iter().any(|c| c.blocks_segment(&uav, &target));
+        StepFacts {
+            collided,
+            occluded,
+            in_footprint: self.scenario.fov.covers(&uav, &target),
+            dist_xy_m: (uav.xy() - target.xy()).norm(),
+            alt_m: uav.z,
+        }
+    }
+
+    /// The camera's report for a state: the target only when visible, and
+    /// then with the scenario's noise and misses.
+    fn detect(&mut self, f: &StepFacts) -> Option<Vector3<f64>> {
+        if f.collided || f.occluded || !f.in_footprint {
+            return None;
+        }
+        let sensor = &self.scenario.sensor;
+        if sensor.miss_probability > 0.0 && self.sensor_rng.chance(sensor.miss_probability) {
+            return None;
+        }
+        let mut rel = self.target_position() - self.uav_position();
+        if sensor.noise_std_m > 0.0 {
+            rel.x += sensor.noise_std_m * self.sensor_rng.normal();
+            rel.y += sensor.noise_std_m * self.sensor_rng.normal();
+        }
+        Some(rel)
+    }
+
+    /// What the vehicle knows now. Policies see only this.
+    pub fn sense(&self) -> Sensed<'_> {
+        let s = &self.scenario;
+        Sensed {
+            tick: self.tick,
+            t_max: s.t_max,
+            uav: self.uav_position(),
+            level: self.uav.level,
+            target_from_uav: self.detection,
+            obstacles: &self.obstacles_now,
+            side_m: s.side_m,
+            uav_spec: &s.uav,
+            fov: &s.fov,
+        }
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Ground truth: the UAV's position (x, y, altitude).
+    pub fn uav_position(&self) -> Vector3<f64> {
+        self.uav.position(&self.scenario.uav)
+    }
+
+    /// Ground truth: the UAV's state.
+    pub fn uav(&self) -> Uav {
+        self.uav
+    }
+
+    /// Ground truth: the target's position on the ground (z = 0).
+    pub fn target_position(&self) -> Vector3<f64> {
+        let p = self.target.position(&self.scenario.roads);
+        Vector3::new(p.x, p.y, 0.0)
+    }
+
+    /// Ground truth: the target's state.
+    pub fn target(&self) -> &Target {
+        &self.target
+    }
+
+    /// The buildings at their current positions.
+    pub fn obstacles(&self) -> &[Cylinder] {
+        &self.obstacles_now
+    }
+
+    /// This episode's layout (tracks of moving buildings included).
+    pub fn layout(&self) -> &[Obstacle] {
+        &self.layout
+    }
+
+    /// Ticks since the reset.
+    pub fn tick(&self) -> u32 {
+        self.tick
+    }
+
+    /// Ticks since the target was last visible (`t_nv` of Algorithm 1).
+    pub fn t_nv(&self) -> u32 {
+        self.t_nv
+    }
+
+    /// Whether the episode is over.
+    pub fn done(&self) -> bool {
+        self.done
+    }
+
+    /// This episode's metrics so far.
+    pub fn tally(&self) -> &EpisodeTally {
+        &self.tally
+    }
+}

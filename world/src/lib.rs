@@ -1,0 +1,44 @@
+//! A deterministic model of the TF-DQN urban arena (Bhagat & Sujit).
+//!
+//! One UAV tracks one ground vehicle among cylindrical buildings:
+//!
+//! - [`roads`]: the road graph the target drives (a lattice helper builds the
+//!   authors' layout);
+//! - [`target`]: the target's varying speed and uniform, no-U-turn choices at junctions;
+//! - [`obstacles`]: static and slowly moving buildings, and a seeded layout generator;
+//! - [`uav`]: the six discrete moves (plus an optional `hold`) and height levels;
+//! - [`fov`] and [`geometry`]: the footprint `d_FOV = 2 z tan(theta)`, the exact
+//!   segment/cylinder occlusion test, the collision test;
+//! - [`reward`]: Algorithm 1, first matching branch wins;
+//! - [`scenario`]: every setting, from a validated TOML file;
+//! - [`env`]: [`World`], which resets from a seed and steps one tick per move;
+//! - [`sense`]: what a real vehicle knows — the only thing policies see;
+//! - [`policy`]: the trait, and the `random`, `greedy` and `lookahead` baselines;
+//! - [`metrics`] and [`eval`]: per-episode metrics, averages with 95 % intervals,
+//!   and the episode runner.
+//!
+//! Frames and units: x east, y north, z altitude up, metres; one tick is one
+//! second, so speeds are metres per tick.
+//!
+//! Determinism: all randomness comes from [`rng::Rng`] seeded by the caller;
+//! nothing reads a clock. The world knows nothing of MAVLink or candle.
+
+pub mod env;
+pub mod eval;
+pub mod fov;
+pub mod geometry;
+pub mod metrics;
+pub mod obstacles;
+pub mod policy;
+pub mod reward;
+pub mod rng;
+pub mod roads;
+pub mod scenario;
+pub mod sense;
+pub mod target;
+pub mod uav;
+
+pub use env::{StepOutcome, World};
+pub use scenario::Scenario;
+pub use sense::Sensed;
+pub use uav::Action;

@@ -1,0 +1,196 @@
+//! Episode metrics: the paper's three, and what they hide.
+
+use crate::reward::{RewardBranch, StepFacts};
+
+/// Running counts for one episode, updated by [`crate::World::step`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeTally {
+    steps: u32,
+    visible_steps: u32,
+    distance_sum_m: f64,
+    reward_sum: f64,
+    collision_steps: u32,
+    occluded_steps: u32,
+    current_loss: u32,
+    longest_loss: u32,
+    first_sight: Option<u32>,
+}
+
+impl EpisodeTally {
+    pub(crate) fn record(&mut self, f: &StepFacts, reward: f64, branch: RewardBranch) {
+        self.steps += 1;
+        self.distance_sum_m += f.dist_xy_m;
+        self.reward_sum += reward;
+        match branch {
+            RewardBranch::Visible => {
+                self.visible_steps += 1;
+                self.current_loss = 0;
+                self.first_sight.get_or_insert(self.steps);
+            }
+            other => {
+                self.current_loss += 1;
+                self.longest_loss = self.longest_loss.max(self.current_loss);
+                match other {
+                    RewardBranch::Collision => self.collision_steps += 1,
+                    RewardBranch::Occluded => self.occluded_steps += 1,
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// The finished episode's metrics.
+    pub fn metrics(&self, shield_interventions: u64) -> EpisodeMetrics {
+        EpisodeMetrics {
+            steps: self.steps,
+            visible_steps: self.visible_steps,
+            avg_distance_m: if self.steps == 0 { 0.0 } else { self.distance_sum_m / f64::from(self.steps) },
+            reward: self.reward_sum,
+            collision_steps: self.collision_steps,
+            occluded_steps: self.occluded_steps,
+            longest_loss: self.longest_loss,
+            first_sight: self.first_sight,
+            shield_interventions,
+        }
+    }
+}
+
+/// One episode's metrics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeMetrics {
+    /// Steps taken (`t_max` unless the UAV crashed).
+    pub steps: u32,
+    /// Steps with the target visible: the paper's "Avg. Time" (out of `t_max`).
+    pub visible_steps: u32,
+    /// Mean horizontal UAV-target distance over the steps: the paper's "Avg. Distance", metres.
+    pub avg_distance_m: f64,
+    /// Sum of the world's reward: the paper's "Avg. Reward" is its mean over episodes.
+    pub reward: f64,
+    /// Steps spent inside a building (at most 1 when a collision ends the episode).
+    pub collision_steps: u32,
+    /// Steps with the line of sight blocked.
+    pub occluded_steps: u32,
+    /// Longest run of steps without sight.
+    pub longest_loss: u32,
+    /// Step (1-based) of the first sight, if any.
+    pub first_sight: Option<u32>,
+    /// Moves the policy's action shield replaced.
+    pub shield_interventions: u64,
+}
+
+/// A mean and the half-width of its 95 % confidence interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stat {
+    /// Sample mean.
+    pub mean: f64,
+    /// Half-width of the 95 % interval of the mean (Student's t).
+    pub ci95: f64,
+}
+
+impl Stat {
+    /// The mean and 95 % interval of `xs` (zero width for fewer than two samples).
+    pub fn of(xs: impl Iterator<Item = f64> + Clone) -> Stat {
+        let n = xs.clone().count();
+        if n == 0 {
+            return Stat { mean: 0.0, ci95: 0.0 };
+        }
+        let mean = xs.clone().sum::<f64>() / n as f64;
+        if n < 2 {
+            return Stat { mean, ci95: 0.0 };
+        }
+        let var = xs.map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+        Stat { mean, ci95: t975(n - 1) * (var / n as f64).sqrt() }
+    }
+}
+
+/// The 97.5 % quantile of Student's t with `dof` degrees of freedom.
+fn t975(dof: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    match dof {
+        0 => f64::INFINITY,
+        1..=30 => TABLE[dof - 1],
+        31..=60 => 2.000,
+        61..=120 => 1.980,
+        _ => 1.960,
+    }
+}
+
+/// Metrics averaged over episodes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Summary {
+    /// Number of episodes.
+    pub episodes: usize,
+    /// Average horizontal distance, metres.
+    pub avg_distance_m: Stat,
+    /// Visible steps per episode.
+    pub visible_steps: Stat,
+    /// Reward per episode.
+    pub reward: Stat,
+    /// Episodes with at least one collision.
+    pub collision_episodes: usize,
+    /// Occluded steps per episode.
+    pub occluded_steps: Stat,
+    /// Longest loss of sight per episode.
+    pub longest_loss: Stat,
+    /// First sight per episode, over the episodes with one.
+    pub first_sight: Stat,
+    /// Shield interventions per episode.
+    pub shield_interventions: Stat,
+}
+
+impl Summary {
+    /// Summarise episodes.
+    pub fn of(eps: &[EpisodeMetrics]) -> Summary {
+        let it = eps.iter();
+        Summary {
+            episodes: eps.len(),
+            avg_distance_m: Stat::of(it.clone().map(|e| e.avg_distance_m)),
+            visible_steps: Stat::of(it.clone().map(|e| f64::from(e.visible_steps))),
+            reward: Stat::of(it.clone().map(|e| e.reward)),
+            collision_episodes: eps.iter().filter(|e| e.collision_steps > 0).count(),
+            occluded_steps: Stat::of(it.clone().map(|e| f64::from(e.occluded_steps))),
+            longest_loss: Stat::of(it.clone().map(|e| f64::from(e.longest_loss))),
+            first_sight: Stat::of(it.clone().filter_map(|e| e.first_sight.map(f64::from))),
+            shield_interventions: Stat::of(it.map(|e| e.shield_interventions as f64)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stat_matches_hand_computation() {
+        // Mean 2, sample variance 1 (1, 2, 3), t(2) = 4.303, se = 1/sqrt(3).
+        let s = Stat::of([1.0, 2.0, 3.0].into_iter());
+        assert!((s.mean - 2.0).abs() < 1e-12);
+        assert!((s.ci95 - 4.303 / 3f64.sqrt()).abs() < 1e-9);
+        assert_eq!(Stat::of([5.0].into_iter()).ci95, 0.0);
+    }
+
+    #[test]
+    fn tally_tracks_losses_and_first_sight() {
+        let f = StepFacts { collided: false, occluded: false, in_footprint: true, dist_xy_m: 2.0, alt_m: 10.0 };
+        let mut t = EpisodeTally::default();
+        for b in [
+            RewardBranch::NotVisible,
+            RewardBranch::Occluded,
+            RewardBranch::Visible,
+            RewardBranch::NotVisible,
+            RewardBranch::NotVisible,
+            RewardBranch::NotVisible,
+            RewardBranch::Visible,
+        ] {
+            t.record(&f, 1.0, b);
+        }
+        let m = t.metrics(0);
+        assert_eq!((m.steps, m.visible_steps, m.occluded_steps), (7, 2, 1));
+        assert_eq!(m.longest_loss, 3);
+        assert_eq!(m.first_sight, Some(3));
+        assert!((m.reward - 7.0).abs() < 1e-12);
+    }
+}
