@@ -17,7 +17,9 @@ use crate::error::{LayerField, LoadError};
 use crate::limits::{MAX_LAYERS, MAX_WIDTH};
 use crate::observation::{OBS_LEN, OBS_SPEC_ID};
 use crate::quant::requant_params_valid;
-use crate::wire::{self, Activation, Body, Header, LayerKind, Layers, Metadata, QuantParams, CRC32, CRC_LEN};
+use crate::wire::{
+    self, Activation, Body, Header, InputQuant, LayerKind, Layers, Metadata, QuantParams, CRC32, CRC_LEN,
+};
 
 fn postcard_error(err: postcard::Error, len: usize) -> LoadError {
     match err {
@@ -175,7 +177,7 @@ impl<'a> DenseLayer<'a> {
 pub struct Blob<'a> {
     header: Header,
     action_set: ActionSet,
-    input: QuantParams,
+    input: InputQuant<'a>,
     layers: heapless::Vec<DenseLayer<'a>, MAX_LAYERS>,
     metadata: Metadata<'a>,
     crc: u32,
@@ -236,8 +238,12 @@ impl<'a> Blob<'a> {
         }
         let action_set =
             ActionSet::from_wire(header.action_set).ok_or(LoadError::UnknownActionSet { found: header.action_set })?;
-        if !scale_ok(input.scale) {
-            return Err(LoadError::BadInputScale { scale: input.scale });
+        check_len(0, LayerField::InputScales, input.scales.len(), 4 * OBS_LEN)?;
+        check_len(0, LayerField::InputZeroPoints, input.zero_points.len(), OBS_LEN)?;
+        for (feature, scale) in input.scales.chunks_exact(4).map(le_f32).enumerate() {
+            if !scale_ok(scale) {
+                return Err(LoadError::BadInputScale { feature, scale });
+            }
         }
         if layers.found == 0 {
             return Err(LoadError::NoLayers);
@@ -382,9 +388,16 @@ impl<'a> Blob<'a> {
         self.action_set
     }
 
-    /// Quantisation of the observation.
-    pub fn input_quant(&self) -> QuantParams {
+    /// Quantisation of each observation feature, in feature order.
+    pub fn input_quant(&self) -> impl Iterator<Item = QuantParams> + 'a {
         self.input
+            .scales
+            .chunks_exact(4)
+            .zip(self.input.zero_points)
+            .map(|(s, &zp)| QuantParams {
+                scale: le_f32(s),
+                zero_point: i8::from_le_bytes([zp]),
+            })
     }
 
     /// The layers, input first.

@@ -14,6 +14,10 @@ pub enum LayerField {
     Bias,
     /// The Q31 multipliers.
     Multipliers,
+    /// The observation's per-feature scales (reported as layer 0).
+    InputScales,
+    /// The observation's per-feature zero points (reported as layer 0).
+    InputZeroPoints,
     /// The shifts.
     Shifts,
 }
@@ -27,6 +31,8 @@ impl LayerField {
             LayerField::Bias => "bias",
             LayerField::Multipliers => "multipliers",
             LayerField::Shifts => "shifts",
+            LayerField::InputScales => "input scales",
+            LayerField::InputZeroPoints => "input zero points",
         }
     }
 }
@@ -156,8 +162,10 @@ pub enum LoadError {
         /// Length it has, bytes.
         found: usize,
     },
-    /// The input scale is zero, negative or not finite.
+    /// An input feature's scale is zero, negative or not finite.
     BadInputScale {
+        /// Feature index.
+        feature: usize,
         /// The scale found.
         scale: f32,
     },
@@ -257,7 +265,9 @@ impl fmt::Display for LoadError {
                 "layer {layer} {} holds {found} bytes, expected {expected}",
                 field.name()
             ),
-            BadInputScale { scale } => write!(f, "input scale {scale} is not positive and finite"),
+            BadInputScale { feature, scale } => {
+                write!(f, "input feature {feature} scale {scale} is not positive and finite")
+            }
             BadOutputScale { layer, scale } => {
                 write!(f, "layer {layer} output scale {scale} is not positive and finite")
             }

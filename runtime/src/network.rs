@@ -1,8 +1,9 @@
 //! Integer inference: int8 activations, int8 per-channel weights, int32
 //! accumulators, Q31 requantisation (the TFLM / CMSIS-NN scheme).
 //!
-//! One decision uses three stack buffers sized by [`MAX_WIDTH`] and nothing
-//! else. The decision is the argmax of the last layer's int32 accumulators,
+//! One decision uses two stack buffers sized by [`MAX_WIDTH`] (the layer
+//! output in int8, and its copy centred on the zero point in i16) and
+//! nothing else. The decision is the argmax of the last layer's int32 accumulators,
 //! ties to the lowest index; [`QValues`] also dequantises them for logs.
 
 use crate::action::{Action, ActionMask};
@@ -65,6 +66,15 @@ fn center(input: &[i8], zero_point: i8, centered: &mut [i16; MAX_WIDTH]) {
     }
 }
 
+/// Quantises the observation feature by feature and centres it on the
+/// per-feature zero points, ready for the first layer.
+fn quantize_input(blob: &Blob<'_>, obs: &Observation, centered: &mut [i16; MAX_WIDTH]) {
+    for ((dst, &x), qp) in centered.iter_mut().zip(obs.0.iter()).zip(blob.input_quant()) {
+        let q = quantize_f32(x, qp.scale, qp.zero_point);
+        *dst = i16::from(q) - i16::from(qp.zero_point);
+    }
+}
+
 /// `sum w[i] * x[i]`. Cannot overflow: at most `MAX_WIDTH` terms of at most
 /// `128 * 255` each.
 #[inline]
@@ -76,8 +86,7 @@ fn dot(weights: &[u8], x: &[i16]) -> i32 {
 }
 
 /// A hidden layer: requantised, saturated, optionally clamped (ReLU) int8 out.
-fn dense_requant(layer: &DenseLayer<'_>, input: &[i8], in_zp: i8, centered: &mut [i16; MAX_WIDTH], output: &mut [i8]) {
-    center(input, in_zp, centered);
+fn dense_requant(layer: &DenseLayer<'_>, centered: &[i16; MAX_WIDTH], output: &mut [i8]) {
     let x = &centered[..layer.in_len.min(MAX_WIDTH)];
     let zp_out = i32::from(layer.output.zero_point);
     let lo = if layer.relu { zp_out } else { i32::from(i8::MIN) };
@@ -97,8 +106,7 @@ fn dense_requant(layer: &DenseLayer<'_>, input: &[i8], in_zp: i8, centered: &mut
 }
 
 /// The last layer: raw int32 accumulators.
-fn dense_acc(layer: &DenseLayer<'_>, input: &[i8], in_zp: i8, centered: &mut [i16; MAX_WIDTH], output: &mut [i32]) {
-    center(input, in_zp, centered);
+fn dense_acc(layer: &DenseLayer<'_>, centered: &[i16; MAX_WIDTH], output: &mut [i32]) {
     let x = &centered[..layer.in_len.min(MAX_WIDTH)];
     let rows = layer.weights.chunks_exact(layer.in_len.max(1));
     for ((dst, row), bias) in output.iter_mut().zip(rows).zip(layer.bias.chunks_exact(4)) {
@@ -110,8 +118,7 @@ fn dense_acc(layer: &DenseLayer<'_>, input: &[i8], in_zp: i8, centered: &mut [i1
 impl Blob<'_> {
     /// The quantised Q-values of `obs`: the whole integer forward pass.
     pub fn q_values(&self, obs: &Observation) -> QValues {
-        let mut a = [0i8; MAX_WIDTH];
-        let mut b = [0i8; MAX_WIDTH];
+        let mut activations = [0i8; MAX_WIDTH];
         let mut centered = [0i16; MAX_WIDTH];
         let mut q = QValues {
             acc: [0; MAX_ACTIONS],
@@ -119,25 +126,19 @@ impl Blob<'_> {
             scale: 1.0,
         };
 
-        let input = self.input_quant();
-        for (dst, &x) in a.iter_mut().zip(obs.0.iter()) {
-            *dst = quantize_f32(x, input.scale, input.zero_point);
-        }
-        let (mut cur, mut next) = (&mut a, &mut b);
-        let mut zp = input.zero_point;
+        // Each layer reads the centred i16 copy of its input, so one int8
+        // buffer for its output is enough: no ping-pong pair.
+        quantize_input(self, obs, &mut centered);
         let layers = self.layers();
         let Some((last, hidden)) = layers.split_last() else {
             return q;
         };
         for layer in hidden {
-            let n_in = layer.in_len.min(MAX_WIDTH);
             let n_out = layer.out_len.min(MAX_WIDTH);
-            dense_requant(layer, &cur[..n_in], zp, &mut centered, &mut next[..n_out]);
-            zp = layer.output.zero_point;
-            core::mem::swap(&mut cur, &mut next);
+            dense_requant(layer, &centered, &mut activations[..n_out]);
+            center(&activations[..n_out], layer.output.zero_point, &mut centered);
         }
-        let n_in = last.in_len.min(MAX_WIDTH);
-        dense_acc(last, &cur[..n_in], zp, &mut centered, &mut q.acc);
+        dense_acc(last, &centered, &mut q.acc);
         q.scale = last.output.scale;
         q
     }

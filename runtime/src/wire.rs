@@ -58,6 +58,25 @@ pub struct QuantParams {
     pub zero_point: i8,
 }
 
+/// Per-feature quantisation of the observation, borrowed.
+///
+/// Feature `i` is quantised as `q_i = clamp(round(x_i / s_i) + zp_i)`. Each
+/// feature gets its own scale because the features have very different
+/// ranges (a radius over the arena side spans a few hundredths, an edge
+/// distance spans one); one shared scale would leave the small ones a handful
+/// of levels. The first layer's weights are quantised with the input scales
+/// folded in (`W[c, i] s_i`), so its accumulator is `sum W_q[c, i] (q_i - zp_i)`
+/// at scale `s_w[c]`, exactly like any other layer with an input scale of 1.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputQuant<'a> {
+    /// `obs_len` scales, f32 little-endian.
+    #[serde(borrow)]
+    pub scales: &'a [u8],
+    /// `obs_len` zero points, i8.
+    #[serde(borrow)]
+    pub zero_points: &'a [u8],
+}
+
 /// Layer kinds, stored by position.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
@@ -102,7 +121,7 @@ impl Activation {
 /// For a layer with `out_len` channels and `in_len` inputs the byte slices
 /// hold: `weights` `out_len * in_len` int8 values, row `c` being output
 /// channel `c`; `weight_scales` `out_len` f32; `bias` `out_len` i32 at scale
-/// `s_in * s_w[c]`; `multipliers` `out_len` Q31 i32 and `shifts` `out_len`
+/// `s_in * s_w[c]` (`s_in` is 1 for the first layer, see [`InputQuant`]); `multipliers` `out_len` Q31 i32 and `shifts` `out_len`
 /// i8 (both empty for the last layer, whose int32 accumulators are the
 /// Q-values). `output` quantises the layer's output; for the last layer its
 /// scale dequantises the accumulators (`s_in * s_w`) and its zero point is 0.
@@ -153,7 +172,8 @@ pub struct Body<'a, L> {
     /// Magic, version, contract and action set.
     pub header: Header,
     /// Quantisation of the observation vector.
-    pub input: QuantParams,
+    #[serde(borrow)]
+    pub input: InputQuant<'a>,
     /// The layers, input first.
     pub layers: L,
     /// Provenance.
