@@ -1,0 +1,98 @@
+//! Format stability: the committed golden blob still loads and decides
+//! exactly as it did when it was written. Nothing here regenerates the files
+//! (`examples/make_golden.rs` does, on purpose only).
+
+use runtime::{wire, ActionSet, Blob, Observation, RawBlob, OBS_LEN, OBS_SPEC_ID};
+
+static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
+static VECTORS: &str = include_str!("data/golden_vectors.txt");
+
+struct Vector {
+    obs: Observation,
+    q: Vec<i32>,
+    action: usize,
+}
+
+fn vectors() -> Vec<Vector> {
+    VECTORS
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|line| {
+            let parts: Vec<&str> = line.split('|').map(str::trim).collect();
+            assert_eq!(parts.len(), 3, "bad vector line {line}");
+            let feats: Vec<f32> = parts[0]
+                .split_whitespace()
+                .map(|h| f32::from_bits(u32::from_str_radix(h, 16).unwrap()))
+                .collect();
+            let mut obs = [0.0f32; OBS_LEN];
+            obs.copy_from_slice(&feats);
+            Vector {
+                obs: Observation(obs),
+                q: parts[1].split_whitespace().map(|v| v.parse().unwrap()).collect(),
+                action: parts[2].parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn golden_blob_loads_with_the_expected_header() {
+    let blob = Blob::load(GOLDEN).unwrap();
+    let h = blob.header();
+    assert_eq!(h.magic, wire::MAGIC);
+    assert_eq!(h.version, wire::FORMAT_VERSION);
+    assert_eq!(h.spec_id, OBS_SPEC_ID);
+    assert_eq!(blob.action_set(), ActionSet::Paper);
+    let shapes: Vec<(usize, usize, bool)> = blob.layers().iter().map(|l| (l.in_len(), l.out_len(), l.relu())).collect();
+    assert_eq!(shapes, [(OBS_LEN, 64, true), (64, 64, true), (64, 6, false)]);
+    assert_eq!(blob.metadata().scenario, "golden");
+    assert_eq!(blob.crc(), 0x6c58_7722);
+    assert_eq!(blob.len_bytes(), 9112);
+}
+
+#[test]
+fn golden_blob_starts_with_the_documented_bytes() {
+    // magic, version 1 (varint), spec id (varint), obs_len 41, action set 0.
+    let mut expected = b"TFDQ\x01".to_vec();
+    let mut id = OBS_SPEC_ID;
+    while id >= 0x80 {
+        expected.push((id as u8 & 0x7f) | 0x80);
+        id >>= 7;
+    }
+    expected.push(id as u8);
+    expected.extend_from_slice(&[41, 0]);
+    assert_eq!(&GOLDEN[..expected.len()], &expected[..]);
+    // The CRC trailer covers everything before it.
+    let raw = RawBlob::parse(GOLDEN).unwrap();
+    assert_eq!(raw.body_len + wire::CRC_LEN, GOLDEN.len());
+    assert_eq!(raw.stored_crc, wire::CRC32.checksum(&GOLDEN[..raw.body_len]));
+}
+
+#[test]
+fn golden_vectors_match_bit_for_bit() {
+    let blob = Blob::load(GOLDEN).unwrap();
+    let vectors = vectors();
+    assert_eq!(vectors.len(), 64);
+    let mut actions = std::collections::BTreeSet::new();
+    for (i, v) in vectors.iter().enumerate() {
+        let q = blob.q_values(&v.obs);
+        assert_eq!(q.raw(), &v.q[..], "vector {i}");
+        assert_eq!(q.argmax(), v.action, "vector {i}");
+        assert_eq!(blob.decide(&v.obs).index(), v.action, "vector {i}");
+        actions.insert(v.action);
+    }
+    // A constant network would pass trivially; this one does not.
+    assert!(actions.len() >= 3, "golden decisions use only {actions:?}");
+}
+
+/// The builder still writes the golden bytes from the same recipe
+/// (`examples/make_golden.rs`): quantiser and writer are stable too.
+#[cfg(feature = "std")]
+#[test]
+fn builder_reproduces_the_golden_blob() {
+    use runtime::build::{quantize, sample_observations, BlobMetadata, FloatNetwork};
+    let net = FloatNetwork::random(&FloatNetwork::default_shape(ActionSet::Paper), 0x601d);
+    let qnet = quantize(&net, ActionSet::Paper, &sample_observations(0xca11, 1000)).unwrap();
+    let bytes = qnet.to_blob(&BlobMetadata::new("golden", 0, "make_golden"));
+    assert!(bytes == GOLDEN, "the builder's output changed; if on purpose, rerun make_golden");
+}
