@@ -1,1 +1,25 @@
-//! The TF-DQN trainer (filled by the trainer issue).
+//! The TF-DQN trainer: learns Q-networks on the world model with candle and
+//! exports them as `.tfdqn` blobs for the runtime.
+//!
+//! - [`config`]: every setting in one struct, the `default` and `paper` presets;
+//! - [`net`]: the MLP (optional dueling head), its hand-written backward pass
+//!   on candle matmuls, seeded initialisation, Adam with open moments;
+//! - [`replay`]: the replay buffer (uniform or prioritized) and n-step returns;
+//! - [`envs`]: worlds seen exactly as the flown agent sees them (tracker, encoder, shield);
+//! - [`dqn`]: the learner and the lockstep acting loop;
+//! - [`checkpoint`]: atomic, verified checkpoints and exact resume;
+//! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
+//! - [`export`]: int8 export with calibration and the agreement report.
+//!
+//! Architecture invariant: the trainer never encodes an observation itself;
+//! it calls `runtime::encode`, the function the firmware calls.
+
+pub mod checkpoint;
+pub mod config;
+pub mod dqn;
+pub mod envs;
+pub mod export;
+pub mod net;
+pub mod replay;
+pub mod run;
+mod sense_shim;

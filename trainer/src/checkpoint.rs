@@ -1,0 +1,330 @@
+//! Checkpoints: everything needed to continue a run exactly.
+//!
+//! A checkpoint is a folder `checkpoints/step-<env steps>/` holding
+//!
+//! - `weights.safetensors`: the online and target networks and Adam's two
+//!   moments (`online.<i>`, `target.<i>`, `adam_m.<i>`, `adam_v.<i>`);
+//! - `replay.bin` (when `save_replay`): the replay buffer's columns;
+//! - `state.json`: counters, RNG states, shapes, the observation contract id,
+//!   the config, and a hash of each other file.
+//!
+//! It is written in full under a temporary name and then renamed, and
+//! `checkpoints/latest` (itself replaced by a rename) names the newest; a
+//! kill at any moment therefore leaves the last good checkpoint. Loading
+//! verifies every hash and shape, so a corrupt file is an error that names it.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, ensure, Context};
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+use crate::dqn::Trainer;
+use crate::net::{Adam, QNet};
+use crate::replay::{Replay, SumTree};
+
+/// Format tag of `state.json`.
+pub const FORMAT: &str = "tfdqn-checkpoint-v1";
+
+/// The counters and small state of a checkpoint (`state.json`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct State {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// The observation contract the network reads (`runtime::OBS_SPEC_ID`).
+    pub obs_spec_id: u32,
+    /// Network widths.
+    pub shape: Vec<usize>,
+    /// Dueling head.
+    pub dueling: bool,
+    /// Environment steps.
+    pub env_steps: u64,
+    /// Gradient steps.
+    pub train_steps: u64,
+    /// Training episodes finished.
+    pub episodes: u64,
+    /// Adam's update count.
+    pub adam_t: u64,
+    /// Exploration probability of the next episode.
+    pub epsilon: f64,
+    /// Exploration RNG state.
+    pub explore_rng: [u64; 4],
+    /// Minibatch RNG state.
+    pub sample_rng: [u64; 4],
+    /// Whether `replay.bin` is present.
+    pub replay_saved: bool,
+    /// Replay fill and write position.
+    pub replay_len: usize,
+    /// Replay write position.
+    pub replay_pos: usize,
+    /// Largest priority seen.
+    pub replay_max_priority: f64,
+    /// FNV-1a 64 of `weights.safetensors`.
+    pub weights_hash: String,
+    /// FNV-1a 64 of `replay.bin`, if saved.
+    pub replay_hash: Option<String>,
+    /// The run's config, TOML.
+    pub config: String,
+}
+
+/// FNV-1a, 64 bits, as hex.
+pub fn hash(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Write `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().with_context(|| format!("{} is not a file path", path.display()))?;
+    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let r = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = r {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("cannot write {}", path.display()));
+    }
+    Ok(())
+}
+
+fn tensors(prefix: &str, vs: &[Vec<f32>], out: &mut HashMap<String, Tensor>) -> anyhow::Result<()> {
+    for (i, v) in vs.iter().enumerate() {
+        out.insert(format!("{prefix}.{i}"), Tensor::from_slice(v, v.len(), &Device::Cpu)?);
+    }
+    Ok(())
+}
+
+fn safetensors_bytes(map: &HashMap<String, Tensor>) -> anyhow::Result<Vec<u8>> {
+    // candle writes safetensors to a path; write to a scratch file and read it back.
+    let tmp = std::env::temp_dir().join(format!("tfdqn-st-{}-{:?}.safetensors", std::process::id(), std::thread::current().id()));
+    candle_core::safetensors::save(map, &tmp)?;
+    let bytes = std::fs::read(&tmp)?;
+    let _ = std::fs::remove_file(&tmp);
+    Ok(bytes)
+}
+
+fn replay_bytes(r: &Replay) -> Vec<u8> {
+    let mut b = Vec::with_capacity(r.len * (2 * runtime::OBS_LEN * 4 + 10));
+    let f32s = |b: &mut Vec<u8>, xs: &[f32]| xs.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
+    let n = r.len;
+    f32s(&mut b, &r.obs[..n * runtime::OBS_LEN]);
+    f32s(&mut b, &r.next_obs[..n * runtime::OBS_LEN]);
+    b.extend_from_slice(&r.action[..n]);
+    f32s(&mut b, &r.reward[..n]);
+    f32s(&mut b, &r.discount[..n]);
+    b.extend_from_slice(&r.next_mask[..n]);
+    if let Some(t) = &r.tree {
+        for i in 0..n {
+            b.extend_from_slice(&t.get(i).to_le_bytes());
+        }
+    }
+    b
+}
+
+fn restore_replay(r: &mut Replay, bytes: &[u8], len: usize, pos: usize, max_priority: f64) -> anyhow::Result<()> {
+    let o = runtime::OBS_LEN;
+    let want = len * (2 * o * 4 + 1 + 4 + 4 + 1) + if r.tree.is_some() { len * 8 } else { 0 };
+    ensure!(len <= r.capacity && pos < r.capacity.max(1), "replay.bin holds {len} transitions but the buffer takes {}", r.capacity);
+    ensure!(bytes.len() == want, "replay.bin has {} bytes, expected {want}", bytes.len());
+    let mut at = 0usize;
+    let mut take = |n: usize| {
+        let s = &bytes[at..at + n];
+        at += n;
+        s
+    };
+    let f32s = |s: &[u8], dst: &mut [f32]| {
+        for (d, c) in dst.iter_mut().zip(s.chunks_exact(4)) {
+            *d = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
+    };
+    f32s(take(len * o * 4), &mut r.obs[..len * o]);
+    f32s(take(len * o * 4), &mut r.next_obs[..len * o]);
+    r.action[..len].copy_from_slice(take(len));
+    f32s(take(len * 4), &mut r.reward[..len]);
+    f32s(take(len * 4), &mut r.discount[..len]);
+    r.next_mask[..len].copy_from_slice(take(len));
+    if let Some(tree) = &mut r.tree {
+        *tree = SumTree::new(r.capacity);
+        for (i, c) in take(len * 8).chunks_exact(8).enumerate() {
+            tree.set(i, f64::from_le_bytes(c.try_into().expect("8 bytes")));
+        }
+    }
+    r.len = len;
+    r.pos = pos;
+    r.max_priority = max_priority;
+    Ok(())
+}
+
+/// Write a checkpoint of `t` under `run_dir/checkpoints/`; returns its folder.
+/// Keeps the newest `keep` checkpoints.
+pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf> {
+    let root = run_dir.join("checkpoints");
+    std::fs::create_dir_all(&root).with_context(|| format!("cannot create {}", root.display()))?;
+    let name = format!("step-{:010}", t.env_steps);
+    let final_dir = root.join(&name);
+    let tmp_dir = root.join(format!(".tmp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp_dir);
+    std::fs::create_dir_all(&tmp_dir)?;
+
+    let mut map = HashMap::new();
+    tensors("online", &t.online.params, &mut map)?;
+    tensors("target", &t.target.params, &mut map)?;
+    tensors("adam_m", &t.adam.m, &mut map)?;
+    tensors("adam_v", &t.adam.v, &mut map)?;
+    let weights = safetensors_bytes(&map)?;
+    write_atomic(&tmp_dir.join("weights.safetensors"), &weights)?;
+    let replay = t.cfg.save_replay.then(|| replay_bytes(&t.replay));
+    if let Some(r) = &replay {
+        write_atomic(&tmp_dir.join("replay.bin"), r)?;
+    }
+    let state = State {
+        format: FORMAT.into(),
+        obs_spec_id: runtime::OBS_SPEC_ID,
+        shape: t.online.shape.clone(),
+        dueling: t.online.dueling,
+        env_steps: t.env_steps,
+        train_steps: t.train_steps,
+        episodes: t.episodes,
+        adam_t: t.adam.t,
+        epsilon: t.next_epsilon(),
+        explore_rng: t.explore_rng.state(),
+        sample_rng: t.sample_rng.state(),
+        replay_saved: replay.is_some(),
+        replay_len: t.replay.len,
+        replay_pos: t.replay.pos,
+        replay_max_priority: t.replay.max_priority,
+        weights_hash: hash(&weights),
+        replay_hash: replay.as_deref().map(hash),
+        config: t.cfg.to_toml(),
+    };
+    write_atomic(&tmp_dir.join("state.json"), serde_json::to_string_pretty(&state)?.as_bytes())?;
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir)?;
+    }
+    std::fs::rename(&tmp_dir, &final_dir).with_context(|| format!("cannot rename checkpoint to {}", final_dir.display()))?;
+    write_atomic(&root.join("latest"), format!("{name}\n").as_bytes())?;
+    // Prune older checkpoints, newest first kept.
+    let mut all: Vec<PathBuf> = std::fs::read_dir(&root)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("step-")))
+        .collect();
+    all.sort();
+    for old in all.iter().rev().skip(keep.max(1)) {
+        let _ = std::fs::remove_dir_all(old);
+    }
+    Ok(final_dir)
+}
+
+/// The checkpoint folder a `RUN_OR_CHECKPOINT` argument names: a checkpoint
+/// folder itself, or a run folder's latest.
+pub fn resolve(arg: &Path) -> anyhow::Result<PathBuf> {
+    if arg.join("state.json").is_file() {
+        return Ok(arg.to_path_buf());
+    }
+    let latest = arg.join("checkpoints").join("latest");
+    if latest.is_file() {
+        let name = std::fs::read_to_string(&latest).with_context(|| format!("cannot read {}", latest.display()))?;
+        let dir = arg.join("checkpoints").join(name.trim());
+        ensure!(dir.join("state.json").is_file(), "{} names {}, which has no state.json", latest.display(), dir.display());
+        return Ok(dir);
+    }
+    if !arg.exists() {
+        bail!("{} does not exist (give a run folder or a checkpoint folder)", arg.display());
+    }
+    bail!("{} is neither a checkpoint (no state.json) nor a run folder with checkpoints/latest", arg.display())
+}
+
+/// A loaded checkpoint.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// Its folder.
+    pub dir: PathBuf,
+    /// Its state.
+    pub state: State,
+    /// The config it was written with.
+    pub config: Config,
+    /// Online network.
+    pub online: QNet,
+    /// Target network.
+    pub target: QNet,
+    /// Adam.
+    pub adam: Adam,
+}
+
+/// Load and verify a checkpoint (a checkpoint or run folder).
+pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
+    let dir = resolve(arg)?;
+    let corrupt = |what: &str| format!("checkpoint {} is corrupt: {what}", dir.display());
+    let state_text = std::fs::read_to_string(dir.join("state.json")).with_context(|| corrupt("cannot read state.json"))?;
+    let state: State = serde_json::from_str(&state_text).with_context(|| corrupt("state.json does not parse"))?;
+    ensure!(state.format == FORMAT, "{}", corrupt(&format!("format `{}`, expected `{FORMAT}`", state.format)));
+    let config = Config::from_toml(&state.config).with_context(|| corrupt("its config is invalid"))?;
+    let weights = std::fs::read(dir.join("weights.safetensors")).with_context(|| corrupt("cannot read weights.safetensors"))?;
+    ensure!(hash(&weights) == state.weights_hash, "{}", corrupt("weights.safetensors does not match its hash in state.json"));
+    let map = candle_core::safetensors::load_buffer(&weights, &Device::Cpu).with_context(|| corrupt("weights.safetensors does not parse"))?;
+    let template = QNet::new(&state.shape, state.dueling, 0);
+    let read = |prefix: &str| -> anyhow::Result<Vec<Vec<f32>>> {
+        template
+            .params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let key = format!("{prefix}.{i}");
+                let t = map.get(&key).with_context(|| corrupt(&format!("tensor {key} is missing")))?;
+                let v: Vec<f32> = t.to_vec1().with_context(|| corrupt(&format!("tensor {key} is not a 1-d f32 vector")))?;
+                ensure!(v.len() == p.len(), "{}", corrupt(&format!("tensor {key} has {} values, expected {}", v.len(), p.len())));
+                Ok(v)
+            })
+            .collect()
+    };
+    let mut online = template.clone();
+    online.params = read("online")?;
+    online.sync();
+    let mut target = template.clone();
+    target.params = read("target")?;
+    target.sync();
+    let adam = Adam { m: read("adam_m")?, v: read("adam_v")?, t: state.adam_t };
+    Ok(Loaded { dir, state, config, online, target, adam })
+}
+
+/// Put a loaded checkpoint into a trainer built from the same config.
+pub fn restore(t: &mut Trainer, l: &Loaded) -> anyhow::Result<()> {
+    ensure!(
+        l.state.obs_spec_id == runtime::OBS_SPEC_ID,
+        "checkpoint {} was trained on observation contract {:#010x}, this build reads {:#010x}",
+        l.dir.display(),
+        l.state.obs_spec_id,
+        runtime::OBS_SPEC_ID
+    );
+    t.init_from(&l.online)?;
+    t.target.copy_from(&l.target);
+    t.adam = l.adam.clone();
+    t.env_steps = l.state.env_steps;
+    t.train_steps = l.state.train_steps;
+    t.episodes = l.state.episodes;
+    t.explore_rng = world::rng::Rng::from_state(l.state.explore_rng);
+    t.sample_rng = world::rng::Rng::from_state(l.state.sample_rng);
+    if l.state.replay_saved {
+        let bytes = std::fs::read(l.dir.join("replay.bin"))
+            .with_context(|| format!("checkpoint {} is corrupt: cannot read replay.bin", l.dir.display()))?;
+        ensure!(
+            Some(hash(&bytes)) == l.state.replay_hash,
+            "checkpoint {} is corrupt: replay.bin does not match its hash in state.json",
+            l.dir.display()
+        );
+        restore_replay(&mut t.replay, &bytes, l.state.replay_len, l.state.replay_pos, l.state.replay_max_priority)
+            .with_context(|| format!("checkpoint {} is corrupt", l.dir.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,323 @@
+//! The one training configuration (CleanRL style): every knob in one struct,
+//! one doc line per field, derived values computed in one place.
+//!
+//! A run directory stores the resolved config as `config.toml`; `--resume`
+//! reads it back, so a resumed run cannot silently change its settings.
+
+use serde::{Deserialize, Serialize};
+
+/// The TD loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Loss {
+    /// The paper's squared TD error, `0.5 δ²`.
+    Squared,
+    /// Huber with threshold 1 (SB3's default): squared inside, linear outside.
+    Huber,
+}
+
+/// Every setting of a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Preset the run started from (`default` or `paper`); informational.
+    pub preset: String,
+    /// Scenario name or TOML path the agent trains on.
+    pub scenario: String,
+    /// Master seed: weights, exploration, replay sampling and training episodes derive from it.
+    pub seed: u64,
+    /// Environment steps to train for (all environments together).
+    pub total_steps: u64,
+    /// Environments stepped together, with one batched forward pass for their actions.
+    pub n_envs: usize,
+    /// Hidden-layer widths of the MLP.
+    pub hidden: Vec<usize>,
+    /// Discount factor gamma (the paper: 0.1).
+    pub gamma: f64,
+    /// Adam learning rate at the start (the paper: 0.01).
+    pub lr: f64,
+    /// Floor the learning rate decays to and then keeps ("lifelong": learning never stops).
+    pub lr_floor: f64,
+    /// Environment steps over which the learning rate decays linearly from `lr` to `lr_floor`.
+    pub lr_decay_steps: u64,
+    /// Adam beta1.
+    pub adam_beta1: f64,
+    /// Adam beta2.
+    pub adam_beta2: f64,
+    /// Adam epsilon.
+    pub adam_eps: f64,
+    /// Minibatch size of one gradient step.
+    pub batch_size: usize,
+    /// Replay buffer capacity, transitions.
+    pub buffer_size: usize,
+    /// Environment steps collected before the first gradient step.
+    pub learning_starts: u64,
+    /// Environment steps per gradient step.
+    pub train_every: u64,
+    /// Hard target update: copy the online network every this many gradient steps (ignored when `polyak` > 0).
+    pub target_update_every: u64,
+    /// Polyak target update coefficient per gradient step (0 selects the hard copy).
+    pub polyak: f64,
+    /// TD loss: `squared` (the paper) or `huber`.
+    pub loss: Loss,
+    /// Global gradient-norm clip (0 turns it off).
+    pub max_grad_norm: f64,
+    /// Learning-side reward scale: the learner sees `reward * reward_scale`; metrics always report the world's reward.
+    pub reward_scale: f64,
+    /// Double DQN (TF-DDQN): the online network picks the next action, the target network values it.
+    pub double: bool,
+    /// Dueling head `Q = V + A - mean(A)` (folded into one dense layer at export).
+    pub dueling: bool,
+    /// n-step returns (1 is plain one-step TD).
+    pub n_step: usize,
+    /// Prioritized replay (proportional, sum tree).
+    pub prioritized: bool,
+    /// Prioritized replay exponent alpha.
+    pub per_alpha: f64,
+    /// Prioritized replay importance-sampling exponent at the start; it grows linearly to 1 by the end.
+    pub per_beta0: f64,
+    /// Exploration, per episode k: random action with probability `(1 - p_sat) e^(-alpha k) + p_sat`.
+    pub explore_alpha: f64,
+    /// Exploration floor `p_sat`.
+    pub explore_p_sat: f64,
+    /// Search-Space: once `t_nv >= search_t_nv`, a random action with probability `search_p` (0 turns it off).
+    pub search_p: f64,
+    /// Search-Space threshold `t_nv^thr`, ticks.
+    pub search_t_nv: u32,
+    /// Apply the runtime's action shield while training (the flown agent applies it).
+    pub shield: bool,
+    /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
+    pub checkpoint_every: u64,
+    /// Save the replay buffer in checkpoints (exact resume; larger files).
+    pub save_replay: bool,
+    /// Evaluation episodes run at the end of training through the exported blob.
+    pub eval_episodes: u64,
+    /// Observations collected from greedy evaluation rollouts to calibrate the int8 export.
+    pub calibration_states: usize,
+}
+
+impl Config {
+    /// The measured defaults.
+    pub fn default_preset() -> Config {
+        Config {
+            preset: "default".into(),
+            scenario: "paper-n3".into(),
+            seed: 0,
+            total_steps: 400_000,
+            n_envs: 8,
+            hidden: vec![64, 64],
+            gamma: 0.95,
+            lr: 1e-3,
+            lr_floor: 1e-4,
+            lr_decay_steps: 400_000,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_eps: 1e-8,
+            batch_size: 64,
+            buffer_size: 100_000,
+            learning_starts: 5_000,
+            train_every: 4,
+            target_update_every: 500,
+            polyak: 0.0,
+            loss: Loss::Huber,
+            max_grad_norm: 10.0,
+            reward_scale: 1e-3,
+            double: true,
+            dueling: false,
+            n_step: 3,
+            prioritized: false,
+            per_alpha: 0.6,
+            per_beta0: 0.4,
+            explore_alpha: 0.01,
+            explore_p_sat: 0.02,
+            search_p: 0.0,
+            search_t_nv: 5,
+            shield: true,
+            checkpoint_every: 50_000,
+            save_replay: false,
+            eval_episodes: 100,
+            calibration_states: 2_000,
+        }
+    }
+
+    /// The paper's settings as closely as its text allows: gamma 0.1, lr 0.01,
+    /// squared loss, plain DQN, its exploration with Search-Space, and the
+    /// middle of Table I's ranges (alpha 0.1, p_sat 0.1, p_SS 0.9, t_nv^thr 5).
+    /// The paper gives no batch, buffer or target period: ours are kept.
+    pub fn paper_preset() -> Config {
+        Config {
+            preset: "paper".into(),
+            gamma: 0.1,
+            lr: 0.01,
+            lr_floor: 0.001,
+            loss: Loss::Squared,
+            double: false,
+            dueling: false,
+            n_step: 1,
+            prioritized: false,
+            explore_alpha: 0.1,
+            explore_p_sat: 0.1,
+            search_p: 0.9,
+            search_t_nv: 5,
+            ..Config::default_preset()
+        }
+    }
+
+    /// The preset called `name`.
+    pub fn preset(name: &str) -> anyhow::Result<Config> {
+        match name {
+            "default" => Ok(Config::default_preset()),
+            "paper" => Ok(Config::paper_preset()),
+            other => anyhow::bail!("unknown preset `{other}`: give `default` or `paper`"),
+        }
+    }
+
+    /// Checks every value; the error names the field and why.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        use anyhow::ensure;
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        ensure!(self.total_steps > 0, "config total_steps must be at least 1");
+        ensure!((1..=256).contains(&self.n_envs), "config n_envs must be in 1..=256, not {}", self.n_envs);
+        ensure!(!self.hidden.is_empty(), "config hidden must list at least one layer width");
+        ensure!(
+            self.hidden.len() + 1 <= runtime::MAX_LAYERS,
+            "config hidden has {} layers: the runtime takes at most {} dense layers in all",
+            self.hidden.len(),
+            runtime::MAX_LAYERS
+        );
+        for &w in &self.hidden {
+            ensure!(
+                (1..=runtime::MAX_WIDTH).contains(&w),
+                "config hidden width {w} is outside 1..={} (runtime MAX_WIDTH)",
+                runtime::MAX_WIDTH
+            );
+        }
+        ensure!(self.gamma.is_finite() && (0.0..1.0).contains(&self.gamma), "config gamma must be in [0, 1), not {}", self.gamma);
+        ensure!(self.lr.is_finite() && self.lr > 0.0, "config lr must be positive, not {}", self.lr);
+        ensure!(
+            self.lr_floor.is_finite() && self.lr_floor > 0.0 && self.lr_floor <= self.lr,
+            "config lr_floor must be positive and at most lr, not {}",
+            self.lr_floor
+        );
+        ensure!(unit(self.adam_beta1) && self.adam_beta1 < 1.0, "config adam_beta1 must be in [0, 1)");
+        ensure!(unit(self.adam_beta2) && self.adam_beta2 < 1.0, "config adam_beta2 must be in [0, 1)");
+        ensure!(self.adam_eps.is_finite() && self.adam_eps > 0.0, "config adam_eps must be positive");
+        ensure!(self.batch_size >= 1 && self.batch_size <= 4096, "config batch_size must be in 1..=4096, not {}", self.batch_size);
+        ensure!(
+            self.buffer_size >= self.batch_size && self.buffer_size <= 10_000_000,
+            "config buffer_size must be at least batch_size and at most 10,000,000, not {}",
+            self.buffer_size
+        );
+        ensure!(self.train_every >= 1, "config train_every must be at least 1");
+        ensure!(self.target_update_every >= 1, "config target_update_every must be at least 1");
+        ensure!(unit(self.polyak), "config polyak must be in [0, 1], not {}", self.polyak);
+        ensure!(self.max_grad_norm.is_finite() && self.max_grad_norm >= 0.0, "config max_grad_norm must be >= 0");
+        ensure!(
+            self.reward_scale.is_finite() && self.reward_scale > 0.0,
+            "config reward_scale must be positive, not {}",
+            self.reward_scale
+        );
+        ensure!((1..=32).contains(&self.n_step), "config n_step must be in 1..=32, not {}", self.n_step);
+        ensure!(unit(self.per_alpha), "config per_alpha must be in [0, 1]");
+        ensure!(unit(self.per_beta0), "config per_beta0 must be in [0, 1]");
+        ensure!(self.explore_alpha.is_finite() && self.explore_alpha >= 0.0, "config explore_alpha must be >= 0");
+        ensure!(unit(self.explore_p_sat), "config explore_p_sat must be in [0, 1], not {}", self.explore_p_sat);
+        ensure!(unit(self.search_p), "config search_p must be in [0, 1], not {}", self.search_p);
+        ensure!(self.checkpoint_every >= 1, "config checkpoint_every must be at least 1");
+        ensure!(self.calibration_states >= 1, "config calibration_states must be at least 1");
+        Ok(())
+    }
+
+    /// Network widths `[obs, hidden..., actions]`.
+    pub fn shape(&self, n_actions: usize) -> Vec<usize> {
+        let mut s = vec![runtime::OBS_LEN];
+        s.extend_from_slice(&self.hidden);
+        s.push(n_actions);
+        s
+    }
+
+    /// The learning rate after `env_steps`: linear from `lr` to `lr_floor`, then flat.
+    pub fn lr_at(&self, env_steps: u64) -> f64 {
+        let f = (env_steps as f64 / self.lr_decay_steps.max(1) as f64).min(1.0);
+        self.lr + (self.lr_floor - self.lr) * f
+    }
+
+    /// The paper's exploration probability for episode `k`.
+    pub fn epsilon(&self, k: u64) -> f64 {
+        (1.0 - self.explore_p_sat) * (-self.explore_alpha * k as f64).exp() + self.explore_p_sat
+    }
+
+    /// Prioritized replay's importance exponent after `env_steps`.
+    pub fn per_beta(&self, env_steps: u64) -> f64 {
+        let f = (env_steps as f64 / self.total_steps.max(1) as f64).min(1.0);
+        self.per_beta0 + (1.0 - self.per_beta0) * f
+    }
+
+    /// The conventional run name `scenario__algo__seed`.
+    pub fn run_name(&self) -> String {
+        let scenario = std::path::Path::new(&self.scenario)
+            .file_stem()
+            .map_or_else(|| self.scenario.clone(), |s| s.to_string_lossy().into_owned());
+        let mut algo = String::from(if self.double { "ddqn" } else { "dqn" });
+        if self.dueling {
+            algo += "-duel";
+        }
+        if self.n_step > 1 {
+            algo += &format!("-n{}", self.n_step);
+        }
+        if self.prioritized {
+            algo += "-per";
+        }
+        format!("{scenario}__{algo}__{}", self.seed)
+    }
+
+    /// The config as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+
+    /// A config from TOML, validated.
+    pub fn from_toml(text: &str) -> anyhow::Result<Config> {
+        let c: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("bad config: {e}"))?;
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_round_trip() {
+        for name in ["default", "paper"] {
+            let c = Config::preset(name).unwrap();
+            c.validate().unwrap();
+            assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
+        }
+        assert!(Config::preset("atari").unwrap_err().to_string().contains("unknown preset `atari`"));
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let mut c = Config::default_preset();
+        c.gamma = 1.5;
+        assert!(c.validate().unwrap_err().to_string().contains("gamma"));
+        let mut c = Config::default_preset();
+        c.hidden = vec![64, 200];
+        assert!(c.validate().unwrap_err().to_string().contains("hidden width 200"));
+        let mut c = Config::default_preset();
+        c.n_step = 0;
+        assert!(c.validate().unwrap_err().to_string().contains("n_step"));
+    }
+
+    #[test]
+    fn schedules() {
+        let c = Config::paper_preset();
+        assert!((c.epsilon(0) - 1.0).abs() < 1e-12);
+        assert!((c.epsilon(1_000_000) - c.explore_p_sat).abs() < 1e-12);
+        let d = Config::default_preset();
+        assert_eq!(d.lr_at(0), d.lr);
+        assert!((d.lr_at(d.lr_decay_steps * 10) - d.lr_floor).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,450 @@
+//! The DQN learner and its acting loop.
+//!
+//! Episodes run in *rounds*: `n_envs` worlds reset together on consecutive
+//! training seeds and step in lockstep, one batched forward pass choosing all
+//! their moves, until each has finished. Checkpoints are taken between
+//! rounds, where no episode is half done, which is what makes a resumed run
+//! end with exactly the weights of one that never stopped.
+
+use runtime::{ActionMask, ActionSet, OBS_LEN};
+use world::eval::training_episode_seed;
+use world::rng::Rng;
+use world::Scenario;
+
+use crate::config::{Config, Loss};
+use crate::envs::{action_set, masked_argmax, random_in, Env};
+use crate::net::{clip_grads, Adam, QNet};
+use crate::replay::{NStep, Replay, Transition};
+
+/// One `metrics.csv` row: a finished training episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeRow {
+    /// Training episode index (0-based).
+    pub episode: u64,
+    /// Environment steps of the whole run when its round ended.
+    pub steps: u64,
+    /// The exploration probability it was flown with.
+    pub epsilon: f64,
+    /// Mean horizontal UAV-target distance, metres.
+    pub avg_distance: f64,
+    /// Steps with the target visible.
+    pub visible_steps: u32,
+    /// The world's own reward, summed (never the scaled one).
+    pub reward: f64,
+    /// Steps in collision.
+    pub collisions: u32,
+    /// Mean TD loss of the gradient steps in its round (empty before learning starts).
+    pub loss: Option<f64>,
+}
+
+impl EpisodeRow {
+    /// The CSV header.
+    pub const HEADER: &'static str = "episode,steps,epsilon,avg_distance,visible_steps,reward,collisions,loss";
+
+    /// The row as CSV.
+    pub fn csv(&self) -> String {
+        format!(
+            "{},{},{:.6},{:.4},{},{:.3},{},{}",
+            self.episode,
+            self.steps,
+            self.epsilon,
+            self.avg_distance,
+            self.visible_steps,
+            self.reward,
+            self.collisions,
+            self.loss.map_or(String::new(), |l| format!("{l:.6e}"))
+        )
+    }
+}
+
+/// Why training stopped early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainError {
+    /// The TD loss or an updated weight was NaN or infinite; the update was not applied.
+    NonFinite {
+        /// Gradient step at which it happened.
+        train_step: u64,
+        /// The loss value.
+        loss: f64,
+    },
+}
+
+impl std::fmt::Display for TrainError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrainError::NonFinite { train_step, loss } => write!(
+                f,
+                "non-finite loss ({loss}) at gradient step {train_step}: training diverged (lower lr, or use loss = huber and max_grad_norm); \
+                 the last good weights are checkpointed"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+/// Everything a training run holds.
+#[derive(Clone, Debug)]
+pub struct Trainer {
+    /// The resolved config.
+    pub cfg: Config,
+    /// The scenario trained on.
+    pub scenario: Scenario,
+    /// Actions the network scores.
+    pub set: ActionSet,
+    /// The online Q-network.
+    pub online: QNet,
+    /// The target network.
+    pub target: QNet,
+    /// Its optimiser.
+    pub adam: Adam,
+    /// Replay.
+    pub replay: Replay,
+    /// Exploration draws.
+    pub explore_rng: Rng,
+    /// Minibatch draws.
+    pub sample_rng: Rng,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Gradient steps so far.
+    pub train_steps: u64,
+    /// Training episodes finished (always a whole number of rounds between rounds).
+    pub episodes: u64,
+    envs: Vec<Env>,
+    nsteps: Vec<NStep>,
+}
+
+/// Seed streams derived from the master seed.
+mod stream {
+    pub const WEIGHTS: u64 = 0x11;
+    pub const EXPLORE: u64 = 0x22;
+    pub const SAMPLE: u64 = 0x33;
+}
+
+impl Trainer {
+    /// A fresh run: seeded weights, empty replay.
+    pub fn new(cfg: Config, scenario: Scenario) -> anyhow::Result<Trainer> {
+        cfg.validate()?;
+        let set = action_set(&scenario);
+        let online = QNet::new(&cfg.shape(set.len()), cfg.dueling, world::rng::derive_seed(cfg.seed, stream::WEIGHTS));
+        let target = online.clone();
+        let adam = Adam::new(&online);
+        let envs = (0..cfg.n_envs).map(|_| Env::new(&scenario)).collect();
+        Ok(Trainer {
+            replay: Replay::new(cfg.buffer_size, cfg.prioritized),
+            explore_rng: Rng::new(world::rng::derive_seed(cfg.seed, stream::EXPLORE)),
+            sample_rng: Rng::new(world::rng::derive_seed(cfg.seed, stream::SAMPLE)),
+            nsteps: vec![NStep::new(); cfg.n_envs],
+            env_steps: 0,
+            train_steps: 0,
+            episodes: 0,
+            online,
+            target,
+            adam,
+            envs,
+            set,
+            cfg,
+            scenario,
+        })
+    }
+
+    /// Whether the step budget is spent.
+    pub fn finished(&self) -> bool {
+        self.env_steps >= self.cfg.total_steps
+    }
+
+    /// Start from another network's weights (fine-tuning); the target network follows.
+    pub fn init_from(&mut self, net: &QNet) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            net.shape == self.online.shape && net.dueling == self.online.dueling,
+            "--init network has widths {:?}{} but this run's config asks for {:?}{}",
+            net.shape,
+            if net.dueling { " (dueling)" } else { "" },
+            self.online.shape,
+            if self.online.dueling { " (dueling)" } else { "" }
+        );
+        self.online.copy_from(net);
+        self.target.copy_from(net);
+        Ok(())
+    }
+
+    /// One round: `n_envs` episodes in lockstep, learning as they go. Returns their rows.
+    pub fn run_round(&mut self) -> Result<Vec<EpisodeRow>, TrainError> {
+        let n = self.cfg.n_envs;
+        let n_actions = self.set.len();
+        let shield = self.cfg.shield;
+        let base = self.episodes;
+        let eps: Vec<f64> = (0..n as u64).map(|i| self.cfg.epsilon(base + i)).collect();
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            env.reset(training_episode_seed(self.cfg.seed, base + i as u64), shield);
+        }
+        let mut active: Vec<usize> = (0..n).collect();
+        let mut x = Vec::with_capacity(n * OBS_LEN);
+        let mut out = Vec::new();
+        let (mut loss_sum, mut loss_n) = (0.0f64, 0u64);
+        let gamma = self.cfg.gamma as f32;
+        let scale = self.cfg.reward_scale;
+        let t_max = self.scenario.t_max;
+        while !active.is_empty() {
+            x.clear();
+            for &j in &active {
+                x.extend_from_slice(&self.envs[j].obs);
+            }
+            let q = self.online.q_values(&x, active.len());
+            let before = self.env_steps;
+            let mut still = Vec::with_capacity(active.len());
+            for (row, &j) in active.iter().enumerate() {
+                let env = &mut self.envs[j];
+                let u = self.explore_rng.next_f64();
+                let p_random = if self.cfg.search_p > 0.0 && env.world.t_nv() >= self.cfg.search_t_nv {
+                    self.cfg.search_p
+                } else {
+                    eps[j]
+                };
+                let a = if u < p_random {
+                    random_in(env.mask, n_actions, self.explore_rng.next_u64())
+                } else {
+                    masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask)
+                };
+                let prev = env.obs;
+                let o = env.step(a, shield);
+                let terminal = o.done && env.world.tick() < t_max;
+                self.nsteps[j].push(
+                    self.cfg.n_step,
+                    gamma,
+                    (prev, a as u8, (o.reward * scale) as f32),
+                    &env.obs,
+                    env.mask.bits(),
+                    terminal,
+                    o.done,
+                    &mut out,
+                );
+                for t in out.drain(..) {
+                    self.replay.push(&t, self.cfg.per_alpha);
+                }
+                self.env_steps += 1;
+                if !o.done {
+                    still.push(j);
+                }
+            }
+            active = still;
+            if self.env_steps >= self.cfg.learning_starts && self.replay.len >= self.cfg.batch_size {
+                let k = self.cfg.train_every;
+                let todo = self.env_steps / k - before.max(self.cfg.learning_starts.saturating_sub(1)) / k;
+                for _ in 0..todo {
+                    let l = self.train_step()?;
+                    loss_sum += l;
+                    loss_n += 1;
+                }
+            }
+        }
+        self.episodes += n as u64;
+        let loss = (loss_n > 0).then(|| loss_sum / loss_n as f64);
+        Ok(self
+            .envs
+            .iter()
+            .enumerate()
+            .map(|(i, env)| {
+                let m = env.world.tally().metrics(0);
+                EpisodeRow {
+                    episode: base + i as u64,
+                    steps: self.env_steps,
+                    epsilon: eps[i],
+                    avg_distance: m.avg_distance_m,
+                    visible_steps: m.visible_steps,
+                    reward: m.reward,
+                    collisions: m.collision_steps,
+                    loss,
+                }
+            })
+            .collect())
+    }
+
+    /// One gradient step on a minibatch; returns the loss. A non-finite loss
+    /// or update leaves the weights and moments as they were.
+    pub fn train_step(&mut self) -> Result<f64, TrainError> {
+        let b = self.cfg.batch_size;
+        let a_n = self.set.len();
+        let batch = self.replay.sample(b, self.cfg.per_beta(self.env_steps), &mut self.sample_rng);
+        let mut x = Vec::with_capacity(b * OBS_LEN);
+        let mut nx = Vec::with_capacity(b * OBS_LEN);
+        for &i in &batch.idx {
+            x.extend_from_slice(&self.replay.obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
+            nx.extend_from_slice(&self.replay.next_obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
+        }
+        let cache = self.online.forward(&x, b);
+        let qt = self.target.q_values(&nx, b);
+        let qn = if self.cfg.double { Some(self.online.q_values(&nx, b)) } else { None };
+        let all = ActionMask::of_set(self.set);
+        let mut dq = vec![0.0f32; b * a_n];
+        let mut td = vec![0.0f32; b];
+        let mut loss = 0.0f64;
+        for (k, &i) in batch.idx.iter().enumerate() {
+            let mut mask = ActionMask::first(a_n).intersect(mask_of(self.replay.next_mask[i]));
+            if mask.is_empty() {
+                mask = all;
+            }
+            let row = k * a_n..(k + 1) * a_n;
+            let pick = masked_argmax(qn.as_ref().map_or(&qt[row.clone()], |q| &q[row.clone()]), mask);
+            let y = self.replay.reward[i] + self.replay.discount[i] * qt[k * a_n + pick];
+            let a = usize::from(self.replay.action[i]);
+            let d = cache.q[k * a_n + a] - y;
+            td[k] = d;
+            let (l, g) = match self.cfg.loss {
+                Loss::Squared => (0.5 * d * d, d),
+                Loss::Huber if d.abs() <= 1.0 => (0.5 * d * d, d),
+                Loss::Huber => (d.abs() - 0.5, d.signum()),
+            };
+            let w = batch.weight[k];
+            loss += f64::from(w * l);
+            dq[k * a_n + a] = w * g / b as f32;
+        }
+        loss /= b as f64;
+        if !loss.is_finite() {
+            return Err(TrainError::NonFinite { train_step: self.train_steps, loss });
+        }
+        let mut grads = self.online.backward(&cache, &dq);
+        clip_grads(&mut grads, self.cfg.max_grad_norm);
+        let saved = (self.online.params.clone(), self.adam.clone());
+        let lr = self.cfg.lr_at(self.env_steps);
+        self.adam.step(&mut self.online, &grads, lr, self.cfg.adam_beta1, self.cfg.adam_beta2, self.cfg.adam_eps);
+        if !self.online.params.iter().flatten().all(|p| p.is_finite()) {
+            self.online.params = saved.0;
+            self.online.sync();
+            self.adam = saved.1;
+            return Err(TrainError::NonFinite { train_step: self.train_steps, loss: f64::INFINITY });
+        }
+        self.replay.update_priorities(&batch.idx, &td, self.cfg.per_alpha);
+        self.train_steps += 1;
+        if self.cfg.polyak > 0.0 {
+            self.target.polyak_from(&self.online, self.cfg.polyak as f32);
+        } else if self.train_steps % self.cfg.target_update_every == 0 {
+            self.target.copy_from(&self.online);
+        }
+        Ok(loss)
+    }
+
+    /// The exploration probability the next episode will use.
+    pub fn next_epsilon(&self) -> f64 {
+        self.cfg.epsilon(self.episodes)
+    }
+}
+
+fn mask_of(bits: u8) -> ActionMask {
+    let mut m = ActionMask::NONE;
+    for i in 0..8 {
+        if bits & (1 << i) != 0 {
+            if let Some(a) = runtime::Action::from_index(i) {
+                m = m.with(a);
+            }
+        }
+    }
+    m
+}
+
+/// Feed a hand-made transition (tests and tools).
+pub fn push_transition(t: &mut Trainer, tr: &Transition) {
+    t.replay.push(tr, t.cfg.per_alpha);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny(mut cfg: Config) -> Trainer {
+        cfg.total_steps = 2_000;
+        cfg.n_envs = 2;
+        cfg.hidden = vec![16];
+        cfg.learning_starts = 200;
+        cfg.buffer_size = 5_000;
+        cfg.batch_size = 16;
+        Trainer::new(cfg, Scenario::load("paper-n3").unwrap()).unwrap()
+    }
+
+    /// The same seed and config give the same weights bit for bit.
+    #[test]
+    fn deterministic_training() {
+        let run = || {
+            let mut t = tiny(Config::default_preset());
+            let rows = t.run_round().unwrap();
+            (t.online.params, rows)
+        };
+        let (a, ra) = run();
+        let (b, rb) = run();
+        assert_eq!(a, b);
+        assert_eq!(ra, rb);
+        assert!(ra.iter().all(|r| r.loss.is_some()));
+    }
+
+    /// Every option trains a round and stays finite: double, dueling, n-step, prioritized, polyak, squared.
+    #[test]
+    fn options_train() {
+        for f in [
+            |c: &mut Config| c.double = false,
+            |c: &mut Config| c.dueling = true,
+            |c: &mut Config| c.n_step = 5,
+            |c: &mut Config| c.prioritized = true,
+            |c: &mut Config| c.polyak = 0.01,
+            |c: &mut Config| c.loss = Loss::Squared,
+        ] {
+            let mut c = Config::default_preset();
+            f(&mut c);
+            let mut t = tiny(c);
+            let before = t.online.params.clone();
+            t.run_round().unwrap();
+            assert_ne!(t.online.params, before);
+            assert!(t.online.params.iter().flatten().all(|p| p.is_finite()));
+        }
+    }
+
+    /// Double DQN bootstraps from the online network's choice valued by the target.
+    #[test]
+    fn double_dqn_target_uses_online_choice() {
+        let mut c = Config::default_preset();
+        c.batch_size = 1;
+        c.loss = Loss::Squared;
+        c.max_grad_norm = 0.0;
+        let mut t = tiny(c.clone());
+        t.cfg.batch_size = 1;
+        // Online prefers action 1, target values action 0 highest: plain DQN takes 0's value, double takes 1's.
+        let n = t.online.shape.len() - 1;
+        let set_bias = |net: &mut QNet, b: [f32; 6]| {
+            for l in 0..n {
+                net.params[2 * l].iter_mut().for_each(|w| *w = 0.0);
+            }
+            net.params[2 * n - 1].copy_from_slice(&b);
+            net.sync();
+        };
+        set_bias(&mut t.online, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        set_bias(&mut t.target, [5.0, 2.0, 0.0, 0.0, 0.0, 0.0]);
+        let tr = Transition { obs: [0.0; OBS_LEN], action: 2, reward: 0.0, next_obs: [0.0; OBS_LEN], discount: 1.0, next_mask: 0x3f };
+        push_transition(&mut t, &tr);
+        let loss_double = {
+            let mut d = t.clone();
+            d.cfg.double = true;
+            d.train_step().unwrap()
+        };
+        let loss_plain = {
+            let mut p = t.clone();
+            p.cfg.double = false;
+            p.train_step().unwrap()
+        };
+        // Q(s, 2) = 0: the loss is 0.5 y^2, y = 2 (double) or 5 (plain).
+        assert!((loss_double - 2.0).abs() < 1e-6, "{loss_double}");
+        assert!((loss_plain - 12.5).abs() < 1e-6, "{loss_plain}");
+    }
+
+    /// A non-finite loss stops with an error and leaves the weights untouched.
+    #[test]
+    fn non_finite_loss_stops() {
+        let mut t = tiny(Config::default_preset());
+        let tr = Transition { obs: [0.0; OBS_LEN], action: 0, reward: f32::NAN, next_obs: [0.0; OBS_LEN], discount: 1.0, next_mask: 0x3f };
+        for _ in 0..32 {
+            push_transition(&mut t, &tr);
+        }
+        let before = t.online.params.clone();
+        let e = t.train_step().unwrap_err();
+        assert!(e.to_string().contains("non-finite loss"), "{e}");
+        assert_eq!(t.online.params, before);
+    }
+}

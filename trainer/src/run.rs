@@ -1,0 +1,215 @@
+//! A training run in its folder.
+//!
+//! ```text
+//! RUN/config.toml        the resolved config
+//! RUN/metrics.csv        one row per training episode (header: EpisodeRow::HEADER)
+//! RUN/checkpoints/       step-<N>/ folders and `latest` (see checkpoint)
+//! RUN/policy.tfdqn       the exported blob (written by the CLI at the end)
+//! RUN/export.json        its agreement report
+//! RUN/eval.json          its evaluation through the runtime's integer path
+//! ```
+//!
+//! A fresh run refuses a folder that already holds a run, so nothing is
+//! overwritten; `--resume` continues one from its latest checkpoint and
+//! truncates `metrics.csv` back to it.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, ensure, Context};
+use world::Scenario;
+
+use crate::checkpoint;
+use crate::config::Config;
+use crate::dqn::{EpisodeRow, TrainError, Trainer};
+
+/// How to start.
+#[derive(Clone, Debug, Default)]
+pub struct Start {
+    /// Continue the run in the folder from its latest checkpoint.
+    pub resume: bool,
+    /// Start from the online weights of this run or checkpoint (fine-tuning).
+    pub init: Option<PathBuf>,
+    /// Stop (with a checkpoint) after the round that passes this many env steps: a planned interruption.
+    pub stop_after_steps: Option<u64>,
+}
+
+/// The run folder's config file.
+pub fn config_path(dir: &Path) -> PathBuf {
+    dir.join("config.toml")
+}
+
+/// Read a run folder's config.
+pub fn read_config(dir: &Path) -> anyhow::Result<Config> {
+    let p = config_path(dir);
+    let text = std::fs::read_to_string(&p).with_context(|| format!("{} is not a run folder: cannot read {}", dir.display(), p.display()))?;
+    Config::from_toml(&text).with_context(|| format!("in {}", p.display()))
+}
+
+/// Prepare the trainer for `dir`: a fresh run (`cfg`), a fine-tune, or a resume.
+pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer> {
+    if start.resume {
+        let cfg = read_config(dir)?;
+        let scenario = Scenario::load(&cfg.scenario)?;
+        let loaded = checkpoint::load(dir)?;
+        ensure!(loaded.config == cfg, "checkpoint {} was written with another config than {}", loaded.dir.display(), config_path(dir).display());
+        let mut t = Trainer::new(cfg, scenario)?;
+        checkpoint::restore(&mut t, &loaded)?;
+        // Rows after the checkpoint will be written again.
+        let metrics = dir.join("metrics.csv");
+        let text = std::fs::read_to_string(&metrics).with_context(|| format!("cannot read {}", metrics.display()))?;
+        let mut kept = String::new();
+        for (i, line) in text.lines().enumerate() {
+            let keep = i == 0 || line.split(',').next().and_then(|e| e.parse::<u64>().ok()).is_some_and(|e| e < t.episodes);
+            if keep {
+                kept += line;
+                kept.push('\n');
+            }
+        }
+        checkpoint::write_atomic(&metrics, kept.as_bytes())?;
+        tracing::info!(checkpoint = %loaded.dir.display(), env_steps = t.env_steps, "resumed");
+        return Ok(t);
+    }
+    cfg.validate()?;
+    if config_path(dir).exists() || dir.join("metrics.csv").exists() {
+        bail!("{} already holds a run: give another --out, or --resume it", dir.display());
+    }
+    let scenario = Scenario::load(&cfg.scenario)?;
+    let mut t = Trainer::new(cfg, scenario)?;
+    if let Some(init) = &start.init {
+        let loaded = checkpoint::load(init).with_context(|| format!("--init {}", init.display()))?;
+        ensure!(
+            loaded.state.obs_spec_id == runtime::OBS_SPEC_ID,
+            "--init {}: trained on observation contract {:#010x}, this build reads {:#010x}",
+            init.display(),
+            loaded.state.obs_spec_id,
+            runtime::OBS_SPEC_ID
+        );
+        t.init_from(&loaded.online).with_context(|| format!("--init {}", init.display()))?;
+        tracing::info!(from = %loaded.dir.display(), "initialised from earlier weights");
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    checkpoint::write_atomic(&config_path(dir), t.cfg.to_toml().as_bytes())?;
+    checkpoint::write_atomic(&dir.join("metrics.csv"), format!("{}\n", EpisodeRow::HEADER).as_bytes())?;
+    Ok(t)
+}
+
+/// Train to the end of the budget (or `stop_after_steps`), appending metrics
+/// and checkpointing. `on_round` sees the trainer after each round.
+/// A non-finite loss checkpoints the last good state and returns the error.
+pub fn train(t: &mut Trainer, dir: &Path, start: &Start, mut on_round: impl FnMut(&Trainer, &[EpisodeRow])) -> anyhow::Result<()> {
+    let metrics_path = dir.join("metrics.csv");
+    let mut next_ckpt = (t.env_steps / t.cfg.checkpoint_every + 1) * t.cfg.checkpoint_every;
+    while !t.finished() {
+        let rows = match t.run_round() {
+            Ok(rows) => rows,
+            Err(e @ TrainError::NonFinite { .. }) => {
+                let ck = checkpoint::save(t, dir, 3)?;
+                tracing::error!(checkpoint = %ck.display(), "{e}");
+                return Err(anyhow::Error::new(e).context(format!("training stopped; checkpoint {}", ck.display())));
+            }
+        };
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&metrics_path)
+            .with_context(|| format!("cannot append to {}", metrics_path.display()))?;
+        let text: String = rows.iter().map(|r| r.csv() + "\n").collect();
+        f.write_all(text.as_bytes())?;
+        on_round(t, &rows);
+        let stop = start.stop_after_steps.is_some_and(|s| t.env_steps >= s);
+        if t.env_steps >= next_ckpt || t.finished() || stop {
+            let ck = checkpoint::save(t, dir, 2)?;
+            tracing::debug!(checkpoint = %ck.display(), "checkpoint");
+            next_ckpt = (t.env_steps / t.cfg.checkpoint_every + 1) * t.cfg.checkpoint_every;
+        }
+        if stop {
+            tracing::info!(env_steps = t.env_steps, "stopped as asked");
+            break;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> Config {
+        let mut c = Config::default_preset();
+        c.total_steps = 3_000;
+        c.n_envs = 2;
+        c.hidden = vec![16, 16];
+        c.learning_starts = 300;
+        c.buffer_size = 4_000;
+        c.batch_size = 16;
+        c.checkpoint_every = 1_000;
+        c.save_replay = true;
+        c.prioritized = true;
+        c
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("tfdqn-run-test-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// A run stopped and resumed ends with the same weights as one that never stopped.
+    #[test]
+    fn resume_is_exact() {
+        let a = tmp("straight");
+        let mut t = prepare(&a, cfg(), &Start::default()).unwrap();
+        train(&mut t, &a, &Start::default(), |_, _| {}).unwrap();
+
+        let b = tmp("stopped");
+        let stop = Start { stop_after_steps: Some(1_000), ..Start::default() };
+        let mut s = prepare(&b, cfg(), &stop).unwrap();
+        train(&mut s, &b, &stop, |_, _| {}).unwrap();
+        assert!(s.env_steps < 3_000);
+        drop(s);
+        let resume = Start { resume: true, ..Start::default() };
+        let mut r = prepare(&b, Config::default_preset(), &resume).unwrap();
+        train(&mut r, &b, &resume, |_, _| {}).unwrap();
+        assert_eq!(r.online.params, t.online.params);
+        assert_eq!(r.target.params, t.target.params);
+        let ma = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
+        let mb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+        assert_eq!(ma, mb);
+
+        // A corrupt checkpoint is an error that names it, and a fresh run never overwrites.
+        let ck = checkpoint::resolve(&b).unwrap();
+        let w = ck.join("weights.safetensors");
+        let mut bytes = std::fs::read(&w).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0x55;
+        std::fs::write(&w, &bytes).unwrap();
+        let e = format!("{:#}", prepare(&b, cfg(), &resume).unwrap_err());
+        assert!(e.contains("corrupt") && e.contains("weights.safetensors"), "{e}");
+        let e = format!("{:#}", prepare(&b, cfg(), &Start::default()).unwrap_err());
+        assert!(e.contains("already holds a run"), "{e}");
+        for d in [a, b] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+
+    /// `--init` with another network shape is refused with both shapes named.
+    #[test]
+    fn init_with_another_shape_is_refused() {
+        let a = tmp("init-src");
+        let mut c = cfg();
+        c.total_steps = 1_000;
+        let mut t = prepare(&a, c.clone(), &Start::default()).unwrap();
+        train(&mut t, &a, &Start::default(), |_, _| {}).unwrap();
+        let b = tmp("init-dst");
+        let mut other = c.clone();
+        other.hidden = vec![32, 16];
+        let e = format!("{:#}", prepare(&b, other, &Start { init: Some(a.clone()), ..Start::default() }).unwrap_err());
+        assert!(e.contains("widths") && e.contains("32"), "{e}");
+        assert!(!b.exists(), "nothing written for a refused --init");
+        let ok = prepare(&b, c, &Start { init: Some(a.clone()), ..Start::default() }).unwrap();
+        assert_eq!(ok.online.params, t.online.params);
+        for d in [a, b] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
