@@ -18,7 +18,8 @@ use crate::limits::{MAX_LAYERS, MAX_WIDTH};
 use crate::observation::{OBS_LEN, OBS_SPEC_ID};
 use crate::quant::requant_params_valid;
 use crate::wire::{
-    self, Activation, Body, Header, InputQuant, LayerKind, Layers, Metadata, QuantParams, CRC32, CRC_LEN,
+    self, Activation, Body, Header, InputQuant, LayerKind, Layers, Metadata, QuantParams, CRC32,
+    CRC_LEN,
 };
 
 fn postcard_error(err: postcard::Error, len: usize) -> LoadError {
@@ -55,15 +56,16 @@ impl<'a> RawBlob<'a> {
         }
         // The header alone first, so a blob of another version is named as
         // such rather than failing somewhere in a layout it does not have.
-        let (header, _) = postcard::take_from_bytes::<Header>(bytes).map_err(|e| postcard_error(e, len))?;
+        let (header, _) =
+            postcard::take_from_bytes::<Header>(bytes).map_err(|e| postcard_error(e, len))?;
         if header.version != wire::FORMAT_VERSION {
             return Err(LoadError::UnsupportedVersion {
                 found: header.version,
                 supported: wire::FORMAT_VERSION,
             });
         }
-        let (body, rest) =
-            postcard::take_from_bytes::<Body<'a, Layers<'a>>>(bytes).map_err(|e| postcard_error(e, len))?;
+        let (body, rest) = postcard::take_from_bytes::<Body<'a, Layers<'a>>>(bytes)
+            .map_err(|e| postcard_error(e, len))?;
         let body_len = len - rest.len();
         let Some((trailer, after)) = rest.split_first_chunk::<CRC_LEN>() else {
             return Err(LoadError::Truncated { len });
@@ -133,7 +135,9 @@ impl<'a> DenseLayer<'a> {
         if i >= self.in_len {
             return None;
         }
-        self.weights.get(c * self.in_len + i).map(|&b| i8::from_le_bytes([b]))
+        self.weights
+            .get(c * self.in_len + i)
+            .map(|&b| i8::from_le_bytes([b]))
     }
 
     /// The int8 weights, row-major by channel, as stored.
@@ -188,7 +192,12 @@ fn scale_ok(s: f32) -> bool {
     s.is_finite() && s > 0.0
 }
 
-fn check_len(layer: usize, field: LayerField, found: usize, expected: usize) -> Result<(), LoadError> {
+fn check_len(
+    layer: usize,
+    field: LayerField,
+    found: usize,
+    expected: usize,
+) -> Result<(), LoadError> {
     if found == expected {
         Ok(())
     } else {
@@ -212,7 +221,9 @@ impl<'a> Blob<'a> {
             });
         }
         if raw.trailing != 0 {
-            return Err(LoadError::TrailingBytes { count: raw.trailing });
+            return Err(LoadError::TrailingBytes {
+                count: raw.trailing,
+            });
         }
         Blob::validate(raw, bytes.len())
     }
@@ -237,9 +248,16 @@ impl<'a> Blob<'a> {
             });
         }
         let action_set =
-            ActionSet::from_wire(header.action_set).ok_or(LoadError::UnknownActionSet { found: header.action_set })?;
+            ActionSet::from_wire(header.action_set).ok_or(LoadError::UnknownActionSet {
+                found: header.action_set,
+            })?;
         check_len(0, LayerField::InputScales, input.scales.len(), 4 * OBS_LEN)?;
-        check_len(0, LayerField::InputZeroPoints, input.zero_points.len(), OBS_LEN)?;
+        check_len(
+            0,
+            LayerField::InputZeroPoints,
+            input.zero_points.len(),
+            OBS_LEN,
+        )?;
         for (feature, scale) in input.scales.chunks_exact(4).map(le_f32).enumerate() {
             if !scale_ok(scale) {
                 return Err(LoadError::BadInputScale { feature, scale });
@@ -261,12 +279,16 @@ impl<'a> Blob<'a> {
         for (idx, l) in layers.kept.iter().enumerate() {
             let last = idx + 1 == n_layers;
             if LayerKind::from_wire(l.kind).is_none() {
-                return Err(LoadError::UnsupportedLayer { layer: idx, kind: l.kind });
+                return Err(LoadError::UnsupportedLayer {
+                    layer: idx,
+                    kind: l.kind,
+                });
             }
-            let activation = Activation::from_wire(l.activation).ok_or(LoadError::UnsupportedActivation {
-                layer: idx,
-                activation: l.activation,
-            })?;
+            let activation =
+                Activation::from_wire(l.activation).ok_or(LoadError::UnsupportedActivation {
+                    layer: idx,
+                    activation: l.activation,
+                })?;
             if last && activation != Activation::Identity {
                 return Err(LoadError::FinalActivation {
                     activation: l.activation,
@@ -300,9 +322,19 @@ impl<'a> Blob<'a> {
             }
             let requant_channels = if last { 0 } else { out_len };
             check_len(idx, LayerField::Weights, l.weights.len(), in_len * out_len)?;
-            check_len(idx, LayerField::WeightScales, l.weight_scales.len(), 4 * out_len)?;
+            check_len(
+                idx,
+                LayerField::WeightScales,
+                l.weight_scales.len(),
+                4 * out_len,
+            )?;
             check_len(idx, LayerField::Bias, l.bias.len(), 4 * out_len)?;
-            check_len(idx, LayerField::Multipliers, l.multipliers.len(), 4 * requant_channels)?;
+            check_len(
+                idx,
+                LayerField::Multipliers,
+                l.multipliers.len(),
+                4 * requant_channels,
+            )?;
             check_len(idx, LayerField::Shifts, l.shifts.len(), requant_channels)?;
             if !scale_ok(l.output.scale) {
                 return Err(LoadError::BadOutputScale {

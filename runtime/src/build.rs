@@ -113,19 +113,34 @@ impl fmt::Display for BuildError {
         match *self {
             BuildError::EmptyCalibration => write!(f, "no calibration observations"),
             BuildError::LayerCount { found } => {
-                write!(f, "network has {found} layers, the runtime holds 1 to {MAX_LAYERS}")
+                write!(
+                    f,
+                    "network has {found} layers, the runtime holds 1 to {MAX_LAYERS}"
+                )
             }
-            BuildError::ShapeMismatch { layer, expected, found } => {
-                write!(f, "layer {layer} takes {found} inputs but is fed {expected}")
+            BuildError::ShapeMismatch {
+                layer,
+                expected,
+                found,
+            } => {
+                write!(
+                    f,
+                    "layer {layer} takes {found} inputs but is fed {expected}"
+                )
             }
             BuildError::BadWidth { layer, width } => {
                 write!(f, "layer {layer} width {width} is outside 1..={MAX_WIDTH}")
             }
             BuildError::OutputMismatch { expected, found } => {
-                write!(f, "last layer has {found} outputs, the action set has {expected}")
+                write!(
+                    f,
+                    "last layer has {found} outputs, the action set has {expected}"
+                )
             }
             BuildError::NonFinite { layer } => write!(f, "layer {layer} has a non-finite value"),
-            BuildError::BadArrays { layer } => write!(f, "layer {layer} arrays do not match its shape"),
+            BuildError::BadArrays { layer } => {
+                write!(f, "layer {layer} arrays do not match its shape")
+            }
         }
     }
 }
@@ -197,7 +212,11 @@ pub fn fold_dueling(value: &FloatLayer, advantage: &FloatLayer) -> Result<FloatL
             weights.push(v + w - m);
         }
     }
-    let bias = advantage.bias.iter().map(|b| value.bias[0] + b - mean_b).collect();
+    let bias = advantage
+        .bias
+        .iter()
+        .map(|b| value.bias[0] + b - mean_b)
+        .collect();
     Ok(FloatLayer {
         in_len: n,
         out_len: advantage.out_len,
@@ -234,7 +253,9 @@ impl FloatNetwork {
                 FloatLayer {
                     in_len,
                     out_len,
-                    weights: (0..in_len * out_len).map(|_| rng.range(-limit, limit)).collect(),
+                    weights: (0..in_len * out_len)
+                        .map(|_| rng.range(-limit, limit))
+                        .collect(),
                     bias: (0..out_len).map(|_| rng.range(-0.1, 0.1)).collect(),
                     relu: i + 1 < n,
                 }
@@ -379,7 +400,11 @@ fn min_max<'a>(values: impl Iterator<Item = &'a f32>) -> (f32, f32) {
 /// Weights: symmetric per output channel, except the last layer, which
 /// shares one scale so its accumulators compare directly. Activations:
 /// asymmetric per tensor over the min and max seen in calibration.
-pub fn quantize(net: &FloatNetwork, set: ActionSet, calibration: &[Observation]) -> Result<QuantNetwork, BuildError> {
+pub fn quantize(
+    net: &FloatNetwork,
+    set: ActionSet,
+    calibration: &[Observation],
+) -> Result<QuantNetwork, BuildError> {
     check_float_shape(net, set)?;
     if calibration.is_empty() {
         return Err(BuildError::EmptyCalibration);
@@ -420,12 +445,18 @@ pub fn quantize(net: &FloatNetwork, set: ActionSet, calibration: &[Observation])
             let all = row_max.iter().fold(0.0f32, |m, v| m.max(*v));
             vec![if all > 0.0 { all / 127.0 } else { 1.0 }; fl.out_len]
         } else {
-            row_max.iter().map(|&m| if m > 0.0 { m / 127.0 } else { 1.0 }).collect()
+            row_max
+                .iter()
+                .map(|&m| if m > 0.0 { m / 127.0 } else { 1.0 })
+                .collect()
         };
         let weights = float_weights
             .chunks_exact(fl.in_len)
             .zip(&weight_scales)
-            .flat_map(|(row, s)| row.iter().map(move |w| (w / s).round().clamp(-127.0, 127.0) as i8))
+            .flat_map(|(row, s)| {
+                row.iter()
+                    .map(move |w| (w / s).round().clamp(-127.0, 127.0) as i8)
+            })
             .collect();
         let weights: Vec<i8> = weights;
         // Bias correction (Nagel et al., 2019): rounding the weights shifts
@@ -442,12 +473,20 @@ pub fn quantize(net: &FloatNetwork, set: ActionSet, calibration: &[Observation])
                 sum / calibration.len() as f64
             })
             .collect();
-        let fold = |i: usize| if idx == 0 { f64::from(input[i].scale) } else { 1.0 };
+        let fold = |i: usize| {
+            if idx == 0 {
+                f64::from(input[i].scale)
+            } else {
+                1.0
+            }
+        };
         let corrected: Vec<f64> = (0..fl.out_len)
             .map(|c| {
                 let shift: f64 = (0..fl.in_len)
                     .map(|i| {
-                        let w_eff = f64::from(weights[c * fl.in_len + i]) * f64::from(weight_scales[c]) / fold(i);
+                        let w_eff = f64::from(weights[c * fl.in_len + i])
+                            * f64::from(weight_scales[c])
+                            / fold(i);
                         (w_eff - f64::from(fl.weights[c * fl.in_len + i])) * mean_in[i]
                     })
                     .sum();
@@ -477,7 +516,9 @@ pub fn quantize(net: &FloatNetwork, set: ActionSet, calibration: &[Observation])
             let out = choose_quant(lo, hi);
             let (m, s): (Vec<i32>, Vec<i8>) = weight_scales
                 .iter()
-                .map(|sw| quantize_multiplier(f64::from(s_in) * f64::from(*sw) / f64::from(out.scale)))
+                .map(|sw| {
+                    quantize_multiplier(f64::from(s_in) * f64::from(*sw) / f64::from(out.scale))
+                })
                 .unzip();
             (out, m, s)
         };
@@ -566,21 +607,37 @@ impl QuantNetwork {
             .iter()
             .map(|l| LayerBytes {
                 weights: l.weights.iter().map(|w| w.to_le_bytes()[0]).collect(),
-                weight_scales: l.weight_scales.iter().flat_map(|s| s.to_le_bytes()).collect(),
+                weight_scales: l
+                    .weight_scales
+                    .iter()
+                    .flat_map(|s| s.to_le_bytes())
+                    .collect(),
                 bias: l.bias.iter().flat_map(|b| b.to_le_bytes()).collect(),
                 multipliers: l.multipliers.iter().flat_map(|m| m.to_le_bytes()).collect(),
                 shifts: l.shifts.iter().map(|s| s.to_le_bytes()[0]).collect(),
             })
             .collect();
-        let input_scales: Vec<u8> = self.input.iter().flat_map(|q| q.scale.to_le_bytes()).collect();
-        let input_zps: Vec<u8> = self.input.iter().map(|q| q.zero_point.to_le_bytes()[0]).collect();
+        let input_scales: Vec<u8> = self
+            .input
+            .iter()
+            .flat_map(|q| q.scale.to_le_bytes())
+            .collect();
+        let input_zps: Vec<u8> = self
+            .input
+            .iter()
+            .map(|q| q.zero_point.to_le_bytes()[0])
+            .collect();
         let layers: Vec<wire::Layer<'_>> = self
             .layers
             .iter()
             .zip(&bytes)
             .map(|(l, b)| wire::Layer {
                 kind: wire::LayerKind::Dense as u8,
-                activation: if l.relu { wire::Activation::Relu } else { wire::Activation::Identity } as u8,
+                activation: if l.relu {
+                    wire::Activation::Relu
+                } else {
+                    wire::Activation::Identity
+                } as u8,
                 in_len: l.in_len as u16,
                 out_len: l.out_len as u16,
                 weights: &b.weights,
@@ -656,8 +713,13 @@ pub mod reference {
 
     /// TFLM `MultiplyByQuantizedMultiplier`, the left shift saturating.
     pub fn mbqm(x: i32, multiplier: i32, shift: i8) -> i32 {
-        let (left, right) = if shift > 0 { (shift as u32, 0) } else { (0, (-i32::from(shift)) as u32) };
-        let shifted = (i128::from(x) * (1i128 << left)).clamp(i128::from(i32::MIN), i128::from(i32::MAX)) as i32;
+        let (left, right) = if shift > 0 {
+            (shift as u32, 0)
+        } else {
+            (0, (-i32::from(shift)) as u32)
+        };
+        let shifted = (i128::from(x) * (1i128 << left))
+            .clamp(i128::from(i32::MIN), i128::from(i32::MAX)) as i32;
         rdbp(srdhm(shifted, multiplier), right)
     }
 
@@ -687,7 +749,8 @@ pub mod reference {
                 .map(|c| {
                     let mut acc = i64::from(l.bias[c]);
                     for (i, &(q, zp)) in x.iter().enumerate().take(l.in_len) {
-                        acc += i64::from(l.weights[c * l.in_len + i]) * (i64::from(q) - i64::from(zp));
+                        acc +=
+                            i64::from(l.weights[c * l.in_len + i]) * (i64::from(q) - i64::from(zp));
                     }
                     acc.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
                 })
@@ -727,7 +790,10 @@ fn vehicle(rng: &mut SplitMix64, hold: bool) -> VehicleSpec {
 /// random walk, a vehicle on a random walk, detections when the target is in
 /// the footprint, 2 to 7 buildings. Used for calibration, tests and benches.
 pub fn sample_observations(seed: u64, n: usize) -> Vec<Observation> {
-    sample_perceptions(seed, n).into_iter().map(|(_, obs)| obs).collect()
+    sample_perceptions(seed, n)
+        .into_iter()
+        .map(|(_, obs)| obs)
+        .collect()
 }
 
 /// Like [`sample_observations`], also returning each perception.
@@ -768,7 +834,8 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
             if out.len() == n {
                 break;
             }
-            let d = [[0.0, 1.0], [0.0, -1.0], [-1.0, 0.0], [1.0, 0.0]][(heading + rng.below(2)) % 4];
+            let d =
+                [[0.0, 1.0], [0.0, -1.0], [-1.0, 0.0], [1.0, 0.0]][(heading + rng.below(2)) % 4];
             target = [target[0] + d[0], target[1] + d[1]];
             match rng.below(6) {
                 0 => uav[1] += spec.step_m,
@@ -863,18 +930,30 @@ mod tests {
     fn builder_refuses_bad_networks() {
         let net = FloatNetwork::random(&FloatNetwork::default_shape(ActionSet::Paper), 1);
         let obs = sample_observations(1, 10);
-        assert_eq!(quantize(&net, ActionSet::Paper, &[]), Err(BuildError::EmptyCalibration));
+        assert_eq!(
+            quantize(&net, ActionSet::Paper, &[]),
+            Err(BuildError::EmptyCalibration)
+        );
         assert_eq!(
             quantize(&net, ActionSet::WithHold, &obs),
-            Err(BuildError::OutputMismatch { expected: 7, found: 6 })
+            Err(BuildError::OutputMismatch {
+                expected: 7,
+                found: 6
+            })
         );
         let mut bad = net.clone();
         bad.layers[1].weights[3] = f32::NAN;
-        assert_eq!(quantize(&bad, ActionSet::Paper, &obs), Err(BuildError::NonFinite { layer: 1 }));
+        assert_eq!(
+            quantize(&bad, ActionSet::Paper, &obs),
+            Err(BuildError::NonFinite { layer: 1 })
+        );
         let wide = FloatNetwork::random(&[OBS_LEN, MAX_WIDTH + 1, 6], 1);
         assert_eq!(
             quantize(&wide, ActionSet::Paper, &obs),
-            Err(BuildError::BadWidth { layer: 0, width: MAX_WIDTH + 1 })
+            Err(BuildError::BadWidth {
+                layer: 0,
+                width: MAX_WIDTH + 1
+            })
         );
     }
 
@@ -885,7 +964,10 @@ mod tests {
         assert_eq!(blob.macs(), qnet.macs());
         assert_eq!(blob.macs(), OBS_LEN * 64 + 64 * 64 + 64 * 6);
         for obs in sample_observations(9, 200) {
-            assert_eq!(blob.q_values(&obs).raw(), &reference::q_values(&qnet, &obs.0)[..]);
+            assert_eq!(
+                blob.q_values(&obs).raw(),
+                &reference::q_values(&qnet, &obs.0)[..]
+            );
         }
     }
 }

@@ -76,6 +76,9 @@ pub mod wire;
 #[cfg(feature = "std")]
 pub mod build;
 
+#[cfg(feature = "mavlink")]
+pub mod link;
+
 pub use action::{Action, ActionMask, ActionSet};
 pub use agent::{Agent, Decision};
 pub use blob::{Blob, DenseLayer, RawBlob};

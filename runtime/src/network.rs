@@ -69,7 +69,11 @@ fn center(input: &[i8], zero_point: i8, centered: &mut [i16; MAX_WIDTH]) {
 /// Quantises the observation feature by feature and centres it on the
 /// per-feature zero points, ready for the first layer.
 fn quantize_input(blob: &Blob<'_>, obs: &Observation, centered: &mut [i16; MAX_WIDTH]) {
-    for ((dst, &x), qp) in centered.iter_mut().zip(obs.0.iter()).zip(blob.input_quant()) {
+    for ((dst, &x), qp) in centered
+        .iter_mut()
+        .zip(obs.0.iter())
+        .zip(blob.input_quant())
+    {
         let q = quantize_f32(x, qp.scale, qp.zero_point);
         *dst = i16::from(q) - i16::from(qp.zero_point);
     }
@@ -79,17 +83,20 @@ fn quantize_input(blob: &Blob<'_>, obs: &Observation, centered: &mut [i16; MAX_W
 /// `128 * 255` each.
 #[inline]
 fn dot(weights: &[u8], x: &[i16]) -> i32 {
-    weights
-        .iter()
-        .zip(x)
-        .fold(0i32, |acc, (&w, &x)| acc + i32::from(i8::from_le_bytes([w])) * i32::from(x))
+    weights.iter().zip(x).fold(0i32, |acc, (&w, &x)| {
+        acc + i32::from(i8::from_le_bytes([w])) * i32::from(x)
+    })
 }
 
 /// A hidden layer: requantised, saturated, optionally clamped (ReLU) int8 out.
 fn dense_requant(layer: &DenseLayer<'_>, centered: &[i16; MAX_WIDTH], output: &mut [i8]) {
     let x = &centered[..layer.in_len.min(MAX_WIDTH)];
     let zp_out = i32::from(layer.output.zero_point);
-    let lo = if layer.relu { zp_out } else { i32::from(i8::MIN) };
+    let lo = if layer.relu {
+        zp_out
+    } else {
+        i32::from(i8::MIN)
+    };
     let rows = layer.weights.chunks_exact(layer.in_len.max(1));
     let params = layer
         .bias
@@ -136,7 +143,11 @@ impl Blob<'_> {
         for layer in hidden {
             let n_out = layer.out_len.min(MAX_WIDTH);
             dense_requant(layer, &centered, &mut activations[..n_out]);
-            center(&activations[..n_out], layer.output.zero_point, &mut centered);
+            center(
+                &activations[..n_out],
+                layer.output.zero_point,
+                &mut centered,
+            );
         }
         dense_acc(last, &centered, &mut q.acc);
         q.scale = last.output.scale;
@@ -163,7 +174,10 @@ mod tests {
         };
         assert_eq!(q.raw().len(), 6);
         assert_eq!(q.argmax(), 1, "index 6 is outside the set, 1 wins the tie");
-        assert_eq!(q.best_in(ActionMask::first(6).without(Action::South)), Some(2));
+        assert_eq!(
+            q.best_in(ActionMask::first(6).without(Action::South)),
+            Some(2)
+        );
         assert_eq!(q.best_in(ActionMask::NONE), None);
         assert_eq!(q.dequantized(1), Some(4.5));
         assert_eq!(q.dequantized(6), None);

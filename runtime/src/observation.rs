@@ -301,10 +301,7 @@ mod tests {
         assert!(OBS_SPEC.contains(&format!("T_NV_CAP={T_NV_CAP};")));
         assert!(OBS_SPEC.contains(&format!("FOV_REL_NORM={FOV_REL_NORM};")));
         assert!(OBS_SPEC.contains(&format!("FEATURE_LIMIT={FEATURE_LIMIT};")));
-        assert!(OBS_SPEC.contains(&format!(
-            "smoothing {}",
-            crate::tracker::VELOCITY_SMOOTHING
-        )));
+        assert!(OBS_SPEC.contains(&format!("smoothing {}", crate::tracker::VELOCITY_SMOOTHING)));
         assert_eq!(OBS_LEN, 41);
     }
 
@@ -385,17 +382,25 @@ mod tests {
         let p = Perception::new(3, [50.0, 50.0, 10.0], Arena::square(100.0), spec());
         let mut t = Tracker::new();
         t.update(&p);
-        check(&p, &t, &[(0, 0.0), (2, 0.0), (3, 0.0), (4, 1.0), (7, 0.0), (11, 0.0)]);
+        check(
+            &p,
+            &t,
+            &[(0, 0.0), (2, 0.0), (3, 0.0), (4, 1.0), (7, 0.0), (11, 0.0)],
+        );
     }
 
     #[test]
     fn nearest_obstacles_by_clearance() {
         let mut p = Perception::new(0, [50.0, 50.0, 20.0], Arena::square(100.0), spec());
         // Far and small, near and big, a broken one, a middle one.
-        p.push_obstacle(Obstacle::new(90.0, 50.0, 2.0, 10.0)).unwrap();
-        p.push_obstacle(Obstacle::new(50.0, 70.0, 10.0, 40.0)).unwrap();
-        p.push_obstacle(Obstacle::new(f32::NAN, 0.0, 1.0, 1.0)).unwrap();
-        p.push_obstacle(Obstacle::new(30.0, 50.0, 5.0, 20.0)).unwrap();
+        p.push_obstacle(Obstacle::new(90.0, 50.0, 2.0, 10.0))
+            .unwrap();
+        p.push_obstacle(Obstacle::new(50.0, 70.0, 10.0, 40.0))
+            .unwrap();
+        p.push_obstacle(Obstacle::new(f32::NAN, 0.0, 1.0, 1.0))
+            .unwrap();
+        p.push_obstacle(Obstacle::new(30.0, 50.0, 5.0, 20.0))
+            .unwrap();
         let t = Tracker::new();
         let b0 = OBSTACLE_BASE;
         let b1 = b0 + OBSTACLE_FEATURES;
@@ -428,13 +433,22 @@ mod tests {
 
     #[test]
     fn extreme_inputs_stay_finite_and_bounded() {
-        let mut p = Perception::new(u32::MAX, [f32::NAN, f32::INFINITY, -1e30], Arena::square(f32::NAN), spec());
+        let mut p = Perception::new(
+            u32::MAX,
+            [f32::NAN, f32::INFINITY, -1e30],
+            Arena::square(f32::NAN),
+            spec(),
+        );
         p.target_from_uav_m = Some([f32::INFINITY, f32::NEG_INFINITY, f32::NAN]);
         p.vehicle.fov_half_angle_rad = f32::NAN;
-        p.push_obstacle(Obstacle::new(1e38, -1e38, f32::INFINITY, 1.0)).unwrap();
+        p.push_obstacle(Obstacle::new(1e38, -1e38, f32::INFINITY, 1.0))
+            .unwrap();
         let mut t = Tracker::new();
         t.update(&p);
         let obs = encode(&p, &t);
-        assert!(obs.0.iter().all(|v| v.is_finite() && v.abs() <= FEATURE_LIMIT));
+        assert!(obs
+            .0
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= FEATURE_LIMIT));
     }
 }

@@ -204,7 +204,8 @@ mod tests {
     fn full_obstacle_buffer_is_an_error() {
         let mut p = Perception::new(0, [0.0; 3], Arena::square(100.0), spec());
         for i in 0..MAX_OBSTACLES {
-            p.push_obstacle(Obstacle::new(i as f32, 0.0, 1.0, 1.0)).unwrap();
+            p.push_obstacle(Obstacle::new(i as f32, 0.0, 1.0, 1.0))
+                .unwrap();
         }
         let extra = Obstacle::new(99.0, 0.0, 1.0, 1.0);
         assert_eq!(p.push_obstacle(extra), Err(ObstaclesFull(extra)));

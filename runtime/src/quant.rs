@@ -58,8 +58,12 @@ pub fn rounding_divide_by_pot(x: i32, exponent: u32) -> i32 {
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i8) -> i32 {
     let left = shift.max(0) as u32;
     let right = (-(shift.min(0) as i32)) as u32;
-    let shifted = (i64::from(x) << left.min(31)).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-    rounding_divide_by_pot(saturating_rounding_doubling_high_mul(shifted, multiplier), right)
+    let shifted =
+        (i64::from(x) << left.min(31)).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+    rounding_divide_by_pot(
+        saturating_rounding_doubling_high_mul(shifted, multiplier),
+        right,
+    )
 }
 
 /// Quantises one real value to int8 with `scale` and `zero_point`:
@@ -83,9 +87,15 @@ mod tests {
 
     #[test]
     fn srdhm_known_values() {
-        assert_eq!(saturating_rounding_doubling_high_mul(i32::MIN, i32::MIN), i32::MAX);
+        assert_eq!(
+            saturating_rounding_doubling_high_mul(i32::MIN, i32::MIN),
+            i32::MAX
+        );
         // 0.5 * 0.5 in Q31 is 0.25.
-        assert_eq!(saturating_rounding_doubling_high_mul(1 << 30, 1 << 30), 1 << 29);
+        assert_eq!(
+            saturating_rounding_doubling_high_mul(1 << 30, 1 << 30),
+            1 << 29
+        );
         // 3 * 0.5 = 1.5 rounds up to 2; gemmlowp's negative nudge is one
         // short of a half, so -1.5 rounds towards zero, to -1. TFLM and
         // CMSIS-NN share this asymmetry, and bit-exactness means keeping it.
@@ -119,8 +129,14 @@ mod tests {
         assert_eq!(multiply_by_quantized_multiplier(100, m, 2), 300);
         // Left-shift overflow saturates instead of wrapping; then
         // (2^31 - 1)^2 / 2^31 is just above 2^31 - 2.
-        assert_eq!(multiply_by_quantized_multiplier(i32::MAX, i32::MAX, 30), i32::MAX - 1);
-        assert_eq!(multiply_by_quantized_multiplier(i32::MIN, i32::MAX, 30), i32::MIN + 1);
+        assert_eq!(
+            multiply_by_quantized_multiplier(i32::MAX, i32::MAX, 30),
+            i32::MAX - 1
+        );
+        assert_eq!(
+            multiply_by_quantized_multiplier(i32::MIN, i32::MAX, 30),
+            i32::MIN + 1
+        );
     }
 
     #[test]

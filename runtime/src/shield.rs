@@ -46,7 +46,9 @@ pub fn hazard(p: &Perception, action: Action) -> Option<Hazard> {
     let next = next_position(p, action);
     let margin = p.vehicle.margin_m;
     let inside = |v: f32, lo: f32, hi: f32| v >= lo - margin && v <= hi + margin;
-    if !(inside(next[0], p.arena.min_m[0], p.arena.max_m[0]) && inside(next[1], p.arena.min_m[1], p.arena.max_m[1])) {
+    if !(inside(next[0], p.arena.min_m[0], p.arena.max_m[0])
+        && inside(next[1], p.arena.min_m[1], p.arena.max_m[1]))
+    {
         return Some(Hazard::OutOfArena);
     }
     if action.level_delta() != 0 {
@@ -103,24 +105,47 @@ mod tests {
     fn open_sky_is_safe() {
         let p = perception([50.0, 50.0, 30.0]);
         check(&p, [None; 7]);
-        assert_eq!(safe_actions(&p, ActionSet::Paper), ActionMask::of_set(ActionSet::Paper));
+        assert_eq!(
+            safe_actions(&p, ActionSet::Paper),
+            ActionMask::of_set(ActionSet::Paper)
+        );
     }
 
     #[test]
     fn corner_at_the_top_level() {
         let p = perception([0.0, 100.0, 60.0]);
         let out = Some(Hazard::OutOfArena);
-        check(&p, [out, None, out, None, Some(Hazard::OutOfAltitude), None, None]);
+        check(
+            &p,
+            [
+                out,
+                None,
+                out,
+                None,
+                Some(Hazard::OutOfAltitude),
+                None,
+                None,
+            ],
+        );
     }
 
     #[test]
     fn obstacles_and_the_ground_level() {
         let mut p = perception([50.0, 50.0, 10.0]);
         // A 20 m building 5 m east: east collides, and at the bottom level down is out.
-        p.push_obstacle(Obstacle::new(57.0, 50.0, 3.0, 20.0)).unwrap();
+        p.push_obstacle(Obstacle::new(57.0, 50.0, 3.0, 20.0))
+            .unwrap();
         check(
             &p,
-            [None, None, None, Some(Hazard::Collision), None, Some(Hazard::OutOfAltitude), None],
+            [
+                None,
+                None,
+                None,
+                Some(Hazard::Collision),
+                None,
+                Some(Hazard::OutOfAltitude),
+                None,
+            ],
         );
         // Above its roof, east is clear.
         p.uav_m[2] = 25.0;

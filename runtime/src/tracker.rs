@@ -63,7 +63,10 @@ impl Tracker {
         if let Some(last) = self.last {
             if p.tick > last.tick {
                 let dt = (p.tick - last.tick) as f32;
-                let sample = [(pos_m[0] - last.pos_m[0]) / dt, (pos_m[1] - last.pos_m[1]) / dt];
+                let sample = [
+                    (pos_m[0] - last.pos_m[0]) / dt,
+                    (pos_m[1] - last.pos_m[1]) / dt,
+                ];
                 self.velocity_m_per_tick = Some(match self.velocity_m_per_tick {
                     Some(v) => [
                         v[0] + VELOCITY_SMOOTHING * (sample[0] - v[0]),
@@ -73,7 +76,10 @@ impl Tracker {
                 });
             }
         }
-        self.last = Some(Sighting { pos_m, tick: p.tick });
+        self.last = Some(Sighting {
+            pos_m,
+            tick: p.tick,
+        });
         self.visible = true;
     }
 

@@ -202,7 +202,10 @@ impl<'de: 'a, 'a> Deserialize<'de> for Layers<'a> {
             fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
                 f.write_str("a sequence of layers")
             }
-            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Layers<'a>, A::Error> {
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Layers<'a>, A::Error> {
                 let mut layers = Layers::default();
                 while let Some(layer) = seq.next_element::<Layer<'de>>()? {
                     // A full buffer drops the layer; `found` still counts it.

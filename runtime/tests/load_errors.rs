@@ -1,0 +1,301 @@
+//! Every loader check, one mutation each, with the exact error expected.
+#![cfg(feature = "std")]
+
+use runtime::build::write_blob;
+use runtime::wire::{Body, Layer};
+use runtime::{Blob, LayerField, LoadError, RawBlob, OBS_LEN, OBS_SPEC_ID};
+
+static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
+
+/// Re-writes the golden blob after `mutate`, with a valid CRC, and checks
+/// that loading it fails with `expected`.
+fn check(mutate: impl FnOnce(&mut Body<'static, Vec<Layer<'static>>>), expected: LoadError) {
+    let raw = RawBlob::parse(GOLDEN).unwrap();
+    let mut body = Body {
+        header: raw.body.header,
+        input: raw.body.input,
+        layers: raw.body.layers.kept.to_vec(),
+        metadata: raw.body.metadata,
+    };
+    mutate(&mut body);
+    let bytes = write_blob(&Body {
+        header: body.header,
+        input: body.input,
+        layers: &body.layers[..],
+        metadata: body.metadata,
+    });
+    let got = Blob::load(&bytes);
+    assert_eq!(got, Err(expected), "expected {expected}");
+    // Display says it in words, with the numbers.
+    let text = expected.to_string();
+    assert!(text.len() > 10, "{text}");
+}
+
+fn leak(v: Vec<u8>) -> &'static [u8] {
+    Box::leak(v.into_boxed_slice())
+}
+
+fn f32s(vals: &[f32]) -> &'static [u8] {
+    leak(vals.iter().flat_map(|v| v.to_le_bytes()).collect())
+}
+
+#[test]
+fn unchanged_rewrite_loads() {
+    let raw = RawBlob::parse(GOLDEN).unwrap();
+    let bytes = write_blob(&Body {
+        header: raw.body.header,
+        input: raw.body.input,
+        layers: &raw.body.layers.kept[..],
+        metadata: raw.body.metadata,
+    });
+    assert_eq!(bytes, GOLDEN, "write(parse(golden)) is the identity");
+}
+
+#[test]
+fn header_checks() {
+    check(
+        |b| b.header.spec_id ^= 1,
+        LoadError::SpecMismatch {
+            found: OBS_SPEC_ID ^ 1,
+            expected: OBS_SPEC_ID,
+        },
+    );
+    check(
+        |b| b.header.obs_len = 40,
+        LoadError::ObsLenMismatch {
+            found: 40,
+            expected: OBS_LEN,
+        },
+    );
+    check(
+        |b| b.header.action_set = 9,
+        LoadError::UnknownActionSet { found: 9 },
+    );
+    // The header also says 7 actions but the last layer has 6.
+    check(
+        |b| b.header.action_set = 1,
+        LoadError::OutputMismatch {
+            expected: 7,
+            found: 6,
+        },
+    );
+}
+
+#[test]
+fn layer_count_checks() {
+    check(|b| b.layers.clear(), LoadError::NoLayers);
+    check(
+        |b| {
+            let l = b.layers[1];
+            b.layers.insert(1, l);
+            b.layers.insert(1, l);
+        },
+        LoadError::TooManyLayers { found: 5, max: 4 },
+    );
+}
+
+#[test]
+fn swapped_layers_are_shape_mismatches() {
+    check(
+        |b| b.layers.swap(0, 1),
+        LoadError::ShapeMismatch {
+            layer: 0,
+            expected: OBS_LEN,
+            found: 64,
+        },
+    );
+    // The 64 -> 6 head moved into the middle has no requantisation arrays.
+    check(
+        |b| b.layers.swap(1, 2),
+        LoadError::BufferLength {
+            layer: 1,
+            field: LayerField::Multipliers,
+            expected: 24,
+            found: 0,
+        },
+    );
+    // A duplicated hidden layer chains (64 -> 64) and is a legal network.
+    let raw = RawBlob::parse(GOLDEN).unwrap();
+    let mut layers = raw.body.layers.kept.to_vec();
+    layers.insert(1, layers[1]);
+    let bytes = write_blob(&Body {
+        header: raw.body.header,
+        input: raw.body.input,
+        layers: &layers[..],
+        metadata: raw.body.metadata,
+    });
+    assert_eq!(Blob::load(&bytes).unwrap().layers().len(), 4);
+}
+
+#[test]
+fn layer_descriptor_checks() {
+    check(
+        |b| b.layers[1].kind = 3,
+        LoadError::UnsupportedLayer { layer: 1, kind: 3 },
+    );
+    check(
+        |b| b.layers[0].activation = 7,
+        LoadError::UnsupportedActivation {
+            layer: 0,
+            activation: 7,
+        },
+    );
+    check(
+        |b| b.layers[2].activation = 1,
+        LoadError::FinalActivation { activation: 1 },
+    );
+    check(
+        |b| b.layers[1].out_len = 0,
+        LoadError::EmptyLayer { layer: 1 },
+    );
+    check(
+        |b| b.layers[1].out_len = 200,
+        LoadError::TooWide {
+            layer: 1,
+            width: 200,
+            max: 128,
+        },
+    );
+    check(
+        |b| b.layers[1].in_len = 63,
+        LoadError::ShapeMismatch {
+            layer: 1,
+            expected: 64,
+            found: 63,
+        },
+    );
+}
+
+#[test]
+fn buffer_length_checks() {
+    let cases: [(usize, LayerField, usize, usize); 5] = [
+        (0, LayerField::Weights, 41 * 64, 41 * 64 - 1),
+        (1, LayerField::WeightScales, 256, 252),
+        (1, LayerField::Bias, 256, 260),
+        (0, LayerField::Multipliers, 256, 0),
+        (2, LayerField::Shifts, 0, 1),
+    ];
+    for (layer, field, expected, found) in cases {
+        check(
+            |b| {
+                let l = &mut b.layers[layer];
+                let junk = leak(vec![0; found]);
+                match field {
+                    LayerField::Weights => l.weights = junk,
+                    LayerField::WeightScales => l.weight_scales = junk,
+                    LayerField::Bias => l.bias = junk,
+                    LayerField::Multipliers => l.multipliers = junk,
+                    LayerField::Shifts => l.shifts = junk,
+                    _ => unreachable!(),
+                }
+            },
+            LoadError::BufferLength {
+                layer,
+                field,
+                expected,
+                found,
+            },
+        );
+    }
+    check(
+        |b| b.input.zero_points = leak(vec![0; 3]),
+        LoadError::BufferLength {
+            layer: 0,
+            field: LayerField::InputZeroPoints,
+            expected: OBS_LEN,
+            found: 3,
+        },
+    );
+}
+
+#[test]
+fn scale_checks() {
+    let mut scales = vec![0.01f32; OBS_LEN];
+    scales[5] = -2.0;
+    let negative = f32s(&scales);
+    check(
+        |b| b.input.scales = negative,
+        LoadError::BadInputScale {
+            feature: 5,
+            scale: -2.0,
+        },
+    );
+    scales[5] = f32::NAN;
+    let nan_scales = f32s(&scales);
+    // NaN != NaN, so compare that one through its words.
+    let err = {
+        let raw = RawBlob::parse(GOLDEN).unwrap();
+        let mut body = raw.body.clone();
+        body.input.scales = nan_scales;
+        let bytes = write_blob(&Body {
+            header: body.header,
+            input: body.input,
+            layers: &body.layers.kept[..],
+            metadata: body.metadata,
+        });
+        Blob::load(&bytes).unwrap_err()
+    };
+    assert_eq!(
+        err.to_string(),
+        "input feature 5 scale NaN is not positive and finite"
+    );
+}
+
+#[test]
+fn quantisation_checks() {
+    check(
+        |b| b.layers[1].output.scale = -1.0,
+        LoadError::BadOutputScale {
+            layer: 1,
+            scale: -1.0,
+        },
+    );
+    let mut ws = vec![0.01f32; 64];
+    ws[9] = 0.0;
+    let zero_scale = f32s(&ws);
+    check(
+        |b| b.layers[0].weight_scales = zero_scale,
+        LoadError::BadWeightScale {
+            layer: 0,
+            channel: 9,
+            scale: 0.0,
+        },
+    );
+    let mut ws = vec![0.01f32; 6];
+    ws[4] = 0.02;
+    let uneven = f32s(&ws);
+    check(
+        |b| b.layers[2].weight_scales = uneven,
+        LoadError::NonUniformOutputScale { channel: 4 },
+    );
+    check(
+        |b| b.layers[2].output.zero_point = 3,
+        LoadError::OutputZeroPoint { found: 3 },
+    );
+    let mut m: Vec<u8> = GOLDEN_MULTIPLIERS.with(|v| v.clone());
+    m[8..12].copy_from_slice(&(-7i32).to_le_bytes());
+    let neg = leak(m);
+    check(
+        |b| b.layers[0].multipliers = neg,
+        LoadError::MultiplierOutOfRange {
+            layer: 0,
+            channel: 2,
+            found: -7,
+        },
+    );
+    let mut s = vec![0xffu8; 64];
+    s[63] = 31;
+    let big_shift = leak(s);
+    check(
+        |b| b.layers[1].shifts = big_shift,
+        LoadError::ShiftOutOfRange {
+            layer: 1,
+            channel: 63,
+            found: 31,
+        },
+    );
+}
+
+thread_local! {
+    static GOLDEN_MULTIPLIERS: Vec<u8> = RawBlob::parse(GOLDEN).unwrap().body.layers.kept[0].multipliers.to_vec();
+}
