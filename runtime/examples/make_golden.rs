@@ -20,7 +20,8 @@ const N_VECTORS: usize = 64;
 fn main() {
     let set = ActionSet::Paper;
     let net = FloatNetwork::random(&FloatNetwork::default_shape(set), WEIGHT_SEED);
-    let qnet = quantize(&net, set, &sample_observations(CALIBRATION_SEED, 1000)).expect("default shape quantises");
+    let qnet = quantize(&net, set, &sample_observations(CALIBRATION_SEED, 1000))
+        .expect("default shape quantises");
     let bytes = qnet.to_blob(&BlobMetadata::new("golden", 0, "make_golden"));
     let blob = Blob::load(&bytes).expect("fresh blob loads");
 
@@ -45,13 +46,28 @@ fn main() {
     }
     for obs in observations {
         let q = blob.q_values(&obs);
-        let feats: Vec<String> = obs.0.iter().map(|v| format!("{:08x}", v.to_bits())).collect();
+        let feats: Vec<String> = obs
+            .0
+            .iter()
+            .map(|v| format!("{:08x}", v.to_bits()))
+            .collect();
         let qs: Vec<String> = q.raw().iter().map(|v| v.to_string()).collect();
-        writeln!(text, "{} | {} | {}", feats.join(" "), qs.join(" "), q.argmax()).unwrap();
+        writeln!(
+            text,
+            "{} | {} | {}",
+            feats.join(" "),
+            qs.join(" "),
+            q.argmax()
+        )
+        .unwrap();
     }
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
     std::fs::create_dir_all(dir).unwrap();
     std::fs::write(format!("{dir}/golden.tfdqn"), &bytes).unwrap();
     std::fs::write(format!("{dir}/golden_vectors.txt"), text).unwrap();
-    println!("wrote {} bytes, crc {:#010x}, {N_VECTORS} vectors", bytes.len(), blob.crc());
+    println!(
+        "wrote {} bytes, crc {:#010x}, {N_VECTORS} vectors",
+        bytes.len(),
+        blob.crc()
+    );
 }

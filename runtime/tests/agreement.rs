@@ -3,20 +3,28 @@
 #![cfg(feature = "std")]
 
 use runtime::build::{
-    argmax_f32, default_blob, quantize, reference, sample_observations, BlobMetadata, FloatNetwork, SplitMix64,
-    DEFAULT_SEED,
+    argmax_f32, default_blob, quantize, reference, sample_observations, BlobMetadata, FloatNetwork,
+    SplitMix64, DEFAULT_SEED,
 };
 use runtime::{ActionSet, Blob, Observation, OBS_LEN};
 
 /// Fraction of `observations` where the blob and the float network pick the
 /// same action; also checks every accumulator against the reference.
-fn agreement(net: &FloatNetwork, qnet: &runtime::build::QuantNetwork, observations: &[Observation]) -> f64 {
+fn agreement(
+    net: &FloatNetwork,
+    qnet: &runtime::build::QuantNetwork,
+    observations: &[Observation],
+) -> f64 {
     let bytes = qnet.to_blob(&BlobMetadata::new("test", 0, "test"));
     let blob = Blob::load(&bytes).unwrap();
     let mut agree = 0usize;
     for obs in observations {
         let q = blob.q_values(obs);
-        assert_eq!(q.raw(), &reference::q_values(qnet, &obs.0)[..], "bit-exact with the reference");
+        assert_eq!(
+            q.raw(),
+            &reference::q_values(qnet, &obs.0)[..],
+            "bit-exact with the reference"
+        );
         if q.argmax() == argmax_f32(&net.forward(&obs.0)) {
             agree += 1;
         }
@@ -48,7 +56,11 @@ fn int_and_float_actions_agree() {
     for (set, seed) in [(ActionSet::Paper, DEFAULT_SEED), (ActionSet::WithHold, 11)] {
         let (net, qnet, _) = default_blob(set, seed);
         // A seed disjoint from the calibration set's.
-        let encoded = agreement(&net, &qnet, &sample_observations(seed.wrapping_mul(31) + 5, 10_000));
+        let encoded = agreement(
+            &net,
+            &qnet,
+            &sample_observations(seed.wrapping_mul(31) + 5, 10_000),
+        );
         let uniform_calibration = uniform_observations(seed + 1, 2000);
         let qnet_u = quantize(&net, set, &uniform_calibration).unwrap();
         let uniform = agreement(&net, &qnet_u, &uniform_observations(seed + 2, 10_000));
@@ -57,8 +69,14 @@ fn int_and_float_actions_agree() {
             100.0 * encoded,
             100.0 * uniform
         );
-        assert!(encoded >= 0.98, "{set:?}: agreement on encoded perceptions {encoded}");
-        assert!(uniform >= 0.985, "{set:?}: agreement on uniform observations {uniform}");
+        assert!(
+            encoded >= 0.98,
+            "{set:?}: agreement on encoded perceptions {encoded}"
+        );
+        assert!(
+            uniform >= 0.985,
+            "{set:?}: agreement on uniform observations {uniform}"
+        );
     }
 }
 
@@ -77,5 +95,8 @@ fn dequantised_q_values_are_close_to_float() {
         }
     }
     println!("max |q_int - q_float| = {worst}, max |q_float| = {spread}");
-    assert!(worst < 0.06 * spread, "error {worst} against a range of {spread}");
+    assert!(
+        worst < 0.06 * spread,
+        "error {worst} against a range of {spread}"
+    );
 }

@@ -28,7 +28,10 @@ fn vectors() -> Vec<Vector> {
             obs.copy_from_slice(&feats);
             Vector {
                 obs: Observation(obs),
-                q: parts[1].split_whitespace().map(|v| v.parse().unwrap()).collect(),
+                q: parts[1]
+                    .split_whitespace()
+                    .map(|v| v.parse().unwrap())
+                    .collect(),
                 action: parts[2].parse().unwrap(),
             }
         })
@@ -43,8 +46,15 @@ fn golden_blob_loads_with_the_expected_header() {
     assert_eq!(h.version, wire::FORMAT_VERSION);
     assert_eq!(h.spec_id, OBS_SPEC_ID);
     assert_eq!(blob.action_set(), ActionSet::Paper);
-    let shapes: Vec<(usize, usize, bool)> = blob.layers().iter().map(|l| (l.in_len(), l.out_len(), l.relu())).collect();
-    assert_eq!(shapes, [(OBS_LEN, 64, true), (64, 64, true), (64, 6, false)]);
+    let shapes: Vec<(usize, usize, bool)> = blob
+        .layers()
+        .iter()
+        .map(|l| (l.in_len(), l.out_len(), l.relu()))
+        .collect();
+    assert_eq!(
+        shapes,
+        [(OBS_LEN, 64, true), (64, 64, true), (64, 6, false)]
+    );
     assert_eq!(blob.metadata().scenario, "golden");
     assert_eq!(blob.crc(), 0x6c58_7722);
     assert_eq!(blob.len_bytes(), 9112);
@@ -65,7 +75,10 @@ fn golden_blob_starts_with_the_documented_bytes() {
     // The CRC trailer covers everything before it.
     let raw = RawBlob::parse(GOLDEN).unwrap();
     assert_eq!(raw.body_len + wire::CRC_LEN, GOLDEN.len());
-    assert_eq!(raw.stored_crc, wire::CRC32.checksum(&GOLDEN[..raw.body_len]));
+    assert_eq!(
+        raw.stored_crc,
+        wire::CRC32.checksum(&GOLDEN[..raw.body_len])
+    );
 }
 
 #[test]
@@ -94,5 +107,8 @@ fn builder_reproduces_the_golden_blob() {
     let net = FloatNetwork::random(&FloatNetwork::default_shape(ActionSet::Paper), 0x601d);
     let qnet = quantize(&net, ActionSet::Paper, &sample_observations(0xca11, 1000)).unwrap();
     let bytes = qnet.to_blob(&BlobMetadata::new("golden", 0, "make_golden"));
-    assert!(bytes == GOLDEN, "the builder's output changed; if on purpose, rerun make_golden");
+    assert!(
+        bytes == GOLDEN,
+        "the builder's output changed; if on purpose, rerun make_golden"
+    );
 }
