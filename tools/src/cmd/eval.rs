@@ -1,0 +1,135 @@
+//! `tfdqn eval`: the paper's metrics for one policy on one scenario.
+
+use anyhow::Context;
+use serde_json::json;
+use world::metrics::{EpisodeMetrics, Stat, Summary};
+use world::{Scenario, World};
+
+use crate::output;
+use crate::policies;
+
+/// Arguments of `tfdqn eval`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A shipped scenario name (see `tfdqn scenarios`) or a path to a TOML file.
+    #[arg(long)]
+    pub scenario: String,
+    /// `random`, `greedy`, `lookahead`, or a path to a `.tfdqn` policy blob.
+    #[arg(long)]
+    pub policy: String,
+    /// Number of evaluation episodes.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u64,
+    /// Seed; episode seeds derive from it, disjoint from training seeds.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Also write the results as JSON to FILE, or to standard output with `-`.
+    #[arg(long, value_name = "FILE|-")]
+    pub json: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The outcome of one evaluation.
+pub struct Evaluation {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The policy's name.
+    pub policy: String,
+    /// Per-episode metrics.
+    pub episodes: Vec<EpisodeMetrics>,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// Evaluate a policy argument on a scenario argument.
+pub fn evaluate(scenario_arg: &str, policy_arg: &str, episodes: u64, seed: u64, quiet: bool) -> anyhow::Result<Evaluation> {
+    anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
+    let scenario = Scenario::load(scenario_arg)?;
+    let mut policy = policies::from_arg(policy_arg, &scenario, seed)?;
+    let mut world = World::new(scenario.clone());
+    let bar = output::progress(episodes, quiet, &format!("eval {} on {}", policy.name(), scenario.name));
+    let eps = world::eval::evaluate(&mut world, policy.as_mut(), episodes, seed, |k| bar.set_position(k));
+    bar.finish_and_clear();
+    Ok(Evaluation { scenario, policy: policy.name(), episodes: eps, seed })
+}
+
+fn stat_json(s: &Stat) -> serde_json::Value {
+    json!({ "mean": s.mean, "ci95": s.ci95 })
+}
+
+impl Evaluation {
+    /// The summary over episodes.
+    pub fn summary(&self) -> Summary {
+        Summary::of(&self.episodes)
+    }
+
+    /// The JSON object `eval --json` writes.
+    pub fn to_json(&self) -> serde_json::Value {
+        let s = self.summary();
+        json!({
+            "scenario": self.scenario.name,
+            "scenario_source": self.scenario.source,
+            "policy": self.policy,
+            "episodes": s.episodes,
+            "seed": self.seed,
+            "t_max": self.scenario.t_max,
+            "avg_distance": s.avg_distance_m.mean,
+            "avg_visible_steps": s.visible_steps.mean,
+            "avg_reward": s.reward.mean,
+            "collision_episodes": s.collision_episodes,
+            "avg_occluded_steps": s.occluded_steps.mean,
+            "avg_longest_loss": s.longest_loss.mean,
+            "avg_first_sight": s.first_sight.mean,
+            "avg_shield_interventions": s.shield_interventions.mean,
+            "ci95": {
+                "avg_distance": s.avg_distance_m.ci95,
+                "avg_visible_steps": s.visible_steps.ci95,
+                "avg_reward": s.reward.ci95,
+                "avg_occluded_steps": s.occluded_steps.ci95,
+                "avg_longest_loss": s.longest_loss.ci95,
+            },
+            "stats": {
+                "avg_distance": stat_json(&s.avg_distance_m),
+                "visible_steps": stat_json(&s.visible_steps),
+                "reward": stat_json(&s.reward),
+            },
+        })
+    }
+
+    /// The table `eval` prints.
+    pub fn table(&self) -> String {
+        let s = self.summary();
+        let row = |name: &str, st: &Stat, unit: &str| format!("  {name:<22} {:>10.2} ± {:<8.2} {unit}\n", st.mean, st.ci95);
+        let mut out = format!(
+            "{} on {} — {} episodes, seed {}, t_max {}\n",
+            self.policy, self.scenario.name, s.episodes, self.seed, self.scenario.t_max
+        );
+        out += &row("visible steps", &s.visible_steps, &format!("of {}", self.scenario.t_max));
+        out += &row("avg distance", &s.avg_distance_m, "m");
+        out += &row("reward", &s.reward, "");
+        out += &row("occluded steps", &s.occluded_steps, "");
+        out += &row("longest loss", &s.longest_loss, "steps");
+        out += &row("first sight", &s.first_sight, "step");
+        if s.shield_interventions.mean > 0.0 {
+            out += &row("shield interventions", &s.shield_interventions, "");
+        }
+        out += &format!("  {:<22} {:>10} of {}\n", "collision episodes", s.collision_episodes, s.episodes);
+        out
+    }
+}
+
+/// Run `tfdqn eval`.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let e = evaluate(&args.scenario, &args.policy, args.episodes, args.seed, args.quiet)?;
+    match args.json.as_deref() {
+        Some("-") => output::write_json("-", &e.to_json())?,
+        Some(path) => {
+            print!("{}", e.table());
+            output::write_json(path, &e.to_json()).with_context(|| format!("writing {path}"))?;
+        }
+        None => print!("{}", e.table()),
+    }
+    Ok(())
+}

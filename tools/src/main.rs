@@ -1,0 +1,83 @@
+//! `tfdqn`: train, evaluate, inspect and fly TF-DQN tracking policies.
+//!
+//! One binary, one subcommand per job. Each subcommand lives in its own file
+//! under `cmd/`; shared pieces (policy lookup, output files, tables) have
+//! their own modules.
+
+mod cmd;
+mod output;
+mod policies;
+mod viz;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// TF-DQN UAV target tracking: world model, trainer, integer runtime and SITL.
+#[derive(Parser, Debug)]
+#[command(name = "tfdqn", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Evaluate the baselines (and any shipped policies) on paper-n3 and say what comes next.
+    Demo(cmd::demo::Args),
+    /// Evaluate a policy on a scenario: the paper's metrics with 95 % intervals.
+    Eval(cmd::eval::Args),
+    /// List the shipped scenarios.
+    Scenarios(cmd::scenarios::Args),
+    /// Print a policy blob's header, layers, quantisation and CRC.
+    Inspect(cmd::inspect::Args),
+    /// Train a Q-network on a scenario (from scratch, `--init` to fine-tune, `--resume` to continue), export and evaluate it.
+    Train(Box<cmd::train::Args>),
+    /// Export a run or checkpoint to a flash-ready int8 `.tfdqn` blob, with its agreement report.
+    Export(cmd::export::Args),
+    /// Train and evaluate all six rows of the paper's Table II; write table.md and table.json.
+    Reproduce(cmd::reproduce::Args),
+    /// Benchmarks that print figures.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// Training curves and trajectory plots, as PNG or SVG.
+    #[command(subcommand)]
+    Plot(cmd::plot::Command),
+    /// Write one self-contained HTML page that plays an episode.
+    Replay(cmd::replay::Args),
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Environment steps per second on one core (reset, step, reward, visibility, sense).
+    World(cmd::bench_world::Args),
+    /// Integer-inference decisions per second and MACs per decision for the default network.
+    Runtime(cmd::bench_runtime::Args),
+    /// Training throughput: environment steps per second with learning on, default config.
+    Train(cmd::bench_train::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::Scenarios(a) => cmd::scenarios::run(a),
+        Command::Inspect(a) => cmd::inspect::run(a),
+        Command::Bench(BenchCommand::World(a)) => cmd::bench_world::run(a),
+        Command::Bench(BenchCommand::Runtime(a)) => cmd::bench_runtime::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Export(a) => cmd::export::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
+        Command::Bench(BenchCommand::Train(a)) => cmd::bench_train::run(a),
+        Command::Plot(p) => cmd::plot::run(p),
+        Command::Replay(a) => cmd::replay::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,32 @@
+//! Turning a `--policy` argument into a policy.
+
+use anyhow::{bail, Context};
+use world::policy::{Greedy, Lookahead, Policy, RandomPolicy};
+use world::Scenario;
+
+/// The names `--policy` accepts besides a `.tfdqn` path.
+pub const BASELINES: [&str; 3] = ["random", "greedy", "lookahead"];
+
+/// `random`, `greedy`, `lookahead`, or a path to a `.tfdqn` blob (flown
+/// through the runtime's integer path).
+pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
+    match arg {
+        "random" => Ok(Box::new(RandomPolicy::new(seed))),
+        "greedy" => Ok(Box::new(Greedy::new())),
+        "lookahead" => Ok(Box::new(Lookahead::new(
+            scenario.roads.clone(),
+            scenario.reward.clone(),
+            0.5 * (scenario.target.speed_min + scenario.target.speed_max),
+            3,
+        ))),
+        path if path.ends_with(".tfdqn") => {
+            let policy = trainer::blob_policy::BlobPolicy::from_file(std::path::Path::new(path))
+                .with_context(|| format!("cannot load policy {path}"))?;
+            Ok(Box::new(policy))
+        }
+        other => bail!(
+            "unknown policy `{other}`: give one of {} or a path to a .tfdqn file",
+            BASELINES.join(", ")
+        ),
+    }
+}
