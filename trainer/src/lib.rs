@@ -9,17 +9,21 @@
 //! - [`dqn`]: the learner and the lockstep acting loop;
 //! - [`checkpoint`]: atomic, verified checkpoints and exact resume;
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
-//! - [`export`]: int8 export with calibration and the agreement report.
+//! - [`export`]: int8 export with calibration and the agreement report;
+//! - [`perception`]: the world's `Sensed` as the runtime's `Perception`;
+//! - [`blob_policy`]: a `.tfdqn` blob as a `world::policy::Policy`, flown
+//!   through the runtime's integer path.
 //!
 //! Architecture invariant: the trainer never encodes an observation itself;
 //! it calls `runtime::encode`, the function the firmware calls.
 
+pub mod blob_policy;
 pub mod checkpoint;
 pub mod config;
 pub mod dqn;
 pub mod envs;
 pub mod export;
 pub mod net;
+pub mod perception;
 pub mod replay;
 pub mod run;
-mod sense_shim;

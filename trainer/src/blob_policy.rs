@@ -1,0 +1,135 @@
+//! A `.tfdqn` blob flying in the simulator through the runtime's integer
+//! path: the exact code that would run on the flight controller.
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use runtime::{Agent, Blob};
+use world::policy::{Policy, PolicyCounters};
+use world::{Action, Sensed};
+
+use crate::perception::perceive;
+
+/// A policy that decides with a validated blob, the shield on by default.
+pub struct BlobPolicy {
+    name: String,
+    agent: Agent<'static>,
+}
+
+impl BlobPolicy {
+    /// Reads and validates the blob at `path`.
+    ///
+    /// The bytes are leaked to get the `'static` lifetime a flashed blob has:
+    /// one allocation per loaded policy, for the life of the process, so
+    /// decisions borrow the weights exactly as the firmware does.
+    pub fn from_file(path: &Path) -> anyhow::Result<BlobPolicy> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        BlobPolicy::from_bytes(&name, Box::leak(bytes.into_boxed_slice()))
+    }
+
+    /// A policy over blob bytes that already live for the whole program.
+    pub fn from_bytes(name: &str, bytes: &'static [u8]) -> anyhow::Result<BlobPolicy> {
+        let blob = Blob::load(bytes).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        Ok(BlobPolicy {
+            name: name.to_owned(),
+            agent: Agent::new(blob),
+        })
+    }
+
+    /// Turns the action shield on (the default) or off.
+    pub fn with_shield(mut self, on: bool) -> BlobPolicy {
+        self.agent.set_shield(on);
+        self
+    }
+
+    /// The validated blob.
+    pub fn blob(&self) -> &Blob<'static> {
+        self.agent.blob()
+    }
+}
+
+impl Policy for BlobPolicy {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn reset(&mut self, _episode_seed: u64) {
+        // The runtime is deterministic; only its memory needs clearing.
+        self.agent.reset();
+    }
+
+    fn act(&mut self, sensed: &Sensed<'_>) -> Action {
+        let decision = self.agent.step(&perceive(sensed));
+        // Both enums share their indices; `hold` is only chosen when the
+        // vehicle offers it, and the world treats any other surplus move as
+        // its own rules say.
+        Action::from_index(decision.action.index()).unwrap_or(Action::North)
+    }
+
+    fn counters(&self) -> PolicyCounters {
+        PolicyCounters {
+            shield_interventions: u64::from(self.agent.shield_interventions()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use runtime::build::{default_blob, DEFAULT_SEED};
+    use runtime::ActionSet;
+    use world::{Scenario, World};
+
+    fn policy() -> BlobPolicy {
+        let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+        BlobPolicy::from_bytes("random.tfdqn", Box::leak(bytes.into_boxed_slice())).unwrap()
+    }
+
+    #[test]
+    fn flies_an_episode_deterministically() {
+        let mut world = World::new(Scenario::load("paper-n5").unwrap());
+        let run = |p: &mut BlobPolicy, world: &mut World| {
+            let m = world::eval::run_episode(world, p, 11, None);
+            (format!("{m:?}"), p.counters())
+        };
+        let mut a = policy();
+        let first = run(&mut a, &mut world);
+        let second = run(&mut a, &mut world);
+        assert_eq!(first, second, "same seed, same flight");
+        assert_eq!(a.name(), "random.tfdqn");
+    }
+
+    #[test]
+    fn the_shield_changes_random_weights_moves() {
+        let mut world = World::new(Scenario::load("paper-n7").unwrap());
+        let mut shielded = policy();
+        let mut bare = policy().with_shield(false);
+        let mut interventions = 0;
+        for seed in 0..5 {
+            world::eval::run_episode(&mut world, &mut shielded, seed, None);
+            interventions += shielded.counters().shield_interventions;
+            world::eval::run_episode(&mut world, &mut bare, seed, None);
+            assert_eq!(bare.counters().shield_interventions, 0);
+        }
+        // A random network runs into walls and edges; the shield must catch some.
+        assert!(interventions > 0);
+    }
+
+    #[test]
+    fn a_corrupt_file_is_refused_in_words() {
+        let dir = std::env::temp_dir().join(format!("tfdqn-blob-policy-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.tfdqn");
+        let (_, _, mut bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+        bytes[100] ^= 1;
+        std::fs::write(&path, &bytes).unwrap();
+        let err = BlobPolicy::from_file(&path).err().unwrap().to_string();
+        assert!(err.contains("bad.tfdqn") && err.contains("CRC"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
