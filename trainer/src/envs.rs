@@ -10,7 +10,7 @@
 use runtime::{encode, ActionMask, ActionSet, Tracker, OBS_LEN};
 use world::{Action, Scenario, World};
 
-use crate::sense_shim::perceive;
+use crate::perception::perceive;
 
 /// One environment: a world and the agent-side memory that goes with it.
 #[derive(Clone, Debug)]
