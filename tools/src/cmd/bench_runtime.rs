@@ -1,0 +1,107 @@
+//! `tfdqn bench runtime [--json -]`: decisions per second and
+//! multiply-accumulates per decision of the default network, on this host.
+//!
+//! Wall-clock figures are noisy on a shared machine; the repeatable cost
+//! figure is instructions per multiply-accumulate, measured with callgrind by
+//! `runtime/bench/callgrind.sh`.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use runtime::build::{default_blob, sample_perceptions, DEFAULT_SEED};
+use runtime::{ActionSet, Agent, Blob, QValues, MAX_WIDTH};
+use serde_json::json;
+
+/// Arguments of `tfdqn bench runtime`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Decisions to time in each loop.
+    #[arg(long, default_value_t = 200_000)]
+    pub decisions: u64,
+    /// Benchmark the seven-action network (with `hold`) instead of the paper's six.
+    #[arg(long)]
+    pub hold: bool,
+    /// Also write the figures as JSON: `-` for standard output (then the text
+    /// is left out), or a file path.
+    #[arg(long)]
+    pub json: Option<String>,
+}
+
+/// Runs `tfdqn bench runtime`.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let set = if args.hold {
+        ActionSet::WithHold
+    } else {
+        ActionSet::Paper
+    };
+    let (_, _, bytes) = default_blob(set, DEFAULT_SEED);
+    let blob = Blob::load(&bytes).map_err(|e| anyhow::anyhow!("default blob: {e}"))?;
+    let samples = sample_perceptions(0xbe7c, 1024);
+    let n = args.decisions.max(1);
+
+    // The forward pass alone, on pre-encoded observations.
+    let start = Instant::now();
+    let mut sink = 0usize;
+    for i in 0..n {
+        let obs = &samples[i as usize % samples.len()].1;
+        sink = sink.wrapping_add(black_box(&blob).q_values(black_box(obs)).argmax());
+    }
+    let infer_s = start.elapsed().as_secs_f64();
+
+    // The whole tick: tracker, encoder, forward pass, shield.
+    let mut agent = Agent::new(blob.clone());
+    let start = Instant::now();
+    for i in 0..n {
+        let p = &samples[i as usize % samples.len()].0;
+        sink = sink.wrapping_add(agent.step(black_box(p)).action.index());
+    }
+    let step_s = start.elapsed().as_secs_f64();
+    black_box(sink);
+
+    let macs = blob.macs();
+    let buffers = std::mem::size_of::<[i8; MAX_WIDTH]>()
+        + std::mem::size_of::<[i16; MAX_WIDTH]>()
+        + std::mem::size_of::<QValues>();
+    let v = json!({
+        "network": blob.layers().iter().map(|l| format!("{}x{}", l.in_len(), l.out_len())).collect::<Vec<_>>(),
+        "action_set": set.name(),
+        "blob_bytes": blob.len_bytes(),
+        "params": blob.param_count(),
+        "macs_per_decision": macs,
+        "decisions": n,
+        "inference_decisions_per_s": n as f64 / infer_s,
+        "inference_ns_per_decision": infer_s * 1e9 / n as f64,
+        "agent_steps_per_s": n as f64 / step_s,
+        "agent_ns_per_step": step_s * 1e9 / n as f64,
+        "inference_buffer_bytes": buffers,
+        "perception_bytes": std::mem::size_of::<runtime::Perception>(),
+        "blob_view_bytes": std::mem::size_of::<Blob<'static>>(),
+        "agent_bytes": std::mem::size_of::<Agent<'static>>(),
+    });
+    if args.json.as_deref() != Some("-") {
+        println!(
+            "default network {} ({}), blob {} bytes, {} parameters",
+            v["network"], v["action_set"], v["blob_bytes"], v["params"]
+        );
+        println!("{macs} multiply-accumulates per decision");
+        println!(
+            "forward pass: {:.0} decisions/s ({:.0} ns each, {:.2} ns per MAC)",
+            n as f64 / infer_s,
+            infer_s * 1e9 / n as f64,
+            infer_s * 1e9 / n as f64 / macs as f64
+        );
+        println!(
+            "whole tick (tracker, encode, forward, shield): {:.0} steps/s ({:.0} ns each)",
+            n as f64 / step_s,
+            step_s * 1e9 / n as f64
+        );
+        println!(
+            "inference buffers {buffers} bytes; Perception {} bytes, Blob view {} bytes, Agent {} bytes",
+            v["perception_bytes"], v["blob_view_bytes"], v["agent_bytes"]
+        );
+    }
+    if let Some(dest) = args.json.as_deref() {
+        crate::output::write_json(dest, &v)?;
+    }
+    Ok(())
+}
