@@ -93,3 +93,30 @@ fn demo_runs() {
         assert!(out.contains(policy), "{out}");
     }
 }
+
+#[test]
+fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
+    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/../runtime/tests/data/golden.tfdqn");
+    let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
+        "eval", "--scenario", "paper-n3", "--policy", golden, "--episodes", "2", "--json", "-", "--quiet",
+    ]))
+    .unwrap();
+    assert_eq!(v["policy"], "golden.tfdqn");
+    assert_eq!(v["episodes"], 2);
+
+    let dir = scratch_dir("corrupt_blob");
+    let bad = dir.join("corrupt.tfdqn");
+    let mut bytes = std::fs::read(golden).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x10;
+    std::fs::write(&bad, &bytes).unwrap();
+    let err = tfdqn_err(&["eval", "--scenario", "paper-n3", "--policy", bad.to_str().unwrap(), "--episodes", "1"]);
+    assert!(err.contains("corrupt.tfdqn") && err.contains("CRC"), "{err}");
+
+    // A six-move blob cannot fly a scenario that offers `hold` as a seventh.
+    let hold = dir.join("hold.toml");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper-n3.toml")).unwrap();
+    std::fs::write(&hold, text.replace("hold_action = false", "hold_action = true")).unwrap();
+    let err = tfdqn_err(&["eval", "--scenario", hold.to_str().unwrap(), "--policy", golden, "--episodes", "1"]);
+    assert!(err.contains("6 moves") && err.contains("offers 7"), "{err}");
+}
