@@ -11,7 +11,10 @@ use std::process::{Command, Output};
 /// never passes without having run the binary.
 pub fn tfdqn_bin() -> PathBuf {
     let exe = std::env::current_exe().expect("the test knows its own path");
-    let profile_dir = exe.parent().and_then(|deps| deps.parent()).expect("target/<profile>/deps/<test>");
+    let profile_dir = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .expect("target/<profile>/deps/<test>");
     let bin = profile_dir.join(format!("tfdqn{}", std::env::consts::EXE_SUFFIX));
     assert!(
         bin.exists(),
@@ -23,7 +26,10 @@ pub fn tfdqn_bin() -> PathBuf {
 
 /// Run `tfdqn` with `args`.
 pub fn tfdqn(args: &[&str]) -> Output {
-    Command::new(tfdqn_bin()).args(args).output().expect("tfdqn runs")
+    Command::new(tfdqn_bin())
+        .args(args)
+        .output()
+        .expect("tfdqn runs")
 }
 
 /// Run `tfdqn` and demand success; returns standard output.

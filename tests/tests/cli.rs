@@ -5,14 +5,37 @@ use tfdqn_tests::{scratch_dir, tfdqn_err, tfdqn_ok};
 #[test]
 fn scenarios_lists_every_shipped_scenario() {
     let out = tfdqn_ok(&["scenarios"]);
-    for name in ["paper-n3", "paper-n5", "paper-n7", "authors-sim", "random-n5", "urban-hard"] {
-        assert!(out.lines().any(|l| l.starts_with(name)), "{name} missing from:\n{out}");
+    for name in [
+        "paper-n3",
+        "paper-n5",
+        "paper-n7",
+        "authors-sim",
+        "random-n5",
+        "urban-hard",
+    ] {
+        assert!(
+            out.lines().any(|l| l.starts_with(name)),
+            "{name} missing from:\n{out}"
+        );
     }
 }
 
 #[test]
 fn eval_json_has_the_promised_fields_and_repeats_exactly() {
-    let args = ["eval", "--scenario", "paper-n3", "--policy", "greedy", "--episodes", "3", "--seed", "7", "--json", "-", "--quiet"];
+    let args = [
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "3",
+        "--seed",
+        "7",
+        "--json",
+        "-",
+        "--quiet",
+    ];
     let a = tfdqn_ok(&args);
     let b = tfdqn_ok(&args);
     assert_eq!(a, b, "same command, same figures");
@@ -36,8 +59,24 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
     assert_eq!(v["episodes"], 3);
     assert_eq!(v["t_max"], 500);
     let visible = v["avg_visible_steps"].as_f64().unwrap();
-    assert!(visible > 50.0 && visible <= 500.0, "greedy sees the target: {visible}");
-    let other = tfdqn_ok(&["eval", "--scenario", "paper-n3", "--policy", "greedy", "--episodes", "3", "--seed", "8", "--json", "-", "--quiet"]);
+    assert!(
+        visible > 50.0 && visible <= 500.0,
+        "greedy sees the target: {visible}"
+    );
+    let other = tfdqn_ok(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "3",
+        "--seed",
+        "8",
+        "--json",
+        "-",
+        "--quiet",
+    ]);
     assert_ne!(a, other, "another seed, other episodes");
 }
 
@@ -46,41 +85,114 @@ fn eval_writes_a_json_file_and_prints_the_table() {
     let dir = scratch_dir("eval_json_file");
     let path = dir.join("out.json");
     let out = tfdqn_ok(&[
-        "eval", "--scenario", "paper-n5", "--policy", "random", "--episodes", "2", "--json", path.to_str().unwrap(), "--quiet",
+        "eval",
+        "--scenario",
+        "paper-n5",
+        "--policy",
+        "random",
+        "--episodes",
+        "2",
+        "--json",
+        path.to_str().unwrap(),
+        "--quiet",
     ]);
     assert!(out.contains("visible steps"), "{out}");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     assert_eq!(v["policy"], "random");
-    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(leftovers.len(), 1, "no temporary files left: {leftovers:?}");
 }
 
 #[test]
 fn bad_inputs_are_clear_errors() {
-    let err = tfdqn_err(&["eval", "--scenario", "no-such-scenario", "--policy", "greedy", "--episodes", "1"]);
-    assert!(err.contains("no-such-scenario") && err.contains("paper-n3"), "{err}");
-    let err = tfdqn_err(&["eval", "--scenario", "paper-n3", "--policy", "smart", "--episodes", "1"]);
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        "no-such-scenario",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "1",
+    ]);
+    assert!(
+        err.contains("no-such-scenario") && err.contains("paper-n3"),
+        "{err}"
+    );
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "smart",
+        "--episodes",
+        "1",
+    ]);
     assert!(err.contains("unknown policy `smart`"), "{err}");
-    let err = tfdqn_err(&["eval", "--scenario", "paper-n3", "--policy", "missing.tfdqn", "--episodes", "1"]);
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "missing.tfdqn",
+        "--episodes",
+        "1",
+    ]);
     assert!(err.contains("missing.tfdqn"), "{err}");
 
     let dir = scratch_dir("bad_scenario");
     let bad = dir.join("bad.toml");
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper-n3.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-n3.toml"
+    ))
+    .unwrap();
     std::fs::write(&bad, text.replace("n_levels = 8", "n_levels = 0")).unwrap();
-    let err = tfdqn_err(&["eval", "--scenario", bad.to_str().unwrap(), "--policy", "greedy", "--episodes", "1"]);
-    assert!(err.contains("bad.toml") && err.contains("uav.n_levels") && err.contains("out of range"), "{err}");
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        bad.to_str().unwrap(),
+        "--policy",
+        "greedy",
+        "--episodes",
+        "1",
+    ]);
+    assert!(
+        err.contains("bad.toml") && err.contains("uav.n_levels") && err.contains("out of range"),
+        "{err}"
+    );
 
     let err = tfdqn_err(&[
-        "eval", "--scenario", "paper-n3", "--policy", "greedy", "--episodes", "1", "--json", "/nonexistent-dir/x.json", "--quiet",
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "1",
+        "--json",
+        "/nonexistent-dir/x.json",
+        "--quiet",
     ]);
     assert!(err.contains("/nonexistent-dir/x.json"), "{err}");
 }
 
 #[test]
 fn bench_world_prints_figures() {
-    let v: serde_json::Value =
-        serde_json::from_str(&tfdqn_ok(&["bench", "world", "--scenario", "paper-n7", "--steps", "200000", "--json", "-"])).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
+        "bench",
+        "world",
+        "--scenario",
+        "paper-n7",
+        "--steps",
+        "200000",
+        "--json",
+        "-",
+    ]))
+    .unwrap();
     assert_eq!(v["steps"], 200_000);
     assert!(v["steps_per_second"].as_f64().unwrap() > 0.0);
     assert!(v["episodes"].as_u64().unwrap() >= 200_000 / 500);
@@ -96,9 +208,21 @@ fn demo_runs() {
 
 #[test]
 fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
-    let golden = concat!(env!("CARGO_MANIFEST_DIR"), "/../runtime/tests/data/golden.tfdqn");
+    let golden = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../runtime/tests/data/golden.tfdqn"
+    );
     let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
-        "eval", "--scenario", "paper-n3", "--policy", golden, "--episodes", "2", "--json", "-", "--quiet",
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        golden,
+        "--episodes",
+        "2",
+        "--json",
+        "-",
+        "--quiet",
     ]))
     .unwrap();
     assert_eq!(v["policy"], "golden.tfdqn");
@@ -110,13 +234,40 @@ fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x10;
     std::fs::write(&bad, &bytes).unwrap();
-    let err = tfdqn_err(&["eval", "--scenario", "paper-n3", "--policy", bad.to_str().unwrap(), "--episodes", "1"]);
-    assert!(err.contains("corrupt.tfdqn") && err.contains("CRC"), "{err}");
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        bad.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    assert!(
+        err.contains("corrupt.tfdqn") && err.contains("CRC"),
+        "{err}"
+    );
 
     // A six-move blob cannot fly a scenario that offers `hold` as a seventh.
     let hold = dir.join("hold.toml");
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper-n3.toml")).unwrap();
-    std::fs::write(&hold, text.replace("hold_action = false", "hold_action = true")).unwrap();
-    let err = tfdqn_err(&["eval", "--scenario", hold.to_str().unwrap(), "--policy", golden, "--episodes", "1"]);
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-n3.toml"
+    ))
+    .unwrap();
+    std::fs::write(
+        &hold,
+        text.replace("hold_action = false", "hold_action = true"),
+    )
+    .unwrap();
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        hold.to_str().unwrap(),
+        "--policy",
+        golden,
+        "--episodes",
+        "1",
+    ]);
     assert!(err.contains("6 moves") && err.contains("offers 7"), "{err}");
 }

@@ -22,7 +22,8 @@ pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box
         path if path.ends_with(".tfdqn") => {
             let policy = trainer::blob_policy::BlobPolicy::from_file(std::path::Path::new(path))
                 .with_context(|| format!("cannot load policy {path}"))?;
-            let (blob_moves, scenario_moves) = (policy.blob().action_set().len(), scenario.uav.n_actions());
+            let (blob_moves, scenario_moves) =
+                (policy.blob().action_set().len(), scenario.uav.n_actions());
             if blob_moves != scenario_moves {
                 bail!(
                     "policy {path} was made for {blob_moves} moves ({}), but scenario {} offers {scenario_moves}",

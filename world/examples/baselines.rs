@@ -20,7 +20,12 @@ fn main() {
     let mut policies: Vec<Box<dyn Policy>> = vec![
         Box::new(RandomPolicy::new(0)),
         Box::new(Greedy::new()),
-        Box::new(Lookahead::new(scenario.roads.clone(), scenario.reward.clone(), 1.0, 3)),
+        Box::new(Lookahead::new(
+            scenario.roads.clone(),
+            scenario.reward.clone(),
+            1.0,
+            3,
+        )),
     ];
     for p in &mut policies {
         let start = std::time::Instant::now();

@@ -34,7 +34,11 @@ fn main() {
             let _ = world.step(world::Action::Up);
             let t = world.target_position();
             ticks += 1;
-            if world.obstacles().iter().any(|c| (t.xy() - c.center).norm() <= c.radius_m) {
+            if world
+                .obstacles()
+                .iter()
+                .any(|c| (t.xy() - c.center).norm() <= c.radius_m)
+            {
                 hidden += 1;
             }
         }

@@ -56,12 +56,23 @@ pub struct World {
 impl World {
     /// A world for `scenario`, reset with seed 0.
     pub fn new(scenario: Scenario) -> World {
-        let placeholder_target = Target { from: 0, to: 0, edge: 0, along_m: 0.0, speed: 0.0, hold_left: 0 };
+        let placeholder_target = Target {
+            from: 0,
+            to: 0,
+            edge: 0,
+            along_m: 0.0,
+            speed: 0.0,
+            hold_left: 0,
+        };
         let mut w = World {
             layout: Vec::with_capacity(scenario.max_obstacles()),
             obstacles_now: Vec::with_capacity(scenario.max_obstacles()),
             any_dynamic: false,
-            uav: Uav { x_m: 0.0, y_m: 0.0, level: 0 },
+            uav: Uav {
+                x_m: 0.0,
+                y_m: 0.0,
+                level: 0,
+            },
             target: placeholder_target,
             tick: 0,
             t_nv: 0,
@@ -98,11 +109,16 @@ impl World {
         };
         self.any_dynamic = self.layout.iter().any(Obstacle::is_dynamic);
         self.obstacles_now.clear();
-        self.obstacles_now.extend(self.layout.iter().map(|o| o.at(0)));
+        self.obstacles_now
+            .extend(self.layout.iter().map(|o| o.at(0)));
 
         self.target = Target::new(&s.roads, start, &s.target, &mut self.target_rng);
         let p = s.roads.nodes()[start];
-        self.uav = Uav { x_m: p.x, y_m: p.y, level: s.start_level };
+        self.uav = Uav {
+            x_m: p.x,
+            y_m: p.y,
+            level: s.start_level,
+        };
         self.tick = 0;
         self.t_nv = 0;
         self.done = false;
@@ -121,7 +137,12 @@ impl World {
     /// move, then Algorithm 1 scores the new state.
     pub fn step(&mut self, action: Action) -> StepOutcome {
         if self.done {
-            return StepOutcome { reward: 0.0, branch: RewardBranch::NotVisible, visible: false, done: true };
+            return StepOutcome {
+                reward: 0.0,
+                branch: RewardBranch::NotVisible,
+                visible: false,
+                done: true,
+            };
         }
         let s = &self.scenario;
         self.uav = self.uav.apply(action, &s.uav, s.side_m);
@@ -139,14 +160,23 @@ impl World {
         self.detection = self.detect(&facts);
         self.done = self.tick >= self.scenario.t_max
             || (facts.collided && self.scenario.on_collision == CollisionMode::End);
-        StepOutcome { reward, branch, visible, done: self.done }
+        StepOutcome {
+            reward,
+            branch,
+            visible,
+            done: self.done,
+        }
     }
 
     fn facts(&self) -> StepFacts {
         let uav = self.uav_position();
         let target = self.target_position();
         let collided = self.obstacles_now.iter().any(|c| c.contains(&uav));
-        let occluded = !collided && self.obstacles_now.iter().any(|c| c.blocks_segment(&uav, &target));
+        let occluded = !collided
+            && self
+                .obstacles_now
+                .iter()
+                .any(|c| c.blocks_segment(&uav, &target));
         StepFacts {
             collided,
             occluded,

@@ -64,7 +64,9 @@ pub fn run_episode(
             });
         }
     }
-    world.tally().metrics(policy.counters().shield_interventions)
+    world
+        .tally()
+        .metrics(policy.counters().shield_interventions)
 }
 
 /// Evaluate `policy` for `episodes` episodes whose seeds derive from `seed`.

@@ -49,7 +49,12 @@ mod tests {
             shape: FootprintShape::Square,
         };
         // tan(30 deg) = 0.57735...
-        for (alt, expected) in [(0.0, 0.0), (10.0, 5.773_502_7), (30.0, 17.320_508), (60.0, 34.641_016)] {
+        for (alt, expected) in [
+            (0.0, 0.0),
+            (10.0, 5.773_502_7),
+            (30.0, 17.320_508),
+            (60.0, 34.641_016),
+        ] {
             assert!((fov.half_width_m(alt) - expected).abs() < 1e-6, "alt {alt}");
         }
     }
@@ -61,8 +66,14 @@ mod tests {
         let corner = Vector3::new(half * 0.9, half * 0.9, 0.0);
         let edge = Vector3::new(half * 0.99, 0.0, 0.0);
         let outside = Vector3::new(half * 1.01, 0.0, 0.0);
-        let sq = Fov { half_angle_rad: 30f64.to_radians(), shape: FootprintShape::Square };
-        let disk = Fov { shape: FootprintShape::Disk, ..sq };
+        let sq = Fov {
+            half_angle_rad: 30f64.to_radians(),
+            shape: FootprintShape::Square,
+        };
+        let disk = Fov {
+            shape: FootprintShape::Disk,
+            ..sq
+        };
         assert!(sq.covers(&uav, &corner));
         assert!(!disk.covers(&uav, &corner));
         assert!(sq.covers(&uav, &edge) && disk.covers(&uav, &edge));

@@ -120,8 +120,14 @@ mod tests {
     #[test]
     fn collision_boundaries() {
         let c = Cylinder::new(50.0, 50.0, 5.0, 30.0);
-        assert!(c.contains(&v(55.0, 50.0, 30.0)), "on the rim at the top height");
-        assert!(!c.contains(&v(55.01, 50.0, 10.0)), "just outside the radius");
+        assert!(
+            c.contains(&v(55.0, 50.0, 30.0)),
+            "on the rim at the top height"
+        );
+        assert!(
+            !c.contains(&v(55.01, 50.0, 10.0)),
+            "just outside the radius"
+        );
         assert!(!c.contains(&v(50.0, 50.0, 30.01)), "just above the top");
         assert!(c.contains(&v(53.0, 54.0, 0.0)), "distance 5 exactly");
     }

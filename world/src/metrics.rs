@@ -44,7 +44,11 @@ impl EpisodeTally {
         EpisodeMetrics {
             steps: self.steps,
             visible_steps: self.visible_steps,
-            avg_distance_m: if self.steps == 0 { 0.0 } else { self.distance_sum_m / f64::from(self.steps) },
+            avg_distance_m: if self.steps == 0 {
+                0.0
+            } else {
+                self.distance_sum_m / f64::from(self.steps)
+            },
             reward: self.reward_sum,
             collision_steps: self.collision_steps,
             occluded_steps: self.occluded_steps,
@@ -92,22 +96,29 @@ impl Stat {
     pub fn of(xs: impl Iterator<Item = f64> + Clone) -> Stat {
         let n = xs.clone().count();
         if n == 0 {
-            return Stat { mean: 0.0, ci95: 0.0 };
+            return Stat {
+                mean: 0.0,
+                ci95: 0.0,
+            };
         }
         let mean = xs.clone().sum::<f64>() / n as f64;
         if n < 2 {
             return Stat { mean, ci95: 0.0 };
         }
         let var = xs.map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
-        Stat { mean, ci95: t975(n - 1) * (var / n as f64).sqrt() }
+        Stat {
+            mean,
+            ci95: t975(n - 1) * (var / n as f64).sqrt(),
+        }
     }
 }
 
 /// The 97.5 % quantile of Student's t with `dof` degrees of freedom.
 fn t975(dof: usize) -> f64 {
     const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     match dof {
         0 => f64::INFINITY,
@@ -174,7 +185,13 @@ mod tests {
 
     #[test]
     fn tally_tracks_losses_and_first_sight() {
-        let f = StepFacts { collided: false, occluded: false, in_footprint: true, dist_xy_m: 2.0, alt_m: 10.0 };
+        let f = StepFacts {
+            collided: false,
+            occluded: false,
+            in_footprint: true,
+            dist_xy_m: 2.0,
+            alt_m: 10.0,
+        };
         let mut t = EpisodeTally::default();
         for b in [
             RewardBranch::NotVisible,

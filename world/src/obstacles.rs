@@ -20,7 +20,11 @@ pub struct Obstacle {
 impl Obstacle {
     /// A building that never moves.
     pub fn fixed(base: Cylinder) -> Obstacle {
-        Obstacle { base, moves_to: None, speed: 0.0 }
+        Obstacle {
+            base,
+            moves_to: None,
+            speed: 0.0,
+        }
     }
 
     /// Whether it moves.
@@ -31,15 +35,24 @@ impl Obstacle {
     /// The cylinder at tick `tick`: a triangle wave along the track, a pure
     /// function of time so that replays and resets need no state.
     pub fn at(&self, tick: u32) -> Cylinder {
-        let Some(end) = self.moves_to else { return self.base };
+        let Some(end) = self.moves_to else {
+            return self.base;
+        };
         let track = end - self.base.center;
         let len = track.norm();
         if len < 1e-9 || self.speed <= 0.0 {
             return self.base;
         }
         let travelled = (f64::from(tick) * self.speed) % (2.0 * len);
-        let along = if travelled <= len { travelled } else { 2.0 * len - travelled };
-        Cylinder { center: self.base.center + track * (along / len), ..self.base }
+        let along = if travelled <= len {
+            travelled
+        } else {
+            2.0 * len - travelled
+        };
+        Cylinder {
+            center: self.base.center + track * (along / len),
+            ..self.base
+        }
     }
 }
 
@@ -99,7 +112,10 @@ pub fn random_layout(
     while out.len() < spec.n {
         attempts += 1;
         if attempts > 10_000 {
-            return Err(LayoutError { placed: out.len(), wanted: spec.n });
+            return Err(LayoutError {
+                placed: out.len(),
+                wanted: spec.n,
+            });
         }
         let r = rng.range_f64(spec.radius_m.0, spec.radius_m.1);
         let h = rng.range_f64(spec.height_m.0, spec.height_m.1);
@@ -116,9 +132,17 @@ pub fn random_layout(
             None
         };
         let candidate = Obstacle {
-            base: Cylinder { center: c, radius_m: r, height_m: h },
+            base: Cylinder {
+                center: c,
+                radius_m: r,
+                height_m: h,
+            },
             moves_to,
-            speed: if moves_to.is_some() { spec.dynamic_speed } else { 0.0 },
+            speed: if moves_to.is_some() {
+                spec.dynamic_speed
+            } else {
+                0.0
+            },
         };
         let clear_of_start = segment_distance(&start, &candidate) > r + spec.keep_out_m;
         let clear_of_others = out
@@ -139,7 +163,11 @@ fn track(o: &Obstacle) -> (Vector2<f64>, Vector2<f64>) {
 fn point_segment(p: &Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
     let d = b - a;
     let dd = d.norm_squared();
-    let t = if dd < 1e-18 { 0.0 } else { ((p - a).dot(&d) / dd).clamp(0.0, 1.0) };
+    let t = if dd < 1e-18 {
+        0.0
+    } else {
+        ((p - a).dot(&d) / dd).clamp(0.0, 1.0)
+    };
     (p - (a + d * t)).norm()
 }
 
@@ -195,7 +223,10 @@ mod tests {
                 assert!((2.5..10.0).contains(&c.radius_m) && (1.0..50.0).contains(&c.height_m));
                 for tick in [0, 37, 100, 250] {
                     let now = o.at(tick);
-                    assert!((now.center - start).norm() > c.radius_m + 10.0 - 1e-9, "keep-out, seed {seed}");
+                    assert!(
+                        (now.center - start).norm() > c.radius_m + 10.0 - 1e-9,
+                        "keep-out, seed {seed}"
+                    );
                     for p in &out[i + 1..] {
                         let q = p.at(tick);
                         let gap = (now.center - q.center).norm() - now.radius_m - q.radius_m;
@@ -211,7 +242,14 @@ mod tests {
         let mut sp = spec(200);
         sp.radius_m = (9.0, 10.0);
         let mut out = Vec::new();
-        let err = random_layout(&sp, 100.0, Vector2::new(50.0, 50.0), &mut Rng::new(1), &mut out).unwrap_err();
+        let err = random_layout(
+            &sp,
+            100.0,
+            Vector2::new(50.0, 50.0),
+            &mut Rng::new(1),
+            &mut out,
+        )
+        .unwrap_err();
         assert_eq!(err.wanted, 200);
         assert!(err.placed < 200);
     }

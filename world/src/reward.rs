@@ -111,14 +111,30 @@ mod tests {
     }
 
     fn facts(collided: bool, occluded: bool, in_footprint: bool, dist: f64, alt: f64) -> StepFacts {
-        StepFacts { collided, occluded, in_footprint, dist_xy_m: dist, alt_m: alt }
+        StepFacts {
+            collided,
+            occluded,
+            in_footprint,
+            dist_xy_m: dist,
+            alt_m: alt,
+        }
     }
 
-    fn check(form: NotVisibleForm, f: StepFacts, t_nv_before: u32, expected: (f64, RewardBranch), t_nv_after: u32) {
+    fn check(
+        form: NotVisibleForm,
+        f: StepFacts,
+        t_nv_before: u32,
+        expected: (f64, RewardBranch),
+        t_nv_after: u32,
+    ) {
         let mut t_nv = t_nv_before;
         let (r, branch) = spec(form).reward(&f, &mut t_nv);
         assert_eq!(branch, expected.1, "{f:?}");
-        assert!((r - expected.0).abs() < 1e-9, "{f:?}: {r} != {}", expected.0);
+        assert!(
+            (r - expected.0).abs() < 1e-9,
+            "{f:?}: {r} != {}",
+            expected.0
+        );
         assert_eq!(t_nv, t_nv_after, "{f:?}");
     }
 
@@ -126,15 +142,45 @@ mod tests {
     fn first_matching_branch_wins() {
         use NotVisibleForm::Paper;
         // Collision beats everything, even a target in the footprint.
-        check(Paper, facts(true, true, true, 2.0, 10.0), 3, (-1500.0, RewardBranch::Collision), 4);
+        check(
+            Paper,
+            facts(true, true, true, 2.0, 10.0),
+            3,
+            (-1500.0, RewardBranch::Collision),
+            4,
+        );
         // Occlusion beats visibility.
-        check(Paper, facts(false, true, true, 2.0, 10.0), 0, (-50.0, RewardBranch::Occluded), 1);
+        check(
+            Paper,
+            facts(false, true, true, 2.0, 10.0),
+            0,
+            (-50.0, RewardBranch::Occluded),
+            1,
+        );
         // Visible: 3500 / 2 + 2000 / 10 = 1950, and t_nv resets.
-        check(Paper, facts(false, false, true, 2.0, 10.0), 7, (1950.0, RewardBranch::Visible), 0);
+        check(
+            Paper,
+            facts(false, false, true, 2.0, 10.0),
+            7,
+            (1950.0, RewardBranch::Visible),
+            0,
+        );
         // The distance floor: 3500 / 1 + 2000 / 20 = 3600.
-        check(Paper, facts(false, false, true, 0.0, 20.0), 0, (3600.0, RewardBranch::Visible), 0);
+        check(
+            Paper,
+            facts(false, false, true, 0.0, 20.0),
+            0,
+            (3600.0, RewardBranch::Visible),
+            0,
+        );
         // Not visible, printed form: t_nv becomes 1 first, so -10 e^-2.
-        check(Paper, facts(false, false, false, 30.0, 10.0), 0, (-10.0 * (-2.0f64).exp(), RewardBranch::NotVisible), 1);
+        check(
+            Paper,
+            facts(false, false, false, 30.0, 10.0),
+            0,
+            (-10.0 * (-2.0f64).exp(), RewardBranch::NotVisible),
+            1,
+        );
     }
 
     #[test]
@@ -153,6 +199,12 @@ mod tests {
             prev_paper = p;
             prev_growing = g;
         }
-        check(NotVisibleForm::Growing, f, 19, (-10.0 * (1.0 - (-1.0f64).exp()), RewardBranch::NotVisible), 20);
+        check(
+            NotVisibleForm::Growing,
+            f,
+            19,
+            (-10.0 * (1.0 - (-1.0f64).exp()), RewardBranch::NotVisible),
+            20,
+        );
     }
 }

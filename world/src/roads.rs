@@ -58,7 +58,10 @@ impl std::fmt::Display for RoadError {
             }
             RoadError::Degenerate { edge } => write!(f, "edge {edge} has zero length"),
             RoadError::NotConnected { node } => {
-                write!(f, "the road graph is not connected: node {node} cannot be reached from node 0")
+                write!(
+                    f,
+                    "the road graph is not connected: node {node} cannot be reached from node 0"
+                )
             }
             RoadError::OutsideArena { node } => write!(f, "node {node} lies outside the arena"),
         }
@@ -70,7 +73,11 @@ impl std::error::Error for RoadError {}
 impl RoadGraph {
     /// A graph from nodes and edges, checked: every edge valid, every node inside
     /// `[0, side]^2`, the whole graph connected.
-    pub fn new(nodes: Vec<Vector2<f64>>, edges: Vec<Edge>, side_m: f64) -> Result<RoadGraph, RoadError> {
+    pub fn new(
+        nodes: Vec<Vector2<f64>>,
+        edges: Vec<Edge>,
+        side_m: f64,
+    ) -> Result<RoadGraph, RoadError> {
         if edges.is_empty() {
             return Err(RoadError::Empty);
         }
@@ -107,7 +114,11 @@ impl RoadGraph {
         if let Some(node) = seen.iter().position(|s| !s) {
             return Err(RoadError::NotConnected { node });
         }
-        Ok(RoadGraph { nodes, edges, adjacency })
+        Ok(RoadGraph {
+            nodes,
+            edges,
+            adjacency,
+        })
     }
 
     /// The authors' layout: roads on every line `x = k * spacing` and
@@ -126,14 +137,21 @@ impl RoadGraph {
             for i in 0..n {
                 let here = j * n + i;
                 if i + 1 < n {
-                    edges.push(Edge { a: here, b: here + 1 });
+                    edges.push(Edge {
+                        a: here,
+                        b: here + 1,
+                    });
                 }
                 if j + 1 < n {
-                    edges.push(Edge { a: here, b: here + n });
+                    edges.push(Edge {
+                        a: here,
+                        b: here + n,
+                    });
                 }
             }
         }
-        RoadGraph::new(nodes, edges, side_m).expect("a lattice inside the arena is a valid road graph")
+        RoadGraph::new(nodes, edges, side_m)
+            .expect("a lattice inside the arena is a valid road graph")
     }
 
     /// Junction positions.
@@ -195,7 +213,10 @@ mod tests {
             Vector2::new(60.0, 50.0),
         ];
         let edges = vec![Edge { a: 0, b: 1 }, Edge { a: 2, b: 3 }];
-        assert_eq!(RoadGraph::new(nodes, edges, 100.0), Err(RoadError::NotConnected { node: 2 }));
+        assert_eq!(
+            RoadGraph::new(nodes, edges, 100.0),
+            Err(RoadError::NotConnected { node: 2 })
+        );
     }
 
     #[test]
@@ -210,7 +231,11 @@ mod tests {
             Err(RoadError::Degenerate { edge: 0 })
         );
         assert_eq!(
-            RoadGraph::new(vec![Vector2::new(0.0, 0.0), Vector2::new(120.0, 0.0)], vec![Edge { a: 0, b: 1 }], 100.0),
+            RoadGraph::new(
+                vec![Vector2::new(0.0, 0.0), Vector2::new(120.0, 0.0)],
+                vec![Edge { a: 0, b: 1 }],
+                100.0
+            ),
             Err(RoadError::OutsideArena { node: 1 })
         );
     }

@@ -87,7 +87,11 @@ impl std::fmt::Display for ScenarioError {
         if self.field.is_empty() {
             write!(f, "scenario {}: {}", self.file, self.reason)
         } else {
-            write!(f, "scenario {}: field `{}`: {}", self.file, self.field, self.reason)
+            write!(
+                f,
+                "scenario {}: field `{}`: {}",
+                self.file, self.field, self.reason
+            )
         }
     }
 }
@@ -103,7 +107,14 @@ macro_rules! builtin {
     };
 }
 
-builtin!("paper-n3", "paper-n5", "paper-n7", "authors-sim", "random-n5", "urban-hard");
+builtin!(
+    "paper-n3",
+    "paper-n5",
+    "paper-n7",
+    "authors-sim",
+    "random-n5",
+    "urban-hard"
+);
 
 impl Scenario {
     /// A shipped scenario by name, or a TOML file by path.
@@ -119,7 +130,10 @@ impl Scenario {
             field: String::new(),
             reason: if e.kind() == std::io::ErrorKind::NotFound {
                 let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-                format!("no such file, and not a shipped scenario (those are: {})", names.join(", "))
+                format!(
+                    "no such file, and not a shipped scenario (those are: {})",
+                    names.join(", ")
+                )
             } else {
                 format!("cannot read: {e}")
             },
@@ -177,9 +191,11 @@ impl Validator<'_> {
     }
 
     fn range(&mut self, value: f64, lo: f64, hi: f64, field: &str) -> bool {
-        self.check(value.is_finite() && value >= lo && value <= hi, field, || {
-            format!("{value} is out of range [{lo}, {hi}]")
-        })
+        self.check(
+            value.is_finite() && value >= lo && value <= hi,
+            field,
+            || format!("{value} is out of range [{lo}, {hi}]"),
+        )
     }
 }
 
@@ -308,10 +324,16 @@ impl RawScenario {
         let side = self.arena.side_m;
         v.range(side, 10.0, 10_000.0, "arena.side_m");
         v.range(self.arena.uav_margin_m, 0.0, side, "arena.uav_margin_m");
-        v.check(!self.name.trim().is_empty(), "name", || "must not be empty".into());
+        v.check(!self.name.trim().is_empty(), "name", || {
+            "must not be empty".into()
+        });
 
         // Roads: a lattice, or explicit nodes and edges, not both.
-        let roads = match (self.roads.lattice_spacing_m, self.roads.nodes, self.roads.edges) {
+        let roads = match (
+            self.roads.lattice_spacing_m,
+            self.roads.nodes,
+            self.roads.edges,
+        ) {
             (Some(spacing), None, None) => {
                 if !v.range(spacing, 1.0, side, "roads.lattice_spacing_m") {
                     return None;
@@ -340,17 +362,27 @@ impl RawScenario {
         let t = &self.target;
         v.range(t.speed_max, 1e-6, side, "target.speed_max");
         v.range(t.speed_min, 0.0, t.speed_max, "target.speed_min");
-        v.check(t.hold_ticks[0] >= 1 && t.hold_ticks[0] <= t.hold_ticks[1], "target.hold_ticks", || {
-            format!("{:?} must be [min, max] with 1 <= min <= max", t.hold_ticks)
-        });
+        v.check(
+            t.hold_ticks[0] >= 1 && t.hold_ticks[0] <= t.hold_ticks[1],
+            "target.hold_ticks",
+            || format!("{:?} must be [min, max] with 1 <= min <= max", t.hold_ticks),
+        );
         v.range(t.stop_probability, 0.0, 1.0, "target.stop_probability");
-        let shortest = (0..roads.edges().len()).map(|e| roads.edge_length(e)).fold(f64::INFINITY, f64::min);
+        let shortest = (0..roads.edges().len())
+            .map(|e| roads.edge_length(e))
+            .fold(f64::INFINITY, f64::min);
         v.check(shortest > t.speed_max, "target.speed_max", || {
-            format!("{} is not below the shortest road's length {shortest}", t.speed_max)
+            format!(
+                "{} is not below the shortest road's length {shortest}",
+                t.speed_max
+            )
         });
         if let Some(n) = t.start_node {
             v.check(n < roads.nodes().len(), "target.start_node", || {
-                format!("node {n} does not exist (the graph has {})", roads.nodes().len())
+                format!(
+                    "node {n} does not exist (the graph has {})",
+                    roads.nodes().len()
+                )
             });
         }
 
@@ -380,9 +412,11 @@ impl RawScenario {
         v.range(r.growth_ticks, 1e-3, 1e9, "reward.growth_ticks");
         v.range(r.distance_floor_m, 1e-3, 1e6, "reward.distance_floor_m");
 
-        v.check((1..=1_000_000).contains(&self.episode.t_max), "episode.t_max", || {
-            format!("{} is out of range [1, 1000000]", self.episode.t_max)
-        });
+        v.check(
+            (1..=1_000_000).contains(&self.episode.t_max),
+            "episode.t_max",
+            || format!("{} is out of range [1, 1000000]", self.episode.t_max),
+        );
 
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         for (i, o) in self.obstacles.iter().enumerate() {
@@ -390,8 +424,18 @@ impl RawScenario {
             v.check(inside(o.center), &format!("obstacles[{i}].center"), || {
                 format!("{:?} lies outside the arena [0, {side}]^2", o.center)
             });
-            v.range(o.radius_m, 0.1, side / 2.0, &format!("obstacles[{i}].radius_m"));
-            v.range(o.height_m, 0.1, 10_000.0, &format!("obstacles[{i}].height_m"));
+            v.range(
+                o.radius_m,
+                0.1,
+                side / 2.0,
+                &format!("obstacles[{i}].radius_m"),
+            );
+            v.range(
+                o.height_m,
+                0.1,
+                10_000.0,
+                &format!("obstacles[{i}].height_m"),
+            );
             if let Some(end) = o.moves_to {
                 v.check(inside(end), &format!("obstacles[{i}].moves_to"), || {
                     format!("{end:?} lies outside the arena [0, {side}]^2")
@@ -414,13 +458,19 @@ impl RawScenario {
             v.check(self.obstacles.is_empty(), "layout", || {
                 "give either a fixed `obstacles` list or a random `layout`, not both".into()
             });
-            v.check(l.n <= 64, "layout.n", || format!("{} is out of range [0, 64]", l.n));
-            v.check(l.radius_m[0] > 0.0 && l.radius_m[0] <= l.radius_m[1], "layout.radius_m", || {
-                format!("{:?} must be [min, max] with 0 < min <= max", l.radius_m)
+            v.check(l.n <= 64, "layout.n", || {
+                format!("{} is out of range [0, 64]", l.n)
             });
-            v.check(l.height_m[0] > 0.0 && l.height_m[0] <= l.height_m[1], "layout.height_m", || {
-                format!("{:?} must be [min, max] with 0 < min <= max", l.height_m)
-            });
+            v.check(
+                l.radius_m[0] > 0.0 && l.radius_m[0] <= l.radius_m[1],
+                "layout.radius_m",
+                || format!("{:?} must be [min, max] with 0 < min <= max", l.radius_m),
+            );
+            v.check(
+                l.height_m[0] > 0.0 && l.height_m[0] <= l.height_m[1],
+                "layout.height_m",
+                || format!("{:?} must be [min, max] with 0 < min <= max", l.height_m),
+            );
             v.range(l.keep_out_m, 0.0, side, "layout.keep_out_m");
             v.range(l.min_gap_m, 0.0, side, "layout.min_gap_m");
             v.range(l.dynamic_fraction, 0.0, 1.0, "layout.dynamic_fraction");
@@ -456,7 +506,10 @@ impl RawScenario {
         let start_nodes: Vec<usize> = (0..roads.nodes().len())
             .filter(|&n| {
                 let p = roads.nodes()[n];
-                obstacles.iter().all(|o| !o.at(0).contains(&nalgebra::Vector3::new(p.x, p.y, start_alt)))
+                obstacles.iter().all(|o| {
+                    !o.at(0)
+                        .contains(&nalgebra::Vector3::new(p.x, p.y, start_alt))
+                })
             })
             .filter(|&n| t.start_node.is_none_or(|s| s == n))
             .collect();

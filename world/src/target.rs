@@ -149,8 +149,20 @@ mod tests {
         let mut counts = std::collections::HashMap::new();
         let n = 30_000;
         for _ in 0..n {
-            let edge = roads.neighbours(11).iter().find(|&&(_, m)| m == 12).unwrap().0;
-            let mut t = Target { from: 11, to: 12, edge, along_m: 24.5, speed: 1.0, hold_left: 10 };
+            let edge = roads
+                .neighbours(11)
+                .iter()
+                .find(|&&(_, m)| m == 12)
+                .unwrap()
+                .0;
+            let mut t = Target {
+                from: 11,
+                to: 12,
+                edge,
+                along_m: 24.5,
+                speed: 1.0,
+                hold_left: 10,
+            };
             t.step(&roads, &spec(), &mut rng);
             assert_eq!(t.from, 12, "crossed the junction");
             assert_ne!(t.to, 11, "never a U-turn at a four-way junction");
@@ -168,7 +180,14 @@ mod tests {
         let nodes = vec![Vector2::new(0.0, 0.0), Vector2::new(10.0, 0.0)];
         let roads = RoadGraph::new(nodes, vec![Edge { a: 0, b: 1 }], 100.0).unwrap();
         let mut rng = Rng::new(1);
-        let mut t = Target { from: 0, to: 1, edge: 0, along_m: 9.5, speed: 1.0, hold_left: 10 };
+        let mut t = Target {
+            from: 0,
+            to: 1,
+            edge: 0,
+            along_m: 9.5,
+            speed: 1.0,
+            hold_left: 10,
+        };
         t.step(&roads, &spec(), &mut rng);
         assert_eq!((t.from, t.to), (1, 0));
         assert!((t.along_m - 0.5).abs() < 1e-12);
@@ -178,7 +197,14 @@ mod tests {
     #[test]
     fn target_stays_on_roads_with_speed_in_bounds() {
         let roads = RoadGraph::lattice(100.0, 25.0);
-        let sp = TargetSpec { speed_min: 0.5, speed_max: 1.5, hold_min_ticks: 2, hold_max_ticks: 6, stop_probability: 0.1, start_node: None };
+        let sp = TargetSpec {
+            speed_min: 0.5,
+            speed_max: 1.5,
+            hold_min_ticks: 2,
+            hold_max_ticks: 6,
+            stop_probability: 0.1,
+            start_node: None,
+        };
         let mut rng = Rng::new(9);
         let mut t = Target::new(&roads, 12, &sp, &mut rng);
         let mut stops = 0;

@@ -37,7 +37,9 @@ fn same_seed_same_episode_bit_for_bit() {
 #[test]
 fn episodes_are_the_same_on_other_threads() {
     let here = trace("urban-hard", &mut Greedy::new(), 99);
-    let there = std::thread::spawn(|| trace("urban-hard", &mut Greedy::new(), 99)).join().unwrap();
+    let there = std::thread::spawn(|| trace("urban-hard", &mut Greedy::new(), 99))
+        .join()
+        .unwrap();
     assert_eq!(here, there);
 }
 
@@ -51,7 +53,10 @@ fn world_is_independent_of_the_policys_randomness() {
     for k in 0..n {
         assert_eq!(a[k].target, b[k].target);
     }
-    assert_ne!(a.iter().map(|s| s.uav).collect::<Vec<_>>(), b.iter().map(|s| s.uav).collect::<Vec<_>>());
+    assert_ne!(
+        a.iter().map(|s| s.uav).collect::<Vec<_>>(),
+        b.iter().map(|s| s.uav).collect::<Vec<_>>()
+    );
 }
 
 #[test]
@@ -77,7 +82,11 @@ fn detection_only_when_visible() {
             let a = p.act(&w.sense());
             let out = w.step(a);
             let s = w.sense();
-            assert_eq!(s.target_from_uav.is_some(), out.visible, "no noise or misses in paper-n7");
+            assert_eq!(
+                s.target_from_uav.is_some(),
+                out.visible,
+                "no noise or misses in paper-n7"
+            );
             if let Some(rel) = s.target_from_uav {
                 // Noise-free: the detection is the truth.
                 assert!((w.uav_position() + rel - w.target_position()).norm() < 1e-9);
@@ -90,10 +99,24 @@ fn detection_only_when_visible() {
 fn collision_ends_the_episode_or_continues_as_configured() {
     // Fly straight into the 45 m tower at (50, 50) from the junction at (50, 25).
     let text = Scenario::load("paper-n3").unwrap();
-    let src = world::scenario::BUILTIN.iter().find(|(n, _)| *n == "paper-n3").unwrap().1;
-    let pinned = src.replace("stop_probability = 0.05", "stop_probability = 0.05\nstart_node = 7");
+    let src = world::scenario::BUILTIN
+        .iter()
+        .find(|(n, _)| *n == "paper-n3")
+        .unwrap()
+        .1;
+    let pinned = src.replace(
+        "stop_probability = 0.05",
+        "stop_probability = 0.05\nstart_node = 7",
+    );
     for (mode, ends) in [("end", true), ("continue", false)] {
-        let s = Scenario::from_toml(&pinned.replace("on_collision = \"end\"", &format!("on_collision = \"{mode}\"")), "t").unwrap();
+        let s = Scenario::from_toml(
+            &pinned.replace(
+                "on_collision = \"end\"",
+                &format!("on_collision = \"{mode}\""),
+            ),
+            "t",
+        )
+        .unwrap();
         assert_eq!(s.obstacles, text.obstacles);
         let mut w = World::new(s);
         w.reset(0);
@@ -118,7 +141,9 @@ fn greedy_and_lookahead_beat_random_and_avoid_buildings() {
     let s = Scenario::load("paper-n5").unwrap();
     let mut w = World::new(s.clone());
     let mut score = |p: &mut dyn Policy| {
-        let eps: Vec<_> = (0..6).map(|k| run_episode(&mut w, p, 100 + k, None)).collect();
+        let eps: Vec<_> = (0..6)
+            .map(|k| run_episode(&mut w, p, 100 + k, None))
+            .collect();
         let vis: u32 = eps.iter().map(|e| e.visible_steps).sum();
         let crashes = eps.iter().filter(|e| e.collision_steps > 0).count();
         (vis, crashes)
@@ -128,7 +153,10 @@ fn greedy_and_lookahead_beat_random_and_avoid_buildings() {
     let mut la = Lookahead::new(s.roads.clone(), s.reward.clone(), 1.0, 3);
     let (lookahead, l_crash) = score(&mut la);
     assert!(greedy > 2 * random, "greedy {greedy} vs random {random}");
-    assert!(lookahead > 2 * random, "lookahead {lookahead} vs random {random}");
+    assert!(
+        lookahead > 2 * random,
+        "lookahead {lookahead} vs random {random}"
+    );
     assert_eq!((g_crash, l_crash), (0, 0));
 }
 
@@ -137,7 +165,12 @@ fn refuse(text: &str) -> ScenarioError {
 }
 
 fn paper() -> String {
-    BUILTIN.iter().find(|(n, _)| *n == "paper-n3").unwrap().1.to_string()
+    BUILTIN
+        .iter()
+        .find(|(n, _)| *n == "paper-n3")
+        .unwrap()
+        .1
+        .to_string()
 }
 
 #[test]
@@ -147,15 +180,46 @@ fn bad_scenarios_name_the_file_field_and_reason() {
         assert_eq!(e.file, "bad.toml");
         let shown = e.to_string();
         assert!(shown.contains(field), "`{shown}` should name `{field}`");
-        assert!(shown.contains(reason_has), "`{shown}` should say `{reason_has}`");
+        assert!(
+            shown.contains(reason_has),
+            "`{shown}` should say `{reason_has}`"
+        );
     };
-    check(paper().replace("side_m = 100.0", "side_m = 100.0\nwidth = 3"), "width", "unknown field");
-    check(paper().replace("t_max = 500\n", ""), "t_max", "missing field");
-    check(paper().replace("n_levels = 8", "n_levels = 1"), "uav.n_levels", "out of range");
-    check(paper().replace("collision = -1500.0", "collision = 10.0"), "reward.collision", "out of range");
-    check(paper().replace("center = [80.0, 25.0]", "center = [180.0, 25.0]"), "obstacles[2].center", "outside the arena");
-    check(paper().replace("footprint = \"square\"", "footprint = \"hexagon\""), "footprint", "unknown variant");
-    check(paper().replace("fov_half_angle_deg = 30.0", "fov_half_angle_deg = \"wide\""), "fov_half_angle_deg", "invalid type");
+    check(
+        paper().replace("side_m = 100.0", "side_m = 100.0\nwidth = 3"),
+        "width",
+        "unknown field",
+    );
+    check(
+        paper().replace("t_max = 500\n", ""),
+        "t_max",
+        "missing field",
+    );
+    check(
+        paper().replace("n_levels = 8", "n_levels = 1"),
+        "uav.n_levels",
+        "out of range",
+    );
+    check(
+        paper().replace("collision = -1500.0", "collision = 10.0"),
+        "reward.collision",
+        "out of range",
+    );
+    check(
+        paper().replace("center = [80.0, 25.0]", "center = [180.0, 25.0]"),
+        "obstacles[2].center",
+        "outside the arena",
+    );
+    check(
+        paper().replace("footprint = \"square\"", "footprint = \"hexagon\""),
+        "footprint",
+        "unknown variant",
+    );
+    check(
+        paper().replace("fov_half_angle_deg = 30.0", "fov_half_angle_deg = \"wide\""),
+        "fov_half_angle_deg",
+        "invalid type",
+    );
     check(
         paper().replace(
             "lattice_spacing_m = 25.0",
@@ -164,7 +228,11 @@ fn bad_scenarios_name_the_file_field_and_reason() {
         "roads",
         "not connected",
     );
-    check(paper().replace("speed_max = 1.5", "speed_max = 30.0"), "target.speed_max", "shortest road");
+    check(
+        paper().replace("speed_max = 1.5", "speed_max = 30.0"),
+        "target.speed_max",
+        "shortest road",
+    );
     check("this is = not toml [".to_string(), "", "TOML");
 }
 
@@ -172,5 +240,8 @@ fn bad_scenarios_name_the_file_field_and_reason() {
 fn missing_file_is_a_clear_error() {
     let e = Scenario::load("/nonexistent/x.toml").unwrap_err();
     assert!(e.to_string().contains("no such file"), "{e}");
-    assert!(e.to_string().contains("paper-n3"), "lists the shipped names: {e}");
+    assert!(
+        e.to_string().contains("paper-n3"),
+        "lists the shipped names: {e}"
+    );
 }

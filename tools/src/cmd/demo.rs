@@ -22,11 +22,20 @@ pub struct Args {
 /// Run `tfdqn demo`: evaluate the three baselines on the scenario, side by
 /// side with the paper's figures, and say what is still to come.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    println!("tfdqn demo: baselines on {} ({} episodes, seed {})\n", args.scenario, args.episodes, args.seed);
-    println!("{:<12} {:>16} {:>14} {:>12} {:>11}", "policy", "visible steps", "distance m", "reward", "collisions");
+    println!(
+        "tfdqn demo: baselines on {} ({} episodes, seed {})\n",
+        args.scenario, args.episodes, args.seed
+    );
+    println!(
+        "{:<12} {:>16} {:>14} {:>12} {:>11}",
+        "policy", "visible steps", "distance m", "reward", "collisions"
+    );
     // The shipped, trained policy for the scenario (flown through the runtime's integer path), if there is one.
     let shipped = format!("policies/{}.tfdqn", args.scenario);
-    let mut policies: Vec<String> = crate::policies::BASELINES.iter().map(|s| s.to_string()).collect();
+    let mut policies: Vec<String> = crate::policies::BASELINES
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     if std::path::Path::new(&shipped).exists() {
         policies.push(shipped);
     }
@@ -46,7 +55,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             s.episodes
         );
     }
-    println!("{:<12} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)", "TF-DQN paper", 205.4, 24.6, 160.4);
+    println!(
+        "{:<12} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
+        "TF-DQN paper", 205.4, 24.6, 160.4
+    );
     println!(
         "\nTrained policies: `tfdqn train --scenario {}` learns one, `tfdqn reproduce` rebuilds Table II;\n\
          shipped blobs live in policies/ (flown here through the runtime's integer path when present).\n\

@@ -44,15 +44,32 @@ pub struct Evaluation {
 }
 
 /// Evaluate a policy argument on a scenario argument.
-pub fn evaluate(scenario_arg: &str, policy_arg: &str, episodes: u64, seed: u64, quiet: bool) -> anyhow::Result<Evaluation> {
+pub fn evaluate(
+    scenario_arg: &str,
+    policy_arg: &str,
+    episodes: u64,
+    seed: u64,
+    quiet: bool,
+) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(scenario_arg)?;
     let mut policy = policies::from_arg(policy_arg, &scenario, seed)?;
     let mut world = World::new(scenario.clone());
-    let bar = output::progress(episodes, quiet, &format!("eval {} on {}", policy.name(), scenario.name));
-    let eps = world::eval::evaluate(&mut world, policy.as_mut(), episodes, seed, |k| bar.set_position(k));
+    let bar = output::progress(
+        episodes,
+        quiet,
+        &format!("eval {} on {}", policy.name(), scenario.name),
+    );
+    let eps = world::eval::evaluate(&mut world, policy.as_mut(), episodes, seed, |k| {
+        bar.set_position(k)
+    });
     bar.finish_and_clear();
-    Ok(Evaluation { scenario, policy: policy.name(), episodes: eps, seed })
+    Ok(Evaluation {
+        scenario,
+        policy: policy.name(),
+        episodes: eps,
+        seed,
+    })
 }
 
 fn stat_json(s: &Stat) -> serde_json::Value {
@@ -101,12 +118,18 @@ impl Evaluation {
     /// The table `eval` prints.
     pub fn table(&self) -> String {
         let s = self.summary();
-        let row = |name: &str, st: &Stat, unit: &str| format!("  {name:<22} {:>10.2} ± {:<8.2} {unit}\n", st.mean, st.ci95);
+        let row = |name: &str, st: &Stat, unit: &str| {
+            format!("  {name:<22} {:>10.2} ± {:<8.2} {unit}\n", st.mean, st.ci95)
+        };
         let mut out = format!(
             "{} on {} — {} episodes, seed {}, t_max {}\n",
             self.policy, self.scenario.name, s.episodes, self.seed, self.scenario.t_max
         );
-        out += &row("visible steps", &s.visible_steps, &format!("of {}", self.scenario.t_max));
+        out += &row(
+            "visible steps",
+            &s.visible_steps,
+            &format!("of {}", self.scenario.t_max),
+        );
         out += &row("avg distance", &s.avg_distance_m, "m");
         out += &row("reward", &s.reward, "");
         out += &row("occluded steps", &s.occluded_steps, "");
@@ -115,14 +138,23 @@ impl Evaluation {
         if s.shield_interventions.mean > 0.0 {
             out += &row("shield interventions", &s.shield_interventions, "");
         }
-        out += &format!("  {:<22} {:>10} of {}\n", "collision episodes", s.collision_episodes, s.episodes);
+        out += &format!(
+            "  {:<22} {:>10} of {}\n",
+            "collision episodes", s.collision_episodes, s.episodes
+        );
         out
     }
 }
 
 /// Run `tfdqn eval`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let e = evaluate(&args.scenario, &args.policy, args.episodes, args.seed, args.quiet)?;
+    let e = evaluate(
+        &args.scenario,
+        &args.policy,
+        args.episodes,
+        args.seed,
+        args.quiet,
+    )?;
     match args.json.as_deref() {
         Some("-") => output::write_json("-", &e.to_json())?,
         Some(path) => {

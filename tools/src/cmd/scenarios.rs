@@ -15,7 +15,10 @@ pub fn run(_args: &Args) -> anyhow::Result<()> {
             Some(l) => format!("{} random", l.n),
             None => format!("{} fixed", s.obstacles.len()),
         };
-        println!("{name:<12} {:>4} m, {layout:>9} buildings  {}", s.side_m, s.description);
+        println!(
+            "{name:<12} {:>4} m, {layout:>9} buildings  {}",
+            s.side_m, s.description
+        );
     }
     Ok(())
 }

@@ -67,7 +67,11 @@ pub(crate) fn unsafe_at(s: &Sensed<'_>, p: &Vector3<f64>) -> bool {
 
 /// The state after `a` from the sensed state.
 pub(crate) fn after(s: &Sensed<'_>, a: Action) -> Uav {
-    let now = Uav { x_m: s.uav.x, y_m: s.uav.y, level: s.level };
+    let now = Uav {
+        x_m: s.uav.x,
+        y_m: s.uav.y,
+        level: s.level,
+    };
     now.apply(a, s.uav_spec, s.side_m)
 }
 
@@ -122,14 +126,17 @@ impl Greedy {
             let level_gap = (i64::from(next.level) - i64::from(want)).abs() as f64;
             let in_view = s.fov.covers(&p, &target);
             let blocked = s.obstacles.iter().any(|c| c.blocks_segment(&p, &target));
-            -off.norm() - 1.5 * level_gap + if in_view && !blocked { 4.0 } else { 0.0 } - if blocked { 3.0 } else { 0.0 }
+            -off.norm() - 1.5 * level_gap + if in_view && !blocked { 4.0 } else { 0.0 }
+                - if blocked { 3.0 } else { 0.0 }
         })
     }
 
     /// Lost: climb to the top level, then fly an expanding square spiral
     /// around where the target was last seen (or where the UAV is).
     fn search(&mut self, s: &Sensed<'_>) -> Action {
-        if s.level + 1 < s.uav_spec.n_levels && !unsafe_at(s, &after(s, Action::Up).position(s.uav_spec)) {
+        if s.level + 1 < s.uav_spec.n_levels
+            && !unsafe_at(s, &after(s, Action::Up).position(s.uav_spec))
+        {
             return Action::Up;
         }
         const DIRS: [Action; 4] = [Action::East, Action::North, Action::West, Action::South];
@@ -142,12 +149,16 @@ impl Greedy {
         self.search_progress += s.uav_spec.step_m;
         let wanted = DIRS[self.search_dir];
         let next = after(s, wanted);
-        if !unsafe_at(s, &next.position(s.uav_spec)) && (next.x_m != s.uav.x || next.y_m != s.uav.y) {
+        if !unsafe_at(s, &next.position(s.uav_spec)) && (next.x_m != s.uav.x || next.y_m != s.uav.y)
+        {
             return wanted;
         }
         // Blocked by a building or the arena edge: turn the spiral.
         self.search_progress = leg_m;
-        let home = self.memory.last().unwrap_or(Vector2::new(s.side_m / 2.0, s.side_m / 2.0));
+        let home = self
+            .memory
+            .last()
+            .unwrap_or(Vector2::new(s.side_m / 2.0, s.side_m / 2.0));
         Greedy::best_safe(s, |n| -(Vector2::new(n.x_m, n.y_m) - home).norm())
     }
 }

@@ -37,7 +37,12 @@ impl Lookahead {
     /// A planner that knows the road map and the reward, searching `horizon`
     /// moves deep (3 is a good trade-off); `speed_guess` is the target's typical
     /// speed, used until detections give an estimate.
-    pub fn new(roads: RoadGraph, reward: RewardSpec, speed_guess: f64, horizon: usize) -> Lookahead {
+    pub fn new(
+        roads: RoadGraph,
+        reward: RewardSpec,
+        speed_guess: f64,
+        horizon: usize,
+    ) -> Lookahead {
         Lookahead {
             roads,
             reward,
@@ -65,7 +70,11 @@ impl Lookahead {
         }
         let e = self.roads.edges()[best_e];
         let (na, nb) = (self.roads.nodes()[e.a], self.roads.nodes()[e.b]);
-        let speed = if velocity.norm() > 0.05 { velocity.norm() } else { self.speed_guess };
+        let speed = if velocity.norm() > 0.05 {
+            velocity.norm()
+        } else {
+            self.speed_guess
+        };
         let on = na + (nb - na) * best_t;
         let toward_b = velocity.dot(&(nb - na)) >= 0.0;
         let starts: Vec<(usize, usize)> = if velocity.norm() > 0.05 {
@@ -83,7 +92,15 @@ impl Lookahead {
         }
     }
 
-    fn extend(&mut self, mut path: Vec<Vector2<f64>>, mut at: Vector2<f64>, mut from: usize, mut to: usize, speed: f64, steps: usize) {
+    fn extend(
+        &mut self,
+        mut path: Vec<Vector2<f64>>,
+        mut at: Vector2<f64>,
+        mut from: usize,
+        mut to: usize,
+        speed: f64,
+        steps: usize,
+    ) {
         while path.len() <= steps {
             let mut left = speed;
             loop {
@@ -95,7 +112,13 @@ impl Lookahead {
                 }
                 left -= d;
                 at = end;
-                let outs: Vec<usize> = self.roads.neighbours(to).iter().map(|&(_, m)| m).filter(|&m| m != from).collect();
+                let outs: Vec<usize> = self
+                    .roads
+                    .neighbours(to)
+                    .iter()
+                    .map(|&(_, m)| m)
+                    .filter(|&m| m != from)
+                    .collect();
                 let outs = if outs.is_empty() { vec![from] } else { outs };
                 // Branch: every way on but the first becomes a path of its own.
                 for &m in &outs[1..] {
@@ -140,7 +163,11 @@ impl Lookahead {
         if depth == self.horizon {
             return 0.0;
         }
-        let here = Sensed { uav: uav.position(s.uav_spec), level: uav.level, ..s.clone() };
+        let here = Sensed {
+            uav: uav.position(s.uav_spec),
+            level: uav.level,
+            ..s.clone()
+        };
         let mut best = f64::NEG_INFINITY;
         for &a in s.uav_spec.actions() {
             let next = after(&here, a);
@@ -151,7 +178,11 @@ impl Lookahead {
             let v = self.score(s, &p, depth + 1) + 0.9 * self.search(s, next, depth + 1);
             best = best.max(v);
         }
-        if best == f64::NEG_INFINITY { self.reward.collision } else { best }
+        if best == f64::NEG_INFINITY {
+            self.reward.collision
+        } else {
+            best
+        }
     }
 }
 
@@ -171,7 +202,11 @@ impl Policy for Lookahead {
             return self.fallback.act(s);
         };
         self.predict_paths(last, self.memory.velocity(), self.memory.age());
-        let now = Uav { x_m: s.uav.x, y_m: s.uav.y, level: s.level };
+        let now = Uav {
+            x_m: s.uav.x,
+            y_m: s.uav.y,
+            level: s.level,
+        };
         let mut best: Option<(Action, f64)> = None;
         for &a in s.uav_spec.actions() {
             let next = now.apply(a, s.uav_spec, s.side_m);

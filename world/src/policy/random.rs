@@ -15,7 +15,10 @@ pub struct RandomPolicy {
 impl RandomPolicy {
     /// A random policy; `seed` is mixed with each episode's seed.
     pub fn new(seed: u64) -> RandomPolicy {
-        RandomPolicy { seed, rng: Rng::new(seed) }
+        RandomPolicy {
+            seed,
+            rng: Rng::new(seed),
+        }
     }
 }
 
