@@ -1,1 +1,31 @@
-//! MAVLink 2 link (stub).
+//! The tracking firmware's MAVLink 2 link: what flies the policy on a real
+//! PX4 or ArduPilot vehicle.
+//!
+//! Everything here is `no_std` and allocation-free, and takes its time from
+//! the caller: the state machine is fed received datagrams and `now_ms`, and
+//! hands back the bytes to send. It never reads a clock, never blocks, and
+//! never panics on received bytes.
+//!
+//! # Layers
+//!
+//! 1. [`frame`]: the checked frame scanner ([`Frames`]) and the encoder
+//!    ([`Encoder`]). Bad checksums, unknown message ids, truncated frames and
+//!    noise are counted in [`RxCounters`] and dropped.
+//! 2. [`wire`]: the conventions both sides of the SITL share: system and
+//!    component ids, the NED mapping, the fence's fixed-point coordinates,
+//!    PX4's custom-mode encoding and the vehicle parameters.
+//! 3. [`firmware`]: the state machine ([`Firmware`]): wait for the vehicle's
+//!    heartbeat, read its parameters, download the obstacle map (a fence),
+//!    arm, take off, stream setpoints, ask for offboard, then decide one move
+//!    per telemetry tick and send it as SET_POSITION_TARGET_LOCAL_NED (#84).
+//!
+//! The `mavlink` crate is used without `std` (its `embedded` feature) and only
+//! for the generated common dialect: message structs, their (de)serialisation
+//! and CRC_EXTRA. Framing is done here so that every dropped frame is counted.
+
+pub mod firmware;
+pub mod frame;
+pub mod wire;
+
+pub use firmware::{Firmware, FirmwareConfig, FirmwareCounters, Outbox, Phase, OUTBOX_CAPACITY};
+pub use frame::{Encoder, FrameError, Frames, OutboxFull, RawFrame, RxCounters, MAX_FRAME_LEN};

@@ -1,0 +1,186 @@
+//! Conventions shared by the firmware and the simulated vehicle: ids, frames,
+//! fixed-point fence coordinates, modes and parameters. `docs/mavlink.md`
+//! holds the same facts as tables.
+
+/// The vehicle's system id.
+pub const VEHICLE_SYSTEM: u8 = 1;
+/// The autopilot's component id (MAV_COMP_ID_AUTOPILOT1).
+pub const AUTOPILOT_COMPONENT: u8 = 1;
+/// The downward camera's component id (MAV_COMP_ID_CAMERA).
+pub const CAMERA_COMPONENT: u8 = 100;
+/// The tracking firmware's component id (MAV_COMP_ID_ONBOARD_COMPUTER).
+pub const FIRMWARE_COMPONENT: u8 = 191;
+
+/// SET_POSITION_TARGET_LOCAL_NED type mask: position only (velocity,
+/// acceleration, yaw and yaw rate ignored).
+pub const POSITION_ONLY_TYPE_MASK: u16 = 0x0DF8;
+
+/// Force-disarm magic number in COMMAND_LONG param2 of MAV_CMD_COMPONENT_ARM_DISARM.
+pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
+
+/// World frame (x east, y north, z altitude up) to local NED (x north, y
+/// east, z down). The origin is the arena's south-west corner. Swapping and
+/// negating are exact in floating point, so both sides see identical bits.
+pub fn ned_from_world(p: [f32; 3]) -> [f32; 3] {
+    [p[1], p[0], -p[2]]
+}
+
+/// Local NED to the world frame; the inverse of [`ned_from_world`].
+pub fn world_from_ned(n: [f32; 3]) -> [f32; 3] {
+    [n[1], n[0], -n[2]]
+}
+
+/// MISSION_ITEM_INT carries local x and y as metres times 10^4 in an int32.
+pub const FENCE_UNITS_PER_M: f64 = 1e4;
+
+/// A local coordinate, metres, as MISSION_ITEM_INT's x or y: rounded to
+/// 0.1 mm and saturated to the int32 range (NaN becomes 0).
+pub fn fence_from_m(m: f64) -> i32 {
+    let units = libm::round(m * FENCE_UNITS_PER_M);
+    if units.is_nan() {
+        0
+    } else {
+        units.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+    }
+}
+
+/// MISSION_ITEM_INT's x or y back to metres, as the runtime's `f32`.
+///
+/// `fence_m(fence_from_m(v))` equals `quantize_m(v)` bit for bit, so a
+/// simulator that quantises its map with [`quantize_m`] shows the policy
+/// exactly the map the firmware downloads.
+pub fn fence_m(units: i32) -> f32 {
+    (f64::from(units) / FENCE_UNITS_PER_M) as f32
+}
+
+/// A coordinate, metres, rounded to the fence's 0.1 mm grid, as `f32`.
+/// Multiples of 0.5 m (every fixed layout we ship) pass through unchanged.
+pub fn quantize_m(m: f64) -> f32 {
+    fence_m(fence_from_m(m))
+}
+
+/// PX4's custom-mode encoding (main mode in bits 16..24, sub mode in 24..32),
+/// so ground stations name the vehicle's modes.
+pub mod px4 {
+    /// PX4 main mode AUTO.
+    pub const MAIN_AUTO: u8 = 4;
+    /// PX4 main mode OFFBOARD.
+    pub const MAIN_OFFBOARD: u8 = 6;
+    /// AUTO sub mode LOITER (PX4's "Hold").
+    pub const SUB_AUTO_LOITER: u8 = 3;
+
+    /// The HEARTBEAT custom_mode of `main`.`sub`.
+    pub const fn custom_mode(main: u8, sub: u8) -> u32 {
+        ((main as u32) << 16) | ((sub as u32) << 24)
+    }
+
+    /// The main mode of a HEARTBEAT custom_mode.
+    pub const fn main_mode(custom_mode: u32) -> u8 {
+        (custom_mode >> 16) as u8
+    }
+}
+
+/// The vehicle parameters the firmware reads before flying: the world's
+/// motion and camera rules, published as REAL32 parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Param {
+    /// One horizontal move, metres.
+    StepM = 0,
+    /// Lowest flight altitude, metres.
+    HMinM = 1,
+    /// Highest flight altitude, metres.
+    HMaxM = 2,
+    /// Number of height levels.
+    NLevels = 3,
+    /// Camera half-angle, radians.
+    FovRad = 4,
+    /// How far outside the arena the vehicle may fly, metres.
+    MarginM = 5,
+    /// 1 when the `hold` move is available.
+    Hold = 6,
+    /// One world tick, milliseconds of vehicle time.
+    TickMs = 7,
+}
+
+impl Param {
+    /// Every parameter, in index order.
+    pub const ALL: [Param; 8] = [
+        Param::StepM,
+        Param::HMinM,
+        Param::HMaxM,
+        Param::NLevels,
+        Param::FovRad,
+        Param::MarginM,
+        Param::Hold,
+        Param::TickMs,
+    ];
+
+    /// Number of parameters.
+    pub const COUNT: usize = Param::ALL.len();
+
+    /// The parameter id on the wire (at most 16 characters).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Param::StepM => "TRK_STEP_M",
+            Param::HMinM => "TRK_HMIN_M",
+            Param::HMaxM => "TRK_HMAX_M",
+            Param::NLevels => "TRK_NLEVELS",
+            Param::FovRad => "TRK_FOV_RAD",
+            Param::MarginM => "TRK_MARGIN_M",
+            Param::Hold => "TRK_HOLD",
+            Param::TickMs => "TRK_TICK_MS",
+        }
+    }
+
+    /// The parameter whose id is `id` (the NUL-trimmed bytes of PARAM_VALUE.param_id).
+    pub fn from_name(id: &[u8]) -> Option<Param> {
+        Param::ALL.iter().copied().find(|p| p.name().as_bytes() == id)
+    }
+
+    /// Its index in [`Param::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// NAMED_VALUE_INT name under which the firmware reports its shield
+/// interventions this flight.
+pub const SHIELD_VALUE_NAME: &str = "TRK_SHIELD";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ned_mapping_is_an_exact_involution() {
+        let p = [12.5f32, -3.25, 40.0];
+        assert_eq!(ned_from_world(p), [-3.25, 12.5, -40.0]);
+        assert_eq!(world_from_ned(ned_from_world(p)), p);
+    }
+
+    #[test]
+    fn fence_coordinates() {
+        assert_eq!(fence_from_m(75.5), 755_000);
+        assert_eq!(fence_m(755_000), 75.5);
+        assert_eq!(fence_from_m(f64::NAN), 0);
+        assert_eq!(fence_from_m(1e12), i32::MAX);
+        for half_m in -400..=400 {
+            let v = f64::from(half_m) * 0.5;
+            assert_eq!(quantize_m(v), v as f32, "{v}");
+        }
+        assert_eq!(quantize_m(37.123_456_789), 37.1235);
+    }
+
+    #[test]
+    fn param_names_fit_and_round_trip() {
+        for p in Param::ALL {
+            assert!(p.name().len() <= 16);
+            assert_eq!(Param::from_name(p.name().as_bytes()), Some(p));
+            assert_eq!(Param::ALL[p.index()], p);
+        }
+        assert_eq!(Param::from_name(b"TRK"), None);
+        assert!(SHIELD_VALUE_NAME.len() <= 10);
+        assert_eq!(px4::main_mode(px4::custom_mode(px4::MAIN_OFFBOARD, 0)), 6);
+    }
+}
