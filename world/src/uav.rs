@@ -180,3 +180,88 @@ impl Uav {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> UavSpec {
+        UavSpec {
+            step_m: 2.0,
+            h_min_m: 5.0,
+            h_max_m: 40.0,
+            n_levels: 8,
+            hold_enabled: false,
+            margin_m: 3.0,
+        }
+    }
+
+    #[test]
+    fn levels_are_evenly_spaced() {
+        let s = spec();
+        assert_eq!(s.level_step_m(), 5.0);
+        assert_eq!(s.altitude_m(0), 5.0);
+        assert_eq!(s.altitude_m(7), 40.0);
+        assert_eq!(s.level_of(21.0), 3);
+        assert_eq!(s.level_of(-100.0), 0);
+        assert_eq!(s.level_of(1e6), 7);
+    }
+
+    #[test]
+    fn up_at_the_top_and_down_at_the_bottom_are_no_ops() {
+        let s = spec();
+        let top = Uav {
+            x_m: 10.0,
+            y_m: 10.0,
+            level: 7,
+        };
+        assert_eq!(top.apply(Action::Up, &s, 100.0), top);
+        let bottom = Uav { level: 0, ..top };
+        assert_eq!(bottom.apply(Action::Down, &s, 100.0), bottom);
+        assert_eq!(bottom.apply(Action::Up, &s, 100.0).level, 1);
+    }
+
+    #[test]
+    fn the_uav_leaves_the_arena_only_within_the_margin() {
+        let s = spec();
+        let mut u = Uav {
+            x_m: 1.0,
+            y_m: 50.0,
+            level: 2,
+        };
+        // 1 -> -1 -> -3 (the margin), then the move is refused.
+        u = u.apply(Action::West, &s, 100.0);
+        assert_eq!(u.x_m, -1.0);
+        u = u.apply(Action::West, &s, 100.0);
+        assert_eq!(u.x_m, -3.0);
+        u = u.apply(Action::West, &s, 100.0);
+        assert_eq!(u.x_m, -3.0);
+        let v = Uav {
+            x_m: 50.0,
+            y_m: 102.0,
+            level: 2,
+        }
+        .apply(Action::North, &s, 100.0);
+        assert_eq!(v.y_m, 102.0, "104 would exceed 100 + 3");
+        assert_eq!(
+            Uav {
+                x_m: 50.0,
+                y_m: 50.0,
+                level: 2
+            }
+            .apply(Action::Hold, &s, 100.0)
+            .x_m,
+            50.0
+        );
+    }
+
+    #[test]
+    fn action_indices_round_trip() {
+        for (idx, a) in Action::ALL.iter().enumerate() {
+            assert_eq!(a.index(), idx);
+            assert_eq!(Action::from_index(idx), Some(*a));
+        }
+        assert_eq!(Action::from_index(7), None);
+        assert_eq!(spec().n_actions(), 6);
+    }
+}
