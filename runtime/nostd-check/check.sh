@@ -42,6 +42,19 @@ if [ "$action" -ge 6 ]; then
 fi
 echo "nostd-check: decide path ran without std and chose action $action"
 
+# Stack of one load + decision, measured: massif's peak stack of the program
+# deciding, less its peak when it returns at once (C start-up and the loader).
+if command -v valgrind >/dev/null; then
+    peak() {
+        valgrind --tool=massif --stacks=yes --massif-out-file="$target_dir/massif.out" "$bin" "$@" >/dev/null 2>&1 || true
+        grep -E '^mem_stacks_B=' "$target_dir/massif.out" | cut -d= -f2 | sort -n | tail -1
+    }
+    decide_peak="$(peak)"
+    base_peak="$(peak baseline)"
+    heap="$(grep -E '^mem_heap_B=' "$target_dir/massif.out" | cut -d= -f2 | sort -n | tail -1)"
+    echo "nostd-check: stack of Blob::load + Agent::step: $((decide_peak - base_peak)) bytes (massif peak $decide_peak, baseline $base_peak), heap $heap bytes"
+fi
+
 thumb=thumbv7em-none-eabihf
 if rustup target list --installed 2>/dev/null | grep -qx "$thumb"; then
     echo "nostd-check: building for $thumb"

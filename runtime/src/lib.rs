@@ -46,14 +46,29 @@
 //!
 //! # Example
 //!
-//! ```ignore
-//! static POLICY: &[u8] = include_bytes!("policy.tfdqn");
-//! let blob = runtime::Blob::load(POLICY)?;
-//! let mut agent = runtime::Agent::new(blob);
-//! loop {
-//!     let perception = read_sensors(tick);
-//!     let decision = agent.step(&perception);
-//!     fly(decision.action);
+//! ```
+//! use runtime::{Agent, Arena, Blob, Perception, VehicleSpec};
+//!
+//! // In firmware: a flash section or `include_bytes!("policy.tfdqn")`.
+//! static POLICY: &[u8] = include_bytes!("../tests/data/golden.tfdqn");
+//!
+//! let blob = Blob::load(POLICY).expect("validated before first use");
+//! let mut agent = Agent::new(blob);
+//! let vehicle = VehicleSpec {
+//!     step_m: 1.0,
+//!     h_min_m: 10.0,
+//!     h_max_m: 60.0,
+//!     n_levels: 11,
+//!     fov_half_angle_rad: 0.6,
+//!     margin_m: 0.0,
+//!     hold_enabled: false,
+//! };
+//! for tick in 0..3 {
+//!     // What the sensors say this tick (time comes from the caller).
+//!     let mut p = Perception::new(tick, [50.0, 50.0, 30.0], Arena::square(100.0), vehicle);
+//!     p.target_from_uav_m = Some([4.0, -3.0, -30.0]);
+//!     let decision = agent.step(&p);
+//!     assert!(decision.action.index() < 6);
 //! }
 //! ```
 #![cfg_attr(not(any(test, feature = "std")), no_std)]

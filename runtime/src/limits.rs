@@ -28,7 +28,7 @@ pub const K_NEAREST: usize = 4;
 pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];
 
 // The default network has to fit the capacities it is measured against.
-const _: () = assert!(DEFAULT_HIDDEN.len() + 1 <= MAX_LAYERS);
+const _: () = assert!(DEFAULT_HIDDEN.len() < MAX_LAYERS);
 const _: () = assert!(DEFAULT_HIDDEN[0] <= MAX_WIDTH && DEFAULT_HIDDEN[1] <= MAX_WIDTH);
 const _: () = assert!(crate::observation::OBS_LEN <= MAX_WIDTH);
 const _: () = assert!(K_NEAREST <= MAX_OBSTACLES);

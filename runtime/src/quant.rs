@@ -73,12 +73,19 @@ pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i8) -> i
 /// into an extreme activation.
 #[inline]
 pub fn quantize_f32(x: f32, scale: f32, zero_point: i8) -> i8 {
-    let q = libm::roundf(x / scale) + f32::from(zero_point);
-    if q.is_nan() {
+    let v = x / scale;
+    if v.is_nan() {
         return zero_point;
     }
-    // Clamp in float first so the cast cannot saturate silently.
-    q.clamp(-128.0, 127.0) as i8
+    // Rounding half away from zero without a libm call (it was a third of a
+    // decision's instructions): below 2^23 `v - trunc(v)` is exact, so the
+    // fraction test matches `roundf` bit for bit. Values beyond +-512
+    // saturate either way.
+    let v = v.clamp(-512.0, 512.0);
+    let whole = v as i32;
+    let frac = v - whole as f32;
+    let rounded = whole + i32::from(frac >= 0.5) - i32::from(frac <= -0.5);
+    (rounded + i32::from(zero_point)).clamp(-128, 127) as i8
 }
 
 #[cfg(test)]
@@ -148,6 +155,15 @@ mod tests {
         assert_eq!(quantize_f32(-1e9, 0.1, 0), -128);
         assert_eq!(quantize_f32(f32::NAN, 0.1, 7), 7);
         assert_eq!(quantize_f32(f32::INFINITY, 0.1, 7), 127);
+        // Halves round away from zero, as `roundf` does.
+        assert_eq!(quantize_f32(2.5, 1.0, 0), 3);
+        assert_eq!(quantize_f32(-2.5, 1.0, 0), -3);
+        assert_eq!(quantize_f32(0.49999997, 1.0, 0), 0);
+        for i in -100_000..100_000 {
+            let x = i as f32 * 0.000_731;
+            let want = (libm::roundf(x / 0.01) + 5.0).clamp(-128.0, 127.0) as i8;
+            assert_eq!(quantize_f32(x, 0.01, 5), want, "{x}");
+        }
     }
 
     #[test]

@@ -26,7 +26,12 @@ fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
 }
 
 #[unsafe(no_mangle)]
-extern "C" fn main(_argc: i32, _argv: *const *const u8) -> i32 {
+extern "C" fn main(argc: i32, _argv: *const *const u8) -> i32 {
+    // With any argument, do nothing: the baseline `check.sh` subtracts when
+    // it measures the decide path's stack with massif.
+    if argc > 1 {
+        return 0;
+    }
     // black_box keeps the inputs opaque, so the whole path is compiled and linked.
     let action = tfdqn_nostd_check::decide(
         black_box(50.0),
