@@ -23,7 +23,9 @@ pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
     };
     let mut p = Perception::new(1, [x, y, alt], Arena::square(100.0), vehicle);
     p.target_from_uav_m = Some([dx, dy, -alt]);
-    if p.push_obstacle(Obstacle::new(60.0, 50.0, 5.0, 30.0)).is_err() {
+    if p.push_obstacle(Obstacle::new(60.0, 50.0, 5.0, 30.0))
+        .is_err()
+    {
         return 254;
     }
     let mut agent = Agent::new(blob);
