@@ -82,9 +82,18 @@ pub fn hash(bytes: &[u8]) -> String {
 /// Write `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     use std::io::Write;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().with_context(|| format!("{} is not a file path", path.display()))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .with_context(|| format!("{} is not a file path", path.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let r = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -100,14 +109,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 
 fn tensors(prefix: &str, vs: &[Vec<f32>], out: &mut HashMap<String, Tensor>) -> anyhow::Result<()> {
     for (i, v) in vs.iter().enumerate() {
-        out.insert(format!("{prefix}.{i}"), Tensor::from_slice(v, v.len(), &Device::Cpu)?);
+        out.insert(
+            format!("{prefix}.{i}"),
+            Tensor::from_slice(v, v.len(), &Device::Cpu)?,
+        );
     }
     Ok(())
 }
 
 fn safetensors_bytes(map: &HashMap<String, Tensor>) -> anyhow::Result<Vec<u8>> {
     // candle writes safetensors to a path; write to a scratch file and read it back.
-    let tmp = std::env::temp_dir().join(format!("tfdqn-st-{}-{:?}.safetensors", std::process::id(), std::thread::current().id()));
+    let tmp = std::env::temp_dir().join(format!(
+        "tfdqn-st-{}-{:?}.safetensors",
+        std::process::id(),
+        std::thread::current().id()
+    ));
     candle_core::safetensors::save(map, &tmp)?;
     let bytes = std::fs::read(&tmp)?;
     let _ = std::fs::remove_file(&tmp);
@@ -116,7 +132,10 @@ fn safetensors_bytes(map: &HashMap<String, Tensor>) -> anyhow::Result<Vec<u8>> {
 
 fn replay_bytes(r: &Replay) -> Vec<u8> {
     let mut b = Vec::with_capacity(r.len * (2 * runtime::OBS_LEN * 4 + 10));
-    let f32s = |b: &mut Vec<u8>, xs: &[f32]| xs.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
+    let f32s = |b: &mut Vec<u8>, xs: &[f32]| {
+        xs.iter()
+            .for_each(|x| b.extend_from_slice(&x.to_le_bytes()))
+    };
     let n = r.len;
     f32s(&mut b, &r.obs[..n * runtime::OBS_LEN]);
     f32s(&mut b, &r.next_obs[..n * runtime::OBS_LEN]);
@@ -132,11 +151,25 @@ fn replay_bytes(r: &Replay) -> Vec<u8> {
     b
 }
 
-fn restore_replay(r: &mut Replay, bytes: &[u8], len: usize, pos: usize, max_priority: f64) -> anyhow::Result<()> {
+fn restore_replay(
+    r: &mut Replay,
+    bytes: &[u8],
+    len: usize,
+    pos: usize,
+    max_priority: f64,
+) -> anyhow::Result<()> {
     let o = runtime::OBS_LEN;
     let want = len * (2 * o * 4 + 1 + 4 + 4 + 1) + if r.tree.is_some() { len * 8 } else { 0 };
-    ensure!(len <= r.capacity && pos < r.capacity.max(1), "replay.bin holds {len} transitions but the buffer takes {}", r.capacity);
-    ensure!(bytes.len() == want, "replay.bin has {} bytes, expected {want}", bytes.len());
+    ensure!(
+        len <= r.capacity && pos < r.capacity.max(1),
+        "replay.bin holds {len} transitions but the buffer takes {}",
+        r.capacity
+    );
+    ensure!(
+        bytes.len() == want,
+        "replay.bin has {} bytes, expected {want}",
+        bytes.len()
+    );
     let mut at = 0usize;
     let mut take = |n: usize| {
         let s = &bytes[at..at + n];
@@ -208,16 +241,23 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
         replay_hash: replay.as_deref().map(hash),
         config: t.cfg.to_toml(),
     };
-    write_atomic(&tmp_dir.join("state.json"), serde_json::to_string_pretty(&state)?.as_bytes())?;
+    write_atomic(
+        &tmp_dir.join("state.json"),
+        serde_json::to_string_pretty(&state)?.as_bytes(),
+    )?;
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir)?;
     }
-    std::fs::rename(&tmp_dir, &final_dir).with_context(|| format!("cannot rename checkpoint to {}", final_dir.display()))?;
+    std::fs::rename(&tmp_dir, &final_dir)
+        .with_context(|| format!("cannot rename checkpoint to {}", final_dir.display()))?;
     write_atomic(&root.join("latest"), format!("{name}\n").as_bytes())?;
     // Prune older checkpoints, newest first kept.
     let mut all: Vec<PathBuf> = std::fs::read_dir(&root)?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("step-")))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("step-"))
+        })
         .collect();
     all.sort();
     for old in all.iter().rev().skip(keep.max(1)) {
@@ -234,15 +274,27 @@ pub fn resolve(arg: &Path) -> anyhow::Result<PathBuf> {
     }
     let latest = arg.join("checkpoints").join("latest");
     if latest.is_file() {
-        let name = std::fs::read_to_string(&latest).with_context(|| format!("cannot read {}", latest.display()))?;
+        let name = std::fs::read_to_string(&latest)
+            .with_context(|| format!("cannot read {}", latest.display()))?;
         let dir = arg.join("checkpoints").join(name.trim());
-        ensure!(dir.join("state.json").is_file(), "{} names {}, which has no state.json", latest.display(), dir.display());
+        ensure!(
+            dir.join("state.json").is_file(),
+            "{} names {}, which has no state.json",
+            latest.display(),
+            dir.display()
+        );
         return Ok(dir);
     }
     if !arg.exists() {
-        bail!("{} does not exist (give a run folder or a checkpoint folder)", arg.display());
+        bail!(
+            "{} does not exist (give a run folder or a checkpoint folder)",
+            arg.display()
+        );
     }
-    bail!("{} is neither a checkpoint (no state.json) nor a run folder with checkpoints/latest", arg.display())
+    bail!(
+        "{} is neither a checkpoint (no state.json) nor a run folder with checkpoints/latest",
+        arg.display()
+    )
 }
 
 /// A loaded checkpoint.
@@ -266,13 +318,26 @@ pub struct Loaded {
 pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
     let dir = resolve(arg)?;
     let corrupt = |what: &str| format!("checkpoint {} is corrupt: {what}", dir.display());
-    let state_text = std::fs::read_to_string(dir.join("state.json")).with_context(|| corrupt("cannot read state.json"))?;
-    let state: State = serde_json::from_str(&state_text).with_context(|| corrupt("state.json does not parse"))?;
-    ensure!(state.format == FORMAT, "{}", corrupt(&format!("format `{}`, expected `{FORMAT}`", state.format)));
-    let config = Config::from_toml(&state.config).with_context(|| corrupt("its config is invalid"))?;
-    let weights = std::fs::read(dir.join("weights.safetensors")).with_context(|| corrupt("cannot read weights.safetensors"))?;
-    ensure!(hash(&weights) == state.weights_hash, "{}", corrupt("weights.safetensors does not match its hash in state.json"));
-    let map = candle_core::safetensors::load_buffer(&weights, &Device::Cpu).with_context(|| corrupt("weights.safetensors does not parse"))?;
+    let state_text = std::fs::read_to_string(dir.join("state.json"))
+        .with_context(|| corrupt("cannot read state.json"))?;
+    let state: State =
+        serde_json::from_str(&state_text).with_context(|| corrupt("state.json does not parse"))?;
+    ensure!(
+        state.format == FORMAT,
+        "{}",
+        corrupt(&format!("format `{}`, expected `{FORMAT}`", state.format))
+    );
+    let config =
+        Config::from_toml(&state.config).with_context(|| corrupt("its config is invalid"))?;
+    let weights = std::fs::read(dir.join("weights.safetensors"))
+        .with_context(|| corrupt("cannot read weights.safetensors"))?;
+    ensure!(
+        hash(&weights) == state.weights_hash,
+        "{}",
+        corrupt("weights.safetensors does not match its hash in state.json")
+    );
+    let map = candle_core::safetensors::load_buffer(&weights, &Device::Cpu)
+        .with_context(|| corrupt("weights.safetensors does not parse"))?;
     let template = QNet::new(&state.shape, state.dueling, 0);
     let read = |prefix: &str| -> anyhow::Result<Vec<Vec<f32>>> {
         template
@@ -281,9 +346,21 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
             .enumerate()
             .map(|(i, p)| {
                 let key = format!("{prefix}.{i}");
-                let t = map.get(&key).with_context(|| corrupt(&format!("tensor {key} is missing")))?;
-                let v: Vec<f32> = t.to_vec1().with_context(|| corrupt(&format!("tensor {key} is not a 1-d f32 vector")))?;
-                ensure!(v.len() == p.len(), "{}", corrupt(&format!("tensor {key} has {} values, expected {}", v.len(), p.len())));
+                let t = map
+                    .get(&key)
+                    .with_context(|| corrupt(&format!("tensor {key} is missing")))?;
+                let v: Vec<f32> = t
+                    .to_vec1()
+                    .with_context(|| corrupt(&format!("tensor {key} is not a 1-d f32 vector")))?;
+                ensure!(
+                    v.len() == p.len(),
+                    "{}",
+                    corrupt(&format!(
+                        "tensor {key} has {} values, expected {}",
+                        v.len(),
+                        p.len()
+                    ))
+                );
                 Ok(v)
             })
             .collect()
@@ -294,8 +371,19 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
     let mut target = template.clone();
     target.params = read("target")?;
     target.sync();
-    let adam = Adam { m: read("adam_m")?, v: read("adam_v")?, t: state.adam_t };
-    Ok(Loaded { dir, state, config, online, target, adam })
+    let adam = Adam {
+        m: read("adam_m")?,
+        v: read("adam_v")?,
+        t: state.adam_t,
+    };
+    Ok(Loaded {
+        dir,
+        state,
+        config,
+        online,
+        target,
+        adam,
+    })
 }
 
 /// Put a loaded checkpoint into a trainer built from the same config.
@@ -316,15 +404,25 @@ pub fn restore(t: &mut Trainer, l: &Loaded) -> anyhow::Result<()> {
     t.explore_rng = world::rng::Rng::from_state(l.state.explore_rng);
     t.sample_rng = world::rng::Rng::from_state(l.state.sample_rng);
     if l.state.replay_saved {
-        let bytes = std::fs::read(l.dir.join("replay.bin"))
-            .with_context(|| format!("checkpoint {} is corrupt: cannot read replay.bin", l.dir.display()))?;
+        let bytes = std::fs::read(l.dir.join("replay.bin")).with_context(|| {
+            format!(
+                "checkpoint {} is corrupt: cannot read replay.bin",
+                l.dir.display()
+            )
+        })?;
         ensure!(
             Some(hash(&bytes)) == l.state.replay_hash,
             "checkpoint {} is corrupt: replay.bin does not match its hash in state.json",
             l.dir.display()
         );
-        restore_replay(&mut t.replay, &bytes, l.state.replay_len, l.state.replay_pos, l.state.replay_max_priority)
-            .with_context(|| format!("checkpoint {} is corrupt", l.dir.display()))?;
+        restore_replay(
+            &mut t.replay,
+            &bytes,
+            l.state.replay_len,
+            l.state.replay_pos,
+            l.state.replay_max_priority,
+        )
+        .with_context(|| format!("checkpoint {} is corrupt", l.dir.display()))?;
     }
     Ok(())
 }

@@ -64,6 +64,8 @@ pub struct Config {
     pub max_grad_norm: f64,
     /// Learning-side reward scale: the learner sees `reward * reward_scale`; metrics always report the world's reward.
     pub reward_scale: f64,
+    /// Learning-side clip of the scaled reward to `[-reward_clip, reward_clip]` (0 turns it off), as DQN clips Atari rewards.
+    pub reward_clip: f64,
     /// Double DQN (TF-DDQN): the online network picks the next action, the target network values it.
     pub double: bool,
     /// Dueling head `Q = V + A - mean(A)` (folded into one dense layer at export).
@@ -78,6 +80,8 @@ pub struct Config {
     pub per_beta0: f64,
     /// Exploration, per episode k: random action with probability `(1 - p_sat) e^(-alpha k) + p_sat`.
     pub explore_alpha: f64,
+    /// Exploration probability of the first episode (the paper: 1; lower for fine-tuning).
+    pub explore_start: f64,
     /// Exploration floor `p_sat`.
     pub explore_p_sat: f64,
     /// Search-Space: once `t_nv >= search_t_nv`, a random action with probability `search_p` (0 turns it off).
@@ -103,13 +107,13 @@ impl Config {
             preset: "default".into(),
             scenario: "paper-n3".into(),
             seed: 0,
-            total_steps: 400_000,
+            total_steps: 1_200_000,
             n_envs: 8,
             hidden: vec![64, 64],
             gamma: 0.95,
-            lr: 1e-3,
+            lr: 5e-4,
             lr_floor: 1e-4,
-            lr_decay_steps: 400_000,
+            lr_decay_steps: 1_200_000,
             adam_beta1: 0.9,
             adam_beta2: 0.999,
             adam_eps: 1e-8,
@@ -122,13 +126,15 @@ impl Config {
             loss: Loss::Huber,
             max_grad_norm: 10.0,
             reward_scale: 1e-3,
+            reward_clip: 0.1,
             double: true,
             dueling: false,
             n_step: 3,
             prioritized: false,
             per_alpha: 0.6,
             per_beta0: 0.4,
-            explore_alpha: 0.01,
+            explore_alpha: 0.005,
+            explore_start: 1.0,
             explore_p_sat: 0.02,
             search_p: 0.0,
             search_t_nv: 5,
@@ -150,6 +156,7 @@ impl Config {
             gamma: 0.1,
             lr: 0.01,
             lr_floor: 0.001,
+            reward_clip: 0.0,
             loss: Loss::Squared,
             double: false,
             dueling: false,
@@ -176,11 +183,21 @@ impl Config {
     pub fn validate(&self) -> anyhow::Result<()> {
         use anyhow::ensure;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
-        ensure!(self.total_steps > 0, "config total_steps must be at least 1");
-        ensure!((1..=256).contains(&self.n_envs), "config n_envs must be in 1..=256, not {}", self.n_envs);
-        ensure!(!self.hidden.is_empty(), "config hidden must list at least one layer width");
         ensure!(
-            self.hidden.len() + 1 <= runtime::MAX_LAYERS,
+            self.total_steps > 0,
+            "config total_steps must be at least 1"
+        );
+        ensure!(
+            (1..=256).contains(&self.n_envs),
+            "config n_envs must be in 1..=256, not {}",
+            self.n_envs
+        );
+        ensure!(
+            !self.hidden.is_empty(),
+            "config hidden must list at least one layer width"
+        );
+        ensure!(
+            self.hidden.len() < runtime::MAX_LAYERS,
             "config hidden has {} layers: the runtime takes at most {} dense layers in all",
             self.hidden.len(),
             runtime::MAX_LAYERS
@@ -192,39 +209,104 @@ impl Config {
                 runtime::MAX_WIDTH
             );
         }
-        ensure!(self.gamma.is_finite() && (0.0..1.0).contains(&self.gamma), "config gamma must be in [0, 1), not {}", self.gamma);
-        ensure!(self.lr.is_finite() && self.lr > 0.0, "config lr must be positive, not {}", self.lr);
+        ensure!(
+            self.gamma.is_finite() && (0.0..1.0).contains(&self.gamma),
+            "config gamma must be in [0, 1), not {}",
+            self.gamma
+        );
+        ensure!(
+            self.lr.is_finite() && self.lr > 0.0,
+            "config lr must be positive, not {}",
+            self.lr
+        );
         ensure!(
             self.lr_floor.is_finite() && self.lr_floor > 0.0 && self.lr_floor <= self.lr,
             "config lr_floor must be positive and at most lr, not {}",
             self.lr_floor
         );
-        ensure!(unit(self.adam_beta1) && self.adam_beta1 < 1.0, "config adam_beta1 must be in [0, 1)");
-        ensure!(unit(self.adam_beta2) && self.adam_beta2 < 1.0, "config adam_beta2 must be in [0, 1)");
-        ensure!(self.adam_eps.is_finite() && self.adam_eps > 0.0, "config adam_eps must be positive");
-        ensure!(self.batch_size >= 1 && self.batch_size <= 4096, "config batch_size must be in 1..=4096, not {}", self.batch_size);
+        ensure!(
+            unit(self.adam_beta1) && self.adam_beta1 < 1.0,
+            "config adam_beta1 must be in [0, 1)"
+        );
+        ensure!(
+            unit(self.adam_beta2) && self.adam_beta2 < 1.0,
+            "config adam_beta2 must be in [0, 1)"
+        );
+        ensure!(
+            self.adam_eps.is_finite() && self.adam_eps > 0.0,
+            "config adam_eps must be positive"
+        );
+        ensure!(
+            self.batch_size >= 1 && self.batch_size <= 4096,
+            "config batch_size must be in 1..=4096, not {}",
+            self.batch_size
+        );
         ensure!(
             self.buffer_size >= self.batch_size && self.buffer_size <= 10_000_000,
             "config buffer_size must be at least batch_size and at most 10,000,000, not {}",
             self.buffer_size
         );
-        ensure!(self.train_every >= 1, "config train_every must be at least 1");
-        ensure!(self.target_update_every >= 1, "config target_update_every must be at least 1");
-        ensure!(unit(self.polyak), "config polyak must be in [0, 1], not {}", self.polyak);
-        ensure!(self.max_grad_norm.is_finite() && self.max_grad_norm >= 0.0, "config max_grad_norm must be >= 0");
+        ensure!(
+            self.train_every >= 1,
+            "config train_every must be at least 1"
+        );
+        ensure!(
+            self.target_update_every >= 1,
+            "config target_update_every must be at least 1"
+        );
+        ensure!(
+            unit(self.polyak),
+            "config polyak must be in [0, 1], not {}",
+            self.polyak
+        );
+        ensure!(
+            self.max_grad_norm.is_finite() && self.max_grad_norm >= 0.0,
+            "config max_grad_norm must be >= 0"
+        );
         ensure!(
             self.reward_scale.is_finite() && self.reward_scale > 0.0,
             "config reward_scale must be positive, not {}",
             self.reward_scale
         );
-        ensure!((1..=32).contains(&self.n_step), "config n_step must be in 1..=32, not {}", self.n_step);
+        ensure!(
+            self.reward_clip.is_finite() && self.reward_clip >= 0.0,
+            "config reward_clip must be >= 0, not {}",
+            self.reward_clip
+        );
+        ensure!(
+            (1..=32).contains(&self.n_step),
+            "config n_step must be in 1..=32, not {}",
+            self.n_step
+        );
         ensure!(unit(self.per_alpha), "config per_alpha must be in [0, 1]");
         ensure!(unit(self.per_beta0), "config per_beta0 must be in [0, 1]");
-        ensure!(self.explore_alpha.is_finite() && self.explore_alpha >= 0.0, "config explore_alpha must be >= 0");
-        ensure!(unit(self.explore_p_sat), "config explore_p_sat must be in [0, 1], not {}", self.explore_p_sat);
-        ensure!(unit(self.search_p), "config search_p must be in [0, 1], not {}", self.search_p);
-        ensure!(self.checkpoint_every >= 1, "config checkpoint_every must be at least 1");
-        ensure!(self.calibration_states >= 1, "config calibration_states must be at least 1");
+        ensure!(
+            self.explore_alpha.is_finite() && self.explore_alpha >= 0.0,
+            "config explore_alpha must be >= 0"
+        );
+        ensure!(
+            unit(self.explore_start),
+            "config explore_start must be in [0, 1], not {}",
+            self.explore_start
+        );
+        ensure!(
+            unit(self.explore_p_sat),
+            "config explore_p_sat must be in [0, 1], not {}",
+            self.explore_p_sat
+        );
+        ensure!(
+            unit(self.search_p),
+            "config search_p must be in [0, 1], not {}",
+            self.search_p
+        );
+        ensure!(
+            self.checkpoint_every >= 1,
+            "config checkpoint_every must be at least 1"
+        );
+        ensure!(
+            self.calibration_states >= 1,
+            "config calibration_states must be at least 1"
+        );
         Ok(())
     }
 
@@ -242,9 +324,10 @@ impl Config {
         self.lr + (self.lr_floor - self.lr) * f
     }
 
-    /// The paper's exploration probability for episode `k`.
+    /// The paper's exploration probability for episode `k`: `(start - p_sat) e^(-alpha k) + p_sat`, `start` = 1 in the paper.
     pub fn epsilon(&self, k: u64) -> f64 {
-        (1.0 - self.explore_p_sat) * (-self.explore_alpha * k as f64).exp() + self.explore_p_sat
+        let start = self.explore_start.max(self.explore_p_sat);
+        (start - self.explore_p_sat) * (-self.explore_alpha * k as f64).exp() + self.explore_p_sat
     }
 
     /// Prioritized replay's importance exponent after `env_steps`.
@@ -253,11 +336,24 @@ impl Config {
         self.per_beta0 + (1.0 - self.per_beta0) * f
     }
 
+    /// The reward the learner sees for the world's reward `r`.
+    pub fn learning_reward(&self, r: f64) -> f32 {
+        let x = r * self.reward_scale;
+        (if self.reward_clip > 0.0 {
+            x.clamp(-self.reward_clip, self.reward_clip)
+        } else {
+            x
+        }) as f32
+    }
+
     /// The conventional run name `scenario__algo__seed`.
     pub fn run_name(&self) -> String {
         let scenario = std::path::Path::new(&self.scenario)
             .file_stem()
-            .map_or_else(|| self.scenario.clone(), |s| s.to_string_lossy().into_owned());
+            .map_or_else(
+                || self.scenario.clone(),
+                |s| s.to_string_lossy().into_owned(),
+            );
         let mut algo = String::from(if self.double { "ddqn" } else { "dqn" });
         if self.dueling {
             algo += "-duel";
@@ -295,7 +391,10 @@ mod tests {
             c.validate().unwrap();
             assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
         }
-        assert!(Config::preset("atari").unwrap_err().to_string().contains("unknown preset `atari`"));
+        assert!(Config::preset("atari")
+            .unwrap_err()
+            .to_string()
+            .contains("unknown preset `atari`"));
     }
 
     #[test]
@@ -305,7 +404,11 @@ mod tests {
         assert!(c.validate().unwrap_err().to_string().contains("gamma"));
         let mut c = Config::default_preset();
         c.hidden = vec![64, 200];
-        assert!(c.validate().unwrap_err().to_string().contains("hidden width 200"));
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("hidden width 200"));
         let mut c = Config::default_preset();
         c.n_step = 0;
         assert!(c.validate().unwrap_err().to_string().contains("n_step"));

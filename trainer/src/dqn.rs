@@ -39,7 +39,8 @@ pub struct EpisodeRow {
 
 impl EpisodeRow {
     /// The CSV header.
-    pub const HEADER: &'static str = "episode,steps,epsilon,avg_distance,visible_steps,reward,collisions,loss";
+    pub const HEADER: &'static str =
+        "episode,steps,epsilon,avg_distance,visible_steps,reward,collisions,loss";
 
     /// The row as CSV.
     pub fn csv(&self) -> String {
@@ -126,7 +127,11 @@ impl Trainer {
     pub fn new(cfg: Config, scenario: Scenario) -> anyhow::Result<Trainer> {
         cfg.validate()?;
         let set = action_set(&scenario);
-        let online = QNet::new(&cfg.shape(set.len()), cfg.dueling, world::rng::derive_seed(cfg.seed, stream::WEIGHTS));
+        let online = QNet::new(
+            &cfg.shape(set.len()),
+            cfg.dueling,
+            world::rng::derive_seed(cfg.seed, stream::WEIGHTS),
+        );
         let target = online.clone();
         let adam = Adam::new(&online);
         let envs = (0..cfg.n_envs).map(|_| Env::new(&scenario)).collect();
@@ -161,7 +166,11 @@ impl Trainer {
             net.shape,
             if net.dueling { " (dueling)" } else { "" },
             self.online.shape,
-            if self.online.dueling { " (dueling)" } else { "" }
+            if self.online.dueling {
+                " (dueling)"
+            } else {
+                ""
+            }
         );
         self.online.copy_from(net);
         self.target.copy_from(net);
@@ -176,14 +185,16 @@ impl Trainer {
         let base = self.episodes;
         let eps: Vec<f64> = (0..n as u64).map(|i| self.cfg.epsilon(base + i)).collect();
         for (i, env) in self.envs.iter_mut().enumerate() {
-            env.reset(training_episode_seed(self.cfg.seed, base + i as u64), shield);
+            env.reset(
+                training_episode_seed(self.cfg.seed, base + i as u64),
+                shield,
+            );
         }
         let mut active: Vec<usize> = (0..n).collect();
         let mut x = Vec::with_capacity(n * OBS_LEN);
         let mut out = Vec::new();
         let (mut loss_sum, mut loss_n) = (0.0f64, 0u64);
         let gamma = self.cfg.gamma as f32;
-        let scale = self.cfg.reward_scale;
         let t_max = self.scenario.t_max;
         while !active.is_empty() {
             x.clear();
@@ -196,11 +207,12 @@ impl Trainer {
             for (row, &j) in active.iter().enumerate() {
                 let env = &mut self.envs[j];
                 let u = self.explore_rng.next_f64();
-                let p_random = if self.cfg.search_p > 0.0 && env.world.t_nv() >= self.cfg.search_t_nv {
-                    self.cfg.search_p
-                } else {
-                    eps[j]
-                };
+                let p_random =
+                    if self.cfg.search_p > 0.0 && env.world.t_nv() >= self.cfg.search_t_nv {
+                        self.cfg.search_p
+                    } else {
+                        eps[j]
+                    };
                 let a = if u < p_random {
                     random_in(env.mask, n_actions, self.explore_rng.next_u64())
                 } else {
@@ -212,7 +224,7 @@ impl Trainer {
                 self.nsteps[j].push(
                     self.cfg.n_step,
                     gamma,
-                    (prev, a as u8, (o.reward * scale) as f32),
+                    (prev, a as u8, self.cfg.learning_reward(o.reward)),
                     &env.obs,
                     env.mask.bits(),
                     terminal,
@@ -228,9 +240,11 @@ impl Trainer {
                 }
             }
             active = still;
-            if self.env_steps >= self.cfg.learning_starts && self.replay.len >= self.cfg.batch_size {
+            if self.env_steps >= self.cfg.learning_starts && self.replay.len >= self.cfg.batch_size
+            {
                 let k = self.cfg.train_every;
-                let todo = self.env_steps / k - before.max(self.cfg.learning_starts.saturating_sub(1)) / k;
+                let todo =
+                    self.env_steps / k - before.max(self.cfg.learning_starts.saturating_sub(1)) / k;
                 for _ in 0..todo {
                     let l = self.train_step()?;
                     loss_sum += l;
@@ -265,7 +279,9 @@ impl Trainer {
     pub fn train_step(&mut self) -> Result<f64, TrainError> {
         let b = self.cfg.batch_size;
         let a_n = self.set.len();
-        let batch = self.replay.sample(b, self.cfg.per_beta(self.env_steps), &mut self.sample_rng);
+        let batch = self
+            .replay
+            .sample(b, self.cfg.per_beta(self.env_steps), &mut self.sample_rng);
         let mut x = Vec::with_capacity(b * OBS_LEN);
         let mut nx = Vec::with_capacity(b * OBS_LEN);
         for &i in &batch.idx {
@@ -274,7 +290,11 @@ impl Trainer {
         }
         let cache = self.online.forward(&x, b);
         let qt = self.target.q_values(&nx, b);
-        let qn = if self.cfg.double { Some(self.online.q_values(&nx, b)) } else { None };
+        let qn = if self.cfg.double {
+            Some(self.online.q_values(&nx, b))
+        } else {
+            None
+        };
         let all = ActionMask::of_set(self.set);
         let mut dq = vec![0.0f32; b * a_n];
         let mut td = vec![0.0f32; b];
@@ -285,7 +305,10 @@ impl Trainer {
                 mask = all;
             }
             let row = k * a_n..(k + 1) * a_n;
-            let pick = masked_argmax(qn.as_ref().map_or(&qt[row.clone()], |q| &q[row.clone()]), mask);
+            let pick = masked_argmax(
+                qn.as_ref().map_or(&qt[row.clone()], |q| &q[row.clone()]),
+                mask,
+            );
             let y = self.replay.reward[i] + self.replay.discount[i] * qt[k * a_n + pick];
             let a = usize::from(self.replay.action[i]);
             let d = cache.q[k * a_n + a] - y;
@@ -301,24 +324,42 @@ impl Trainer {
         }
         loss /= b as f64;
         if !loss.is_finite() {
-            return Err(TrainError::NonFinite { train_step: self.train_steps, loss });
+            return Err(TrainError::NonFinite {
+                train_step: self.train_steps,
+                loss,
+            });
         }
         let mut grads = self.online.backward(&cache, &dq);
         clip_grads(&mut grads, self.cfg.max_grad_norm);
         let saved = (self.online.params.clone(), self.adam.clone());
         let lr = self.cfg.lr_at(self.env_steps);
-        self.adam.step(&mut self.online, &grads, lr, self.cfg.adam_beta1, self.cfg.adam_beta2, self.cfg.adam_eps);
+        self.adam.step(
+            &mut self.online,
+            &grads,
+            lr,
+            self.cfg.adam_beta1,
+            self.cfg.adam_beta2,
+            self.cfg.adam_eps,
+        );
         if !self.online.params.iter().flatten().all(|p| p.is_finite()) {
             self.online.params = saved.0;
             self.online.sync();
             self.adam = saved.1;
-            return Err(TrainError::NonFinite { train_step: self.train_steps, loss: f64::INFINITY });
+            return Err(TrainError::NonFinite {
+                train_step: self.train_steps,
+                loss: f64::INFINITY,
+            });
         }
-        self.replay.update_priorities(&batch.idx, &td, self.cfg.per_alpha);
+        self.replay
+            .update_priorities(&batch.idx, &td, self.cfg.per_alpha);
         self.train_steps += 1;
         if self.cfg.polyak > 0.0 {
-            self.target.polyak_from(&self.online, self.cfg.polyak as f32);
-        } else if self.train_steps % self.cfg.target_update_every == 0 {
+            self.target
+                .polyak_from(&self.online, self.cfg.polyak as f32);
+        } else if self
+            .train_steps
+            .is_multiple_of(self.cfg.target_update_every)
+        {
             self.target.copy_from(&self.online);
         }
         Ok(loss)
@@ -417,7 +458,14 @@ mod tests {
         };
         set_bias(&mut t.online, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
         set_bias(&mut t.target, [5.0, 2.0, 0.0, 0.0, 0.0, 0.0]);
-        let tr = Transition { obs: [0.0; OBS_LEN], action: 2, reward: 0.0, next_obs: [0.0; OBS_LEN], discount: 1.0, next_mask: 0x3f };
+        let tr = Transition {
+            obs: [0.0; OBS_LEN],
+            action: 2,
+            reward: 0.0,
+            next_obs: [0.0; OBS_LEN],
+            discount: 1.0,
+            next_mask: 0x3f,
+        };
         push_transition(&mut t, &tr);
         let loss_double = {
             let mut d = t.clone();
@@ -438,7 +486,14 @@ mod tests {
     #[test]
     fn non_finite_loss_stops() {
         let mut t = tiny(Config::default_preset());
-        let tr = Transition { obs: [0.0; OBS_LEN], action: 0, reward: f32::NAN, next_obs: [0.0; OBS_LEN], discount: 1.0, next_mask: 0x3f };
+        let tr = Transition {
+            obs: [0.0; OBS_LEN],
+            action: 0,
+            reward: f32::NAN,
+            next_obs: [0.0; OBS_LEN],
+            discount: 1.0,
+            next_mask: 0x3f,
+        };
         for _ in 0..32 {
             push_transition(&mut t, &tr);
         }

@@ -37,7 +37,12 @@ pub fn action_set(scenario: &Scenario) -> ActionSet {
 impl Env {
     /// A world on `scenario`.
     pub fn new(scenario: &Scenario) -> Env {
-        let mut e = Env { world: World::new(scenario.clone()), tracker: Tracker::new(), obs: [0.0; OBS_LEN], mask: ActionMask::NONE };
+        let mut e = Env {
+            world: World::new(scenario.clone()),
+            tracker: Tracker::new(),
+            obs: [0.0; OBS_LEN],
+            mask: ActionMask::NONE,
+        };
         e.observe(true);
         e
     }
@@ -71,7 +76,9 @@ impl Env {
 
     /// Take `action` and observe the result; returns the world's outcome.
     pub fn step(&mut self, action: usize, shield: bool) -> world::StepOutcome {
-        let out = self.world.step(Action::from_index(action).unwrap_or(Action::North));
+        let out = self
+            .world
+            .step(Action::from_index(action).unwrap_or(Action::North));
         self.observe(shield);
         out
     }

@@ -5,11 +5,12 @@
 //! float network itself on evaluation-stream seeds (a seed of their own, so
 //! they are not the episodes `tfdqn eval` reports). The dueling head is
 //! folded into one dense layer (`QNet::to_float`); the runtime's quantiser
-//! picks per-channel int8 weights, activation ranges and requantisation
+//! picks per-channel int8 weights (after [`fold_constant_inputs`] and
+//! [`equalize`], two function-preserving rewrites of the float network), activation ranges and requantisation
 //! parameters. Agreement is measured through the runtime's own integer path
 //! (`Blob::q_values`), the one that flies.
 
-use runtime::build::{argmax_f32, quantize, BlobMetadata};
+use runtime::build::{argmax_f32, quantize, BlobMetadata, FloatNetwork};
 use runtime::{Blob, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
@@ -55,7 +56,7 @@ pub fn calibration_states(net: &QNet, scenario: &Scenario, n: usize) -> Vec<Obse
         env.reset(world::eval::eval_episode_seed(CALIBRATION_SEED, k), true);
         k += 1;
         while !env.world.done() && out.len() < n {
-            if env.world.tick() % stride == 0 {
+            if env.world.tick().is_multiple_of(stride) {
                 out.push(Observation(env.obs));
             }
             let q = net.q_values(&env.obs, 1);
@@ -66,14 +67,141 @@ pub fn calibration_states(net: &QNet, scenario: &Scenario, n: usize) -> Vec<Obse
     out
 }
 
+/// Fold every input feature that is constant over `calibration` into the
+/// first layer's bias and zero its weights (exact on those states).
+///
+/// The runtime's quantiser gives a feature of zero range the scale 1 (its
+/// `choose_quant` fallback), which folded into the first layer makes that
+/// column's weights dominate each row's int8 scale and crushes every other
+/// weight to a few levels; on `paper-n3` the fourth obstacle slot is always
+/// empty and this alone dropped int8 agreement to about 30 %.
+pub fn fold_constant_inputs(net: &mut FloatNetwork, calibration: &[Observation]) -> usize {
+    let Some(first) = net.layers.first_mut() else {
+        return 0;
+    };
+    let Some(o0) = calibration.first() else {
+        return 0;
+    };
+    let n_in = first.in_len;
+    let mut folded = 0;
+    for i in 0..n_in.min(OBS_LEN) {
+        let v = o0.0[i];
+        if calibration.iter().all(|o| o.0[i] == v) {
+            for (row, b) in first
+                .weights
+                .chunks_exact_mut(n_in)
+                .zip(first.bias.iter_mut())
+            {
+                *b += row[i] * v;
+                row[i] = 0.0;
+            }
+            folded += 1;
+        }
+    }
+    folded
+}
+
+/// Subtract from every Q-value its mean over actions, in the last layer's
+/// weights and bias. The argmax, the only thing the runtime uses, is
+/// unchanged; the shared state value, which dominates the Q-values and so
+/// the last layer's single weight scale, is gone, leaving the int8 levels to
+/// the differences between moves.
+pub fn center_q(net: &mut FloatNetwork) {
+    let Some(last) = net.layers.last_mut() else {
+        return;
+    };
+    let (n_in, n_out) = (last.in_len, last.out_len);
+    if n_out == 0 {
+        return;
+    }
+    let mut mean_w = vec![0.0f32; n_in];
+    for row in last.weights.chunks_exact(n_in) {
+        for (m, w) in mean_w.iter_mut().zip(row) {
+            *m += w / n_out as f32;
+        }
+    }
+    let mean_b = last.bias.iter().sum::<f32>() / n_out as f32;
+    for row in last.weights.chunks_exact_mut(n_in) {
+        for (w, m) in row.iter_mut().zip(&mean_w) {
+            *w -= m;
+        }
+    }
+    last.bias.iter_mut().for_each(|b| *b -= mean_b);
+}
+
+/// Equalise the activation ranges of every hidden layer on `calibration`,
+/// keeping the network's function exactly (up to float rounding).
+///
+/// The runtime quantises each activation tensor with one scale, so a unit
+/// whose range is a hundredth of its layer's widest would keep barely two
+/// bits. ReLU is positively homogeneous: scaling a unit's incoming weights
+/// and bias by `c > 0` and its outgoing weights by `1 / c` changes nothing,
+/// so every live unit is scaled to the same calibration maximum (Nagel et
+/// al., 2019, "Data-Free Quantization", cross-layer equalisation). The next
+/// layer's per-channel weight scales then follow each input's real
+/// contribution, as the folded input scales of the first layer already do.
+pub fn equalize(net: &mut FloatNetwork, calibration: &[Observation]) {
+    for l in 0..net.layers.len().saturating_sub(1) {
+        if !net.layers[l].relu {
+            continue;
+        }
+        let out = net.layers[l].out_len;
+        let mut max = vec![0.0f32; out];
+        for o in calibration {
+            let acts = net.activations(&o.0);
+            for (m, v) in max.iter_mut().zip(&acts[l]) {
+                *m = m.max(*v);
+            }
+        }
+        let target = max.iter().cloned().fold(0.0f32, f32::max);
+        if target <= 0.0 {
+            continue;
+        }
+        for (j, &m) in max.iter().enumerate() {
+            if m <= target * 1e-4 {
+                continue;
+            }
+            let c = target / m;
+            let (this, next) = net.layers.split_at_mut(l + 1);
+            let layer = &mut this[l];
+            let n_in = layer.in_len;
+            layer.weights[j * n_in..(j + 1) * n_in]
+                .iter_mut()
+                .for_each(|w| *w *= c);
+            layer.bias[j] *= c;
+            let nl = &mut next[0];
+            let k = nl.in_len;
+            for row in nl.weights.chunks_exact_mut(k) {
+                row[j] /= c;
+            }
+        }
+    }
+}
+
 /// Quantise `net` with `calibration` and compare the blob with the float network.
-pub fn export(net: &QNet, scenario: &Scenario, calibration: &[Observation], meta: &BlobMetadata) -> anyhow::Result<(Vec<u8>, AgreementReport)> {
-    anyhow::ensure!(net.shape[0] == OBS_LEN, "the network reads {} features, the observation has {OBS_LEN}", net.shape[0]);
+pub fn export(
+    net: &QNet,
+    scenario: &Scenario,
+    calibration: &[Observation],
+    meta: &BlobMetadata,
+) -> anyhow::Result<(Vec<u8>, AgreementReport)> {
+    anyhow::ensure!(
+        net.shape[0] == OBS_LEN,
+        "the network reads {} features, the observation has {OBS_LEN}",
+        net.shape[0]
+    );
     let float = net.to_float();
+    let mut equalized = float.clone();
+    fold_constant_inputs(&mut equalized, calibration);
+    equalize(&mut equalized, calibration);
+    center_q(&mut equalized);
+    let float = equalized.clone();
     let set = action_set(scenario);
-    let qnet = quantize(&float, set, calibration).map_err(|e| anyhow::anyhow!("cannot quantise the network: {e}"))?;
+    let qnet = quantize(&equalized, set, calibration)
+        .map_err(|e| anyhow::anyhow!("cannot quantise the network: {e}"))?;
     let bytes = qnet.to_blob(meta);
-    let blob = Blob::load(&bytes).map_err(|e| anyhow::anyhow!("the exported blob does not load: {e}"))?;
+    let blob =
+        Blob::load(&bytes).map_err(|e| anyhow::anyhow!("the exported blob does not load: {e}"))?;
     let (mut agree, mut max_err, mut max_q) = (0usize, 0.0f64, 0.0f64);
     for o in calibration {
         let f = float.forward(&o.0);
@@ -97,6 +225,50 @@ pub fn export(net: &QNet, scenario: &Scenario, calibration: &[Observation], meta
         blob_bytes: bytes.len(),
         passed: agreement >= MIN_AGREEMENT,
     };
-    anyhow::ensure!(bytes.len() <= BLOB_BUDGET, "the blob is {} bytes, over the runtime's {BLOB_BUDGET}-byte budget", bytes.len());
+    anyhow::ensure!(
+        bytes.len() <= BLOB_BUDGET,
+        "the blob is {} bytes, over the runtime's {BLOB_BUDGET}-byte budget",
+        bytes.len()
+    );
     Ok((bytes, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Equalisation keeps the function and gives every live unit the same range.
+    #[test]
+    fn equalize_keeps_q_and_evens_ranges() {
+        let mut net = QNet::new(&[OBS_LEN, 16, 16, 6], false, 5);
+        // Make one unit's range a hundred times the others'.
+        net.params[0]
+            .iter_mut()
+            .skip(3)
+            .step_by(16)
+            .for_each(|w| *w *= 100.0);
+        net.sync();
+        let float = net.to_float();
+        let obs = runtime::build::sample_observations(3, 200);
+        let mut eq = float.clone();
+        equalize(&mut eq, &obs);
+        for o in &obs {
+            for (a, b) in float.forward(&o.0).iter().zip(eq.forward(&o.0)) {
+                assert!((a - b).abs() <= 1e-3 * a.abs().max(1.0), "{a} vs {b}");
+            }
+        }
+        let max0: Vec<f32> = (0..16)
+            .map(|j| {
+                obs.iter()
+                    .map(|o| eq.activations(&o.0)[0][j])
+                    .fold(0.0, f32::max)
+            })
+            .collect();
+        let top = max0.iter().cloned().fold(0.0, f32::max);
+        assert!(
+            max0.iter()
+                .all(|m| *m == 0.0 || (m - top).abs() <= 1e-3 * top),
+            "{max0:?}"
+        );
+    }
 }

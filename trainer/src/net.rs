@@ -18,7 +18,10 @@ use world::rng::Rng;
 /// `a (m x k) @ b (k x n)`, row-major host matrices, through candle.
 pub fn matmul(a: &[f32], m: usize, k: usize, b: &Tensor) -> Vec<f32> {
     let ta = Tensor::from_slice(a, (m, k), &Device::Cpu).expect("shape matches data");
-    ta.matmul(b).and_then(|t| t.flatten_all()).and_then(|t| t.to_vec1()).expect("matmul of matching shapes")
+    ta.matmul(b)
+        .and_then(|t| t.flatten_all())
+        .and_then(|t| t.to_vec1())
+        .expect("matmul of matching shapes")
 }
 
 /// `a^T @ b` with `a (m x k)`, `b (m x n)`: the weight gradient `x^T dz`.
@@ -66,14 +69,21 @@ impl QNet {
     /// Hidden layers: He-uniform weights, zero bias. Output layers: uniform
     /// weights a tenth of that, so initial Q-values are near zero.
     pub fn new(shape: &[usize], dueling: bool, seed: u64) -> QNet {
-        assert!(shape.len() >= 2, "a network has an input and an output width");
+        assert!(
+            shape.len() >= 2,
+            "a network has an input and an output width"
+        );
         let mut rng = Rng::new(seed ^ 0x1417_5EED);
         let n = shape.len() - 1;
         let mut params = Vec::new();
         let mut dims = Vec::new();
         let mut push = |rng: &mut Rng, fan_in: usize, out: usize, scale: f64| {
             let limit = (6.0 / fan_in as f64).sqrt() * scale;
-            params.push((0..fan_in * out).map(|_| rng.range_f64(-limit, limit) as f32).collect());
+            params.push(
+                (0..fan_in * out)
+                    .map(|_| rng.range_f64(-limit, limit) as f32)
+                    .collect(),
+            );
             dims.push((fan_in, out));
             params.push(vec![0.0; out]);
             dims.push((1, out));
@@ -85,7 +95,13 @@ impl QNet {
         if dueling {
             push(&mut rng, shape[n - 1], 1, 0.1);
         }
-        let mut net = QNet { shape: shape.to_vec(), dueling, params, dims, weights: Vec::new() };
+        let mut net = QNet {
+            shape: shape.to_vec(),
+            dueling,
+            params,
+            dims,
+            weights: Vec::new(),
+        };
         net.sync();
         net
     }
@@ -107,7 +123,9 @@ impl QNet {
             .iter()
             .zip(&self.dims)
             .step_by(2)
-            .map(|(p, &(r, c))| Tensor::from_slice(p, (r, c), &Device::Cpu).expect("dims match params"))
+            .map(|(p, &(r, c))| {
+                Tensor::from_slice(p, (r, c), &Device::Cpu).expect("dims match params")
+            })
             .collect();
     }
 
@@ -226,7 +244,10 @@ impl QNet {
             grads[2 * l] = matmul_tn(&cache.inputs[l], b, fan_in, &dh, out);
             grads[2 * l + 1] = colsum(&dh, out);
             if l > 0 {
-                let wt = self.weights[l].t().and_then(|t| t.contiguous()).expect("2-d weight");
+                let wt = self.weights[l]
+                    .t()
+                    .and_then(|t| t.contiguous())
+                    .expect("2-d weight");
                 dh = matmul(&dh, b, out, &wt);
             }
         }
@@ -245,7 +266,13 @@ impl QNet {
                     weights.push(w[i * out + o]);
                 }
             }
-            FloatLayer { in_len: fan_in, out_len: out, weights, bias: self.params[2 * idx + 1].clone(), relu }
+            FloatLayer {
+                in_len: fan_in,
+                out_len: out,
+                weights,
+                bias: self.params[2 * idx + 1].clone(),
+                relu,
+            }
         };
         let mut layers: Vec<FloatLayer> = (0..n - 1).map(|l| layer(l, true)).collect();
         let head = layer(n - 1, false);
@@ -282,13 +309,27 @@ impl Adam {
     }
 
     /// One update of `net` with `grads` at learning rate `lr`.
-    pub fn step(&mut self, net: &mut QNet, grads: &[Vec<f32>], lr: f64, beta1: f64, beta2: f64, eps: f64) {
+    pub fn step(
+        &mut self,
+        net: &mut QNet,
+        grads: &[Vec<f32>],
+        lr: f64,
+        beta1: f64,
+        beta2: f64,
+        eps: f64,
+    ) {
         self.t += 1;
         let bc1 = 1.0 - beta1.powi(self.t.min(i32::MAX as u64) as i32);
         let bc2 = 1.0 - beta2.powi(self.t.min(i32::MAX as u64) as i32);
         let step = (lr * bc2.sqrt() / bc1) as f32;
         let (b1, b2, eps) = (beta1 as f32, beta2 as f32, (eps * bc2.sqrt()) as f32);
-        for (((p, g), m), v) in net.params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, g), m), v) in net
+            .params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
             for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
                 *m = b1 * *m + (1.0 - b1) * g;
                 *v = b2 * *v + (1.0 - b2) * g * g;
@@ -301,7 +342,12 @@ impl Adam {
 
 /// Global L2 norm of `grads`.
 pub fn grad_norm(grads: &[Vec<f32>]) -> f64 {
-    grads.iter().flatten().map(|g| f64::from(*g) * f64::from(*g)).sum::<f64>().sqrt()
+    grads
+        .iter()
+        .flatten()
+        .map(|g| f64::from(*g) * f64::from(*g))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Scale `grads` down so their global norm is at most `max` (0: no clipping).
@@ -319,7 +365,11 @@ mod tests {
     use super::*;
 
     fn loss(net: &QNet, x: &[f32], b: usize, coef: &[f32]) -> f64 {
-        net.q_values(x, b).iter().zip(coef).map(|(q, c)| f64::from(q * c)).sum()
+        net.q_values(x, b)
+            .iter()
+            .zip(coef)
+            .map(|(q, c)| f64::from(q * c))
+            .sum()
     }
 
     /// The hand-written backward pass agrees with finite differences, plain and dueling.
@@ -329,8 +379,12 @@ mod tests {
             let net = QNet::new(&[5, 7, 6, 4], dueling, 3);
             let b = 3;
             let mut rng = Rng::new(9);
-            let x: Vec<f32> = (0..b * 5).map(|_| rng.range_f64(-1.0, 1.0) as f32).collect();
-            let coef: Vec<f32> = (0..b * 4).map(|_| rng.range_f64(-1.0, 1.0) as f32).collect();
+            let x: Vec<f32> = (0..b * 5)
+                .map(|_| rng.range_f64(-1.0, 1.0) as f32)
+                .collect();
+            let coef: Vec<f32> = (0..b * 4)
+                .map(|_| rng.range_f64(-1.0, 1.0) as f32)
+                .collect();
             let cache = net.forward(&x, b);
             let grads = net.backward(&cache, &coef);
             for (pi, p) in net.params.iter().enumerate() {
@@ -342,9 +396,13 @@ mod tests {
                     let mut minus = net.clone();
                     minus.params[pi][j] -= h;
                     minus.sync();
-                    let fd = (loss(&plus, &x, b, &coef) - loss(&minus, &x, b, &coef)) / (2.0 * f64::from(h));
+                    let fd = (loss(&plus, &x, b, &coef) - loss(&minus, &x, b, &coef))
+                        / (2.0 * f64::from(h));
                     let g = f64::from(grads[pi][j]);
-                    assert!((fd - g).abs() < 2e-3 + 1e-2 * g.abs(), "dueling {dueling} param {pi}[{j}]: fd {fd} vs {g}");
+                    assert!(
+                        (fd - g).abs() < 2e-3 + 1e-2 * g.abs(),
+                        "dueling {dueling} param {pi}[{j}]: fd {fd} vs {g}"
+                    );
                 }
             }
         }

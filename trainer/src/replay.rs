@@ -35,7 +35,10 @@ impl SumTree {
     /// A tree of `capacity` zero priorities.
     pub fn new(capacity: usize) -> SumTree {
         let leaves = capacity.next_power_of_two().max(1);
-        SumTree { leaves, nodes: vec![0.0; 2 * leaves] }
+        SumTree {
+            leaves,
+            nodes: vec![0.0; 2 * leaves],
+        }
     }
 
     /// Set the priority of slot `i`.
@@ -150,7 +153,9 @@ impl Replay {
     pub fn sample(&self, n: usize, beta: f64, rng: &mut Rng) -> Batch {
         match &self.tree {
             None => Batch {
-                idx: (0..n).map(|_| rng.below(self.len as u64) as usize).collect(),
+                idx: (0..n)
+                    .map(|_| rng.below(self.len as u64) as usize)
+                    .collect(),
                 weight: vec![1.0; n],
             },
             Some(tree) => {
@@ -163,10 +168,15 @@ impl Replay {
                         tree.find(u.min(total * (1.0 - 1e-12))).min(self.len - 1)
                     })
                     .collect();
-                let w: Vec<f64> =
-                    idx.iter().map(|&i| (self.len as f64 * tree.get(i).max(1e-12) / total).powf(-beta)).collect();
+                let w: Vec<f64> = idx
+                    .iter()
+                    .map(|&i| (self.len as f64 * tree.get(i).max(1e-12) / total).powf(-beta))
+                    .collect();
                 let max = w.iter().cloned().fold(f64::MIN_POSITIVE, f64::max);
-                Batch { weight: w.iter().map(|x| (x / max) as f32).collect(), idx }
+                Batch {
+                    weight: w.iter().map(|x| (x / max) as f32).collect(),
+                    idx,
+                }
             }
         }
     }
@@ -263,9 +273,21 @@ mod tests {
         let rewards = [1.0, 2.0, 4.0, 8.0];
         for (t, r) in rewards.iter().enumerate() {
             let end = t == 3;
-            ns.push(3, 0.5, (obs(t as f32), t as u8, *r), &obs(t as f32 + 1.0), 0b11, false, end, &mut out);
+            ns.push(
+                3,
+                0.5,
+                (obs(t as f32), t as u8, *r),
+                &obs(t as f32 + 1.0),
+                0b11,
+                false,
+                end,
+                &mut out,
+            );
         }
-        let got: Vec<(u8, f32, f32, f32)> = out.iter().map(|t| (t.action, t.reward, t.discount, t.next_obs[0])).collect();
+        let got: Vec<(u8, f32, f32, f32)> = out
+            .iter()
+            .map(|t| (t.action, t.reward, t.discount, t.next_obs[0]))
+            .collect();
         assert_eq!(
             got,
             vec![
@@ -278,7 +300,16 @@ mod tests {
         assert_eq!(ns.pending(), 0);
         // A terminal end never bootstraps.
         let mut out = Vec::new();
-        ns.push(3, 0.5, (obs(0.0), 0, 1.0), &obs(1.0), 0, true, true, &mut out);
+        ns.push(
+            3,
+            0.5,
+            (obs(0.0), 0, 1.0),
+            &obs(1.0),
+            0,
+            true,
+            true,
+            &mut out,
+        );
         assert_eq!(out[0].discount, 0.0);
     }
 
@@ -304,7 +335,17 @@ mod tests {
     fn prioritized_sampling_follows_priorities() {
         let mut r = Replay::new(4, true);
         for k in 0..4 {
-            r.push(&Transition { obs: obs(0.0), action: k, reward: 0.0, next_obs: obs(0.0), discount: 1.0, next_mask: 0 }, 1.0);
+            r.push(
+                &Transition {
+                    obs: obs(0.0),
+                    action: k,
+                    reward: 0.0,
+                    next_obs: obs(0.0),
+                    discount: 1.0,
+                    next_mask: 0,
+                },
+                1.0,
+            );
         }
         r.update_priorities(&[0, 1, 2, 3], &[1.0, 1.0, 1.0, 7.0], 1.0);
         let mut rng = Rng::new(1);
@@ -320,8 +361,14 @@ mod tests {
             }
         }
         let share = counts[3] as f64 / 10_000.0;
-        assert!((share - 0.7).abs() < 0.03, "share {share}, counts {counts:?}");
-        assert!((w3 - 1.0 / 7.0).abs() < 1e-3, "weight of the likely slot {w3}");
+        assert!(
+            (share - 0.7).abs() < 0.03,
+            "share {share}, counts {counts:?}"
+        );
+        assert!(
+            (w3 - 1.0 / 7.0).abs() < 1e-3,
+            "weight of the likely slot {w3}"
+        );
         // Uniform replay: equal shares, unit weights.
         let mut u = r.clone();
         u.tree = None;

@@ -42,7 +42,13 @@ pub fn config_path(dir: &Path) -> PathBuf {
 /// Read a run folder's config.
 pub fn read_config(dir: &Path) -> anyhow::Result<Config> {
     let p = config_path(dir);
-    let text = std::fs::read_to_string(&p).with_context(|| format!("{} is not a run folder: cannot read {}", dir.display(), p.display()))?;
+    let text = std::fs::read_to_string(&p).with_context(|| {
+        format!(
+            "{} is not a run folder: cannot read {}",
+            dir.display(),
+            p.display()
+        )
+    })?;
     Config::from_toml(&text).with_context(|| format!("in {}", p.display()))
 }
 
@@ -52,15 +58,26 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         let cfg = read_config(dir)?;
         let scenario = Scenario::load(&cfg.scenario)?;
         let loaded = checkpoint::load(dir)?;
-        ensure!(loaded.config == cfg, "checkpoint {} was written with another config than {}", loaded.dir.display(), config_path(dir).display());
+        ensure!(
+            loaded.config == cfg,
+            "checkpoint {} was written with another config than {}",
+            loaded.dir.display(),
+            config_path(dir).display()
+        );
         let mut t = Trainer::new(cfg, scenario)?;
         checkpoint::restore(&mut t, &loaded)?;
         // Rows after the checkpoint will be written again.
         let metrics = dir.join("metrics.csv");
-        let text = std::fs::read_to_string(&metrics).with_context(|| format!("cannot read {}", metrics.display()))?;
+        let text = std::fs::read_to_string(&metrics)
+            .with_context(|| format!("cannot read {}", metrics.display()))?;
         let mut kept = String::new();
         for (i, line) in text.lines().enumerate() {
-            let keep = i == 0 || line.split(',').next().and_then(|e| e.parse::<u64>().ok()).is_some_and(|e| e < t.episodes);
+            let keep = i == 0
+                || line
+                    .split(',')
+                    .next()
+                    .and_then(|e| e.parse::<u64>().ok())
+                    .is_some_and(|e| e < t.episodes);
             if keep {
                 kept += line;
                 kept.push('\n');
@@ -72,12 +89,16 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
     }
     cfg.validate()?;
     if config_path(dir).exists() || dir.join("metrics.csv").exists() {
-        bail!("{} already holds a run: give another --out, or --resume it", dir.display());
+        bail!(
+            "{} already holds a run: give another --out, or --resume it",
+            dir.display()
+        );
     }
     let scenario = Scenario::load(&cfg.scenario)?;
     let mut t = Trainer::new(cfg, scenario)?;
     if let Some(init) = &start.init {
-        let loaded = checkpoint::load(init).with_context(|| format!("--init {}", init.display()))?;
+        let loaded =
+            checkpoint::load(init).with_context(|| format!("--init {}", init.display()))?;
         ensure!(
             loaded.state.obs_spec_id == runtime::OBS_SPEC_ID,
             "--init {}: trained on observation contract {:#010x}, this build reads {:#010x}",
@@ -85,19 +106,28 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
             loaded.state.obs_spec_id,
             runtime::OBS_SPEC_ID
         );
-        t.init_from(&loaded.online).with_context(|| format!("--init {}", init.display()))?;
+        t.init_from(&loaded.online)
+            .with_context(|| format!("--init {}", init.display()))?;
         tracing::info!(from = %loaded.dir.display(), "initialised from earlier weights");
     }
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     checkpoint::write_atomic(&config_path(dir), t.cfg.to_toml().as_bytes())?;
-    checkpoint::write_atomic(&dir.join("metrics.csv"), format!("{}\n", EpisodeRow::HEADER).as_bytes())?;
+    checkpoint::write_atomic(
+        &dir.join("metrics.csv"),
+        format!("{}\n", EpisodeRow::HEADER).as_bytes(),
+    )?;
     Ok(t)
 }
 
 /// Train to the end of the budget (or `stop_after_steps`), appending metrics
 /// and checkpointing. `on_round` sees the trainer after each round.
 /// A non-finite loss checkpoints the last good state and returns the error.
-pub fn train(t: &mut Trainer, dir: &Path, start: &Start, mut on_round: impl FnMut(&Trainer, &[EpisodeRow])) -> anyhow::Result<()> {
+pub fn train(
+    t: &mut Trainer,
+    dir: &Path,
+    start: &Start,
+    mut on_round: impl FnMut(&Trainer, &[EpisodeRow]),
+) -> anyhow::Result<()> {
     let metrics_path = dir.join("metrics.csv");
     let mut next_ckpt = (t.env_steps / t.cfg.checkpoint_every + 1) * t.cfg.checkpoint_every;
     while !t.finished() {
@@ -106,7 +136,8 @@ pub fn train(t: &mut Trainer, dir: &Path, start: &Start, mut on_round: impl FnMu
             Err(e @ TrainError::NonFinite { .. }) => {
                 let ck = checkpoint::save(t, dir, 3)?;
                 tracing::error!(checkpoint = %ck.display(), "{e}");
-                return Err(anyhow::Error::new(e).context(format!("training stopped; checkpoint {}", ck.display())));
+                return Err(anyhow::Error::new(e)
+                    .context(format!("training stopped; checkpoint {}", ck.display())));
             }
         };
         let mut f = std::fs::OpenOptions::new()
@@ -162,12 +193,18 @@ mod tests {
         train(&mut t, &a, &Start::default(), |_, _| {}).unwrap();
 
         let b = tmp("stopped");
-        let stop = Start { stop_after_steps: Some(1_000), ..Start::default() };
+        let stop = Start {
+            stop_after_steps: Some(1_000),
+            ..Start::default()
+        };
         let mut s = prepare(&b, cfg(), &stop).unwrap();
         train(&mut s, &b, &stop, |_, _| {}).unwrap();
         assert!(s.env_steps < 3_000);
         drop(s);
-        let resume = Start { resume: true, ..Start::default() };
+        let resume = Start {
+            resume: true,
+            ..Start::default()
+        };
         let mut r = prepare(&b, Config::default_preset(), &resume).unwrap();
         train(&mut r, &b, &resume, |_, _| {}).unwrap();
         assert_eq!(r.online.params, t.online.params);
@@ -184,7 +221,10 @@ mod tests {
         bytes[last] ^= 0x55;
         std::fs::write(&w, &bytes).unwrap();
         let e = format!("{:#}", prepare(&b, cfg(), &resume).unwrap_err());
-        assert!(e.contains("corrupt") && e.contains("weights.safetensors"), "{e}");
+        assert!(
+            e.contains("corrupt") && e.contains("weights.safetensors"),
+            "{e}"
+        );
         let e = format!("{:#}", prepare(&b, cfg(), &Start::default()).unwrap_err());
         assert!(e.contains("already holds a run"), "{e}");
         for d in [a, b] {
@@ -203,10 +243,29 @@ mod tests {
         let b = tmp("init-dst");
         let mut other = c.clone();
         other.hidden = vec![32, 16];
-        let e = format!("{:#}", prepare(&b, other, &Start { init: Some(a.clone()), ..Start::default() }).unwrap_err());
+        let e = format!(
+            "{:#}",
+            prepare(
+                &b,
+                other,
+                &Start {
+                    init: Some(a.clone()),
+                    ..Start::default()
+                }
+            )
+            .unwrap_err()
+        );
         assert!(e.contains("widths") && e.contains("32"), "{e}");
         assert!(!b.exists(), "nothing written for a refused --init");
-        let ok = prepare(&b, c, &Start { init: Some(a.clone()), ..Start::default() }).unwrap();
+        let ok = prepare(
+            &b,
+            c,
+            &Start {
+                init: Some(a.clone()),
+                ..Start::default()
+            },
+        )
+        .unwrap();
         assert_eq!(ok.online.params, t.online.params);
         for d in [a, b] {
             let _ = std::fs::remove_dir_all(d);

@@ -1,0 +1,372 @@
+//! The trainer's commands end to end with tiny budgets: train, resume,
+//! fine-tune, export, bad input, and `reproduce --budget quick`.
+
+use tfdqn_tests::{scratch_dir, tfdqn_err, tfdqn_ok};
+
+const TINY: [&str; 12] = [
+    "--steps",
+    "3000",
+    "--n-envs",
+    "2",
+    "--hidden",
+    "32,32",
+    "--set",
+    "learning_starts=500",
+    "--set",
+    "eval_episodes=2",
+    "--set",
+    "calibration_states=200",
+];
+
+fn train(dir: &std::path::Path, extra: &[&str]) -> String {
+    let d = dir.display().to_string();
+    let mut args = vec![
+        "train",
+        "--scenario",
+        "paper-n3",
+        "--out",
+        &d,
+        "--quiet",
+        "--allow-low-agreement",
+    ];
+    args.extend_from_slice(&TINY);
+    args.extend_from_slice(extra);
+    tfdqn_ok(&args)
+}
+
+#[test]
+fn train_writes_a_run_folder_and_a_flyable_blob() {
+    let dir = scratch_dir("train-run").join("run");
+    let out = train(&dir, &[]);
+    assert!(out.contains("visible steps"), "{out}");
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "command.txt",
+        "policy.tfdqn",
+        "export.json",
+        "eval.json",
+        "checkpoints/latest",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let mut lines = metrics.lines();
+    assert_eq!(
+        lines.next(),
+        Some("episode,steps,epsilon,avg_distance,visible_steps,reward,collisions,loss")
+    );
+    assert!(lines.count() >= 6, "one row per episode:\n{metrics}");
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(eval["episodes"], 2);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("export.json")).unwrap()).unwrap();
+    let agreement = report["report"]["agreement"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&agreement));
+    assert!(report["report"]["blob_bytes"].as_u64().unwrap() <= 32 * 1024);
+
+    // The blob flies through `eval`.
+    let blob = dir.join("policy.tfdqn").display().to_string();
+    let e = tfdqn_ok(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        &blob,
+        "--episodes",
+        "1",
+        "--quiet",
+        "--json",
+        "-",
+    ]);
+    assert!(e.contains("avg_visible_steps"));
+
+    // `export` again, to another file, with its report beside it.
+    let again = dir.parent().unwrap().join("again.tfdqn");
+    let a = again.display().to_string();
+    let _ = tfdqn_ok(&[
+        "export",
+        &dir.display().to_string(),
+        "--out",
+        &a,
+        "--allow-low-agreement",
+    ]);
+    assert!(again.exists());
+    assert!(dir
+        .parent()
+        .unwrap()
+        .join("again.tfdqn.export.json")
+        .exists());
+
+    // A second fresh run into the same folder is refused and changes nothing.
+    let before = std::fs::read(dir.join("metrics.csv")).unwrap();
+    let err = tfdqn_err(&[
+        "train",
+        "--scenario",
+        "paper-n3",
+        "--out",
+        &dir.display().to_string(),
+        "--quiet",
+    ]);
+    assert!(err.contains("already holds a run"), "{err}");
+    assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), before);
+
+    // Fine-tuning from it on paper-n5 works; a different network shape is refused by name.
+    let ft = dir.parent().unwrap().join("ft");
+    let f = ft.display().to_string();
+    let d = dir.display().to_string();
+    tfdqn_ok(&[
+        "train",
+        "--scenario",
+        "paper-n5",
+        "--out",
+        &f,
+        "--init",
+        &d,
+        "--quiet",
+        "--allow-low-agreement",
+        "--steps",
+        "1000",
+        "--hidden",
+        "32,32",
+        "--set",
+        "learning_starts=200",
+        "--set",
+        "eval_episodes=1",
+        "--set",
+        "calibration_states=100",
+    ]);
+    let bad = dir.parent().unwrap().join("bad");
+    let err = tfdqn_err(&[
+        "train",
+        "--scenario",
+        "paper-n5",
+        "--out",
+        &bad.display().to_string(),
+        "--init",
+        &d,
+        "--quiet",
+        "--hidden",
+        "16",
+    ]);
+    assert!(err.contains("widths"), "{err}");
+    assert!(!bad.exists());
+}
+
+#[test]
+fn resumed_run_ends_with_the_same_weights() {
+    let root = scratch_dir("train-resume");
+    let straight = root.join("straight");
+    let stopped = root.join("stopped");
+    train(&straight, &["--set", "save_replay=true", "--no-export"]);
+    let s = stopped.display().to_string();
+    let mut args = vec![
+        "train",
+        "--scenario",
+        "paper-n3",
+        "--out",
+        &s,
+        "--quiet",
+        "--stop-after-steps",
+        "1000",
+    ];
+    args.extend_from_slice(&TINY);
+    args.extend_from_slice(&["--set", "save_replay=true", "--no-export"]);
+    tfdqn_ok(&args);
+    tfdqn_ok(&["train", "--resume", &s, "--quiet", "--no-export"]);
+    let weights = |d: &std::path::Path| {
+        let latest = std::fs::read_to_string(d.join("checkpoints/latest")).unwrap();
+        std::fs::read(
+            d.join("checkpoints")
+                .join(latest.trim())
+                .join("weights.safetensors"),
+        )
+        .unwrap()
+    };
+    assert_eq!(
+        weights(&straight),
+        weights(&stopped),
+        "stopped-and-resumed weights differ"
+    );
+    assert_eq!(
+        std::fs::read(straight.join("metrics.csv")).unwrap(),
+        std::fs::read(stopped.join("metrics.csv")).unwrap()
+    );
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let root = scratch_dir("train-bad");
+    let o = root.join("x").display().to_string();
+    let check = |args: &[&str], want: &str| {
+        let err = tfdqn_err(args);
+        assert!(err.contains(want), "{args:?}: wanted `{want}` in {err}");
+    };
+    check(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &o,
+            "--preset",
+            "atari",
+        ],
+        "unknown preset `atari`",
+    );
+    check(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &o,
+            "--gamma",
+            "1.5",
+        ],
+        "gamma",
+    );
+    check(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &o,
+            "--set",
+            "no_such_field=1",
+        ],
+        "unknown config field `no_such_field`",
+    );
+    check(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &o,
+            "--loss",
+            "cubic",
+        ],
+        "loss",
+    );
+    check(
+        &["train", "--scenario", "no-such-scenario", "--out", &o],
+        "no-such-scenario",
+    );
+    check(
+        &[
+            "train",
+            "--resume",
+            &root.join("nothing").display().to_string(),
+        ],
+        "not a run folder",
+    );
+    check(
+        &[
+            "export",
+            &root.join("nothing").display().to_string(),
+            "--out",
+            &root.join("p.tfdqn").display().to_string(),
+        ],
+        "does not exist",
+    );
+    assert!(
+        !root.join("x").exists(),
+        "nothing written for refused input"
+    );
+
+    // A corrupt checkpoint names the file.
+    let run = root.join("run");
+    let r = run.display().to_string();
+    let mut args = vec![
+        "train",
+        "--scenario",
+        "paper-n3",
+        "--out",
+        &r,
+        "--quiet",
+        "--no-export",
+    ];
+    args.extend_from_slice(&TINY);
+    tfdqn_ok(&args);
+    let latest = std::fs::read_to_string(run.join("checkpoints/latest")).unwrap();
+    let state = run
+        .join("checkpoints")
+        .join(latest.trim())
+        .join("state.json");
+    std::fs::write(&state, b"{ not json").unwrap();
+    check(
+        &[
+            "export",
+            &r,
+            "--out",
+            &root.join("p.tfdqn").display().to_string(),
+        ],
+        "corrupt",
+    );
+    assert!(!root.join("p.tfdqn").exists());
+
+    // A diverging run stops with a clear message and a checkpoint.
+    let nan = root.join("nan");
+    let n = nan.display().to_string();
+    check(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &n,
+            "--quiet",
+            "--steps",
+            "3000",
+            "--lr",
+            "1e30",
+            "--set",
+            "lr_floor=1e30",
+            "--set",
+            "learning_starts=200",
+            "--set",
+            "max_grad_norm=0.0",
+            "--loss",
+            "squared",
+        ],
+        "non-finite loss",
+    );
+    assert!(
+        nan.join("checkpoints/latest").exists(),
+        "a checkpoint of the last good state"
+    );
+}
+
+#[test]
+fn reproduce_quick_writes_the_table() {
+    let out = scratch_dir("reproduce-quick").join("table");
+    let o = out.display().to_string();
+    let text = tfdqn_ok(&["reproduce", "--budget", "quick", "--out", &o, "--quiet"]);
+    assert!(text.contains("paper-n3-to-n7"), "{text}");
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    for row in [
+        "paper-n3",
+        "paper-n5",
+        "paper-n7",
+        "paper-n3-to-n5",
+        "paper-n5-to-n7",
+        "paper-n3-to-n7",
+    ] {
+        assert!(md.contains(&format!("| {row} |")), "{row} missing:\n{md}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 6);
+    assert_eq!(rows[0]["paper"]["avg_visible_steps"], 205.4);
+    assert!(rows[3]["fine_tune_ratio"].as_f64().is_some());
+    for r in rows {
+        assert!(r["ours"]["visible_steps"]["mean"].as_f64().is_some());
+        assert!(r["greedy"]["visible_steps"]["mean"].as_f64().is_some());
+    }
+    let err = tfdqn_err(&["reproduce", "--budget", "quick", "--out", &o]);
+    assert!(err.contains("not empty"), "{err}");
+}

@@ -1,0 +1,279 @@
+//! `tfdqn reproduce`: the six rows of the paper's Table II, trained,
+//! exported and evaluated through the runtime's integer path, beside the
+//! paper's numbers and the greedy and lookahead baselines.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use serde_json::json;
+use world::metrics::Stat;
+
+use crate::cmd::{eval, train};
+use crate::output;
+
+/// How much to train.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Budget {
+    /// A smoke test for CI: a few thousand steps per row, 10 evaluation episodes (about 3 minutes).
+    Quick,
+    /// The real thing: the default budget per scratch row, a fifth of it per fine-tune, 100 episodes.
+    Full,
+}
+
+/// Arguments of `tfdqn reproduce`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Training budget.
+    #[arg(long, value_enum, default_value_t = Budget::Full)]
+    pub budget: Budget,
+    /// Output folder (must not exist yet); default `runs/reproduce-<budget>`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Master seed of every training run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Evaluation seed (episode seeds derive from it; disjoint from training).
+    #[arg(long, default_value_t = 0)]
+    pub eval_seed: u64,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// One row of Table II.
+struct Row {
+    name: &'static str,
+    scenario: &'static str,
+    init: Option<&'static str>,
+    /// The paper's Avg. Distance, Avg. Time (visible steps), Avg. Reward.
+    paper: [f64; 3],
+}
+
+const ROWS: [Row; 6] = [
+    Row {
+        name: "paper-n3",
+        scenario: "paper-n3",
+        init: None,
+        paper: [24.6, 205.4, 160.4],
+    },
+    Row {
+        name: "paper-n5",
+        scenario: "paper-n5",
+        init: None,
+        paper: [28.7, 184.0, 112.2],
+    },
+    Row {
+        name: "paper-n7",
+        scenario: "paper-n7",
+        init: None,
+        paper: [34.2, 143.2, 72.2],
+    },
+    Row {
+        name: "paper-n3-to-n5",
+        scenario: "paper-n5",
+        init: Some("paper-n3"),
+        paper: [29.4, 176.8, 106.7],
+    },
+    Row {
+        name: "paper-n5-to-n7",
+        scenario: "paper-n7",
+        init: Some("paper-n5"),
+        paper: [36.5, 137.7, 68.4],
+    },
+    Row {
+        name: "paper-n3-to-n7",
+        scenario: "paper-n7",
+        init: Some("paper-n3"),
+        paper: [43.6, 128.2, 62.8],
+    },
+];
+
+/// `--set` overrides of a budget (scratch, fine-tune).
+fn budget_sets(b: Budget, fine_tune: bool) -> (u64, Vec<String>, u64) {
+    let mut sets = Vec::new();
+    let (steps, episodes) = match b {
+        Budget::Quick => {
+            sets.extend(
+                [
+                    "learning_starts=1000",
+                    "calibration_states=300",
+                    "checkpoint_every=100000",
+                    "n_envs=4",
+                ]
+                .map(String::from),
+            );
+            (if fine_tune { 2_000 } else { 8_000 }, 10)
+        }
+        Budget::Full => {
+            let full = trainer::config::Config::default_preset().total_steps;
+            (if fine_tune { full / 5 } else { full }, 100)
+        }
+    };
+    if fine_tune {
+        // Fine-tuning starts from a policy that already tracks: little exploration, learning at once.
+        sets.extend(["explore_start=0.1", "learning_starts=2000"].map(String::from));
+    }
+    sets.push(format!("eval_episodes={episodes}"));
+    (steps, sets, episodes)
+}
+
+fn stat(s: &Stat) -> serde_json::Value {
+    json!({ "mean": s.mean, "ci95": s.ci95 })
+}
+
+/// Run `tfdqn reproduce`.
+pub fn run(a: &Args) -> anyhow::Result<()> {
+    let name = match a.budget {
+        Budget::Quick => "quick",
+        Budget::Full => "full",
+    };
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/reproduce-{name}")));
+    if out.exists()
+        && std::fs::read_dir(&out)
+            .map(|mut d| d.next().is_some())
+            .unwrap_or(true)
+    {
+        bail!(
+            "{} already exists and is not empty: give another --out",
+            out.display()
+        );
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let t0 = std::time::Instant::now();
+    let mut trained: BTreeMap<&str, train::Trained> = BTreeMap::new();
+    let mut baselines: BTreeMap<(&str, &str), eval::Evaluation> = BTreeMap::new();
+    let mut rows_json = Vec::new();
+    let mut md = String::new();
+    md += &format!(
+        "# Table II, reproduced (`tfdqn reproduce --budget {name}`)\n\n\
+         Every figure of ours is the exported int8 blob flown through the runtime's integer path (shield on), greedy, \
+         on {} held-out evaluation episodes (seed {}); mean ± 95 % interval. Paper: Bhagat & Sujit, Table II. \
+         Visible steps are out of 500.\n\n",
+        budget_sets(a.budget, false).2,
+        a.eval_seed
+    );
+    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
+    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for row in &ROWS {
+        let fine = row.init.is_some();
+        let (steps, sets, episodes) = budget_sets(a.budget, fine);
+        let args = train::Args {
+            scenario: Some(row.scenario.into()),
+            preset: "default".into(),
+            out: Some(out.join(row.name)),
+            init: row.init.map(|i| out.join(i)),
+            seed: Some(a.seed),
+            steps: Some(steps),
+            set: sets,
+            allow_low_agreement: true,
+            quiet: a.quiet,
+            ..train::Args::default()
+        };
+        if !a.quiet {
+            eprintln!(
+                "reproduce: training {} ({} steps{})",
+                row.name,
+                steps,
+                row.init.map_or(String::new(), |i| format!(", from {i}"))
+            );
+        }
+        let t = train::train(&args).with_context(|| format!("row {}", row.name))?;
+        let e = eval::evaluate(
+            row.scenario,
+            &t.blob.as_ref().expect("exported").display().to_string(),
+            episodes,
+            a.eval_seed,
+            a.quiet,
+        )?;
+        for b in ["greedy", "lookahead"] {
+            if let std::collections::btree_map::Entry::Vacant(v) =
+                baselines.entry((row.scenario, b))
+            {
+                v.insert(eval::evaluate(
+                    row.scenario,
+                    b,
+                    episodes,
+                    a.eval_seed,
+                    a.quiet,
+                )?);
+            }
+        }
+        let s = e.summary();
+        let g = baselines[&(row.scenario, "greedy")].summary();
+        let l = baselines[&(row.scenario, "lookahead")].summary();
+        let export: serde_json::Value = std::fs::read_to_string(t.dir.join("export.json"))
+            .ok()
+            .and_then(|x| serde_json::from_str(&x).ok())
+            .unwrap_or(serde_json::Value::Null);
+        let agreement = export["report"]["agreement"].as_f64().unwrap_or(f64::NAN);
+        let direct = row.init.map(|_| {
+            trained.get(row.scenario).map(|d| {
+                d.eval
+                    .as_ref()
+                    .expect("evaluated")
+                    .summary()
+                    .visible_steps
+                    .mean
+            })
+        });
+        let pm = |s: &Stat| format!("{:.1} ± {:.1}", s.mean, s.ci95);
+        md += &format!(
+            "| {} | {} | {:.1} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {:.2} % | {} | {:.0} |\n",
+            row.name,
+            row.scenario,
+            row.paper[1],
+            pm(&s.visible_steps),
+            pm(&g.visible_steps),
+            pm(&l.visible_steps),
+            row.paper[0],
+            pm(&s.avg_distance_m),
+            row.paper[2],
+            pm(&s.reward),
+            s.collision_episodes,
+            s.episodes,
+            100.0 * agreement,
+            t.env_steps,
+            t.train_s
+        );
+        rows_json.push(json!({
+            "row": row.name,
+            "scenario": row.scenario,
+            "init": row.init,
+            "paper": { "avg_distance": row.paper[0], "avg_visible_steps": row.paper[1], "avg_reward": row.paper[2] },
+            "ours": { "visible_steps": stat(&s.visible_steps), "avg_distance": stat(&s.avg_distance_m), "reward": stat(&s.reward),
+                      "collision_episodes": s.collision_episodes, "episodes": s.episodes },
+            "greedy": { "visible_steps": stat(&g.visible_steps), "avg_distance": stat(&g.avg_distance_m), "reward": stat(&g.reward), "collision_episodes": g.collision_episodes },
+            "lookahead": { "visible_steps": stat(&l.visible_steps), "avg_distance": stat(&l.avg_distance_m), "reward": stat(&l.reward), "collision_episodes": l.collision_episodes },
+            "int8_agreement": agreement,
+            "train_steps": t.env_steps,
+            "train_seconds": t.train_s,
+            "direct_visible_steps": direct.flatten(),
+            "fine_tune_ratio": direct.flatten().map(|d| s.visible_steps.mean / d),
+            "blob": t.blob.as_ref().map(|b| b.display().to_string()),
+        }));
+        if row.init.is_none() {
+            trained.insert(row.name, t);
+        }
+    }
+    let total_s = t0.elapsed().as_secs_f64();
+    md += &format!(
+        "\nFine-tuned rows train a fifth of the steps of a scratch row, starting from the earlier row's weights with exploration 0.1.\n\
+         Whole reproduction: {total_s:.0} s on this machine.\n"
+    );
+    output::write_atomic(&out.join("table.md"), md.as_bytes())?;
+    output::write_json(
+        &out.join("table.json").display().to_string(),
+        &json!({ "budget": name, "seed": a.seed, "eval_seed": a.eval_seed, "seconds": total_s, "rows": rows_json }),
+    )?;
+    print!("{md}");
+    println!(
+        "wrote {} and {}",
+        out.join("table.md").display(),
+        out.join("table.json").display()
+    );
+    Ok(())
+}

@@ -1,0 +1,331 @@
+//! `tfdqn train`: learn a Q-network on a scenario, export it, evaluate the blob.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use trainer::config::Config;
+use trainer::run::{self, Start};
+
+use crate::cmd::{eval, export};
+use crate::output;
+
+/// Arguments of `tfdqn train`. Every config field can also be set with `--set FIELD=VALUE`
+/// (see docs/training.md for the fields).
+#[derive(clap::Args, Debug, Default)]
+pub struct Args {
+    /// Scenario to train on (name or TOML path).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Starting point of the config: `default` (the measured defaults) or `paper` (the paper's settings).
+    #[arg(long, default_value = "default")]
+    pub preset: String,
+    /// A TOML file of config fields laid over the preset.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Run folder (default `runs/<scenario>__<algo>__<seed>`); must not hold a run yet.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Start from the weights of an earlier run or checkpoint (fine-tuning).
+    #[arg(long, value_name = "RUN_OR_CHECKPOINT")]
+    pub init: Option<PathBuf>,
+    /// Continue the run in this folder from its latest checkpoint, with its own config.
+    #[arg(long, value_name = "RUN")]
+    pub resume: Option<PathBuf>,
+    /// Master seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Environment steps to train for.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Environments stepped together.
+    #[arg(long)]
+    pub n_envs: Option<usize>,
+    /// Hidden widths, comma-separated (`64,64`).
+    #[arg(long, value_delimiter = ',')]
+    pub hidden: Option<Vec<usize>>,
+    /// Learning rate at the start.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Discount factor.
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Double DQN (TF-DDQN): `true` or `false`.
+    #[arg(long)]
+    pub double: Option<bool>,
+    /// Dueling head: `true` or `false`.
+    #[arg(long)]
+    pub dueling: Option<bool>,
+    /// n-step returns.
+    #[arg(long)]
+    pub n_step: Option<usize>,
+    /// Prioritized replay: `true` or `false`.
+    #[arg(long)]
+    pub prioritized: Option<bool>,
+    /// TD loss: `squared` or `huber`.
+    #[arg(long)]
+    pub loss: Option<String>,
+    /// Any config field, `FIELD=VALUE` (VALUE in TOML syntax); repeatable.
+    #[arg(long = "set", value_name = "FIELD=VALUE")]
+    pub set: Vec<String>,
+    /// Stop with a checkpoint after the round that passes this many steps (a planned interruption).
+    #[arg(long, hide = true)]
+    pub stop_after_steps: Option<u64>,
+    /// Skip the export and evaluation at the end.
+    #[arg(long)]
+    pub no_export: bool,
+    /// Keep the blob even when int8 agreement is below 98 %.
+    #[arg(long)]
+    pub allow_low_agreement: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Lay `overlay` (a TOML table of config fields) over `cfg`; unknown fields are errors.
+pub fn overlay(cfg: &Config, overlay: &toml::Table, origin: &str) -> anyhow::Result<Config> {
+    let mut table = toml::Table::try_from(cfg).context("config to TOML")?;
+    for (k, v) in overlay {
+        if !table.contains_key(k) {
+            bail!("{origin}: unknown config field `{k}` (see docs/training.md for the fields)");
+        }
+        table.insert(k.clone(), v.clone());
+    }
+    let text = toml::to_string(&table)?;
+    let c: Config = toml::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{origin}: bad config value: {}", e.message()))?;
+    Ok(c)
+}
+
+/// The config the arguments ask for.
+pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
+    let mut cfg = Config::preset(&a.preset)?;
+    if let Some(path) = &a.config {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read --config {}", path.display()))?;
+        let t: toml::Table = toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("--config {}: {}", path.display(), e.message()))?;
+        cfg = overlay(&cfg, &t, &format!("--config {}", path.display()))?;
+    }
+    for s in &a.set {
+        let (k, v) = s
+            .split_once('=')
+            .with_context(|| format!("--set {s}: expected FIELD=VALUE"))?;
+        let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {v}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(v.to_owned()));
+        let mut t = toml::Table::new();
+        t.insert(k.trim().to_owned(), value);
+        cfg = overlay(&cfg, &t, &format!("--set {s}"))?;
+    }
+    if let Some(s) = &a.scenario {
+        cfg.scenario.clone_from(s);
+    }
+    macro_rules! take {
+        ($($f:ident => $field:ident),*) => {$( if let Some(v) = &a.$f { cfg.$field = v.clone(); } )*};
+    }
+    take!(seed => seed, steps => total_steps, n_envs => n_envs, hidden => hidden, lr => lr, gamma => gamma,
+          double => double, dueling => dueling, n_step => n_step, prioritized => prioritized);
+    if a.steps.is_some() && a.set.iter().all(|s| !s.starts_with("lr_decay_steps")) {
+        cfg.lr_decay_steps = cfg.total_steps;
+    }
+    if cfg.lr_floor > cfg.lr {
+        cfg.lr_floor = cfg.lr;
+    }
+    if let Some(l) = &a.loss {
+        let mut t = toml::Table::new();
+        t.insert("loss".into(), toml::Value::String(l.clone()));
+        cfg = overlay(&cfg, &t, "--loss")?;
+    }
+    cfg.validate()?;
+    world::Scenario::load(&cfg.scenario)?;
+    Ok(cfg)
+}
+
+/// What a finished `train` produced.
+pub struct Trained {
+    /// The run folder.
+    pub dir: PathBuf,
+    /// Wall time of the training itself, seconds.
+    pub train_s: f64,
+    /// Environment steps.
+    pub env_steps: u64,
+    /// The blob, if exported.
+    pub blob: Option<PathBuf>,
+    /// Its evaluation, if exported.
+    pub eval: Option<eval::Evaluation>,
+}
+
+/// Start the `tracing` subscriber once (`RUST_LOG` picks the level; warnings by default).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Train as the arguments say; export and evaluate unless `no_export`.
+pub fn train(a: &Args) -> anyhow::Result<Trained> {
+    init_tracing();
+    // One learner thread: the gemm calls are too small to gain from two (docs/training.md).
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
+    let (dir, start, cfg) = if let Some(dir) = &a.resume {
+        let explicit = a.scenario.is_some()
+            || a.config.is_some()
+            || !a.set.is_empty()
+            || a.init.is_some()
+            || a.steps.is_some()
+            || a.seed.is_some();
+        if explicit {
+            bail!("--resume continues a run with its own config.toml: drop the config flags (or start a new run with --out)");
+        }
+        let cfg = run::read_config(dir)?;
+        (
+            dir.clone(),
+            Start {
+                resume: true,
+                init: None,
+                stop_after_steps: a.stop_after_steps,
+            },
+            cfg,
+        )
+    } else {
+        let cfg = resolve_config(a)?;
+        let dir = a
+            .out
+            .clone()
+            .unwrap_or_else(|| Path::new("runs").join(cfg.run_name()));
+        (
+            dir,
+            Start {
+                resume: false,
+                init: a.init.clone(),
+                stop_after_steps: a.stop_after_steps,
+            },
+            cfg,
+        )
+    };
+    let mut t = run::prepare(&dir, cfg, &start)?;
+    if !start.resume {
+        let cmdline: Vec<String> = std::env::args().collect();
+        output::write_atomic(
+            &dir.join("command.txt"),
+            (shell_words(&cmdline) + "\n").as_bytes(),
+        )?;
+    }
+    let bar = output::progress(
+        t.cfg.total_steps,
+        a.quiet,
+        &format!("train {}", t.cfg.run_name()),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} [{bar:25}] {pos}/{len} steps ({per_sec}, eta {eta}) {msg}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("train {}", t.cfg.run_name()));
+    bar.set_position(t.env_steps);
+    let t0 = std::time::Instant::now();
+    let steps0 = t.env_steps;
+    run::train(&mut t, &dir, &start, |t, rows| {
+        let vis =
+            rows.iter().map(|r| f64::from(r.visible_steps)).sum::<f64>() / rows.len().max(1) as f64;
+        let loss = rows
+            .first()
+            .and_then(|r| r.loss)
+            .map_or("-".into(), |l| format!("{l:.3e}"));
+        bar.set_position(t.env_steps.min(t.cfg.total_steps));
+        bar.set_message(format!(
+            "ep {} eps {:.3} visible {:.1} loss {loss}",
+            t.episodes, rows[0].epsilon, vis
+        ));
+        if a.quiet && t.episodes % (t.cfg.n_envs as u64 * 25) == 0 {
+            tracing::info!(
+                episodes = t.episodes,
+                env_steps = t.env_steps,
+                visible = vis,
+                "progress"
+            );
+        }
+    })?;
+    bar.finish_and_clear();
+    let train_s = t0.elapsed().as_secs_f64();
+    let env_steps = t.env_steps;
+    let config = t.cfg.clone();
+    eprintln!(
+        "trained {} to {} env steps in {:.1} s ({:.0} steps/s) -> {}",
+        config.run_name(),
+        env_steps,
+        train_s,
+        (env_steps - steps0) as f64 / train_s.max(1e-9),
+        dir.display()
+    );
+    if a.stop_after_steps.is_some_and(|s| env_steps >= s) && env_steps < config.total_steps
+        || a.no_export
+    {
+        return Ok(Trained {
+            dir,
+            train_s,
+            env_steps,
+            blob: None,
+            eval: None,
+        });
+    }
+    let blob = dir.join("policy.tfdqn");
+    export::export(
+        &dir,
+        &blob,
+        &dir.join("export.json"),
+        None,
+        None,
+        a.allow_low_agreement,
+    )?;
+    let e = eval::evaluate(
+        &config.scenario,
+        &blob.display().to_string(),
+        config.eval_episodes,
+        0,
+        a.quiet,
+    )?;
+    output::write_json(&dir.join("eval.json").display().to_string(), &e.to_json())?;
+    Ok(Trained {
+        dir,
+        train_s,
+        env_steps,
+        blob: Some(blob),
+        eval: Some(e),
+    })
+}
+
+/// A command line quoted for a POSIX shell.
+pub fn shell_words(args: &[String]) -> String {
+    args.iter()
+        .map(|a| {
+            if !a.is_empty()
+                && a.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_./=,:".contains(c))
+            {
+                a.clone()
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Run `tfdqn train`.
+pub fn run(a: &Args) -> anyhow::Result<()> {
+    let t = train(a)?;
+    if let Some(e) = &t.eval {
+        print!("{}", e.table());
+        println!("run folder: {}", t.dir.display());
+    }
+    Ok(())
+}
