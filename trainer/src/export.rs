@@ -11,7 +11,7 @@
 //! (`Blob::q_values`), the one that flies.
 
 use runtime::build::{argmax_f32, quantize, BlobMetadata, FloatNetwork};
-use runtime::{Blob, Observation, OBS_LEN};
+use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
 
@@ -32,8 +32,13 @@ pub const CALIBRATION_SEED: u64 = 0xCA1B_0000_0000;
 pub struct AgreementReport {
     /// Calibration states compared.
     pub states: usize,
-    /// Share of states whose int8 argmax equals the float argmax.
+    /// Share of states where the int8 network picks the same move as the float
+    /// network among the moves the agent may take there (the shield's safe
+    /// set): the decision that flies.
     pub agreement: f64,
+    /// The same over all moves, unsafe ones included (their Q-values are never
+    /// trained: the shield never lets them be taken).
+    pub agreement_all_moves: f64,
     /// Largest |Q_int8 - Q_float| over states and actions (Q units of the learner).
     pub max_q_error: f64,
     /// Largest |Q_float| seen, for scale.
@@ -44,13 +49,19 @@ pub struct AgreementReport {
     pub passed: bool,
 }
 
-/// Observations of greedy shielded rollouts of `net` on `scenario`: every
-/// `stride`-th tick until `n` are collected.
-pub fn calibration_states(net: &QNet, scenario: &Scenario, n: usize) -> Vec<Observation> {
+/// Observations of greedy shielded rollouts of `net` on `scenario`, and the
+/// moves the agent may take in each: every `stride`-th tick until `n` are
+/// collected.
+pub fn calibration_states(
+    net: &QNet,
+    scenario: &Scenario,
+    n: usize,
+) -> (Vec<Observation>, Vec<ActionMask>) {
     let mut env = Env::new(scenario);
     let n_actions = action_set(scenario).len();
     let stride = 4;
     let mut out = Vec::with_capacity(n);
+    let mut masks = Vec::with_capacity(n);
     let mut k = 0u64;
     while out.len() < n {
         env.reset(world::eval::eval_episode_seed(CALIBRATION_SEED, k), true);
@@ -58,13 +69,14 @@ pub fn calibration_states(net: &QNet, scenario: &Scenario, n: usize) -> Vec<Obse
         while !env.world.done() && out.len() < n {
             if env.world.tick().is_multiple_of(stride) {
                 out.push(Observation(env.obs));
+                masks.push(env.mask);
             }
             let q = net.q_values(&env.obs, 1);
             let a = masked_argmax(&q[..n_actions], env.mask);
             env.step(a, true);
         }
     }
-    out
+    (out, masks)
 }
 
 /// Fold every input feature that is constant over `calibration` into the
@@ -183,8 +195,13 @@ pub fn export(
     net: &QNet,
     scenario: &Scenario,
     calibration: &[Observation],
+    masks: &[ActionMask],
     meta: &BlobMetadata,
 ) -> anyhow::Result<(Vec<u8>, AgreementReport)> {
+    anyhow::ensure!(
+        masks.len() == calibration.len(),
+        "one action mask per calibration state"
+    );
     anyhow::ensure!(
         net.shape[0] == OBS_LEN,
         "the network reads {} features, the observation has {OBS_LEN}",
@@ -202,8 +219,8 @@ pub fn export(
     let bytes = qnet.to_blob(meta);
     let blob =
         Blob::load(&bytes).map_err(|e| anyhow::anyhow!("the exported blob does not load: {e}"))?;
-    let (mut agree, mut max_err, mut max_q) = (0usize, 0.0f64, 0.0f64);
-    for o in calibration {
+    let (mut agree, mut agree_all, mut max_err, mut max_q) = (0usize, 0usize, 0.0f64, 0.0f64);
+    for (o, &mask) in calibration.iter().zip(masks) {
         let f = float.forward(&o.0);
         let q = blob.q_values(o);
         let scale = f64::from(q.scale());
@@ -212,6 +229,9 @@ pub fn export(
             max_q = max_q.max(f64::from(fi.abs()));
         }
         if q.argmax() == argmax_f32(&f) {
+            agree_all += 1;
+        }
+        if q.best_in(mask) == Some(masked_argmax(&f, mask)) {
             agree += 1;
         }
     }
@@ -220,6 +240,7 @@ pub fn export(
     let report = AgreementReport {
         states: calibration.len(),
         agreement,
+        agreement_all_moves: agree_all as f64 / calibration.len().max(1) as f64,
         max_q_error: max_err,
         max_abs_q: max_q,
         blob_bytes: bytes.len(),
@@ -270,5 +291,52 @@ mod tests {
                 .all(|m| *m == 0.0 || (m - top).abs() <= 1e-3 * top),
             "{max0:?}"
         );
+    }
+
+    /// Folding constant inputs and centring Q keep every argmax; an export of
+    /// a network with an always-empty feature still agrees and fits the budget.
+    #[test]
+    fn rewrites_keep_the_argmax_and_export_agrees() {
+        let net = QNet::new(&[OBS_LEN, 32, 32, 6], false, 11);
+        let mut obs = runtime::build::sample_observations(4, 300);
+        for o in &mut obs {
+            o.0[40] = 0.0; // an empty obstacle slot, as on paper-n3
+            o.0[39] = 0.25;
+        }
+        let float = net.to_float();
+        let mut rw = float.clone();
+        assert!(fold_constant_inputs(&mut rw, &obs) >= 2);
+        let l0 = &rw.layers[0];
+        assert!(l0.weights.chunks_exact(l0.in_len).all(|row| row[39] == 0.0 && row[40] == 0.0));
+        center_q(&mut rw);
+        for o in &obs {
+            assert_eq!(
+                argmax_f32(&float.forward(&o.0)),
+                argmax_f32(&rw.forward(&o.0))
+            );
+            let c: f32 = rw.forward(&o.0).iter().sum();
+            assert!(c.abs() < 1e-4, "centred Q sums to zero: {c}");
+        }
+        let masks = vec![ActionMask::first(6); obs.len()];
+        let scenario = Scenario::load("paper-n3").unwrap();
+        let (bytes, rep) = export(
+            &net,
+            &scenario,
+            &obs,
+            &masks,
+            &BlobMetadata::new("paper-n3", 0, "test"),
+        )
+        .unwrap();
+        assert!(bytes.len() <= BLOB_BUDGET);
+        assert!(rep.agreement > 0.9, "{rep:?}");
+        assert_eq!(rep.agreement, rep.agreement_all_moves);
+        assert!(export(
+            &net,
+            &scenario,
+            &obs,
+            &masks[1..],
+            &BlobMetadata::new("x", 0, "t")
+        )
+        .is_err());
     }
 }

@@ -60,7 +60,7 @@ pub fn export(
         loaded.online.n_actions(),
         scenario.name
     );
-    let calibration = calibration_states(
+    let (calibration, masks) = calibration_states(
         &loaded.online,
         &scenario,
         states.unwrap_or(loaded.config.calibration_states),
@@ -70,12 +70,15 @@ pub fn export(
         loaded.state.env_steps,
         concat!("tfdqn-trainer ", env!("CARGO_PKG_VERSION")),
     );
-    let (bytes, rep) = trainer::export::export(&loaded.online, &scenario, &calibration, &meta)?;
+    let (bytes, rep) =
+        trainer::export::export(&loaded.online, &scenario, &calibration, &masks, &meta)?;
     let line = format!(
-        "export {}: agreement {:.2} % of {} calibration states (int8 vs float argmax), largest Q error {:.4} (|Q| up to {:.3}), {} bytes",
+        "export {}: agreement {:.2} % of {} calibration states (int8 vs float move among the safe ones; {:.2} % over all moves), \
+         largest Q error {:.4} (|Q| up to {:.3}), {} bytes",
         out.display(),
         100.0 * rep.agreement,
         rep.states,
+        100.0 * rep.agreement_all_moves,
         rep.max_q_error,
         rep.max_abs_q,
         rep.blob_bytes
