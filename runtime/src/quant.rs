@@ -25,29 +25,30 @@ pub fn requant_params_valid(multiplier: i32, shift: i8) -> bool {
 ///
 /// This is gemmlowp's `SaturatingRoundingDoublingHighMul`: add a nudge of
 /// one half (one half less one unit for negative products), then divide
-/// truncating towards zero.
+/// truncating towards zero. For a negative product `p`, truncating
+/// `(p + 1 - 2^30) / 2^31` towards zero is flooring `(p + 2^30) / 2^31`, so
+/// both signs are one add and one arithmetic shift: rounding half up. Only
+/// `MIN * MIN = 2^62` leaves the i32 range, and only upwards.
 #[inline]
 pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
-    if a == i32::MIN && b == i32::MIN {
-        return i32::MAX;
-    }
     let ab = i64::from(a) * i64::from(b);
-    let nudge: i64 = if ab >= 0 { 1 << 30 } else { 1 - (1 << 30) };
-    // |ab + nudge| < 2^62, and the quotient fits i32 except for MIN * MIN.
-    ((ab + nudge) / (1i64 << 31)) as i32
+    // |ab| <= 2^62, so the add cannot overflow.
+    ((ab + (1 << 30)) >> 31).min(i64::from(i32::MAX)) as i32
 }
 
 /// `x / 2^exponent`, rounding half away from zero (gemmlowp's `RoundingDivideByPOT`).
 ///
-/// `exponent` is in `0..=31`; larger values are clamped to 31.
+/// `exponent` is in `0..=31`; larger values are clamped to 31. gemmlowp
+/// adds one to the truncated quotient when the remainder exceeds
+/// `mask / 2` (`mask / 2 + 1` below zero); adding `(mask + [x >= 0]) / 2`
+/// before the arithmetic shift is the same in one step.
 #[inline]
 pub fn rounding_divide_by_pot(x: i32, exponent: u32) -> i32 {
     let exponent = exponent.min(31);
     let mask: i64 = (1i64 << exponent) - 1;
-    let x = i64::from(x);
-    let remainder = x & mask;
-    let threshold = (mask >> 1) + i64::from(x < 0);
-    ((x >> exponent) + i64::from(remainder > threshold)) as i32
+    let nudge = (mask + i64::from(x >= 0)) >> 1;
+    // |x| + nudge < 2^32: no overflow in i64, and the quotient fits i32.
+    ((i64::from(x) + nudge) >> exponent) as i32
 }
 
 /// `x * M / 2^31 * 2^shift`, the TFLM `MultiplyByQuantizedMultiplier`.
@@ -56,14 +57,39 @@ pub fn rounding_divide_by_pot(x: i32, exponent: u32) -> i32 {
 /// undefined; no blob the builder makes reaches it).
 #[inline]
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i8) -> i32 {
-    let left = shift.max(0) as u32;
-    let right = (-(shift.min(0) as i32)) as u32;
-    let shifted =
-        (i64::from(x) << left.min(31)).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-    rounding_divide_by_pot(
-        saturating_rounding_doubling_high_mul(shifted, multiplier),
-        right,
-    )
+    // Exactly one of the two shifts is non-zero, so each side skips the
+    // other's work; the builder's multipliers are all below one (`shift <= 0`).
+    if shift > 0 {
+        let shifted =
+            (i64::from(x) << shift.min(31)).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        saturating_rounding_doubling_high_mul(shifted, multiplier)
+    } else {
+        rounding_divide_by_pot(
+            saturating_rounding_doubling_high_mul(x, multiplier),
+            shift.unsigned_abs().into(),
+        )
+    }
+}
+
+/// [`multiply_by_quantized_multiplier`] for the pairs a loaded blob holds
+/// ([`requant_params_valid`]), in one pass of i64 arithmetic: the
+/// runtime's per-channel hot path.
+///
+/// With a multiplier in `0..2^31` the high multiply cannot saturate
+/// (only `MIN * MIN` does), so its result stays in i64 and goes straight
+/// into the rounding shift. For every valid pair the result is
+/// [`multiply_by_quantized_multiplier`]'s bit for bit (a unit test sweeps
+/// them); an invalid pair gives some value, never a panic.
+#[inline(always)]
+pub fn requantize(x: i32, multiplier: i32, shift: i8) -> i32 {
+    if shift > 0 {
+        return multiply_by_quantized_multiplier(x, multiplier, shift);
+    }
+    // Valid shifts are at least -31, so the mask changes nothing for them.
+    let right = u32::from(shift.unsigned_abs()) & 31;
+    let high = (i64::from(x) * i64::from(multiplier) + (1 << 30)) >> 31;
+    let mask = (1i64 << right) - 1;
+    ((high + ((mask + i64::from(high >= 0)) >> 1)) >> right) as i32
 }
 
 /// Quantises one real value to int8 with `scale` and `zero_point`:
@@ -144,6 +170,47 @@ mod tests {
             multiply_by_quantized_multiplier(i32::MIN, i32::MAX, 30),
             i32::MIN + 1
         );
+    }
+
+    #[test]
+    fn requantize_is_mbqm_for_valid_pairs() {
+        // SplitMix64, inline: quant.rs has no dev-dependency on the builder.
+        let mut state = 0x5eed_u64;
+        let mut next = move || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        };
+        let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
+        let mults = [0, MIN_MULTIPLIER, MIN_MULTIPLIER + 1, i32::MAX];
+        for shift in MIN_SHIFT..=MAX_SHIFT {
+            for &x in &edges {
+                for &m in &mults {
+                    assert_eq!(
+                        requantize(x, m, shift),
+                        multiply_by_quantized_multiplier(x, m, shift),
+                        "{x} {m} {shift}"
+                    );
+                }
+            }
+            for _ in 0..20_000 {
+                let r = next();
+                let m = MIN_MULTIPLIER + (r as i32 & (MIN_MULTIPLIER - 1));
+                // Small accumulators, as layers make, and any i32.
+                let x = if r >> 63 == 0 {
+                    (r >> 32) as i32 >> 8
+                } else {
+                    (r >> 32) as i32
+                };
+                assert_eq!(
+                    requantize(x, m, shift),
+                    multiply_by_quantized_multiplier(x, m, shift),
+                    "{x} {m} {shift}"
+                );
+            }
+        }
     }
 
     #[test]
