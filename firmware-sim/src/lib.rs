@@ -1,1 +1,24 @@
-//! MAVLink software-in-the-loop harness (filled by the SITL issue).
+//! MAVLink software-in-the-loop: proof that what the trainer exports flies.
+//!
+//! The world model runs behind a simulated autopilot that speaks MAVLink 2
+//! over UDP ([`vehicle`]), and the runtime, acting as the vehicle's tracking
+//! firmware ([`runtime::link::Firmware`], run on a socket by [`firmware`]),
+//! flies it through the same wire protocol a real PX4 or ArduPilot vehicle
+//! would see. Between them a seeded [`fault_proxy`] can lose, delay,
+//! duplicate, reorder and corrupt datagrams or cut the link; [`session`] runs
+//! all of it on loopback in one process.
+//!
+//! `docs/mavlink.md` lists every message and command each side sends and
+//! receives, the NED mapping, the camera message and the lockstep protocol.
+//!
+//! Architecture invariant: the vehicle knows the world; the firmware knows
+//! only what arrives over MAVLink. Nothing here panics on received bytes.
+
+pub mod fault_proxy;
+pub mod firmware;
+pub mod session;
+pub mod vehicle;
+
+pub use fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
+pub use session::{run, SitlConfig, SitlReport};
+pub use vehicle::{Clock, Vehicle, VehicleConfig, VehicleCounters};

@@ -23,6 +23,10 @@
 //! for the generated common dialect: message structs, their (de)serialisation
 //! and CRC_EXTRA. Framing is done here so that every dropped frame is counted.
 
+/// The `mavlink` crate as this link builds it (no `std`, common dialect,
+/// message extensions), so that the simulated vehicle uses the same build.
+pub use mavlink;
+
 pub mod firmware;
 pub mod frame;
 pub mod wire;

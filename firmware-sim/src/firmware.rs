@@ -1,0 +1,80 @@
+//! The std UDP adapter that runs the runtime's firmware state machine
+//! ([`runtime::link::Firmware`]) on a socket, with the host's monotonic clock
+//! as its time source.
+
+use std::io;
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use runtime::link::{Firmware, FirmwareConfig, FirmwareCounters, Outbox, Phase};
+use runtime::{Agent, Blob};
+
+/// How often the state machine is polled when nothing arrives.
+const POLL: Duration = Duration::from_millis(2);
+
+/// What [`fly`] hands back.
+#[derive(Clone, Copy, Debug)]
+pub struct FirmwareReport {
+    /// Link and decision statistics.
+    pub counters: FirmwareCounters,
+    /// The phase it stopped in.
+    pub phase: Phase,
+    /// Shield interventions of the last flight.
+    pub shield_interventions: u32,
+}
+
+/// Flies the policy in `blob` against the vehicle at `vehicle` from a socket
+/// bound to `bind`, until the vehicle powers off, `stop` is set, or
+/// `wall_limit` passes.
+pub fn fly(
+    blob: &[u8],
+    bind: SocketAddr,
+    vehicle: SocketAddr,
+    cfg: FirmwareConfig,
+    stop: &AtomicBool,
+    wall_limit: Duration,
+) -> anyhow::Result<FirmwareReport> {
+    let blob = Blob::load(blob).map_err(|e| anyhow::anyhow!("policy blob: {e}"))?;
+    let mut fw = Firmware::new(Agent::new(blob), cfg);
+    let socket = UdpSocket::bind(bind)?;
+    socket.connect(vehicle)?;
+    socket.set_read_timeout(Some(POLL))?;
+    let start = Instant::now();
+    let mut buf = vec![0u8; 65_536];
+    let mut out = Outbox::new();
+    let send = |out: &Outbox| {
+        if !out.is_empty() {
+            // A vehicle not up yet refuses (ICMP); the next heartbeat tries again.
+            let _ = socket.send(out);
+        }
+    };
+    while !stop.load(Ordering::Relaxed) && !fw.finished() && start.elapsed() < wall_limit {
+        let now_ms = start.elapsed().as_millis() as u64;
+        out.clear();
+        fw.poll(now_ms, &mut out);
+        send(&out);
+        match socket.recv(&mut buf) {
+            Ok(n) => {
+                out.clear();
+                fw.on_datagram(start.elapsed().as_millis() as u64, &buf[..n], &mut out);
+                send(&out);
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock
+                        | io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
+                        | io::ErrorKind::ConnectionRefused
+                        | io::ErrorKind::ConnectionReset
+                ) => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(FirmwareReport {
+        counters: *fw.counters(),
+        phase: fw.phase(),
+        shield_interventions: fw.agent().shield_interventions(),
+    })
+}

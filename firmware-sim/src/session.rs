@@ -1,0 +1,146 @@
+//! Both halves over real loopback UDP sockets, in one process: the vehicle,
+//! the firmware, and optionally the fault proxy between them, each on its own
+//! thread. This is what `tfdqn sitl run`, `tfdqn bench sitl` and the tests use.
+
+use std::net::SocketAddr;
+use std::net::UdpSocket;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use runtime::link::FirmwareConfig;
+use world::metrics::EpisodeMetrics;
+use world::Scenario;
+
+use crate::fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
+use crate::firmware::{fly, FirmwareReport};
+use crate::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
+
+/// One SITL run.
+#[derive(Clone, Debug)]
+pub struct SitlConfig {
+    /// The world.
+    pub scenario: Scenario,
+    /// The `.tfdqn` policy bytes.
+    pub blob: Vec<u8>,
+    /// Episode seeds (`world::eval::eval_episode_seed(seed, k)` for parity with `eval`).
+    pub seeds: Vec<u64>,
+    /// Lockstep or real time.
+    pub clock: Clock,
+    /// Vehicle time per tick, milliseconds.
+    pub tick_ms: u32,
+    /// Faults between the halves, if any.
+    pub faults: Option<FaultConfig>,
+    /// The firmware's timing.
+    pub firmware: FirmwareConfig,
+    /// Give up after this much wall time.
+    pub wall_limit: Duration,
+}
+
+impl SitlConfig {
+    /// Lockstep at 10 Hz vehicle time, no faults, a generous wall limit.
+    pub fn lockstep(scenario: Scenario, blob: Vec<u8>, seeds: Vec<u64>) -> SitlConfig {
+        SitlConfig {
+            scenario,
+            blob,
+            seeds,
+            clock: Clock::Lockstep { retransmit_ms: 50 },
+            tick_ms: 100,
+            faults: None,
+            firmware: FirmwareConfig::default(),
+            wall_limit: Duration::from_secs(600),
+        }
+    }
+}
+
+/// What a SITL run produced.
+#[derive(Clone, Debug)]
+pub struct SitlReport {
+    /// Per-episode metrics, from the vehicle's world.
+    pub episodes: Vec<EpisodeMetrics>,
+    /// The vehicle's link statistics.
+    pub vehicle: VehicleCounters,
+    /// The firmware's.
+    pub firmware: FirmwareReport,
+    /// The proxy's, when there was one.
+    pub proxy: Option<ProxyCounters>,
+    /// Wall time of the vehicle's run, seconds.
+    pub wall_s: f64,
+}
+
+impl SitlReport {
+    /// World ticks flown per wall second.
+    pub fn ticks_per_s(&self) -> f64 {
+        if self.wall_s > 0.0 {
+            self.vehicle.ticks as f64 / self.wall_s
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Runs a SITL session to the end of its episodes.
+pub fn run(cfg: SitlConfig) -> anyhow::Result<SitlReport> {
+    run_with(cfg, |_, _| {})
+}
+
+/// [`run`], calling `on_episode` as each episode finishes.
+pub fn run_with(
+    cfg: SitlConfig,
+    on_episode: impl FnMut(usize, &EpisodeMetrics) + Send,
+) -> anyhow::Result<SitlReport> {
+    runtime::Blob::load(&cfg.blob).map_err(|e| anyhow::anyhow!("policy blob: {e}"))?;
+    let socket = UdpSocket::bind("127.0.0.1:0").context("binding the vehicle's socket")?;
+    let vehicle_addr = socket.local_addr()?;
+    let proxy = match cfg.faults {
+        Some(f) => Some(FaultProxy::start(vehicle_addr, f).context("starting the fault proxy")?),
+        None => None,
+    };
+    let firmware_target: SocketAddr = proxy.as_ref().map_or(vehicle_addr, |p| p.front);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut vcfg = VehicleConfig::new(cfg.scenario.clone(), cfg.seeds.clone());
+    vcfg.tick_ms = cfg.tick_ms;
+    let lockstep = matches!(cfg.clock, Clock::Lockstep { .. });
+    let vehicle = Vehicle::new(vcfg, lockstep);
+
+    let (vehicle_result, firmware_result) = std::thread::scope(|s| {
+        let fw_stop = stop.clone();
+        let blob = &cfg.blob;
+        let fw_cfg = cfg.firmware;
+        let limit = cfg.wall_limit + Duration::from_secs(5);
+        let firmware = std::thread::Builder::new()
+            .name("firmware".into())
+            .spawn_scoped(s, move || {
+                let bind: SocketAddr = ([127, 0, 0, 1], 0).into();
+                fly(blob, bind, firmware_target, fw_cfg, &fw_stop, limit)
+            })
+            .map_err(anyhow::Error::from);
+        let v = serve(
+            &socket,
+            vehicle,
+            cfg.clock,
+            &stop,
+            cfg.wall_limit,
+            on_episode,
+        );
+        stop.store(true, Ordering::Relaxed);
+        let f = match firmware {
+            Ok(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("the firmware thread panicked"))),
+            Err(e) => Err(e),
+        };
+        (v, f)
+    });
+    let proxy = proxy.map(FaultProxy::finish);
+    let vehicle = vehicle_result?;
+    let firmware = firmware_result?;
+    Ok(SitlReport {
+        episodes: vehicle.episodes,
+        vehicle: vehicle.counters,
+        firmware,
+        proxy,
+        wall_s: vehicle.wall_s,
+    })
+}

@@ -1,0 +1,42 @@
+//! Lockstep SITL gives exactly the metrics of the in-process evaluator (the
+//! code behind `tfdqn eval --policy X.tfdqn`) for the same scenario, policy
+//! and seeds.
+
+use firmware_sim::{session, SitlConfig};
+use runtime::build::{default_blob, DEFAULT_SEED};
+use runtime::ActionSet;
+use trainer::blob_policy::BlobPolicy;
+use world::eval::{eval_episode_seed, evaluate};
+use world::{Scenario, World};
+
+fn check(scenario: &str, episodes: u64, seed: u64) {
+    let scenario = Scenario::load(scenario).unwrap();
+    let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+    let mut policy =
+        BlobPolicy::from_bytes("random.tfdqn", Box::leak(bytes.clone().into_boxed_slice()))
+            .unwrap();
+    let mut world = World::new(scenario.clone());
+    let expected = evaluate(&mut world, &mut policy, episodes, seed, |_| {});
+
+    let seeds = (0..episodes).map(|k| eval_episode_seed(seed, k)).collect();
+    let report = session::run(SitlConfig::lockstep(scenario, bytes, seeds)).unwrap();
+    assert_eq!(report.episodes.len(), expected.len());
+    for (k, (got, want)) in report.episodes.iter().zip(&expected).enumerate() {
+        assert_eq!(got, want, "episode {k}");
+    }
+    let v = &report.vehicle;
+    assert_eq!(v.rx.crc_errors, 0);
+    assert_eq!(v.failsafe_events, 0);
+    eprintln!(
+        "{:?}\n{:?}\n{:?}\n{:.0} ticks/s",
+        report.episodes,
+        report.vehicle,
+        report.firmware,
+        report.ticks_per_s()
+    );
+}
+
+#[test]
+fn lockstep_matches_eval_on_paper_n3() {
+    check("paper-n3", 3, 7);
+}
