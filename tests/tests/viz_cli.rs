@@ -53,7 +53,11 @@ fn curves_of_one_and_of_two_runs() {
     let png = dir.join("curves.png");
     let out = tfdqn_ok(&["plot", "curves", s(&a), "--out", s(&png)]);
     assert!(out.contains("paper-n3__dqn__0 (150 episodes)"), "{out}");
-    assert_eq!(is_png(&png), (1200, 1260));
+    assert_eq!(
+        is_png(&png),
+        (1200, 1256),
+        "1200 wide; three panels and a one-run legend"
+    );
 
     // Two runs overlaid; a metrics.csv path works as well as its directory.
     let svg = dir.join("curves.svg");
@@ -73,8 +77,10 @@ fn curves_of_one_and_of_two_runs() {
         "Avg. visible time per episode",
         "Avg. reward per episode",
         "avg distance UAV-target (m)",
-        "paper-n3__dqn__0 (raw)",
-        "paper-n3__dqn__1 (mean of last 10 episodes)",
+        "paper-n3__dqn__0",
+        "paper-n3__dqn__1",
+        "raw episodes",
+        "mean of last 10 episodes",
         "epsilon (exploration probability)",
     ] {
         assert!(text.contains(label), "the SVG lacks `{label}`");

@@ -5,9 +5,10 @@
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::metrics_csv::{Row, Run};
-use super::{axis_number, draw_error, emptiest_corner, Picture, FONT};
+use super::{axis_number, draw_error, Picture, FONT};
 
 /// Line colours of runs, in order (the first is the paper-figure blue).
 const RUN_COLOURS: [RGBColor; 6] = [
@@ -88,7 +89,7 @@ fn padded(lo: f64, hi: f64) -> std::ops::Range<f64> {
 
 impl Picture for Curves<'_> {
     fn size(&self) -> (u32, u32) {
-        (1200, 1260)
+        (1200, 1230 + 26 * self.runs.len() as u32)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
@@ -103,7 +104,10 @@ impl Picture for Curves<'_> {
                 (FONT, 26).into_font(),
             )
             .map_err(draw_error)?;
-        let panels = root.split_evenly((3, 1));
+        let band_h = 16 + 26 * self.runs.len() as u32;
+        let (band, rest) = root.split_vertically(band_h);
+        self.draw_legend(&band)?;
+        let panels = rest.split_evenly((3, 1));
         let max_episode = self
             .runs
             .iter()
@@ -148,7 +152,6 @@ impl Curves<'_> {
         };
         let y_range = padded(lo, hi);
         let y_labels = axis_number(y_range.end - y_range.start);
-        let legend_at = self.legend_corner(panel, &x_range, &y_range);
         let mut chart = ChartBuilder::on(area)
             .caption(panel.title, (FONT, 20))
             .margin(12)
@@ -188,78 +191,84 @@ impl Curves<'_> {
                     xs.iter().copied().zip(ys.iter().copied()),
                     colour.mix(0.25).stroke_width(1),
                 ))
-                .map_err(draw_error)?
-                .label(format!("{} (raw)", run.name))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.mix(0.25).stroke_width(2))
-                });
+                .map_err(draw_error)?;
             chart
                 .draw_series(LineSeries::new(
                     xs.iter().copied().zip(smooth),
                     colour.stroke_width(3),
                 ))
-                .map_err(draw_error)?
-                .label(format!(
-                    "{} (mean of last {} episodes)",
-                    run.name, self.window
-                ))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-                });
+                .map_err(draw_error)?;
             let eps = xs.iter().copied().zip(run.rows.iter().map(|r| r.epsilon));
-            let eps_colour = if self.runs.len() == 1 {
-                RGBColor(90, 90, 90)
-            } else {
-                colour
-            };
+            let eps_colour = self.epsilon_colour(colour);
             chart
                 .draw_secondary_series(DashedLineSeries::new(eps, 6, 4, eps_colour.stroke_width(1)))
-                .map_err(draw_error)?
-                .label(format!("epsilon, {} (right axis)", run.name))
-                .legend(move |(x, y)| {
-                    DashedPathElement::new(
-                        vec![(x, y), (x + 20, y)],
-                        4,
-                        3,
-                        eps_colour.stroke_width(1),
-                    )
-                });
+                .map_err(draw_error)?;
         }
-        chart
-            .configure_series_labels()
-            .position(legend_at)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(draw_error)?;
         Ok(())
     }
 
-    /// The corner where the legend hides the fewest points of this panel.
-    fn legend_corner(
-        &self,
-        panel: &Panel,
-        x: &std::ops::Range<f64>,
-        y: &std::ops::Range<f64>,
-    ) -> SeriesLabelPosition {
-        let fx = |e: u64| (e as f64 - x.start) / (x.end - x.start);
-        let fy = |v: f64| (v - y.start) / (y.end - y.start);
-        let points = self.runs.iter().flat_map(|run| {
-            let ys: Vec<f64> = run.rows.iter().map(panel.value).collect();
-            let smooth = trailing_mean(&ys, self.window);
-            run.rows
-                .iter()
-                .zip(ys)
-                .zip(smooth)
-                .flat_map(move |((r, v), m)| {
-                    let x = fx(r.episode);
-                    [(x, fy(v)), (x, fy(m)), (x, r.epsilon / 1.05)]
-                })
-        });
-        // Three entries per run, about 4.5 % of the panel's height each.
-        let box_h = 0.06 + 0.045 * 3.0 * self.runs.len() as f64;
-        emptiest_corner(points, 0.36, box_h)
+    /// One legend for all three panels, above them: a row per run with its
+    /// raw, smoothed and epsilon lines (the panels draw the same series).
+    fn draw_legend<DB: DrawingBackend>(&self, band: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let style = TextStyle::from((FONT, 15).into_font())
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Left, VPos::Center));
+        let (name_x, raw_x, mean_x, eps_x) = (96, 520, 700, 960);
+        for (i, run) in self.runs.iter().enumerate() {
+            let colour = RUN_COLOURS[i % RUN_COLOURS.len()];
+            let eps_colour = self.epsilon_colour(colour);
+            let y = 14 + 26 * i as i32;
+            let name: String = if run.name.chars().count() > 44 {
+                run.name
+                    .chars()
+                    .take(43)
+                    .chain(std::iter::once('…'))
+                    .collect()
+            } else {
+                run.name.clone()
+            };
+            let line = |x: i32| vec![(x, y), (x + 28, y)];
+            band.draw(&Text::new(name, (name_x, y), style.clone()))
+                .map_err(draw_error)?;
+            band.draw(&PathElement::new(
+                line(raw_x),
+                colour.mix(0.35).stroke_width(2),
+            ))
+            .map_err(draw_error)?;
+            band.draw(&Text::new("raw episodes", (raw_x + 36, y), style.clone()))
+                .map_err(draw_error)?;
+            band.draw(&PathElement::new(line(mean_x), colour.stroke_width(3)))
+                .map_err(draw_error)?;
+            let mean = format!("mean of last {} episodes", self.window);
+            band.draw(&Text::new(mean, (mean_x + 36, y), style.clone()))
+                .map_err(draw_error)?;
+            band.draw(&DashedPathElement::new(
+                line(eps_x),
+                6,
+                4,
+                eps_colour.stroke_width(1),
+            ))
+            .map_err(draw_error)?;
+            band.draw(&Text::new(
+                "epsilon (right axis)",
+                (eps_x + 36, y),
+                style.clone(),
+            ))
+            .map_err(draw_error)?;
+        }
+        Ok(())
+    }
+
+    /// Epsilon's line: grey for one run, the run's colour when several overlap.
+    fn epsilon_colour(&self, run_colour: RGBColor) -> RGBColor {
+        if self.runs.len() == 1 {
+            RGBColor(90, 90, 90)
+        } else {
+            run_colour
+        }
     }
 }
 
@@ -329,10 +338,11 @@ mod tests {
         .unwrap();
         for text in [
             "avg distance UAV-target (m)",
-            "paper-n3__dqn__1 (raw)",
-            "epsilon, paper-n3__dqn__0",
+            "paper-n3__dqn__1",
+            "raw episodes",
+            "epsilon (right axis)",
             "training episode",
-            "mean of last 10",
+            "mean of last 10 episodes",
         ] {
             assert!(svg.contains(text), "missing `{text}`");
         }
