@@ -1,0 +1,95 @@
+//! Faults between the halves: loss, corruption, duplication, reordering,
+//! delay, and a cut link. Real sockets through the seeded fault proxy.
+
+use std::time::Duration;
+
+use firmware_sim::{session, Clock, FaultConfig, SitlConfig, SitlReport};
+use runtime::build::{default_blob, DEFAULT_SEED};
+use runtime::ActionSet;
+use world::eval::eval_episode_seed;
+use world::Scenario;
+
+fn config(episodes: u64) -> SitlConfig {
+    let (_, _, blob) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+    let seeds = (0..episodes).map(|k| eval_episode_seed(3, k)).collect();
+    let mut cfg = SitlConfig::lockstep(Scenario::load("paper-n3").unwrap(), blob, seeds);
+    cfg.wall_limit = Duration::from_secs(120);
+    cfg
+}
+
+fn real_time(cfg: &mut SitlConfig, speed: f64) {
+    cfg.clock = Clock::RealTime { speed };
+    cfg.tick_ms = 100;
+}
+
+#[test]
+fn lockstep_survives_loss_duplication_and_reordering_exactly() {
+    let clean = session::run(config(2)).unwrap();
+    let mut cfg = config(2);
+    cfg.faults = Some(FaultConfig {
+        loss: 0.1,
+        duplicate: 0.05,
+        reorder: 0.05,
+        delay_ms: 1,
+        ..FaultConfig::clean(11)
+    });
+    let faulty = session::run(cfg).unwrap();
+    // Lockstep only advances on an answer, and unanswered ticks are sent again,
+    // so whole lost datagrams change nothing but the wall time.
+    assert_eq!(faulty.episodes, clean.episodes);
+    let proxy = faulty.proxy.unwrap();
+    assert!(proxy.uplink.lost + proxy.downlink.lost > 0);
+    assert!(faulty.vehicle.lockstep_retransmits > 0);
+}
+
+#[test]
+fn ten_percent_loss_and_corruption_degrade_gracefully() {
+    let mut cfg = config(1);
+    real_time(&mut cfg, 50.0);
+    cfg.faults = Some(FaultConfig {
+        loss: 0.1,
+        corrupt: 0.1,
+        ..FaultConfig::clean(5)
+    });
+    let r: SitlReport = session::run(cfg).unwrap();
+    assert_eq!(r.episodes.len(), 1, "the episode completes");
+    assert_eq!(r.episodes[0].steps, 500);
+    let proxy = r.proxy.unwrap();
+    let corrupted = proxy.uplink.corrupted + proxy.downlink.corrupted;
+    assert!(corrupted > 0);
+    // Flipped bytes land in a frame's checksummed span (counted as a CRC
+    // error) or in a start marker (garbage, the frame is lost): never decoded.
+    let crc = r.vehicle.rx.crc_errors + r.firmware.counters.rx.crc_errors;
+    assert!(crc > 0, "corruption shows up as CRC errors");
+    assert!(crc <= 3 * corrupted);
+    assert!(
+        r.firmware.counters.decisions > 300,
+        "{:?}",
+        r.firmware.counters
+    );
+}
+
+#[test]
+fn a_three_second_cut_fails_safe_and_both_sides_recover() {
+    let mut cfg = config(1);
+    // 10 Hz at 10x: 10 ms of wall time per tick, a 500-tick episode in 5 s.
+    real_time(&mut cfg, 10.0);
+    cfg.faults = Some(FaultConfig {
+        cut: Some((Duration::from_millis(1500), Duration::from_secs(3))),
+        ..FaultConfig::clean(2)
+    });
+    let r = session::run(cfg).unwrap();
+    assert_eq!(r.episodes.len(), 1);
+    let (v, f) = (&r.vehicle, &r.firmware.counters);
+    assert!(v.failsafe_events >= 1, "the vehicle failed safe: {v:?}");
+    assert!(f.stale_events >= 1, "the firmware held: {f:?}");
+    assert!(f.offboard_lost >= 1, "the firmware saw the failsafe: {f:?}");
+    assert!(
+        f.offboard_engaged >= 2,
+        "offboard was engaged again after the cut: {f:?}"
+    );
+    let proxy = r.proxy.unwrap();
+    assert!(proxy.uplink.cut > 0 && proxy.downlink.cut > 0);
+    // About 300 of the 500 ticks passed in the cut or in failsafe hold.
+    assert!(f.decisions > 100 && f.decisions < 450, "{f:?}");
+}

@@ -1,0 +1,528 @@
+//! `tfdqn sitl`: the MAVLink software-in-the-loop harness.
+//!
+//! `sitl vehicle` and `sitl firmware` are the two halves as separate
+//! processes (two terminals, a ground station alongside); `sitl run` starts
+//! both over loopback UDP in one process and prints `eval`'s metrics plus the
+//! link statistics.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use firmware_sim::fault_proxy::{DirectionCounters, FaultConfig, ProxyCounters};
+use firmware_sim::firmware::{fly, FirmwareReport};
+use firmware_sim::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
+use firmware_sim::{session, SitlConfig, SitlReport};
+use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters};
+use serde_json::{json, Value};
+use world::eval::eval_episode_seed;
+use world::metrics::EpisodeMetrics;
+use world::Scenario;
+
+use crate::cmd::eval::Evaluation;
+use crate::output;
+
+/// The two halves, and both together.
+#[derive(clap::Subcommand, Debug)]
+pub enum Command {
+    /// The simulated autopilot (system 1) on a UDP socket: the world behind MAVLink 2.
+    Vehicle(VehicleArgs),
+    /// The runtime as the vehicle's tracking firmware, flying a policy over UDP.
+    Firmware(FirmwareArgs),
+    /// Both halves over loopback UDP: `eval`'s metrics plus link statistics.
+    Run(RunArgs),
+}
+
+/// How the vehicle's ticks are driven.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ClockArgs {
+    /// Lockstep (the default): the world advances one tick each time the
+    /// firmware has answered the last one; deterministic at any speed.
+    #[arg(long, conflicts_with = "rate")]
+    pub lockstep: bool,
+    /// Real time instead: world ticks per second of vehicle time.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
+    /// Real-time speed factor (like PX4_SIM_SPEED_FACTOR): 2 runs twice as fast.
+    #[arg(long, default_value_t = 1.0, requires = "rate")]
+    pub speed: f64,
+}
+
+impl ClockArgs {
+    /// The clock and the vehicle time per tick, milliseconds (10 Hz in lockstep).
+    fn clock(&self) -> anyhow::Result<(Clock, u32)> {
+        match self.rate {
+            None => Ok((Clock::Lockstep { retransmit_ms: 50 }, 100)),
+            Some(hz) => {
+                anyhow::ensure!(
+                    hz.is_finite() && (0.1..=1000.0).contains(&hz),
+                    "--rate must be between 0.1 and 1000 Hz"
+                );
+                anyhow::ensure!(
+                    self.speed.is_finite() && self.speed > 0.0,
+                    "--speed must be positive"
+                );
+                Ok((
+                    Clock::RealTime { speed: self.speed },
+                    (1000.0 / hz).round().max(1.0) as u32,
+                ))
+            }
+        }
+    }
+}
+
+/// Arguments of `tfdqn sitl vehicle`.
+#[derive(clap::Args, Debug)]
+pub struct VehicleArgs {
+    /// A shipped scenario name or a path to a TOML file.
+    #[arg(long)]
+    pub scenario: String,
+    /// UDP address to listen on; telemetry goes to every peer that sends to it.
+    #[arg(long, default_value = "127.0.0.1:14580")]
+    pub listen: SocketAddr,
+    /// Episodes to fly before powering off.
+    #[arg(long, default_value_t = 1)]
+    pub episodes: u64,
+    /// Seed; episode seeds derive from it exactly as in `eval`.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub clock: ClockArgs,
+    /// Give up after this many wall seconds.
+    #[arg(long, default_value_t = 3600.0)]
+    pub max_s: f64,
+}
+
+/// Arguments of `tfdqn sitl firmware`.
+#[derive(clap::Args, Debug)]
+pub struct FirmwareArgs {
+    /// The `.tfdqn` policy blob to fly.
+    #[arg(long)]
+    pub policy: String,
+    /// The vehicle's UDP address.
+    #[arg(long, default_value = "127.0.0.1:14580")]
+    pub connect: SocketAddr,
+    /// Local address to bind (port 0: any free port).
+    #[arg(long, default_value = "127.0.0.1:0")]
+    pub bind: SocketAddr,
+    /// Give up after this many wall seconds.
+    #[arg(long, default_value_t = 3600.0)]
+    pub max_s: f64,
+}
+
+/// Arguments of `tfdqn sitl run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// A shipped scenario name or a path to a TOML file.
+    #[arg(long)]
+    pub scenario: String,
+    /// The `.tfdqn` policy blob to fly.
+    #[arg(long)]
+    pub policy: String,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: u64,
+    /// Seed; episode seeds derive from it exactly as in `eval`.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub clock: ClockArgs,
+    /// Fault proxy: probability a datagram is lost.
+    #[arg(long, default_value_t = 0.0)]
+    pub loss: f64,
+    /// Fault proxy: probability a datagram has bytes flipped.
+    #[arg(long, default_value_t = 0.0)]
+    pub corrupt: f64,
+    /// Fault proxy: probability a datagram is delivered twice.
+    #[arg(long, default_value_t = 0.0)]
+    pub duplicate: f64,
+    /// Fault proxy: probability a datagram is delivered after the next one.
+    #[arg(long, default_value_t = 0.0)]
+    pub reorder: f64,
+    /// Fault proxy: uniform extra delay of up to this many milliseconds.
+    #[arg(long, default_value_t = 0)]
+    pub delay_ms: u64,
+    /// Fault proxy: cut the link this many wall seconds after the start...
+    #[arg(long, requires = "cut_for")]
+    pub cut_at: Option<f64>,
+    /// ...for this many seconds.
+    #[arg(long, requires = "cut_at")]
+    pub cut_for: Option<f64>,
+    /// Seed of the fault proxy's draws.
+    #[arg(long, default_value_t = 1)]
+    pub fault_seed: u64,
+    /// Always put the fault proxy between the halves, even with no faults.
+    #[arg(long)]
+    pub proxy: bool,
+    /// Also write the results as JSON to FILE, or to standard output with `-`.
+    #[arg(long, value_name = "FILE|-")]
+    pub json: Option<String>,
+    /// Give up after this many wall seconds.
+    #[arg(long, default_value_t = 600.0)]
+    pub max_s: f64,
+    /// No per-episode lines.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl RunArgs {
+    fn faults(&self) -> anyhow::Result<Option<FaultConfig>> {
+        for (name, p) in [
+            ("loss", self.loss),
+            ("corrupt", self.corrupt),
+            ("duplicate", self.duplicate),
+            ("reorder", self.reorder),
+        ] {
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&p),
+                "--{name} must be a probability between 0 and 1"
+            );
+        }
+        let cut = match (self.cut_at, self.cut_for) {
+            (Some(a), Some(f)) => {
+                anyhow::ensure!(
+                    a >= 0.0 && f >= 0.0 && a.is_finite() && f.is_finite(),
+                    "--cut-at and --cut-for must be non-negative seconds"
+                );
+                Some((Duration::from_secs_f64(a), Duration::from_secs_f64(f)))
+            }
+            _ => None,
+        };
+        let any = self.loss > 0.0
+            || self.corrupt > 0.0
+            || self.duplicate > 0.0
+            || self.reorder > 0.0
+            || self.delay_ms > 0
+            || cut.is_some();
+        Ok((any || self.proxy).then_some(FaultConfig {
+            loss: self.loss,
+            corrupt: self.corrupt,
+            duplicate: self.duplicate,
+            reorder: self.reorder,
+            delay_ms: self.delay_ms,
+            cut,
+            seed: self.fault_seed,
+        }))
+    }
+}
+
+fn wall_limit(s: f64) -> anyhow::Result<Duration> {
+    anyhow::ensure!(s.is_finite() && s > 0.0, "--max-s must be positive");
+    Ok(Duration::from_secs_f64(s))
+}
+
+fn read_policy(path: &str) -> anyhow::Result<(String, Vec<u8>)> {
+    anyhow::ensure!(
+        path.ends_with(".tfdqn"),
+        "--policy must be a .tfdqn blob (SITL flies the runtime), got `{path}`"
+    );
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read policy {path}"))?;
+    runtime::Blob::load(&bytes).map_err(|e| anyhow::anyhow!("{path}: {e}"))?;
+    let p = Path::new(path);
+    let name = p
+        .file_name()
+        .map_or_else(|| path.to_owned(), |n| n.to_string_lossy().into_owned());
+    Ok((name, bytes))
+}
+
+fn episode_line(k: usize, m: &EpisodeMetrics) -> String {
+    format!(
+        "episode {:>3}: {:>3} steps, {:>3} visible, distance {:>6.1} m, reward {:>9.1}{}",
+        k + 1,
+        m.steps,
+        m.visible_steps,
+        m.avg_distance_m,
+        m.reward,
+        if m.collision_steps > 0 {
+            ", collided"
+        } else {
+            ""
+        }
+    )
+}
+
+/// Run a `tfdqn sitl` subcommand.
+pub fn run(cmd: &Command) -> anyhow::Result<()> {
+    match cmd {
+        Command::Vehicle(a) => vehicle(a),
+        Command::Firmware(a) => firmware(a),
+        Command::Run(a) => run_both(a),
+    }
+}
+
+fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
+    let scenario = Scenario::load(&a.scenario)?;
+    let (clock, tick_ms) = a.clock.clock()?;
+    let socket =
+        UdpSocket::bind(a.listen).with_context(|| format!("cannot listen on {}", a.listen))?;
+    let seeds = (0..a.episodes)
+        .map(|k| eval_episode_seed(a.seed, k))
+        .collect();
+    let mut cfg = VehicleConfig::new(scenario.clone(), seeds);
+    cfg.tick_ms = tick_ms;
+    let lockstep = matches!(clock, Clock::Lockstep { .. });
+    println!(
+        "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} episodes",
+        scenario.name,
+        socket.local_addr()?,
+        clock_name(clock, tick_ms),
+        a.episodes
+    );
+    println!(
+        "waiting for a peer (the firmware, or a ground station with udpout:{})",
+        socket.local_addr()?
+    );
+    let stop = AtomicBool::new(false);
+    let report = serve(
+        &socket,
+        Vehicle::new(cfg, lockstep),
+        clock,
+        &stop,
+        wall_limit(a.max_s)?,
+        |k, m| {
+            println!("{}", episode_line(k, m));
+        },
+    )?;
+    let e = Evaluation {
+        scenario,
+        policy: "sitl firmware".into(),
+        episodes: report.episodes,
+        seed: a.seed,
+    };
+    print!("{}", e.table());
+    println!("{}", vehicle_stats_line(&report.counters));
+    Ok(())
+}
+
+fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
+    let (name, bytes) = read_policy(&a.policy)?;
+    println!(
+        "tfdqn sitl firmware: {name} as system 1 component 191, vehicle at udp {}",
+        a.connect
+    );
+    let stop = AtomicBool::new(false);
+    let r = fly(
+        &bytes,
+        a.bind,
+        a.connect,
+        FirmwareConfig::default(),
+        &stop,
+        wall_limit(a.max_s)?,
+    )?;
+    println!("stopped in phase {:?}", r.phase);
+    println!("{}", firmware_stats_line(&r.counters));
+    Ok(())
+}
+
+fn clock_name(clock: Clock, tick_ms: u32) -> String {
+    match clock {
+        Clock::Lockstep { .. } => format!("lockstep, {tick_ms} ms vehicle time per tick"),
+        Clock::RealTime { speed } => format!(
+            "real time, {:.1} Hz, speed x{speed}",
+            1000.0 / f64::from(tick_ms)
+        ),
+    }
+}
+
+fn run_both(a: &RunArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
+    let scenario = Scenario::load(&a.scenario)?;
+    let (name, blob) = read_policy(&a.policy)?;
+    let (clock, tick_ms) = a.clock.clock()?;
+    let seeds = (0..a.episodes)
+        .map(|k| eval_episode_seed(a.seed, k))
+        .collect();
+    let mut cfg = SitlConfig::lockstep(scenario.clone(), blob, seeds);
+    cfg.clock = clock;
+    cfg.tick_ms = tick_ms;
+    cfg.faults = a.faults()?;
+    cfg.wall_limit = wall_limit(a.max_s)?;
+    let to_stdout = a.json.as_deref() == Some("-");
+    let verbose = !a.quiet && !to_stdout;
+    let report = session::run_with(cfg.clone(), |k, m| {
+        if verbose {
+            eprintln!("{}", episode_line(k, m));
+        }
+    })?;
+    let e = Evaluation {
+        scenario,
+        policy: name,
+        episodes: report.episodes.clone(),
+        seed: a.seed,
+    };
+    let mut value = e.to_json();
+    value["sitl"] = sitl_json(&report, &cfg);
+    if !to_stdout {
+        print!("{}", e.table());
+        print!("{}", link_table(&report));
+    }
+    if let Some(dest) = a.json.as_deref() {
+        output::write_json(dest, &value).with_context(|| format!("writing {dest}"))?;
+    }
+    Ok(())
+}
+
+fn rx_json(rx: &RxCounters) -> Value {
+    json!({
+        "frames": rx.frames,
+        "crc_errors": rx.crc_errors,
+        "unknown_messages": rx.unknown_messages,
+        "unsupported_flags": rx.unsupported_flags,
+        "truncated": rx.truncated,
+        "malformed": rx.malformed,
+        "garbage_bytes": rx.garbage_bytes,
+        "ignored": rx.ignored,
+        "dropped": rx.dropped(),
+    })
+}
+
+/// The vehicle's counters as JSON.
+pub fn vehicle_json(v: &VehicleCounters) -> Value {
+    json!({
+        "received": rx_json(&v.rx),
+        "frames_sent": v.frames_sent,
+        "tx_overflow": v.tx_overflow,
+        "send_errors": v.send_errors,
+        "ticks": v.ticks,
+        "setpoints": v.setpoints,
+        "setpoints_rejected": v.setpoints_rejected,
+        "commands_accepted": v.commands_accepted,
+        "commands_refused": v.commands_refused,
+        "commands_unsupported": v.commands_unsupported,
+        "failsafe_events": v.failsafe_events,
+        "fence_items_served": v.fence_items_served,
+        "lockstep_retransmits": v.lockstep_retransmits,
+    })
+}
+
+/// The firmware's counters as JSON.
+pub fn firmware_json(f: &FirmwareCounters) -> Value {
+    json!({
+        "received": rx_json(&f.rx),
+        "frames_sent": f.frames_sent,
+        "tx_overflow": f.tx_overflow,
+        "decisions": f.decisions,
+        "hold_setpoints": f.hold_setpoints,
+        "stale_telemetry": f.stale_telemetry,
+        "stale_events": f.stale_events,
+        "offboard_lost": f.offboard_lost,
+        "offboard_engaged": f.offboard_engaged,
+        "retries": f.retries,
+        "fence_downloads": f.fence_downloads,
+        "fence_items_dropped": f.fence_items_dropped,
+        "commands_refused": f.commands_refused,
+        "flights": f.flights,
+    })
+}
+
+fn direction_json(d: &DirectionCounters) -> Value {
+    json!({
+        "received": d.received,
+        "delivered": d.delivered,
+        "lost": d.lost,
+        "corrupted": d.corrupted,
+        "duplicated": d.duplicated,
+        "reordered": d.reordered,
+        "cut": d.cut,
+    })
+}
+
+fn proxy_json(p: &ProxyCounters) -> Value {
+    json!({ "uplink": direction_json(&p.uplink), "downlink": direction_json(&p.downlink) })
+}
+
+/// The `sitl` object `sitl run --json` adds to `eval`'s fields.
+pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
+    let (v, f) = (&r.vehicle, &r.firmware.counters);
+    let clock = match cfg.clock {
+        Clock::Lockstep { .. } => json!({ "mode": "lockstep" }),
+        Clock::RealTime { speed } => {
+            json!({ "mode": "realtime", "rate_hz": 1000.0 / f64::from(cfg.tick_ms), "speed": speed })
+        }
+    };
+    let faults = cfg.faults.map(|c| {
+        json!({
+            "loss": c.loss, "corrupt": c.corrupt, "duplicate": c.duplicate, "reorder": c.reorder,
+            "delay_ms": c.delay_ms, "seed": c.seed,
+            "cut": c.cut.map(|(a, d)| json!({ "at_s": a.as_secs_f64(), "for_s": d.as_secs_f64() })),
+        })
+    });
+    json!({
+        "clock": clock,
+        "tick_ms": cfg.tick_ms,
+        "wall_s": r.wall_s,
+        "ticks": v.ticks,
+        "ticks_per_s": r.ticks_per_s(),
+        "frames_sent": v.frames_sent + f.frames_sent,
+        "frames_received": v.rx.frames + f.rx.frames,
+        "dropped": v.rx.dropped() + f.rx.dropped(),
+        "crc_errors": v.rx.crc_errors + f.rx.crc_errors,
+        "failsafe_events": v.failsafe_events,
+        "firmware_holds": f.stale_events,
+        "faults": faults,
+        "vehicle": vehicle_json(v),
+        "firmware": firmware_json(f),
+        "proxy": r.proxy.as_ref().map(proxy_json),
+    })
+}
+
+fn vehicle_stats_line(v: &VehicleCounters) -> String {
+    format!(
+        "vehicle link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes), {} failsafe events",
+        v.rx.frames,
+        v.frames_sent,
+        v.rx.dropped(),
+        v.rx.crc_errors,
+        v.rx.garbage_bytes,
+        v.failsafe_events
+    )
+}
+
+fn firmware_stats_line(f: &FirmwareCounters) -> String {
+    format!(
+        "firmware link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes), {} decisions, {} stale-telemetry holds",
+        f.rx.frames,
+        f.frames_sent,
+        f.rx.dropped(),
+        f.rx.crc_errors,
+        f.rx.garbage_bytes,
+        f.decisions,
+        f.stale_events
+    )
+}
+
+fn link_table(r: &SitlReport) -> String {
+    let FirmwareReport { counters: f, .. } = &r.firmware;
+    let v = &r.vehicle;
+    let mut out = String::from("link (over loopback UDP)\n");
+    out += &format!("  {:<22} {:>12} {:>12}\n", "", "vehicle", "firmware");
+    let rows: [(&str, u64, u64); 7] = [
+        ("frames received", v.rx.frames, f.rx.frames),
+        ("frames sent", v.frames_sent, f.frames_sent),
+        ("dropped", v.rx.dropped(), f.rx.dropped()),
+        ("CRC errors", v.rx.crc_errors, f.rx.crc_errors),
+        ("garbage bytes", v.rx.garbage_bytes, f.rx.garbage_bytes),
+        ("failsafe / holds", v.failsafe_events, f.stale_events),
+        ("offboard engaged", 0, f.offboard_engaged),
+    ];
+    for (name, a, b) in rows {
+        out += &format!("  {name:<22} {a:>12} {b:>12}\n");
+    }
+    if let Some(p) = &r.proxy {
+        out += &format!(
+            "  fault proxy            up: {} lost, {} corrupted, {} cut; down: {} lost, {} corrupted, {} cut\n",
+            p.uplink.lost, p.uplink.corrupted, p.uplink.cut, p.downlink.lost, p.downlink.corrupted, p.downlink.cut
+        );
+    }
+    out += &format!(
+        "  {:<22} {:>12} ticks in {:.2} s ({:.0} ticks/s)\n",
+        "flown",
+        v.ticks,
+        r.wall_s,
+        r.ticks_per_s()
+    );
+    out
+}
