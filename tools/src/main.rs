@@ -40,6 +40,9 @@ enum Command {
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// MAVLink SITL: the runtime flying the simulated vehicle over UDP (vehicle, firmware, or both).
+    #[command(subcommand)]
+    Sitl(cmd::sitl::Command),
     /// Training curves and trajectory plots, as PNG or SVG.
     #[command(subcommand)]
     Plot(cmd::plot::Command),
@@ -53,6 +56,8 @@ enum BenchCommand {
     World(cmd::bench_world::Args),
     /// Integer-inference decisions per second and MACs per decision for the default network.
     Runtime(cmd::bench_runtime::Args),
+    /// Lockstep SITL ticks per second over loopback UDP (vehicle, MAVLink, firmware, decision).
+    Sitl(cmd::bench_sitl::Args),
     /// Training throughput: environment steps per second with learning on, default config.
     Train(cmd::bench_train::Args),
 }
@@ -66,6 +71,8 @@ fn main() -> ExitCode {
         Command::Inspect(a) => cmd::inspect::run(a),
         Command::Bench(BenchCommand::World(a)) => cmd::bench_world::run(a),
         Command::Bench(BenchCommand::Runtime(a)) => cmd::bench_runtime::run(a),
+        Command::Bench(BenchCommand::Sitl(a)) => cmd::bench_sitl::run(a),
+        Command::Sitl(c) => cmd::sitl::run(c),
         Command::Train(a) => cmd::train::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),

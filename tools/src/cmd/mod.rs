@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench_runtime;
+pub mod bench_sitl;
 pub mod bench_train;
 pub mod bench_world;
 pub mod demo;
@@ -11,4 +12,5 @@ pub mod plot;
 pub mod replay;
 pub mod reproduce;
 pub mod scenarios;
+pub mod sitl;
 pub mod train;
