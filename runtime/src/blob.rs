@@ -97,7 +97,15 @@ pub struct DenseLayer<'a> {
     pub(crate) multipliers: &'a [u8],
     pub(crate) shifts: &'a [u8],
     pub(crate) output: QuantParams,
+    /// Whether every bias is at most [`MAX_DOT`] from the ends of the i32
+    /// range, so `bias + dot` cannot overflow and needs no saturation
+    /// (decided once, at load).
+    pub(crate) bias_headroom: bool,
 }
+
+/// Largest `|dot product|` of a layer: `MAX_WIDTH` products of an int8
+/// weight (at most 128) and a centred activation (at most 255).
+pub(crate) const MAX_DOT: i32 = (MAX_WIDTH * 128 * 255) as i32;
 
 // Both are only ever called on `chunks_exact(4)` items; the fallback keeps
 // them total without a panic path.
@@ -352,6 +360,13 @@ impl<'a> Blob<'a> {
                 multipliers: l.multipliers,
                 shifts: l.shifts,
                 output: l.output,
+                bias_headroom: false,
+            };
+            let layer = DenseLayer {
+                bias_headroom: layer
+                    .biases()
+                    .all(|b| (i32::MIN + MAX_DOT..=i32::MAX - MAX_DOT).contains(&b)),
+                ..layer
             };
             let first_scale = layer.weight_scales().next().unwrap_or(1.0);
             for (channel, scale) in layer.weight_scales().enumerate() {
@@ -430,6 +445,12 @@ impl<'a> Blob<'a> {
                 scale: le_f32(s),
                 zero_point: i8::from_le_bytes([zp]),
             })
+    }
+
+    /// The observation's scales (f32 little-endian) and zero points, as
+    /// stored: the forward pass reads them in place.
+    pub(crate) fn input_arrays(&self) -> InputQuant<'a> {
+        self.input
     }
 
     /// The layers, input first.

@@ -31,9 +31,17 @@ impl QValues {
         self.scale
     }
 
-    /// Index of the largest accumulator, ties to the lowest index.
+    /// Index of the largest accumulator, ties to the lowest index (0 when
+    /// there are none). The same as `best_in` with every action allowed.
     pub fn argmax(&self) -> usize {
-        self.best_in(ActionMask::first(self.len)).unwrap_or(0)
+        let mut best: (usize, Option<i32>) = (0, None);
+        for (idx, &q) in self.raw().iter().enumerate() {
+            // Strict `>` keeps the earlier index on ties.
+            if best.1.is_none_or(|b| q > b) {
+                best = (idx, Some(q));
+            }
+        }
+        best.0
     }
 
     /// The best action index allowed by `mask`, ties to the lowest index;
@@ -66,7 +74,16 @@ const LANES: usize = 16;
 const ROWS: usize = 4;
 
 // Every padded width still fits the activation buffers.
-const _: () = assert!(MAX_WIDTH % LANES == 0);
+const _: () = assert!(MAX_WIDTH / LANES * LANES == MAX_WIDTH);
+
+/// Zeros in front of a layer's input in [`Input`].
+const LEAD: usize = LANES;
+
+/// A layer's input, centred on its zero point, at `LEAD..LEAD + in_len`,
+/// with zeros before it and after it up to a whole kernel step. Reading it
+/// from `LEAD` gives the input padded at the end; reading it from
+/// `LEAD - pad` gives it shifted right by `pad`, zeros first (see [`dots`]).
+type Input = [i16; LEAD + MAX_WIDTH];
 
 /// `n` rounded up to whole kernel steps.
 fn padded(n: usize) -> usize {
@@ -105,83 +122,102 @@ fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     acc.map(|a| a.iter().sum())
 }
 
-/// `sum_i w[i] * x[i]`, vectorised over whole steps, the remainder scalar.
-#[inline(always)]
+/// `sum_i w[i] * x[i]`, plainly: the path of layers with fewer than four
+/// channels, kept out of line so it does not weigh on the kernel's code.
+#[cold]
+#[inline(never)]
 fn dot1(w: &[u8], x: &[i16]) -> i32 {
-    let mut acc = [0i32; LANES];
-    let (wc, xc) = (w.chunks_exact(LANES), x.chunks_exact(LANES));
-    let tail = wc
-        .remainder()
-        .iter()
-        .zip(xc.remainder())
-        .fold(0i32, |s, (&w, &x)| {
-            s + i32::from(i8::from_le_bytes([w])) * i32::from(x)
-        });
-    for (w, x) in wc.zip(xc) {
-        step(&mut acc, w, x);
-    }
-    acc.iter().sum::<i32>() + tail
+    w.iter().zip(x).fold(0i32, |s, (&w, &x)| {
+        s + i32::from(i8::from_le_bytes([w])) * i32::from(x)
+    })
+}
+
+/// Rows `first..first + ROWS` as `row` reads them, if it reads them all.
+#[inline(always)]
+fn four_rows<'a>(
+    row: impl Fn(usize) -> Option<&'a [u8]>,
+    first: usize,
+) -> Option<[&'a [u8]; ROWS]> {
+    Some([
+        row(first)?,
+        row(first + 1)?,
+        row(first + 2)?,
+        row(first + 3)?,
+    ])
 }
 
 /// The dot products of every output channel of `layer` with `x`, into
-/// `acc[..out_len]`.
+/// `acc[..out_len]`, four channels per pass.
 ///
-/// `x` is zero from `in_len` up to the padded width, so a row may be read
-/// `padded(in_len)` bytes long: the bytes past its end are the next row's
-/// first weights and multiply zeros. Only the last row of the array cannot
-/// be read that far; it takes the exact-length path. Sums cannot overflow:
-/// at most `MAX_WIDTH` products of at most `128 * 255` each, and int32
-/// addition without overflow is associative, so the lane order gives the
-/// reference's sums bit for bit.
-fn dots(layer: &DenseLayer<'_>, x: &[i16; MAX_WIDTH], acc: &mut [i32; MAX_WIDTH]) {
-    let (in_len, out_len) = (layer.in_len, layer.out_len.min(MAX_WIDTH));
+/// `x` is zero from `in_len` up to the padded width `span`, so a row may be
+/// read `span` bytes from its start: the bytes past its end are the next
+/// row's first weights and multiply zeros. Near the end of the array, where
+/// that would run past the weights, a group reads each row as the `span`
+/// bytes that end where the row ends, against `x` read shifted right by
+/// the padding (so the previous row's last weights meet the zeros in front). The
+/// last group overlaps the one before when the channels do not divide by
+/// four; recomputing a channel writes the same sum. Only layers too small
+/// for either reading (fewer than four channels) take the one-row path.
+///
+/// Sums cannot overflow: at most `MAX_WIDTH` products of at most
+/// `128 * 255` each, and int32 addition without overflow is associative, so
+/// the lane order gives the reference's sums bit for bit.
+fn dots(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH]) {
+    let (in_len, out_len) = (layer.in_len.min(MAX_WIDTH), layer.out_len.min(MAX_WIDTH));
     let span = padded(in_len).min(MAX_WIDTH);
-    let xs = &x[..span];
-    let row = |c: usize| layer.weights.get(c * in_len..c * in_len + span);
-    // Four rows at a time, while the fourth can still be read `span` long.
-    let mut rest = layer.weights;
+    // `pad < LANES = LEAD`, so both views stay inside the buffer.
+    let pad = span - in_len;
+    let w = layer.weights;
+    let x_start = &x[LEAD..LEAD + span];
+    let x_end = &x[LEAD - pad..LEAD - pad + span];
+    let from_start = |c: usize| w.get(c * in_len..c * in_len + span);
+    let to_end = |c: usize| {
+        let end = (c + 1) * in_len;
+        w.get(end.checked_sub(span)?..end)
+    };
     let mut c = 0;
-    while c + ROWS <= out_len {
-        let row_k = |k: usize| rest.get(k * in_len..k * in_len + span);
-        let (Some(r0), Some(r1), Some(r2), Some(r3)) = (row_k(0), row_k(1), row_k(2), row_k(3))
-        else {
-            break;
+    while c < out_len {
+        let first = c.min(out_len.saturating_sub(ROWS));
+        let group = if first + ROWS > out_len {
+            None
+        } else if let Some(rows) = four_rows(from_start, first) {
+            Some(dot4(rows, x_start))
+        } else {
+            four_rows(to_end, first).map(|rows| dot4(rows, x_end))
         };
-        let sums = dot4([r0, r1, r2, r3], xs);
-        if let Some(dst) = acc.get_mut(c..c + ROWS) {
-            dst.copy_from_slice(&sums);
-        }
-        rest = rest.get(ROWS * in_len..).unwrap_or(&[]);
-        c += ROWS;
-    }
-    for (c, dst) in acc.iter_mut().enumerate().take(out_len).skip(c) {
-        *dst = match row(c) {
-            Some(w) => dot1(w, xs),
-            None => {
-                let exact = layer.weights.get(c * in_len..(c + 1) * in_len);
-                dot1(exact.unwrap_or(&[]), &x[..in_len.min(MAX_WIDTH)])
+        match (group, acc.get_mut(first..first + ROWS)) {
+            (Some(sums), Some(dst)) => {
+                dst.copy_from_slice(&sums);
+                c = first + ROWS;
             }
-        };
+            _ => {
+                let row = w.get(c * in_len..(c + 1) * in_len).unwrap_or(&[]);
+                if let Some(dst) = acc.get_mut(c) {
+                    *dst = dot1(row, &x[LEAD..LEAD + in_len]);
+                }
+                c += 1;
+            }
+        }
     }
 }
 
 /// Quantises the observation feature by feature and centres it on the
-/// per-feature zero points, ready for the first layer.
-fn quantize_input(blob: &Blob<'_>, obs: &Observation, centered: &mut [i16; MAX_WIDTH]) {
-    for ((dst, &x), qp) in centered
-        .iter_mut()
-        .zip(obs.0.iter())
-        .zip(blob.input_quant())
-    {
-        let q = quantize_f32(x, qp.scale, qp.zero_point);
-        *dst = i16::from(q) - i16::from(qp.zero_point);
+/// per-feature zero points, ready for the first layer. Written over plain
+/// slices (and `quantize_f32` without branches) so that LLVM vectorises it.
+fn quantize_input(blob: &Blob<'_>, obs: &Observation, centered: &mut Input) {
+    let input = blob.input_arrays();
+    let params = input.scales.chunks_exact(4).zip(input.zero_points);
+    for ((dst, &x), (scale, &zp)) in centered[LEAD..].iter_mut().zip(&obs.0).zip(params) {
+        let scale = <[u8; 4]>::try_from(scale).map_or(1.0, f32::from_le_bytes);
+        let zp = i8::from_le_bytes([zp]);
+        *dst = i16::from(quantize_f32(x, scale, zp)) - i16::from(zp);
     }
 }
 
 /// A hidden layer: requantised, saturated, optionally clamped (ReLU) int8
 /// out, written back into `x` already centred on the output zero point (the
 /// next layer's input), zero up to the padded width.
-fn dense_requant(layer: &DenseLayer<'_>, x: &mut [i16; MAX_WIDTH], acc: &mut [i32; MAX_WIDTH]) {
+fn dense_requant(layer: &DenseLayer<'_>, x: &mut Input, acc: &mut [i32; MAX_WIDTH]) {
     dots(layer, x, acc);
     let zp_out = i32::from(layer.output.zero_point);
     let lo = if layer.relu {
@@ -197,26 +233,28 @@ fn dense_requant(layer: &DenseLayer<'_>, x: &mut [i16; MAX_WIDTH], acc: &mut [i3
     // `clamp(scaled + zp, lo, 127) - zp` is `clamp(scaled, lo - zp, 127 - zp)`,
     // saturation included: the centred value the next layer reads, directly.
     let (lo, hi) = (lo - zp_out, i32::from(i8::MAX) - zp_out);
-    for ((dst, &sum), ((bias, mult), &shift)) in x.iter_mut().zip(acc.iter()).zip(params) {
+    for ((dst, &sum), ((bias, mult), &shift)) in x[LEAD..].iter_mut().zip(acc.iter()).zip(params) {
         let bias = i32::from_le_bytes([bias[0], bias[1], bias[2], bias[3]]);
-        let mult = i32::from_le_bytes([mult[0], mult[1], mult[2], mult[3]]);
-        let scaled = requantize(bias.saturating_add(sum), mult, i8::from_le_bytes([shift]));
+        let mult = <[u8; 4]>::try_from(mult).map_or(0, i32::from_le_bytes);
+        // The reference saturates `bias + dot`; with the headroom a plain
+        // add is the same, and the check is loop-invariant (LLVM unswitches).
+        let acc = if layer.bias_headroom {
+            bias.wrapping_add(sum)
+        } else {
+            bias.saturating_add(sum)
+        };
+        let scaled = requantize(acc, mult, i8::from_le_bytes([shift]));
         // In [-255, 255]: fits i16.
         *dst = scaled.max(lo).min(hi) as i16;
     }
     let n_out = layer.out_len.min(MAX_WIDTH);
-    if let Some(pad) = x.get_mut(n_out..padded(n_out).min(MAX_WIDTH)) {
+    if let Some(pad) = x.get_mut(LEAD + n_out..LEAD + padded(n_out).min(MAX_WIDTH)) {
         pad.fill(0);
     }
 }
 
 /// The last layer: raw int32 accumulators.
-fn dense_acc(
-    layer: &DenseLayer<'_>,
-    x: &[i16; MAX_WIDTH],
-    acc: &mut [i32; MAX_WIDTH],
-    output: &mut [i32],
-) {
+fn dense_acc(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH], output: &mut [i32]) {
     dots(layer, x, acc);
     for ((dst, &sum), bias) in output
         .iter_mut()
@@ -235,7 +273,7 @@ impl Blob<'_> {
         // width up to whole kernel steps, and that layer's dot products. A
         // hidden layer finishes reading its input before it writes its
         // output over it, so no int8 activation buffer is needed.
-        let mut centered = [0i16; MAX_WIDTH];
+        let mut centered: Input = [0; LEAD + MAX_WIDTH];
         let mut acc = [0i32; MAX_WIDTH];
         let mut q = QValues {
             acc: [0; MAX_ACTIONS],
@@ -266,6 +304,30 @@ impl Blob<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Biases at the ends of the i32 range take the saturating path and
+    /// still match the reference; ordinary ones take the plain add.
+    #[cfg(feature = "std")]
+    #[test]
+    fn extreme_biases_saturate_like_the_reference() {
+        use crate::build::{default_blob, reference, sample_observations, BlobMetadata};
+        let (_, mut qnet, bytes) = default_blob(crate::ActionSet::Paper, 5);
+        let blob = Blob::load(&bytes).unwrap();
+        assert!(blob.layers().iter().all(|l| l.bias_headroom));
+        qnet.layers[0].bias[0] = i32::MAX - 5;
+        qnet.layers[0].bias[7] = i32::MIN;
+        qnet.layers[1].bias[3] = i32::MIN + 2;
+        qnet.layers[2].bias[1] = i32::MAX;
+        let bytes = qnet.to_blob(&BlobMetadata::new("t", 0, "t"));
+        let blob = Blob::load(&bytes).unwrap();
+        assert!(blob.layers().iter().all(|l| !l.bias_headroom));
+        for obs in sample_observations(3, 300) {
+            assert_eq!(
+                blob.q_values(&obs).raw(),
+                &reference::q_values(&qnet, &obs.0)[..]
+            );
+        }
+    }
 
     #[test]
     fn argmax_ties_to_lowest_and_masks() {

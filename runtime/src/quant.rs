@@ -83,13 +83,22 @@ pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i8) -> i
 #[inline(always)]
 pub fn requantize(x: i32, multiplier: i32, shift: i8) -> i32 {
     if shift > 0 {
-        return multiply_by_quantized_multiplier(x, multiplier, shift);
+        return requantize_left(x, multiplier, shift);
     }
     // Valid shifts are at least -31, so the mask changes nothing for them.
     let right = u32::from(shift.unsigned_abs()) & 31;
     let high = (i64::from(x) * i64::from(multiplier) + (1 << 30)) >> 31;
-    let mask = (1i64 << right) - 1;
-    ((high + ((mask + i64::from(high >= 0)) >> 1)) >> right) as i32
+    // Half away from zero: `(2 high + 2^right) >> (right + 1)` rounds half
+    // up; one less below zero turns the ties down.
+    ((2 * high + (1i64 << right) - i64::from(high < 0)) >> (right + 1)) as i32
+}
+
+/// The left-shift side of [`requantize`] (multipliers of one and more),
+/// which the builder never writes: kept out of the hot loop.
+#[cold]
+#[inline(never)]
+fn requantize_left(x: i32, multiplier: i32, shift: i8) -> i32 {
+    multiply_by_quantized_multiplier(x, multiplier, shift)
 }
 
 /// Quantises one real value to int8 with `scale` and `zero_point`:
@@ -99,18 +108,27 @@ pub fn requantize(x: i32, multiplier: i32, shift: i8) -> i32 {
 /// into an extreme activation.
 #[inline]
 pub fn quantize_f32(x: f32, scale: f32, zero_point: i8) -> i8 {
+    /// `1.5 * 2^23`: adding it leaves `v` rounded to an integer (to nearest,
+    /// ties to even) in the low mantissa bits, for `|v| < 2^22`.
+    const MAGIC: f32 = 12_582_912.0;
+    // No libm call and no float-to-int conversion (each was a large part of
+    // a decision's instructions, and neither vectorises): NaN becomes real 0
+    // by a select, the value is clamped (beyond +-512 it saturates either
+    // way), rounded by the magic add, and read back from the bits.
     let v = x / scale;
-    if v.is_nan() {
-        return zero_point;
-    }
-    // Rounding half away from zero without a libm call (it was a third of a
-    // decision's instructions): below 2^23 `v - trunc(v)` is exact, so the
-    // fraction test matches `roundf` bit for bit. Values beyond +-512
-    // saturate either way.
-    let v = v.clamp(-512.0, 512.0);
-    let whole = v as i32;
-    let frac = v - whole as f32;
-    let rounded = whole + i32::from(frac >= 0.5) - i32::from(frac <= -0.5);
+    let v = if v.is_nan() {
+        0.0
+    } else {
+        v.clamp(-512.0, 512.0)
+    };
+    let y = v + MAGIC;
+    // Both bit patterns are below 2^31, so the casts keep their values.
+    let nearest_even = y.to_bits() as i32 - MAGIC.to_bits() as i32;
+    // Exact: `v` and `y - MAGIC` are within one half of each other. A tie
+    // that went to the even integer towards zero moves one step away from
+    // zero, which makes this `roundf`, bit for bit.
+    let d = v - (y - MAGIC);
+    let rounded = nearest_even + i32::from(d >= 0.5 && v > 0.0) - i32::from(d <= -0.5 && v < 0.0);
     (rounded + i32::from(zero_point)).clamp(-128, 127) as i8
 }
 
@@ -226,6 +244,26 @@ mod tests {
         assert_eq!(quantize_f32(2.5, 1.0, 0), 3);
         assert_eq!(quantize_f32(-2.5, 1.0, 0), -3);
         assert_eq!(quantize_f32(0.49999997, 1.0, 0), 0);
+        for (v, want) in [
+            (0.5, 1),
+            (1.5, 2),
+            (-0.5, -1),
+            (-1.5, -2),
+            (-3.5, -4),
+            (126.5, 127),
+            (-127.5, -128),
+            (-0.49999997, 0),
+            (1e-30, 0),
+            (-1e-30, 0),
+        ] {
+            assert_eq!(quantize_f32(v, 1.0, 0), want, "{v}");
+        }
+        // Every half step over the whole unsaturated range, with a zero point.
+        for i in -1100..=1100 {
+            let v = i as f32 * 0.5;
+            let want = (libm::roundf(v) - 3.0).clamp(-128.0, 127.0) as i8;
+            assert_eq!(quantize_f32(v, 1.0, -3), want, "{v}");
+        }
         for i in -100_000..100_000 {
             let x = i as f32 * 0.000_731;
             let want = (libm::roundf(x / 0.01) + 5.0).clamp(-128.0, 127.0) as i8;
