@@ -6,9 +6,9 @@
 #
 # Each paper scenario is flown by its shipped policy, policies/paper-nN.tfdqn,
 # when there is one, and by the `lookahead` baseline otherwise. The training
-# curves come from the runs in $RUNS (default: two seeds of paper-n3 under
-# runs/), trained first when they are missing. Needs chromium for the replay
-# screenshots (Debian: apt-get install -y chromium).
+# curves come from the runs in $RUNS (default: the runs that trained the
+# shipped paper-n3, paper-n5 and paper-n7 policies). Needs chromium for the
+# replay screenshots (Debian: apt-get install -y chromium).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
@@ -52,12 +52,14 @@ for n in 3 5 7; do
     screenshot "$img/replay-$scenario.html" 150 "$img/replay-$scenario.png"
 done
 
-RUNS=${RUNS:-"runs/paper-n3__ddqn-n3__0 runs/paper-n3__ddqn-n3__1"}
+# The training runs of the shipped policies: `reproduce` writes them (see
+# policies/README.md); it takes long, so this script does not start it.
+RUNS=${RUNS:-"runs/reproduce-full/paper-n3 runs/reproduce-full/paper-n5 runs/reproduce-full/paper-n7"}
 for r in $RUNS; do
     if [ ! -f "$r/metrics.csv" ]; then
-        seed=${r##*__}
-        run "$TFDQN" train --scenario paper-n3 --steps 1000000 --seed "$seed" --no-export --quiet --out "$r"
+        echo "make.sh: $r/metrics.csv is missing: run \`$TFDQN reproduce --budget full --out runs/reproduce-full\` first, or set RUNS" >&2
+        exit 1
     fi
 done
 # shellcheck disable=SC2086 # $RUNS is a list of run folders.
-run "$TFDQN" plot curves $RUNS --out "$img/curves-paper-n3.png"
+run "$TFDQN" plot curves $RUNS --out "$img/curves.png"

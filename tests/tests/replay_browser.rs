@@ -46,7 +46,10 @@ fn chromium() -> Option<PathBuf> {
     if std::env::var_os("CI").is_some() {
         panic!("{why}; CI is set, so the browser test of the replay fails instead of skipping");
     }
-    eprintln!("\n!!! SKIPPED: the replay browser test did not run: {why}.\n!!! Set CI=1 to make this a failure.\n");
+    // Straight to standard error, past the test harness's capture, so the
+    // skip shows in a plain `cargo test`.
+    let note = format!("\n!!! SKIPPED: the replay browser test did not run: {why}.\n!!! Set CI=1 to make this a failure.\n\n");
+    let _ = std::io::Write::write_all(&mut std::io::stderr(), note.as_bytes());
     None
 }
 

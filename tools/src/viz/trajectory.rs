@@ -32,6 +32,39 @@ fn circle_points(cx: f64, cy: f64, r: f64, n: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// A path as strokes that plotters can draw thick without artefacts: no
+/// point repeated in a row (a move up or down repeats one in the top view)
+/// and no stroke turning back on itself (a move east then west). plotters
+/// joins thick segments with miters, and the miter of a turn near 180 degrees
+/// is a long spike; each stroke here turns by at most 120 degrees at a point.
+fn strokes(points: impl Iterator<Item = [f64; 3]>) -> Vec<Vec<[f64; 3]>> {
+    let mut out: Vec<Vec<[f64; 3]>> = vec![Vec::new()];
+    for p in points {
+        let Some(stroke) = out.last_mut() else { break };
+        if stroke.last() == Some(&p) {
+            continue;
+        }
+        if let [.., a, b] = stroke.as_slice() {
+            let (u, v) = (
+                [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+                [p[0] - b[0], p[1] - b[1], p[2] - b[2]],
+            );
+            let dot = u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+            let norms = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()
+                * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if dot < -0.5 * norms {
+                let corner = *b;
+                out.push(vec![corner]);
+            }
+        }
+        if let Some(stroke) = out.last_mut() {
+            stroke.push(p);
+        }
+    }
+    out.retain(|s| !s.is_empty());
+    out
+}
+
 /// How sight was lost at a tick after a visible one.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Loss {
@@ -223,18 +256,28 @@ impl Trajectory<'_> {
         }
 
         // Paths.
+        let flat = |p: [f64; 3]| [p[0], p[1], 0.0];
+        let in_plane =
+            |stroke: &Vec<[f64; 3]>| stroke.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+        let target_strokes = strokes(log.target_path().map(flat));
+        let uav_strokes = strokes(log.uav_path().map(flat));
         let target: Vec<(f64, f64)> = log.target_path().map(|p| (p[0], p[1])).collect();
         let uav: Vec<(f64, f64)> = log.uav_path().map(|p| (p[0], p[1])).collect();
         chart
-            .draw_series(LineSeries::new(
-                target.iter().copied(),
-                TARGET.stroke_width(3),
-            ))
+            .draw_series(
+                target_strokes
+                    .iter()
+                    .map(|s| PathElement::new(in_plane(s), TARGET.stroke_width(3))),
+            )
             .map_err(draw_error)?
             .label("target path")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], TARGET.stroke_width(3)));
         chart
-            .draw_series(LineSeries::new(uav.iter().copied(), UAV.stroke_width(2)))
+            .draw_series(
+                uav_strokes
+                    .iter()
+                    .map(|s| PathElement::new(in_plane(s), UAV.stroke_width(2))),
+            )
             .map_err(draw_error)?
             .label("UAV path")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], UAV.stroke_width(2)));
@@ -377,16 +420,32 @@ impl Trajectory<'_> {
         });
         chart.draw_series(roads).map_err(draw_error)?;
         chart
-            .draw_series(LineSeries::new(
-                log.target_path().map(|p| (p[0], 0.0, p[1])),
-                TARGET.stroke_width(3),
-            ))
+            .draw_series(
+                strokes(log.target_path().map(|p| [p[0], 0.0, p[1]]))
+                    .into_iter()
+                    .map(|s| {
+                        PathElement::new(
+                            s.into_iter()
+                                .map(|p| (p[0], p[1], p[2]))
+                                .collect::<Vec<_>>(),
+                            TARGET.stroke_width(3),
+                        )
+                    }),
+            )
             .map_err(draw_error)?;
         chart
-            .draw_series(LineSeries::new(
-                log.uav_path().map(|p| (p[0], p[2], p[1])),
-                UAV.stroke_width(2),
-            ))
+            .draw_series(
+                strokes(log.uav_path().map(|p| [p[0], p[2], p[1]]))
+                    .into_iter()
+                    .map(|s| {
+                        PathElement::new(
+                            s.into_iter()
+                                .map(|p| (p[0], p[1], p[2]))
+                                .collect::<Vec<_>>(),
+                            UAV.stroke_width(2),
+                        )
+                    }),
+            )
             .map_err(draw_error)?;
         Ok(())
     }
@@ -547,6 +606,32 @@ mod tests {
             s.branch = *b;
         }
         l
+    }
+
+    #[test]
+    fn strokes_drop_repeats_and_break_at_reversals() {
+        let p = |x: f64, y: f64| [x, y, 0.0];
+        // East, a repeat, north (a right angle: one stroke), then back south (a new stroke).
+        let path = [
+            p(0.0, 0.0),
+            p(2.0, 0.0),
+            p(2.0, 0.0),
+            p(2.0, 2.0),
+            p(2.0, 0.0),
+            p(4.0, 0.0),
+        ];
+        assert_eq!(
+            strokes(path.into_iter()),
+            vec![
+                vec![p(0.0, 0.0), p(2.0, 0.0), p(2.0, 2.0)],
+                vec![p(2.0, 2.0), p(2.0, 0.0), p(4.0, 0.0)]
+            ]
+        );
+        assert_eq!(
+            strokes(std::iter::once(p(1.0, 1.0))),
+            vec![vec![p(1.0, 1.0)]]
+        );
+        assert!(strokes(std::iter::empty()).is_empty());
     }
 
     #[test]
