@@ -15,7 +15,7 @@ use crate::output;
 /// How much to train.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Budget {
-    /// A smoke test for CI: a few thousand steps per row, 10 evaluation episodes (about 3 minutes).
+    /// A smoke test for CI: 40,000 steps per scratch row, 8,000 per fine-tune, 10 evaluation episodes (seconds here).
     Quick,
     /// The real thing: the default budget per scratch row, a fifth of it per fine-tune, 100 episodes.
     Full,
@@ -96,14 +96,14 @@ fn budget_sets(b: Budget, fine_tune: bool) -> (u64, Vec<String>, u64) {
         Budget::Quick => {
             sets.extend(
                 [
-                    "learning_starts=1000",
+                    "learning_starts=2000",
                     "calibration_states=300",
                     "checkpoint_every=100000",
                     "n_envs=4",
                 ]
                 .map(String::from),
             );
-            (if fine_tune { 2_000 } else { 8_000 }, 10)
+            (if fine_tune { 8_000 } else { 40_000 }, 10)
         }
         Budget::Full => {
             let full = trainer::config::Config::default_preset().total_steps;
