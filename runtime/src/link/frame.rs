@@ -13,7 +13,7 @@
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;
-use mavlink::{calculate_crc, Message, MessageData, MavlinkVersion};
+use mavlink::{calculate_crc, MavlinkVersion, Message, MessageData};
 
 /// Largest MAVLink payload, bytes.
 pub const MAX_PAYLOAD_LEN: usize = 255;
@@ -91,11 +91,15 @@ pub enum FrameError {
 impl core::fmt::Display for FrameError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            FrameError::BadCrc { message_id } => write!(f, "bad checksum (message id {message_id})"),
+            FrameError::BadCrc { message_id } => {
+                write!(f, "bad checksum (message id {message_id})")
+            }
             FrameError::UnknownMessage { message_id } => {
                 write!(f, "message id {message_id} is not in the common dialect")
             }
-            FrameError::UnsupportedFlags { flags } => write!(f, "unsupported incompatibility flags {flags:#04x}"),
+            FrameError::UnsupportedFlags { flags } => {
+                write!(f, "unsupported incompatibility flags {flags:#04x}")
+            }
             FrameError::Truncated { needed, available } => {
                 write!(f, "frame needs {needed} bytes, {available} left")
             }
@@ -265,7 +269,11 @@ fn candidate(buf: &[u8]) -> Result<(RawFrame<'_>, usize), FrameError> {
         return Err(FrameError::UnsupportedFlags { flags: header[2] });
     }
     let frame = RawFrame {
-        version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
+        version: if v2 {
+            MavlinkVersion::V2
+        } else {
+            MavlinkVersion::V1
+        },
         sequence,
         system_id,
         component_id,
@@ -359,7 +367,8 @@ impl Encoder {
         out.extend_from_slice(&header).map_err(|_| OutboxFull)?;
         out.extend_from_slice(payload).map_err(|_| OutboxFull)?;
         let crc = calculate_crc(&out[start + 1..], extra_crc);
-        out.extend_from_slice(&crc.to_le_bytes()).map_err(|_| OutboxFull)?;
+        out.extend_from_slice(&crc.to_le_bytes())
+            .map_err(|_| OutboxFull)?;
         self.sequence = self.sequence.wrapping_add(1);
         Ok(())
     }
@@ -403,13 +412,12 @@ mod tests {
     fn heartbeat_bytes_are_exact() {
         let mut out = heapless::Vec::<u8, 64>::new();
         Encoder::new(1, 1).push(&heartbeat(), &mut out).unwrap();
-        // Checked against pymavlink 2.4's encoding of the same heartbeat.
+        // pymavlink 2.4.50's encoding of the same heartbeat, checksum included:
+        // MAVLink_heartbeat_message(2, 12, 1, 0x60000, 3, 3).pack(MAVLink(None, 1, 1)).
         let expected: [u8; 21] = [
-            0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 6, 0, 2, 12, 1, 3, 3, 0, 0,
+            0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 6, 0, 2, 12, 1, 3, 3, 185, 48,
         ];
-        assert_eq!(&out[..19], &expected[..19]);
-        let crc = calculate_crc(&out[1..19], 50);
-        assert_eq!(&out[19..], &crc.to_le_bytes());
+        assert_eq!(out.as_slice(), &expected);
         let f = Frames::new(&out).next().unwrap().unwrap();
         assert_eq!((f.system_id, f.component_id, f.message_id), (1, 1, 0));
         match f.decode().unwrap() {
@@ -448,7 +456,9 @@ mod tests {
     #[test]
     fn unknown_ids_truncation_and_noise_are_counted() {
         let mut out = heapless::Vec::<u8, 64>::new();
-        Encoder::new(1, 1).push_raw(0xABCDE, 0, &[1, 2, 3], &mut out).unwrap();
+        Encoder::new(1, 1)
+            .push_raw(0xABCDE, 0, &[1, 2, 3], &mut out)
+            .unwrap();
         let (ids, rx) = frames(&out);
         assert!(ids.is_empty());
         assert_eq!(rx.unknown_messages, 1);
@@ -467,7 +477,10 @@ mod tests {
     #[test]
     fn full_outbox_hands_back_an_error() {
         let mut out = heapless::Vec::<u8, 20>::new();
-        assert_eq!(Encoder::new(1, 1).push(&heartbeat(), &mut out), Err(OutboxFull));
+        assert_eq!(
+            Encoder::new(1, 1).push(&heartbeat(), &mut out),
+            Err(OutboxFull)
+        );
         assert!(out.is_empty());
     }
 

@@ -1,0 +1,139 @@
+//! The reference MAVLink implementation, pymavlink, against `tfdqn sitl
+//! vehicle`: heartbeat, telemetry, fence download, an unsupported command,
+//! arming, takeoff, offboard (refused before setpoints stream, then
+//! accepted) and a move by setpoints. `tests/pymavlink/peer.py` does the
+//! talking; each of its steps is checked here.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+
+use tfdqn_tests::tfdqn_bin;
+
+fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `.venv/bin/python` with pymavlink, or a loud failure saying how to get it.
+fn python() -> PathBuf {
+    let py = repo_root().join(".venv/bin/python");
+    let ok = py.exists()
+        && Command::new(&py)
+            .args(["-c", "import pymavlink"])
+            .status()
+            .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "pymavlink is not installed in {}: run `bash tests/pymavlink/setup.sh` (.ci/run does){}",
+        py.display(),
+        if std::env::var_os("CI").is_some() {
+            " — CI must install it before the tests"
+        } else {
+            ""
+        }
+    );
+    py
+}
+
+/// Kills the vehicle when the test ends, pass or fail.
+struct Vehicle(Child);
+
+impl Drop for Vehicle {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn pymavlink_flies_the_sitl_vehicle() {
+    let py = python();
+    let mut child = Command::new(tfdqn_bin())
+        .args([
+            "sitl",
+            "vehicle",
+            "--scenario",
+            "paper-n3",
+            "--listen",
+            "127.0.0.1:0",
+            "--rate",
+            "10",
+            "--speed",
+            "4",
+            "--max-s",
+            "60",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("tfdqn sitl vehicle starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let _guard = Vehicle(child);
+    // Handshake: the vehicle prints the address it bound before it listens.
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let addr = first
+        .split_whitespace()
+        .skip_while(|w| *w != "udp")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no address in {first:?}"))
+        .to_owned();
+
+    let out = Command::new(py)
+        .arg(repo_root().join("tests/pymavlink/peer.py"))
+        .arg(&addr)
+        .output()
+        .expect("python runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let steps: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad line {l:?}: {e}")))
+        .collect();
+    let names: Vec<&str> = steps.iter().filter_map(|s| s["step"].as_str()).collect();
+    for s in &steps {
+        assert_eq!(
+            s["ok"],
+            true,
+            "pymavlink step failed: {s}\nstderr: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        names,
+        [
+            "heartbeat",
+            "telemetry",
+            "fence",
+            "unsupported_command",
+            "arm",
+            "takeoff",
+            "offboard",
+            "move"
+        ],
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success());
+    let heartbeat = &steps[0]["detail"];
+    assert_eq!(
+        heartbeat["protocol"], 2,
+        "pymavlink decoded MAVLink 2 frames"
+    );
+    // paper-n3's three buildings, as the vehicle's scenario file has them.
+    let circles = steps[2]["detail"]["circles"].as_array().unwrap();
+    let got: Vec<(f64, f64, f64, f64)> = circles
+        .iter()
+        .map(|c| {
+            let f = |k: &str| c[k].as_f64().unwrap();
+            (f("east_m"), f("north_m"), f("radius_m"), f("height_m"))
+        })
+        .collect();
+    assert_eq!(
+        got,
+        [
+            (50.0, 50.0, 5.0, 45.0),
+            (20.0, 75.0, 6.0, 25.0),
+            (80.0, 25.0, 8.0, 15.0)
+        ]
+    );
+}

@@ -1,0 +1,82 @@
+//! `tfdqn sitl run` over real loopback UDP against `tfdqn eval`: in lockstep
+//! the metrics are exactly the same, field for field.
+
+use serde_json::Value;
+use tfdqn_tests::{tfdqn_err, tfdqn_ok};
+
+fn json(args: &[&str]) -> Value {
+    serde_json::from_str(&tfdqn_ok(args)).expect("JSON on stdout")
+}
+
+fn policy() -> String {
+    format!("{}/../policies/paper-n3.tfdqn", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn lockstep_sitl_gives_exactly_eval_s_metrics() {
+    let policy = policy();
+    for (scenario, seed) in [("paper-n3", "5"), ("paper-n5", "9")] {
+        let common = [
+            "--scenario",
+            scenario,
+            "--policy",
+            policy.as_str(),
+            "--episodes",
+            "4",
+            "--seed",
+            seed,
+            "--json",
+            "-",
+        ];
+        let eval = json(&[&["eval", "--quiet"][..], &common[..]].concat());
+        let sitl = json(&[&["sitl", "run", "--lockstep"][..], &common[..]].concat());
+        let eval = eval.as_object().unwrap();
+        for (key, want) in eval {
+            assert_eq!(&sitl[key], want, "{scenario}: field `{key}`");
+        }
+        let link = &sitl["sitl"];
+        let ticks = link["ticks"].as_u64().unwrap();
+        assert!(
+            ticks > 0 && link["firmware"]["decisions"].as_u64().unwrap() == ticks,
+            "one decision per tick: {link}"
+        );
+        assert_eq!(link["crc_errors"], 0);
+        assert_eq!(link["dropped"], 0);
+        assert_eq!(link["failsafe_events"], 0);
+        assert!(link["frames_sent"].as_u64().unwrap() > 4 * 500 * 2);
+    }
+}
+
+#[test]
+fn bench_sitl_prints_a_figure() {
+    let v = json(&["bench", "sitl", "--episodes", "1", "--json", "-"]);
+    assert_eq!(v["ticks"], 500);
+    assert!(v["ticks_per_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn sitl_refuses_what_it_cannot_fly() {
+    let err = tfdqn_err(&[
+        "sitl",
+        "run",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "1",
+    ]);
+    assert!(err.contains(".tfdqn"), "{err}");
+    let policy = policy();
+    let err = tfdqn_err(&[
+        "sitl",
+        "run",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        &policy,
+        "--loss",
+        "1.5",
+    ]);
+    assert!(err.contains("probability"), "{err}");
+}
