@@ -307,7 +307,10 @@ mod tests {
         let mut rw = float.clone();
         assert!(fold_constant_inputs(&mut rw, &obs) >= 2);
         let l0 = &rw.layers[0];
-        assert!(l0.weights.chunks_exact(l0.in_len).all(|row| row[39] == 0.0 && row[40] == 0.0));
+        assert!(l0
+            .weights
+            .chunks_exact(l0.in_len)
+            .all(|row| row[39] == 0.0 && row[40] == 0.0));
         center_q(&mut rw);
         for o in &obs {
             assert_eq!(
