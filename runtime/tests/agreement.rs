@@ -46,14 +46,20 @@ fn uniform_observations(seed: u64, n: usize) -> Vec<Observation> {
 }
 
 /// The issue asks for 99 % agreement on 10,000 random observations. For a
-/// network of random weights, whose six outputs are independent and so
-/// often nearly tied, int8 reaches about 98.5 % on encoded perceptions and
-/// about 99 % on uniform feature vectors (the README gives the figures). The
-/// floors below sit just under what is measured so that a regression in the
-/// quantiser fails, and the figures are printed for the record.
+/// network of random weights, whose outputs are independent and so often
+/// nearly tied, the int8 path reaches 99 % on uniform feature vectors for
+/// both action sets and on encoded perceptions for the seven-action
+/// network, but not for the six-action one (about 98.6 %; the README gives
+/// the figures and the reason). The floors sit just under what is measured,
+/// so that a regression in the quantiser fails; the figures are printed for
+/// the record.
 #[test]
 fn int_and_float_actions_agree() {
-    for (set, seed) in [(ActionSet::Paper, DEFAULT_SEED), (ActionSet::WithHold, 11)] {
+    // (set, weight seed, floor on encoded perceptions, floor on uniform).
+    for (set, seed, encoded_floor, uniform_floor) in [
+        (ActionSet::Paper, DEFAULT_SEED, 0.985, 0.99),
+        (ActionSet::WithHold, 11, 0.99, 0.99),
+    ] {
         let (net, qnet, _) = default_blob(set, seed);
         // A seed disjoint from the calibration set's.
         let encoded = agreement(
@@ -70,11 +76,11 @@ fn int_and_float_actions_agree() {
             100.0 * uniform
         );
         assert!(
-            encoded >= 0.98,
+            encoded >= encoded_floor,
             "{set:?}: agreement on encoded perceptions {encoded}"
         );
         assert!(
-            uniform >= 0.985,
+            uniform >= uniform_floor,
             "{set:?}: agreement on uniform observations {uniform}"
         );
     }

@@ -6,6 +6,12 @@ use runtime::{wire, ActionSet, Blob, Observation, RawBlob, OBS_LEN, OBS_SPEC_ID}
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
 static VECTORS: &str = include_str!("data/golden_vectors.txt");
+/// The golden blob and vectors as the builder wrote them before it rounded
+/// weights with error feedback (round to nearest): same format, older
+/// weights. A blob already in the field must keep loading and deciding
+/// exactly as it did.
+static LEGACY: &[u8] = include_bytes!("data/legacy_nearest.tfdqn");
+static LEGACY_VECTORS: &str = include_str!("data/legacy_nearest_vectors.txt");
 
 struct Vector {
     obs: Observation,
@@ -14,8 +20,11 @@ struct Vector {
 }
 
 fn vectors() -> Vec<Vector> {
-    VECTORS
-        .lines()
+    parse_vectors(VECTORS)
+}
+
+fn parse_vectors(text: &str) -> Vec<Vector> {
+    text.lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
         .map(|line| {
             let parts: Vec<&str> = line.split('|').map(str::trim).collect();
@@ -56,7 +65,7 @@ fn golden_blob_loads_with_the_expected_header() {
         [(OBS_LEN, 64, true), (64, 64, true), (64, 6, false)]
     );
     assert_eq!(blob.metadata().scenario, "golden");
-    assert_eq!(blob.crc(), 0x6c58_7722);
+    assert_eq!(blob.crc(), 0xab4e_4e98);
     assert_eq!(blob.len_bytes(), 9112);
 }
 
@@ -96,6 +105,19 @@ fn golden_vectors_match_bit_for_bit() {
     }
     // A constant network would pass trivially; this one does not.
     assert!(actions.len() >= 3, "golden decisions use only {actions:?}");
+}
+
+#[test]
+fn legacy_blob_still_loads_and_matches_its_vectors() {
+    let blob = Blob::load(LEGACY).unwrap();
+    assert_eq!(blob.crc(), 0x6c58_7722);
+    assert_eq!(blob.len_bytes(), 9112);
+    let vectors = parse_vectors(LEGACY_VECTORS);
+    assert_eq!(vectors.len(), 64);
+    for (i, v) in vectors.iter().enumerate() {
+        assert_eq!(blob.q_values(&v.obs).raw(), &v.q[..], "vector {i}");
+        assert_eq!(blob.decide(&v.obs).index(), v.action, "vector {i}");
+    }
 }
 
 /// The builder still writes the golden bytes from the same recipe
