@@ -502,11 +502,8 @@ mod tests {
                     *x ^= b;
                 }
             }
-            let mut it = Frames::new(&out);
-            for f in it.by_ref() {
-                if let Ok(f) = f {
-                    let _ = f.decode();
-                }
+            for f in Frames::new(&out).flatten() {
+                let _ = f.decode();
             }
         }
     }

@@ -37,7 +37,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .map(|s| s.to_string())
         .collect();
     if std::path::Path::new(&shipped).exists() {
-        policies.push(shipped);
+        policies.push(shipped.clone());
     }
     for policy in &policies {
         let policy = policy.as_str();
@@ -59,11 +59,62 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "{:<12} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
         "TF-DQN paper", 205.4, 24.6, 160.4
     );
+    fly_in_sitl(args, &shipped)?;
     println!(
         "\nTrained policies: `tfdqn train --scenario {}` learns one, `tfdqn reproduce` rebuilds Table II;\n\
          shipped blobs live in policies/ (flown here through the runtime's integer path when present).\n\
-         Still to come: MAVLink SITL (the runtime flying the simulated vehicle over UDP).",
+         SITL by hand: `tfdqn sitl vehicle` and `tfdqn sitl firmware` in two terminals (docs/mavlink.md).",
         args.scenario
     );
     Ok(())
+}
+
+/// Flies the shipped policy (else a random-weight blob of the default shape,
+/// written to a temporary file) through MAVLink SITL over loopback UDP, in
+/// lockstep, and prints its metrics and the link's.
+fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
+    let path = if std::path::Path::new(shipped).exists() {
+        std::path::PathBuf::from(shipped)
+    } else {
+        let scenario = world::Scenario::load(&args.scenario)?;
+        let set = if scenario.uav.hold_enabled {
+            runtime::ActionSet::WithHold
+        } else {
+            runtime::ActionSet::Paper
+        };
+        let (_, _, blob) = runtime::build::default_blob(set, runtime::build::DEFAULT_SEED);
+        let path =
+            std::env::temp_dir().join(format!("tfdqn-demo-{}-random.tfdqn", std::process::id()));
+        crate::output::write_atomic(&path, &blob)?;
+        path
+    };
+    let policy = path.display().to_string();
+    println!(
+        "\nMAVLink SITL: {policy} flown by the runtime's firmware over UDP (lockstep, {} episodes)",
+        args.episodes
+    );
+    let run = crate::cmd::sitl::RunArgs {
+        scenario: args.scenario.clone(),
+        policy,
+        episodes: args.episodes,
+        seed: args.seed,
+        clock: crate::cmd::sitl::ClockArgs {
+            lockstep: true,
+            rate: None,
+            speed: 1.0,
+        },
+        loss: 0.0,
+        corrupt: 0.0,
+        duplicate: 0.0,
+        reorder: 0.0,
+        delay_ms: 0,
+        cut_at: None,
+        cut_for: None,
+        fault_seed: 1,
+        proxy: false,
+        json: None,
+        max_s: 600.0,
+        quiet: true,
+    };
+    crate::cmd::sitl::run(&crate::cmd::sitl::Command::Run(run))
 }

@@ -499,18 +499,21 @@ fn link_table(r: &SitlReport) -> String {
     let v = &r.vehicle;
     let mut out = String::from("link (over loopback UDP)\n");
     out += &format!("  {:<22} {:>12} {:>12}\n", "", "vehicle", "firmware");
-    let rows: [(&str, u64, u64); 7] = [
+    let rows: [(&str, u64, u64); 6] = [
         ("frames received", v.rx.frames, f.rx.frames),
         ("frames sent", v.frames_sent, f.frames_sent),
         ("dropped", v.rx.dropped(), f.rx.dropped()),
         ("CRC errors", v.rx.crc_errors, f.rx.crc_errors),
         ("garbage bytes", v.rx.garbage_bytes, f.rx.garbage_bytes),
         ("failsafe / holds", v.failsafe_events, f.stale_events),
-        ("offboard engaged", 0, f.offboard_engaged),
     ];
     for (name, a, b) in rows {
         out += &format!("  {name:<22} {a:>12} {b:>12}\n");
     }
+    out += &format!(
+        "  {:<22} {:>12} {:>12}\n",
+        "offboard engaged", "-", f.offboard_engaged
+    );
     if let Some(p) = &r.proxy {
         out += &format!(
             "  fault proxy            up: {} lost, {} corrupted, {} cut; down: {} lost, {} corrupted, {} cut\n",
