@@ -94,6 +94,7 @@ fn padded(n: usize) -> usize {
 /// inputs. Lane-wise i32 accumulators summed only at the end are what LLVM
 /// turns into `pmaddwd` (sign-extending the weights with
 /// `punpcklbw`/`psraw` on SSE2, `pmovsxbw` from SSE4.1).
+#[cfg(not(target_feature = "avx2"))]
 #[inline(always)]
 fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
     for ((a, &w), &x) in acc.iter_mut().zip(w).zip(x) {
@@ -102,6 +103,15 @@ fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
 }
 
 /// `sum_i w_r[i] * x[i]` for four rows of `x.len()` weights each.
+///
+/// Two spellings of the same sums, because LLVM vectorises each well on
+/// one kind of target only. Without AVX2 (the x86-64 baseline, and
+/// microcontrollers), lane-wise accumulators over fixed steps: the SLP
+/// vectoriser makes `pmaddwd` of them. With AVX2 that form is vectorised
+/// across the rows instead and is slow, while four scalar sums over the
+/// elements are loop-vectorised to `vpmovsxbd`/`vpmulld` at half an
+/// instruction per MAC.
+#[cfg(not(target_feature = "avx2"))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     let mut acc = [[0i32; LANES]; ROWS];
@@ -120,6 +130,22 @@ fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
         step(a3, w3, x);
     }
     acc.map(|a| a.iter().sum())
+}
+
+/// See the other `dot4`.
+#[cfg(target_feature = "avx2")]
+#[inline(always)]
+fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
+    let mac = |w: u8, x: i16| i32::from(i8::from_le_bytes([w])) * i32::from(x);
+    let [r0, r1, r2, r3] = rows;
+    let (mut s0, mut s1, mut s2, mut s3) = (0i32, 0i32, 0i32, 0i32);
+    for ((((&x, &w0), &w1), &w2), &w3) in x.iter().zip(r0).zip(r1).zip(r2).zip(r3) {
+        s0 += mac(w0, x);
+        s1 += mac(w1, x);
+        s2 += mac(w2, x);
+        s3 += mac(w3, x);
+    }
+    [s0, s1, s2, s3]
 }
 
 /// `sum_i w[i] * x[i]`, plainly: the path of layers with fewer than four
