@@ -2,9 +2,10 @@
 //! accumulators, Q31 requantisation (the TFLM / CMSIS-NN scheme).
 //!
 //! One decision uses two stack buffers sized by [`MAX_WIDTH`] (a layer's
-//! input centred on its zero point in i16, and the layer's int32 dot
-//! products) and nothing else. The decision is the argmax of the last layer's int32 accumulators,
-//! ties to the lowest index; [`QValues`] also dequantises them for logs.
+//! input centred on its zero point in i16, with one kernel step of zeros in
+//! front, and the layer's int32 dot products) and nothing else. The
+//! decision is the argmax of the last layer's int32 accumulators, ties to
+//! the lowest index; [`QValues`] also dequantises them for logs.
 
 use crate::action::{Action, ActionMask};
 use crate::blob::{Blob, DenseLayer};
