@@ -514,7 +514,7 @@ fn round_row(row: &[f32], scale: f32, u: Option<&[f64]>) -> Vec<i8> {
 ///
 /// Weights: symmetric per output channel, except the last layer, which
 /// shares one scale so its accumulators compare directly; rounded with
-/// error feedback over the calibration inputs ([`round_row`]), then bias
+/// error feedback over the calibration inputs (GPTQ-style), then bias
 /// corrected. Activations: asymmetric per tensor over the min and max seen
 /// in calibration (clipping to a percentile, tried, lowers agreement).
 pub fn quantize(
