@@ -25,6 +25,20 @@ if grep -E 'feature "(std|use-std|alloc)"' <<<"$tree"; then
     exit 1
 fi
 
+echo "nostd-check: runtime alone with the MAVLink link (--features mavlink)"
+cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features --features mavlink \
+    --target-dir "$target_dir/standalone-mavlink"
+# rust-mavlink 0.21's `mav2-message-extensions` feature is spelled
+# `mavlink-bindgen/mav2-message-extensions` (no `?`), which also activates its
+# code generator (std: regex, quick-xml) as an unused normal dependency.
+# Nothing of it is referenced or linked, so it is pruned from this check.
+tree="$(cargo tree --manifest-path "$runtime_dir/Cargo.toml" --no-default-features --features mavlink \
+    -e normal,features --prefix none --prune mavlink-bindgen)"
+if grep -E 'feature "(std|use-std|alloc)"' <<<"$tree"; then
+    echo "nostd-check: FAILED: a dependency of the no_std MAVLink link enables std or alloc" >&2
+    exit 1
+fi
+
 echo "nostd-check: #![no_std] #![no_main] program, panic = abort"
 cargo build --quiet --release --manifest-path "$manifest" --bin tfdqn-nostd-check --target-dir "$target_dir"
 bin="$target_dir/release/tfdqn-nostd-check"
