@@ -27,16 +27,18 @@ fn check(scenario: &str, episodes: u64, seed: u64) {
     let v = &report.vehicle;
     assert_eq!(v.rx.crc_errors, 0);
     assert_eq!(v.failsafe_events, 0);
-    eprintln!(
-        "{:?}\n{:?}\n{:?}\n{:.0} ticks/s",
-        report.episodes,
-        report.vehicle,
-        report.firmware,
-        report.ticks_per_s()
-    );
+    assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
 }
 
 #[test]
 fn lockstep_matches_eval_on_paper_n3() {
     check("paper-n3", 3, 7);
+}
+
+/// Moving buildings: the fence changes every tick and the firmware downloads
+/// it again before each decision. These seeds' random layouts happen to be
+/// bit-exact through the fence's 0.1 mm grid (see docs/mavlink.md, Parity).
+#[test]
+fn lockstep_matches_eval_with_moving_buildings() {
+    check("urban-hard", 2, 2);
 }
