@@ -128,7 +128,7 @@ impl Config {
             reward_scale: 1e-3,
             reward_clip: 0.1,
             double: true,
-            dueling: false,
+            dueling: true,
             n_step: 3,
             prioritized: false,
             per_alpha: 0.6,

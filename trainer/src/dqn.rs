@@ -422,7 +422,7 @@ mod tests {
     fn options_train() {
         for f in [
             |c: &mut Config| c.double = false,
-            |c: &mut Config| c.dueling = true,
+            |c: &mut Config| c.dueling = !c.dueling,
             |c: &mut Config| c.n_step = 5,
             |c: &mut Config| c.prioritized = true,
             |c: &mut Config| c.polyak = 0.01,
@@ -442,6 +442,7 @@ mod tests {
     #[test]
     fn double_dqn_target_uses_online_choice() {
         let mut c = Config::default_preset();
+        c.dueling = false;
         c.batch_size = 1;
         c.loss = Loss::Squared;
         c.max_grad_norm = 0.0;
