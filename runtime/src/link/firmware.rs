@@ -307,10 +307,18 @@ impl<'a> Firmware<'a> {
         if let Some(c) = self.command {
             if now_ms.saturating_sub(c.sent_ms) >= self.cfg.retry_ms {
                 self.counters.retries += 1;
-                self.send_command(now_ms, c.command, c.params, c.confirmation.saturating_add(1), out);
+                self.send_command(
+                    now_ms,
+                    c.command,
+                    c.params,
+                    c.confirmation.saturating_add(1),
+                    out,
+                );
             }
         }
-        if self.phase == Phase::Params && now_ms.saturating_sub(self.params_sent_ms) >= self.cfg.retry_ms {
+        if self.phase == Phase::Params
+            && now_ms.saturating_sub(self.params_sent_ms) >= self.cfg.retry_ms
+        {
             self.counters.retries += 1;
             self.request_params(now_ms, out);
         }
@@ -357,7 +365,9 @@ impl<'a> Firmware<'a> {
                     None => self.counters.rx.ignored += 1,
                 }
             }
-            MavMessage::MISSION_COUNT(c) if from_autopilot && self.for_me(c.target_system, c.target_component) => {
+            MavMessage::MISSION_COUNT(c)
+                if from_autopilot && self.for_me(c.target_system, c.target_component) =>
+            {
                 self.on_mission_count(now_ms, &c, out)
             }
             MavMessage::MISSION_ITEM_INT(item)
@@ -366,9 +376,13 @@ impl<'a> Firmware<'a> {
                 self.on_mission_item(now_ms, &item, out)
             }
             MavMessage::MISSION_CURRENT(m) if from_autopilot => self.vehicle_fence_id = m.fence_id,
-            MavMessage::COMMAND_ACK(a) if from_autopilot => self.on_ack(now_ms, a.command, a.result, out),
+            MavMessage::COMMAND_ACK(a) if from_autopilot => {
+                self.on_ack(now_ms, a.command, a.result, out)
+            }
             MavMessage::LANDING_TARGET(lt) => self.on_landing_target(&lt),
-            MavMessage::LOCAL_POSITION_NED(lp) if from_autopilot => self.on_telemetry(now_ms, &lp, out),
+            MavMessage::LOCAL_POSITION_NED(lp) if from_autopilot => {
+                self.on_telemetry(now_ms, &lp, out)
+            }
             _ => self.counters.rx.ignored += 1,
         }
     }
@@ -379,12 +393,19 @@ impl<'a> Firmware<'a> {
     }
 
     fn on_heartbeat(&mut self, now_ms: u64, h: &HEARTBEAT_DATA, out: &mut Outbox) {
-        if matches!(h.mavtype, MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER) {
+        if matches!(
+            h.mavtype,
+            MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER
+        ) {
             self.counters.rx.ignored += 1;
             return;
         }
-        self.armed = h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-        self.offboard = h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        self.armed = h
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+        self.offboard = h
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
             && px4::main_mode(h.custom_mode) == px4::MAIN_OFFBOARD;
         if h.system_status == MavState::MAV_STATE_POWEROFF {
             self.phase = Phase::Finished;
@@ -483,7 +504,9 @@ impl<'a> Firmware<'a> {
 
     /// Sends the download's next request: the list, or the next item.
     fn request_fence_item(&mut self, now_ms: u64, out: &mut Outbox) {
-        let Some(d) = self.download.as_mut() else { return };
+        let Some(d) = self.download.as_mut() else {
+            return;
+        };
         d.sent_ms = now_ms;
         match d.count {
             None => {
@@ -561,7 +584,9 @@ impl<'a> Firmware<'a> {
     }
 
     fn finish_download(&mut self, now_ms: u64, out: &mut Outbox) {
-        let Some(d) = self.download.take() else { return };
+        let Some(d) = self.download.take() else {
+            return;
+        };
         let ack = MISSION_ACK_DATA {
             target_system: wire::VEHICLE_SYSTEM,
             target_component: wire::AUTOPILOT_COMPONENT,
@@ -592,7 +617,13 @@ impl<'a> Firmware<'a> {
                 self.tick_origin_ms = None;
                 self.last_answer = None;
                 self.phase = Phase::Arm;
-                self.send_command(now_ms, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0, out);
+                self.send_command(
+                    now_ms,
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    0,
+                    out,
+                );
             }
             Phase::Tracking => {
                 if let Some(t) = self.pending_decision.take() {
@@ -603,7 +634,14 @@ impl<'a> Firmware<'a> {
         }
     }
 
-    fn send_command(&mut self, now_ms: u64, command: MavCmd, params: [f32; 7], confirmation: u8, out: &mut Outbox) {
+    fn send_command(
+        &mut self,
+        now_ms: u64,
+        command: MavCmd,
+        params: [f32; 7],
+        confirmation: u8,
+        out: &mut Outbox,
+    ) {
         self.command = Some(PendingCommand {
             command,
             params,
@@ -646,7 +684,13 @@ impl<'a> Firmware<'a> {
                 self.armed = true;
                 self.phase = Phase::Takeoff;
                 let alt = self.telemetry.map_or(f32::NAN, |t| t.uav_m[2]);
-                self.send_command(now_ms, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt], 0, out);
+                self.send_command(
+                    now_ms,
+                    MavCmd::MAV_CMD_NAV_TAKEOFF,
+                    [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt],
+                    0,
+                    out,
+                );
             }
             (Phase::Takeoff, MavCmd::MAV_CMD_NAV_TAKEOFF) => {
                 self.phase = Phase::Stream;
@@ -664,7 +708,8 @@ impl<'a> Firmware<'a> {
     }
 
     fn on_landing_target(&mut self, lt: &LANDING_TARGET_DATA) {
-        let valid = lt.position_valid.bits() != 0 && lt.frame == MavFrame::MAV_FRAME_LOCAL_OFFSET_NED;
+        let valid =
+            lt.position_valid.bits() != 0 && lt.frame == MavFrame::MAV_FRAME_LOCAL_OFFSET_NED;
         if !valid {
             self.counters.rx.ignored += 1;
             return;
@@ -710,11 +755,20 @@ impl<'a> Firmware<'a> {
                 let streamed = t.time_ms.saturating_sub(start) >= self.cfg.offboard_stream_ms;
                 if streamed && self.command.is_none() {
                     let main = f32::from(px4::MAIN_OFFBOARD);
-                    self.send_command(now_ms, MavCmd::MAV_CMD_DO_SET_MODE, [1.0, main, 0.0, 0.0, 0.0, 0.0, 0.0], 0, out);
+                    self.send_command(
+                        now_ms,
+                        MavCmd::MAV_CMD_DO_SET_MODE,
+                        [1.0, main, 0.0, 0.0, 0.0, 0.0, 0.0],
+                        0,
+                        out,
+                    );
                 }
             }
             Phase::Tracking => {
-                let map_current = self.map.as_ref().is_some_and(|m| m.fence_id == self.vehicle_fence_id);
+                let map_current = self
+                    .map
+                    .as_ref()
+                    .is_some_and(|m| m.fence_id == self.vehicle_fence_id);
                 if map_current || self.vehicle_fence_id == 0 {
                     self.decide(t, out);
                 } else {
@@ -791,7 +845,11 @@ impl<'a> Firmware<'a> {
 pub fn move_target(uav_m: [f32; 3], action: Action, spec: &VehicleSpec) -> [f32; 3] {
     let (dx, dy) = action.horizontal();
     let dz = action.level_delta() as f32 * spec.level_step_m();
-    [uav_m[0] + dx * spec.step_m, uav_m[1] + dy * spec.step_m, uav_m[2] + dz]
+    [
+        uav_m[0] + dx * spec.step_m,
+        uav_m[1] + dy * spec.step_m,
+        uav_m[2] + dz,
+    ]
 }
 
 #[cfg(all(test, feature = "std"))]
@@ -807,7 +865,10 @@ mod tests {
     }
 
     fn firmware() -> Firmware<'static> {
-        Firmware::new(Agent::new(Blob::load(bytes()).unwrap()), FirmwareConfig::default())
+        Firmware::new(
+            Agent::new(Blob::load(bytes()).unwrap()),
+            FirmwareConfig::default(),
+        )
     }
 
     fn vehicle_heartbeat(custom_mode: u32, armed: bool, state: MavState) -> Outbox {
@@ -843,7 +904,11 @@ mod tests {
         fw.poll(0, &mut out);
         assert_eq!(sent_ids(&out).as_slice(), &[0], "own heartbeat");
         out.clear();
-        fw.on_datagram(1, &vehicle_heartbeat(0, false, MavState::MAV_STATE_STANDBY), &mut out);
+        fw.on_datagram(
+            1,
+            &vehicle_heartbeat(0, false, MavState::MAV_STATE_STANDBY),
+            &mut out,
+        );
         assert_eq!(fw.phase(), Phase::Params);
         assert_eq!(sent_ids(&out).as_slice(), &[21], "PARAM_REQUEST_LIST");
     }
@@ -852,8 +917,16 @@ mod tests {
     fn poweroff_finishes() {
         let mut fw = firmware();
         let mut out = Outbox::new();
-        fw.on_datagram(0, &vehicle_heartbeat(0, false, MavState::MAV_STATE_STANDBY), &mut out);
-        fw.on_datagram(1, &vehicle_heartbeat(0, false, MavState::MAV_STATE_POWEROFF), &mut out);
+        fw.on_datagram(
+            0,
+            &vehicle_heartbeat(0, false, MavState::MAV_STATE_STANDBY),
+            &mut out,
+        );
+        fw.on_datagram(
+            1,
+            &vehicle_heartbeat(0, false, MavState::MAV_STATE_POWEROFF),
+            &mut out,
+        );
         assert!(fw.finished());
     }
 

@@ -135,7 +135,10 @@ impl Param {
 
     /// The parameter whose id is `id` (the NUL-trimmed bytes of PARAM_VALUE.param_id).
     pub fn from_name(id: &[u8]) -> Option<Param> {
-        Param::ALL.iter().copied().find(|p| p.name().as_bytes() == id)
+        Param::ALL
+            .iter()
+            .copied()
+            .find(|p| p.name().as_bytes() == id)
     }
 
     /// Its index in [`Param::ALL`].
