@@ -36,9 +36,16 @@ fn lockstep_matches_eval_on_paper_n3() {
 }
 
 /// Moving buildings: the fence changes every tick and the firmware downloads
-/// it again before each decision. These seeds' random layouts happen to be
-/// bit-exact through the fence's 0.1 mm grid (see docs/mavlink.md, Parity).
+/// it again before each decision. The evaluator's glue rounds centres to the
+/// fence's 0.1 mm grid too, so random layouts are bit-exact on any seed.
 #[test]
 fn lockstep_matches_eval_with_moving_buildings() {
     check("urban-hard", 2, 2);
+    check("urban-hard", 2, 31);
+}
+
+/// A new random layout every episode, at arbitrary (not 0.5 m) positions.
+#[test]
+fn lockstep_matches_eval_on_random_layouts() {
+    check("random-n5", 3, 17);
 }

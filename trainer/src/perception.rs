@@ -39,8 +39,8 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
         .map(|v| [v.x as f32, v.y as f32, v.z as f32]);
     let to_obstacle = |c: &world::geometry::Cylinder| {
         Obstacle::new(
-            c.center.x as f32,
-            c.center.y as f32,
+            fence_grid_m(c.center.x),
+            fence_grid_m(c.center.y),
             c.radius_m as f32,
             c.height_m as f32,
         )
@@ -63,6 +63,21 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
         }
     }
     p
+}
+
+/// A coordinate rounded to the 0.1 mm grid the SITL fence carries it on
+/// (MISSION_ITEM_INT x and y in units of 1e-4 m; `runtime::link::wire::quantize_m`,
+/// which needs the `mavlink` feature this glue is built without). Rounding
+/// here too means `tfdqn eval` and `tfdqn sitl run` feed the runtime the
+/// same bits on every layout, random ones included; multiples of 0.5 m, as
+/// in every fixed layout we ship, pass through unchanged.
+fn fence_grid_m(m: f64) -> f32 {
+    let units = (m * 1e4).round();
+    if units.is_nan() {
+        0.0
+    } else {
+        (units.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) / 1e4) as f32
+    }
 }
 
 #[cfg(test)]
