@@ -96,14 +96,6 @@ fn trajectory(args: &TrajectoryArgs) -> anyhow::Result<()> {
     let log = args.episode.episode()?;
     let bytes = viz::render(&Trajectory { log: &log }, format)?;
     output::write_atomic(&args.out, &bytes)?;
-    println!(
-        "wrote {}: {} on {}, {} ticks, visible {}, reward {:.1}",
-        args.out.display(),
-        log.policy,
-        log.scenario,
-        log.steps.len(),
-        log.visible_steps(),
-        log.total_reward()
-    );
+    println!("{}", viz::wrote_episode(&args.out, &log));
     Ok(())
 }

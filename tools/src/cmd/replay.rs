@@ -64,15 +64,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let log = args.episode.episode()?;
     let page = viz::replay::html(&log);
     output::write_atomic(&args.out, page.as_bytes())?;
-    println!(
-        "wrote {}: {} on {}, {} ticks, visible {}, reward {:.1}",
-        args.out.display(),
-        log.policy,
-        log.scenario,
-        log.steps.len(),
-        log.visible_steps(),
-        log.total_reward()
-    );
+    println!("{}", viz::wrote_episode(&args.out, &log));
     Ok(())
 }
 

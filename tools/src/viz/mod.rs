@@ -130,6 +130,19 @@ fn encode_png(rgb: &[u8], w: u32, h: u32) -> anyhow::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// The line `plot trajectory` and `replay` print after writing `path` from `log`.
+pub fn wrote_episode(path: &Path, log: &episode_log::EpisodeLog) -> String {
+    format!(
+        "wrote {}: {} on {}, {} ticks, visible {}, reward {:.1}",
+        path.display(),
+        log.policy,
+        log.scenario,
+        log.steps.len(),
+        log.visible_steps(),
+        log.total_reward()
+    )
+}
+
 /// Refuse an output path before any work is done: its folder must exist.
 /// (`write_atomic` would fail too, but only after the episode or plot.)
 pub fn check_out_dir(path: &Path) -> anyhow::Result<()> {
