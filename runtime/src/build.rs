@@ -106,6 +106,13 @@ pub enum BuildError {
         /// Layer index.
         layer: usize,
     },
+    /// Given ranges that are not one per feature and one per hidden layer.
+    RangeCount {
+        /// Input ranges given.
+        input: usize,
+        /// Hidden-layer ranges given.
+        hidden: usize,
+    },
 }
 
 impl fmt::Display for BuildError {
@@ -141,6 +148,11 @@ impl fmt::Display for BuildError {
             BuildError::BadArrays { layer } => {
                 write!(f, "layer {layer} arrays do not match its shape")
             }
+            BuildError::RangeCount { input, hidden } => write!(
+                f,
+                "{input} input and {hidden} hidden-layer ranges given, \
+                 the network needs {OBS_LEN} and one per hidden layer"
+            ),
         }
     }
 }
@@ -391,10 +403,6 @@ pub fn quantize_multiplier(m: f64) -> (i32, i8) {
     (q_fixed as i32, e as i8)
 }
 
-fn min_max<'a>(values: impl Iterator<Item = &'a f32>) -> (f32, f32) {
-    values.fold((0.0f32, 0.0f32), |(lo, hi), &v| (lo.min(v), hi.max(v)))
-}
-
 /// `E[(x - mean)(x - mean)^T]` of `rows` (each `n` long), row-major.
 fn covariance(rows: &[Vec<f64>], n: usize) -> Vec<f64> {
     let count = rows.len().max(1) as f64;
@@ -526,12 +534,90 @@ pub fn quantize(
     if calibration.is_empty() {
         return Err(BuildError::EmptyCalibration);
     }
+    let ranges = Ranges::calibrate(net, calibration);
+    quantize_with_ranges(net, set, calibration, &ranges)
+}
+
+/// The value ranges int8 tensors are quantised over: the `(min, max)` seen
+/// of each observation feature and of each hidden layer's output tensor
+/// ([`choose_quant`] widens each to hold 0). A feature with `min == max`
+/// was constant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ranges {
+    /// Per observation feature.
+    pub input: Vec<(f32, f32)>,
+    /// Per hidden layer (every layer but the last), over the whole tensor.
+    pub hidden: Vec<(f32, f32)>,
+}
+
+impl Ranges {
+    /// The ranges of what `net` sees and computes on `calibration`.
+    pub fn calibrate(net: &FloatNetwork, calibration: &[Observation]) -> Ranges {
+        let hidden_acts = calibration.iter().flat_map(|o| {
+            let mut a = net.activations(&o.0);
+            a.pop();
+            a
+        });
+        Ranges::of(
+            calibration.iter().map(|o| &o.0[..]),
+            hidden_acts,
+            net.layers.len().saturating_sub(1),
+        )
+    }
+
+    /// The ranges of `inputs` (each an observation) and of `hidden` (each
+    /// sample's hidden layers, `n_hidden` of them in turn).
+    pub fn of<'a, H: AsRef<[f32]>>(
+        inputs: impl Iterator<Item = &'a [f32]>,
+        hidden: impl Iterator<Item = H>,
+        n_hidden: usize,
+    ) -> Ranges {
+        let widen = |r: &mut (f32, f32), v: f32| *r = (r.0.min(v), r.1.max(v));
+        let empty = (f32::INFINITY, f32::NEG_INFINITY);
+        let mut input = vec![empty; OBS_LEN];
+        for x in inputs {
+            for (r, &v) in input.iter_mut().zip(x) {
+                widen(r, v);
+            }
+        }
+        let mut out = vec![empty; n_hidden];
+        for (k, h) in hidden.enumerate() {
+            if let Some(r) = out.get_mut(k % n_hidden.max(1)) {
+                h.as_ref().iter().for_each(|&v| widen(r, v));
+            }
+        }
+        let unseen = |r: (f32, f32)| if r.0 > r.1 { (0.0, 0.0) } else { r };
+        Ranges {
+            input: input.into_iter().map(unseen).collect(),
+            hidden: out.into_iter().map(unseen).collect(),
+        }
+    }
+}
+
+/// As [`quantize`], with the activation ranges given rather than measured
+/// (quantisation-aware training fixes them before it trains on them);
+/// `calibration` still drives the weight rounding and bias correction.
+pub fn quantize_with_ranges(
+    net: &FloatNetwork,
+    set: ActionSet,
+    calibration: &[Observation],
+    ranges: &Ranges,
+) -> Result<QuantNetwork, BuildError> {
+    check_float_shape(net, set)?;
+    if calibration.is_empty() {
+        return Err(BuildError::EmptyCalibration);
+    }
+    if ranges.input.len() != OBS_LEN || ranges.hidden.len() + 1 != net.layers.len() {
+        return Err(BuildError::RangeCount {
+            input: ranges.input.len(),
+            hidden: ranges.hidden.len(),
+        });
+    }
     let acts: Vec<Vec<Vec<f32>>> = calibration.iter().map(|o| net.activations(&o.0)).collect();
-    let input: Vec<QuantParams> = (0..OBS_LEN)
-        .map(|i| {
-            let (lo, hi) = min_max(calibration.iter().map(|o| &o.0[i]));
-            choose_quant(lo, hi)
-        })
+    let input: Vec<QuantParams> = ranges
+        .input
+        .iter()
+        .map(|&(lo, hi)| choose_quant(lo, hi))
         .collect();
     let n = net.layers.len();
     // The first layer sees the input scales folded into its weights, so its
@@ -644,7 +730,7 @@ pub fn quantize(
                 Vec::new(),
             )
         } else {
-            let (lo, hi) = min_max(acts.iter().flat_map(|a| a[idx].iter()));
+            let (lo, hi) = ranges.hidden[idx];
             let out = choose_quant(lo, hi);
             let (m, s): (Vec<i32>, Vec<i8>) = weight_scales
                 .iter()
