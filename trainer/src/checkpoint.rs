@@ -2,11 +2,13 @@
 //!
 //! A checkpoint is a folder `checkpoints/step-<env steps>/` holding
 //!
-//! - `weights.safetensors`: the online and target networks and Adam's two
-//!   moments (`online.<i>`, `target.<i>`, `adam_m.<i>`, `adam_v.<i>`);
+//! - `weights.safetensors`: the online and target networks, Adam's two
+//!   moments and, once a run has validated, its best snapshot
+//!   (`online.<i>`, `target.<i>`, `adam_m.<i>`, `adam_v.<i>`, `best.<i>`);
 //! - `replay.bin` (when `save_replay`): the replay buffer's columns;
 //! - `state.json`: counters, RNG states, shapes, the observation contract id,
-//!   the config, and a hash of each other file.
+//!   the config, quantisation-aware training's fixed ranges and the best
+//!   snapshot's score if any, and a hash of each other file.
 //!
 //! It is written in full under a temporary name and then renamed, and
 //! `checkpoints/latest` (itself replaced by a rename) names the newest; a
@@ -21,7 +23,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
-use crate::dqn::Trainer;
+use crate::dqn::{Best, Trainer, Validation};
 use crate::net::{Adam, QNet};
 use crate::replay::{Replay, SumTree};
 
@@ -67,6 +69,33 @@ pub struct State {
     pub replay_hash: Option<String>,
     /// The run's config, TOML.
     pub config: String,
+    /// Quantisation-aware training's fixed activation ranges, once it has
+    /// begun (the online and target networks share them).
+    #[serde(default)]
+    pub qat_ranges: Option<QatRanges>,
+    /// The best validated snapshot's score (its weights: `best.<i>`).
+    #[serde(default)]
+    pub best: Option<BestState>,
+}
+
+/// What `state.json` holds of [`Best`].
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct BestState {
+    /// Environment steps when it was taken.
+    pub env_steps: u64,
+    /// Validation episodes with a collision.
+    pub collision_episodes: u64,
+    /// Mean visible steps on the validation episodes.
+    pub visible_steps: f64,
+}
+
+/// [`runtime::build::Ranges`] as `state.json` holds it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct QatRanges {
+    /// Per observation feature, `(min, max)`.
+    pub input: Vec<(f32, f32)>,
+    /// Per hidden layer, `(min, max)`.
+    pub hidden: Vec<(f32, f32)>,
 }
 
 /// FNV-1a, 64 bits, as hex.
@@ -215,6 +244,9 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
     tensors("target", &t.target.params, &mut map)?;
     tensors("adam_m", &t.adam.m, &mut map)?;
     tensors("adam_v", &t.adam.v, &mut map)?;
+    if let Some(b) = &t.best {
+        tensors("best", &b.params, &mut map)?;
+    }
     let weights = safetensors_bytes(&map)?;
     write_atomic(&tmp_dir.join("weights.safetensors"), &weights)?;
     let replay = t.cfg.save_replay.then(|| replay_bytes(&t.replay));
@@ -240,6 +272,15 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
         weights_hash: hash(&weights),
         replay_hash: replay.as_deref().map(hash),
         config: t.cfg.to_toml(),
+        qat_ranges: t.online.fake_quant.as_ref().map(|r| QatRanges {
+            input: r.input.clone(),
+            hidden: r.hidden.clone(),
+        }),
+        best: t.best.as_ref().map(|b| BestState {
+            env_steps: b.env_steps,
+            collision_episodes: b.score.collision_episodes,
+            visible_steps: b.score.visible_steps,
+        }),
     };
     write_atomic(
         &tmp_dir.join("state.json"),
@@ -312,6 +353,21 @@ pub struct Loaded {
     pub target: QNet,
     /// Adam.
     pub adam: Adam,
+    /// The best validated snapshot, if the run validated.
+    pub best: Option<Best>,
+}
+
+impl Loaded {
+    /// The network to export or fine-tune from: the best validated snapshot
+    /// if there is one, else the online network.
+    pub fn policy(&self) -> QNet {
+        let mut net = self.online.clone();
+        if let Some(b) = &self.best {
+            net.params.clone_from(&b.params);
+            net.sync();
+        }
+        net
+    }
 }
 
 /// Load and verify a checkpoint (a checkpoint or run folder).
@@ -365,16 +421,48 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
             })
             .collect()
     };
+    let fake_quant = match &state.qat_ranges {
+        Some(r) => {
+            ensure!(
+                r.input.len() == runtime::OBS_LEN
+                    && r.hidden.len() + 2 == state.shape.len()
+                    && r.input
+                        .iter()
+                        .chain(&r.hidden)
+                        .all(|&(lo, hi)| { lo.is_finite() && hi.is_finite() && lo <= hi }),
+                "{}",
+                corrupt("its quantisation-aware ranges do not fit the network")
+            );
+            Some(runtime::build::Ranges {
+                input: r.input.clone(),
+                hidden: r.hidden.clone(),
+            })
+        }
+        None => None,
+    };
     let mut online = template.clone();
     online.params = read("online")?;
+    online.fake_quant.clone_from(&fake_quant);
     online.sync();
     let mut target = template.clone();
     target.params = read("target")?;
+    target.fake_quant = fake_quant;
     target.sync();
     let adam = Adam {
         m: read("adam_m")?,
         v: read("adam_v")?,
         t: state.adam_t,
+    };
+    let best = match &state.best {
+        Some(b) => Some(Best {
+            params: read("best")?,
+            env_steps: b.env_steps,
+            score: Validation {
+                collision_episodes: b.collision_episodes,
+                visible_steps: b.visible_steps,
+            },
+        }),
+        None => None,
     };
     Ok(Loaded {
         dir,
@@ -383,6 +471,7 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
         online,
         target,
         adam,
+        best,
     })
 }
 
@@ -396,8 +485,10 @@ pub fn restore(t: &mut Trainer, l: &Loaded) -> anyhow::Result<()> {
         runtime::OBS_SPEC_ID
     );
     t.init_from(&l.online)?;
+    t.online.copy_from(&l.online);
     t.target.copy_from(&l.target);
     t.adam = l.adam.clone();
+    t.best.clone_from(&l.best);
     t.env_steps = l.state.env_steps;
     t.train_steps = l.state.train_steps;
     t.episodes = l.state.episodes;

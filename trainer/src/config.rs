@@ -98,6 +98,26 @@ pub struct Config {
     pub eval_episodes: u64,
     /// Observations collected from greedy evaluation rollouts to calibrate the int8 export.
     pub calibration_states: usize,
+    /// Environment steps at the end of `total_steps` trained
+    /// quantisation-aware: the forward pass is the int8 network export will
+    /// write (weights on its grid, activations on fixed ranges), with
+    /// straight-through gradients. 0: none; more than `total_steps`: from
+    /// the first round that has a replay buffer. Missing from a config
+    /// written before it existed: 0, as those runs trained.
+    #[serde(default)]
+    pub qat_steps: u64,
+    /// During quantisation-aware training, validate the online network
+    /// every this many environment steps (and at the end) and export the
+    /// best snapshot rather than the last. 0: export the last.
+    #[serde(default)]
+    pub select_every: u64,
+    /// Greedy episodes per validation (the same ones each time).
+    #[serde(default = "default_select_episodes")]
+    pub select_episodes: u64,
+}
+
+fn default_select_episodes() -> u64 {
+    50
 }
 
 impl Config {
@@ -143,6 +163,9 @@ impl Config {
             save_replay: false,
             eval_episodes: 100,
             calibration_states: 2_000,
+            qat_steps: 100_000,
+            select_every: 20_000,
+            select_episodes: 50,
         }
     }
 
@@ -186,6 +209,11 @@ impl Config {
         ensure!(
             self.total_steps > 0,
             "config total_steps must be at least 1"
+        );
+        ensure!(
+            self.select_every == 0 || (1..=10_000).contains(&self.select_episodes),
+            "config select_episodes must be in 1..=10000 when select_every is set, not {}",
+            self.select_episodes
         );
         ensure!(
             (1..=256).contains(&self.n_envs),

@@ -16,6 +16,9 @@ use crate::envs::{action_set, masked_argmax, random_in, Env};
 use crate::net::{clip_grads, Adam, QNet};
 use crate::replay::{NStep, Replay, Transition};
 
+/// Replay states quantisation-aware training fixes its activation ranges on.
+pub const QAT_CALIBRATION: usize = 20_000;
+
 /// One `metrics.csv` row: a finished training episode.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeRow {
@@ -111,9 +114,45 @@ pub struct Trainer {
     pub train_steps: u64,
     /// Training episodes finished (always a whole number of rounds between rounds).
     pub episodes: u64,
+    /// The best network validated so far (see [`Trainer::validate`]).
+    pub best: Option<Best>,
     envs: Vec<Env>,
     nsteps: Vec<NStep>,
 }
+
+/// A validated snapshot of the online network.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Best {
+    /// Its parameters (in the order of [`QNet::params`]).
+    pub params: Vec<Vec<f32>>,
+    /// Environment steps when it was taken.
+    pub env_steps: u64,
+    /// Its validation score.
+    pub score: Validation,
+}
+
+/// A network's score on the validation episodes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Validation {
+    /// Episodes with a collision.
+    pub collision_episodes: u64,
+    /// Mean visible steps per episode.
+    pub visible_steps: f64,
+}
+
+impl Validation {
+    /// Whether `self` beats `other`: fewer collision episodes, then more visible steps.
+    pub fn beats(&self, other: &Validation) -> bool {
+        (other.collision_episodes, -other.visible_steps)
+            .partial_cmp(&(self.collision_episodes, -self.visible_steps))
+            .is_some_and(|o| o.is_gt())
+    }
+}
+
+/// Master seed of the validation episodes: the evaluation stream, like
+/// `tfdqn eval`'s, but a master seed of its own, so never the episodes
+/// that are reported (seeds 0, 1, ...).
+pub const VALIDATION_SEED: u64 = 0x7A11_DA7E_0000;
 
 /// Seed streams derived from the master seed.
 mod stream {
@@ -143,6 +182,7 @@ impl Trainer {
             env_steps: 0,
             train_steps: 0,
             episodes: 0,
+            best: None,
             online,
             target,
             adam,
@@ -158,7 +198,10 @@ impl Trainer {
         self.env_steps >= self.cfg.total_steps
     }
 
-    /// Start from another network's weights (fine-tuning); the target network follows.
+    /// Start from another network's weights (fine-tuning); the target
+    /// network follows. A quantisation-aware network gives the weights it
+    /// flew with ([`QNet::snapped`]), in float: this run's own `qat_steps`
+    /// decide when it quantises again.
     pub fn init_from(&mut self, net: &QNet) -> anyhow::Result<()> {
         anyhow::ensure!(
             net.shape == self.online.shape && net.dueling == self.online.dueling,
@@ -172,9 +215,80 @@ impl Trainer {
                 ""
             }
         );
-        self.online.copy_from(net);
-        self.target.copy_from(net);
+        self.online.copy_from(&net.snapped());
+        self.target.copy_from(&self.online);
         Ok(())
+    }
+
+    /// Whether quantisation-aware training should begin now: the last
+    /// `qat_steps` of the run, once there is a replay buffer to calibrate on.
+    fn qat_due(&self) -> bool {
+        self.cfg.qat_steps > 0
+            && self.online.fake_quant.is_none()
+            && self.env_steps >= self.cfg.total_steps.saturating_sub(self.cfg.qat_steps)
+            && self.replay.len > 0
+    }
+
+    /// Fix the int8 activation ranges on up to [`QAT_CALIBRATION`] states
+    /// spread over the replay buffer and train the quantised network from
+    /// here on, the target network included (a float target for a
+    /// quantised online network drifts apart from it: measured, it diverged).
+    fn start_qat(&mut self) {
+        let len = self.replay.len;
+        let stride = len.div_ceil(QAT_CALIBRATION).max(1);
+        let x: Vec<f32> = (0..len)
+            .step_by(stride)
+            .flat_map(|i| {
+                self.replay.obs[i * OBS_LEN..(i + 1) * OBS_LEN]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        let k = x.len() / OBS_LEN;
+        self.online.start_qat(&x, k);
+        self.target.copy_from(&self.online);
+        tracing::info!(
+            env_steps = self.env_steps,
+            states = k,
+            "quantisation-aware training starts"
+        );
+    }
+
+    /// The online network's score on `select_episodes` greedy, shielded
+    /// episodes, the same ones every time ([`VALIDATION_SEED`]), so that
+    /// two snapshots are compared on the same target paths and layouts.
+    /// Touches no training state (environments, RNGs, replay).
+    pub fn validate(&self) -> Validation {
+        let n = self.cfg.select_episodes as usize;
+        let n_actions = self.set.len();
+        let mut envs: Vec<Env> = (0..n).map(|_| Env::new(&self.scenario)).collect();
+        for (k, env) in envs.iter_mut().enumerate() {
+            env.reset(
+                world::eval::eval_episode_seed(VALIDATION_SEED, k as u64),
+                true,
+            );
+        }
+        let mut active: Vec<usize> = (0..n).collect();
+        let mut x = Vec::with_capacity(n * OBS_LEN);
+        while !active.is_empty() {
+            x.clear();
+            for &j in &active {
+                x.extend_from_slice(&envs[j].obs);
+            }
+            let q = self.online.q_values(&x, active.len());
+            for (row, &j) in active.iter().enumerate() {
+                let env = &mut envs[j];
+                let a = masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask);
+                env.step(a, true);
+            }
+            active.retain(|&j| !envs[j].world.done());
+        }
+        let metrics: Vec<_> = envs.iter().map(|e| e.world.tally().metrics(0)).collect();
+        Validation {
+            collision_episodes: metrics.iter().filter(|m| m.collision_steps > 0).count() as u64,
+            visible_steps: metrics.iter().map(|m| m.visible_steps as f64).sum::<f64>()
+                / n.max(1) as f64,
+        }
     }
 
     /// One round: `n_envs` episodes in lockstep, learning as they go. Returns their rows.
@@ -183,6 +297,10 @@ impl Trainer {
         let n_actions = self.set.len();
         let shield = self.cfg.shield;
         let base = self.episodes;
+        if self.qat_due() {
+            self.start_qat();
+        }
+        let round_start = self.env_steps;
         let eps: Vec<f64> = (0..n as u64).map(|i| self.cfg.epsilon(base + i)).collect();
         for (i, env) in self.envs.iter_mut().enumerate() {
             env.reset(
@@ -253,6 +371,24 @@ impl Trainer {
             }
         }
         self.episodes += n as u64;
+        let every = self.cfg.select_every;
+        let due = every > 0 && (self.env_steps / every > round_start / every || self.finished());
+        if due && self.online.fake_quant.is_some() {
+            let score = self.validate();
+            tracing::info!(
+                env_steps = self.env_steps,
+                visible = score.visible_steps,
+                collisions = score.collision_episodes,
+                "validated"
+            );
+            if self.best.as_ref().is_none_or(|b| score.beats(&b.score)) {
+                self.best = Some(Best {
+                    params: self.online.params.clone(),
+                    env_steps: self.env_steps,
+                    score,
+                });
+            }
+        }
         let loss = (loss_n > 0).then(|| loss_sum / loss_n as f64);
         Ok(self
             .envs
@@ -502,5 +638,45 @@ mod tests {
         let e = t.train_step().unwrap_err();
         assert!(e.to_string().contains("non-finite loss"), "{e}");
         assert_eq!(t.online.params, before);
+    }
+
+    /// Quantisation-aware training starts in the last `qat_steps` and
+    /// quantises both networks; snapshots are validated only from then on
+    /// and the best is kept: fewer collisions first, then more visible steps.
+    #[test]
+    fn qat_starts_late_and_the_best_snapshot_is_kept() {
+        let mut c = Config::default_preset();
+        c.qat_steps = 1_000;
+        c.select_every = 300;
+        c.select_episodes = 3;
+        let mut t = tiny(c);
+        t.run_round().unwrap();
+        assert!(t.online.fake_quant.is_none() && t.best.is_none());
+        t.run_round().unwrap();
+        assert!(t.env_steps >= 1_000);
+        assert!(t.online.fake_quant.is_some());
+        assert_eq!(t.online.fake_quant, t.target.fake_quant);
+        let best = t
+            .best
+            .clone()
+            .expect("validated during quantisation-aware training");
+        assert_eq!(best.score, {
+            let mut u = t.online.clone();
+            u.params.clone_from(&best.params);
+            u.sync();
+            let mut v = tiny(Config::default_preset());
+            v.online = u;
+            v.cfg.select_episodes = 3;
+            v.validate()
+        });
+
+        let score = |collision_episodes, visible_steps| Validation {
+            collision_episodes,
+            visible_steps,
+        };
+        assert!(score(0, 400.0).beats(&score(0, 399.0)));
+        assert!(score(0, 300.0).beats(&score(1, 450.0)));
+        assert!(!score(0, 400.0).beats(&score(0, 400.0)));
+        assert!(!score(2, 480.0).beats(&score(1, 300.0)));
     }
 }

@@ -11,7 +11,7 @@
 //! parameters. Agreement is measured through the runtime's own integer path
 //! (`Blob::q_values`), the one that flies.
 
-use runtime::build::{argmax_f32, quantize, BlobMetadata, FloatNetwork};
+use runtime::build::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
@@ -40,9 +40,17 @@ pub struct AgreementReport {
     /// The same over all moves, unsafe ones included (their Q-values are never
     /// trained: the shield never lets them be taken).
     pub agreement_all_moves: f64,
-    /// Largest |Q_int8 - Q_float| over states and actions (Q units of the learner).
+    /// For a network trained quantisation-aware: the share of states where
+    /// the blob picks the move its float parameters would pick unquantised
+    /// (how far quantising moved the policy from the float network under
+    /// it; `agreement` compares with the network as it trained). `None`
+    /// otherwise.
+    pub agreement_unquantised: Option<f64>,
+    /// Largest |Q_int8 - Q_float| over states and actions, each Q taken
+    /// relative to its mean over the moves (the part that picks the move;
+    /// a blob may drop the rest, the state value); Q units of the learner.
     pub max_q_error: f64,
-    /// Largest |Q_float| seen, for scale.
+    /// Largest |Q_float| seen (relative to the mean over moves), for scale.
     pub max_abs_q: f64,
     /// Blob size, bytes.
     pub blob_bytes: usize,
@@ -110,6 +118,32 @@ pub fn fold_constant_inputs(net: &mut FloatNetwork, calibration: &[Observation])
             }
             folded += 1;
         }
+    }
+    folded
+}
+
+/// Fold every input feature whose range in `ranges` is a single value into
+/// the first layer's bias and zero its weights (what quantisation-aware
+/// training left unquantised). Returns how many were folded.
+pub fn fold_constant_features(net: &mut FloatNetwork, ranges: &Ranges) -> usize {
+    let Some(first) = net.layers.first_mut() else {
+        return 0;
+    };
+    let n_in = first.in_len;
+    let mut folded = 0;
+    for (i, &(lo, hi)) in ranges.input.iter().enumerate().take(n_in) {
+        if lo != hi {
+            continue;
+        }
+        for (row, b) in first
+            .weights
+            .chunks_exact_mut(n_in)
+            .zip(first.bias.iter_mut())
+        {
+            *b += row[i] * lo;
+            row[i] = 0.0;
+        }
+        folded += 1;
     }
     folded
 }
@@ -249,7 +283,18 @@ pub fn balance_head(net: &mut FloatNetwork) -> usize {
     rescaled
 }
 
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
 /// Quantise `net` with `calibration` and compare the blob with the float network.
+///
+/// A network trained quantisation-aware ([`QNet::fake_quant`] set) is
+/// exported as it trained: its weights already on the int8 grid, its
+/// activation ranges the ones it trained with, no rewrites (they would move
+/// it off that grid), and compared with its own quantisation-aware forward
+/// pass. Any other network goes through the function-preserving rewrites
+/// above, its ranges calibrated on `calibration`.
 pub fn export(
     net: &QNet,
     scenario: &Scenario,
@@ -266,33 +311,62 @@ pub fn export(
         "the network reads {} features, the observation has {OBS_LEN}",
         net.shape[0]
     );
-    let float = net.to_float();
-    let mut equalized = float.clone();
-    fold_constant_inputs(&mut equalized, calibration);
-    equalize(&mut equalized, calibration);
-    center_q(&mut equalized);
-    balance_head(&mut equalized);
-    let float = equalized.clone();
+    let (float, ranges) = match &net.fake_quant {
+        Some(ranges) => {
+            let mut float = net.to_float_quantised();
+            fold_constant_features(&mut float, ranges);
+            (float, ranges.clone())
+        }
+        None => {
+            let mut float = net.to_float();
+            fold_constant_inputs(&mut float, calibration);
+            equalize(&mut float, calibration);
+            center_q(&mut float);
+            balance_head(&mut float);
+            let ranges = Ranges::calibrate(&float, calibration);
+            (float, ranges)
+        }
+    };
+    // What the int8 network is compared with: the network as trained.
+    let reference = |o: &Observation| match net.fake_quant {
+        Some(_) => net.q_values(&o.0, 1),
+        None => float.forward(&o.0),
+    };
+    let unquantised = net.fake_quant.is_some().then(|| {
+        let mut n = net.clone();
+        n.fake_quant = None;
+        n.sync();
+        n
+    });
+    let mut agree_unquantised = 0usize;
     let set = action_set(scenario);
-    let qnet = quantize(&equalized, set, calibration)
+    let qnet = quantize_with_ranges(&float, set, calibration, &ranges)
         .map_err(|e| anyhow::anyhow!("cannot quantise the network: {e}"))?;
     let bytes = qnet.to_blob(meta);
     let blob =
         Blob::load(&bytes).map_err(|e| anyhow::anyhow!("the exported blob does not load: {e}"))?;
     let (mut agree, mut agree_all, mut max_err, mut max_q) = (0usize, 0usize, 0.0f64, 0.0f64);
     for (o, &mask) in calibration.iter().zip(masks) {
-        let f = float.forward(&o.0);
+        let f = reference(o);
         let q = blob.q_values(o);
         let scale = f64::from(q.scale());
-        for (qi, fi) in q.raw().iter().zip(&f) {
-            max_err = max_err.max((f64::from(*qi) * scale - f64::from(*fi)).abs());
-            max_q = max_q.max(f64::from(fi.abs()));
+        let qf: Vec<f64> = q.raw().iter().map(|&v| f64::from(v) * scale).collect();
+        let ff: Vec<f64> = f.iter().map(|&v| f64::from(v)).collect();
+        let (mq, mf) = (mean(&qf), mean(&ff));
+        for (qi, fi) in qf.iter().zip(&ff) {
+            max_err = max_err.max(((qi - mq) - (fi - mf)).abs());
+            max_q = max_q.max((fi - mf).abs());
         }
         if q.argmax() == argmax_f32(&f) {
             agree_all += 1;
         }
         if q.best_in(mask) == Some(masked_argmax(&f, mask)) {
             agree += 1;
+        }
+        if let Some(u) = &unquantised {
+            if q.best_in(mask) == Some(masked_argmax(&u.q_values(&o.0, 1), mask)) {
+                agree_unquantised += 1;
+            }
         }
     }
     drop(blob);
@@ -301,6 +375,9 @@ pub fn export(
         states: calibration.len(),
         agreement,
         agreement_all_moves: agree_all as f64 / calibration.len().max(1) as f64,
+        agreement_unquantised: unquantised
+            .is_some()
+            .then(|| agree_unquantised as f64 / calibration.len().max(1) as f64),
         max_q_error: max_err,
         max_abs_q: max_q,
         blob_bytes: bytes.len(),
@@ -432,5 +509,51 @@ mod tests {
             &BlobMetadata::new("x", 0, "t")
         )
         .is_err());
+    }
+
+    /// A network trained quantisation-aware is exported onto the grid it
+    /// trained on (every int8 weight times its scale is the weight its
+    /// forward pass used) and its blob picks the moves its forward pass picks.
+    #[test]
+    fn quantisation_aware_network_exports_as_it_trained() {
+        let mut net = QNet::new(&[OBS_LEN, 32, 32, 6], true, 13);
+        let mut obs = runtime::build::sample_observations(6, 400);
+        for o in &mut obs {
+            o.0[40] = 0.0; // a constant feature, left out of the grid and folded
+        }
+        let x: Vec<f32> = obs.iter().flat_map(|o| o.0).collect();
+        net.start_qat(&x, obs.len());
+        let ranges = net.fake_quant.clone().unwrap();
+        assert_eq!(ranges.input[40], (0.0, 0.0));
+
+        let mut float = net.to_float_quantised();
+        assert!(fold_constant_features(&mut float, &ranges) >= 1);
+        let set = action_set(&Scenario::load("paper-n3").unwrap());
+        let q = quantize_with_ranges(&float, set, &obs, &ranges).unwrap();
+        for (l, (fl, ql)) in float.layers.iter().zip(&q.layers).enumerate() {
+            for (c, (frow, qrow)) in fl
+                .weights
+                .chunks_exact(fl.in_len)
+                .zip(ql.weights.chunks_exact(ql.in_len))
+                .enumerate()
+            {
+                for (i, (&w, &qw)) in frow.iter().zip(qrow).enumerate() {
+                    let fold = if l == 0 { q.input[i].scale } else { 1.0 };
+                    let back = f32::from(qw) * ql.weight_scales[c];
+                    assert!(
+                        (back - w * fold).abs() <= 1e-5 * ql.weight_scales[c] * 127.0,
+                        "layer {l} channel {c} input {i}: {back} vs {}",
+                        w * fold
+                    );
+                }
+            }
+        }
+
+        let masks = vec![ActionMask::first(6); obs.len()];
+        let meta = BlobMetadata::new("paper-n3", 0, "test");
+        let scenario = Scenario::load("paper-n3").unwrap();
+        let (_, rep) = export(&net, &scenario, &obs, &masks, &meta).unwrap();
+        assert!(rep.agreement >= 0.99, "{rep:?}");
+        assert!(rep.max_q_error <= 0.05 * rep.max_abs_q, "{rep:?}");
     }
 }

@@ -12,7 +12,7 @@
 //! bit for bit.
 
 use candle_core::{Device, Tensor};
-use runtime::build::{fold_dueling, FloatLayer, FloatNetwork};
+use runtime::build::{choose_quant, fold_dueling, FloatLayer, FloatNetwork, Ranges};
 use world::rng::Rng;
 
 /// `a (m x k) @ b (k x n)`, row-major host matrices, through candle.
@@ -49,7 +49,42 @@ pub struct QNet {
     pub params: Vec<Vec<f32>>,
     /// `(rows, cols)` of each parameter (`(1, out)` for biases).
     pub dims: Vec<(usize, usize)>,
+    /// Quantisation-aware training: when set, the forward pass sees the
+    /// int8 network the exporter will write, with these activation ranges
+    /// (see [`QNet::start_qat`]).
+    pub fake_quant: Option<Ranges>,
     weights: Vec<Tensor>,
+}
+
+/// The largest factor [`QNet::equalize_units`] scales a unit by.
+///
+/// Training goes on after equalising, and Adam's steps do not scale with
+/// a parameter: a unit scaled up by `c` has outgoing weights `c` times
+/// smaller, which the same-sized steps then move `c` times faster. Uncapped
+/// (gains up to 1e4), a fine-tune 3 -> 5 with 50 k quantisation-aware steps
+/// collapsed from about 350 to 160 visible steps; capped at 4 it flew 408,
+/// and not equalising at all 387. On paper-n3, seeds 0-3, 100 k steps:
+/// 439.9 visible on average capped at 4, 433.8 uncapped, and 436.4 for the
+/// float network exported through the rewrites, without quantisation-aware
+/// training.
+pub const EQUALIZE_MAX_GAIN: f32 = 4.0;
+
+/// `x` through asymmetric int8 with the runtime's `choose_quant(lo, hi)`.
+fn fq_act(x: f32, lo: f32, hi: f32) -> f32 {
+    let q = choose_quant(lo, hi);
+    let zp = f32::from(q.zero_point);
+    ((x / q.scale).round() + zp)
+        .clamp(-128.0, 127.0)
+        .mul_add(q.scale, -zp * q.scale)
+}
+
+/// Symmetric int8 of `w` with scale `s` (`max |w| / 127` of its group).
+fn fq_w(w: f32, s: f32) -> f32 {
+    if s > 0.0 {
+        (w / s).round().clamp(-127.0, 127.0) * s
+    } else {
+        w
+    }
 }
 
 /// What the forward pass keeps for the backward pass.
@@ -100,6 +135,7 @@ impl QNet {
             dueling,
             params,
             dims,
+            fake_quant: None,
             weights: Vec::new(),
         };
         net.sync();
@@ -116,22 +152,164 @@ impl QNet {
         self.shape.len() - 1
     }
 
-    /// Rebuild the weight tensors from the host parameters (after an update).
+    /// Rebuild the weight tensors from the host parameters (after an update),
+    /// fake-quantised when [`QNet::fake_quant`] is set.
     pub fn sync(&mut self) {
-        self.weights = self
-            .params
+        let q = self.quantised_weights();
+        self.weights = q
             .iter()
-            .zip(&self.dims)
-            .step_by(2)
+            .zip(self.dims.iter().step_by(2))
             .map(|(p, &(r, c))| {
                 Tensor::from_slice(p, (r, c), &Device::Cpu).expect("dims match params")
             })
             .collect();
     }
 
+    /// The weight matrices the forward pass uses: the parameters, or under
+    /// quantisation-aware training the values the exporter's int8 weights
+    /// stand for (straight-through: the gradient of these is applied to the
+    /// parameters).
+    ///
+    /// Hidden layers: symmetric per output channel, `s = max |w| / 127`;
+    /// the first layer in the runtime's folded domain (`w * s_i`, `s_i` the
+    /// input feature's scale), leaving out constant features, which export
+    /// folds into the bias. The head: one scale over the whole matrix (the
+    /// runtime compares its accumulators directly); a dueling head's
+    /// advantage weights are first centred over the moves, which leaves Q
+    /// unchanged. The dueling value head stays float: it is the same for
+    /// every move and is not exported.
+    pub fn quantised_weights(&self) -> Vec<Vec<f32>> {
+        let n = self.n_layers();
+        let mut out: Vec<Vec<f32>> = self.params.iter().step_by(2).cloned().collect();
+        let Some(ranges) = &self.fake_quant else {
+            return out;
+        };
+        for (l, w) in out.iter_mut().enumerate().take(n) {
+            let (fan_in, o) = self.dims[2 * l];
+            if l + 1 == n {
+                if self.dueling {
+                    for row in w.chunks_exact_mut(o) {
+                        let m = row.iter().sum::<f32>() / o as f32;
+                        row.iter_mut().for_each(|v| *v -= m);
+                    }
+                }
+                let s = w.iter().fold(0.0f32, |m, v| m.max(v.abs())) / 127.0;
+                w.iter_mut().for_each(|v| *v = fq_w(*v, s));
+                continue;
+            }
+            // The runtime's input scale of each column (0: a constant feature).
+            let fold: Vec<f32> = (0..fan_in)
+                .map(|i| match (l, ranges.input.get(i)) {
+                    (0, Some(&(lo, hi))) if hi > lo => choose_quant(lo, hi).scale,
+                    (0, _) => 0.0,
+                    _ => 1.0,
+                })
+                .collect();
+            for c in 0..o {
+                let s =
+                    (0..fan_in).fold(0.0f32, |m, i| m.max((w[i * o + c] * fold[i]).abs())) / 127.0;
+                for (i, &f) in fold.iter().enumerate() {
+                    if f > 0.0 {
+                        w[i * o + c] = fq_w(w[i * o + c] * f, s) / f;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The network as it flies, in float: under quantisation-aware training
+    /// its parameters replaced by [`QNet::quantised_weights`] and the fake
+    /// quantisation dropped (the activations are then float again); any
+    /// other network as it is. Fine-tuning starts from this: the float
+    /// parameters under a quantisation-aware network are not a policy of
+    /// their own (measured: they pick the flown network's move on only
+    /// 69-77 % of states).
+    pub fn snapped(&self) -> QNet {
+        let mut net = self.clone();
+        if self.fake_quant.is_some() {
+            for (l, w) in self.quantised_weights().into_iter().enumerate() {
+                net.params[2 * l] = w;
+            }
+            net.fake_quant = None;
+            net.sync();
+        }
+        net
+    }
+
+    /// Scale hidden unit `j` of layer `l` by `c` (incoming weights and bias)
+    /// and its outgoing weights by `1 / c`: the same function (ReLU is
+    /// positively homogeneous).
+    fn rescale_unit(&mut self, l: usize, j: usize, c: f32) {
+        let (fan_in, out) = self.dims[2 * l];
+        for i in 0..fan_in {
+            self.params[2 * l][i * out + j] *= c;
+        }
+        self.params[2 * l + 1][j] *= c;
+        let n = self.n_layers();
+        let mut next = vec![l + 1];
+        if self.dueling && l + 2 == n {
+            next.push(n);
+        }
+        for m in next {
+            let (_, o) = self.dims[2 * m];
+            for v in &mut self.params[2 * m][j * o..(j + 1) * o] {
+                *v /= c;
+            }
+        }
+    }
+
+    /// Bring every live hidden unit's range on `x` (`batch` observations)
+    /// towards its layer's widest, layer by layer, keeping the function:
+    /// export's [`crate::export::equalize`] done on the parameters, so that
+    /// the one scale of each activation tensor serves all its units, but
+    /// with each unit's gain capped at [`EQUALIZE_MAX_GAIN`].
+    pub fn equalize_units(&mut self, x: &[f32], batch: usize) {
+        let n = self.n_layers();
+        for l in 0..n - 1 {
+            let c = self.forward(x, batch);
+            let out = self.shape[l + 1];
+            let mut max = vec![0.0f32; out];
+            for row in c.inputs[l + 1].chunks_exact(out) {
+                for (m, v) in max.iter_mut().zip(row) {
+                    *m = m.max(*v);
+                }
+            }
+            let target = max.iter().cloned().fold(0.0f32, f32::max);
+            for (j, &m) in max.iter().enumerate() {
+                if target > 0.0 && m > target * 1e-4 {
+                    self.rescale_unit(l, j, (target / m).min(EQUALIZE_MAX_GAIN));
+                }
+            }
+        }
+        self.sync();
+    }
+
+    /// Start quantisation-aware training: equalise the hidden units and fix
+    /// the activation ranges on `x` (`batch` observations laid end to end,
+    /// a sample of the replay buffer). From then on the forward pass is the
+    /// exported int8 network's, in float.
+    pub fn start_qat(&mut self, x: &[f32], batch: usize) {
+        self.fake_quant = None;
+        self.sync();
+        self.equalize_units(x, batch);
+        let c = self.forward(x, batch);
+        let n_hidden = self.n_layers() - 1;
+        let hidden = (0..batch).flat_map(|b| {
+            c.inputs[1..=n_hidden]
+                .iter()
+                .zip(&self.shape[1..])
+                .map(move |(h, &w)| &h[b * w..(b + 1) * w])
+        });
+        let k = self.shape[0];
+        self.fake_quant = Some(Ranges::of(x.chunks_exact(k), hidden, n_hidden));
+        self.sync();
+    }
+
     /// Copy another network's parameters (same shape).
     pub fn copy_from(&mut self, other: &QNet) {
         self.params.clone_from(&other.params);
+        self.fake_quant.clone_from(&other.fake_quant);
         self.sync();
     }
 
@@ -164,9 +342,23 @@ impl QNet {
     pub fn forward(&self, x: &[f32], batch: usize) -> Cache {
         let n = self.n_layers();
         let mut inputs = Vec::with_capacity(n);
-        inputs.push(x.to_vec());
+        let mut x0 = x.to_vec();
+        if let Some(fq) = &self.fake_quant {
+            let k = self.shape[0];
+            for row in x0.chunks_exact_mut(k) {
+                for (v, &(lo, hi)) in row.iter_mut().zip(&fq.input) {
+                    // A feature that was constant is the constant export folds in.
+                    *v = if hi > lo { fq_act(*v, lo, hi) } else { lo };
+                }
+            }
+        }
+        inputs.push(x0);
         for l in 0..n - 1 {
-            let h = self.dense(l, &inputs[l], batch, true);
+            let mut h = self.dense(l, &inputs[l], batch, true);
+            if let Some(fq) = &self.fake_quant {
+                let (lo, hi) = fq.hidden[l];
+                h.iter_mut().for_each(|v| *v = fq_act(*v, lo, hi));
+            }
             inputs.push(h);
         }
         let h = &inputs[n - 1];
@@ -256,10 +448,24 @@ impl QNet {
 
     /// The float network the runtime's quantiser takes, the dueling head folded.
     pub fn to_float(&self) -> FloatNetwork {
+        self.to_float_with(true, self.params.iter().step_by(2).cloned().collect())
+    }
+
+    /// The float network quantisation-aware training runs: the weights of
+    /// [`QNet::quantised_weights`] (on the int8 grid export will pick) and,
+    /// for a dueling head, the advantage layer alone (the value is the same
+    /// for every move, so the argmax is unchanged).
+    pub fn to_float_quantised(&self) -> FloatNetwork {
+        self.to_float_with(false, self.quantised_weights())
+    }
+
+    /// The runtime's float network with weight matrices `w` (one per dense
+    /// layer, in order), the dueling value folded in if `fold_value`.
+    fn to_float_with(&self, fold_value: bool, w: Vec<Vec<f32>>) -> FloatNetwork {
         let n = self.n_layers();
         let layer = |idx: usize, relu: bool| {
             let (fan_in, out) = self.dims[2 * idx];
-            let w = &self.params[2 * idx];
+            let w = &w[idx];
             let mut weights = Vec::with_capacity(fan_in * out);
             for o in 0..out {
                 for i in 0..fan_in {
@@ -276,7 +482,7 @@ impl QNet {
         };
         let mut layers: Vec<FloatLayer> = (0..n - 1).map(|l| layer(l, true)).collect();
         let head = layer(n - 1, false);
-        if self.dueling {
+        if self.dueling && fold_value {
             let value = layer(n, false);
             layers.push(fold_dueling(&value, &head).expect("the dueling heads share their input"));
         } else {

@@ -28,7 +28,8 @@ use crate::dqn::{EpisodeRow, TrainError, Trainer};
 pub struct Start {
     /// Continue the run in the folder from its latest checkpoint.
     pub resume: bool,
-    /// Start from the online weights of this run or checkpoint (fine-tuning).
+    /// Start from the weights of this run or checkpoint (fine-tuning): its
+    /// best validated snapshot if it has one, else its online network.
     pub init: Option<PathBuf>,
     /// Stop (with a checkpoint) after the round that passes this many env steps: a planned interruption.
     pub stop_after_steps: Option<u64>,
@@ -106,7 +107,7 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
             loaded.state.obs_spec_id,
             runtime::OBS_SPEC_ID
         );
-        t.init_from(&loaded.online)
+        t.init_from(&loaded.policy())
             .with_context(|| format!("--init {}", init.display()))?;
         tracing::info!(from = %loaded.dir.display(), "initialised from earlier weights");
     }
@@ -185,36 +186,67 @@ mod tests {
         d
     }
 
-    /// A run stopped and resumed ends with the same weights as one that never stopped.
+    /// A run stopped and resumed ends with the same weights and the same
+    /// best snapshot as one that never stopped, whether it stopped before
+    /// quantisation-aware training began (at 2,000 steps) or during it,
+    /// after a validation.
     #[test]
     fn resume_is_exact() {
+        let mut c = cfg();
+        c.qat_steps = 1_000;
+        c.select_every = 400;
+        c.select_episodes = 2;
+        c.n_envs = 1; // rounds of one episode, so a stop can fall between 2,000 and 3,000
         let a = tmp("straight");
-        let mut t = prepare(&a, cfg(), &Start::default()).unwrap();
+        let mut t = prepare(&a, c.clone(), &Start::default()).unwrap();
         train(&mut t, &a, &Start::default(), |_, _| {}).unwrap();
-
-        let b = tmp("stopped");
-        let stop = Start {
-            stop_after_steps: Some(1_000),
-            ..Start::default()
-        };
-        let mut s = prepare(&b, cfg(), &stop).unwrap();
-        train(&mut s, &b, &stop, |_, _| {}).unwrap();
-        assert!(s.env_steps < 3_000);
-        drop(s);
+        assert!(t.online.fake_quant.is_some());
+        assert!(t.best.as_ref().is_some_and(|b| b.env_steps > 2_000));
+        let mut b = PathBuf::new();
+        for stop_at in [1_000, 2_500] {
+            b = tmp(&format!("stopped-{stop_at}"));
+            let stop = Start {
+                stop_after_steps: Some(stop_at),
+                ..Start::default()
+            };
+            let mut s = prepare(&b, c.clone(), &stop).unwrap();
+            train(&mut s, &b, &stop, |_, _| {}).unwrap();
+            assert!(s.env_steps < 3_000);
+            assert_eq!(s.online.fake_quant.is_some(), stop_at > 2_000);
+            assert_eq!(s.best.is_some(), stop_at > 2_000);
+            drop(s);
+            let resume = Start {
+                resume: true,
+                ..Start::default()
+            };
+            let mut r = prepare(&b, Config::default_preset(), &resume).unwrap();
+            train(&mut r, &b, &resume, |_, _| {}).unwrap();
+            assert_eq!(r.online.params, t.online.params, "stopped at {stop_at}");
+            assert_eq!(r.target.params, t.target.params);
+            assert_eq!(r.online.fake_quant, t.online.fake_quant);
+            assert_eq!(r.best, t.best);
+            let ma = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
+            let mb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+            assert_eq!(ma, mb);
+        }
         let resume = Start {
             resume: true,
             ..Start::default()
         };
-        let mut r = prepare(&b, Config::default_preset(), &resume).unwrap();
-        train(&mut r, &b, &resume, |_, _| {}).unwrap();
-        assert_eq!(r.online.params, t.online.params);
-        assert_eq!(r.target.params, t.target.params);
-        let ma = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
-        let mb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
-        assert_eq!(ma, mb);
 
         // A corrupt checkpoint is an error that names it, and a fresh run never overwrites.
         let ck = checkpoint::resolve(&b).unwrap();
+        let state_path = ck.join("state.json");
+        let good = std::fs::read_to_string(&state_path).unwrap();
+        let mut state: serde_json::Value = serde_json::from_str(&good).unwrap();
+        state["qat_ranges"]["hidden"] = serde_json::json!([[1.0, 0.0]]);
+        std::fs::write(&state_path, state.to_string()).unwrap();
+        let e = format!("{:#}", prepare(&b, cfg(), &resume).unwrap_err());
+        assert!(
+            e.contains("corrupt") && e.contains("quantisation-aware ranges"),
+            "{e}"
+        );
+        std::fs::write(&state_path, good).unwrap();
         let w = ck.join("weights.safetensors");
         let mut bytes = std::fs::read(&w).unwrap();
         let last = bytes.len() - 1;
@@ -227,19 +259,25 @@ mod tests {
         );
         let e = format!("{:#}", prepare(&b, cfg(), &Start::default()).unwrap_err());
         assert!(e.contains("already holds a run"), "{e}");
+        let _ = std::fs::remove_dir_all(tmp("stopped-1000"));
         for d in [a, b] {
             let _ = std::fs::remove_dir_all(d);
         }
     }
 
-    /// `--init` with another network shape is refused with both shapes named.
+    /// `--init` with another network shape is refused with both shapes
+    /// named; with the same shape it starts from the weights the source
+    /// flew with (its int8 grid), in float.
     #[test]
     fn init_with_another_shape_is_refused() {
         let a = tmp("init-src");
         let mut c = cfg();
-        c.total_steps = 1_000;
+        c.total_steps = 2_000;
+        c.qat_steps = 1_000;
         let mut t = prepare(&a, c.clone(), &Start::default()).unwrap();
         train(&mut t, &a, &Start::default(), |_, _| {}).unwrap();
+        assert!(t.online.fake_quant.is_some());
+        c.qat_steps = 0;
         let b = tmp("init-dst");
         let mut other = c.clone();
         other.hidden = vec![32, 16];
@@ -266,7 +304,9 @@ mod tests {
             },
         )
         .unwrap();
-        assert_eq!(ok.online.params, t.online.params);
+        assert_eq!(ok.online.params, t.online.snapped().params);
+        assert_ne!(ok.online.params, t.online.params);
+        assert!(ok.online.fake_quant.is_none() && ok.target.fake_quant.is_none());
         for d in [a, b] {
             let _ = std::fs::remove_dir_all(d);
         }

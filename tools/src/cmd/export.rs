@@ -54,14 +54,15 @@ pub fn export(
     let scenario_arg = scenario.unwrap_or(&loaded.config.scenario);
     let scenario = Scenario::load(scenario_arg)?;
     let n_actions = trainer::envs::action_set(&scenario).len();
+    let policy = loaded.policy();
     anyhow::ensure!(
-        loaded.online.n_actions() == n_actions,
+        policy.n_actions() == n_actions,
         "the network scores {} actions but {} offers {n_actions}",
-        loaded.online.n_actions(),
+        policy.n_actions(),
         scenario.name
     );
     let (calibration, masks) = calibration_states(
-        &loaded.online,
+        &policy,
         &scenario,
         states.unwrap_or(loaded.config.calibration_states),
     );
@@ -70,10 +71,14 @@ pub fn export(
         loaded.state.env_steps,
         concat!("tfdqn-trainer ", env!("CARGO_PKG_VERSION")),
     );
-    let (bytes, rep) =
-        trainer::export::export(&loaded.online, &scenario, &calibration, &masks, &meta)?;
-    let line = format!(
-        "export {}: agreement {:.2} % of {} calibration states (int8 vs float move among the safe ones; {:.2} % over all moves), \
+    let (bytes, rep) = trainer::export::export(&policy, &scenario, &calibration, &masks, &meta)?;
+    let trained = if policy.fake_quant.is_some() {
+        "the network as trained, quantisation-aware"
+    } else {
+        "the float network"
+    };
+    let mut line = format!(
+        "export {}: agreement {:.2} % of {} calibration states (int8 vs {trained}, move among the safe ones; {:.2} % over all moves), \
          largest Q error {:.4} (|Q| up to {:.3}), {} bytes",
         out.display(),
         100.0 * rep.agreement,
@@ -83,12 +88,23 @@ pub fn export(
         rep.max_abs_q,
         rep.blob_bytes
     );
+    if let Some(u) = rep.agreement_unquantised {
+        line += &format!("; {:.2} % with its float parameters unquantised", 100.0 * u);
+    }
+    if let Some(b) = &loaded.best {
+        line += &format!(
+            "; snapshot of step {} (validation: {:.1} visible steps, {} collision episodes)",
+            b.env_steps, b.score.visible_steps, b.score.collision_episodes
+        );
+    }
     eprintln!("{line}");
     let json = serde_json::json!({
         "source": loaded.dir.display().to_string(),
         "blob": out.display().to_string(),
         "scenario": scenario.name,
         "env_steps": loaded.state.env_steps,
+        "snapshot_env_steps": loaded.best.as_ref().map(|b| b.env_steps),
+        "snapshot_validation_visible_steps": loaded.best.as_ref().map(|b| b.score.visible_steps),
         "min_agreement": MIN_AGREEMENT,
         "report": rep,
     });
