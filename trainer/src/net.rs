@@ -13,6 +13,7 @@
 
 use candle_core::{Device, Tensor};
 use runtime::build::{choose_quant, fold_dueling, FloatLayer, FloatNetwork, Ranges};
+use runtime::wire::QuantParams;
 use world::rng::Rng;
 
 /// `a (m x k) @ b (k x n)`, row-major host matrices, through candle.
@@ -69,13 +70,14 @@ pub struct QNet {
 /// training.
 pub const EQUALIZE_MAX_GAIN: f32 = 4.0;
 
-/// `x` through asymmetric int8 with the runtime's `choose_quant(lo, hi)`.
-fn fq_act(x: f32, lo: f32, hi: f32) -> f32 {
-    let q = choose_quant(lo, hi);
-    let zp = f32::from(q.zero_point);
-    ((x / q.scale).round() + zp)
-        .clamp(-128.0, 127.0)
-        .mul_add(q.scale, -zp * q.scale)
+/// `x` through asymmetric int8 with parameters `q`: the runtime's own
+/// rounding (`quantize_f32`), dequantised as `level * s - zp * s` with one
+/// final rounding (computed exactly in f64, which is what `f32::mul_add`
+/// gives, without its libm call).
+fn fq_act(x: f32, q: QuantParams) -> f32 {
+    let level = runtime::quant::quantize_f32(x, q.scale, q.zero_point);
+    let offset = -f32::from(q.zero_point) * q.scale;
+    (f64::from(level) * f64::from(q.scale) + f64::from(offset)) as f32
 }
 
 /// Symmetric int8 of `w` with scale `s` (`max |w| / 127` of its group).
@@ -345,10 +347,15 @@ impl QNet {
         let mut x0 = x.to_vec();
         if let Some(fq) = &self.fake_quant {
             let k = self.shape[0];
+            // A feature that was constant is the constant export folds in.
+            let params: Vec<Option<QuantParams>> = fq
+                .input
+                .iter()
+                .map(|&(lo, hi)| (hi > lo).then(|| choose_quant(lo, hi)))
+                .collect();
             for row in x0.chunks_exact_mut(k) {
-                for (v, &(lo, hi)) in row.iter_mut().zip(&fq.input) {
-                    // A feature that was constant is the constant export folds in.
-                    *v = if hi > lo { fq_act(*v, lo, hi) } else { lo };
+                for ((v, q), &(lo, _)) in row.iter_mut().zip(&params).zip(&fq.input) {
+                    *v = q.map_or(lo, |q| fq_act(*v, q));
                 }
             }
         }
@@ -357,7 +364,8 @@ impl QNet {
             let mut h = self.dense(l, &inputs[l], batch, true);
             if let Some(fq) = &self.fake_quant {
                 let (lo, hi) = fq.hidden[l];
-                h.iter_mut().for_each(|v| *v = fq_act(*v, lo, hi));
+                let q = choose_quant(lo, hi);
+                h.iter_mut().for_each(|v| *v = fq_act(*v, q));
             }
             inputs.push(h);
         }

@@ -14,6 +14,25 @@ pub struct Args {
     pub steps: u64,
 }
 
+/// Environment steps per second over rounds until `t` reaches its budget.
+fn time_rounds(t: &mut Trainer) -> anyhow::Result<(f64, u64, f64)> {
+    let (steps0, t0) = (t.env_steps, std::time::Instant::now());
+    while !t.finished() {
+        t.run_round().map_err(anyhow::Error::new)?;
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    Ok(((t.env_steps - steps0) as f64 / dt, t.env_steps - steps0, dt))
+}
+
+/// Microseconds per gradient step, over `n` of them.
+fn time_gradient_steps(t: &mut Trainer, n: u32) -> anyhow::Result<f64> {
+    let t1 = std::time::Instant::now();
+    for _ in 0..n {
+        t.train_step().map_err(anyhow::Error::new)?;
+    }
+    Ok(t1.elapsed().as_secs_f64() / f64::from(n) * 1e6)
+}
+
 /// Run `tfdqn bench train`.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
@@ -23,32 +42,39 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     cfg.scenario.clone_from(&a.scenario);
     cfg.total_steps = a.steps.max(1);
     cfg.learning_starts = cfg.learning_starts.min(cfg.total_steps / 4);
+    // The float phase first: no quantisation-aware training, no validation.
+    let (qat_steps, select_every) = (cfg.qat_steps, cfg.select_every);
+    cfg.qat_steps = 0;
+    cfg.select_every = 0;
     let scenario = world::Scenario::load(&cfg.scenario)?;
     let mut t = Trainer::new(cfg.clone(), scenario)?;
-    let t0 = std::time::Instant::now();
-    while !t.finished() {
-        t.run_round().map_err(anyhow::Error::new)?;
-    }
-    let dt = t0.elapsed().as_secs_f64();
-    // The learner alone: gradient steps on the filled buffer.
+    let (rate, steps, dt) = time_rounds(&mut t)?;
     let n: u32 = 2_000;
-    let t1 = std::time::Instant::now();
-    for _ in 0..n {
-        t.train_step().map_err(anyhow::Error::new)?;
-    }
-    let per_step = t1.elapsed().as_secs_f64() / f64::from(n);
+    let grad_us = time_gradient_steps(&mut t, n)?;
+    // Then as many steps quantisation-aware, the phase the default runs last.
+    t.cfg.total_steps += a.steps.max(1);
+    t.cfg.qat_steps = a.steps.max(1);
+    let (qat_rate, qat_steps_run, qat_dt) = time_rounds(&mut t)?;
+    let qat_grad_us = time_gradient_steps(&mut t, n)?;
+    let t2 = std::time::Instant::now();
+    let v = t.validate();
+    let validate_s = t2.elapsed().as_secs_f64();
     println!("bench train on {} (default config: {} envs, {:?} hidden, batch {}, a gradient step every {} env steps)", a.scenario, cfg.n_envs, cfg.hidden, cfg.batch_size, cfg.train_every);
     println!(
-        "  env steps with learning on   {:>10.0} steps/s  ({} steps, {} gradient steps, {:.2} s)",
-        t.env_steps as f64 / dt,
-        t.env_steps,
-        t.train_steps - u64::from(n),
+        "  env steps with learning on   {rate:>10.0} steps/s  ({steps} steps, {:.2} s)",
         dt
     );
     println!(
-        "  one gradient step            {:>10.1} us        ({:.0} per second)",
-        per_step * 1e6,
-        1.0 / per_step
+        "  one gradient step            {grad_us:>10.1} us        ({:.0} per second)",
+        1e6 / grad_us
+    );
+    println!(
+        "  quantisation-aware           {qat_rate:>10.0} steps/s  ({qat_steps_run} steps, {qat_dt:.2} s; the last {qat_steps} steps of a default run)"
+    );
+    println!("  one quantisation-aware step  {qat_grad_us:>10.1} us");
+    println!(
+        "  one validation               {:>10.2} s         ({} episodes, every {select_every} steps of that phase; {:.1} visible)",
+        validate_s, cfg.select_episodes, v.visible_steps
     );
     println!("  goal: at least 2,000 env steps/s with learning on");
     Ok(())
