@@ -116,6 +116,9 @@ pub struct Trainer {
     pub episodes: u64,
     /// The best network validated so far (see [`Trainer::validate`]).
     pub best: Option<Best>,
+    /// The validation of the last round, if it validated, and whether it
+    /// became the best.
+    pub validated: Option<(Validation, bool)>,
     envs: Vec<Env>,
     nsteps: Vec<NStep>,
 }
@@ -183,6 +186,7 @@ impl Trainer {
             train_steps: 0,
             episodes: 0,
             best: None,
+            validated: None,
             online,
             target,
             adam,
@@ -301,6 +305,7 @@ impl Trainer {
             self.start_qat();
         }
         let round_start = self.env_steps;
+        self.validated = None;
         let eps: Vec<f64> = (0..n as u64).map(|i| self.cfg.epsilon(base + i)).collect();
         for (i, env) in self.envs.iter_mut().enumerate() {
             env.reset(
@@ -381,13 +386,15 @@ impl Trainer {
                 collisions = score.collision_episodes,
                 "validated"
             );
-            if self.best.as_ref().is_none_or(|b| score.beats(&b.score)) {
+            let better = self.best.as_ref().is_none_or(|b| score.beats(&b.score));
+            if better {
                 self.best = Some(Best {
                     params: self.online.params.clone(),
                     env_steps: self.env_steps,
                     score,
                 });
             }
+            self.validated = Some((score, better));
         }
         let loss = (loss_n > 0).then(|| loss_sum / loss_n as f64);
         Ok(self

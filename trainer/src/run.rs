@@ -3,6 +3,7 @@
 //! ```text
 //! RUN/config.toml        the resolved config
 //! RUN/metrics.csv        one row per training episode (header: EpisodeRow::HEADER)
+//! RUN/validation.csv     one row per validation of a snapshot (header: VALIDATION_HEADER)
 //! RUN/checkpoints/       step-<N>/ folders and `latest` (see checkpoint)
 //! RUN/policy.tfdqn       the exported blob (written by the CLI at the end)
 //! RUN/export.json        its agreement report
@@ -33,6 +34,26 @@ pub struct Start {
     pub init: Option<PathBuf>,
     /// Stop (with a checkpoint) after the round that passes this many env steps: a planned interruption.
     pub stop_after_steps: Option<u64>,
+}
+
+/// Header of `validation.csv`: the env steps of the snapshot, its mean
+/// visible steps and collision episodes over the validation episodes, and
+/// whether it became the best so far (the one exported).
+pub const VALIDATION_HEADER: &str = "env_steps,visible_steps,collision_episodes,best";
+
+/// Keep the header and the rows of a CSV file whose first column passes `keep`.
+fn truncate_csv(path: &Path, keep: impl Fn(u64) -> bool) -> anyhow::Result<()> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut kept = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let first = line.split(',').next().and_then(|e| e.parse::<u64>().ok());
+        if i == 0 || first.is_some_and(&keep) {
+            kept += line;
+            kept.push('\n');
+        }
+    }
+    checkpoint::write_atomic(path, kept.as_bytes())
 }
 
 /// The run folder's config file.
@@ -68,23 +89,13 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         let mut t = Trainer::new(cfg, scenario)?;
         checkpoint::restore(&mut t, &loaded)?;
         // Rows after the checkpoint will be written again.
-        let metrics = dir.join("metrics.csv");
-        let text = std::fs::read_to_string(&metrics)
-            .with_context(|| format!("cannot read {}", metrics.display()))?;
-        let mut kept = String::new();
-        for (i, line) in text.lines().enumerate() {
-            let keep = i == 0
-                || line
-                    .split(',')
-                    .next()
-                    .and_then(|e| e.parse::<u64>().ok())
-                    .is_some_and(|e| e < t.episodes);
-            if keep {
-                kept += line;
-                kept.push('\n');
-            }
+        truncate_csv(&dir.join("metrics.csv"), |episode| episode < t.episodes)?;
+        let validation = dir.join("validation.csv");
+        if validation.exists() {
+            truncate_csv(&validation, |steps| steps <= t.env_steps)?;
+        } else {
+            checkpoint::write_atomic(&validation, format!("{VALIDATION_HEADER}\n").as_bytes())?;
         }
-        checkpoint::write_atomic(&metrics, kept.as_bytes())?;
         tracing::info!(checkpoint = %loaded.dir.display(), env_steps = t.env_steps, "resumed");
         return Ok(t);
     }
@@ -117,6 +128,10 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         &dir.join("metrics.csv"),
         format!("{}\n", EpisodeRow::HEADER).as_bytes(),
     )?;
+    checkpoint::write_atomic(
+        &dir.join("validation.csv"),
+        format!("{VALIDATION_HEADER}\n").as_bytes(),
+    )?;
     Ok(t)
 }
 
@@ -147,6 +162,18 @@ pub fn train(
             .with_context(|| format!("cannot append to {}", metrics_path.display()))?;
         let text: String = rows.iter().map(|r| r.csv() + "\n").collect();
         f.write_all(text.as_bytes())?;
+        if let Some((v, best)) = t.validated {
+            let path = dir.join("validation.csv");
+            let mut f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(&path)
+                .with_context(|| format!("cannot append to {}", path.display()))?;
+            writeln!(
+                f,
+                "{},{},{},{}",
+                t.env_steps, v.visible_steps, v.collision_episodes, best
+            )?;
+        }
         on_round(t, &rows);
         let stop = start.stop_after_steps.is_some_and(|s| t.env_steps >= s);
         if t.env_steps >= next_ckpt || t.finished() || stop {
@@ -228,6 +255,12 @@ mod tests {
             let ma = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
             let mb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
             assert_eq!(ma, mb);
+            let va = std::fs::read_to_string(a.join("validation.csv")).unwrap();
+            let vb = std::fs::read_to_string(b.join("validation.csv")).unwrap();
+            assert_eq!(va, vb);
+            // A header and one row per validation, the best of them flagged.
+            assert!(va.lines().count() >= 2, "{va}");
+            assert!(va.lines().skip(1).any(|l| l.ends_with(",true")), "{va}");
         }
         let resume = Start {
             resume: true,
