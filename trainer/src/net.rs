@@ -226,7 +226,7 @@ impl QNet {
     /// other network as it is. Fine-tuning starts from this: the float
     /// parameters under a quantisation-aware network are not a policy of
     /// their own (measured: they pick the flown network's move on only
-    /// 69-77 % of states).
+    /// 56-88 % of calibration states, `agreement_unquantised`).
     pub fn snapped(&self) -> QNet {
         let mut net = self.clone();
         if self.fake_quant.is_some() {
