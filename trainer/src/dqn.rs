@@ -146,9 +146,11 @@ pub struct Validation {
 impl Validation {
     /// Whether `self` beats `other`: fewer collision episodes, then more visible steps.
     pub fn beats(&self, other: &Validation) -> bool {
-        (other.collision_episodes, -other.visible_steps)
-            .partial_cmp(&(self.collision_episodes, -self.visible_steps))
-            .is_some_and(|o| o.is_gt())
+        match self.collision_episodes.cmp(&other.collision_episodes) {
+            std::cmp::Ordering::Less => true,
+            std::cmp::Ordering::Equal => self.visible_steps > other.visible_steps,
+            std::cmp::Ordering::Greater => false,
+        }
     }
 }
 

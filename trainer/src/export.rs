@@ -97,29 +97,12 @@ pub fn calibration_states(
 /// weight to a few levels; on `paper-n3` the fourth obstacle slot is always
 /// empty and this alone dropped int8 agreement to about 30 %.
 pub fn fold_constant_inputs(net: &mut FloatNetwork, calibration: &[Observation]) -> usize {
-    let Some(first) = net.layers.first_mut() else {
+    if calibration.is_empty() {
         return 0;
-    };
-    let Some(o0) = calibration.first() else {
-        return 0;
-    };
-    let n_in = first.in_len;
-    let mut folded = 0;
-    for i in 0..n_in.min(OBS_LEN) {
-        let v = o0.0[i];
-        if calibration.iter().all(|o| o.0[i] == v) {
-            for (row, b) in first
-                .weights
-                .chunks_exact_mut(n_in)
-                .zip(first.bias.iter_mut())
-            {
-                *b += row[i] * v;
-                row[i] = 0.0;
-            }
-            folded += 1;
-        }
     }
-    folded
+    let inputs = calibration.iter().map(|o| &o.0[..]);
+    let ranges = Ranges::of(inputs, std::iter::empty::<&[f32]>(), 0);
+    fold_constant_features(net, &ranges)
 }
 
 /// Fold every input feature whose range in `ranges` is a single value into
