@@ -201,7 +201,7 @@ fn bench_world_prints_figures() {
 #[test]
 fn demo_runs() {
     let out = tfdqn_ok(&["demo", "--episodes", "2", "--quiet"]);
-    for policy in ["random", "greedy", "lookahead"] {
+    for policy in ["random", "greedy", "lookahead", "oracle"] {
         assert!(out.contains(policy), "{out}");
     }
 }

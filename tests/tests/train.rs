@@ -365,7 +365,11 @@ fn reproduce_quick_writes_the_table() {
     assert!(rows[3]["fine_tune_ratio"].as_f64().is_some());
     for r in rows {
         assert!(r["ours"]["visible_steps"]["mean"].as_f64().is_some());
-        assert!(r["greedy"]["visible_steps"]["mean"].as_f64().is_some());
+        let greedy = r["greedy"]["visible_steps"]["mean"].as_f64().unwrap();
+        let oracle = r["oracle"]["visible_steps"]["mean"].as_f64().unwrap();
+        let ours = r["ours"]["visible_steps"]["mean"].as_f64().unwrap();
+        // The ceiling is one: nothing flies above it.
+        assert!(oracle >= greedy && oracle >= ours, "{r}");
     }
     let err = tfdqn_err(&["reproduce", "--budget", "quick", "--out", &o]);
     assert!(err.contains("not empty"), "{err}");

@@ -1,14 +1,15 @@
 //! Turning a `--policy` argument into a policy.
 
 use anyhow::{bail, Context};
-use world::policy::{Greedy, Lookahead, Policy, RandomPolicy};
+use world::policy::{Greedy, Lookahead, Oracle, Policy, RandomPolicy};
 use world::Scenario;
 
 /// The names `--policy` accepts besides a `.tfdqn` path.
-pub const BASELINES: [&str; 3] = ["random", "greedy", "lookahead"];
+pub const BASELINES: [&str; 4] = ["random", "greedy", "lookahead", "oracle"];
 
-/// `random`, `greedy`, `lookahead`, or a path to a `.tfdqn` blob (flown
-/// through the runtime's integer path).
+/// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling, not a
+/// controller), or a path to a `.tfdqn` blob (flown through the runtime's
+/// integer path).
 pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
     match arg {
         "random" => Ok(Box::new(RandomPolicy::new(seed))),
@@ -19,6 +20,7 @@ pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box
             0.5 * (scenario.target.speed_min + scenario.target.speed_max),
             3,
         ))),
+        "oracle" => Ok(Box::new(Oracle::new(scenario.clone()))),
         path if path.ends_with(".tfdqn") => {
             let policy = trainer::blob_policy::BlobPolicy::from_file(std::path::Path::new(path))
                 .with_context(|| format!("cannot load policy {path}"))?;

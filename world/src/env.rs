@@ -2,6 +2,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use crate::fov::Fov;
 use crate::geometry::Cylinder;
 use crate::metrics::EpisodeTally;
 use crate::obstacles::{random_layout, Obstacle};
@@ -24,6 +25,34 @@ pub struct StepOutcome {
     pub visible: bool,
     /// The episode is over (`t_max` reached, or a crash).
     pub done: bool,
+}
+
+/// The future of an episode, from [`World::foresee`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Foresight {
+    /// The target's ground position at each tick (z = 0).
+    pub target: Vec<Vector3<f64>>,
+    /// The buildings at each tick.
+    pub obstacles: Vec<Vec<Cylinder>>,
+}
+
+/// What Algorithm 1 judges of a UAV at `uav` and the target at `target` among
+/// `obstacles`: the one definition the world and the oracle share.
+pub(crate) fn judge(
+    fov: &Fov,
+    obstacles: &[Cylinder],
+    uav: &Vector3<f64>,
+    target: &Vector3<f64>,
+) -> StepFacts {
+    let collided = obstacles.iter().any(|c| c.contains(uav));
+    let occluded = !collided && obstacles.iter().any(|c| c.blocks_segment(uav, target));
+    StepFacts {
+        collided,
+        occluded,
+        in_footprint: fov.covers(uav, target),
+        dist_xy_m: (uav.xy() - target.xy()).norm(),
+        alt_m: uav.z,
+    }
 }
 
 /// Seed streams of an episode, so that changing how one part draws numbers
@@ -169,21 +198,41 @@ impl World {
     }
 
     fn facts(&self) -> StepFacts {
-        let uav = self.uav_position();
-        let target = self.target_position();
-        let collided = self.obstacles_now.iter().any(|c| c.contains(&uav));
-        let occluded = !collided
-            && self
-                .obstacles_now
-                .iter()
-                .any(|c| c.blocks_segment(&uav, &target));
-        StepFacts {
-            collided,
-            occluded,
-            in_footprint: self.scenario.fov.covers(&uav, &target),
-            dist_xy_m: (uav.xy() - target.xy()).norm(),
-            alt_m: uav.z,
+        judge(
+            &self.scenario.fov,
+            &self.obstacles_now,
+            &self.uav_position(),
+            &self.target_position(),
+        )
+    }
+
+    /// The rest of this episode as it will be whatever the UAV does: the
+    /// target's ground position and the buildings at every tick from now to
+    /// `t_max`, index 0 being the current tick.
+    ///
+    /// Nothing a vehicle could know; only the clairvoyant
+    /// [`Oracle`](crate::policy::Oracle) uses it, to bound what any policy can
+    /// score. The target's motion draws only on its own seed stream, so the
+    /// UAV's moves cannot change it.
+    pub fn foresee(&self) -> Foresight {
+        let s = &self.scenario;
+        let mut target = self.target.clone();
+        let mut rng = self.target_rng.clone();
+        let ticks = self.tick..=s.t_max.max(self.tick);
+        let mut out = Foresight {
+            target: Vec::with_capacity(ticks.clone().count()),
+            obstacles: Vec::with_capacity(ticks.clone().count()),
+        };
+        for tick in ticks {
+            if tick > self.tick {
+                target.step(&s.roads, &s.target, &mut rng);
+            }
+            let p = target.position(&s.roads);
+            out.target.push(Vector3::new(p.x, p.y, 0.0));
+            out.obstacles
+                .push(self.layout.iter().map(|o| o.at(tick)).collect());
         }
+        out
     }
 
     /// The camera's report for a state: the target only when visible, and

@@ -13,7 +13,8 @@
 //! - [`scenario`]: every setting, from a validated TOML file;
 //! - [`env`]: [`World`], which resets from a seed and steps one tick per move;
 //! - [`sense`]: what a real vehicle knows — the only thing policies see;
-//! - [`policy`]: the trait, and the `random`, `greedy` and `lookahead` baselines;
+//! - [`policy`]: the trait, the `random`, `greedy` and `lookahead` baselines,
+//!   and the clairvoyant `oracle` that bounds them all;
 //! - [`metrics`] and [`eval`]: per-episode metrics, averages with 95 % intervals,
 //!   and the episode runner.
 //!

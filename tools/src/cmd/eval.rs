@@ -14,7 +14,7 @@ pub struct Args {
     /// A shipped scenario name (see `tfdqn scenarios`) or a path to a TOML file.
     #[arg(long)]
     pub scenario: String,
-    /// `random`, `greedy`, `lookahead`, or a path to a `.tfdqn` policy blob.
+    /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling), or a path to a `.tfdqn` policy blob.
     #[arg(long)]
     pub policy: String,
     /// Number of evaluation episodes.

@@ -156,8 +156,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         budget_sets(a.budget, false).2,
         a.eval_seed
     );
-    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
-    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | oracle visible (ceiling) | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
+    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for row in &ROWS {
         let fine = row.init.is_some();
         let (steps, sets, episodes) = budget_sets(a.budget, fine);
@@ -189,7 +189,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             a.eval_seed,
             a.quiet,
         )?;
-        for b in ["greedy", "lookahead"] {
+        for b in ["greedy", "lookahead", "oracle"] {
             if let std::collections::btree_map::Entry::Vacant(v) =
                 baselines.entry((row.scenario, b))
             {
@@ -205,6 +205,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let s = e.summary();
         let g = baselines[&(row.scenario, "greedy")].summary();
         let l = baselines[&(row.scenario, "lookahead")].summary();
+        let o = baselines[&(row.scenario, "oracle")].summary();
         let export: serde_json::Value = std::fs::read_to_string(t.dir.join("export.json"))
             .ok()
             .and_then(|x| serde_json::from_str(&x).ok())
@@ -222,13 +223,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         });
         let pm = |s: &Stat| format!("{:.1} ± {:.1}", s.mean, s.ci95);
         md += &format!(
-            "| {} | {} | {:.1} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {:.2} % | {} | {:.0} |\n",
+            "| {} | {} | {:.1} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {:.2} % | {} | {:.0} |\n",
             row.name,
             row.scenario,
             row.paper[1],
             pm(&s.visible_steps),
             pm(&g.visible_steps),
             pm(&l.visible_steps),
+            pm(&o.visible_steps),
             row.paper[0],
             pm(&s.avg_distance_m),
             row.paper[2],
@@ -248,6 +250,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                       "collision_episodes": s.collision_episodes, "episodes": s.episodes },
             "greedy": { "visible_steps": stat(&g.visible_steps), "avg_distance": stat(&g.avg_distance_m), "reward": stat(&g.reward), "collision_episodes": g.collision_episodes },
             "lookahead": { "visible_steps": stat(&l.visible_steps), "avg_distance": stat(&l.avg_distance_m), "reward": stat(&l.reward), "collision_episodes": l.collision_episodes },
+            "oracle": { "visible_steps": stat(&o.visible_steps), "collision_episodes": o.collision_episodes },
             "int8_agreement": agreement,
             "train_steps": t.env_steps,
             "train_seconds": t.train_s,
@@ -262,6 +265,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let total_s = t0.elapsed().as_secs_f64();
     md += &format!(
         "\nFine-tuned rows train a fifth of the steps of a scratch row, starting from the earlier row's weights with exploration 0.1.\n\
+         The oracle is no controller but a ceiling: it reads each episode's future (the target's whole path) \
+         and flies the best plan, so no policy can score more on the same episodes.\n\
          Whole reproduction: {total_s:.0} s on this machine.\n"
     );
     output::write_atomic(&out.join("table.md"), md.as_bytes())?;

@@ -1,15 +1,17 @@
 //! Policies: anything that picks a move from what the vehicle senses.
 //!
 //! The baselines here (`random`, `greedy`, `lookahead`) give a learned policy
-//! something honest to beat. A learned policy flown through the integer
+//! something honest to beat; the clairvoyant `oracle` gives the ceiling. A learned policy flown through the integer
 //! runtime implements the same trait elsewhere (the trainer crate).
 
 mod greedy;
 mod lookahead;
+mod oracle;
 mod random;
 
 pub use greedy::Greedy;
 pub use lookahead::Lookahead;
+pub use oracle::Oracle;
 pub use random::RandomPolicy;
 
 use crate::sense::Sensed;

@@ -1,0 +1,382 @@
+//! The `oracle`: a clairvoyant upper bound on what any policy can score.
+//!
+//! A real tracker cannot know where the target will turn. The oracle does:
+//! at reset it reads the whole episode ahead from the world model
+//! ([`World::foresee`]): the target's path and the buildings at every tick.
+//! The UAV's moves cannot change either, so the best flight is a shortest-path
+//! problem, solved exactly by dynamic programming backwards in time over every
+//! cell the UAV can reach (its horizontal grid times its height levels). The
+//! value maximised is the number of visible steps, Algorithm 1's `Visible`
+//! branch, with a collision worth less than any flight that avoids one.
+//!
+//! The oracle then flies its plan through the ordinary evaluation loop, so its
+//! figures are measured like every other policy's. It is not a baseline to
+//! beat but a ceiling: no causal policy can score more on the same episode.
+//! A decision costs nothing, but planning one 500-tick episode of the paper's
+//! arena takes a few tens of milliseconds and about 15 MB.
+
+use nalgebra::Vector3;
+
+use super::Policy;
+use crate::env::{judge, World};
+use crate::geometry::Cylinder;
+use crate::reward::RewardBranch;
+use crate::scenario::{CollisionMode, Scenario};
+use crate::sense::Sensed;
+use crate::uav::Action;
+
+/// What a cell holds at one tick, for the planner.
+const NOTHING: u8 = 0;
+const VISIBLE: u8 = 1;
+const COLLIDED: u8 = 2;
+
+/// A collision's value: below every flight that avoids one, however short.
+const CRASH: i32 = -(1 << 24);
+
+/// Tolerance when picking candidate cells; every candidate is then judged
+/// exactly.
+const SLACK_M: f64 = 1e-6;
+
+/// The clairvoyant planner.
+#[derive(Clone, Debug)]
+pub struct Oracle {
+    world: World,
+    plan: Vec<Action>,
+    planned_visible: u32,
+}
+
+impl Oracle {
+    /// An oracle for `scenario`. It must be evaluated on the same scenario,
+    /// and is reset with the episode's seed like every policy.
+    pub fn new(scenario: Scenario) -> Oracle {
+        let mut o = Oracle {
+            world: World::new(scenario),
+            plan: Vec::new(),
+            planned_visible: 0,
+        };
+        o.reset(0);
+        o
+    }
+
+    /// Visible steps the current plan scores, if flown from the episode's
+    /// start (the bound itself).
+    pub fn planned_visible(&self) -> u32 {
+        self.planned_visible
+    }
+
+    /// The current plan: one move per tick.
+    pub fn plan(&self) -> &[Action] {
+        &self.plan
+    }
+}
+
+impl Policy for Oracle {
+    fn name(&self) -> String {
+        "oracle".to_string()
+    }
+
+    fn reset(&mut self, episode_seed: u64) {
+        self.world.reset(episode_seed);
+        let (plan, visible) = solve(&self.world);
+        self.plan = plan;
+        self.planned_visible = visible;
+    }
+
+    fn act(&mut self, sensed: &Sensed<'_>) -> Action {
+        // Past the plan's end only a world stepped beyond `t_max` asks, and
+        // the world ignores moves then.
+        self.plan
+            .get(sensed.tick as usize)
+            .copied()
+            .unwrap_or(Action::Up)
+    }
+}
+
+/// The positions one axis of the UAV can reach from `start`, ascending, made
+/// with the same additions and range test as [`crate::uav::Uav::apply`].
+fn axis(start: f64, step: f64, lo: f64, hi: f64) -> (Vec<f64>, usize) {
+    let mut below = Vec::new();
+    let mut x = start;
+    while (lo..=hi).contains(&(x - step)) {
+        x -= step;
+        below.push(x);
+    }
+    below.reverse();
+    let origin = below.len();
+    let mut xs = below;
+    xs.push(start);
+    let mut x = start;
+    while (lo..=hi).contains(&(x + step)) {
+        x += step;
+        xs.push(x);
+    }
+    (xs, origin)
+}
+
+/// Indices `i` with `xs[i]` in `[a, b]`, `xs` ascending.
+fn span(xs: &[f64], a: f64, b: f64) -> std::ops::Range<usize> {
+    xs.partition_point(|&x| x < a - SLACK_M)..xs.partition_point(|&x| x <= b + SLACK_M)
+}
+
+/// The reachable cells: a horizontal grid times the height levels.
+struct Grid {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    alts: Vec<f64>,
+}
+
+impl Grid {
+    fn cells(&self) -> usize {
+        self.xs.len() * self.ys.len() * self.alts.len()
+    }
+
+    fn index(&self, ix: usize, iy: usize, level: usize) -> usize {
+        (level * self.ys.len() + iy) * self.xs.len() + ix
+    }
+}
+
+/// Plan the whole episode `world` has just been reset to: the moves and the
+/// visible steps they score.
+fn solve(world: &World) -> (Vec<Action>, u32) {
+    let s = world.scenario();
+    let spec = &s.uav;
+    let actions = spec.actions();
+    let (lo, hi) = (-spec.margin_m, s.side_m + spec.margin_m);
+    let uav = world.uav();
+    let (xs, ix0) = axis(uav.x_m, spec.step_m, lo, hi);
+    let (ys, iy0) = axis(uav.y_m, spec.step_m, lo, hi);
+    let alts: Vec<f64> = (0..spec.n_levels).map(|l| spec.altitude_m(l)).collect();
+    let grid = Grid { xs, ys, alts };
+    let n = grid.cells();
+    let (nx, ny, nl) = (grid.xs.len(), grid.ys.len(), grid.alts.len());
+
+    // Where each move leads from each cell (a move off the grid stays put).
+    let mut next = vec![0u32; n * actions.len()];
+    for l in 0..nl {
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let c = grid.index(ix, iy, l);
+                for (k, a) in actions.iter().enumerate() {
+                    let (dx, dy) = a.horizontal();
+                    let step = |i: usize, d: f64, len: usize| {
+                        let j = i as i64 + d as i64;
+                        if (0..len as i64).contains(&j) {
+                            j as usize
+                        } else {
+                            i
+                        }
+                    };
+                    let jl = (l as i64 + i64::from(a.level_delta())).clamp(0, nl as i64 - 1);
+                    next[c * actions.len() + k] =
+                        grid.index(step(ix, dx, nx), step(iy, dy, ny), jl as usize) as u32;
+                }
+            }
+        }
+    }
+
+    let future = world.foresee();
+    let ticks = future.target.len() - 1;
+    let ends = s.on_collision == CollisionMode::End;
+    let mut marks = vec![NOTHING; n];
+    let mut later = vec![0i32; n];
+    let mut now = vec![0i32; n];
+    let mut choice = vec![0u8; ticks * n];
+    for t in (0..ticks).rev() {
+        mark(
+            &grid,
+            s,
+            &future.target[t + 1],
+            &future.obstacles[t + 1],
+            &mut marks,
+        );
+        for c in 0..n {
+            let mut best = (i32::MIN, 0u8);
+            for k in 0..actions.len() {
+                let d = next[c * actions.len() + k] as usize;
+                let v = match marks[d] {
+                    COLLIDED if ends => CRASH,
+                    COLLIDED | NOTHING => later[d],
+                    _ => 1 + later[d],
+                };
+                if v > best.0 {
+                    best = (v, k as u8);
+                }
+            }
+            now[c] = best.0;
+            choice[t * n + c] = best.1;
+        }
+        std::mem::swap(&mut now, &mut later);
+    }
+
+    // Read the plan forwards from the start cell, counting what it scores.
+    let mut c = grid.index(ix0, iy0, uav.level as usize);
+    let mut plan = Vec::with_capacity(ticks);
+    let mut visible = 0;
+    for t in 0..ticks {
+        let k = usize::from(choice[t * n + c]);
+        plan.push(actions[k]);
+        c = next[c * actions.len() + k] as usize;
+        let (ix, iy, l) = (c % nx, c / nx % ny, c / (nx * ny));
+        let at = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
+        match judged(s, &future.obstacles[t + 1], &at, &future.target[t + 1]) {
+            VISIBLE => visible += 1,
+            COLLIDED if ends => break,
+            _ => {}
+        }
+    }
+    (plan, visible)
+}
+
+/// What one cell holds: Algorithm 1's own branch, so that the planner and
+/// the world cannot disagree.
+fn judged(s: &Scenario, obstacles: &[Cylinder], uav: &Vector3<f64>, target: &Vector3<f64>) -> u8 {
+    let facts = judge(&s.fov, obstacles, uav, target);
+    match s.reward.reward(&facts, &mut 0).1 {
+        RewardBranch::Visible => VISIBLE,
+        RewardBranch::Collision => COLLIDED,
+        _ => NOTHING,
+    }
+}
+
+/// Judge, for one tick, every cell that could be visible or inside a
+/// building; all others hold nothing.
+fn mark(
+    grid: &Grid,
+    s: &Scenario,
+    target: &Vector3<f64>,
+    obstacles: &[Cylinder],
+    marks: &mut [u8],
+) {
+    marks.fill(NOTHING);
+    let mut judge_box = |xr: std::ops::Range<usize>, yr: std::ops::Range<usize>, l: usize| {
+        for iy in yr {
+            for ix in xr.clone() {
+                let uav = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
+                marks[grid.index(ix, iy, l)] = judged(s, obstacles, &uav, target);
+            }
+        }
+    };
+    for (l, &alt) in grid.alts.iter().enumerate() {
+        let half = s.fov.half_width_m(alt);
+        judge_box(
+            span(&grid.xs, target.x - half, target.x + half),
+            span(&grid.ys, target.y - half, target.y + half),
+            l,
+        );
+        for o in obstacles.iter().filter(|o| alt <= o.height_m + SLACK_M) {
+            let r = o.radius_m;
+            judge_box(
+                span(&grid.xs, o.center.x - r, o.center.x + r),
+                span(&grid.ys, o.center.y - r, o.center.y + r),
+                l,
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::{eval_episode_seed, run_episode};
+    use crate::policy::{Greedy, Lookahead};
+
+    fn scenario(name: &str) -> Scenario {
+        Scenario::load(name).expect("shipped scenario")
+    }
+
+    #[test]
+    fn the_flown_plan_scores_what_the_planner_promised() {
+        // Fixed layout, random layouts and moving buildings.
+        for name in ["paper-n7", "random-n5", "urban-hard"] {
+            let s = scenario(name);
+            let mut world = World::new(s.clone());
+            let mut oracle = Oracle::new(s);
+            for k in 0..3 {
+                let seed = eval_episode_seed(7, k);
+                let m = run_episode(&mut world, &mut oracle, seed, None);
+                assert_eq!(
+                    m.visible_steps,
+                    oracle.planned_visible(),
+                    "{name} episode {k}"
+                );
+                assert_eq!(m.collision_steps, 0, "{name} episode {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn no_policy_beats_the_oracle() {
+        let s = scenario("paper-n5");
+        let mut world = World::new(s.clone());
+        let mut oracle = Oracle::new(s.clone());
+        let mut greedy = Greedy::new();
+        let speed = 0.5 * (s.target.speed_min + s.target.speed_max);
+        let mut lookahead = Lookahead::new(s.roads.clone(), s.reward.clone(), speed, 3);
+        for k in 0..4 {
+            let seed = eval_episode_seed(3, k);
+            let best = run_episode(&mut world, &mut oracle, seed, None).visible_steps;
+            let g = run_episode(&mut world, &mut greedy, seed, None).visible_steps;
+            let l = run_episode(&mut world, &mut lookahead, seed, None).visible_steps;
+            assert!(
+                best >= g && best >= l,
+                "episode {k}: oracle {best}, greedy {g}, lookahead {l}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_bound_is_exact_on_a_small_arena() {
+        // Brute force over every move sequence of a short episode: the best
+        // any sequence scores is what the oracle plans.
+        // Low, slow and short: the footprint is small and the UAV slower
+        // than the target, so the best sequence must guess its turns right.
+        let mut s = scenario("paper-n3");
+        s.t_max = 7;
+        s.uav.step_m = 0.25;
+        s.target.speed_min = 1.0;
+        s.uav.h_max_m = 8.0;
+        s.uav.n_levels = 2;
+        s.start_level = 0;
+        let mut world = World::new(s.clone());
+        let mut oracle = Oracle::new(s.clone());
+        let n = s.uav.n_actions();
+        for k in 0..4 {
+            let seed = eval_episode_seed(11, k);
+            oracle.reset(seed);
+            let (mut best, mut worst) = (0, u32::MAX);
+            for code in 0..n.pow(s.t_max) {
+                world.reset(seed);
+                let (mut c, mut visible) = (code, 0);
+                while !world.done() {
+                    let a = Action::from_index(c % n).unwrap();
+                    c /= n;
+                    visible += u32::from(world.step(a).visible);
+                }
+                best = best.max(visible);
+                worst = worst.min(visible);
+            }
+            assert!(worst < best, "episode {k}: every sequence scores {best}");
+            assert_eq!(oracle.planned_visible(), best, "episode {k}");
+        }
+    }
+
+    #[test]
+    fn foresight_matches_the_world_as_it_runs() {
+        let s = scenario("urban-hard");
+        let mut world = World::new(s);
+        world.reset(42);
+        let future = world.foresee();
+        assert_eq!(future.target.len(), world.scenario().t_max as usize + 1);
+        let mut t = 0;
+        loop {
+            assert_eq!(future.target[t], world.target_position(), "tick {t}");
+            assert_eq!(future.obstacles[t], world.obstacles(), "tick {t}");
+            if world.done() {
+                break;
+            }
+            // Moves must not matter: vary them.
+            world.step(Action::from_index(t % 6).unwrap());
+            t += 1;
+        }
+    }
+}
