@@ -22,6 +22,8 @@ pub struct FirmwareReport {
     pub phase: Phase,
     /// Shield interventions of the last flight.
     pub shield_interventions: u32,
+    /// Of those, moves kept out of a known building.
+    pub shield_collision_blocks: u32,
 }
 
 /// Flies the policy in `blob` against the vehicle at `vehicle` from a socket
@@ -76,5 +78,6 @@ pub fn fly(
         counters: *fw.counters(),
         phase: fw.phase(),
         shield_interventions: fw.agent().shield_interventions(),
+        shield_collision_blocks: fw.agent().shield_collision_blocks(),
     })
 }

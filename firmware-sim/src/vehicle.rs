@@ -32,6 +32,7 @@ use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, px4, Param};
 use runtime::link::{Encoder, Frames, RawFrame, RxCounters};
 use world::metrics::EpisodeMetrics;
+use world::policy::PolicyCounters;
 use world::{Action, Scenario, World};
 
 /// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
@@ -170,7 +171,8 @@ pub struct Vehicle {
     stream_start_ms: Option<u32>,
     fence_id: u32,
     fence_changed: bool,
-    shield_reported: u64,
+    /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`).
+    shield_reported: PolicyCounters,
     /// Interval per stream, vehicle milliseconds; `None` is off.
     intervals: [Option<u32>; 4],
     last_sent_ms: [Option<u32>; 4],
@@ -207,7 +209,7 @@ impl Vehicle {
             stream_start_ms: None,
             fence_id: 1,
             fence_changed: true,
-            shield_reported: 0,
+            shield_reported: PolicyCounters::default(),
             intervals: [Some(1000), Some(tick), Some(1000), Some(tick)],
             last_sent_ms: [None; 4],
             state_changed: true,
@@ -365,7 +367,7 @@ impl Vehicle {
         self.setpoint = None;
         self.setpoint_rx_ms = None;
         self.stream_start_ms = None;
-        self.shield_reported = 0;
+        self.shield_reported = PolicyCounters::default();
         self.state_changed = true;
         match self.cfg.seeds.get(self.episode) {
             Some(&seed) => {
@@ -649,7 +651,12 @@ impl Vehicle {
                 }
             }
             MavMessage::NAMED_VALUE_INT(v) if v.name.to_str() == Ok(wire::SHIELD_VALUE_NAME) => {
-                self.shield_reported = u64::try_from(v.value).unwrap_or(0);
+                self.shield_reported.shield_interventions = u64::try_from(v.value).unwrap_or(0);
+            }
+            MavMessage::NAMED_VALUE_INT(v)
+                if v.name.to_str() == Ok(wire::SHIELD_BLOCKS_VALUE_NAME) =>
+            {
+                self.shield_reported.shield_collision_blocks = u64::try_from(v.value).unwrap_or(0);
             }
             MavMessage::HEARTBEAT(_) | MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,

@@ -10,7 +10,7 @@ use crate::blob::Blob;
 use crate::network::QValues;
 use crate::observation::encode;
 use crate::perception::Perception;
-use crate::shield::safe_actions;
+use crate::shield::{hazard, safe_actions, Hazard};
 use crate::tracker::Tracker;
 
 /// What the agent decided at one tick, with what it would have done unshielded.
@@ -35,6 +35,7 @@ pub struct Agent<'a> {
     tracker: Tracker,
     shield: bool,
     shield_interventions: u32,
+    shield_collision_blocks: u32,
 }
 
 impl<'a> Agent<'a> {
@@ -45,6 +46,7 @@ impl<'a> Agent<'a> {
             tracker: Tracker::new(),
             shield: true,
             shield_interventions: 0,
+            shield_collision_blocks: 0,
         }
     }
 
@@ -68,15 +70,28 @@ impl<'a> Agent<'a> {
         &self.tracker
     }
 
-    /// Times the shield replaced the network's move since the last reset.
+    /// Times the shield replaced the network's move since the last reset,
+    /// for any hazard.
+    ///
+    /// Most are harmless: a policy that holds its height by asking for `up`
+    /// at the top level (a no-op for the vehicle) is masked as leaving the
+    /// altitude band. [`Agent::shield_collision_blocks`] counts the ones that
+    /// matter.
     pub fn shield_interventions(&self) -> u32 {
         self.shield_interventions
+    }
+
+    /// Of [`Agent::shield_interventions`], the times the network's move
+    /// would have entered a known obstacle.
+    pub fn shield_collision_blocks(&self) -> u32 {
+        self.shield_collision_blocks
     }
 
     /// Forgets the episode: tracker and counters.
     pub fn reset(&mut self) {
         self.tracker.reset();
         self.shield_interventions = 0;
+        self.shield_collision_blocks = 0;
     }
 
     /// Decides this tick's move.
@@ -104,6 +119,10 @@ impl<'a> Agent<'a> {
         let shielded = idx != greedy_idx;
         if shielded {
             self.shield_interventions = self.shield_interventions.saturating_add(1);
+            let greedy = Action::from_index(greedy_idx).unwrap_or(Action::North);
+            if hazard(p, greedy) == Some(Hazard::Collision) {
+                self.shield_collision_blocks = self.shield_collision_blocks.saturating_add(1);
+            }
         }
         Decision {
             action: Action::from_index(idx).unwrap_or(Action::North),

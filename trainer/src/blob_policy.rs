@@ -74,6 +74,7 @@ impl Policy for BlobPolicy {
     fn counters(&self) -> PolicyCounters {
         PolicyCounters {
             shield_interventions: u64::from(self.agent.shield_interventions()),
+            shield_collision_blocks: u64::from(self.agent.shield_collision_blocks()),
         }
     }
 }
@@ -109,15 +110,19 @@ mod tests {
         let mut world = World::new(Scenario::load("paper-n7").unwrap());
         let mut shielded = policy();
         let mut bare = policy().with_shield(false);
-        let mut interventions = 0;
+        let (mut interventions, mut blocks) = (0, 0);
         for seed in 0..5 {
             world::eval::run_episode(&mut world, &mut shielded, seed, None);
-            interventions += shielded.counters().shield_interventions;
+            let c = shielded.counters();
+            interventions += c.shield_interventions;
+            blocks += c.shield_collision_blocks;
             world::eval::run_episode(&mut world, &mut bare, seed, None);
             assert_eq!(bare.counters().shield_interventions, 0);
         }
-        // A random network runs into walls and edges; the shield must catch some.
-        assert!(interventions > 0);
+        // A random network runs into walls and edges; the shield must catch
+        // some of each, and a block into a building is one intervention.
+        assert!(blocks > 0);
+        assert!(interventions > blocks, "{interventions} {blocks}");
     }
 
     #[test]

@@ -8,6 +8,7 @@
 
 use runtime::{ActionMask, ActionSet, OBS_LEN};
 use world::eval::training_episode_seed;
+use world::policy::PolicyCounters;
 use world::rng::Rng;
 use world::Scenario;
 
@@ -289,7 +290,10 @@ impl Trainer {
             }
             active.retain(|&j| !envs[j].world.done());
         }
-        let metrics: Vec<_> = envs.iter().map(|e| e.world.tally().metrics(0)).collect();
+        let metrics: Vec<_> = envs
+            .iter()
+            .map(|e| e.world.tally().metrics(PolicyCounters::default()))
+            .collect();
         Validation {
             collision_episodes: metrics.iter().filter(|m| m.collision_steps > 0).count() as u64,
             visible_steps: metrics.iter().map(|m| m.visible_steps as f64).sum::<f64>()
@@ -404,7 +408,7 @@ impl Trainer {
             .iter()
             .enumerate()
             .map(|(i, env)| {
-                let m = env.world.tally().metrics(0);
+                let m = env.world.tally().metrics(PolicyCounters::default());
                 EpisodeRow {
                     episode: base + i as u64,
                     steps: self.env_steps,

@@ -64,9 +64,7 @@ pub fn run_episode(
             });
         }
     }
-    world
-        .tally()
-        .metrics(policy.counters().shield_interventions)
+    world.tally().metrics(policy.counters())
 }
 
 /// Evaluate `policy` for `episodes` episodes whose seeds derive from `seed`.

@@ -1,5 +1,6 @@
 //! Episode metrics: the paper's three, and what they hide.
 
+use crate::policy::PolicyCounters;
 use crate::reward::{RewardBranch, StepFacts};
 
 /// Running counts for one episode, updated by [`crate::World::step`].
@@ -39,8 +40,8 @@ impl EpisodeTally {
         }
     }
 
-    /// The finished episode's metrics.
-    pub fn metrics(&self, shield_interventions: u64) -> EpisodeMetrics {
+    /// The finished episode's metrics, with the policy's own counters.
+    pub fn metrics(&self, counters: PolicyCounters) -> EpisodeMetrics {
         EpisodeMetrics {
             steps: self.steps,
             visible_steps: self.visible_steps,
@@ -54,7 +55,8 @@ impl EpisodeTally {
             occluded_steps: self.occluded_steps,
             longest_loss: self.longest_loss,
             first_sight: self.first_sight,
-            shield_interventions,
+            shield_interventions: counters.shield_interventions,
+            shield_collision_blocks: counters.shield_collision_blocks,
         }
     }
 }
@@ -78,8 +80,10 @@ pub struct EpisodeMetrics {
     pub longest_loss: u32,
     /// Step (1-based) of the first sight, if any.
     pub first_sight: Option<u32>,
-    /// Moves the policy's action shield replaced.
+    /// Moves the policy's action shield replaced, for any hazard.
     pub shield_interventions: u64,
+    /// Of those, the moves into a known building.
+    pub shield_collision_blocks: u64,
 }
 
 /// A mean and the half-width of its 95 % confidence interval.
@@ -150,6 +154,8 @@ pub struct Summary {
     pub first_sight: Stat,
     /// Shield interventions per episode.
     pub shield_interventions: Stat,
+    /// Shield interventions against a move into a building, per episode.
+    pub shield_collision_blocks: Stat,
 }
 
 impl Summary {
@@ -165,7 +171,8 @@ impl Summary {
             occluded_steps: Stat::of(it.clone().map(|e| f64::from(e.occluded_steps))),
             longest_loss: Stat::of(it.clone().map(|e| f64::from(e.longest_loss))),
             first_sight: Stat::of(it.clone().filter_map(|e| e.first_sight.map(f64::from))),
-            shield_interventions: Stat::of(it.map(|e| e.shield_interventions as f64)),
+            shield_interventions: Stat::of(it.clone().map(|e| e.shield_interventions as f64)),
+            shield_collision_blocks: Stat::of(it.map(|e| e.shield_collision_blocks as f64)),
         }
     }
 }
@@ -204,7 +211,7 @@ mod tests {
         ] {
             t.record(&f, 1.0, b);
         }
-        let m = t.metrics(0);
+        let m = t.metrics(PolicyCounters::default());
         assert_eq!((m.steps, m.visible_steps, m.occluded_steps), (7, 2, 1));
         assert_eq!(m.longest_loss, 3);
         assert_eq!(m.first_sight, Some(3));

@@ -805,12 +805,21 @@ impl<'a> Firmware<'a> {
     }
 
     fn send_shield_report(&mut self, time_ms: u32, out: &mut Outbox) {
-        let report = NAMED_VALUE_INT_DATA {
-            time_boot_ms: time_ms,
-            value: i32::try_from(self.agent.shield_interventions()).unwrap_or(i32::MAX),
-            name: wire::SHIELD_VALUE_NAME.into(),
-        };
-        self.send(&report, out);
+        let counts = [
+            (wire::SHIELD_VALUE_NAME, self.agent.shield_interventions()),
+            (
+                wire::SHIELD_BLOCKS_VALUE_NAME,
+                self.agent.shield_collision_blocks(),
+            ),
+        ];
+        for (name, count) in counts {
+            let report = NAMED_VALUE_INT_DATA {
+                time_boot_ms: time_ms,
+                value: i32::try_from(count).unwrap_or(i32::MAX),
+                name: name.into(),
+            };
+            self.send(&report, out);
+        }
     }
 
     fn send_setpoint(&mut self, time_ms: u32, ned: [f32; 3], hold: bool, out: &mut Outbox) {

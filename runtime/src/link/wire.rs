@@ -151,6 +151,10 @@ impl Param {
 /// interventions this flight.
 pub const SHIELD_VALUE_NAME: &str = "TRK_SHIELD";
 
+/// NAMED_VALUE_INT name under which the firmware reports, of those, the moves
+/// it kept out of a known building this flight.
+pub const SHIELD_BLOCKS_VALUE_NAME: &str = "TRK_BLOCKS";
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -184,6 +188,7 @@ mod tests {
         }
         assert_eq!(Param::from_name(b"TRK"), None);
         assert!(SHIELD_VALUE_NAME.len() <= 10);
+        assert!(SHIELD_BLOCKS_VALUE_NAME.len() <= 10);
         assert_eq!(px4::main_mode(px4::custom_mode(px4::MAIN_OFFBOARD, 0)), 6);
     }
 }

@@ -100,6 +100,7 @@ impl Evaluation {
             "avg_longest_loss": s.longest_loss.mean,
             "avg_first_sight": s.first_sight.mean,
             "avg_shield_interventions": s.shield_interventions.mean,
+            "avg_shield_collision_blocks": s.shield_collision_blocks.mean,
             "ci95": {
                 "avg_distance": s.avg_distance_m.ci95,
                 "avg_visible_steps": s.visible_steps.ci95,
@@ -137,6 +138,7 @@ impl Evaluation {
         out += &row("first sight", &s.first_sight, "step");
         if s.shield_interventions.mean > 0.0 {
             out += &row("shield interventions", &s.shield_interventions, "");
+            out += &row("  into a building", &s.shield_collision_blocks, "");
         }
         out += &format!(
             "  {:<22} {:>10} of {}\n",

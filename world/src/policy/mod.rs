@@ -20,8 +20,12 @@ use crate::uav::Action;
 /// Counters a policy may report per episode; all zero unless it says otherwise.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PolicyCounters {
-    /// Moves the action shield replaced because they would collide or leave the arena.
+    /// Moves the action shield replaced, for any hazard (a building, the
+    /// arena's edge, or the altitude band, where `up` at the top level is
+    /// masked although the world would just ignore it).
     pub shield_interventions: u64,
+    /// Of those, the moves that would have entered a known building.
+    pub shield_collision_blocks: u64,
 }
 
 /// A controller that picks one discrete move per tick.
