@@ -1,9 +1,10 @@
 //! One tick of the flight loop: perception in, move out.
 //!
-//! [`Agent`] owns the validated blob, the tracker and the shield switch, and
-//! is what the firmware and the simulator glue call each tick. It is the
-//! whole decide path: `Tracker::update`, `encode`, the integer forward pass,
-//! the shield.
+//! [`Agent`] owns the validated blob, the tracker, the shield switch and the
+//! lost-target sweep, and is what the firmware and the simulator glue call
+//! each tick. It is the whole decide path: `Tracker::update`, `encode`, the
+//! integer forward pass, the shield, and the sweep, which flies instead of
+//! the network once the target has been lost for [`crate::sweep::SWEEP_AFTER_TICKS`].
 
 use crate::action::{Action, ActionMask};
 use crate::blob::Blob;
@@ -11,6 +12,7 @@ use crate::network::QValues;
 use crate::observation::encode;
 use crate::perception::Perception;
 use crate::shield::{hazard, safe_actions, Hazard};
+use crate::sweep::Sweep;
 use crate::tracker::Tracker;
 
 /// What the agent decided at one tick, with what it would have done unshielded.
@@ -24,6 +26,9 @@ pub struct Decision {
     pub shielded: bool,
     /// Whether the shield found no safe move and let `greedy` through.
     pub shield_gave_up: bool,
+    /// Whether the lost-target sweep flew this move instead of the network
+    /// (see [`crate::sweep`]).
+    pub swept: bool,
     /// The quantised Q-values behind the choice.
     pub q: QValues,
 }
@@ -36,6 +41,8 @@ pub struct Agent<'a> {
     shield: bool,
     shield_interventions: u32,
     shield_collision_blocks: u32,
+    sweep_on: bool,
+    sweep: Sweep,
 }
 
 impl<'a> Agent<'a> {
@@ -47,6 +54,8 @@ impl<'a> Agent<'a> {
             shield: true,
             shield_interventions: 0,
             shield_collision_blocks: 0,
+            sweep_on: true,
+            sweep: Sweep::new(),
         }
     }
 
@@ -58,6 +67,17 @@ impl<'a> Agent<'a> {
     /// Whether the shield is on.
     pub fn shield(&self) -> bool {
         self.shield
+    }
+
+    /// Turns the lost-target sweep on (the default) or off.
+    pub fn set_sweep(&mut self, on: bool) {
+        self.sweep_on = on;
+        self.sweep.reset();
+    }
+
+    /// Whether the sweep is on.
+    pub fn sweep(&self) -> bool {
+        self.sweep_on
     }
 
     /// The blob it flies.
@@ -92,6 +112,7 @@ impl<'a> Agent<'a> {
         self.tracker.reset();
         self.shield_interventions = 0;
         self.shield_collision_blocks = 0;
+        self.sweep.reset();
     }
 
     /// Decides this tick's move.
@@ -110,10 +131,27 @@ impl<'a> Agent<'a> {
         let greedy_idx = q.best_in(available).unwrap_or(0);
         let mut idx = greedy_idx;
         let mut shield_gave_up = false;
+        let mut allowed = available;
         if self.shield {
-            match q.best_in(available.intersect(safe_actions(p, set))) {
-                Some(safe) => idx = safe,
+            let safe = available.intersect(safe_actions(p, set));
+            match q.best_in(safe) {
+                Some(best) => {
+                    idx = best;
+                    allowed = safe;
+                }
                 None => shield_gave_up = true,
+            }
+        }
+        if self.sweep_on {
+            if let Some(a) = self.sweep.step(p, &self.tracker, allowed) {
+                return Decision {
+                    action: a,
+                    greedy: Action::from_index(greedy_idx).unwrap_or(Action::North),
+                    shielded: false,
+                    shield_gave_up,
+                    swept: true,
+                    q,
+                };
             }
         }
         let shielded = idx != greedy_idx;
@@ -129,6 +167,7 @@ impl<'a> Agent<'a> {
             greedy: Action::from_index(greedy_idx).unwrap_or(Action::North),
             shielded,
             shield_gave_up,
+            swept: false,
             q,
         }
     }

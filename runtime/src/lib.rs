@@ -85,6 +85,7 @@ pub mod observation;
 pub mod perception;
 pub mod quant;
 pub mod shield;
+pub mod sweep;
 pub mod tracker;
 pub mod wire;
 
@@ -102,4 +103,5 @@ pub use limits::{DEFAULT_HIDDEN, K_NEAREST, MAX_ACTIONS, MAX_LAYERS, MAX_OBSTACL
 pub use network::QValues;
 pub use observation::{encode, Observation, FEATURE_NAMES, OBS_LEN, OBS_SPEC_ID};
 pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
+pub use sweep::Sweep;
 pub use tracker::Tracker;

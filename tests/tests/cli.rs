@@ -271,3 +271,46 @@ fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
     ]);
     assert!(err.contains("6 moves") && err.contains("offers 7"), "{err}");
 }
+
+#[test]
+fn eval_can_fly_a_blob_without_the_sweep_and_says_which() {
+    let golden = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../runtime/tests/data/golden.tfdqn"
+    );
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
+            "eval",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            golden,
+            "--episodes",
+            "2",
+            "--json",
+            "-",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        serde_json::from_str(&tfdqn_ok(&args)).unwrap()
+    };
+    let on = run(&[]);
+    let off = run(&["--no-sweep"]);
+    assert_eq!(on["sweep"], true);
+    assert_eq!(off["sweep"], false);
+    // Random weights lose the target; the sweep changes the flight.
+    assert_ne!(
+        on["per_episode"]["visible_steps"], off["per_episode"]["visible_steps"],
+        "{on}\n{off}"
+    );
+    let err = tfdqn_err(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--no-sweep",
+        "--quiet",
+    ]);
+    assert!(err.contains("needs a .tfdqn policy"), "{err}");
+}

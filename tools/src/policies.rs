@@ -11,6 +11,20 @@ pub const BASELINES: [&str; 4] = ["random", "greedy", "lookahead", "oracle"];
 /// controller), or a path to a `.tfdqn` blob (flown through the runtime's
 /// integer path).
 pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
+    from_arg_with(arg, scenario, seed, true)
+}
+
+/// [`from_arg`], with the runtime's lost-target sweep on or off; off is only
+/// meaningful for a `.tfdqn` blob, and an error for anything else.
+pub fn from_arg_with(
+    arg: &str,
+    scenario: &Scenario,
+    seed: u64,
+    sweep: bool,
+) -> anyhow::Result<Box<dyn Policy>> {
+    if !sweep && !arg.ends_with(".tfdqn") {
+        bail!("the sweep is part of the runtime's agent: turning it off needs a .tfdqn policy, not `{arg}`");
+    }
     match arg {
         "random" => Ok(Box::new(RandomPolicy::new(seed))),
         "greedy" => Ok(Box::new(Greedy::new())),
@@ -33,7 +47,7 @@ pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box
                     scenario.name
                 );
             }
-            Ok(Box::new(policy))
+            Ok(Box::new(policy.with_sweep(sweep)))
         }
         other => bail!(
             "unknown policy `{other}`: give one of {} or a path to a .tfdqn file",

@@ -41,6 +41,12 @@ impl BlobPolicy {
         })
     }
 
+    /// Turns the lost-target sweep on (the default) or off.
+    pub fn with_sweep(mut self, on: bool) -> BlobPolicy {
+        self.agent.set_sweep(on);
+        self
+    }
+
     /// Turns the action shield on (the default) or off.
     pub fn with_shield(mut self, on: bool) -> BlobPolicy {
         self.agent.set_shield(on);

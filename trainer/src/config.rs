@@ -90,6 +90,11 @@ pub struct Config {
     pub search_t_nv: u32,
     /// Apply the runtime's action shield while training (the flown agent applies it).
     pub shield: bool,
+    /// Let the runtime's lost-target sweep fly once the target has been lost
+    /// for `runtime::sweep::SWEEP_AFTER_TICKS`, as the flown agent does
+    /// (configs written before it existed read as on).
+    #[serde(default = "default_sweep")]
+    pub sweep: bool,
     /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
     pub checkpoint_every: u64,
     /// Save the replay buffer in checkpoints (exact resume; larger files).
@@ -118,6 +123,10 @@ pub struct Config {
 
 fn default_select_episodes() -> u64 {
     50
+}
+
+fn default_sweep() -> bool {
+    true
 }
 
 impl Config {
@@ -159,6 +168,7 @@ impl Config {
             search_p: 0.0,
             search_t_nv: 5,
             shield: true,
+            sweep: true,
             checkpoint_every: 50_000,
             save_replay: false,
             eval_episodes: 100,

@@ -179,7 +179,9 @@ impl Trainer {
         );
         let target = online.clone();
         let adam = Adam::new(&online);
-        let envs = (0..cfg.n_envs).map(|_| Env::new(&scenario)).collect();
+        let envs = (0..cfg.n_envs)
+            .map(|_| Env::new(&scenario).with_sweep(cfg.sweep))
+            .collect();
         Ok(Trainer {
             replay: Replay::new(cfg.buffer_size, cfg.prioritized),
             explore_rng: Rng::new(world::rng::derive_seed(cfg.seed, stream::EXPLORE)),
@@ -268,7 +270,9 @@ impl Trainer {
     pub fn validate(&self) -> Validation {
         let n = self.cfg.select_episodes as usize;
         let n_actions = self.set.len();
-        let mut envs: Vec<Env> = (0..n).map(|_| Env::new(&self.scenario)).collect();
+        let mut envs: Vec<Env> = (0..n)
+            .map(|_| Env::new(&self.scenario).with_sweep(self.cfg.sweep))
+            .collect();
         for (k, env) in envs.iter_mut().enumerate() {
             env.reset(
                 world::eval::eval_episode_seed(VALIDATION_SEED, k as u64),
@@ -285,7 +289,8 @@ impl Trainer {
             let q = self.online.q_values(&x, active.len());
             for (row, &j) in active.iter().enumerate() {
                 let env = &mut envs[j];
-                let a = masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask);
+                let a = env
+                    .flown(|| masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask));
                 env.step(a, true);
             }
             active.retain(|&j| !envs[j].world.done());
@@ -347,6 +352,9 @@ impl Trainer {
                 } else {
                     masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask)
                 };
+                // Exploration draws the same numbers either way, so turning
+                // the sweep off changes nothing else.
+                let a = env.forced.unwrap_or(a);
                 let prev = env.obs;
                 let o = env.step(a, shield);
                 let terminal = o.done && env.world.tick() < t_max;

@@ -4,10 +4,13 @@
 //! Per tick and world this mirrors `runtime::Agent::step`: the world's
 //! `Sensed` becomes a runtime `Perception`, the `Tracker` is updated *before*
 //! `encode`, and the shield's mask (`safe_actions`, minus `hold` where the
-//! vehicle has none) is the set of moves the policy may choose from. The
-//! network therefore trains on the very observations and choices it flies.
+//! vehicle has none) is the set of moves the policy may choose from. Once the
+//! target has been lost long enough the agent's sweep flies instead of the
+//! network; `forced` holds its move, computed by the runtime's own
+//! `Sweep`. The network therefore trains on the very observations and
+//! choices it flies.
 
-use runtime::{encode, ActionMask, ActionSet, Tracker, OBS_LEN};
+use runtime::{encode, ActionMask, ActionSet, Sweep, Tracker, OBS_LEN};
 use world::{Action, Scenario, World};
 
 use crate::perception::perceive;
@@ -23,6 +26,13 @@ pub struct Env {
     pub obs: [f32; OBS_LEN],
     /// The moves the policy may take now (shield applied if on).
     pub mask: ActionMask,
+    /// Whether the lost-target sweep flies, as in the agent (on unless the
+    /// config turns it off).
+    pub sweep_on: bool,
+    /// The sweep's memory (reset with the world).
+    pub sweep: Sweep,
+    /// The sweep's move this tick, if it flies instead of the network.
+    pub forced: Option<usize>,
 }
 
 /// The action set a scenario's UAV offers.
@@ -42,15 +52,27 @@ impl Env {
             tracker: Tracker::new(),
             obs: [0.0; OBS_LEN],
             mask: ActionMask::NONE,
+            sweep_on: true,
+            sweep: Sweep::new(),
+            forced: None,
         };
         e.observe(true);
         e
+    }
+
+    /// The same, with the sweep on or off.
+    pub fn with_sweep(mut self, on: bool) -> Env {
+        self.sweep_on = on;
+        self.sweep.reset();
+        self.observe(true);
+        self
     }
 
     /// Start an episode from `seed`.
     pub fn reset(&mut self, seed: u64, shield: bool) {
         self.world.reset(seed);
         self.tracker.reset();
+        self.sweep.reset();
         self.observe(shield);
     }
 
@@ -72,6 +94,19 @@ impl Env {
                 self.mask = safe;
             }
         }
+        self.forced = if self.sweep_on {
+            self.sweep
+                .step(&p, &self.tracker, self.mask)
+                .map(|a| a.index())
+        } else {
+            None
+        };
+    }
+
+    /// The move flown now: the sweep's if it flies, else `choose()`, the
+    /// policy's pick.
+    pub fn flown(&self, choose: impl FnOnce() -> usize) -> usize {
+        self.forced.unwrap_or_else(choose)
     }
 
     /// Take `action` and observe the result; returns the world's outcome.
@@ -102,4 +137,50 @@ pub fn random_in(mask: ActionMask, n_actions: usize, r: u64) -> usize {
         return (r % n_actions.max(1) as u64) as usize;
     }
     allowed[(r % allowed.len() as u64) as usize]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use runtime::build::{default_blob, DEFAULT_SEED};
+    use runtime::{Agent, Blob};
+
+    #[test]
+    fn the_sweep_flies_here_exactly_as_in_the_agent() {
+        // Drive one world with the flown agent's moves and check, tick by
+        // tick, that the environment's mask and sweep agree with the agent.
+        let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+        let mut agent = Agent::new(Blob::load(&bytes).unwrap());
+        let mut env = Env::new(&Scenario::load("paper-n3").unwrap());
+        let mut swept = 0;
+        for seed in 0..4 {
+            env.reset(seed, true);
+            agent.reset();
+            while !env.world.done() {
+                let d = agent.step(&perceive(&env.world.sense()));
+                assert_eq!(
+                    d.swept,
+                    env.forced.is_some(),
+                    "seed {seed} tick {}",
+                    env.world.tick()
+                );
+                assert!(env.mask.contains(d.action.index()), "seed {seed}");
+                if let Some(f) = env.forced {
+                    assert_eq!(f, d.action.index(), "seed {seed} tick {}", env.world.tick());
+                    swept += 1;
+                }
+                env.step(d.action.index(), true);
+            }
+        }
+        // Random weights lose the target, so the sweep must have flown.
+        assert!(swept > 100, "{swept}");
+
+        // Off, it never flies.
+        let mut env = Env::new(&Scenario::load("paper-n3").unwrap()).with_sweep(false);
+        env.reset(0, true);
+        while !env.world.done() {
+            assert_eq!(env.forced, None);
+            env.step(0, true);
+        }
+    }
 }

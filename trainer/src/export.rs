@@ -81,7 +81,7 @@ pub fn calibration_states(
                 masks.push(env.mask);
             }
             let q = net.q_values(&env.obs, 1);
-            let a = masked_argmax(&q[..n_actions], env.mask);
+            let a = env.flown(|| masked_argmax(&q[..n_actions], env.mask));
             env.step(a, true);
         }
     }

@@ -7,7 +7,9 @@ use runtime::{Agent, Arena, Blob, Obstacle, Perception, VehicleSpec};
 static POLICY: &[u8] = include_bytes!("../../tests/data/golden.tfdqn");
 
 /// Loads the blob and flies one tick from `(x, y, alt)` with the target at
-/// `(dx, dy)`; returns the action index, or 255 if the blob is refused.
+/// `(dx, dy)`, then one tick long after with the target lost, so that the
+/// lost-target sweep flies too; returns that last action index, or 255 if
+/// the blob is refused.
 pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
     let Ok(blob) = Blob::load(POLICY) else {
         return 255;
@@ -29,5 +31,12 @@ pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
         return 254;
     }
     let mut agent = Agent::new(blob);
-    agent.step(&p).action.index() as u8
+    let seen = agent.step(&p);
+    p.tick += runtime::sweep::SWEEP_AFTER_TICKS + 1;
+    p.target_from_uav_m = None;
+    let lost = agent.step(&p);
+    if seen.swept || !lost.swept {
+        return 253;
+    }
+    lost.action.index() as u8
 }

@@ -29,6 +29,10 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Fly a `.tfdqn` policy without the runtime's lost-target sweep (for
+    /// comparison, or for a run trained with `sweep = false`).
+    #[arg(long)]
+    pub no_sweep: bool,
 }
 
 /// The outcome of one evaluation.
@@ -41,6 +45,9 @@ pub struct Evaluation {
     pub episodes: Vec<EpisodeMetrics>,
     /// The seed.
     pub seed: u64,
+    /// Whether a blob flew with the runtime's lost-target sweep; `None` for
+    /// the baselines, which have no such switch.
+    pub sweep: Option<bool>,
 }
 
 /// Evaluate a policy argument on a scenario argument.
@@ -51,9 +58,21 @@ pub fn evaluate(
     seed: u64,
     quiet: bool,
 ) -> anyhow::Result<Evaluation> {
+    evaluate_with(scenario_arg, policy_arg, episodes, seed, quiet, true)
+}
+
+/// [`evaluate`], with the runtime's lost-target sweep on or off.
+pub fn evaluate_with(
+    scenario_arg: &str,
+    policy_arg: &str,
+    episodes: u64,
+    seed: u64,
+    quiet: bool,
+    sweep: bool,
+) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(scenario_arg)?;
-    let mut policy = policies::from_arg(policy_arg, &scenario, seed)?;
+    let mut policy = policies::from_arg_with(policy_arg, &scenario, seed, sweep)?;
     let mut world = World::new(scenario.clone());
     let bar = output::progress(
         episodes,
@@ -69,6 +88,7 @@ pub fn evaluate(
         policy: policy.name(),
         episodes: eps,
         seed,
+        sweep: policy_arg.ends_with(".tfdqn").then_some(sweep),
     })
 }
 
@@ -91,6 +111,7 @@ impl Evaluation {
             "policy": self.policy,
             "episodes": s.episodes,
             "seed": self.seed,
+            "sweep": self.sweep,
             "t_max": self.scenario.t_max,
             "avg_distance": s.avg_distance_m.mean,
             "avg_visible_steps": s.visible_steps.mean,
@@ -112,6 +133,12 @@ impl Evaluation {
                 "avg_distance": stat_json(&s.avg_distance_m),
                 "visible_steps": stat_json(&s.visible_steps),
                 "reward": stat_json(&s.reward),
+            },
+            // Means hide how a policy fails: one lost target costs hundreds of steps.
+            "per_episode": {
+                "visible_steps": self.episodes.iter().map(|e| e.visible_steps).collect::<Vec<_>>(),
+                "longest_loss": self.episodes.iter().map(|e| e.longest_loss).collect::<Vec<_>>(),
+                "collided": self.episodes.iter().map(|e| e.collision_steps > 0).collect::<Vec<_>>(),
             },
         })
     }
@@ -150,12 +177,13 @@ impl Evaluation {
 
 /// Run `tfdqn eval`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let e = evaluate(
+    let e = evaluate_with(
         &args.scenario,
         &args.policy,
         args.episodes,
         args.seed,
         args.quiet,
+        !args.no_sweep,
     )?;
     match args.json.as_deref() {
         Some("-") => output::write_json("-", &e.to_json())?,

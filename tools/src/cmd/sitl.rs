@@ -291,6 +291,8 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         policy: "sitl firmware".into(),
         episodes: report.episodes,
         seed: a.seed,
+        // The firmware's agent always sweeps.
+        sweep: Some(true),
     };
     print!("{}", e.table());
     println!("{}", vehicle_stats_line(&report.counters));
@@ -352,6 +354,8 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
         policy: name,
         episodes: report.episodes.clone(),
         seed: a.seed,
+        // The firmware's agent always sweeps.
+        sweep: Some(true),
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);
