@@ -199,6 +199,9 @@ impl Config {
             explore_p_sat: 0.1,
             search_p: 0.9,
             search_t_nv: 5,
+            // The paper's agent has no search of its own; its blob is
+            // evaluated with `--no-sweep` to match.
+            sweep: false,
             ..Config::default_preset()
         }
     }
