@@ -16,7 +16,8 @@
 //!    footprint covers;
 //! 3. visit the grid's waypoints back and forth in boustrophedon order, a
 //!    waypoint counting as reached once the footprint covers its whole cell,
-//!    or given up when a building keeps the vehicle from it.
+//!    or given up when a building keeps the vehicle from it too long; a
+//!    building in the way is passed on one side, chosen once per leg.
 //!
 //! It only ever picks among the moves it is allowed (the shield's), and hands
 //! control back to the network at the first sighting. Like the rest of the
@@ -49,6 +50,9 @@ struct Leg {
     forward: bool,
     /// Ticks spent on this leg.
     ticks: u16,
+    /// The way round a building that blocks the straight line, once chosen
+    /// kept for the leg, so that the vehicle does not step back and forth.
+    detour: Option<Action>,
 }
 
 /// The sweep's memory. Call [`Sweep::step`] once per tick, after the
@@ -129,6 +133,7 @@ impl Leg {
     /// The next waypoint, turning back at either end of the order.
     fn advance(&mut self, len: u8) {
         self.ticks = 0;
+        self.detour = None;
         if len <= 1 {
             return;
         }
@@ -156,6 +161,17 @@ fn guess(p: &Perception, tracker: &Tracker) -> [f32; 2] {
             [s.pos_m[0] + v[0] * dt, s.pos_m[1] + v[1] * dt]
         }
         _ => [p.uav_m[0], p.uav_m[1]],
+    }
+}
+
+/// The horizontal move back the other way.
+fn opposite(a: Action) -> Action {
+    match a {
+        Action::North => Action::South,
+        Action::South => Action::North,
+        Action::East => Action::West,
+        Action::West => Action::East,
+        other => other,
     }
 }
 
@@ -195,6 +211,7 @@ impl Sweep {
             index: grid.nearest(guess(p, tracker)),
             forward: true,
             ticks: 0,
+            detour: None,
         });
 
         // Reached once the top-level footprint covers the waypoint's whole
@@ -233,19 +250,33 @@ impl Sweep {
         } else {
             Action::South
         };
-        let (first, second) = if libm::fabsf(d[0]) >= libm::fabsf(d[1]) {
+        let ((first, first_d), (second, second_d)) = if libm::fabsf(d[0]) >= libm::fabsf(d[1]) {
             ((toward_x, d[0]), (toward_y, d[1]))
         } else {
             ((toward_y, d[1]), (toward_x, d[0]))
         };
+        let ok = |a: Action| allowed.contains(a.index());
+        let needed = |dist: f32| libm::fabsf(dist) >= 0.5 * step;
+        if needed(first_d) && !ok(first) {
+            // A building in the way: go round it along the other axis, on the
+            // side chosen the first time (toward the waypoint if possible).
+            let side = [leg.detour, Some(second), Some(opposite(second))]
+                .into_iter()
+                .flatten()
+                .find(|a| ok(*a));
+            leg.detour = side.or(leg.detour);
+            if side.is_some() {
+                return side;
+            }
+        }
         // Toward the waypoint along either axis that still needs it, then
-        // any other horizontal move to get round a building.
-        [first, second]
+        // any other horizontal move.
+        [(first, first_d), (second, second_d)]
             .into_iter()
-            .filter(|(_, dist)| libm::fabsf(*dist) >= 0.5 * step)
+            .filter(|(_, dist)| needed(*dist))
             .map(|(a, _)| a)
             .chain([Action::North, Action::East, Action::South, Action::West])
-            .find(|a| allowed.contains(a.index()))
+            .find(|a| ok(*a))
     }
 }
 
@@ -342,6 +373,37 @@ mod tests {
         assert!(path
             .iter()
             .all(|u| (-10.0..=110.0).contains(&u[0]) && (-10.0..=110.0).contains(&u[1])));
+    }
+
+    #[test]
+    fn it_goes_round_a_tower_instead_of_stepping_back_and_forth() {
+        // A tower taller than the ceiling stands between the vehicle and the
+        // waypoint it is flying to; flown with the shield's mask, the sweep
+        // must get past it and never revisit a cell twice in a row.
+        use crate::perception::Obstacle;
+        use crate::shield::safe_actions;
+        let (mut sweep, tracker) = (Sweep::new(), Tracker::new());
+        let mut uav = [98.0f32, 84.0, 40.0];
+        let tower = Obstacle::new(70.0, 85.0, 7.0, 50.0);
+        let mut path = Vec::new();
+        for t in SWEEP_AFTER_TICKS..SWEEP_AFTER_TICKS + 60 {
+            let mut p = at(t, uav);
+            p.push_obstacle(tower).unwrap();
+            let a = sweep
+                .step(&p, &tracker, safe_actions(&p, ActionSet::Paper))
+                .expect("a safe move");
+            let (dx, dy) = a.horizontal();
+            uav = [uav[0] + dx * 2.0, uav[1] + dy * 2.0, 40.0];
+            path.push(uav);
+        }
+        assert!(
+            path.windows(3).all(|w| w[0] != w[2]),
+            "back and forth: {path:?}"
+        );
+        assert!(
+            path.iter().any(|u| u[0] < 62.0),
+            "never got past the tower: {path:?}"
+        );
     }
 
     #[test]
