@@ -60,6 +60,8 @@ fn train_writes_a_run_folder_and_a_flyable_blob() {
     let eval: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
     assert_eq!(eval["episodes"], 2);
+    // Trained without the sweep (the default), it is evaluated as it flies: with it.
+    assert_eq!(eval["sweep"], true);
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("export.json")).unwrap()).unwrap();
     let agreement = report["report"]["agreement"].as_f64().unwrap();

@@ -90,10 +90,11 @@ pub struct Config {
     pub search_t_nv: u32,
     /// Apply the runtime's action shield while training (the flown agent applies it).
     pub shield: bool,
-    /// Let the runtime's lost-target sweep fly once the target has been lost
-    /// for `runtime::sweep::SWEEP_AFTER_TICKS`, as the flown agent does
-    /// (configs written before it existed read as on).
-    #[serde(default = "default_sweep")]
+    /// Let the runtime's lost-target sweep fly in training episodes,
+    /// validation and calibration once the target has been lost for
+    /// `runtime::sweep::SWEEP_AFTER_TICKS`. The exported blob flies with it
+    /// either way; off measured as well or better (docs/training.md).
+    #[serde(default)]
     pub sweep: bool,
     /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
     pub checkpoint_every: u64,
@@ -123,10 +124,6 @@ pub struct Config {
 
 fn default_select_episodes() -> u64 {
     50
-}
-
-fn default_sweep() -> bool {
-    true
 }
 
 impl Config {
@@ -168,7 +165,7 @@ impl Config {
             search_p: 0.0,
             search_t_nv: 5,
             shield: true,
-            sweep: true,
+            sweep: false,
             checkpoint_every: 50_000,
             save_replay: false,
             eval_episodes: 100,
@@ -199,9 +196,6 @@ impl Config {
             explore_p_sat: 0.1,
             search_p: 0.9,
             search_t_nv: 5,
-            // The paper's agent has no search of its own; its blob is
-            // evaluated with `--no-sweep` to match.
-            sweep: false,
             ..Config::default_preset()
         }
     }

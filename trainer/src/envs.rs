@@ -4,11 +4,12 @@
 //! Per tick and world this mirrors `runtime::Agent::step`: the world's
 //! `Sensed` becomes a runtime `Perception`, the `Tracker` is updated *before*
 //! `encode`, and the shield's mask (`safe_actions`, minus `hold` where the
-//! vehicle has none) is the set of moves the policy may choose from. Once the
-//! target has been lost long enough the agent's sweep flies instead of the
-//! network; `forced` holds its move, computed by the runtime's own
-//! `Sweep`. The network therefore trains on the very observations and
-//! choices it flies.
+//! vehicle has none) is the set of moves the policy may choose from. The
+//! network therefore trains on the very observations and choices it flies.
+//! In flight the agent's lost-target sweep takes over after a long loss;
+//! with `sweep_on` an environment does the same (`forced` holds the move of
+//! the runtime's own `Sweep`), and without it (the trainer's default) the
+//! network flies those ticks itself.
 
 use runtime::{encode, ActionMask, ActionSet, Sweep, Tracker, OBS_LEN};
 use world::{Action, Scenario, World};
@@ -26,8 +27,8 @@ pub struct Env {
     pub obs: [f32; OBS_LEN],
     /// The moves the policy may take now (shield applied if on).
     pub mask: ActionMask,
-    /// Whether the lost-target sweep flies, as in the agent (on unless the
-    /// config turns it off).
+    /// Whether the lost-target sweep flies, as in the agent (on for a bare
+    /// `Env::new`; the trainer sets its config's `sweep`).
     pub sweep_on: bool,
     /// The sweep's memory (reset with the world).
     pub sweep: Sweep,

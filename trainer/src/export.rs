@@ -58,15 +58,16 @@ pub struct AgreementReport {
     pub passed: bool,
 }
 
-/// Observations of greedy shielded rollouts of `net` on `scenario`, and the
-/// moves the agent may take in each: every `stride`-th tick until `n` are
-/// collected.
+/// Observations of greedy shielded rollouts of `net` on `scenario`, with the
+/// lost-target sweep if `sweep` (as the run trained), and the moves the agent
+/// may take in each: every `stride`-th tick until `n` are collected.
 pub fn calibration_states(
     net: &QNet,
     scenario: &Scenario,
     n: usize,
+    sweep: bool,
 ) -> (Vec<Observation>, Vec<ActionMask>) {
-    let mut env = Env::new(scenario);
+    let mut env = Env::new(scenario).with_sweep(sweep);
     let n_actions = action_set(scenario).len();
     let stride = 4;
     let mut out = Vec::with_capacity(n);

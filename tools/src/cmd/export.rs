@@ -65,6 +65,7 @@ pub fn export(
         &policy,
         &scenario,
         states.unwrap_or(loaded.config.calibration_states),
+        loaded.config.sweep,
     );
     let meta = BlobMetadata::new(
         &loaded.config.scenario,

@@ -286,13 +286,13 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
         None,
         a.allow_low_agreement,
     )?;
-    let e = eval::evaluate_with(
+    // The blob flies as the firmware flies it, with the sweep, however it trained.
+    let e = eval::evaluate(
         &config.scenario,
         &blob.display().to_string(),
         config.eval_episodes,
         0,
         a.quiet,
-        config.sweep,
     )?;
     output::write_json(&dir.join("eval.json").display().to_string(), &e.to_json())?;
     Ok(Trained {
