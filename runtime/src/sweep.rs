@@ -186,7 +186,8 @@ impl Sweep {
         *self = Sweep::new();
     }
 
-    /// Whether the sweep flew the last tick.
+    /// Whether the sweep is in charge: the target was lost long enough at
+    /// the last step (it may still have found no allowed move to fly).
     pub fn active(&self) -> bool {
         self.leg.is_some()
     }
