@@ -27,7 +27,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.scenario, args.episodes, args.seed
     );
     println!(
-        "{:<12} {:>16} {:>14} {:>12} {:>11}",
+        "{:<24} {:>16} {:>14} {:>12} {:>11}",
         "policy", "visible steps", "distance m", "reward", "collisions"
     );
     // The shipped, trained policy for the scenario (flown through the runtime's integer path), if there is one.
@@ -44,7 +44,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let e = eval::evaluate(&args.scenario, policy, args.episodes, args.seed, args.quiet)?;
         let s = e.summary();
         println!(
-            "{:<12} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}",
+            "{:<24} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}",
             policy,
             s.visible_steps.mean,
             s.visible_steps.ci95,
@@ -56,7 +56,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     println!(
-        "{:<12} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
+        "{:<24} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
         "TF-DQN paper", 205.4, 24.6, 160.4
     );
     fly_in_sitl(args, &shipped)?;
