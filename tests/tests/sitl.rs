@@ -15,8 +15,13 @@ fn policy() -> String {
 #[test]
 fn lockstep_sitl_gives_exactly_eval_s_metrics() {
     let policy = policy();
-    for (scenario, seed) in [("paper-n3", "5"), ("paper-n5", "9")] {
-        let common = [
+    // The network alone too: the switch reaches the firmware's agent.
+    for (scenario, seed, sweep) in [
+        ("paper-n3", "5", true),
+        ("paper-n5", "9", true),
+        ("paper-n3", "5", false),
+    ] {
+        let mut common = vec![
             "--scenario",
             scenario,
             "--policy",
@@ -28,11 +33,15 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
             "--json",
             "-",
         ];
+        if !sweep {
+            common.push("--no-sweep");
+        }
         let eval = json(&[&["eval", "--quiet"][..], &common[..]].concat());
         let sitl = json(&[&["sitl", "run", "--lockstep"][..], &common[..]].concat());
+        assert_eq!(eval["sweep"], sweep);
         let eval = eval.as_object().unwrap();
         for (key, want) in eval {
-            assert_eq!(&sitl[key], want, "{scenario}: field `{key}`");
+            assert_eq!(&sitl[key], want, "{scenario}, sweep {sweep}: field `{key}`");
         }
         let link = &sitl["sitl"];
         let ticks = link["ticks"].as_u64().unwrap();

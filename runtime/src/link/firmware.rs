@@ -64,6 +64,9 @@ pub struct FirmwareConfig {
     /// Vehicle time to stream setpoints before asking for offboard (PX4
     /// wants more than one second).
     pub offboard_stream_ms: u32,
+    /// Whether the agent's lost-target sweep flies (on by default; off only
+    /// to compare with the network alone).
+    pub sweep: bool,
 }
 
 impl Default for FirmwareConfig {
@@ -74,6 +77,7 @@ impl Default for FirmwareConfig {
             heartbeat_ms: 1000,
             hold_resend_ms: 100,
             offboard_stream_ms: 1100,
+            sweep: true,
         }
     }
 }
@@ -197,8 +201,10 @@ pub struct Firmware<'a> {
 }
 
 impl<'a> Firmware<'a> {
-    /// A firmware flying `agent`, speaking as system 1, component 191.
-    pub fn new(agent: Agent<'a>, cfg: FirmwareConfig) -> Firmware<'a> {
+    /// A firmware flying `agent`, speaking as system 1, component 191. The
+    /// agent's sweep is switched as `cfg.sweep` says.
+    pub fn new(mut agent: Agent<'a>, cfg: FirmwareConfig) -> Firmware<'a> {
+        agent.set_sweep(cfg.sweep);
         Firmware {
             cfg,
             agent,

@@ -115,6 +115,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
         json: None,
         max_s: 600.0,
         quiet: true,
+        no_sweep: false,
     };
     crate::cmd::sitl::run(&crate::cmd::sitl::Command::Run(run))
 }

@@ -110,6 +110,9 @@ pub struct FirmwareArgs {
     /// Give up after this many wall seconds.
     #[arg(long, default_value_t = 3600.0)]
     pub max_s: f64,
+    /// Fly without the runtime's lost-target sweep (as `eval --no-sweep`).
+    #[arg(long)]
+    pub no_sweep: bool,
 }
 
 /// Arguments of `tfdqn sitl run`.
@@ -165,6 +168,9 @@ pub struct RunArgs {
     /// No per-episode lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Fly without the runtime's lost-target sweep (as `eval --no-sweep`).
+    #[arg(long)]
+    pub no_sweep: bool,
 }
 
 impl RunArgs {
@@ -291,8 +297,8 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         policy: "sitl firmware".into(),
         episodes: report.episodes,
         seed: a.seed,
-        // The firmware's agent always sweeps.
-        sweep: Some(true),
+        // The firmware is another process: whether it sweeps is its own affair.
+        sweep: None,
     };
     print!("{}", e.table());
     println!("{}", vehicle_stats_line(&report.counters));
@@ -310,7 +316,10 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         &bytes,
         a.bind,
         a.connect,
-        FirmwareConfig::default(),
+        FirmwareConfig {
+            sweep: !a.no_sweep,
+            ..FirmwareConfig::default()
+        },
         &stop,
         wall_limit(a.max_s)?,
     )?;
@@ -342,6 +351,7 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
     cfg.tick_ms = tick_ms;
     cfg.faults = a.faults()?;
     cfg.wall_limit = wall_limit(a.max_s)?;
+    cfg.firmware.sweep = !a.no_sweep;
     let to_stdout = a.json.as_deref() == Some("-");
     let verbose = !a.quiet && !to_stdout;
     let report = session::run_with(cfg.clone(), |k, m| {
@@ -354,8 +364,7 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
         policy: name,
         episodes: report.episodes.clone(),
         seed: a.seed,
-        // The firmware's agent always sweeps.
-        sweep: Some(true),
+        sweep: Some(cfg.firmware.sweep),
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);
