@@ -129,6 +129,7 @@ impl<'a> Agent<'a> {
             available = available.without(Action::Hold);
         }
         let greedy_idx = q.best_in(available).unwrap_or(0);
+        let greedy = Action::from_index(greedy_idx).unwrap_or(Action::North);
         let mut idx = greedy_idx;
         let mut shield_gave_up = false;
         let mut allowed = available;
@@ -146,7 +147,7 @@ impl<'a> Agent<'a> {
             if let Some(a) = self.sweep.step(p, &self.tracker, allowed) {
                 return Decision {
                     action: a,
-                    greedy: Action::from_index(greedy_idx).unwrap_or(Action::North),
+                    greedy,
                     shielded: false,
                     shield_gave_up,
                     swept: true,
@@ -157,14 +158,13 @@ impl<'a> Agent<'a> {
         let shielded = idx != greedy_idx;
         if shielded {
             self.shield_interventions = self.shield_interventions.saturating_add(1);
-            let greedy = Action::from_index(greedy_idx).unwrap_or(Action::North);
             if hazard(p, greedy) == Some(Hazard::Collision) {
                 self.shield_collision_blocks = self.shield_collision_blocks.saturating_add(1);
             }
         }
         Decision {
             action: Action::from_index(idx).unwrap_or(Action::North),
-            greedy: Action::from_index(greedy_idx).unwrap_or(Action::North),
+            greedy,
             shielded,
             shield_gave_up,
             swept: false,

@@ -206,31 +206,39 @@ fn demo_runs() {
     }
 }
 
-#[test]
-fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
-    let golden = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../runtime/tests/data/golden.tfdqn"
-    );
-    let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
+/// The runtime's golden blob, a random-weights six-move policy.
+const GOLDEN: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../runtime/tests/data/golden.tfdqn"
+);
+
+/// `tfdqn eval` of the golden blob on two paper-n3 episodes, as JSON.
+fn eval_golden(extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
         "eval",
         "--scenario",
         "paper-n3",
         "--policy",
-        golden,
+        GOLDEN,
         "--episodes",
         "2",
         "--json",
         "-",
         "--quiet",
-    ]))
-    .unwrap();
+    ];
+    args.extend_from_slice(extra);
+    serde_json::from_str(&tfdqn_ok(&args)).unwrap()
+}
+
+#[test]
+fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
+    let v = eval_golden(&[]);
     assert_eq!(v["policy"], "golden.tfdqn");
     assert_eq!(v["episodes"], 2);
 
     let dir = scratch_dir("corrupt_blob");
     let bad = dir.join("corrupt.tfdqn");
-    let mut bytes = std::fs::read(golden).unwrap();
+    let mut bytes = std::fs::read(GOLDEN).unwrap();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x10;
     std::fs::write(&bad, &bytes).unwrap();
@@ -265,7 +273,7 @@ fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
         "--scenario",
         hold.to_str().unwrap(),
         "--policy",
-        golden,
+        GOLDEN,
         "--episodes",
         "1",
     ]);
@@ -274,28 +282,8 @@ fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
 
 #[test]
 fn eval_can_fly_a_blob_without_the_sweep_and_says_which() {
-    let golden = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../runtime/tests/data/golden.tfdqn"
-    );
-    let run = |extra: &[&str]| -> serde_json::Value {
-        let mut args = vec![
-            "eval",
-            "--scenario",
-            "paper-n3",
-            "--policy",
-            golden,
-            "--episodes",
-            "2",
-            "--json",
-            "-",
-            "--quiet",
-        ];
-        args.extend_from_slice(extra);
-        serde_json::from_str(&tfdqn_ok(&args)).unwrap()
-    };
-    let on = run(&[]);
-    let off = run(&["--no-sweep"]);
+    let on = eval_golden(&[]);
+    let off = eval_golden(&["--no-sweep"]);
     assert_eq!(on["sweep"], true);
     assert_eq!(off["sweep"], false);
     // Random weights lose the target; the sweep changes the flight.

@@ -7,6 +7,11 @@ use world::Scenario;
 /// The names `--policy` accepts besides a `.tfdqn` path.
 pub const BASELINES: [&str; 4] = ["random", "greedy", "lookahead", "oracle"];
 
+/// Whether `arg` names a `.tfdqn` blob rather than a baseline.
+pub fn is_blob(arg: &str) -> bool {
+    arg.ends_with(".tfdqn")
+}
+
 /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling, not a
 /// controller), or a path to a `.tfdqn` blob (flown through the runtime's
 /// integer path).
@@ -22,7 +27,7 @@ pub fn from_arg_with(
     seed: u64,
     sweep: bool,
 ) -> anyhow::Result<Box<dyn Policy>> {
-    if !sweep && !arg.ends_with(".tfdqn") {
+    if !sweep && !is_blob(arg) {
         bail!("the sweep is part of the runtime's agent: turning it off needs a .tfdqn policy, not `{arg}`");
     }
     match arg {
@@ -35,7 +40,7 @@ pub fn from_arg_with(
             3,
         ))),
         "oracle" => Ok(Box::new(Oracle::new(scenario.clone()))),
-        path if path.ends_with(".tfdqn") => {
+        path if is_blob(path) => {
             let policy = trainer::blob_policy::BlobPolicy::from_file(std::path::Path::new(path))
                 .with_context(|| format!("cannot load policy {path}"))?;
             let (blob_moves, scenario_moves) =

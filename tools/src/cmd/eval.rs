@@ -88,7 +88,7 @@ pub fn evaluate_with(
         policy: policy.name(),
         episodes: eps,
         seed,
-        sweep: policy_arg.ends_with(".tfdqn").then_some(sweep),
+        sweep: policies::is_blob(policy_arg).then_some(sweep),
     })
 }
 
