@@ -77,35 +77,8 @@ pub struct ProxyCounters {
     pub downlink: DirectionCounters,
 }
 
-/// SplitMix64: small, seeded, good enough for fault draws.
-#[derive(Clone, Debug)]
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        p > 0.0 && self.unit() < p
-    }
-
-    fn below(&mut self, n: u64) -> u64 {
-        if n == 0 {
-            0
-        } else {
-            self.next_u64() % n
-        }
-    }
-}
+/// Fault draws: SplitMix64, small and seeded.
+use base::SplitMix64 as Rng;
 
 /// A running proxy: the address the firmware should talk to, and the threads.
 pub struct FaultProxy {
@@ -132,7 +105,7 @@ impl FaultProxy {
             learn: true,
             firmware: firmware.clone(),
             cfg,
-            rng: Rng(cfg.seed ^ 0x0075_7000),
+            rng: Rng::new(cfg.seed ^ 0x0075_7000),
             stop: stop.clone(),
             started,
         };
@@ -142,7 +115,7 @@ impl FaultProxy {
             learn: false,
             firmware,
             cfg,
-            rng: Rng(cfg.seed ^ 0x00d0_4e00),
+            rng: Rng::new(cfg.seed ^ 0x00d0_4e00),
             stop: stop.clone(),
             started,
         };
@@ -231,7 +204,7 @@ impl Direction {
             if self.rng.chance(self.cfg.corrupt) && !d.is_empty() {
                 c.corrupted += 1;
                 for _ in 0..1 + self.rng.below(3) {
-                    let i = self.rng.below(d.len() as u64) as usize;
+                    let i = self.rng.below(d.len());
                     d[i] ^= 1 << self.rng.below(8);
                 }
             }
@@ -254,7 +227,8 @@ impl Direction {
                 }
             }
             for d in batch {
-                let delay = Duration::from_millis(self.rng.below(self.cfg.delay_ms + 1));
+                let delay =
+                    Duration::from_millis(self.rng.below(self.cfg.delay_ms as usize + 1) as u64);
                 if delay.is_zero() && queue.is_empty() {
                     if self.deliver(&d) {
                         c.delivered += 1;
@@ -288,12 +262,12 @@ mod tests {
 
     #[test]
     fn the_prng_is_seeded_and_uniform_enough() {
-        let mut a = Rng(7);
-        let mut b = Rng(7);
+        let mut a = Rng::new(7);
+        let mut b = Rng::new(7);
         let xs: Vec<u64> = (0..100).map(|_| a.next_u64()).collect();
         let ys: Vec<u64> = (0..100).map(|_| b.next_u64()).collect();
         assert_eq!(xs, ys);
-        let mut r = Rng(1);
+        let mut r = Rng::new(1);
         let hits = (0..10_000).filter(|_| r.chance(0.1)).count();
         assert!((800..1200).contains(&hits), "{hits}");
     }

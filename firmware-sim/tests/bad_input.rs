@@ -18,16 +18,12 @@ use runtime::link::{Encoder, FirmwareConfig, Frames, Outbox, RawFrame};
 use runtime::ActionSet;
 use world::Scenario;
 
-/// SplitMix64 for the junk.
-struct Junk(u64);
+/// Junk datagrams, drawn from SplitMix64.
+struct Junk(base::SplitMix64);
 
 impl Junk {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// One bad datagram of kind `i % 6`.
@@ -138,7 +134,7 @@ fn the_vehicle_drops_garbage_and_keeps_answering() {
                 |_, _| {},
             )
         });
-        let mut junk = Junk(42);
+        let mut junk = Junk(base::SplitMix64::new(42));
         let mut enc = Encoder::new(255, 190);
         let start = Instant::now();
         let mut i = 0;
@@ -215,7 +211,7 @@ fn the_firmware_drops_garbage_and_keeps_flying() {
         let mut buf = [0u8; 4096];
         let (_, firmware) = vehicle.recv_from(&mut buf).unwrap();
         vehicle.connect(firmware).unwrap();
-        let mut junk = Junk(7);
+        let mut junk = Junk(base::SplitMix64::new(7));
         let mut enc = Encoder::new(1, 1);
         let start = Instant::now();
         let mut i = 0;

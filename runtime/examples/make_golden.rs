@@ -37,7 +37,7 @@ fn main() {
     while observations.len() < N_VECTORS - 3 {
         let mut o = [0.0f32; OBS_LEN];
         for v in o.iter_mut() {
-            *v = rng.range(-FEATURE_LIMIT, FEATURE_LIMIT);
+            *v = rng.range_f32(-FEATURE_LIMIT, FEATURE_LIMIT);
         }
         observations.push(Observation(o));
     }

@@ -27,40 +27,8 @@ use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
 use crate::tracker::Tracker;
 use crate::wire::{self, Body, Header, InputQuant, Metadata, QuantParams, CRC32};
 
-/// SplitMix64: a tiny seeded generator for weights and test data.
-#[derive(Clone, Debug)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    /// A generator seeded with `seed`.
-    pub fn new(seed: u64) -> SplitMix64 {
-        SplitMix64(seed)
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    pub fn unit(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Uniform in `[lo, hi)`.
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    /// Uniform in `0..n` (`n > 0`).
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n.max(1) as u64) as usize
-    }
-}
+/// The seeded generator the host side draws weights and samples from.
+pub use base::SplitMix64;
 
 /// Why a network could not be turned into a blob.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -266,9 +234,9 @@ impl FloatNetwork {
                     in_len,
                     out_len,
                     weights: (0..in_len * out_len)
-                        .map(|_| rng.range(-limit, limit))
+                        .map(|_| rng.range_f32(-limit, limit))
                         .collect(),
-                    bias: (0..out_len).map(|_| rng.range(-0.1, 0.1)).collect(),
+                    bias: (0..out_len).map(|_| rng.range_f32(-0.1, 0.1)).collect(),
                     relu: i + 1 < n,
                 }
             })
@@ -992,14 +960,14 @@ pub mod reference {
 }
 
 fn vehicle(rng: &mut SplitMix64, hold: bool) -> VehicleSpec {
-    let h_min = rng.range(1.0, 20.0);
+    let h_min = rng.range_f32(1.0, 20.0);
     VehicleSpec {
-        step_m: rng.range(1.0, 5.0),
+        step_m: rng.range_f32(1.0, 5.0),
         h_min_m: h_min,
-        h_max_m: h_min + rng.range(10.0, 50.0),
+        h_max_m: h_min + rng.range_f32(10.0, 50.0),
         n_levels: 5 + rng.below(16) as u16,
-        fov_half_angle_rad: rng.range(30.0, 45.0).to_radians(),
-        margin_m: rng.range(0.0, 5.0),
+        fov_half_angle_rad: rng.range_f32(30.0, 45.0).to_radians(),
+        margin_m: rng.range_f32(0.0, 5.0),
         hold_enabled: hold,
     }
 }
@@ -1020,20 +988,20 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
     let mut rng = SplitMix64::new(seed);
     let mut out = Vec::with_capacity(n);
     while out.len() < n {
-        let side = rng.range(100.0, 200.0);
-        let hold = rng.unit() < 0.5;
+        let side = rng.range_f32(100.0, 200.0);
+        let hold = rng.next_f32() < 0.5;
         let spec = vehicle(&mut rng, hold);
-        let mut uav = [rng.range(0.0, side), rng.range(0.0, side)];
+        let mut uav = [rng.range_f32(0.0, side), rng.range_f32(0.0, side)];
         let mut level = rng.below(usize::from(spec.n_levels));
-        let mut target = [rng.range(0.0, side), rng.range(0.0, side)];
+        let mut target = [rng.range_f32(0.0, side), rng.range_f32(0.0, side)];
         let heading = rng.below(4);
         let mut obstacles = heapless::Vec::new();
         for _ in 0..2 + rng.below(6) {
             let _ = obstacles.push(Obstacle::new(
-                rng.range(0.0, side),
-                rng.range(0.0, side),
-                rng.range(2.5, 10.0),
-                rng.range(1.0, 50.0),
+                rng.range_f32(0.0, side),
+                rng.range_f32(0.0, side),
+                rng.range_f32(2.5, 10.0),
+                rng.range_f32(1.0, 50.0),
             ));
         }
         let mut tracker = Tracker::new();
@@ -1041,7 +1009,7 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
             let alt = spec.h_min_m + spec.level_step_m() * level as f32;
             let rel = [target[0] - uav[0], target[1] - uav[1], -alt];
             let half = spec.fov_half_width_m(alt);
-            let seen = rel[0].abs() <= half && rel[1].abs() <= half && rng.unit() < 0.9;
+            let seen = rel[0].abs() <= half && rel[1].abs() <= half && rng.next_f32() < 0.9;
             let mut p = Perception::new(tick, [uav[0], uav[1], alt], Arena::square(side), spec);
             p.obstacles = obstacles.clone();
             // Half the episodes start near the target, so detections are common.
@@ -1064,7 +1032,7 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
                 _ => level = level.saturating_sub(1),
             }
             // Pull the vehicle towards the target now and then, as a tracker would.
-            if rng.unit() < 0.3 {
+            if rng.next_f32() < 0.3 {
                 uav = [0.5 * (uav[0] + target[0]), 0.5 * (uav[1] + target[1])];
             }
         }
@@ -1129,13 +1097,13 @@ mod tests {
         let mk = |out: usize, rng: &mut SplitMix64| FloatLayer {
             in_len: 5,
             out_len: out,
-            weights: (0..5 * out).map(|_| rng.range(-1.0, 1.0)).collect(),
-            bias: (0..out).map(|_| rng.range(-1.0, 1.0)).collect(),
+            weights: (0..5 * out).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
+            bias: (0..out).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
             relu: false,
         };
         let (v, a) = (mk(1, &mut rng), mk(6, &mut rng));
         let q = fold_dueling(&v, &a).unwrap();
-        let x: Vec<f32> = (0..5).map(|_| rng.range(-1.0, 1.0)).collect();
+        let x: Vec<f32> = (0..5).map(|_| rng.range_f32(-1.0, 1.0)).collect();
         let (vv, aa, qq) = (v.forward(&x), a.forward(&x), q.forward(&x));
         let mean = aa.iter().sum::<f32>() / 6.0;
         for i in 0..6 {

@@ -29,7 +29,9 @@
 //!    so no float is needed past the input quantisation.
 //! 6. [`shield`]: masks moves that would collide or leave the arena or the
 //!    altitude band, so the best remaining move is flown.
-//! 7. [`agent`]: one tick of the flight loop, all of the above
+//! 7. [`pilot`]: the decide path around the network ([`Pilot::prepare`]
+//!    and [`Pilot::finish`]), which the trainer's environments call too.
+//! 8. [`agent`]: one tick of the flight loop, all of the above
 //!    ([`Agent::step`]).
 //!
 //! With the `std` feature, [`build`] adds the host side: float networks, the
@@ -83,6 +85,7 @@ pub mod limits;
 pub mod network;
 pub mod observation;
 pub mod perception;
+pub mod pilot;
 pub mod quant;
 pub mod shield;
 pub mod sweep;
@@ -103,5 +106,6 @@ pub use limits::{DEFAULT_HIDDEN, K_NEAREST, MAX_ACTIONS, MAX_LAYERS, MAX_OBSTACL
 pub use network::QValues;
 pub use observation::{encode, Observation, FEATURE_NAMES, OBS_LEN, OBS_SPEC_ID};
 pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
+pub use pilot::{Choice, Pilot, Prepared};
 pub use sweep::Sweep;
 pub use tracker::Tracker;

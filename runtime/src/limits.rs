@@ -15,7 +15,7 @@ pub const MAX_LAYERS: usize = 4;
 pub const MAX_WIDTH: usize = 128;
 
 /// Most actions a network may score (the paper's six moves plus `hold`).
-pub const MAX_ACTIONS: usize = 7;
+pub const MAX_ACTIONS: usize = crate::Action::ALL.len();
 
 /// Most obstacles a [`crate::Perception`] can hold.
 pub const MAX_OBSTACLES: usize = 16;

@@ -61,6 +61,19 @@ impl QValues {
         best.map(|(idx, _)| idx)
     }
 
+    /// The best action allowed by `mask`, ties to the lowest index; `None`
+    /// when the mask allows none of the scored actions.
+    pub fn best_action_in(&self, mask: ActionMask) -> Option<Action> {
+        let mut best: Option<(Action, i32)> = None;
+        for (&q, action) in self.raw().iter().zip(Action::ALL) {
+            // Strict `>` keeps the earlier index on ties.
+            if mask.contains(action.index()) && best.is_none_or(|(_, b)| q > b) {
+                best = Some((action, q));
+            }
+        }
+        best.map(|(action, _)| action)
+    }
+
     /// Dequantised Q-value of action `idx`, for logging.
     pub fn dequantized(&self, idx: usize) -> Option<f32> {
         self.raw().get(idx).map(|&q| q as f32 * self.scale)
@@ -321,10 +334,13 @@ impl Blob<'_> {
         q
     }
 
-    /// The greedy action for `obs`: argmax of the Q-values, ties to the lowest index.
-    pub fn decide(&self, obs: &Observation) -> Action {
-        // The argmax is below the action-set length, so it always names an action.
-        Action::from_index(self.q_values(obs).argmax()).unwrap_or(Action::North)
+    /// The greedy action for `obs`: argmax of the Q-values over the blob's
+    /// action set, ties to the lowest index (`None` only for a blob with no
+    /// outputs, which `Blob::load` refuses).
+    pub fn decide(&self, obs: &Observation) -> Option<Action> {
+        let set = self.action_set();
+        self.q_values(obs)
+            .best_action_in(crate::action::ActionMask::of_set(set))
     }
 }
 

@@ -192,15 +192,8 @@ mod tests {
 
     #[test]
     fn requantize_is_mbqm_for_valid_pairs() {
-        // SplitMix64, inline: quant.rs has no dev-dependency on the builder.
-        let mut state = 0x5eed_u64;
-        let mut next = move || {
-            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^ (z >> 31)
-        };
+        let mut rng = base::SplitMix64::new(0x5eed);
+        let mut next = move || rng.next_u64();
         let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
         let mults = [0, MIN_MULTIPLIER, MIN_MULTIPLIER + 1, i32::MAX];
         for shift in MIN_SHIFT..=MAX_SHIFT {

@@ -29,6 +29,7 @@ pub enum Hazard {
 /// where the move would go).
 pub fn next_position(p: &Perception, action: Action) -> [f32; 3] {
     let (dx, dy) = action.horizontal();
+    let (dx, dy) = (f32::from(dx), f32::from(dy));
     let step = p.vehicle.step_m;
     [
         p.uav_m[0] + dx * step,

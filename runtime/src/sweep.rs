@@ -316,6 +316,7 @@ mod tests {
                 .step(&at(t, uav), &tracker, all)
                 .expect("the target is lost");
             let (dx, dy) = a.horizontal();
+            let (dx, dy) = (f32::from(dx), f32::from(dy));
             uav[0] += dx * 2.0;
             uav[1] += dy * 2.0;
             uav[2] = (uav[2] + a.level_delta() as f32 * 5.0).clamp(5.0, 40.0);
@@ -394,6 +395,7 @@ mod tests {
                 .step(&p, &tracker, safe_actions(&p, ActionSet::Paper))
                 .expect("a safe move");
             let (dx, dy) = a.horizontal();
+            let (dx, dy) = (f32::from(dx), f32::from(dy));
             uav = [uav[0] + dx * 2.0, uav[1] + dy * 2.0, 40.0];
             path.push(uav);
         }

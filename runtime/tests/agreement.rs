@@ -38,7 +38,7 @@ fn uniform_observations(seed: u64, n: usize) -> Vec<Observation> {
         .map(|_| {
             let mut o = [0.0f32; OBS_LEN];
             for v in o.iter_mut() {
-                *v = rng.range(-1.0, 1.0);
+                *v = rng.range_f32(-1.0, 1.0);
             }
             Observation(o)
         })

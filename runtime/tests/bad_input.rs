@@ -12,19 +12,15 @@ use runtime::{
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
 
-/// SplitMix64, local so these tests do not need the `std` feature.
-struct Rng(u64);
+/// Mutations, drawn from SplitMix64.
+struct Rng(base::SplitMix64);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
+        self.0.below(n)
     }
 }
 
@@ -73,7 +69,7 @@ impl Tally {
 fn one_hundred_thousand_mutated_blobs() {
     let raw = RawBlob::parse(GOLDEN).unwrap();
     let body = &GOLDEN[..raw.body_len];
-    let mut rng = Rng(0xf022);
+    let mut rng = Rng(base::SplitMix64::new(0xf022));
     let mut tally = Tally::default();
     let mut buf = Vec::with_capacity(GOLDEN.len() + 64);
     for i in 0..120_000usize {

@@ -100,7 +100,11 @@ fn golden_vectors_match_bit_for_bit() {
         let q = blob.q_values(&v.obs);
         assert_eq!(q.raw(), &v.q[..], "vector {i}");
         assert_eq!(q.argmax(), v.action, "vector {i}");
-        assert_eq!(blob.decide(&v.obs).index(), v.action, "vector {i}");
+        assert_eq!(
+            blob.decide(&v.obs).map(|a| a.index()),
+            Some(v.action),
+            "vector {i}"
+        );
         actions.insert(v.action);
     }
     // A constant network would pass trivially; this one does not.
@@ -116,7 +120,11 @@ fn legacy_blob_still_loads_and_matches_its_vectors() {
     assert_eq!(vectors.len(), 64);
     for (i, v) in vectors.iter().enumerate() {
         assert_eq!(blob.q_values(&v.obs).raw(), &v.q[..], "vector {i}");
-        assert_eq!(blob.decide(&v.obs).index(), v.action, "vector {i}");
+        assert_eq!(
+            blob.decide(&v.obs).map(|a| a.index()),
+            Some(v.action),
+            "vector {i}"
+        );
     }
 }
 

@@ -70,11 +70,7 @@ impl Policy for BlobPolicy {
     }
 
     fn act(&mut self, sensed: &Sensed<'_>) -> Action {
-        let decision = self.agent.step(&perceive(sensed));
-        // Both enums share their indices; `hold` is only chosen when the
-        // vehicle offers it, and the world treats any other surplus move as
-        // its own rules say.
-        Action::from_index(decision.action.index()).unwrap_or(Action::North)
+        self.agent.step(&perceive(sensed)).action
     }
 
     fn counters(&self) -> PolicyCounters {

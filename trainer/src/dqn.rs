@@ -13,7 +13,7 @@ use world::rng::Rng;
 use world::Scenario;
 
 use crate::config::{Config, Loss};
-use crate::envs::{action_set, masked_argmax, random_in, Env};
+use crate::envs::{masked_argmax, random_in, Env};
 use crate::net::{clip_grads, Adam, QNet};
 use crate::replay::{NStep, Replay, Transition};
 
@@ -171,7 +171,7 @@ impl Trainer {
     /// A fresh run: seeded weights, empty replay.
     pub fn new(cfg: Config, scenario: Scenario) -> anyhow::Result<Trainer> {
         cfg.validate()?;
-        let set = action_set(&scenario);
+        let set = scenario.uav.action_set();
         let online = QNet::new(
             &cfg.shape(set.len()),
             cfg.dueling,
@@ -291,7 +291,8 @@ impl Trainer {
                 let env = &mut envs[j];
                 let a = env
                     .flown(|| masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask));
-                env.step(a, true);
+                env.step(a, true)
+                    .expect("masked choices are moves of the set");
             }
             active.retain(|&j| !envs[j].world.done());
         }
@@ -354,9 +355,11 @@ impl Trainer {
                 };
                 // Exploration draws the same numbers either way, so turning
                 // the sweep off changes nothing else.
-                let a = env.forced.unwrap_or(a);
+                let a = env.flown(|| a);
                 let prev = env.obs;
-                let o = env.step(a, shield);
+                let o = env
+                    .step(a, shield)
+                    .expect("masked choices are moves of the set");
                 let terminal = o.done && env.world.tick() < t_max;
                 self.nsteps[j].push(
                     self.cfg.n_step,
@@ -457,7 +460,8 @@ impl Trainer {
         let mut td = vec![0.0f32; b];
         let mut loss = 0.0f64;
         for (k, &i) in batch.idx.iter().enumerate() {
-            let mut mask = ActionMask::first(a_n).intersect(mask_of(self.replay.next_mask[i]));
+            let mut mask =
+                ActionMask::first(a_n).intersect(ActionMask::from_bits(self.replay.next_mask[i]));
             if mask.is_empty() {
                 mask = all;
             }
@@ -526,18 +530,6 @@ impl Trainer {
     pub fn next_epsilon(&self) -> f64 {
         self.cfg.epsilon(self.episodes)
     }
-}
-
-fn mask_of(bits: u8) -> ActionMask {
-    let mut m = ActionMask::NONE;
-    for i in 0..8 {
-        if bits & (1 << i) != 0 {
-            if let Some(a) = runtime::Action::from_index(i) {
-                m = m.with(a);
-            }
-        }
-    }
-    m
 }
 
 /// Feed a hand-made transition (tests and tools).

@@ -1,60 +1,43 @@
 //! Several worlds stepped together, each seen exactly as the flown agent
 //! sees it.
 //!
-//! Per tick and world this mirrors `runtime::Agent::step`: the world's
-//! `Sensed` becomes a runtime `Perception`, the `Tracker` is updated *before*
-//! `encode`, and the shield's mask (`safe_actions`, minus `hold` where the
-//! vehicle has none) is the set of moves the policy may choose from. The
-//! network therefore trains on the very observations and choices it flies.
-//! In flight the agent's lost-target sweep takes over after a long loss;
-//! with `sweep_on` an environment does the same (`forced` holds the move of
-//! the runtime's own `Sweep`), and without it (the trainer's default) the
-//! network flies those ticks itself.
+//! Each environment drives the runtime's own decide path, a
+//! [`runtime::Pilot`]: per tick the world's `Sensed` becomes a runtime
+//! `Perception` and [`Pilot::prepare`] updates the tracker, encodes the
+//! observation, applies the shield's mask and asks the lost-target sweep
+//! whether it flies. Only the forward pass differs from flight: the trainer
+//! scores with its float network instead of the blob's integer one. With
+//! the sweep off (the trainer's default) the network flies the long-loss
+//! ticks itself.
 
-use runtime::{encode, ActionMask, ActionSet, Sweep, Tracker, OBS_LEN};
+use runtime::{ActionMask, Pilot, OBS_LEN};
 use world::{Action, Scenario, World};
 
 use crate::perception::perceive;
 
-/// One environment: a world and the agent-side memory that goes with it.
+/// One environment: a world and the agent-side decide path that goes with it.
 #[derive(Clone, Debug)]
 pub struct Env {
     /// The simulator.
     pub world: World,
-    /// The agent's target memory (reset with the world).
-    pub tracker: Tracker,
+    /// The runtime's decide path around the network (reset with the world).
+    pub pilot: Pilot,
     /// The observation of the current state.
     pub obs: [f32; OBS_LEN],
     /// The moves the policy may take now (shield applied if on).
     pub mask: ActionMask,
-    /// Whether the lost-target sweep flies, as in the agent (on for a bare
-    /// `Env::new`; the trainer sets its config's `sweep`).
-    pub sweep_on: bool,
-    /// The sweep's memory (reset with the world).
-    pub sweep: Sweep,
     /// The sweep's move this tick, if it flies instead of the network.
-    pub forced: Option<usize>,
-}
-
-/// The action set a scenario's UAV offers.
-pub fn action_set(scenario: &Scenario) -> ActionSet {
-    if scenario.uav.hold_enabled {
-        ActionSet::WithHold
-    } else {
-        ActionSet::Paper
-    }
+    pub forced: Option<Action>,
 }
 
 impl Env {
-    /// A world on `scenario`.
+    /// A world on `scenario`, with the sweep on.
     pub fn new(scenario: &Scenario) -> Env {
         let mut e = Env {
             world: World::new(scenario.clone()),
-            tracker: Tracker::new(),
+            pilot: Pilot::new(scenario.uav.action_set()),
             obs: [0.0; OBS_LEN],
             mask: ActionMask::NONE,
-            sweep_on: true,
-            sweep: Sweep::new(),
             forced: None,
         };
         e.observe(true);
@@ -63,8 +46,7 @@ impl Env {
 
     /// The same, with the sweep on or off.
     pub fn with_sweep(mut self, on: bool) -> Env {
-        self.sweep_on = on;
-        self.sweep.reset();
+        self.pilot.set_sweep(on);
         self.observe(true);
         self
     }
@@ -72,51 +54,34 @@ impl Env {
     /// Start an episode from `seed`.
     pub fn reset(&mut self, seed: u64, shield: bool) {
         self.world.reset(seed);
-        self.tracker.reset();
-        self.sweep.reset();
+        self.pilot.reset();
         self.observe(shield);
     }
 
-    /// Sense, update the tracker, encode, and compute the mask, as the agent does.
+    /// Sense and prepare the decision, as the agent does.
     pub fn observe(&mut self, shield: bool) {
         let p = perceive(&self.world.sense());
-        self.tracker.update(&p);
-        self.obs = encode(&p, &self.tracker).0;
-        let set = action_set(self.world.scenario());
-        let mut available = ActionMask::of_set(set);
-        if !p.vehicle.hold_enabled {
-            available = available.without(runtime::Action::Hold);
-        }
-        self.mask = available;
-        if shield {
-            let safe = available.intersect(runtime::shield::safe_actions(&p, set));
-            // The agent lets the network's choice through when no move is safe.
-            if !safe.is_empty() {
-                self.mask = safe;
-            }
-        }
-        self.forced = if self.sweep_on {
-            self.sweep
-                .step(&p, &self.tracker, self.mask)
-                .map(|a| a.index())
-        } else {
-            None
-        };
+        self.pilot.set_shield(shield);
+        let prepared = self.pilot.prepare(&p);
+        self.obs = prepared.obs.0;
+        self.mask = prepared.allowed;
+        self.forced = prepared.forced;
     }
 
     /// The move flown now: the sweep's if it flies, else `choose()`, the
-    /// policy's pick.
+    /// policy's pick (an action index).
     pub fn flown(&self, choose: impl FnOnce() -> usize) -> usize {
-        self.forced.unwrap_or_else(choose)
+        self.forced.map_or_else(choose, Action::index)
     }
 
-    /// Take `action` and observe the result; returns the world's outcome.
-    pub fn step(&mut self, action: usize, shield: bool) -> world::StepOutcome {
-        let out = self
-            .world
-            .step(Action::from_index(action).unwrap_or(Action::North));
+    /// Take the move with index `action` and observe the result; returns
+    /// the world's outcome, or `None` for an index that names no move of
+    /// this world's action set.
+    pub fn step(&mut self, action: usize, shield: bool) -> Option<world::StepOutcome> {
+        let action = *self.pilot.action_set().actions().get(action)?;
+        let out = self.world.step(action);
         self.observe(shield);
-        out
+        Some(out)
     }
 }
 
@@ -143,45 +108,26 @@ pub fn random_in(mask: ActionMask, n_actions: usize, r: u64) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use runtime::build::{default_blob, DEFAULT_SEED};
-    use runtime::{Agent, Blob};
 
     #[test]
-    fn the_sweep_flies_here_exactly_as_in_the_agent() {
-        // Drive one world with the flown agent's moves and check, tick by
-        // tick, that the environment's mask and sweep agree with the agent.
-        let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
-        let mut agent = Agent::new(Blob::load(&bytes).unwrap());
+    fn a_move_outside_the_action_set_is_refused() {
         let mut env = Env::new(&Scenario::load("paper-n3").unwrap());
-        let mut swept = 0;
-        for seed in 0..4 {
-            env.reset(seed, true);
-            agent.reset();
-            while !env.world.done() {
-                let d = agent.step(&perceive(&env.world.sense()));
-                assert_eq!(
-                    d.swept,
-                    env.forced.is_some(),
-                    "seed {seed} tick {}",
-                    env.world.tick()
-                );
-                assert!(env.mask.contains(d.action.index()), "seed {seed}");
-                if let Some(f) = env.forced {
-                    assert_eq!(f, d.action.index(), "seed {seed} tick {}", env.world.tick());
-                    swept += 1;
-                }
-                env.step(d.action.index(), true);
-            }
-        }
-        // Random weights lose the target, so the sweep must have flown.
-        assert!(swept > 100, "{swept}");
+        env.reset(0, true);
+        assert!(
+            env.step(Action::Hold.index(), true).is_none(),
+            "paper-n3 has no hold"
+        );
+        assert!(env.step(Action::Up.index(), true).is_some());
+        assert_eq!(env.world.tick(), 1);
+    }
 
-        // Off, it never flies.
+    #[test]
+    fn without_the_sweep_nothing_is_forced() {
         let mut env = Env::new(&Scenario::load("paper-n3").unwrap()).with_sweep(false);
         env.reset(0, true);
         while !env.world.done() {
             assert_eq!(env.forced, None);
-            env.step(0, true);
+            env.step(0, true).unwrap();
         }
     }
 }

@@ -16,7 +16,7 @@ use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
 
-use crate::envs::{action_set, masked_argmax, Env};
+use crate::envs::{masked_argmax, Env};
 use crate::net::QNet;
 
 /// Below this share of agreeing argmaxes an export fails unless allowed.
@@ -68,7 +68,7 @@ pub fn calibration_states(
     sweep: bool,
 ) -> (Vec<Observation>, Vec<ActionMask>) {
     let mut env = Env::new(scenario).with_sweep(sweep);
-    let n_actions = action_set(scenario).len();
+    let n_actions = scenario.uav.action_set().len();
     let stride = 4;
     let mut out = Vec::with_capacity(n);
     let mut masks = Vec::with_capacity(n);
@@ -83,7 +83,8 @@ pub fn calibration_states(
             }
             let q = net.q_values(&env.obs, 1);
             let a = env.flown(|| masked_argmax(&q[..n_actions], env.mask));
-            env.step(a, true);
+            env.step(a, true)
+                .expect("masked choices are moves of the set");
         }
     }
     (out, masks)
@@ -323,7 +324,7 @@ pub fn export(
         n
     });
     let mut agree_unquantised = 0usize;
-    let set = action_set(scenario);
+    let set = scenario.uav.action_set();
     let qnet = quantize_with_ranges(&float, set, calibration, &ranges)
         .map_err(|e| anyhow::anyhow!("cannot quantise the network: {e}"))?;
     let bytes = qnet.to_blob(meta);
@@ -512,7 +513,7 @@ mod tests {
 
         let mut float = net.to_float_quantised();
         assert!(fold_constant_features(&mut float, &ranges) >= 1);
-        let set = action_set(&Scenario::load("paper-n3").unwrap());
+        let set = Scenario::load("paper-n3").unwrap().uav.action_set();
         let q = quantize_with_ranges(&float, set, &obs, &ranges).unwrap();
         for (l, (fl, ql)) in float.layers.iter().zip(&q.layers).enumerate() {
             for (c, (frow, qrow)) in fl

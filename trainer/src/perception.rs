@@ -84,15 +84,6 @@ fn fence_grid_m(m: f64) -> f32 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn world_and_runtime_number_the_moves_alike() {
-        // The network's output index is the contract between the two crates.
-        for idx in 0..8 {
-            let w = world::Action::from_index(idx).map(world::Action::name);
-            let r = runtime::Action::from_index(idx).map(runtime::Action::name);
-            assert_eq!(w, r, "move {idx}");
-        }
-    }
     use world::geometry::Cylinder;
     use world::{Scenario, World};
 

@@ -2,94 +2,7 @@
 
 use nalgebra::Vector3;
 
-/// One discrete move of the UAV, in the world frame (x east, y north, z up).
-///
-/// The discriminants are the network's output indices and are part of the
-/// policy-blob contract: append new moves, never reorder.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-#[repr(u8)]
-pub enum Action {
-    /// One horizontal step towards +y.
-    North = 0,
-    /// One horizontal step towards -y.
-    South = 1,
-    /// One horizontal step towards -x.
-    West = 2,
-    /// One horizontal step towards +x.
-    East = 3,
-    /// One height level up (a no-op at the top level).
-    Up = 4,
-    /// One height level down (a no-op at the bottom level).
-    Down = 5,
-    /// Stay in place (optional seventh action, off in the paper presets).
-    Hold = 6,
-}
-
-impl Action {
-    /// All actions in index order.
-    pub const ALL: [Action; 7] = [
-        Action::North,
-        Action::South,
-        Action::West,
-        Action::East,
-        Action::Up,
-        Action::Down,
-        Action::Hold,
-    ];
-
-    /// The paper's six actions.
-    pub const PAPER: [Action; 6] = [
-        Action::North,
-        Action::South,
-        Action::West,
-        Action::East,
-        Action::Up,
-        Action::Down,
-    ];
-
-    /// The action with network output index `idx`, if there is one.
-    pub fn from_index(idx: usize) -> Option<Action> {
-        Action::ALL.get(idx).copied()
-    }
-
-    /// This action's network output index.
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Lower-case name, as used in logs and JSON.
-    pub fn name(self) -> &'static str {
-        match self {
-            Action::North => "north",
-            Action::South => "south",
-            Action::West => "west",
-            Action::East => "east",
-            Action::Up => "up",
-            Action::Down => "down",
-            Action::Hold => "hold",
-        }
-    }
-
-    /// Horizontal unit direction `(dx, dy)` of the move; zero for vertical moves and hold.
-    pub fn horizontal(self) -> (f64, f64) {
-        match self {
-            Action::North => (0.0, 1.0),
-            Action::South => (0.0, -1.0),
-            Action::West => (-1.0, 0.0),
-            Action::East => (1.0, 0.0),
-            Action::Up | Action::Down | Action::Hold => (0.0, 0.0),
-        }
-    }
-
-    /// Height-level change of the move: +1, -1 or 0.
-    pub fn level_delta(self) -> i32 {
-        match self {
-            Action::Up => 1,
-            Action::Down => -1,
-            _ => 0,
-        }
-    }
-}
+pub use base::{Action, ActionSet};
 
 /// The UAV's motion rules, from the scenario.
 #[derive(Clone, Debug, PartialEq)]
@@ -125,13 +38,15 @@ impl UavSpec {
         raw.clamp(0.0, f64::from(self.n_levels - 1)) as u32
     }
 
+    /// The action set this UAV offers: the paper's six moves, plus `hold`
+    /// where it is enabled.
+    pub fn action_set(&self) -> ActionSet {
+        ActionSet::for_vehicle(self.hold_enabled)
+    }
+
     /// The actions this UAV offers, in index order.
     pub fn actions(&self) -> &'static [Action] {
-        if self.hold_enabled {
-            &Action::ALL
-        } else {
-            &Action::PAPER
-        }
+        self.action_set().actions()
     }
 
     /// Number of actions this UAV offers.
@@ -163,6 +78,7 @@ impl Uav {
     /// horizontal move that would leave the allowed region.
     pub fn apply(&self, action: Action, spec: &UavSpec, side_m: f64) -> Uav {
         let (dx, dy) = action.horizontal();
+        let (dx, dy) = (f64::from(dx), f64::from(dy));
         let lo = -spec.margin_m;
         let hi = side_m + spec.margin_m;
         let nx = self.x_m + dx * spec.step_m;
@@ -256,12 +172,13 @@ mod tests {
     }
 
     #[test]
-    fn action_indices_round_trip() {
-        for (idx, a) in Action::ALL.iter().enumerate() {
-            assert_eq!(a.index(), idx);
-            assert_eq!(Action::from_index(idx), Some(*a));
-        }
-        assert_eq!(Action::from_index(7), None);
+    fn the_action_set_follows_hold() {
         assert_eq!(spec().n_actions(), 6);
+        let with_hold = UavSpec {
+            hold_enabled: true,
+            ..spec()
+        };
+        assert_eq!(with_hold.action_set(), ActionSet::WithHold);
+        assert_eq!(with_hold.actions().last(), Some(&Action::Hold));
     }
 }

@@ -859,6 +859,7 @@ impl<'a> Firmware<'a> {
 /// one height level up or down. The vehicle applies its own limits.
 pub fn move_target(uav_m: [f32; 3], action: Action, spec: &VehicleSpec) -> [f32; 3] {
     let (dx, dy) = action.horizontal();
+    let (dx, dy) = (f32::from(dx), f32::from(dy));
     let dz = action.level_delta() as f32 * spec.level_step_m();
     [
         uav_m[0] + dx * spec.step_m,

@@ -29,11 +29,7 @@ pub struct Args {
 
 /// Runs `tfdqn bench runtime`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let set = if args.hold {
-        ActionSet::WithHold
-    } else {
-        ActionSet::Paper
-    };
+    let set = ActionSet::for_vehicle(args.hold);
     let (_, _, bytes) = default_blob(set, DEFAULT_SEED);
     let blob = Blob::load(&bytes).map_err(|e| anyhow::anyhow!("default blob: {e}"))?;
     let samples = sample_perceptions(0xbe7c, 1024);

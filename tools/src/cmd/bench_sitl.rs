@@ -6,7 +6,6 @@ use world::Scenario;
 
 use firmware_sim::{session, SitlConfig};
 use runtime::build::{default_blob, DEFAULT_SEED};
-use runtime::ActionSet;
 
 use crate::output;
 
@@ -35,11 +34,7 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&args.scenario)?;
-    let set = if scenario.uav.hold_enabled {
-        ActionSet::WithHold
-    } else {
-        ActionSet::Paper
-    };
+    let set = scenario.uav.action_set();
     let (_, _, blob) = default_blob(set, DEFAULT_SEED);
     let seeds = (0..args.episodes)
         .map(|k| eval_episode_seed(0, k))

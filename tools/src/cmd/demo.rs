@@ -77,11 +77,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
         std::path::PathBuf::from(shipped)
     } else {
         let scenario = world::Scenario::load(&args.scenario)?;
-        let set = if scenario.uav.hold_enabled {
-            runtime::ActionSet::WithHold
-        } else {
-            runtime::ActionSet::Paper
-        };
+        let set = scenario.uav.action_set();
         let (_, _, blob) = runtime::build::default_blob(set, runtime::build::DEFAULT_SEED);
         let path =
             std::env::temp_dir().join(format!("tfdqn-demo-{}-random.tfdqn", std::process::id()));

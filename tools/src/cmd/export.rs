@@ -53,7 +53,7 @@ pub fn export(
     let loaded = trainer::checkpoint::load(source)?;
     let scenario_arg = scenario.unwrap_or(&loaded.config.scenario);
     let scenario = Scenario::load(scenario_arg)?;
-    let n_actions = trainer::envs::action_set(&scenario).len();
+    let n_actions = scenario.uav.action_set().len();
     let policy = loaded.policy();
     anyhow::ensure!(
         policy.n_actions() == n_actions,

@@ -158,6 +158,7 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
                 let c = grid.index(ix, iy, l);
                 for (k, a) in actions.iter().enumerate() {
                     let (dx, dy) = a.horizontal();
+                    let (dx, dy) = (f64::from(dx), f64::from(dy));
                     let step = |i: usize, d: f64, len: usize| {
                         let j = i as i64 + d as i64;
                         if (0..len as i64).contains(&j) {

@@ -1,0 +1,23 @@
+//! The vocabulary every tfdqn crate shares, and nothing else.
+//!
+//! - [`action`]: the UAV's discrete moves ([`Action`]), the sets of them a
+//!   network scores ([`ActionSet`]) and masks over them ([`ActionMask`]).
+//!   The move indices are the network's output indices and part of the blob
+//!   contract, so the world that trains a network and the runtime that flies
+//!   it must agree on them by construction: this is the one definition.
+//! - [`rng`]: the seeded generators (SplitMix64 and xoshiro256**). Every
+//!   random draw in the workspace, from a building's position to a weight's
+//!   initial value or a dropped datagram, comes from one of them.
+//!
+//! The crate is `no_std`, allocates nothing and depends on nothing, so both
+//! the simulator (`world`) and the flight runtime (`runtime`) build on it
+//! without pulling the other in.
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod action;
+pub mod rng;
+
+pub use action::{Action, ActionMask, ActionSet};
+pub use rng::{derive_seed, splitmix64, Rng, SplitMix64};

@@ -1,0 +1,221 @@
+//! The decide path around the network: everything of one tick but the
+//! forward pass.
+//!
+//! [`Pilot::prepare`] updates the tracker, encodes the observation, works
+//! out which moves the vehicle offers and which of them the shield lets
+//! through, and asks the lost-target sweep whether it flies this tick.
+//! The caller then scores the moves with a network, and
+//! [`Pilot::finish`] turns the scores into the move to fly and counts the
+//! shield's work.
+//!
+//! The flown agent ([`crate::Agent`]) scores with the integer network of its
+//! blob; the trainer's environments score with the float network they are
+//! learning, through this same code. So the network learns on exactly the
+//! observations, masks and sweep it flies with, by construction.
+
+use crate::action::{Action, ActionMask, ActionSet};
+use crate::observation::{encode, Observation};
+use crate::perception::Perception;
+use crate::shield::{hazard, safe_actions, Hazard};
+use crate::sweep::Sweep;
+use crate::tracker::Tracker;
+
+/// What [`Pilot::prepare`] hands the network at one tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prepared {
+    /// The observation the network scores.
+    pub obs: Observation,
+    /// The moves the vehicle offers: the action set, less `hold` where the
+    /// vehicle has none.
+    pub available: ActionMask,
+    /// The moves the network may choose from: `available` less the moves the
+    /// shield finds unsafe, or all of `available` when the shield is off or
+    /// finds none safe.
+    pub allowed: ActionMask,
+    /// Whether the shield was on and found no safe move.
+    pub shield_gave_up: bool,
+    /// The sweep's move, when it flies instead of the network this tick.
+    pub forced: Option<Action>,
+}
+
+/// What [`Pilot::finish`] decided.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Choice {
+    /// The move to fly.
+    pub action: Action,
+    /// The network's own choice among the available moves (`None` only for a
+    /// network that scores none of them, which `Blob::load` refuses).
+    pub greedy: Option<Action>,
+    /// Whether the shield replaced `greedy` with `action`.
+    pub shielded: bool,
+    /// Whether the shield found no safe move and let `greedy` through.
+    pub shield_gave_up: bool,
+    /// Whether the lost-target sweep flew this move instead of the network
+    /// (see [`crate::sweep`]).
+    pub swept: bool,
+}
+
+/// The decide path's state between ticks: target memory, the shield and
+/// sweep switches, the sweep's memory and the shield's counters.
+#[derive(Clone, Debug)]
+pub struct Pilot {
+    set: ActionSet,
+    tracker: Tracker,
+    shield: bool,
+    shield_interventions: u32,
+    shield_collision_blocks: u32,
+    sweep_on: bool,
+    sweep: Sweep,
+}
+
+impl Pilot {
+    /// A pilot for a network scoring `set`, with the shield and the sweep on
+    /// (the firmware's defaults).
+    pub fn new(set: ActionSet) -> Pilot {
+        Pilot {
+            set,
+            tracker: Tracker::new(),
+            shield: true,
+            shield_interventions: 0,
+            shield_collision_blocks: 0,
+            sweep_on: true,
+            sweep: Sweep::new(),
+        }
+    }
+
+    /// The action set it decides over.
+    pub fn action_set(&self) -> ActionSet {
+        self.set
+    }
+
+    /// Turns the shield on or off.
+    pub fn set_shield(&mut self, on: bool) {
+        self.shield = on;
+    }
+
+    /// Whether the shield is on.
+    pub fn shield(&self) -> bool {
+        self.shield
+    }
+
+    /// Turns the lost-target sweep on (the default) or off.
+    pub fn set_sweep(&mut self, on: bool) {
+        self.sweep_on = on;
+        self.sweep.reset();
+    }
+
+    /// Whether the sweep is on.
+    pub fn sweep(&self) -> bool {
+        self.sweep_on
+    }
+
+    /// Its target memory.
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// Times the shield replaced the network's move since the last reset,
+    /// for any hazard.
+    ///
+    /// Most are harmless: a policy that holds its height by asking for `up`
+    /// at the top level (a no-op for the vehicle) is masked as leaving the
+    /// altitude band. [`Pilot::shield_collision_blocks`] counts the ones that
+    /// matter.
+    pub fn shield_interventions(&self) -> u32 {
+        self.shield_interventions
+    }
+
+    /// Of [`Pilot::shield_interventions`], the times the network's move
+    /// would have entered a known obstacle.
+    pub fn shield_collision_blocks(&self) -> u32 {
+        self.shield_collision_blocks
+    }
+
+    /// Forgets the episode: tracker, sweep and counters.
+    pub fn reset(&mut self) {
+        self.tracker.reset();
+        self.shield_interventions = 0;
+        self.shield_collision_blocks = 0;
+        self.sweep.reset();
+    }
+
+    /// The first half of a tick: remember `p`, encode it, mask the moves,
+    /// and let the sweep decide whether it flies.
+    ///
+    /// `hold` is only offered when the vehicle has it
+    /// (`VehicleSpec::hold_enabled`), shield or not.
+    pub fn prepare(&mut self, p: &Perception) -> Prepared {
+        self.tracker.update(p);
+        let obs = encode(p, &self.tracker);
+        let mut available = ActionMask::of_set(self.set);
+        if !p.vehicle.hold_enabled {
+            available = available.without(Action::Hold);
+        }
+        let mut allowed = available;
+        let mut shield_gave_up = false;
+        if self.shield {
+            let safe = available.intersect(safe_actions(p, self.set));
+            // With no safe move the network's own choice goes through.
+            if safe.is_empty() {
+                shield_gave_up = true;
+            } else {
+                allowed = safe;
+            }
+        }
+        let forced = if self.sweep_on {
+            self.sweep.step(p, &self.tracker, allowed)
+        } else {
+            None
+        };
+        Prepared {
+            obs,
+            available,
+            allowed,
+            shield_gave_up,
+            forced,
+        }
+    }
+
+    /// The second half: `best_in(mask)` is the network's best move among
+    /// `mask` (ties to the lowest index); the sweep's move, if it flies,
+    /// wins, else the best allowed move. Counts the shield's interventions.
+    ///
+    /// A network that scores no move at all (which `Blob::load` refuses)
+    /// makes the vehicle hold its position: the one move that goes nowhere.
+    pub fn finish(
+        &mut self,
+        p: &Perception,
+        prepared: &Prepared,
+        mut best_in: impl FnMut(ActionMask) -> Option<Action>,
+    ) -> Choice {
+        let greedy = best_in(prepared.available);
+        if let Some(action) = prepared.forced {
+            return Choice {
+                action,
+                greedy,
+                shielded: false,
+                shield_gave_up: prepared.shield_gave_up,
+                swept: true,
+            };
+        }
+        let chosen = if prepared.allowed == prepared.available {
+            greedy
+        } else {
+            best_in(prepared.allowed)
+        };
+        let shielded = chosen != greedy;
+        if let (true, Some(greedy)) = (shielded, greedy) {
+            self.shield_interventions = self.shield_interventions.saturating_add(1);
+            if hazard(p, greedy) == Some(Hazard::Collision) {
+                self.shield_collision_blocks = self.shield_collision_blocks.saturating_add(1);
+            }
+        }
+        Choice {
+            action: chosen.or(greedy).unwrap_or(Action::Hold),
+            greedy,
+            shielded,
+            shield_gave_up: prepared.shield_gave_up,
+            swept: false,
+        }
+    }
+}
