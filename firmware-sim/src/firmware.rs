@@ -30,14 +30,13 @@ pub struct FirmwareReport {
 /// bound to `bind`, until the vehicle powers off, `stop` is set, or
 /// `wall_limit` passes.
 pub fn fly(
-    blob: &[u8],
+    blob: Blob<'_>,
     bind: SocketAddr,
     vehicle: SocketAddr,
     cfg: FirmwareConfig,
     stop: &AtomicBool,
     wall_limit: Duration,
 ) -> anyhow::Result<FirmwareReport> {
-    let blob = Blob::load(blob).map_err(|e| anyhow::anyhow!("policy blob: {e}"))?;
     let mut fw = Firmware::new(Agent::new(blob), cfg);
     let socket = UdpSocket::bind(bind)?;
     socket.connect(vehicle)?;

@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use runtime::link::FirmwareConfig;
+use runtime::PolicyBlob;
 use world::metrics::EpisodeMetrics;
 use world::Scenario;
 
@@ -22,8 +23,8 @@ use crate::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
 pub struct SitlConfig {
     /// The world.
     pub scenario: Scenario,
-    /// The `.tfdqn` policy bytes.
-    pub blob: Vec<u8>,
+    /// The validated policy.
+    pub blob: PolicyBlob,
     /// Episode seeds (`world::eval::eval_episode_seed(seed, k)` for parity with `eval`).
     pub seeds: Vec<u64>,
     /// Lockstep or real time.
@@ -40,7 +41,7 @@ pub struct SitlConfig {
 
 impl SitlConfig {
     /// Lockstep at 10 Hz vehicle time, no faults, a generous wall limit.
-    pub fn lockstep(scenario: Scenario, blob: Vec<u8>, seeds: Vec<u64>) -> SitlConfig {
+    pub fn lockstep(scenario: Scenario, blob: PolicyBlob, seeds: Vec<u64>) -> SitlConfig {
         SitlConfig {
             scenario,
             blob,
@@ -90,7 +91,6 @@ pub fn run_with(
     cfg: SitlConfig,
     on_episode: impl FnMut(usize, &EpisodeMetrics) + Send,
 ) -> anyhow::Result<SitlReport> {
-    runtime::Blob::load(&cfg.blob).map_err(|e| anyhow::anyhow!("policy blob: {e}"))?;
     let socket = UdpSocket::bind("127.0.0.1:0").context("binding the vehicle's socket")?;
     let vehicle_addr = socket.local_addr()?;
     let proxy = match cfg.faults {
@@ -106,7 +106,7 @@ pub fn run_with(
 
     let (vehicle_result, firmware_result) = std::thread::scope(|s| {
         let fw_stop = stop.clone();
-        let blob = &cfg.blob;
+        let blob = cfg.blob.blob().clone();
         let fw_cfg = cfg.firmware;
         let limit = cfg.wall_limit + Duration::from_secs(5);
         let firmware = std::thread::Builder::new()

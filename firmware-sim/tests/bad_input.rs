@@ -16,6 +16,7 @@ use runtime::link::mavlink::dialects::common::{
 use runtime::link::mavlink::MessageData;
 use runtime::link::{Encoder, FirmwareConfig, Frames, Outbox, RawFrame};
 use runtime::ActionSet;
+use runtime::Blob;
 use world::Scenario;
 
 /// Junk datagrams, drawn from SplitMix64.
@@ -196,7 +197,7 @@ fn the_firmware_drops_garbage_and_keeps_flying() {
     let report = std::thread::scope(|s| {
         let fw = s.spawn(|| {
             fly(
-                &blob,
+                Blob::load(&blob).unwrap(),
                 "127.0.0.1:0".parse().unwrap(),
                 addr,
                 FirmwareConfig::default(),

@@ -10,7 +10,8 @@ use world::eval::eval_episode_seed;
 use world::Scenario;
 
 fn config(episodes: u64) -> SitlConfig {
-    let (_, _, blob) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+    let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+    let blob = runtime::PolicyBlob::from_vec("random.tfdqn", bytes).unwrap();
     let seeds = (0..episodes).map(|k| eval_episode_seed(3, k)).collect();
     let mut cfg = SitlConfig::lockstep(Scenario::load("paper-n3").unwrap(), blob, seeds);
     cfg.wall_limit = Duration::from_secs(120);

@@ -4,7 +4,7 @@
 
 use firmware_sim::{session, SitlConfig};
 use runtime::build::{default_blob, DEFAULT_SEED};
-use runtime::ActionSet;
+use runtime::{ActionSet, PolicyBlob};
 use trainer::blob_policy::BlobPolicy;
 use world::eval::{eval_episode_seed, evaluate};
 use world::{Scenario, World};
@@ -12,14 +12,13 @@ use world::{Scenario, World};
 fn check(scenario: &str, episodes: u64, seed: u64) {
     let scenario = Scenario::load(scenario).unwrap();
     let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
-    let mut policy =
-        BlobPolicy::from_bytes("random.tfdqn", Box::leak(bytes.clone().into_boxed_slice()))
-            .unwrap();
+    let blob = PolicyBlob::from_vec("random.tfdqn", bytes).unwrap();
+    let mut policy = BlobPolicy::new(&blob);
     let mut world = World::new(scenario.clone());
     let expected = evaluate(&mut world, &mut policy, episodes, seed, |_| {});
 
     let seeds = (0..episodes).map(|k| eval_episode_seed(seed, k)).collect();
-    let report = session::run(SitlConfig::lockstep(scenario, bytes, seeds)).unwrap();
+    let report = session::run(SitlConfig::lockstep(scenario, blob, seeds)).unwrap();
     assert_eq!(report.episodes.len(), expected.len());
     for (k, (got, want)) in report.episodes.iter().zip(&expected).enumerate() {
         assert_eq!(got, want, "episode {k}");

@@ -94,6 +94,8 @@ pub mod wire;
 
 #[cfg(feature = "std")]
 pub mod build;
+#[cfg(feature = "std")]
+pub mod policy_blob;
 
 #[cfg(feature = "mavlink")]
 pub mod link;
@@ -107,5 +109,7 @@ pub use network::QValues;
 pub use observation::{encode, Observation, FEATURE_NAMES, OBS_LEN, OBS_SPEC_ID};
 pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
 pub use pilot::{Choice, Pilot, Prepared};
+#[cfg(feature = "std")]
+pub use policy_blob::PolicyBlob;
 pub use sweep::Sweep;
 pub use tracker::Tracker;

@@ -41,8 +41,9 @@ pub fn from_arg_with(
         ))),
         "oracle" => Ok(Box::new(Oracle::new(scenario.clone()))),
         path if is_blob(path) => {
-            let policy = trainer::blob_policy::BlobPolicy::from_file(std::path::Path::new(path))
+            let blob = runtime::PolicyBlob::read(std::path::Path::new(path))
                 .with_context(|| format!("cannot load policy {path}"))?;
+            let policy = trainer::blob_policy::BlobPolicy::new(&blob);
             let (blob_moves, scenario_moves) =
                 (policy.blob().action_set().len(), scenario.uav.n_actions());
             if blob_moves != scenario_moves {

@@ -1,10 +1,7 @@
 //! A `.tfdqn` blob flying in the simulator through the runtime's integer
 //! path: the exact code that would run on the flight controller.
 
-use std::path::Path;
-
-use anyhow::Context as _;
-use runtime::{Agent, Blob};
+use runtime::{Agent, Blob, PolicyBlob};
 use world::policy::{Policy, PolicyCounters};
 use world::{Action, Sensed};
 
@@ -17,28 +14,12 @@ pub struct BlobPolicy {
 }
 
 impl BlobPolicy {
-    /// Reads and validates the blob at `path`.
-    ///
-    /// The bytes are leaked to get the `'static` lifetime a flashed blob has:
-    /// one allocation per loaded policy, for the life of the process, so
-    /// decisions borrow the weights exactly as the firmware does.
-    pub fn from_file(path: &Path) -> anyhow::Result<BlobPolicy> {
-        let bytes =
-            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let name = path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        BlobPolicy::from_bytes(&name, Box::leak(bytes.into_boxed_slice()))
-    }
-
-    /// A policy over blob bytes that already live for the whole program.
-    pub fn from_bytes(name: &str, bytes: &'static [u8]) -> anyhow::Result<BlobPolicy> {
-        let blob = Blob::load(bytes).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-        Ok(BlobPolicy {
-            name: name.to_owned(),
-            agent: Agent::new(blob),
-        })
+    /// A policy flying `policy`, with the shield and the sweep on.
+    pub fn new(policy: &PolicyBlob) -> BlobPolicy {
+        BlobPolicy {
+            name: policy.name().to_owned(),
+            agent: Agent::new(policy.blob().clone()),
+        }
     }
 
     /// Turns the lost-target sweep on (the default) or off.
@@ -90,7 +71,7 @@ mod tests {
 
     fn policy() -> BlobPolicy {
         let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
-        BlobPolicy::from_bytes("random.tfdqn", Box::leak(bytes.into_boxed_slice())).unwrap()
+        BlobPolicy::new(&PolicyBlob::from_vec("random.tfdqn", bytes).unwrap())
     }
 
     #[test]
@@ -125,18 +106,5 @@ mod tests {
         // some of each, and a block into a building is one intervention.
         assert!(blocks > 0);
         assert!(interventions > blocks, "{interventions} {blocks}");
-    }
-
-    #[test]
-    fn a_corrupt_file_is_refused_in_words() {
-        let dir = std::env::temp_dir().join(format!("tfdqn-blob-policy-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("bad.tfdqn");
-        let (_, _, mut bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
-        bytes[100] ^= 1;
-        std::fs::write(&path, &bytes).unwrap();
-        let err = BlobPolicy::from_file(&path).err().unwrap().to_string();
-        assert!(err.contains("bad.tfdqn") && err.contains("CRC"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

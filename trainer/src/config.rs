@@ -4,6 +4,7 @@
 //! A run directory stores the resolved config as `config.toml`; `--resume`
 //! reads it back, so a resumed run cannot silently change its settings.
 
+use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 
 /// The TD loss.
@@ -409,7 +410,7 @@ impl Config {
 
     /// A config from TOML, validated.
     pub fn from_toml(text: &str) -> anyhow::Result<Config> {
-        let c: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("bad config: {e}"))?;
+        let c: Config = toml::from_str(text).context("bad config")?;
         c.validate()?;
         Ok(c)
     }

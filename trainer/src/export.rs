@@ -11,6 +11,7 @@
 //! parameters. Agreement is measured through the runtime's own integer path
 //! (`Blob::q_values`), the one that flies.
 
+use anyhow::Context as _;
 use runtime::build::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
@@ -326,10 +327,9 @@ pub fn export(
     let mut agree_unquantised = 0usize;
     let set = scenario.uav.action_set();
     let qnet = quantize_with_ranges(&float, set, calibration, &ranges)
-        .map_err(|e| anyhow::anyhow!("cannot quantise the network: {e}"))?;
+        .context("cannot quantise the network")?;
     let bytes = qnet.to_blob(meta);
-    let blob =
-        Blob::load(&bytes).map_err(|e| anyhow::anyhow!("the exported blob does not load: {e}"))?;
+    let blob = Blob::load(&bytes).context("the exported blob does not load")?;
     let (mut agree, mut agree_all, mut max_err, mut max_q) = (0usize, 0usize, 0.0f64, 0.0f64);
     for (o, &mask) in calibration.iter().zip(masks) {
         let f = reference(o);

@@ -8,6 +8,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use anyhow::Context as _;
 use runtime::build::{default_blob, sample_perceptions, DEFAULT_SEED};
 use runtime::{ActionSet, Agent, Blob, QValues, MAX_WIDTH};
 use serde_json::json;
@@ -31,7 +32,7 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let set = ActionSet::for_vehicle(args.hold);
     let (_, _, bytes) = default_blob(set, DEFAULT_SEED);
-    let blob = Blob::load(&bytes).map_err(|e| anyhow::anyhow!("default blob: {e}"))?;
+    let blob = Blob::load(&bytes).context("the default blob")?;
     let samples = sample_perceptions(0xbe7c, 1024);
     let n = args.decisions.max(1);
 

@@ -1,5 +1,6 @@
 //! `tfdqn bench sitl`: lockstep SITL ticks per second over loopback UDP.
 
+use anyhow::Context as _;
 use serde_json::json;
 use world::eval::eval_episode_seed;
 use world::Scenario;
@@ -35,7 +36,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&args.scenario)?;
     let set = scenario.uav.action_set();
-    let (_, _, blob) = default_blob(set, DEFAULT_SEED);
+    let (_, _, bytes) = default_blob(set, DEFAULT_SEED);
+    let blob = runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?;
     let seeds = (0..args.episodes)
         .map(|k| eval_episode_seed(0, k))
         .collect();

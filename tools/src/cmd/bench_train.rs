@@ -18,7 +18,7 @@ pub struct Args {
 fn time_rounds(t: &mut Trainer) -> anyhow::Result<(f64, u64, f64)> {
     let (steps0, t0) = (t.env_steps, std::time::Instant::now());
     while !t.finished() {
-        t.run_round().map_err(anyhow::Error::new)?;
+        t.run_round()?;
     }
     let dt = t0.elapsed().as_secs_f64();
     Ok(((t.env_steps - steps0) as f64 / dt, t.env_steps - steps0, dt))
@@ -28,7 +28,7 @@ fn time_rounds(t: &mut Trainer) -> anyhow::Result<(f64, u64, f64)> {
 fn time_gradient_steps(t: &mut Trainer, n: u32) -> anyhow::Result<f64> {
     let t1 = std::time::Instant::now();
     for _ in 0..n {
-        t.train_step().map_err(anyhow::Error::new)?;
+        t.train_step()?;
     }
     Ok(t1.elapsed().as_secs_f64() / f64::from(n) * 1e6)
 }

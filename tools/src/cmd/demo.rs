@@ -1,5 +1,7 @@
 //! `tfdqn demo`: the main job a new user runs first.
 
+use anyhow::Context as _;
+
 use crate::cmd::eval;
 
 /// Arguments of `tfdqn demo`.
@@ -70,21 +72,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 /// Flies the shipped policy (else a random-weight blob of the default shape,
-/// written to a temporary file) through MAVLink SITL over loopback UDP, in
-/// lockstep, and prints its metrics and the link's.
+/// made in memory) through MAVLink SITL over loopback UDP, in lockstep, and
+/// prints its metrics and the link's.
 fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
-    let path = if std::path::Path::new(shipped).exists() {
-        std::path::PathBuf::from(shipped)
+    let path = std::path::Path::new(shipped);
+    let blob = if path.exists() {
+        runtime::PolicyBlob::read(path).with_context(|| format!("cannot load policy {shipped}"))?
     } else {
         let scenario = world::Scenario::load(&args.scenario)?;
         let set = scenario.uav.action_set();
-        let (_, _, blob) = runtime::build::default_blob(set, runtime::build::DEFAULT_SEED);
-        let path =
-            std::env::temp_dir().join(format!("tfdqn-demo-{}-random.tfdqn", std::process::id()));
-        crate::output::write_atomic(&path, &blob)?;
-        path
+        let (_, _, bytes) = runtime::build::default_blob(set, runtime::build::DEFAULT_SEED);
+        runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?
     };
-    let policy = path.display().to_string();
+    let policy = if path.exists() {
+        shipped.to_owned()
+    } else {
+        blob.name().to_owned()
+    };
     println!(
         "\nMAVLink SITL: {policy} flown by the runtime's firmware over UDP (lockstep, {} episodes)",
         args.episodes
@@ -113,5 +117,5 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
         quiet: true,
         no_sweep: false,
     };
-    crate::cmd::sitl::run(&crate::cmd::sitl::Command::Run(run))
+    crate::cmd::sitl::run_policy(&run, blob)
 }

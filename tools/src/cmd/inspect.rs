@@ -203,9 +203,9 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
 /// Runs `tfdqn inspect`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let path = args.file.display().to_string();
-    let bytes = std::fs::read(&args.file).with_context(|| format!("cannot read {path}"))?;
+    let bytes = runtime::policy_blob::read_blob_file(&args.file)?;
     // A blob whose structure does not even decode has nothing more to show.
-    let raw = RawBlob::parse(&bytes).map_err(|e| anyhow::anyhow!("{path}: {e}"))?;
+    let raw = RawBlob::parse(&bytes).with_context(|| path.clone())?;
     let verdict = Blob::load(&bytes);
     let mut v = report(&raw, bytes.len());
     v["valid"] = json!(verdict.is_ok());
@@ -223,7 +223,5 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         None => print_text(&path, &v, &verdict_text),
     }
-    verdict
-        .map(|_| ())
-        .map_err(|e| anyhow::anyhow!("{path}: {e}"))
+    verdict.map(|_| ()).with_context(|| path)
 }

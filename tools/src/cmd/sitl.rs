@@ -16,6 +16,7 @@ use firmware_sim::firmware::{fly, FirmwareReport};
 use firmware_sim::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
 use firmware_sim::{session, SitlConfig, SitlReport};
 use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters};
+use runtime::PolicyBlob;
 use serde_json::{json, Value};
 use world::eval::eval_episode_seed;
 use world::metrics::EpisodeMetrics;
@@ -219,18 +220,12 @@ fn wall_limit(s: f64) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(s))
 }
 
-fn read_policy(path: &str) -> anyhow::Result<(String, Vec<u8>)> {
+fn read_policy(path: &str) -> anyhow::Result<PolicyBlob> {
     anyhow::ensure!(
-        path.ends_with(".tfdqn"),
+        crate::policies::is_blob(path),
         "--policy must be a .tfdqn blob (SITL flies the runtime), got `{path}`"
     );
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read policy {path}"))?;
-    runtime::Blob::load(&bytes).map_err(|e| anyhow::anyhow!("{path}: {e}"))?;
-    let p = Path::new(path);
-    let name = p
-        .file_name()
-        .map_or_else(|| path.to_owned(), |n| n.to_string_lossy().into_owned());
-    Ok((name, bytes))
+    PolicyBlob::read(Path::new(path)).with_context(|| format!("cannot load policy {path}"))
 }
 
 fn episode_line(k: usize, m: &EpisodeMetrics) -> String {
@@ -306,14 +301,15 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
 }
 
 fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
-    let (name, bytes) = read_policy(&a.policy)?;
+    let policy = read_policy(&a.policy)?;
     println!(
-        "tfdqn sitl firmware: {name} as system 1 component 191, vehicle at udp {}",
+        "tfdqn sitl firmware: {} as system 1 component 191, vehicle at udp {}",
+        policy.name(),
         a.connect
     );
     let stop = AtomicBool::new(false);
     let r = fly(
-        &bytes,
+        policy.blob().clone(),
         a.bind,
         a.connect,
         FirmwareConfig {
@@ -339,9 +335,15 @@ fn clock_name(clock: Clock, tick_ms: u32) -> String {
 }
 
 fn run_both(a: &RunArgs) -> anyhow::Result<()> {
+    let blob = read_policy(&a.policy)?;
+    run_policy(a, blob)
+}
+
+/// `tfdqn sitl run` with the policy already read: `a.policy` only names it.
+pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
-    let (name, blob) = read_policy(&a.policy)?;
+    let name = blob.name().to_owned();
     let (clock, tick_ms) = a.clock.clock()?;
     let seeds = (0..a.episodes)
         .map(|k| eval_episode_seed(a.seed, k))

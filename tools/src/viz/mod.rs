@@ -21,7 +21,7 @@ pub mod trajectory;
 
 use std::path::Path;
 
-use anyhow::{anyhow, bail};
+use anyhow::{anyhow, bail, Context as _};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -118,15 +118,9 @@ fn encode_png(rgb: &[u8], w: u32, h: u32) -> anyhow::Result<Vec<u8>> {
     let mut encoder = png::Encoder::new(&mut out, w, h);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder
-        .write_header()
-        .map_err(|e| anyhow!("cannot encode PNG: {e}"))?;
-    writer
-        .write_image_data(rgb)
-        .map_err(|e| anyhow!("cannot encode PNG: {e}"))?;
-    writer
-        .finish()
-        .map_err(|e| anyhow!("cannot encode PNG: {e}"))?;
+    let mut writer = encoder.write_header().context("cannot encode PNG")?;
+    writer.write_image_data(rgb).context("cannot encode PNG")?;
+    writer.finish().context("cannot encode PNG")?;
     Ok(out)
 }
 
