@@ -2,7 +2,7 @@
 //!
 //! The world model runs behind a simulated autopilot that speaks MAVLink 2
 //! over UDP ([`vehicle`]), and the runtime, acting as the vehicle's tracking
-//! firmware ([`runtime::link::Firmware`], run on a socket by [`firmware`]),
+//! firmware ([`runtime::link::Firmware`], run on a socket by [`firmware_udp`]),
 //! flies it through the same wire protocol a real PX4 or ArduPilot vehicle
 //! would see. Between them a seeded [`fault_proxy`] can lose, delay,
 //! duplicate, reorder and corrupt datagrams or cut the link; [`session`] runs
@@ -15,7 +15,7 @@
 //! only what arrives over MAVLink. Nothing here panics on received bytes.
 
 pub mod fault_proxy;
-pub mod firmware;
+pub mod firmware_udp;
 pub mod session;
 pub mod vehicle;
 

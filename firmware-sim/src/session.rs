@@ -15,7 +15,7 @@ use world::metrics::EpisodeMetrics;
 use world::Scenario;
 
 use crate::fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
-use crate::firmware::{fly, FirmwareReport};
+use crate::firmware_udp::{fly, FirmwareReport};
 use crate::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
 
 /// One SITL run.

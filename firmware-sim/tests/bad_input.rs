@@ -5,7 +5,7 @@ use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use firmware_sim::firmware::fly;
+use firmware_sim::firmware_udp::fly;
 use firmware_sim::vehicle::{serve, Clock, Datagram, Vehicle, VehicleConfig};
 use proptest::prelude::*;
 use runtime::build::{default_blob, DEFAULT_SEED};

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::Config;
 use crate::dqn::{Best, Trainer, Validation};
 use crate::net::{Adam, QNet};
-use crate::replay::{Replay, SumTree};
+use crate::replay_buffer::{Replay, SumTree};
 
 /// Format tag of `state.json`.
 pub const FORMAT: &str = "tfdqn-checkpoint-v1";

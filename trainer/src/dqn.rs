@@ -15,7 +15,7 @@ use world::Scenario;
 use crate::config::{Config, Loss};
 use crate::envs::{masked_argmax, random_in, Env};
 use crate::net::{clip_grads, Adam, QNet};
-use crate::replay::{NStep, Replay, Transition};
+use crate::replay_buffer::{NStep, Replay, Transition};
 
 /// Replay states quantisation-aware training fixes its activation ranges on.
 pub const QAT_CALIBRATION: usize = 20_000;

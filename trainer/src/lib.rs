@@ -4,7 +4,7 @@
 //! - [`config`]: every setting in one struct, the `default` and `paper` presets;
 //! - [`net`]: the MLP (optional dueling head), its hand-written backward pass
 //!   on candle matmuls, seeded initialisation, Adam with open moments;
-//! - [`replay`]: the replay buffer (uniform or prioritized) and n-step returns;
+//! - [`replay_buffer`]: the replay buffer (uniform or prioritized) and n-step returns;
 //! - [`envs`]: worlds seen exactly as the flown agent sees them (tracker, encoder, shield);
 //! - [`dqn`]: the learner and the lockstep acting loop;
 //! - [`checkpoint`]: atomic, verified checkpoints and exact resume;
@@ -25,5 +25,5 @@ pub mod envs;
 pub mod export;
 pub mod net;
 pub mod perception;
-pub mod replay;
+pub mod replay_buffer;
 pub mod run;

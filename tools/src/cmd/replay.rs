@@ -62,7 +62,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     check_html(&args.out)?;
     viz::check_out_dir(&args.out)?;
     let log = args.episode.episode()?;
-    let page = viz::replay::html(&log);
+    let page = viz::replay_page::html(&log);
     output::write_atomic(&args.out, page.as_bytes())?;
     println!("{}", viz::wrote_episode(&args.out, &log));
     Ok(())

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use firmware_sim::fault_proxy::{DirectionCounters, FaultConfig, ProxyCounters};
-use firmware_sim::firmware::{fly, FirmwareReport};
+use firmware_sim::firmware_udp::{fly, FirmwareReport};
 use firmware_sim::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
 use firmware_sim::{session, SitlConfig, SitlReport};
 use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters};

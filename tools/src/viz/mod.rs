@@ -6,7 +6,7 @@
 //! - [`episode_log`]: one episode as JSON, recorded from the world or written
 //!   by SITL (`docs/replay-log.md`); trajectory plots and replays read only it;
 //! - [`trajectory`]: the top view and the 3D and altitude views (paper figures 7 to 9);
-//! - [`replay`]: the HTML player.
+//! - [`replay_page`]: the HTML player (`tfdqn replay`).
 //!
 //! Plots go through plotters into memory, PNG or SVG, and are written with
 //! [`crate::output::write_atomic`]: a failed plot never leaves half a file.
@@ -16,7 +16,7 @@
 pub mod curves;
 pub mod episode_log;
 pub mod metrics_csv;
-pub mod replay;
+pub mod replay_page;
 pub mod trajectory;
 
 use std::path::Path;
