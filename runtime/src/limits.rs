@@ -23,6 +23,16 @@ pub const MAX_OBSTACLES: usize = 16;
 /// Obstacles the observation describes: the nearest `K_NEAREST` by clearance.
 pub const K_NEAREST: usize = 4;
 
+/// Most MAVLink frames one call of the firmware link can emit: a heartbeat,
+/// a request or command, a shield report and a setpoint, with room to spare.
+#[cfg(feature = "mavlink")]
+pub const MAX_FRAMES_PER_CALL: usize = 8;
+
+/// Bytes of one outgoing datagram of the firmware link (`link::Outbox`):
+/// [`MAX_FRAMES_PER_CALL`] frames of the longest MAVLink 2 frame.
+#[cfg(feature = "mavlink")]
+pub const OUTBOX_CAPACITY: usize = MAX_FRAMES_PER_CALL * crate::link::frame::MAX_FRAME_LEN;
+
 /// Hidden-layer widths of the default network. The trainer builds networks of
 /// this shape, and the budgets in the README are measured on it.
 pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];

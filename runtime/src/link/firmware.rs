@@ -35,16 +35,11 @@ use mavlink::MessageData;
 use crate::action::Action;
 use crate::agent::{Agent, Decision};
 use crate::limits::MAX_OBSTACLES;
-use crate::link::frame::{Encoder, Frames, RawFrame, RxCounters, MAX_FRAME_LEN};
+use crate::link::frame::{Encoder, Frames, RawFrame, RxCounters};
 use crate::link::wire::{self, px4, Param};
 use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
 
-/// Most frames one call can emit: a heartbeat, a request or command, a
-/// shield report and a setpoint, with room to spare.
-pub const MAX_FRAMES_PER_CALL: usize = 8;
-
-/// Bytes of one outgoing datagram.
-pub const OUTBOX_CAPACITY: usize = MAX_FRAMES_PER_CALL * MAX_FRAME_LEN;
+pub use crate::limits::{MAX_FRAMES_PER_CALL, OUTBOX_CAPACITY};
 
 /// One outgoing datagram: frames appended by a call, sent by the caller.
 pub type Outbox = heapless::Vec<u8, OUTBOX_CAPACITY>;
