@@ -1,7 +1,9 @@
 //! The trainer's commands end to end with tiny budgets: train, resume,
 //! fine-tune, export, bad input, and `reproduce --budget quick`.
 
-use tfdqn_tests::{scratch_dir, tfdqn_err, tfdqn_ok};
+mod common;
+
+use common::{check_err, scratch_dir, tfdqn_ok};
 
 const TINY: [&str; 12] = [
     "--steps",
@@ -103,15 +105,17 @@ fn train_writes_a_run_folder_and_a_flyable_blob() {
 
     // A second fresh run into the same folder is refused and changes nothing.
     let before = std::fs::read(dir.join("metrics.csv")).unwrap();
-    let err = tfdqn_err(&[
-        "train",
-        "--scenario",
-        "paper-n3",
-        "--out",
-        &dir.display().to_string(),
-        "--quiet",
-    ]);
-    assert!(err.contains("already holds a run"), "{err}");
+    check_err(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &dir.display().to_string(),
+            "--quiet",
+        ],
+        &["already holds a run"],
+    );
     assert_eq!(std::fs::read(dir.join("metrics.csv")).unwrap(), before);
 
     // Fine-tuning from it on paper-n5 works; a different network shape is refused by name.
@@ -140,19 +144,21 @@ fn train_writes_a_run_folder_and_a_flyable_blob() {
         "calibration_states=100",
     ]);
     let bad = dir.parent().unwrap().join("bad");
-    let err = tfdqn_err(&[
-        "train",
-        "--scenario",
-        "paper-n5",
-        "--out",
-        &bad.display().to_string(),
-        "--init",
-        &d,
-        "--quiet",
-        "--hidden",
-        "16",
-    ]);
-    assert!(err.contains("widths"), "{err}");
+    check_err(
+        &[
+            "train",
+            "--scenario",
+            "paper-n5",
+            "--out",
+            &bad.display().to_string(),
+            "--init",
+            &d,
+            "--quiet",
+            "--hidden",
+            "16",
+        ],
+        &["widths"],
+    );
     assert!(!bad.exists());
 }
 
@@ -201,11 +207,7 @@ fn resumed_run_ends_with_the_same_weights() {
 fn bad_input_is_a_clear_error() {
     let root = scratch_dir("train-bad");
     let o = root.join("x").display().to_string();
-    let check = |args: &[&str], want: &str| {
-        let err = tfdqn_err(args);
-        assert!(err.contains(want), "{args:?}: wanted `{want}` in {err}");
-    };
-    check(
+    check_err(
         &[
             "train",
             "--scenario",
@@ -215,9 +217,9 @@ fn bad_input_is_a_clear_error() {
             "--preset",
             "atari",
         ],
-        "unknown preset `atari`",
+        &["unknown preset `atari`"],
     );
-    check(
+    check_err(
         &[
             "train",
             "--scenario",
@@ -227,9 +229,9 @@ fn bad_input_is_a_clear_error() {
             "--gamma",
             "1.5",
         ],
-        "gamma",
+        &["gamma"],
     );
-    check(
+    check_err(
         &[
             "train",
             "--scenario",
@@ -239,9 +241,9 @@ fn bad_input_is_a_clear_error() {
             "--set",
             "no_such_field=1",
         ],
-        "unknown config field `no_such_field`",
+        &["unknown config field `no_such_field`"],
     );
-    check(
+    check_err(
         &[
             "train",
             "--scenario",
@@ -251,28 +253,28 @@ fn bad_input_is_a_clear_error() {
             "--loss",
             "cubic",
         ],
-        "loss",
+        &["loss"],
     );
-    check(
+    check_err(
         &["train", "--scenario", "no-such-scenario", "--out", &o],
-        "no-such-scenario",
+        &["no-such-scenario"],
     );
-    check(
+    check_err(
         &[
             "train",
             "--resume",
             &root.join("nothing").display().to_string(),
         ],
-        "not a run folder",
+        &["not a run folder"],
     );
-    check(
+    check_err(
         &[
             "export",
             &root.join("nothing").display().to_string(),
             "--out",
             &root.join("p.tfdqn").display().to_string(),
         ],
-        "does not exist",
+        &["does not exist"],
     );
     assert!(
         !root.join("x").exists(),
@@ -299,21 +301,21 @@ fn bad_input_is_a_clear_error() {
         .join(latest.trim())
         .join("state.json");
     std::fs::write(&state, b"{ not json").unwrap();
-    check(
+    check_err(
         &[
             "export",
             &r,
             "--out",
             &root.join("p.tfdqn").display().to_string(),
         ],
-        "corrupt",
+        &["corrupt"],
     );
     assert!(!root.join("p.tfdqn").exists());
 
     // A diverging run stops with a clear message and a checkpoint.
     let nan = root.join("nan");
     let n = nan.display().to_string();
-    check(
+    check_err(
         &[
             "train",
             "--scenario",
@@ -334,7 +336,7 @@ fn bad_input_is_a_clear_error() {
             "--loss",
             "squared",
         ],
-        "non-finite loss",
+        &["non-finite loss"],
     );
     assert!(
         nan.join("checkpoints/latest").exists(),
@@ -373,6 +375,8 @@ fn reproduce_quick_writes_the_table() {
         // The ceiling is one: nothing flies above it.
         assert!(oracle >= greedy && oracle >= ours, "{r}");
     }
-    let err = tfdqn_err(&["reproduce", "--budget", "quick", "--out", &o]);
-    assert!(err.contains("not empty"), "{err}");
+    check_err(
+        &["reproduce", "--budget", "quick", "--out", &o],
+        &["not empty"],
+    );
 }

@@ -1,15 +1,20 @@
 //! `tfdqn sitl run` over real loopback UDP against `tfdqn eval`: in lockstep
 //! the metrics are exactly the same, field for field.
 
+mod common;
+
+use common::{check_err, repo_path, tfdqn_ok};
 use serde_json::Value;
-use tfdqn_tests::{tfdqn_err, tfdqn_ok};
 
 fn json(args: &[&str]) -> Value {
     serde_json::from_str(&tfdqn_ok(args)).expect("JSON on stdout")
 }
 
 fn policy() -> String {
-    format!("{}/../policies/paper-n3.tfdqn", env!("CARGO_MANIFEST_DIR"))
+    repo_path("policies/paper-n3.tfdqn")
+        .to_str()
+        .unwrap()
+        .to_owned()
 }
 
 #[test]
@@ -65,27 +70,31 @@ fn bench_sitl_prints_a_figure() {
 
 #[test]
 fn sitl_refuses_what_it_cannot_fly() {
-    let err = tfdqn_err(&[
-        "sitl",
-        "run",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "greedy",
-        "--episodes",
-        "1",
-    ]);
-    assert!(err.contains(".tfdqn"), "{err}");
     let policy = policy();
-    let err = tfdqn_err(&[
-        "sitl",
-        "run",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        &policy,
-        "--loss",
-        "1.5",
-    ]);
-    assert!(err.contains("probability"), "{err}");
+    check_err(
+        &[
+            "sitl",
+            "run",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "greedy",
+            "--episodes",
+            "1",
+        ],
+        &[".tfdqn"],
+    );
+    check_err(
+        &[
+            "sitl",
+            "run",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            &policy,
+            "--loss",
+            "1.5",
+        ],
+        &["probability"],
+    );
 }

@@ -9,11 +9,13 @@
 //! (`apt-get install -y chromium` on Debian). Without it these tests fail when
 //! `CI` is set, and otherwise print a loud note and pass without checking.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use tfdqn_tests::{scratch_dir, tfdqn_ok};
+use common::{scratch_dir, tfdqn_ok};
 
 /// The window the screenshots are taken in, and the top view's place in it
 /// (the canvas of `replay.html`, 600 px square below the heading).

@@ -1,22 +1,20 @@
 //! The reference MAVLink implementation, pymavlink, against `tfdqn sitl
 //! vehicle`: heartbeat, telemetry, fence download, an unsupported command,
 //! arming, takeoff, offboard (refused before setpoints stream, then
-//! accepted) and a move by setpoints. `tests/pymavlink/peer.py` does the
+//! accepted) and a move by setpoints. `tools/tests/pymavlink/peer.py` does the
 //! talking; each of its steps is checked here.
+
+mod common;
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
-use tfdqn_tests::tfdqn_bin;
-
-fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use common::{repo_path, TFDQN};
 
 /// `.venv/bin/python` with pymavlink, or a loud failure saying how to get it.
 fn python() -> PathBuf {
-    let py = repo_root().join(".venv/bin/python");
+    let py = repo_path(".venv/bin/python");
     let ok = py.exists()
         && Command::new(&py)
             .args(["-c", "import pymavlink"])
@@ -24,7 +22,7 @@ fn python() -> PathBuf {
             .is_ok_and(|s| s.success());
     assert!(
         ok,
-        "pymavlink is not installed in {}: run `bash tests/pymavlink/setup.sh` (.ci/run does){}",
+        "pymavlink is not installed in {}: run `bash tools/tests/pymavlink/setup.sh` (.ci/run does){}",
         py.display(),
         if std::env::var_os("CI").is_some() {
             " — CI must install it before the tests"
@@ -48,7 +46,7 @@ impl Drop for Vehicle {
 #[test]
 fn pymavlink_flies_the_sitl_vehicle() {
     let py = python();
-    let mut child = Command::new(tfdqn_bin())
+    let mut child = Command::new(TFDQN)
         .args([
             "sitl",
             "vehicle",
@@ -80,7 +78,7 @@ fn pymavlink_flies_the_sitl_vehicle() {
         .to_owned();
 
     let out = Command::new(py)
-        .arg(repo_root().join("tests/pymavlink/peer.py"))
+        .arg(repo_path("tools/tests/pymavlink/peer.py"))
         .arg(&addr)
         .output()
         .expect("python runs");

@@ -2,9 +2,11 @@
 //! run and from episodes, episode logs as SITL would write them, and the
 //! errors bad input gets.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
-use tfdqn_tests::{scratch_dir, tfdqn_err, tfdqn_ok};
+use common::{check_err, scratch_dir, tfdqn_ok};
 
 /// A fake run directory like the trainer's: `metrics.csv` with `n` episodes.
 fn fake_run(dir: &Path, name: &str, n: u64) -> PathBuf {
@@ -92,36 +94,46 @@ fn curves_refuse_bad_runs_and_paths() {
     let dir = scratch_dir("viz_curves_bad");
     let empty = dir.join("empty-run");
     std::fs::create_dir_all(&empty).unwrap();
-    let err = tfdqn_err(&["plot", "curves", s(&empty), "--out", s(&dir.join("c.png"))]);
-    assert!(err.contains("has no metrics.csv"), "{err}");
+    check_err(
+        &["plot", "curves", s(&empty), "--out", s(&dir.join("c.png"))],
+        &["has no metrics.csv"],
+    );
     assert!(
         !dir.join("c.png").exists(),
         "no picture from a failed command"
     );
 
     let run = fake_run(&dir, "run", 10);
-    let err = tfdqn_err(&["plot", "curves", s(&run), "--out", s(&dir.join("c.jpg"))]);
-    assert!(err.contains(".png or .svg"), "{err}");
-    let err = tfdqn_err(&[
-        "plot",
-        "curves",
-        s(&run),
-        "--out",
-        s(&dir.join("no/such/dir/c.png")),
-    ]);
-    assert!(err.contains("does not exist"), "{err}");
-    let err = tfdqn_err(&[
-        "plot",
-        "curves",
-        s(&dir.join("missing")),
-        "--out",
-        s(&dir.join("c.png")),
-    ]);
-    assert!(err.contains("does not exist"), "{err}");
+    check_err(
+        &["plot", "curves", s(&run), "--out", s(&dir.join("c.jpg"))],
+        &[".png or .svg"],
+    );
+    check_err(
+        &[
+            "plot",
+            "curves",
+            s(&run),
+            "--out",
+            s(&dir.join("no/such/dir/c.png")),
+        ],
+        &["does not exist"],
+    );
+    check_err(
+        &[
+            "plot",
+            "curves",
+            s(&dir.join("missing")),
+            "--out",
+            s(&dir.join("c.png")),
+        ],
+        &["does not exist"],
+    );
 
     std::fs::write(run.join("metrics.csv"), "episode,steps\n1,2\n").unwrap();
-    let err = tfdqn_err(&["plot", "curves", s(&run), "--out", s(&dir.join("c.png"))]);
-    assert!(err.contains("lacks the column(s) epsilon"), "{err}");
+    check_err(
+        &["plot", "curves", s(&run), "--out", s(&dir.join("c.png"))],
+        &["lacks the column(s) epsilon"],
+    );
 }
 
 #[test]
@@ -189,65 +201,77 @@ fn trajectory_plots_are_deterministic() {
 fn episodes_refuse_unknown_policies_scenarios_and_outputs() {
     let dir = scratch_dir("viz_bad_episode");
     let out = dir.join("r.html");
-    let err = tfdqn_err(&[
-        "replay",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "telepathy",
-        "--out",
-        s(&out),
-    ]);
-    assert!(err.contains("unknown policy `telepathy`"), "{err}");
-    let err = tfdqn_err(&[
-        "replay",
-        "--scenario",
-        "paper-n99",
-        "--policy",
-        "greedy",
-        "--out",
-        s(&out),
-    ]);
-    assert!(err.contains("paper-n99"), "{err}");
-    let err = tfdqn_err(&[
-        "replay",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "greedy",
-        "--out",
-        s(&dir.join("r.png")),
-    ]);
-    assert!(err.contains("must end in .html"), "{err}");
-    let err = tfdqn_err(&[
-        "replay",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "greedy",
-        "--out",
-        s(&dir.join("nope/r.html")),
-    ]);
-    assert!(err.contains("does not exist"), "{err}");
-    let err = tfdqn_err(&[
-        "replay",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        s(&dir.join("missing.tfdqn")),
-        "--out",
-        s(&out),
-    ]);
-    assert!(err.contains("missing.tfdqn"), "{err}");
-    let err = tfdqn_err(&[
-        "plot",
-        "trajectory",
-        "--policy",
-        "greedy",
-        "--out",
-        s(&dir.join("t.png")),
-    ]);
-    assert!(err.contains("--scenario"), "{err}");
+    check_err(
+        &[
+            "replay",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "telepathy",
+            "--out",
+            s(&out),
+        ],
+        &["unknown policy `telepathy`"],
+    );
+    check_err(
+        &[
+            "replay",
+            "--scenario",
+            "paper-n99",
+            "--policy",
+            "greedy",
+            "--out",
+            s(&out),
+        ],
+        &["paper-n99"],
+    );
+    check_err(
+        &[
+            "replay",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "greedy",
+            "--out",
+            s(&dir.join("r.png")),
+        ],
+        &["must end in .html"],
+    );
+    check_err(
+        &[
+            "replay",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "greedy",
+            "--out",
+            s(&dir.join("nope/r.html")),
+        ],
+        &["does not exist"],
+    );
+    check_err(
+        &[
+            "replay",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            s(&dir.join("missing.tfdqn")),
+            "--out",
+            s(&out),
+        ],
+        &["missing.tfdqn"],
+    );
+    check_err(
+        &[
+            "plot",
+            "trajectory",
+            "--policy",
+            "greedy",
+            "--out",
+            s(&dir.join("t.png")),
+        ],
+        &["--scenario"],
+    );
     assert!(!out.exists(), "no page from a failed command");
 }
 
@@ -297,35 +321,40 @@ fn logs_from_sitl_replay_and_plot() {
         s(&dir.join("t.png")),
     ]);
 
-    let err = tfdqn_err(&[
-        "replay",
-        "--log",
-        s(&log),
-        "--scenario",
-        "paper-n3",
-        "--out",
-        s(&page),
-    ]);
-    assert!(err.contains("cannot be used with"), "{err}");
+    check_err(
+        &[
+            "replay",
+            "--log",
+            s(&log),
+            "--scenario",
+            "paper-n3",
+            "--out",
+            s(&page),
+        ],
+        &["cannot be used with"],
+    );
     std::fs::write(
         &log,
         SITL_LOG.replace(r#""action": "up""#, r#""action": "teleport""#),
     )
     .unwrap();
-    let err = tfdqn_err(&["replay", "--log", s(&log), "--out", s(&page)]);
-    assert!(
-        err.contains("`steps[1].action` = `teleport` is not a move"),
-        "{err}"
+    check_err(
+        &["replay", "--log", s(&log), "--out", s(&page)],
+        &["`steps[1].action` = `teleport` is not a move"],
     );
     std::fs::write(&log, &SITL_LOG[..200]).unwrap();
-    let err = tfdqn_err(&["replay", "--log", s(&log), "--out", s(&page)]);
-    assert!(err.contains("not a valid episode log"), "{err}");
-    let err = tfdqn_err(&[
-        "replay",
-        "--log",
-        s(&dir.join("absent.json")),
-        "--out",
-        s(&page),
-    ]);
-    assert!(err.contains("cannot read the episode log"), "{err}");
+    check_err(
+        &["replay", "--log", s(&log), "--out", s(&page)],
+        &["not a valid episode log"],
+    );
+    check_err(
+        &[
+            "replay",
+            "--log",
+            s(&dir.join("absent.json")),
+            "--out",
+            s(&page),
+        ],
+        &["cannot read the episode log"],
+    );
 }

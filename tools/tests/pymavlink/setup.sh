@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Installs the reference MAVLink implementation, pymavlink, into .venv at the
-# repository root, for tests/tests/pymavlink.rs. Idempotent: a venv that
+# repository root, for tools/tests/pymavlink.rs. Idempotent: a venv that
 # already has the pinned version is left alone.
 set -euo pipefail
-cd "$(dirname "$0")/../.."
+cd "$(dirname "$0")/../../.."
 PYMAVLINK_VERSION=2.4.50
 if [ -x .venv/bin/python ] && .venv/bin/python -c "import pymavlink, sys; from importlib.metadata import version; sys.exit(version('pymavlink') != '$PYMAVLINK_VERSION')" 2>/dev/null; then
     echo "pymavlink $PYMAVLINK_VERSION already in .venv"

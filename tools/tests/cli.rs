@@ -1,6 +1,10 @@
 //! CleanRL-style smoke runs: each CLI command end to end with a tiny budget.
 
-use tfdqn_tests::{scratch_dir, tfdqn_err, tfdqn_ok};
+mod common;
+
+use std::path::Path;
+
+use common::{check_err, repo_path, scratch_dir, tfdqn_ok};
 
 #[test]
 fn scenarios_lists_every_shipped_scenario() {
@@ -108,79 +112,6 @@ fn eval_writes_a_json_file_and_prints_the_table() {
 }
 
 #[test]
-fn bad_inputs_are_clear_errors() {
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        "no-such-scenario",
-        "--policy",
-        "greedy",
-        "--episodes",
-        "1",
-    ]);
-    assert!(
-        err.contains("no-such-scenario") && err.contains("paper-n3"),
-        "{err}"
-    );
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "smart",
-        "--episodes",
-        "1",
-    ]);
-    assert!(err.contains("unknown policy `smart`"), "{err}");
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "missing.tfdqn",
-        "--episodes",
-        "1",
-    ]);
-    assert!(err.contains("missing.tfdqn"), "{err}");
-
-    let dir = scratch_dir("bad_scenario");
-    let bad = dir.join("bad.toml");
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../scenarios/paper-n3.toml"
-    ))
-    .unwrap();
-    std::fs::write(&bad, text.replace("n_levels = 8", "n_levels = 0")).unwrap();
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        bad.to_str().unwrap(),
-        "--policy",
-        "greedy",
-        "--episodes",
-        "1",
-    ]);
-    assert!(
-        err.contains("bad.toml") && err.contains("uav.n_levels") && err.contains("out of range"),
-        "{err}"
-    );
-
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        "greedy",
-        "--episodes",
-        "1",
-        "--json",
-        "/nonexistent-dir/x.json",
-        "--quiet",
-    ]);
-    assert!(err.contains("/nonexistent-dir/x.json"), "{err}");
-}
-
-#[test]
 fn bench_world_prints_figures() {
     let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
         "bench",
@@ -231,53 +162,10 @@ fn eval_golden(extra: &[&str]) -> serde_json::Value {
 }
 
 #[test]
-fn eval_flies_a_blob_through_the_runtime_and_refuses_a_corrupt_one() {
+fn eval_flies_a_blob_through_the_runtime() {
     let v = eval_golden(&[]);
     assert_eq!(v["policy"], "golden.tfdqn");
     assert_eq!(v["episodes"], 2);
-
-    let dir = scratch_dir("corrupt_blob");
-    let bad = dir.join("corrupt.tfdqn");
-    let mut bytes = std::fs::read(GOLDEN).unwrap();
-    let mid = bytes.len() / 2;
-    bytes[mid] ^= 0x10;
-    std::fs::write(&bad, &bytes).unwrap();
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        "paper-n3",
-        "--policy",
-        bad.to_str().unwrap(),
-        "--episodes",
-        "1",
-    ]);
-    assert!(
-        err.contains("corrupt.tfdqn") && err.contains("CRC"),
-        "{err}"
-    );
-
-    // A six-move blob cannot fly a scenario that offers `hold` as a seventh.
-    let hold = dir.join("hold.toml");
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../scenarios/paper-n3.toml"
-    ))
-    .unwrap();
-    std::fs::write(
-        &hold,
-        text.replace("hold_action = false", "hold_action = true"),
-    )
-    .unwrap();
-    let err = tfdqn_err(&[
-        "eval",
-        "--scenario",
-        hold.to_str().unwrap(),
-        "--policy",
-        GOLDEN,
-        "--episodes",
-        "1",
-    ]);
-    assert!(err.contains("6 moves") && err.contains("offers 7"), "{err}");
 }
 
 #[test]
@@ -291,14 +179,95 @@ fn eval_can_fly_a_blob_without_the_sweep_and_says_which() {
         on["per_episode"]["visible_steps"], off["per_episode"]["visible_steps"],
         "{on}\n{off}"
     );
-    let err = tfdqn_err(&[
+}
+
+/// `tfdqn eval` of one episode of `scenario` flown by `policy`, then `extra`.
+fn eval_args<'a>(scenario: &'a str, policy: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
         "eval",
         "--scenario",
-        "paper-n3",
+        scenario,
         "--policy",
-        "greedy",
-        "--no-sweep",
-        "--quiet",
-    ]);
-    assert!(err.contains("needs a .tfdqn policy"), "{err}");
+        policy,
+        "--episodes",
+        "1",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// A shipped scenario's TOML with `from` replaced by `to`, written to `path`.
+fn changed_scenario(path: &Path, name: &str, from: &str, to: &str) {
+    let text = std::fs::read_to_string(repo_path(&format!("scenarios/{name}.toml"))).unwrap();
+    assert!(text.contains(from), "{name}.toml has no `{from}`");
+    std::fs::write(path, text.replace(from, to)).unwrap();
+}
+
+/// Every bad input of `eval` is a clear error: a non-zero exit, no panic, and
+/// standard error naming what was wrong (each row: arguments, what stderr
+/// must name).
+#[test]
+fn bad_inputs_are_clear_errors() {
+    let dir = scratch_dir("cli_bad_inputs");
+    // A scenario with a value out of range.
+    let bad_toml = dir.join("bad.toml");
+    changed_scenario(&bad_toml, "paper-n3", "n_levels = 8", "n_levels = 0");
+    // paper-n3 offering `hold` as a seventh move, which a six-move blob cannot fly.
+    let hold_toml = dir.join("hold.toml");
+    changed_scenario(
+        &hold_toml,
+        "paper-n3",
+        "hold_action = false",
+        "hold_action = true",
+    );
+    // The golden blob with one bit flipped in the middle.
+    let corrupt = dir.join("corrupt.tfdqn");
+    let mut bytes = std::fs::read(GOLDEN).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x10;
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let (bad_toml, hold_toml, corrupt) = (
+        bad_toml.to_str().unwrap(),
+        hold_toml.to_str().unwrap(),
+        corrupt.to_str().unwrap(),
+    );
+
+    let cases: [(Vec<&str>, &[&str]); 8] = [
+        (
+            eval_args("no-such-scenario", "greedy", &[]),
+            &["no-such-scenario", "paper-n3"],
+        ),
+        (
+            eval_args("paper-n3", "smart", &[]),
+            &["unknown policy `smart`"],
+        ),
+        (
+            eval_args("paper-n3", "missing.tfdqn", &[]),
+            &["missing.tfdqn"],
+        ),
+        (
+            eval_args(bad_toml, "greedy", &[]),
+            &["bad.toml", "uav.n_levels", "out of range"],
+        ),
+        (
+            eval_args(
+                "paper-n3",
+                "greedy",
+                &["--json", "/nonexistent-dir/x.json", "--quiet"],
+            ),
+            &["/nonexistent-dir/x.json"],
+        ),
+        (
+            eval_args("paper-n3", corrupt, &[]),
+            &["corrupt.tfdqn", "CRC"],
+        ),
+        (eval_args(hold_toml, GOLDEN, &[]), &["6 moves", "offers 7"]),
+        (
+            eval_args("paper-n3", "greedy", &["--no-sweep", "--quiet"]),
+            &["needs a .tfdqn policy"],
+        ),
+    ];
+    for (args, expected) in &cases {
+        check_err(args, expected);
+    }
 }
