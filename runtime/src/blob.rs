@@ -14,13 +14,13 @@
 
 use crate::action::ActionSet;
 use crate::error::{LayerField, LoadError};
-use crate::limits::{MAX_LAYERS, MAX_WIDTH};
-use crate::observation::{OBS_LEN, OBS_SPEC_ID};
-use crate::quant::requant_params_valid;
-use crate::wire::{
+use crate::format::{
     self, Activation, Body, Header, InputQuant, LayerKind, Layers, Metadata, QuantParams, CRC32,
     CRC_LEN,
 };
+use crate::limits::{MAX_LAYERS, MAX_WIDTH};
+use crate::observation::{OBS_LEN, OBS_SPEC_ID};
+use crate::quant::requant_params_valid;
 
 fn postcard_error(err: postcard::Error, len: usize) -> LoadError {
     match err {
@@ -48,8 +48,8 @@ impl<'a> RawBlob<'a> {
     /// Decodes the structure: magic, version, every field, the CRC trailer.
     pub fn parse(bytes: &'a [u8]) -> Result<RawBlob<'a>, LoadError> {
         let len = bytes.len();
-        let prefix = &bytes[..len.min(wire::MAGIC.len())];
-        if prefix != &wire::MAGIC[..prefix.len()] {
+        let prefix = &bytes[..len.min(format::MAGIC.len())];
+        if prefix != &format::MAGIC[..prefix.len()] {
             let mut found = [0u8; 4];
             found[..prefix.len()].copy_from_slice(prefix);
             return Err(LoadError::BadMagic { found });
@@ -58,10 +58,10 @@ impl<'a> RawBlob<'a> {
         // such rather than failing somewhere in a layout it does not have.
         let (header, _) =
             postcard::take_from_bytes::<Header>(bytes).map_err(|e| postcard_error(e, len))?;
-        if header.version != wire::FORMAT_VERSION {
+        if header.version != format::FORMAT_VERSION {
             return Err(LoadError::UnsupportedVersion {
                 found: header.version,
-                supported: wire::FORMAT_VERSION,
+                supported: format::FORMAT_VERSION,
             });
         }
         let (body, rest) = postcard::take_from_bytes::<Body<'a, Layers<'a>>>(bytes)

@@ -26,7 +26,7 @@ impl Rng {
 
 fn reframe(body: &[u8]) -> Vec<u8> {
     let mut out = body.to_vec();
-    out.extend_from_slice(&runtime::wire::CRC32.checksum(body).to_le_bytes());
+    out.extend_from_slice(&runtime::format::CRC32.checksum(body).to_le_bytes());
     out
 }
 

@@ -2,7 +2,7 @@
 //! exactly as it did when it was written. Nothing here regenerates the files
 //! (`examples/make_golden.rs` does, on purpose only).
 
-use runtime::{wire, ActionSet, Blob, Observation, RawBlob, OBS_LEN, OBS_SPEC_ID};
+use runtime::{format, ActionSet, Blob, Observation, RawBlob, OBS_LEN, OBS_SPEC_ID};
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
 static VECTORS: &str = include_str!("data/golden_vectors.txt");
@@ -51,8 +51,8 @@ fn parse_vectors(text: &str) -> Vec<Vector> {
 fn golden_blob_loads_with_the_expected_header() {
     let blob = Blob::load(GOLDEN).unwrap();
     let h = blob.header();
-    assert_eq!(h.magic, wire::MAGIC);
-    assert_eq!(h.version, wire::FORMAT_VERSION);
+    assert_eq!(h.magic, format::MAGIC);
+    assert_eq!(h.version, format::FORMAT_VERSION);
     assert_eq!(h.spec_id, OBS_SPEC_ID);
     assert_eq!(blob.action_set(), ActionSet::Paper);
     let shapes: Vec<(usize, usize, bool)> = blob
@@ -83,10 +83,10 @@ fn golden_blob_starts_with_the_documented_bytes() {
     assert_eq!(&GOLDEN[..expected.len()], &expected[..]);
     // The CRC trailer covers everything before it.
     let raw = RawBlob::parse(GOLDEN).unwrap();
-    assert_eq!(raw.body_len + wire::CRC_LEN, GOLDEN.len());
+    assert_eq!(raw.body_len + format::CRC_LEN, GOLDEN.len());
     assert_eq!(
         raw.stored_crc,
-        wire::CRC32.checksum(&GOLDEN[..raw.body_len])
+        format::CRC32.checksum(&GOLDEN[..raw.body_len])
     );
 }
 

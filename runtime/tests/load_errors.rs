@@ -2,7 +2,7 @@
 #![cfg(feature = "std")]
 
 use runtime::build::write_blob;
-use runtime::wire::{Body, Layer};
+use runtime::format::{Body, Layer};
 use runtime::{Blob, LayerField, LoadError, RawBlob, OBS_LEN, OBS_SPEC_ID};
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");

@@ -13,7 +13,7 @@
 
 use candle_core::{Device, Tensor};
 use runtime::build::{choose_quant, fold_dueling, FloatLayer, FloatNetwork, Ranges};
-use runtime::wire::QuantParams;
+use runtime::format::QuantParams;
 use world::rng::Rng;
 
 /// `a (m x k) @ b (k x n)`, row-major host matrices, through candle.

@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use runtime::wire::{Activation, LayerKind};
+use runtime::format::{Activation, LayerKind};
 use runtime::{ActionSet, Blob, RawBlob, OBS_LEN, OBS_SPEC_ID};
 use serde_json::json;
 
