@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use firmware_sim::firmware::fly;
 use firmware_sim::vehicle::{serve, Clock, Datagram, Vehicle, VehicleConfig};
 use proptest::prelude::*;
-use runtime::build::{default_blob, DEFAULT_SEED};
+use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::link::mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType, COMMAND_LONG_DATA,
     HEARTBEAT_DATA, PARAM_REQUEST_LIST_DATA,

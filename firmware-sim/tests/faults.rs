@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use firmware_sim::{session, Clock, FaultConfig, SitlConfig, SitlReport};
-use runtime::build::{default_blob, DEFAULT_SEED};
+use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::ActionSet;
 use world::eval::eval_episode_seed;
 use world::Scenario;

@@ -3,7 +3,7 @@
 //! and seeds.
 
 use firmware_sim::{session, SitlConfig};
-use runtime::build::{default_blob, DEFAULT_SEED};
+use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::ActionSet;
 use trainer::blob_policy::BlobPolicy;
 use world::eval::{eval_episode_seed, evaluate};

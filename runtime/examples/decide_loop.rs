@@ -5,7 +5,7 @@
 
 use std::hint::black_box;
 
-use runtime::build::{default_blob, sample_perceptions, DEFAULT_SEED};
+use runtime::host::{default_blob, sample_perceptions, DEFAULT_SEED};
 use runtime::{ActionSet, Agent, Blob};
 
 fn main() {

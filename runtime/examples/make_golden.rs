@@ -7,7 +7,7 @@
 
 use std::fmt::Write as _;
 
-use runtime::build::{quantize, sample_observations, BlobMetadata, FloatNetwork, SplitMix64};
+use runtime::host::{quantize, sample_observations, BlobMetadata, FloatNetwork, SplitMix64};
 use runtime::observation::FEATURE_LIMIT;
 use runtime::{ActionSet, Blob, Observation, OBS_LEN};
 

@@ -34,7 +34,7 @@
 //! 8. [`agent`]: one tick of the flight loop, all of the above
 //!    ([`Agent::step`]).
 //!
-//! With the `std` feature, [`build`] adds the host side: float networks, the
+//! With the `std` feature, [`host`] adds the host side: float networks, the
 //! quantiser and blob writer the trainer exports through, and the reference
 //! implementation of the integer arithmetic the tests compare against bit for
 //! bit.
@@ -81,6 +81,7 @@ pub mod action;
 pub mod agent;
 pub mod blob;
 pub mod error;
+pub mod format;
 pub mod limits;
 pub mod network;
 pub mod observation;
@@ -90,10 +91,9 @@ pub mod quant;
 pub mod shield;
 pub mod sweep;
 pub mod tracker;
-pub mod format;
 
 #[cfg(feature = "std")]
-pub mod build;
+pub mod host;
 
 #[cfg(feature = "mavlink")]
 pub mod link;

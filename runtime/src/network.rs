@@ -353,7 +353,7 @@ mod tests {
     #[cfg(feature = "std")]
     #[test]
     fn extreme_biases_saturate_like_the_reference() {
-        use crate::build::{default_blob, reference, sample_observations, BlobMetadata};
+        use crate::host::{default_blob, reference, sample_observations, BlobMetadata};
         let (_, mut qnet, bytes) = default_blob(crate::ActionSet::Paper, 5);
         let blob = Blob::load(&bytes).unwrap();
         assert!(blob.layers().iter().all(|l| l.bias_headroom));

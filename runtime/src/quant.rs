@@ -4,7 +4,7 @@
 //! `M` in `[2^30, 2^31)` and a power-of-two `shift`, `m = M / 2^31 * 2^shift`.
 //! Requantising an int32 accumulator is then gemmlowp's two-step rounding:
 //! a saturating rounding doubling high multiply, then a rounding divide by a
-//! power of two. These functions are the runtime's; `crate::build::reference`
+//! power of two. These functions are the runtime's; `crate::host::reference`
 //! holds an independent host-side version the tests compare bit for bit.
 
 /// Smallest shift a blob may carry (a right shift by 31).

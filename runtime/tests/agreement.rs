@@ -2,7 +2,7 @@
 //! against the host reference of its own arithmetic.
 #![cfg(feature = "std")]
 
-use runtime::build::{
+use runtime::host::{
     argmax_f32, default_blob, quantize, reference, sample_observations, BlobMetadata, FloatNetwork,
     SplitMix64, DEFAULT_SEED,
 };
@@ -12,7 +12,7 @@ use runtime::{ActionSet, Blob, Observation, OBS_LEN};
 /// same action; also checks every accumulator against the reference.
 fn agreement(
     net: &FloatNetwork,
-    qnet: &runtime::build::QuantNetwork,
+    qnet: &runtime::host::QuantNetwork,
     observations: &[Observation],
 ) -> f64 {
     let bytes = qnet.to_blob(&BlobMetadata::new("test", 0, "test"));

@@ -133,7 +133,7 @@ fn legacy_blob_still_loads_and_matches_its_vectors() {
 #[cfg(feature = "std")]
 #[test]
 fn builder_reproduces_the_golden_blob() {
-    use runtime::build::{quantize, sample_observations, BlobMetadata, FloatNetwork};
+    use runtime::host::{quantize, sample_observations, BlobMetadata, FloatNetwork};
     let net = FloatNetwork::random(&FloatNetwork::default_shape(ActionSet::Paper), 0x601d);
     let qnet = quantize(&net, ActionSet::Paper, &sample_observations(0xca11, 1000)).unwrap();
     let bytes = qnet.to_blob(&BlobMetadata::new("golden", 0, "make_golden"));

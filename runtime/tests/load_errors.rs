@@ -1,8 +1,8 @@
 //! Every loader check, one mutation each, with the exact error expected.
 #![cfg(feature = "std")]
 
-use runtime::build::write_blob;
 use runtime::format::{Body, Layer};
+use runtime::host::write_blob;
 use runtime::{Blob, LayerField, LoadError, RawBlob, OBS_LEN, OBS_SPEC_ID};
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");

@@ -84,7 +84,7 @@ impl Policy for BlobPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use runtime::build::{default_blob, DEFAULT_SEED};
+    use runtime::host::{default_blob, DEFAULT_SEED};
     use runtime::ActionSet;
     use world::{Scenario, World};
 

@@ -89,7 +89,7 @@ pub struct BestState {
     pub visible_steps: f64,
 }
 
-/// [`runtime::build::Ranges`] as `state.json` holds it.
+/// [`runtime::host::Ranges`] as `state.json` holds it.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct QatRanges {
     /// Per observation feature, `(min, max)`.
@@ -433,7 +433,7 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
                 "{}",
                 corrupt("its quantisation-aware ranges do not fit the network")
             );
-            Some(runtime::build::Ranges {
+            Some(runtime::host::Ranges {
                 input: r.input.clone(),
                 hidden: r.hidden.clone(),
             })

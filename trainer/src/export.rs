@@ -11,7 +11,7 @@
 //! parameters. Agreement is measured through the runtime's own integer path
 //! (`Blob::q_values`), the one that flies.
 
-use runtime::build::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
+use runtime::host::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
@@ -392,7 +392,7 @@ mod tests {
             .for_each(|w| *w *= 100.0);
         net.sync();
         let float = net.to_float();
-        let obs = runtime::build::sample_observations(3, 200);
+        let obs = runtime::host::sample_observations(3, 200);
         let mut eq = float.clone();
         equalize(&mut eq, &obs);
         for o in &obs {
@@ -419,7 +419,7 @@ mod tests {
     #[test]
     fn balance_head_keeps_q_and_shrinks_outlier_columns() {
         let net = QNet::new(&[OBS_LEN, 16, 16, 6], false, 7);
-        let obs = runtime::build::sample_observations(5, 200);
+        let obs = runtime::host::sample_observations(5, 200);
         let mut float = net.to_float();
         equalize(&mut float, &obs);
         // Make one head column twenty times the others.
@@ -451,7 +451,7 @@ mod tests {
     #[test]
     fn rewrites_keep_the_argmax_and_export_agrees() {
         let net = QNet::new(&[OBS_LEN, 32, 32, 6], false, 11);
-        let mut obs = runtime::build::sample_observations(4, 300);
+        let mut obs = runtime::host::sample_observations(4, 300);
         for o in &mut obs {
             o.0[40] = 0.0; // an empty obstacle slot, as on paper-n3
             o.0[39] = 0.25;
@@ -502,7 +502,7 @@ mod tests {
     #[test]
     fn quantisation_aware_network_exports_as_it_trained() {
         let mut net = QNet::new(&[OBS_LEN, 32, 32, 6], true, 13);
-        let mut obs = runtime::build::sample_observations(6, 400);
+        let mut obs = runtime::host::sample_observations(6, 400);
         for o in &mut obs {
             o.0[40] = 0.0; // a constant feature, left out of the grid and folded
         }

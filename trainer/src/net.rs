@@ -12,8 +12,8 @@
 //! bit for bit.
 
 use candle_core::{Device, Tensor};
-use runtime::build::{choose_quant, fold_dueling, FloatLayer, FloatNetwork, Ranges};
 use runtime::format::QuantParams;
+use runtime::host::{choose_quant, fold_dueling, FloatLayer, FloatNetwork, Ranges};
 use world::rng::Rng;
 
 /// `a (m x k) @ b (k x n)`, row-major host matrices, through candle.

@@ -871,7 +871,7 @@ pub fn move_target(uav_m: [f32; 3], action: Action, spec: &VehicleSpec) -> [f32;
 #[cfg(all(test, feature = "std"))]
 mod tests {
     use super::*;
-    use crate::build::{default_blob, DEFAULT_SEED};
+    use crate::host::{default_blob, DEFAULT_SEED};
     use crate::{ActionSet, Blob};
     use proptest::prelude::*;
 

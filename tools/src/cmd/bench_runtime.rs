@@ -8,7 +8,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use runtime::build::{default_blob, sample_perceptions, DEFAULT_SEED};
+use runtime::host::{default_blob, sample_perceptions, DEFAULT_SEED};
 use runtime::{ActionSet, Agent, Blob, QValues, MAX_WIDTH};
 use serde_json::json;
 

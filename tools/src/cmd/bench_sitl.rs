@@ -5,7 +5,7 @@ use world::eval::eval_episode_seed;
 use world::Scenario;
 
 use firmware_sim::{session, SitlConfig};
-use runtime::build::{default_blob, DEFAULT_SEED};
+use runtime::host::{default_blob, DEFAULT_SEED};
 
 use crate::output;
 

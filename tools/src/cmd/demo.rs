@@ -78,7 +78,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
     } else {
         let scenario = world::Scenario::load(&args.scenario)?;
         let set = scenario.uav.action_set();
-        let (_, _, blob) = runtime::build::default_blob(set, runtime::build::DEFAULT_SEED);
+        let (_, _, blob) = runtime::host::default_blob(set, runtime::host::DEFAULT_SEED);
         let path =
             std::env::temp_dir().join(format!("tfdqn-demo-{}-random.tfdqn", std::process::id()));
         crate::output::write_atomic(&path, &blob)?;

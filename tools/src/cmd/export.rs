@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use runtime::build::BlobMetadata;
+use runtime::host::BlobMetadata;
 use trainer::export::{calibration_states, AgreementReport, MIN_AGREEMENT};
 use world::Scenario;
 

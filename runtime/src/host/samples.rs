@@ -1,0 +1,89 @@
+//! Synthetic observations for calibration, tests and benches: short random
+//! episodes in paper-like arenas, encoded by the runtime's own [`encode`].
+
+use crate::observation::{encode, Observation};
+use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
+use crate::tracker::Tracker;
+
+use super::SplitMix64;
+
+fn vehicle(rng: &mut SplitMix64, hold: bool) -> VehicleSpec {
+    let h_min = rng.range_f32(1.0, 20.0);
+    VehicleSpec {
+        step_m: rng.range_f32(1.0, 5.0),
+        h_min_m: h_min,
+        h_max_m: h_min + rng.range_f32(10.0, 50.0),
+        n_levels: 5 + rng.below(16) as u16,
+        fov_half_angle_rad: rng.range_f32(30.0, 45.0).to_radians(),
+        margin_m: rng.range_f32(0.0, 5.0),
+        hold_enabled: hold,
+    }
+}
+
+/// Observations of short random episodes in paper-like arenas: a target on a
+/// random walk, a vehicle on a random walk, detections when the target is in
+/// the footprint, 2 to 7 buildings. Used for calibration, tests and benches.
+pub fn sample_observations(seed: u64, n: usize) -> Vec<Observation> {
+    sample_perceptions(seed, n)
+        .into_iter()
+        .map(|(_, obs)| obs)
+        .collect()
+}
+
+/// Like [`sample_observations`], also returning each perception.
+pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)> {
+    const EPISODE: usize = 24;
+    let mut rng = SplitMix64::new(seed);
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let side = rng.range_f32(100.0, 200.0);
+        let hold = rng.next_f32() < 0.5;
+        let spec = vehicle(&mut rng, hold);
+        let mut uav = [rng.range_f32(0.0, side), rng.range_f32(0.0, side)];
+        let mut level = rng.below(usize::from(spec.n_levels));
+        let mut target = [rng.range_f32(0.0, side), rng.range_f32(0.0, side)];
+        let heading = rng.below(4);
+        let mut obstacles = heapless::Vec::new();
+        for _ in 0..2 + rng.below(6) {
+            let _ = obstacles.push(Obstacle::new(
+                rng.range_f32(0.0, side),
+                rng.range_f32(0.0, side),
+                rng.range_f32(2.5, 10.0),
+                rng.range_f32(1.0, 50.0),
+            ));
+        }
+        let mut tracker = Tracker::new();
+        for tick in 0..EPISODE as u32 {
+            let alt = spec.h_min_m + spec.level_step_m() * level as f32;
+            let rel = [target[0] - uav[0], target[1] - uav[1], -alt];
+            let half = spec.fov_half_width_m(alt);
+            let seen = rel[0].abs() <= half && rel[1].abs() <= half && rng.next_f32() < 0.9;
+            let mut p = Perception::new(tick, [uav[0], uav[1], alt], Arena::square(side), spec);
+            p.obstacles = obstacles.clone();
+            // Half the episodes start near the target, so detections are common.
+            p.target_from_uav_m = seen.then_some(rel);
+            tracker.update(&p);
+            let obs = encode(&p, &tracker);
+            out.push((p, obs));
+            if out.len() == n {
+                break;
+            }
+            let d =
+                [[0.0, 1.0], [0.0, -1.0], [-1.0, 0.0], [1.0, 0.0]][(heading + rng.below(2)) % 4];
+            target = [target[0] + d[0], target[1] + d[1]];
+            match rng.below(6) {
+                0 => uav[1] += spec.step_m,
+                1 => uav[1] -= spec.step_m,
+                2 => uav[0] -= spec.step_m,
+                3 => uav[0] += spec.step_m,
+                4 => level = (level + 1).min(usize::from(spec.n_levels) - 1),
+                _ => level = level.saturating_sub(1),
+            }
+            // Pull the vehicle towards the target now and then, as a tracker would.
+            if rng.next_f32() < 0.3 {
+                uav = [0.5 * (uav[0] + target[0]), 0.5 * (uav[1] + target[1])];
+            }
+        }
+    }
+    out
+}
