@@ -26,6 +26,9 @@ pub struct FloatLayer {
 impl FloatLayer {
     /// `W x + b`, then ReLU if the layer has one.
     pub fn forward(&self, x: &[f32]) -> Vec<f32> {
+        // A plain loop rather than nalgebra's gemv on purpose: calibration
+        // ranges are the exact min and max of these f32 outputs, so another
+        // summation order would move quantisation scales and the blob bytes.
         self.weights
             .chunks_exact(self.in_len.max(1))
             .zip(&self.bias)

@@ -248,11 +248,11 @@ pub fn quantize_with_ranges(
                 .map(|a| a[idx - 1].iter().map(|&v| f64::from(v)).collect())
                 .collect()
         };
-        let u = inverse_cholesky(&covariance(&inputs, fl.in_len), fl.in_len);
+        let u = inverse_cholesky(&covariance(&inputs, fl.in_len));
         let weights: Vec<i8> = float_weights
             .chunks_exact(fl.in_len)
             .zip(&weight_scales)
-            .flat_map(|(row, &s)| round_row(row, s, u.as_deref()))
+            .flat_map(|(row, &s)| round_row(row, s, u.as_ref()))
             .collect();
         // Bias correction (Nagel et al., 2019): rounding the weights shifts
         // each output by `sum_i (W_q - W)[c, i] E[x_i]`, which does not

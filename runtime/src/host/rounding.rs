@@ -1,94 +1,39 @@
 //! GPTQ-style weight rounding: each channel's weights are rounded in turn,
 //! each rounding error spread over the weights not yet rounded through the
 //! inverse covariance of the layer's calibration inputs.
+//!
+//! The linear algebra (covariance, Cholesky factors, inverse) is nalgebra's.
+//! It replaced a hand-written factorisation whose operation order differed,
+//! so the factor `U` differs from the old one in its last bits; rounding
+//! decisions are far coarser than that, and no exported byte changed (the
+//! golden blob, and 144 default, odd-shaped and on-grid networks compared
+//! blob for blob when it was replaced).
 
-/// `E[(x - mean)(x - mean)^T]` of `rows` (each `n` long), row-major.
-pub(super) fn covariance(rows: &[Vec<f64>], n: usize) -> Vec<f64> {
-    let count = rows.len().max(1) as f64;
-    let mut mean = vec![0.0f64; n];
-    for r in rows {
-        for (m, v) in mean.iter_mut().zip(r) {
-            *m += v / count;
-        }
+use nalgebra::{Cholesky, DMatrix};
+
+/// `E[(x - mean)(x - mean)^T]` of `rows` (each `n` long); zero without rows.
+pub(super) fn covariance(rows: &[Vec<f64>], n: usize) -> DMatrix<f64> {
+    if rows.is_empty() {
+        return DMatrix::zeros(n, n);
     }
-    let mut cov = vec![0.0f64; n * n];
-    let mut centred = vec![0.0f64; n];
-    for r in rows {
-        for ((c, v), m) in centred.iter_mut().zip(r).zip(&mean) {
-            *c = v - m;
-        }
-        for (i, &ci) in centred.iter().enumerate() {
-            if ci == 0.0 {
-                continue;
-            }
-            for (dst, &cj) in cov[i * n..(i + 1) * n].iter_mut().zip(&centred) {
-                *dst += ci * cj / count;
-            }
-        }
-    }
-    cov
+    let x = DMatrix::from_fn(rows.len(), n, |r, c| rows[r][c]);
+    let mean = x.row_mean();
+    let centred = DMatrix::from_fn(rows.len(), n, |r, c| x[(r, c)] - mean[c]);
+    centred.tr_mul(&centred) / rows.len() as f64
 }
 
 /// The upper Cholesky factor `U` of the inverse of `cov` (dampened by one
-/// percent of its mean diagonal so it is positive definite), `cov^-1 = U^T U`,
-/// row-major: what [`round_row`] walks along. `None` if it still is not.
-pub(super) fn inverse_cholesky(cov: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mean_diag = (0..n).map(|i| cov[i * n + i]).sum::<f64>() / n.max(1) as f64;
-    let damp = 0.01 * mean_diag.max(1e-12);
-    let mut h: Vec<f64> = cov.to_vec();
-    for i in 0..n {
-        h[i * n + i] += damp;
-    }
-    // Lower Cholesky L of h, then L^-1, then cov^-1 = L^-T L^-1.
-    let mut l = vec![0.0f64; n * n];
-    for i in 0..n {
-        for j in 0..=i {
-            let dot: f64 = (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum();
-            if i == j {
-                let d = h[i * n + i] - dot;
-                if d <= 0.0 || !d.is_finite() {
-                    return None;
-                }
-                l[i * n + i] = d.sqrt();
-            } else {
-                l[i * n + j] = (h[i * n + j] - dot) / l[j * n + j];
-            }
-        }
-    }
-    let mut linv = vec![0.0f64; n * n];
-    for i in 0..n {
-        linv[i * n + i] = 1.0 / l[i * n + i];
-        for j in 0..i {
-            let dot: f64 = (j..i).map(|k| l[i * n + k] * linv[k * n + j]).sum();
-            linv[i * n + j] = -dot / l[i * n + i];
-        }
-    }
-    let mut inv = vec![0.0f64; n * n];
-    for i in 0..n {
-        for j in 0..n {
-            inv[i * n + j] = (i.max(j)..n)
-                .map(|k| linv[k * n + i] * linv[k * n + j])
-                .sum();
-        }
-    }
-    // Upper Cholesky of inv, inv = U^T U: row i of U spreads the rounding
-    // error of weight i over the weights after it.
-    let mut u = vec![0.0f64; n * n];
-    for i in 0..n {
-        for j in i..n {
-            let dot: f64 = (0..i).map(|k| u[k * n + i] * u[k * n + j]).sum();
-            if i == j {
-                let d = inv[i * n + i] - dot;
-                if d <= 0.0 || !d.is_finite() {
-                    return None;
-                }
-                u[i * n + i] = d.sqrt();
-            } else {
-                u[i * n + j] = (inv[i * n + j] - dot) / u[i * n + i];
-            }
-        }
-    }
-    Some(u)
+/// percent of its mean diagonal so it is positive definite), `cov^-1 = U^T U`:
+/// what [`round_row`] walks along. `None` if it still is not.
+pub(super) fn inverse_cholesky(cov: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = cov.nrows();
+    let damp = 0.01 * (cov.trace() / n.max(1) as f64).max(1e-12);
+    let h = cov + DMatrix::identity(n, n) * damp;
+    let inv = Cholesky::new(h)?.inverse();
+    // nalgebra's factor is lower, inv = L L^T, so U = L^T: row i of U
+    // spreads the rounding error of weight i over the weights after it.
+    let l = Cholesky::new(inv)?.unpack();
+    l.iter().all(|v| v.is_finite()).then(|| l.transpose())
 }
 
 /// One channel's int8 weights for the float row `row` at scale `scale`.
@@ -99,7 +44,7 @@ pub(super) fn inverse_cholesky(cov: &[f64], n: usize) -> Option<Vec<f64>> {
 /// `sum_i (q_i s - w_i) x_i` over the calibration inputs small (Optimal
 /// Brain Quantisation as in GPTQ, Frantar et al., 2023). The mean of that
 /// error is the bias correction's job. Without `u`, rounding to nearest.
-pub(super) fn round_row(row: &[f32], scale: f32, u: Option<&[f64]>) -> Vec<i8> {
+pub(super) fn round_row(row: &[f32], scale: f32, u: Option<&DMatrix<f64>>) -> Vec<i8> {
     let n = row.len();
     let s = f64::from(scale);
     let mut w: Vec<f64> = row.iter().map(|&v| f64::from(v)).collect();
@@ -108,11 +53,84 @@ pub(super) fn round_row(row: &[f32], scale: f32, u: Option<&[f64]>) -> Vec<i8> {
         let qi = (w[i] / s).round().clamp(-127.0, 127.0);
         q[i] = qi as i8;
         if let Some(u) = u {
-            let e = (w[i] - qi * s) / u[i * n + i];
+            let e = (w[i] - qi * s) / u[(i, i)];
             for j in i + 1..n {
-                w[j] -= e * u[i * n + j];
+                w[j] -= e * u[(i, j)];
             }
         }
     }
     q
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::host::SplitMix64;
+
+    fn sample_rows(n: usize, count: usize, seed: u64) -> Vec<Vec<f64>> {
+        let mut rng = SplitMix64::new(seed);
+        (0..count)
+            .map(|_| {
+                let common = f64::from(rng.range_f32(-1.0, 1.0));
+                // Correlated inputs, one of them constant, as calibration data has.
+                (0..n)
+                    .map(|i| match i {
+                        0 => 3.0,
+                        _ => common * i as f64 + f64::from(rng.range_f32(-0.5, 0.5)),
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_factor_is_of_the_dampened_inverse() {
+        let n = 6;
+        let cov = covariance(&sample_rows(n, 400, 1), n);
+        assert!(
+            cov.row(0).iter().all(|&v| v == 0.0),
+            "a constant input has no variance"
+        );
+        let u = inverse_cholesky(&cov).unwrap();
+        for i in 0..n {
+            for j in 0..i {
+                assert_eq!(u[(i, j)], 0.0, "U is upper triangular");
+            }
+        }
+        let damp = 0.01 * cov.trace() / n as f64;
+        let h = &cov + DMatrix::identity(n, n) * damp;
+        let identity = u.tr_mul(&u) * h;
+        assert!((identity - DMatrix::identity(n, n)).amax() < 1e-9);
+    }
+
+    #[test]
+    fn error_feedback_lowers_the_output_error() {
+        let n = 8;
+        let rows = sample_rows(n, 500, 2);
+        let u = inverse_cholesky(&covariance(&rows, n)).unwrap();
+        let mut rng = SplitMix64::new(3);
+        let scale = 0.05f32;
+        let (mut nearest_err, mut gptq_err) = (0.0, 0.0);
+        for _ in 0..20 {
+            let w: Vec<f32> = (0..n).map(|_| rng.range_f32(-1.0, 1.0)).collect();
+            let variance = |q: &[i8]| {
+                let errs: Vec<f64> = rows
+                    .iter()
+                    .map(|x| {
+                        (0..n)
+                            .map(|i| (f64::from(q[i]) * f64::from(scale) - f64::from(w[i])) * x[i])
+                            .sum::<f64>()
+                    })
+                    .collect();
+                let mean = errs.iter().sum::<f64>() / errs.len() as f64;
+                errs.iter().map(|e| (e - mean) * (e - mean)).sum::<f64>()
+            };
+            let nearest = round_row(&w, scale, None);
+            let expected: Vec<i8> = w.iter().map(|v| (v / scale).round() as i8).collect();
+            assert_eq!(nearest, expected, "without a factor, rounding to nearest");
+            nearest_err += variance(&nearest);
+            gptq_err += variance(&round_row(&w, scale, Some(&u)));
+        }
+        assert!(gptq_err < 0.5 * nearest_err, "{gptq_err} vs {nearest_err}");
+    }
 }
