@@ -34,10 +34,11 @@
 //! 8. [`agent`]: one tick of the flight loop, all of the above
 //!    ([`Agent::step`]).
 //!
-//! With the `std` feature, [`host`] adds the host side: float networks, the
-//! quantiser and blob writer the trainer exports through, and the reference
-//! implementation of the integer arithmetic the tests compare against bit for
-//! bit.
+//! With the `std` feature, [`host`] adds the host side, never flashed: float
+//! networks and the dueling fold, the quantiser (GPTQ-style rounding, with
+//! nalgebra's Cholesky) and the blob writer the trainer exports through, the
+//! reference implementation of the integer arithmetic the tests compare
+//! against bit for bit, and synthetic observations for calibration and tests.
 //!
 //! # Memory
 //!
