@@ -20,7 +20,7 @@
 //!    and [`OBS_SPEC_ID`] names the contract so a blob made for another one
 //!    is refused. The trainer, the evaluator and the SITL firmware all call
 //!    this one function.
-//! 4. [`format`] and [`blob`]: the `.tfdqn` format and its loader. A blob is
+//! 4. [`format`](mod@format) and [`blob`]: the `.tfdqn` format and its loader. A blob is
 //!    decoded zero-copy from a `&'static [u8]` and validated completely
 //!    ([`Blob::load`]) before first use; every failure is its own
 //!    [`LoadError`] variant carrying the numbers that were wrong.

@@ -26,7 +26,7 @@
 //! - `rounding.rs`: the GPTQ-style rounding of each channel's weights;
 //! - `writer.rs`: [`QuantNetwork::to_blob`] and [`write_blob`];
 //! - `error.rs`: [`BuildError`];
-//! - [`reference`]: the integer arithmetic the runtime is held to;
+//! - [`reference`](mod@reference): the integer arithmetic the runtime is held to;
 //! - `samples.rs`: [`sample_observations`], synthetic calibration and test data.
 
 mod error;
