@@ -20,7 +20,7 @@
 //!    and [`OBS_SPEC_ID`] names the contract so a blob made for another one
 //!    is refused. The trainer, the evaluator and the SITL firmware all call
 //!    this one function.
-//! 4. [`wire`] and [`blob`]: the `.tfdqn` format and its loader. A blob is
+//! 4. [`format`](mod@format) and [`blob`]: the `.tfdqn` format and its loader. A blob is
 //!    decoded zero-copy from a `&'static [u8]` and validated completely
 //!    ([`Blob::load`]) before first use; every failure is its own
 //!    [`LoadError`] variant carrying the numbers that were wrong.
@@ -34,10 +34,11 @@
 //! 8. [`agent`]: one tick of the flight loop, all of the above
 //!    ([`Agent::step`]).
 //!
-//! With the `std` feature, [`build`] adds the host side: float networks, the
-//! quantiser and blob writer the trainer exports through, and the reference
-//! implementation of the integer arithmetic the tests compare against bit for
-//! bit.
+//! With the `std` feature, [`host`] adds the host side, never flashed: float
+//! networks and the dueling fold, the quantiser (GPTQ-style rounding, with
+//! nalgebra's Cholesky) and the blob writer the trainer exports through, the
+//! reference implementation of the integer arithmetic the tests compare
+//! against bit for bit, and synthetic observations for calibration and tests.
 //!
 //! # Memory
 //!
@@ -81,6 +82,7 @@ pub mod action;
 pub mod agent;
 pub mod blob;
 pub mod error;
+pub mod format;
 pub mod limits;
 pub mod network;
 pub mod observation;
@@ -90,12 +92,9 @@ pub mod quant;
 pub mod shield;
 pub mod sweep;
 pub mod tracker;
-pub mod wire;
 
 #[cfg(feature = "std")]
-pub mod build;
-#[cfg(feature = "std")]
-pub mod policy_blob;
+pub mod host;
 
 #[cfg(feature = "mavlink")]
 pub mod link;
@@ -104,12 +103,12 @@ pub use action::{Action, ActionMask, ActionSet};
 pub use agent::{Agent, Decision};
 pub use blob::{Blob, DenseLayer, RawBlob};
 pub use error::{LayerField, LoadError};
+#[cfg(feature = "std")]
+pub use host::PolicyBlob;
 pub use limits::{DEFAULT_HIDDEN, K_NEAREST, MAX_ACTIONS, MAX_LAYERS, MAX_OBSTACLES, MAX_WIDTH};
 pub use network::QValues;
 pub use observation::{encode, Observation, FEATURE_NAMES, OBS_LEN, OBS_SPEC_ID};
 pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
 pub use pilot::{Choice, Pilot, Prepared};
-#[cfg(feature = "std")]
-pub use policy_blob::PolicyBlob;
 pub use sweep::Sweep;
 pub use tracker::Tracker;

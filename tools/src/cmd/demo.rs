@@ -81,7 +81,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
     } else {
         let scenario = world::Scenario::load(&args.scenario)?;
         let set = scenario.uav.action_set();
-        let (_, _, bytes) = runtime::build::default_blob(set, runtime::build::DEFAULT_SEED);
+        let (_, _, bytes) = runtime::host::default_blob(set, runtime::host::DEFAULT_SEED);
         runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?
     };
     let policy = if path.exists() {

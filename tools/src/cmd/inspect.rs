@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use runtime::wire::{Activation, LayerKind};
+use runtime::format::{Activation, LayerKind};
 use runtime::{ActionSet, Blob, RawBlob, OBS_LEN, OBS_SPEC_ID};
 use serde_json::json;
 
@@ -203,7 +203,7 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
 /// Runs `tfdqn inspect`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let path = args.file.display().to_string();
-    let bytes = runtime::policy_blob::read_blob_file(&args.file)?;
+    let bytes = runtime::host::policy_blob::read_blob_file(&args.file)?;
     // A blob whose structure does not even decode has nothing more to show.
     let raw = RawBlob::parse(&bytes).with_context(|| path.clone())?;
     let verdict = Blob::load(&bytes);
