@@ -48,6 +48,8 @@ enum Command {
     Plot(cmd::plot::Command),
     /// Write one self-contained HTML page that plays an episode.
     Replay(cmd::replay::Args),
+    /// Check (`--check`) or rewrite (`--write`) the docs' figures from the JSON files that measured them.
+    Docs(cmd::docs::Args),
 }
 
 #[derive(Subcommand, Debug)]
@@ -79,6 +81,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Train(a)) => cmd::bench_train::run(a),
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Docs(a) => cmd::docs::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,6 +5,7 @@ pub mod bench_sitl;
 pub mod bench_train;
 pub mod bench_world;
 pub mod demo;
+pub mod docs;
 pub mod eval;
 pub mod export;
 pub mod inspect;

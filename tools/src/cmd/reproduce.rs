@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use serde_json::json;
 use world::metrics::Stat;
 
-use crate::cmd::{eval, train};
+use crate::cmd::{docs, eval, train};
 use crate::output;
 
 /// How much to train.
@@ -147,17 +147,6 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let mut trained: BTreeMap<&str, train::Trained> = BTreeMap::new();
     let mut baselines: BTreeMap<(&str, &str), eval::Evaluation> = BTreeMap::new();
     let mut rows_json = Vec::new();
-    let mut md = String::new();
-    md += &format!(
-        "# Table II, reproduced (`tfdqn reproduce --budget {name}`)\n\n\
-         Every figure of ours is the exported int8 blob flown through the runtime's integer path (shield on), greedy, \
-         on {} held-out evaluation episodes (seed {}); mean ± 95 % interval. Paper: Bhagat & Sujit, Table II. \
-         Visible steps are out of 500.\n\n",
-        budget_sets(a.budget, false).2,
-        a.eval_seed
-    );
-    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | oracle visible (ceiling) | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
-    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for row in &ROWS {
         let fine = row.init.is_some();
         let (steps, sets, episodes) = budget_sets(a.budget, fine);
@@ -221,26 +210,6 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                     .mean
             })
         });
-        let pm = |s: &Stat| format!("{:.1} ± {:.1}", s.mean, s.ci95);
-        md += &format!(
-            "| {} | {} | {:.1} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {:.2} % | {} | {:.0} |\n",
-            row.name,
-            row.scenario,
-            row.paper[1],
-            pm(&s.visible_steps),
-            pm(&g.visible_steps),
-            pm(&l.visible_steps),
-            pm(&o.visible_steps),
-            row.paper[0],
-            pm(&s.avg_distance_m),
-            row.paper[2],
-            pm(&s.reward),
-            s.collision_episodes,
-            s.episodes,
-            100.0 * agreement,
-            t.env_steps,
-            t.train_s
-        );
         rows_json.push(json!({
             "row": row.name,
             "scenario": row.scenario,
@@ -263,17 +232,11 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         }
     }
     let total_s = t0.elapsed().as_secs_f64();
-    md += &format!(
-        "\nFine-tuned rows train a fifth of the steps of a scratch row, starting from the earlier row's weights with exploration 0.1.\n\
-         The oracle is no controller but a ceiling: it reads each episode's future (the target's whole path) \
-         and flies the best plan, so no policy can score more on the same episodes.\n\
-         Whole reproduction: {total_s:.0} s on this machine.\n"
-    );
+    let table = json!({ "budget": name, "seed": a.seed, "eval_seed": a.eval_seed, "seconds": total_s, "rows": rows_json });
+    // One renderer for this table.md and docs/results/table.md (`tfdqn docs`).
+    let md = docs::render_table_md(&table).context("rendering table.md")?;
     output::write_atomic(&out.join("table.md"), md.as_bytes())?;
-    output::write_json(
-        &out.join("table.json").display().to_string(),
-        &json!({ "budget": name, "seed": a.seed, "eval_seed": a.eval_seed, "seconds": total_s, "rows": rows_json }),
-    )?;
+    output::write_json(&out.join("table.json").display().to_string(), &table)?;
     print!("{md}");
     println!(
         "wrote {} and {}",
