@@ -511,7 +511,7 @@ fn thousands(n: u64) -> String {
     let digits = n.to_string();
     let mut out = String::new();
     for (i, c) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i) % 3 == 0 {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
             out.push(',');
         }
         out.push(c);
@@ -537,7 +537,10 @@ pub fn query<'a>(v: &'a Value, q: &str) -> anyhow::Result<&'a Value> {
                     .iter()
                     .find(|e| match e.get(key) {
                         Some(Value::String(s)) => s == want,
-                        Some(other) => other.to_string() == want,
+                        // A number or boolean: `want` read as JSON.
+                        Some(other) => {
+                            serde_json::from_str::<Value>(want).is_ok_and(|w| &w == other)
+                        }
                         None => false,
                     })
                     .with_context(|| {
