@@ -5,9 +5,11 @@
 //! - [`net`]: the MLP (optional dueling head), its hand-written backward pass
 //!   on candle matmuls, seeded initialisation, Adam with open moments;
 //! - [`replay_buffer`]: the replay buffer (uniform or prioritized) and n-step returns;
-//! - [`envs`]: worlds seen exactly as the flown agent sees them (tracker, encoder, shield);
+//! - [`envs`]: worlds driven through the runtime's own decide path (`runtime::Pilot`);
 //! - [`dqn`]: the learner and the lockstep acting loop;
 //! - [`checkpoint`]: atomic, verified checkpoints and exact resume;
+//! - [`output_file`]: the workspace's one way to write a file: atomic for a
+//!   regular file, straight through for a device or FIFO, never replacing one;
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
 //! - [`export`]: int8 export with calibration and the agreement report;
 //! - [`perception`]: the world's `Sensed` as the runtime's `Perception`;
@@ -24,6 +26,7 @@ pub mod dqn;
 pub mod envs;
 pub mod export;
 pub mod net;
+pub mod output_file;
 pub mod perception;
 pub mod replay_buffer;
 pub mod run;

@@ -1,0 +1,142 @@
+//! Writing an output file so that it is never half-written and never
+//! replaces something that is not a regular file.
+//!
+//! A regular file (or a path that does not exist yet) is written to a
+//! temporary file beside it, synced, and renamed over it, so a reader sees
+//! the old bytes or the new ones, never a mix. Anything else is written
+//! *through*: a character device (`/dev/null`, `/dev/stdout`), a FIFO or a
+//! socket gets the bytes, and a symlink's target is written, the link kept.
+//! A rename over `/dev/null` would make it a regular file for every program
+//! on the machine, which is what this module exists to prevent.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context as _};
+
+/// Write `bytes` to `path`: atomically for a regular file or a new path,
+/// straight through for a device, FIFO or socket, and to the target of a
+/// symlink (the link stays). Every error names the path.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let target = resolve(path)?;
+    match std::fs::metadata(&target) {
+        Ok(meta) if meta.is_dir() => bail!("cannot write {}: it is a directory", path.display()),
+        Ok(meta) if !meta.is_file() => write_through(&target, bytes)
+            .with_context(|| format!("cannot write {}", path.display())),
+        _ => replace(&target, bytes).with_context(|| format!("cannot write {}", path.display())),
+    }
+}
+
+/// `path` with every symlink followed, or `path` itself when it does not
+/// exist yet. A dangling symlink is an error: whatever it was meant to
+/// point at, replacing the link with a file is not what its owner wants.
+fn resolve(path: &Path) -> anyhow::Result<PathBuf> {
+    match std::fs::symlink_metadata(path) {
+        Ok(meta) if meta.file_type().is_symlink() => std::fs::canonicalize(path)
+            .with_context(|| format!("cannot write {}: a symlink to nowhere", path.display())),
+        _ => Ok(path.to_owned()),
+    }
+}
+
+/// Open without creating or truncating, and write: a device or FIFO has no
+/// length to truncate and no directory entry to rename.
+fn write_through(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
+    f.write_all(bytes)?;
+    f.flush()
+}
+
+/// A temporary file in the same directory (so the rename cannot cross file
+/// systems), synced, then renamed over `path`. The temporary file is removed
+/// on any error (`tempfile` deletes it when dropped unpersisted).
+fn replace(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if path.file_name().is_none() {
+        bail!("not a file path");
+    }
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".tfdqn-")
+        .suffix(".tmp")
+        .tempfile_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("tfdqn-output-file-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_regular_file_is_replaced_whole_and_no_temporary_file_stays() {
+        let dir = scratch("regular");
+        let path = dir.join("out.json");
+        write_atomic(&path, b"first").unwrap();
+        write_atomic(&path, b"second").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"second");
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("out.json")]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn dev_null_stays_a_device() {
+        write_atomic(Path::new("/dev/null"), b"nothing").unwrap();
+        let meta = std::fs::metadata("/dev/null").unwrap();
+        assert!(!meta.is_file(), "/dev/null must stay a character device");
+    }
+
+    #[test]
+    fn a_symlink_is_kept_and_its_target_written() {
+        let dir = scratch("symlink");
+        let target = dir.join("target.json");
+        std::fs::write(&target, b"old").unwrap();
+        let link = dir.join("link.json");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        write_atomic(&link, b"new").unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&target).unwrap(), b"new");
+
+        let dangling = dir.join("dangling.json");
+        std::os::unix::fs::symlink(dir.join("missing"), &dangling).unwrap();
+        let err = format!("{:#}", write_atomic(&dangling, b"x").unwrap_err());
+        assert!(
+            err.contains("dangling.json") && err.contains("nowhere"),
+            "{err}"
+        );
+        assert!(std::fs::symlink_metadata(&dangling)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_directory_or_a_missing_folder_is_an_error_naming_the_path() {
+        let dir = scratch("errors");
+        let err = format!("{:#}", write_atomic(&dir, b"x").unwrap_err());
+        assert!(err.contains("is a directory"), "{err}");
+        let deep = dir.join("no/such/folder/out.json");
+        let err = format!("{:#}", write_atomic(&deep, b"x").unwrap_err());
+        assert!(err.contains("out.json"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
