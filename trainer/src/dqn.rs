@@ -14,53 +14,12 @@ use world::Scenario;
 
 use crate::config::{Config, Loss};
 use crate::envs::{masked_argmax, random_in, Env};
+use crate::metrics::EpisodeRow;
 use crate::net::{clip_grads, Adam, QNet};
 use crate::replay::{NStep, Replay, Transition};
 
 /// Replay states quantisation-aware training fixes its activation ranges on.
 pub const QAT_CALIBRATION: usize = 20_000;
-
-/// One `metrics.csv` row: a finished training episode.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EpisodeRow {
-    /// Training episode index (0-based).
-    pub episode: u64,
-    /// Environment steps of the whole run when its round ended.
-    pub steps: u64,
-    /// The exploration probability it was flown with.
-    pub epsilon: f64,
-    /// Mean horizontal UAV-target distance, metres.
-    pub avg_distance: f64,
-    /// Steps with the target visible.
-    pub visible_steps: u32,
-    /// The world's own reward, summed (never the scaled one).
-    pub reward: f64,
-    /// Steps in collision.
-    pub collisions: u32,
-    /// Mean TD loss of the gradient steps in its round (empty before learning starts).
-    pub loss: Option<f64>,
-}
-
-impl EpisodeRow {
-    /// The CSV header.
-    pub const HEADER: &'static str =
-        "episode,steps,epsilon,avg_distance,visible_steps,reward,collisions,loss";
-
-    /// The row as CSV.
-    pub fn csv(&self) -> String {
-        format!(
-            "{},{},{:.6},{:.4},{},{:.3},{},{}",
-            self.episode,
-            self.steps,
-            self.epsilon,
-            self.avg_distance,
-            self.visible_steps,
-            self.reward,
-            self.collisions,
-            self.loss.map_or(String::new(), |l| format!("{l:.6e}"))
-        )
-    }
-}
 
 /// Why training stopped early.
 #[derive(Debug, Clone, PartialEq)]
@@ -424,7 +383,7 @@ impl Trainer {
                     episode: base + i as u64,
                     steps: self.env_steps,
                     epsilon: eps[i],
-                    avg_distance: m.avg_distance_m,
+                    avg_distance_m: m.avg_distance_m,
                     visible_steps: m.visible_steps,
                     reward: m.reward,
                     collisions: m.collision_steps,

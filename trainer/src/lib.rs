@@ -9,6 +9,7 @@
 //! - [`dqn`]: the learner and the lockstep acting loop;
 //! - [`checkpoint`]: atomic, verified checkpoints and exact resume;
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
+//! - [`metrics`]: the rows of `metrics.csv` and `validation.csv`, one serde type each;
 //! - [`export`]: int8 export with calibration and the agreement report;
 //! - [`perception`]: the world's `Sensed` as the runtime's `Perception`;
 //! - [`blob_policy`]: a `.tfdqn` blob as a `world::policy::Policy`, flown
@@ -23,6 +24,7 @@ pub mod config;
 pub mod dqn;
 pub mod envs;
 pub mod export;
+pub mod metrics;
 pub mod net;
 pub mod perception;
 pub mod replay;

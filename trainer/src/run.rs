@@ -2,8 +2,8 @@
 //!
 //! ```text
 //! RUN/config.toml        the resolved config
-//! RUN/metrics.csv        one row per training episode (header: EpisodeRow::HEADER)
-//! RUN/validation.csv     one row per validation of a snapshot (header: VALIDATION_HEADER)
+//! RUN/metrics.csv        one row per training episode (metrics::EpisodeRow)
+//! RUN/validation.csv     one row per validation of a snapshot (metrics::ValidationRow)
 //! RUN/checkpoints/       step-<N>/ folders and `latest` (see checkpoint)
 //! RUN/policy.tfdqn       the exported blob (written by the CLI at the end)
 //! RUN/export.json        its agreement report
@@ -22,7 +22,8 @@ use world::Scenario;
 
 use crate::checkpoint;
 use crate::config::Config;
-use crate::dqn::{EpisodeRow, TrainError, Trainer};
+use crate::dqn::{TrainError, Trainer};
+use crate::metrics::{header_csv, to_csv, EpisodeRow, ValidationRow};
 
 /// How to start.
 #[derive(Clone, Debug, Default)]
@@ -35,11 +36,6 @@ pub struct Start {
     /// Stop (with a checkpoint) after the round that passes this many env steps: a planned interruption.
     pub stop_after_steps: Option<u64>,
 }
-
-/// Header of `validation.csv`: the env steps of the snapshot, its mean
-/// visible steps and collision episodes over the validation episodes, and
-/// whether it became the best so far (the one exported).
-pub const VALIDATION_HEADER: &str = "env_steps,visible_steps,collision_episodes,best";
 
 /// Keep the header and the rows of a CSV file whose first column passes `keep`.
 fn truncate_csv(path: &Path, keep: impl Fn(u64) -> bool) -> anyhow::Result<()> {
@@ -94,7 +90,7 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         if validation.exists() {
             truncate_csv(&validation, |steps| steps <= t.env_steps)?;
         } else {
-            checkpoint::write_atomic(&validation, format!("{VALIDATION_HEADER}\n").as_bytes())?;
+            checkpoint::write_atomic(&validation, &header_csv(&ValidationRow::COLUMNS))?;
         }
         tracing::info!(checkpoint = %loaded.dir.display(), env_steps = t.env_steps, "resumed");
         return Ok(t);
@@ -124,13 +120,10 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
     }
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     checkpoint::write_atomic(&config_path(dir), t.cfg.to_toml().as_bytes())?;
-    checkpoint::write_atomic(
-        &dir.join("metrics.csv"),
-        format!("{}\n", EpisodeRow::HEADER).as_bytes(),
-    )?;
+    checkpoint::write_atomic(&dir.join("metrics.csv"), &header_csv(&EpisodeRow::COLUMNS))?;
     checkpoint::write_atomic(
         &dir.join("validation.csv"),
-        format!("{VALIDATION_HEADER}\n").as_bytes(),
+        &header_csv(&ValidationRow::COLUMNS),
     )?;
     Ok(t)
 }
@@ -160,19 +153,19 @@ pub fn train(
             .append(true)
             .open(&metrics_path)
             .with_context(|| format!("cannot append to {}", metrics_path.display()))?;
-        let text: String = rows.iter().map(|r| r.csv() + "\n").collect();
-        f.write_all(text.as_bytes())?;
+        f.write_all(&to_csv(&rows))?;
         if let Some((v, best)) = t.validated {
             let path = dir.join("validation.csv");
             let mut f = std::fs::OpenOptions::new()
                 .append(true)
                 .open(&path)
                 .with_context(|| format!("cannot append to {}", path.display()))?;
-            writeln!(
-                f,
-                "{},{},{},{}",
-                t.env_steps, v.visible_steps, v.collision_episodes, best
-            )?;
+            f.write_all(&to_csv(&[ValidationRow {
+                env_steps: t.env_steps,
+                visible_steps: v.visible_steps,
+                collision_episodes: v.collision_episodes,
+                best,
+            }]))?;
         }
         on_round(t, &rows);
         let stop = start.stop_after_steps.is_some_and(|s| t.env_steps >= s);
