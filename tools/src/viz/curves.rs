@@ -7,7 +7,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::metrics_csv::{Row, Run};
+use super::metrics_csv::{EpisodeRow, Run};
 use super::{axis_number, draw_error, Picture, FONT};
 
 /// Line colours of runs, in order (the first is the paper-figure blue).
@@ -24,7 +24,7 @@ const RUN_COLOURS: [RGBColor; 6] = [
 struct Panel {
     title: &'static str,
     y_desc: &'static str,
-    value: fn(&Row) -> f64,
+    value: fn(&EpisodeRow) -> f64,
 }
 
 const PANELS: [Panel; 3] = [
@@ -36,7 +36,7 @@ const PANELS: [Panel; 3] = [
     Panel {
         title: "Avg. visible time per episode",
         y_desc: "visible steps (ticks of 1 s)",
-        value: |r| r.visible_steps,
+        value: |r| f64::from(r.visible_steps),
     },
     Panel {
         title: "Avg. reward per episode",
@@ -304,7 +304,7 @@ mod tests {
     }
 
     fn run(name: &str, n: u64) -> Run {
-        let mut text = crate::viz::metrics_csv::HEADER.join(",") + "\n";
+        let mut text = EpisodeRow::COLUMNS.join(",") + "\n";
         for k in 0..n {
             let eps = (-(k as f64) / 30.0).exp();
             text += &format!(

@@ -1,46 +1,18 @@
 //! Reading a training run's `metrics.csv`.
 //!
-//! The trainer writes one row per training episode under the header
-//! [`HEADER`]. Columns are found by name, so a trainer may add columns
-//! after these; a missing one is an error that names it. `loss` may be empty
-//! or `NaN` before learning starts.
+//! The trainer writes one [`EpisodeRow`] per training episode
+//! (`trainer::metrics`); this reads them back through the same type, with
+//! the csv crate. Columns are found by name, so a trainer may add columns
+//! after these; a missing one is an error that names it. `loss` may be
+//! empty or `NaN` before learning starts. A trainer appends rows while we
+//! read, so an unterminated last line that does not parse is skipped, not
+//! an error; any other bad row is an error naming its line and column.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context};
-
-/// The columns `plot curves` needs, in the order the trainer writes them.
-pub const HEADER: [&str; 8] = [
-    "episode",
-    "steps",
-    "epsilon",
-    "avg_distance",
-    "visible_steps",
-    "reward",
-    "collisions",
-    "loss",
-];
-
-/// One training episode.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Row {
-    /// Episode index, from 0 or 1 as the trainer counts.
-    pub episode: u64,
-    /// Ticks the episode lasted.
-    pub steps: u64,
-    /// Exploration probability during the episode.
-    pub epsilon: f64,
-    /// Mean horizontal UAV-target distance, metres.
-    pub avg_distance_m: f64,
-    /// Ticks with the target visible.
-    pub visible_steps: f64,
-    /// Sum of the episode's rewards.
-    pub reward: f64,
-    /// Ticks spent in collision.
-    pub collisions: f64,
-    /// Mean TD loss, if the learner has started.
-    pub loss: Option<f64>,
-}
+use anyhow::{anyhow, bail, Context};
+use csv::{DeserializeErrorKind, ErrorKind, StringRecord};
+pub use trainer::metrics::EpisodeRow;
 
 /// A run: its name (for legends) and its rows.
 #[derive(Clone, Debug, PartialEq)]
@@ -50,7 +22,7 @@ pub struct Run {
     /// The CSV file read.
     pub path: PathBuf,
     /// One row per episode, in file order.
-    pub rows: Vec<Row>,
+    pub rows: Vec<EpisodeRow>,
     /// A last line without its newline was skipped (the trainer was writing it).
     pub skipped_partial_line: bool,
 }
@@ -108,44 +80,49 @@ fn run_name(arg: &Path, csv: &Path) -> String {
 /// Parse the text of a `metrics.csv`. Returns the rows, and whether an
 /// unterminated, unparsable last line was skipped: a trainer appends rows
 /// while we read, so the last one may be half written.
-pub fn parse(text: &str) -> anyhow::Result<(Vec<Row>, bool)> {
-    let mut lines = text.split_inclusive('\n').enumerate();
-    let Some((_, header)) = lines.next() else {
+pub fn parse(text: &str) -> anyhow::Result<(Vec<EpisodeRow>, bool)> {
+    if text.is_empty() {
         bail!("the file is empty: no header, no episodes")
+    }
+    // Where an unterminated last line starts: a row from there may be half written.
+    let partial_from = if text.ends_with('\n') {
+        text.len()
+    } else {
+        text.rfind('\n').map_or(0, |i| i + 1)
     };
-    let names: Vec<&str> = header.trim_end().split(',').map(str::trim).collect();
-    let mut index = [0usize; HEADER.len()];
-    let missing: Vec<&str> = HEADER
-        .iter()
-        .zip(index.iter_mut())
-        .filter_map(|(want, idx)| match names.iter().position(|n| n == want) {
-            Some(i) => {
-                *idx = i;
-                None
-            }
-            None => Some(*want),
-        })
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let header = reader
+        .headers()
+        .context("cannot read the header line")?
+        .clone();
+    let missing: Vec<&str> = EpisodeRow::COLUMNS
+        .into_iter()
+        .filter(|want| !header.iter().any(|name| name == *want))
         .collect();
     if !missing.is_empty() {
         bail!(
             "the header lacks the column(s) {} (expected {})",
             missing.join(", "),
-            HEADER.join(",")
+            EpisodeRow::COLUMNS.join(",")
         );
     }
     let mut rows = Vec::new();
     let mut skipped = false;
-    for (i, raw) in lines {
-        let line_no = i + 1;
-        let complete = raw.ends_with('\n');
-        let line = raw.trim_end();
-        if line.is_empty() {
-            continue;
-        }
-        match parse_row(line, &names, &index) {
+    for record in reader.records() {
+        let (pos, row) = match record {
+            Ok(record) => (record.position().cloned(), row(&record, &header)),
+            Err(e) => (e.position().cloned(), Err(read_error(&e))),
+        };
+        let Some(pos) = pos else {
+            // The reader gives every record and every record error a position.
+            bail!("a row the csv reader could not place: {row:?}")
+        };
+        match row {
             Ok(row) => rows.push(row),
-            Err(_) if !complete => skipped = true,
-            Err(e) => return Err(e.context(format!("line {line_no}"))),
+            Err(_) if pos.byte() >= partial_from as u64 => skipped = true,
+            Err(e) => return Err(e.context(format!("line {}", pos.line()))),
         }
     }
     if rows.is_empty() {
@@ -154,47 +131,43 @@ pub fn parse(text: &str) -> anyhow::Result<(Vec<Row>, bool)> {
     Ok((rows, skipped))
 }
 
-fn parse_row(line: &str, names: &[&str], index: &[usize; HEADER.len()]) -> anyhow::Result<Row> {
-    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-    if fields.len() != names.len() {
-        bail!(
-            "{} fields where the header has {}",
-            fields.len(),
-            names.len()
-        );
-    }
-    let get = |col: usize| fields[index[col]];
-    let number = |col: usize| -> anyhow::Result<f64> {
-        let s = get(col);
-        s.parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .with_context(|| format!("column {}: `{s}` is not a number", HEADER[col]))
-    };
-    let integer = |col: usize| -> anyhow::Result<u64> {
-        let s = get(col);
-        s.parse::<u64>()
-            .with_context(|| format!("column {}: `{s}` is not a whole number", HEADER[col]))
-    };
-    let loss = match get(7) {
-        "" => None,
-        s => {
-            let v = s
-                .parse::<f64>()
-                .with_context(|| format!("column loss: `{s}` is not a number"))?;
-            v.is_finite().then_some(v)
+/// One record as a row: every figure a number, the plotted ones finite.
+fn row(record: &StringRecord, header: &StringRecord) -> anyhow::Result<EpisodeRow> {
+    let row: EpisodeRow = record.deserialize(Some(header)).map_err(|e| {
+        let ErrorKind::Deserialize { err, .. } = e.kind() else {
+            return read_error(&e);
+        };
+        let field = err.field().map_or(usize::MAX, |i| i as usize);
+        let column = header.get(field).unwrap_or("?");
+        let text = record.get(field).unwrap_or("");
+        match err.kind() {
+            DeserializeErrorKind::ParseInt(_) => {
+                anyhow!("column {column}: `{text}` is not a whole number")
+            }
+            DeserializeErrorKind::ParseFloat(_) => {
+                anyhow!("column {column}: `{text}` is not a number")
+            }
+            other => anyhow!("column {column}: `{text}`: {other}"),
         }
-    };
-    Ok(Row {
-        episode: integer(0)?,
-        steps: integer(1)?,
-        epsilon: number(2)?,
-        avg_distance_m: number(3)?,
-        visible_steps: number(4)?,
-        reward: number(5)?,
-        collisions: number(6)?,
-        loss,
-    })
+    })?;
+    // `inf` reads as a float, but the trainer never writes one and a plot cannot show it.
+    for (column, text) in header.iter().zip(record.iter()) {
+        let plotted = column != "loss" && EpisodeRow::COLUMNS.contains(&column);
+        if plotted && text.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
+            bail!("column {column}: `{text}` is not a finite number");
+        }
+    }
+    Ok(row)
+}
+
+/// A record the csv crate could not read.
+fn read_error(e: &csv::Error) -> anyhow::Error {
+    match e.kind() {
+        ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => anyhow!("{len} fields where the header has {expected_len}"),
+        _ => anyhow!("{e}"),
+    }
 }
 
 #[cfg(test)]
@@ -218,14 +191,14 @@ mod tests {
         assert_eq!(rows.len(), 3);
         assert_eq!(
             rows[2],
-            Row {
+            EpisodeRow {
                 episode: 2,
                 steps: 480,
                 epsilon: 0.8,
                 avg_distance_m: 20.25,
-                visible_steps: 200.0,
+                visible_steps: 200,
                 reward: 150.5,
-                collisions: 0.0,
+                collisions: 0,
                 loss: Some(0.125)
             }
         );
@@ -257,21 +230,21 @@ mod tests {
             "episode,steps,epsilon\n1,2,3\n",
             "lacks the column(s) avg_distance, visible_steps, reward, collisions, loss",
         );
-        check_error(&HEADER.join(","), "no episodes yet");
+        check_error(&EpisodeRow::COLUMNS.join(","), "no episodes yet");
         check_error(
-            &format!("{}\n1,500,0.5,abc,1,1,0,\n", HEADER.join(",")),
+            &format!("{}\n1,500,0.5,abc,1,1,0,\n", EpisodeRow::COLUMNS.join(",")),
             "line 2: column avg_distance: `abc` is not a number",
         );
         check_error(
-            &format!("{}\n1,500,0.5\n", HEADER.join(",")),
+            &format!("{}\n1,500,0.5\n", EpisodeRow::COLUMNS.join(",")),
             "line 2: 3 fields where the header has 8",
         );
         check_error(
-            &format!("{}\n-1,500,0.5,1,1,1,0,\n", HEADER.join(",")),
+            &format!("{}\n-1,500,0.5,1,1,1,0,\n", EpisodeRow::COLUMNS.join(",")),
             "column episode",
         );
         check_error(
-            &format!("{}\n1,500,0.5,inf,1,1,0,\n", HEADER.join(",")),
+            &format!("{}\n1,500,0.5,inf,1,1,0,\n", EpisodeRow::COLUMNS.join(",")),
             "column avg_distance",
         );
     }
