@@ -16,7 +16,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// What the proxy does to the datagrams it carries.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct FaultConfig {
     /// Probability a datagram is lost.
     pub loss: f64,
@@ -28,7 +28,9 @@ pub struct FaultConfig {
     pub reorder: f64,
     /// Each datagram is delayed by a uniform 0..=`delay_ms` milliseconds.
     pub delay_ms: u64,
-    /// Drop everything from `start` to `start + duration` after the proxy starts.
+    /// Drop everything from `start` to `start + duration` after the proxy starts
+    /// (serialised as `{"at_s": start, "for_s": duration}`, seconds).
+    #[serde(serialize_with = "cut_seconds")]
     pub cut: Option<(Duration, Duration)>,
     /// Seed of the fault draws.
     pub seed: u64,
@@ -49,8 +51,24 @@ impl FaultConfig {
     }
 }
 
+fn cut_seconds<S: serde::Serializer>(
+    cut: &Option<(Duration, Duration)>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    #[derive(serde::Serialize)]
+    struct Cut {
+        at_s: f64,
+        for_s: f64,
+    }
+    let cut = cut.map(|(at, length)| Cut {
+        at_s: at.as_secs_f64(),
+        for_s: length.as_secs_f64(),
+    });
+    serde::Serialize::serialize(&cut, s)
+}
+
 /// What one direction of the proxy did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct DirectionCounters {
     /// Datagrams received.
     pub received: u64,
@@ -69,7 +87,7 @@ pub struct DirectionCounters {
 }
 
 /// Both directions.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ProxyCounters {
     /// Firmware to vehicle.
     pub uplink: DirectionCounters,

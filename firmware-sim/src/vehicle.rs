@@ -94,9 +94,10 @@ impl VehicleConfig {
 }
 
 /// What the vehicle did, for link statistics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct VehicleCounters {
     /// Received frames by fate.
+    #[serde(rename = "received")]
     pub rx: RxCounters,
     /// Frames sent.
     pub frames_sent: u64,

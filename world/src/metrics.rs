@@ -62,7 +62,7 @@ impl EpisodeTally {
 }
 
 /// One episode's metrics.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct EpisodeMetrics {
     /// Steps taken (`t_max` unless the UAV crashed).
     pub steps: u32,
@@ -87,7 +87,7 @@ pub struct EpisodeMetrics {
 }
 
 /// A mean and the half-width of its 95 % confidence interval.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Stat {
     /// Sample mean.
     pub mean: f64,
@@ -134,7 +134,7 @@ fn t975(dof: usize) -> f64 {
 }
 
 /// Metrics averaged over episodes.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Summary {
     /// Number of episodes.
     pub episodes: usize,

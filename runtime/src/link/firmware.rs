@@ -104,9 +104,10 @@ pub enum Phase {
 }
 
 /// What the firmware did, for link statistics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct FirmwareCounters {
     /// Received frames by fate.
+    #[serde(rename = "received")]
     pub rx: RxCounters,
     /// Frames sent.
     pub frames_sent: u64,

@@ -110,7 +110,7 @@ impl core::fmt::Display for FrameError {
 impl core::error::Error for FrameError {}
 
 /// Counters of what arrived, by fate.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RxCounters {
     /// Frames with a good checksum.
     pub frames: u64,

@@ -92,10 +92,6 @@ pub fn evaluate_with(
     })
 }
 
-fn stat_json(s: &Stat) -> serde_json::Value {
-    json!({ "mean": s.mean, "ci95": s.ci95 })
-}
-
 impl Evaluation {
     /// The summary over episodes.
     pub fn summary(&self) -> Summary {
@@ -130,9 +126,9 @@ impl Evaluation {
                 "avg_longest_loss": s.longest_loss.ci95,
             },
             "stats": {
-                "avg_distance": stat_json(&s.avg_distance_m),
-                "visible_steps": stat_json(&s.visible_steps),
-                "reward": stat_json(&s.reward),
+                "avg_distance": s.avg_distance_m,
+                "visible_steps": s.visible_steps,
+                "reward": s.reward,
             },
             // Means hide how a policy fails: one lost target costs hundreds of steps.
             "per_episode": {

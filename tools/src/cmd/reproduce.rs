@@ -118,10 +118,6 @@ fn budget_sets(b: Budget, fine_tune: bool) -> (u64, Vec<String>, u64) {
     (steps, sets, episodes)
 }
 
-fn stat(s: &Stat) -> serde_json::Value {
-    json!({ "mean": s.mean, "ci95": s.ci95 })
-}
-
 /// Run `tfdqn reproduce`.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let name = match a.budget {
@@ -246,11 +242,11 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             "scenario": row.scenario,
             "init": row.init,
             "paper": { "avg_distance": row.paper[0], "avg_visible_steps": row.paper[1], "avg_reward": row.paper[2] },
-            "ours": { "visible_steps": stat(&s.visible_steps), "avg_distance": stat(&s.avg_distance_m), "reward": stat(&s.reward),
+            "ours": { "visible_steps": s.visible_steps, "avg_distance": s.avg_distance_m, "reward": s.reward,
                       "collision_episodes": s.collision_episodes, "episodes": s.episodes },
-            "greedy": { "visible_steps": stat(&g.visible_steps), "avg_distance": stat(&g.avg_distance_m), "reward": stat(&g.reward), "collision_episodes": g.collision_episodes },
-            "lookahead": { "visible_steps": stat(&l.visible_steps), "avg_distance": stat(&l.avg_distance_m), "reward": stat(&l.reward), "collision_episodes": l.collision_episodes },
-            "oracle": { "visible_steps": stat(&o.visible_steps), "collision_episodes": o.collision_episodes },
+            "greedy": { "visible_steps": g.visible_steps, "avg_distance": g.avg_distance_m, "reward": g.reward, "collision_episodes": g.collision_episodes },
+            "lookahead": { "visible_steps": l.visible_steps, "avg_distance": l.avg_distance_m, "reward": l.reward, "collision_episodes": l.collision_episodes },
+            "oracle": { "visible_steps": o.visible_steps, "collision_episodes": o.collision_episodes },
             "int8_agreement": agreement,
             "train_steps": t.env_steps,
             "train_seconds": t.train_s,

@@ -11,7 +11,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use firmware_sim::fault_proxy::{DirectionCounters, FaultConfig, ProxyCounters};
+use firmware_sim::fault_proxy::FaultConfig;
 use firmware_sim::firmware::{fly, FirmwareReport};
 use firmware_sim::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
 use firmware_sim::{session, SitlConfig, SitlReport};
@@ -378,73 +378,22 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn rx_json(rx: &RxCounters) -> Value {
-    json!({
-        "frames": rx.frames,
-        "crc_errors": rx.crc_errors,
-        "unknown_messages": rx.unknown_messages,
-        "unsupported_flags": rx.unsupported_flags,
-        "truncated": rx.truncated,
-        "malformed": rx.malformed,
-        "garbage_bytes": rx.garbage_bytes,
-        "ignored": rx.ignored,
-        "dropped": rx.dropped(),
-    })
+/// One side's counters as JSON: their fields, with the frames dropped
+/// ([`RxCounters::dropped`], a sum rather than a field) added to `received`.
+fn counters_json(counters: &impl serde::Serialize, rx: &RxCounters) -> Value {
+    let mut value = json!(counters);
+    value["received"]["dropped"] = json!(rx.dropped());
+    value
 }
 
 /// The vehicle's counters as JSON.
 pub fn vehicle_json(v: &VehicleCounters) -> Value {
-    json!({
-        "received": rx_json(&v.rx),
-        "frames_sent": v.frames_sent,
-        "tx_overflow": v.tx_overflow,
-        "send_errors": v.send_errors,
-        "ticks": v.ticks,
-        "setpoints": v.setpoints,
-        "setpoints_rejected": v.setpoints_rejected,
-        "commands_accepted": v.commands_accepted,
-        "commands_refused": v.commands_refused,
-        "commands_unsupported": v.commands_unsupported,
-        "failsafe_events": v.failsafe_events,
-        "fence_items_served": v.fence_items_served,
-        "lockstep_retransmits": v.lockstep_retransmits,
-    })
+    counters_json(v, &v.rx)
 }
 
 /// The firmware's counters as JSON.
 pub fn firmware_json(f: &FirmwareCounters) -> Value {
-    json!({
-        "received": rx_json(&f.rx),
-        "frames_sent": f.frames_sent,
-        "tx_overflow": f.tx_overflow,
-        "decisions": f.decisions,
-        "hold_setpoints": f.hold_setpoints,
-        "stale_telemetry": f.stale_telemetry,
-        "stale_events": f.stale_events,
-        "offboard_lost": f.offboard_lost,
-        "offboard_engaged": f.offboard_engaged,
-        "retries": f.retries,
-        "fence_downloads": f.fence_downloads,
-        "fence_items_dropped": f.fence_items_dropped,
-        "commands_refused": f.commands_refused,
-        "flights": f.flights,
-    })
-}
-
-fn direction_json(d: &DirectionCounters) -> Value {
-    json!({
-        "received": d.received,
-        "delivered": d.delivered,
-        "lost": d.lost,
-        "corrupted": d.corrupted,
-        "duplicated": d.duplicated,
-        "reordered": d.reordered,
-        "cut": d.cut,
-    })
-}
-
-fn proxy_json(p: &ProxyCounters) -> Value {
-    json!({ "uplink": direction_json(&p.uplink), "downlink": direction_json(&p.downlink) })
+    counters_json(f, &f.rx)
 }
 
 /// The `sitl` object `sitl run --json` adds to `eval`'s fields.
@@ -456,13 +405,6 @@ pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
             json!({ "mode": "realtime", "rate_hz": 1000.0 / f64::from(cfg.tick_ms), "speed": speed })
         }
     };
-    let faults = cfg.faults.map(|c| {
-        json!({
-            "loss": c.loss, "corrupt": c.corrupt, "duplicate": c.duplicate, "reorder": c.reorder,
-            "delay_ms": c.delay_ms, "seed": c.seed,
-            "cut": c.cut.map(|(a, d)| json!({ "at_s": a.as_secs_f64(), "for_s": d.as_secs_f64() })),
-        })
-    });
     json!({
         "clock": clock,
         "tick_ms": cfg.tick_ms,
@@ -475,10 +417,10 @@ pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
         "crc_errors": v.rx.crc_errors + f.rx.crc_errors,
         "failsafe_events": v.failsafe_events,
         "firmware_holds": f.stale_events,
-        "faults": faults,
+        "faults": cfg.faults,
         "vehicle": vehicle_json(v),
         "firmware": firmware_json(f),
-        "proxy": r.proxy.as_ref().map(proxy_json),
+        "proxy": r.proxy,
     })
 }
 

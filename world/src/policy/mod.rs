@@ -18,7 +18,7 @@ use crate::sense::Sensed;
 use crate::uav::Action;
 
 /// Counters a policy may report per episode; all zero unless it says otherwise.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct PolicyCounters {
     /// Moves the action shield replaced, for any hazard (a building, the
     /// arena's edge, or the altitude band, where `up` at the top level is
