@@ -11,6 +11,7 @@
 //! - [`output_file`]: the workspace's one way to write a file: atomic for a
 //!   regular file, straight through for a device or FIFO, never replacing one;
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
+//! - [`metrics`]: the rows of `metrics.csv` and `validation.csv`, one serde type each;
 //! - [`export`]: int8 export with calibration and the agreement report;
 //! - [`perception`]: the world's `Sensed` as the runtime's `Perception`;
 //! - [`blob_policy`]: a `.tfdqn` blob as a `world::policy::Policy`, flown
@@ -25,6 +26,7 @@ pub mod config;
 pub mod dqn;
 pub mod envs;
 pub mod export;
+pub mod metrics;
 pub mod net;
 pub mod output_file;
 pub mod perception;
