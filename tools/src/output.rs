@@ -1,15 +1,58 @@
-//! Writing results: JSON to stdout or to a file, never half-written.
+//! Writing results: text and JSON to standard output, files never
+//! half-written and never replacing a device.
+//!
+//! Standard output is written through [`crate::outln!`] and [`crate::out!`],
+//! which return an error instead of panicking as `println!` does when
+//! standard output is closed or full (`tfdqn scenarios > /dev/full`). A
+//! closed pipe (`tfdqn eval ... | head -1`) is not a failure: `main` ends
+//! quietly with status 0, as ripgrep and other Unix filters do
+//! ([`is_broken_pipe`]).
 
 use std::io::Write;
 use std::path::Path;
+
+use anyhow::Context as _;
+
+/// `println!` that returns `anyhow::Result<()>` instead of panicking.
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::output::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` that returns `anyhow::Result<()>` instead of panicking.
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::output::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// Writes `args` to standard output (locked, so lines do not interleave).
+pub fn write_stdout(args: std::fmt::Arguments<'_>) -> anyhow::Result<()> {
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_fmt(args)
+        .and_then(|()| stdout.flush())
+        .context("cannot write to standard output")
+}
+
+/// Whether `e` is, at its root, a write to a pipe whose reader has gone.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
 
 /// Write `value` as pretty JSON to `dest`: `-` is standard output, anything
 /// else a file path written through a temporary file and a rename.
 pub fn write_json(dest: &str, value: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value)? + "\n";
     if dest == "-" {
-        std::io::stdout().write_all(text.as_bytes())?;
-        return Ok(());
+        return crate::out!("{text}");
     }
     write_atomic(Path::new(dest), text.as_bytes())
 }

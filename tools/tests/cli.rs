@@ -271,3 +271,70 @@ fn bad_inputs_are_clear_errors() {
         check_err(args, expected);
     }
 }
+
+#[test]
+fn a_full_standard_output_is_an_error_and_a_closed_pipe_is_not() {
+    use std::process::{Command, Stdio};
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("Linux has /dev/full");
+    let out = Command::new(common::TFDQN)
+        .arg("scenarios")
+        .stdout(full)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write to standard output"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+
+    // The reader goes away before the first line: the command ends quietly.
+    let mut child = Command::new(common::TFDQN)
+        .args(["eval", "--scenario", "paper-n3", "--policy", "greedy"])
+        .args(["--episodes", "2", "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{}: {err}", out.status);
+    assert!(err.is_empty(), "{err}");
+}
+
+#[test]
+fn json_onto_a_fifo_writes_through_and_leaves_the_fifo_alone() {
+    // A rename over a special file (a FIFO here; `/dev/null` on a real
+    // machine) would replace it with a regular file; written through, it
+    // stays what it was and its reader gets the JSON.
+    use std::os::unix::fs::FileTypeExt as _;
+    let dir = scratch_dir("json-onto-fifo");
+    let fifo = dir.join("results.fifo");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    tfdqn_ok(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "1",
+        "--quiet",
+        "--json",
+        fifo.to_str().unwrap(),
+    ]);
+    let json: serde_json::Value = serde_json::from_str(&reader.join().unwrap()).unwrap();
+    assert_eq!(json["policy"], "greedy");
+    let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
+    assert!(kind.is_fifo(), "the FIFO was replaced: {kind:?}");
+}

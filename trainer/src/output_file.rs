@@ -95,10 +95,28 @@ mod tests {
     }
 
     #[test]
-    fn dev_null_stays_a_device() {
-        write_atomic(Path::new("/dev/null"), b"nothing").unwrap();
-        let meta = std::fs::metadata("/dev/null").unwrap();
-        assert!(!meta.is_file(), "/dev/null must stay a character device");
+    fn a_fifo_is_written_through_and_stays_a_fifo() {
+        // A FIFO made here stands for `/dev/null` and other special files:
+        // the test must not risk the machine's own devices.
+        use std::os::unix::fs::FileTypeExt as _;
+        let dir = scratch("fifo");
+        let fifo = dir.join("out.fifo");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || std::fs::read(fifo).unwrap())
+        };
+        write_atomic(&fifo, b"through").unwrap();
+        assert_eq!(reader.join().unwrap(), b"through");
+        assert!(std::fs::symlink_metadata(&fifo)
+            .unwrap()
+            .file_type()
+            .is_fifo());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

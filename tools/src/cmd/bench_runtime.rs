@@ -76,26 +76,29 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "agent_bytes": std::mem::size_of::<Agent<'static>>(),
     });
     if args.json.as_deref() != Some("-") {
-        println!(
+        crate::outln!(
             "default network {} ({}), blob {} bytes, {} parameters",
-            v["network"], v["action_set"], v["blob_bytes"], v["params"]
-        );
-        println!("{macs} multiply-accumulates per decision");
-        println!(
+            v["network"],
+            v["action_set"],
+            v["blob_bytes"],
+            v["params"]
+        )?;
+        crate::outln!("{macs} multiply-accumulates per decision")?;
+        crate::outln!(
             "forward pass: {:.0} decisions/s ({:.0} ns each, {:.2} ns per MAC)",
             n as f64 / infer_s,
             infer_s * 1e9 / n as f64,
             infer_s * 1e9 / n as f64 / macs as f64
-        );
-        println!(
+        )?;
+        crate::outln!(
             "whole tick (tracker, encode, forward, shield): {:.0} steps/s ({:.0} ns each)",
             n as f64 / step_s,
             step_s * 1e9 / n as f64
-        );
-        println!(
+        )?;
+        crate::outln!(
             "inference buffers {buffers} bytes; Perception {} bytes, Blob view {} bytes, Agent {} bytes",
             v["perception_bytes"], v["blob_view_bytes"], v["agent_bytes"]
-        );
+        )?;
     }
     if let Some(dest) = args.json.as_deref() {
         crate::output::write_json(dest, &v)?;

@@ -65,10 +65,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.json.as_deref() == Some("-") {
         return output::write_json("-", &value);
     }
-    println!(
+    crate::outln!(
         "bench sitl: {ticks} lockstep ticks of {} over loopback UDP in {:.3} s: {rate:.0} ticks/s ({per_500:.3} s per 500-step episode; goal 2000 ticks/s)",
         scenario.name, report.wall_s
-    );
+    )?;
     if let Some(path) = args.json.as_deref() {
         output::write_json(path, &value)?;
     }

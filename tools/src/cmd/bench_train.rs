@@ -59,23 +59,23 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let t2 = std::time::Instant::now();
     let v = t.validate();
     let validate_s = t2.elapsed().as_secs_f64();
-    println!("bench train on {} (default config: {} envs, {:?} hidden, batch {}, a gradient step every {} env steps)", a.scenario, cfg.n_envs, cfg.hidden, cfg.batch_size, cfg.train_every);
-    println!(
+    crate::outln!("bench train on {} (default config: {} envs, {:?} hidden, batch {}, a gradient step every {} env steps)", a.scenario, cfg.n_envs, cfg.hidden, cfg.batch_size, cfg.train_every)?;
+    crate::outln!(
         "  env steps with learning on   {rate:>10.0} steps/s  ({steps} steps, {:.2} s)",
         dt
-    );
-    println!(
+    )?;
+    crate::outln!(
         "  one gradient step            {grad_us:>10.1} us        ({:.0} per second)",
         1e6 / grad_us
-    );
-    println!(
+    )?;
+    crate::outln!(
         "  quantisation-aware           {qat_rate:>10.0} steps/s  ({qat_steps_run} steps, {qat_dt:.2} s; the last {qat_steps} steps of a default run)"
-    );
-    println!("  one quantisation-aware step  {qat_grad_us:>10.1} us");
-    println!(
+    )?;
+    crate::outln!("  one quantisation-aware step  {qat_grad_us:>10.1} us")?;
+    crate::outln!(
         "  one validation               {:>10.2} s         ({} episodes, every {select_every} steps of that phase; {:.1} visible)",
         validate_s, cfg.select_episodes, v.visible_steps
-    );
-    println!("  goal: at least 2,000 env steps/s with learning on");
+    )?;
+    crate::outln!("  goal: at least 2,000 env steps/s with learning on")?;
     Ok(())
 }

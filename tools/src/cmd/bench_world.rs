@@ -62,14 +62,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     });
     match args.json.as_deref() {
         Some(dest) => output::write_json(dest, &v)?,
-        None => println!(
+        None => crate::outln!(
             "bench world on {}: {:.2} M steps/s on one core ({} steps, {} episodes, {:.2} s)",
             scenario.name,
             per_s / 1e6,
             args.steps,
             episodes,
             secs
-        ),
+        )?,
     }
     Ok(())
 }

@@ -24,14 +24,20 @@ pub struct Args {
 /// Run `tfdqn demo`: evaluate the three baselines on the scenario, side by
 /// side with the paper's figures, and say what is still to come.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    println!(
+    crate::outln!(
         "tfdqn demo: baselines on {} ({} episodes, seed {})\n",
-        args.scenario, args.episodes, args.seed
-    );
-    println!(
+        args.scenario,
+        args.episodes,
+        args.seed
+    )?;
+    crate::outln!(
         "{:<24} {:>16} {:>14} {:>12} {:>11}",
-        "policy", "visible steps", "distance m", "reward", "collisions"
-    );
+        "policy",
+        "visible steps",
+        "distance m",
+        "reward",
+        "collisions"
+    )?;
     // The shipped, trained policy for the scenario (flown through the runtime's integer path), if there is one.
     let shipped = format!("policies/{}.tfdqn", args.scenario);
     let mut policies: Vec<String> = crate::policies::BASELINES
@@ -45,7 +51,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let policy = policy.as_str();
         let e = eval::evaluate(&args.scenario, policy, args.episodes, args.seed, args.quiet)?;
         let s = e.summary();
-        println!(
+        crate::outln!(
             "{:<24} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}",
             policy,
             s.visible_steps.mean,
@@ -55,19 +61,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             s.reward.mean,
             s.collision_episodes,
             s.episodes
-        );
+        )?;
     }
-    println!(
+    crate::outln!(
         "{:<24} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
-        "TF-DQN paper", 205.4, 24.6, 160.4
-    );
+        "TF-DQN paper",
+        205.4,
+        24.6,
+        160.4
+    )?;
     fly_in_sitl(args, &shipped)?;
-    println!(
+    crate::outln!(
         "\nTrained policies: `tfdqn train --scenario {}` learns one, `tfdqn reproduce` rebuilds Table II;\n\
          shipped blobs live in policies/ (flown here through the runtime's integer path when present).\n\
          SITL by hand: `tfdqn sitl vehicle` and `tfdqn sitl firmware` in two terminals (docs/mavlink.md).",
         args.scenario
-    );
+    )?;
     Ok(())
 }
 
@@ -89,10 +98,10 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
     } else {
         blob.name().to_owned()
     };
-    println!(
+    crate::outln!(
         "\nMAVLink SITL: {policy} flown by the runtime's firmware over UDP (lockstep, {} episodes)",
         args.episodes
-    );
+    )?;
     let run = crate::cmd::sitl::RunArgs {
         scenario: args.scenario.clone(),
         policy,

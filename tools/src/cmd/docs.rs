@@ -62,21 +62,22 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         for (rel, text) in &report.rewritten {
             output::write_atomic(&a.root.join(rel), text.as_bytes())
                 .with_context(|| format!("writing {rel}"))?;
-            println!("rewrote {rel}");
+            crate::outln!("rewrote {rel}")?;
         }
-        println!(
+        crate::outln!(
             "{} docs, {} figures and blocks, {} rewritten",
             report.docs,
             report.figures,
             report.rewritten.len()
-        );
+        )?;
         return Ok(());
     }
     if report.mismatches.is_empty() {
-        println!(
+        crate::outln!(
             "{} docs, {} figures and blocks: all agree with their data",
-            report.docs, report.figures
-        );
+            report.docs,
+            report.figures
+        )?;
         return Ok(());
     }
     for m in &report.mismatches {

@@ -184,10 +184,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match args.json.as_deref() {
         Some("-") => output::write_json("-", &e.to_json())?,
         Some(path) => {
-            print!("{}", e.table());
+            crate::out!("{}", e.table())?;
             output::write_json(path, &e.to_json()).with_context(|| format!("writing {path}"))?;
         }
-        None => print!("{}", e.table()),
+        None => crate::out!("{}", e.table())?,
     }
     Ok(())
 }

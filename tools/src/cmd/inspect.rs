@@ -126,9 +126,9 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
     })
 }
 
-fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
+fn print_text(path: &str, v: &serde_json::Value, verdict: &str) -> anyhow::Result<()> {
     let crc = &v["crc"];
-    println!(
+    crate::outln!(
         "{path}: {} bytes, format v{}, CRC {} ({})",
         v["file_bytes"],
         v["format_version"],
@@ -141,8 +141,8 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
                 crc["computed"].as_str().unwrap_or("?")
             )
         }
-    );
-    println!(
+    )?;
+    crate::outln!(
         "observation spec {} ({}), {} features; action set {}",
         v["spec_id"].as_str().unwrap_or("?"),
         if v["spec_id_matches_runtime"].as_bool() == Some(true) {
@@ -152,12 +152,14 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
         },
         v["obs_len"],
         v["action_set"].as_str().unwrap_or("?"),
-    );
+    )?;
     let m = &v["metadata"];
-    println!(
+    crate::outln!(
         "trained on {} for {} steps; written by {}",
-        m["scenario"], m["training_steps"], m["tool_version"]
-    );
+        m["scenario"],
+        m["training_steps"],
+        m["tool_version"]
+    )?;
     let pair = |r: &serde_json::Value, prec: usize| match (r[0].as_f64(), r[1].as_f64()) {
         (Some(lo), Some(hi)) => format!("{lo:.prec$}..{hi:.prec$}"),
         _ => "-".to_string(),
@@ -166,18 +168,26 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
         (Some(lo), Some(hi)) => format!("{lo:.2e}..{hi:.2e}"),
         _ => "-".to_string(),
     };
-    println!(
+    crate::outln!(
         "input: {} features, scales {}, zero points {}",
         v["input"]["features"],
         sci(&v["input"]["scale_range"]),
         pair(&v["input"]["zero_point_range"], 0)
-    );
-    println!(
+    )?;
+    crate::outln!(
         "{:<5} {:<6} {:<5} {:>10} {:>7} {:>20} {:>10} {:>5} {:>16}",
-        "layer", "kind", "act", "shape", "params", "weight scales", "out scale", "zp", "out range"
-    );
+        "layer",
+        "kind",
+        "act",
+        "shape",
+        "params",
+        "weight scales",
+        "out scale",
+        "zp",
+        "out range"
+    )?;
     for l in v["layers"].as_array().into_iter().flatten() {
-        println!(
+        crate::outln!(
             "{:<5} {:<6} {:<5} {:>10} {:>7} {:>20} {:>10.3e} {:>5} {:>16}",
             l["index"].to_string(),
             l["kind"].as_str().unwrap_or("?"),
@@ -188,16 +198,19 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) {
             l["output_scale"].as_f64().unwrap_or(f64::NAN),
             l["output_zero_point"].to_string(),
             pair(&l["output_real_range"], 3),
-        );
+        )?;
     }
-    println!(
+    crate::outln!(
         "{} layers, {} parameters, {} multiply-accumulates per decision",
-        v["n_layers"], v["params"], v["macs_per_decision"]
-    );
+        v["n_layers"],
+        v["params"],
+        v["macs_per_decision"]
+    )?;
     if v["trailing_bytes"].as_u64().unwrap_or(0) > 0 {
-        println!("{} bytes follow the CRC", v["trailing_bytes"]);
+        crate::outln!("{} bytes follow the CRC", v["trailing_bytes"])?;
     }
-    println!("verdict: {verdict}");
+    crate::outln!("verdict: {verdict}")?;
+    Ok(())
 }
 
 /// Runs `tfdqn inspect`.
@@ -218,10 +231,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match args.json.as_deref() {
         Some("-") => crate::output::write_json("-", &v)?,
         Some(dest) => {
-            print_text(&path, &v, &verdict_text);
+            print_text(&path, &v, &verdict_text)?;
             crate::output::write_json(dest, &v)?;
         }
-        None => print_text(&path, &v, &verdict_text),
+        None => print_text(&path, &v, &verdict_text)?,
     }
     verdict.map(|_| ()).with_context(|| path)
 }

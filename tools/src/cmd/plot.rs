@@ -86,7 +86,7 @@ fn curves(args: &CurvesArgs) -> anyhow::Result<()> {
         .iter()
         .map(|r| format!("{} ({} episodes)", r.name, r.rows.len()))
         .collect();
-    println!("wrote {}: {}", args.out.display(), episodes.join(", "));
+    crate::outln!("wrote {}: {}", args.out.display(), episodes.join(", "))?;
     Ok(())
 }
 
@@ -96,6 +96,6 @@ fn trajectory(args: &TrajectoryArgs) -> anyhow::Result<()> {
     let log = args.episode.episode()?;
     let bytes = viz::render(&Trajectory { log: &log }, format)?;
     output::write_atomic(&args.out, &bytes)?;
-    println!("{}", viz::wrote_episode(&args.out, &log));
+    crate::outln!("{}", viz::wrote_episode(&args.out, &log))?;
     Ok(())
 }

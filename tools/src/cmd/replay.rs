@@ -64,7 +64,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let log = args.episode.episode()?;
     let page = viz::replay_page::html(&log);
     output::write_atomic(&args.out, page.as_bytes())?;
-    println!("{}", viz::wrote_episode(&args.out, &log));
+    crate::outln!("{}", viz::wrote_episode(&args.out, &log))?;
     Ok(())
 }
 

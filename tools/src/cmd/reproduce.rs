@@ -232,11 +232,11 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let md = docs::render_table_md(&table).context("rendering table.md")?;
     output::write_atomic(&out.join("table.md"), md.as_bytes())?;
     output::write_json(&out.join("table.json").display().to_string(), &table)?;
-    print!("{md}");
-    println!(
+    crate::out!("{md}")?;
+    crate::outln!(
         "wrote {} and {}",
         out.join("table.md").display(),
         out.join("table.json").display()
-    );
+    )?;
     Ok(())
 }

@@ -15,10 +15,11 @@ pub fn run(_args: &Args) -> anyhow::Result<()> {
             Some(l) => format!("{} random", l.n),
             None => format!("{} fixed", s.obstacles.len()),
         };
-        println!(
+        crate::outln!(
             "{name:<12} {:>4} m, {layout:>9} buildings  {}",
-            s.side_m, s.description
-        );
+            s.side_m,
+            s.description
+        )?;
     }
     Ok(())
 }

@@ -265,17 +265,17 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     let mut cfg = VehicleConfig::new(scenario.clone(), seeds);
     cfg.tick_ms = tick_ms;
     let lockstep = matches!(clock, Clock::Lockstep { .. });
-    println!(
+    crate::outln!(
         "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} episodes",
         scenario.name,
         socket.local_addr()?,
         clock_name(clock, tick_ms),
         a.episodes
-    );
-    println!(
+    )?;
+    crate::outln!(
         "waiting for a peer (the firmware, or a ground station with udpout:{})",
         socket.local_addr()?
-    );
+    )?;
     let stop = AtomicBool::new(false);
     let report = serve(
         &socket,
@@ -284,7 +284,8 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         &stop,
         wall_limit(a.max_s)?,
         |k, m| {
-            println!("{}", episode_line(k, m));
+            // A failed write here shows again, as an error, at the summary.
+            let _ = crate::outln!("{}", episode_line(k, m));
         },
     )?;
     let e = Evaluation {
@@ -295,18 +296,18 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         // The firmware is another process: whether it sweeps is its own affair.
         sweep: None,
     };
-    print!("{}", e.table());
-    println!("{}", vehicle_stats_line(&report.counters));
+    crate::out!("{}", e.table())?;
+    crate::outln!("{}", vehicle_stats_line(&report.counters))?;
     Ok(())
 }
 
 fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
     let policy = read_policy(&a.policy)?;
-    println!(
+    crate::outln!(
         "tfdqn sitl firmware: {} as system 1 component 191, vehicle at udp {}",
         policy.name(),
         a.connect
-    );
+    )?;
     let stop = AtomicBool::new(false);
     let r = fly(
         policy.blob().clone(),
@@ -319,8 +320,8 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         &stop,
         wall_limit(a.max_s)?,
     )?;
-    println!("stopped in phase {:?}", r.phase);
-    println!("{}", firmware_stats_line(&r.counters));
+    crate::outln!("stopped in phase {:?}", r.phase)?;
+    crate::outln!("{}", firmware_stats_line(&r.counters))?;
     Ok(())
 }
 
@@ -371,8 +372,8 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);
     if !to_stdout {
-        print!("{}", e.table());
-        print!("{}", link_table(&report));
+        crate::out!("{}", e.table())?;
+        crate::out!("{}", link_table(&report))?;
     }
     if let Some(dest) = a.json.as_deref() {
         output::write_json(dest, &value).with_context(|| format!("writing {dest}"))?;

@@ -325,8 +325,8 @@ pub fn shell_words(args: &[String]) -> String {
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let t = train(a)?;
     if let Some(e) = &t.eval {
-        print!("{}", e.table());
-        println!("run folder: {}", t.dir.display());
+        crate::out!("{}", e.table())?;
+        crate::outln!("run folder: {}", t.dir.display())?;
     }
     Ok(())
 }
