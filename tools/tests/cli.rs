@@ -196,6 +196,23 @@ fn eval_args<'a>(scenario: &'a str, policy: &'a str, extra: &[&'a str]) -> Vec<&
     args
 }
 
+/// `eval` (or `sitl run`) of the golden blob on paper-n3 with `--episodes n`.
+fn episodes_args(command: &str, n: &'static str) -> Vec<&'static str> {
+    let mut args = match command {
+        "sitl" => vec!["sitl", "run"],
+        _ => vec!["eval"],
+    };
+    args.extend_from_slice(&[
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        GOLDEN,
+        "--episodes",
+        n,
+    ]);
+    args
+}
+
 /// A shipped scenario's TOML with `from` replaced by `to`, written to `path`.
 fn changed_scenario(path: &Path, name: &str, from: &str, to: &str) {
     let text = std::fs::read_to_string(repo_path(&format!("scenarios/{name}.toml"))).unwrap();
@@ -226,13 +243,16 @@ fn bad_inputs_are_clear_errors() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x10;
     std::fs::write(&corrupt, &bytes).unwrap();
+    let dir_blob = dir.join("dir.tfdqn");
+    std::fs::create_dir_all(&dir_blob).unwrap();
+    let dir_blob = dir_blob.to_str().unwrap();
     let (bad_toml, hold_toml, corrupt) = (
         bad_toml.to_str().unwrap(),
         hold_toml.to_str().unwrap(),
         corrupt.to_str().unwrap(),
     );
 
-    let cases: [(Vec<&str>, &[&str]); 8] = [
+    let cases: [(Vec<&str>, &[&str]); 12] = [
         (
             eval_args("no-such-scenario", "greedy", &[]),
             &["no-such-scenario", "paper-n3"],
@@ -265,6 +285,24 @@ fn bad_inputs_are_clear_errors() {
         (
             eval_args("paper-n3", "greedy", &["--no-sweep", "--quiet"]),
             &["needs a .tfdqn policy"],
+        ),
+        // Counts are checked before any work or allocation.
+        (
+            episodes_args("eval", "18446744073709551615"),
+            &["--episodes", "not in 1..=1000000"],
+        ),
+        (
+            episodes_args("eval", "0"),
+            &["--episodes", "not in 1..=1000000"],
+        ),
+        (
+            episodes_args("sitl", "1000001"),
+            &["--episodes", "not in 1..=1000000"],
+        ),
+        // A directory where a blob should be is refused before reading.
+        (
+            eval_args("paper-n3", dir_blob, &[]),
+            &["dir.tfdqn", "not a regular file"],
         ),
     ];
     for (args, expected) in &cases {

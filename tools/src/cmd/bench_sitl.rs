@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long, default_value = "paper-n3")]
     pub scenario: String,
     /// Episodes to time (500 ticks each on the paper scenarios).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Write the figures as JSON to FILE, or to standard output with `-`.
     #[arg(long, value_name = "FILE|-")]

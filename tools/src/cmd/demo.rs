@@ -11,7 +11,7 @@ pub struct Args {
     #[arg(long, default_value = "paper-n3")]
     pub scenario: String,
     /// Episodes per policy.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Seed.
     #[arg(long, default_value_t = 0)]

@@ -18,7 +18,7 @@ pub struct Args {
     #[arg(long)]
     pub policy: String,
     /// Number of evaluation episodes.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Seed; episode seeds derive from it, disjoint from training seeds.
     #[arg(long, default_value_t = 0)]

@@ -84,7 +84,7 @@ pub struct VehicleArgs {
     #[arg(long, default_value = "127.0.0.1:14580")]
     pub listen: SocketAddr,
     /// Episodes to fly before powering off.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Seed; episode seeds derive from it exactly as in `eval`.
     #[arg(long, default_value_t = 0)]
@@ -126,7 +126,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub policy: String,
     /// Number of episodes.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Seed; episode seeds derive from it exactly as in `eval`.
     #[arg(long, default_value_t = 0)]
