@@ -5,6 +5,7 @@
 //! their own modules.
 
 mod cmd;
+mod docs;
 mod output;
 mod policies;
 mod viz;

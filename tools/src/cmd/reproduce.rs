@@ -8,7 +8,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use serde_json::json;
 
-use crate::cmd::{docs, eval, train};
+use crate::cmd::{eval, train};
+use crate::docs;
 use crate::output;
 
 /// How much to train.

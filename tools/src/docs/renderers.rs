@@ -1,0 +1,407 @@
+//! The renderers: each generated block's ([`RENDERERS`]), from the JSON files
+//! its marker names, and `table.md`'s ([`render_table_md`]), shared with
+//! `tfdqn reproduce`.
+
+use std::fmt::Write as _;
+
+use anyhow::Context;
+use serde_json::Value;
+
+use super::query::{number, pm, query, Format, Sources};
+
+/// A renderer of a generated block.
+pub(super) struct Renderer {
+    /// The name in the marker.
+    pub(super) name: &'static str,
+    /// Where it reads, as the marker must say.
+    pub(super) sources: &'static str,
+    /// The block's text (without the blank lines around it).
+    pub(super) render: fn(&mut Sources) -> anyhow::Result<String>,
+}
+
+/// Every renderer of generated blocks.
+pub(super) const RENDERERS: [Renderer; 4] = [
+    Renderer {
+        name: "in-short",
+        sources: "docs/results/table.json, policies/general.json, docs/results/baselines/random-n5-*.json",
+        render: render_in_short,
+    },
+    Renderer {
+        name: "table-ii-goals",
+        sources: "docs/results/table.json, policies/general.json, policies/general.export.json, docs/results/baselines/random-n5-*.json",
+        render: render_goals,
+    },
+    Renderer {
+        name: "policies",
+        sources: "policies/*.json, docs/results/baselines/*-greedy.json, docs/results/baselines/*-oracle.json",
+        render: render_policies,
+    },
+    Renderer {
+        name: "baselines",
+        sources: "docs/results/baselines/paper-n*.json",
+        render: render_baselines,
+    },
+];
+
+const TABLE: &str = "docs/results/table.json";
+
+/// The visible-steps goals of the scratch rows and the general policy (the
+/// project's goals, not measurements), and the fine-tunes' share of their
+/// scratch row.
+const GOALS: [(&str, f64); 4] = [
+    ("paper-n3", 450.0),
+    ("paper-n5", 425.0),
+    ("paper-n7", 400.0),
+    ("general", 400.0),
+];
+const FINE_TUNE_GOAL: f64 = 0.95;
+
+/// The shipped policies in the order the docs list them: the six rows of
+/// Table II, then the general policy.
+const POLICIES: [&str; 7] = [
+    "paper-n3",
+    "paper-n5",
+    "paper-n7",
+    "paper-n3-to-n5",
+    "paper-n5-to-n7",
+    "paper-n3-to-n7",
+    "general",
+];
+
+fn goal(name: &str) -> anyhow::Result<f64> {
+    GOALS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, g)| *g)
+        .with_context(|| format!("no goal for {name}"))
+}
+
+/// `paper-n3-to-n5` as `3 -> 5`.
+fn short_row(name: &str) -> String {
+    name.strip_prefix("paper-n")
+        .unwrap_or(name)
+        .replace("-to-n", " -> ")
+}
+
+/// The Table II rows of `docs/results/table.json`, in order.
+fn table_rows(s: &mut Sources) -> anyhow::Result<Vec<(String, bool)>> {
+    let data = s.json(TABLE)?;
+    query(&data, "rows")?
+        .as_array()
+        .with_context(|| format!("rows in {TABLE} is not an array"))?
+        .iter()
+        .map(|r| {
+            let name = r["row"]
+                .as_str()
+                .with_context(|| format!("a row of {TABLE} has no name"))?;
+            Ok((name.to_string(), !r["init"].is_null()))
+        })
+        .collect()
+}
+
+fn baseline(scenario: &str, policy: &str) -> String {
+    format!("docs/results/baselines/{scenario}-{policy}.json")
+}
+
+/// README, "In short": every shipped policy against its goal, the paper and the baselines.
+fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
+    let mut t = String::from(
+        "| policy | visible steps of 500 | goal | paper | greedy | oracle (ceiling) |\n|---|---|---|---|---|---|\n",
+    );
+    let rows = table_rows(s)?;
+    let mut fine = (Vec::new(), Vec::new(), Vec::new());
+    for (name, fine_tuned) in &rows {
+        let r = format!("rows[row={name}]");
+        let paper = s.fmt(
+            TABLE,
+            &format!("{r}.paper.avg_visible_steps"),
+            Format::Fixed(1),
+        )?;
+        if *fine_tuned {
+            fine.0.push(s.fmt(
+                TABLE,
+                &format!("{r}.ours.visible_steps.mean"),
+                Format::Fixed(1),
+            )?);
+            fine.1
+                .push(s.fmt(TABLE, &format!("{r}.fine_tune_ratio"), Format::Percent(1))?);
+            fine.2.push(paper);
+            continue;
+        }
+        writeln!(
+            t,
+            "| {name} | {} | {:.0} | {paper} | {} | {} |",
+            s.fmt(TABLE, &format!("{r}.ours.visible_steps"), Format::MeanCi(1))?,
+            goal(name)?,
+            s.fmt(
+                TABLE,
+                &format!("{r}.greedy.visible_steps.mean"),
+                Format::Fixed(1)
+            )?,
+            s.fmt(
+                TABLE,
+                &format!("{r}.oracle.visible_steps.mean"),
+                Format::Fixed(1)
+            )?,
+        )?;
+    }
+    let labels: Vec<String> = rows
+        .iter()
+        .filter(|r| r.1)
+        .map(|r| short_row(&r.0))
+        .collect();
+    writeln!(
+        t,
+        "| {} (a fifth of the steps) | {} ({} % of direct) | {:.0} % of direct | {} | | |",
+        labels.join(", "),
+        fine.0.join(", "),
+        fine.1.join(", "),
+        100.0 * FINE_TUNE_GOAL,
+        fine.2.join(", "),
+    )?;
+    let scenario = s.fmt("policies/general.json", "scenario", Format::Str)?;
+    write!(
+        t,
+        "| general, on {scenario} layouts never seen | {} | {:.0} | | {} | {} |",
+        s.fmt(
+            "policies/general.json",
+            "stats.visible_steps",
+            Format::MeanCi(1)
+        )?,
+        goal("general")?,
+        s.fmt(
+            &baseline(&scenario, "greedy"),
+            "avg_visible_steps",
+            Format::Fixed(1)
+        )?,
+        s.fmt(
+            &baseline(&scenario, "oracle"),
+            "avg_visible_steps",
+            Format::Fixed(1)
+        )?,
+    )?;
+    Ok(t)
+}
+
+/// `240000` as `240 k`, `2400000` as `2.4 M`.
+fn steps_text(n: f64) -> String {
+    if n >= 1e6 {
+        format!("{} M", n / 1e6)
+    } else {
+        format!("{} k", n / 1e3)
+    }
+}
+
+/// docs/training.md, "Table II": each row against its goal.
+fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
+    let mut t = String::from(
+        "| row | visible steps (of 500) | greedy | oracle | goal | met | int8 agreement |\n|---|---|---|---|---|---|---|\n",
+    );
+    let rows = table_rows(s)?;
+    let scratch_steps = s.num(TABLE, &format!("rows[row={}].train_steps", rows[0].0))?;
+    for (name, fine_tuned) in &rows {
+        let r = format!("rows[row={name}]");
+        let ours = s.fmt(TABLE, &format!("{r}.ours.visible_steps"), Format::MeanCi(1))?;
+        let mean = s.num(TABLE, &format!("{r}.ours.visible_steps.mean"))?;
+        let oracle = s.fmt(
+            TABLE,
+            &format!("{r}.oracle.visible_steps.mean"),
+            Format::Fixed(1),
+        )?;
+        let agreement = s.fmt(TABLE, &format!("{r}.int8_agreement"), Format::Percent(2))?;
+        if *fine_tuned {
+            let steps = s.num(TABLE, &format!("{r}.train_steps"))?;
+            let direct = s.num(TABLE, &format!("{r}.direct_visible_steps"))?;
+            let ratio = s.num(TABLE, &format!("{r}.fine_tune_ratio"))?;
+            let met = if ratio >= FINE_TUNE_GOAL {
+                format!("yes ({:.1} %)", 100.0 * ratio)
+            } else {
+                format!(
+                    "no: {:.1} %, {:.1} steps short",
+                    100.0 * ratio,
+                    FINE_TUNE_GOAL * direct - mean
+                )
+            };
+            writeln!(
+                t,
+                "| {} ({} steps, 1/{:.0}) | {ours} | | {oracle} | within {:.0} % of {direct:.1} | {met} | {agreement} % |",
+                short_row(name),
+                steps_text(steps),
+                scratch_steps / steps,
+                100.0 * (1.0 - FINE_TUNE_GOAL),
+            )?;
+        } else {
+            let g = goal(name)?;
+            writeln!(
+                t,
+                "| {name} | {ours} | {} | {oracle} | >= {g:.0} | {} | {agreement} % |",
+                s.fmt(
+                    TABLE,
+                    &format!("{r}.greedy.visible_steps"),
+                    Format::MeanCi(1)
+                )?,
+                met_text(mean, g),
+            )?;
+        }
+    }
+    let general = "policies/general.json";
+    let scenario = s.fmt(general, "scenario", Format::Str)?;
+    let mean = s.num(general, "stats.visible_steps.mean")?;
+    let greedy = baseline(&scenario, "greedy");
+    let g = goal("general")?;
+    let mut met = met_text(mean, g);
+    if mean > s.num(&greedy, "stats.visible_steps.mean")? {
+        met += ", and above greedy";
+    }
+    write!(
+        t,
+        "| general on {scenario} (unseen layouts, {} steps) | {} | {} | {} | >= {g:.0} | {met} | {} % |",
+        steps_text(s.num("policies/general.export.json", "env_steps")?),
+        s.fmt(general, "stats.visible_steps", Format::MeanCi(1))?,
+        s.fmt(&greedy, "stats.visible_steps", Format::MeanCi(1))?,
+        s.fmt(&baseline(&scenario, "oracle"), "avg_visible_steps", Format::Fixed(1))?,
+        s.fmt("policies/general.export.json", "report.agreement", Format::Percent(2))?,
+    )?;
+    Ok(t)
+}
+
+fn met_text(mean: f64, goal: f64) -> String {
+    if mean >= goal {
+        format!("yes, by {:.1}", mean - goal)
+    } else {
+        format!("no, {:.1} short", goal - mean)
+    }
+}
+
+/// policies/README.md: each shipped blob's evaluation and export report.
+fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
+    let mut t = String::from(
+        "| blob | scenario | visible steps (of 500) | collisions | shield blocks into a building, per episode | greedy on the same seeds | oracle (ceiling) | int8 agreement | unquantised |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    for (i, name) in POLICIES.iter().enumerate() {
+        let eval = format!("policies/{name}.json");
+        let export = format!("policies/{name}.export.json");
+        let scenario = s.fmt(&eval, "scenario", Format::Str)?;
+        let label = if scenario.starts_with("random-") {
+            format!("{scenario} (layouts never seen)")
+        } else {
+            scenario.clone()
+        };
+        if i > 0 {
+            t.push('\n');
+        }
+        write!(
+            t,
+            "| `{name}.tfdqn` | {label} | {} | {}/{} | {} | {} | {} | {} % | {} % |",
+            s.fmt(&eval, "stats.visible_steps", Format::MeanCi(1))?,
+            s.fmt(&eval, "collision_episodes", Format::Fixed(0))?,
+            s.fmt(&eval, "episodes", Format::Fixed(0))?,
+            s.fmt(&eval, "avg_shield_collision_blocks", Format::Fixed(2))?,
+            s.fmt(
+                &baseline(&scenario, "greedy"),
+                "stats.visible_steps",
+                Format::MeanCi(1)
+            )?,
+            s.fmt(
+                &baseline(&scenario, "oracle"),
+                "avg_visible_steps",
+                Format::Fixed(1)
+            )?,
+            s.fmt(&export, "report.agreement", Format::Percent(2))?,
+            s.fmt(&export, "report.agreement_unquantised", Format::Percent(1))?,
+        )?;
+    }
+    Ok(t)
+}
+
+/// README, "Baselines": every baseline on the three paper scenarios.
+fn render_baselines(s: &mut Sources) -> anyhow::Result<String> {
+    let mut t = String::from(
+        "| scenario | policy | visible steps of 500 | avg distance m | reward | collision episodes | occluded steps | longest loss |\n\
+         |---|---|---|---|---|---|---|---|",
+    );
+    for scenario in ["paper-n3", "paper-n5", "paper-n7"] {
+        for policy in ["random", "greedy", "lookahead", "oracle"] {
+            let f = baseline(scenario, policy);
+            write!(
+                t,
+                "\n| {scenario} | {policy} | {} | {} | {} | {} | {} | {} |",
+                s.fmt(&f, "stats.visible_steps", Format::MeanCi(1))?,
+                s.fmt(&f, "stats.avg_distance", Format::MeanCi(1))?,
+                s.fmt(&f, "avg_reward", Format::Fixed(0))?,
+                s.fmt(&f, "collision_episodes", Format::Fixed(0))?,
+                s.fmt(&f, "avg_occluded_steps", Format::Fixed(1))?,
+                s.fmt(&f, "avg_longest_loss", Format::Fixed(1))?,
+            )?;
+        }
+    }
+    Ok(t)
+}
+
+/// `table.md` from the `table.json` beside it: the text `tfdqn reproduce`
+/// writes and `docs/results/table.md` must be.
+pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
+    let n =
+        |v: &Value, q: &str| -> anyhow::Result<f64> { number(query(v, q)?).context(q.to_string()) };
+    let budget = query(t, "budget")?
+        .as_str()
+        .context("budget is not a string")?;
+    let rows = query(t, "rows")?
+        .as_array()
+        .context("rows is not an array")?;
+    let episodes = rows
+        .first()
+        .map(|r| n(r, "ours.episodes"))
+        .transpose()?
+        .unwrap_or(0.0);
+    let mut md = format!(
+        "# Table II, reproduced (`tfdqn reproduce --budget {budget}`)\n\n\
+         Every figure of ours is the exported int8 blob flown through the runtime's integer path (shield on), greedy, \
+         on {episodes} held-out evaluation episodes (seed {}); mean ± 95 % interval. Paper: Bhagat & Sujit, Table II. \
+         Visible steps are out of 500.\n\n",
+        n(t, "eval_seed")?
+    );
+    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | oracle visible (ceiling) | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
+    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for r in rows {
+        let text = |q: &str| -> anyhow::Result<&str> {
+            query(r, q)?
+                .as_str()
+                .with_context(|| format!("{q} is not a string"))
+        };
+        writeln!(
+            md,
+            "| {} | {} | {:.1} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {} | {} | {:.0} |",
+            text("row")?,
+            text("scenario")?,
+            n(r, "paper.avg_visible_steps")?,
+            pm(query(r, "ours.visible_steps")?, 1)?,
+            pm(query(r, "greedy.visible_steps")?, 1)?,
+            pm(query(r, "lookahead.visible_steps")?, 1)?,
+            pm(query(r, "oracle.visible_steps")?, 1)?,
+            n(r, "paper.avg_distance")?,
+            pm(query(r, "ours.avg_distance")?, 1)?,
+            n(r, "paper.avg_reward")?,
+            pm(query(r, "ours.reward")?, 1)?,
+            n(r, "ours.collision_episodes")?,
+            n(r, "ours.episodes")?,
+            // A run whose export report could not be read has no agreement (null).
+            match query(r, "int8_agreement")?.as_f64() {
+                Some(a) => format!("{:.2} %", 100.0 * a),
+                None => "unknown".into(),
+            },
+            n(r, "train_steps")?,
+            n(r, "train_seconds")?,
+        )?;
+    }
+    write!(
+        md,
+        "\nFine-tuned rows train a fifth of the steps of a scratch row, starting from the earlier row's weights with exploration 0.1.\n\
+         The oracle is no controller but a ceiling: it reads each episode's future (the target's whole path) \
+         and flies the best plan, so no policy can score more on the same episodes.\n\
+         Whole reproduction: {:.0} s on this machine.\n",
+        n(t, "seconds")?
+    )?;
+    Ok(md)
+}
