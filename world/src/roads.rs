@@ -20,6 +20,14 @@ pub struct RoadGraph {
     adjacency: Vec<Vec<(usize, usize)>>,
 }
 
+/// Most junctions a road graph may have.
+///
+/// It bounds the memory and the time a scenario costs before any episode
+/// runs: a 100 x 100 lattice, far more than any city the shipped scenarios
+/// describe (paper-n3's has 25). A 10 km arena with 1 m spacing would
+/// otherwise ask for 10^8 junctions.
+pub const MAX_ROAD_NODES: usize = 10_000;
+
 /// Why a road graph was refused.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RoadError {
@@ -47,6 +55,11 @@ pub enum RoadError {
         /// The node's index.
         node: usize,
     },
+    /// More junctions than [`MAX_ROAD_NODES`].
+    TooManyNodes {
+        /// The junctions asked for.
+        n: f64,
+    },
 }
 
 impl std::fmt::Display for RoadError {
@@ -64,6 +77,10 @@ impl std::fmt::Display for RoadError {
                 )
             }
             RoadError::OutsideArena { node } => write!(f, "node {node} lies outside the arena"),
+            RoadError::TooManyNodes { n } => write!(
+                f,
+                "{n} junctions, more than the {MAX_ROAD_NODES} a road graph may have"
+            ),
         }
     }
 }
@@ -124,12 +141,22 @@ impl RoadGraph {
     /// The authors' layout: roads on every line `x = k * spacing` and
     /// `y = k * spacing` inside `[0, side]` (for side 100 and spacing 25,
     /// a 5 x 5 lattice of 25 junctions and 40 roads).
-    pub fn lattice(side_m: f64, spacing_m: f64) -> RoadGraph {
-        let n = (side_m / spacing_m).floor() as usize + 1;
+    pub fn lattice(side_m: f64, spacing_m: f64) -> Result<RoadGraph, RoadError> {
+        let per_side = (side_m / spacing_m).floor() + 1.0;
+        // `!(..)` so that NaN is refused too.
+        if !(per_side * per_side <= MAX_ROAD_NODES as f64) {
+            return Err(RoadError::TooManyNodes {
+                n: per_side * per_side,
+            });
+        }
+        let n = per_side as usize;
+        // `i * spacing` can round past the arena's edge (243 m with 5.4 m
+        // spacing gives 243.00000000000003): the last junction is on the edge.
+        let at = |i: usize| (i as f64 * spacing_m).min(side_m);
         let mut nodes = Vec::with_capacity(n * n);
         for j in 0..n {
             for i in 0..n {
-                nodes.push(Vector2::new(i as f64 * spacing_m, j as f64 * spacing_m));
+                nodes.push(Vector2::new(at(i), at(j)));
             }
         }
         let mut edges = Vec::new();
@@ -151,7 +178,6 @@ impl RoadGraph {
             }
         }
         RoadGraph::new(nodes, edges, side_m)
-            .expect("a lattice inside the arena is a valid road graph")
     }
 
     /// Junction positions.
@@ -195,7 +221,7 @@ mod tests {
 
     #[test]
     fn lattice_matches_the_authors_layout() {
-        let g = RoadGraph::lattice(100.0, 25.0);
+        let g = RoadGraph::lattice(100.0, 25.0).unwrap();
         assert_eq!(g.nodes().len(), 25);
         assert_eq!(g.edges().len(), 40);
         // A corner has two roads, an edge junction three, an inner one four.

@@ -322,7 +322,10 @@ struct RawLayout {
 impl RawScenario {
     fn validate(self, v: &mut Validator<'_>, file: &str) -> Option<Scenario> {
         let side = self.arena.side_m;
-        v.range(side, 10.0, 10_000.0, "arena.side_m");
+        // Everything below is sized by the side: stop at a bad one.
+        if !v.range(side, 10.0, 10_000.0, "arena.side_m") {
+            return None;
+        }
         v.range(self.arena.uav_margin_m, 0.0, side, "arena.uav_margin_m");
         v.check(!self.name.trim().is_empty(), "name", || {
             "must not be empty".into()
@@ -338,9 +341,24 @@ impl RawScenario {
                 if !v.range(spacing, 1.0, side, "roads.lattice_spacing_m") {
                     return None;
                 }
-                RoadGraph::lattice(side, spacing)
+                match RoadGraph::lattice(side, spacing) {
+                    Ok(g) => g,
+                    Err(e) => {
+                        v.check(false, "roads.lattice_spacing_m", || e.to_string());
+                        return None;
+                    }
+                }
             }
             (None, Some(nodes), Some(edges)) => {
+                if nodes.len() > crate::roads::MAX_ROAD_NODES {
+                    v.check(false, "roads.nodes", || {
+                        crate::roads::RoadError::TooManyNodes {
+                            n: nodes.len() as f64,
+                        }
+                        .to_string()
+                    });
+                    return None;
+                }
                 let nodes = nodes.iter().map(|p| Vector2::new(p[0], p[1])).collect();
                 let edges = edges.iter().map(|e| Edge { a: e[0], b: e[1] }).collect();
                 match RoadGraph::new(nodes, edges, side) {

@@ -144,7 +144,7 @@ mod tests {
     fn junction_choices_are_uniform_and_never_u_turn() {
         // At the centre junction of the lattice (node 12 at (50, 50)) a target
         // arriving from the west must pick north, east or south, each a third of the time.
-        let roads = RoadGraph::lattice(100.0, 25.0);
+        let roads = RoadGraph::lattice(100.0, 25.0).unwrap();
         let mut rng = Rng::new(42);
         let mut counts = std::collections::HashMap::new();
         let n = 30_000;
@@ -196,7 +196,7 @@ mod tests {
 
     #[test]
     fn target_stays_on_roads_with_speed_in_bounds() {
-        let roads = RoadGraph::lattice(100.0, 25.0);
+        let roads = RoadGraph::lattice(100.0, 25.0).unwrap();
         let sp = TargetSpec {
             speed_min: 0.5,
             speed_max: 1.5,

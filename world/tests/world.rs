@@ -234,6 +234,39 @@ fn bad_scenarios_name_the_file_field_and_reason() {
         "shortest road",
     );
     check("this is = not toml [".to_string(), "", "TOML");
+    // Values that used to panic or allocate without bound stop validation
+    // at the first error.
+    for side in ["inf", "nan", "1e30", "1e6"] {
+        check(
+            paper().replace("side_m = 100.0", &format!("side_m = {side}")),
+            "arena.side_m",
+            "out of range",
+        );
+    }
+    check(
+        paper()
+            .replace("side_m = 100.0", "side_m = 10000.0")
+            .replace("lattice_spacing_m = 25.0", "lattice_spacing_m = 1.0"),
+        "roads.lattice_spacing_m",
+        "more than the 10000",
+    );
+}
+
+#[test]
+fn a_lattice_that_rounds_past_the_edge_ends_on_it() {
+    // 243 / 5.4 = 45 exactly, but 45 * 5.4 rounds to 243.00000000000003.
+    let text = paper()
+        .replace("side_m = 100.0", "side_m = 243.0")
+        .replace("lattice_spacing_m = 25.0", "lattice_spacing_m = 5.4");
+    let s = Scenario::from_toml(&text, "edge.toml").unwrap();
+    let far = s
+        .roads
+        .nodes()
+        .iter()
+        .map(|p| p.x.max(p.y))
+        .fold(0.0, f64::max);
+    assert_eq!(far, 243.0);
+    assert_eq!(s.roads.nodes().len(), 46 * 46);
 }
 
 #[test]
