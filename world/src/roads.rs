@@ -143,11 +143,9 @@ impl RoadGraph {
     /// a 5 x 5 lattice of 25 junctions and 40 roads).
     pub fn lattice(side_m: f64, spacing_m: f64) -> Result<RoadGraph, RoadError> {
         let per_side = (side_m / spacing_m).floor() + 1.0;
-        // `!(..)` so that NaN is refused too.
-        if !(per_side * per_side <= MAX_ROAD_NODES as f64) {
-            return Err(RoadError::TooManyNodes {
-                n: per_side * per_side,
-            });
+        let junctions = per_side * per_side;
+        if junctions.is_nan() || junctions > MAX_ROAD_NODES as f64 {
+            return Err(RoadError::TooManyNodes { n: junctions });
         }
         let n = per_side as usize;
         // `i * spacing` can round past the arena's edge (243 m with 5.4 m
