@@ -380,3 +380,45 @@ fn reproduce_quick_writes_the_table() {
         &["not empty"],
     );
 }
+
+#[test]
+fn a_second_run_into_a_busy_folder_is_refused() {
+    // The first run holds RUN/.lock from before it writes config.toml until
+    // it exits; the second, started while config.toml exists and the first
+    // is still going, must be refused by name and change nothing.
+    let dir = scratch_dir("train_busy");
+    let d = dir.display().to_string();
+    let mut first = std::process::Command::new(common::TFDQN)
+        .args(["train", "--scenario", "paper-n3", "--out", &d, "--quiet"])
+        .args(["--steps", "2000000", "--n-envs", "2", "--hidden", "16,16"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !dir.join("config.toml").exists() {
+        assert!(
+            first.try_wait().unwrap().is_none(),
+            "the first run ended early"
+        );
+        assert!(std::time::Instant::now() < deadline, "no config.toml");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let config = std::fs::read(dir.join("config.toml")).unwrap();
+    check_err(
+        &["train", "--resume", &d, "--quiet"],
+        &["in use by another tfdqn run", ".lock"],
+    );
+    check_err(
+        &["train", "--scenario", "paper-n3", "--out", &d, "--quiet"],
+        &["in use by another tfdqn run"],
+    );
+    let still_running = first.try_wait().unwrap().is_none();
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(
+        still_running,
+        "the first run must hold the lock while refused"
+    );
+    assert_eq!(std::fs::read(dir.join("config.toml")).unwrap(), config);
+}

@@ -37,6 +37,74 @@ pub struct Start {
     pub stop_after_steps: Option<u64>,
 }
 
+/// The lock file inside a run folder.
+pub const LOCK_FILE: &str = ".lock";
+
+/// One writer's exclusive hold on a run folder, released when dropped.
+///
+/// `tfdqn train` (a fresh run or `--resume`) holds it from before it reads
+/// the checkpoint until after the blob is exported, so a second run into the
+/// same folder is refused instead of interleaving rows and checkpoints. It
+/// is an advisory `flock`-style lock on `RUN/.lock` (std's `File::try_lock`),
+/// so the operating system releases it when the process dies, even by
+/// `kill -9`: a stale lock cannot block a restart.
+///
+/// A folder the lock created is removed again when the lock is dropped
+/// before [`RunLock::keep`]: a run refused at its start (a bad `--init`,
+/// say) leaves nothing behind.
+#[derive(Debug)]
+pub struct RunLock {
+    file: Option<std::fs::File>,
+    /// The folder, while it is one this lock created and nobody kept.
+    created: Option<PathBuf>,
+}
+
+impl RunLock {
+    /// Creates `dir` if needed and takes its lock, or says who holds it.
+    pub fn acquire(dir: &Path) -> anyhow::Result<RunLock> {
+        let created = (!dir.exists()).then(|| dir.to_owned());
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let path = dir.join(LOCK_FILE);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => Ok(RunLock {
+                file: Some(file),
+                created,
+            }),
+            Err(std::fs::TryLockError::WouldBlock) => bail!(
+                "{} is in use by another tfdqn run (it holds {}): wait for it, or give another --out",
+                dir.display(),
+                path.display()
+            ),
+            Err(std::fs::TryLockError::Error(e)) => {
+                Err(e).with_context(|| format!("cannot lock {}", path.display()))
+            }
+        }
+    }
+
+    /// The run has started: keep its folder whatever happens next.
+    pub fn keep(&mut self) {
+        self.created = None;
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        // Unlock (by closing) before removing, then remove only a folder
+        // that holds nothing but the lock file (`remove_dir` refuses others).
+        drop(self.file.take());
+        if let Some(dir) = self.created.take() {
+            let _ = std::fs::remove_file(dir.join(LOCK_FILE));
+            let _ = std::fs::remove_dir(&dir);
+        }
+    }
+}
+
 /// Keep the header and the rows of a CSV file whose first column passes `keep`.
 fn truncate_csv(path: &Path, keep: impl Fn(u64) -> bool) -> anyhow::Result<()> {
     let text =
@@ -185,6 +253,24 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_folder_has_one_writer_at_a_time() {
+        let dir = std::env::temp_dir().join(format!("tfdqn-run-lock-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let first = RunLock::acquire(&dir).unwrap();
+        let err = format!("{:#}", RunLock::acquire(&dir).unwrap_err());
+        assert!(err.contains("in use by another tfdqn run"), "{err}");
+        drop(first);
+        // Released with its holder, and the folder it made and nobody kept
+        // is gone with it.
+        assert!(!dir.exists());
+        let mut again = RunLock::acquire(&dir).unwrap();
+        again.keep();
+        drop(again);
+        assert!(dir.join(LOCK_FILE).exists(), "a kept folder stays");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     fn cfg() -> Config {
         let mut c = Config::default_preset();

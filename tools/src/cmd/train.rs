@@ -209,7 +209,10 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
             cfg,
         )
     };
+    // Held until this function returns, the export included.
+    let mut lock = run::RunLock::acquire(&dir)?;
     let mut t = run::prepare(&dir, cfg, &start)?;
+    lock.keep();
     if !start.resume {
         let cmdline: Vec<String> = std::env::args().collect();
         output::write_atomic(
