@@ -281,22 +281,60 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
     Ok(final_dir)
 }
 
+/// The newest complete `step-*` checkpoint under `root` (names are
+/// zero-padded step counts, so the greatest name is the newest).
+fn newest_step(root: &Path) -> Option<PathBuf> {
+    let mut steps: Vec<PathBuf> = std::fs::read_dir(root)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("step-"))
+                && p.join("state.json").is_file()
+        })
+        .collect();
+    steps.sort();
+    steps.pop()
+}
+
+/// Removes the `.tmp-*` folders that an interrupted [`save`] left under
+/// `run_dir/checkpoints/`. Only for the run folder's one writer (the caller
+/// holds its `RunLock`): another writer's temporary folder would go too.
+pub fn remove_stale_temporaries(run_dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(run_dir.join("checkpoints")) else {
+        return;
+    };
+    for e in entries.flatten() {
+        if e.file_name().to_string_lossy().starts_with(".tmp-") {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
 /// The checkpoint folder a `RUN_OR_CHECKPOINT` argument names: a checkpoint
 /// folder itself, or a run folder's latest.
+///
+/// When `latest` is missing or names no complete checkpoint (a kill between
+/// a checkpoint's rename and `latest`'s), the newest complete `step-*` is
+/// used, with a warning.
 pub fn resolve(arg: &Path) -> anyhow::Result<PathBuf> {
     if arg.join("state.json").is_file() {
         return Ok(arg.to_path_buf());
     }
-    let latest = arg.join("checkpoints").join("latest");
-    if latest.is_file() {
-        let name = std::fs::read_to_string(&latest)
-            .with_context(|| format!("cannot read {}", latest.display()))?;
-        let dir = arg.join("checkpoints").join(name.trim());
-        ensure!(
-            dir.join("state.json").is_file(),
-            "{} names {}, which has no state.json",
-            latest.display(),
-            dir.display()
+    let root = arg.join("checkpoints");
+    let latest = root.join("latest");
+    let named = std::fs::read_to_string(&latest)
+        .ok()
+        .map(|name| root.join(name.trim()))
+        .filter(|dir| dir.join("state.json").is_file());
+    if let Some(dir) = named {
+        return Ok(dir);
+    }
+    if let Some(dir) = newest_step(&root) {
+        tracing::warn!(
+            checkpoint = %dir.display(),
+            "{} is missing or names no complete checkpoint: using the newest one",
+            latest.display()
         );
         return Ok(dir);
     }

@@ -141,6 +141,7 @@ pub fn read_config(dir: &Path) -> anyhow::Result<Config> {
 /// Prepare the trainer for `dir`: a fresh run (`cfg`), a fine-tune, or a resume.
 pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer> {
     if start.resume {
+        checkpoint::remove_stale_temporaries(dir);
         let cfg = read_config(dir)?;
         let scenario = Scenario::load(&cfg.scenario)?;
         let loaded = checkpoint::load(dir)?;
@@ -193,6 +194,9 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         &dir.join("validation.csv"),
         &header_csv(&ValidationRow::COLUMNS),
     )?;
+    // A checkpoint of the start (the `--init` weights included), so a run
+    // killed before its first regular checkpoint can still be resumed.
+    checkpoint::save(&t, dir, 2)?;
     Ok(t)
 }
 
@@ -345,6 +349,40 @@ mod tests {
             resume: true,
             ..Start::default()
         };
+
+        // Killed before the first regular checkpoint: the start's checkpoint
+        // resumes it, to the same end.
+        let k = tmp("killed-at-start");
+        drop(prepare(&k, c.clone(), &Start::default()).unwrap());
+        let mut r = prepare(&k, Config::default_preset(), &resume).unwrap();
+        train(&mut r, &k, &resume, |_, _| {}).unwrap();
+        assert_eq!(r.online.params, t.online.params, "resumed from step 0");
+        assert_eq!(
+            std::fs::read_to_string(k.join("metrics.csv")).unwrap(),
+            std::fs::read_to_string(a.join("metrics.csv")).unwrap()
+        );
+
+        // Killed between a checkpoint's rename and `latest`'s, with a stale
+        // temporary folder beside it: the newest complete checkpoint is used
+        // and the temporary folder goes.
+        let j = tmp("killed-before-latest");
+        let stop = Start {
+            stop_after_steps: Some(1_000),
+            ..Start::default()
+        };
+        let mut s = prepare(&j, c.clone(), &stop).unwrap();
+        train(&mut s, &j, &stop, |_, _| {}).unwrap();
+        drop(s);
+        std::fs::remove_file(j.join("checkpoints/latest")).unwrap();
+        let stale = j.join("checkpoints/.tmp-step-0000009999-1");
+        std::fs::create_dir_all(&stale).unwrap();
+        let mut r = prepare(&j, Config::default_preset(), &resume).unwrap();
+        assert!(
+            !stale.exists(),
+            "stale temporary folders are removed on resume"
+        );
+        train(&mut r, &j, &resume, |_, _| {}).unwrap();
+        assert_eq!(r.online.params, t.online.params, "resumed without latest");
 
         // A corrupt checkpoint is an error that names it, and a fresh run never overwrites.
         let ck = checkpoint::resolve(&b).unwrap();
