@@ -207,6 +207,11 @@ fn resumed_run_ends_with_the_same_weights() {
 fn bad_input_is_a_clear_error() {
     let root = scratch_dir("train-bad");
     let o = root.join("x").display().to_string();
+    // Config flags cannot change a resumed run; each is named.
+    check_err(
+        &["train", "--resume", &o, "--lr", "0.1", "--hidden", "8,8"],
+        &["--resume", "--hidden, --lr", "drop them"],
+    );
     check_err(
         &[
             "train",

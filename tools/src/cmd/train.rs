@@ -174,14 +174,34 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
         std::env::set_var("RAYON_NUM_THREADS", "1");
     }
     let (dir, start, cfg) = if let Some(dir) = &a.resume {
-        let explicit = a.scenario.is_some()
-            || a.config.is_some()
-            || !a.set.is_empty()
-            || a.init.is_some()
-            || a.steps.is_some()
-            || a.seed.is_some();
-        if explicit {
-            bail!("--resume continues a run with its own config.toml: drop the config flags (or start a new run with --out)");
+        // Every flag that would change the config, named when given.
+        let given: Vec<&str> = [
+            ("--scenario", a.scenario.is_some()),
+            ("--preset", a.preset != "default"),
+            ("--config", a.config.is_some()),
+            ("--set", !a.set.is_empty()),
+            ("--init", a.init.is_some()),
+            ("--steps", a.steps.is_some()),
+            ("--seed", a.seed.is_some()),
+            ("--n-envs", a.n_envs.is_some()),
+            ("--hidden", a.hidden.is_some()),
+            ("--lr", a.lr.is_some()),
+            ("--gamma", a.gamma.is_some()),
+            ("--double", a.double.is_some()),
+            ("--dueling", a.dueling.is_some()),
+            ("--n-step", a.n_step.is_some()),
+            ("--prioritized", a.prioritized.is_some()),
+            ("--loss", a.loss.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(flag, on)| on.then_some(flag))
+        .collect();
+        if !given.is_empty() {
+            bail!(
+                "--resume continues a run with its own config.toml, which {} would change: drop {} (or start a new run with --out)",
+                given.join(", "),
+                if given.len() == 1 { "it" } else { "them" }
+            );
         }
         let cfg = run::read_config(dir)?;
         (
