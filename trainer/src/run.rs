@@ -35,6 +35,10 @@ pub struct Start {
     pub init: Option<PathBuf>,
     /// Stop (with a checkpoint) after the round that passes this many env steps: a planned interruption.
     pub stop_after_steps: Option<u64>,
+    /// Resume even from a checkpoint without its replay buffer
+    /// (`save_replay = false`), which restarts learning from an empty buffer
+    /// and so does not end where an uninterrupted run would.
+    pub inexact_resume: bool,
 }
 
 /// The lock file inside a run folder.
@@ -151,6 +155,14 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
             loaded.dir.display(),
             config_path(dir).display()
         );
+        ensure!(
+            loaded.state.replay_saved || loaded.state.replay_len == 0 || start.inexact_resume,
+            "checkpoint {} has no replay buffer (the run has save_replay = false): resuming would \
+             refill {} transitions from scratch and end elsewhere than an uninterrupted run; \
+             pass --inexact-resume to continue anyway, or train with --set save_replay=true",
+            loaded.dir.display(),
+            loaded.state.replay_len
+        );
         let mut t = Trainer::new(cfg, scenario)?;
         checkpoint::restore(&mut t, &loaded)?;
         // Rows after the checkpoint will be written again.
@@ -257,6 +269,35 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_resume_without_the_replay_buffer_is_refused_unless_asked() {
+        let mut c = cfg();
+        c.save_replay = false;
+        let dir = tmp("no-replay");
+        let stop = Start {
+            stop_after_steps: Some(1_000),
+            ..Start::default()
+        };
+        let mut s = prepare(&dir, c, &stop).unwrap();
+        train(&mut s, &dir, &stop, |_, _| {}).unwrap();
+        drop(s);
+        let resume = Start {
+            resume: true,
+            ..Start::default()
+        };
+        let e = format!("{:#}", prepare(&dir, cfg(), &resume).unwrap_err());
+        assert!(
+            e.contains("no replay buffer") && e.contains("--inexact-resume"),
+            "{e}"
+        );
+        let inexact = Start {
+            inexact_resume: true,
+            ..resume
+        };
+        let t = prepare(&dir, cfg(), &inexact).unwrap();
+        assert!(t.env_steps >= 1_000);
+    }
 
     #[test]
     fn a_run_folder_has_one_writer_at_a_time() {

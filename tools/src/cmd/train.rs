@@ -73,6 +73,11 @@ pub struct Args {
     /// Skip the export and evaluation at the end.
     #[arg(long)]
     pub no_export: bool,
+    /// With `--resume`: continue from a checkpoint saved without its replay
+    /// buffer (`save_replay = false`), knowing the run will not end where an
+    /// uninterrupted one would.
+    #[arg(long, requires = "resume")]
+    pub inexact_resume: bool,
     /// Keep the blob even when int8 agreement is below 98 %.
     #[arg(long)]
     pub allow_low_agreement: bool,
@@ -210,6 +215,7 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
                 resume: true,
                 init: None,
                 stop_after_steps: a.stop_after_steps,
+                inexact_resume: a.inexact_resume,
             },
             cfg,
         )
@@ -225,6 +231,7 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
                 resume: false,
                 init: a.init.clone(),
                 stop_after_steps: a.stop_after_steps,
+                inexact_resume: false,
             },
             cfg,
         )
