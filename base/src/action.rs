@@ -37,16 +37,6 @@ impl Action {
         Action::Hold,
     ];
 
-    /// The paper's six actions.
-    pub const PAPER: [Action; 6] = [
-        Action::North,
-        Action::South,
-        Action::West,
-        Action::East,
-        Action::Up,
-        Action::Down,
-    ];
-
     /// The action with network output index `idx`, if there is one.
     pub fn from_index(idx: usize) -> Option<Action> {
         Action::ALL.get(idx).copied()
@@ -232,7 +222,6 @@ mod tests {
         assert_eq!(Action::from_index(7), None);
         assert_eq!(ActionSet::Paper.actions().last(), Some(&Action::Down));
         assert_eq!(ActionSet::WithHold.actions().last(), Some(&Action::Hold));
-        assert_eq!(ActionSet::Paper.actions(), &Action::PAPER);
         assert_eq!(ActionSet::for_vehicle(true), ActionSet::WithHold);
         assert_eq!(ActionSet::for_vehicle(false), ActionSet::Paper);
     }

@@ -64,14 +64,7 @@ impl QValues {
     /// The best action allowed by `mask`, ties to the lowest index; `None`
     /// when the mask allows none of the scored actions.
     pub fn best_action_in(&self, mask: ActionMask) -> Option<Action> {
-        let mut best: Option<(Action, i32)> = None;
-        for (&q, action) in self.raw().iter().zip(Action::ALL) {
-            // Strict `>` keeps the earlier index on ties.
-            if mask.contains(action.index()) && best.is_none_or(|(_, b)| q > b) {
-                best = Some((action, q));
-            }
-        }
-        best.map(|(action, _)| action)
+        self.best_in(mask).and_then(Action::from_index)
     }
 
     /// Dequantised Q-value of action `idx`, for logging.

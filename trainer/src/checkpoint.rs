@@ -267,34 +267,34 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
         .with_context(|| format!("cannot rename checkpoint to {}", final_dir.display()))?;
     write_atomic(&root.join("latest"), format!("{name}\n").as_bytes())?;
     // Prune older checkpoints, newest first kept.
-    let mut all: Vec<PathBuf> = std::fs::read_dir(&root)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with("step-"))
-        })
-        .collect();
-    all.sort();
+    let all = step_dirs(&root)?;
     for old in all.iter().rev().skip(keep.max(1)) {
         let _ = std::fs::remove_dir_all(old);
     }
     Ok(final_dir)
 }
 
-/// The newest complete `step-*` checkpoint under `root` (names are
-/// zero-padded step counts, so the greatest name is the newest).
-fn newest_step(root: &Path) -> Option<PathBuf> {
-    let mut steps: Vec<PathBuf> = std::fs::read_dir(root)
-        .ok()?
+/// The `step-*` checkpoint folders under `root`, oldest first (names are
+/// zero-padded step counts, so name order is step order).
+fn step_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut steps: Vec<PathBuf> = std::fs::read_dir(root)?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             p.file_name()
                 .is_some_and(|n| n.to_string_lossy().starts_with("step-"))
-                && p.join("state.json").is_file()
         })
         .collect();
     steps.sort();
-    steps.pop()
+    Ok(steps)
+}
+
+/// The newest complete (`state.json` written) `step-*` checkpoint under `root`.
+fn newest_step(root: &Path) -> Option<PathBuf> {
+    step_dirs(root)
+        .ok()?
+        .into_iter()
+        .rev()
+        .find(|p| p.join("state.json").is_file())
 }
 
 /// Removes the `.tmp-*` folders that an interrupted [`save`] left under

@@ -124,7 +124,6 @@ pub fn read_blob_file(path: &Path) -> Result<Vec<u8>, ReadError> {
 #[derive(Clone, Debug)]
 pub struct PolicyBlob {
     name: String,
-    bytes: &'static [u8],
     blob: Blob<'static>,
 }
 
@@ -150,7 +149,6 @@ impl PolicyBlob {
     pub fn from_static(name: &str, bytes: &'static [u8]) -> Result<PolicyBlob, LoadError> {
         Ok(PolicyBlob {
             name: name.to_owned(),
-            bytes,
             blob: Blob::load(bytes)?,
         })
     }
@@ -170,11 +168,6 @@ impl PolicyBlob {
     pub fn blob(&self) -> &Blob<'static> {
         &self.blob
     }
-
-    /// The blob's bytes, as they are in the file.
-    pub fn bytes(&self) -> &'static [u8] {
-        self.bytes
-    }
 }
 
 #[cfg(test)]
@@ -193,7 +186,7 @@ mod tests {
         let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/golden.tfdqn");
         let p = PolicyBlob::read(&golden).unwrap();
         assert_eq!(p.name(), "golden.tfdqn");
-        assert_eq!(p.bytes().len(), p.blob().len_bytes());
+        assert_eq!(p.blob().len_bytes(), std::fs::read(&golden).unwrap().len());
 
         let mut bytes = std::fs::read(&golden).unwrap();
         bytes[100] ^= 1;

@@ -85,18 +85,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// prints its metrics and the link's.
 fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
     let path = std::path::Path::new(shipped);
-    let blob = if path.exists() {
-        runtime::PolicyBlob::read(path).with_context(|| format!("cannot load policy {shipped}"))?
+    let (blob, policy) = if path.exists() {
+        let blob = runtime::PolicyBlob::read(path)
+            .with_context(|| format!("cannot load policy {shipped}"))?;
+        (blob, shipped.to_owned())
     } else {
         let scenario = world::Scenario::load(&args.scenario)?;
         let set = scenario.uav.action_set();
         let (_, _, bytes) = runtime::host::default_blob(set, runtime::host::DEFAULT_SEED);
-        runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?
-    };
-    let policy = if path.exists() {
-        shipped.to_owned()
-    } else {
-        blob.name().to_owned()
+        let blob =
+            runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?;
+        let name = blob.name().to_owned();
+        (blob, name)
     };
     crate::outln!(
         "\nMAVLink SITL: {policy} flown by the runtime's firmware over UDP (lockstep, {} episodes)",
