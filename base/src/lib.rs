@@ -8,15 +8,19 @@
 //! - [`rng`]: the seeded generators (SplitMix64 and xoshiro256**). Every
 //!   random draw in the workspace, from a building's position to a weight's
 //!   initial value or a dropped datagram, comes from one of them.
+//! - [`input_file`] (feature `std`, host only): reading a file the user
+//!   named, refusing FIFOs, devices and oversized files before reading.
 //!
-//! The crate is `no_std`, allocates nothing and depends on nothing, so both
-//! the simulator (`world`) and the flight runtime (`runtime`) build on it
-//! without pulling the other in.
+//! The crate depends on nothing and, without `std`, is `no_std` and
+//! allocates nothing, so both the simulator (`world`) and the flight runtime
+//! (`runtime`) build on it without pulling the other in.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod action;
+#[cfg(any(test, feature = "std"))]
+pub mod input_file;
 pub mod rng;
 
 pub use action::{Action, ActionMask, ActionSet};

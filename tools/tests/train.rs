@@ -164,10 +164,11 @@ fn train_writes_a_run_folder_and_a_flyable_blob() {
 
 #[test]
 fn resumed_run_ends_with_the_same_weights() {
+    // With the default config: exact resume must not need a flag.
     let root = scratch_dir("train-resume");
     let straight = root.join("straight");
     let stopped = root.join("stopped");
-    train(&straight, &["--set", "save_replay=true", "--no-export"]);
+    train(&straight, &["--no-export"]);
     let s = stopped.display().to_string();
     let mut args = vec![
         "train",
@@ -180,7 +181,7 @@ fn resumed_run_ends_with_the_same_weights() {
         "1000",
     ];
     args.extend_from_slice(&TINY);
-    args.extend_from_slice(&["--set", "save_replay=true", "--no-export"]);
+    args.push("--no-export");
     tfdqn_ok(&args);
     tfdqn_ok(&["train", "--resume", &s, "--quiet", "--no-export"]);
     let weights = |d: &std::path::Path| {
@@ -197,10 +198,13 @@ fn resumed_run_ends_with_the_same_weights() {
         weights(&stopped),
         "stopped-and-resumed weights differ"
     );
-    assert_eq!(
-        std::fs::read(straight.join("metrics.csv")).unwrap(),
-        std::fs::read(stopped.join("metrics.csv")).unwrap()
-    );
+    for file in ["metrics.csv", "validation.csv"] {
+        assert_eq!(
+            std::fs::read(straight.join(file)).unwrap(),
+            std::fs::read(stopped.join(file)).unwrap(),
+            "{file} differs"
+        );
+    }
 }
 
 #[test]

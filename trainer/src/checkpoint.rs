@@ -121,16 +121,10 @@ fn tensors(prefix: &str, vs: &[Vec<f32>], out: &mut HashMap<String, Tensor>) -> 
 }
 
 fn safetensors_bytes(map: &HashMap<String, Tensor>) -> anyhow::Result<Vec<u8>> {
-    // candle writes safetensors to a path; write to a scratch file and read it back.
-    let tmp = std::env::temp_dir().join(format!(
-        "tfdqn-st-{}-{:?}.safetensors",
-        std::process::id(),
-        std::thread::current().id()
-    ));
-    candle_core::safetensors::save(map, &tmp)?;
-    let bytes = std::fs::read(&tmp)?;
-    let _ = std::fs::remove_file(&tmp);
-    Ok(bytes)
+    // In memory, then through `write_atomic` like every other file of a
+    // checkpoint: candle's own `save` writes a path directly, which left
+    // scratch files in the system temp folder when a run was killed.
+    Ok(safetensors::tensor::serialize(map, None)?)
 }
 
 fn replay_bytes(r: &Replay) -> Vec<u8> {

@@ -7,6 +7,26 @@
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 
+/// Most episodes one command flies or evaluates (`--episodes`,
+/// `eval_episodes`): a million paper episodes are a day of `lookahead` and
+/// about 100 MB of per-episode figures; a count past it is a typo, not a plan
+/// (`--episodes 18446744073709551615` used to abort allocating).
+pub const MAX_EPISODES: u64 = 1_000_000;
+
+/// Most environment steps a run trains for (`total_steps`, `--steps`): ten
+/// billion is months at the few thousand steps a second a run makes here.
+pub const MAX_TOTAL_STEPS: u64 = 10_000_000_000;
+
+/// Most observations the int8 export calibrates on (`calibration_states`,
+/// `export --calibration-states`): they are held in memory (a few hundred
+/// bytes each) and each is flown to collect it; 100 000 are 50 times the
+/// default and about 30 MB.
+pub const MAX_CALIBRATION_STATES: usize = 100_000;
+
+/// Largest config file read (`--config`, a run folder's `config.toml`),
+/// bytes; a whole config is about 2 KiB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 /// The TD loss.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -99,7 +119,9 @@ pub struct Config {
     pub sweep: bool,
     /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
     pub checkpoint_every: u64,
-    /// Save the replay buffer in checkpoints (exact resume; larger files).
+    /// Save the replay buffer in checkpoints, so that `--resume` ends where
+    /// an uninterrupted run would (about 34 MB per checkpoint at the default
+    /// 100 000 transitions; three checkpoints are kept).
     pub save_replay: bool,
     /// Evaluation episodes run at the end of training through the exported blob.
     pub eval_episodes: u64,
@@ -168,7 +190,7 @@ impl Config {
             shield: true,
             sweep: false,
             checkpoint_every: 50_000,
-            save_replay: false,
+            save_replay: true,
             eval_episodes: 100,
             calibration_states: 2_000,
             qat_steps: 100_000,
@@ -215,8 +237,14 @@ impl Config {
         use anyhow::ensure;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         ensure!(
-            self.total_steps > 0,
-            "config total_steps must be at least 1"
+            (1..=MAX_TOTAL_STEPS).contains(&self.total_steps),
+            "config total_steps must be in 1..={MAX_TOTAL_STEPS}, not {}",
+            self.total_steps
+        );
+        ensure!(
+            (1..=MAX_EPISODES).contains(&self.eval_episodes),
+            "config eval_episodes must be in 1..={MAX_EPISODES}, not {}",
+            self.eval_episodes
         );
         ensure!(
             self.select_every == 0 || (1..=10_000).contains(&self.select_episodes),
@@ -340,8 +368,9 @@ impl Config {
             "config checkpoint_every must be at least 1"
         );
         ensure!(
-            self.calibration_states >= 1,
-            "config calibration_states must be at least 1"
+            (1..=MAX_CALIBRATION_STATES).contains(&self.calibration_states),
+            "config calibration_states must be in 1..={MAX_CALIBRATION_STATES}, not {}",
+            self.calibration_states
         );
         Ok(())
     }

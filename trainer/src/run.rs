@@ -132,13 +132,8 @@ pub fn config_path(dir: &Path) -> PathBuf {
 /// Read a run folder's config.
 pub fn read_config(dir: &Path) -> anyhow::Result<Config> {
     let p = config_path(dir);
-    let text = std::fs::read_to_string(&p).with_context(|| {
-        format!(
-            "{} is not a run folder: cannot read {}",
-            dir.display(),
-            p.display()
-        )
-    })?;
+    let text = base::input_file::read_to_string(&p, crate::config::MAX_CONFIG_BYTES)
+        .with_context(|| format!("{} is not a run folder", dir.display()))?;
     Config::from_toml(&text).with_context(|| format!("in {}", p.display()))
 }
 

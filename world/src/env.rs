@@ -1,14 +1,15 @@
 //! The environment: one UAV, one target, buildings, stepped one tick at a time.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
 use crate::metrics::EpisodeTally;
-use crate::obstacles::{random_layout, Obstacle};
+use crate::obstacles::{random_layout, LayoutError, LayoutSpec, Obstacle};
 use crate::reward::RewardBranch;
 use crate::reward::StepFacts;
 use crate::rng::{derive_seed, Rng};
+use crate::roads::RoadGraph;
 use crate::scenario::{CollisionMode, Scenario};
 use crate::sense::Sensed;
 use crate::target::Target;
@@ -61,6 +62,21 @@ mod stream {
     pub const LAYOUT: u64 = 1;
     pub const TARGET: u64 = 2;
     pub const SENSOR: u64 = 3;
+}
+
+/// The random layout of the episode started from `seed`: its start junction,
+/// drawn first, and the buildings placed around it into `out`.
+pub(crate) fn draw_layout(
+    spec: &LayoutSpec,
+    side_m: f64,
+    roads: &RoadGraph,
+    seed: u64,
+    out: &mut Vec<Obstacle>,
+) -> (usize, Result<(), LayoutError>) {
+    let mut rng = Rng::new(derive_seed(seed, stream::LAYOUT));
+    let start = rng.below(roads.nodes().len() as u64) as usize;
+    let placed = random_layout(spec, side_m, roads.nodes()[start], &mut rng, out);
+    (start, placed)
 }
 
 /// The simulator. Deterministic: [`World::reset`] with one seed gives the same
@@ -119,19 +135,17 @@ impl World {
     /// Start a new episode from `seed`.
     pub fn reset(&mut self, seed: u64) {
         let s = &self.scenario;
-        let mut layout_rng = Rng::new(derive_seed(seed, stream::LAYOUT));
         self.target_rng = Rng::new(derive_seed(seed, stream::TARGET));
         self.sensor_rng = Rng::new(derive_seed(seed, stream::SENSOR));
 
         let start = if let Some(spec) = &s.layout {
-            // A new layout around a start junction drawn first. If the
-            // constraints cannot be met the episode keeps what was placed:
-            // never a panic, and still deterministic.
-            let start = layout_rng.below(s.roads.nodes().len() as u64) as usize;
-            let p: Vector2<f64> = s.roads.nodes()[start];
-            let _ = random_layout(spec, s.side_m, p, &mut layout_rng, &mut self.layout);
+            // Loading the scenario drew `LAYOUT_PROBES` layouts and refused
+            // it if one could not be placed. Should an episode still fail,
+            // it keeps what was placed: never a panic, still deterministic.
+            let (start, _placed) = draw_layout(spec, s.side_m, &s.roads, seed, &mut self.layout);
             start
         } else {
+            let mut layout_rng = Rng::new(derive_seed(seed, stream::LAYOUT));
             self.layout.clear();
             self.layout.extend_from_slice(&s.obstacles);
             s.start_nodes[layout_rng.below(s.start_nodes.len() as u64) as usize]

@@ -77,6 +77,9 @@ pub struct LayoutSpec {
     pub dynamic_track_m: f64,
 }
 
+/// Candidate buildings [`random_layout`] draws before it gives up.
+pub const LAYOUT_ATTEMPTS: u32 = 10_000;
+
 /// Why a random layout could not be drawn.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LayoutError {
@@ -90,7 +93,7 @@ impl std::fmt::Display for LayoutError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "could only place {} of {} buildings without overlaps; loosen the layout constraints",
+            "could place only {} of {} buildings without overlaps in {LAYOUT_ATTEMPTS} attempts",
             self.placed, self.wanted
         )
     }
@@ -111,7 +114,7 @@ pub fn random_layout(
     let mut attempts = 0;
     while out.len() < spec.n {
         attempts += 1;
-        if attempts > 10_000 {
+        if attempts > LAYOUT_ATTEMPTS {
             return Err(LayoutError {
                 placed: out.len(),
                 wanted: spec.n,

@@ -4,6 +4,7 @@
 //! `Raw*` structs that mirror the file (unknown fields refused), then
 //! [`Scenario::from_toml`] checks every value and builds the world's types.
 
+use base::input_file::{self, InputFileError};
 use nalgebra::Vector2;
 use serde::Deserialize;
 
@@ -98,6 +99,21 @@ impl std::fmt::Display for ScenarioError {
 
 impl std::error::Error for ScenarioError {}
 
+/// Largest scenario file read, bytes: the shipped ones are under 4 KiB, and
+/// an explicit road graph of [`crate::roads::MAX_ROAD_NODES`] junctions
+/// fits well inside.
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
+/// Most buildings a scenario can hold, fixed (`[[obstacles]]`) or drawn
+/// (`layout.n`). Every tick tests each of them against the UAV and the line
+/// of sight, so this bounds a tick's cost.
+pub const MAX_BUILDINGS: usize = 64;
+
+/// Random layouts drawn while validating a `[layout]`, each from its own
+/// seed and start junction, as episodes draw them: constraints that cannot
+/// be met are refused at load instead of flying emptier arenas.
+pub const LAYOUT_PROBES: u64 = 32;
+
 macro_rules! builtin {
     ($($name:literal),* $(,)?) => {
         /// The scenarios shipped in `scenarios/`, compiled in: `(name, TOML text)`.
@@ -125,18 +141,26 @@ impl Scenario {
         if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
             return Scenario::from_toml(text, &format!("builtin:{name}"));
         }
-        let text = std::fs::read_to_string(name_or_path).map_err(|e| ScenarioError {
-            file: name_or_path.to_string(),
-            field: String::new(),
-            reason: if e.kind() == std::io::ErrorKind::NotFound {
-                let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-                format!(
-                    "no such file, and not a shipped scenario (those are: {})",
-                    names.join(", ")
-                )
-            } else {
-                format!("cannot read: {e}")
-            },
+        let path = std::path::Path::new(name_or_path);
+        let text = input_file::read_to_string(path, MAX_SCENARIO_BYTES).map_err(|e| {
+            let reason = match &e {
+                InputFileError::Io { source, .. }
+                    if source.kind() == std::io::ErrorKind::NotFound =>
+                {
+                    let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+                    format!(
+                        "no such file, and not a shipped scenario (those are: {})",
+                        names.join(", ")
+                    )
+                }
+                InputFileError::Io { source, .. } => format!("cannot read: {source}"),
+                other => other.to_string(),
+            };
+            ScenarioError {
+                file: name_or_path.to_string(),
+                field: String::new(),
+                reason,
+            }
         })?;
         Scenario::from_toml(&text, name_or_path)
     }
@@ -199,6 +223,29 @@ impl Validator<'_> {
     }
 }
 
+/// A TOML array of exactly two elements. serde's own `[T; 2]` reads the
+/// first two and drops the rest (`hold_ticks = [3, 8, 9]` would load as
+/// `[3, 8]`); this refuses any other length, and toml's error names the line.
+#[derive(Clone, Copy, Debug)]
+struct Pair<T>([T; 2]);
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Pair<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let items = Vec::<T>::deserialize(d)?;
+        let n = items.len();
+        <[T; 2]>::try_from(items)
+            .map(Pair)
+            .map_err(|_| serde::de::Error::invalid_length(n, &"exactly 2 elements"))
+    }
+}
+
+impl<T> std::ops::Deref for Pair<T> {
+    type Target = [T; 2];
+    fn deref(&self) -> &[T; 2] {
+        &self.0
+    }
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawScenario {
@@ -227,8 +274,8 @@ struct RawArena {
 #[serde(deny_unknown_fields)]
 struct RawRoads {
     lattice_spacing_m: Option<f64>,
-    nodes: Option<Vec<[f64; 2]>>,
-    edges: Option<Vec<[usize; 2]>>,
+    nodes: Option<Vec<Pair<f64>>>,
+    edges: Option<Vec<Pair<usize>>>,
 }
 
 #[derive(Deserialize)]
@@ -236,7 +283,7 @@ struct RawRoads {
 struct RawTarget {
     speed_min: f64,
     speed_max: f64,
-    hold_ticks: [u32; 2],
+    hold_ticks: Pair<u32>,
     stop_probability: f64,
     start_node: Option<usize>,
 }
@@ -299,10 +346,10 @@ struct RawEpisode {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawObstacle {
-    center: [f64; 2],
+    center: Pair<f64>,
     radius_m: f64,
     height_m: f64,
-    moves_to: Option<[f64; 2]>,
+    moves_to: Option<Pair<f64>>,
     speed: Option<f64>,
 }
 
@@ -310,8 +357,8 @@ struct RawObstacle {
 #[serde(deny_unknown_fields)]
 struct RawLayout {
     n: usize,
-    radius_m: [f64; 2],
-    height_m: [f64; 2],
+    radius_m: Pair<f64>,
+    height_m: Pair<f64>,
     keep_out_m: f64,
     min_gap_m: f64,
     dynamic_fraction: f64,
@@ -383,7 +430,12 @@ impl RawScenario {
         v.check(
             t.hold_ticks[0] >= 1 && t.hold_ticks[0] <= t.hold_ticks[1],
             "target.hold_ticks",
-            || format!("{:?} must be [min, max] with 1 <= min <= max", t.hold_ticks),
+            || {
+                format!(
+                    "{:?} must be [min, max] with 1 <= min <= max",
+                    t.hold_ticks.0
+                )
+            },
         );
         v.range(t.stop_probability, 0.0, 1.0, "target.stop_probability");
         let shortest = (0..roads.edges().len())
@@ -436,11 +488,19 @@ impl RawScenario {
             || format!("{} is out of range [1, 1000000]", self.episode.t_max),
         );
 
+        if !v.check(self.obstacles.len() <= MAX_BUILDINGS, "obstacles", || {
+            format!(
+                "{} buildings, more than a scenario can hold ({MAX_BUILDINGS})",
+                self.obstacles.len()
+            )
+        }) {
+            return None;
+        }
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         for (i, o) in self.obstacles.iter().enumerate() {
             let inside = |p: [f64; 2]| (0.0..=side).contains(&p[0]) && (0.0..=side).contains(&p[1]);
-            v.check(inside(o.center), &format!("obstacles[{i}].center"), || {
-                format!("{:?} lies outside the arena [0, {side}]^2", o.center)
+            v.check(inside(*o.center), &format!("obstacles[{i}].center"), || {
+                format!("{:?} lies outside the arena [0, {side}]^2", o.center.0)
             });
             v.range(
                 o.radius_m,
@@ -455,8 +515,8 @@ impl RawScenario {
                 &format!("obstacles[{i}].height_m"),
             );
             if let Some(end) = o.moves_to {
-                v.check(inside(end), &format!("obstacles[{i}].moves_to"), || {
-                    format!("{end:?} lies outside the arena [0, {side}]^2")
+                v.check(inside(*end), &format!("obstacles[{i}].moves_to"), || {
+                    format!("{:?} lies outside the arena [0, {side}]^2", end.0)
                 });
                 v.check(o.speed.is_some(), &format!("obstacles[{i}].speed"), || {
                     "a moving obstacle (`moves_to`) needs a speed".into()
@@ -476,19 +536,23 @@ impl RawScenario {
             v.check(self.obstacles.is_empty(), "layout", || {
                 "give either a fixed `obstacles` list or a random `layout`, not both".into()
             });
-            v.check(l.n <= 64, "layout.n", || {
-                format!("{} is out of range [0, 64]", l.n)
+            v.check(l.n <= MAX_BUILDINGS, "layout.n", || {
+                format!("{} is out of range [0, {MAX_BUILDINGS}]", l.n)
             });
-            v.check(
-                l.radius_m[0] > 0.0 && l.radius_m[0] <= l.radius_m[1],
-                "layout.radius_m",
-                || format!("{:?} must be [min, max] with 0 < min <= max", l.radius_m),
-            );
-            v.check(
-                l.height_m[0] > 0.0 && l.height_m[0] <= l.height_m[1],
-                "layout.height_m",
-                || format!("{:?} must be [min, max] with 0 < min <= max", l.height_m),
-            );
+            let ordered = |r: [f64; 2], hi: f64| r[0] > 0.0 && r[0] <= r[1] && r[1] <= hi;
+            v.check(ordered(*l.radius_m, side / 2.0), "layout.radius_m", || {
+                format!(
+                    "{:?} must be [min, max] with 0 < min <= max <= {}",
+                    l.radius_m.0,
+                    side / 2.0
+                )
+            });
+            v.check(ordered(*l.height_m, 10_000.0), "layout.height_m", || {
+                format!(
+                    "{:?} must be [min, max] with 0 < min <= max <= 10000",
+                    l.height_m.0
+                )
+            });
             v.range(l.keep_out_m, 0.0, side, "layout.keep_out_m");
             v.range(l.min_gap_m, 0.0, side, "layout.min_gap_m");
             v.range(l.dynamic_fraction, 0.0, 1.0, "layout.dynamic_fraction");
@@ -507,6 +571,22 @@ impl RawScenario {
         });
         if v.error.is_some() {
             return None;
+        }
+        if let Some(spec) = &layout {
+            let mut placed = Vec::with_capacity(spec.n);
+            for seed in 0..LAYOUT_PROBES {
+                if let (_, Err(e)) = crate::env::draw_layout(spec, side, &roads, seed, &mut placed)
+                {
+                    v.check(false, "layout", || {
+                        format!(
+                            "the episode with seed {seed} {e} (`n`, `radius_m`, `min_gap_m`, \
+                             `keep_out_m` and `dynamic_track_m` together ask for more room \
+                             than the arena has)"
+                        )
+                    });
+                    return None;
+                }
+            }
         }
 
         let uav = UavSpec {

@@ -252,6 +252,133 @@ fn bad_scenarios_name_the_file_field_and_reason() {
     );
 }
 
+fn random_n5() -> String {
+    BUILTIN
+        .iter()
+        .find(|(n, _)| *n == "random-n5")
+        .unwrap()
+        .1
+        .to_string()
+}
+
+#[test]
+fn hostile_scenarios_are_refused_before_anything_is_built() {
+    let check = |text: String, field: &str, reason_has: &str| {
+        let shown = refuse(&text).to_string();
+        assert!(shown.contains(field), "`{shown}` should name `{field}`");
+        assert!(
+            shown.contains(reason_has),
+            "`{shown}` should say `{reason_has}`"
+        );
+    };
+    // Arrays of the wrong length, which serde's [T; 2] would cut silently.
+    check(
+        paper().replace("hold_ticks = [3, 8]", "hold_ticks = [3, 8, 9]"),
+        "hold_ticks",
+        "exactly 2 elements",
+    );
+    check(
+        paper().replace("hold_ticks = [3, 8]", "hold_ticks = [3]"),
+        "hold_ticks",
+        "exactly 2 elements",
+    );
+    check(
+        paper().replace("center = [80.0, 25.0]", "center = [80.0, 25.0, 7.0]"),
+        "center",
+        "exactly 2 elements",
+    );
+    check(
+        random_n5().replace("radius_m = [2.5, 10.0]", "radius_m = [2.5, 5.0, 10.0]"),
+        "radius_m",
+        "exactly 2 elements",
+    );
+    // Caps on what sizes memory or time.
+    let many: String = (0..=world::scenario::MAX_BUILDINGS)
+        .map(|i| {
+            format!(
+                "\n[[obstacles]]\ncenter = [{}.5, 99.0]\nradius_m = 0.2\nheight_m = 3.0\n",
+                i
+            )
+        })
+        .collect();
+    check(
+        paper() + &many,
+        "obstacles",
+        "more than a scenario can hold (64)",
+    );
+    check(
+        paper().replace("t_max = 500", "t_max = 2000000"),
+        "episode.t_max",
+        "out of range",
+    );
+    check(
+        paper().replace("n_levels = 8", "n_levels = 65"),
+        "uav.n_levels",
+        "out of range",
+    );
+    check(
+        random_n5().replace("n = 5", "n = 65"),
+        "layout.n",
+        "out of range",
+    );
+    check(
+        random_n5().replace("radius_m = [2.5, 10.0]", "radius_m = [2.5, inf]"),
+        "layout.radius_m",
+        "max <= 50",
+    );
+    check(
+        random_n5().replace("height_m = [1.0, 50.0]", "height_m = [nan, 50.0]"),
+        "layout.height_m",
+        "0 < min",
+    );
+    // A layout that cannot be placed is refused, not flown as an empty arena.
+    check(
+        random_n5()
+            .replace("n = 5", "n = 40")
+            .replace("radius_m = [2.5, 10.0]", "radius_m = [9.0, 10.0]"),
+        "field `layout`",
+        "could place only",
+    );
+    check(
+        paper().replace("[0.0, 0.0]", "[nan, 0.0]").replace(
+            "lattice_spacing_m = 25.0",
+            "nodes = [[nan, 0.0], [10.0, 0.0]]\nedges = [[0, 1]]",
+        ),
+        "roads",
+        "outside the arena",
+    );
+}
+
+#[test]
+fn scenario_files_must_be_small_regular_files() {
+    let dir = std::env::temp_dir().join(format!("tfdqn-world-files-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("scenario.fifo");
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    // A FIFO used to hang the loader (opening it waits for a writer).
+    for path in [&fifo, &dir, &std::path::PathBuf::from("/dev/zero")] {
+        let e = Scenario::load(path.to_str().unwrap()).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+    }
+    let big = dir.join("big.toml");
+    let padding = "#".repeat(world::scenario::MAX_SCENARIO_BYTES as usize);
+    std::fs::write(&big, paper() + &padding).unwrap();
+    let e = Scenario::load(big.to_str().unwrap()).unwrap_err();
+    assert!(e.to_string().contains("at most"), "{e}");
+    let good = dir.join("good.toml");
+    std::fs::write(&good, paper()).unwrap();
+    assert_eq!(
+        Scenario::load(good.to_str().unwrap()).unwrap().name,
+        "paper-n3"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn a_lattice_that_rounds_past_the_edge_ends_on_it() {
     // 243 / 5.4 = 45 exactly, but 45 * 5.4 rounds to 243.00000000000003.

@@ -7,8 +7,9 @@
 //! bytes again.
 
 use std::fmt;
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
+
+use base::input_file::InputFileError;
 
 use crate::blob::Blob;
 use crate::error::LoadError;
@@ -25,25 +26,9 @@ pub const MAX_BLOB_FILE_BYTES: u64 = 1 << 20;
 #[derive(Debug)]
 #[non_exhaustive]
 pub enum ReadError {
-    /// The file could not be opened or read.
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// What the operating system said.
-        source: std::io::Error,
-    },
-    /// The path is not a regular file (a directory, a FIFO, a device).
-    NotAFile {
-        /// The path.
-        path: PathBuf,
-    },
-    /// The file is larger than [`MAX_BLOB_FILE_BYTES`].
-    TooLarge {
-        /// The file.
-        path: PathBuf,
-        /// Its length, bytes.
-        len: u64,
-    },
+    /// The file could not be read: missing, not a regular file, or larger
+    /// than [`MAX_BLOB_FILE_BYTES`].
+    File(InputFileError),
     /// The bytes are not a valid blob.
     Invalid {
         /// The file.
@@ -56,15 +41,7 @@ pub enum ReadError {
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            ReadError::Io { path, .. } => write!(f, "cannot read {}", path.display()),
-            ReadError::NotAFile { path } => {
-                write!(f, "{} is not a regular file", path.display())
-            }
-            ReadError::TooLarge { path, len } => write!(
-                f,
-                "{} is {len} bytes, more than any policy blob ({MAX_BLOB_FILE_BYTES} at most)",
-                path.display()
-            ),
+            ReadError::File(e) => write!(f, "policy blob: {e}"),
             ReadError::Invalid { path, .. } => {
                 write!(f, "{} is not a valid policy blob", path.display())
             }
@@ -75,9 +52,8 @@ impl fmt::Display for ReadError {
 impl std::error::Error for ReadError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            ReadError::Io { source, .. } => Some(source),
+            ReadError::File(e) => e.source(),
             ReadError::Invalid { source, .. } => Some(source),
-            ReadError::NotAFile { .. } | ReadError::TooLarge { .. } => None,
         }
     }
 }
@@ -86,35 +62,7 @@ impl std::error::Error for ReadError {
 /// [`MAX_BLOB_FILE_BYTES`], not validated (`tfdqn inspect` shows a damaged
 /// blob's structure).
 pub fn read_blob_file(path: &Path) -> Result<Vec<u8>, ReadError> {
-    let io = |source| ReadError::Io {
-        path: path.to_owned(),
-        source,
-    };
-    let file = std::fs::File::open(path).map_err(io)?;
-    let meta = file.metadata().map_err(io)?;
-    if !meta.is_file() {
-        return Err(ReadError::NotAFile {
-            path: path.to_owned(),
-        });
-    }
-    if meta.len() > MAX_BLOB_FILE_BYTES {
-        return Err(ReadError::TooLarge {
-            path: path.to_owned(),
-            len: meta.len(),
-        });
-    }
-    let mut bytes = Vec::new();
-    // The cap again while reading: the file may grow after `metadata`.
-    file.take(MAX_BLOB_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(io)?;
-    if bytes.len() as u64 > MAX_BLOB_FILE_BYTES {
-        return Err(ReadError::TooLarge {
-            path: path.to_owned(),
-            len: bytes.len() as u64,
-        });
-    }
-    Ok(bytes)
+    base::input_file::read(path, MAX_BLOB_FILE_BYTES).map_err(ReadError::File)
 }
 
 /// A validated blob with the name it was loaded under.
@@ -204,18 +152,21 @@ mod tests {
         let missing = scratch("missing.tfdqn");
         assert!(matches!(
             PolicyBlob::read(&missing),
-            Err(ReadError::Io { .. })
+            Err(ReadError::File(InputFileError::Io { .. }))
         ));
         let dir = missing.parent().unwrap();
         assert!(matches!(
             read_blob_file(dir),
-            Err(ReadError::NotAFile { .. })
+            Err(ReadError::File(InputFileError::NotAFile { .. }))
         ));
         let big = scratch("big.tfdqn");
         let f = std::fs::File::create(&big).unwrap();
         f.set_len(MAX_BLOB_FILE_BYTES + 1).unwrap();
         let err = read_blob_file(&big).unwrap_err();
-        assert!(matches!(err, ReadError::TooLarge { .. }), "{err}");
+        assert!(
+            matches!(err, ReadError::File(InputFileError::TooLarge { .. })),
+            "{err}"
+        );
         assert!(err.to_string().contains("1048577 bytes"), "{err}");
         std::fs::remove_file(&big).unwrap();
     }

@@ -10,7 +10,7 @@ pub struct Args {
     #[arg(long, default_value = "paper-n3")]
     pub scenario: String,
     /// Environment steps to time (learning on from the first rounds).
-    #[arg(long, default_value_t = 40_000)]
+    #[arg(long, default_value_t = 40_000, value_parser = crate::cmd::steps_parser())]
     pub steps: u64,
 }
 

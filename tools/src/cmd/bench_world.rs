@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(long, default_value = "paper-n7")]
     pub scenario: String,
     /// Environment steps to time.
-    #[arg(long, default_value_t = 20_000_000)]
+    #[arg(long, default_value_t = 20_000_000, value_parser = crate::cmd::steps_parser())]
     pub steps: u64,
     /// Write the figures as JSON to FILE, or to standard output with `-`.
     #[arg(long, value_name = "FILE|-")]

@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long)]
     pub scenario: Option<String>,
     /// Calibration states (default: the run's `calibration_states`).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cmd::calibration_states_parser())]
     pub calibration_states: Option<usize>,
     /// Write the blob even when int8 and float argmaxes agree on fewer than 98 % of states.
     #[arg(long)]

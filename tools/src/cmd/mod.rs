@@ -1,14 +1,20 @@
 //! One module per subcommand.
 
-/// Most episodes one command flies (`--episodes`), checked by the argument
-/// parser before any work: a million paper episodes are a day of `lookahead`
-/// and about 100 MB of per-episode figures, and a count past it is a typo,
-/// not a plan (`--episodes 18446744073709551615` used to abort allocating).
-pub const MAX_EPISODES: u64 = 1_000_000;
+pub use trainer::config::{MAX_CALIBRATION_STATES, MAX_EPISODES, MAX_TOTAL_STEPS};
 
-/// The `--episodes` parser: 1 to [`MAX_EPISODES`].
+/// The `--episodes` parser: 1 to [`MAX_EPISODES`], checked before any work.
 pub fn episodes_parser() -> clap::builder::RangedU64ValueParser {
     clap::value_parser!(u64).range(1..=MAX_EPISODES)
+}
+
+/// The parser of step counts (`--steps`): 1 to [`MAX_TOTAL_STEPS`].
+pub fn steps_parser() -> clap::builder::RangedU64ValueParser {
+    clap::value_parser!(u64).range(1..=MAX_TOTAL_STEPS)
+}
+
+/// The `--calibration-states` parser: 1 to [`MAX_CALIBRATION_STATES`].
+pub fn calibration_states_parser() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_CALIBRATION_STATES as u64)
 }
 
 pub mod bench_runtime;

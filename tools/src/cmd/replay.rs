@@ -28,12 +28,16 @@ pub struct EpisodeArgs {
     pub log: Option<PathBuf>,
 }
 
+/// Largest episode log read (`--log`), bytes: a log holds a few hundred
+/// bytes a tick, so this is episodes of several hundred thousand ticks.
+pub const MAX_EPISODE_LOG_BYTES: u64 = 256 << 20;
+
 impl EpisodeArgs {
     /// Run the episode, or read its log.
     pub fn episode(&self) -> anyhow::Result<EpisodeLog> {
         if let Some(path) = &self.log {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read the episode log {}", path.display()))?;
+            let text = base::input_file::read_to_string(path, MAX_EPISODE_LOG_BYTES)
+                .context("the episode log")?;
             return EpisodeLog::from_json(&text)
                 .with_context(|| format!("{} is not a valid episode log", path.display()));
         }

@@ -35,7 +35,7 @@ pub struct Args {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Environment steps to train for.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cmd::steps_parser())]
     pub steps: Option<u64>,
     /// Environments stepped together.
     #[arg(long)]
@@ -105,8 +105,8 @@ pub fn overlay(cfg: &Config, overlay: &toml::Table, origin: &str) -> anyhow::Res
 pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
     let mut cfg = Config::preset(&a.preset)?;
     if let Some(path) = &a.config {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read --config {}", path.display()))?;
+        let text = base::input_file::read_to_string(path, trainer::config::MAX_CONFIG_BYTES)
+            .context("--config")?;
         let t: toml::Table = toml::from_str(&text)
             .map_err(|e| anyhow::anyhow!("--config {}: {}", path.display(), e.message()))?;
         cfg = overlay(&cfg, &t, &format!("--config {}", path.display()))?;

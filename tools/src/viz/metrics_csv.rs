@@ -27,6 +27,9 @@ pub struct Run {
     pub skipped_partial_line: bool,
 }
 
+/// Largest `metrics.csv` read, bytes: about 10 million episodes' rows.
+pub const MAX_METRICS_BYTES: u64 = 1 << 30;
+
 /// Read a run: a run directory holding `metrics.csv`, or such a file itself.
 pub fn load_run(arg: &Path) -> anyhow::Result<Run> {
     let path = if arg.is_dir() {
@@ -46,8 +49,7 @@ pub fn load_run(arg: &Path) -> anyhow::Result<Run> {
             arg.display()
         );
     }
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+    let text = base::input_file::read_to_string(&path, MAX_METRICS_BYTES)?;
     let (rows, skipped_partial_line) =
         parse(&text).with_context(|| format!("in {}", path.display()))?;
     let name = run_name(arg, &path);
