@@ -7,6 +7,7 @@
 
 use std::fmt::Write as _;
 
+use runtime::format::Envelope;
 use runtime::host::{quantize, sample_observations, BlobMetadata, FloatNetwork, SplitMix64};
 use runtime::observation::FEATURE_LIMIT;
 use runtime::{ActionSet, Blob, Observation, OBS_LEN};
@@ -22,7 +23,12 @@ fn main() {
     let net = FloatNetwork::random(&FloatNetwork::default_shape(set), WEIGHT_SEED);
     let qnet = quantize(&net, set, &sample_observations(CALIBRATION_SEED, 1000))
         .expect("default shape quantises");
-    let bytes = qnet.to_blob(&BlobMetadata::new("golden", 0, "make_golden"));
+    let bytes = qnet.to_blob(&BlobMetadata::new(
+        "golden",
+        0,
+        "make_golden",
+        Envelope::PAPER,
+    ));
     let blob = Blob::load(&bytes).expect("fresh blob loads");
 
     let mut text = String::from(

@@ -196,8 +196,95 @@ pub struct Blob<'a> {
     len: usize,
 }
 
+/// Finest input grid step accepted, `2^-64`. The quantiser never makes a
+/// step below about `4e-15` (a feature whose range is under `1e-12` gets a
+/// step of 1); on a finer grid every feature value saturates the int8 range,
+/// as a crafted scale of `1e-45` did.
+pub const MIN_INPUT_SCALE: f32 = 5.421_011e-20;
+
+/// Coarsest input grid step accepted: the whole feature range
+/// (`2 * FEATURE_LIMIT`). Coarser, every feature rounds to one or two steps.
+pub const MAX_INPUT_SCALE: f32 = 2.0 * crate::observation::FEATURE_LIMIT;
+
+/// How far a stored multiplier and shift may be from the scales they stand
+/// for, relative: `2^-20`. Encoding a real multiplier in Q31 is exact to
+/// `2^-30` relative, and the scales are the f32 values the quantiser used.
+const MULTIPLIER_TOLERANCE: f64 = 1.0 / (1u64 << 20) as f64;
+
 fn scale_ok(s: f32) -> bool {
-    s.is_finite() && s > 0.0
+    s.is_normal() && s > 0.0
+}
+
+/// `2^e` for `e` in `-1022..=1023`, exactly (no libm on the target).
+fn pow2(e: i32) -> f64 {
+    f64::from_bits(((1023 + e) as u64) << 52)
+}
+
+/// Whether a Q31 multiplier and shift encode the real multiplier `expected`
+/// as the quantiser would (`runtime::host::quantize_multiplier`): zero for
+/// one below `2^-31`, saturated for one above `2^30`, else within
+/// [`MULTIPLIER_TOLERANCE`]. Returns what they encode when they do not.
+fn multiplier_matches(multiplier: i32, shift: i8, expected: f64) -> Result<(), f64> {
+    if multiplier == 0 {
+        return if expected < pow2(-31) {
+            Ok(())
+        } else {
+            Err(0.0)
+        };
+    }
+    let stored = f64::from(multiplier) * pow2(i32::from(shift) - 31);
+    let saturated = multiplier == i32::MAX && shift == crate::quant::MAX_SHIFT;
+    if (saturated && expected >= pow2(29))
+        || ((stored - expected).abs() <= MULTIPLIER_TOLERANCE * expected)
+    {
+        Ok(())
+    } else {
+        Err(stored)
+    }
+}
+
+/// Whether a `[min, max]` range is finite, ordered and at least `floor`.
+fn range_ok(r: [f32; 2], floor: f32) -> bool {
+    r[0].is_finite() && r[1].is_finite() && floor <= r[0] && r[0] <= r[1]
+}
+
+/// Checks the export gate's record and the training envelope.
+fn check_metadata(m: &Metadata<'_>) -> Result<(), LoadError> {
+    let g = m.gate;
+    if g.agreeing > g.states || g.min_agreement_ppm > 1_000_000 {
+        return Err(LoadError::BadGate {
+            states: g.states,
+            agreeing: g.agreeing,
+            min_agreement_ppm: g.min_agreement_ppm,
+        });
+    }
+    let e = m.envelope;
+    let positive = |x: f32| x.is_finite() && x > 0.0;
+    let checks: [(bool, &'static str); 8] = [
+        (positive(e.step_m), "step_m"),
+        (positive(e.h_min_m), "h_min_m"),
+        (e.h_max_m.is_finite() && e.h_max_m > e.h_min_m, "h_max_m"),
+        (e.n_levels >= 2, "n_levels"),
+        (
+            format::Footprint::from_wire(e.footprint).is_some(),
+            "footprint",
+        ),
+        (
+            positive(e.fov_half_angle_deg) && e.fov_half_angle_deg < 90.0,
+            "fov_half_angle_deg",
+        ),
+        (range_ok(e.side_m, f32::MIN_POSITIVE), "side_m"),
+        (range_ok(e.target_speed, 0.0), "target_speed"),
+    ];
+    for (ok, field) in checks {
+        if !ok {
+            return Err(LoadError::BadEnvelope { field });
+        }
+    }
+    if e.buildings[0] > e.buildings[1] {
+        return Err(LoadError::BadEnvelope { field: "buildings" });
+    }
+    Ok(())
 }
 
 fn check_len(
@@ -267,10 +354,13 @@ impl<'a> Blob<'a> {
             OBS_LEN,
         )?;
         for (feature, scale) in input.scales.chunks_exact(4).map(le_f32).enumerate() {
-            if !scale_ok(scale) {
+            if !(scale_ok(scale) && (MIN_INPUT_SCALE..=MAX_INPUT_SCALE).contains(&scale)) {
                 return Err(LoadError::BadInputScale { feature, scale });
             }
         }
+        // Any zero point is legitimate: 127 is a feature never positive in
+        // calibration (a short run's `target_dy`), -128 one never negative.
+        check_metadata(&metadata)?;
         if layers.found == 0 {
             return Err(LoadError::NoLayers);
         }
@@ -283,6 +373,9 @@ impl<'a> Blob<'a> {
 
         let n_layers = layers.kept.len();
         let mut fed = OBS_LEN;
+        // The scale of the layer's input: 1 for the first layer, whose
+        // weight scales fold the input scales in (see `InputQuant`).
+        let mut s_in = 1.0f32;
         let mut out = heapless::Vec::<DenseLayer<'a>, MAX_LAYERS>::new();
         for (idx, l) in layers.kept.iter().enumerate() {
             let last = idx + 1 == n_layers;
@@ -388,6 +481,16 @@ impl<'a> Blob<'a> {
                     found: l.output.zero_point,
                 });
             }
+            if last {
+                let expected = f64::from(s_in) * f64::from(first_scale);
+                let found = f64::from(l.output.scale);
+                if (found - expected).abs() > MULTIPLIER_TOLERANCE * expected {
+                    return Err(LoadError::OutputScaleMismatch {
+                        found: l.output.scale,
+                        expected: expected as f32,
+                    });
+                }
+            }
             for (channel, (m, s)) in layer.multipliers().zip(layer.shifts()).enumerate() {
                 if !requant_params_valid(m, s) {
                     return Err(if m < 0 || (m != 0 && m < crate::quant::MIN_MULTIPLIER) {
@@ -405,6 +508,23 @@ impl<'a> Blob<'a> {
                     });
                 }
             }
+            for (channel, ((m, sh), sw)) in layer
+                .multipliers()
+                .zip(layer.shifts())
+                .zip(layer.weight_scales())
+                .enumerate()
+            {
+                let expected = f64::from(s_in) * f64::from(sw) / f64::from(layer.output.scale);
+                if let Err(stored) = multiplier_matches(m, sh, expected) {
+                    return Err(LoadError::MultiplierMismatch {
+                        layer: idx,
+                        channel,
+                        stored: stored as f32,
+                        expected: expected as f32,
+                    });
+                }
+            }
+            s_in = layer.output.scale;
             // Cannot fail: `kept` holds at most MAX_LAYERS.
             if out.push(layer).is_err() {
                 return Err(LoadError::TooManyLayers {

@@ -162,21 +162,24 @@ pub enum LoadError {
         /// Length it has, bytes.
         found: usize,
     },
-    /// An input feature's scale is zero, negative or not finite.
+    /// An input feature's scale is not a normal positive number in
+    /// [`crate::blob::MIN_INPUT_SCALE`, `crate::blob::MAX_INPUT_SCALE`]:
+    /// finer, every feature value saturates the int8 grid; coarser, the
+    /// whole feature range rounds to one or two steps.
     BadInputScale {
         /// Feature index.
         feature: usize,
         /// The scale found.
         scale: f32,
     },
-    /// A layer's output scale is zero, negative or not finite.
+    /// A layer's output scale is not a normal positive number.
     BadOutputScale {
         /// Layer index.
         layer: usize,
         /// The scale found.
         scale: f32,
     },
-    /// A weight scale is zero, negative or not finite.
+    /// A weight scale is not a normal positive number.
     BadWeightScale {
         /// Layer index.
         layer: usize,
@@ -190,6 +193,44 @@ pub enum LoadError {
     NonUniformOutputScale {
         /// First channel whose scale differs from channel 0's.
         channel: usize,
+    },
+    /// The last layer's output scale is not its input scale times its
+    /// weight scale, so the Q-values it reports are not the network's.
+    OutputScaleMismatch {
+        /// The scale stored.
+        found: f32,
+        /// Input scale times weight scale.
+        expected: f32,
+    },
+    /// A channel's multiplier and shift do not encode
+    /// `input scale * weight scale / output scale`: the scales and the
+    /// integer arithmetic describe different networks.
+    MultiplierMismatch {
+        /// Layer index.
+        layer: usize,
+        /// Output channel.
+        channel: usize,
+        /// The real multiplier the stored multiplier and shift encode.
+        stored: f32,
+        /// The one the scales give.
+        expected: f32,
+    },
+    /// The export gate's record is impossible (more agreeing states than
+    /// states, or a bar above one).
+    BadGate {
+        /// States compared.
+        states: u32,
+        /// Agreeing states.
+        agreeing: u32,
+        /// The bar, parts per million.
+        min_agreement_ppm: u32,
+    },
+    /// A field of the training envelope is out of its range (a length that
+    /// is not positive and finite, a `[min, max]` out of order, an unknown
+    /// footprint, fewer than two levels).
+    BadEnvelope {
+        /// The field, as named in [`crate::format::Envelope`].
+        field: &'static str,
     },
     /// The last layer's output zero point is not 0.
     OutputZeroPoint {
@@ -265,16 +306,32 @@ impl fmt::Display for LoadError {
                 "layer {layer} {} holds {found} bytes, expected {expected}",
                 field.name()
             ),
-            BadInputScale { feature, scale } => {
-                write!(f, "input feature {feature} scale {scale} is not positive and finite")
-            }
+            BadInputScale { feature, scale } => write!(
+                f,
+                "input feature {feature} scale {scale:e} is outside [{:e}, {}]",
+                crate::blob::MIN_INPUT_SCALE,
+                crate::blob::MAX_INPUT_SCALE
+            ),
             BadOutputScale { layer, scale } => {
-                write!(f, "layer {layer} output scale {scale} is not positive and finite")
+                write!(f, "layer {layer} output scale {scale:e} is not a normal positive number")
             }
             BadWeightScale { layer, channel, scale } => write!(
                 f,
-                "layer {layer} channel {channel} weight scale {scale} is not positive and finite"
+                "layer {layer} channel {channel} weight scale {scale:e} is not a normal positive number"
             ),
+            OutputScaleMismatch { found, expected } => write!(
+                f,
+                "the last layer's output scale {found:e} is not its input times weight scale {expected:e}"
+            ),
+            MultiplierMismatch { layer, channel, stored, expected } => write!(
+                f,
+                "layer {layer} channel {channel} multiplier and shift encode {stored:e}, its scales give {expected:e}"
+            ),
+            BadGate { states, agreeing, min_agreement_ppm } => write!(
+                f,
+                "export gate record is impossible: {agreeing} of {states} states agree, bar {min_agreement_ppm} ppm"
+            ),
+            BadEnvelope { field } => write!(f, "training envelope field `{field}` is out of range"),
             NonUniformOutputScale { channel } => write!(
                 f,
                 "the last layer's channel {channel} has a different weight scale from channel 0"

@@ -26,7 +26,10 @@ use crate::limits::MAX_LAYERS;
 pub const MAGIC: [u8; 4] = *b"TFDQ";
 
 /// The format version this runtime reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+///
+/// Version 2 added the export gate's verdict ([`Gate`]) and the envelope the
+/// network was trained for ([`Envelope`]) to the [`Metadata`].
+pub const FORMAT_VERSION: u16 = 2;
 
 /// Size of the CRC trailer, bytes.
 pub const CRC_LEN: usize = 4;
@@ -154,8 +157,9 @@ pub struct Layer<'a> {
     pub output: QuantParams,
 }
 
-/// Where a blob came from; informative only, never used to decide.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Where a blob came from, how its export went and what it was trained
+/// for; never used to pick a move.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Metadata<'a> {
     /// Scenario the network was trained on.
     pub scenario: &'a str,
@@ -163,6 +167,114 @@ pub struct Metadata<'a> {
     pub training_steps: u64,
     /// Name and version of the tool that wrote the blob.
     pub tool_version: &'a str,
+    /// The export gate's verdict.
+    pub gate: Gate,
+    /// The vehicle and the worlds the network was trained for.
+    pub envelope: Envelope,
+}
+
+/// The export gate: how often the int8 network picks the move the network
+/// as trained picks (among the moves the shield allows), on the calibration
+/// states, against the bar it had to meet.
+///
+/// `tfdqn export` writes no blob below the bar unless given
+/// `--allow-low-agreement`; a blob that failed says so here, so `inspect`
+/// and `eval` can warn about it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Gate {
+    /// Calibration states compared; 0 for a blob no export measured (the
+    /// golden test blob, hand-made test blobs).
+    pub states: u32,
+    /// Of those, the states where both networks agree.
+    pub agreeing: u32,
+    /// The bar, parts per million of `states`.
+    pub min_agreement_ppm: u32,
+}
+
+impl Gate {
+    /// The verdict of a blob no export measured.
+    pub const UNMEASURED: Gate = Gate {
+        states: 0,
+        agreeing: 0,
+        min_agreement_ppm: 0,
+    };
+
+    /// Whether the blob met its bar; `None` when it was never measured.
+    pub fn passed(&self) -> Option<bool> {
+        (self.states > 0).then(|| {
+            u64::from(self.agreeing) * 1_000_000
+                >= u64::from(self.min_agreement_ppm) * u64::from(self.states)
+        })
+    }
+
+    /// The share of agreeing states; `None` when never measured.
+    pub fn agreement(&self) -> Option<f64> {
+        (self.states > 0).then(|| f64::from(self.agreeing) / f64::from(self.states))
+    }
+}
+
+/// Footprint shapes, stored by position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Footprint {
+    /// Axis-aligned square of side `2 z tan(theta)`.
+    Square = 0,
+    /// Disk of diameter `2 z tan(theta)`.
+    Disk = 1,
+}
+
+impl Footprint {
+    /// The shape stored as `byte`, if this runtime knows it.
+    pub fn from_wire(byte: u8) -> Option<Footprint> {
+        match byte {
+            0 => Some(Footprint::Square),
+            1 => Some(Footprint::Disk),
+            _ => None,
+        }
+    }
+}
+
+impl Envelope {
+    /// The paper's vehicle and arenas (its Table I and the `paper-n3` to
+    /// `paper-n7` scenarios): 2 m moves, 8 levels over 5-40 m, a square
+    /// footprint of half-angle 30 degrees, a 100 m arena with 3-7
+    /// buildings, targets at 0.5-1.5 m per tick. The golden blob's.
+    pub const PAPER: Envelope = Envelope {
+        step_m: 2.0,
+        h_min_m: 5.0,
+        h_max_m: 40.0,
+        n_levels: 8,
+        footprint: Footprint::Square as u8,
+        fov_half_angle_deg: 30.0,
+        side_m: [100.0, 100.0],
+        buildings: [3, 7],
+        target_speed: [0.5, 1.5],
+    };
+}
+
+/// What a network was trained for: the vehicle (hard limits: another
+/// vehicle makes its moves mean something else) and the worlds it saw
+/// (soft: outside them it flies untested). Ranges are `[min, max]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    /// Length of one horizontal move, metres.
+    pub step_m: f32,
+    /// Lowest height level, metres.
+    pub h_min_m: f32,
+    /// Highest height level, metres.
+    pub h_max_m: f32,
+    /// Number of height levels (evenly spaced).
+    pub n_levels: u8,
+    /// [`Footprint`] by position.
+    pub footprint: u8,
+    /// Camera half-angle, degrees.
+    pub fov_half_angle_deg: f32,
+    /// Arena sides seen in training, metres.
+    pub side_m: [f32; 2],
+    /// Building counts seen in training.
+    pub buildings: [u16; 2],
+    /// Target speeds seen in training, metres per tick.
+    pub target_speed: [f32; 2],
 }
 
 /// The whole blob before its CRC. `L` is the layer sequence: a slice when

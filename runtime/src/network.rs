@@ -354,7 +354,12 @@ mod tests {
         qnet.layers[0].bias[7] = i32::MIN;
         qnet.layers[1].bias[3] = i32::MIN + 2;
         qnet.layers[2].bias[1] = i32::MAX;
-        let bytes = qnet.to_blob(&BlobMetadata::new("t", 0, "t"));
+        let bytes = qnet.to_blob(&BlobMetadata::new(
+            "t",
+            0,
+            "t",
+            crate::format::Envelope::PAPER,
+        ));
         let blob = Blob::load(&bytes).unwrap();
         assert!(blob.layers().iter().all(|l| !l.bias_headroom));
         for obs in sample_observations(3, 300) {

@@ -2,6 +2,7 @@
 //! against the host reference of its own arithmetic.
 #![cfg(feature = "std")]
 
+use runtime::format::Envelope;
 use runtime::host::{
     argmax_f32, default_blob, quantize, reference, sample_observations, BlobMetadata, FloatNetwork,
     SplitMix64, DEFAULT_SEED,
@@ -15,7 +16,7 @@ fn agreement(
     qnet: &runtime::host::QuantNetwork,
     observations: &[Observation],
 ) -> f64 {
-    let bytes = qnet.to_blob(&BlobMetadata::new("test", 0, "test"));
+    let bytes = qnet.to_blob(&BlobMetadata::new("test", 0, "test", Envelope::PAPER));
     let blob = Blob::load(&bytes).unwrap();
     let mut agree = 0usize;
     for obs in observations {

@@ -171,13 +171,17 @@ fn short_and_foreign_blobs_name_their_fault() {
             found: [b'X', 0, 0, 0]
         })
     );
-    assert_eq!(
-        Blob::load(b"TFDQ\x02rest"),
-        Err(LoadError::UnsupportedVersion {
-            found: 2,
-            supported: 1
-        })
-    );
+    // A version 1 blob (no gate or envelope in its metadata) and a future one.
+    for found in [1u8, 3] {
+        let bytes = [b'T', b'F', b'D', b'Q', found, b'r', b'e', b's', b't'];
+        assert_eq!(
+            Blob::load(&bytes),
+            Err(LoadError::UnsupportedVersion {
+                found: u16::from(found),
+                supported: 2
+            })
+        );
+    }
     let mut flipped = GOLDEN.to_vec();
     let last = flipped.len() - 1;
     flipped[last] ^= 0x80;

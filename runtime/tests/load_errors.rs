@@ -114,17 +114,16 @@ fn swapped_layers_are_shape_mismatches() {
             found: 0,
         },
     );
-    // A duplicated hidden layer chains (64 -> 64) and is a legal network.
-    let raw = RawBlob::parse(GOLDEN).unwrap();
-    let mut layers = raw.body.layers.kept.to_vec();
-    layers.insert(1, layers[1]);
-    let bytes = write_blob(&Body {
-        header: raw.body.header,
-        input: raw.body.input,
-        layers: &layers[..],
-        metadata: raw.body.metadata,
+    // A duplicated hidden layer chains (64 -> 64), but its copy's
+    // multipliers were made for the scale of the layer before the original.
+    let e = refuse(|b| {
+        let hidden = b.layers[1];
+        b.layers.insert(1, hidden);
     });
-    assert_eq!(Blob::load(&bytes).unwrap().layers().len(), 4);
+    assert!(
+        matches!(e, LoadError::MultiplierMismatch { layer: 2, .. }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -237,8 +236,108 @@ fn scale_checks() {
     };
     assert_eq!(
         err.to_string(),
-        "input feature 5 scale NaN is not positive and finite"
+        "input feature 5 scale NaN is outside [5.421011e-20, 4]"
     );
+    // Positive and finite, but subnormal or coarser than the feature range:
+    // they used to load as valid.
+    for bad in [1e-45f32, 1e-30, 3e38, 4.5] {
+        scales[5] = bad;
+        let crafted = f32s(&scales);
+        check(
+            |b| b.input.scales = crafted,
+            LoadError::BadInputScale {
+                feature: 5,
+                scale: bad,
+            },
+        );
+    }
+}
+
+/// Loads the golden blob after `mutate` and returns the refusal.
+fn refuse(mutate: impl FnOnce(&mut Body<'static, Vec<Layer<'static>>>)) -> LoadError {
+    let raw = RawBlob::parse(GOLDEN).unwrap();
+    let mut body = Body {
+        header: raw.body.header,
+        input: raw.body.input,
+        layers: raw.body.layers.kept.to_vec(),
+        metadata: raw.body.metadata,
+    };
+    mutate(&mut body);
+    Blob::load(&write_blob(&Body {
+        header: body.header,
+        input: body.input,
+        layers: &body.layers[..],
+        metadata: body.metadata,
+    }))
+    .expect_err("the crafted blob should be refused")
+}
+
+#[test]
+fn scales_must_agree_with_the_integer_arithmetic() {
+    // All-zero multipliers: every hidden unit would output its zero point.
+    let zeros = leak(vec![0u8; 4 * 64]);
+    let e = refuse(|b| b.layers[0].multipliers = zeros);
+    assert!(
+        matches!(e, LoadError::MultiplierMismatch { layer: 0, channel: 0, stored, expected }
+            if stored == 0.0 && expected > 0.0),
+        "{e}"
+    );
+    // An output scale that contradicts the next layer's multipliers.
+    let e = refuse(|b| b.layers[1].output.scale *= 2.0);
+    assert!(
+        matches!(e, LoadError::MultiplierMismatch { layer: 1, channel: 0, stored, expected }
+            if (stored / expected - 2.0).abs() < 1e-3),
+        "{e}"
+    );
+    // The Q-value scale of the last layer.
+    let e = refuse(|b| b.layers[2].output.scale *= 1.5);
+    assert!(
+        matches!(e, LoadError::OutputScaleMismatch { found, expected }
+            if (found / expected - 1.5).abs() < 1e-3),
+        "{e}"
+    );
+    assert!(e.to_string().contains("input times weight scale"), "{e}");
+}
+
+#[test]
+fn gate_and_envelope_checks() {
+    check(
+        |b| {
+            b.metadata.gate.states = 10;
+            b.metadata.gate.agreeing = 11;
+        },
+        LoadError::BadGate {
+            states: 10,
+            agreeing: 11,
+            min_agreement_ppm: 0,
+        },
+    );
+    check(
+        |b| b.metadata.gate.min_agreement_ppm = 1_000_001,
+        LoadError::BadGate {
+            states: 0,
+            agreeing: 0,
+            min_agreement_ppm: 1_000_001,
+        },
+    );
+    type Mutation = fn(&mut runtime::format::Envelope);
+    let cases: [(Mutation, &str); 9] = [
+        (|e| e.step_m = 0.0, "step_m"),
+        (|e| e.h_min_m = f32::NAN, "h_min_m"),
+        (|e| e.h_max_m = 4.0, "h_max_m"),
+        (|e| e.n_levels = 1, "n_levels"),
+        (|e| e.footprint = 9, "footprint"),
+        (|e| e.fov_half_angle_deg = 90.0, "fov_half_angle_deg"),
+        (|e| e.side_m = [100.0, 50.0], "side_m"),
+        (|e| e.target_speed = [-1.0, 1.0], "target_speed"),
+        (|e| e.buildings = [5, 3], "buildings"),
+    ];
+    for (mutate, field) in cases {
+        check(
+            |b| mutate(&mut b.metadata.envelope),
+            LoadError::BadEnvelope { field },
+        );
+    }
 }
 
 #[test]

@@ -357,7 +357,15 @@ fn bad_input_is_a_clear_error() {
 fn reproduce_quick_writes_the_table() {
     let out = scratch_dir("reproduce-quick").join("table");
     let o = out.display().to_string();
-    let text = tfdqn_ok(&["reproduce", "--budget", "quick", "--out", &o, "--quiet"]);
+    let text = tfdqn_ok(&[
+        "reproduce",
+        "--budget",
+        "quick",
+        "--out",
+        &o,
+        "--quiet",
+        "--allow-low-agreement",
+    ]);
     assert!(text.contains("paper-n3-to-n7"), "{text}");
     let md = std::fs::read_to_string(out.join("table.md")).unwrap();
     for row in [

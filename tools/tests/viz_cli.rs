@@ -355,6 +355,6 @@ fn logs_from_sitl_replay_and_plot() {
             "--out",
             s(&page),
         ],
-        &["cannot read the episode log"],
+        &["the episode log", "absent.json", "No such file"],
     );
 }

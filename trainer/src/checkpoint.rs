@@ -270,7 +270,7 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
 
 /// The `step-*` checkpoint folders under `root`, oldest first (names are
 /// zero-padded step counts, so name order is step order).
-fn step_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
+pub(crate) fn step_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
     let mut steps: Vec<PathBuf> = std::fs::read_dir(root)?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
@@ -291,16 +291,24 @@ fn newest_step(root: &Path) -> Option<PathBuf> {
         .find(|p| p.join("state.json").is_file())
 }
 
-/// Removes the `.tmp-*` folders that an interrupted [`save`] left under
-/// `run_dir/checkpoints/`. Only for the run folder's one writer (the caller
-/// holds its `RunLock`): another writer's temporary folder would go too.
+/// Removes what an interrupted run left half written: the `.tmp-*` folders
+/// of a [`save`] under `run_dir/checkpoints/`, and the temporary files of
+/// [`write_atomic`] there and in `run_dir` (a `latest`, a `metrics.csv`
+/// rewrite). Only for the run folder's one writer (the caller holds its
+/// `RunLock`): another writer's temporaries would go too.
 pub fn remove_stale_temporaries(run_dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(run_dir.join("checkpoints")) else {
-        return;
-    };
-    for e in entries.flatten() {
-        if e.file_name().to_string_lossy().starts_with(".tmp-") {
-            let _ = std::fs::remove_dir_all(e.path());
+    for dir in [run_dir.to_path_buf(), run_dir.join("checkpoints")] {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+            if is_dir && name.starts_with(".tmp-") && dir != run_dir {
+                let _ = std::fs::remove_dir_all(e.path());
+            } else if !is_dir && crate::output_file::is_temporary(&name) {
+                let _ = std::fs::remove_file(e.path());
+            }
         }
     }
 }

@@ -12,6 +12,7 @@
 //! (`Blob::q_values`), the one that flies.
 
 use anyhow::Context as _;
+use runtime::format::{Envelope, Footprint, Gate};
 use runtime::host::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
@@ -57,6 +58,30 @@ pub struct AgreementReport {
     pub blob_bytes: usize,
     /// Whether the agreement meets [`MIN_AGREEMENT`].
     pub passed: bool,
+}
+
+/// The envelope a network trained on `scenario` flies in: its vehicle, and
+/// its arena, building count and target speeds as the soft ranges.
+pub fn envelope(scenario: &Scenario) -> Envelope {
+    let u = &scenario.uav;
+    let buildings = scenario.max_obstacles().min(usize::from(u16::MAX)) as u16;
+    Envelope {
+        step_m: u.step_m as f32,
+        h_min_m: u.h_min_m as f32,
+        h_max_m: u.h_max_m as f32,
+        n_levels: u.n_levels as u8,
+        footprint: match scenario.fov.shape {
+            world::fov::FootprintShape::Square => Footprint::Square,
+            world::fov::FootprintShape::Disk => Footprint::Disk,
+        } as u8,
+        fov_half_angle_deg: scenario.fov.half_angle_rad.to_degrees() as f32,
+        side_m: [scenario.side_m as f32; 2],
+        buildings: [buildings; 2],
+        target_speed: [
+            scenario.target.speed_min as f32,
+            scenario.target.speed_max as f32,
+        ],
+    }
 }
 
 /// Observations of greedy shielded rollouts of `net` on `scenario`, with the
@@ -328,6 +353,8 @@ pub fn export(
     let set = scenario.uav.action_set();
     let qnet = quantize_with_ranges(&float, set, calibration, &ranges)
         .context("cannot quantise the network")?;
+    // Measured on a blob without the verdict, then written again with it:
+    // the metadata never changes a Q-value.
     let bytes = qnet.to_blob(meta);
     let blob = Blob::load(&bytes).context("the exported blob does not load")?;
     let (mut agree, mut agree_all, mut max_err, mut max_q) = (0usize, 0usize, 0.0f64, 0.0f64);
@@ -355,6 +382,12 @@ pub fn export(
         }
     }
     drop(blob);
+    let gate = Gate {
+        states: calibration.len() as u32,
+        agreeing: agree as u32,
+        min_agreement_ppm: (MIN_AGREEMENT * 1e6).round() as u32,
+    };
+    let bytes = qnet.to_blob(&meta.clone().with_gate(gate));
     let agreement = agree as f64 / calibration.len().max(1) as f64;
     let report = AgreementReport {
         states: calibration.len(),
@@ -366,7 +399,7 @@ pub fn export(
         max_q_error: max_err,
         max_abs_q: max_q,
         blob_bytes: bytes.len(),
-        passed: agreement >= MIN_AGREEMENT,
+        passed: gate.passed() == Some(true),
     };
     anyhow::ensure!(
         bytes.len() <= BLOB_BUDGET,
@@ -480,7 +513,7 @@ mod tests {
             &scenario,
             &obs,
             &masks,
-            &BlobMetadata::new("paper-n3", 0, "test"),
+            &BlobMetadata::new("paper-n3", 0, "test", Envelope::PAPER),
         )
         .unwrap();
         assert!(bytes.len() <= BLOB_BUDGET);
@@ -491,7 +524,7 @@ mod tests {
             &scenario,
             &obs,
             &masks[1..],
-            &BlobMetadata::new("x", 0, "t")
+            &BlobMetadata::new("x", 0, "t", Envelope::PAPER)
         )
         .is_err());
     }
@@ -535,7 +568,7 @@ mod tests {
         }
 
         let masks = vec![ActionMask::first(6); obs.len()];
-        let meta = BlobMetadata::new("paper-n3", 0, "test");
+        let meta = BlobMetadata::new("paper-n3", 0, "test", Envelope::PAPER);
         let scenario = Scenario::load("paper-n3").unwrap();
         let (_, rep) = export(&net, &scenario, &obs, &masks, &meta).unwrap();
         assert!(rep.agreement >= 0.99, "{rep:?}");

@@ -49,6 +49,17 @@ fn write_through(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// A temporary file in the same directory (so the rename cannot cross file
 /// systems), synced, then renamed over `path`. The temporary file is removed
 /// on any error (`tempfile` deletes it when dropped unpersisted).
+/// The name of a temporary file [`write_atomic`] writes beside its target
+/// starts with this (a kill before the rename leaves it behind)...
+pub const TEMP_PREFIX: &str = ".tfdqn-";
+/// ...and ends with this.
+pub const TEMP_SUFFIX: &str = ".tmp";
+
+/// Whether `name` is one of [`write_atomic`]'s temporary files.
+pub fn is_temporary(name: &str) -> bool {
+    name.starts_with(TEMP_PREFIX) && name.ends_with(TEMP_SUFFIX)
+}
+
 fn replace(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let dir = path
         .parent()
@@ -58,8 +69,8 @@ fn replace(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         bail!("not a file path");
     }
     let mut tmp = tempfile::Builder::new()
-        .prefix(".tfdqn-")
-        .suffix(".tmp")
+        .prefix(TEMP_PREFIX)
+        .suffix(TEMP_SUFFIX)
         .tempfile_in(dir)?;
     tmp.write_all(bytes)?;
     tmp.as_file().sync_all()?;

@@ -410,15 +410,52 @@ mod tests {
         train(&mut s, &j, &stop, |_, _| {}).unwrap();
         drop(s);
         std::fs::remove_file(j.join("checkpoints/latest")).unwrap();
-        let stale = j.join("checkpoints/.tmp-step-0000009999-1");
-        std::fs::create_dir_all(&stale).unwrap();
+        // What kills at the other steps of a save leave: a checkpoint folder
+        // half written, a `latest` and a `metrics.csv` half replaced (their
+        // temporary files), an old checkpoint half pruned.
+        let stale = [
+            j.join("checkpoints/.tmp-step-0000009999-1"),
+            j.join("checkpoints/.tfdqn-latest1.tmp"),
+            j.join(".tfdqn-metrics2.tmp"),
+        ];
+        std::fs::create_dir_all(&stale[0]).unwrap();
+        std::fs::write(stale[0].join("weights.safetensors"), b"half").unwrap();
+        std::fs::write(&stale[1], b"step-00").unwrap();
+        std::fs::write(&stale[2], b"episode,").unwrap();
+        let oldest = checkpoint::step_dirs(&j.join("checkpoints")).unwrap()[0].clone();
+        std::fs::remove_file(oldest.join("state.json")).unwrap();
         let mut r = prepare(&j, Config::default_preset(), &resume).unwrap();
-        assert!(
-            !stale.exists(),
-            "stale temporary folders are removed on resume"
-        );
+        for s in &stale {
+            assert!(!s.exists(), "{} is removed on resume", s.display());
+        }
         train(&mut r, &j, &resume, |_, _| {}).unwrap();
         assert_eq!(r.online.params, t.online.params, "resumed without latest");
+        assert_eq!(
+            std::fs::read_to_string(j.join("metrics.csv")).unwrap(),
+            std::fs::read_to_string(a.join("metrics.csv")).unwrap()
+        );
+
+        // Killed after a checkpoint's rename, with `latest` still naming the
+        // one before: that one resumes, to the same end.
+        let l = tmp("latest-behind");
+        let mut s = prepare(&l, c.clone(), &stop).unwrap();
+        train(&mut s, &l, &stop, |_, _| {}).unwrap();
+        drop(s);
+        let steps = checkpoint::step_dirs(&l.join("checkpoints")).unwrap();
+        assert!(steps.len() >= 2, "{steps:?}");
+        let behind = steps[steps.len() - 2]
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        std::fs::write(l.join("checkpoints/latest"), format!("{behind}\n")).unwrap();
+        let mut r = prepare(&l, Config::default_preset(), &resume).unwrap();
+        train(&mut r, &l, &resume, |_, _| {}).unwrap();
+        assert_eq!(r.online.params, t.online.params, "resumed from {behind}");
+        assert_eq!(
+            std::fs::read_to_string(l.join("metrics.csv")).unwrap(),
+            std::fs::read_to_string(a.join("metrics.csv")).unwrap()
+        );
 
         // A corrupt checkpoint is an error that names it, and a fresh run never overwrites.
         let ck = checkpoint::resolve(&b).unwrap();
@@ -446,7 +483,7 @@ mod tests {
         let e = format!("{:#}", prepare(&b, cfg(), &Start::default()).unwrap_err());
         assert!(e.contains("already holds a run"), "{e}");
         let _ = std::fs::remove_dir_all(tmp("stopped-1000"));
-        for d in [a, b] {
+        for d in [a, b, k, j, l] {
             let _ = std::fs::remove_dir_all(d);
         }
     }

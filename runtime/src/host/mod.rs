@@ -6,12 +6,14 @@
 //!
 //! ```
 //! use runtime::host::{quantize, sample_observations, BlobMetadata, FloatNetwork};
+//! use runtime::format::Envelope;
 //! use runtime::ActionSet;
 //! // The trainer fills the float layers from its own weights instead.
 //! let net = FloatNetwork::random(&FloatNetwork::default_shape(ActionSet::Paper), 7);
 //! let calibration = sample_observations(1, 500); // or observations from replay
 //! let qnet = quantize(&net, ActionSet::Paper, &calibration).unwrap();
-//! let bytes = qnet.to_blob(&BlobMetadata::new("paper-n3", 100_000, "tfdqn-trainer 0.1.0"));
+//! let meta = BlobMetadata::new("paper-n3", 100_000, "tfdqn-trainer 0.1.0", Envelope::PAPER);
+//! let bytes = qnet.to_blob(&meta);
 //! assert!(runtime::Blob::load(&bytes).is_ok());
 //! ```
 //!
@@ -67,6 +69,7 @@ pub fn default_blob(set: ActionSet, seed: u64) -> (FloatNetwork, QuantNetwork, V
         "random-weights",
         0,
         concat!("tfdqn-runtime ", env!("CARGO_PKG_VERSION")),
+        crate::format::Envelope::PAPER,
     ));
     (net, qnet, bytes)
 }

@@ -13,6 +13,7 @@ use base::input_file::InputFileError;
 
 use crate::blob::Blob;
 use crate::error::LoadError;
+use crate::format::Gate;
 
 /// Largest file [`read_blob_file`] accepts, bytes.
 ///
@@ -116,6 +117,29 @@ impl PolicyBlob {
     pub fn blob(&self) -> &Blob<'static> {
         &self.blob
     }
+
+    /// A loud warning if the blob failed its export gate (it was written
+    /// with `--allow-low-agreement`); `None` if it passed or was never
+    /// measured.
+    pub fn gate_warning(&self) -> Option<String> {
+        gate_warning(&self.name, &self.blob.metadata().gate)
+    }
+}
+
+/// The warning for a blob called `name` whose export gate says `gate`:
+/// `Some` only when it was measured and failed.
+pub fn gate_warning(name: &str, gate: &Gate) -> Option<String> {
+    if gate.passed() != Some(false) {
+        return None;
+    }
+    Some(format!(
+        "!!! {name} FAILED its export gate: its int8 network picks the trained network's move on \
+         {:.2} % of {} calibration states, below the {:.0} % bar; it was written with \
+         --allow-low-agreement and may not fly as it trained !!!",
+        100.0 * gate.agreement().unwrap_or(0.0),
+        gate.states,
+        f64::from(gate.min_agreement_ppm) / 1e4
+    ))
 }
 
 #[cfg(test)]

@@ -1,13 +1,13 @@
 //! The blob writer: [`QuantNetwork::to_blob`] for the builder's networks,
 //! [`write_blob`] for any body, valid or not.
 
-use crate::format::{self, Body, Header, InputQuant, Metadata, CRC32};
+use crate::format::{self, Body, Envelope, Gate, Header, InputQuant, Metadata, CRC32};
 use crate::observation::{OBS_LEN, OBS_SPEC_ID};
 
 use super::QuantNetwork;
 
-/// Provenance written into a blob.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// What a blob says about itself, written into its [`Metadata`].
+#[derive(Clone, Debug, PartialEq)]
 pub struct BlobMetadata {
     /// Scenario the network was trained on.
     pub scenario: String,
@@ -15,16 +15,32 @@ pub struct BlobMetadata {
     pub training_steps: u64,
     /// Name and version of the writing tool.
     pub tool_version: String,
+    /// The export gate's verdict ([`Gate::UNMEASURED`] until an export sets it).
+    pub gate: Gate,
+    /// The vehicle and worlds it was trained for.
+    pub envelope: Envelope,
 }
 
 impl BlobMetadata {
-    /// Metadata from its three fields.
-    pub fn new(scenario: &str, training_steps: u64, tool_version: &str) -> BlobMetadata {
+    /// Metadata of a blob no export gate measured.
+    pub fn new(
+        scenario: &str,
+        training_steps: u64,
+        tool_version: &str,
+        envelope: Envelope,
+    ) -> BlobMetadata {
         BlobMetadata {
             scenario: scenario.to_owned(),
             training_steps,
             tool_version: tool_version.to_owned(),
+            gate: Gate::UNMEASURED,
+            envelope,
         }
+    }
+
+    /// The same with the export gate's verdict.
+    pub fn with_gate(self, gate: Gate) -> BlobMetadata {
+        BlobMetadata { gate, ..self }
     }
 }
 
@@ -111,6 +127,8 @@ impl QuantNetwork {
                 scenario: &meta.scenario,
                 training_steps: meta.training_steps,
                 tool_version: &meta.tool_version,
+                gate: meta.gate,
+                envelope: meta.envelope,
             },
         })
     }

@@ -86,8 +86,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
     let path = std::path::Path::new(shipped);
     let (blob, policy) = if path.exists() {
-        let blob = runtime::PolicyBlob::read(path)
-            .with_context(|| format!("cannot load policy {shipped}"))?;
+        let blob = crate::policies::read_blob(shipped)?;
         (blob, shipped.to_owned())
     } else {
         let scenario = world::Scenario::load(&args.scenario)?;

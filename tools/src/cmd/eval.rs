@@ -48,6 +48,8 @@ pub struct Evaluation {
     /// Whether a blob flew with the runtime's lost-target sweep; `None` for
     /// the baselines, which have no such switch.
     pub sweep: Option<bool>,
+    /// A blob's export gate as recorded in it; `None` for the baselines.
+    pub export_gate: Option<runtime::format::Gate>,
 }
 
 /// Evaluate a policy argument on a scenario argument.
@@ -72,7 +74,16 @@ pub fn evaluate_with(
 ) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(scenario_arg)?;
-    let mut policy = policies::from_arg_with(policy_arg, &scenario, seed, sweep)?;
+    let (mut policy, export_gate) = if policies::is_blob(policy_arg) {
+        let blob = policies::read_blob(policy_arg)?;
+        let gate = blob.blob().metadata().gate;
+        (policies::blob_policy(&blob, &scenario, sweep)?, Some(gate))
+    } else {
+        (
+            policies::from_arg_with(policy_arg, &scenario, seed, sweep)?,
+            None,
+        )
+    };
     let mut world = World::new(scenario.clone());
     let bar = output::progress(
         episodes,
@@ -89,6 +100,7 @@ pub fn evaluate_with(
         episodes: eps,
         seed,
         sweep: policies::is_blob(policy_arg).then_some(sweep),
+        export_gate,
     })
 }
 
@@ -108,6 +120,12 @@ impl Evaluation {
             "episodes": s.episodes,
             "seed": self.seed,
             "sweep": self.sweep,
+            "export_gate": self.export_gate.map(|g| json!({
+                "states": g.states,
+                "agreement": g.agreement(),
+                "min_agreement": f64::from(g.min_agreement_ppm) / 1e6,
+                "passed": g.passed(),
+            })),
             "t_max": self.scenario.t_max,
             "avg_distance": s.avg_distance_m.mean,
             "avg_visible_steps": s.visible_steps.mean,

@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use runtime::format::{Activation, LayerKind};
+use runtime::format::{Activation, Footprint, LayerKind};
 use runtime::{ActionSet, Blob, RawBlob, OBS_LEN, OBS_SPEC_ID};
 use serde_json::json;
 
@@ -94,6 +94,22 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
             })
         })
         .collect();
+    let e = b.metadata.envelope;
+    let envelope = json!({
+        "step_m": e.step_m,
+        "h_min_m": e.h_min_m,
+        "h_max_m": e.h_max_m,
+        "n_levels": e.n_levels,
+        "footprint": match Footprint::from_wire(e.footprint) {
+            Some(Footprint::Square) => "square".to_string(),
+            Some(Footprint::Disk) => "disk".to_string(),
+            None => format!("unknown({})", e.footprint),
+        },
+        "fov_half_angle_deg": e.fov_half_angle_deg,
+        "side_m": e.side_m,
+        "buildings": e.buildings,
+        "target_speed": e.target_speed,
+    });
     let h = b.header;
     json!({
         "file_bytes": file_bytes,
@@ -108,6 +124,14 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
             "training_steps": b.metadata.training_steps,
             "tool_version": b.metadata.tool_version,
         },
+        "export_gate": {
+            "states": b.metadata.gate.states,
+            "agreeing": b.metadata.gate.agreeing,
+            "agreement": b.metadata.gate.agreement(),
+            "min_agreement": f64::from(b.metadata.gate.min_agreement_ppm) / 1e6,
+            "passed": b.metadata.gate.passed(),
+        },
+        "envelope": envelope,
         "input": {
             "features": scales.len(),
             "scale_range": range(&scales),
@@ -124,6 +148,21 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
         },
         "trailing_bytes": raw.trailing,
     })
+}
+
+/// A JSON number as Rust prints it (`2`, not `2.0`).
+fn num(v: &serde_json::Value) -> String {
+    v.as_f64()
+        .map_or_else(|| "?".to_string(), |x| x.to_string())
+}
+
+/// `a` for `[a, a]`, `a-b` for `[a, b]`.
+fn span(r: &serde_json::Value) -> String {
+    if r[0] == r[1] {
+        num(&r[0])
+    } else {
+        format!("{}-{}", num(&r[0]), num(&r[1]))
+    }
 }
 
 fn print_text(path: &str, v: &serde_json::Value, verdict: &str) -> anyhow::Result<()> {
@@ -159,6 +198,35 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) -> anyhow::Resul
         m["scenario"],
         m["training_steps"],
         m["tool_version"]
+    )?;
+    let g = &v["export_gate"];
+    match (g["passed"].as_bool(), g["agreement"].as_f64()) {
+        (Some(passed), Some(agreement)) => crate::outln!(
+            "export gate: {} ({:.2} % agreement on {} calibration states, bar {:.0} %)",
+            if passed {
+                "passed"
+            } else {
+                "FAILED (written with --allow-low-agreement)"
+            },
+            100.0 * agreement,
+            g["states"],
+            100.0 * g["min_agreement"].as_f64().unwrap_or(f64::NAN)
+        )?,
+        _ => crate::outln!("export gate: not measured (no export wrote this blob)")?,
+    }
+    let e = &v["envelope"];
+    crate::outln!(
+        "envelope: {} m moves, {} levels {}-{} m, {} footprint at {} deg; \
+         trained on arenas {} m, {} buildings, targets at {} m/tick",
+        num(&e["step_m"]),
+        e["n_levels"],
+        num(&e["h_min_m"]),
+        num(&e["h_max_m"]),
+        e["footprint"].as_str().unwrap_or("?"),
+        num(&e["fov_half_angle_deg"]),
+        span(&e["side_m"]),
+        span(&e["buildings"]),
+        span(&e["target_speed"])
     )?;
     let pair = |r: &serde_json::Value, prec: usize| match (r[0].as_f64(), r[1].as_f64()) {
         (Some(lo), Some(hi)) => format!("{lo:.prec$}..{hi:.prec$}"),
@@ -225,7 +293,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     v["error"] = json!(verdict.as_ref().err().map(ToString::to_string));
     v["runtime_obs_len"] = json!(OBS_LEN);
     let verdict_text = match &verdict {
-        Ok(_) => "valid: the runtime loads this blob".to_string(),
+        Ok(blob) => match runtime::host::policy_blob::gate_warning(&path, &blob.metadata().gate) {
+            Some(warning) => {
+                eprintln!("{warning}");
+                "valid, but it FAILED its export gate: the runtime loads this blob".to_string()
+            }
+            None => "valid: the runtime loads this blob".to_string(),
+        },
         Err(e) => format!("refused: {e}"),
     };
     match args.json.as_deref() {

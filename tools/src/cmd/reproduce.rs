@@ -39,6 +39,12 @@ pub struct Args {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Write and evaluate blobs that fail the int8 export gate (each is
+    /// marked in its metadata, and `eval` warns about it); without it a row
+    /// whose export fails stops the reproduction. The `quick` budget's
+    /// small runs usually need it.
+    #[arg(long)]
+    pub allow_low_agreement: bool,
 }
 
 /// One row of Table II.
@@ -154,7 +160,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             seed: Some(a.seed),
             steps: Some(steps),
             set: sets,
-            allow_low_agreement: true,
+            allow_low_agreement: a.allow_low_agreement,
             quiet: a.quiet,
             ..train::Args::default()
         };

@@ -6,7 +6,6 @@
 //! link statistics.
 
 use std::net::{SocketAddr, UdpSocket};
-use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -225,7 +224,7 @@ fn read_policy(path: &str) -> anyhow::Result<PolicyBlob> {
         crate::policies::is_blob(path),
         "--policy must be a .tfdqn blob (SITL flies the runtime), got `{path}`"
     );
-    PolicyBlob::read(Path::new(path)).with_context(|| format!("cannot load policy {path}"))
+    crate::policies::read_blob(path)
 }
 
 fn episode_line(k: usize, m: &EpisodeMetrics) -> String {
@@ -293,8 +292,10 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         policy: "sitl firmware".into(),
         episodes: report.episodes,
         seed: a.seed,
-        // The firmware is another process: whether it sweeps is its own affair.
+        // The firmware is another process: whether it sweeps, and what it
+        // flies, are its own affair.
         sweep: None,
+        export_gate: None,
     };
     crate::out!("{}", e.table())?;
     crate::outln!("{}", vehicle_stats_line(&report.counters))?;
@@ -368,6 +369,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         episodes: report.episodes.clone(),
         seed: a.seed,
         sweep: Some(cfg.firmware.sweep),
+        export_gate: Some(cfg.blob.blob().metadata().gate),
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);

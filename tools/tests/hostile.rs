@@ -1,0 +1,268 @@
+//! The hostile-input suite: what a careless or malicious user can hand the
+//! CLI (special files for inputs and outputs, huge counts, crafted blobs
+//! with valid CRCs, impossible scenarios) is a clear error and a non-zero
+//! exit, or works, and never a panic, a hang or a replaced special file.
+//!
+//! Scenario validation has its own cases in `world/tests/world.rs`, blob
+//! loading one case per `LoadError` in `runtime/tests/load_errors.rs`, and
+//! interrupted runs theirs in `trainer/src/run.rs` (`resume_is_exact`) and
+//! `tools/tests/train.rs`; this file drives the binary end to end.
+
+mod common;
+
+use std::os::unix::fs::FileTypeExt as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{check_err, repo_path, scratch_dir, tfdqn_ok, TFDQN};
+use runtime::format::{Body, Layer};
+use runtime::host::write_blob;
+use runtime::RawBlob;
+
+fn mkfifo(path: &Path) {
+    let made = Command::new("mkfifo").arg(path).status().unwrap();
+    assert!(made.success(), "mkfifo {}", path.display());
+}
+
+/// Runs `tfdqn args`, failing the test if it is still running after
+/// `limit` (it is killed first): a hang is a failure, not a stuck suite.
+fn run_with_deadline(args: &[&str], limit: Duration) -> std::process::Output {
+    let mut child = Command::new(TFDQN)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("tfdqn {args:?} still running after {limit:?}: it hangs");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn special_files_as_inputs_are_refused_without_hanging() {
+    let dir = scratch_dir("hostile-inputs");
+    let fifo = dir.join("input.fifo");
+    mkfifo(&fifo);
+    // The same FIFO under each name an input can have; opening one for
+    // reading would wait for a writer forever.
+    let named = |name: &str| {
+        let link = dir.join(name);
+        std::os::unix::fs::symlink(&fifo, &link).unwrap();
+        link.display().to_string()
+    };
+    let (toml, blob, config, log) = (
+        named("scenario.toml"),
+        named("policy.tfdqn"),
+        named("config.toml"),
+        named("episode.json"),
+    );
+    let out = dir.join("run").display().to_string();
+    let html = dir.join("page.html").display().to_string();
+    let cases: [Vec<&str>; 5] = [
+        vec!["eval", "--scenario", &toml, "--policy", "greedy"],
+        vec!["eval", "--scenario", "paper-n3", "--policy", &blob],
+        vec!["inspect", &blob],
+        vec![
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &out,
+            "--config",
+            &config,
+        ],
+        vec!["replay", "--log", &log, "--out", &html],
+    ];
+    for args in &cases {
+        let result = run_with_deadline(args, Duration::from_secs(30));
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(1), "tfdqn {args:?}: {err}");
+        assert!(err.contains("not a regular file"), "tfdqn {args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    assert!(!Path::new(&out).exists(), "a refused run leaves no folder");
+}
+
+#[test]
+fn outputs_onto_special_files_write_through_and_leave_them_alone() {
+    let dir = scratch_dir("hostile-outputs");
+    // A symlink to /dev/null: the JSON goes to the device, and neither the
+    // link nor the device is replaced by a regular file (a rename would
+    // replace the link; following it and renaming would replace /dev/null).
+    let null_link = dir.join("null.json");
+    std::os::unix::fs::symlink("/dev/null", &null_link).unwrap();
+    let target = null_link.display().to_string();
+    tfdqn_ok(&[
+        "eval",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "1",
+        "--quiet",
+        "--json",
+        &target,
+    ]);
+    let link = std::fs::symlink_metadata(&null_link).unwrap().file_type();
+    assert!(link.is_symlink(), "the link was replaced: {link:?}");
+    let null = std::fs::metadata("/dev/null").unwrap().file_type();
+    assert!(null.is_char_device(), "/dev/null is no longer a device");
+    // An output that is a folder, or a dangling symlink into a missing one,
+    // is an error naming it.
+    let folder = dir.join("folder.json");
+    std::fs::create_dir_all(&folder).unwrap();
+    let dangling = dir.join("dangling.json");
+    std::os::unix::fs::symlink(dir.join("missing/x.json"), &dangling).unwrap();
+    for (path, name) in [(&folder, "folder.json"), (&dangling, "dangling.json")] {
+        let p = path.display().to_string();
+        check_err(
+            &[
+                "eval",
+                "--scenario",
+                "paper-n3",
+                "--policy",
+                "greedy",
+                "--episodes",
+                "1",
+                "--quiet",
+                "--json",
+                &p,
+            ],
+            &[name],
+        );
+    }
+    assert!(std::fs::metadata(&folder).unwrap().is_dir());
+}
+
+#[test]
+fn counts_past_their_limits_are_refused_before_any_work() {
+    let dir = scratch_dir("hostile-counts");
+    let out = dir.join("run").display().to_string();
+    let train = |extra: &[&str], expected: &[&str]| {
+        let mut args = vec!["train", "--scenario", "paper-n3", "--out", &out, "--quiet"];
+        args.extend_from_slice(extra);
+        check_err(&args, expected);
+        assert!(!Path::new(&out).exists(), "{extra:?} left a run folder");
+    };
+    train(
+        &["--set", "calibration_states=1000000000000"],
+        &["calibration_states", "1..=100000"],
+    );
+    train(
+        &["--set", "eval_episodes=0"],
+        &["eval_episodes", "1..=1000000"],
+    );
+    train(
+        &["--set", "total_steps=100000000000"],
+        &["total_steps", "1..=10000000000"],
+    );
+    train(&["--steps", "0"], &["--steps", "not in 1..=10000000000"]);
+    let run = repo_path("policies").display().to_string();
+    let blob = dir.join("x.tfdqn").display().to_string();
+    check_err(
+        &["export", &run, "--out", &blob, "--calibration-states", "0"],
+        &["--calibration-states", "not in 1..=100000"],
+    );
+    check_err(
+        &["bench", "world", "--steps", "99999999999999"],
+        &["--steps", "not in 1..=10000000000"],
+    );
+}
+
+/// The shipped paper-n3 blob rewritten by `mutate`, with a valid CRC.
+fn crafted(dir: &Path, name: &str, mutate: impl FnOnce(&mut Body<'_, Vec<Layer<'_>>>)) -> PathBuf {
+    let bytes = std::fs::read(repo_path("policies/paper-n3.tfdqn")).unwrap();
+    let raw = RawBlob::parse(&bytes).unwrap();
+    let mut body = Body {
+        header: raw.body.header,
+        input: raw.body.input,
+        layers: raw.body.layers.kept.to_vec(),
+        metadata: raw.body.metadata,
+    };
+    mutate(&mut body);
+    let out = write_blob(&Body {
+        header: body.header,
+        input: body.input,
+        layers: &body.layers[..],
+        metadata: body.metadata,
+    });
+    let path = dir.join(name);
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+#[test]
+fn a_blob_that_failed_its_export_gate_is_flown_with_a_loud_warning() {
+    let dir = scratch_dir("hostile-gate");
+    let low = crafted(&dir, "low.tfdqn", |b| {
+        b.metadata.gate.agreeing = b.metadata.gate.states * 9 / 10;
+    });
+    let low = low.display().to_string();
+    let out = Command::new(TFDQN)
+        .args(["eval", "--scenario", "paper-n3", "--policy", &low])
+        .args(["--episodes", "1", "--quiet", "--json", "-"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("low.tfdqn FAILED its export gate"), "{err}");
+    assert!(err.contains("90.00 % of 2000"), "{err}");
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["export_gate"]["passed"], false);
+    assert_eq!(json["export_gate"]["agreement"], 0.9);
+    let text = tfdqn_ok(&["inspect", &low]);
+    assert!(text.contains("export gate: FAILED"), "{text}");
+    // The shipped blob passed, and says so.
+    let shipped = repo_path("policies/paper-n3.tfdqn").display().to_string();
+    let text = tfdqn_ok(&["inspect", &shipped]);
+    assert!(text.contains("export gate: passed (99.65 %"), "{text}");
+    assert!(
+        text.contains("envelope: 2 m moves, 8 levels 5-40 m"),
+        "{text}"
+    );
+}
+
+#[test]
+fn crafted_blobs_with_valid_crcs_are_refused_by_name() {
+    let dir = scratch_dir("hostile-blobs");
+    let tiny_scale = crafted(&dir, "tiny-scale.tfdqn", |b| {
+        let mut scales = b.input.scales.to_vec();
+        scales[..4].copy_from_slice(&1e-45f32.to_le_bytes());
+        b.input.scales = Box::leak(scales.into_boxed_slice());
+    });
+    let zero_mults = crafted(&dir, "zero-mults.tfdqn", |b| {
+        let zeros = vec![0u8; b.layers[0].multipliers.len()];
+        b.layers[0].multipliers = Box::leak(zeros.into_boxed_slice());
+    });
+    let bad_envelope = crafted(&dir, "envelope.tfdqn", |b| {
+        b.metadata.envelope.step_m = f32::INFINITY;
+    });
+    for (path, words) in [
+        (&tiny_scale, &["input feature 0 scale 1e-45"][..]),
+        (
+            &zero_mults,
+            &["layer 0 channel 0 multiplier and shift encode 0e0"][..],
+        ),
+        (&bad_envelope, &["envelope field `step_m`"][..]),
+    ] {
+        let p = path.display().to_string();
+        let name = path.file_name().unwrap().to_str().unwrap();
+        let mut expected = vec![name];
+        expected.extend_from_slice(words);
+        check_err(
+            &["eval", "--scenario", "paper-n3", "--policy", &p, "--quiet"],
+            &expected,
+        );
+        check_err(&["inspect", &p], &expected);
+    }
+}
