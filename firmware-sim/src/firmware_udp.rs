@@ -50,7 +50,11 @@ pub fn fly(
             let _ = socket.send(out);
         }
     };
-    while !stop.load(Ordering::Relaxed) && !fw.finished() && start.elapsed() < wall_limit {
+    while !stop.load(Ordering::Relaxed)
+        && !fw.finished()
+        && fw.phase() != Phase::WrongVehicle
+        && start.elapsed() < wall_limit
+    {
         let now_ms = start.elapsed().as_millis() as u64;
         out.clear();
         fw.poll(now_ms, &mut out);
@@ -72,6 +76,12 @@ pub fn fly(
                 ) => {}
             Err(e) => return Err(e.into()),
         }
+    }
+    if let Some(m) = fw.envelope_mismatch() {
+        anyhow::bail!(
+            "the vehicle is not the one the policy was trained for ({m}); the firmware did not arm it \
+             (--force flies it anyway)"
+        );
     }
     Ok(FirmwareReport {
         counters: *fw.counters(),

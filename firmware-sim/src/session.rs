@@ -113,7 +113,13 @@ pub fn run_with(
             .name("firmware".into())
             .spawn_scoped(s, move || {
                 let bind: SocketAddr = ([127, 0, 0, 1], 0).into();
-                fly(blob, bind, firmware_target, fw_cfg, &fw_stop, limit)
+                let flown = fly(blob, bind, firmware_target, fw_cfg, &fw_stop, limit);
+                // A firmware that gave up (a vehicle it must not fly) ends
+                // the session instead of leaving the vehicle waiting.
+                if flown.is_err() {
+                    fw_stop.store(true, Ordering::Relaxed);
+                }
+                flown
             })
             .map_err(anyhow::Error::from);
         let v = serve(
@@ -134,8 +140,9 @@ pub fn run_with(
         (v, f)
     });
     let proxy = proxy.map(FaultProxy::finish);
-    let vehicle = vehicle_result?;
+    // The firmware's error first: the vehicle's is then only that it was stopped.
     let firmware = firmware_result?;
+    let vehicle = vehicle_result?;
     Ok(SitlReport {
         episodes: vehicle.episodes,
         vehicle: vehicle.counters,

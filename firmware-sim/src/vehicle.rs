@@ -651,13 +651,23 @@ impl Vehicle {
                     }
                 }
             }
-            MavMessage::NAMED_VALUE_INT(v) if v.name.to_str() == Ok(wire::SHIELD_VALUE_NAME) => {
-                self.shield_reported.shield_interventions = u64::try_from(v.value).unwrap_or(0);
-            }
-            MavMessage::NAMED_VALUE_INT(v)
-                if v.name.to_str() == Ok(wire::SHIELD_BLOCKS_VALUE_NAME) =>
-            {
-                self.shield_reported.shield_collision_blocks = u64::try_from(v.value).unwrap_or(0);
+            MavMessage::NAMED_VALUE_INT(v) => {
+                let count = u64::try_from(v.value).unwrap_or(0);
+                let r = &mut self.shield_reported;
+                match v.name.to_str() {
+                    Ok(wire::SHIELD_VALUE_NAME) => r.shield_interventions = count,
+                    Ok(wire::SHIELD_BLOCKS_VALUE_NAME) => r.shield_collision_blocks = count,
+                    Ok(wire::SHIELD_MOVING_VALUE_NAME) => r.shield_moving_blocks = count,
+                    Ok(wire::SHIELD_ALTITUDE_VALUE_NAME) => r.shield_altitude_masks = count,
+                    Ok(wire::SHIELD_FORCED_VALUE_NAME) => r.shield_forced = count,
+                    _ => {
+                        self.counters.rx.ignored += 1;
+                        return;
+                    }
+                }
+                r.shield_static_blocks = r
+                    .shield_collision_blocks
+                    .saturating_sub(r.shield_moving_blocks);
             }
             MavMessage::HEARTBEAT(_) | MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,

@@ -18,7 +18,11 @@ fn check(scenario: &str, episodes: u64, seed: u64) {
     let expected = evaluate(&mut world, &mut policy, episodes, seed, |_| {});
 
     let seeds = (0..episodes).map(|k| eval_episode_seed(seed, k)).collect();
-    let report = session::run(SitlConfig::lockstep(scenario, blob, seeds)).unwrap();
+    let mut cfg = SitlConfig::lockstep(scenario, blob, seeds);
+    // The random-weights blob carries the paper's envelope; urban-hard's
+    // vehicle climbs higher, over more levels.
+    cfg.firmware.force_envelope = true;
+    let report = session::run(cfg).unwrap();
     assert_eq!(report.episodes.len(), expected.len());
     for (k, (got, want)) in report.episodes.iter().zip(&expected).enumerate() {
         assert_eq!(got, want, "episode {k}");
@@ -47,4 +51,25 @@ fn lockstep_matches_eval_with_moving_buildings() {
 #[test]
 fn lockstep_matches_eval_on_random_layouts() {
     check("random-n5", 3, 17);
+}
+
+/// The firmware reads the vehicle's `TRK_*` parameters and refuses to arm a
+/// vehicle the blob was not trained for, naming the field, instead of flying
+/// it or leaving the session waiting.
+#[test]
+fn the_firmware_refuses_a_vehicle_outside_the_blobs_envelope() {
+    let scenario = Scenario::load("urban-hard").unwrap();
+    let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+    let blob = PolicyBlob::from_vec("random.tfdqn", bytes).unwrap();
+    let start = std::time::Instant::now();
+    let e = session::run(SitlConfig::lockstep(scenario, blob, vec![1])).unwrap_err();
+    let text = format!("{e:#}");
+    assert!(
+        text.contains("h_max_m: the blob was trained for 40, the vehicle has 50"),
+        "{text}"
+    );
+    assert!(
+        start.elapsed() < std::time::Duration::from_secs(20),
+        "it waited"
+    );
 }

@@ -30,7 +30,7 @@ instructions() { # mode count -> total instructions (Ir)
     grep -E '^(summary|totals):' "$out/cg.$1.$2" | head -1 | awk '{print $2}'
 }
 macs="$("$bin" infer 1 | sed -E 's/.*macs=([0-9]+).*/\1/')"
-for mode in infer step; do
+for mode in infer step shield crowded; do
     base="$(instructions "$mode" 0)"
     full="$(instructions "$mode" "$n")"
     awk -v b="$base" -v f="$full" -v n="$n" -v m="$macs" -v mode="$mode" 'BEGIN {

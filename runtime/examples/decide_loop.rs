@@ -1,12 +1,15 @@
 //! A fixed amount of decision work for `runtime/bench/callgrind.sh`:
-//! `decide_loop MODE N` runs N forward passes (`infer`) or N whole ticks
-//! (`step`) of the default network, or only the setup (`N = 0`), so the
-//! script can subtract the setup and divide by N.
+//! `decide_loop MODE N` runs N forward passes (`infer`), N whole ticks
+//! (`step`) of the default network, N shield judgements of the shield's
+//! worst case (`shield`: 16 obstacles, half moving, all near) or N whole
+//! ticks of it (`crowded`), or only the setup (`N = 0`), so the script can
+//! subtract the setup and divide by N.
 
 use std::hint::black_box;
 
-use runtime::host::{default_blob, sample_perceptions, DEFAULT_SEED};
-use runtime::{ActionSet, Agent, Blob};
+use runtime::host::{crowded_perceptions, default_blob, sample_perceptions, DEFAULT_SEED};
+use runtime::motion::ObstacleMotion;
+use runtime::{ActionMask, ActionSet, Agent, Blob};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -32,7 +35,28 @@ fn main() {
                     .index();
             }
         }
-        other => panic!("unknown mode {other}: use infer or step"),
+        "shield" => {
+            let crowded = crowded_perceptions(0x5e1d_u64, 256);
+            let mut motion = ObstacleMotion::new();
+            let moves = ActionMask::of_set(ActionSet::Paper);
+            for i in 0..n {
+                let p = &crowded[i % crowded.len()];
+                motion.update(p);
+                let v = runtime::shield::assess(black_box(p), &motion, moves);
+                sink += usize::from(v.safe.bits());
+            }
+        }
+        "crowded" => {
+            let crowded = crowded_perceptions(0x5e1d_u64, 256);
+            let mut agent = Agent::new(blob.clone());
+            for i in 0..n {
+                sink += agent
+                    .step(black_box(&crowded[i % crowded.len()]))
+                    .action
+                    .index();
+            }
+        }
+        other => panic!("unknown mode {other}: use infer, step, shield or crowded"),
     }
     println!("{mode} {n} macs={} sink={sink}", blob.macs());
 }

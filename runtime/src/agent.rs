@@ -95,6 +95,11 @@ impl<'a> Agent<'a> {
         self.pilot.shield_collision_blocks()
     }
 
+    /// See [`Pilot::shield_counters`].
+    pub fn shield_counters(&self) -> crate::pilot::ShieldCounters {
+        self.pilot.shield_counters()
+    }
+
     /// Forgets the episode: tracker, sweep and counters.
     pub fn reset(&mut self) {
         self.pilot.reset();
@@ -105,9 +110,7 @@ impl<'a> Agent<'a> {
     pub fn step(&mut self, p: &Perception) -> Decision {
         let prepared = self.pilot.prepare(p);
         let q = self.blob.q_values(&prepared.obs);
-        let choice = self
-            .pilot
-            .finish(p, &prepared, |mask| q.best_action_in(mask));
+        let choice = self.pilot.finish(&prepared, |mask| q.best_action_in(mask));
         Decision {
             action: choice.action,
             greedy: choice.greedy,

@@ -21,6 +21,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::limits::MAX_LAYERS;
+use crate::perception::VehicleSpec;
 
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"TFDQ";
@@ -250,6 +251,61 @@ impl Envelope {
         buildings: [3, 7],
         target_speed: [0.5, 1.5],
     };
+}
+
+/// A vehicle that is not the one a network was trained for: the first
+/// field of [`Envelope`] that differs, with both values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvelopeMismatch {
+    /// The field, as named in [`Envelope`].
+    pub field: &'static str,
+    /// Its value in the blob.
+    pub trained: f32,
+    /// The vehicle's.
+    pub vehicle: f32,
+}
+
+impl core::fmt::Display for EnvelopeMismatch {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "{}: the blob was trained for {}, the vehicle has {}",
+            self.field, self.trained, self.vehicle
+        )
+    }
+}
+
+impl Envelope {
+    /// The first hard field (move length, height range, number of levels,
+    /// camera angle) where `vehicle` differs from the envelope, to f32
+    /// precision. The footprint shape is not part of a [`VehicleSpec`]; the
+    /// host tools check it against the scenario.
+    pub fn check_vehicle(&self, vehicle: &VehicleSpec) -> Result<(), EnvelopeMismatch> {
+        let fov_deg = vehicle.fov_half_angle_rad * (180.0 / core::f32::consts::PI);
+        let fields = [
+            ("step_m", self.step_m, vehicle.step_m),
+            ("h_min_m", self.h_min_m, vehicle.h_min_m),
+            ("h_max_m", self.h_max_m, vehicle.h_max_m),
+            (
+                "n_levels",
+                f32::from(self.n_levels),
+                f32::from(vehicle.n_levels),
+            ),
+            ("fov_half_angle_deg", self.fov_half_angle_deg, fov_deg),
+        ];
+        for (field, trained, vehicle) in fields {
+            // Also false for NaN: a vehicle that sent a broken value differs.
+            let same = (trained - vehicle).abs() <= 1e-4 * trained.abs().max(1.0);
+            if !same {
+                return Err(EnvelopeMismatch {
+                    field,
+                    trained,
+                    vehicle,
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// What a network was trained for: the vehicle (hard limits: another

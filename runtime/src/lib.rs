@@ -84,6 +84,7 @@ pub mod blob;
 pub mod error;
 pub mod format;
 pub mod limits;
+pub mod motion;
 pub mod network;
 pub mod observation;
 pub mod perception;

@@ -24,9 +24,10 @@ pub const MAX_OBSTACLES: usize = 16;
 pub const K_NEAREST: usize = 4;
 
 /// Most MAVLink frames one call of the firmware link can emit: a heartbeat,
-/// a request or command, a shield report and a setpoint, with room to spare.
+/// a request or command, the shield's five counters and a setpoint, with
+/// room to spare.
 #[cfg(feature = "mavlink")]
-pub const MAX_FRAMES_PER_CALL: usize = 8;
+pub const MAX_FRAMES_PER_CALL: usize = 12;
 
 /// Bytes of one outgoing datagram of the firmware link (`link::Outbox`):
 /// [`MAX_FRAMES_PER_CALL`] frames of the longest MAVLink 2 frame.

@@ -14,9 +14,10 @@
 //! observations, masks and sweep it flies with, by construction.
 
 use crate::action::{Action, ActionMask, ActionSet};
+use crate::motion::ObstacleMotion;
 use crate::observation::{encode, Observation};
 use crate::perception::Perception;
-use crate::shield::{hazard, safe_actions, Hazard};
+use crate::shield::{assess, Hazard};
 use crate::sweep::Sweep;
 use crate::tracker::Tracker;
 
@@ -32,10 +33,40 @@ pub struct Prepared {
     /// shield finds unsafe, or all of `available` when the shield is off or
     /// finds none safe.
     pub allowed: ActionMask,
-    /// Whether the shield was on and found no safe move.
+    /// Whether the shield was on and found no safe move. It then allows
+    /// only its least bad move (the largest predicted clearance), or, when
+    /// every move leaves the arena or the altitude band, every available one.
     pub shield_gave_up: bool,
     /// The sweep's move, when it flies instead of the network this tick.
     pub forced: Option<Action>,
+    /// Why the shield found each move unsafe, by [`Action::index`] (all
+    /// `None` with the shield off).
+    pub hazards: [Option<Hazard>; Action::ALL.len()],
+}
+
+/// What the shield did over an episode, by cause.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ShieldCounters {
+    /// Moves the shield replaced, for any cause.
+    pub interventions: u32,
+    /// Of those, moves into a static obstacle.
+    pub static_blocks: u32,
+    /// Of those, moves too close to a moving obstacle (now or a tick later).
+    pub moving_blocks: u32,
+    /// Of those, moves out of the altitude band: mostly `up` at the top
+    /// level, which the vehicle would ignore.
+    pub altitude_masks: u32,
+    /// Of those, moves out of the arena and its margin.
+    pub arena_masks: u32,
+    /// Ticks with no safe move, where the least bad one was flown.
+    pub forced: u32,
+}
+
+impl ShieldCounters {
+    /// Moves into an obstacle, static or moving.
+    pub fn collision_blocks(&self) -> u32 {
+        self.static_blocks.saturating_add(self.moving_blocks)
+    }
 }
 
 /// What [`Pilot::finish`] decided.
@@ -61,9 +92,9 @@ pub struct Choice {
 pub struct Pilot {
     set: ActionSet,
     tracker: Tracker,
+    motion: ObstacleMotion,
     shield: bool,
-    shield_interventions: u32,
-    shield_collision_blocks: u32,
+    counters: ShieldCounters,
     sweep_on: bool,
     sweep: Sweep,
 }
@@ -75,9 +106,16 @@ impl Pilot {
         Pilot {
             set,
             tracker: Tracker::new(),
+            motion: ObstacleMotion::new(),
             shield: true,
-            shield_interventions: 0,
-            shield_collision_blocks: 0,
+            counters: ShieldCounters {
+                interventions: 0,
+                static_blocks: 0,
+                moving_blocks: 0,
+                altitude_masks: 0,
+                arena_masks: 0,
+                forced: 0,
+            },
             sweep_on: true,
             sweep: Sweep::new(),
         }
@@ -122,20 +160,30 @@ impl Pilot {
     /// altitude band. [`Pilot::shield_collision_blocks`] counts the ones that
     /// matter.
     pub fn shield_interventions(&self) -> u32 {
-        self.shield_interventions
+        self.counters.interventions
     }
 
     /// Of [`Pilot::shield_interventions`], the times the network's move
-    /// would have entered a known obstacle.
+    /// would have entered a known obstacle or come too close to a moving one.
     pub fn shield_collision_blocks(&self) -> u32 {
-        self.shield_collision_blocks
+        self.counters.collision_blocks()
     }
 
-    /// Forgets the episode: tracker, sweep and counters.
+    /// The shield's work since the last reset, by cause.
+    pub fn shield_counters(&self) -> ShieldCounters {
+        self.counters
+    }
+
+    /// How the known obstacles move, as the shield predicts with.
+    pub fn motion(&self) -> &ObstacleMotion {
+        &self.motion
+    }
+
+    /// Forgets the episode: tracker, obstacle motion, sweep and counters.
     pub fn reset(&mut self) {
         self.tracker.reset();
-        self.shield_interventions = 0;
-        self.shield_collision_blocks = 0;
+        self.motion.reset();
+        self.counters = ShieldCounters::default();
         self.sweep.reset();
     }
 
@@ -146,6 +194,7 @@ impl Pilot {
     /// (`VehicleSpec::hold_enabled`), shield or not.
     pub fn prepare(&mut self, p: &Perception) -> Prepared {
         self.tracker.update(p);
+        self.motion.update(p);
         let obs = encode(p, &self.tracker);
         let mut available = ActionMask::of_set(self.set);
         if !p.vehicle.hold_enabled {
@@ -153,13 +202,19 @@ impl Pilot {
         }
         let mut allowed = available;
         let mut shield_gave_up = false;
+        let mut hazards = [None; Action::ALL.len()];
         if self.shield {
-            let safe = available.intersect(safe_actions(p, self.set));
-            // With no safe move the network's own choice goes through.
-            if safe.is_empty() {
+            let verdict = assess(p, &self.motion, available);
+            hazards = verdict.hazards;
+            if verdict.safe.is_empty() {
                 shield_gave_up = true;
+                // The least bad move; with none (every move leaves the arena
+                // or the band, or the perception is broken) the network's own.
+                if let Some(least_bad) = verdict.least_bad {
+                    allowed = ActionMask::NONE.with(least_bad);
+                }
             } else {
-                allowed = safe;
+                allowed = verdict.safe;
             }
         }
         let forced = if self.sweep_on {
@@ -173,6 +228,7 @@ impl Pilot {
             allowed,
             shield_gave_up,
             forced,
+            hazards,
         }
     }
 
@@ -184,11 +240,13 @@ impl Pilot {
     /// makes the vehicle hold its position: the one move that goes nowhere.
     pub fn finish(
         &mut self,
-        p: &Perception,
         prepared: &Prepared,
         mut best_in: impl FnMut(ActionMask) -> Option<Action>,
     ) -> Choice {
         let greedy = best_in(prepared.available);
+        if prepared.shield_gave_up && prepared.allowed != prepared.available {
+            self.counters.forced = self.counters.forced.saturating_add(1);
+        }
         if let Some(action) = prepared.forced {
             return Choice {
                 action,
@@ -205,9 +263,17 @@ impl Pilot {
         };
         let shielded = chosen != greedy;
         if let (true, Some(greedy)) = (shielded, greedy) {
-            self.shield_interventions = self.shield_interventions.saturating_add(1);
-            if hazard(p, greedy) == Some(Hazard::Collision) {
-                self.shield_collision_blocks = self.shield_collision_blocks.saturating_add(1);
+            let c = &mut self.counters;
+            c.interventions = c.interventions.saturating_add(1);
+            let cause = match prepared.hazards[greedy.index()] {
+                Some(Hazard::Collision) => Some(&mut c.static_blocks),
+                Some(Hazard::MovingObstacle) => Some(&mut c.moving_blocks),
+                Some(Hazard::OutOfAltitude) => Some(&mut c.altitude_masks),
+                Some(Hazard::OutOfArena) => Some(&mut c.arena_masks),
+                None => None,
+            };
+            if let Some(n) = cause {
+                *n = n.saturating_add(1);
             }
         }
         Choice {

@@ -24,12 +24,15 @@ pub fn read_blob(path: &str) -> anyhow::Result<PolicyBlob> {
     Ok(blob)
 }
 
-/// `blob` flown by the runtime's agent on `scenario`, with the sweep on or off.
+/// `blob` flown by the runtime's agent on `scenario`, with the sweep on or
+/// off, once its moves and its envelope fit the scenario (see
+/// [`check_envelope`] for `force`).
 pub fn blob_policy(
     blob: &PolicyBlob,
     scenario: &Scenario,
     sweep: bool,
-) -> anyhow::Result<Box<dyn Policy>> {
+    force: bool,
+) -> anyhow::Result<(Box<dyn Policy>, EnvelopeCheck)> {
     let policy = trainer::blob_policy::BlobPolicy::new(blob);
     let (blob_moves, scenario_moves) = (blob.blob().action_set().len(), scenario.uav.n_actions());
     if blob_moves != scenario_moves {
@@ -40,7 +43,138 @@ pub fn blob_policy(
             scenario.name
         );
     }
-    Ok(Box::new(policy.with_sweep(sweep)))
+    let envelope = check_envelope(blob, scenario, force)?;
+    Ok((Box::new(policy.with_sweep(sweep)), envelope))
+}
+
+/// How a blob's training envelope (`runtime::format::Envelope`) compares
+/// with the scenario it is about to fly.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct EnvelopeCheck {
+    /// Hard mismatches (the vehicle differs) flown anyway under `--force`.
+    pub forced: Vec<String>,
+    /// Soft mismatches: the world is outside what the blob saw in training.
+    pub out_of_envelope: Vec<String>,
+}
+
+/// Compares `blob`'s envelope with `scenario`. A hard mismatch (move length,
+/// height levels and range, footprint shape, camera angle) is an error
+/// naming the field and both values, unless `force`, which turns it into a
+/// loud warning; a soft one (arena side, building count, target speeds
+/// outside the trained ranges) is a warning. Both are returned for the JSON.
+pub fn check_envelope(
+    blob: &PolicyBlob,
+    scenario: &Scenario,
+    force: bool,
+) -> anyhow::Result<EnvelopeCheck> {
+    let e = blob.blob().metadata().envelope;
+    let u = &scenario.uav;
+    let shape = |f: u8| match runtime::format::Footprint::from_wire(f) {
+        Some(runtime::format::Footprint::Square) => "square",
+        Some(runtime::format::Footprint::Disk) => "disk",
+        None => "unknown",
+    };
+    let scenario_shape = match scenario.fov.shape {
+        world::fov::FootprintShape::Square => "square",
+        world::fov::FootprintShape::Disk => "disk",
+    };
+    // Equal to f32 precision: the blob stores f32, the scenario f64.
+    let same = |a: f32, b: f64| (f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0);
+    let mut hard = Vec::new();
+    let mut field = |ok: bool, name: &str, trained: String, here: String| {
+        if !ok {
+            hard.push(format!(
+                "{name}: trained for {trained}, scenario {} has {here}",
+                scenario.name
+            ));
+        }
+    };
+    field(
+        same(e.step_m, u.step_m),
+        "step_m",
+        e.step_m.to_string(),
+        u.step_m.to_string(),
+    );
+    field(
+        same(e.h_min_m, u.h_min_m),
+        "h_min_m",
+        e.h_min_m.to_string(),
+        u.h_min_m.to_string(),
+    );
+    field(
+        same(e.h_max_m, u.h_max_m),
+        "h_max_m",
+        e.h_max_m.to_string(),
+        u.h_max_m.to_string(),
+    );
+    field(
+        u32::from(e.n_levels) == u.n_levels,
+        "n_levels",
+        e.n_levels.to_string(),
+        u.n_levels.to_string(),
+    );
+    field(
+        shape(e.footprint) == scenario_shape,
+        "footprint",
+        shape(e.footprint).to_string(),
+        scenario_shape.to_string(),
+    );
+    let fov = scenario.fov.half_angle_rad.to_degrees();
+    field(
+        same(e.fov_half_angle_deg, fov),
+        "fov_half_angle_deg",
+        e.fov_half_angle_deg.to_string(),
+        fov.to_string(),
+    );
+    let mut check = EnvelopeCheck::default();
+    if !hard.is_empty() {
+        if !force {
+            bail!(
+                "policy {} was trained for another vehicle: {} (pass --force to fly it anyway)",
+                blob.name(),
+                hard.join("; ")
+            );
+        }
+        eprintln!(
+            "!!! --force: flying {} outside the vehicle it was trained for: {} !!!",
+            blob.name(),
+            hard.join("; ")
+        );
+        check.forced = hard;
+    }
+    let within = |v: f64, r: [f32; 2]| v >= f64::from(r[0]) - 1e-6 && v <= f64::from(r[1]) + 1e-6;
+    let mut soft = |ok: bool, text: String| {
+        if !ok {
+            check.out_of_envelope.push(text);
+        }
+    };
+    soft(
+        within(scenario.side_m, e.side_m),
+        format!(
+            "side_m {} outside the trained {:?}",
+            scenario.side_m, e.side_m
+        ),
+    );
+    let n = scenario.max_obstacles();
+    soft(
+        (usize::from(e.buildings[0])..=usize::from(e.buildings[1])).contains(&n),
+        format!("{n} buildings outside the trained {:?}", e.buildings),
+    );
+    let t = &scenario.target;
+    soft(
+        within(t.speed_min, e.target_speed) && within(t.speed_max, e.target_speed),
+        format!(
+            "target speeds [{}, {}] outside the trained {:?}",
+            t.speed_min, t.speed_max, e.target_speed
+        ),
+    );
+    for warning in &check.out_of_envelope {
+        eprintln!(
+            "warning: {} flies outside its training envelope: {warning}",
+            blob.name()
+        );
+    }
+    Ok(check)
 }
 
 /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling, not a
@@ -71,7 +205,7 @@ pub fn from_arg_with(
             3,
         ))),
         "oracle" => Ok(Box::new(Oracle::new(scenario.clone()))),
-        path if is_blob(path) => blob_policy(&read_blob(path)?, scenario, sweep),
+        path if is_blob(path) => Ok(blob_policy(&read_blob(path)?, scenario, sweep, false)?.0),
         other => bail!(
             "unknown policy `{other}`: give one of {} or a path to a .tfdqn file",
             BASELINES.join(", ")

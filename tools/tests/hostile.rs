@@ -266,3 +266,55 @@ fn crafted_blobs_with_valid_crcs_are_refused_by_name() {
         check_err(&["inspect", &p], &expected);
     }
 }
+
+#[test]
+fn a_blob_refuses_a_vehicle_outside_its_envelope_unless_forced() {
+    let blob = repo_path("policies/paper-n3.tfdqn").display().to_string();
+    // urban-hard's vehicle climbs to 50 m over 10 levels with a disk
+    // footprint; paper-n3's blob was trained for 8 levels to 40 m, square.
+    check_err(
+        &[
+            "eval",
+            "--scenario",
+            "urban-hard",
+            "--policy",
+            &blob,
+            "--quiet",
+        ],
+        &[
+            "trained for another vehicle",
+            "h_max_m: trained for 40, scenario urban-hard has 50",
+            "n_levels: trained for 8, scenario urban-hard has 10",
+            "footprint: trained for square",
+            "--force",
+        ],
+    );
+    let out = Command::new(TFDQN)
+        .args(["eval", "--scenario", "urban-hard", "--policy", &blob])
+        .args(["--episodes", "1", "--quiet", "--force", "--json", "-"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--force: flying paper-n3.tfdqn outside"),
+        "{err}"
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["envelope"]["forced"].as_array().unwrap().len(), 3);
+    // Same vehicle, another world: a warning and `out_of_envelope`.
+    let out = Command::new(TFDQN)
+        .args(["eval", "--scenario", "paper-n7", "--policy", &blob])
+        .args(["--episodes", "1", "--quiet", "--json", "-"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let soft = json["envelope"]["out_of_envelope"].as_array().unwrap();
+    assert_eq!(soft.len(), 1, "{soft:?}");
+    assert!(
+        soft[0].as_str().unwrap().contains("7 buildings"),
+        "{soft:?}"
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("outside its training envelope"));
+}

@@ -40,6 +40,18 @@ impl BlobPolicy {
     }
 }
 
+/// The runtime's shield counters as the world's per-episode counters.
+pub fn policy_counters(c: &runtime::pilot::ShieldCounters) -> PolicyCounters {
+    PolicyCounters {
+        shield_interventions: u64::from(c.interventions),
+        shield_collision_blocks: u64::from(c.collision_blocks()),
+        shield_static_blocks: u64::from(c.static_blocks),
+        shield_moving_blocks: u64::from(c.moving_blocks),
+        shield_altitude_masks: u64::from(c.altitude_masks),
+        shield_forced: u64::from(c.forced),
+    }
+}
+
 impl Policy for BlobPolicy {
     fn name(&self) -> String {
         self.name.clone()
@@ -55,10 +67,7 @@ impl Policy for BlobPolicy {
     }
 
     fn counters(&self) -> PolicyCounters {
-        PolicyCounters {
-            shield_interventions: u64::from(self.agent.shield_interventions()),
-            shield_collision_blocks: u64::from(self.agent.shield_collision_blocks()),
-        }
+        policy_counters(&self.agent.shield_counters())
     }
 }
 

@@ -188,15 +188,34 @@ impl World {
             };
         }
         let s = &self.scenario;
+        let from = self.uav_position();
         self.uav = self.uav.apply(action, &s.uav, s.side_m);
         self.target.step(&s.roads, &s.target, &mut self.target_rng);
         self.tick += 1;
+        let mut facts;
         if self.any_dynamic {
             for (now, o) in self.obstacles_now.iter_mut().zip(&self.layout) {
                 *now = o.at(self.tick);
             }
+            facts = self.facts();
+            // A moving building is tested along the whole tick, so that it
+            // cannot pass through the UAV between two samples. Static ones
+            // keep the paper's test at tick ends: the UAV's discrete hop is
+            // the paper's motion model, and their episodes stay as they were.
+            let to = self.uav_position();
+            let tick = self.tick;
+            let hit = self
+                .layout
+                .iter()
+                .filter(|o| o.is_dynamic())
+                .any(|o| o.at(tick - 1).swept_hit(o.at(tick).center, &from, &to));
+            if hit && !facts.collided {
+                facts.collided = true;
+                facts.occluded = false;
+            }
+        } else {
+            facts = self.facts();
         }
-        let facts = self.facts();
         let (reward, branch) = self.scenario.reward.reward(&facts, &mut self.t_nv);
         let visible = branch == RewardBranch::Visible;
         self.tally.record(&facts, reward, branch);

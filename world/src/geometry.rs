@@ -29,6 +29,57 @@ impl Cylinder {
         d2 <= self.radius_m * self.radius_m && p.z <= self.height_m
     }
 
+    /// Whether a point moving from `from` to `to` over one tick, while this
+    /// cylinder slides from its place to `moved_to` (its centre's next
+    /// position), is ever inside it: the collision test `C` along the whole
+    /// relative path, not only at its ends.
+    ///
+    /// Both motions are straight and uniform over the tick, so the point's
+    /// horizontal offset from the centre is linear in the tick fraction `s`
+    /// and its squared norm a quadratic: the fractions inside the footprint
+    /// are one interval, found in closed form, and so are those at or below
+    /// the top; the test is whether the two meet.
+    pub fn swept_hit(
+        &self,
+        moved_to: Vector2<f64>,
+        from: &Vector3<f64>,
+        to: &Vector3<f64>,
+    ) -> bool {
+        // Offset from the centre: a + s d, s in [0, 1].
+        let a = from.xy() - self.center;
+        let d = (to.xy() - moved_to) - a;
+        let r2 = self.radius_m * self.radius_m;
+        let (qa, qb, qc) = (d.norm_squared(), 2.0 * a.dot(&d), a.norm_squared() - r2);
+        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+        if qa < 1e-18 {
+            if qc > 0.0 {
+                return false;
+            }
+        } else {
+            let disc = qb * qb - 4.0 * qa * qc;
+            if disc < 0.0 {
+                return false;
+            }
+            let root = disc.sqrt();
+            lo = lo.max((-qb - root) / (2.0 * qa));
+            hi = hi.min((-qb + root) / (2.0 * qa));
+            if lo > hi {
+                return false;
+            }
+        }
+        // Heights at or below the top: z0 + s dz <= h.
+        let dz = to.z - from.z;
+        if dz.abs() < 1e-12 {
+            return from.z <= self.height_m;
+        }
+        let s_top = (self.height_m - from.z) / dz;
+        if dz > 0.0 {
+            lo <= s_top
+        } else {
+            hi >= s_top
+        }
+    }
+
     /// Whether the closed segment `a -> b` meets the solid cylinder
     /// `{ |xy - c| <= r, 0 <= z <= h }`.
     ///
@@ -74,6 +125,32 @@ mod tests {
 
     fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
         Vector3::new(x, y, z)
+    }
+
+    #[test]
+    fn a_building_passing_through_between_ticks_is_a_hit() {
+        // A 1 m building crossing the UAV's path within one tick: both ends
+        // of the tick are clear, the middle is not.
+        let c = Cylinder::new(48.0, 50.0, 1.0, 30.0);
+        let (from, to) = (v(50.0, 50.0, 20.0), v(50.0, 50.0, 20.0));
+        assert!(!c.contains(&from));
+        let moved = Vector2::new(52.0, 50.0);
+        assert!(!Cylinder { center: moved, ..c }.contains(&to));
+        assert!(c.swept_hit(moved, &from, &to));
+        // Above the roof it passes below.
+        assert!(!c.swept_hit(moved, &v(50.0, 50.0, 31.0), &v(50.0, 50.0, 31.0)));
+        // Climbing out: below the roof only at the start, when the building
+        // is still 2 m away.
+        assert!(!c.swept_hit(moved, &v(50.0, 50.0, 29.0), &v(50.0, 50.0, 40.0)));
+        // Descending into its path after it has gone by.
+        assert!(!c.swept_hit(
+            Vector2::new(48.5, 50.0),
+            &v(50.0, 50.0, 40.0),
+            &v(50.0, 50.0, 20.0)
+        ));
+        // Standing still, a static building is the end test.
+        let s = Cylinder::new(50.0, 50.5, 1.0, 30.0);
+        assert_eq!(s.swept_hit(s.center, &from, &to), s.contains(&to));
     }
 
     fn check_block(c: Cylinder, a: Vector3<f64>, b: Vector3<f64>, expected: bool) {

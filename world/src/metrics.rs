@@ -57,6 +57,10 @@ impl EpisodeTally {
             first_sight: self.first_sight,
             shield_interventions: counters.shield_interventions,
             shield_collision_blocks: counters.shield_collision_blocks,
+            shield_static_blocks: counters.shield_static_blocks,
+            shield_moving_blocks: counters.shield_moving_blocks,
+            shield_altitude_masks: counters.shield_altitude_masks,
+            shield_forced: counters.shield_forced,
         }
     }
 }
@@ -82,8 +86,16 @@ pub struct EpisodeMetrics {
     pub first_sight: Option<u32>,
     /// Moves the policy's action shield replaced, for any hazard.
     pub shield_interventions: u64,
-    /// Of those, the moves into a known building.
+    /// Of those, the moves into a known building (static or moving).
     pub shield_collision_blocks: u64,
+    /// Of those, into a static building.
+    pub shield_static_blocks: u64,
+    /// Of those, too close to a moving building.
+    pub shield_moving_blocks: u64,
+    /// Of the interventions, out of the altitude band.
+    pub shield_altitude_masks: u64,
+    /// Ticks where no move was safe and the least bad one was flown.
+    pub shield_forced: u64,
 }
 
 /// A mean and the half-width of its 95 % confidence interval.
@@ -156,6 +168,14 @@ pub struct Summary {
     pub shield_interventions: Stat,
     /// Shield interventions against a move into a building, per episode.
     pub shield_collision_blocks: Stat,
+    /// Of those, static buildings, per episode.
+    pub shield_static_blocks: Stat,
+    /// Of those, moving buildings, per episode.
+    pub shield_moving_blocks: Stat,
+    /// Interventions against leaving the altitude band, per episode.
+    pub shield_altitude_masks: Stat,
+    /// Ticks flown on the shield's least bad move, per episode.
+    pub shield_forced: Stat,
 }
 
 impl Summary {
@@ -172,7 +192,11 @@ impl Summary {
             longest_loss: Stat::of(it.clone().map(|e| f64::from(e.longest_loss))),
             first_sight: Stat::of(it.clone().filter_map(|e| e.first_sight.map(f64::from))),
             shield_interventions: Stat::of(it.clone().map(|e| e.shield_interventions as f64)),
-            shield_collision_blocks: Stat::of(it.map(|e| e.shield_collision_blocks as f64)),
+            shield_collision_blocks: Stat::of(it.clone().map(|e| e.shield_collision_blocks as f64)),
+            shield_static_blocks: Stat::of(it.clone().map(|e| e.shield_static_blocks as f64)),
+            shield_moving_blocks: Stat::of(it.clone().map(|e| e.shield_moving_blocks as f64)),
+            shield_altitude_masks: Stat::of(it.clone().map(|e| e.shield_altitude_masks as f64)),
+            shield_forced: Stat::of(it.map(|e| e.shield_forced as f64)),
         }
     }
 }

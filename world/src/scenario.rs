@@ -109,6 +109,12 @@ pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 /// of sight, so this bounds a tick's cost.
 pub const MAX_BUILDINGS: usize = 64;
 
+/// Fastest a building may move, metres per tick: a quarter of the paper's
+/// 2 m move, so a UAV can always outrun one, and the bound the runtime's
+/// shield predicts within (`runtime::motion::MAX_OBSTACLE_SPEED_M`, the same
+/// number). Faster "buildings" are vehicles, which this world does not model.
+pub const MAX_BUILDING_SPEED: f64 = 0.5;
+
 /// Random layouts drawn while validating a `[layout]`, each from its own
 /// seed and start junction, as episodes draw them: constraints that cannot
 /// be met are refused at load instead of flying emptier arenas.
@@ -523,7 +529,12 @@ impl RawScenario {
                 });
             }
             if let Some(sp) = o.speed {
-                v.range(sp, 0.0, side, &format!("obstacles[{i}].speed"));
+                v.range(
+                    sp,
+                    0.0,
+                    MAX_BUILDING_SPEED,
+                    &format!("obstacles[{i}].speed"),
+                );
             }
             obstacles.push(Obstacle {
                 base: Cylinder::new(o.center[0], o.center[1], o.radius_m, o.height_m),
@@ -556,7 +567,12 @@ impl RawScenario {
             v.range(l.keep_out_m, 0.0, side, "layout.keep_out_m");
             v.range(l.min_gap_m, 0.0, side, "layout.min_gap_m");
             v.range(l.dynamic_fraction, 0.0, 1.0, "layout.dynamic_fraction");
-            v.range(l.dynamic_speed, 0.0, side, "layout.dynamic_speed");
+            v.range(
+                l.dynamic_speed,
+                0.0,
+                MAX_BUILDING_SPEED,
+                "layout.dynamic_speed",
+            );
             v.range(l.dynamic_track_m, 0.0, side, "layout.dynamic_track_m");
             LayoutSpec {
                 n: l.n,

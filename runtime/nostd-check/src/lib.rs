@@ -8,8 +8,10 @@ static POLICY: &[u8] = include_bytes!("../../tests/data/golden.tfdqn");
 
 /// Loads the blob and flies one tick from `(x, y, alt)` with the target at
 /// `(dx, dy)`, then one tick long after with the target lost, so that the
-/// lost-target sweep flies too; returns that last action index, or 255 if
-/// the blob is refused.
+/// lost-target sweep flies too, then the next tick with the building moved
+/// towards the vehicle, so that the shield predicts its motion and checks
+/// each move for a way out; returns that last action index, or 255 if the
+/// blob is refused.
 pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
     let Ok(blob) = Blob::load(POLICY) else {
         return 255;
@@ -25,7 +27,7 @@ pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
     };
     let mut p = Perception::new(1, [x, y, alt], Arena::square(100.0), vehicle);
     p.target_from_uav_m = Some([dx, dy, -alt]);
-    if p.push_obstacle(Obstacle::new(60.0, 50.0, 5.0, 30.0))
+    if p.push_obstacle(Obstacle::new(58.0, 50.0, 5.0, 30.0))
         .is_err()
     {
         return 254;
@@ -38,5 +40,8 @@ pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
     if seen.swept || !lost.swept {
         return 253;
     }
-    lost.action.index() as u8
+    p.tick += 1;
+    p.obstacles[0].center_m[0] -= 0.4;
+    let moved = agent.step(&p);
+    moved.action.index() as u8
 }

@@ -47,7 +47,7 @@ pub use quantiser::{
     choose_quant, quantize, quantize_multiplier, quantize_with_ranges, QuantLayer, QuantNetwork,
     Ranges,
 };
-pub use samples::{sample_observations, sample_perceptions};
+pub use samples::{crowded_perceptions, sample_observations, sample_perceptions};
 pub use writer::{write_blob, BlobMetadata};
 
 use crate::action::ActionSet;

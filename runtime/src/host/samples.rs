@@ -87,3 +87,57 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
     }
     out
 }
+
+/// The shield's worst case, for benches: episodes of consecutive ticks with
+/// [`crate::MAX_OBSTACLES`] buildings taller than the ceiling on a ring 6 to
+/// 9 m around the vehicle, half of them moving at 0.3 to 0.5 m per tick, so
+/// that every move ends near a moving one and is checked for a way out.
+pub fn crowded_perceptions(seed: u64, n: usize) -> Vec<Perception> {
+    const EPISODE: u32 = 32;
+    let mut rng = SplitMix64::new(seed);
+    let spec = VehicleSpec {
+        step_m: 2.0,
+        h_min_m: 5.0,
+        h_max_m: 40.0,
+        n_levels: 8,
+        fov_half_angle_rad: 30f32.to_radians(),
+        margin_m: 0.0,
+        hold_enabled: false,
+    };
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let ring: Vec<([f32; 2], [f32; 2], f32, f32)> = (0..crate::MAX_OBSTACLES)
+            .map(|k| {
+                let angle = k as f32 / crate::MAX_OBSTACLES as f32 * core::f32::consts::TAU;
+                let dist = rng.range_f32(6.0, 9.0);
+                let center = [50.0 + dist * angle.cos(), 50.0 + dist * angle.sin()];
+                let v = if k % 2 == 0 {
+                    let speed = rng.range_f32(0.3, 0.5);
+                    let heading = rng.range_f32(0.0, core::f32::consts::TAU);
+                    [speed * heading.cos(), speed * heading.sin()]
+                } else {
+                    [0.0; 2]
+                };
+                (
+                    center,
+                    v,
+                    rng.range_f32(1.0, 2.0),
+                    rng.range_f32(45.0, 60.0),
+                )
+            })
+            .collect();
+        for tick in 0..EPISODE {
+            if out.len() == n {
+                break;
+            }
+            let t = tick as f32;
+            let mut p = Perception::new(tick, [50.0, 50.0, 20.0], Arena::square(100.0), spec);
+            for (c, v, r, h) in &ring {
+                // Cannot fail: the ring holds MAX_OBSTACLES.
+                let _ = p.push_obstacle(Obstacle::new(c[0] + v[0] * t, c[1] + v[1] * t, *r, *h));
+            }
+            out.push(p);
+        }
+    }
+    out
+}

@@ -62,6 +62,10 @@ pub struct FirmwareConfig {
     /// Whether the agent's lost-target sweep flies (on by default; off only
     /// to compare with the network alone).
     pub sweep: bool,
+    /// Fly even when the vehicle's `TRK_*` parameters are not the vehicle
+    /// the blob was trained for (off by default: the firmware then stops in
+    /// [`Phase::WrongVehicle`] and never arms).
+    pub force_envelope: bool,
 }
 
 impl Default for FirmwareConfig {
@@ -73,6 +77,7 @@ impl Default for FirmwareConfig {
             hold_resend_ms: 100,
             offboard_stream_ms: 1100,
             sweep: true,
+            force_envelope: false,
         }
     }
 }
@@ -96,6 +101,10 @@ pub enum Phase {
     Tracking,
     /// The vehicle powered off (its episodes are over).
     Finished,
+    /// The vehicle's parameters are not the vehicle the blob was trained
+    /// for ([`Firmware::envelope_mismatch`] says how): the firmware never
+    /// arms it.
+    WrongVehicle,
 }
 
 /// What the firmware did, for link statistics.
@@ -180,6 +189,7 @@ pub struct Firmware<'a> {
     offboard: bool,
     params: [Option<f32>; Param::COUNT],
     params_sent_ms: u64,
+    envelope_mismatch: Option<crate::format::EnvelopeMismatch>,
     map: Option<Map>,
     download: Option<Download>,
     vehicle_fence_id: u32,
@@ -212,6 +222,7 @@ impl<'a> Firmware<'a> {
             offboard: false,
             params: [None; Param::COUNT],
             params_sent_ms: 0,
+            envelope_mismatch: None,
             map: None,
             download: None,
             vehicle_fence_id: 0,
@@ -257,6 +268,12 @@ impl<'a> Firmware<'a> {
     /// Whether the vehicle has powered off.
     pub fn finished(&self) -> bool {
         self.phase == Phase::Finished
+    }
+
+    /// How the vehicle differs from the blob's training envelope, when the
+    /// firmware refused it ([`Phase::WrongVehicle`]).
+    pub fn envelope_mismatch(&self) -> Option<crate::format::EnvelopeMismatch> {
+        self.envelope_mismatch
     }
 
     /// Handles one received datagram at `now_ms`.
@@ -360,8 +377,17 @@ impl<'a> Firmware<'a> {
                     Some(param) => {
                         self.params[param.index()] = Some(p.param_value);
                         if self.phase == Phase::Params && self.params.iter().all(Option::is_some) {
-                            self.phase = Phase::Fence;
-                            self.start_download(now_ms, out);
+                            let envelope = self.agent.blob().metadata().envelope;
+                            match envelope.check_vehicle(&self.vehicle_spec()) {
+                                Err(m) if !self.cfg.force_envelope => {
+                                    self.envelope_mismatch = Some(m);
+                                    self.phase = Phase::WrongVehicle;
+                                }
+                                _ => {
+                                    self.phase = Phase::Fence;
+                                    self.start_download(now_ms, out);
+                                }
+                            }
                         }
                     }
                     None => self.counters.rx.ignored += 1,
@@ -747,7 +773,7 @@ impl<'a> Firmware<'a> {
         self.holding = false;
         let hold = wire::ned_from_world(t.uav_m);
         match self.phase {
-            Phase::WaitVehicle | Phase::Finished => {}
+            Phase::WaitVehicle | Phase::Finished | Phase::WrongVehicle => {}
             Phase::Params | Phase::Fence | Phase::Arm | Phase::Takeoff => {
                 self.send_setpoint(t.time_ms, hold, true, out);
             }
@@ -807,12 +833,13 @@ impl<'a> Firmware<'a> {
     }
 
     fn send_shield_report(&mut self, time_ms: u32, out: &mut Outbox) {
+        let c = self.agent.shield_counters();
         let counts = [
-            (wire::SHIELD_VALUE_NAME, self.agent.shield_interventions()),
-            (
-                wire::SHIELD_BLOCKS_VALUE_NAME,
-                self.agent.shield_collision_blocks(),
-            ),
+            (wire::SHIELD_VALUE_NAME, c.interventions),
+            (wire::SHIELD_BLOCKS_VALUE_NAME, c.collision_blocks()),
+            (wire::SHIELD_MOVING_VALUE_NAME, c.moving_blocks),
+            (wire::SHIELD_ALTITUDE_VALUE_NAME, c.altitude_masks),
+            (wire::SHIELD_FORCED_VALUE_NAME, c.forced),
         ];
         for (name, count) in counts {
             let report = NAMED_VALUE_INT_DATA {

@@ -152,8 +152,17 @@ impl Param {
 pub const SHIELD_VALUE_NAME: &str = "TRK_SHIELD";
 
 /// NAMED_VALUE_INT name under which the firmware reports, of those, the moves
-/// it kept out of a known building this flight.
+/// it kept out of a known building (static or moving) this flight.
 pub const SHIELD_BLOCKS_VALUE_NAME: &str = "TRK_BLOCKS";
+
+/// NAMED_VALUE_INT name: of the blocks, the moves too close to a moving building.
+pub const SHIELD_MOVING_VALUE_NAME: &str = "TRK_MOVING";
+
+/// NAMED_VALUE_INT name: of the interventions, the moves out of the altitude band.
+pub const SHIELD_ALTITUDE_VALUE_NAME: &str = "TRK_ALT";
+
+/// NAMED_VALUE_INT name: ticks with no safe move, flown on the least bad one.
+pub const SHIELD_FORCED_VALUE_NAME: &str = "TRK_FORCED";
 
 #[cfg(test)]
 mod tests {
@@ -189,6 +198,9 @@ mod tests {
         assert_eq!(Param::from_name(b"TRK"), None);
         assert!(SHIELD_VALUE_NAME.len() <= 10);
         assert!(SHIELD_BLOCKS_VALUE_NAME.len() <= 10);
+        assert!(SHIELD_MOVING_VALUE_NAME.len() <= 10);
+        assert!(SHIELD_ALTITUDE_VALUE_NAME.len() <= 10);
+        assert!(SHIELD_FORCED_VALUE_NAME.len() <= 10);
         assert_eq!(px4::main_mode(px4::custom_mode(px4::MAIN_OFFBOARD, 0)), 6);
     }
 }

@@ -9,8 +9,10 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use runtime::host::{default_blob, sample_perceptions, DEFAULT_SEED};
-use runtime::{ActionSet, Agent, Blob, QValues, MAX_WIDTH};
+use runtime::host::{crowded_perceptions, default_blob, sample_perceptions, DEFAULT_SEED};
+use runtime::motion::ObstacleMotion;
+use runtime::shield::assess;
+use runtime::{ActionMask, ActionSet, Agent, Blob, QValues, MAX_WIDTH};
 use serde_json::json;
 
 /// Arguments of `tfdqn bench runtime`.
@@ -53,6 +55,27 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         sink = sink.wrapping_add(agent.step(black_box(p)).action.index());
     }
     let step_s = start.elapsed().as_secs_f64();
+
+    // The shield's worst case: 16 obstacles near the vehicle, half moving.
+    let crowded = crowded_perceptions(0x5e1d, 1024);
+    let moves = ActionMask::of_set(set);
+    let mut motion = ObstacleMotion::new();
+    let start = Instant::now();
+    for i in 0..n {
+        let p = &crowded[i as usize % crowded.len()];
+        motion.update(p);
+        sink = sink.wrapping_add(usize::from(
+            assess(black_box(p), &motion, moves).safe.bits(),
+        ));
+    }
+    let shield_s = start.elapsed().as_secs_f64();
+    let mut agent = Agent::new(blob.clone());
+    let start = Instant::now();
+    for i in 0..n {
+        let p = &crowded[i as usize % crowded.len()];
+        sink = sink.wrapping_add(agent.step(black_box(p)).action.index());
+    }
+    let crowded_s = start.elapsed().as_secs_f64();
     black_box(sink);
 
     let macs = blob.macs();
@@ -74,6 +97,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "perception_bytes": std::mem::size_of::<runtime::Perception>(),
         "blob_view_bytes": std::mem::size_of::<Blob<'static>>(),
         "agent_bytes": std::mem::size_of::<Agent<'static>>(),
+        "crowded_shield_ns": shield_s * 1e9 / n as f64,
+        "crowded_agent_ns_per_step": crowded_s * 1e9 / n as f64,
+        "crowded_shield_share": shield_s / crowded_s,
+        "obstacle_motion_bytes": std::mem::size_of::<ObstacleMotion>(),
     });
     if args.json.as_deref() != Some("-") {
         crate::outln!(
@@ -98,6 +125,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         crate::outln!(
             "inference buffers {buffers} bytes; Perception {} bytes, Blob view {} bytes, Agent {} bytes",
             v["perception_bytes"], v["blob_view_bytes"], v["agent_bytes"]
+        )?;
+        crate::outln!(
+            "shield, worst case (16 obstacles near, half moving): {:.0} ns per decision, {:.0} % of a \
+             {:.0} ns tick; obstacle motion state {} bytes",
+            shield_s * 1e9 / n as f64,
+            100.0 * shield_s / crowded_s,
+            crowded_s * 1e9 / n as f64,
+            v["obstacle_motion_bytes"]
         )?;
     }
     if let Some(dest) = args.json.as_deref() {

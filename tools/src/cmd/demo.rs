@@ -123,6 +123,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
         json: None,
         max_s: 600.0,
         quiet: true,
+        force: false,
         no_sweep: false,
     };
     crate::cmd::sitl::run_policy(&run, blob)

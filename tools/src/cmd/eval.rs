@@ -33,6 +33,11 @@ pub struct Args {
     /// comparison, or for a run trained with `sweep = false`).
     #[arg(long)]
     pub no_sweep: bool,
+    /// Fly a `.tfdqn` policy on a vehicle other than the one it was trained
+    /// for (another move length, height levels, footprint or camera angle),
+    /// with a warning; recorded as `envelope.forced` in the JSON.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The outcome of one evaluation.
@@ -50,6 +55,8 @@ pub struct Evaluation {
     pub sweep: Option<bool>,
     /// A blob's export gate as recorded in it; `None` for the baselines.
     pub export_gate: Option<runtime::format::Gate>,
+    /// How a blob's training envelope fits the scenario; `None` for the baselines.
+    pub envelope: Option<policies::EnvelopeCheck>,
 }
 
 /// Evaluate a policy argument on a scenario argument.
@@ -60,10 +67,11 @@ pub fn evaluate(
     seed: u64,
     quiet: bool,
 ) -> anyhow::Result<Evaluation> {
-    evaluate_with(scenario_arg, policy_arg, episodes, seed, quiet, true)
+    evaluate_with(scenario_arg, policy_arg, episodes, seed, quiet, true, false)
 }
 
-/// [`evaluate`], with the runtime's lost-target sweep on or off.
+/// [`evaluate`], with the runtime's lost-target sweep on or off, and a blob
+/// flown outside the vehicle it was trained for if `force`.
 pub fn evaluate_with(
     scenario_arg: &str,
     policy_arg: &str,
@@ -71,18 +79,18 @@ pub fn evaluate_with(
     seed: u64,
     quiet: bool,
     sweep: bool,
+    force: bool,
 ) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(scenario_arg)?;
-    let (mut policy, export_gate) = if policies::is_blob(policy_arg) {
+    let (mut policy, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
-        (policies::blob_policy(&blob, &scenario, sweep)?, Some(gate))
+        let (policy, envelope) = policies::blob_policy(&blob, &scenario, sweep, force)?;
+        (policy, Some(gate), Some(envelope))
     } else {
-        (
-            policies::from_arg_with(policy_arg, &scenario, seed, sweep)?,
-            None,
-        )
+        let policy = policies::from_arg_with(policy_arg, &scenario, seed, sweep)?;
+        (policy, None, None)
     };
     let mut world = World::new(scenario.clone());
     let bar = output::progress(
@@ -101,6 +109,7 @@ pub fn evaluate_with(
         seed,
         sweep: policies::is_blob(policy_arg).then_some(sweep),
         export_gate,
+        envelope,
     })
 }
 
@@ -120,6 +129,7 @@ impl Evaluation {
             "episodes": s.episodes,
             "seed": self.seed,
             "sweep": self.sweep,
+            "envelope": self.envelope,
             "export_gate": self.export_gate.map(|g| json!({
                 "states": g.states,
                 "agreement": g.agreement(),
@@ -136,6 +146,10 @@ impl Evaluation {
             "avg_first_sight": s.first_sight.mean,
             "avg_shield_interventions": s.shield_interventions.mean,
             "avg_shield_collision_blocks": s.shield_collision_blocks.mean,
+            "avg_shield_static_blocks": s.shield_static_blocks.mean,
+            "avg_shield_moving_blocks": s.shield_moving_blocks.mean,
+            "avg_shield_altitude_masks": s.shield_altitude_masks.mean,
+            "avg_shield_forced": s.shield_forced.mean,
             "ci95": {
                 "avg_distance": s.avg_distance_m.ci95,
                 "avg_visible_steps": s.visible_steps.ci95,
@@ -180,6 +194,9 @@ impl Evaluation {
         if s.shield_interventions.mean > 0.0 {
             out += &row("shield interventions", &s.shield_interventions, "");
             out += &row("  into a building", &s.shield_collision_blocks, "");
+            out += &row("    of them moving", &s.shield_moving_blocks, "");
+            out += &row("  out of the band", &s.shield_altitude_masks, "");
+            out += &row("  least bad flown", &s.shield_forced, "");
         }
         out += &format!(
             "  {:<22} {:>10} of {}\n",
@@ -198,6 +215,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.seed,
         args.quiet,
         !args.no_sweep,
+        args.force,
     )?;
     match args.json.as_deref() {
         Some("-") => output::write_json("-", &e.to_json())?,

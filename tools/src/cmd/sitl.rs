@@ -113,6 +113,10 @@ pub struct FirmwareArgs {
     /// Fly without the runtime's lost-target sweep (as `eval --no-sweep`).
     #[arg(long)]
     pub no_sweep: bool,
+    /// Fly even when the vehicle's `TRK_*` parameters are not the vehicle
+    /// the blob was trained for (the firmware refuses to arm it otherwise).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `tfdqn sitl run`.
@@ -171,6 +175,10 @@ pub struct RunArgs {
     /// Fly without the runtime's lost-target sweep (as `eval --no-sweep`).
     #[arg(long)]
     pub no_sweep: bool,
+    /// Fly the policy on a vehicle other than the one it was trained for,
+    /// with a warning (as `eval --force`).
+    #[arg(long)]
+    pub force: bool,
 }
 
 impl RunArgs {
@@ -296,6 +304,7 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         // flies, are its own affair.
         sweep: None,
         export_gate: None,
+        envelope: None,
     };
     crate::out!("{}", e.table())?;
     crate::outln!("{}", vehicle_stats_line(&report.counters))?;
@@ -316,6 +325,7 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         a.connect,
         FirmwareConfig {
             sweep: !a.no_sweep,
+            force_envelope: a.force,
             ..FirmwareConfig::default()
         },
         &stop,
@@ -345,6 +355,7 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
 pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
+    let envelope = crate::policies::check_envelope(&blob, &scenario, a.force)?;
     let name = blob.name().to_owned();
     let (clock, tick_ms) = a.clock.clock()?;
     let seeds = (0..a.episodes)
@@ -356,6 +367,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     cfg.faults = a.faults()?;
     cfg.wall_limit = wall_limit(a.max_s)?;
     cfg.firmware.sweep = !a.no_sweep;
+    cfg.firmware.force_envelope = a.force;
     let to_stdout = a.json.as_deref() == Some("-");
     let verbose = !a.quiet && !to_stdout;
     let report = session::run_with(cfg.clone(), |k, m| {
@@ -370,6 +382,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         seed: a.seed,
         sweep: Some(cfg.firmware.sweep),
         export_gate: Some(cfg.blob.blob().metadata().gate),
+        envelope: Some(envelope),
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);

@@ -24,8 +24,20 @@ pub struct PolicyCounters {
     /// arena's edge, or the altitude band, where `up` at the top level is
     /// masked although the world would just ignore it).
     pub shield_interventions: u64,
-    /// Of those, the moves that would have entered a known building.
+    /// Of those, the moves that would have entered a known building or
+    /// come too close to a moving one (`shield_static_blocks +
+    /// shield_moving_blocks`).
     pub shield_collision_blocks: u64,
+    /// Of those, the moves into a static building.
+    pub shield_static_blocks: u64,
+    /// Of those, the moves too close to a moving building, over the tick or
+    /// the one after.
+    pub shield_moving_blocks: u64,
+    /// Of the interventions, the moves out of the altitude band (mostly `up`
+    /// at the top level, which the vehicle would ignore).
+    pub shield_altitude_masks: u64,
+    /// Ticks with no safe move, where the shield flew the least bad one.
+    pub shield_forced: u64,
 }
 
 /// A controller that picks one discrete move per tick.
