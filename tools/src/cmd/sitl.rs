@@ -318,6 +318,12 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         policy.name(),
         a.connect
     )?;
+    if a.force {
+        eprintln!(
+            "!!! --force: {} flies whatever vehicle it is connected to, even one it was not trained for !!!",
+            policy.name()
+        );
+    }
     let stop = AtomicBool::new(false);
     let r = fly(
         policy.blob().clone(),
