@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# The runtime on a Cortex-M4F (called by .ci/run, runnable by hand from
+# anywhere): builds `runtime/mcu` for thumbv7em-none-eabihf, runs it in
+# QEMU's MPS2-AN386 board, and fails unless
+#   1. every golden vector's Q-values and move equal the x86-64 host's, bit
+#      for bit (runtime/tests/data/golden_vectors.txt);
+#   2. the decide path (nostd-check's: load, target seen, target lost so the
+#      sweep flies, a building moving in) picks the move the host's no_std
+#      program picks;
+# and prints flash and static RAM of the check image and of the decide-only
+# image, and the peak stack of Blob::load and of one Agent::step (measured on
+# the target by stack painting).
+#
+# Needs rustup's thumbv7em-none-eabihf target (`rustup target add
+# thumbv7em-none-eabihf`, which .ci/run does) and qemu-system-arm. Debian's
+# own Rust (1.85, with the library source for -Zbuild-std) cannot build
+# heapless 0.9, which needs a newer core.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(cd "$here/../.." && pwd)"
+target_dir="${CARGO_TARGET_DIR:-$repo/target}/mcu"
+triple=thumbv7em-none-eabihf
+
+if ! rustup target list --installed 2>/dev/null | grep -qx "$triple"; then
+    echo "mcu-check: FAILED: rustup's $triple target is not installed (rustup target add $triple)" >&2
+    exit 1
+fi
+command -v qemu-system-arm >/dev/null || {
+    echo "mcu-check: FAILED: qemu-system-arm is not installed (apt-get install qemu-system-arm)" >&2
+    exit 1
+}
+
+echo "mcu-check: building for $triple"
+(cd "$here" && cargo build --quiet --release --target-dir "$target_dir")
+bin="$target_dir/$triple/release"
+
+run_qemu() { # image -> its semihosting output; fails on a non-zero exit or a hang
+    timeout 60 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+        -semihosting-config enable=on,target=native -kernel "$1"
+}
+
+echo "mcu-check: running in qemu-system-arm -machine mps2-an386"
+if ! out="$(run_qemu "$bin/tfdqn-mcu")"; then
+    echo "mcu-check: FAILED: the check image exited non-zero:" >&2
+    echo "$out" >&2
+    exit 1
+fi
+field() { sed -n "s/^$1=//p" <<<"$out"; }
+golden="$(field golden)"
+echo "mcu-check: golden vectors bit-exact on Cortex-M4F: $golden"
+if [ -z "$golden" ] || [ "${golden%/*}" != "${golden#*/}" ]; then
+    echo "mcu-check: FAILED: golden vectors differ from the host's" >&2
+    exit 1
+fi
+
+# The host's no_std program runs the same decide path and exits with its move.
+bash "$repo/runtime/nostd-check/check.sh" >/dev/null
+set +e
+"${CARGO_TARGET_DIR:-$repo/target}/nostd-check/release/tfdqn-nostd-check"
+host_move=$?
+set -e
+mcu_move="$(field decide)"
+if [ "$mcu_move" != "$host_move" ]; then
+    echo "mcu-check: FAILED: the decide path chose $mcu_move on Cortex-M4F and $host_move on the host" >&2
+    exit 1
+fi
+echo "mcu-check: decide path chose move $mcu_move, as on the host"
+
+if ! run_qemu "$bin/tfdqn-mcu-decide" >/dev/null; then
+    echo "mcu-check: FAILED: the decide-only image exited non-zero" >&2
+    exit 1
+fi
+
+sizes() { # elf -> "flash ram": flash = vector table + text + rodata + data, RAM = data + bss
+    local flash=0 ram=0 name size
+    while read -r name size; do
+        case "$name" in
+            .vector_table | .text | .rodata) flash=$((flash + 16#$size)) ;;
+            .data) flash=$((flash + 16#$size)); ram=$((ram + 16#$size)) ;;
+            .bss | .uninit) ram=$((ram + 16#$size)) ;;
+        esac
+    done < <(readelf -S -W "$1" | sed -n 's/^ *\[ *[0-9]*\] *\([^ ]*\) *[A-Z_]* *[0-9a-f]* *[0-9a-f]* *\([0-9a-f]*\).*/\1 \2/p')
+    echo "$flash $ram"
+}
+read -r check_flash check_ram <<<"$(sizes "$bin/tfdqn-mcu")"
+read -r decide_flash decide_ram <<<"$(sizes "$bin/tfdqn-mcu-decide")"
+blob_bytes="$(stat -c %s "$repo/runtime/tests/data/golden.tfdqn")"
+echo "mcu-check: decide-only image: flash $decide_flash bytes (the $blob_bytes-byte blob included), static RAM $decide_ram bytes"
+echo "mcu-check: check image (golden vectors and printing included): flash $check_flash bytes, static RAM $check_ram bytes"
+echo "mcu-check: peak stack on Cortex-M4F: Blob::load $(field stack_load) bytes, Agent::step $(field stack_step) bytes"
+echo "mcu-check: ok"

@@ -1,0 +1,6 @@
+/* QEMU's MPS2-AN386 (Cortex-M4F): 4 MiB of flash-like ROM at 0, 4 MiB of RAM. */
+MEMORY
+{
+  FLASH : ORIGIN = 0x00000000, LENGTH = 4M
+  RAM   : ORIGIN = 0x20000000, LENGTH = 4M
+}

@@ -1,0 +1,163 @@
+//! The runtime on a Cortex-M4F, as a flight controller would run it, in
+//! QEMU's MPS2-AN386 board (`check.sh`).
+//!
+//! It prints, over semihosting, one `key=value` line per figure:
+//! - `golden`: the golden blob's 64 vectors, each Q-value and move compared
+//!   bit for bit with the ones the x86-64 host computed
+//!   (`runtime/tests/data/golden_vectors.txt`);
+//! - `decide`: the move of the decide path `nostd-check` runs (load, a tick
+//!   with the target seen, one with it lost so the sweep flies, one with a
+//!   building moving in), which `check.sh` compares with the host's;
+//! - `stack_load`, `stack_step`: the peak stack of `Blob::load` and of one
+//!   `Agent::step`, measured by painting the free stack with a pattern and
+//!   finding the deepest word overwritten;
+//!
+//! and exits through semihosting with status 0 only if every vector matched.
+#![no_std]
+#![no_main]
+
+use core::hint::black_box;
+
+use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hprintln};
+use runtime::{Agent, Arena, Blob, Observation, Obstacle, Perception, VehicleSpec, OBS_LEN};
+
+/// The golden blob, in flash.
+static GOLDEN: &[u8] = include_bytes!("../../tests/data/golden.tfdqn");
+/// What the host computed for it.
+static VECTORS: &str = include_str!("../../tests/data/golden_vectors.txt");
+
+/// Bytes of free stack painted below the caller's frame: well past the
+/// deepest path (`Blob::load`, about 7.5 KiB of frames on x86-64).
+const PAINT_BYTES: usize = 16 * 1024;
+/// Left unpainted just below the stack pointer, for the painting code's own frame.
+const GUARD_BYTES: usize = 256;
+const PATTERN: u32 = 0xA5A5_A5A5;
+
+/// Fills the free stack below the current frame with [`PATTERN`]; returns
+/// the stack pointer it painted below.
+#[inline(never)]
+fn paint() -> usize {
+    let sp = cortex_m::register::msp::read() as usize - GUARD_BYTES;
+    let bottom = sp - PAINT_BYTES;
+    let mut addr = bottom;
+    while addr < sp {
+        // SAFETY: [bottom, sp) is below the live stack, inside the 4 MiB
+        // RAM (the stack starts at its top), and nothing else uses it: no
+        // interrupt is enabled and nothing is allocated there.
+        unsafe { core::ptr::write_volatile(addr as *mut u32, PATTERN) };
+        addr += 4;
+    }
+    sp
+}
+
+/// How deep below `sp` the stack was used since [`paint`]: the distance to
+/// the lowest word that no longer holds the pattern.
+#[inline(never)]
+fn used_below(sp: usize) -> usize {
+    let bottom = sp - PAINT_BYTES;
+    let mut addr = bottom;
+    while addr < sp {
+        // SAFETY: the same painted region, read back.
+        if unsafe { core::ptr::read_volatile(addr as *const u32) } != PATTERN {
+            break;
+        }
+        addr += 4;
+    }
+    sp - addr
+}
+
+/// One golden line: 41 features as f32 bits in hex, the int32 Q-values, the move.
+fn parse_vector(line: &str) -> Option<(Observation, [i32; 6], usize)> {
+    let mut parts = line.split('|');
+    let mut obs = [0.0f32; OBS_LEN];
+    let mut features = parts.next()?.split_whitespace();
+    for v in obs.iter_mut() {
+        *v = f32::from_bits(u32::from_str_radix(features.next()?, 16).ok()?);
+    }
+    let mut q = [0i32; 6];
+    let mut qs = parts.next()?.split_whitespace();
+    for v in q.iter_mut() {
+        *v = qs.next()?.parse().ok()?;
+    }
+    let action = parts.next()?.trim().parse().ok()?;
+    Some((Observation(obs), q, action))
+}
+
+/// The golden vectors that match bit for bit, and how many there are.
+fn check_golden(blob: &Blob<'_>) -> (usize, usize) {
+    let (mut matched, mut total) = (0, 0);
+    for line in VECTORS
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+    {
+        total += 1;
+        let Some((obs, q, action)) = parse_vector(line) else {
+            continue;
+        };
+        let got = blob.q_values(&obs);
+        let decided = blob.decide(&obs).map(|a| a.index());
+        if got.raw() == &q[..] && got.argmax() == action && decided == Some(action) {
+            matched += 1;
+        }
+    }
+    (matched, total)
+}
+
+#[entry]
+fn main() -> ! {
+    let sp = paint();
+    let loaded = black_box(Blob::load(black_box(GOLDEN)));
+    let stack_load = used_below(sp);
+    let Ok(blob) = loaded else {
+        hprintln!("error=the golden blob is refused");
+        debug::exit(debug::EXIT_FAILURE);
+        loop {}
+    };
+
+    let (matched, total) = check_golden(&blob);
+    hprintln!("golden={}/{}", matched, total);
+
+    // One tick of the paper's vehicle with a building near, measured alone.
+    let vehicle = VehicleSpec {
+        step_m: 2.0,
+        h_min_m: 5.0,
+        h_max_m: 40.0,
+        n_levels: 8,
+        fov_half_angle_rad: 0.52,
+        margin_m: 0.0,
+        hold_enabled: false,
+    };
+    let mut p = Perception::new(1, [50.0, 50.0, 20.0], Arena::square(100.0), vehicle);
+    p.target_from_uav_m = Some([4.0, -3.0, -20.0]);
+    let _ = p.push_obstacle(Obstacle::new(56.0, 50.0, 3.0, 30.0));
+    let mut agent = Agent::new(blob.clone());
+    let sp = paint();
+    let step = black_box(agent.step(black_box(&p)));
+    let stack_step = used_below(sp);
+    hprintln!("step_action={}", step.action.index());
+    hprintln!("stack_load={}", stack_load);
+    hprintln!("stack_step={}", stack_step);
+
+    let decide = tfdqn_nostd_check::decide(
+        black_box(50.0),
+        black_box(50.0),
+        black_box(30.0),
+        black_box(4.0),
+        black_box(-3.0),
+    );
+    hprintln!("decide={}", decide);
+    debug::exit(if matched == total && total > 0 {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    loop {}
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
+    hprintln!("error=panic");
+    debug::exit(debug::EXIT_FAILURE);
+    loop {}
+}
