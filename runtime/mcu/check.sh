@@ -7,9 +7,10 @@
 #   2. the decide path (nostd-check's: load, target seen, target lost so the
 #      sweep flies, a building moving in) picks the move the host's no_std
 #      program picks;
-# and prints flash and static RAM of the check image and of the decide-only
-# image, and the peak stack of Blob::load and of one Agent::step (measured on
-# the target by stack painting).
+# and that the firmware's MAVLink link runs there; it prints flash and static
+# RAM of the decide-only image, the firmware image and the check image, and
+# the peak stack of Blob::load and of one Agent::step (measured on the
+# target by stack painting).
 #
 # Needs rustup's thumbv7em-none-eabihf target (`rustup target add
 # thumbv7em-none-eabihf`, which .ci/run does) and qemu-system-arm. Debian's
@@ -66,10 +67,12 @@ if [ "$mcu_move" != "$host_move" ]; then
 fi
 echo "mcu-check: decide path chose move $mcu_move, as on the host"
 
-if ! run_qemu "$bin/tfdqn-mcu-decide" >/dev/null; then
-    echo "mcu-check: FAILED: the decide-only image exited non-zero" >&2
-    exit 1
-fi
+for image in tfdqn-mcu-decide tfdqn-mcu-firmware; do
+    if ! run_qemu "$bin/$image" >/dev/null; then
+        echo "mcu-check: FAILED: $image exited non-zero on the target" >&2
+        exit 1
+    fi
+done
 
 sizes() { # elf -> "flash ram": flash = vector table + text + rodata + data, RAM = data + bss
     local flash=0 ram=0 name size
@@ -84,8 +87,10 @@ sizes() { # elf -> "flash ram": flash = vector table + text + rodata + data, RAM
 }
 read -r check_flash check_ram <<<"$(sizes "$bin/tfdqn-mcu")"
 read -r decide_flash decide_ram <<<"$(sizes "$bin/tfdqn-mcu-decide")"
+read -r firmware_flash firmware_ram <<<"$(sizes "$bin/tfdqn-mcu-firmware")"
 blob_bytes="$(stat -c %s "$repo/runtime/tests/data/golden.tfdqn")"
 echo "mcu-check: decide-only image: flash $decide_flash bytes (the $blob_bytes-byte blob included), static RAM $decide_ram bytes"
+echo "mcu-check: firmware image (the MAVLink link and the common dialect's parser included): flash $firmware_flash bytes, static RAM $firmware_ram bytes"
 echo "mcu-check: check image (golden vectors and printing included): flash $check_flash bytes, static RAM $check_ram bytes"
 echo "mcu-check: peak stack on Cortex-M4F: Blob::load $(field stack_load) bytes, Agent::step $(field stack_step) bytes"
 echo "mcu-check: ok"

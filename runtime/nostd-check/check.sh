@@ -28,12 +28,11 @@ fi
 echo "nostd-check: runtime alone with the MAVLink link (--features mavlink)"
 cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features --features mavlink \
     --target-dir "$target_dir/standalone-mavlink"
-# rust-mavlink 0.21's `mav2-message-extensions` feature is spelled
-# `mavlink-bindgen/mav2-message-extensions` (no `?`), which also activates its
-# code generator (std: regex, quick-xml) as an unused normal dependency.
-# Nothing of it is referenced or linked, so it is pruned from this check.
+# Nothing pruned: the extension fields come from the code generator as a
+# build-dependency only (runtime/Cargo.toml), so no std crate is a normal
+# dependency of the link.
 tree="$(cargo tree --manifest-path "$runtime_dir/Cargo.toml" --no-default-features --features mavlink \
-    -e normal,features --prefix none --prune mavlink-bindgen)"
+    -e normal,features --prefix none)"
 if grep -E 'feature "(std|use-std|alloc)"' <<<"$tree"; then
     echo "nostd-check: FAILED: a dependency of the no_std MAVLink link enables std or alloc" >&2
     exit 1
@@ -75,6 +74,9 @@ if rustup target list --installed 2>/dev/null | grep -qx "$thumb"; then
     cargo build --quiet --release --manifest-path "$manifest" --lib --target "$thumb" --target-dir "$target_dir"
     cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features \
         --target "$thumb" --target-dir "$target_dir/standalone"
+    echo "nostd-check: the MAVLink link for $thumb (--features mavlink)"
+    cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features --features mavlink \
+        --target "$thumb" --target-dir "$target_dir/standalone-mavlink"
 else
     echo "nostd-check: $thumb is not installed, bare-metal build skipped (rustup target add $thumb)"
 fi
