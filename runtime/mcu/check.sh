@@ -36,7 +36,9 @@ echo "mcu-check: building for $triple"
 bin="$target_dir/$triple/release"
 
 run_qemu() { # image -> its semihosting output; fails on a non-zero exit or a hang
-    timeout 60 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+    # -icount shift=0: every guest instruction is 1 ns of virtual time, which
+    # the board's SysTick counts (the check image's instruction counts).
+    timeout 60 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic -icount shift=0 \
         -semihosting-config enable=on,target=native -kernel "$1"
 }
 
@@ -93,4 +95,27 @@ echo "mcu-check: decide-only image: flash $decide_flash bytes (the $blob_bytes-b
 echo "mcu-check: firmware image (the MAVLink link and the common dialect's parser included): flash $firmware_flash bytes, static RAM $firmware_ram bytes"
 echo "mcu-check: check image (golden vectors and printing included): flash $check_flash bytes, static RAM $check_ram bytes"
 echo "mcu-check: peak stack on Cortex-M4F: Blob::load $(field stack_load) bytes, Agent::step $(field stack_step) bytes"
+decision_ram=$(($(field agent_bytes) + $(field perception_bytes) + $(field stack_step)))
+echo "mcu-check: RAM for one decision: Agent $(field agent_bytes) + Perception $(field perception_bytes) + stack $(field stack_step) = $decision_ram bytes (budget 4096)"
+if [ "$decision_ram" -gt 4096 ]; then
+    echo "mcu-check: FAILED: one decision needs more than 4 KiB of RAM" >&2
+    exit 1
+fi
+
+# Instructions: SysTick ticks of a loop of exactly 2,000,000 instructions
+# give the instructions per tick (40 at the board's 25 MHz), then the
+# forward pass and whole ticks over `repeats` decisions.
+calibration="$(field systick_2m_instructions)"
+repeats="$(field repeats)"
+if [ -z "$calibration" ] || [ "$calibration" -le 0 ]; then
+    echo "mcu-check: FAILED: no SysTick calibration (QEMU without -icount?)" >&2
+    exit 1
+fi
+macs="$(field macs)"
+awk -v c="$calibration" -v n="$repeats" -v i="$(field systick_infer)" -v s="$(field systick_step)" -v m="$macs" 'BEGIN {
+    per_tick = 2000000 / c
+    infer = i * per_tick / n; step = s * per_tick / n
+    printf "mcu-check: instructions per decision on ARMv7E-M (qemu -icount): forward pass %.0f (%.2f per MAC, %d MACs), whole tick %.0f; a 168 MHz Cortex-M4 at one instruction a cycle (a lower bound: loads take two) would take %.0f us a tick\n", infer, infer / m, m, step, step / 168
+}'
+
 echo "mcu-check: ok"

@@ -11,6 +11,11 @@
 //! - `stack_load`, `stack_step`: the peak stack of `Blob::load` and of one
 //!   `Agent::step`, measured by painting the free stack with a pattern and
 //!   finding the deepest word overwritten;
+//! - `systick_infer`, `systick_step`: SysTick ticks (the board's 25 MHz core
+//!   clock) of [`REPEATS`] forward passes over the golden vectors and of as
+//!   many `Agent::step` ticks. Under `qemu -icount shift=0` every guest
+//!   instruction takes 1 ns of virtual time, so one tick is 40 instructions
+//!   and `check.sh` turns these into instructions per decision;
 //!
 //! and exits through semihosting with status 0 only if every vector matched.
 #![no_std]
@@ -33,6 +38,22 @@ const PAINT_BYTES: usize = 16 * 1024;
 /// Left unpainted just below the stack pointer, for the painting code's own frame.
 const GUARD_BYTES: usize = 256;
 const PATTERN: u32 = 0xA5A5_A5A5;
+/// Decisions timed for each instruction count: enough that SysTick's
+/// 40-instruction resolution is under 0.01 %, few enough that its 24-bit
+/// counter (671 M instructions) does not wrap.
+const REPEATS: u32 = 1024;
+
+/// SysTick ticks taken by `f`, counting down from its 24-bit reload.
+fn systick_ticks(syst: &mut cortex_m::peripheral::SYST, f: impl FnOnce()) -> u32 {
+    syst.set_reload(0x00FF_FFFF);
+    syst.clear_current();
+    syst.enable_counter();
+    let start = cortex_m::peripheral::SYST::get_current();
+    f();
+    let end = cortex_m::peripheral::SYST::get_current();
+    syst.disable_counter();
+    start.wrapping_sub(end) & 0x00FF_FFFF
+}
 
 /// Fills the free stack below the current frame with [`PATTERN`]; returns
 /// the stack pointer it painted below.
@@ -106,6 +127,10 @@ fn check_golden(blob: &Blob<'_>) -> (usize, usize) {
 
 #[entry]
 fn main() -> ! {
+    // SAFETY: taken once, at boot, by the only thread there is.
+    let mut core = unsafe { cortex_m::Peripherals::steal() };
+    core.SYST
+        .set_clock_source(cortex_m::peripheral::syst::SystClkSource::Core);
     let sp = paint();
     let loaded = black_box(Blob::load(black_box(GOLDEN)));
     let stack_load = used_below(sp);
@@ -138,6 +163,8 @@ fn main() -> ! {
     hprintln!("step_action={}", step.action.index());
     hprintln!("stack_load={}", stack_load);
     hprintln!("stack_step={}", stack_step);
+    hprintln!("agent_bytes={}", core::mem::size_of::<Agent<'static>>());
+    hprintln!("perception_bytes={}", core::mem::size_of::<Perception>());
 
     let decide = tfdqn_nostd_check::decide(
         black_box(50.0),
@@ -147,6 +174,50 @@ fn main() -> ! {
         black_box(-3.0),
     );
     hprintln!("decide={}", decide);
+
+    // Instruction counts (see the module docs): the forward pass over the
+    // golden observations, and whole ticks of the agent.
+    let observations: [Observation; 8] = core::array::from_fn(|i| {
+        VECTORS
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .nth(i)
+            .and_then(parse_vector)
+            .map_or(Observation([0.0; OBS_LEN]), |v| v.0)
+    });
+    let infer = systick_ticks(&mut core.SYST, || {
+        let mut sink = 0usize;
+        for i in 0..REPEATS as usize {
+            sink += black_box(&blob)
+                .q_values(black_box(&observations[i % 8]))
+                .argmax();
+        }
+        black_box(sink);
+    });
+    let mut agent = Agent::new(blob.clone());
+    let step = systick_ticks(&mut core.SYST, || {
+        let mut sink = 0usize;
+        for i in 0..REPEATS {
+            p.tick = 2 + i;
+            p.uav_m[0] = 50.0 + (i % 7) as f32;
+            sink += agent.step(black_box(&p)).action.index();
+        }
+        black_box(sink);
+    });
+    // The calibration: a loop of exactly two instructions per iteration.
+    let calibration = systick_ticks(&mut core.SYST, || {
+        let n: u32 = 1_000_000;
+        // SAFETY: a register countdown; touches no memory, and the
+        // condition flags it changes are declared clobbered by default.
+        unsafe {
+            core::arch::asm!("2:", "subs {0}, {0}, #1", "bne 2b", inout(reg) black_box(n) => _);
+        }
+    });
+    hprintln!("systick_2m_instructions={}", calibration);
+    hprintln!("repeats={}", REPEATS);
+    hprintln!("macs={}", blob.macs());
+    hprintln!("systick_infer={}", infer);
+    hprintln!("systick_step={}", step);
     debug::exit(if matched == total && total > 0 {
         debug::EXIT_SUCCESS
     } else {
