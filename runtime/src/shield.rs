@@ -271,7 +271,7 @@ pub struct Verdict {
     pub safe: ActionMask,
     /// When no candidate is safe: the one that stays in the arena and the
     /// altitude band with the largest predicted clearance from every
-    /// obstacle (any candidate if none stays in them).
+    /// obstacle; `None` when none stays in them.
     pub least_bad: Option<Action>,
 }
 
@@ -305,8 +305,8 @@ pub fn assess(p: &Perception, motion: &ObstacleMotion, candidates: ActionMask) -
         }
     }
     // No safe move: the one inside the arena and the band with the largest
-    // clearance from every obstacle, else any candidate. NaN never wins, so
-    // a broken perception keeps the first.
+    // clearance from every obstacle; none when every move leaves them (or
+    // the perception is broken), and the caller lets the network choose.
     let least_bad = safe.is_empty().then(|| {
         let mut best: (Option<Action>, f32) = (None, f32::NEG_INFINITY);
         for action in moves() {
@@ -320,7 +320,7 @@ pub fn assess(p: &Perception, motion: &ObstacleMotion, candidates: ActionMask) -
                 }
             }
         }
-        best.0.or_else(|| moves().next())
+        best.0
     });
     Verdict {
         hazards,
