@@ -490,6 +490,47 @@ mod tests {
     }
 
     #[test]
+    fn a_move_into_a_dead_end_before_a_moving_building_is_a_trap() {
+        // `north` lands in a pocket at the 40 m ceiling: thin static towers
+        // west, east and north of it, a low roof just under it (so `down`
+        // hits it), and a building coming up from the south at the speed
+        // bound, which will be too close to go back a tick later. The move
+        // itself keeps the clearance; what follows it cannot.
+        let uav = [50.0, 50.0, 40.0];
+        let pocket = [
+            Obstacle::new(47.5, 52.0, 1.0, 60.0),
+            Obstacle::new(52.5, 52.0, 1.0, 60.0),
+            Obstacle::new(50.0, 54.5, 1.0, 60.0),
+            Obstacle::new(50.0, 52.0, 0.5, 37.0),
+        ];
+        let with_mover = |y: f32| {
+            let mut all = pocket.to_vec();
+            all.push(Obstacle::new(50.0, y, 2.0, 60.0));
+            all
+        };
+        let mut m = ObstacleMotion::new();
+        m.update(&paper_at(0, uav, &with_mover(45.8)));
+        let p = paper_at(1, uav, &with_mover(46.3));
+        m.update(&p);
+        let v = assess(&p, &m, ActionMask::of_set(ActionSet::Paper));
+        assert_eq!(hazard(&p, Action::North), None, "the landing cell is clear");
+        assert_eq!(
+            v.hazards[Action::North.index()],
+            Some(Hazard::MovingObstacle),
+            "{v:?}"
+        );
+        // Without the mover the pocket has a way out (back south).
+        let mut still = ObstacleMotion::new();
+        let q = paper_at(1, uav, &pocket);
+        still.update(&paper_at(0, uav, &pocket));
+        still.update(&q);
+        assert_eq!(
+            assess(&q, &still, ActionMask::of_set(ActionSet::Paper)).hazards[Action::North.index()],
+            None
+        );
+    }
+
+    #[test]
     fn with_no_safe_move_the_least_bad_is_the_clearest() {
         // Boxed in at the top level: static walls west, east and south, a
         // building closing from the north. Every horizontal move is blocked,
