@@ -16,7 +16,14 @@
 # thumbv7em-none-eabihf`, which .ci/run does) and qemu-system-arm. Debian's
 # own Rust (1.85, with the library source for -Zbuild-std) cannot build
 # heapless 0.9, which needs a newer core.
+#
+#   bash runtime/mcu/check.sh [--json FILE]   (FILE: the figures as JSON,
+#   as docs/results/mcu/*.json hold them for the docs)
 set -euo pipefail
+json_out=""
+if [ "${1:-}" = "--json" ]; then
+    json_out="${2:?--json needs a file}"
+fi
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
 target_dir="${CARGO_TARGET_DIR:-$repo/target}/mcu"
@@ -112,10 +119,38 @@ if [ -z "$calibration" ] || [ "$calibration" -le 0 ]; then
     exit 1
 fi
 macs="$(field macs)"
-awk -v c="$calibration" -v n="$repeats" -v i="$(field systick_infer)" -v s="$(field systick_step)" -v m="$macs" 'BEGIN {
-    per_tick = 2000000 / c
-    infer = i * per_tick / n; step = s * per_tick / n
+read -r infer_instructions step_instructions <<<"$(awk -v c="$calibration" -v n="$repeats" \
+    -v i="$(field systick_infer)" -v s="$(field systick_step)" \
+    'BEGIN { per_tick = 2000000 / c; printf "%.0f %.0f", i * per_tick / n, s * per_tick / n }')"
+awk -v infer="$infer_instructions" -v step="$step_instructions" -v m="$macs" 'BEGIN {
     printf "mcu-check: instructions per decision on ARMv7E-M (qemu -icount): forward pass %.0f (%.2f per MAC, %d MACs), whole tick %.0f; a 168 MHz Cortex-M4 at one instruction a cycle (a lower bound: loads take two) would take %.0f us a tick\n", infer, infer / m, m, step, step / 168
 }'
 
+if [ -n "$json_out" ]; then
+    cat >"$json_out" <<JSON
+{
+  "target": "$triple",
+  "board": "qemu-system-arm -machine mps2-an386 -icount shift=0",
+  "golden_vectors_matched": ${golden%/*},
+  "golden_vectors": ${golden#*/},
+  "decide_flash_bytes": $decide_flash,
+  "decide_static_ram_bytes": $decide_ram,
+  "firmware_flash_bytes": $firmware_flash,
+  "firmware_static_ram_bytes": $firmware_ram,
+  "check_flash_bytes": $check_flash,
+  "blob_bytes": $blob_bytes,
+  "stack_load_bytes": $(field stack_load),
+  "stack_step_bytes": $(field stack_step),
+  "agent_bytes": $(field agent_bytes),
+  "perception_bytes": $(field perception_bytes),
+  "decision_ram_bytes": $decision_ram,
+  "macs": $macs,
+  "infer_instructions": $infer_instructions,
+  "infer_instructions_per_mac": $(awk -v i="$infer_instructions" -v m="$macs" 'BEGIN { printf "%.4f", i / m }'),
+  "step_instructions": $step_instructions,
+  "step_us_at_168_mhz_one_instruction_a_cycle": $(awk -v s="$step_instructions" 'BEGIN { printf "%.1f", s / 168 }')
+}
+JSON
+    echo "mcu-check: figures written to $json_out"
+fi
 echo "mcu-check: ok"
