@@ -101,7 +101,7 @@ fn padded(n: usize) -> usize {
 /// inputs. Lane-wise i32 accumulators summed only at the end are what LLVM
 /// turns into `pmaddwd` (sign-extending the weights with
 /// `punpcklbw`/`psraw` on SSE2, `pmovsxbw` from SSE4.1).
-#[cfg(not(target_feature = "avx2"))]
+#[cfg(not(any(target_feature = "avx2", target_arch = "arm")))]
 #[inline(always)]
 fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
     for ((a, &w), &x) in acc.iter_mut().zip(w).zip(x) {
@@ -112,13 +112,15 @@ fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
 /// `sum_i w_r[i] * x[i]` for four rows of `x.len()` weights each.
 ///
 /// Two spellings of the same sums, because LLVM vectorises each well on
-/// one kind of target only. Without AVX2 (the x86-64 baseline, and
-/// microcontrollers), lane-wise accumulators over fixed steps: the SLP
-/// vectoriser makes `pmaddwd` of them. With AVX2 that form is vectorised
-/// across the rows instead and is slow, while four scalar sums over the
-/// elements are loop-vectorised to `vpmovsxbd`/`vpmulld` at half an
-/// instruction per MAC.
-#[cfg(not(target_feature = "avx2"))]
+/// one kind of target only. Without AVX2 (the x86-64 baseline), lane-wise
+/// accumulators over fixed steps: the SLP vectoriser makes `pmaddwd` of
+/// them. With AVX2 that form is vectorised across the rows instead and is
+/// slow, while four scalar sums over the elements are loop-vectorised to
+/// `vpmovsxbd`/`vpmulld` at half an instruction per MAC. On Arm (the
+/// Cortex-M4F) the lane-wise form's 64 accumulators spill from the 13
+/// registers; the four scalar sums take 36.6k instructions per forward pass
+/// against 58.7k (`runtime/mcu/check.sh`), bit for bit the same.
+#[cfg(not(any(target_feature = "avx2", target_arch = "arm")))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     let mut acc = [[0i32; LANES]; ROWS];
@@ -139,8 +141,8 @@ fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     acc.map(|a| a.iter().sum())
 }
 
-/// See the other `dot4`.
-#[cfg(target_feature = "avx2")]
+/// See the other `dot4`: with AVX2, and on Arm.
+#[cfg(any(target_feature = "avx2", target_arch = "arm"))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     let mac = |w: u8, x: i16| i32::from(i8::from_le_bytes([w])) * i32::from(x);
