@@ -108,14 +108,7 @@ impl Pilot {
             tracker: Tracker::new(),
             motion: ObstacleMotion::new(),
             shield: true,
-            counters: ShieldCounters {
-                interventions: 0,
-                static_blocks: 0,
-                moving_blocks: 0,
-                altitude_masks: 0,
-                arena_masks: 0,
-                forced: 0,
-            },
+            counters: ShieldCounters::default(),
             sweep_on: true,
             sweep: Sweep::new(),
         }

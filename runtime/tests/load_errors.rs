@@ -2,7 +2,7 @@
 #![cfg(feature = "std")]
 
 use runtime::format::{Body, Layer};
-use runtime::host::write_blob;
+use runtime::host::rewrite;
 use runtime::{Blob, LayerField, LoadError, RawBlob, OBS_LEN, OBS_SPEC_ID};
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
@@ -10,20 +10,7 @@ static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
 /// Re-writes the golden blob after `mutate`, with a valid CRC, and checks
 /// that loading it fails with `expected`.
 fn check(mutate: impl FnOnce(&mut Body<'static, Vec<Layer<'static>>>), expected: LoadError) {
-    let raw = RawBlob::parse(GOLDEN).unwrap();
-    let mut body = Body {
-        header: raw.body.header,
-        input: raw.body.input,
-        layers: raw.body.layers.kept.to_vec(),
-        metadata: raw.body.metadata,
-    };
-    mutate(&mut body);
-    let bytes = write_blob(&Body {
-        header: body.header,
-        input: body.input,
-        layers: &body.layers[..],
-        metadata: body.metadata,
-    });
+    let bytes = rewrite(&RawBlob::parse(GOLDEN).unwrap(), mutate);
     let got = Blob::load(&bytes);
     assert_eq!(got, Err(expected), "expected {expected}");
     // Display says it in words, with the numbers.
@@ -41,13 +28,7 @@ fn f32s(vals: &[f32]) -> &'static [u8] {
 
 #[test]
 fn unchanged_rewrite_loads() {
-    let raw = RawBlob::parse(GOLDEN).unwrap();
-    let bytes = write_blob(&Body {
-        header: raw.body.header,
-        input: raw.body.input,
-        layers: &raw.body.layers.kept[..],
-        metadata: raw.body.metadata,
-    });
+    let bytes = rewrite(&RawBlob::parse(GOLDEN).unwrap(), |_| {});
     assert_eq!(bytes, GOLDEN, "write(parse(golden)) is the identity");
 }
 
@@ -222,18 +203,7 @@ fn scale_checks() {
     scales[5] = f32::NAN;
     let nan_scales = f32s(&scales);
     // NaN != NaN, so compare that one through its words.
-    let err = {
-        let raw = RawBlob::parse(GOLDEN).unwrap();
-        let mut body = raw.body.clone();
-        body.input.scales = nan_scales;
-        let bytes = write_blob(&Body {
-            header: body.header,
-            input: body.input,
-            layers: &body.layers.kept[..],
-            metadata: body.metadata,
-        });
-        Blob::load(&bytes).unwrap_err()
-    };
+    let err = refuse(|b| b.input.scales = nan_scales);
     assert_eq!(
         err.to_string(),
         "input feature 5 scale NaN is outside [5.421011e-20, 4]"
@@ -255,21 +225,8 @@ fn scale_checks() {
 
 /// Loads the golden blob after `mutate` and returns the refusal.
 fn refuse(mutate: impl FnOnce(&mut Body<'static, Vec<Layer<'static>>>)) -> LoadError {
-    let raw = RawBlob::parse(GOLDEN).unwrap();
-    let mut body = Body {
-        header: raw.body.header,
-        input: raw.body.input,
-        layers: raw.body.layers.kept.to_vec(),
-        metadata: raw.body.metadata,
-    };
-    mutate(&mut body);
-    Blob::load(&write_blob(&Body {
-        header: body.header,
-        input: body.input,
-        layers: &body.layers[..],
-        metadata: body.metadata,
-    }))
-    .expect_err("the crafted blob should be refused")
+    Blob::load(&rewrite(&RawBlob::parse(GOLDEN).unwrap(), mutate))
+        .expect_err("the crafted blob should be refused")
 }
 
 #[test]

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use common::{check_err, repo_path, scratch_dir, tfdqn_ok, TFDQN};
 use runtime::format::{Body, Layer};
-use runtime::host::write_blob;
+use runtime::host::rewrite;
 use runtime::RawBlob;
 
 fn mkfifo(path: &Path) {
@@ -182,22 +182,8 @@ fn counts_past_their_limits_are_refused_before_any_work() {
 /// The shipped paper-n3 blob rewritten by `mutate`, with a valid CRC.
 fn crafted(dir: &Path, name: &str, mutate: impl FnOnce(&mut Body<'_, Vec<Layer<'_>>>)) -> PathBuf {
     let bytes = std::fs::read(repo_path("policies/paper-n3.tfdqn")).unwrap();
-    let raw = RawBlob::parse(&bytes).unwrap();
-    let mut body = Body {
-        header: raw.body.header,
-        input: raw.body.input,
-        layers: raw.body.layers.kept.to_vec(),
-        metadata: raw.body.metadata,
-    };
-    mutate(&mut body);
-    let out = write_blob(&Body {
-        header: body.header,
-        input: body.input,
-        layers: &body.layers[..],
-        metadata: body.metadata,
-    });
     let path = dir.join(name);
-    std::fs::write(&path, out).unwrap();
+    std::fs::write(&path, rewrite(&RawBlob::parse(&bytes).unwrap(), mutate)).unwrap();
     path
 }
 

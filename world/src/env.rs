@@ -207,8 +207,9 @@ impl World {
             let hit = self
                 .layout
                 .iter()
-                .filter(|o| o.is_dynamic())
-                .any(|o| o.at(tick - 1).swept_hit(o.at(tick).center, &from, &to));
+                .zip(&self.obstacles_now)
+                .filter(|(o, _)| o.is_dynamic())
+                .any(|(o, now)| o.at(tick - 1).swept_hit(now.center, &from, &to));
             if hit && !facts.collided {
                 facts.collided = true;
                 facts.occluded = false;

@@ -48,7 +48,7 @@ pub use quantiser::{
     Ranges,
 };
 pub use samples::{crowded_perceptions, sample_observations, sample_perceptions};
-pub use writer::{write_blob, BlobMetadata};
+pub use writer::{rewrite, write_blob, BlobMetadata};
 
 use crate::action::ActionSet;
 

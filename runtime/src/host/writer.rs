@@ -1,6 +1,7 @@
 //! The blob writer: [`QuantNetwork::to_blob`] for the builder's networks,
 //! [`write_blob`] for any body, valid or not.
 
+use crate::blob::RawBlob;
 use crate::format::{self, Body, Envelope, Gate, Header, InputQuant, Metadata, CRC32};
 use crate::observation::{OBS_LEN, OBS_SPEC_ID};
 
@@ -50,6 +51,27 @@ impl BlobMetadata {
 pub fn write_blob(body: &Body<'_, &[format::Layer<'_>]>) -> Vec<u8> {
     // Serialising into a Vec cannot fail for these types.
     postcard::to_stdvec_crc32(body, CRC32.digest()).unwrap_or_default()
+}
+
+/// `raw`'s fields, changed by `mutate`, written again with a fresh CRC: how
+/// tests craft blobs the builder never would (a valid CRC over nonsense).
+pub fn rewrite<'a>(
+    raw: &RawBlob<'a>,
+    mutate: impl FnOnce(&mut Body<'a, Vec<format::Layer<'a>>>),
+) -> Vec<u8> {
+    let mut body = Body {
+        header: raw.body.header,
+        input: raw.body.input,
+        layers: raw.body.layers.kept.to_vec(),
+        metadata: raw.body.metadata,
+    };
+    mutate(&mut body);
+    write_blob(&Body {
+        header: body.header,
+        input: body.input,
+        layers: &body.layers[..],
+        metadata: body.metadata,
+    })
 }
 
 /// The byte arrays of one layer, owned, for [`format::Layer`] to borrow.
