@@ -7,24 +7,12 @@ use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use runtime::link::{Firmware, FirmwareConfig, FirmwareCounters, Outbox, Phase};
+pub use runtime::link::FirmwareReport;
+use runtime::link::{Firmware, FirmwareConfig, Outbox, Phase};
 use runtime::{Agent, Blob};
 
 /// How often the state machine is polled when nothing arrives.
 const POLL: Duration = Duration::from_millis(2);
-
-/// What [`fly`] hands back.
-#[derive(Clone, Copy, Debug)]
-pub struct FirmwareReport {
-    /// Link and decision statistics.
-    pub counters: FirmwareCounters,
-    /// The phase it stopped in.
-    pub phase: Phase,
-    /// Shield interventions of the last flight.
-    pub shield_interventions: u32,
-    /// Of those, moves kept out of a known building.
-    pub shield_collision_blocks: u32,
-}
 
 /// Flies the policy in `blob` against the vehicle at `vehicle` from a socket
 /// bound to `bind`, until the vehicle powers off, `stop` is set, or
@@ -83,10 +71,5 @@ pub fn fly(
              (--force flies it anyway)"
         );
     }
-    Ok(FirmwareReport {
-        counters: *fw.counters(),
-        phase: fw.phase(),
-        shield_interventions: fw.agent().shield_interventions(),
-        shield_collision_blocks: fw.agent().shield_collision_blocks(),
-    })
+    Ok(fw.report())
 }

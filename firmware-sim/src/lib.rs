@@ -6,7 +6,9 @@
 //! flies it through the same wire protocol a real PX4 or ArduPilot vehicle
 //! would see. Between them a seeded [`fault_proxy`] can lose, delay,
 //! duplicate, reorder and corrupt datagrams or cut the link; [`session`] runs
-//! all of it on loopback in one process.
+//! all of it on loopback in one process. With [`qemu`] the firmware runs on
+//! an emulated Cortex-M4F instead (processor in the loop), built for the
+//! target from `runtime/mcu` and speaking over the board's UART.
 //!
 //! `docs/mavlink.md` lists every message and command each side sends and
 //! receives, the NED mapping, the camera message and the lockstep protocol.
@@ -16,9 +18,11 @@
 
 pub mod fault_proxy;
 pub mod firmware_udp;
+pub mod qemu;
 pub mod session;
 pub mod vehicle;
 
 pub use fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
-pub use session::{run, SitlConfig, SitlReport};
+pub use qemu::Qemu;
+pub use session::{run, Processor, SitlConfig, SitlReport};
 pub use vehicle::{Clock, Vehicle, VehicleConfig, VehicleCounters};

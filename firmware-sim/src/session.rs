@@ -1,6 +1,8 @@
 //! Both halves over real loopback UDP sockets, in one process: the vehicle,
 //! the firmware, and optionally the fault proxy between them, each on its own
 //! thread. This is what `tfdqn sitl run`, `tfdqn bench sitl` and the tests use.
+//! The firmware runs on a thread of this process, or on an emulated
+//! Cortex-M4F ([`Processor::Qemu`]) behind a serial-to-UDP bridge.
 
 use std::net::SocketAddr;
 use std::net::UdpSocket;
@@ -16,7 +18,18 @@ use world::Scenario;
 
 use crate::fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
 use crate::firmware_udp::{fly, FirmwareReport};
+use crate::qemu::{self, PilCounters, Qemu};
 use crate::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
+
+/// Where the firmware runs.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Processor {
+    /// On a thread of this process, on a UDP socket of its own.
+    #[default]
+    Host,
+    /// On QEMU's Cortex-M4F, over its UART.
+    Qemu(Qemu),
+}
 
 /// One SITL run.
 #[derive(Clone, Debug)]
@@ -35,6 +48,8 @@ pub struct SitlConfig {
     pub faults: Option<FaultConfig>,
     /// The firmware's timing.
     pub firmware: FirmwareConfig,
+    /// Where the firmware runs.
+    pub processor: Processor,
     /// Give up after this much wall time.
     pub wall_limit: Duration,
 }
@@ -50,6 +65,7 @@ impl SitlConfig {
             tick_ms: 100,
             faults: None,
             firmware: FirmwareConfig::default(),
+            processor: Processor::Host,
             wall_limit: Duration::from_secs(600),
         }
     }
@@ -66,6 +82,8 @@ pub struct SitlReport {
     pub firmware: FirmwareReport,
     /// The proxy's, when there was one.
     pub proxy: Option<ProxyCounters>,
+    /// The bridge's and the target's, when the firmware ran on QEMU.
+    pub pil: Option<PilCounters>,
     /// Wall time of the vehicle's run, seconds.
     pub wall_s: f64,
 }
@@ -109,11 +127,21 @@ pub fn run_with(
         let blob = cfg.blob.blob().clone();
         let fw_cfg = cfg.firmware;
         let limit = cfg.wall_limit + Duration::from_secs(5);
+        let processor = &cfg.processor;
+        let bytes = cfg.blob.bytes();
         let firmware = std::thread::Builder::new()
             .name("firmware".into())
             .spawn_scoped(s, move || {
-                let bind: SocketAddr = ([127, 0, 0, 1], 0).into();
-                let flown = fly(blob, bind, firmware_target, fw_cfg, &fw_stop, limit);
+                let flown = match processor {
+                    Processor::Host => {
+                        let bind: SocketAddr = ([127, 0, 0, 1], 0).into();
+                        fly(blob, bind, firmware_target, fw_cfg, &fw_stop, limit).map(|f| (f, None))
+                    }
+                    Processor::Qemu(q) => {
+                        qemu::fly(q, bytes, fw_cfg, firmware_target, &fw_stop, limit)
+                            .map(|r| (r.firmware, Some(r.pil)))
+                    }
+                };
                 // A firmware that gave up (a vehicle it must not fly) ends
                 // the session instead of leaving the vehicle waiting.
                 if flown.is_err() {
@@ -141,13 +169,14 @@ pub fn run_with(
     });
     let proxy = proxy.map(FaultProxy::finish);
     // The firmware's error first: the vehicle's is then only that it was stopped.
-    let firmware = firmware_result?;
+    let (firmware, pil) = firmware_result?;
     let vehicle = vehicle_result?;
     Ok(SitlReport {
         episodes: vehicle.episodes,
         vehicle: vehicle.counters,
         firmware,
         proxy,
+        pil,
         wall_s: vehicle.wall_s,
     })
 }

@@ -7,10 +7,13 @@
 #   2. the decide path (nostd-check's: load, target seen, target lost so the
 #      sweep flies, a building moving in) picks the move the host's no_std
 #      program picks;
-# and that the firmware's MAVLink link runs there; it prints flash and static
-# RAM of the decide-only image, the firmware image and the check image, and
-# the peak stack of Blob::load and of one Agent::step (measured on the
-# target by stack painting).
+# it prints flash and static RAM of the decide-only image, the firmware
+# image and the check image, and the peak stack of Blob::load and of one
+# Agent::step (measured on the target by stack painting). The firmware image
+# (the MAVLink link on the board's UART) is flown against the simulated
+# vehicle by `tfdqn sitl run --firmware qemu` and by
+# firmware-sim/tests/pil.rs (processor in the loop), not here: it needs a
+# vehicle.
 #
 # Needs rustup's thumbv7em-none-eabihf target (`rustup target add
 # thumbv7em-none-eabihf`, which .ci/run does) and qemu-system-arm. Debian's
@@ -76,12 +79,17 @@ if [ "$mcu_move" != "$host_move" ]; then
 fi
 echo "mcu-check: decide path chose move $mcu_move, as on the host"
 
-for image in tfdqn-mcu-decide tfdqn-mcu-firmware; do
-    if ! run_qemu "$bin/$image" >/dev/null; then
-        echo "mcu-check: FAILED: $image exited non-zero on the target" >&2
-        exit 1
-    fi
-done
+if ! run_qemu "$bin/tfdqn-mcu-decide" >/dev/null; then
+    echo "mcu-check: FAILED: tfdqn-mcu-decide exited non-zero on the target" >&2
+    exit 1
+fi
+# Without a policy partition in flash the firmware must refuse to start, saying why.
+if fw_out="$(run_qemu "$bin/tfdqn-mcu-firmware" 2>&1)" || ! grep -q "^pil: error: no policy partition" <<<"$fw_out"; then
+    echo "mcu-check: FAILED: the firmware image did not refuse an empty policy partition:" >&2
+    echo "$fw_out" >&2
+    exit 1
+fi
+echo "mcu-check: the firmware image refuses an empty policy partition: ${fw_out#pil: error: }"
 
 sizes() { # elf -> "flash ram": flash = vector table + text + rodata + data, RAM = data + bss
     local flash=0 ram=0 name size
@@ -99,7 +107,7 @@ read -r decide_flash decide_ram <<<"$(sizes "$bin/tfdqn-mcu-decide")"
 read -r firmware_flash firmware_ram <<<"$(sizes "$bin/tfdqn-mcu-firmware")"
 blob_bytes="$(stat -c %s "$repo/runtime/tests/data/golden.tfdqn")"
 echo "mcu-check: decide-only image: flash $decide_flash bytes (the $blob_bytes-byte blob included), static RAM $decide_ram bytes"
-echo "mcu-check: firmware image (the MAVLink link and the common dialect's parser included): flash $firmware_flash bytes, static RAM $firmware_ram bytes"
+echo "mcu-check: firmware image (the MAVLink link on the UART, the common dialect's parser; the blob in its own partition): flash $firmware_flash bytes, static RAM $firmware_ram bytes"
 echo "mcu-check: check image (golden vectors and printing included): flash $check_flash bytes, static RAM $check_ram bytes"
 echo "mcu-check: peak stack on Cortex-M4F: Blob::load $(field stack_load) bytes, Agent::step $(field stack_step) bytes"
 decision_ram=$(($(field agent_bytes) + $(field perception_bytes) + $(field stack_step)))

@@ -26,6 +26,7 @@ use core::hint::black_box;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use runtime::{Agent, Arena, Blob, Observation, Obstacle, Perception, VehicleSpec, OBS_LEN};
+use tfdqn_mcu::stack;
 
 /// The golden blob, in flash.
 static GOLDEN: &[u8] = include_bytes!("../../tests/data/golden.tfdqn");
@@ -35,9 +36,6 @@ static VECTORS: &str = include_str!("../../tests/data/golden_vectors.txt");
 /// Bytes of free stack painted below the caller's frame: well past the
 /// deepest path (`Blob::load`, about 7.5 KiB of frames on x86-64).
 const PAINT_BYTES: usize = 16 * 1024;
-/// Left unpainted just below the stack pointer, for the painting code's own frame.
-const GUARD_BYTES: usize = 256;
-const PATTERN: u32 = 0xA5A5_A5A5;
 /// Decisions timed for each instruction count: enough that SysTick's
 /// 40-instruction resolution is under 0.01 %, few enough that its 24-bit
 /// counter (671 M instructions) does not wrap.
@@ -53,39 +51,6 @@ fn systick_ticks(syst: &mut cortex_m::peripheral::SYST, f: impl FnOnce()) -> u32
     let end = cortex_m::peripheral::SYST::get_current();
     syst.disable_counter();
     start.wrapping_sub(end) & 0x00FF_FFFF
-}
-
-/// Fills the free stack below the current frame with [`PATTERN`]; returns
-/// the stack pointer it painted below.
-#[inline(never)]
-fn paint() -> usize {
-    let sp = cortex_m::register::msp::read() as usize - GUARD_BYTES;
-    let bottom = sp - PAINT_BYTES;
-    let mut addr = bottom;
-    while addr < sp {
-        // SAFETY: [bottom, sp) is below the live stack, inside the 4 MiB
-        // RAM (the stack starts at its top), and nothing else uses it: no
-        // interrupt is enabled and nothing is allocated there.
-        unsafe { core::ptr::write_volatile(addr as *mut u32, PATTERN) };
-        addr += 4;
-    }
-    sp
-}
-
-/// How deep below `sp` the stack was used since [`paint`]: the distance to
-/// the lowest word that no longer holds the pattern.
-#[inline(never)]
-fn used_below(sp: usize) -> usize {
-    let bottom = sp - PAINT_BYTES;
-    let mut addr = bottom;
-    while addr < sp {
-        // SAFETY: the same painted region, read back.
-        if unsafe { core::ptr::read_volatile(addr as *const u32) } != PATTERN {
-            break;
-        }
-        addr += 4;
-    }
-    sp - addr
 }
 
 /// One golden line: 41 features as f32 bits in hex, the int32 Q-values, the move.
@@ -131,9 +96,9 @@ fn main() -> ! {
     let mut core = unsafe { cortex_m::Peripherals::steal() };
     core.SYST
         .set_clock_source(cortex_m::peripheral::syst::SystClkSource::Core);
-    let sp = paint();
+    let painted = stack::paint(PAINT_BYTES);
     let loaded = black_box(Blob::load(black_box(GOLDEN)));
-    let stack_load = used_below(sp);
+    let stack_load = painted.used_below();
     let Ok(blob) = loaded else {
         hprintln!("error=the golden blob is refused");
         debug::exit(debug::EXIT_FAILURE);
@@ -157,9 +122,9 @@ fn main() -> ! {
     p.target_from_uav_m = Some([4.0, -3.0, -20.0]);
     let _ = p.push_obstacle(Obstacle::new(56.0, 50.0, 3.0, 30.0));
     let mut agent = Agent::new(blob.clone());
-    let sp = paint();
+    let painted = stack::paint(PAINT_BYTES);
     let step = black_box(agent.step(black_box(&p)));
-    let stack_step = used_below(sp);
+    let stack_step = painted.used_below();
     hprintln!("step_action={}", step.action.index());
     hprintln!("stack_load={}", stack_load);
     hprintln!("stack_step={}", stack_step);

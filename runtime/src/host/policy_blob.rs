@@ -73,6 +73,7 @@ pub fn read_blob_file(path: &Path) -> Result<Vec<u8>, ReadError> {
 #[derive(Clone, Debug)]
 pub struct PolicyBlob {
     name: String,
+    bytes: &'static [u8],
     blob: Blob<'static>,
 }
 
@@ -98,6 +99,7 @@ impl PolicyBlob {
     pub fn from_static(name: &str, bytes: &'static [u8]) -> Result<PolicyBlob, LoadError> {
         Ok(PolicyBlob {
             name: name.to_owned(),
+            bytes,
             blob: Blob::load(bytes)?,
         })
     }
@@ -111,6 +113,11 @@ impl PolicyBlob {
     /// The name it was loaded under (the file name).
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// The blob's bytes, as read (what a flashing tool writes).
+    pub fn bytes(&self) -> &'static [u8] {
+        self.bytes
     }
 
     /// The validated blob.

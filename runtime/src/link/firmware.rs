@@ -46,7 +46,9 @@ pub type Outbox = heapless::Vec<u8, OUTBOX_CAPACITY>;
 
 /// Timing of the firmware. All times are milliseconds of the caller's clock,
 /// except `offboard_stream_ms`, which is vehicle time (telemetry timestamps).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Serializable: a flight controller reads it from its policy partition
+/// ([`Partition`](crate::link::Partition)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct FirmwareConfig {
     /// Resend an unanswered request or command after this long.
     pub retry_ms: u64,
@@ -83,7 +85,7 @@ impl Default for FirmwareConfig {
 }
 
 /// Where the firmware is in a flight.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Phase {
     /// No vehicle heartbeat yet.
     WaitVehicle,
@@ -108,7 +110,7 @@ pub enum Phase {
 }
 
 /// What the firmware did, for link statistics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct FirmwareCounters {
     /// Received frames by fate.
     #[serde(rename = "received")]
@@ -139,6 +141,25 @@ pub struct FirmwareCounters {
     pub commands_refused: u64,
     /// Flights completed (armed, tracked, disarmed by the vehicle).
     pub flights: u64,
+}
+
+/// What a flight's firmware hands back at the end: its counters, where it
+/// stopped, and the shield's work. Serializable, so a firmware on another
+/// processor (the QEMU Cortex-M4F of `tfdqn sitl run --firmware qemu`)
+/// reports exactly what the one on the host would.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct FirmwareReport {
+    /// Link and decision statistics.
+    pub counters: FirmwareCounters,
+    /// The phase it stopped in.
+    pub phase: Phase,
+    /// Shield interventions of the last flight.
+    pub shield_interventions: u32,
+    /// Of those, moves kept out of a known building.
+    pub shield_collision_blocks: u32,
+    /// The serial line's framing counters ([`SerialFramer`](crate::link::SerialFramer)),
+    /// when the link is a byte stream (a UART) rather than datagrams.
+    pub serial: Option<RxCounters>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -268,6 +289,17 @@ impl<'a> Firmware<'a> {
     /// Whether the vehicle has powered off.
     pub fn finished(&self) -> bool {
         self.phase == Phase::Finished
+    }
+
+    /// The end-of-flight report (no serial counters: the caller owns the line).
+    pub fn report(&self) -> FirmwareReport {
+        FirmwareReport {
+            counters: self.counters,
+            phase: self.phase,
+            shield_interventions: self.agent.shield_interventions(),
+            shield_collision_blocks: self.agent.shield_collision_blocks(),
+            serial: None,
+        }
     }
 
     /// How the vehicle differs from the blob's training envelope, when the

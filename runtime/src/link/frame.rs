@@ -28,8 +28,8 @@ const SIGNATURE_LEN: usize = 13;
 /// Largest frame on the wire: a signed MAVLink 2 frame with a full payload.
 pub const MAX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + SIGNATURE_LEN;
 
-const STX_V2: u8 = 0xFD;
-const STX_V1: u8 = 0xFE;
+pub(crate) const STX_V2: u8 = 0xFD;
+pub(crate) const STX_V1: u8 = 0xFE;
 /// MAVLink 2 incompatibility flag: the frame carries a signature.
 const IFLAG_SIGNED: u8 = 0x01;
 
@@ -110,7 +110,7 @@ impl core::fmt::Display for FrameError {
 impl core::error::Error for FrameError {}
 
 /// Counters of what arrived, by fate.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RxCounters {
     /// Frames with a good checksum.
     pub frames: u64,
@@ -223,7 +223,7 @@ impl<'a> Iterator for Frames<'a> {
 }
 
 /// The total length the header of the candidate at `buf[0]` claims (at least 1).
-fn declared_len(buf: &[u8]) -> usize {
+pub(crate) fn declared_len(buf: &[u8]) -> usize {
     let payload = usize::from(buf.get(1).copied().unwrap_or(0));
     match buf.first() {
         Some(&STX_V2) => {
@@ -240,7 +240,7 @@ pub fn is_known_message(id: u32) -> bool {
 }
 
 /// Checks the candidate frame at the start of `buf`, whose first byte is a start marker.
-fn candidate(buf: &[u8]) -> Result<(RawFrame<'_>, usize), FrameError> {
+pub(crate) fn candidate(buf: &[u8]) -> Result<(RawFrame<'_>, usize), FrameError> {
     let v2 = buf.first() == Some(&STX_V2);
     let header_len = if v2 { V2_HEADER_LEN } else { V1_HEADER_LEN };
     let truncated = |needed: usize| FrameError::Truncated {

@@ -18,6 +18,10 @@
 //!    heartbeat, read its parameters, download the obstacle map (a fence),
 //!    arm, take off, stream setpoints, ask for offboard, then decide one move
 //!    per telemetry tick and send it as SET_POSITION_TARGET_LOCAL_NED (#84).
+//! 4. On a flight controller: [`serial`] cuts a UART's byte stream into
+//!    frames ([`SerialFramer`]), one datagram each for the state machine;
+//!    [`partition`] is the flash partition the policy blob and the
+//!    firmware's settings are read from at boot ([`Partition`]).
 //!
 //! The `mavlink` crate is used without `std` (its `embedded` feature) and only
 //! for the generated common dialect: message structs, their (de)serialisation
@@ -29,7 +33,15 @@ pub use mavlink;
 
 pub mod firmware;
 pub mod frame;
+pub mod partition;
+pub mod serial;
 pub mod wire;
 
-pub use firmware::{Firmware, FirmwareConfig, FirmwareCounters, Outbox, Phase, OUTBOX_CAPACITY};
+pub use firmware::{
+    Firmware, FirmwareConfig, FirmwareCounters, FirmwareReport, Outbox, Phase, OUTBOX_CAPACITY,
+};
 pub use frame::{Encoder, FrameError, Frames, OutboxFull, RawFrame, RxCounters, MAX_FRAME_LEN};
+pub use partition::{
+    Partition, PartitionError, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN, PARTITION_MAGIC,
+};
+pub use serial::SerialFramer;

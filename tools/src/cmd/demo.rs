@@ -125,6 +125,9 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
         quiet: true,
         force: false,
         no_sweep: false,
+        firmware: crate::cmd::sitl::FirmwareOn::Host,
+        qemu_image: None,
+        qemu: "qemu-system-arm".into(),
     };
     crate::cmd::sitl::run_policy(&run, blob)
 }

@@ -6,6 +6,7 @@
 //! link statistics.
 
 use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -13,7 +14,7 @@ use anyhow::Context as _;
 use firmware_sim::fault_proxy::FaultConfig;
 use firmware_sim::firmware_udp::{fly, FirmwareReport};
 use firmware_sim::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
-use firmware_sim::{session, SitlConfig, SitlReport};
+use firmware_sim::{session, Processor, Qemu, SitlConfig, SitlReport};
 use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters};
 use runtime::PolicyBlob;
 use serde_json::{json, Value};
@@ -119,6 +120,16 @@ pub struct FirmwareArgs {
     pub force: bool,
 }
 
+/// Where `sitl run` runs the firmware.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FirmwareOn {
+    /// A thread of this process, on a UDP socket of its own.
+    Host,
+    /// The Cortex-M4F image (`runtime/mcu`) in QEMU's MPS2-AN386 board,
+    /// over its UART (processor in the loop).
+    Qemu,
+}
+
 /// Arguments of `tfdqn sitl run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
@@ -179,9 +190,30 @@ pub struct RunArgs {
     /// with a warning (as `eval --force`).
     #[arg(long)]
     pub force: bool,
+    /// Where the firmware runs: `host` (a thread of this process) or `qemu`
+    /// (the Cortex-M4F build in QEMU, over the board's UART).
+    #[arg(long, value_enum, default_value = "host")]
+    pub firmware: FirmwareOn,
+    /// The firmware image `--firmware qemu` boots (default: where
+    /// `bash runtime/mcu/check.sh` builds it).
+    #[arg(long, value_name = "ELF")]
+    pub qemu_image: Option<PathBuf>,
+    /// The QEMU `--firmware qemu` runs.
+    #[arg(long, value_name = "PATH", default_value = "qemu-system-arm")]
+    pub qemu: PathBuf,
 }
 
 impl RunArgs {
+    fn processor(&self) -> Processor {
+        match self.firmware {
+            FirmwareOn::Host => Processor::Host,
+            FirmwareOn::Qemu => Processor::Qemu(Qemu {
+                binary: self.qemu.clone(),
+                image: self.qemu_image.clone().unwrap_or_else(Qemu::default_image),
+            }),
+        }
+    }
+
     fn faults(&self) -> anyhow::Result<Option<FaultConfig>> {
         for (name, p) in [
             ("loss", self.loss),
@@ -374,6 +406,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     cfg.wall_limit = wall_limit(a.max_s)?;
     cfg.firmware.sweep = !a.no_sweep;
     cfg.firmware.force_envelope = a.force;
+    cfg.processor = a.processor();
     let to_stdout = a.json.as_deref() == Some("-");
     let verbose = !a.quiet && !to_stdout;
     let report = session::run_with(cfg.clone(), |k, m| {
@@ -429,8 +462,17 @@ pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
             json!({ "mode": "realtime", "rate_hz": 1000.0 / f64::from(cfg.tick_ms), "speed": speed })
         }
     };
+    let processor = match &cfg.processor {
+        Processor::Host => json!("host"),
+        Processor::Qemu(_) => json!({
+            "board": "qemu-system-arm -machine mps2-an386 (Cortex-M4F)",
+            "serial": r.firmware.serial,
+            "pil": r.pil,
+        }),
+    };
     json!({
         "clock": clock,
+        "firmware_on": processor,
         "tick_ms": cfg.tick_ms,
         "wall_s": r.wall_s,
         "ticks": v.ticks,
@@ -476,7 +518,10 @@ fn firmware_stats_line(f: &FirmwareCounters) -> String {
 fn link_table(r: &SitlReport) -> String {
     let FirmwareReport { counters: f, .. } = &r.firmware;
     let v = &r.vehicle;
-    let mut out = String::from("link (over loopback UDP)\n");
+    let mut out = String::from(match &r.pil {
+        None => "link (over loopback UDP)\n",
+        Some(_) => "link (firmware on QEMU's Cortex-M4F: its UART over TCP, bridged to UDP)\n",
+    });
     out += &format!("  {:<22} {:>12} {:>12}\n", "", "vehicle", "firmware");
     let rows: [(&str, u64, u64); 6] = [
         ("frames received", v.rx.frames, f.rx.frames),
@@ -493,6 +538,17 @@ fn link_table(r: &SitlReport) -> String {
         "  {:<22} {:>12} {:>12}\n",
         "offboard engaged", "-", f.offboard_engaged
     );
+    if let Some(serial) = &r.firmware.serial {
+        out += &format!(
+            "  {:<22} {:>12} {:>12}\n",
+            "UART frames / garbage",
+            "-",
+            format!("{} / {}", serial.frames, serial.garbage_bytes)
+        );
+    }
+    if let Some(stack) = r.pil.and_then(|p| p.stack_peak_bytes) {
+        out += &format!("  {:<22} {:>12} {:>12}\n", "peak stack, bytes", "-", stack);
+    }
     if let Some(p) = &r.proxy {
         out += &format!(
             "  fault proxy            up: {} lost, {} corrupted, {} cut; down: {} lost, {} corrupted, {} cut\n",

@@ -1,0 +1,179 @@
+//! Processor in the loop: the firmware built for the Cortex-M4F, run in
+//! QEMU's MPS2-AN386 and flying the vehicle over the board's UART, gives
+//! exactly the episodes of the in-process evaluator, and refuses bad input
+//! on the target as the host does.
+//!
+//! Needs `qemu-system-arm` and rustup's `thumbv7em-none-eabihf` target
+//! (`.ci/run` installs both); the firmware image is built here, into the
+//! same folder `runtime/mcu/check.sh` uses.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use firmware_sim::qemu::{self, Qemu};
+use firmware_sim::{session, FaultConfig, Processor, SitlConfig};
+use runtime::link::FirmwareConfig;
+use runtime::PolicyBlob;
+use trainer::blob_policy::BlobPolicy;
+use world::eval::{eval_episode_seed, evaluate};
+use world::{Scenario, World};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Builds the firmware image once per test run (a no-op when it is fresh).
+fn machine() -> Qemu {
+    static BUILT: OnceLock<Result<(), String>> = OnceLock::new();
+    let built = BUILT.get_or_init(|| {
+        let image = Qemu::default_image();
+        let target_dir = image
+            .ancestors()
+            .nth(3)
+            .expect("…/mcu/<triple>/release/<image>")
+            .to_owned();
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let out = Command::new(cargo)
+            .args([
+                "build",
+                "--release",
+                "--quiet",
+                "--bin",
+                "tfdqn-mcu-firmware",
+            ])
+            .arg("--target-dir")
+            .arg(&target_dir)
+            .current_dir(repo().join("runtime/mcu"))
+            .output()
+            .map_err(|e| format!("cannot run cargo: {e}"))?;
+        if out.status.success() {
+            Ok(())
+        } else {
+            Err(format!(
+                "building the Cortex-M4F firmware failed (is rustup's thumbv7em-none-eabihf target \
+                 installed? `rustup target add thumbv7em-none-eabihf`):\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            ))
+        }
+    });
+    if let Err(e) = built {
+        panic!("{e}");
+    }
+    Qemu::default()
+}
+
+fn shipped(name: &str) -> PolicyBlob {
+    PolicyBlob::read(&repo().join("policies").join(name)).unwrap()
+}
+
+/// A shipped scenario cut to `t_max` ticks, so the test stays short.
+fn short(name: &str, t_max: u32) -> Scenario {
+    let mut s = Scenario::load(name).unwrap();
+    s.t_max = t_max;
+    s
+}
+
+fn pil_config(scenario: Scenario, blob: PolicyBlob, episodes: u64, seed: u64) -> SitlConfig {
+    let seeds = (0..episodes).map(|k| eval_episode_seed(seed, k)).collect();
+    let mut cfg = SitlConfig::lockstep(scenario, blob, seeds);
+    cfg.processor = Processor::Qemu(machine());
+    cfg.wall_limit = Duration::from_secs(240);
+    cfg
+}
+
+fn check_parity(scenario: Scenario, blob: PolicyBlob, episodes: u64, seed: u64, force: bool) {
+    let mut policy = BlobPolicy::new(&blob);
+    let mut world = World::new(scenario.clone());
+    let expected = evaluate(&mut world, &mut policy, episodes, seed, |_| {});
+    let mut cfg = pil_config(scenario, blob, episodes, seed);
+    cfg.firmware.force_envelope = force;
+    let report = session::run(cfg).unwrap();
+    assert_eq!(report.episodes.len(), expected.len());
+    for (k, (got, want)) in report.episodes.iter().zip(&expected).enumerate() {
+        assert_eq!(got, want, "episode {k}");
+    }
+    // Every tick was decided once, on the target, with nothing lost on the line.
+    let fw = &report.firmware;
+    assert_eq!(fw.counters.decisions, report.vehicle.ticks);
+    assert_eq!(report.vehicle.failsafe_events, 0);
+    let serial = fw.serial.expect("the target reports its UART's counters");
+    assert_eq!(serial.dropped(), 0);
+    assert_eq!(serial.garbage_bytes, 0);
+    assert_eq!(serial.frames, fw.counters.rx.frames);
+    let pil = report.pil.expect("the bridge's counters");
+    assert_eq!(pil.from_firmware.frames, report.vehicle.rx.frames);
+    assert_eq!(pil.from_firmware.dropped(), 0);
+    // Measured by painting 32 KiB: a figure inside it, not the whole of it.
+    let stack = pil.stack_peak_bytes.expect("the target's peak stack");
+    assert!((1024..32 * 1024).contains(&stack), "{stack}");
+}
+
+#[test]
+fn lockstep_on_the_cortex_m4f_matches_eval_on_a_paper_arena() {
+    check_parity(
+        short("paper-n3", 200),
+        shipped("paper-n3.tfdqn"),
+        2,
+        3,
+        false,
+    );
+}
+
+/// Moving buildings: the fence is downloaded again over the UART before
+/// every decision. `general.tfdqn` was trained for a lower vehicle, hence
+/// the override, as in the host parity test.
+#[test]
+fn lockstep_on_the_cortex_m4f_matches_eval_with_moving_buildings() {
+    check_parity(
+        short("urban-hard", 120),
+        shipped("general.tfdqn"),
+        1,
+        2,
+        true,
+    );
+}
+
+/// The target checks its flash as the host checks a file: a blob with a
+/// flipped byte is refused with the loader's error, over semihosting.
+#[test]
+fn a_corrupt_blob_in_flash_is_refused_by_the_target() {
+    let mut bytes = shipped("paper-n3.tfdqn").bytes().to_vec();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x10;
+    let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let e = qemu::fly(
+        &machine(),
+        &bytes,
+        FirmwareConfig::default(),
+        vehicle.local_addr().unwrap(),
+        &stop,
+        Duration::from_secs(60),
+    )
+    .unwrap_err();
+    let text = format!("{e:#}");
+    assert!(
+        text.contains("the firmware refused to fly: the blob is refused:") && text.contains("CRC"),
+        "{text}"
+    );
+}
+
+/// Corrupted datagrams reach the UART as corrupted bytes: the target's
+/// framer counts and drops them, and the flight goes on to the end.
+#[test]
+fn garbage_on_the_uart_is_counted_and_dropped() {
+    let mut cfg = pil_config(short("paper-n3", 100), shipped("paper-n3.tfdqn"), 1, 4);
+    cfg.faults = Some(FaultConfig {
+        corrupt: 0.05,
+        ..FaultConfig::clean(5)
+    });
+    let report = session::run(cfg).unwrap();
+    assert_eq!(report.episodes.len(), 1);
+    assert_eq!(report.episodes[0].steps, 100);
+    let serial = report.firmware.serial.unwrap();
+    assert!(serial.dropped() > 0, "{serial:?}");
+    assert!(serial.garbage_bytes > 0, "{serial:?}");
+    assert!(report.firmware.counters.decisions >= 100);
+}
