@@ -119,7 +119,10 @@ fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
 /// `vpmovsxbd`/`vpmulld` at half an instruction per MAC. On Arm (the
 /// Cortex-M4F) the lane-wise form's 64 accumulators spill from the 13
 /// registers; the four scalar sums take 36.6k instructions per forward pass
-/// against 58.7k (`runtime/mcu/check.sh`), bit for bit the same.
+/// against 58.7k (`runtime/mcu/check.sh`, opt-level 3), bit for bit the
+/// same. On the Cortex-M4F itself neither runs: `dsp`'s `SMLAD` kernel
+/// takes 27.6k instructions per forward pass (3.88 per MAC) where the four
+/// scalar sums take 39.3k (5.54), at the build's opt-level `s`.
 #[cfg(not(any(target_feature = "avx2", target_arch = "arm")))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
@@ -141,8 +144,9 @@ fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     acc.map(|a| a.iter().sum())
 }
 
-/// See the other `dot4`: with AVX2, and on Arm.
-#[cfg(any(target_feature = "avx2", target_arch = "arm"))]
+/// See the other `dot4`: with AVX2, and on Arm targets without `dsp`'s
+/// kernel.
+#[cfg(all(any(target_feature = "avx2", target_arch = "arm"), not(tfdqn_arm_dsp)))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
     let mac = |w: u8, x: i16| i32::from(i8::from_le_bytes([w])) * i32::from(x);
@@ -155,6 +159,152 @@ fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
         s3 += mac(w3, x);
     }
     [s0, s1, s2, s3]
+}
+
+/// How [`dots`] runs the kernel: `dot4` on the view of the input it is
+/// given. On the Cortex-M4F it is `dsp::Kernel` instead, which packs the
+/// view first. (`dsp`'s gate is spelt out on each item that depends on it.)
+#[cfg(not(tfdqn_arm_dsp))]
+struct Kernel;
+
+#[cfg(not(tfdqn_arm_dsp))]
+impl Kernel {
+    fn new() -> Self {
+        Kernel
+    }
+
+    #[inline(always)]
+    fn dot4(&mut self, rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
+        dot4(rows, x)
+    }
+}
+
+#[cfg(tfdqn_arm_dsp)]
+use dsp::Kernel;
+
+/// The kernel on Armv7E-M (the Cortex-M4F): `SMLAD`, two 16-bit MACs in
+/// one instruction, the way CMSIS-NN's `read_and_pad_reordered` feeds it.
+///
+/// `SXTB16` splits a word of four int8 weights `w0..w3` into the
+/// sign-extended halves `(w0, w2)` and, rotated by a byte, `(w1, w3)`. The
+/// input is packed to match, `x0 | x2 << 16` and `x1 | x3 << 16` (CMSIS-NN
+/// reorders its input the same way), once for each view of it that
+/// [`dots`] reads; each `SMLAD` then adds two products to a row's sum. The
+/// products and sums are those of the other kernels, so the results are bit
+/// for bit the same (`runtime/mcu/check.sh`: the 64 golden vectors).
+///
+/// Measured by `runtime/mcu/check.sh` (opt-level `s`): 27,577 instructions
+/// per forward pass (3.88 per MAC) against 39,331 (5.54) for the four
+/// scalar sums, a whole tick 34,613 against 46,369, the decide-only image 8
+/// bytes larger. The loop takes 26 instructions for 16 MACs (12.9k a
+/// forward pass); requantisation takes 7.4k and quantising the input 2.4k.
+/// Tried and slower: four rows a pass with the input paired inside the loop
+/// (28.1k to 34.8k as written: four accumulators, five streams and two
+/// operands need more than the 13 registers, and LLVM spills the row
+/// pointers), and sixteen inputs a step (31.1k, spilling the operands).
+///
+/// The gate, `tfdqn_arm_dsp`, is set by `runtime/build.rs` for the
+/// Armv7E-M targets (`thumbv7em-*`: Cortex-M4 and M7, which all have the
+/// DSP extension): stable Rust does not expose `target_feature = "dsp"`
+/// (Arm target features are unstable), and `thumbv8m.main-none-eabihf`,
+/// whose other `cfg`s are the same, has no DSP extension in rustc's target
+/// and an assembler that refuses these instructions.
+#[cfg(tfdqn_arm_dsp)]
+mod dsp {
+    use super::{LANES, MAX_WIDTH, ROWS};
+
+    // A kernel step is whole iterations of `dot2` (eight inputs).
+    const _: () = assert!(LANES.is_multiple_of(8));
+
+    /// A view of a layer's input packed as `SMLAD` operands: for each four
+    /// inputs `x0..x3`, the words `x0 | x2 << 16` and `x1 | x3 << 16`.
+    ///
+    /// One lives for one call of [`dots`](super::dots): the next layer
+    /// rewrites the buffer in place, so the same view then holds other
+    /// numbers.
+    pub(super) struct Kernel<'a> {
+        /// The view `pairs` was packed from (empty before the first).
+        view: &'a [i16],
+        pairs: [[u32; 2]; MAX_WIDTH / 4],
+    }
+
+    impl<'a> Kernel<'a> {
+        pub(super) fn new() -> Self {
+            Kernel {
+                view: &[],
+                pairs: [[0; 2]; MAX_WIDTH / 4],
+            }
+        }
+
+        /// The sums of the other targets' `dot4`. `x` is packed unless it is
+        /// the view packed last: `dots` reads one view, then the other, and
+        /// never goes back.
+        #[inline(always)]
+        pub(super) fn dot4(&mut self, rows: [&[u8]; ROWS], x: &'a [i16]) -> [i32; ROWS] {
+            if !core::ptr::eq(self.view, x) {
+                self.pack(x);
+            }
+            let pairs = self.pairs.get(..x.len() / 4).unwrap_or(&[]);
+            let [r0, r1, r2, r3] = rows;
+            let (s0, s1) = dot2(r0, r1, pairs);
+            let (s2, s3) = dot2(r2, r3, pairs);
+            [s0, s1, s2, s3]
+        }
+
+        fn pack(&mut self, x: &'a [i16]) {
+            let half = |v: i16| u32::from(v.cast_unsigned());
+            for (pair, &[x0, x1, x2, x3]) in self.pairs.iter_mut().zip(x.as_chunks::<4>().0) {
+                *pair = [half(x0) | half(x2) << 16, half(x1) | half(x3) << 16];
+            }
+            self.view = x;
+        }
+    }
+
+    /// Two rows' sums over the packed input, eight inputs a step. Two
+    /// accumulators leave room in the 13 registers for the three pointers,
+    /// the count and four operands, so nothing spills; out of line, one
+    /// copy serves both views.
+    #[inline(never)]
+    fn dot2(r0: &[u8], r1: &[u8], pairs: &[[u32; 2]]) -> (i32, i32) {
+        let (r0, r1) = (r0.as_chunks::<8>().0, r1.as_chunks::<8>().0);
+        let word = |w: &[u8; 8], k: usize| u32::from_le_bytes([w[k], w[k + 1], w[k + 2], w[k + 3]]);
+        let (mut s0, mut s1) = (0i32, 0i32);
+        for ((x, w0), w1) in pairs.as_chunks::<2>().0.iter().zip(r0).zip(r1) {
+            let [[x02, x13], [y02, y13]] = *x;
+            s0 = mac4(s0, word(w0, 0), x02, x13);
+            s1 = mac4(s1, word(w1, 0), x02, x13);
+            s0 = mac4(s0, word(w0, 4), y02, y13);
+            s1 = mac4(s1, word(w1, 4), y02, y13);
+        }
+        (s0, s1)
+    }
+
+    /// `acc + w0 * x0 + w1 * x1 + w2 * x2 + w3 * x3` for the int8 weights
+    /// `w0..w3` of `w` (little-endian) and the packed inputs `x02`, `x13`.
+    /// No sum here comes near the i32 range (see [`dots`](super::dots)).
+    #[inline(always)]
+    #[allow(unsafe_code, reason = "SXTB16 and SMLAD have no stable intrinsics")]
+    fn mac4(acc: i32, w: u32, x02: u32, x13: u32) -> i32 {
+        let sum;
+        // SAFETY: register-only instructions: no memory, no stack. SMLAD
+        // sets the sticky Q flag on overflow, which cannot happen here and
+        // which nothing reads; the flags are left declared clobbered.
+        unsafe {
+            core::arch::asm!(
+                "sxtb16 {t}, {w}",
+                "smlad {acc}, {t}, {x02}, {acc}",
+                "sxtb16 {w}, {w}, ror #8",
+                "smlad {acc}, {w}, {x13}, {acc}",
+                acc = inout(reg) acc => sum,
+                w = inout(reg) w => _,
+                t = out(reg) _,
+                x02 = in(reg) x02,
+                x13 = in(reg) x13,
+                options(pure, nomem, nostack),
+            );
+        }
+        sum
+    }
 }
 
 /// `sum_i w[i] * x[i]`, plainly: the path of layers with fewer than four
@@ -210,15 +360,16 @@ fn dots(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH]) {
         let end = (c + 1) * in_len;
         w.get(end.checked_sub(span)?..end)
     };
+    let mut kernel = Kernel::new();
     let mut c = 0;
     while c < out_len {
         let first = c.min(out_len.saturating_sub(ROWS));
         let group = if first + ROWS > out_len {
             None
         } else if let Some(rows) = four_rows(from_start, first) {
-            Some(dot4(rows, x_start))
+            Some(kernel.dot4(rows, x_start))
         } else {
-            four_rows(to_end, first).map(|rows| dot4(rows, x_end))
+            four_rows(to_end, first).map(|rows| kernel.dot4(rows, x_end))
         };
         match (group, acc.get_mut(first..first + ROWS)) {
             (Some(sums), Some(dst)) => {
