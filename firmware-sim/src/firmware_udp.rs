@@ -38,11 +38,7 @@ pub fn fly(
             let _ = socket.send(out);
         }
     };
-    while !stop.load(Ordering::Relaxed)
-        && !fw.finished()
-        && fw.phase() != Phase::WrongVehicle
-        && start.elapsed() < wall_limit
-    {
+    while !stop.load(Ordering::Relaxed) && !fw.phase().is_final() && start.elapsed() < wall_limit {
         let now_ms = start.elapsed().as_millis() as u64;
         out.clear();
         fw.poll(now_ms, &mut out);
@@ -70,6 +66,9 @@ pub fn fly(
             "the vehicle is not the one the policy was trained for ({m}); the firmware did not arm it \
              (--force flies it anyway)"
         );
+    }
+    if let Phase::Failed(why) = fw.phase() {
+        anyhow::bail!("the firmware gave up setting up the vehicle: {why}");
     }
     Ok(fw.report())
 }

@@ -249,6 +249,9 @@ pub fn fly(
             REPORT_GRACE.as_secs_f64()
         ),
     })?;
+    if let runtime::link::Phase::Failed(why) = firmware.phase {
+        anyhow::bail!("the firmware on QEMU gave up setting up the vehicle: {why}");
+    }
     pil.stack_peak_bytes = stack;
     Ok(QemuReport { firmware, pil })
 }

@@ -26,7 +26,8 @@ use runtime::link::mavlink::dialects::common::{
     MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MissionState, COMMAND_ACK_DATA,
     COMMAND_LONG_DATA, HEARTBEAT_DATA, LANDING_TARGET_DATA, LOCAL_POSITION_NED_DATA,
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_INT_DATA,
-    PARAM_VALUE_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    NAMED_VALUE_INT_DATA, PARAM_VALUE_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    SYS_STATUS_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, px4, Param};
@@ -444,6 +445,21 @@ impl Vehicle {
         self.push(&hb, out);
     }
 
+    /// The current tick's telemetry again (lockstep's retransmission), built
+    /// from the vehicle's state now, its heartbeat first: a datagram saved
+    /// from the tick would repeat a heartbeat from before an arm or a mode
+    /// change that happened while the vehicle waited, and the firmware would
+    /// see the flight end; and a peer that lost the first heartbeat must
+    /// get one.
+    pub fn repeat_tick(&mut self, out: &mut Datagram) {
+        self.state_changed = true;
+        if !self.finished {
+            self.emit_telemetry(out);
+        } else {
+            self.push_heartbeat(out);
+        }
+    }
+
     fn emit_telemetry(&mut self, out: &mut Datagram) {
         if self.due(Stream::Heartbeat) || self.state_changed {
             self.state_changed = false;
@@ -495,33 +511,52 @@ impl Vehicle {
             };
             self.push(&mc, out);
         }
+        // Every tick: the camera's report (invalid when the target is not
+        // seen) and the fence id in force, stamped with the tick, so the
+        // firmware can tell a lost report from "not seen" (TRK_TICK_RPT).
         let sensed = self.world.sense();
-        if let Some(rel) = sensed.target_from_uav {
-            // The camera reports the target's offset from the vehicle, NED.
-            let rel_world = [rel.x as f32, rel.y as f32, rel.z as f32];
-            let ned = wire::ned_from_world(rel_world);
-            let depth = -rel.z;
-            let lt = LANDING_TARGET_DATA {
-                time_usec: u64::from(self.time_ms) * 1000,
-                angle_x: rel.x.atan2(depth) as f32,
-                angle_y: rel.y.atan2(depth) as f32,
-                distance: rel.norm() as f32,
-                size_x: 0.0,
-                size_y: 0.0,
-                target_num: 0,
-                frame: MavFrame::MAV_FRAME_LOCAL_OFFSET_NED,
-                x: ned[0],
-                y: ned[1],
-                z: ned[2],
-                q: [1.0, 0.0, 0.0, 0.0],
-                mavtype: LandingTargetType::LANDING_TARGET_TYPE_VISION_OTHER,
-                position_valid: MavBool::MAV_BOOL_TRUE,
-            };
-            match self.camera.push(&lt, out) {
-                Ok(()) => self.counters.frames_sent += 1,
-                Err(_) => self.counters.tx_overflow += 1,
-            }
+        let rel = sensed.target_from_uav;
+        let rel_world = rel.map_or([0.0; 3], |r| [r.x as f32, r.y as f32, r.z as f32]);
+        // The camera reports the target's offset from the vehicle, NED.
+        let ned = wire::ned_from_world(rel_world);
+        let (angle_x, angle_y, distance) = rel.map_or((0.0, 0.0, 0.0), |r| {
+            let depth = -r.z;
+            (
+                r.x.atan2(depth) as f32,
+                r.y.atan2(depth) as f32,
+                r.norm() as f32,
+            )
+        });
+        let lt = LANDING_TARGET_DATA {
+            time_usec: u64::from(self.time_ms) * 1000,
+            angle_x,
+            angle_y,
+            distance,
+            size_x: 0.0,
+            size_y: 0.0,
+            target_num: 0,
+            frame: MavFrame::MAV_FRAME_LOCAL_OFFSET_NED,
+            x: ned[0],
+            y: ned[1],
+            z: ned[2],
+            q: [1.0, 0.0, 0.0, 0.0],
+            mavtype: LandingTargetType::LANDING_TARGET_TYPE_VISION_OTHER,
+            position_valid: if rel.is_some() {
+                MavBool::MAV_BOOL_TRUE
+            } else {
+                MavBool::MAV_BOOL_FALSE
+            },
+        };
+        match self.camera.push(&lt, out) {
+            Ok(()) => self.counters.frames_sent += 1,
+            Err(_) => self.counters.tx_overflow += 1,
         }
+        let stamp = NAMED_VALUE_INT_DATA {
+            time_boot_ms: self.time_ms,
+            value: i32::from_ne_bytes(self.fence_id.to_ne_bytes()),
+            name: wire::FENCE_VALUE_NAME.into(),
+        };
+        self.push(&stamp, out);
         if self.due(Stream::LocalPosition) || self.lockstep {
             let p = self.world.uav_position();
             let ned = wire::ned_from_world([p.x as f32, p.y as f32, p.z as f32]);
@@ -866,6 +901,8 @@ impl Vehicle {
             Param::MarginM => s.uav.margin_m as f32,
             Param::Hold => f32::from(u8::from(s.uav.hold_enabled)),
             Param::TickMs => self.cfg.tick_ms as f32,
+            // Every tick carries its camera report and fence stamp.
+            Param::TickReports => 1.0,
         };
         let pv = PARAM_VALUE_DATA {
             param_value: value,
@@ -1102,6 +1139,8 @@ pub fn serve(
                     if !receive(&mut vehicle, &mut peers, wait)? && sent_at.elapsed() >= retransmit
                     {
                         vehicle.counters.lockstep_retransmits += 1;
+                        telemetry.clear();
+                        vehicle.repeat_tick(&mut telemetry);
                         broadcast(&mut vehicle, &peers, &telemetry);
                         sent_at = Instant::now();
                     }

@@ -1,7 +1,10 @@
 //! Faults between the halves: loss, corruption, duplication, reordering,
 //! delay, and a cut link. Real sockets through the seeded fault proxy.
 
+use std::sync::OnceLock;
 use std::time::Duration;
+
+use proptest::prelude::*;
 
 use firmware_sim::{session, Clock, FaultConfig, SitlConfig, SitlReport};
 use runtime::host::{default_blob, DEFAULT_SEED};
@@ -15,6 +18,22 @@ fn config(episodes: u64) -> SitlConfig {
     let seeds = (0..episodes).map(|k| eval_episode_seed(3, k)).collect();
     let mut cfg = SitlConfig::lockstep(Scenario::load("paper-n3").unwrap(), blob, seeds);
     cfg.wall_limit = Duration::from_secs(120);
+    cfg
+}
+
+/// `config` on a scenario cut to `t_max` ticks.
+fn short(scenario: &str, t_max: u32, episodes: u64, seed: u64) -> SitlConfig {
+    let mut cfg = config(episodes);
+    let mut s = Scenario::load(scenario).unwrap();
+    s.t_max = t_max;
+    cfg.scenario = s;
+    cfg.seeds = (0..episodes).map(|k| eval_episode_seed(seed, k)).collect();
+    // The random-weights blob carries the paper's envelope; urban-hard's
+    // vehicle climbs higher.
+    cfg.firmware.force_envelope = true;
+    // Lost fence items are asked for again sooner: moving buildings make a
+    // download of every tick, and lockstep only changes the wall time.
+    cfg.firmware.retry_ms = 50;
     cfg
 }
 
@@ -93,4 +112,63 @@ fn a_three_second_cut_fails_safe_and_both_sides_recover() {
     assert!(proxy.uplink.cut > 0 && proxy.downlink.cut > 0);
     // About 300 of the 500 ticks passed in the cut or in failsafe hold.
     assert!(f.decisions > 100 && f.decisions < 450, "{f:?}");
+}
+
+/// Corrupted datagrams in lockstep: a tick whose camera report or fence
+/// stamp was lost is waited for (the vehicle sends the tick again), never
+/// decided without it, so the episodes are the fault-free ones, moving
+/// buildings (a fence download every tick) included.
+#[test]
+fn lockstep_is_exact_under_loss_and_corruption() {
+    for (scenario, t_max) in [("paper-n3", 150), ("urban-hard", 25)] {
+        let clean = session::run(short(scenario, t_max, 1, 9)).unwrap();
+        let mut cfg = short(scenario, t_max, 1, 9);
+        cfg.faults = Some(FaultConfig {
+            loss: 0.05,
+            corrupt: 0.1,
+            ..FaultConfig::clean(13)
+        });
+        let faulty = session::run(cfg).unwrap();
+        assert_eq!(faulty.episodes, clean.episodes, "{scenario}");
+        let proxy = faulty.proxy.unwrap();
+        assert!(proxy.uplink.corrupted + proxy.downlink.corrupted > 0);
+        let crc = faulty.vehicle.rx.crc_errors + faulty.firmware.counters.rx.crc_errors;
+        assert!(crc > 0, "{scenario}: corruption shows up as CRC errors");
+    }
+}
+
+fn clean_paper_run() -> &'static Vec<world::metrics::EpisodeMetrics> {
+    static CLEAN: OnceLock<Vec<world::metrics::EpisodeMetrics>> = OnceLock::new();
+    CLEAN.get_or_init(|| session::run(short("paper-n3", 80, 1, 21)).unwrap().episodes)
+}
+
+proptest! {
+    // Each case flies a real session over sockets (about a second).
+    #![proptest_config(ProptestConfig { cases: 6, ..ProptestConfig::default() })]
+
+    /// Any fault schedule (loss, corruption, duplication, reordering,
+    /// delay, a cut) changes a lockstep episode's wall time, never its outcome.
+    #[test]
+    fn lockstep_episodes_equal_the_fault_free_run_under_any_schedule(
+        loss in 0.0f64..0.12,
+        corrupt in 0.0f64..0.12,
+        duplicate in 0.0f64..0.1,
+        reorder in 0.0f64..0.1,
+        delay_ms in 0u64..4,
+        cut in proptest::option::of((100u64..600, 100u64..900)),
+        seed in 0u64..1000,
+    ) {
+        let mut cfg = short("paper-n3", 80, 1, 21);
+        cfg.faults = Some(FaultConfig {
+            loss,
+            corrupt,
+            duplicate,
+            reorder,
+            delay_ms,
+            cut: cut.map(|(at, len)| (Duration::from_millis(at), Duration::from_millis(len))),
+            seed,
+        });
+        let faulty = session::run(cfg).unwrap();
+        prop_assert_eq!(&faulty.episodes, clean_paper_run());
+    }
 }

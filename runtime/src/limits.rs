@@ -29,6 +29,14 @@ pub const K_NEAREST: usize = 4;
 #[cfg(feature = "mavlink")]
 pub const MAX_FRAMES_PER_CALL: usize = 12;
 
+/// Most items a fence download may announce (MISSION_COUNT): the 64
+/// buildings a scenario may hold (`world::scenario::MAX_BUILDINGS`), of
+/// which a perception keeps the nearest [`MAX_OBSTACLES`], plus the arena's
+/// polygon, with room for a foreign autopilot's. A larger count is refused
+/// with MAV_MISSION_NO_SPACE rather than requested item by item.
+#[cfg(feature = "mavlink")]
+pub const MAX_FENCE_ITEMS: usize = 128;
+
 /// Bytes of one outgoing datagram of the firmware link (`link::Outbox`):
 /// [`MAX_FRAMES_PER_CALL`] frames of the longest MAVLink 2 frame.
 #[cfg(feature = "mavlink")]

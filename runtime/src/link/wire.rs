@@ -80,6 +80,13 @@ pub mod px4 {
     }
 }
 
+/// ArduCopter's flight modes (HEARTBEAT custom_mode is the mode number).
+pub mod ardupilot {
+    /// GUIDED: the mode that flies SET_POSITION_TARGET_LOCAL_NED, ArduPilot's
+    /// offboard.
+    pub const COPTER_GUIDED: u32 = 4;
+}
+
 /// The vehicle parameters the firmware reads before flying: the world's
 /// motion and camera rules, published as REAL32 parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -101,11 +108,18 @@ pub enum Param {
     Hold = 6,
     /// One world tick, milliseconds of vehicle time.
     TickMs = 7,
+    /// 1 when every tick's LOCAL_POSITION_NED comes with the camera's
+    /// LANDING_TARGET (`position_valid` 0 when the target is not seen) and a
+    /// [`FENCE_VALUE_NAME`] NAMED_VALUE_INT, all stamped with the tick: the
+    /// firmware then decides a tick only once all three have arrived, so a
+    /// lost report is waited for (lockstep sends the tick again), never
+    /// guessed.
+    TickReports = 8,
 }
 
 impl Param {
     /// Every parameter, in index order.
-    pub const ALL: [Param; 8] = [
+    pub const ALL: [Param; 9] = [
         Param::StepM,
         Param::HMinM,
         Param::HMaxM,
@@ -114,6 +128,7 @@ impl Param {
         Param::MarginM,
         Param::Hold,
         Param::TickMs,
+        Param::TickReports,
     ];
 
     /// Number of parameters.
@@ -130,7 +145,25 @@ impl Param {
             Param::MarginM => "TRK_MARGIN_M",
             Param::Hold => "TRK_HOLD",
             Param::TickMs => "TRK_TICK_MS",
+            Param::TickReports => "TRK_TICK_RPT",
         }
+    }
+
+    /// Whether `v` is a value this parameter can take: finite and inside
+    /// what any vehicle the runtime flies could have (a NaN, or a move of
+    /// 1e30 m, is a broken autopilot, not a vehicle).
+    pub fn accepts(self, v: f32) -> bool {
+        let flag = v == 0.0 || v == 1.0;
+        v.is_finite()
+            && match self {
+                Param::StepM => v > 0.0 && v <= 1000.0,
+                Param::HMinM | Param::HMaxM => v.abs() <= 10_000.0,
+                Param::NLevels => (1.0..=1000.0).contains(&v) && libm::truncf(v) == v,
+                Param::FovRad => v > 0.0 && v < core::f32::consts::FRAC_PI_2,
+                Param::MarginM => (0.0..=10_000.0).contains(&v),
+                Param::Hold | Param::TickReports => flag,
+                Param::TickMs => (1.0..=60_000.0).contains(&v),
+            }
     }
 
     /// The parameter whose id is `id` (the NUL-trimmed bytes of PARAM_VALUE.param_id).
@@ -163,6 +196,10 @@ pub const SHIELD_ALTITUDE_VALUE_NAME: &str = "TRK_ALT";
 
 /// NAMED_VALUE_INT name: ticks with no safe move, flown on the least bad one.
 pub const SHIELD_FORCED_VALUE_NAME: &str = "TRK_FORCED";
+
+/// NAMED_VALUE_INT name under which the vehicle stamps each tick with the
+/// fence id in force (see [`Param::TickReports`]).
+pub const FENCE_VALUE_NAME: &str = "TRK_FENCE";
 
 #[cfg(test)]
 mod tests {
@@ -201,6 +238,7 @@ mod tests {
         assert!(SHIELD_MOVING_VALUE_NAME.len() <= 10);
         assert!(SHIELD_ALTITUDE_VALUE_NAME.len() <= 10);
         assert!(SHIELD_FORCED_VALUE_NAME.len() <= 10);
+        assert!(FENCE_VALUE_NAME.len() <= 10);
         assert_eq!(px4::main_mode(px4::custom_mode(px4::MAIN_OFFBOARD, 0)), 6);
     }
 }

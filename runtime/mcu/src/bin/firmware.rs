@@ -29,7 +29,7 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::{debug, hprint, hprintln};
 use runtime::link::{
-    Firmware, Outbox, Partition, Phase, SerialFramer, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN,
+    Firmware, Outbox, Partition, SerialFramer, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN,
 };
 use runtime::{Agent, Blob};
 
@@ -152,7 +152,7 @@ fn main() -> ! {
     let mut framer = SerialFramer::new();
     let mut out = Outbox::new();
     let mut clock = Clock { last: 0, ms: 0 };
-    while !fw.finished() && fw.phase() != Phase::WrongVehicle {
+    while !fw.phase().is_final() {
         out.clear();
         fw.poll(clock.now_ms(), &mut out);
         uart::write_all(&out);
