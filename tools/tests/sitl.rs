@@ -98,3 +98,45 @@ fn sitl_refuses_what_it_cannot_fly() {
         &["probability"],
     );
 }
+
+/// `--firmware qemu` without the image, or without QEMU, says which is
+/// missing and how to get it, instead of hanging or flying on the host.
+#[test]
+fn sitl_on_qemu_names_what_is_missing() {
+    let policy = policy();
+    let run = |extra: &[&str], expected: &[&str]| {
+        let mut args = vec![
+            "sitl",
+            "run",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            &policy,
+            "--episodes",
+            "1",
+            "--firmware",
+            "qemu",
+            "--max-s",
+            "30",
+        ];
+        args.extend_from_slice(extra);
+        check_err(&args, expected);
+    };
+    run(
+        &["--qemu-image", "/nonexistent/tfdqn-mcu-firmware"],
+        &["/nonexistent/tfdqn-mcu-firmware", "runtime/mcu/check.sh"],
+    );
+    // Any existing file passes the image check; the missing QEMU is named.
+    run(
+        &[
+            "--qemu-image",
+            &policy,
+            "--qemu",
+            "/nonexistent/qemu-system-arm",
+        ],
+        &[
+            "/nonexistent/qemu-system-arm",
+            "apt-get install qemu-system-arm",
+        ],
+    );
+}
