@@ -192,23 +192,83 @@ pub fn from_arg_with(
     seed: u64,
     sweep: bool,
 ) -> anyhow::Result<Box<dyn Policy>> {
-    if !sweep && !is_blob(arg) {
-        bail!("the sweep is part of the runtime's agent: turning it off needs a .tfdqn policy, not `{arg}`");
+    Ok(PolicySource::from_arg(arg, scenario, seed, sweep)?.make())
+}
+
+/// A checked `--policy`, from which [`PolicySource::make`] makes as many
+/// policies as there are worker threads, each the same as the others (every
+/// policy forgets everything at reset), without checking or warning again.
+pub enum PolicySource {
+    /// `random`, seeded.
+    Random(u64),
+    /// `greedy`.
+    Greedy,
+    /// `lookahead` on the scenario's roads and reward.
+    Lookahead(Box<Scenario>),
+    /// `oracle` on the scenario.
+    Oracle(Box<Scenario>),
+    /// A blob whose moves and envelope fit the scenario, flown with the
+    /// sweep on or off.
+    Blob {
+        /// The validated blob.
+        blob: Box<PolicyBlob>,
+        /// The runtime's lost-target sweep.
+        sweep: bool,
+    },
+}
+
+impl PolicySource {
+    /// Checks `arg` as [`from_arg_with`] does; a blob is read here, but its
+    /// envelope is checked by [`blob_policy`] (see [`PolicySource::blob`]).
+    pub fn from_arg(
+        arg: &str,
+        scenario: &Scenario,
+        seed: u64,
+        sweep: bool,
+    ) -> anyhow::Result<PolicySource> {
+        if !sweep && !is_blob(arg) {
+            bail!("the sweep is part of the runtime's agent: turning it off needs a .tfdqn policy, not `{arg}`");
+        }
+        match arg {
+            "random" => Ok(PolicySource::Random(seed)),
+            "greedy" => Ok(PolicySource::Greedy),
+            "lookahead" => Ok(PolicySource::Lookahead(Box::new(scenario.clone()))),
+            "oracle" => Ok(PolicySource::Oracle(Box::new(scenario.clone()))),
+            path if is_blob(path) => {
+                let blob = read_blob(path)?;
+                blob_policy(&blob, scenario, sweep, false)?;
+                Ok(PolicySource::blob(blob, sweep))
+            }
+            other => bail!(
+                "unknown policy `{other}`: give one of {} or a path to a .tfdqn file",
+                BASELINES.join(", ")
+            ),
+        }
     }
-    match arg {
-        "random" => Ok(Box::new(RandomPolicy::new(seed))),
-        "greedy" => Ok(Box::new(Greedy::new())),
-        "lookahead" => Ok(Box::new(Lookahead::new(
-            scenario.roads.clone(),
-            scenario.reward.clone(),
-            0.5 * (scenario.target.speed_min + scenario.target.speed_max),
-            3,
-        ))),
-        "oracle" => Ok(Box::new(Oracle::new(scenario.clone()))),
-        path if is_blob(path) => Ok(blob_policy(&read_blob(path)?, scenario, sweep, false)?.0),
-        other => bail!(
-            "unknown policy `{other}`: give one of {} or a path to a .tfdqn file",
-            BASELINES.join(", ")
-        ),
+
+    /// A blob already checked against its scenario by [`blob_policy`].
+    pub fn blob(blob: PolicyBlob, sweep: bool) -> PolicySource {
+        PolicySource::Blob {
+            blob: Box::new(blob),
+            sweep,
+        }
+    }
+
+    /// One policy.
+    pub fn make(&self) -> Box<dyn Policy> {
+        match self {
+            PolicySource::Random(seed) => Box::new(RandomPolicy::new(*seed)),
+            PolicySource::Greedy => Box::new(Greedy::new()),
+            PolicySource::Lookahead(scenario) => Box::new(Lookahead::new(
+                scenario.roads.clone(),
+                scenario.reward.clone(),
+                0.5 * (scenario.target.speed_min + scenario.target.speed_max),
+                3,
+            )),
+            PolicySource::Oracle(scenario) => Box::new(Oracle::new(scenario.as_ref().clone())),
+            PolicySource::Blob { blob, sweep } => {
+                Box::new(trainer::blob_policy::BlobPolicy::new(blob).with_sweep(*sweep))
+            }
+        }
     }
 }

@@ -5,12 +5,12 @@ use nalgebra::Vector3;
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
 use crate::metrics::EpisodeTally;
-use crate::obstacles::{random_layout, LayoutError, LayoutSpec, Obstacle};
+use crate::obstacles::{random_layout_within, LayoutError, LayoutSpec, Obstacle, LAYOUT_ATTEMPTS};
 use crate::reward::RewardBranch;
 use crate::reward::StepFacts;
 use crate::rng::{derive_seed, Rng};
 use crate::roads::RoadGraph;
-use crate::scenario::{CollisionMode, Scenario};
+use crate::scenario::{CollisionMode, Scenario, LAYOUT_PROBES};
 use crate::sense::Sensed;
 use crate::target::Target;
 use crate::uav::{Action, Uav};
@@ -72,11 +72,48 @@ pub(crate) fn draw_layout(
     roads: &RoadGraph,
     seed: u64,
     out: &mut Vec<Obstacle>,
-) -> (usize, Result<(), LayoutError>) {
+) -> (usize, Result<u32, LayoutError>) {
+    draw_layout_within(spec, side_m, roads, seed, out, LAYOUT_ATTEMPTS)
+}
+
+/// [`draw_layout`] with at most `budget` candidate buildings.
+pub(crate) fn draw_layout_within(
+    spec: &LayoutSpec,
+    side_m: f64,
+    roads: &RoadGraph,
+    seed: u64,
+    out: &mut Vec<Obstacle>,
+    budget: u32,
+) -> (usize, Result<u32, LayoutError>) {
     let mut rng = Rng::new(derive_seed(seed, stream::LAYOUT));
     let start = rng.below(roads.nodes().len() as u64) as usize;
-    let placed = random_layout(spec, side_m, roads.nodes()[start], &mut rng, out);
+    let placed = random_layout_within(spec, side_m, roads.nodes()[start], &mut rng, out, budget);
     (start, placed)
+}
+
+/// The layout an episode flies: its own draw within `budget` candidates
+/// ([`LAYOUT_ATTEMPTS`] for every episode), and its start junction.
+///
+/// Loading the scenario drew [`LAYOUT_PROBES`] layouts, each within a
+/// quarter of an episode's attempts, and refused it if one failed, so an
+/// episode rarely runs out (none in 3,000 seeds of the measured layouts that
+/// pass, `LAYOUT_PROBE_ATTEMPTS`). Should one still fail, it flies the
+/// layout of probe `seed % LAYOUT_PROBES` instead, which load placed in
+/// full: never fewer buildings, never a panic, still deterministic. (A
+/// scenario whose `layout` was edited after loading may defeat the probes;
+/// it then keeps what was placed.)
+pub(crate) fn episode_layout(
+    spec: &LayoutSpec,
+    side_m: f64,
+    roads: &RoadGraph,
+    seed: u64,
+    out: &mut Vec<Obstacle>,
+    budget: u32,
+) -> usize {
+    match draw_layout_within(spec, side_m, roads, seed, out, budget) {
+        (start, Ok(_)) => start,
+        (_, Err(_)) => draw_layout(spec, side_m, roads, seed % LAYOUT_PROBES, out).0,
+    }
 }
 
 /// The simulator. Deterministic: [`World::reset`] with one seed gives the same
@@ -139,11 +176,14 @@ impl World {
         self.sensor_rng = Rng::new(derive_seed(seed, stream::SENSOR));
 
         let start = if let Some(spec) = &s.layout {
-            // Loading the scenario drew `LAYOUT_PROBES` layouts and refused
-            // it if one could not be placed. Should an episode still fail,
-            // it keeps what was placed: never a panic, still deterministic.
-            let (start, _placed) = draw_layout(spec, s.side_m, &s.roads, seed, &mut self.layout);
-            start
+            episode_layout(
+                spec,
+                s.side_m,
+                &s.roads,
+                seed,
+                &mut self.layout,
+                LAYOUT_ATTEMPTS,
+            )
         } else {
             let mut layout_rng = Rng::new(derive_seed(seed, stream::LAYOUT));
             self.layout.clear();
@@ -357,5 +397,31 @@ impl World {
     /// This episode's metrics so far.
     pub fn tally(&self) -> &EpisodeTally {
         &self.tally
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_episode_that_runs_out_of_attempts_flies_a_probe_in_full() {
+        // Every random-n5 layout needs more than one candidate, so a budget
+        // of one forces the fallback: probe `seed % LAYOUT_PROBES`, whole.
+        let s = Scenario::load("random-n5").unwrap();
+        let spec = s.layout.clone().unwrap();
+        let mut world = World::new(s.clone());
+        let mut out = Vec::new();
+        for seed in [1000, 1001, 77_777, u64::MAX] {
+            let start = episode_layout(&spec, s.side_m, &s.roads, seed, &mut out, 1);
+            assert_eq!(out.len(), spec.n, "seed {seed}");
+            world.reset(seed % LAYOUT_PROBES);
+            assert_eq!(out, world.layout(), "seed {seed}");
+            assert_eq!(
+                s.roads.nodes()[start],
+                world.uav_position().xy(),
+                "seed {seed}"
+            );
+        }
     }
 }

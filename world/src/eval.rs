@@ -1,4 +1,7 @@
-//! Running policies for whole episodes, optionally recording a trace.
+//! Running policies for whole episodes, optionally recording a trace, on one
+//! thread or several.
+
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::Vector3;
 
@@ -7,6 +10,7 @@ use crate::metrics::EpisodeMetrics;
 use crate::policy::Policy;
 use crate::reward::RewardBranch;
 use crate::rng::derive_seed;
+use crate::scenario::Scenario;
 use crate::uav::Action;
 
 /// Salt mixed into evaluation episode seeds. Trainers draw their training
@@ -83,4 +87,60 @@ pub fn evaluate(
             m
         })
         .collect()
+}
+
+/// [`evaluate`] on `jobs` worker threads, each flying its own policy from
+/// `make_policy` in its own world: episode `k` still has seed
+/// `eval_episode_seed(seed, k)`, and every policy forgets everything at
+/// reset, so each episode's metrics are the same whichever thread flies it.
+/// They come back in episode order, bit for bit what [`evaluate`] returns,
+/// for every `jobs`. `progress` is called with the number of episodes done.
+pub fn evaluate_jobs(
+    scenario: &Scenario,
+    make_policy: &(dyn Fn() -> Box<dyn Policy> + Sync),
+    episodes: u64,
+    seed: u64,
+    jobs: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<EpisodeMetrics> {
+    let workers = jobs.clamp(1, usize::try_from(episodes).unwrap_or(usize::MAX).max(1));
+    if workers == 1 {
+        let mut world = World::new(scenario.clone());
+        return evaluate(&mut world, make_policy().as_mut(), episodes, seed, progress);
+    }
+    // Workers take the next episode as they finish one, so a slow episode
+    // holds up one thread only; results are put back in order by index.
+    let next = AtomicU64::new(0);
+    let done = AtomicU64::new(0);
+    let mut flown: Vec<(u64, EpisodeMetrics)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut world = World::new(scenario.clone());
+                    let mut policy = make_policy();
+                    let mut mine = Vec::new();
+                    loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        if k >= episodes {
+                            return mine;
+                        }
+                        let seed_k = eval_episode_seed(seed, k);
+                        mine.push((k, run_episode(&mut world, policy.as_mut(), seed_k, None)));
+                        progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+                    }
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| match h.join() {
+                Ok(mine) => mine,
+                // A worker only runs the world and a policy, as a serial
+                // evaluation would; pass its panic on unchanged.
+                Err(panic) => std::panic::resume_unwind(panic),
+            })
+            .collect()
+    });
+    flown.sort_by_key(|&(k, _)| k);
+    flown.into_iter().map(|(_, m)| m).collect()
 }

@@ -87,14 +87,16 @@ pub struct LayoutError {
     pub placed: usize,
     /// How many were asked for.
     pub wanted: usize,
+    /// The candidates drawn before giving up.
+    pub attempts: u32,
 }
 
 impl std::fmt::Display for LayoutError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "could place only {} of {} buildings without overlaps in {LAYOUT_ATTEMPTS} attempts",
-            self.placed, self.wanted
+            "could place only {} of {} buildings without overlaps in {} attempts",
+            self.placed, self.wanted, self.attempts
         )
     }
 }
@@ -102,24 +104,40 @@ impl std::fmt::Display for LayoutError {
 impl std::error::Error for LayoutError {}
 
 /// Draw a layout in `[0, side]^2` that keeps out of `keep_out_m` around
-/// `start` and never overlaps (tracks of moving buildings included).
+/// `start` and never overlaps (tracks of moving buildings included), in at
+/// most [`LAYOUT_ATTEMPTS`] candidates. On success, the candidates it drew.
 pub fn random_layout(
     spec: &LayoutSpec,
     side_m: f64,
     start: Vector2<f64>,
     rng: &mut Rng,
     out: &mut Vec<Obstacle>,
-) -> Result<(), LayoutError> {
+) -> Result<u32, LayoutError> {
+    random_layout_within(spec, side_m, start, rng, out, LAYOUT_ATTEMPTS)
+}
+
+/// [`random_layout`] with at most `budget` candidates. The candidates are
+/// the same whatever the budget, so a draw that succeeds within one budget
+/// gives the same layout within any larger one.
+pub fn random_layout_within(
+    spec: &LayoutSpec,
+    side_m: f64,
+    start: Vector2<f64>,
+    rng: &mut Rng,
+    out: &mut Vec<Obstacle>,
+    budget: u32,
+) -> Result<u32, LayoutError> {
     out.clear();
     let mut attempts = 0;
     while out.len() < spec.n {
-        attempts += 1;
-        if attempts > LAYOUT_ATTEMPTS {
+        if attempts == budget {
             return Err(LayoutError {
                 placed: out.len(),
                 wanted: spec.n,
+                attempts,
             });
         }
+        attempts += 1;
         let r = rng.range_f64(spec.radius_m.0, spec.radius_m.1);
         let h = rng.range_f64(spec.height_m.0, spec.height_m.1);
         let c = Vector2::new(rng.range_f64(r, side_m - r), rng.range_f64(r, side_m - r));
@@ -155,7 +173,25 @@ pub fn random_layout(
             out.push(candidate);
         }
     }
-    Ok(())
+    Ok(attempts)
+}
+
+/// The most buildings of `spec` that could ever stand in an arena of side
+/// `side_m`, whatever the draw: a necessary condition, not a sufficient one.
+///
+/// Two buildings' centres stay more than `r_i + r_j + min_gap_m` apart, so
+/// disks of radius `rho = radius_min + min_gap_m / 2` around the centres are
+/// disjoint, and each lies inside the square of side `side_m + min_gap_m`
+/// (a centre keeps its own radius from the edge). Fejes Tóth's bound for
+/// congruent disks in a convex polygon of at most six sides gives at most
+/// `area / (2 sqrt(3) rho^2)` of them.
+pub fn packing_bound(spec: &LayoutSpec, side_m: f64) -> usize {
+    let rho = spec.radius_m.0 + 0.5 * spec.min_gap_m;
+    let square = side_m + spec.min_gap_m;
+    let most = square * square / (2.0 * 3f64.sqrt() * rho * rho);
+    // Validation has bounded the radius below and the side above; the
+    // float-to-int cast saturates regardless.
+    most.floor() as usize
 }
 
 /// The track of a (possibly moving) building as a segment.
@@ -255,6 +291,54 @@ mod tests {
         .unwrap_err();
         assert_eq!(err.wanted, 200);
         assert!(err.placed < 200);
+    }
+
+    #[test]
+    fn no_draw_beats_the_packing_bound() {
+        // Tiny buildings without a keep-out: the draw packs as many as it
+        // can in the whole budget, and never more than the bound allows.
+        let mut sp = spec(64);
+        sp.radius_m = (8.0, 8.0);
+        sp.keep_out_m = 0.0;
+        sp.min_gap_m = 0.0;
+        sp.dynamic_fraction = 0.0;
+        let bound = packing_bound(&sp, 100.0);
+        assert_eq!(bound, 45, "100^2 / (2 sqrt(3) 8^2) = 45.1");
+        for seed in 0..20 {
+            let mut out = Vec::new();
+            let err = random_layout(
+                &sp,
+                100.0,
+                Vector2::new(50.0, 50.0),
+                &mut Rng::new(seed),
+                &mut out,
+            )
+            .unwrap_err();
+            assert!(err.placed <= bound, "seed {seed}: {} > {bound}", err.placed);
+            assert_eq!(err.attempts, LAYOUT_ATTEMPTS);
+        }
+    }
+
+    #[test]
+    fn a_larger_budget_draws_the_same_layout() {
+        let start = Vector2::new(50.0, 50.0);
+        for seed in 0..50 {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let used = random_layout(&spec(7), 100.0, start, &mut Rng::new(seed), &mut a).unwrap();
+            let again =
+                random_layout_within(&spec(7), 100.0, start, &mut Rng::new(seed), &mut b, used)
+                    .unwrap();
+            assert_eq!((used, &a), (again, &b), "seed {seed}");
+            let short = random_layout_within(
+                &spec(7),
+                100.0,
+                start,
+                &mut Rng::new(seed),
+                &mut b,
+                used - 1,
+            );
+            assert_eq!(short.unwrap_err().attempts, used - 1, "seed {seed}");
+        }
     }
 
     #[test]

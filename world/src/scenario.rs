@@ -10,7 +10,7 @@ use serde::Deserialize;
 
 use crate::fov::{FootprintShape, Fov};
 use crate::geometry::Cylinder;
-use crate::obstacles::{LayoutSpec, Obstacle};
+use crate::obstacles::{LayoutSpec, Obstacle, LAYOUT_ATTEMPTS};
 use crate::reward::{NotVisibleForm, RewardSpec};
 use crate::roads::{Edge, RoadGraph};
 use crate::target::TargetSpec;
@@ -119,6 +119,17 @@ pub const MAX_BUILDING_SPEED: f64 = 0.5;
 /// seed and start junction, as episodes draw them: constraints that cannot
 /// be met are refused at load instead of flying emptier arenas.
 pub const LAYOUT_PROBES: u64 = 32;
+
+/// Candidates each probe may draw: a quarter of the [`LAYOUT_ATTEMPTS`] an
+/// episode may spend, so that a layout accepted at load has a fourfold
+/// margin at reset. Measured over 3,000 episode seeds of random-n5's
+/// `[layout]` with more buildings (radius 2.5-10 m, 2 m gaps, 100 m side;
+/// `world::obstacles::random_layout`): at `n = 40` the 32 probes need at
+/// most 2,203 candidates and no episode needs more than 3,498 (accepted);
+/// at `n = 48` the probes need up to 6,458, which the old full-budget probe
+/// accepted, and 3 episodes in 3,000 ran out of attempts (refused now).
+/// The shipped layouts need at most 14 (random-n5) and 24 (urban-hard).
+pub const LAYOUT_PROBE_ATTEMPTS: u32 = LAYOUT_ATTEMPTS / 4;
 
 macro_rules! builtin {
     ($($name:literal),* $(,)?) => {
@@ -589,19 +600,41 @@ impl RawScenario {
             return None;
         }
         if let Some(spec) = &layout {
+            let most = crate::obstacles::packing_bound(spec, side);
+            v.check(spec.n <= most, "layout.n", || {
+                format!(
+                    "{} buildings of radius at least {} m, {} m apart, cannot stand in a {side} m \
+                     arena: at most {most} fit (disk packing bound)",
+                    spec.n, spec.radius_m.0, spec.min_gap_m
+                )
+            });
             let mut placed = Vec::with_capacity(spec.n);
             for seed in 0..LAYOUT_PROBES {
-                if let (_, Err(e)) = crate::env::draw_layout(spec, side, &roads, seed, &mut placed)
-                {
-                    v.check(false, "layout", || {
-                        format!(
-                            "the episode with seed {seed} {e} (`n`, `radius_m`, `min_gap_m`, \
-                             `keep_out_m` and `dynamic_track_m` together ask for more room \
-                             than the arena has)"
-                        )
-                    });
+                if v.error.is_some() {
                     return None;
                 }
+                let (_, drawn) = crate::env::draw_layout_within(
+                    spec,
+                    side,
+                    &roads,
+                    seed,
+                    &mut placed,
+                    LAYOUT_PROBE_ATTEMPTS,
+                );
+                if let Err(e) = drawn {
+                    v.check(false, "layout.n", || {
+                        format!(
+                            "{} buildings do not fit reliably: the episode with seed {seed} {e} \
+                             (a quarter of the {LAYOUT_ATTEMPTS} an episode may spend; `n`, \
+                             `radius_m`, `min_gap_m`, `keep_out_m` and `dynamic_track_m` \
+                             together ask for more room than the arena has)",
+                            spec.n
+                        )
+                    });
+                }
+            }
+            if v.error.is_some() {
+                return None;
             }
         }
 

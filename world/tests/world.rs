@@ -331,13 +331,23 @@ fn hostile_scenarios_are_refused_before_anything_is_built() {
         "layout.height_m",
         "0 < min",
     );
-    // A layout that cannot be placed is refused, not flown as an empty arena.
+    // A layout that cannot be placed is refused, not flown as an empty arena:
+    // at once where no draw could hold it (40 disks of radius 10 m need more
+    // than a 102 m square holds, 30 at most)...
     check(
         random_n5()
             .replace("n = 5", "n = 40")
             .replace("radius_m = [2.5, 10.0]", "radius_m = [9.0, 10.0]"),
-        "field `layout`",
-        "could place only",
+        "field `layout.n`",
+        "at most 30 fit",
+    );
+    // ...and where the probes run out of their quarter of an episode's
+    // attempts: 48 buildings of 2.5-10 m, which the probes used to accept
+    // while 3 episodes in 3,000 placed fewer.
+    check(
+        random_n5().replace("n = 5", "n = 48"),
+        "field `layout.n`",
+        "48 buildings do not fit reliably",
     );
     check(
         paper().replace("[0.0, 0.0]", "[nan, 0.0]").replace(

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use serde_json::json;
 use world::metrics::{EpisodeMetrics, Stat, Summary};
-use world::{Scenario, World};
+use world::Scenario;
 
 use crate::output;
 use crate::policies;
@@ -38,6 +38,10 @@ pub struct Args {
     /// with a warning; recorded as `envelope.forced` in the JSON.
     #[arg(long)]
     pub force: bool,
+    /// Episodes flown at once, on as many threads (default: every core);
+    /// the results are the same, bit for bit, for every N.
+    #[arg(long, short = 'j', value_name = "N", value_parser = crate::cmd::jobs_parser())]
+    pub jobs: Option<usize>,
 }
 
 /// The outcome of one evaluation.
@@ -59,7 +63,7 @@ pub struct Evaluation {
     pub envelope: Option<policies::EnvelopeCheck>,
 }
 
-/// Evaluate a policy argument on a scenario argument.
+/// Evaluate a policy argument on a scenario argument, on every core.
 pub fn evaluate(
     scenario_arg: &str,
     policy_arg: &str,
@@ -67,11 +71,23 @@ pub fn evaluate(
     seed: u64,
     quiet: bool,
 ) -> anyhow::Result<Evaluation> {
-    evaluate_with(scenario_arg, policy_arg, episodes, seed, quiet, true, false)
+    let jobs = crate::cmd::default_jobs();
+    evaluate_with(
+        scenario_arg,
+        policy_arg,
+        episodes,
+        seed,
+        quiet,
+        true,
+        false,
+        jobs,
+    )
 }
 
-/// [`evaluate`], with the runtime's lost-target sweep on or off, and a blob
-/// flown outside the vehicle it was trained for if `force`.
+/// [`evaluate`], with the runtime's lost-target sweep on or off, a blob
+/// flown outside the vehicle it was trained for if `force`, on `jobs`
+/// threads (the results do not depend on it).
+#[allow(clippy::too_many_arguments, reason = "one per `eval` flag")]
 pub fn evaluate_with(
     scenario_arg: &str,
     policy_arg: &str,
@@ -80,31 +96,37 @@ pub fn evaluate_with(
     quiet: bool,
     sweep: bool,
     force: bool,
+    jobs: usize,
 ) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(scenario_arg)?;
-    let (mut policy, export_gate, envelope) = if policies::is_blob(policy_arg) {
+    let (source, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
-        let (policy, envelope) = policies::blob_policy(&blob, &scenario, sweep, force)?;
-        (policy, Some(gate), Some(envelope))
+        let (_, envelope) = policies::blob_policy(&blob, &scenario, sweep, force)?;
+        (
+            policies::PolicySource::blob(blob, sweep),
+            Some(gate),
+            Some(envelope),
+        )
     } else {
-        let policy = policies::from_arg_with(policy_arg, &scenario, seed, sweep)?;
-        (policy, None, None)
+        let source = policies::PolicySource::from_arg(policy_arg, &scenario, seed, sweep)?;
+        (source, None, None)
     };
-    let mut world = World::new(scenario.clone());
+    let name = source.make().name();
     let bar = output::progress(
         episodes,
         quiet,
-        &format!("eval {} on {}", policy.name(), scenario.name),
+        &format!("eval {name} on {}", scenario.name),
     );
-    let eps = world::eval::evaluate(&mut world, policy.as_mut(), episodes, seed, |k| {
-        bar.set_position(k)
-    });
+    let eps =
+        world::eval::evaluate_jobs(&scenario, &|| source.make(), episodes, seed, jobs, &|k| {
+            bar.set_position(k)
+        });
     bar.finish_and_clear();
     Ok(Evaluation {
         scenario,
-        policy: policy.name(),
+        policy: name,
         episodes: eps,
         seed,
         sweep: policies::is_blob(policy_arg).then_some(sweep),
@@ -216,6 +238,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.quiet,
         !args.no_sweep,
         args.force,
+        args.jobs.unwrap_or_else(crate::cmd::default_jobs),
     )?;
     match args.json.as_deref() {
         Some("-") => output::write_json("-", &e.to_json())?,

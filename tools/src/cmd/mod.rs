@@ -17,6 +17,21 @@ pub fn calibration_states_parser() -> clap::builder::RangedU64ValueParser<usize>
     clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_CALIBRATION_STATES as u64)
 }
 
+/// Most threads `--jobs` takes: far more than any machine this runs on,
+/// and few enough that a typo cannot ask for millions.
+pub const MAX_JOBS: u64 = 1024;
+
+/// The `--jobs` parser: 1 to [`MAX_JOBS`].
+pub fn jobs_parser() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_JOBS)
+}
+
+/// Threads when `--jobs` is not given: every core, as cargo does (one where
+/// the count is unknown).
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}
+
 pub mod bench_runtime;
 pub mod bench_sitl;
 pub mod bench_train;

@@ -47,15 +47,14 @@ pub struct Oracle {
 
 impl Oracle {
     /// An oracle for `scenario`. It must be evaluated on the same scenario,
-    /// and is reset with the episode's seed like every policy.
+    /// and is reset with the episode's seed like every policy; it plans at
+    /// reset, so a new one has no plan yet.
     pub fn new(scenario: Scenario) -> Oracle {
-        let mut o = Oracle {
+        Oracle {
             world: World::new(scenario),
             plan: Vec::new(),
             planned_visible: 0,
-        };
-        o.reset(0);
-        o
+        }
     }
 
     /// Visible steps the current plan scores, if flown from the episode's
@@ -118,7 +117,7 @@ fn span(xs: &[f64], a: f64, b: f64) -> std::ops::Range<usize> {
     xs.partition_point(|&x| x < a - SLACK_M)..xs.partition_point(|&x| x <= b + SLACK_M)
 }
 
-/// The reachable cells: a horizontal grid times the height levels.
+/// The cells the UAV could be in: a horizontal grid times the height levels.
 struct Grid {
     xs: Vec<f64>,
     ys: Vec<f64>,
@@ -133,10 +132,84 @@ impl Grid {
     fn index(&self, ix: usize, iy: usize, level: usize) -> usize {
         (level * self.ys.len() + iy) * self.xs.len() + ix
     }
+
+    fn position(&self, (ix, iy, l): Cell) -> Vector3<f64> {
+        Vector3::new(self.xs[ix], self.ys[iy], self.alts[l])
+    }
+
+    /// Where `a` leads from `cell`: a move off the grid stays put, a level
+    /// change is clamped, as [`crate::uav::Uav::apply`] does.
+    fn after(&self, (ix, iy, l): Cell, a: Action) -> Cell {
+        let step = |i: usize, d: i8, len: usize| match i.checked_add_signed(isize::from(d)) {
+            Some(j) if j < len => j,
+            _ => i,
+        };
+        let (dx, dy) = a.horizontal();
+        let top = self.alts.len() as i64 - 1;
+        let jl = (l as i64 + i64::from(a.level_delta())).clamp(0, top);
+        (
+            step(ix, dx, self.xs.len()),
+            step(iy, dy, self.ys.len()),
+            jl as usize,
+        )
+    }
+}
+
+/// A cell by its indices: x, y, height level.
+type Cell = (usize, usize, usize);
+
+/// The cells within `radius` moves of `start` (cells counted along x, y and
+/// levels, an L1 ball clipped to the grid): all the UAV can reach after
+/// `radius` ticks, since a move changes one index by at most one. Stored
+/// row by row (one row per level and y), so a cell's index is its row's
+/// offset plus its x.
+struct Reach {
+    /// Per row `level * ny + iy`: the first x, the last x plus one (empty
+    /// where equal), and the index of the row's first cell.
+    rows: Vec<(u32, u32, u32)>,
+    ny: usize,
+    len: usize,
+}
+
+impl Reach {
+    fn new(grid: &Grid, start: Cell, radius: usize) -> Reach {
+        let (nx, ny, nl) = (grid.xs.len(), grid.ys.len(), grid.alts.len());
+        let mut rows = Vec::with_capacity(nl * ny);
+        let mut len = 0;
+        for l in 0..nl {
+            for iy in 0..ny {
+                let off = l.abs_diff(start.2) + iy.abs_diff(start.1);
+                let (lo, hi) = match radius.checked_sub(off) {
+                    Some(w) => (start.0.saturating_sub(w), (start.0 + w + 1).min(nx)),
+                    None => (0, 0),
+                };
+                rows.push((lo as u32, hi as u32, len as u32));
+                len += hi - lo;
+            }
+        }
+        Reach { rows, ny, len }
+    }
+
+    /// The index of `cell`, which must be in reach.
+    fn index(&self, (ix, iy, l): Cell) -> usize {
+        let (lo, hi, off) = self.rows[l * self.ny + iy];
+        debug_assert!((lo as usize..hi as usize).contains(&ix));
+        off as usize + ix - lo as usize
+    }
 }
 
 /// Plan the whole episode `world` has just been reset to: the moves and the
 /// visible steps they score.
+///
+/// The dynamic programme runs backwards in time over the cells the UAV can
+/// reach by each tick only ([`Reach`]): a cell in reach at tick `t` leads
+/// only to cells in reach at `t + 1`, so its value and its best move are
+/// exactly those of a programme over the whole grid, and so is the plan
+/// read from the start cell. The moves chosen are stored for those cells
+/// only. Planning costs the sum over ticks of the cells in reach: in a
+/// 500-tick episode at 2 m a move the reach covers the paper's 100 m arena
+/// after about 30 ticks, a 400 m one after about 200 to 400 (it depends on
+/// the start junction), and a 1 km one never entirely.
 fn solve(world: &World) -> (Vec<Action>, u32) {
     let s = world.scenario();
     let spec = &s.uav;
@@ -147,41 +220,24 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
     let (ys, iy0) = axis(uav.y_m, spec.step_m, lo, hi);
     let alts: Vec<f64> = (0..spec.n_levels).map(|l| spec.altitude_m(l)).collect();
     let grid = Grid { xs, ys, alts };
-    let n = grid.cells();
-    let (nx, ny, nl) = (grid.xs.len(), grid.ys.len(), grid.alts.len());
-
-    // Where each move leads from each cell (a move off the grid stays put).
-    let mut next = vec![0u32; n * actions.len()];
-    for l in 0..nl {
-        for iy in 0..ny {
-            for ix in 0..nx {
-                let c = grid.index(ix, iy, l);
-                for (k, a) in actions.iter().enumerate() {
-                    let (dx, dy) = a.horizontal();
-                    let (dx, dy) = (f64::from(dx), f64::from(dy));
-                    let step = |i: usize, d: f64, len: usize| {
-                        let j = i as i64 + d as i64;
-                        if (0..len as i64).contains(&j) {
-                            j as usize
-                        } else {
-                            i
-                        }
-                    };
-                    let jl = (l as i64 + i64::from(a.level_delta())).clamp(0, nl as i64 - 1);
-                    next[c * actions.len() + k] =
-                        grid.index(step(ix, dx, nx), step(iy, dy, ny), jl as usize) as u32;
-                }
-            }
-        }
-    }
+    let start: Cell = (ix0, iy0, uav.level as usize);
 
     let future = world.foresee();
     let ticks = future.target.len() - 1;
     let ends = s.on_collision == CollisionMode::End;
-    let mut marks = vec![NOTHING; n];
-    let mut later = vec![0i32; n];
-    let mut now = vec![0i32; n];
-    let mut choice = vec![0u8; ticks * n];
+    // Where each tick's chosen moves start in `choice`.
+    let mut first = Vec::with_capacity(ticks + 1);
+    let mut total = 0;
+    for t in 0..ticks {
+        first.push(total);
+        total += Reach::new(&grid, start, t).len;
+    }
+    first.push(total);
+    let mut marks = vec![NOTHING; grid.cells()];
+    let mut later_reach = Reach::new(&grid, start, ticks);
+    let mut later = vec![0i32; later_reach.len];
+    let mut now = Vec::new();
+    let mut choice = vec![0u8; total];
     for t in (0..ticks).rev() {
         mark(
             &grid,
@@ -190,36 +246,62 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
             &future.obstacles[t + 1],
             &mut marks,
         );
-        for c in 0..n {
-            let mut best = (i32::MIN, 0u8);
-            for k in 0..actions.len() {
-                let d = next[c * actions.len() + k] as usize;
-                let v = match marks[d] {
-                    COLLIDED if ends => CRASH,
-                    COLLIDED | NOTHING => later[d],
-                    _ => 1 + later[d],
-                };
-                if v > best.0 {
-                    best = (v, k as u8);
-                }
+        let reach = Reach::new(&grid, start, t);
+        now.clear();
+        now.resize(reach.len, 0);
+        let nx = grid.xs.len();
+        for (row, &(lo, hi, off)) in reach.rows.iter().enumerate() {
+            let (l, iy) = (row / grid.ys.len(), row % grid.ys.len());
+            // Per move: its x step, and where its target row starts in
+            // `later` and in `marks` (a move off the grid stays put).
+            let mut to = [(0i8, 0usize, 0usize); Action::ALL.len()];
+            for (k, &a) in actions.iter().enumerate() {
+                let (_, jy, jl) = grid.after((lo as usize, iy, l), a);
+                let (jlo, _, joff) = later_reach.rows[jl * grid.ys.len() + jy];
+                // The row's cells in reach at t lead to cells in reach at
+                // t + 1, so `jx >= jlo` below; the base may wrap on its own.
+                let later_base = (joff as usize).wrapping_sub(jlo as usize);
+                to[k] = (a.horizontal().0, later_base, grid.index(0, jy, jl));
             }
-            now[c] = best.0;
-            choice[t * n + c] = best.1;
+            for ix in lo as usize..hi as usize {
+                let mut best = (i32::MIN, 0u8);
+                for (k, &(dx, later_base, mark_base)) in to[..actions.len()].iter().enumerate() {
+                    // Off the grid (below 0 wraps past it) stays put.
+                    let jx = ix.wrapping_add_signed(isize::from(dx));
+                    let jx = if jx < nx { jx } else { ix };
+                    let later_d = later[later_base.wrapping_add(jx)];
+                    let v = match marks[mark_base + jx] {
+                        COLLIDED if ends => CRASH,
+                        COLLIDED | NOTHING => later_d,
+                        _ => 1 + later_d,
+                    };
+                    if v > best.0 {
+                        best = (v, k as u8);
+                    }
+                }
+                let i = off as usize + ix - lo as usize;
+                now[i] = best.0;
+                choice[first[t] + i] = best.1;
+            }
         }
         std::mem::swap(&mut now, &mut later);
+        later_reach = reach;
     }
 
     // Read the plan forwards from the start cell, counting what it scores.
-    let mut c = grid.index(ix0, iy0, uav.level as usize);
+    let mut c = start;
     let mut plan = Vec::with_capacity(ticks);
     let mut visible = 0;
     for t in 0..ticks {
-        let k = usize::from(choice[t * n + c]);
+        let k = usize::from(choice[first[t] + Reach::new(&grid, start, t).index(c)]);
         plan.push(actions[k]);
-        c = next[c * actions.len() + k] as usize;
-        let (ix, iy, l) = (c % nx, c / nx % ny, c / (nx * ny));
-        let at = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
-        match judged(s, &future.obstacles[t + 1], &at, &future.target[t + 1]) {
+        c = grid.after(c, actions[k]);
+        match judged(
+            s,
+            &future.obstacles[t + 1],
+            &grid.position(c),
+            &future.target[t + 1],
+        ) {
             VISIBLE => visible += 1,
             COLLIDED if ends => break,
             _ => {}
@@ -283,6 +365,40 @@ mod tests {
 
     fn scenario(name: &str) -> Scenario {
         Scenario::load(name).expect("shipped scenario")
+    }
+
+    #[test]
+    fn planning_in_reach_gives_the_full_grids_plans_on_a_400_m_arena() {
+        // random-n5's roads and a new layout of 16 buildings every episode,
+        // on four times the side; 250 ticks take the reach (500 m of moves)
+        // past the arena's edges (211 cells a side) from any start.
+        let text = crate::scenario::BUILTIN
+            .iter()
+            .find(|(n, _)| *n == "random-n5")
+            .unwrap()
+            .1
+            .replace("side_m = 100.0", "side_m = 400.0")
+            .replace("n = 5", "n = 16")
+            .replace("t_max = 500", "t_max = 250");
+        let s = Scenario::from_toml(&text, "random-400").unwrap();
+        for name_s in [s, scenario("urban-hard")] {
+            let mut oracle = Oracle::new(name_s.clone());
+            let mut world = World::new(name_s.clone());
+            for k in 0..2 {
+                let seed = eval_episode_seed(5, k);
+                oracle.reset(seed);
+                world.reset(seed);
+                let (plan, visible) = solve_full_grid(&world);
+                assert_eq!(oracle.plan(), plan, "{} episode {k}", name_s.name);
+                assert_eq!(
+                    oracle.planned_visible(),
+                    visible,
+                    "{} episode {k}",
+                    name_s.name
+                );
+                assert!(visible > 0, "{} episode {k}: nothing to see", name_s.name);
+            }
+        }
     }
 
     #[test]
@@ -379,5 +495,99 @@ mod tests {
             world.step(Action::from_index(t % 6).unwrap());
             t += 1;
         }
+    }
+
+    /// The planner as it was before it kept to the cells in reach: the same
+    /// programme over every cell of the grid at every tick, kept here as the
+    /// reference the planner must agree with move for move.
+    fn solve_full_grid(world: &World) -> (Vec<Action>, u32) {
+        let s = world.scenario();
+        let spec = &s.uav;
+        let actions = spec.actions();
+        let (lo, hi) = (-spec.margin_m, s.side_m + spec.margin_m);
+        let uav = world.uav();
+        let (xs, ix0) = axis(uav.x_m, spec.step_m, lo, hi);
+        let (ys, iy0) = axis(uav.y_m, spec.step_m, lo, hi);
+        let alts: Vec<f64> = (0..spec.n_levels).map(|l| spec.altitude_m(l)).collect();
+        let grid = Grid { xs, ys, alts };
+        let n = grid.cells();
+        let (nx, ny, nl) = (grid.xs.len(), grid.ys.len(), grid.alts.len());
+
+        // Where each move leads from each cell (a move off the grid stays put).
+        let mut next = vec![0u32; n * actions.len()];
+        for l in 0..nl {
+            for iy in 0..ny {
+                for ix in 0..nx {
+                    let c = grid.index(ix, iy, l);
+                    for (k, a) in actions.iter().enumerate() {
+                        let (dx, dy) = a.horizontal();
+                        let (dx, dy) = (f64::from(dx), f64::from(dy));
+                        let step = |i: usize, d: f64, len: usize| {
+                            let j = i as i64 + d as i64;
+                            if (0..len as i64).contains(&j) {
+                                j as usize
+                            } else {
+                                i
+                            }
+                        };
+                        let jl = (l as i64 + i64::from(a.level_delta())).clamp(0, nl as i64 - 1);
+                        next[c * actions.len() + k] =
+                            grid.index(step(ix, dx, nx), step(iy, dy, ny), jl as usize) as u32;
+                    }
+                }
+            }
+        }
+
+        let future = world.foresee();
+        let ticks = future.target.len() - 1;
+        let ends = s.on_collision == CollisionMode::End;
+        let mut marks = vec![NOTHING; n];
+        let mut later = vec![0i32; n];
+        let mut now = vec![0i32; n];
+        let mut choice = vec![0u8; ticks * n];
+        for t in (0..ticks).rev() {
+            mark(
+                &grid,
+                s,
+                &future.target[t + 1],
+                &future.obstacles[t + 1],
+                &mut marks,
+            );
+            for c in 0..n {
+                let mut best = (i32::MIN, 0u8);
+                for k in 0..actions.len() {
+                    let d = next[c * actions.len() + k] as usize;
+                    let v = match marks[d] {
+                        COLLIDED if ends => CRASH,
+                        COLLIDED | NOTHING => later[d],
+                        _ => 1 + later[d],
+                    };
+                    if v > best.0 {
+                        best = (v, k as u8);
+                    }
+                }
+                now[c] = best.0;
+                choice[t * n + c] = best.1;
+            }
+            std::mem::swap(&mut now, &mut later);
+        }
+
+        // Read the plan forwards from the start cell, counting what it scores.
+        let mut c = grid.index(ix0, iy0, uav.level as usize);
+        let mut plan = Vec::with_capacity(ticks);
+        let mut visible = 0;
+        for t in 0..ticks {
+            let k = usize::from(choice[t * n + c]);
+            plan.push(actions[k]);
+            c = next[c * actions.len() + k] as usize;
+            let (ix, iy, l) = (c % nx, c / nx % ny, c / (nx * ny));
+            let at = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
+            match judged(s, &future.obstacles[t + 1], &at, &future.target[t + 1]) {
+                VISIBLE => visible += 1,
+                COLLIDED if ends => break,
+                _ => {}
+            }
+        }
+        (plan, visible)
     }
 }

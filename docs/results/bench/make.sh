@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# The cost of `eval` on one core and on two, and of the oracle as the arena
+# grows, measured side by side in one run by `/usr/bin/time` into
+# docs/results/bench/*.json (README.md, "Evaluation on every core"):
+#   cargo build --release && bash docs/results/bench/make.sh
+# Each JSON holds the command, its wall and CPU seconds and its peak
+# resident memory. The evaluations themselves are deterministic; the times
+# depend on the machine and on what else runs on it.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+tfdqn=${TFDQN:-target/release/tfdqn}
+out=docs/results/bench
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+# measure NAME ARGS...: run `tfdqn ARGS...` under /usr/bin/time into NAME.json.
+measure() {
+    local name=$1
+    shift
+    /usr/bin/time -o "$out/$name.json" -f "{\"command\": \"tfdqn $*\", \"wall_s\": %e, \"user_s\": %U, \"sys_s\": %S, \"max_rss_kb\": %M}" \
+        "$tfdqn" "$@" >/dev/null
+}
+
+# One evaluation on one thread and on two: the same JSON, bit for bit.
+for jobs in 1 2; do
+    measure "eval-oracle-paper-n5-jobs-$jobs" eval --scenario paper-n5 --policy oracle \
+        --episodes 100 --seed 0 --quiet --jobs "$jobs" --json "$tmp/jobs-$jobs.json"
+done
+cmp "$tmp/jobs-1.json" "$tmp/jobs-2.json"
+
+# The oracle on paper-n5's buildings and roads in arenas of growing side
+# (the lattice of roads covers the whole side), 4 episodes on one thread.
+for side in 100 200 400 1000; do
+    sed "s/^side_m = 100.0/side_m = $side.0/" scenarios/paper-n5.toml >"$tmp/side-$side.toml"
+    measure "oracle-side-$side" eval --scenario "$tmp/side-$side.toml" --policy oracle \
+        --episodes 4 --seed 0 --quiet --jobs 1 --json "$tmp/side-$side.json"
+done
+echo "wrote $out/*.json"
