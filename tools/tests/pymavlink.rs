@@ -135,3 +135,97 @@ fn pymavlink_flies_the_sitl_vehicle() {
         ]
     );
 }
+
+/// Runs `autopilot.py FLAVOUR` (a foreign autopilot in pymavlink) against
+/// `tfdqn sitl firmware` and returns its summary of what the firmware did.
+fn fly_foreign_autopilot(py: &std::path::Path, flavour: &str) -> serde_json::Value {
+    let mut child = Command::new(py)
+        .arg(repo_path("tools/tests/pymavlink/autopilot.py"))
+        .args([flavour, "14"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python runs");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let _autopilot = Vehicle(child);
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let port = first
+        .strip_prefix("listening ")
+        .unwrap_or_else(|| panic!("no port in {first:?}"))
+        .trim()
+        .to_owned();
+    let firmware = Command::new(TFDQN)
+        .args(["sitl", "firmware", "--policy"])
+        .arg(repo_path("policies/paper-n3.tfdqn"))
+        .args(["--connect", &format!("127.0.0.1:{port}"), "--max-s", "30"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("tfdqn sitl firmware starts");
+    let _firmware = Vehicle(firmware);
+    let last = lines
+        .map_while(Result::ok)
+        .last()
+        .unwrap_or_else(|| panic!("{flavour}: the autopilot printed no summary"));
+    serde_json::from_str(&last).unwrap_or_else(|e| panic!("{flavour}: bad summary {last:?}: {e}"))
+}
+
+/// A PX4 and an ArduPilot written apart from the project (no `TRK_*`
+/// parameters, a global fence, 30 Hz telemetry, a skewed camera, a NaN
+/// position, a reboot in flight): the firmware flies both, with the right
+/// mode for each, never an invalid or out-of-fence setpoint, one decision a
+/// tick, and sets up again after the reboot.
+#[test]
+fn the_firmware_flies_foreign_px4_and_ardupilot_autopilots() {
+    let py = python();
+    let flights: Vec<(&str, serde_json::Value)> = std::thread::scope(|s| {
+        let runs: Vec<_> = ["px4", "ardupilot"]
+            .into_iter()
+            .map(|f| {
+                let py = &py;
+                s.spawn(move || (f, fly_foreign_autopilot(py, f)))
+            })
+            .collect();
+        runs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (flavour, s) in flights {
+        let wanted = if flavour == "px4" { 6.0 } else { 4.0 };
+        let n = |k: &str| {
+            s[k].as_f64()
+                .unwrap_or_else(|| panic!("{flavour}: no {k} in {s}"))
+        };
+        assert!(n("setpoints") > 100.0, "{flavour}: {s}");
+        assert_eq!(
+            n("bad_setpoints"),
+            0.0,
+            "{flavour}: a setpoint outside the fence or band: {s}"
+        );
+        assert!(
+            n("home_requested") >= 1.0,
+            "{flavour}: the global fence needs home: {s}"
+        );
+        assert!(
+            n("fence_acks") >= 2.0,
+            "{flavour}: a fence before and after the reboot: {s}"
+        );
+        assert!(
+            n("arms_after_reboot") >= 1.0,
+            "{flavour}: set up again after the reboot: {s}"
+        );
+        for mode in s["mode_requests"].as_array().unwrap() {
+            assert_eq!(
+                mode[1].as_f64(),
+                Some(wanted),
+                "{flavour}: mode {mode} asked for: {s}"
+            );
+        }
+        // 30 Hz telemetry, one decision per 100 ms tick.
+        let hz = n("decisions_before_reboot") / n("tracking_s_before_reboot");
+        assert!(
+            (7.0..=12.0).contains(&hz),
+            "{flavour}: {hz:.1} decisions/s: {s}"
+        );
+        assert!(n("max_step_m") <= 12.0, "{flavour}: {s}");
+    }
+}
