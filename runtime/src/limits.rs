@@ -37,6 +37,12 @@ pub const MAX_FRAMES_PER_CALL: usize = 12;
 #[cfg(feature = "mavlink")]
 pub const MAX_FENCE_ITEMS: usize = 128;
 
+/// Signed streams (link id, system, component) whose timestamps the
+/// firmware tracks: the vehicle's autopilot and camera, and room for a few
+/// ground stations. A signed frame from one stream more is refused.
+#[cfg(feature = "mavlink")]
+pub const MAX_SIGNING_STREAMS: usize = 8;
+
 /// Bytes of one outgoing datagram of the firmware link (`link::Outbox`):
 /// [`MAX_FRAMES_PER_CALL`] frames of the longest MAVLink 2 frame.
 #[cfg(feature = "mavlink")]

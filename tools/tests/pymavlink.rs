@@ -138,10 +138,16 @@ fn pymavlink_flies_the_sitl_vehicle() {
 
 /// Runs `autopilot.py FLAVOUR` (a foreign autopilot in pymavlink) against
 /// `tfdqn sitl firmware` and returns its summary of what the firmware did.
-fn fly_foreign_autopilot(py: &std::path::Path, flavour: &str) -> serde_json::Value {
+fn fly_foreign_autopilot(
+    py: &std::path::Path,
+    flavour: &str,
+    signing_key: Option<&std::path::Path>,
+) -> serde_json::Value {
+    let key_hex = signing_key.map(|p| std::fs::read_to_string(p).unwrap());
     let mut child = Command::new(py)
         .arg(repo_path("tools/tests/pymavlink/autopilot.py"))
         .args([flavour, "14"])
+        .args(key_hex.iter())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -155,10 +161,15 @@ fn fly_foreign_autopilot(py: &std::path::Path, flavour: &str) -> serde_json::Val
         .unwrap_or_else(|| panic!("no port in {first:?}"))
         .trim()
         .to_owned();
-    let firmware = Command::new(TFDQN)
+    let mut firmware = Command::new(TFDQN);
+    firmware
         .args(["sitl", "firmware", "--policy"])
         .arg(repo_path("policies/paper-n3.tfdqn"))
-        .args(["--connect", &format!("127.0.0.1:{port}"), "--max-s", "30"])
+        .args(["--connect", &format!("127.0.0.1:{port}"), "--max-s", "30"]);
+    if let Some(key) = signing_key {
+        firmware.arg("--signing-key-file").arg(key);
+    }
+    let firmware = firmware
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -184,7 +195,7 @@ fn the_firmware_flies_foreign_px4_and_ardupilot_autopilots() {
             .into_iter()
             .map(|f| {
                 let py = &py;
-                s.spawn(move || (f, fly_foreign_autopilot(py, f)))
+                s.spawn(move || (f, fly_foreign_autopilot(py, f, None)))
             })
             .collect();
         runs.into_iter().map(|h| h.join().unwrap()).collect()
@@ -228,4 +239,30 @@ fn the_firmware_flies_foreign_px4_and_ardupilot_autopilots() {
         );
         assert!(n("max_step_m") <= 12.0, "{flavour}: {s}");
     }
+}
+
+/// MAVLink 2 signing against pymavlink's own: the firmware signs every frame
+/// with the key in its file and pymavlink verifies them; pymavlink signs
+/// its frames and the firmware flies from them (it drops unsigned ones).
+#[test]
+fn signed_mavlink_verifies_both_ways_against_pymavlink() {
+    let py = python();
+    let key = common::scratch_dir("pymavlink-signing").join("signing.key");
+    std::fs::write(&key, "3c".repeat(32)).unwrap();
+    let s = fly_foreign_autopilot(&py, "px4", Some(&key));
+    let n = |k: &str| {
+        s["signing"][k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no signing.{k} in {s}"))
+    };
+    // The firmware's first heartbeat goes out before it has heard a signed
+    // frame, stamped with its own clock's start: more than a minute older
+    // than pymavlink's clock, which refuses it as a stale new stream. From
+    // the vehicle's first frame on, the firmware's timestamps follow it.
+    assert!(n("good") > 100.0, "{s}");
+    assert!(n("bad") <= 1.0, "{s}");
+    assert_eq!(n("unsigned"), 0.0, "{s}");
+    // And the flight went on from signed frames only.
+    assert!(s["fence_acks"].as_f64().unwrap() >= 1.0, "{s}");
+    assert!(s["arms"].as_f64().unwrap() >= 1.0, "{s}");
 }

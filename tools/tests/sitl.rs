@@ -140,3 +140,23 @@ fn sitl_on_qemu_names_what_is_missing() {
         ],
     );
 }
+
+/// A signing key file that is not a key is refused, naming the file and
+/// what a key is, before anything flies.
+#[test]
+fn a_signing_key_file_that_is_not_a_key_is_refused() {
+    let policy = policy();
+    let bad = common::scratch_dir("sitl-signing").join("short.key");
+    std::fs::write(&bad, "abcd").unwrap();
+    check_err(
+        &[
+            "sitl",
+            "firmware",
+            "--policy",
+            &policy,
+            "--signing-key-file",
+            bad.to_str().unwrap(),
+        ],
+        &["short.key", "32 bytes, or 64 hex digits"],
+    );
+}

@@ -49,6 +49,7 @@ use crate::action::{Action, ActionSet};
 use crate::agent::{Agent, Decision};
 use crate::limits::{MAX_FENCE_ITEMS, MAX_OBSTACLES};
 use crate::link::frame::{Encoder, Frames, RawFrame, RxCounters};
+use crate::link::signing::{SignatureError, SigningKey, Verifier};
 use crate::link::wire::{self, ardupilot, px4, Param};
 use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
 
@@ -110,6 +111,10 @@ pub struct FirmwareConfig {
     /// Telemetry going back in time by more than this is an autopilot
     /// reboot, not a reordered datagram.
     pub reboot_backstep_ms: u32,
+    /// MAVLink 2 signing: with a key, every frame sent is signed and every
+    /// frame received must be signed with it, newer than its stream's last
+    /// (unsigned, forged and replayed frames are counted and dropped).
+    pub signing: Option<SigningKey>,
 }
 
 impl Default for FirmwareConfig {
@@ -127,6 +132,7 @@ impl Default for FirmwareConfig {
             camera_tolerance_ms: 20,
             default_tick_ms: 100,
             reboot_backstep_ms: 1000,
+            signing: None,
         }
     }
 }
@@ -424,6 +430,7 @@ pub struct Firmware<'a> {
     cfg: FirmwareConfig,
     agent: Agent<'a>,
     enc: Encoder,
+    verifier: Option<Verifier>,
     counters: FirmwareCounters,
     phase: Phase,
     phase_since_ms: u64,
@@ -459,10 +466,15 @@ impl<'a> Firmware<'a> {
     /// agent's sweep is switched as `cfg.sweep` says.
     pub fn new(mut agent: Agent<'a>, cfg: FirmwareConfig) -> Firmware<'a> {
         agent.set_sweep(cfg.sweep);
+        let mut enc = Encoder::new(wire::VEHICLE_SYSTEM, wire::FIRMWARE_COMPONENT);
+        if let Some(key) = cfg.signing {
+            enc.sign_with(key);
+        }
         Firmware {
             cfg,
             agent,
-            enc: Encoder::new(wire::VEHICLE_SYSTEM, wire::FIRMWARE_COMPONENT),
+            enc,
+            verifier: cfg.signing.as_ref().map(Verifier::new),
             counters: FirmwareCounters::default(),
             phase: Phase::WaitVehicle,
             phase_since_ms: 0,
@@ -569,6 +581,19 @@ impl<'a> Firmware<'a> {
             match item {
                 Ok(frame) => {
                     self.counters.rx.frames += 1;
+                    if let Some(v) = self.verifier.as_mut() {
+                        match v.check(&frame) {
+                            Ok(()) => self.enc.advance_signing_time(v.newest()),
+                            Err(SignatureError::Unsigned) => {
+                                self.counters.rx.unsigned += 1;
+                                continue;
+                            }
+                            Err(_) => {
+                                self.counters.rx.bad_signatures += 1;
+                                continue;
+                            }
+                        }
+                    }
                     self.on_frame(now_ms, &frame, out);
                 }
                 Err(e) => self.counters.rx.count(e),
@@ -2136,6 +2161,58 @@ mod tests {
         };
         assert_eq!(setpoints(&b.send(&stamp)).len(), 1, "decided");
         assert_eq!(b.fw.counters().decisions, 1);
+    }
+
+    /// With a key, unsigned and badly signed frames are dropped before the
+    /// state machine sees them, and what the firmware sends is signed.
+    #[test]
+    fn with_signing_only_frames_signed_with_the_key_count() {
+        let key = SigningKey {
+            secret: [42; 32],
+            link_id: 1,
+        };
+        let cfg = FirmwareConfig {
+            signing: Some(key),
+            ..FirmwareConfig::default()
+        };
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        assert_eq!(b.fw.phase(), Phase::WaitVehicle);
+        assert_eq!(b.fw.counters().rx.unsigned, 1);
+        b.ap.sign_with(SigningKey {
+            secret: [41; 32],
+            link_id: 0,
+        });
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        assert_eq!(b.fw.counters().rx.bad_signatures, 1);
+        assert_eq!(b.fw.phase(), Phase::WaitVehicle);
+        b.ap = Encoder::new(1, 1);
+        b.ap.sign_with(SigningKey { link_id: 0, ..key });
+        b.ap.advance_signing_time(1_000_000);
+        let sent = {
+            let mut frame = Outbox::new();
+            b.ap.push(
+                &HEARTBEAT_DATA {
+                    custom_mode: 0,
+                    mavtype: MavType::MAV_TYPE_QUADROTOR,
+                    autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                    base_mode: MavModeFlag::empty(),
+                    system_status: MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                },
+                &mut frame,
+            )
+            .unwrap();
+            let mut out = Outbox::new();
+            b.fw.on_datagram(0, &frame, &mut out);
+            out
+        };
+        assert_eq!(b.fw.phase(), Phase::Params);
+        // The answer is signed with the key, after the vehicle's timestamp.
+        let mut v = Verifier::new(&key);
+        let answer = Frames::new(&sent).next().unwrap().unwrap();
+        assert_eq!(v.check(&answer), Ok(()));
+        assert!(answer.signature.unwrap().timestamp > 1_000_000);
     }
 
     proptest! {

@@ -15,6 +15,8 @@ use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;
 use mavlink::{calculate_crc, MavlinkVersion, Message, MessageData};
 
+use crate::link::signing::{self, Signature, SigningKey, SIGNATURE_LEN, SIGNATURE_VALUE_LEN};
+
 /// Largest MAVLink payload, bytes.
 pub const MAX_PAYLOAD_LEN: usize = 255;
 /// MAVLink 2 header length including the start marker, bytes.
@@ -23,8 +25,6 @@ const V2_HEADER_LEN: usize = 10;
 const V1_HEADER_LEN: usize = 6;
 /// Checksum length, bytes.
 const CRC_LEN: usize = 2;
-/// Signature length of a signed MAVLink 2 frame, bytes.
-const SIGNATURE_LEN: usize = 13;
 /// Largest frame on the wire: a signed MAVLink 2 frame with a full payload.
 pub const MAX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + SIGNATURE_LEN;
 
@@ -48,6 +48,9 @@ pub struct RawFrame<'a> {
     pub message_id: u32,
     /// Payload as sent (MAVLink 2 may have truncated trailing zeros).
     pub payload: &'a [u8],
+    /// The signature block of a signed MAVLink 2 frame, not yet checked
+    /// ([`Verifier`](crate::link::signing::Verifier) does that).
+    pub signature: Option<Signature<'a>>,
 }
 
 impl RawFrame<'_> {
@@ -128,6 +131,13 @@ pub struct RxCounters {
     pub malformed: u64,
     /// Good, decoded frames this side does not act on (not addressed to it, or not its business).
     pub ignored: u64,
+    /// Frames refused because signing is on and they are not signed.
+    #[serde(default)]
+    pub unsigned: u64,
+    /// Frames refused because signing is on and their signature is wrong,
+    /// replayed or from a stream too many.
+    #[serde(default)]
+    pub bad_signatures: u64,
 }
 
 impl RxCounters {
@@ -149,6 +159,8 @@ impl RxCounters {
             .saturating_add(self.unsupported_flags)
             .saturating_add(self.truncated)
             .saturating_add(self.malformed)
+            .saturating_add(self.unsigned)
+            .saturating_add(self.bad_signatures)
     }
 }
 
@@ -268,6 +280,19 @@ pub(crate) fn candidate(buf: &[u8]) -> Result<(RawFrame<'_>, usize), FrameError>
     if v2 && header[2] & !IFLAG_SIGNED != 0 {
         return Err(FrameError::UnsupportedFlags { flags: header[2] });
     }
+    let signature = (v2 && header[2] & IFLAG_SIGNED != 0).then(|| {
+        let block = &frame[crc_end + CRC_LEN..];
+        let mut ts = [0u8; 8];
+        ts[..6].copy_from_slice(&block[1..7]);
+        let mut value = [0u8; SIGNATURE_VALUE_LEN];
+        value.copy_from_slice(&block[7..]);
+        Signature {
+            link_id: block[0],
+            timestamp: u64::from_le_bytes(ts),
+            value,
+            signed_bytes: &frame[..total - SIGNATURE_VALUE_LEN],
+        }
+    });
     let frame = RawFrame {
         version: if v2 {
             MavlinkVersion::V2
@@ -279,6 +304,7 @@ pub(crate) fn candidate(buf: &[u8]) -> Result<(RawFrame<'_>, usize), FrameError>
         component_id,
         message_id,
         payload: &frame[header_len..crc_end],
+        signature,
     };
     Ok((frame, total))
 }
@@ -295,12 +321,14 @@ impl core::fmt::Display for OutboxFull {
 
 impl core::error::Error for OutboxFull {}
 
-/// Writes MAVLink 2 frames for one component, numbering them.
+/// Writes MAVLink 2 frames for one component, numbering them, and signing
+/// them once [`Encoder::sign_with`] gave it a key.
 #[derive(Clone, Debug)]
 pub struct Encoder {
     system_id: u8,
     component_id: u8,
     sequence: u8,
+    signing: Option<(SigningKey, u64)>,
 }
 
 impl Encoder {
@@ -310,6 +338,20 @@ impl Encoder {
             system_id,
             component_id,
             sequence: 0,
+            signing: None,
+        }
+    }
+
+    /// Signs every frame from now on with `key`, timestamps from 1 up.
+    pub fn sign_with(&mut self, key: SigningKey) {
+        self.signing = Some((key, 0));
+    }
+
+    /// Moves the signing timestamp up to at least `timestamp` (10 µs units
+    /// since 2015): the firmware follows the newest one it has verified.
+    pub fn advance_signing_time(&mut self, timestamp: u64) {
+        if let Some((_, ts)) = self.signing.as_mut() {
+            *ts = (*ts).max(timestamp);
         }
     }
 
@@ -345,7 +387,8 @@ impl Encoder {
             len -= 1;
         }
         let payload = &payload[..len];
-        let total = V2_HEADER_LEN + len + CRC_LEN;
+        let signed = self.signing.is_some();
+        let total = V2_HEADER_LEN + len + CRC_LEN + if signed { SIGNATURE_LEN } else { 0 };
         if out.capacity() - out.len() < total {
             return Err(OutboxFull);
         }
@@ -353,7 +396,7 @@ impl Encoder {
         let header = [
             STX_V2,
             len as u8,
-            0,
+            if signed { IFLAG_SIGNED } else { 0 },
             0,
             self.sequence,
             self.system_id,
@@ -369,6 +412,15 @@ impl Encoder {
         let crc = calculate_crc(&out[start + 1..], extra_crc);
         out.extend_from_slice(&crc.to_le_bytes())
             .map_err(|_| OutboxFull)?;
+        if let Some((key, ts)) = self.signing.as_mut() {
+            // A new timestamp for every frame: the stream must grow.
+            *ts = ts.saturating_add(1).min((1 << 48) - 1);
+            out.push(key.link_id).map_err(|_| OutboxFull)?;
+            out.extend_from_slice(&ts.to_le_bytes()[..6])
+                .map_err(|_| OutboxFull)?;
+            let value = signing::signature(&key.secret, &out[start..]);
+            out.extend_from_slice(&value).map_err(|_| OutboxFull)?;
+        }
         self.sequence = self.sequence.wrapping_add(1);
         Ok(())
     }

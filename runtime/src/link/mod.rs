@@ -22,6 +22,8 @@
 //!    frames ([`SerialFramer`]), one datagram each for the state machine;
 //!    [`partition`] is the flash partition the policy blob and the
 //!    firmware's settings are read from at boot ([`Partition`]).
+//! 5. [`signing`]: MAVLink 2 message signing ([`SigningKey`], [`Verifier`]),
+//!    on when the firmware's configuration holds a key.
 //!
 //! The `mavlink` crate is used without `std` (its `embedded` feature) and only
 //! for the generated common dialect: message structs, their (de)serialisation
@@ -35,6 +37,7 @@ pub mod firmware;
 pub mod frame;
 pub mod partition;
 pub mod serial;
+pub mod signing;
 pub mod wire;
 
 pub use firmware::{
@@ -45,3 +48,4 @@ pub use partition::{
     Partition, PartitionError, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN, PARTITION_MAGIC,
 };
 pub use serial::SerialFramer;
+pub use signing::{SignatureError, SigningKey, Verifier};

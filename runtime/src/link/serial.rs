@@ -55,6 +55,8 @@ impl SerialFramer {
                 garbage_bytes: 0,
                 malformed: 0,
                 ignored: 0,
+                unsigned: 0,
+                bad_signatures: 0,
             },
         }
     }

@@ -118,6 +118,42 @@ pub struct FirmwareArgs {
     /// the blob was trained for (the firmware refuses to arm it otherwise).
     #[arg(long)]
     pub force: bool,
+    /// MAVLink 2 signing with the 32-byte secret in FILE (raw, or 64 hex
+    /// digits): frames sent are signed, frames received must be.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key_file: Option<PathBuf>,
+    /// The link id the firmware signs with.
+    #[arg(long, default_value_t = 0, requires = "signing_key_file")]
+    pub signing_link_id: u8,
+}
+
+/// Largest signing key file read: the key is 32 bytes, or 64 hex digits
+/// with a line end.
+const MAX_SIGNING_KEY_FILE_BYTES: u64 = 1024;
+
+/// The signing secret in `path`: 32 raw bytes, or 64 hex digits (blanks around them ignored).
+fn read_signing_key(path: &std::path::Path) -> anyhow::Result<[u8; 32]> {
+    let bytes = base::input_file::read(path, MAX_SIGNING_KEY_FILE_BYTES)?;
+    if let Ok(raw) = <[u8; 32]>::try_from(bytes.as_slice()) {
+        return Ok(raw);
+    }
+    let text = std::str::from_utf8(&bytes).unwrap_or("").trim();
+    let mut key = [0u8; 32];
+    let hex_ok = text.len() == 64
+        && text.is_ascii()
+        && key.iter_mut().enumerate().all(|(i, k)| {
+            u8::from_str_radix(&text[2 * i..2 * i + 2], 16).is_ok_and(|v| {
+                *k = v;
+                true
+            })
+        });
+    anyhow::ensure!(
+        hex_ok,
+        "{}: a signing key is 32 bytes, or 64 hex digits; this file has {} bytes",
+        path.display(),
+        bytes.len()
+    );
+    Ok(key)
 }
 
 /// Where `sitl run` runs the firmware.
@@ -356,6 +392,13 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
             policy.name()
         );
     }
+    let signing = match &a.signing_key_file {
+        Some(path) => Some(runtime::link::SigningKey {
+            secret: read_signing_key(path)?,
+            link_id: a.signing_link_id,
+        }),
+        None => None,
+    };
     let stop = AtomicBool::new(false);
     let r = fly(
         policy.blob().clone(),
@@ -364,6 +407,7 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         FirmwareConfig {
             sweep: !a.no_sweep,
             force_envelope: a.force,
+            signing,
             ..FirmwareConfig::default()
         },
         &stop,
@@ -504,12 +548,14 @@ fn vehicle_stats_line(v: &VehicleCounters) -> String {
 
 fn firmware_stats_line(f: &FirmwareCounters) -> String {
     format!(
-        "firmware link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes), {} decisions, {} stale-telemetry holds",
+        "firmware link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes, {} unsigned, {} bad signatures), {} decisions, {} stale-telemetry holds",
         f.rx.frames,
         f.frames_sent,
         f.rx.dropped(),
         f.rx.crc_errors,
         f.rx.garbage_bytes,
+        f.rx.unsigned,
+        f.rx.bad_signatures,
         f.decisions,
         f.stale_events
     )

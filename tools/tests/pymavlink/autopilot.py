@@ -4,7 +4,11 @@ global-frame fence placed through HOME_POSITION, telemetry at 30 Hz, a
 camera stamping 3 ms before the position, a NaN position sample, and a
 reboot in flight (the boot clock starts over).
 
-Usage: autopilot.py px4|ardupilot SECONDS
+Usage: autopilot.py px4|ardupilot SECONDS [KEY_HEX]
+
+With KEY_HEX, pymavlink signs every frame with that secret and refuses
+unsigned or badly signed ones (MAVLink 2 signing); the summary then says
+how many of the firmware's frames verified.
 
 Prints `listening PORT` first (the UDP port the firmware must connect to),
 then, after SECONDS, one JSON summary of what the firmware did.
@@ -22,6 +26,7 @@ from pymavlink import mavutil  # noqa: E402
 
 mav = mavutil.mavlink
 flavour, seconds = sys.argv[1], float(sys.argv[2])
+key = bytes.fromhex(sys.argv[3]) if len(sys.argv) > 3 else None
 PX4_OFFBOARD = 6
 COPTER_GUIDED = 4
 HOME = (473_977_420, 85_455_940)  # degE7
@@ -36,6 +41,8 @@ sock.close()
 conn = mavutil.mavlink_connection(
     f"udpin:127.0.0.1:{port}", source_system=1, source_component=1
 )
+if key is not None:
+    conn.setup_signing(key, sign_outgoing=True)
 print(f"listening {port}", flush=True)
 
 
@@ -192,4 +199,12 @@ while time.monotonic() - start < seconds:
                 seen["tracking_s_before_reboot"] = now - guided_at
         setpoint = sp
 
+if key is not None:
+    sig = conn.mav.signing
+    seen["signing"] = {
+        "good": sig.goodsig_count,
+        "bad": sig.badsig_count,
+        "unsigned": sig.unsigned_count,
+        "rejected": sig.reject_count,
+    }
 print(json.dumps(seen), flush=True)
