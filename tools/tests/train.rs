@@ -396,6 +396,38 @@ fn reproduce_quick_writes_the_table() {
         &["reproduce", "--budget", "quick", "--out", &o],
         &["not empty"],
     );
+
+    // Rows trained one at a time give the same table and the same blobs as
+    // rows trained in parallel (the run above used every core).
+    let serial = scratch_dir("reproduce-quick-serial").join("table");
+    let so = serial.display().to_string();
+    tfdqn_ok(&[
+        "reproduce",
+        "--budget",
+        "quick",
+        "--out",
+        &so,
+        "--quiet",
+        "--allow-low-agreement",
+        "--jobs",
+        "1",
+    ]);
+    let without_times = |dir: &std::path::Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap())
+                .unwrap();
+        v["seconds"] = serde_json::Value::Null;
+        for r in v["rows"].as_array_mut().unwrap() {
+            r["train_seconds"] = serde_json::Value::Null;
+            r["blob"] = serde_json::Value::Null;
+        }
+        v
+    };
+    assert_eq!(without_times(&serial), without_times(&out));
+    for row in ["paper-n3", "paper-n5-to-n7"] {
+        let blob = |d: &std::path::Path| std::fs::read(d.join(row).join("policy.tfdqn")).unwrap();
+        assert_eq!(blob(&serial), blob(&out), "{row}");
+    }
 }
 
 #[test]

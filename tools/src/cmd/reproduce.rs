@@ -3,7 +3,9 @@
 //! paper's numbers and the greedy and lookahead baselines.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 use anyhow::{bail, Context};
 use serde_json::json;
@@ -45,6 +47,12 @@ pub struct Args {
     /// small runs usually need it.
     #[arg(long)]
     pub allow_low_agreement: bool,
+    /// Rows trained at once (default: every core). The three from-scratch
+    /// rows are independent, and the three fine-tunes only need their
+    /// source, so each group trains in parallel; every row has its own
+    /// seed and folder, so the results do not depend on N.
+    #[arg(long, short = 'j', value_name = "N", value_parser = crate::cmd::jobs_parser())]
+    pub jobs: Option<usize>,
 }
 
 /// One row of Table II.
@@ -124,6 +132,71 @@ fn budget_sets(b: Budget, fine_tune: bool) -> (u64, Vec<String>, u64) {
     (steps, sets, episodes)
 }
 
+/// The training run of `row` under `a`'s budget, into `out/<row>`.
+fn train_args(row: &Row, a: &Args, out: &Path, quiet: bool) -> train::Args {
+    let (steps, sets, _) = budget_sets(a.budget, row.init.is_some());
+    train::Args {
+        scenario: Some(row.scenario.into()),
+        preset: "default".into(),
+        out: Some(out.join(row.name)),
+        init: row.init.map(|i| out.join(i)),
+        seed: Some(a.seed),
+        steps: Some(steps),
+        set: sets,
+        allow_low_agreement: a.allow_low_agreement,
+        quiet,
+        ..train::Args::default()
+    }
+}
+
+/// Trains `rows`, which do not depend on one another, `jobs` at a time;
+/// the results come back in `rows`' order. With more than one at once the
+/// progress bars are off (they would draw over each other) and each row
+/// says when it starts and ends instead.
+fn train_rows(
+    rows: &[&Row],
+    a: &Args,
+    out: &Path,
+    jobs: usize,
+) -> anyhow::Result<Vec<train::Trained>> {
+    let parallel = jobs > 1 && rows.len() > 1;
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<anyhow::Result<train::Trained>>>> =
+        Mutex::new((0..rows.len()).map(|_| None).collect());
+    let work = || loop {
+        let i = next.fetch_add(1, Ordering::Relaxed);
+        let Some(row) = rows.get(i) else {
+            return;
+        };
+        let args = train_args(row, a, out, a.quiet || parallel);
+        if !a.quiet {
+            eprintln!(
+                "reproduce: training {} ({} steps{})",
+                row.name,
+                args.steps.unwrap_or(0),
+                row.init.map_or(String::new(), |i| format!(", from {i}"))
+            );
+        }
+        let t = train::train(&args).with_context(|| format!("row {}", row.name));
+        if !a.quiet && parallel {
+            eprintln!("reproduce: {} done", row.name);
+        }
+        results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(t);
+    };
+    std::thread::scope(|s| {
+        for _ in 1..jobs.min(rows.len()) {
+            s.spawn(work);
+        }
+        work();
+    });
+    results
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|t| t.unwrap_or_else(|| Err(anyhow::anyhow!("a training thread stopped"))))
+        .collect()
+}
+
 /// Run `tfdqn reproduce`.
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let name = match a.budget {
@@ -146,33 +219,21 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let t0 = std::time::Instant::now();
+    let jobs = a.jobs.unwrap_or_else(crate::cmd::default_jobs);
+    // The fine-tunes start from the scratch rows' folders: those first.
+    let (scratch, fine): (Vec<&Row>, Vec<&Row>) = ROWS.iter().partition(|r| r.init.is_none());
+    let mut runs: BTreeMap<&str, train::Trained> = BTreeMap::new();
+    for group in [scratch, fine] {
+        for (row, t) in group.iter().zip(train_rows(&group, a, &out, jobs)?) {
+            runs.insert(row.name, t);
+        }
+    }
     let mut trained: BTreeMap<&str, train::Trained> = BTreeMap::new();
     let mut baselines: BTreeMap<(&str, &str), eval::Evaluation> = BTreeMap::new();
     let mut rows_json = Vec::new();
     for row in &ROWS {
-        let fine = row.init.is_some();
-        let (steps, sets, episodes) = budget_sets(a.budget, fine);
-        let args = train::Args {
-            scenario: Some(row.scenario.into()),
-            preset: "default".into(),
-            out: Some(out.join(row.name)),
-            init: row.init.map(|i| out.join(i)),
-            seed: Some(a.seed),
-            steps: Some(steps),
-            set: sets,
-            allow_low_agreement: a.allow_low_agreement,
-            quiet: a.quiet,
-            ..train::Args::default()
-        };
-        if !a.quiet {
-            eprintln!(
-                "reproduce: training {} ({} steps{})",
-                row.name,
-                steps,
-                row.init.map_or(String::new(), |i| format!(", from {i}"))
-            );
-        }
-        let t = train::train(&args).with_context(|| format!("row {}", row.name))?;
+        let (_, _, episodes) = budget_sets(a.budget, row.init.is_some());
+        let t = runs.remove(row.name).expect("every row was trained above");
         let e = eval::evaluate(
             row.scenario,
             &t.blob.as_ref().expect("exported").display().to_string(),
