@@ -1,0 +1,86 @@
+//! The tfdqn world as a Gymnasium environment: the Rust side of the `tfdqn`
+//! Python package (`pip install ./python`), imported as `tfdqn._core`.
+//!
+//! # Layers
+//!
+//! 1. [`episode`]: one [`world::World`] with the runtime's tracker and
+//!    observation encoder; a step reports Algorithm 1's reward and flags.
+//! 2. [`vector`]: N episodes stepped together with Gymnasium's next-step
+//!    autoreset, writing into the caller's numpy buffers with the GIL
+//!    released.
+//! 3. [`render`]: a top-down RGB frame.
+//! 4. The Python classes: [`env::Env`], [`vector::VecEnv`] and
+//!    [`baseline::Baseline`]; `tfdqn/__init__.py` and its modules make them
+//!    Gymnasium environments and register one per shipped scenario.
+//!
+//! # Errors
+//!
+//! Bad input (an unknown scenario or an invalid file, an action out of
+//! range, a buffer of the wrong length or type) raises `ValueError` with the
+//! Rust error's text; nothing here panics on what Python passes in.
+//!
+//! # Seeds
+//!
+//! `reset(seed)` resets the world with episode seed `seed` itself: the
+//! episode `tfdqn eval --seed S` flies as its episode `k` has seed
+//! [`eval_episode_seed`]`(S, k)`.
+#![deny(unsafe_code)]
+
+pub mod baseline;
+pub mod env;
+pub mod episode;
+pub mod render;
+pub mod vector;
+
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use world::scenario::BUILTIN;
+use world::Scenario;
+
+/// Loads a shipped scenario or a TOML file, its error as `ValueError`.
+pub(crate) fn load_scenario(name_or_path: &str) -> PyResult<Scenario> {
+    Scenario::load(name_or_path).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// The shipped scenarios' names, in `tfdqn scenarios` order.
+#[pyfunction]
+fn scenarios() -> Vec<&'static str> {
+    BUILTIN.iter().map(|(name, _)| *name).collect()
+}
+
+/// The seed of evaluation episode `k` of `tfdqn eval --seed seed`.
+#[pyfunction]
+fn eval_episode_seed(seed: u64, k: u64) -> u64 {
+    world::eval::eval_episode_seed(seed, k)
+}
+
+/// The seed of training episode `k` of a run with seed `seed`.
+#[pyfunction]
+fn training_episode_seed(seed: u64, k: u64) -> u64 {
+    world::eval::training_episode_seed(seed, k)
+}
+
+/// `base::rng::derive_seed`: the sub-stream seeds the vector env's
+/// autoresets use.
+#[pyfunction]
+fn derive_seed(seed: u64, stream: u64) -> u64 {
+    world::rng::derive_seed(seed, stream)
+}
+
+/// The Python module `tfdqn._core`.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("OBS_LEN", runtime::OBS_LEN)?;
+    m.add("OBS_SPEC_ID", runtime::OBS_SPEC_ID)?;
+    m.add("OBS_SPEC", runtime::observation::OBS_SPEC)?;
+    m.add("FEATURE_LIMIT", runtime::observation::FEATURE_LIMIT)?;
+    m.add("FEATURE_NAMES", runtime::FEATURE_NAMES.to_vec())?;
+    m.add_function(wrap_pyfunction!(scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_episode_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(training_episode_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
+    m.add_class::<env::Env>()?;
+    m.add_class::<vector::VecEnv>()?;
+    m.add_class::<baseline::Baseline>()?;
+    Ok(())
+}

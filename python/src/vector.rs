@@ -1,0 +1,322 @@
+//! N worlds stepped together in Rust, with Gymnasium 1.x's next-step autoreset.
+//!
+//! [`Batch::step`] takes one action per world and writes observations,
+//! rewards and flags into the caller's buffers (the Python side's
+//! preallocated numpy arrays); [`VecEnv`] runs it with the GIL released.
+//!
+//! Autoreset ("next-step", Gymnasium's default for vector environments): the
+//! step on which world `i` terminates or truncates reports it as usual; on
+//! world `i`'s next step its action is ignored, the world starts a new
+//! episode, and that step reports the new episode's first observation with
+//! reward 0 and both flags false. World `i` reset with seed `s` flies episode
+//! seed `s`, then `derive_seed(s, 1)`, `derive_seed(s, 2)`, ... on its
+//! autoresets (`base::rng::derive_seed`), so a vector run is reproducible
+//! from its reset seeds alone.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use runtime::OBS_LEN;
+use world::rng::derive_seed;
+
+use crate::episode::{Episode, StepError, StepReport};
+
+/// The caller's buffers for one vector step, one row per world.
+pub struct Buffers<'a> {
+    /// `n x OBS_LEN` observations, row-major.
+    pub obs: &'a mut [f32],
+    /// Rewards.
+    pub reward: &'a mut [f64],
+    /// Ended on a collision.
+    pub terminated: &'a mut [bool],
+    /// Reached `t_max`.
+    pub truncated: &'a mut [bool],
+    /// Algorithm 1's visible branch.
+    pub visible: &'a mut [bool],
+    /// Line of sight blocked.
+    pub occluded: &'a mut [bool],
+    /// Inside a building.
+    pub collided: &'a mut [bool],
+    /// Horizontal UAV-target distance, metres.
+    pub distance_m: &'a mut [f64],
+}
+
+impl Buffers<'_> {
+    fn write(&mut self, i: usize, e: &Episode, r: &StepReport) {
+        self.obs[i * OBS_LEN..(i + 1) * OBS_LEN].copy_from_slice(e.obs());
+        self.reward[i] = r.reward;
+        self.terminated[i] = r.terminated;
+        self.truncated[i] = r.truncated;
+        self.visible[i] = r.visible;
+        self.occluded[i] = r.occluded;
+        self.collided[i] = r.collided;
+        self.distance_m[i] = r.distance_m;
+    }
+}
+
+/// The worlds and their autoreset state.
+pub struct Batch {
+    /// A world as built, never stepped: what every world shares (the
+    /// scenario, its moves), readable even with no worlds.
+    template: Episode,
+    episodes: Vec<Episode>,
+    /// The seed each world was last reset with by the caller.
+    seeds: Vec<u64>,
+    /// Autoresets since then.
+    restarts: Vec<u64>,
+    /// Whether the world's last step ended its episode.
+    ended: Vec<bool>,
+}
+
+impl Batch {
+    /// `n` worlds on one scenario.
+    pub fn new(first: Episode, n: usize) -> Batch {
+        Batch {
+            episodes: vec![first.clone(); n],
+            template: first,
+            seeds: vec![0; n],
+            restarts: vec![0; n],
+            ended: vec![false; n],
+        }
+    }
+
+    /// Number of worlds.
+    pub fn len(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Whether there are no worlds ([`VecEnv`] refuses zero).
+    pub fn is_empty(&self) -> bool {
+        self.episodes.is_empty()
+    }
+
+    /// The scenario every world flies, as a world that never steps.
+    fn template(&self) -> &Episode {
+        &self.template
+    }
+
+    /// Resets every world, world `i` with `seeds[i]`.
+    pub fn reset(&mut self, seeds: &[u64], out: &mut Buffers<'_>) {
+        for (i, e) in self.episodes.iter_mut().enumerate() {
+            e.reset(seeds[i]);
+            self.seeds[i] = seeds[i];
+            self.restarts[i] = 0;
+            self.ended[i] = false;
+            out.write(i, e, &e.report());
+        }
+    }
+
+    /// One step of every world, autoresetting those whose last step ended.
+    /// Every action is checked before any world moves.
+    pub fn step(
+        &mut self,
+        actions: &[i64],
+        out: &mut Buffers<'_>,
+    ) -> Result<(), (usize, StepError)> {
+        for (i, (&a, e)) in actions.iter().zip(&self.episodes).enumerate() {
+            if !self.ended[i] {
+                e.action(a).map_err(|err| (i, err))?;
+            }
+        }
+        for (i, (&a, e)) in actions.iter().zip(self.episodes.iter_mut()).enumerate() {
+            let report = if self.ended[i] {
+                self.restarts[i] += 1;
+                e.reset(derive_seed(self.seeds[i], self.restarts[i]));
+                self.ended[i] = false;
+                e.report()
+            } else {
+                // Checked above, and a world that has not ended can step.
+                let r = e.step(a).map_err(|err| (i, err))?;
+                self.ended[i] = r.terminated || r.truncated;
+                r
+            };
+            out.write(i, e, &report);
+        }
+        Ok(())
+    }
+}
+
+/// N worlds stepped in Rust (`tfdqn._core.VecEnv`); the Python class
+/// `tfdqn.vector.TfdqnVectorEnv` owns the buffers and speaks Gymnasium.
+#[pyclass(module = "tfdqn._core")]
+pub struct VecEnv {
+    batch: Batch,
+}
+
+/// A readable, writable, C-contiguous view of a numpy array, or the error.
+macro_rules! slice_mut {
+    ($arr:expr, $name:literal, $len:expr) => {{
+        let len = $len;
+        if $arr.len() != len {
+            return Err(PyValueError::new_err(format!(
+                "{} has {} elements, expected {}",
+                $name,
+                $arr.len(),
+                len
+            )));
+        }
+        $arr.try_readwrite()
+            .map_err(|e| PyValueError::new_err(format!("{}: {e}", $name)))?
+    }};
+}
+
+fn as_mut<'a, T: numpy::Element>(
+    rw: &'a mut numpy::PyReadwriteArray<'_, T, impl numpy::ndarray::Dimension>,
+    name: &str,
+) -> PyResult<&'a mut [T]> {
+    rw.as_slice_mut()
+        .map_err(|e| PyValueError::new_err(format!("{name}: {e} (a C-contiguous array is needed)")))
+}
+
+#[pymethods]
+impl VecEnv {
+    /// `num_envs` worlds on the scenario `scenario` (a shipped name or a TOML path).
+    #[new]
+    fn new(scenario: &str, num_envs: usize) -> PyResult<VecEnv> {
+        if num_envs == 0 {
+            return Err(PyValueError::new_err("num_envs must be at least 1"));
+        }
+        let first = Episode::new(crate::load_scenario(scenario)?);
+        Ok(VecEnv {
+            batch: Batch::new(first, num_envs),
+        })
+    }
+
+    /// The number of worlds.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+
+    /// Number of moves (the size of each world's `Discrete` action space).
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.batch.template().n_actions()
+    }
+
+    /// The scenario's name.
+    #[getter]
+    fn scenario_name(&self) -> String {
+        self.batch.template().world().scenario().name.clone()
+    }
+
+    /// The scenario's `t_max`, ticks.
+    #[getter]
+    fn t_max(&self) -> u32 {
+        self.batch.template().world().scenario().t_max
+    }
+
+    /// Resets world `i` with `seeds[i]` and writes the first observations
+    /// and flags into the buffers.
+    #[allow(clippy::too_many_arguments)]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        seeds: PyReadonlyArray1<'_, u64>,
+        obs: &Bound<'_, PyArray2<f32>>,
+        reward: &Bound<'_, PyArray1<f64>>,
+        terminated: &Bound<'_, PyArray1<bool>>,
+        truncated: &Bound<'_, PyArray1<bool>>,
+        visible: &Bound<'_, PyArray1<bool>>,
+        occluded: &Bound<'_, PyArray1<bool>>,
+        collided: &Bound<'_, PyArray1<bool>>,
+        distance_m: &Bound<'_, PyArray1<f64>>,
+    ) -> PyResult<()> {
+        let n = self.batch.len();
+        let seeds = seeds
+            .as_slice()
+            .map_err(|e| PyValueError::new_err(format!("seeds: {e}")))?;
+        if seeds.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "seeds has {} elements, expected {n} (one per world)",
+                seeds.len()
+            )));
+        }
+        let seeds = seeds.to_vec();
+        let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
+        let mut r = slice_mut!(reward, "reward", n);
+        let mut te = slice_mut!(terminated, "terminated", n);
+        let mut tr = slice_mut!(truncated, "truncated", n);
+        let mut vi = slice_mut!(visible, "visible", n);
+        let mut oc = slice_mut!(occluded, "occluded", n);
+        let mut co = slice_mut!(collided, "collided", n);
+        let mut di = slice_mut!(distance_m, "distance_m", n);
+        let mut out = Buffers {
+            obs: as_mut(&mut o, "obs")?,
+            reward: as_mut(&mut r, "reward")?,
+            terminated: as_mut(&mut te, "terminated")?,
+            truncated: as_mut(&mut tr, "truncated")?,
+            visible: as_mut(&mut vi, "visible")?,
+            occluded: as_mut(&mut oc, "occluded")?,
+            collided: as_mut(&mut co, "collided")?,
+            distance_m: as_mut(&mut di, "distance_m")?,
+        };
+        let batch = &mut self.batch;
+        py.detach(|| batch.reset(&seeds, &mut out));
+        Ok(())
+    }
+
+    /// Steps every world with `actions[i]` (autoresetting those whose last
+    /// step ended) and writes the results into the buffers. Raises
+    /// `ValueError` before any world moves if an action is out of range.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray1<'_, i64>,
+        obs: &Bound<'_, PyArray2<f32>>,
+        reward: &Bound<'_, PyArray1<f64>>,
+        terminated: &Bound<'_, PyArray1<bool>>,
+        truncated: &Bound<'_, PyArray1<bool>>,
+        visible: &Bound<'_, PyArray1<bool>>,
+        occluded: &Bound<'_, PyArray1<bool>>,
+        collided: &Bound<'_, PyArray1<bool>>,
+        distance_m: &Bound<'_, PyArray1<f64>>,
+    ) -> PyResult<()> {
+        let n = self.batch.len();
+        let actions = actions
+            .as_slice()
+            .map_err(|e| PyValueError::new_err(format!("actions: {e}")))?;
+        if actions.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "actions has {} elements, expected {n} (one per world)",
+                actions.len()
+            )));
+        }
+        let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
+        let mut r = slice_mut!(reward, "reward", n);
+        let mut te = slice_mut!(terminated, "terminated", n);
+        let mut tr = slice_mut!(truncated, "truncated", n);
+        let mut vi = slice_mut!(visible, "visible", n);
+        let mut oc = slice_mut!(occluded, "occluded", n);
+        let mut co = slice_mut!(collided, "collided", n);
+        let mut di = slice_mut!(distance_m, "distance_m", n);
+        let mut out = Buffers {
+            obs: as_mut(&mut o, "obs")?,
+            reward: as_mut(&mut r, "reward")?,
+            terminated: as_mut(&mut te, "terminated")?,
+            truncated: as_mut(&mut tr, "truncated")?,
+            visible: as_mut(&mut vi, "visible")?,
+            occluded: as_mut(&mut oc, "occluded")?,
+            collided: as_mut(&mut co, "collided")?,
+            distance_m: as_mut(&mut di, "distance_m")?,
+        };
+        let batch = &mut self.batch;
+        py.detach(|| batch.step(actions, &mut out))
+            .map_err(|(i, e)| PyValueError::new_err(format!("world {i}: {e}")))
+    }
+
+    /// The top-down frame of world `index` (`side` x `side` x 3 bytes).
+    #[pyo3(signature = (index, side=crate::render::DEFAULT_SIDE_PX))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        index: usize,
+        side: usize,
+    ) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+        let e = self.batch.episodes.get(index).ok_or_else(|| {
+            PyValueError::new_err(format!("no world {index}: there are {}", self.batch.len()))
+        })?;
+        crate::env::frame_array(py, e, side)
+    }
+}
