@@ -1,0 +1,87 @@
+"""The tfdqn urban world as Gymnasium environments.
+
+Importing the package registers one environment per shipped scenario,
+``tfdqn/<scenario>-v0`` (``tfdqn/paper-n3-v0``, ``tfdqn/urban-hard-v0``, ...),
+each with a native vector environment as its ``vector_entry_point``::
+
+    import gymnasium as gym
+    import tfdqn
+
+    env = gym.make("tfdqn/paper-n3-v0", render_mode="rgb_array")
+    envs = gym.make_vec("tfdqn/paper-n3-v0", num_envs=256,
+                        vectorization_mode="vector_entry_point")
+    env = tfdqn.make("my-scenario.toml")      # any scenario file
+
+The world itself runs in Rust (``tfdqn._core``): the observation is the
+runtime's encoded observation (``OBS_LEN`` features, contract ``OBS_SPEC_ID``),
+the reward is the world's Algorithm 1, and ``reset(seed=s)`` flies episode
+seed ``s``: the episode ``tfdqn eval --seed S`` flies as its episode ``k``
+has seed ``eval_episode_seed(S, k)``.
+"""
+
+import gymnasium
+
+from tfdqn._core import (
+    FEATURE_LIMIT,
+    FEATURE_NAMES,
+    OBS_LEN,
+    OBS_SPEC,
+    OBS_SPEC_ID,
+    eval_episode_seed,
+    scenarios,
+    training_episode_seed,
+)
+from tfdqn.env import TfdqnEnv
+from tfdqn.vector import TfdqnVectorEnv
+
+__all__ = [
+    "FEATURE_LIMIT",
+    "FEATURE_NAMES",
+    "OBS_LEN",
+    "OBS_SPEC",
+    "OBS_SPEC_ID",
+    "TfdqnEnv",
+    "TfdqnVectorEnv",
+    "env_id",
+    "eval_episode_seed",
+    "make",
+    "make_vec",
+    "scenarios",
+    "training_episode_seed",
+]
+
+
+def env_id(scenario: str) -> str:
+    """The Gymnasium id of a shipped scenario: ``tfdqn/<scenario>-v0``."""
+    return f"tfdqn/{scenario}-v0"
+
+
+def make(scenario: str, **kwargs) -> TfdqnEnv:
+    """An environment on ``scenario``: a shipped name or a path to a TOML file.
+
+    A bad file raises ``ValueError`` with the loader's message (the file and
+    the field at fault). ``kwargs`` go to :class:`TfdqnEnv` (``render_mode``).
+    """
+    return TfdqnEnv(scenario=str(scenario), **kwargs)
+
+
+def make_vec(scenario: str, num_envs: int, **kwargs) -> TfdqnVectorEnv:
+    """``num_envs`` worlds on ``scenario`` (a shipped name or a TOML path),
+    stepped together in Rust; ``kwargs`` go to :class:`TfdqnVectorEnv`."""
+    return TfdqnVectorEnv(num_envs=num_envs, scenario=str(scenario), **kwargs)
+
+
+def _register() -> None:
+    for name in scenarios():
+        id_ = env_id(name)
+        if id_ in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=id_,
+            entry_point="tfdqn.env:TfdqnEnv",
+            vector_entry_point="tfdqn.vector:TfdqnVectorEnv",
+            kwargs={"scenario": name},
+        )
+
+
+_register()

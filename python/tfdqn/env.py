@@ -1,0 +1,64 @@
+"""One world as a ``gymnasium.Env``."""
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from tfdqn import _core
+from tfdqn._spaces import RENDER_FPS, action_index, draw_seeds, observation_space, seed_u64
+
+
+class TfdqnEnv(gymnasium.Env):
+    """One UAV tracking one target in a tfdqn scenario.
+
+    - observation: the runtime's encoded observation, ``float32[OBS_LEN]``
+      (``spec_id`` is its contract's id, the one every policy blob stores);
+    - action: ``Discrete(n)``, the scenario's moves in index order
+      (``action_names``);
+    - reward: the world's Algorithm 1 reward;
+    - ``terminated``: the episode ended on a collision
+      (``on_collision = "end"``); ``truncated``: it reached ``t_max``;
+    - ``info``: ``visible`` (Algorithm 1's visible branch), ``occluded``,
+      ``collided``, ``detected`` (the camera reported the target),
+      ``distance_m`` (UAV to target, horizontal, ground truth), ``tick``.
+
+    ``reset(seed=s)`` flies episode seed ``s`` (the episode ``tfdqn eval``
+    flies for that seed); ``reset()`` without a seed draws the next one from
+    the environment's generator.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
+
+    def __init__(self, scenario: str = "paper-n3", render_mode: str | None = None, render_side: int = 256):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported: give one of {self.metadata['render_modes']} or None"
+            )
+        self._core = _core.Env(str(scenario))
+        self.render_mode = render_mode
+        self.render_side = int(render_side)
+        self.spec_id: int = _core.OBS_SPEC_ID
+        self.scenario_name: str = self._core.scenario_name
+        self.action_names: list[str] = self._core.action_names
+        self.t_max: int = self._core.t_max
+        self.observation_space = observation_space()
+        self.action_space = spaces.Discrete(self._core.n_actions)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}: this environment takes none")
+        episode_seed = seed_u64(seed) if seed is not None else None
+        super().reset(seed=seed)
+        if episode_seed is None:
+            episode_seed = int(draw_seeds(self.np_random, 1)[0])
+        return self._core.reset(episode_seed)
+
+    def step(self, action):
+        return self._core.step(action_index(action))
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            return self._core.render(self.render_side)
+        return None
