@@ -121,8 +121,8 @@ fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
 /// registers; the four scalar sums take 36.6k instructions per forward pass
 /// against 58.7k (`runtime/mcu/check.sh`, opt-level 3), bit for bit the
 /// same. On the Cortex-M4F itself neither runs: `dsp`'s `SMLAD` kernel
-/// takes 27.6k instructions per forward pass (3.88 per MAC) where the four
-/// scalar sums take 39.3k (5.54), at the build's opt-level `s`.
+/// takes 27.3k instructions per forward pass (3.84 per MAC) where the four
+/// scalar sums took 39.3k (5.54), at the build's opt-level `s`.
 #[cfg(not(any(target_feature = "avx2", target_arch = "arm")))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
@@ -196,7 +196,8 @@ use dsp::Kernel;
 /// Measured by `runtime/mcu/check.sh` (opt-level `s`): 27,577 instructions
 /// per forward pass (3.88 per MAC) against 39,331 (5.54) for the four
 /// scalar sums, a whole tick 34,613 against 46,369, the decide-only image 8
-/// bytes larger. The loop takes 26 instructions for 16 MACs (12.9k a
+/// bytes larger (27,288 and 34,324 since the requantisation reads its
+/// parameters as arrays, `dense_requant`). The loop takes 26 instructions for 16 MACs (12.9k a
 /// forward pass); requantisation takes 7.4k and quantising the input 2.4k.
 /// Tried and slower: four rows a pass with the input paired inside the loop
 /// (28.1k to 34.8k as written: four accumulators, five streams and two
@@ -411,17 +412,22 @@ fn dense_requant(layer: &DenseLayer<'_>, x: &mut Input, acc: &mut [i32; MAX_WIDT
     } else {
         i32::from(i8::MIN)
     };
+    // Read as arrays (`as_chunks`), not `chunks_exact`: at opt-level `s`
+    // LLVM stopped inlining `ChunksExact`'s iterator here once the link
+    // grew (a call per channel: 34,172 instructions per forward pass on the
+    // Cortex-M4F; 27,288 as arrays; runtime/mcu/check.sh).
     let params = layer
         .bias
-        .chunks_exact(4)
-        .zip(layer.multipliers.chunks_exact(4))
+        .as_chunks::<4>()
+        .0
+        .iter()
+        .zip(layer.multipliers.as_chunks::<4>().0)
         .zip(layer.shifts.iter());
     // `clamp(scaled + zp, lo, 127) - zp` is `clamp(scaled, lo - zp, 127 - zp)`,
     // saturation included: the centred value the next layer reads, directly.
     let (lo, hi) = (lo - zp_out, i32::from(i8::MAX) - zp_out);
     for ((dst, &sum), ((bias, mult), &shift)) in x[LEAD..].iter_mut().zip(acc.iter()).zip(params) {
-        let bias = i32::from_le_bytes([bias[0], bias[1], bias[2], bias[3]]);
-        let mult = <[u8; 4]>::try_from(mult).map_or(0, i32::from_le_bytes);
+        let (bias, mult) = (i32::from_le_bytes(*bias), i32::from_le_bytes(*mult));
         // The reference saturates `bias + dot`; with the headroom a plain
         // add is the same, and the check is loop-invariant (LLVM unswitches).
         let acc = if layer.bias_headroom {
@@ -445,9 +451,9 @@ fn dense_acc(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH], outp
     for ((dst, &sum), bias) in output
         .iter_mut()
         .zip(acc.iter())
-        .zip(layer.bias.chunks_exact(4))
+        .zip(layer.bias.as_chunks::<4>().0)
     {
-        let bias = i32::from_le_bytes([bias[0], bias[1], bias[2], bias[3]]);
+        let bias = i32::from_le_bytes(*bias);
         *dst = bias.saturating_add(sum);
     }
 }
