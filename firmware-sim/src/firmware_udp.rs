@@ -68,7 +68,28 @@ pub fn fly(
         );
     }
     if let Phase::Failed(why) = fw.phase() {
-        anyhow::bail!("the firmware gave up setting up the vehicle: {why}");
+        anyhow::bail!(
+            "the firmware gave up setting up the vehicle: {why} ({})",
+            setup_history(&fw.report().counters)
+        );
     }
     Ok(fw.report())
+}
+
+/// What the firmware had been through when a set-up failed, for the error:
+/// which flight, and the counters that tell a lossy link from a vehicle that
+/// refuses.
+pub(crate) fn setup_history(c: &runtime::link::FirmwareCounters) -> String {
+    format!(
+        "after {} flights; {} commands refused, {} retries, {} reboots seen, {} stale-telemetry \
+         events, {} offboard losses, {} frames received, {} bad CRCs",
+        c.flights,
+        c.commands_refused,
+        c.retries,
+        c.reboots,
+        c.stale_events,
+        c.offboard_lost,
+        c.rx.frames,
+        c.rx.crc_errors,
+    )
 }

@@ -250,7 +250,10 @@ pub fn fly(
         ),
     })?;
     if let runtime::link::Phase::Failed(why) = firmware.phase {
-        anyhow::bail!("the firmware on QEMU gave up setting up the vehicle: {why}");
+        anyhow::bail!(
+            "the firmware on QEMU gave up setting up the vehicle: {why} ({})",
+            crate::firmware_udp::setup_history(&firmware.counters)
+        );
     }
     pil.stack_peak_bytes = stack;
     Ok(QemuReport { firmware, pil })
