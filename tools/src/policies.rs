@@ -148,24 +148,37 @@ pub fn check_envelope(
             check.out_of_envelope.push(text);
         }
     };
+    // A family is inside when its whole ranges are; `span` says a range
+    // as `lo-hi` and a plain scenario's value as itself.
+    let span = |lo: f64, hi: f64| match lo == hi {
+        true => format!("{lo}"),
+        false => format!("{lo}-{hi}"),
+    };
+    let [side_lo, side_hi] = scenario.side_range_m();
     soft(
-        within(scenario.side_m, e.side_m),
+        within(side_lo, e.side_m) && within(side_hi, e.side_m),
         format!(
             "side_m {} outside the trained {:?}",
-            scenario.side_m, e.side_m
+            span(side_lo, side_hi),
+            e.side_m
         ),
     );
-    let n = scenario.max_obstacles();
+    let [n_lo, n_hi] = scenario.buildings_range();
+    let trained = usize::from(e.buildings[0])..=usize::from(e.buildings[1]);
     soft(
-        (usize::from(e.buildings[0])..=usize::from(e.buildings[1])).contains(&n),
-        format!("{n} buildings outside the trained {:?}", e.buildings),
-    );
-    let t = &scenario.target;
-    soft(
-        within(t.speed_min, e.target_speed) && within(t.speed_max, e.target_speed),
+        trained.contains(&n_lo) && trained.contains(&n_hi),
         format!(
-            "target speeds [{}, {}] outside the trained {:?}",
-            t.speed_min, t.speed_max, e.target_speed
+            "{} buildings outside the trained {:?}",
+            span(n_lo as f64, n_hi as f64),
+            e.buildings
+        ),
+    );
+    let [speed_lo, speed_hi] = scenario.target_speed_range();
+    soft(
+        within(speed_lo, e.target_speed) && within(speed_hi, e.target_speed),
+        format!(
+            "target speeds [{speed_lo}, {speed_hi}] outside the trained {:?}",
+            e.target_speed
         ),
     );
     for warning in &check.out_of_envelope {

@@ -61,10 +61,14 @@ pub struct AgreementReport {
 }
 
 /// The envelope a network trained on `scenario` flies in: its vehicle, and
-/// its arena, building count and target speeds as the soft ranges.
+/// its arena, building count and target speeds as the soft ranges (a
+/// family's whole ranges).
 pub fn envelope(scenario: &Scenario) -> Envelope {
     let u = &scenario.uav;
-    let buildings = scenario.max_obstacles().min(usize::from(u16::MAX)) as u16;
+    let buildings = scenario
+        .buildings_range()
+        .map(|n| n.min(usize::from(u16::MAX)) as u16);
+    let [speed_lo, speed_hi] = scenario.target_speed_range();
     Envelope {
         step_m: u.step_m as f32,
         h_min_m: u.h_min_m as f32,
@@ -75,12 +79,9 @@ pub fn envelope(scenario: &Scenario) -> Envelope {
             world::fov::FootprintShape::Disk => Footprint::Disk,
         } as u8,
         fov_half_angle_deg: scenario.fov.half_angle_rad.to_degrees() as f32,
-        side_m: [scenario.side_m as f32; 2],
-        buildings: [buildings; 2],
-        target_speed: [
-            scenario.target.speed_min as f32,
-            scenario.target.speed_max as f32,
-        ],
+        side_m: scenario.side_range_m().map(|s| s as f32),
+        buildings,
+        target_speed: [speed_lo as f32, speed_hi as f32],
     }
 }
 

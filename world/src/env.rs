@@ -169,8 +169,12 @@ impl World {
         w
     }
 
-    /// Start a new episode from `seed`.
+    /// Start a new episode from `seed`: for a scenario family, in the city
+    /// `seed` draws from it ([`World::scenario`] is then that city's).
     pub fn reset(&mut self, seed: u64) {
+        if let Some(family) = self.scenario.family.clone() {
+            self.scenario = family.episode(seed);
+        }
         let s = &self.scenario;
         self.target_rng = Rng::new(derive_seed(seed, stream::TARGET));
         self.sensor_rng = Rng::new(derive_seed(seed, stream::SENSOR));
@@ -343,7 +347,7 @@ impl World {
         }
     }
 
-    /// The scenario.
+    /// The scenario this episode flies (for a family, this episode's draw).
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }

@@ -16,6 +16,9 @@ use crate::roads::{Edge, RoadGraph};
 use crate::target::TargetSpec;
 use crate::uav::UavSpec;
 
+mod family;
+pub use family::{Family, FamilyField};
+
 /// What happens when the UAV flies into a building.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -70,6 +73,12 @@ pub struct Scenario {
     pub layout: Option<LayoutSpec>,
     /// Junctions where an episode may start (the UAV above them clear of every building).
     pub start_nodes: Vec<usize>,
+    /// The family this scenario belongs to (a `[family]` table): every
+    /// episode flies its own draw of it ([`Family::episode`]).
+    pub family: Option<std::sync::Arc<Family>>,
+    /// The values this scenario drew from its family, in draw order (empty
+    /// for a scenario without one; the family's low corner as loaded).
+    pub drawn: Vec<(FamilyField, f64)>,
 }
 
 /// Why a scenario was refused: the file, the field and the reason.
@@ -146,7 +155,8 @@ builtin!(
     "paper-n7",
     "authors-sim",
     "random-n5",
-    "urban-hard"
+    "urban-hard",
+    "city-family"
 );
 
 impl Scenario {
@@ -184,13 +194,18 @@ impl Scenario {
 
     /// Parse and validate a scenario; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
+        if let Ok(table) = toml::from_str::<toml::Table>(text) {
+            if table.contains_key("family") {
+                return family::load(table, file);
+            }
+        }
         let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError {
             file: file.to_string(),
             field: String::new(),
             reason: e.to_string().trim_end().to_string(),
         })?;
         let mut v = Validator { file, error: None };
-        let s = raw.validate(&mut v, file);
+        let s = raw.validate(&mut v, file, true);
         match (v.error, s) {
             (Some(e), _) => Err(e),
             (None, Some(s)) => Ok(s),
@@ -207,9 +222,41 @@ impl Scenario {
         self.layout.is_some()
     }
 
-    /// The largest number of buildings an episode can have.
+    /// The largest number of buildings an episode can have (over the
+    /// family, for one).
     pub fn max_obstacles(&self) -> usize {
-        self.layout.as_ref().map_or(self.obstacles.len(), |l| l.n)
+        self.buildings_range()[1]
+    }
+
+    /// The range of `field` over the family, or its value here.
+    fn family_range(&self, field: FamilyField, value: f64) -> [f64; 2] {
+        self.family
+            .as_ref()
+            .and_then(|f| f.range(field))
+            .unwrap_or([value, value])
+    }
+
+    /// The arena sides episodes fly, metres: `[side_m, side_m]` but for a family.
+    pub fn side_range_m(&self) -> [f64; 2] {
+        self.family_range(FamilyField::SideM, self.side_m)
+    }
+
+    /// The building counts episodes fly.
+    pub fn buildings_range(&self) -> [usize; 2] {
+        match &self.layout {
+            Some(l) => {
+                let [lo, hi] = self.family_range(FamilyField::LayoutN, l.n as f64);
+                [lo as usize, hi as usize]
+            }
+            None => [self.obstacles.len(); 2],
+        }
+    }
+
+    /// The slowest and fastest target speeds episodes may draw, m/tick.
+    pub fn target_speed_range(&self) -> [f64; 2] {
+        let lo = self.family_range(FamilyField::TargetSpeedMin, self.target.speed_min)[0];
+        let hi = self.family_range(FamilyField::TargetSpeedMax, self.target.speed_max)[1];
+        [lo, hi]
     }
 }
 
@@ -243,7 +290,7 @@ impl Validator<'_> {
 /// A TOML array of exactly two elements. serde's own `[T; 2]` reads the
 /// first two and drops the rest (`hold_ticks = [3, 8, 9]` would load as
 /// `[3, 8]`); this refuses any other length, and toml's error names the line.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Pair<T>([T; 2]);
 
 impl<'de, T: Deserialize<'de>> Deserialize<'de> for Pair<T> {
@@ -263,7 +310,7 @@ impl<T> std::ops::Deref for Pair<T> {
     }
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawScenario {
     name: String,
@@ -280,14 +327,14 @@ struct RawScenario {
     layout: Option<RawLayout>,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawArena {
     side_m: f64,
     uav_margin_m: f64,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRoads {
     lattice_spacing_m: Option<f64>,
@@ -295,7 +342,7 @@ struct RawRoads {
     edges: Option<Vec<Pair<usize>>>,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawTarget {
     speed_min: f64,
@@ -305,7 +352,7 @@ struct RawTarget {
     start_node: Option<usize>,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawUav {
     step_m: f64,
@@ -316,14 +363,14 @@ struct RawUav {
     hold_action: bool,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "lowercase")]
 enum RawFootprint {
     Square,
     Disk,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSensor {
     fov_half_angle_deg: f64,
@@ -332,14 +379,14 @@ struct RawSensor {
     miss_probability: f64,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "lowercase")]
 enum RawNotVisible {
     Paper,
     Growing,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawReward {
     collision: f64,
@@ -353,14 +400,14 @@ struct RawReward {
     distance_floor_m: f64,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawEpisode {
     t_max: u32,
     on_collision: CollisionMode,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawObstacle {
     center: Pair<f64>,
@@ -370,7 +417,7 @@ struct RawObstacle {
     speed: Option<f64>,
 }
 
-#[derive(Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawLayout {
     n: usize,
@@ -384,7 +431,10 @@ struct RawLayout {
 }
 
 impl RawScenario {
-    fn validate(self, v: &mut Validator<'_>, file: &str) -> Option<Scenario> {
+    /// The scenario, or `None` with the first failure in `v`. `probe`:
+    /// draw [`LAYOUT_PROBES`] layouts to check a random `[layout]` fits
+    /// (off for a family's episodes, whose load probed them).
+    fn validate(self, v: &mut Validator<'_>, file: &str, probe: bool) -> Option<Scenario> {
         let side = self.arena.side_m;
         // Everything below is sized by the side: stop at a bad one.
         if !v.range(side, 10.0, 10_000.0, "arena.side_m") {
@@ -599,7 +649,7 @@ impl RawScenario {
         if v.error.is_some() {
             return None;
         }
-        if let Some(spec) = &layout {
+        if let Some(spec) = layout.as_ref().filter(|_| probe) {
             let most = crate::obstacles::packing_bound(spec, side);
             v.check(spec.n <= most, "layout.n", || {
                 format!(
@@ -713,6 +763,8 @@ impl RawScenario {
             obstacles,
             layout,
             start_nodes,
+            family: None,
+            drawn: Vec::new(),
         })
     }
 }

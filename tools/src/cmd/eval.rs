@@ -144,7 +144,7 @@ impl Evaluation {
     /// The JSON object `eval --json` writes.
     pub fn to_json(&self) -> serde_json::Value {
         let s = self.summary();
-        json!({
+        let mut j = json!({
             "scenario": self.scenario.name,
             "scenario_source": self.scenario.source,
             "policy": self.policy,
@@ -190,7 +190,36 @@ impl Evaluation {
                 "longest_loss": self.episodes.iter().map(|e| e.longest_loss).collect::<Vec<_>>(),
                 "collided": self.episodes.iter().map(|e| e.collision_steps > 0).collect::<Vec<_>>(),
             },
-        })
+        });
+        if let Some(drawn) = self.drawn() {
+            j["per_episode"]["drawn"] = drawn;
+        }
+        j
+    }
+
+    /// For a scenario family, the values each episode drew, one list per
+    /// field (`"arena.side_m": [...]`, in episode order).
+    fn drawn(&self) -> Option<serde_json::Value> {
+        let family = self.scenario.family.as_ref()?;
+        let draws: Vec<_> = (0..self.episodes.len() as u64)
+            .map(|k| family.draw(world::eval::eval_episode_seed(self.seed, k)))
+            .collect();
+        let columns: serde_json::Map<String, serde_json::Value> = family
+            .ranges()
+            .iter()
+            .enumerate()
+            .map(|(i, (field, _))| {
+                let column: Vec<serde_json::Value> = draws
+                    .iter()
+                    .map(|d| match field.is_integer() {
+                        true => json!(d[i].1 as u64),
+                        false => json!(d[i].1),
+                    })
+                    .collect();
+                (field.path(), serde_json::Value::Array(column))
+            })
+            .collect();
+        Some(serde_json::Value::Object(columns))
     }
 
     /// The table `eval` prints.

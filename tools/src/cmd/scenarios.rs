@@ -11,13 +11,20 @@ pub struct Args {}
 pub fn run(_args: &Args) -> anyhow::Result<()> {
     for (name, _) in BUILTIN {
         let s = Scenario::load(name)?;
+        // A family's ranges, `lo-hi`; a plain scenario's values.
+        let span = |[lo, hi]: [f64; 2]| match lo == hi {
+            true => format!("{lo}"),
+            false => format!("{lo}-{hi}"),
+        };
+        let [n_lo, n_hi] = s.buildings_range();
+        let n = span([n_lo as f64, n_hi as f64]);
         let layout = match &s.layout {
-            Some(l) => format!("{} random", l.n),
-            None => format!("{} fixed", s.obstacles.len()),
+            Some(_) => format!("{n} random"),
+            None => format!("{n} fixed"),
         };
         crate::outln!(
-            "{name:<12} {:>4} m, {layout:>9} buildings  {}",
-            s.side_m,
+            "{name:<12} {:>7} m, {layout:>10} buildings  {}",
+            span(s.side_range_m()),
             s.description
         )?;
     }

@@ -189,7 +189,8 @@ impl EpisodeLog {
         // `run_episode` resets again with the same seed: the same episode, bit for bit.
         run_episode(&mut world, policy, episode_seed, Some(&mut trace));
         EpisodeLog::from_trace(
-            scenario,
+            // The episode's own city, for a scenario family.
+            world.scenario(),
             &policy.name(),
             "world",
             seed,

@@ -1,0 +1,177 @@
+//! Scenario families (`[family]`): each episode draws its own city from its
+//! seed, within the ranges, the same way every time; bad families are
+//! refused at load, naming the field.
+
+use world::scenario::{FamilyField, BUILTIN};
+use world::{Scenario, World};
+
+fn city() -> Scenario {
+    Scenario::load("city-family").expect("city-family loads")
+}
+
+#[test]
+fn the_shipped_family_varies_what_the_issue_asks_and_nothing_else_does() {
+    let s = city();
+    let f = s.family.as_ref().expect("city-family is a family");
+    let range = |field| f.range(field).unwrap_or_else(|| panic!("{field:?} varies"));
+    assert_eq!(range(FamilyField::SideM), [80.0, 160.0]);
+    assert_eq!(range(FamilyField::LatticeSpacingM), [20.0, 35.0]);
+    assert_eq!(range(FamilyField::LayoutN), [3.0, 12.0]);
+    assert_eq!(range(FamilyField::DynamicFraction), [0.0, 0.5]);
+    assert_eq!(range(FamilyField::TargetSpeedMax), [1.0, 2.5]);
+    assert_eq!(range(FamilyField::NoiseStdM), [0.0, 1.0]);
+    assert_eq!(range(FamilyField::MissProbability), [0.0, 0.2]);
+    assert_eq!(s.layout.as_ref().map(|l| l.height_m.1), Some(60.0));
+    assert_eq!(s.side_range_m(), [80.0, 160.0]);
+    assert_eq!(s.buildings_range(), [3, 12]);
+    assert_eq!(s.target_speed_range(), [0.5, 2.5]);
+    // The paper's scenarios, and every other shipped one, stay fixed.
+    for (name, _) in BUILTIN.iter().filter(|(n, _)| *n != "city-family") {
+        let s = Scenario::load(name).unwrap();
+        assert!(s.family.is_none() && s.drawn.is_empty(), "{name}");
+        assert_eq!(s.side_range_m(), [s.side_m; 2], "{name}");
+    }
+}
+
+#[test]
+fn every_episode_flies_its_own_city_the_same_way_every_time() {
+    let s = city();
+    let f = s.family.clone().unwrap();
+    let mut world = World::new(s.clone());
+    let mut again = World::new(s.clone());
+    let (mut sides, mut counts) = (Vec::new(), Vec::new());
+    for seed in 0..300u64 {
+        world.reset(seed);
+        let e = world.scenario().clone();
+        assert_eq!(e.drawn, f.draw(seed), "seed {seed}");
+        for &(field, v) in &e.drawn {
+            let [lo, hi] = f.range(field).unwrap();
+            assert!(
+                v >= lo && v <= hi,
+                "seed {seed}: {field:?} = {v} not in [{lo}, {hi}]"
+            );
+            if field.is_integer() {
+                assert_eq!(v.fract(), 0.0, "seed {seed}: {field:?} = {v}");
+            }
+        }
+        let drawn = |field| e.drawn.iter().find(|(f, _)| *f == field).unwrap().1;
+        assert_eq!(e.side_m, drawn(FamilyField::SideM));
+        assert_eq!(e.target.speed_max, drawn(FamilyField::TargetSpeedMax));
+        assert_eq!(
+            e.sensor.miss_probability,
+            drawn(FamilyField::MissProbability)
+        );
+        // Every building the draw asks for is placed, inside this arena.
+        let n = drawn(FamilyField::LayoutN) as usize;
+        assert_eq!(world.layout().len(), n, "seed {seed}");
+        let p = world.uav_position();
+        assert!((0.0..=e.side_m).contains(&p.x) && (0.0..=e.side_m).contains(&p.y));
+        // The vehicle never varies.
+        assert_eq!(e.uav, s.uav);
+        assert_eq!(e.fov, s.fov);
+        // Bit for bit again, in another world that flew other episodes first.
+        again.reset(seed.wrapping_mul(7919));
+        again.reset(seed);
+        assert_eq!(again.scenario(), world.scenario(), "seed {seed}");
+        assert_eq!(again.layout(), world.layout(), "seed {seed}");
+        for _ in 0..50 {
+            let a = world.step(world::Action::North);
+            assert_eq!(again.step(world::Action::North), a, "seed {seed}");
+        }
+        sides.push(e.side_m);
+        counts.push(n);
+    }
+    // The draws cover the ranges, not one corner.
+    let lo = sides.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = sides.iter().cloned().fold(0.0, f64::max);
+    assert!(lo < 90.0 && hi > 150.0, "sides drawn in [{lo}, {hi}]");
+    assert!(counts.contains(&3) && counts.contains(&12), "{counts:?}");
+}
+
+/// city-family's text with `edit` applied.
+fn edited(edit: impl Fn(&str) -> String) -> Result<Scenario, String> {
+    let text = BUILTIN.iter().find(|(n, _)| *n == "city-family").unwrap().1;
+    Scenario::from_toml(&edit(text), "edited.toml").map_err(|e| e.to_string())
+}
+
+#[test]
+fn the_draw_order_is_fixed_whatever_the_file_order() {
+    let moved = edited(|t| {
+        let (head, family) = t.split_at(t.find("[family.arena]").unwrap());
+        let (arena, rest) = family.split_at(family.find("[family.roads]").unwrap());
+        format!("{head}{rest}\n{arena}")
+    })
+    .unwrap();
+    let f = moved.family.unwrap();
+    let g = city().family.unwrap();
+    for seed in [0, 1, 99, u64::MAX] {
+        assert_eq!(f.draw(seed), g.draw(seed));
+    }
+}
+
+/// The field an error must name, the edit of city-family's text, and what
+/// the error must say.
+type Case = (&'static str, fn(&str) -> String, &'static str);
+
+#[test]
+fn bad_families_are_refused_naming_the_field() {
+    let cases: [Case; 8] = [
+        (
+            "family.uav.step_m",
+            |t| format!("{t}\n[family.uav]\nstep_m = [1.0, 3.0]\n"),
+            "a family cannot vary `uav.step_m`",
+        ),
+        (
+            "family.arena.side_m",
+            |t| t.replace("side_m = [80.0, 160.0]", "side_m = [160.0, 80.0]"),
+            "low <= high",
+        ),
+        (
+            "family.arena.side_m",
+            |t| t.replace("side_m = [80.0, 160.0]", "side_m = [80.0, 160.0, 200.0]"),
+            "exactly 2 elements",
+        ),
+        (
+            "family.layout.n",
+            |t| t.replace("n = [3, 12]", "n = [3.5, 12]"),
+            "whole numbers",
+        ),
+        (
+            "target.speed_max",
+            // 30 m blocks with a target up to 30 m a tick: the corner with
+            // the shortest road is invalid.
+            |t| t.replace("speed_max = [1.0, 2.5]", "speed_max = [1.0, 30.0]"),
+            "corner",
+        ),
+        (
+            "family.arena.side_m",
+            |t| t.replace("[arena]\n", "[arena]\nside_m = 200.0\n"),
+            "leaves out `arena.side_m = 200`",
+        ),
+        (
+            "family.roads.lattice_spacing_m",
+            |t| {
+                t.replace(
+                    "[roads]\n",
+                    "[roads]\nnodes = [[0.0, 0.0], [50.0, 0.0]]\nedges = [[0, 1]]\n",
+                )
+            },
+            "lattice roads",
+        ),
+        (
+            "layout.n",
+            // 12 buildings of up to 9 m in an 80 m arena are fine; 60 of
+            // them of at least 8 m are not, at the small corner.
+            |t| {
+                t.replace("n = [3, 12]", "n = [3, 60]")
+                    .replace("radius_m = [3.0, 9.0]", "radius_m = [8.0, 9.0]")
+            },
+            "",
+        ),
+    ];
+    for (field, edit, says) in cases {
+        let e = edited(edit).expect_err(field);
+        assert!(e.contains(&format!("`{field}`")), "{field}: {e}");
+        assert!(e.contains(says), "{field}: {e}");
+    }
+}
