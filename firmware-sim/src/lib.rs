@@ -18,6 +18,7 @@
 
 pub mod fault_proxy;
 pub mod firmware_udp;
+pub mod peers;
 pub mod qemu;
 pub mod session;
 pub mod vehicle;

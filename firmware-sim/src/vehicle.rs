@@ -1,40 +1,65 @@
 //! The simulated autopilot: the world model behind MAVLink 2, system 1.
 //!
-//! [`Vehicle`] is the protocol core: it is fed datagrams and ticks and
-//! produces datagrams, with no socket and no clock. [`serve`] runs it on a UDP
-//! socket under one of two clocks ([`Clock`]).
+//! [`Vehicle`] is the protocol core: it is fed datagrams (with the sender's
+//! address) and ticks, and produces datagrams, one per peer, with no socket
+//! and no clock. [`serve`] runs it on a UDP socket under one of two clocks
+//! ([`Clock`]).
 //!
 //! One tick of the vehicle is one tick of the world. Per tick it first flies
-//! the latest setpoint (one discrete move toward it, by the world's rules),
-//! then advances its boot time by `tick_ms` and sends the tick's telemetry in
-//! one datagram: HEARTBEAT when due (1 Hz, and at once on any change of arm
+//! by its mode (offboard: one discrete move toward the pilot's setpoint, by
+//! the world's rules; hold; land; return to launch), then advances its boot
+//! time by `tick_ms` and sends each peer the tick's telemetry in one
+//! datagram: HEARTBEAT when due (1 Hz, and at once on any change of arm
 //! state or mode), SYS_STATUS, MISSION_CURRENT when due or when the fence
-//! changed, the camera's LANDING_TARGET when the world says the target is
-//! visible, and LOCAL_POSITION_NED last. An episode starts when offboard is
-//! first engaged and ends when the world says so: the vehicle then lands
-//! (disarms), resets the world with the next seed, and publishes the new
-//! fence.
+//! changed, the ground-station streams a PX4 sends (GLOBAL_POSITION_INT,
+//! GPS_RAW_INT, ATTITUDE, EXTENDED_SYS_STATE, HOME_POSITION, SYSTEM_TIME;
+//! not to the firmware), the camera's LANDING_TARGET, the `TRK_FENCE`
+//! stamp, and LOCAL_POSITION_NED last. An episode starts when offboard is
+//! first engaged and ends when the world says so (the vehicle then disarms)
+//! or when the vehicle lands; it then resets the world with the next seed
+//! and publishes the new fence.
+//!
+//! Every peer has its own streams, setpoint ordering, sequence numbers and
+//! reply budget ([`crate::peers`]). In offboard only the peer that engaged
+//! it (the pilot) flies the vehicle and answers lockstep ticks; other
+//! peers' setpoints are refused and counted, so a ground station cannot
+//! disturb the firmware's flight.
+//!
+//! Positions on the Earth come from the local frame through
+//! [`runtime::link::wire::geo`] about a configurable origin (the arena's
+//! south-west corner on the ground). Velocities are the last tick's
+//! displacement over the tick: the discrete world moves once per tick.
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+// PING (#4) and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES are superseded in the
+// dialect, but ground stations still send them and PX4 still answers them.
+#[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    LandingTargetType, MavAutopilot, MavBool, MavCmd, MavFrame, MavMessage, MavMissionResult,
-    MavMissionType, MavModeFlag, MavParamType, MavResult, MavSeverity, MavState,
-    MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MissionState, COMMAND_ACK_DATA,
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, LANDING_TARGET_DATA, LOCAL_POSITION_NED_DATA,
-    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_INT_DATA,
-    NAMED_VALUE_INT_DATA, PARAM_VALUE_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
-    SYS_STATUS_DATA,
+    GpsFixType, LandingTargetType, MavAutopilot, MavBool, MavCmd, MavFrame, MavLandedState,
+    MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavParamError, MavParamType,
+    MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor,
+    MavSysStatusSensorExtended, MavType, MavVtolState, MissionState, ATTITUDE_DATA,
+    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    EXTENDED_SYS_STATE_DATA, FILE_TRANSFER_PROTOCOL_DATA, GLOBAL_POSITION_INT_DATA,
+    GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LANDING_TARGET_DATA,
+    LOCAL_POSITION_NED_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA,
+    MISSION_ITEM_INT_DATA, NAMED_VALUE_INT_DATA, PARAM_ERROR_DATA, PARAM_VALUE_DATA, PING_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
+    TIMESYNC_DATA,
 };
 use runtime::link::mavlink::MessageData;
-use runtime::link::wire::{self, px4, Param};
-use runtime::link::{Encoder, Frames, RawFrame, RxCounters};
+use runtime::link::wire::{self, geo, px4, Param};
+use runtime::link::{Frames, RawFrame, RxCounters};
 use world::metrics::EpisodeMetrics;
 use world::policy::PolicyCounters;
 use world::{Action, Scenario, World};
+
+pub use crate::peers::MAX_PEERS;
+use crate::peers::{PeerKind, Peers, Setpoint, Stream};
 
 /// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
 pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
@@ -42,13 +67,17 @@ pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
 /// One outgoing datagram.
 pub type Datagram = heapless::Vec<u8, DATAGRAM_CAPACITY>;
 
-/// Most peers (ground stations, the firmware) telemetry is sent to.
-pub const MAX_PEERS: usize = 8;
+/// A tick's datagrams, one per peer.
+pub type Outgoing = Vec<(SocketAddr, Datagram)>;
+
+/// The PX4 release whose protocol surface the vehicle follows, as
+/// AUTOPILOT_VERSION reports it (major, minor, patch; release build).
+pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
 
 /// What drives the vehicle's ticks.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Clock {
-    /// The world advances one tick each time the firmware has answered the
+    /// The world advances one tick each time the pilot has answered the
     /// last one (a SET_POSITION_TARGET_LOCAL_NED carrying the telemetry's
     /// `time_boot_ms`); an unanswered tick is sent again after
     /// `retransmit_ms` of wall time. Deterministic at any speed.
@@ -64,6 +93,56 @@ pub enum Clock {
     },
 }
 
+/// Where the local frame's origin (the arena's south-west corner, on the
+/// ground) is on the Earth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeoOrigin {
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, metres.
+    pub alt_m: f64,
+}
+
+impl GeoOrigin {
+    /// PX4 SITL's default home (Zurich, 488 m).
+    pub const PX4_SITL: GeoOrigin = GeoOrigin {
+        lat_deg: 47.397_742,
+        lon_deg: 8.545_594,
+        alt_m: 488.0,
+    };
+
+    /// Whether it is a place on the Earth.
+    pub fn valid(&self) -> bool {
+        self.lat_deg.is_finite()
+            && self.lon_deg.is_finite()
+            && self.alt_m.is_finite()
+            && self.lat_deg.abs() < 89.0
+            && self.lon_deg.abs() <= 180.0
+            && self.alt_m.abs() < 1e6
+    }
+
+    fn e7(&self) -> geo::Origin {
+        let e7 = |d: f64| (d * 1e7).round().clamp(-1.8e9, 1.8e9) as i32;
+        geo::Origin {
+            lat_e7: e7(self.lat_deg),
+            lon_e7: e7(self.lon_deg),
+        }
+    }
+}
+
+/// In which frame fence items are served.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FenceFrames {
+    /// Local NED (exact, on the 0.1 mm grid) to everyone but ground
+    /// stations (HEARTBEAT type GCS), which get latitude and longitude.
+    ByPeer,
+    /// Latitude and longitude to everyone (the firmware then places them
+    /// through HOME_POSITION).
+    Global,
+}
+
 /// How the vehicle is set up.
 #[derive(Clone, Debug)]
 pub struct VehicleConfig {
@@ -74,22 +153,34 @@ pub struct VehicleConfig {
     /// Vehicle time per world tick, milliseconds (100 for a 10 Hz tick rate).
     pub tick_ms: u32,
     /// Setpoints older than this in offboard make the vehicle fail safe to
-    /// hold (PX4's COM_OF_LOSS_T), vehicle milliseconds.
+    /// hold, and offboard is only accepted from a peer whose last setpoint
+    /// is at most this old (PX4's COM_OF_LOSS_T), vehicle milliseconds.
     pub offboard_loss_ms: u32,
-    /// Setpoints must have streamed this long before offboard is accepted,
-    /// vehicle milliseconds.
-    pub offboard_stream_ms: u32,
+    /// Disarm this long after landing (PX4's COM_DISARM_LAND), vehicle
+    /// milliseconds; `None`: never by itself.
+    pub disarm_after_land_ms: Option<u32>,
+    /// The local frame's place on the Earth.
+    pub origin: GeoOrigin,
+    /// Sent to from the first tick, before it speaks (PX4's `-o` remote
+    /// port), so a ground station that only listens connects.
+    pub remote: Option<SocketAddr>,
+    /// The fence's frame.
+    pub fence_frames: FenceFrames,
 }
 
 impl VehicleConfig {
-    /// Defaults: 10 Hz ticks, 1 s offboard-loss timeout, 1 s of setpoints before offboard.
+    /// Defaults: 10 Hz ticks, 1 s offboard-loss timeout, disarm 2 s after
+    /// landing (PX4's defaults), PX4 SITL's origin, no remote.
     pub fn new(scenario: Scenario, seeds: Vec<u64>) -> VehicleConfig {
         VehicleConfig {
             scenario,
             seeds,
             tick_ms: 100,
             offboard_loss_ms: 1000,
-            offboard_stream_ms: 1000,
+            disarm_after_land_ms: Some(2000),
+            origin: GeoOrigin::PX4_SITL,
+            remote: None,
+            fence_frames: FenceFrames::ByPeer,
         }
     }
 }
@@ -110,53 +201,149 @@ pub struct VehicleCounters {
     pub ticks: u64,
     /// Setpoints accepted.
     pub setpoints: u64,
-    /// Setpoints refused (wrong frame, type mask, target or non-finite values).
+    /// Setpoints refused (wrong frame, type mask, target, non-finite
+    /// values, or older than the sender's last).
     pub setpoints_rejected: u64,
+    /// Setpoints refused because another peer flies the vehicle in offboard.
+    pub setpoints_foreign: u64,
     /// Commands accepted.
     pub commands_accepted: u64,
     /// Commands refused (denied or temporarily rejected).
     pub commands_refused: u64,
     /// Commands answered MAV_RESULT_UNSUPPORTED.
     pub commands_unsupported: u64,
+    /// Parameters changed by PARAM_SET.
+    pub params_set: u64,
+    /// PARAM_SET refused (read-only, out of range, unknown).
+    pub params_refused: u64,
     /// Times offboard was lost for want of setpoints (failsafe to hold).
     pub failsafe_events: u64,
+    /// Landings (land or return to launch completed).
+    pub landings: u64,
     /// Fence items served.
     pub fence_items_served: u64,
     /// Lockstep ticks whose telemetry had to be sent again.
     pub lockstep_retransmits: u64,
+    /// Peers registered.
+    pub peers_registered: u64,
+    /// Peers forgotten after [`crate::peers::PEER_TIMEOUT_MS`] of silence.
+    pub peers_expired: u64,
+    /// Peers evicted to make room for a new one.
+    pub peers_evicted: u64,
+    /// Datagrams from a new peer dropped because no slot could be freed.
+    pub peers_refused: u64,
+    /// Reply frames not sent because the asker had used its reply budget.
+    pub replies_limited: u64,
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Setpoint {
-    time_ms: u32,
-    ned: [f32; 3],
-}
-
-/// Streams the vehicle sends, with their intervals (SET_MESSAGE_INTERVAL).
+/// The vehicle's flight mode (PX4's names and custom-mode encoding).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Stream {
-    Heartbeat = 0,
-    SysStatus = 1,
-    MissionCurrent = 2,
-    LocalPosition = 3,
+pub enum Mode {
+    /// AUTO.LOITER ("Hold"): stays where it is.
+    Hold,
+    /// OFFBOARD: flies the pilot's setpoints.
+    Offboard,
+    /// AUTO.LAND: descends a level per tick; at the lowest level it
+    /// touches down (the world has no ground phase below it).
+    Land,
+    /// AUTO.RTL: flies to home at its altitude, then lands.
+    ReturnToLaunch,
 }
 
-impl Stream {
-    fn of_message(id: u32) -> Option<Stream> {
-        match id {
-            HEARTBEAT_DATA::ID => Some(Stream::Heartbeat),
-            SYS_STATUS_DATA::ID => Some(Stream::SysStatus),
-            MISSION_CURRENT_DATA::ID => Some(Stream::MissionCurrent),
-            LOCAL_POSITION_NED_DATA::ID => Some(Stream::LocalPosition),
-            _ => None,
+impl Mode {
+    fn custom_mode(self) -> u32 {
+        match self {
+            Mode::Hold => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER),
+            Mode::Offboard => px4::custom_mode(px4::MAIN_OFFBOARD, 0),
+            Mode::Land => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND),
+            Mode::ReturnToLaunch => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL),
         }
     }
+}
+
+/// The parameters the vehicle serves: the world's `TRK_*` rules
+/// (read-only), then PX4's that it implements (writable).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum VehicleParam {
+    Trk(Param),
+    /// COM_OF_LOSS_T, seconds.
+    OffboardLossS,
+    /// COM_DISARM_LAND, seconds (negative: never).
+    DisarmLandS,
+}
+
+impl VehicleParam {
+    const COUNT: usize = Param::COUNT + 2;
+
+    fn at(index: usize) -> Option<VehicleParam> {
+        match index.checked_sub(Param::COUNT) {
+            None => Param::ALL.get(index).copied().map(VehicleParam::Trk),
+            Some(0) => Some(VehicleParam::OffboardLossS),
+            Some(1) => Some(VehicleParam::DisarmLandS),
+            Some(_) => None,
+        }
+    }
+
+    fn index(self) -> usize {
+        match self {
+            VehicleParam::Trk(p) => p.index(),
+            VehicleParam::OffboardLossS => Param::COUNT,
+            VehicleParam::DisarmLandS => Param::COUNT + 1,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            VehicleParam::Trk(p) => p.name(),
+            VehicleParam::OffboardLossS => "COM_OF_LOSS_T",
+            VehicleParam::DisarmLandS => "COM_DISARM_LAND",
+        }
+    }
+
+    fn named(id: &[u8]) -> Option<VehicleParam> {
+        (0..VehicleParam::COUNT)
+            .filter_map(VehicleParam::at)
+            .find(|p| p.name().as_bytes() == id)
+    }
+}
+
+/// A command, from COMMAND_LONG or COMMAND_INT (whose x and y become
+/// params 5 and 6 as numbers, z param 7).
+#[derive(Clone, Copy, Debug)]
+struct Command {
+    id: MavCmd,
+    params: [f32; 7],
+}
+
+/// What a command asks to be sent after its ack.
+#[derive(Clone, Copy, Debug)]
+enum Then {
+    Nothing,
+    Stream(Stream),
+    AutopilotVersion,
+}
+
+/// MAVFTP (FILE_TRANSFER_PROTOCOL #110) payload layout, and the codes of
+/// its NAK: the vehicle has no file system, and says so at once.
+mod ftp {
+    use core::ops::Range;
+    pub const SEQ: Range<usize> = 0..2;
+    pub const SESSION: usize = 2;
+    pub const OPCODE: usize = 3;
+    pub const SIZE: usize = 4;
+    pub const REQ_OPCODE: usize = 5;
+    pub const DATA: usize = 12;
+    /// Opcode of a NAK reply.
+    pub const NAK: u8 = 129;
+    /// Error code: the file or directory does not exist.
+    pub const ERR_FILE_NOT_FOUND: u8 = 10;
 }
 
 /// The simulated autopilot, without a socket.
 #[derive(Debug)]
 pub struct Vehicle {
     cfg: VehicleConfig,
+    origin: geo::Origin,
     lockstep: bool,
     world: World,
     episode: usize,
@@ -164,25 +351,25 @@ pub struct Vehicle {
     time_ms: u32,
     armed: bool,
     airborne: bool,
-    offboard: bool,
+    mode: Mode,
     started: bool,
     skip_step: bool,
     finished: bool,
-    setpoint: Option<Setpoint>,
-    setpoint_rx_ms: Option<u32>,
-    stream_start_ms: Option<u32>,
+    /// The peer flying the vehicle in offboard: the last one that engaged it.
+    pilot: Option<SocketAddr>,
+    peers: Peers,
+    /// Home (the episode's start), world frame east and north, metres.
+    home: [f64; 2],
+    /// The last tick's displacement over the tick, NED, m/s.
+    velocity_ned: [f32; 3],
+    disarm_at_ms: Option<u32>,
     fence_id: u32,
     fence_changed: bool,
     /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`).
     shield_reported: PolicyCounters,
-    /// Interval per stream, vehicle milliseconds; `None` is off.
-    intervals: [Option<u32>; 4],
-    last_sent_ms: [Option<u32>; 4],
     state_changed: bool,
     statustext: Option<(MavSeverity, String)>,
     answered: bool,
-    ap: Encoder,
-    camera: Encoder,
     counters: VehicleCounters,
 }
 
@@ -193,8 +380,10 @@ impl Vehicle {
         if let Some(&seed) = cfg.seeds.first() {
             world.reset(seed);
         }
+        let start = world.uav_position();
         let tick = cfg.tick_ms.max(1);
         Vehicle {
+            origin: cfg.origin.e7(),
             lockstep,
             world,
             episode: 0,
@@ -202,23 +391,21 @@ impl Vehicle {
             time_ms: 0,
             armed: false,
             airborne: false,
-            offboard: false,
+            mode: Mode::Hold,
             started: false,
             skip_step: false,
             finished: cfg.seeds.is_empty(),
-            setpoint: None,
-            setpoint_rx_ms: None,
-            stream_start_ms: None,
+            pilot: None,
+            peers: Peers::new(cfg.remote, tick),
+            home: [start.x, start.y],
+            velocity_ned: [0.0; 3],
+            disarm_at_ms: None,
             fence_id: 1,
             fence_changed: true,
             shield_reported: PolicyCounters::default(),
-            intervals: [Some(1000), Some(tick), Some(1000), Some(tick)],
-            last_sent_ms: [None; 4],
             state_changed: true,
             statustext: None,
             answered: false,
-            ap: Encoder::new(wire::VEHICLE_SYSTEM, wire::AUTOPILOT_COMPONENT),
-            camera: Encoder::new(wire::VEHICLE_SYSTEM, wire::CAMERA_COMPONENT),
             counters: VehicleCounters::default(),
             cfg,
         }
@@ -230,8 +417,11 @@ impl Vehicle {
     }
 
     /// What happened so far.
-    pub fn counters(&self) -> &VehicleCounters {
-        &self.counters
+    pub fn counters(&self) -> VehicleCounters {
+        let mut c = self.counters;
+        c.peers_expired = self.peers.expired;
+        c.peers_evicted = self.peers.evicted;
+        c
     }
 
     /// Whether every episode has been flown.
@@ -256,7 +446,12 @@ impl Vehicle {
 
     /// Whether it is in offboard.
     pub fn offboard(&self) -> bool {
-        self.offboard
+        self.mode == Mode::Offboard
+    }
+
+    /// Its flight mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
     }
 
     /// Whether it is armed.
@@ -264,11 +459,32 @@ impl Vehicle {
         self.armed
     }
 
-    /// One tick: fly the latest setpoint, advance the clock, fail safe if the
-    /// setpoints stopped, then write the tick's telemetry to `out`.
-    pub fn tick(&mut self, out: &mut Datagram) {
+    /// Whether it is in the air.
+    pub fn airborne(&self) -> bool {
+        self.airborne
+    }
+
+    /// Whether any peer has spoken (lockstep's time waits for one).
+    pub fn heard_any(&self) -> bool {
+        self.peers.any_heard()
+    }
+
+    /// The addresses of the peers it talks to.
+    pub fn peer_addrs(&self) -> Vec<SocketAddr> {
+        self.peers.iter().map(|p| p.addr).collect()
+    }
+
+    /// The peer flying it in offboard.
+    pub fn pilot(&self) -> Option<SocketAddr> {
+        self.pilot
+    }
+
+    /// One tick: fly by the mode, advance the clock, fail safe if the
+    /// pilot's setpoints stopped, then write each peer's telemetry to `out`.
+    pub fn tick(&mut self, out: &mut Outgoing) {
+        out.clear();
         if self.finished {
-            self.push_heartbeat(out);
+            self.heartbeats(out);
             return;
         }
         if self.started {
@@ -279,14 +495,18 @@ impl Vehicle {
             } else {
                 self.step_world();
             }
+        } else if self.airborne && matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
+            // No episode in flight: the world is not stepping, so the
+            // vehicle is at home and its start level, and lands at once.
+            self.touchdown();
         }
         self.time_ms = self.time_ms.saturating_add(self.cfg.tick_ms.max(1));
-        if self.offboard {
+        if self.mode == Mode::Offboard {
             let age = self
-                .setpoint_rx_ms
-                .map_or(u32::MAX, |t| self.time_ms.saturating_sub(t));
+                .pilot_setpoint()
+                .map_or(u32::MAX, |sp| self.time_ms.saturating_sub(sp.received_ms));
             if age > self.cfg.offboard_loss_ms {
-                self.offboard = false;
+                self.mode = Mode::Hold;
                 self.state_changed = true;
                 self.counters.failsafe_events += 1;
                 self.statustext = Some((
@@ -295,44 +515,138 @@ impl Vehicle {
                 ));
             }
         }
+        if self
+            .disarm_at_ms
+            .is_some_and(|t| self.time_ms >= t && !self.airborne)
+        {
+            self.disarm_at_ms = None;
+            self.armed = false;
+            self.state_changed = true;
+            self.statustext = Some((
+                MavSeverity::MAV_SEVERITY_INFO,
+                "Disarmed by auto disarm on land".into(),
+            ));
+        }
+        self.peers.tick(self.time_ms, self.pilot);
         self.answered = false;
-        self.emit_telemetry(out);
+        self.emit_all(out);
+    }
+
+    /// The current tick's telemetry again (lockstep's retransmission), built
+    /// from the vehicle's state now, its heartbeat first: a datagram saved
+    /// from the tick would repeat a heartbeat from before an arm or a mode
+    /// change that happened while the vehicle waited, and the firmware would
+    /// see the flight end; and a peer that lost the first heartbeat must
+    /// get one.
+    pub fn repeat_tick(&mut self, out: &mut Outgoing) {
+        out.clear();
+        self.state_changed = true;
+        if !self.finished {
+            self.emit_all(out);
+        } else {
+            self.heartbeats(out);
+        }
+    }
+
+    /// A heartbeat for every peer (powering off; greeting a remote that has
+    /// not spoken yet).
+    pub fn heartbeats(&mut self, out: &mut Outgoing) {
+        out.clear();
+        let hb = self.heartbeat();
+        for i in 0..self.peers.len() {
+            let mut d = Datagram::new();
+            self.push_to(i, &hb, &mut d);
+            out.push((self.peers.get(i).addr, d));
+        }
+    }
+
+    fn pilot_setpoint(&self) -> Option<Setpoint> {
+        let i = self.peers.find(self.pilot?)?;
+        self.peers.get(i).setpoint
     }
 
     fn step_world(&mut self) {
-        let action = if self.offboard {
-            self.action_toward_setpoint()
-        } else {
-            Action::Hold
+        if self.mode == Mode::Land && self.at_lowest_level() {
+            self.touchdown();
+            return;
+        }
+        let now = self.world.uav_position();
+        let action = match self.mode {
+            Mode::Offboard => self.pilot_setpoint().map_or(Action::Hold, |sp| {
+                let t = wire::world_from_ned(sp.ned);
+                self.action_toward([f64::from(t[0]), f64::from(t[1]), f64::from(t[2])])
+            }),
+            Mode::Hold => Action::Hold,
+            Mode::Land => Action::Down,
+            Mode::ReturnToLaunch => {
+                match self.action_toward([self.home[0], self.home[1], now.z]) {
+                    Action::Hold => {
+                        // Home: land from here.
+                        self.mode = Mode::Land;
+                        self.state_changed = true;
+                        if self.at_lowest_level() {
+                            self.touchdown();
+                            return;
+                        }
+                        Action::Down
+                    }
+                    a => a,
+                }
+            }
         };
         self.world.step(action);
         self.counters.ticks += 1;
+        let moved = self.world.uav_position() - now;
+        let per_s = 1000.0 / f64::from(self.cfg.tick_ms.max(1));
+        self.velocity_ned = wire::ned_from_world([
+            (moved.x * per_s) as f32,
+            (moved.y * per_s) as f32,
+            (moved.z * per_s) as f32,
+        ]);
         if self.world.layout().iter().any(|o| o.is_dynamic()) {
             // Moving buildings: the map is new every tick.
             self.fence_id = self.fence_id.wrapping_add(1).max(1);
             self.fence_changed = true;
         }
         if self.world.done() {
-            self.end_episode();
+            self.end_episode(true);
         }
     }
 
-    /// One discrete move toward the setpoint: along the axis with the largest
-    /// offset in moves (steps horizontally, levels vertically), or hold when
-    /// the setpoint is less than half a move away on every axis.
-    fn action_toward_setpoint(&self) -> Action {
-        let Some(sp) = self.setpoint else {
-            return Action::Hold;
-        };
+    fn at_lowest_level(&self) -> bool {
         let spec = &self.cfg.scenario.uav;
-        let target = wire::world_from_ned(sp.ned);
+        self.world.uav_position().z <= spec.h_min_m + 0.5 * spec.level_step_m()
+    }
+
+    /// Landed: the episode in flight (if any) ends here, and the vehicle
+    /// disarms after COM_DISARM_LAND.
+    fn touchdown(&mut self) {
+        self.counters.landings += 1;
+        self.statustext = Some((MavSeverity::MAV_SEVERITY_INFO, "Landing detected".into()));
+        if self.started {
+            self.end_episode(false);
+        }
+        self.airborne = false;
+        self.mode = Mode::Hold;
+        self.state_changed = true;
+        self.disarm_at_ms = self
+            .cfg
+            .disarm_after_land_ms
+            .map(|d| self.time_ms.saturating_add(d));
+    }
+
+    /// One discrete move toward `target` (world frame): along the axis with
+    /// the largest offset in moves (steps horizontally, levels vertically),
+    /// or hold when it is less than half a move away on every axis.
+    fn action_toward(&self, target: [f64; 3]) -> Action {
+        let spec = &self.cfg.scenario.uav;
         let now = self.world.uav_position();
         let step = spec.step_m.max(1e-9);
         let level = spec.level_step_m().max(1e-9);
         let moves = [
-            (f64::from(target[0]) - now.x) / step,
-            (f64::from(target[1]) - now.y) / step,
-            (f64::from(target[2]) - now.z) / level,
+            (target[0] - now.x) / step,
+            (target[1] - now.y) / step,
+            (target[2] - now.z) / level,
         ];
         let (axis, offset) = moves
             .iter()
@@ -345,7 +659,7 @@ impl Vehicle {
                     best
                 }
             });
-        if offset.abs() < 0.5 {
+        if offset.abs() < 0.5 || !offset.is_finite() {
             return Action::Hold;
         }
         match (axis, offset > 0.0) {
@@ -358,22 +672,29 @@ impl Vehicle {
         }
     }
 
-    fn end_episode(&mut self) {
+    /// The episode ends (the world is done, or the vehicle landed): its
+    /// metrics are recorded and the world is reset for the next seed.
+    fn end_episode(&mut self, disarm: bool) {
         self.results
             .push(self.world.tally().metrics(self.shield_reported));
         self.episode += 1;
         self.started = false;
-        self.armed = false;
+        if disarm {
+            self.armed = false;
+        }
         self.airborne = false;
-        self.offboard = false;
-        self.setpoint = None;
-        self.setpoint_rx_ms = None;
-        self.stream_start_ms = None;
+        self.mode = Mode::Hold;
+        self.velocity_ned = [0.0; 3];
+        for i in 0..self.peers.len() {
+            self.peers.get_mut(i).setpoint = None;
+        }
         self.shield_reported = PolicyCounters::default();
         self.state_changed = true;
         match self.cfg.seeds.get(self.episode) {
             Some(&seed) => {
                 self.world.reset(seed);
+                let start = self.world.uav_position();
+                self.home = [start.x, start.y];
                 self.fence_id = self.fence_id.wrapping_add(1).max(1);
                 self.fence_changed = true;
                 self.statustext = Some((
@@ -383,6 +704,7 @@ impl Vehicle {
             }
             None => {
                 self.finished = true;
+                self.armed = false;
                 self.statustext = Some((
                     MavSeverity::MAV_SEVERITY_INFO,
                     "All episodes done, powering off".into(),
@@ -391,22 +713,30 @@ impl Vehicle {
         }
     }
 
-    fn due(&mut self, s: Stream) -> bool {
-        let i = s as usize;
-        let Some(interval) = self.intervals[i] else {
-            return false;
-        };
-        let due = self.last_sent_ms[i].is_none_or(|t| self.time_ms.saturating_sub(t) >= interval);
-        if due {
-            self.last_sent_ms[i] = Some(self.time_ms);
-        }
-        due
-    }
-
-    fn push<D: MessageData>(&mut self, msg: &D, out: &mut Datagram) {
-        match self.ap.push(msg, out) {
+    fn push_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
+        match self.peers.get_mut(peer).autopilot.push(msg, out) {
             Ok(()) => self.counters.frames_sent += 1,
             Err(_) => self.counters.tx_overflow += 1,
+        }
+    }
+
+    /// A reply to `peer`, within its reply budget: past it the frame is
+    /// dropped and counted, so a request flood is not amplified.
+    fn reply_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
+        let before = out.len();
+        self.push_to(peer, msg, out);
+        self.charge(peer, before, out);
+    }
+
+    fn charge(&mut self, peer: usize, before: usize, out: &mut Datagram) {
+        let n = u32::try_from(out.len().saturating_sub(before)).unwrap_or(u32::MAX);
+        let p = self.peers.get_mut(peer);
+        if n > p.credit {
+            out.truncate(before);
+            self.counters.frames_sent = self.counters.frames_sent.saturating_sub(1);
+            self.counters.replies_limited += 1;
+        } else {
+            p.credit -= n;
         }
     }
 
@@ -416,13 +746,11 @@ impl Vehicle {
             base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
                 | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
         }
-        let custom_mode = if self.offboard {
+        if self.mode == Mode::Offboard {
             base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
-            px4::custom_mode(px4::MAIN_OFFBOARD, 0)
         } else {
             base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
-            px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER)
-        };
+        }
         let system_status = if self.finished {
             MavState::MAV_STATE_POWEROFF
         } else if self.armed {
@@ -431,7 +759,7 @@ impl Vehicle {
             MavState::MAV_STATE_STANDBY
         };
         HEARTBEAT_DATA {
-            custom_mode,
+            custom_mode: self.mode.custom_mode(),
             mavtype: MavType::MAV_TYPE_QUADROTOR,
             autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
             base_mode: base,
@@ -440,84 +768,240 @@ impl Vehicle {
         }
     }
 
-    fn push_heartbeat(&mut self, out: &mut Datagram) {
-        let hb = self.heartbeat();
-        self.push(&hb, out);
+    fn sys_status(&self) -> SYS_STATUS_DATA {
+        // What a healthy PX4 multicopter reports, with the geofence on and
+        // the pre-arm checks passing (MAVSDK's "armable") until power off.
+        let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE
+            | MavSysStatusSensor::MAV_SYS_STATUS_AHRS
+            | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+        let mut health = sensors;
+        if self.finished {
+            health.remove(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
+        }
+        SYS_STATUS_DATA {
+            onboard_control_sensors_present: sensors,
+            onboard_control_sensors_enabled: sensors,
+            onboard_control_sensors_health: health,
+            load: 0,
+            voltage_battery: 16_800,
+            current_battery: -1,
+            drop_rate_comm: 0,
+            errors_comm: u16::try_from(self.counters.rx.crc_errors).unwrap_or(u16::MAX),
+            errors_count1: 0,
+            errors_count2: 0,
+            errors_count3: 0,
+            errors_count4: 0,
+            battery_remaining: -1,
+            onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+        }
     }
 
-    /// The current tick's telemetry again (lockstep's retransmission), built
-    /// from the vehicle's state now, its heartbeat first: a datagram saved
-    /// from the tick would repeat a heartbeat from before an arm or a mode
-    /// change that happened while the vehicle waited, and the firmware would
-    /// see the flight end; and a peer that lost the first heartbeat must
-    /// get one.
-    pub fn repeat_tick(&mut self, out: &mut Datagram) {
-        self.state_changed = true;
-        if !self.finished {
-            self.emit_telemetry(out);
+    fn mission_current(&self) -> MISSION_CURRENT_DATA {
+        MISSION_CURRENT_DATA {
+            seq: 0,
+            total: 0,
+            mission_state: MissionState::MISSION_STATE_NO_MISSION,
+            mission_mode: 0,
+            mission_id: 0,
+            fence_id: self.fence_id,
+            rally_points_id: 0,
+        }
+    }
+
+    fn position_ned(&self) -> [f32; 3] {
+        let p = self.world.uav_position();
+        wire::ned_from_world([p.x as f32, p.y as f32, p.z as f32])
+    }
+
+    fn local_position(&self) -> LOCAL_POSITION_NED_DATA {
+        let ned = self.position_ned();
+        LOCAL_POSITION_NED_DATA {
+            time_boot_ms: self.time_ms,
+            x: ned[0],
+            y: ned[1],
+            z: ned[2],
+            vx: self.velocity_ned[0],
+            vy: self.velocity_ned[1],
+            vz: self.velocity_ned[2],
+        }
+    }
+
+    /// The vehicle's place: latitude and longitude (degE7), altitude above
+    /// mean sea level and above home (mm).
+    fn global(&self) -> ([i32; 2], i32, i32) {
+        let p = self.world.uav_position();
+        let ll = self.origin.place_e7(p.y, p.x);
+        let mm = |m: f64| (m * 1000.0).round().clamp(-2.0e9, 2.0e9) as i32;
+        (ll, mm(self.cfg.origin.alt_m + p.z), mm(p.z))
+    }
+
+    fn global_position(&self) -> GLOBAL_POSITION_INT_DATA {
+        let ([lat, lon], alt, relative_alt) = self.global();
+        let cm_s = |v: f32| (v * 100.0).round().clamp(-32767.0, 32767.0) as i16;
+        GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: self.time_ms,
+            lat,
+            lon,
+            alt,
+            relative_alt,
+            vx: cm_s(self.velocity_ned[0]),
+            vy: cm_s(self.velocity_ned[1]),
+            vz: cm_s(self.velocity_ned[2]),
+            // Heading unknown: the discrete vehicle has no yaw.
+            hdg: u16::MAX,
+        }
+    }
+
+    fn gps_raw(&self) -> GPS_RAW_INT_DATA {
+        let ([lat, lon], alt, _) = self.global();
+        let [vn, ve, _] = self.velocity_ned;
+        let ground_speed = f64::from(vn).hypot(f64::from(ve));
+        let cog = if ground_speed > 0.0 {
+            let deg = f64::from(ve)
+                .atan2(f64::from(vn))
+                .to_degrees()
+                .rem_euclid(360.0);
+            (deg * 100.0).round().min(35_999.0) as u16
         } else {
-            self.push_heartbeat(out);
+            u16::MAX
+        };
+        GPS_RAW_INT_DATA {
+            time_usec: u64::from(self.time_ms) * 1000,
+            lat,
+            lon,
+            alt,
+            eph: 100,
+            epv: 100,
+            vel: (ground_speed * 100.0).round().min(65_534.0) as u16,
+            cog,
+            fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            satellites_visible: 12,
+            alt_ellipsoid: alt,
+            h_acc: 10,
+            v_acc: 10,
+            vel_acc: 10,
+            hdg_acc: 0,
+            yaw: 0,
         }
     }
 
-    fn emit_telemetry(&mut self, out: &mut Datagram) {
-        if self.due(Stream::Heartbeat) || self.state_changed {
-            self.state_changed = false;
-            self.push_heartbeat(out);
+    fn attitude(&self) -> ATTITUDE_DATA {
+        // Level, facing north: the discrete world has no attitude.
+        ATTITUDE_DATA {
+            time_boot_ms: self.time_ms,
+            ..ATTITUDE_DATA::default()
         }
-        if let Some((severity, text)) = self.statustext.take() {
-            let st = STATUSTEXT_DATA {
-                severity,
-                text: text.as_str().into(),
-                id: 0,
-                chunk_seq: 0,
-            };
-            self.push(&st, out);
+    }
+
+    fn landed_state(&self) -> MavLandedState {
+        if !self.airborne {
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND
+        } else if self.mode == Mode::Land {
+            MavLandedState::MAV_LANDED_STATE_LANDING
+        } else {
+            MavLandedState::MAV_LANDED_STATE_IN_AIR
         }
-        if self.due(Stream::SysStatus) {
-            let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
-                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
-            let status = SYS_STATUS_DATA {
-                onboard_control_sensors_present: sensors,
-                onboard_control_sensors_enabled: sensors,
-                onboard_control_sensors_health: sensors,
-                load: 0,
-                voltage_battery: 16_800,
-                current_battery: -1,
-                drop_rate_comm: 0,
-                errors_comm: u16::try_from(self.counters.rx.crc_errors).unwrap_or(u16::MAX),
-                errors_count1: 0,
-                errors_count2: 0,
-                errors_count3: 0,
-                errors_count4: 0,
-                battery_remaining: -1,
-                onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
-                onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
-                onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
-            };
-            self.push(&status, out);
+    }
+
+    fn extended_sys_state(&self) -> EXTENDED_SYS_STATE_DATA {
+        EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: self.landed_state(),
         }
-        if self.due(Stream::MissionCurrent) || self.fence_changed {
-            self.fence_changed = false;
-            let mc = MISSION_CURRENT_DATA {
-                seq: 0,
-                total: 0,
-                mission_state: MissionState::MISSION_STATE_NO_MISSION,
-                mission_mode: 0,
-                mission_id: 0,
-                fence_id: self.fence_id,
-                rally_points_id: 0,
-            };
-            self.push(&mc, out);
+    }
+
+    fn home_position(&self) -> HOME_POSITION_DATA {
+        // Home is the episode's start, on the ground.
+        let [lat, lon] = self.origin.place_e7(self.home[1], self.home[0]);
+        let ned = wire::ned_from_world([self.home[0] as f32, self.home[1] as f32, 0.0]);
+        HOME_POSITION_DATA {
+            latitude: lat,
+            longitude: lon,
+            altitude: (self.cfg.origin.alt_m * 1000.0).round() as i32,
+            x: ned[0],
+            y: ned[1],
+            z: 0.0,
+            q: [1.0, 0.0, 0.0, 0.0],
+            approach_x: 0.0,
+            approach_y: 0.0,
+            approach_z: 0.0,
+            time_usec: u64::from(self.time_ms) * 1000,
         }
-        // Every tick: the camera's report (invalid when the target is not
-        // seen) and the fence id in force, stamped with the tick, so the
-        // firmware can tell a lost report from "not seen" (TRK_TICK_RPT).
+    }
+
+    fn system_time(&self) -> SYSTEM_TIME_DATA {
+        // No wall clock in the simulator: the UNIX time is unknown (0).
+        SYSTEM_TIME_DATA {
+            time_unix_usec: 0,
+            time_boot_ms: self.time_ms,
+        }
+    }
+
+    fn autopilot_version(&self) -> AUTOPILOT_VERSION_DATA {
+        let (major, minor, patch) = PX4_VERSION;
+        let mut custom = [0u8; 8];
+        custom[..5].copy_from_slice(b"tfdqn");
+        AUTOPILOT_VERSION_DATA {
+            capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+            uid: 0x7466_6471_6e00_0001,
+            // PX4's encoding: major, minor, patch, then 255 for a release.
+            flight_sw_version: u32::from_be_bytes([major, minor, patch, 255]),
+            middleware_sw_version: 0,
+            os_sw_version: 0,
+            board_version: 0,
+            vendor_id: 0,
+            product_id: 0,
+            flight_custom_version: custom,
+            middleware_custom_version: [0; 8],
+            os_custom_version: [0; 8],
+            uid2: [0; 18],
+        }
+    }
+
+    /// Pushes stream `s`'s message to `peer` (a reply when `reply`).
+    fn push_stream(&mut self, peer: usize, s: Stream, out: &mut Datagram, reply: bool) {
+        let before = out.len();
+        match s {
+            Stream::Heartbeat => self.push_to(peer, &self.heartbeat(), out),
+            Stream::SysStatus => self.push_to(peer, &self.sys_status(), out),
+            Stream::MissionCurrent => self.push_to(peer, &self.mission_current(), out),
+            Stream::LocalPosition => self.push_to(peer, &self.local_position(), out),
+            Stream::GlobalPosition => self.push_to(peer, &self.global_position(), out),
+            Stream::GpsRaw => self.push_to(peer, &self.gps_raw(), out),
+            Stream::Attitude => self.push_to(peer, &self.attitude(), out),
+            Stream::ExtendedSysState => self.push_to(peer, &self.extended_sys_state(), out),
+            Stream::HomePosition => self.push_to(peer, &self.home_position(), out),
+            Stream::SystemTime => self.push_to(peer, &self.system_time(), out),
+        }
+        if reply {
+            self.charge(peer, before, out);
+        }
+    }
+
+    /// The camera's report this tick: the target's offset from the vehicle
+    /// (NED) when the world says it is visible, else `position_valid` 0.
+    fn landing_target(&self) -> LANDING_TARGET_DATA {
         let sensed = self.world.sense();
         let rel = sensed.target_from_uav;
         let rel_world = rel.map_or([0.0; 3], |r| [r.x as f32, r.y as f32, r.z as f32]);
-        // The camera reports the target's offset from the vehicle, NED.
         let ned = wire::ned_from_world(rel_world);
         let (angle_x, angle_y, distance) = rel.map_or((0.0, 0.0, 0.0), |r| {
             let depth = -r.z;
@@ -527,7 +1011,7 @@ impl Vehicle {
                 r.norm() as f32,
             )
         });
-        let lt = LANDING_TARGET_DATA {
+        LANDING_TARGET_DATA {
             time_usec: u64::from(self.time_ms) * 1000,
             angle_x,
             angle_y,
@@ -546,41 +1030,114 @@ impl Vehicle {
             } else {
                 MavBool::MAV_BOOL_FALSE
             },
-        };
-        match self.camera.push(&lt, out) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
         }
+    }
+
+    fn emit_all(&mut self, out: &mut Outgoing) {
+        // Every tick: the camera's report (invalid when the target is not
+        // seen) and the fence id in force, stamped with the tick, so the
+        // firmware can tell a lost report from "not seen" (TRK_TICK_RPT).
+        let lt = self.landing_target();
         let stamp = NAMED_VALUE_INT_DATA {
             time_boot_ms: self.time_ms,
             value: i32::from_ne_bytes(self.fence_id.to_ne_bytes()),
             name: wire::FENCE_VALUE_NAME.into(),
         };
-        self.push(&stamp, out);
-        if self.due(Stream::LocalPosition) || self.lockstep {
-            let p = self.world.uav_position();
-            let ned = wire::ned_from_world([p.x as f32, p.y as f32, p.z as f32]);
-            let lp = LOCAL_POSITION_NED_DATA {
-                time_boot_ms: self.time_ms,
-                x: ned[0],
-                y: ned[1],
-                z: ned[2],
-                vx: 0.0,
-                vy: 0.0,
-                vz: 0.0,
-            };
-            self.push(&lp, out);
+        let statustext = self
+            .statustext
+            .take()
+            .map(|(severity, text)| STATUSTEXT_DATA {
+                severity,
+                text: text.as_str().into(),
+                id: 0,
+                chunk_seq: 0,
+            });
+        for i in 0..self.peers.len() {
+            let mut d = Datagram::new();
+            self.emit(i, &lt, &stamp, statustext.as_ref(), &mut d);
+            out.push((self.peers.get(i).addr, d));
+        }
+        self.state_changed = false;
+        self.fence_changed = false;
+    }
+
+    fn emit(
+        &mut self,
+        i: usize,
+        lt: &LANDING_TARGET_DATA,
+        stamp: &NAMED_VALUE_INT_DATA,
+        statustext: Option<&STATUSTEXT_DATA>,
+        out: &mut Datagram,
+    ) {
+        let now = self.time_ms;
+        if self.peers.get_mut(i).due(Stream::Heartbeat, now) || self.state_changed {
+            self.push_stream(i, Stream::Heartbeat, out, false);
+        }
+        if let Some(st) = statustext {
+            self.push_to(i, st, out);
+        }
+        if self.peers.get_mut(i).due(Stream::SysStatus, now) {
+            self.push_stream(i, Stream::SysStatus, out, false);
+        }
+        if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence_changed {
+            self.push_stream(i, Stream::MissionCurrent, out, false);
+        }
+        for s in [
+            Stream::ExtendedSysState,
+            Stream::HomePosition,
+            Stream::SystemTime,
+            Stream::GpsRaw,
+            Stream::Attitude,
+            Stream::GlobalPosition,
+        ] {
+            if self.peers.get_mut(i).due(s, now) {
+                self.push_stream(i, s, out, false);
+            }
+        }
+        match self.peers.get_mut(i).camera.push(lt, out) {
+            Ok(()) => self.counters.frames_sent += 1,
+            Err(_) => self.counters.tx_overflow += 1,
+        }
+        self.push_to(i, stamp, out);
+        // LOCAL_POSITION_NED last: in lockstep it is the tick, for everyone.
+        if self.peers.get_mut(i).due(Stream::LocalPosition, now) || self.lockstep {
+            self.push_stream(i, Stream::LocalPosition, out, false);
         }
     }
 
-    /// Handles a datagram from a peer; replies for that peer go to `reply`.
-    pub fn on_datagram(&mut self, bytes: &[u8], reply: &mut Datagram) {
+    /// Handles a datagram from `from`; replies for it go to `reply`. A
+    /// datagram without a single good frame registers no peer.
+    pub fn on_datagram(&mut self, from: SocketAddr, bytes: &[u8], reply: &mut Datagram) {
+        let good_bytes: usize = Frames::new(bytes)
+            .flatten()
+            .map(|f| f.payload.len() + 12)
+            .sum();
+        let peer = if good_bytes == 0 {
+            None
+        } else {
+            let known = self.peers.find(from).is_some();
+            match self.peers.heard(from, good_bytes, self.time_ms, self.pilot) {
+                Ok(i) => {
+                    if !known {
+                        self.counters.peers_registered += 1;
+                    }
+                    Some(i)
+                }
+                Err(_) => {
+                    self.counters.peers_refused += 1;
+                    None
+                }
+            }
+        };
         let mut frames = Frames::new(bytes);
         for item in frames.by_ref() {
             match item {
                 Ok(frame) => {
                     self.counters.rx.frames += 1;
-                    self.on_frame(&frame, reply);
+                    match peer {
+                        Some(i) => self.on_frame(i, &frame, reply),
+                        None => self.counters.rx.ignored += 1,
+                    }
                 }
                 Err(e) => self.counters.rx.count(e),
             }
@@ -593,13 +1150,22 @@ impl Vehicle {
             && (component == wire::AUTOPILOT_COMPONENT || component == 0)
     }
 
-    fn on_frame(&mut self, frame: &RawFrame<'_>, reply: &mut Datagram) {
+    #[allow(
+        deprecated,
+        reason = "PING (#4): superseded, still sent by ground stations"
+    )]
+    fn on_frame(&mut self, peer: usize, frame: &RawFrame<'_>, reply: &mut Datagram) {
         let msg = match frame.decode() {
             Ok(m) => m,
-            Err(_) if frame.message_id == COMMAND_LONG_DATA::ID => {
+            Err(_)
+                if matches!(
+                    frame.message_id,
+                    COMMAND_LONG_DATA::ID | COMMAND_INT_DATA::ID
+                ) =>
+            {
                 // A command this dialect does not know (an unknown enum value):
                 // still answered, from the raw payload.
-                self.on_raw_command(frame, reply);
+                self.on_raw_command(peer, frame, reply);
                 return;
             }
             Err(_) => {
@@ -608,20 +1174,45 @@ impl Vehicle {
             }
         };
         match msg {
+            MavMessage::HEARTBEAT(h) => {
+                let kind = match h.mavtype {
+                    MavType::MAV_TYPE_GCS => PeerKind::GroundStation,
+                    MavType::MAV_TYPE_ONBOARD_CONTROLLER => PeerKind::Onboard,
+                    _ => PeerKind::Unknown,
+                };
+                let tick = self.cfg.tick_ms.max(1);
+                self.peers.get_mut(peer).declare(kind, tick);
+            }
             MavMessage::COMMAND_LONG(c) if Self::for_me(c.target_system, c.target_component) => {
-                let result = self.on_command(&c);
-                self.ack(c.command as u16, result, frame, reply);
+                let cmd = Command {
+                    id: c.command,
+                    params: [
+                        c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                    ],
+                };
+                self.command(peer, cmd, frame, reply);
+            }
+            MavMessage::COMMAND_INT(c) if Self::for_me(c.target_system, c.target_component) => {
+                let cmd = Command {
+                    id: c.command,
+                    params: [
+                        c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+                    ],
+                };
+                self.command(peer, cmd, frame, reply);
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)
                 if Self::for_me(sp.target_system, sp.target_component) =>
             {
-                self.on_setpoint(&sp)
+                self.on_setpoint(peer, &sp)
             }
             MavMessage::PARAM_REQUEST_LIST(p)
                 if Self::for_me(p.target_system, p.target_component) =>
             {
-                for param in Param::ALL {
-                    self.push_param(param, reply);
+                for index in 0..VehicleParam::COUNT {
+                    if let Some(param) = VehicleParam::at(index) {
+                        self.reply_param(peer, param, reply);
+                    }
                 }
             }
             MavMessage::PARAM_REQUEST_READ(p)
@@ -629,19 +1220,21 @@ impl Vehicle {
             {
                 let by_index = usize::try_from(p.param_index)
                     .ok()
-                    .and_then(|i| Param::ALL.get(i).copied());
-                let by_name = || Param::from_name(p.param_id.to_str().unwrap_or("").as_bytes());
+                    .and_then(VehicleParam::at);
+                let by_name = || VehicleParam::named(p.param_id.to_str().unwrap_or("").as_bytes());
                 match by_index.or_else(by_name) {
-                    Some(param) => self.push_param(param, reply),
+                    Some(param) => self.reply_param(peer, param, reply),
                     None => self.counters.rx.ignored += 1,
                 }
             }
             MavMessage::PARAM_SET(p) if Self::for_me(p.target_system, p.target_component) => {
-                // The rules are the scenario's: read-only, answered with the value in force.
-                match Param::from_name(p.param_id.to_str().unwrap_or("").as_bytes()) {
-                    Some(param) => self.push_param(param, reply),
-                    None => self.counters.rx.ignored += 1,
-                }
+                self.on_param_set(
+                    peer,
+                    p.param_id.to_str().unwrap_or(""),
+                    p.param_value,
+                    frame,
+                    reply,
+                );
             }
             MavMessage::MISSION_REQUEST_LIST(r)
                 if Self::for_me(r.target_system, r.target_component) =>
@@ -661,18 +1254,20 @@ impl Vehicle {
                         0
                     },
                 };
-                self.push(&mc, reply);
+                self.reply_to(peer, &mc, reply);
             }
             MavMessage::MISSION_REQUEST_INT(r)
                 if Self::for_me(r.target_system, r.target_component) =>
             {
+                let global = self.cfg.fence_frames == FenceFrames::Global
+                    || self.peers.get(peer).kind == PeerKind::GroundStation;
                 let item = (r.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE)
-                    .then(|| self.fence_item(r.seq, frame))
+                    .then(|| self.fence_item(r.seq, frame, global))
                     .flatten();
                 match item {
                     Some(item) => {
                         self.counters.fence_items_served += 1;
-                        self.push(&item, reply);
+                        self.reply_to(peer, &item, reply);
                     }
                     None => {
                         let nack = MISSION_ACK_DATA {
@@ -682,9 +1277,34 @@ impl Vehicle {
                             mission_type: r.mission_type,
                             opaque_id: 0,
                         };
-                        self.push(&nack, reply);
+                        self.reply_to(peer, &nack, reply);
                     }
                 }
+            }
+            MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
+                // A request: answer with our time, nanoseconds (MAVLink #111).
+                let ts = TIMESYNC_DATA {
+                    tc1: i64::from(self.time_ms) * 1_000_000,
+                    ts1: t.ts1,
+                    target_system: frame.system_id,
+                    target_component: frame.component_id,
+                };
+                self.reply_to(peer, &ts, reply);
+            }
+            MavMessage::PING(p) if p.target_system == 0 && p.target_component == 0 => {
+                // A request to everyone: answered to the sender (MAVLink #4).
+                let pong = PING_DATA {
+                    time_usec: p.time_usec,
+                    seq: p.seq,
+                    target_system: frame.system_id,
+                    target_component: frame.component_id,
+                };
+                self.reply_to(peer, &pong, reply);
+            }
+            MavMessage::FILE_TRANSFER_PROTOCOL(f)
+                if Self::for_me(f.target_system, f.target_component) =>
+            {
+                self.ftp_nak(peer, &f, frame, reply);
             }
             MavMessage::NAMED_VALUE_INT(v) => {
                 let count = u64::try_from(v.value).unwrap_or(0);
@@ -704,14 +1324,48 @@ impl Vehicle {
                     .shield_collision_blocks
                     .saturating_sub(r.shield_moving_blocks);
             }
-            MavMessage::HEARTBEAT(_) | MavMessage::MISSION_ACK(_) => {}
+            MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,
         }
     }
 
-    fn on_raw_command(&mut self, frame: &RawFrame<'_>, reply: &mut Datagram) {
-        // COMMAND_LONG: seven f32 params, then command (u16), target system, target component.
-        let mut p = [0u8; COMMAND_LONG_DATA::ENCODED_LEN];
+    /// MAVFTP: no file system here; every request gets a NAK at once
+    /// (FileNotFound), so a client falls back to the parameter protocol
+    /// instead of waiting out its timeouts.
+    fn ftp_nak(
+        &mut self,
+        peer: usize,
+        req: &FILE_TRANSFER_PROTOCOL_DATA,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let p = &req.payload;
+        if p[ftp::OPCODE] == ftp::NAK || p[ftp::OPCODE] == 128 {
+            // An ACK or NAK is a reply, not a request.
+            self.counters.rx.ignored += 1;
+            return;
+        }
+        let seq = u16::from_le_bytes([p[ftp::SEQ.start], p[ftp::SEQ.start + 1]]).wrapping_add(1);
+        let mut payload = [0u8; 251];
+        payload[ftp::SEQ].copy_from_slice(&seq.to_le_bytes());
+        payload[ftp::SESSION] = p[ftp::SESSION];
+        payload[ftp::OPCODE] = ftp::NAK;
+        payload[ftp::SIZE] = 1;
+        payload[ftp::REQ_OPCODE] = p[ftp::OPCODE];
+        payload[ftp::DATA] = ftp::ERR_FILE_NOT_FOUND;
+        let nak = FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: frame.system_id,
+            target_component: frame.component_id,
+            payload,
+        };
+        self.reply_to(peer, &nak, reply);
+    }
+
+    fn on_raw_command(&mut self, peer: usize, frame: &RawFrame<'_>, reply: &mut Datagram) {
+        // COMMAND_LONG and COMMAND_INT: 28 bytes of params, then command
+        // (u16), target system, target component.
+        let mut p = [0u8; COMMAND_INT_DATA::ENCODED_LEN];
         let n = frame.payload.len().min(p.len());
         p[..n].copy_from_slice(&frame.payload[..n]);
         if !Self::for_me(p[30], p[31]) {
@@ -719,10 +1373,33 @@ impl Vehicle {
             return;
         }
         let command = u16::from_le_bytes([p[28], p[29]]);
-        self.ack(command, MavResult::MAV_RESULT_UNSUPPORTED, frame, reply);
+        self.ack(
+            peer,
+            command,
+            MavResult::MAV_RESULT_UNSUPPORTED,
+            frame,
+            reply,
+        );
     }
 
-    fn ack(&mut self, command: u16, result: MavResult, frame: &RawFrame<'_>, reply: &mut Datagram) {
+    fn command(&mut self, peer: usize, cmd: Command, frame: &RawFrame<'_>, reply: &mut Datagram) {
+        let (result, then) = self.on_command(peer, &cmd);
+        self.ack(peer, cmd.id as u16, result, frame, reply);
+        match then {
+            Then::Nothing => {}
+            Then::Stream(s) => self.push_stream(peer, s, reply, true),
+            Then::AutopilotVersion => self.reply_to(peer, &self.autopilot_version(), reply),
+        }
+    }
+
+    fn ack(
+        &mut self,
+        peer: usize,
+        command: u16,
+        result: MavResult,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
         match result {
             MavResult::MAV_RESULT_ACCEPTED => self.counters.commands_accepted += 1,
             MavResult::MAV_RESULT_UNSUPPORTED => self.counters.commands_unsupported += 1,
@@ -741,7 +1418,8 @@ impl Vehicle {
         // The command id is the first field on the wire; written raw so that
         // ids the dialect does not know are echoed too.
         payload[..2].copy_from_slice(&command.to_le_bytes());
-        match self.ap.push_raw(
+        let before = reply.len();
+        match self.peers.get_mut(peer).autopilot.push_raw(
             COMMAND_ACK_DATA::ID,
             COMMAND_ACK_DATA::EXTRA_CRC,
             &payload,
@@ -750,30 +1428,37 @@ impl Vehicle {
             Ok(()) => self.counters.frames_sent += 1,
             Err(_) => self.counters.tx_overflow += 1,
         }
+        self.charge(peer, before, reply);
     }
 
-    fn on_command(&mut self, c: &COMMAND_LONG_DATA) -> MavResult {
-        match c.command {
+    #[allow(
+        deprecated,
+        reason = "MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: superseded, still sent by older clients"
+    )]
+    fn on_command(&mut self, peer: usize, c: &Command) -> (MavResult, Then) {
+        let [p1, p2, p3, ..] = c.params;
+        let result = match c.id {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                if c.param1 == 1.0 {
+                if p1 == 1.0 {
                     if self.finished {
-                        return MavResult::MAV_RESULT_DENIED;
+                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
                     }
                     if !self.armed {
                         self.armed = true;
+                        self.disarm_at_ms = None;
                         self.state_changed = true;
                     }
                     MavResult::MAV_RESULT_ACCEPTED
-                } else if c.param1 == 0.0 {
-                    if self.started {
+                } else if p1 == 0.0 {
+                    if self.started || self.airborne {
                         // In the air: PX4 refuses, and a forced disarm would
                         // drop the vehicle out of the episode.
-                        return MavResult::MAV_RESULT_DENIED;
+                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
                     }
                     if self.armed {
                         self.armed = false;
-                        self.airborne = false;
-                        self.offboard = false;
+                        self.disarm_at_ms = None;
+                        self.mode = Mode::Hold;
                         self.state_changed = true;
                     }
                     MavResult::MAV_RESULT_ACCEPTED
@@ -781,77 +1466,138 @@ impl Vehicle {
                     MavResult::MAV_RESULT_DENIED
                 }
             }
-            MavCmd::MAV_CMD_NAV_TAKEOFF => {
-                if !self.armed {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                // The world has no ground phase: the UAV hovers at its start
-                // level, which is the takeoff altitude.
-                self.airborne = true;
-                MavResult::MAV_RESULT_ACCEPTED
-            }
+            MavCmd::MAV_CMD_NAV_TAKEOFF => self.takeoff(),
+            MavCmd::MAV_CMD_NAV_LAND => self.land(),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.return_to_launch(),
             MavCmd::MAV_CMD_DO_SET_MODE => {
-                let custom = (c.param1 as u32) & 1 == 1;
-                let main = c.param2 as u32;
-                let sub = c.param3 as u32;
+                let custom = (p1 as u32) & 1 == 1;
+                let (main, sub) = (p2 as u32, p3 as u32);
                 if !custom {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                if main == u32::from(px4::MAIN_OFFBOARD) {
-                    self.request_offboard()
-                } else if main == u32::from(px4::MAIN_AUTO)
-                    && sub == u32::from(px4::SUB_AUTO_LOITER)
-                {
-                    if self.offboard {
-                        self.offboard = false;
+                    MavResult::MAV_RESULT_DENIED
+                } else if main == u32::from(px4::MAIN_OFFBOARD) {
+                    self.request_offboard(peer)
+                } else if main != u32::from(px4::MAIN_AUTO) {
+                    MavResult::MAV_RESULT_DENIED
+                } else if sub == u32::from(px4::SUB_AUTO_LOITER) {
+                    if self.mode != Mode::Hold {
+                        self.mode = Mode::Hold;
                         self.state_changed = true;
                     }
                     MavResult::MAV_RESULT_ACCEPTED
+                } else if sub == u32::from(px4::SUB_AUTO_LAND) {
+                    self.land()
+                } else if sub == u32::from(px4::SUB_AUTO_RTL) {
+                    self.return_to_launch()
+                } else if sub == u32::from(px4::SUB_AUTO_TAKEOFF) {
+                    self.takeoff()
                 } else {
                     MavResult::MAV_RESULT_DENIED
                 }
             }
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let Some(stream) = Stream::of_message(c.param1 as u32) else {
-                    return MavResult::MAV_RESULT_DENIED;
-                };
-                if stream == Stream::LocalPosition && self.lockstep {
-                    // LOCAL_POSITION_NED is the lockstep clock: one per tick, always.
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                let interval_us = c.param2;
-                let default = match stream {
-                    Stream::Heartbeat | Stream::MissionCurrent => 1000,
-                    Stream::SysStatus | Stream::LocalPosition => self.cfg.tick_ms,
-                };
-                self.intervals[stream as usize] = if interval_us < 0.0 {
-                    None
-                } else if interval_us == 0.0 {
-                    Some(default)
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => self.set_interval(peer, p1, p2),
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let id = p1 as u32;
+                return if id == AUTOPILOT_VERSION_DATA::ID {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
+                } else if let Some(s) = Stream::of_message(id) {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::Stream(s))
                 } else {
-                    Some((interval_us / 1000.0).clamp(1.0, 3.6e6) as u32)
+                    (MavResult::MAV_RESULT_DENIED, Then::Nothing)
                 };
-                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                return if p1 == 1.0 {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
+                } else {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::Nothing)
+                };
             }
             _ => MavResult::MAV_RESULT_UNSUPPORTED,
-        }
+        };
+        (result, Then::Nothing)
     }
 
-    fn request_offboard(&mut self) -> MavResult {
-        if self.offboard {
-            return MavResult::MAV_RESULT_ACCEPTED;
-        }
-        let streaming = match (self.stream_start_ms, self.setpoint_rx_ms) {
-            (Some(start), Some(last)) => {
-                last.saturating_sub(start) >= self.cfg.offboard_stream_ms
-                    && self.time_ms.saturating_sub(last) <= self.cfg.offboard_loss_ms
-            }
-            _ => false,
+    fn set_interval(&mut self, peer: usize, message: f32, interval_us: f32) -> MavResult {
+        let Some(stream) = Stream::of_message(message as u32) else {
+            return MavResult::MAV_RESULT_DENIED;
         };
-        if !self.armed || !streaming || self.finished {
+        if stream == Stream::LocalPosition && self.lockstep {
+            // LOCAL_POSITION_NED is the lockstep clock: one per tick, always.
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        if !interval_us.is_finite() {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let tick = self.cfg.tick_ms.max(1);
+        let p = self.peers.get_mut(peer);
+        p.intervals[stream as usize] = if interval_us < 0.0 {
+            None
+        } else if interval_us == 0.0 {
+            stream.default_interval(p.kind, tick)
+        } else {
+            Some((interval_us / 1000.0).clamp(1.0, 3.6e6) as u32)
+        };
+        p.chosen[stream as usize] = interval_us != 0.0;
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn takeoff(&mut self) -> MavResult {
+        if !self.armed || self.finished {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        // The world has no ground phase: the UAV hovers at its start
+        // level, which is the takeoff altitude; then it holds (PX4's
+        // AUTO.TAKEOFF ends in AUTO.LOITER).
+        self.airborne = true;
+        self.disarm_at_ms = None;
+        if self.mode != Mode::Hold {
+            self.mode = Mode::Hold;
+        }
+        self.state_changed = true;
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn land(&mut self) -> MavResult {
+        if !self.armed {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        if self.airborne && self.mode != Mode::Land {
+            self.mode = Mode::Land;
+            self.state_changed = true;
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn return_to_launch(&mut self) -> MavResult {
+        if !self.armed || !self.airborne {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        if self.mode != Mode::ReturnToLaunch {
+            self.mode = Mode::ReturnToLaunch;
+            self.state_changed = true;
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// PX4's rule: offboard is accepted from a peer whose last setpoint is
+    /// at most the offboard-loss timeout old; that peer then flies the
+    /// vehicle (the pilot) until another one engages offboard.
+    fn request_offboard(&mut self, peer: usize) -> MavResult {
+        let p = self.peers.get(peer);
+        let addr = p.addr;
+        let recent = p.setpoint.is_some_and(|sp| {
+            self.time_ms.saturating_sub(sp.received_ms) <= self.cfg.offboard_loss_ms
+        });
+        if !self.armed || !recent || self.finished {
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
         }
-        self.offboard = true;
+        if self.mode == Mode::Offboard && self.pilot == Some(addr) {
+            return MavResult::MAV_RESULT_ACCEPTED;
+        }
+        self.mode = Mode::Offboard;
+        self.pilot = Some(addr);
+        self.airborne = true;
+        self.disarm_at_ms = None;
         self.state_changed = true;
         if !self.started {
             self.started = true;
@@ -860,58 +1606,150 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 
-    fn on_setpoint(&mut self, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
+    fn on_setpoint(&mut self, peer: usize, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
         let position_bits = sp.type_mask.bits() & 0b111;
         let finite = sp.x.is_finite() && sp.y.is_finite() && sp.z.is_finite();
         if sp.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || position_bits != 0 || !finite {
             self.counters.setpoints_rejected += 1;
             return;
         }
-        if self
-            .setpoint
+        let p = self.peers.get(peer);
+        let addr = p.addr;
+        if p.setpoint
             .is_some_and(|last| sp.time_boot_ms < last.time_ms)
         {
-            // Older than the one in force: a late or reordered frame.
+            // Older than this sender's last: a late or reordered frame.
             self.counters.setpoints_rejected += 1;
             return;
         }
-        self.counters.setpoints += 1;
-        let gap = self.setpoint_rx_ms.map(|t| self.time_ms.saturating_sub(t));
-        if self.stream_start_ms.is_none() || gap.is_some_and(|g| g > self.cfg.offboard_loss_ms) {
-            self.stream_start_ms = Some(self.time_ms);
+        let pilot = self.pilot.is_none_or(|a| a == addr);
+        if self.mode == Mode::Offboard && !pilot {
+            // Another peer flies the vehicle.
+            self.counters.setpoints_foreign += 1;
+            return;
         }
-        self.setpoint = Some(Setpoint {
+        self.counters.setpoints += 1;
+        self.peers.get_mut(peer).setpoint = Some(Setpoint {
             time_ms: sp.time_boot_ms,
             ned: [sp.x, sp.y, sp.z],
+            received_ms: self.time_ms,
         });
-        self.setpoint_rx_ms = Some(self.time_ms);
-        if sp.time_boot_ms == self.time_ms {
+        if pilot && sp.time_boot_ms == self.time_ms {
             self.answered = true;
         }
     }
 
-    fn push_param(&mut self, param: Param, reply: &mut Datagram) {
+    fn param_value(&self, param: VehicleParam) -> f32 {
         let s = &self.cfg.scenario;
-        let value = match param {
-            Param::StepM => s.uav.step_m as f32,
-            Param::HMinM => s.uav.h_min_m as f32,
-            Param::HMaxM => s.uav.h_max_m as f32,
-            Param::NLevels => s.uav.n_levels as f32,
-            Param::FovRad => s.fov.half_angle_rad as f32,
-            Param::MarginM => s.uav.margin_m as f32,
-            Param::Hold => f32::from(u8::from(s.uav.hold_enabled)),
-            Param::TickMs => self.cfg.tick_ms as f32,
-            // Every tick carries its camera report and fence stamp.
-            Param::TickReports => 1.0,
-        };
+        match param {
+            VehicleParam::Trk(p) => match p {
+                Param::StepM => s.uav.step_m as f32,
+                Param::HMinM => s.uav.h_min_m as f32,
+                Param::HMaxM => s.uav.h_max_m as f32,
+                Param::NLevels => s.uav.n_levels as f32,
+                Param::FovRad => s.fov.half_angle_rad as f32,
+                Param::MarginM => s.uav.margin_m as f32,
+                Param::Hold => f32::from(u8::from(s.uav.hold_enabled)),
+                Param::TickMs => self.cfg.tick_ms as f32,
+                // Every tick carries its camera report and fence stamp.
+                Param::TickReports => 1.0,
+            },
+            VehicleParam::OffboardLossS => self.cfg.offboard_loss_ms as f32 / 1000.0,
+            VehicleParam::DisarmLandS => self
+                .cfg
+                .disarm_after_land_ms
+                .map_or(-1.0, |ms| ms as f32 / 1000.0),
+        }
+    }
+
+    fn reply_param(&mut self, peer: usize, param: VehicleParam, reply: &mut Datagram) {
         let pv = PARAM_VALUE_DATA {
-            param_value: value,
-            param_count: Param::COUNT as u16,
+            param_value: self.param_value(param),
+            param_count: VehicleParam::COUNT as u16,
             param_index: param.index() as u16,
             param_id: param.name().into(),
             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
         };
-        self.push(&pv, reply);
+        self.reply_to(peer, &pv, reply);
+    }
+
+    /// PARAM_SET: PX4's COM_OF_LOSS_T (0–60 s) and COM_DISARM_LAND (−1–20 s)
+    /// are written and answered with PARAM_VALUE; the `TRK_*` rules are the
+    /// scenario's and read-only: refused with PARAM_ERROR, a STATUSTEXT and
+    /// PARAM_VALUE with the value in force (what a client without
+    /// PARAM_ERROR sees as "not changed").
+    fn on_param_set(
+        &mut self,
+        peer: usize,
+        id: &str,
+        value: f32,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let Some(param) = VehicleParam::named(id.as_bytes()) else {
+            self.counters.params_refused += 1;
+            self.param_error(
+                peer,
+                id,
+                -1,
+                MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                frame,
+                reply,
+            );
+            return;
+        };
+        let error = match param {
+            VehicleParam::Trk(_) => Some(MavParamError::MAV_PARAM_ERROR_READ_ONLY),
+            VehicleParam::OffboardLossS if value.is_finite() && (0.0..=60.0).contains(&value) => {
+                self.cfg.offboard_loss_ms = (value * 1000.0).round() as u32;
+                None
+            }
+            VehicleParam::DisarmLandS if value.is_finite() && (-1.0..=20.0).contains(&value) => {
+                self.cfg.disarm_after_land_ms =
+                    (value >= 0.0).then(|| (value * 1000.0).round() as u32);
+                None
+            }
+            _ => Some(MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
+        };
+        match error {
+            None => self.counters.params_set += 1,
+            Some(e) => {
+                self.counters.params_refused += 1;
+                self.param_error(peer, id, param.index() as i16, e, frame, reply);
+                let why = if e == MavParamError::MAV_PARAM_ERROR_READ_ONLY {
+                    format!("{} is read-only (the scenario's rule)", param.name())
+                } else {
+                    format!("{} = {value} is out of range", param.name())
+                };
+                let st = STATUSTEXT_DATA {
+                    severity: MavSeverity::MAV_SEVERITY_WARNING,
+                    text: why.as_str().into(),
+                    id: 0,
+                    chunk_seq: 0,
+                };
+                self.reply_to(peer, &st, reply);
+            }
+        }
+        self.reply_param(peer, param, reply);
+    }
+
+    fn param_error(
+        &mut self,
+        peer: usize,
+        id: &str,
+        index: i16,
+        error: MavParamError,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let pe = PARAM_ERROR_DATA {
+            param_index: index,
+            target_system: frame.system_id,
+            target_component: frame.component_id,
+            param_id: id.into(),
+            error,
+        };
+        self.reply_to(peer, &pe, reply);
     }
 
     /// Fence items: the arena's four corners as an inclusion polygon, then
@@ -920,10 +1758,19 @@ impl Vehicle {
         u16::try_from(4 + self.world.obstacles().len()).unwrap_or(u16::MAX)
     }
 
-    fn fence_item(&self, seq: u16, frame: &RawFrame<'_>) -> Option<MISSION_ITEM_INT_DATA> {
-        let side = self.cfg.scenario.side_m;
+    /// Fence item `seq`, in the local frame (x, y: metres × 10⁴; z: −height)
+    /// or, with `global`, as latitude and longitude (degE7) with the height
+    /// above home in z (MAV_FRAME_GLOBAL_RELATIVE_ALT).
+    fn fence_item(
+        &self,
+        seq: u16,
+        frame: &RawFrame<'_>,
+        global: bool,
+    ) -> Option<MISSION_ITEM_INT_DATA> {
+        // This episode's arena: a scenario family draws one per episode.
+        let side = self.world.scenario().side_m;
         let corners = [(0.0, 0.0), (side, 0.0), (side, side), (0.0, side)];
-        let (command, x_east, y_north, param1, z) = match usize::from(seq) {
+        let (command, x_east, y_north, param1, height) = match usize::from(seq) {
             i @ 0..=3 => (
                 MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
                 corners[i].0,
@@ -933,29 +1780,40 @@ impl Vehicle {
             ),
             i => {
                 let c = self.world.obstacles().get(i - 4)?;
-                // NED z is down: the top of the building is at z = -height.
                 (
                     MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
                     c.center.x,
                     c.center.y,
                     c.radius_m as f32,
-                    -(c.height_m as f32),
+                    c.height_m as f32,
                 )
             }
+        };
+        let (x, y, z, item_frame) = if global {
+            let [lat, lon] = self.origin.place_e7(y_north, x_east);
+            (lat, lon, height, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        } else {
+            // NED z is down: the top of the building is at z = -height.
+            (
+                wire::fence_from_m(y_north),
+                wire::fence_from_m(x_east),
+                -height,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+            )
         };
         Some(MISSION_ITEM_INT_DATA {
             param1,
             param2: 0.0,
             param3: 0.0,
             param4: 0.0,
-            x: wire::fence_from_m(y_north),
-            y: wire::fence_from_m(x_east),
+            x,
+            y,
             z,
             seq,
             command,
             target_system: frame.system_id,
             target_component: frame.component_id,
-            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            frame: item_frame,
             current: 0,
             autocontinue: 0,
             mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
@@ -985,6 +1843,8 @@ pub enum ServeError {
         episodes_done: usize,
         /// World tick of the episode in progress.
         tick: u32,
+        /// What was flown and counted until then.
+        report: Box<VehicleReport>,
     },
 }
 
@@ -992,7 +1852,11 @@ impl std::fmt::Display for ServeError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             ServeError::Io(e) => write!(f, "vehicle socket: {e}"),
-            ServeError::TimedOut { episodes_done, tick } => write!(
+            ServeError::TimedOut {
+                episodes_done,
+                tick,
+                ..
+            } => write!(
                 f,
                 "the vehicle ran out of wall time after {episodes_done} episodes (tick {tick} of the next): is the firmware connected?"
             ),
@@ -1008,15 +1872,6 @@ impl From<io::Error> for ServeError {
     }
 }
 
-fn remember(peers: &mut Vec<SocketAddr>, from: SocketAddr) {
-    if !peers.contains(&from) {
-        if peers.len() == MAX_PEERS {
-            peers.remove(0);
-        }
-        peers.push(from);
-    }
-}
-
 fn is_timeout(e: &io::Error) -> bool {
     matches!(
         e.kind(),
@@ -1025,9 +1880,10 @@ fn is_timeout(e: &io::Error) -> bool {
 }
 
 /// Runs `vehicle` on `socket` until every episode is flown, `stop` is set or
-/// `wall_limit` passes. Telemetry goes to every peer that has sent a datagram
-/// (like PX4's `udpin`); replies go to the peer that asked. `on_episode` is
-/// called with each finished episode's metrics.
+/// `wall_limit` passes. Telemetry goes to every peer that has sent a good
+/// frame (like PX4's `udpin`) and to the configured remote from the start
+/// (PX4's `-o`); replies go to the peer that asked. `on_episode` is called
+/// with each finished episode's metrics.
 pub fn serve(
     socket: &UdpSocket,
     mut vehicle: Vehicle,
@@ -1037,9 +1893,8 @@ pub fn serve(
     mut on_episode: impl FnMut(usize, &EpisodeMetrics),
 ) -> Result<VehicleReport, ServeError> {
     let mut buf = vec![0u8; 65_536];
-    let mut peers: Vec<SocketAddr> = Vec::new();
     let mut reply = Datagram::new();
-    let mut telemetry = Datagram::new();
+    let mut telemetry = Outgoing::new();
     let started = Instant::now();
     let deadline = started + wall_limit;
     let poll = Duration::from_millis(50);
@@ -1061,16 +1916,12 @@ pub fn serve(
         Clock::RealTime { .. } => poll,
     };
 
-    let mut receive = |vehicle: &mut Vehicle,
-                       peers: &mut Vec<SocketAddr>,
-                       timeout: Duration|
-     -> io::Result<bool> {
+    let mut receive = |vehicle: &mut Vehicle, timeout: Duration| -> io::Result<bool> {
         socket.set_read_timeout(Some(timeout.max(Duration::from_micros(100))))?;
         match socket.recv_from(&mut buf) {
             Ok((n, from)) => {
-                remember(peers, from);
                 reply.clear();
-                vehicle.on_datagram(&buf[..n], &mut reply);
+                vehicle.on_datagram(from, &buf[..n], &mut reply);
                 if !reply.is_empty() && socket.send_to(&reply, from).is_err() {
                     vehicle.counters.send_errors += 1;
                 }
@@ -1087,15 +1938,21 @@ pub fn serve(
             Err(e) => Err(e),
         }
     };
-    let broadcast = |vehicle: &mut Vehicle, peers: &[SocketAddr], d: &Datagram| {
-        for p in peers {
-            if socket.send_to(d, p).is_err() {
+    let send = |vehicle: &mut Vehicle, out: &Outgoing| {
+        for (to, d) in out {
+            if !d.is_empty() && socket.send_to(d, to).is_err() {
                 vehicle.counters.send_errors += 1;
             }
         }
     };
+    let report = |vehicle: &Vehicle| VehicleReport {
+        episodes: vehicle.results().to_vec(),
+        counters: vehicle.counters(),
+        wall_s: started.elapsed().as_secs_f64(),
+    };
 
     let mut next_tick = Instant::now();
+    let mut greeted: Option<Instant> = None;
     let mut episodes_seen = 0;
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -1105,26 +1962,31 @@ pub fn serve(
             return Err(ServeError::TimedOut {
                 episodes_done: vehicle.results().len(),
                 tick: vehicle.world().tick(),
+                report: Box::new(report(&vehicle)),
             });
         }
-        if tick_wall.is_none() && peers.is_empty() {
-            // Lockstep: no simulated time passes before someone listens.
-            receive(&mut vehicle, &mut peers, poll)?;
+        if tick_wall.is_none() && !vehicle.heard_any() {
+            // Lockstep: no simulated time passes before someone speaks; a
+            // configured remote is greeted once a second meanwhile.
+            if greeted.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+                vehicle.heartbeats(&mut telemetry);
+                send(&mut vehicle, &telemetry);
+                greeted = Some(Instant::now());
+            }
+            receive(&mut vehicle, poll)?;
             continue;
         }
-        telemetry.clear();
         vehicle.tick(&mut telemetry);
         while episodes_seen < vehicle.results().len() {
             on_episode(episodes_seen, &vehicle.results()[episodes_seen]);
             episodes_seen += 1;
         }
-        broadcast(&mut vehicle, &peers, &telemetry);
+        send(&mut vehicle, &telemetry);
         if vehicle.finished() {
             // Say so a few times: UDP may lose one.
             for _ in 0..3 {
-                telemetry.clear();
-                vehicle.push_heartbeat(&mut telemetry);
-                broadcast(&mut vehicle, &peers, &telemetry);
+                vehicle.heartbeats(&mut telemetry);
+                send(&mut vehicle, &telemetry);
             }
             break;
         }
@@ -1136,12 +1998,10 @@ pub fn serve(
                     && Instant::now() < deadline
                 {
                     let wait = retransmit.saturating_sub(sent_at.elapsed());
-                    if !receive(&mut vehicle, &mut peers, wait)? && sent_at.elapsed() >= retransmit
-                    {
+                    if !receive(&mut vehicle, wait)? && sent_at.elapsed() >= retransmit {
                         vehicle.counters.lockstep_retransmits += 1;
-                        telemetry.clear();
                         vehicle.repeat_tick(&mut telemetry);
-                        broadcast(&mut vehicle, &peers, &telemetry);
+                        send(&mut vehicle, &telemetry);
                         sent_at = Instant::now();
                     }
                 }
@@ -1155,14 +2015,10 @@ pub fn serve(
                 }
                 while Instant::now() < next_tick {
                     let wait = next_tick.saturating_duration_since(Instant::now());
-                    receive(&mut vehicle, &mut peers, wait)?;
+                    receive(&mut vehicle, wait)?;
                 }
             }
         }
     }
-    Ok(VehicleReport {
-        episodes: vehicle.results().to_vec(),
-        counters: vehicle.counters,
-        wall_s: started.elapsed().as_secs_f64(),
-    })
+    Ok(report(&vehicle))
 }

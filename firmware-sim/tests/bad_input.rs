@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use firmware_sim::firmware_udp::fly;
-use firmware_sim::vehicle::{serve, Clock, Datagram, Vehicle, VehicleConfig};
+use firmware_sim::vehicle::{serve, Clock, Datagram, Outgoing, Vehicle, VehicleConfig};
 use proptest::prelude::*;
 use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::link::mavlink::dialects::common::{
@@ -253,11 +253,12 @@ proptest! {
         let cfg = VehicleConfig::new(Scenario::load("paper-n3").unwrap(), vec![1]);
         let mut v = Vehicle::new(cfg, false);
         let mut out = Datagram::new();
+        let mut telemetry = Outgoing::new();
+        let from = std::net::SocketAddr::from(([127, 0, 0, 1], 14550));
         for d in &datagrams {
             out.clear();
-            v.on_datagram(d, &mut out);
-            out.clear();
-            v.tick(&mut out);
+            v.on_datagram(from, d, &mut out);
+            v.tick(&mut telemetry);
         }
         prop_assert!(!v.armed());
     }
@@ -277,7 +278,11 @@ fn mav_cmd_unknown_to_the_vehicle_is_unsupported_not_ignored() {
     };
     enc.push(&cmd, &mut out).unwrap();
     let mut reply = Datagram::new();
-    v.on_datagram(&out, &mut reply);
+    v.on_datagram(
+        std::net::SocketAddr::from(([127, 0, 0, 1], 14550)),
+        &out,
+        &mut reply,
+    );
     let acks: Vec<_> = Frames::new(&reply)
         .flatten()
         .filter_map(|f| f.decode().ok())

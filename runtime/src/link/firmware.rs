@@ -66,10 +66,6 @@ const MAX_FENCE_RADIUS_M: f32 = 10_000.0;
 /// Height given to a global-frame exclusion circle without a height (PX4's
 /// fences have none): a no-fly column.
 const NO_FLY_HEIGHT_M: f32 = 10_000.0;
-/// WGS-84's equatorial radius, metres: the local tangent plane's scale for
-/// global-frame fence items (an equirectangular projection around home; its
-/// error grows as the square of the distance, about 8 cm at 1 km).
-const EARTH_RADIUS_M: f64 = 6_378_137.0;
 
 /// Timing and set-up of the firmware. All times are milliseconds of the
 /// caller's clock, except `offboard_stream_ms`, `camera_tolerance_ms`,
@@ -381,11 +377,11 @@ struct Home {
 impl Home {
     /// A global (degE7) place in the world frame (east, north), metres.
     fn local(&self, lat_e7: i32, lon_e7: i32) -> [f32; 2] {
-        let rad = |d_e7: i64| (d_e7 as f64) * 1e-7 * (core::f64::consts::PI / 180.0);
-        let lat0 = rad(i64::from(self.lat_e7));
-        let north = rad(i64::from(lat_e7) - i64::from(self.lat_e7)) * EARTH_RADIUS_M;
-        let east =
-            rad(i64::from(lon_e7) - i64::from(self.lon_e7)) * EARTH_RADIUS_M * libm::cos(lat0);
+        let about_home = wire::geo::Origin {
+            lat_e7: self.lat_e7,
+            lon_e7: self.lon_e7,
+        };
+        let [north, east] = about_home.offset_m(lat_e7, lon_e7);
         [
             self.local_m[0] + east as f32,
             self.local_m[1] + north as f32,

@@ -59,6 +59,71 @@ pub fn quantize_m(m: f64) -> f32 {
     fence_m(fence_from_m(m))
 }
 
+/// Geodetic places around a local frame's origin, as the vehicle reports
+/// them (GLOBAL_POSITION_INT, GPS_RAW_INT, HOME_POSITION, a global fence) and
+/// the firmware reads them back (a global fence through HOME_POSITION).
+///
+/// The conversion is a local-tangent (equirectangular) projection about the
+/// origin on a sphere of PX4's radius: north = Δlatitude · R, east =
+/// Δlongitude · R · cos(latitude₀). It is exact in both directions up to
+/// the wire's 10⁻⁷ degree grid: [`Origin::place_e7`] rounds to the nearest
+/// grid point (at most 0.56 cm off), and [`Origin::offset_m`] of a grid
+/// point is that point's offset exactly as `f64` computes it, so
+/// `place_e7(offset_m(p)) == p`. Over the few hundred metres of an arena the
+/// projection differs from PX4's azimuthal-equidistant one by well under a
+/// millimetre.
+pub mod geo {
+    /// Earth's radius, metres (PX4's CONSTANTS_RADIUS_OF_EARTH).
+    pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
+
+    /// Degrees times 10⁷ per radian.
+    const E7_PER_RAD: f64 = 1e7 * 180.0 / core::f64::consts::PI;
+
+    /// A local frame's origin on the Earth, degrees × 10⁷ (MAVLink's int32 lat/lon).
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub struct Origin {
+        /// Latitude, degrees × 10⁷.
+        pub lat_e7: i32,
+        /// Longitude, degrees × 10⁷.
+        pub lon_e7: i32,
+    }
+
+    impl Origin {
+        fn cos_lat(&self) -> f64 {
+            libm::cos(f64::from(self.lat_e7) / E7_PER_RAD)
+        }
+
+        /// Where `lat_e7, lon_e7` is from the origin: `[north, east]`, metres.
+        pub fn offset_m(&self, lat_e7: i32, lon_e7: i32) -> [f64; 2] {
+            let d_lat = (i64::from(lat_e7) - i64::from(self.lat_e7)) as f64;
+            let d_lon = (i64::from(lon_e7) - i64::from(self.lon_e7)) as f64;
+            [
+                d_lat / E7_PER_RAD * EARTH_RADIUS_M,
+                d_lon / E7_PER_RAD * EARTH_RADIUS_M * self.cos_lat(),
+            ]
+        }
+
+        /// The place `north_m, east_m` from the origin: `[lat_e7, lon_e7]`,
+        /// rounded to the nearest 10⁻⁷ degree and saturated to the int32
+        /// range (a non-finite offset is the origin).
+        pub fn place_e7(&self, north_m: f64, east_m: f64) -> [i32; 2] {
+            let to_e7 = |base: i32, d_e7: f64| {
+                let v = f64::from(base) + libm::round(d_e7);
+                if v.is_nan() {
+                    base
+                } else {
+                    v.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+                }
+            };
+            let cos = self.cos_lat().max(1e-9);
+            [
+                to_e7(self.lat_e7, north_m / EARTH_RADIUS_M * E7_PER_RAD),
+                to_e7(self.lon_e7, east_m / (EARTH_RADIUS_M * cos) * E7_PER_RAD),
+            ]
+        }
+    }
+}
+
 /// PX4's custom-mode encoding (main mode in bits 16..24, sub mode in 24..32),
 /// so ground stations name the vehicle's modes.
 pub mod px4 {
@@ -66,8 +131,14 @@ pub mod px4 {
     pub const MAIN_AUTO: u8 = 4;
     /// PX4 main mode OFFBOARD.
     pub const MAIN_OFFBOARD: u8 = 6;
+    /// AUTO sub mode TAKEOFF.
+    pub const SUB_AUTO_TAKEOFF: u8 = 2;
     /// AUTO sub mode LOITER (PX4's "Hold").
     pub const SUB_AUTO_LOITER: u8 = 3;
+    /// AUTO sub mode RTL (return to launch).
+    pub const SUB_AUTO_RTL: u8 = 5;
+    /// AUTO sub mode LAND.
+    pub const SUB_AUTO_LAND: u8 = 6;
 
     /// The HEARTBEAT custom_mode of `main`.`sub`.
     pub const fn custom_mode(main: u8, sub: u8) -> u32 {
@@ -204,6 +275,38 @@ pub const FENCE_VALUE_NAME: &str = "TRK_FENCE";
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn geodetic_places_round_trip_both_ways() {
+        // PX4 SITL's default home, Zurich.
+        let o = geo::Origin {
+            lat_e7: 473_977_420,
+            lon_e7: 85_455_940,
+        };
+        assert_eq!(o.offset_m(o.lat_e7, o.lon_e7), [0.0, 0.0]);
+        assert_eq!(o.place_e7(0.0, 0.0), [o.lat_e7, o.lon_e7]);
+        // 10^-7 degrees of latitude is 1.113 cm everywhere.
+        let [n, e] = o.offset_m(o.lat_e7 + 1, o.lon_e7);
+        assert!((n - 0.011_131_95).abs() < 1e-8 && e == 0.0, "{n} {e}");
+        for (north, east) in [
+            (0.0, 0.0),
+            (100.0, 0.0),
+            (0.0, 100.0),
+            (-37.25, 412.5),
+            (1e4, -1e4),
+        ] {
+            let [lat, lon] = o.place_e7(north, east);
+            let [n, e] = o.offset_m(lat, lon);
+            // Within half a grid step of the place asked for...
+            assert!(
+                (n - north).abs() <= 0.0056 && (e - east).abs() <= 0.0056,
+                "{north} {east}: {n} {e}"
+            );
+            // ...and a grid point comes back as itself.
+            assert_eq!(o.place_e7(n, e), [lat, lon]);
+        }
+        assert_eq!(o.place_e7(f64::NAN, f64::INFINITY), [o.lat_e7, i32::MAX]);
+    }
 
     #[test]
     fn ned_mapping_is_an_exact_involution() {
