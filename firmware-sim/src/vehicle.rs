@@ -2022,3 +2022,451 @@ pub fn serve(
     }
     Ok(report(&vehicle))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use runtime::link::mavlink::dialects::common::{
+        MavParamError, PositionTargetTypemask, COMMAND_LONG_DATA, PARAM_REQUEST_LIST_DATA,
+        PARAM_SET_DATA,
+    };
+    use runtime::link::mavlink::Message as _;
+    use runtime::link::{Encoder, Outbox};
+
+    const FIRMWARE: u16 = 1000;
+    const GCS: u16 = 2000;
+
+    fn addr(port: u16) -> SocketAddr {
+        SocketAddr::from(([127, 0, 0, 1], port))
+    }
+
+    /// A vehicle on paper-n3 and an encoder per peer port.
+    struct Bench {
+        v: Vehicle,
+        encoders: Vec<(u16, Encoder)>,
+    }
+
+    impl Bench {
+        fn new(lockstep: bool) -> Bench {
+            let cfg = VehicleConfig::new(Scenario::load("paper-n3").unwrap(), vec![1, 2]);
+            Bench {
+                v: Vehicle::new(cfg, lockstep),
+                encoders: Vec::new(),
+            }
+        }
+
+        /// `msg` from the peer at `port` (component 191 for the firmware's
+        /// port, 190 otherwise); the decoded replies.
+        fn send<D: MessageData>(&mut self, port: u16, msg: &D) -> Vec<MavMessage> {
+            let bytes = self.frame(port, msg);
+            self.send_bytes(port, &bytes)
+        }
+
+        fn frame<D: MessageData>(&mut self, port: u16, msg: &D) -> Vec<u8> {
+            if !self.encoders.iter().any(|(p, _)| *p == port) {
+                let component = if port == FIRMWARE { 191 } else { 190 };
+                self.encoders.push((port, Encoder::new(255, component)));
+            }
+            let enc = &mut self
+                .encoders
+                .iter_mut()
+                .find(|(p, _)| *p == port)
+                .unwrap()
+                .1;
+            let mut out = Outbox::new();
+            enc.push(msg, &mut out).unwrap();
+            out.to_vec()
+        }
+
+        fn send_bytes(&mut self, port: u16, bytes: &[u8]) -> Vec<MavMessage> {
+            let mut reply = Datagram::new();
+            self.v.on_datagram(addr(port), bytes, &mut reply);
+            decode(&reply)
+        }
+
+        fn hello(&mut self, port: u16, mavtype: MavType) {
+            let hb = HEARTBEAT_DATA {
+                mavtype,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                ..HEARTBEAT_DATA::default()
+            };
+            self.send(port, &hb);
+        }
+
+        fn command(&mut self, port: u16, command: MavCmd, params: [f32; 7]) -> Vec<MavMessage> {
+            let [param1, param2, param3, param4, param5, param6, param7] = params;
+            let c = COMMAND_LONG_DATA {
+                param1,
+                param2,
+                param3,
+                param4,
+                param5,
+                param6,
+                param7,
+                command,
+                target_system: 1,
+                target_component: 1,
+                confirmation: 0,
+            };
+            self.send(port, &c)
+        }
+
+        fn result(&mut self, port: u16, command: MavCmd, params: [f32; 7]) -> MavResult {
+            match self.command(port, command, params).first() {
+                Some(MavMessage::COMMAND_ACK(a)) => a.result,
+                other => panic!("no ack: {other:?}"),
+            }
+        }
+
+        fn setpoint(&mut self, port: u16, time_boot_ms: u32, ned: [f32; 3]) {
+            let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
+                time_boot_ms,
+                x: ned[0],
+                y: ned[1],
+                z: ned[2],
+                coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                type_mask: PositionTargetTypemask::from_bits_truncate(
+                    wire::POSITION_ONLY_TYPE_MASK,
+                ),
+                target_system: 1,
+                target_component: 1,
+                ..SET_POSITION_TARGET_LOCAL_NED_DATA::default()
+            };
+            self.send(port, &sp);
+        }
+
+        /// One tick; each peer's telemetry.
+        fn tick(&mut self) -> Vec<(SocketAddr, Vec<MavMessage>)> {
+            let mut out = Outgoing::new();
+            self.v.tick(&mut out);
+            out.iter().map(|(a, d)| (*a, decode(d))).collect()
+        }
+
+        fn here(&self) -> [f32; 3] {
+            self.v.position_ned()
+        }
+    }
+
+    fn decode(bytes: &[u8]) -> Vec<MavMessage> {
+        Frames::new(bytes)
+            .flatten()
+            .filter_map(|f| f.decode().ok())
+            .collect()
+    }
+
+    const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    const OFFBOARD: [f32; 7] = [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+    /// The firmware (port FIRMWARE) armed and in offboard.
+    fn flying(lockstep: bool) -> Bench {
+        let mut b = Bench::new(lockstep);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let here = b.here();
+        b.setpoint(FIRMWARE, 0, here);
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        b
+    }
+
+    #[test]
+    fn offboard_is_accepted_once_a_recent_setpoint_has_arrived() {
+        let mut b = Bench::new(false);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            "no setpoint yet"
+        );
+        let here = b.here();
+        b.setpoint(FIRMWARE, 0, here);
+        // Older than COM_OF_LOSS_T (1 s): refused again.
+        for _ in 0..11 {
+            b.tick();
+        }
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        );
+        // One fresh setpoint is enough (PX4's rule, as MAVSDK relies on).
+        b.setpoint(FIRMWARE, b.v.time_ms(), here);
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(b.v.pilot(), Some(addr(FIRMWARE)));
+    }
+
+    #[test]
+    fn another_peer_neither_flies_nor_blocks_nor_clocks_the_pilot() {
+        let mut b = flying(true);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.tick();
+        let t = b.v.time_ms();
+        // The ground station's far-future, current and stale setpoints:
+        // none flies, none answers the lockstep tick.
+        b.setpoint(GCS, 0xFFFF_FFF0, [0.0, 0.0, -40.0]);
+        b.setpoint(GCS, t, [0.0, 0.0, -40.0]);
+        assert!(!b.v.answered());
+        assert_eq!(b.v.counters().setpoints_foreign, 2);
+        // The pilot's stamps are its own: the far-future one did not block them.
+        let here = b.here();
+        b.setpoint(FIRMWARE, t, [here[0] + 10.0, here[1], here[2]]);
+        assert!(b.v.answered());
+        b.tick();
+        assert_eq!(
+            b.here()[0],
+            here[0] + 2.0,
+            "one 2 m move north, toward the pilot's setpoint"
+        );
+    }
+
+    #[test]
+    fn message_intervals_are_per_peer() {
+        let mut b = flying(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        let off = [
+            LOCAL_POSITION_NED_DATA::ID as f32,
+            -1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, off),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let has = |msgs: &[MavMessage], id: u32| msgs.iter().any(|m| m.message_id() == id);
+        for (to, msgs) in b.tick() {
+            let lp = has(&msgs, LOCAL_POSITION_NED_DATA::ID);
+            let gp = has(&msgs, GLOBAL_POSITION_INT_DATA::ID);
+            if to == addr(GCS) {
+                assert!(
+                    !lp && gp,
+                    "the ground station turned its own LOCAL_POSITION_NED off"
+                );
+            } else {
+                assert!(
+                    lp && !gp,
+                    "the firmware keeps its streams, and gets no GCS streams"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_request_flood_is_not_amplified() {
+        let mut b = Bench::new(false);
+        let list = PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        };
+        let one = b.frame(GCS, &list);
+        let (mut sent_in, mut sent_out) = (0usize, 0usize);
+        for _ in 0..2000 {
+            let mut reply = Datagram::new();
+            b.v.on_datagram(addr(GCS), &one, &mut reply);
+            sent_in += one.len();
+            sent_out += reply.len();
+        }
+        // Unlimited, each request would get 11 PARAM_VALUEs (~30x).
+        let bound = REPLY_BYTES_PER_BYTE_IN_FOR_TESTS * sent_in + 4096;
+        assert!(sent_out <= bound, "{sent_out} bytes out for {sent_in} in");
+        assert!(b.v.counters().replies_limited > 0);
+    }
+
+    const REPLY_BYTES_PER_BYTE_IN_FOR_TESTS: usize = crate::peers::REPLY_BYTES_PER_BYTE_IN as usize;
+
+    #[test]
+    fn garbage_registers_no_peer() {
+        let mut b = Bench::new(false);
+        b.send_bytes(GCS, &[0xFD, 9, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
+        assert!(b.v.peer_addrs().is_empty());
+        assert!(!b.v.heard_any());
+    }
+
+    #[test]
+    fn parameters_are_written_or_refused_clearly() {
+        let mut b = Bench::new(false);
+        let set = |id: &str, value: f32| PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: id.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        let r = b.send(GCS, &set("COM_OF_LOSS_T", 2.5));
+        assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value == 2.5));
+        assert_eq!(b.v.cfg.offboard_loss_ms, 2500);
+        let r = b.send(GCS, &set("TRK_STEP_M", 3.0));
+        assert!(
+            matches!(&r[..], [MavMessage::PARAM_ERROR(e), MavMessage::STATUSTEXT(_), MavMessage::PARAM_VALUE(v)]
+                if e.error == MavParamError::MAV_PARAM_ERROR_READ_ONLY && v.param_value == 2.0),
+            "{r:?}"
+        );
+        let r = b.send(GCS, &set("COM_OF_LOSS_T", f32::NAN));
+        assert!(
+            matches!(&r[0], MavMessage::PARAM_ERROR(e) if e.error == MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
+        );
+        assert_eq!(b.v.cfg.offboard_loss_ms, 2500);
+    }
+
+    #[test]
+    fn version_home_and_ftp_are_answered_at_once() {
+        let mut b = Bench::new(false);
+        let version = [
+            AUTOPILOT_VERSION_DATA::ID as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        let r = b.command(GCS, MavCmd::MAV_CMD_REQUEST_MESSAGE, version);
+        assert!(
+            matches!(&r[..], [MavMessage::COMMAND_ACK(a), MavMessage::AUTOPILOT_VERSION(v)]
+            if a.result == MavResult::MAV_RESULT_ACCEPTED && v.flight_sw_version == 0x010F_00FF)
+        );
+        #[allow(deprecated, reason = "the legacy request is what is tested")]
+        let legacy = MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES;
+        let r = b.command(GCS, legacy, ARM);
+        assert!(matches!(&r[..], [_, MavMessage::AUTOPILOT_VERSION(_)]));
+        let home = [HOME_POSITION_DATA::ID as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let r = b.command(GCS, MavCmd::MAV_CMD_REQUEST_MESSAGE, home);
+        let MavMessage::HOME_POSITION(h) = &r[1] else {
+            panic!("{r:?}")
+        };
+        // Home, through the same projection the firmware uses, is where it says.
+        let [north, east] = b.v.origin.offset_m(h.latitude, h.longitude);
+        assert!((north - f64::from(h.x)).abs() < 0.006 && (east - f64::from(h.y)).abs() < 0.006);
+        let mut payload = [0u8; 251];
+        payload[0] = 7; // seq
+        payload[3] = 4; // OpenFileRO
+        let ftp = FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: 1,
+            target_component: 1,
+            payload,
+        };
+        let r = b.send(GCS, &ftp);
+        assert!(matches!(&r[..], [MavMessage::FILE_TRANSFER_PROTOCOL(f)]
+            if f.payload[0] == 8 && f.payload[3] == 129 && f.payload[5] == 4 && f.payload[12] == 10));
+        let ts = TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 42,
+            target_system: 1,
+            target_component: 1,
+        };
+        let r = b.send(GCS, &ts);
+        assert!(matches!(&r[..], [MavMessage::TIMESYNC(t)] if t.ts1 == 42 && t.tc1 == 0));
+    }
+
+    #[test]
+    fn a_ground_station_gets_the_fence_in_latitude_and_longitude() {
+        let mut b = Bench::new(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        let req = runtime::link::mavlink::dialects::common::MISSION_REQUEST_INT_DATA {
+            seq: 4,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+        };
+        let local = b.send(FIRMWARE, &req);
+        let global = b.send(GCS, &req);
+        let (MavMessage::MISSION_ITEM_INT(l), MavMessage::MISSION_ITEM_INT(g)) =
+            (&local[0], &global[0])
+        else {
+            panic!("{local:?} {global:?}")
+        };
+        assert_eq!(l.frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        assert_eq!(g.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
+        // paper-n3's first building: 50 m north and east, 45 m high.
+        let [north, east] = b.v.origin.offset_m(g.x, g.y);
+        assert!(
+            (north - 50.0).abs() < 0.006 && (east - 50.0).abs() < 0.006,
+            "{north} {east}"
+        );
+        assert_eq!((l.x, l.y, l.z, g.z), (500_000, 500_000, -45.0, 45.0));
+    }
+
+    #[test]
+    fn land_ends_the_episode_and_disarms_after_com_disarm_land() {
+        let mut b = flying(false);
+        b.tick();
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let mut ticks = 0;
+        while b.v.airborne() {
+            b.tick();
+            ticks += 1;
+            assert!(ticks < 20, "still in the air");
+        }
+        assert_eq!(b.v.results().len(), 1, "landing ended the episode");
+        assert!(b.v.armed());
+        for _ in 0..20 {
+            b.tick();
+        }
+        assert!(!b.v.armed(), "auto-disarmed 2 s after landing");
+        let landed = b
+            .tick()
+            .into_iter()
+            .flat_map(|(_, m)| m)
+            .find_map(|m| match m {
+                MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
+                _ => None,
+            });
+        assert!(matches!(
+            landed,
+            None | Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+        ));
+    }
+
+    #[test]
+    fn return_to_launch_flies_home_then_lands() {
+        let mut b = flying(false);
+        let home = b.here();
+        b.tick();
+        b.setpoint(FIRMWARE, b.v.time_ms(), [home[0] - 8.0, home[1], home[2]]);
+        for _ in 0..6 {
+            b.tick();
+        }
+        assert_eq!(b.here()[0], home[0] - 8.0);
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for _ in 0..30 {
+            b.tick();
+        }
+        assert!(!b.v.airborne());
+        assert_eq!(b.v.counters().landings, 1);
+    }
+
+    #[test]
+    fn command_int_is_acked_like_command_long() {
+        let mut b = Bench::new(false);
+        let c = COMMAND_INT_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            param1: 1.0,
+            target_system: 1,
+            target_component: 1,
+            ..COMMAND_INT_DATA::default()
+        };
+        let r = b.send(GCS, &c);
+        assert!(matches!(&r[..], [MavMessage::COMMAND_ACK(a)]
+            if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && a.result == MavResult::MAV_RESULT_ACCEPTED));
+        assert!(b.v.armed());
+    }
+}
