@@ -7,13 +7,15 @@
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context as _;
 use firmware_sim::fault_proxy::FaultConfig;
 use firmware_sim::firmware_udp::{fly, FirmwareReport};
-use firmware_sim::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
+use firmware_sim::vehicle::{
+    serve, Clock, GeoOrigin, ServeError, Vehicle, VehicleConfig, VehicleCounters, VehicleReport,
+};
 use firmware_sim::{session, Processor, Qemu, SitlConfig, SitlReport};
 use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters};
 use runtime::PolicyBlob;
@@ -94,6 +96,40 @@ pub struct VehicleArgs {
     /// Give up after this many wall seconds.
     #[arg(long, default_value_t = 3600.0)]
     pub max_s: f64,
+    /// Also send telemetry to this address from the start, before it
+    /// speaks (PX4's `-o` remote port), so a ground station that listens
+    /// (QGroundControl, MAVSDK's `udpin://`) connects.
+    #[arg(long, value_name = "ADDR")]
+    pub remote: Option<SocketAddr>,
+    /// Where the local frame's origin (the arena's south-west corner, on the
+    /// ground) is: `LAT,LON,ALT` in degrees and metres above sea level
+    /// (PX4 SITL's default home by default).
+    #[arg(long, value_name = "LAT,LON,ALT", value_parser = parse_origin, default_value = "47.397742,8.545594,488")]
+    pub origin: GeoOrigin,
+    /// Write the episodes and the vehicle's counters as JSON to FILE (`-`
+    /// for stdout), on every exit: all episodes flown, Ctrl-C, or `--max-s`.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<String>,
+}
+
+fn parse_origin(s: &str) -> Result<GeoOrigin, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    let [lat_deg, lon_deg, alt_m] = v[..] else {
+        return Err("expected LAT,LON,ALT".into());
+    };
+    let o = GeoOrigin {
+        lat_deg,
+        lon_deg,
+        alt_m,
+    };
+    if o.valid() {
+        Ok(o)
+    } else {
+        Err("latitude must be within ±89°, longitude within ±180°".into())
+    }
 }
 
 /// Arguments of `tfdqn sitl firmware`.
@@ -328,6 +364,9 @@ pub fn run(cmd: &Command) -> anyhow::Result<()> {
     }
 }
 
+/// Set by Ctrl-C: `sitl vehicle` stops and prints what it has.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
 fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
@@ -339,6 +378,8 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         .collect();
     let mut cfg = VehicleConfig::new(scenario.clone(), seeds);
     cfg.tick_ms = tick_ms;
+    cfg.remote = a.remote;
+    cfg.origin = a.origin;
     let lockstep = matches!(clock, Clock::Lockstep { .. });
     crate::outln!(
         "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} episodes",
@@ -347,26 +388,65 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         clock_name(clock, tick_ms),
         a.episodes
     )?;
-    crate::outln!(
-        "waiting for a peer (the firmware, or a ground station with udpout:{})",
-        socket.local_addr()?
-    )?;
-    let stop = AtomicBool::new(false);
-    let report = serve(
+    match a.remote {
+        Some(r) => crate::outln!(
+            "sending to {r} from the start; also waiting for peers (udpout:{})",
+            socket.local_addr()?
+        )?,
+        None => crate::outln!(
+            "waiting for a peer (the firmware, or a ground station with udpout:{})",
+            socket.local_addr()?
+        )?,
+    }
+    // A second handler cannot be installed (tests call this twice in one
+    // process): then Ctrl-C simply ends the process, as before.
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
+    INTERRUPTED.store(false, Ordering::Relaxed);
+    let served = serve(
         &socket,
         Vehicle::new(cfg, lockstep),
         clock,
-        &stop,
+        &INTERRUPTED,
         wall_limit(a.max_s)?,
         |k, m| {
             // A failed write here shows again, as an error, at the summary.
             let _ = crate::outln!("{}", episode_line(k, m));
         },
-    )?;
+    );
+    let (report, ended, failure) = match served {
+        Ok(r) if INTERRUPTED.load(Ordering::Relaxed) => (r, "interrupted", None),
+        Ok(r) => (r, "done", None),
+        Err(ServeError::TimedOut { report, .. }) => {
+            let why = served_error_text(&report, a.max_s);
+            (*report, "timed_out", Some(why))
+        }
+        Err(e) => return Err(e.into()),
+    };
+    vehicle_summary(a, scenario, &report, ended)?;
+    match failure {
+        Some(why) => Err(anyhow::anyhow!(why)),
+        None => Ok(()),
+    }
+}
+
+fn served_error_text(r: &VehicleReport, max_s: f64) -> String {
+    format!(
+        "the vehicle ran out of wall time (--max-s {max_s}) after {} episodes: is the firmware connected?",
+        r.episodes.len()
+    )
+}
+
+/// The episodes, the counters, and `--json`: printed however `sitl vehicle` ends.
+fn vehicle_summary(
+    a: &VehicleArgs,
+    scenario: Scenario,
+    report: &VehicleReport,
+    ended: &str,
+) -> anyhow::Result<()> {
     let e = Evaluation {
         scenario,
         policy: "sitl firmware".into(),
-        episodes: report.episodes,
+        episodes: report.episodes.clone(),
         seed: a.seed,
         // The firmware is another process: whether it sweeps, and what it
         // flies, are its own affair.
@@ -374,8 +454,33 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         export_gate: None,
         envelope: None,
     };
-    crate::out!("{}", e.table())?;
-    crate::outln!("{}", vehicle_stats_line(&report.counters))?;
+    let to_stdout = a.json.as_deref() == Some("-");
+    if !to_stdout {
+        if !report.episodes.is_empty() {
+            crate::out!("{}", e.table())?;
+        }
+        crate::outln!("{}", vehicle_stats_line(&report.counters))?;
+        crate::outln!(
+            "vehicle: {} ({} of {} episodes, {} ticks, {:.1} s)",
+            ended,
+            report.episodes.len(),
+            a.episodes,
+            report.counters.ticks,
+            report.wall_s
+        )?;
+    }
+    if let Some(dest) = a.json.as_deref() {
+        let value = json!({
+            "ended": ended,
+            "scenario": e.scenario.name,
+            "seed": a.seed,
+            "episodes_asked": a.episodes,
+            "episodes": report.episodes,
+            "wall_s": report.wall_s,
+            "vehicle": vehicle_json(&report.counters),
+        });
+        output::write_json(dest, &value).with_context(|| format!("writing {dest}"))?;
+    }
     Ok(())
 }
 
