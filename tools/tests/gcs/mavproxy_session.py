@@ -1,0 +1,106 @@
+"""MAVProxy (pinned in setup.sh), non-interactively, against `tfdqn sitl
+vehicle`: it connects, fetches and lists the parameters (MAVFTP is refused
+at once, so it falls back to the parameter protocol), sets a writable one,
+is refused a read-only one, downloads the fence (latitude and longitude,
+the arena's corners and one circle per building) and arms.
+
+Usage: mavproxy_session.py HOST:PORT WORKDIR
+
+MAVProxy reads its commands from a pipe; this script writes them one at a
+time and waits (bounded) for MAVProxy's own output. Prints one JSON object
+per step ({"step", "ok", "detail"}); exits 1 at the first failed step.
+"""
+
+import json
+import os
+import queue
+import re
+import subprocess
+import sys
+import threading
+import time
+
+TIMEOUT_S = 10.0
+
+
+def report(step, ok, detail=None):
+    print(json.dumps({"step": step, "ok": bool(ok), "detail": detail}), flush=True)
+    if not ok:
+        sys.exit(1)
+
+
+def main():
+    addr, workdir = sys.argv[1], sys.argv[2]
+    mavproxy = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
+    proc = subprocess.Popen(
+        [sys.executable, mavproxy, f"--master=udpout:{addr}", "--source-system=255", "--nowait",
+         "--default-modules=", "--load-module=param,fence,arm,mode,ftp"],
+        cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = queue.Queue()
+    seen = []
+    threading.Thread(target=lambda: [lines.put(l.rstrip("\n")) for l in proc.stdout], daemon=True).start()
+
+    def expect(pattern, timeout=TIMEOUT_S):
+        """The first new output line matching `pattern`, or None."""
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            try:
+                line = lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            seen.append(line)
+            m = re.search(pattern, line)
+            if m:
+                return m
+        return None
+
+    def send(cmd):
+        proc.stdin.write(cmd + "\n")
+        proc.stdin.flush()
+
+    try:
+        t0 = time.time()
+        report("connect", expect(r"Detected vehicle 1:1") is not None)
+        m = expect(r"Received (\d+) parameters")
+        report("param_fetch", m is not None and int(m.group(1)) >= 11,
+               {"count": m and int(m.group(1)), "s": round(time.time() - t0, 2)})
+        send("param show TRK_STEP_M")
+        m = expect(r"TRK_STEP_M\s+([-\d.]+)")
+        report("param_list", m is not None and float(m.group(1)) == 2.0, m and m.group(0))
+        send("param set COM_OF_LOSS_T 2.5")
+        time.sleep(1.0)
+        send("param show COM_OF_LOSS_T")
+        m = expect(r"COM_OF_LOSS_T\s+([-\d.]+)")
+        report("param_set", m is not None and float(m.group(1)) == 2.5, m and m.group(0))
+        send("param set TRK_STEP_M 3")
+        time.sleep(1.0)
+        send("param show TRK_STEP_M")
+        m = expect(r"TRK_STEP_M\s+([-\d.]+)")
+        report("param_set_read_only_refused", m is not None and float(m.group(1)) == 2.0, m and m.group(0))
+        send("fence list")
+        items = []
+        deadline = time.time() + TIMEOUT_S
+        while len(items) < 7 and time.time() < deadline:
+            m = expect(r"^(500[14]) \d+ ([-\d.]+) ([-\d.]+) ([-\d.]+) p1=([-\d.]+)", 1.0)
+            if m:
+                items.append([float(g) for g in m.groups()])
+        circles = [i for i in items if i[0] == 5004]
+        report("fence_list", len(items) == 7 and len(circles) == 3
+               and all(abs(i[1] - 47.398) < 0.01 and abs(i[2] - 8.546) < 0.01 for i in items),
+               {"items": len(items), "circles": [{"lat": c[1], "lon": c[2], "height_m": c[3], "radius_m": c[4]}
+                                                 for c in circles]})
+        send("arm throttle")
+        report("arm", expect(r"COMPONENT_ARM_DISARM: ACCEPTED") is not None and expect(r"^ARMED") is not None)
+        send("exit")
+        proc.stdin.close()
+    except SystemExit:
+        print("\n".join(seen[-30:]), file=sys.stderr)
+        raise
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""MAVSDK (the native `mavsdk` binding, pinned in setup.sh) against
+`tfdqn sitl vehicle --rate 10 --remote 127.0.0.1:PORT`: it listens on PORT
+(udpin, like a ground station waiting for PX4's `-o` stream), reads the
+version, position, home, attitude and landed state, arms, starts offboard
+after one setpoint, flies 20 m south (clear of paper-n3's buildings), lands and sees the vehicle disarm.
+
+Usage: mavsdk_flight.py PORT
+
+Prints one JSON object per step ({"step", "ok", "detail"}); exits 1 at the
+first failed step. Every wait is bounded.
+"""
+
+import json
+import math
+import sys
+import time
+
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.info import Info
+from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+from mavsdk.plugins.telemetry import LandedState, Telemetry
+
+TIMEOUT_S = 10.0
+
+
+def report(step, ok, detail=None):
+    print(json.dumps({"step": step, "ok": bool(ok), "detail": detail}, default=str), flush=True)
+    if not ok:
+        sys.exit(1)
+
+
+def until(cond, timeout=TIMEOUT_S, every=0.05):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        v = cond()
+        if v:
+            return v
+        time.sleep(every)
+    return None
+
+
+def attempt(f):
+    try:
+        return f(), None
+    except Exception as e:  # MAVSDK raises its own errors with the result.
+        return None, repr(e)
+
+
+def main():
+    port = int(sys.argv[1])
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    result = mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+    system = mavsdk.first_autopilot(TIMEOUT_S)
+    report("connect", system is not None, str(result))
+    info, telemetry, action, offboard = Info(system), Telemetry(system), Action(system), Offboard(system)
+
+    version, err = attempt(info.get_version)
+    report("version", version is not None and version.flight_sw_major == 1,
+           err or {"flight_sw": f"{version.flight_sw_major}.{version.flight_sw_minor}.{version.flight_sw_patch}"})
+
+    pos = until(lambda: (p := telemetry.position()) and math.isfinite(p.latitude_deg) and p)
+    report("position", pos is not None and abs(pos.latitude_deg - 47.3977) < 0.01 and pos.relative_altitude_m > 0,
+           pos and {"lat": pos.latitude_deg, "lon": pos.longitude_deg, "rel_alt_m": pos.relative_altitude_m})
+    home = until(lambda: (h := telemetry.home()) and math.isfinite(h.latitude_deg) and h)
+    report("home", home is not None and abs(home.relative_altitude_m) < 0.01,
+           home and {"lat": home.latitude_deg, "lon": home.longitude_deg, "abs_alt_m": home.absolute_altitude_m})
+    att = telemetry.attitude_euler()
+    report("attitude", att is not None and att.timestamp_us > 0,
+           {"roll": att.roll_deg, "pitch": att.pitch_deg, "yaw": att.yaw_deg, "t_us": att.timestamp_us})
+    landed = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND)
+    report("landed_state", landed, str(telemetry.landed_state()))
+    health = until(lambda: (h := telemetry.health()) and h.is_armable and h.is_global_position_ok and h.is_home_position_ok and h)
+    report("health", health is not None, str(telemetry.health()))
+
+    _, err = attempt(action.arm)
+    report("arm", err is None and until(telemetry.armed), err)
+
+    start = telemetry.position_velocity_ned().position
+    offboard.set_position_ned(PositionNedYaw(start.north_m, start.east_m, start.down_m, 0.0))
+    _, err = attempt(offboard.start)
+    report("offboard", err is None and until(offboard.is_active, 3.0), err)
+
+    # 20 m south: the discrete vehicle takes one 2 m move a tick.
+    target_north = start.north_m - 20.0
+    offboard.set_position_ned(PositionNedYaw(target_north, start.east_m, start.down_m, 0.0))
+    speeds, northings = [], []
+    deadline = time.time() + TIMEOUT_S
+    while time.time() < deadline:
+        pv = telemetry.position_velocity_ned()
+        v = telemetry.velocity_ned()
+        speeds.append((-pv.velocity.north_m_s, -v.north_m_s))
+        northings.append(pv.position.north_m)
+        if abs(pv.position.north_m - target_north) < 0.01 and abs(pv.velocity.north_m_s) < 1e-6:
+            break
+        time.sleep(0.02)
+    moved = start.north_m - northings[-1]
+    top = max(s for s, _ in speeds)
+    # Tick 0.1 s, move 2 m: the reported speed is the last tick's
+    # displacement over the tick, 20 m/s while moving, 0 once there; never
+    # more (the vehicle never moves more than one move a tick).
+    report("fly_20m", abs(moved - 20.0) < 0.01 and abs(top - 20.0) < 1e-3
+           and all(abs(a - b) < 0.02 for a, b in speeds) and all(a >= -1e-3 for a, _ in speeds),
+           {"moved_m": moved, "max_reported_south_m_s": top, "samples": len(speeds),
+            "moving_samples": sum(1 for a, _ in speeds if a > 1.0)})
+
+    _, err = attempt(action.land)
+    in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING, 3.0)
+    on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND)
+    report("land", err is None and on_ground, {"error": err, "saw_landing": bool(in_air)})
+    disarmed = until(lambda: not telemetry.armed())
+    report("disarm", disarmed, "auto-disarm after COM_DISARM_LAND")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,266 @@
+//! Real ground-station software against `tfdqn sitl vehicle`: MAVSDK (the
+//! native `mavsdk` binding) flies it in real time, MAVProxy lists and sets
+//! parameters, downloads the fence and arms, and a hostile pymavlink ground
+//! station beside the firmware's lockstep flight changes nothing the
+//! firmware flies. The Python scripts in `tools/tests/gcs/` do the talking
+//! (installed by `tools/tests/pymavlink/setup.sh`); each of their steps is
+//! checked here, and a missing peer fails the test.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use common::{repo_path, scratch_dir, TFDQN};
+
+/// `.venv/bin/python` with `modules` importable, or a loud failure saying how to get them.
+fn python(modules: &str) -> PathBuf {
+    let py = repo_path(".venv/bin/python");
+    let ok = py.exists()
+        && Command::new(&py)
+            .args(["-c", &format!("import {modules}")])
+            .status()
+            .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "{modules} not installed in {}: run `bash tools/tests/pymavlink/setup.sh` (.ci/run does)",
+        py.display()
+    );
+    py
+}
+
+/// Kills a child when the test ends, pass or fail.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `tfdqn sitl vehicle ARGS` and returns it with the address it bound.
+fn vehicle(
+    args: &[&str],
+) -> (
+    Killed,
+    String,
+    std::io::Lines<BufReader<std::process::ChildStdout>>,
+) {
+    let mut child = Command::new(TFDQN)
+        .args([
+            "sitl",
+            "vehicle",
+            "--scenario",
+            "paper-n3",
+            "--listen",
+            "127.0.0.1:0",
+        ])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("tfdqn sitl vehicle starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let guard = Killed(child);
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let addr = first
+        .split_whitespace()
+        .skip_while(|w| *w != "udp")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no address in {first:?}"))
+        .to_owned();
+    (guard, addr, lines)
+}
+
+/// Runs `script ARGS` and returns its JSON steps, each checked `ok`, by name.
+fn steps(py: &Path, script: &str, args: &[&str], expected: &[&str]) -> Vec<serde_json::Value> {
+    let out = Command::new(py)
+        .arg(repo_path(script))
+        .args(args)
+        .output()
+        .expect("python runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let steps: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad line {l:?}: {e}")))
+        .collect();
+    for s in &steps {
+        assert_eq!(
+            s["ok"], true,
+            "{script}: step failed: {s}\nstderr: {stderr}"
+        );
+    }
+    let names: Vec<&str> = steps.iter().filter_map(|s| s["step"].as_str()).collect();
+    assert_eq!(names, expected, "{script}: stderr: {stderr}");
+    assert!(out.status.success(), "{script}: stderr: {stderr}");
+    steps
+}
+
+/// A free UDP port on loopback (for a peer that listens).
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
+    let py = python("mavsdk");
+    // MAVSDK listens (udpin); the vehicle sends to it first (--remote).
+    let port = free_port().to_string();
+    let (_vehicle, _addr, _lines) = vehicle(&[
+        "--rate",
+        "10",
+        "--remote",
+        &format!("127.0.0.1:{port}"),
+        "--episodes",
+        "2",
+        "--max-s",
+        "60",
+    ]);
+    let s = steps(
+        &py,
+        "tools/tests/gcs/mavsdk_flight.py",
+        &[&port],
+        &[
+            "connect",
+            "version",
+            "position",
+            "home",
+            "attitude",
+            "landed_state",
+            "health",
+            "arm",
+            "offboard",
+            "fly_20m",
+            "land",
+            "disarm",
+        ],
+    );
+    let fly = &s[9]["detail"];
+    assert_eq!(fly["moved_m"], 20.0, "{fly}");
+    assert!(
+        fly["moving_samples"].as_u64().unwrap() > 0,
+        "seen moving: {fly}"
+    );
+}
+
+#[test]
+fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
+    let py = python("MAVProxy, mavsdk");
+    let (_vehicle, addr, _lines) = vehicle(&["--rate", "10", "--max-s", "60"]);
+    let work = scratch_dir("mavproxy");
+    let s = steps(
+        &py,
+        "tools/tests/gcs/mavproxy_session.py",
+        &[&addr, work.to_str().unwrap()],
+        &[
+            "connect",
+            "param_fetch",
+            "param_list",
+            "param_set",
+            "param_set_read_only_refused",
+            "fence_list",
+            "arm",
+        ],
+    );
+    // MAVFTP is refused at once: the parameters arrive without its timeouts.
+    let fetch_s = s[1]["detail"]["s"].as_f64().unwrap();
+    assert!(fetch_s < 8.0, "parameters took {fetch_s} s");
+}
+
+/// One lockstep flight of the firmware (3 episodes of paper-n3), with or
+/// without the hostile ground station beside it: the vehicle's episodes as
+/// JSON, and the hostile peer's summary.
+fn lockstep_flight(hostile: bool) -> (serde_json::Value, Option<serde_json::Value>) {
+    let dir = scratch_dir(if hostile { "hostile" } else { "calm" });
+    let json = dir.join("vehicle.json");
+    let (mut vehicle, addr, _lines) = vehicle(&[
+        "--episodes",
+        "3",
+        "--seed",
+        "3",
+        "--max-s",
+        "60",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let gcs = hostile.then(|| {
+        let py = python("pymavlink");
+        let mut g = Killed(
+            Command::new(py)
+                .arg(repo_path("tools/tests/gcs/hostile.py"))
+                .args([&addr, "60"])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("python runs"),
+        );
+        // The ground station speaks first (the vehicle's clock starts
+        // with it) and says so before the firmware is started.
+        let mut lines = BufReader::new(g.0.stdout.take().unwrap()).lines();
+        let ready = lines.next().and_then(Result::ok);
+        assert_eq!(
+            ready.as_deref(),
+            Some("ready"),
+            "the hostile peer did not start"
+        );
+        (g, lines)
+    });
+    let _firmware = Killed(
+        Command::new(TFDQN)
+            .args(["sitl", "firmware", "--policy"])
+            .arg(repo_path("policies/paper-n3.tfdqn"))
+            .args(["--connect", &addr, "--max-s", "60"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("tfdqn sitl firmware starts"),
+    );
+    let status = vehicle.0.wait().expect("the vehicle ends");
+    assert!(status.success(), "the vehicle failed");
+    let summary = gcs.map(|(_g, lines)| {
+        let line = lines
+            .map_while(Result::ok)
+            .last()
+            .expect("the hostile peer's summary");
+        serde_json::from_str(&line).unwrap()
+    });
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    (v, summary)
+}
+
+#[test]
+fn a_hostile_ground_station_does_not_disturb_the_lockstep_flight() {
+    let (calm, _) = lockstep_flight(false);
+    let (stormy, hostile) = lockstep_flight(true);
+    let hostile = hostile.unwrap();
+    assert_eq!(calm["ended"], "done");
+    assert_eq!(stormy["ended"], "done");
+    assert_eq!(
+        stormy["episodes"], calm["episodes"],
+        "the episodes (visible steps and all) differ with a hostile ground station: {hostile}"
+    );
+    let v = &stormy["vehicle"];
+    assert!(v["setpoints_foreign"].as_u64().unwrap() > 0, "{v}");
+    assert!(v["replies_limited"].as_u64().unwrap() > 0, "{v}");
+    let (sent, got) = (
+        hostile["sent"]["bytes"].as_f64().unwrap(),
+        hostile["received"]["bytes"].as_f64().unwrap(),
+    );
+    eprintln!(
+        "hostile ground station: {sent} bytes sent, {got} received ({:.2}x); vehicle: {} foreign setpoints, {} replies limited, {} setpoints rejected",
+        got / sent,
+        v["setpoints_foreign"],
+        v["replies_limited"],
+        v["setpoints_rejected"]
+    );
+}
