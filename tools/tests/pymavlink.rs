@@ -117,13 +117,24 @@ fn pymavlink_flies_the_sitl_vehicle() {
         heartbeat["protocol"], 2,
         "pymavlink decoded MAVLink 2 frames"
     );
-    // paper-n3's three buildings, as the vehicle's scenario file has them.
+    // paper-n3's three buildings, as the vehicle's scenario file has them:
+    // to a ground station (pymavlink says MAV_TYPE_GCS) in latitude and
+    // longitude (MAV_FRAME_GLOBAL_RELATIVE_ALT, height above home in z),
+    // placed about PX4 SITL's default origin.
+    let origin = runtime::link::wire::geo::Origin {
+        lat_e7: 473_977_420,
+        lon_e7: 85_455_940,
+    };
     let circles = steps[2]["detail"]["circles"].as_array().unwrap();
     let got: Vec<(f64, f64, f64, f64)> = circles
         .iter()
         .map(|c| {
             let f = |k: &str| c[k].as_f64().unwrap();
-            (f("east_m"), f("north_m"), f("radius_m"), f("height_m"))
+            assert_eq!(f("frame"), 3.0, "MAV_FRAME_GLOBAL_RELATIVE_ALT: {c}");
+            let [north, east] = origin.offset_m(f("x") as i32, f("y") as i32);
+            // To the centimetre: the wire's 10^-7 degree grid.
+            let cm = |m: f64| (m * 100.0).round() / 100.0;
+            (cm(east), cm(north), f("radius_m"), f("z"))
         })
         .collect();
     assert_eq!(

@@ -72,8 +72,7 @@ def main():
     vertices = [i for i in items if i.command == mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION]
     report("fence", count is not None and len(items) == count.count and len(vertices) == 4 and len(circles) >= 1,
            {"count": count and count.count, "vertices": len(vertices),
-            "circles": [{"north_m": c.x / 1e4, "east_m": c.y / 1e4, "radius_m": c.param1, "height_m": -c.z,
-                         "frame": c.frame} for c in circles]})
+            "circles": [{"x": c.x, "y": c.y, "z": c.z, "radius_m": c.param1, "frame": c.frame} for c in circles]})
 
     def command(cmd, *params):
         params = list(params) + [0.0] * (7 - len(params))
