@@ -15,7 +15,7 @@
 //! A decision costs nothing, but planning one 500-tick episode of the paper's
 //! arena takes a few tens of milliseconds and about 15 MB.
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 
 use super::Policy;
 use crate::env::{judge, World};
@@ -115,6 +115,92 @@ fn axis(start: f64, step: f64, lo: f64, hi: f64) -> (Vec<f64>, usize) {
 /// Indices `i` with `xs[i]` in `[a, b]`, `xs` ascending.
 fn span(xs: &[f64], a: f64, b: f64) -> std::ops::Range<usize> {
     xs.partition_point(|&x| x < a - SLACK_M)..xs.partition_point(|&x| x <= b + SLACK_M)
+}
+
+/// The moving buildings of one tick, for the world's own test of them: a
+/// move collides if its path meets one anywhere during the tick
+/// (`Cylinder::swept_hit`), though both its ends are clear. Static
+/// buildings are judged at the move's end ([`mark`]), as the world does.
+struct Sweeps {
+    /// Each moving building at the tick's start, and its centre at the end.
+    moving: Vec<(Cylinder, Vector2<f64>)>,
+    /// Cells a move from which may meet one (stamped with the tick + 1, so
+    /// the buffer is filled once per episode).
+    near: Vec<u32>,
+    stamp: u32,
+}
+
+impl Sweeps {
+    fn new(cells: usize) -> Sweeps {
+        Sweeps {
+            moving: Vec::new(),
+            near: vec![0; cells],
+            stamp: 0,
+        }
+    }
+
+    /// Moves from tick `t` to `t + 1`: `layout`'s moving buildings at both.
+    fn set_tick(
+        &mut self,
+        grid: &Grid,
+        spec: &crate::uav::UavSpec,
+        layout: &[crate::obstacles::Obstacle],
+        (at, next): (&[Cylinder], &[Cylinder]),
+        t: usize,
+    ) {
+        self.moving.clear();
+        self.moving.extend(
+            layout
+                .iter()
+                .zip(at.iter().zip(next))
+                .filter(|(o, _)| o.is_dynamic())
+                .map(|(_, (a, n))| (*a, n.center)),
+        );
+        self.stamp = t as u32 + 1;
+        // A move covers one step horizontally or one level's gap vertically,
+        // and the building at most its own shift: cells farther than that
+        // from its footprint at both ends, or above its roof by more than a
+        // level, cannot meet it.
+        let gap = grid
+            .alts
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(0.0, f64::max);
+        for (c, n) in &self.moving {
+            let reach = c.radius_m + spec.step_m + (n - c.center).norm();
+            let (xr, yr) = (
+                span(
+                    &grid.xs,
+                    c.center.x.min(n.x) - reach,
+                    c.center.x.max(n.x) + reach,
+                ),
+                span(
+                    &grid.ys,
+                    c.center.y.min(n.y) - reach,
+                    c.center.y.max(n.y) + reach,
+                ),
+            );
+            for (l, &alt) in grid.alts.iter().enumerate() {
+                if alt > c.height_m + gap + SLACK_M {
+                    continue;
+                }
+                for iy in yr.clone() {
+                    for ix in xr.clone() {
+                        self.near[grid.index(ix, iy, l)] = self.stamp;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether the move from cell `from` (by its index) to `to` meets a
+    /// moving building during the tick.
+    fn hit(&self, grid: &Grid, from: Cell, to: Cell) -> bool {
+        self.near[grid.index(from.0, from.1, from.2)] == self.stamp && {
+            let (a, b) = (grid.position(from), grid.position(to));
+            self.moving.iter().any(|(c, n)| c.swept_hit(*n, &a, &b))
+        }
+    }
 }
 
 /// The cells the UAV could be in: a horizontal grid times the height levels.
@@ -234,6 +320,8 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
     }
     first.push(total);
     let mut marks = vec![NOTHING; grid.cells()];
+    let mut sweeps = Sweeps::new(grid.cells());
+    let layout = world.layout();
     let mut later_reach = Reach::new(&grid, start, ticks);
     let mut later = vec![0i32; later_reach.len];
     let mut now = Vec::new();
@@ -246,6 +334,9 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
             &future.obstacles[t + 1],
             &mut marks,
         );
+        let pair = (&future.obstacles[t][..], &future.obstacles[t + 1][..]);
+        sweeps.set_tick(&grid, spec, layout, pair, t);
+        let moving = !sweeps.moving.is_empty();
         let reach = Reach::new(&grid, start, t);
         now.clear();
         now.resize(reach.len, 0);
@@ -254,23 +345,28 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
             let (l, iy) = (row / grid.ys.len(), row % grid.ys.len());
             // Per move: its x step, and where its target row starts in
             // `later` and in `marks` (a move off the grid stays put).
-            let mut to = [(0i8, 0usize, 0usize); Action::ALL.len()];
+            let mut to = [(0i8, 0usize, 0usize, 0usize, 0usize); Action::ALL.len()];
             for (k, &a) in actions.iter().enumerate() {
                 let (_, jy, jl) = grid.after((lo as usize, iy, l), a);
                 let (jlo, _, joff) = later_reach.rows[jl * grid.ys.len() + jy];
                 // The row's cells in reach at t lead to cells in reach at
                 // t + 1, so `jx >= jlo` below; the base may wrap on its own.
                 let later_base = (joff as usize).wrapping_sub(jlo as usize);
-                to[k] = (a.horizontal().0, later_base, grid.index(0, jy, jl));
+                to[k] = (a.horizontal().0, later_base, grid.index(0, jy, jl), jy, jl);
             }
             for ix in lo as usize..hi as usize {
                 let mut best = (i32::MIN, 0u8);
-                for (k, &(dx, later_base, mark_base)) in to[..actions.len()].iter().enumerate() {
+                for (k, &(dx, later_base, mark_base, jy, jl)) in
+                    to[..actions.len()].iter().enumerate()
+                {
                     // Off the grid (below 0 wraps past it) stays put.
                     let jx = ix.wrapping_add_signed(isize::from(dx));
                     let jx = if jx < nx { jx } else { ix };
                     let later_d = later[later_base.wrapping_add(jx)];
+                    let swept = moving && sweeps.hit(&grid, (ix, iy, l), (jx, jy, jl));
                     let v = match marks[mark_base + jx] {
+                        _ if swept && ends => CRASH,
+                        _ if swept => later_d,
                         COLLIDED if ends => CRASH,
                         COLLIDED | NOTHING => later_d,
                         _ => 1 + later_d,
@@ -295,13 +391,20 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
     for t in 0..ticks {
         let k = usize::from(choice[first[t] + Reach::new(&grid, start, t).index(c)]);
         plan.push(actions[k]);
+        let from = c;
         c = grid.after(c, actions[k]);
-        match judged(
-            s,
-            &future.obstacles[t + 1],
-            &grid.position(c),
-            &future.target[t + 1],
-        ) {
+        let pair = (&future.obstacles[t][..], &future.obstacles[t + 1][..]);
+        sweeps.set_tick(&grid, spec, layout, pair, t);
+        let verdict = match sweeps.hit(&grid, from, c) {
+            true => COLLIDED,
+            false => judged(
+                s,
+                &future.obstacles[t + 1],
+                &grid.position(c),
+                &future.target[t + 1],
+            ),
+        };
+        match verdict {
             VISIBLE => visible += 1,
             COLLIDED if ends => break,
             _ => {}
@@ -399,6 +502,27 @@ mod tests {
                 assert!(visible > 0, "{} episode {k}: nothing to see", name_s.name);
             }
         }
+    }
+
+    /// A move that passes through a moving building during the tick
+    /// collides in the world though both its ends are clear; the plan
+    /// avoids it. Episode 37 of `eval --seed 0` on city-family crashed when
+    /// the planner judged moving buildings at tick ends only.
+    #[test]
+    fn the_plan_never_passes_through_a_moving_building() {
+        let s = scenario("city-family");
+        let mut world = World::new(s.clone());
+        let mut oracle = Oracle::new(s.clone());
+        let seed = eval_episode_seed(0, 37);
+        let m = run_episode(&mut world, &mut oracle, seed, None);
+        assert_eq!(m.collision_steps, 0);
+        assert_eq!(m.visible_steps, oracle.planned_visible());
+        world.reset(seed);
+        let (plan, visible) = solve_full_grid(&world);
+        assert_eq!(
+            (oracle.plan(), oracle.planned_visible()),
+            (&plan[..], visible)
+        );
     }
 
     #[test]
@@ -545,6 +669,20 @@ mod tests {
         let mut later = vec![0i32; n];
         let mut now = vec![0i32; n];
         let mut choice = vec![0u8; ticks * n];
+        // The world's swept test of moving buildings, move by move with no
+        // pruning: the reference for `Sweeps`' cells near them.
+        let at = |c: usize| {
+            let (ix, iy, l) = (c % nx, c / nx % ny, c / (nx * ny));
+            Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l])
+        };
+        let dynamic: Vec<usize> = (0..world.layout().len())
+            .filter(|&i| world.layout()[i].is_dynamic())
+            .collect();
+        let swept = |t: usize, c: usize, d: usize| {
+            dynamic.iter().any(|&i| {
+                future.obstacles[t][i].swept_hit(future.obstacles[t + 1][i].center, &at(c), &at(d))
+            })
+        };
         for t in (0..ticks).rev() {
             mark(
                 &grid,
@@ -558,6 +696,8 @@ mod tests {
                 for k in 0..actions.len() {
                     let d = next[c * actions.len() + k] as usize;
                     let v = match marks[d] {
+                        _ if swept(t, c, d) && ends => CRASH,
+                        _ if swept(t, c, d) => later[d],
                         COLLIDED if ends => CRASH,
                         COLLIDED | NOTHING => later[d],
                         _ => 1 + later[d],
@@ -579,10 +719,13 @@ mod tests {
         for t in 0..ticks {
             let k = usize::from(choice[t * n + c]);
             plan.push(actions[k]);
+            let from = c;
             c = next[c * actions.len() + k] as usize;
-            let (ix, iy, l) = (c % nx, c / nx % ny, c / (nx * ny));
-            let at = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
-            match judged(s, &future.obstacles[t + 1], &at, &future.target[t + 1]) {
+            let verdict = match swept(t, from, c) {
+                true => COLLIDED,
+                false => judged(s, &future.obstacles[t + 1], &at(c), &future.target[t + 1]),
+            };
+            match verdict {
                 VISIBLE => visible += 1,
                 COLLIDED if ends => break,
                 _ => {}
