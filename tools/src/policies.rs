@@ -272,12 +272,7 @@ impl PolicySource {
         match self {
             PolicySource::Random(seed) => Box::new(RandomPolicy::new(*seed)),
             PolicySource::Greedy => Box::new(Greedy::new()),
-            PolicySource::Lookahead(scenario) => Box::new(Lookahead::new(
-                scenario.roads.clone(),
-                scenario.reward.clone(),
-                0.5 * (scenario.target.speed_min + scenario.target.speed_max),
-                3,
-            )),
+            PolicySource::Lookahead(scenario) => Box::new(Lookahead::for_scenario(scenario, 3)),
             PolicySource::Oracle(scenario) => Box::new(Oracle::new(scenario.as_ref().clone())),
             PolicySource::Blob { blob, sweep } => {
                 Box::new(trainer::blob_policy::BlobPolicy::new(blob).with_sweep(*sweep))

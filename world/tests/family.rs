@@ -175,3 +175,26 @@ fn bad_families_are_refused_naming_the_field() {
         assert!(e.contains(says), "{field}: {e}");
     }
 }
+
+#[test]
+fn the_lookahead_plans_on_each_episodes_own_roads() {
+    use world::eval::run_episode;
+    use world::policy::Lookahead;
+    let s = city();
+    let family = s.family.clone().unwrap();
+    let mut planner = Lookahead::for_scenario(&s, 3);
+    let mut world = World::new(s.clone());
+    for seed in [3u64, 14, 15, 92] {
+        let flown = run_episode(&mut world, &mut planner, seed, None);
+        // The same episode flown by a planner built for that one city.
+        let c = family.episode(seed);
+        let speed = 0.5 * (c.target.speed_min + c.target.speed_max);
+        let mut own = Lookahead::new(c.roads.clone(), c.reward.clone(), speed, 3);
+        let mut fixed = World::new(s.clone());
+        assert_eq!(
+            run_episode(&mut fixed, &mut own, seed, None),
+            flown,
+            "seed {seed}"
+        );
+    }
+}

@@ -9,12 +9,15 @@
 //! flight controller could afford: a decision costs tens of thousands of
 //! geometry tests.
 
+use std::sync::Arc;
+
 use nalgebra::{Vector2, Vector3};
 
 use super::greedy::{after, unsafe_at, Greedy, TargetMemory};
 use super::Policy;
 use crate::reward::{RewardSpec, StepFacts};
 use crate::roads::RoadGraph;
+use crate::scenario::{Family, Scenario};
 use crate::sense::Sensed;
 use crate::uav::{Action, Uav};
 
@@ -31,6 +34,10 @@ pub struct Lookahead {
     memory: TargetMemory,
     fallback: Greedy,
     paths: Vec<Vec<Vector2<f64>>>,
+    /// A scenario family: each episode's map is its own city's, which the
+    /// planner knows as it knows a fixed scenario's (the roads of the
+    /// episode `reset` names).
+    family: Option<Arc<Family>>,
 }
 
 impl Lookahead {
@@ -51,7 +58,22 @@ impl Lookahead {
             memory: TargetMemory::default(),
             fallback: Greedy::new(),
             paths: Vec::new(),
+            family: None,
         }
+    }
+
+    /// The planner for `scenario`: its roads and reward, the midpoint of
+    /// its target speeds as the first guess, and for a family each
+    /// episode's own roads and speeds.
+    pub fn for_scenario(scenario: &Scenario, horizon: usize) -> Lookahead {
+        let mut l = Lookahead::new(
+            scenario.roads.clone(),
+            scenario.reward.clone(),
+            0.5 * (scenario.target.speed_min + scenario.target.speed_max),
+            horizon,
+        );
+        l.family = scenario.family.clone();
+        l
     }
 
     /// Roll the target's possible paths `horizon` ticks forward from `p`.
@@ -194,6 +216,11 @@ impl Policy for Lookahead {
     fn reset(&mut self, seed: u64) {
         self.memory = TargetMemory::default();
         self.fallback.reset(seed);
+        if let Some(family) = &self.family {
+            let city = family.episode(seed);
+            self.speed_guess = 0.5 * (city.target.speed_min + city.target.speed_max);
+            self.roads = city.roads;
+        }
     }
 
     fn act(&mut self, s: &Sensed<'_>) -> Action {
