@@ -12,13 +12,30 @@ for s in paper-n3 paper-n5 paper-n7; do
       --json "docs/results/baselines/$s-$p.json" > /dev/null
   done
 done
-for p in greedy oracle; do
-  "$tfdqn" eval --scenario random-n5 --policy "$p" --episodes 100 --seed 0 --quiet \
-    --json "docs/results/baselines/random-n5-$p.json" > /dev/null
+for s in random-n5 city-family; do
+  for p in greedy oracle; do
+    "$tfdqn" eval --scenario "$s" --policy "$p" --episodes 100 --seed 0 --quiet --jobs 2 \
+      --json "docs/results/baselines/$s-$p.json" > /dev/null
+  done
 done
-for name in paper-n3 paper-n5 paper-n7 paper-n3-to-n5 paper-n5-to-n7 paper-n3-to-n7 general; do
+for name in paper-n3 paper-n5 paper-n7 paper-n3-to-n5 paper-n5-to-n7 paper-n3-to-n7 general city-family; do
   scenario=$(sed -n 's/^  "scenario": "\(.*\)",$/\1/p' "policies/$name.json")
   "$tfdqn" eval --scenario "$scenario" --policy "policies/$name.tfdqn" --episodes 100 --seed 0 --quiet \
     --no-sweep --json "docs/results/no-sweep/$name.json" > /dev/null
+done
+# Generalisation: the family's held-out cities (seed 2026, never used in
+# development), every policy on the same 200 episodes, with and without the
+# lost-target sweep (docs/training.md, "Families").
+mkdir -p docs/results/generalisation
+for p in greedy lookahead; do
+  "$tfdqn" eval --scenario city-family --policy "$p" --episodes 200 --seed 2026 --quiet --jobs 2 \
+    --json "docs/results/generalisation/city-family-$p.json" > /dev/null
+done
+for name in city-family general paper-n5; do
+  for sweep in sweep no-sweep; do
+    flag=$([ "$sweep" = no-sweep ] && echo --no-sweep || true)
+    "$tfdqn" eval --scenario city-family --policy "policies/$name.tfdqn" --episodes 200 --seed 2026 \
+      --quiet --jobs 2 $flag --json "docs/results/generalisation/city-family-$name-$sweep.json" > /dev/null
+  done
 done
 "$tfdqn" docs --check

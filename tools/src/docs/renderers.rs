@@ -57,8 +57,8 @@ const GOALS: [(&str, f64); 4] = [
 const FINE_TUNE_GOAL: f64 = 0.95;
 
 /// The shipped policies in the order the docs list them: the six rows of
-/// Table II, then the general policy.
-const POLICIES: [&str; 7] = [
+/// Table II, then the general policies (random-n5's, and the family's).
+const POLICIES: [&str; 8] = [
     "paper-n3",
     "paper-n5",
     "paper-n7",
@@ -66,6 +66,7 @@ const POLICIES: [&str; 7] = [
     "paper-n5-to-n7",
     "paper-n3-to-n7",
     "general",
+    "city-family",
 ];
 
 fn goal(name: &str) -> anyhow::Result<f64> {
@@ -285,6 +286,8 @@ fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
         let scenario = s.fmt(&eval, "scenario", Format::Str)?;
         let label = if scenario.starts_with("random-") {
             format!("{scenario} (layouts never seen)")
+        } else if scenario.ends_with("-family") {
+            format!("{scenario} (cities never seen)")
         } else {
             scenario.clone()
         };
