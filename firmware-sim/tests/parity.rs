@@ -53,6 +53,13 @@ fn lockstep_matches_eval_on_random_layouts() {
     check("random-n5", 3, 17);
 }
 
+/// A scenario family: every episode a city of its own size (the fence's
+/// arena polygon changes between flights) and its own buildings.
+#[test]
+fn lockstep_matches_eval_on_a_scenario_family() {
+    check("city-family", 3, 5);
+}
+
 /// The firmware reads the vehicle's `TRK_*` parameters and refuses to arm a
 /// vehicle the blob was not trained for, naming the field, instead of flying
 /// it or leaving the session waiting.
