@@ -19,7 +19,7 @@ use world::Scenario;
 use crate::fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
 use crate::firmware_udp::{fly, FirmwareReport};
 use crate::qemu::{self, PilCounters, Qemu};
-use crate::vehicle::{serve, Clock, Vehicle, VehicleConfig, VehicleCounters};
+use crate::vehicle::{serve, Clock, FenceFrames, Vehicle, VehicleConfig, VehicleCounters};
 
 /// Where the firmware runs.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -52,6 +52,9 @@ pub struct SitlConfig {
     pub processor: Processor,
     /// Give up after this much wall time.
     pub wall_limit: Duration,
+    /// The fence's frame as the vehicle serves it (the firmware's peer
+    /// gets the local frame unless this is [`FenceFrames::Global`]).
+    pub fence_frames: FenceFrames,
 }
 
 impl SitlConfig {
@@ -67,6 +70,7 @@ impl SitlConfig {
             firmware: FirmwareConfig::default(),
             processor: Processor::Host,
             wall_limit: Duration::from_secs(600),
+            fence_frames: FenceFrames::ByPeer,
         }
     }
 }
@@ -119,6 +123,7 @@ pub fn run_with(
     let stop = Arc::new(AtomicBool::new(false));
     let mut vcfg = VehicleConfig::new(cfg.scenario.clone(), cfg.seeds.clone());
     vcfg.tick_ms = cfg.tick_ms;
+    vcfg.fence_frames = cfg.fence_frames;
     let lockstep = matches!(cfg.clock, Clock::Lockstep { .. });
     let vehicle = Vehicle::new(vcfg, lockstep);
 
