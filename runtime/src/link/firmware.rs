@@ -289,6 +289,10 @@ pub struct FirmwareCounters {
     pub hold_setpoints: u64,
     /// Telemetry frames older than the newest one (reordered or duplicated).
     pub stale_telemetry: u64,
+    /// Newest telemetry times forgotten because, `stale_ms` later, the
+    /// vehicle still sent older ones: a timestamp from the future its clock
+    /// never reached.
+    pub forward_jumps: u64,
     /// Times telemetry went stale and the firmware started holding.
     pub stale_events: u64,
     /// Times the vehicle left offboard under the firmware (a failsafe).
@@ -452,6 +456,9 @@ pub struct Firmware<'a> {
     command: Option<PendingCommand>,
     tick_origin_ms: Option<u32>,
     holding: bool,
+    /// While holding: the older telemetry time the vehicle keeps sending,
+    /// when it first came, and how often (see `on_telemetry`).
+    older_streak: Option<(u32, u64, u32)>,
     last_hold_ms: u64,
     next_heartbeat_ms: u64,
     last_decision: Option<Decision>,
@@ -495,6 +502,7 @@ impl<'a> Firmware<'a> {
             command: None,
             tick_origin_ms: None,
             holding: false,
+            older_streak: None,
             last_hold_ms: 0,
             next_heartbeat_ms: 0,
             last_decision: None,
@@ -1338,6 +1346,7 @@ impl<'a> Firmware<'a> {
         self.command = None;
         self.tick_origin_ms = None;
         self.holding = false;
+        self.older_streak = None;
         self.set_phase(now_ms, Phase::Params);
         self.request_params(now_ms, out);
     }
@@ -1358,8 +1367,31 @@ impl<'a> Firmware<'a> {
             if lp.time_boot_ms.saturating_add(self.cfg.reboot_backstep_ms) < last.time_ms {
                 self.rebooted(now_ms, out);
             } else if lp.time_boot_ms < last.time_ms {
+                // Older than the newest: reordered or duplicated, unless the
+                // newest was a jump forward the vehicle's clock never made
+                // (a bogus timestamp). Then, holding for want of anything
+                // newer, the firmware sees the vehicle ask for one older
+                // tick again and again (lockstep retransmits it until it is
+                // answered, which it would never be): after `stale_ms` more
+                // and three sightings, which no reordering or duplication
+                // of one datagram gives, it forgets the newest and takes it.
                 self.counters.stale_telemetry += 1;
-                return;
+                if !self.holding {
+                    self.older_streak = None;
+                    return;
+                }
+                let streak = match self.older_streak {
+                    Some((t, since, n)) if t == lp.time_boot_ms => (t, since, n + 1),
+                    _ => (lp.time_boot_ms, now_ms, 1),
+                };
+                self.older_streak = Some(streak);
+                if streak.2 < 3 || now_ms.saturating_sub(streak.1) < self.cfg.stale_ms {
+                    return;
+                }
+                self.counters.forward_jumps += 1;
+                self.older_streak = None;
+                self.pending_decision = None;
+                self.next_decision_ms = None;
             } else if lp.time_boot_ms == last.time_ms {
                 // The vehicle asks again (its answer was lost, or it is
                 // waiting for it): the link is alive. Answer the same, or
@@ -2104,6 +2136,63 @@ mod tests {
         let sent = b.position(200, [50.0, 50.0, 20.0]);
         assert_eq!(setpoints(&sent).len(), 1);
         assert_eq!(b.fw.counters().decisions, 2);
+    }
+
+    /// A single sample from the near future (within `reboot_backstep_ms`,
+    /// so not a reboot) must not freeze the flight: in lockstep the vehicle
+    /// asks for its real tick until answered, and the firmware, holding
+    /// since, takes that tick instead of the one that never comes.
+    #[test]
+    fn a_timestamp_from_the_future_does_not_freeze_decisions() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::px4_tracking(cfg);
+        b.position(6000, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().decisions, 1);
+        // A bogus time 600 ms ahead (answered: the firmware cannot tell yet).
+        b.position(6600, [50.0, 50.0, 20.0]);
+        // The real next tick, before the firmware has gone stale: stale.
+        let early = b.position(6100, [50.0, 50.0, 20.0]);
+        assert!(setpoints(&early).is_empty(), "{early:?}");
+        assert_eq!(b.fw.counters().forward_jumps, 0);
+        // The vehicle asks again and again for 6100: once holding, and
+        // after three of those over `stale_ms`, the firmware answers it...
+        b.poll(cfg.stale_ms + 1);
+        for _ in 0..2 {
+            let ignored = b.position(6100, [50.0, 50.0, 20.0]);
+            assert!(setpoints(&ignored).iter().all(|s| s.time_boot_ms != 6100));
+            b.poll(cfg.stale_ms / 2);
+        }
+        assert_eq!(b.fw.counters().forward_jumps, 0);
+        let answered = b.position(6100, [50.0, 50.0, 20.0]);
+        let sp = setpoints(&answered);
+        assert_eq!(sp.len(), 1, "{answered:?}");
+        assert_eq!(sp[0].time_boot_ms, 6100);
+        assert_eq!(b.fw.counters().forward_jumps, 1);
+        // ...and decides the ticks after.
+        let next = b.position(6200, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&next).len(), 1);
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        assert_eq!(b.fw.counters().reboots, 0);
+    }
+
+    /// What a lossy link does (an old datagram delivered late, twice, after
+    /// a cut) is not a jump: the newest tick stands and is not decided again.
+    #[test]
+    fn a_late_duplicated_datagram_after_a_cut_is_only_stale() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::px4_tracking(cfg);
+        b.position(6000, [50.0, 50.0, 20.0]);
+        b.position(6100, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().decisions, 2);
+        b.poll(cfg.stale_ms + 1);
+        for _ in 0..2 {
+            b.position(6000, [50.0, 50.0, 20.0]);
+        }
+        let again = b.position(6100, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().forward_jumps, 0);
+        assert_eq!(b.fw.counters().decisions, 2, "{again:?}");
+        // The tick's own answer, repeated.
+        assert!(setpoints(&again).iter().all(|s| s.time_boot_ms == 6100));
     }
 
     /// With tick reports, a tick waits for its camera report and fence
