@@ -68,6 +68,17 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         "  one gradient step            {grad_us:>10.1} us        ({:.0} per second)",
         1e6 / grad_us
     )?;
+    // The same rounds with no learning at all: stepping the envs, acting
+    // and filling the replay, which is all that worker threads stepping the
+    // envs beside the learner could hide.
+    let mut acting = cfg.clone();
+    acting.learning_starts = u64::MAX;
+    let mut t_acting = Trainer::new(acting, world::Scenario::load(&cfg.scenario)?)?;
+    let (acting_rate, _, _) = time_rounds(&mut t_acting)?;
+    crate::outln!(
+        "  env steps, acting only       {acting_rate:>10.0} steps/s  ({:.1} % of a step with learning on)",
+        100.0 * rate / acting_rate
+    )?;
     crate::outln!(
         "  quantisation-aware           {qat_rate:>10.0} steps/s  ({qat_steps_run} steps, {qat_dt:.2} s; the last {qat_steps} steps of a default run)"
     )?;
