@@ -39,6 +39,10 @@ pub struct Buffers<'a> {
     pub collided: &'a mut [bool],
     /// Horizontal UAV-target distance, metres.
     pub distance_m: &'a mut [f64],
+    /// The camera reported the target (visible, and not a sensor miss).
+    pub detected: &'a mut [bool],
+    /// Ticks since the world's episode began.
+    pub tick: &'a mut [u32],
 }
 
 impl Buffers<'_> {
@@ -51,6 +55,8 @@ impl Buffers<'_> {
         self.occluded[i] = r.occluded;
         self.collided[i] = r.collided;
         self.distance_m[i] = r.distance_m;
+        self.detected[i] = r.detected;
+        self.tick[i] = r.tick;
     }
 }
 
@@ -221,6 +227,8 @@ impl VecEnv {
         occluded: &Bound<'_, PyArray1<bool>>,
         collided: &Bound<'_, PyArray1<bool>>,
         distance_m: &Bound<'_, PyArray1<f64>>,
+        detected: &Bound<'_, PyArray1<bool>>,
+        tick: &Bound<'_, PyArray1<u32>>,
     ) -> PyResult<()> {
         let n = self.batch.len();
         let seeds = seeds
@@ -241,6 +249,8 @@ impl VecEnv {
         let mut oc = slice_mut!(occluded, "occluded", n);
         let mut co = slice_mut!(collided, "collided", n);
         let mut di = slice_mut!(distance_m, "distance_m", n);
+        let mut de = slice_mut!(detected, "detected", n);
+        let mut ti = slice_mut!(tick, "tick", n);
         let mut out = Buffers {
             obs: as_mut(&mut o, "obs")?,
             reward: as_mut(&mut r, "reward")?,
@@ -250,6 +260,8 @@ impl VecEnv {
             occluded: as_mut(&mut oc, "occluded")?,
             collided: as_mut(&mut co, "collided")?,
             distance_m: as_mut(&mut di, "distance_m")?,
+            detected: as_mut(&mut de, "detected")?,
+            tick: as_mut(&mut ti, "tick")?,
         };
         let batch = &mut self.batch;
         py.detach(|| batch.reset(&seeds, &mut out));
@@ -272,6 +284,8 @@ impl VecEnv {
         occluded: &Bound<'_, PyArray1<bool>>,
         collided: &Bound<'_, PyArray1<bool>>,
         distance_m: &Bound<'_, PyArray1<f64>>,
+        detected: &Bound<'_, PyArray1<bool>>,
+        tick: &Bound<'_, PyArray1<u32>>,
     ) -> PyResult<()> {
         let n = self.batch.len();
         let actions = actions
@@ -291,6 +305,8 @@ impl VecEnv {
         let mut oc = slice_mut!(occluded, "occluded", n);
         let mut co = slice_mut!(collided, "collided", n);
         let mut di = slice_mut!(distance_m, "distance_m", n);
+        let mut de = slice_mut!(detected, "detected", n);
+        let mut ti = slice_mut!(tick, "tick", n);
         let mut out = Buffers {
             obs: as_mut(&mut o, "obs")?,
             reward: as_mut(&mut r, "reward")?,
@@ -300,6 +316,8 @@ impl VecEnv {
             occluded: as_mut(&mut oc, "occluded")?,
             collided: as_mut(&mut co, "collided")?,
             distance_m: as_mut(&mut di, "distance_m")?,
+            detected: as_mut(&mut de, "detected")?,
+            tick: as_mut(&mut ti, "tick")?,
         };
         let batch = &mut self.batch;
         py.detach(|| batch.step(actions, &mut out))

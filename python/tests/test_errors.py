@@ -64,7 +64,14 @@ def test_a_bad_vector_action_moves_no_world():
 
 def test_the_core_checks_buffer_lengths_and_seeds():
     core = tfdqn._core.VecEnv("paper-n3", 2)
-    bufs = [np.zeros((2, 41), np.float32), np.zeros(2), *[np.zeros(2, bool)] * 5, np.zeros(2)]
+    bufs = [
+        np.zeros((2, 41), np.float32),
+        np.zeros(2),
+        *[np.zeros(2, bool)] * 5,
+        np.zeros(2),
+        np.zeros(2, bool),
+        np.zeros(2, np.uint32),
+    ]
     with pytest.raises(ValueError, match="seeds has 3 elements, expected 2"):
         core.reset(np.zeros(3, np.uint64), *bufs)
     short = [np.zeros((1, 41), np.float32), *bufs[1:]]

@@ -8,6 +8,7 @@ from gymnasium.vector import AutoresetMode
 
 import tfdqn
 from tfdqn import _core
+from tfdqn.vector import INFO_KEYS
 
 
 def test_make_vec_uses_the_native_vector_env():
@@ -24,18 +25,18 @@ def test_make_vec_uses_the_native_vector_env():
     assert obs in envs.observation_space
     obs, rew, term, trunc, infos = envs.step(envs.action_space.sample())
     assert rew.shape == term.shape == trunc.shape == (8,)
-    for key in ("visible", "occluded", "collided", "distance_m"):
+    for key in INFO_KEYS:
         assert infos[key].shape == (8,) and infos["_" + key].all()
 
 
 def single_episode_trace(scenario, seed, actions):
-    """(obs, reward, terminated, truncated, visible) per step of one env."""
+    """(obs, reward, terminated, truncated, info values) per step of one env."""
     env = tfdqn.make(scenario)
-    obs, _ = env.reset(seed=seed)
-    out = [(obs, 0.0, False, False)]
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, False, False, tuple(info[k] for k in INFO_KEYS))]
     for a in actions:
         obs, r, term, trunc, info = env.step(a)
-        out.append((obs, r, term, trunc))
+        out.append((obs, r, term, trunc, tuple(info[k] for k in INFO_KEYS)))
         if term or trunc:
             break
     return out
@@ -75,12 +76,13 @@ def test_vector_worlds_fly_the_single_env_episodes():
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 6, size=(steps, n))
     envs = tfdqn.make_vec("paper-n3", num_envs=n)
-    obs, _ = envs.reset(seed=7)  # worlds get 7, 8, 9
-    vec = [[(obs[i].copy(), 0.0, False, False)] for i in range(n)]
+    obs, infos = envs.reset(seed=7)  # worlds get 7, 8, 9
+    info = lambda i: tuple(infos[k][i].item() for k in INFO_KEYS)
+    vec = [[(obs[i].copy(), 0.0, False, False, info(i))] for i in range(n)]
     for t in range(steps):
-        obs, rew, term, trunc, _ = envs.step(actions[t])
+        obs, rew, term, trunc, infos = envs.step(actions[t])
         for i in range(n):
-            vec[i].append((obs[i].copy(), float(rew[i]), bool(term[i]), bool(trunc[i])))
+            vec[i].append((obs[i].copy(), float(rew[i]), bool(term[i]), bool(trunc[i]), info(i)))
     episodes_seen = 0
     for i in range(n):
         stream, t, restart = vec[i], 0, 0
@@ -89,8 +91,9 @@ def test_vector_worlds_fly_the_single_env_episodes():
             # The actions this episode saw: those after its first observation.
             ref = single_episode_trace("paper-n3", seed, actions[t:, i])
             got = stream[t : t + len(ref)]
-            for (o1, r1, te1, tr1), (o2, r2, te2, tr2) in zip(got, ref):
+            for (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) in zip(got, ref):
                 assert o1.tobytes() == o2.tobytes() and r1 == r2 and (te1, tr1) == (te2, tr2)
+                assert i1 == i2, (i1, i2)
             if len(got) < len(ref) or not (ref[-1][2] or ref[-1][3]):
                 break  # the run stopped inside this episode
             episodes_seen += 1

@@ -12,7 +12,7 @@ from tfdqn._spaces import RENDER_FPS, draw_seeds, observation_space, seed_u64
 
 # The per-world flags and figures in `infos`, in `_core.VecEnv`'s order
 # (after obs, reward, terminated, truncated).
-INFO_KEYS = ("visible", "occluded", "collided", "distance_m")
+INFO_KEYS = ("visible", "occluded", "collided", "distance_m", "detected", "tick")
 
 
 class TfdqnVectorEnv(VectorEnv):
@@ -32,8 +32,9 @@ class TfdqnVectorEnv(VectorEnv):
     ``derive_seed(s_i, 1)``, ``derive_seed(s_i, 2)``, ... on its autoresets,
     so a run is reproduced by its reset seeds alone.
 
-    ``infos`` holds, per world, ``visible``, ``occluded``, ``collided`` and
-    ``distance_m`` (each with its Gymnasium ``_key`` mask, all true). With
+    ``infos`` holds, per world, what the single env's ``info`` does:
+    ``visible``, ``occluded``, ``collided``, ``distance_m``, ``detected`` and
+    ``tick`` (each with its Gymnasium ``_key`` mask, all true). With
     ``copy=False`` the returned arrays are the internal buffers, overwritten
     by the next step (faster; keep a copy of what you store).
     """
@@ -83,6 +84,8 @@ class TfdqnVectorEnv(VectorEnv):
             "occluded": np.zeros(n, dtype=np.bool_),
             "collided": np.zeros(n, dtype=np.bool_),
             "distance_m": np.zeros(n, dtype=np.float64),
+            "detected": np.zeros(n, dtype=np.bool_),
+            "tick": np.zeros(n, dtype=np.uint32),
         }
         self._mask = np.ones(n, dtype=np.bool_)
         self._actions = np.zeros(n, dtype=np.int64)
