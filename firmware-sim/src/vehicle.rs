@@ -70,6 +70,15 @@ pub type Datagram = heapless::Vec<u8, DATAGRAM_CAPACITY>;
 /// A tick's datagrams, one per peer.
 pub type Outgoing = Vec<(SocketAddr, Datagram)>;
 
+/// The firmware's shield counts, as NAMED_VALUE_INT names.
+const SHIELD_NAMES: [&str; 5] = [
+    wire::SHIELD_VALUE_NAME,
+    wire::SHIELD_BLOCKS_VALUE_NAME,
+    wire::SHIELD_MOVING_VALUE_NAME,
+    wire::SHIELD_ALTITUDE_VALUE_NAME,
+    wire::SHIELD_FORCED_VALUE_NAME,
+];
+
 /// The PX4 release whose protocol surface the vehicle follows, as
 /// AUTOPILOT_VERSION reports it (major, minor, patch; release build).
 pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
@@ -367,6 +376,14 @@ pub struct Vehicle {
     fence_changed: bool,
     /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`).
     shield_reported: PolicyCounters,
+    /// The tick stamp of the latest report of each shield count, in
+    /// [`SHIELD_NAMES`] order, this episode: an older one is stale.
+    shield_stamps: [Option<u32>; SHIELD_NAMES.len()],
+    /// Whether the pilot reports its shield counts this episode: then a
+    /// lockstep tick is answered only with its reports too.
+    shield_reporting: bool,
+    /// The tick the pilot's last setpoint answers.
+    answer_ms: Option<u32>,
     state_changed: bool,
     statustext: Option<(MavSeverity, String)>,
     answered: bool,
@@ -403,6 +420,9 @@ impl Vehicle {
             fence_id: 1,
             fence_changed: true,
             shield_reported: PolicyCounters::default(),
+            shield_stamps: [None; SHIELD_NAMES.len()],
+            shield_reporting: false,
+            answer_ms: None,
             state_changed: true,
             statustext: None,
             answered: false,
@@ -689,6 +709,8 @@ impl Vehicle {
             self.peers.get_mut(i).setpoint = None;
         }
         self.shield_reported = PolicyCounters::default();
+        self.shield_stamps = [None; SHIELD_NAMES.len()];
+        self.shield_reporting = false;
         self.state_changed = true;
         match self.cfg.seeds.get(self.episode) {
             Some(&seed) => {
@@ -1053,9 +1075,10 @@ impl Vehicle {
                 chunk_seq: 0,
             });
         for i in 0..self.peers.len() {
-            let mut d = Datagram::new();
-            self.emit(i, &lt, &stamp, statustext.as_ref(), &mut d);
-            out.push((self.peers.get(i).addr, d));
+            out.push((self.peers.get(i).addr, Datagram::new()));
+            if let Some((_, d)) = out.last_mut() {
+                self.emit(i, &lt, &stamp, statustext.as_ref(), d);
+            }
         }
         self.state_changed = false;
         self.fence_changed = false;
@@ -1108,33 +1131,32 @@ impl Vehicle {
     /// Handles a datagram from `from`; replies for it go to `reply`. A
     /// datagram without a single good frame registers no peer.
     pub fn on_datagram(&mut self, from: SocketAddr, bytes: &[u8], reply: &mut Datagram) {
-        let good_bytes: usize = Frames::new(bytes)
-            .flatten()
-            .map(|f| f.payload.len() + 12)
-            .sum();
-        let peer = if good_bytes == 0 {
-            None
-        } else {
-            let known = self.peers.find(from).is_some();
-            match self.peers.heard(from, good_bytes, self.time_ms, self.pilot) {
-                Ok(i) => {
-                    if !known {
-                        self.counters.peers_registered += 1;
-                    }
-                    Some(i)
-                }
-                Err(_) => {
-                    self.counters.peers_refused += 1;
-                    None
-                }
-            }
-        };
+        // The sender becomes a peer at its first good frame, and earns reply
+        // budget by each one; a datagram of garbage registers nothing.
+        let mut peer: Option<Option<usize>> = None;
         let mut frames = Frames::new(bytes);
         for item in frames.by_ref() {
             match item {
                 Ok(frame) => {
                     self.counters.rx.frames += 1;
-                    match peer {
+                    let size = frame.payload.len() + 12;
+                    let known = peer.is_some() || self.peers.find(from).is_some();
+                    let i = match self.peers.heard(from, size, self.time_ms, self.pilot) {
+                        Ok(i) => {
+                            if !known {
+                                self.counters.peers_registered += 1;
+                            }
+                            Some(i)
+                        }
+                        Err(_) => {
+                            if peer.is_none() {
+                                self.counters.peers_refused += 1;
+                            }
+                            None
+                        }
+                    };
+                    peer = Some(i);
+                    match i {
                         Some(i) => self.on_frame(i, &frame, reply),
                         None => self.counters.rx.ignored += 1,
                     }
@@ -1306,24 +1328,7 @@ impl Vehicle {
             {
                 self.ftp_nak(peer, &f, frame, reply);
             }
-            MavMessage::NAMED_VALUE_INT(v) => {
-                let count = u64::try_from(v.value).unwrap_or(0);
-                let r = &mut self.shield_reported;
-                match v.name.to_str() {
-                    Ok(wire::SHIELD_VALUE_NAME) => r.shield_interventions = count,
-                    Ok(wire::SHIELD_BLOCKS_VALUE_NAME) => r.shield_collision_blocks = count,
-                    Ok(wire::SHIELD_MOVING_VALUE_NAME) => r.shield_moving_blocks = count,
-                    Ok(wire::SHIELD_ALTITUDE_VALUE_NAME) => r.shield_altitude_masks = count,
-                    Ok(wire::SHIELD_FORCED_VALUE_NAME) => r.shield_forced = count,
-                    _ => {
-                        self.counters.rx.ignored += 1;
-                        return;
-                    }
-                }
-                r.shield_static_blocks = r
-                    .shield_collision_blocks
-                    .saturating_sub(r.shield_moving_blocks);
-            }
+            MavMessage::NAMED_VALUE_INT(v) => self.on_shield_report(peer, &v),
             MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,
         }
@@ -1634,9 +1639,53 @@ impl Vehicle {
             ned: [sp.x, sp.y, sp.z],
             received_ms: self.time_ms,
         });
-        if pilot && sp.time_boot_ms == self.time_ms {
-            self.answered = true;
+        if pilot {
+            self.answer_ms = Some(sp.time_boot_ms);
+            self.check_answered();
         }
+    }
+
+    /// A lockstep tick is answered by the pilot's setpoint stamped with it
+    /// and, when the pilot reports its shield counts, by that tick's
+    /// reports: a report lost to corruption is sent again with the
+    /// answer, so the episode's counts are the tick's, never a tick late.
+    fn check_answered(&mut self) {
+        let now = Some(self.time_ms);
+        self.answered = self.answer_ms == now
+            && (!self.shield_reporting || self.shield_stamps.iter().all(|&t| t == now));
+    }
+
+    /// The firmware's shield counts (NAMED_VALUE_INT, stamped with the
+    /// tick they were decided on): taken from the pilot only, and never
+    /// from a report older than the last (a late or reordered datagram).
+    fn on_shield_report(&mut self, peer: usize, v: &NAMED_VALUE_INT_DATA) {
+        let Some(i) = SHIELD_NAMES.iter().position(|n| v.name.to_str() == Ok(*n)) else {
+            self.counters.rx.ignored += 1;
+            return;
+        };
+        let addr = self.peers.get(peer).addr;
+        let stale = self.shield_stamps[i].is_some_and(|t| v.time_boot_ms < t);
+        if self.pilot.is_some_and(|a| a != addr) || stale {
+            self.counters.rx.ignored += 1;
+            return;
+        }
+        self.shield_stamps[i] = Some(v.time_boot_ms);
+        if self.started {
+            self.shield_reporting = true;
+        }
+        let count = u64::try_from(v.value).unwrap_or(0);
+        let r = &mut self.shield_reported;
+        match i {
+            0 => r.shield_interventions = count,
+            1 => r.shield_collision_blocks = count,
+            2 => r.shield_moving_blocks = count,
+            3 => r.shield_altitude_masks = count,
+            _ => r.shield_forced = count,
+        }
+        r.shield_static_blocks = r
+            .shield_collision_blocks
+            .saturating_sub(r.shield_moving_blocks);
+        self.check_answered();
     }
 
     fn param_value(&self, param: VehicleParam) -> f32 {
@@ -2452,6 +2501,40 @@ mod tests {
         }
         assert!(!b.v.airborne());
         assert_eq!(b.v.counters().landings, 1);
+    }
+
+    #[test]
+    fn a_lockstep_tick_waits_for_its_shield_report_and_stale_reports_are_ignored() {
+        let mut b = flying(true);
+        let report = |t: u32, name: &str, value: i32| NAMED_VALUE_INT_DATA {
+            time_boot_ms: t,
+            value,
+            name: name.into(),
+        };
+        let full = |b: &mut Bench, t: u32, value: i32| {
+            for name in SHIELD_NAMES {
+                b.send(FIRMWARE, &report(t, name, value));
+            }
+        };
+        b.tick();
+        let (t, here) = (b.v.time_ms(), b.here());
+        full(&mut b, t, 3);
+        b.setpoint(FIRMWARE, t, here);
+        assert!(b.v.answered());
+        b.tick();
+        let t = b.v.time_ms();
+        // The answer arrives, one of its reports does not (corrupted).
+        for name in &SHIELD_NAMES[1..] {
+            b.send(FIRMWARE, &report(t, name, 4));
+        }
+        b.setpoint(FIRMWARE, t, here);
+        assert!(!b.v.answered(), "the tick waits for its TRK_SHIELD");
+        b.send(FIRMWARE, &report(t, SHIELD_NAMES[0], 4));
+        assert!(b.v.answered());
+        // A late copy of the previous tick's, and another peer's, change nothing.
+        b.send(FIRMWARE, &report(t - 100, SHIELD_NAMES[0], 3));
+        b.send(GCS, &report(t, SHIELD_NAMES[0], 99));
+        assert_eq!(b.v.shield_reported.shield_interventions, 4);
     }
 
     #[test]
