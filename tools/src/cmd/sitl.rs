@@ -107,7 +107,8 @@ pub struct VehicleArgs {
     #[arg(long, value_name = "LAT,LON,ALT", value_parser = parse_origin, default_value = "47.397742,8.545594,488")]
     pub origin: GeoOrigin,
     /// Write the episodes and the vehicle's counters as JSON to FILE (`-`
-    /// for stdout), on every exit: all episodes flown, Ctrl-C, or `--max-s`.
+    /// for stdout, the progress lines then on stderr), on every exit: all
+    /// episodes flown, Ctrl-C, or `--max-s`.
     #[arg(long, value_name = "FILE")]
     pub json: Option<String>,
 }
@@ -381,22 +382,32 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     cfg.remote = a.remote;
     cfg.origin = a.origin;
     let lockstep = matches!(clock, Clock::Lockstep { .. });
-    crate::outln!(
+    // With `--json -` standard output is the JSON: the progress goes to stderr.
+    let json_out = a.json.as_deref() == Some("-");
+    let say = |line: String| -> anyhow::Result<()> {
+        if json_out {
+            eprintln!("{line}");
+            Ok(())
+        } else {
+            crate::outln!("{line}")
+        }
+    };
+    say(format!(
         "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} episodes",
         scenario.name,
         socket.local_addr()?,
         clock_name(clock, tick_ms),
         a.episodes
-    )?;
+    ))?;
     match a.remote {
-        Some(r) => crate::outln!(
+        Some(r) => say(format!(
             "sending to {r} from the start; also waiting for peers (udpout:{})",
             socket.local_addr()?
-        )?,
-        None => crate::outln!(
+        ))?,
+        None => say(format!(
             "waiting for a peer (the firmware, or a ground station with udpout:{})",
             socket.local_addr()?
-        )?,
+        ))?,
     }
     // A second handler cannot be installed (tests call this twice in one
     // process): then Ctrl-C simply ends the process, as before.
@@ -410,7 +421,7 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         wall_limit(a.max_s)?,
         |k, m| {
             // A failed write here shows again, as an error, at the summary.
-            let _ = crate::outln!("{}", episode_line(k, m));
+            let _ = say(episode_line(k, m));
         },
     );
     let (report, ended, failure) = match served {
