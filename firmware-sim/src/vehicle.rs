@@ -1105,6 +1105,10 @@ impl Vehicle {
         if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence_changed {
             self.push_stream(i, Stream::MissionCurrent, out, false);
         }
+        // The landed state also at once when it may have changed, as the
+        // heartbeat: a landing from the lowest level lasts under a second.
+        let landed_changed = self.state_changed
+            && self.peers.get(i).intervals[Stream::ExtendedSysState as usize].is_some();
         for s in [
             Stream::ExtendedSysState,
             Stream::HomePosition,
@@ -1113,7 +1117,8 @@ impl Vehicle {
             Stream::Attitude,
             Stream::GlobalPosition,
         ] {
-            if self.peers.get_mut(i).due(s, now) {
+            let forced = s == Stream::ExtendedSysState && landed_changed;
+            if self.peers.get_mut(i).due(s, now) || forced {
                 self.push_stream(i, s, out, false);
             }
         }

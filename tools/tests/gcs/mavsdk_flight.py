@@ -107,7 +107,7 @@ def main():
     _, err = attempt(action.land)
     in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING, 3.0)
     on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND)
-    report("land", err is None and on_ground, {"error": err, "saw_landing": bool(in_air)})
+    report("land", err is None and in_air and on_ground, {"error": err, "saw_landing": bool(in_air)})
     disarmed = until(lambda: not telemetry.armed())
     report("disarm", disarmed, "auto-disarm after COM_DISARM_LAND")
     return 0
