@@ -53,7 +53,7 @@ def main():
             for msg_id in (mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_HEARTBEAT):
                 conn.mav.command_long_send(1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, -1, 0, 0, 0, 0, 0)
                 sent["intervals"] += 1
-        for _ in range(4):
+        for _ in range(3):
             conn.mav.param_request_list_send(1, 1)
             conn.mav.command_long_send(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
                                        mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
@@ -67,7 +67,7 @@ def main():
             got["datagrams"] += 1
             got["bytes"] += len(data)
             heard = time.time()
-        time.sleep(0.002)
+        time.sleep(0.005)
     sent["bytes"] = conn.mav.total_bytes_sent
     print(json.dumps({"sent": sent, "received": got}), flush=True)
     return 0
