@@ -1428,7 +1428,9 @@ impl Vehicle {
         // The command id is the first field on the wire; written raw so that
         // ids the dialect does not know are echoed too.
         payload[..2].copy_from_slice(&command.to_le_bytes());
-        let before = reply.len();
+        // Never out of the reply budget: an ack is smaller than its command
+        // (no amplification), and a lost DO_SET_MODE ack would leave the
+        // firmware unsure whether its flight has begun.
         match self.peers.get_mut(peer).autopilot.push_raw(
             COMMAND_ACK_DATA::ID,
             COMMAND_ACK_DATA::EXTRA_CRC,
@@ -1438,7 +1440,6 @@ impl Vehicle {
             Ok(()) => self.counters.frames_sent += 1,
             Err(_) => self.counters.tx_overflow += 1,
         }
-        self.charge(peer, before, reply);
     }
 
     #[allow(
