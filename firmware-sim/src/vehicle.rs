@@ -363,6 +363,9 @@ pub struct Vehicle {
     mode: Mode,
     started: bool,
     skip_step: bool,
+    /// Offboard was engaged while the tick waited for its answer: that
+    /// answer may already be the pilot's first decision (see `tick`).
+    engaged_mid_tick: bool,
     finished: bool,
     /// The peer flying the vehicle in offboard: the last one that engaged it.
     pilot: Option<SocketAddr>,
@@ -411,6 +414,7 @@ impl Vehicle {
             mode: Mode::Hold,
             started: false,
             skip_step: false,
+            engaged_mid_tick: false,
             finished: cfg.seeds.is_empty(),
             pilot: None,
             peers: Peers::new(cfg.remote, tick),
@@ -510,8 +514,18 @@ impl Vehicle {
         if self.started {
             if self.skip_step {
                 // The tick that engaged offboard: the world is still at tick 0,
-                // and the first decision is the answer to the telemetry below.
+                // and the first decision is the answer to the telemetry below;
+                // unless offboard came while this tick waited for its answer
+                // (a retried request), and the answer is a decision already,
+                // which comes with the pilot's shield reports for the tick (a
+                // hold has none): then the world flies it, or the pilot's
+                // first decision would be lost and its second flown first.
                 self.skip_step = false;
+                let stamped = Some(self.time_ms);
+                if self.engaged_mid_tick && self.shield_stamps.iter().all(|&t| t == stamped) {
+                    self.step_world();
+                }
+                self.engaged_mid_tick = false;
             } else {
                 self.step_world();
             }
@@ -1613,6 +1627,7 @@ impl Vehicle {
         if !self.started {
             self.started = true;
             self.skip_step = true;
+            self.engaged_mid_tick = !self.answered;
         }
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -2541,6 +2556,45 @@ mod tests {
         b.send(FIRMWARE, &report(t - 100, SHIELD_NAMES[0], 3));
         b.send(GCS, &report(t, SHIELD_NAMES[0], 99));
         assert_eq!(b.v.shield_reported.shield_interventions, 4);
+    }
+
+    /// Offboard engaged while a tick waits for its answer (a retried
+    /// request): an answer with the pilot's shield reports is the pilot's
+    /// first decision, and the world flies it; a hold (no reports) is not
+    /// flown, and the first decision is the next tick's, as when offboard
+    /// comes with the tick's answer.
+    #[test]
+    fn offboard_engaged_mid_tick_flies_a_decision_and_skips_a_hold() {
+        for decided in [true, false] {
+            let mut b = Bench::new(true);
+            b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+            b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+            let here = b.here();
+            b.setpoint(FIRMWARE, 0, here);
+            b.tick();
+            let t = b.v.time_ms();
+            assert!(!b.v.answered());
+            assert_eq!(
+                b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
+            if decided {
+                for name in SHIELD_NAMES {
+                    b.send(
+                        FIRMWARE,
+                        &NAMED_VALUE_INT_DATA {
+                            time_boot_ms: t,
+                            value: 1,
+                            name: name.into(),
+                        },
+                    );
+                }
+            }
+            b.setpoint(FIRMWARE, t, here);
+            assert!(b.v.answered());
+            b.tick();
+            assert_eq!(b.v.world().tick(), u32::from(decided), "decided: {decided}");
+        }
     }
 
     #[test]

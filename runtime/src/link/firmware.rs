@@ -293,6 +293,9 @@ pub struct FirmwareCounters {
     /// vehicle still sent older ones: a timestamp from the future its clock
     /// never reached.
     pub forward_jumps: u64,
+    /// Ticks left unanswered after the offboard request, until its ack or
+    /// a heartbeat told whether the vehicle was in offboard for them.
+    pub ticks_awaiting_mode: u64,
     /// Times telemetry went stale and the firmware started holding.
     pub stale_events: u64,
     /// Times the vehicle left offboard under the firmware (a failsafe).
@@ -459,6 +462,11 @@ pub struct Firmware<'a> {
     /// While holding: the older telemetry time the vehicle keeps sending,
     /// when it first came, and how often (see `on_telemetry`).
     older_streak: Option<(u32, u64, u32)>,
+    /// When the offboard request went out from `Stream`, until its ack or a
+    /// heartbeat says how it went (see `on_telemetry`).
+    mode_doubt_since: Option<u64>,
+    /// Whether `last_answer` is a decision (else a hold).
+    last_answer_decided: bool,
     last_hold_ms: u64,
     next_heartbeat_ms: u64,
     last_decision: Option<Decision>,
@@ -503,6 +511,8 @@ impl<'a> Firmware<'a> {
             tick_origin_ms: None,
             holding: false,
             older_streak: None,
+            mode_doubt_since: None,
+            last_answer_decided: false,
             last_hold_ms: 0,
             next_heartbeat_ms: 0,
             last_decision: None,
@@ -684,6 +694,7 @@ impl<'a> Firmware<'a> {
     fn set_phase(&mut self, now_ms: u64, phase: Phase) {
         self.phase = phase;
         self.phase_since_ms = now_ms;
+        self.mode_doubt_since = None;
     }
 
     fn fail(&mut self, now_ms: u64, why: SetupFailure) {
@@ -1260,6 +1271,9 @@ impl<'a> Firmware<'a> {
             self.counters.rx.ignored += 1;
             return;
         }
+        if command == MavCmd::MAV_CMD_DO_SET_MODE {
+            self.mode_doubt_since = None;
+        }
         if result != MavResult::MAV_RESULT_ACCEPTED {
             // Keep it pending: `poll` asks again after `retry_ms`, until the
             // set-up timeout.
@@ -1401,13 +1415,31 @@ impl<'a> Firmware<'a> {
                 self.holding = false;
                 match self.last_answer {
                     Some((t, sp)) if t == lp.time_boot_ms => {
-                        self.send_shield_report(t, out);
+                        // Shield reports go with decisions only: a vehicle
+                        // in lockstep tells a decision from a hold by them.
+                        if self.last_answer_decided {
+                            self.send_shield_report(t, out);
+                        }
                         self.push_setpoint(t, sp, out);
                     }
                     _ => self.try_decide(now_ms, out),
                 }
                 return;
             }
+        }
+        // After the offboard request, a new tick may be the vehicle's first
+        // in offboard (it switches between two ticks): answered with a hold,
+        // the world's first move would not be the policy's. Until the ack
+        // or a heartbeat says which (in lockstep the vehicle sends the tick
+        // again, with a fresh heartbeat), it waits unanswered and is not
+        // taken as the newest; for at most `stale_ms`, so an autopilot that
+        // never answers still sees setpoints stream.
+        let in_doubt = self
+            .mode_doubt_since
+            .is_some_and(|since| now_ms.saturating_sub(since) < self.cfg.stale_ms);
+        if self.phase == Phase::Stream && in_doubt {
+            self.counters.ticks_awaiting_mode += 1;
+            return;
         }
         let t = Telemetry {
             time_ms: lp.time_boot_ms,
@@ -1429,6 +1461,7 @@ impl<'a> Firmware<'a> {
                     || t.time_ms.saturating_sub(start) >= self.cfg.offboard_stream_ms;
                 if streamed && self.command.is_none() {
                     self.request_mode(now_ms, out);
+                    self.mode_doubt_since = Some(now_ms);
                 }
             }
             Phase::Tracking => {
@@ -1546,6 +1579,7 @@ impl<'a> Firmware<'a> {
             self.counters.hold_setpoints += 1;
         }
         self.last_answer = Some((time_ms, ned));
+        self.last_answer_decided = !hold;
         self.push_setpoint(time_ms, ned, out);
     }
 
@@ -2173,6 +2207,81 @@ mod tests {
         assert_eq!(setpoints(&next).len(), 1);
         assert_eq!(b.fw.phase(), Phase::Tracking);
         assert_eq!(b.fw.counters().reboots, 0);
+    }
+
+    /// The tick after the offboard request may be the vehicle's first in
+    /// offboard: with the ack and that tick's heartbeat lost, it waits for
+    /// the mode to be known instead of being answered with a hold (which the
+    /// world would fly as its first move), and is decided once it is.
+    #[test]
+    fn the_tick_after_the_offboard_request_waits_for_the_mode() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(0);
+        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        let requested = |msgs: &[MavMessage]| {
+            msgs.iter().any(|m| {
+                matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)
+            })
+        };
+        let mut t = 1000;
+        loop {
+            let sent = b.position(t, [50.0, 50.0, 20.0]);
+            assert_eq!(setpoints(&sent).len(), 1, "streaming at {t}");
+            t += 100;
+            if requested(&sent) {
+                break;
+            }
+        }
+        let unanswered = b.position(t, [50.0, 50.0, 20.0]);
+        assert!(setpoints(&unanswered).is_empty(), "{unanswered:?}");
+        assert_eq!(b.fw.counters().ticks_awaiting_mode, 1);
+        // The tick again, after a fresh heartbeat: offboard. Decided.
+        b.heartbeat(
+            MavAutopilot::MAV_AUTOPILOT_PX4,
+            px4::custom_mode(px4::MAIN_OFFBOARD, 0),
+            true,
+        );
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        let decided = b.position(t, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&decided).len(), 1, "{decided:?}");
+        assert_eq!(b.fw.counters().decisions, 1);
+    }
+
+    /// A refused offboard request settles the doubt: streaming goes on.
+    #[test]
+    fn a_refused_offboard_request_streams_on() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(0);
+        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        let mut t = 1000;
+        for _ in 0..50 {
+            let sent = b.position(t, [50.0, 50.0, 20.0]);
+            t += 100;
+            if sent
+                .iter()
+                .any(|m| matches!(m, MavMessage::COMMAND_LONG(_)))
+            {
+                break;
+            }
+        }
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        b.send(&mavlink::dialects::common::COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            ..Default::default()
+        });
+        let sent = b.position(t, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&sent).len(), 1, "{sent:?}");
+        assert_eq!(b.fw.counters().ticks_awaiting_mode, 0);
     }
 
     /// What a lossy link does (an old datagram delivered late, twice, after
