@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The cost of `eval` on one core and on two, and of the oracle as the arena
-# grows, measured side by side in one run by `/usr/bin/time` into
+# The cost of `eval` on one core and on two, of the oracle as the arena
+# grows, and of `reproduce --budget full` serially and two rows at a time,
+# measured side by side in one run by `/usr/bin/time` into
 # docs/results/bench/*.json (README.md, "Evaluation on every core"):
 #   cargo build --release && bash docs/results/bench/make.sh
 # Each JSON holds the command, its wall and CPU seconds and its peak
@@ -34,5 +35,15 @@ for side in 100 200 400 1000; do
     sed "s/^side_m = 100.0/side_m = $side.0/" scenarios/paper-n5.toml >"$tmp/side-$side.toml"
     measure "oracle-side-$side" eval --scenario "$tmp/side-$side.toml" --policy oracle \
         --episodes 4 --seed 0 --quiet --jobs 1 --json "$tmp/side-$side.json"
+done
+# Table II's six rows trained one after another and two at a time: the
+# same blobs (tools/tests/train.rs compares the tables too), in less wall
+# time.
+for jobs in 1 2; do
+    measure "reproduce-full-jobs-$jobs" reproduce --budget full --quiet --jobs "$jobs" \
+        --out "$tmp/reproduce-$jobs"
+done
+for row in paper-n3 paper-n5 paper-n7 paper-n3-to-n5 paper-n5-to-n7 paper-n3-to-n7; do
+    cmp "$tmp/reproduce-1/$row/policy.tfdqn" "$tmp/reproduce-2/$row/policy.tfdqn"
 done
 echo "wrote $out/*.json"
