@@ -174,6 +174,62 @@ fn as_mut<'a, T: numpy::Element>(
         .map_err(|e| PyValueError::new_err(format!("{name}: {e} (a C-contiguous array is needed)")))
 }
 
+/// The caller's numpy arrays for one vector call, in `Buffers`' order.
+struct Arrays<'a, 'py> {
+    obs: &'a Bound<'py, PyArray2<f32>>,
+    reward: &'a Bound<'py, PyArray1<f64>>,
+    terminated: &'a Bound<'py, PyArray1<bool>>,
+    truncated: &'a Bound<'py, PyArray1<bool>>,
+    visible: &'a Bound<'py, PyArray1<bool>>,
+    occluded: &'a Bound<'py, PyArray1<bool>>,
+    collided: &'a Bound<'py, PyArray1<bool>>,
+    distance_m: &'a Bound<'py, PyArray1<f64>>,
+    detected: &'a Bound<'py, PyArray1<bool>>,
+    tick: &'a Bound<'py, PyArray1<u32>>,
+}
+
+impl Arrays<'_, '_> {
+    /// Runs `f` on the arrays of `n` worlds as [`Buffers`], each checked
+    /// for its length, writability and layout first.
+    fn with<R>(&self, n: usize, f: impl FnOnce(&mut Buffers<'_>) -> R) -> PyResult<R> {
+        let Arrays {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            visible,
+            occluded,
+            collided,
+            distance_m,
+            detected,
+            tick,
+        } = self;
+        let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
+        let mut r = slice_mut!(reward, "reward", n);
+        let mut te = slice_mut!(terminated, "terminated", n);
+        let mut tr = slice_mut!(truncated, "truncated", n);
+        let mut vi = slice_mut!(visible, "visible", n);
+        let mut oc = slice_mut!(occluded, "occluded", n);
+        let mut co = slice_mut!(collided, "collided", n);
+        let mut di = slice_mut!(distance_m, "distance_m", n);
+        let mut de = slice_mut!(detected, "detected", n);
+        let mut ti = slice_mut!(tick, "tick", n);
+        let mut out = Buffers {
+            obs: as_mut(&mut o, "obs")?,
+            reward: as_mut(&mut r, "reward")?,
+            terminated: as_mut(&mut te, "terminated")?,
+            truncated: as_mut(&mut tr, "truncated")?,
+            visible: as_mut(&mut vi, "visible")?,
+            occluded: as_mut(&mut oc, "occluded")?,
+            collided: as_mut(&mut co, "collided")?,
+            distance_m: as_mut(&mut di, "distance_m")?,
+            detected: as_mut(&mut de, "detected")?,
+            tick: as_mut(&mut ti, "tick")?,
+        };
+        Ok(f(&mut out))
+    }
+}
+
 #[pymethods]
 impl VecEnv {
     /// `num_envs` worlds on the scenario `scenario` (a shipped name or a TOML path).
@@ -241,31 +297,20 @@ impl VecEnv {
             )));
         }
         let seeds = seeds.to_vec();
-        let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
-        let mut r = slice_mut!(reward, "reward", n);
-        let mut te = slice_mut!(terminated, "terminated", n);
-        let mut tr = slice_mut!(truncated, "truncated", n);
-        let mut vi = slice_mut!(visible, "visible", n);
-        let mut oc = slice_mut!(occluded, "occluded", n);
-        let mut co = slice_mut!(collided, "collided", n);
-        let mut di = slice_mut!(distance_m, "distance_m", n);
-        let mut de = slice_mut!(detected, "detected", n);
-        let mut ti = slice_mut!(tick, "tick", n);
-        let mut out = Buffers {
-            obs: as_mut(&mut o, "obs")?,
-            reward: as_mut(&mut r, "reward")?,
-            terminated: as_mut(&mut te, "terminated")?,
-            truncated: as_mut(&mut tr, "truncated")?,
-            visible: as_mut(&mut vi, "visible")?,
-            occluded: as_mut(&mut oc, "occluded")?,
-            collided: as_mut(&mut co, "collided")?,
-            distance_m: as_mut(&mut di, "distance_m")?,
-            detected: as_mut(&mut de, "detected")?,
-            tick: as_mut(&mut ti, "tick")?,
+        let arrays = Arrays {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            visible,
+            occluded,
+            collided,
+            distance_m,
+            detected,
+            tick,
         };
         let batch = &mut self.batch;
-        py.detach(|| batch.reset(&seeds, &mut out));
-        Ok(())
+        arrays.with(n, |out| py.detach(|| batch.reset(&seeds, out)))
     }
 
     /// Steps every world with `actions[i]` (autoresetting those whose last
@@ -297,30 +342,21 @@ impl VecEnv {
                 actions.len()
             )));
         }
-        let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
-        let mut r = slice_mut!(reward, "reward", n);
-        let mut te = slice_mut!(terminated, "terminated", n);
-        let mut tr = slice_mut!(truncated, "truncated", n);
-        let mut vi = slice_mut!(visible, "visible", n);
-        let mut oc = slice_mut!(occluded, "occluded", n);
-        let mut co = slice_mut!(collided, "collided", n);
-        let mut di = slice_mut!(distance_m, "distance_m", n);
-        let mut de = slice_mut!(detected, "detected", n);
-        let mut ti = slice_mut!(tick, "tick", n);
-        let mut out = Buffers {
-            obs: as_mut(&mut o, "obs")?,
-            reward: as_mut(&mut r, "reward")?,
-            terminated: as_mut(&mut te, "terminated")?,
-            truncated: as_mut(&mut tr, "truncated")?,
-            visible: as_mut(&mut vi, "visible")?,
-            occluded: as_mut(&mut oc, "occluded")?,
-            collided: as_mut(&mut co, "collided")?,
-            distance_m: as_mut(&mut di, "distance_m")?,
-            detected: as_mut(&mut de, "detected")?,
-            tick: as_mut(&mut ti, "tick")?,
+        let arrays = Arrays {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            visible,
+            occluded,
+            collided,
+            distance_m,
+            detected,
+            tick,
         };
         let batch = &mut self.batch;
-        py.detach(|| batch.step(actions, &mut out))
+        arrays
+            .with(n, |out| py.detach(|| batch.step(actions, out)))?
             .map_err(|(i, e)| PyValueError::new_err(format!("world {i}: {e}")))
     }
 
