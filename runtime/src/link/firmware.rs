@@ -1880,7 +1880,8 @@ mod tests {
 
         /// A foreign PX4 (no `TRK_*` parameters) up to tracking, with an
         /// empty fence: the firmware flies the blob's envelope.
-        fn px4_tracking(cfg: FirmwareConfig) -> Bench {
+        /// A PX4 set up, armed and taken off: streaming before offboard.
+        fn px4_streaming(cfg: FirmwareConfig) -> Bench {
             let mut b = Bench::new(cfg);
             b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
             b.poll(cfg.params_timeout_ms);
@@ -1890,6 +1891,11 @@ mod tests {
             b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
             b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
             assert_eq!(b.fw.phase(), Phase::Stream);
+            b
+        }
+
+        fn px4_tracking(cfg: FirmwareConfig) -> Bench {
+            let mut b = Bench::px4_streaming(cfg);
             b.heartbeat(
                 MavAutopilot::MAV_AUTOPILOT_PX4,
                 px4::custom_mode(px4::MAIN_OFFBOARD, 0),
@@ -2215,14 +2221,7 @@ mod tests {
     /// world would fly as its first move), and is decided once it is.
     #[test]
     fn the_tick_after_the_offboard_request_waits_for_the_mode() {
-        let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
-        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
-        b.poll(cfg.params_timeout_ms);
-        b.fence_count(0);
-        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
-        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
-        assert_eq!(b.fw.phase(), Phase::Stream);
+        let mut b = Bench::px4_streaming(FirmwareConfig::default());
         let requested = |msgs: &[MavMessage]| {
             msgs.iter().any(|m| {
                 matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)
@@ -2255,13 +2254,7 @@ mod tests {
     /// A refused offboard request settles the doubt: streaming goes on.
     #[test]
     fn a_refused_offboard_request_streams_on() {
-        let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
-        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
-        b.poll(cfg.params_timeout_ms);
-        b.fence_count(0);
-        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
-        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        let mut b = Bench::px4_streaming(FirmwareConfig::default());
         let mut t = 1000;
         for _ in 0..50 {
             let sent = b.position(t, [50.0, 50.0, 20.0]);
