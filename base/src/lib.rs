@@ -5,6 +5,8 @@
 //!   The move indices are the network's output indices and part of the blob
 //!   contract, so the world that trains a network and the runtime that flies
 //!   it must agree on them by construction: this is the one definition.
+//! - [`setpoint`]: the position-and-velocity setpoint a move becomes, which
+//!   the firmware sends and the world's multicopter flies.
 //! - [`rng`]: the seeded generators (SplitMix64 and xoshiro256**). Every
 //!   random draw in the workspace, from a building's position to a weight's
 //!   initial value or a dropped datagram, comes from one of them.
@@ -22,6 +24,8 @@ pub mod action;
 #[cfg(any(test, feature = "std"))]
 pub mod input_file;
 pub mod rng;
+pub mod setpoint;
 
 pub use action::{Action, ActionMask, ActionSet};
 pub use rng::{derive_seed, splitmix64, Rng, SplitMix64};
+pub use setpoint::Setpoint;

@@ -5,3 +5,4 @@
 //! runtime alone.
 
 pub use base::action::{Action, ActionMask, ActionSet};
+pub use base::setpoint::Setpoint;

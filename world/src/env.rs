@@ -1,6 +1,11 @@
 //! The environment: one UAV, one target, buildings, stepped one tick at a time.
 
+use std::collections::VecDeque;
+
+use base::Setpoint;
 use nalgebra::Vector3;
+
+use crate::dynamics::{Body, Target as FlyTarget};
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
@@ -62,6 +67,8 @@ mod stream {
     pub const LAYOUT: u64 = 1;
     pub const TARGET: u64 = 2;
     pub const SENSOR: u64 = 3;
+    // 4 draws a family's city (`scenario::family`).
+    pub const AIR: u64 = 5;
 }
 
 /// The random layout of the episode started from `seed`: its start junction,
@@ -131,6 +138,12 @@ pub struct World {
     target_rng: Rng,
     sensor_rng: Rng,
     detection: Option<Vector3<f64>>,
+    /// The multicopter, under [`crate::dynamics::Dynamics::Multicopter`].
+    body: Option<Body>,
+    /// Gusts and the position estimate's error.
+    air_rng: Rng,
+    /// Camera reports still on their way (camera latency), oldest first.
+    in_flight: VecDeque<Option<Vector3<f64>>>,
     done: bool,
     tally: EpisodeTally,
 }
@@ -161,6 +174,9 @@ impl World {
             target_rng: Rng::new(0),
             sensor_rng: Rng::new(0),
             detection: None,
+            body: None,
+            air_rng: Rng::new(0),
+            in_flight: VecDeque::new(),
             done: false,
             tally: EpisodeTally::default(),
             scenario,
@@ -173,7 +189,11 @@ impl World {
     /// `seed` draws from it ([`World::scenario`] is then that city's).
     pub fn reset(&mut self, seed: u64) {
         if let Some(family) = self.scenario.family.clone() {
+            // A family varies the city, never the vehicle: its dynamics
+            // (perhaps set after loading) carry over.
+            let dynamics = std::mem::take(&mut self.scenario.dynamics);
             self.scenario = family.episode(seed);
+            self.scenario.dynamics = dynamics;
         }
         let s = &self.scenario;
         self.target_rng = Rng::new(derive_seed(seed, stream::TARGET));
@@ -206,12 +226,39 @@ impl World {
             y_m: p.y,
             level: s.start_level,
         };
+        self.air_rng = Rng::new(derive_seed(seed, stream::AIR));
+        self.body = s
+            .dynamics
+            .multicopter()
+            .map(|m| Body::at_rest(self.uav.position(&s.uav), m, &mut self.air_rng));
+        self.in_flight.clear();
         self.tick = 0;
         self.t_nv = 0;
         self.done = false;
         self.tally = EpisodeTally::default();
         let facts = self.facts();
-        self.detection = self.detect(&facts);
+        let seen = self.detect(&facts);
+        self.detection = self.report(seen);
+    }
+
+    /// The camera's report reaching the policy now, given what it sees now:
+    /// under a multicopter's camera latency, what it saw that many ticks ago
+    /// (nothing before then).
+    fn report(&mut self, seen: Option<Vector3<f64>>) -> Option<Vector3<f64>> {
+        let latency = self
+            .scenario
+            .dynamics
+            .multicopter()
+            .map_or(0, |m| m.camera_latency_ticks) as usize;
+        if latency == 0 {
+            return seen;
+        }
+        self.in_flight.push_back(seen);
+        if self.in_flight.len() > latency {
+            self.in_flight.pop_front().flatten()
+        } else {
+            None
+        }
     }
 
     /// Advance one tick with `action`. After the episode is over this does
@@ -230,6 +277,9 @@ impl World {
                 visible: false,
                 done: true,
             };
+        }
+        if let Some(sp) = self.setpoint(action) {
+            return self.fly(sp);
         }
         let s = &self.scenario;
         let from = self.uav_position();
@@ -261,10 +311,16 @@ impl World {
         } else {
             facts = self.facts();
         }
+        self.score(facts)
+    }
+
+    /// Algorithm 1 on the tick's facts, and the camera's report.
+    fn score(&mut self, facts: StepFacts) -> StepOutcome {
         let (reward, branch) = self.scenario.reward.reward(&facts, &mut self.t_nv);
         let visible = branch == RewardBranch::Visible;
         self.tally.record(&facts, reward, branch);
-        self.detection = self.detect(&facts);
+        let seen = self.detect(&facts);
+        self.detection = self.report(seen);
         self.done = self.tick >= self.scenario.t_max
             || (facts.collided && self.scenario.on_collision == CollisionMode::End);
         StepOutcome {
@@ -272,6 +328,124 @@ impl World {
             branch,
             visible,
             done: self.done,
+        }
+    }
+
+    /// The setpoint `action` becomes under a multicopter (`None` in the
+    /// discrete model): one move from the position estimate, pulled inside
+    /// the arena plus margin and the height band, flown in one tick. The
+    /// firmware computes the same in the same `f32` steps
+    /// (`runtime::link::firmware`: `move_target`, `clamp_to_envelope`), from
+    /// the estimate it reads in LOCAL_POSITION_NED and the vehicle's
+    /// `TRK_*` parameters, so that SITL and `eval` fly the same setpoints.
+    pub fn setpoint(&self, action: Action) -> Option<Setpoint> {
+        let m = self.scenario.dynamics.multicopter()?;
+        let u = &self.scenario.uav;
+        let est = self.estimate();
+        let from = [est.x as f32, est.y as f32, est.z as f32];
+        let (h_min, h_max) = (u.h_min_m as f32, u.h_max_m as f32);
+        let level_step = (h_max - h_min) / (u.n_levels - 1) as f32;
+        let mut to = action.target_from(from, u.step_m as f32, level_step);
+        let (margin, side) = (u.margin_m as f32, self.scenario.side_m as f32);
+        for v in &mut to[..2] {
+            *v = v.clamp(0.0 - margin, side + margin);
+        }
+        to[2] = to[2].clamp(h_min, h_max);
+        Some(Setpoint::toward(from, to, m.tick_ms))
+    }
+
+    /// Fly one tick toward `sp` (world frame). Under a multicopter the body
+    /// follows it at the physics rate, and a building it touches at any
+    /// physics step is a collision (moving ones where they are at that
+    /// moment); the target and buildings then move, and Algorithm 1 scores
+    /// the pose at the tick's end. In the discrete model this is one move
+    /// toward `sp` ([`World::action_toward`]).
+    pub fn fly(&mut self, sp: Setpoint) -> StepOutcome {
+        let Some(m) = self.scenario.dynamics.multicopter().cloned() else {
+            let to = FlyTarget::from(sp).position;
+            return self.step(self.action_toward(to));
+        };
+        if self.done {
+            return self.step(Action::Hold);
+        }
+        let Some(body) = self.body.as_mut() else {
+            unreachable!("reset gives a multicopter scenario its body");
+        };
+        let sp = FlyTarget::from(sp);
+        let n = m.substeps();
+        let dt = m.tick_s() / f64::from(n);
+        let t0 = f64::from(self.tick);
+        let mut hit = false;
+        for k in 1..=n {
+            body.advance(&m, &sp, dt, &mut self.air_rng);
+            if !hit {
+                let at = t0 + f64::from(k) / f64::from(n);
+                hit = self.layout.iter().zip(&self.obstacles_now).any(|(o, now)| {
+                    if o.is_dynamic() {
+                        o.at_time(at).contains(&body.position)
+                    } else {
+                        now.contains(&body.position)
+                    }
+                });
+            }
+        }
+        body.drift_estimate(&m, &mut self.air_rng);
+        let p = body.position;
+        let s = &self.scenario;
+        self.uav = Uav {
+            x_m: p.x,
+            y_m: p.y,
+            level: s.uav.level_of(p.z),
+        };
+        self.target.step(&s.roads, &s.target, &mut self.target_rng);
+        self.tick += 1;
+        if self.any_dynamic {
+            for (now, o) in self.obstacles_now.iter_mut().zip(&self.layout) {
+                *now = o.at(self.tick);
+            }
+        }
+        let mut facts = self.facts();
+        if hit && !facts.collided {
+            facts.collided = true;
+            facts.occluded = false;
+        }
+        self.score(facts)
+    }
+
+    /// One discrete move toward `target` (world frame): along the axis with
+    /// the largest offset in moves (steps horizontally, levels vertically),
+    /// or hold when it is less than half a move away on every axis.
+    pub fn action_toward(&self, target: Vector3<f64>) -> Action {
+        let spec = &self.scenario.uav;
+        let now = self.uav_position();
+        let step = spec.step_m.max(1e-9);
+        let level = spec.level_step_m().max(1e-9);
+        let moves = [
+            (target.x - now.x) / step,
+            (target.y - now.y) / step,
+            (target.z - now.z) / level,
+        ];
+        let (axis, offset) = moves
+            .iter()
+            .copied()
+            .enumerate()
+            .fold((0, 0.0f64), |best, (i, m)| {
+                if m.abs() > best.1.abs() {
+                    (i, m)
+                } else {
+                    best
+                }
+            });
+        if offset.abs() < 0.5 || !offset.is_finite() {
+            return Action::Hold;
+        }
+        match (axis, offset > 0.0) {
+            (0, true) => Action::East,
+            (0, false) => Action::West,
+            (1, true) => Action::North,
+            (1, false) => Action::South,
+            (_, true) => Action::Up,
+            (_, false) => Action::Down,
         }
     }
 
@@ -334,11 +508,12 @@ impl World {
     /// What the vehicle knows now. Policies see only this.
     pub fn sense(&self) -> Sensed<'_> {
         let s = &self.scenario;
+        let uav = self.estimate();
         Sensed {
             tick: self.tick,
             t_max: s.t_max,
-            uav: self.uav_position(),
-            level: self.uav.level,
+            uav,
+            level: s.uav.level_of(uav.z),
             target_from_uav: self.detection,
             obstacles: &self.obstacles_now,
             side_m: s.side_m,
@@ -354,10 +529,28 @@ impl World {
 
     /// Ground truth: the UAV's position (x, y, altitude).
     pub fn uav_position(&self) -> Vector3<f64> {
-        self.uav.position(&self.scenario.uav)
+        match &self.body {
+            Some(b) => b.position,
+            None => self.uav.position(&self.scenario.uav),
+        }
     }
 
-    /// Ground truth: the UAV's state.
+    /// Where the vehicle believes it is: the truth, but for a multicopter's
+    /// position-estimate error.
+    pub fn estimate(&self) -> Vector3<f64> {
+        match &self.body {
+            Some(b) => b.estimate(),
+            None => self.uav_position(),
+        }
+    }
+
+    /// The multicopter's state (`None` in the discrete model).
+    pub fn body(&self) -> Option<&Body> {
+        self.body.as_ref()
+    }
+
+    /// Ground truth: the UAV's state (under a multicopter, its position and
+    /// nearest height level).
     pub fn uav(&self) -> Uav {
         self.uav
     }

@@ -7,6 +7,8 @@
 //! - [`target`]: the target's varying speed and uniform, no-U-turn choices at junctions;
 //! - [`obstacles`]: static and slowly moving buildings, and a seeded layout generator;
 //! - [`uav`]: the six discrete moves (plus an optional `hold`) and height levels;
+//! - [`dynamics`]: how the UAV flies between decisions: the paper's discrete
+//!   hop, or a multicopter under PX4-like position control;
 //! - [`fov`] and [`geometry`]: the footprint `d_FOV = 2 z tan(theta)`, the exact
 //!   segment/cylinder occlusion test, the collision test;
 //! - [`reward`]: Algorithm 1, first matching branch wins;
@@ -18,12 +20,15 @@
 //! - [`metrics`] and [`eval`]: per-episode metrics, averages with 95 % intervals,
 //!   and the episode runner.
 //!
-//! Frames and units: x east, y north, z altitude up, metres; one tick is one
-//! second, so speeds are metres per tick.
+//! Frames and units: x east, y north, z altitude up, metres; speeds are
+//! metres per tick. The discrete world never needs a tick's duration; a
+//! multicopter's `[dynamics] tick_ms` gives it (0.1 s by default, SITL's
+//! tick), and with it the vehicle's speeds in m/s.
 //!
 //! Determinism: all randomness comes from [`rng::Rng`] seeded by the caller;
 //! nothing reads a clock. The world knows nothing of MAVLink or candle.
 
+pub mod dynamics;
 pub mod env;
 pub mod eval;
 pub mod fov;

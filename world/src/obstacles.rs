@@ -35,6 +35,11 @@ impl Obstacle {
     /// The cylinder at tick `tick`: a triangle wave along the track, a pure
     /// function of time so that replays and resets need no state.
     pub fn at(&self, tick: u32) -> Cylinder {
+        self.at_time(f64::from(tick))
+    }
+
+    /// The building `ticks` (not necessarily whole) after the episode began.
+    pub fn at_time(&self, ticks: f64) -> Cylinder {
         let Some(end) = self.moves_to else {
             return self.base;
         };
@@ -43,7 +48,7 @@ impl Obstacle {
         if len < 1e-9 || self.speed <= 0.0 {
             return self.base;
         }
-        let travelled = (f64::from(tick) * self.speed) % (2.0 * len);
+        let travelled = (ticks * self.speed) % (2.0 * len);
         let along = if travelled <= len {
             travelled
         } else {

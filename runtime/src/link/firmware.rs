@@ -45,7 +45,7 @@ use mavlink::dialects::common::{
 };
 use mavlink::MessageData;
 
-use crate::action::{Action, ActionSet};
+use crate::action::{Action, ActionSet, Setpoint};
 use crate::agent::{Agent, Decision};
 use crate::limits::{MAX_FENCE_ITEMS, MAX_OBSTACLES};
 use crate::link::frame::{Encoder, Frames, RawFrame, RxCounters};
@@ -454,7 +454,7 @@ pub struct Firmware<'a> {
     tick_fence: Option<(u32, u32)>,
     pending_decision: Option<Telemetry>,
     next_decision_ms: Option<u32>,
-    last_answer: Option<(u32, [f32; 3])>,
+    last_answer: Option<(u32, Setpoint)>,
     stream_start_ms: Option<u32>,
     command: Option<PendingCommand>,
     tick_origin_ms: Option<u32>,
@@ -1448,7 +1448,7 @@ impl<'a> Firmware<'a> {
         };
         self.telemetry = Some(t);
         self.holding = false;
-        let hold = wire::ned_from_world(t.uav_m);
+        let hold = Setpoint::hold(t.uav_m);
         match self.phase {
             Phase::WaitVehicle | Phase::Finished | Phase::WrongVehicle | Phase::Failed(_) => {}
             Phase::Params | Phase::Fence | Phase::Mode | Phase::Arm | Phase::Takeoff => {
@@ -1551,7 +1551,8 @@ impl<'a> Firmware<'a> {
         self.last_decision = Some(decision);
         self.counters.decisions += 1;
         self.send_shield_report(t.time_ms, out);
-        self.send_setpoint(t.time_ms, wire::ned_from_world(clamped), false, out);
+        let sp = Setpoint::toward(t.uav_m, clamped, tick_ms);
+        self.send_setpoint(t.time_ms, sp, false, out);
     }
 
     fn send_shield_report(&mut self, time_ms: u32, out: &mut Outbox) {
@@ -1574,30 +1575,35 @@ impl<'a> Firmware<'a> {
     }
 
     /// The answer to the tick stamped `time_ms`, remembered as that tick's.
-    fn send_setpoint(&mut self, time_ms: u32, ned: [f32; 3], hold: bool, out: &mut Outbox) {
+    fn send_setpoint(&mut self, time_ms: u32, sp: Setpoint, hold: bool, out: &mut Outbox) {
         if hold {
             self.counters.hold_setpoints += 1;
         }
-        self.last_answer = Some((time_ms, ned));
+        self.last_answer = Some((time_ms, sp));
         self.last_answer_decided = !hold;
-        self.push_setpoint(time_ms, ned, out);
+        self.push_setpoint(time_ms, sp, out);
     }
 
-    fn push_setpoint(&mut self, time_ms: u32, ned: [f32; 3], out: &mut Outbox) {
+    /// A position setpoint with its velocity feed-forward (zero for a
+    /// hold): a multicopter flies the move in one tick, a discrete vehicle
+    /// reads the position alone.
+    fn push_setpoint(&mut self, time_ms: u32, sp: Setpoint, out: &mut Outbox) {
+        let ned = wire::ned_from_world(sp.position_m);
+        let vel = wire::ned_from_world(sp.velocity_m_s);
         let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
             time_boot_ms: time_ms,
             x: ned[0],
             y: ned[1],
             z: ned[2],
-            vx: 0.0,
-            vy: 0.0,
-            vz: 0.0,
+            vx: vel[0],
+            vy: vel[1],
+            vz: vel[2],
             afx: 0.0,
             afy: 0.0,
             afz: 0.0,
             yaw: 0.0,
             yaw_rate: 0.0,
-            type_mask: PositionTargetTypemask::from_bits_retain(wire::POSITION_ONLY_TYPE_MASK),
+            type_mask: PositionTargetTypemask::from_bits_retain(wire::POSITION_VELOCITY_TYPE_MASK),
             target_system: wire::VEHICLE_SYSTEM,
             target_component: wire::AUTOPILOT_COMPONENT,
             coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
@@ -1609,14 +1615,7 @@ impl<'a> Firmware<'a> {
 /// The position one discrete move away (world frame): a horizontal step, or
 /// one height level up or down. The vehicle applies its own limits.
 pub fn move_target(uav_m: [f32; 3], action: Action, spec: &VehicleSpec) -> [f32; 3] {
-    let (dx, dy) = action.horizontal();
-    let (dx, dy) = (f32::from(dx), f32::from(dy));
-    let dz = action.level_delta() as f32 * spec.level_step_m();
-    [
-        uav_m[0] + dx * spec.step_m,
-        uav_m[1] + dy * spec.step_m,
-        uav_m[2] + dz,
-    ]
+    action.target_from(uav_m, spec.step_m, spec.level_step_m())
 }
 
 /// `p` pulled inside the vehicle's envelope: the height band, and the arena

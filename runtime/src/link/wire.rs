@@ -15,6 +15,11 @@ pub const FIRMWARE_COMPONENT: u8 = 191;
 /// acceleration, yaw and yaw rate ignored).
 pub const POSITION_ONLY_TYPE_MASK: u16 = 0x0DF8;
 
+/// SET_POSITION_TARGET_LOCAL_NED type mask: position with a velocity
+/// feed-forward (acceleration, yaw and yaw rate ignored), what the firmware
+/// sends.
+pub const POSITION_VELOCITY_TYPE_MASK: u16 = 0x0DC0;
+
 /// Force-disarm magic number in COMMAND_LONG param2 of MAV_CMD_COMPONENT_ARM_DISARM.
 pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
 

@@ -1,0 +1,490 @@
+//! How the UAV moves between decisions: the paper's discrete hop, or a
+//! multicopter under PX4-like position control.
+//!
+//! In the paper's model ([`Dynamics::Discrete`], the default) the UAV is at
+//! the end of its move one tick later: it teleports 2 m (20 m/s at SITL's
+//! 0.1 s tick) or a whole 5 m level. [`Dynamics::Multicopter`] flies each
+//! move instead: the move becomes a position setpoint with a velocity
+//! feed-forward ([`base::Setpoint`], the one the firmware sends), and a
+//! point mass follows it at [`MulticopterSpec::physics_hz`] for one decision
+//! period, within PX4's velocity, acceleration and jerk limits:
+//!
+//! - position loop: `v_sp = P (p_sp - p) + v_ff`, the horizontal part
+//!   saturated at `MPC_XY_VEL_MAX`, the vertical at `MPC_Z_VEL_MAX_UP/DN`,
+//!   and both at the speed that can still stop at the setpoint with half
+//!   the acceleration limit, `sqrt(a |p_sp - p|)` (what PX4's trajectory
+//!   smoothing does for a far setpoint), unless the feed-forward is faster;
+//! - velocity loop: `a_sp = P_v (v_sp - v)`, capped at `sqrt(2 J |dv|)` so
+//!   the jerk-limited acceleration can come back to zero before the
+//!   velocity reaches its setpoint (no overshoot past the limits), then at
+//!   `MPC_ACC_HOR_MAX` horizontally and `MPC_ACC_UP_MAX/DOWN_MAX`
+//!   vertically; plus the vehicle's own drag at its air speed, which thrust
+//!   cancels;
+//! - the commanded acceleration moves toward `a_sp` by at most
+//!   `MPC_JERK_MAX` per second;
+//! - the air pushes back: `a = a_cmd - k (v - w)` with the wind `w` (a mean
+//!   plus seeded gusts, a first-order Gauss-Markov process per axis). The
+//!   controller knows its drag at zero wind but not the wind, and has no
+//!   integrator, so a steady wind leaves a hover offset of
+//!   `k |w| / (P_v P)` (0.7 m in 5 m/s with the defaults).
+//!
+//! What the vehicle believes (its position estimate, which the policy sees
+//! and the setpoint starts from) is the truth plus a Gauss-Markov error of
+//! standard deviation [`MulticopterSpec::position_noise_m`]; the camera
+//! reports what it saw [`MulticopterSpec::camera_latency_ticks`] decisions
+//! earlier. Everything the world judges (footprint, occlusion, collision)
+//! is judged at the true continuous pose, and a collision anywhere on the
+//! flown path counts ([`crate::World::step`]).
+//!
+//! The defaults are PX4 v1.14's multicopter parameter defaults, named after
+//! them. Not modelled: attitude dynamics (the tilt follows the commanded
+//! acceleration at once), motor limits, ground effect, the velocity loop's
+//! integrator, yaw.
+
+use nalgebra::Vector3;
+
+use crate::rng::Rng;
+
+/// Standard gravity, m/s², for the attitude a horizontal acceleration needs.
+pub const GRAVITY_M_S2: f64 = 9.806_65;
+
+/// Correlation time of the position-estimate error, seconds: a GNSS error
+/// wanders over about a second rather than jumping every sample.
+pub const POSITION_NOISE_TAU_S: f64 = 1.0;
+
+/// How the UAV moves between decisions.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum Dynamics {
+    /// The paper's model: one tick later the UAV is at its move's end.
+    #[default]
+    Discrete,
+    /// A point-mass multicopter under PX4-like position control.
+    Multicopter(MulticopterSpec),
+}
+
+impl Dynamics {
+    /// The multicopter's settings, if it is one.
+    pub fn multicopter(&self) -> Option<&MulticopterSpec> {
+        match self {
+            Dynamics::Discrete => None,
+            Dynamics::Multicopter(m) => Some(m),
+        }
+    }
+
+    /// `"discrete"` or `"multicopter"`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Dynamics::Discrete => "discrete",
+            Dynamics::Multicopter(_) => "multicopter",
+        }
+    }
+
+    /// The presets the CLI's `--dynamics` names, with a decision period of
+    /// `tick_ms`: `discrete`; `multicopter` ([`MulticopterSpec::default`]);
+    /// `windy`, the same in a 5 m/s wind from the west with 2 m/s gusts
+    /// (4 s), a 0.3 m position-estimate error and the camera one decision
+    /// late. A scenario's own `[dynamics]` can set any of these fields.
+    pub fn preset(name: &str, tick_ms: u32) -> Option<Dynamics> {
+        let calm = MulticopterSpec {
+            tick_ms,
+            ..MulticopterSpec::default()
+        };
+        match name {
+            "discrete" => Some(Dynamics::Discrete),
+            "multicopter" => Some(Dynamics::Multicopter(calm)),
+            "windy" => Some(Dynamics::Multicopter(MulticopterSpec {
+                wind: WindSpec {
+                    mean_m_s: 5.0,
+                    from_deg: 270.0,
+                    gust_m_s: 2.0,
+                    gust_tau_s: 4.0,
+                },
+                position_noise_m: 0.3,
+                camera_latency_ticks: 1,
+                ..calm
+            })),
+            _ => None,
+        }
+    }
+
+    /// The names [`Dynamics::preset`] knows.
+    pub const PRESETS: [&'static str; 3] = ["discrete", "multicopter", "windy"];
+}
+
+/// Wind: a steady mean plus gusts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindSpec {
+    /// Mean wind speed, m/s.
+    pub mean_m_s: f64,
+    /// Where the mean wind blows from, degrees clockwise from north (a
+    /// meteorologist's direction: 270 blows toward the east).
+    pub from_deg: f64,
+    /// Standard deviation of the gusts on each horizontal axis, m/s.
+    pub gust_m_s: f64,
+    /// Correlation time of the gusts, seconds.
+    pub gust_tau_s: f64,
+}
+
+impl WindSpec {
+    /// No wind.
+    pub const CALM: WindSpec = WindSpec {
+        mean_m_s: 0.0,
+        from_deg: 0.0,
+        gust_m_s: 0.0,
+        gust_tau_s: 2.0,
+    };
+
+    /// The mean wind as a world-frame velocity (x east, y north).
+    pub fn mean(&self) -> Vector3<f64> {
+        let to = (self.from_deg + 180.0).to_radians();
+        Vector3::new(self.mean_m_s * to.sin(), self.mean_m_s * to.cos(), 0.0)
+    }
+}
+
+/// A multicopter's limits and gains (PX4 parameter names in brackets).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MulticopterSpec {
+    /// Decision period, milliseconds: one tick of the world (SITL's `--tick-ms`).
+    pub tick_ms: u32,
+    /// Physics steps per second.
+    pub physics_hz: u32,
+    /// Horizontal speed limit, m/s [`MPC_XY_VEL_MAX`].
+    pub xy_vel_max_m_s: f64,
+    /// Climb rate limit, m/s [`MPC_Z_VEL_MAX_UP`].
+    pub z_vel_max_up_m_s: f64,
+    /// Descent rate limit, m/s [`MPC_Z_VEL_MAX_DN`].
+    pub z_vel_max_dn_m_s: f64,
+    /// Horizontal acceleration limit, m/s² [`MPC_ACC_HOR_MAX`].
+    pub acc_hor_max_m_s2: f64,
+    /// Upward acceleration limit, m/s² [`MPC_ACC_UP_MAX`].
+    pub acc_up_max_m_s2: f64,
+    /// Downward acceleration limit, m/s² [`MPC_ACC_DOWN_MAX`].
+    pub acc_down_max_m_s2: f64,
+    /// Jerk limit, m/s³ [`MPC_JERK_MAX`].
+    pub jerk_max_m_s3: f64,
+    /// Horizontal position gain, 1/s [`MPC_XY_P`].
+    pub xy_p: f64,
+    /// Vertical position gain, 1/s [`MPC_Z_P`].
+    pub z_p: f64,
+    /// Horizontal velocity gain, 1/s [`MPC_XY_VEL_P_ACC`].
+    pub xy_vel_p: f64,
+    /// Vertical velocity gain, 1/s [`MPC_Z_VEL_P_ACC`].
+    pub z_vel_p: f64,
+    /// Linear drag per unit mass, 1/s (not a PX4 parameter: about what a
+    /// 1.5 kg quadrotor's rotor drag gives).
+    pub drag_per_s: f64,
+    /// The wind.
+    pub wind: WindSpec,
+    /// Standard deviation of the position estimate's error on each axis, metres.
+    pub position_noise_m: f64,
+    /// Decisions between what the camera sees and its report reaching the policy.
+    pub camera_latency_ticks: u32,
+}
+
+impl Default for MulticopterSpec {
+    /// PX4 v1.14's defaults, a 0.1 s decision period at 250 Hz physics, no
+    /// wind, an exact estimate and an instant camera.
+    fn default() -> MulticopterSpec {
+        MulticopterSpec {
+            tick_ms: 100,
+            physics_hz: 250,
+            xy_vel_max_m_s: 12.0,
+            z_vel_max_up_m_s: 3.0,
+            z_vel_max_dn_m_s: 1.5,
+            acc_hor_max_m_s2: 5.0,
+            acc_up_max_m_s2: 4.0,
+            acc_down_max_m_s2: 3.0,
+            jerk_max_m_s3: 8.0,
+            xy_p: 0.95,
+            z_p: 1.0,
+            xy_vel_p: 1.8,
+            z_vel_p: 4.0,
+            drag_per_s: 0.25,
+            wind: WindSpec::CALM,
+            position_noise_m: 0.0,
+            camera_latency_ticks: 0,
+        }
+    }
+}
+
+impl MulticopterSpec {
+    /// Physics steps per decision (at least one).
+    pub fn substeps(&self) -> u32 {
+        (u64::from(self.physics_hz) * u64::from(self.tick_ms))
+            .div_ceil(1000)
+            .max(1) as u32
+    }
+
+    /// One decision period, seconds.
+    pub fn tick_s(&self) -> f64 {
+        f64::from(self.tick_ms) / 1000.0
+    }
+}
+
+/// A setpoint in the world frame, `f64`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Target {
+    /// Where to be, metres.
+    pub position: Vector3<f64>,
+    /// Velocity feed-forward, m/s.
+    pub velocity: Vector3<f64>,
+}
+
+impl From<base::Setpoint> for Target {
+    fn from(sp: base::Setpoint) -> Target {
+        let v = |a: [f32; 3]| Vector3::new(f64::from(a[0]), f64::from(a[1]), f64::from(a[2]));
+        Target {
+            position: v(sp.position_m),
+            velocity: v(sp.velocity_m_s),
+        }
+    }
+}
+
+/// The multicopter's state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Body {
+    /// True position, metres (z altitude).
+    pub position: Vector3<f64>,
+    /// True velocity, m/s.
+    pub velocity: Vector3<f64>,
+    /// Acceleration the thrust commands (before drag), m/s².
+    pub acceleration: Vector3<f64>,
+    /// The gusts now (added to the mean wind), m/s.
+    pub gust: Vector3<f64>,
+    /// The position estimate's error now, metres.
+    pub estimate_error: Vector3<f64>,
+}
+
+/// `v` with its horizontal part no longer than `max`.
+fn cap_xy(v: &mut Vector3<f64>, max: f64) {
+    let n = v.xy().norm();
+    if n > max {
+        let k = max / n;
+        v.x *= k;
+        v.y *= k;
+    }
+}
+
+/// One first-order Gauss-Markov step of standard deviation `std` over `dt`
+/// with correlation time `tau` (exact discretisation).
+fn markov(x: f64, std: f64, dt: f64, tau: f64, rng: &mut Rng) -> f64 {
+    let phi = (-dt / tau.max(1e-9)).exp();
+    x * phi + std * (1.0 - phi * phi).sqrt() * rng.normal()
+}
+
+impl Body {
+    /// At rest at `position`, with gusts and estimate error drawn from their
+    /// steady state.
+    pub fn at_rest(position: Vector3<f64>, spec: &MulticopterSpec, rng: &mut Rng) -> Body {
+        let mut b = Body {
+            position,
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+            gust: Vector3::zeros(),
+            estimate_error: Vector3::zeros(),
+        };
+        if spec.wind.gust_m_s > 0.0 {
+            b.gust.x = spec.wind.gust_m_s * rng.normal();
+            b.gust.y = spec.wind.gust_m_s * rng.normal();
+        }
+        if spec.position_noise_m > 0.0 {
+            for i in 0..3 {
+                b.estimate_error[i] = spec.position_noise_m * rng.normal();
+            }
+        }
+        b
+    }
+
+    /// What the vehicle believes its position is.
+    pub fn estimate(&self) -> Vector3<f64> {
+        self.position + self.estimate_error
+    }
+
+    /// The acceleration the controller asks for toward `sp` (before the jerk limit).
+    fn acceleration_setpoint(&self, spec: &MulticopterSpec, sp: &Target) -> Vector3<f64> {
+        let e = sp.position - self.estimate();
+        let mut v_sp = Vector3::new(
+            spec.xy_p * e.x + sp.velocity.x,
+            spec.xy_p * e.y + sp.velocity.y,
+            spec.z_p * e.z + sp.velocity.z,
+        );
+        // No faster than it can stop by the setpoint at half its
+        // acceleration limit (the other half is the jerk limit's margin),
+        // unless the feed-forward asks for more: then the setpoint moves on.
+        let brake = |e: f64, acc: f64| (acc * e.abs()).sqrt();
+        let xy_cap = brake(e.xy().norm(), spec.acc_hor_max_m_s2).max(sp.velocity.xy().norm());
+        cap_xy(&mut v_sp, spec.xy_vel_max_m_s.min(xy_cap));
+        let (down, up) = (spec.acc_down_max_m_s2, spec.acc_up_max_m_s2);
+        let z_cap = brake(e.z, if e.z > 0.0 { down } else { up }).max(sp.velocity.z.abs());
+        v_sp.z = v_sp.z.clamp(
+            -spec.z_vel_max_dn_m_s.min(z_cap),
+            spec.z_vel_max_up_m_s.min(z_cap),
+        );
+
+        let dv = v_sp - self.velocity;
+        let j = spec.jerk_max_m_s3;
+        let dv_xy = dv.xy().norm();
+        let mut a = Vector3::zeros();
+        if dv_xy > 0.0 {
+            let mag = (spec.xy_vel_p * dv_xy).min((2.0 * j * dv_xy).sqrt());
+            a.x = dv.x / dv_xy * mag;
+            a.y = dv.y / dv_xy * mag;
+        }
+        let mag_z = (spec.z_vel_p * dv.z.abs()).min((2.0 * j * dv.z.abs()).sqrt());
+        a.z = mag_z.copysign(dv.z);
+        // Thrust against the drag at this speed, as in still air.
+        a += spec.drag_per_s * self.velocity;
+        cap_xy(&mut a, spec.acc_hor_max_m_s2);
+        a.z = a.z.clamp(-spec.acc_down_max_m_s2, spec.acc_up_max_m_s2);
+        a
+    }
+
+    /// One physics step of `dt` seconds toward `sp`.
+    pub fn advance(&mut self, spec: &MulticopterSpec, sp: &Target, dt: f64, rng: &mut Rng) {
+        let a_sp = self.acceleration_setpoint(spec, sp);
+        let change = a_sp - self.acceleration;
+        let most = spec.jerk_max_m_s3 * dt;
+        let n = change.norm();
+        self.acceleration += if n > most {
+            change * (most / n)
+        } else {
+            change
+        };
+        if spec.wind.gust_m_s > 0.0 {
+            let (std, tau) = (spec.wind.gust_m_s, spec.wind.gust_tau_s);
+            self.gust.x = markov(self.gust.x, std, dt, tau, rng);
+            self.gust.y = markov(self.gust.y, std, dt, tau, rng);
+        }
+        let wind = spec.wind.mean() + self.gust;
+        let a = self.acceleration - spec.drag_per_s * (self.velocity - wind);
+        // Semi-implicit Euler: the new velocity moves the position.
+        self.velocity += a * dt;
+        self.position += self.velocity * dt;
+    }
+
+    /// The estimate's error one decision later.
+    pub fn drift_estimate(&mut self, spec: &MulticopterSpec, rng: &mut Rng) {
+        if spec.position_noise_m > 0.0 {
+            for i in 0..3 {
+                self.estimate_error[i] = markov(
+                    self.estimate_error[i],
+                    spec.position_noise_m,
+                    spec.tick_s(),
+                    POSITION_NOISE_TAU_S,
+                    rng,
+                );
+            }
+        }
+    }
+
+    /// Roll and pitch (radians, PX4's convention: roll right, pitch nose
+    /// up, facing north) that tilt the thrust to the commanded acceleration.
+    pub fn roll_pitch(&self) -> (f64, f64) {
+        let up = GRAVITY_M_S2 + self.acceleration.z;
+        let roll = self.acceleration.x.atan2(up);
+        let pitch = -self.acceleration.y.atan2(up);
+        (roll, pitch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fly(spec: &MulticopterSpec, body: &mut Body, sp: &Target, seconds: f64) -> f64 {
+        let dt = 1.0 / f64::from(spec.physics_hz);
+        let mut rng = Rng::new(1);
+        let mut top = 0.0f64;
+        for _ in 0..(seconds / dt).round() as u32 {
+            body.advance(spec, sp, dt, &mut rng);
+            top = top.max(body.velocity.xy().norm());
+        }
+        top
+    }
+
+    #[test]
+    fn a_far_setpoint_is_flown_at_the_speed_limit_and_reached_without_overshoot() {
+        let spec = MulticopterSpec::default();
+        let mut rng = Rng::new(0);
+        let mut b = Body::at_rest(Vector3::new(0.0, 0.0, 20.0), &spec, &mut rng);
+        let sp = Target {
+            position: Vector3::new(0.0, 200.0, 20.0),
+            velocity: Vector3::zeros(),
+        };
+        let top = fly(&spec, &mut b, &sp, 40.0);
+        assert!(top > 0.99 * spec.xy_vel_max_m_s, "top speed {top}");
+        assert!(top <= spec.xy_vel_max_m_s * (1.0 + 1e-9), "top speed {top}");
+        assert!((b.position.y - 200.0).abs() < 0.05, "{:?}", b.position);
+        assert!(b.position.y <= 200.0 + 0.05, "overshoot {:?}", b.position);
+    }
+
+    #[test]
+    fn acceleration_and_jerk_stay_within_their_limits() {
+        let spec = MulticopterSpec::default();
+        let mut rng = Rng::new(0);
+        let mut b = Body::at_rest(Vector3::new(0.0, 0.0, 20.0), &spec, &mut rng);
+        let dt = 1.0 / f64::from(spec.physics_hz);
+        let sp = Target {
+            position: Vector3::new(50.0, -30.0, 35.0),
+            velocity: Vector3::zeros(),
+        };
+        let mut prev = b.acceleration;
+        for _ in 0..5_000 {
+            b.advance(&spec, &sp, dt, &mut rng);
+            let jerk = (b.acceleration - prev).norm() / dt;
+            assert!(jerk <= spec.jerk_max_m_s3 * (1.0 + 1e-9), "jerk {jerk}");
+            assert!(b.acceleration.xy().norm() <= spec.acc_hor_max_m_s2 + 1e-9);
+            assert!(
+                b.velocity.z <= spec.z_vel_max_up_m_s + 1e-6,
+                "{:?}",
+                b.velocity
+            );
+            prev = b.acceleration;
+        }
+        assert!((b.position - sp.position).norm() < 0.05, "{:?}", b.position);
+    }
+
+    #[test]
+    fn a_steady_wind_leaves_the_documented_hover_offset() {
+        let spec = MulticopterSpec {
+            wind: WindSpec {
+                mean_m_s: 5.0,
+                from_deg: 270.0,
+                ..WindSpec::CALM
+            },
+            ..MulticopterSpec::default()
+        };
+        let mut rng = Rng::new(0);
+        let here = Vector3::new(50.0, 50.0, 20.0);
+        let mut b = Body::at_rest(here, &spec, &mut rng);
+        let sp = Target {
+            position: here,
+            velocity: Vector3::zeros(),
+        };
+        fly(&spec, &mut b, &sp, 60.0);
+        let offset = b.position - here;
+        let expected = spec.drag_per_s * 5.0 / (spec.xy_p * spec.xy_vel_p);
+        // Blown east (from the west), by the offset in the module docs.
+        assert!(
+            (offset.x - expected).abs() < 0.01,
+            "{offset:?} vs {expected}"
+        );
+        assert!(offset.y.abs() < 1e-6 && offset.z.abs() < 1e-6, "{offset:?}");
+    }
+
+    #[test]
+    fn tilt_follows_the_acceleration() {
+        let spec = MulticopterSpec::default();
+        let mut rng = Rng::new(0);
+        let mut b = Body::at_rest(Vector3::zeros(), &spec, &mut rng);
+        b.acceleration = Vector3::new(GRAVITY_M_S2, 0.0, 0.0);
+        let (roll, pitch) = b.roll_pitch();
+        assert!((roll - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        assert_eq!(pitch, 0.0);
+        b.acceleration = Vector3::new(0.0, 1.0, 0.0);
+        assert!(
+            b.roll_pitch().1 < 0.0,
+            "accelerating north pitches nose down"
+        );
+    }
+}
