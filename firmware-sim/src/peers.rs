@@ -145,6 +145,9 @@ pub struct Setpoint {
     pub time_ms: u32,
     /// Position, local NED, metres.
     pub ned: [f32; 3],
+    /// Velocity feed-forward, local NED, m/s (zero where the type mask
+    /// ignores it).
+    pub vel_ned: [f32; 3],
     /// Vehicle time it arrived, milliseconds.
     pub received_ms: u32,
 }

@@ -27,8 +27,15 @@
 //!
 //! Positions on the Earth come from the local frame through
 //! [`runtime::link::wire::geo`] about a configurable origin (the arena's
-//! south-west corner on the ground). Velocities are the last tick's
-//! displacement over the tick: the discrete world moves once per tick.
+//! south-west corner on the ground).
+//!
+//! The world's dynamics decide how a tick flies ([`world::dynamics`]). In
+//! the discrete model (lockstep's default, for parity with `eval`) the
+//! vehicle takes one move toward the setpoint and reports the tick's
+//! displacement over the tick as its velocity. With a multicopter (the
+//! default in real time) it hands the pilot's setpoint and velocity
+//! feed-forward to [`World::fly`], and reports the body's velocity, the
+//! attitude its acceleration needs, and its position estimate.
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -372,8 +379,11 @@ pub struct Vehicle {
     peers: Peers,
     /// Home (the episode's start), world frame east and north, metres.
     home: [f64; 2],
-    /// The last tick's displacement over the tick, NED, m/s.
+    /// Velocity, NED, m/s: a multicopter's, or the discrete vehicle's last
+    /// displacement over the tick.
     velocity_ned: [f32; 3],
+    /// Where a multicopter holds (set when a hold begins).
+    hold_at: Option<[f32; 3]>,
     disarm_at_ms: Option<u32>,
     fence_id: u32,
     fence_changed: bool,
@@ -420,6 +430,7 @@ impl Vehicle {
             peers: Peers::new(cfg.remote, tick),
             home: [start.x, start.y],
             velocity_ned: [0.0; 3],
+            hold_at: None,
             disarm_at_ms: None,
             fence_id: 1,
             fence_changed: true,
@@ -604,6 +615,10 @@ impl Vehicle {
             self.touchdown();
             return;
         }
+        if self.world.body().is_some() {
+            self.fly_world();
+            return;
+        }
         let now = self.world.uav_position();
         let action = match self.mode {
             Mode::Offboard => self.pilot_setpoint().map_or(Action::Hold, |sp| {
@@ -647,9 +662,66 @@ impl Vehicle {
         }
     }
 
+    /// One tick of a multicopter ([`World::fly`]): offboard flies the
+    /// pilot's setpoint with its feed-forward; hold brakes and stays where
+    /// it began; land descends at the descent limit; return to launch flies
+    /// home at its altitude, then lands.
+    fn fly_world(&mut self) {
+        let est = self.world.estimate();
+        let here = [est.x as f32, est.y as f32, est.z as f32];
+        if self.mode != Mode::Hold {
+            self.hold_at = None;
+        }
+        let sp = match self.mode {
+            Mode::Offboard => match self.pilot_setpoint() {
+                Some(sp) => base::Setpoint {
+                    position_m: wire::world_from_ned(sp.ned),
+                    velocity_m_s: wire::world_from_ned(sp.vel_ned),
+                },
+                None => base::Setpoint::hold(*self.hold_at.get_or_insert(here)),
+            },
+            Mode::Hold => base::Setpoint::hold(*self.hold_at.get_or_insert(here)),
+            Mode::Land => {
+                // Below the band's floor, so the descent never slows; the
+                // touchdown is at the floor.
+                let floor = self.cfg.scenario.uav.h_min_m as f32 - 1.0;
+                base::Setpoint::hold([here[0], here[1], floor])
+            }
+            Mode::ReturnToLaunch => {
+                let home = [self.home[0] as f32, self.home[1] as f32, here[2]];
+                let off = ((home[0] - here[0]).powi(2) + (home[1] - here[1]).powi(2)).sqrt();
+                let slow = self.world.body().is_some_and(|b| b.velocity.norm() < 0.5);
+                if off < 0.5 && slow {
+                    self.mode = Mode::Land;
+                    self.state_changed = true;
+                }
+                base::Setpoint::hold(home)
+            }
+        };
+        self.world.fly(sp);
+        self.counters.ticks += 1;
+        if let Some(b) = self.world.body() {
+            let v = b.velocity;
+            self.velocity_ned = wire::ned_from_world([v.x as f32, v.y as f32, v.z as f32]);
+        }
+        if self.world.layout().iter().any(|o| o.is_dynamic()) {
+            self.fence_id = self.fence_id.wrapping_add(1).max(1);
+            self.fence_changed = true;
+        }
+        if self.world.done() {
+            self.end_episode(true);
+        }
+    }
+
+    /// On the ground: at the lowest level (discrete), or at the band's
+    /// floor (multicopter).
     fn at_lowest_level(&self) -> bool {
         let spec = &self.cfg.scenario.uav;
-        self.world.uav_position().z <= spec.h_min_m + 0.5 * spec.level_step_m()
+        let z = self.world.uav_position().z;
+        if self.world.body().is_some() {
+            return z <= spec.h_min_m;
+        }
+        z <= spec.h_min_m + 0.5 * spec.level_step_m()
     }
 
     /// Landed: the episode in flight (if any) ends here, and the vehicle
@@ -669,41 +741,10 @@ impl Vehicle {
             .map(|d| self.time_ms.saturating_add(d));
     }
 
-    /// One discrete move toward `target` (world frame): along the axis with
-    /// the largest offset in moves (steps horizontally, levels vertically),
-    /// or hold when it is less than half a move away on every axis.
+    /// One discrete move toward `target` (world frame): [`World::action_toward`].
     fn action_toward(&self, target: [f64; 3]) -> Action {
-        let spec = &self.cfg.scenario.uav;
-        let now = self.world.uav_position();
-        let step = spec.step_m.max(1e-9);
-        let level = spec.level_step_m().max(1e-9);
-        let moves = [
-            (target[0] - now.x) / step,
-            (target[1] - now.y) / step,
-            (target[2] - now.z) / level,
-        ];
-        let (axis, offset) = moves
-            .iter()
-            .copied()
-            .enumerate()
-            .fold((0, 0.0f64), |best, (i, m)| {
-                if m.abs() > best.1.abs() {
-                    (i, m)
-                } else {
-                    best
-                }
-            });
-        if offset.abs() < 0.5 || !offset.is_finite() {
-            return Action::Hold;
-        }
-        match (axis, offset > 0.0) {
-            (0, true) => Action::East,
-            (0, false) => Action::West,
-            (1, true) => Action::North,
-            (1, false) => Action::South,
-            (_, true) => Action::Up,
-            (_, false) => Action::Down,
-        }
+        self.world
+            .action_toward(nalgebra::Vector3::new(target[0], target[1], target[2]))
     }
 
     /// The episode ends (the world is done, or the vehicle landed): its
@@ -857,8 +898,9 @@ impl Vehicle {
         }
     }
 
+    /// Where the autopilot believes it is (a multicopter's estimate).
     fn position_ned(&self) -> [f32; 3] {
-        let p = self.world.uav_position();
+        let p = self.world.estimate();
         wire::ned_from_world([p.x as f32, p.y as f32, p.z as f32])
     }
 
@@ -878,7 +920,7 @@ impl Vehicle {
     /// The vehicle's place: latitude and longitude (degE7), altitude above
     /// mean sea level and above home (mm).
     fn global(&self) -> ([i32; 2], i32, i32) {
-        let p = self.world.uav_position();
+        let p = self.world.estimate();
         let ll = self.origin.place_e7(p.y, p.x);
         let mm = |m: f64| (m * 1000.0).round().clamp(-2.0e9, 2.0e9) as i32;
         (ll, mm(self.cfg.origin.alt_m + p.z), mm(p.z))
@@ -935,9 +977,13 @@ impl Vehicle {
     }
 
     fn attitude(&self) -> ATTITUDE_DATA {
-        // Level, facing north: the discrete world has no attitude.
+        // Facing north; a multicopter tilts its thrust to its commanded
+        // acceleration; the discrete world is level.
+        let (roll, pitch) = self.world.body().map_or((0.0, 0.0), |b| b.roll_pitch());
         ATTITUDE_DATA {
             time_boot_ms: self.time_ms,
+            roll: roll as f32,
+            pitch: pitch as f32,
             ..ATTITUDE_DATA::default()
         }
     }
@@ -1655,9 +1701,19 @@ impl Vehicle {
             return;
         }
         self.counters.setpoints += 1;
+        // The velocity feed-forward where the type mask uses it (bits 3-5
+        // clear) and it is finite; else none.
+        let velocity_bits = (sp.type_mask.bits() >> 3) & 0b111;
+        let v_finite = sp.vx.is_finite() && sp.vy.is_finite() && sp.vz.is_finite();
+        let vel_ned = if velocity_bits == 0 && v_finite {
+            [sp.vx, sp.vy, sp.vz]
+        } else {
+            [0.0; 3]
+        };
         self.peers.get_mut(peer).setpoint = Some(Setpoint {
             time_ms: sp.time_boot_ms,
             ned: [sp.x, sp.y, sp.z],
+            vel_ned,
             received_ms: self.time_ms,
         });
         if pilot {

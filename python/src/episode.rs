@@ -2,15 +2,15 @@
 //!
 //! [`Episode`] owns a [`World`] and the runtime's [`Tracker`]. Each tick the
 //! world's `Sensed` becomes a runtime `Perception` through
-//! `trainer::perception::perceive` (the conversion the trainer, `tfdqn eval`
+//! `perception::perceive` (the conversion the trainer, `tfdqn eval`
 //! and the SITL bridge use), the tracker remembers it, and
 //! [`runtime::encode`] makes the observation: exactly the vector
 //! `runtime::Pilot::prepare` hands a network, without the shield's mask or
 //! the lost-target sweep, which are the flown agent's business, not the
 //! environment's.
 
+use perception::perceive;
 use runtime::{encode, Observation, Tracker, OBS_LEN};
-use trainer::perception::perceive;
 use world::reward::RewardBranch;
 use world::scenario::CollisionMode;
 use world::{Action, Scenario, World};

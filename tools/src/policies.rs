@@ -246,6 +246,12 @@ impl PolicySource {
             "random" => Ok(PolicySource::Random(seed)),
             "greedy" => Ok(PolicySource::Greedy),
             "lookahead" => Ok(PolicySource::Lookahead(Box::new(scenario.clone()))),
+            "oracle" if scenario.dynamics.multicopter().is_some() => bail!(
+                "the oracle plans the discrete model's moves and bounds only that model: it is \
+                 no ceiling for a multicopter (scenario {}, dynamics multicopter); evaluate it \
+                 with `--dynamics discrete`",
+                scenario.name
+            ),
             "oracle" => Ok(PolicySource::Oracle(Box::new(scenario.clone()))),
             path if is_blob(path) => {
                 let blob = read_blob(path)?;

@@ -125,10 +125,11 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
         "--max-s",
         "60",
     ]);
+    let limit = world::dynamics::MulticopterSpec::default().xy_vel_max_m_s;
     let s = steps(
         &py,
         "tools/tests/gcs/mavsdk_flight.py",
-        &[&port],
+        &[&port, &limit.to_string()],
         &[
             "connect",
             "version",
@@ -144,12 +145,13 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
             "disarm",
         ],
     );
+    // Flown, not teleported: 20 m at no more than 12 m/s, with the
+    // acceleration and jerk limits, takes seconds and many samples.
     let fly = &s[9]["detail"];
-    assert_eq!(fly["moved_m"], 20.0, "{fly}");
-    assert!(
-        fly["moving_samples"].as_u64().unwrap() > 0,
-        "seen moving: {fly}"
-    );
+    let moved = fly["moved_m"].as_f64().unwrap();
+    assert!((moved - 20.0).abs() < 0.05, "{fly}");
+    assert!(fly["moving_samples"].as_u64().unwrap() > 10, "{fly}");
+    assert!(fly["s"].as_f64().unwrap() > 20.0 / limit, "{fly}");
 }
 
 #[test]

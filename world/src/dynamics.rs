@@ -20,6 +20,14 @@
 //!   `MPC_ACC_HOR_MAX` horizontally and `MPC_ACC_UP_MAX/DOWN_MAX`
 //!   vertically; plus the vehicle's own drag at its air speed, which thrust
 //!   cancels;
+//! - collision prevention (PX4's `CP_DIST`, which PX4 ships off and we turn
+//!   on at 1 m): the velocity setpoint's closing speed on each known
+//!   building is capped at `sqrt(a d)`, `d` the gap to its wall (or roof,
+//!   from above) beyond the clearance, so the vehicle can always stop short
+//!   of it at half its acceleration limit. The discrete policies assume a
+//!   move stops dead; at 12 m/s a multicopter needs 14 m to stop, and
+//!   without this today's blobs crash in about half of paper-n5's episodes
+//!   (docs/results/dynamics/);
 //! - the commanded acceleration moves toward `a_sp` by at most
 //!   `MPC_JERK_MAX` per second;
 //! - the air pushes back: `a = a_cmd - k (v - w)` with the wind `w` (a mean
@@ -43,6 +51,7 @@
 
 use nalgebra::Vector3;
 
+use crate::geometry::Cylinder;
 use crate::rng::Rng;
 
 /// Standard gravity, m/s², for the attitude a horizontal acceleration needs.
@@ -179,6 +188,9 @@ pub struct MulticopterSpec {
     pub position_noise_m: f64,
     /// Decisions between what the camera sees and its report reaching the policy.
     pub camera_latency_ticks: u32,
+    /// Clearance collision prevention keeps from every known building,
+    /// metres [`CP_DIST`]; 0 turns it off.
+    pub collision_prevention_m: f64,
 }
 
 impl Default for MulticopterSpec {
@@ -203,6 +215,7 @@ impl Default for MulticopterSpec {
             wind: WindSpec::CALM,
             position_noise_m: 0.0,
             camera_latency_ticks: 0,
+            collision_prevention_m: 1.0,
         }
     }
 }
@@ -255,6 +268,16 @@ pub struct Body {
     pub estimate_error: Vector3<f64>,
 }
 
+/// A building as collision prevention sees it: where it is and how fast it
+/// moves (m/s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Seen {
+    /// Where it is now.
+    pub cylinder: Cylinder,
+    /// Its velocity, m/s (zero for a fixed one).
+    pub velocity: Vector3<f64>,
+}
+
 /// `v` with its horizontal part no longer than `max`.
 fn cap_xy(v: &mut Vector3<f64>, max: f64) {
     let n = v.xy().norm();
@@ -300,8 +323,79 @@ impl Body {
         self.position + self.estimate_error
     }
 
+    /// `v_sp` with its closing speed on every building in `seen` capped so
+    /// that the vehicle can stop `spec.collision_prevention_m` short of it.
+    fn prevent_collisions(&self, spec: &MulticopterSpec, seen: &[Seen], v_sp: &mut Vector3<f64>) {
+        let cp = spec.collision_prevention_m;
+        if cp <= 0.0 {
+            return;
+        }
+        let p = self.position;
+        for o in seen {
+            let c = &o.cylinder;
+            let off = c.center - p.xy();
+            let dist = off.norm();
+            if c.height_m + cp > p.z && dist > 1e-9 {
+                // Its wall faces the vehicle.
+                let u = Vector3::new(off.x / dist, off.y / dist, 0.0);
+                let closing = (*v_sp - o.velocity).dot(&u);
+                let gap = (dist - c.radius_m - cp).max(0.0);
+                let cap = (spec.acc_hor_max_m_s2 * gap).sqrt();
+                if closing > cap {
+                    *v_sp -= u * (closing - cap);
+                }
+            } else if dist <= c.radius_m + cp {
+                // Over its roof.
+                let gap = (p.z - c.height_m - cp).max(0.0);
+                let cap = (spec.acc_down_max_m_s2 * gap).sqrt();
+                v_sp.z = v_sp.z.max(-cap);
+            }
+        }
+    }
+
+    /// `a` with at least the deceleration that stops the vehicle's closing
+    /// speed on each building in `seen` within its gap, once that
+    /// deceleration reaches half the limit: the velocity loop alone lags a
+    /// falling setpoint (1.4 m/s at 2.5 m/s² with `MPC_XY_VEL_P_ACC`) and
+    /// would reach the wall still moving.
+    fn brake_for(&self, spec: &MulticopterSpec, seen: &[Seen], a: &mut Vector3<f64>) {
+        let cp = spec.collision_prevention_m;
+        if cp <= 0.0 {
+            return;
+        }
+        let p = self.position;
+        let needed = |closing: f64, gap: f64| closing * closing / (2.0 * gap.max(1e-3));
+        for o in seen {
+            let c = &o.cylinder;
+            let off = c.center - p.xy();
+            let dist = off.norm();
+            if c.height_m + cp > p.z && dist > 1e-9 {
+                let u = Vector3::new(off.x / dist, off.y / dist, 0.0);
+                let closing = (self.velocity - o.velocity).dot(&u);
+                let gap = dist - c.radius_m - cp;
+                let want = needed(closing, gap);
+                if closing > 0.0 && want >= 0.5 * spec.acc_hor_max_m_s2 {
+                    let along = a.dot(&u);
+                    if along > -want {
+                        *a -= u * (along + want);
+                    }
+                }
+            } else if dist <= c.radius_m + cp && self.velocity.z < 0.0 {
+                let want = needed(-self.velocity.z, p.z - c.height_m - cp);
+                if want >= 0.5 * spec.acc_down_max_m_s2 {
+                    a.z = a.z.max(want);
+                }
+            }
+        }
+    }
+
     /// The acceleration the controller asks for toward `sp` (before the jerk limit).
-    fn acceleration_setpoint(&self, spec: &MulticopterSpec, sp: &Target) -> Vector3<f64> {
+    fn acceleration_setpoint(
+        &self,
+        spec: &MulticopterSpec,
+        sp: &Target,
+        seen: &[Seen],
+    ) -> Vector3<f64> {
         let e = sp.position - self.estimate();
         let mut v_sp = Vector3::new(
             spec.xy_p * e.x + sp.velocity.x,
@@ -320,6 +414,7 @@ impl Body {
             -spec.z_vel_max_dn_m_s.min(z_cap),
             spec.z_vel_max_up_m_s.min(z_cap),
         );
+        self.prevent_collisions(spec, seen, &mut v_sp);
 
         let dv = v_sp - self.velocity;
         let j = spec.jerk_max_m_s3;
@@ -334,14 +429,23 @@ impl Body {
         a.z = mag_z.copysign(dv.z);
         // Thrust against the drag at this speed, as in still air.
         a += spec.drag_per_s * self.velocity;
+        self.brake_for(spec, seen, &mut a);
         cap_xy(&mut a, spec.acc_hor_max_m_s2);
         a.z = a.z.clamp(-spec.acc_down_max_m_s2, spec.acc_up_max_m_s2);
         a
     }
 
-    /// One physics step of `dt` seconds toward `sp`.
-    pub fn advance(&mut self, spec: &MulticopterSpec, sp: &Target, dt: f64, rng: &mut Rng) {
-        let a_sp = self.acceleration_setpoint(spec, sp);
+    /// One physics step of `dt` seconds toward `sp`, among the buildings
+    /// collision prevention knows (`seen`).
+    pub fn advance(
+        &mut self,
+        spec: &MulticopterSpec,
+        sp: &Target,
+        seen: &[Seen],
+        dt: f64,
+        rng: &mut Rng,
+    ) {
+        let a_sp = self.acceleration_setpoint(spec, sp, seen);
         let change = a_sp - self.acceleration;
         let most = spec.jerk_max_m_s3 * dt;
         let n = change.norm();
@@ -396,7 +500,7 @@ mod tests {
         let mut rng = Rng::new(1);
         let mut top = 0.0f64;
         for _ in 0..(seconds / dt).round() as u32 {
-            body.advance(spec, sp, dt, &mut rng);
+            body.advance(spec, sp, &[], dt, &mut rng);
             top = top.max(body.velocity.xy().norm());
         }
         top
@@ -430,7 +534,7 @@ mod tests {
         };
         let mut prev = b.acceleration;
         for _ in 0..5_000 {
-            b.advance(&spec, &sp, dt, &mut rng);
+            b.advance(&spec, &sp, &[], dt, &mut rng);
             let jerk = (b.acceleration - prev).norm() / dt;
             assert!(jerk <= spec.jerk_max_m_s3 * (1.0 + 1e-9), "jerk {jerk}");
             assert!(b.acceleration.xy().norm() <= spec.acc_hor_max_m_s2 + 1e-9);
@@ -470,6 +574,36 @@ mod tests {
             "{offset:?} vs {expected}"
         );
         assert!(offset.y.abs() < 1e-6 && offset.z.abs() < 1e-6, "{offset:?}");
+    }
+
+    #[test]
+    fn collision_prevention_stops_short_of_a_building_at_full_speed() {
+        let spec = MulticopterSpec::default();
+        let mut rng = Rng::new(0);
+        let mut b = Body::at_rest(Vector3::new(0.0, 0.0, 20.0), &spec, &mut rng);
+        let tower = Seen {
+            cylinder: Cylinder::new(0.0, 100.0, 5.0, 60.0),
+            velocity: Vector3::zeros(),
+        };
+        // Asked to fly through it, flat out (a feed-forward every tick).
+        let sp = Target {
+            position: Vector3::new(0.0, 200.0, 20.0),
+            velocity: Vector3::new(0.0, 20.0, 0.0),
+        };
+        let dt = 1.0 / f64::from(spec.physics_hz);
+        let mut top = 0.0f64;
+        for _ in 0..(30.0 / dt) as u32 {
+            b.advance(&spec, &sp, &[tower], dt, &mut rng);
+            top = top.max(b.velocity.y);
+        }
+        let wall = 100.0 - 5.0;
+        assert!(top > 11.0, "it flew fast first: {top}");
+        assert!(b.position.y < wall, "{:?}", b.position);
+        assert!(
+            b.position.y > wall - 2.0 * spec.collision_prevention_m,
+            "{:?}",
+            b.position
+        );
     }
 
     #[test]

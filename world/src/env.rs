@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use base::Setpoint;
 use nalgebra::Vector3;
 
-use crate::dynamics::{Body, Target as FlyTarget};
+use crate::dynamics::{Body, Seen, Target as FlyTarget};
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
@@ -144,6 +144,8 @@ pub struct World {
     air_rng: Rng,
     /// Camera reports still on their way (camera latency), oldest first.
     in_flight: VecDeque<Option<Vector3<f64>>>,
+    /// The buildings as collision prevention sees them this tick.
+    seen: Vec<Seen>,
     done: bool,
     tally: EpisodeTally,
 }
@@ -177,6 +179,7 @@ impl World {
             body: None,
             air_rng: Rng::new(0),
             in_flight: VecDeque::new(),
+            seen: Vec::new(),
             done: false,
             tally: EpisodeTally::default(),
             scenario,
@@ -375,9 +378,27 @@ impl World {
         let n = m.substeps();
         let dt = m.tick_s() / f64::from(n);
         let t0 = f64::from(self.tick);
+        // What collision prevention knows: the map now, and how each
+        // building moves over this tick.
+        self.seen.clear();
+        self.seen.extend(
+            self.layout
+                .iter()
+                .zip(&self.obstacles_now)
+                .map(|(o, now)| Seen {
+                    cylinder: *now,
+                    velocity: if o.is_dynamic() {
+                        let next = o.at_time(t0 + 1.0).center;
+                        let v = (next - now.center) / m.tick_s();
+                        Vector3::new(v.x, v.y, 0.0)
+                    } else {
+                        Vector3::zeros()
+                    },
+                }),
+        );
         let mut hit = false;
         for k in 1..=n {
-            body.advance(&m, &sp, dt, &mut self.air_rng);
+            body.advance(&m, &sp, &self.seen, dt, &mut self.air_rng);
             if !hit {
                 let at = t0 + f64::from(k) / f64::from(n);
                 hit = self.layout.iter().zip(&self.obstacles_now).any(|(o, now)| {

@@ -365,6 +365,7 @@ struct RawDynamics {
     gust_tau_s: Option<f64>,
     position_noise_m: Option<f64>,
     camera_latency_ticks: Option<u32>,
+    collision_prevention_m: Option<f64>,
 }
 
 impl RawDynamics {
@@ -449,6 +450,13 @@ impl RawDynamics {
                 0.0,
                 side,
             ),
+            (
+                self.collision_prevention_m,
+                d.collision_prevention_m,
+                "collision_prevention_m",
+                0.0,
+                side,
+            ),
         ]
         .map(|(given, default, field, lo, hi)| {
             let value = given.unwrap_or(default);
@@ -480,7 +488,7 @@ impl RawDynamics {
             });
             return Dynamics::Discrete;
         }
-        let [xy_vel_max_m_s, z_vel_max_up_m_s, z_vel_max_dn_m_s, acc_hor_max_m_s2, acc_up_max_m_s2, acc_down_max_m_s2, jerk_max_m_s3, xy_p, z_p, xy_vel_p, z_vel_p, drag_per_s, wind_m_s, wind_from_deg, gust_m_s, gust_tau_s, position_noise_m] =
+        let [xy_vel_max_m_s, z_vel_max_up_m_s, z_vel_max_dn_m_s, acc_hor_max_m_s2, acc_up_max_m_s2, acc_down_max_m_s2, jerk_max_m_s3, xy_p, z_p, xy_vel_p, z_vel_p, drag_per_s, wind_m_s, wind_from_deg, gust_m_s, gust_tau_s, position_noise_m, collision_prevention_m] =
             reals.map(|(_, value)| value);
         Dynamics::Multicopter(MulticopterSpec {
             tick_ms,
@@ -505,6 +513,7 @@ impl RawDynamics {
             },
             position_noise_m,
             camera_latency_ticks: latency,
+            collision_prevention_m,
         })
     }
 }

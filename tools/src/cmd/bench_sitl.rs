@@ -1,4 +1,5 @@
-//! `tfdqn bench sitl`: lockstep SITL ticks per second over loopback UDP.
+//! `tfdqn bench sitl`: lockstep SITL ticks per second over loopback UDP,
+//! with the discrete vehicle and with the multicopter, in one run.
 
 use anyhow::Context as _;
 use serde_json::json;
@@ -38,36 +39,64 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let set = scenario.uav.action_set();
     let (_, _, bytes) = default_blob(set, DEFAULT_SEED);
     let blob = runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?;
-    let seeds = (0..args.episodes)
+    let seeds: Vec<u64> = (0..args.episodes)
         .map(|k| eval_episode_seed(0, k))
         .collect();
-    let report = session::run(SitlConfig::lockstep(scenario.clone(), blob, seeds))?;
-    let ticks = report.vehicle.ticks;
-    let rate = report.ticks_per_s();
-    let per_500 = if rate > 0.0 {
-        500.0 / rate
-    } else {
-        f64::INFINITY
-    };
+    // The same episodes twice, side by side: the discrete hop, then the
+    // multicopter (PX4's limits, 10 Hz decisions, 250 Hz physics).
+    let discrete = crate::cmd::with_dynamics(scenario.clone(), Some("discrete"), 100)?;
+    let multicopter = crate::cmd::with_dynamics(scenario.clone(), Some("multicopter"), 100)?;
+    let mut rows = Vec::new();
+    for flown in [discrete, multicopter] {
+        let report = session::run(SitlConfig::lockstep(
+            flown.clone(),
+            blob.clone(),
+            seeds.clone(),
+        ))?;
+        let rate = report.ticks_per_s();
+        let physics_hz = flown.dynamics.multicopter().map(|m| m.physics_hz);
+        rows.push(json!({
+            "dynamics": flown.dynamics.name(),
+            "physics_hz": physics_hz,
+            "ticks": report.vehicle.ticks,
+            "wall_s": report.wall_s,
+            "ticks_per_s": rate,
+            // 10 Hz decisions: ticks per second over 10 is real time's multiple.
+            "times_real_time": rate / 10.0,
+            "s_per_500_step_episode": if rate > 0.0 { 500.0 / rate } else { f64::INFINITY },
+            "frames": report.vehicle.frames_sent + report.firmware.counters.frames_sent,
+            "lockstep_retransmits": report.vehicle.lockstep_retransmits,
+        }));
+    }
     let value = json!({
         "bench": "sitl",
         "scenario": scenario.name,
         "clock": "lockstep",
         "episodes": args.episodes,
-        "ticks": ticks,
-        "wall_s": report.wall_s,
-        "ticks_per_s": rate,
-        "s_per_500_step_episode": per_500,
-        "frames": report.vehicle.frames_sent + report.firmware.counters.frames_sent,
-        "lockstep_retransmits": report.vehicle.lockstep_retransmits,
+        "tick_ms": 100,
+        "ticks_per_s": rows[0]["ticks_per_s"],
+        "multicopter_ticks_per_s": rows[1]["ticks_per_s"],
+        "multicopter_times_real_time": rows[1]["times_real_time"],
+        "runs": rows,
         "goal_ticks_per_s": 2000,
+        "goal_multicopter_times_real_time": 20,
     });
     if args.json.as_deref() == Some("-") {
         return output::write_json("-", &value);
     }
+    for r in value["runs"].as_array().into_iter().flatten() {
+        crate::outln!(
+            "bench sitl: {} lockstep ticks of {} ({}) over loopback UDP in {:.3} s: {:.0} ticks/s, {:.0}x real time at 10 Hz",
+            r["ticks"],
+            scenario.name,
+            r["dynamics"].as_str().unwrap_or("?"),
+            r["wall_s"].as_f64().unwrap_or(0.0),
+            r["ticks_per_s"].as_f64().unwrap_or(0.0),
+            r["times_real_time"].as_f64().unwrap_or(0.0),
+        )?;
+    }
     crate::outln!(
-        "bench sitl: {ticks} lockstep ticks of {} over loopback UDP in {:.3} s: {rate:.0} ticks/s ({per_500:.3} s per 500-step episode; goal 2000 ticks/s)",
-        scenario.name, report.wall_s
+        "goals: 2000 ticks/s discrete; the multicopter (250 Hz physics) at least 20x real time"
     )?;
     if let Some(path) = args.json.as_deref() {
         output::write_json(path, &value)?;

@@ -110,6 +110,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
             lockstep: true,
             rate: None,
             speed: 1.0,
+            dynamics: None,
         },
         loss: 0.0,
         corrupt: 0.0,

@@ -42,6 +42,12 @@ pub struct Args {
     /// the results are the same, bit for bit, for every N.
     #[arg(long, short = 'j', value_name = "N", value_parser = crate::cmd::jobs_parser())]
     pub jobs: Option<usize>,
+    /// How the UAV flies between decisions: `discrete` (the paper's hop),
+    /// `multicopter` (PX4's limits) or `windy` (the same in wind, with a
+    /// position-estimate error and a late camera); default: the scenario's
+    /// own `[dynamics]` (see docs/scenarios.md).
+    #[arg(long, value_name = "MODEL", value_parser = crate::cmd::dynamics_parser())]
+    pub dynamics: Option<String>,
 }
 
 /// The outcome of one evaluation.
@@ -73,7 +79,7 @@ pub fn evaluate(
 ) -> anyhow::Result<Evaluation> {
     let jobs = crate::cmd::default_jobs();
     evaluate_with(
-        scenario_arg,
+        Scenario::load(scenario_arg)?,
         policy_arg,
         episodes,
         seed,
@@ -89,7 +95,7 @@ pub fn evaluate(
 /// threads (the results do not depend on it).
 #[allow(clippy::too_many_arguments, reason = "one per `eval` flag")]
 pub fn evaluate_with(
-    scenario_arg: &str,
+    scenario: Scenario,
     policy_arg: &str,
     episodes: u64,
     seed: u64,
@@ -99,7 +105,6 @@ pub fn evaluate_with(
     jobs: usize,
 ) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
-    let scenario = Scenario::load(scenario_arg)?;
     let (source, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
@@ -147,6 +152,7 @@ impl Evaluation {
         let mut j = json!({
             "scenario": self.scenario.name,
             "scenario_source": self.scenario.source,
+            "dynamics": self.scenario.dynamics.name(),
             "policy": self.policy,
             "episodes": s.episodes,
             "seed": self.seed,
@@ -259,8 +265,11 @@ impl Evaluation {
 
 /// Run `tfdqn eval`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&args.scenario)?;
+    let tick_ms = crate::cmd::own_tick_ms(&scenario);
+    let scenario = crate::cmd::with_dynamics(scenario, args.dynamics.as_deref(), tick_ms)?;
     let e = evaluate_with(
-        &args.scenario,
+        scenario,
         &args.policy,
         args.episodes,
         args.seed,

@@ -51,13 +51,34 @@ pub struct ClockArgs {
     /// Real-time speed factor (like PX4_SIM_SPEED_FACTOR): 2 runs twice as fast.
     #[arg(long, default_value_t = 1.0, requires = "rate")]
     pub speed: f64,
+    /// How the vehicle flies between decisions: `discrete` (the paper's
+    /// hop), `multicopter` (PX4's limits at 250 Hz physics) or `windy` (the
+    /// same in wind, with a position-estimate error and a late camera).
+    /// Default: the scenario's own `[dynamics]`, and in real time a
+    /// multicopter where that is discrete (lockstep keeps the discrete hop,
+    /// for parity with `eval`).
+    #[arg(long, value_name = "MODEL", value_parser = crate::cmd::dynamics_parser())]
+    pub dynamics: Option<String>,
 }
 
 impl ClockArgs {
-    /// The clock and the vehicle time per tick, milliseconds (10 Hz in lockstep).
-    fn clock(&self) -> anyhow::Result<(Clock, u32)> {
+    /// `scenario` with the dynamics this run flies, deciding every `tick_ms`.
+    fn flown(&self, scenario: Scenario, clock: Clock, tick_ms: u32) -> anyhow::Result<Scenario> {
+        let real_time = matches!(clock, Clock::RealTime { .. });
+        let preset = self.dynamics.as_deref().or_else(|| {
+            (real_time && scenario.dynamics.multicopter().is_none()).then_some("multicopter")
+        });
+        crate::cmd::with_dynamics(scenario, preset, tick_ms)
+    }
+
+    /// The clock and the vehicle time per tick, milliseconds: in lockstep
+    /// the decision period of `scenario`'s own multicopter, else 100 ms.
+    fn clock(&self, scenario: &Scenario) -> anyhow::Result<(Clock, u32)> {
         match self.rate {
-            None => Ok((Clock::Lockstep { retransmit_ms: 50 }, 100)),
+            None => Ok((
+                Clock::Lockstep { retransmit_ms: 50 },
+                crate::cmd::own_tick_ms(scenario),
+            )),
             Some(hz) => {
                 anyhow::ensure!(
                     hz.is_finite() && (0.1..=1000.0).contains(&hz),
@@ -371,7 +392,8 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
-    let (clock, tick_ms) = a.clock.clock()?;
+    let (clock, tick_ms) = a.clock.clock(&scenario)?;
+    let scenario = a.clock.flown(scenario, clock, tick_ms)?;
     let socket =
         UdpSocket::bind(a.listen).with_context(|| format!("cannot listen on {}", a.listen))?;
     let seeds = (0..a.episodes)
@@ -393,10 +415,11 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
         }
     };
     say(format!(
-        "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} episodes",
+        "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} dynamics, {} episodes",
         scenario.name,
         socket.local_addr()?,
         clock_name(clock, tick_ms),
+        scenario.dynamics.name(),
         a.episodes
     ))?;
     match a.remote {
@@ -553,9 +576,10 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
 pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
+    let (clock, tick_ms) = a.clock.clock(&scenario)?;
+    let scenario = a.clock.flown(scenario, clock, tick_ms)?;
     let envelope = crate::policies::check_envelope(&blob, &scenario, a.force)?;
     let name = blob.name().to_owned();
-    let (clock, tick_ms) = a.clock.clock()?;
     let seeds = (0..a.episodes)
         .map(|k| eval_episode_seed(a.seed, k))
         .collect();

@@ -2,9 +2,10 @@
 `tfdqn sitl vehicle --rate 10 --remote 127.0.0.1:PORT`: it listens on PORT
 (udpin, like a ground station waiting for PX4's `-o` stream), reads the
 version, position, home, attitude and landed state, arms, starts offboard
-after one setpoint, flies 20 m south (clear of paper-n3's buildings), lands and sees the vehicle disarm.
+after one setpoint, flies 20 m south (clear of paper-n3's buildings) never
+faster than the vehicle's speed limit, lands and sees the vehicle disarm.
 
-Usage: mavsdk_flight.py PORT
+Usage: mavsdk_flight.py PORT XY_VEL_MAX_M_S
 
 Prints one JSON object per step ({"step", "ok", "detail"}); exits 1 at the
 first failed step. Every wait is bounded.
@@ -49,6 +50,7 @@ def attempt(f):
 
 def main():
     port = int(sys.argv[1])
+    limit = float(sys.argv[2])
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     result = mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
     system = mavsdk.first_autopilot(TIMEOUT_S)
@@ -81,32 +83,33 @@ def main():
     _, err = attempt(offboard.start)
     report("offboard", err is None and until(offboard.is_active, 3.0), err)
 
-    # 20 m south: the discrete vehicle takes one 2 m move a tick.
+    # 20 m south: the multicopter (real time's default dynamics) accelerates
+    # within its jerk and acceleration limits, cruises no faster than its
+    # horizontal limit (the vehicle's MPC_XY_VEL_MAX, argv[2]) and brakes
+    # onto the setpoint.
     target_north = start.north_m - 20.0
     offboard.set_position_ned(PositionNedYaw(target_north, start.east_m, start.down_m, 0.0))
-    speeds, northings = [], []
-    deadline = time.time() + TIMEOUT_S
+    speeds = []
+    began = time.time()
+    arrived = None
+    deadline = began + 3 * TIMEOUT_S
     while time.time() < deadline:
         pv = telemetry.position_velocity_ned()
-        v = telemetry.velocity_ned()
-        speeds.append((-pv.velocity.north_m_s, -v.north_m_s))
-        northings.append(pv.position.north_m)
-        if abs(pv.position.north_m - target_north) < 0.01 and abs(pv.velocity.north_m_s) < 1e-6:
+        speeds.append(math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s))
+        if abs(pv.position.north_m - target_north) < 0.05 and speeds[-1] < 0.05:
+            arrived = pv.position
             break
         time.sleep(0.02)
-    moved = start.north_m - northings[-1]
-    top = max(s for s, _ in speeds)
-    # Tick 0.1 s, move 2 m: the reported speed is the last tick's
-    # displacement over the tick, 20 m/s while moving, 0 once there; never
-    # more (the vehicle never moves more than one move a tick).
-    report("fly_20m", abs(moved - 20.0) < 0.01 and abs(top - 20.0) < 1e-3
-           and all(abs(a - b) < 0.02 for a, b in speeds) and all(a >= -1e-3 for a, _ in speeds),
-           {"moved_m": moved, "max_reported_south_m_s": top, "samples": len(speeds),
-            "moving_samples": sum(1 for a, _ in speeds if a > 1.0)})
+    moved = start.north_m - (arrived.north_m if arrived else telemetry.position_velocity_ned().position.north_m)
+    top = max(speeds)
+    report("fly_20m", arrived is not None and top <= limit * 1.0001 and top > 1.0,
+           {"moved_m": moved, "max_reported_m_s": top, "limit_m_s": limit, "samples": len(speeds),
+            "moving_samples": sum(1 for v in speeds if v > 1.0), "s": time.time() - began})
 
     _, err = attempt(action.land)
     in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING, 3.0)
-    on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND)
+    # Down to the floor at MPC_Z_VEL_MAX_DN (1.5 m/s): 15 m on paper-n3.
+    on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND, 4 * TIMEOUT_S)
     report("land", err is None and in_air and on_ground, {"error": err, "saw_landing": bool(in_air)})
     disarmed = until(lambda: not telemetry.armed())
     report("disarm", disarmed, "auto-disarm after COM_DISARM_LAND")

@@ -111,19 +111,25 @@ def main():
     report("offboard", refused and ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED and offboard is not None,
            {"refused_before_streaming": refused, "result": ack and ack.result})
 
-    # Fly 10 m east (NED y), streaming the setpoint; the vehicle takes one
-    # discrete step per tick toward it.
+    # Fly 10 m east (NED y), streaming the setpoint: the vehicle (a
+    # multicopter in real time) accelerates, brakes and settles on it,
+    # moving along y alone.
     target_y = start.y + 10.0
     moved = None
     deadline = time.time() + TIMEOUT_S
+    fastest = 0.0
     while time.time() < deadline:
         setpoint(start.x, target_y, start.z)
         m = wait(conn, "LOCAL_POSITION_NED", timeout=1.0)
-        if m is not None and abs(m.y - target_y) < 1e-3:
+        if m is None:
+            continue
+        fastest = max(fastest, abs(m.vy))
+        if abs(m.y - target_y) < 0.05 and abs(m.vy) < 0.05:
             moved = m
             break
-    report("move", moved is not None and moved.x == start.x and moved.z == start.z,
-           moved and {"from_y": start.y, "to_y": moved.y})
+    straight = moved is not None and abs(moved.x - start.x) < 1e-3 and abs(moved.z - start.z) < 1e-3
+    report("move", straight and fastest > 1.0,
+           moved and {"from_y": start.y, "to_y": moved.y, "fastest_m_s": fastest})
     return 0
 
 

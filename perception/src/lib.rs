@@ -1,0 +1,132 @@
+//! The simulator's [`Sensed`] as the runtime's [`Perception`]: the one place
+//! where world types (f64, nalgebra) become flight types (f32, fixed buffers).
+//!
+//! The trainer, `tfdqn eval`, the SITL bridge and the Python package all convert through
+//! [`perceive`], so the network sees the same numbers in each.
+
+use runtime::{Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
+use world::Sensed;
+
+/// The vehicle's rules from the scenario's UAV and camera.
+pub fn vehicle_spec(s: &Sensed<'_>) -> VehicleSpec {
+    VehicleSpec {
+        step_m: s.uav_spec.step_m as f32,
+        h_min_m: s.uav_spec.h_min_m as f32,
+        h_max_m: s.uav_spec.h_max_m as f32,
+        n_levels: u16::try_from(s.uav_spec.n_levels).unwrap_or(u16::MAX),
+        fov_half_angle_rad: s.fov.half_angle_rad as f32,
+        margin_m: s.uav_spec.margin_m as f32,
+        hold_enabled: s.uav_spec.hold_enabled,
+    }
+}
+
+/// The runtime's perception of what the world says the vehicle senses.
+///
+/// A perception holds at most [`MAX_OBSTACLES`] obstacles. When the world has
+/// more, the nearest ones (by horizontal clearance from the vehicle, ties to
+/// the lower index) are kept: they are the ones the encoder describes and
+/// the shield can hit, and the choice is deterministic.
+pub fn perceive(s: &Sensed<'_>) -> Perception {
+    let uav_m = [s.uav.x as f32, s.uav.y as f32, s.uav.z as f32];
+    let mut p = Perception::new(
+        s.tick,
+        uav_m,
+        Arena::square(s.side_m as f32),
+        vehicle_spec(s),
+    );
+    p.target_from_uav_m = s
+        .target_from_uav
+        .map(|v| [v.x as f32, v.y as f32, v.z as f32]);
+    let to_obstacle = |c: &world::geometry::Cylinder| {
+        Obstacle::new(
+            fence_grid_m(c.center.x),
+            fence_grid_m(c.center.y),
+            c.radius_m as f32,
+            c.height_m as f32,
+        )
+    };
+    if s.obstacles.len() <= MAX_OBSTACLES {
+        for c in s.obstacles {
+            // Cannot fail: there are at most MAX_OBSTACLES.
+            let _ = p.push_obstacle(to_obstacle(c));
+        }
+    } else {
+        let mut order: Vec<(f64, usize)> = s
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ((s.uav.xy() - c.center).norm() - c.radius_m, i))
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for &(_, i) in order.iter().take(MAX_OBSTACLES) {
+            let _ = p.push_obstacle(to_obstacle(&s.obstacles[i]));
+        }
+    }
+    p
+}
+
+/// A coordinate rounded to the 0.1 mm grid the SITL fence carries it on
+/// (MISSION_ITEM_INT x and y in units of 1e-4 m; `runtime::link::wire::quantize_m`,
+/// which needs the `mavlink` feature this glue is built without). Rounding
+/// here too means `tfdqn eval` and `tfdqn sitl run` feed the runtime the
+/// same bits on every layout, random ones included; multiples of 0.5 m, as
+/// in every fixed layout we ship, pass through unchanged.
+fn fence_grid_m(m: f64) -> f32 {
+    let units = (m * 1e4).round();
+    if units.is_nan() {
+        0.0
+    } else {
+        (units.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) / 1e4) as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use world::geometry::Cylinder;
+    use world::{Scenario, World};
+
+    #[test]
+    fn converts_and_keeps_the_nearest_obstacles() {
+        let mut w = World::new(Scenario::load("paper-n3").unwrap());
+        w.reset(3);
+        let sensed = w.sense();
+        let p = perceive(&sensed);
+        assert_eq!(p.tick, sensed.tick);
+        assert_eq!(
+            p.uav_m,
+            [
+                sensed.uav.x as f32,
+                sensed.uav.y as f32,
+                sensed.uav.z as f32
+            ]
+        );
+        assert_eq!(
+            p.target_from_uav_m.is_some(),
+            sensed.target_from_uav.is_some()
+        );
+        assert_eq!(p.arena, Arena::square(sensed.side_m as f32));
+        assert_eq!(u32::from(p.vehicle.n_levels), sensed.uav_spec.n_levels);
+        assert_eq!(p.obstacles.len(), sensed.obstacles.len());
+
+        // Obstacle i stands 10 + i metres east of the vehicle, listed
+        // farthest first; the farthest four are dropped.
+        let (ux, uy) = (sensed.uav.x, sensed.uav.y);
+        let many: Vec<Cylinder> = (0..MAX_OBSTACLES + 4)
+            .rev()
+            .map(|i| Cylinder::new(ux + 10.0 + i as f64, uy, 1.0, 20.0))
+            .collect();
+        let p = perceive(&Sensed {
+            obstacles: &many,
+            ..sensed
+        });
+        assert_eq!(p.obstacles.len(), MAX_OBSTACLES);
+        let farthest = p
+            .obstacles
+            .iter()
+            .map(|o| o.center_m[0])
+            .fold(f32::MIN, f32::max);
+        assert_eq!(farthest, (ux + 10.0 + (MAX_OBSTACLES - 1) as f64) as f32);
+    }
+}
