@@ -6,7 +6,8 @@
 #   2. no dependency of the no_std build has its `std` feature on;
 #   3. a #![no_std] #![no_main] program with panic = "abort" links the decide
 #      path and runs it;
-#   4. the same for thumbv7em-none-eabihf, where that target is installed.
+#   4. the same for thumbv7em-none-eabihf, where that target is installed,
+#      and the MAVLink link with it (on the host where it is not).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 runtime_dir="$(dirname "$here")"
@@ -25,9 +26,16 @@ if grep -E 'feature "(std|use-std|alloc)"' <<<"$tree"; then
     exit 1
 fi
 
-echo "nostd-check: runtime alone with the MAVLink link (--features mavlink)"
-cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features --features mavlink \
-    --target-dir "$target_dir/standalone-mavlink"
+thumb=thumbv7em-none-eabihf
+has_thumb=$(rustup target list --installed 2>/dev/null | grep -qx "$thumb" && echo 1 || echo 0)
+# The link on the host only where the bare-metal build below cannot run:
+# that one proves more (no std to fall back on) and the mavlink dialect is
+# the slowest thing this script compiles.
+if [ "$has_thumb" = 0 ]; then
+    echo "nostd-check: runtime alone with the MAVLink link (--features mavlink)"
+    cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features --features mavlink \
+        --target-dir "$target_dir/standalone-mavlink"
+fi
 # Nothing pruned: the extension fields come from the code generator as a
 # build-dependency only (runtime/Cargo.toml), so no std crate is a normal
 # dependency of the link.
@@ -68,8 +76,7 @@ if command -v valgrind >/dev/null; then
     echo "nostd-check: stack of Blob::load + Agent::step: $((decide_peak - base_peak)) bytes (massif peak $decide_peak, baseline $base_peak), heap $heap bytes"
 fi
 
-thumb=thumbv7em-none-eabihf
-if rustup target list --installed 2>/dev/null | grep -qx "$thumb"; then
+if [ "$has_thumb" = 1 ]; then
     echo "nostd-check: building for $thumb"
     cargo build --quiet --release --manifest-path "$manifest" --lib --target "$thumb" --target-dir "$target_dir"
     cargo build --quiet --manifest-path "$runtime_dir/Cargo.toml" --lib --no-default-features \

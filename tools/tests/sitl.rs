@@ -20,11 +20,16 @@ fn policy() -> String {
 #[test]
 fn lockstep_sitl_gives_exactly_eval_s_metrics() {
     let policy = policy();
-    // The network alone too: the switch reaches the firmware's agent.
-    for (scenario, seed, sweep) in [
-        ("paper-n3", "5", true),
-        ("paper-n5", "9", true),
-        ("paper-n3", "5", false),
+    // The network alone too: the switch reaches the firmware's agent. And
+    // the multicopter: in wind with an estimate error and a late camera at
+    // 10 Hz, and paper-n5-multicopter's own (4 Hz): the firmware's setpoint
+    // and feed-forward are the ones `eval` flies.
+    for (scenario, seed, sweep, dynamics) in [
+        ("paper-n3", "5", true, None),
+        ("paper-n5", "9", true, None),
+        ("paper-n3", "5", false, None),
+        ("paper-n5", "9", true, Some("windy")),
+        ("paper-n5-multicopter", "3", true, None),
     ] {
         let mut common = vec![
             "--scenario",
@@ -41,9 +46,18 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
         if !sweep {
             common.push("--no-sweep");
         }
+        if let Some(d) = dynamics {
+            common.extend(["--dynamics", d]);
+        }
         let eval = json(&[&["eval", "--quiet"][..], &common[..]].concat());
         let sitl = json(&[&["sitl", "run", "--lockstep"][..], &common[..]].concat());
         assert_eq!(eval["sweep"], sweep);
+        let want = if scenario.ends_with("multicopter") || dynamics.is_some() {
+            "multicopter"
+        } else {
+            "discrete"
+        };
+        assert_eq!(eval["dynamics"], want, "{scenario}");
         let eval = eval.as_object().unwrap();
         for (key, want) in eval {
             assert_eq!(&sitl[key], want, "{scenario}, sweep {sweep}: field `{key}`");
@@ -64,8 +78,17 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
 #[test]
 fn bench_sitl_prints_a_figure() {
     let v = json(&["bench", "sitl", "--episodes", "1", "--json", "-"]);
-    assert_eq!(v["ticks"], 500);
-    assert!(v["ticks_per_s"].as_f64().unwrap() > 0.0);
+    for (run, dynamics) in v["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(["discrete", "multicopter"])
+    {
+        assert_eq!(run["dynamics"], dynamics);
+        assert_eq!(run["ticks"], 500, "{run}");
+        assert!(run["ticks_per_s"].as_f64().unwrap() > 0.0);
+    }
+    assert_eq!(v["multicopter_ticks_per_s"], v["runs"][1]["ticks_per_s"]);
 }
 
 #[test]
@@ -96,6 +119,40 @@ fn sitl_refuses_what_it_cannot_fly() {
             "1.5",
         ],
         &["probability"],
+    );
+    // A scenario whose multicopter decides at 4 Hz, ticked at 10 Hz.
+    check_err(
+        &[
+            "sitl",
+            "vehicle",
+            "--scenario",
+            "paper-n5-multicopter",
+            "--rate",
+            "10",
+        ],
+        &["tick_ms", "250", "100"],
+    );
+    check_err(
+        &[
+            "eval",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "greedy",
+            "--dynamics",
+            "rocket",
+        ],
+        &["rocket"],
+    );
+    check_err(
+        &[
+            "eval",
+            "--scenario",
+            "paper-n5-multicopter",
+            "--policy",
+            "oracle",
+        ],
+        &["oracle", "multicopter"],
     );
 }
 

@@ -278,6 +278,16 @@ pub struct Seen {
     pub velocity: Vector3<f64>,
 }
 
+/// Where a building is, as collision prevention judges it.
+enum Facing {
+    /// Its wall faces the vehicle: the unit vector toward its axis and the
+    /// gap to the wall beyond the clearance (negative inside it).
+    Wall { u: Vector3<f64>, gap: f64 },
+    /// The vehicle is above its roof plus the clearance: the gap to that,
+    /// and whether the vehicle is over the roof's clearance disk.
+    Roof { over: bool, gap: f64 },
+}
+
 /// `v` with its horizontal part no longer than `max`.
 fn cap_xy(v: &mut Vector3<f64>, max: f64) {
     let n = v.xy().norm();
@@ -323,68 +333,105 @@ impl Body {
         self.position + self.estimate_error
     }
 
+    /// How the vehicle faces `o`: toward its wall (unit vector, gap to the
+    /// wall beyond the clearance) when it is not above its roof plus the
+    /// clearance; else over or beside the roof (gap to the roof's
+    /// clearance, and whether it is within the roof's clearance disk).
+    fn facing(&self, o: &Seen, cp: f64) -> Facing {
+        let c = &o.cylinder;
+        let p = self.position;
+        let off = c.center - p.xy();
+        let dist = off.norm();
+        if c.height_m + cp > p.z {
+            let u = if dist > 1e-9 {
+                Vector3::new(off.x / dist, off.y / dist, 0.0)
+            } else {
+                Vector3::zeros()
+            };
+            Facing::Wall {
+                u,
+                gap: dist - c.radius_m - cp,
+            }
+        } else {
+            Facing::Roof {
+                over: dist <= c.radius_m + cp,
+                gap: p.z - c.height_m - cp,
+            }
+        }
+    }
+
+    /// The gap left once the acceleration has built up: at `closing` m/s,
+    /// reaching `acc` under the jerk limit takes `acc / J`, and the vehicle
+    /// covers `closing * acc / J` before braking in earnest.
+    fn usable(gap: f64, closing: f64, acc: f64, spec: &MulticopterSpec) -> f64 {
+        (gap - closing.max(0.0) * acc / spec.jerk_max_m_s3).max(0.0)
+    }
+
     /// `v_sp` with its closing speed on every building in `seen` capped so
-    /// that the vehicle can stop `spec.collision_prevention_m` short of it.
+    /// that the vehicle can stop `spec.collision_prevention_m` short of it,
+    /// and no descent inside a wall's clearance.
     fn prevent_collisions(&self, spec: &MulticopterSpec, seen: &[Seen], v_sp: &mut Vector3<f64>) {
         let cp = spec.collision_prevention_m;
         if cp <= 0.0 {
             return;
         }
-        let p = self.position;
         for o in seen {
-            let c = &o.cylinder;
-            let off = c.center - p.xy();
-            let dist = off.norm();
-            if c.height_m + cp > p.z && dist > 1e-9 {
-                // Its wall faces the vehicle.
-                let u = Vector3::new(off.x / dist, off.y / dist, 0.0);
-                let closing = (*v_sp - o.velocity).dot(&u);
-                let gap = (dist - c.radius_m - cp).max(0.0);
-                let cap = (spec.acc_hor_max_m_s2 * gap).sqrt();
-                if closing > cap {
-                    *v_sp -= u * (closing - cap);
+            match self.facing(o, cp) {
+                Facing::Wall { u, gap } => {
+                    let closing_now = (self.velocity - o.velocity).dot(&u);
+                    let room = Self::usable(gap, closing_now, spec.acc_hor_max_m_s2, spec);
+                    let cap = (spec.acc_hor_max_m_s2 * room).sqrt();
+                    let closing = (*v_sp - o.velocity).dot(&u);
+                    if closing > cap {
+                        *v_sp -= u * (closing - cap);
+                    }
+                    if gap <= 0.0 {
+                        v_sp.z = v_sp.z.max(0.0);
+                    }
                 }
-            } else if dist <= c.radius_m + cp {
-                // Over its roof.
-                let gap = (p.z - c.height_m - cp).max(0.0);
-                let cap = (spec.acc_down_max_m_s2 * gap).sqrt();
-                v_sp.z = v_sp.z.max(-cap);
+                Facing::Roof { over: true, gap } => {
+                    let room = Self::usable(gap, -self.velocity.z, spec.acc_up_max_m_s2, spec);
+                    let cap = (spec.acc_up_max_m_s2 * room).sqrt();
+                    v_sp.z = v_sp.z.max(-cap);
+                }
+                Facing::Roof { over: false, .. } => {}
             }
         }
     }
 
     /// `a` with at least the deceleration that stops the vehicle's closing
-    /// speed on each building in `seen` within its gap, once that
-    /// deceleration reaches half the limit: the velocity loop alone lags a
-    /// falling setpoint (1.4 m/s at 2.5 m/s² with `MPC_XY_VEL_P_ACC`) and
-    /// would reach the wall still moving.
+    /// speed on each building in `seen` within its usable gap, once that
+    /// deceleration reaches a quarter of the limit: the velocity loop alone
+    /// lags a falling setpoint (1.4 m/s at 2.5 m/s² with `MPC_XY_VEL_P_ACC`)
+    /// and would reach the wall still moving.
     fn brake_for(&self, spec: &MulticopterSpec, seen: &[Seen], a: &mut Vector3<f64>) {
         let cp = spec.collision_prevention_m;
         if cp <= 0.0 {
             return;
         }
-        let p = self.position;
-        let needed = |closing: f64, gap: f64| closing * closing / (2.0 * gap.max(1e-3));
+        let needed = |closing: f64, room: f64| closing * closing / (2.0 * room.max(1e-3));
         for o in seen {
-            let c = &o.cylinder;
-            let off = c.center - p.xy();
-            let dist = off.norm();
-            if c.height_m + cp > p.z && dist > 1e-9 {
-                let u = Vector3::new(off.x / dist, off.y / dist, 0.0);
-                let closing = (self.velocity - o.velocity).dot(&u);
-                let gap = dist - c.radius_m - cp;
-                let want = needed(closing, gap);
-                if closing > 0.0 && want >= 0.5 * spec.acc_hor_max_m_s2 {
-                    let along = a.dot(&u);
-                    if along > -want {
-                        *a -= u * (along + want);
+            match self.facing(o, cp) {
+                Facing::Wall { u, gap } => {
+                    let closing = (self.velocity - o.velocity).dot(&u);
+                    let acc = spec.acc_hor_max_m_s2;
+                    let want = needed(closing, Self::usable(gap, closing, acc, spec));
+                    if closing > 0.0 && want >= 0.25 * acc {
+                        let along = a.dot(&u);
+                        if along > -want {
+                            *a -= u * (along + want);
+                        }
                     }
                 }
-            } else if dist <= c.radius_m + cp && self.velocity.z < 0.0 {
-                let want = needed(-self.velocity.z, p.z - c.height_m - cp);
-                if want >= 0.5 * spec.acc_down_max_m_s2 {
-                    a.z = a.z.max(want);
+                Facing::Roof { over: true, gap } if self.velocity.z < 0.0 => {
+                    let acc = spec.acc_up_max_m_s2;
+                    let sink = -self.velocity.z;
+                    let want = needed(sink, Self::usable(gap, sink, acc, spec));
+                    if want >= 0.25 * acc {
+                        a.z = a.z.max(want);
+                    }
                 }
+                Facing::Roof { .. } => {}
             }
         }
     }

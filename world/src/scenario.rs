@@ -160,7 +160,8 @@ builtin!(
     "authors-sim",
     "random-n5",
     "urban-hard",
-    "city-family"
+    "city-family",
+    "paper-n5-multicopter"
 );
 
 impl Scenario {

@@ -86,6 +86,7 @@ fn the_family_keeps_its_dynamics_across_resets() {
 fn a_building_crossed_between_two_ticks_is_a_collision() {
     // A post 0.3 m across, on the line the UAV flies east at 12 m/s: a tick
     // covers 1.2 m, so the tick ends clear of it but the path went through.
+    // Collision prevention off: with it the vehicle stops short (below).
     let text = Scenario::load("paper-n3")
         .map(|_| {
             world::scenario::BUILTIN
@@ -98,7 +99,7 @@ fn a_building_crossed_between_two_ticks_is_a_collision() {
     let head = text.split("[[obstacles]]").next().unwrap();
     let post = |x: f64| {
         format!(
-            "{head}\n[dynamics]\nmodel = \"multicopter\"\n\n[[obstacles]]\ncenter = [{x}, 50.0]\nradius_m = 0.3\nheight_m = 60.0\n"
+            "{head}\n[dynamics]\nmodel = \"multicopter\"\ncollision_prevention_m = 0.0\n\n[[obstacles]]\ncenter = [{x}, 50.0]\nradius_m = 0.3\nheight_m = 60.0\n"
         )
     };
     let mut found = false;
@@ -188,4 +189,33 @@ fn camera_latency_delays_the_report_by_whole_ticks() {
     assert_eq!(&seen_late[..2], &[None, None]);
     assert_eq!(&seen_late[2..], &seen_now[..seen_now.len() - 2]);
     assert!(seen_now.iter().any(Option::is_some), "the target was seen");
+}
+
+#[test]
+fn collision_prevention_keeps_even_a_random_policy_off_every_building() {
+    // Moving buildings (urban-hard), gusts, estimate error and a late
+    // camera (windy), and a policy that asks for anything: the vehicle
+    // brakes short of every wall and roof it knows.
+    use world::eval::{eval_episode_seed, run_episode};
+    use world::policy::{Greedy, Policy, RandomPolicy};
+    for (scenario, preset) in [("urban-hard", "windy"), ("paper-n5-multicopter", "")] {
+        let mut s = Scenario::load(scenario).unwrap();
+        if !preset.is_empty() {
+            s.dynamics = Dynamics::preset(preset, 100).unwrap();
+        }
+        let mut w = World::new(s);
+        let policies: [Box<dyn Policy>; 2] =
+            [Box::new(RandomPolicy::new(3)), Box::new(Greedy::new())];
+        for mut p in policies {
+            for k in 0..12 {
+                let m = run_episode(&mut w, p.as_mut(), eval_episode_seed(7, k), None);
+                assert_eq!(
+                    m.collision_steps,
+                    0,
+                    "{scenario} {preset} {} episode {k}",
+                    p.name()
+                );
+            }
+        }
+    }
 }
