@@ -10,71 +10,10 @@ mod common;
 
 use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 
-use common::{repo_path, scratch_dir, TFDQN};
-
-/// `.venv/bin/python` with `modules` importable, or a loud failure saying how to get them.
-fn python(modules: &str) -> PathBuf {
-    let py = repo_path(".venv/bin/python");
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", &format!("import {modules}")])
-            .status()
-            .is_ok_and(|s| s.success());
-    assert!(
-        ok,
-        "{modules} not installed in {}: run `bash tools/tests/pymavlink/setup.sh` (.ci/run does)",
-        py.display()
-    );
-    py
-}
-
-/// Kills a child when the test ends, pass or fail.
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts `tfdqn sitl vehicle ARGS` and returns it with the address it bound.
-fn vehicle(
-    args: &[&str],
-) -> (
-    Killed,
-    String,
-    std::io::Lines<BufReader<std::process::ChildStdout>>,
-) {
-    let mut child = Command::new(TFDQN)
-        .args([
-            "sitl",
-            "vehicle",
-            "--scenario",
-            "paper-n3",
-            "--listen",
-            "127.0.0.1:0",
-        ])
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("tfdqn sitl vehicle starts");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let guard = Killed(child);
-    let mut lines = BufReader::new(stdout).lines();
-    let first = lines.next().expect("a first line").expect("utf-8");
-    let addr = first
-        .split_whitespace()
-        .skip_while(|w| *w != "udp")
-        .nth(1)
-        .unwrap_or_else(|| panic!("no address in {first:?}"))
-        .to_owned();
-    (guard, addr, lines)
-}
+use common::{python, repo_path, scratch_dir, vehicle, Killed, TFDQN};
 
 /// Runs `script ARGS` and returns its JSON steps, each checked `ok`, by name.
 fn steps(py: &Path, script: &str, args: &[&str], expected: &[&str]) -> Vec<serde_json::Value> {

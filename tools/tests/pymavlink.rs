@@ -7,75 +7,14 @@
 mod common;
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
-use common::{repo_path, TFDQN};
-
-/// `.venv/bin/python` with pymavlink, or a loud failure saying how to get it.
-fn python() -> PathBuf {
-    let py = repo_path(".venv/bin/python");
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import pymavlink"])
-            .status()
-            .is_ok_and(|s| s.success());
-    assert!(
-        ok,
-        "pymavlink is not installed in {}: run `bash tools/tests/pymavlink/setup.sh` (.ci/run does){}",
-        py.display(),
-        if std::env::var_os("CI").is_some() {
-            " — CI must install it before the tests"
-        } else {
-            ""
-        }
-    );
-    py
-}
-
-/// Kills the vehicle when the test ends, pass or fail.
-struct Vehicle(Child);
-
-impl Drop for Vehicle {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use common::{python, repo_path, vehicle, Killed, TFDQN};
 
 #[test]
 fn pymavlink_flies_the_sitl_vehicle() {
-    let py = python();
-    let mut child = Command::new(TFDQN)
-        .args([
-            "sitl",
-            "vehicle",
-            "--scenario",
-            "paper-n3",
-            "--listen",
-            "127.0.0.1:0",
-            "--rate",
-            "10",
-            "--speed",
-            "4",
-            "--max-s",
-            "60",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("tfdqn sitl vehicle starts");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let _guard = Vehicle(child);
-    // Handshake: the vehicle prints the address it bound before it listens.
-    let mut lines = BufReader::new(stdout).lines();
-    let first = lines.next().expect("a first line").expect("utf-8");
-    let addr = first
-        .split_whitespace()
-        .skip_while(|w| *w != "udp")
-        .nth(1)
-        .unwrap_or_else(|| panic!("no address in {first:?}"))
-        .to_owned();
+    let py = python("pymavlink");
+    let (_vehicle, addr, _lines) = vehicle(&["--rate", "10", "--speed", "4", "--max-s", "60"]);
 
     let out = Command::new(py)
         .arg(repo_path("tools/tests/pymavlink/peer.py"))
@@ -164,7 +103,7 @@ fn fly_foreign_autopilot(
         .spawn()
         .expect("python runs");
     let stdout = child.stdout.take().expect("piped stdout");
-    let _autopilot = Vehicle(child);
+    let _autopilot = Killed(child);
     let mut lines = BufReader::new(stdout).lines();
     let first = lines.next().expect("a first line").expect("utf-8");
     let port = first
@@ -185,7 +124,7 @@ fn fly_foreign_autopilot(
         .stderr(Stdio::null())
         .spawn()
         .expect("tfdqn sitl firmware starts");
-    let _firmware = Vehicle(firmware);
+    let _firmware = Killed(firmware);
     let last = lines
         .map_while(Result::ok)
         .last()
@@ -200,7 +139,7 @@ fn fly_foreign_autopilot(
 /// tick, and sets up again after the reboot.
 #[test]
 fn the_firmware_flies_foreign_px4_and_ardupilot_autopilots() {
-    let py = python();
+    let py = python("pymavlink");
     let flights: Vec<(&str, serde_json::Value)> = std::thread::scope(|s| {
         let runs: Vec<_> = ["px4", "ardupilot"]
             .into_iter()
@@ -257,7 +196,7 @@ fn the_firmware_flies_foreign_px4_and_ardupilot_autopilots() {
 /// its frames and the firmware flies from them (it drops unsigned ones).
 #[test]
 fn signed_mavlink_verifies_both_ways_against_pymavlink() {
-    let py = python();
+    let py = python("pymavlink");
     let key = common::scratch_dir("pymavlink-signing").join("signing.key");
     std::fs::write(&key, "3c".repeat(32)).unwrap();
     let s = fly_foreign_autopilot(&py, "px4", Some(&key));

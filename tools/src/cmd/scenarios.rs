@@ -9,6 +9,7 @@ pub struct Args {}
 
 /// Run `tfdqn scenarios`.
 pub fn run(_args: &Args) -> anyhow::Result<()> {
+    let width = BUILTIN.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
     for (name, _) in BUILTIN {
         let s = Scenario::load(name)?;
         // A family's ranges, `lo-hi`; a plain scenario's values.
@@ -23,8 +24,9 @@ pub fn run(_args: &Args) -> anyhow::Result<()> {
             None => format!("{n} fixed"),
         };
         crate::outln!(
-            "{name:<12} {:>7} m, {layout:>10} buildings  {}",
+            "{name:<width$} {:>7} m, {layout:>10} buildings, {:<11}  {}",
             span(s.side_range_m()),
+            s.dynamics.name(),
             s.description
         )?;
     }

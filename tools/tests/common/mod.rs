@@ -7,8 +7,9 @@
 
 #![allow(dead_code, reason = "each test binary uses only some of the helpers")]
 
+use std::io::{BufRead, BufReader, Lines};
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Child, ChildStdout, Command, Output, Stdio};
 
 /// The `tfdqn` binary of the same build as the test.
 pub const TFDQN: &str = env!("CARGO_BIN_EXE_tfdqn");
@@ -75,4 +76,67 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("can create a scratch dir");
     dir
+}
+
+/// `.venv/bin/python` with `modules` importable (`import {modules}`), or a
+/// loud failure saying how to get them.
+pub fn python(modules: &str) -> PathBuf {
+    let py = repo_path(".venv/bin/python");
+    let ok = py.exists()
+        && Command::new(&py)
+            .args(["-c", &format!("import {modules}")])
+            .status()
+            .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "{modules} not installed in {}: run `bash tools/tests/pymavlink/setup.sh` (.ci/run does){}",
+        py.display(),
+        if std::env::var_os("CI").is_some() {
+            " — CI must install it before the tests"
+        } else {
+            ""
+        }
+    );
+    py
+}
+
+/// Kills a child when the test ends, pass or fail.
+pub struct Killed(pub Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `tfdqn sitl vehicle --scenario paper-n3 --listen 127.0.0.1:0 ARGS`
+/// and returns it, the address it bound (its first line says) and the rest
+/// of its standard output.
+pub fn vehicle(args: &[&str]) -> (Killed, String, Lines<BufReader<ChildStdout>>) {
+    let mut child = Command::new(TFDQN)
+        .args([
+            "sitl",
+            "vehicle",
+            "--scenario",
+            "paper-n3",
+            "--listen",
+            "127.0.0.1:0",
+        ])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("tfdqn sitl vehicle starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let guard = Killed(child);
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let addr = first
+        .split_whitespace()
+        .skip_while(|w| *w != "udp")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no address in {first:?}"))
+        .to_owned();
+    (guard, addr, lines)
 }
