@@ -135,6 +135,31 @@ fn demo_runs() {
     for policy in ["random", "greedy", "lookahead", "oracle"] {
         assert!(out.contains(policy), "{out}");
     }
+    // From the repository, where the shipped blob is: it is also flown by
+    // the multicopter.
+    let out = std::process::Command::new(common::TFDQN)
+        .args(["demo", "--episodes", "1", "--quiet"])
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("the same, multicopter"),
+        "{text}"
+    );
+    // A multicopter scenario: no oracle row (it bounds the hop only), and no crash.
+    let out = tfdqn_ok(&[
+        "demo",
+        "--scenario",
+        "paper-n5-multicopter",
+        "--episodes",
+        "1",
+        "--quiet",
+    ]);
+    assert!(
+        out.contains("lookahead") && !out.contains("oracle"),
+        "{out}"
+    );
 }
 
 /// The runtime's golden blob, a random-weights six-move policy.

@@ -40,8 +40,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     )?;
     // The shipped, trained policy for the scenario (flown through the runtime's integer path), if there is one.
     let shipped = format!("policies/{}.tfdqn", args.scenario);
+    // The oracle bounds the discrete hop only: a scenario that flies a
+    // multicopter has no ceiling to show.
+    let multicopter = world::Scenario::load(&args.scenario)?
+        .dynamics
+        .multicopter()
+        .is_some();
     let mut policies: Vec<String> = crate::policies::BASELINES
         .iter()
+        .filter(|&&b| !(multicopter && b == "oracle"))
         .map(|s| s.to_string())
         .collect();
     if std::path::Path::new(&shipped).exists() {
@@ -70,6 +77,37 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         24.6,
         160.4
     )?;
+    if !multicopter && std::path::Path::new(&shipped).exists() {
+        // The same blob when the moves are flown, not hopped (docs/dynamics.md).
+        let flown = crate::cmd::with_dynamics(
+            world::Scenario::load(&args.scenario)?,
+            Some("multicopter"),
+            100,
+        )?;
+        let jobs = crate::cmd::default_jobs();
+        let e = eval::evaluate_with(
+            flown,
+            &shipped,
+            args.episodes,
+            args.seed,
+            args.quiet,
+            true,
+            false,
+            jobs,
+        )?;
+        let s = e.summary();
+        crate::outln!(
+            "{:<24} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}  (flown by a multicopter within PX4's limits at 10 Hz: docs/dynamics.md)",
+            "  the same, multicopter",
+            s.visible_steps.mean,
+            s.visible_steps.ci95,
+            s.avg_distance_m.mean,
+            s.avg_distance_m.ci95,
+            s.reward.mean,
+            s.collision_episodes,
+            s.episodes
+        )?;
+    }
     fly_in_sitl(args, &shipped)?;
     crate::outln!(
         "\nTrained policies: `tfdqn train --scenario {}` learns one, `tfdqn reproduce` rebuilds Table II;\n\
