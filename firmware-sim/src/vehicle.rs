@@ -669,25 +669,28 @@ impl Vehicle {
     fn fly_world(&mut self) {
         let est = self.world.estimate();
         let here = [est.x as f32, est.y as f32, est.z as f32];
-        if self.mode != Mode::Hold {
+        let pilot = self
+            .pilot_setpoint()
+            .filter(|_| self.mode == Mode::Offboard);
+        // Hold, or offboard without a setpoint yet: stay where that began.
+        if pilot.is_some() || matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
             self.hold_at = None;
         }
-        let sp = match self.mode {
-            Mode::Offboard => match self.pilot_setpoint() {
-                Some(sp) => base::Setpoint {
-                    position_m: wire::world_from_ned(sp.ned),
-                    velocity_m_s: wire::world_from_ned(sp.vel_ned),
-                },
-                None => base::Setpoint::hold(*self.hold_at.get_or_insert(here)),
+        let sp = match (self.mode, pilot) {
+            (Mode::Offboard, Some(sp)) => base::Setpoint {
+                position_m: wire::world_from_ned(sp.ned),
+                velocity_m_s: wire::world_from_ned(sp.vel_ned),
             },
-            Mode::Hold => base::Setpoint::hold(*self.hold_at.get_or_insert(here)),
-            Mode::Land => {
+            (Mode::Offboard | Mode::Hold, _) => {
+                base::Setpoint::hold(*self.hold_at.get_or_insert(here))
+            }
+            (Mode::Land, _) => {
                 // Below the band's floor, so the descent never slows; the
                 // touchdown is at the floor.
                 let floor = self.cfg.scenario.uav.h_min_m as f32 - 1.0;
                 base::Setpoint::hold([here[0], here[1], floor])
             }
-            Mode::ReturnToLaunch => {
+            (Mode::ReturnToLaunch, _) => {
                 let home = [self.home[0] as f32, self.home[1] as f32, here[2]];
                 let off = ((home[0] - here[0]).powi(2) + (home[1] - here[1]).powi(2)).sqrt();
                 let slow = self.world.body().is_some_and(|b| b.velocity.norm() < 0.5);
@@ -2174,7 +2177,11 @@ mod tests {
 
     impl Bench {
         fn new(lockstep: bool) -> Bench {
-            let cfg = VehicleConfig::new(Scenario::load("paper-n3").unwrap(), vec![1, 2]);
+            Bench::flying_as(Scenario::load("paper-n3").unwrap(), lockstep)
+        }
+
+        fn flying_as(scenario: Scenario, lockstep: bool) -> Bench {
+            let cfg = VehicleConfig::new(scenario, vec![1, 2]);
             Bench {
                 v: Vehicle::new(cfg, lockstep),
                 encoders: Vec::new(),
@@ -2557,6 +2564,51 @@ mod tests {
             landed,
             None | Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
         ));
+    }
+
+    #[test]
+    fn a_multicopter_flies_its_setpoint_within_its_limits_then_returns_and_lands() {
+        let mut scenario = Scenario::load("paper-n3").unwrap();
+        scenario.dynamics = world::dynamics::Dynamics::preset("multicopter", 100).unwrap();
+        let limit = scenario.dynamics.multicopter().unwrap().xy_vel_max_m_s as f32;
+        let mut b = Bench::flying_as(scenario, false);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        let home = b.here();
+        b.setpoint(FIRMWARE, 0, home);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD);
+        b.tick();
+        // 30 m north (NED x), position only: no teleport, no more than the limit.
+        let goal = [home[0] + 30.0, home[1], home[2]];
+        let (mut fastest, mut first) = (0.0f32, None);
+        for _ in 0..150 {
+            b.setpoint(FIRMWARE, b.v.time_ms(), goal);
+            b.tick();
+            let v = b.v.local_position();
+            first.get_or_insert(b.here()[0] - home[0]);
+            fastest = fastest.max(v.vx.hypot(v.vy));
+            assert!(v.vx.hypot(v.vy) <= limit * (1.0 + 1e-6), "{v:?}");
+        }
+        assert!(first.unwrap() < 0.05, "the first tick moved {first:?} m");
+        assert!(
+            fastest > 1.0 && (b.here()[0] - goal[0]).abs() < 0.1,
+            "{:?}",
+            b.here()
+        );
+        let tilt = b.v.attitude();
+        assert!(
+            tilt.roll.abs() < 1e-3,
+            "flying north does not roll: {tilt:?}"
+        );
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for _ in 0..400 {
+            b.tick();
+        }
+        assert!(!b.v.airborne());
+        assert_eq!(b.v.counters().landings, 1);
     }
 
     #[test]
