@@ -23,11 +23,13 @@
 //! - collision prevention (PX4's `CP_DIST`, which PX4 ships off and we turn
 //!   on at 1 m): the velocity setpoint's closing speed on each known
 //!   building is capped at `sqrt(a d)`, `d` the gap to its wall (or roof,
-//!   from above) beyond the clearance, so the vehicle can always stop short
-//!   of it at half its acceleration limit. The discrete policies assume a
-//!   move stops dead; at 12 m/s a multicopter needs 14 m to stop, and
-//!   without this today's blobs crash in about half of paper-n5's episodes
-//!   (docs/results/dynamics/);
+//!   from above) beyond the clearance, less what the vehicle covers while
+//!   the jerk limit builds its braking; once stopping in that gap needs a
+//!   quarter of the acceleration limit, the brakes go on at what it needs.
+//!   The discrete policies assume a move stops dead; at 12 m/s a
+//!   multicopter needs 14 m to stop, and without this `paper-n5.tfdqn`
+//!   crashes in 77 of 100 paper-n5 episodes at 10 Hz, greedy in 51
+//!   (docs/results/dynamics/paper-n5-no-cp-*.json);
 //! - the commanded acceleration moves toward `a_sp` by at most
 //!   `MPC_JERK_MAX` per second;
 //! - the air pushes back: `a = a_cmd - k (v - w)` with the wind `w` (a mean
@@ -42,7 +44,7 @@
 //! reports what it saw [`MulticopterSpec::camera_latency_ticks`] decisions
 //! earlier. Everything the world judges (footprint, occlusion, collision)
 //! is judged at the true continuous pose, and a collision anywhere on the
-//! flown path counts ([`crate::World::step`]).
+//! flown path counts ([`crate::World::fly`]).
 //!
 //! The defaults are PX4 v1.14's multicopter parameter defaults, named after
 //! them. Not modelled: attitude dynamics (the tilt follows the commanded
