@@ -152,34 +152,34 @@ impl WindSpec {
     }
 }
 
-/// A multicopter's limits and gains (PX4 parameter names in brackets).
+/// A multicopter's limits and gains (with the PX4 parameter each stands for).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MulticopterSpec {
     /// Decision period, milliseconds: one tick of the world (SITL's `--tick-ms`).
     pub tick_ms: u32,
     /// Physics steps per second.
     pub physics_hz: u32,
-    /// Horizontal speed limit, m/s [`MPC_XY_VEL_MAX`].
+    /// Horizontal speed limit, m/s (PX4 `MPC_XY_VEL_MAX`).
     pub xy_vel_max_m_s: f64,
-    /// Climb rate limit, m/s [`MPC_Z_VEL_MAX_UP`].
+    /// Climb rate limit, m/s (PX4 `MPC_Z_VEL_MAX_UP`).
     pub z_vel_max_up_m_s: f64,
-    /// Descent rate limit, m/s [`MPC_Z_VEL_MAX_DN`].
+    /// Descent rate limit, m/s (PX4 `MPC_Z_VEL_MAX_DN`).
     pub z_vel_max_dn_m_s: f64,
-    /// Horizontal acceleration limit, m/s² [`MPC_ACC_HOR_MAX`].
+    /// Horizontal acceleration limit, m/s² (PX4 `MPC_ACC_HOR_MAX`).
     pub acc_hor_max_m_s2: f64,
-    /// Upward acceleration limit, m/s² [`MPC_ACC_UP_MAX`].
+    /// Upward acceleration limit, m/s² (PX4 `MPC_ACC_UP_MAX`).
     pub acc_up_max_m_s2: f64,
-    /// Downward acceleration limit, m/s² [`MPC_ACC_DOWN_MAX`].
+    /// Downward acceleration limit, m/s² (PX4 `MPC_ACC_DOWN_MAX`).
     pub acc_down_max_m_s2: f64,
-    /// Jerk limit, m/s³ [`MPC_JERK_MAX`].
+    /// Jerk limit, m/s³ (PX4 `MPC_JERK_MAX`).
     pub jerk_max_m_s3: f64,
-    /// Horizontal position gain, 1/s [`MPC_XY_P`].
+    /// Horizontal position gain, 1/s (PX4 `MPC_XY_P`).
     pub xy_p: f64,
-    /// Vertical position gain, 1/s [`MPC_Z_P`].
+    /// Vertical position gain, 1/s (PX4 `MPC_Z_P`).
     pub z_p: f64,
-    /// Horizontal velocity gain, 1/s [`MPC_XY_VEL_P_ACC`].
+    /// Horizontal velocity gain, 1/s (PX4 `MPC_XY_VEL_P_ACC`).
     pub xy_vel_p: f64,
-    /// Vertical velocity gain, 1/s [`MPC_Z_VEL_P_ACC`].
+    /// Vertical velocity gain, 1/s (PX4 `MPC_Z_VEL_P_ACC`).
     pub z_vel_p: f64,
     /// Linear drag per unit mass, 1/s (not a PX4 parameter: about what a
     /// 1.5 kg quadrotor's rotor drag gives).
@@ -191,7 +191,7 @@ pub struct MulticopterSpec {
     /// Decisions between what the camera sees and its report reaching the policy.
     pub camera_latency_ticks: u32,
     /// Clearance collision prevention keeps from every known building,
-    /// metres [`CP_DIST`]; 0 turns it off.
+    /// metres (PX4 `CP_DIST`); 0 turns it off.
     pub collision_prevention_m: f64,
 }
 
