@@ -252,6 +252,59 @@ pub struct VehicleCounters {
     pub replies_limited: u64,
 }
 
+/// Counts of several runs (sessions) added up, field by field.
+impl core::ops::AddAssign for VehicleCounters {
+    fn add_assign(&mut self, other: VehicleCounters) {
+        // Every field by name, so that a new one cannot be left out.
+        let VehicleCounters {
+            rx,
+            frames_sent,
+            tx_overflow,
+            send_errors,
+            ticks,
+            setpoints,
+            setpoints_rejected,
+            setpoints_foreign,
+            commands_accepted,
+            commands_refused,
+            commands_unsupported,
+            params_set,
+            params_refused,
+            failsafe_events,
+            landings,
+            fence_items_served,
+            lockstep_retransmits,
+            peers_registered,
+            peers_expired,
+            peers_evicted,
+            peers_refused,
+            replies_limited,
+        } = other;
+        self.rx += rx;
+        self.frames_sent += frames_sent;
+        self.tx_overflow += tx_overflow;
+        self.send_errors += send_errors;
+        self.ticks += ticks;
+        self.setpoints += setpoints;
+        self.setpoints_rejected += setpoints_rejected;
+        self.setpoints_foreign += setpoints_foreign;
+        self.commands_accepted += commands_accepted;
+        self.commands_refused += commands_refused;
+        self.commands_unsupported += commands_unsupported;
+        self.params_set += params_set;
+        self.params_refused += params_refused;
+        self.failsafe_events += failsafe_events;
+        self.landings += landings;
+        self.fence_items_served += fence_items_served;
+        self.lockstep_retransmits += lockstep_retransmits;
+        self.peers_registered += peers_registered;
+        self.peers_expired += peers_expired;
+        self.peers_evicted += peers_evicted;
+        self.peers_refused += peers_refused;
+        self.replies_limited += replies_limited;
+    }
+}
+
 /// The vehicle's flight mode (PX4's names and custom-mode encoding).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {

@@ -82,3 +82,63 @@ fn bad_jobs_are_refused() {
         );
     }
 }
+
+#[test]
+fn sitl_batch_runs_fly_the_same_episodes_in_any_number_of_sessions() {
+    // Lockstep SITL, one session per share of the episodes: the metrics are
+    // the serial run's, field for field; only the link section (each
+    // session's counters, summed) may differ.
+    let blob = repo_path("policies/paper-n3.tfdqn");
+    let run = |jobs: &str| {
+        let out = tfdqn_ok(&[
+            "sitl",
+            "run",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            blob.to_str().unwrap(),
+            "--episodes",
+            "5",
+            "--seed",
+            "3",
+            "--json",
+            "-",
+            "--jobs",
+            jobs,
+        ]);
+        let mut v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let link = v.as_object_mut().unwrap().remove("sitl").unwrap();
+        (v, link)
+    };
+    let (serial, serial_link) = run("1");
+    for jobs in ["2", "3"] {
+        let (parallel, link) = run(jobs);
+        assert_eq!(serial, parallel, "--jobs {jobs} differs from --jobs 1");
+        // Every tick flown and decided, in every session.
+        assert_eq!(link["ticks"], serial_link["ticks"]);
+        assert_eq!(
+            link["firmware"]["decisions"],
+            serial_link["firmware"]["decisions"]
+        );
+        assert_eq!(
+            link["firmware"]["offboard_engaged"],
+            serial_link["firmware"]["offboard_engaged"]
+        );
+    }
+    // A fault schedule is one session's: refused, not silently serial.
+    check_err(
+        &[
+            "sitl",
+            "run",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            blob.to_str().unwrap(),
+            "--loss",
+            "0.1",
+            "--jobs",
+            "2",
+        ],
+        &["--jobs 2", "faults"],
+    );
+}

@@ -29,6 +29,16 @@ for jobs in 1 2; do
 done
 cmp "$tmp/jobs-1.json" "$tmp/jobs-2.json"
 
+# A lockstep SITL batch in one session and in two at once (`sitl run
+# --jobs`): the same metrics (only the link counters, each session's summed,
+# differ).
+for jobs in 1 2; do
+    measure "sitl-run-paper-n5-jobs-$jobs" sitl run --scenario paper-n5 --policy policies/paper-n5.tfdqn \
+        --episodes 40 --seed 0 --quiet --jobs "$jobs" --json "$tmp/sitl-$jobs.json"
+done
+python3 -c 'import json, sys; a, b = (json.load(open(f)) for f in sys.argv[1:]); a.pop("sitl"); b.pop("sitl"); sys.exit(a != b)' \
+    "$tmp/sitl-1.json" "$tmp/sitl-2.json"
+
 # The oracle on paper-n5's buildings and roads in arenas of growing side
 # (the lattice of roads covers the whole side), 4 episodes on one thread.
 for side in 100 200 400 1000; do

@@ -338,6 +338,67 @@ pub struct FirmwareCounters {
     pub params_defaulted: u64,
 }
 
+/// Counts of several runs (sessions) added up, field by field.
+impl core::ops::AddAssign for FirmwareCounters {
+    fn add_assign(&mut self, other: FirmwareCounters) {
+        // Every field by name, so that a new one cannot be left out.
+        let FirmwareCounters {
+            rx,
+            frames_sent,
+            tx_overflow,
+            decisions,
+            hold_setpoints,
+            stale_telemetry,
+            forward_jumps,
+            ticks_awaiting_mode,
+            stale_events,
+            offboard_lost,
+            offboard_engaged,
+            retries,
+            fence_downloads,
+            fence_items_dropped,
+            commands_refused,
+            flights,
+            rejected_telemetry,
+            rejected_params,
+            rejected_camera,
+            camera_unmatched,
+            ticks_unanswered,
+            telemetry_between_decisions,
+            setpoints_clamped,
+            reboots,
+            mission_errors,
+            params_defaulted,
+        } = other;
+        self.rx += rx;
+        self.frames_sent += frames_sent;
+        self.tx_overflow += tx_overflow;
+        self.decisions += decisions;
+        self.hold_setpoints += hold_setpoints;
+        self.stale_telemetry += stale_telemetry;
+        self.forward_jumps += forward_jumps;
+        self.ticks_awaiting_mode += ticks_awaiting_mode;
+        self.stale_events += stale_events;
+        self.offboard_lost += offboard_lost;
+        self.offboard_engaged += offboard_engaged;
+        self.retries += retries;
+        self.fence_downloads += fence_downloads;
+        self.fence_items_dropped += fence_items_dropped;
+        self.commands_refused += commands_refused;
+        self.flights += flights;
+        self.rejected_telemetry += rejected_telemetry;
+        self.rejected_params += rejected_params;
+        self.rejected_camera += rejected_camera;
+        self.camera_unmatched += camera_unmatched;
+        self.ticks_unanswered += ticks_unanswered;
+        self.telemetry_between_decisions += telemetry_between_decisions;
+        self.setpoints_clamped += setpoints_clamped;
+        self.reboots += reboots;
+        self.mission_errors += mission_errors;
+        self.params_defaulted += params_defaulted;
+    }
+}
+
 /// What a flight's firmware hands back at the end: its counters, where it
 /// stopped, and the shield's work. Serializable, so a firmware on another
 /// processor (the QEMU Cortex-M4F of `tfdqn sitl run --firmware qemu`)

@@ -140,6 +140,35 @@ pub struct RxCounters {
     pub bad_signatures: u64,
 }
 
+/// Counts of several runs (sessions) added up, field by field.
+impl core::ops::AddAssign for RxCounters {
+    fn add_assign(&mut self, other: RxCounters) {
+        // Every field by name, so that a new one cannot be left out.
+        let RxCounters {
+            frames,
+            crc_errors,
+            unknown_messages,
+            unsupported_flags,
+            truncated,
+            garbage_bytes,
+            malformed,
+            ignored,
+            unsigned,
+            bad_signatures,
+        } = other;
+        self.frames += frames;
+        self.crc_errors += crc_errors;
+        self.unknown_messages += unknown_messages;
+        self.unsupported_flags += unsupported_flags;
+        self.truncated += truncated;
+        self.garbage_bytes += garbage_bytes;
+        self.malformed += malformed;
+        self.ignored += ignored;
+        self.unsigned += unsigned;
+        self.bad_signatures += bad_signatures;
+    }
+}
+
 impl RxCounters {
     /// Counts one dropped candidate.
     pub fn count(&mut self, e: FrameError) {

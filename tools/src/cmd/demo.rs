@@ -167,6 +167,7 @@ fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
         firmware: crate::cmd::sitl::FirmwareOn::Host,
         qemu_image: None,
         qemu: "qemu-system-arm".into(),
+        jobs: None,
     };
     crate::cmd::sitl::run_policy(&run, blob)
 }

@@ -295,6 +295,13 @@ pub struct RunArgs {
     /// The QEMU `--firmware qemu` runs.
     #[arg(long, value_name = "PATH", default_value = "qemu-system-arm")]
     pub qemu: PathBuf,
+    /// Episodes flown at once, each share in its own session (vehicle and
+    /// firmware over their own sockets) on its own threads (default: every
+    /// core). Lockstep on the host without faults only; the episodes'
+    /// metrics are the same, bit for bit, for every N, and the link
+    /// counters are the sessions' sums (each pays its own set-up).
+    #[arg(long, short = 'j', value_name = "N", value_parser = crate::cmd::jobs_parser())]
+    pub jobs: Option<usize>,
 }
 
 impl RunArgs {
@@ -593,7 +600,23 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     cfg.processor = a.processor();
     let to_stdout = a.json.as_deref() == Some("-");
     let verbose = !a.quiet && !to_stdout;
-    let report = session::run_with(cfg.clone(), |k, m| {
+    let parallel = matches!(cfg.clock, Clock::Lockstep { .. })
+        && matches!(cfg.processor, Processor::Host)
+        && cfg.faults.is_none();
+    let jobs = match a.jobs {
+        Some(n) if n > 1 => {
+            anyhow::ensure!(
+                parallel,
+                "--jobs {n}: only lockstep runs on the host without faults fly in parallel (a \
+                 real-time clock, QEMU or a fault schedule is one session's); give --jobs 1"
+            );
+            n
+        }
+        Some(n) => n,
+        None if parallel => crate::cmd::default_jobs(),
+        None => 1,
+    };
+    let report = run_sessions(&cfg, jobs, |k, m| {
         if verbose {
             eprintln!("{}", episode_line(k, m));
         }
@@ -617,6 +640,64 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         output::write_json(dest, &value).with_context(|| format!("writing {dest}"))?;
     }
     Ok(())
+}
+
+/// `cfg`'s episodes in `jobs` sessions at once, each a contiguous share of
+/// the seeds, merged in episode order: the episodes are what one session
+/// flies (each starts from its own seed, with a fresh offboard engagement),
+/// the counters are summed and the wall time is the whole run's.
+/// `on_episode` sees each episode once all are flown, in order, when there
+/// is more than one session.
+fn run_sessions(
+    cfg: &SitlConfig,
+    jobs: usize,
+    mut on_episode: impl FnMut(usize, &EpisodeMetrics) + Send,
+) -> anyhow::Result<SitlReport> {
+    let jobs = jobs.clamp(1, cfg.seeds.len().max(1));
+    if jobs == 1 {
+        return session::run_with(cfg.clone(), on_episode);
+    }
+    let share = cfg.seeds.len().div_ceil(jobs);
+    let started = std::time::Instant::now();
+    let reports: Vec<anyhow::Result<SitlReport>> = std::thread::scope(|s| {
+        let handles: Vec<_> = cfg
+            .seeds
+            .chunks(share)
+            .map(|seeds| {
+                let part = SitlConfig {
+                    seeds: seeds.to_vec(),
+                    ..cfg.clone()
+                };
+                s.spawn(move || session::run_with(part, |_, _| {}))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a SITL session panicked")))
+            })
+            .collect()
+    });
+    let mut merged: Option<SitlReport> = None;
+    for r in reports {
+        let r = r?;
+        match merged.as_mut() {
+            None => merged = Some(r),
+            Some(m) => {
+                m.episodes.extend(r.episodes);
+                m.vehicle += r.vehicle;
+                m.firmware.counters += r.firmware.counters;
+                m.firmware.phase = r.firmware.phase;
+            }
+        }
+    }
+    let mut merged = merged.context("no episodes to fly")?;
+    merged.wall_s = started.elapsed().as_secs_f64();
+    for (k, m) in merged.episodes.iter().enumerate() {
+        on_episode(k, m);
+    }
+    Ok(merged)
 }
 
 /// One side's counters as JSON: their fields, with the frames dropped
