@@ -287,34 +287,44 @@ impl World {
         let s = &self.scenario;
         let from = self.uav_position();
         self.uav = self.uav.apply(action, &s.uav, s.side_m);
+        self.advance_world();
+        // A moving building is tested along the whole tick, so that it
+        // cannot pass through the UAV between two samples. Static ones keep
+        // the paper's test at tick ends: the UAV's discrete hop is the
+        // paper's motion model, and their episodes stay as they were.
+        let hit = self.any_dynamic && {
+            let to = self.uav_position();
+            let tick = self.tick;
+            self.layout
+                .iter()
+                .zip(&self.obstacles_now)
+                .filter(|(o, _)| o.is_dynamic())
+                .any(|(o, now)| o.at(tick - 1).swept_hit(now.center, &from, &to))
+        };
+        self.score(self.facts_hit(hit))
+    }
+
+    /// The rest of a tick once the UAV has moved: the target drives, the
+    /// clock advances, moving buildings move.
+    fn advance_world(&mut self) {
+        let s = &self.scenario;
         self.target.step(&s.roads, &s.target, &mut self.target_rng);
         self.tick += 1;
-        let mut facts;
         if self.any_dynamic {
             for (now, o) in self.obstacles_now.iter_mut().zip(&self.layout) {
                 *now = o.at(self.tick);
             }
-            facts = self.facts();
-            // A moving building is tested along the whole tick, so that it
-            // cannot pass through the UAV between two samples. Static ones
-            // keep the paper's test at tick ends: the UAV's discrete hop is
-            // the paper's motion model, and their episodes stay as they were.
-            let to = self.uav_position();
-            let tick = self.tick;
-            let hit = self
-                .layout
-                .iter()
-                .zip(&self.obstacles_now)
-                .filter(|(o, _)| o.is_dynamic())
-                .any(|(o, now)| o.at(tick - 1).swept_hit(now.center, &from, &to));
-            if hit && !facts.collided {
-                facts.collided = true;
-                facts.occluded = false;
-            }
-        } else {
-            facts = self.facts();
         }
-        self.score(facts)
+    }
+
+    /// The facts now, a collision if the tick's path `hit` a building.
+    fn facts_hit(&self, hit: bool) -> StepFacts {
+        let mut facts = self.facts();
+        if hit && !facts.collided {
+            facts.collided = true;
+            facts.occluded = false;
+        }
+        facts
     }
 
     /// Algorithm 1 on the tick's facts, and the camera's report.
@@ -364,7 +374,7 @@ impl World {
     /// the pose at the tick's end. In the discrete model this is one move
     /// toward `sp` ([`World::action_toward`]).
     pub fn fly(&mut self, sp: Setpoint) -> StepOutcome {
-        let Some(m) = self.scenario.dynamics.multicopter().cloned() else {
+        let Some(m) = self.scenario.dynamics.multicopter() else {
             let to = FlyTarget::from(sp).position;
             return self.step(self.action_toward(to));
         };
@@ -398,7 +408,7 @@ impl World {
         );
         let mut hit = false;
         for k in 1..=n {
-            body.advance(&m, &sp, &self.seen, dt, &mut self.air_rng);
+            body.advance(m, &sp, &self.seen, dt, &mut self.air_rng);
             if !hit {
                 let at = t0 + f64::from(k) / f64::from(n);
                 hit = self.layout.iter().zip(&self.obstacles_now).any(|(o, now)| {
@@ -410,27 +420,15 @@ impl World {
                 });
             }
         }
-        body.drift_estimate(&m, &mut self.air_rng);
+        body.drift_estimate(m, &mut self.air_rng);
         let p = body.position;
-        let s = &self.scenario;
         self.uav = Uav {
             x_m: p.x,
             y_m: p.y,
-            level: s.uav.level_of(p.z),
+            level: self.scenario.uav.level_of(p.z),
         };
-        self.target.step(&s.roads, &s.target, &mut self.target_rng);
-        self.tick += 1;
-        if self.any_dynamic {
-            for (now, o) in self.obstacles_now.iter_mut().zip(&self.layout) {
-                *now = o.at(self.tick);
-            }
-        }
-        let mut facts = self.facts();
-        if hit && !facts.collided {
-            facts.collided = true;
-            facts.occluded = false;
-        }
-        self.score(facts)
+        self.advance_world();
+        self.score(self.facts_hit(hit))
     }
 
     /// One discrete move toward `target` (world frame): along the axis with

@@ -42,10 +42,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let shipped = format!("policies/{}.tfdqn", args.scenario);
     // The oracle bounds the discrete hop only: a scenario that flies a
     // multicopter has no ceiling to show.
-    let multicopter = world::Scenario::load(&args.scenario)?
-        .dynamics
-        .multicopter()
-        .is_some();
+    let scenario = world::Scenario::load(&args.scenario)?;
+    let multicopter = scenario.dynamics.multicopter().is_some();
     let mut policies: Vec<String> = crate::policies::BASELINES
         .iter()
         .filter(|&&b| !(multicopter && b == "oracle"))
@@ -57,18 +55,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for policy in &policies {
         let policy = policy.as_str();
         let e = eval::evaluate(&args.scenario, policy, args.episodes, args.seed, args.quiet)?;
-        let s = e.summary();
-        crate::outln!(
-            "{:<24} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}",
-            policy,
-            s.visible_steps.mean,
-            s.visible_steps.ci95,
-            s.avg_distance_m.mean,
-            s.avg_distance_m.ci95,
-            s.reward.mean,
-            s.collision_episodes,
-            s.episodes
-        )?;
+        row(policy, &e.summary(), "")?;
     }
     crate::outln!(
         "{:<24} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
@@ -79,11 +66,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     )?;
     if !multicopter && std::path::Path::new(&shipped).exists() {
         // The same blob when the moves are flown, not hopped (docs/dynamics.md).
-        let flown = crate::cmd::with_dynamics(
-            world::Scenario::load(&args.scenario)?,
-            Some("multicopter"),
-            100,
-        )?;
+        let flown = crate::cmd::with_dynamics(scenario, Some("multicopter"), 100)?;
         let jobs = crate::cmd::default_jobs();
         let e = eval::evaluate_with(
             flown,
@@ -95,17 +78,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             false,
             jobs,
         )?;
-        let s = e.summary();
-        crate::outln!(
-            "{:<24} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}  (flown by a multicopter within PX4's limits at 10 Hz: docs/dynamics.md)",
+        row(
             "  the same, multicopter",
-            s.visible_steps.mean,
-            s.visible_steps.ci95,
-            s.avg_distance_m.mean,
-            s.avg_distance_m.ci95,
-            s.reward.mean,
-            s.collision_episodes,
-            s.episodes
+            &e.summary(),
+            "  (flown by a multicopter within PX4's limits at 10 Hz: docs/dynamics.md)",
         )?;
     }
     fly_in_sitl(args, &shipped)?;
@@ -116,6 +92,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.scenario
     )?;
     Ok(())
+}
+
+/// One row of the demo's table: `label`, then `s`'s figures, then `note`.
+fn row(label: &str, s: &world::metrics::Summary, note: &str) -> anyhow::Result<()> {
+    crate::outln!(
+        "{:<24} {:>9.1} ± {:<4.1} {:>8.1} ± {:<3.1} {:>12.0} {:>8}/{}{note}",
+        label,
+        s.visible_steps.mean,
+        s.visible_steps.ci95,
+        s.avg_distance_m.mean,
+        s.avg_distance_m.ci95,
+        s.reward.mean,
+        s.collision_episodes,
+        s.episodes
+    )
 }
 
 /// Flies the shipped policy (else a random-weight blob of the default shape,
