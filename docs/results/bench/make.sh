@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The cost of `eval` on one core and on two, of the oracle as the arena
-# grows, and of `reproduce --budget full` serially and two rows at a time,
+# grows (in seconds and in instructions, the latter needing valgrind), and of `reproduce --budget full` serially and two rows at a time,
 # measured side by side in one run by `/usr/bin/time` into
 # docs/results/bench/*.json (README.md, "Evaluation on every core"):
 #   cargo build --release && bash docs/results/bench/make.sh
@@ -46,6 +46,24 @@ for side in 100 200 400 1000; do
     measure "oracle-side-$side" eval --scenario "$tmp/side-$side.toml" --policy oracle \
         --episodes 4 --seed 0 --quiet --jobs 1 --json "$tmp/side-$side.json"
 done
+# The same planning as instructions executed, by callgrind: repeatable where
+# the times are not. One episode per side, and each side's count over the
+# count at 100 m.
+for side in 100 400 1000; do
+    valgrind --tool=callgrind --callgrind-out-file="$tmp/callgrind-$side.out" \
+        "$tfdqn" eval --scenario "$tmp/side-$side.toml" --policy oracle --episodes 1 --seed 0 \
+        --quiet --jobs 1 --json "$tmp/count-$side.json" 2>"$tmp/callgrind-$side.txt" >/dev/null
+done
+python3 - "$tmp" >"$out/oracle-instructions.json" <<'PY'
+import json, re, sys
+counts = {}
+for side in (100, 400, 1000):
+    text = open(f"{sys.argv[1]}/callgrind-{side}.txt").read()
+    counts[side] = int(re.search(r"Collected : (\d+)", text).group(1))
+rows = [{"side_m": s, "instructions": n, "of_100_m": n / counts[100]} for s, n in counts.items()]
+command = "valgrind --tool=callgrind tfdqn eval --scenario SIDE.toml --policy oracle --episodes 1 --seed 0 --jobs 1"
+print(json.dumps({"command": command, "rows": rows}))
+PY
 # Table II's six rows trained one after another and two at a time: the
 # same blobs (tools/tests/train.rs compares the tables too), in less wall
 # time.

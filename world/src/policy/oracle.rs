@@ -4,16 +4,18 @@
 //! at reset it reads the whole episode ahead from the world model
 //! ([`World::foresee`]): the target's path and the buildings at every tick.
 //! The UAV's moves cannot change either, so the best flight is a shortest-path
-//! problem, solved exactly by dynamic programming backwards in time over every
-//! cell the UAV can reach (its horizontal grid times its height levels). The
-//! value maximised is the number of visible steps, Algorithm 1's `Visible`
-//! branch, with a collision worth less than any flight that avoids one.
+//! problem over the cells the UAV can be in (its horizontal grid times its
+//! height levels), solved exactly by dynamic programming. The value
+//! maximised is the number of visible steps, Algorithm 1's `Visible` branch,
+//! with a collision worth less than any flight that avoids one. A bound on
+//! what a flight can still see keeps the programme to the cells near the
+//! target that an optimal flight may pass through ([`solve`]), so planning
+//! costs about the same on a 100 m arena as on a 1 km one (README,
+//! "Evaluation on every core, and the oracle's cost").
 //!
 //! The oracle then flies its plan through the ordinary evaluation loop, so its
 //! figures are measured like every other policy's. It is not a baseline to
 //! beat but a ceiling: no causal policy can score more on the same episode.
-//! A decision costs nothing, but planning one 500-tick episode of the paper's
-//! arena takes a few tens of milliseconds and about 15 MB.
 
 use nalgebra::{Vector2, Vector3};
 
@@ -219,6 +221,11 @@ impl Grid {
         (level * self.ys.len() + iy) * self.xs.len() + ix
     }
 
+    /// The cell at grid index `i`, on a grid `nx` by `ny` cells a level.
+    fn cell(&self, i: usize, nx: usize, ny: usize) -> Cell {
+        (i % nx, i / nx % ny, i / (nx * ny))
+    }
+
     fn position(&self, (ix, iy, l): Cell) -> Vector3<f64> {
         Vector3::new(self.xs[ix], self.ys[iy], self.alts[l])
     }
@@ -287,6 +294,342 @@ impl Reach {
 /// Plan the whole episode `world` has just been reset to: the moves and the
 /// visible steps they score.
 ///
+/// A branch and bound over the cells in reach. A forward pass computes, for
+/// each cell at each tick, the most visible steps any flight to it scores
+/// (`G`), and bounds what a flight from it can still score (`U`, see
+/// [`Problem::upper`]); a cell with `G + U` below the visible steps of a
+/// known flight (`L`) lies on no optimal flight and is dropped, with every
+/// cell only it leads to. The backward programme of [`solve_in_reach`] then
+/// runs over the cells kept, and makes the same plans move for move (tested
+/// against the whole grid): every cell of an optimal flight is kept with its
+/// exact `G`, since its `G + U` is at least the optimum and so at least `L`,
+/// and a move to a dropped cell scores below the optimum, so it never ties
+/// with the best move.
+///
+/// `L` comes from a first, narrow pass ([`Keep::Beam`]), whose best flight is
+/// a real one. Where that pass dropped no cell whose bound reached its best
+/// flight, it has kept every optimal flight and its cells are used as they
+/// are; otherwise a second pass keeps every cell whose bound reaches that
+/// flight ([`Keep::AtLeast`]). The cells kept follow the target, so time and
+/// memory grow with the footprint and with how far from the target a flight
+/// can stray and still be optimal, not with the arena
+/// (`docs/results/bench/oracle-side-*.json`).
+fn solve(world: &World) -> (Vec<Action>, u32) {
+    let mut p = Problem::new(world);
+    // Where every flight collides, only the programme over every cell in
+    // reach ranks the crashes.
+    let Some(beam) = p.forward(Keep::Beam(BEAM_STEPS)) else {
+        return solve_in_reach(world);
+    };
+    let kept = match beam.certified {
+        true => beam,
+        false => match p.forward(Keep::AtLeast(beam.best)) {
+            Some(kept) => kept,
+            None => {
+                debug_assert!(false, "the beam's best flight keeps a cell at every tick");
+                return solve_in_reach(world);
+            }
+        },
+    };
+    let choice = p.backward(&kept);
+    p.read_plan(&kept, &choice)
+}
+
+/// How far below the best bound at its tick the first pass keeps a cell, in
+/// visible steps. Narrow enough to cost little, wide enough that its best
+/// flight is usually the optimum, which keeps the second pass narrow too.
+const BEAM_STEPS: i32 = 2;
+
+/// Which cells a forward pass keeps (see [`solve`]).
+#[derive(Clone, Copy, Debug)]
+enum Keep {
+    /// Those whose bound is within this many visible steps of the best bound
+    /// at their tick.
+    Beam(i32),
+    /// Those whose bound is at least this many visible steps.
+    AtLeast(i32),
+}
+
+/// The cells a forward pass kept.
+struct Kept {
+    /// Grid indices, tick by tick, each tick's ascending.
+    cells: Vec<u32>,
+    /// Where each tick's cells start in `cells`, and where the last ends.
+    first: Vec<usize>,
+    /// The visible steps of the best flight kept.
+    best: i32,
+    /// Whether every cell dropped had a bound below `best`: then every
+    /// optimal flight was kept.
+    certified: bool,
+}
+
+impl Kept {
+    fn at(&self, t: usize) -> &[u32] {
+        &self.cells[self.first[t]..self.first[t + 1]]
+    }
+}
+
+/// One episode as the planner sees it, with its scratch buffers.
+struct Problem<'w> {
+    world: &'w World,
+    grid: Grid,
+    start: Cell,
+    future: crate::env::Foresight,
+    ticks: usize,
+    ends: bool,
+    actions: &'static [Action],
+    sights: Sights,
+    marks: Marks,
+    sweeps: Sweeps,
+}
+
+impl<'w> Problem<'w> {
+    fn new(world: &'w World) -> Problem<'w> {
+        let s = world.scenario();
+        let spec = &s.uav;
+        let (lo, hi) = (-spec.margin_m, s.side_m + spec.margin_m);
+        let uav = world.uav();
+        let (xs, ix0) = axis(uav.x_m, spec.step_m, lo, hi);
+        let (ys, iy0) = axis(uav.y_m, spec.step_m, lo, hi);
+        let alts: Vec<f64> = (0..spec.n_levels).map(|l| spec.altitude_m(l)).collect();
+        let grid = Grid { xs, ys, alts };
+        let future = world.foresee();
+        Problem {
+            sights: Sights::new(&grid, s, &future),
+            world,
+            start: (ix0, iy0, uav.level as usize),
+            ticks: future.target.len() - 1,
+            future,
+            ends: s.on_collision == CollisionMode::End,
+            actions: spec.actions(),
+            marks: Marks::new(grid.cells()),
+            sweeps: Sweeps::new(grid.cells()),
+            grid,
+        }
+    }
+
+    /// Judge the move from tick `t` to `t + 1`: the cells at `t + 1` and the
+    /// moving buildings between. Returns whether any building moves.
+    fn set_tick(&mut self, t: usize) -> bool {
+        let s = self.world.scenario();
+        let f = &self.future;
+        self.marks.set_from(
+            &self.grid,
+            self.sights.at(t + 1),
+            &f.obstacles[t + 1],
+            t + 1,
+        );
+        let pair = (&f.obstacles[t][..], &f.obstacles[t + 1][..]);
+        self.sweeps
+            .set_tick(&self.grid, &s.uav, self.world.layout(), pair, t);
+        !self.sweeps.moving.is_empty()
+    }
+
+    /// What the move from `from` to `to` between the ticks last set meets.
+    fn held(&self, moving: bool, from: Cell, to: Cell) -> u8 {
+        match moving && self.sweeps.hit(&self.grid, from, to) {
+            true => COLLIDED,
+            false => self.marks.get(self.grid.index(to.0, to.1, to.2)),
+        }
+    }
+
+    /// An upper bound on the visible steps a flight from `cell` at tick `t`
+    /// can still score, exact where it is at least `need`.
+    ///
+    /// The bound relaxes the episode to the boxes around each tick's visible
+    /// cells, at every height. A flight first sees the target at the first
+    /// tick `t + d` whose box is at most `d` moves away (a move changes one
+    /// axis by one step), and at best at every later tick with a visible
+    /// cell. Where even a first sight at `t + d` could not reach `need`, the
+    /// search stops and returns what that sight would score.
+    fn upper(&self, t: usize, (ix, iy, _): Cell, need: i32) -> i32 {
+        let (x, y) = (self.grid.xs[ix], self.grid.ys[iy]);
+        let step = self.world.scenario().uav.step_m;
+        // Moves along one axis into `lo..=hi` (rounded down by a hair, so
+        // the bound stays above the truth).
+        let moves = |v: f64, lo: f64, hi: f64| ((lo - v).max(v - hi).max(0.0) / step - 1e-9).ceil();
+        for u in t + 1..=self.ticks {
+            let ahead = self.sights.ahead[u];
+            if ahead < need {
+                return ahead;
+            }
+            let [x0, x1, y0, y1] = self.sights.boxes[u];
+            if x0 <= x1 && moves(x, x0, x1) + moves(y, y0, y1) <= (u - t) as f64 {
+                return ahead;
+            }
+        }
+        0
+    }
+
+    /// The forward pass: from the start, the cells `keep` keeps at each tick,
+    /// or `None` where every flight collides before the end.
+    fn forward(&mut self, keep: Keep) -> Option<Kept> {
+        let n = self.grid.cells();
+        let (nx, ny) = (self.grid.xs.len(), self.grid.ys.len());
+        // The best visible steps into each cell of the next tick, stamped
+        // with the tick + 1 (so the buffers are filled once per pass).
+        let mut into = vec![0i32; n];
+        let mut stamp = vec![0u32; n];
+        let mut kept = Kept {
+            cells: vec![self.grid.index(self.start.0, self.start.1, self.start.2) as u32],
+            first: vec![0, 1],
+            best: 0,
+            certified: true,
+        };
+        let mut g = vec![0i32];
+        let (mut touched, mut bounds) = (Vec::new(), Vec::new());
+        let mut dropped = i32::MIN;
+        for t in 0..self.ticks {
+            let moving = self.set_tick(t);
+            let tag = t as u32 + 1;
+            touched.clear();
+            for (&c, &gc) in kept.at(t).iter().zip(&g) {
+                let from = self.grid.cell(c as usize, nx, ny);
+                for &a in self.actions {
+                    let to = self.grid.after(from, a);
+                    let gain = match self.held(moving, from, to) {
+                        COLLIDED if self.ends => continue,
+                        VISIBLE => 1,
+                        _ => 0,
+                    };
+                    let d = self.grid.index(to.0, to.1, to.2);
+                    if stamp[d] != tag {
+                        stamp[d] = tag;
+                        into[d] = gc + gain;
+                        touched.push(d as u32);
+                    } else {
+                        into[d] = into[d].max(gc + gain);
+                    }
+                }
+            }
+            if touched.is_empty() {
+                return None;
+            }
+            touched.sort_unstable();
+            bounds.clear();
+            bounds.extend(touched.iter().map(|&d| {
+                let gd = into[d as usize];
+                let need = match keep {
+                    Keep::Beam(_) => i32::MIN,
+                    Keep::AtLeast(l) => l - gd,
+                };
+                gd + self.upper(t + 1, self.grid.cell(d as usize, nx, ny), need)
+            }));
+            let floor = match keep {
+                Keep::Beam(w) => bounds.iter().copied().max().unwrap_or(i32::MIN) - w,
+                Keep::AtLeast(l) => l,
+            };
+            g.clear();
+            for (&d, &b) in touched.iter().zip(&bounds) {
+                if b >= floor {
+                    kept.cells.push(d);
+                    g.push(into[d as usize]);
+                } else {
+                    dropped = dropped.max(b);
+                }
+            }
+            if g.is_empty() {
+                return None;
+            }
+            kept.first.push(kept.cells.len());
+        }
+        kept.best = g.iter().copied().max().unwrap_or(0);
+        kept.certified = dropped < kept.best;
+        Some(kept)
+    }
+
+    /// The backward programme over the cells kept: each one's best move,
+    /// chosen as [`solve_in_reach`] chooses it.
+    fn backward(&mut self, kept: &Kept) -> Vec<u8> {
+        let n = self.grid.cells();
+        let (nx, ny) = (self.grid.xs.len(), self.grid.ys.len());
+        // The value of each cell kept at the later tick, stamped with that
+        // tick + 1.
+        let mut later = vec![0i32; n];
+        let mut stamp = vec![0u32; n];
+        for &c in kept.at(self.ticks) {
+            stamp[c as usize] = self.ticks as u32 + 1;
+        }
+        let mut choice = vec![0u8; kept.first[self.ticks]];
+        let mut now = Vec::new();
+        for t in (0..self.ticks).rev() {
+            let moving = self.set_tick(t);
+            let tag = t as u32 + 2;
+            now.clear();
+            for (i, &c) in kept.at(t).iter().enumerate() {
+                let from = self.grid.cell(c as usize, nx, ny);
+                let mut best = (i32::MIN, 0u8);
+                for (k, &a) in self.actions.iter().enumerate() {
+                    let to = self.grid.after(from, a);
+                    let d = self.grid.index(to.0, to.1, to.2);
+                    // A dropped cell is on no optimal flight.
+                    if stamp[d] != tag {
+                        continue;
+                    }
+                    let v = match self.held(moving, from, to) {
+                        COLLIDED if self.ends => CRASH,
+                        COLLIDED | NOTHING => later[d],
+                        _ => 1 + later[d],
+                    };
+                    if v > best.0 {
+                        best = (v, k as u8);
+                    }
+                }
+                now.push(best.0);
+                choice[kept.first[t] + i] = best.1;
+            }
+            for (&c, &v) in kept.at(t).iter().zip(&now) {
+                later[c as usize] = v;
+                stamp[c as usize] = t as u32 + 1;
+            }
+        }
+        choice
+    }
+
+    /// The plan from the start cell, and the visible steps it scores.
+    fn read_plan(&mut self, kept: &Kept, choice: &[u8]) -> (Vec<Action>, u32) {
+        let s = self.world.scenario();
+        let mut c = self.start;
+        let mut plan = Vec::with_capacity(self.ticks);
+        let mut visible = 0;
+        for t in 0..self.ticks {
+            let i = self.grid.index(c.0, c.1, c.2) as u32;
+            let Ok(at) = kept.at(t).binary_search(&i) else {
+                unreachable!("every cell of an optimal flight is kept");
+            };
+            let a = self.actions[usize::from(choice[kept.first[t] + at])];
+            plan.push(a);
+            let from = c;
+            c = self.grid.after(c, a);
+            let pair = (
+                &self.future.obstacles[t][..],
+                &self.future.obstacles[t + 1][..],
+            );
+            self.sweeps
+                .set_tick(&self.grid, &s.uav, self.world.layout(), pair, t);
+            let verdict = match self.sweeps.hit(&self.grid, from, c) {
+                true => COLLIDED,
+                false => judged(
+                    s,
+                    &self.future.obstacles[t + 1],
+                    &self.grid.position(c),
+                    &self.future.target[t + 1],
+                ),
+            };
+            match verdict {
+                VISIBLE => visible += 1,
+                COLLIDED if self.ends => break,
+                _ => {}
+            }
+        }
+        (plan, visible)
+    }
+}
+
+/// The plan [`solve`] makes, over every cell in reach: [`solve`]'s fallback
+/// where no flight avoids a collision, and the reference it is tested
+/// against.
+///
 /// The dynamic programme runs backwards in time over the cells the UAV can
 /// reach by each tick only ([`Reach`]): a cell in reach at tick `t` leads
 /// only to cells in reach at `t + 1`, so its value and its best move are
@@ -296,7 +639,7 @@ impl Reach {
 /// 500-tick episode at 2 m a move the reach covers the paper's 100 m arena
 /// after about 30 ticks, a 400 m one after about 200 to 400 (it depends on
 /// the start junction), and a 1 km one never entirely.
-fn solve(world: &World) -> (Vec<Action>, u32) {
+fn solve_in_reach(world: &World) -> (Vec<Action>, u32) {
     let s = world.scenario();
     let spec = &s.uav;
     let actions = spec.actions();
@@ -319,7 +662,7 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
         total += Reach::new(&grid, start, t).len;
     }
     first.push(total);
-    let mut marks = vec![NOTHING; grid.cells()];
+    let mut marks = Marks::new(grid.cells());
     let mut sweeps = Sweeps::new(grid.cells());
     let layout = world.layout();
     let mut later_reach = Reach::new(&grid, start, ticks);
@@ -327,12 +670,11 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
     let mut now = Vec::new();
     let mut choice = vec![0u8; total];
     for t in (0..ticks).rev() {
-        mark(
+        marks.set(
             &grid,
             s,
-            &future.target[t + 1],
-            &future.obstacles[t + 1],
-            &mut marks,
+            (&future.target[t + 1], &future.obstacles[t + 1]),
+            t + 1,
         );
         let pair = (&future.obstacles[t][..], &future.obstacles[t + 1][..]);
         sweeps.set_tick(&grid, spec, layout, pair, t);
@@ -364,7 +706,7 @@ fn solve(world: &World) -> (Vec<Action>, u32) {
                     let jx = if jx < nx { jx } else { ix };
                     let later_d = later[later_base.wrapping_add(jx)];
                     let swept = moving && sweeps.hit(&grid, (ix, iy, l), (jx, jy, jl));
-                    let v = match marks[mark_base + jx] {
+                    let v = match marks.get(mark_base + jx) {
                         _ if swept && ends => CRASH,
                         _ if swept => later_d,
                         COLLIDED if ends => CRASH,
@@ -424,38 +766,157 @@ fn judged(s: &Scenario, obstacles: &[Cylinder], uav: &Vector3<f64>, target: &Vec
     }
 }
 
-/// Judge, for one tick, every cell that could be visible or inside a
-/// building; all others hold nothing.
-fn mark(
-    grid: &Grid,
-    s: &Scenario,
-    target: &Vector3<f64>,
-    obstacles: &[Cylinder],
-    marks: &mut [u8],
-) {
-    marks.fill(NOTHING);
-    let mut judge_box = |xr: std::ops::Range<usize>, yr: std::ops::Range<usize>, l: usize| {
-        for iy in yr {
-            for ix in xr.clone() {
-                let uav = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
-                marks[grid.index(ix, iy, l)] = judged(s, obstacles, &uav, target);
+/// Every tick's visible cells, judged once per episode for the planner's
+/// passes to share: the judgement costs more than the passes' moves.
+struct Sights {
+    /// Grid indices, tick by tick (tick 0, never scored, has none).
+    cells: Vec<u32>,
+    /// Where each tick's cells start in `cells`, and where the last ends.
+    first: Vec<usize>,
+    /// Per tick, the box around its visible cells: x from, x to, y from,
+    /// y to (empty where from exceeds to).
+    boxes: Vec<[f64; 4]>,
+    /// Per tick `t`, how many ticks from `t` on have a visible cell (one
+    /// more entry, 0, past the last tick).
+    ahead: Vec<i32>,
+}
+
+impl Sights {
+    fn new(grid: &Grid, s: &Scenario, future: &crate::env::Foresight) -> Sights {
+        let ticks = future.target.len() - 1;
+        let mut out = Sights {
+            cells: Vec::new(),
+            first: vec![0, 0],
+            boxes: vec![[
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ]],
+            ahead: vec![0; ticks + 2],
+        };
+        for t in 1..=ticks {
+            let (target, obstacles) = (&future.target[t], &future.obstacles[t][..]);
+            let mut b = out.boxes[0];
+            for (l, &alt) in grid.alts.iter().enumerate() {
+                let half = s.fov.half_width_m(alt);
+                for iy in span(&grid.ys, target.y - half, target.y + half) {
+                    for ix in span(&grid.xs, target.x - half, target.x + half) {
+                        let (x, y) = (grid.xs[ix], grid.ys[iy]);
+                        let uav = Vector3::new(x, y, alt);
+                        if judged(s, obstacles, &uav, target) == VISIBLE {
+                            out.cells.push(grid.index(ix, iy, l) as u32);
+                            b = [b[0].min(x), b[1].max(x), b[2].min(y), b[3].max(y)];
+                        }
+                    }
+                }
+            }
+            out.first.push(out.cells.len());
+            out.boxes.push(b);
+        }
+        for t in (0..=ticks).rev() {
+            let seen = out.first[t + 1] > out.first[t];
+            out.ahead[t] = out.ahead[t + 1] + i32::from(seen);
+        }
+        out
+    }
+
+    fn at(&self, t: usize) -> &[u32] {
+        &self.cells[self.first[t]..self.first[t + 1]]
+    }
+}
+
+/// What every cell holds at one tick: judged for the cells that could be
+/// visible or inside a building (boxes around the target's footprint and
+/// the buildings), [`NOTHING`] for all others. Each judgement is stamped
+/// with its tick, so a new tick overwrites only its own boxes instead of
+/// clearing the grid: the cost of a tick does not grow with the arena.
+struct Marks {
+    held: Vec<u8>,
+    stamp: Vec<u32>,
+    tick: u32,
+}
+
+impl Marks {
+    fn new(cells: usize) -> Marks {
+        Marks {
+            held: vec![NOTHING; cells],
+            stamp: vec![0; cells],
+            tick: 0,
+        }
+    }
+
+    /// What cell `i` (by its grid index) holds at the tick last set.
+    fn get(&self, i: usize) -> u8 {
+        if self.stamp[i] == self.tick {
+            self.held[i]
+        } else {
+            NOTHING
+        }
+    }
+
+    /// Tick `t` from its visible cells judged beforehand ([`Sights`]) and
+    /// the buildings at `obstacles`: the same marks as [`Marks::set`], since
+    /// a cell inside a building is judged collided before anything else and
+    /// every other cell is visible or holds nothing.
+    fn set_from(&mut self, grid: &Grid, visible: &[u32], obstacles: &[Cylinder], t: usize) {
+        self.tick = t as u32 + 1;
+        for &i in visible {
+            self.held[i as usize] = VISIBLE;
+            self.stamp[i as usize] = self.tick;
+        }
+        for (l, &alt) in grid.alts.iter().enumerate() {
+            for o in obstacles.iter().filter(|o| alt <= o.height_m + SLACK_M) {
+                let r = o.radius_m;
+                for iy in span(&grid.ys, o.center.y - r, o.center.y + r) {
+                    for ix in span(&grid.xs, o.center.x - r, o.center.x + r) {
+                        if o.contains(&grid.position((ix, iy, l))) {
+                            let i = grid.index(ix, iy, l);
+                            self.held[i] = COLLIDED;
+                            self.stamp[i] = self.tick;
+                        }
+                    }
+                }
             }
         }
-    };
-    for (l, &alt) in grid.alts.iter().enumerate() {
-        let half = s.fov.half_width_m(alt);
-        judge_box(
-            span(&grid.xs, target.x - half, target.x + half),
-            span(&grid.ys, target.y - half, target.y + half),
-            l,
-        );
-        for o in obstacles.iter().filter(|o| alt <= o.height_m + SLACK_M) {
-            let r = o.radius_m;
+    }
+
+    /// Judge tick `t`'s boxes: the target at `target`, the buildings at
+    /// `obstacles`.
+    fn set(
+        &mut self,
+        grid: &Grid,
+        s: &Scenario,
+        (target, obstacles): (&Vector3<f64>, &[Cylinder]),
+        t: usize,
+    ) {
+        // Stamps start at 1, so a fresh buffer holds nothing.
+        self.tick = t as u32 + 1;
+        let mut judge_box = |xr: std::ops::Range<usize>, yr: std::ops::Range<usize>, l: usize| {
+            for iy in yr {
+                for ix in xr.clone() {
+                    let uav = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
+                    let i = grid.index(ix, iy, l);
+                    self.held[i] = judged(s, obstacles, &uav, target);
+                    self.stamp[i] = self.tick;
+                }
+            }
+        };
+        for (l, &alt) in grid.alts.iter().enumerate() {
+            let half = s.fov.half_width_m(alt);
             judge_box(
-                span(&grid.xs, o.center.x - r, o.center.x + r),
-                span(&grid.ys, o.center.y - r, o.center.y + r),
+                span(&grid.xs, target.x - half, target.x + half),
+                span(&grid.ys, target.y - half, target.y + half),
                 l,
             );
+            for o in obstacles.iter().filter(|o| alt <= o.height_m + SLACK_M) {
+                let r = o.radius_m;
+                judge_box(
+                    span(&grid.xs, o.center.x - r, o.center.x + r),
+                    span(&grid.ys, o.center.y - r, o.center.y + r),
+                    l,
+                );
+            }
         }
     }
 }
@@ -471,7 +932,7 @@ mod tests {
     }
 
     #[test]
-    fn planning_in_reach_gives_the_full_grids_plans_on_a_400_m_arena() {
+    fn the_bounded_plan_is_the_full_grids_plan_on_a_400_m_arena() {
         // random-n5's roads and a new layout of 16 buildings every episode,
         // on four times the side; 250 ticks take the reach (500 m of moves)
         // past the arena's edges (211 cells a side) from any start.
@@ -492,16 +953,51 @@ mod tests {
                 oracle.reset(seed);
                 world.reset(seed);
                 let (plan, visible) = solve_full_grid(&world);
-                assert_eq!(oracle.plan(), plan, "{} episode {k}", name_s.name);
-                assert_eq!(
-                    oracle.planned_visible(),
-                    visible,
-                    "{} episode {k}",
-                    name_s.name
-                );
-                assert!(visible > 0, "{} episode {k}: nothing to see", name_s.name);
+                let at = format!("{} episode {k}", name_s.name);
+                assert_eq!(oracle.plan(), plan, "{at}");
+                assert_eq!(oracle.planned_visible(), visible, "{at}");
+                assert!(visible > 0, "{at}: nothing to see");
+                // The fallback, over every cell in reach.
+                assert_eq!(solve_in_reach(&world), (plan, visible), "{at}");
             }
         }
+    }
+
+    /// The second pass, which keeps every cell whose bound reaches the first
+    /// pass's best flight, makes the same plans as the programme over every
+    /// cell in reach (itself pinned to the whole grid's above). A first pass
+    /// with no slack at all often misses an optimal flight, so it is not
+    /// always certified; where it is, its own cells give the same plan too.
+    #[test]
+    fn the_second_pass_gives_the_same_plans() {
+        let mut uncertified = 0;
+        for name in ["paper-n5", "city-family", "urban-hard"] {
+            let s = scenario(name);
+            let mut world = World::new(s);
+            for k in 0..4 {
+                world.reset(eval_episode_seed(9, k));
+                let reference = solve_in_reach(&world);
+                let at = format!("{name} episode {k}");
+                let mut p = Problem::new(&world);
+                let beam = p
+                    .forward(Keep::Beam(0))
+                    .expect("a flight that avoids collisions");
+                let again = p.forward(Keep::AtLeast(beam.best)).unwrap();
+                let choice = p.backward(&again);
+                assert_eq!(p.read_plan(&again, &choice), reference, "{at}");
+                if beam.certified {
+                    let choice = p.backward(&beam);
+                    assert_eq!(p.read_plan(&beam, &choice), reference, "{at}: first pass");
+                } else {
+                    assert!(beam.best <= reference.1 as i32, "{at}");
+                    uncertified += 1;
+                }
+            }
+        }
+        assert!(
+            uncertified > 0,
+            "every first pass was certified: the second went untested"
+        );
     }
 
     /// A move that passes through a moving building during the tick
@@ -665,7 +1161,7 @@ mod tests {
         let future = world.foresee();
         let ticks = future.target.len() - 1;
         let ends = s.on_collision == CollisionMode::End;
-        let mut marks = vec![NOTHING; n];
+        let mut marks = Marks::new(n);
         let mut later = vec![0i32; n];
         let mut now = vec![0i32; n];
         let mut choice = vec![0u8; ticks * n];
@@ -684,18 +1180,17 @@ mod tests {
             })
         };
         for t in (0..ticks).rev() {
-            mark(
+            marks.set(
                 &grid,
                 s,
-                &future.target[t + 1],
-                &future.obstacles[t + 1],
-                &mut marks,
+                (&future.target[t + 1], &future.obstacles[t + 1]),
+                t + 1,
             );
             for c in 0..n {
                 let mut best = (i32::MIN, 0u8);
                 for k in 0..actions.len() {
                     let d = next[c * actions.len() + k] as usize;
-                    let v = match marks[d] {
+                    let v = match marks.get(d) {
                         _ if swept(t, c, d) && ends => CRASH,
                         _ if swept(t, c, d) => later[d],
                         COLLIDED if ends => CRASH,
