@@ -466,10 +466,9 @@ impl<'w> Problem<'w> {
     fn forward(&mut self, keep: Keep) -> Option<Kept> {
         let n = self.grid.cells();
         let (nx, ny) = (self.grid.xs.len(), self.grid.ys.len());
-        // The best visible steps into each cell of the next tick, stamped
-        // with the tick + 1 (so the buffers are filled once per pass).
-        let mut into = vec![0i32; n];
-        let mut stamp = vec![0u32; n];
+        // The best visible steps into each cell of the next tick, tagged
+        // with the tick + 1.
+        let mut into = Stamped::new(n);
         let mut kept = Kept {
             cells: vec![self.grid.index(self.start.0, self.start.1, self.start.2) as u32],
             first: vec![0, 1],
@@ -493,12 +492,14 @@ impl<'w> Problem<'w> {
                         _ => 0,
                     };
                     let d = self.grid.index(to.0, to.1, to.2);
-                    if stamp[d] != tag {
-                        stamp[d] = tag;
-                        into[d] = gc + gain;
-                        touched.push(d as u32);
-                    } else {
-                        into[d] = into[d].max(gc + gain);
+                    let v = gc + gain;
+                    match into.get(d, tag) {
+                        None => {
+                            into.set(d, tag, v as u32);
+                            touched.push(d as u32);
+                        }
+                        Some(was) if v > was as i32 => into.set(d, tag, v as u32),
+                        Some(_) => {}
                     }
                 }
             }
@@ -507,8 +508,9 @@ impl<'w> Problem<'w> {
             }
             touched.sort_unstable();
             bounds.clear();
+            let into_d = |d: u32| into.get(d as usize, tag).unwrap_or(0) as i32;
             bounds.extend(touched.iter().map(|&d| {
-                let gd = into[d as usize];
+                let gd = into_d(d);
                 let need = match keep {
                     Keep::Beam(_) => i32::MIN,
                     Keep::AtLeast(l) => l - gd,
@@ -523,7 +525,7 @@ impl<'w> Problem<'w> {
             for (&d, &b) in touched.iter().zip(&bounds) {
                 if b >= floor {
                     kept.cells.push(d);
-                    g.push(into[d as usize]);
+                    g.push(into_d(d));
                 } else {
                     dropped = dropped.max(b);
                 }
@@ -543,12 +545,11 @@ impl<'w> Problem<'w> {
     fn backward(&mut self, kept: &Kept) -> Vec<u8> {
         let n = self.grid.cells();
         let (nx, ny) = (self.grid.xs.len(), self.grid.ys.len());
-        // The value of each cell kept at the later tick, stamped with that
+        // The value of each cell kept at the later tick, tagged with that
         // tick + 1.
-        let mut later = vec![0i32; n];
-        let mut stamp = vec![0u32; n];
+        let mut later = Stamped::new(n);
         for &c in kept.at(self.ticks) {
-            stamp[c as usize] = self.ticks as u32 + 1;
+            later.set(c as usize, self.ticks as u32 + 1, 0);
         }
         let mut choice = vec![0u8; kept.first[self.ticks]];
         let mut now = Vec::new();
@@ -563,13 +564,14 @@ impl<'w> Problem<'w> {
                     let to = self.grid.after(from, a);
                     let d = self.grid.index(to.0, to.1, to.2);
                     // A dropped cell is on no optimal flight.
-                    if stamp[d] != tag {
+                    let Some(later_d) = later.get(d, tag) else {
                         continue;
-                    }
+                    };
+                    let later_d = later_d as i32;
                     let v = match self.held(moving, from, to) {
                         COLLIDED if self.ends => CRASH,
-                        COLLIDED | NOTHING => later[d],
-                        _ => 1 + later[d],
+                        COLLIDED | NOTHING => later_d,
+                        _ => 1 + later_d,
                     };
                     if v > best.0 {
                         best = (v, k as u8);
@@ -579,8 +581,7 @@ impl<'w> Problem<'w> {
                 choice[kept.first[t] + i] = best.1;
             }
             for (&c, &v) in kept.at(t).iter().zip(&now) {
-                later[c as usize] = v;
-                stamp[c as usize] = t as u32 + 1;
+                later.set(c as usize, t as u32 + 1, v as u32);
             }
         }
         choice
@@ -826,33 +827,49 @@ impl Sights {
     }
 }
 
+/// Per grid cell, a 32-bit value valid only for the tag (a tick) it was
+/// written with, which shares its word: a tick overwrites the cells it
+/// touches instead of clearing the grid, and a lookup reads one word (the
+/// planner's passes look up cells all over its kept set, and two threads
+/// share a core's caches). Zeroed on allocation and tags start at 1, so a
+/// new buffer holds nothing and its pages are touched only where the
+/// planner goes.
+struct Stamped(Vec<u64>);
+
+impl Stamped {
+    fn new(cells: usize) -> Stamped {
+        Stamped(vec![0; cells])
+    }
+
+    fn get(&self, i: usize, tag: u32) -> Option<u32> {
+        let w = self.0[i];
+        ((w >> 32) as u32 == tag).then_some(w as u32)
+    }
+
+    fn set(&mut self, i: usize, tag: u32, v: u32) {
+        self.0[i] = (u64::from(tag) << 32) | u64::from(v);
+    }
+}
+
 /// What every cell holds at one tick: judged for the cells that could be
 /// visible or inside a building (boxes around the target's footprint and
-/// the buildings), [`NOTHING`] for all others. Each judgement is stamped
-/// with its tick, so a new tick overwrites only its own boxes instead of
-/// clearing the grid: the cost of a tick does not grow with the arena.
+/// the buildings), [`NOTHING`] for all others, stamped with the tick.
 struct Marks {
-    held: Vec<u8>,
-    stamp: Vec<u32>,
+    held: Stamped,
     tick: u32,
 }
 
 impl Marks {
     fn new(cells: usize) -> Marks {
         Marks {
-            held: vec![NOTHING; cells],
-            stamp: vec![0; cells],
+            held: Stamped::new(cells),
             tick: 0,
         }
     }
 
     /// What cell `i` (by its grid index) holds at the tick last set.
     fn get(&self, i: usize) -> u8 {
-        if self.stamp[i] == self.tick {
-            self.held[i]
-        } else {
-            NOTHING
-        }
+        self.held.get(i, self.tick).map_or(NOTHING, |v| v as u8)
     }
 
     /// Tick `t` from its visible cells judged beforehand ([`Sights`]) and
@@ -862,8 +879,7 @@ impl Marks {
     fn set_from(&mut self, grid: &Grid, visible: &[u32], obstacles: &[Cylinder], t: usize) {
         self.tick = t as u32 + 1;
         for &i in visible {
-            self.held[i as usize] = VISIBLE;
-            self.stamp[i as usize] = self.tick;
+            self.held.set(i as usize, self.tick, VISIBLE.into());
         }
         for (l, &alt) in grid.alts.iter().enumerate() {
             for o in obstacles.iter().filter(|o| alt <= o.height_m + SLACK_M) {
@@ -872,8 +888,7 @@ impl Marks {
                     for ix in span(&grid.xs, o.center.x - r, o.center.x + r) {
                         if o.contains(&grid.position((ix, iy, l))) {
                             let i = grid.index(ix, iy, l);
-                            self.held[i] = COLLIDED;
-                            self.stamp[i] = self.tick;
+                            self.held.set(i, self.tick, COLLIDED.into());
                         }
                     }
                 }
@@ -896,9 +911,8 @@ impl Marks {
             for iy in yr {
                 for ix in xr.clone() {
                     let uav = Vector3::new(grid.xs[ix], grid.ys[iy], grid.alts[l]);
-                    let i = grid.index(ix, iy, l);
-                    self.held[i] = judged(s, obstacles, &uav, target);
-                    self.stamp[i] = self.tick;
+                    let held = judged(s, obstacles, &uav, target);
+                    self.held.set(grid.index(ix, iy, l), self.tick, held.into());
                 }
             }
         };
