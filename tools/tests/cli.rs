@@ -67,6 +67,23 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
         visible > 50.0 && visible <= 500.0,
         "greedy sees the target: {visible}"
     );
+    // Both objectives: the reward per tick is the reward over t_max (no
+    // crash here), the 3D distance at least the horizontal one, and the
+    // altitude quarters share out every step.
+    let per_tick = v["avg_reward_per_tick"].as_f64().unwrap();
+    let reward = v["avg_reward"].as_f64().unwrap();
+    assert!((per_tick * 500.0 - reward).abs() < 1e-6 * reward.abs(), "{per_tick} {reward}");
+    assert!(v["avg_distance_3d"].as_f64().unwrap() > v["avg_distance"].as_f64().unwrap());
+    let quarters: f64 = v["altitude_quarters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|q| q.as_f64().unwrap())
+        .sum();
+    assert!((quarters - 1.0).abs() < 1e-9, "{quarters}");
+    let altitude = v["avg_altitude"].as_f64().unwrap();
+    assert!((5.0..=40.0).contains(&altitude), "{altitude}");
+    assert_eq!(v["per_episode"]["reward_per_tick"].as_array().unwrap().len(), 3);
     let other = tfdqn_ok(&[
         "eval",
         "--scenario",

@@ -167,6 +167,15 @@ fn counts_past_their_limits_are_refused_before_any_work() {
         &["total_steps", "1..=10000000000"],
     );
     train(&["--steps", "0"], &["--steps", "not in 1..=10000000000"]);
+    // The paper's objective with the default clip would hide its reward.
+    train(
+        &["--set", "objective=\"paper\""],
+        &["objective", "reward_clip = 0"],
+    );
+    train(
+        &["--set", "objective=\"closest\""],
+        &["objective"],
+    );
     let run = repo_path("policies").display().to_string();
     let blob = dir.join("x.tfdqn").display().to_string();
     check_err(

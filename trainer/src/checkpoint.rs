@@ -87,6 +87,11 @@ pub struct BestState {
     pub collision_episodes: u64,
     /// Mean visible steps on the validation episodes.
     pub visible_steps: f64,
+    /// Mean world's reward on the validation episodes (missing from a state
+    /// written before it existed: 0, which only `objective = "paper"`, newer
+    /// still, would read).
+    #[serde(default)]
+    pub reward: f64,
 }
 
 /// [`runtime::host::Ranges`] as `state.json` holds it.
@@ -248,6 +253,7 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
             env_steps: b.env_steps,
             collision_episodes: b.score.collision_episodes,
             visible_steps: b.score.visible_steps,
+            reward: b.score.reward,
         }),
     };
     write_atomic(
@@ -474,6 +480,7 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
             score: Validation {
                 collision_episodes: b.collision_episodes,
                 visible_steps: b.visible_steps,
+                reward: b.reward,
             },
         }),
         None => None,

@@ -37,6 +37,21 @@ pub enum Loss {
     Huber,
 }
 
+/// What the learner is paid for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// Visible steps: Algorithm 1's reward scaled and clipped to
+    /// `reward_clip`, which every visible step of the shipped scenarios
+    /// reaches (its visible term is at least about 125 there, over 100
+    /// after the default scale), so each is worth the same.
+    #[default]
+    Visible,
+    /// Algorithm 1's reward itself, scaled but never clipped: being close
+    /// and low pays (`3500/dist + 2000/z` per visible step), as in the paper.
+    Paper,
+}
+
 /// Every setting of a training run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -87,6 +102,13 @@ pub struct Config {
     pub reward_scale: f64,
     /// Learning-side clip of the scaled reward to `[-reward_clip, reward_clip]` (0 turns it off), as DQN clips Atari rewards.
     pub reward_clip: f64,
+    /// What the learner is paid for: `visible` (visible steps, through the
+    /// clip) or `paper` (Algorithm 1's reward unclipped, so `reward_clip`
+    /// must be 0). It also picks what the snapshot selection ranks by.
+    /// Missing from a config written before it existed: `visible`, as those
+    /// runs trained.
+    #[serde(default)]
+    pub objective: Objective,
     /// Double DQN (TF-DDQN): the online network picks the next action, the target network values it.
     pub double: bool,
     /// Dueling head `Q = V + A - mean(A)` (folded into one dense layer at export).
@@ -176,6 +198,7 @@ impl Config {
             max_grad_norm: 10.0,
             reward_scale: 1e-3,
             reward_clip: 0.1,
+            objective: Objective::Visible,
             double: true,
             dueling: true,
             n_step: 3,
@@ -210,6 +233,7 @@ impl Config {
             lr: 0.01,
             lr_floor: 0.001,
             reward_clip: 0.0,
+            objective: Objective::Paper,
             loss: Loss::Squared,
             double: false,
             dueling: false,
@@ -338,6 +362,11 @@ impl Config {
             self.reward_clip
         );
         ensure!(
+            self.objective != Objective::Paper || self.reward_clip == 0.0,
+            "config objective = \"paper\" learns Algorithm 1's reward unclipped: set reward_clip = 0, not {}",
+            self.reward_clip
+        );
+        ensure!(
             (1..=32).contains(&self.n_step),
             "config n_step must be in 1..=32, not {}",
             self.n_step
@@ -401,7 +430,8 @@ impl Config {
         self.per_beta0 + (1.0 - self.per_beta0) * f
     }
 
-    /// The reward the learner sees for the world's reward `r`.
+    /// The reward the learner sees for the world's reward `r` (for
+    /// `objective = "paper"` the clip is 0, so off).
     pub fn learning_reward(&self, r: f64) -> f32 {
         let x = r * self.reward_scale;
         (if self.reward_clip > 0.0 {
@@ -477,6 +507,17 @@ mod tests {
         let mut c = Config::default_preset();
         c.n_step = 0;
         assert!(c.validate().unwrap_err().to_string().contains("n_step"));
+        // The paper's objective is its reward as it is: a clip would hide it.
+        let mut c = Config::default_preset();
+        c.objective = Objective::Paper;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("objective") && e.contains("reward_clip = 0"),
+            "{e}"
+        );
+        c.reward_clip = 0.0;
+        c.validate().unwrap();
+        Config::paper_preset().validate().unwrap();
     }
 
     #[test]

@@ -12,7 +12,7 @@ use world::policy::PolicyCounters;
 use world::rng::Rng;
 use world::Scenario;
 
-use crate::config::{Config, Loss};
+use crate::config::{Config, Loss, Objective};
 use crate::envs::{masked_argmax, random_in, Env};
 use crate::metrics::EpisodeRow;
 use crate::net::{clip_grads, Adam, QNet};
@@ -101,14 +101,20 @@ pub struct Validation {
     pub collision_episodes: u64,
     /// Mean visible steps per episode.
     pub visible_steps: f64,
+    /// Mean world's reward (Algorithm 1) per episode.
+    pub reward: f64,
 }
 
 impl Validation {
-    /// Whether `self` beats `other`: fewer collision episodes, then more visible steps.
-    pub fn beats(&self, other: &Validation) -> bool {
+    /// Whether `self` beats `other` on `objective`: fewer collision
+    /// episodes, then more visible steps or more reward.
+    pub fn beats(&self, other: &Validation, objective: Objective) -> bool {
         match self.collision_episodes.cmp(&other.collision_episodes) {
             std::cmp::Ordering::Less => true,
-            std::cmp::Ordering::Equal => self.visible_steps > other.visible_steps,
+            std::cmp::Ordering::Equal => match objective {
+                Objective::Visible => self.visible_steps > other.visible_steps,
+                Objective::Paper => self.reward > other.reward,
+            },
             std::cmp::Ordering::Greater => false,
         }
     }
@@ -263,6 +269,7 @@ impl Trainer {
             collision_episodes: metrics.iter().filter(|m| m.collision_steps > 0).count() as u64,
             visible_steps: metrics.iter().map(|m| m.visible_steps as f64).sum::<f64>()
                 / n.max(1) as f64,
+            reward: metrics.iter().map(|m| m.reward).sum::<f64>() / n.max(1) as f64,
         }
     }
 
@@ -359,10 +366,15 @@ impl Trainer {
             tracing::info!(
                 env_steps = self.env_steps,
                 visible = score.visible_steps,
+                reward = score.reward,
                 collisions = score.collision_episodes,
                 "validated"
             );
-            let better = self.best.as_ref().is_none_or(|b| score.beats(&b.score));
+            let objective = self.cfg.objective;
+            let better = self
+                .best
+                .as_ref()
+                .is_none_or(|b| score.beats(&b.score, objective));
             if better {
                 self.best = Some(Best {
                     params: self.online.params.clone(),
@@ -642,13 +654,19 @@ mod tests {
             v.validate()
         });
 
-        let score = |collision_episodes, visible_steps| Validation {
+        let score = |collision_episodes, visible_steps, reward| Validation {
             collision_episodes,
             visible_steps,
+            reward,
         };
-        assert!(score(0, 400.0).beats(&score(0, 399.0)));
-        assert!(score(0, 300.0).beats(&score(1, 450.0)));
-        assert!(!score(0, 400.0).beats(&score(0, 400.0)));
-        assert!(!score(2, 480.0).beats(&score(1, 300.0)));
+        let (visible, paper) = (Objective::Visible, Objective::Paper);
+        assert!(score(0, 400.0, 0.0).beats(&score(0, 399.0, 1e6), visible));
+        assert!(score(0, 300.0, 0.0).beats(&score(1, 450.0, 1e6), visible));
+        assert!(!score(0, 400.0, 0.0).beats(&score(0, 400.0, 0.0), visible));
+        assert!(!score(2, 480.0, 1e6).beats(&score(1, 300.0, 0.0), visible));
+        // The paper's objective ranks by reward, after collisions.
+        assert!(score(0, 300.0, 2e5).beats(&score(0, 450.0, 1e5), paper));
+        assert!(!score(0, 450.0, 1e5).beats(&score(0, 300.0, 2e5), paper));
+        assert!(score(0, 300.0, 0.0).beats(&score(1, 450.0, 1e6), paper));
     }
 }

@@ -68,14 +68,23 @@ pub struct ValidationRow {
     pub visible_steps: f64,
     /// Validation episodes with a collision.
     pub collision_episodes: u64,
+    /// Mean world's reward over the validation episodes (what
+    /// `objective = "paper"` ranks by).
+    #[serde(serialize_with = "shortest")]
+    pub reward: f64,
     /// Whether it became the best so far (the one exported).
     pub best: bool,
 }
 
 impl ValidationRow {
     /// The columns, in the order they are written.
-    pub const COLUMNS: [&'static str; 4] =
-        ["env_steps", "visible_steps", "collision_episodes", "best"];
+    pub const COLUMNS: [&'static str; 5] = [
+        "env_steps",
+        "visible_steps",
+        "collision_episodes",
+        "reward",
+        "best",
+    ];
 }
 
 /// The header line of a file whose rows have `columns`.
@@ -188,6 +197,7 @@ mod tests {
             visible_steps: 200.0,
             collision_episodes: 0,
             best: true,
+            reward: 1234.5,
         };
         let half = ValidationRow {
             visible_steps: 12.5,
@@ -196,7 +206,7 @@ mod tests {
         };
         assert_eq!(
             String::from_utf8(to_csv(&[v, half])).unwrap(),
-            "400,200,0,true\n400,12.5,0,false\n"
+            "400,200,0,1234.5,true\n400,12.5,0,1234.5,false\n"
         );
     }
 
@@ -218,6 +228,7 @@ mod tests {
             visible_steps: 1.0,
             collision_episodes: 0,
             best: false,
+            reward: 0.0,
         };
         assert_eq!(serde_header(&v), ValidationRow::COLUMNS.join(","));
     }

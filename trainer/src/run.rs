@@ -244,6 +244,7 @@ pub fn train(
                 visible_steps: v.visible_steps,
                 collision_episodes: v.collision_episodes,
                 best,
+                reward: v.reward,
             }]))?;
         }
         on_round(t, &rows);

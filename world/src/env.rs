@@ -181,7 +181,7 @@ impl World {
             in_flight: VecDeque::new(),
             seen: Vec::new(),
             done: false,
-            tally: EpisodeTally::default(),
+            tally: EpisodeTally::new((scenario.uav.h_min_m, scenario.uav.h_max_m), scenario.t_max),
             scenario,
         };
         w.reset(0);
@@ -238,7 +238,7 @@ impl World {
         self.tick = 0;
         self.t_nv = 0;
         self.done = false;
-        self.tally = EpisodeTally::default();
+        self.tally = EpisodeTally::new((s.uav.h_min_m, s.uav.h_max_m), s.t_max);
         let facts = self.facts();
         let seen = self.detect(&facts);
         self.detection = self.report(seen);

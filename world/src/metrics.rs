@@ -4,11 +4,18 @@ use crate::policy::PolicyCounters;
 use crate::reward::{RewardBranch, StepFacts};
 
 /// Running counts for one episode, updated by [`crate::World::step`].
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeTally {
+    /// The vehicle's altitude band, lowest and highest, metres.
+    band_m: (f64, f64),
+    /// The episode's length in ticks, flown or not.
+    t_max: u32,
     steps: u32,
     visible_steps: u32,
     distance_sum_m: f64,
+    distance_3d_sum_m: f64,
+    altitude_sum_m: f64,
+    altitude_quarters: [u32; 4],
     reward_sum: f64,
     collision_steps: u32,
     occluded_steps: u32,
@@ -18,9 +25,39 @@ pub struct EpisodeTally {
 }
 
 impl EpisodeTally {
+    /// An empty tally for an episode of `t_max` ticks flown by a vehicle
+    /// whose altitude band is `band_m`.
+    pub fn new(band_m: (f64, f64), t_max: u32) -> EpisodeTally {
+        EpisodeTally {
+            band_m,
+            t_max,
+            steps: 0,
+            visible_steps: 0,
+            distance_sum_m: 0.0,
+            distance_3d_sum_m: 0.0,
+            altitude_sum_m: 0.0,
+            altitude_quarters: [0; 4],
+            reward_sum: 0.0,
+            collision_steps: 0,
+            occluded_steps: 0,
+            current_loss: 0,
+            longest_loss: 0,
+            first_sight: None,
+        }
+    }
+
     pub(crate) fn record(&mut self, f: &StepFacts, reward: f64, branch: RewardBranch) {
         self.steps += 1;
         self.distance_sum_m += f.dist_xy_m;
+        // The target is on the ground, so its height gap is the altitude.
+        self.distance_3d_sum_m += f.dist_xy_m.hypot(f.alt_m);
+        self.altitude_sum_m += f.alt_m;
+        let (lo, hi) = self.band_m;
+        let quarter = match hi > lo {
+            true => ((f.alt_m - lo) / (hi - lo) * 4.0).floor().clamp(0.0, 3.0) as usize,
+            false => 0,
+        };
+        self.altitude_quarters[quarter] += 1;
         self.reward_sum += reward;
         match branch {
             RewardBranch::Visible => {
@@ -42,15 +79,22 @@ impl EpisodeTally {
 
     /// The finished episode's metrics, with the policy's own counters.
     pub fn metrics(&self, counters: PolicyCounters) -> EpisodeMetrics {
+        let per_step = |sum: f64| match self.steps {
+            0 => 0.0,
+            n => sum / f64::from(n),
+        };
         EpisodeMetrics {
             steps: self.steps,
             visible_steps: self.visible_steps,
-            avg_distance_m: if self.steps == 0 {
-                0.0
-            } else {
-                self.distance_sum_m / f64::from(self.steps)
-            },
+            avg_distance_m: per_step(self.distance_sum_m),
+            avg_distance_3d_m: per_step(self.distance_3d_sum_m),
+            avg_altitude_m: per_step(self.altitude_sum_m),
+            altitude_quarters: self.altitude_quarters.map(|n| per_step(f64::from(n))),
             reward: self.reward_sum,
+            reward_per_tick: match self.t_max {
+                0 => 0.0,
+                n => self.reward_sum / f64::from(n),
+            },
             collision_steps: self.collision_steps,
             occluded_steps: self.occluded_steps,
             longest_loss: self.longest_loss,
@@ -74,8 +118,21 @@ pub struct EpisodeMetrics {
     pub visible_steps: u32,
     /// Mean horizontal UAV-target distance over the steps: the paper's "Avg. Distance", metres.
     pub avg_distance_m: f64,
+    /// Mean 3D UAV-target distance over the steps, metres: the horizontal
+    /// distance with the altitude, which a policy that sees from high up
+    /// cannot hide.
+    pub avg_distance_3d_m: f64,
+    /// Mean altitude over the steps, metres.
+    pub avg_altitude_m: f64,
+    /// Share of the steps flown in each quarter of the vehicle's altitude
+    /// band, lowest first (the top of the band counts in the last).
+    pub altitude_quarters: [f64; 4],
     /// Sum of the world's reward: the paper's "Avg. Reward" is its mean over episodes.
     pub reward: f64,
+    /// The world's reward (Algorithm 1) per tick of the episode's `t_max`:
+    /// the paper's objective on a scale that does not grow with the
+    /// episode's length. Ticks a crash cut off count 0.
+    pub reward_per_tick: f64,
     /// Steps spent inside a building (at most 1 when a collision ends the episode).
     pub collision_steps: u32,
     /// Steps with the line of sight blocked.
@@ -152,10 +209,18 @@ pub struct Summary {
     pub episodes: usize,
     /// Average horizontal distance, metres.
     pub avg_distance_m: Stat,
+    /// Average 3D distance, metres.
+    pub avg_distance_3d_m: Stat,
+    /// Average altitude, metres.
+    pub avg_altitude_m: Stat,
+    /// Share of the steps in each quarter of the altitude band, lowest first.
+    pub altitude_quarters: [Stat; 4],
     /// Visible steps per episode.
     pub visible_steps: Stat,
     /// Reward per episode.
     pub reward: Stat,
+    /// Reward per tick of `t_max`.
+    pub reward_per_tick: Stat,
     /// Episodes with at least one collision.
     pub collision_episodes: usize,
     /// Occluded steps per episode.
@@ -185,8 +250,13 @@ impl Summary {
         Summary {
             episodes: eps.len(),
             avg_distance_m: Stat::of(it.clone().map(|e| e.avg_distance_m)),
+            avg_distance_3d_m: Stat::of(it.clone().map(|e| e.avg_distance_3d_m)),
+            avg_altitude_m: Stat::of(it.clone().map(|e| e.avg_altitude_m)),
+            altitude_quarters: [0, 1, 2, 3]
+                .map(|q| Stat::of(it.clone().map(move |e| e.altitude_quarters[q]))),
             visible_steps: Stat::of(it.clone().map(|e| f64::from(e.visible_steps))),
             reward: Stat::of(it.clone().map(|e| e.reward)),
+            reward_per_tick: Stat::of(it.clone().map(|e| e.reward_per_tick)),
             collision_episodes: eps.iter().filter(|e| e.collision_steps > 0).count(),
             occluded_steps: Stat::of(it.clone().map(|e| f64::from(e.occluded_steps))),
             longest_loss: Stat::of(it.clone().map(|e| f64::from(e.longest_loss))),
@@ -223,7 +293,7 @@ mod tests {
             dist_xy_m: 2.0,
             alt_m: 10.0,
         };
-        let mut t = EpisodeTally::default();
+        let mut t = EpisodeTally::new((5.0, 40.0), 10);
         for b in [
             RewardBranch::NotVisible,
             RewardBranch::Occluded,
@@ -240,5 +310,30 @@ mod tests {
         assert_eq!(m.longest_loss, 3);
         assert_eq!(m.first_sight, Some(3));
         assert!((m.reward - 7.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tally_measures_height_and_the_reward_per_tick() {
+        // A 5-40 m band: quarters from 5, 13.75, 22.5 and 31.25 m; the top
+        // of the band counts in the last.
+        let mut t = EpisodeTally::new((5.0, 40.0), 10);
+        for alt_m in [5.0, 10.0, 40.0, 40.0] {
+            let f = StepFacts {
+                collided: false,
+                occluded: false,
+                in_footprint: true,
+                dist_xy_m: 3.0,
+                alt_m,
+            };
+            t.record(&f, 2.5, RewardBranch::Visible);
+        }
+        let m = t.metrics(PolicyCounters::default());
+        assert_eq!(m.altitude_quarters, [0.5, 0.0, 0.0, 0.5]);
+        assert!((m.avg_altitude_m - 23.75).abs() < 1e-12);
+        let d3 = (34.0f64.sqrt() + 109.0f64.sqrt() + 2.0 * 1609.0f64.sqrt()) / 4.0;
+        assert!((m.avg_distance_3d_m - d3).abs() < 1e-12);
+        assert!((m.avg_distance_m - 3.0).abs() < 1e-12);
+        // Four ticks of ten flown: the six not flown count 0.
+        assert!((m.reward_per_tick - 1.0).abs() < 1e-12);
     }
 }

@@ -166,8 +166,12 @@ impl Evaluation {
             })),
             "t_max": self.scenario.t_max,
             "avg_distance": s.avg_distance_m.mean,
+            "avg_distance_3d": s.avg_distance_3d_m.mean,
+            "avg_altitude": s.avg_altitude_m.mean,
+            "altitude_quarters": s.altitude_quarters.map(|q| q.mean),
             "avg_visible_steps": s.visible_steps.mean,
             "avg_reward": s.reward.mean,
+            "avg_reward_per_tick": s.reward_per_tick.mean,
             "collision_episodes": s.collision_episodes,
             "avg_occluded_steps": s.occluded_steps.mean,
             "avg_longest_loss": s.longest_loss.mean,
@@ -187,14 +191,19 @@ impl Evaluation {
             },
             "stats": {
                 "avg_distance": s.avg_distance_m,
+                "avg_distance_3d": s.avg_distance_3d_m,
+                "avg_altitude": s.avg_altitude_m,
+                "altitude_quarters": s.altitude_quarters,
                 "visible_steps": s.visible_steps,
                 "reward": s.reward,
+                "reward_per_tick": s.reward_per_tick,
             },
             // Means hide how a policy fails: one lost target costs hundreds of steps.
             "per_episode": {
                 "visible_steps": self.episodes.iter().map(|e| e.visible_steps).collect::<Vec<_>>(),
                 "longest_loss": self.episodes.iter().map(|e| e.longest_loss).collect::<Vec<_>>(),
                 "collided": self.episodes.iter().map(|e| e.collision_steps > 0).collect::<Vec<_>>(),
+                "reward_per_tick": self.episodes.iter().map(|e| e.reward_per_tick).collect::<Vec<_>>(),
             },
         });
         if let Some(drawn) = self.drawn() {
@@ -244,7 +253,15 @@ impl Evaluation {
             &format!("of {}", self.scenario.t_max),
         );
         out += &row("avg distance", &s.avg_distance_m, "m");
+        out += &row("avg 3D distance", &s.avg_distance_3d_m, "m");
+        out += &row("avg altitude", &s.avg_altitude_m, "m");
+        let q = s.altitude_quarters.map(|q| 100.0 * q.mean);
+        out += &format!(
+            "  {:<22} {:>4.0} {:>4.0} {:>4.0} {:>4.0}  % of steps, lowest quarter of the band first\n",
+            "altitude quarters", q[0], q[1], q[2], q[3]
+        );
         out += &row("reward", &s.reward, "");
+        out += &row("reward per tick", &s.reward_per_tick, "");
         out += &row("occluded steps", &s.occluded_steps, "");
         out += &row("longest loss", &s.longest_loss, "steps");
         out += &row("first sight", &s.first_sight, "step");

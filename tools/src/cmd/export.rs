@@ -95,8 +95,8 @@ pub fn export(
     }
     if let Some(b) = &loaded.best {
         line += &format!(
-            "; snapshot of step {} (validation: {:.1} visible steps, {} collision episodes)",
-            b.env_steps, b.score.visible_steps, b.score.collision_episodes
+            "; snapshot of step {} (validation: {:.1} visible steps, reward {:.0}, {} collision episodes)",
+            b.env_steps, b.score.visible_steps, b.score.reward, b.score.collision_episodes
         );
     }
     eprintln!("{line}");
@@ -107,6 +107,8 @@ pub fn export(
         "env_steps": loaded.state.env_steps,
         "snapshot_env_steps": loaded.best.as_ref().map(|b| b.env_steps),
         "snapshot_validation_visible_steps": loaded.best.as_ref().map(|b| b.score.visible_steps),
+        "snapshot_validation_reward": loaded.best.as_ref().map(|b| b.score.reward),
+        "objective": loaded.config.objective,
         "min_agreement": MIN_AGREEMENT,
         "report": rep,
     });

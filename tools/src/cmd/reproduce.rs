@@ -279,9 +279,11 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             "init": row.init,
             "paper": { "avg_distance": row.paper[0], "avg_visible_steps": row.paper[1], "avg_reward": row.paper[2] },
             "ours": { "visible_steps": s.visible_steps, "avg_distance": s.avg_distance_m, "reward": s.reward,
-                      "collision_episodes": s.collision_episodes, "episodes": s.episodes },
-            "greedy": { "visible_steps": g.visible_steps, "avg_distance": g.avg_distance_m, "reward": g.reward, "collision_episodes": g.collision_episodes },
-            "lookahead": { "visible_steps": l.visible_steps, "avg_distance": l.avg_distance_m, "reward": l.reward, "collision_episodes": l.collision_episodes },
+                      "collision_episodes": s.collision_episodes, "episodes": s.episodes, "objectives": objectives(&s) },
+            "greedy": { "visible_steps": g.visible_steps, "avg_distance": g.avg_distance_m, "reward": g.reward, "collision_episodes": g.collision_episodes,
+                        "objectives": objectives(&g) },
+            "lookahead": { "visible_steps": l.visible_steps, "avg_distance": l.avg_distance_m, "reward": l.reward, "collision_episodes": l.collision_episodes,
+                           "objectives": objectives(&l) },
             "oracle": { "visible_steps": o.visible_steps, "collision_episodes": o.collision_episodes },
             "int8_agreement": agreement,
             "train_steps": t.env_steps,
@@ -307,4 +309,15 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         out.join("table.json").display()
     )?;
     Ok(())
+}
+
+/// What a row reports beyond visible steps, for both objectives: the
+/// paper's reward per tick, the 3D distance and how high the policy flies.
+fn objectives(s: &world::metrics::Summary) -> serde_json::Value {
+    json!({
+        "reward_per_tick": s.reward_per_tick,
+        "avg_distance_3d": s.avg_distance_3d_m,
+        "avg_altitude": s.avg_altitude_m,
+        "altitude_quarters": s.altitude_quarters.map(|q| q.mean),
+    })
 }

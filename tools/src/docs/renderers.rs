@@ -321,18 +321,20 @@ fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
 /// README, "Baselines": every baseline on the three paper scenarios.
 fn render_baselines(s: &mut Sources) -> anyhow::Result<String> {
     let mut t = String::from(
-        "| scenario | policy | visible steps of 500 | avg distance m | reward | collision episodes | occluded steps | longest loss |\n\
-         |---|---|---|---|---|---|---|---|",
+        "| scenario | policy | visible steps of 500 | avg distance m | reward | reward per tick | avg altitude m | collision episodes | occluded steps | longest loss |\n\
+         |---|---|---|---|---|---|---|---|---|---|",
     );
     for scenario in ["paper-n3", "paper-n5", "paper-n7"] {
         for policy in ["random", "greedy", "lookahead", "oracle"] {
             let f = baseline(scenario, policy);
             write!(
                 t,
-                "\n| {scenario} | {policy} | {} | {} | {} | {} | {} | {} |",
+                "\n| {scenario} | {policy} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 s.fmt(&f, "stats.visible_steps", Format::MeanCi(1))?,
                 s.fmt(&f, "stats.avg_distance", Format::MeanCi(1))?,
                 s.fmt(&f, "avg_reward", Format::Fixed(0))?,
+                s.fmt(&f, "avg_reward_per_tick", Format::Fixed(0))?,
+                s.fmt(&f, "avg_altitude", Format::Fixed(1))?,
                 s.fmt(&f, "collision_episodes", Format::Fixed(0))?,
                 s.fmt(&f, "avg_occluded_steps", Format::Fixed(1))?,
                 s.fmt(&f, "avg_longest_loss", Format::Fixed(1))?,
@@ -397,6 +399,29 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
             n(r, "train_steps")?,
             n(r, "train_seconds")?,
         )?;
+    }
+    // Both objectives, where the table has them (tables written before
+    // they existed have not).
+    if rows.iter().all(|r| query(r, "ours.objectives").is_ok()) {
+        md += "\nThe same episodes on both objectives: visible steps, and the paper's reward (Algorithm 1) per tick of the episode, \
+               with the mean 3D distance, the mean altitude and the share of steps in the top quarter of the altitude band.\n\n";
+        md += "| row | policy | visible steps | reward per tick | 3D distance m | altitude m | top quarter |\n";
+        md += "|---|---|---|---|---|---|---|\n";
+        for r in rows {
+            let row = query(r, "row")?.as_str().context("row is not a string")?;
+            for who in ["ours", "greedy", "lookahead"] {
+                let q = |field: &str| format!("{who}.{field}");
+                writeln!(
+                    md,
+                    "| {row} | {who} | {} | {} | {} | {} | {:.0} % |",
+                    pm(query(r, &q("visible_steps"))?, 1)?,
+                    pm(query(r, &q("objectives.reward_per_tick"))?, 0)?,
+                    pm(query(r, &q("objectives.avg_distance_3d"))?, 1)?,
+                    pm(query(r, &q("objectives.avg_altitude"))?, 1)?,
+                    100.0 * n(r, &q("objectives.altitude_quarters[3]"))?,
+                )?;
+            }
+        }
     }
     write!(
         md,
