@@ -72,7 +72,10 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
     // altitude quarters share out every step.
     let per_tick = v["avg_reward_per_tick"].as_f64().unwrap();
     let reward = v["avg_reward"].as_f64().unwrap();
-    assert!((per_tick * 500.0 - reward).abs() < 1e-6 * reward.abs(), "{per_tick} {reward}");
+    assert!(
+        (per_tick * 500.0 - reward).abs() < 1e-6 * reward.abs(),
+        "{per_tick} {reward}"
+    );
     assert!(v["avg_distance_3d"].as_f64().unwrap() > v["avg_distance"].as_f64().unwrap());
     let quarters: f64 = v["altitude_quarters"]
         .as_array()
@@ -83,7 +86,13 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
     assert!((quarters - 1.0).abs() < 1e-9, "{quarters}");
     let altitude = v["avg_altitude"].as_f64().unwrap();
     assert!((5.0..=40.0).contains(&altitude), "{altitude}");
-    assert_eq!(v["per_episode"]["reward_per_tick"].as_array().unwrap().len(), 3);
+    assert_eq!(
+        v["per_episode"]["reward_per_tick"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
     let other = tfdqn_ok(&[
         "eval",
         "--scenario",

@@ -172,10 +172,7 @@ fn counts_past_their_limits_are_refused_before_any_work() {
         &["--set", "objective=\"paper\""],
         &["objective", "reward_clip = 0"],
     );
-    train(
-        &["--set", "objective=\"closest\""],
-        &["objective"],
-    );
+    train(&["--set", "objective=\"closest\""], &["objective"]);
     let run = repo_path("policies").display().to_string();
     let blob = dir.join("x.tfdqn").display().to_string();
     check_err(
