@@ -46,9 +46,6 @@ fn write_through(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     f.flush()
 }
 
-/// A temporary file in the same directory (so the rename cannot cross file
-/// systems), synced, then renamed over `path`. The temporary file is removed
-/// on any error (`tempfile` deletes it when dropped unpersisted).
 /// The name of a temporary file [`write_atomic`] writes beside its target
 /// starts with this (a kill before the rename leaves it behind)...
 pub const TEMP_PREFIX: &str = ".tfdqn-";
@@ -60,6 +57,14 @@ pub fn is_temporary(name: &str) -> bool {
     name.starts_with(TEMP_PREFIX) && name.ends_with(TEMP_SUFFIX)
 }
 
+/// A temporary file in the same directory (so the rename cannot cross file
+/// systems), synced, then renamed over `path`. The temporary file is removed
+/// on any error (`tempfile` deletes it when dropped unpersisted).
+///
+/// It gets the mode of the file it replaces, or for a new file the mode
+/// `std::fs::write` would give it (0o666 less the umask):
+/// `tempfile`'s own 0o600 would leave every output readable by its owner
+/// only, and turn a shared file private the first time it is rewritten.
 fn replace(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let dir = path
         .parent()
@@ -68,10 +73,16 @@ fn replace(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     if path.file_name().is_none() {
         bail!("not a file path");
     }
-    let mut tmp = tempfile::Builder::new()
-        .prefix(TEMP_PREFIX)
-        .suffix(TEMP_SUFFIX)
-        .tempfile_in(dir)?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(TEMP_PREFIX).suffix(TEMP_SUFFIX);
+    // The umask applies to the mode asked for at creation, as for any
+    // `open`; a replaced file's own mode is then set as it was.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut tmp = builder.tempfile_in(dir)?;
+    if let Ok(meta) = std::fs::metadata(path) {
+        tmp.as_file().set_permissions(meta.permissions())?;
+    }
     tmp.write_all(bytes)?;
     tmp.as_file().sync_all()?;
     tmp.persist(path).map_err(|e| e.error)?;
@@ -102,6 +113,26 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("out.json")]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A new output gets the mode any other new file gets here; a rewritten
+    /// one keeps its own.
+    #[cfg(unix)]
+    #[test]
+    fn outputs_get_the_usual_mode_and_keep_their_own() {
+        use std::os::unix::fs::PermissionsExt as _;
+        let dir = scratch("mode");
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o7777;
+        let plain = dir.join("plain");
+        std::fs::write(&plain, b"x").unwrap();
+        let ours = dir.join("ours.json");
+        write_atomic(&ours, b"first").unwrap();
+        assert_eq!(mode(&ours), mode(&plain));
+        std::fs::set_permissions(&ours, std::fs::Permissions::from_mode(0o640)).unwrap();
+        write_atomic(&ours, b"second").unwrap();
+        assert_eq!(mode(&ours), 0o640);
+        assert_eq!(std::fs::read(&ours).unwrap(), b"second");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
