@@ -38,4 +38,9 @@ for name in city-family general paper-n5; do
       --quiet --jobs 2 $flag --json "docs/results/generalisation/city-family-$name-$sweep.json" > /dev/null
   done
 done
+# The city-family recipe over its two training seeds on every shipped
+# scenario's held-out episodes, against greedy, lookahead and the oracle
+# (`tfdqn bench generalise`; docs/training.md, "Families").
+"$tfdqn" bench generalise --policy policies/city-family.tfdqn --policy policies/city-family-seed-1.tfdqn \
+  --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/bench.json > /dev/null
 "$tfdqn" docs --check

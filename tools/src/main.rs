@@ -63,6 +63,8 @@ enum BenchCommand {
     Sitl(cmd::bench_sitl::Args),
     /// Training throughput: environment steps per second with learning on, default config.
     Train(cmd::bench_train::Args),
+    /// A recipe's blobs (one per training seed), greedy, lookahead and the oracle on every shipped scenario's held-out episodes.
+    Generalise(cmd::bench_generalise::Args),
 }
 
 fn main() -> ExitCode {
@@ -80,6 +82,7 @@ fn main() -> ExitCode {
         Command::Export(a) => cmd::export::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Bench(BenchCommand::Train(a)) => cmd::bench_train::run(a),
+        Command::Bench(BenchCommand::Generalise(a)) => cmd::bench_generalise::run(a),
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Docs(a) => cmd::docs::run(a),

@@ -427,3 +427,54 @@ fn json_onto_a_fifo_writes_through_and_leaves_the_fifo_alone() {
     let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
     assert!(kind.is_fifo(), "the FIFO was replaced: {kind:?}");
 }
+
+/// `bench generalise`: a recipe's blobs, the baselines and the oracle per
+/// scenario; the recipe's figure is the mean of the blobs' means with an
+/// interval over them, and a blob for another vehicle is refused by name.
+#[test]
+fn bench_generalise_reports_a_recipe_over_its_seeds() {
+    let n3 = repo_path("policies/paper-n3.tfdqn").display().to_string();
+    let n5 = repo_path("policies/paper-n5.tfdqn").display().to_string();
+    let run = |policies: &[&str]| -> serde_json::Value {
+        let mut args = vec!["bench", "generalise", "--scenario", "paper-n3"];
+        args.extend(["--scenario", "urban-hard", "--episodes", "2", "--seed", "5"]);
+        for p in policies {
+            args.extend(["--policy", p]);
+        }
+        args.extend(["--quiet", "--json", "-"]);
+        serde_json::from_str(&tfdqn_ok(&args)).unwrap()
+    };
+    let v = run(&[&n3, &n5]);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    let paper = &rows[0];
+    assert_eq!(paper["scenario"], "paper-n3");
+    assert_eq!(paper["flown"], 2);
+    let means: Vec<f64> = paper["blobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["visible_steps"]["mean"].as_f64().unwrap())
+        .collect();
+    let recipe = paper["recipe"]["mean"].as_f64().unwrap();
+    assert!((recipe - (means[0] + means[1]) / 2.0).abs() < 1e-9);
+    assert!(paper["recipe"]["ci95"].as_f64().unwrap() > 0.0 || means[0] == means[1]);
+    let oracle = paper["oracle"]["mean"].as_f64().unwrap();
+    assert!((paper["of_oracle"].as_f64().unwrap() - recipe / oracle).abs() < 1e-9);
+    assert!(
+        recipe <= oracle,
+        "no blob beats the ceiling: {recipe} > {oracle}"
+    );
+    // urban-hard's vehicle is not the paper's: both blobs are refused.
+    let hard = &rows[1];
+    assert_eq!(hard["flown"], 0);
+    assert!(hard["recipe"].is_null() && hard["of_oracle"].is_null());
+    for b in hard["blobs"].as_array().unwrap() {
+        let why = b["refused"].as_str().unwrap();
+        assert!(why.contains("another vehicle"), "{why}");
+    }
+    // One blob: a figure, but no interval over seeds.
+    let one = run(&[&n3]);
+    assert!(one["rows"][0]["recipe"]["ci95"].is_null());
+    assert_eq!(one["rows"][0]["recipe"]["mean"].as_f64().unwrap(), means[0]);
+}

@@ -73,6 +73,7 @@ pub fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
 }
 
+pub mod bench_generalise;
 pub mod bench_runtime;
 pub mod bench_sitl;
 pub mod bench_train;

@@ -20,7 +20,7 @@ pub(super) struct Renderer {
 }
 
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 4] = [
+pub(super) const RENDERERS: [Renderer; 5] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/general.json, docs/results/baselines/random-n5-*.json",
@@ -40,6 +40,11 @@ pub(super) const RENDERERS: [Renderer; 4] = [
         name: "baselines",
         sources: "docs/results/baselines/paper-n*.json",
         render: render_baselines,
+    },
+    Renderer {
+        name: "generalise",
+        sources: "docs/results/generalisation/bench.json",
+        render: render_generalise,
     },
 ];
 
@@ -432,4 +437,60 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
         n(t, "seconds")?
     )?;
     Ok(md)
+}
+
+/// docs/training.md, "Families": `tfdqn bench generalise`'s table, a row per
+/// scenario, refusals said as such.
+fn render_generalise(s: &mut Sources) -> anyhow::Result<String> {
+    let data = s.json("docs/results/generalisation/bench.json")?;
+    let rows = query(&data, "rows")?
+        .as_array()
+        .context("rows is not an array")?;
+    let seeds = query(&data, "policies")?
+        .as_array()
+        .context("policies is not an array")?
+        .len();
+    let mut t = format!(
+        "| scenario | recipe ({seeds} training seeds) | of the oracle | of the better baseline | greedy | lookahead | oracle | collision episodes |\n\
+         |---|---|---|---|---|---|---|---|",
+    );
+    let stat = |v: &Value| -> anyhow::Result<String> {
+        match v.get("ci95").map(Value::is_null) {
+            Some(false) => pm(v, 1),
+            _ => Ok(format!("{:.1}", number(query(v, "mean")?)?)),
+        }
+    };
+    let share = |v: &Value| match v.as_f64() {
+        Some(x) => format!("{:.1} %", 100.0 * x),
+        None => "-".into(),
+    };
+    for r in rows {
+        let name = query(r, "scenario")?
+            .as_str()
+            .context("scenario is not a string")?;
+        let recipe = match query(r, "recipe")? {
+            Value::Null => {
+                let why = query(r, "blobs[0].refused")?.as_str().unwrap_or_default();
+                match why.contains("another vehicle") {
+                    true => "refused: another vehicle".to_string(),
+                    false => "refused".to_string(),
+                }
+            }
+            v => stat(v)?,
+        };
+        let oracle = match query(r, "oracle")? {
+            Value::Null => "- (not for this dynamics)".to_string(),
+            v => format!("{:.1}", number(query(v, "mean")?)?),
+        };
+        write!(
+            t,
+            "\n| {name} | {recipe} | {} | {} | {} | {} | {oracle} | {} |",
+            share(query(r, "of_oracle")?),
+            share(query(r, "of_best_baseline")?),
+            pm(query(r, "greedy")?, 1)?,
+            pm(query(r, "lookahead")?, 1)?,
+            number(query(r, "collision_episodes")?)?,
+        )?;
+    }
+    Ok(t)
 }

@@ -1,0 +1,191 @@
+//! `tfdqn bench generalise`: how far a training recipe carries beyond what
+//! it trained on.
+//!
+//! Per scenario (every shipped one unless named): each blob, greedy,
+//! lookahead and the oracle fly the same held-out episodes. The blobs are
+//! one recipe trained with different seeds, so the recipe's figure is the
+//! mean of their means with a 95 % interval over training seeds (Student's
+//! t, as every interval here; one blob has no such interval, and its
+//! figure then has none). A blob whose vehicle differs from the scenario's is refused as
+//! `eval` refuses it, and its row says why instead of a figure.
+//!
+//! Pick an evaluation seed that was never used while developing: the
+//! episodes are then ones no choice was tuned on.
+
+use anyhow::Context as _;
+use serde_json::json;
+use world::metrics::Stat;
+use world::Scenario;
+
+use crate::cmd::eval::{evaluate_with, Evaluation};
+use crate::output;
+
+/// Arguments of `tfdqn bench generalise`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A blob of the recipe; repeat it for the same recipe trained with other
+    /// seeds.
+    #[arg(long = "policy", required = true)]
+    pub policies: Vec<String>,
+    /// A scenario to fly (name or TOML path); repeatable. Default: every
+    /// shipped one.
+    #[arg(long = "scenario")]
+    pub scenarios: Vec<String>,
+    /// Episodes per scenario, the same for every policy.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u64,
+    /// Evaluation seed.
+    #[arg(long, default_value_t = 2026)]
+    pub seed: u64,
+    /// Threads per evaluation (default: every core; the figures do not
+    /// depend on it).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Also write the figures as JSON: `-` for standard output (then the
+    /// table is left out), or a file path.
+    #[arg(long)]
+    pub json: Option<String>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `tfdqn bench generalise`.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    let jobs = args.jobs.unwrap_or_else(crate::cmd::default_jobs);
+    let names: Vec<String> = match args.scenarios.is_empty() {
+        true => world::scenario::BUILTIN
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .collect(),
+        false => args.scenarios.clone(),
+    };
+    let mut rows = Vec::new();
+    for name in &names {
+        let scenario = Scenario::load(name)?;
+        let fly = |policy: &str| {
+            evaluate_with(
+                scenario.clone(),
+                policy,
+                args.episodes,
+                args.seed,
+                args.quiet,
+                true,
+                false,
+                jobs,
+            )
+        };
+        let visible = |e: &Evaluation| e.summary().visible_steps;
+        let greedy = visible(&fly("greedy")?);
+        let lookahead = visible(&fly("lookahead")?);
+        // The oracle bounds the discrete hop only, and says so.
+        let oracle = match scenario.dynamics.multicopter() {
+            None => Some(visible(&fly("oracle")?)),
+            Some(_) => None,
+        };
+        let mut blobs = Vec::new();
+        for policy in &args.policies {
+            blobs.push(match fly(policy) {
+                Ok(e) => {
+                    let s = e.summary();
+                    json!({
+                        "policy": policy,
+                        "visible_steps": s.visible_steps,
+                        "collision_episodes": s.collision_episodes,
+                    })
+                }
+                Err(e) => json!({ "policy": policy, "refused": format!("{e:#}") }),
+            });
+        }
+        let means: Vec<f64> = blobs
+            .iter()
+            .filter_map(|b| b["visible_steps"]["mean"].as_f64())
+            .collect();
+        let recipe = (!means.is_empty()).then(|| Stat::of(means.iter().copied()));
+        let best_baseline = greedy.mean.max(lookahead.mean);
+        // One seed says nothing of the spread over seeds.
+        let recipe_json = recipe.map(|r| match means.len() {
+            1 => json!({ "mean": r.mean, "ci95": null }),
+            _ => json!(r),
+        });
+        rows.push(json!({
+            "scenario": scenario.name,
+            "blobs": blobs,
+            "flown": means.len(),
+            "recipe": recipe_json,
+            "greedy": greedy,
+            "lookahead": lookahead,
+            "oracle": oracle,
+            "of_oracle": recipe.zip(oracle).map(|(r, o)| r.mean / o.mean),
+            "of_best_baseline": recipe.map(|r| r.mean / best_baseline),
+            "collision_episodes": blobs.iter().filter_map(|b| b["collision_episodes"].as_u64()).sum::<u64>(),
+        }));
+    }
+    let report = json!({
+        "policies": args.policies,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "rows": rows,
+    });
+    match args.json.as_deref() {
+        Some("-") => output::write_json("-", &report)?,
+        Some(path) => {
+            crate::out!("{}", table(&report))?;
+            output::write_json(path, &report).with_context(|| format!("writing {path}"))?;
+        }
+        None => crate::out!("{}", table(&report))?,
+    }
+    Ok(())
+}
+
+/// The table `bench generalise` prints.
+fn table(report: &serde_json::Value) -> String {
+    let pm = |v: &serde_json::Value| match (v["mean"].as_f64(), v["ci95"].as_f64()) {
+        (Some(m), Some(c)) => format!("{m:.1} ± {c:.1}"),
+        (Some(m), None) => format!("{m:.1}"),
+        _ => "-".into(),
+    };
+    let pct = |v: &serde_json::Value| {
+        v.as_f64()
+            .map_or("-".into(), |x| format!("{:.1} %", 100.0 * x))
+    };
+    let mut out = format!(
+        "{} blob(s), {} episodes per scenario, seed {}; visible steps\n\
+         {:<22} {:>16} {:>9} {:>9} {:>16} {:>16} {:>9}  {}\n",
+        report["policies"].as_array().map_or(0, Vec::len),
+        report["episodes"],
+        report["seed"],
+        "scenario",
+        "recipe",
+        "of oracle",
+        "of best",
+        "greedy",
+        "lookahead",
+        "oracle",
+        "collisions",
+    );
+    for r in report["rows"].as_array().into_iter().flatten() {
+        out += &format!(
+            "{:<22} {:>16} {:>9} {:>9} {:>16} {:>16} {:>9}  {}\n",
+            r["scenario"].as_str().unwrap_or("?"),
+            pm(&r["recipe"]),
+            pct(&r["of_oracle"]),
+            pct(&r["of_best_baseline"]),
+            pm(&r["greedy"]),
+            pm(&r["lookahead"]),
+            r["oracle"]["mean"]
+                .as_f64()
+                .map_or("-".into(), |m| format!("{m:.1}")),
+            r["collision_episodes"],
+        );
+        for b in r["blobs"].as_array().into_iter().flatten() {
+            if let Some(why) = b["refused"].as_str() {
+                out += &format!("  {} refused: {why}\n", b["policy"].as_str().unwrap_or("?"));
+            }
+        }
+    }
+    out += "recipe: the mean of the blobs' means, with a 95 % interval over training seeds \
+            (none for one blob); of best: of the better of greedy and lookahead\n";
+    out
+}
