@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The two objectives (docs/training.md, "Two objectives"): on 100 held-out
-# episodes of paper-n3/5/7 (seed 2026, never used in development), the
+# episodes of paper-n3/5/7 and of city-family's cities (seed 2026, never
+# used in development), the
 # blobs trained for the paper's reward (`policies/S-objective-paper.tfdqn`),
 # the visible-steps blobs (`policies/S.tfdqn`), greedy and lookahead, each
 # into docs/results/objective/S-WHO.json; then, into lead.json, each
@@ -13,7 +14,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../../.."
 tfdqn=${TFDQN:-target/release/tfdqn}
 out=docs/results/objective
-for s in paper-n3 paper-n5 paper-n7; do
+for s in paper-n3 paper-n5 paper-n7 city-family; do
     for who in greedy lookahead visible paper; do
         case $who in
         visible) policy=policies/$s.tfdqn ;;
@@ -32,7 +33,7 @@ out = sys.argv[1]
 # for 61 to 120.
 T975 = 1.980
 rows = []
-for s in ("paper-n3", "paper-n5", "paper-n7"):
+for s in ("paper-n3", "paper-n5", "paper-n7", "city-family"):
     e = {w: json.load(open(f"{out}/{s}-{w}.json")) for w in ("greedy", "lookahead", "visible", "paper")}
     ours = e["paper"]["per_episode"]["reward_per_tick"]
     theirs = e["lookahead"]["per_episode"]["reward_per_tick"]
