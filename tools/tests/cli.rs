@@ -473,6 +473,15 @@ fn bench_generalise_reports_a_recipe_over_its_seeds() {
         let why = b["refused"].as_str().unwrap();
         assert!(why.contains("another vehicle"), "{why}");
     }
+    // A blob that is not there, or a baseline for a blob, fails at once.
+    check_err(
+        &["bench", "generalise", "--policy", "no-such.tfdqn"],
+        &["no-such.tfdqn"],
+    );
+    check_err(
+        &["bench", "generalise", "--policy", "greedy"],
+        &["greedy", ".tfdqn"],
+    );
     // One blob: a figure, but no interval over seeds.
     let one = run(&[&n3]);
     assert!(one["rows"][0]["recipe"]["ci95"].is_null());

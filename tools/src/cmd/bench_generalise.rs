@@ -53,6 +53,14 @@ pub struct Args {
 /// Runs `tfdqn bench generalise`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    // A blob that cannot be read fails here, not as a refusal per scenario.
+    for policy in &args.policies {
+        anyhow::ensure!(
+            crate::policies::is_blob(policy),
+            "--policy {policy}: give a .tfdqn blob (the baselines fly in every row anyway)"
+        );
+        crate::policies::read_blob(policy)?;
+    }
     let jobs = args.jobs.unwrap_or_else(crate::cmd::default_jobs);
     let names: Vec<String> = match args.scenarios.is_empty() {
         true => world::scenario::BUILTIN
