@@ -589,16 +589,27 @@ impl<'w> Problem<'w> {
 
     /// The plan from the start cell, and the visible steps it scores.
     fn read_plan(&mut self, kept: &Kept, choice: &[u8]) -> (Vec<Action>, u32) {
+        self.read_plan_with(|grid, t, c| {
+            let i = grid.index(c.0, c.1, c.2) as u32;
+            let Ok(at) = kept.at(t).binary_search(&i) else {
+                unreachable!("every cell of an optimal flight is kept");
+            };
+            usize::from(choice[kept.first[t] + at])
+        })
+    }
+
+    /// The plan from the start cell, with `choose` giving the index of the
+    /// move chosen in a cell at a tick, and the visible steps it scores.
+    fn read_plan_with(
+        &mut self,
+        choose: impl Fn(&Grid, usize, Cell) -> usize,
+    ) -> (Vec<Action>, u32) {
         let s = self.world.scenario();
         let mut c = self.start;
         let mut plan = Vec::with_capacity(self.ticks);
         let mut visible = 0;
         for t in 0..self.ticks {
-            let i = self.grid.index(c.0, c.1, c.2) as u32;
-            let Ok(at) = kept.at(t).binary_search(&i) else {
-                unreachable!("every cell of an optimal flight is kept");
-            };
-            let a = self.actions[usize::from(choice[kept.first[t] + at])];
+            let a = self.actions[choose(&self.grid, t, c)];
             plan.push(a);
             let from = c;
             c = self.grid.after(c, a);
@@ -641,46 +652,24 @@ impl<'w> Problem<'w> {
 /// after about 30 ticks, a 400 m one after about 200 to 400 (it depends on
 /// the start junction), and a 1 km one never entirely.
 fn solve_in_reach(world: &World) -> (Vec<Action>, u32) {
-    let s = world.scenario();
-    let spec = &s.uav;
-    let actions = spec.actions();
-    let (lo, hi) = (-spec.margin_m, s.side_m + spec.margin_m);
-    let uav = world.uav();
-    let (xs, ix0) = axis(uav.x_m, spec.step_m, lo, hi);
-    let (ys, iy0) = axis(uav.y_m, spec.step_m, lo, hi);
-    let alts: Vec<f64> = (0..spec.n_levels).map(|l| spec.altitude_m(l)).collect();
-    let grid = Grid { xs, ys, alts };
-    let start: Cell = (ix0, iy0, uav.level as usize);
-
-    let future = world.foresee();
-    let ticks = future.target.len() - 1;
-    let ends = s.on_collision == CollisionMode::End;
+    let mut p = Problem::new(world);
+    let (start, ticks, ends) = (p.start, p.ticks, p.ends);
     // Where each tick's chosen moves start in `choice`.
     let mut first = Vec::with_capacity(ticks + 1);
     let mut total = 0;
     for t in 0..ticks {
         first.push(total);
-        total += Reach::new(&grid, start, t).len;
+        total += Reach::new(&p.grid, start, t).len;
     }
     first.push(total);
-    let mut marks = Marks::new(grid.cells());
-    let mut sweeps = Sweeps::new(grid.cells());
-    let layout = world.layout();
-    let mut later_reach = Reach::new(&grid, start, ticks);
+    let mut later_reach = Reach::new(&p.grid, start, ticks);
     let mut later = vec![0i32; later_reach.len];
     let mut now = Vec::new();
     let mut choice = vec![0u8; total];
     for t in (0..ticks).rev() {
-        marks.set(
-            &grid,
-            s,
-            (&future.target[t + 1], &future.obstacles[t + 1]),
-            t + 1,
-        );
-        let pair = (&future.obstacles[t][..], &future.obstacles[t + 1][..]);
-        sweeps.set_tick(&grid, spec, layout, pair, t);
-        let moving = !sweeps.moving.is_empty();
-        let reach = Reach::new(&grid, start, t);
+        let moving = p.set_tick(t);
+        let (grid, marks, sweeps) = (&p.grid, &p.marks, &p.sweeps);
+        let reach = Reach::new(grid, start, t);
         now.clear();
         now.resize(reach.len, 0);
         let nx = grid.xs.len();
@@ -689,7 +678,7 @@ fn solve_in_reach(world: &World) -> (Vec<Action>, u32) {
             // Per move: its x step, and where its target row starts in
             // `later` and in `marks` (a move off the grid stays put).
             let mut to = [(0i8, 0usize, 0usize, 0usize, 0usize); Action::ALL.len()];
-            for (k, &a) in actions.iter().enumerate() {
+            for (k, &a) in p.actions.iter().enumerate() {
                 let (_, jy, jl) = grid.after((lo as usize, iy, l), a);
                 let (jlo, _, joff) = later_reach.rows[jl * grid.ys.len() + jy];
                 // The row's cells in reach at t lead to cells in reach at
@@ -700,13 +689,13 @@ fn solve_in_reach(world: &World) -> (Vec<Action>, u32) {
             for ix in lo as usize..hi as usize {
                 let mut best = (i32::MIN, 0u8);
                 for (k, &(dx, later_base, mark_base, jy, jl)) in
-                    to[..actions.len()].iter().enumerate()
+                    to[..p.actions.len()].iter().enumerate()
                 {
                     // Off the grid (below 0 wraps past it) stays put.
                     let jx = ix.wrapping_add_signed(isize::from(dx));
                     let jx = if jx < nx { jx } else { ix };
                     let later_d = later[later_base.wrapping_add(jx)];
-                    let swept = moving && sweeps.hit(&grid, (ix, iy, l), (jx, jy, jl));
+                    let swept = moving && sweeps.hit(grid, (ix, iy, l), (jx, jy, jl));
                     let v = match marks.get(mark_base + jx) {
                         _ if swept && ends => CRASH,
                         _ if swept => later_d,
@@ -726,34 +715,9 @@ fn solve_in_reach(world: &World) -> (Vec<Action>, u32) {
         std::mem::swap(&mut now, &mut later);
         later_reach = reach;
     }
-
-    // Read the plan forwards from the start cell, counting what it scores.
-    let mut c = start;
-    let mut plan = Vec::with_capacity(ticks);
-    let mut visible = 0;
-    for t in 0..ticks {
-        let k = usize::from(choice[first[t] + Reach::new(&grid, start, t).index(c)]);
-        plan.push(actions[k]);
-        let from = c;
-        c = grid.after(c, actions[k]);
-        let pair = (&future.obstacles[t][..], &future.obstacles[t + 1][..]);
-        sweeps.set_tick(&grid, spec, layout, pair, t);
-        let verdict = match sweeps.hit(&grid, from, c) {
-            true => COLLIDED,
-            false => judged(
-                s,
-                &future.obstacles[t + 1],
-                &grid.position(c),
-                &future.target[t + 1],
-            ),
-        };
-        match verdict {
-            VISIBLE => visible += 1,
-            COLLIDED if ends => break,
-            _ => {}
-        }
-    }
-    (plan, visible)
+    p.read_plan_with(|grid, t, c| {
+        usize::from(choice[first[t] + Reach::new(grid, start, t).index(c)])
+    })
 }
 
 /// What one cell holds: Algorithm 1's own branch, so that the planner and
@@ -873,9 +837,10 @@ impl Marks {
     }
 
     /// Tick `t` from its visible cells judged beforehand ([`Sights`]) and
-    /// the buildings at `obstacles`: the same marks as [`Marks::set`], since
-    /// a cell inside a building is judged collided before anything else and
-    /// every other cell is visible or holds nothing.
+    /// the buildings at `obstacles`: the same marks as judging every box
+    /// (`Marks::set`, the tests' reference), since a cell inside a building
+    /// is judged collided before anything else and every other cell is
+    /// visible or holds nothing.
     fn set_from(&mut self, grid: &Grid, visible: &[u32], obstacles: &[Cylinder], t: usize) {
         self.tick = t as u32 + 1;
         for &i in visible {
@@ -897,7 +862,9 @@ impl Marks {
     }
 
     /// Judge tick `t`'s boxes: the target at `target`, the buildings at
-    /// `obstacles`.
+    /// `obstacles` (the tests' whole-grid reference judges this way, apart
+    /// from [`Sights`]).
+    #[cfg(test)]
     fn set(
         &mut self,
         grid: &Grid,
