@@ -192,8 +192,8 @@ impl World {
     /// `seed` draws from it ([`World::scenario`] is then that city's).
     pub fn reset(&mut self, seed: u64) {
         if let Some(family) = self.scenario.family.clone() {
-            // A family varies the city, never the vehicle: its dynamics
-            // (perhaps set after loading) carry over.
+            // A family varies the city and perhaps the vehicle, not how
+            // it flies: the dynamics (perhaps set after loading) carry over.
             let dynamics = std::mem::take(&mut self.scenario.dynamics);
             self.scenario = family.episode(seed);
             self.scenario.dynamics = dynamics;

@@ -18,7 +18,7 @@ use crate::target::TargetSpec;
 use crate::uav::UavSpec;
 
 mod family;
-pub use family::{Family, FamilyField};
+pub use family::{Family, FamilyField, MAX_VEHICLES};
 
 /// What happens when the UAV flies into a building.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -83,6 +83,9 @@ pub struct Scenario {
     /// The values this scenario drew from its family, in draw order (empty
     /// for a scenario without one; the family's low corner as loaded).
     pub drawn: Vec<(FamilyField, f64)>,
+    /// The vehicle this scenario drew from its family's `[[family.vehicles]]`
+    /// (`None` for a scenario that gives its own `[uav]`).
+    pub vehicle: Option<String>,
 }
 
 /// Why a scenario was refused: the file, the field and the reason.
@@ -161,7 +164,8 @@ builtin!(
     "random-n5",
     "urban-hard",
     "city-family",
-    "paper-n5-multicopter"
+    "paper-n5-multicopter",
+    "city-fleet"
 );
 
 impl Scenario {
@@ -254,6 +258,17 @@ impl Scenario {
                 [lo as usize, hi as usize]
             }
             None => [self.obstacles.len(); 2],
+        }
+    }
+
+    /// This scenario as each vehicle its episodes may fly would fly it: one
+    /// scenario per `[[family.vehicles]]` entry, or this one alone. What
+    /// checks a vehicle (a blob's envelope, the trainer's export) checks
+    /// every one of these.
+    pub fn vehicle_scenarios(&self) -> Vec<Scenario> {
+        match &self.family {
+            Some(f) => f.with_each_vehicle(self),
+            None => vec![self.clone()],
         }
     }
 
@@ -965,6 +980,7 @@ impl RawScenario {
             start_nodes,
             family: None,
             drawn: Vec::new(),
+            vehicle: None,
         })
     }
 }

@@ -25,8 +25,12 @@ fn the_shipped_family_varies_what_the_issue_asks_and_nothing_else_does() {
     assert_eq!(s.side_range_m(), [80.0, 160.0]);
     assert_eq!(s.buildings_range(), [3, 12]);
     assert_eq!(s.target_speed_range(), [0.5, 2.5]);
-    // The paper's scenarios, and every other shipped one, stay fixed.
-    for (name, _) in BUILTIN.iter().filter(|(n, _)| *n != "city-family") {
+    // The paper's scenarios, and every other shipped one but city-fleet
+    // (city-family's cities with the shipped vehicles), stay fixed.
+    for (name, _) in BUILTIN
+        .iter()
+        .filter(|(n, _)| !["city-family", "city-fleet"].contains(n))
+    {
         let s = Scenario::load(name).unwrap();
         assert!(s.family.is_none() && s.drawn.is_empty(), "{name}");
         assert_eq!(s.side_range_m(), [s.side_m; 2], "{name}");
@@ -196,5 +200,126 @@ fn the_lookahead_plans_on_each_episodes_own_roads() {
             flown,
             "seed {seed}"
         );
+    }
+}
+
+#[test]
+fn a_fleet_flies_each_vehicle_as_its_own_scenario_does_in_city_familys_cities() {
+    let s = Scenario::load("city-fleet").expect("city-fleet loads");
+    let f = s.family.clone().unwrap();
+    let names = ["paper", "urban-hard", "authors-sim"];
+    assert_eq!(f.vehicle_names(), names);
+    // Each vehicle is the shipped scenario's: its moves, levels, start and
+    // camera (the paper's is paper-n5's).
+    let own = |name: &str| match name {
+        "paper" => Scenario::load("paper-n5").unwrap(),
+        other => Scenario::load(other).unwrap(),
+    };
+    let same_vehicle = |a: &Scenario, b: &Scenario| {
+        (a.uav.step_m, a.uav.h_min_m, a.uav.h_max_m, a.uav.n_levels)
+            == (b.uav.step_m, b.uav.h_min_m, b.uav.h_max_m, b.uav.n_levels)
+            && a.uav.hold_enabled == b.uav.hold_enabled
+            && a.start_level == b.start_level
+            && a.fov == b.fov
+    };
+    let each = s.vehicle_scenarios();
+    assert_eq!(each.len(), 3);
+    for (v, name) in each.iter().zip(names) {
+        assert_eq!(v.vehicle.as_deref(), Some(name));
+        assert!(same_vehicle(v, &own(name)), "{name}");
+    }
+    // A plain scenario and a family without vehicles fly their one.
+    assert_eq!(city().vehicle_scenarios().len(), 1);
+    assert_eq!(Scenario::load("urban-hard").unwrap().vehicle_scenarios().len(), 1);
+
+    // The cities are city-family's, draw for draw: the vehicle is drawn
+    // after the ranges, so a family without vehicles draws as it did.
+    let cities = city().family.unwrap();
+    let mut world = World::new(s.clone());
+    let mut flown = [0usize; 3];
+    for seed in 0..90u64 {
+        assert_eq!(f.draw(seed), cities.draw(seed), "seed {seed}");
+        assert_eq!(cities.draw_vehicle(seed), None);
+        let i = f.draw_vehicle(seed).unwrap();
+        flown[i] += 1;
+        world.reset(seed);
+        let e = world.scenario();
+        assert_eq!(e.vehicle.as_deref(), Some(names[i]), "seed {seed}");
+        assert!(same_vehicle(e, &own(names[i])), "seed {seed}");
+        // What the policies see is that vehicle's.
+        let sensed = world.sense();
+        assert_eq!(sensed.uav_spec.n_levels, own(names[i]).uav.n_levels);
+        let z = world.uav_position().z;
+        assert_eq!(z, own(names[i]).uav.altitude_m(own(names[i]).start_level));
+    }
+    assert!(flown.iter().all(|&n| n >= 15), "vehicles flown {flown:?}");
+}
+
+/// city-fleet's text with `edit` applied.
+fn fleet_edited(edit: impl Fn(&str) -> String) -> Result<Scenario, String> {
+    let text = BUILTIN.iter().find(|(n, _)| *n == "city-fleet").unwrap().1;
+    Scenario::from_toml(&edit(text), "edited.toml").map_err(|e| e.to_string())
+}
+
+#[test]
+fn bad_fleets_are_refused_naming_the_field() {
+    let one = "[[family.vehicles]]\nname = \"x{}\"\nstep_m = 2.0\nh_min_m = 5.0\nh_max_m = 40.0\n\
+               n_levels = 8\nstart_level = 3\nhold_action = false\nfov_half_angle_deg = 30.0\n\
+               footprint = \"square\"\n";
+    let cases: [(&str, Box<dyn Fn(&str) -> String>, &str); 7] = [
+        (
+            "uav",
+            Box::new(|t| {
+                t.replace(
+                    "[sensor]\n",
+                    "[uav]\nstep_m = 2.0\nh_min_m = 5.0\nh_max_m = 40.0\nn_levels = 8\n\
+                     start_level = 3\nhold_action = false\n\n[sensor]\n",
+                )
+            }),
+            "leave `[uav]` out",
+        ),
+        (
+            "sensor.footprint",
+            Box::new(|t| t.replace("[sensor]\n", "[sensor]\nfootprint = \"disk\"\n")),
+            "leave it out of `[sensor]`",
+        ),
+        (
+            "family.vehicles[1].hold_action",
+            Box::new(|t| {
+                let (head, tail) = t.split_at(t.find("name = \"urban-hard\"").unwrap());
+                format!("{head}{}", tail.replacen("hold_action = false", "hold_action = true", 1))
+            }),
+            "same moves",
+        ),
+        (
+            "family.vehicles[2].name",
+            Box::new(|t| t.replace("name = \"authors-sim\"", "name = \"paper\"")),
+            "names two vehicles",
+        ),
+        (
+            "family.vehicles",
+            Box::new(move |t| format!("{t}\n{}\n{}", one.replace("{}", "1"), one.replace("{}", "2"))),
+            "lists 5 vehicles",
+        ),
+        (
+            "family.vehicles[0]",
+            Box::new(|t| t.replacen("footprint = \"square\"", "footprint = \"round\"", 1)),
+            "",
+        ),
+        (
+            // authors-sim's vehicle starting above its top level: checked
+            // on every corner, and the error says which vehicle.
+            "uav.start_level",
+            Box::new(|t| {
+                let (head, tail) = t.split_at(t.find("name = \"authors-sim\"").unwrap());
+                format!("{head}{}", tail.replace("start_level = 0", "start_level = 11"))
+            }),
+            "vehicle \"authors-sim\"",
+        ),
+    ];
+    for (field, edit, says) in cases {
+        let e = fleet_edited(edit).expect_err(field);
+        assert!(e.contains(&format!("`{field}`")), "{field}: {e}");
+        assert!(e.contains(says), "{field}: {e}");
     }
 }

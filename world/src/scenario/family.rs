@@ -13,9 +13,31 @@
 //! section. Episode `seed` draws every range from its own stream
 //! (`derive_seed(seed, 4)`), uniform in `[lo, hi)` (integers: `lo..=hi`),
 //! in the order of [`FamilyField::ALL`] whatever the file's order, and
-//! flies the scenario with those values ([`Family::episode`]). The vehicle,
-//! the camera, the reward and the episode length never vary: a policy's
-//! envelope and its action set hold for the whole family.
+//! flies the scenario with those values ([`Family::episode`]). The reward
+//! and the episode length never vary.
+//!
+//! The vehicle (`[uav]`, and the camera's `fov_half_angle_deg` and
+//! `footprint`) is fixed unless the family lists vehicles instead:
+//!
+//! ```toml
+//! [[family.vehicles]]
+//! name = "paper"
+//! step_m = 2.0
+//! h_min_m = 5.0
+//! h_max_m = 40.0
+//! n_levels = 8
+//! start_level = 3
+//! hold_action = false
+//! fov_half_angle_deg = 30.0
+//! footprint = "square"
+//! ```
+//!
+//! Then `[uav]` and those two camera fields are left out of the file, and
+//! each episode flies one of the vehicles, drawn uniformly from the same
+//! stream after the ranges (so a family without vehicles draws exactly as
+//! before). Every vehicle has the same moves (`hold_action`): one network
+//! flies them all, and a blob trained on the family lists every vehicle in
+//! its envelope.
 //!
 //! Validation at load: every corner of the box of ranges (each field at its
 //! low or high end, the others likewise) must be a valid scenario, which
@@ -23,13 +45,16 @@
 //! fields (all of them but one); the one that is not, whether the buildings
 //! can be placed, is probed as a fixed scenario's layout is, on the corner
 //! that asks the most room (smallest arena, most buildings, longest tracks,
-//! the most of them moving), with both lattice spacings.
+//! the most of them moving), with both lattice spacings. Each vehicle is
+//! checked on every corner; the layout probe, which no vehicle changes, on
+//! the first one.
 
 use std::sync::Arc;
 
 use base::rng::{derive_seed, Rng};
+use serde::Deserialize;
 
-use super::{Pair, RawScenario, Scenario, ScenarioError, Validator};
+use super::{Pair, RawFootprint, RawScenario, RawUav, Scenario, ScenarioError, Validator};
 
 /// The seed stream of an episode's family draw (the world's layout, target
 /// and sensor streams are 1, 2 and 3).
@@ -38,6 +63,55 @@ const FAMILY_STREAM: u64 = 4;
 /// Most fields a family varies: every corner of its box is validated at
 /// load, `2^MAX` of them.
 const MAX_FIELDS: usize = FamilyField::ALL.len();
+
+/// Most vehicles a family may list: as many as a blob's envelope holds
+/// (`runtime::limits::MAX_ENVELOPE_VEHICLES`; the trainer's export test
+/// keeps the two equal).
+pub const MAX_VEHICLES: usize = 4;
+
+/// One entry of `[[family.vehicles]]`: the whole `[uav]` section and the
+/// camera's angle and footprint, under a name.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVehicle {
+    name: String,
+    step_m: f64,
+    h_min_m: f64,
+    h_max_m: f64,
+    n_levels: u32,
+    start_level: u32,
+    hold_action: bool,
+    fov_half_angle_deg: f64,
+    footprint: RawFootprint,
+}
+
+impl RawVehicle {
+    /// The `[uav]` fields, as the file would give them.
+    const UAV_KEYS: [&'static str; 6] = [
+        "step_m",
+        "h_min_m",
+        "h_max_m",
+        "n_levels",
+        "start_level",
+        "hold_action",
+    ];
+    /// The camera's fields, in `[sensor]`.
+    const SENSOR_KEYS: [&'static str; 2] = ["fov_half_angle_deg", "footprint"];
+
+    /// Puts this vehicle into `raw`.
+    fn set(&self, raw: &mut RawScenario) {
+        raw.uav = RawUav {
+            step_m: self.step_m,
+            h_min_m: self.h_min_m,
+            h_max_m: self.h_max_m,
+            n_levels: self.n_levels,
+            start_level: self.start_level,
+            hold_action: self.hold_action,
+        };
+        raw.sensor.fov_half_angle_deg = self.fov_half_angle_deg;
+        raw.sensor.footprint = self.footprint.clone();
+    }
+}
 
 /// A field a family may vary.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -154,7 +228,11 @@ impl FamilyField {
 pub struct Family {
     /// The ranges, in [`FamilyField::ALL`] order.
     ranges: Vec<(FamilyField, [f64; 2])>,
-    /// The file's scenario, each varied field at its range's low end.
+    /// The vehicles episodes draw from; empty when the file's `[uav]` flies
+    /// every episode.
+    vehicles: Vec<RawVehicle>,
+    /// The file's scenario, each varied field at its range's low end (and
+    /// the first vehicle, if it lists them).
     raw: RawScenario,
     /// Where it came from, for errors.
     file: String,
@@ -174,10 +252,29 @@ impl Family {
             .map(|&(_, r)| r)
     }
 
+    /// The names of the vehicles episodes draw from (`[[family.vehicles]]`),
+    /// in the file's order; empty when the scenario's `[uav]` flies every
+    /// episode.
+    pub fn vehicle_names(&self) -> Vec<&str> {
+        self.vehicles.iter().map(|v| v.name.as_str()).collect()
+    }
+
     /// The values episode `seed` draws, in draw order.
     pub fn draw(&self, seed: u64) -> Vec<(FamilyField, f64)> {
+        self.draw_all(seed).0
+    }
+
+    /// The vehicle episode `seed` flies, by position in
+    /// [`Family::vehicle_names`]; `None` for a family without vehicles.
+    pub fn draw_vehicle(&self, seed: u64) -> Option<usize> {
+        self.draw_all(seed).1
+    }
+
+    /// The ranges' values, then the vehicle, from one stream.
+    fn draw_all(&self, seed: u64) -> (Vec<(FamilyField, f64)>, Option<usize>) {
         let mut rng = Rng::new(derive_seed(seed, FAMILY_STREAM));
-        self.ranges
+        let values = self
+            .ranges
             .iter()
             .map(|&(f, [lo, hi])| {
                 let v = if f.is_integer() {
@@ -186,6 +283,26 @@ impl Family {
                     rng.range_f64(lo, hi)
                 };
                 (f, v)
+            })
+            .collect();
+        let vehicle = (!self.vehicles.is_empty())
+            .then(|| rng.below(self.vehicles.len() as u64) as usize);
+        (values, vehicle)
+    }
+
+    /// `scenario` (one of this family's) flown by each of the family's
+    /// vehicles in turn, or `scenario` alone for a family without them.
+    pub fn with_each_vehicle(self: &Arc<Self>, scenario: &Scenario) -> Vec<Scenario> {
+        if self.vehicles.is_empty() {
+            return vec![scenario.clone()];
+        }
+        (0..self.vehicles.len())
+            .map(|i| {
+                let mut s = self
+                    .instantiate(&scenario.drawn, Some(i), false)
+                    .unwrap_or_else(|_| unreachable!("load validated every vehicle on every corner"));
+                s.dynamics = scenario.dynamics.clone();
+                s
             })
             .collect()
     }
@@ -199,30 +316,38 @@ impl Family {
     /// the family's low corner, which load validated, is never expected to
     /// run, and keeps a reset from failing should it.
     pub fn episode(self: &Arc<Self>, seed: u64) -> Scenario {
-        let drawn = self.draw(seed);
-        match self.instantiate(&drawn, false) {
+        let (drawn, vehicle) = self.draw_all(seed);
+        match self.instantiate(&drawn, vehicle, false) {
             Ok(s) => s,
             Err(_) => {
                 let low: Vec<_> = self.ranges.iter().map(|&(f, [lo, _])| (f, lo)).collect();
-                self.instantiate(&low, false)
+                self.instantiate(&low, vehicle, false)
                     .unwrap_or_else(|_| unreachable!("load validated the low corner"))
             }
         }
     }
 
-    /// The scenario with `values`; layouts probed only if `probe`.
+    /// The scenario with `values` and vehicle `vehicle` (a position in
+    /// `vehicles`, `None` for a family without them); layouts probed only
+    /// if `probe`.
     fn instantiate(
         self: &Arc<Self>,
         values: &[(FamilyField, f64)],
+        vehicle: Option<usize>,
         probe: bool,
     ) -> Result<Scenario, ScenarioError> {
         let mut raw = self.raw.clone();
         for &(f, v) in values {
             f.set(&mut raw, v);
         }
+        let vehicle = vehicle.and_then(|i| self.vehicles.get(i));
+        if let Some(v) = vehicle {
+            v.set(&mut raw);
+        }
         let mut s = validate_raw(raw, &self.file, probe)?;
         s.family = Some(Arc::clone(self));
         s.drawn = values.to_vec();
+        s.vehicle = vehicle.map(|v| v.name.clone());
         Ok(s)
     }
 }
@@ -252,8 +377,12 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
     let Some(family) = table.remove("family") else {
         return Err(error(file, "family", "missing".into()));
     };
-    let toml::Value::Table(family) = family else {
+    let toml::Value::Table(mut family) = family else {
         return Err(error(file, "family", "must be a table of sections".into()));
+    };
+    let vehicles = match family.remove("vehicles") {
+        Some(list) => vehicles(list, &mut table, file)?,
+        None => Vec::new(),
     };
     let mut ranges = Vec::new();
     for (section, keys) in &family {
@@ -284,11 +413,11 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
         }
     }
     ranges.sort_by_key(|&(f, _)| f);
-    if ranges.is_empty() {
+    if ranges.is_empty() && vehicles.is_empty() {
         return Err(error(
             file,
             "family",
-            "varies nothing: give at least one range".into(),
+            "varies nothing: give at least one range, or `[[family.vehicles]]`".into(),
         ));
     }
     debug_assert!(ranges.len() <= MAX_FIELDS);
@@ -351,21 +480,30 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
         .map_err(|e: toml::de::Error| error(file, "", e.to_string().trim_end().to_string()))?;
     let fam = Arc::new(Family {
         ranges,
+        vehicles,
         raw,
         file: file.to_string(),
     });
 
-    // Every corner, without layout probes; then the crowded corners with.
+    // Every corner with every vehicle, without layout probes; then the
+    // crowded corners with, for the first vehicle (a layout does not
+    // depend on the vehicle).
     let k = fam.ranges.len();
-    for corner in 0..(1u32 << k) {
-        let values: Vec<(FamilyField, f64)> = fam
-            .ranges
-            .iter()
-            .enumerate()
-            .map(|(i, &(f, [lo, hi]))| (f, if corner >> i & 1 == 1 { hi } else { lo }))
-            .collect();
-        fam.instantiate(&values, false)
-            .map_err(|e| corner_error(e, &values))?;
+    let choices: Vec<Option<usize>> = match fam.vehicles.len() {
+        0 => vec![None],
+        n => (0..n).map(Some).collect(),
+    };
+    for &vehicle in &choices {
+        for corner in 0..(1u32 << k) {
+            let values: Vec<(FamilyField, f64)> = fam
+                .ranges
+                .iter()
+                .enumerate()
+                .map(|(i, &(f, [lo, hi]))| (f, if corner >> i & 1 == 1 { hi } else { lo }))
+                .collect();
+            fam.instantiate(&values, vehicle, false)
+                .map_err(|e| corner_error(e, &values, fam.vehicle_name(vehicle)))?;
+        }
     }
     let spacings: Vec<f64> = fam
         .range(FamilyField::LatticeSpacingM)
@@ -379,25 +517,136 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
                 _ => (f, f.crowded_end(r)),
             })
             .collect();
-        fam.instantiate(&values, true)
-            .map_err(|e| corner_error(e, &values))?;
+        fam.instantiate(&values, choices[0], true)
+            .map_err(|e| corner_error(e, &values, fam.vehicle_name(choices[0])))?;
     }
     let low: Vec<_> = fam.ranges.iter().map(|&(f, [lo, _])| (f, lo)).collect();
-    fam.instantiate(&low, false)
+    fam.instantiate(&low, choices[0], false)
 }
 
-/// `e`, said of the family's corner `values`.
-fn corner_error(mut e: ScenarioError, values: &[(FamilyField, f64)]) -> ScenarioError {
-    let at: Vec<String> = values
+impl Family {
+    /// The name of vehicle `i`, if there is one.
+    fn vehicle_name(&self, i: Option<usize>) -> Option<&str> {
+        i.and_then(|i| self.vehicles.get(i)).map(|v| v.name.as_str())
+    }
+}
+
+/// `e`, said of the family's corner `values` (flown by `vehicle`).
+fn corner_error(
+    mut e: ScenarioError,
+    values: &[(FamilyField, f64)],
+    vehicle: Option<&str>,
+) -> ScenarioError {
+    let mut at: Vec<String> = values
         .iter()
         .map(|(f, v)| format!("{} = {v}", f.path()))
         .collect();
+    if let Some(name) = vehicle {
+        at.push(format!("vehicle {name:?}"));
+    }
     e.reason = format!(
         "{} (at the family's corner {}: every corner of the ranges must be a valid scenario)",
         e.reason,
         at.join(", ")
     );
     e
+}
+
+/// Reads `[[family.vehicles]]` and puts the first vehicle into `table`, so
+/// that the file parses as one scenario; refuses a file that also gives
+/// `[uav]` or the camera's fields, a list longer than [`MAX_VEHICLES`], two
+/// vehicles with one name, and vehicles with different moves.
+fn vehicles(
+    list: toml::Value,
+    table: &mut toml::Table,
+    file: &str,
+) -> Result<Vec<RawVehicle>, ScenarioError> {
+    let at = "family.vehicles";
+    let toml::Value::Array(items) = list else {
+        return Err(error(
+            file,
+            at,
+            "must be a list of vehicles, `[[family.vehicles]]` tables".into(),
+        ));
+    };
+    if items.is_empty() || items.len() > MAX_VEHICLES {
+        return Err(error(
+            file,
+            at,
+            format!(
+                "lists {} vehicles; a family flies 1 to {MAX_VEHICLES} (a blob's envelope holds \
+                 {MAX_VEHICLES})",
+                items.len()
+            ),
+        ));
+    }
+    let mut out: Vec<RawVehicle> = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        let at = format!("{at}[{i}]");
+        let v: RawVehicle = item
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| error(file, &at, e.message().to_string()))?;
+        if v.name.trim().is_empty() {
+            return Err(error(file, &format!("{at}.name"), "must not be empty".into()));
+        }
+        if out.iter().any(|o| o.name == v.name) {
+            return Err(error(
+                file,
+                &format!("{at}.name"),
+                format!("{:?} names two vehicles", v.name),
+            ));
+        }
+        if let Some(first) = out.first() {
+            if first.hold_action != v.hold_action {
+                return Err(error(
+                    file,
+                    &format!("{at}.hold_action"),
+                    format!(
+                        "{} differs from vehicle {:?}'s {}: every vehicle of a family has the \
+                         same moves, so that one network flies them all",
+                        v.hold_action, first.name, first.hold_action
+                    ),
+                ));
+            }
+        }
+        out.push(v);
+    }
+    if table.contains_key("uav") {
+        return Err(error(
+            file,
+            "uav",
+            "a family that lists `[[family.vehicles]]` gives each vehicle there; leave `[uav]` out"
+                .into(),
+        ));
+    }
+    let Some(toml::Value::Table(sensor)) = table.get_mut("sensor") else {
+        return Err(error(file, "sensor", "missing section `[sensor]`".into()));
+    };
+    for key in RawVehicle::SENSOR_KEYS {
+        if sensor.contains_key(key) {
+            return Err(error(
+                file,
+                &format!("sensor.{key}"),
+                "a family that lists `[[family.vehicles]]` gives the camera with each vehicle; \
+                 leave it out of `[sensor]`"
+                    .into(),
+            ));
+        }
+    }
+    // The first vehicle, as the file would have said it.
+    let toml::Value::Table(first) = &items[0] else {
+        unreachable!("it deserialised as a vehicle table");
+    };
+    for key in RawVehicle::SENSOR_KEYS {
+        sensor.insert(key.to_string(), first[key].clone());
+    }
+    let uav: toml::Table = RawVehicle::UAV_KEYS
+        .iter()
+        .map(|&k| (k.to_string(), first[k].clone()))
+        .collect();
+    table.insert("uav".to_string(), toml::Value::Table(uav));
+    Ok(out)
 }
 
 fn number(v: &toml::Value) -> Option<f64> {
