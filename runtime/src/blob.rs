@@ -18,7 +18,7 @@ use crate::format::{
     self, Activation, Body, Header, InputQuant, LayerKind, Layers, Metadata, QuantParams, CRC32,
     CRC_LEN,
 };
-use crate::limits::{MAX_LAYERS, MAX_WIDTH};
+use crate::limits::{MAX_ENVELOPE_VEHICLES, MAX_LAYERS, MAX_WIDTH};
 use crate::observation::{OBS_LEN, OBS_SPEC_ID};
 use crate::quant::requant_params_valid;
 
@@ -259,20 +259,38 @@ fn check_metadata(m: &Metadata<'_>) -> Result<(), LoadError> {
         });
     }
     let e = m.envelope;
+    let n = usize::from(e.n_vehicles);
+    if !(1..=MAX_ENVELOPE_VEHICLES).contains(&n) {
+        return Err(LoadError::BadEnvelope {
+            field: "n_vehicles",
+        });
+    }
+    if e.vehicles[n..].iter().any(|v| *v != format::TrainedVehicle::NONE) {
+        return Err(LoadError::BadEnvelope { field: "vehicles" });
+    }
     let positive = |x: f32| x.is_finite() && x > 0.0;
-    let checks: [(bool, &'static str); 8] = [
-        (positive(e.step_m), "step_m"),
-        (positive(e.h_min_m), "h_min_m"),
-        (e.h_max_m.is_finite() && e.h_max_m > e.h_min_m, "h_max_m"),
-        (e.n_levels >= 2, "n_levels"),
-        (
-            format::Footprint::from_wire(e.footprint).is_some(),
-            "footprint",
-        ),
-        (
-            positive(e.fov_half_angle_deg) && e.fov_half_angle_deg < 90.0,
-            "fov_half_angle_deg",
-        ),
+    for v in e.vehicles() {
+        let checks: [(bool, &'static str); 6] = [
+            (positive(v.step_m), "step_m"),
+            (positive(v.h_min_m), "h_min_m"),
+            (v.h_max_m.is_finite() && v.h_max_m > v.h_min_m, "h_max_m"),
+            (v.n_levels >= 2, "n_levels"),
+            (
+                format::Footprint::from_wire(v.footprint).is_some(),
+                "footprint",
+            ),
+            (
+                positive(v.fov_half_angle_deg) && v.fov_half_angle_deg < 90.0,
+                "fov_half_angle_deg",
+            ),
+        ];
+        for (ok, field) in checks {
+            if !ok {
+                return Err(LoadError::BadEnvelope { field });
+            }
+        }
+    }
+    let checks = [
         (range_ok(e.side_m, f32::MIN_POSITIVE), "side_m"),
         (range_ok(e.target_speed, 0.0), "target_speed"),
     ];

@@ -20,7 +20,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::limits::MAX_LAYERS;
+use crate::limits::{MAX_ENVELOPE_VEHICLES, MAX_LAYERS};
 use crate::perception::VehicleSpec;
 
 /// The first four bytes of every blob.
@@ -29,8 +29,10 @@ pub const MAGIC: [u8; 4] = *b"TFDQ";
 /// The format version this runtime reads and writes.
 ///
 /// Version 2 added the export gate's verdict ([`Gate`]) and the envelope the
-/// network was trained for ([`Envelope`]) to the [`Metadata`].
-pub const FORMAT_VERSION: u16 = 2;
+/// network was trained for ([`Envelope`]) to the [`Metadata`]; version 3
+/// made the envelope's vehicle a list ([`TrainedVehicle`]), for a network
+/// trained on a family of vehicles.
+pub const FORMAT_VERSION: u16 = 3;
 
 /// Size of the CRC trailer, bytes.
 pub const CRC_LEN: usize = 4;
@@ -235,22 +237,103 @@ impl Footprint {
     }
 }
 
-impl Envelope {
-    /// The paper's vehicle and arenas (its Table I and the `paper-n3` to
-    /// `paper-n7` scenarios): 2 m moves, 8 levels over 5-40 m, a square
-    /// footprint of half-angle 30 degrees, a 100 m arena with 3-7
-    /// buildings, targets at 0.5-1.5 m per tick. The golden blob's.
-    pub const PAPER: Envelope = Envelope {
+impl TrainedVehicle {
+    /// The paper's vehicle (its Table I): 2 m moves, 8 levels over 5-40 m,
+    /// a square footprint of half-angle 30 degrees.
+    pub const PAPER: TrainedVehicle = TrainedVehicle {
         step_m: 2.0,
         h_min_m: 5.0,
         h_max_m: 40.0,
         n_levels: 8,
         footprint: Footprint::Square as u8,
         fov_half_angle_deg: 30.0,
-        side_m: [100.0, 100.0],
-        buildings: [3, 7],
-        target_speed: [0.5, 1.5],
     };
+
+    /// An unused slot of [`Envelope::vehicles`]: every field zero.
+    pub const NONE: TrainedVehicle = TrainedVehicle {
+        step_m: 0.0,
+        h_min_m: 0.0,
+        h_max_m: 0.0,
+        n_levels: 0,
+        footprint: 0,
+        fov_half_angle_deg: 0.0,
+    };
+
+    /// The hard fields (move length, height range, number of levels,
+    /// camera angle) where `vehicle` differs from this one, to f32
+    /// precision: how many, and the first.
+    fn mismatch(&self, vehicle: &VehicleSpec) -> (usize, Option<EnvelopeMismatch>) {
+        let fov_deg = vehicle.fov_half_angle_rad * (180.0 / core::f32::consts::PI);
+        let fields = [
+            ("step_m", self.step_m, vehicle.step_m),
+            ("h_min_m", self.h_min_m, vehicle.h_min_m),
+            ("h_max_m", self.h_max_m, vehicle.h_max_m),
+            (
+                "n_levels",
+                f32::from(self.n_levels),
+                f32::from(vehicle.n_levels),
+            ),
+            ("fov_half_angle_deg", self.fov_half_angle_deg, fov_deg),
+        ];
+        let (mut count, mut first) = (0, None);
+        for (field, trained, vehicle) in fields {
+            // Also false for NaN: a vehicle that sent a broken value differs.
+            let same = (trained - vehicle).abs() <= 1e-4 * trained.abs().max(1.0);
+            if !same {
+                count += 1;
+                first = first.or(Some(EnvelopeMismatch {
+                    field,
+                    trained,
+                    vehicle,
+                }));
+            }
+        }
+        (count, first)
+    }
+}
+
+impl Envelope {
+    /// The paper's vehicle and arenas (its Table I and the `paper-n3` to
+    /// `paper-n7` scenarios): [`TrainedVehicle::PAPER`], a 100 m arena with
+    /// 3-7 buildings, targets at 0.5-1.5 m per tick. The golden blob's.
+    pub const PAPER: Envelope = Envelope::one(
+        TrainedVehicle::PAPER,
+        [100.0, 100.0],
+        [3, 7],
+        [0.5, 1.5],
+    );
+
+    /// The envelope of a network trained for one vehicle.
+    pub const fn one(
+        vehicle: TrainedVehicle,
+        side_m: [f32; 2],
+        buildings: [u16; 2],
+        target_speed: [f32; 2],
+    ) -> Envelope {
+        let mut vehicles = [TrainedVehicle::NONE; MAX_ENVELOPE_VEHICLES];
+        vehicles[0] = vehicle;
+        Envelope {
+            n_vehicles: 1,
+            vehicles,
+            side_m,
+            buildings,
+            target_speed,
+        }
+    }
+
+    /// The vehicles the network was trained for (the used slots).
+    pub fn vehicles(&self) -> &[TrainedVehicle] {
+        let n = usize::from(self.n_vehicles).min(MAX_ENVELOPE_VEHICLES);
+        &self.vehicles[..n]
+    }
+
+    /// The first vehicle: the one the firmware assumes for parameters an
+    /// autopilot does not send. A loaded blob has at least one; an
+    /// envelope with none (built by hand, never loaded) gives
+    /// [`TrainedVehicle::NONE`].
+    pub fn first_vehicle(&self) -> TrainedVehicle {
+        self.vehicles().first().copied().unwrap_or(TrainedVehicle::NONE)
+    }
 }
 
 /// A vehicle that is not the one a network was trained for: the first
@@ -276,43 +359,58 @@ impl core::fmt::Display for EnvelopeMismatch {
 }
 
 impl Envelope {
-    /// The first hard field (move length, height range, number of levels,
-    /// camera angle) where `vehicle` differs from the envelope, to f32
-    /// precision. The footprint shape is not part of a [`VehicleSpec`]; the
-    /// host tools check it against the scenario.
+    /// `Ok` when `vehicle` is one of the envelope's vehicles in every hard
+    /// field (move length, height range, number of levels, camera angle),
+    /// to f32 precision; otherwise the first field where it differs from
+    /// the closest of them (fewest differing fields, the first on a tie).
+    /// The footprint shape is not part of a [`VehicleSpec`]; the host tools
+    /// check it against the scenario.
     pub fn check_vehicle(&self, vehicle: &VehicleSpec) -> Result<(), EnvelopeMismatch> {
-        let fov_deg = vehicle.fov_half_angle_rad * (180.0 / core::f32::consts::PI);
-        let fields = [
-            ("step_m", self.step_m, vehicle.step_m),
-            ("h_min_m", self.h_min_m, vehicle.h_min_m),
-            ("h_max_m", self.h_max_m, vehicle.h_max_m),
-            (
-                "n_levels",
-                f32::from(self.n_levels),
-                f32::from(vehicle.n_levels),
-            ),
-            ("fov_half_angle_deg", self.fov_half_angle_deg, fov_deg),
-        ];
-        for (field, trained, vehicle) in fields {
-            // Also false for NaN: a vehicle that sent a broken value differs.
-            let same = (trained - vehicle).abs() <= 1e-4 * trained.abs().max(1.0);
-            if !same {
-                return Err(EnvelopeMismatch {
-                    field,
-                    trained,
-                    vehicle,
-                });
+        let mut closest: Option<(usize, EnvelopeMismatch)> = None;
+        for trained in self.vehicles() {
+            match trained.mismatch(vehicle) {
+                (_, None) => return Ok(()),
+                (count, Some(m)) => {
+                    if closest.is_none_or(|(c, _)| count < c) {
+                        closest = Some((count, m));
+                    }
+                }
             }
         }
-        Ok(())
+        Err(closest.map_or(
+            EnvelopeMismatch {
+                field: "n_vehicles",
+                trained: 0.0,
+                vehicle: 1.0,
+            },
+            |(_, m)| m,
+        ))
     }
 }
 
-/// What a network was trained for: the vehicle (hard limits: another
+/// What a network was trained for: the vehicles (hard limits: another
 /// vehicle makes its moves mean something else) and the worlds it saw
 /// (soft: outside them it flies untested). Ranges are `[min, max]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Envelope {
+    /// How many slots of `vehicles` are used: 1 to
+    /// [`MAX_ENVELOPE_VEHICLES`].
+    pub n_vehicles: u8,
+    /// The vehicles, the first `n_vehicles` slots; the others are
+    /// [`TrainedVehicle::NONE`].
+    pub vehicles: [TrainedVehicle; MAX_ENVELOPE_VEHICLES],
+    /// Arena sides seen in training, metres.
+    pub side_m: [f32; 2],
+    /// Building counts seen in training.
+    pub buildings: [u16; 2],
+    /// Target speeds seen in training, metres per tick.
+    pub target_speed: [f32; 2],
+}
+
+/// One vehicle a network was trained for: its moves, its height levels and
+/// its camera.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainedVehicle {
     /// Length of one horizontal move, metres.
     pub step_m: f32,
     /// Lowest height level, metres.
@@ -325,12 +423,6 @@ pub struct Envelope {
     pub footprint: u8,
     /// Camera half-angle, degrees.
     pub fov_half_angle_deg: f32,
-    /// Arena sides seen in training, metres.
-    pub side_m: [f32; 2],
-    /// Building counts seen in training.
-    pub buildings: [u16; 2],
-    /// Target speeds seen in training, metres per tick.
-    pub target_speed: [f32; 2],
 }
 
 /// The whole blob before its CRC. `L` is the layer sequence: a slice when
@@ -384,5 +476,64 @@ impl<'de: 'a, 'a> Deserialize<'de> for Layers<'a> {
             }
         }
         deserializer.deserialize_seq(Visit(core::marker::PhantomData))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(v: &TrainedVehicle) -> VehicleSpec {
+        VehicleSpec {
+            step_m: v.step_m,
+            h_min_m: v.h_min_m,
+            h_max_m: v.h_max_m,
+            n_levels: u16::from(v.n_levels),
+            fov_half_angle_rad: v.fov_half_angle_deg.to_radians(),
+            margin_m: 0.0,
+            hold_enabled: false,
+        }
+    }
+
+    /// urban-hard's vehicle: the paper's but for its ceiling and levels.
+    const TALL: TrainedVehicle = TrainedVehicle {
+        h_max_m: 50.0,
+        n_levels: 10,
+        footprint: Footprint::Disk as u8,
+        ..TrainedVehicle::PAPER
+    };
+
+    #[test]
+    fn a_vehicle_fits_when_it_is_any_one_of_the_envelopes() {
+        let mut e = Envelope::PAPER;
+        assert_eq!(e.vehicles(), &[TrainedVehicle::PAPER]);
+        assert_eq!(e.check_vehicle(&spec(&TrainedVehicle::PAPER)), Ok(()));
+        let m = e.check_vehicle(&spec(&TALL)).unwrap_err();
+        assert_eq!((m.field, m.trained, m.vehicle), ("h_max_m", 40.0, 50.0));
+
+        e.n_vehicles = 2;
+        e.vehicles[1] = TALL;
+        assert_eq!(e.check_vehicle(&spec(&TALL)), Ok(()));
+        assert_eq!(e.check_vehicle(&spec(&TrainedVehicle::PAPER)), Ok(()));
+        // Both ceilings are known, not their mix: 10 levels up to 40 m is
+        // neither vehicle.
+        let mix = TrainedVehicle {
+            n_levels: 10,
+            ..TrainedVehicle::PAPER
+        };
+        let m = e.check_vehicle(&spec(&mix)).unwrap_err();
+        // The paper's vehicle differs in one field, the tall one in one too
+        // (h_max_m): the first on a tie names the level count.
+        assert_eq!((m.field, m.trained, m.vehicle), ("n_levels", 8.0, 10.0));
+        // The closest vehicle names the difference: 1 m moves to 50 m
+        // differ from the tall one in the move alone.
+        let slow = TrainedVehicle {
+            step_m: 1.0,
+            ..TALL
+        };
+        let m = e.check_vehicle(&spec(&slow)).unwrap_err();
+        assert_eq!((m.field, m.trained, m.vehicle), ("step_m", 2.0, 1.0));
+        // The first vehicle is the firmware's default.
+        assert_eq!(e.first_vehicle(), TrainedVehicle::PAPER);
     }
 }

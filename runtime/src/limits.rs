@@ -17,6 +17,11 @@ pub const MAX_WIDTH: usize = 128;
 /// Most actions a network may score (the paper's six moves plus `hold`).
 pub const MAX_ACTIONS: usize = crate::Action::ALL.len();
 
+/// Most vehicles a blob's training envelope lists
+/// ([`crate::format::Envelope::vehicles`]): the three the shipped scenarios
+/// fly, and one more.
+pub const MAX_ENVELOPE_VEHICLES: usize = 4;
+
 /// Most obstacles a [`crate::Perception`] can hold.
 pub const MAX_OBSTACLES: usize = 16;
 

@@ -171,14 +171,15 @@ fn short_and_foreign_blobs_name_their_fault() {
             found: [b'X', 0, 0, 0]
         })
     );
-    // A version 1 blob (no gate or envelope in its metadata) and a future one.
-    for found in [1u8, 3] {
+    // A version 1 blob (no gate or envelope in its metadata), a version 2
+    // one (one vehicle in its envelope) and a future one.
+    for found in [1u8, 2, 4] {
         let bytes = [b'T', b'F', b'D', b'Q', found, b'r', b'e', b's', b't'];
         assert_eq!(
             Blob::load(&bytes),
             Err(LoadError::UnsupportedVersion {
                 found: u16::from(found),
-                supported: 2
+                supported: 3
             })
         );
     }

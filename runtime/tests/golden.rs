@@ -65,14 +65,14 @@ fn golden_blob_loads_with_the_expected_header() {
         [(OBS_LEN, 64, true), (64, 64, true), (64, 6, false)]
     );
     assert_eq!(blob.metadata().scenario, "golden");
-    assert_eq!(blob.crc(), 0xafc0_9053);
-    assert_eq!(blob.len_bytes(), 9151);
+    assert_eq!(blob.crc(), 0xb0bb_cdf3);
+    assert_eq!(blob.len_bytes(), 9206);
 }
 
 #[test]
 fn golden_blob_starts_with_the_documented_bytes() {
-    // magic, version 2 (varint), spec id (varint), obs_len 41, action set 0.
-    let mut expected = b"TFDQ\x02".to_vec();
+    // magic, version 3 (varint), spec id (varint), obs_len 41, action set 0.
+    let mut expected = b"TFDQ\x03".to_vec();
     let mut id = OBS_SPEC_ID;
     while id >= 0x80 {
         expected.push((id as u8 & 0x7f) | 0x80);
@@ -114,8 +114,8 @@ fn golden_vectors_match_bit_for_bit() {
 #[test]
 fn legacy_blob_still_loads_and_matches_its_vectors() {
     let blob = Blob::load(LEGACY).unwrap();
-    assert_eq!(blob.crc(), 0xd83f_c4c1);
-    assert_eq!(blob.len_bytes(), 9151);
+    assert_eq!(blob.crc(), 0xd01f_c3be);
+    assert_eq!(blob.len_bytes(), 9206);
     let vectors = parse_vectors(LEGACY_VECTORS);
     assert_eq!(vectors.len(), 64);
     for (i, v) in vectors.iter().enumerate() {

@@ -278,13 +278,36 @@ fn gate_and_envelope_checks() {
         },
     );
     type Mutation = fn(&mut runtime::format::Envelope);
-    let cases: [(Mutation, &str); 9] = [
-        (|e| e.step_m = 0.0, "step_m"),
-        (|e| e.h_min_m = f32::NAN, "h_min_m"),
-        (|e| e.h_max_m = 4.0, "h_max_m"),
-        (|e| e.n_levels = 1, "n_levels"),
-        (|e| e.footprint = 9, "footprint"),
-        (|e| e.fov_half_angle_deg = 90.0, "fov_half_angle_deg"),
+    let cases: [(Mutation, &str); 14] = [
+        (|e| e.vehicles[0].step_m = 0.0, "step_m"),
+        (|e| e.vehicles[0].h_min_m = f32::NAN, "h_min_m"),
+        (|e| e.vehicles[0].h_max_m = 4.0, "h_max_m"),
+        (|e| e.vehicles[0].n_levels = 1, "n_levels"),
+        (|e| e.vehicles[0].footprint = 9, "footprint"),
+        (|e| e.vehicles[0].fov_half_angle_deg = 90.0, "fov_half_angle_deg"),
+        (|e| e.n_vehicles = 0, "n_vehicles"),
+        (|e| e.n_vehicles = 5, "n_vehicles"),
+        // An unused slot must be empty.
+        (|e| e.vehicles[1].n_levels = 8, "vehicles"),
+        // A second vehicle is checked as the first is.
+        (
+            |e| {
+                e.n_vehicles = 2;
+                e.vehicles[1] = runtime::format::TrainedVehicle {
+                    h_max_m: 1.0,
+                    ..e.vehicles[0]
+                };
+            },
+            "h_max_m",
+        ),
+        (
+            |e| {
+                e.n_vehicles = 4;
+                e.vehicles = [runtime::format::TrainedVehicle::PAPER; 4];
+                e.vehicles[3].fov_half_angle_deg = -1.0;
+            },
+            "fov_half_angle_deg",
+        ),
         (|e| e.side_m = [100.0, 50.0], "side_m"),
         (|e| e.target_speed = [-1.0, 1.0], "target_speed"),
         (|e| e.buildings = [5, 3], "buildings"),

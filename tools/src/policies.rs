@@ -1,6 +1,7 @@
 //! Turning a `--policy` argument into a policy.
 
 use anyhow::{bail, Context};
+use runtime::format::TrainedVehicle;
 use runtime::PolicyBlob;
 use world::policy::{Greedy, Lookahead, Oracle, Policy, RandomPolicy};
 use world::Scenario;
@@ -57,75 +58,37 @@ pub struct EnvelopeCheck {
     pub out_of_envelope: Vec<String>,
 }
 
-/// Compares `blob`'s envelope with `scenario`. A hard mismatch (move length,
-/// height levels and range, footprint shape, camera angle) is an error
-/// naming the field and both values, unless `force`, which turns it into a
-/// loud warning; a soft one (arena side, building count, target speeds
-/// outside the trained ranges) is a warning. Both are returned for the JSON.
+/// Compares `blob`'s envelope with `scenario`. Every vehicle the scenario
+/// flies (a family's `[[family.vehicles]]` each) must be one of the blob's
+/// vehicles in every hard field (move length, height levels and range,
+/// footprint shape, camera angle); one that is not is an error naming the
+/// fields where it differs from the closest trained vehicle, with both
+/// values, unless `force`, which turns it into a loud warning. A soft
+/// mismatch (arena side, building count, target speeds outside the trained
+/// ranges) is a warning. Both are returned for the JSON.
 pub fn check_envelope(
     blob: &PolicyBlob,
     scenario: &Scenario,
     force: bool,
 ) -> anyhow::Result<EnvelopeCheck> {
     let e = blob.blob().metadata().envelope;
-    let u = &scenario.uav;
-    let shape = |f: u8| match runtime::format::Footprint::from_wire(f) {
-        Some(runtime::format::Footprint::Square) => "square",
-        Some(runtime::format::Footprint::Disk) => "disk",
-        None => "unknown",
-    };
-    let scenario_shape = match scenario.fov.shape {
-        world::fov::FootprintShape::Square => "square",
-        world::fov::FootprintShape::Disk => "disk",
-    };
-    // Equal to f32 precision: the blob stores f32, the scenario f64.
-    let same = |a: f32, b: f64| (f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0);
     let mut hard = Vec::new();
-    let mut field = |ok: bool, name: &str, trained: String, here: String| {
-        if !ok {
-            hard.push(format!(
-                "{name}: trained for {trained}, scenario {} has {here}",
-                scenario.name
-            ));
+    for flown in scenario.vehicle_scenarios() {
+        let which = match &flown.vehicle {
+            Some(name) => format!("scenario {}'s vehicle {name:?}", scenario.name),
+            None => format!("scenario {}", scenario.name),
+        };
+        let differences: Vec<Vec<String>> = e
+            .vehicles()
+            .iter()
+            .map(|trained| vehicle_differences(trained, &flown, &which))
+            .collect();
+        // None empty: the closest trained vehicle, fewest differences, the
+        // first on a tie.
+        if !differences.iter().any(Vec::is_empty) {
+            hard.extend(differences.into_iter().min_by_key(Vec::len).unwrap_or_default());
         }
-    };
-    field(
-        same(e.step_m, u.step_m),
-        "step_m",
-        e.step_m.to_string(),
-        u.step_m.to_string(),
-    );
-    field(
-        same(e.h_min_m, u.h_min_m),
-        "h_min_m",
-        e.h_min_m.to_string(),
-        u.h_min_m.to_string(),
-    );
-    field(
-        same(e.h_max_m, u.h_max_m),
-        "h_max_m",
-        e.h_max_m.to_string(),
-        u.h_max_m.to_string(),
-    );
-    field(
-        u32::from(e.n_levels) == u.n_levels,
-        "n_levels",
-        e.n_levels.to_string(),
-        u.n_levels.to_string(),
-    );
-    field(
-        shape(e.footprint) == scenario_shape,
-        "footprint",
-        shape(e.footprint).to_string(),
-        scenario_shape.to_string(),
-    );
-    let fov = scenario.fov.half_angle_rad.to_degrees();
-    field(
-        same(e.fov_half_angle_deg, fov),
-        "fov_half_angle_deg",
-        e.fov_half_angle_deg.to_string(),
-        fov.to_string(),
-    );
+    }
     let mut check = EnvelopeCheck::default();
     if !hard.is_empty() {
         if !force {
@@ -188,6 +151,53 @@ pub fn check_envelope(
         );
     }
     Ok(check)
+}
+
+/// The hard fields where the vehicle `flown` flies (`which` names it)
+/// differs from `trained`, one line each with both values; empty when it
+/// is that vehicle.
+fn vehicle_differences(trained: &TrainedVehicle, flown: &Scenario, which: &str) -> Vec<String> {
+    let u = &flown.uav;
+    let shape = |f: u8| match runtime::format::Footprint::from_wire(f) {
+        Some(runtime::format::Footprint::Square) => "square",
+        Some(runtime::format::Footprint::Disk) => "disk",
+        None => "unknown",
+    };
+    let flown_shape = match flown.fov.shape {
+        world::fov::FootprintShape::Square => "square",
+        world::fov::FootprintShape::Disk => "disk",
+    };
+    // Equal to f32 precision: the blob stores f32, the scenario f64.
+    let same = |a: f32, b: f64| (f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0);
+    let fov = flown.fov.half_angle_rad.to_degrees();
+    let fields = [
+        ("step_m", same(trained.step_m, u.step_m), trained.step_m.to_string(), u.step_m.to_string()),
+        ("h_min_m", same(trained.h_min_m, u.h_min_m), trained.h_min_m.to_string(), u.h_min_m.to_string()),
+        ("h_max_m", same(trained.h_max_m, u.h_max_m), trained.h_max_m.to_string(), u.h_max_m.to_string()),
+        (
+            "n_levels",
+            u32::from(trained.n_levels) == u.n_levels,
+            trained.n_levels.to_string(),
+            u.n_levels.to_string(),
+        ),
+        (
+            "footprint",
+            shape(trained.footprint) == flown_shape,
+            shape(trained.footprint).to_string(),
+            flown_shape.to_string(),
+        ),
+        (
+            "fov_half_angle_deg",
+            same(trained.fov_half_angle_deg, fov),
+            trained.fov_half_angle_deg.to_string(),
+            fov.to_string(),
+        ),
+    ];
+    fields
+        .into_iter()
+        .filter(|(_, ok, _, _)| !ok)
+        .map(|(name, _, trained, here)| format!("{name}: trained for {trained}, {which} has {here}"))
+        .collect()
 }
 
 /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling, not a

@@ -237,7 +237,7 @@ fn crafted_blobs_with_valid_crcs_are_refused_by_name() {
         b.layers[0].multipliers = Box::leak(zeros.into_boxed_slice());
     });
     let bad_envelope = crafted(&dir, "envelope.tfdqn", |b| {
-        b.metadata.envelope.step_m = f32::INFINITY;
+        b.metadata.envelope.vehicles[0].step_m = f32::INFINITY;
     });
     for (path, words) in [
         (&tiny_scale, &["input feature 0 scale 1e-45"][..]),
@@ -257,6 +257,68 @@ fn crafted_blobs_with_valid_crcs_are_refused_by_name() {
         );
         check_err(&["inspect", &p], &expected);
     }
+}
+
+#[test]
+fn a_blob_trained_on_several_vehicles_flies_each_and_a_fleet_needs_all() {
+    use runtime::format::{Footprint, TrainedVehicle};
+    let dir = scratch_dir("hostile-fleet");
+    let tall = TrainedVehicle {
+        h_max_m: 50.0,
+        n_levels: 10,
+        footprint: Footprint::Disk as u8,
+        ..TrainedVehicle::PAPER
+    };
+    // paper-n3's network with the paper's and urban-hard's vehicles.
+    let two = crafted(&dir, "two.tfdqn", |b| {
+        b.metadata.envelope.n_vehicles = 2;
+        b.metadata.envelope.vehicles[1] = tall;
+    });
+    let two = two.display().to_string();
+    for scenario in ["paper-n3", "urban-hard"] {
+        let out = Command::new(TFDQN)
+            .args(["eval", "--scenario", scenario, "--policy", &two])
+            .args(["--episodes", "1", "--quiet", "--json", "-"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{scenario}: {}", String::from_utf8_lossy(&out.stderr));
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(json["envelope"]["forced"].as_array().unwrap().len(), 0);
+    }
+    // city-fleet also flies authors-sim's vehicle, which neither is: the
+    // error names that vehicle and its differences from the closest
+    // (urban-hard's: the move and the levels, not the footprint).
+    check_err(
+        &["eval", "--scenario", "city-fleet", "--policy", &two, "--quiet"],
+        &[
+            "trained for another vehicle",
+            "step_m: trained for 2, scenario city-fleet's vehicle \"authors-sim\" has 1",
+            "n_levels: trained for 10, scenario city-fleet's vehicle \"authors-sim\" has 11",
+        ],
+    );
+    // A SITL session is one airframe.
+    for sub in ["run", "vehicle"] {
+        let mut args = vec!["sitl", sub, "--scenario", "city-fleet"];
+        if sub == "run" {
+            args.extend(["--policy", &two]);
+        }
+        check_err(&args, &["flies 3 vehicles (paper, urban-hard, authors-sim)", "one vehicle a session"]);
+    }
+    let out = Command::new(TFDQN)
+        .args(["inspect", &two, "--json", "-"])
+        .output()
+        .unwrap();
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let vehicles = json["envelope"]["vehicles"].as_array().unwrap();
+    assert_eq!(vehicles.len(), 2);
+    assert_eq!(vehicles[1]["h_max_m"], 50.0);
+    assert_eq!(vehicles[1]["footprint"], "disk");
+    let out = Command::new(TFDQN).args(["inspect", &two]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("2 m moves, 8 levels 5-40 m, square footprint at 30 deg | 2 m moves, 10 levels 5-50 m, disk footprint"),
+        "{text}"
+    );
 }
 
 #[test]

@@ -12,7 +12,8 @@
 //! (`Blob::q_values`), the one that flies.
 
 use anyhow::Context as _;
-use runtime::format::{Envelope, Footprint, Gate};
+use runtime::format::{Envelope, Footprint, Gate, TrainedVehicle};
+use runtime::limits::MAX_ENVELOPE_VEHICLES;
 use runtime::host::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
@@ -60,29 +61,47 @@ pub struct AgreementReport {
     pub passed: bool,
 }
 
-/// The envelope a network trained on `scenario` flies in: its vehicle, and
-/// its arena, building count and target speeds as the soft ranges (a
-/// family's whole ranges).
-pub fn envelope(scenario: &Scenario) -> Envelope {
-    let u = &scenario.uav;
+/// The envelope a network trained on `scenario` flies in: its vehicle (a
+/// family's every vehicle, `[[family.vehicles]]`), and its arena, building
+/// count and target speeds as the soft ranges (a family's whole ranges).
+/// A family of more vehicles than a blob holds
+/// ([`runtime::limits::MAX_ENVELOPE_VEHICLES`]) is an error; the world
+/// refuses such a family at load, so it is not expected.
+pub fn envelope(scenario: &Scenario) -> anyhow::Result<Envelope> {
+    let trained: Vec<TrainedVehicle> = scenario
+        .vehicle_scenarios()
+        .iter()
+        .map(|s| TrainedVehicle {
+            step_m: s.uav.step_m as f32,
+            h_min_m: s.uav.h_min_m as f32,
+            h_max_m: s.uav.h_max_m as f32,
+            n_levels: s.uav.n_levels as u8,
+            footprint: match s.fov.shape {
+                world::fov::FootprintShape::Square => Footprint::Square,
+                world::fov::FootprintShape::Disk => Footprint::Disk,
+            } as u8,
+            fov_half_angle_deg: s.fov.half_angle_rad.to_degrees() as f32,
+        })
+        .collect();
+    anyhow::ensure!(
+        (1..=MAX_ENVELOPE_VEHICLES).contains(&trained.len()),
+        "scenario {} flies {} vehicles; a blob's envelope holds 1 to {MAX_ENVELOPE_VEHICLES}",
+        scenario.name,
+        trained.len()
+    );
+    let mut vehicles = [TrainedVehicle::NONE; MAX_ENVELOPE_VEHICLES];
+    vehicles[..trained.len()].copy_from_slice(&trained);
     let buildings = scenario
         .buildings_range()
         .map(|n| n.min(usize::from(u16::MAX)) as u16);
     let [speed_lo, speed_hi] = scenario.target_speed_range();
-    Envelope {
-        step_m: u.step_m as f32,
-        h_min_m: u.h_min_m as f32,
-        h_max_m: u.h_max_m as f32,
-        n_levels: u.n_levels as u8,
-        footprint: match scenario.fov.shape {
-            world::fov::FootprintShape::Square => Footprint::Square,
-            world::fov::FootprintShape::Disk => Footprint::Disk,
-        } as u8,
-        fov_half_angle_deg: scenario.fov.half_angle_rad.to_degrees() as f32,
+    Ok(Envelope {
+        n_vehicles: trained.len() as u8,
+        vehicles,
         side_m: scenario.side_range_m().map(|s| s as f32),
         buildings,
         target_speed: [speed_lo as f32, speed_hi as f32],
-    }
+    })
 }
 
 /// Observations of greedy shielded rollouts of `net` on `scenario`, with the
@@ -415,6 +434,26 @@ mod tests {
     use super::*;
 
     /// Equalisation keeps the function and gives every live unit the same range.
+    #[test]
+    fn a_fleets_envelope_lists_every_vehicle_and_flies_each_shipped_scenario() {
+        // The world caps a family's vehicles at what an envelope holds.
+        assert_eq!(world::scenario::MAX_VEHICLES, MAX_ENVELOPE_VEHICLES);
+        let fleet = envelope(&Scenario::load("city-fleet").unwrap()).unwrap();
+        assert_eq!(fleet.n_vehicles, 3);
+        assert_eq!(fleet.vehicles()[0], TrainedVehicle::PAPER);
+        let city = envelope(&Scenario::load("city-family").unwrap()).unwrap();
+        assert_eq!(city.vehicles(), [TrainedVehicle::PAPER]);
+        assert_eq!((fleet.side_m, fleet.buildings), (city.side_m, city.buildings));
+        // Every shipped scenario's vehicle is one of the fleet's.
+        for (name, _) in world::scenario::BUILTIN {
+            let s = Scenario::load(name).unwrap();
+            let own = envelope(&s).unwrap();
+            for v in own.vehicles() {
+                assert!(fleet.vehicles().contains(v), "{name}: {v:?}");
+            }
+        }
+    }
+
     #[test]
     fn equalize_keeps_q_and_evens_ranges() {
         let mut net = QNet::new(&[OBS_LEN, 16, 16, 6], false, 5);

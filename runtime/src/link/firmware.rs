@@ -8,7 +8,7 @@
 //! HEARTBEAT (which names the autopilot: PX4 and ArduPilot are flown, any
 //! other is refused); read the `TRK_*` parameters (the world's motion and
 //! camera rules; an autopilot without them gets the vehicle the blob was
-//! trained for, from its envelope, after `params_timeout_ms`); download the
+//! trained for, the first of its envelope's, after `params_timeout_ms`); download the
 //! fence (the arena as an inclusion polygon, every building as a circular
 //! exclusion, in the local frame or in the global frame through the home
 //! position); on ArduPilot, switch to GUIDED; arm; take off; on PX4, stream
@@ -924,7 +924,7 @@ impl<'a> Firmware<'a> {
     /// for the motion and camera, no margin, `hold` as the blob's action
     /// set has it, `default_tick_ms`, no tick reports.
     fn default_missing_params(&mut self, now_ms: u64, out: &mut Outbox) {
-        let e = self.agent.blob().metadata().envelope;
+        let e = self.agent.blob().metadata().envelope.first_vehicle();
         let hold = self.agent.blob().action_set() == ActionSet::WithHold;
         for p in Param::ALL {
             let value = match p {
@@ -1987,7 +1987,7 @@ mod tests {
         assert_eq!(b.fw.phase(), Phase::Fence);
         assert_eq!(b.fw.counters().params_defaulted, Param::COUNT as u64);
         let spec = b.fw.vehicle_spec();
-        let e = crate::format::Envelope::PAPER;
+        let e = crate::format::TrainedVehicle::PAPER;
         assert_eq!(
             (spec.step_m, spec.h_min_m, spec.h_max_m),
             (e.step_m, e.h_min_m, e.h_max_m)
@@ -2370,7 +2370,7 @@ mod tests {
                 Param::HMinM => 5.0,
                 Param::HMaxM => 40.0,
                 Param::NLevels => 8.0,
-                Param::FovRad => crate::format::Envelope::PAPER
+                Param::FovRad => crate::format::TrainedVehicle::PAPER
                     .fov_half_angle_deg
                     .to_radians(),
                 Param::MarginM | Param::Hold => 0.0,

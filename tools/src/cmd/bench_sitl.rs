@@ -36,6 +36,7 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&args.scenario)?;
+    crate::cmd::sitl::one_vehicle(&scenario)?;
     let set = scenario.uav.action_set();
     let (_, _, bytes) = default_blob(set, DEFAULT_SEED);
     let blob = runtime::PolicyBlob::from_vec("random.tfdqn", bytes).context("the default blob")?;

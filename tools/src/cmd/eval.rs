@@ -213,13 +213,15 @@ impl Evaluation {
     }
 
     /// For a scenario family, the values each episode drew, one list per
-    /// field (`"arena.side_m": [...]`, in episode order).
+    /// field (`"arena.side_m": [...]`, in episode order), and for a family
+    /// of vehicles the vehicle each flew (`"vehicle": ["paper", ...]`).
     fn drawn(&self) -> Option<serde_json::Value> {
         let family = self.scenario.family.as_ref()?;
-        let draws: Vec<_> = (0..self.episodes.len() as u64)
-            .map(|k| family.draw(world::eval::eval_episode_seed(self.seed, k)))
+        let seeds: Vec<u64> = (0..self.episodes.len() as u64)
+            .map(|k| world::eval::eval_episode_seed(self.seed, k))
             .collect();
-        let columns: serde_json::Map<String, serde_json::Value> = family
+        let draws: Vec<_> = seeds.iter().map(|&seed| family.draw(seed)).collect();
+        let mut columns: serde_json::Map<String, serde_json::Value> = family
             .ranges()
             .iter()
             .enumerate()
@@ -234,6 +236,14 @@ impl Evaluation {
                 (field.path(), serde_json::Value::Array(column))
             })
             .collect();
+        let names = family.vehicle_names();
+        if !names.is_empty() {
+            let flown: Vec<&str> = seeds
+                .iter()
+                .filter_map(|&seed| family.draw_vehicle(seed).map(|i| names[i]))
+                .collect();
+            columns.insert("vehicle".to_string(), json!(flown));
+        }
         Some(serde_json::Value::Object(columns))
     }
 

@@ -71,7 +71,7 @@ pub fn export(
         &loaded.config.scenario,
         loaded.state.env_steps,
         concat!("tfdqn-trainer ", env!("CARGO_PKG_VERSION")),
-        trainer::export::envelope(&scenario),
+        trainer::export::envelope(&scenario)?,
     );
     let (bytes, rep) = trainer::export::export(&policy, &scenario, &calibration, &masks, &meta)?;
     let trained = if policy.fake_quant.is_some() {

@@ -95,17 +95,26 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
         })
         .collect();
     let e = b.metadata.envelope;
+    let vehicles: Vec<serde_json::Value> = e
+        .vehicles()
+        .iter()
+        .map(|v| {
+            json!({
+                "step_m": v.step_m,
+                "h_min_m": v.h_min_m,
+                "h_max_m": v.h_max_m,
+                "n_levels": v.n_levels,
+                "footprint": match Footprint::from_wire(v.footprint) {
+                    Some(Footprint::Square) => "square".to_string(),
+                    Some(Footprint::Disk) => "disk".to_string(),
+                    None => format!("unknown({})", v.footprint),
+                },
+                "fov_half_angle_deg": v.fov_half_angle_deg,
+            })
+        })
+        .collect();
     let envelope = json!({
-        "step_m": e.step_m,
-        "h_min_m": e.h_min_m,
-        "h_max_m": e.h_max_m,
-        "n_levels": e.n_levels,
-        "footprint": match Footprint::from_wire(e.footprint) {
-            Some(Footprint::Square) => "square".to_string(),
-            Some(Footprint::Disk) => "disk".to_string(),
-            None => format!("unknown({})", e.footprint),
-        },
-        "fov_half_angle_deg": e.fov_half_angle_deg,
+        "vehicles": vehicles,
         "side_m": e.side_m,
         "buildings": e.buildings,
         "target_speed": e.target_speed,
@@ -215,15 +224,26 @@ fn print_text(path: &str, v: &serde_json::Value, verdict: &str) -> anyhow::Resul
         _ => crate::outln!("export gate: not measured (no export wrote this blob)")?,
     }
     let e = &v["envelope"];
+    let vehicles: Vec<String> = e["vehicles"]
+        .as_array()
+        .map(Vec::as_slice)
+        .unwrap_or_default()
+        .iter()
+        .map(|v| {
+            format!(
+                "{} m moves, {} levels {}-{} m, {} footprint at {} deg",
+                num(&v["step_m"]),
+                v["n_levels"],
+                num(&v["h_min_m"]),
+                num(&v["h_max_m"]),
+                v["footprint"].as_str().unwrap_or("?"),
+                num(&v["fov_half_angle_deg"]),
+            )
+        })
+        .collect();
     crate::outln!(
-        "envelope: {} m moves, {} levels {}-{} m, {} footprint at {} deg; \
-         trained on arenas {} m, {} buildings, targets at {} m/tick",
-        num(&e["step_m"]),
-        e["n_levels"],
-        num(&e["h_min_m"]),
-        num(&e["h_max_m"]),
-        e["footprint"].as_str().unwrap_or("?"),
-        num(&e["fov_half_angle_deg"]),
+        "envelope: {}; trained on arenas {} m, {} buildings, targets at {} m/tick",
+        vehicles.join(" | "),
         span(&e["side_m"]),
         span(&e["buildings"]),
         span(&e["target_speed"])

@@ -396,9 +396,31 @@ pub fn run(cmd: &Command) -> anyhow::Result<()> {
 /// Set by Ctrl-C: `sitl vehicle` stops and prints what it has.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
+/// Refuses a family of vehicles (`[[family.vehicles]]`): a SITL session is
+/// one airframe, whose parameters the firmware reads once at set-up, so
+/// its episodes cannot each fly another vehicle.
+pub(crate) fn one_vehicle(scenario: &Scenario) -> anyhow::Result<()> {
+    let names = scenario
+        .family
+        .as_ref()
+        .map(|f| f.vehicle_names())
+        .unwrap_or_default();
+    anyhow::ensure!(
+        names.len() <= 1,
+        "scenario {} flies {} vehicles ({}); SITL flies one vehicle a session, whose \
+         parameters the firmware reads once: give a scenario with one vehicle (its \
+         `[uav]`, or one `[[family.vehicles]]` entry)",
+        scenario.name,
+        names.len(),
+        names.join(", ")
+    );
+    Ok(())
+}
+
 fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
+    one_vehicle(&scenario)?;
     let (clock, tick_ms) = a.clock.clock(&scenario)?;
     let scenario = a.clock.flown(scenario, clock, tick_ms)?;
     let socket =
@@ -583,6 +605,7 @@ fn run_both(a: &RunArgs) -> anyhow::Result<()> {
 pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let scenario = Scenario::load(&a.scenario)?;
+    one_vehicle(&scenario)?;
     let (clock, tick_ms) = a.clock.clock(&scenario)?;
     let scenario = a.clock.flown(scenario, clock, tick_ms)?;
     let envelope = crate::policies::check_envelope(&blob, &scenario, a.force)?;
