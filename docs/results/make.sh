@@ -12,7 +12,7 @@ for s in paper-n3 paper-n5 paper-n7; do
       --json "docs/results/baselines/$s-$p.json" > /dev/null
   done
 done
-for s in random-n5 city-family; do
+for s in random-n5 city-family city-fleet; do
   for p in greedy oracle; do
     "$tfdqn" eval --scenario "$s" --policy "$p" --episodes 100 --seed 0 --quiet --jobs 2 \
       --json "docs/results/baselines/$s-$p.json" > /dev/null
@@ -43,4 +43,16 @@ done
 # (`tfdqn bench generalise`; docs/training.md, "Families").
 "$tfdqn" bench generalise --policy policies/city-family.tfdqn --policy policies/city-family-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/bench.json > /dev/null
+# The fleet recipe (city-fleet: city-family's cities flown by every shipped
+# vehicle) over its two training seeds, on the same bench, and its network
+# alone against the network with the sweep on the fleet's held-out episodes.
+"$tfdqn" bench generalise --policy policies/city-fleet.tfdqn --policy policies/city-fleet-seed-1.tfdqn \
+  --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/fleet.json > /dev/null
+for name in city-fleet city-fleet-seed-1; do
+  for sweep in sweep no-sweep; do
+    flag=$([ "$sweep" = no-sweep ] && echo --no-sweep || true)
+    "$tfdqn" eval --scenario city-fleet --policy "policies/$name.tfdqn" --episodes 200 --seed 2026 \
+      --quiet --jobs 2 $flag --json "docs/results/generalisation/city-fleet-$name-$sweep.json" > /dev/null
+  done
+done
 "$tfdqn" docs --check

@@ -20,7 +20,7 @@ pub(super) struct Renderer {
 }
 
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 5] = [
+pub(super) const RENDERERS: [Renderer; 6] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/general.json, docs/results/baselines/random-n5-*.json",
@@ -44,7 +44,12 @@ pub(super) const RENDERERS: [Renderer; 5] = [
     Renderer {
         name: "generalise",
         sources: "docs/results/generalisation/bench.json",
-        render: render_generalise,
+        render: |s| render_generalise(s, "docs/results/generalisation/bench.json"),
+    },
+    Renderer {
+        name: "generalise-fleet",
+        sources: "docs/results/generalisation/fleet.json",
+        render: |s| render_generalise(s, "docs/results/generalisation/fleet.json"),
     },
 ];
 
@@ -62,8 +67,9 @@ const GOALS: [(&str, f64); 4] = [
 const FINE_TUNE_GOAL: f64 = 0.95;
 
 /// The shipped policies in the order the docs list them: the six rows of
-/// Table II, then the general policies (random-n5's, and the family's).
-const POLICIES: [&str; 8] = [
+/// Table II, then the general policies (random-n5's, the family's, and the
+/// fleet's).
+const POLICIES: [&str; 9] = [
     "paper-n3",
     "paper-n5",
     "paper-n7",
@@ -72,6 +78,7 @@ const POLICIES: [&str; 8] = [
     "paper-n3-to-n7",
     "general",
     "city-family",
+    "city-fleet",
 ];
 
 fn goal(name: &str) -> anyhow::Result<f64> {
@@ -293,6 +300,8 @@ fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
             format!("{scenario} (layouts never seen)")
         } else if scenario.ends_with("-family") {
             format!("{scenario} (cities never seen)")
+        } else if scenario.ends_with("-fleet") {
+            format!("{scenario} (cities never seen, three vehicles)")
         } else {
             scenario.clone()
         };
@@ -439,10 +448,10 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
     Ok(md)
 }
 
-/// docs/training.md, "Families": `tfdqn bench generalise`'s table, a row per
-/// scenario, refusals said as such.
-fn render_generalise(s: &mut Sources) -> anyhow::Result<String> {
-    let data = s.json("docs/results/generalisation/bench.json")?;
+/// docs/training.md, "Families": `tfdqn bench generalise`'s table from
+/// `path`, a row per scenario, refusals said as such.
+fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
+    let data = s.json(path)?;
     let rows = query(&data, "rows")?
         .as_array()
         .context("rows is not an array")?;
