@@ -60,6 +60,26 @@ fn lockstep_matches_eval_on_a_scenario_family() {
     check("city-family", 3, 5);
 }
 
+/// A blob trained on a family of vehicles (`city-fleet`) lists them all in
+/// its envelope: the firmware accepts each vehicle's `TRK_*` parameters
+/// without `force_envelope`, and flies each as the evaluator does.
+#[test]
+fn a_fleet_blob_flies_each_of_its_vehicles_without_force() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../policies/city-fleet.tfdqn");
+    for name in ["urban-hard", "authors-sim", "paper-n5"] {
+        let mut scenario = Scenario::load(name).unwrap();
+        scenario.t_max = 150;
+        let blob = PolicyBlob::read(std::path::Path::new(path)).unwrap();
+        let mut policy = BlobPolicy::new(&blob);
+        let mut world = World::new(scenario.clone());
+        let expected = evaluate(&mut world, &mut policy, 1, 3, |_| {});
+        let cfg = SitlConfig::lockstep(scenario, blob, vec![eval_episode_seed(3, 0)]);
+        assert!(!cfg.firmware.force_envelope);
+        let report = session::run(cfg).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        assert_eq!(report.episodes, expected, "{name}");
+    }
+}
+
 /// The firmware reads the vehicle's `TRK_*` parameters and refuses to arm a
 /// vehicle the blob was not trained for, naming the field, instead of flying
 /// it or leaving the session waiting.

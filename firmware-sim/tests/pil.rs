@@ -130,16 +130,17 @@ fn lockstep_on_the_cortex_m4f_matches_eval_on_a_paper_arena() {
 }
 
 /// Moving buildings: the fence is downloaded again over the UART before
-/// every decision. `general.tfdqn` was trained for a lower vehicle, hence
-/// the override, as in the host parity test.
+/// every decision. `city-fleet.tfdqn` lists urban-hard's vehicle among the
+/// three it was trained for, so the target accepts its parameters with no
+/// override.
 #[test]
 fn lockstep_on_the_cortex_m4f_matches_eval_with_moving_buildings() {
     check_parity(
         short("urban-hard", 120),
-        shipped("general.tfdqn"),
+        shipped("city-fleet.tfdqn"),
         1,
         2,
-        true,
+        false,
     );
 }
 
