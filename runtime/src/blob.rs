@@ -265,7 +265,10 @@ fn check_metadata(m: &Metadata<'_>) -> Result<(), LoadError> {
             field: "n_vehicles",
         });
     }
-    if e.vehicles[n..].iter().any(|v| *v != format::TrainedVehicle::NONE) {
+    if e.vehicles[n..]
+        .iter()
+        .any(|v| *v != format::TrainedVehicle::NONE)
+    {
         return Err(LoadError::BadEnvelope { field: "vehicles" });
     }
     let positive = |x: f32| x.is_finite() && x > 0.0;

@@ -296,12 +296,8 @@ impl Envelope {
     /// The paper's vehicle and arenas (its Table I and the `paper-n3` to
     /// `paper-n7` scenarios): [`TrainedVehicle::PAPER`], a 100 m arena with
     /// 3-7 buildings, targets at 0.5-1.5 m per tick. The golden blob's.
-    pub const PAPER: Envelope = Envelope::one(
-        TrainedVehicle::PAPER,
-        [100.0, 100.0],
-        [3, 7],
-        [0.5, 1.5],
-    );
+    pub const PAPER: Envelope =
+        Envelope::one(TrainedVehicle::PAPER, [100.0, 100.0], [3, 7], [0.5, 1.5]);
 
     /// The envelope of a network trained for one vehicle.
     pub const fn one(
@@ -332,7 +328,10 @@ impl Envelope {
     /// envelope with none (built by hand, never loaded) gives
     /// [`TrainedVehicle::NONE`].
     pub fn first_vehicle(&self) -> TrainedVehicle {
-        self.vehicles().first().copied().unwrap_or(TrainedVehicle::NONE)
+        self.vehicles()
+            .first()
+            .copied()
+            .unwrap_or(TrainedVehicle::NONE)
     }
 }
 

@@ -284,7 +284,10 @@ fn gate_and_envelope_checks() {
         (|e| e.vehicles[0].h_max_m = 4.0, "h_max_m"),
         (|e| e.vehicles[0].n_levels = 1, "n_levels"),
         (|e| e.vehicles[0].footprint = 9, "footprint"),
-        (|e| e.vehicles[0].fov_half_angle_deg = 90.0, "fov_half_angle_deg"),
+        (
+            |e| e.vehicles[0].fov_half_angle_deg = 90.0,
+            "fov_half_angle_deg",
+        ),
         (|e| e.n_vehicles = 0, "n_vehicles"),
         (|e| e.n_vehicles = 5, "n_vehicles"),
         // An unused slot must be empty.

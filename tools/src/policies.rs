@@ -86,7 +86,12 @@ pub fn check_envelope(
         // None empty: the closest trained vehicle, fewest differences, the
         // first on a tie.
         if !differences.iter().any(Vec::is_empty) {
-            hard.extend(differences.into_iter().min_by_key(Vec::len).unwrap_or_default());
+            hard.extend(
+                differences
+                    .into_iter()
+                    .min_by_key(Vec::len)
+                    .unwrap_or_default(),
+            );
         }
     }
     let mut check = EnvelopeCheck::default();
@@ -171,9 +176,24 @@ fn vehicle_differences(trained: &TrainedVehicle, flown: &Scenario, which: &str) 
     let same = |a: f32, b: f64| (f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0);
     let fov = flown.fov.half_angle_rad.to_degrees();
     let fields = [
-        ("step_m", same(trained.step_m, u.step_m), trained.step_m.to_string(), u.step_m.to_string()),
-        ("h_min_m", same(trained.h_min_m, u.h_min_m), trained.h_min_m.to_string(), u.h_min_m.to_string()),
-        ("h_max_m", same(trained.h_max_m, u.h_max_m), trained.h_max_m.to_string(), u.h_max_m.to_string()),
+        (
+            "step_m",
+            same(trained.step_m, u.step_m),
+            trained.step_m.to_string(),
+            u.step_m.to_string(),
+        ),
+        (
+            "h_min_m",
+            same(trained.h_min_m, u.h_min_m),
+            trained.h_min_m.to_string(),
+            u.h_min_m.to_string(),
+        ),
+        (
+            "h_max_m",
+            same(trained.h_max_m, u.h_max_m),
+            trained.h_max_m.to_string(),
+            u.h_max_m.to_string(),
+        ),
         (
             "n_levels",
             u32::from(trained.n_levels) == u.n_levels,
@@ -196,7 +216,9 @@ fn vehicle_differences(trained: &TrainedVehicle, flown: &Scenario, which: &str) 
     fields
         .into_iter()
         .filter(|(_, ok, _, _)| !ok)
-        .map(|(name, _, trained, here)| format!("{name}: trained for {trained}, {which} has {here}"))
+        .map(|(name, _, trained, here)| {
+            format!("{name}: trained for {trained}, {which} has {here}")
+        })
         .collect()
 }
 

@@ -281,7 +281,11 @@ fn a_blob_trained_on_several_vehicles_flies_each_and_a_fleet_needs_all() {
             .args(["--episodes", "1", "--quiet", "--json", "-"])
             .output()
             .unwrap();
-        assert!(out.status.success(), "{scenario}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{scenario}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(json["envelope"]["forced"].as_array().unwrap().len(), 0);
     }
@@ -289,7 +293,14 @@ fn a_blob_trained_on_several_vehicles_flies_each_and_a_fleet_needs_all() {
     // error names that vehicle and its differences from the closest
     // (urban-hard's: the move and the levels, not the footprint).
     check_err(
-        &["eval", "--scenario", "city-fleet", "--policy", &two, "--quiet"],
+        &[
+            "eval",
+            "--scenario",
+            "city-fleet",
+            "--policy",
+            &two,
+            "--quiet",
+        ],
         &[
             "trained for another vehicle",
             "step_m: trained for 2, scenario city-fleet's vehicle \"authors-sim\" has 1",
@@ -302,7 +313,13 @@ fn a_blob_trained_on_several_vehicles_flies_each_and_a_fleet_needs_all() {
         if sub == "run" {
             args.extend(["--policy", &two]);
         }
-        check_err(&args, &["flies 3 vehicles (paper, urban-hard, authors-sim)", "one vehicle a session"]);
+        check_err(
+            &args,
+            &[
+                "flies 3 vehicles (paper, urban-hard, authors-sim)",
+                "one vehicle a session",
+            ],
+        );
     }
     let out = Command::new(TFDQN)
         .args(["inspect", &two, "--json", "-"])
@@ -313,7 +330,10 @@ fn a_blob_trained_on_several_vehicles_flies_each_and_a_fleet_needs_all() {
     assert_eq!(vehicles.len(), 2);
     assert_eq!(vehicles[1]["h_max_m"], 50.0);
     assert_eq!(vehicles[1]["footprint"], "disk");
-    let out = Command::new(TFDQN).args(["inspect", &two]).output().unwrap();
+    let out = Command::new(TFDQN)
+        .args(["inspect", &two])
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.contains("2 m moves, 8 levels 5-40 m, square footprint at 30 deg | 2 m moves, 10 levels 5-50 m, disk footprint"),

@@ -13,8 +13,8 @@
 
 use anyhow::Context as _;
 use runtime::format::{Envelope, Footprint, Gate, TrainedVehicle};
-use runtime::limits::MAX_ENVELOPE_VEHICLES;
 use runtime::host::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
+use runtime::limits::MAX_ENVELOPE_VEHICLES;
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
@@ -443,7 +443,10 @@ mod tests {
         assert_eq!(fleet.vehicles()[0], TrainedVehicle::PAPER);
         let city = envelope(&Scenario::load("city-family").unwrap()).unwrap();
         assert_eq!(city.vehicles(), [TrainedVehicle::PAPER]);
-        assert_eq!((fleet.side_m, fleet.buildings), (city.side_m, city.buildings));
+        assert_eq!(
+            (fleet.side_m, fleet.buildings),
+            (city.side_m, city.buildings)
+        );
         // Every shipped scenario's vehicle is one of the fleet's.
         for (name, _) in world::scenario::BUILTIN {
             let s = Scenario::load(name).unwrap();

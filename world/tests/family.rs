@@ -230,7 +230,13 @@ fn a_fleet_flies_each_vehicle_as_its_own_scenario_does_in_city_familys_cities() 
     }
     // A plain scenario and a family without vehicles fly their one.
     assert_eq!(city().vehicle_scenarios().len(), 1);
-    assert_eq!(Scenario::load("urban-hard").unwrap().vehicle_scenarios().len(), 1);
+    assert_eq!(
+        Scenario::load("urban-hard")
+            .unwrap()
+            .vehicle_scenarios()
+            .len(),
+        1
+    );
 
     // The cities are city-family's, draw for draw: the vehicle is drawn
     // after the ranges, so a family without vehicles draws as it did.
@@ -261,12 +267,15 @@ fn fleet_edited(edit: impl Fn(&str) -> String) -> Result<Scenario, String> {
     Scenario::from_toml(&edit(text), "edited.toml").map_err(|e| e.to_string())
 }
 
+/// As [`Case`], with an edit that may capture.
+type FleetCase = (&'static str, Box<dyn Fn(&str) -> String>, &'static str);
+
 #[test]
 fn bad_fleets_are_refused_naming_the_field() {
     let one = "[[family.vehicles]]\nname = \"x{}\"\nstep_m = 2.0\nh_min_m = 5.0\nh_max_m = 40.0\n\
                n_levels = 8\nstart_level = 3\nhold_action = false\nfov_half_angle_deg = 30.0\n\
                footprint = \"square\"\n";
-    let cases: [(&str, Box<dyn Fn(&str) -> String>, &str); 7] = [
+    let cases: [FleetCase; 7] = [
         (
             "uav",
             Box::new(|t| {
@@ -287,7 +296,10 @@ fn bad_fleets_are_refused_naming_the_field() {
             "family.vehicles[1].hold_action",
             Box::new(|t| {
                 let (head, tail) = t.split_at(t.find("name = \"urban-hard\"").unwrap());
-                format!("{head}{}", tail.replacen("hold_action = false", "hold_action = true", 1))
+                format!(
+                    "{head}{}",
+                    tail.replacen("hold_action = false", "hold_action = true", 1)
+                )
             }),
             "same moves",
         ),
@@ -298,7 +310,13 @@ fn bad_fleets_are_refused_naming_the_field() {
         ),
         (
             "family.vehicles",
-            Box::new(move |t| format!("{t}\n{}\n{}", one.replace("{}", "1"), one.replace("{}", "2"))),
+            Box::new(move |t| {
+                format!(
+                    "{t}\n{}\n{}",
+                    one.replace("{}", "1"),
+                    one.replace("{}", "2")
+                )
+            }),
             "lists 5 vehicles",
         ),
         (
@@ -312,7 +330,10 @@ fn bad_fleets_are_refused_naming_the_field() {
             "uav.start_level",
             Box::new(|t| {
                 let (head, tail) = t.split_at(t.find("name = \"authors-sim\"").unwrap());
-                format!("{head}{}", tail.replace("start_level = 0", "start_level = 11"))
+                format!(
+                    "{head}{}",
+                    tail.replace("start_level = 0", "start_level = 11")
+                )
             }),
             "vehicle \"authors-sim\"",
         ),

@@ -285,8 +285,8 @@ impl Family {
                 (f, v)
             })
             .collect();
-        let vehicle = (!self.vehicles.is_empty())
-            .then(|| rng.below(self.vehicles.len() as u64) as usize);
+        let vehicle =
+            (!self.vehicles.is_empty()).then(|| rng.below(self.vehicles.len() as u64) as usize);
         (values, vehicle)
     }
 
@@ -300,7 +300,9 @@ impl Family {
             .map(|i| {
                 let mut s = self
                     .instantiate(&scenario.drawn, Some(i), false)
-                    .unwrap_or_else(|_| unreachable!("load validated every vehicle on every corner"));
+                    .unwrap_or_else(|_| {
+                        unreachable!("load validated every vehicle on every corner")
+                    });
                 s.dynamics = scenario.dynamics.clone();
                 s
             })
@@ -527,7 +529,8 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
 impl Family {
     /// The name of vehicle `i`, if there is one.
     fn vehicle_name(&self, i: Option<usize>) -> Option<&str> {
-        i.and_then(|i| self.vehicles.get(i)).map(|v| v.name.as_str())
+        i.and_then(|i| self.vehicles.get(i))
+            .map(|v| v.name.as_str())
     }
 }
 
@@ -588,7 +591,11 @@ fn vehicles(
             .try_into()
             .map_err(|e: toml::de::Error| error(file, &at, e.message().to_string()))?;
         if v.name.trim().is_empty() {
-            return Err(error(file, &format!("{at}.name"), "must not be empty".into()));
+            return Err(error(
+                file,
+                &format!("{at}.name"),
+                "must not be empty".into(),
+            ));
         }
         if out.iter().any(|o| o.name == v.name) {
             return Err(error(
