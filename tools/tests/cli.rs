@@ -16,6 +16,8 @@ fn scenarios_lists_every_shipped_scenario() {
         "authors-sim",
         "random-n5",
         "urban-hard",
+        "city-family",
+        "city-fleet",
     ] {
         assert!(
             out.lines().any(|l| l.starts_with(name)),
@@ -108,6 +110,59 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
         "--quiet",
     ]);
     assert_ne!(a, other, "another seed, other episodes");
+}
+
+/// A family of vehicles: the JSON says which vehicle each episode flew,
+/// the one the family's draw for that episode's seed names.
+#[test]
+fn eval_json_names_each_episodes_vehicle_on_a_fleet() {
+    let out = tfdqn_ok(&[
+        "eval",
+        "--scenario",
+        "city-fleet",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "12",
+        "--seed",
+        "5",
+        "--quiet",
+        "--json",
+        "-",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let flown = v["per_episode"]["drawn"]["vehicle"].as_array().unwrap();
+    let family = world::Scenario::load("city-fleet").unwrap().family.unwrap();
+    let names = family.vehicle_names();
+    assert_eq!(flown.len(), 12);
+    for (k, name) in flown.iter().enumerate() {
+        let seed = world::eval::eval_episode_seed(5, k as u64);
+        let want = names[family.draw_vehicle(seed).unwrap()];
+        assert_eq!(name.as_str(), Some(want), "episode {k}");
+    }
+    // The ranges are still there, one list per field.
+    assert_eq!(
+        v["per_episode"]["drawn"]["arena.side_m"]
+            .as_array()
+            .unwrap()
+            .len(),
+        12
+    );
+    // city-family has no vehicle list, so no such column.
+    let out = tfdqn_ok(&[
+        "eval",
+        "--scenario",
+        "city-family",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "2",
+        "--quiet",
+        "--json",
+        "-",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["per_episode"]["drawn"].get("vehicle").is_none());
 }
 
 #[test]
