@@ -83,8 +83,8 @@ pub fn check_envelope(
             .iter()
             .map(|trained| vehicle_differences(trained, &flown, &which))
             .collect();
-        // None empty: the closest trained vehicle, fewest differences, the
-        // first on a tie.
+        // No trained vehicle is this one: name the differences from the
+        // closest (fewest of them, the first on a tie).
         if !differences.iter().any(Vec::is_empty) {
             hard.extend(
                 differences
