@@ -31,13 +31,20 @@ for p in greedy lookahead; do
   "$tfdqn" eval --scenario city-family --policy "$p" --episodes 200 --seed 2026 --quiet --jobs 2 \
     --json "docs/results/generalisation/city-family-$p.json" > /dev/null
 done
-for name in city-family general paper-n5; do
-  for sweep in sweep no-sweep; do
-    flag=$([ "$sweep" = no-sweep ] && echo --no-sweep || true)
-    "$tfdqn" eval --scenario city-family --policy "policies/$name.tfdqn" --episodes 200 --seed 2026 \
-      --quiet --jobs 2 $flag --json "docs/results/generalisation/city-family-$name-$sweep.json" > /dev/null
+# with_and_without_sweep SCENARIO BLOB...: each blob on SCENARIO's held-out
+# episodes, with the sweep and without it.
+with_and_without_sweep() {
+  local scenario=$1 name sweep flag
+  shift
+  for name in "$@"; do
+    for sweep in sweep no-sweep; do
+      flag=$([ "$sweep" = no-sweep ] && echo --no-sweep || true)
+      "$tfdqn" eval --scenario "$scenario" --policy "policies/$name.tfdqn" --episodes 200 --seed 2026 \
+        --quiet --jobs 2 $flag --json "docs/results/generalisation/$scenario-$name-$sweep.json" > /dev/null
+    done
   done
-done
+}
+with_and_without_sweep city-family city-family general paper-n5
 # The city-family recipe over its two training seeds on every shipped
 # scenario's held-out episodes, against greedy, lookahead and the oracle
 # (`tfdqn bench generalise`; docs/training.md, "Families").
@@ -48,11 +55,5 @@ done
 # alone against the network with the sweep on the fleet's held-out episodes.
 "$tfdqn" bench generalise --policy policies/city-fleet.tfdqn --policy policies/city-fleet-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/fleet.json > /dev/null
-for name in city-fleet city-fleet-seed-1; do
-  for sweep in sweep no-sweep; do
-    flag=$([ "$sweep" = no-sweep ] && echo --no-sweep || true)
-    "$tfdqn" eval --scenario city-fleet --policy "policies/$name.tfdqn" --episodes 200 --seed 2026 \
-      --quiet --jobs 2 $flag --json "docs/results/generalisation/city-fleet-$name-$sweep.json" > /dev/null
-  done
-done
+with_and_without_sweep city-fleet city-fleet city-fleet-seed-1
 "$tfdqn" docs --check

@@ -217,10 +217,9 @@ impl Evaluation {
     /// of vehicles the vehicle each flew (`"vehicle": ["paper", ...]`).
     fn drawn(&self) -> Option<serde_json::Value> {
         let family = self.scenario.family.as_ref()?;
-        let seeds: Vec<u64> = (0..self.episodes.len() as u64)
-            .map(|k| world::eval::eval_episode_seed(self.seed, k))
-            .collect();
-        let draws: Vec<_> = seeds.iter().map(|&seed| family.draw(seed)).collect();
+        let (draws, vehicles): (Vec<_>, Vec<_>) = (0..self.episodes.len() as u64)
+            .map(|k| family.draw_all(world::eval::eval_episode_seed(self.seed, k)))
+            .unzip();
         let mut columns: serde_json::Map<String, serde_json::Value> = family
             .ranges()
             .iter()
@@ -238,10 +237,7 @@ impl Evaluation {
             .collect();
         let names = family.vehicle_names();
         if !names.is_empty() {
-            let flown: Vec<&str> = seeds
-                .iter()
-                .filter_map(|&seed| family.draw_vehicle(seed).map(|i| names[i]))
-                .collect();
+            let flown: Vec<&str> = vehicles.iter().flatten().map(|&i| names[i]).collect();
             columns.insert("vehicle".to_string(), json!(flown));
         }
         Some(serde_json::Value::Object(columns))

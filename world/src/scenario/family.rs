@@ -69,47 +69,35 @@ const MAX_FIELDS: usize = FamilyField::ALL.len();
 /// keeps the two equal).
 pub const MAX_VEHICLES: usize = 4;
 
-/// One entry of `[[family.vehicles]]`: the whole `[uav]` section and the
-/// camera's angle and footprint, under a name.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// One entry of `[[family.vehicles]]`: a name, the whole `[uav]` section
+/// and the camera's angle and footprint, in one flat table (read by
+/// [`vehicles`], which splits it).
+#[derive(Clone, Debug, PartialEq)]
 struct RawVehicle {
     name: String,
-    step_m: f64,
-    h_min_m: f64,
-    h_max_m: f64,
-    n_levels: u32,
-    start_level: u32,
-    hold_action: bool,
+    uav: RawUav,
+    camera: RawCamera,
+}
+
+/// The camera fields of `[sensor]` a vehicle brings.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
     fov_half_angle_deg: f64,
     footprint: RawFootprint,
 }
 
-impl RawVehicle {
-    /// The `[uav]` fields, as the file would give them.
-    const UAV_KEYS: [&'static str; 6] = [
-        "step_m",
-        "h_min_m",
-        "h_max_m",
-        "n_levels",
-        "start_level",
-        "hold_action",
-    ];
-    /// The camera's fields, in `[sensor]`.
-    const SENSOR_KEYS: [&'static str; 2] = ["fov_half_angle_deg", "footprint"];
+impl RawCamera {
+    /// Its keys in `[sensor]`.
+    const KEYS: [&'static str; 2] = ["fov_half_angle_deg", "footprint"];
+}
 
+impl RawVehicle {
     /// Puts this vehicle into `raw`.
     fn set(&self, raw: &mut RawScenario) {
-        raw.uav = RawUav {
-            step_m: self.step_m,
-            h_min_m: self.h_min_m,
-            h_max_m: self.h_max_m,
-            n_levels: self.n_levels,
-            start_level: self.start_level,
-            hold_action: self.hold_action,
-        };
-        raw.sensor.fov_half_angle_deg = self.fov_half_angle_deg;
-        raw.sensor.footprint = self.footprint.clone();
+        raw.uav = self.uav.clone();
+        raw.sensor.fov_half_angle_deg = self.camera.fov_half_angle_deg;
+        raw.sensor.footprint = self.camera.footprint.clone();
     }
 }
 
@@ -270,8 +258,9 @@ impl Family {
         self.draw_all(seed).1
     }
 
-    /// The ranges' values, then the vehicle, from one stream.
-    fn draw_all(&self, seed: u64) -> (Vec<(FamilyField, f64)>, Option<usize>) {
+    /// Both at once: the ranges' values and then the vehicle, from one
+    /// stream.
+    pub fn draw_all(&self, seed: u64) -> (Vec<(FamilyField, f64)>, Option<usize>) {
         let mut rng = Rng::new(derive_seed(seed, FAMILY_STREAM));
         let values = self
             .ranges
@@ -584,12 +573,28 @@ fn vehicles(
         ));
     }
     let mut out: Vec<RawVehicle> = Vec::with_capacity(items.len());
+    // The first vehicle's `[uav]` and camera tables, as the file would say them.
+    let mut first_tables = None;
     for (i, item) in items.iter().enumerate() {
         let at = format!("{at}[{i}]");
-        let v: RawVehicle = item
-            .clone()
-            .try_into()
-            .map_err(|e: toml::de::Error| error(file, &at, e.message().to_string()))?;
+        let bad = |reason: String| error(file, &at, reason);
+        let toml::Value::Table(mut uav) = item.clone() else {
+            return Err(bad("must be a table, `[[family.vehicles]]`".into()));
+        };
+        let name = match uav.remove("name") {
+            Some(toml::Value::String(n)) => n,
+            Some(other) => return Err(bad(format!("name must be a string, not {other}"))),
+            None => return Err(bad("missing field `name`".into())),
+        };
+        let camera: toml::Table = RawCamera::KEYS
+            .iter()
+            .filter_map(|&k| uav.remove(k).map(|v| (k.to_string(), v)))
+            .collect();
+        let v = RawVehicle {
+            name,
+            uav: from_table(&uav).map_err(|e| bad(e.message().to_string()))?,
+            camera: from_table(&camera).map_err(|e| bad(e.message().to_string()))?,
+        };
         if v.name.trim().is_empty() {
             return Err(error(
                 file,
@@ -605,18 +610,19 @@ fn vehicles(
             ));
         }
         if let Some(first) = out.first() {
-            if first.hold_action != v.hold_action {
+            if first.uav.hold_action != v.uav.hold_action {
                 return Err(error(
                     file,
                     &format!("{at}.hold_action"),
                     format!(
                         "{} differs from vehicle {:?}'s {}: every vehicle of a family has the \
                          same moves, so that one network flies them all",
-                        v.hold_action, first.name, first.hold_action
+                        v.uav.hold_action, first.name, first.uav.hold_action
                     ),
                 ));
             }
         }
+        first_tables.get_or_insert((uav, camera));
         out.push(v);
     }
     if table.contains_key("uav") {
@@ -630,7 +636,7 @@ fn vehicles(
     let Some(toml::Value::Table(sensor)) = table.get_mut("sensor") else {
         return Err(error(file, "sensor", "missing section `[sensor]`".into()));
     };
-    for key in RawVehicle::SENSOR_KEYS {
+    for key in RawCamera::KEYS {
         if sensor.contains_key(key) {
             return Err(error(
                 file,
@@ -641,17 +647,10 @@ fn vehicles(
             ));
         }
     }
-    // The first vehicle, as the file would have said it.
-    let toml::Value::Table(first) = &items[0] else {
-        unreachable!("it deserialised as a vehicle table");
+    let Some((uav, camera)) = first_tables else {
+        unreachable!("the list was checked not to be empty");
     };
-    for key in RawVehicle::SENSOR_KEYS {
-        sensor.insert(key.to_string(), first[key].clone());
-    }
-    let uav: toml::Table = RawVehicle::UAV_KEYS
-        .iter()
-        .map(|&k| (k.to_string(), first[k].clone()))
-        .collect();
+    sensor.extend(camera);
     table.insert("uav".to_string(), toml::Value::Table(uav));
     Ok(out)
 }
@@ -662,6 +661,11 @@ fn number(v: &toml::Value) -> Option<f64> {
         toml::Value::Float(f) => Some(*f),
         _ => None,
     }
+}
+
+/// `t` read as a `T`.
+fn from_table<T: serde::de::DeserializeOwned>(t: &toml::Table) -> Result<T, toml::de::Error> {
+    toml::Value::Table(t.clone()).try_into()
 }
 
 /// `[lo, hi]` with finite `lo <= hi` (whole numbers for an integer field).
