@@ -13,7 +13,7 @@
 //!   segment/cylinder occlusion test, the collision test;
 //! - [`reward`]: Algorithm 1, first matching branch wins;
 //! - [`scenario`]: every setting, from a validated TOML file;
-//! - [`env`]: [`World`], which resets from a seed and steps one tick per move;
+//! - [`env`](mod@env): [`World`], which resets from a seed and steps one tick per move;
 //! - [`sense`]: what a real vehicle knows — the only thing policies see;
 //! - [`policy`]: the trait, the `random`, `greedy` and `lookahead` baselines,
 //!   and the clairvoyant `oracle` that bounds them all;
