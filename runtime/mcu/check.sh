@@ -43,6 +43,9 @@ command -v qemu-system-arm >/dev/null || {
 
 echo "mcu-check: building for $triple"
 (cd "$here" && cargo build --quiet --release --target-dir "$target_dir")
+# The workspace's clippy (.ci/run) does not see this crate, which only
+# builds for the board: lint its images here, with the same deny.
+(cd "$here" && cargo clippy --quiet --release --target-dir "$target_dir" --bins -- -D warnings)
 bin="$target_dir/$triple/release"
 
 run_qemu() { # image -> its semihosting output; fails on a non-zero exit or a hang

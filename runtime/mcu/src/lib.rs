@@ -1,5 +1,14 @@
-//! What the images share: measuring the stack on the target.
+//! What the images share: measuring the stack on the target, and stopping.
 #![no_std]
+
+/// Where every image ends, after semihosting's exit. Under QEMU the exit
+/// stops the machine; on a board without a debugger it returns, and the
+/// core then sleeps until reset instead of spinning.
+pub fn halt() -> ! {
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
 
 /// Peak stack by painting: fill the free stack with a pattern, run, and
 /// find the deepest word no longer holding it.

@@ -102,7 +102,7 @@ fn main() -> ! {
     let Ok(blob) = loaded else {
         hprintln!("error=the golden blob is refused");
         debug::exit(debug::EXIT_FAILURE);
-        loop {}
+        tfdqn_mcu::halt()
     };
 
     let (matched, total) = check_golden(&blob);
@@ -188,12 +188,12 @@ fn main() -> ! {
     } else {
         debug::EXIT_FAILURE
     });
-    loop {}
+    tfdqn_mcu::halt()
 }
 
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
     hprintln!("error=panic");
     debug::exit(debug::EXIT_FAILURE);
-    loop {}
+    tfdqn_mcu::halt()
 }

@@ -118,7 +118,7 @@ impl Clock {
 fn fail(what: &dyn core::fmt::Display) -> ! {
     hprintln!("pil: error: {}", what);
     debug::exit(debug::EXIT_FAILURE);
-    loop {}
+    tfdqn_mcu::halt()
 }
 
 #[entry]
@@ -188,12 +188,12 @@ fn main() -> ! {
     } else {
         debug::EXIT_FAILURE
     });
-    loop {}
+    tfdqn_mcu::halt()
 }
 
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
     hprintln!("pil: error: panic: {}", info);
     debug::exit(debug::EXIT_FAILURE);
-    loop {}
+    tfdqn_mcu::halt()
 }
