@@ -103,14 +103,21 @@ fn check_parity(scenario: Scenario, blob: PolicyBlob, episodes: u64, seed: u64, 
     assert_eq!(serial.garbage_bytes, 0);
     assert_eq!(serial.frames, fw.counters.rx.frames);
     let pil = report.pil.expect("the bridge's counters");
-    // Every frame the vehicle heard came over the line; the firmware may
-    // send a few more (a heartbeat, an answer to the power-off) between the
-    // vehicle's last read and its own end, which the bridge forwards to a
-    // vehicle no longer listening (seen once in a run of all four tests).
+    // Every frame the firmware sent crossed the bridge, and every frame the
+    // vehicle heard came over the line. The firmware may send more after
+    // the vehicle's last read, while the power-off is still on its way: a
+    // heartbeat, an answer to the power-off, and, once the telemetry has
+    // stopped for `stale_ms`, its last setpoint again every
+    // `hold_resend_ms`. How many depends on the host's load (18 of them,
+    // with 45 holds in the whole session, with two trainings running
+    // beside the test), so the holds the firmware counted are allowed on
+    // top of a few.
     let (bridged, heard) = (pil.from_firmware.frames, report.vehicle.rx.frames);
+    assert_eq!(bridged, fw.counters.frames_sent);
+    let holds = fw.counters.hold_setpoints;
     assert!(
-        heard <= bridged && bridged - heard <= 8,
-        "bridged {bridged}, heard {heard}"
+        heard <= bridged && bridged - heard <= 8 + holds,
+        "bridged {bridged}, heard {heard}, holds {holds}"
     );
     assert_eq!(pil.from_firmware.dropped(), 0);
     // Measured by painting 32 KiB: a figure inside it, not the whole of it.
