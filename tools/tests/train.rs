@@ -240,6 +240,33 @@ fn bad_input_is_a_clear_error() {
         ],
         &["gamma"],
     );
+    // A teacher that is not a run folder is named, whether given as a flag
+    // or as the config field.
+    let missing = root.join("no-such-run").display().to_string();
+    check_err(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &o,
+            "--teacher",
+            &missing,
+        ],
+        &["--teacher", "no-such-run"],
+    );
+    check_err(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &o,
+            "--set",
+            &format!("teachers=[\"{missing}\"]"),
+        ],
+        &["config teachers", "no-such-run"],
+    );
     check_err(
         &[
             "train",

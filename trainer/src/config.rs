@@ -23,6 +23,10 @@ pub const MAX_TOTAL_STEPS: u64 = 10_000_000_000;
 /// default and about 30 MB.
 pub const MAX_CALIBRATION_STATES: usize = 100_000;
 
+/// Most teachers one distillation averages (`teachers`): each costs a
+/// forward pass per gradient step.
+pub const MAX_TEACHERS: usize = 8;
+
 /// Largest config file read (`--config`, a run folder's `config.toml`),
 /// bytes; a whole config is about 2 KiB.
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
@@ -139,6 +143,22 @@ pub struct Config {
     /// either way; off measured as well or better (docs/training.md).
     #[serde(default)]
     pub sweep: bool,
+    /// Of each round's `n_envs` environments, how many the clairvoyant
+    /// oracle (`world::policy::Oracle`) flies instead of the network: its
+    /// transitions go into the replay like any other (learning from a
+    /// privileged teacher's demonstrations; the network still sees only the
+    /// runtime's observation). 0: none.
+    #[serde(default)]
+    pub demo_envs: usize,
+    /// Run folders (or checkpoints) of trained networks, up to
+    /// [`MAX_TEACHERS`]: when given, the run distils them instead of
+    /// learning from rewards. Each gradient step regresses the network's
+    /// Q-values, every move, on the mean of the teachers' best validated
+    /// snapshots, on states of the network's own flights (docs/training.md,
+    /// "Distilling an ensemble"). Recorded as given; `--resume` loads them
+    /// again from the same paths.
+    #[serde(default)]
+    pub teachers: Vec<String>,
     /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
     pub checkpoint_every: u64,
     /// Save the replay buffer in checkpoints, so that `--resume` ends where
@@ -212,6 +232,8 @@ impl Config {
             search_t_nv: 5,
             shield: true,
             sweep: false,
+            demo_envs: 0,
+            teachers: Vec::new(),
             checkpoint_every: 50_000,
             save_replay: true,
             eval_episodes: 100,
@@ -391,6 +413,17 @@ impl Config {
             unit(self.search_p),
             "config search_p must be in [0, 1], not {}",
             self.search_p
+        );
+        ensure!(
+            self.teachers.len() <= MAX_TEACHERS,
+            "config teachers lists {} networks, at most {MAX_TEACHERS}",
+            self.teachers.len()
+        );
+        ensure!(
+            self.demo_envs <= self.n_envs,
+            "config demo_envs must be at most n_envs ({}), not {}",
+            self.n_envs,
+            self.demo_envs
         );
         ensure!(
             self.checkpoint_every >= 1,

@@ -15,8 +15,8 @@ use world::Scenario;
 use crate::config::{Config, Loss, Objective};
 use crate::envs::{masked_argmax, random_in, Env};
 use crate::metrics::EpisodeRow;
-use crate::net::{clip_grads, Adam, QNet};
-use crate::replay_buffer::{NStep, Replay, Transition};
+use crate::net::{clip_grads, Adam, Cache, QNet};
+use crate::replay_buffer::{Batch, NStep, Replay, Transition};
 
 /// Replay states quantisation-aware training fixes its activation ranges on.
 pub const QAT_CALIBRATION: usize = 20_000;
@@ -79,6 +79,9 @@ pub struct Trainer {
     /// The validation of the last round, if it validated, and whether it
     /// became the best.
     pub validated: Option<(Validation, bool)>,
+    /// Networks whose mean Q-values the online network learns instead of
+    /// TD targets (`Config::teachers`, loaded by [`crate::run`]); empty for DQN.
+    pub teachers: Vec<QNet>,
     envs: Vec<Env>,
     nsteps: Vec<NStep>,
 }
@@ -145,7 +148,14 @@ impl Trainer {
         let target = online.clone();
         let adam = Adam::new(&online);
         let envs = (0..cfg.n_envs)
-            .map(|_| Env::new(&scenario).with_sweep(cfg.sweep))
+            .map(|j| {
+                let env = Env::new(&scenario).with_sweep(cfg.sweep);
+                if j < cfg.demo_envs {
+                    env.with_oracle()
+                } else {
+                    env
+                }
+            })
             .collect();
         Ok(Trainer {
             replay: Replay::new(cfg.buffer_size, cfg.prioritized),
@@ -157,6 +167,7 @@ impl Trainer {
             episodes: 0,
             best: None,
             validated: None,
+            teachers: Vec::new(),
             online,
             target,
             adam,
@@ -165,6 +176,22 @@ impl Trainer {
             cfg,
             scenario,
         })
+    }
+
+    /// Learn from `teachers` (networks of this run's shape in and out)
+    /// instead of TD targets.
+    pub fn set_teachers(&mut self, teachers: Vec<QNet>) -> anyhow::Result<()> {
+        for (k, t) in teachers.iter().enumerate() {
+            anyhow::ensure!(
+                t.shape.first() == self.online.shape.first() && t.n_actions() == self.set.len(),
+                "teacher {k} has widths {:?} but this run needs {} inputs and {} moves",
+                t.shape,
+                OBS_LEN,
+                self.set.len()
+            );
+        }
+        self.teachers = teachers;
+        Ok(())
     }
 
     /// Whether the step budget is spent.
@@ -254,8 +281,9 @@ impl Trainer {
             let q = self.online.q_values(&x, active.len());
             for (row, &j) in active.iter().enumerate() {
                 let env = &mut envs[j];
-                let a = env
-                    .flown(|| masked_argmax(&q[row * n_actions..(row + 1) * n_actions], env.mask));
+                let mask = env.mask;
+                let a =
+                    env.flown(|| masked_argmax(&q[row * n_actions..(row + 1) * n_actions], mask));
                 env.step(a, true)
                     .expect("masked choices are moves of the set");
             }
@@ -406,55 +434,24 @@ impl Trainer {
     }
 
     /// One gradient step on a minibatch; returns the loss. A non-finite loss
-    /// or update leaves the weights and moments as they were.
+    /// or update leaves the weights and moments as they were. With teachers
+    /// the step regresses on their Q-values ([`Trainer::distill_loss`]),
+    /// else on Double DQN's n-step TD targets.
     pub fn train_step(&mut self) -> Result<f64, TrainError> {
         let b = self.cfg.batch_size;
-        let a_n = self.set.len();
         let batch = self
             .replay
             .sample(b, self.cfg.per_beta(self.env_steps), &mut self.sample_rng);
         let mut x = Vec::with_capacity(b * OBS_LEN);
-        let mut nx = Vec::with_capacity(b * OBS_LEN);
         for &i in &batch.idx {
             x.extend_from_slice(&self.replay.obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
-            nx.extend_from_slice(&self.replay.next_obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
         }
         let cache = self.online.forward(&x, b);
-        let qt = self.target.q_values(&nx, b);
-        let qn = if self.cfg.double {
-            Some(self.online.q_values(&nx, b))
+        let (loss, dq, td) = if self.teachers.is_empty() {
+            self.td_loss(&batch, &cache)
         } else {
-            None
+            self.distill_loss(&batch, &x, &cache)
         };
-        let all = ActionMask::of_set(self.set);
-        let mut dq = vec![0.0f32; b * a_n];
-        let mut td = vec![0.0f32; b];
-        let mut loss = 0.0f64;
-        for (k, &i) in batch.idx.iter().enumerate() {
-            let mut mask =
-                ActionMask::first(a_n).intersect(ActionMask::from_bits(self.replay.next_mask[i]));
-            if mask.is_empty() {
-                mask = all;
-            }
-            let row = k * a_n..(k + 1) * a_n;
-            let pick = masked_argmax(
-                qn.as_ref().map_or(&qt[row.clone()], |q| &q[row.clone()]),
-                mask,
-            );
-            let y = self.replay.reward[i] + self.replay.discount[i] * qt[k * a_n + pick];
-            let a = usize::from(self.replay.action[i]);
-            let d = cache.q[k * a_n + a] - y;
-            td[k] = d;
-            let (l, g) = match self.cfg.loss {
-                Loss::Squared => (0.5 * d * d, d),
-                Loss::Huber if d.abs() <= 1.0 => (0.5 * d * d, d),
-                Loss::Huber => (d.abs() - 0.5, d.signum()),
-            };
-            let w = batch.weight[k];
-            loss += f64::from(w * l);
-            dq[k * a_n + a] = w * g / b as f32;
-        }
-        loss /= b as f64;
         if !loss.is_finite() {
             return Err(TrainError::NonFinite {
                 train_step: self.train_steps,
@@ -495,6 +492,82 @@ impl Trainer {
             self.target.copy_from(&self.online);
         }
         Ok(loss)
+    }
+
+    /// Double DQN's loss on `batch` (the online network's forward pass in
+    /// `cache`): the loss, `dL/dQ` and the TD errors (for priorities).
+    fn td_loss(&self, batch: &Batch, cache: &Cache) -> (f64, Vec<f32>, Vec<f32>) {
+        let b = batch.idx.len();
+        let a_n = self.set.len();
+        let mut nx = Vec::with_capacity(b * OBS_LEN);
+        for &i in &batch.idx {
+            nx.extend_from_slice(&self.replay.next_obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
+        }
+        let qt = self.target.q_values(&nx, b);
+        let qn = if self.cfg.double {
+            Some(self.online.q_values(&nx, b))
+        } else {
+            None
+        };
+        let all = ActionMask::of_set(self.set);
+        let mut dq = vec![0.0f32; b * a_n];
+        let mut td = vec![0.0f32; b];
+        let mut loss = 0.0f64;
+        for (k, &i) in batch.idx.iter().enumerate() {
+            let mut mask =
+                ActionMask::first(a_n).intersect(ActionMask::from_bits(self.replay.next_mask[i]));
+            if mask.is_empty() {
+                mask = all;
+            }
+            let row = k * a_n..(k + 1) * a_n;
+            let pick = masked_argmax(
+                qn.as_ref().map_or(&qt[row.clone()], |q| &q[row.clone()]),
+                mask,
+            );
+            let y = self.replay.reward[i] + self.replay.discount[i] * qt[k * a_n + pick];
+            let a = usize::from(self.replay.action[i]);
+            let d = cache.q[k * a_n + a] - y;
+            td[k] = d;
+            let (l, g) = match self.cfg.loss {
+                Loss::Squared => (0.5 * d * d, d),
+                Loss::Huber if d.abs() <= 1.0 => (0.5 * d * d, d),
+                Loss::Huber => (d.abs() - 0.5, d.signum()),
+            };
+            let w = batch.weight[k];
+            loss += f64::from(w * l);
+            dq[k * a_n + a] = w * g / b as f32;
+        }
+        loss /= b as f64;
+        (loss, dq, td)
+    }
+
+    /// Distillation's loss on `batch` (observations `x`): the squared
+    /// distance of the online network's Q-values, every move, from the mean
+    /// of the teachers' on the same observations. The teachers are the
+    /// networks their blobs were exported from (quantisation-aware ones
+    /// with their rounding), so the student learns what the blobs fly.
+    fn distill_loss(&self, batch: &Batch, x: &[f32], cache: &Cache) -> (f64, Vec<f32>, Vec<f32>) {
+        let b = batch.idx.len();
+        let a_n = self.set.len();
+        let mut y = vec![0.0f32; b * a_n];
+        let share = 1.0 / self.teachers.len() as f32;
+        for teacher in &self.teachers {
+            for (y, q) in y.iter_mut().zip(teacher.q_values(x, b)) {
+                *y += share * q;
+            }
+        }
+        let mut dq = vec![0.0f32; b * a_n];
+        let mut td = vec![0.0f32; b];
+        let mut loss = 0.0f64;
+        for (k, (td, &w)) in td.iter_mut().zip(&batch.weight).enumerate() {
+            for a in k * a_n..(k + 1) * a_n {
+                let d = cache.q[a] - y[a];
+                loss += f64::from(w * 0.5 * d * d);
+                dq[a] = w * d / b as f32;
+                *td = td.max(d.abs());
+            }
+        }
+        (loss / b as f64, dq, td)
     }
 
     /// The exploration probability the next episode will use.
@@ -601,6 +674,80 @@ mod tests {
         // Q(s, 2) = 0: the loss is 0.5 y^2, y = 2 (double) or 5 (plain).
         assert!((loss_double - 2.0).abs() < 1e-6, "{loss_double}");
         assert!((loss_plain - 12.5).abs() < 1e-6, "{loss_plain}");
+    }
+
+    /// With `demo_envs = 1` the first environment of a round flies the
+    /// oracle's plan, move for move (so it scores what the oracle scores on
+    /// that seed), and its transitions reach the replay; the other
+    /// environment is the network's.
+    #[test]
+    fn demo_environments_fly_the_oracle() {
+        let mut c = Config::default_preset();
+        c.demo_envs = 1;
+        let mut t = tiny(c);
+        let rows = t.run_round().unwrap();
+        let scenario = Scenario::load("paper-n3").unwrap();
+        let seed = training_episode_seed(t.cfg.seed, 0);
+        let mut oracle = world::policy::Oracle::new(scenario.clone());
+        let flown =
+            world::eval::run_episode(&mut world::World::new(scenario), &mut oracle, seed, None);
+        assert_eq!(rows[0].visible_steps, flown.visible_steps);
+        assert_eq!(rows[0].visible_steps, oracle.planned_visible());
+        assert!(
+            rows[1].visible_steps < rows[0].visible_steps,
+            "an untrained network scores below the oracle: {rows:?}"
+        );
+        // Both environments push one transition a tick, the first environment first.
+        for k in 0..3 {
+            assert_eq!(
+                usize::from(t.replay.action[2 * k]),
+                oracle.plan()[k].index(),
+                "tick {k}"
+            );
+        }
+
+        let mut c = Config::default_preset();
+        c.demo_envs = 9;
+        c.n_envs = 8;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("demo_envs"), "{e}");
+    }
+
+    /// With teachers, the network learns their mean Q-values: its distance
+    /// from them on the states it flew shrinks as it trains, and a teacher
+    /// of another shape is refused.
+    #[test]
+    fn distillation_learns_the_teachers_q_values() {
+        let a = tiny(Config::default_preset()).online;
+        let seeded = |seed| {
+            tiny(Config {
+                seed,
+                ..Config::default_preset()
+            })
+        };
+        let b = seeded(5).online;
+        let mut t = seeded(9);
+        t.set_teachers(vec![a.clone(), b.clone()]).unwrap();
+        let gap = |t: &Trainer| {
+            let k = t.replay.len.min(500);
+            let x = &t.replay.obs[..k * OBS_LEN];
+            let (q, qa, qb) = (t.online.q_values(x, k), a.q_values(x, k), b.q_values(x, k));
+            q.iter()
+                .zip(qa.iter().zip(&qb))
+                .map(|(q, (qa, qb))| f64::from((q - 0.5 * (qa + qb)).powi(2)))
+                .sum::<f64>()
+                / q.len() as f64
+        };
+        t.run_round().unwrap();
+        let mut student = t.clone();
+        student.online = seeded(9).online;
+        let before = gap(&student);
+        let after = gap(&t);
+        assert!(after < 0.2 * before, "gap {before} -> {after}");
+
+        let three_moves = QNet::new(&[OBS_LEN, 8, 3], false, 0);
+        let e = t.set_teachers(vec![three_moves]).unwrap_err().to_string();
+        assert!(e.contains("teacher 0"), "{e}");
     }
 
     /// A non-finite loss stops with an error and leaves the weights untouched.

@@ -11,6 +11,7 @@
 //! ticks itself.
 
 use runtime::{ActionMask, Pilot, OBS_LEN};
+use world::policy::{Oracle, Policy};
 use world::{Action, Scenario, World};
 
 use crate::perception::perceive;
@@ -28,6 +29,9 @@ pub struct Env {
     pub mask: ActionMask,
     /// The sweep's move this tick, if it flies instead of the network.
     pub forced: Option<Action>,
+    /// The teacher that flies this environment instead of the network, if
+    /// any (`Config::demo_envs`); it plans each episode at reset.
+    pub oracle: Option<Oracle>,
 }
 
 impl Env {
@@ -39,6 +43,7 @@ impl Env {
             obs: [0.0; OBS_LEN],
             mask: ActionMask::NONE,
             forced: None,
+            oracle: None,
         };
         e.observe(true);
         e
@@ -51,9 +56,18 @@ impl Env {
         self
     }
 
+    /// The same, flown by the clairvoyant oracle instead of the network.
+    pub fn with_oracle(mut self) -> Env {
+        self.oracle = Some(Oracle::new(self.world.scenario().clone()));
+        self
+    }
+
     /// Start an episode from `seed`.
     pub fn reset(&mut self, seed: u64, shield: bool) {
         self.world.reset(seed);
+        if let Some(o) = &mut self.oracle {
+            o.reset(seed);
+        }
         self.pilot.reset();
         self.observe(shield);
     }
@@ -70,7 +84,10 @@ impl Env {
 
     /// The move flown now: the sweep's if it flies, else `choose()`, the
     /// policy's pick (an action index).
-    pub fn flown(&self, choose: impl FnOnce() -> usize) -> usize {
+    pub fn flown(&mut self, choose: impl FnOnce() -> usize) -> usize {
+        if let Some(o) = &mut self.oracle {
+            return o.act(&self.world.sense()).index();
+        }
         self.forced.map_or_else(choose, Action::index)
     }
 

@@ -128,7 +128,8 @@ pub fn calibration_states(
                 masks.push(env.mask);
             }
             let q = net.q_values(&env.obs, 1);
-            let a = env.flown(|| masked_argmax(&q[..n_actions], env.mask));
+            let mask = env.mask;
+            let a = env.flown(|| masked_argmax(&q[..n_actions], mask));
             env.step(a, true)
                 .expect("masked choices are moves of the set");
         }

@@ -137,6 +137,26 @@ pub fn read_config(dir: &Path) -> anyhow::Result<Config> {
     Config::from_toml(&text).with_context(|| format!("in {}", p.display()))
 }
 
+/// The networks `cfg.teachers` names: each run folder's best validated
+/// snapshot, as its blob was exported from; each must read this build's
+/// observation contract.
+fn load_teachers(cfg: &Config) -> anyhow::Result<Vec<crate::net::QNet>> {
+    cfg.teachers
+        .iter()
+        .map(|path| {
+            let loaded = checkpoint::load(Path::new(path))
+                .with_context(|| format!("config teachers: {path}"))?;
+            ensure!(
+                loaded.state.obs_spec_id == runtime::OBS_SPEC_ID,
+                "config teachers: {path} was trained on observation contract {:#010x}, this build reads {:#010x}",
+                loaded.state.obs_spec_id,
+                runtime::OBS_SPEC_ID
+            );
+            Ok(loaded.policy())
+        })
+        .collect()
+}
+
 /// Prepare the trainer for `dir`: a fresh run (`cfg`), a fine-tune, or a resume.
 pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer> {
     if start.resume {
@@ -158,7 +178,9 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
             loaded.dir.display(),
             loaded.state.replay_len
         );
+        let teachers = load_teachers(&cfg)?;
         let mut t = Trainer::new(cfg, scenario)?;
+        t.set_teachers(teachers)?;
         checkpoint::restore(&mut t, &loaded)?;
         // Rows after the checkpoint will be written again.
         truncate_csv(&dir.join("metrics.csv"), |episode| episode < t.episodes)?;
@@ -179,7 +201,9 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         );
     }
     let scenario = Scenario::load(&cfg.scenario)?;
+    let teachers = load_teachers(&cfg)?;
     let mut t = Trainer::new(cfg, scenario)?;
+    t.set_teachers(teachers)?;
     if let Some(init) = &start.init {
         let loaded =
             checkpoint::load(init).with_context(|| format!("--init {}", init.display()))?;

@@ -28,6 +28,11 @@ pub struct Args {
     /// Start from the weights of an earlier run or checkpoint (fine-tuning).
     #[arg(long, value_name = "RUN_OR_CHECKPOINT")]
     pub init: Option<PathBuf>,
+    /// Distil this trained run (or checkpoint) instead of learning from
+    /// rewards; repeatable, the network learns the teachers' mean Q-values
+    /// (config `teachers`, recorded as absolute paths).
+    #[arg(long, value_name = "RUN_OR_CHECKPOINT")]
+    pub teacher: Vec<PathBuf>,
     /// Continue the run in this folder from its latest checkpoint, with its own config.
     #[arg(long, value_name = "RUN")]
     pub resume: Option<PathBuf>,
@@ -126,6 +131,17 @@ pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
     if let Some(s) = &a.scenario {
         cfg.scenario.clone_from(s);
     }
+    if !a.teacher.is_empty() {
+        cfg.teachers = a
+            .teacher
+            .iter()
+            .map(|p| {
+                let abs = std::fs::canonicalize(p)
+                    .with_context(|| format!("--teacher {}", p.display()))?;
+                Ok(abs.to_string_lossy().into_owned())
+            })
+            .collect::<anyhow::Result<_>>()?;
+    }
     macro_rules! take {
         ($($f:ident => $field:ident),*) => {$( if let Some(v) = &a.$f { cfg.$field = v.clone(); } )*};
     }
@@ -186,6 +202,7 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
             ("--config", a.config.is_some()),
             ("--set", !a.set.is_empty()),
             ("--init", a.init.is_some()),
+            ("--teacher", !a.teacher.is_empty()),
             ("--steps", a.steps.is_some()),
             ("--seed", a.seed.is_some()),
             ("--n-envs", a.n_envs.is_some()),
