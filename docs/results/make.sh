@@ -56,4 +56,10 @@ with_and_without_sweep city-family city-family general paper-n5
 "$tfdqn" bench generalise --policy policies/city-fleet.tfdqn --policy policies/city-fleet-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/fleet.json > /dev/null
 with_and_without_sweep city-fleet city-fleet city-fleet-seed-1
+# The distilled fleet recipe (each blob one network distilled from two fleet
+# runs; docs/training.md, "Distilling an ensemble"), likewise.
+"$tfdqn" bench generalise --policy policies/city-fleet-distilled.tfdqn \
+  --policy policies/city-fleet-distilled-seed-1.tfdqn \
+  --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/distilled.json > /dev/null
+with_and_without_sweep city-fleet city-fleet-distilled city-fleet-distilled-seed-1
 "$tfdqn" docs --check

@@ -20,7 +20,7 @@ pub(super) struct Renderer {
 }
 
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 6] = [
+pub(super) const RENDERERS: [Renderer; 7] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/general.json, docs/results/baselines/random-n5-*.json",
@@ -51,6 +51,11 @@ pub(super) const RENDERERS: [Renderer; 6] = [
         sources: "docs/results/generalisation/fleet.json",
         render: |s| render_generalise(s, "docs/results/generalisation/fleet.json"),
     },
+    Renderer {
+        name: "generalise-distilled",
+        sources: "docs/results/generalisation/distilled.json",
+        render: |s| render_generalise(s, "docs/results/generalisation/distilled.json"),
+    },
 ];
 
 const TABLE: &str = "docs/results/table.json";
@@ -67,9 +72,9 @@ const GOALS: [(&str, f64); 4] = [
 const FINE_TUNE_GOAL: f64 = 0.95;
 
 /// The shipped policies in the order the docs list them: the six rows of
-/// Table II, then the general policies (random-n5's, the family's, and the
-/// fleet's).
-const POLICIES: [&str; 9] = [
+/// Table II, then the general policies (random-n5's, the family's, the
+/// fleet's, and the fleet's distilled).
+const POLICIES: [&str; 10] = [
     "paper-n3",
     "paper-n5",
     "paper-n7",
@@ -79,6 +84,7 @@ const POLICIES: [&str; 9] = [
     "general",
     "city-family",
     "city-fleet",
+    "city-fleet-distilled",
 ];
 
 fn goal(name: &str) -> anyhow::Result<f64> {
