@@ -482,6 +482,14 @@ impl Config {
                 || self.scenario.clone(),
                 |s| s.to_string_lossy().into_owned(),
             );
+        if !self.teachers.is_empty() {
+            let duel = if self.dueling { "-duel" } else { "" };
+            return format!(
+                "{scenario}__distil{}{duel}__{}",
+                self.teachers.len(),
+                self.seed
+            );
+        }
         let mut algo = String::from(if self.double { "ddqn" } else { "dqn" });
         if self.dueling {
             algo += "-duel";
@@ -551,6 +559,19 @@ mod tests {
         c.reward_clip = 0.0;
         c.validate().unwrap();
         Config::paper_preset().validate().unwrap();
+        let mut c = Config::default_preset();
+        c.teachers = vec!["runs/a".into(); MAX_TEACHERS + 1];
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("teachers lists 9 networks, at most 8"), "{e}");
+    }
+
+    /// A distillation's default run folder says so, with its teacher count.
+    #[test]
+    fn run_names_tell_distillation_from_dqn() {
+        let mut c = Config::default_preset();
+        assert_eq!(c.run_name(), "paper-n3__ddqn-duel-n3__0");
+        c.teachers = vec!["runs/a".into(), "runs/b".into()];
+        assert_eq!(c.run_name(), "paper-n3__distil2-duel__0");
     }
 
     #[test]
