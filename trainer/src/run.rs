@@ -357,6 +357,55 @@ mod tests {
         d
     }
 
+    /// A distillation loads its teachers from their run folders, and again
+    /// on `--resume`: stopped and resumed, it ends with the weights of one
+    /// that never stopped, and they are not the weights DQN learns from the
+    /// same config without teachers.
+    #[test]
+    fn a_distillation_resumes_with_its_teachers() {
+        let teacher = tmp("teacher");
+        let mut c = cfg();
+        c.total_steps = 1_000;
+        let mut t = prepare(&teacher, c, &Start::default()).unwrap();
+        train(&mut t, &teacher, &Start::default(), |_, _| {}).unwrap();
+
+        let mut c = cfg();
+        c.qat_steps = 0;
+        let dqn = {
+            let d = tmp("dqn");
+            let mut t = prepare(&d, c.clone(), &Start::default()).unwrap();
+            train(&mut t, &d, &Start::default(), |_, _| {}).unwrap();
+            t.online.params
+        };
+        c.teachers = vec![teacher.display().to_string()];
+        let a = tmp("distilled");
+        let mut t = prepare(&a, c.clone(), &Start::default()).unwrap();
+        assert_eq!(t.teachers.len(), 1);
+        train(&mut t, &a, &Start::default(), |_, _| {}).unwrap();
+        assert_ne!(t.online.params, dqn);
+
+        let b = tmp("distilled-stopped");
+        let stop = Start {
+            stop_after_steps: Some(1_000),
+            ..Start::default()
+        };
+        let mut s = prepare(&b, c, &stop).unwrap();
+        train(&mut s, &b, &stop, |_, _| {}).unwrap();
+        drop(s);
+        let resume = Start {
+            resume: true,
+            ..Start::default()
+        };
+        let mut r = prepare(&b, Config::default_preset(), &resume).unwrap();
+        assert_eq!(
+            r.teachers.len(),
+            1,
+            "the teachers come back with the config"
+        );
+        train(&mut r, &b, &resume, |_, _| {}).unwrap();
+        assert_eq!(r.online.params, t.online.params);
+    }
+
     /// A run stopped and resumed ends with the same weights and the same
     /// best snapshot as one that never stopped, whether it stopped before
     /// quantisation-aware training began (at 2,000 steps) or during it,
