@@ -62,4 +62,5 @@ with_and_without_sweep city-fleet city-fleet city-fleet-seed-1
   --policy policies/city-fleet-distilled-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/distilled.json > /dev/null
 with_and_without_sweep city-fleet city-fleet-distilled city-fleet-distilled-seed-1
+with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-seed-1
 "$tfdqn" docs --check
