@@ -1,5 +1,9 @@
 //! The DQN learner and its acting loop.
 //!
+//! The learner regresses on Double DQN's n-step TD targets or, when the
+//! config names teachers, on their mean Q-values (a distillation; the
+//! acting loop is the same either way).
+//!
 //! Episodes run in *rounds*: `n_envs` worlds reset together on consecutive
 //! training seeds and step in lockstep, one batched forward pass choosing all
 //! their moves, until each has finished. Checkpoints are taken between
@@ -435,8 +439,8 @@ impl Trainer {
 
     /// One gradient step on a minibatch; returns the loss. A non-finite loss
     /// or update leaves the weights and moments as they were. With teachers
-    /// the step regresses on their Q-values ([`Trainer::distill_loss`]),
-    /// else on Double DQN's n-step TD targets.
+    /// the step regresses on their mean Q-values, else on Double DQN's
+    /// n-step TD targets.
     pub fn train_step(&mut self) -> Result<f64, TrainError> {
         let b = self.cfg.batch_size;
         let batch = self

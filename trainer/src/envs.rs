@@ -29,8 +29,9 @@ pub struct Env {
     pub mask: ActionMask,
     /// The sweep's move this tick, if it flies instead of the network.
     pub forced: Option<Action>,
-    /// The teacher that flies this environment instead of the network, if
-    /// any (`Config::demo_envs`); it plans each episode at reset.
+    /// The clairvoyant oracle, if it flies this environment instead of the
+    /// network (a demonstration environment, `Config::demo_envs`); it plans
+    /// each episode at reset.
     pub oracle: Option<Oracle>,
 }
 
@@ -82,8 +83,9 @@ impl Env {
         self.forced = prepared.forced;
     }
 
-    /// The move flown now: the sweep's if it flies, else `choose()`, the
-    /// policy's pick (an action index).
+    /// The move flown now: the oracle's in a demonstration environment,
+    /// else the sweep's if it flies, else `choose()`, the policy's pick (an
+    /// action index).
     pub fn flown(&mut self, choose: impl FnOnce() -> usize) -> usize {
         if let Some(o) = &mut self.oracle {
             return o.act(&self.world.sense()).index();
