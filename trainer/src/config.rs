@@ -159,6 +159,10 @@ pub struct Config {
     /// again from the same paths.
     #[serde(default)]
     pub teachers: Vec<String>,
+    /// With teachers, the weight of their loss in each gradient step, the
+    /// rest going to the TD loss (1: distillation alone).
+    #[serde(default = "one")]
+    pub distill_weight: f64,
     /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
     pub checkpoint_every: u64,
     /// Save the replay buffer in checkpoints, so that `--resume` ends where
@@ -185,6 +189,10 @@ pub struct Config {
     /// Greedy episodes per validation (the same ones each time).
     #[serde(default = "default_select_episodes")]
     pub select_episodes: u64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 fn default_select_episodes() -> u64 {
@@ -234,6 +242,7 @@ impl Config {
             sweep: false,
             demo_envs: 0,
             teachers: Vec::new(),
+            distill_weight: 1.0,
             checkpoint_every: 50_000,
             save_replay: true,
             eval_episodes: 100,
@@ -420,6 +429,11 @@ impl Config {
             self.teachers.len()
         );
         ensure!(
+            unit(self.distill_weight),
+            "config distill_weight must be in [0, 1], not {}",
+            self.distill_weight
+        );
+        ensure!(
             self.demo_envs <= self.n_envs,
             "config demo_envs must be at most n_envs ({}), not {}",
             self.n_envs,
@@ -563,6 +577,9 @@ mod tests {
         c.teachers = vec!["runs/a".into(); MAX_TEACHERS + 1];
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("teachers lists 9 networks, at most 8"), "{e}");
+        let mut c = Config::default_preset();
+        c.distill_weight = 1.5;
+        assert!(c.validate().unwrap_err().to_string().contains("distill_weight"));
     }
 
     /// A distillation's default run folder says so, with its teacher count.

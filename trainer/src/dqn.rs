@@ -451,10 +451,21 @@ impl Trainer {
             x.extend_from_slice(&self.replay.obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
         }
         let cache = self.online.forward(&x, b);
+        let w = self.cfg.distill_weight as f32;
         let (loss, dq, td) = if self.teachers.is_empty() {
             self.td_loss(&batch, &cache)
-        } else {
+        } else if w >= 1.0 {
             self.distill_loss(&batch, &x, &cache)
+        } else {
+            // Both, weighted: the teachers guide and the rewards may improve on them.
+            let (l_td, dq_td, td) = self.td_loss(&batch, &cache);
+            let (l_d, dq_d, _) = self.distill_loss(&batch, &x, &cache);
+            let dq = dq_td
+                .iter()
+                .zip(&dq_d)
+                .map(|(a, b)| (1.0 - w) * a + w * b)
+                .collect();
+            (f64::from(1.0 - w) * l_td + f64::from(w) * l_d, dq, td)
         };
         if !loss.is_finite() {
             return Err(TrainError::NonFinite {
@@ -752,6 +763,35 @@ mod tests {
         let three_moves = QNet::new(&[OBS_LEN, 8, 3], false, 0);
         let e = t.set_teachers(vec![three_moves]).unwrap_err().to_string();
         assert!(e.contains("teacher 0"), "{e}");
+    }
+
+    /// `distill_weight` below 1 mixes the two losses: on one minibatch, the
+    /// mixed step's loss is the weighted sum of the TD step's and the pure
+    /// distillation's.
+    #[test]
+    fn distill_weight_mixes_the_td_and_distillation_losses() {
+        let mut t = tiny(Config::default_preset());
+        t.run_round().unwrap();
+        let teacher = tiny(Config {
+            seed: 3,
+            ..Config::default_preset()
+        })
+        .online;
+        let loss_with = |teachers: Vec<QNet>, w: f64| {
+            let mut u = t.clone();
+            u.cfg.distill_weight = w;
+            u.set_teachers(teachers).unwrap();
+            u.train_step().unwrap()
+        };
+        let td = loss_with(vec![], 1.0);
+        let distil = loss_with(vec![teacher.clone()], 1.0);
+        let mixed = loss_with(vec![teacher], 0.25);
+        assert!((td - distil).abs() > 1e-6, "{td} {distil}");
+        let expected = 0.75 * td + 0.25 * distil;
+        assert!(
+            (mixed - expected).abs() < 1e-9 * expected.abs().max(1.0),
+            "{mixed} {expected}"
+        );
     }
 
     /// A non-finite loss stops with an error and leaves the weights untouched.
