@@ -579,7 +579,11 @@ mod tests {
         assert!(e.contains("teachers lists 9 networks, at most 8"), "{e}");
         let mut c = Config::default_preset();
         c.distill_weight = 1.5;
-        assert!(c.validate().unwrap_err().to_string().contains("distill_weight"));
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("distill_weight"));
     }
 
     /// A distillation's default run folder says so, with its teacher count.
