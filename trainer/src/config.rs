@@ -147,7 +147,8 @@ pub struct Config {
     /// oracle (`world::policy::Oracle`) flies instead of the network: its
     /// transitions go into the replay like any other (learning from a
     /// privileged teacher's demonstrations; the network still sees only the
-    /// runtime's observation). 0: none.
+    /// runtime's observation). Their `metrics.csv` rows are the oracle's
+    /// flights. 0: none.
     #[serde(default)]
     pub demo_envs: usize,
     /// Run folders (or checkpoints) of trained networks, up to
@@ -161,7 +162,7 @@ pub struct Config {
     pub teachers: Vec<String>,
     /// With teachers, the weight of their loss in each gradient step, the
     /// rest going to the TD loss (1: distillation alone).
-    #[serde(default = "one")]
+    #[serde(default = "default_distill_weight")]
     pub distill_weight: f64,
     /// Checkpoint every this many environment steps (rounded up to whole rounds of episodes).
     pub checkpoint_every: u64,
@@ -191,7 +192,7 @@ pub struct Config {
     pub select_episodes: u64,
 }
 
-fn one() -> f64 {
+fn default_distill_weight() -> f64 {
     1.0
 }
 

@@ -452,7 +452,7 @@ impl Trainer {
         }
         let cache = self.online.forward(&x, b);
         let w = self.cfg.distill_weight as f32;
-        let (loss, dq, td) = if self.teachers.is_empty() {
+        let (loss, dq, td) = if self.teachers.is_empty() || w <= 0.0 {
             self.td_loss(&batch, &cache)
         } else if w >= 1.0 {
             self.distill_loss(&batch, &x, &cache)
