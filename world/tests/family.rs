@@ -344,3 +344,26 @@ fn bad_fleets_are_refused_naming_the_field() {
         assert!(e.contains(says), "{field}: {e}");
     }
 }
+
+#[test]
+fn the_fast_teachers_scenario_is_city_fleet_but_for_the_targets_top_speed() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../policies/recipes/city-fleet-fast.toml"
+    );
+    let fast = Scenario::load(path).expect("the recipe's scenario loads");
+    let f = fast.family.as_ref().expect("a family");
+    assert_eq!(f.range(FamilyField::TargetSpeedMax), Some([1.0, 4.0]));
+    assert_eq!(f.vehicle_names(), ["paper", "urban-hard", "authors-sim"]);
+    // Field for field, the file is city-fleet's but for its name and that
+    // range: a change to city-fleet must be made here too.
+    let table = |text: &str| {
+        let mut t: toml::Table = toml::from_str(text).unwrap();
+        t.remove("name");
+        let target = t["family"]["target"].as_table_mut().unwrap();
+        assert!(target.remove("speed_max").is_some());
+        t
+    };
+    let fleet = BUILTIN.iter().find(|(n, _)| *n == "city-fleet").unwrap().1;
+    assert_eq!(table(&std::fs::read_to_string(path).unwrap()), table(fleet));
+}
