@@ -63,4 +63,11 @@ with_and_without_sweep city-fleet city-fleet city-fleet-seed-1
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/distilled.json > /dev/null
 with_and_without_sweep city-fleet city-fleet-distilled city-fleet-distilled-seed-1
 with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-seed-1
+# The second generation (each blob distilled from two distilled blobs and two
+# fleet runs on faster targets; docs/training.md, "A second generation").
+"$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
+  --policy policies/city-fleet-gen2-seed-1.tfdqn \
+  --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2.json > /dev/null
+with_and_without_sweep city-fleet city-fleet-gen2 city-fleet-gen2-seed-1
+with_and_without_sweep city-family city-fleet-gen2 city-fleet-gen2-seed-1
 "$tfdqn" docs --check

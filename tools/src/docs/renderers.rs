@@ -20,7 +20,7 @@ pub(super) struct Renderer {
 }
 
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 7] = [
+pub(super) const RENDERERS: [Renderer; 8] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/general.json, docs/results/baselines/random-n5-*.json",
@@ -56,6 +56,11 @@ pub(super) const RENDERERS: [Renderer; 7] = [
         sources: "docs/results/generalisation/distilled.json",
         render: |s| render_generalise(s, "docs/results/generalisation/distilled.json"),
     },
+    Renderer {
+        name: "generalise-gen2",
+        sources: "docs/results/generalisation/gen2.json",
+        render: |s| render_generalise(s, "docs/results/generalisation/gen2.json"),
+    },
 ];
 
 const TABLE: &str = "docs/results/table.json";
@@ -73,8 +78,8 @@ const FINE_TUNE_GOAL: f64 = 0.95;
 
 /// The shipped policies in the order the docs list them: the six rows of
 /// Table II, then the general policies (random-n5's, the family's, the
-/// fleet's, and the fleet's distilled).
-const POLICIES: [&str; 10] = [
+/// fleet's, the fleet's distilled and its second generation).
+const POLICIES: [&str; 11] = [
     "paper-n3",
     "paper-n5",
     "paper-n7",
@@ -85,6 +90,7 @@ const POLICIES: [&str; 10] = [
     "city-family",
     "city-fleet",
     "city-fleet-distilled",
+    "city-fleet-gen2",
 ];
 
 fn goal(name: &str) -> anyhow::Result<f64> {
