@@ -346,7 +346,7 @@ fn bad_fleets_are_refused_naming_the_field() {
 }
 
 #[test]
-fn the_fast_teachers_scenario_is_city_fleet_but_for_the_targets_top_speed() {
+fn the_fast_fleet_recipe_is_city_fleet_but_for_the_targets_top_speed() {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../policies/recipes/city-fleet-fast.toml"
