@@ -19,6 +19,18 @@ pub(super) struct Renderer {
     pub(super) render: fn(&mut Sources) -> anyhow::Result<String>,
 }
 
+/// A `tfdqn bench generalise` table from its JSON, named once for the marker
+/// and the renderer both.
+macro_rules! generalise {
+    ($name:literal, $json:literal) => {
+        Renderer {
+            name: $name,
+            sources: $json,
+            render: |s| render_generalise(s, $json),
+        }
+    };
+}
+
 /// Every renderer of generated blocks.
 pub(super) const RENDERERS: [Renderer; 8] = [
     Renderer {
@@ -41,26 +53,10 @@ pub(super) const RENDERERS: [Renderer; 8] = [
         sources: "docs/results/baselines/paper-n*.json",
         render: render_baselines,
     },
-    Renderer {
-        name: "generalise",
-        sources: "docs/results/generalisation/bench.json",
-        render: |s| render_generalise(s, "docs/results/generalisation/bench.json"),
-    },
-    Renderer {
-        name: "generalise-fleet",
-        sources: "docs/results/generalisation/fleet.json",
-        render: |s| render_generalise(s, "docs/results/generalisation/fleet.json"),
-    },
-    Renderer {
-        name: "generalise-distilled",
-        sources: "docs/results/generalisation/distilled.json",
-        render: |s| render_generalise(s, "docs/results/generalisation/distilled.json"),
-    },
-    Renderer {
-        name: "generalise-gen2",
-        sources: "docs/results/generalisation/gen2.json",
-        render: |s| render_generalise(s, "docs/results/generalisation/gen2.json"),
-    },
+    generalise!("generalise", "docs/results/generalisation/bench.json"),
+    generalise!("generalise-fleet", "docs/results/generalisation/fleet.json"),
+    generalise!("generalise-distilled", "docs/results/generalisation/distilled.json"),
+    generalise!("generalise-gen2", "docs/results/generalisation/gen2.json"),
 ];
 
 const TABLE: &str = "docs/results/table.json";
