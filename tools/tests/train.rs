@@ -336,6 +336,22 @@ fn bad_input_is_a_clear_error() {
         .join("checkpoints")
         .join(latest.trim())
         .join("state.json");
+    // A network of another observation contract is refused as such: its
+    // blob would carry this build's contract id.
+    let good = std::fs::read_to_string(&state).unwrap();
+    let mut other: serde_json::Value = serde_json::from_str(&good).unwrap();
+    other["obs_spec_id"] = serde_json::json!(runtime::OBS_SPEC_ID ^ 1);
+    std::fs::write(&state, other.to_string()).unwrap();
+    check_err(
+        &[
+            "export",
+            &r,
+            "--out",
+            &root.join("p.tfdqn").display().to_string(),
+        ],
+        &["observation contract"],
+    );
+    assert!(!root.join("p.tfdqn").exists());
     std::fs::write(&state, b"{ not json").unwrap();
     check_err(
         &[

@@ -390,7 +390,11 @@ impl Loaded {
     }
 }
 
-/// Load and verify a checkpoint (a checkpoint or run folder).
+/// Load and verify a checkpoint (a checkpoint or run folder). A network
+/// trained on another observation contract than this build's is refused
+/// here, before its shapes are read against this build's: it would fly on
+/// misread inputs, wherever it were loaded for (resume, `--init`, a
+/// teacher, export).
 pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
     let dir = resolve(arg)?;
     let corrupt = |what: &str| format!("checkpoint {} is corrupt: {what}", dir.display());
@@ -402,6 +406,13 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
         state.format == FORMAT,
         "{}",
         corrupt(&format!("format `{}`, expected `{FORMAT}`", state.format))
+    );
+    ensure!(
+        state.obs_spec_id == runtime::OBS_SPEC_ID,
+        "checkpoint {} was trained on observation contract {:#010x}, this build reads {:#010x}",
+        dir.display(),
+        state.obs_spec_id,
+        runtime::OBS_SPEC_ID
     );
     let config =
         Config::from_toml(&state.config).with_context(|| corrupt("its config is invalid"))?;
@@ -498,13 +509,6 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
 
 /// Put a loaded checkpoint into a trainer built from the same config.
 pub fn restore(t: &mut Trainer, l: &Loaded) -> anyhow::Result<()> {
-    ensure!(
-        l.state.obs_spec_id == runtime::OBS_SPEC_ID,
-        "checkpoint {} was trained on observation contract {:#010x}, this build reads {:#010x}",
-        l.dir.display(),
-        l.state.obs_spec_id,
-        runtime::OBS_SPEC_ID
-    );
     t.init_from(&l.online)?;
     t.online.copy_from(&l.online);
     t.target.copy_from(&l.target);

@@ -138,20 +138,14 @@ pub fn read_config(dir: &Path) -> anyhow::Result<Config> {
 }
 
 /// The networks `cfg.teachers` names: each run folder's best validated
-/// snapshot, as its blob was exported from; each must read this build's
-/// observation contract.
+/// snapshot, as its blob was exported from (`checkpoint::load` refuses one
+/// of another observation contract).
 fn load_teachers(cfg: &Config) -> anyhow::Result<Vec<crate::net::QNet>> {
     cfg.teachers
         .iter()
         .map(|path| {
             let loaded = checkpoint::load(Path::new(path))
                 .with_context(|| format!("config teachers: {path}"))?;
-            ensure!(
-                loaded.state.obs_spec_id == runtime::OBS_SPEC_ID,
-                "config teachers: {path} was trained on observation contract {:#010x}, this build reads {:#010x}",
-                loaded.state.obs_spec_id,
-                runtime::OBS_SPEC_ID
-            );
             Ok(loaded.policy())
         })
         .collect()
@@ -207,13 +201,6 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
     if let Some(init) = &start.init {
         let loaded =
             checkpoint::load(init).with_context(|| format!("--init {}", init.display()))?;
-        ensure!(
-            loaded.state.obs_spec_id == runtime::OBS_SPEC_ID,
-            "--init {}: trained on observation contract {:#010x}, this build reads {:#010x}",
-            init.display(),
-            loaded.state.obs_spec_id,
-            runtime::OBS_SPEC_ID
-        );
         t.init_from(&loaded.policy())
             .with_context(|| format!("--init {}", init.display()))?;
         tracing::info!(from = %loaded.dir.display(), "initialised from earlier weights");
@@ -541,6 +528,15 @@ mod tests {
         let e = format!("{:#}", prepare(&b, cfg(), &resume).unwrap_err());
         assert!(
             e.contains("corrupt") && e.contains("quantisation-aware ranges"),
+            "{e}"
+        );
+        // Another observation contract is named as such, not as corruption.
+        state = serde_json::from_str(&good).unwrap();
+        state["obs_spec_id"] = serde_json::json!(runtime::OBS_SPEC_ID ^ 1);
+        std::fs::write(&state_path, state.to_string()).unwrap();
+        let e = format!("{:#}", prepare(&b, cfg(), &resume).unwrap_err());
+        assert!(
+            e.contains("observation contract") && !e.contains("corrupt"),
             "{e}"
         );
         std::fs::write(&state_path, good).unwrap();
