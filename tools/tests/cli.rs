@@ -57,6 +57,7 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
         "avg_reward",
         "collision_episodes",
         "avg_occluded_steps",
+        "avg_hidden_steps",
         "avg_longest_loss",
     ] {
         assert!(v.get(key).is_some(), "missing {key} in {v}");

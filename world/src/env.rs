@@ -331,7 +331,11 @@ impl World {
     fn score(&mut self, facts: StepFacts) -> StepOutcome {
         let (reward, branch) = self.scenario.reward.reward(&facts, &mut self.t_nv);
         let visible = branch == RewardBranch::Visible;
-        self.tally.record(&facts, reward, branch);
+        // A target inside a footprint (its road runs under the building) is
+        // hidden from every position: see `EpisodeMetrics::hidden_steps`.
+        let target = self.target_position();
+        let hidden = self.obstacles_now.iter().any(|c| c.contains(&target));
+        self.tally.record(&facts, reward, branch, hidden);
         let seen = self.detect(&facts);
         self.detection = self.report(seen);
         self.done = self.tick >= self.scenario.t_max

@@ -19,6 +19,7 @@ pub struct EpisodeTally {
     reward_sum: f64,
     collision_steps: u32,
     occluded_steps: u32,
+    hidden_steps: u32,
     current_loss: u32,
     longest_loss: u32,
     first_sight: Option<u32>,
@@ -40,14 +41,25 @@ impl EpisodeTally {
             reward_sum: 0.0,
             collision_steps: 0,
             occluded_steps: 0,
+            hidden_steps: 0,
             current_loss: 0,
             longest_loss: 0,
             first_sight: None,
         }
     }
 
-    pub(crate) fn record(&mut self, f: &StepFacts, reward: f64, branch: RewardBranch) {
+    /// Counts one tick: its facts, reward and branch, and whether the
+    /// target was `hidden` (inside a building's footprint, see
+    /// [`EpisodeMetrics::hidden_steps`]).
+    pub(crate) fn record(
+        &mut self,
+        f: &StepFacts,
+        reward: f64,
+        branch: RewardBranch,
+        hidden: bool,
+    ) {
         self.steps += 1;
+        self.hidden_steps += u32::from(hidden);
         self.distance_sum_m += f.dist_xy_m;
         // The target is on the ground, so its height gap is the altitude.
         self.distance_3d_sum_m += f.dist_xy_m.hypot(f.alt_m);
@@ -97,6 +109,7 @@ impl EpisodeTally {
             },
             collision_steps: self.collision_steps,
             occluded_steps: self.occluded_steps,
+            hidden_steps: self.hidden_steps,
             longest_loss: self.longest_loss,
             first_sight: self.first_sight,
             shield_interventions: counters.shield_interventions,
@@ -137,6 +150,13 @@ pub struct EpisodeMetrics {
     pub collision_steps: u32,
     /// Steps with the line of sight blocked.
     pub occluded_steps: u32,
+    /// Steps with the target inside a building's footprint, on a road that
+    /// runs under it. Every line of sight to a point inside a cylinder
+    /// crosses the cylinder, so no flight sees the target then: these steps
+    /// are the part of `occluded_steps` (or of a collision step) that no
+    /// policy can avoid, and `steps - hidden_steps` bounds the visible
+    /// steps of any flight, the oracle's included.
+    pub hidden_steps: u32,
     /// Longest run of steps without sight.
     pub longest_loss: u32,
     /// Step (1-based) of the first sight, if any.
@@ -225,6 +245,8 @@ pub struct Summary {
     pub collision_episodes: usize,
     /// Occluded steps per episode.
     pub occluded_steps: Stat,
+    /// Steps with the target under a roof, per episode.
+    pub hidden_steps: Stat,
     /// Longest loss of sight per episode.
     pub longest_loss: Stat,
     /// First sight per episode, over the episodes with one.
@@ -259,6 +281,7 @@ impl Summary {
             reward_per_tick: Stat::of(it.clone().map(|e| e.reward_per_tick)),
             collision_episodes: eps.iter().filter(|e| e.collision_steps > 0).count(),
             occluded_steps: Stat::of(it.clone().map(|e| f64::from(e.occluded_steps))),
+            hidden_steps: Stat::of(it.clone().map(|e| f64::from(e.hidden_steps))),
             longest_loss: Stat::of(it.clone().map(|e| f64::from(e.longest_loss))),
             first_sight: Stat::of(it.clone().filter_map(|e| e.first_sight.map(f64::from))),
             shield_interventions: Stat::of(it.clone().map(|e| e.shield_interventions as f64)),
@@ -303,10 +326,11 @@ mod tests {
             RewardBranch::NotVisible,
             RewardBranch::Visible,
         ] {
-            t.record(&f, 1.0, b);
+            t.record(&f, 1.0, b, b == RewardBranch::Occluded);
         }
         let m = t.metrics(PolicyCounters::default());
         assert_eq!((m.steps, m.visible_steps, m.occluded_steps), (7, 2, 1));
+        assert_eq!(m.hidden_steps, 1);
         assert_eq!(m.longest_loss, 3);
         assert_eq!(m.first_sight, Some(3));
         assert!((m.reward - 7.0).abs() < 1e-12);
@@ -325,7 +349,7 @@ mod tests {
                 dist_xy_m: 3.0,
                 alt_m,
             };
-            t.record(&f, 2.5, RewardBranch::Visible);
+            t.record(&f, 2.5, RewardBranch::Visible, false);
         }
         let m = t.metrics(PolicyCounters::default());
         assert_eq!(m.altitude_quarters, [0.5, 0.0, 0.0, 0.5]);

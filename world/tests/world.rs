@@ -1,7 +1,7 @@
 //! Integration tests of the world model: determinism, scenarios, episodes.
 
 use world::eval::{run_episode, TraceStep};
-use world::policy::{Greedy, Lookahead, Policy, RandomPolicy};
+use world::policy::{Greedy, Lookahead, Oracle, Policy, RandomPolicy};
 use world::reward::RewardBranch;
 use world::scenario::{ScenarioError, BUILTIN};
 use world::{Action, Scenario, World};
@@ -56,6 +56,54 @@ fn world_is_independent_of_the_policys_randomness() {
     assert_ne!(
         a.iter().map(|s| s.uav).collect::<Vec<_>>(),
         b.iter().map(|s| s.uav).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn no_flight_sees_a_target_under_a_roof() {
+    // authors-sim's roads run under five of its six buildings. The steps
+    // with the target inside a footprint depend on the episode alone, every
+    // one of them is lost to every policy, and so they bound even the
+    // oracle's visible steps.
+    let scenario = Scenario::load("authors-sim").unwrap();
+    let mut world = World::new(scenario.clone());
+    let mut oracle = Oracle::new(scenario.clone());
+    let (mut hidden_total, mut greedy_occluded) = (0, 0);
+    for seed in 0..3 {
+        let policies: [&mut dyn Policy; 3] = [
+            &mut RandomPolicy::new(seed),
+            &mut Greedy::new(),
+            &mut oracle,
+        ];
+        let runs: Vec<_> = policies
+            .into_iter()
+            .map(|p| run_episode(&mut world, p, seed, None))
+            .collect();
+        let oracle_hidden = runs[2].hidden_steps;
+        assert_eq!(runs[2].steps, scenario.t_max, "the oracle never crashes");
+        for m in &runs {
+            // A crash ends the episode early, and with it the count.
+            let full = m.steps == scenario.t_max;
+            assert!(
+                m.hidden_steps == oracle_hidden || (!full && m.hidden_steps <= oracle_hidden),
+                "seed {seed}: {m:?}"
+            );
+            assert!(
+                m.hidden_steps <= m.occluded_steps + m.collision_steps,
+                "seed {seed}: {m:?}"
+            );
+            assert!(m.visible_steps + m.hidden_steps <= m.steps, "seed {seed}");
+        }
+        hidden_total += oracle_hidden;
+        greedy_occluded += runs[1].occluded_steps;
+    }
+    assert!(hidden_total > 0, "the target drives under a roof");
+    // A building between the UAV and a target in the open occludes it too:
+    // greedy, flying low, loses more than the hidden steps (it avoids
+    // buildings, so its episodes run to the end).
+    assert!(
+        greedy_occluded > hidden_total,
+        "{greedy_occluded} {hidden_total}"
     );
 }
 

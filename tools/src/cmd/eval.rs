@@ -174,6 +174,7 @@ impl Evaluation {
             "avg_reward_per_tick": s.reward_per_tick.mean,
             "collision_episodes": s.collision_episodes,
             "avg_occluded_steps": s.occluded_steps.mean,
+            "avg_hidden_steps": s.hidden_steps.mean,
             "avg_longest_loss": s.longest_loss.mean,
             "avg_first_sight": s.first_sight.mean,
             "avg_shield_interventions": s.shield_interventions.mean,
@@ -187,6 +188,7 @@ impl Evaluation {
                 "avg_visible_steps": s.visible_steps.ci95,
                 "avg_reward": s.reward.ci95,
                 "avg_occluded_steps": s.occluded_steps.ci95,
+                "avg_hidden_steps": s.hidden_steps.ci95,
                 "avg_longest_loss": s.longest_loss.ci95,
             },
             "stats": {
@@ -269,6 +271,7 @@ impl Evaluation {
         out += &row("reward", &s.reward, "");
         out += &row("reward per tick", &s.reward_per_tick, "");
         out += &row("occluded steps", &s.occluded_steps, "");
+        out += &row("  target under a roof", &s.hidden_steps, "");
         out += &row("longest loss", &s.longest_loss, "steps");
         out += &row("first sight", &s.first_sight, "step");
         if s.shield_interventions.mean > 0.0 {
