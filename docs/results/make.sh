@@ -70,4 +70,14 @@ with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-see
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2.json > /dev/null
 with_and_without_sweep city-fleet city-fleet-gen2 city-fleet-gen2-seed-1
 with_and_without_sweep city-family city-fleet-gen2 city-fleet-gen2-seed-1
+# What no flight sees: the second generation and the oracle on the held-out
+# episodes of the two scenarios still short of their goals, whose JSON counts
+# the steps with the target under a roof (docs/training.md, "What no flight
+# sees").
+for s in authors-sim urban-hard; do
+  for p in oracle policies/city-fleet-gen2.tfdqn policies/city-fleet-gen2-seed-1.tfdqn; do
+    "$tfdqn" eval --scenario "$s" --policy "$p" --episodes 100 --seed 2026 --quiet --jobs 2 \
+      --json "docs/results/generalisation/hidden-$s-$(basename "$p" .tfdqn).json" > /dev/null
+  done
+done
 "$tfdqn" docs --check

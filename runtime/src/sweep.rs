@@ -19,6 +19,11 @@
 //!    or given up when a building keeps the vehicle from it too long; a
 //!    building in the way is passed on one side, chosen once per leg.
 //!
+//! An expanding square around the dead-reckoned target, the textbook search
+//! for a target last seen at a known point, measured worse than this grid
+//! on every scenario tried (docs/training.md, "What no flight sees"),
+//! probably because the target has been driving for 32 ticks by then.
+//!
 //! It only ever picks among the moves it is allowed (the shield's), and hands
 //! control back to the network at the first sighting. Like the rest of the
 //! runtime it reads no clock: the same perceptions give the same moves.
@@ -30,7 +35,11 @@ use crate::tracker::Tracker;
 
 /// Ticks without a sighting before the sweep takes over: the tracker's
 /// staleness cap, after which the network's observation no longer changes
-/// with the loss.
+/// with the loss. Measured on the gen-2 fleet blobs (docs/training.md,
+/// "What no flight sees"): after 16 ticks the sweep cuts short searches the
+/// network would have won (authors-sim: 344 and 339 visible steps against
+/// 376 and 383); after 64 it wins authors-sim and loses urban-hard and the
+/// fleet.
 pub const SWEEP_AFTER_TICKS: u32 = T_NV_CAP;
 
 /// Most waypoints along one axis of the grid.
