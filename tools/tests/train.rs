@@ -341,28 +341,19 @@ fn bad_input_is_a_clear_error() {
     let good = std::fs::read_to_string(&state).unwrap();
     let mut other: serde_json::Value = serde_json::from_str(&good).unwrap();
     other["obs_spec_id"] = serde_json::json!(runtime::OBS_SPEC_ID ^ 1);
-    std::fs::write(&state, other.to_string()).unwrap();
-    check_err(
-        &[
-            "export",
-            &r,
-            "--out",
-            &root.join("p.tfdqn").display().to_string(),
-        ],
-        &["observation contract"],
-    );
-    assert!(!root.join("p.tfdqn").exists());
-    std::fs::write(&state, b"{ not json").unwrap();
-    check_err(
-        &[
-            "export",
-            &r,
-            "--out",
-            &root.join("p.tfdqn").display().to_string(),
-        ],
-        &["corrupt"],
-    );
-    assert!(!root.join("p.tfdqn").exists());
+    // So is a state that is not JSON; either way export writes no blob.
+    let out = root.join("p.tfdqn");
+    for (content, cause) in [
+        (other.to_string(), "observation contract"),
+        ("{ not json".to_string(), "corrupt"),
+    ] {
+        std::fs::write(&state, content).unwrap();
+        check_err(
+            &["export", &r, "--out", &out.display().to_string()],
+            &[cause],
+        );
+        assert!(!out.exists(), "{cause}");
+    }
 
     // A diverging run stops with a clear message and a checkpoint.
     let nan = root.join("nan");
