@@ -68,8 +68,15 @@ with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-see
 "$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
   --policy policies/city-fleet-gen2-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2.json > /dev/null
-with_and_without_sweep city-fleet city-fleet-gen2 city-fleet-gen2-seed-1
-with_and_without_sweep city-family city-fleet-gen2 city-fleet-gen2-seed-1
+# The network alone against the network with its sweep, paired episode by
+# episode on 2,000 held-out episodes of each family, for the fleet's three
+# recipes (`tfdqn bench sweep`; the learned search's goal, docs/training.md,
+# "A second generation").
+"$tfdqn" bench sweep --policy policies/city-fleet.tfdqn --policy policies/city-fleet-seed-1.tfdqn \
+  --policy policies/city-fleet-distilled.tfdqn --policy policies/city-fleet-distilled-seed-1.tfdqn \
+  --policy policies/city-fleet-gen2.tfdqn --policy policies/city-fleet-gen2-seed-1.tfdqn \
+  --scenario city-fleet --scenario city-family --episodes 2000 --seed 2026 --quiet --jobs 2 \
+  --json docs/results/generalisation/sweep-gap.json > /dev/null
 # What no flight sees: the second generation and the oracle on the held-out
 # episodes of the two scenarios still short of their goals, whose JSON counts
 # the steps with the target under a roof (docs/training.md, "What no flight

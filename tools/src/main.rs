@@ -65,6 +65,8 @@ enum BenchCommand {
     Train(cmd::bench_train::Args),
     /// A recipe's blobs (one per training seed), greedy, lookahead and the oracle on every shipped scenario's held-out episodes.
     Generalise(cmd::bench_generalise::Args),
+    /// Blobs with and without their lost-target sweep on the same held-out episodes: the network alone's gap, paired episode by episode.
+    Sweep(cmd::bench_sweep::Args),
 }
 
 fn main() -> ExitCode {
@@ -83,6 +85,7 @@ fn main() -> ExitCode {
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Bench(BenchCommand::Train(a)) => cmd::bench_train::run(a),
         Command::Bench(BenchCommand::Generalise(a)) => cmd::bench_generalise::run(a),
+        Command::Bench(BenchCommand::Sweep(a)) => cmd::bench_sweep::run(a),
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Docs(a) => cmd::docs::run(a),

@@ -543,3 +543,78 @@ fn bench_generalise_reports_a_recipe_over_its_seeds() {
     assert!(one["rows"][0]["recipe"]["ci95"].is_null());
     assert_eq!(one["rows"][0]["recipe"]["mean"].as_f64().unwrap(), means[0]);
 }
+
+/// `bench sweep`: each blob flies the same episodes with and without its
+/// sweep, as `eval` and `eval --no-sweep` fly them, and the gap is the mean
+/// of the per-episode differences.
+#[test]
+fn bench_sweep_pairs_the_network_alone_with_its_sweep() {
+    let general = repo_path("policies/general.tfdqn").display().to_string();
+    let args = [
+        "--scenario",
+        "random-n5",
+        "--episodes",
+        "12",
+        "--seed",
+        "5",
+        "--quiet",
+        "--json",
+        "-",
+    ];
+    let mut bench = vec!["bench", "sweep", "--policy", &general];
+    bench.extend(args);
+    let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&bench)).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    let r = &rows[0];
+    let eval = |extra: Option<&str>| -> f64 {
+        let mut a = vec!["eval", "--policy", &general];
+        a.extend(args);
+        a.extend(extra);
+        let e: serde_json::Value = serde_json::from_str(&tfdqn_ok(&a)).unwrap();
+        e["stats"]["visible_steps"]["mean"].as_f64().unwrap()
+    };
+    let (with, alone) = (eval(None), eval(Some("--no-sweep")));
+    assert_eq!(r["with_sweep"]["mean"].as_f64().unwrap(), with);
+    assert_eq!(r["alone"]["mean"].as_f64().unwrap(), alone);
+    let gap = r["gap_steps"]["mean"].as_f64().unwrap();
+    assert!(
+        (gap - (with - alone)).abs() < 1e-9,
+        "{gap} against {with} - {alone}"
+    );
+    assert!((r["gap"].as_f64().unwrap() - gap / with).abs() < 1e-12);
+    let count = |k: &str| r[k].as_u64().unwrap();
+    assert_eq!(
+        count("sweep_wins") + count("sweep_losses"),
+        count("changed")
+    );
+    assert!(
+        (1..=12).contains(&count("changed")),
+        "the sweep changed {} of 12 episodes",
+        count("changed")
+    );
+    check_err(
+        &[
+            "bench",
+            "sweep",
+            "--policy",
+            "greedy",
+            "--scenario",
+            "paper-n3",
+        ],
+        &["greedy", ".tfdqn"],
+    );
+    check_err(
+        &[
+            "bench",
+            "sweep",
+            "--policy",
+            &general,
+            "--scenario",
+            "urban-hard",
+            "--episodes",
+            "1",
+        ],
+        &["general.tfdqn on urban-hard", "another vehicle"],
+    );
+}

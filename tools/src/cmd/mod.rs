@@ -76,6 +76,7 @@ pub fn default_jobs() -> usize {
 pub mod bench_generalise;
 pub mod bench_runtime;
 pub mod bench_sitl;
+pub mod bench_sweep;
 pub mod bench_train;
 pub mod bench_world;
 pub mod demo;

@@ -59,14 +59,12 @@ pub(super) const RENDERERS: [Renderer; 9] = [
     generalise!("generalise-gen2", "docs/results/generalisation/gen2.json"),
     Renderer {
         name: "sweep-gap",
-        sources: "docs/results/generalisation/{city-fleet,city-family}-{city-fleet-gen2,city-fleet-gen2-seed-1}-{sweep,no-sweep}.json",
+        sources: "docs/results/generalisation/sweep-gap.json",
         render: render_sweep_gap,
     },
 ];
 
-/// The families and blobs of the `sweep-gap` table, in its order.
-const SWEEP_GAP_SCENARIOS: [&str; 2] = ["city-fleet", "city-family"];
-const SWEEP_GAP_POLICIES: [&str; 2] = ["city-fleet-gen2", "city-fleet-gen2-seed-1"];
+const SWEEP_GAP: &str = "docs/results/generalisation/sweep-gap.json";
 
 const TABLE: &str = "docs/results/table.json";
 
@@ -521,70 +519,38 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
     Ok(t)
 }
 
-/// The network alone against the network with the sweep, paired episode by
-/// episode: both evals fly the same held-out episodes, so the gap's interval
-/// is over the per-episode differences, and most episodes the sweep never
-/// flies in do not differ at all.
+/// `tfdqn bench sweep`'s table: each blob with and without its sweep on the
+/// same held-out episodes, the gap from the per-episode differences.
 fn render_sweep_gap(s: &mut Sources) -> anyhow::Result<String> {
-    let mut t = String::from(
-        "| policy | family | with the sweep | network alone | gap | gap's 95 % interval | episodes the sweep changes (wins, loses) |\n\
-         |---|---|---|---|---|---|---|",
+    let data = s.json(SWEEP_GAP)?;
+    let rows = query(&data, "rows")?
+        .as_array()
+        .with_context(|| format!("rows in {SWEEP_GAP} is not an array"))?;
+    let mut t = format!(
+        "| policy | family ({} episodes) | with the sweep | network alone | gap (95 % interval) | episodes the sweep changes (wins, losses) |\n\
+         |---|---|---|---|---|---|",
+        number(query(&data, "episodes")?)?
     );
-    for scenario in SWEEP_GAP_SCENARIOS {
-        for policy in SWEEP_GAP_POLICIES {
-            let path = |sweep: &str| {
-                format!("docs/results/generalisation/{scenario}-{policy}-{sweep}.json")
-            };
-            let (on, off) = (path("sweep"), path("no-sweep"));
-            let (a, b) = (s.json(&on)?, s.json(&off)?);
-            for key in ["scenario", "seed", "episodes", "policy"] {
-                anyhow::ensure!(
-                    query(&a, key)? == query(&b, key)?,
-                    "{on} and {off} differ in {key}: they are not the same episodes"
-                );
-            }
-            anyhow::ensure!(
-                query(&a, "sweep")? == &Value::Bool(true)
-                    && query(&b, "sweep")? == &Value::Bool(false),
-                "{on} must be flown with the sweep and {off} without"
-            );
-            let steps = |v: &Value, path: &str| -> anyhow::Result<Vec<f64>> {
-                query(v, "per_episode.visible_steps")?
-                    .as_array()
-                    .with_context(|| {
-                        format!("per_episode.visible_steps in {path} is not an array")
-                    })?
-                    .iter()
-                    .map(number)
-                    .collect()
-            };
-            let (with, alone) = (steps(&a, &on)?, steps(&b, &off)?);
-            anyhow::ensure!(
-                with.len() == alone.len() && !with.is_empty(),
-                "{on} and {off} hold {} and {} episodes",
-                with.len(),
-                alone.len()
-            );
-            let d: Vec<f64> = with.iter().zip(&alone).map(|(w, a)| w - a).collect();
-            let base = world::metrics::Stat::of(with.iter().copied()).mean;
-            let gap = world::metrics::Stat::of(d.iter().copied());
-            let pct = |x: f64| 100.0 * x / base;
-            let (wins, losses) = (
-                d.iter().filter(|&&x| x > 0.0).count(),
-                d.iter().filter(|&&x| x < 0.0).count(),
-            );
-            write!(
-                t,
-                "\n| `{policy}.tfdqn` | {scenario} | {} | {} | {:.1} % | {:.1} to {:.1} % | {} of {} ({wins}, {losses}) |",
-                pm(query(&a, "stats.visible_steps")?, 1)?,
-                pm(query(&b, "stats.visible_steps")?, 1)?,
-                pct(gap.mean),
-                pct(gap.mean - gap.ci95),
-                pct(gap.mean + gap.ci95),
-                wins + losses,
-                d.len(),
-            )?;
-        }
+    for r in rows {
+        let text = |q: &str| -> anyhow::Result<&str> {
+            query(r, q)?
+                .as_str()
+                .with_context(|| format!("{q} in {SWEEP_GAP} is not a string"))
+        };
+        let policy = text("policy")?;
+        let policy = policy.rsplit('/').next().unwrap_or(policy);
+        write!(
+            t,
+            "\n| `{policy}` | {} | {} | {} | {:.1} ± {:.1} % | {} ({}, {}) |",
+            text("scenario")?,
+            pm(query(r, "with_sweep")?, 1)?,
+            pm(query(r, "alone")?, 1)?,
+            100.0 * number(query(r, "gap")?)?,
+            100.0 * number(query(r, "gap_ci95")?)?,
+            number(query(r, "changed")?)?,
+            number(query(r, "sweep_wins")?)?,
+            number(query(r, "sweep_losses")?)?,
+        )?;
     }
     Ok(t)
 }
@@ -597,55 +563,34 @@ mod tests {
 
     use super::*;
 
-    /// Sources holding every `sweep-gap` file: each pair flies `with` and
-    /// `alone`, on seed `seed_off` for the evals without the sweep.
-    fn sweep_sources(with: &[f64], alone: &[f64], seed_off: u64) -> Sources {
+    /// A row per blob and family, the gap as a percentage of the mean with
+    /// the sweep; a row without its gap is an error naming the file.
+    #[test]
+    fn the_sweep_gap_table_has_a_row_per_blob_and_family() {
+        let stat = |m: f64| json!({ "mean": m, "ci95": 2.5 });
+        let row = json!({
+            "scenario": "city-fleet", "policy": "policies/a.tfdqn",
+            "with_sweep": stat(450.0), "alone": stat(441.0),
+            "gap": 0.02, "gap_ci95": 0.00456, "changed": 30, "sweep_wins": 24, "sweep_losses": 6,
+        });
         let mut s = Sources::new(Path::new("/nonexistent"));
-        for scenario in SWEEP_GAP_SCENARIOS {
-            for policy in SWEEP_GAP_POLICIES {
-                for (sweep, steps, seed) in [("sweep", with, 2026), ("no-sweep", alone, seed_off)] {
-                    s.insert(
-                        &format!("docs/results/generalisation/{scenario}-{policy}-{sweep}.json"),
-                        json!({
-                            "scenario": scenario, "policy": policy, "seed": seed,
-                            "episodes": steps.len(), "sweep": sweep == "sweep",
-                            "stats": { "visible_steps": { "mean": 0.0, "ci95": 0.0 } },
-                            "per_episode": { "visible_steps": steps },
-                        }),
-                    );
-                }
-            }
-        }
-        s
-    }
-
-    /// The gap is the per-episode differences' mean over the mean with the
-    /// sweep, by hand: differences 0, 4, 0 over a mean of 28/3 is 14.3 %,
-    /// its interval 4/3 ± 4.303 * 2.309 / sqrt(3); one episode changed.
-    #[test]
-    fn the_sweep_gap_pairs_episodes() {
-        let t = render_sweep_gap(&mut sweep_sources(
-            &[10.0, 10.0, 8.0],
-            &[10.0, 6.0, 8.0],
-            2026,
-        ))
-        .unwrap();
-        assert_eq!(t.lines().count(), 2 + 4, "{t}");
-        let row = t.lines().nth(2).unwrap();
-        assert!(
-            row.starts_with("| `city-fleet-gen2.tfdqn` | city-fleet |"),
-            "{row}"
+        s.insert(
+            SWEEP_GAP,
+            json!({ "episodes": 2000, "rows": [row.clone(), row] }),
         );
-        assert!(
-            row.contains("| 14.3 % | -47.2 to 75.8 % | 1 of 3 (1, 0) |"),
-            "{row}"
+        let t = render_sweep_gap(&mut s).unwrap();
+        assert_eq!(t.lines().count(), 4, "{t}");
+        assert!(t.starts_with("| policy | family (2000 episodes) |"), "{t}");
+        assert_eq!(
+            t.lines().nth(2).unwrap(),
+            "| `a.tfdqn` | city-fleet | 450.0 ± 2.5 | 441.0 ± 2.5 | 2.0 ± 0.5 % | 30 (24, 6) |"
         );
-    }
-
-    /// Evals of different episodes are not compared.
-    #[test]
-    fn the_sweep_gap_refuses_other_episodes() {
-        let e = render_sweep_gap(&mut sweep_sources(&[10.0], &[9.0], 7)).unwrap_err();
-        assert!(e.to_string().contains("differ in seed"), "{e}");
+        let mut s = Sources::new(Path::new("/nonexistent"));
+        s.insert(
+            SWEEP_GAP,
+            json!({ "episodes": 2000, "rows": [{ "policy": "a", "scenario": "b" }] }),
+        );
+        let e = format!("{:#}", render_sweep_gap(&mut s).unwrap_err());
+        assert!(e.contains("with_sweep"), "{e}");
     }
 }
