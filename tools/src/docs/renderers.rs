@@ -59,11 +59,12 @@ pub(super) const RENDERERS: [Renderer; 9] = [
     generalise!("generalise-gen2", "docs/results/generalisation/gen2.json"),
     Renderer {
         name: "sweep-gap",
-        sources: "docs/results/generalisation/sweep-gap.json",
+        sources: SWEEP_GAP,
         render: render_sweep_gap,
     },
 ];
 
+/// `tfdqn bench sweep`'s figures, as docs/results/make.sh writes them.
 const SWEEP_GAP: &str = "docs/results/generalisation/sweep-gap.json";
 
 const TABLE: &str = "docs/results/table.json";
@@ -564,7 +565,7 @@ mod tests {
     use super::*;
 
     /// A row per blob and family, the gap as a percentage of the mean with
-    /// the sweep; a row without its gap is an error naming the file.
+    /// the sweep; a row with a figure missing is an error naming it.
     #[test]
     fn the_sweep_gap_table_has_a_row_per_blob_and_family() {
         let stat = |m: f64| json!({ "mean": m, "ci95": 2.5 });
