@@ -57,6 +57,24 @@ pub fn write_json(dest: &str, value: &serde_json::Value) -> anyhow::Result<()> {
     write_atomic(Path::new(dest), text.as_bytes())
 }
 
+/// What a command with `--json` prints and writes: its `table` alone
+/// without it, its JSON `value` alone onto standard output for `--json -`,
+/// and both for a file path (the table made only if it is printed).
+pub fn table_and_json(
+    json: Option<&str>,
+    table: impl FnOnce() -> String,
+    value: &serde_json::Value,
+) -> anyhow::Result<()> {
+    match json {
+        Some("-") => write_json("-", value),
+        Some(path) => {
+            crate::out!("{}", table())?;
+            write_json(path, value).with_context(|| format!("writing {path}"))
+        }
+        None => crate::out!("{}", table()),
+    }
+}
+
 /// Write `bytes` to `path` atomically: a temporary file beside it, then a
 /// rename. One implementation for the whole workspace, the trainer's (its
 /// checkpoints need it and it cannot depend on this binary).

@@ -25,6 +25,20 @@ pub fn read_blob(path: &str) -> anyhow::Result<PolicyBlob> {
     Ok(blob)
 }
 
+/// Checks, before a bench flies anything, that every `--policy` is a blob
+/// that loads: a baseline is refused with `why_blobs_only`, and a blob that
+/// cannot be read fails here rather than once per scenario.
+pub fn require_blobs(policies: &[String], why_blobs_only: &str) -> anyhow::Result<()> {
+    for policy in policies {
+        anyhow::ensure!(
+            is_blob(policy),
+            "--policy {policy}: give a .tfdqn blob ({why_blobs_only})"
+        );
+        read_blob(policy)?;
+    }
+    Ok(())
+}
+
 /// `blob` flown by the runtime's agent on `scenario`, with the sweep on or
 /// off, once its moves and its envelope fit the scenario (see
 /// [`check_envelope`] for `force`).

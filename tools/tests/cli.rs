@@ -303,10 +303,12 @@ fn eval_args<'a>(scenario: &'a str, policy: &'a str, extra: &[&'a str]) -> Vec<&
     args
 }
 
-/// `eval` (or `sitl run`) of the golden blob on paper-n3 with `--episodes n`.
-fn episodes_args(command: &str, n: &'static str) -> Vec<&'static str> {
+/// `eval` (or `sitl run`, `bench sweep`, `bench generalise`) of the golden
+/// blob on paper-n3 with `--episodes n`.
+fn episodes_args(command: &'static str, n: &'static str) -> Vec<&'static str> {
     let mut args = match command {
         "sitl" => vec!["sitl", "run"],
+        "sweep" | "generalise" => vec!["bench", command],
         _ => vec!["eval"],
     };
     args.extend_from_slice(&[
@@ -359,7 +361,7 @@ fn bad_inputs_are_clear_errors() {
         corrupt.to_str().unwrap(),
     );
 
-    let cases: [(Vec<&str>, &[&str]); 12] = [
+    let cases: [(Vec<&str>, &[&str]); 14] = [
         (
             eval_args("no-such-scenario", "greedy", &[]),
             &["no-such-scenario", "paper-n3"],
@@ -404,6 +406,14 @@ fn bad_inputs_are_clear_errors() {
         ),
         (
             episodes_args("sitl", "1000001"),
+            &["--episodes", "not in 1..=1000000"],
+        ),
+        (
+            episodes_args("sweep", "0"),
+            &["--episodes", "not in 1..=1000000"],
+        ),
+        (
+            episodes_args("generalise", "18446744073709551615"),
             &["--episodes", "not in 1..=1000000"],
         ),
         // A directory where a blob should be is refused before reading.

@@ -12,7 +12,6 @@
 //! Pick an evaluation seed that was never used while developing: the
 //! episodes are then ones no choice was tuned on.
 
-use anyhow::Context as _;
 use serde_json::json;
 use world::metrics::Stat;
 use world::Scenario;
@@ -32,14 +31,14 @@ pub struct Args {
     #[arg(long = "scenario")]
     pub scenarios: Vec<String>,
     /// Episodes per scenario, the same for every policy.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Evaluation seed.
     #[arg(long, default_value_t = 2026)]
     pub seed: u64,
     /// Threads per evaluation (default: every core; the figures do not
     /// depend on it).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cmd::jobs_parser())]
     pub jobs: Option<usize>,
     /// Also write the figures as JSON: `-` for standard output (then the
     /// table is left out), or a file path.
@@ -52,15 +51,7 @@ pub struct Args {
 
 /// Runs `tfdqn bench generalise`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    // A blob that cannot be read fails here, not as a refusal per scenario.
-    for policy in &args.policies {
-        anyhow::ensure!(
-            crate::policies::is_blob(policy),
-            "--policy {policy}: give a .tfdqn blob (the baselines fly in every row anyway)"
-        );
-        crate::policies::read_blob(policy)?;
-    }
+    crate::policies::require_blobs(&args.policies, "the baselines fly in every row anyway")?;
     let jobs = args.jobs.unwrap_or_else(crate::cmd::default_jobs);
     let names: Vec<String> = match args.scenarios.is_empty() {
         true => world::scenario::BUILTIN
@@ -136,15 +127,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "seed": args.seed,
         "rows": rows,
     });
-    match args.json.as_deref() {
-        Some("-") => output::write_json("-", &report)?,
-        Some(path) => {
-            crate::out!("{}", table(&report))?;
-            output::write_json(path, &report).with_context(|| format!("writing {path}"))?;
-        }
-        None => crate::out!("{}", table(&report))?,
-    }
-    Ok(())
+    output::table_and_json(args.json.as_deref(), || table(&report), &report)
 }
 
 /// The table `bench generalise` prints.

@@ -31,14 +31,14 @@ pub struct Args {
     #[arg(long = "scenario", required = true)]
     pub scenarios: Vec<String>,
     /// Episodes per scenario, the same for every blob and both flights.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Evaluation seed.
     #[arg(long, default_value_t = 2026)]
     pub seed: u64,
     /// Threads per evaluation (default: every core; the figures do not
     /// depend on it).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cmd::jobs_parser())]
     pub jobs: Option<usize>,
     /// Also write the figures as JSON: `-` for standard output (then the
     /// table is left out), or a file path.
@@ -51,14 +51,7 @@ pub struct Args {
 
 /// Runs `tfdqn bench sweep`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    for policy in &args.policies {
-        anyhow::ensure!(
-            crate::policies::is_blob(policy),
-            "--policy {policy}: give a .tfdqn blob (only a blob has a sweep)"
-        );
-        crate::policies::read_blob(policy)?;
-    }
+    crate::policies::require_blobs(&args.policies, "only a blob has a sweep")?;
     let jobs = args.jobs.unwrap_or_else(crate::cmd::default_jobs);
     let mut rows = Vec::new();
     for name in &args.scenarios {
@@ -108,15 +101,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "seed": args.seed,
         "rows": rows,
     });
-    match args.json.as_deref() {
-        Some("-") => output::write_json("-", &report)?,
-        Some(path) => {
-            crate::out!("{}", table(&report))?;
-            output::write_json(path, &report).with_context(|| format!("writing {path}"))?;
-        }
-        None => crate::out!("{}", table(&report))?,
-    }
-    Ok(())
+    output::table_and_json(args.json.as_deref(), || table(&report), &report)
 }
 
 /// The table `bench sweep` prints.

@@ -1,6 +1,5 @@
 //! `tfdqn eval`: the paper's metrics for one policy on one scenario.
 
-use anyhow::Context;
 use serde_json::json;
 use world::metrics::{EpisodeMetrics, Stat, Summary};
 use world::Scenario;
@@ -304,13 +303,5 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.force,
         args.jobs.unwrap_or_else(crate::cmd::default_jobs),
     )?;
-    match args.json.as_deref() {
-        Some("-") => output::write_json("-", &e.to_json())?,
-        Some(path) => {
-            crate::out!("{}", e.table())?;
-            output::write_json(path, &e.to_json()).with_context(|| format!("writing {path}"))?;
-        }
-        None => crate::out!("{}", e.table())?,
-    }
-    Ok(())
+    output::table_and_json(args.json.as_deref(), || e.table(), &e.to_json())
 }
