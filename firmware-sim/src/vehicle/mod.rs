@@ -60,10 +60,10 @@ use runtime::link::mavlink::dialects::common::{
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, geo, px4, Param};
-use runtime::link::{Frames, RawFrame, RxCounters};
+use runtime::link::{Frames, RawFrame};
 use world::metrics::EpisodeMetrics;
 use world::policy::PolicyCounters;
-use world::{Action, Scenario, World};
+use world::{Action, World};
 
 pub use crate::peers::MAX_PEERS;
 use crate::peers::{PeerKind, Peers, Setpoint, Stream};
@@ -90,220 +90,11 @@ const SHIELD_NAMES: [&str; 5] = [
 /// AUTOPILOT_VERSION reports it (major, minor, patch; release build).
 pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
 
-/// What drives the vehicle's ticks.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Clock {
-    /// The world advances one tick each time the pilot has answered the
-    /// last one (a SET_POSITION_TARGET_LOCAL_NED carrying the telemetry's
-    /// `time_boot_ms`); an unanswered tick is sent again after
-    /// `retransmit_ms` of wall time. Deterministic at any speed.
-    Lockstep {
-        /// Wall time before an unanswered tick's telemetry is sent again.
-        retransmit_ms: u64,
-    },
-    /// Ticks at `rate_hz * speed` per wall second, answered or not (PX4's
-    /// `PX4_SIM_SPEED_FACTOR`).
-    RealTime {
-        /// Speed factor: 2 runs twice as fast as real time.
-        speed: f64,
-    },
-}
+mod config;
+mod counters;
 
-/// Where the local frame's origin (the arena's south-west corner, on the
-/// ground) is on the Earth.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GeoOrigin {
-    /// Latitude, degrees.
-    pub lat_deg: f64,
-    /// Longitude, degrees.
-    pub lon_deg: f64,
-    /// Altitude above mean sea level, metres.
-    pub alt_m: f64,
-}
-
-impl GeoOrigin {
-    /// PX4 SITL's default home (Zurich, 488 m).
-    pub const PX4_SITL: GeoOrigin = GeoOrigin {
-        lat_deg: 47.397_742,
-        lon_deg: 8.545_594,
-        alt_m: 488.0,
-    };
-
-    /// Whether it is a place on the Earth.
-    pub fn valid(&self) -> bool {
-        self.lat_deg.is_finite()
-            && self.lon_deg.is_finite()
-            && self.alt_m.is_finite()
-            && self.lat_deg.abs() < 89.0
-            && self.lon_deg.abs() <= 180.0
-            && self.alt_m.abs() < 1e6
-    }
-
-    fn e7(&self) -> geo::Origin {
-        let e7 = |d: f64| (d * 1e7).round().clamp(-1.8e9, 1.8e9) as i32;
-        geo::Origin {
-            lat_e7: e7(self.lat_deg),
-            lon_e7: e7(self.lon_deg),
-        }
-    }
-}
-
-/// In which frame fence items are served.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FenceFrames {
-    /// Local NED (exact, on the 0.1 mm grid) to everyone but ground
-    /// stations (HEARTBEAT type GCS), which get latitude and longitude.
-    ByPeer,
-    /// Latitude and longitude to everyone (the firmware then places them
-    /// through HOME_POSITION).
-    Global,
-}
-
-/// How the vehicle is set up.
-#[derive(Clone, Debug)]
-pub struct VehicleConfig {
-    /// The world it flies in.
-    pub scenario: Scenario,
-    /// One seed per episode; after the last episode the vehicle powers off.
-    pub seeds: Vec<u64>,
-    /// Vehicle time per world tick, milliseconds (100 for a 10 Hz tick rate).
-    pub tick_ms: u32,
-    /// Setpoints older than this in offboard make the vehicle fail safe to
-    /// hold, and offboard is only accepted from a peer whose last setpoint
-    /// is at most this old (PX4's COM_OF_LOSS_T), vehicle milliseconds.
-    pub offboard_loss_ms: u32,
-    /// Disarm this long after landing (PX4's COM_DISARM_LAND), vehicle
-    /// milliseconds; `None`: never by itself.
-    pub disarm_after_land_ms: Option<u32>,
-    /// The local frame's place on the Earth.
-    pub origin: GeoOrigin,
-    /// Sent to from the first tick, before it speaks (PX4's `-o` remote
-    /// port), so a ground station that only listens connects.
-    pub remote: Option<SocketAddr>,
-    /// The fence's frame.
-    pub fence_frames: FenceFrames,
-}
-
-impl VehicleConfig {
-    /// Defaults: 10 Hz ticks, 1 s offboard-loss timeout, disarm 2 s after
-    /// landing (PX4's defaults), PX4 SITL's origin, no remote.
-    pub fn new(scenario: Scenario, seeds: Vec<u64>) -> VehicleConfig {
-        VehicleConfig {
-            scenario,
-            seeds,
-            tick_ms: 100,
-            offboard_loss_ms: 1000,
-            disarm_after_land_ms: Some(2000),
-            origin: GeoOrigin::PX4_SITL,
-            remote: None,
-            fence_frames: FenceFrames::ByPeer,
-        }
-    }
-}
-
-/// What the vehicle did, for link statistics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub struct VehicleCounters {
-    /// Received frames by fate.
-    #[serde(rename = "received")]
-    pub rx: RxCounters,
-    /// Frames sent.
-    pub frames_sent: u64,
-    /// Frames that did not fit in a datagram.
-    pub tx_overflow: u64,
-    /// Datagrams that could not be sent (socket errors).
-    pub send_errors: u64,
-    /// World ticks flown.
-    pub ticks: u64,
-    /// Setpoints accepted.
-    pub setpoints: u64,
-    /// Setpoints refused (wrong frame, type mask, target, non-finite
-    /// values, or older than the sender's last).
-    pub setpoints_rejected: u64,
-    /// Setpoints refused because another peer flies the vehicle in offboard.
-    pub setpoints_foreign: u64,
-    /// Commands accepted.
-    pub commands_accepted: u64,
-    /// Commands refused (denied or temporarily rejected).
-    pub commands_refused: u64,
-    /// Commands answered MAV_RESULT_UNSUPPORTED.
-    pub commands_unsupported: u64,
-    /// Parameters changed by PARAM_SET.
-    pub params_set: u64,
-    /// PARAM_SET refused (read-only, out of range, unknown).
-    pub params_refused: u64,
-    /// Times offboard was lost for want of setpoints (failsafe to hold).
-    pub failsafe_events: u64,
-    /// Landings (land or return to launch completed).
-    pub landings: u64,
-    /// Fence items served.
-    pub fence_items_served: u64,
-    /// Lockstep ticks whose telemetry had to be sent again.
-    pub lockstep_retransmits: u64,
-    /// Peers registered.
-    pub peers_registered: u64,
-    /// Peers forgotten after [`crate::peers::PEER_TIMEOUT_MS`] of silence.
-    pub peers_expired: u64,
-    /// Peers evicted to make room for a new one.
-    pub peers_evicted: u64,
-    /// Datagrams from a new peer dropped because no slot could be freed.
-    pub peers_refused: u64,
-    /// Reply frames not sent because the asker had used its reply budget.
-    pub replies_limited: u64,
-}
-
-/// Counts of several runs (sessions) added up, field by field.
-impl core::ops::AddAssign for VehicleCounters {
-    fn add_assign(&mut self, other: VehicleCounters) {
-        // Every field by name, so that a new one cannot be left out.
-        let VehicleCounters {
-            rx,
-            frames_sent,
-            tx_overflow,
-            send_errors,
-            ticks,
-            setpoints,
-            setpoints_rejected,
-            setpoints_foreign,
-            commands_accepted,
-            commands_refused,
-            commands_unsupported,
-            params_set,
-            params_refused,
-            failsafe_events,
-            landings,
-            fence_items_served,
-            lockstep_retransmits,
-            peers_registered,
-            peers_expired,
-            peers_evicted,
-            peers_refused,
-            replies_limited,
-        } = other;
-        self.rx += rx;
-        self.frames_sent += frames_sent;
-        self.tx_overflow += tx_overflow;
-        self.send_errors += send_errors;
-        self.ticks += ticks;
-        self.setpoints += setpoints;
-        self.setpoints_rejected += setpoints_rejected;
-        self.setpoints_foreign += setpoints_foreign;
-        self.commands_accepted += commands_accepted;
-        self.commands_refused += commands_refused;
-        self.commands_unsupported += commands_unsupported;
-        self.params_set += params_set;
-        self.params_refused += params_refused;
-        self.failsafe_events += failsafe_events;
-        self.landings += landings;
-        self.fence_items_served += fence_items_served;
-        self.lockstep_retransmits += lockstep_retransmits;
-        self.peers_registered += peers_registered;
-        self.peers_expired += peers_expired;
-        self.peers_evicted += peers_evicted;
-        self.peers_refused += peers_refused;
-        self.replies_limited += replies_limited;
-    }
-}
+pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
+pub use counters::VehicleCounters;
 
 /// The vehicle's flight mode (PX4's names and custom-mode encoding).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -2214,6 +2005,7 @@ mod tests {
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};
+    use world::Scenario;
 
     const FIRMWARE: u16 = 1000;
     const GCS: u16 = 2000;
