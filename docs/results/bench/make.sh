@@ -81,7 +81,7 @@ PY
 fi
 
 # Table II's six rows trained one after another and two at a time: the
-# same blobs (tools/tests/train.rs compares the tables too), in less wall
+# same blobs (tests/train.rs compares the tables too), in less wall
 # time.
 if want reproduce; then
     for jobs in 1 2; do

@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # Installs the Python MAVLink peers the interop tests drive into .venv at the
 # repository root: the reference implementation pymavlink
-# (tools/tests/pymavlink.rs), and the ground stations MAVSDK (the native
+# (tests/pymavlink.rs), and the ground stations MAVSDK (the native
 # `mavsdk` binding with its bundled library) and MAVProxy
-# (tools/tests/ground_stations.rs). MAVProxy comes without its optional
+# (tests/ground_stations.rs). MAVProxy comes without its optional
 # dependencies (OpenCV, VTK, matplotlib: maps and graphs), which a
 # non-interactive console does not load; pyserial and lxml are what it needs.
 # Idempotent: a venv that already has the pinned versions is left alone.
 set -euo pipefail
-cd "$(dirname "$0")/../../.."
+cd "$(dirname "$0")/../.."
 PYMAVLINK_VERSION=2.4.50
 MAVSDK_VERSION=4.1.0
 MAVPROXY_VERSION=1.8.75

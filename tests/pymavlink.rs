@@ -1,7 +1,7 @@
 //! The reference MAVLink implementation, pymavlink, against `tfdqn sitl
 //! vehicle`: heartbeat, telemetry, fence download, an unsupported command,
 //! arming, takeoff, offboard (refused before setpoints stream, then
-//! accepted) and a move by setpoints. `tools/tests/pymavlink/peer.py` does the
+//! accepted) and a move by setpoints. `tests/pymavlink/peer.py` does the
 //! talking; each of its steps is checked here.
 
 mod common;
@@ -17,7 +17,7 @@ fn pymavlink_flies_the_sitl_vehicle() {
     let (_vehicle, addr, _lines) = vehicle(&["--rate", "10", "--speed", "4", "--max-s", "60"]);
 
     let out = Command::new(py)
-        .arg(repo_path("tools/tests/pymavlink/peer.py"))
+        .arg(repo_path("tests/pymavlink/peer.py"))
         .arg(&addr)
         .output()
         .expect("python runs");
@@ -95,7 +95,7 @@ fn fly_foreign_autopilot(
 ) -> serde_json::Value {
     let key_hex = signing_key.map(|p| std::fs::read_to_string(p).unwrap());
     let mut child = Command::new(py)
-        .arg(repo_path("tools/tests/pymavlink/autopilot.py"))
+        .arg(repo_path("tests/pymavlink/autopilot.py"))
         .args([flavour, "14"])
         .args(key_hex.iter())
         .stdout(Stdio::piped())

@@ -1,4 +1,4 @@
-//! Helpers shared by the end-to-end tests in `tools/tests/`: run the `tfdqn`
+//! Helpers shared by the end-to-end tests in `tests/`: run the `tfdqn`
 //! binary that Cargo builds for these tests (`CARGO_BIN_EXE_tfdqn`), check
 //! its output, and give each test a scratch folder.
 //!
@@ -89,7 +89,7 @@ pub fn python(modules: &str) -> PathBuf {
             .is_ok_and(|s| s.success());
     assert!(
         ok,
-        "{modules} not installed in {}: run `bash tools/tests/pymavlink/setup.sh` (.ci/run does){}",
+        "{modules} not installed in {}: run `bash tests/pymavlink/setup.sh` (.ci/run does){}",
         py.display(),
         if std::env::var_os("CI").is_some() {
             " — CI must install it before the tests"

@@ -2,8 +2,8 @@
 //! native `mavsdk` binding) flies it in real time, MAVProxy lists and sets
 //! parameters, downloads the fence and arms, and a hostile pymavlink ground
 //! station beside the firmware's lockstep flight changes nothing the
-//! firmware flies. The Python scripts in `tools/tests/gcs/` do the talking
-//! (installed by `tools/tests/pymavlink/setup.sh`); each of their steps is
+//! firmware flies. The Python scripts in `tests/gcs/` do the talking
+//! (installed by `tests/pymavlink/setup.sh`); each of their steps is
 //! checked here, and a missing peer fails the test.
 
 mod common;
@@ -67,7 +67,7 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
     let limit = world::dynamics::MulticopterSpec::default().xy_vel_max_m_s;
     let s = steps(
         &py,
-        "tools/tests/gcs/mavsdk_flight.py",
+        "tests/gcs/mavsdk_flight.py",
         &[&port, &limit.to_string()],
         &[
             "connect",
@@ -100,7 +100,7 @@ fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
     let work = scratch_dir("mavproxy");
     let s = steps(
         &py,
-        "tools/tests/gcs/mavproxy_session.py",
+        "tests/gcs/mavproxy_session.py",
         &[&addr, work.to_str().unwrap()],
         &[
             "connect",
@@ -137,7 +137,7 @@ fn lockstep_flight(hostile: bool) -> (serde_json::Value, Option<serde_json::Valu
         let py = python("pymavlink");
         let mut g = Killed(
             Command::new(py)
-                .arg(repo_path("tools/tests/gcs/hostile.py"))
+                .arg(repo_path("tests/gcs/hostile.py"))
                 .args([&addr, "60"])
                 .stdout(Stdio::piped())
                 .stderr(Stdio::inherit())

@@ -6,7 +6,7 @@
 //! Scenario validation has its own cases in `world/tests/world.rs`, blob
 //! loading one case per `LoadError` in `runtime/tests/load_errors.rs`, and
 //! interrupted runs theirs in `trainer/src/run.rs` (`resume_is_exact`) and
-//! `tools/tests/train.rs`; this file drives the binary end to end.
+//! `tests/train.rs`; this file drives the binary end to end.
 
 mod common;
 
