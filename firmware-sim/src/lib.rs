@@ -22,6 +22,7 @@ pub mod peers;
 pub mod qemu;
 pub mod session;
 pub mod vehicle;
+pub mod vehicle_udp;
 
 pub use fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
 pub use qemu::Qemu;
