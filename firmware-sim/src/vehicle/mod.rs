@@ -43,17 +43,12 @@ use std::net::SocketAddr;
 // dialect, but ground stations still send them and PX4 still answers them.
 #[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    GpsFixType, LandingTargetType, MavAutopilot, MavBool, MavCmd, MavFrame, MavLandedState,
-    MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavParamError, MavParamType,
-    MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor,
-    MavSysStatusSensorExtended, MavType, MavVtolState, MissionState, ATTITUDE_DATA,
-    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-    EXTENDED_SYS_STATE_DATA, FILE_TRANSFER_PROTOCOL_DATA, GLOBAL_POSITION_INT_DATA,
-    GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LANDING_TARGET_DATA,
-    LOCAL_POSITION_NED_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA,
-    MISSION_ITEM_INT_DATA, NAMED_VALUE_INT_DATA, PARAM_ERROR_DATA, PARAM_VALUE_DATA, PING_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
-    TIMESYNC_DATA,
+    MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavParamError, MavParamType,
+    MavProtocolCapability, MavResult, MavSeverity, MavType, AUTOPILOT_VERSION_DATA,
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA,
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, NAMED_VALUE_INT_DATA,
+    PARAM_ERROR_DATA, PARAM_VALUE_DATA, PING_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    STATUSTEXT_DATA, TIMESYNC_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, geo, px4, Param};
@@ -89,6 +84,9 @@ pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
 
 mod config;
 mod counters;
+mod output;
+mod streams;
+mod telemetry;
 
 pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
 pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
@@ -651,248 +649,6 @@ impl Vehicle {
         }
     }
 
-    fn push_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
-        match self.peers.get_mut(peer).autopilot.push(msg, out) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
-        }
-    }
-
-    /// A reply to `peer`, within its reply budget: past it the frame is
-    /// dropped and counted, so a request flood is not amplified.
-    fn reply_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
-        let before = out.len();
-        self.push_to(peer, msg, out);
-        self.charge(peer, before, out);
-    }
-
-    fn charge(&mut self, peer: usize, before: usize, out: &mut Datagram) {
-        let n = u32::try_from(out.len().saturating_sub(before)).unwrap_or(u32::MAX);
-        let p = self.peers.get_mut(peer);
-        if n > p.credit {
-            out.truncate(before);
-            self.counters.frames_sent = self.counters.frames_sent.saturating_sub(1);
-            self.counters.replies_limited += 1;
-        } else {
-            p.credit -= n;
-        }
-    }
-
-    fn heartbeat(&self) -> HEARTBEAT_DATA {
-        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        if self.armed {
-            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
-                | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
-        }
-        if self.mode == Mode::Offboard {
-            base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
-        } else {
-            base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
-        }
-        let system_status = if self.finished {
-            MavState::MAV_STATE_POWEROFF
-        } else if self.armed {
-            MavState::MAV_STATE_ACTIVE
-        } else {
-            MavState::MAV_STATE_STANDBY
-        };
-        HEARTBEAT_DATA {
-            custom_mode: self.mode.custom_mode(),
-            mavtype: MavType::MAV_TYPE_QUADROTOR,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: base,
-            system_status,
-            mavlink_version: 3,
-        }
-    }
-
-    fn sys_status(&self) -> SYS_STATUS_DATA {
-        // What a healthy PX4 multicopter reports, with the geofence on and
-        // the pre-arm checks passing (MAVSDK's "armable") until power off.
-        let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_YAW_POSITION
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE
-            | MavSysStatusSensor::MAV_SYS_STATUS_AHRS
-            | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
-        let mut health = sensors;
-        if self.finished {
-            health.remove(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
-        }
-        SYS_STATUS_DATA {
-            onboard_control_sensors_present: sensors,
-            onboard_control_sensors_enabled: sensors,
-            onboard_control_sensors_health: health,
-            load: 0,
-            voltage_battery: 16_800,
-            current_battery: -1,
-            drop_rate_comm: 0,
-            errors_comm: u16::try_from(self.counters.rx.crc_errors).unwrap_or(u16::MAX),
-            errors_count1: 0,
-            errors_count2: 0,
-            errors_count3: 0,
-            errors_count4: 0,
-            battery_remaining: -1,
-            onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
-            onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
-            onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
-        }
-    }
-
-    fn mission_current(&self) -> MISSION_CURRENT_DATA {
-        MISSION_CURRENT_DATA {
-            seq: 0,
-            total: 0,
-            mission_state: MissionState::MISSION_STATE_NO_MISSION,
-            mission_mode: 0,
-            mission_id: 0,
-            fence_id: self.fence_id,
-            rally_points_id: 0,
-        }
-    }
-
-    /// Where the autopilot believes it is (a multicopter's estimate).
-    fn position_ned(&self) -> [f32; 3] {
-        let p = self.world.estimate();
-        wire::ned_from_world([p.x as f32, p.y as f32, p.z as f32])
-    }
-
-    fn local_position(&self) -> LOCAL_POSITION_NED_DATA {
-        let ned = self.position_ned();
-        LOCAL_POSITION_NED_DATA {
-            time_boot_ms: self.time_ms,
-            x: ned[0],
-            y: ned[1],
-            z: ned[2],
-            vx: self.velocity_ned[0],
-            vy: self.velocity_ned[1],
-            vz: self.velocity_ned[2],
-        }
-    }
-
-    /// The vehicle's place: latitude and longitude (degE7), altitude above
-    /// mean sea level and above home (mm).
-    fn global(&self) -> ([i32; 2], i32, i32) {
-        let p = self.world.estimate();
-        let ll = self.origin.place_e7(p.y, p.x);
-        let mm = |m: f64| (m * 1000.0).round().clamp(-2.0e9, 2.0e9) as i32;
-        (ll, mm(self.cfg.origin.alt_m + p.z), mm(p.z))
-    }
-
-    fn global_position(&self) -> GLOBAL_POSITION_INT_DATA {
-        let ([lat, lon], alt, relative_alt) = self.global();
-        let cm_s = |v: f32| (v * 100.0).round().clamp(-32767.0, 32767.0) as i16;
-        GLOBAL_POSITION_INT_DATA {
-            time_boot_ms: self.time_ms,
-            lat,
-            lon,
-            alt,
-            relative_alt,
-            vx: cm_s(self.velocity_ned[0]),
-            vy: cm_s(self.velocity_ned[1]),
-            vz: cm_s(self.velocity_ned[2]),
-            // Heading unknown: the discrete vehicle has no yaw.
-            hdg: u16::MAX,
-        }
-    }
-
-    fn gps_raw(&self) -> GPS_RAW_INT_DATA {
-        let ([lat, lon], alt, _) = self.global();
-        let [vn, ve, _] = self.velocity_ned;
-        let ground_speed = f64::from(vn).hypot(f64::from(ve));
-        let cog = if ground_speed > 0.0 {
-            let deg = f64::from(ve)
-                .atan2(f64::from(vn))
-                .to_degrees()
-                .rem_euclid(360.0);
-            (deg * 100.0).round().min(35_999.0) as u16
-        } else {
-            u16::MAX
-        };
-        GPS_RAW_INT_DATA {
-            time_usec: u64::from(self.time_ms) * 1000,
-            lat,
-            lon,
-            alt,
-            eph: 100,
-            epv: 100,
-            vel: (ground_speed * 100.0).round().min(65_534.0) as u16,
-            cog,
-            fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
-            satellites_visible: 12,
-            alt_ellipsoid: alt,
-            h_acc: 10,
-            v_acc: 10,
-            vel_acc: 10,
-            hdg_acc: 0,
-            yaw: 0,
-        }
-    }
-
-    fn attitude(&self) -> ATTITUDE_DATA {
-        // Facing north; a multicopter tilts its thrust to its commanded
-        // acceleration; the discrete world is level.
-        let (roll, pitch) = self.world.body().map_or((0.0, 0.0), |b| b.roll_pitch());
-        ATTITUDE_DATA {
-            time_boot_ms: self.time_ms,
-            roll: roll as f32,
-            pitch: pitch as f32,
-            ..ATTITUDE_DATA::default()
-        }
-    }
-
-    fn landed_state(&self) -> MavLandedState {
-        if !self.airborne {
-            MavLandedState::MAV_LANDED_STATE_ON_GROUND
-        } else if self.mode == Mode::Land {
-            MavLandedState::MAV_LANDED_STATE_LANDING
-        } else {
-            MavLandedState::MAV_LANDED_STATE_IN_AIR
-        }
-    }
-
-    fn extended_sys_state(&self) -> EXTENDED_SYS_STATE_DATA {
-        EXTENDED_SYS_STATE_DATA {
-            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-            landed_state: self.landed_state(),
-        }
-    }
-
-    fn home_position(&self) -> HOME_POSITION_DATA {
-        // Home is the episode's start, on the ground.
-        let [lat, lon] = self.origin.place_e7(self.home[1], self.home[0]);
-        let ned = wire::ned_from_world([self.home[0] as f32, self.home[1] as f32, 0.0]);
-        HOME_POSITION_DATA {
-            latitude: lat,
-            longitude: lon,
-            altitude: (self.cfg.origin.alt_m * 1000.0).round() as i32,
-            x: ned[0],
-            y: ned[1],
-            z: 0.0,
-            q: [1.0, 0.0, 0.0, 0.0],
-            approach_x: 0.0,
-            approach_y: 0.0,
-            approach_z: 0.0,
-            time_usec: u64::from(self.time_ms) * 1000,
-        }
-    }
-
-    fn system_time(&self) -> SYSTEM_TIME_DATA {
-        // No wall clock in the simulator: the UNIX time is unknown (0).
-        SYSTEM_TIME_DATA {
-            time_unix_usec: 0,
-            time_boot_ms: self.time_ms,
-        }
-    }
-
     fn autopilot_version(&self) -> AUTOPILOT_VERSION_DATA {
         let (major, minor, patch) = PX4_VERSION;
         let mut custom = [0u8; 8];
@@ -916,141 +672,6 @@ impl Vehicle {
             middleware_custom_version: [0; 8],
             os_custom_version: [0; 8],
             uid2: [0; 18],
-        }
-    }
-
-    /// Pushes stream `s`'s message to `peer` (a reply when `reply`).
-    fn push_stream(&mut self, peer: usize, s: Stream, out: &mut Datagram, reply: bool) {
-        let before = out.len();
-        match s {
-            Stream::Heartbeat => self.push_to(peer, &self.heartbeat(), out),
-            Stream::SysStatus => self.push_to(peer, &self.sys_status(), out),
-            Stream::MissionCurrent => self.push_to(peer, &self.mission_current(), out),
-            Stream::LocalPosition => self.push_to(peer, &self.local_position(), out),
-            Stream::GlobalPosition => self.push_to(peer, &self.global_position(), out),
-            Stream::GpsRaw => self.push_to(peer, &self.gps_raw(), out),
-            Stream::Attitude => self.push_to(peer, &self.attitude(), out),
-            Stream::ExtendedSysState => self.push_to(peer, &self.extended_sys_state(), out),
-            Stream::HomePosition => self.push_to(peer, &self.home_position(), out),
-            Stream::SystemTime => self.push_to(peer, &self.system_time(), out),
-        }
-        if reply {
-            self.charge(peer, before, out);
-        }
-    }
-
-    /// The camera's report this tick: the target's offset from the vehicle
-    /// (NED) when the world says it is visible, else `position_valid` 0.
-    fn landing_target(&self) -> LANDING_TARGET_DATA {
-        let sensed = self.world.sense();
-        let rel = sensed.target_from_uav;
-        let rel_world = rel.map_or([0.0; 3], |r| [r.x as f32, r.y as f32, r.z as f32]);
-        let ned = wire::ned_from_world(rel_world);
-        let (angle_x, angle_y, distance) = rel.map_or((0.0, 0.0, 0.0), |r| {
-            let depth = -r.z;
-            (
-                r.x.atan2(depth) as f32,
-                r.y.atan2(depth) as f32,
-                r.norm() as f32,
-            )
-        });
-        LANDING_TARGET_DATA {
-            time_usec: u64::from(self.time_ms) * 1000,
-            angle_x,
-            angle_y,
-            distance,
-            size_x: 0.0,
-            size_y: 0.0,
-            target_num: 0,
-            frame: MavFrame::MAV_FRAME_LOCAL_OFFSET_NED,
-            x: ned[0],
-            y: ned[1],
-            z: ned[2],
-            q: [1.0, 0.0, 0.0, 0.0],
-            mavtype: LandingTargetType::LANDING_TARGET_TYPE_VISION_OTHER,
-            position_valid: if rel.is_some() {
-                MavBool::MAV_BOOL_TRUE
-            } else {
-                MavBool::MAV_BOOL_FALSE
-            },
-        }
-    }
-
-    fn emit_all(&mut self, out: &mut Outgoing) {
-        // Every tick: the camera's report (invalid when the target is not
-        // seen) and the fence id in force, stamped with the tick, so the
-        // firmware can tell a lost report from "not seen" (TRK_TICK_RPT).
-        let lt = self.landing_target();
-        let stamp = NAMED_VALUE_INT_DATA {
-            time_boot_ms: self.time_ms,
-            value: i32::from_ne_bytes(self.fence_id.to_ne_bytes()),
-            name: wire::FENCE_VALUE_NAME.into(),
-        };
-        let statustext = self
-            .statustext
-            .take()
-            .map(|(severity, text)| STATUSTEXT_DATA {
-                severity,
-                text: text.as_str().into(),
-                id: 0,
-                chunk_seq: 0,
-            });
-        for i in 0..self.peers.len() {
-            out.push((self.peers.get(i).addr, Datagram::new()));
-            if let Some((_, d)) = out.last_mut() {
-                self.emit(i, &lt, &stamp, statustext.as_ref(), d);
-            }
-        }
-        self.state_changed = false;
-        self.fence_changed = false;
-    }
-
-    fn emit(
-        &mut self,
-        i: usize,
-        lt: &LANDING_TARGET_DATA,
-        stamp: &NAMED_VALUE_INT_DATA,
-        statustext: Option<&STATUSTEXT_DATA>,
-        out: &mut Datagram,
-    ) {
-        let now = self.time_ms;
-        if self.peers.get_mut(i).due(Stream::Heartbeat, now) || self.state_changed {
-            self.push_stream(i, Stream::Heartbeat, out, false);
-        }
-        if let Some(st) = statustext {
-            self.push_to(i, st, out);
-        }
-        if self.peers.get_mut(i).due(Stream::SysStatus, now) {
-            self.push_stream(i, Stream::SysStatus, out, false);
-        }
-        if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence_changed {
-            self.push_stream(i, Stream::MissionCurrent, out, false);
-        }
-        // The landed state also at once when it may have changed, as the
-        // heartbeat: a landing from the lowest level lasts under a second.
-        let landed_changed = self.state_changed
-            && self.peers.get(i).intervals[Stream::ExtendedSysState as usize].is_some();
-        for s in [
-            Stream::ExtendedSysState,
-            Stream::HomePosition,
-            Stream::SystemTime,
-            Stream::GpsRaw,
-            Stream::Attitude,
-            Stream::GlobalPosition,
-        ] {
-            let forced = s == Stream::ExtendedSysState && landed_changed;
-            if self.peers.get_mut(i).due(s, now) || forced {
-                self.push_stream(i, s, out, false);
-            }
-        }
-        match self.peers.get_mut(i).camera.push(lt, out) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
-        }
-        self.push_to(i, stamp, out);
-        // LOCAL_POSITION_NED last: in lockstep it is the tick, for everyone.
-        if self.peers.get_mut(i).due(Stream::LocalPosition, now) || self.lockstep {
-            self.push_stream(i, Stream::LocalPosition, out, false);
         }
     }
 
@@ -1449,30 +1070,6 @@ impl Vehicle {
         (result, Then::Nothing)
     }
 
-    fn set_interval(&mut self, peer: usize, message: f32, interval_us: f32) -> MavResult {
-        let Some(stream) = Stream::of_message(message as u32) else {
-            return MavResult::MAV_RESULT_DENIED;
-        };
-        if stream == Stream::LocalPosition && self.lockstep {
-            // LOCAL_POSITION_NED is the lockstep clock: one per tick, always.
-            return MavResult::MAV_RESULT_DENIED;
-        }
-        if !interval_us.is_finite() {
-            return MavResult::MAV_RESULT_DENIED;
-        }
-        let tick = self.cfg.tick_ms.max(1);
-        let p = self.peers.get_mut(peer);
-        p.intervals[stream as usize] = if interval_us < 0.0 {
-            None
-        } else if interval_us == 0.0 {
-            stream.default_interval(p.kind, tick)
-        } else {
-            Some((interval_us / 1000.0).clamp(1.0, 3.6e6) as u32)
-        };
-        p.chosen[stream as usize] = interval_us != 0.0;
-        MavResult::MAV_RESULT_ACCEPTED
-    }
-
     fn takeoff(&mut self) -> MavResult {
         if !self.armed || self.finished {
             return MavResult::MAV_RESULT_DENIED;
@@ -1812,8 +1409,9 @@ impl Vehicle {
 mod tests {
     use super::*;
     use runtime::link::mavlink::dialects::common::{
-        MavParamError, PositionTargetTypemask, COMMAND_LONG_DATA, PARAM_REQUEST_LIST_DATA,
-        PARAM_SET_DATA,
+        MavAutopilot, MavLandedState, MavParamError, PositionTargetTypemask, COMMAND_LONG_DATA,
+        GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
+        PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};

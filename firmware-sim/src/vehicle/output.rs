@@ -1,0 +1,40 @@
+//! How a frame leaves for one peer: with the peer's own sequence numbers
+//! ([`crate::peers::Peer::autopilot`]), counted, and, for a reply, within
+//! the peer's reply budget, so that a flood of requests is not amplified.
+
+use runtime::link::mavlink::MessageData;
+
+use super::{Datagram, Vehicle};
+
+impl Vehicle {
+    /// Appends `msg` to `out` as the autopilot's frame to `peer`, counted as
+    /// sent (or as an overflow when the datagram is full).
+    pub(super) fn push_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
+        match self.peers.get_mut(peer).autopilot.push(msg, out) {
+            Ok(()) => self.counters.frames_sent += 1,
+            Err(_) => self.counters.tx_overflow += 1,
+        }
+    }
+
+    /// A reply to `peer`, within its reply budget: past it the frame is
+    /// dropped and counted, so a request flood is not amplified.
+    pub(super) fn reply_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
+        let before = out.len();
+        self.push_to(peer, msg, out);
+        self.charge(peer, before, out);
+    }
+
+    /// Charges what `out` grew by since `before` to `peer`'s reply budget;
+    /// past it the frame is taken back out and counted.
+    pub(super) fn charge(&mut self, peer: usize, before: usize, out: &mut Datagram) {
+        let n = u32::try_from(out.len().saturating_sub(before)).unwrap_or(u32::MAX);
+        let p = self.peers.get_mut(peer);
+        if n > p.credit {
+            out.truncate(before);
+            self.counters.frames_sent = self.counters.frames_sent.saturating_sub(1);
+            self.counters.replies_limited += 1;
+        } else {
+            p.credit -= n;
+        }
+    }
+}

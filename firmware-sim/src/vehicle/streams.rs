@@ -1,0 +1,148 @@
+//! The per-tick telemetry scheduler: which stream goes to which peer this
+//! tick (each peer's own intervals, [`crate::peers`]), in what order, and
+//! what SET_MESSAGE_INTERVAL changes. The messages themselves are
+//! [`super::telemetry`]'s.
+
+use runtime::link::mavlink::dialects::common::{
+    MavResult, LANDING_TARGET_DATA, NAMED_VALUE_INT_DATA, STATUSTEXT_DATA,
+};
+use runtime::link::wire;
+
+use super::{Datagram, Outgoing, Vehicle};
+use crate::peers::Stream;
+
+impl Vehicle {
+    /// Pushes stream `s`'s message to `peer` (a reply when `reply`).
+    pub(super) fn push_stream(&mut self, peer: usize, s: Stream, out: &mut Datagram, reply: bool) {
+        let before = out.len();
+        match s {
+            Stream::Heartbeat => self.push_to(peer, &self.heartbeat(), out),
+            Stream::SysStatus => self.push_to(peer, &self.sys_status(), out),
+            Stream::MissionCurrent => self.push_to(peer, &self.mission_current(), out),
+            Stream::LocalPosition => self.push_to(peer, &self.local_position(), out),
+            Stream::GlobalPosition => self.push_to(peer, &self.global_position(), out),
+            Stream::GpsRaw => self.push_to(peer, &self.gps_raw(), out),
+            Stream::Attitude => self.push_to(peer, &self.attitude(), out),
+            Stream::ExtendedSysState => self.push_to(peer, &self.extended_sys_state(), out),
+            Stream::HomePosition => self.push_to(peer, &self.home_position(), out),
+            Stream::SystemTime => self.push_to(peer, &self.system_time(), out),
+        }
+        if reply {
+            self.charge(peer, before, out);
+        }
+    }
+
+    /// The tick's telemetry: one datagram per peer, with the announcements
+    /// of the tick (a state or fence change, a STATUSTEXT) sent once to all.
+    pub(super) fn emit_all(&mut self, out: &mut Outgoing) {
+        // Every tick: the camera's report (invalid when the target is not
+        // seen) and the fence id in force, stamped with the tick, so the
+        // firmware can tell a lost report from "not seen" (TRK_TICK_RPT).
+        let lt = self.landing_target();
+        let stamp = NAMED_VALUE_INT_DATA {
+            time_boot_ms: self.time_ms,
+            value: i32::from_ne_bytes(self.fence_id.to_ne_bytes()),
+            name: wire::FENCE_VALUE_NAME.into(),
+        };
+        let statustext = self
+            .statustext
+            .take()
+            .map(|(severity, text)| STATUSTEXT_DATA {
+                severity,
+                text: text.as_str().into(),
+                id: 0,
+                chunk_seq: 0,
+            });
+        for i in 0..self.peers.len() {
+            out.push((self.peers.get(i).addr, Datagram::new()));
+            if let Some((_, d)) = out.last_mut() {
+                self.emit(i, &lt, &stamp, statustext.as_ref(), d);
+            }
+        }
+        self.state_changed = false;
+        self.fence_changed = false;
+    }
+
+    /// Peer `i`'s telemetry this tick: each stream when due by the peer's
+    /// own intervals, the camera's report and the fence stamp every tick,
+    /// and LOCAL_POSITION_NED last.
+    pub(super) fn emit(
+        &mut self,
+        i: usize,
+        lt: &LANDING_TARGET_DATA,
+        stamp: &NAMED_VALUE_INT_DATA,
+        statustext: Option<&STATUSTEXT_DATA>,
+        out: &mut Datagram,
+    ) {
+        let now = self.time_ms;
+        if self.peers.get_mut(i).due(Stream::Heartbeat, now) || self.state_changed {
+            self.push_stream(i, Stream::Heartbeat, out, false);
+        }
+        if let Some(st) = statustext {
+            self.push_to(i, st, out);
+        }
+        if self.peers.get_mut(i).due(Stream::SysStatus, now) {
+            self.push_stream(i, Stream::SysStatus, out, false);
+        }
+        if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence_changed {
+            self.push_stream(i, Stream::MissionCurrent, out, false);
+        }
+        // The landed state also at once when it may have changed, as the
+        // heartbeat: a landing from the lowest level lasts under a second.
+        let landed_changed = self.state_changed
+            && self.peers.get(i).intervals[Stream::ExtendedSysState as usize].is_some();
+        for s in [
+            Stream::ExtendedSysState,
+            Stream::HomePosition,
+            Stream::SystemTime,
+            Stream::GpsRaw,
+            Stream::Attitude,
+            Stream::GlobalPosition,
+        ] {
+            let forced = s == Stream::ExtendedSysState && landed_changed;
+            if self.peers.get_mut(i).due(s, now) || forced {
+                self.push_stream(i, s, out, false);
+            }
+        }
+        match self.peers.get_mut(i).camera.push(lt, out) {
+            Ok(()) => self.counters.frames_sent += 1,
+            Err(_) => self.counters.tx_overflow += 1,
+        }
+        self.push_to(i, stamp, out);
+        // LOCAL_POSITION_NED last: in lockstep it is the tick, for everyone.
+        if self.peers.get_mut(i).due(Stream::LocalPosition, now) || self.lockstep {
+            self.push_stream(i, Stream::LocalPosition, out, false);
+        }
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL: `message`'s interval for `peer` alone
+    /// (microseconds; 0 its default, negative off).
+    pub(super) fn set_interval(
+        &mut self,
+        peer: usize,
+        message: f32,
+        interval_us: f32,
+    ) -> MavResult {
+        let Some(stream) = Stream::of_message(message as u32) else {
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        if stream == Stream::LocalPosition && self.lockstep {
+            // LOCAL_POSITION_NED is the lockstep clock: one per tick, always.
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        if !interval_us.is_finite() {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let tick = self.cfg.tick_ms.max(1);
+        let p = self.peers.get_mut(peer);
+        p.intervals[stream as usize] = if interval_us < 0.0 {
+            None
+        } else if interval_us == 0.0 {
+            stream.default_interval(p.kind, tick)
+        } else {
+            Some((interval_us / 1000.0).clamp(1.0, 3.6e6) as u32)
+        };
+        p.chosen[stream as usize] = interval_us != 0.0;
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+}
