@@ -9,13 +9,13 @@ use crate::dynamics::{Body, Seen, Target as FlyTarget};
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
+use crate::layout::episode_layout;
 use crate::metrics::EpisodeTally;
-use crate::obstacles::{random_layout_within, LayoutError, LayoutSpec, Obstacle, LAYOUT_ATTEMPTS};
+use crate::obstacles::{Obstacle, LAYOUT_ATTEMPTS};
 use crate::reward::RewardBranch;
 use crate::reward::StepFacts;
-use crate::rng::{derive_seed, Rng};
-use crate::roads::RoadGraph;
-use crate::scenario::{CollisionMode, Scenario, LAYOUT_PROBES};
+use crate::rng::{derive_seed, stream, Rng};
+use crate::scenario::{CollisionMode, Scenario};
 use crate::sense::Sensed;
 use crate::target::Target;
 use crate::uav::{Action, Uav};
@@ -58,68 +58,6 @@ pub(crate) fn judge(
         in_footprint: fov.covers(uav, target),
         dist_xy_m: (uav.xy() - target.xy()).norm(),
         alt_m: uav.z,
-    }
-}
-
-/// Seed streams of an episode, so that changing how one part draws numbers
-/// does not shift the others.
-mod stream {
-    pub const LAYOUT: u64 = 1;
-    pub const TARGET: u64 = 2;
-    pub const SENSOR: u64 = 3;
-    // 4 draws a family's city (`scenario::family`).
-    pub const AIR: u64 = 5;
-}
-
-/// The random layout of the episode started from `seed`: its start junction,
-/// drawn first, and the buildings placed around it into `out`.
-pub(crate) fn draw_layout(
-    spec: &LayoutSpec,
-    side_m: f64,
-    roads: &RoadGraph,
-    seed: u64,
-    out: &mut Vec<Obstacle>,
-) -> (usize, Result<u32, LayoutError>) {
-    draw_layout_within(spec, side_m, roads, seed, out, LAYOUT_ATTEMPTS)
-}
-
-/// [`draw_layout`] with at most `budget` candidate buildings.
-pub(crate) fn draw_layout_within(
-    spec: &LayoutSpec,
-    side_m: f64,
-    roads: &RoadGraph,
-    seed: u64,
-    out: &mut Vec<Obstacle>,
-    budget: u32,
-) -> (usize, Result<u32, LayoutError>) {
-    let mut rng = Rng::new(derive_seed(seed, stream::LAYOUT));
-    let start = rng.below(roads.nodes().len() as u64) as usize;
-    let placed = random_layout_within(spec, side_m, roads.nodes()[start], &mut rng, out, budget);
-    (start, placed)
-}
-
-/// The layout an episode flies: its own draw within `budget` candidates
-/// ([`LAYOUT_ATTEMPTS`] for every episode), and its start junction.
-///
-/// Loading the scenario drew [`LAYOUT_PROBES`] layouts, each within a
-/// quarter of an episode's attempts, and refused it if one failed, so an
-/// episode rarely runs out (none in 3,000 seeds of the measured layouts that
-/// pass, `LAYOUT_PROBE_ATTEMPTS`). Should one still fail, it flies the
-/// layout of probe `seed % LAYOUT_PROBES` instead, which load placed in
-/// full: never fewer buildings, never a panic, still deterministic. (A
-/// scenario whose `layout` was edited after loading may defeat the probes;
-/// it then keeps what was placed.)
-pub(crate) fn episode_layout(
-    spec: &LayoutSpec,
-    side_m: f64,
-    roads: &RoadGraph,
-    seed: u64,
-    out: &mut Vec<Obstacle>,
-    budget: u32,
-) -> usize {
-    match draw_layout_within(spec, side_m, roads, seed, out, budget) {
-        (start, Ok(_)) => start,
-        (_, Err(_)) => draw_layout(spec, side_m, roads, seed % LAYOUT_PROBES, out).0,
     }
 }
 
@@ -623,6 +561,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layout::LAYOUT_PROBES;
 
     #[test]
     fn an_episode_that_runs_out_of_attempts_flies_a_probe_in_full() {

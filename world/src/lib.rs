@@ -33,6 +33,7 @@ pub mod env;
 pub mod eval;
 pub mod fov;
 pub mod geometry;
+pub mod layout;
 pub mod metrics;
 pub mod obstacles;
 pub mod policy;

@@ -5,3 +5,13 @@
 //! or the operating system's entropy.
 
 pub use base::rng::{derive_seed, splitmix64, Rng};
+
+/// Seed streams of an episode, so that changing how one part draws numbers
+/// does not shift the others.
+pub(crate) mod stream {
+    pub(crate) const LAYOUT: u64 = 1;
+    pub(crate) const TARGET: u64 = 2;
+    pub(crate) const SENSOR: u64 = 3;
+    // 4 draws a family's city (`scenario::family`).
+    pub(crate) const AIR: u64 = 5;
+}

@@ -11,6 +11,7 @@ use serde::Deserialize;
 use crate::dynamics::{Dynamics, MulticopterSpec, WindSpec};
 use crate::fov::{FootprintShape, Fov};
 use crate::geometry::Cylinder;
+use crate::layout::{LAYOUT_PROBES, LAYOUT_PROBE_ATTEMPTS};
 use crate::obstacles::{LayoutSpec, Obstacle, LAYOUT_ATTEMPTS};
 use crate::reward::{NotVisibleForm, RewardSpec};
 use crate::roads::{Edge, RoadGraph};
@@ -130,22 +131,6 @@ pub const MAX_BUILDINGS: usize = 64;
 /// shield predicts within (`runtime::motion::MAX_OBSTACLE_SPEED_M`, the same
 /// number). Faster "buildings" are vehicles, which this world does not model.
 pub const MAX_BUILDING_SPEED: f64 = 0.5;
-
-/// Random layouts drawn while validating a `[layout]`, each from its own
-/// seed and start junction, as episodes draw them: constraints that cannot
-/// be met are refused at load instead of flying emptier arenas.
-pub const LAYOUT_PROBES: u64 = 32;
-
-/// Candidates each probe may draw: a quarter of the [`LAYOUT_ATTEMPTS`] an
-/// episode may spend, so that a layout accepted at load has a fourfold
-/// margin at reset. Measured over 3,000 episode seeds of random-n5's
-/// `[layout]` with more buildings (radius 2.5-10 m, 2 m gaps, 100 m side;
-/// `world::obstacles::random_layout`): at `n = 40` the 32 probes need at
-/// most 2,203 candidates and no episode needs more than 3,498 (accepted);
-/// at `n = 48` the probes need up to 6,458, which the old full-budget probe
-/// accepted, and 3 episodes in 3,000 ran out of attempts (refused now).
-/// The shipped layouts need at most 14 (random-n5) and 24 (urban-hard).
-pub const LAYOUT_PROBE_ATTEMPTS: u32 = LAYOUT_ATTEMPTS / 4;
 
 macro_rules! builtin {
     ($($name:literal),* $(,)?) => {
@@ -870,7 +855,7 @@ impl RawScenario {
                 if v.error.is_some() {
                     return None;
                 }
-                let (_, drawn) = crate::env::draw_layout_within(
+                let (_, drawn) = crate::layout::draw_layout_within(
                     spec,
                     side,
                     &roads,

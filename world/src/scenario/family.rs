@@ -303,7 +303,7 @@ impl Family {
     ///
     /// Every draw is valid when the corners are (load checked them) except
     /// through a layout that cannot be placed, which the episode handles as
-    /// any random layout's (`env::episode_layout`); so the fallback below,
+    /// any random layout's (`layout::episode_layout`); so the fallback below,
     /// the family's low corner, which load validated, is never expected to
     /// run, and keeps a reset from failing should it.
     pub fn episode(self: &Arc<Self>, seed: u64) -> Scenario {
