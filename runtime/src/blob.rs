@@ -16,7 +16,7 @@ use crate::action::ActionSet;
 use crate::error::{LayerField, LoadError};
 use crate::format::{
     self, Activation, Body, Header, InputQuant, LayerKind, Layers, Metadata, QuantParams, CRC32,
-    CRC_LEN,
+    CRC_LEN, MAX_INPUT_SCALE, MIN_INPUT_SCALE,
 };
 use crate::limits::{MAX_ENVELOPE_VEHICLES, MAX_LAYERS, MAX_WIDTH};
 use crate::observation::{OBS_LEN, OBS_SPEC_ID};
@@ -195,16 +195,6 @@ pub struct Blob<'a> {
     crc: u32,
     len: usize,
 }
-
-/// Finest input grid step accepted, `2^-64`. The quantiser never makes a
-/// step below about `4e-15` (a feature whose range is under `1e-12` gets a
-/// step of 1); on a finer grid every feature value saturates the int8 range,
-/// as a crafted scale of `1e-45` did.
-pub const MIN_INPUT_SCALE: f32 = 5.421_011e-20;
-
-/// Coarsest input grid step accepted: the whole feature range
-/// (`2 * FEATURE_LIMIT`). Coarser, every feature rounds to one or two steps.
-pub const MAX_INPUT_SCALE: f32 = 2.0 * crate::observation::FEATURE_LIMIT;
 
 /// How far a stored multiplier and shift may be from the scales they stand
 /// for, relative: `2^-20`. Encoding a real multiplier in Q31 is exact to

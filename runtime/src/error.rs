@@ -163,7 +163,7 @@ pub enum LoadError {
         found: usize,
     },
     /// An input feature's scale is not a normal positive number in
-    /// [`crate::blob::MIN_INPUT_SCALE`, `crate::blob::MAX_INPUT_SCALE`]:
+    /// [`crate::format::MIN_INPUT_SCALE`, `crate::format::MAX_INPUT_SCALE`]:
     /// finer, every feature value saturates the int8 grid; coarser, the
     /// whole feature range rounds to one or two steps.
     BadInputScale {
@@ -309,8 +309,8 @@ impl fmt::Display for LoadError {
             BadInputScale { feature, scale } => write!(
                 f,
                 "input feature {feature} scale {scale:e} is outside [{:e}, {}]",
-                crate::blob::MIN_INPUT_SCALE,
-                crate::blob::MAX_INPUT_SCALE
+                crate::format::MIN_INPUT_SCALE,
+                crate::format::MAX_INPUT_SCALE
             ),
             BadOutputScale { layer, scale } => {
                 write!(f, "layer {layer} output scale {scale:e} is not a normal positive number")

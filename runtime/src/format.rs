@@ -160,6 +160,16 @@ pub struct Layer<'a> {
     pub output: QuantParams,
 }
 
+/// Finest input grid step accepted, `2^-64`. The quantiser never makes a
+/// step below about `4e-15` (a feature whose range is under `1e-12` gets a
+/// step of 1); on a finer grid every feature value saturates the int8 range,
+/// as a crafted scale of `1e-45` did.
+pub const MIN_INPUT_SCALE: f32 = 5.421_011e-20;
+
+/// Coarsest input grid step accepted: the whole feature range
+/// (`2 * FEATURE_LIMIT`). Coarser, every feature rounds to one or two steps.
+pub const MAX_INPUT_SCALE: f32 = 2.0 * crate::observation::FEATURE_LIMIT;
+
 /// Where a blob came from, how its export went and what it was trained
 /// for; never used to pick a move.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -259,12 +269,19 @@ impl TrainedVehicle {
         fov_half_angle_deg: 0.0,
     };
 
-    /// The hard fields (move length, height range, number of levels,
-    /// camera angle) where `vehicle` differs from this one, to f32
-    /// precision: how many, and the first.
-    fn mismatch(&self, vehicle: &VehicleSpec) -> (usize, Option<EnvelopeMismatch>) {
+    /// Every hard field where `vehicle` differs from this one: move length,
+    /// height range, number of levels and camera angle to f32 precision
+    /// (a relative [`ENVELOPE_TOLERANCE`]), and the footprint shape where
+    /// the caller knows it (`footprint`; the firmware does not: no
+    /// parameter carries it). The one rule that decides whether a blob fits
+    /// a vehicle, for the firmware and the host tools alike.
+    pub fn mismatches(
+        &self,
+        vehicle: &VehicleSpec,
+        footprint: Option<Footprint>,
+    ) -> heapless::Vec<EnvelopeMismatch, HARD_FIELDS> {
         let fov_deg = vehicle.fov_half_angle_rad * (180.0 / core::f32::consts::PI);
-        let fields = [
+        let numbers = [
             ("step_m", self.step_m, vehicle.step_m),
             ("h_min_m", self.h_min_m, vehicle.h_min_m),
             ("h_max_m", self.h_max_m, vehicle.h_max_m),
@@ -273,24 +290,50 @@ impl TrainedVehicle {
                 f32::from(self.n_levels),
                 f32::from(vehicle.n_levels),
             ),
-            ("fov_half_angle_deg", self.fov_half_angle_deg, fov_deg),
         ];
-        let (mut count, mut first) = (0, None);
-        for (field, trained, vehicle) in fields {
-            // Also false for NaN: a vehicle that sent a broken value differs.
-            let same = (trained - vehicle).abs() <= 1e-4 * trained.abs().max(1.0);
-            if !same {
-                count += 1;
-                first = first.or(Some(EnvelopeMismatch {
-                    field,
-                    trained,
-                    vehicle,
-                }));
+        let mut out = heapless::Vec::new();
+        let mut differ = |field, trained, vehicle| {
+            // Cannot fail: there are HARD_FIELDS fields.
+            let _ = out.push(EnvelopeMismatch {
+                field,
+                trained,
+                vehicle,
+            });
+        };
+        // Also different for NaN: a vehicle that sent a broken value differs.
+        let same = |trained: f32, vehicle: f32| {
+            (trained - vehicle).abs() <= ENVELOPE_TOLERANCE * trained.abs().max(1.0)
+        };
+        for (field, trained, vehicle) in numbers {
+            if !same(trained, vehicle) {
+                differ(field, trained, vehicle);
             }
         }
-        (count, first)
+        if let Some(shape) = footprint {
+            if self.footprint != shape as u8 {
+                differ(
+                    "footprint",
+                    f32::from(self.footprint),
+                    f32::from(shape as u8),
+                );
+            }
+        }
+        if !same(self.fov_half_angle_deg, fov_deg) {
+            differ("fov_half_angle_deg", self.fov_half_angle_deg, fov_deg);
+        }
+        out
     }
 }
+
+/// How many hard fields [`TrainedVehicle::mismatches`] compares.
+pub const HARD_FIELDS: usize = 6;
+
+/// How far apart, relative to the trained value (or absolutely below 1),
+/// a vehicle's field may be and still be the trained one: the blob stores
+/// f32, a scenario f64 and a vehicle's parameters f32 after a decimal
+/// round trip through a ground station, so equality to the last bit would
+/// refuse the same vehicle.
+pub const ENVELOPE_TOLERANCE: f32 = 1e-4;
 
 impl Envelope {
     /// The paper's vehicle and arenas (its Table I and the `paper-n3` to
@@ -347,12 +390,46 @@ pub struct EnvelopeMismatch {
     pub vehicle: f32,
 }
 
+impl EnvelopeMismatch {
+    /// The blob's value as a person reads it: a number, or the footprint's
+    /// shape by name.
+    pub fn trained_text(&self) -> MismatchValue {
+        MismatchValue(self.field, self.trained)
+    }
+
+    /// The vehicle's value, as [`EnvelopeMismatch::trained_text`].
+    pub fn vehicle_text(&self) -> MismatchValue {
+        MismatchValue(self.field, self.vehicle)
+    }
+}
+
+/// One side of an [`EnvelopeMismatch`], displayed: the number, or for the
+/// `footprint` field the shape's name.
+#[derive(Clone, Copy, Debug)]
+pub struct MismatchValue(&'static str, f32);
+
+impl core::fmt::Display for MismatchValue {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let shape = (self.1 >= 0.0 && self.1 <= 255.0)
+            .then(|| Footprint::from_wire(self.1 as u8))
+            .flatten();
+        match (self.0, shape) {
+            ("footprint", Some(Footprint::Square)) => f.write_str("square"),
+            ("footprint", Some(Footprint::Disk)) => f.write_str("disk"),
+            ("footprint", None) => f.write_str("unknown"),
+            _ => write!(f, "{}", self.1),
+        }
+    }
+}
+
 impl core::fmt::Display for EnvelopeMismatch {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(
             f,
             "{}: the blob was trained for {}, the vehicle has {}",
-            self.field, self.trained, self.vehicle
+            self.field,
+            self.trained_text(),
+            self.vehicle_text()
         )
     }
 }
@@ -365,25 +442,33 @@ impl Envelope {
     /// The footprint shape is not part of a [`VehicleSpec`]; the host tools
     /// check it against the scenario.
     pub fn check_vehicle(&self, vehicle: &VehicleSpec) -> Result<(), EnvelopeMismatch> {
-        let mut closest: Option<(usize, EnvelopeMismatch)> = None;
-        for trained in self.vehicles() {
-            match trained.mismatch(vehicle) {
-                (_, None) => return Ok(()),
-                (count, Some(m)) => {
-                    if closest.is_none_or(|(c, _)| count < c) {
-                        closest = Some((count, m));
-                    }
-                }
-            }
-        }
-        Err(closest.map_or(
-            EnvelopeMismatch {
+        match self.closest(vehicle, None) {
+            None => Err(EnvelopeMismatch {
                 field: "n_vehicles",
                 trained: 0.0,
                 vehicle: 1.0,
-            },
-            |(_, m)| m,
-        ))
+            }),
+            Some(m) => m.first().map_or(Ok(()), |first| Err(*first)),
+        }
+    }
+
+    /// The differences ([`TrainedVehicle::mismatches`]) from the closest of
+    /// the envelope's vehicles (fewest differing fields, the first on a
+    /// tie): empty when `vehicle` is one of them, `None` for an envelope
+    /// with no vehicle (built by hand, never loaded).
+    pub fn closest(
+        &self,
+        vehicle: &VehicleSpec,
+        footprint: Option<Footprint>,
+    ) -> Option<heapless::Vec<EnvelopeMismatch, HARD_FIELDS>> {
+        let mut closest: Option<heapless::Vec<EnvelopeMismatch, HARD_FIELDS>> = None;
+        for trained in self.vehicles() {
+            let m = trained.mismatches(vehicle, footprint);
+            if closest.as_ref().is_none_or(|c| m.len() < c.len()) {
+                closest = Some(m);
+            }
+        }
+        closest
     }
 }
 
@@ -534,5 +619,44 @@ mod tests {
         assert_eq!((m.field, m.trained, m.vehicle), ("step_m", 2.0, 1.0));
         // The first vehicle is the firmware's default.
         assert_eq!(e.first_vehicle(), TrainedVehicle::PAPER);
+    }
+
+    #[test]
+    fn the_host_rule_lists_every_difference_and_the_footprint() {
+        let e = Envelope::PAPER;
+        let fields = |footprint| {
+            let m = e.closest(&spec(&TALL), footprint).unwrap();
+            m.iter().map(|m| m.field).collect::<Vec<_>>()
+        };
+        assert_eq!(fields(None), ["h_max_m", "n_levels"]);
+        assert_eq!(
+            fields(Some(Footprint::Disk)),
+            ["h_max_m", "n_levels", "footprint"]
+        );
+        assert_eq!(fields(Some(Footprint::Square)), ["h_max_m", "n_levels"]);
+        let m = e.closest(&spec(&TALL), Some(Footprint::Disk)).unwrap()[2];
+        assert_eq!(
+            m.to_string(),
+            "footprint: the blob was trained for square, the vehicle has disk"
+        );
+        // A relative tolerance: a decimal round trip of 40 m is still 40 m,
+        // a millimetre more is not.
+        let near = |h_max_m| TrainedVehicle {
+            h_max_m,
+            ..TrainedVehicle::PAPER
+        };
+        assert_eq!(e.check_vehicle(&spec(&near(40.000_5))), Ok(()));
+        assert!(e.check_vehicle(&spec(&near(40.01))).is_err());
+        assert!(e.check_vehicle(&spec(&near(f32::NAN))).is_err());
+        // An envelope with no vehicle matches none.
+        let none = Envelope {
+            n_vehicles: 0,
+            ..Envelope::PAPER
+        };
+        assert_eq!(none.closest(&spec(&TALL), None), None);
+        assert_eq!(
+            none.check_vehicle(&spec(&TALL)).unwrap_err().field,
+            "n_vehicles"
+        );
     }
 }

@@ -48,10 +48,17 @@ pub const MAX_FENCE_ITEMS: usize = 128;
 #[cfg(feature = "mavlink")]
 pub const MAX_SIGNING_STREAMS: usize = 8;
 
+/// Largest frame on the wire, bytes: a signed MAVLink 2 frame with a full
+/// payload (a 10-byte header, 255 bytes of payload, a 2-byte checksum and a
+/// 13-byte signature; `link::frame` checks the sum against its own parts).
+/// Here, as a number, so that this file depends on nothing it sizes.
+#[cfg(feature = "mavlink")]
+pub const MAX_FRAME_LEN: usize = 280;
+
 /// Bytes of one outgoing datagram of the firmware link (`link::Outbox`):
 /// [`MAX_FRAMES_PER_CALL`] frames of the longest MAVLink 2 frame.
 #[cfg(feature = "mavlink")]
-pub const OUTBOX_CAPACITY: usize = MAX_FRAMES_PER_CALL * crate::link::frame::MAX_FRAME_LEN;
+pub const OUTBOX_CAPACITY: usize = MAX_FRAMES_PER_CALL * MAX_FRAME_LEN;
 
 /// Hidden-layer widths of the default network. The trainer builds networks of
 /// this shape, and the budgets in the README are measured on it.
@@ -60,5 +67,4 @@ pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];
 // The default network has to fit the capacities it is measured against.
 const _: () = assert!(DEFAULT_HIDDEN.len() < MAX_LAYERS);
 const _: () = assert!(DEFAULT_HIDDEN[0] <= MAX_WIDTH && DEFAULT_HIDDEN[1] <= MAX_WIDTH);
-const _: () = assert!(crate::observation::OBS_LEN <= MAX_WIDTH);
 const _: () = assert!(K_NEAREST <= MAX_OBSTACLES);

@@ -45,6 +45,9 @@ pub const OBSTACLE_BASE: usize = 17;
 /// Length of every observation vector.
 pub const OBS_LEN: usize = OBSTACLE_BASE + K_NEAREST * OBSTACLE_FEATURES;
 
+// A network's input layer holds one observation.
+const _: () = assert!(OBS_LEN <= crate::limits::MAX_WIDTH);
+
 /// Staleness saturates after this many ticks without a detection.
 pub const T_NV_CAP: u32 = 32;
 

@@ -26,7 +26,8 @@ const V1_HEADER_LEN: usize = 6;
 /// Checksum length, bytes.
 const CRC_LEN: usize = 2;
 /// Largest frame on the wire: a signed MAVLink 2 frame with a full payload.
-pub const MAX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + SIGNATURE_LEN;
+pub use crate::limits::MAX_FRAME_LEN;
+const _: () = assert!(MAX_FRAME_LEN == V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + SIGNATURE_LEN);
 
 pub(crate) const STX_V2: u8 = 0xFD;
 pub(crate) const STX_V1: u8 = 0xFE;
