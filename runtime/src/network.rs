@@ -193,16 +193,17 @@ use dsp::Kernel;
 /// products and sums are those of the other kernels, so the results are bit
 /// for bit the same (`runtime/mcu/check.sh`: the 64 golden vectors).
 ///
-/// Measured by `runtime/mcu/check.sh` (opt-level `s`): 27,577 instructions
-/// per forward pass (3.88 per MAC) against 39,331 (5.54) for the four
-/// scalar sums, a whole tick 34,613 against 46,369, the decide-only image 8
-/// bytes larger (27,288 and 34,324 since the requantisation reads its
-/// parameters as arrays, `dense_requant`). The loop takes 26 instructions for 16 MACs (12.9k a
-/// forward pass); requantisation takes 7.4k and quantising the input 2.4k.
-/// Tried and slower: four rows a pass with the input paired inside the loop
-/// (28.1k to 34.8k as written: four accumulators, five streams and two
-/// operands need more than the 13 registers, and LLVM spills the row
-/// pointers), and sixteen inputs a step (31.1k, spilling the operands).
+/// What it costs on the target is measured by `runtime/mcu/check.sh`
+/// (opt-level `s`, QEMU's instruction count) and kept in
+/// `docs/results/mcu/cortex-m4f.json` (`infer_instructions`,
+/// `infer_instructions_per_mac`, `step_instructions`): fewer instructions
+/// per MAC than the four scalar sums, whose count the same script gave when
+/// this kernel replaced them, for an image a few bytes larger. Most of a
+/// forward pass is this loop; requantisation and quantising the input take
+/// the rest. Tried and slower in the same measurement: four rows a pass
+/// with the input paired inside the loop (four accumulators, five streams
+/// and two operands need more than the 13 registers, and LLVM spills the
+/// row pointers), and sixteen inputs a step (spilling the operands).
 ///
 /// The gate, `tfdqn_arm_dsp`, is set by `runtime/build.rs` for the
 /// Armv7E-M targets (`thumbv7em-*`: Cortex-M4 and M7, which all have the
@@ -414,8 +415,8 @@ fn dense_requant(layer: &DenseLayer<'_>, x: &mut Input, acc: &mut [i32; MAX_WIDT
     };
     // Read as arrays (`as_chunks`), not `chunks_exact`: at opt-level `s`
     // LLVM stopped inlining `ChunksExact`'s iterator here once the link
-    // grew (a call per channel: 34,172 instructions per forward pass on the
-    // Cortex-M4F; 27,288 as arrays; runtime/mcu/check.sh).
+    // grew (a call per channel, more instructions per forward pass on the
+    // Cortex-M4F by runtime/mcu/check.sh's count).
     let params = layer
         .bias
         .as_chunks::<4>()

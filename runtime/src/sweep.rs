@@ -36,10 +36,9 @@ use crate::tracker::Tracker;
 /// Ticks without a sighting before the sweep takes over: the tracker's
 /// staleness cap, after which the network's observation no longer changes
 /// with the loss. Measured on the gen-2 fleet blobs (docs/training.md,
-/// "What no flight sees"): after 16 ticks the sweep cuts short searches the
-/// network would have won (authors-sim: 344 and 339 visible steps against
-/// 376 and 383); after 64 it wins authors-sim and loses urban-hard and the
-/// fleet.
+/// "What no flight sees", which cites the evaluations): after 16 ticks the
+/// sweep cuts short searches the network would have won; after 64 it wins
+/// authors-sim and loses urban-hard and the fleet.
 pub const SWEEP_AFTER_TICKS: u32 = T_NV_CAP;
 
 /// Most waypoints along one axis of the grid.
