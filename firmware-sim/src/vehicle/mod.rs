@@ -43,15 +43,14 @@ use std::net::SocketAddr;
 // dialect, but ground stations still send them and PX4 still answers them.
 #[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavParamError, MavParamType,
-    MavProtocolCapability, MavResult, MavSeverity, MavType, AUTOPILOT_VERSION_DATA,
-    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA,
-    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, NAMED_VALUE_INT_DATA,
-    PARAM_ERROR_DATA, PARAM_VALUE_DATA, PING_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    STATUSTEXT_DATA, TIMESYNC_DATA,
+    MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavProtocolCapability,
+    MavResult, MavSeverity, MavType, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA,
+    COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA,
+    MISSION_ITEM_INT_DATA, NAMED_VALUE_INT_DATA, PING_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    TIMESYNC_DATA,
 };
 use runtime::link::mavlink::MessageData;
-use runtime::link::wire::{self, geo, px4, Param};
+use runtime::link::wire::{self, geo, px4};
 use runtime::link::{Frames, RawFrame};
 use world::metrics::EpisodeMetrics;
 use world::policy::PolicyCounters;
@@ -85,6 +84,7 @@ pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
 mod config;
 mod counters;
 mod output;
+mod params;
 mod streams;
 mod telemetry;
 
@@ -114,52 +114,6 @@ impl Mode {
             Mode::Land => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND),
             Mode::ReturnToLaunch => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL),
         }
-    }
-}
-
-/// The parameters the vehicle serves: the world's `TRK_*` rules
-/// (read-only), then PX4's that it implements (writable).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum VehicleParam {
-    Trk(Param),
-    /// COM_OF_LOSS_T, seconds.
-    OffboardLossS,
-    /// COM_DISARM_LAND, seconds (negative: never).
-    DisarmLandS,
-}
-
-impl VehicleParam {
-    const COUNT: usize = Param::COUNT + 2;
-
-    fn at(index: usize) -> Option<VehicleParam> {
-        match index.checked_sub(Param::COUNT) {
-            None => Param::ALL.get(index).copied().map(VehicleParam::Trk),
-            Some(0) => Some(VehicleParam::OffboardLossS),
-            Some(1) => Some(VehicleParam::DisarmLandS),
-            Some(_) => None,
-        }
-    }
-
-    fn index(self) -> usize {
-        match self {
-            VehicleParam::Trk(p) => p.index(),
-            VehicleParam::OffboardLossS => Param::COUNT,
-            VehicleParam::DisarmLandS => Param::COUNT + 1,
-        }
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            VehicleParam::Trk(p) => p.name(),
-            VehicleParam::OffboardLossS => "COM_OF_LOSS_T",
-            VehicleParam::DisarmLandS => "COM_DISARM_LAND",
-        }
-    }
-
-    fn named(id: &[u8]) -> Option<VehicleParam> {
-        (0..VehicleParam::COUNT)
-            .filter_map(VehicleParam::at)
-            .find(|p| p.name().as_bytes() == id)
     }
 }
 
@@ -778,32 +732,15 @@ impl Vehicle {
             MavMessage::PARAM_REQUEST_LIST(p)
                 if Self::for_me(p.target_system, p.target_component) =>
             {
-                for index in 0..VehicleParam::COUNT {
-                    if let Some(param) = VehicleParam::at(index) {
-                        self.reply_param(peer, param, reply);
-                    }
-                }
+                self.on_param_request_list(peer, reply)
             }
             MavMessage::PARAM_REQUEST_READ(p)
                 if Self::for_me(p.target_system, p.target_component) =>
             {
-                let by_index = usize::try_from(p.param_index)
-                    .ok()
-                    .and_then(VehicleParam::at);
-                let by_name = || VehicleParam::named(p.param_id.to_str().unwrap_or("").as_bytes());
-                match by_index.or_else(by_name) {
-                    Some(param) => self.reply_param(peer, param, reply),
-                    None => self.counters.rx.ignored += 1,
-                }
+                self.on_param_request_read(peer, &p, reply)
             }
             MavMessage::PARAM_SET(p) if Self::for_me(p.target_system, p.target_component) => {
-                self.on_param_set(
-                    peer,
-                    p.param_id.to_str().unwrap_or(""),
-                    p.param_value,
-                    frame,
-                    reply,
-                );
+                self.on_param_set(peer, &p, frame, reply)
             }
             MavMessage::MISSION_REQUEST_LIST(r)
                 if Self::for_me(r.target_system, r.target_component) =>
@@ -1223,119 +1160,6 @@ impl Vehicle {
         self.check_answered();
     }
 
-    fn param_value(&self, param: VehicleParam) -> f32 {
-        let s = &self.cfg.scenario;
-        match param {
-            VehicleParam::Trk(p) => match p {
-                Param::StepM => s.uav.step_m as f32,
-                Param::HMinM => s.uav.h_min_m as f32,
-                Param::HMaxM => s.uav.h_max_m as f32,
-                Param::NLevels => s.uav.n_levels as f32,
-                Param::FovRad => s.fov.half_angle_rad as f32,
-                Param::MarginM => s.uav.margin_m as f32,
-                Param::Hold => f32::from(u8::from(s.uav.hold_enabled)),
-                Param::TickMs => self.cfg.tick_ms as f32,
-                // Every tick carries its camera report and fence stamp.
-                Param::TickReports => 1.0,
-            },
-            VehicleParam::OffboardLossS => self.cfg.offboard_loss_ms as f32 / 1000.0,
-            VehicleParam::DisarmLandS => self
-                .cfg
-                .disarm_after_land_ms
-                .map_or(-1.0, |ms| ms as f32 / 1000.0),
-        }
-    }
-
-    fn reply_param(&mut self, peer: usize, param: VehicleParam, reply: &mut Datagram) {
-        let pv = PARAM_VALUE_DATA {
-            param_value: self.param_value(param),
-            param_count: VehicleParam::COUNT as u16,
-            param_index: param.index() as u16,
-            param_id: param.name().into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        };
-        self.reply_to(peer, &pv, reply);
-    }
-
-    /// PARAM_SET: PX4's COM_OF_LOSS_T (0–60 s) and COM_DISARM_LAND (−1–20 s)
-    /// are written and answered with PARAM_VALUE; the `TRK_*` rules are the
-    /// scenario's and read-only: refused with PARAM_ERROR, a STATUSTEXT and
-    /// PARAM_VALUE with the value in force (what a client without
-    /// PARAM_ERROR sees as "not changed").
-    fn on_param_set(
-        &mut self,
-        peer: usize,
-        id: &str,
-        value: f32,
-        frame: &RawFrame<'_>,
-        reply: &mut Datagram,
-    ) {
-        let Some(param) = VehicleParam::named(id.as_bytes()) else {
-            self.counters.params_refused += 1;
-            self.param_error(
-                peer,
-                id,
-                -1,
-                MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
-                frame,
-                reply,
-            );
-            return;
-        };
-        let error = match param {
-            VehicleParam::Trk(_) => Some(MavParamError::MAV_PARAM_ERROR_READ_ONLY),
-            VehicleParam::OffboardLossS if value.is_finite() && (0.0..=60.0).contains(&value) => {
-                self.cfg.offboard_loss_ms = (value * 1000.0).round() as u32;
-                None
-            }
-            VehicleParam::DisarmLandS if value.is_finite() && (-1.0..=20.0).contains(&value) => {
-                self.cfg.disarm_after_land_ms =
-                    (value >= 0.0).then(|| (value * 1000.0).round() as u32);
-                None
-            }
-            _ => Some(MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
-        };
-        match error {
-            None => self.counters.params_set += 1,
-            Some(e) => {
-                self.counters.params_refused += 1;
-                self.param_error(peer, id, param.index() as i16, e, frame, reply);
-                let why = if e == MavParamError::MAV_PARAM_ERROR_READ_ONLY {
-                    format!("{} is read-only (the scenario's rule)", param.name())
-                } else {
-                    format!("{} = {value} is out of range", param.name())
-                };
-                let st = STATUSTEXT_DATA {
-                    severity: MavSeverity::MAV_SEVERITY_WARNING,
-                    text: why.as_str().into(),
-                    id: 0,
-                    chunk_seq: 0,
-                };
-                self.reply_to(peer, &st, reply);
-            }
-        }
-        self.reply_param(peer, param, reply);
-    }
-
-    fn param_error(
-        &mut self,
-        peer: usize,
-        id: &str,
-        index: i16,
-        error: MavParamError,
-        frame: &RawFrame<'_>,
-        reply: &mut Datagram,
-    ) {
-        let pe = PARAM_ERROR_DATA {
-            param_index: index,
-            target_system: frame.system_id,
-            target_component: frame.component_id,
-            param_id: id.into(),
-            error,
-        };
-        self.reply_to(peer, &pe, reply);
-    }
-
     /// Fence items: the arena's four corners as an inclusion polygon, then
     /// one circular exclusion per building.
     fn fence_len(&self) -> u16 {
@@ -1409,9 +1233,9 @@ impl Vehicle {
 mod tests {
     use super::*;
     use runtime::link::mavlink::dialects::common::{
-        MavAutopilot, MavLandedState, MavParamError, PositionTargetTypemask, COMMAND_LONG_DATA,
-        GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
-        PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
+        MavAutopilot, MavLandedState, MavParamError, MavParamType, PositionTargetTypemask,
+        COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
+        LOCAL_POSITION_NED_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};

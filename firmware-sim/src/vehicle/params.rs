@@ -1,0 +1,215 @@
+//! The parameter server (MAVLink's parameter protocol: PARAM_REQUEST_LIST,
+//! PARAM_REQUEST_READ, PARAM_SET, answered with PARAM_VALUE and, for a
+//! refusal, PARAM_ERROR and a STATUSTEXT).
+//!
+//! It serves the world's `TRK_*` rules (the scenario's, read-only: the
+//! firmware checks them against what its policy was trained for), then the
+//! two PX4 parameters the vehicle implements, COM_OF_LOSS_T and
+//! COM_DISARM_LAND, which are writable. The server has no state of its
+//! own: the values are the vehicle's configuration ([`VehicleConfig`]),
+//! read from it and written into it, and like a PX4's parameters they
+//! outlive every episode.
+//!
+//! [`VehicleConfig`]: super::VehicleConfig
+
+use runtime::link::mavlink::dialects::common::{
+    MavParamError, MavParamType, MavSeverity, PARAM_ERROR_DATA, PARAM_REQUEST_READ_DATA,
+    PARAM_SET_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA,
+};
+use runtime::link::wire::Param;
+use runtime::link::RawFrame;
+
+use super::{Datagram, Vehicle};
+
+/// The parameters the vehicle serves: the world's `TRK_*` rules
+/// (read-only), then PX4's that it implements (writable).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum VehicleParam {
+    Trk(Param),
+    /// COM_OF_LOSS_T, seconds.
+    OffboardLossS,
+    /// COM_DISARM_LAND, seconds (negative: never).
+    DisarmLandS,
+}
+
+impl VehicleParam {
+    const COUNT: usize = Param::COUNT + 2;
+
+    fn at(index: usize) -> Option<VehicleParam> {
+        match index.checked_sub(Param::COUNT) {
+            None => Param::ALL.get(index).copied().map(VehicleParam::Trk),
+            Some(0) => Some(VehicleParam::OffboardLossS),
+            Some(1) => Some(VehicleParam::DisarmLandS),
+            Some(_) => None,
+        }
+    }
+
+    fn index(self) -> usize {
+        match self {
+            VehicleParam::Trk(p) => p.index(),
+            VehicleParam::OffboardLossS => Param::COUNT,
+            VehicleParam::DisarmLandS => Param::COUNT + 1,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            VehicleParam::Trk(p) => p.name(),
+            VehicleParam::OffboardLossS => "COM_OF_LOSS_T",
+            VehicleParam::DisarmLandS => "COM_DISARM_LAND",
+        }
+    }
+
+    fn named(id: &[u8]) -> Option<VehicleParam> {
+        (0..VehicleParam::COUNT)
+            .filter_map(VehicleParam::at)
+            .find(|p| p.name().as_bytes() == id)
+    }
+}
+
+impl Vehicle {
+    /// The value in force of `param`.
+    fn param_value(&self, param: VehicleParam) -> f32 {
+        let s = &self.cfg.scenario;
+        match param {
+            VehicleParam::Trk(p) => match p {
+                Param::StepM => s.uav.step_m as f32,
+                Param::HMinM => s.uav.h_min_m as f32,
+                Param::HMaxM => s.uav.h_max_m as f32,
+                Param::NLevels => s.uav.n_levels as f32,
+                Param::FovRad => s.fov.half_angle_rad as f32,
+                Param::MarginM => s.uav.margin_m as f32,
+                Param::Hold => f32::from(u8::from(s.uav.hold_enabled)),
+                Param::TickMs => self.cfg.tick_ms as f32,
+                // Every tick carries its camera report and fence stamp.
+                Param::TickReports => 1.0,
+            },
+            VehicleParam::OffboardLossS => self.cfg.offboard_loss_ms as f32 / 1000.0,
+            VehicleParam::DisarmLandS => self
+                .cfg
+                .disarm_after_land_ms
+                .map_or(-1.0, |ms| ms as f32 / 1000.0),
+        }
+    }
+
+    /// PARAM_VALUE for `param`, within the asker's reply budget.
+    fn reply_param(&mut self, peer: usize, param: VehicleParam, reply: &mut Datagram) {
+        let pv = PARAM_VALUE_DATA {
+            param_value: self.param_value(param),
+            param_count: VehicleParam::COUNT as u16,
+            param_index: param.index() as u16,
+            param_id: param.name().into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        self.reply_to(peer, &pv, reply);
+    }
+
+    /// PARAM_REQUEST_LIST: every parameter, in index order, within the
+    /// asker's reply budget.
+    pub(super) fn on_param_request_list(&mut self, peer: usize, reply: &mut Datagram) {
+        for index in 0..VehicleParam::COUNT {
+            if let Some(param) = VehicleParam::at(index) {
+                self.reply_param(peer, param, reply);
+            }
+        }
+    }
+
+    /// PARAM_REQUEST_READ: one parameter, by index or else by name; a
+    /// request for none of them is counted as ignored.
+    pub(super) fn on_param_request_read(
+        &mut self,
+        peer: usize,
+        read: &PARAM_REQUEST_READ_DATA,
+        reply: &mut Datagram,
+    ) {
+        let by_index = usize::try_from(read.param_index)
+            .ok()
+            .and_then(VehicleParam::at);
+        let by_name = || VehicleParam::named(read.param_id.to_str().unwrap_or("").as_bytes());
+        match by_index.or_else(by_name) {
+            Some(param) => self.reply_param(peer, param, reply),
+            None => self.counters.rx.ignored += 1,
+        }
+    }
+
+    /// PARAM_SET: PX4's COM_OF_LOSS_T (0–60 s) and COM_DISARM_LAND (−1–20 s)
+    /// are written and answered with PARAM_VALUE; the `TRK_*` rules are the
+    /// scenario's and read-only: refused with PARAM_ERROR, a STATUSTEXT and
+    /// PARAM_VALUE with the value in force (what a client without
+    /// PARAM_ERROR sees as "not changed").
+    pub(super) fn on_param_set(
+        &mut self,
+        peer: usize,
+        set: &PARAM_SET_DATA,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let id = set.param_id.to_str().unwrap_or("");
+        let value = set.param_value;
+        let Some(param) = VehicleParam::named(id.as_bytes()) else {
+            self.counters.params_refused += 1;
+            self.param_error(
+                peer,
+                id,
+                -1,
+                MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                frame,
+                reply,
+            );
+            return;
+        };
+        let error = match param {
+            VehicleParam::Trk(_) => Some(MavParamError::MAV_PARAM_ERROR_READ_ONLY),
+            VehicleParam::OffboardLossS if value.is_finite() && (0.0..=60.0).contains(&value) => {
+                self.cfg.offboard_loss_ms = (value * 1000.0).round() as u32;
+                None
+            }
+            VehicleParam::DisarmLandS if value.is_finite() && (-1.0..=20.0).contains(&value) => {
+                self.cfg.disarm_after_land_ms =
+                    (value >= 0.0).then(|| (value * 1000.0).round() as u32);
+                None
+            }
+            _ => Some(MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
+        };
+        match error {
+            None => self.counters.params_set += 1,
+            Some(e) => {
+                self.counters.params_refused += 1;
+                self.param_error(peer, id, param.index() as i16, e, frame, reply);
+                let why = if e == MavParamError::MAV_PARAM_ERROR_READ_ONLY {
+                    format!("{} is read-only (the scenario's rule)", param.name())
+                } else {
+                    format!("{} = {value} is out of range", param.name())
+                };
+                let st = STATUSTEXT_DATA {
+                    severity: MavSeverity::MAV_SEVERITY_WARNING,
+                    text: why.as_str().into(),
+                    id: 0,
+                    chunk_seq: 0,
+                };
+                self.reply_to(peer, &st, reply);
+            }
+        }
+        self.reply_param(peer, param, reply);
+    }
+
+    /// PARAM_ERROR for the parameter named `id`: why it was not set.
+    fn param_error(
+        &mut self,
+        peer: usize,
+        id: &str,
+        index: i16,
+        error: MavParamError,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let pe = PARAM_ERROR_DATA {
+            param_index: index,
+            target_system: frame.system_id,
+            target_component: frame.component_id,
+            param_id: id.into(),
+            error,
+        };
+        self.reply_to(peer, &pe, reply);
+    }
+}
