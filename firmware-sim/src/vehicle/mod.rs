@@ -43,11 +43,10 @@ use std::net::SocketAddr;
 // dialect, but ground stations still send them and PX4 still answers them.
 #[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavProtocolCapability,
-    MavResult, MavSeverity, MavType, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA,
-    COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA,
-    MISSION_ITEM_INT_DATA, NAMED_VALUE_INT_DATA, PING_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    TIMESYNC_DATA,
+    MavCmd, MavFrame, MavMessage, MavProtocolCapability, MavResult, MavSeverity, MavType,
+    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    FILE_TRANSFER_PROTOCOL_DATA, NAMED_VALUE_INT_DATA, PING_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, geo, px4};
@@ -83,6 +82,7 @@ pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
 
 mod config;
 mod counters;
+mod mission;
 mod output;
 mod params;
 mod streams;
@@ -91,6 +91,7 @@ mod telemetry;
 pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
 pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
 pub use counters::VehicleCounters;
+use mission::Fence;
 
 /// The vehicle's flight mode (PX4's names and custom-mode encoding).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -179,8 +180,8 @@ pub struct Vehicle {
     /// Where a multicopter holds (set when a hold begins).
     hold_at: Option<[f32; 3]>,
     disarm_at_ms: Option<u32>,
-    fence_id: u32,
-    fence_changed: bool,
+    /// The fence in force (its id), served by [`mission`].
+    fence: Fence,
     /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`).
     shield_reported: PolicyCounters,
     /// The tick stamp of the latest report of each shield count, in
@@ -226,8 +227,7 @@ impl Vehicle {
             velocity_ned: [0.0; 3],
             hold_at: None,
             disarm_at_ms: None,
-            fence_id: 1,
-            fence_changed: true,
+            fence: Fence::new(),
             shield_reported: PolicyCounters::default(),
             shield_stamps: [None; SHIELD_NAMES.len()],
             shield_reporting: false,
@@ -464,8 +464,7 @@ impl Vehicle {
         ]);
         if self.world.layout().iter().any(|o| o.is_dynamic()) {
             // Moving buildings: the map is new every tick.
-            self.fence_id = self.fence_id.wrapping_add(1).max(1);
-            self.fence_changed = true;
+            self.fence.replaced();
         }
         if self.world.done() {
             self.end_episode(true);
@@ -518,8 +517,7 @@ impl Vehicle {
             self.velocity_ned = wire::ned_from_world([v.x as f32, v.y as f32, v.z as f32]);
         }
         if self.world.layout().iter().any(|o| o.is_dynamic()) {
-            self.fence_id = self.fence_id.wrapping_add(1).max(1);
-            self.fence_changed = true;
+            self.fence.replaced();
         }
         if self.world.done() {
             self.end_episode(true);
@@ -585,8 +583,7 @@ impl Vehicle {
                 self.world.reset(seed);
                 let start = self.world.uav_position();
                 self.home = [start.x, start.y];
-                self.fence_id = self.fence_id.wrapping_add(1).max(1);
-                self.fence_changed = true;
+                self.fence.replaced();
                 self.statustext = Some((
                     MavSeverity::MAV_SEVERITY_INFO,
                     format!("Episode {} done, landed", self.episode),
@@ -745,47 +742,12 @@ impl Vehicle {
             MavMessage::MISSION_REQUEST_LIST(r)
                 if Self::for_me(r.target_system, r.target_component) =>
             {
-                let count = match r.mission_type {
-                    MavMissionType::MAV_MISSION_TYPE_FENCE => self.fence_len(),
-                    _ => 0,
-                };
-                let mc = MISSION_COUNT_DATA {
-                    count,
-                    target_system: frame.system_id,
-                    target_component: frame.component_id,
-                    mission_type: r.mission_type,
-                    opaque_id: if r.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE {
-                        self.fence_id
-                    } else {
-                        0
-                    },
-                };
-                self.reply_to(peer, &mc, reply);
+                self.on_mission_request_list(peer, &r, frame, reply)
             }
             MavMessage::MISSION_REQUEST_INT(r)
                 if Self::for_me(r.target_system, r.target_component) =>
             {
-                let global = self.cfg.fence_frames == FenceFrames::Global
-                    || self.peers.get(peer).kind == PeerKind::GroundStation;
-                let item = (r.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE)
-                    .then(|| self.fence_item(r.seq, frame, global))
-                    .flatten();
-                match item {
-                    Some(item) => {
-                        self.counters.fence_items_served += 1;
-                        self.reply_to(peer, &item, reply);
-                    }
-                    None => {
-                        let nack = MISSION_ACK_DATA {
-                            target_system: frame.system_id,
-                            target_component: frame.component_id,
-                            mavtype: MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                            mission_type: r.mission_type,
-                            opaque_id: 0,
-                        };
-                        self.reply_to(peer, &nack, reply);
-                    }
-                }
+                self.on_mission_request_int(peer, &r, frame, reply)
             }
             MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
                 // A request: answer with our time, nanoseconds (MAVLink #111).
@@ -1159,83 +1121,15 @@ impl Vehicle {
             .saturating_sub(r.shield_moving_blocks);
         self.check_answered();
     }
-
-    /// Fence items: the arena's four corners as an inclusion polygon, then
-    /// one circular exclusion per building.
-    fn fence_len(&self) -> u16 {
-        u16::try_from(4 + self.world.obstacles().len()).unwrap_or(u16::MAX)
-    }
-
-    /// Fence item `seq`, in the local frame (x, y: metres × 10⁴; z: −height)
-    /// or, with `global`, as latitude and longitude (degE7) with the height
-    /// above home in z (MAV_FRAME_GLOBAL_RELATIVE_ALT).
-    fn fence_item(
-        &self,
-        seq: u16,
-        frame: &RawFrame<'_>,
-        global: bool,
-    ) -> Option<MISSION_ITEM_INT_DATA> {
-        // This episode's arena: a scenario family draws one per episode.
-        let side = self.world.scenario().side_m;
-        let corners = [(0.0, 0.0), (side, 0.0), (side, side), (0.0, side)];
-        let (command, x_east, y_north, param1, height) = match usize::from(seq) {
-            i @ 0..=3 => (
-                MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-                corners[i].0,
-                corners[i].1,
-                4.0,
-                0.0,
-            ),
-            i => {
-                let c = self.world.obstacles().get(i - 4)?;
-                (
-                    MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
-                    c.center.x,
-                    c.center.y,
-                    c.radius_m as f32,
-                    c.height_m as f32,
-                )
-            }
-        };
-        let (x, y, z, item_frame) = if global {
-            let [lat, lon] = self.origin.place_e7(y_north, x_east);
-            (lat, lon, height, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT)
-        } else {
-            // NED z is down: the top of the building is at z = -height.
-            (
-                wire::fence_from_m(y_north),
-                wire::fence_from_m(x_east),
-                -height,
-                MavFrame::MAV_FRAME_LOCAL_NED,
-            )
-        };
-        Some(MISSION_ITEM_INT_DATA {
-            param1,
-            param2: 0.0,
-            param3: 0.0,
-            param4: 0.0,
-            x,
-            y,
-            z,
-            seq,
-            command,
-            target_system: frame.system_id,
-            target_component: frame.component_id,
-            frame: item_frame,
-            current: 0,
-            autocontinue: 0,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-        })
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use runtime::link::mavlink::dialects::common::{
-        MavAutopilot, MavLandedState, MavParamError, MavParamType, PositionTargetTypemask,
-        COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
-        LOCAL_POSITION_NED_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
+        MavAutopilot, MavLandedState, MavMissionType, MavParamError, MavParamType,
+        PositionTargetTypemask, COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
+        HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};

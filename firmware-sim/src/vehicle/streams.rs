@@ -41,7 +41,7 @@ impl Vehicle {
         let lt = self.landing_target();
         let stamp = NAMED_VALUE_INT_DATA {
             time_boot_ms: self.time_ms,
-            value: i32::from_ne_bytes(self.fence_id.to_ne_bytes()),
+            value: i32::from_ne_bytes(self.fence.id.to_ne_bytes()),
             name: wire::FENCE_VALUE_NAME.into(),
         };
         let statustext = self
@@ -60,7 +60,7 @@ impl Vehicle {
             }
         }
         self.state_changed = false;
-        self.fence_changed = false;
+        self.fence.changed = false;
     }
 
     /// Peer `i`'s telemetry this tick: each stream when due by the peer's
@@ -84,7 +84,7 @@ impl Vehicle {
         if self.peers.get_mut(i).due(Stream::SysStatus, now) {
             self.push_stream(i, Stream::SysStatus, out, false);
         }
-        if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence_changed {
+        if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence.changed {
             self.push_stream(i, Stream::MissionCurrent, out, false);
         }
         // The landed state also at once when it may have changed, as the

@@ -95,7 +95,7 @@ impl Vehicle {
             mission_state: MissionState::MISSION_STATE_NO_MISSION,
             mission_mode: 0,
             mission_id: 0,
-            fence_id: self.fence_id,
+            fence_id: self.fence.id,
             rally_points_id: 0,
         }
     }
