@@ -43,10 +43,9 @@ use std::net::SocketAddr;
 // dialect, but ground stations still send them and PX4 still answers them.
 #[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavProtocolCapability, MavResult, MavSeverity, MavType,
-    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-    FILE_TRANSFER_PROTOCOL_DATA, NAMED_VALUE_INT_DATA, PING_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    MavCmd, MavFrame, MavMessage, MavResult, MavSeverity, MavType, AUTOPILOT_VERSION_DATA,
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, NAMED_VALUE_INT_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, geo, px4};
@@ -76,12 +75,9 @@ const SHIELD_NAMES: [&str; 5] = [
     wire::SHIELD_FORCED_VALUE_NAME,
 ];
 
-/// The PX4 release whose protocol surface the vehicle follows, as
-/// AUTOPILOT_VERSION reports it (major, minor, patch; release build).
-pub const PX4_VERSION: (u8, u8, u8) = (1, 15, 0);
-
 mod config;
 mod counters;
+mod handshake;
 mod mission;
 mod output;
 mod params;
@@ -91,6 +87,7 @@ mod telemetry;
 pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
 pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
 pub use counters::VehicleCounters;
+pub use handshake::PX4_VERSION;
 use mission::Fence;
 
 /// The vehicle's flight mode (PX4's names and custom-mode encoding).
@@ -132,22 +129,6 @@ enum Then {
     Nothing,
     Stream(Stream),
     AutopilotVersion,
-}
-
-/// MAVFTP (FILE_TRANSFER_PROTOCOL #110) payload layout, and the codes of
-/// its NAK: the vehicle has no file system, and says so at once.
-mod ftp {
-    use core::ops::Range;
-    pub const SEQ: Range<usize> = 0..2;
-    pub const SESSION: usize = 2;
-    pub const OPCODE: usize = 3;
-    pub const SIZE: usize = 4;
-    pub const REQ_OPCODE: usize = 5;
-    pub const DATA: usize = 12;
-    /// Opcode of a NAK reply.
-    pub const NAK: u8 = 129;
-    /// Error code: the file or directory does not exist.
-    pub const ERR_FILE_NOT_FOUND: u8 = 10;
 }
 
 /// The simulated autopilot, without a socket.
@@ -600,32 +581,6 @@ impl Vehicle {
         }
     }
 
-    fn autopilot_version(&self) -> AUTOPILOT_VERSION_DATA {
-        let (major, minor, patch) = PX4_VERSION;
-        let mut custom = [0u8; 8];
-        custom[..5].copy_from_slice(b"tfdqn");
-        AUTOPILOT_VERSION_DATA {
-            capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
-            uid: 0x7466_6471_6e00_0001,
-            // PX4's encoding: major, minor, patch, then 255 for a release.
-            flight_sw_version: u32::from_be_bytes([major, minor, patch, 255]),
-            middleware_sw_version: 0,
-            os_sw_version: 0,
-            board_version: 0,
-            vendor_id: 0,
-            product_id: 0,
-            flight_custom_version: custom,
-            middleware_custom_version: [0; 8],
-            os_custom_version: [0; 8],
-            uid2: [0; 18],
-        }
-    }
-
     /// Handles a datagram from `from`; replies for it go to `reply`. A
     /// datagram without a single good frame registers no peer.
     pub fn on_datagram(&mut self, from: SocketAddr, bytes: &[u8], reply: &mut Datagram) {
@@ -750,24 +705,10 @@ impl Vehicle {
                 self.on_mission_request_int(peer, &r, frame, reply)
             }
             MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
-                // A request: answer with our time, nanoseconds (MAVLink #111).
-                let ts = TIMESYNC_DATA {
-                    tc1: i64::from(self.time_ms) * 1_000_000,
-                    ts1: t.ts1,
-                    target_system: frame.system_id,
-                    target_component: frame.component_id,
-                };
-                self.reply_to(peer, &ts, reply);
+                self.on_timesync_request(peer, &t, frame, reply)
             }
             MavMessage::PING(p) if p.target_system == 0 && p.target_component == 0 => {
-                // A request to everyone: answered to the sender (MAVLink #4).
-                let pong = PING_DATA {
-                    time_usec: p.time_usec,
-                    seq: p.seq,
-                    target_system: frame.system_id,
-                    target_component: frame.component_id,
-                };
-                self.reply_to(peer, &pong, reply);
+                self.on_ping(peer, &p, frame, reply)
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(f)
                 if Self::for_me(f.target_system, f.target_component) =>
@@ -778,39 +719,6 @@ impl Vehicle {
             MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,
         }
-    }
-
-    /// MAVFTP: no file system here; every request gets a NAK at once
-    /// (FileNotFound), so a client falls back to the parameter protocol
-    /// instead of waiting out its timeouts.
-    fn ftp_nak(
-        &mut self,
-        peer: usize,
-        req: &FILE_TRANSFER_PROTOCOL_DATA,
-        frame: &RawFrame<'_>,
-        reply: &mut Datagram,
-    ) {
-        let p = &req.payload;
-        if p[ftp::OPCODE] == ftp::NAK || p[ftp::OPCODE] == 128 {
-            // An ACK or NAK is a reply, not a request.
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        let seq = u16::from_le_bytes([p[ftp::SEQ.start], p[ftp::SEQ.start + 1]]).wrapping_add(1);
-        let mut payload = [0u8; 251];
-        payload[ftp::SEQ].copy_from_slice(&seq.to_le_bytes());
-        payload[ftp::SESSION] = p[ftp::SESSION];
-        payload[ftp::OPCODE] = ftp::NAK;
-        payload[ftp::SIZE] = 1;
-        payload[ftp::REQ_OPCODE] = p[ftp::OPCODE];
-        payload[ftp::DATA] = ftp::ERR_FILE_NOT_FOUND;
-        let nak = FILE_TRANSFER_PROTOCOL_DATA {
-            target_network: 0,
-            target_system: frame.system_id,
-            target_component: frame.component_id,
-            payload,
-        };
-        self.reply_to(peer, &nak, reply);
     }
 
     fn on_raw_command(&mut self, peer: usize, frame: &RawFrame<'_>, reply: &mut Datagram) {
@@ -1128,8 +1036,9 @@ mod tests {
     use super::*;
     use runtime::link::mavlink::dialects::common::{
         MavAutopilot, MavLandedState, MavMissionType, MavParamError, MavParamType,
-        PositionTargetTypemask, COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
-        HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
+        PositionTargetTypemask, COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA,
+        GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
+        PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA, TIMESYNC_DATA,
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};
