@@ -43,9 +43,8 @@ use std::net::SocketAddr;
 // dialect, but ground stations still send them and PX4 still answers them.
 #[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMessage, MavResult, MavSeverity, MavType, AUTOPILOT_VERSION_DATA,
-    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, NAMED_VALUE_INT_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavFrame, MavMessage, MavSeverity, MavType, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, geo, px4};
@@ -55,7 +54,7 @@ use world::policy::PolicyCounters;
 use world::{Action, World};
 
 pub use crate::peers::MAX_PEERS;
-use crate::peers::{PeerKind, Peers, Setpoint, Stream};
+use crate::peers::{PeerKind, Peers, Setpoint};
 
 /// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
 pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
@@ -75,6 +74,7 @@ const SHIELD_NAMES: [&str; 5] = [
     wire::SHIELD_FORCED_VALUE_NAME,
 ];
 
+mod commander;
 mod config;
 mod counters;
 mod handshake;
@@ -113,22 +113,6 @@ impl Mode {
             Mode::ReturnToLaunch => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL),
         }
     }
-}
-
-/// A command, from COMMAND_LONG or COMMAND_INT (whose x and y become
-/// params 5 and 6 as numbers, z param 7).
-#[derive(Clone, Copy, Debug)]
-struct Command {
-    id: MavCmd,
-    params: [f32; 7],
-}
-
-/// What a command asks to be sent after its ack.
-#[derive(Clone, Copy, Debug)]
-enum Then {
-    Nothing,
-    Stream(Stream),
-    AutopilotVersion,
 }
 
 /// The simulated autopilot, without a socket.
@@ -659,22 +643,10 @@ impl Vehicle {
                 self.peers.get_mut(peer).declare(kind, tick);
             }
             MavMessage::COMMAND_LONG(c) if Self::for_me(c.target_system, c.target_component) => {
-                let cmd = Command {
-                    id: c.command,
-                    params: [
-                        c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
-                    ],
-                };
-                self.command(peer, cmd, frame, reply);
+                self.on_command_long(peer, &c, frame, reply)
             }
             MavMessage::COMMAND_INT(c) if Self::for_me(c.target_system, c.target_component) => {
-                let cmd = Command {
-                    id: c.command,
-                    params: [
-                        c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
-                    ],
-                };
-                self.command(peer, cmd, frame, reply);
+                self.on_command_int(peer, &c, frame, reply)
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)
                 if Self::for_me(sp.target_system, sp.target_component) =>
@@ -719,228 +691,6 @@ impl Vehicle {
             MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,
         }
-    }
-
-    fn on_raw_command(&mut self, peer: usize, frame: &RawFrame<'_>, reply: &mut Datagram) {
-        // COMMAND_LONG and COMMAND_INT: 28 bytes of params, then command
-        // (u16), target system, target component.
-        let mut p = [0u8; COMMAND_INT_DATA::ENCODED_LEN];
-        let n = frame.payload.len().min(p.len());
-        p[..n].copy_from_slice(&frame.payload[..n]);
-        if !Self::for_me(p[30], p[31]) {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        let command = u16::from_le_bytes([p[28], p[29]]);
-        self.ack(
-            peer,
-            command,
-            MavResult::MAV_RESULT_UNSUPPORTED,
-            frame,
-            reply,
-        );
-    }
-
-    fn command(&mut self, peer: usize, cmd: Command, frame: &RawFrame<'_>, reply: &mut Datagram) {
-        let (result, then) = self.on_command(peer, &cmd);
-        self.ack(peer, cmd.id as u16, result, frame, reply);
-        match then {
-            Then::Nothing => {}
-            Then::Stream(s) => self.push_stream(peer, s, reply, true),
-            Then::AutopilotVersion => self.reply_to(peer, &self.autopilot_version(), reply),
-        }
-    }
-
-    fn ack(
-        &mut self,
-        peer: usize,
-        command: u16,
-        result: MavResult,
-        frame: &RawFrame<'_>,
-        reply: &mut Datagram,
-    ) {
-        match result {
-            MavResult::MAV_RESULT_ACCEPTED => self.counters.commands_accepted += 1,
-            MavResult::MAV_RESULT_UNSUPPORTED => self.counters.commands_unsupported += 1,
-            _ => self.counters.commands_refused += 1,
-        }
-        let ack = COMMAND_ACK_DATA {
-            command: MavCmd::default(),
-            result,
-            progress: 0,
-            result_param2: 0,
-            target_system: frame.system_id,
-            target_component: frame.component_id,
-        };
-        let mut payload = [0u8; COMMAND_ACK_DATA::ENCODED_LEN];
-        ack.ser(runtime::link::mavlink::MavlinkVersion::V2, &mut payload);
-        // The command id is the first field on the wire; written raw so that
-        // ids the dialect does not know are echoed too.
-        payload[..2].copy_from_slice(&command.to_le_bytes());
-        // Never out of the reply budget: an ack is smaller than its command
-        // (no amplification), and a lost DO_SET_MODE ack would leave the
-        // firmware unsure whether its flight has begun.
-        match self.peers.get_mut(peer).autopilot.push_raw(
-            COMMAND_ACK_DATA::ID,
-            COMMAND_ACK_DATA::EXTRA_CRC,
-            &payload,
-            reply,
-        ) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
-        }
-    }
-
-    #[allow(
-        deprecated,
-        reason = "MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: superseded, still sent by older clients"
-    )]
-    fn on_command(&mut self, peer: usize, c: &Command) -> (MavResult, Then) {
-        let [p1, p2, p3, ..] = c.params;
-        let result = match c.id {
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                if p1 == 1.0 {
-                    if self.finished {
-                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
-                    }
-                    if !self.armed {
-                        self.armed = true;
-                        self.disarm_at_ms = None;
-                        self.state_changed = true;
-                    }
-                    MavResult::MAV_RESULT_ACCEPTED
-                } else if p1 == 0.0 {
-                    if self.started || self.airborne {
-                        // In the air: PX4 refuses, and a forced disarm would
-                        // drop the vehicle out of the episode.
-                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
-                    }
-                    if self.armed {
-                        self.armed = false;
-                        self.disarm_at_ms = None;
-                        self.mode = Mode::Hold;
-                        self.state_changed = true;
-                    }
-                    MavResult::MAV_RESULT_ACCEPTED
-                } else {
-                    MavResult::MAV_RESULT_DENIED
-                }
-            }
-            MavCmd::MAV_CMD_NAV_TAKEOFF => self.takeoff(),
-            MavCmd::MAV_CMD_NAV_LAND => self.land(),
-            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.return_to_launch(),
-            MavCmd::MAV_CMD_DO_SET_MODE => {
-                let custom = (p1 as u32) & 1 == 1;
-                let (main, sub) = (p2 as u32, p3 as u32);
-                if !custom {
-                    MavResult::MAV_RESULT_DENIED
-                } else if main == u32::from(px4::MAIN_OFFBOARD) {
-                    self.request_offboard(peer)
-                } else if main != u32::from(px4::MAIN_AUTO) {
-                    MavResult::MAV_RESULT_DENIED
-                } else if sub == u32::from(px4::SUB_AUTO_LOITER) {
-                    if self.mode != Mode::Hold {
-                        self.mode = Mode::Hold;
-                        self.state_changed = true;
-                    }
-                    MavResult::MAV_RESULT_ACCEPTED
-                } else if sub == u32::from(px4::SUB_AUTO_LAND) {
-                    self.land()
-                } else if sub == u32::from(px4::SUB_AUTO_RTL) {
-                    self.return_to_launch()
-                } else if sub == u32::from(px4::SUB_AUTO_TAKEOFF) {
-                    self.takeoff()
-                } else {
-                    MavResult::MAV_RESULT_DENIED
-                }
-            }
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => self.set_interval(peer, p1, p2),
-            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
-                let id = p1 as u32;
-                return if id == AUTOPILOT_VERSION_DATA::ID {
-                    (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
-                } else if let Some(s) = Stream::of_message(id) {
-                    (MavResult::MAV_RESULT_ACCEPTED, Then::Stream(s))
-                } else {
-                    (MavResult::MAV_RESULT_DENIED, Then::Nothing)
-                };
-            }
-            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
-                return if p1 == 1.0 {
-                    (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
-                } else {
-                    (MavResult::MAV_RESULT_ACCEPTED, Then::Nothing)
-                };
-            }
-            _ => MavResult::MAV_RESULT_UNSUPPORTED,
-        };
-        (result, Then::Nothing)
-    }
-
-    fn takeoff(&mut self) -> MavResult {
-        if !self.armed || self.finished {
-            return MavResult::MAV_RESULT_DENIED;
-        }
-        // The world has no ground phase: the UAV hovers at its start
-        // level, which is the takeoff altitude; then it holds (PX4's
-        // AUTO.TAKEOFF ends in AUTO.LOITER).
-        self.airborne = true;
-        self.disarm_at_ms = None;
-        if self.mode != Mode::Hold {
-            self.mode = Mode::Hold;
-        }
-        self.state_changed = true;
-        MavResult::MAV_RESULT_ACCEPTED
-    }
-
-    fn land(&mut self) -> MavResult {
-        if !self.armed {
-            return MavResult::MAV_RESULT_DENIED;
-        }
-        if self.airborne && self.mode != Mode::Land {
-            self.mode = Mode::Land;
-            self.state_changed = true;
-        }
-        MavResult::MAV_RESULT_ACCEPTED
-    }
-
-    fn return_to_launch(&mut self) -> MavResult {
-        if !self.armed || !self.airborne {
-            return MavResult::MAV_RESULT_DENIED;
-        }
-        if self.mode != Mode::ReturnToLaunch {
-            self.mode = Mode::ReturnToLaunch;
-            self.state_changed = true;
-        }
-        MavResult::MAV_RESULT_ACCEPTED
-    }
-
-    /// PX4's rule: offboard is accepted from a peer whose last setpoint is
-    /// at most the offboard-loss timeout old; that peer then flies the
-    /// vehicle (the pilot) until another one engages offboard.
-    fn request_offboard(&mut self, peer: usize) -> MavResult {
-        let p = self.peers.get(peer);
-        let addr = p.addr;
-        let recent = p.setpoint.is_some_and(|sp| {
-            self.time_ms.saturating_sub(sp.received_ms) <= self.cfg.offboard_loss_ms
-        });
-        if !self.armed || !recent || self.finished {
-            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
-        }
-        if self.mode == Mode::Offboard && self.pilot == Some(addr) {
-            return MavResult::MAV_RESULT_ACCEPTED;
-        }
-        self.mode = Mode::Offboard;
-        self.pilot = Some(addr);
-        self.airborne = true;
-        self.disarm_at_ms = None;
-        self.state_changed = true;
-        if !self.started {
-            self.started = true;
-            self.skip_step = true;
-            self.engaged_mid_tick = !self.answered;
-        }
-        MavResult::MAV_RESULT_ACCEPTED
     }
 
     fn on_setpoint(&mut self, peer: usize, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
@@ -1035,10 +785,10 @@ impl Vehicle {
 mod tests {
     use super::*;
     use runtime::link::mavlink::dialects::common::{
-        MavAutopilot, MavLandedState, MavMissionType, MavParamError, MavParamType,
-        PositionTargetTypemask, COMMAND_LONG_DATA, FILE_TRANSFER_PROTOCOL_DATA,
-        GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
-        PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA, TIMESYNC_DATA,
+        MavAutopilot, MavCmd, MavLandedState, MavMissionType, MavParamError, MavParamType,
+        MavResult, PositionTargetTypemask, AUTOPILOT_VERSION_DATA, COMMAND_LONG_DATA,
+        FILE_TRANSFER_PROTOCOL_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
+        LOCAL_POSITION_NED_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA, TIMESYNC_DATA,
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};

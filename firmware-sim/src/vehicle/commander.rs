@@ -1,0 +1,313 @@
+//! The command receiver (MAVLink's command protocol): COMMAND_LONG and
+//! COMMAND_INT are acked once each with COMMAND_ACK, and what a command
+//! asks to be sent after its ack ([`Then`]: a stream's message,
+//! AUTOPILOT_VERSION) follows in the same datagram. A command the dialect
+//! does not know is still acked MAV_RESULT_UNSUPPORTED, from its raw
+//! payload.
+//!
+//! Arming, takeoff, land, return to launch and the modes (DO_SET_MODE with
+//! PX4's custom modes, offboard by PX4's rule) change the vehicle's flight
+//! state here; the flight itself is [`super::flight`]'s. The receiver has
+//! no state of its own: a command is answered at once, and nothing is
+//! pending between two.
+
+use runtime::link::mavlink::dialects::common::{
+    MavCmd, MavResult, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA,
+    COMMAND_LONG_DATA,
+};
+use runtime::link::mavlink::MessageData;
+use runtime::link::wire::px4;
+use runtime::link::RawFrame;
+
+use super::{Datagram, Mode, Vehicle};
+use crate::peers::Stream;
+
+/// A command, from COMMAND_LONG or COMMAND_INT (whose x and y become
+/// params 5 and 6 as numbers, z param 7).
+#[derive(Clone, Copy, Debug)]
+struct Command {
+    id: MavCmd,
+    params: [f32; 7],
+}
+
+/// What a command asks to be sent after its ack.
+#[derive(Clone, Copy, Debug)]
+enum Then {
+    Nothing,
+    Stream(Stream),
+    AutopilotVersion,
+}
+
+impl Vehicle {
+    /// COMMAND_LONG: its seven params as they are.
+    pub(super) fn on_command_long(
+        &mut self,
+        peer: usize,
+        c: &COMMAND_LONG_DATA,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let cmd = Command {
+            id: c.command,
+            params: [
+                c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+            ],
+        };
+        self.command(peer, cmd, frame, reply);
+    }
+
+    /// COMMAND_INT: x and y become params 5 and 6 as numbers, z param 7.
+    pub(super) fn on_command_int(
+        &mut self,
+        peer: usize,
+        c: &COMMAND_INT_DATA,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        let cmd = Command {
+            id: c.command,
+            params: [
+                c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+            ],
+        };
+        self.command(peer, cmd, frame, reply);
+    }
+
+    /// A COMMAND_LONG or COMMAND_INT the dialect could not decode (an
+    /// unknown command id): acked MAV_RESULT_UNSUPPORTED from its raw
+    /// payload, when it is for this autopilot.
+    pub(super) fn on_raw_command(
+        &mut self,
+        peer: usize,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        // COMMAND_LONG and COMMAND_INT: 28 bytes of params, then command
+        // (u16), target system, target component.
+        let mut p = [0u8; COMMAND_INT_DATA::ENCODED_LEN];
+        let n = frame.payload.len().min(p.len());
+        p[..n].copy_from_slice(&frame.payload[..n]);
+        if !Self::for_me(p[30], p[31]) {
+            self.counters.rx.ignored += 1;
+            return;
+        }
+        let command = u16::from_le_bytes([p[28], p[29]]);
+        self.ack(
+            peer,
+            command,
+            MavResult::MAV_RESULT_UNSUPPORTED,
+            frame,
+            reply,
+        );
+    }
+
+    /// Carries out `cmd`, acks it, then sends what it asked for.
+    fn command(&mut self, peer: usize, cmd: Command, frame: &RawFrame<'_>, reply: &mut Datagram) {
+        let (result, then) = self.on_command(peer, &cmd);
+        self.ack(peer, cmd.id as u16, result, frame, reply);
+        match then {
+            Then::Nothing => {}
+            Then::Stream(s) => self.push_stream(peer, s, reply, true),
+            Then::AutopilotVersion => self.reply_to(peer, &self.autopilot_version(), reply),
+        }
+    }
+
+    /// COMMAND_ACK for `command`, counted by its result.
+    fn ack(
+        &mut self,
+        peer: usize,
+        command: u16,
+        result: MavResult,
+        frame: &RawFrame<'_>,
+        reply: &mut Datagram,
+    ) {
+        match result {
+            MavResult::MAV_RESULT_ACCEPTED => self.counters.commands_accepted += 1,
+            MavResult::MAV_RESULT_UNSUPPORTED => self.counters.commands_unsupported += 1,
+            _ => self.counters.commands_refused += 1,
+        }
+        let ack = COMMAND_ACK_DATA {
+            command: MavCmd::default(),
+            result,
+            progress: 0,
+            result_param2: 0,
+            target_system: frame.system_id,
+            target_component: frame.component_id,
+        };
+        let mut payload = [0u8; COMMAND_ACK_DATA::ENCODED_LEN];
+        ack.ser(runtime::link::mavlink::MavlinkVersion::V2, &mut payload);
+        // The command id is the first field on the wire; written raw so that
+        // ids the dialect does not know are echoed too.
+        payload[..2].copy_from_slice(&command.to_le_bytes());
+        // Never out of the reply budget: an ack is smaller than its command
+        // (no amplification), and a lost DO_SET_MODE ack would leave the
+        // firmware unsure whether its flight has begun.
+        match self.peers.get_mut(peer).autopilot.push_raw(
+            COMMAND_ACK_DATA::ID,
+            COMMAND_ACK_DATA::EXTRA_CRC,
+            &payload,
+            reply,
+        ) {
+            Ok(()) => self.counters.frames_sent += 1,
+            Err(_) => self.counters.tx_overflow += 1,
+        }
+    }
+
+    /// What `c` does to the vehicle: its result, and what to send after
+    /// the ack.
+    #[allow(
+        deprecated,
+        reason = "MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: superseded, still sent by older clients"
+    )]
+    fn on_command(&mut self, peer: usize, c: &Command) -> (MavResult, Then) {
+        let [p1, p2, p3, ..] = c.params;
+        let result = match c.id {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if p1 == 1.0 {
+                    if self.finished {
+                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
+                    }
+                    if !self.armed {
+                        self.armed = true;
+                        self.disarm_at_ms = None;
+                        self.state_changed = true;
+                    }
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else if p1 == 0.0 {
+                    if self.started || self.airborne {
+                        // In the air: PX4 refuses, and a forced disarm would
+                        // drop the vehicle out of the episode.
+                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
+                    }
+                    if self.armed {
+                        self.armed = false;
+                        self.disarm_at_ms = None;
+                        self.mode = Mode::Hold;
+                        self.state_changed = true;
+                    }
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else {
+                    MavResult::MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_NAV_TAKEOFF => self.takeoff(),
+            MavCmd::MAV_CMD_NAV_LAND => self.land(),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.return_to_launch(),
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let custom = (p1 as u32) & 1 == 1;
+                let (main, sub) = (p2 as u32, p3 as u32);
+                if !custom {
+                    MavResult::MAV_RESULT_DENIED
+                } else if main == u32::from(px4::MAIN_OFFBOARD) {
+                    self.request_offboard(peer)
+                } else if main != u32::from(px4::MAIN_AUTO) {
+                    MavResult::MAV_RESULT_DENIED
+                } else if sub == u32::from(px4::SUB_AUTO_LOITER) {
+                    if self.mode != Mode::Hold {
+                        self.mode = Mode::Hold;
+                        self.state_changed = true;
+                    }
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else if sub == u32::from(px4::SUB_AUTO_LAND) {
+                    self.land()
+                } else if sub == u32::from(px4::SUB_AUTO_RTL) {
+                    self.return_to_launch()
+                } else if sub == u32::from(px4::SUB_AUTO_TAKEOFF) {
+                    self.takeoff()
+                } else {
+                    MavResult::MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => self.set_interval(peer, p1, p2),
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let id = p1 as u32;
+                return if id == AUTOPILOT_VERSION_DATA::ID {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
+                } else if let Some(s) = Stream::of_message(id) {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::Stream(s))
+                } else {
+                    (MavResult::MAV_RESULT_DENIED, Then::Nothing)
+                };
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                return if p1 == 1.0 {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
+                } else {
+                    (MavResult::MAV_RESULT_ACCEPTED, Then::Nothing)
+                };
+            }
+            _ => MavResult::MAV_RESULT_UNSUPPORTED,
+        };
+        (result, Then::Nothing)
+    }
+
+    /// MAV_CMD_NAV_TAKEOFF, or AUTO.TAKEOFF: only armed.
+    fn takeoff(&mut self) -> MavResult {
+        if !self.armed || self.finished {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        // The world has no ground phase: the UAV hovers at its start
+        // level, which is the takeoff altitude; then it holds (PX4's
+        // AUTO.TAKEOFF ends in AUTO.LOITER).
+        self.airborne = true;
+        self.disarm_at_ms = None;
+        if self.mode != Mode::Hold {
+            self.mode = Mode::Hold;
+        }
+        self.state_changed = true;
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// MAV_CMD_NAV_LAND, or AUTO.LAND: only armed; on the ground it is
+    /// accepted and changes nothing.
+    fn land(&mut self) -> MavResult {
+        if !self.armed {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        if self.airborne && self.mode != Mode::Land {
+            self.mode = Mode::Land;
+            self.state_changed = true;
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// MAV_CMD_NAV_RETURN_TO_LAUNCH, or AUTO.RTL: only armed and in the air.
+    fn return_to_launch(&mut self) -> MavResult {
+        if !self.armed || !self.airborne {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        if self.mode != Mode::ReturnToLaunch {
+            self.mode = Mode::ReturnToLaunch;
+            self.state_changed = true;
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// PX4's rule: offboard is accepted from a peer whose last setpoint is
+    /// at most the offboard-loss timeout old; that peer then flies the
+    /// vehicle (the pilot) until another one engages offboard.
+    fn request_offboard(&mut self, peer: usize) -> MavResult {
+        let p = self.peers.get(peer);
+        let addr = p.addr;
+        let recent = p.setpoint.is_some_and(|sp| {
+            self.time_ms.saturating_sub(sp.received_ms) <= self.cfg.offboard_loss_ms
+        });
+        if !self.armed || !recent || self.finished {
+            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if self.mode == Mode::Offboard && self.pilot == Some(addr) {
+            return MavResult::MAV_RESULT_ACCEPTED;
+        }
+        self.mode = Mode::Offboard;
+        self.pilot = Some(addr);
+        self.airborne = true;
+        self.disarm_at_ms = None;
+        self.state_changed = true;
+        if !self.started {
+            self.started = true;
+            self.skip_step = true;
+            self.engaged_mid_tick = !self.answered;
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+}
