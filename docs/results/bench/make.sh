@@ -3,7 +3,7 @@
 # grows (in seconds, and in instructions by valgrind's callgrind), and of
 # `reproduce --budget full` serially and two rows at a time, measured side
 # by side in one run by `/usr/bin/time` into
-# docs/results/bench/*.json (README.md, "Evaluation on every core"):
+# docs/results/bench/*.json (docs/results.md, "Evaluation on every core"):
 #   cargo build --release && bash docs/results/bench/make.sh [PART...]
 # PART is eval, sitl, oracle or reproduce (the last takes about 11 minutes
 # here); none runs them all. Measure the parts compared with each other in

@@ -368,26 +368,22 @@ mod tests {
 
     #[test]
     fn a_block_that_disagrees_names_its_lines() {
-        let good = std::fs::read_to_string(repo_root().join("README.md")).unwrap();
+        // The page that holds the baselines table.
+        const DOC: &str = "docs/results.md";
+        let good = std::fs::read_to_string(repo_root().join(DOC)).unwrap();
         let bad = good.replacen(
             "| paper-n5 | greedy | 376.7 ± 19.6 |",
             "| paper-n5 | greedy | 376.8 ± 19.6 |",
             1,
         );
-        assert_ne!(good, bad, "README has the baselines table");
+        assert_ne!(good, bad, "{DOC} has the baselines table");
         let line = 1 + bad[..bad.find("376.8").unwrap()].matches('\n').count();
         let mut report = Report::default();
-        let text = process_doc(
-            "README.md",
-            &bad,
-            &mut Sources::new(&repo_root()),
-            &mut report,
-        )
-        .unwrap();
+        let text = process_doc(DOC, &bad, &mut Sources::new(&repo_root()), &mut report).unwrap();
         assert_eq!(text, good);
         assert_eq!(report.mismatches.len(), 1);
         let m = &report.mismatches[0];
-        assert_eq!((m.file.as_str(), m.line), ("README.md", line));
+        assert_eq!((m.file.as_str(), m.line), (DOC, line));
         assert!(m.doc.contains("376.8") && m.data.contains("376.7"), "{m}");
     }
 }
