@@ -43,18 +43,16 @@ use std::net::SocketAddr;
 // dialect, but ground stations still send them and PX4 still answers them.
 #[allow(deprecated)]
 use runtime::link::mavlink::dialects::common::{
-    MavFrame, MavMessage, MavSeverity, MavType, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-    NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavMessage, MavSeverity, MavType, COMMAND_INT_DATA, COMMAND_LONG_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::{self, geo, px4};
 use runtime::link::{Frames, RawFrame};
 use world::metrics::EpisodeMetrics;
-use world::policy::PolicyCounters;
 use world::{Action, World};
 
 pub use crate::peers::MAX_PEERS;
-use crate::peers::{PeerKind, Peers, Setpoint};
+use crate::peers::{PeerKind, Peers};
 
 /// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
 pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
@@ -65,20 +63,12 @@ pub type Datagram = heapless::Vec<u8, DATAGRAM_CAPACITY>;
 /// A tick's datagrams, one per peer.
 pub type Outgoing = Vec<(SocketAddr, Datagram)>;
 
-/// The firmware's shield counts, as NAMED_VALUE_INT names.
-const SHIELD_NAMES: [&str; 5] = [
-    wire::SHIELD_VALUE_NAME,
-    wire::SHIELD_BLOCKS_VALUE_NAME,
-    wire::SHIELD_MOVING_VALUE_NAME,
-    wire::SHIELD_ALTITUDE_VALUE_NAME,
-    wire::SHIELD_FORCED_VALUE_NAME,
-];
-
 mod commander;
 mod config;
 mod counters;
 mod handshake;
 mod mission;
+mod offboard;
 mod output;
 mod params;
 mod streams;
@@ -89,6 +79,7 @@ pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
 pub use counters::VehicleCounters;
 pub use handshake::PX4_VERSION;
 use mission::Fence;
+use offboard::ShieldReports;
 
 /// The vehicle's flight mode (PX4's names and custom-mode encoding).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -147,14 +138,8 @@ pub struct Vehicle {
     disarm_at_ms: Option<u32>,
     /// The fence in force (its id), served by [`mission`].
     fence: Fence,
-    /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`).
-    shield_reported: PolicyCounters,
-    /// The tick stamp of the latest report of each shield count, in
-    /// [`SHIELD_NAMES`] order, this episode: an older one is stale.
-    shield_stamps: [Option<u32>; SHIELD_NAMES.len()],
-    /// Whether the pilot reports its shield counts this episode: then a
-    /// lockstep tick is answered only with its reports too.
-    shield_reporting: bool,
+    /// The pilot's shield reports this episode ([`offboard`]).
+    shield: ShieldReports,
     /// The tick the pilot's last setpoint answers.
     answer_ms: Option<u32>,
     state_changed: bool,
@@ -193,9 +178,7 @@ impl Vehicle {
             hold_at: None,
             disarm_at_ms: None,
             fence: Fence::new(),
-            shield_reported: PolicyCounters::default(),
-            shield_stamps: [None; SHIELD_NAMES.len()],
-            shield_reporting: false,
+            shield: ShieldReports::new(),
             answer_ms: None,
             state_changed: true,
             statustext: None,
@@ -308,7 +291,7 @@ impl Vehicle {
                 // first decision would be lost and its second flown first.
                 self.skip_step = false;
                 let stamped = Some(self.time_ms);
-                if self.engaged_mid_tick && self.shield_stamps.iter().all(|&t| t == stamped) {
+                if self.engaged_mid_tick && self.shield.all_stamped(stamped) {
                     self.step_world();
                 }
                 self.engaged_mid_tick = false;
@@ -321,20 +304,7 @@ impl Vehicle {
             self.touchdown();
         }
         self.time_ms = self.time_ms.saturating_add(self.cfg.tick_ms.max(1));
-        if self.mode == Mode::Offboard {
-            let age = self
-                .pilot_setpoint()
-                .map_or(u32::MAX, |sp| self.time_ms.saturating_sub(sp.received_ms));
-            if age > self.cfg.offboard_loss_ms {
-                self.mode = Mode::Hold;
-                self.state_changed = true;
-                self.counters.failsafe_events += 1;
-                self.statustext = Some((
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    "Failsafe: offboard setpoints lost, holding".into(),
-                ));
-            }
-        }
+        self.fail_safe_if_setpoints_stopped();
         if self
             .disarm_at_ms
             .is_some_and(|t| self.time_ms >= t && !self.airborne)
@@ -378,11 +348,6 @@ impl Vehicle {
             self.push_to(i, &hb, &mut d);
             out.push((self.peers.get(i).addr, d));
         }
-    }
-
-    fn pilot_setpoint(&self) -> Option<Setpoint> {
-        let i = self.peers.find(self.pilot?)?;
-        self.peers.get(i).setpoint
     }
 
     fn step_world(&mut self) {
@@ -527,7 +492,7 @@ impl Vehicle {
     /// metrics are recorded and the world is reset for the next seed.
     fn end_episode(&mut self, disarm: bool) {
         self.results
-            .push(self.world.tally().metrics(self.shield_reported));
+            .push(self.world.tally().metrics(self.shield.reported));
         self.episode += 1;
         self.started = false;
         if disarm {
@@ -539,9 +504,7 @@ impl Vehicle {
         for i in 0..self.peers.len() {
             self.peers.get_mut(i).setpoint = None;
         }
-        self.shield_reported = PolicyCounters::default();
-        self.shield_stamps = [None; SHIELD_NAMES.len()];
-        self.shield_reporting = false;
+        self.shield = ShieldReports::new();
         self.state_changed = true;
         match self.cfg.seeds.get(self.episode) {
             Some(&seed) => {
@@ -692,103 +655,18 @@ impl Vehicle {
             _ => self.counters.rx.ignored += 1,
         }
     }
-
-    fn on_setpoint(&mut self, peer: usize, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
-        let position_bits = sp.type_mask.bits() & 0b111;
-        let finite = sp.x.is_finite() && sp.y.is_finite() && sp.z.is_finite();
-        if sp.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || position_bits != 0 || !finite {
-            self.counters.setpoints_rejected += 1;
-            return;
-        }
-        let p = self.peers.get(peer);
-        let addr = p.addr;
-        if p.setpoint
-            .is_some_and(|last| sp.time_boot_ms < last.time_ms)
-        {
-            // Older than this sender's last: a late or reordered frame.
-            self.counters.setpoints_rejected += 1;
-            return;
-        }
-        let pilot = self.pilot.is_none_or(|a| a == addr);
-        if self.mode == Mode::Offboard && !pilot {
-            // Another peer flies the vehicle.
-            self.counters.setpoints_foreign += 1;
-            return;
-        }
-        self.counters.setpoints += 1;
-        // The velocity feed-forward where the type mask uses it (bits 3-5
-        // clear) and it is finite; else none.
-        let velocity_bits = (sp.type_mask.bits() >> 3) & 0b111;
-        let v_finite = sp.vx.is_finite() && sp.vy.is_finite() && sp.vz.is_finite();
-        let vel_ned = if velocity_bits == 0 && v_finite {
-            [sp.vx, sp.vy, sp.vz]
-        } else {
-            [0.0; 3]
-        };
-        self.peers.get_mut(peer).setpoint = Some(Setpoint {
-            time_ms: sp.time_boot_ms,
-            ned: [sp.x, sp.y, sp.z],
-            vel_ned,
-            received_ms: self.time_ms,
-        });
-        if pilot {
-            self.answer_ms = Some(sp.time_boot_ms);
-            self.check_answered();
-        }
-    }
-
-    /// A lockstep tick is answered by the pilot's setpoint stamped with it
-    /// and, when the pilot reports its shield counts, by that tick's
-    /// reports: a report lost to corruption is sent again with the
-    /// answer, so the episode's counts are the tick's, never a tick late.
-    fn check_answered(&mut self) {
-        let now = Some(self.time_ms);
-        self.answered = self.answer_ms == now
-            && (!self.shield_reporting || self.shield_stamps.iter().all(|&t| t == now));
-    }
-
-    /// The firmware's shield counts (NAMED_VALUE_INT, stamped with the
-    /// tick they were decided on): taken from the pilot only, and never
-    /// from a report older than the last (a late or reordered datagram).
-    fn on_shield_report(&mut self, peer: usize, v: &NAMED_VALUE_INT_DATA) {
-        let Some(i) = SHIELD_NAMES.iter().position(|n| v.name.to_str() == Ok(*n)) else {
-            self.counters.rx.ignored += 1;
-            return;
-        };
-        let addr = self.peers.get(peer).addr;
-        let stale = self.shield_stamps[i].is_some_and(|t| v.time_boot_ms < t);
-        if self.pilot.is_some_and(|a| a != addr) || stale {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        self.shield_stamps[i] = Some(v.time_boot_ms);
-        if self.started {
-            self.shield_reporting = true;
-        }
-        let count = u64::try_from(v.value).unwrap_or(0);
-        let r = &mut self.shield_reported;
-        match i {
-            0 => r.shield_interventions = count,
-            1 => r.shield_collision_blocks = count,
-            2 => r.shield_moving_blocks = count,
-            3 => r.shield_altitude_masks = count,
-            _ => r.shield_forced = count,
-        }
-        r.shield_static_blocks = r
-            .shield_collision_blocks
-            .saturating_sub(r.shield_moving_blocks);
-        self.check_answered();
-    }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::offboard::SHIELD_NAMES;
     use super::*;
     use runtime::link::mavlink::dialects::common::{
-        MavAutopilot, MavCmd, MavLandedState, MavMissionType, MavParamError, MavParamType,
-        MavResult, PositionTargetTypemask, AUTOPILOT_VERSION_DATA, COMMAND_LONG_DATA,
+        MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMissionType, MavParamError,
+        MavParamType, MavResult, PositionTargetTypemask, AUTOPILOT_VERSION_DATA, COMMAND_LONG_DATA,
         FILE_TRANSFER_PROTOCOL_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
-        LOCAL_POSITION_NED_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA, TIMESYNC_DATA,
+        LOCAL_POSITION_NED_DATA, NAMED_VALUE_INT_DATA, PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
+        SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
     };
     use runtime::link::mavlink::Message as _;
     use runtime::link::{Encoder, Outbox};
@@ -1295,7 +1173,7 @@ mod tests {
         // A late copy of the previous tick's, and another peer's, change nothing.
         b.send(FIRMWARE, &report(t - 100, SHIELD_NAMES[0], 3));
         b.send(GCS, &report(t, SHIELD_NAMES[0], 99));
-        assert_eq!(b.v.shield_reported.shield_interventions, 4);
+        assert_eq!(b.v.shield.reported.shield_interventions, 4);
     }
 
     /// Offboard engaged while a tick waits for its answer (a retried

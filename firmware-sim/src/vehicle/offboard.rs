@@ -1,0 +1,195 @@
+//! Offboard: the pilot's setpoints and its answers to the lockstep ticks.
+//!
+//! Every peer's SET_POSITION_TARGET_LOCAL_NED is checked (local NED,
+//! position not masked, finite, not older than that sender's last) and
+//! kept per peer ([`crate::peers`]); in offboard only the pilot's flies
+//! the vehicle, and another peer's is refused and counted. Offboard fails
+//! safe to hold when the pilot's setpoints stop for longer than
+//! COM_OF_LOSS_T.
+//!
+//! In lockstep a tick is answered by the pilot's setpoint stamped with the
+//! tick and, once the pilot reports its shield counts (NAMED_VALUE_INT,
+//! [`SHIELD_NAMES`]), by that tick's reports too ([`ShieldReports`]).
+
+use runtime::link::mavlink::dialects::common::{
+    MavFrame, MavSeverity, NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use runtime::link::wire;
+use world::policy::PolicyCounters;
+
+use super::{Mode, Vehicle};
+use crate::peers::Setpoint;
+
+/// The firmware's shield counts, as NAMED_VALUE_INT names.
+pub(super) const SHIELD_NAMES: [&str; 5] = [
+    wire::SHIELD_VALUE_NAME,
+    wire::SHIELD_BLOCKS_VALUE_NAME,
+    wire::SHIELD_MOVING_VALUE_NAME,
+    wire::SHIELD_ALTITUDE_VALUE_NAME,
+    wire::SHIELD_FORCED_VALUE_NAME,
+];
+
+/// The pilot's shield reports this episode; a new episode rebuilds them.
+#[derive(Debug)]
+pub(super) struct ShieldReports {
+    /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`),
+    /// which go into the episode's metrics.
+    pub(super) reported: PolicyCounters,
+    /// The tick stamp of the latest report of each shield count, in
+    /// [`SHIELD_NAMES`] order: an older one is stale.
+    stamps: [Option<u32>; SHIELD_NAMES.len()],
+    /// Whether the pilot reports its shield counts this episode: then a
+    /// lockstep tick is answered only with its reports too.
+    reporting: bool,
+}
+
+impl ShieldReports {
+    /// No reports yet.
+    pub(super) fn new() -> ShieldReports {
+        ShieldReports {
+            reported: PolicyCounters::default(),
+            stamps: [None; SHIELD_NAMES.len()],
+            reporting: false,
+        }
+    }
+
+    /// Whether every count's latest report is stamped `tick`.
+    pub(super) fn all_stamped(&self, tick: Option<u32>) -> bool {
+        self.stamps.iter().all(|&t| t == tick)
+    }
+
+    /// Whether the lockstep tick `now` has the reports it waits for: all of
+    /// them, once the pilot reports at all.
+    fn complete(&self, now: Option<u32>) -> bool {
+        !self.reporting || self.all_stamped(now)
+    }
+
+    /// Whether a report of count `i` stamped `time_ms` is older than the
+    /// latest one (a late or reordered datagram).
+    fn stale(&self, i: usize, time_ms: u32) -> bool {
+        self.stamps[i].is_some_and(|t| time_ms < t)
+    }
+
+    /// Takes count `i`'s report, stamped `time_ms`; `started`: an episode
+    /// is in flight, so from now on the pilot's ticks wait for their reports.
+    fn take(&mut self, i: usize, time_ms: u32, count: u64, started: bool) {
+        self.stamps[i] = Some(time_ms);
+        if started {
+            self.reporting = true;
+        }
+        let r = &mut self.reported;
+        match i {
+            0 => r.shield_interventions = count,
+            1 => r.shield_collision_blocks = count,
+            2 => r.shield_moving_blocks = count,
+            3 => r.shield_altitude_masks = count,
+            _ => r.shield_forced = count,
+        }
+        r.shield_static_blocks = r
+            .shield_collision_blocks
+            .saturating_sub(r.shield_moving_blocks);
+    }
+}
+
+impl Vehicle {
+    /// PX4's offboard loss: in offboard, a pilot whose last setpoint is
+    /// older than COM_OF_LOSS_T (or who has none) loses the vehicle, which
+    /// holds.
+    pub(super) fn fail_safe_if_setpoints_stopped(&mut self) {
+        if self.mode == Mode::Offboard {
+            let age = self
+                .pilot_setpoint()
+                .map_or(u32::MAX, |sp| self.time_ms.saturating_sub(sp.received_ms));
+            if age > self.cfg.offboard_loss_ms {
+                self.mode = Mode::Hold;
+                self.state_changed = true;
+                self.counters.failsafe_events += 1;
+                self.statustext = Some((
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    "Failsafe: offboard setpoints lost, holding".into(),
+                ));
+            }
+        }
+    }
+
+    /// The pilot's newest accepted setpoint.
+    pub(super) fn pilot_setpoint(&self) -> Option<Setpoint> {
+        let i = self.peers.find(self.pilot?)?;
+        self.peers.get(i).setpoint
+    }
+
+    /// SET_POSITION_TARGET_LOCAL_NED from `peer`: kept as its newest
+    /// setpoint when it is valid and in order, and, from the pilot, the
+    /// answer to the lockstep tick it is stamped with.
+    pub(super) fn on_setpoint(&mut self, peer: usize, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
+        let position_bits = sp.type_mask.bits() & 0b111;
+        let finite = sp.x.is_finite() && sp.y.is_finite() && sp.z.is_finite();
+        if sp.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || position_bits != 0 || !finite {
+            self.counters.setpoints_rejected += 1;
+            return;
+        }
+        let p = self.peers.get(peer);
+        let addr = p.addr;
+        if p.setpoint
+            .is_some_and(|last| sp.time_boot_ms < last.time_ms)
+        {
+            // Older than this sender's last: a late or reordered frame.
+            self.counters.setpoints_rejected += 1;
+            return;
+        }
+        let pilot = self.pilot.is_none_or(|a| a == addr);
+        if self.mode == Mode::Offboard && !pilot {
+            // Another peer flies the vehicle.
+            self.counters.setpoints_foreign += 1;
+            return;
+        }
+        self.counters.setpoints += 1;
+        // The velocity feed-forward where the type mask uses it (bits 3-5
+        // clear) and it is finite; else none.
+        let velocity_bits = (sp.type_mask.bits() >> 3) & 0b111;
+        let v_finite = sp.vx.is_finite() && sp.vy.is_finite() && sp.vz.is_finite();
+        let vel_ned = if velocity_bits == 0 && v_finite {
+            [sp.vx, sp.vy, sp.vz]
+        } else {
+            [0.0; 3]
+        };
+        self.peers.get_mut(peer).setpoint = Some(Setpoint {
+            time_ms: sp.time_boot_ms,
+            ned: [sp.x, sp.y, sp.z],
+            vel_ned,
+            received_ms: self.time_ms,
+        });
+        if pilot {
+            self.answer_ms = Some(sp.time_boot_ms);
+            self.check_answered();
+        }
+    }
+
+    /// A lockstep tick is answered by the pilot's setpoint stamped with it
+    /// and, when the pilot reports its shield counts, by that tick's
+    /// reports: a report lost to corruption is sent again with the
+    /// answer, so the episode's counts are the tick's, never a tick late.
+    fn check_answered(&mut self) {
+        let now = Some(self.time_ms);
+        self.answered = self.answer_ms == now && self.shield.complete(now);
+    }
+
+    /// The firmware's shield counts (NAMED_VALUE_INT, stamped with the
+    /// tick they were decided on): taken from the pilot only, and never
+    /// from a report older than the last (a late or reordered datagram).
+    pub(super) fn on_shield_report(&mut self, peer: usize, v: &NAMED_VALUE_INT_DATA) {
+        let Some(i) = SHIELD_NAMES.iter().position(|n| v.name.to_str() == Ok(*n)) else {
+            self.counters.rx.ignored += 1;
+            return;
+        };
+        let addr = self.peers.get(peer).addr;
+        let stale = self.shield.stale(i, v.time_boot_ms);
+        if self.pilot.is_some_and(|a| a != addr) || stale {
+            self.counters.rx.ignored += 1;
+            return;
+        }
+        let count = u64::try_from(v.value).unwrap_or(0);
+        self.shield.take(i, v.time_boot_ms, count, self.started);
+        self.check_answered();
+    }
+}
