@@ -46,10 +46,10 @@ use runtime::link::mavlink::dialects::common::{
     MavMessage, MavSeverity, MavType, COMMAND_INT_DATA, COMMAND_LONG_DATA,
 };
 use runtime::link::mavlink::MessageData;
-use runtime::link::wire::{self, geo, px4};
+use runtime::link::wire::{self, geo};
 use runtime::link::{Frames, RawFrame};
 use world::metrics::EpisodeMetrics;
-use world::{Action, World};
+use world::World;
 
 pub use crate::peers::MAX_PEERS;
 use crate::peers::{PeerKind, Peers};
@@ -66,6 +66,7 @@ pub type Outgoing = Vec<(SocketAddr, Datagram)>;
 mod commander;
 mod config;
 mod counters;
+mod flight;
 mod handshake;
 mod mission;
 mod offboard;
@@ -77,34 +78,10 @@ mod telemetry;
 pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
 pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
 pub use counters::VehicleCounters;
+pub use flight::Mode;
 pub use handshake::PX4_VERSION;
 use mission::Fence;
 use offboard::ShieldReports;
-
-/// The vehicle's flight mode (PX4's names and custom-mode encoding).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// AUTO.LOITER ("Hold"): stays where it is.
-    Hold,
-    /// OFFBOARD: flies the pilot's setpoints.
-    Offboard,
-    /// AUTO.LAND: descends a level per tick; at the lowest level it
-    /// touches down (the world has no ground phase below it).
-    Land,
-    /// AUTO.RTL: flies to home at its altitude, then lands.
-    ReturnToLaunch,
-}
-
-impl Mode {
-    fn custom_mode(self) -> u32 {
-        match self {
-            Mode::Hold => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER),
-            Mode::Offboard => px4::custom_mode(px4::MAIN_OFFBOARD, 0),
-            Mode::Land => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND),
-            Mode::ReturnToLaunch => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL),
-        }
-    }
-}
 
 /// The simulated autopilot, without a socket.
 #[derive(Debug)]
@@ -280,43 +257,10 @@ impl Vehicle {
             self.heartbeats(out);
             return;
         }
-        if self.started {
-            if self.skip_step {
-                // The tick that engaged offboard: the world is still at tick 0,
-                // and the first decision is the answer to the telemetry below;
-                // unless offboard came while this tick waited for its answer
-                // (a retried request), and the answer is a decision already,
-                // which comes with the pilot's shield reports for the tick (a
-                // hold has none): then the world flies it, or the pilot's
-                // first decision would be lost and its second flown first.
-                self.skip_step = false;
-                let stamped = Some(self.time_ms);
-                if self.engaged_mid_tick && self.shield.all_stamped(stamped) {
-                    self.step_world();
-                }
-                self.engaged_mid_tick = false;
-            } else {
-                self.step_world();
-            }
-        } else if self.airborne && matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
-            // No episode in flight: the world is not stepping, so the
-            // vehicle is at home and its start level, and lands at once.
-            self.touchdown();
-        }
+        self.fly_by_mode();
         self.time_ms = self.time_ms.saturating_add(self.cfg.tick_ms.max(1));
         self.fail_safe_if_setpoints_stopped();
-        if self
-            .disarm_at_ms
-            .is_some_and(|t| self.time_ms >= t && !self.airborne)
-        {
-            self.disarm_at_ms = None;
-            self.armed = false;
-            self.state_changed = true;
-            self.statustext = Some((
-                MavSeverity::MAV_SEVERITY_INFO,
-                "Disarmed by auto disarm on land".into(),
-            ));
-        }
+        self.disarm_after_landing();
         self.peers.tick(self.time_ms, self.pilot);
         self.answered = false;
         self.emit_all(out);
@@ -347,184 +291,6 @@ impl Vehicle {
             let mut d = Datagram::new();
             self.push_to(i, &hb, &mut d);
             out.push((self.peers.get(i).addr, d));
-        }
-    }
-
-    fn step_world(&mut self) {
-        if self.mode == Mode::Land && self.at_lowest_level() {
-            self.touchdown();
-            return;
-        }
-        if self.world.body().is_some() {
-            self.fly_world();
-            return;
-        }
-        let now = self.world.uav_position();
-        let action = match self.mode {
-            Mode::Offboard => self.pilot_setpoint().map_or(Action::Hold, |sp| {
-                let t = wire::world_from_ned(sp.ned);
-                self.action_toward([f64::from(t[0]), f64::from(t[1]), f64::from(t[2])])
-            }),
-            Mode::Hold => Action::Hold,
-            Mode::Land => Action::Down,
-            Mode::ReturnToLaunch => {
-                match self.action_toward([self.home[0], self.home[1], now.z]) {
-                    Action::Hold => {
-                        // Home: land from here.
-                        self.mode = Mode::Land;
-                        self.state_changed = true;
-                        if self.at_lowest_level() {
-                            self.touchdown();
-                            return;
-                        }
-                        Action::Down
-                    }
-                    a => a,
-                }
-            }
-        };
-        self.world.step(action);
-        self.counters.ticks += 1;
-        let moved = self.world.uav_position() - now;
-        let per_s = 1000.0 / f64::from(self.cfg.tick_ms.max(1));
-        self.velocity_ned = wire::ned_from_world([
-            (moved.x * per_s) as f32,
-            (moved.y * per_s) as f32,
-            (moved.z * per_s) as f32,
-        ]);
-        if self.world.layout().iter().any(|o| o.is_dynamic()) {
-            // Moving buildings: the map is new every tick.
-            self.fence.replaced();
-        }
-        if self.world.done() {
-            self.end_episode(true);
-        }
-    }
-
-    /// One tick of a multicopter ([`World::fly`]): offboard flies the
-    /// pilot's setpoint with its feed-forward; hold brakes and stays where
-    /// it began; land descends at the descent limit; return to launch flies
-    /// home at its altitude, then lands.
-    fn fly_world(&mut self) {
-        let est = self.world.estimate();
-        let here = [est.x as f32, est.y as f32, est.z as f32];
-        let pilot = self
-            .pilot_setpoint()
-            .filter(|_| self.mode == Mode::Offboard);
-        // Hold, or offboard without a setpoint yet: stay where that began.
-        if pilot.is_some() || matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
-            self.hold_at = None;
-        }
-        let sp = match (self.mode, pilot) {
-            (Mode::Offboard, Some(sp)) => base::Setpoint {
-                position_m: wire::world_from_ned(sp.ned),
-                velocity_m_s: wire::world_from_ned(sp.vel_ned),
-            },
-            (Mode::Offboard | Mode::Hold, _) => {
-                base::Setpoint::hold(*self.hold_at.get_or_insert(here))
-            }
-            (Mode::Land, _) => {
-                // Below the band's floor, so the descent never slows; the
-                // touchdown is at the floor.
-                let floor = self.cfg.scenario.uav.h_min_m as f32 - 1.0;
-                base::Setpoint::hold([here[0], here[1], floor])
-            }
-            (Mode::ReturnToLaunch, _) => {
-                let home = [self.home[0] as f32, self.home[1] as f32, here[2]];
-                let off = ((home[0] - here[0]).powi(2) + (home[1] - here[1]).powi(2)).sqrt();
-                let slow = self.world.body().is_some_and(|b| b.velocity.norm() < 0.5);
-                if off < 0.5 && slow {
-                    self.mode = Mode::Land;
-                    self.state_changed = true;
-                }
-                base::Setpoint::hold(home)
-            }
-        };
-        self.world.fly(sp);
-        self.counters.ticks += 1;
-        if let Some(b) = self.world.body() {
-            let v = b.velocity;
-            self.velocity_ned = wire::ned_from_world([v.x as f32, v.y as f32, v.z as f32]);
-        }
-        if self.world.layout().iter().any(|o| o.is_dynamic()) {
-            self.fence.replaced();
-        }
-        if self.world.done() {
-            self.end_episode(true);
-        }
-    }
-
-    /// On the ground: at the lowest level (discrete), or at the band's
-    /// floor (multicopter).
-    fn at_lowest_level(&self) -> bool {
-        let spec = &self.cfg.scenario.uav;
-        let z = self.world.uav_position().z;
-        if self.world.body().is_some() {
-            return z <= spec.h_min_m;
-        }
-        z <= spec.h_min_m + 0.5 * spec.level_step_m()
-    }
-
-    /// Landed: the episode in flight (if any) ends here, and the vehicle
-    /// disarms after COM_DISARM_LAND.
-    fn touchdown(&mut self) {
-        self.counters.landings += 1;
-        self.statustext = Some((MavSeverity::MAV_SEVERITY_INFO, "Landing detected".into()));
-        if self.started {
-            self.end_episode(false);
-        }
-        self.airborne = false;
-        self.mode = Mode::Hold;
-        self.state_changed = true;
-        self.disarm_at_ms = self
-            .cfg
-            .disarm_after_land_ms
-            .map(|d| self.time_ms.saturating_add(d));
-    }
-
-    /// One discrete move toward `target` (world frame): [`World::action_toward`].
-    fn action_toward(&self, target: [f64; 3]) -> Action {
-        self.world
-            .action_toward(nalgebra::Vector3::new(target[0], target[1], target[2]))
-    }
-
-    /// The episode ends (the world is done, or the vehicle landed): its
-    /// metrics are recorded and the world is reset for the next seed.
-    fn end_episode(&mut self, disarm: bool) {
-        self.results
-            .push(self.world.tally().metrics(self.shield.reported));
-        self.episode += 1;
-        self.started = false;
-        if disarm {
-            self.armed = false;
-        }
-        self.airborne = false;
-        self.mode = Mode::Hold;
-        self.velocity_ned = [0.0; 3];
-        for i in 0..self.peers.len() {
-            self.peers.get_mut(i).setpoint = None;
-        }
-        self.shield = ShieldReports::new();
-        self.state_changed = true;
-        match self.cfg.seeds.get(self.episode) {
-            Some(&seed) => {
-                self.world.reset(seed);
-                let start = self.world.uav_position();
-                self.home = [start.x, start.y];
-                self.fence.replaced();
-                self.statustext = Some((
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    format!("Episode {} done, landed", self.episode),
-                ));
-            }
-            None => {
-                self.finished = true;
-                self.armed = false;
-                self.statustext = Some((
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    "All episodes done, powering off".into(),
-                ));
-            }
         }
     }
 
