@@ -5,7 +5,7 @@
 use firmware_sim::{session, SitlConfig};
 use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::{ActionSet, PolicyBlob};
-use trainer::blob_policy::BlobPolicy;
+use perception::BlobPolicy;
 use world::eval::{eval_episode_seed, evaluate};
 use world::{Scenario, World};
 

@@ -16,7 +16,7 @@ use firmware_sim::qemu::{self, Qemu};
 use firmware_sim::{session, FaultConfig, Processor, SitlConfig};
 use runtime::link::FirmwareConfig;
 use runtime::PolicyBlob;
-use trainer::blob_policy::BlobPolicy;
+use perception::BlobPolicy;
 use world::eval::{eval_episode_seed, evaluate};
 use world::{Scenario, World};
 

@@ -2,21 +2,49 @@
 //! where world types (f64, nalgebra) become flight types (f32, fixed buffers).
 //!
 //! The trainer, `tfdqn eval`, the SITL bridge and the Python package all convert through
-//! [`perceive`], so the network sees the same numbers in each.
+//! [`perceive`], so the network sees the same numbers in each. Obstacle
+//! centres are rounded to the fence's 0.1 mm grid
+//! (`runtime::fence_grid::quantize_m`), the grid the SITL fence carries
+//! them on, so `tfdqn eval` and `tfdqn sitl run` feed the runtime the same
+//! bits on every layout; multiples of 0.5 m, as in every fixed layout we
+//! ship, pass through unchanged.
+//!
+//! [`blob_policy::BlobPolicy`] flies a `.tfdqn` blob in the world through
+//! [`perceive`] and the runtime's integer path: it lives here, beside the
+//! conversion it uses, so that `tfdqn eval` and the SITL parity tests fly
+//! blobs without the trainer (and candle).
 
+pub mod blob_policy;
+
+pub use blob_policy::BlobPolicy;
+
+use runtime::fence_grid::quantize_m;
 use runtime::{Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
-use world::Sensed;
+use world::fov::Fov;
+use world::uav::UavSpec;
+use world::{Scenario, Sensed};
 
 /// The vehicle's rules from the scenario's UAV and camera.
 pub fn vehicle_spec(s: &Sensed<'_>) -> VehicleSpec {
+    spec_of(s.uav_spec, s.fov)
+}
+
+/// The vehicle's rules of a scenario that flies one vehicle (a family's
+/// `Scenario::vehicle_scenarios` each), as [`vehicle_spec`] gives them in
+/// flight: what a blob's envelope is checked against.
+pub fn scenario_vehicle_spec(scenario: &Scenario) -> VehicleSpec {
+    spec_of(&scenario.uav, &scenario.fov)
+}
+
+fn spec_of(uav: &UavSpec, fov: &Fov) -> VehicleSpec {
     VehicleSpec {
-        step_m: s.uav_spec.step_m as f32,
-        h_min_m: s.uav_spec.h_min_m as f32,
-        h_max_m: s.uav_spec.h_max_m as f32,
-        n_levels: u16::try_from(s.uav_spec.n_levels).unwrap_or(u16::MAX),
-        fov_half_angle_rad: s.fov.half_angle_rad as f32,
-        margin_m: s.uav_spec.margin_m as f32,
-        hold_enabled: s.uav_spec.hold_enabled,
+        step_m: uav.step_m as f32,
+        h_min_m: uav.h_min_m as f32,
+        h_max_m: uav.h_max_m as f32,
+        n_levels: u16::try_from(uav.n_levels).unwrap_or(u16::MAX),
+        fov_half_angle_rad: fov.half_angle_rad as f32,
+        margin_m: uav.margin_m as f32,
+        hold_enabled: uav.hold_enabled,
     }
 }
 
@@ -39,8 +67,8 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
         .map(|v| [v.x as f32, v.y as f32, v.z as f32]);
     let to_obstacle = |c: &world::geometry::Cylinder| {
         Obstacle::new(
-            fence_grid_m(c.center.x),
-            fence_grid_m(c.center.y),
+            quantize_m(c.center.x),
+            quantize_m(c.center.y),
             c.radius_m as f32,
             c.height_m as f32,
         )
@@ -63,21 +91,6 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
         }
     }
     p
-}
-
-/// A coordinate rounded to the 0.1 mm grid the SITL fence carries it on
-/// (MISSION_ITEM_INT x and y in units of 1e-4 m; `runtime::link::wire::quantize_m`,
-/// which needs the `mavlink` feature this glue is built without). Rounding
-/// here too means `tfdqn eval` and `tfdqn sitl run` feed the runtime the
-/// same bits on every layout, random ones included; multiples of 0.5 m, as
-/// in every fixed layout we ship, pass through unchanged.
-fn fence_grid_m(m: f64) -> f32 {
-    let units = (m * 1e4).round();
-    if units.is_nan() {
-        0.0
-    } else {
-        (units.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) / 1e4) as f32
-    }
 }
 
 #[cfg(test)]

@@ -82,6 +82,7 @@ pub mod action;
 pub mod agent;
 pub mod blob;
 pub mod error;
+pub mod fence_grid;
 pub mod format;
 pub mod limits;
 pub mod motion;

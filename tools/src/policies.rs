@@ -1,7 +1,6 @@
 //! Turning a `--policy` argument into a policy.
 
 use anyhow::{bail, Context};
-use runtime::format::TrainedVehicle;
 use runtime::PolicyBlob;
 use world::policy::{Greedy, Lookahead, Oracle, Policy, RandomPolicy};
 use world::Scenario;
@@ -48,7 +47,7 @@ pub fn blob_policy(
     sweep: bool,
     force: bool,
 ) -> anyhow::Result<(Box<dyn Policy>, EnvelopeCheck)> {
-    let policy = trainer::blob_policy::BlobPolicy::new(blob);
+    let policy = perception::BlobPolicy::new(blob);
     let (blob_moves, scenario_moves) = (blob.blob().action_set().len(), scenario.uav.n_actions());
     if blob_moves != scenario_moves {
         bail!(
@@ -92,21 +91,26 @@ pub fn check_envelope(
             Some(name) => format!("scenario {}'s vehicle {name:?}", scenario.name),
             None => format!("scenario {}", scenario.name),
         };
-        let differences: Vec<Vec<String>> = e
-            .vehicles()
-            .iter()
-            .map(|trained| vehicle_differences(trained, &flown, &which))
-            .collect();
+        let footprint = match flown.fov.shape {
+            world::fov::FootprintShape::Square => runtime::format::Footprint::Square,
+            world::fov::FootprintShape::Disk => runtime::format::Footprint::Disk,
+        };
+        let spec = perception::scenario_vehicle_spec(&flown);
         // No trained vehicle is this one: name the differences from the
-        // closest (fewest of them, the first on a tie).
-        if !differences.iter().any(Vec::is_empty) {
-            hard.extend(
-                differences
-                    .into_iter()
-                    .min_by_key(Vec::len)
-                    .unwrap_or_default(),
-            );
-        }
+        // closest (the runtime's rule, the one the firmware applies).
+        hard.extend(
+            e.closest(&spec, Some(footprint))
+                .unwrap_or_default()
+                .iter()
+                .map(|m| {
+                    format!(
+                        "{}: trained for {}, {which} has {}",
+                        m.field,
+                        m.trained_text(),
+                        m.vehicle_text()
+                    )
+                }),
+        );
     }
     let mut check = EnvelopeCheck::default();
     if !hard.is_empty() {
@@ -170,70 +174,6 @@ pub fn check_envelope(
         );
     }
     Ok(check)
-}
-
-/// The hard fields where the vehicle `flown` flies (`which` names it)
-/// differs from `trained`, one line each with both values; empty when it
-/// is that vehicle.
-fn vehicle_differences(trained: &TrainedVehicle, flown: &Scenario, which: &str) -> Vec<String> {
-    let u = &flown.uav;
-    let shape = |f: u8| match runtime::format::Footprint::from_wire(f) {
-        Some(runtime::format::Footprint::Square) => "square",
-        Some(runtime::format::Footprint::Disk) => "disk",
-        None => "unknown",
-    };
-    let flown_shape = match flown.fov.shape {
-        world::fov::FootprintShape::Square => "square",
-        world::fov::FootprintShape::Disk => "disk",
-    };
-    // Equal to f32 precision: the blob stores f32, the scenario f64.
-    let same = |a: f32, b: f64| (f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0);
-    let fov = flown.fov.half_angle_rad.to_degrees();
-    let fields = [
-        (
-            "step_m",
-            same(trained.step_m, u.step_m),
-            trained.step_m.to_string(),
-            u.step_m.to_string(),
-        ),
-        (
-            "h_min_m",
-            same(trained.h_min_m, u.h_min_m),
-            trained.h_min_m.to_string(),
-            u.h_min_m.to_string(),
-        ),
-        (
-            "h_max_m",
-            same(trained.h_max_m, u.h_max_m),
-            trained.h_max_m.to_string(),
-            u.h_max_m.to_string(),
-        ),
-        (
-            "n_levels",
-            u32::from(trained.n_levels) == u.n_levels,
-            trained.n_levels.to_string(),
-            u.n_levels.to_string(),
-        ),
-        (
-            "footprint",
-            shape(trained.footprint) == flown_shape,
-            shape(trained.footprint).to_string(),
-            flown_shape.to_string(),
-        ),
-        (
-            "fov_half_angle_deg",
-            same(trained.fov_half_angle_deg, fov),
-            trained.fov_half_angle_deg.to_string(),
-            fov.to_string(),
-        ),
-    ];
-    fields
-        .into_iter()
-        .filter(|(_, ok, _, _)| !ok)
-        .map(|(name, _, trained, here)| {
-            format!("{name}: trained for {trained}, {which} has {here}")
-        })
-        .collect()
 }
 
 /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling, not a
@@ -327,7 +267,7 @@ impl PolicySource {
             PolicySource::Lookahead(scenario) => Box::new(Lookahead::for_scenario(scenario, 3)),
             PolicySource::Oracle(scenario) => Box::new(Oracle::new(scenario.as_ref().clone())),
             PolicySource::Blob { blob, sweep } => {
-                Box::new(trainer::blob_policy::BlobPolicy::new(blob).with_sweep(*sweep))
+                Box::new(perception::BlobPolicy::new(blob).with_sweep(*sweep))
             }
         }
     }

@@ -13,14 +13,11 @@
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
 //! - [`metrics`]: the rows of `metrics.csv` and `validation.csv`, one serde type each;
 //! - [`export`]: int8 export with calibration and the agreement report;
-//! - [`perception`]: the world's `Sensed` as the runtime's `Perception`;
-//! - [`blob_policy`]: a `.tfdqn` blob as a `world::policy::Policy`, flown
-//!   through the runtime's integer path.
+//! - [`perception`]: the world's `Sensed` as the runtime's `Perception`.
 //!
 //! Architecture invariant: the trainer never encodes an observation itself;
 //! it calls `runtime::encode`, the function the firmware calls.
 
-pub mod blob_policy;
 pub mod checkpoint;
 pub mod config;
 pub mod dqn;

@@ -35,34 +35,10 @@ pub fn world_from_ned(n: [f32; 3]) -> [f32; 3] {
     [n[1], n[0], -n[2]]
 }
 
-/// MISSION_ITEM_INT carries local x and y as metres times 10^4 in an int32.
-pub const FENCE_UNITS_PER_M: f64 = 1e4;
-
-/// A local coordinate, metres, as MISSION_ITEM_INT's x or y: rounded to
-/// 0.1 mm and saturated to the int32 range (NaN becomes 0).
-pub fn fence_from_m(m: f64) -> i32 {
-    let units = libm::round(m * FENCE_UNITS_PER_M);
-    if units.is_nan() {
-        0
-    } else {
-        units.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
-    }
-}
-
-/// MISSION_ITEM_INT's x or y back to metres, as the runtime's `f32`.
-///
-/// `fence_m(fence_from_m(v))` equals `quantize_m(v)` bit for bit, so a
-/// simulator that quantises its map with [`quantize_m`] shows the policy
-/// exactly the map the firmware downloads.
-pub fn fence_m(units: i32) -> f32 {
-    (f64::from(units) / FENCE_UNITS_PER_M) as f32
-}
-
-/// A coordinate, metres, rounded to the fence's 0.1 mm grid, as `f32`.
-/// Multiples of 0.5 m (every fixed layout we ship) pass through unchanged.
-pub fn quantize_m(m: f64) -> f32 {
-    fence_m(fence_from_m(m))
-}
+/// The fence's fixed-point coordinates (MISSION_ITEM_INT x and y), defined
+/// once in [`crate::fence_grid`] because the host's perception rounds to the
+/// same grid without this link.
+pub use crate::fence_grid::{fence_from_m, fence_m, quantize_m, FENCE_UNITS_PER_M};
 
 /// Geodetic places around a local frame's origin, as the vehicle reports
 /// them (GLOBAL_POSITION_INT, GPS_RAW_INT, HOME_POSITION, a global fence) and
@@ -318,19 +294,6 @@ mod tests {
         let p = [12.5f32, -3.25, 40.0];
         assert_eq!(ned_from_world(p), [-3.25, 12.5, -40.0]);
         assert_eq!(world_from_ned(ned_from_world(p)), p);
-    }
-
-    #[test]
-    fn fence_coordinates() {
-        assert_eq!(fence_from_m(75.5), 755_000);
-        assert_eq!(fence_m(755_000), 75.5);
-        assert_eq!(fence_from_m(f64::NAN), 0);
-        assert_eq!(fence_from_m(1e12), i32::MAX);
-        for half_m in -400..=400 {
-            let v = f64::from(half_m) * 0.5;
-            assert_eq!(quantize_m(v), v as f32, "{v}");
-        }
-        assert_eq!(quantize_m(37.123_456_789), 37.1235);
     }
 
     #[test]

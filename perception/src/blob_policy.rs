@@ -5,7 +5,7 @@ use runtime::{Agent, Blob, PolicyBlob};
 use world::policy::{Policy, PolicyCounters};
 use world::{Action, Sensed};
 
-use crate::perception::perceive;
+use crate::perceive;
 
 /// A policy that decides with a validated blob, the shield on by default.
 pub struct BlobPolicy {
