@@ -47,7 +47,7 @@ with_and_without_sweep() {
 with_and_without_sweep city-family city-family general paper-n5
 # The city-family recipe over its two training seeds on every shipped
 # scenario's held-out episodes, against greedy, lookahead and the oracle
-# (`tfdqn bench generalise`; docs/training.md, "Families").
+# (`tfdqn bench generalise`; docs/experiments.md, "Families").
 "$tfdqn" bench generalise --policy policies/city-family.tfdqn --policy policies/city-family-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/bench.json > /dev/null
 # The fleet recipe (city-fleet: city-family's cities flown by every shipped
@@ -79,7 +79,7 @@ with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-see
   --json docs/results/generalisation/sweep-gap.json > /dev/null
 # What no flight sees: the second generation and the oracle on the held-out
 # episodes of the two scenarios still short of their goals, whose JSON counts
-# the steps with the target under a roof (docs/training.md, "What no flight
+# the steps with the target under a roof (docs/experiments.md, "What no flight
 # sees").
 for s in authors-sim urban-hard; do
   for p in oracle policies/city-fleet-gen2.tfdqn policies/city-fleet-gen2-seed-1.tfdqn; do

@@ -21,7 +21,7 @@
 //!
 //! An expanding square around the dead-reckoned target, the textbook search
 //! for a target last seen at a known point, measured worse than this grid
-//! on every scenario tried (docs/training.md, "What no flight sees"),
+//! on every scenario tried (docs/experiments.md, "What no flight sees"),
 //! probably because the target has been driving for 32 ticks by then.
 //!
 //! It only ever picks among the moves it is allowed (the shield's), and hands
@@ -35,7 +35,7 @@ use crate::tracker::Tracker;
 
 /// Ticks without a sighting before the sweep takes over: the tracker's
 /// staleness cap, after which the network's observation no longer changes
-/// with the loss. Measured on the gen-2 fleet blobs (docs/training.md,
+/// with the loss. Measured on the gen-2 fleet blobs (docs/experiments.md,
 /// "What no flight sees", which cites the evaluations): after 16 ticks the
 /// sweep cuts short searches the network would have won; after 64 it wins
 /// authors-sim and loses urban-hard and the fleet.

@@ -140,7 +140,8 @@ pub struct Config {
     /// Let the runtime's lost-target sweep fly in training episodes,
     /// validation and calibration once the target has been lost for
     /// `runtime::sweep::SWEEP_AFTER_TICKS`. The exported blob flies with it
-    /// either way; off measured as well or better (docs/training.md).
+    /// either way; off measured as well or better (docs/experiments.md, "The
+    /// sweep, and why").
     #[serde(default)]
     pub sweep: bool,
     /// Of each round's `n_envs` environments, how many the clairvoyant

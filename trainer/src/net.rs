@@ -5,7 +5,8 @@
 //! `gemm` crate); the element-wise parts (bias, ReLU, its mask, the dueling
 //! combination) are plain loops over host vectors. For a 41-64-64-6 network
 //! this measured faster than candle's autograd (`Var` + `backward`), whose
-//! per-op graph bookkeeping dominates at these sizes (see docs/training.md).
+//! per-op graph bookkeeping dominates at these sizes (docs/experiments.md,
+//! "Throughput").
 //!
 //! Weights are initialised by our own seeded generator, never by candle's
 //! (its CPU device cannot be seeded): the same seed gives the same weights

@@ -6,7 +6,7 @@
 //! frame from its start marker through its checksum, the link id and the
 //! 48-bit timestamp (units of 10 µs since 2015-01-01), as the MAVLink 2
 //! signing specification and rust-mavlink's `signing` feature compute it
-//! (checked against pymavlink in `tools/tests/pymavlink.rs`). SHA-256 is
+//! (checked against pymavlink in `tests/pymavlink.rs`). SHA-256 is
 //! the `sha2` crate, without `std`.
 //!
 //! The firmware has no real-time clock: its own timestamps start at 0 and

@@ -221,7 +221,7 @@ fn steps_text(n: f64) -> String {
     }
 }
 
-/// docs/training.md, "Table II": each row against its goal.
+/// docs/experiments.md, "Table II": each row against its goal.
 fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
     let mut t = String::from(
         "| row | visible steps (of 500) | greedy | oracle | goal | met | int8 agreement |\n|---|---|---|---|---|---|---|\n",
@@ -464,7 +464,7 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
     Ok(md)
 }
 
-/// docs/training.md, "Families": `tfdqn bench generalise`'s table from
+/// docs/experiments.md, "Families": `tfdqn bench generalise`'s table from
 /// `path`, a row per scenario, refusals said as such.
 fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
     let data = s.json(path)?;
