@@ -36,32 +36,32 @@
 //! default in real time) it hands the pilot's setpoint and velocity
 //! feed-forward to [`World::fly`], and reports the body's velocity, the
 //! attitude its acceleration needs, and its position estimate.
-
-use std::net::SocketAddr;
-
-// PING (#4) and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES are superseded in the
-// dialect, but ground stations still send them and PX4 still answers them.
-#[allow(deprecated)]
-use runtime::link::mavlink::dialects::common::{
-    MavMessage, MavSeverity, MavType, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-};
-use runtime::link::mavlink::MessageData;
-use runtime::link::wire::{self, geo};
-use runtime::link::{Frames, RawFrame};
-use world::metrics::EpisodeMetrics;
-use world::World;
-
-pub use crate::peers::MAX_PEERS;
-use crate::peers::{PeerKind, Peers};
-
-/// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
-pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
-
-/// One outgoing datagram.
-pub type Datagram = heapless::Vec<u8, DATAGRAM_CAPACITY>;
-
-/// A tick's datagrams, one per peer.
-pub type Outgoing = Vec<(SocketAddr, Datagram)>;
+//!
+//! # One file per service
+//!
+//! As PX4's `mavlink_receiver.cpp` routes each message to the service that
+//! owns it, [`Vehicle::on_datagram`] registers the sender and `on_frame`
+//! only routes; each service is an `impl Vehicle` block in its own file
+//! (smoltcp's split of one type across files), and a service with state of
+//! its own keeps it in its own struct, which an episode rebuilds.
+//!
+//! | File | What it owns |
+//! |---|---|
+//! | `mod.rs` | [`Vehicle`], its accessors, [`Vehicle::tick`], the router |
+//! | `config.rs` | [`VehicleConfig`], [`GeoOrigin`], [`FenceFrames`], [`Clock`] |
+//! | `counters.rs` | [`VehicleCounters`], one for every service |
+//! | `commander.rs` | COMMAND_LONG and COMMAND_INT: acks, arming, takeoff, land, return to launch, modes, the offboard request |
+//! | `offboard.rs` | setpoints, the lockstep answer, the shield reports (`ShieldReports`), the offboard-loss failsafe |
+//! | `flight.rs` | [`Mode`]: flight by mode, touchdown, auto-disarm, the end of an episode |
+//! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET |
+//! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL |
+//! | `output.rs` | a frame out to one peer, the reply budget |
+//! | `params.rs` | the parameter server |
+//! | `mission.rs` | the fence over the mission protocol, and its id (`Fence`) |
+//! | `handshake.rs` | AUTOPILOT_VERSION, TIMESYNC, PING, the MAVFTP refusal |
+//! | `harness.rs` | the unit tests' bench (tests only) |
+//!
+//! The socket loop, [`serve`], is [`crate::vehicle_udp`]'s.
 
 mod commander;
 mod config;
@@ -75,6 +75,19 @@ mod params;
 mod streams;
 mod telemetry;
 
+use std::net::SocketAddr;
+
+use runtime::link::mavlink::dialects::common::{
+    MavMessage, MavSeverity, MavType, COMMAND_INT_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+};
+use runtime::link::mavlink::MessageData;
+use runtime::link::wire::{self, geo};
+use runtime::link::{Frames, RawFrame};
+use world::metrics::EpisodeMetrics;
+use world::World;
+
+pub use crate::peers::MAX_PEERS;
+use crate::peers::{PeerKind, Peers};
 pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
 pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
 pub use counters::VehicleCounters;
@@ -83,27 +96,56 @@ pub use handshake::PX4_VERSION;
 use mission::Fence;
 use offboard::ShieldReports;
 
+/// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
+pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
+
+/// One outgoing datagram.
+pub type Datagram = heapless::Vec<u8, DATAGRAM_CAPACITY>;
+
+/// A tick's datagrams, one per peer.
+pub type Outgoing = Vec<(SocketAddr, Datagram)>;
+
 /// The simulated autopilot, without a socket.
 #[derive(Debug)]
 pub struct Vehicle {
+    /// How it was set up; PARAM_SET writes its two PX4 parameters here
+    /// ([`params`]).
     cfg: VehicleConfig,
+    /// The local frame's origin on the Earth, for [`geo`].
     origin: geo::Origin,
+    /// Whether the clock is lockstep: then LOCAL_POSITION_NED, the tick,
+    /// goes to every peer every tick.
     lockstep: bool,
+    /// The world it flies in, reset for each episode.
     world: World,
+    /// The episode in flight (or the next), an index into the seeds.
     episode: usize,
+    /// Metrics of every finished episode.
     results: Vec<EpisodeMetrics>,
+    /// Vehicle boot time, milliseconds.
     time_ms: u32,
+    /// Whether it is armed.
     armed: bool,
+    /// Whether it is in the air.
     airborne: bool,
+    /// Its flight mode.
     mode: Mode,
+    /// Whether an episode is in flight: from offboard's first engagement
+    /// to the world's end or a landing.
     started: bool,
+    /// The tick that engaged offboard does not step the world
+    /// ([`flight`]'s `fly_by_mode`).
     skip_step: bool,
     /// Offboard was engaged while the tick waited for its answer: that
-    /// answer may already be the pilot's first decision (see `tick`).
+    /// answer may already be the pilot's first decision (see
+    /// `fly_by_mode`).
     engaged_mid_tick: bool,
+    /// Whether every episode has been flown: the vehicle is powered off.
     finished: bool,
     /// The peer flying the vehicle in offboard: the last one that engaged it.
     pilot: Option<SocketAddr>,
+    /// Every peer it talks to, with its own streams and setpoints
+    /// ([`crate::peers`]).
     peers: Peers,
     /// Home (the episode's start), world frame east and north, metres.
     home: [f64; 2],
@@ -112,6 +154,7 @@ pub struct Vehicle {
     velocity_ned: [f32; 3],
     /// Where a multicopter holds (set when a hold begins).
     hold_at: Option<[f32; 3]>,
+    /// When COM_DISARM_LAND disarms it after a touchdown.
     disarm_at_ms: Option<u32>,
     /// The fence in force (its id), served by [`mission`].
     fence: Fence,
@@ -119,9 +162,14 @@ pub struct Vehicle {
     shield: ShieldReports,
     /// The tick the pilot's last setpoint answers.
     answer_ms: Option<u32>,
+    /// The arm state or the mode may have changed: the next telemetry
+    /// carries HEARTBEAT (and EXTENDED_SYS_STATE) at once.
     state_changed: bool,
+    /// A STATUSTEXT for every peer with the next telemetry.
     statustext: Option<(MavSeverity, String)>,
+    /// Whether the current lockstep tick has been answered ([`offboard`]).
     answered: bool,
+    /// What happened, for link statistics.
     counters: VehicleCounters,
 }
 
@@ -333,11 +381,28 @@ impl Vehicle {
         self.counters.rx.garbage_bytes += frames.garbage_bytes();
     }
 
+    /// A peer's HEARTBEAT: what it says it is picks its default streams
+    /// and the fence's frame ([`PeerKind`]).
+    fn on_heartbeat(&mut self, peer: usize, h: &HEARTBEAT_DATA) {
+        let kind = match h.mavtype {
+            MavType::MAV_TYPE_GCS => PeerKind::GroundStation,
+            MavType::MAV_TYPE_ONBOARD_CONTROLLER => PeerKind::Onboard,
+            _ => PeerKind::Unknown,
+        };
+        let tick = self.cfg.tick_ms.max(1);
+        self.peers.get_mut(peer).declare(kind, tick);
+    }
+
+    /// Whether a message addressed to `system` and `component` is for this
+    /// autopilot (0 is a broadcast).
     fn for_me(system: u8, component: u8) -> bool {
         (system == wire::VEHICLE_SYSTEM || system == 0)
             && (component == wire::AUTOPILOT_COMPONENT || component == 0)
     }
 
+    /// The router: each message goes to the service that owns it (the
+    /// table in the module docs), and a message for another system or
+    /// component, or one no service takes, is counted as ignored.
     #[allow(
         deprecated,
         reason = "PING (#4): superseded, still sent by ground stations"
@@ -362,15 +427,7 @@ impl Vehicle {
             }
         };
         match msg {
-            MavMessage::HEARTBEAT(h) => {
-                let kind = match h.mavtype {
-                    MavType::MAV_TYPE_GCS => PeerKind::GroundStation,
-                    MavType::MAV_TYPE_ONBOARD_CONTROLLER => PeerKind::Onboard,
-                    _ => PeerKind::Unknown,
-                };
-                let tick = self.cfg.tick_ms.max(1);
-                self.peers.get_mut(peer).declare(kind, tick);
-            }
+            MavMessage::HEARTBEAT(h) => self.on_heartbeat(peer, &h),
             MavMessage::COMMAND_LONG(c) if Self::for_me(c.target_system, c.target_component) => {
                 self.on_command_long(peer, &c, frame, reply)
             }
