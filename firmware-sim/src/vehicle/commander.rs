@@ -311,3 +311,55 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::{MavMessage, MavType};
+
+    #[test]
+    fn offboard_is_accepted_once_a_recent_setpoint_has_arrived() {
+        let mut b = Bench::new(false);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            "no setpoint yet"
+        );
+        let here = b.here();
+        b.setpoint(FIRMWARE, 0, here);
+        // Older than COM_OF_LOSS_T (1 s): refused again.
+        for _ in 0..11 {
+            b.tick();
+        }
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        );
+        // One fresh setpoint is enough (PX4's rule, as MAVSDK relies on).
+        b.setpoint(FIRMWARE, b.v.time_ms(), here);
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(b.v.pilot(), Some(addr(FIRMWARE)));
+    }
+
+    #[test]
+    fn command_int_is_acked_like_command_long() {
+        let mut b = Bench::new(false);
+        let c = COMMAND_INT_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            param1: 1.0,
+            target_system: 1,
+            target_component: 1,
+            ..COMMAND_INT_DATA::default()
+        };
+        let r = b.send(GCS, &c);
+        assert!(matches!(&r[..], [MavMessage::COMMAND_ACK(a)]
+            if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && a.result == MavResult::MAV_RESULT_ACCEPTED));
+        assert!(b.v.armed());
+    }
+}

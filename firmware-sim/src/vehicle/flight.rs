@@ -279,3 +279,112 @@ impl Vehicle {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::{
+        MavCmd, MavLandedState, MavMessage, MavResult, MavType,
+    };
+    use world::Scenario;
+
+    #[test]
+    fn land_ends_the_episode_and_disarms_after_com_disarm_land() {
+        let mut b = flying(false);
+        b.tick();
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let mut ticks = 0;
+        while b.v.airborne() {
+            b.tick();
+            ticks += 1;
+            assert!(ticks < 20, "still in the air");
+        }
+        assert_eq!(b.v.results().len(), 1, "landing ended the episode");
+        assert!(b.v.armed());
+        for _ in 0..20 {
+            b.tick();
+        }
+        assert!(!b.v.armed(), "auto-disarmed 2 s after landing");
+        let landed = b
+            .tick()
+            .into_iter()
+            .flat_map(|(_, m)| m)
+            .find_map(|m| match m {
+                MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
+                _ => None,
+            });
+        assert!(matches!(
+            landed,
+            None | Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+        ));
+    }
+
+    #[test]
+    fn a_multicopter_flies_its_setpoint_within_its_limits_then_returns_and_lands() {
+        let mut scenario = Scenario::load("paper-n3").unwrap();
+        scenario.dynamics = world::dynamics::Dynamics::preset("multicopter", 100).unwrap();
+        let limit = scenario.dynamics.multicopter().unwrap().xy_vel_max_m_s as f32;
+        let mut b = Bench::flying_as(scenario, false);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        let home = b.here();
+        b.setpoint(FIRMWARE, 0, home);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD);
+        b.tick();
+        // 30 m north (NED x), position only: no teleport, no more than the limit.
+        let goal = [home[0] + 30.0, home[1], home[2]];
+        let (mut fastest, mut first) = (0.0f32, None);
+        for _ in 0..150 {
+            b.setpoint(FIRMWARE, b.v.time_ms(), goal);
+            b.tick();
+            let v = b.v.local_position();
+            first.get_or_insert(b.here()[0] - home[0]);
+            fastest = fastest.max(v.vx.hypot(v.vy));
+            assert!(v.vx.hypot(v.vy) <= limit * (1.0 + 1e-6), "{v:?}");
+        }
+        assert!(first.unwrap() < 0.05, "the first tick moved {first:?} m");
+        assert!(
+            fastest > 1.0 && (b.here()[0] - goal[0]).abs() < 0.1,
+            "{:?}",
+            b.here()
+        );
+        let tilt = b.v.attitude();
+        assert!(
+            tilt.roll.abs() < 1e-3,
+            "flying north does not roll: {tilt:?}"
+        );
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for _ in 0..400 {
+            b.tick();
+        }
+        assert!(!b.v.airborne());
+        assert_eq!(b.v.counters().landings, 1);
+    }
+
+    #[test]
+    fn return_to_launch_flies_home_then_lands() {
+        let mut b = flying(false);
+        let home = b.here();
+        b.tick();
+        b.setpoint(FIRMWARE, b.v.time_ms(), [home[0] - 8.0, home[1], home[2]]);
+        for _ in 0..6 {
+            b.tick();
+        }
+        assert_eq!(b.here()[0], home[0] - 8.0);
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for _ in 0..30 {
+            b.tick();
+        }
+        assert!(!b.v.airborne());
+        assert_eq!(b.v.counters().landings, 1);
+    }
+}

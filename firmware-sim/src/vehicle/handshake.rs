@@ -139,3 +139,64 @@ impl Vehicle {
         self.reply_to(peer, &pong, reply);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::{
+        MavCmd, MavMessage, MavResult, HOME_POSITION_DATA,
+    };
+    use runtime::link::mavlink::MessageData;
+
+    #[test]
+    fn version_home_and_ftp_are_answered_at_once() {
+        let mut b = Bench::new(false);
+        let version = [
+            AUTOPILOT_VERSION_DATA::ID as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        let r = b.command(GCS, MavCmd::MAV_CMD_REQUEST_MESSAGE, version);
+        assert!(
+            matches!(&r[..], [MavMessage::COMMAND_ACK(a), MavMessage::AUTOPILOT_VERSION(v)]
+            if a.result == MavResult::MAV_RESULT_ACCEPTED && v.flight_sw_version == 0x010F_00FF)
+        );
+        #[allow(deprecated, reason = "the legacy request is what is tested")]
+        let legacy = MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES;
+        let r = b.command(GCS, legacy, ARM);
+        assert!(matches!(&r[..], [_, MavMessage::AUTOPILOT_VERSION(_)]));
+        let home = [HOME_POSITION_DATA::ID as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let r = b.command(GCS, MavCmd::MAV_CMD_REQUEST_MESSAGE, home);
+        let MavMessage::HOME_POSITION(h) = &r[1] else {
+            panic!("{r:?}")
+        };
+        // Home, through the same projection the firmware uses, is where it says.
+        let [north, east] = b.v.origin.offset_m(h.latitude, h.longitude);
+        assert!((north - f64::from(h.x)).abs() < 0.006 && (east - f64::from(h.y)).abs() < 0.006);
+        let mut payload = [0u8; 251];
+        payload[0] = 7; // seq
+        payload[3] = 4; // OpenFileRO
+        let ftp = FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: 1,
+            target_component: 1,
+            payload,
+        };
+        let r = b.send(GCS, &ftp);
+        assert!(matches!(&r[..], [MavMessage::FILE_TRANSFER_PROTOCOL(f)]
+            if f.payload[0] == 8 && f.payload[3] == 129 && f.payload[5] == 4 && f.payload[12] == 10));
+        let ts = TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 42,
+            target_system: 1,
+            target_component: 1,
+        };
+        let r = b.send(GCS, &ts);
+        assert!(matches!(&r[..], [MavMessage::TIMESYNC(t)] if t.ts1 == 42 && t.tc1 == 0));
+    }
+}

@@ -178,3 +178,39 @@ impl Vehicle {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::{MavMessage, MavType};
+
+    #[test]
+    fn a_ground_station_gets_the_fence_in_latitude_and_longitude() {
+        let mut b = Bench::new(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        let req = runtime::link::mavlink::dialects::common::MISSION_REQUEST_INT_DATA {
+            seq: 4,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+        };
+        let local = b.send(FIRMWARE, &req);
+        let global = b.send(GCS, &req);
+        let (MavMessage::MISSION_ITEM_INT(l), MavMessage::MISSION_ITEM_INT(g)) =
+            (&local[0], &global[0])
+        else {
+            panic!("{local:?} {global:?}")
+        };
+        assert_eq!(l.frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        assert_eq!(g.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
+        // paper-n3's first building: 50 m north and east, 45 m high.
+        let [north, east] = b.v.origin.offset_m(g.x, g.y);
+        assert!(
+            (north - 50.0).abs() < 0.006 && (east - 50.0).abs() < 0.006,
+            "{north} {east}"
+        );
+        assert_eq!((l.x, l.y, l.z, g.z), (500_000, 500_000, -45.0, 45.0));
+    }
+}

@@ -193,3 +193,107 @@ impl Vehicle {
         self.check_answered();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::{MavCmd, MavResult, MavType};
+
+    #[test]
+    fn another_peer_neither_flies_nor_blocks_nor_clocks_the_pilot() {
+        let mut b = flying(true);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.tick();
+        let t = b.v.time_ms();
+        // The ground station's far-future, current and stale setpoints:
+        // none flies, none answers the lockstep tick.
+        b.setpoint(GCS, 0xFFFF_FFF0, [0.0, 0.0, -40.0]);
+        b.setpoint(GCS, t, [0.0, 0.0, -40.0]);
+        assert!(!b.v.answered());
+        assert_eq!(b.v.counters().setpoints_foreign, 2);
+        // The pilot's stamps are its own: the far-future one did not block them.
+        let here = b.here();
+        b.setpoint(FIRMWARE, t, [here[0] + 10.0, here[1], here[2]]);
+        assert!(b.v.answered());
+        b.tick();
+        assert_eq!(
+            b.here()[0],
+            here[0] + 2.0,
+            "one 2 m move north, toward the pilot's setpoint"
+        );
+    }
+
+    #[test]
+    fn a_lockstep_tick_waits_for_its_shield_report_and_stale_reports_are_ignored() {
+        let mut b = flying(true);
+        let report = |t: u32, name: &str, value: i32| NAMED_VALUE_INT_DATA {
+            time_boot_ms: t,
+            value,
+            name: name.into(),
+        };
+        let full = |b: &mut Bench, t: u32, value: i32| {
+            for name in SHIELD_NAMES {
+                b.send(FIRMWARE, &report(t, name, value));
+            }
+        };
+        b.tick();
+        let (t, here) = (b.v.time_ms(), b.here());
+        full(&mut b, t, 3);
+        b.setpoint(FIRMWARE, t, here);
+        assert!(b.v.answered());
+        b.tick();
+        let t = b.v.time_ms();
+        // The answer arrives, one of its reports does not (corrupted).
+        for name in &SHIELD_NAMES[1..] {
+            b.send(FIRMWARE, &report(t, name, 4));
+        }
+        b.setpoint(FIRMWARE, t, here);
+        assert!(!b.v.answered(), "the tick waits for its TRK_SHIELD");
+        b.send(FIRMWARE, &report(t, SHIELD_NAMES[0], 4));
+        assert!(b.v.answered());
+        // A late copy of the previous tick's, and another peer's, change nothing.
+        b.send(FIRMWARE, &report(t - 100, SHIELD_NAMES[0], 3));
+        b.send(GCS, &report(t, SHIELD_NAMES[0], 99));
+        assert_eq!(b.v.shield.reported.shield_interventions, 4);
+    }
+
+    /// Offboard engaged while a tick waits for its answer (a retried
+    /// request): an answer with the pilot's shield reports is the pilot's
+    /// first decision, and the world flies it; a hold (no reports) is not
+    /// flown, and the first decision is the next tick's, as when offboard
+    /// comes with the tick's answer.
+    #[test]
+    fn offboard_engaged_mid_tick_flies_a_decision_and_skips_a_hold() {
+        for decided in [true, false] {
+            let mut b = Bench::new(true);
+            b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+            b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+            let here = b.here();
+            b.setpoint(FIRMWARE, 0, here);
+            b.tick();
+            let t = b.v.time_ms();
+            assert!(!b.v.answered());
+            assert_eq!(
+                b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
+            if decided {
+                for name in SHIELD_NAMES {
+                    b.send(
+                        FIRMWARE,
+                        &NAMED_VALUE_INT_DATA {
+                            time_boot_ms: t,
+                            value: 1,
+                            name: name.into(),
+                        },
+                    );
+                }
+            }
+            b.setpoint(FIRMWARE, t, here);
+            assert!(b.v.answered());
+            b.tick();
+            assert_eq!(b.v.world().tick(), u32::from(decided), "decided: {decided}");
+        }
+    }
+}

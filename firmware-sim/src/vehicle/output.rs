@@ -38,3 +38,33 @@ impl Vehicle {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::PARAM_REQUEST_LIST_DATA;
+
+    #[test]
+    fn a_request_flood_is_not_amplified() {
+        let mut b = Bench::new(false);
+        let list = PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        };
+        let one = b.frame(GCS, &list);
+        let (mut sent_in, mut sent_out) = (0usize, 0usize);
+        for _ in 0..2000 {
+            let mut reply = Datagram::new();
+            b.v.on_datagram(addr(GCS), &one, &mut reply);
+            sent_in += one.len();
+            sent_out += reply.len();
+        }
+        // Unlimited, each request would get 11 PARAM_VALUEs (~30x).
+        let bound = REPLY_BYTES_PER_BYTE_IN_FOR_TESTS * sent_in + 4096;
+        assert!(sent_out <= bound, "{sent_out} bytes out for {sent_in} in");
+        assert!(b.v.counters().replies_limited > 0);
+    }
+
+    const REPLY_BYTES_PER_BYTE_IN_FOR_TESTS: usize = crate::peers::REPLY_BYTES_PER_BYTE_IN as usize;
+}

@@ -213,3 +213,36 @@ impl Vehicle {
         self.reply_to(peer, &pe, reply);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::MavMessage;
+
+    #[test]
+    fn parameters_are_written_or_refused_clearly() {
+        let mut b = Bench::new(false);
+        let set = |id: &str, value: f32| PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: id.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        let r = b.send(GCS, &set("COM_OF_LOSS_T", 2.5));
+        assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value == 2.5));
+        assert_eq!(b.v.cfg.offboard_loss_ms, 2500);
+        let r = b.send(GCS, &set("TRK_STEP_M", 3.0));
+        assert!(
+            matches!(&r[..], [MavMessage::PARAM_ERROR(e), MavMessage::STATUSTEXT(_), MavMessage::PARAM_VALUE(v)]
+                if e.error == MavParamError::MAV_PARAM_ERROR_READ_ONLY && v.param_value == 2.0),
+            "{r:?}"
+        );
+        let r = b.send(GCS, &set("COM_OF_LOSS_T", f32::NAN));
+        assert!(
+            matches!(&r[0], MavMessage::PARAM_ERROR(e) if e.error == MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
+        );
+        assert_eq!(b.v.cfg.offboard_loss_ms, 2500);
+    }
+}

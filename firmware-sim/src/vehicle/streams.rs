@@ -146,3 +146,48 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::{
+        MavCmd, MavMessage, MavType, GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA,
+    };
+    use runtime::link::mavlink::{Message as _, MessageData};
+
+    #[test]
+    fn message_intervals_are_per_peer() {
+        let mut b = flying(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        let off = [
+            LOCAL_POSITION_NED_DATA::ID as f32,
+            -1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, off),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let has = |msgs: &[MavMessage], id: u32| msgs.iter().any(|m| m.message_id() == id);
+        for (to, msgs) in b.tick() {
+            let lp = has(&msgs, LOCAL_POSITION_NED_DATA::ID);
+            let gp = has(&msgs, GLOBAL_POSITION_INT_DATA::ID);
+            if to == addr(GCS) {
+                assert!(
+                    !lp && gp,
+                    "the ground station turned its own LOCAL_POSITION_NED off"
+                );
+            } else {
+                assert!(
+                    lp && !gp,
+                    "the firmware keeps its streams, and gets no GCS streams"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,163 @@
+//! The unit tests' one bench, shared by every service's tests (as smoltcp
+//! keeps one harness for its per-concern tests): a vehicle on paper-n3, an
+//! encoder per peer port, and the firmware armed and in offboard.
+
+use std::net::SocketAddr;
+
+use runtime::link::mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavFrame, MavMessage, MavResult, MavType, PositionTargetTypemask,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use runtime::link::mavlink::MessageData;
+use runtime::link::{wire, Encoder, Frames, Outbox};
+use world::Scenario;
+
+use super::{Datagram, Outgoing, Vehicle, VehicleConfig};
+
+pub(super) const FIRMWARE: u16 = 1000;
+pub(super) const GCS: u16 = 2000;
+
+pub(super) fn addr(port: u16) -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], port))
+}
+
+/// A vehicle on paper-n3 and an encoder per peer port.
+pub(super) struct Bench {
+    pub(super) v: Vehicle,
+    encoders: Vec<(u16, Encoder)>,
+}
+
+impl Bench {
+    pub(super) fn new(lockstep: bool) -> Bench {
+        Bench::flying_as(Scenario::load("paper-n3").unwrap(), lockstep)
+    }
+
+    pub(super) fn flying_as(scenario: Scenario, lockstep: bool) -> Bench {
+        let cfg = VehicleConfig::new(scenario, vec![1, 2]);
+        Bench {
+            v: Vehicle::new(cfg, lockstep),
+            encoders: Vec::new(),
+        }
+    }
+
+    /// `msg` from the peer at `port` (component 191 for the firmware's
+    /// port, 190 otherwise); the decoded replies.
+    pub(super) fn send<D: MessageData>(&mut self, port: u16, msg: &D) -> Vec<MavMessage> {
+        let bytes = self.frame(port, msg);
+        self.send_bytes(port, &bytes)
+    }
+
+    pub(super) fn frame<D: MessageData>(&mut self, port: u16, msg: &D) -> Vec<u8> {
+        if !self.encoders.iter().any(|(p, _)| *p == port) {
+            let component = if port == FIRMWARE { 191 } else { 190 };
+            self.encoders.push((port, Encoder::new(255, component)));
+        }
+        let enc = &mut self
+            .encoders
+            .iter_mut()
+            .find(|(p, _)| *p == port)
+            .unwrap()
+            .1;
+        let mut out = Outbox::new();
+        enc.push(msg, &mut out).unwrap();
+        out.to_vec()
+    }
+
+    pub(super) fn send_bytes(&mut self, port: u16, bytes: &[u8]) -> Vec<MavMessage> {
+        let mut reply = Datagram::new();
+        self.v.on_datagram(addr(port), bytes, &mut reply);
+        decode(&reply)
+    }
+
+    pub(super) fn hello(&mut self, port: u16, mavtype: MavType) {
+        let hb = HEARTBEAT_DATA {
+            mavtype,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            ..HEARTBEAT_DATA::default()
+        };
+        self.send(port, &hb);
+    }
+
+    pub(super) fn command(
+        &mut self,
+        port: u16,
+        command: MavCmd,
+        params: [f32; 7],
+    ) -> Vec<MavMessage> {
+        let [param1, param2, param3, param4, param5, param6, param7] = params;
+        let c = COMMAND_LONG_DATA {
+            param1,
+            param2,
+            param3,
+            param4,
+            param5,
+            param6,
+            param7,
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        };
+        self.send(port, &c)
+    }
+
+    pub(super) fn result(&mut self, port: u16, command: MavCmd, params: [f32; 7]) -> MavResult {
+        match self.command(port, command, params).first() {
+            Some(MavMessage::COMMAND_ACK(a)) => a.result,
+            other => panic!("no ack: {other:?}"),
+        }
+    }
+
+    pub(super) fn setpoint(&mut self, port: u16, time_boot_ms: u32, ned: [f32; 3]) {
+        let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms,
+            x: ned[0],
+            y: ned[1],
+            z: ned[2],
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            type_mask: PositionTargetTypemask::from_bits_truncate(wire::POSITION_ONLY_TYPE_MASK),
+            target_system: 1,
+            target_component: 1,
+            ..SET_POSITION_TARGET_LOCAL_NED_DATA::default()
+        };
+        self.send(port, &sp);
+    }
+
+    /// One tick; each peer's telemetry.
+    pub(super) fn tick(&mut self) -> Vec<(SocketAddr, Vec<MavMessage>)> {
+        let mut out = Outgoing::new();
+        self.v.tick(&mut out);
+        out.iter().map(|(a, d)| (*a, decode(d))).collect()
+    }
+
+    pub(super) fn here(&self) -> [f32; 3] {
+        self.v.position_ned()
+    }
+}
+
+pub(super) fn decode(bytes: &[u8]) -> Vec<MavMessage> {
+    Frames::new(bytes)
+        .flatten()
+        .filter_map(|f| f.decode().ok())
+        .collect()
+}
+
+pub(super) const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+pub(super) const OFFBOARD: [f32; 7] = [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+/// The firmware (port FIRMWARE) armed and in offboard.
+pub(super) fn flying(lockstep: bool) -> Bench {
+    let mut b = Bench::new(lockstep);
+    b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+    assert_eq!(
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let here = b.here();
+    b.setpoint(FIRMWARE, 0, here);
+    assert_eq!(
+        b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    b
+}
