@@ -301,7 +301,8 @@ impl Vehicle {
     }
 
     /// One tick: fly by the mode, advance the clock, fail safe if the
-    /// pilot's setpoints stopped, then write each peer's telemetry to `out`.
+    /// pilot's setpoints stopped, disarm after a landing, then write each
+    /// peer's telemetry to `out`.
     pub fn tick(&mut self, out: &mut Outgoing) {
         out.clear();
         if self.finished {
