@@ -3,9 +3,9 @@
 //! and seeds.
 
 use firmware_sim::{session, SitlConfig};
+use perception::BlobPolicy;
 use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::{ActionSet, PolicyBlob};
-use perception::BlobPolicy;
 use world::eval::{eval_episode_seed, evaluate};
 use world::{Scenario, World};
 

@@ -14,9 +14,9 @@ use std::time::Duration;
 
 use firmware_sim::qemu::{self, Qemu};
 use firmware_sim::{session, FaultConfig, Processor, SitlConfig};
+use perception::BlobPolicy;
 use runtime::link::FirmwareConfig;
 use runtime::PolicyBlob;
-use perception::BlobPolicy;
 use world::eval::{eval_episode_seed, evaluate};
 use world::{Scenario, World};
 
