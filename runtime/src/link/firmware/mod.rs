@@ -48,12 +48,19 @@ use mavlink::MessageData;
 use crate::action::{Action, ActionSet, Setpoint};
 use crate::agent::{Agent, Decision};
 use crate::limits::{MAX_FENCE_ITEMS, MAX_OBSTACLES};
-use crate::link::frame::{Encoder, Frames, RawFrame, RxCounters};
-use crate::link::signing::{SignatureError, SigningKey, Verifier};
+use crate::link::frame::{Encoder, Frames, RawFrame};
+use crate::link::signing::{SignatureError, Verifier};
 use crate::link::wire::{self, ardupilot, px4, Param};
 use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
 
+mod config;
+mod phase;
+mod report;
+
 pub use crate::limits::{MAX_FRAMES_PER_CALL, OUTBOX_CAPACITY};
+pub use config::FirmwareConfig;
+pub use phase::{Phase, SetupFailure, SetupStep};
+pub use report::{FirmwareCounters, FirmwareReport};
 
 /// One outgoing datagram: frames appended by a call, sent by the caller.
 pub type Outbox = heapless::Vec<u8, OUTBOX_CAPACITY>;
@@ -67,72 +74,6 @@ const MAX_FENCE_RADIUS_M: f32 = 10_000.0;
 /// fences have none): a no-fly column.
 const NO_FLY_HEIGHT_M: f32 = 10_000.0;
 
-/// Timing and set-up of the firmware. All times are milliseconds of the
-/// caller's clock, except `offboard_stream_ms`, `camera_tolerance_ms`,
-/// `default_tick_ms` and `reboot_backstep_ms`, which are vehicle time
-/// (telemetry timestamps). Serializable: a flight controller reads it from
-/// its policy partition ([`Partition`](crate::link::Partition)).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct FirmwareConfig {
-    /// Resend an unanswered request or command after this long.
-    pub retry_ms: u64,
-    /// Telemetry older than this is stale: stop deciding and hold.
-    pub stale_ms: u64,
-    /// Interval of the firmware's own HEARTBEAT.
-    pub heartbeat_ms: u64,
-    /// The held answer is repeated this often while telemetry is stale.
-    pub hold_resend_ms: u64,
-    /// Vehicle time to stream setpoints before asking for offboard (PX4
-    /// wants more than one second).
-    pub offboard_stream_ms: u32,
-    /// Whether the agent's lost-target sweep flies (on by default; off only
-    /// to compare with the network alone).
-    pub sweep: bool,
-    /// Fly even when the vehicle's `TRK_*` parameters are not the vehicle
-    /// the blob was trained for (off by default: the firmware then stops in
-    /// [`Phase::WrongVehicle`] and never arms).
-    pub force_envelope: bool,
-    /// How long to wait for the `TRK_*` parameters before flying the
-    /// vehicle of the blob's envelope (an autopilot that has none).
-    pub params_timeout_ms: u64,
-    /// How long each later set-up phase (fence, mode, arm, take-off,
-    /// offboard) may take before the firmware gives up.
-    pub setup_timeout_ms: u64,
-    /// A camera report belongs to the position sample within this much
-    /// vehicle time of it (cameras and autopilots stamp on their own clocks).
-    pub camera_tolerance_ms: u32,
-    /// The decision period when the autopilot has no `TRK_TICK_MS` (the
-    /// paper's 10 Hz).
-    pub default_tick_ms: u32,
-    /// Telemetry going back in time by more than this is an autopilot
-    /// reboot, not a reordered datagram.
-    pub reboot_backstep_ms: u32,
-    /// MAVLink 2 signing: with a key, every frame sent is signed and every
-    /// frame received must be signed with it, newer than its stream's last
-    /// (unsigned, forged and replayed frames are counted and dropped).
-    pub signing: Option<SigningKey>,
-}
-
-impl Default for FirmwareConfig {
-    fn default() -> FirmwareConfig {
-        FirmwareConfig {
-            retry_ms: 200,
-            stale_ms: 500,
-            heartbeat_ms: 1000,
-            hold_resend_ms: 100,
-            offboard_stream_ms: 1100,
-            sweep: true,
-            force_envelope: false,
-            params_timeout_ms: 3000,
-            setup_timeout_ms: 60_000,
-            camera_tolerance_ms: 20,
-            default_tick_ms: 100,
-            reboot_backstep_ms: 1000,
-            signing: None,
-        }
-    }
-}
-
 /// The autopilot families the firmware knows how to fly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Autopilot {
@@ -140,282 +81,6 @@ pub enum Autopilot {
     Px4,
     /// ArduPilot (ArduCopter): GUIDED mode (custom mode 4), before arming.
     ArduPilot,
-}
-
-/// A set-up step that can time out.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum SetupStep {
-    /// Downloading the fence.
-    Fence,
-    /// Switching to ArduPilot's GUIDED mode.
-    Mode,
-    /// Arming.
-    Arm,
-    /// Taking off.
-    Takeoff,
-    /// Streaming setpoints and switching to offboard.
-    Offboard,
-}
-
-/// Why the firmware gave up before flying ([`Phase::Failed`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum SetupFailure {
-    /// HEARTBEAT.autopilot is neither PX4 (12) nor ArduPilot (3).
-    UnsupportedAutopilot {
-        /// The MAV_AUTOPILOT value.
-        autopilot: u8,
-    },
-    /// A set-up step took longer than `setup_timeout_ms`.
-    Timeout {
-        /// Which one.
-        step: SetupStep,
-    },
-    /// The fence has more items than the firmware holds.
-    FenceTooLarge {
-        /// Items in MISSION_COUNT.
-        count: u16,
-        /// [`MAX_FENCE_ITEMS`].
-        max: u16,
-    },
-    /// A fence item in a frame the firmware cannot place (not local NED,
-    /// not global).
-    FenceFrame {
-        /// The item.
-        seq: u16,
-        /// Its MAV_FRAME.
-        frame: u8,
-    },
-    /// A fence item whose values cannot be a fence (a non-finite or
-    /// negative radius, a circle wider than [`MAX_FENCE_RADIUS_M`]).
-    FenceItem {
-        /// The item.
-        seq: u16,
-    },
-    /// The parameters describe no vehicle (the lowest level above the highest).
-    BadVehicle,
-}
-
-impl core::fmt::Display for SetupFailure {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            SetupFailure::UnsupportedAutopilot { autopilot } => write!(
-                f,
-                "autopilot type {autopilot} is neither PX4 (12) nor ArduPilot (3)"
-            ),
-            SetupFailure::Timeout { step } => write!(f, "set-up step {step:?} timed out"),
-            SetupFailure::FenceTooLarge { count, max } => {
-                write!(f, "the fence has {count} items, the firmware holds {max}")
-            }
-            SetupFailure::FenceFrame { seq, frame } => write!(
-                f,
-                "fence item {seq} is in frame {frame}, neither local NED (1) nor global"
-            ),
-            SetupFailure::FenceItem { seq } => {
-                write!(f, "fence item {seq} has a radius that cannot be a fence")
-            }
-            SetupFailure::BadVehicle => write!(
-                f,
-                "the vehicle's parameters describe no vehicle (lowest level not below the highest)"
-            ),
-        }
-    }
-}
-
-/// Where the firmware is in a flight.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Phase {
-    /// No vehicle heartbeat yet.
-    WaitVehicle,
-    /// Reading the `TRK_*` parameters.
-    Params,
-    /// Downloading the fence before the flight.
-    Fence,
-    /// Waiting for ArduPilot to accept GUIDED mode.
-    Mode,
-    /// Waiting for MAV_CMD_COMPONENT_ARM_DISARM to be accepted.
-    Arm,
-    /// Waiting for MAV_CMD_NAV_TAKEOFF to be accepted.
-    Takeoff,
-    /// Streaming setpoints, then asking for offboard.
-    Stream,
-    /// In offboard: one decision per tick period.
-    Tracking,
-    /// The vehicle powered off (its episodes are over).
-    Finished,
-    /// The vehicle's parameters are not the vehicle the blob was trained
-    /// for ([`Firmware::envelope_mismatch`] says how): the firmware never
-    /// arms it.
-    WrongVehicle,
-    /// The firmware gave up setting up, and never arms.
-    Failed(SetupFailure),
-}
-
-impl Phase {
-    /// Whether the firmware has stopped for good (the vehicle powered off,
-    /// or the firmware refused it).
-    pub fn is_final(self) -> bool {
-        matches!(
-            self,
-            Phase::Finished | Phase::WrongVehicle | Phase::Failed(_)
-        )
-    }
-
-    /// The set-up step this phase is, if it can time out.
-    fn setup_step(self) -> Option<SetupStep> {
-        match self {
-            Phase::Fence => Some(SetupStep::Fence),
-            Phase::Mode => Some(SetupStep::Mode),
-            Phase::Arm => Some(SetupStep::Arm),
-            Phase::Takeoff => Some(SetupStep::Takeoff),
-            Phase::Stream => Some(SetupStep::Offboard),
-            _ => None,
-        }
-    }
-}
-
-/// What the firmware did, for link statistics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct FirmwareCounters {
-    /// Received frames by fate.
-    #[serde(rename = "received")]
-    pub rx: RxCounters,
-    /// Frames sent.
-    pub frames_sent: u64,
-    /// Frames that did not fit in the outbox.
-    pub tx_overflow: u64,
-    /// Decisions made (setpoints one move away).
-    pub decisions: u64,
-    /// Setpoints sent that hold position.
-    pub hold_setpoints: u64,
-    /// Telemetry frames older than the newest one (reordered or duplicated).
-    pub stale_telemetry: u64,
-    /// Newest telemetry times forgotten because, `stale_ms` later, the
-    /// vehicle still sent older ones: a timestamp from the future its clock
-    /// never reached.
-    pub forward_jumps: u64,
-    /// Ticks left unanswered after the offboard request, until its ack or
-    /// a heartbeat told whether the vehicle was in offboard for them.
-    pub ticks_awaiting_mode: u64,
-    /// Times telemetry went stale and the firmware started holding.
-    pub stale_events: u64,
-    /// Times the vehicle left offboard under the firmware (a failsafe).
-    pub offboard_lost: u64,
-    /// Times offboard was engaged.
-    pub offboard_engaged: u64,
-    /// Requests and commands sent again for want of an answer.
-    pub retries: u64,
-    /// Fence downloads completed.
-    pub fence_downloads: u64,
-    /// Fence circles beyond [`MAX_OBSTACLES`], not kept.
-    pub fence_items_dropped: u64,
-    /// Commands the vehicle refused.
-    pub commands_refused: u64,
-    /// Flights completed (armed, tracked, disarmed by the vehicle).
-    pub flights: u64,
-    /// Position samples refused: a coordinate non-finite or beyond 1e6 m.
-    pub rejected_telemetry: u64,
-    /// Parameter values refused ([`Param::accepts`]), or sent after set-up.
-    pub rejected_params: u64,
-    /// Camera reports refused: non-finite, or older than the newest.
-    pub rejected_camera: u64,
-    /// Camera reports that matched no decided tick within the tolerance.
-    pub camera_unmatched: u64,
-    /// Ticks left unanswered because a newer one arrived first (real time:
-    /// a report of theirs was lost).
-    pub ticks_unanswered: u64,
-    /// Position samples between decisions (telemetry faster than the tick).
-    pub telemetry_between_decisions: u64,
-    /// Setpoints pulled back inside the vehicle's envelope before sending.
-    pub setpoints_clamped: u64,
-    /// Autopilot reboots seen (telemetry time going back), each followed by
-    /// a new set-up.
-    pub reboots: u64,
-    /// MISSION_ACK errors from the vehicle during a fence download (each
-    /// restarts it).
-    pub mission_errors: u64,
-    /// `TRK_*` parameters the autopilot did not have, taken from the blob's
-    /// envelope or the documented defaults.
-    pub params_defaulted: u64,
-}
-
-/// Counts of several runs (sessions) added up, field by field.
-impl core::ops::AddAssign for FirmwareCounters {
-    fn add_assign(&mut self, other: FirmwareCounters) {
-        // Every field by name, so that a new one cannot be left out.
-        let FirmwareCounters {
-            rx,
-            frames_sent,
-            tx_overflow,
-            decisions,
-            hold_setpoints,
-            stale_telemetry,
-            forward_jumps,
-            ticks_awaiting_mode,
-            stale_events,
-            offboard_lost,
-            offboard_engaged,
-            retries,
-            fence_downloads,
-            fence_items_dropped,
-            commands_refused,
-            flights,
-            rejected_telemetry,
-            rejected_params,
-            rejected_camera,
-            camera_unmatched,
-            ticks_unanswered,
-            telemetry_between_decisions,
-            setpoints_clamped,
-            reboots,
-            mission_errors,
-            params_defaulted,
-        } = other;
-        self.rx += rx;
-        self.frames_sent += frames_sent;
-        self.tx_overflow += tx_overflow;
-        self.decisions += decisions;
-        self.hold_setpoints += hold_setpoints;
-        self.stale_telemetry += stale_telemetry;
-        self.forward_jumps += forward_jumps;
-        self.ticks_awaiting_mode += ticks_awaiting_mode;
-        self.stale_events += stale_events;
-        self.offboard_lost += offboard_lost;
-        self.offboard_engaged += offboard_engaged;
-        self.retries += retries;
-        self.fence_downloads += fence_downloads;
-        self.fence_items_dropped += fence_items_dropped;
-        self.commands_refused += commands_refused;
-        self.flights += flights;
-        self.rejected_telemetry += rejected_telemetry;
-        self.rejected_params += rejected_params;
-        self.rejected_camera += rejected_camera;
-        self.camera_unmatched += camera_unmatched;
-        self.ticks_unanswered += ticks_unanswered;
-        self.telemetry_between_decisions += telemetry_between_decisions;
-        self.setpoints_clamped += setpoints_clamped;
-        self.reboots += reboots;
-        self.mission_errors += mission_errors;
-        self.params_defaulted += params_defaulted;
-    }
-}
-
-/// What a flight's firmware hands back at the end: its counters, where it
-/// stopped, and the shield's work. Serializable, so a firmware on another
-/// processor (the QEMU Cortex-M4F of `tfdqn sitl run --firmware qemu`)
-/// reports exactly what the one on the host would.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct FirmwareReport {
-    /// Link and decision statistics.
-    pub counters: FirmwareCounters,
-    /// The phase it stopped in.
-    pub phase: Phase,
-    /// Shield interventions of the last flight.
-    pub shield_interventions: u32,
-    /// Of those, moves kept out of a known building.
-    pub shield_collision_blocks: u32,
-    /// The serial line's framing counters ([`SerialFramer`](crate::link::SerialFramer)),
-    /// when the link is a byte stream (a UART) rather than datagrams.
-    pub serial: Option<RxCounters>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -1702,6 +1367,7 @@ pub fn clamp_to_envelope(p: [f32; 3], arena: Option<&Arena>, spec: &VehicleSpec)
 mod tests {
     use super::*;
     use crate::host::{default_blob, DEFAULT_SEED};
+    use crate::link::signing::SigningKey;
     use crate::{ActionSet, Blob};
     use proptest::prelude::*;
 

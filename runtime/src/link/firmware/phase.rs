@@ -1,0 +1,133 @@
+//! Where the firmware is in a flight ([`Phase`]), and why it stopped when
+//! it gave up ([`SetupFailure`], naming the [`SetupStep`] that timed out).
+
+/// A set-up step that can time out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum SetupStep {
+    /// Downloading the fence.
+    Fence,
+    /// Switching to ArduPilot's GUIDED mode.
+    Mode,
+    /// Arming.
+    Arm,
+    /// Taking off.
+    Takeoff,
+    /// Streaming setpoints and switching to offboard.
+    Offboard,
+}
+
+/// Why the firmware gave up before flying ([`Phase::Failed`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum SetupFailure {
+    /// HEARTBEAT.autopilot is neither PX4 (12) nor ArduPilot (3).
+    UnsupportedAutopilot {
+        /// The MAV_AUTOPILOT value.
+        autopilot: u8,
+    },
+    /// A set-up step took longer than `setup_timeout_ms`.
+    Timeout {
+        /// Which one.
+        step: SetupStep,
+    },
+    /// The fence has more items than the firmware holds.
+    FenceTooLarge {
+        /// Items in MISSION_COUNT.
+        count: u16,
+        /// [`MAX_FENCE_ITEMS`](crate::limits::MAX_FENCE_ITEMS).
+        max: u16,
+    },
+    /// A fence item in a frame the firmware cannot place (not local NED,
+    /// not global).
+    FenceFrame {
+        /// The item.
+        seq: u16,
+        /// Its MAV_FRAME.
+        frame: u8,
+    },
+    /// A fence item whose values cannot be a fence (a non-finite or
+    /// negative radius, a circle wider than 10 km, `MAX_FENCE_RADIUS_M`).
+    FenceItem {
+        /// The item.
+        seq: u16,
+    },
+    /// The parameters describe no vehicle (the lowest level above the highest).
+    BadVehicle,
+}
+
+impl core::fmt::Display for SetupFailure {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SetupFailure::UnsupportedAutopilot { autopilot } => write!(
+                f,
+                "autopilot type {autopilot} is neither PX4 (12) nor ArduPilot (3)"
+            ),
+            SetupFailure::Timeout { step } => write!(f, "set-up step {step:?} timed out"),
+            SetupFailure::FenceTooLarge { count, max } => {
+                write!(f, "the fence has {count} items, the firmware holds {max}")
+            }
+            SetupFailure::FenceFrame { seq, frame } => write!(
+                f,
+                "fence item {seq} is in frame {frame}, neither local NED (1) nor global"
+            ),
+            SetupFailure::FenceItem { seq } => {
+                write!(f, "fence item {seq} has a radius that cannot be a fence")
+            }
+            SetupFailure::BadVehicle => write!(
+                f,
+                "the vehicle's parameters describe no vehicle (lowest level not below the highest)"
+            ),
+        }
+    }
+}
+
+/// Where the firmware is in a flight.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Phase {
+    /// No vehicle heartbeat yet.
+    WaitVehicle,
+    /// Reading the `TRK_*` parameters.
+    Params,
+    /// Downloading the fence before the flight.
+    Fence,
+    /// Waiting for ArduPilot to accept GUIDED mode.
+    Mode,
+    /// Waiting for MAV_CMD_COMPONENT_ARM_DISARM to be accepted.
+    Arm,
+    /// Waiting for MAV_CMD_NAV_TAKEOFF to be accepted.
+    Takeoff,
+    /// Streaming setpoints, then asking for offboard.
+    Stream,
+    /// In offboard: one decision per tick period.
+    Tracking,
+    /// The vehicle powered off (its episodes are over).
+    Finished,
+    /// The vehicle's parameters are not the vehicle the blob was trained
+    /// for ([`Firmware::envelope_mismatch`](super::Firmware::envelope_mismatch) says how): the firmware never
+    /// arms it.
+    WrongVehicle,
+    /// The firmware gave up setting up, and never arms.
+    Failed(SetupFailure),
+}
+
+impl Phase {
+    /// Whether the firmware has stopped for good (the vehicle powered off,
+    /// or the firmware refused it).
+    pub fn is_final(self) -> bool {
+        matches!(
+            self,
+            Phase::Finished | Phase::WrongVehicle | Phase::Failed(_)
+        )
+    }
+
+    /// The set-up step this phase is, if it can time out.
+    pub(super) fn setup_step(self) -> Option<SetupStep> {
+        match self {
+            Phase::Fence => Some(SetupStep::Fence),
+            Phase::Mode => Some(SetupStep::Mode),
+            Phase::Arm => Some(SetupStep::Arm),
+            Phase::Takeoff => Some(SetupStep::Takeoff),
+            Phase::Stream => Some(SetupStep::Offboard),
+            _ => None,
+        }
+    }
+}
