@@ -18,6 +18,12 @@
 //!    heartbeat, read its parameters, download the obstacle map (a fence),
 //!    arm, take off, stream setpoints, ask for offboard, then decide one move
 //!    per telemetry tick and send it as SET_POSITION_TARGET_LOCAL_NED (#84).
+//!    It routes each message to the service that owns it. Each service is
+//!    its own file with its own state and timers, and reports events that
+//!    only the state machine turns into phase changes: `params` (the
+//!    `TRK_*` parameter client), `fence` (the fence download, which becomes
+//!    the obstacle map) and `command` (one COMMAND_LONG at a time, with its
+//!    retry).
 //! 4. On a flight controller: [`serial`] cuts a UART's byte stream into
 //!    frames ([`SerialFramer`]), one datagram each for the state machine;
 //!    [`partition`] is the flash partition the policy blob and the
@@ -33,8 +39,11 @@
 /// message extensions), so that the simulated vehicle uses the same build.
 pub use mavlink;
 
+mod command;
+mod fence;
 pub mod firmware;
 pub mod frame;
+mod params;
 pub mod partition;
 pub mod serial;
 pub mod signing;

@@ -34,167 +34,82 @@
 //! is an autopilot reboot: the firmware forgets the flight and sets up
 //! again. Values that cannot be a vehicle (non-finite, absurd) are refused
 //! and counted, never flown.
+//!
+//! # Layout
+//!
+//! This file is the state machine: the [`Firmware`] type, the frame router
+//! (each message goes to the service or handler that owns it, as PX4's
+//! `mavlink_receiver` does) and the only code that changes the [`Phase`].
+//! The services own their state and timers and report events: the
+//! parameter client (`link::params`), the fence download (`link::fence`)
+//! and the command sender (`link::command`), each sending through the
+//! firmware's one `Port`. The handlers are split by concern: `setup.rs`
+//! reads heartbeats, checks the vehicle and sends the set-up commands;
+//! `answer.rs` answers the ticks. `phase.rs`, `report.rs` and `config.rs`
+//! hold the types a caller sees ([`Phase`], [`FirmwareReport`],
+//! [`FirmwareConfig`]).
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
-    MavResult, MavState, MavType, PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    HOME_POSITION_DATA, LANDING_TARGET_DATA, LOCAL_POSITION_NED_DATA, MISSION_ACK_DATA,
-    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
-    NAMED_VALUE_INT_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
 };
-use mavlink::MessageData;
 
-use crate::action::{Action, ActionSet, Setpoint};
 use crate::agent::{Agent, Decision};
-use crate::limits::{MAX_FENCE_ITEMS, MAX_OBSTACLES};
+use crate::link::command::{CommandEvent, CommandSender};
+use crate::link::fence::{FenceClient, FenceEvent, Map};
 use crate::link::frame::{Encoder, Frames, RawFrame};
+use crate::link::params::{ParamClient, ParamEvent};
 use crate::link::signing::{SignatureError, Verifier};
-use crate::link::wire::{self, ardupilot, px4, Param};
-use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
+use crate::link::wire::{self, Param};
+use crate::perception::VehicleSpec;
 
+mod answer;
 mod config;
 mod phase;
+mod port;
 mod report;
+mod setup;
+
+use answer::Ticks;
+use setup::{Vehicle, VehicleCheck, VehicleEvent};
 
 pub use crate::limits::{MAX_FRAMES_PER_CALL, OUTBOX_CAPACITY};
+pub use answer::{clamp_to_envelope, move_target};
 pub use config::FirmwareConfig;
 pub use phase::{Phase, SetupFailure, SetupStep};
+pub(crate) use port::Port;
 pub use report::{FirmwareCounters, FirmwareReport};
+pub use setup::Autopilot;
 
 /// One outgoing datagram: frames appended by a call, sent by the caller.
 pub type Outbox = heapless::Vec<u8, OUTBOX_CAPACITY>;
-
-/// Largest position coordinate accepted from the autopilot, metres: beyond
-/// it a LOCAL_POSITION_NED is a broken estimate, not a place.
-const MAX_POSITION_M: f32 = 1.0e6;
-/// Largest fence circle accepted, metres of radius.
-const MAX_FENCE_RADIUS_M: f32 = 10_000.0;
-/// Height given to a global-frame exclusion circle without a height (PX4's
-/// fences have none): a no-fly column.
-const NO_FLY_HEIGHT_M: f32 = 10_000.0;
-
-/// The autopilot families the firmware knows how to fly.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Autopilot {
-    /// PX4: offboard mode (custom main mode 6), after a setpoint stream.
-    Px4,
-    /// ArduPilot (ArduCopter): GUIDED mode (custom mode 4), before arming.
-    ArduPilot,
-}
-
-#[derive(Clone, Copy, Debug)]
-struct Telemetry {
-    time_ms: u32,
-    uav_m: [f32; 3],
-    rx_ms: u64,
-}
-
-/// The camera's report for one instant: the target's offset from the
-/// vehicle (world frame), or `None` when it says the target is not seen.
-#[derive(Clone, Copy, Debug)]
-struct CameraReport {
-    time_ms: u32,
-    target_from_uav_m: Option<[f32; 3]>,
-}
-
-/// The home position: its geodetic place and where it is in the local frame.
-#[derive(Clone, Copy, Debug)]
-struct Home {
-    lat_e7: i32,
-    lon_e7: i32,
-    /// World frame (east, north), metres.
-    local_m: [f32; 2],
-}
-
-impl Home {
-    /// A global (degE7) place in the world frame (east, north), metres.
-    fn local(&self, lat_e7: i32, lon_e7: i32) -> [f32; 2] {
-        let about_home = wire::geo::Origin {
-            lat_e7: self.lat_e7,
-            lon_e7: self.lon_e7,
-        };
-        let [north, east] = about_home.offset_m(lat_e7, lon_e7);
-        [
-            self.local_m[0] + east as f32,
-            self.local_m[1] + north as f32,
-        ]
-    }
-}
-
-#[derive(Clone, Copy, Debug)]
-struct PendingCommand {
-    command: MavCmd,
-    params: [f32; 7],
-    sent_ms: u64,
-    confirmation: u8,
-}
-
-#[derive(Clone, Debug)]
-struct Download {
-    /// `None` until MISSION_COUNT arrives.
-    count: Option<u16>,
-    next: u16,
-    opaque_id: u32,
-    sent_ms: u64,
-    arena_min: [f32; 2],
-    arena_max: [f32; 2],
-    vertices: u16,
-    obstacles: heapless::Vec<Obstacle, MAX_OBSTACLES>,
-}
-
-#[derive(Clone, Debug)]
-struct Map {
-    fence_id: u32,
-    arena: Arena,
-    /// Whether the fence had an inclusion polygon (else `arena` is the
-    /// runtime's degenerate one and bounds nothing).
-    bounded: bool,
-    obstacles: heapless::Vec<Obstacle, MAX_OBSTACLES>,
-}
 
 /// The tracking firmware: an [`Agent`] behind a MAVLink link.
 #[derive(Clone, Debug)]
 pub struct Firmware<'a> {
     cfg: FirmwareConfig,
     agent: Agent<'a>,
-    enc: Encoder,
+    /// Every frame sent, and every counter.
+    port: Port,
     verifier: Option<Verifier>,
-    counters: FirmwareCounters,
     phase: Phase,
     phase_since_ms: u64,
-    vehicle_known: bool,
-    autopilot: Option<Autopilot>,
-    armed: bool,
-    offboard: bool,
-    params: [Option<f32>; Param::COUNT],
-    params_sent_ms: u64,
-    envelope_mismatch: Option<crate::format::EnvelopeMismatch>,
-    home: Option<Home>,
-    map: Option<Map>,
-    download: Option<Download>,
-    vehicle_fence_id: u32,
-    telemetry: Option<Telemetry>,
-    camera: Option<CameraReport>,
-    /// The fence id the vehicle stamped the newest tick with ([`Param::TickReports`]).
-    tick_fence: Option<(u32, u32)>,
-    pending_decision: Option<Telemetry>,
-    next_decision_ms: Option<u32>,
-    last_answer: Option<(u32, Setpoint)>,
+    /// While streaming: the vehicle time of the stream's first setpoint.
+    /// Cleared by every phase change, like `mode_doubt_since`.
     stream_start_ms: Option<u32>,
-    command: Option<PendingCommand>,
-    tick_origin_ms: Option<u32>,
-    holding: bool,
-    /// While holding: the older telemetry time the vehicle keeps sending,
-    /// when it first came, and how often (see `on_telemetry`).
-    older_streak: Option<(u32, u64, u32)>,
-    /// When the offboard request went out from `Stream`, until its ack or a
-    /// heartbeat says how it went (see `on_telemetry`).
+    /// When the offboard request went out from `Stream`, until its ack or
+    /// a heartbeat says how it went (see `answer.rs`).
     mode_doubt_since: Option<u64>,
-    /// Whether `last_answer` is a decision (else a hold).
-    last_answer_decided: bool,
-    last_hold_ms: u64,
     next_heartbeat_ms: u64,
+    /// What the vehicle's heartbeats said.
+    vehicle: Vehicle,
+    envelope_mismatch: Option<crate::format::EnvelopeMismatch>,
+    params: ParamClient,
+    fence: FenceClient,
+    command: CommandSender,
+    /// The map of the last completed fence download.
+    map: Option<Map>,
+    /// Tick answering: telemetry, camera, the answers given.
+    ticks: Ticks,
     last_decision: Option<Decision>,
 }
 
@@ -210,37 +125,20 @@ impl<'a> Firmware<'a> {
         Firmware {
             cfg,
             agent,
-            enc,
+            port: Port::new(enc),
             verifier: cfg.signing.as_ref().map(Verifier::new),
-            counters: FirmwareCounters::default(),
             phase: Phase::WaitVehicle,
             phase_since_ms: 0,
-            vehicle_known: false,
-            autopilot: None,
-            armed: false,
-            offboard: false,
-            params: [None; Param::COUNT],
-            params_sent_ms: 0,
-            envelope_mismatch: None,
-            home: None,
-            map: None,
-            download: None,
-            vehicle_fence_id: 0,
-            telemetry: None,
-            camera: None,
-            tick_fence: None,
-            pending_decision: None,
-            next_decision_ms: None,
-            last_answer: None,
             stream_start_ms: None,
-            command: None,
-            tick_origin_ms: None,
-            holding: false,
-            older_streak: None,
             mode_doubt_since: None,
-            last_answer_decided: false,
-            last_hold_ms: 0,
             next_heartbeat_ms: 0,
+            vehicle: Vehicle::new(),
+            envelope_mismatch: None,
+            params: ParamClient::new(),
+            fence: FenceClient::new(),
+            command: CommandSender::new(),
+            map: None,
+            ticks: Ticks::new(),
             last_decision: None,
         }
     }
@@ -252,7 +150,7 @@ impl<'a> Firmware<'a> {
 
     /// What happened so far.
     pub fn counters(&self) -> &FirmwareCounters {
-        &self.counters
+        &self.port.counters
     }
 
     /// The agent (its shield counter, its tracker).
@@ -262,7 +160,7 @@ impl<'a> Firmware<'a> {
 
     /// The autopilot family, once its heartbeat has named it.
     pub fn autopilot(&self) -> Option<Autopilot> {
-        self.autopilot
+        self.vehicle.autopilot
     }
 
     /// The last decision made, if any.
@@ -272,7 +170,7 @@ impl<'a> Firmware<'a> {
 
     /// Whether the firmware is holding because telemetry is stale.
     pub fn holding(&self) -> bool {
-        self.holding
+        self.ticks.holding
     }
 
     /// Whether the vehicle has powered off.
@@ -283,7 +181,7 @@ impl<'a> Firmware<'a> {
     /// The end-of-flight report (no serial counters: the caller owns the line).
     pub fn report(&self) -> FirmwareReport {
         FirmwareReport {
-            counters: self.counters,
+            counters: self.port.counters,
             phase: self.phase,
             shield_interventions: self.agent.shield_interventions(),
             shield_collision_blocks: self.agent.shield_collision_blocks(),
@@ -301,17 +199,7 @@ impl<'a> Firmware<'a> {
     /// for those the autopilot does not have (after `params_timeout_ms`),
     /// the blob's envelope and the documented defaults.
     pub fn vehicle_spec(&self) -> VehicleSpec {
-        let n_levels = self.param(Param::NLevels);
-        VehicleSpec {
-            step_m: self.param(Param::StepM),
-            h_min_m: self.param(Param::HMinM),
-            h_max_m: self.param(Param::HMaxM),
-            // Saturating: NaN becomes 0, which the runtime treats as one level.
-            n_levels: n_levels.clamp(0.0, f32::from(u16::MAX)) as u16,
-            fov_half_angle_rad: self.param(Param::FovRad),
-            margin_m: self.param(Param::MarginM),
-            hold_enabled: self.param(Param::Hold) > 0.5,
-        }
+        self.params.vehicle_spec()
     }
 
     /// Handles one received datagram at `now_ms`.
@@ -320,26 +208,26 @@ impl<'a> Firmware<'a> {
         for item in frames.by_ref() {
             match item {
                 Ok(frame) => {
-                    self.counters.rx.frames += 1;
+                    self.port.counters.rx.frames += 1;
                     if let Some(v) = self.verifier.as_mut() {
                         match v.check(&frame) {
-                            Ok(()) => self.enc.advance_signing_time(v.newest()),
+                            Ok(()) => self.port.enc.advance_signing_time(v.newest()),
                             Err(SignatureError::Unsigned) => {
-                                self.counters.rx.unsigned += 1;
+                                self.port.counters.rx.unsigned += 1;
                                 continue;
                             }
                             Err(_) => {
-                                self.counters.rx.bad_signatures += 1;
+                                self.port.counters.rx.bad_signatures += 1;
                                 continue;
                             }
                         }
                     }
                     self.on_frame(now_ms, &frame, out);
                 }
-                Err(e) => self.counters.rx.count(e),
+                Err(e) => self.port.counters.rx.count(e),
             }
         }
-        self.counters.rx.garbage_bytes += frames.garbage_bytes();
+        self.port.counters.rx.garbage_bytes += frames.garbage_bytes();
     }
 
     /// Lets time pass: heartbeats, retries, staleness, set-up timeouts.
@@ -356,678 +244,243 @@ impl<'a> Firmware<'a> {
                 system_status: MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
             };
-            self.send(&hb, out);
+            self.port.send(&hb, out);
         }
-        if !self.vehicle_known || self.phase.is_final() {
+        if !self.vehicle.known || self.phase.is_final() {
             return;
         }
-        let elapsed = now_ms.saturating_sub(self.phase_since_ms);
-        if self.phase == Phase::Params && elapsed >= self.cfg.params_timeout_ms {
-            self.default_missing_params(now_ms, out);
+        // The parameter client reads only in the Params phase, where no
+        // other service has work: its timeout ends the phase, or it retries.
+        let blob = self.agent.blob();
+        if let Some(event) = self
+            .params
+            .poll(now_ms, &self.cfg, blob, &mut self.port, out)
+        {
+            self.on_params_event(now_ms, event, out);
             return;
         }
         if let Some(step) = self.phase.setup_step() {
-            if elapsed >= self.cfg.setup_timeout_ms {
+            if now_ms.saturating_sub(self.phase_since_ms) >= self.cfg.setup_timeout_ms {
                 self.fail(now_ms, SetupFailure::Timeout { step });
                 return;
             }
         }
-        let flying = matches!(self.phase, Phase::Stream | Phase::Tracking);
-        if let (true, Some(t)) = (flying, self.telemetry) {
-            if now_ms.saturating_sub(t.rx_ms) > self.cfg.stale_ms {
-                if !self.holding {
-                    self.holding = true;
-                    self.counters.stale_events += 1;
-                    self.last_hold_ms = 0;
-                }
-                if now_ms.saturating_sub(self.last_hold_ms) >= self.cfg.hold_resend_ms {
-                    self.last_hold_ms = now_ms;
-                    // The answer already given, again: never a new answer
-                    // for a tick (lockstep would take it as the tick's).
-                    if let Some((time_ms, sp)) = self.last_answer {
-                        self.counters.hold_setpoints += 1;
-                        self.push_setpoint(time_ms, sp, out);
-                    }
-                }
-            }
-        }
-        if let Some(c) = self.command {
-            if now_ms.saturating_sub(c.sent_ms) >= self.cfg.retry_ms {
-                self.counters.retries += 1;
-                self.send_command(
-                    now_ms,
-                    c.command,
-                    c.params,
-                    c.confirmation.saturating_add(1),
-                    out,
-                );
-            }
-        }
-        if self.phase == Phase::Params
-            && now_ms.saturating_sub(self.params_sent_ms) >= self.cfg.retry_ms
-        {
-            self.counters.retries += 1;
-            self.request_params(now_ms, out);
-        }
-        if let Some(d) = &self.download {
-            if now_ms.saturating_sub(d.sent_ms) >= self.cfg.retry_ms {
-                self.counters.retries += 1;
-                self.request_fence_item(now_ms, out);
-            }
-        }
+        self.hold_if_stale(now_ms, out);
+        let retry_ms = self.cfg.retry_ms;
+        self.command.poll(now_ms, retry_ms, &mut self.port, out);
+        self.fence.poll(now_ms, retry_ms, &mut self.port, out);
     }
 
-    fn set_phase(&mut self, now_ms: u64, phase: Phase) {
-        self.phase = phase;
-        self.phase_since_ms = now_ms;
-        self.mode_doubt_since = None;
-    }
-
-    fn fail(&mut self, now_ms: u64, why: SetupFailure) {
-        self.set_phase(now_ms, Phase::Failed(why));
-        self.command = None;
-        self.download = None;
-        self.pending_decision = None;
-    }
-
-    fn send<D: MessageData>(&mut self, msg: &D, out: &mut Outbox) {
-        match self.enc.push(msg, out) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
-        }
-    }
-
+    /// The router: each message to the service or handler that owns it.
     fn on_frame(&mut self, now_ms: u64, frame: &RawFrame<'_>, out: &mut Outbox) {
         let msg = match frame.decode() {
             Ok(m) => m,
             Err(_) => {
-                self.counters.rx.malformed += 1;
+                self.port.counters.rx.malformed += 1;
                 return;
             }
         };
         if frame.system_id != wire::VEHICLE_SYSTEM {
-            self.counters.rx.ignored += 1;
+            self.port.counters.rx.ignored += 1;
             return;
         }
         let from_autopilot = frame.component_id == wire::AUTOPILOT_COMPONENT;
         match msg {
-            MavMessage::HEARTBEAT(h) if from_autopilot => self.on_heartbeat(now_ms, &h, out),
+            MavMessage::HEARTBEAT(h) if from_autopilot => {
+                if let Some(event) = self.on_heartbeat(&h) {
+                    self.on_vehicle_event(now_ms, event, out);
+                }
+            }
             MavMessage::PARAM_VALUE(p) if from_autopilot => {
                 let id = p.param_id.to_str().unwrap_or("");
                 match Param::from_name(id.as_bytes()) {
-                    Some(param) => self.on_param(now_ms, param, p.param_value, out),
-                    None => self.counters.rx.ignored += 1,
+                    Some(param) => {
+                        let counters = &mut self.port.counters;
+                        if let Some(event) = self.params.on_value(param, p.param_value, counters) {
+                            self.on_params_event(now_ms, event, out);
+                        }
+                    }
+                    None => self.port.counters.rx.ignored += 1,
                 }
             }
             MavMessage::MISSION_COUNT(c)
-                if from_autopilot && self.for_me(c.target_system, c.target_component) =>
+                if from_autopilot && for_me(c.target_system, c.target_component) =>
             {
-                self.on_mission_count(now_ms, &c, out)
+                let event = self.fence.on_count(now_ms, &c, &mut self.port, out);
+                self.on_fence_event(now_ms, event, out);
             }
             MavMessage::MISSION_ITEM_INT(item)
-                if from_autopilot && self.for_me(item.target_system, item.target_component) =>
+                if from_autopilot && for_me(item.target_system, item.target_component) =>
             {
-                self.on_mission_item(now_ms, &item, out)
+                let event = self.fence.on_item(now_ms, &item, &mut self.port, out);
+                self.on_fence_event(now_ms, event, out);
             }
             MavMessage::MISSION_ACK(a)
-                if from_autopilot && self.for_me(a.target_system, a.target_component) =>
+                if from_autopilot && for_me(a.target_system, a.target_component) =>
             {
-                self.on_mission_ack(now_ms, &a, out)
+                self.fence.on_ack(now_ms, &a, &mut self.port, out)
             }
-            MavMessage::MISSION_CURRENT(m) if from_autopilot => self.vehicle_fence_id = m.fence_id,
-            MavMessage::HOME_POSITION(h) if from_autopilot => self.on_home(&h),
+            MavMessage::MISSION_CURRENT(m) if from_autopilot => {
+                self.ticks.vehicle_fence_id = m.fence_id
+            }
+            MavMessage::HOME_POSITION(h) if from_autopilot => {
+                self.fence.on_home(&h, &mut self.port.counters)
+            }
             MavMessage::NAMED_VALUE_INT(v)
                 if from_autopilot && v.name.to_str() == Ok(wire::FENCE_VALUE_NAME) =>
             {
-                // The fence id is a counter; NAMED_VALUE_INT carries it as i32 bits.
-                let stamp = (v.time_boot_ms, u32::from_ne_bytes(v.value.to_ne_bytes()));
-                if self.tick_fence.is_none_or(|(t, _)| stamp.0 >= t) {
-                    self.tick_fence = Some(stamp);
-                    self.try_decide(now_ms, out);
-                }
+                self.on_fence_stamp(now_ms, &v, out)
             }
             MavMessage::COMMAND_ACK(a) if from_autopilot => {
-                self.on_ack(now_ms, a.command, a.result, out)
+                let counters = &mut self.port.counters;
+                if let Some(event) = self.command.on_ack(a.command, a.result, counters) {
+                    self.on_command_event(now_ms, event, out);
+                }
             }
             MavMessage::LANDING_TARGET(lt) => self.on_landing_target(now_ms, &lt, out),
             MavMessage::LOCAL_POSITION_NED(lp) if from_autopilot => {
                 self.on_telemetry(now_ms, &lp, out)
             }
-            _ => self.counters.rx.ignored += 1,
+            _ => self.port.counters.rx.ignored += 1,
         }
     }
 
-    fn for_me(&self, system: u8, component: u8) -> bool {
-        (system == wire::VEHICLE_SYSTEM || system == 0)
-            && (component == wire::FIRMWARE_COMPONENT || component == 0)
+    // The state machine: what each event does to the phase. Nothing else
+    // writes `self.phase`.
+
+    fn set_phase(&mut self, now_ms: u64, phase: Phase) {
+        self.phase = phase;
+        self.phase_since_ms = now_ms;
+        // What lasts one phase only.
+        self.mode_doubt_since = None;
+        self.stream_start_ms = None;
     }
 
-    fn on_heartbeat(&mut self, now_ms: u64, h: &HEARTBEAT_DATA, out: &mut Outbox) {
-        if matches!(
-            h.mavtype,
-            MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER
-        ) {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        if self.phase.is_final() {
-            return;
-        }
-        let autopilot = match h.autopilot {
-            MavAutopilot::MAV_AUTOPILOT_PX4 => Autopilot::Px4,
-            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Autopilot::ArduPilot,
-            other => {
-                self.fail(
-                    now_ms,
-                    SetupFailure::UnsupportedAutopilot {
-                        autopilot: other as u8,
-                    },
-                );
-                return;
+    /// Gives up for good: no service goes on, no tick is decided.
+    fn fail(&mut self, now_ms: u64, why: SetupFailure) {
+        self.set_phase(now_ms, Phase::Failed(why));
+        self.stop_services();
+        self.ticks.pending_decision = None;
+    }
+
+    /// Ends every service's work in progress (what each has learnt stays).
+    fn stop_services(&mut self) {
+        self.params.cancel();
+        self.fence.cancel();
+        self.command.cancel();
+    }
+
+    fn enter_tracking(&mut self, now_ms: u64) {
+        self.set_phase(now_ms, Phase::Tracking);
+        self.vehicle.offboard = true;
+        self.port.counters.offboard_engaged += 1;
+    }
+
+    fn on_vehicle_event(&mut self, now_ms: u64, event: VehicleEvent, out: &mut Outbox) {
+        match event {
+            VehicleEvent::Unsupported { autopilot } => {
+                self.fail(now_ms, SetupFailure::UnsupportedAutopilot { autopilot })
             }
-        };
-        self.autopilot = Some(autopilot);
-        self.armed = h
-            .base_mode
-            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-        let custom = h
-            .base_mode
-            .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
-        self.offboard = custom
-            && match autopilot {
-                Autopilot::Px4 => px4::main_mode(h.custom_mode) == px4::MAIN_OFFBOARD,
-                Autopilot::ArduPilot => h.custom_mode == ardupilot::COPTER_GUIDED,
-            };
-        if h.system_status == MavState::MAV_STATE_POWEROFF {
-            self.set_phase(now_ms, Phase::Finished);
-            self.command = None;
-            self.download = None;
-            return;
-        }
-        if !self.vehicle_known {
-            self.vehicle_known = true;
-            self.set_phase(now_ms, Phase::Params);
-            self.request_params(now_ms, out);
-            return;
-        }
-        match self.phase {
-            Phase::Stream | Phase::Tracking if !self.armed => {
+            VehicleEvent::PoweredOff => {
+                self.set_phase(now_ms, Phase::Finished);
+                self.stop_services();
+            }
+            VehicleEvent::Appeared => {
+                self.set_phase(now_ms, Phase::Params);
+                self.params = ParamClient::start(now_ms, &mut self.port, out);
+            }
+            VehicleEvent::Landed => {
                 // The vehicle ended the flight (landed and disarmed): fly the
                 // next one from a fresh map.
-                self.counters.flights += 1;
-                self.command = None;
-                self.pending_decision = None;
+                self.port.counters.flights += 1;
+                self.command.cancel();
+                self.ticks.pending_decision = None;
                 self.set_phase(now_ms, Phase::Fence);
-                self.start_download(now_ms, out);
+                self.fence.start(now_ms, &mut self.port, out);
             }
-            Phase::Tracking if !self.offboard => {
+            VehicleEvent::OffboardLost => {
                 // A failsafe took the vehicle out of offboard: stream again, then ask.
-                self.counters.offboard_lost += 1;
-                self.pending_decision = None;
+                self.port.counters.offboard_lost += 1;
+                self.ticks.pending_decision = None;
                 self.set_phase(now_ms, Phase::Stream);
-                self.stream_start_ms = None;
             }
-            Phase::Stream if self.offboard && self.armed => self.enter_tracking(now_ms),
-            _ => {}
+            VehicleEvent::OffboardEngaged => self.enter_tracking(now_ms),
         }
     }
 
-    fn on_param(&mut self, now_ms: u64, param: Param, value: f32, out: &mut Outbox) {
-        if self.phase != Phase::Params || !param.accepts(value) {
-            // Read once, at set-up: a value changing under a flight (or a
-            // broken one) is not flown.
-            self.counters.rejected_params += 1;
-            return;
-        }
-        self.params[param.index()] = Some(value);
-        if self.params.iter().all(Option::is_some) {
-            self.check_vehicle(now_ms, out);
-        }
-    }
-
-    /// Fills the parameters the autopilot did not send: the blob's envelope
-    /// for the motion and camera, no margin, `hold` as the blob's action
-    /// set has it, `default_tick_ms`, no tick reports.
-    fn default_missing_params(&mut self, now_ms: u64, out: &mut Outbox) {
-        let e = self.agent.blob().metadata().envelope.first_vehicle();
-        let hold = self.agent.blob().action_set() == ActionSet::WithHold;
-        for p in Param::ALL {
-            let value = match p {
-                Param::StepM => e.step_m,
-                Param::HMinM => e.h_min_m,
-                Param::HMaxM => e.h_max_m,
-                Param::NLevels => f32::from(e.n_levels),
-                Param::FovRad => e.fov_half_angle_deg * (core::f32::consts::PI / 180.0),
-                Param::MarginM => 0.0,
-                Param::Hold => f32::from(u8::from(hold)),
-                Param::TickMs => self.cfg.default_tick_ms as f32,
-                Param::TickReports => 0.0,
-            };
-            let slot = &mut self.params[p.index()];
-            if slot.is_none() {
-                *slot = Some(value);
-                self.counters.params_defaulted += 1;
-            }
-        }
-        self.check_vehicle(now_ms, out);
-    }
-
-    fn check_vehicle(&mut self, now_ms: u64, out: &mut Outbox) {
-        let spec = self.vehicle_spec();
-        if spec.h_min_m > spec.h_max_m {
-            self.fail(now_ms, SetupFailure::BadVehicle);
-            return;
-        }
-        let envelope = self.agent.blob().metadata().envelope;
-        match envelope.check_vehicle(&spec) {
-            Err(m) if !self.cfg.force_envelope => {
+    /// The parameters are in, read or defaulted: the vehicle is checked
+    /// against the blob's envelope before anything flies.
+    fn on_params_event(&mut self, now_ms: u64, _event: ParamEvent, out: &mut Outbox) {
+        match self.check_vehicle() {
+            VehicleCheck::Impossible => self.fail(now_ms, SetupFailure::BadVehicle),
+            VehicleCheck::Untrained(m) if !self.cfg.force_envelope => {
                 self.envelope_mismatch = Some(m);
                 self.set_phase(now_ms, Phase::WrongVehicle);
             }
-            _ => {
+            VehicleCheck::Untrained(_) | VehicleCheck::Trained => {
                 self.set_phase(now_ms, Phase::Fence);
-                self.start_download(now_ms, out);
+                self.fence.start(now_ms, &mut self.port, out);
             }
         }
     }
 
-    fn request_params(&mut self, now_ms: u64, out: &mut Outbox) {
-        self.params_sent_ms = now_ms;
-        match Param::ALL.iter().find(|p| self.params[p.index()].is_none()) {
-            Some(p) if self.params.iter().any(Option::is_some) => {
-                let read = PARAM_REQUEST_READ_DATA {
-                    param_index: -1,
-                    target_system: wire::VEHICLE_SYSTEM,
-                    target_component: wire::AUTOPILOT_COMPONENT,
-                    param_id: p.name().into(),
-                };
-                self.send(&read, out);
-            }
-            _ => {
-                let list = PARAM_REQUEST_LIST_DATA {
-                    target_system: wire::VEHICLE_SYSTEM,
-                    target_component: wire::AUTOPILOT_COMPONENT,
-                };
-                self.send(&list, out);
-            }
-        }
-    }
-
-    fn param(&self, p: Param) -> f32 {
-        self.params[p.index()].unwrap_or(f32::NAN)
-    }
-
-    fn tick_ms(&self) -> u32 {
-        let t = self.param(Param::TickMs);
-        if Param::TickMs.accepts(t) {
-            t as u32
-        } else {
-            self.cfg.default_tick_ms.max(1)
-        }
-    }
-
-    fn tick_reports(&self) -> bool {
-        self.param(Param::TickReports) == 1.0
-    }
-
-    fn start_download(&mut self, now_ms: u64, out: &mut Outbox) {
-        self.download = Some(Download {
-            count: None,
-            next: 0,
-            opaque_id: 0,
-            sent_ms: now_ms,
-            arena_min: [f32::INFINITY; 2],
-            arena_max: [f32::NEG_INFINITY; 2],
-            vertices: 0,
-            obstacles: heapless::Vec::new(),
-        });
-        self.request_fence_item(now_ms, out);
-    }
-
-    /// Sends the download's next request: the list, or the next item.
-    fn request_fence_item(&mut self, now_ms: u64, out: &mut Outbox) {
-        let Some(d) = self.download.as_mut() else {
-            return;
-        };
-        d.sent_ms = now_ms;
-        match d.count {
-            None => {
-                let req = MISSION_REQUEST_LIST_DATA {
-                    target_system: wire::VEHICLE_SYSTEM,
-                    target_component: wire::AUTOPILOT_COMPONENT,
-                    mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-                };
-                self.send(&req, out);
-            }
-            Some(_) => {
-                let req = MISSION_REQUEST_INT_DATA {
-                    seq: d.next,
-                    target_system: wire::VEHICLE_SYSTEM,
-                    target_component: wire::AUTOPILOT_COMPONENT,
-                    mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-                };
-                self.send(&req, out);
-            }
-        }
-    }
-
-    fn send_mission_ack(&mut self, result: MavMissionResult, opaque_id: u32, out: &mut Outbox) {
-        let ack = MISSION_ACK_DATA {
-            target_system: wire::VEHICLE_SYSTEM,
-            target_component: wire::AUTOPILOT_COMPONENT,
-            mavtype: result,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-            opaque_id,
-        };
-        self.send(&ack, out);
-    }
-
-    /// Ends a download the firmware cannot use: a NAK to the vehicle, and
-    /// no flight on a map it does not have.
-    fn refuse_fence(
-        &mut self,
-        now_ms: u64,
-        result: MavMissionResult,
-        why: SetupFailure,
-        out: &mut Outbox,
-    ) {
-        self.send_mission_ack(result, 0, out);
-        self.fail(now_ms, why);
-    }
-
-    fn on_mission_count(&mut self, now_ms: u64, c: &MISSION_COUNT_DATA, out: &mut Outbox) {
-        let Some(d) = self.download.as_mut() else {
-            self.counters.rx.ignored += 1;
-            return;
-        };
-        if c.mission_type != MavMissionType::MAV_MISSION_TYPE_FENCE || d.count.is_some() {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        if usize::from(c.count) > MAX_FENCE_ITEMS {
-            let why = SetupFailure::FenceTooLarge {
-                count: c.count,
-                max: MAX_FENCE_ITEMS as u16,
-            };
-            self.refuse_fence(now_ms, MavMissionResult::MAV_MISSION_NO_SPACE, why, out);
-            return;
-        }
-        d.count = Some(c.count);
-        d.opaque_id = c.opaque_id;
-        if c.count == 0 {
-            self.finish_download(now_ms, out);
-        } else {
-            self.request_fence_item(now_ms, out);
-        }
-    }
-
-    fn on_mission_item(&mut self, now_ms: u64, item: &MISSION_ITEM_INT_DATA, out: &mut Outbox) {
-        let Some(d) = self.download.as_ref() else {
-            self.counters.rx.ignored += 1;
-            return;
-        };
-        let expected = d.count.is_some() && item.seq == d.next;
-        if item.mission_type != MavMissionType::MAV_MISSION_TYPE_FENCE || !expected {
-            // A duplicate or a late answer to a retried request.
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        // Where the item is, world frame (east, north), and a circle's height.
-        // The `_INT` frames are superseded but still what older autopilots send.
-        #[allow(deprecated)]
-        let global = matches!(
-            item.frame,
-            MavFrame::MAV_FRAME_GLOBAL
-                | MavFrame::MAV_FRAME_GLOBAL_INT
-                | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
-                | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        );
-        let (place, height) = if item.frame == MavFrame::MAV_FRAME_LOCAL_NED {
-            // NED z is down: the top of the building is at -z.
-            ([wire::fence_m(item.y), wire::fence_m(item.x)], -item.z)
-        } else if global {
-            let Some(home) = self.home else {
-                // Wait for the home position (asked for once the fence turns
-                // out to be global); the retry asks for the item again.
-                if self.command.is_none() {
-                    self.request_home(now_ms, out);
-                }
-                return;
-            };
-            let height = if item.z > 0.0 && item.frame != MavFrame::MAV_FRAME_GLOBAL {
-                item.z
-            } else {
-                NO_FLY_HEIGHT_M
-            };
-            (home.local(item.x, item.y), height)
-        } else {
-            let why = SetupFailure::FenceFrame {
-                seq: item.seq,
-                frame: item.frame as u8,
-            };
-            self.refuse_fence(
-                now_ms,
-                MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
-                why,
-                out,
-            );
-            return;
-        };
-        let Some(d) = self.download.as_mut() else {
-            return;
-        };
-        match item.command {
-            MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION => {
-                d.vertices += 1;
-                d.arena_min = [d.arena_min[0].min(place[0]), d.arena_min[1].min(place[1])];
-                d.arena_max = [d.arena_max[0].max(place[0]), d.arena_max[1].max(place[1])];
-            }
-            MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION => {
-                let r = item.param1;
-                if !(r > 0.0 && r <= MAX_FENCE_RADIUS_M && height.is_finite()) {
-                    let why = SetupFailure::FenceItem { seq: item.seq };
-                    self.refuse_fence(
-                        now_ms,
-                        MavMissionResult::MAV_MISSION_INVALID_PARAM1,
-                        why,
-                        out,
-                    );
-                    return;
-                }
-                let obstacle = Obstacle::new(place[0], place[1], r, height);
-                if d.obstacles.push(obstacle).is_err() {
-                    self.counters.fence_items_dropped += 1;
-                }
-            }
-            _ => self.counters.rx.ignored += 1,
-        }
-        d.next += 1;
-        if Some(d.next) == d.count {
-            self.finish_download(now_ms, out);
-        } else {
-            self.request_fence_item(now_ms, out);
-        }
-    }
-
-    fn on_mission_ack(&mut self, now_ms: u64, a: &MISSION_ACK_DATA, out: &mut Outbox) {
-        let downloading = self.download.is_some();
-        if a.mission_type != MavMissionType::MAV_MISSION_TYPE_FENCE
-            || a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED
-            || !downloading
-        {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        // The vehicle ended the download (the fence changed, it was busy):
-        // start again; the set-up timeout bounds how long.
-        self.counters.mission_errors += 1;
-        self.start_download(now_ms, out);
-    }
-
-    fn on_home(&mut self, h: &HOME_POSITION_DATA) {
-        if !(h.x.is_finite() && h.y.is_finite()) || h.latitude.abs() > 900_000_000 {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        self.home = Some(Home {
-            lat_e7: h.latitude,
-            lon_e7: h.longitude,
-            local_m: [h.y, h.x],
-        });
-    }
-
-    fn request_home(&mut self, now_ms: u64, out: &mut Outbox) {
-        let id = f32::from(HOME_POSITION_DATA::ID as u16);
-        self.send_command(
-            now_ms,
-            MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            0,
-            out,
-        );
-    }
-
-    fn finish_download(&mut self, now_ms: u64, out: &mut Outbox) {
-        let Some(d) = self.download.take() else {
-            return;
-        };
-        self.send_mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED, d.opaque_id, out);
-        self.counters.fence_downloads += 1;
-        let bounded = d.vertices >= 3;
-        let arena = if bounded {
-            Arena {
-                min_m: d.arena_min,
-                max_m: d.arena_max,
-            }
-        } else {
-            // No inclusion fence: the runtime's degenerate arena, which it handles.
-            Arena::square(0.0)
-        };
-        self.map = Some(Map {
-            fence_id: d.opaque_id,
-            arena,
-            bounded,
-            obstacles: d.obstacles,
-        });
-        match self.phase {
-            Phase::Fence => {
-                // A new flight: forget the last one (but not the answer to
-                // the newest tick, which the vehicle may still ask for).
-                self.agent.reset();
-                self.tick_origin_ms = None;
-                self.next_decision_ms = None;
-                self.pending_decision = None;
-                match self.autopilot {
-                    Some(Autopilot::ArduPilot) => {
-                        self.set_phase(now_ms, Phase::Mode);
-                        self.request_mode(now_ms, out);
+    fn on_fence_event(&mut self, now_ms: u64, event: Option<FenceEvent>, out: &mut Outbox) {
+        match event {
+            Some(FenceEvent::Done(map)) => {
+                self.map = Some(map);
+                match self.phase {
+                    Phase::Fence => {
+                        // A new flight: forget the last one (but not the
+                        // answer to the newest tick, which the vehicle may
+                        // still ask for).
+                        self.agent.reset();
+                        self.ticks.new_flight();
+                        if self.vehicle.autopilot == Some(Autopilot::ArduPilot) {
+                            self.set_phase(now_ms, Phase::Mode);
+                            self.request_mode(now_ms, out);
+                        } else {
+                            self.set_phase(now_ms, Phase::Arm);
+                            self.send_arm(now_ms, out);
+                        }
                     }
-                    _ => self.arm(now_ms, out),
+                    Phase::Tracking => self.try_decide(now_ms, out),
+                    _ => {}
                 }
             }
-            Phase::Tracking => self.try_decide(now_ms, out),
-            _ => {}
+            Some(FenceEvent::NeedsHome) if self.command.idle() => self.request_home(now_ms, out),
+            Some(FenceEvent::Refused(why)) => self.fail(now_ms, why),
+            // Nothing to do yet, or a command in flight (as a rule the home
+            // request itself): the item's retry comes back here.
+            None | Some(FenceEvent::NeedsHome) => {}
         }
     }
 
-    fn arm(&mut self, now_ms: u64, out: &mut Outbox) {
-        self.set_phase(now_ms, Phase::Arm);
-        self.send_command(
-            now_ms,
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            0,
-            out,
-        );
-    }
-
-    /// MAV_CMD_DO_SET_MODE to the autopilot's offboard: PX4's OFFBOARD main
-    /// mode, ArduCopter's GUIDED.
-    fn request_mode(&mut self, now_ms: u64, out: &mut Outbox) {
-        let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
-        let mode = match self.autopilot {
-            Some(Autopilot::ArduPilot) => ardupilot::COPTER_GUIDED as f32,
-            _ => f32::from(px4::MAIN_OFFBOARD),
-        };
-        self.send_command(
-            now_ms,
-            MavCmd::MAV_CMD_DO_SET_MODE,
-            [custom, mode, 0.0, 0.0, 0.0, 0.0, 0.0],
-            0,
-            out,
-        );
-    }
-
-    fn send_command(
-        &mut self,
-        now_ms: u64,
-        command: MavCmd,
-        params: [f32; 7],
-        confirmation: u8,
-        out: &mut Outbox,
-    ) {
-        self.command = Some(PendingCommand {
-            command,
-            params,
-            sent_ms: now_ms,
-            confirmation,
-        });
-        let cmd = COMMAND_LONG_DATA {
-            param1: params[0],
-            param2: params[1],
-            param3: params[2],
-            param4: params[3],
-            param5: params[4],
-            param6: params[5],
-            param7: params[6],
-            command,
-            target_system: wire::VEHICLE_SYSTEM,
-            target_component: wire::AUTOPILOT_COMPONENT,
-            confirmation,
-        };
-        self.send(&cmd, out);
-    }
-
-    fn on_ack(&mut self, now_ms: u64, command: MavCmd, result: MavResult, out: &mut Outbox) {
-        let Some(pending) = self.command else {
-            self.counters.rx.ignored += 1;
-            return;
-        };
-        if pending.command != command {
-            self.counters.rx.ignored += 1;
-            return;
-        }
+    fn on_command_event(&mut self, now_ms: u64, event: CommandEvent, out: &mut Outbox) {
+        let (CommandEvent::Acked(command) | CommandEvent::Refused(command)) = event;
         if command == MavCmd::MAV_CMD_DO_SET_MODE {
+            // Answered either way: the mode is no longer in doubt.
             self.mode_doubt_since = None;
         }
-        if result != MavResult::MAV_RESULT_ACCEPTED {
-            // Keep it pending: `poll` asks again after `retry_ms`, until the
-            // set-up timeout.
-            self.counters.commands_refused += 1;
+        if let CommandEvent::Refused(_) = event {
+            // Still pending: the sender asks again until the set-up timeout.
             return;
         }
-        self.command = None;
         match (self.phase, command) {
-            (Phase::Mode, MavCmd::MAV_CMD_DO_SET_MODE) => self.arm(now_ms, out),
+            (Phase::Mode, MavCmd::MAV_CMD_DO_SET_MODE) => {
+                self.set_phase(now_ms, Phase::Arm);
+                self.send_arm(now_ms, out);
+            }
             (Phase::Arm, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM) => {
-                self.armed = true;
+                self.vehicle.armed = true;
                 self.set_phase(now_ms, Phase::Takeoff);
-                let alt = self.telemetry.map_or(f32::NAN, |t| t.uav_m[2]);
-                self.send_command(
-                    now_ms,
-                    MavCmd::MAV_CMD_NAV_TAKEOFF,
-                    [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt],
-                    0,
-                    out,
-                );
+                self.send_takeoff(now_ms, out);
             }
             (Phase::Takeoff, MavCmd::MAV_CMD_NAV_TAKEOFF) => {
-                if self.autopilot == Some(Autopilot::ArduPilot) {
+                if self.vehicle.autopilot == Some(Autopilot::ArduPilot) {
                     // Already in GUIDED: setpoints fly from now on.
                     self.enter_tracking(now_ms);
                 } else {
                     self.set_phase(now_ms, Phase::Stream);
-                    self.stream_start_ms = None;
                 }
             }
             (Phase::Stream, MavCmd::MAV_CMD_DO_SET_MODE) => self.enter_tracking(now_ms),
@@ -1035,341 +488,46 @@ impl<'a> Firmware<'a> {
         }
     }
 
-    fn enter_tracking(&mut self, now_ms: u64) {
-        self.set_phase(now_ms, Phase::Tracking);
-        self.offboard = true;
-        self.counters.offboard_engaged += 1;
-    }
-
-    fn on_landing_target(&mut self, now_ms: u64, lt: &LANDING_TARGET_DATA, out: &mut Outbox) {
-        if lt.frame != MavFrame::MAV_FRAME_LOCAL_OFFSET_NED {
-            self.counters.rx.ignored += 1;
-            return;
-        }
-        let time_ms = (lt.time_usec / 1000).min(u64::from(u32::MAX)) as u32;
-        let seen = lt.position_valid.bits() != 0;
-        let rel = [lt.x, lt.y, lt.z];
-        let newest = self.camera.is_none_or(|c| time_ms >= c.time_ms);
-        if (seen
-            && !rel
-                .iter()
-                .all(|v| v.is_finite() && v.abs() <= MAX_POSITION_M))
-            || !newest
-        {
-            self.counters.rejected_camera += 1;
-            return;
-        }
-        self.camera = Some(CameraReport {
-            time_ms,
-            target_from_uav_m: seen.then(|| wire::world_from_ned(rel)),
-        });
-        self.try_decide(now_ms, out);
-    }
-
-    /// Forgets the flight after an autopilot reboot and sets up again.
+    /// Forgets the flight after an autopilot reboot and sets up again:
+    /// every service and the tick answering are rebuilt whole, so nothing
+    /// learnt from the last boot survives it.
     fn rebooted(&mut self, now_ms: u64, out: &mut Outbox) {
-        self.counters.reboots += 1;
+        self.port.counters.reboots += 1;
         self.agent.reset();
-        self.params = [None; Param::COUNT];
         self.envelope_mismatch = None;
-        self.home = None;
         self.map = None;
-        self.download = None;
-        self.vehicle_fence_id = 0;
-        self.telemetry = None;
-        self.camera = None;
-        self.tick_fence = None;
-        self.pending_decision = None;
-        self.next_decision_ms = None;
-        self.last_answer = None;
-        self.stream_start_ms = None;
-        self.command = None;
-        self.tick_origin_ms = None;
-        self.holding = false;
-        self.older_streak = None;
+        self.fence = FenceClient::new();
+        self.command = CommandSender::new();
+        self.ticks = Ticks::new();
         self.set_phase(now_ms, Phase::Params);
-        self.request_params(now_ms, out);
-    }
-
-    fn on_telemetry(&mut self, now_ms: u64, lp: &LOCAL_POSITION_NED_DATA, out: &mut Outbox) {
-        let ned = [lp.x, lp.y, lp.z];
-        if !ned
-            .iter()
-            .all(|v| v.is_finite() && v.abs() <= MAX_POSITION_M)
-        {
-            self.counters.rejected_telemetry += 1;
-            return;
-        }
-        if self.phase.is_final() || self.phase == Phase::WaitVehicle {
-            return;
-        }
-        if let Some(last) = self.telemetry.as_mut() {
-            if lp.time_boot_ms.saturating_add(self.cfg.reboot_backstep_ms) < last.time_ms {
-                self.rebooted(now_ms, out);
-            } else if lp.time_boot_ms < last.time_ms {
-                // Older than the newest: reordered or duplicated, unless the
-                // newest was a jump forward the vehicle's clock never made
-                // (a bogus timestamp). Then, holding for want of anything
-                // newer, the firmware sees the vehicle ask for one older
-                // tick again and again (lockstep retransmits it until it is
-                // answered, which it would never be): after `stale_ms` more
-                // and three sightings, which no reordering or duplication
-                // of one datagram gives, it forgets the newest and takes it.
-                self.counters.stale_telemetry += 1;
-                if !self.holding {
-                    self.older_streak = None;
-                    return;
-                }
-                let streak = match self.older_streak {
-                    Some((t, since, n)) if t == lp.time_boot_ms => (t, since, n + 1),
-                    _ => (lp.time_boot_ms, now_ms, 1),
-                };
-                self.older_streak = Some(streak);
-                if streak.2 < 3 || now_ms.saturating_sub(streak.1) < self.cfg.stale_ms {
-                    return;
-                }
-                self.counters.forward_jumps += 1;
-                self.older_streak = None;
-                self.pending_decision = None;
-                self.next_decision_ms = None;
-            } else if lp.time_boot_ms == last.time_ms {
-                // The vehicle asks again (its answer was lost, or it is
-                // waiting for it): the link is alive. Answer the same, or
-                // see whether the tick can be decided now.
-                self.counters.stale_telemetry += 1;
-                last.rx_ms = now_ms;
-                self.holding = false;
-                match self.last_answer {
-                    Some((t, sp)) if t == lp.time_boot_ms => {
-                        // Shield reports go with decisions only: a vehicle
-                        // in lockstep tells a decision from a hold by them.
-                        if self.last_answer_decided {
-                            self.send_shield_report(t, out);
-                        }
-                        self.push_setpoint(t, sp, out);
-                    }
-                    _ => self.try_decide(now_ms, out),
-                }
-                return;
-            }
-        }
-        // After the offboard request, a new tick may be the vehicle's first
-        // in offboard (it switches between two ticks): answered with a hold,
-        // the world's first move would not be the policy's. Until the ack
-        // or a heartbeat says which (in lockstep the vehicle sends the tick
-        // again, with a fresh heartbeat), it waits unanswered and is not
-        // taken as the newest; for at most `stale_ms`, so an autopilot that
-        // never answers still sees setpoints stream.
-        let in_doubt = self
-            .mode_doubt_since
-            .is_some_and(|since| now_ms.saturating_sub(since) < self.cfg.stale_ms);
-        if self.phase == Phase::Stream && in_doubt {
-            self.counters.ticks_awaiting_mode += 1;
-            return;
-        }
-        let t = Telemetry {
-            time_ms: lp.time_boot_ms,
-            uav_m: wire::world_from_ned(ned),
-            rx_ms: now_ms,
-        };
-        self.telemetry = Some(t);
-        self.holding = false;
-        let hold = Setpoint::hold(t.uav_m);
-        match self.phase {
-            Phase::WaitVehicle | Phase::Finished | Phase::WrongVehicle | Phase::Failed(_) => {}
-            Phase::Params | Phase::Fence | Phase::Mode | Phase::Arm | Phase::Takeoff => {
-                self.send_setpoint(t.time_ms, hold, true, out);
-            }
-            Phase::Stream => {
-                let start = *self.stream_start_ms.get_or_insert(t.time_ms);
-                self.send_setpoint(t.time_ms, hold, true, out);
-                let streamed = self.autopilot == Some(Autopilot::ArduPilot)
-                    || t.time_ms.saturating_sub(start) >= self.cfg.offboard_stream_ms;
-                if streamed && self.command.is_none() {
-                    self.request_mode(now_ms, out);
-                    self.mode_doubt_since = Some(now_ms);
-                }
-            }
-            Phase::Tracking => {
-                // One decision per tick period, however fast telemetry comes.
-                let tol = self.cfg.camera_tolerance_ms;
-                if let Some(due) = self.next_decision_ms {
-                    if t.time_ms.saturating_add(tol) < due {
-                        self.counters.telemetry_between_decisions += 1;
-                        return;
-                    }
-                }
-                if self.pending_decision.replace(t).is_some() {
-                    self.counters.ticks_unanswered += 1;
-                }
-                self.try_decide(now_ms, out);
-            }
-        }
-    }
-
-    /// Decides the pending tick if everything it needs has arrived: the map
-    /// for the fence id in force, and with tick reports, the tick's camera
-    /// report and fence stamp. Otherwise starts what is missing (a fence
-    /// download) or waits for it (lockstep sends the tick again).
-    fn try_decide(&mut self, now_ms: u64, out: &mut Outbox) {
-        if self.phase != Phase::Tracking {
-            return;
-        }
-        let Some(t) = self.pending_decision else {
-            return;
-        };
-        let fence_id = if self.tick_reports() {
-            let camera_ready = self.camera.is_some_and(|c| c.time_ms == t.time_ms);
-            match self.tick_fence {
-                Some((time_ms, id)) if time_ms == t.time_ms && camera_ready => id,
-                _ => return,
-            }
-        } else {
-            self.vehicle_fence_id
-        };
-        let map_current = self.map.as_ref().is_some_and(|m| m.fence_id == fence_id);
-        if !map_current && fence_id != 0 {
-            // Answer once the map is current, so the decision sees it.
-            if self.download.is_none() {
-                self.start_download(now_ms, out);
-            }
-            return;
-        }
-        self.pending_decision = None;
-        self.decide(t, out);
-    }
-
-    fn decide(&mut self, t: Telemetry, out: &mut Outbox) {
-        let origin = *self.tick_origin_ms.get_or_insert(t.time_ms);
-        let tick_ms = self.tick_ms();
-        let tick = t.time_ms.saturating_sub(origin) / tick_ms;
-        // The next tick is due one period after this one's due time, or
-        // after this sample if telemetry paused longer than a period.
-        let due = self.next_decision_ms.unwrap_or(t.time_ms);
-        let next = due.saturating_add(tick_ms);
-        self.next_decision_ms = Some(if next <= t.time_ms {
-            t.time_ms.saturating_add(tick_ms)
-        } else {
-            next
-        });
-        let spec = self.vehicle_spec();
-        let (arena, bounded, obstacles) = match &self.map {
-            Some(m) => (m.arena, m.bounded, m.obstacles.clone()),
-            None => (Arena::square(0.0), false, heapless::Vec::new()),
-        };
-        let mut p = Perception::new(tick, t.uav_m, arena, spec);
-        p.obstacles = obstacles;
-        let tol = self.cfg.camera_tolerance_ms;
-        p.target_from_uav_m = match self.camera {
-            Some(c) if c.time_ms.abs_diff(t.time_ms) <= tol => c.target_from_uav_m,
-            Some(_) => {
-                self.counters.camera_unmatched += 1;
-                None
-            }
-            None => None,
-        };
-        let decision = self.agent.step(&p);
-        let target = move_target(t.uav_m, decision.action, &spec);
-        let clamped = clamp_to_envelope(target, bounded.then_some(&arena), &spec);
-        if clamped != target {
-            self.counters.setpoints_clamped += 1;
-        }
-        self.last_decision = Some(decision);
-        self.counters.decisions += 1;
-        self.send_shield_report(t.time_ms, out);
-        let sp = Setpoint::toward(t.uav_m, clamped, tick_ms);
-        self.send_setpoint(t.time_ms, sp, false, out);
-    }
-
-    fn send_shield_report(&mut self, time_ms: u32, out: &mut Outbox) {
-        let c = self.agent.shield_counters();
-        let counts = [
-            (wire::SHIELD_VALUE_NAME, c.interventions),
-            (wire::SHIELD_BLOCKS_VALUE_NAME, c.collision_blocks()),
-            (wire::SHIELD_MOVING_VALUE_NAME, c.moving_blocks),
-            (wire::SHIELD_ALTITUDE_VALUE_NAME, c.altitude_masks),
-            (wire::SHIELD_FORCED_VALUE_NAME, c.forced),
-        ];
-        for (name, count) in counts {
-            let report = NAMED_VALUE_INT_DATA {
-                time_boot_ms: time_ms,
-                value: i32::try_from(count).unwrap_or(i32::MAX),
-                name: name.into(),
-            };
-            self.send(&report, out);
-        }
-    }
-
-    /// The answer to the tick stamped `time_ms`, remembered as that tick's.
-    fn send_setpoint(&mut self, time_ms: u32, sp: Setpoint, hold: bool, out: &mut Outbox) {
-        if hold {
-            self.counters.hold_setpoints += 1;
-        }
-        self.last_answer = Some((time_ms, sp));
-        self.last_answer_decided = !hold;
-        self.push_setpoint(time_ms, sp, out);
-    }
-
-    /// A position setpoint with its velocity feed-forward (zero for a
-    /// hold): a multicopter flies the move in one tick, a discrete vehicle
-    /// reads the position alone.
-    fn push_setpoint(&mut self, time_ms: u32, sp: Setpoint, out: &mut Outbox) {
-        let ned = wire::ned_from_world(sp.position_m);
-        let vel = wire::ned_from_world(sp.velocity_m_s);
-        let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
-            time_boot_ms: time_ms,
-            x: ned[0],
-            y: ned[1],
-            z: ned[2],
-            vx: vel[0],
-            vy: vel[1],
-            vz: vel[2],
-            afx: 0.0,
-            afy: 0.0,
-            afz: 0.0,
-            yaw: 0.0,
-            yaw_rate: 0.0,
-            type_mask: PositionTargetTypemask::from_bits_retain(wire::POSITION_VELOCITY_TYPE_MASK),
-            target_system: wire::VEHICLE_SYSTEM,
-            target_component: wire::AUTOPILOT_COMPONENT,
-            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        };
-        self.send(&sp, out);
+        self.params = ParamClient::start(now_ms, &mut self.port, out);
     }
 }
 
-/// The position one discrete move away (world frame): a horizontal step, or
-/// one height level up or down. The vehicle applies its own limits.
-pub fn move_target(uav_m: [f32; 3], action: Action, spec: &VehicleSpec) -> [f32; 3] {
-    action.target_from(uav_m, spec.step_m, spec.level_step_m())
-}
-
-/// `p` pulled inside the vehicle's envelope: the height band, and the arena
-/// plus its margin when the fence bounds one. The shield already keeps its
-/// moves there; this is the last line before the wire.
-pub fn clamp_to_envelope(p: [f32; 3], arena: Option<&Arena>, spec: &VehicleSpec) -> [f32; 3] {
-    let mut c = p;
-    if let Some(a) = arena {
-        for ((v, lo), hi) in c.iter_mut().zip(a.min_m).zip(a.max_m) {
-            let (lo, hi) = (lo - spec.margin_m, hi + spec.margin_m);
-            if lo <= hi {
-                *v = v.clamp(lo, hi);
-            }
-        }
-    }
-    if spec.h_min_m <= spec.h_max_m {
-        c[2] = c[2].clamp(spec.h_min_m, spec.h_max_m);
-    }
-    c
+/// Whether a message's target is this firmware (0 is a broadcast).
+fn for_me(system: u8, component: u8) -> bool {
+    (system == wire::VEHICLE_SYSTEM || system == 0)
+        && (component == wire::FIRMWARE_COMPONENT || component == 0)
 }
 
 #[cfg(all(test, feature = "std"))]
 mod tests {
-    use super::*;
-    use crate::host::{default_blob, DEFAULT_SEED};
-    use crate::link::signing::SigningKey;
-    use crate::{ActionSet, Blob};
+    use mavlink::dialects::common::{
+        MavFrame, MavMissionResult, MavMissionType, MavResult, HOME_POSITION_DATA,
+        LANDING_TARGET_DATA, LOCAL_POSITION_NED_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+        NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    };
+    use mavlink::MessageData;
     use proptest::prelude::*;
+
+    use super::*;
+    use crate::action::Action;
+    use crate::host::{default_blob, DEFAULT_SEED};
+    use crate::limits::MAX_FENCE_ITEMS;
+    use crate::link::fence::NO_FLY_HEIGHT_M;
+    use crate::link::signing::SigningKey;
+    use crate::link::wire::{ardupilot, px4};
+    use crate::{ActionSet, Blob};
 
     fn bytes() -> &'static [u8] {
         let (_, _, b) = default_blob(ActionSet::Paper, DEFAULT_SEED);
@@ -1677,7 +835,7 @@ mod tests {
             });
         }
         assert_eq!(b.fw.counters().rejected_params, 3);
-        assert!(b.fw.params.iter().all(Option::is_none));
+        assert!(b.fw.params.values().iter().all(Option::is_none));
     }
 
     #[test]

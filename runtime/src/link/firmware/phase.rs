@@ -1,5 +1,8 @@
 //! Where the firmware is in a flight ([`Phase`]), and why it stopped when
 //! it gave up ([`SetupFailure`], naming the [`SetupStep`] that timed out).
+//!
+//! Only the state machine in [`super`] moves from one phase to the next;
+//! the services it runs report events, never phases.
 
 /// A set-up step that can time out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -1,0 +1,453 @@
+//! Tick answering: telemetry in, one decision per tick period, the
+//! setpoint (and the shield's report) out.
+//!
+//! Every LOCAL_POSITION_NED (#32) is checked and ordered by its
+//! `time_boot_ms`; in set-up phases it is answered with a hold, while
+//! streaming it also feeds the offboard request, and while tracking one
+//! sample per tick period becomes the pending decision. That one is
+//! decided ([`Perception`], agent, one move clamped to the envelope) once
+//! everything it needs has arrived: the map for the fence id in force, and
+//! with tick reports, its LANDING_TARGET and fence stamp. A tick is
+//! answered once; asked again, it gets the same answer, and with telemetry
+//! stale, the last answer is repeated (a hold), never replaced. Time going
+//! back by more than `reboot_backstep_ms` is an autopilot reboot, which
+//! [`super`] turns into a new set-up.
+
+use mavlink::dialects::common::{
+    MavFrame, PositionTargetTypemask, LANDING_TARGET_DATA, LOCAL_POSITION_NED_DATA,
+    NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+
+use super::{Firmware, Outbox, Phase};
+use crate::action::{Action, Setpoint};
+use crate::link::wire;
+use crate::perception::{Arena, Perception, VehicleSpec};
+
+/// Largest position coordinate accepted from the autopilot, metres: beyond
+/// it a LOCAL_POSITION_NED is a broken estimate, not a place.
+const MAX_POSITION_M: f32 = 1.0e6;
+
+/// One position sample.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Telemetry {
+    /// LOCAL_POSITION_NED.time_boot_ms: the tick it belongs to.
+    pub(super) time_ms: u32,
+    /// Where the vehicle is, world frame.
+    pub(super) uav_m: [f32; 3],
+    /// When it arrived, caller's clock.
+    pub(super) rx_ms: u64,
+}
+
+/// The camera's report for one instant: the target's offset from the
+/// vehicle (world frame), or `None` when it says the target is not seen.
+#[derive(Clone, Copy, Debug)]
+struct CameraReport {
+    time_ms: u32,
+    target_from_uav_m: Option<[f32; 3]>,
+}
+
+/// Tick answering's state for one autopilot session, rebuilt whole when
+/// the autopilot reboots.
+#[derive(Clone, Debug)]
+pub(super) struct Ticks {
+    /// The newest position sample.
+    pub(super) telemetry: Option<Telemetry>,
+    camera: Option<CameraReport>,
+    /// The fence id the vehicle stamped the newest tick with
+    /// ([`Param::TickReports`](crate::link::wire::Param::TickReports)).
+    tick_fence: Option<(u32, u32)>,
+    /// The fence id in force (MISSION_CURRENT.fence_id).
+    pub(super) vehicle_fence_id: u32,
+    /// The tick waiting to be decided.
+    pub(super) pending_decision: Option<Telemetry>,
+    next_decision_ms: Option<u32>,
+    last_answer: Option<(u32, Setpoint)>,
+    /// Whether `last_answer` is a decision (else a hold).
+    last_answer_decided: bool,
+    tick_origin_ms: Option<u32>,
+    /// Telemetry went stale: the last answer is being repeated.
+    pub(super) holding: bool,
+    /// While holding: the older telemetry time the vehicle keeps sending,
+    /// when it first came, and how often (see `on_telemetry`).
+    older_streak: Option<(u32, u64, u32)>,
+    last_hold_ms: u64,
+}
+
+impl Ticks {
+    /// Nothing heard, nothing answered.
+    pub(super) fn new() -> Ticks {
+        Ticks {
+            telemetry: None,
+            camera: None,
+            tick_fence: None,
+            vehicle_fence_id: 0,
+            pending_decision: None,
+            next_decision_ms: None,
+            last_answer: None,
+            last_answer_decided: false,
+            tick_origin_ms: None,
+            holding: false,
+            older_streak: None,
+            last_hold_ms: 0,
+        }
+    }
+
+    /// A new flight counts its ticks from its own first one; the answer to
+    /// the newest tick stays, since the vehicle may still ask for it.
+    pub(super) fn new_flight(&mut self) {
+        self.tick_origin_ms = None;
+        self.next_decision_ms = None;
+        self.pending_decision = None;
+    }
+}
+
+impl Firmware<'_> {
+    /// The decision period, ms of vehicle time.
+    pub(super) fn tick_ms(&self) -> u32 {
+        self.params.tick_ms(self.cfg.default_tick_ms)
+    }
+
+    /// While flying, with telemetry stale for `stale_ms`: holds, repeating
+    /// the answer already given every `hold_resend_ms`.
+    pub(super) fn hold_if_stale(&mut self, now_ms: u64, out: &mut Outbox) {
+        let flying = matches!(self.phase, Phase::Stream | Phase::Tracking);
+        let Some(t) = self.ticks.telemetry.filter(|_| flying) else {
+            return;
+        };
+        if now_ms.saturating_sub(t.rx_ms) <= self.cfg.stale_ms {
+            return;
+        }
+        let ticks = &mut self.ticks;
+        if !ticks.holding {
+            ticks.holding = true;
+            self.port.counters.stale_events += 1;
+            ticks.last_hold_ms = 0;
+        }
+        if now_ms.saturating_sub(ticks.last_hold_ms) >= self.cfg.hold_resend_ms {
+            ticks.last_hold_ms = now_ms;
+            // The answer already given, again: never a new answer for a
+            // tick (lockstep would take it as the tick's).
+            if let Some((time_ms, sp)) = ticks.last_answer {
+                self.port.counters.hold_setpoints += 1;
+                self.push_setpoint(time_ms, sp, out);
+            }
+        }
+    }
+
+    /// A fence stamp (NAMED_VALUE_INT [`wire::FENCE_VALUE_NAME`]): the
+    /// fence id the vehicle flew a tick with.
+    pub(super) fn on_fence_stamp(
+        &mut self,
+        now_ms: u64,
+        v: &NAMED_VALUE_INT_DATA,
+        out: &mut Outbox,
+    ) {
+        // The fence id is a counter; NAMED_VALUE_INT carries it as i32 bits.
+        let stamp = (v.time_boot_ms, u32::from_ne_bytes(v.value.to_ne_bytes()));
+        if self.ticks.tick_fence.is_none_or(|(t, _)| stamp.0 >= t) {
+            self.ticks.tick_fence = Some(stamp);
+            self.try_decide(now_ms, out);
+        }
+    }
+
+    pub(super) fn on_landing_target(
+        &mut self,
+        now_ms: u64,
+        lt: &LANDING_TARGET_DATA,
+        out: &mut Outbox,
+    ) {
+        if lt.frame != MavFrame::MAV_FRAME_LOCAL_OFFSET_NED {
+            self.port.counters.rx.ignored += 1;
+            return;
+        }
+        let time_ms = (lt.time_usec / 1000).min(u64::from(u32::MAX)) as u32;
+        let seen = lt.position_valid.bits() != 0;
+        let rel = [lt.x, lt.y, lt.z];
+        let newest = self.ticks.camera.is_none_or(|c| time_ms >= c.time_ms);
+        if (seen
+            && !rel
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= MAX_POSITION_M))
+            || !newest
+        {
+            self.port.counters.rejected_camera += 1;
+            return;
+        }
+        self.ticks.camera = Some(CameraReport {
+            time_ms,
+            target_from_uav_m: seen.then(|| wire::world_from_ned(rel)),
+        });
+        self.try_decide(now_ms, out);
+    }
+
+    pub(super) fn on_telemetry(
+        &mut self,
+        now_ms: u64,
+        lp: &LOCAL_POSITION_NED_DATA,
+        out: &mut Outbox,
+    ) {
+        let ned = [lp.x, lp.y, lp.z];
+        if !ned
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= MAX_POSITION_M)
+        {
+            self.port.counters.rejected_telemetry += 1;
+            return;
+        }
+        if self.phase.is_final() || self.phase == Phase::WaitVehicle {
+            return;
+        }
+        if let Some(last) = self.ticks.telemetry.as_mut() {
+            if lp.time_boot_ms.saturating_add(self.cfg.reboot_backstep_ms) < last.time_ms {
+                self.rebooted(now_ms, out);
+            } else if lp.time_boot_ms < last.time_ms {
+                // Older than the newest: reordered or duplicated, unless the
+                // newest was a jump forward the vehicle's clock never made
+                // (a bogus timestamp). Then, holding for want of anything
+                // newer, the firmware sees the vehicle ask for one older
+                // tick again and again (lockstep retransmits it until it is
+                // answered, which it would never be): after `stale_ms` more
+                // and three sightings, which no reordering or duplication
+                // of one datagram gives, it forgets the newest and takes it.
+                self.port.counters.stale_telemetry += 1;
+                let ticks = &mut self.ticks;
+                if !ticks.holding {
+                    ticks.older_streak = None;
+                    return;
+                }
+                let streak = match ticks.older_streak {
+                    Some((t, since, n)) if t == lp.time_boot_ms => (t, since, n + 1),
+                    _ => (lp.time_boot_ms, now_ms, 1),
+                };
+                ticks.older_streak = Some(streak);
+                if streak.2 < 3 || now_ms.saturating_sub(streak.1) < self.cfg.stale_ms {
+                    return;
+                }
+                self.port.counters.forward_jumps += 1;
+                ticks.older_streak = None;
+                ticks.pending_decision = None;
+                ticks.next_decision_ms = None;
+            } else if lp.time_boot_ms == last.time_ms {
+                // The vehicle asks again (its answer was lost, or it is
+                // waiting for it): the link is alive. Answer the same, or
+                // see whether the tick can be decided now.
+                self.port.counters.stale_telemetry += 1;
+                last.rx_ms = now_ms;
+                self.ticks.holding = false;
+                match self.ticks.last_answer {
+                    Some((t, sp)) if t == lp.time_boot_ms => {
+                        // Shield reports go with decisions only: a vehicle
+                        // in lockstep tells a decision from a hold by them.
+                        if self.ticks.last_answer_decided {
+                            self.send_shield_report(t, out);
+                        }
+                        self.push_setpoint(t, sp, out);
+                    }
+                    _ => self.try_decide(now_ms, out),
+                }
+                return;
+            }
+        }
+        // After the offboard request, a new tick may be the vehicle's first
+        // in offboard (it switches between two ticks): answered with a hold,
+        // the world's first move would not be the policy's. Until the ack
+        // or a heartbeat says which (in lockstep the vehicle sends the tick
+        // again, with a fresh heartbeat), it waits unanswered and is not
+        // taken as the newest; for at most `stale_ms`, so an autopilot that
+        // never answers still sees setpoints stream.
+        let in_doubt = self
+            .mode_doubt_since
+            .is_some_and(|since| now_ms.saturating_sub(since) < self.cfg.stale_ms);
+        if self.phase == Phase::Stream && in_doubt {
+            self.port.counters.ticks_awaiting_mode += 1;
+            return;
+        }
+        let t = Telemetry {
+            time_ms: lp.time_boot_ms,
+            uav_m: wire::world_from_ned(ned),
+            rx_ms: now_ms,
+        };
+        self.ticks.telemetry = Some(t);
+        self.ticks.holding = false;
+        let hold = Setpoint::hold(t.uav_m);
+        match self.phase {
+            Phase::WaitVehicle | Phase::Finished | Phase::WrongVehicle | Phase::Failed(_) => {}
+            Phase::Params | Phase::Fence | Phase::Mode | Phase::Arm | Phase::Takeoff => {
+                self.send_setpoint(t.time_ms, hold, true, out);
+            }
+            Phase::Stream => {
+                self.send_setpoint(t.time_ms, hold, true, out);
+                self.stream(now_ms, t.time_ms, out);
+            }
+            Phase::Tracking => {
+                // One decision per tick period, however fast telemetry comes.
+                let tol = self.cfg.camera_tolerance_ms;
+                if let Some(due) = self.ticks.next_decision_ms {
+                    if t.time_ms.saturating_add(tol) < due {
+                        self.port.counters.telemetry_between_decisions += 1;
+                        return;
+                    }
+                }
+                if self.ticks.pending_decision.replace(t).is_some() {
+                    self.port.counters.ticks_unanswered += 1;
+                }
+                self.try_decide(now_ms, out);
+            }
+        }
+    }
+
+    /// Decides the pending tick if everything it needs has arrived: the map
+    /// for the fence id in force, and with tick reports, the tick's camera
+    /// report and fence stamp. Otherwise starts what is missing (a fence
+    /// download) or waits for it (lockstep sends the tick again).
+    pub(super) fn try_decide(&mut self, now_ms: u64, out: &mut Outbox) {
+        if self.phase != Phase::Tracking {
+            return;
+        }
+        let Some(t) = self.ticks.pending_decision else {
+            return;
+        };
+        let fence_id = if self.params.tick_reports() {
+            let camera_ready = self.ticks.camera.is_some_and(|c| c.time_ms == t.time_ms);
+            match self.ticks.tick_fence {
+                Some((time_ms, id)) if time_ms == t.time_ms && camera_ready => id,
+                _ => return,
+            }
+        } else {
+            self.ticks.vehicle_fence_id
+        };
+        let map_current = self.map.as_ref().is_some_and(|m| m.fence_id == fence_id);
+        if !map_current && fence_id != 0 {
+            // Answer once the map is current, so the decision sees it.
+            if !self.fence.downloading() {
+                self.fence.start(now_ms, &mut self.port, out);
+            }
+            return;
+        }
+        self.ticks.pending_decision = None;
+        self.decide(t, out);
+    }
+
+    fn decide(&mut self, t: Telemetry, out: &mut Outbox) {
+        let origin = *self.ticks.tick_origin_ms.get_or_insert(t.time_ms);
+        let tick_ms = self.tick_ms();
+        let tick = t.time_ms.saturating_sub(origin) / tick_ms;
+        // The next tick is due one period after this one's due time, or
+        // after this sample if telemetry paused longer than a period.
+        let due = self.ticks.next_decision_ms.unwrap_or(t.time_ms);
+        let next = due.saturating_add(tick_ms);
+        self.ticks.next_decision_ms = Some(if next <= t.time_ms {
+            t.time_ms.saturating_add(tick_ms)
+        } else {
+            next
+        });
+        let spec = self.vehicle_spec();
+        let (arena, bounded, obstacles) = match &self.map {
+            Some(m) => (m.arena, m.bounded, m.obstacles.clone()),
+            None => (Arena::square(0.0), false, heapless::Vec::new()),
+        };
+        let mut p = Perception::new(tick, t.uav_m, arena, spec);
+        p.obstacles = obstacles;
+        let tol = self.cfg.camera_tolerance_ms;
+        p.target_from_uav_m = match self.ticks.camera {
+            Some(c) if c.time_ms.abs_diff(t.time_ms) <= tol => c.target_from_uav_m,
+            Some(_) => {
+                self.port.counters.camera_unmatched += 1;
+                None
+            }
+            None => None,
+        };
+        let decision = self.agent.step(&p);
+        let target = move_target(t.uav_m, decision.action, &spec);
+        let clamped = clamp_to_envelope(target, bounded.then_some(&arena), &spec);
+        if clamped != target {
+            self.port.counters.setpoints_clamped += 1;
+        }
+        self.last_decision = Some(decision);
+        self.port.counters.decisions += 1;
+        self.send_shield_report(t.time_ms, out);
+        let sp = Setpoint::toward(t.uav_m, clamped, tick_ms);
+        self.send_setpoint(t.time_ms, sp, false, out);
+    }
+
+    fn send_shield_report(&mut self, time_ms: u32, out: &mut Outbox) {
+        let c = self.agent.shield_counters();
+        let counts = [
+            (wire::SHIELD_VALUE_NAME, c.interventions),
+            (wire::SHIELD_BLOCKS_VALUE_NAME, c.collision_blocks()),
+            (wire::SHIELD_MOVING_VALUE_NAME, c.moving_blocks),
+            (wire::SHIELD_ALTITUDE_VALUE_NAME, c.altitude_masks),
+            (wire::SHIELD_FORCED_VALUE_NAME, c.forced),
+        ];
+        for (name, count) in counts {
+            let report = NAMED_VALUE_INT_DATA {
+                time_boot_ms: time_ms,
+                value: i32::try_from(count).unwrap_or(i32::MAX),
+                name: name.into(),
+            };
+            self.port.send(&report, out);
+        }
+    }
+
+    /// The answer to the tick stamped `time_ms`, remembered as that tick's.
+    fn send_setpoint(&mut self, time_ms: u32, sp: Setpoint, hold: bool, out: &mut Outbox) {
+        if hold {
+            self.port.counters.hold_setpoints += 1;
+        }
+        self.ticks.last_answer = Some((time_ms, sp));
+        self.ticks.last_answer_decided = !hold;
+        self.push_setpoint(time_ms, sp, out);
+    }
+
+    /// A position setpoint with its velocity feed-forward (zero for a
+    /// hold): a multicopter flies the move in one tick, a discrete vehicle
+    /// reads the position alone.
+    fn push_setpoint(&mut self, time_ms: u32, sp: Setpoint, out: &mut Outbox) {
+        let ned = wire::ned_from_world(sp.position_m);
+        let vel = wire::ned_from_world(sp.velocity_m_s);
+        let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: time_ms,
+            x: ned[0],
+            y: ned[1],
+            z: ned[2],
+            vx: vel[0],
+            vy: vel[1],
+            vz: vel[2],
+            afx: 0.0,
+            afy: 0.0,
+            afz: 0.0,
+            yaw: 0.0,
+            yaw_rate: 0.0,
+            type_mask: PositionTargetTypemask::from_bits_retain(wire::POSITION_VELOCITY_TYPE_MASK),
+            target_system: wire::VEHICLE_SYSTEM,
+            target_component: wire::AUTOPILOT_COMPONENT,
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        };
+        self.port.send(&sp, out);
+    }
+}
+
+/// The position one discrete move away (world frame): a horizontal step, or
+/// one height level up or down. The vehicle applies its own limits.
+pub fn move_target(uav_m: [f32; 3], action: Action, spec: &VehicleSpec) -> [f32; 3] {
+    action.target_from(uav_m, spec.step_m, spec.level_step_m())
+}
+
+/// `p` pulled inside the vehicle's envelope: the height band, and the arena
+/// plus its margin when the fence bounds one. The shield already keeps its
+/// moves there; this is the last line before the wire.
+pub fn clamp_to_envelope(p: [f32; 3], arena: Option<&Arena>, spec: &VehicleSpec) -> [f32; 3] {
+    let mut c = p;
+    if let Some(a) = arena {
+        for ((v, lo), hi) in c.iter_mut().zip(a.min_m).zip(a.max_m) {
+            let (lo, hi) = (lo - spec.margin_m, hi + spec.margin_m);
+            if lo <= hi {
+                *v = v.clamp(lo, hi);
+            }
+        }
+    }
+    if spec.h_min_m <= spec.h_max_m {
+        c[2] = c[2].clamp(spec.h_min_m, spec.h_max_m);
+    }
+    c
+}

@@ -1,0 +1,201 @@
+//! The set-up sequence: what the vehicle's heartbeats say, whether its
+//! parameters are a vehicle the blob can fly, and the commands that arm
+//! it, take it off and put it in offboard (PX4) or GUIDED (ArduPilot).
+//!
+//! A heartbeat becomes a [`VehicleEvent`] and the parameter check a
+//! [`VehicleCheck`]; the commands go through the command sender. What
+//! follows from each (the next phase) is decided in [`super`] alone.
+
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavModeFlag, MavState, MavType, HEARTBEAT_DATA, HOME_POSITION_DATA,
+};
+use mavlink::MessageData;
+
+use super::{Firmware, Outbox, Phase};
+use crate::format::EnvelopeMismatch;
+use crate::link::wire::{ardupilot, px4};
+
+/// The autopilot families the firmware knows how to fly.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Autopilot {
+    /// PX4: offboard mode (custom main mode 6), after a setpoint stream.
+    Px4,
+    /// ArduPilot (ArduCopter): GUIDED mode (custom mode 4), before arming.
+    ArduPilot,
+}
+
+/// What the vehicle's heartbeats said (the newest one), and whether one
+/// came at all. It outlives an autopilot reboot: the heartbeat goes on.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Vehicle {
+    /// A vehicle heartbeat has come.
+    pub(super) known: bool,
+    /// Its autopilot family.
+    pub(super) autopilot: Option<Autopilot>,
+    /// Armed (MAV_MODE_FLAG_SAFETY_ARMED), or the arm command accepted.
+    pub(super) armed: bool,
+    /// In the mode setpoints fly in: PX4's offboard, ArduPilot's GUIDED.
+    pub(super) offboard: bool,
+}
+
+impl Vehicle {
+    /// No heartbeat yet.
+    pub(super) fn new() -> Vehicle {
+        Vehicle {
+            known: false,
+            autopilot: None,
+            armed: false,
+            offboard: false,
+        }
+    }
+}
+
+/// What a vehicle heartbeat means for the flight.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum VehicleEvent {
+    /// Its autopilot is neither PX4 nor ArduPilot (MAV_AUTOPILOT value).
+    Unsupported {
+        /// The MAV_AUTOPILOT value.
+        autopilot: u8,
+    },
+    /// MAV_STATE_POWEROFF: the vehicle is done.
+    PoweredOff,
+    /// The first heartbeat: a vehicle to set up.
+    Appeared,
+    /// Disarmed while flying: it landed, the flight is over.
+    Landed,
+    /// Out of offboard while tracking: a failsafe took over.
+    OffboardLost,
+    /// Armed and in offboard while streaming: the offboard request worked.
+    OffboardEngaged,
+}
+
+/// Whether the vehicle the parameters describe can be flown.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum VehicleCheck {
+    /// A vehicle the blob was trained for.
+    Trained,
+    /// A vehicle, but not one of the blob's envelope: how it differs.
+    Untrained(EnvelopeMismatch),
+    /// No vehicle at all: the lowest level above the highest.
+    Impossible,
+}
+
+impl Firmware<'_> {
+    /// Reads a HEARTBEAT from the autopilot into [`Vehicle`], and says what
+    /// it means in the current phase. Ground stations' and companions'
+    /// heartbeats are ignored; after a final phase nothing is read.
+    pub(super) fn on_heartbeat(&mut self, h: &HEARTBEAT_DATA) -> Option<VehicleEvent> {
+        if matches!(
+            h.mavtype,
+            MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER
+        ) {
+            self.port.counters.rx.ignored += 1;
+            return None;
+        }
+        if self.phase.is_final() {
+            return None;
+        }
+        let autopilot = match h.autopilot {
+            MavAutopilot::MAV_AUTOPILOT_PX4 => Autopilot::Px4,
+            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Autopilot::ArduPilot,
+            other => {
+                return Some(VehicleEvent::Unsupported {
+                    autopilot: other as u8,
+                })
+            }
+        };
+        let v = &mut self.vehicle;
+        v.autopilot = Some(autopilot);
+        v.armed = h
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+        let custom = h
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
+        v.offboard = custom
+            && match autopilot {
+                Autopilot::Px4 => px4::main_mode(h.custom_mode) == px4::MAIN_OFFBOARD,
+                Autopilot::ArduPilot => h.custom_mode == ardupilot::COPTER_GUIDED,
+            };
+        if h.system_status == MavState::MAV_STATE_POWEROFF {
+            return Some(VehicleEvent::PoweredOff);
+        }
+        if !v.known {
+            v.known = true;
+            return Some(VehicleEvent::Appeared);
+        }
+        match self.phase {
+            Phase::Stream | Phase::Tracking if !v.armed => Some(VehicleEvent::Landed),
+            Phase::Tracking if !v.offboard => Some(VehicleEvent::OffboardLost),
+            Phase::Stream if v.offboard && v.armed => Some(VehicleEvent::OffboardEngaged),
+            _ => None,
+        }
+    }
+
+    /// Checks the vehicle the parameters describe against the blob's
+    /// training envelope.
+    pub(super) fn check_vehicle(&self) -> VehicleCheck {
+        let spec = self.vehicle_spec();
+        if spec.h_min_m > spec.h_max_m {
+            return VehicleCheck::Impossible;
+        }
+        match self.agent.blob().metadata().envelope.check_vehicle(&spec) {
+            Ok(()) => VehicleCheck::Trained,
+            Err(m) => VehicleCheck::Untrained(m),
+        }
+    }
+
+    /// One tick of the setpoint stream, its hold already sent: once the
+    /// stream has lasted `offboard_stream_ms` of vehicle time (PX4 accepts
+    /// offboard only after a setpoint stream; ArduPilot, in GUIDED already,
+    /// needs none) and no command is in flight, asks for offboard. Until
+    /// the answer, the next tick is in doubt (see `answer.rs`).
+    pub(super) fn stream(&mut self, now_ms: u64, time_ms: u32, out: &mut Outbox) {
+        let start = *self.stream_start_ms.get_or_insert(time_ms);
+        let streamed = self.vehicle.autopilot == Some(Autopilot::ArduPilot)
+            || time_ms.saturating_sub(start) >= self.cfg.offboard_stream_ms;
+        if streamed && self.command.idle() {
+            self.request_mode(now_ms, out);
+            self.mode_doubt_since = Some(now_ms);
+        }
+    }
+
+    /// MAV_CMD_COMPONENT_ARM_DISARM: arm.
+    pub(super) fn send_arm(&mut self, now_ms: u64, out: &mut Outbox) {
+        let arm = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let cmd = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+        self.command.send(now_ms, cmd, arm, &mut self.port, out);
+    }
+
+    /// MAV_CMD_NAV_TAKEOFF to the height the vehicle is at (NaN, the
+    /// autopilot's default, without telemetry yet).
+    pub(super) fn send_takeoff(&mut self, now_ms: u64, out: &mut Outbox) {
+        let alt = self.ticks.telemetry.map_or(f32::NAN, |t| t.uav_m[2]);
+        let params = [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt];
+        let cmd = MavCmd::MAV_CMD_NAV_TAKEOFF;
+        self.command.send(now_ms, cmd, params, &mut self.port, out);
+    }
+
+    /// MAV_CMD_DO_SET_MODE to the autopilot's offboard: PX4's OFFBOARD main
+    /// mode, ArduCopter's GUIDED.
+    pub(super) fn request_mode(&mut self, now_ms: u64, out: &mut Outbox) {
+        let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
+        let mode = match self.vehicle.autopilot {
+            Some(Autopilot::ArduPilot) => ardupilot::COPTER_GUIDED as f32,
+            _ => f32::from(px4::MAIN_OFFBOARD),
+        };
+        let params = [custom, mode, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let cmd = MavCmd::MAV_CMD_DO_SET_MODE;
+        self.command.send(now_ms, cmd, params, &mut self.port, out);
+    }
+
+    /// MAV_CMD_REQUEST_MESSAGE for HOME_POSITION (#242), which a global
+    /// fence is placed through.
+    pub(super) fn request_home(&mut self, now_ms: u64, out: &mut Outbox) {
+        let id = f32::from(HOME_POSITION_DATA::ID as u16);
+        let params = [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let cmd = MavCmd::MAV_CMD_REQUEST_MESSAGE;
+        self.command.send(now_ms, cmd, params, &mut self.port, out);
+    }
+}
