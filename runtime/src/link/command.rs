@@ -142,3 +142,105 @@ impl CommandSender {
         port.send(&cmd, out);
     }
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use mavlink::dialects::common::{MavAutopilot, MavCmd, MavMessage, MavResult};
+
+    use super::{CommandEvent, CommandSender};
+    use crate::link::firmware::harness::{port, setpoints, Bench};
+    use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure, SetupStep};
+
+    /// The sender on its own: a retry counts `confirmation` up, a refusal
+    /// keeps the command pending, an ack for another command is ignored,
+    /// and the acceptance ends it.
+    #[test]
+    fn a_command_is_sent_again_with_its_confirmation_until_accepted() {
+        let (mut port, mut out) = (port(), Outbox::new());
+        let mut sender = CommandSender::new();
+        let arm = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+        sender.send(
+            0,
+            arm,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            &mut port,
+            &mut out,
+        );
+        sender.poll(199, 200, &mut port, &mut out);
+        sender.poll(200, 200, &mut port, &mut out);
+        let confirmations: Vec<u8> = Bench::answers(&out)
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::COMMAND_LONG(c) if c.command == arm => Some(c.confirmation),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(confirmations, [0, 1]);
+        assert_eq!(port.counters.retries, 1);
+        let busy = MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        let accepted = MavResult::MAV_RESULT_ACCEPTED;
+        let c = &mut port.counters;
+        assert_eq!(
+            sender.on_ack(arm, busy, c),
+            Some(CommandEvent::Refused(arm))
+        );
+        assert!(!sender.idle());
+        assert_eq!(
+            sender.on_ack(MavCmd::MAV_CMD_NAV_TAKEOFF, accepted, c),
+            None
+        );
+        assert_eq!(c.rx.ignored, 1);
+        assert_eq!(
+            sender.on_ack(arm, accepted, c),
+            Some(CommandEvent::Acked(arm))
+        );
+        assert!(sender.idle());
+        assert_eq!(sender.on_ack(arm, accepted, c), None, "nothing pending");
+        assert_eq!((c.commands_refused, c.rx.ignored), (1, 2));
+    }
+
+    #[test]
+    fn a_set_up_step_that_never_ends_times_out() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(0);
+        assert_eq!(b.fw.phase(), Phase::Arm);
+        for _ in 0..(cfg.setup_timeout_ms / cfg.retry_ms) {
+            b.poll(cfg.retry_ms);
+        }
+        assert_eq!(
+            b.fw.phase(),
+            Phase::Failed(SetupFailure::Timeout {
+                step: SetupStep::Arm
+            })
+        );
+    }
+
+    /// A refused offboard request settles the doubt: streaming goes on.
+    #[test]
+    fn a_refused_offboard_request_streams_on() {
+        let mut b = Bench::px4_streaming(FirmwareConfig::default());
+        let mut t = 1000;
+        for _ in 0..50 {
+            let sent = b.position(t, [50.0, 50.0, 20.0]);
+            t += 100;
+            if sent
+                .iter()
+                .any(|m| matches!(m, MavMessage::COMMAND_LONG(_)))
+            {
+                break;
+            }
+        }
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        b.send(&mavlink::dialects::common::COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            ..Default::default()
+        });
+        let sent = b.position(t, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&sent).len(), 1, "{sent:?}");
+        assert_eq!(b.fw.counters().ticks_awaiting_mode, 0);
+    }
+}

@@ -397,3 +397,153 @@ fn send_ack(result: MavMissionResult, opaque_id: u32, port: &mut Port, out: &mut
     };
     port.send(&ack, out);
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use mavlink::dialects::common::{
+        MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType,
+        HOME_POSITION_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+    };
+
+    use super::{FenceClient, FenceEvent, NO_FLY_HEIGHT_M};
+    use crate::limits::MAX_FENCE_ITEMS;
+    use crate::link::firmware::harness::{port, Bench};
+    use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
+
+    /// The client on its own: a MISSION_ACK error starts the download
+    /// again from the list, a duplicate item is ignored, and the finished
+    /// download is acknowledged with the fence's id and hands over its map.
+    #[test]
+    fn a_download_restarts_on_a_mission_error_and_ignores_a_duplicate() {
+        let (mut port, mut out) = (port(), Outbox::new());
+        let mut fence = FenceClient::new();
+        let fence_type = MavMissionType::MAV_MISSION_TYPE_FENCE;
+        fence.start(0, &mut port, &mut out);
+        let count = MISSION_COUNT_DATA {
+            count: 2,
+            target_system: 1,
+            target_component: 191,
+            mission_type: fence_type,
+            opaque_id: 7,
+        };
+        assert!(fence.on_count(1, &count, &mut port, &mut out).is_none());
+        let error = MISSION_ACK_DATA {
+            mavtype: MavMissionResult::MAV_MISSION_ERROR,
+            mission_type: fence_type,
+            ..Default::default()
+        };
+        out.clear();
+        fence.on_ack(2, &error, &mut port, &mut out);
+        assert_eq!(port.counters.mission_errors, 1);
+        let asked = Bench::answers(&out);
+        assert!(
+            matches!(asked[..], [MavMessage::MISSION_REQUEST_LIST(_)]),
+            "{asked:?}"
+        );
+        assert!(fence.on_count(3, &count, &mut port, &mut out).is_none());
+        let item = |seq| MISSION_ITEM_INT_DATA {
+            seq,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            command: MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            param1: 5.0,
+            z: -20.0,
+            target_system: 1,
+            target_component: 191,
+            mission_type: fence_type,
+            ..Default::default()
+        };
+        assert!(fence.on_item(4, &item(0), &mut port, &mut out).is_none());
+        assert!(fence.on_item(5, &item(0), &mut port, &mut out).is_none());
+        assert_eq!(port.counters.rx.ignored, 1, "the duplicate");
+        out.clear();
+        let done = fence.on_item(6, &item(1), &mut port, &mut out);
+        let Some(FenceEvent::Done(map)) = done else {
+            panic!("{done:?}");
+        };
+        assert_eq!(
+            (map.fence_id, map.obstacles.len(), map.bounded),
+            (7, 2, false)
+        );
+        assert_eq!(map.obstacles[1].height_m, 20.0);
+        let acked = Bench::answers(&out);
+        assert!(
+            matches!(&acked[..], [MavMessage::MISSION_ACK(a)] if a.opaque_id == 7 && a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED),
+            "{acked:?}"
+        );
+        assert!(!fence.downloading());
+        assert_eq!(port.counters.fence_downloads, 1);
+    }
+
+    #[test]
+    fn a_huge_fence_is_refused_with_a_nak_instead_of_requested() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        let sent = b.fence_count(u16::MAX);
+        assert!(sent.iter().any(|m| matches!(m, MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_NO_SPACE)), "{sent:?}");
+        assert_eq!(
+            b.fw.phase(),
+            Phase::Failed(SetupFailure::FenceTooLarge {
+                count: u16::MAX,
+                max: MAX_FENCE_ITEMS as u16
+            })
+        );
+    }
+
+    #[test]
+    fn a_global_fence_is_placed_through_the_home_position() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(1);
+        #[allow(deprecated)]
+        let global = MavFrame::MAV_FRAME_GLOBAL_INT;
+        let circle = MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION;
+        // 0.0001 degrees north of home: 11.13 m.
+        let (lat0, lon0) = (473_977_420, 85_455_940);
+        let sent = b.fence_item(0, global, circle, lat0 + 1000, lon0, 5.0, 0.0);
+        assert!(
+            sent.iter().any(|m| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_REQUEST_MESSAGE && c.param1 == 242.0)),
+            "asks for home first: {sent:?}"
+        );
+        b.send(&HOME_POSITION_DATA {
+            latitude: lat0,
+            longitude: lon0,
+            x: 10.0,
+            y: 20.0,
+            ..Default::default()
+        });
+        b.fence_item(0, global, circle, lat0 + 1000, lon0, 5.0, 0.0);
+        assert_eq!(b.fw.phase(), Phase::Arm);
+        let map = b.map().unwrap();
+        let o = map.obstacles[0];
+        assert_eq!(o.center_m[0], 20.0, "east: home's y");
+        assert!((o.center_m[1] - (10.0 + 11.132)).abs() < 0.01, "{o:?}");
+        assert_eq!(o.height_m, NO_FLY_HEIGHT_M);
+    }
+
+    #[test]
+    fn a_fence_in_a_frame_that_cannot_be_placed_is_refused() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(1);
+        let sent = b.fence_item(
+            0,
+            MavFrame::MAV_FRAME_BODY_FRD,
+            MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            0,
+            0,
+            5.0,
+            0.0,
+        );
+        assert!(sent.iter().any(|m| matches!(m, MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)));
+        assert!(matches!(
+            b.fw.phase(),
+            Phase::Failed(SetupFailure::FenceFrame { seq: 0, frame: 12 })
+        ));
+    }
+}

@@ -222,3 +222,97 @@ impl ParamClient {
         }
     }
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use mavlink::dialects::common::{MavAutopilot, MavMessage};
+
+    use super::{ParamClient, ParamEvent};
+    use crate::link::firmware::harness::{bytes, port, Bench};
+    use crate::link::firmware::{FirmwareConfig, Outbox, Phase};
+    use crate::link::wire::Param;
+    use crate::Blob;
+
+    /// The client on its own: the list first, then the first missing
+    /// parameter by name; with all of them in, it stops reading and
+    /// refuses any more.
+    #[test]
+    fn a_reading_asks_for_the_list_then_for_what_is_missing_by_name() {
+        let cfg = FirmwareConfig::default();
+        let blob = Blob::load(bytes()).unwrap();
+        let (mut port, mut out) = (port(), Outbox::new());
+        let mut params = ParamClient::start(0, &mut port, &mut out);
+        let asked = Bench::answers(&out);
+        assert!(
+            matches!(asked[..], [MavMessage::PARAM_REQUEST_LIST(_)]),
+            "{asked:?}"
+        );
+        assert_eq!(params.on_value(Param::StepM, 2.0, &mut port.counters), None);
+        out.clear();
+        assert_eq!(
+            params.poll(cfg.retry_ms, &cfg, &blob, &mut port, &mut out),
+            None
+        );
+        let asked = Bench::answers(&out);
+        let by_name = |m: &MavMessage| match m {
+            MavMessage::PARAM_REQUEST_READ(r) => r.param_id.to_str() == Ok("TRK_HMIN_M"),
+            _ => false,
+        };
+        assert!(asked.len() == 1 && by_name(&asked[0]), "{asked:?}");
+        let rest = [5.0, 40.0, 8.0, 0.5, 0.0, 0.0, 100.0, 0.0];
+        let mut last = None;
+        for (p, v) in Param::ALL.into_iter().skip(1).zip(rest) {
+            last = params.on_value(p, v, &mut port.counters);
+        }
+        assert_eq!(last, Some(ParamEvent::Read));
+        assert_eq!(params.on_value(Param::StepM, 3.0, &mut port.counters), None);
+        assert_eq!(port.counters.rejected_params, 1);
+        assert_eq!(params.value(Param::StepM), 2.0, "read once");
+        out.clear();
+        assert_eq!(
+            params.poll(cfg.params_timeout_ms, &cfg, &blob, &mut port, &mut out),
+            None
+        );
+        assert!(out.is_empty(), "no reading, no request");
+        assert_eq!(port.counters.params_defaulted, 0);
+    }
+
+    #[test]
+    fn an_autopilot_without_trk_parameters_is_flown_as_the_blobs_envelope() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        assert_eq!(b.fw.phase(), Phase::Params);
+        b.poll(cfg.params_timeout_ms - 1);
+        assert_eq!(b.fw.phase(), Phase::Params, "still asking");
+        b.poll(1);
+        assert_eq!(b.fw.phase(), Phase::Fence);
+        assert_eq!(b.fw.counters().params_defaulted, Param::COUNT as u64);
+        let spec = b.fw.vehicle_spec();
+        let e = crate::format::TrainedVehicle::PAPER;
+        assert_eq!(
+            (spec.step_m, spec.h_min_m, spec.h_max_m),
+            (e.step_m, e.h_min_m, e.h_max_m)
+        );
+        assert_eq!(b.tick_ms(), cfg.default_tick_ms);
+    }
+
+    #[test]
+    fn broken_parameters_are_refused_and_counted() {
+        let mut b = Bench::new(FirmwareConfig::default());
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        for (name, v) in [
+            ("TRK_STEP_M", f32::NAN),
+            ("TRK_STEP_M", 1e30),
+            ("TRK_NLEVELS", 2.5),
+        ] {
+            b.send(&mavlink::dialects::common::PARAM_VALUE_DATA {
+                param_value: v,
+                param_id: name.into(),
+                ..Default::default()
+            });
+        }
+        assert_eq!(b.fw.counters().rejected_params, 3);
+        assert!(b.param_values().iter().all(Option::is_none));
+    }
+}

@@ -451,3 +451,274 @@ pub fn clamp_to_envelope(p: [f32; 3], arena: Option<&Arena>, spec: &VehicleSpec)
     }
     c
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use mavlink::dialects::common::{MavAutopilot, MavCmd, MavMessage, NAMED_VALUE_INT_DATA};
+
+    use super::move_target;
+    use crate::action::Action;
+    use crate::link::firmware::harness::{setpoints, Bench};
+    use crate::link::firmware::{FirmwareConfig, Phase};
+    use crate::link::wire::{self, px4, Param};
+    use crate::perception::VehicleSpec;
+
+    #[test]
+    fn moves_are_one_step_or_one_level() {
+        let spec = VehicleSpec {
+            step_m: 2.0,
+            h_min_m: 5.0,
+            h_max_m: 40.0,
+            n_levels: 8,
+            fov_half_angle_rad: 0.5,
+            margin_m: 10.0,
+            hold_enabled: false,
+        };
+        let p = [10.0, 20.0, 25.0];
+        assert_eq!(move_target(p, Action::North, &spec), [10.0, 22.0, 25.0]);
+        assert_eq!(move_target(p, Action::West, &spec), [8.0, 20.0, 25.0]);
+        assert_eq!(move_target(p, Action::Up, &spec), [10.0, 20.0, 30.0]);
+        assert_eq!(move_target(p, Action::Hold, &spec), p);
+    }
+
+    #[test]
+    fn telemetry_that_cannot_be_a_place_is_never_flown() {
+        let mut b = Bench::px4_tracking(FirmwareConfig::default());
+        for bad in [
+            [f32::NAN, 0.0, 20.0],
+            [0.0, f32::INFINITY, 20.0],
+            [2e6, 0.0, 20.0],
+        ] {
+            let sent = b.position(1000, bad);
+            assert!(setpoints(&sent).is_empty());
+        }
+        assert_eq!(b.fw.counters().rejected_telemetry, 3);
+        assert_eq!(b.fw.counters().decisions, 0);
+    }
+
+    /// A camera stamping 3 ms before the position is matched to it; one
+    /// 30 ms older is not; the decisions follow the tick (100 ms), not the
+    /// 30 Hz telemetry.
+    #[test]
+    fn a_skewed_camera_is_matched_and_fast_telemetry_decides_once_a_tick() {
+        let mut b = Bench::px4_tracking(FirmwareConfig::default());
+        for k in 0..30u32 {
+            let t = 1000 + k * 33;
+            b.camera(t - 3, Some([2.0, 1.0, -20.0]));
+            b.position(t, [50.0, 50.0, 20.0]);
+            if k % 3 == 0 {
+                assert!(
+                    b.fw.agent().tracker().visible(),
+                    "sample {k}: the skewed report counts"
+                );
+            }
+        }
+        assert_eq!(b.fw.counters().decisions, 10);
+        assert_eq!(b.fw.counters().telemetry_between_decisions, 20);
+        assert_eq!(b.fw.counters().camera_unmatched, 0);
+        // A report 30 ms off belongs to no sample.
+        b.camera(2000 - 30, Some([2.0, 1.0, -20.0]));
+        b.position(2000, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().camera_unmatched, 1);
+        assert!(!b.fw.agent().tracker().visible());
+    }
+
+    #[test]
+    fn a_held_tick_repeats_its_answer_and_never_replaces_it() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::px4_tracking(cfg);
+        let first = setpoints(&b.position(1000, [50.0, 50.0, 20.0]));
+        assert_eq!(first.len(), 1);
+        // Telemetry stops: every resend is that answer, stamped that tick.
+        for _ in 0..10 {
+            for sp in setpoints(&b.poll(cfg.hold_resend_ms)) {
+                assert_eq!(
+                    (sp.time_boot_ms, sp.x, sp.y, sp.z),
+                    (first[0].time_boot_ms, first[0].x, first[0].y, first[0].z)
+                );
+            }
+        }
+        assert!(b.fw.holding());
+        // The tick comes again: the same answer.
+        let again = setpoints(&b.position(1000, [50.0, 50.0, 20.0]));
+        assert_eq!(
+            (again[0].x, again[0].y, again[0].z),
+            (first[0].x, first[0].y, first[0].z)
+        );
+        assert_eq!(b.fw.counters().decisions, 1);
+    }
+
+    #[test]
+    fn time_going_back_is_a_reboot_and_the_firmware_sets_up_again() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::px4_tracking(cfg);
+        b.position(6000, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().decisions, 1);
+        // A reordered sample is only stale...
+        b.position(5950, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        // ...but the clock starting over is a reboot.
+        b.position(100, [0.0, 0.0, 0.0]);
+        assert_eq!(b.fw.counters().reboots, 1);
+        assert_eq!(b.fw.phase(), Phase::Params);
+        // And it does not freeze: after set-up, it decides at the new clock.
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(0);
+        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        b.heartbeat(
+            MavAutopilot::MAV_AUTOPILOT_PX4,
+            px4::custom_mode(px4::MAIN_OFFBOARD, 0),
+            true,
+        );
+        let sent = b.position(200, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&sent).len(), 1);
+        assert_eq!(b.fw.counters().decisions, 2);
+    }
+
+    /// A single sample from the near future (within `reboot_backstep_ms`,
+    /// so not a reboot) must not freeze the flight: in lockstep the vehicle
+    /// asks for its real tick until answered, and the firmware, holding
+    /// since, takes that tick instead of the one that never comes.
+    #[test]
+    fn a_timestamp_from_the_future_does_not_freeze_decisions() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::px4_tracking(cfg);
+        b.position(6000, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().decisions, 1);
+        // A bogus time 600 ms ahead (answered: the firmware cannot tell yet).
+        b.position(6600, [50.0, 50.0, 20.0]);
+        // The real next tick, before the firmware has gone stale: stale.
+        let early = b.position(6100, [50.0, 50.0, 20.0]);
+        assert!(setpoints(&early).is_empty(), "{early:?}");
+        assert_eq!(b.fw.counters().forward_jumps, 0);
+        // The vehicle asks again and again for 6100: once holding, and
+        // after three of those over `stale_ms`, the firmware answers it...
+        b.poll(cfg.stale_ms + 1);
+        for _ in 0..2 {
+            let ignored = b.position(6100, [50.0, 50.0, 20.0]);
+            assert!(setpoints(&ignored).iter().all(|s| s.time_boot_ms != 6100));
+            b.poll(cfg.stale_ms / 2);
+        }
+        assert_eq!(b.fw.counters().forward_jumps, 0);
+        let answered = b.position(6100, [50.0, 50.0, 20.0]);
+        let sp = setpoints(&answered);
+        assert_eq!(sp.len(), 1, "{answered:?}");
+        assert_eq!(sp[0].time_boot_ms, 6100);
+        assert_eq!(b.fw.counters().forward_jumps, 1);
+        // ...and decides the ticks after.
+        let next = b.position(6200, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&next).len(), 1);
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        assert_eq!(b.fw.counters().reboots, 0);
+    }
+
+    /// The tick after the offboard request may be the vehicle's first in
+    /// offboard: with the ack and that tick's heartbeat lost, it waits for
+    /// the mode to be known instead of being answered with a hold (which the
+    /// world would fly as its first move), and is decided once it is.
+    #[test]
+    fn the_tick_after_the_offboard_request_waits_for_the_mode() {
+        let mut b = Bench::px4_streaming(FirmwareConfig::default());
+        let requested = |msgs: &[MavMessage]| {
+            msgs.iter().any(|m| {
+                matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)
+            })
+        };
+        let mut t = 1000;
+        loop {
+            let sent = b.position(t, [50.0, 50.0, 20.0]);
+            assert_eq!(setpoints(&sent).len(), 1, "streaming at {t}");
+            t += 100;
+            if requested(&sent) {
+                break;
+            }
+        }
+        let unanswered = b.position(t, [50.0, 50.0, 20.0]);
+        assert!(setpoints(&unanswered).is_empty(), "{unanswered:?}");
+        assert_eq!(b.fw.counters().ticks_awaiting_mode, 1);
+        // The tick again, after a fresh heartbeat: offboard. Decided.
+        b.heartbeat(
+            MavAutopilot::MAV_AUTOPILOT_PX4,
+            px4::custom_mode(px4::MAIN_OFFBOARD, 0),
+            true,
+        );
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        let decided = b.position(t, [50.0, 50.0, 20.0]);
+        assert_eq!(setpoints(&decided).len(), 1, "{decided:?}");
+        assert_eq!(b.fw.counters().decisions, 1);
+    }
+
+    /// What a lossy link does (an old datagram delivered late, twice, after
+    /// a cut) is not a jump: the newest tick stands and is not decided again.
+    #[test]
+    fn a_late_duplicated_datagram_after_a_cut_is_only_stale() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::px4_tracking(cfg);
+        b.position(6000, [50.0, 50.0, 20.0]);
+        b.position(6100, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().decisions, 2);
+        b.poll(cfg.stale_ms + 1);
+        for _ in 0..2 {
+            b.position(6000, [50.0, 50.0, 20.0]);
+        }
+        let again = b.position(6100, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().forward_jumps, 0);
+        assert_eq!(b.fw.counters().decisions, 2, "{again:?}");
+        // The tick's own answer, repeated.
+        assert!(setpoints(&again).iter().all(|s| s.time_boot_ms == 6100));
+    }
+
+    /// With tick reports, a tick waits for its camera report and fence
+    /// stamp, in any order, and is decided once both are in.
+    #[test]
+    fn with_tick_reports_a_tick_waits_for_its_camera_and_fence_stamp() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        for p in Param::ALL {
+            let v = match p {
+                Param::StepM => 2.0,
+                Param::HMinM => 5.0,
+                Param::HMaxM => 40.0,
+                Param::NLevels => 8.0,
+                Param::FovRad => crate::format::TrainedVehicle::PAPER
+                    .fov_half_angle_deg
+                    .to_radians(),
+                Param::MarginM | Param::Hold => 0.0,
+                Param::TickMs => 100.0,
+                Param::TickReports => 1.0,
+            };
+            b.send(&mavlink::dialects::common::PARAM_VALUE_DATA {
+                param_value: v,
+                param_id: p.name().into(),
+                ..Default::default()
+            });
+        }
+        assert_eq!(b.fw.phase(), Phase::Fence);
+        b.fence_count(0);
+        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        b.heartbeat(
+            MavAutopilot::MAV_AUTOPILOT_PX4,
+            px4::custom_mode(px4::MAIN_OFFBOARD, 0),
+            true,
+        );
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        assert!(
+            setpoints(&b.position(1000, [50.0, 50.0, 20.0])).is_empty(),
+            "no camera yet"
+        );
+        assert!(
+            setpoints(&b.camera(1000, None)).is_empty(),
+            "no fence stamp yet"
+        );
+        let stamp = NAMED_VALUE_INT_DATA {
+            time_boot_ms: 1000,
+            value: 0,
+            name: wire::FENCE_VALUE_NAME.into(),
+        };
+        assert_eq!(setpoints(&b.send(&stamp)).len(), 1, "decided");
+        assert_eq!(b.fw.counters().decisions, 1);
+    }
+}

@@ -199,3 +199,82 @@ impl Firmware<'_> {
         self.command.send(now_ms, cmd, params, &mut self.port, out);
     }
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use mavlink::dialects::common::{MavAutopilot, MavCmd, MavMessage, MavState};
+
+    use crate::link::firmware::harness::{firmware, sent_ids, vehicle_heartbeat, Bench};
+    use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
+    use crate::link::wire::ardupilot;
+
+    #[test]
+    fn heartbeat_first_then_parameters() {
+        let mut fw = firmware();
+        let mut out = Outbox::new();
+        fw.poll(0, &mut out);
+        assert_eq!(sent_ids(&out).as_slice(), &[0], "own heartbeat");
+        out.clear();
+        fw.on_datagram(
+            1,
+            &vehicle_heartbeat(0, false, MavState::MAV_STATE_STANDBY),
+            &mut out,
+        );
+        assert_eq!(fw.phase(), Phase::Params);
+        assert_eq!(sent_ids(&out).as_slice(), &[21], "PARAM_REQUEST_LIST");
+    }
+
+    #[test]
+    fn poweroff_finishes() {
+        let mut fw = firmware();
+        let mut out = Outbox::new();
+        fw.on_datagram(
+            0,
+            &vehicle_heartbeat(0, false, MavState::MAV_STATE_STANDBY),
+            &mut out,
+        );
+        fw.on_datagram(
+            1,
+            &vehicle_heartbeat(0, false, MavState::MAV_STATE_POWEROFF),
+            &mut out,
+        );
+        assert!(fw.finished());
+    }
+
+    #[test]
+    fn an_autopilot_that_is_neither_px4_nor_ardupilot_is_refused() {
+        let mut b = Bench::new(FirmwareConfig::default());
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_GENERIC, 0, false);
+        assert_eq!(
+            b.fw.phase(),
+            Phase::Failed(SetupFailure::UnsupportedAutopilot { autopilot: 0 })
+        );
+        assert!(b.fw.phase().is_final());
+    }
+
+    #[test]
+    fn ardupilot_gets_guided_before_arming_and_no_px4_mode() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Bench::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        let sent = b.fence_count(0);
+        assert_eq!(b.fw.phase(), Phase::Mode);
+        let mode = sent.iter().find_map(|m| match m {
+            MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                Some((c.param1, c.param2))
+            }
+            _ => None,
+        });
+        assert_eq!(
+            mode,
+            Some((1.0, ardupilot::COPTER_GUIDED as f32)),
+            "{sent:?}"
+        );
+        b.ack(MavCmd::MAV_CMD_DO_SET_MODE);
+        assert_eq!(b.fw.phase(), Phase::Arm);
+        b.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        b.ack(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+    }
+}
