@@ -113,8 +113,11 @@ pub fn serve(
             Ok((n, from)) => {
                 reply.clear();
                 vehicle.on_datagram(from, &buf[..n], &mut reply);
-                if !reply.is_empty() && socket.send_to(&reply, from).is_err() {
-                    vehicle.count_send_error();
+                if !reply.is_empty() {
+                    match socket.send_to(&reply, from) {
+                        Ok(n) => vehicle.count_sent(from, n),
+                        Err(_) => vehicle.count_send_error(),
+                    }
                 }
                 Ok(true)
             }
@@ -131,8 +134,11 @@ pub fn serve(
     };
     let send = |vehicle: &mut Vehicle, out: &Outgoing| {
         for (to, d) in out {
-            if !d.is_empty() && socket.send_to(d, to).is_err() {
-                vehicle.count_send_error();
+            if !d.is_empty() {
+                match socket.send_to(d, to) {
+                    Ok(n) => vehicle.count_sent(*to, n),
+                    Err(_) => vehicle.count_send_error(),
+                }
             }
         }
     };

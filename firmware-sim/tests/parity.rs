@@ -31,6 +31,9 @@ fn check(scenario: &str, episodes: u64, seed: u64) {
     assert_eq!(v.rx.crc_errors, 0);
     assert_eq!(v.failsafe_events, 0);
     assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
+    // One download a layout, moving buildings or not: they travel as the
+    // tick's TRK_MOVES, not as a new fence.
+    assert_eq!(report.firmware.counters.fence_downloads, episodes);
 }
 
 #[test]
@@ -38,9 +41,10 @@ fn lockstep_matches_eval_on_paper_n3() {
     check("paper-n3", 3, 7);
 }
 
-/// Moving buildings: the fence changes every tick and the firmware downloads
-/// it again before each decision. The evaluator's glue rounds centres to the
-/// fence's 0.1 mm grid too, so random layouts are bit-exact on any seed.
+/// Moving buildings: the fence stays and each tick carries their positions,
+/// which the firmware waits for before deciding. The evaluator's glue rounds
+/// centres to the fence's 0.1 mm grid too, so random layouts are bit-exact
+/// on any seed.
 #[test]
 fn lockstep_matches_eval_with_moving_buildings() {
     check("urban-hard", 2, 2);

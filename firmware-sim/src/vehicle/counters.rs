@@ -11,6 +11,9 @@ pub struct VehicleCounters {
     pub rx: RxCounters,
     /// Frames sent.
     pub frames_sent: u64,
+    /// Bytes sent to onboard peers (the tracking firmware): what its
+    /// telemetry radio would carry.
+    pub bytes_to_firmware: u64,
     /// Frames that did not fit in a datagram.
     pub tx_overflow: u64,
     /// Datagrams that could not be sent (socket errors).
@@ -61,6 +64,7 @@ impl core::ops::AddAssign for VehicleCounters {
         let VehicleCounters {
             rx,
             frames_sent,
+            bytes_to_firmware,
             tx_overflow,
             send_errors,
             ticks,
@@ -84,6 +88,7 @@ impl core::ops::AddAssign for VehicleCounters {
         } = other;
         self.rx += rx;
         self.frames_sent += frames_sent;
+        self.bytes_to_firmware += bytes_to_firmware;
         self.tx_overflow += tx_overflow;
         self.send_errors += send_errors;
         self.ticks += ticks;

@@ -133,10 +133,6 @@ impl Vehicle {
             (moved.y * per_s) as f32,
             (moved.z * per_s) as f32,
         ]);
-        if self.world.layout().iter().any(|o| o.is_dynamic()) {
-            // Moving buildings: the map is new every tick.
-            self.fence.replaced();
-        }
         if self.world.done() {
             self.end_episode(true);
         }
@@ -186,9 +182,6 @@ impl Vehicle {
         if let Some(b) = self.world.body() {
             let v = b.velocity;
             self.velocity_ned = wire::ned_from_world([v.x as f32, v.y as f32, v.z as f32]);
-        }
-        if self.world.layout().iter().any(|o| o.is_dynamic()) {
-            self.fence.replaced();
         }
         if self.world.done() {
             self.end_episode(true);

@@ -4,16 +4,20 @@
 //! exclusion per building, in the local frame to the firmware and in
 //! latitude and longitude to ground stations ([`FenceFrames`]).
 //!
-//! The fence's own state is its id ([`Fence`]): it changes whenever the map
-//! does (a new episode, or buildings that move every tick), and every peer
-//! sees it in MISSION_CURRENT, in MISSION_COUNT's `opaque_id` and in the
-//! tick's `TRK_FENCE` stamp, so that it knows when to download again.
+//! The fence's own state is its id ([`Fence`]): it changes with each new
+//! layout (a new episode), and every peer sees it in MISSION_CURRENT, in
+//! MISSION_COUNT's `opaque_id` and in the tick's `TRK_FENCE` stamp, so that
+//! it knows when to download again. Buildings that move keep their items
+//! and the id: to an onboard peer their items are marked
+//! ([`wire::MOVING_ITEM_PARAM2`]) and each tick carries where they are now
+//! ([`Vehicle::moving_positions`], sent by the streams as `TRK_MOVES`), so a
+//! moving building costs a few bytes a tick instead of a whole download.
 //!
 //! [`FenceFrames`]: super::FenceFrames
 
 use runtime::link::mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMissionResult, MavMissionType, MISSION_ACK_DATA, MISSION_COUNT_DATA,
-    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
+    MavCmd, MavFrame, MavMissionResult, MavMissionType, DEBUG_FLOAT_ARRAY_DATA, MISSION_ACK_DATA,
+    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
 };
 use runtime::link::wire;
 use runtime::link::RawFrame;
@@ -87,10 +91,11 @@ impl Vehicle {
         frame: &RawFrame<'_>,
         reply: &mut Datagram,
     ) {
-        let global = self.cfg.fence_frames == FenceFrames::Global
-            || self.peers.get(peer).kind == PeerKind::GroundStation;
+        let kind = self.peers.get(peer).kind;
+        let global =
+            self.cfg.fence_frames == FenceFrames::Global || kind == PeerKind::GroundStation;
         let item = (r.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE)
-            .then(|| self.fence_item(r.seq, frame, global))
+            .then(|| self.fence_item(r.seq, frame, global, kind == PeerKind::Onboard))
             .flatten();
         match item {
             Some(item) => {
@@ -110,6 +115,36 @@ impl Vehicle {
         }
     }
 
+    /// The tick's `TRK_MOVES` arrays (DEBUG_FLOAT_ARRAY, [`wire::MOVES_ARRAY_NAME`]):
+    /// the moving buildings' centres now, in fence order, [`wire::MOVES_PER_ARRAY`]
+    /// to an array; none when nothing moves.
+    pub(super) fn moving_positions(&self) -> Vec<DEBUG_FLOAT_ARRAY_DATA> {
+        let moving: Vec<[f32; 2]> = self
+            .world
+            .layout()
+            .iter()
+            .zip(self.world.obstacles())
+            .filter(|(o, _)| o.is_dynamic())
+            .map(|(_, c)| [wire::quantize_m(c.center.y), wire::quantize_m(c.center.x)])
+            .collect();
+        moving
+            .chunks(wire::MOVES_PER_ARRAY)
+            .enumerate()
+            .map(|(k, chunk)| {
+                let mut data = [0.0f32; 2 * wire::MOVES_PER_ARRAY];
+                for (pair, ne) in data.chunks_exact_mut(2).zip(chunk) {
+                    pair.copy_from_slice(ne);
+                }
+                DEBUG_FLOAT_ARRAY_DATA {
+                    time_usec: u64::from(self.time_ms) * 1000,
+                    array_id: u16::try_from(k * wire::MOVES_PER_ARRAY).unwrap_or(u16::MAX),
+                    name: wire::MOVES_ARRAY_NAME.into(),
+                    data,
+                }
+            })
+            .collect()
+    }
+
     /// Fence items: the arena's four corners as an inclusion polygon, then
     /// one circular exclusion per building.
     fn fence_len(&self) -> u16 {
@@ -118,32 +153,43 @@ impl Vehicle {
 
     /// Fence item `seq`, in the local frame (x, y: metres × 10⁴; z: −height)
     /// or, with `global`, as latitude and longitude (degE7) with the height
-    /// above home in z (MAV_FRAME_GLOBAL_RELATIVE_ALT).
+    /// above home in z (MAV_FRAME_GLOBAL_RELATIVE_ALT). With `mark_moving`
+    /// (an onboard peer, which gets the tick's `TRK_MOVES`), a building that
+    /// moves says so in `param2`; ground stations get the command's reserved
+    /// zero.
     fn fence_item(
         &self,
         seq: u16,
         frame: &RawFrame<'_>,
         global: bool,
+        mark_moving: bool,
     ) -> Option<MISSION_ITEM_INT_DATA> {
         // This episode's arena: a scenario family draws one per episode.
         let side = self.world.scenario().side_m;
         let corners = [(0.0, 0.0), (side, 0.0), (side, side), (0.0, side)];
-        let (command, x_east, y_north, param1, height) = match usize::from(seq) {
+        let (command, x_east, y_north, param1, height, moving) = match usize::from(seq) {
             i @ 0..=3 => (
                 MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
                 corners[i].0,
                 corners[i].1,
                 4.0,
                 0.0,
+                false,
             ),
             i => {
                 let c = self.world.obstacles().get(i - 4)?;
+                let moving = self
+                    .world
+                    .layout()
+                    .get(i - 4)
+                    .is_some_and(|o| o.is_dynamic());
                 (
                     MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
                     c.center.x,
                     c.center.y,
                     c.radius_m as f32,
                     c.height_m as f32,
+                    moving,
                 )
             }
         };
@@ -161,7 +207,11 @@ impl Vehicle {
         };
         Some(MISSION_ITEM_INT_DATA {
             param1,
-            param2: 0.0,
+            param2: if moving && mark_moving {
+                wire::MOVING_ITEM_PARAM2
+            } else {
+                0.0
+            },
             param3: 0.0,
             param4: 0.0,
             x,
@@ -184,6 +234,7 @@ mod tests {
     use super::*;
     use crate::vehicle::harness::*;
     use runtime::link::mavlink::dialects::common::{MavMessage, MavType};
+    use world::Scenario;
 
     #[test]
     fn a_ground_station_gets_the_fence_in_latitude_and_longitude() {
@@ -212,5 +263,70 @@ mod tests {
             "{north} {east}"
         );
         assert_eq!((l.x, l.y, l.z, g.z), (500_000, 500_000, -45.0, 45.0));
+    }
+
+    /// Buildings that move keep the fence: its id holds for the episode,
+    /// the firmware's items mark them, and every tick tells it (and only
+    /// it) where they are, on the fence's grid.
+    #[test]
+    fn moving_buildings_keep_the_fence_and_send_their_positions() {
+        let mut b = Bench::flying_as(Scenario::load("urban-hard").unwrap(), false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        let moving: Vec<usize> = (0..b.v.world.layout().len())
+            .filter(|&i| b.v.world.layout()[i].is_dynamic())
+            .collect();
+        assert!(!moving.is_empty(), "urban-hard has moving buildings");
+        let item = |b: &mut Bench, port, seq: usize| {
+            let req = MISSION_REQUEST_INT_DATA {
+                seq: seq as u16 + 4,
+                target_system: 1,
+                target_component: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+            };
+            match b.send(port, &req).first() {
+                Some(MavMessage::MISSION_ITEM_INT(i)) => i.param2,
+                other => panic!("{other:?}"),
+            }
+        };
+        for i in 0..b.v.world.layout().len() {
+            let mark = if moving.contains(&i) {
+                wire::MOVING_ITEM_PARAM2
+            } else {
+                0.0
+            };
+            assert_eq!(item(&mut b, FIRMWARE, i), mark, "item {i}");
+            assert_eq!(item(&mut b, GCS, i), 0.0, "item {i} to a ground station");
+        }
+        let id = b.v.fence.id;
+        for _ in 0..5 {
+            for (to, msgs) in b.tick() {
+                let arrays: Vec<_> = msgs
+                    .iter()
+                    .filter_map(|m| match m {
+                        MavMessage::DEBUG_FLOAT_ARRAY(a) => Some(a.clone()),
+                        _ => None,
+                    })
+                    .collect();
+                if to != addr(FIRMWARE) {
+                    assert!(arrays.is_empty(), "only the firmware gets the moves");
+                    continue;
+                }
+                let [a] = &arrays[..] else {
+                    panic!("{arrays:?}")
+                };
+                assert_eq!(a.name.to_str(), Ok(wire::MOVES_ARRAY_NAME));
+                assert_eq!(
+                    (a.array_id, a.time_usec),
+                    (0, u64::from(b.v.time_ms) * 1000)
+                );
+                for (j, &i) in moving.iter().enumerate() {
+                    let c = b.v.world.obstacles()[i].center;
+                    let want = [wire::quantize_m(c.y), wire::quantize_m(c.x)];
+                    assert_eq!(a.data[2 * j..2 * j + 2], want, "building {i}");
+                }
+            }
+        }
+        assert_eq!(b.v.fence.id, id, "the fence outlives the moves");
     }
 }

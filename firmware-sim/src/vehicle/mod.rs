@@ -295,6 +295,17 @@ impl Vehicle {
         self.counters.send_errors += 1;
     }
 
+    /// The socket loop sent `len` bytes to `to`: counted when `to` is an
+    /// onboard peer (the tracking firmware), the link budget that
+    /// `sitl run` reports per tick.
+    pub(crate) fn count_sent(&mut self, to: SocketAddr, len: usize) {
+        let onboard = (0..self.peers.len())
+            .any(|i| self.peers.get(i).addr == to && self.peers.get(i).kind == PeerKind::Onboard);
+        if onboard {
+            self.counters.bytes_to_firmware += len as u64;
+        }
+    }
+
     /// The socket loop sent a lockstep tick's telemetry again.
     pub(crate) fn count_lockstep_retransmit(&mut self) {
         self.counters.lockstep_retransmits += 1;

@@ -4,12 +4,12 @@
 //! [`super::telemetry`]'s.
 
 use runtime::link::mavlink::dialects::common::{
-    MavResult, LANDING_TARGET_DATA, NAMED_VALUE_INT_DATA, STATUSTEXT_DATA,
+    MavResult, DEBUG_FLOAT_ARRAY_DATA, LANDING_TARGET_DATA, NAMED_VALUE_INT_DATA, STATUSTEXT_DATA,
 };
 use runtime::link::wire;
 
 use super::{Datagram, Outgoing, Vehicle};
-use crate::peers::Stream;
+use crate::peers::{PeerKind, Stream};
 
 impl Vehicle {
     /// Pushes stream `s`'s message to `peer` (a reply when `reply`).
@@ -44,6 +44,7 @@ impl Vehicle {
             value: i32::from_ne_bytes(self.fence.id.to_ne_bytes()),
             name: wire::FENCE_VALUE_NAME.into(),
         };
+        let moves = self.moving_positions();
         let statustext = self
             .statustext
             .take()
@@ -56,7 +57,7 @@ impl Vehicle {
         for i in 0..self.peers.len() {
             out.push((self.peers.get(i).addr, Datagram::new()));
             if let Some((_, d)) = out.last_mut() {
-                self.emit(i, &lt, &stamp, statustext.as_ref(), d);
+                self.emit(i, &lt, &stamp, &moves, statustext.as_ref(), d);
             }
         }
         self.state_changed = false;
@@ -65,12 +66,14 @@ impl Vehicle {
 
     /// Peer `i`'s telemetry this tick: each stream when due by the peer's
     /// own intervals, the camera's report and the fence stamp every tick,
-    /// and LOCAL_POSITION_NED last.
+    /// to an onboard peer the moving buildings' positions (`moves`), and
+    /// LOCAL_POSITION_NED last.
     pub(super) fn emit(
         &mut self,
         i: usize,
         lt: &LANDING_TARGET_DATA,
         stamp: &NAMED_VALUE_INT_DATA,
+        moves: &[DEBUG_FLOAT_ARRAY_DATA],
         statustext: Option<&STATUSTEXT_DATA>,
         out: &mut Datagram,
     ) {
@@ -109,6 +112,11 @@ impl Vehicle {
             Err(_) => self.counters.tx_overflow += 1,
         }
         self.push_to(i, stamp, out);
+        if self.peers.get(i).kind == PeerKind::Onboard {
+            for m in moves {
+                self.push_to(i, m, out);
+            }
+        }
         // LOCAL_POSITION_NED last: in lockstep it is the tick, for everyone.
         if self.peers.get_mut(i).due(Stream::LocalPosition, now) || self.lockstep {
             self.push_stream(i, Stream::LocalPosition, out, false);

@@ -19,10 +19,18 @@
 //! is refused with a NAK to the vehicle and [`FenceEvent::Refused`]. How
 //! long a download may take is the firmware's (the set-up timeout of its
 //! fence phase; a download while tracking has none).
+//!
+//! Buildings that move are not downloaded again each tick. Their items are
+//! marked ([`wire::MOVING_ITEM_PARAM2`]), the [`Map`] remembers which of
+//! its obstacles they are, and each tick the vehicle sends where they are
+//! now ([`Moves`], DEBUG_FLOAT_ARRAY `TRK_MOVES`): the map's positions are
+//! replaced by the tick's ([`Map::obstacles_at`]), and a tick is answered
+//! only once its moves have arrived ([`Map::moves_ready`]).
 
 use mavlink::dialects::common::{
-    MavCmd, MavFrame, MavMissionResult, MavMissionType, HOME_POSITION_DATA, MISSION_ACK_DATA,
-    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
+    MavCmd, MavFrame, MavMissionResult, MavMissionType, DEBUG_FLOAT_ARRAY_DATA, HOME_POSITION_DATA,
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
+    MISSION_REQUEST_LIST_DATA,
 };
 
 use crate::limits::{MAX_FENCE_ITEMS, MAX_OBSTACLES};
@@ -65,6 +73,74 @@ pub(crate) struct Map {
     pub(crate) bounded: bool,
     /// The exclusion circles, the first [`MAX_OBSTACLES`] of them.
     pub(crate) obstacles: heapless::Vec<Obstacle, MAX_OBSTACLES>,
+    /// Which of `obstacles` move, by index, in fence order: the `j`-th is
+    /// the `j`-th centre of each tick's [`Moves`].
+    pub(crate) moving: heapless::Vec<u8, MAX_OBSTACLES>,
+}
+
+impl Map {
+    /// Whether the tick at `time_ms` can be flown on this map: nothing
+    /// moves, or that tick's moves have arrived with a centre for every
+    /// building that does.
+    pub(crate) fn moves_ready(&self, moves: Option<&Moves>, time_ms: u32) -> bool {
+        self.moving.is_empty()
+            || moves.is_some_and(|m| m.time_ms == time_ms && m.centres.len() >= self.moving.len())
+    }
+
+    /// The obstacles, each moving one at its centre in `moves` (as
+    /// downloaded where `moves` has none for it).
+    pub(crate) fn obstacles_at(
+        &self,
+        moves: Option<&Moves>,
+    ) -> heapless::Vec<Obstacle, MAX_OBSTACLES> {
+        let mut obstacles = self.obstacles.clone();
+        if let Some(m) = moves {
+            for (&i, centre) in self.moving.iter().zip(&m.centres) {
+                if let Some(o) = obstacles.get_mut(usize::from(i)) {
+                    o.center_m = *centre;
+                }
+            }
+        }
+        obstacles
+    }
+}
+
+/// Where the moving buildings are at one tick: the first
+/// [`MAX_OBSTACLES`] centres of a `TRK_MOVES` array with `array_id` 0 (the
+/// ones a map can hold: its moving obstacles come first in fence order).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Moves {
+    /// The tick's boot time, ms.
+    pub(crate) time_ms: u32,
+    /// Centres, world frame (east, north), metres.
+    pub(crate) centres: heapless::Vec<[f32; 2], MAX_OBSTACLES>,
+}
+
+impl Moves {
+    /// The moves a DEBUG_FLOAT_ARRAY carries: `None` for another array
+    /// than the first, `Err` for a centre that cannot be a place
+    /// (non-finite, or beyond `max_abs_m`).
+    pub(crate) fn parse(a: &DEBUG_FLOAT_ARRAY_DATA, max_abs_m: f32) -> Result<Option<Moves>, ()> {
+        if a.array_id != 0 {
+            return Ok(None);
+        }
+        let mut centres = heapless::Vec::new();
+        for pair in a.data.chunks_exact(2).take(MAX_OBSTACLES) {
+            let [north, east] = [pair[0], pair[1]];
+            if !(north.is_finite() && east.is_finite())
+                || north.abs() > max_abs_m
+                || east.abs() > max_abs_m
+            {
+                return Err(());
+            }
+            // Cannot fail: at most MAX_OBSTACLES pairs are taken.
+            let _ = centres.push([east, north]);
+        }
+        Ok(Some(Moves {
+            time_ms: (a.time_usec / 1000).min(u64::from(u32::MAX)) as u32,
+            centres,
+        }))
+    }
 }
 
 /// The home position: its geodetic place and where it is in the local frame.
@@ -104,6 +180,7 @@ struct Download {
     arena_max: [f32; 2],
     vertices: u16,
     obstacles: heapless::Vec<Obstacle, MAX_OBSTACLES>,
+    moving: heapless::Vec<u8, MAX_OBSTACLES>,
 }
 
 impl Download {
@@ -117,6 +194,7 @@ impl Download {
             arena_max: [f32::NEG_INFINITY; 2],
             vertices: 0,
             obstacles: heapless::Vec::new(),
+            moving: heapless::Vec::new(),
         }
     }
 }
@@ -278,8 +356,12 @@ impl FenceClient {
                     return Some(self.refuse(nak, why, port, out));
                 }
                 let obstacle = Obstacle::new(place[0], place[1], r, height);
+                let index = d.obstacles.len() as u8;
                 if d.obstacles.push(obstacle).is_err() {
                     port.counters.fence_items_dropped += 1;
+                } else if item.param2 == wire::MOVING_ITEM_PARAM2 {
+                    // Cannot fail: there are no more moving than obstacles.
+                    let _ = d.moving.push(index);
                 }
             }
             _ => port.counters.rx.ignored += 1,
@@ -382,6 +464,7 @@ impl FenceClient {
             arena,
             bounded,
             obstacles: d.obstacles,
+            moving: d.moving,
         }))
     }
 }
@@ -405,10 +488,13 @@ mod tests {
         HOME_POSITION_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
     };
 
-    use super::{FenceClient, FenceEvent, NO_FLY_HEIGHT_M};
+    use super::{FenceClient, FenceEvent, Map, Moves, NO_FLY_HEIGHT_M};
     use crate::limits::MAX_FENCE_ITEMS;
     use crate::link::firmware::harness::{port, Bench};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
+    use crate::link::wire;
+    use crate::perception::{Arena, Obstacle};
+    use mavlink::dialects::common::DEBUG_FLOAT_ARRAY_DATA;
 
     /// The client on its own: a MISSION_ACK error starts the download
     /// again from the list, a duplicate item is ignored, and the finished
@@ -545,5 +631,57 @@ mod tests {
             b.fw.phase(),
             Phase::Failed(SetupFailure::FenceFrame { seq: 0, frame: 12 })
         ));
+    }
+
+    #[test]
+    fn a_ticks_moves_replace_the_moving_centres_and_nothing_else() {
+        let mut map = Map {
+            fence_id: 7,
+            arena: Arena::square(100.0),
+            bounded: true,
+            obstacles: heapless::Vec::new(),
+            moving: heapless::Vec::new(),
+        };
+        for x in [10.0, 20.0, 30.0] {
+            map.obstacles
+                .push(Obstacle::new(x, 5.0, 2.0, 30.0))
+                .unwrap();
+        }
+        // Nothing moves: every tick is ready, and the map flies as is.
+        assert!(map.moves_ready(None, 100));
+        map.moving.push(1).unwrap();
+        map.moving.push(2).unwrap();
+        let mut a = DEBUG_FLOAT_ARRAY_DATA {
+            time_usec: 100_000,
+            name: wire::MOVES_ARRAY_NAME.into(),
+            array_id: 0,
+            data: [0.0; 58],
+        };
+        // (north, east) pairs: building 1 to (east 21.5, north 6), 2 to (31, 7.25).
+        a.data[..4].copy_from_slice(&[6.0, 21.5, 7.25, 31.0]);
+        let m = Moves::parse(&a, 1e6).unwrap().unwrap();
+        assert_eq!(m.time_ms, 100);
+        assert!(
+            !map.moves_ready(None, 100),
+            "a moving map waits for its moves"
+        );
+        assert!(
+            !map.moves_ready(Some(&m), 200),
+            "another tick's moves do not do"
+        );
+        assert!(map.moves_ready(Some(&m), 100));
+        let o = map.obstacles_at(Some(&m));
+        assert_eq!(o[0], map.obstacles[0]);
+        assert_eq!((o[1].center_m, o[2].center_m), ([21.5, 6.0], [31.0, 7.25]));
+        assert_eq!((o[1].radius_m, o[1].height_m), (2.0, 30.0));
+        // A later array (buildings 29 on) is none of the map's; a centre
+        // that cannot be a place refuses the whole array.
+        a.array_id = 29;
+        assert_eq!(Moves::parse(&a, 1e6), Ok(None));
+        a.array_id = 0;
+        a.data[3] = f32::NAN;
+        assert_eq!(Moves::parse(&a, 1e6), Err(()));
+        a.data[3] = 2e6;
+        assert_eq!(Moves::parse(&a, 1e6), Err(()));
     }
 }

@@ -40,6 +40,27 @@ pub fn world_from_ned(n: [f32; 3]) -> [f32; 3] {
 /// same grid without this link.
 pub use crate::fence_grid::{fence_from_m, fence_m, quantize_m, FENCE_UNITS_PER_M};
 
+/// MISSION_ITEM_INT `param2` of a MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+/// (reserved by the command) on a building that moves: the vehicle marks
+/// them so for an onboard peer, which then expects each tick's position in
+/// the tick's [`MOVES_ARRAY_NAME`] array instead of downloading the fence
+/// again.
+pub const MOVING_ITEM_PARAM2: f32 = 1.0;
+
+/// DEBUG_FLOAT_ARRAY (#350) `name` of a tick's moving-building positions:
+/// `time_usec` is the tick's boot time (the LOCAL_POSITION_NED it goes
+/// with, in microseconds), `array_id` the index, among the fence's moving
+/// items in fence order, of the first building it holds, and `data` the
+/// buildings' centres as (north, east) pairs in metres, each on the fence's
+/// grid ([`quantize_m`]), so a float carries the fence's value exactly.
+/// TUNNEL (#385) would be MAVLink's message for this, but the `mavlink`
+/// crate refuses a TUNNEL whose payload type is not in its registered
+/// enum, as any local one is.
+pub const MOVES_ARRAY_NAME: &str = "TRK_MOVES";
+
+/// Moving buildings one DEBUG_FLOAT_ARRAY holds: its 58 floats in pairs.
+pub const MOVES_PER_ARRAY: usize = 29;
+
 /// Geodetic places around a local frame's origin, as the vehicle reports
 /// them (GLOBAL_POSITION_INT, GPS_RAW_INT, HOME_POSITION, a global fence) and
 /// the firmware reads them back (a global fence through HOME_POSITION).

@@ -765,6 +765,7 @@ pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
         "wall_s": r.wall_s,
         "ticks": v.ticks,
         "ticks_per_s": r.ticks_per_s(),
+        "bytes_to_firmware_per_tick": bytes_per_tick(v),
         "frames_sent": v.frames_sent + f.frames_sent,
         "frames_received": v.rx.frames + f.rx.frames,
         "dropped": v.rx.dropped() + f.rx.dropped(),
@@ -776,6 +777,12 @@ pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
         "firmware": firmware_json(f),
         "proxy": r.proxy,
     })
+}
+
+/// Bytes the vehicle sent the firmware per tick flown: what a telemetry
+/// radio between them must carry (0 before any tick).
+fn bytes_per_tick(v: &VehicleCounters) -> f64 {
+    v.bytes_to_firmware as f64 / v.ticks.max(1) as f64
 }
 
 fn vehicle_stats_line(v: &VehicleCounters) -> String {
@@ -851,6 +858,11 @@ fn link_table(r: &SitlReport) -> String {
         v.ticks,
         r.wall_s,
         r.ticks_per_s()
+    );
+    out += &format!(
+        "  {:<22} {:>12.0} bytes a tick to the firmware\n",
+        "link",
+        bytes_per_tick(v)
     );
     out
 }

@@ -14,12 +14,13 @@
 //! [`super`] turns into a new set-up.
 
 use mavlink::dialects::common::{
-    MavFrame, PositionTargetTypemask, LANDING_TARGET_DATA, LOCAL_POSITION_NED_DATA,
-    NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavFrame, PositionTargetTypemask, DEBUG_FLOAT_ARRAY_DATA, LANDING_TARGET_DATA,
+    LOCAL_POSITION_NED_DATA, NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
 use super::{Firmware, Outbox, Phase};
 use crate::action::{Action, Setpoint};
+use crate::link::fence::Moves;
 use crate::link::wire;
 use crate::perception::{Arena, Perception, VehicleSpec};
 
@@ -58,6 +59,8 @@ pub(super) struct Ticks {
     tick_fence: Option<(u32, u32)>,
     /// The fence id in force (MISSION_CURRENT.fence_id).
     pub(super) vehicle_fence_id: u32,
+    /// The newest tick's moving-building positions (`TRK_MOVES`).
+    moves: Option<Moves>,
     /// The tick waiting to be decided.
     pub(super) pending_decision: Option<Telemetry>,
     next_decision_ms: Option<u32>,
@@ -81,6 +84,7 @@ impl Ticks {
             camera: None,
             tick_fence: None,
             vehicle_fence_id: 0,
+            moves: None,
             pending_decision: None,
             next_decision_ms: None,
             last_answer: None,
@@ -147,6 +151,27 @@ impl Firmware<'_> {
         if self.ticks.tick_fence.is_none_or(|(t, _)| stamp.0 >= t) {
             self.ticks.tick_fence = Some(stamp);
             self.try_decide(now_ms, out);
+        }
+    }
+
+    /// The tick's moving-building positions (DEBUG_FLOAT_ARRAY
+    /// [`wire::MOVES_ARRAY_NAME`]): kept unless older than those held, and
+    /// refused and counted if a centre cannot be a place.
+    pub(super) fn on_moves(&mut self, now_ms: u64, a: &DEBUG_FLOAT_ARRAY_DATA, out: &mut Outbox) {
+        match Moves::parse(a, MAX_POSITION_M) {
+            Err(()) => self.port.counters.rejected_moves += 1,
+            Ok(None) => self.port.counters.rx.ignored += 1,
+            Ok(Some(m)) => {
+                if self
+                    .ticks
+                    .moves
+                    .as_ref()
+                    .is_none_or(|held| m.time_ms >= held.time_ms)
+                {
+                    self.ticks.moves = Some(m);
+                    self.try_decide(now_ms, out);
+                }
+            }
         }
     }
 
@@ -324,6 +349,16 @@ impl Firmware<'_> {
             }
             return;
         }
+        // With tick reports, a map whose buildings move waits for the
+        // tick's own positions, as for its camera report.
+        let moves = self.ticks.moves.as_ref();
+        let moved = self
+            .map
+            .as_ref()
+            .is_none_or(|m| m.moves_ready(moves, t.time_ms));
+        if self.params.tick_reports() && !moved {
+            return;
+        }
         self.ticks.pending_decision = None;
         self.decide(t, out);
     }
@@ -343,7 +378,11 @@ impl Firmware<'_> {
         });
         let spec = self.vehicle_spec();
         let (arena, bounded, obstacles) = match &self.map {
-            Some(m) => (m.arena, m.bounded, m.obstacles.clone()),
+            Some(m) => (
+                m.arena,
+                m.bounded,
+                m.obstacles_at(self.ticks.moves.as_ref()),
+            ),
             None => (Arena::square(0.0), false, heapless::Vec::new()),
         };
         let mut p = Perception::new(tick, t.uav_m, arena, spec);

@@ -24,8 +24,10 @@
 //! what the lockstep vehicle waits for. A vehicle that stamps every tick
 //! with its camera report and fence id ([`Param::TickReports`]) gets each
 //! tick decided only once all of them have arrived: a lost report is waited
-//! for, never guessed. If the fence id changes (moving buildings, a new
-//! layout), the map is downloaded again before the tick is answered.
+//! for, never guessed. If the fence id changes (a new layout), the map is
+//! downloaded again before the tick is answered; buildings that move keep
+//! the fence and send their positions with each tick instead, which the
+//! tick waits for too ([`crate::link::fence`]).
 //!
 //! A tick is answered once: a repeated tick gets the cached answer, and if
 //! telemetry stops for `stale_ms` the firmware repeats that answer (which
@@ -332,6 +334,11 @@ impl<'a> Firmware<'a> {
                 if from_autopilot && v.name.to_str() == Ok(wire::FENCE_VALUE_NAME) =>
             {
                 self.on_fence_stamp(now_ms, &v, out)
+            }
+            MavMessage::DEBUG_FLOAT_ARRAY(a)
+                if from_autopilot && a.name.to_str() == Ok(wire::MOVES_ARRAY_NAME) =>
+            {
+                self.on_moves(now_ms, &a, out)
             }
             MavMessage::COMMAND_ACK(a) if from_autopilot => {
                 let counters = &mut self.port.counters;

@@ -45,6 +45,8 @@ pub struct FirmwareCounters {
     pub flights: u64,
     /// Position samples refused: a coordinate non-finite or beyond 1e6 m.
     pub rejected_telemetry: u64,
+    /// Moving-building positions refused (a centre that cannot be a place).
+    pub rejected_moves: u64,
     /// Parameter values refused ([`Param::accepts`](crate::link::wire::Param::accepts)), or sent after set-up.
     pub rejected_params: u64,
     /// Camera reports refused: non-finite, or older than the newest.
@@ -91,6 +93,7 @@ impl core::ops::AddAssign for FirmwareCounters {
             commands_refused,
             flights,
             rejected_telemetry,
+            rejected_moves,
             rejected_params,
             rejected_camera,
             camera_unmatched,
@@ -118,6 +121,7 @@ impl core::ops::AddAssign for FirmwareCounters {
         self.commands_refused += commands_refused;
         self.flights += flights;
         self.rejected_telemetry += rejected_telemetry;
+        self.rejected_moves += rejected_moves;
         self.rejected_params += rejected_params;
         self.rejected_camera += rejected_camera;
         self.camera_unmatched += camera_unmatched;
