@@ -7,6 +7,8 @@
 //!   it must agree on them by construction: this is the one definition.
 //! - [`setpoint`]: the position-and-velocity setpoint a move becomes, which
 //!   the firmware sends and the world's multicopter flies.
+//! - [`shield`]: what the action shield did in a flight ([`ShieldCounters`]),
+//!   counted by the runtime and reported by the world's metrics.
 //! - [`rng`]: the seeded generators (SplitMix64 and xoshiro256**). Every
 //!   random draw in the workspace, from a building's position to a weight's
 //!   initial value or a dropped datagram, comes from one of them.
@@ -25,7 +27,9 @@ pub mod action;
 pub mod input_file;
 pub mod rng;
 pub mod setpoint;
+pub mod shield;
 
 pub use action::{Action, ActionMask, ActionSet};
 pub use rng::{derive_seed, splitmix64, Rng, SplitMix64};
 pub use setpoint::Setpoint;
+pub use shield::ShieldCounters;

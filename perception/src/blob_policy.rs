@@ -2,7 +2,7 @@
 //! path: the exact code that would run on the flight controller.
 
 use runtime::{Agent, Blob, PolicyBlob};
-use world::policy::{Policy, PolicyCounters};
+use world::policy::{Policy, ShieldCounters};
 use world::{Action, Sensed};
 
 use crate::perceive;
@@ -40,18 +40,6 @@ impl BlobPolicy {
     }
 }
 
-/// The runtime's shield counters as the world's per-episode counters.
-pub fn policy_counters(c: &runtime::pilot::ShieldCounters) -> PolicyCounters {
-    PolicyCounters {
-        shield_interventions: u64::from(c.interventions),
-        shield_collision_blocks: u64::from(c.collision_blocks()),
-        shield_static_blocks: u64::from(c.static_blocks),
-        shield_moving_blocks: u64::from(c.moving_blocks),
-        shield_altitude_masks: u64::from(c.altitude_masks),
-        shield_forced: u64::from(c.forced),
-    }
-}
-
 impl Policy for BlobPolicy {
     fn name(&self) -> String {
         self.name.clone()
@@ -66,8 +54,8 @@ impl Policy for BlobPolicy {
         self.agent.step(&perceive(sensed)).action
     }
 
-    fn counters(&self) -> PolicyCounters {
-        policy_counters(&self.agent.shield_counters())
+    fn counters(&self) -> ShieldCounters {
+        self.agent.shield_counters()
     }
 }
 
@@ -106,10 +94,10 @@ mod tests {
         for seed in 0..5 {
             world::eval::run_episode(&mut world, &mut shielded, seed, None);
             let c = shielded.counters();
-            interventions += c.shield_interventions;
-            blocks += c.shield_collision_blocks;
+            interventions += c.interventions;
+            blocks += c.collision_blocks();
             world::eval::run_episode(&mut world, &mut bare, seed, None);
-            assert_eq!(bare.counters().shield_interventions, 0);
+            assert_eq!(bare.counters().interventions, 0);
         }
         // A random network runs into walls and edges; the shield must catch
         // some of each, and a block into a building is one intervention.

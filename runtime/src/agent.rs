@@ -85,16 +85,6 @@ impl<'a> Agent<'a> {
         self.pilot.tracker()
     }
 
-    /// See [`Pilot::shield_interventions`].
-    pub fn shield_interventions(&self) -> u32 {
-        self.pilot.shield_interventions()
-    }
-
-    /// See [`Pilot::shield_collision_blocks`].
-    pub fn shield_collision_blocks(&self) -> u32 {
-        self.pilot.shield_collision_blocks()
-    }
-
     /// See [`Pilot::shield_counters`].
     pub fn shield_counters(&self) -> crate::pilot::ShieldCounters {
         self.pilot.shield_counters()

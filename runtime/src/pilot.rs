@@ -44,30 +44,8 @@ pub struct Prepared {
     pub hazards: [Option<Hazard>; Action::ALL.len()],
 }
 
-/// What the shield did over an episode, by cause.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ShieldCounters {
-    /// Moves the shield replaced, for any cause.
-    pub interventions: u32,
-    /// Of those, moves into a static obstacle.
-    pub static_blocks: u32,
-    /// Of those, moves too close to a moving obstacle (now or a tick later).
-    pub moving_blocks: u32,
-    /// Of those, moves out of the altitude band: mostly `up` at the top
-    /// level, which the vehicle would ignore.
-    pub altitude_masks: u32,
-    /// Of those, moves out of the arena and its margin.
-    pub arena_masks: u32,
-    /// Ticks with no safe move, where the least bad one was flown.
-    pub forced: u32,
-}
-
-impl ShieldCounters {
-    /// Moves into an obstacle, static or moving.
-    pub fn collision_blocks(&self) -> u32 {
-        self.static_blocks.saturating_add(self.moving_blocks)
-    }
-}
+/// What the shield did this flight: the workspace's one counter type.
+pub use base::ShieldCounters;
 
 /// What [`Pilot::finish`] decided.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -145,24 +123,11 @@ impl Pilot {
         &self.tracker
     }
 
-    /// Times the shield replaced the network's move since the last reset,
-    /// for any hazard.
-    ///
-    /// Most are harmless: a policy that holds its height by asking for `up`
-    /// at the top level (a no-op for the vehicle) is masked as leaving the
-    /// altitude band. [`Pilot::shield_collision_blocks`] counts the ones that
+    /// The shield's work since the last reset, by cause. Most
+    /// interventions are harmless: a policy that holds its height by asking
+    /// for `up` at the top level (a no-op for the vehicle) is masked as
+    /// leaving the altitude band; `collision_blocks` counts the ones that
     /// matter.
-    pub fn shield_interventions(&self) -> u32 {
-        self.counters.interventions
-    }
-
-    /// Of [`Pilot::shield_interventions`], the times the network's move
-    /// would have entered a known obstacle or come too close to a moving one.
-    pub fn shield_collision_blocks(&self) -> u32 {
-        self.counters.collision_blocks()
-    }
-
-    /// The shield's work since the last reset, by cause.
     pub fn shield_counters(&self) -> ShieldCounters {
         self.counters
     }

@@ -12,7 +12,7 @@
 
 use runtime::{ActionMask, ActionSet, OBS_LEN};
 use world::eval::training_episode_seed;
-use world::policy::PolicyCounters;
+use world::policy::ShieldCounters;
 use world::rng::Rng;
 use world::Scenario;
 
@@ -295,7 +295,7 @@ impl Trainer {
         }
         let metrics: Vec<_> = envs
             .iter()
-            .map(|e| e.world.tally().metrics(PolicyCounters::default()))
+            .map(|e| e.world.tally().metrics(ShieldCounters::default()))
             .collect();
         Validation {
             collision_episodes: metrics.iter().filter(|m| m.collision_steps > 0).count() as u64,
@@ -422,7 +422,7 @@ impl Trainer {
             .iter()
             .enumerate()
             .map(|(i, env)| {
-                let m = env.world.tally().metrics(PolicyCounters::default());
+                let m = env.world.tally().metrics(ShieldCounters::default());
                 EpisodeRow {
                     episode: base + i as u64,
                     steps: self.env_steps,

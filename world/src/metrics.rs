@@ -1,6 +1,6 @@
 //! Episode metrics: the paper's three, and what they hide.
 
-use crate::policy::PolicyCounters;
+use crate::policy::ShieldCounters;
 use crate::reward::{RewardBranch, StepFacts};
 
 /// Running counts for one episode, updated by [`crate::World::step`].
@@ -90,7 +90,7 @@ impl EpisodeTally {
     }
 
     /// The finished episode's metrics, with the policy's own counters.
-    pub fn metrics(&self, counters: PolicyCounters) -> EpisodeMetrics {
+    pub fn metrics(&self, shield: ShieldCounters) -> EpisodeMetrics {
         let per_step = |sum: f64| match self.steps {
             0 => 0.0,
             n => sum / f64::from(n),
@@ -112,12 +112,13 @@ impl EpisodeTally {
             hidden_steps: self.hidden_steps,
             longest_loss: self.longest_loss,
             first_sight: self.first_sight,
-            shield_interventions: counters.shield_interventions,
-            shield_collision_blocks: counters.shield_collision_blocks,
-            shield_static_blocks: counters.shield_static_blocks,
-            shield_moving_blocks: counters.shield_moving_blocks,
-            shield_altitude_masks: counters.shield_altitude_masks,
-            shield_forced: counters.shield_forced,
+            shield_interventions: shield.interventions.into(),
+            shield_collision_blocks: shield.collision_blocks().into(),
+            shield_static_blocks: shield.static_blocks.into(),
+            shield_moving_blocks: shield.moving_blocks.into(),
+            shield_altitude_masks: shield.altitude_masks.into(),
+            shield_arena_masks: shield.arena_masks.into(),
+            shield_forced: shield.forced.into(),
         }
     }
 }
@@ -171,6 +172,8 @@ pub struct EpisodeMetrics {
     pub shield_moving_blocks: u64,
     /// Of the interventions, out of the altitude band.
     pub shield_altitude_masks: u64,
+    /// Of the interventions, out of the arena and its margin.
+    pub shield_arena_masks: u64,
     /// Ticks where no move was safe and the least bad one was flown.
     pub shield_forced: u64,
 }
@@ -261,6 +264,8 @@ pub struct Summary {
     pub shield_moving_blocks: Stat,
     /// Interventions against leaving the altitude band, per episode.
     pub shield_altitude_masks: Stat,
+    /// Interventions against leaving the arena and its margin, per episode.
+    pub shield_arena_masks: Stat,
     /// Ticks flown on the shield's least bad move, per episode.
     pub shield_forced: Stat,
 }
@@ -289,6 +294,7 @@ impl Summary {
             shield_static_blocks: Stat::of(it.clone().map(|e| e.shield_static_blocks as f64)),
             shield_moving_blocks: Stat::of(it.clone().map(|e| e.shield_moving_blocks as f64)),
             shield_altitude_masks: Stat::of(it.clone().map(|e| e.shield_altitude_masks as f64)),
+            shield_arena_masks: Stat::of(it.clone().map(|e| e.shield_arena_masks as f64)),
             shield_forced: Stat::of(it.map(|e| e.shield_forced as f64)),
         }
     }
@@ -328,7 +334,7 @@ mod tests {
         ] {
             t.record(&f, 1.0, b, b == RewardBranch::Occluded);
         }
-        let m = t.metrics(PolicyCounters::default());
+        let m = t.metrics(ShieldCounters::default());
         assert_eq!((m.steps, m.visible_steps, m.occluded_steps), (7, 2, 1));
         assert_eq!(m.hidden_steps, 1);
         assert_eq!(m.longest_loss, 3);
@@ -351,7 +357,7 @@ mod tests {
             };
             t.record(&f, 2.5, RewardBranch::Visible, false);
         }
-        let m = t.metrics(PolicyCounters::default());
+        let m = t.metrics(ShieldCounters::default());
         assert_eq!(m.altitude_quarters, [0.5, 0.0, 0.0, 0.5]);
         assert!((m.avg_altitude_m - 23.75).abs() < 1e-12);
         let d3 = (34.0f64.sqrt() + 109.0f64.sqrt() + 2.0 * 1609.0f64.sqrt()) / 4.0;

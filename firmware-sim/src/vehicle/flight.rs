@@ -58,7 +58,7 @@ impl Vehicle {
                 // first decision would be lost and its second flown first.
                 self.skip_step = false;
                 let stamped = Some(self.time_ms);
-                if self.engaged_mid_tick && self.shield.all_stamped(stamped) {
+                if self.engaged_mid_tick && self.shield.stamped(stamped) {
                     self.step_world();
                 }
                 self.engaged_mid_tick = false;

@@ -488,7 +488,9 @@ impl Vehicle {
             {
                 self.ftp_nak(peer, &f, frame, reply);
             }
-            MavMessage::NAMED_VALUE_INT(v) => self.on_shield_report(peer, &v),
+            MavMessage::DEBUG_FLOAT_ARRAY(a) if a.name.to_str() == Ok(wire::SHIELD_ARRAY_NAME) => {
+                self.on_shield_report(peer, &a)
+            }
             MavMessage::MISSION_ACK(_) => {}
             _ => self.counters.rx.ignored += 1,
         }

@@ -8,38 +8,29 @@
 //! COM_OF_LOSS_T.
 //!
 //! In lockstep a tick is answered by the pilot's setpoint stamped with the
-//! tick and, once the pilot reports its shield counts (NAMED_VALUE_INT,
-//! [`SHIELD_NAMES`]), by that tick's reports too ([`ShieldReports`]).
+//! tick and, once the pilot reports its shield counters (DEBUG_FLOAT_ARRAY
+//! [`wire::SHIELD_ARRAY_NAME`]), by that tick's report too
+//! ([`ShieldReports`]).
 
 use runtime::link::mavlink::dialects::common::{
-    MavFrame, MavSeverity, NAMED_VALUE_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavFrame, MavSeverity, DEBUG_FLOAT_ARRAY_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use runtime::link::wire;
-use world::policy::PolicyCounters;
+use world::policy::ShieldCounters;
 
 use super::{Mode, Vehicle};
 use crate::peers::Setpoint;
 
-/// The firmware's shield counts, as NAMED_VALUE_INT names.
-pub(super) const SHIELD_NAMES: [&str; 5] = [
-    wire::SHIELD_VALUE_NAME,
-    wire::SHIELD_BLOCKS_VALUE_NAME,
-    wire::SHIELD_MOVING_VALUE_NAME,
-    wire::SHIELD_ALTITUDE_VALUE_NAME,
-    wire::SHIELD_FORCED_VALUE_NAME,
-];
-
 /// The pilot's shield reports this episode; a new episode rebuilds them.
 #[derive(Debug)]
 pub(super) struct ShieldReports {
-    /// The firmware's latest shield counts (`TRK_SHIELD`, `TRK_BLOCKS`),
-    /// which go into the episode's metrics.
-    pub(super) reported: PolicyCounters,
-    /// The tick stamp of the latest report of each shield count, in
-    /// [`SHIELD_NAMES`] order: an older one is stale.
-    stamps: [Option<u32>; SHIELD_NAMES.len()],
+    /// The firmware's latest shield counters, which go into the episode's
+    /// metrics.
+    pub(super) reported: ShieldCounters,
+    /// The tick stamp of the latest report: an older one is stale.
+    stamp: Option<u32>,
     /// Whether the pilot reports its shield counts this episode: then a
-    /// lockstep tick is answered only with its reports too.
+    /// lockstep tick is answered only with its report too.
     reporting: bool,
 }
 
@@ -47,47 +38,37 @@ impl ShieldReports {
     /// No reports yet.
     pub(super) fn new() -> ShieldReports {
         ShieldReports {
-            reported: PolicyCounters::default(),
-            stamps: [None; SHIELD_NAMES.len()],
+            reported: ShieldCounters::default(),
+            stamp: None,
             reporting: false,
         }
     }
 
-    /// Whether every count's latest report is stamped `tick`.
-    pub(super) fn all_stamped(&self, tick: Option<u32>) -> bool {
-        self.stamps.iter().all(|&t| t == tick)
+    /// Whether the latest report is stamped `tick`.
+    pub(super) fn stamped(&self, tick: Option<u32>) -> bool {
+        self.stamp == tick
     }
 
-    /// Whether the lockstep tick `now` has the reports it waits for: all of
-    /// them, once the pilot reports at all.
+    /// Whether the lockstep tick `now` has the report it waits for, once
+    /// the pilot reports at all.
     fn complete(&self, now: Option<u32>) -> bool {
-        !self.reporting || self.all_stamped(now)
+        !self.reporting || self.stamped(now)
     }
 
-    /// Whether a report of count `i` stamped `time_ms` is older than the
-    /// latest one (a late or reordered datagram).
-    fn stale(&self, i: usize, time_ms: u32) -> bool {
-        self.stamps[i].is_some_and(|t| time_ms < t)
+    /// Whether a report stamped `time_ms` is older than the latest one (a
+    /// late or reordered datagram).
+    fn stale(&self, time_ms: u32) -> bool {
+        self.stamp.is_some_and(|t| time_ms < t)
     }
 
-    /// Takes count `i`'s report, stamped `time_ms`; `started`: an episode
-    /// is in flight, so from now on the pilot's ticks wait for their reports.
-    fn take(&mut self, i: usize, time_ms: u32, count: u64, started: bool) {
-        self.stamps[i] = Some(time_ms);
+    /// Takes a report stamped `time_ms`; `started`: an episode is in
+    /// flight, so from now on the pilot's ticks wait for their reports.
+    fn take(&mut self, time_ms: u32, counters: ShieldCounters, started: bool) {
+        self.stamp = Some(time_ms);
         if started {
             self.reporting = true;
         }
-        let r = &mut self.reported;
-        match i {
-            0 => r.shield_interventions = count,
-            1 => r.shield_collision_blocks = count,
-            2 => r.shield_moving_blocks = count,
-            3 => r.shield_altitude_masks = count,
-            _ => r.shield_forced = count,
-        }
-        r.shield_static_blocks = r
-            .shield_collision_blocks
-            .saturating_sub(r.shield_moving_blocks);
+        self.reported = counters;
     }
 }
 
@@ -174,22 +155,28 @@ impl Vehicle {
         self.answered = self.answer_ms == now && self.shield.complete(now);
     }
 
-    /// The firmware's shield counts (NAMED_VALUE_INT, stamped with the
-    /// tick they were decided on): taken from the pilot only, and never
-    /// from a report older than the last (a late or reordered datagram).
-    pub(super) fn on_shield_report(&mut self, peer: usize, v: &NAMED_VALUE_INT_DATA) {
-        let Some(i) = SHIELD_NAMES.iter().position(|n| v.name.to_str() == Ok(*n)) else {
-            self.counters.rx.ignored += 1;
-            return;
-        };
+    /// The firmware's shield report (DEBUG_FLOAT_ARRAY
+    /// [`wire::SHIELD_ARRAY_NAME`], stamped with the tick it was decided
+    /// on): taken from the pilot only, never from a report older than the
+    /// last (a late or reordered datagram), and refused if a count is not
+    /// one (negative, fractional, non-finite).
+    pub(super) fn on_shield_report(&mut self, peer: usize, a: &DEBUG_FLOAT_ARRAY_DATA) {
+        let time_ms = (a.time_usec / 1000).min(u64::from(u32::MAX)) as u32;
         let addr = self.peers.get(peer).addr;
-        let stale = self.shield.stale(i, v.time_boot_ms);
-        if self.pilot.is_some_and(|a| a != addr) || stale {
+        if a.array_id != 0 || self.pilot.is_some_and(|p| p != addr) || self.shield.stale(time_ms) {
             self.counters.rx.ignored += 1;
             return;
         }
-        let count = u64::try_from(v.value).unwrap_or(0);
-        self.shield.take(i, v.time_boot_ms, count, self.started);
+        let mut counts = [0u32; ShieldCounters::LEN];
+        for (c, &v) in counts.iter_mut().zip(&a.data) {
+            if !(v >= 0.0 && v <= wire::SHIELD_COUNT_MAX as f32 && v.fract() == 0.0) {
+                self.counters.rx.ignored += 1;
+                return;
+            }
+            *c = v as u32;
+        }
+        let counters = ShieldCounters::from_array(counts);
+        self.shield.take(time_ms, counters, self.started);
         self.check_answered();
     }
 }
@@ -199,6 +186,18 @@ mod tests {
     use super::*;
     use crate::vehicle::harness::*;
     use runtime::link::mavlink::dialects::common::{MavCmd, MavResult, MavType};
+
+    /// The firmware's report for tick `t`: every counter `value`.
+    fn shield_report(t: u32, value: u32) -> DEBUG_FLOAT_ARRAY_DATA {
+        let mut data = [0.0; 58];
+        data[..ShieldCounters::LEN].fill(value as f32);
+        DEBUG_FLOAT_ARRAY_DATA {
+            time_usec: u64::from(t) * 1000,
+            name: wire::SHIELD_ARRAY_NAME.into(),
+            array_id: 0,
+            data,
+        }
+    }
 
     #[test]
     fn another_peer_neither_flies_nor_blocks_nor_clocks_the_pilot() {
@@ -227,35 +226,27 @@ mod tests {
     #[test]
     fn a_lockstep_tick_waits_for_its_shield_report_and_stale_reports_are_ignored() {
         let mut b = flying(true);
-        let report = |t: u32, name: &str, value: i32| NAMED_VALUE_INT_DATA {
-            time_boot_ms: t,
-            value,
-            name: name.into(),
-        };
-        let full = |b: &mut Bench, t: u32, value: i32| {
-            for name in SHIELD_NAMES {
-                b.send(FIRMWARE, &report(t, name, value));
-            }
-        };
         b.tick();
         let (t, here) = (b.v.time_ms(), b.here());
-        full(&mut b, t, 3);
+        b.send(FIRMWARE, &shield_report(t, 3));
         b.setpoint(FIRMWARE, t, here);
         assert!(b.v.answered());
         b.tick();
         let t = b.v.time_ms();
-        // The answer arrives, one of its reports does not (corrupted).
-        for name in &SHIELD_NAMES[1..] {
-            b.send(FIRMWARE, &report(t, name, 4));
-        }
+        // The answer arrives, its report does not (corrupted).
         b.setpoint(FIRMWARE, t, here);
         assert!(!b.v.answered(), "the tick waits for its TRK_SHIELD");
-        b.send(FIRMWARE, &report(t, SHIELD_NAMES[0], 4));
+        b.send(FIRMWARE, &shield_report(t, 4));
         assert!(b.v.answered());
-        // A late copy of the previous tick's, and another peer's, change nothing.
-        b.send(FIRMWARE, &report(t - 100, SHIELD_NAMES[0], 3));
-        b.send(GCS, &report(t, SHIELD_NAMES[0], 99));
-        assert_eq!(b.v.shield.reported.shield_interventions, 4);
+        // A late copy of the previous tick's, another peer's, and one whose
+        // count is not a count change nothing.
+        b.send(FIRMWARE, &shield_report(t - 100, 3));
+        b.send(GCS, &shield_report(t, 99));
+        let mut broken = shield_report(t, 5);
+        broken.data[2] = 0.5;
+        b.send(FIRMWARE, &broken);
+        assert_eq!(b.v.shield.reported.interventions, 4);
+        assert_eq!(b.v.shield.reported.forced, 4);
     }
 
     /// Offboard engaged while a tick waits for its answer (a retried
@@ -279,16 +270,7 @@ mod tests {
                 MavResult::MAV_RESULT_ACCEPTED
             );
             if decided {
-                for name in SHIELD_NAMES {
-                    b.send(
-                        FIRMWARE,
-                        &NAMED_VALUE_INT_DATA {
-                            time_boot_ms: t,
-                            value: 1,
-                            name: name.into(),
-                        },
-                    );
-                }
+                b.send(FIRMWARE, &shield_report(t, 1));
             }
             b.setpoint(FIRMWARE, t, here);
             assert!(b.v.answered());

@@ -253,22 +253,16 @@ impl Param {
     }
 }
 
-/// NAMED_VALUE_INT name under which the firmware reports its shield
-/// interventions this flight.
-pub const SHIELD_VALUE_NAME: &str = "TRK_SHIELD";
+/// DEBUG_FLOAT_ARRAY (#350) `name` of the firmware's shield report, sent
+/// with each decision: `time_usec` is the tick's boot time (the tick it
+/// answers, in microseconds), `array_id` 0, and `data` this flight's
+/// `base::ShieldCounters` in their `to_array` order. A count is a float,
+/// exact below 2^24 ([`SHIELD_COUNT_MAX`], where it saturates: a flight of
+/// 19 days at 10 Hz). One message carries what five NAMED_VALUE_INTs did.
+pub const SHIELD_ARRAY_NAME: &str = "TRK_SHIELD";
 
-/// NAMED_VALUE_INT name under which the firmware reports, of those, the moves
-/// it kept out of a known building (static or moving) this flight.
-pub const SHIELD_BLOCKS_VALUE_NAME: &str = "TRK_BLOCKS";
-
-/// NAMED_VALUE_INT name: of the blocks, the moves too close to a moving building.
-pub const SHIELD_MOVING_VALUE_NAME: &str = "TRK_MOVING";
-
-/// NAMED_VALUE_INT name: of the interventions, the moves out of the altitude band.
-pub const SHIELD_ALTITUDE_VALUE_NAME: &str = "TRK_ALT";
-
-/// NAMED_VALUE_INT name: ticks with no safe move, flown on the least bad one.
-pub const SHIELD_FORCED_VALUE_NAME: &str = "TRK_FORCED";
+/// Largest shield count a report carries exactly (2^24, a float's integers).
+pub const SHIELD_COUNT_MAX: u32 = 1 << 24;
 
 /// NAMED_VALUE_INT name under which the vehicle stamps each tick with the
 /// fence id in force (see [`Param::TickReports`]).
@@ -325,11 +319,9 @@ mod tests {
             assert_eq!(Param::ALL[p.index()], p);
         }
         assert_eq!(Param::from_name(b"TRK"), None);
-        assert!(SHIELD_VALUE_NAME.len() <= 10);
-        assert!(SHIELD_BLOCKS_VALUE_NAME.len() <= 10);
-        assert!(SHIELD_MOVING_VALUE_NAME.len() <= 10);
-        assert!(SHIELD_ALTITUDE_VALUE_NAME.len() <= 10);
-        assert!(SHIELD_FORCED_VALUE_NAME.len() <= 10);
+        assert!(SHIELD_ARRAY_NAME.len() <= 10);
+        assert!(MOVES_ARRAY_NAME.len() <= 10);
+        assert_eq!(SHIELD_COUNT_MAX as f32 as u32, SHIELD_COUNT_MAX);
         assert!(FENCE_VALUE_NAME.len() <= 10);
         assert_eq!(px4::main_mode(px4::custom_mode(px4::MAIN_OFFBOARD, 0)), 6);
     }

@@ -181,6 +181,7 @@ impl Evaluation {
             "avg_shield_static_blocks": s.shield_static_blocks.mean,
             "avg_shield_moving_blocks": s.shield_moving_blocks.mean,
             "avg_shield_altitude_masks": s.shield_altitude_masks.mean,
+            "avg_shield_arena_masks": s.shield_arena_masks.mean,
             "avg_shield_forced": s.shield_forced.mean,
             "ci95": {
                 "avg_distance": s.avg_distance_m.ci95,
@@ -278,6 +279,7 @@ impl Evaluation {
             out += &row("  into a building", &s.shield_collision_blocks, "");
             out += &row("    of them moving", &s.shield_moving_blocks, "");
             out += &row("  out of the band", &s.shield_altitude_masks, "");
+            out += &row("  out of the arena", &s.shield_arena_masks, "");
             out += &row("  least bad flown", &s.shield_forced, "");
         }
         out += &format!(

@@ -409,23 +409,21 @@ impl Firmware<'_> {
         self.send_setpoint(t.time_ms, sp, false, out);
     }
 
+    /// This flight's shield counters, one DEBUG_FLOAT_ARRAY
+    /// ([`wire::SHIELD_ARRAY_NAME`]) stamped with the tick it answers.
     fn send_shield_report(&mut self, time_ms: u32, out: &mut Outbox) {
-        let c = self.agent.shield_counters();
-        let counts = [
-            (wire::SHIELD_VALUE_NAME, c.interventions),
-            (wire::SHIELD_BLOCKS_VALUE_NAME, c.collision_blocks()),
-            (wire::SHIELD_MOVING_VALUE_NAME, c.moving_blocks),
-            (wire::SHIELD_ALTITUDE_VALUE_NAME, c.altitude_masks),
-            (wire::SHIELD_FORCED_VALUE_NAME, c.forced),
-        ];
-        for (name, count) in counts {
-            let report = NAMED_VALUE_INT_DATA {
-                time_boot_ms: time_ms,
-                value: i32::try_from(count).unwrap_or(i32::MAX),
-                name: name.into(),
-            };
-            self.port.send(&report, out);
+        let mut data = [0.0f32; 58];
+        let counts = self.agent.shield_counters().to_array();
+        for (d, c) in data.iter_mut().zip(counts) {
+            *d = c.min(wire::SHIELD_COUNT_MAX) as f32;
         }
+        let report = DEBUG_FLOAT_ARRAY_DATA {
+            time_usec: u64::from(time_ms) * 1000,
+            name: wire::SHIELD_ARRAY_NAME.into(),
+            array_id: 0,
+            data,
+        };
+        self.port.send(&report, out);
     }
 
     /// The answer to the tick stamped `time_ms`, remembered as that tick's.

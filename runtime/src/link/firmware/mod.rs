@@ -187,8 +187,6 @@ impl<'a> Firmware<'a> {
         FirmwareReport {
             counters: self.port.counters,
             phase: self.phase,
-            shield_interventions: self.agent.shield_interventions(),
-            shield_collision_blocks: self.agent.shield_collision_blocks(),
             serial: None,
         }
     }

@@ -144,10 +144,6 @@ pub struct FirmwareReport {
     pub counters: FirmwareCounters,
     /// The phase it stopped in.
     pub phase: Phase,
-    /// Shield interventions of the last flight.
-    pub shield_interventions: u32,
-    /// Of those, moves kept out of a known building.
-    pub shield_collision_blocks: u32,
     /// The serial line's framing counters ([`SerialFramer`](crate::link::SerialFramer)),
     /// when the link is a byte stream (a UART) rather than datagrams.
     pub serial: Option<RxCounters>,
