@@ -128,6 +128,10 @@ impl Stream {
         let gcs = kind != PeerKind::Onboard;
         match self {
             Stream::Heartbeat | Stream::MissionCurrent => Some(1000),
+            // PX4's onboard link mode sends SYS_STATUS at 1 Hz; the firmware
+            // reads none of it, and every tick it would be a fifth of the
+            // tick's bytes on the radio.
+            Stream::SysStatus if !gcs => Some(1000),
             Stream::SysStatus | Stream::LocalPosition => Some(tick_ms),
             Stream::GlobalPosition | Stream::Attitude => gcs.then_some(tick_ms),
             Stream::GpsRaw
