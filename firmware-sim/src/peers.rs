@@ -58,7 +58,7 @@ pub enum PeerKind {
 
 /// The vehicle's telemetry streams.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Stream {
+pub enum TelemetryStream {
     /// HEARTBEAT (#0).
     Heartbeat = 0,
     /// SYS_STATUS (#1).
@@ -81,42 +81,44 @@ pub enum Stream {
     SystemTime = 9,
 }
 
-impl Stream {
+impl TelemetryStream {
     /// Number of streams.
     pub const COUNT: usize = 10;
 
     /// Every stream, in index order.
-    pub const ALL: [Stream; Stream::COUNT] = [
-        Stream::Heartbeat,
-        Stream::SysStatus,
-        Stream::MissionCurrent,
-        Stream::LocalPosition,
-        Stream::GlobalPosition,
-        Stream::GpsRaw,
-        Stream::Attitude,
-        Stream::ExtendedSysState,
-        Stream::HomePosition,
-        Stream::SystemTime,
+    pub const ALL: [TelemetryStream; TelemetryStream::COUNT] = [
+        TelemetryStream::Heartbeat,
+        TelemetryStream::SysStatus,
+        TelemetryStream::MissionCurrent,
+        TelemetryStream::LocalPosition,
+        TelemetryStream::GlobalPosition,
+        TelemetryStream::GpsRaw,
+        TelemetryStream::Attitude,
+        TelemetryStream::ExtendedSysState,
+        TelemetryStream::HomePosition,
+        TelemetryStream::SystemTime,
     ];
 
     /// The stream of MAVLink message `id`.
-    pub fn of_message(id: u32) -> Option<Stream> {
-        Stream::ALL.into_iter().find(|s| s.message_id() == id)
+    pub fn of_message(id: u32) -> Option<TelemetryStream> {
+        TelemetryStream::ALL
+            .into_iter()
+            .find(|s| s.message_id() == id)
     }
 
     /// Its message id.
     pub const fn message_id(self) -> u32 {
         match self {
-            Stream::Heartbeat => HEARTBEAT_DATA::ID,
-            Stream::SysStatus => SYS_STATUS_DATA::ID,
-            Stream::MissionCurrent => MISSION_CURRENT_DATA::ID,
-            Stream::LocalPosition => LOCAL_POSITION_NED_DATA::ID,
-            Stream::GlobalPosition => GLOBAL_POSITION_INT_DATA::ID,
-            Stream::GpsRaw => GPS_RAW_INT_DATA::ID,
-            Stream::Attitude => ATTITUDE_DATA::ID,
-            Stream::ExtendedSysState => EXTENDED_SYS_STATE_DATA::ID,
-            Stream::HomePosition => HOME_POSITION_DATA::ID,
-            Stream::SystemTime => SYSTEM_TIME_DATA::ID,
+            TelemetryStream::Heartbeat => HEARTBEAT_DATA::ID,
+            TelemetryStream::SysStatus => SYS_STATUS_DATA::ID,
+            TelemetryStream::MissionCurrent => MISSION_CURRENT_DATA::ID,
+            TelemetryStream::LocalPosition => LOCAL_POSITION_NED_DATA::ID,
+            TelemetryStream::GlobalPosition => GLOBAL_POSITION_INT_DATA::ID,
+            TelemetryStream::GpsRaw => GPS_RAW_INT_DATA::ID,
+            TelemetryStream::Attitude => ATTITUDE_DATA::ID,
+            TelemetryStream::ExtendedSysState => EXTENDED_SYS_STATE_DATA::ID,
+            TelemetryStream::HomePosition => HOME_POSITION_DATA::ID,
+            TelemetryStream::SystemTime => SYSTEM_TIME_DATA::ID,
         }
     }
 
@@ -127,24 +129,24 @@ impl Stream {
     pub fn default_interval(self, kind: PeerKind, tick_ms: u32) -> Option<u32> {
         let gcs = kind != PeerKind::Onboard;
         match self {
-            Stream::Heartbeat | Stream::MissionCurrent => Some(1000),
+            TelemetryStream::Heartbeat | TelemetryStream::MissionCurrent => Some(1000),
             // PX4's onboard link mode sends SYS_STATUS at 1 Hz; the firmware
             // reads none of it, and every tick it would be a fifth of the
             // tick's bytes on the radio.
-            Stream::SysStatus if !gcs => Some(1000),
-            Stream::SysStatus | Stream::LocalPosition => Some(tick_ms),
-            Stream::GlobalPosition | Stream::Attitude => gcs.then_some(tick_ms),
-            Stream::GpsRaw
-            | Stream::ExtendedSysState
-            | Stream::HomePosition
-            | Stream::SystemTime => gcs.then_some(1000),
+            TelemetryStream::SysStatus if !gcs => Some(1000),
+            TelemetryStream::SysStatus | TelemetryStream::LocalPosition => Some(tick_ms),
+            TelemetryStream::GlobalPosition | TelemetryStream::Attitude => gcs.then_some(tick_ms),
+            TelemetryStream::GpsRaw
+            | TelemetryStream::ExtendedSysState
+            | TelemetryStream::HomePosition
+            | TelemetryStream::SystemTime => gcs.then_some(1000),
         }
     }
 }
 
 /// A setpoint as a peer sent it.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Setpoint {
+pub struct ReceivedSetpoint {
     /// Its `time_boot_ms` (the sender's clock, or the tick it answers).
     pub time_ms: u32,
     /// Position, local NED, metres.
@@ -169,13 +171,13 @@ pub struct Peer {
     /// Vehicle time of its last good frame; `None` before it spoke.
     pub heard_ms: Option<u32>,
     /// Interval per stream, vehicle milliseconds; `None` is off.
-    pub intervals: [Option<u32>; Stream::COUNT],
+    pub intervals: [Option<u32>; TelemetryStream::COUNT],
     /// Streams whose interval the peer set itself (kept when its kind changes).
-    pub chosen: [bool; Stream::COUNT],
+    pub chosen: [bool; TelemetryStream::COUNT],
     /// When each stream was last sent to it.
-    pub last_sent_ms: [Option<u32>; Stream::COUNT],
+    pub last_sent_ms: [Option<u32>; TelemetryStream::COUNT],
     /// Its newest accepted setpoint.
-    pub setpoint: Option<Setpoint>,
+    pub setpoint: Option<ReceivedSetpoint>,
     /// Reply bytes it may still be sent.
     pub credit: u32,
     /// The autopilot's frames to it (its own sequence numbers).
@@ -192,9 +194,9 @@ impl Peer {
             kind,
             pinned,
             heard_ms: None,
-            intervals: Stream::ALL.map(|s| s.default_interval(kind, tick_ms)),
-            chosen: [false; Stream::COUNT],
-            last_sent_ms: [None; Stream::COUNT],
+            intervals: TelemetryStream::ALL.map(|s| s.default_interval(kind, tick_ms)),
+            chosen: [false; TelemetryStream::COUNT],
+            last_sent_ms: [None; TelemetryStream::COUNT],
             setpoint: None,
             credit: REPLY_BURST_BYTES,
             autopilot: Encoder::new(wire::VEHICLE_SYSTEM, wire::AUTOPILOT_COMPONENT),
@@ -209,7 +211,7 @@ impl Peer {
             return;
         }
         self.kind = kind;
-        for s in Stream::ALL {
+        for s in TelemetryStream::ALL {
             if !self.chosen[s as usize] {
                 self.intervals[s as usize] = s.default_interval(kind, tick_ms);
             }
@@ -217,7 +219,7 @@ impl Peer {
     }
 
     /// Whether `s` is due at `now_ms`; if so, it counts as sent.
-    pub fn due(&mut self, s: Stream, now_ms: u32) -> bool {
+    pub fn due(&mut self, s: TelemetryStream, now_ms: u32) -> bool {
         let i = s as usize;
         let Some(interval) = self.intervals[i] else {
             return false;
@@ -367,7 +369,7 @@ mod tests {
     #[test]
     fn a_full_table_evicts_the_least_recently_heard_but_never_the_pilot_or_the_remote() {
         let mut peers = Peers::new(Some(addr(14550)), 100);
-        // The pilot speaks first, then goes quiet while six others chatter.
+        // The controller speaks first, then goes quiet while six others chatter.
         peers.heard(addr(1), 10, 0, None).unwrap();
         for port in 2..=7 {
             peers
@@ -375,7 +377,7 @@ mod tests {
                 .unwrap();
         }
         assert_eq!(peers.len(), MAX_PEERS);
-        // A ninth: the oldest evictable one (port 2) goes, not the pilot (1)
+        // A ninth: the oldest evictable one (port 2) goes, not the controller (1)
         // or the remote (never heard at all).
         peers.heard(addr(8), 10, 100, Some(addr(1))).unwrap();
         assert_eq!(peers.evicted, 1);
@@ -402,13 +404,19 @@ mod tests {
         let mut peers = Peers::new(None, 100);
         let i = peers.heard(addr(1), 10, 0, None).unwrap();
         let p = peers.get_mut(i);
-        assert_eq!(p.intervals[Stream::GlobalPosition as usize], Some(100));
-        p.intervals[Stream::Attitude as usize] = Some(500);
-        p.chosen[Stream::Attitude as usize] = true;
+        assert_eq!(
+            p.intervals[TelemetryStream::GlobalPosition as usize],
+            Some(100)
+        );
+        p.intervals[TelemetryStream::Attitude as usize] = Some(500);
+        p.chosen[TelemetryStream::Attitude as usize] = true;
         p.declare(PeerKind::Onboard, 100);
-        assert_eq!(p.intervals[Stream::GlobalPosition as usize], None);
-        assert_eq!(p.intervals[Stream::Attitude as usize], Some(500));
-        assert_eq!(p.intervals[Stream::LocalPosition as usize], Some(100));
+        assert_eq!(p.intervals[TelemetryStream::GlobalPosition as usize], None);
+        assert_eq!(p.intervals[TelemetryStream::Attitude as usize], Some(500));
+        assert_eq!(
+            p.intervals[TelemetryStream::LocalPosition as usize],
+            Some(100)
+        );
     }
 
     #[test]

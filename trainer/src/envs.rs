@@ -14,7 +14,7 @@ use runtime::{ActionMask, Pilot, OBS_LEN};
 use world::policy::{Oracle, Policy};
 use world::{Action, Scenario, World};
 
-use crate::perception::perceive;
+use perception::perceive;
 
 /// One environment: a world and the agent-side decide path that goes with it.
 #[derive(Clone, Debug)]

@@ -12,8 +12,10 @@
 //!   regular file, straight through for a device or FIFO, never replacing one;
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
 //! - [`metrics`]: the rows of `metrics.csv` and `validation.csv`, one serde type each;
-//! - [`export`]: int8 export with calibration and the agreement report;
-//! - [`perception`]: the world's `Sensed` as the runtime's `Perception`.
+//! - [`export`]: int8 export with calibration and the agreement report.
+//!
+//! What the network sees comes from the `tfdqn-perception` crate's
+//! `perceive`, the conversion `tfdqn eval` and SITL use too.
 //!
 //! Architecture invariant: the trainer never encodes an observation itself;
 //! it calls `runtime::encode`, the function the firmware calls.
@@ -26,6 +28,5 @@ pub mod export;
 pub mod metrics;
 pub mod net;
 pub mod output_file;
-pub mod perception;
 pub mod replay_buffer;
 pub mod run;

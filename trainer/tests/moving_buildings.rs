@@ -57,7 +57,7 @@ fn collides(world: &mut World, seed: u64, chooser: Chooser, motion: bool) -> boo
         Chooser::East => base::SplitMix64::new(0),
     };
     while !world.done() {
-        let p = trainer::perception::perceive(&world.sense());
+        let p = perception::perceive(&world.sense());
         let order: Vec<Action> = match chooser {
             Chooser::Random(_) => {
                 let mut moves = set.actions().to_vec();

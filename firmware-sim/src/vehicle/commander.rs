@@ -20,7 +20,7 @@ use runtime::link::wire::px4;
 use runtime::link::RawFrame;
 
 use super::{Datagram, Mode, Vehicle};
-use crate::peers::Stream;
+use crate::peers::TelemetryStream;
 
 /// A command, from COMMAND_LONG or COMMAND_INT (whose x and y become
 /// params 5 and 6 as numbers, z param 7).
@@ -34,7 +34,7 @@ struct Command {
 #[derive(Clone, Copy, Debug)]
 enum Then {
     Nothing,
-    Stream(Stream),
+    Stream(TelemetryStream),
     AutopilotVersion,
 }
 
@@ -223,7 +223,7 @@ impl Vehicle {
                 let id = p1 as u32;
                 return if id == AUTOPILOT_VERSION_DATA::ID {
                     (MavResult::MAV_RESULT_ACCEPTED, Then::AutopilotVersion)
-                } else if let Some(s) = Stream::of_message(id) {
+                } else if let Some(s) = TelemetryStream::of_message(id) {
                     (MavResult::MAV_RESULT_ACCEPTED, Then::Stream(s))
                 } else {
                     (MavResult::MAV_RESULT_DENIED, Then::Nothing)
@@ -285,7 +285,7 @@ impl Vehicle {
 
     /// PX4's rule: offboard is accepted from a peer whose last setpoint is
     /// at most the offboard-loss timeout old; that peer then flies the
-    /// vehicle (the pilot) until another one engages offboard.
+    /// vehicle (the controller) until another one engages offboard.
     fn request_offboard(&mut self, peer: usize) -> MavResult {
         let p = self.peers.get(peer);
         let addr = p.addr;
@@ -295,11 +295,11 @@ impl Vehicle {
         if !self.armed || !recent || self.finished {
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
         }
-        if self.mode == Mode::Offboard && self.pilot == Some(addr) {
+        if self.mode == Mode::Offboard && self.controller == Some(addr) {
             return MavResult::MAV_RESULT_ACCEPTED;
         }
         self.mode = Mode::Offboard;
-        self.pilot = Some(addr);
+        self.controller = Some(addr);
         self.airborne = true;
         self.disarm_at_ms = None;
         self.state_changed = true;
@@ -320,7 +320,7 @@ mod tests {
 
     #[test]
     fn offboard_is_accepted_once_a_recent_setpoint_has_arrived() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
         b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
         assert_eq!(
@@ -344,12 +344,12 @@ mod tests {
             b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
             MavResult::MAV_RESULT_ACCEPTED
         );
-        assert_eq!(b.v.pilot(), Some(addr(FIRMWARE)));
+        assert_eq!(b.v.controller(), Some(addr(FIRMWARE)));
     }
 
     #[test]
     fn command_int_is_acked_like_command_long() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         let c = COMMAND_INT_DATA {
             command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             param1: 1.0,

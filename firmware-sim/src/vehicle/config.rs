@@ -11,7 +11,7 @@ use world::Scenario;
 /// What drives the vehicle's ticks.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Clock {
-    /// The world advances one tick each time the pilot has answered the
+    /// The world advances one tick each time the controller has answered the
     /// last one (a SET_POSITION_TARGET_LOCAL_NED carrying the telemetry's
     /// `time_boot_ms`); an unanswered tick is sent again after
     /// `retransmit_ms` of wall time. Deterministic at any speed.

@@ -1,5 +1,5 @@
 //! Flight by mode, one world tick at a time: offboard flies toward the
-//! pilot's setpoint, hold stays, land descends, return to launch flies home
+//! controller's setpoint, hold stays, land descends, return to launch flies home
 //! at its altitude and then lands. The world's dynamics decide how
 //! ([`world::dynamics`]): one discrete move by the world's rules, or a
 //! multicopter's tick through [`World::fly`]. Here too the episode ends
@@ -20,7 +20,7 @@ use super::Vehicle;
 pub enum Mode {
     /// AUTO.LOITER ("Hold"): stays where it is.
     Hold,
-    /// OFFBOARD: flies the pilot's setpoints.
+    /// OFFBOARD: flies the controller's setpoints.
     Offboard,
     /// AUTO.LAND: descends a level per tick; at the lowest level it
     /// touches down (the world has no ground phase below it).
@@ -44,7 +44,7 @@ impl Mode {
 impl Vehicle {
     /// The tick's flight: the world steps while an episode is in flight
     /// (but not on the tick that engaged offboard, whose answer is the
-    /// pilot's first decision); with none in flight, a landing or a return
+    /// controller's first decision); with none in flight, a landing or a return
     /// to launch touches down at once.
     pub(super) fn fly_by_mode(&mut self) {
         if self.started {
@@ -53,8 +53,8 @@ impl Vehicle {
                 // and the first decision is the answer to the telemetry below;
                 // unless offboard came while this tick waited for its answer
                 // (a retried request), and the answer is a decision already,
-                // which comes with the pilot's shield reports for the tick (a
-                // hold has none): then the world flies it, or the pilot's
+                // which comes with the controller's shield reports for the tick (a
+                // hold has none): then the world flies it, or the controller's
                 // first decision would be lost and its second flown first.
                 self.skip_step = false;
                 let stamped = Some(self.time_ms);
@@ -102,7 +102,7 @@ impl Vehicle {
         }
         let now = self.world.uav_position();
         let action = match self.mode {
-            Mode::Offboard => self.pilot_setpoint().map_or(Action::Hold, |sp| {
+            Mode::Offboard => self.controller_setpoint().map_or(Action::Hold, |sp| {
                 let t = wire::world_from_ned(sp.ned);
                 self.action_toward([f64::from(t[0]), f64::from(t[1]), f64::from(t[2])])
             }),
@@ -139,20 +139,20 @@ impl Vehicle {
     }
 
     /// One tick of a multicopter ([`World::fly`]): offboard flies the
-    /// pilot's setpoint with its feed-forward; hold brakes and stays where
+    /// controller's setpoint with its feed-forward; hold brakes and stays where
     /// it began; land descends at the descent limit; return to launch flies
     /// home at its altitude, then lands.
     fn fly_world(&mut self) {
         let est = self.world.estimate();
         let here = [est.x as f32, est.y as f32, est.z as f32];
-        let pilot = self
-            .pilot_setpoint()
+        let controller = self
+            .controller_setpoint()
             .filter(|_| self.mode == Mode::Offboard);
         // Hold, or offboard without a setpoint yet: stay where that began.
-        if pilot.is_some() || matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
+        if controller.is_some() || matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
             self.hold_at = None;
         }
-        let sp = match (self.mode, pilot) {
+        let sp = match (self.mode, controller) {
             (Mode::Offboard, Some(sp)) => base::Setpoint {
                 position_m: wire::world_from_ned(sp.ned),
                 velocity_m_s: wire::world_from_ned(sp.vel_ned),
@@ -233,7 +233,7 @@ impl Vehicle {
         // ground, holding, its episode over, and disarmed when the world
         // ended the flight (after a landing COM_DISARM_LAND disarms it).
         // The multicopter's hold point is kept: `fly_world` clears it as
-        // soon as a pilot's setpoint, a landing or a return flies.
+        // soon as a controller's setpoint, a landing or a return flies.
         self.started = false;
         if disarm {
             self.armed = false;
@@ -320,7 +320,7 @@ mod tests {
         let mut scenario = Scenario::load("paper-n3").unwrap();
         scenario.dynamics = world::dynamics::Dynamics::preset("multicopter", 100).unwrap();
         let limit = scenario.dynamics.multicopter().unwrap().xy_vel_max_m_s as f32;
-        let mut b = Bench::flying_as(scenario, false);
+        let mut b = Harness::flying_as(scenario, false);
         b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
         b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
         let home = b.here();

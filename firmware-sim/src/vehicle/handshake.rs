@@ -151,7 +151,7 @@ mod tests {
 
     #[test]
     fn version_home_and_ftp_are_answered_at_once() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         let version = [
             AUTOPILOT_VERSION_DATA::ID as f32,
             0.0,

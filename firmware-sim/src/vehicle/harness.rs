@@ -22,19 +22,19 @@ pub(super) fn addr(port: u16) -> SocketAddr {
 }
 
 /// A vehicle on paper-n3 and an encoder per peer port.
-pub(super) struct Bench {
+pub(super) struct Harness {
     pub(super) v: Vehicle,
     encoders: Vec<(u16, Encoder)>,
 }
 
-impl Bench {
-    pub(super) fn new(lockstep: bool) -> Bench {
-        Bench::flying_as(Scenario::load("paper-n3").unwrap(), lockstep)
+impl Harness {
+    pub(super) fn new(lockstep: bool) -> Harness {
+        Harness::flying_as(Scenario::load("paper-n3").unwrap(), lockstep)
     }
 
-    pub(super) fn flying_as(scenario: Scenario, lockstep: bool) -> Bench {
+    pub(super) fn flying_as(scenario: Scenario, lockstep: bool) -> Harness {
         let cfg = VehicleConfig::new(scenario, vec![1, 2]);
-        Bench {
+        Harness {
             v: Vehicle::new(cfg, lockstep),
             encoders: Vec::new(),
         }
@@ -146,8 +146,8 @@ pub(super) const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
 pub(super) const OFFBOARD: [f32; 7] = [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 /// The firmware (port FIRMWARE) armed and in offboard.
-pub(super) fn flying(lockstep: bool) -> Bench {
-    let mut b = Bench::new(lockstep);
+pub(super) fn flying(lockstep: bool) -> Harness {
+    let mut b = Harness::new(lockstep);
     b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
     assert_eq!(
         b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM),

@@ -238,7 +238,7 @@ mod tests {
 
     #[test]
     fn a_ground_station_gets_the_fence_in_latitude_and_longitude() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         b.hello(GCS, MavType::MAV_TYPE_GCS);
         b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
         let req = runtime::link::mavlink::dialects::common::MISSION_REQUEST_INT_DATA {
@@ -270,14 +270,14 @@ mod tests {
     /// it) where they are, on the fence's grid.
     #[test]
     fn moving_buildings_keep_the_fence_and_send_their_positions() {
-        let mut b = Bench::flying_as(Scenario::load("urban-hard").unwrap(), false);
+        let mut b = Harness::flying_as(Scenario::load("urban-hard").unwrap(), false);
         b.hello(GCS, MavType::MAV_TYPE_GCS);
         b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
         let moving: Vec<usize> = (0..b.v.world.layout().len())
             .filter(|&i| b.v.world.layout()[i].is_dynamic())
             .collect();
         assert!(!moving.is_empty(), "urban-hard has moving buildings");
-        let item = |b: &mut Bench, port, seq: usize| {
+        let item = |b: &mut Harness, port, seq: usize| {
             let req = MISSION_REQUEST_INT_DATA {
                 seq: seq as u16 + 4,
                 target_system: 1,

@@ -6,7 +6,7 @@
 //! ([`Clock`]).
 //!
 //! One tick of the vehicle is one tick of the world. Per tick it first flies
-//! by its mode (offboard: one discrete move toward the pilot's setpoint, by
+//! by its mode (offboard: one discrete move toward the controller's setpoint, by
 //! the world's rules; hold; land; return to launch), then advances its boot
 //! time by `tick_ms` and sends each peer the tick's telemetry in one
 //! datagram: HEARTBEAT when due (1 Hz, and at once on any change of arm
@@ -21,7 +21,7 @@
 //!
 //! Every peer has its own streams, setpoint ordering, sequence numbers and
 //! reply budget ([`crate::peers`]). In offboard only the peer that engaged
-//! it (the pilot) flies the vehicle and answers lockstep ticks; other
+//! it (the controller) flies the vehicle and answers lockstep ticks; other
 //! peers' setpoints are refused and counted, so a ground station cannot
 //! disturb the firmware's flight.
 //!
@@ -33,7 +33,7 @@
 //! the discrete model (lockstep's default, for parity with `eval`) the
 //! vehicle takes one move toward the setpoint and reports the tick's
 //! displacement over the tick as its velocity. With a multicopter (the
-//! default in real time) it hands the pilot's setpoint and velocity
+//! default in real time) it hands the controller's setpoint and velocity
 //! feed-forward to [`World::fly`], and reports the body's velocity, the
 //! attitude its acceleration needs, and its position estimate.
 //!
@@ -140,13 +140,13 @@ pub struct Vehicle {
     /// ([`flight`]'s `fly_by_mode`).
     skip_step: bool,
     /// Offboard was engaged while the tick waited for its answer: that
-    /// answer may already be the pilot's first decision (see
+    /// answer may already be the controller's first decision (see
     /// `fly_by_mode`).
     engaged_mid_tick: bool,
     /// Whether every episode has been flown: the vehicle is powered off.
     finished: bool,
     /// The peer flying the vehicle in offboard: the last one that engaged it.
-    pilot: Option<SocketAddr>,
+    controller: Option<SocketAddr>,
     /// Every peer it talks to, with its own streams and setpoints
     /// ([`crate::peers`]).
     peers: Peers,
@@ -161,9 +161,9 @@ pub struct Vehicle {
     disarm_at_ms: Option<u32>,
     /// The fence in force (its id), served by [`mission`].
     fence: Fence,
-    /// The pilot's shield reports this episode ([`offboard`]).
+    /// The controller's shield reports this episode ([`offboard`]).
     shield: ShieldReports,
-    /// The tick the pilot's last setpoint answers.
+    /// The tick the controller's last setpoint answers.
     answer_ms: Option<u32>,
     /// The arm state or the mode may have changed: the next telemetry
     /// carries HEARTBEAT (and EXTENDED_SYS_STATE) at once.
@@ -199,7 +199,7 @@ impl Vehicle {
             skip_step: false,
             engaged_mid_tick: false,
             finished: cfg.seeds.is_empty(),
-            pilot: None,
+            controller: None,
             peers: Peers::new(cfg.remote, tick),
             home: [start.x, start.y],
             velocity_ned: [0.0; 3],
@@ -280,8 +280,8 @@ impl Vehicle {
     }
 
     /// The peer flying it in offboard.
-    pub fn pilot(&self) -> Option<SocketAddr> {
-        self.pilot
+    pub fn controller(&self) -> Option<SocketAddr> {
+        self.controller
     }
 
     /// Vehicle time per world tick, milliseconds, as configured (the socket
@@ -312,7 +312,7 @@ impl Vehicle {
     }
 
     /// One tick: fly by the mode, advance the clock, fail safe if the
-    /// pilot's setpoints stopped, disarm after a landing, then write each
+    /// controller's setpoints stopped, disarm after a landing, then write each
     /// peer's telemetry to `out`.
     pub fn tick(&mut self, out: &mut Outgoing) {
         out.clear();
@@ -324,7 +324,7 @@ impl Vehicle {
         self.time_ms = self.time_ms.saturating_add(self.cfg.tick_ms.max(1));
         self.fail_safe_if_setpoints_stopped();
         self.disarm_after_landing();
-        self.peers.tick(self.time_ms, self.pilot);
+        self.peers.tick(self.time_ms, self.controller);
         self.answered = false;
         self.emit_all(out);
     }
@@ -370,7 +370,7 @@ impl Vehicle {
                     self.counters.rx.frames += 1;
                     let size = frame.payload.len() + 12;
                     let known = peer.is_some() || self.peers.find(from).is_some();
-                    let i = match self.peers.heard(from, size, self.time_ms, self.pilot) {
+                    let i = match self.peers.heard(from, size, self.time_ms, self.controller) {
                         Ok(i) => {
                             if !known {
                                 self.counters.peers_registered += 1;
@@ -503,7 +503,7 @@ mod tests {
 
     #[test]
     fn garbage_registers_no_peer() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         b.send_bytes(GCS, &[0xFD, 9, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
         assert!(b.v.peer_addrs().is_empty());
         assert!(!b.v.heard_any());

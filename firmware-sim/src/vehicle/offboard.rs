@@ -1,14 +1,14 @@
-//! Offboard: the pilot's setpoints and its answers to the lockstep ticks.
+//! Offboard: the controller's setpoints and its answers to the lockstep ticks.
 //!
 //! Every peer's SET_POSITION_TARGET_LOCAL_NED is checked (local NED,
 //! position not masked, finite, not older than that sender's last) and
-//! kept per peer ([`crate::peers`]); in offboard only the pilot's flies
+//! kept per peer ([`crate::peers`]); in offboard only the controller's flies
 //! the vehicle, and another peer's is refused and counted. Offboard fails
-//! safe to hold when the pilot's setpoints stop for longer than
+//! safe to hold when the controller's setpoints stop for longer than
 //! COM_OF_LOSS_T.
 //!
-//! In lockstep a tick is answered by the pilot's setpoint stamped with the
-//! tick and, once the pilot reports its shield counters (DEBUG_FLOAT_ARRAY
+//! In lockstep a tick is answered by the controller's setpoint stamped with the
+//! tick and, once the controller reports its shield counters (DEBUG_FLOAT_ARRAY
 //! [`wire::SHIELD_ARRAY_NAME`]), by that tick's report too
 //! ([`ShieldReports`]).
 
@@ -19,9 +19,9 @@ use runtime::link::wire;
 use world::policy::ShieldCounters;
 
 use super::{Mode, Vehicle};
-use crate::peers::Setpoint;
+use crate::peers::ReceivedSetpoint;
 
-/// The pilot's shield reports this episode; a new episode rebuilds them.
+/// The controller's shield reports this episode; a new episode rebuilds them.
 #[derive(Debug)]
 pub(super) struct ShieldReports {
     /// The firmware's latest shield counters, which go into the episode's
@@ -29,7 +29,7 @@ pub(super) struct ShieldReports {
     pub(super) reported: ShieldCounters,
     /// The tick stamp of the latest report: an older one is stale.
     stamp: Option<u32>,
-    /// Whether the pilot reports its shield counts this episode: then a
+    /// Whether the controller reports its shield counts this episode: then a
     /// lockstep tick is answered only with its report too.
     reporting: bool,
 }
@@ -50,7 +50,7 @@ impl ShieldReports {
     }
 
     /// Whether the lockstep tick `now` has the report it waits for, once
-    /// the pilot reports at all.
+    /// the controller reports at all.
     fn complete(&self, now: Option<u32>) -> bool {
         !self.reporting || self.stamped(now)
     }
@@ -62,7 +62,7 @@ impl ShieldReports {
     }
 
     /// Takes a report stamped `time_ms`; `started`: an episode is in
-    /// flight, so from now on the pilot's ticks wait for their reports.
+    /// flight, so from now on the controller's ticks wait for their reports.
     fn take(&mut self, time_ms: u32, counters: ShieldCounters, started: bool) {
         self.stamp = Some(time_ms);
         if started {
@@ -73,13 +73,13 @@ impl ShieldReports {
 }
 
 impl Vehicle {
-    /// PX4's offboard loss: in offboard, a pilot whose last setpoint is
+    /// PX4's offboard loss: in offboard, a controller whose last setpoint is
     /// older than COM_OF_LOSS_T (or who has none) loses the vehicle, which
     /// holds.
     pub(super) fn fail_safe_if_setpoints_stopped(&mut self) {
         if self.mode == Mode::Offboard {
             let age = self
-                .pilot_setpoint()
+                .controller_setpoint()
                 .map_or(u32::MAX, |sp| self.time_ms.saturating_sub(sp.received_ms));
             if age > self.cfg.offboard_loss_ms {
                 self.mode = Mode::Hold;
@@ -93,14 +93,14 @@ impl Vehicle {
         }
     }
 
-    /// The pilot's newest accepted setpoint.
-    pub(super) fn pilot_setpoint(&self) -> Option<Setpoint> {
-        let i = self.peers.find(self.pilot?)?;
+    /// The controller's newest accepted setpoint.
+    pub(super) fn controller_setpoint(&self) -> Option<ReceivedSetpoint> {
+        let i = self.peers.find(self.controller?)?;
         self.peers.get(i).setpoint
     }
 
     /// SET_POSITION_TARGET_LOCAL_NED from `peer`: kept as its newest
-    /// setpoint when it is valid and in order, and, from the pilot, the
+    /// setpoint when it is valid and in order, and, from the controller, the
     /// answer to the lockstep tick it is stamped with.
     pub(super) fn on_setpoint(&mut self, peer: usize, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
         let position_bits = sp.type_mask.bits() & 0b111;
@@ -118,8 +118,8 @@ impl Vehicle {
             self.counters.setpoints_rejected += 1;
             return;
         }
-        let pilot = self.pilot.is_none_or(|a| a == addr);
-        if self.mode == Mode::Offboard && !pilot {
+        let controller = self.controller.is_none_or(|a| a == addr);
+        if self.mode == Mode::Offboard && !controller {
             // Another peer flies the vehicle.
             self.counters.setpoints_foreign += 1;
             return;
@@ -134,20 +134,20 @@ impl Vehicle {
         } else {
             [0.0; 3]
         };
-        self.peers.get_mut(peer).setpoint = Some(Setpoint {
+        self.peers.get_mut(peer).setpoint = Some(ReceivedSetpoint {
             time_ms: sp.time_boot_ms,
             ned: [sp.x, sp.y, sp.z],
             vel_ned,
             received_ms: self.time_ms,
         });
-        if pilot {
+        if controller {
             self.answer_ms = Some(sp.time_boot_ms);
             self.check_answered();
         }
     }
 
-    /// A lockstep tick is answered by the pilot's setpoint stamped with it
-    /// and, when the pilot reports its shield counts, by that tick's
+    /// A lockstep tick is answered by the controller's setpoint stamped with it
+    /// and, when the controller reports its shield counts, by that tick's
     /// reports: a report lost to corruption is sent again with the
     /// answer, so the episode's counts are the tick's, never a tick late.
     fn check_answered(&mut self) {
@@ -157,13 +157,16 @@ impl Vehicle {
 
     /// The firmware's shield report (DEBUG_FLOAT_ARRAY
     /// [`wire::SHIELD_ARRAY_NAME`], stamped with the tick it was decided
-    /// on): taken from the pilot only, never from a report older than the
+    /// on): taken from the controller only, never from a report older than the
     /// last (a late or reordered datagram), and refused if a count is not
     /// one (negative, fractional, non-finite).
     pub(super) fn on_shield_report(&mut self, peer: usize, a: &DEBUG_FLOAT_ARRAY_DATA) {
         let time_ms = (a.time_usec / 1000).min(u64::from(u32::MAX)) as u32;
         let addr = self.peers.get(peer).addr;
-        if a.array_id != 0 || self.pilot.is_some_and(|p| p != addr) || self.shield.stale(time_ms) {
+        if a.array_id != 0
+            || self.controller.is_some_and(|p| p != addr)
+            || self.shield.stale(time_ms)
+        {
             self.counters.rx.ignored += 1;
             return;
         }
@@ -211,7 +214,7 @@ mod tests {
         b.setpoint(GCS, t, [0.0, 0.0, -40.0]);
         assert!(!b.v.answered());
         assert_eq!(b.v.counters().setpoints_foreign, 2);
-        // The pilot's stamps are its own: the far-future one did not block them.
+        // The controller's stamps are its own: the far-future one did not block them.
         let here = b.here();
         b.setpoint(FIRMWARE, t, [here[0] + 10.0, here[1], here[2]]);
         assert!(b.v.answered());
@@ -219,7 +222,7 @@ mod tests {
         assert_eq!(
             b.here()[0],
             here[0] + 2.0,
-            "one 2 m move north, toward the pilot's setpoint"
+            "one 2 m move north, toward the controller's setpoint"
         );
     }
 
@@ -250,14 +253,14 @@ mod tests {
     }
 
     /// Offboard engaged while a tick waits for its answer (a retried
-    /// request): an answer with the pilot's shield reports is the pilot's
+    /// request): an answer with the controller's shield reports is the controller's
     /// first decision, and the world flies it; a hold (no reports) is not
     /// flown, and the first decision is the next tick's, as when offboard
     /// comes with the tick's answer.
     #[test]
     fn offboard_engaged_mid_tick_flies_a_decision_and_skips_a_hold() {
         for decided in [true, false] {
-            let mut b = Bench::new(true);
+            let mut b = Harness::new(true);
             b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
             b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
             let here = b.here();

@@ -47,7 +47,7 @@ mod tests {
 
     #[test]
     fn a_request_flood_is_not_amplified() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         let list = PARAM_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,

@@ -222,7 +222,7 @@ mod tests {
 
     #[test]
     fn parameters_are_written_or_refused_clearly() {
-        let mut b = Bench::new(false);
+        let mut b = Harness::new(false);
         let set = |id: &str, value: f32| PARAM_SET_DATA {
             param_value: value,
             target_system: 1,

@@ -9,23 +9,31 @@ use runtime::link::mavlink::dialects::common::{
 use runtime::link::wire;
 
 use super::{Datagram, Outgoing, Vehicle};
-use crate::peers::{PeerKind, Stream};
+use crate::peers::{PeerKind, TelemetryStream};
 
 impl Vehicle {
     /// Pushes stream `s`'s message to `peer` (a reply when `reply`).
-    pub(super) fn push_stream(&mut self, peer: usize, s: Stream, out: &mut Datagram, reply: bool) {
+    pub(super) fn push_stream(
+        &mut self,
+        peer: usize,
+        s: TelemetryStream,
+        out: &mut Datagram,
+        reply: bool,
+    ) {
         let before = out.len();
         match s {
-            Stream::Heartbeat => self.push_to(peer, &self.heartbeat(), out),
-            Stream::SysStatus => self.push_to(peer, &self.sys_status(), out),
-            Stream::MissionCurrent => self.push_to(peer, &self.mission_current(), out),
-            Stream::LocalPosition => self.push_to(peer, &self.local_position(), out),
-            Stream::GlobalPosition => self.push_to(peer, &self.global_position(), out),
-            Stream::GpsRaw => self.push_to(peer, &self.gps_raw(), out),
-            Stream::Attitude => self.push_to(peer, &self.attitude(), out),
-            Stream::ExtendedSysState => self.push_to(peer, &self.extended_sys_state(), out),
-            Stream::HomePosition => self.push_to(peer, &self.home_position(), out),
-            Stream::SystemTime => self.push_to(peer, &self.system_time(), out),
+            TelemetryStream::Heartbeat => self.push_to(peer, &self.heartbeat(), out),
+            TelemetryStream::SysStatus => self.push_to(peer, &self.sys_status(), out),
+            TelemetryStream::MissionCurrent => self.push_to(peer, &self.mission_current(), out),
+            TelemetryStream::LocalPosition => self.push_to(peer, &self.local_position(), out),
+            TelemetryStream::GlobalPosition => self.push_to(peer, &self.global_position(), out),
+            TelemetryStream::GpsRaw => self.push_to(peer, &self.gps_raw(), out),
+            TelemetryStream::Attitude => self.push_to(peer, &self.attitude(), out),
+            TelemetryStream::ExtendedSysState => {
+                self.push_to(peer, &self.extended_sys_state(), out)
+            }
+            TelemetryStream::HomePosition => self.push_to(peer, &self.home_position(), out),
+            TelemetryStream::SystemTime => self.push_to(peer, &self.system_time(), out),
         }
         if reply {
             self.charge(peer, before, out);
@@ -78,31 +86,36 @@ impl Vehicle {
         out: &mut Datagram,
     ) {
         let now = self.time_ms;
-        if self.peers.get_mut(i).due(Stream::Heartbeat, now) || self.state_changed {
-            self.push_stream(i, Stream::Heartbeat, out, false);
+        if self.peers.get_mut(i).due(TelemetryStream::Heartbeat, now) || self.state_changed {
+            self.push_stream(i, TelemetryStream::Heartbeat, out, false);
         }
         if let Some(st) = statustext {
             self.push_to(i, st, out);
         }
-        if self.peers.get_mut(i).due(Stream::SysStatus, now) {
-            self.push_stream(i, Stream::SysStatus, out, false);
+        if self.peers.get_mut(i).due(TelemetryStream::SysStatus, now) {
+            self.push_stream(i, TelemetryStream::SysStatus, out, false);
         }
-        if self.peers.get_mut(i).due(Stream::MissionCurrent, now) || self.fence.changed {
-            self.push_stream(i, Stream::MissionCurrent, out, false);
+        if self
+            .peers
+            .get_mut(i)
+            .due(TelemetryStream::MissionCurrent, now)
+            || self.fence.changed
+        {
+            self.push_stream(i, TelemetryStream::MissionCurrent, out, false);
         }
         // The landed state also at once when it may have changed, as the
         // heartbeat: a landing from the lowest level lasts under a second.
         let landed_changed = self.state_changed
-            && self.peers.get(i).intervals[Stream::ExtendedSysState as usize].is_some();
+            && self.peers.get(i).intervals[TelemetryStream::ExtendedSysState as usize].is_some();
         for s in [
-            Stream::ExtendedSysState,
-            Stream::HomePosition,
-            Stream::SystemTime,
-            Stream::GpsRaw,
-            Stream::Attitude,
-            Stream::GlobalPosition,
+            TelemetryStream::ExtendedSysState,
+            TelemetryStream::HomePosition,
+            TelemetryStream::SystemTime,
+            TelemetryStream::GpsRaw,
+            TelemetryStream::Attitude,
+            TelemetryStream::GlobalPosition,
         ] {
-            let forced = s == Stream::ExtendedSysState && landed_changed;
+            let forced = s == TelemetryStream::ExtendedSysState && landed_changed;
             if self.peers.get_mut(i).due(s, now) || forced {
                 self.push_stream(i, s, out, false);
             }
@@ -118,8 +131,13 @@ impl Vehicle {
             }
         }
         // LOCAL_POSITION_NED last: in lockstep it is the tick, for everyone.
-        if self.peers.get_mut(i).due(Stream::LocalPosition, now) || self.lockstep {
-            self.push_stream(i, Stream::LocalPosition, out, false);
+        if self
+            .peers
+            .get_mut(i)
+            .due(TelemetryStream::LocalPosition, now)
+            || self.lockstep
+        {
+            self.push_stream(i, TelemetryStream::LocalPosition, out, false);
         }
     }
 
@@ -131,10 +149,10 @@ impl Vehicle {
         message: f32,
         interval_us: f32,
     ) -> MavResult {
-        let Some(stream) = Stream::of_message(message as u32) else {
+        let Some(stream) = TelemetryStream::of_message(message as u32) else {
             return MavResult::MAV_RESULT_DENIED;
         };
-        if stream == Stream::LocalPosition && self.lockstep {
+        if stream == TelemetryStream::LocalPosition && self.lockstep {
             // LOCAL_POSITION_NED is the lockstep clock: one per tick, always.
             return MavResult::MAV_RESULT_DENIED;
         }

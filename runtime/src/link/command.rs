@@ -148,7 +148,7 @@ mod tests {
     use mavlink::dialects::common::{MavAutopilot, MavCmd, MavMessage, MavResult};
 
     use super::{CommandEvent, CommandSender};
-    use crate::link::firmware::harness::{port, setpoints, Bench};
+    use crate::link::firmware::harness::{port, setpoints, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure, SetupStep};
 
     /// The sender on its own: a retry counts `confirmation` up, a refusal
@@ -168,7 +168,7 @@ mod tests {
         );
         sender.poll(199, 200, &mut port, &mut out);
         sender.poll(200, 200, &mut port, &mut out);
-        let confirmations: Vec<u8> = Bench::answers(&out)
+        let confirmations: Vec<u8> = Harness::answers(&out)
             .iter()
             .filter_map(|m| match m {
                 MavMessage::COMMAND_LONG(c) if c.command == arm => Some(c.confirmation),
@@ -202,7 +202,7 @@ mod tests {
     #[test]
     fn a_set_up_step_that_never_ends_times_out() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         b.poll(cfg.params_timeout_ms);
         b.fence_count(0);
@@ -221,7 +221,7 @@ mod tests {
     /// A refused offboard request settles the doubt: streaming goes on.
     #[test]
     fn a_refused_offboard_request_streams_on() {
-        let mut b = Bench::px4_streaming(FirmwareConfig::default());
+        let mut b = Harness::px4_streaming(FirmwareConfig::default());
         let mut t = 1000;
         for _ in 0..50 {
             let sent = b.position(t, [50.0, 50.0, 20.0]);

@@ -490,7 +490,7 @@ mod tests {
 
     use super::{FenceClient, FenceEvent, Map, Moves, NO_FLY_HEIGHT_M};
     use crate::limits::MAX_FENCE_ITEMS;
-    use crate::link::firmware::harness::{port, Bench};
+    use crate::link::firmware::harness::{port, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
     use crate::link::wire;
     use crate::perception::{Arena, Obstacle};
@@ -521,7 +521,7 @@ mod tests {
         out.clear();
         fence.on_ack(2, &error, &mut port, &mut out);
         assert_eq!(port.counters.mission_errors, 1);
-        let asked = Bench::answers(&out);
+        let asked = Harness::answers(&out);
         assert!(
             matches!(asked[..], [MavMessage::MISSION_REQUEST_LIST(_)]),
             "{asked:?}"
@@ -551,7 +551,7 @@ mod tests {
             (7, 2, false)
         );
         assert_eq!(map.obstacles[1].height_m, 20.0);
-        let acked = Bench::answers(&out);
+        let acked = Harness::answers(&out);
         assert!(
             matches!(&acked[..], [MavMessage::MISSION_ACK(a)] if a.opaque_id == 7 && a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED),
             "{acked:?}"
@@ -563,7 +563,7 @@ mod tests {
     #[test]
     fn a_huge_fence_is_refused_with_a_nak_instead_of_requested() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         b.poll(cfg.params_timeout_ms);
         let sent = b.fence_count(u16::MAX);
@@ -580,7 +580,7 @@ mod tests {
     #[test]
     fn a_global_fence_is_placed_through_the_home_position() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         b.poll(cfg.params_timeout_ms);
         b.fence_count(1);
@@ -613,7 +613,7 @@ mod tests {
     #[test]
     fn a_fence_in_a_frame_that_cannot_be_placed_is_refused() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         b.poll(cfg.params_timeout_ms);
         b.fence_count(1);

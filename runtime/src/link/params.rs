@@ -228,7 +228,7 @@ mod tests {
     use mavlink::dialects::common::{MavAutopilot, MavMessage};
 
     use super::{ParamClient, ParamEvent};
-    use crate::link::firmware::harness::{bytes, port, Bench};
+    use crate::link::firmware::harness::{bytes, port, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase};
     use crate::link::wire::Param;
     use crate::Blob;
@@ -242,7 +242,7 @@ mod tests {
         let blob = Blob::load(bytes()).unwrap();
         let (mut port, mut out) = (port(), Outbox::new());
         let mut params = ParamClient::start(0, &mut port, &mut out);
-        let asked = Bench::answers(&out);
+        let asked = Harness::answers(&out);
         assert!(
             matches!(asked[..], [MavMessage::PARAM_REQUEST_LIST(_)]),
             "{asked:?}"
@@ -253,7 +253,7 @@ mod tests {
             params.poll(cfg.retry_ms, &cfg, &blob, &mut port, &mut out),
             None
         );
-        let asked = Bench::answers(&out);
+        let asked = Harness::answers(&out);
         let by_name = |m: &MavMessage| match m {
             MavMessage::PARAM_REQUEST_READ(r) => r.param_id.to_str() == Ok("TRK_HMIN_M"),
             _ => false,
@@ -280,7 +280,7 @@ mod tests {
     #[test]
     fn an_autopilot_without_trk_parameters_is_flown_as_the_blobs_envelope() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         assert_eq!(b.fw.phase(), Phase::Params);
         b.poll(cfg.params_timeout_ms - 1);
@@ -299,7 +299,7 @@ mod tests {
 
     #[test]
     fn broken_parameters_are_refused_and_counted() {
-        let mut b = Bench::new(FirmwareConfig::default());
+        let mut b = Harness::new(FirmwareConfig::default());
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         for (name, v) in [
             ("TRK_STEP_M", f32::NAN),

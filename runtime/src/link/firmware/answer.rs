@@ -495,7 +495,7 @@ mod tests {
 
     use super::move_target;
     use crate::action::Action;
-    use crate::link::firmware::harness::{setpoints, Bench};
+    use crate::link::firmware::harness::{setpoints, Harness};
     use crate::link::firmware::{FirmwareConfig, Phase};
     use crate::link::wire::{self, px4, Param};
     use crate::perception::VehicleSpec;
@@ -520,7 +520,7 @@ mod tests {
 
     #[test]
     fn telemetry_that_cannot_be_a_place_is_never_flown() {
-        let mut b = Bench::px4_tracking(FirmwareConfig::default());
+        let mut b = Harness::px4_tracking(FirmwareConfig::default());
         for bad in [
             [f32::NAN, 0.0, 20.0],
             [0.0, f32::INFINITY, 20.0],
@@ -538,7 +538,7 @@ mod tests {
     /// 30 Hz telemetry.
     #[test]
     fn a_skewed_camera_is_matched_and_fast_telemetry_decides_once_a_tick() {
-        let mut b = Bench::px4_tracking(FirmwareConfig::default());
+        let mut b = Harness::px4_tracking(FirmwareConfig::default());
         for k in 0..30u32 {
             let t = 1000 + k * 33;
             b.camera(t - 3, Some([2.0, 1.0, -20.0]));
@@ -563,7 +563,7 @@ mod tests {
     #[test]
     fn a_held_tick_repeats_its_answer_and_never_replaces_it() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::px4_tracking(cfg);
+        let mut b = Harness::px4_tracking(cfg);
         let first = setpoints(&b.position(1000, [50.0, 50.0, 20.0]));
         assert_eq!(first.len(), 1);
         // Telemetry stops: every resend is that answer, stamped that tick.
@@ -588,7 +588,7 @@ mod tests {
     #[test]
     fn time_going_back_is_a_reboot_and_the_firmware_sets_up_again() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::px4_tracking(cfg);
+        let mut b = Harness::px4_tracking(cfg);
         b.position(6000, [50.0, 50.0, 20.0]);
         assert_eq!(b.fw.counters().decisions, 1);
         // A reordered sample is only stale...
@@ -620,7 +620,7 @@ mod tests {
     #[test]
     fn a_timestamp_from_the_future_does_not_freeze_decisions() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::px4_tracking(cfg);
+        let mut b = Harness::px4_tracking(cfg);
         b.position(6000, [50.0, 50.0, 20.0]);
         assert_eq!(b.fw.counters().decisions, 1);
         // A bogus time 600 ms ahead (answered: the firmware cannot tell yet).
@@ -656,7 +656,7 @@ mod tests {
     /// world would fly as its first move), and is decided once it is.
     #[test]
     fn the_tick_after_the_offboard_request_waits_for_the_mode() {
-        let mut b = Bench::px4_streaming(FirmwareConfig::default());
+        let mut b = Harness::px4_streaming(FirmwareConfig::default());
         let requested = |msgs: &[MavMessage]| {
             msgs.iter().any(|m| {
                 matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)
@@ -691,7 +691,7 @@ mod tests {
     #[test]
     fn a_late_duplicated_datagram_after_a_cut_is_only_stale() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::px4_tracking(cfg);
+        let mut b = Harness::px4_tracking(cfg);
         b.position(6000, [50.0, 50.0, 20.0]);
         b.position(6100, [50.0, 50.0, 20.0]);
         assert_eq!(b.fw.counters().decisions, 2);
@@ -711,7 +711,7 @@ mod tests {
     #[test]
     fn with_tick_reports_a_tick_waits_for_its_camera_and_fence_stamp() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         for p in Param::ALL {
             let v = match p {

@@ -1,10 +1,10 @@
 //! The one test harness of the firmware and its services: a blob, a
-//! firmware flying it, and [`Bench`], a hand-driven autopilot (frames in,
+//! firmware flying it, and [`Harness`], a hand-driven autopilot (frames in,
 //! the firmware's answers decoded), and [`port`] for a service driven on
 //! its own. Every unit test of `link::firmware`, `link::params`,
 //! `link::fence` and `link::command` uses it, and it is their one window on
-//! the firmware's private state ([`Bench::tick_ms`], [`Bench::param_values`],
-//! [`Bench::map`]).
+//! the firmware's private state ([`Harness::tick_ms`], [`Harness::param_values`],
+//! [`Harness::map`]).
 
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionType, MavModeFlag, MavResult, MavState,
@@ -70,16 +70,16 @@ pub(crate) fn sent_ids(out: &Outbox) -> heapless::Vec<u32, 16> {
 }
 
 /// A hand-driven autopilot: frames in, the firmware's answers decoded.
-pub(crate) struct Bench {
+pub(crate) struct Harness {
     pub(crate) fw: Firmware<'static>,
     pub(crate) ap: Encoder,
     pub(crate) camera: Encoder,
     pub(crate) now: u64,
 }
 
-impl Bench {
-    pub(crate) fn new(cfg: FirmwareConfig) -> Bench {
-        Bench {
+impl Harness {
+    pub(crate) fn new(cfg: FirmwareConfig) -> Harness {
+        Harness {
             fw: Firmware::new(Agent::new(Blob::load(bytes()).unwrap()), cfg),
             ap: Encoder::new(1, 1),
             camera: Encoder::new(1, 100),
@@ -104,7 +104,7 @@ impl Bench {
         enc.push(msg, &mut frame).unwrap();
         let mut out = Outbox::new();
         self.fw.on_datagram(self.now, &frame, &mut out);
-        Bench::answers(&out)
+        Harness::answers(&out)
     }
 
     pub(crate) fn send<D: MessageData>(&mut self, msg: &D) -> Vec<MavMessage> {
@@ -115,7 +115,7 @@ impl Bench {
         self.now += ms;
         let mut out = Outbox::new();
         self.fw.poll(self.now, &mut out);
-        Bench::answers(&out)
+        Harness::answers(&out)
     }
 
     pub(crate) fn heartbeat(
@@ -214,8 +214,8 @@ impl Bench {
     }
 
     /// A PX4 set up, armed and taken off: streaming before offboard.
-    pub(crate) fn px4_streaming(cfg: FirmwareConfig) -> Bench {
-        let mut b = Bench::new(cfg);
+    pub(crate) fn px4_streaming(cfg: FirmwareConfig) -> Harness {
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         b.poll(cfg.params_timeout_ms);
         assert_eq!(b.fw.phase(), Phase::Fence);
@@ -229,8 +229,8 @@ impl Bench {
 
     /// A foreign PX4 (no `TRK_*` parameters) up to tracking, with an
     /// empty fence: the firmware flies the blob's envelope.
-    pub(crate) fn px4_tracking(cfg: FirmwareConfig) -> Bench {
-        let mut b = Bench::px4_streaming(cfg);
+    pub(crate) fn px4_tracking(cfg: FirmwareConfig) -> Harness {
+        let mut b = Harness::px4_streaming(cfg);
         b.heartbeat(
             MavAutopilot::MAV_AUTOPILOT_PX4,
             px4::custom_mode(px4::MAIN_OFFBOARD, 0),
@@ -242,7 +242,7 @@ impl Bench {
 }
 
 /// The firmware's private state, as the tests look at it.
-impl Bench {
+impl Harness {
     /// The decision period the firmware uses.
     pub(crate) fn tick_ms(&self) -> u32 {
         self.fw.tick_ms()

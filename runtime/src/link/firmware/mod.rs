@@ -523,7 +523,7 @@ mod tests {
     use proptest::prelude::*;
 
     use super::{Outbox, Phase};
-    use crate::link::firmware::harness::{firmware, Bench};
+    use crate::link::firmware::harness::{firmware, Harness};
     use crate::link::firmware::FirmwareConfig;
     use crate::link::frame::{Encoder, Frames};
     use crate::link::signing::{SigningKey, Verifier};
@@ -540,7 +540,7 @@ mod tests {
             signing: Some(key),
             ..FirmwareConfig::default()
         };
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
         assert_eq!(b.fw.phase(), Phase::WaitVehicle);
         assert_eq!(b.fw.counters().rx.unsigned, 1);

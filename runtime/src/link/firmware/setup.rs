@@ -204,7 +204,7 @@ impl Firmware<'_> {
 mod tests {
     use mavlink::dialects::common::{MavAutopilot, MavCmd, MavMessage, MavState};
 
-    use crate::link::firmware::harness::{firmware, sent_ids, vehicle_heartbeat, Bench};
+    use crate::link::firmware::harness::{firmware, sent_ids, vehicle_heartbeat, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
     use crate::link::wire::ardupilot;
 
@@ -243,7 +243,7 @@ mod tests {
 
     #[test]
     fn an_autopilot_that_is_neither_px4_nor_ardupilot_is_refused() {
-        let mut b = Bench::new(FirmwareConfig::default());
+        let mut b = Harness::new(FirmwareConfig::default());
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_GENERIC, 0, false);
         assert_eq!(
             b.fw.phase(),
@@ -255,7 +255,7 @@ mod tests {
     #[test]
     fn ardupilot_gets_guided_before_arming_and_no_px4_mode() {
         let cfg = FirmwareConfig::default();
-        let mut b = Bench::new(cfg);
+        let mut b = Harness::new(cfg);
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, 0, false);
         b.poll(cfg.params_timeout_ms);
         let sent = b.fence_count(0);
