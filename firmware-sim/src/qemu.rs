@@ -220,7 +220,7 @@ pub fn fly(
             {
                 stopped_at = Some(Instant::now());
             }
-            if stopped_at.is_some_and(|t| t.elapsed() > REPORT_GRACE) {
+            if stopped_at.is_some_and(|t| t.elapsed() > report_grace(t - start)) {
                 let _ = child.kill();
                 let _ = child.wait();
                 break None;
@@ -245,7 +245,8 @@ pub fn fly(
     let (firmware, stack) = parse_output(&out).with_context(|| match status {
         Some(s) => format!("the firmware on QEMU ({s}); qemu said: {}", err.trim()),
         None => format!(
-            "the firmware on QEMU did not finish within {:.0} s of the vehicle and was stopped",
+            "the firmware on QEMU did not finish within the longer of {:.0} s and the flight's own time \
+             after the vehicle, and was stopped",
             REPORT_GRACE.as_secs_f64()
         ),
     })?;
@@ -304,6 +305,14 @@ fn accept(listener: &TcpListener, child: &mut Child) -> anyhow::Result<TcpStream
         );
         std::thread::sleep(POLL);
     }
+}
+
+/// How long the firmware may take to finish once the vehicle has: at least
+/// [`REPORT_GRACE`], or as long as the flight itself took, so that a machine
+/// slowed by other work (which slows QEMU's flight and its ending alike)
+/// gets more time instead of a spurious failure.
+fn report_grace(flight: Duration) -> Duration {
+    REPORT_GRACE.max(flight)
 }
 
 /// Reads a pipe to its end on a thread of its own (so QEMU never blocks
