@@ -261,21 +261,29 @@ fn check_metadata(m: &Metadata<'_>) -> Result<(), LoadError> {
     {
         return Err(LoadError::BadEnvelope { field: "vehicles" });
     }
-    let positive = |x: f32| x.is_finite() && x > 0.0;
+    // Positive and physically plausible: a blob whose envelope says a
+    // 3.4e38 m ceiling would have the firmware fly (and send) one.
+    let plausible = |x: f32, max: f32| x.is_finite() && x > 0.0 && x <= max;
     for v in e.vehicles() {
         let checks: [(bool, &'static str); 6] = [
-            (positive(v.step_m), "step_m"),
-            (positive(v.h_min_m), "h_min_m"),
-            (v.h_max_m.is_finite() && v.h_max_m > v.h_min_m, "h_max_m"),
-            (v.n_levels >= 2, "n_levels"),
+            (plausible(v.step_m, format::MAX_ENVELOPE_LENGTH_M), "step_m"),
+            (
+                plausible(v.h_min_m, format::MAX_ENVELOPE_HEIGHT_M),
+                "h_min_m",
+            ),
+            (
+                plausible(v.h_max_m, format::MAX_ENVELOPE_HEIGHT_M) && v.h_max_m > v.h_min_m,
+                "h_max_m",
+            ),
+            (
+                (2..=format::MAX_ENVELOPE_LEVELS).contains(&v.n_levels),
+                "n_levels",
+            ),
             (
                 format::Footprint::from_wire(v.footprint).is_some(),
                 "footprint",
             ),
-            (
-                positive(v.fov_half_angle_deg) && v.fov_half_angle_deg < 90.0,
-                "fov_half_angle_deg",
-            ),
+            (plausible(v.fov_half_angle_deg, 89.9), "fov_half_angle_deg"),
         ];
         for (ok, field) in checks {
             if !ok {
@@ -284,8 +292,14 @@ fn check_metadata(m: &Metadata<'_>) -> Result<(), LoadError> {
         }
     }
     let checks = [
-        (range_ok(e.side_m, f32::MIN_POSITIVE), "side_m"),
-        (range_ok(e.target_speed, 0.0), "target_speed"),
+        (
+            range_ok(e.side_m, f32::MIN_POSITIVE) && e.side_m[1] <= format::MAX_ENVELOPE_LENGTH_M,
+            "side_m",
+        ),
+        (
+            range_ok(e.target_speed, 0.0) && e.target_speed[1] <= format::MAX_ENVELOPE_LENGTH_M,
+            "target_speed",
+        ),
     ];
     for (ok, field) in checks {
         if !ok {

@@ -325,6 +325,20 @@ impl TrainedVehicle {
     }
 }
 
+/// Longest length an envelope may state, metres: a move, an arena side,
+/// a target's move per tick. The world's scenario validation stops arenas
+/// at the same 10 km (`world::scenario`, `arena.side_m`), so no blob it
+/// trained states more; a larger one is a broken or forged blob.
+pub const MAX_ENVELOPE_LENGTH_M: f32 = 10_000.0;
+
+/// Highest flight level an envelope may state, metres (the world's
+/// `uav.h_max_m` bound).
+pub const MAX_ENVELOPE_HEIGHT_M: f32 = 10_000.0;
+
+/// Most height levels an envelope may state (the world's `uav.n_levels`
+/// bound).
+pub const MAX_ENVELOPE_LEVELS: u8 = 64;
+
 /// How many hard fields [`TrainedVehicle::mismatches`] compares.
 pub const HARD_FIELDS: usize = 6;
 

@@ -278,8 +278,15 @@ fn gate_and_envelope_checks() {
         },
     );
     type Mutation = fn(&mut runtime::format::Envelope);
-    let cases: [(Mutation, &str); 14] = [
+    let cases: [(Mutation, &str); 20] = [
         (|e| e.vehicles[0].step_m = 0.0, "step_m"),
+        // Valid floats that no vehicle has: the firmware would fly them.
+        (|e| e.vehicles[0].h_max_m = 3.4e38, "h_max_m"),
+        (|e| e.vehicles[0].h_min_m = 2e4, "h_min_m"),
+        (|e| e.vehicles[0].step_m = 1e5, "step_m"),
+        (|e| e.vehicles[0].n_levels = 200, "n_levels"),
+        (|e| e.side_m = [100.0, 1e9], "side_m"),
+        (|e| e.target_speed = [0.5, f32::INFINITY], "target_speed"),
         (|e| e.vehicles[0].h_min_m = f32::NAN, "h_min_m"),
         (|e| e.vehicles[0].h_max_m = 4.0, "h_max_m"),
         (|e| e.vehicles[0].n_levels = 1, "n_levels"),

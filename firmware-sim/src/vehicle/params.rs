@@ -21,6 +21,9 @@ use runtime::link::RawFrame;
 
 use super::{Datagram, Vehicle};
 
+/// Fewest ticks COM_OF_LOSS_T may be set to (see `min_offboard_loss_s`).
+pub(super) const MIN_OFFBOARD_LOSS_TICKS: u32 = 3;
+
 /// The parameters the vehicle serves: the world's `TRK_*` rules
 /// (read-only), then PX4's that it implements (writable).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -132,7 +135,15 @@ impl Vehicle {
         }
     }
 
-    /// PARAM_SET: PX4's COM_OF_LOSS_T (0–60 s) and COM_DISARM_LAND (−1–20 s)
+    /// The shortest offboard-loss timeout accepted: [`MIN_OFFBOARD_LOSS_TICKS`]
+    /// ticks. PX4 accepts 0, which fails offboard every tick; a controller
+    /// answering each tick needs at least a few to be late in.
+    fn min_offboard_loss_s(&self) -> f32 {
+        (MIN_OFFBOARD_LOSS_TICKS * self.cfg.tick_ms.max(1)) as f32 / 1000.0
+    }
+
+    /// PARAM_SET: PX4's COM_OF_LOSS_T (from [`MIN_OFFBOARD_LOSS_TICKS`]
+    /// ticks to 60 s) and COM_DISARM_LAND (−1–20 s)
     /// are written and answered with PARAM_VALUE; the `TRK_*` rules are the
     /// scenario's and read-only: refused with PARAM_ERROR, a STATUSTEXT and
     /// PARAM_VALUE with the value in force (what a client without
@@ -160,7 +171,9 @@ impl Vehicle {
         };
         let error = match param {
             VehicleParam::Trk(_) => Some(MavParamError::MAV_PARAM_ERROR_READ_ONLY),
-            VehicleParam::OffboardLossS if value.is_finite() && (0.0..=60.0).contains(&value) => {
+            VehicleParam::OffboardLossS
+                if value.is_finite() && (self.min_offboard_loss_s()..=60.0).contains(&value) =>
+            {
                 self.cfg.offboard_loss_ms = (value * 1000.0).round() as u32;
                 None
             }
@@ -244,5 +257,17 @@ mod tests {
             matches!(&r[0], MavMessage::PARAM_ERROR(e) if e.error == MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
         );
         assert_eq!(b.v.cfg.offboard_loss_ms, 2500);
+        // Inside PX4's range but below three ticks (100 ms each here): a
+        // timeout that would fail offboard every tick is refused.
+        for short in [0.0, 0.2] {
+            let r = b.send(GCS, &set("COM_OF_LOSS_T", short));
+            assert!(
+                matches!(&r[0], MavMessage::PARAM_ERROR(e) if e.error == MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
+                "{short}: {r:?}"
+            );
+        }
+        let r = b.send(GCS, &set("COM_OF_LOSS_T", 0.3));
+        assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value == 0.3));
+        assert_eq!(b.v.cfg.offboard_loss_ms, 300);
     }
 }

@@ -294,7 +294,7 @@ impl Firmware<'_> {
         };
         self.ticks.telemetry = Some(t);
         self.ticks.holding = false;
-        let hold = Setpoint::hold(t.uav_m);
+        let hold = self.hold_at(t.uav_m);
         match self.phase {
             Phase::WaitVehicle | Phase::Finished | Phase::WrongVehicle | Phase::Failed(_) => {}
             Phase::Params | Phase::Fence | Phase::Mode | Phase::Arm | Phase::Takeoff => {
@@ -436,6 +436,36 @@ impl Firmware<'_> {
         self.push_setpoint(time_ms, sp, out);
     }
 
+    /// A hold at `uav_m`, pulled inside what the firmware knows of where the
+    /// vehicle may be: the fence's arena plus margin once it bounds one
+    /// (before that, or for a fence without one, within the largest arena
+    /// of the blob's envelope plus margin of the local origin), from the
+    /// ground to the top level. Telemetry that puts the vehicle elsewhere
+    /// (broken or forged) is never echoed as a setpoint; the clamp is
+    /// counted.
+    fn hold_at(&mut self, uav_m: [f32; 3]) -> Setpoint {
+        let spec = self.vehicle_spec();
+        let arena = match &self.map {
+            Some(m) if m.bounded => m.arena,
+            _ => {
+                let side = self.agent.blob().metadata().envelope.side_m[1];
+                Arena {
+                    min_m: [-side, -side],
+                    max_m: [side, side],
+                }
+            }
+        };
+        let from_the_ground = VehicleSpec {
+            h_min_m: 0.0,
+            ..spec
+        };
+        let held = clamp_to_envelope(uav_m, Some(&arena), &from_the_ground);
+        if held != uav_m {
+            self.port.counters.setpoints_clamped += 1;
+        }
+        Setpoint::hold(held)
+    }
+
     /// A position setpoint with its velocity feed-forward (zero for a
     /// hold): a multicopter flies the move in one tick, a discrete vehicle
     /// reads the position alone.
@@ -495,6 +525,7 @@ mod tests {
 
     use super::move_target;
     use crate::action::Action;
+    use crate::format::Envelope;
     use crate::link::firmware::harness::{setpoints, Harness};
     use crate::link::firmware::{FirmwareConfig, Phase};
     use crate::link::wire::{self, px4, Param};
@@ -531,6 +562,27 @@ mod tests {
         }
         assert_eq!(b.fw.counters().rejected_telemetry, 3);
         assert_eq!(b.fw.counters().decisions, 0);
+    }
+
+    /// Telemetry that is a place but not this vehicle's (forged, or a
+    /// broken estimate) is held inside the envelope, never echoed.
+    #[test]
+    fn a_forged_position_is_never_echoed_as_a_hold() {
+        let mut b = Harness::px4_streaming(FirmwareConfig::default());
+        let sent = b.position(1000, [-775_782.0, 3.0, -828_318.0]);
+        let [sp] = &setpoints(&sent)[..] else {
+            panic!("{sent:?}")
+        };
+        let side = Envelope::PAPER.side_m[1];
+        let held = wire::world_from_ned([sp.x, sp.y, sp.z]);
+        let margin = b.fw.vehicle_spec().margin_m;
+        assert_eq!(held, [-side - margin, 3.0, 0.0]);
+        assert_eq!(b.fw.counters().setpoints_clamped, 1);
+        // A position inside the envelope is held where it is.
+        let sent = b.position(1100, [20.0, 30.0, 15.0]);
+        let sp = &setpoints(&sent)[0];
+        assert_eq!(wire::world_from_ned([sp.x, sp.y, sp.z]), [20.0, 30.0, 15.0]);
+        assert_eq!(b.fw.counters().setpoints_clamped, 1);
     }
 
     /// A camera stamping 3 ms before the position is matched to it; one
