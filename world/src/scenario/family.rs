@@ -54,7 +54,9 @@ use std::sync::Arc;
 use base::rng::{derive_seed, Rng};
 use serde::Deserialize;
 
-use super::{Pair, RawFootprint, RawScenario, RawUav, Scenario, ScenarioError, Validator};
+use super::raw::{Pair, RawFootprint, RawScenario, RawUav};
+use super::validate::Validator;
+use super::{Scenario, ScenarioError};
 
 /// The seed stream of an episode's family draw (the world's layout, target
 /// and sensor streams are 1, 2 and 3).
