@@ -8,6 +8,32 @@ use world::Scenario;
 /// The names `--policy` accepts besides a `.tfdqn` path.
 pub const BASELINES: [&str; 4] = ["random", "greedy", "lookahead", "oracle"];
 
+/// The folders, relative to the repository root, that hold its blobs, in
+/// the order [`find_named_blob`] searches them: the shipped blobs (the table
+/// in policies/README.md) at the top of `policies/`, and every other blob
+/// (other training seeds, the paper's objective, the blob trained with
+/// dynamics) under `policies/experiments/`, so that a newcomer sees only the
+/// ones to fly. Their evaluations and export reports are data for the docs,
+/// in `policies/measured/` and beside each experiment.
+pub const BLOB_DIRS: [&str; 2] = ["policies", "policies/experiments"];
+
+/// The path of the repository's blob `name` (`paper-n3` finds
+/// `policies/paper-n3.tfdqn`), relative to the working directory: the first
+/// of [`BLOB_DIRS`] that holds `name.tfdqn`, so a shipped blob wins over an
+/// experiment of the same name. `None` when neither holds one.
+pub fn find_named_blob(name: &str) -> Option<String> {
+    find_named_blob_under(std::path::Path::new(""), name)
+}
+
+/// [`find_named_blob`] in the repository at `root`; the path returned is
+/// still relative to `root`.
+fn find_named_blob_under(root: &std::path::Path, name: &str) -> Option<String> {
+    BLOB_DIRS
+        .iter()
+        .map(|dir| format!("{dir}/{name}.tfdqn"))
+        .find(|path| root.join(path).exists())
+}
+
 /// Whether `arg` names a `.tfdqn` blob rather than a baseline.
 pub fn is_blob(arg: &str) -> bool {
     arg.ends_with(".tfdqn")

@@ -38,8 +38,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "reward",
         "collisions"
     )?;
-    // The shipped, trained policy for the scenario (flown through the runtime's integer path), if there is one.
-    let shipped = format!("policies/{}.tfdqn", args.scenario);
+    // The trained policy for the scenario (flown through the runtime's
+    // integer path), if the repository has one: shipped, or an experiment
+    // such as paper-n5-multicopter's.
+    let shipped = crate::policies::find_named_blob(&args.scenario);
     // The oracle bounds the discrete hop only: a scenario that flies a
     // multicopter has no ceiling to show.
     let scenario = world::Scenario::load(&args.scenario)?;
@@ -49,7 +51,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .filter(|&&b| !(multicopter && b == "oracle"))
         .map(|s| s.to_string())
         .collect();
-    if std::path::Path::new(&shipped).exists() {
+    if let Some(shipped) = &shipped {
         policies.push(shipped.clone());
     }
     for policy in &policies {
@@ -64,13 +66,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         24.6,
         160.4
     )?;
-    if !multicopter && std::path::Path::new(&shipped).exists() {
+    if let (false, Some(shipped)) = (multicopter, &shipped) {
         // The same blob when the moves are flown, not hopped (docs/dynamics.md).
         let flown = crate::cmd::with_dynamics(scenario, Some("multicopter"), 100)?;
         let jobs = crate::cmd::default_jobs();
         let e = eval::evaluate_with(
             flown,
-            &shipped,
+            shipped,
             args.episodes,
             args.seed,
             args.quiet,
@@ -84,10 +86,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "  (flown by a multicopter within PX4's limits at 10 Hz: docs/dynamics.md)",
         )?;
     }
-    fly_in_sitl(args, &shipped)?;
+    fly_in_sitl(args, shipped.as_deref())?;
     crate::outln!(
         "\nTrained policies: `tfdqn train --scenario {}` learns one, `tfdqn reproduce` rebuilds Table II;\n\
-         shipped blobs live in policies/ (flown here through the runtime's integer path when present).\n\
+         shipped blobs live in policies/, experiments in policies/experiments/ (flown here through the runtime's integer path when present).\n\
          SITL by hand: `tfdqn sitl vehicle` and `tfdqn sitl firmware` in two terminals (docs/mavlink.md).",
         args.scenario
     )?;
@@ -109,12 +111,11 @@ fn row(label: &str, s: &world::metrics::Summary, note: &str) -> anyhow::Result<(
     )
 }
 
-/// Flies the shipped policy (else a random-weight blob of the default shape,
-/// made in memory) through MAVLink SITL over loopback UDP, in lockstep, and
-/// prints its metrics and the link's.
-fn fly_in_sitl(args: &Args, shipped: &str) -> anyhow::Result<()> {
-    let path = std::path::Path::new(shipped);
-    let (blob, policy) = if path.exists() {
+/// Flies the repository's blob for the scenario, `shipped` (else a
+/// random-weight blob of the default shape, made in memory), through MAVLink
+/// SITL over loopback UDP, in lockstep, and prints its metrics and the link's.
+fn fly_in_sitl(args: &Args, shipped: Option<&str>) -> anyhow::Result<()> {
+    let (blob, policy) = if let Some(shipped) = shipped {
         let blob = crate::policies::read_blob(shipped)?;
         (blob, shipped.to_owned())
     } else {
