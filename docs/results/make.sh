@@ -19,7 +19,7 @@ for s in random-n5 city-family city-fleet; do
   done
 done
 for name in paper-n3 paper-n5 paper-n7 paper-n3-to-n5 paper-n5-to-n7 paper-n3-to-n7 general city-family; do
-  scenario=$(sed -n 's/^  "scenario": "\(.*\)",$/\1/p' "policies/$name.json")
+  scenario=$(sed -n 's/^  "scenario": "\(.*\)",$/\1/p' "policies/measured/$name.json")
   "$tfdqn" eval --scenario "$scenario" --policy "policies/$name.tfdqn" --episodes 100 --seed 0 --quiet \
     --no-sweep --json "docs/results/no-sweep/$name.json" > /dev/null
 done
@@ -31,50 +31,58 @@ for p in greedy lookahead; do
   "$tfdqn" eval --scenario city-family --policy "$p" --episodes 200 --seed 2026 --quiet --jobs 2 \
     --json "docs/results/generalisation/city-family-$p.json" > /dev/null
 done
-# with_and_without_sweep SCENARIO BLOB...: each blob on SCENARIO's held-out
-# episodes, with the sweep and without it.
+# with_and_without_sweep SCENARIO BLOB...: each blob (a path: the shipped
+# ones in policies/, the experiments in policies/experiments/) on SCENARIO's
+# held-out episodes, with the sweep and without it, into a file named for
+# the blob's file name.
 with_and_without_sweep() {
-  local scenario=$1 name sweep flag
+  local scenario=$1 blob name sweep flag
   shift
-  for name in "$@"; do
+  for blob in "$@"; do
+    name=$(basename "$blob" .tfdqn)
     for sweep in sweep no-sweep; do
       flag=$([ "$sweep" = no-sweep ] && echo --no-sweep || true)
-      "$tfdqn" eval --scenario "$scenario" --policy "policies/$name.tfdqn" --episodes 200 --seed 2026 \
+      "$tfdqn" eval --scenario "$scenario" --policy "$blob" --episodes 200 --seed 2026 \
         --quiet --jobs 2 $flag --json "docs/results/generalisation/$scenario-$name-$sweep.json" > /dev/null
     done
   done
 }
-with_and_without_sweep city-family city-family general paper-n5
+with_and_without_sweep city-family policies/city-family.tfdqn policies/general.tfdqn policies/paper-n5.tfdqn
 # The city-family recipe over its two training seeds on every shipped
 # scenario's held-out episodes, against greedy, lookahead and the oracle
 # (`tfdqn bench generalise`; docs/experiments.md, "Families").
-"$tfdqn" bench generalise --policy policies/city-family.tfdqn --policy policies/city-family-seed-1.tfdqn \
+"$tfdqn" bench generalise --policy policies/city-family.tfdqn \
+  --policy policies/experiments/city-family-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/bench.json > /dev/null
 # The fleet recipe (city-fleet: city-family's cities flown by every shipped
 # vehicle) over its two training seeds, on the same bench, and its network
 # alone against the network with the sweep on the fleet's held-out episodes.
-"$tfdqn" bench generalise --policy policies/city-fleet.tfdqn --policy policies/city-fleet-seed-1.tfdqn \
+"$tfdqn" bench generalise --policy policies/city-fleet.tfdqn \
+  --policy policies/experiments/city-fleet-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/fleet.json > /dev/null
-with_and_without_sweep city-fleet city-fleet city-fleet-seed-1
+with_and_without_sweep city-fleet policies/city-fleet.tfdqn policies/experiments/city-fleet-seed-1.tfdqn
 # The distilled fleet recipe (each blob one network distilled from two fleet
 # runs; docs/training.md, "Distilling an ensemble"), likewise.
 "$tfdqn" bench generalise --policy policies/city-fleet-distilled.tfdqn \
-  --policy policies/city-fleet-distilled-seed-1.tfdqn \
+  --policy policies/experiments/city-fleet-distilled-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/distilled.json > /dev/null
-with_and_without_sweep city-fleet city-fleet-distilled city-fleet-distilled-seed-1
-with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-seed-1
+with_and_without_sweep city-fleet policies/city-fleet-distilled.tfdqn \
+  policies/experiments/city-fleet-distilled-seed-1.tfdqn
+with_and_without_sweep city-family policies/city-fleet-distilled.tfdqn \
+  policies/experiments/city-fleet-distilled-seed-1.tfdqn
 # The second generation (each blob distilled from two distilled blobs and two
 # fleet runs on faster targets; docs/training.md, "A second generation").
 "$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
-  --policy policies/city-fleet-gen2-seed-1.tfdqn \
+  --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2.json > /dev/null
 # The network alone against the network with its sweep, paired episode by
 # episode on 2,000 held-out episodes of each family, for the fleet's three
 # recipes (`tfdqn bench sweep`; the learned search's goal, docs/training.md,
 # "A second generation").
-"$tfdqn" bench sweep --policy policies/city-fleet.tfdqn --policy policies/city-fleet-seed-1.tfdqn \
-  --policy policies/city-fleet-distilled.tfdqn --policy policies/city-fleet-distilled-seed-1.tfdqn \
-  --policy policies/city-fleet-gen2.tfdqn --policy policies/city-fleet-gen2-seed-1.tfdqn \
+"$tfdqn" bench sweep --policy policies/city-fleet.tfdqn --policy policies/experiments/city-fleet-seed-1.tfdqn \
+  --policy policies/city-fleet-distilled.tfdqn \
+  --policy policies/experiments/city-fleet-distilled-seed-1.tfdqn \
+  --policy policies/city-fleet-gen2.tfdqn --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn \
   --scenario city-fleet --scenario city-family --episodes 2000 --seed 2026 --quiet --jobs 2 \
   --json docs/results/generalisation/sweep-gap.json > /dev/null
 # What no flight sees: the second generation and the oracle on the held-out
@@ -82,7 +90,7 @@ with_and_without_sweep city-family city-fleet-distilled city-fleet-distilled-see
 # the steps with the target under a roof (docs/experiments.md, "What no flight
 # sees").
 for s in authors-sim urban-hard; do
-  for p in oracle policies/city-fleet-gen2.tfdqn policies/city-fleet-gen2-seed-1.tfdqn; do
+  for p in oracle policies/city-fleet-gen2.tfdqn policies/experiments/city-fleet-gen2-seed-1.tfdqn; do
     "$tfdqn" eval --scenario "$s" --policy "$p" --episodes 100 --seed 2026 --quiet --jobs 2 \
       --json "docs/results/generalisation/hidden-$s-$(basename "$p" .tfdqn).json" > /dev/null
   done

@@ -19,6 +19,11 @@
 //! checks that the new blob loads and holds the old input quantisation,
 //! layers, gate and vehicle unchanged. (Version 1 blobs went through
 //! `reencode_v1`, in the history before this file.)
+//!
+//! It ran when every blob lay in `policies/` with its report beside it; the
+//! shipped blobs' reports have since moved to `policies/measured/` and the
+//! other blobs to `policies/experiments/` (policies/README.md). No version 2
+//! blob is left to run it on, so it keeps the layout it ran on.
 
 use runtime::format::{
     self, Body, Envelope, Gate, Header, InputQuant, Layers, Metadata, TrainedVehicle,

@@ -298,3 +298,30 @@ impl PolicySource {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A shipped blob is found at the top of `policies/`, an experiment
+    /// under `policies/experiments/`, and a scenario with neither has none.
+    #[test]
+    fn named_blobs_are_found_shipped_first_then_among_the_experiments() {
+        let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("tools/ sits in the repository");
+        let check = |name: &str, expected: Option<&str>| {
+            assert_eq!(
+                find_named_blob_under(repo, name).as_deref(),
+                expected,
+                "{name}"
+            );
+        };
+        check("paper-n3", Some("policies/paper-n3.tfdqn"));
+        check(
+            "paper-n5-multicopter",
+            Some("policies/experiments/paper-n5-multicopter.tfdqn"),
+        );
+        check("random-n5", None);
+    }
+}

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The tracking table of docs/dynamics.md: the shipped blobs and the
 # baselines flown by the multicopter, side by side with the discrete hop
-# (docs/results/baselines/ and policies/*.json hold those), and the blob
+# (docs/results/baselines/ and policies/measured/*.json hold those), and the blob
 # trained with dynamics. The `eval` and lockstep rows are deterministic;
 # the real-time SITL rows (`sitl-*`) are not (the firmware answers against
 # the clock), and vary a little run to run.
@@ -25,7 +25,7 @@ done
 # At 4 Hz (paper-n5-multicopter: the move is 8 m/s), calm and windy, with
 # the blob trained there.
 for d in multicopter windy; do
-  for p in greedy lookahead policies/paper-n5.tfdqn policies/paper-n5-multicopter.tfdqn; do
+  for p in greedy lookahead policies/paper-n5.tfdqn policies/experiments/paper-n5-multicopter.tfdqn; do
     ev --scenario paper-n5-multicopter --policy "$p" --dynamics "$d" \
       --json "$out/paper-n5-4hz-$d-$(basename "$p" .tfdqn).json"
   done
@@ -35,7 +35,7 @@ done
 for d in multicopter windy; do
   "$tfdqn" sitl run --scenario paper-n5 --policy policies/paper-n5.tfdqn --episodes 10 --seed 0 \
     --rate 10 --speed 10 --dynamics "$d" --quiet --json "$out/sitl-paper-n5-$d-paper-n5.json" > /dev/null
-  "$tfdqn" sitl run --scenario paper-n5-multicopter --policy policies/paper-n5-multicopter.tfdqn \
+  "$tfdqn" sitl run --scenario paper-n5-multicopter --policy policies/experiments/paper-n5-multicopter.tfdqn \
     --episodes 10 --seed 0 --rate 4 --speed 10 --dynamics "$d" --quiet \
     --json "$out/sitl-paper-n5-4hz-$d-paper-n5-multicopter.json" > /dev/null
 done

@@ -2,7 +2,7 @@
 # The two objectives (docs/training.md, "Two objectives"): on 100 held-out
 # episodes of paper-n3/5/7 and of city-family's cities (seed 2026, never
 # used in development), the
-# blobs trained for the paper's reward (`policies/S-objective-paper.tfdqn`),
+# blobs trained for the paper's reward (`policies/experiments/S-objective-paper.tfdqn`),
 # the visible-steps blobs (`policies/S.tfdqn`), greedy and lookahead, each
 # into docs/results/objective/S-WHO.json; then, into lead.json, each
 # objective's standing on the same episodes: the paper-objective blob's
@@ -18,7 +18,7 @@ for s in paper-n3 paper-n5 paper-n7 city-family; do
     for who in greedy lookahead visible paper; do
         case $who in
         visible) policy=policies/$s.tfdqn ;;
-        paper) policy=policies/$s-objective-paper.tfdqn ;;
+        paper) policy=policies/experiments/$s-objective-paper.tfdqn ;;
         *) policy=$who ;;
         esac
         "$tfdqn" eval --scenario "$s" --policy "$policy" --episodes 100 --seed 2026 --quiet \

@@ -35,17 +35,17 @@ macro_rules! generalise {
 pub(super) const RENDERERS: [Renderer; 9] = [
     Renderer {
         name: "in-short",
-        sources: "docs/results/table.json, policies/general.json, docs/results/baselines/random-n5-*.json",
+        sources: "docs/results/table.json, policies/measured/general.json, docs/results/baselines/random-n5-*.json",
         render: render_in_short,
     },
     Renderer {
         name: "table-ii-goals",
-        sources: "docs/results/table.json, policies/general.json, policies/general.export.json, docs/results/baselines/random-n5-*.json",
+        sources: "docs/results/table.json, policies/measured/general.json, policies/measured/general.export.json, docs/results/baselines/random-n5-*.json",
         render: render_goals,
     },
     Renderer {
         name: "policies",
-        sources: "policies/*.json, docs/results/baselines/*-greedy.json, docs/results/baselines/*-oracle.json",
+        sources: "policies/measured/*.json, docs/results/baselines/*-greedy.json, docs/results/baselines/*-oracle.json",
         render: render_policies,
     },
     Renderer {
@@ -82,7 +82,10 @@ const FINE_TUNE_GOAL: f64 = 0.95;
 
 /// The shipped policies in the order the docs list them: the six rows of
 /// Table II, then the general policies (random-n5's, the family's, the
-/// fleet's, the fleet's distilled and its second generation).
+/// fleet's, the fleet's distilled and its second generation). These are the
+/// blobs at the top of `policies/`, their evaluations and export reports in
+/// `policies/measured/`; every other blob is an experiment, in
+/// `policies/experiments/` (policies/README.md).
 const POLICIES: [&str; 11] = [
     "paper-n3",
     "paper-n5",
@@ -188,12 +191,12 @@ fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
         100.0 * FINE_TUNE_GOAL,
         fine.2.join(", "),
     )?;
-    let scenario = s.fmt("policies/general.json", "scenario", Format::Str)?;
+    let scenario = s.fmt("policies/measured/general.json", "scenario", Format::Str)?;
     write!(
         t,
         "| general, on {scenario} layouts never seen | {} | {:.0} | | {} | {} |",
         s.fmt(
-            "policies/general.json",
+            "policies/measured/general.json",
             "stats.visible_steps",
             Format::MeanCi(1)
         )?,
@@ -273,7 +276,7 @@ fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
             )?;
         }
     }
-    let general = "policies/general.json";
+    let general = "policies/measured/general.json";
     let scenario = s.fmt(general, "scenario", Format::Str)?;
     let mean = s.num(general, "stats.visible_steps.mean")?;
     let greedy = baseline(&scenario, "greedy");
@@ -285,11 +288,11 @@ fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
     write!(
         t,
         "| general on {scenario} (unseen layouts, {} steps) | {} | {} | {} | >= {g:.0} | {met} | {} % |",
-        steps_text(s.num("policies/general.export.json", "env_steps")?),
+        steps_text(s.num("policies/measured/general.export.json", "env_steps")?),
         s.fmt(general, "stats.visible_steps", Format::MeanCi(1))?,
         s.fmt(&greedy, "stats.visible_steps", Format::MeanCi(1))?,
         s.fmt(&baseline(&scenario, "oracle"), "avg_visible_steps", Format::Fixed(1))?,
-        s.fmt("policies/general.export.json", "report.agreement", Format::Percent(2))?,
+        s.fmt("policies/measured/general.export.json", "report.agreement", Format::Percent(2))?,
     )?;
     Ok(t)
 }
@@ -309,8 +312,8 @@ fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
          |---|---|---|---|---|---|---|---|---|\n",
     );
     for (i, name) in POLICIES.iter().enumerate() {
-        let eval = format!("policies/{name}.json");
-        let export = format!("policies/{name}.export.json");
+        let eval = format!("policies/measured/{name}.json");
+        let export = format!("policies/measured/{name}.export.json");
         let scenario = s.fmt(&eval, "scenario", Format::Str)?;
         let label = if scenario.starts_with("random-") {
             format!("{scenario} (layouts never seen)")
@@ -563,6 +566,42 @@ mod tests {
     use serde_json::json;
 
     use super::*;
+
+    /// The names of the files in `dir` of the repository that end in `ext`,
+    /// without it, sorted.
+    fn names_in(dir: &str, ext: &str) -> Vec<String> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(dir);
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap_or_else(|e| panic!("listing {}: {e}", dir.display()))
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter_map(|f| f.strip_suffix(ext).map(str::to_owned))
+            .collect();
+        names.sort();
+        names
+    }
+
+    /// The top of `policies/` holds the blobs of the table and no other, so
+    /// a newcomer sees which to fly, and `policies/measured/` holds exactly
+    /// their evaluations and export reports (issue 33).
+    #[test]
+    fn the_top_of_policies_holds_exactly_the_tables_blobs() {
+        let mut shipped: Vec<String> = POLICIES.iter().map(|p| p.to_string()).collect();
+        shipped.sort();
+        assert_eq!(names_in("policies", ".tfdqn"), shipped);
+        assert_eq!(names_in("policies/measured", ".export.json"), shipped);
+        let evals: Vec<String> = names_in("policies/measured", ".json")
+            .into_iter()
+            .filter(|n| !n.ends_with(".export"))
+            .collect();
+        assert_eq!(evals, shipped);
+        // Every experiment keeps its evaluation and export report beside it.
+        let experiments = names_in("policies/experiments", ".tfdqn");
+        assert!(!experiments.is_empty());
+        assert_eq!(
+            names_in("policies/experiments", ".export.json"),
+            experiments
+        );
+    }
 
     /// A row per blob and family, the gap as a percentage of the mean with
     /// the sweep; a row with a figure missing is an error naming it.
