@@ -392,3 +392,43 @@ fn a_blob_refuses_a_vehicle_outside_its_envelope_unless_forced() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("outside its training envelope"));
 }
+
+/// Settings that could only ever time out are refused at once, and a
+/// firmware that never reached a vehicle fails instead of exiting 0
+/// (issue 34's `--loss 1` and `sitl firmware` cases).
+#[test]
+fn links_that_cannot_fly_are_refused_and_a_lonely_firmware_fails() {
+    let blob = repo_path("policies/paper-n3.tfdqn");
+    let blob = blob.to_str().unwrap();
+    for flag in ["--loss", "--corrupt"] {
+        check_err(
+            &[
+                "sitl",
+                "run",
+                "--scenario",
+                "paper-n3",
+                "--policy",
+                blob,
+                flag,
+                "1",
+            ],
+            &[flag, "must be below 1", "nothing can fly"],
+        );
+    }
+    // A socket that never answers: the firmware's heartbeats go nowhere.
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let at = silent.local_addr().unwrap().to_string();
+    check_err(
+        &[
+            "sitl",
+            "firmware",
+            "--policy",
+            blob,
+            "--connect",
+            &at,
+            "--max-s",
+            "0.5",
+        ],
+        &["no vehicle answered", &at, "--max-s 0.5"],
+    );
+}

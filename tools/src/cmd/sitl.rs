@@ -327,6 +327,14 @@ impl RunArgs {
                 "--{name} must be a probability between 0 and 1"
             );
         }
+        // A link that loses (or breaks) every datagram carries no flight:
+        // the session could only wait for --max-s.
+        for (name, p) in [("loss", self.loss), ("corrupt", self.corrupt)] {
+            anyhow::ensure!(
+                p < 1.0,
+                "--{name} must be below 1: at {p} no datagram gets through and nothing can fly"
+            );
+        }
         let cut = match (self.cut_at, self.cut_for) {
             (Some(a), Some(f)) => {
                 anyhow::ensure!(
@@ -583,6 +591,15 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
     )?;
     crate::outln!("stopped in phase {:?}", r.phase)?;
     crate::outln!("{}", firmware_stats_line(&r.counters))?;
+    // A firmware that never heard its vehicle flew nothing: a failure, not
+    // a finished session, whatever the clock says.
+    anyhow::ensure!(
+        r.phase != runtime::link::Phase::WaitVehicle,
+        "no vehicle answered at udp {} within --max-s {} s: is `tfdqn sitl vehicle` (or an autopilot) \
+         listening there?",
+        a.connect,
+        a.max_s
+    );
     Ok(())
 }
 
