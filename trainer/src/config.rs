@@ -60,7 +60,8 @@ pub enum Objective {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
-    /// Preset the run started from (`default` or `paper`); informational.
+    /// Preset the run started from (`default` or `paper`): `--preset`, or
+    /// `preset` in a `--config` file, which then starts from it.
     pub preset: String,
     /// Scenario name or TOML path the agent trains on.
     pub scenario: String,

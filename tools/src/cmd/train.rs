@@ -112,8 +112,22 @@ pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
     if let Some(path) = &a.config {
         let text = base::input_file::read_to_string(path, trainer::config::MAX_CONFIG_BYTES)
             .context("--config")?;
-        let t: toml::Table = toml::from_str(&text)
+        let mut t: toml::Table = toml::from_str(&text)
             .map_err(|e| anyhow::anyhow!("--config {}: {}", path.display(), e.message()))?;
+        // A preset named in the file is where the file starts from, as
+        // --preset would be: applied (or refused), never only recorded.
+        if let Some(p) = t.remove("preset") {
+            let origin = format!("--config {}", path.display());
+            let name = p
+                .as_str()
+                .with_context(|| format!("{origin}: `preset` must be `default` or `paper`"))?;
+            anyhow::ensure!(
+                a.preset == "default" || a.preset == name,
+                "{origin} starts from preset `{name}` but --preset asks for `{}`: give one",
+                a.preset
+            );
+            cfg = Config::preset(name).with_context(|| origin.clone())?;
+        }
         cfg = overlay(&cfg, &t, &format!("--config {}", path.display()))?;
     }
     for s in &a.set {
@@ -124,6 +138,10 @@ pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
             .ok()
             .and_then(|mut t| t.remove("v"))
             .unwrap_or_else(|| toml::Value::String(v.to_owned()));
+        anyhow::ensure!(
+            k.trim() != "preset",
+            "--set {s}: the preset is where a config starts, not a field to lay over it: use --preset"
+        );
         let mut t = toml::Table::new();
         t.insert(k.trim().to_owned(), value);
         cfg = overlay(&cfg, &t, &format!("--set {s}"))?;
@@ -376,4 +394,52 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         crate::outln!("run folder: {}", t.dir.display())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_config(preset: &str, text: &str) -> anyhow::Result<Config> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, text).unwrap();
+        resolve_config(&Args {
+            preset: preset.into(),
+            config: Some(path),
+            ..Args::default()
+        })
+    }
+
+    /// `preset` in a config file is applied as --preset would be, and a
+    /// preset that does not exist, or one that contradicts --preset, is
+    /// refused by name (issue 34: it was recorded and not applied, and
+    /// `preset = "bogus"` was accepted).
+    #[test]
+    fn a_preset_in_a_config_file_is_applied_or_refused() {
+        let paper = with_config("default", "preset = \"paper\"\nseed = 7\n").unwrap();
+        assert_eq!(
+            paper,
+            Config {
+                seed: 7,
+                ..Config::paper_preset()
+            }
+        );
+        let err = with_config("default", "preset = \"bogus\"\n").unwrap_err();
+        assert!(
+            format!("{err:#}").contains("unknown preset `bogus`"),
+            "{err:#}"
+        );
+        let err = with_config("paper", "preset = \"default\"\n").unwrap_err();
+        assert!(format!("{err:#}").contains("give one"), "{err:#}");
+        let err = with_config("default", "preset = 3\n").unwrap_err();
+        assert!(format!("{err:#}").contains("`preset` must be"), "{err:#}");
+        let set = resolve_config(&Args {
+            preset: "default".into(),
+            set: vec!["preset=\"paper\"".into()],
+            ..Args::default()
+        })
+        .unwrap_err();
+        assert!(format!("{set:#}").contains("use --preset"), "{set:#}");
+    }
 }
