@@ -3,7 +3,10 @@
 
 mod common;
 
-use common::{check_err, repo_path, tfdqn_ok};
+use std::io::{BufRead, BufReader, Read};
+use std::process::{Command, Stdio};
+
+use common::{check_err, repo_path, scratch_dir, tfdqn_ok, TFDQN};
 use serde_json::Value;
 
 fn json(args: &[&str]) -> Value {
@@ -216,4 +219,53 @@ fn a_signing_key_file_that_is_not_a_key_is_refused() {
         ],
         &["short.key", "32 bytes, or 64 hex digits"],
     );
+}
+
+/// SIGTERM and SIGHUP end `sitl vehicle` as Ctrl-C does: it stops, says
+/// so, and writes its JSON ("however it ends"; issue 34: neither did).
+#[test]
+fn sitl_vehicle_writes_its_json_on_sigterm_and_sighup() {
+    for signal in ["TERM", "HUP"] {
+        let dir = scratch_dir(&format!("vehicle-sig{signal}"));
+        let json = dir.join("vehicle.json");
+        let mut child = Command::new(TFDQN)
+            .args([
+                "sitl",
+                "vehicle",
+                "--scenario",
+                "paper-n3",
+                "--listen",
+                "127.0.0.1:0",
+            ])
+            .args(["--max-s", "300", "--json"])
+            .arg(&json)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // The first line comes after the handler is installed.
+        let mut out = BufReader::new(child.stdout.take().unwrap());
+        let mut first = String::new();
+        out.read_line(&mut first).unwrap();
+        assert!(first.starts_with("tfdqn sitl vehicle"), "{first}");
+        let kill = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(kill.success());
+        let mut rest = String::new();
+        out.read_to_string(&mut rest).unwrap();
+        let status = child.wait().unwrap();
+        let mut err = String::new();
+        child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut err)
+            .unwrap();
+        assert!(status.success(), "SIG{signal}: {status}\n{rest}\n{err}");
+        let v: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        assert_eq!(v["ended"], "interrupted", "SIG{signal}: {v}");
+    }
 }

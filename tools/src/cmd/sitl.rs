@@ -401,7 +401,8 @@ pub fn run(cmd: &Command) -> anyhow::Result<()> {
     }
 }
 
-/// Set by Ctrl-C: `sitl vehicle` stops and prints what it has.
+/// Set by Ctrl-C, SIGTERM or SIGHUP: `sitl vehicle` stops and prints what
+/// it has.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// Refuses a family of vehicles (`[[family.vehicles]]`): a SITL session is
@@ -451,6 +452,13 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
             crate::outln!("{line}")
         }
     };
+    // Ctrl-C, SIGTERM and SIGHUP (ctrlc's `termination` feature) all stop
+    // the vehicle and write what it has, installed before the first line
+    // so that whoever waits for that line may already signal. A second
+    // handler cannot be installed (tests call this twice in one process):
+    // then a signal simply ends the process, as before.
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
+    INTERRUPTED.store(false, Ordering::Relaxed);
     say(format!(
         "tfdqn sitl vehicle: {} on udp {} (system 1: autopilot 1, camera 100), {}, {} dynamics, {} episodes",
         scenario.name,
@@ -469,10 +477,6 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
             socket.local_addr()?
         ))?,
     }
-    // A second handler cannot be installed (tests call this twice in one
-    // process): then Ctrl-C simply ends the process, as before.
-    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
-    INTERRUPTED.store(false, Ordering::Relaxed);
     let served = serve(
         &socket,
         Vehicle::new(cfg, lockstep),
