@@ -71,6 +71,7 @@ fn derive_seed(seed: u64, stream: u64) -> u64 {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OBS_LEN", runtime::OBS_LEN)?;
+    m.add("MAX_NUM_ENVS", vector::MAX_NUM_ENVS)?;
     m.add("OBS_SPEC_ID", runtime::OBS_SPEC_ID)?;
     m.add("OBS_SPEC", runtime::observation::OBS_SPEC)?;
     m.add("FEATURE_LIMIT", runtime::observation::FEATURE_LIMIT)?;

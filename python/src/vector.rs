@@ -230,6 +230,11 @@ impl Arrays<'_, '_> {
     }
 }
 
+/// Most worlds one vector env steps: its buffers and worlds are allocated
+/// up front, and a count past this (a typo, `10**9`) would ask for
+/// terabytes and abort the interpreter instead of raising.
+pub const MAX_NUM_ENVS: usize = 4096;
+
 #[pymethods]
 impl VecEnv {
     /// `num_envs` worlds on the scenario `scenario` (a shipped name or a TOML path).
@@ -237,6 +242,12 @@ impl VecEnv {
     fn new(scenario: &str, num_envs: usize) -> PyResult<VecEnv> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
+        }
+        if num_envs > MAX_NUM_ENVS {
+            return Err(PyValueError::new_err(format!(
+                "num_envs {num_envs} is more than {MAX_NUM_ENVS} worlds (MAX_NUM_ENVS): \
+                 run several vector envs for more"
+            )));
         }
         let first = Episode::new(crate::load_scenario(scenario)?);
         Ok(VecEnv {

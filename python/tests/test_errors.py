@@ -141,3 +141,44 @@ def test_unsupported_render_mode():
         tfdqn.make("paper-n3", render_mode="human")
     with pytest.raises(ValueError, match="unknown reset options"):
         tfdqn.make("paper-n3").reset(options={"x": 1})
+
+
+def test_step_before_reset_or_after_close_raises():
+    from gymnasium.error import ClosedEnvironmentError, ResetNeeded
+
+    env = tfdqn.make("paper-n3")
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        env.step(0)
+    env.reset(seed=0)
+    env.step(0)
+    env.close()
+    with pytest.raises(ClosedEnvironmentError):
+        env.step(0)
+    with pytest.raises(ClosedEnvironmentError):
+        env.reset(seed=0)
+    envs = tfdqn.make_vec("paper-n3", num_envs=2)
+    with pytest.raises(ResetNeeded):
+        envs.step(np.zeros(2, dtype=np.int64))
+    envs.reset(seed=0)
+    envs.step(np.zeros(2, dtype=np.int64))
+    envs.close()
+    with pytest.raises(ClosedEnvironmentError):
+        envs.step(np.zeros(2, dtype=np.int64))
+
+
+def test_numpy_integer_seeds_are_seeds():
+    for seed in (np.int64(7), np.uint32(7), np.uint64(7)):
+        a, b = tfdqn.make("paper-n3"), tfdqn.make("paper-n3")
+        assert np.array_equal(a.reset(seed=seed)[0], b.reset(seed=7)[0])
+        va, vb = tfdqn.make_vec("paper-n3", num_envs=2), tfdqn.make_vec("paper-n3", num_envs=2)
+        assert np.array_equal(va.reset(seed=seed)[0], vb.reset(seed=7)[0])
+
+
+@pytest.mark.parametrize("n", [10**9, 2**63, 2**64 + 1])
+def test_a_vector_env_too_large_is_refused_before_any_allocation(n):
+    with pytest.raises(ValueError, match="MAX_NUM_ENVS"):
+        tfdqn.make_vec("paper-n3", num_envs=n)
+    # The extension refuses it too, for a caller that skips the wrapper.
+    if n < 2**64:
+        with pytest.raises(ValueError, match="MAX_NUM_ENVS"):
+            tfdqn._core.VecEnv("paper-n3", n)

@@ -5,6 +5,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 
 from tfdqn import _core
 from tfdqn._spaces import RENDER_FPS, action_index, draw_seeds, observation_space, seed_u64
@@ -45,18 +46,35 @@ class TfdqnEnv(gymnasium.Env):
         self.t_max: int = self._core.t_max
         self.observation_space = observation_space()
         self.action_space = spaces.Discrete(self._core.n_actions)
+        self._needs_reset = True
+        self._closed = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}: this environment takes none")
+        if self._closed:
+            raise ClosedEnvironmentError("this environment is closed: make a new one")
         episode_seed = seed_u64(seed) if seed is not None else None
-        super().reset(seed=seed)
+        # Gymnasium seeds its generator from a Python int only (a numpy
+        # integer, already checked by `seed_u64`, becomes one).
+        super().reset(seed=episode_seed)
         if episode_seed is None:
             episode_seed = int(draw_seeds(self.np_random, 1)[0])
-        return self._core.reset(episode_seed)
+        first = self._core.reset(episode_seed)
+        self._needs_reset = False
+        return first
 
     def step(self, action):
+        if self._closed:
+            raise ClosedEnvironmentError("this environment is closed: make a new one")
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step()")
         return self._core.step(action_index(action))
+
+    def close(self):
+        """Marks the environment closed: a later ``reset()`` or ``step()`` raises."""
+        self._closed = True
+        super().close()
 
     def render(self) -> np.ndarray | None:
         if self.render_mode == "rgb_array":

@@ -4,6 +4,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -61,6 +62,12 @@ class TfdqnVectorEnv(VectorEnv):
             raise TypeError(f"num_envs must be an integer, got {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        if num_envs > _core.MAX_NUM_ENVS:
+            raise ValueError(
+                f"num_envs {num_envs} is more than {_core.MAX_NUM_ENVS} worlds (MAX_NUM_ENVS): run several vector envs for more"
+            )
+        self._needs_reset = True
+        self._closed = False
         self._core = _core.VecEnv(str(scenario), int(num_envs))
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
@@ -117,16 +124,24 @@ class TfdqnVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}: this environment takes none")
+        if self._closed:
+            raise ClosedEnvironmentError("this vector env is closed: make a new one")
         seeds = self._seeds(seed) if seed is not None else None
-        # Gymnasium seeds the vector env's generator from an int seed only.
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        # Gymnasium seeds the vector env's generator from a Python int only
+        # (a numpy integer, already checked by `_seeds`, becomes one).
+        super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         if seeds is None:
             seeds = self._seeds(None)
         self._core.reset(seeds, *self._buffers)
+        self._needs_reset = False
         obs = self._obs.copy() if self.copy else self._obs
         return obs, self._infos()
 
     def step(self, actions):
+        if self._closed:
+            raise ClosedEnvironmentError("this vector env is closed: make a new one")
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step()")
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"actions has shape {actions.shape}, expected ({self.num_envs},): one move per world")
@@ -156,3 +171,8 @@ class TfdqnVectorEnv(VectorEnv):
         if self.render_mode == "rgb_array":
             return tuple(self._core.render(i, self.render_side) for i in range(self.num_envs))
         return None
+
+    def close(self, **kwargs):
+        """Marks the env closed: a later ``reset()`` or ``step()`` raises."""
+        self._closed = True
+        super().close(**kwargs)
