@@ -248,6 +248,12 @@ fn bad_scenarios_name_the_file_field_and_reason() {
         "uav.n_levels",
         "out of range",
     );
+    // A name is printed in tables: a terminal escape in it is refused.
+    check(
+        paper().replace("name = \"paper-n3\"", "name = \"paper\\u001b[2J\""),
+        "name",
+        "control character",
+    );
     check(
         paper().replace("collision = -1500.0", "collision = 10.0"),
         "reward.collision",

@@ -66,6 +66,17 @@ pub fn read_blob_file(path: &Path) -> Result<Vec<u8>, ReadError> {
     base::input_file::read(path, MAX_BLOB_FILE_BYTES).map_err(ReadError::File)
 }
 
+/// `name` with each control character written as its Rust escape, the rest
+/// as it is.
+fn printable(name: &str) -> String {
+    name.chars()
+        .map(|c| match c.is_control() {
+            true => c.escape_default().to_string(),
+            false => c.to_string(),
+        })
+        .collect()
+}
+
 /// A validated blob with the name it was loaded under.
 ///
 /// The bytes live for the rest of the process, as a flashed blob does, so
@@ -98,7 +109,7 @@ impl PolicyBlob {
     /// in memory, or `include_bytes!`).
     pub fn from_static(name: &str, bytes: &'static [u8]) -> Result<PolicyBlob, LoadError> {
         Ok(PolicyBlob {
-            name: name.to_owned(),
+            name: printable(name),
             bytes,
             blob: Blob::load(bytes)?,
         })
@@ -110,7 +121,9 @@ impl PolicyBlob {
         PolicyBlob::from_static(name, Box::leak(bytes.into_boxed_slice()))
     }
 
-    /// The name it was loaded under (the file name).
+    /// The name it was loaded under (the file name), with any control
+    /// character escaped (`\u{1b}`, `\r`, `\u{0}`): it is printed in tables
+    /// and messages, where a raw escape would drive the terminal.
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -158,6 +171,16 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("tfdqn-policy-blob-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir.join(name)
+    }
+
+    #[test]
+    fn a_name_with_control_characters_is_printed_escaped() {
+        let (_, _, bytes) =
+            crate::host::default_blob(crate::ActionSet::Paper, crate::host::DEFAULT_SEED);
+        let p = PolicyBlob::from_vec("evil\u{1b}[2J\r\0.tfdqn", bytes).unwrap();
+        assert_eq!(p.name(), "evil\\u{1b}[2J\\r\\u{0}.tfdqn");
+        assert!(!p.name().chars().any(char::is_control));
+        assert_eq!(printable("général.tfdqn"), "général.tfdqn");
     }
 
     #[test]

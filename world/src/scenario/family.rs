@@ -604,6 +604,16 @@ fn vehicles(
                 "must not be empty".into(),
             ));
         }
+        if v.name.chars().any(char::is_control) {
+            return Err(error(
+                file,
+                &format!("{at}.name"),
+                format!(
+                    "{:?} holds a control character: a name is printed in tables and logs",
+                    v.name
+                ),
+            ));
+        }
         if out.iter().any(|o| o.name == v.name) {
             return Err(error(
                 file,

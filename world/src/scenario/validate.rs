@@ -66,6 +66,12 @@ impl RawScenario {
         v.check(!self.name.trim().is_empty(), "name", || {
             "must not be empty".into()
         });
+        v.check(!self.name.chars().any(char::is_control), "name", || {
+            format!(
+                "{:?} holds a control character: a name is printed in tables and logs",
+                self.name
+            )
+        });
 
         // Roads: a lattice, or explicit nodes and edges, not both.
         let roads = match (
