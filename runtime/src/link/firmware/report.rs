@@ -24,6 +24,9 @@ pub struct FirmwareCounters {
     /// vehicle still sent older ones: a timestamp from the future its clock
     /// never reached.
     pub forward_jumps: u64,
+    /// Heartbeats from system 1 naming another autopilot than the vehicle's
+    /// first (forged, or a second system): counted and ignored.
+    pub foreign_heartbeats: u64,
     /// Ticks left unanswered after the offboard request, until its ack or
     /// a heartbeat told whether the vehicle was in offboard for them.
     pub ticks_awaiting_mode: u64,
@@ -83,6 +86,7 @@ impl core::ops::AddAssign for FirmwareCounters {
             hold_setpoints,
             stale_telemetry,
             forward_jumps,
+            foreign_heartbeats,
             ticks_awaiting_mode,
             stale_events,
             offboard_lost,
@@ -111,6 +115,7 @@ impl core::ops::AddAssign for FirmwareCounters {
         self.hold_setpoints += hold_setpoints;
         self.stale_telemetry += stale_telemetry;
         self.forward_jumps += forward_jumps;
+        self.foreign_heartbeats += foreign_heartbeats;
         self.ticks_awaiting_mode += ticks_awaiting_mode;
         self.stale_events += stale_events;
         self.offboard_lost += offboard_lost;

@@ -96,14 +96,24 @@ impl Firmware<'_> {
         if self.phase.is_final() {
             return None;
         }
-        let autopilot = match h.autopilot {
-            MavAutopilot::MAV_AUTOPILOT_PX4 => Autopilot::Px4,
-            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Autopilot::ArduPilot,
-            other => {
-                return Some(VehicleEvent::Unsupported {
-                    autopilot: other as u8,
-                })
+        let named = match h.autopilot {
+            MavAutopilot::MAV_AUTOPILOT_PX4 => Some(Autopilot::Px4),
+            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Some(Autopilot::ArduPilot),
+            _ => None,
+        };
+        // The autopilot is the first heartbeat's: one that names another
+        // later (forged, or a second system on the link) is counted and
+        // ignored, never a reason to stop flying the vehicle it knows.
+        if let Some(known) = self.vehicle.autopilot {
+            if named != Some(known) {
+                self.port.counters.foreign_heartbeats += 1;
+                return None;
             }
+        }
+        let Some(autopilot) = named else {
+            return Some(VehicleEvent::Unsupported {
+                autopilot: h.autopilot as u8,
+            });
         };
         let v = &mut self.vehicle;
         v.autopilot = Some(autopilot);
@@ -207,6 +217,21 @@ mod tests {
     use crate::link::firmware::harness::{firmware, sent_ids, vehicle_heartbeat, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
     use crate::link::wire::ardupilot;
+
+    /// A heartbeat naming another autopilot once the vehicle is known (a
+    /// forged one, autopilot 0) is counted and changes nothing; before,
+    /// it ended the session as a vehicle the firmware must not fly.
+    #[test]
+    fn a_forged_heartbeat_of_another_autopilot_is_counted_not_obeyed() {
+        let mut b = Harness::px4_tracking(FirmwareConfig::default());
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_GENERIC, 0, true);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, 0, true);
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        assert_eq!(b.fw.counters().foreign_heartbeats, 2);
+        // The vehicle's own heartbeats still count.
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        assert_ne!(b.fw.phase(), Phase::Tracking, "disarmed: the flight ended");
+    }
 
     #[test]
     fn heartbeat_first_then_parameters() {
