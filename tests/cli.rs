@@ -472,10 +472,31 @@ fn json_onto_a_fifo_writes_through_and_leaves_the_fifo_alone() {
         .status()
         .unwrap();
     assert!(made.success());
+    // The reader has the FIFO open before tfdqn writes (a FIFO with no
+    // reader is an error): opened read and write, which Linux does without
+    // waiting for a writer, it reads until the JSON is whole.
+    let (ready, opened) = std::sync::mpsc::channel();
     let reader = {
         let fifo = fifo.clone();
-        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+        std::thread::spawn(move || {
+            use std::io::Read as _;
+            let mut f = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(fifo)
+                .unwrap();
+            ready.send(()).unwrap();
+            let (mut got, mut chunk) = (Vec::new(), [0u8; 4096]);
+            loop {
+                let n = f.read(&mut chunk).unwrap();
+                got.extend_from_slice(&chunk[..n]);
+                if let Ok(json) = serde_json::from_slice::<serde_json::Value>(&got) {
+                    return json;
+                }
+            }
+        })
     };
+    opened.recv().unwrap();
     tfdqn_ok(&[
         "eval",
         "--scenario",
@@ -488,7 +509,7 @@ fn json_onto_a_fifo_writes_through_and_leaves_the_fifo_alone() {
         "--json",
         fifo.to_str().unwrap(),
     ]);
-    let json: serde_json::Value = serde_json::from_str(&reader.join().unwrap()).unwrap();
+    let json = reader.join().unwrap();
     assert_eq!(json["policy"], "greedy");
     let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
     assert!(kind.is_fifo(), "the FIFO was replaced: {kind:?}");

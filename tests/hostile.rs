@@ -10,7 +10,7 @@
 
 mod common;
 
-use std::os::unix::fs::FileTypeExt as _;
+use std::os::unix::fs::{FileTypeExt as _, PermissionsExt as _};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -142,6 +142,50 @@ fn outputs_onto_special_files_write_through_and_leave_them_alone() {
         );
     }
     assert!(std::fs::metadata(&folder).unwrap().is_dir());
+
+    // As the shell's `>` would: a FIFO with no reader is an error at once
+    // (it blocked forever after all the work), a file nobody may write is
+    // refused and kept, and a hard-linked file is written in place, so its
+    // other name sees the new JSON (a rename split the two apart).
+    let eval = |json: &Path| {
+        let p = json.display().to_string();
+        let args = [
+            "eval",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "greedy",
+            "--episodes",
+            "1",
+            "--quiet",
+            "--json",
+            &p,
+        ];
+        args.map(str::to_owned)
+    };
+    let fifo = dir.join("alone.fifo");
+    mkfifo(&fifo);
+    let args = eval(&fifo);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = run_with_deadline(&args, Duration::from_secs(60));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no reader"), "{err}");
+    let locked = dir.join("locked.json");
+    std::fs::write(&locked, b"keep").unwrap();
+    std::fs::set_permissions(&locked, std::fs::Permissions::from_mode(0o444)).unwrap();
+    let args = eval(&locked);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    check_err(&args, &["locked.json", "write-protected"]);
+    assert_eq!(std::fs::read(&locked).unwrap(), b"keep");
+    let linked = dir.join("linked.json");
+    let other = dir.join("other-name.json");
+    std::fs::write(&linked, b"old").unwrap();
+    std::fs::hard_link(&linked, &other).unwrap();
+    let args = eval(&linked);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    tfdqn_ok(&args);
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&other).unwrap()).unwrap();
+    assert_eq!(json["episodes"], 1);
 }
 
 #[test]

@@ -8,6 +8,13 @@
 //! socket gets the bytes, and a symlink's target is written, the link kept.
 //! A rename over `/dev/null` would make it a regular file for every program
 //! on the machine, which is what this module exists to prevent.
+//!
+//! Three cases follow what the shell's `>` does rather than replace: a file
+//! nobody may write (mode 444) is refused, saying so; a file with other
+//! hard links is written in place (truncated, then written), so every link
+//! sees the new bytes instead of the rename splitting them apart; and a
+//! FIFO with no reader is an error at once instead of a write that blocks
+//! forever after all the work.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -19,12 +26,37 @@ use anyhow::{bail, Context as _};
 /// symlink (the link stays). Every error names the path.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let target = resolve(path)?;
+    let context = || format!("cannot write {}", path.display());
     match std::fs::metadata(&target) {
         Ok(meta) if meta.is_dir() => bail!("cannot write {}: it is a directory", path.display()),
-        Ok(meta) if !meta.is_file() => write_through(&target, bytes)
-            .with_context(|| format!("cannot write {}", path.display())),
-        _ => replace(&target, bytes).with_context(|| format!("cannot write {}", path.display())),
+        Ok(meta) if !meta.is_file() => write_through(&target, bytes).with_context(context),
+        Ok(meta) if meta.permissions().readonly() => bail!(
+            "cannot write {}: it is write-protected (nobody may write it); make it writable or \
+             remove it first",
+            path.display()
+        ),
+        Ok(meta) if hard_links(&meta) > 1 => write_in_place(&target, bytes).with_context(context),
+        _ => replace(&target, bytes).with_context(context),
     }
+}
+
+/// How many names the file has (1 where the platform does not say).
+fn hard_links(meta: &std::fs::Metadata) -> u64 {
+    #[cfg(unix)]
+    return std::os::unix::fs::MetadataExt::nlink(meta);
+    #[cfg(not(unix))]
+    return 1;
+}
+
+/// Truncate and write the file itself: its other hard links keep pointing
+/// at it and see the new bytes. Not atomic, as the shell's `>` is not.
+fn write_in_place(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .truncate(true)
+        .open(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()
 }
 
 /// `path` with every symlink followed, or `path` itself when it does not
@@ -41,6 +73,32 @@ fn resolve(path: &Path) -> anyhow::Result<PathBuf> {
 /// Open without creating or truncating, and write: a device or FIFO has no
 /// length to truncate and no directory entry to rename.
 fn write_through(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    // Opening a FIFO to write blocks until a reader opens it. Opened
+    // without blocking first, one with no reader fails at once (ENXIO);
+    // one with a reader is then opened for the blocking writes while that
+    // first handle still holds it (closing it first would give the reader
+    // an end of file).
+    #[cfg(unix)]
+    let _probe = {
+        use std::os::unix::fs::{FileTypeExt as _, OpenOptionsExt as _};
+        let fifo = std::fs::metadata(path)?.file_type().is_fifo();
+        match fifo {
+            false => None,
+            true => match std::fs::OpenOptions::new()
+                .write(true)
+                .custom_flags(libc::O_NONBLOCK)
+                .open(path)
+            {
+                Err(e) if e.raw_os_error() == Some(libc::ENXIO) => {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::NotConnected,
+                        "it is a FIFO with no reader: start the reader first",
+                    ))
+                }
+                other => Some(other?),
+            },
+        }
+    };
     let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
     f.write_all(bytes)?;
     f.flush()
@@ -148,16 +206,82 @@ mod tests {
             .status()
             .unwrap();
         assert!(made.success());
+        // The reader holds the FIFO open before anything is written (read
+        // and write, which Linux opens without waiting for a writer), as a
+        // reader started first does.
+        let (ready, opened) = std::sync::mpsc::channel();
         let reader = {
             let fifo = fifo.clone();
-            std::thread::spawn(move || std::fs::read(fifo).unwrap())
+            std::thread::spawn(move || {
+                use std::io::Read as _;
+                let mut f = std::fs::OpenOptions::new()
+                    .read(true)
+                    .write(true)
+                    .open(fifo)
+                    .unwrap();
+                ready.send(()).unwrap();
+                let mut got = [0u8; 7];
+                f.read_exact(&mut got).unwrap();
+                got
+            })
         };
+        opened.recv().unwrap();
         write_atomic(&fifo, b"through").unwrap();
-        assert_eq!(reader.join().unwrap(), b"through");
+        assert_eq!(&reader.join().unwrap(), b"through");
         assert!(std::fs::symlink_metadata(&fifo)
             .unwrap()
             .file_type()
             .is_fifo());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_fifo_with_no_reader_is_an_error_at_once() {
+        let dir = scratch("fifo-alone");
+        let fifo = dir.join("out.fifo");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        let err = format!("{:#}", write_atomic(&fifo, b"x").unwrap_err());
+        assert!(
+            err.contains("out.fifo") && err.contains("no reader"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_write_protected_file_is_refused_and_left_as_it_was() {
+        use std::os::unix::fs::PermissionsExt as _;
+        let dir = scratch("readonly");
+        let path = dir.join("out.json");
+        std::fs::write(&path, b"keep").unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o444)).unwrap();
+        let err = format!("{:#}", write_atomic(&path, b"new").unwrap_err());
+        assert!(
+            err.contains("out.json") && err.contains("write-protected"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read(&path).unwrap(), b"keep");
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_hard_linked_file_is_written_in_place_for_every_link() {
+        use std::os::unix::fs::MetadataExt as _;
+        let dir = scratch("hardlink");
+        let path = dir.join("out.json");
+        let other = dir.join("also.json");
+        std::fs::write(&path, b"old").unwrap();
+        std::fs::hard_link(&path, &other).unwrap();
+        write_atomic(&path, b"new bytes").unwrap();
+        assert_eq!(std::fs::read(&other).unwrap(), b"new bytes");
+        assert_eq!(std::fs::metadata(&path).unwrap().nlink(), 2);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
