@@ -10,7 +10,8 @@
 //! RUN/eval.json          its evaluation through the runtime's integer path
 //! ```
 //!
-//! A fresh run refuses a folder that already holds a run, so nothing is
+//! A fresh run refuses a folder that already holds a run (one with a
+//! checkpoint: a run killed before its first is started again), so nothing is
 //! overwritten; `--resume` continues one from its latest checkpoint and
 //! truncates `metrics.csv` back to it.
 
@@ -157,7 +158,13 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
         checkpoint::remove_stale_temporaries(dir);
         let cfg = read_config(dir)?;
         let scenario = Scenario::load(&cfg.scenario)?;
-        let loaded = checkpoint::load(dir)?;
+        let loaded = checkpoint::load(dir).with_context(|| {
+            format!(
+                "{} has no checkpoint to resume (a run killed before its first): start it \
+                 again with the same --out",
+                dir.display()
+            )
+        })?;
         ensure!(
             loaded.config == cfg,
             "checkpoint {} was written with another config than {}",
@@ -189,9 +196,16 @@ pub fn prepare(dir: &Path, cfg: Config, start: &Start) -> anyhow::Result<Trainer
     }
     cfg.validate()?;
     if config_path(dir).exists() || dir.join("metrics.csv").exists() {
-        bail!(
+        // A run killed before its first checkpoint (the start's, written
+        // last here) has nothing to resume: it is started again.
+        ensure!(
+            checkpoint::resolve(dir).is_err(),
             "{} already holds a run: give another --out, or --resume it",
             dir.display()
+        );
+        tracing::warn!(
+            run = %dir.display(),
+            "the folder holds a run killed before its first checkpoint: starting it again"
         );
     }
     let scenario = Scenario::load(&cfg.scenario)?;
@@ -556,6 +570,30 @@ mod tests {
         for d in [a, b, k, j, l] {
             let _ = std::fs::remove_dir_all(d);
         }
+    }
+
+    /// A run killed before its first checkpoint (its files written, the
+    /// start's checkpoint not yet) is started again by a fresh run into the
+    /// same folder, and `--resume` says so (issue 34: neither accepted it).
+    #[test]
+    fn a_run_killed_before_its_first_checkpoint_can_be_started_again() {
+        let dir = tmp("killed-early");
+        prepare(&dir, cfg(), &Start::default()).unwrap();
+        std::fs::remove_dir_all(dir.join("checkpoints")).unwrap();
+        let resume = Start {
+            resume: true,
+            ..Start::default()
+        };
+        let e = format!("{:#}", prepare(&dir, cfg(), &resume).unwrap_err());
+        assert!(
+            e.contains("no checkpoint to resume") && e.contains("start it"),
+            "{e}"
+        );
+        prepare(&dir, cfg(), &Start::default()).unwrap();
+        assert!(checkpoint::resolve(&dir).is_ok());
+        let e = format!("{:#}", prepare(&dir, cfg(), &Start::default()).unwrap_err());
+        assert!(e.contains("already holds a run"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     /// `--init` with another network shape is refused with both shapes
