@@ -342,6 +342,27 @@ fn logs_from_sitl_replay_and_plot() {
         &["replay", "--log", s(&log), "--out", s(&page)],
         &["`steps[1].action` = `teleport` is not a move"],
     );
+    // A coordinate near f64's largest is refused by name, at once (it
+    // made the plotter run for more than ten minutes).
+    std::fs::write(
+        &log,
+        SITL_LOG.replace(
+            r#""uav": [16.0, 50.0, 25.0]"#,
+            r#""uav": [1e308, 50.0, 25.0]"#,
+        ),
+    )
+    .unwrap();
+    check_err(
+        &[
+            "plot",
+            "trajectory",
+            "--log",
+            s(&log),
+            "--out",
+            s(&dir.join("t.png")),
+        ],
+        &["`steps[3]`", "within 1000000 m"],
+    );
     std::fs::write(&log, &SITL_LOG[..200]).unwrap();
     check_err(
         &["replay", "--log", s(&log), "--out", s(&page)],

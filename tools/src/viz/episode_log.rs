@@ -176,6 +176,11 @@ fn xyz(v: &Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
+/// Largest coordinate (and arena side) an episode log may hold, metres: a
+/// thousand kilometres, far beyond any arena the world flies (10 km at
+/// most) and the firmware's own position bound.
+pub const MAX_LOG_COORD_M: f64 = 1.0e6;
+
 impl EpisodeLog {
     /// Run `policy` for one episode of `scenario` in the world model and log
     /// it. The episode is the first of `tfdqn eval --seed seed`.
@@ -304,11 +309,21 @@ impl EpisodeLog {
         Ok(log)
     }
 
-    /// Check what serde cannot: finite numbers, indices in range, ticks in order.
+    /// Check what serde cannot: finite numbers within [`MAX_LOG_COORD_M`],
+    /// indices in range, ticks in order.
     pub fn validate(&self) -> anyhow::Result<()> {
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !(self.side_m.is_finite() && self.side_m > 0.0) {
-            bail!("`side_m` must be a positive number, not {}", self.side_m);
+        // Finite, and within a bound that keeps a plot's extent (and so the
+        // work of drawing it) what an arena's is: a coordinate near 1e308
+        // made `plot trajectory` run for more than ten minutes.
+        let finite = |v: &[f64]| {
+            v.iter()
+                .all(|x| x.is_finite() && x.abs() <= MAX_LOG_COORD_M)
+        };
+        if !(self.side_m.is_finite() && self.side_m > 0.0 && self.side_m <= MAX_LOG_COORD_M) {
+            bail!(
+                "`side_m` must be a positive number of at most {MAX_LOG_COORD_M} m, not {}",
+                self.side_m
+            );
         }
         if !(self.fov.half_angle_deg > 0.0 && self.fov.half_angle_deg < 90.0) {
             bail!(
@@ -322,7 +337,7 @@ impl EpisodeLog {
         }
         for (i, n) in self.roads.nodes.iter().enumerate() {
             if !finite(n) {
-                bail!("`roads.nodes[{i}]` is not finite");
+                bail!("`roads.nodes[{i}]` is not a finite coordinate within {MAX_LOG_COORD_M} m");
             }
         }
         for (i, e) in self.roads.edges.iter().enumerate() {
@@ -359,7 +374,10 @@ impl EpisodeLog {
                 bail!("`steps[{i}].action` = `{}` is not a move (north, south, west, east, up, down, hold)", s.action);
             }
             if !finite(&s.uav) || !finite(&s.target) || !s.reward.is_finite() {
-                bail!("`steps[{i}]` has a position or reward that is not a finite number");
+                bail!(
+                    "`steps[{i}]` has a position or reward that is not a finite number (positions \
+                     within {MAX_LOG_COORD_M} m)"
+                );
             }
             if let Some(obs) = &s.obstacles {
                 if obs.len() != self.obstacles.len() {
