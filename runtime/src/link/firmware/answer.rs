@@ -10,8 +10,8 @@
 //! with tick reports, its LANDING_TARGET and fence stamp. A tick is
 //! answered once; asked again, it gets the same answer, and with telemetry
 //! stale, the last answer is repeated (a hold), never replaced. Time going
-//! back by more than `reboot_backstep_ms` is an autopilot reboot, which
-//! [`super`] turns into a new set-up.
+//! back by more than `reboot_backstep_ms` for [`REBOOT_SAMPLES`] samples in
+//! a row is an autopilot reboot, which [`super`] turns into a new set-up.
 
 use mavlink::dialects::common::{
     MavFrame, PositionTargetTypemask, DEBUG_FLOAT_ARRAY_DATA, LANDING_TARGET_DATA,
@@ -27,6 +27,12 @@ use crate::perception::{Arena, Perception, VehicleSpec};
 /// Largest position coordinate accepted from the autopilot, metres: beyond
 /// it a LOCAL_POSITION_NED is a broken estimate, not a place.
 const MAX_POSITION_M: f32 = 1.0e6;
+
+/// Telemetry samples in a row whose time goes back by more than
+/// `reboot_backstep_ms` before the firmware takes it for an autopilot
+/// reboot: a rebooted vehicle streams on at its new clock (10 to 30 a
+/// second), a single forged or stray old timestamp is not a reboot.
+pub(super) const REBOOT_SAMPLES: u32 = 3;
 
 /// One position sample.
 #[derive(Clone, Copy, Debug)]
@@ -59,6 +65,9 @@ pub(super) struct Ticks {
     tick_fence: Option<(u32, u32)>,
     /// The fence id in force (MISSION_CURRENT.fence_id).
     pub(super) vehicle_fence_id: u32,
+    /// Samples in a row whose time went back by more than
+    /// `reboot_backstep_ms` (see [`REBOOT_SAMPLES`]).
+    backsteps: u32,
     /// The newest tick's moving-building positions (`TRK_MOVES`).
     moves: Option<Moves>,
     /// The tick waiting to be decided.
@@ -84,6 +93,7 @@ impl Ticks {
             camera: None,
             tick_fence: None,
             vehicle_fence_id: 0,
+            backsteps: 0,
             moves: None,
             pending_decision: None,
             next_decision_ms: None,
@@ -222,10 +232,25 @@ impl Firmware<'_> {
         if self.phase.is_final() || self.phase == Phase::WaitVehicle {
             return;
         }
-        if let Some(last) = self.ticks.telemetry.as_mut() {
-            if lp.time_boot_ms.saturating_add(self.cfg.reboot_backstep_ms) < last.time_ms {
+        let backstep = self.ticks.telemetry.is_some_and(|last| {
+            lp.time_boot_ms.saturating_add(self.cfg.reboot_backstep_ms) < last.time_ms
+        });
+        if backstep {
+            // The clock went back: a reboot once REBOOT_SAMPLES samples in a
+            // row say so (a rebooted autopilot streams on its new clock),
+            // a counted anomaly until then. One forged or stray old
+            // timestamp no longer sends the firmware back to set-up.
+            self.port.counters.clock_backsteps += 1;
+            let n = self.ticks.backsteps + 1;
+            self.ticks.backsteps = n;
+            if n >= REBOOT_SAMPLES {
                 self.rebooted(now_ms, out);
-            } else if lp.time_boot_ms < last.time_ms {
+            }
+            return;
+        }
+        self.ticks.backsteps = 0;
+        if let Some(last) = self.ticks.telemetry.as_mut() {
+            if lp.time_boot_ms < last.time_ms {
                 // Older than the newest: reordered or duplicated, unless the
                 // newest was a jump forward the vehicle's clock never made
                 // (a bogus timestamp). Then, holding for want of anything
@@ -646,8 +671,21 @@ mod tests {
         // A reordered sample is only stale...
         b.position(5950, [50.0, 50.0, 20.0]);
         assert_eq!(b.fw.phase(), Phase::Tracking);
-        // ...but the clock starting over is a reboot.
+        // ...one sample from far back (forged, or a stray) is counted and
+        // changes nothing; the flight decides on...
         b.position(100, [0.0, 0.0, 0.0]);
+        assert_eq!(
+            (b.fw.counters().reboots, b.fw.counters().clock_backsteps),
+            (0, 1)
+        );
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        b.position(6100, [50.0, 50.0, 20.0]);
+        assert_eq!(b.fw.counters().decisions, 2);
+        // ...but the clock starting over, sample after sample, is a reboot.
+        for (k, t) in [100, 133, 166].into_iter().enumerate() {
+            assert_eq!(b.fw.counters().reboots, 0, "sample {k}");
+            b.position(t, [0.0, 0.0, 0.0]);
+        }
         assert_eq!(b.fw.counters().reboots, 1);
         assert_eq!(b.fw.phase(), Phase::Params);
         // And it does not freeze: after set-up, it decides at the new clock.
@@ -662,7 +700,7 @@ mod tests {
         );
         let sent = b.position(200, [50.0, 50.0, 20.0]);
         assert_eq!(setpoints(&sent).len(), 1);
-        assert_eq!(b.fw.counters().decisions, 2);
+        assert_eq!(b.fw.counters().decisions, 3);
     }
 
     /// A single sample from the near future (within `reboot_backstep_ms`,

@@ -32,9 +32,9 @@
 //! A tick is answered once: a repeated tick gets the cached answer, and if
 //! telemetry stops for `stale_ms` the firmware repeats that answer (which
 //! holds the vehicle there and keeps it in offboard) instead of deciding
-//! again. Telemetry whose time goes back by more than `reboot_backstep_ms`
-//! is an autopilot reboot: the firmware forgets the flight and sets up
-//! again. Values that cannot be a vehicle (non-finite, absurd) are refused
+//! again. Telemetry whose time goes back by more than `reboot_backstep_ms`,
+//! three samples in a row, is an autopilot reboot: the firmware forgets the
+//! flight and sets up again. Values that cannot be a vehicle (non-finite, absurd) are refused
 //! and counted, never flown.
 //!
 //! # Layout

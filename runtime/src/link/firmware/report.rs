@@ -27,6 +27,10 @@ pub struct FirmwareCounters {
     /// Heartbeats from system 1 naming another autopilot than the vehicle's
     /// first (forged, or a second system): counted and ignored.
     pub foreign_heartbeats: u64,
+    /// Telemetry samples whose time went back by more than
+    /// `reboot_backstep_ms`: a reboot once three come in a row, a counted
+    /// anomaly otherwise.
+    pub clock_backsteps: u64,
     /// Ticks left unanswered after the offboard request, until its ack or
     /// a heartbeat told whether the vehicle was in offboard for them.
     pub ticks_awaiting_mode: u64,
@@ -87,6 +91,7 @@ impl core::ops::AddAssign for FirmwareCounters {
             stale_telemetry,
             forward_jumps,
             foreign_heartbeats,
+            clock_backsteps,
             ticks_awaiting_mode,
             stale_events,
             offboard_lost,
@@ -116,6 +121,7 @@ impl core::ops::AddAssign for FirmwareCounters {
         self.stale_telemetry += stale_telemetry;
         self.forward_jumps += forward_jumps;
         self.foreign_heartbeats += foreign_heartbeats;
+        self.clock_backsteps += clock_backsteps;
         self.ticks_awaiting_mode += ticks_awaiting_mode;
         self.stale_events += stale_events;
         self.offboard_lost += offboard_lost;
