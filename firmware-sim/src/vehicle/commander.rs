@@ -267,6 +267,7 @@ impl Vehicle {
         if self.airborne && self.mode != Mode::Land {
             self.mode = Mode::Land;
             self.state_changed = true;
+            self.check_answered();
         }
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -279,6 +280,7 @@ impl Vehicle {
         if self.mode != Mode::ReturnToLaunch {
             self.mode = Mode::ReturnToLaunch;
             self.state_changed = true;
+            self.check_answered();
         }
         MavResult::MAV_RESULT_ACCEPTED
     }

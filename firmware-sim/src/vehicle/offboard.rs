@@ -150,9 +150,14 @@ impl Vehicle {
     /// and, when the controller reports its shield counts, by that tick's
     /// reports: a report lost to corruption is sent again with the
     /// answer, so the episode's counts are the tick's, never a tick late.
-    fn check_answered(&mut self) {
+    /// Out of offboard (a ground station's land, return or hold) the tick
+    /// is the vehicle's own, and the controller's answer, a hold with no
+    /// report, is enough: waiting for a report there deadlocked lockstep.
+    pub(super) fn check_answered(&mut self) {
         let now = Some(self.time_ms);
-        self.answered = self.answer_ms == now && self.shield.complete(now);
+        let flown_by_controller = self.mode == Mode::Offboard;
+        self.answered =
+            self.answer_ms == now && (!flown_by_controller || self.shield.complete(now));
     }
 
     /// The firmware's shield report (DEBUG_FLOAT_ARRAY
@@ -250,6 +255,31 @@ mod tests {
         b.send(FIRMWARE, &broken);
         assert_eq!(b.v.shield.reported.interventions, 4);
         assert_eq!(b.v.shield.reported.forced, 4);
+    }
+
+    /// A ground station's land in lockstep: the firmware, out of offboard,
+    /// answers the tick with a hold and no shield report, and that is the
+    /// tick's answer (a NAV_LAND deadlocked the session before).
+    #[test]
+    fn out_of_offboard_a_lockstep_tick_needs_no_shield_report() {
+        let mut b = flying(true);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.tick();
+        let (t, here) = (b.v.time_ms(), b.here());
+        b.send(FIRMWARE, &shield_report(t, 1));
+        b.setpoint(FIRMWARE, t, here);
+        assert!(b.v.answered());
+        b.tick();
+        let t = b.v.time_ms();
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        b.setpoint(FIRMWARE, t, here);
+        assert!(
+            b.v.answered(),
+            "a hold answers a tick the vehicle flies itself"
+        );
     }
 
     /// Offboard engaged while a tick waits for its answer (a retried
