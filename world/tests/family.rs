@@ -275,7 +275,7 @@ fn bad_fleets_are_refused_naming_the_field() {
     let one = "[[family.vehicles]]\nname = \"x{}\"\nstep_m = 2.0\nh_min_m = 5.0\nh_max_m = 40.0\n\
                n_levels = 8\nstart_level = 3\nhold_action = false\nfov_half_angle_deg = 30.0\n\
                footprint = \"square\"\n";
-    let cases: [FleetCase; 7] = [
+    let cases: [FleetCase; 8] = [
         (
             "uav",
             Box::new(|t| {
@@ -307,6 +307,12 @@ fn bad_fleets_are_refused_naming_the_field() {
             "family.vehicles[2].name",
             Box::new(|t| t.replace("name = \"authors-sim\"", "name = \"paper\"")),
             "names two vehicles",
+        ),
+        (
+            // A name is printed in tables: a terminal escape in it is refused.
+            "family.vehicles[2].name",
+            Box::new(|t| t.replace("name = \"authors-sim\"", "name = \"authors\\u001b[2J\"")),
+            "control character",
         ),
         (
             "family.vehicles",
