@@ -14,7 +14,7 @@
 //! from its reset seeds alone.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use runtime::OBS_LEN;
 use world::rng::derive_seed;
@@ -188,6 +188,49 @@ struct Arrays<'a, 'py> {
     tick: &'a Bound<'py, PyArray1<u32>>,
 }
 
+impl<'a, 'py> Arrays<'a, 'py> {
+    /// The ten buffers, in `Buffers`' order, each checked to be the numpy
+    /// array it must be; a wrong one is a `TypeError` naming it, the dtype
+    /// and shape it wants, and what it got.
+    fn of(b: [&'a Bound<'py, PyAny>; 10]) -> PyResult<Arrays<'a, 'py>> {
+        let [obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected, tick] =
+            b;
+        Ok(Arrays {
+            obs: buffer(obs, "obs", "float32", "(num_envs, OBS_LEN)")?,
+            reward: buffer(reward, "reward", "float64", "(num_envs,)")?,
+            terminated: buffer(terminated, "terminated", "bool", "(num_envs,)")?,
+            truncated: buffer(truncated, "truncated", "bool", "(num_envs,)")?,
+            visible: buffer(visible, "visible", "bool", "(num_envs,)")?,
+            occluded: buffer(occluded, "occluded", "bool", "(num_envs,)")?,
+            collided: buffer(collided, "collided", "bool", "(num_envs,)")?,
+            distance_m: buffer(distance_m, "distance_m", "float64", "(num_envs,)")?,
+            detected: buffer(detected, "detected", "bool", "(num_envs,)")?,
+            tick: buffer(tick, "tick", "uint32", "(num_envs,)")?,
+        })
+    }
+}
+
+/// `any` as the numpy array of `T` with dimensions `D` a buffer must be.
+fn buffer<'a, 'py, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    any: &'a Bound<'py, PyAny>,
+    name: &str,
+    dtype: &str,
+    shape: &str,
+) -> PyResult<&'a Bound<'py, numpy::PyArray<T, D>>> {
+    any.cast::<numpy::PyArray<T, D>>().map_err(|_| {
+        let got = match (any.getattr("dtype"), any.getattr("shape")) {
+            (Ok(d), Ok(s)) => format!("an array of {d} with shape {s}"),
+            _ => match any.get_type().name() {
+                Ok(n) => format!("a {n}"),
+                Err(_) => "something else".to_owned(),
+            },
+        };
+        PyTypeError::new_err(format!(
+            "{name} must be a numpy array of {dtype} with shape {shape}, got {got}"
+        ))
+    })
+}
+
 impl Arrays<'_, '_> {
     /// Runs `f` on the arrays of `n` worlds as [`Buffers`], each checked
     /// for its length, writability and layout first.
@@ -286,16 +329,16 @@ impl VecEnv {
         &mut self,
         py: Python<'_>,
         seeds: PyReadonlyArray1<'_, u64>,
-        obs: &Bound<'_, PyArray2<f32>>,
-        reward: &Bound<'_, PyArray1<f64>>,
-        terminated: &Bound<'_, PyArray1<bool>>,
-        truncated: &Bound<'_, PyArray1<bool>>,
-        visible: &Bound<'_, PyArray1<bool>>,
-        occluded: &Bound<'_, PyArray1<bool>>,
-        collided: &Bound<'_, PyArray1<bool>>,
-        distance_m: &Bound<'_, PyArray1<f64>>,
-        detected: &Bound<'_, PyArray1<bool>>,
-        tick: &Bound<'_, PyArray1<u32>>,
+        obs: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        terminated: &Bound<'_, PyAny>,
+        truncated: &Bound<'_, PyAny>,
+        visible: &Bound<'_, PyAny>,
+        occluded: &Bound<'_, PyAny>,
+        collided: &Bound<'_, PyAny>,
+        distance_m: &Bound<'_, PyAny>,
+        detected: &Bound<'_, PyAny>,
+        tick: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let n = self.batch.len();
         let seeds = seeds
@@ -308,18 +351,10 @@ impl VecEnv {
             )));
         }
         let seeds = seeds.to_vec();
-        let arrays = Arrays {
-            obs,
-            reward,
-            terminated,
-            truncated,
-            visible,
-            occluded,
-            collided,
-            distance_m,
-            detected,
+        let arrays = Arrays::of([
+            obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected,
             tick,
-        };
+        ])?;
         let batch = &mut self.batch;
         arrays.with(n, |out| py.detach(|| batch.reset(&seeds, out)))
     }
@@ -332,16 +367,16 @@ impl VecEnv {
         &mut self,
         py: Python<'_>,
         actions: PyReadonlyArray1<'_, i64>,
-        obs: &Bound<'_, PyArray2<f32>>,
-        reward: &Bound<'_, PyArray1<f64>>,
-        terminated: &Bound<'_, PyArray1<bool>>,
-        truncated: &Bound<'_, PyArray1<bool>>,
-        visible: &Bound<'_, PyArray1<bool>>,
-        occluded: &Bound<'_, PyArray1<bool>>,
-        collided: &Bound<'_, PyArray1<bool>>,
-        distance_m: &Bound<'_, PyArray1<f64>>,
-        detected: &Bound<'_, PyArray1<bool>>,
-        tick: &Bound<'_, PyArray1<u32>>,
+        obs: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        terminated: &Bound<'_, PyAny>,
+        truncated: &Bound<'_, PyAny>,
+        visible: &Bound<'_, PyAny>,
+        occluded: &Bound<'_, PyAny>,
+        collided: &Bound<'_, PyAny>,
+        distance_m: &Bound<'_, PyAny>,
+        detected: &Bound<'_, PyAny>,
+        tick: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let n = self.batch.len();
         let actions = actions
@@ -353,18 +388,10 @@ impl VecEnv {
                 actions.len()
             )));
         }
-        let arrays = Arrays {
-            obs,
-            reward,
-            terminated,
-            truncated,
-            visible,
-            occluded,
-            collided,
-            distance_m,
-            detected,
+        let arrays = Arrays::of([
+            obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected,
             tick,
-        };
+        ])?;
         let batch = &mut self.batch;
         arrays
             .with(n, |out| py.detach(|| batch.step(actions, out)))?

@@ -182,3 +182,17 @@ def test_a_vector_env_too_large_is_refused_before_any_allocation(n):
     if n < 2**64:
         with pytest.raises(ValueError, match="MAX_NUM_ENVS"):
             tfdqn._core.VecEnv("paper-n3", n)
+
+
+def test_a_buffer_of_the_wrong_dtype_says_what_it_wants():
+    envs = tfdqn.make_vec("paper-n3", num_envs=2)
+    buffers = list(envs._buffers)
+    buffers[1] = np.zeros(2, dtype=np.float32)  # reward must be float64
+    with pytest.raises(
+        TypeError,
+        match=r"reward must be a numpy array of float64 with shape \(num_envs,\), got an array of float32 with shape \(2,\)",
+    ):
+        envs._core.reset(np.zeros(2, dtype=np.uint64), *buffers)
+    buffers[1] = [0.0, 0.0]
+    with pytest.raises(TypeError, match=r"reward must be a numpy array of float64 .*got a list"):
+        envs._core.reset(np.zeros(2, dtype=np.uint64), *buffers)
