@@ -147,9 +147,8 @@ fn outputs_onto_special_files_write_through_and_leave_them_alone() {
     // (it blocked forever after all the work), a file nobody may write is
     // refused and kept, and a hard-linked file is written in place, so its
     // other name sees the new JSON (a rename split the two apart).
-    let eval = |json: &Path| {
-        let p = json.display().to_string();
-        let args = [
+    fn eval_into(json: &str) -> [&str; 10] {
+        [
             "eval",
             "--scenario",
             "paper-n3",
@@ -159,31 +158,27 @@ fn outputs_onto_special_files_write_through_and_leave_them_alone() {
             "1",
             "--quiet",
             "--json",
-            &p,
-        ];
-        args.map(str::to_owned)
-    };
+            json,
+        ]
+    }
     let fifo = dir.join("alone.fifo");
     mkfifo(&fifo);
-    let args = eval(&fifo);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let out = run_with_deadline(&args, Duration::from_secs(60));
+    let out = run_with_deadline(&eval_into(fifo.to_str().unwrap()), Duration::from_secs(60));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("no reader"), "{err}");
     let locked = dir.join("locked.json");
     std::fs::write(&locked, b"keep").unwrap();
     std::fs::set_permissions(&locked, std::fs::Permissions::from_mode(0o444)).unwrap();
-    let args = eval(&locked);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    check_err(&args, &["locked.json", "write-protected"]);
+    check_err(
+        &eval_into(locked.to_str().unwrap()),
+        &["locked.json", "write-protected"],
+    );
     assert_eq!(std::fs::read(&locked).unwrap(), b"keep");
     let linked = dir.join("linked.json");
     let other = dir.join("other-name.json");
     std::fs::write(&linked, b"old").unwrap();
     std::fs::hard_link(&linked, &other).unwrap();
-    let args = eval(&linked);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    tfdqn_ok(&args);
+    tfdqn_ok(&eval_into(linked.to_str().unwrap()));
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&other).unwrap()).unwrap();
     assert_eq!(json["episodes"], 1);
 }

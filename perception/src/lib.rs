@@ -19,8 +19,9 @@ pub mod blob_policy;
 pub use blob_policy::BlobPolicy;
 
 use runtime::fence_grid::quantize_m;
+use runtime::format::Footprint;
 use runtime::{Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
-use world::fov::Fov;
+use world::fov::{FootprintShape, Fov};
 use world::uav::UavSpec;
 use world::{Scenario, Sensed};
 
@@ -34,6 +35,15 @@ pub fn vehicle_spec(s: &Sensed<'_>) -> VehicleSpec {
 /// flight: what a blob's envelope is checked against.
 pub fn scenario_vehicle_spec(scenario: &Scenario) -> VehicleSpec {
     spec_of(&scenario.uav, &scenario.fov)
+}
+
+/// The footprint shape a scenario's camera has, as a blob's envelope
+/// stores it: the one conversion the export and the envelope check share.
+pub fn scenario_footprint(scenario: &Scenario) -> Footprint {
+    match scenario.fov.shape {
+        FootprintShape::Square => Footprint::Square,
+        FootprintShape::Disk => Footprint::Disk,
+    }
 }
 
 fn spec_of(uav: &UavSpec, fov: &Fov) -> VehicleSpec {

@@ -117,10 +117,7 @@ pub fn check_envelope(
             Some(name) => format!("scenario {}'s vehicle {name:?}", scenario.name),
             None => format!("scenario {}", scenario.name),
         };
-        let footprint = match flown.fov.shape {
-            world::fov::FootprintShape::Square => runtime::format::Footprint::Square,
-            world::fov::FootprintShape::Disk => runtime::format::Footprint::Disk,
-        };
+        let footprint = perception::scenario_footprint(&flown);
         let spec = perception::scenario_vehicle_spec(&flown);
         // No trained vehicle is this one: name the differences from the
         // closest (the runtime's rule, the one the firmware applies).

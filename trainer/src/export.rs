@@ -12,7 +12,7 @@
 //! (`Blob::q_values`), the one that flies.
 
 use anyhow::Context as _;
-use runtime::format::{Envelope, Footprint, Gate, TrainedVehicle};
+use runtime::format::{Envelope, Gate, TrainedVehicle};
 use runtime::host::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::limits::MAX_ENVELOPE_VEHICLES;
 use runtime::{ActionMask, Blob, Observation, OBS_LEN};
@@ -76,10 +76,7 @@ pub fn envelope(scenario: &Scenario) -> anyhow::Result<Envelope> {
             h_min_m: s.uav.h_min_m as f32,
             h_max_m: s.uav.h_max_m as f32,
             n_levels: s.uav.n_levels as u8,
-            footprint: match s.fov.shape {
-                world::fov::FootprintShape::Square => Footprint::Square,
-                world::fov::FootprintShape::Disk => Footprint::Disk,
-            } as u8,
+            footprint: perception::scenario_footprint(s) as u8,
             fov_half_angle_deg: s.fov.half_angle_rad.to_degrees() as f32,
         })
         .collect();

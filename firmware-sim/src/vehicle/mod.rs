@@ -299,9 +299,8 @@ impl Vehicle {
     /// onboard peer (the tracking firmware), the link budget that
     /// `sitl run` reports per tick.
     pub(crate) fn count_sent(&mut self, to: SocketAddr, len: usize) {
-        let onboard = (0..self.peers.len())
-            .any(|i| self.peers.get(i).addr == to && self.peers.get(i).kind == PeerKind::Onboard);
-        if onboard {
+        let onboard = self.peers.find(to).map(|i| self.peers.get(i).kind);
+        if onboard == Some(PeerKind::Onboard) {
             self.counters.bytes_to_firmware += len as u64;
         }
     }
