@@ -8,7 +8,8 @@
 //! - [`setpoint`]: the position-and-velocity setpoint a move becomes, which
 //!   the firmware sends and the world's multicopter flies.
 //! - [`shield`]: what the action shield did in a flight ([`ShieldCounters`]),
-//!   counted by the runtime and reported by the world's metrics.
+//!   counted by the runtime and reported by the world's metrics, and the
+//!   margin it keeps from walls and roofs ([`WALL_CLEARANCE_M`]).
 //! - [`rng`]: the seeded generators (SplitMix64 and xoshiro256**). Every
 //!   random draw in the workspace, from a building's position to a weight's
 //!   initial value or a dropped datagram, comes from one of them.
@@ -32,4 +33,4 @@ pub mod shield;
 pub use action::{Action, ActionMask, ActionSet};
 pub use rng::{derive_seed, splitmix64, Rng, SplitMix64};
 pub use setpoint::Setpoint;
-pub use shield::ShieldCounters;
+pub use shield::{ShieldCounters, WALL_CLEARANCE_M};

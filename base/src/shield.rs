@@ -9,6 +9,25 @@
 //! (`runtime::link::wire::SHIELD_ARRAY_NAME`), in [`ShieldCounters::to_array`]
 //! order.
 
+/// The margin the shield keeps from every static wall and roof, metres: a
+/// move is flown only if it ends at least this far outside a building's
+/// footprint or above its roof.
+///
+/// The world judges collision exactly (the paper's `C`: horizontal distance
+/// `<= r` and `z <= h`, in `f64`, with the buildings where the scenario put
+/// them). The vehicle sees a copy: centres rounded to the fence's 0.1 mm
+/// grid (`runtime::fence_grid`) and every number in `f32`. Without a margin
+/// a move the shield judged a hair outside a wall can end a hair inside it
+/// (3 µm, on a held-out urban-hard episode). The rounding moves a centre by
+/// at most 0.05 mm; `f32` at the largest coordinate a scenario allows
+/// (20 km: a 10 km arena plus its margin) is off by at most 1 mm per
+/// number, and a distance computed from four of them by a few mm. One
+/// centimetre covers both with room to spare, and is small beside any
+/// vehicle's step (at least 1 m in every shipped vehicle), so it masks
+/// almost nothing a policy would fly. `runtime::shield` checks the bound
+/// against the grid at compile time.
+pub const WALL_CLEARANCE_M: f32 = 0.01;
+
 /// The shield's interventions in one flight, by cause.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ShieldCounters {

@@ -22,6 +22,7 @@ use runtime::fence_grid::quantize_m;
 use runtime::format::Footprint;
 use runtime::{Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
 use world::fov::{FootprintShape, Fov};
+use world::geometry::Cylinder;
 use world::uav::UavSpec;
 use world::{Scenario, Sensed};
 
@@ -58,6 +59,19 @@ fn spec_of(uav: &UavSpec, fov: &Fov) -> VehicleSpec {
     }
 }
 
+/// A world building as the runtime knows it: the centre on the fence's
+/// 0.1 mm grid, everything in `f32`. The shield's wall margin
+/// (`runtime::shield::WALL_CLEARANCE_M`) is what makes this copy safe to
+/// judge collisions with.
+pub fn obstacle_of(c: &Cylinder) -> Obstacle {
+    Obstacle::new(
+        quantize_m(c.center.x),
+        quantize_m(c.center.y),
+        c.radius_m as f32,
+        c.height_m as f32,
+    )
+}
+
 /// The runtime's perception of what the world says the vehicle senses.
 ///
 /// A perception holds at most [`MAX_OBSTACLES`] obstacles. When the world has
@@ -75,18 +89,10 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
     p.target_from_uav_m = s
         .target_from_uav
         .map(|v| [v.x as f32, v.y as f32, v.z as f32]);
-    let to_obstacle = |c: &world::geometry::Cylinder| {
-        Obstacle::new(
-            quantize_m(c.center.x),
-            quantize_m(c.center.y),
-            c.radius_m as f32,
-            c.height_m as f32,
-        )
-    };
     if s.obstacles.len() <= MAX_OBSTACLES {
         for c in s.obstacles {
             // Cannot fail: there are at most MAX_OBSTACLES.
-            let _ = p.push_obstacle(to_obstacle(c));
+            let _ = p.push_obstacle(obstacle_of(c));
         }
     } else {
         let mut order: Vec<(f64, usize)> = s
@@ -97,7 +103,7 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
             .collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         for &(_, i) in order.iter().take(MAX_OBSTACLES) {
-            let _ = p.push_obstacle(to_obstacle(&s.obstacles[i]));
+            let _ = p.push_obstacle(obstacle_of(&s.obstacles[i]));
         }
     }
     p
@@ -107,7 +113,6 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
 mod tests {
     use super::*;
 
-    use world::geometry::Cylinder;
     use world::{Scenario, World};
 
     #[test]

@@ -39,6 +39,20 @@ impl Obstacle {
         dx * dx + dy * dy <= self.radius_m * self.radius_m && pos_m[2] <= self.height_m
     }
 
+    /// Whether `pos_m` is closer than `margin_m` to this cylinder: less than
+    /// `r + margin` from its axis and less than `h + margin` high. With a
+    /// positive margin it holds wherever [`Obstacle::contains`] does, and in
+    /// a skin around it; the shield's static test
+    /// (`shield::WALL_CLEARANCE_M`).
+    ///
+    /// False for any non-finite input, so a broken obstacle never masks a move.
+    pub fn within(&self, pos_m: [f32; 3], margin_m: f32) -> bool {
+        let dx = pos_m[0] - self.center_m[0];
+        let dy = pos_m[1] - self.center_m[1];
+        let wall = self.radius_m + margin_m;
+        dx * dx + dy * dy < wall * wall && pos_m[2] < self.height_m + margin_m
+    }
+
     /// Whether every field is a finite number.
     pub fn is_finite(&self) -> bool {
         self.center_m[0].is_finite()
@@ -233,5 +247,19 @@ mod tests {
         assert!(!c.contains([55.01, 50.0, 10.0]));
         assert!(!c.contains([50.0, 50.0, 30.01]));
         assert!(!c.contains([f32::NAN, 50.0, 10.0]));
+    }
+
+    #[test]
+    fn the_margin_is_a_skin_outside_the_wall_and_roof() {
+        let c = Obstacle::new(50.0, 50.0, 5.0, 30.0);
+        // On the wall and on the roof: inside the skin.
+        assert!(c.within([55.0, 50.0, 10.0], 0.01));
+        assert!(c.within([50.0, 50.0, 30.0], 0.01));
+        // In the skin, and just past it.
+        assert!(c.within([55.009, 50.0, 10.0], 0.01));
+        assert!(!c.within([55.011, 50.0, 10.0], 0.01));
+        assert!(c.within([50.0, 50.0, 30.009], 0.01));
+        assert!(!c.within([50.0, 50.0, 30.011], 0.01));
+        assert!(!c.within([f32::NAN, 50.0, 10.0], 0.01));
     }
 }

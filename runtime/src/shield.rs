@@ -4,7 +4,10 @@
 //! The network is trained to avoid these moves but is not proven to; the
 //! shield is the cheap guarantee. It works on the same perception as the
 //! encoder and judges the position after the move with the paper's
-//! collision test `C` (horizontal distance `<= r` and `z <= h`).
+//! collision test `C` (horizontal distance `<= r` and `z <= h`), widened by
+//! [`WALL_CLEARANCE_M`]: a move must end that far outside the wall or above
+//! the roof, so that the perception's rounding (the fence's grid, `f32`)
+//! can never let a move the shield passed end inside a wall in the world.
 //!
 //! [`assess`] also sees how obstacles move ([`ObstacleMotion`]). A static
 //! obstacle is judged as above, at the end of the move. A moving one is
@@ -25,11 +28,19 @@ use crate::limits::MAX_OBSTACLES;
 use crate::motion::{ObstacleMotion, MAX_OBSTACLE_SPEED_M};
 use crate::perception::{Obstacle, Perception};
 
+pub use base::WALL_CLEARANCE_M;
+
 /// Clearance the shield keeps from a moving obstacle's predicted wall and
 /// roof, metres. It covers what the velocity estimate misses: a building at
 /// the end of its track turns back, so for one tick the prediction is off by
-/// up to twice its speed (`2 * MAX_OBSTACLE_SPEED_M`).
-pub const CLEARANCE_M: f32 = 2.0 * MAX_OBSTACLE_SPEED_M;
+/// up to twice its speed (`2 * MAX_OBSTACLE_SPEED_M`); plus the static
+/// margin, which a building standing still at its turn needs as any wall.
+pub const CLEARANCE_M: f32 = 2.0 * MAX_OBSTACLE_SPEED_M + WALL_CLEARANCE_M;
+
+// The static margin must cover the fence's rounding of a centre (half a
+// grid step) many times over; the rest of it is for `f32`.
+const _: () =
+    assert!((WALL_CLEARANCE_M as f64) >= 100.0 * 0.5 / crate::fence_grid::FENCE_UNITS_PER_M);
 
 const N_ACTIONS: usize = Action::ALL.len();
 
@@ -41,7 +52,8 @@ const LEVEL_SLACK: f32 = 1e-3;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Hazard {
-    /// The position after the move is inside a known obstacle.
+    /// The position after the move is inside a known obstacle or within
+    /// [`WALL_CLEARANCE_M`] of its wall and roof.
     Collision,
     /// The move leaves the arena plus its margin.
     OutOfArena,
@@ -81,7 +93,7 @@ pub fn hazard(p: &Perception, action: Action) -> Option<Hazard> {
     if let Some(h) = envelope_hazard(p, action, next) {
         return Some(h);
     }
-    if p.obstacles.iter().any(|o| o.contains(next)) {
+    if p.obstacles.iter().any(|o| o.within(next, WALL_CLEARANCE_M)) {
         return Some(Hazard::Collision);
     }
     None
@@ -251,7 +263,7 @@ impl Scene {
         if let Some(h) = envelope_hazard(p, action, to) {
             return Some(h);
         }
-        if self.statics.iter().any(|o| o.contains(to)) {
+        if self.statics.iter().any(|o| o.within(to, WALL_CLEARANCE_M)) {
             return Some(Hazard::Collision);
         }
         if !self.moving_clear(from, to, ahead, CLEARANCE_M) {
