@@ -182,7 +182,7 @@ impl Vehicle {
                     if self.armed {
                         self.armed = false;
                         self.disarm_at_ms = None;
-                        self.mode = Mode::Hold;
+                        self.set_mode(Mode::Hold);
                         self.state_changed = true;
                     }
                     MavResult::MAV_RESULT_ACCEPTED
@@ -203,8 +203,9 @@ impl Vehicle {
                 } else if main != u32::from(px4::MAIN_AUTO) {
                     MavResult::MAV_RESULT_DENIED
                 } else if sub == u32::from(px4::SUB_AUTO_LOITER) {
-                    if self.mode != Mode::Hold {
-                        self.mode = Mode::Hold;
+                    // A pilot's hold, even over the failsafe's.
+                    if self.mode != Mode::Hold || self.failsafe {
+                        self.set_mode(Mode::Hold);
                         self.state_changed = true;
                     }
                     MavResult::MAV_RESULT_ACCEPTED
@@ -252,7 +253,7 @@ impl Vehicle {
         self.airborne = true;
         self.disarm_at_ms = None;
         if self.mode != Mode::Hold {
-            self.mode = Mode::Hold;
+            self.set_mode(Mode::Hold);
         }
         self.state_changed = true;
         MavResult::MAV_RESULT_ACCEPTED
@@ -265,7 +266,7 @@ impl Vehicle {
             return MavResult::MAV_RESULT_DENIED;
         }
         if self.airborne && self.mode != Mode::Land {
-            self.mode = Mode::Land;
+            self.set_mode(Mode::Land);
             self.state_changed = true;
             self.check_answered();
         }
@@ -278,7 +279,7 @@ impl Vehicle {
             return MavResult::MAV_RESULT_DENIED;
         }
         if self.mode != Mode::ReturnToLaunch {
-            self.mode = Mode::ReturnToLaunch;
+            self.set_mode(Mode::ReturnToLaunch);
             self.state_changed = true;
             self.check_answered();
         }
@@ -300,7 +301,7 @@ impl Vehicle {
         if self.mode == Mode::Offboard && self.controller == Some(addr) {
             return MavResult::MAV_RESULT_ACCEPTED;
         }
-        self.mode = Mode::Offboard;
+        self.set_mode(Mode::Offboard);
         self.controller = Some(addr);
         self.airborne = true;
         self.disarm_at_ms = None;

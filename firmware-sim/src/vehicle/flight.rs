@@ -42,6 +42,13 @@ impl Mode {
 }
 
 impl Vehicle {
+    /// Every mode change: whoever asked for it, the failsafe is over (the
+    /// failsafe's own sets it again after).
+    pub(super) fn set_mode(&mut self, mode: Mode) {
+        self.mode = mode;
+        self.failsafe = false;
+    }
+
     /// The tick's flight: the world steps while an episode is in flight
     /// (but not on the tick that engaged offboard, whose answer is the
     /// controller's first decision); with none in flight, a landing or a return
@@ -112,7 +119,7 @@ impl Vehicle {
                 match self.action_toward([self.home[0], self.home[1], now.z]) {
                     Action::Hold => {
                         // Home: land from here.
-                        self.mode = Mode::Land;
+                        self.set_mode(Mode::Land);
                         self.state_changed = true;
                         if self.at_lowest_level() {
                             self.touchdown();
@@ -171,7 +178,7 @@ impl Vehicle {
                 let off = ((home[0] - here[0]).powi(2) + (home[1] - here[1]).powi(2)).sqrt();
                 let slow = self.world.body().is_some_and(|b| b.velocity.norm() < 0.5);
                 if off < 0.5 && slow {
-                    self.mode = Mode::Land;
+                    self.set_mode(Mode::Land);
                     self.state_changed = true;
                 }
                 base::Setpoint::hold(home)
@@ -208,7 +215,7 @@ impl Vehicle {
             self.end_episode(false);
         }
         self.airborne = false;
-        self.mode = Mode::Hold;
+        self.set_mode(Mode::Hold);
         self.state_changed = true;
         self.disarm_at_ms = self
             .cfg
@@ -239,7 +246,7 @@ impl Vehicle {
             self.armed = false;
         }
         self.airborne = false;
-        self.mode = Mode::Hold;
+        self.set_mode(Mode::Hold);
         self.velocity_ned = [0.0; 3];
         // The peers outlive the episode (their streams, sequence numbers
         // and reply budgets are the link's), but their setpoints were for

@@ -133,6 +133,9 @@ pub struct Vehicle {
     airborne: bool,
     /// Its flight mode.
     mode: Mode,
+    /// The mode is the offboard-loss failsafe's, not one anybody asked
+    /// for: HEARTBEAT says MAV_STATE_CRITICAL until the next mode change.
+    failsafe: bool,
     /// Whether an episode is in flight: from offboard's first engagement
     /// to the world's end or a landing.
     started: bool,
@@ -195,6 +198,7 @@ impl Vehicle {
             armed: false,
             airborne: false,
             mode: Mode::Hold,
+            failsafe: false,
             started: false,
             skip_step: false,
             engaged_mid_tick: false,

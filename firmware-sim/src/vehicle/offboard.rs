@@ -82,7 +82,8 @@ impl Vehicle {
                 .controller_setpoint()
                 .map_or(u32::MAX, |sp| self.time_ms.saturating_sub(sp.received_ms));
             if age > self.cfg.offboard_loss_ms {
-                self.mode = Mode::Hold;
+                self.set_mode(Mode::Hold);
+                self.failsafe = true;
                 self.state_changed = true;
                 self.counters.failsafe_events += 1;
                 self.statustext = Some((
@@ -193,7 +194,7 @@ impl Vehicle {
 mod tests {
     use super::*;
     use crate::vehicle::harness::*;
-    use runtime::link::mavlink::dialects::common::{MavCmd, MavResult, MavType};
+    use runtime::link::mavlink::dialects::common::{MavCmd, MavResult, MavState, MavType};
 
     /// The firmware's report for tick `t`: every counter `value`.
     fn shield_report(t: u32, value: u32) -> DEBUG_FLOAT_ARRAY_DATA {
@@ -255,6 +256,32 @@ mod tests {
         b.send(FIRMWARE, &broken);
         assert_eq!(b.v.shield.reported.interventions, 4);
         assert_eq!(b.v.shield.reported.forced, 4);
+    }
+
+    /// The offboard-loss failsafe says so in HEARTBEAT (MAV_STATE_CRITICAL),
+    /// so the firmware can tell it from a pilot's choice, until somebody
+    /// changes the mode: a ground station's LAND is nobody's failsafe.
+    #[test]
+    fn the_failsafe_is_critical_until_somebody_changes_the_mode() {
+        let mut b = flying(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        assert_eq!(b.v.heartbeat().system_status, MavState::MAV_STATE_ACTIVE);
+        while b.v.counters().failsafe_events == 0 {
+            b.tick();
+        }
+        assert_eq!(b.v.mode(), Mode::Hold);
+        assert_eq!(b.v.heartbeat().system_status, MavState::MAV_STATE_CRITICAL);
+        // The pilot's own Hold over the failsafe's is the pilot's.
+        let hold = [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0];
+        b.result(GCS, MavCmd::MAV_CMD_DO_SET_MODE, hold);
+        assert_eq!(b.v.heartbeat().system_status, MavState::MAV_STATE_ACTIVE);
+        let mut b = flying(false);
+        while b.v.counters().failsafe_events == 0 {
+            b.tick();
+        }
+        b.result(GCS, MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]);
+        assert_eq!(b.v.mode(), Mode::Land);
+        assert_eq!(b.v.heartbeat().system_status, MavState::MAV_STATE_ACTIVE);
     }
 
     /// A ground station's land in lockstep: the firmware, out of offboard,

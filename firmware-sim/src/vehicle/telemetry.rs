@@ -30,6 +30,9 @@ impl Vehicle {
         }
         let system_status = if self.finished {
             MavState::MAV_STATE_POWEROFF
+        } else if self.armed && self.failsafe {
+            // MAVLink's "non-normal flight mode (failsafe)".
+            MavState::MAV_STATE_CRITICAL
         } else if self.armed {
             MavState::MAV_STATE_ACTIVE
         } else {

@@ -124,7 +124,7 @@ impl Firmware<'_> {
     /// While flying, with telemetry stale for `stale_ms`: holds, repeating
     /// the answer already given every `hold_resend_ms`.
     pub(super) fn hold_if_stale(&mut self, now_ms: u64, out: &mut Outbox) {
-        let flying = matches!(self.phase, Phase::Stream | Phase::Tracking);
+        let flying = matches!(self.phase, Phase::Stream | Phase::Tracking | Phase::Yielded);
         let Some(t) = self.ticks.telemetry.filter(|_| flying) else {
             return;
         };
@@ -322,7 +322,12 @@ impl Firmware<'_> {
         let hold = self.hold_at(t.uav_m);
         match self.phase {
             Phase::WaitVehicle | Phase::Finished | Phase::WrongVehicle | Phase::Failed(_) => {}
-            Phase::Params | Phase::Fence | Phase::Mode | Phase::Arm | Phase::Takeoff => {
+            Phase::Params
+            | Phase::Fence
+            | Phase::Mode
+            | Phase::Arm
+            | Phase::Takeoff
+            | Phase::Yielded => {
                 self.send_setpoint(t.time_ms, hold, true, out);
             }
             Phase::Stream => {

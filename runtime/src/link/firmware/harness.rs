@@ -124,6 +124,18 @@ impl Harness {
         custom_mode: u32,
         armed: bool,
     ) -> Vec<MavMessage> {
+        self.heartbeat_in(autopilot, custom_mode, armed, MavState::MAV_STATE_ACTIVE)
+    }
+
+    /// A heartbeat with `system_status` `state` (MAV_STATE_CRITICAL: a
+    /// failsafe).
+    pub(crate) fn heartbeat_in(
+        &mut self,
+        autopilot: MavAutopilot,
+        custom_mode: u32,
+        armed: bool,
+        state: MavState,
+    ) -> Vec<MavMessage> {
         let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
         if armed {
             base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
@@ -133,9 +145,26 @@ impl Harness {
             mavtype: MavType::MAV_TYPE_QUADROTOR,
             autopilot,
             base_mode: base,
-            system_status: MavState::MAV_STATE_ACTIVE,
+            system_status: state,
             mavlink_version: 3,
         })
+    }
+
+    /// A PX4 heartbeat, armed, in `main`.`sub` with `system_status` `state`.
+    pub(crate) fn px4_mode(&mut self, main: u8, sub: u8, state: MavState) -> Vec<MavMessage> {
+        let mode = px4::custom_mode(main, sub);
+        self.heartbeat_in(MavAutopilot::MAV_AUTOPILOT_PX4, mode, true, state)
+    }
+
+    /// Telemetry every 100 ms of vehicle time from `from_ms` for `ms`: every
+    /// answer.
+    pub(crate) fn fly_for(&mut self, from_ms: u32, ms: u32) -> Vec<MavMessage> {
+        let mut all = Vec::new();
+        for t in (from_ms..from_ms + ms).step_by(100) {
+            all.extend(self.poll(100));
+            all.extend(self.position(t, [50.0, 50.0, 20.0]));
+        }
+        all
     }
 
     pub(crate) fn position(&mut self, time_ms: u32, world: [f32; 3]) -> Vec<MavMessage> {

@@ -103,6 +103,12 @@ pub struct Firmware<'a> {
     /// When the offboard request went out from `Stream`, until its ack or
     /// a heartbeat says how it went (see `answer.rs`).
     mode_doubt_since: Option<u64>,
+    /// Streaming to take the vehicle back after a failsafe, not after the
+    /// takeoff. Cleared by every phase change, like `mode_doubt_since`.
+    resuming: bool,
+    /// Streaming after the takeoff: a heartbeat has shown the vehicle in
+    /// the takeoff or its hold. Cleared by every phase change.
+    takeoff_seen: bool,
     next_heartbeat_ms: u64,
     /// What the vehicle's heartbeats said.
     vehicle: Vehicle,
@@ -135,6 +141,8 @@ impl<'a> Firmware<'a> {
             phase_since_ms: 0,
             stream_start_ms: None,
             mode_doubt_since: None,
+            resuming: false,
+            takeoff_seen: false,
             next_heartbeat_ms: 0,
             vehicle: Vehicle::new(),
             envelope_mismatch: None,
@@ -361,6 +369,8 @@ impl<'a> Firmware<'a> {
         // What lasts one phase only.
         self.mode_doubt_since = None;
         self.stream_start_ms = None;
+        self.resuming = false;
+        self.takeoff_seen = false;
     }
 
     /// Gives up for good: no service goes on, no tick is decided.
@@ -410,6 +420,15 @@ impl<'a> Firmware<'a> {
                 self.port.counters.offboard_lost += 1;
                 self.ticks.pending_decision = None;
                 self.set_phase(now_ms, Phase::Stream);
+                self.resuming = true;
+            }
+            VehicleEvent::Overridden => {
+                // Somebody else is in command: hold off until they hand
+                // the vehicle back (docs/mavlink.md, "Yielding").
+                self.port.counters.yielded += 1;
+                self.ticks.pending_decision = None;
+                self.command.cancel();
+                self.set_phase(now_ms, Phase::Yielded);
             }
             VehicleEvent::OffboardEngaged => self.enter_tracking(now_ms),
         }

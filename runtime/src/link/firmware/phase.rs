@@ -102,6 +102,12 @@ pub enum Phase {
     Stream,
     /// In offboard: one decision per tick period.
     Tracking,
+    /// A pilot or ground station took the vehicle out of offboard (LAND,
+    /// RTL, Hold, a manual mode; not a failsafe): the firmware streams hold
+    /// setpoints and never asks for offboard. It tracks again only when
+    /// somebody puts the vehicle back in offboard (the explicit request),
+    /// and sets up the next flight once the vehicle has landed.
+    Yielded,
     /// The vehicle powered off (its episodes are over).
     Finished,
     /// The vehicle's parameters are not the vehicle the blob was trained

@@ -38,6 +38,9 @@ pub struct FirmwareCounters {
     pub stale_events: u64,
     /// Times the vehicle left offboard under the firmware (a failsafe).
     pub offboard_lost: u64,
+    /// Times a pilot or ground station took the vehicle out of offboard
+    /// (or out of the takeoff before it) and the firmware yielded.
+    pub yielded: u64,
     /// Times offboard was engaged.
     pub offboard_engaged: u64,
     /// Requests and commands sent again for want of an answer.
@@ -95,6 +98,7 @@ impl core::ops::AddAssign for FirmwareCounters {
             ticks_awaiting_mode,
             stale_events,
             offboard_lost,
+            yielded,
             offboard_engaged,
             retries,
             fence_downloads,
@@ -125,6 +129,7 @@ impl core::ops::AddAssign for FirmwareCounters {
         self.ticks_awaiting_mode += ticks_awaiting_mode;
         self.stale_events += stale_events;
         self.offboard_lost += offboard_lost;
+        self.yielded += yielded;
         self.offboard_engaged += offboard_engaged;
         self.retries += retries;
         self.fence_downloads += fence_downloads;

@@ -36,6 +36,14 @@ pub(super) struct Vehicle {
     pub(super) armed: bool,
     /// In the mode setpoints fly in: PX4's offboard, ArduPilot's GUIDED.
     pub(super) offboard: bool,
+    /// In PX4's AUTO.TAKEOFF or the Hold (AUTO.LOITER) it ends in: where
+    /// the firmware's own takeoff leaves the vehicle before offboard.
+    pub(super) taking_off: bool,
+    /// In a failsafe: HEARTBEAT.system_status MAV_STATE_CRITICAL or
+    /// EMERGENCY ("a non-normal flight mode (failsafe)", as MAVLink
+    /// defines them), which is how a failsafe's mode change differs from a
+    /// pilot's or a ground station's.
+    pub(super) failsafe: bool,
 }
 
 impl Vehicle {
@@ -46,6 +54,8 @@ impl Vehicle {
             autopilot: None,
             armed: false,
             offboard: false,
+            taking_off: false,
+            failsafe: false,
         }
     }
 }
@@ -64,9 +74,15 @@ pub(super) enum VehicleEvent {
     Appeared,
     /// Disarmed while flying: it landed, the flight is over.
     Landed,
-    /// Out of offboard while tracking: a failsafe took over.
+    /// Out of offboard while tracking, in a failsafe: the autopilot took
+    /// over because the setpoints stopped; the firmware may take it back.
     OffboardLost,
-    /// Armed and in offboard while streaming: the offboard request worked.
+    /// Out of offboard, or out of the takeoff's hold before offboard, with
+    /// no failsafe: a pilot or ground station chose another mode (LAND,
+    /// RTL, Hold, a manual mode), and is in command now.
+    Overridden,
+    /// Armed and in offboard while streaming or yielded: the offboard
+    /// request worked, or the pilot handed the vehicle back.
     OffboardEngaged,
 }
 
@@ -128,6 +144,15 @@ impl Firmware<'_> {
                 Autopilot::Px4 => px4::main_mode(h.custom_mode) == px4::MAIN_OFFBOARD,
                 Autopilot::ArduPilot => h.custom_mode == ardupilot::COPTER_GUIDED,
             };
+        v.taking_off = custom
+            && autopilot == Autopilot::Px4
+            && [px4::SUB_AUTO_TAKEOFF, px4::SUB_AUTO_LOITER]
+                .iter()
+                .any(|&sub| h.custom_mode == px4::custom_mode(px4::MAIN_AUTO, sub));
+        v.failsafe = matches!(
+            h.system_status,
+            MavState::MAV_STATE_CRITICAL | MavState::MAV_STATE_EMERGENCY
+        );
         if h.system_status == MavState::MAV_STATE_POWEROFF {
             return Some(VehicleEvent::PoweredOff);
         }
@@ -135,10 +160,27 @@ impl Firmware<'_> {
             v.known = true;
             return Some(VehicleEvent::Appeared);
         }
+        // Streaming to resume after a failsafe, the firmware waits in the
+        // failsafe; streaming after its takeoff, in the takeoff and its
+        // hold, once a heartbeat has shown them (an older one may still
+        // show the mode before the takeoff). Leaving them for another mode
+        // than offboard, with no failsafe, is somebody else's choice.
+        if self.phase == Phase::Stream && v.taking_off {
+            self.takeoff_seen = true;
+        }
+        let stream_overridden = if self.resuming {
+            !v.failsafe
+        } else {
+            self.takeoff_seen && !v.taking_off && !v.failsafe
+        };
         match self.phase {
-            Phase::Stream | Phase::Tracking if !v.armed => Some(VehicleEvent::Landed),
-            Phase::Tracking if !v.offboard => Some(VehicleEvent::OffboardLost),
-            Phase::Stream if v.offboard && v.armed => Some(VehicleEvent::OffboardEngaged),
+            Phase::Stream | Phase::Tracking | Phase::Yielded if !v.armed => {
+                Some(VehicleEvent::Landed)
+            }
+            Phase::Tracking if !v.offboard && v.failsafe => Some(VehicleEvent::OffboardLost),
+            Phase::Tracking if !v.offboard => Some(VehicleEvent::Overridden),
+            Phase::Stream | Phase::Yielded if v.offboard => Some(VehicleEvent::OffboardEngaged),
+            Phase::Stream if stream_overridden => Some(VehicleEvent::Overridden),
             _ => None,
         }
     }
@@ -216,7 +258,86 @@ mod tests {
 
     use crate::link::firmware::harness::{firmware, sent_ids, vehicle_heartbeat, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
-    use crate::link::wire::ardupilot;
+    use crate::link::wire::{ardupilot, px4};
+
+    const ACTIVE: MavState = MavState::MAV_STATE_ACTIVE;
+    const CRITICAL: MavState = MavState::MAV_STATE_CRITICAL;
+
+    /// Whether the firmware asked for offboard among `msgs`.
+    fn asks_offboard(msgs: &[MavMessage]) -> bool {
+        msgs.iter().any(|m| {
+            matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)
+        })
+    }
+
+    /// A ground station's LAND, RTL or Hold while tracking (no failsafe):
+    /// the firmware yields, streams holds and never asks for offboard
+    /// again, however long it waits; when somebody puts the vehicle back
+    /// in offboard, it tracks again. Before, it asked for offboard
+    /// `offboard_stream_ms` later, overriding the pilot.
+    #[test]
+    fn a_ground_stations_mode_change_is_obeyed_until_offboard_comes_back() {
+        for sub in [px4::SUB_AUTO_LAND, px4::SUB_AUTO_RTL, px4::SUB_AUTO_LOITER] {
+            let cfg = FirmwareConfig::default();
+            let mut b = Harness::px4_tracking(cfg);
+            b.px4_mode(px4::MAIN_AUTO, sub, ACTIVE);
+            assert_eq!(b.fw.phase(), Phase::Yielded, "sub mode {sub}");
+            let answers = b.fly_for(0, 20 * cfg.offboard_stream_ms);
+            assert!(
+                !asks_offboard(&answers),
+                "sub mode {sub}: asked for offboard"
+            );
+            assert!(!crate::link::firmware::harness::setpoints(&answers).is_empty());
+            assert_eq!(b.fw.phase(), Phase::Yielded);
+            assert_eq!(b.fw.counters().yielded, 1);
+            b.px4_mode(px4::MAIN_OFFBOARD, 0, ACTIVE);
+            assert_eq!(b.fw.phase(), Phase::Tracking);
+            assert_eq!(b.fw.counters().offboard_engaged, 2);
+        }
+    }
+
+    /// The autopilot's failsafe (MAV_STATE_CRITICAL) is the firmware's own
+    /// loss: it streams and takes the vehicle back, as before. But a
+    /// pilot's mode change during the failsafe (the failsafe ends, the
+    /// vehicle is not in offboard) is obeyed.
+    #[test]
+    fn a_failsafe_is_taken_back_but_a_pilots_choice_during_it_is_not() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Harness::px4_tracking(cfg);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, CRITICAL);
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        assert!(asks_offboard(&b.fly_for(0, 2 * cfg.offboard_stream_ms)));
+        assert_eq!(b.fw.counters().offboard_lost, 1);
+
+        let mut b = Harness::px4_tracking(cfg);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, CRITICAL);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL, ACTIVE);
+        assert_eq!(b.fw.phase(), Phase::Yielded);
+        assert!(!asks_offboard(&b.fly_for(0, 20 * cfg.offboard_stream_ms)));
+    }
+
+    /// Before the first offboard: a heartbeat still showing the mode from
+    /// before the takeoff is no override, but leaving the takeoff's hold
+    /// for LAND is; and a vehicle that lands while yielded ends the flight
+    /// as any landing does.
+    #[test]
+    fn a_land_after_the_takeoff_is_obeyed_and_landing_ends_the_flight() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Harness::px4_streaming(cfg);
+        // POSCTL (main mode 3), from before the takeoff.
+        b.px4_mode(3, 0, ACTIVE);
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF, ACTIVE);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, ACTIVE);
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND, ACTIVE);
+        assert_eq!(b.fw.phase(), Phase::Yielded);
+        assert!(!asks_offboard(&b.fly_for(0, 20 * cfg.offboard_stream_ms)));
+        let land = px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, land, false);
+        assert_eq!(b.fw.phase(), Phase::Fence, "the next flight");
+        assert_eq!(b.fw.counters().flights, 1);
+    }
 
     /// A heartbeat naming another autopilot once the vehicle is known (a
     /// forged one, autopilot 0) is counted and changes nothing; before,
