@@ -137,6 +137,27 @@ fn lockstep_is_exact_under_loss_and_corruption() {
     }
 }
 
+/// Faults from the first datagram: set-up (parameters, fence, arm,
+/// takeoff, the offboard request) loses requests and answers too, and
+/// retries them until each step is done; a tick that followed a lost
+/// set-up reply is the same tick. Heavy loss, so that every step loses
+/// something: the episode is still the clean one.
+#[test]
+fn set_up_under_heavy_loss_retries_and_flies_the_clean_episode() {
+    let clean = session::run(short("paper-n3", 30, 1, 5)).unwrap();
+    let mut cfg = short("paper-n3", 30, 1, 5);
+    cfg.faults = Some(FaultConfig {
+        loss: 0.3,
+        corrupt: 0.1,
+        ..FaultConfig::clean(3)
+    });
+    let faulty = session::run(cfg).unwrap();
+    assert_eq!(faulty.episodes, clean.episodes);
+    let f = &faulty.firmware.counters;
+    assert!(f.retries > 0, "set-up lost something and asked again: {f:?}");
+    assert_eq!(f.decisions, 30, "one decision a tick: {f:?}");
+}
+
 fn clean_paper_run() -> &'static Vec<world::metrics::EpisodeMetrics> {
     static CLEAN: OnceLock<Vec<world::metrics::EpisodeMetrics>> = OnceLock::new();
     CLEAN.get_or_init(|| session::run(short("paper-n3", 80, 1, 21)).unwrap().episodes)
