@@ -13,6 +13,9 @@
 //!   its checks;
 //! - `scenario/validate.rs`: the checks every value passes, and the
 //!   conversion of a checked file into a [`Scenario`];
+//! - `scenario/derived.rs`: the road graph and the start junctions, which
+//!   the checks derive once per distinct input (a family's load checks
+//!   thousands of instantiations that share a handful of them);
 //! - `scenario/builtin.rs`: the shipped scenarios, compiled in ([`BUILTIN`]);
 //! - `scenario/family.rs`: families, whose ranges every episode draws from.
 
@@ -28,6 +31,7 @@ use crate::target::TargetSpec;
 use crate::uav::UavSpec;
 
 mod builtin;
+mod derived;
 mod dynamics;
 mod family;
 mod raw;

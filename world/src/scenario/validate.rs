@@ -2,12 +2,21 @@
 //! conversion of a file that passes them into a [`Scenario`].
 //!
 //! [`Validator`] records the first failure, with the file and the field as
-//! a TOML path; [`RawScenario::validate`] runs every check in the order of
+//! a TOML path; [`RawScenario::check`] runs every check in the order of
 //! the file's sections, stops where a bad value would size what follows,
-//! and builds nothing from a bad value.
+//! and builds nothing from a bad value; [`RawScenario::validate`] then
+//! builds the scenario from a file that passed.
+//!
+//! The checks take the road graph and the start rule from a [`Derived`],
+//! which derives each once per distinct input: a family checks thousands of
+//! instantiations of one file that share a handful of graphs, and
+//! assembles only the one it keeps.
+
+use std::sync::Arc;
 
 use nalgebra::Vector2;
 
+use super::derived::Derived;
 use super::raw::{RawFootprint, RawNotVisible, RawScenario};
 use super::{Scenario, ScenarioError, SensorSpec, MAX_BUILDINGS, MAX_BUILDING_SPEED};
 use crate::dynamics::Dynamics;
@@ -16,7 +25,7 @@ use crate::geometry::Cylinder;
 use crate::layout::{LAYOUT_PROBES, LAYOUT_PROBE_ATTEMPTS};
 use crate::obstacles::{LayoutSpec, Obstacle, LAYOUT_ATTEMPTS};
 use crate::reward::{NotVisibleForm, RewardSpec};
-use crate::roads::{Edge, RoadGraph};
+use crate::roads::RoadGraph;
 use crate::target::TargetSpec;
 use crate::uav::UavSpec;
 
@@ -47,6 +56,18 @@ impl Validator<'_> {
     }
 }
 
+/// What the checks derived on the way, besides the file's own values: the
+/// parts of a [`Scenario`] that [`RawScenario::validate`] does not copy
+/// from the file as they are.
+pub(super) struct Checked {
+    roads: Arc<RoadGraph>,
+    uav: UavSpec,
+    dynamics: Dynamics,
+    obstacles: Vec<Obstacle>,
+    layout: Option<LayoutSpec>,
+    start_nodes: Arc<Vec<usize>>,
+}
+
 impl RawScenario {
     /// The scenario, or `None` with the first failure in `v`. `probe`:
     /// draw [`LAYOUT_PROBES`] layouts to check a random `[layout]` fits
@@ -57,6 +78,22 @@ impl RawScenario {
         file: &str,
         probe: bool,
     ) -> Option<Scenario> {
+        let mut derived = Derived::default();
+        let checked = self.check(v, probe, &mut derived)?;
+        // The graph is then this scenario's alone, and moves into it.
+        drop(derived);
+        Some(self.assemble(checked, file))
+    }
+
+    /// Every check, in order; what they derived if all pass, or `None` with
+    /// the first failure in `v`. Builds no scenario: a family's load checks
+    /// thousands of its instantiations this way and keeps none of them.
+    pub(super) fn check(
+        &self,
+        v: &mut Validator<'_>,
+        probe: bool,
+        derived: &mut Derived,
+    ) -> Option<Checked> {
         let side = self.arena.side_m;
         // Everything below is sized by the side: stop at a bad one.
         if !v.range(side, 10.0, 10_000.0, "arena.side_m") {
@@ -76,14 +113,14 @@ impl RawScenario {
         // Roads: a lattice, or explicit nodes and edges, not both.
         let roads = match (
             self.roads.lattice_spacing_m,
-            self.roads.nodes,
-            self.roads.edges,
+            &self.roads.nodes,
+            &self.roads.edges,
         ) {
             (Some(spacing), None, None) => {
                 if !v.range(spacing, 1.0, side, "roads.lattice_spacing_m") {
                     return None;
                 }
-                match RoadGraph::lattice(side, spacing) {
+                match derived.lattice(side, spacing) {
                     Ok(g) => g,
                     Err(e) => {
                         v.check(false, "roads.lattice_spacing_m", || e.to_string());
@@ -101,9 +138,7 @@ impl RawScenario {
                     });
                     return None;
                 }
-                let nodes = nodes.iter().map(|p| Vector2::new(p[0], p[1])).collect();
-                let edges = edges.iter().map(|e| Edge { a: e[0], b: e[1] }).collect();
-                match RoadGraph::new(nodes, edges, side) {
+                match derived.explicit(side, nodes, edges) {
                     Ok(g) => g,
                     Err(e) => {
                         v.check(false, "roads", || e.to_string());
@@ -119,6 +154,8 @@ impl RawScenario {
             }
         };
 
+        let shortest = roads.shortest_m;
+        let roads = roads.graph;
         let t = &self.target;
         v.range(t.speed_max, 1e-6, side, "target.speed_max");
         v.range(t.speed_min, 0.0, t.speed_max, "target.speed_min");
@@ -133,9 +170,6 @@ impl RawScenario {
             },
         );
         v.range(t.stop_probability, 0.0, 1.0, "target.stop_probability");
-        let shortest = (0..roads.edges().len())
-            .map(|e| roads.edge_length(e))
-            .fold(f64::INFINITY, f64::min);
         v.check(shortest > t.speed_max, "target.speed_max", || {
             format!(
                 "{} is not below the shortest road's length {shortest}",
@@ -232,7 +266,7 @@ impl RawScenario {
             });
         }
 
-        let layout = self.layout.map(|l| {
+        let layout = self.layout.as_ref().map(|l| {
             v.check(self.obstacles.is_empty(), "layout", || {
                 "give either a fixed `obstacles` list or a random `layout`, not both".into()
             });
@@ -331,33 +365,45 @@ impl RawScenario {
             hold_enabled: u.hold_action,
             margin_m: self.arena.uav_margin_m,
         };
-        // An episode starts with the target at a junction and the UAV above it
-        // at the start level; keep only junctions where that is clear of every
-        // building over the whole track of moving ones (checked at tick 0).
+        // The start rule (`Derived::start_nodes`): junctions where the UAV
+        // starts clear of every building.
         let start_alt = uav.altitude_m(u.start_level);
-        let start_nodes: Vec<usize> = (0..roads.nodes().len())
-            .filter(|&n| {
-                let p = roads.nodes()[n];
-                obstacles.iter().all(|o| {
-                    !o.at(0)
-                        .contains(&nalgebra::Vector3::new(p.x, p.y, start_alt))
-                })
-            })
-            .filter(|&n| t.start_node.is_none_or(|s| s == n))
-            .collect();
+        let start_nodes = derived.start_nodes(&roads, &obstacles, start_alt, t.start_node);
         v.check(!start_nodes.is_empty(), "target.start_node", || {
             "no junction is clear of buildings at the UAV's start altitude".into()
         });
         if v.error.is_some() {
             return None;
         }
+        Some(Checked {
+            roads,
+            uav,
+            dynamics,
+            obstacles,
+            layout,
+            start_nodes,
+        })
+    }
 
-        Some(Scenario {
+    /// The scenario of a file that passed [`RawScenario::check`], which
+    /// derived `checked` from it.
+    fn assemble(self, checked: Checked, file: &str) -> Scenario {
+        let (t, u, s, r) = (&self.target, &self.uav, &self.sensor, &self.reward);
+        let Checked {
+            roads,
+            uav,
+            dynamics,
+            obstacles,
+            layout,
+            start_nodes,
+        } = checked;
+        Scenario {
             name: self.name,
             description: self.description,
             source: file.to_string(),
-            side_m: side,
-            roads,
+            side_m: self.arena.side_m,
+            // Copied only where another instantiation still shares them.
+            roads: Arc::unwrap_or_clone(roads),
             target: TargetSpec {
                 speed_min: t.speed_min,
                 speed_max: t.speed_max,
@@ -398,10 +444,10 @@ impl RawScenario {
             on_collision: self.episode.on_collision,
             obstacles,
             layout,
-            start_nodes,
+            start_nodes: Arc::unwrap_or_clone(start_nodes),
             family: None,
             drawn: Vec::new(),
             vehicle: None,
-        })
+        }
     }
 }
