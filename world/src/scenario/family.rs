@@ -54,6 +54,7 @@ use std::sync::Arc;
 use base::rng::{derive_seed, Rng};
 use serde::Deserialize;
 
+use super::derived::Derived;
 use super::raw::{Pair, RawFootprint, RawScenario, RawUav};
 use super::validate::Validator;
 use super::{Scenario, ScenarioError};
@@ -329,26 +330,91 @@ impl Family {
         vehicle: Option<usize>,
         probe: bool,
     ) -> Result<Scenario, ScenarioError> {
+        self.build(values, vehicle, |raw, v| raw.validate(v, &self.file, probe))
+    }
+
+    /// [`Family::instantiate`] without layout probes, the road graph and the
+    /// start rule from `derived` (the load's last instantiation, after its
+    /// checks).
+    fn instantiate_with(
+        self: &Arc<Self>,
+        values: &[(FamilyField, f64)],
+        vehicle: Option<usize>,
+        derived: &mut Derived,
+    ) -> Result<Scenario, ScenarioError> {
+        self.build(values, vehicle, |raw, v| {
+            raw.validate_with(v, &self.file, false, derived)
+        })
+    }
+
+    /// The scenario with `values` and vehicle `vehicle`, put into a copy of
+    /// the file and validated by `validate`, as one of this family's.
+    fn build(
+        self: &Arc<Self>,
+        values: &[(FamilyField, f64)],
+        vehicle: Option<usize>,
+        validate: impl FnOnce(RawScenario, &mut Validator<'_>) -> Option<Scenario>,
+    ) -> Result<Scenario, ScenarioError> {
         let mut raw = self.raw.clone();
-        for &(f, v) in values {
-            f.set(&mut raw, v);
-        }
-        let vehicle = vehicle.and_then(|i| self.vehicles.get(i));
-        if let Some(v) = vehicle {
-            v.set(&mut raw);
-        }
-        let mut s = validate_raw(raw, &self.file, probe)?;
+        self.put(&mut raw, values, vehicle);
+        let mut v = Validator {
+            file: &self.file,
+            error: None,
+        };
+        let s = validate(raw, &mut v);
+        let mut s = outcome(v.error, s, &self.file)?;
         s.family = Some(Arc::clone(self));
         s.drawn = values.to_vec();
-        s.vehicle = vehicle.map(|v| v.name.clone());
+        s.vehicle = self.vehicle_name(vehicle).map(str::to_string);
         Ok(s)
+    }
+
+    /// Whether the scenario with `values` (one for each range) and vehicle
+    /// `vehicle` passes every check, layouts probed only if `probe`, as
+    /// [`Family::instantiate`] would find it, without building it. `work`
+    /// is the family's scenario with any such values and vehicle, which
+    /// [`Family::put`] overwrites: a load checks thousands of instantiations
+    /// this way and copies none of them. `derived` gives the road graph and
+    /// the start rule.
+    fn check(
+        &self,
+        work: &mut RawScenario,
+        values: &[(FamilyField, f64)],
+        vehicle: Option<usize>,
+        probe: bool,
+        derived: &mut Derived,
+    ) -> Result<(), ScenarioError> {
+        self.put(work, values, vehicle);
+        let mut v = Validator {
+            file: &self.file,
+            error: None,
+        };
+        let checked = work.check(&mut v, probe, derived).map(drop);
+        outcome(v.error, checked, &self.file)
+    }
+
+    /// Puts `values` and vehicle `vehicle` (a position in `vehicles`) into
+    /// `raw`, one of this family's scenarios. With a value for every range
+    /// and a vehicle (for a family that lists them), everything that can
+    /// differ between its scenarios is set, so `raw` is then the same
+    /// whichever of them it was.
+    fn put(&self, raw: &mut RawScenario, values: &[(FamilyField, f64)], vehicle: Option<usize>) {
+        for &(f, v) in values {
+            f.set(raw, v);
+        }
+        if let Some(v) = vehicle.and_then(|i| self.vehicles.get(i)) {
+            v.set(raw);
+        }
     }
 }
 
-fn validate_raw(raw: RawScenario, file: &str, probe: bool) -> Result<Scenario, ScenarioError> {
-    let mut v = Validator { file, error: None };
-    let s = raw.validate(&mut v, file, probe);
-    match (v.error, s) {
+/// What a validation that recorded `failure` and returned `s` amounts to.
+fn outcome<T>(
+    failure: Option<ScenarioError>,
+    s: Option<T>,
+    file: &str,
+) -> Result<T, ScenarioError> {
+    match (failure, s) {
         (Some(e), _) => Err(e),
         (None, Some(s)) => Ok(s),
         (None, None) => Err(error(file, "", "invalid scenario".into())),
@@ -366,7 +432,17 @@ fn error(file: &str, field: &str, reason: String) -> ScenarioError {
 /// Reads a scenario with a `[family]` table from `table` (the whole file),
 /// validates the family, and returns the scenario of its low corner with
 /// the family attached.
-pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, ScenarioError> {
+pub(super) fn load(table: toml::Table, file: &str) -> Result<Scenario, ScenarioError> {
+    load_with(table, file, &mut Derived::default())
+}
+
+/// [`load`], deriving road graphs and start rules into `derived` (which
+/// then says how many it derived).
+fn load_with(
+    mut table: toml::Table,
+    file: &str,
+    derived: &mut Derived,
+) -> Result<Scenario, ScenarioError> {
     let Some(family) = table.remove("family") else {
         return Err(error(file, "family", "missing".into()));
     };
@@ -480,12 +556,14 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
 
     // Every corner with every vehicle, without layout probes; then the
     // crowded corners with, for the first vehicle (a layout does not
-    // depend on the vehicle).
+    // depend on the vehicle). Each is checked in one working copy of the
+    // file, the road graphs and start rules shared through `derived`.
     let k = fam.ranges.len();
     let choices: Vec<Option<usize>> = match fam.vehicles.len() {
         0 => vec![None],
         n => (0..n).map(Some).collect(),
     };
+    let mut work = fam.raw.clone();
     for &vehicle in &choices {
         for corner in 0..(1u32 << k) {
             let values: Vec<(FamilyField, f64)> = fam
@@ -494,7 +572,7 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
                 .enumerate()
                 .map(|(i, &(f, [lo, hi]))| (f, if corner >> i & 1 == 1 { hi } else { lo }))
                 .collect();
-            fam.instantiate(&values, vehicle, false)
+            fam.check(&mut work, &values, vehicle, false, derived)
                 .map_err(|e| corner_error(e, &values, fam.vehicle_name(vehicle)))?;
         }
     }
@@ -510,11 +588,11 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
                 _ => (f, f.crowded_end(r)),
             })
             .collect();
-        fam.instantiate(&values, choices[0], true)
+        fam.check(&mut work, &values, choices[0], true, derived)
             .map_err(|e| corner_error(e, &values, fam.vehicle_name(choices[0])))?;
     }
     let low: Vec<_> = fam.ranges.iter().map(|&(f, [lo, _])| (f, lo)).collect();
-    fam.instantiate(&low, choices[0], false)
+    fam.instantiate_with(&low, choices[0], derived)
 }
 
 impl Family {
@@ -697,4 +775,60 @@ fn parse_range(value: &toml::Value, integer: bool) -> Result<[f64; 2], String> {
         return Err(format!("[{lo}, {hi}] must be two whole numbers from 0"));
     }
     Ok([lo, hi])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::BUILTIN;
+
+    /// A vehicle of `[[family.vehicles]]` that starts at `start_level` of
+    /// 8 levels over 5-40 m (level 3 is 20 m, level 4 is 25 m).
+    fn vehicle(name: &str, start_level: u32) -> String {
+        format!(
+            "\n[[family.vehicles]]\nname = \"{name}\"\nstep_m = 2.0\nh_min_m = 5.0\n\
+             h_max_m = 40.0\nn_levels = 8\nstart_level = {start_level}\nhold_action = false\n\
+             fov_half_angle_deg = 30.0\nfootprint = \"disk\"\n"
+        )
+    }
+
+    /// city-fleet varying every field a family can, flown by its three
+    /// vehicles and `extra`; loaded, with what its load derived.
+    fn load_fleet(extra: &str) -> (Scenario, Derived) {
+        let fleet = BUILTIN.iter().find(|(n, _)| *n == "city-fleet").unwrap().1;
+        let text = fleet
+            .replace(
+                "[family.target]\n",
+                "[family.target]\nspeed_min = [0.0, 0.5]\n",
+            )
+            .replace(
+                "[family.layout]\n",
+                "[family.layout]\ndynamic_speed = [0.0, 0.2]\n",
+            )
+            + extra;
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        let mut derived = Derived::default();
+        let s = load_with(table, "fleet.toml", &mut derived).unwrap();
+        (s, derived)
+    }
+
+    #[test]
+    fn a_family_load_derives_each_road_graph_and_start_rule_once_not_per_corner() {
+        // 2^11 corners times 4 vehicles are checked, and the layouts probed
+        // on 2 crowded corners; the corners hold 2 sides times 2 spacings,
+        // and the vehicles start at 20 m (the paper's, authors-sim's, and
+        // "low") or 25 m (urban-hard's).
+        let (s, derived) = load_fleet(&vehicle("low", 3));
+        let family = s.family.as_ref().unwrap();
+        assert_eq!(family.ranges().len(), FamilyField::ALL.len());
+        assert_eq!(family.vehicle_names().len(), MAX_VEHICLES);
+        assert_eq!(derived.road_graphs_built(), 2 * 2);
+        assert_eq!(derived.start_rules_run(), 2 * 2 * 2);
+
+        // A fourth start altitude costs one start rule per graph, and no
+        // graph.
+        let (_, derived) = load_fleet(&vehicle("high", 7));
+        assert_eq!(derived.road_graphs_built(), 2 * 2);
+        assert_eq!(derived.start_rules_run(), 2 * 2 * 3);
+    }
 }

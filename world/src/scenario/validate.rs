@@ -85,6 +85,19 @@ impl RawScenario {
         Some(self.assemble(checked, file))
     }
 
+    /// [`RawScenario::validate`] with the road graph and the start rule
+    /// from `derived`, which keeps them for the next instantiation.
+    pub(super) fn validate_with(
+        self,
+        v: &mut Validator<'_>,
+        file: &str,
+        probe: bool,
+        derived: &mut Derived,
+    ) -> Option<Scenario> {
+        let checked = self.check(v, probe, derived)?;
+        Some(self.assemble(checked, file))
+    }
+
     /// Every check, in order; what they derived if all pass, or `None` with
     /// the first failure in `v`. Builds no scenario: a family's load checks
     /// thousands of its instantiations this way and keeps none of them.
