@@ -42,12 +42,45 @@
 //! Validation at load: every corner of the box of ranges (each field at its
 //! low or high end, the others likewise) must be a valid scenario, which
 //! covers every draw for the checks that are monotone or linear in these
-//! fields (all of them but one); the one that is not, whether the buildings
-//! can be placed, is probed as a fixed scenario's layout is, on the corner
-//! that asks the most room (smallest arena, most buildings, longest tracks,
-//! the most of them moving), with both lattice spacings. Each vehicle is
-//! checked on every corner; the layout probe, which no vehicle changes, on
-//! the first one.
+//! fields: all of them but two. Whether the buildings can be placed is
+//! probed as a fixed scenario's layout is, on the corner that asks the most
+//! room (smallest arena, most buildings, longest tracks, the most of them
+//! moving), with both lattice spacings. Each vehicle is checked on every
+//! corner; the layout probe, which no vehicle changes, on the first one.
+//!
+//! The other is the start rule (some junction clear of every building at
+//! the vehicle's start altitude). With a random `[layout]` no building
+//! stands at load and every junction is clear, and roads that do not vary
+//! (explicit ones, or a lattice of fixed side and spacing) give every draw
+//! a corner's junctions; but fixed `[[obstacles]]` on a lattice whose side
+//! or spacing varies can cover every junction (or the `target.start_node`)
+//! of a draw between the corners, and that draw's episode then flies the
+//! low corner instead ([`Family::episode`]).
+//!
+//! Each check runs on the instantiations its inputs need, so that a load
+//! costs what it checks, not `2^k` corners times `n` vehicles times a city:
+//!
+//! - The scalar checks (ranges, orderings, the target's top speed against
+//!   the shortest road, the vehicle's fields) depend on everything a
+//!   corner and a vehicle set: they run on every corner with every
+//!   vehicle, at most `2^11 * 4 = 8192` instantiations of a few hundred
+//!   comparisons each, in one working copy of the file, building nothing
+//!   (`Family::check`).
+//! - The road graph and its shortest road depend on `arena.side_m` and the
+//!   roads (the lattice spacing, or the file's nodes and edges): built once
+//!   per distinct side and spacing, at most 4 graphs.
+//! - The start rule depends on the graph, the buildings, the vehicle's
+//!   start altitude and `target.start_node`: run once per graph and
+//!   distinct start altitude, at most 16 times.
+//! - The layout probes (32 layouts each) run on the crowded corner with
+//!   each spacing, at most 2, with the first vehicle.
+//!
+//! The graphs and start rules are kept by their inputs (`derived.rs`), so
+//! each corner and vehicle gets exactly the answer a derivation of its own
+//! would give, in the same order of checks, with the same errors. The low
+//! corner, which the load returns, is the one scenario it builds. A 100 x 100
+//! lattice family with every range and 4 vehicles thus builds 4 graphs, not
+//! the 8,195 that one per instantiation took.
 
 use std::sync::Arc;
 
@@ -306,9 +339,10 @@ impl Family {
     ///
     /// Every draw is valid when the corners are (load checked them) except
     /// through a layout that cannot be placed, which the episode handles as
-    /// any random layout's (`layout::episode_layout`); so the fallback below,
-    /// the family's low corner, which load validated, is never expected to
-    /// run, and keeps a reset from failing should it.
+    /// any random layout's (`layout::episode_layout`), and through fixed
+    /// buildings that leave a draw's lattice no start junction (the module
+    /// docs); so the fallback below, the family's low corner, which load
+    /// validated, runs only for the latter, and keeps a reset from failing.
     pub fn episode(self: &Arc<Self>, seed: u64) -> Scenario {
         let (drawn, vehicle) = self.draw_all(seed);
         match self.instantiate(&drawn, vehicle, false) {
