@@ -15,7 +15,9 @@ use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;
 use mavlink::{calculate_crc, MavlinkVersion, Message, MessageData};
 
-use crate::link::signing::{self, Signature, SigningKey, SIGNATURE_LEN, SIGNATURE_VALUE_LEN};
+use crate::link::signing::{
+    self, Signature, SignatureError, SigningKey, SIGNATURE_LEN, SIGNATURE_VALUE_LEN,
+};
 
 /// Largest MAVLink payload, bytes.
 pub const MAX_PAYLOAD_LEN: usize = 255;
@@ -135,10 +137,15 @@ pub struct RxCounters {
     /// Frames refused because signing is on and they are not signed.
     #[serde(default)]
     pub unsigned: u64,
-    /// Frames refused because signing is on and their signature is wrong,
-    /// replayed or from a stream too many.
+    /// Frames refused because signing is on and their signature is wrong
+    /// (another secret, a forged or damaged frame) or from a stream too many.
     #[serde(default)]
     pub bad_signatures: u64,
+    /// Frames refused because signing is on and, though signed with the
+    /// secret, they are not newer than their stream's last (a replay), or
+    /// start a new stream more than a minute before the newest timestamp.
+    #[serde(default)]
+    pub replayed: u64,
 }
 
 /// Counts of several runs (sessions) added up, field by field.
@@ -156,6 +163,7 @@ impl core::ops::AddAssign for RxCounters {
             ignored,
             unsigned,
             bad_signatures,
+            replayed,
         } = other;
         self.frames += frames;
         self.crc_errors += crc_errors;
@@ -167,6 +175,7 @@ impl core::ops::AddAssign for RxCounters {
         self.ignored += ignored;
         self.unsigned += unsigned;
         self.bad_signatures += bad_signatures;
+        self.replayed += replayed;
     }
 }
 
@@ -182,6 +191,17 @@ impl RxCounters {
         *n = n.saturating_add(1);
     }
 
+    /// Counts one frame that signing refused
+    /// ([`Verifier::check`](crate::link::signing::Verifier::check)'s error).
+    pub fn count_refused(&mut self, e: SignatureError) {
+        let n = match e {
+            SignatureError::Unsigned => &mut self.unsigned,
+            SignatureError::Bad | SignatureError::TooManyStreams => &mut self.bad_signatures,
+            SignatureError::Replayed => &mut self.replayed,
+        };
+        *n = n.saturating_add(1);
+    }
+
     /// Frames dropped before they were acted on: every error counter but garbage bytes.
     pub fn dropped(&self) -> u64 {
         self.crc_errors
@@ -191,6 +211,7 @@ impl RxCounters {
             .saturating_add(self.malformed)
             .saturating_add(self.unsigned)
             .saturating_add(self.bad_signatures)
+            .saturating_add(self.replayed)
     }
 }
 
@@ -385,6 +406,12 @@ impl Encoder {
         }
     }
 
+    /// The timestamp of the last frame it signed (0 before the first), or
+    /// `None` when it does not sign.
+    pub fn signing_time(&self) -> Option<u64> {
+        self.signing.map(|(_, ts)| ts)
+    }
+
     /// The component id it writes.
     pub fn component_id(&self) -> u8 {
         self.component_id
@@ -564,6 +591,22 @@ mod tests {
             Err(OutboxFull)
         );
         assert!(out.is_empty());
+    }
+
+    #[test]
+    fn signing_refusals_are_counted_by_cause_and_dropped() {
+        let mut rx = RxCounters::default();
+        for e in [
+            SignatureError::Unsigned,
+            SignatureError::Bad,
+            SignatureError::TooManyStreams,
+            SignatureError::Replayed,
+            SignatureError::Replayed,
+        ] {
+            rx.count_refused(e);
+        }
+        assert_eq!((rx.unsigned, rx.bad_signatures, rx.replayed), (1, 2, 2));
+        assert_eq!(rx.dropped(), 5);
     }
 
     proptest! {

@@ -57,6 +57,7 @@ impl SerialFramer {
                 ignored: 0,
                 unsigned: 0,
                 bad_signatures: 0,
+                replayed: 0,
             },
         }
     }

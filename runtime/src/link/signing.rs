@@ -165,6 +165,8 @@ mod tests {
         assert_eq!(check(&mut v, &a), Err(SignatureError::Replayed), "a replay");
         assert_eq!(check(&mut v, &b), Ok(()));
         assert_eq!(v.newest(), 2);
+        assert_eq!(enc.signing_time(), Some(2));
+        assert_eq!(Encoder::new(1, 1).signing_time(), None);
     }
 
     #[test]

@@ -60,7 +60,7 @@ use crate::link::command::{CommandEvent, CommandSender};
 use crate::link::fence::{FenceClient, FenceEvent, Map};
 use crate::link::frame::{Encoder, Frames, RawFrame};
 use crate::link::params::{ParamClient, ParamEvent};
-use crate::link::signing::{SignatureError, Verifier};
+use crate::link::signing::Verifier;
 use crate::link::wire::{self, Param};
 use crate::perception::VehicleSpec;
 
@@ -222,12 +222,8 @@ impl<'a> Firmware<'a> {
                     if let Some(v) = self.verifier.as_mut() {
                         match v.check(&frame) {
                             Ok(()) => self.port.enc.advance_signing_time(v.newest()),
-                            Err(SignatureError::Unsigned) => {
-                                self.port.counters.rx.unsigned += 1;
-                                continue;
-                            }
-                            Err(_) => {
-                                self.port.counters.rx.bad_signatures += 1;
+                            Err(e) => {
+                                self.port.counters.rx.count_refused(e);
                                 continue;
                             }
                         }
