@@ -11,6 +11,9 @@
 //! vehicle in offboard and the configured remote (`--remote`), which are
 //! never evicted.
 //!
+//! With a signing key every encoder a peer gets signs; the timestamps are
+//! the vehicle's to set (`vehicle/signing.rs`).
+//!
 //! Sans-IO: addresses are plain values and time is the vehicle's.
 
 use std::net::SocketAddr;
@@ -22,7 +25,7 @@ use runtime::link::mavlink::dialects::common::{
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire;
-use runtime::link::Encoder;
+use runtime::link::{Encoder, SigningKey};
 
 /// Most peers telemetry is sent to at once.
 pub const MAX_PEERS: usize = 8;
@@ -187,8 +190,15 @@ pub struct Peer {
 }
 
 impl Peer {
-    fn new(addr: SocketAddr, pinned: bool, tick_ms: u32) -> Peer {
+    fn new(addr: SocketAddr, pinned: bool, tick_ms: u32, signing: Option<SigningKey>) -> Peer {
         let kind = PeerKind::Unknown;
+        let encoder = |component| {
+            let mut e = Encoder::new(wire::VEHICLE_SYSTEM, component);
+            if let Some(key) = signing {
+                e.sign_with(key);
+            }
+            e
+        };
         Peer {
             addr,
             kind,
@@ -199,8 +209,8 @@ impl Peer {
             last_sent_ms: [None; TelemetryStream::COUNT],
             setpoint: None,
             credit: REPLY_BURST_BYTES,
-            autopilot: Encoder::new(wire::VEHICLE_SYSTEM, wire::AUTOPILOT_COMPONENT),
-            camera: Encoder::new(wire::VEHICLE_SYSTEM, wire::CAMERA_COMPONENT),
+            autopilot: encoder(wire::AUTOPILOT_COMPONENT),
+            camera: encoder(wire::CAMERA_COMPONENT),
         }
     }
 
@@ -244,6 +254,8 @@ pub enum Refused {
 pub struct Peers {
     list: Vec<Peer>,
     tick_ms: u32,
+    /// The key every peer's encoders sign with, if any.
+    signing: Option<SigningKey>,
     /// Peers forgotten for silence.
     pub expired: u64,
     /// Peers evicted to make room for a new one.
@@ -251,14 +263,16 @@ pub struct Peers {
 }
 
 impl Peers {
-    /// An empty table; `remote`, if any, is registered pinned.
-    pub fn new(remote: Option<SocketAddr>, tick_ms: u32) -> Peers {
+    /// An empty table; `remote`, if any, is registered pinned. With
+    /// `signing`, every peer's encoders sign with that key.
+    pub fn new(remote: Option<SocketAddr>, tick_ms: u32, signing: Option<SigningKey>) -> Peers {
         Peers {
             list: remote
                 .into_iter()
-                .map(|a| Peer::new(a, true, tick_ms))
+                .map(|a| Peer::new(a, true, tick_ms, signing))
                 .collect(),
             tick_ms,
+            signing,
             expired: 0,
             evicted: 0,
         }
@@ -324,7 +338,8 @@ impl Peers {
                     self.list.remove(victim);
                     self.evicted += 1;
                 }
-                self.list.push(Peer::new(addr, false, self.tick_ms));
+                self.list
+                    .push(Peer::new(addr, false, self.tick_ms, self.signing));
                 self.list.len() - 1
             }
         };
@@ -368,7 +383,7 @@ mod tests {
 
     #[test]
     fn a_full_table_evicts_the_least_recently_heard_but_never_the_pilot_or_the_remote() {
-        let mut peers = Peers::new(Some(addr(14550)), 100);
+        let mut peers = Peers::new(Some(addr(14550)), 100, None);
         // The controller speaks first, then goes quiet while six others chatter.
         peers.heard(addr(1), 10, 0, None).unwrap();
         for port in 2..=7 {
@@ -388,7 +403,7 @@ mod tests {
 
     #[test]
     fn silent_peers_expire_except_the_pilot_and_the_remote() {
-        let mut peers = Peers::new(Some(addr(14550)), 100);
+        let mut peers = Peers::new(Some(addr(14550)), 100, None);
         peers.heard(addr(1), 10, 0, None).unwrap();
         peers.heard(addr(2), 10, 0, None).unwrap();
         peers.tick(PEER_TIMEOUT_MS, Some(addr(1)));
@@ -401,7 +416,7 @@ mod tests {
 
     #[test]
     fn a_declared_kind_sets_the_default_streams_but_keeps_chosen_ones() {
-        let mut peers = Peers::new(None, 100);
+        let mut peers = Peers::new(None, 100, None);
         let i = peers.heard(addr(1), 10, 0, None).unwrap();
         let p = peers.get_mut(i);
         assert_eq!(
@@ -421,7 +436,7 @@ mod tests {
 
     #[test]
     fn reply_credit_is_bounded() {
-        let mut peers = Peers::new(None, 100);
+        let mut peers = Peers::new(None, 100, None);
         let i = peers.heard(addr(1), 1_000_000, 0, None).unwrap();
         assert_eq!(peers.get(i).credit, REPLY_BURST_BYTES);
         peers.get_mut(i).credit = 0;

@@ -46,7 +46,9 @@ pub struct SitlConfig {
     pub tick_ms: u32,
     /// Faults between the halves, if any.
     pub faults: Option<FaultConfig>,
-    /// The firmware's timing.
+    /// The firmware's timing and settings. Its signing key
+    /// (`firmware.signing`) is the vehicle's too: both halves sign and
+    /// verify with the one secret.
     pub firmware: FirmwareConfig,
     /// Where the firmware runs.
     pub processor: Processor,
@@ -124,6 +126,7 @@ pub fn run_with(
     let mut vcfg = VehicleConfig::new(cfg.scenario.clone(), cfg.seeds.clone());
     vcfg.tick_ms = cfg.tick_ms;
     vcfg.fence_frames = cfg.fence_frames;
+    vcfg.signing = cfg.firmware.signing;
     let lockstep = matches!(cfg.clock, Clock::Lockstep { .. });
     let vehicle = Vehicle::new(vcfg, lockstep);
 

@@ -1,12 +1,14 @@
 //! The std UDP adapter that runs the simulated autopilot's protocol core
 //! ([`Vehicle`]) on a socket, under one of two clocks ([`Clock`]): the twin
 //! of [`crate::firmware_udp`], and the only place the vehicle meets a
-//! socket or the wall clock.
+//! socket or the wall clock (its ticks in real time, its lockstep
+//! retransmissions, and once, at the start, the epoch of its signing
+//! timestamps).
 
 use std::io;
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use world::metrics::EpisodeMetrics;
 
@@ -63,6 +65,19 @@ impl From<io::Error> for ServeError {
     }
 }
 
+/// MAVLink signing's epoch, 2015-01-01 00:00 UTC, in Unix seconds.
+const SIGNING_EPOCH_UNIX_S: u64 = 1_420_070_400;
+
+/// The wall clock now as a MAVLink signing timestamp: 10 µs units since
+/// 2015-01-01 UTC (0 for a clock set before then).
+fn signing_time_now() -> u64 {
+    let since_unix = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default();
+    let since_2015 = since_unix.saturating_sub(Duration::from_secs(SIGNING_EPOCH_UNIX_S));
+    u64::try_from(since_2015.as_micros() / 10).unwrap_or(u64::MAX)
+}
+
 fn is_timeout(e: &io::Error) -> bool {
     matches!(
         e.kind(),
@@ -83,6 +98,8 @@ pub fn serve(
     wall_limit: Duration,
     mut on_episode: impl FnMut(usize, &EpisodeMetrics),
 ) -> Result<VehicleReport, ServeError> {
+    // The signing timestamps' epoch: the vehicle boots now.
+    vehicle.set_signing_epoch(signing_time_now());
     let mut buf = vec![0u8; 65_536];
     let mut reply = Datagram::new();
     let mut telemetry = Outgoing::new();

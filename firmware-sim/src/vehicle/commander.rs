@@ -19,6 +19,7 @@ use runtime::link::mavlink::MessageData;
 use runtime::link::wire::px4;
 use runtime::link::RawFrame;
 
+use super::output::Sender;
 use super::{Datagram, Mode, Vehicle};
 use crate::peers::TelemetryStream;
 
@@ -142,15 +143,14 @@ impl Vehicle {
         // Never out of the reply budget: an ack is smaller than its command
         // (no amplification), and a lost DO_SET_MODE ack would leave the
         // firmware unsure whether its flight has begun.
-        match self.peers.get_mut(peer).autopilot.push_raw(
-            COMMAND_ACK_DATA::ID,
-            COMMAND_ACK_DATA::EXTRA_CRC,
-            &payload,
-            reply,
-        ) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
-        }
+        self.send_frame(peer, Sender::Autopilot, reply, |enc, out| {
+            enc.push_raw(
+                COMMAND_ACK_DATA::ID,
+                COMMAND_ACK_DATA::EXTRA_CRC,
+                &payload,
+                out,
+            )
+        });
     }
 
     /// What `c` does to the vehicle: its result, and what to send after

@@ -1,11 +1,12 @@
 //! How the vehicle is set up: the world and its seeds, the tick, PX4's
 //! offboard-loss and auto-disarm times, the local frame's place on the
-//! Earth, the remote it greets, the fence's frame, and the clock that
-//! drives its ticks.
+//! Earth, the remote it greets, the fence's frame, the signing key, and
+//! the clock that drives its ticks.
 
 use std::net::SocketAddr;
 
 use runtime::link::wire::geo;
+use runtime::link::SigningKey;
 use world::Scenario;
 
 /// What drives the vehicle's ticks.
@@ -100,11 +101,16 @@ pub struct VehicleConfig {
     pub remote: Option<SocketAddr>,
     /// The fence's frame.
     pub fence_frames: FenceFrames,
+    /// MAVLink 2 signing (`--signing-key-file`): with a key every frame
+    /// sent is signed, and a received frame is acted on only when it is
+    /// signed with the key and newer than its stream's last; nothing
+    /// passes unsigned (`signing.rs`).
+    pub signing: Option<SigningKey>,
 }
 
 impl VehicleConfig {
     /// Defaults: 10 Hz ticks, 1 s offboard-loss timeout, disarm 2 s after
-    /// landing (PX4's defaults), PX4 SITL's origin, no remote.
+    /// landing (PX4's defaults), PX4 SITL's origin, no remote, no signing.
     pub fn new(scenario: Scenario, seeds: Vec<u64>) -> VehicleConfig {
         VehicleConfig {
             scenario,
@@ -115,6 +121,7 @@ impl VehicleConfig {
             origin: GeoOrigin::PX4_SITL,
             remote: None,
             fence_frames: FenceFrames::ByPeer,
+            signing: None,
         }
     }
 }

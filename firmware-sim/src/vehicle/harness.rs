@@ -1,6 +1,7 @@
 //! The unit tests' one bench, shared by every service's tests (as smoltcp
 //! keeps one harness for its per-concern tests): a vehicle on paper-n3, an
-//! encoder per peer port, and the firmware armed and in offboard.
+//! encoder per peer port (unsigned unless [`Harness::sign_as`]), a vehicle
+//! that signs ([`Harness::signed`]), and the firmware armed and in offboard.
 
 use std::net::SocketAddr;
 
@@ -9,13 +10,23 @@ use runtime::link::mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use runtime::link::mavlink::MessageData;
-use runtime::link::{wire, Encoder, Frames, Outbox};
+use runtime::link::{wire, Encoder, Frames, Outbox, SigningKey};
 use world::Scenario;
 
 use super::{Datagram, Outgoing, Vehicle, VehicleConfig};
 
 pub(super) const FIRMWARE: u16 = 1000;
 pub(super) const GCS: u16 = 2000;
+
+/// The signing key of the tests' vehicle and of the peers that hold it.
+pub(super) const KEY: SigningKey = SigningKey {
+    secret: [0x3c; 32],
+    link_id: 0,
+};
+
+/// The tests' signing epoch, as the socket loop would read it from the
+/// wall clock: 2025-01-01 00:00 UTC, in 10 µs units since 2015-01-01.
+pub(super) const EPOCH: u64 = 315_619_200 * 100_000;
 
 pub(super) fn addr(port: u16) -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], port))
@@ -40,6 +51,40 @@ impl Harness {
         }
     }
 
+    /// A vehicle on paper-n3 that signs with `key` from [`EPOCH`] and
+    /// refuses what is not signed with it.
+    pub(super) fn signed(key: SigningKey, lockstep: bool) -> Harness {
+        let mut cfg = VehicleConfig::new(Scenario::load("paper-n3").unwrap(), vec![1, 2]);
+        cfg.signing = Some(key);
+        let mut v = Vehicle::new(cfg, lockstep);
+        v.set_signing_epoch(EPOCH);
+        Harness {
+            v,
+            encoders: Vec::new(),
+        }
+    }
+
+    /// The encoder of the peer at `port` (component 191 for the firmware's
+    /// port, 190 otherwise).
+    pub(super) fn encoder(&mut self, port: u16) -> &mut Encoder {
+        if !self.encoders.iter().any(|(p, _)| *p == port) {
+            let component = if port == FIRMWARE { 191 } else { 190 };
+            self.encoders.push((port, Encoder::new(255, component)));
+        }
+        &mut self
+            .encoders
+            .iter_mut()
+            .find(|(p, _)| *p == port)
+            .unwrap()
+            .1
+    }
+
+    /// From now on the peer at `port` signs with `key`, its timestamps
+    /// from 1 up (as the firmware's do).
+    pub(super) fn sign_as(&mut self, port: u16, key: SigningKey) {
+        self.encoder(port).sign_with(key);
+    }
+
     /// `msg` from the peer at `port` (component 191 for the firmware's
     /// port, 190 otherwise); the decoded replies.
     pub(super) fn send<D: MessageData>(&mut self, port: u16, msg: &D) -> Vec<MavMessage> {
@@ -48,25 +93,20 @@ impl Harness {
     }
 
     pub(super) fn frame<D: MessageData>(&mut self, port: u16, msg: &D) -> Vec<u8> {
-        if !self.encoders.iter().any(|(p, _)| *p == port) {
-            let component = if port == FIRMWARE { 191 } else { 190 };
-            self.encoders.push((port, Encoder::new(255, component)));
-        }
-        let enc = &mut self
-            .encoders
-            .iter_mut()
-            .find(|(p, _)| *p == port)
-            .unwrap()
-            .1;
         let mut out = Outbox::new();
-        enc.push(msg, &mut out).unwrap();
+        self.encoder(port).push(msg, &mut out).unwrap();
         out.to_vec()
     }
 
     pub(super) fn send_bytes(&mut self, port: u16, bytes: &[u8]) -> Vec<MavMessage> {
+        decode(&self.reply_to(port, bytes))
+    }
+
+    /// The reply datagram to `bytes` from the peer at `port`, undecoded.
+    pub(super) fn reply_to(&mut self, port: u16, bytes: &[u8]) -> Datagram {
         let mut reply = Datagram::new();
         self.v.on_datagram(addr(port), bytes, &mut reply);
-        decode(&reply)
+        reply
     }
 
     pub(super) fn hello(&mut self, port: u16, mavtype: MavType) {
@@ -125,9 +165,15 @@ impl Harness {
 
     /// One tick; each peer's telemetry.
     pub(super) fn tick(&mut self) -> Vec<(SocketAddr, Vec<MavMessage>)> {
+        let out = self.tick_bytes();
+        out.iter().map(|(a, d)| (*a, decode(d))).collect()
+    }
+
+    /// One tick; each peer's telemetry, undecoded.
+    pub(super) fn tick_bytes(&mut self) -> Outgoing {
         let mut out = Outgoing::new();
         self.v.tick(&mut out);
-        out.iter().map(|(a, d)| (*a, decode(d))).collect()
+        out
     }
 
     pub(super) fn here(&self) -> [f32; 3] {

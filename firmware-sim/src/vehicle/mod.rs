@@ -25,6 +25,12 @@
 //! peers' setpoints are refused and counted, so a ground station cannot
 //! disturb the firmware's flight.
 //!
+//! With a signing key ([`VehicleConfig::signing`]) every frame it sends is
+//! signed (MAVLink 2 signing, timestamps from an epoch the socket loop
+//! hands it plus its boot time), and every frame it receives must be signed
+//! with the key: an unsigned, badly signed or replayed frame is counted and
+//! dropped before the router, whatever its message.
+//!
 //! Positions on the Earth come from the local frame through
 //! [`runtime::link::wire::geo`] about a configurable origin (the arena's
 //! south-west corner on the ground).
@@ -55,10 +61,11 @@
 //! | `flight.rs` | [`Mode`]: flight by mode, touchdown, auto-disarm, the end of an episode |
 //! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET |
 //! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL |
-//! | `output.rs` | a frame out to one peer, the reply budget |
+//! | `output.rs` | a frame out to one peer (signed with a key), the reply budget |
 //! | `params.rs` | the parameter server |
 //! | `mission.rs` | the fence over the mission protocol, and its id (`Fence`) |
 //! | `handshake.rs` | AUTOPILOT_VERSION, TIMESYNC, PING, the MAVFTP refusal |
+//! | `signing.rs` | MAVLink 2 signing: what is refused unsigned (everything), the signing clock |
 //! | `harness.rs` | the unit tests' bench (tests only) |
 //!
 //! The socket loop, [`serve`], is [`crate::vehicle_udp`]'s.
@@ -72,6 +79,7 @@ mod mission;
 mod offboard;
 mod output;
 mod params;
+mod signing;
 mod streams;
 mod telemetry;
 
@@ -98,6 +106,7 @@ pub use flight::Mode;
 pub use handshake::PX4_VERSION;
 use mission::Fence;
 use offboard::ShieldReports;
+use signing::Signing;
 
 /// Bytes of one outgoing datagram (a tick's telemetry, or a batch of replies).
 pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
@@ -175,6 +184,8 @@ pub struct Vehicle {
     statustext: Option<(MavSeverity, String)>,
     /// Whether the current lockstep tick has been answered ([`offboard`]).
     answered: bool,
+    /// MAVLink 2 signing, with a key ([`signing`]).
+    signing: Option<Signing>,
     /// What happened, for link statistics.
     counters: VehicleCounters,
 }
@@ -204,7 +215,7 @@ impl Vehicle {
             engaged_mid_tick: false,
             finished: cfg.seeds.is_empty(),
             controller: None,
-            peers: Peers::new(cfg.remote, tick),
+            peers: Peers::new(cfg.remote, tick, cfg.signing),
             home: [start.x, start.y],
             velocity_ned: [0.0; 3],
             hold_at: None,
@@ -215,6 +226,7 @@ impl Vehicle {
             state_changed: true,
             statustext: None,
             answered: false,
+            signing: cfg.signing.as_ref().map(Signing::new),
             counters: VehicleCounters::default(),
             cfg,
         }
@@ -361,16 +373,21 @@ impl Vehicle {
     }
 
     /// Handles a datagram from `from`; replies for it go to `reply`. A
-    /// datagram without a single good frame registers no peer.
+    /// datagram without a single good frame registers no peer; with a
+    /// signing key, neither does one without a frame signed with it.
     pub fn on_datagram(&mut self, from: SocketAddr, bytes: &[u8], reply: &mut Datagram) {
         // The sender becomes a peer at its first good frame, and earns reply
-        // budget by each one; a datagram of garbage registers nothing.
+        // budget by each one; a datagram of garbage registers nothing, nor
+        // does a frame signing refuses (`signing.rs`).
         let mut peer: Option<Option<usize>> = None;
         let mut frames = Frames::new(bytes);
         for item in frames.by_ref() {
             match item {
                 Ok(frame) => {
                     self.counters.rx.frames += 1;
+                    if !self.verified(&frame) {
+                        continue;
+                    }
                     let size = frame.payload.len() + 12;
                     let known = peer.is_some() || self.peers.find(from).is_some();
                     let i = match self.peers.heard(from, size, self.time_ms, self.controller) {

@@ -1,19 +1,55 @@
 //! How a frame leaves for one peer: with the peer's own sequence numbers
-//! ([`crate::peers::Peer::autopilot`]), counted, and, for a reply, within
-//! the peer's reply budget, so that a flood of requests is not amplified.
+//! ([`crate::peers::Peer::autopilot`]), signed on the vehicle's clock when
+//! it has a key (`signing.rs`), counted, and, for a reply, within the
+//! peer's reply budget, so that a flood of requests is not amplified.
 
 use runtime::link::mavlink::MessageData;
+use runtime::link::{Encoder, OutboxFull};
 
 use super::{Datagram, Vehicle};
 
+/// Which of the vehicle's components a frame is from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Sender {
+    /// The autopilot, component 1.
+    Autopilot,
+    /// The camera, component 100.
+    Camera,
+}
+
 impl Vehicle {
-    /// Appends `msg` to `out` as the autopilot's frame to `peer`, counted as
-    /// sent (or as an overflow when the datagram is full).
-    pub(super) fn push_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
-        match self.peers.get_mut(peer).autopilot.push(msg, out) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
+    /// Appends to `out` the frame `write` makes with `peer`'s encoder for
+    /// `from`: the one way a frame leaves, signed on the vehicle's clock
+    /// when it has a key, counted as sent (or as an overflow when the
+    /// datagram is full).
+    pub(super) fn send_frame(
+        &mut self,
+        peer: usize,
+        from: Sender,
+        out: &mut Datagram,
+        write: impl FnOnce(&mut Encoder, &mut Datagram) -> Result<(), OutboxFull>,
+    ) {
+        let p = self.peers.get_mut(peer);
+        let enc = match from {
+            Sender::Autopilot => &mut p.autopilot,
+            Sender::Camera => &mut p.camera,
+        };
+        if let Some(s) = self.signing.as_ref() {
+            s.stamp(self.time_ms, enc);
         }
+        let written = write(enc, out);
+        if let Some(s) = self.signing.as_mut() {
+            s.signed(enc);
+        }
+        match written {
+            Ok(()) => self.counters.frames_sent += 1,
+            Err(OutboxFull) => self.counters.tx_overflow += 1,
+        }
+    }
+
+    /// Appends `msg` to `out` as the autopilot's frame to `peer`.
+    pub(super) fn push_to<D: MessageData>(&mut self, peer: usize, msg: &D, out: &mut Datagram) {
+        self.send_frame(peer, Sender::Autopilot, out, |enc, out| enc.push(msg, out));
     }
 
     /// A reply to `peer`, within its reply budget: past it the frame is

@@ -8,6 +8,7 @@ use runtime::link::mavlink::dialects::common::{
 };
 use runtime::link::wire;
 
+use super::output::Sender;
 use super::{Datagram, Outgoing, Vehicle};
 use crate::peers::{PeerKind, TelemetryStream};
 
@@ -120,10 +121,7 @@ impl Vehicle {
                 self.push_stream(i, s, out, false);
             }
         }
-        match self.peers.get_mut(i).camera.push(lt, out) {
-            Ok(()) => self.counters.frames_sent += 1,
-            Err(_) => self.counters.tx_overflow += 1,
-        }
+        self.send_frame(i, Sender::Camera, out, |enc, out| enc.push(lt, out));
         self.push_to(i, stamp, out);
         if self.peers.get(i).kind == PeerKind::Onboard {
             for m in moves {
