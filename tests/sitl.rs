@@ -202,23 +202,74 @@ fn sitl_on_qemu_names_what_is_missing() {
 }
 
 /// A signing key file that is not a key is refused, naming the file and
-/// what a key is, before anything flies.
+/// what a key is, before anything flies: by either half and by both.
 #[test]
 fn a_signing_key_file_that_is_not_a_key_is_refused() {
     let policy = policy();
     let bad = common::scratch_dir("sitl-signing").join("short.key");
     std::fs::write(&bad, "abcd").unwrap();
-    check_err(
+    let bad = bad.to_str().unwrap();
+    for args in [
+        &["sitl", "firmware", "--policy", &policy][..],
         &[
             "sitl",
-            "firmware",
-            "--policy",
-            &policy,
-            "--signing-key-file",
-            bad.to_str().unwrap(),
+            "vehicle",
+            "--scenario",
+            "paper-n3",
+            "--listen",
+            "127.0.0.1:0",
         ],
-        &["short.key", "32 bytes, or 64 hex digits"],
+        &["sitl", "run", "--scenario", "paper-n3", "--policy", &policy],
+    ] {
+        check_err(
+            &[args, &["--signing-key-file", bad]].concat(),
+            &["short.key", "32 bytes, or 64 hex digits"],
+        );
+    }
+}
+
+/// `sitl run --signing-key-file` signs and verifies both halves: the
+/// lockstep episodes are the unsigned run's, field for field, and neither
+/// half refused a frame (each refuses every unsigned one).
+#[test]
+fn signed_lockstep_sitl_flies_exactly_the_unsigned_episodes() {
+    let policy = policy();
+    let key = scratch_dir("sitl-signed").join("signing.key");
+    std::fs::write(&key, "3c".repeat(32)).unwrap();
+    let run = [
+        "sitl",
+        "run",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        policy.as_str(),
+        "--episodes",
+        "2",
+        "--seed",
+        "5",
+        "--json",
+        "-",
+    ];
+    let plain = json(&run);
+    let signed = json(&[&run[..], &["--signing-key-file", key.to_str().unwrap()]].concat());
+    for (field, want) in plain.as_object().unwrap() {
+        if field != "sitl" {
+            assert_eq!(&signed[field], want, "field `{field}`");
+        }
+    }
+    let (plain, link) = (&plain["sitl"], &signed["sitl"]);
+    assert_eq!(
+        (&plain["signed"], &link["signed"]),
+        (&false.into(), &true.into())
     );
+    assert_eq!(link["ticks"], plain["ticks"]);
+    for side in ["vehicle", "firmware"] {
+        let rx = &link[side]["received"];
+        for refused in ["unsigned", "bad_signatures", "replayed", "dropped"] {
+            assert_eq!(rx[refused], 0, "{side}: {refused}: {rx}");
+        }
+        assert!(rx["frames"].as_u64().unwrap() > 1000, "{side}: {rx}");
+    }
 }
 
 /// SIGTERM and SIGHUP end `sitl vehicle` as Ctrl-C does: it stops, says

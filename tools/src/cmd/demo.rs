@@ -160,6 +160,7 @@ fn fly_in_sitl(args: &Args, shipped: Option<&str>) -> anyhow::Result<()> {
         qemu_image: None,
         qemu: "qemu-system-arm".into(),
         jobs: None,
+        signing: crate::cmd::sitl::SigningArgs::default(),
     };
     crate::cmd::sitl::run_policy(&run, blob)
 }

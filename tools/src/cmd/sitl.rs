@@ -17,7 +17,7 @@ use firmware_sim::vehicle::{
     serve, Clock, GeoOrigin, ServeError, Vehicle, VehicleConfig, VehicleCounters, VehicleReport,
 };
 use firmware_sim::{session, Processor, Qemu, SitlConfig, SitlReport};
-use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters};
+use runtime::link::{FirmwareConfig, FirmwareCounters, RxCounters, SigningKey};
 use runtime::PolicyBlob;
 use serde_json::{json, Value};
 use world::eval::eval_episode_seed;
@@ -132,6 +132,8 @@ pub struct VehicleArgs {
     /// episodes flown, Ctrl-C, or `--max-s`.
     #[arg(long, value_name = "FILE")]
     pub json: Option<String>,
+    #[command(flatten)]
+    pub signing: SigningArgs,
 }
 
 fn parse_origin(s: &str) -> Result<GeoOrigin, String> {
@@ -176,13 +178,38 @@ pub struct FirmwareArgs {
     /// the blob was trained for (the firmware refuses to arm it otherwise).
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub signing: SigningArgs,
+}
+
+/// MAVLink 2 signing, the same options for `sitl vehicle`, `sitl firmware`
+/// and `sitl run` (which signs both halves with the one key).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SigningArgs {
     /// MAVLink 2 signing with the 32-byte secret in FILE (raw, or 64 hex
-    /// digits): frames sent are signed, frames received must be.
+    /// digits): frames sent are signed, frames received must be (none
+    /// passes unsigned).
     #[arg(long, value_name = "FILE")]
     pub signing_key_file: Option<PathBuf>,
-    /// The link id the firmware signs with.
+    /// The link id this end signs with (`sitl run`: both halves).
     #[arg(long, default_value_t = 0, requires = "signing_key_file")]
     pub signing_link_id: u8,
+}
+
+impl SigningArgs {
+    /// The key in `--signing-key-file` with `--signing-link-id`; `None`
+    /// without a file.
+    fn key(&self) -> anyhow::Result<Option<SigningKey>> {
+        self.signing_key_file
+            .as_deref()
+            .map(|path| {
+                Ok(SigningKey {
+                    secret: read_signing_key(path)?,
+                    link_id: self.signing_link_id,
+                })
+            })
+            .transpose()
+    }
 }
 
 /// Largest signing key file read: the key is 32 bytes, or 64 hex digits
@@ -302,6 +329,8 @@ pub struct RunArgs {
     /// counters are the sessions' sums (each pays its own set-up).
     #[arg(long, short = 'j', value_name = "N", value_parser = crate::cmd::jobs_parser())]
     pub jobs: Option<usize>,
+    #[command(flatten)]
+    pub signing: SigningArgs,
 }
 
 impl RunArgs {
@@ -428,6 +457,7 @@ pub(crate) fn one_vehicle(scenario: &Scenario) -> anyhow::Result<()> {
 
 fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
+    let signing = a.signing.key()?;
     let scenario = Scenario::load(&a.scenario)?;
     one_vehicle(&scenario)?;
     let (clock, tick_ms) = a.clock.clock(&scenario)?;
@@ -441,6 +471,7 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     cfg.tick_ms = tick_ms;
     cfg.remote = a.remote;
     cfg.origin = a.origin;
+    cfg.signing = signing;
     let lockstep = matches!(clock, Clock::Lockstep { .. });
     // With `--json -` standard output is the JSON: the progress goes to stderr.
     let json_out = a.json.as_deref() == Some("-");
@@ -476,6 +507,12 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
             "waiting for a peer (the firmware, or a ground station with udpout:{})",
             socket.local_addr()?
         ))?,
+    }
+    if let Some(key) = cfg.signing {
+        say(format!(
+            "MAVLink 2 signing as link {}: every frame sent is signed, every unsigned or badly signed one refused",
+            key.link_id
+        ))?;
     }
     let served = serve(
         &socket,
@@ -572,13 +609,7 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
             policy.name()
         );
     }
-    let signing = match &a.signing_key_file {
-        Some(path) => Some(runtime::link::SigningKey {
-            secret: read_signing_key(path)?,
-            link_id: a.signing_link_id,
-        }),
-        None => None,
-    };
+    let signing = a.signing.key()?;
     let stop = AtomicBool::new(false);
     let r = fly(
         policy.blob().clone(),
@@ -641,6 +672,8 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     cfg.wall_limit = wall_limit(a.max_s)?;
     cfg.firmware.sweep = !a.no_sweep;
     cfg.firmware.force_envelope = a.force;
+    // The session's vehicle signs with the firmware's key.
+    cfg.firmware.signing = a.signing.key()?;
     cfg.processor = a.processor();
     let to_stdout = a.json.as_deref() == Some("-");
     let verbose = !a.quiet && !to_stdout;
@@ -783,6 +816,7 @@ pub fn sitl_json(r: &SitlReport, cfg: &SitlConfig) -> Value {
         "clock": clock,
         "firmware_on": processor,
         "tick_ms": cfg.tick_ms,
+        "signed": cfg.firmware.signing.is_some(),
         "wall_s": r.wall_s,
         "ticks": v.ticks,
         "ticks_per_s": r.ticks_per_s(),
@@ -808,26 +842,34 @@ fn bytes_per_tick(v: &VehicleCounters) -> f64 {
 
 fn vehicle_stats_line(v: &VehicleCounters) -> String {
     format!(
-        "vehicle link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes), {} failsafe events",
+        "vehicle link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes, {}), {} failsafe events",
         v.rx.frames,
         v.frames_sent,
         v.rx.dropped(),
         v.rx.crc_errors,
         v.rx.garbage_bytes,
+        signing_refusals(&v.rx),
         v.failsafe_events
+    )
+}
+
+/// What signing refused, by cause.
+fn signing_refusals(rx: &RxCounters) -> String {
+    format!(
+        "{} unsigned, {} bad signatures, {} replayed",
+        rx.unsigned, rx.bad_signatures, rx.replayed
     )
 }
 
 fn firmware_stats_line(f: &FirmwareCounters) -> String {
     format!(
-        "firmware link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes, {} unsigned, {} bad signatures), {} decisions, {} stale-telemetry holds",
+        "firmware link: {} frames received, {} sent, {} dropped ({} CRC errors, {} garbage bytes, {}), {} decisions, {} stale-telemetry holds",
         f.rx.frames,
         f.frames_sent,
         f.rx.dropped(),
         f.rx.crc_errors,
         f.rx.garbage_bytes,
-        f.rx.unsigned,
-        f.rx.bad_signatures,
+        signing_refusals(&f.rx),
         f.decisions,
         f.stale_events
     )
