@@ -2,7 +2,10 @@
 //! vehicle`: heartbeat, telemetry, fence download, an unsupported command,
 //! arming, takeoff, offboard (refused before setpoints stream, then
 //! accepted) and a move by setpoints. `tests/pymavlink/peer.py` does the
-//! talking; each of its steps is checked here.
+//! talking; each of its steps is checked here. MAVLink 2 signing against
+//! pymavlink's own, for the firmware (`autopilot.py` with a key) and for
+//! the vehicle (`signed_gcs.py`: a ground station with the key and a
+//! stranger without it).
 
 mod common;
 
@@ -215,4 +218,94 @@ fn signed_mavlink_verifies_both_ways_against_pymavlink() {
     // And the flight went on from signed frames only.
     assert!(s["fence_acks"].as_f64().unwrap() >= 1.0, "{s}");
     assert!(s["arms"].as_f64().unwrap() >= 1.0, "{s}");
+}
+
+/// A signed `sitl vehicle` against pymavlink (`tests/pymavlink/signed_gcs.py`):
+/// a ground station with the key verifies the vehicle's greeting heartbeat
+/// (stamped from its wall-clock epoch, which pymavlink holds to its own
+/// clock) and arms it by a signed command; a stranger without the key, on
+/// its own socket, sends a heartbeat, a command, a parameter, a setpoint
+/// and a mode, and is neither answered nor obeyed.
+#[test]
+fn a_signed_vehicle_refuses_a_stranger_and_verifies_against_pymavlink() {
+    let py = python("pymavlink");
+    let dir = common::scratch_dir("pymavlink-signed-vehicle");
+    let key_hex = "3c".repeat(32);
+    let key = dir.join("signing.key");
+    std::fs::write(&key, &key_hex).unwrap();
+    let json = dir.join("vehicle.json");
+    let mut gcs = Command::new(py)
+        .arg(repo_path("tests/pymavlink/signed_gcs.py"))
+        .arg(&key_hex)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("python runs");
+    let stdout = gcs.stdout.take().expect("piped stdout");
+    let _gcs = Killed(gcs);
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let port = first
+        .strip_prefix("listening ")
+        .unwrap_or_else(|| panic!("no port in {first:?}"))
+        .trim()
+        .to_owned();
+    let (mut vehicle, _addr, _vehicle_lines) = vehicle(&[
+        "--remote",
+        &format!("127.0.0.1:{port}"),
+        "--signing-key-file",
+        key.to_str().unwrap(),
+        "--max-s",
+        "60",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let last = lines
+        .map_while(Result::ok)
+        .last()
+        .expect("the ground station's summary");
+    let s: serde_json::Value =
+        serde_json::from_str(&last).unwrap_or_else(|e| panic!("bad summary {last:?}: {e}"));
+    assert_eq!(s["heartbeat_signed"], true, "{s}");
+    assert_eq!(
+        s["param_after_stranger"], 1.0,
+        "COM_OF_LOSS_T unchanged: {s}"
+    );
+    assert_eq!(
+        s["stranger_received"], 0,
+        "not one frame to the stranger: {s}"
+    );
+    assert_eq!(s["signed_arm"], 0, "MAV_RESULT_ACCEPTED: {s}");
+    assert_eq!(s["signed_arm_ack_signed"], true, "{s}");
+    assert_eq!(s["signing"]["bad"], 0, "{s}");
+    assert_eq!(s["signing"]["refused"], 0, "nothing unsigned: {s}");
+    assert!(s["signing"]["good"].as_u64().unwrap() >= 3, "{s}");
+
+    // SIGTERM: the vehicle stops and writes its counters.
+    let kill = Command::new("kill")
+        .arg("-TERM")
+        .arg(vehicle.0.id().to_string())
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    assert!(vehicle.0.wait().unwrap().success());
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let v = &v["vehicle"];
+    let rx = &v["received"];
+    assert_eq!(rx["unsigned"], s["stranger_sent"], "{v}");
+    assert_eq!(
+        (&rx["bad_signatures"], &rx["replayed"]),
+        (&0.into(), &0.into()),
+        "{v}"
+    );
+    assert_eq!(v["commands_accepted"], 1, "the signed arm only: {v}");
+    assert_eq!(
+        (&v["params_set"], &v["setpoints"]),
+        (&0.into(), &0.into()),
+        "{v}"
+    );
+    assert_eq!(
+        v["peers_registered"], 0,
+        "the ground station was the remote: {v}"
+    );
 }
