@@ -8,7 +8,9 @@
 //! duplicate, reorder and corrupt datagrams or cut the link; [`session`] runs
 //! all of it on loopback in one process. With [`qemu`] the firmware runs on
 //! an emulated Cortex-M4F instead (processor in the loop), built for the
-//! target from `runtime/mcu` and speaking over the board's UART.
+//! target from `runtime/mcu` and speaking over the board's UART. Both halves
+//! can sign with one key (MAVLink 2 signing); the vehicle then obeys nothing
+//! unsigned (`vehicle/signing.rs`).
 //!
 //! `docs/mavlink.md` lists every message and command each side sends and
 //! receives, the NED mapping, the camera message and the lockstep protocol.
