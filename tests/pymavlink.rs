@@ -2,7 +2,10 @@
 //! vehicle`: heartbeat, telemetry, fence download, an unsupported command,
 //! arming, takeoff, offboard (refused before setpoints stream, then
 //! accepted) and a move by setpoints. `tests/pymavlink/peer.py` does the
-//! talking; each of its steps is checked here. MAVLink 2 signing against
+//! talking; each of its steps is checked here. And the other way round,
+//! `tfdqn sitl firmware` flying autopilots written in pymavlink
+//! (`autopilot.py`: a foreign PX4 and ArduPilot; `pilot.py`: a PX4 whose
+//! pilot takes over). MAVLink 2 signing against
 //! pymavlink's own, for the firmware (`autopilot.py` with a key) and for
 //! the vehicle (`signed_gcs.py`: a ground station with the key and a
 //! stranger without it).
@@ -97,10 +100,27 @@ fn fly_foreign_autopilot(
     signing_key: Option<&std::path::Path>,
 ) -> serde_json::Value {
     let key_hex = signing_key.map(|p| std::fs::read_to_string(p).unwrap());
+    let mut script = vec![repo_path("tests/pymavlink/autopilot.py").into_os_string()];
+    script.extend([flavour, "14"].map(Into::into));
+    script.extend(key_hex.map(Into::into));
+    let mut firmware = Vec::new();
+    if let Some(key) = signing_key {
+        firmware.extend(["--signing-key-file".into(), key.as_os_str().to_owned()]);
+    }
+    fly_firmware_against(py, &script, &firmware)
+}
+
+/// Runs the pymavlink autopilot `script` (its path and arguments), then
+/// `tfdqn sitl firmware` (flying paper-n3's blob, with `firmware_args`)
+/// against the port it prints, and returns the JSON summary it prints last.
+fn fly_firmware_against(
+    py: &std::path::Path,
+    script: &[std::ffi::OsString],
+    firmware_args: &[std::ffi::OsString],
+) -> serde_json::Value {
+    let name = script[0].to_string_lossy().into_owned();
     let mut child = Command::new(py)
-        .arg(repo_path("tests/pymavlink/autopilot.py"))
-        .args([flavour, "14"])
-        .args(key_hex.iter())
+        .args(script)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -114,15 +134,11 @@ fn fly_foreign_autopilot(
         .unwrap_or_else(|| panic!("no port in {first:?}"))
         .trim()
         .to_owned();
-    let mut firmware = Command::new(TFDQN);
-    firmware
+    let firmware = Command::new(TFDQN)
         .args(["sitl", "firmware", "--policy"])
         .arg(repo_path("policies/paper-n3.tfdqn"))
-        .args(["--connect", &format!("127.0.0.1:{port}"), "--max-s", "30"]);
-    if let Some(key) = signing_key {
-        firmware.arg("--signing-key-file").arg(key);
-    }
-    let firmware = firmware
+        .args(["--connect", &format!("127.0.0.1:{port}"), "--max-s", "60"])
+        .args(firmware_args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -131,8 +147,28 @@ fn fly_foreign_autopilot(
     let last = lines
         .map_while(Result::ok)
         .last()
-        .unwrap_or_else(|| panic!("{flavour}: the autopilot printed no summary"));
-    serde_json::from_str(&last).unwrap_or_else(|e| panic!("{flavour}: bad summary {last:?}: {e}"))
+        .unwrap_or_else(|| panic!("{name}: the autopilot printed no summary"));
+    serde_json::from_str(&last).unwrap_or_else(|e| panic!("{name}: bad summary {last:?}: {e}"))
+}
+
+/// A pilot takes over a PX4 (pymavlink, in real time) from the firmware:
+/// LAND and RTL with no failsafe are obeyed (no offboard request while the
+/// pilot is in command, though the firmware streams holds), a failsafe is
+/// taken back, and the pilot's OFFBOARD hands the vehicle back. Before,
+/// the firmware asked for offboard again and again while the pilot landed.
+#[test]
+fn a_pilots_land_and_rtl_are_obeyed_and_a_failsafe_is_taken_back() {
+    let py = python("pymavlink");
+    let script = [
+        repo_path("tests/pymavlink/pilot.py").into_os_string(),
+        "50".into(),
+    ];
+    let s = fly_firmware_against(&py, &script, &[]);
+    assert_eq!(s["finished"], true, "every stage was flown: {s}");
+    assert_eq!(s["requests_after_land"], 0, "{s}");
+    assert_eq!(s["requests_after_rtl"], 0, "{s}");
+    assert!(s["setpoints_while_landing"].as_u64().unwrap() > 0, "{s}");
+    assert_eq!(s["retaken_after_failsafe"], true, "{s}");
 }
 
 /// A PX4 and an ArduPilot written apart from the project (no `TRK_*`
