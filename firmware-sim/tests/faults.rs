@@ -154,7 +154,10 @@ fn set_up_under_heavy_loss_retries_and_flies_the_clean_episode() {
     let faulty = session::run(cfg).unwrap();
     assert_eq!(faulty.episodes, clean.episodes);
     let f = &faulty.firmware.counters;
-    assert!(f.retries > 0, "set-up lost something and asked again: {f:?}");
+    assert!(
+        f.retries > 0,
+        "set-up lost something and asked again: {f:?}"
+    );
     assert_eq!(f.decisions, 30, "one decision a tick: {f:?}");
 }
 
