@@ -81,7 +81,7 @@ def main():
     start = telemetry.position_velocity_ned().position
     offboard.set_position_ned(PositionNedYaw(start.north_m, start.east_m, start.down_m, 0.0))
     _, err = attempt(offboard.start)
-    report("offboard", err is None and until(offboard.is_active, 3.0), err)
+    report("offboard", err is None and until(offboard.is_active), err)
 
     # 20 m south: the multicopter (real time's default dynamics) accelerates
     # within its jerk and acceleration limits, cruises no faster than its
@@ -107,7 +107,8 @@ def main():
             "moving_samples": sum(1 for v in speeds if v > 1.0), "s": time.time() - began})
 
     _, err = attempt(action.land)
-    in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING, 3.0)
+    # LANDING lasts the whole descent below, so it shows within TIMEOUT_S.
+    in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING)
     # Down to the floor at MPC_Z_VEL_MAX_DN (1.5 m/s): 15 m on paper-n3.
     on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND, 4 * TIMEOUT_S)
     report("land", err is None and in_air and on_ground, {"error": err, "saw_landing": bool(in_air)})

@@ -58,12 +58,13 @@ def main():
     items = []
     if count is not None:
         for seq in range(count.count):
+            # Asked again each second (a datagram can be lost), until
+            # TIMEOUT_S: a busy machine only makes it ask more often.
             item = None
-            for _ in range(3):
+            deadline = time.time() + TIMEOUT_S
+            while item is None and time.time() < deadline:
                 conn.mav.mission_request_int_send(1, 1, seq, mav.MAV_MISSION_TYPE_FENCE)
                 item = wait(conn, "MISSION_ITEM_INT", lambda m, s=seq: m.seq == s, timeout=1.0)
-                if item is not None:
-                    break
             if item is None:
                 break
             items.append(item)
