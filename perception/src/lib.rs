@@ -72,6 +72,27 @@ pub fn obstacle_of(c: &Cylinder) -> Obstacle {
     )
 }
 
+/// A scenario's roads as the vehicle's road map (`runtime::roadmap`, in
+/// its file form): junctions on the fence's 0.1 mm grid as the buildings
+/// are, so eval and SITL give the runtime the same bits. Load it with
+/// `RoadMap::load`, which refuses a graph over the runtime's capacity.
+pub fn road_map_of(scenario: &Scenario) -> Vec<u8> {
+    let roads = &scenario.roads;
+    let nodes: Vec<[f32; 2]> = roads
+        .nodes()
+        .iter()
+        .map(|p| [quantize_m(p.x), quantize_m(p.y)])
+        .collect();
+    // The world holds at most 10,000 junctions, so every index fits a u16.
+    let index = |n: usize| u16::try_from(n).unwrap_or(u16::MAX);
+    let edges: Vec<[u16; 2]> = roads
+        .edges()
+        .iter()
+        .map(|e| [index(e.a), index(e.b)])
+        .collect();
+    runtime::roadmap::write_road_map(&nodes, &edges)
+}
+
 /// The runtime's perception of what the world says the vehicle senses.
 ///
 /// A perception holds at most [`MAX_OBSTACLES`] obstacles. When the world has

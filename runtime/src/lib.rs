@@ -91,6 +91,7 @@ pub mod observation;
 pub mod perception;
 pub mod pilot;
 pub mod quant;
+pub mod roadmap;
 pub mod shield;
 pub mod sweep;
 pub mod tracker;

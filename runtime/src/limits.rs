@@ -25,6 +25,23 @@ pub const MAX_ENVELOPE_VEHICLES: usize = 4;
 /// Most obstacles a [`crate::Perception`] can hold.
 pub const MAX_OBSTACLES: usize = 16;
 
+/// Most junctions a road map may have ([`crate::roadmap::RoadMap`]).
+///
+/// A map is read in place from flash, never copied to RAM, so this bounds
+/// flash, not RAM: 10 bytes a junction (its place and its incidence start)
+/// and 8 a road (its ends and its two incidence entries), about 100 KiB at
+/// these limits, a tenth of the MPS2 board's policy partition. Indices are
+/// `u16` on the wire, so neither may pass 65,535.
+pub const MAX_MAP_NODES: usize = 4096;
+
+/// Most roads a road map may have ([`MAX_MAP_NODES`] says why).
+pub const MAX_MAP_EDGES: usize = 8192;
+
+// Junction indices are `u16`, and each road is listed at both of its ends
+// in a list that `u16` offsets index.
+const _: () = assert!(MAX_MAP_NODES <= u16::MAX as usize);
+const _: () = assert!(2 * MAX_MAP_EDGES <= u16::MAX as usize);
+
 /// Obstacles the observation describes: the nearest `K_NEAREST` by clearance.
 pub const K_NEAREST: usize = 4;
 
