@@ -80,6 +80,7 @@
 
 pub mod action;
 pub mod agent;
+pub mod belief;
 pub mod blob;
 pub mod error;
 pub mod fence_grid;

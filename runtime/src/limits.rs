@@ -42,6 +42,11 @@ pub const MAX_MAP_EDGES: usize = 8192;
 const _: () = assert!(MAX_MAP_NODES <= u16::MAX as usize);
 const _: () = assert!(2 * MAX_MAP_EDGES <= u16::MAX as usize);
 
+/// Most particles the target belief flies ([`crate::belief::Belief`]): 16
+/// bytes of RAM each (the particle and its weight), and 12 more on the
+/// stack while resampling copies them.
+pub const MAX_PARTICLES: usize = 512;
+
 /// Obstacles the observation describes: the nearest `K_NEAREST` by clearance.
 pub const K_NEAREST: usize = 4;
 

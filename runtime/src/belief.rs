@@ -1,0 +1,586 @@
+//! Where the target can be: a particle filter on the road map
+//! ([`crate::roadmap`]), updated every tick with what the camera saw and
+//! what it did not see.
+//!
+//! The target drives the roads, so each particle is a place on a road, a
+//! direction and a speed. Each tick:
+//!
+//! 1. **Predict.** Each particle drives on at its speed; now and then
+//!    ([`BeliefConfig::change_probability`]) it draws a new speed, a stop
+//!    with [`BeliefConfig::stop_probability`], else uniform in the speed
+//!    range; at a junction it takes a road other than the one it came by,
+//!    uniformly, and turns back only at a dead end. This is the world's
+//!    target model (`world::target`), with the speed range from the blob's
+//!    envelope and the rest from [`BeliefConfig`].
+//! 2. **Weigh.** A detection weighs each particle by a Gaussian of its
+//!    distance to the detection ([`BeliefConfig::detection_sigma_m`]). No
+//!    detection is information too: a particle the camera would have seen
+//!    (inside the footprint's inscribed disk, with a line of sight past every
+//!    known building, not under a roof) is weighed by
+//!    [`BeliefConfig::miss_probability`].
+//! 3. **Resample** (systematic, one draw) when the weights have
+//!    concentrated: fewer than half the particles carry the mass.
+//!
+//! When no particle fits what was seen (a detection far from all of them,
+//! or every particle in view while nothing was seen), the model was wrong
+//! for this target: the particles start again, around the detection or
+//! spread over the whole map. Before the first detection they are spread
+//! over the map, by road length.
+//!
+//! `no_std`, no allocator, no clock: the particles live in fixed arrays of
+//! [`MAX_PARTICLES`], and the draws come from a seeded generator, so one
+//! seed gives the same belief bit for bit on any machine. Worst case per
+//! tick: each particle crosses at most [`MAX_JUNCTIONS_PER_TICK`] junctions
+//! and is tested against each of [`crate::MAX_OBSTACLES`] buildings.
+
+use base::rng::SplitMix64;
+
+use crate::limits::MAX_PARTICLES;
+use crate::perception::{Obstacle, Perception};
+use crate::roadmap::RoadMap;
+
+/// Most junctions one particle crosses in a tick; a road shorter than a
+/// tick's drive is rare, and the loop stays bounded.
+pub const MAX_JUNCTIONS_PER_TICK: usize = 8;
+
+/// One particle in this many is placed afresh at each detection.
+const FRESH_PER_DETECTION: usize = 16;
+
+/// Chance that a resampled copy draws a new speed: copies of one particle
+/// would otherwise share its speed until their next change.
+const RESAMPLE_SPEED_REDRAW: f32 = 0.25;
+
+/// Most roads near a detection that new particles are placed on.
+const MAX_NEAR_ROADS: usize = 32;
+
+/// Most ticks one update predicts over (a gap in the perceptions); a longer
+/// gap is flown as this many.
+pub const MAX_PREDICT_TICKS: u32 = 8;
+
+/// Buildings are taken this much wider and taller when judging whether the
+/// camera would have seen a particle, metres: a particle near a wall or a
+/// roof's edge is kept rather than wrongly ruled out.
+pub const SIGHT_MARGIN_M: f32 = 0.5;
+
+/// How the filter models the target and the camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BeliefConfig {
+    /// Particles flown (at most [`MAX_PARTICLES`]).
+    pub particles: usize,
+    /// Slowest cruising speed, metres per tick.
+    pub speed_min_m: f32,
+    /// Fastest cruising speed, metres per tick.
+    pub speed_max_m: f32,
+    /// Chance per tick that a particle draws a new speed.
+    pub change_probability: f32,
+    /// Chance that a new speed is a stop.
+    pub stop_probability: f32,
+    /// Standard deviation of a detection's error, metres (sensor noise
+    /// and the particles' own spacing).
+    pub detection_sigma_m: f32,
+    /// Chance the camera misses a target it sees.
+    pub miss_probability: f32,
+    /// The generator's seed.
+    pub seed: u64,
+}
+
+impl BeliefConfig {
+    /// The world's default target (a new speed every 10 to 30 ticks, one
+    /// in ten a stop) between `speed_min_m` and `speed_max_m` per tick.
+    pub fn for_speeds(speed_min_m: f32, speed_max_m: f32) -> BeliefConfig {
+        BeliefConfig {
+            particles: MAX_PARTICLES,
+            speed_min_m,
+            speed_max_m,
+            change_probability: 0.05,
+            stop_probability: 0.1,
+            detection_sigma_m: 2.0,
+            miss_probability: 0.05,
+            seed: 0,
+        }
+    }
+}
+
+/// One hypothesis: a place on a road, heading one way, at a speed.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Particle {
+    /// The road.
+    pub edge: u16,
+    /// Heading from the road's end `b` to `a` (else from `a` to `b`).
+    pub reversed: bool,
+    /// Distance from the end it left, metres.
+    pub along_m: f32,
+    /// Speed, metres per tick.
+    pub speed_m: f32,
+}
+
+/// The belief: particles with weights, on one road map.
+#[derive(Clone, Debug)]
+pub struct Belief<'m> {
+    map: RoadMap<'m>,
+    cfg: BeliefConfig,
+    rng: SplitMix64,
+    particles: [Particle; MAX_PARTICLES],
+    weights: [f32; MAX_PARTICLES],
+    n: usize,
+    last_tick: Option<u32>,
+    /// A detection has been seen since the last reset.
+    anchored: bool,
+}
+
+impl<'m> Belief<'m> {
+    /// A belief on `map`, spread over it.
+    pub fn new(map: RoadMap<'m>, cfg: BeliefConfig) -> Belief<'m> {
+        let mut b = Belief {
+            map,
+            cfg,
+            rng: SplitMix64::new(cfg.seed),
+            particles: [Particle::default(); MAX_PARTICLES],
+            weights: [0.0; MAX_PARTICLES],
+            n: cfg.particles.clamp(1, MAX_PARTICLES),
+            last_tick: None,
+            anchored: false,
+        };
+        b.spread();
+        b
+    }
+
+    /// Forgets everything (a new episode), and starts the generator again.
+    pub fn reset(&mut self) {
+        *self = Belief::new(self.map, self.cfg);
+    }
+
+    /// The particles.
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles[..self.n]
+    }
+
+    /// Their weights, summing to 1.
+    pub fn weights(&self) -> &[f32] {
+        &self.weights[..self.n]
+    }
+
+    /// Where particle `p` is on the ground, metres.
+    pub fn position(&self, p: &Particle) -> [f32; 2] {
+        let [a, b] = self.ends(p);
+        let (pa, pb) = (self.map.node(a), self.map.node(b));
+        let len = self.map.edge_length(usize::from(p.edge));
+        let s = if len > 0.0 { p.along_m / len } else { 0.0 };
+        [pa[0] + s * (pb[0] - pa[0]), pa[1] + s * (pb[1] - pa[1])]
+    }
+
+    /// The weighted mean position, metres.
+    pub fn mean(&self) -> [f32; 2] {
+        let mut m = [0.0; 2];
+        for (p, w) in self.particles().iter().zip(self.weights()) {
+            let q = self.position(p);
+            m[0] += w * q[0];
+            m[1] += w * q[1];
+        }
+        m
+    }
+
+    /// The weighted root-mean-square distance from the mean, metres.
+    pub fn spread_m(&self) -> f32 {
+        let m = self.mean();
+        let mut s = 0.0;
+        for (p, w) in self.particles().iter().zip(self.weights()) {
+            let q = self.position(p);
+            s += w * ((q[0] - m[0]) * (q[0] - m[0]) + (q[1] - m[1]) * (q[1] - m[1]));
+        }
+        libm::sqrtf(s)
+    }
+
+    /// The distance from `at` to the nearest particle, metres.
+    pub fn nearest_m(&self, at: [f32; 2]) -> f32 {
+        self.particles()
+            .iter()
+            .map(|p| {
+                let q = self.position(p);
+                libm::hypotf(q[0] - at[0], q[1] - at[1])
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// One tick: predict from the last perception's tick to `p`'s, then
+    /// weigh by what `p` says the camera saw (module docs).
+    pub fn update(&mut self, p: &Perception) {
+        let ticks = self
+            .last_tick
+            .map_or(0, |t| p.tick.saturating_sub(t).min(MAX_PREDICT_TICKS));
+        self.last_tick = Some(p.tick);
+        for _ in 0..ticks {
+            self.predict();
+        }
+        match p.target_from_uav_m {
+            Some(rel) => self.detected([p.uav_m[0] + rel[0], p.uav_m[1] + rel[1]]),
+            None => self.not_seen(p),
+        }
+    }
+
+    /// The junctions particle `p` left and drives to.
+    fn ends(&self, p: &Particle) -> [usize; 2] {
+        let [a, b] = self.map.edge(usize::from(p.edge));
+        if p.reversed {
+            [b, a]
+        } else {
+            [a, b]
+        }
+    }
+
+    fn uniform(&mut self) -> f32 {
+        self.rng.next_f32()
+    }
+
+    fn draw_speed(&mut self) -> f32 {
+        if self.uniform() < self.cfg.stop_probability {
+            0.0
+        } else {
+            let (lo, hi) = (self.cfg.speed_min_m, self.cfg.speed_max_m);
+            lo + (hi - lo) * self.uniform()
+        }
+    }
+
+    /// Every particle anywhere on the map, equally weighted: evenly by
+    /// road length from one random offset (stratified, one pass over the
+    /// roads), each heading either way at a drawn speed.
+    fn spread(&mut self) {
+        let total: f32 = (0..self.map.n_edges())
+            .map(|e| self.map.edge_length(e))
+            .sum();
+        let step = total / self.n as f32;
+        let mut at = self.uniform() * step;
+        let (mut edge, mut start) = (0, 0.0);
+        for i in 0..self.n {
+            while edge + 1 < self.map.n_edges() && at >= start + self.map.edge_length(edge) {
+                start += self.map.edge_length(edge);
+                edge += 1;
+            }
+            let len = self.map.edge_length(edge);
+            let along = (at - start).clamp(0.0, len);
+            let reversed = self.uniform() < 0.5;
+            self.particles[i] = Particle {
+                edge: edge as u16,
+                reversed,
+                along_m: if reversed { len - along } else { along },
+                speed_m: self.draw_speed(),
+            };
+            at += step;
+        }
+        self.equal_weights();
+    }
+
+    fn equal_weights(&mut self) {
+        let w = 1.0 / self.n as f32;
+        self.weights[..self.n].fill(w);
+    }
+
+    fn predict(&mut self) {
+        for i in 0..self.n {
+            let mut p = self.particles[i];
+            if self.uniform() < self.cfg.change_probability {
+                p.speed_m = self.draw_speed();
+            }
+            let mut left = p.speed_m;
+            for _ in 0..MAX_JUNCTIONS_PER_TICK {
+                let len = self.map.edge_length(usize::from(p.edge));
+                if p.along_m + left < len {
+                    p.along_m += left;
+                    left = 0.0;
+                    break;
+                }
+                left -= len - p.along_m;
+                p = self.turn(p);
+            }
+            if left > 0.0 {
+                p.along_m = 0.0;
+            }
+            self.particles[i] = p;
+        }
+    }
+
+    /// At the end of its road: a road other than this one, uniformly; back
+    /// at a dead end.
+    fn turn(&mut self, p: Particle) -> Particle {
+        let [_, at] = self.ends(&p);
+        let came = usize::from(p.edge);
+        let forward = self.map.roads_at(at).filter(|&(e, _)| e != came).count();
+        let (edge, _) = if forward == 0 {
+            (came, at)
+        } else {
+            let pick = (self.uniform() * forward as f32) as usize;
+            self.map
+                .roads_at(at)
+                .filter(|&(e, _)| e != came)
+                .nth(pick.min(forward - 1))
+                .unwrap_or((came, at))
+        };
+        let [a, _] = self.map.edge(edge);
+        Particle {
+            edge: edge as u16,
+            reversed: a != at,
+            along_m: 0.0,
+            speed_m: p.speed_m,
+        }
+    }
+
+    fn detected(&mut self, at: [f32; 2]) {
+        if !(at[0].is_finite() && at[1].is_finite()) {
+            return;
+        }
+        let s2 = 2.0 * self.cfg.detection_sigma_m * self.cfg.detection_sigma_m;
+        let mut total = 0.0;
+        for i in 0..self.n {
+            let q = self.position(&self.particles[i]);
+            let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
+            let w = self.weights[i] * libm::expf(-d2 / s2.max(1e-6));
+            self.weights[i] = w;
+            total += w;
+        }
+        // Far from every particle (or the first sighting): start again
+        // around the detection.
+        if !self.anchored || !carries_mass(total) {
+            self.anchored = true;
+            self.place_near(at, self.n);
+            self.equal_weights();
+            return;
+        }
+        self.normalise(total);
+        self.resample_if_concentrated();
+        // A few fresh ones at the detection, in place of the lightest:
+        // a target that changed speed or turned is never left behind by
+        // a cloud that has narrowed onto its old course.
+        let fresh = (self.n / FRESH_PER_DETECTION).max(1);
+        self.place_near(at, fresh);
+        let w = 1.0 / self.n as f32;
+        self.weights[self.n - fresh..self.n].fill(w);
+        let total: f32 = self.weights[..self.n].iter().sum();
+        self.normalise(total);
+    }
+
+    /// The last `count` particles on the roads near `at`: each on a random
+    /// road within three detection sigmas (the nearest road if none is),
+    /// at the point nearest `at`, heading either way at a drawn speed.
+    fn place_near(&mut self, at: [f32; 2], count: usize) {
+        let reach = 3.0 * self.cfg.detection_sigma_m + 1.0;
+        // The roads within reach (the first MAX_NEAR_ROADS), and the nearest.
+        let mut near: heapless::Vec<(usize, f32), MAX_NEAR_ROADS> = heapless::Vec::new();
+        let mut nearest = (0, f32::INFINITY, 0.0);
+        for e in 0..self.map.n_edges() {
+            let (d, along) = nearest_on(&self.map, e, at);
+            if d <= reach {
+                let _ = near.push((e, along));
+            }
+            if d < nearest.1 {
+                nearest = (e, d, along);
+            }
+        }
+        if near.is_empty() {
+            let _ = near.push((nearest.0, nearest.2));
+        }
+        for i in self.n - count.min(self.n)..self.n {
+            let pick = ((self.uniform() * near.len() as f32) as usize).min(near.len() - 1);
+            let (edge, along) = near[pick];
+            let reversed = self.uniform() < 0.5;
+            let len = self.map.edge_length(edge);
+            self.particles[i] = Particle {
+                edge: edge as u16,
+                reversed,
+                along_m: if reversed { len - along } else { along },
+                speed_m: self.draw_speed(),
+            };
+        }
+    }
+
+    fn not_seen(&mut self, p: &Perception) {
+        let radius = p.vehicle.fov_half_width_m(p.uav_m[2]);
+        let mut total = 0.0;
+        for i in 0..self.n {
+            let q = self.position(&self.particles[i]);
+            let dx = q[0] - p.uav_m[0];
+            let dy = q[1] - p.uav_m[1];
+            let in_view = dx * dx + dy * dy <= radius * radius
+                && p.obstacles.iter().all(|o| !hides(o, p.uav_m, q));
+            if in_view {
+                self.weights[i] *= self.cfg.miss_probability;
+            }
+            total += self.weights[i];
+        }
+        if !carries_mass(total) {
+            // Everywhere it could be was in view: spread again.
+            self.anchored = false;
+            self.spread();
+            return;
+        }
+        self.normalise(total);
+        self.resample_if_concentrated();
+    }
+
+    fn normalise(&mut self, total: f32) {
+        for w in &mut self.weights[..self.n] {
+            *w /= total;
+        }
+    }
+
+    /// Systematic resampling once fewer than half the particles carry the
+    /// mass (effective count `1 / sum w^2`).
+    fn resample_if_concentrated(&mut self) {
+        let sum_sq: f32 = self.weights[..self.n].iter().map(|w| w * w).sum();
+        if sum_sq * (self.n as f32) < 2.0 {
+            return;
+        }
+        let old = self.particles;
+        let step = 1.0 / self.n as f32;
+        let mut u = self.uniform() * step;
+        let mut cumulative = self.weights[0];
+        let mut j = 0;
+        for i in 0..self.n {
+            while u > cumulative && j + 1 < self.n {
+                j += 1;
+                cumulative += self.weights[j];
+            }
+            self.particles[i] = old[j];
+            if self.uniform() < RESAMPLE_SPEED_REDRAW {
+                self.particles[i].speed_m = self.draw_speed();
+            }
+            u += step;
+        }
+        self.equal_weights();
+    }
+}
+
+/// Whether weights summing to `total` still say anything: false when
+/// they have all but vanished (or are NaN).
+fn carries_mass(total: f32) -> bool {
+    total > 1e-20
+}
+
+/// The distance from `at` to road `edge` and the distance along the road,
+/// from its end `a`, of the nearest point.
+fn nearest_on(map: &RoadMap<'_>, edge: usize, at: [f32; 2]) -> (f32, f32) {
+    let [a, b] = map.edge(edge);
+    let (pa, pb) = (map.node(a), map.node(b));
+    let d = [pb[0] - pa[0], pb[1] - pa[1]];
+    let len2 = d[0] * d[0] + d[1] * d[1];
+    let s = if len2 > 0.0 {
+        (((at[0] - pa[0]) * d[0] + (at[1] - pa[1]) * d[1]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let q = [pa[0] + s * d[0], pa[1] + s * d[1]];
+    (
+        libm::hypotf(at[0] - q[0], at[1] - q[1]),
+        s * libm::sqrtf(len2),
+    )
+}
+
+/// Whether building `o`, widened by [`SIGHT_MARGIN_M`], hides the ground
+/// point `g` from the camera at `uav`: the segment between them passes
+/// through it (a point under its roof included). The world's test
+/// (`world::geometry::Cylinder::blocks_segment`), in `f32`.
+fn hides(o: &Obstacle, uav: [f32; 3], g: [f32; 2]) -> bool {
+    if !o.is_finite() {
+        return false;
+    }
+    let (r, h) = (o.radius_m + SIGHT_MARGIN_M, o.height_m + SIGHT_MARGIN_M);
+    // The segment from the ground point (z = 0) up to the camera; the part
+    // at or below the roof is s in [0, s_top].
+    let s_top = if uav[2] > h { h / uav[2] } else { 1.0 };
+    let f = [g[0] - o.center_m[0], g[1] - o.center_m[1]];
+    let d = [uav[0] - g[0], uav[1] - g[1]];
+    let dd = d[0] * d[0] + d[1] * d[1];
+    let s = if dd > 0.0 {
+        (-(f[0] * d[0] + f[1] * d[1]) / dd).clamp(0.0, s_top)
+    } else {
+        0.0
+    };
+    let c = [f[0] + s * d[0], f[1] + s * d[1]];
+    c[0] * c[0] + c[1] * c[1] <= r * r
+}
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::*;
+    use crate::perception::{Arena, VehicleSpec};
+    use crate::roadmap::write_road_map;
+
+    /// A T: a road west to east through a junction at (50, 50), and one
+    /// north from it to a dead end.
+    fn t_map() -> Vec<u8> {
+        let nodes = [[0.0, 50.0], [50.0, 50.0], [100.0, 50.0], [50.0, 100.0]];
+        write_road_map(&nodes, &[[0, 1], [1, 2], [1, 3]])
+    }
+
+    fn perception(tick: u32, uav: [f32; 3], seen: Option<[f32; 2]>) -> Perception {
+        let vehicle = VehicleSpec {
+            step_m: 2.0,
+            h_min_m: 10.0,
+            h_max_m: 50.0,
+            n_levels: 5,
+            fov_half_angle_rad: 0.5,
+            margin_m: 0.0,
+            hold_enabled: false,
+        };
+        let mut p = Perception::new(tick, uav, Arena::square(100.0), vehicle);
+        p.target_from_uav_m = seen.map(|s| [s[0] - uav[0], s[1] - uav[1], -uav[2]]);
+        p
+    }
+
+    #[test]
+    fn a_detection_gathers_the_particles_and_what_is_not_seen_is_ruled_out() {
+        let bytes = t_map();
+        let map = RoadMap::load(&bytes, &Arena::square(100.0)).unwrap();
+        let mut b = Belief::new(map, BeliefConfig::for_speeds(0.5, 1.5));
+        // Spread over the 150 m of road before any sighting.
+        assert!(b.spread_m() > 20.0);
+        b.update(&perception(0, [20.0, 50.0, 30.0], Some([20.0, 50.0])));
+        let reach = 3.0 * BeliefConfig::for_speeds(0.5, 1.5).detection_sigma_m + 1.0;
+        for p in b.particles() {
+            let q = b.position(p);
+            assert!(libm::hypotf(q[0] - 20.0, q[1] - 50.0) <= reach, "{q:?}");
+        }
+        // Then 40 ticks unseen, the camera over the west end: the mass
+        // leaves what it sees.
+        for tick in 1..=40 {
+            b.update(&perception(tick, [10.0, 50.0, 30.0], None));
+        }
+        let in_view: f32 = b
+            .particles()
+            .iter()
+            .zip(b.weights())
+            .filter(|(p, _)| b.position(p)[0] < 20.0)
+            .map(|(_, w)| w)
+            .sum();
+        assert!(in_view < 0.05, "{in_view}");
+        let total: f32 = b.weights().iter().sum();
+        assert!((total - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn particles_turn_at_junctions_and_come_back_only_from_dead_ends() {
+        let bytes = t_map();
+        let map = RoadMap::load(&bytes, &Arena::square(100.0)).unwrap();
+        let mut b = Belief::new(map, BeliefConfig::for_speeds(1.0, 1.0));
+        // Heading east on road 0 into the junction.
+        let east = Particle {
+            edge: 0,
+            reversed: false,
+            along_m: 50.0,
+            speed_m: 1.0,
+        };
+        for _ in 0..20 {
+            let p = b.turn(east);
+            assert_ne!(p.edge, 0, "no U-turn at a junction: {p:?}");
+            assert_eq!(b.ends(&p)[0], 1, "it leaves from the junction");
+        }
+        // North on road 2 into its dead end: back south.
+        let north = Particle {
+            edge: 2,
+            reversed: false,
+            along_m: 50.0,
+            speed_m: 1.0,
+        };
+        let back = b.turn(north);
+        assert_eq!((back.edge, b.ends(&back)), (2, [3, 1]));
+    }
+}
