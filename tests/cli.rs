@@ -89,6 +89,17 @@ fn eval_json_has_the_promised_fields_and_repeats_exactly() {
     assert!((quarters - 1.0).abs() < 1e-9, "{quarters}");
     let altitude = v["avg_altitude"].as_f64().unwrap();
     assert!((5.0..=40.0).contains(&altitude), "{altitude}");
+    // Every step without sight counts to how its loss began: the causes
+    // share out the steps not visible (no crash: all 500 flown).
+    let lost: f64 = ["roof", "collision", "blocked", "left_footprint"]
+        .iter()
+        .map(|k| v["avg_lost_steps"][k].as_f64().unwrap())
+        .sum();
+    assert!((lost - (500.0 - visible)).abs() < 1e-9, "{lost} {visible}");
+    assert!(
+        v["avg_lost_steps"]["roof"].as_f64().unwrap() > 0.0,
+        "paper-n3 has roofs over roads"
+    );
     assert_eq!(
         v["per_episode"]["reward_per_tick"]
             .as_array()

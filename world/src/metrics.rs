@@ -22,7 +22,51 @@ pub struct EpisodeTally {
     hidden_steps: u32,
     current_loss: u32,
     longest_loss: u32,
+    /// How the loss in progress began.
+    loss_cause: Option<LossCause>,
+    lost: LostSteps,
     first_sight: Option<u32>,
+}
+
+/// How a loss of sight began: what was true at its first step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LossCause {
+    /// The target drove under a roof: no flight could see it then.
+    Roof,
+    /// The UAV was inside a building.
+    Collision,
+    /// A building blocked the line of sight, the target in the open.
+    Blocked,
+    /// The target left the footprint, in the open and in sight.
+    LeftFootprint,
+}
+
+/// Steps without sight, by how the loss they belong to began
+/// ([`LossCause`]): the whole loss counts to its first step's cause, so a
+/// target that drove under a roof and came out unseen counts as a roof
+/// loss throughout. They sum to `steps - visible_steps`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct LostSteps {
+    /// Losses that began with the target under a roof.
+    pub roof: u32,
+    /// Losses that began with the UAV in a building.
+    pub collision: u32,
+    /// Losses that began with a building in the line of sight.
+    pub blocked: u32,
+    /// Losses that began with the target out of the footprint.
+    pub left_footprint: u32,
+}
+
+impl LostSteps {
+    fn add(&mut self, cause: LossCause) {
+        let n = match cause {
+            LossCause::Roof => &mut self.roof,
+            LossCause::Collision => &mut self.collision,
+            LossCause::Blocked => &mut self.blocked,
+            LossCause::LeftFootprint => &mut self.left_footprint,
+        };
+        *n += 1;
+    }
 }
 
 impl EpisodeTally {
@@ -44,6 +88,8 @@ impl EpisodeTally {
             hidden_steps: 0,
             current_loss: 0,
             longest_loss: 0,
+            loss_cause: None,
+            lost: LostSteps::default(),
             first_sight: None,
         }
     }
@@ -75,9 +121,17 @@ impl EpisodeTally {
             RewardBranch::Visible => {
                 self.visible_steps += 1;
                 self.current_loss = 0;
+                self.loss_cause = None;
                 self.first_sight.get_or_insert(self.steps);
             }
             other => {
+                let cause = *self.loss_cause.get_or_insert(match other {
+                    _ if hidden => LossCause::Roof,
+                    RewardBranch::Collision => LossCause::Collision,
+                    RewardBranch::Occluded => LossCause::Blocked,
+                    _ => LossCause::LeftFootprint,
+                });
+                self.lost.add(cause);
                 self.current_loss += 1;
                 self.longest_loss = self.longest_loss.max(self.current_loss);
                 match other {
@@ -111,6 +165,7 @@ impl EpisodeTally {
             occluded_steps: self.occluded_steps,
             hidden_steps: self.hidden_steps,
             longest_loss: self.longest_loss,
+            lost: self.lost,
             first_sight: self.first_sight,
             shield_interventions: shield.interventions.into(),
             shield_collision_blocks: shield.collision_blocks().into(),
@@ -160,6 +215,8 @@ pub struct EpisodeMetrics {
     pub hidden_steps: u32,
     /// Longest run of steps without sight.
     pub longest_loss: u32,
+    /// Steps without sight, by how their loss began.
+    pub lost: LostSteps,
     /// Step (1-based) of the first sight, if any.
     pub first_sight: Option<u32>,
     /// Moves the policy's action shield replaced, for any hazard.
@@ -252,6 +309,14 @@ pub struct Summary {
     pub hidden_steps: Stat,
     /// Longest loss of sight per episode.
     pub longest_loss: Stat,
+    /// Lost steps per episode in losses that began under a roof.
+    pub lost_roof: Stat,
+    /// ... that began with the UAV in a building.
+    pub lost_collision: Stat,
+    /// ... that began with a building in the line of sight.
+    pub lost_blocked: Stat,
+    /// ... that began with the target out of the footprint.
+    pub lost_left_footprint: Stat,
     /// First sight per episode, over the episodes with one.
     pub first_sight: Stat,
     /// Shield interventions per episode.
@@ -288,6 +353,10 @@ impl Summary {
             occluded_steps: Stat::of(it.clone().map(|e| f64::from(e.occluded_steps))),
             hidden_steps: Stat::of(it.clone().map(|e| f64::from(e.hidden_steps))),
             longest_loss: Stat::of(it.clone().map(|e| f64::from(e.longest_loss))),
+            lost_roof: Stat::of(it.clone().map(|e| f64::from(e.lost.roof))),
+            lost_collision: Stat::of(it.clone().map(|e| f64::from(e.lost.collision))),
+            lost_blocked: Stat::of(it.clone().map(|e| f64::from(e.lost.blocked))),
+            lost_left_footprint: Stat::of(it.clone().map(|e| f64::from(e.lost.left_footprint))),
             first_sight: Stat::of(it.clone().filter_map(|e| e.first_sight.map(f64::from))),
             shield_interventions: Stat::of(it.clone().map(|e| e.shield_interventions as f64)),
             shield_collision_blocks: Stat::of(it.clone().map(|e| e.shield_collision_blocks as f64)),
@@ -340,6 +409,68 @@ mod tests {
         assert_eq!(m.longest_loss, 3);
         assert_eq!(m.first_sight, Some(3));
         assert!((m.reward - 7.0).abs() < 1e-12);
+        // The first loss began out of the footprint (its occluded, hidden
+        // second step counts to it); the second likewise.
+        assert_eq!(
+            m.lost,
+            LostSteps {
+                left_footprint: 5,
+                ..LostSteps::default()
+            }
+        );
+    }
+
+    /// Each loss counts whole to how it began: under a roof, with a
+    /// building in the way, in a building, out of the footprint.
+    #[test]
+    fn lost_steps_count_to_the_cause_of_their_loss() {
+        let f = StepFacts {
+            collided: false,
+            occluded: false,
+            in_footprint: true,
+            dist_xy_m: 2.0,
+            alt_m: 10.0,
+        };
+        let mut t = EpisodeTally::new((5.0, 40.0), 20);
+        let (o, n, v, c) = (
+            RewardBranch::Occluded,
+            RewardBranch::NotVisible,
+            RewardBranch::Visible,
+            RewardBranch::Collision,
+        );
+        // (branch, hidden): a roof loss of 3 that ends out of the
+        // footprint; a blocked loss of 2; a footprint loss of 1; a
+        // collision.
+        let steps = [
+            (o, true),
+            (o, true),
+            (n, false),
+            (v, false),
+            (o, false),
+            (n, false),
+            (v, false),
+            (n, false),
+            (v, false),
+            (c, false),
+        ];
+        for (b, hidden) in steps {
+            t.record(&f, 0.0, b, hidden);
+        }
+        let m = t.metrics(ShieldCounters::default());
+        assert_eq!(
+            m.lost,
+            LostSteps {
+                roof: 3,
+                collision: 1,
+                blocked: 2,
+                left_footprint: 1,
+            }
+        );
+        let l = m.lost;
+        assert_eq!(
+            l.roof + l.collision + l.blocked + l.left_footprint,
+            m.steps - m.visible_steps
+        );
     }
 
     #[test]

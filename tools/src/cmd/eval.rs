@@ -175,6 +175,12 @@ impl Evaluation {
             "avg_occluded_steps": s.occluded_steps.mean,
             "avg_hidden_steps": s.hidden_steps.mean,
             "avg_longest_loss": s.longest_loss.mean,
+            "avg_lost_steps": {
+                "roof": s.lost_roof.mean,
+                "collision": s.lost_collision.mean,
+                "blocked": s.lost_blocked.mean,
+                "left_footprint": s.lost_left_footprint.mean,
+            },
             "avg_first_sight": s.first_sight.mean,
             "avg_shield_interventions": s.shield_interventions.mean,
             "avg_shield_collision_blocks": s.shield_collision_blocks.mean,
@@ -204,6 +210,7 @@ impl Evaluation {
             "per_episode": {
                 "visible_steps": self.episodes.iter().map(|e| e.visible_steps).collect::<Vec<_>>(),
                 "longest_loss": self.episodes.iter().map(|e| e.longest_loss).collect::<Vec<_>>(),
+                "lost_steps": self.episodes.iter().map(|e| e.lost).collect::<Vec<_>>(),
                 "collided": self.episodes.iter().map(|e| e.collision_steps > 0).collect::<Vec<_>>(),
                 "reward_per_tick": self.episodes.iter().map(|e| e.reward_per_tick).collect::<Vec<_>>(),
             },
@@ -272,6 +279,14 @@ impl Evaluation {
         out += &row("reward per tick", &s.reward_per_tick, "");
         out += &row("occluded steps", &s.occluded_steps, "");
         out += &row("  target under a roof", &s.hidden_steps, "");
+        // Every step without sight, by how its loss began.
+        out += "  lost steps, in losses that began\n";
+        out += &row("  under a roof", &s.lost_roof, "");
+        out += &row("  behind a building", &s.lost_blocked, "");
+        out += &row("  out of the footprint", &s.lost_left_footprint, "");
+        if s.lost_collision.mean > 0.0 {
+            out += &row("  in a building", &s.lost_collision, "");
+        }
         out += &row("longest loss", &s.longest_loss, "steps");
         out += &row("first sight", &s.first_sight, "step");
         if s.shield_interventions.mean > 0.0 {
