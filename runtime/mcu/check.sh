@@ -7,6 +7,9 @@
 #   2. the decide path (nostd-check's: load, target seen, target lost so the
 #      sweep flies, a building moving in) picks the move the host's no_std
 #      program picks;
+#   3. the road-map belief (nostd-check's script on the golden map) ends
+#      with the particles and weights of the host's no_std program, bit for
+#      bit;
 # it prints flash and static RAM of the decide-only image, the firmware
 # image and the check image, and the peak stack of Blob::load and of one
 # Agent::step (measured on the target by stack painting). The firmware image
@@ -81,6 +84,13 @@ if [ "$mcu_move" != "$host_move" ]; then
     exit 1
 fi
 echo "mcu-check: decide path chose move $mcu_move, as on the host"
+host_belief="$("${CARGO_TARGET_DIR:-$repo/target}/nostd-check/release/tfdqn-nostd-check" belief | sed -n 's/^belief=//p')"
+mcu_belief="$(field belief)"
+if [ -z "$host_belief" ] || [ "$mcu_belief" != "$host_belief" ]; then
+    echo "mcu-check: FAILED: the belief's digest is $mcu_belief on Cortex-M4F and $host_belief on the host" >&2
+    exit 1
+fi
+echo "mcu-check: road-map belief bit-exact on Cortex-M4F: digest $mcu_belief, as on the host"
 
 if ! run_qemu "$bin/tfdqn-mcu-decide" >/dev/null; then
     echo "mcu-check: FAILED: tfdqn-mcu-decide exited non-zero on the target" >&2
@@ -136,6 +146,18 @@ read -r infer_instructions step_instructions <<<"$(awk -v c="$calibration" -v n=
 awk -v infer="$infer_instructions" -v step="$step_instructions" -v m="$macs" 'BEGIN {
     printf "mcu-check: instructions per decision on ARMv7E-M (qemu -icount): forward pass %.0f (%.2f per MAC, %d MACs), whole tick %.0f; a 168 MHz Cortex-M4 at one instruction a cycle (a lower bound: loads take two) would take %.0f us a tick\n", infer, infer / m, m, step, step / 168
 }'
+particles="$(field belief_particles)"
+belief_instructions="$(awk -v c="$calibration" -v n="$repeats" -v b="$(field systick_belief)" \
+    'BEGIN { printf "%.0f", b * (2000000 / c) / n }')"
+belief_ram=$(($(field belief_bytes) + $(field stack_belief)))
+awk -v b="$belief_instructions" -v p="$particles" -v s="$step_instructions" -v r="$belief_ram" -v d="$decision_ram" 'BEGIN {
+    printf "mcu-check: road-map belief, %d particles: %.0f instructions an update (%.1f a particle), RAM %d bytes (the Belief and the stack of an update); with the decision, %.0f instructions and %d bytes a tick (budget 250000 and 24576)\n", p, b, b / p, r, b + s, r + d
+}'
+# The belief issue's budget for a whole tick with the filter.
+if [ $((belief_instructions + step_instructions)) -gt 250000 ] || [ $((belief_ram + decision_ram)) -gt 24576 ]; then
+    echo "mcu-check: FAILED: a tick with the belief needs more than 250,000 instructions or 24 KiB of RAM" >&2
+    exit 1
+fi
 
 if [ -n "$json_out" ]; then
     cat >"$json_out" <<JSON
@@ -159,7 +181,16 @@ if [ -n "$json_out" ]; then
   "infer_instructions": $infer_instructions,
   "infer_instructions_per_mac": $(awk -v i="$infer_instructions" -v m="$macs" 'BEGIN { printf "%.4f", i / m }'),
   "step_instructions": $step_instructions,
-  "step_us_at_168_mhz_one_instruction_a_cycle": $(awk -v s="$step_instructions" 'BEGIN { printf "%.1f", s / 168 }')
+  "step_us_at_168_mhz_one_instruction_a_cycle": $(awk -v s="$step_instructions" 'BEGIN { printf "%.1f", s / 168 }'),
+  "belief_digest": "$mcu_belief",
+  "belief_particles": $particles,
+  "belief_bytes": $(field belief_bytes),
+  "stack_belief_bytes": $(field stack_belief),
+  "belief_ram_bytes": $belief_ram,
+  "belief_instructions": $belief_instructions,
+  "belief_instructions_per_particle": $(awk -v b="$belief_instructions" -v p="$particles" 'BEGIN { printf "%.2f", b / p }'),
+  "tick_with_belief_instructions": $(awk -v b="$belief_instructions" -v s="$step_instructions" 'BEGIN { printf "%.0f", b + s }'),
+  "tick_with_belief_ram_bytes": $((belief_ram + decision_ram))
 }
 JSON
     echo "mcu-check: figures written to $json_out"

@@ -29,8 +29,8 @@ pub const MAX_OBSTACLES: usize = 16;
 ///
 /// A map is read in place from flash, never copied to RAM, so this bounds
 /// flash, not RAM: 10 bytes a junction (its place and its incidence start)
-/// and 8 a road (its ends and its two incidence entries), about 100 KiB at
-/// these limits, a tenth of the MPS2 board's policy partition. Indices are
+/// and 12 a road (its ends, its length and its two incidence entries),
+/// about 136 KiB at these limits, an eighth of the MPS2 board's policy partition. Indices are
 /// `u16` on the wire, so neither may pass 65,535.
 pub const MAX_MAP_NODES: usize = 4096;
 

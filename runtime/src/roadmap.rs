@@ -21,6 +21,7 @@
 //! |---|---|---|
 //! | `nodes` | `x: f32, y: f32` | a junction, metres, in the world frame (x east, y north) |
 //! | `edges` | `a: u16, b: u16` | a straight road between junctions `a` and `b` (undirected) |
+//! | `lengths` | `f32` | each road's length, metres: the distance between its ends, stored so that a belief moving hundreds of particles a tick takes no square root for it |
 //! | `incidence_start` | `u16` | for junction `i`, where its roads start in `incidence`; one record more than the junctions, the last one the length of `incidence` |
 //! | `incidence` | `u16` | road indices, each road listed at both of its ends |
 //!
@@ -44,6 +45,8 @@ pub const MAP_VERSION: u16 = 1;
 const NODE_BYTES: usize = 8;
 /// Bytes of one `edges` record.
 const EDGE_BYTES: usize = 4;
+/// Bytes of one `lengths` record.
+const LENGTH_BYTES: usize = 4;
 /// Bytes of one `incidence_start` or `incidence` record.
 const INDEX_BYTES: usize = 2;
 
@@ -60,6 +63,9 @@ pub struct MapFile<'a> {
     /// Roads: `a, b` as little-endian `u16` junction indices.
     #[serde(borrow)]
     pub edges: &'a [u8],
+    /// Each road's length, metres, as little-endian `f32`.
+    #[serde(borrow)]
+    pub lengths: &'a [u8],
     /// Per junction, where its roads start in `incidence`, little-endian
     /// `u16`; one more record than there are junctions.
     #[serde(borrow)]
@@ -76,6 +82,8 @@ pub enum MapSection {
     Nodes,
     /// `edges`.
     Edges,
+    /// `lengths`.
+    Lengths,
     /// `incidence_start`.
     IncidenceStart,
     /// `incidence`.
@@ -87,6 +95,7 @@ impl MapSection {
         match self {
             MapSection::Nodes => "nodes",
             MapSection::Edges => "edges",
+            MapSection::Lengths => "lengths",
             MapSection::IncidenceStart => "incidence_start",
             MapSection::Incidence => "incidence",
         }
@@ -179,6 +188,13 @@ pub enum RoadMapError {
         /// The road.
         edge: usize,
     },
+    /// A road's stored length is not the distance between its ends.
+    EdgeLength {
+        /// The road.
+        edge: usize,
+        /// The length stored, metres.
+        stored: f32,
+    },
     /// A junction's incidence list is not exactly the roads that end there.
     Incidence {
         /// The junction.
@@ -241,6 +257,10 @@ impl core::fmt::Display for RoadMapError {
                 f,
                 "road map `edges[{edge}]` joins a junction to itself or to one at the same place"
             ),
+            RoadMapError::EdgeLength { edge, stored } => write!(
+                f,
+                "road map `lengths[{edge}]` is {stored} m, not the distance between the road's ends"
+            ),
             RoadMapError::Incidence { node } => write!(
                 f,
                 "road map `incidence` of junction {node} is not the roads that end there"
@@ -287,6 +307,8 @@ impl<'a> RoadMap<'a> {
         // sections): a bad road is named as such, not as the lists it breaks.
         map.check_nodes(arena)?;
         map.check_edges()?;
+        expect_len(file.lengths, n_edges * LENGTH_BYTES, MapSection::Lengths)?;
+        map.check_lengths()?;
         expect_len(
             file.incidence_start,
             (n_nodes + 1) * INDEX_BYTES,
@@ -329,8 +351,18 @@ impl<'a> RoadMap<'a> {
         }
     }
 
-    /// The length of road `edge`, metres.
+    /// The length of road `edge`, metres (stored, and checked at load;
+    /// 0 out of range).
     pub fn edge_length(&self, edge: usize) -> f32 {
+        let at = edge * LENGTH_BYTES;
+        self.file
+            .lengths
+            .get(at..at + LENGTH_BYTES)
+            .map_or(0.0, |r| f32_at(r, 0))
+    }
+
+    /// The distance between road `edge`'s ends, metres.
+    fn measured_length(&self, edge: usize) -> f32 {
         let [a, b] = self.edge(edge);
         let (p, q) = (self.node(a), self.node(b));
         libm::hypotf(q[0] - p[0], q[1] - p[1])
@@ -384,6 +416,21 @@ impl<'a> RoadMap<'a> {
             }
             if a == b || self.node(a) == self.node(b) {
                 return Err(RoadMapError::DegenerateEdge { edge });
+            }
+        }
+        Ok(())
+    }
+
+    /// Each stored length within a millimetre (or a millionth) of the
+    /// distance between the road's ends.
+    fn check_lengths(&self) -> Result<(), RoadMapError> {
+        for edge in 0..self.n_edges {
+            let (stored, measured) = (self.edge_length(edge), self.measured_length(edge));
+            let tolerance = 1e-3 + 1e-6 * measured;
+            // NaN fails the test below as it should: `<=` is false for it.
+            let agrees = (stored - measured).abs() <= tolerance;
+            if !agrees {
+                return Err(RoadMapError::EdgeLength { edge, stored });
             }
         }
         Ok(())
@@ -507,6 +554,14 @@ pub fn write_road_map(nodes: &[[f32; 2]], edges: &[[u16; 2]]) -> Vec<u8> {
         .iter()
         .flat_map(|e| e.iter().flat_map(|v| v.to_le_bytes()))
         .collect();
+    let at = |n: u16| nodes.get(usize::from(n)).copied().unwrap_or([0.0; 2]);
+    let length_bytes: Vec<u8> = edges
+        .iter()
+        .flat_map(|&[a, b]| {
+            let (p, q) = (at(a), at(b));
+            libm::hypotf(q[0] - p[0], q[1] - p[1]).to_le_bytes()
+        })
+        .collect();
     // Counting sort of the roads' ends by junction: each road at its two
     // ends, in road order. An end beyond `nodes` is left out (the map is
     // then refused for the road, not the lists).
@@ -544,11 +599,37 @@ pub fn write_road_map(nodes: &[[f32; 2]], edges: &[[u16; 2]]) -> Vec<u8> {
         version: MAP_VERSION,
         nodes: &node_bytes,
         edges: &edge_bytes,
+        lengths: &length_bytes,
         incidence_start: &start_bytes,
         incidence: &incidence_bytes,
     };
     // Serialising into a Vec cannot fail for these types.
     postcard::to_stdvec_crc32(&file, CRC32.digest()).unwrap_or_default()
+}
+
+/// A square lattice of roads: `per_side` x `per_side` junctions evenly
+/// over `[0, side_m]` in both axes, each joined to its east and north
+/// neighbours (the world's `RoadGraph::lattice`, in this file's order).
+/// The golden map (`tests/data/lattice.tfdqnmap`) is one.
+#[cfg(feature = "std")]
+pub fn lattice_map(side_m: f32, per_side: u16) -> Vec<u8> {
+    let n = per_side.max(2);
+    let spacing = side_m / f32::from(n - 1);
+    let mut nodes = Vec::new();
+    let mut edges = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            nodes.push([f32::from(i) * spacing, f32::from(j) * spacing]);
+            let k = j * n + i;
+            if i + 1 < n {
+                edges.push([k, k + 1]);
+            }
+            if j + 1 < n {
+                edges.push([k, k + n]);
+            }
+        }
+    }
+    write_road_map(&nodes, &edges)
 }
 
 #[cfg(all(test, feature = "std"))]
@@ -571,12 +652,18 @@ mod tests {
             // The same changes inside the sections, under a fresh CRC: past
             // the framing, into the checks of junctions, roads and lists.
             let file = parse(&good).unwrap();
-            let mut sections = [file.nodes, file.edges, file.incidence_start, file.incidence]
-                .map(|s| s.to_vec());
+            let mut sections = [
+                file.nodes,
+                file.edges,
+                file.lengths,
+                file.incidence_start,
+                file.incidence,
+            ]
+            .map(|s| s.to_vec());
             for &(at, v) in &changes {
                 let n = bytes.len();
                 bytes[at % n] = v;
-                let section = &mut sections[at % 4];
+                let section = &mut sections[at % 5];
                 let len = section.len();
                 section[(at / 4) % len] = v;
             }
@@ -584,8 +671,9 @@ mod tests {
                 &MapFile {
                     nodes: &sections[0],
                     edges: &sections[1],
-                    incidence_start: &sections[2],
-                    incidence: &sections[3],
+                    lengths: &sections[2],
+                    incidence_start: &sections[3],
+                    incidence: &sections[4],
                     ..file
                 },
                 CRC32.digest(),
@@ -755,6 +843,25 @@ mod tests {
             .iter()
             .flat_map(|e| e.iter().flat_map(|v| v.to_le_bytes()))
             .collect();
+        let length_bytes = parse(&good).unwrap().lengths.to_vec();
+        // Road 1 stored 1 cm too long.
+        let mut long = length_bytes.clone();
+        long[4..8].copy_from_slice(&100.01f32.to_le_bytes());
+        let resealed = postcard::to_stdvec_crc32(
+            &MapFile {
+                lengths: &long,
+                ..parse(&good).unwrap()
+            },
+            CRC32.digest(),
+        )
+        .unwrap();
+        assert_eq!(
+            RoadMap::load(&resealed, &a),
+            Err(RoadMapError::EdgeLength {
+                edge: 1,
+                stored: 100.01
+            })
+        );
         let write = |starts: &[u16], incidence: &[u16], version: u16, nodes: &[u8]| {
             let s: Vec<u8> = starts.iter().flat_map(|v| v.to_le_bytes()).collect();
             let i: Vec<u8> = incidence.iter().flat_map(|v| v.to_le_bytes()).collect();
@@ -763,6 +870,7 @@ mod tests {
                 version,
                 nodes,
                 edges: &edge_bytes,
+                lengths: &length_bytes,
                 incidence_start: &s,
                 incidence: &i,
             };

@@ -147,3 +147,16 @@ fn builder_reproduces_the_golden_blob() {
         "the builder's output changed; if on purpose, rerun make_golden"
     );
 }
+
+/// The golden road map still loads as the 5 x 5 lattice it was written as,
+/// and the writer still writes it byte for byte.
+#[test]
+fn golden_road_map_loads_and_the_writer_is_stable() {
+    use runtime::roadmap::{lattice_map, RoadMap};
+    let golden: &[u8] = include_bytes!("data/lattice.tfdqnmap");
+    let map = RoadMap::load(golden, &runtime::Arena::square(100.0)).unwrap();
+    assert_eq!((map.n_nodes(), map.n_edges()), (25, 40));
+    assert_eq!(map.node(6), [25.0, 25.0]);
+    assert_eq!(map.roads_at(12).count(), 4, "the centre junction");
+    assert_eq!(lattice_map(100.0, 5), golden);
+}

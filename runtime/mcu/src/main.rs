@@ -11,9 +11,14 @@
 //! - `stack_load`, `stack_step`: the peak stack of `Blob::load` and of one
 //!   `Agent::step`, measured by painting the free stack with a pattern and
 //!   finding the deepest word overwritten;
-//! - `systick_infer`, `systick_step`: SysTick ticks (the board's 25 MHz core
-//!   clock) of [`REPEATS`] forward passes over the golden vectors and of as
-//!   many `Agent::step` ticks. Under `qemu -icount shift=0` every guest
+//! - `belief`: the road-map belief's digest after its script
+//!   (`tfdqn_nostd_check::belief_digest`), which `check.sh` compares with
+//!   the host's; `belief_bytes`, `belief_particles` and `stack_belief`, its
+//!   size, its particles and the peak stack of one update;
+//! - `systick_infer`, `systick_step`, `systick_belief`: SysTick ticks (the
+//!   board's 25 MHz core clock) of [`REPEATS`] forward passes over the
+//!   golden vectors, of as many `Agent::step` ticks, and of as many belief
+//!   updates (the script's ticks, over and over). Under `qemu -icount shift=0` every guest
 //!   instruction takes 1 ns of virtual time, so one tick is 40 instructions
 //!   and `check.sh` turns these into instructions per decision;
 //!
@@ -140,6 +145,24 @@ fn main() -> ! {
     );
     hprintln!("decide={}", decide);
 
+    hprintln!("belief={:08x}", tfdqn_nostd_check::belief_digest());
+    let Some(mut belief) = tfdqn_nostd_check::belief() else {
+        hprintln!("error=the golden road map is refused");
+        debug::exit(debug::EXIT_FAILURE);
+        tfdqn_mcu::halt()
+    };
+    // The peak over the whole script: sightings, losses, resampling.
+    let painted = stack::paint(PAINT_BYTES);
+    for i in 0..tfdqn_nostd_check::BELIEF_TICKS {
+        tfdqn_nostd_check::belief_tick(black_box(&mut belief), i);
+    }
+    hprintln!("stack_belief={}", painted.used_below());
+    hprintln!(
+        "belief_bytes={}",
+        core::mem::size_of::<runtime::belief::Belief<'static>>()
+    );
+    hprintln!("belief_particles={}", belief.particles().len());
+
     // Instruction counts (see the module docs): the forward pass over the
     // golden observations, and whole ticks of the agent.
     let observations: [Observation; 8] = core::array::from_fn(|i| {
@@ -169,6 +192,13 @@ fn main() -> ! {
         }
         black_box(sink);
     });
+    let belief_ticks = systick_ticks(&mut core.SYST, || {
+        for i in 0..REPEATS {
+            let tick = tfdqn_nostd_check::BELIEF_TICKS + i;
+            tfdqn_nostd_check::belief_tick(black_box(&mut belief), tick);
+        }
+        black_box(belief.particles().len());
+    });
     // The calibration: a loop of exactly two instructions per iteration.
     let calibration = systick_ticks(&mut core.SYST, || {
         let n: u32 = 1_000_000;
@@ -183,6 +213,7 @@ fn main() -> ! {
     hprintln!("macs={}", blob.macs());
     hprintln!("systick_infer={}", infer);
     hprintln!("systick_step={}", step);
+    hprintln!("systick_belief={}", belief_ticks);
     debug::exit(if matched == total && total > 0 {
         debug::EXIT_SUCCESS
     } else {

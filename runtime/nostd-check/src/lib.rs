@@ -45,3 +45,66 @@ pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
     let moved = agent.step(&p);
     moved.action.index() as u8
 }
+
+/// The golden road map (`runtime/examples/make_golden_map.rs`): a 5 x 5
+/// lattice of roads over a 100 m square.
+static MAP: &[u8] = include_bytes!("../../tests/data/lattice.tfdqnmap");
+
+/// Ticks of the belief's script ([`belief_tick`]).
+pub const BELIEF_TICKS: u32 = 64;
+
+/// A belief on the golden map with every particle the runtime holds.
+pub fn belief() -> Option<runtime::belief::Belief<'static>> {
+    let map = runtime::roadmap::RoadMap::load(MAP, &Arena::square(100.0)).ok()?;
+    let mut cfg = runtime::belief::BeliefConfig::for_speeds(0.5, 1.5);
+    cfg.seed = 7;
+    Some(runtime::belief::Belief::new(map, cfg))
+}
+
+/// Tick `i` of the belief's script: the target seen driving east along the
+/// road at y = 50 for 16 ticks, then lost, the camera hovering over the
+/// junction it drove to, with a building beside the road.
+pub fn belief_tick(b: &mut runtime::belief::Belief<'_>, i: u32) {
+    let vehicle = VehicleSpec {
+        step_m: 2.0,
+        h_min_m: 5.0,
+        h_max_m: 40.0,
+        n_levels: 8,
+        fov_half_angle_rad: 0.52,
+        margin_m: 0.0,
+        hold_enabled: false,
+    };
+    let k = i % BELIEF_TICKS;
+    let uav = if k < 16 {
+        [10.0 + k as f32, 50.0, 20.0]
+    } else {
+        [25.0, 50.0, 20.0]
+    };
+    let mut p = Perception::new(i, uav, Arena::square(100.0), vehicle);
+    if k < 16 {
+        p.target_from_uav_m = Some([0.0, 0.0, -20.0]);
+    }
+    let _ = p.push_obstacle(Obstacle::new(37.5, 40.0, 5.0, 30.0));
+    b.update(&p);
+}
+
+/// The belief after its script, as a CRC-32 of every particle's and
+/// weight's bits: the host and the Cortex-M4F must agree bit for bit.
+/// `u32::MAX` when the golden map is refused.
+pub fn belief_digest() -> u32 {
+    let Some(mut b) = belief() else {
+        return u32::MAX;
+    };
+    for i in 0..BELIEF_TICKS {
+        belief_tick(&mut b, i);
+    }
+    let mut crc = runtime::format::CRC32.digest();
+    for (p, w) in b.particles().iter().zip(b.weights()) {
+        crc.update(&p.edge.to_le_bytes());
+        crc.update(&[u8::from(p.reversed)]);
+        crc.update(&p.along_m.to_bits().to_le_bytes());
+        crc.update(&p.speed_m.to_bits().to_le_bytes());
+        crc.update(&w.to_bits().to_le_bytes());
+    }
+    crc.finalize()
+}

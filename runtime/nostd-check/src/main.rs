@@ -25,11 +25,37 @@ fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
     unsafe { abort() }
 }
 
+#[link(name = "c")]
+extern "C" {
+    fn write(fd: i32, buf: *const u8, count: usize) -> isize;
+}
+
+/// Writes `belief=<digest in hex>` and a line end to standard output.
+fn print_belief_digest(digest: u32) {
+    let mut line = *b"belief=00000000\n";
+    for (i, byte) in line[7..15].iter_mut().enumerate() {
+        let nibble = (digest >> (28 - 4 * i)) & 0xF;
+        *byte = b"0123456789abcdef"[nibble as usize];
+    }
+    // SAFETY: `line` is valid for its length; fd 1 is standard output.
+    unsafe {
+        write(1, line.as_ptr(), line.len());
+    }
+}
+
 #[unsafe(no_mangle)]
-extern "C" fn main(argc: i32, _argv: *const *const u8) -> i32 {
-    // With any argument, do nothing: the baseline `check.sh` subtracts when
-    // it measures the decide path's stack with massif.
+extern "C" fn main(argc: i32, argv: *const *const u8) -> i32 {
+    // `belief`: print the belief's digest (`mcu/check.sh` compares it
+    // with the Cortex-M4F's). Any other argument: do nothing, the baseline
+    // `check.sh` subtracts when it measures the decide path's stack.
     if argc > 1 {
+        // SAFETY: the C start files pass argc valid, NUL-terminated
+        // strings; the second byte is read only after a non-NUL first.
+        let arg = unsafe { *argv.add(1) };
+        let belief = unsafe { *arg == b'b' && *arg.add(1) == b'e' };
+        if belief {
+            print_belief_digest(tfdqn_nostd_check::belief_digest());
+        }
         return 0;
     }
     // black_box keeps the inputs opaque, so the whole path is compiled and linked.
