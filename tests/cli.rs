@@ -660,3 +660,67 @@ fn bench_sweep_pairs_the_network_alone_with_its_sweep() {
         &["general.tfdqn on urban-hard", "another vehicle"],
     );
 }
+
+/// `--belief-sweep`: a blob's sweep steered by the road-map belief. It
+/// repeats exactly, the JSON says which search flew, it changes flights
+/// where the target is lost long (authors-sim), and it is refused where it
+/// means nothing.
+#[test]
+fn eval_flies_the_belief_sweep_and_says_so() {
+    let blob = common::repo_path("policies/city-fleet-gen2.tfdqn");
+    let blob = blob.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--scenario",
+            "authors-sim",
+            "--policy",
+            blob,
+            "--episodes",
+            "4",
+            "--seed",
+            "3",
+            "--json",
+            "-",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        serde_json::from_str::<serde_json::Value>(&tfdqn_ok(&args)).unwrap()
+    };
+    let belief = run(&["--belief-sweep"]);
+    assert_eq!(
+        belief,
+        run(&["--belief-sweep"]),
+        "same command, same flights"
+    );
+    assert_eq!(belief["search"], "belief");
+    let grid = run(&[]);
+    assert_eq!(grid["search"], "grid");
+    assert_ne!(
+        belief["per_episode"]["visible_steps"], grid["per_episode"]["visible_steps"],
+        "the belief steers some search"
+    );
+    common::check_err(
+        &[
+            "eval",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            blob,
+            "--belief-sweep",
+            "--no-sweep",
+        ],
+        &["--belief-sweep", "--no-sweep"],
+    );
+    common::check_err(
+        &[
+            "eval",
+            "--scenario",
+            "paper-n3",
+            "--policy",
+            "greedy",
+            "--belief-sweep",
+        ],
+        &["sweep", ".tfdqn"],
+    );
+}

@@ -1,16 +1,51 @@
 //! A `.tfdqn` blob flying in the simulator through the runtime's integer
 //! path: the exact code that would run on the flight controller.
 
-use runtime::{Agent, Blob, PolicyBlob};
+use runtime::belief::{Belief, BeliefConfig};
+use runtime::roadmap::RoadMap;
+use runtime::{Agent, Arena, Blob, PolicyBlob};
 use world::policy::{Policy, ShieldCounters};
 use world::{Action, Sensed};
 
-use crate::perceive;
+use crate::{perceive, road_map_of};
+
+/// How a blob searches once the target has been lost for long
+/// (`runtime::sweep`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Search {
+    /// Not at all: the network flies on (`eval --no-sweep`).
+    Off,
+    /// The runtime's sweep along its waypoint grid (the default, and what
+    /// the firmware flies).
+    Grid,
+    /// The sweep flown to where a road-map belief of the target
+    /// (`runtime::belief`) puts the most probability mass; the grid until
+    /// the first sighting. Host only so far: the firmware has no road map
+    /// yet (`eval --belief-sweep`).
+    Belief,
+}
+
+impl From<bool> for Search {
+    /// The sweep on (its grid) or off.
+    fn from(on: bool) -> Search {
+        if on {
+            Search::Grid
+        } else {
+            Search::Off
+        }
+    }
+}
 
 /// A policy that decides with a validated blob, the shield on by default.
 pub struct BlobPolicy {
     name: String,
     agent: Agent<'static>,
+    search: Search,
+    /// With [`Search::Belief`]: the episode's road map (rebuilt at the
+    /// first tick after each reset: a family draws its roads per episode)
+    /// and the belief on it.
+    belief: Option<(Vec<u8>, Belief)>,
+    episode_seed: u64,
 }
 
 impl BlobPolicy {
@@ -19,13 +54,53 @@ impl BlobPolicy {
         BlobPolicy {
             name: policy.name().to_owned(),
             agent: Agent::new(policy.blob().clone()),
+            search: Search::Grid,
+            belief: None,
+            episode_seed: 0,
         }
     }
 
     /// Turns the lost-target sweep on (the default) or off.
-    pub fn with_sweep(mut self, on: bool) -> BlobPolicy {
-        self.agent.set_sweep(on);
+    pub fn with_sweep(self, on: bool) -> BlobPolicy {
+        self.with_search(on.into())
+    }
+
+    /// How it searches for a target lost for long (see [`Search`]).
+    pub fn with_search(mut self, search: Search) -> BlobPolicy {
+        self.agent.set_sweep(search != Search::Off);
+        self.search = search;
         self
+    }
+
+    /// The belief's settings: the target speeds the blob was trained for
+    /// (its envelope; the paper's range if it records none), the rest
+    /// `BeliefConfig`'s defaults, seeded by the episode.
+    fn belief_config(&self) -> BeliefConfig {
+        let [lo, hi] = self.agent.blob().metadata().envelope.target_speed;
+        let (lo, hi) = if hi > 0.0 && hi >= lo {
+            (lo, hi)
+        } else {
+            (0.5, 1.5)
+        };
+        let mut cfg = BeliefConfig::for_speeds(lo, hi);
+        cfg.seed = self.episode_seed;
+        cfg
+    }
+
+    /// This tick's search goal from the belief, updated with `sensed`.
+    fn search_goal(&mut self, sensed: &Sensed<'_>, p: &runtime::Perception) -> Option<[f32; 2]> {
+        let arena = Arena::square(sensed.side_m as f32);
+        if self.belief.is_none() {
+            let bytes = road_map_of(sensed.roads);
+            let map = RoadMap::load(&bytes, &arena).ok()?;
+            let belief = Belief::new(&map, self.belief_config());
+            self.belief = Some((bytes, belief));
+        }
+        let (bytes, belief) = self.belief.as_mut()?;
+        // Checked when it was built; loading again only borrows the bytes.
+        let map = RoadMap::load(bytes, &arena).ok()?;
+        belief.update(&map, p);
+        belief.search_goal(&map, p)
     }
 
     /// Turns the action shield on (the default) or off.
@@ -45,13 +120,20 @@ impl Policy for BlobPolicy {
         self.name.clone()
     }
 
-    fn reset(&mut self, _episode_seed: u64) {
+    fn reset(&mut self, episode_seed: u64) {
         // The runtime is deterministic; only its memory needs clearing.
         self.agent.reset();
+        self.belief = None;
+        self.episode_seed = episode_seed;
     }
 
     fn act(&mut self, sensed: &Sensed<'_>) -> Action {
-        self.agent.step(&perceive(sensed)).action
+        let p = perceive(sensed);
+        if self.search == Search::Belief {
+            let goal = self.search_goal(sensed, &p);
+            self.agent.set_search_goal(goal);
+        }
+        self.agent.step(&p).action
     }
 
     fn counters(&self) -> ShieldCounters {

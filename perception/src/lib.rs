@@ -16,13 +16,14 @@
 
 pub mod blob_policy;
 
-pub use blob_policy::BlobPolicy;
+pub use blob_policy::{BlobPolicy, Search};
 
 use runtime::fence_grid::quantize_m;
 use runtime::format::Footprint;
 use runtime::{Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
 use world::fov::{FootprintShape, Fov};
 use world::geometry::Cylinder;
+use world::roads::RoadGraph;
 use world::uav::UavSpec;
 use world::{Scenario, Sensed};
 
@@ -72,12 +73,12 @@ pub fn obstacle_of(c: &Cylinder) -> Obstacle {
     )
 }
 
-/// A scenario's roads as the vehicle's road map (`runtime::roadmap`, in
-/// its file form): junctions on the fence's 0.1 mm grid as the buildings
-/// are, so eval and SITL give the runtime the same bits. Load it with
+/// A road graph (a scenario's, `Scenario::roads`, or an episode's,
+/// `Sensed::roads`) as the vehicle's road map (`runtime::roadmap`, in its
+/// file form): junctions on the fence's 0.1 mm grid as the buildings are,
+/// so eval and SITL give the runtime the same bits. Load it with
 /// `RoadMap::load`, which refuses a graph over the runtime's capacity.
-pub fn road_map_of(scenario: &Scenario) -> Vec<u8> {
-    let roads = &scenario.roads;
+pub fn road_map_of(roads: &RoadGraph) -> Vec<u8> {
     let nodes: Vec<[f32; 2]> = roads
         .nodes()
         .iter()

@@ -22,7 +22,7 @@ fn calibrate(name: &str, episodes: u64, noise: bool) -> (f64, f64) {
         scenario.sensor.noise_std_m = 0.0;
         scenario.sensor.miss_probability = 0.0;
     }
-    let bytes = road_map_of(&scenario);
+    let bytes = road_map_of(&scenario.roads);
     let map = RoadMap::load(&bytes, &Arena::square(scenario.side_m as f32)).unwrap();
     let t = &scenario.target;
     let mut cfg = BeliefConfig::for_speeds(t.speed_min as f32, t.speed_max as f32);
@@ -40,15 +40,15 @@ fn calibrate(name: &str, episodes: u64, noise: bool) -> (f64, f64) {
         world.reset(episode);
         greedy.reset(episode);
         cfg.seed = episode;
-        let mut belief = Belief::new(map, cfg);
+        let mut belief = Belief::new(&map, cfg);
         loop {
             let sensed = world.sense();
-            belief.update(&perceive(&sensed));
+            belief.update(&map, &perceive(&sensed));
             let truth = world.target_position();
-            let gap = belief.nearest_m([truth.x as f32, truth.y as f32]);
+            let gap = belief.nearest_m(&map, [truth.x as f32, truth.y as f32]);
             within += u64::from(gap <= 3.0);
             ticks += 1;
-            spread += f64::from(belief.spread_m());
+            spread += f64::from(belief.spread_m(&map));
             let action = greedy.act(&sensed);
             if world.step(action).done {
                 break;
@@ -89,15 +89,15 @@ fn the_true_target_stays_near_a_particle() {
 fn a_seed_gives_the_same_belief_every_time() {
     let run = || {
         let scenario = Scenario::load("paper-n3").unwrap();
-        let bytes = road_map_of(&scenario);
+        let bytes = road_map_of(&scenario.roads);
         let map = RoadMap::load(&bytes, &Arena::square(scenario.side_m as f32)).unwrap();
-        let mut belief = Belief::new(map, BeliefConfig::for_speeds(0.5, 1.5));
+        let mut belief = Belief::new(&map, BeliefConfig::for_speeds(0.5, 1.5));
         let mut world = World::new(scenario);
         world.reset(7);
         let mut greedy = Greedy::new();
         for _ in 0..100 {
             let sensed = world.sense();
-            belief.update(&perceive(&sensed));
+            belief.update(&map, &perceive(&sensed));
             let action = greedy.act(&sensed);
             world.step(action);
         }

@@ -12,7 +12,7 @@ use world::{Scenario, World};
 
 /// The map of `s` agrees with its road graph.
 fn check(s: &Scenario) {
-    let bytes = road_map_of(s);
+    let bytes = road_map_of(&s.roads);
     let arena = Arena::square(s.side_m as f32);
     let map = RoadMap::load(&bytes, &arena).unwrap_or_else(|e| panic!("{}: {e}", s.name));
     let roads = &s.roads;
@@ -56,7 +56,7 @@ fn a_world_graph_over_the_runtimes_capacity_is_refused_by_name() {
     s.roads = world::roads::RoadGraph::lattice(640.0, 10.0).unwrap();
     assert!(s.roads.nodes().len() > MAX_MAP_NODES);
     s.side_m = 640.0;
-    let bytes = road_map_of(&s);
+    let bytes = road_map_of(&s.roads);
     assert_eq!(
         RoadMap::load(&bytes, &Arena::square(640.0)),
         Err(RoadMapError::TooManyNodes {

@@ -65,6 +65,12 @@ impl<'a> Agent<'a> {
         self.pilot.set_sweep(on);
     }
 
+    /// Where the sweep searches once it flies: see
+    /// [`Pilot::set_search_goal`].
+    pub fn set_search_goal(&mut self, goal: Option<[f32; 2]>) {
+        self.pilot.set_search_goal(goal);
+    }
+
     /// Whether the sweep is on.
     pub fn sweep(&self) -> bool {
         self.pilot.sweep()

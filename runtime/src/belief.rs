@@ -43,6 +43,9 @@ use crate::roadmap::RoadMap;
 /// tick's drive is rare, and the loop stays bounded.
 pub const MAX_JUNCTIONS_PER_TICK: usize = 8;
 
+/// Places [`Belief::search_goal`] weighs, at most.
+pub const SEARCH_CANDIDATES: usize = 32;
+
 /// One particle in this many is placed afresh at each detection.
 const FRESH_PER_DETECTION: usize = 16;
 
@@ -114,10 +117,11 @@ pub struct Particle {
     pub speed_m: f32,
 }
 
-/// The belief: particles with weights, on one road map.
+/// The belief: particles with weights. It holds no map: each call that
+/// needs one takes it, so the map can stay in flash (or, on the host, in
+/// whatever owns it) while the belief lives elsewhere.
 #[derive(Clone, Debug)]
-pub struct Belief<'m> {
-    map: RoadMap<'m>,
+pub struct Belief {
     cfg: BeliefConfig,
     rng: SplitMix64,
     particles: [Particle; MAX_PARTICLES],
@@ -128,11 +132,10 @@ pub struct Belief<'m> {
     anchored: bool,
 }
 
-impl<'m> Belief<'m> {
+impl Belief {
     /// A belief on `map`, spread over it.
-    pub fn new(map: RoadMap<'m>, cfg: BeliefConfig) -> Belief<'m> {
+    pub fn new(map: &RoadMap<'_>, cfg: BeliefConfig) -> Belief {
         let mut b = Belief {
-            map,
             cfg,
             rng: SplitMix64::new(cfg.seed),
             particles: [Particle::default(); MAX_PARTICLES],
@@ -141,13 +144,14 @@ impl<'m> Belief<'m> {
             last_tick: None,
             anchored: false,
         };
-        b.spread();
+        b.spread(map);
         b
     }
 
-    /// Forgets everything (a new episode), and starts the generator again.
-    pub fn reset(&mut self) {
-        *self = Belief::new(self.map, self.cfg);
+    /// Forgets everything (a new episode on `map`), and starts the
+    /// generator again.
+    pub fn reset(&mut self, map: &RoadMap<'_>) {
+        *self = Belief::new(map, self.cfg);
     }
 
     /// The particles.
@@ -161,19 +165,19 @@ impl<'m> Belief<'m> {
     }
 
     /// Where particle `p` is on the ground, metres.
-    pub fn position(&self, p: &Particle) -> [f32; 2] {
-        let [a, b] = self.ends(p);
-        let (pa, pb) = (self.map.node(a), self.map.node(b));
-        let len = self.map.edge_length(usize::from(p.edge));
+    pub fn position(&self, map: &RoadMap<'_>, p: &Particle) -> [f32; 2] {
+        let [a, b] = self.ends(map, p);
+        let (pa, pb) = (map.node(a), map.node(b));
+        let len = map.edge_length(usize::from(p.edge));
         let s = if len > 0.0 { p.along_m / len } else { 0.0 };
         [pa[0] + s * (pb[0] - pa[0]), pa[1] + s * (pb[1] - pa[1])]
     }
 
     /// The weighted mean position, metres.
-    pub fn mean(&self) -> [f32; 2] {
+    pub fn mean(&self, map: &RoadMap<'_>) -> [f32; 2] {
         let mut m = [0.0; 2];
         for (p, w) in self.particles().iter().zip(self.weights()) {
-            let q = self.position(p);
+            let q = self.position(map, p);
             m[0] += w * q[0];
             m[1] += w * q[1];
         }
@@ -181,46 +185,81 @@ impl<'m> Belief<'m> {
     }
 
     /// The weighted root-mean-square distance from the mean, metres.
-    pub fn spread_m(&self) -> f32 {
-        let m = self.mean();
+    pub fn spread_m(&self, map: &RoadMap<'_>) -> f32 {
+        let m = self.mean(map);
         let mut s = 0.0;
         for (p, w) in self.particles().iter().zip(self.weights()) {
-            let q = self.position(p);
+            let q = self.position(map, p);
             s += w * ((q[0] - m[0]) * (q[0] - m[0]) + (q[1] - m[1]) * (q[1] - m[1]));
         }
         libm::sqrtf(s)
     }
 
     /// The distance from `at` to the nearest particle, metres.
-    pub fn nearest_m(&self, at: [f32; 2]) -> f32 {
+    pub fn nearest_m(&self, map: &RoadMap<'_>, at: [f32; 2]) -> f32 {
         self.particles()
             .iter()
             .map(|p| {
-                let q = self.position(p);
+                let q = self.position(map, p);
                 libm::hypotf(q[0] - at[0], q[1] - at[1])
             })
             .fold(f32::INFINITY, f32::min)
     }
 
+    /// Where to search for the target from `p`'s position: the place whose
+    /// top-level footprint would hold the most probability mass, counting
+    /// a place's mass less the farther it is (halved at four footprints
+    /// away: the target drives on while the vehicle flies there). The
+    /// places tried are [`SEARCH_CANDIDATES`] particles, evenly through
+    /// the list. `None` before the first sighting: a belief spread over
+    /// the whole map says nothing a search grid does not.
+    pub fn search_goal(&self, map: &RoadMap<'_>, p: &Perception) -> Option<[f32; 2]> {
+        if !self.anchored {
+            return None;
+        }
+        let radius = p.vehicle.fov_half_width_m(p.vehicle.h_max_m).max(1.0);
+        let here = [p.uav_m[0], p.uav_m[1]];
+        let every = (self.n / SEARCH_CANDIDATES).max(1);
+        let mut best: Option<([f32; 2], f32)> = None;
+        for c in self.particles[..self.n].iter().step_by(every) {
+            let at = self.position(map, c);
+            let mass: f32 = self.particles[..self.n]
+                .iter()
+                .zip(&self.weights[..self.n])
+                .filter(|(q, _)| {
+                    let q = self.position(map, q);
+                    (q[0] - at[0]).abs() <= radius && (q[1] - at[1]).abs() <= radius
+                })
+                .map(|(_, w)| *w)
+                .sum();
+            let away = libm::hypotf(at[0] - here[0], at[1] - here[1]);
+            let score = mass / (1.0 + away / (4.0 * radius));
+            if best.is_none_or(|(_, s)| score > s) {
+                best = Some((at, score));
+            }
+        }
+        best.map(|(at, _)| at)
+    }
+
     /// One tick: predict from the last perception's tick to `p`'s, then
     /// weigh by what `p` says the camera saw (module docs).
-    pub fn update(&mut self, p: &Perception) {
+    pub fn update(&mut self, map: &RoadMap<'_>, p: &Perception) {
         let ticks = self
             .last_tick
             .map_or(0, |t| p.tick.saturating_sub(t).min(MAX_PREDICT_TICKS));
         self.last_tick = Some(p.tick);
         for _ in 0..ticks {
-            self.predict();
+            self.predict(map);
         }
         match p.target_from_uav_m {
-            Some(rel) => self.detected([p.uav_m[0] + rel[0], p.uav_m[1] + rel[1]]),
-            None => self.not_seen(p),
+            Some(rel) => self.detected(map, [p.uav_m[0] + rel[0], p.uav_m[1] + rel[1]]),
+            None => self.not_seen(map, p),
         }
     }
 
     /// The junctions particle `p` left and drives to.
-    fn ends(&self, p: &Particle) -> [usize; 2] {
-        let [a, b] = self.map.edge(usize::from(p.edge));
+    fn ends(&self, map: &RoadMap<'_>, p: &Particle) -> [usize; 2] {
+        let [a, b] = map.edge(usize::from(p.edge));
         if p.reversed {
             [b, a]
         } else {
@@ -244,19 +283,17 @@ impl<'m> Belief<'m> {
     /// Every particle anywhere on the map, equally weighted: evenly by
     /// road length from one random offset (stratified, one pass over the
     /// roads), each heading either way at a drawn speed.
-    fn spread(&mut self) {
-        let total: f32 = (0..self.map.n_edges())
-            .map(|e| self.map.edge_length(e))
-            .sum();
+    fn spread(&mut self, map: &RoadMap<'_>) {
+        let total: f32 = (0..map.n_edges()).map(|e| map.edge_length(e)).sum();
         let step = total / self.n as f32;
         let mut at = self.uniform() * step;
         let (mut edge, mut start) = (0, 0.0);
         for i in 0..self.n {
-            while edge + 1 < self.map.n_edges() && at >= start + self.map.edge_length(edge) {
-                start += self.map.edge_length(edge);
+            while edge + 1 < map.n_edges() && at >= start + map.edge_length(edge) {
+                start += map.edge_length(edge);
                 edge += 1;
             }
-            let len = self.map.edge_length(edge);
+            let len = map.edge_length(edge);
             let along = (at - start).clamp(0.0, len);
             let reversed = self.uniform() < 0.5;
             self.particles[i] = Particle {
@@ -275,7 +312,7 @@ impl<'m> Belief<'m> {
         self.weights[..self.n].fill(w);
     }
 
-    fn predict(&mut self) {
+    fn predict(&mut self, map: &RoadMap<'_>) {
         for i in 0..self.n {
             let mut p = self.particles[i];
             if self.uniform() < self.cfg.change_probability {
@@ -283,14 +320,14 @@ impl<'m> Belief<'m> {
             }
             let mut left = p.speed_m;
             for _ in 0..MAX_JUNCTIONS_PER_TICK {
-                let len = self.map.edge_length(usize::from(p.edge));
+                let len = map.edge_length(usize::from(p.edge));
                 if p.along_m + left < len {
                     p.along_m += left;
                     left = 0.0;
                     break;
                 }
                 left -= len - p.along_m;
-                p = self.turn(p);
+                p = self.turn(map, p);
             }
             if left > 0.0 {
                 p.along_m = 0.0;
@@ -301,21 +338,20 @@ impl<'m> Belief<'m> {
 
     /// At the end of its road: a road other than this one, uniformly; back
     /// at a dead end.
-    fn turn(&mut self, p: Particle) -> Particle {
-        let [_, at] = self.ends(&p);
+    fn turn(&mut self, map: &RoadMap<'_>, p: Particle) -> Particle {
+        let [_, at] = self.ends(map, &p);
         let came = usize::from(p.edge);
-        let forward = self.map.roads_at(at).filter(|&(e, _)| e != came).count();
+        let forward = map.roads_at(at).filter(|&(e, _)| e != came).count();
         let (edge, _) = if forward == 0 {
             (came, at)
         } else {
             let pick = (self.uniform() * forward as f32) as usize;
-            self.map
-                .roads_at(at)
+            map.roads_at(at)
                 .filter(|&(e, _)| e != came)
                 .nth(pick.min(forward - 1))
                 .unwrap_or((came, at))
         };
-        let [a, _] = self.map.edge(edge);
+        let [a, _] = map.edge(edge);
         Particle {
             edge: edge as u16,
             reversed: a != at,
@@ -324,14 +360,14 @@ impl<'m> Belief<'m> {
         }
     }
 
-    fn detected(&mut self, at: [f32; 2]) {
+    fn detected(&mut self, map: &RoadMap<'_>, at: [f32; 2]) {
         if !(at[0].is_finite() && at[1].is_finite()) {
             return;
         }
         let s2 = 2.0 * self.cfg.detection_sigma_m * self.cfg.detection_sigma_m;
         let mut total = 0.0;
         for i in 0..self.n {
-            let q = self.position(&self.particles[i]);
+            let q = self.position(map, &self.particles[i]);
             let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
             let w = self.weights[i] * libm::expf(-d2 / s2.max(1e-6));
             self.weights[i] = w;
@@ -341,7 +377,7 @@ impl<'m> Belief<'m> {
         // around the detection.
         if !self.anchored || !carries_mass(total) {
             self.anchored = true;
-            self.place_near(at, self.n);
+            self.place_near(map, at, self.n);
             self.equal_weights();
             return;
         }
@@ -351,7 +387,7 @@ impl<'m> Belief<'m> {
         // a target that changed speed or turned is never left behind by
         // a cloud that has narrowed onto its old course.
         let fresh = (self.n / FRESH_PER_DETECTION).max(1);
-        self.place_near(at, fresh);
+        self.place_near(map, at, fresh);
         let w = 1.0 / self.n as f32;
         self.weights[self.n - fresh..self.n].fill(w);
         let total: f32 = self.weights[..self.n].iter().sum();
@@ -361,13 +397,13 @@ impl<'m> Belief<'m> {
     /// The last `count` particles on the roads near `at`: each on a random
     /// road within three detection sigmas (the nearest road if none is),
     /// at the point nearest `at`, heading either way at a drawn speed.
-    fn place_near(&mut self, at: [f32; 2], count: usize) {
+    fn place_near(&mut self, map: &RoadMap<'_>, at: [f32; 2], count: usize) {
         let reach = 3.0 * self.cfg.detection_sigma_m + 1.0;
         // The roads within reach (the first MAX_NEAR_ROADS), and the nearest.
         let mut near: heapless::Vec<(usize, f32), MAX_NEAR_ROADS> = heapless::Vec::new();
         let mut nearest = (0, f32::INFINITY, 0.0);
-        for e in 0..self.map.n_edges() {
-            let (d, along) = nearest_on(&self.map, e, at);
+        for e in 0..map.n_edges() {
+            let (d, along) = nearest_on(map, e, at);
             if d <= reach {
                 let _ = near.push((e, along));
             }
@@ -382,7 +418,7 @@ impl<'m> Belief<'m> {
             let pick = ((self.uniform() * near.len() as f32) as usize).min(near.len() - 1);
             let (edge, along) = near[pick];
             let reversed = self.uniform() < 0.5;
-            let len = self.map.edge_length(edge);
+            let len = map.edge_length(edge);
             self.particles[i] = Particle {
                 edge: edge as u16,
                 reversed,
@@ -392,11 +428,11 @@ impl<'m> Belief<'m> {
         }
     }
 
-    fn not_seen(&mut self, p: &Perception) {
+    fn not_seen(&mut self, map: &RoadMap<'_>, p: &Perception) {
         let radius = p.vehicle.fov_half_width_m(p.uav_m[2]);
         let mut total = 0.0;
         for i in 0..self.n {
-            let q = self.position(&self.particles[i]);
+            let q = self.position(map, &self.particles[i]);
             let dx = q[0] - p.uav_m[0];
             let dy = q[1] - p.uav_m[1];
             let in_view = dx * dx + dy * dy <= radius * radius
@@ -409,7 +445,7 @@ impl<'m> Belief<'m> {
         if !carries_mass(total) {
             // Everywhere it could be was in view: spread again.
             self.anchored = false;
-            self.spread();
+            self.spread(map);
             return;
         }
         self.normalise(total);
@@ -530,37 +566,45 @@ mod tests {
     fn a_detection_gathers_the_particles_and_what_is_not_seen_is_ruled_out() {
         let bytes = t_map();
         let map = RoadMap::load(&bytes, &Arena::square(100.0)).unwrap();
-        let mut b = Belief::new(map, BeliefConfig::for_speeds(0.5, 1.5));
-        // Spread over the 150 m of road before any sighting.
-        assert!(b.spread_m() > 20.0);
-        b.update(&perception(0, [20.0, 50.0, 30.0], Some([20.0, 50.0])));
+        let mut b = Belief::new(&map, BeliefConfig::for_speeds(0.5, 1.5));
+        // Spread over the 150 m of road before any sighting, with no goal.
+        assert!(b.spread_m(&map) > 20.0);
+        let before = perception(0, [20.0, 50.0, 30.0], None);
+        assert_eq!(b.search_goal(&map, &before), None);
+        b.update(&map, &perception(0, [20.0, 50.0, 30.0], Some([20.0, 50.0])));
         let reach = 3.0 * BeliefConfig::for_speeds(0.5, 1.5).detection_sigma_m + 1.0;
         for p in b.particles() {
-            let q = b.position(p);
+            let q = b.position(&map, p);
             assert!(libm::hypotf(q[0] - 20.0, q[1] - 50.0) <= reach, "{q:?}");
         }
         // Then 40 ticks unseen, the camera over the west end: the mass
         // leaves what it sees.
         for tick in 1..=40 {
-            b.update(&perception(tick, [10.0, 50.0, 30.0], None));
+            b.update(&map, &perception(tick, [10.0, 50.0, 30.0], None));
         }
         let in_view: f32 = b
             .particles()
             .iter()
             .zip(b.weights())
-            .filter(|(p, _)| b.position(p)[0] < 20.0)
+            .filter(|(p, _)| b.position(&map, p)[0] < 20.0)
             .map(|(_, w)| w)
             .sum();
         assert!(in_view < 0.05, "{in_view}");
         let total: f32 = b.weights().iter().sum();
         assert!((total - 1.0).abs() < 1e-3);
+        // The search goes where the mass went: out of what was seen empty.
+        let p = perception(41, [10.0, 50.0, 30.0], None);
+        let goal = b
+            .search_goal(&map, &p)
+            .expect("seen once, so it has a goal");
+        assert!(goal[0] >= 20.0, "{goal:?}");
     }
 
     #[test]
     fn particles_turn_at_junctions_and_come_back_only_from_dead_ends() {
         let bytes = t_map();
         let map = RoadMap::load(&bytes, &Arena::square(100.0)).unwrap();
-        let mut b = Belief::new(map, BeliefConfig::for_speeds(1.0, 1.0));
+        let mut b = Belief::new(&map, BeliefConfig::for_speeds(1.0, 1.0));
         // Heading east on road 0 into the junction.
         let east = Particle {
             edge: 0,
@@ -569,9 +613,9 @@ mod tests {
             speed_m: 1.0,
         };
         for _ in 0..20 {
-            let p = b.turn(east);
+            let p = b.turn(&map, east);
             assert_ne!(p.edge, 0, "no U-turn at a junction: {p:?}");
-            assert_eq!(b.ends(&p)[0], 1, "it leaves from the junction");
+            assert_eq!(b.ends(&map, &p)[0], 1, "it leaves from the junction");
         }
         // North on road 2 into its dead end: back south.
         let north = Particle {
@@ -580,7 +624,7 @@ mod tests {
             along_m: 50.0,
             speed_m: 1.0,
         };
-        let back = b.turn(north);
-        assert_eq!((back.edge, b.ends(&back)), (2, [3, 1]));
+        let back = b.turn(&map, north);
+        assert_eq!((back.edge, b.ends(&map, &back)), (2, [3, 1]));
     }
 }

@@ -75,6 +75,9 @@ pub struct Pilot {
     counters: ShieldCounters,
     sweep_on: bool,
     sweep: Sweep,
+    /// Where the sweep searches this tick, if a belief says
+    /// ([`Pilot::set_search_goal`]).
+    search_goal: Option<[f32; 2]>,
 }
 
 impl Pilot {
@@ -89,7 +92,15 @@ impl Pilot {
             counters: ShieldCounters::default(),
             sweep_on: true,
             sweep: Sweep::new(),
+            search_goal: None,
         }
+    }
+
+    /// Where the sweep flies this tick when it flies: a belief's search
+    /// goal (`crate::belief::Belief::search_goal`), or `None` for its grid.
+    /// Set before [`Pilot::prepare`]; it lasts until set again.
+    pub fn set_search_goal(&mut self, goal: Option<[f32; 2]>) {
+        self.search_goal = goal;
     }
 
     /// The action set it decides over.
@@ -143,6 +154,7 @@ impl Pilot {
         self.motion.reset();
         self.counters = ShieldCounters::default();
         self.sweep.reset();
+        self.search_goal = None;
     }
 
     /// The first half of a tick: remember `p`, encode it, mask the moves,
@@ -176,7 +188,8 @@ impl Pilot {
             }
         }
         let forced = if self.sweep_on {
-            self.sweep.step(p, &self.tracker, allowed)
+            self.sweep
+                .step_toward(p, &self.tracker, allowed, self.search_goal)
         } else {
             None
         };

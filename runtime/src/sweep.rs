@@ -68,6 +68,9 @@ struct Leg {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Sweep {
     leg: Option<Leg>,
+    /// Flying to a search goal (a belief's): the way round a building,
+    /// once chosen, as a leg keeps it.
+    goal_detour: Option<Action>,
 }
 
 /// The waypoint grid over the arena.
@@ -186,7 +189,10 @@ fn opposite(a: Action) -> Action {
 impl Sweep {
     /// A sweep that is not flying.
     pub const fn new() -> Sweep {
-        Sweep { leg: None }
+        Sweep {
+            leg: None,
+            goal_detour: None,
+        }
     }
 
     /// Forgets everything (start of an episode).
@@ -209,10 +215,28 @@ impl Sweep {
         tracker: &Tracker,
         allowed: ActionMask,
     ) -> Option<Action> {
+        self.step_toward(p, tracker, allowed, None)
+    }
+
+    /// [`Sweep::step`], but with a search `goal` (where a belief of the
+    /// target puts it, `crate::belief::Belief::search_goal`) the sweep flies
+    /// there at the top level instead of along its grid; with `None` it is
+    /// exactly [`Sweep::step`].
+    pub fn step_toward(
+        &mut self,
+        p: &Perception,
+        tracker: &Tracker,
+        allowed: ActionMask,
+        goal: Option<[f32; 2]>,
+    ) -> Option<Action> {
         let lost = tracker.t_nv(p.tick).unwrap_or(p.tick);
         if lost < SWEEP_AFTER_TICKS {
             self.leg = None;
+            self.goal_detour = None;
             return None;
+        }
+        if let Some(goal) = goal {
+            return fly_toward(p, allowed, goal, &mut self.goal_detour);
         }
         let grid = Grid::of(p);
         let here = [p.uav_m[0], p.uav_m[1]];
@@ -242,51 +266,63 @@ impl Sweep {
             }
         }
         leg.ticks = leg.ticks.saturating_add(1);
-
-        let climbing = p.uav_m[2] < p.vehicle.h_max_m - 0.5 * p.vehicle.level_step_m();
-        if climbing && allowed.contains(Action::Up.index()) {
-            return Some(Action::Up);
-        }
-        let w = grid.waypoint(leg.index);
-        let d = [w[0] - here[0], w[1] - here[1]];
-        let toward_x = if d[0] > 0.0 {
-            Action::East
-        } else {
-            Action::West
-        };
-        let toward_y = if d[1] > 0.0 {
-            Action::North
-        } else {
-            Action::South
-        };
-        let ((first, first_d), (second, second_d)) = if libm::fabsf(d[0]) >= libm::fabsf(d[1]) {
-            ((toward_x, d[0]), (toward_y, d[1]))
-        } else {
-            ((toward_y, d[1]), (toward_x, d[0]))
-        };
-        let ok = |a: Action| allowed.contains(a.index());
-        let needed = |dist: f32| libm::fabsf(dist) >= 0.5 * step;
-        if needed(first_d) && !ok(first) {
-            // A building in the way: go round it along the other axis, on the
-            // side chosen the first time (toward the waypoint if possible).
-            let side = [leg.detour, Some(second), Some(opposite(second))]
-                .into_iter()
-                .flatten()
-                .find(|a| ok(*a));
-            leg.detour = side.or(leg.detour);
-            if side.is_some() {
-                return side;
-            }
-        }
-        // Toward the waypoint along either axis that still needs it, then
-        // any other horizontal move.
-        [(first, first_d), (second, second_d)]
-            .into_iter()
-            .filter(|(_, dist)| needed(*dist))
-            .map(|(a, _)| a)
-            .chain([Action::North, Action::East, Action::South, Action::West])
-            .find(|a| ok(*a))
+        fly_toward(p, allowed, grid.waypoint(leg.index), &mut leg.detour)
     }
+}
+
+/// One move toward `w` at the top level: climb first; then along the axis
+/// with the larger gap, round a building on the side `detour` chose the
+/// first time (toward `w` if it can); then any allowed horizontal move.
+fn fly_toward(
+    p: &Perception,
+    allowed: ActionMask,
+    w: [f32; 2],
+    detour: &mut Option<Action>,
+) -> Option<Action> {
+    let here = [p.uav_m[0], p.uav_m[1]];
+    let step = p.vehicle.step_m.max(1e-3);
+    let climbing = p.uav_m[2] < p.vehicle.h_max_m - 0.5 * p.vehicle.level_step_m();
+    if climbing && allowed.contains(Action::Up.index()) {
+        return Some(Action::Up);
+    }
+    let d = [w[0] - here[0], w[1] - here[1]];
+    let toward_x = if d[0] > 0.0 {
+        Action::East
+    } else {
+        Action::West
+    };
+    let toward_y = if d[1] > 0.0 {
+        Action::North
+    } else {
+        Action::South
+    };
+    let ((first, first_d), (second, second_d)) = if libm::fabsf(d[0]) >= libm::fabsf(d[1]) {
+        ((toward_x, d[0]), (toward_y, d[1]))
+    } else {
+        ((toward_y, d[1]), (toward_x, d[0]))
+    };
+    let ok = |a: Action| allowed.contains(a.index());
+    let needed = |dist: f32| libm::fabsf(dist) >= 0.5 * step;
+    if needed(first_d) && !ok(first) {
+        // A building in the way: go round it along the other axis, on the
+        // side chosen the first time (toward the waypoint if possible).
+        let side = [*detour, Some(second), Some(opposite(second))]
+            .into_iter()
+            .flatten()
+            .find(|a| ok(*a));
+        *detour = side.or(*detour);
+        if side.is_some() {
+            return side;
+        }
+    }
+    // Toward the waypoint along either axis that still needs it, then
+    // any other horizontal move.
+    [(first, first_d), (second, second_d)]
+        .into_iter()
+        .filter(|(_, dist)| needed(*dist))
+        .map(|(a, _)| a)
+        .chain([Action::North, Action::East, Action::South, Action::West])
+        .find(|a| ok(*a))
 }
 
 #[cfg(test)]
@@ -331,6 +367,38 @@ mod tests {
             path.push(uav);
         }
         path
+    }
+
+    /// With a belief's goal the sweep flies there, not along its grid;
+    /// without one it is the grid's sweep, move for move.
+    #[test]
+    fn with_a_search_goal_it_flies_there_instead_of_its_grid() {
+        let tracker = Tracker::new();
+        let all = ActionMask::of_set(ActionSet::Paper);
+        let p = at(SWEEP_AFTER_TICKS, [50.0, 50.0, 40.0]);
+        let mut sweep = Sweep::new();
+        assert_eq!(
+            sweep.step_toward(&p, &tracker, all, Some([80.0, 52.0])),
+            Some(Action::East)
+        );
+        assert_eq!(
+            sweep.step_toward(&p, &tracker, all, Some([49.0, 10.0])),
+            Some(Action::South)
+        );
+        let low = at(SWEEP_AFTER_TICKS, [50.0, 50.0, 20.0]);
+        assert_eq!(
+            sweep.step_toward(&low, &tracker, all, Some([80.0, 50.0])),
+            Some(Action::Up),
+            "it climbs first, where the footprint is widest"
+        );
+        let (mut a, mut b) = (Sweep::new(), Sweep::new());
+        for t in SWEEP_AFTER_TICKS..SWEEP_AFTER_TICKS + 20 {
+            let p = at(t, [30.0, 70.0, 40.0]);
+            assert_eq!(
+                a.step(&p, &tracker, all),
+                b.step_toward(&p, &tracker, all, None)
+            );
+        }
     }
 
     #[test]

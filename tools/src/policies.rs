@@ -1,6 +1,7 @@
 //! Turning a `--policy` argument into a policy.
 
 use anyhow::{bail, Context};
+use perception::Search;
 use runtime::PolicyBlob;
 use world::policy::{Greedy, Lookahead, Oracle, Policy, RandomPolicy};
 use world::Scenario;
@@ -64,13 +65,13 @@ pub fn require_blobs(policies: &[String], why_blobs_only: &str) -> anyhow::Resul
     Ok(())
 }
 
-/// `blob` flown by the runtime's agent on `scenario`, with the sweep on or
-/// off, once its moves and its envelope fit the scenario (see
-/// [`check_envelope`] for `force`).
+/// `blob` flown by the runtime's agent on `scenario`, searching for a lost
+/// target as `search` says, once its moves and its envelope fit the
+/// scenario (see [`check_envelope`] for `force`).
 pub fn blob_policy(
     blob: &PolicyBlob,
     scenario: &Scenario,
-    sweep: bool,
+    search: Search,
     force: bool,
 ) -> anyhow::Result<(Box<dyn Policy>, EnvelopeCheck)> {
     let policy = perception::BlobPolicy::new(blob);
@@ -84,7 +85,7 @@ pub fn blob_policy(
         );
     }
     let envelope = check_envelope(blob, scenario, force)?;
-    Ok((Box::new(policy.with_sweep(sweep)), envelope))
+    Ok((Box::new(policy.with_search(search)), envelope))
 }
 
 /// How a blob's training envelope (`runtime::format::Envelope`) compares
@@ -214,7 +215,7 @@ pub fn from_arg_with(
     seed: u64,
     sweep: bool,
 ) -> anyhow::Result<Box<dyn Policy>> {
-    Ok(PolicySource::from_arg(arg, scenario, seed, sweep)?.make())
+    Ok(PolicySource::from_arg(arg, scenario, seed, sweep.into())?.make())
 }
 
 /// A checked `--policy`, from which [`PolicySource::make`] makes as many
@@ -234,8 +235,8 @@ pub enum PolicySource {
     Blob {
         /// The validated blob.
         blob: Box<PolicyBlob>,
-        /// The runtime's lost-target sweep.
-        sweep: bool,
+        /// How it searches for a lost target (the runtime's sweep).
+        search: Search,
     },
 }
 
@@ -246,10 +247,10 @@ impl PolicySource {
         arg: &str,
         scenario: &Scenario,
         seed: u64,
-        sweep: bool,
+        search: Search,
     ) -> anyhow::Result<PolicySource> {
-        if !sweep && !is_blob(arg) {
-            bail!("the sweep is part of the runtime's agent: turning it off needs a .tfdqn policy, not `{arg}`");
+        if search != Search::Grid && !is_blob(arg) {
+            bail!("the sweep is part of the runtime's agent: turning it off or steering it by a belief needs a .tfdqn policy, not `{arg}`");
         }
         match arg {
             "random" => Ok(PolicySource::Random(seed)),
@@ -264,8 +265,8 @@ impl PolicySource {
             "oracle" => Ok(PolicySource::Oracle(Box::new(scenario.clone()))),
             path if is_blob(path) => {
                 let blob = read_blob(path)?;
-                blob_policy(&blob, scenario, sweep, false)?;
-                Ok(PolicySource::blob(blob, sweep))
+                blob_policy(&blob, scenario, search, false)?;
+                Ok(PolicySource::blob(blob, search))
             }
             other => bail!(
                 "unknown policy `{other}`: give one of {} or a path to a .tfdqn file",
@@ -275,10 +276,10 @@ impl PolicySource {
     }
 
     /// A blob already checked against its scenario by [`blob_policy`].
-    pub fn blob(blob: PolicyBlob, sweep: bool) -> PolicySource {
+    pub fn blob(blob: PolicyBlob, search: Search) -> PolicySource {
         PolicySource::Blob {
             blob: Box::new(blob),
-            sweep,
+            search,
         }
     }
 
@@ -289,8 +290,8 @@ impl PolicySource {
             PolicySource::Greedy => Box::new(Greedy::new()),
             PolicySource::Lookahead(scenario) => Box::new(Lookahead::for_scenario(scenario, 3)),
             PolicySource::Oracle(scenario) => Box::new(Oracle::new(scenario.as_ref().clone())),
-            PolicySource::Blob { blob, sweep } => {
-                Box::new(perception::BlobPolicy::new(blob).with_sweep(*sweep))
+            PolicySource::Blob { blob, search } => {
+                Box::new(perception::BlobPolicy::new(blob).with_search(*search))
             }
         }
     }

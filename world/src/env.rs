@@ -480,6 +480,7 @@ impl World {
             side_m: s.side_m,
             uav_spec: &s.uav,
             fov: &s.fov,
+            roads: &s.roads,
         }
     }
 

@@ -4,6 +4,7 @@ use nalgebra::Vector3;
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
+use crate::roads::RoadGraph;
 use crate::uav::UavSpec;
 
 /// The vehicle's view of the world at one tick, returned by [`crate::World::sense`].
@@ -29,4 +30,7 @@ pub struct Sensed<'a> {
     pub uav_spec: &'a UavSpec,
     /// The camera.
     pub fov: &'a Fov,
+    /// The road map: the roads the target drives on, which a real UAV has
+    /// from its map data (OpenStreetMap); never where the target is.
+    pub roads: &'a RoadGraph,
 }

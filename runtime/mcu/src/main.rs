@@ -146,20 +146,21 @@ fn main() -> ! {
     hprintln!("decide={}", decide);
 
     hprintln!("belief={:08x}", tfdqn_nostd_check::belief_digest());
-    let Some(mut belief) = tfdqn_nostd_check::belief() else {
+    let Some(map) = tfdqn_nostd_check::map() else {
         hprintln!("error=the golden road map is refused");
         debug::exit(debug::EXIT_FAILURE);
         tfdqn_mcu::halt()
     };
+    let mut belief = tfdqn_nostd_check::belief(&map);
     // The peak over the whole script: sightings, losses, resampling.
     let painted = stack::paint(PAINT_BYTES);
     for i in 0..tfdqn_nostd_check::BELIEF_TICKS {
-        tfdqn_nostd_check::belief_tick(black_box(&mut belief), i);
+        tfdqn_nostd_check::belief_tick(&map, black_box(&mut belief), i);
     }
     hprintln!("stack_belief={}", painted.used_below());
     hprintln!(
         "belief_bytes={}",
-        core::mem::size_of::<runtime::belief::Belief<'static>>()
+        core::mem::size_of::<runtime::belief::Belief>()
     );
     hprintln!("belief_particles={}", belief.particles().len());
 
@@ -195,7 +196,7 @@ fn main() -> ! {
     let belief_ticks = systick_ticks(&mut core.SYST, || {
         for i in 0..REPEATS {
             let tick = tfdqn_nostd_check::BELIEF_TICKS + i;
-            tfdqn_nostd_check::belief_tick(black_box(&mut belief), tick);
+            tfdqn_nostd_check::belief_tick(&map, black_box(&mut belief), tick);
         }
         black_box(belief.particles().len());
     });

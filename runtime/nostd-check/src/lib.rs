@@ -53,18 +53,26 @@ static MAP: &[u8] = include_bytes!("../../tests/data/lattice.tfdqnmap");
 /// Ticks of the belief's script ([`belief_tick`]).
 pub const BELIEF_TICKS: u32 = 64;
 
+/// The golden road map, loaded.
+pub fn map() -> Option<runtime::roadmap::RoadMap<'static>> {
+    runtime::roadmap::RoadMap::load(MAP, &Arena::square(100.0)).ok()
+}
+
 /// A belief on the golden map with every particle the runtime holds.
-pub fn belief() -> Option<runtime::belief::Belief<'static>> {
-    let map = runtime::roadmap::RoadMap::load(MAP, &Arena::square(100.0)).ok()?;
+pub fn belief(map: &runtime::roadmap::RoadMap<'_>) -> runtime::belief::Belief {
     let mut cfg = runtime::belief::BeliefConfig::for_speeds(0.5, 1.5);
     cfg.seed = 7;
-    Some(runtime::belief::Belief::new(map, cfg))
+    runtime::belief::Belief::new(map, cfg)
 }
 
 /// Tick `i` of the belief's script: the target seen driving east along the
 /// road at y = 50 for 16 ticks, then lost, the camera hovering over the
 /// junction it drove to, with a building beside the road.
-pub fn belief_tick(b: &mut runtime::belief::Belief<'_>, i: u32) {
+pub fn belief_tick(
+    map: &runtime::roadmap::RoadMap<'_>,
+    b: &mut runtime::belief::Belief,
+    i: u32,
+) {
     let vehicle = VehicleSpec {
         step_m: 2.0,
         h_min_m: 5.0,
@@ -85,18 +93,19 @@ pub fn belief_tick(b: &mut runtime::belief::Belief<'_>, i: u32) {
         p.target_from_uav_m = Some([0.0, 0.0, -20.0]);
     }
     let _ = p.push_obstacle(Obstacle::new(37.5, 40.0, 5.0, 30.0));
-    b.update(&p);
+    b.update(map, &p);
 }
 
 /// The belief after its script, as a CRC-32 of every particle's and
 /// weight's bits: the host and the Cortex-M4F must agree bit for bit.
 /// `u32::MAX` when the golden map is refused.
 pub fn belief_digest() -> u32 {
-    let Some(mut b) = belief() else {
+    let Some(map) = map() else {
         return u32::MAX;
     };
+    let mut b = belief(&map);
     for i in 0..BELIEF_TICKS {
-        belief_tick(&mut b, i);
+        belief_tick(&map, &mut b, i);
     }
     let mut crc = runtime::format::CRC32.digest();
     for (p, w) in b.particles().iter().zip(b.weights()) {

@@ -70,7 +70,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 args.episodes,
                 args.seed,
                 args.quiet,
-                true,
+                perception::Search::Grid,
                 false,
                 jobs,
             )

@@ -76,7 +76,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             args.episodes,
             args.seed,
             args.quiet,
-            true,
+            perception::Search::Grid,
             false,
             jobs,
         )?;

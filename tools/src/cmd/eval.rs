@@ -32,6 +32,11 @@ pub struct Args {
     /// comparison, or for a run trained with `sweep = false`).
     #[arg(long)]
     pub no_sweep: bool,
+    /// Fly a `.tfdqn` policy's sweep to where a road-map belief of the
+    /// target puts it (`runtime::belief`), instead of along its grid: the
+    /// search the firmware does not fly yet, measured on the host.
+    #[arg(long, conflicts_with = "no_sweep")]
+    pub belief_sweep: bool,
     /// Fly a `.tfdqn` policy on a vehicle other than the one it was trained
     /// for (another move length, height levels, footprint or camera angle),
     /// with a warning; recorded as `envelope.forced` in the JSON.
@@ -62,6 +67,8 @@ pub struct Evaluation {
     /// Whether a blob flew with the runtime's lost-target sweep; `None` for
     /// the baselines, which have no such switch.
     pub sweep: Option<bool>,
+    /// How a blob searched for a lost target; `None` for the baselines.
+    pub search: Option<perception::Search>,
     /// A blob's export gate as recorded in it; `None` for the baselines.
     pub export_gate: Option<runtime::format::Gate>,
     /// How a blob's training envelope fits the scenario; `None` for the baselines.
@@ -83,7 +90,7 @@ pub fn evaluate(
         episodes,
         seed,
         quiet,
-        true,
+        perception::Search::Grid,
         false,
         jobs,
     )
@@ -99,7 +106,7 @@ pub fn evaluate_with(
     episodes: u64,
     seed: u64,
     quiet: bool,
-    sweep: bool,
+    search: perception::Search,
     force: bool,
     jobs: usize,
 ) -> anyhow::Result<Evaluation> {
@@ -107,14 +114,14 @@ pub fn evaluate_with(
     let (source, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
-        let (_, envelope) = policies::blob_policy(&blob, &scenario, sweep, force)?;
+        let (_, envelope) = policies::blob_policy(&blob, &scenario, search, force)?;
         (
-            policies::PolicySource::blob(blob, sweep),
+            policies::PolicySource::blob(blob, search),
             Some(gate),
             Some(envelope),
         )
     } else {
-        let source = policies::PolicySource::from_arg(policy_arg, &scenario, seed, sweep)?;
+        let source = policies::PolicySource::from_arg(policy_arg, &scenario, seed, search)?;
         (source, None, None)
     };
     let name = source.make().name();
@@ -133,7 +140,8 @@ pub fn evaluate_with(
         policy: name,
         episodes: eps,
         seed,
-        sweep: policies::is_blob(policy_arg).then_some(sweep),
+        sweep: policies::is_blob(policy_arg).then_some(search != perception::Search::Off),
+        search: policies::is_blob(policy_arg).then_some(search),
         export_gate,
         envelope,
     })
@@ -156,6 +164,7 @@ impl Evaluation {
             "episodes": s.episodes,
             "seed": self.seed,
             "sweep": self.sweep,
+            "search": self.search.map(|s| format!("{s:?}").to_lowercase()),
             "envelope": self.envelope,
             "export_gate": self.export_gate.map(|g| json!({
                 "states": g.states,
@@ -316,7 +325,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.episodes,
         args.seed,
         args.quiet,
-        !args.no_sweep,
+        match (args.no_sweep, args.belief_sweep) {
+            (true, _) => perception::Search::Off,
+            (false, true) => perception::Search::Belief,
+            (false, false) => perception::Search::Grid,
+        },
         args.force,
         args.jobs.unwrap_or_else(crate::cmd::default_jobs),
     )?;

@@ -563,6 +563,7 @@ fn vehicle_summary(
         // The firmware is another process: whether it sweeps, and what it
         // flies, are its own affair.
         sweep: None,
+        search: None,
         export_gate: None,
         envelope: None,
     };
@@ -704,6 +705,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         episodes: report.episodes.clone(),
         seed: a.seed,
         sweep: Some(cfg.firmware.sweep),
+        search: Some(cfg.firmware.sweep.into()),
         export_gate: Some(cfg.blob.blob().metadata().gate),
         envelope: Some(envelope),
     };
