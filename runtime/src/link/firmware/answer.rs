@@ -283,8 +283,20 @@ impl Firmware<'_> {
                 // see whether the tick can be decided now.
                 self.port.counters.stale_telemetry += 1;
                 last.rx_ms = now_ms;
+                let this_tick = *last;
                 self.ticks.holding = false;
+                let tracking = self.phase == Phase::Tracking;
                 match self.ticks.last_answer {
+                    // A hold given before the firmware tracked (streaming,
+                    // or yielded on a heartbeat that turned out stale) does
+                    // not answer a tick it now tracks: a lockstep vehicle
+                    // in an episode waits for a decision, so decide it.
+                    Some((t, _))
+                        if t == lp.time_boot_ms && tracking && !self.ticks.last_answer_decided =>
+                    {
+                        self.ticks.pending_decision = Some(this_tick);
+                        self.try_decide(now_ms, out);
+                    }
                     Some((t, sp)) if t == lp.time_boot_ms => {
                         // Shield reports go with decisions only: a vehicle
                         // in lockstep tells a decision from a hold by them.

@@ -109,6 +109,9 @@ pub struct Firmware<'a> {
     /// Streaming after the takeoff: a heartbeat has shown the vehicle in
     /// the takeoff or its hold. Cleared by every phase change.
     takeoff_seen: bool,
+    /// Heartbeats in a row that showed somebody else's mode (see
+    /// `setup.rs`). Cleared by every phase change.
+    override_heartbeats: u8,
     next_heartbeat_ms: u64,
     /// What the vehicle's heartbeats said.
     vehicle: Vehicle,
@@ -143,6 +146,7 @@ impl<'a> Firmware<'a> {
             mode_doubt_since: None,
             resuming: false,
             takeoff_seen: false,
+            override_heartbeats: 0,
             next_heartbeat_ms: 0,
             vehicle: Vehicle::new(),
             envelope_mismatch: None,
@@ -367,6 +371,7 @@ impl<'a> Firmware<'a> {
         self.stream_start_ms = None;
         self.resuming = false;
         self.takeoff_seen = false;
+        self.override_heartbeats = 0;
     }
 
     /// Gives up for good: no service goes on, no tick is decided.

@@ -60,6 +60,10 @@ impl Vehicle {
     }
 }
 
+/// Heartbeats in a row that must show another mode than offboard (with
+/// no failsafe) before the firmware yields: one alone may be stale.
+const OVERRIDE_HEARTBEATS: u8 = 2;
+
 /// What a vehicle heartbeat means for the flight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum VehicleEvent {
@@ -173,14 +177,27 @@ impl Firmware<'_> {
         } else {
             self.takeoff_seen && !v.taking_off && !v.failsafe
         };
+        let overridden = match self.phase {
+            Phase::Tracking => !v.offboard && !v.failsafe,
+            Phase::Stream => !v.offboard && stream_overridden,
+            _ => false,
+        };
+        // A mode change is somebody's choice only when two heartbeats in a
+        // row say so: one alone may be an old one, reordered on the link.
+        self.override_heartbeats = if overridden {
+            self.override_heartbeats.saturating_add(1)
+        } else {
+            0
+        };
         match self.phase {
             Phase::Stream | Phase::Tracking | Phase::Yielded if !v.armed => {
                 Some(VehicleEvent::Landed)
             }
             Phase::Tracking if !v.offboard && v.failsafe => Some(VehicleEvent::OffboardLost),
-            Phase::Tracking if !v.offboard => Some(VehicleEvent::Overridden),
             Phase::Stream | Phase::Yielded if v.offboard => Some(VehicleEvent::OffboardEngaged),
-            Phase::Stream if stream_overridden => Some(VehicleEvent::Overridden),
+            Phase::Stream | Phase::Tracking if self.override_heartbeats >= OVERRIDE_HEARTBEATS => {
+                Some(VehicleEvent::Overridden)
+            }
             _ => None,
         }
     }
@@ -281,6 +298,8 @@ mod tests {
             let cfg = FirmwareConfig::default();
             let mut b = Harness::px4_tracking(cfg);
             b.px4_mode(px4::MAIN_AUTO, sub, ACTIVE);
+            assert_eq!(b.fw.phase(), Phase::Tracking, "one heartbeat may be stale");
+            b.px4_mode(px4::MAIN_AUTO, sub, ACTIVE);
             assert_eq!(b.fw.phase(), Phase::Yielded, "sub mode {sub}");
             let answers = b.fly_for(0, 20 * cfg.offboard_stream_ms);
             assert!(
@@ -294,6 +313,27 @@ mod tests {
             assert_eq!(b.fw.phase(), Phase::Tracking);
             assert_eq!(b.fw.counters().offboard_engaged, 2);
         }
+    }
+
+    /// Stale heartbeats (reordered on the link, and duplicated: two in a
+    /// row) from before offboard make the firmware yield for a moment and
+    /// answer a tick with a hold; when the next heartbeat shows offboard
+    /// again, that tick asked again gets a decision, not the hold once
+    /// more. Before, a lockstep session waited for that decision for ever
+    /// (the fault proptest's deadlock, found by this stop's CI run).
+    #[test]
+    fn a_tick_held_while_yielded_is_decided_once_tracking_again() {
+        let is_report = |m: &MavMessage| matches!(m, MavMessage::DEBUG_FLOAT_ARRAY(_));
+        let mut b = Harness::px4_tracking(FirmwareConfig::default());
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, ACTIVE);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, ACTIVE);
+        assert_eq!(b.fw.phase(), Phase::Yielded);
+        let held = b.position(1000, [50.0, 50.0, 20.0]);
+        assert!(!held.iter().any(is_report), "a hold, no decision: {held:?}");
+        b.px4_mode(px4::MAIN_OFFBOARD, 0, ACTIVE);
+        assert_eq!(b.fw.phase(), Phase::Tracking);
+        let again = b.position(1000, [50.0, 50.0, 20.0]);
+        assert!(again.iter().any(is_report), "the tick decided: {again:?}");
     }
 
     /// The autopilot's failsafe (MAV_STATE_CRITICAL) is the firmware's own
@@ -311,6 +351,7 @@ mod tests {
 
         let mut b = Harness::px4_tracking(cfg);
         b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, CRITICAL);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL, ACTIVE);
         b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL, ACTIVE);
         assert_eq!(b.fw.phase(), Phase::Yielded);
         assert!(!asks_offboard(&b.fly_for(0, 20 * cfg.offboard_stream_ms)));
@@ -330,6 +371,7 @@ mod tests {
         b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF, ACTIVE);
         b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, ACTIVE);
         assert_eq!(b.fw.phase(), Phase::Stream);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND, ACTIVE);
         b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND, ACTIVE);
         assert_eq!(b.fw.phase(), Phase::Yielded);
         assert!(!asks_offboard(&b.fly_for(0, 20 * cfg.offboard_stream_ms)));
