@@ -88,8 +88,12 @@ pub struct BeliefConfig {
 }
 
 impl BeliefConfig {
-    /// The world's default target (a new speed every 10 to 30 ticks, one
-    /// in ten a stop) between `speed_min_m` and `speed_max_m` per tick.
+    /// A target cruising between `speed_min_m` and `speed_max_m` per tick.
+    /// That range is what a vehicle knows (the blob's envelope); the rest
+    /// are guesses, not any scenario's values (each scenario sets its own
+    /// hold ticks and stop probability, docs/scenarios.md, `[target]`): a
+    /// new speed one tick in twenty, one new speed in ten a stop, a
+    /// detection within 2 m, a miss one time in twenty.
     pub fn for_speeds(speed_min_m: f32, speed_max_m: f32) -> BeliefConfig {
         BeliefConfig {
             particles: MAX_PARTICLES,
