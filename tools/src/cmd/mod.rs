@@ -89,4 +89,5 @@ pub mod replay;
 pub mod reproduce;
 pub mod scenarios;
 pub mod sitl;
+mod sitl_report;
 pub mod train;
