@@ -223,17 +223,19 @@ impl Belief {
         }
         let radius = p.vehicle.fov_half_width_m(p.vehicle.h_max_m).max(1.0);
         let here = [p.uav_m[0], p.uav_m[1]];
+        // Every particle's place once, not once per candidate.
+        let mut places = [[0.0f32; 2]; MAX_PARTICLES];
+        for (place, p) in places.iter_mut().zip(self.particles()) {
+            *place = self.position(map, p);
+        }
+        let places = &places[..self.n];
         let every = (self.n / SEARCH_CANDIDATES).max(1);
         let mut best: Option<([f32; 2], f32)> = None;
-        for c in self.particles[..self.n].iter().step_by(every) {
-            let at = self.position(map, c);
-            let mass: f32 = self.particles[..self.n]
+        for &at in places.iter().step_by(every) {
+            let mass: f32 = places
                 .iter()
-                .zip(&self.weights[..self.n])
-                .filter(|(q, _)| {
-                    let q = self.position(map, q);
-                    (q[0] - at[0]).abs() <= radius && (q[1] - at[1]).abs() <= radius
-                })
+                .zip(self.weights())
+                .filter(|(q, _)| (q[0] - at[0]).abs() <= radius && (q[1] - at[1]).abs() <= radius)
                 .map(|(_, w)| *w)
                 .sum();
             let away = libm::hypotf(at[0] - here[0], at[1] - here[1]);

@@ -835,15 +835,10 @@ mod tests {
             Err(RoadMapError::TrailingBytes { count: 1 })
         );
 
-        let node_bytes: Vec<u8> = nodes
-            .iter()
-            .flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes()))
-            .collect();
-        let edge_bytes: Vec<u8> = edges
-            .iter()
-            .flat_map(|e| e.iter().flat_map(|v| v.to_le_bytes()))
-            .collect();
-        let length_bytes = parse(&good).unwrap().lengths.to_vec();
+        // The good map's own sections, to build broken ones from.
+        let sections = parse(&good).unwrap();
+        let (node_bytes, edge_bytes) = (sections.nodes.to_vec(), sections.edges.to_vec());
+        let length_bytes = sections.lengths.to_vec();
         // Road 1 stored 1 cm too long.
         let mut long = length_bytes.clone();
         long[4..8].copy_from_slice(&100.01f32.to_le_bytes());
