@@ -30,7 +30,7 @@ use core::hint::black_box;
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
-use runtime::{Agent, Arena, Blob, Observation, Obstacle, Perception, VehicleSpec, OBS_LEN};
+use runtime::{Agent, Arena, Blob, Observation, Obstacle, Perception, OBS_LEN};
 use tfdqn_mcu::stack;
 
 /// The golden blob, in flash.
@@ -114,15 +114,7 @@ fn main() -> ! {
     hprintln!("golden={}/{}", matched, total);
 
     // One tick of the paper's vehicle with a building near, measured alone.
-    let vehicle = VehicleSpec {
-        step_m: 2.0,
-        h_min_m: 5.0,
-        h_max_m: 40.0,
-        n_levels: 8,
-        fov_half_angle_rad: 0.52,
-        margin_m: 0.0,
-        hold_enabled: false,
-    };
+    let vehicle = tfdqn_nostd_check::PAPER_VEHICLE;
     let mut p = Perception::new(1, [50.0, 50.0, 20.0], Arena::square(100.0), vehicle);
     p.target_from_uav_m = Some([4.0, -3.0, -20.0]);
     let _ = p.push_obstacle(Obstacle::new(56.0, 50.0, 3.0, 30.0));

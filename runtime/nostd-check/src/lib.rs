@@ -50,6 +50,18 @@ pub fn decide(x: f32, y: f32, alt: f32, dx: f32, dy: f32) -> u8 {
 /// lattice of roads over a 100 m square.
 static MAP: &[u8] = include_bytes!("../../tests/data/lattice.tfdqnmap");
 
+/// The paper's vehicle (2 m moves, eight levels from 5 to 40 m): the belief's
+/// script flies it, and the Cortex-M4F check times `Agent::step` with it.
+pub const PAPER_VEHICLE: VehicleSpec = VehicleSpec {
+    step_m: 2.0,
+    h_min_m: 5.0,
+    h_max_m: 40.0,
+    n_levels: 8,
+    fov_half_angle_rad: 0.52,
+    margin_m: 0.0,
+    hold_enabled: false,
+};
+
 /// Ticks of the belief's script ([`belief_tick`]).
 pub const BELIEF_TICKS: u32 = 64;
 
@@ -68,27 +80,14 @@ pub fn belief(map: &runtime::roadmap::RoadMap<'_>) -> runtime::belief::Belief {
 /// Tick `i` of the belief's script: the target seen driving east along the
 /// road at y = 50 for 16 ticks, then lost, the camera hovering over the
 /// junction it drove to, with a building beside the road.
-pub fn belief_tick(
-    map: &runtime::roadmap::RoadMap<'_>,
-    b: &mut runtime::belief::Belief,
-    i: u32,
-) {
-    let vehicle = VehicleSpec {
-        step_m: 2.0,
-        h_min_m: 5.0,
-        h_max_m: 40.0,
-        n_levels: 8,
-        fov_half_angle_rad: 0.52,
-        margin_m: 0.0,
-        hold_enabled: false,
-    };
+pub fn belief_tick(map: &runtime::roadmap::RoadMap<'_>, b: &mut runtime::belief::Belief, i: u32) {
     let k = i % BELIEF_TICKS;
     let uav = if k < 16 {
         [10.0 + k as f32, 50.0, 20.0]
     } else {
         [25.0, 50.0, 20.0]
     };
-    let mut p = Perception::new(i, uav, Arena::square(100.0), vehicle);
+    let mut p = Perception::new(i, uav, Arena::square(100.0), PAPER_VEHICLE);
     if k < 16 {
         p.target_from_uav_m = Some([0.0, 0.0, -20.0]);
     }
