@@ -110,6 +110,37 @@ fn fly_foreign_autopilot(
     fly_firmware_against(py, &script, &firmware)
 }
 
+/// Starts the pymavlink peer `script` (its path and arguments), which
+/// binds a UDP port and prints `listening PORT` first: the peer (killed
+/// when dropped), the rest of its standard output, and the port.
+fn listening_peer(
+    py: &std::path::Path,
+    script: &[std::ffi::OsString],
+    stderr: Stdio,
+) -> (
+    Killed,
+    std::io::Lines<BufReader<std::process::ChildStdout>>,
+    String,
+) {
+    let mut child = Command::new(py)
+        .args(script)
+        .stdout(Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .expect("python runs");
+    let stdout = child.stdout.take().expect("piped stdout");
+    // Killed from here on, whatever the first line says.
+    let peer = Killed(child);
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let port = first
+        .strip_prefix("listening ")
+        .unwrap_or_else(|| panic!("no port in {first:?}"))
+        .trim()
+        .to_owned();
+    (peer, lines, port)
+}
+
 /// Runs the pymavlink autopilot `script` (its path and arguments), then
 /// `tfdqn sitl firmware` (flying paper-n3's blob, with `firmware_args`)
 /// against the port it prints, and returns the JSON summary it prints last.
@@ -119,21 +150,7 @@ fn fly_firmware_against(
     firmware_args: &[std::ffi::OsString],
 ) -> serde_json::Value {
     let name = script[0].to_string_lossy().into_owned();
-    let mut child = Command::new(py)
-        .args(script)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("python runs");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let _autopilot = Killed(child);
-    let mut lines = BufReader::new(stdout).lines();
-    let first = lines.next().expect("a first line").expect("utf-8");
-    let port = first
-        .strip_prefix("listening ")
-        .unwrap_or_else(|| panic!("no port in {first:?}"))
-        .trim()
-        .to_owned();
+    let (_autopilot, lines, port) = listening_peer(py, script, Stdio::piped());
     let firmware = Command::new(TFDQN)
         .args(["sitl", "firmware", "--policy"])
         .arg(repo_path("policies/paper-n3.tfdqn"))
@@ -270,22 +287,11 @@ fn a_signed_vehicle_refuses_a_stranger_and_verifies_against_pymavlink() {
     let key = dir.join("signing.key");
     std::fs::write(&key, &key_hex).unwrap();
     let json = dir.join("vehicle.json");
-    let mut gcs = Command::new(py)
-        .arg(repo_path("tests/pymavlink/signed_gcs.py"))
-        .arg(&key_hex)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("python runs");
-    let stdout = gcs.stdout.take().expect("piped stdout");
-    let _gcs = Killed(gcs);
-    let mut lines = BufReader::new(stdout).lines();
-    let first = lines.next().expect("a first line").expect("utf-8");
-    let port = first
-        .strip_prefix("listening ")
-        .unwrap_or_else(|| panic!("no port in {first:?}"))
-        .trim()
-        .to_owned();
+    let script = [
+        repo_path("tests/pymavlink/signed_gcs.py").into_os_string(),
+        key_hex.clone().into(),
+    ];
+    let (_gcs, lines, port) = listening_peer(&py, &script, Stdio::inherit());
     let (mut vehicle, _addr, _vehicle_lines) = vehicle(&[
         "--remote",
         &format!("127.0.0.1:{port}"),
