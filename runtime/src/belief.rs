@@ -318,7 +318,10 @@ impl Belief {
         self.weights[..self.n].fill(w);
     }
 
-    fn predict(&mut self, map: &RoadMap<'_>) {
+    /// Drives every particle one tick on by the motion model, with no
+    /// measurement: what [`Belief::update`] does before it weighs, and what
+    /// a planner looking ahead does to a copy.
+    pub fn predict(&mut self, map: &RoadMap<'_>) {
         for i in 0..self.n {
             let mut p = self.particles[i];
             if self.uniform() < self.cfg.change_probability {
@@ -471,22 +474,38 @@ impl Belief {
         if sum_sq * (self.n as f32) < 2.0 {
             return;
         }
+        self.systematic(self.n, true);
+    }
+
+    /// Keeps `count` particles (at least one, at most as many as there
+    /// are) drawn by weight, equally weighted, each with the speed it had:
+    /// the few hypotheses a planner rolls forward with [`Belief::predict`]
+    /// to look ahead, on a copy of the belief.
+    pub fn thin(&mut self, count: usize) {
+        self.systematic(count.clamp(1, self.n), false);
+    }
+
+    /// Draws `count` particles by weight with one offset (systematic
+    /// resampling), equally weighted; with `redraw`, each copy draws a new
+    /// speed with [`RESAMPLE_SPEED_REDRAW`].
+    fn systematic(&mut self, count: usize, redraw: bool) {
         let old = self.particles;
-        let step = 1.0 / self.n as f32;
+        let step = 1.0 / count as f32;
         let mut u = self.uniform() * step;
         let mut cumulative = self.weights[0];
         let mut j = 0;
-        for i in 0..self.n {
+        for i in 0..count {
             while u > cumulative && j + 1 < self.n {
                 j += 1;
                 cumulative += self.weights[j];
             }
             self.particles[i] = old[j];
-            if self.uniform() < RESAMPLE_SPEED_REDRAW {
+            if redraw && self.uniform() < RESAMPLE_SPEED_REDRAW {
                 self.particles[i].speed_m = self.draw_speed();
             }
             u += step;
         }
+        self.n = count;
         self.equal_weights();
     }
 }
