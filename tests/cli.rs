@@ -222,10 +222,41 @@ fn bench_world_prints_figures() {
     assert!(v["episodes"].as_u64().unwrap() >= 200_000 / 500);
 }
 
+/// `bench planner`: the planner's time per decision at the budget given,
+/// over every decision of the episodes it flew, beside the oracle's.
+#[test]
+fn bench_planner_prints_figures() {
+    let v: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
+        "bench",
+        "planner",
+        "--scenario",
+        "paper-n3",
+        "--episodes",
+        "1",
+        "--planner-horizon",
+        "6",
+        "--json",
+        "-",
+    ]))
+    .unwrap();
+    assert_eq!(v["decisions"], 500, "one episode of paper-n3");
+    assert_eq!(v["planner"]["horizon"], 6);
+    assert!(v["ms_per_decision"].as_f64().unwrap() > 0.0);
+    let (planner, oracle) = (
+        v["visible_steps"].as_f64(),
+        v["oracle_visible_steps"].as_f64(),
+    );
+    assert!(planner.unwrap() <= oracle.unwrap(), "{v}");
+    check_err(
+        &["bench", "planner", "--scenario", "paper-n5-multicopter"],
+        &["belief planner", "multicopter"],
+    );
+}
+
 #[test]
 fn demo_runs() {
     let out = tfdqn_ok(&["demo", "--episodes", "2", "--quiet"]);
-    for policy in ["random", "greedy", "lookahead", "oracle"] {
+    for policy in ["random", "greedy", "lookahead", "belief", "oracle"] {
         assert!(out.contains(policy), "{out}");
     }
     // From the repository, where the shipped blob is: it is also flown by
@@ -240,7 +271,7 @@ fn demo_runs() {
         out.status.success() && text.contains("the same, multicopter"),
         "{text}"
     );
-    // A multicopter scenario: no oracle row (it bounds the hop only), and no crash.
+    // A multicopter scenario: no ceiling rows (both plan the hop only), and no crash.
     let out = tfdqn_ok(&[
         "demo",
         "--scenario",
@@ -250,7 +281,7 @@ fn demo_runs() {
         "--quiet",
     ]);
     assert!(
-        out.contains("lookahead") && !out.contains("oracle"),
+        out.contains("lookahead") && !out.contains("oracle") && !out.contains("belief"),
         "{out}"
     );
 }
@@ -312,6 +343,16 @@ fn eval_args<'a>(scenario: &'a str, policy: &'a str, extra: &[&'a str]) -> Vec<&
     ];
     args.extend_from_slice(extra);
     args
+}
+
+/// `tfdqn eval --json -` of `episodes` episodes (seed 3) of `scenario`
+/// flown by `policy`, then `extra`, parsed.
+fn eval_json(scenario: &str, policy: &str, episodes: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = eval_args(scenario, policy, &["--seed", "3", "--json", "-", "--quiet"]);
+    let at = 1 + args.iter().position(|a| *a == "--episodes").unwrap();
+    args[at] = episodes;
+    args.extend_from_slice(extra);
+    serde_json::from_str(&tfdqn_ok(&args)).unwrap()
 }
 
 /// `eval` (or `sitl run`, `bench sweep`, `bench generalise`) of the golden
@@ -563,6 +604,23 @@ fn bench_generalise_reports_a_recipe_over_its_seeds() {
         recipe <= oracle,
         "no blob beats the ceiling: {recipe} > {oracle}"
     );
+    // The causal ceiling beside it, and each blob with its sweep steered
+    // by the belief too.
+    let belief = paper["belief"]["mean"].as_f64().unwrap();
+    assert!(
+        belief <= oracle,
+        "no causal flyer beats the oracle: {belief} > {oracle}"
+    );
+    assert!((paper["of_belief"].as_f64().unwrap() - recipe / belief).abs() < 1e-9);
+    assert!((paper["belief_of_oracle"].as_f64().unwrap() - belief / oracle).abs() < 1e-9);
+    for b in paper["blobs"].as_array().unwrap() {
+        assert!(
+            b["belief_sweep"]["visible_steps"]["mean"]
+                .as_f64()
+                .is_some(),
+            "{b}"
+        );
+    }
     // urban-hard's vehicle is not the paper's: both blobs are refused.
     let hard = &rows[1];
     assert_eq!(hard["flown"], 0);
@@ -669,24 +727,7 @@ fn bench_sweep_pairs_the_network_alone_with_its_sweep() {
 fn eval_flies_the_belief_sweep_and_says_so() {
     let blob = common::repo_path("policies/city-fleet-gen2.tfdqn");
     let blob = blob.to_str().unwrap();
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "eval",
-            "--scenario",
-            "authors-sim",
-            "--policy",
-            blob,
-            "--episodes",
-            "4",
-            "--seed",
-            "3",
-            "--json",
-            "-",
-            "--quiet",
-        ];
-        args.extend_from_slice(extra);
-        serde_json::from_str::<serde_json::Value>(&tfdqn_ok(&args)).unwrap()
-    };
+    let run = |extra: &[&str]| eval_json("authors-sim", blob, "4", extra);
     let belief = run(&["--belief-sweep"]);
     assert_eq!(
         belief,
@@ -723,4 +764,51 @@ fn eval_flies_the_belief_sweep_and_says_so() {
         ],
         &["sweep", ".tfdqn"],
     );
+}
+
+/// `--policy belief`: the belief planner flies every episode the same way
+/// twice, says its budget in the JSON, never hits a building on a dense
+/// arena, and is refused where it plans nothing (a multicopter) or where
+/// its flags mean nothing.
+#[test]
+fn eval_flies_the_belief_planner_and_reports_its_budget() {
+    let run = |scenario: &str, extra: &[&str]| eval_json(scenario, "belief", "2", extra);
+    let small = [
+        "--planner-hypotheses",
+        "8",
+        "--planner-horizon",
+        "12",
+        "--planner-chases",
+        "3",
+    ];
+    let v = run("paper-n7", &small);
+    assert_eq!(v, run("paper-n7", &small), "same command, same flights");
+    assert_eq!(v["policy"], "belief");
+    assert_eq!(
+        v["planner"],
+        serde_json::json!({ "hypotheses": 8, "horizon": 12, "chases": 3 })
+    );
+    assert_eq!(v["collision_episodes"], 0, "{v}");
+    // The default budget is reported as such.
+    let default = run("paper-n3", &[]);
+    assert_eq!(default["planner"]["horizon"], 24);
+    for (policy, extra, expected) in [
+        (
+            "belief",
+            ["--dynamics", "multicopter"],
+            &["belief", "multicopter", "--dynamics discrete"][..],
+        ),
+        (
+            "greedy",
+            ["--planner-horizon", "9"],
+            &["--planner-horizon", "--policy belief", "greedy"],
+        ),
+        (
+            "belief",
+            ["--planner-hypotheses", "65"],
+            &["--planner-hypotheses", "65"],
+        ),
+    ] {
+        check_err(&eval_args("paper-n3", policy, &extra), expected);
+    }
 }

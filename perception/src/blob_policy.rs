@@ -11,12 +11,13 @@ use crate::{perceive, road_map_of};
 
 /// How a blob searches once the target has been lost for long
 /// (`runtime::sweep`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Search {
     /// Not at all: the network flies on (`eval --no-sweep`).
     Off,
     /// The runtime's sweep along its waypoint grid (the default, and what
     /// the firmware flies).
+    #[default]
     Grid,
     /// The sweep flown to where a road-map belief of the target
     /// (`runtime::belief`) puts the most probability mass; the grid until

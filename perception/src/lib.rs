@@ -15,8 +15,10 @@
 //! blobs without the trainer (and candle).
 
 pub mod blob_policy;
+pub mod planner;
 
 pub use blob_policy::{BlobPolicy, Search};
+pub use planner::{BeliefPlanner, PlannerConfig};
 
 use runtime::fence_grid::quantize_m;
 use runtime::format::Footprint;

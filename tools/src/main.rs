@@ -63,10 +63,12 @@ enum BenchCommand {
     Sitl(cmd::bench_sitl::Args),
     /// Training throughput: environment steps per second with learning on, default config.
     Train(cmd::bench_train::Args),
-    /// A recipe's blobs (one per training seed), greedy, lookahead and the oracle on every shipped scenario's held-out episodes.
+    /// A recipe's blobs (one per training seed, sweep on its grid and steered by the belief), greedy, lookahead, the belief planner and the oracle on every shipped scenario's held-out episodes.
     Generalise(cmd::bench_generalise::Args),
     /// Blobs with and without their lost-target sweep on the same held-out episodes: the network alone's gap, paired episode by episode.
     Sweep(cmd::bench_sweep::Args),
+    /// The belief planner's wall time per decision on one core at a budget, beside the oracle on the same episodes.
+    Planner(cmd::bench_planner::Args),
 }
 
 fn main() -> ExitCode {
@@ -86,6 +88,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Train(a)) => cmd::bench_train::run(a),
         Command::Bench(BenchCommand::Generalise(a)) => cmd::bench_generalise::run(a),
         Command::Bench(BenchCommand::Sweep(a)) => cmd::bench_sweep::run(a),
+        Command::Bench(BenchCommand::Planner(a)) => cmd::bench_planner::run(a),
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Docs(a) => cmd::docs::run(a),

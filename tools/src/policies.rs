@@ -1,13 +1,13 @@
 //! Turning a `--policy` argument into a policy.
 
 use anyhow::{bail, Context};
-use perception::Search;
+use perception::{PlannerConfig, Search};
 use runtime::PolicyBlob;
 use world::policy::{Greedy, Lookahead, Oracle, Policy, RandomPolicy};
 use world::Scenario;
 
 /// The names `--policy` accepts besides a `.tfdqn` path.
-pub const BASELINES: [&str; 4] = ["random", "greedy", "lookahead", "oracle"];
+pub const BASELINES: [&str; 5] = ["random", "greedy", "lookahead", "belief", "oracle"];
 
 /// The folders, relative to the repository root, that hold its blobs, in
 /// the order [`find_named_blob`] searches them: the shipped blobs (the table
@@ -200,7 +200,8 @@ pub fn check_envelope(
     Ok(check)
 }
 
-/// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling, not a
+/// `random`, `greedy`, `lookahead`, `belief` (the causal ceiling: a planner
+/// over the road-map belief), `oracle` (the clairvoyant ceiling, not a
 /// controller), or a path to a `.tfdqn` blob (flown through the runtime's
 /// integer path).
 pub fn from_arg(arg: &str, scenario: &Scenario, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
@@ -215,7 +216,28 @@ pub fn from_arg_with(
     seed: u64,
     sweep: bool,
 ) -> anyhow::Result<Box<dyn Policy>> {
-    Ok(PolicySource::from_arg(arg, scenario, seed, sweep.into())?.make())
+    let flight = Flight::from(Search::from(sweep));
+    Ok(PolicySource::from_arg(arg, scenario, seed, flight)?.make())
+}
+
+/// How a `--policy` flies, beyond its name: a blob's search for a lost
+/// target, and the belief planner's budget per decision.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Flight {
+    /// How a blob searches (the runtime's sweep); only a blob has one.
+    pub search: Search,
+    /// How hard `belief` thinks per decision.
+    pub planner: PlannerConfig,
+}
+
+impl From<Search> for Flight {
+    /// A blob's search, the planner's default budget.
+    fn from(search: Search) -> Flight {
+        Flight {
+            search,
+            ..Flight::default()
+        }
+    }
 }
 
 /// A checked `--policy`, from which [`PolicySource::make`] makes as many
@@ -228,6 +250,8 @@ pub enum PolicySource {
     Greedy,
     /// `lookahead` on the scenario's roads and reward.
     Lookahead(Box<Scenario>),
+    /// `belief` on the scenario, thinking as the config says.
+    Belief(Box<Scenario>, PlannerConfig),
     /// `oracle` on the scenario.
     Oracle(Box<Scenario>),
     /// A blob whose moves and envelope fit the scenario, flown with the
@@ -247,8 +271,9 @@ impl PolicySource {
         arg: &str,
         scenario: &Scenario,
         seed: u64,
-        search: Search,
+        flight: Flight,
     ) -> anyhow::Result<PolicySource> {
+        let search = flight.search;
         if search != Search::Grid && !is_blob(arg) {
             bail!("the sweep is part of the runtime's agent: turning it off or steering it by a belief needs a .tfdqn policy, not `{arg}`");
         }
@@ -256,12 +281,16 @@ impl PolicySource {
             "random" => Ok(PolicySource::Random(seed)),
             "greedy" => Ok(PolicySource::Greedy),
             "lookahead" => Ok(PolicySource::Lookahead(Box::new(scenario.clone()))),
-            "oracle" if scenario.dynamics.multicopter().is_some() => bail!(
-                "the oracle plans the discrete model's moves and bounds only that model: it is \
-                 no ceiling for a multicopter (scenario {}, dynamics multicopter); evaluate it \
-                 with `--dynamics discrete`",
+            "oracle" | "belief" if scenario.dynamics.multicopter().is_some() => bail!(
+                "the {arg} planner plans the discrete model's moves and bounds only that model: \
+                 it is no ceiling for a multicopter (scenario {}, dynamics multicopter); \
+                 evaluate it with `--dynamics discrete`",
                 scenario.name
             ),
+            "belief" => Ok(PolicySource::Belief(
+                Box::new(scenario.clone()),
+                flight.planner,
+            )),
             "oracle" => Ok(PolicySource::Oracle(Box::new(scenario.clone()))),
             path if is_blob(path) => {
                 let blob = read_blob(path)?;
@@ -289,6 +318,9 @@ impl PolicySource {
             PolicySource::Random(seed) => Box::new(RandomPolicy::new(*seed)),
             PolicySource::Greedy => Box::new(Greedy::new()),
             PolicySource::Lookahead(scenario) => Box::new(Lookahead::for_scenario(scenario, 3)),
+            PolicySource::Belief(scenario, cfg) => {
+                Box::new(perception::BeliefPlanner::new(scenario, *cfg))
+            }
             PolicySource::Oracle(scenario) => Box::new(Oracle::new(scenario.as_ref().clone())),
             PolicySource::Blob { blob, search } => {
                 Box::new(perception::BlobPolicy::new(blob).with_search(*search))

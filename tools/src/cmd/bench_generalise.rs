@@ -1,8 +1,10 @@
 //! `tfdqn bench generalise`: how far a training recipe carries beyond what
 //! it trained on.
 //!
-//! Per scenario (every shipped one unless named): each blob, greedy,
-//! lookahead and the oracle fly the same held-out episodes. The blobs are
+//! Per scenario (every shipped one unless named): each blob (with its sweep
+//! on the grid, and steered by the road-map belief), greedy, lookahead, the
+//! belief planner (the causal ceiling) and the oracle (the clairvoyant one)
+//! fly the same held-out episodes. The blobs are
 //! one recipe trained with different seeds, so the recipe's figure is the
 //! mean of their means with a 95 % interval over training seeds (Student's
 //! t, as every interval here; one blob has no such interval, and its
@@ -63,35 +65,44 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for name in &names {
         let scenario = Scenario::load(name)?;
-        let fly = |policy: &str| {
+        let fly_searching = |policy: &str, search: perception::Search| {
             evaluate_with(
                 scenario.clone(),
                 policy,
                 args.episodes,
                 args.seed,
                 args.quiet,
-                perception::Search::Grid,
+                crate::policies::Flight::from(search),
                 false,
                 jobs,
             )
         };
+        let fly = |policy: &str| fly_searching(policy, perception::Search::Grid);
         let visible = |e: &Evaluation| e.summary().visible_steps;
         let greedy = visible(&fly("greedy")?);
         let lookahead = visible(&fly("lookahead")?);
-        // The oracle bounds the discrete hop only, and says so.
-        let oracle = match scenario.dynamics.multicopter() {
-            None => Some(visible(&fly("oracle")?)),
-            Some(_) => None,
+        // Both ceilings plan the discrete hop only, and say so.
+        let (belief, oracle) = match scenario.dynamics.multicopter() {
+            None => (
+                Some(visible(&fly("belief")?)),
+                Some(visible(&fly("oracle")?)),
+            ),
+            Some(_) => (None, None),
         };
         let mut blobs = Vec::new();
         for policy in &args.policies {
             blobs.push(match fly(policy) {
                 Ok(e) => {
                     let s = e.summary();
+                    let steered = fly_searching(policy, perception::Search::Belief)?.summary();
                     json!({
                         "policy": policy,
                         "visible_steps": s.visible_steps,
                         "collision_episodes": s.collision_episodes,
+                        "belief_sweep": {
+                            "visible_steps": steered.visible_steps,
+                            "collision_episodes": steered.collision_episodes,
+                        },
                     })
                 }
                 Err(e) => json!({ "policy": policy, "refused": format!("{e:#}") }),
@@ -102,21 +113,33 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .filter_map(|b| b["visible_steps"]["mean"].as_f64())
             .collect();
         let recipe = (!means.is_empty()).then(|| Stat::of(means.iter().copied()));
+        let steered: Vec<f64> = blobs
+            .iter()
+            .filter_map(|b| b["belief_sweep"]["visible_steps"]["mean"].as_f64())
+            .collect();
+        let recipe_steered = (!steered.is_empty()).then(|| Stat::of(steered.iter().copied()));
         let best_baseline = greedy.mean.max(lookahead.mean);
         // One seed says nothing of the spread over seeds.
-        let recipe_json = recipe.map(|r| match means.len() {
-            1 => json!({ "mean": r.mean, "ci95": null }),
-            _ => json!(r),
-        });
+        let recipe_json = |r: Option<Stat>| {
+            r.map(|r| match means.len() {
+                1 => json!({ "mean": r.mean, "ci95": null }),
+                _ => json!(r),
+            })
+        };
         rows.push(json!({
             "scenario": scenario.name,
             "blobs": blobs,
             "flown": means.len(),
-            "recipe": recipe_json,
+            "recipe": recipe_json(recipe),
+            "recipe_belief_sweep": recipe_json(recipe_steered),
+            "belief_sweep_gain": recipe_steered.zip(recipe).map(|(b, r)| b.mean / r.mean - 1.0),
             "greedy": greedy,
             "lookahead": lookahead,
+            "belief": belief,
             "oracle": oracle,
             "of_oracle": recipe.zip(oracle).map(|(r, o)| r.mean / o.mean),
+            "of_belief": recipe.zip(belief).map(|(r, b)| r.mean / b.mean),
+            "belief_of_oracle": belief.zip(oracle).map(|(b, o)| b.mean / o.mean),
             "of_best_baseline": recipe.map(|r| r.mean / best_baseline),
             "collision_episodes": blobs.iter().filter_map(|b| b["collision_episodes"].as_u64()).sum::<u64>(),
         }));
@@ -143,31 +166,38 @@ fn table(report: &serde_json::Value) -> String {
     };
     let mut out = format!(
         "{} blob(s), {} episodes per scenario, seed {}; visible steps\n\
-         {:<22} {:>16} {:>9} {:>9} {:>16} {:>16} {:>9}  {}\n",
+         {:<22} {:>16} {:>16} {:>9} {:>9} {:>9} {:>16} {:>16} {:>9} {:>9} {:>9}  {}\n",
         report["policies"].as_array().map_or(0, Vec::len),
         report["episodes"],
         report["seed"],
         "scenario",
         "recipe",
+        "belief sweep",
+        "of belief",
         "of oracle",
         "of best",
         "greedy",
         "lookahead",
+        "belief",
         "oracle",
+        "of oracle",
         "collisions",
     );
+    let mean = |v: &serde_json::Value| v["mean"].as_f64().map_or("-".into(), |m| format!("{m:.1}"));
     for r in report["rows"].as_array().into_iter().flatten() {
         out += &format!(
-            "{:<22} {:>16} {:>9} {:>9} {:>16} {:>16} {:>9}  {}\n",
+            "{:<22} {:>16} {:>16} {:>9} {:>9} {:>9} {:>16} {:>16} {:>9} {:>9} {:>9}  {}\n",
             r["scenario"].as_str().unwrap_or("?"),
             pm(&r["recipe"]),
+            pm(&r["recipe_belief_sweep"]),
+            pct(&r["of_belief"]),
             pct(&r["of_oracle"]),
             pct(&r["of_best_baseline"]),
             pm(&r["greedy"]),
             pm(&r["lookahead"]),
-            r["oracle"]["mean"]
-                .as_f64()
-                .map_or("-".into(), |m| format!("{m:.1}")),
+            mean(&r["belief"]),
+            mean(&r["oracle"]),
+            pct(&r["belief_of_oracle"]),
             r["collision_episodes"],
         );
         for b in r["blobs"].as_array().into_iter().flatten() {
@@ -177,6 +207,9 @@ fn table(report: &serde_json::Value) -> String {
         }
     }
     out += "recipe: the mean of the blobs' means, with a 95 % interval over training seeds \
-            (none for one blob); of best: of the better of greedy and lookahead\n";
+            (none for one blob); belief sweep: the same blobs, their sweep steered by the \
+            road-map belief; of belief, of oracle, of best: the recipe's share of the belief \
+            planner (the causal ceiling), of the oracle, and of the better of greedy and \
+            lookahead; the last share is the belief planner's of the oracle\n";
     out
 }

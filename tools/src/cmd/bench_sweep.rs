@@ -64,7 +64,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                     args.episodes,
                     args.seed,
                     args.quiet,
-                    sweep.into(),
+                    perception::Search::from(sweep).into(),
                     false,
                     jobs,
                 )

@@ -21,8 +21,10 @@ pub struct Args {
     pub quiet: bool,
 }
 
-/// Run `tfdqn demo`: evaluate the three baselines on the scenario, side by
-/// side with the paper's figures, and say what is still to come.
+/// Run `tfdqn demo`: evaluate the baselines and both ceilings (the belief
+/// planner, the causal one, and the clairvoyant oracle) on the scenario,
+/// and the scenario's blob if the repository has one, side by side with the
+/// paper's figures, then fly the blob in SITL.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     crate::outln!(
         "tfdqn demo: baselines on {} ({} episodes, seed {})\n",
@@ -42,13 +44,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // integer path), if the repository has one: shipped, or an experiment
     // such as paper-n5-multicopter's.
     let shipped = crate::policies::find_named_blob(&args.scenario);
-    // The oracle bounds the discrete hop only: a scenario that flies a
+    // Both ceilings plan the discrete hop only: a scenario that flies a
     // multicopter has no ceiling to show.
     let scenario = world::Scenario::load(&args.scenario)?;
     let multicopter = scenario.dynamics.multicopter().is_some();
     let mut policies: Vec<String> = crate::policies::BASELINES
         .iter()
-        .filter(|&&b| !(multicopter && b == "oracle"))
+        .filter(|&&b| !(multicopter && matches!(b, "oracle" | "belief")))
         .map(|s| s.to_string())
         .collect();
     if let Some(shipped) = &shipped {
@@ -76,7 +78,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             args.episodes,
             args.seed,
             args.quiet,
-            perception::Search::Grid,
+            crate::policies::Flight::default(),
             false,
             jobs,
         )?;

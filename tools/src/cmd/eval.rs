@@ -13,7 +13,9 @@ pub struct Args {
     /// A shipped scenario name (see `tfdqn scenarios`) or a path to a TOML file.
     #[arg(long)]
     pub scenario: String,
-    /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling), or a path to a `.tfdqn` policy blob.
+    /// `random`, `greedy`, `lookahead`, `belief` (the causal ceiling: a
+    /// planner over a road-map belief), `oracle` (the clairvoyant ceiling),
+    /// or a path to a `.tfdqn` policy blob.
     #[arg(long)]
     pub policy: String,
     /// Number of evaluation episodes.
@@ -52,6 +54,37 @@ pub struct Args {
     /// own `[dynamics]` (see docs/scenarios.md).
     #[arg(long, value_name = "MODEL", value_parser = crate::cmd::dynamics_parser())]
     pub dynamics: Option<String>,
+    /// The belief planner's budget per decision (`--policy belief` only).
+    #[command(flatten)]
+    pub planner: PlannerArgs,
+}
+
+/// `--policy belief`'s budget per decision (perception::PlannerConfig).
+#[derive(clap::Args, Debug)]
+pub struct PlannerArgs {
+    /// Sampled futures of the target each candidate flight is scored against.
+    #[arg(long, value_name = "N", default_value_t = perception::PlannerConfig::default().hypotheses as u32,
+          value_parser = clap::value_parser!(u32).range(1..=perception::planner::MAX_HYPOTHESES as i64))]
+    pub planner_hypotheses: u32,
+    /// Ticks each candidate flight looks ahead.
+    #[arg(long, value_name = "TICKS", default_value_t = perception::PlannerConfig::default().horizon,
+          value_parser = clap::value_parser!(u32).range(1..=200))]
+    pub planner_horizon: u32,
+    /// Sampled futures chased by a candidate flight of their own.
+    #[arg(long, value_name = "N", default_value_t = perception::PlannerConfig::default().chases as u32,
+          value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub planner_chases: u32,
+}
+
+impl PlannerArgs {
+    /// The budget these flags give.
+    pub fn config(&self) -> perception::PlannerConfig {
+        perception::PlannerConfig {
+            hypotheses: self.planner_hypotheses as usize,
+            horizon: self.planner_horizon,
+            chases: self.planner_chases as usize,
+        }
+    }
 }
 
 /// The outcome of one evaluation.
@@ -73,6 +106,8 @@ pub struct Evaluation {
     pub export_gate: Option<runtime::format::Gate>,
     /// How a blob's training envelope fits the scenario; `None` for the baselines.
     pub envelope: Option<policies::EnvelopeCheck>,
+    /// The belief planner's budget per decision; `None` for other policies.
+    pub planner: Option<perception::PlannerConfig>,
 }
 
 /// Evaluate a policy argument on a scenario argument, on every core.
@@ -90,15 +125,15 @@ pub fn evaluate(
         episodes,
         seed,
         quiet,
-        perception::Search::Grid,
+        policies::Flight::default(),
         false,
         jobs,
     )
 }
 
-/// [`evaluate`], with the runtime's lost-target sweep on or off, a blob
-/// flown outside the vehicle it was trained for if `force`, on `jobs`
-/// threads (the results do not depend on it).
+/// [`evaluate`], flown as `flight` says (a blob's search, the planner's
+/// budget), a blob flown outside the vehicle it was trained for if
+/// `force`, on `jobs` threads (the results do not depend on it).
 #[allow(clippy::too_many_arguments, reason = "one per `eval` flag")]
 pub fn evaluate_with(
     scenario: Scenario,
@@ -106,11 +141,12 @@ pub fn evaluate_with(
     episodes: u64,
     seed: u64,
     quiet: bool,
-    search: perception::Search,
+    flight: policies::Flight,
     force: bool,
     jobs: usize,
 ) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
+    let search = flight.search;
     let (source, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
@@ -121,7 +157,7 @@ pub fn evaluate_with(
             Some(envelope),
         )
     } else {
-        let source = policies::PolicySource::from_arg(policy_arg, &scenario, seed, search)?;
+        let source = policies::PolicySource::from_arg(policy_arg, &scenario, seed, flight)?;
         (source, None, None)
     };
     let name = source.make().name();
@@ -144,6 +180,7 @@ pub fn evaluate_with(
         search: policies::is_blob(policy_arg).then_some(search),
         export_gate,
         envelope,
+        planner: (policy_arg == "belief").then_some(flight.planner),
     })
 }
 
@@ -166,6 +203,7 @@ impl Evaluation {
             "sweep": self.sweep,
             "search": self.search.map(|s| format!("{s:?}").to_lowercase()),
             "envelope": self.envelope,
+            "planner": self.planner,
             "export_gate": self.export_gate.map(|g| json!({
                 "states": g.states,
                 "agreement": g.agreement(),
@@ -316,6 +354,12 @@ impl Evaluation {
 
 /// Run `tfdqn eval`.
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.policy == "belief" || args.planner.config() == perception::PlannerConfig::default(),
+        "--planner-hypotheses, --planner-horizon and --planner-chases set the belief planner's \
+         budget: they need --policy belief, not `{}`",
+        args.policy
+    );
     let scenario = Scenario::load(&args.scenario)?;
     let tick_ms = crate::cmd::own_tick_ms(&scenario);
     let scenario = crate::cmd::with_dynamics(scenario, args.dynamics.as_deref(), tick_ms)?;
@@ -325,10 +369,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.episodes,
         args.seed,
         args.quiet,
-        match (args.no_sweep, args.belief_sweep) {
-            (true, _) => perception::Search::Off,
-            (false, true) => perception::Search::Belief,
-            (false, false) => perception::Search::Grid,
+        policies::Flight {
+            search: match (args.no_sweep, args.belief_sweep) {
+                (true, _) => perception::Search::Off,
+                (false, true) => perception::Search::Belief,
+                (false, false) => perception::Search::Grid,
+            },
+            planner: args.planner.config(),
         },
         args.force,
         args.jobs.unwrap_or_else(crate::cmd::default_jobs),

@@ -74,6 +74,7 @@ pub fn default_jobs() -> usize {
 }
 
 pub mod bench_generalise;
+pub mod bench_planner;
 pub mod bench_runtime;
 pub mod bench_sitl;
 pub mod bench_sweep;

@@ -17,7 +17,7 @@ pub struct EpisodeArgs {
     /// A shipped scenario name (see `tfdqn scenarios`) or a path to a TOML file.
     #[arg(long, required_unless_present = "log")]
     pub scenario: Option<String>,
-    /// `random`, `greedy`, `lookahead`, `oracle` (the clairvoyant ceiling), or a path to a `.tfdqn` policy blob.
+    /// `random`, `greedy`, `lookahead`, `belief` (the causal ceiling), `oracle` (the clairvoyant ceiling), or a path to a `.tfdqn` policy blob.
     #[arg(long, required_unless_present = "log")]
     pub policy: Option<String>,
     /// Seed: the episode is the first one of `tfdqn eval --seed SEED`.

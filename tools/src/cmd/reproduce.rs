@@ -241,7 +241,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             a.eval_seed,
             a.quiet,
         )?;
-        for b in ["greedy", "lookahead", "oracle"] {
+        for b in ["greedy", "lookahead", "belief", "oracle"] {
             if let std::collections::btree_map::Entry::Vacant(v) =
                 baselines.entry((row.scenario, b))
             {
@@ -257,6 +257,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let s = e.summary();
         let g = baselines[&(row.scenario, "greedy")].summary();
         let l = baselines[&(row.scenario, "lookahead")].summary();
+        let b = baselines[&(row.scenario, "belief")].summary();
         let o = baselines[&(row.scenario, "oracle")].summary();
         let export: serde_json::Value = std::fs::read_to_string(t.dir.join("export.json"))
             .ok()
@@ -284,6 +285,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                         "objectives": objectives(&g) },
             "lookahead": { "visible_steps": l.visible_steps, "avg_distance": l.avg_distance_m, "reward": l.reward, "collision_episodes": l.collision_episodes,
                            "objectives": objectives(&l) },
+            "belief": { "visible_steps": b.visible_steps, "avg_distance": b.avg_distance_m, "reward": b.reward, "collision_episodes": b.collision_episodes,
+                        "objectives": objectives(&b) },
             "oracle": { "visible_steps": o.visible_steps, "collision_episodes": o.collision_episodes },
             "int8_agreement": agreement,
             "train_steps": t.env_steps,

@@ -569,6 +569,7 @@ fn vehicle_summary(
         search: None,
         export_gate: None,
         envelope: None,
+        planner: None,
     };
     let to_stdout = a.json.as_deref() == Some("-");
     if !to_stdout {
@@ -711,6 +712,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         search: Some(cfg.firmware.sweep.into()),
         export_gate: Some(cfg.blob.blob().metadata().gate),
         envelope: Some(envelope),
+        planner: None,
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);

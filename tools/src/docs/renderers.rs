@@ -32,7 +32,7 @@ macro_rules! generalise {
 }
 
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 9] = [
+pub(super) const RENDERERS: [Renderer; 10] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/measured/general.json, docs/results/baselines/random-n5-*.json",
@@ -45,7 +45,7 @@ pub(super) const RENDERERS: [Renderer; 9] = [
     },
     Renderer {
         name: "policies",
-        sources: "policies/measured/*.json, docs/results/baselines/*-greedy.json, docs/results/baselines/*-oracle.json",
+        sources: "policies/measured/*.json, docs/results/baselines/*-greedy.json, docs/results/baselines/*-belief.json, docs/results/baselines/*-oracle.json",
         render: render_policies,
     },
     Renderer {
@@ -58,10 +58,22 @@ pub(super) const RENDERERS: [Renderer; 9] = [
     generalise!("generalise-distilled", "docs/results/generalisation/distilled.json"),
     generalise!("generalise-gen2", "docs/results/generalisation/gen2.json"),
     Renderer {
+        name: "ceiling",
+        sources: "docs/results/generalisation/gen2.json, docs/results/generalisation/gen2-seed-2027.json",
+        render: render_ceiling,
+    },
+    Renderer {
         name: "sweep-gap",
         sources: SWEEP_GAP,
         render: render_sweep_gap,
     },
+];
+
+/// The causal ceiling's benches: the second-generation fleet recipe's
+/// `tfdqn bench generalise` on two evaluation seeds.
+const CEILING: [&str; 2] = [
+    "docs/results/generalisation/gen2.json",
+    "docs/results/generalisation/gen2-seed-2027.json",
 ];
 
 /// `tfdqn bench sweep`'s figures, as docs/results/make.sh writes them.
@@ -138,7 +150,7 @@ fn baseline(scenario: &str, policy: &str) -> String {
 /// README, "In short": every shipped policy against its goal, the paper and the baselines.
 fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
     let mut t = String::from(
-        "| policy | visible steps of 500 | goal | paper | greedy | oracle (ceiling) |\n|---|---|---|---|---|---|\n",
+        "| policy | visible steps of 500 | goal | paper | greedy | belief (causal ceiling) | oracle (ceiling) |\n|---|---|---|---|---|---|---|\n",
     );
     let rows = table_rows(s)?;
     let mut fine = (Vec::new(), Vec::new(), Vec::new());
@@ -162,12 +174,17 @@ fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
         }
         writeln!(
             t,
-            "| {name} | {} | {:.0} | {paper} | {} | {} |",
+            "| {name} | {} | {:.0} | {paper} | {} | {} | {} |",
             s.fmt(TABLE, &format!("{r}.ours.visible_steps"), Format::MeanCi(1))?,
             goal(name)?,
             s.fmt(
                 TABLE,
                 &format!("{r}.greedy.visible_steps.mean"),
+                Format::Fixed(1)
+            )?,
+            s.fmt(
+                TABLE,
+                &format!("{r}.belief.visible_steps.mean"),
                 Format::Fixed(1)
             )?,
             s.fmt(
@@ -184,7 +201,7 @@ fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
         .collect();
     writeln!(
         t,
-        "| {} (a fifth of the steps) | {} ({} % of direct) | {:.0} % of direct | {} | | |",
+        "| {} (a fifth of the steps) | {} ({} % of direct) | {:.0} % of direct | {} | | | |",
         labels.join(", "),
         fine.0.join(", "),
         fine.1.join(", "),
@@ -194,7 +211,7 @@ fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
     let scenario = s.fmt("policies/measured/general.json", "scenario", Format::Str)?;
     write!(
         t,
-        "| general, on {scenario} layouts never seen | {} | {:.0} | | {} | {} |",
+        "| general, on {scenario} layouts never seen | {} | {:.0} | | {} | {} | {} |",
         s.fmt(
             "policies/measured/general.json",
             "stats.visible_steps",
@@ -203,6 +220,11 @@ fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
         goal("general")?,
         s.fmt(
             &baseline(&scenario, "greedy"),
+            "avg_visible_steps",
+            Format::Fixed(1)
+        )?,
+        s.fmt(
+            &baseline(&scenario, "belief"),
             "avg_visible_steps",
             Format::Fixed(1)
         )?,
@@ -227,7 +249,7 @@ fn steps_text(n: f64) -> String {
 /// docs/experiments.md, "Table II": each row against its goal.
 fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
     let mut t = String::from(
-        "| row | visible steps (of 500) | greedy | oracle | goal | met | int8 agreement |\n|---|---|---|---|---|---|---|\n",
+        "| row | visible steps (of 500) | greedy | belief | oracle | goal | met | int8 agreement |\n|---|---|---|---|---|---|---|---|\n",
     );
     let rows = table_rows(s)?;
     let scratch_steps = s.num(TABLE, &format!("rows[row={}].train_steps", rows[0].0))?;
@@ -238,6 +260,11 @@ fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
         let oracle = s.fmt(
             TABLE,
             &format!("{r}.oracle.visible_steps.mean"),
+            Format::Fixed(1),
+        )?;
+        let belief = s.fmt(
+            TABLE,
+            &format!("{r}.belief.visible_steps.mean"),
             Format::Fixed(1),
         )?;
         let agreement = s.fmt(TABLE, &format!("{r}.int8_agreement"), Format::Percent(2))?;
@@ -256,7 +283,7 @@ fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
             };
             writeln!(
                 t,
-                "| {} ({} steps, 1/{:.0}) | {ours} | | {oracle} | within {:.0} % of {direct:.1} | {met} | {agreement} % |",
+                "| {} ({} steps, 1/{:.0}) | {ours} | | {belief} | {oracle} | within {:.0} % of {direct:.1} | {met} | {agreement} % |",
                 short_row(name),
                 steps_text(steps),
                 scratch_steps / steps,
@@ -266,7 +293,7 @@ fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
             let g = goal(name)?;
             writeln!(
                 t,
-                "| {name} | {ours} | {} | {oracle} | >= {g:.0} | {} | {agreement} % |",
+                "| {name} | {ours} | {} | {belief} | {oracle} | >= {g:.0} | {} | {agreement} % |",
                 s.fmt(
                     TABLE,
                     &format!("{r}.greedy.visible_steps"),
@@ -287,10 +314,11 @@ fn render_goals(s: &mut Sources) -> anyhow::Result<String> {
     }
     write!(
         t,
-        "| general on {scenario} (unseen layouts, {} steps) | {} | {} | {} | >= {g:.0} | {met} | {} % |",
+        "| general on {scenario} (unseen layouts, {} steps) | {} | {} | {} | {} | >= {g:.0} | {met} | {} % |",
         steps_text(s.num("policies/measured/general.export.json", "env_steps")?),
         s.fmt(general, "stats.visible_steps", Format::MeanCi(1))?,
         s.fmt(&greedy, "stats.visible_steps", Format::MeanCi(1))?,
+        s.fmt(&baseline(&scenario, "belief"), "avg_visible_steps", Format::Fixed(1))?,
         s.fmt(&baseline(&scenario, "oracle"), "avg_visible_steps", Format::Fixed(1))?,
         s.fmt("policies/measured/general.export.json", "report.agreement", Format::Percent(2))?,
     )?;
@@ -308,8 +336,8 @@ fn met_text(mean: f64, goal: f64) -> String {
 /// policies/README.md: each shipped blob's evaluation and export report.
 fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
     let mut t = String::from(
-        "| blob | scenario | visible steps (of 500) | collisions | shield blocks into a building, per episode | greedy on the same seeds | oracle (ceiling) | int8 agreement | unquantised |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+        "| blob | scenario | visible steps (of 500) | collisions | shield blocks into a building, per episode | greedy on the same seeds | belief (causal ceiling) | oracle (ceiling) | int8 agreement | unquantised |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for (i, name) in POLICIES.iter().enumerate() {
         let eval = format!("policies/measured/{name}.json");
@@ -329,7 +357,7 @@ fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
         }
         write!(
             t,
-            "| `{name}.tfdqn` | {label} | {} | {}/{} | {} | {} | {} | {} % | {} % |",
+            "| `{name}.tfdqn` | {label} | {} | {}/{} | {} | {} | {} | {} | {} % | {} % |",
             s.fmt(&eval, "stats.visible_steps", Format::MeanCi(1))?,
             s.fmt(&eval, "collision_episodes", Format::Fixed(0))?,
             s.fmt(&eval, "episodes", Format::Fixed(0))?,
@@ -338,6 +366,11 @@ fn render_policies(s: &mut Sources) -> anyhow::Result<String> {
                 &baseline(&scenario, "greedy"),
                 "stats.visible_steps",
                 Format::MeanCi(1)
+            )?,
+            s.fmt(
+                &baseline(&scenario, "belief"),
+                "avg_visible_steps",
+                Format::Fixed(1)
             )?,
             s.fmt(
                 &baseline(&scenario, "oracle"),
@@ -358,7 +391,7 @@ fn render_baselines(s: &mut Sources) -> anyhow::Result<String> {
          |---|---|---|---|---|---|---|---|---|---|",
     );
     for scenario in ["paper-n3", "paper-n5", "paper-n7"] {
-        for policy in ["random", "greedy", "lookahead", "oracle"] {
+        for policy in ["random", "greedy", "lookahead", "belief", "oracle"] {
             let f = baseline(scenario, policy);
             write!(
                 t,
@@ -400,8 +433,8 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
          Visible steps are out of 500.\n\n",
         n(t, "eval_seed")?
     );
-    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | oracle visible (ceiling) | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
-    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    md += "| row | scenario | paper visible | ours visible | greedy visible | lookahead visible | belief visible (causal ceiling) | oracle visible (ceiling) | paper distance | ours distance | paper reward | ours reward | ours collisions | int8 agreement | train steps | train s |\n";
+    md += "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in rows {
         let text = |q: &str| -> anyhow::Result<&str> {
             query(r, q)?
@@ -410,13 +443,14 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
         };
         writeln!(
             md,
-            "| {} | {} | {:.1} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {} | {} | {:.0} |",
+            "| {} | {} | {:.1} | {} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {}/{} | {} | {} | {:.0} |",
             text("row")?,
             text("scenario")?,
             n(r, "paper.avg_visible_steps")?,
             pm(query(r, "ours.visible_steps")?, 1)?,
             pm(query(r, "greedy.visible_steps")?, 1)?,
             pm(query(r, "lookahead.visible_steps")?, 1)?,
+            pm(query(r, "belief.visible_steps")?, 1)?,
             pm(query(r, "oracle.visible_steps")?, 1)?,
             n(r, "paper.avg_distance")?,
             pm(query(r, "ours.avg_distance")?, 1)?,
@@ -442,7 +476,7 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
         md += "|---|---|---|---|---|---|---|\n";
         for r in rows {
             let row = query(r, "row")?.as_str().context("row is not a string")?;
-            for who in ["ours", "greedy", "lookahead"] {
+            for who in ["ours", "greedy", "lookahead", "belief"] {
                 let q = |field: &str| format!("{who}.{field}");
                 writeln!(
                     md,
@@ -460,7 +494,8 @@ pub(crate) fn render_table_md(t: &Value) -> anyhow::Result<String> {
         md,
         "\nFine-tuned rows train a fifth of the steps of a scratch row, starting from the earlier row's weights with exploration 0.1.\n\
          The oracle is no controller but a ceiling: it reads each episode's future (the target's whole path) \
-         and flies the best plan, so no policy can score more on the same episodes.\n\
+         and flies the best plan, so no policy can score more on the same episodes. \
+         The belief planner (`--policy belief`) is the causal ceiling: the strongest flyer we have that knows only what the vehicle knows.\n\
          Whole reproduction: {:.0} s on this machine.\n",
         n(t, "seconds")?
     )?;
@@ -479,8 +514,8 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
         .context("policies is not an array")?
         .len();
     let mut t = format!(
-        "| scenario | recipe ({seeds} training seeds) | of the oracle | of the better baseline | greedy | lookahead | oracle | collision episodes |\n\
-         |---|---|---|---|---|---|---|---|",
+        "| scenario | recipe ({seeds} training seeds) | of the oracle | of the better baseline | greedy | lookahead | belief (causal ceiling) | oracle | collision episodes |\n\
+         |---|---|---|---|---|---|---|---|---|",
     );
     let stat = |v: &Value| -> anyhow::Result<String> {
         match v.get("ci95").map(Value::is_null) {
@@ -506,19 +541,75 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
             }
             v => stat(v)?,
         };
-        let oracle = match query(r, "oracle")? {
-            Value::Null => "- (not for this dynamics)".to_string(),
-            v => format!("{:.1}", number(query(v, "mean")?)?),
+        let ceiling = |key: &str| -> anyhow::Result<String> {
+            Ok(match query(r, key) {
+                Ok(Value::Null) => "- (not for this dynamics)".to_string(),
+                Ok(v) => format!("{:.1}", number(query(v, "mean")?)?),
+                // A bench run before the belief planner existed.
+                Err(_) => "not measured".to_string(),
+            })
         };
+        let (belief, oracle) = (ceiling("belief")?, ceiling("oracle")?);
         write!(
             t,
-            "\n| {name} | {recipe} | {} | {} | {} | {} | {oracle} | {} |",
+            "\n| {name} | {recipe} | {} | {} | {} | {} | {belief} | {oracle} | {} |",
             share(query(r, "of_oracle")?),
             share(query(r, "of_best_baseline")?),
             pm(query(r, "greedy")?, 1)?,
             pm(query(r, "lookahead")?, 1)?,
             number(query(r, "collision_episodes")?)?,
         )?;
+    }
+    Ok(t)
+}
+
+/// docs/experiments.md, "The causal ceiling": per scenario and evaluation
+/// seed, the oracle, the belief planner and its share of the oracle, the
+/// recipe with its sweep on the grid and steered by the belief (and the
+/// recipe's share of the planner), lookahead and greedy, from [`CEILING`].
+fn render_ceiling(s: &mut Sources) -> anyhow::Result<String> {
+    let mut t = String::from(
+        "| scenario | seed | oracle | belief planner | of the oracle | recipe, grid sweep | belief sweep | recipe of the planner | lookahead | greedy |\n\
+         |---|---|---|---|---|---|---|---|---|---|",
+    );
+    let mean = |v: &Value| -> anyhow::Result<String> {
+        Ok(match v {
+            Value::Null => "-".to_string(),
+            v => format!("{:.1}", number(query(v, "mean")?)?),
+        })
+    };
+    let share = |v: &Value| match v.as_f64() {
+        Some(x) => format!("{:.1} %", 100.0 * x),
+        None => "-".into(),
+    };
+    let benches = CEILING
+        .iter()
+        .map(|path| s.json(path))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let n_rows = query(&benches[0], "rows")?
+        .as_array()
+        .context("rows is not an array")?
+        .len();
+    for i in 0..n_rows {
+        for bench in benches.iter().map(|b| b.as_ref()) {
+            let r = query(bench, &format!("rows[{i}]"))?;
+            let name = query(r, "scenario")?
+                .as_str()
+                .context("scenario is not a string")?;
+            write!(
+                t,
+                "\n| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                number(query(bench, "seed")?)?,
+                mean(query(r, "oracle")?)?,
+                mean(query(r, "belief")?)?,
+                share(query(r, "belief_of_oracle")?),
+                mean(query(r, "recipe")?)?,
+                mean(query(r, "recipe_belief_sweep")?)?,
+                share(query(r, "of_belief")?),
+                mean(query(r, "lookahead")?)?,
+                mean(query(r, "greedy")?)?,
+            )?;
+        }
     }
     Ok(t)
 }
