@@ -7,13 +7,13 @@ cd "$(dirname "$0")/../.."
 tfdqn=${TFDQN:-target/release/tfdqn}
 mkdir -p docs/results/baselines docs/results/no-sweep
 for s in paper-n3 paper-n5 paper-n7; do
-  for p in random greedy lookahead oracle; do
+  for p in random greedy lookahead belief oracle; do
     "$tfdqn" eval --scenario "$s" --policy "$p" --episodes 100 --seed 0 --quiet \
       --json "docs/results/baselines/$s-$p.json" > /dev/null
   done
 done
 for s in random-n5 city-family city-fleet; do
-  for p in greedy oracle; do
+  for p in greedy belief oracle; do
     "$tfdqn" eval --scenario "$s" --policy "$p" --episodes 100 --seed 0 --quiet --jobs 2 \
       --json "docs/results/baselines/$s-$p.json" > /dev/null
   done
@@ -75,6 +75,13 @@ with_and_without_sweep city-family policies/city-fleet-distilled.tfdqn \
 "$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
   --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2.json > /dev/null
+# The same on a second evaluation seed, also never used in development: the
+# causal ceiling's table (the belief planner beside the oracle, and the
+# blobs with their sweep steered by the road-map belief; docs/experiments.md,
+# "The causal ceiling") is both seeds.
+"$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
+  --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn \
+  --episodes 100 --seed 2027 --quiet --json docs/results/generalisation/gen2-seed-2027.json > /dev/null
 # The network alone against the network with its sweep, paired episode by
 # episode on 2,000 held-out episodes of each family, for the fleet's three
 # recipes (`tfdqn bench sweep`; the learned search's goal, docs/training.md,
