@@ -196,3 +196,29 @@ proptest! {
         prop_assert_eq!(&faulty.episodes, clean_paper_run());
     }
 }
+
+/// The schedule the property above once found: offboard engaged while a
+/// tick waited (the request was retried), and corruption took the shield
+/// report of the firmware's first decision but not its setpoint. The
+/// vehicle waits for the report (it comes with the answer sent again),
+/// where it used to take the decision for a hold and leave the firmware
+/// one decision ahead of the world.
+#[test]
+fn a_first_decision_whose_report_was_corrupted_is_still_flown() {
+    let mut cfg = short("paper-n3", 80, 1, 21);
+    cfg.faults = Some(FaultConfig {
+        loss: 0.028314714599517444,
+        corrupt: 0.02017756339286475,
+        duplicate: 0.04716165775153671,
+        reorder: 0.06368978458631852,
+        delay_ms: 1,
+        cut: None,
+        seed: 361,
+    });
+    let faulty = session::run(cfg).unwrap();
+    assert_eq!(&faulty.episodes, clean_paper_run());
+    assert_eq!(
+        faulty.firmware.counters.decisions, 80,
+        "one decision a tick"
+    );
+}

@@ -155,6 +155,10 @@ pub struct Vehicle {
     /// answer may already be the controller's first decision (see
     /// `fly_by_mode`).
     engaged_mid_tick: bool,
+    /// The controller's setpoints stamped with the current tick: its
+    /// answers to it, counted for the tick that engaged offboard
+    /// (`offboard`'s `check_answered`).
+    tick_answers: u32,
     /// Whether every episode has been flown: the vehicle is powered off.
     finished: bool,
     /// The peer flying the vehicle in offboard: the last one that engaged it.
@@ -213,6 +217,7 @@ impl Vehicle {
             started: false,
             skip_step: false,
             engaged_mid_tick: false,
+            tick_answers: 0,
             finished: cfg.seeds.is_empty(),
             controller: None,
             peers: Peers::new(cfg.remote, tick, cfg.signing),
@@ -341,6 +346,7 @@ impl Vehicle {
         self.disarm_after_landing();
         self.peers.tick(self.time_ms, self.controller);
         self.answered = false;
+        self.tick_answers = 0;
         self.emit_all(out);
     }
 

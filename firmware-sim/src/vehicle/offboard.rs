@@ -49,12 +49,6 @@ impl ShieldReports {
         self.stamp == tick
     }
 
-    /// Whether the lockstep tick `now` has the report it waits for, once
-    /// the controller reports at all.
-    fn complete(&self, now: Option<u32>) -> bool {
-        !self.reporting || self.stamped(now)
-    }
-
     /// Whether a report stamped `time_ms` is older than the latest one (a
     /// late or reordered datagram).
     fn stale(&self, time_ms: u32) -> bool {
@@ -143,6 +137,9 @@ impl Vehicle {
         });
         if controller {
             self.answer_ms = Some(sp.time_boot_ms);
+            if sp.time_boot_ms == self.time_ms {
+                self.tick_answers = self.tick_answers.saturating_add(1);
+            }
             self.check_answered();
         }
     }
@@ -154,11 +151,21 @@ impl Vehicle {
     /// Out of offboard (a ground station's land, return or hold) the tick
     /// is the vehicle's own, and the controller's answer, a hold with no
     /// report, is enough: waiting for a report there deadlocked lockstep.
+    ///
+    /// The tick that engaged offboard while it waited cannot tell a
+    /// decision whose report was lost from a hold (corruption takes one
+    /// frame of a datagram, not always both): it waits for the report even
+    /// before the controller has sent one, and takes a second answer without
+    /// one as a controller that sends none, flown as a hold. The firmware
+    /// sends a decided tick's report again with each answer, so a lost one
+    /// comes with the next; a first decision taken for a hold would leave
+    /// the firmware one decision ahead of the world.
     pub(super) fn check_answered(&mut self) {
         let now = Some(self.time_ms);
         let flown_by_controller = self.mode == Mode::Offboard;
-        self.answered =
-            self.answer_ms == now && (!flown_by_controller || self.shield.complete(now));
+        let report_due = self.shield.reporting || (self.engaged_mid_tick && self.tick_answers < 2);
+        self.answered = self.answer_ms == now
+            && (!flown_by_controller || !report_due || self.shield.stamped(now));
     }
 
     /// The firmware's shield report (DEBUG_FLOAT_ARRAY
@@ -311,9 +318,10 @@ mod tests {
 
     /// Offboard engaged while a tick waits for its answer (a retried
     /// request): an answer with the controller's shield reports is the controller's
-    /// first decision, and the world flies it; a hold (no reports) is not
-    /// flown, and the first decision is the next tick's, as when offboard
-    /// comes with the tick's answer.
+    /// first decision, and the world flies it, even when the report comes
+    /// only with a second answer; a hold (no reports, twice) is not flown,
+    /// and the first decision is the next tick's, as when offboard comes
+    /// with the tick's answer.
     #[test]
     fn offboard_engaged_mid_tick_flies_a_decision_and_skips_a_hold() {
         for decided in [true, false] {
@@ -329,6 +337,12 @@ mod tests {
                 b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
                 MavResult::MAV_RESULT_ACCEPTED
             );
+            // The first answer alone, its report (if any) not yet come:
+            // a decision whose report was lost, or a hold; it waits.
+            b.setpoint(FIRMWARE, t, here);
+            assert!(!b.v.answered(), "decided: {decided}");
+            // The answer again (lockstep asked again), with the report
+            // that a decision always carries.
             if decided {
                 b.send(FIRMWARE, &shield_report(t, 1));
             }
