@@ -811,4 +811,13 @@ fn eval_flies_the_belief_planner_and_reports_its_budget() {
     ] {
         check_err(&eval_args("paper-n3", policy, &extra), expected);
     }
+    // A road map over the runtime's capacity would leave it blind: refused.
+    let dense = scratch_dir("belief-dense-roads").join("dense.toml");
+    let spacing = "lattice_spacing_m = 25.0";
+    changed_scenario(&dense, "paper-n3", spacing, "lattice_spacing_m = 1.55");
+    let dense = dense.to_str().unwrap();
+    check_err(
+        &eval_args(dense, "belief", &[]),
+        &["belief planner", "road map", "MAX_MAP_NODES"],
+    );
 }

@@ -209,7 +209,10 @@ impl BeliefPlanner {
         Some(belief.nearest_m(&map, at))
     }
 
-    /// The belief after this tick's perception, and the sampled futures.
+    /// The belief after this tick's perception, and the sampled futures;
+    /// none when the episode's road map is one the runtime refuses (over
+    /// its capacity: `eval` refuses such a scenario before it flies), and
+    /// the planner then flies the shield's first allowed move.
     fn futures(&mut self, sensed: &Sensed<'_>, p: &runtime::Perception) -> Vec<Vec<Vector3<f64>>> {
         let arena = Arena::square(sensed.side_m as f32);
         if self.belief.is_none() {

@@ -287,10 +287,24 @@ impl PolicySource {
                  evaluate it with `--dynamics discrete`",
                 scenario.name
             ),
-            "belief" => Ok(PolicySource::Belief(
-                Box::new(scenario.clone()),
-                flight.planner,
-            )),
+            "belief" => {
+                // The planner's belief lives on the road map: one the
+                // runtime refuses (over its capacity) would leave it blind.
+                // A family draws its roads per episode; its base city is
+                // checked here.
+                let bytes = perception::road_map_of(&scenario.roads);
+                let arena = runtime::Arena::square(scenario.side_m as f32);
+                if let Err(e) = runtime::roadmap::RoadMap::load(&bytes, &arena) {
+                    bail!(
+                        "the belief planner cannot fly scenario {}: its road map is refused: {e}",
+                        scenario.name
+                    );
+                }
+                Ok(PolicySource::Belief(
+                    Box::new(scenario.clone()),
+                    flight.planner,
+                ))
+            }
             "oracle" => Ok(PolicySource::Oracle(Box::new(scenario.clone()))),
             path if is_blob(path) => {
                 let blob = read_blob(path)?;
