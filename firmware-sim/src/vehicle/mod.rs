@@ -157,8 +157,11 @@ pub struct Vehicle {
     engaged_mid_tick: bool,
     /// The controller's setpoints stamped with the current tick: its
     /// answers to it, counted for the tick that engaged offboard
-    /// (`offboard`'s `check_answered`).
+    /// (`offboard`'s `check_answered`), each frame once: a duplicated
+    /// datagram repeats its frames' sequence numbers.
     tick_answers: u32,
+    /// The sequence number of the last answer counted in `tick_answers`.
+    last_answer_seq: Option<u8>,
     /// Whether every episode has been flown: the vehicle is powered off.
     finished: bool,
     /// The peer flying the vehicle in offboard: the last one that engaged it.
@@ -218,6 +221,7 @@ impl Vehicle {
             skip_step: false,
             engaged_mid_tick: false,
             tick_answers: 0,
+            last_answer_seq: None,
             finished: cfg.seeds.is_empty(),
             controller: None,
             peers: Peers::new(cfg.remote, tick, cfg.signing),
@@ -347,6 +351,7 @@ impl Vehicle {
         self.peers.tick(self.time_ms, self.controller);
         self.answered = false;
         self.tick_answers = 0;
+        self.last_answer_seq = None;
         self.emit_all(out);
     }
 
@@ -478,7 +483,7 @@ impl Vehicle {
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)
                 if Self::for_me(sp.target_system, sp.target_component) =>
             {
-                self.on_setpoint(peer, &sp)
+                self.on_setpoint(peer, &sp, frame.sequence)
             }
             MavMessage::PARAM_REQUEST_LIST(p)
                 if Self::for_me(p.target_system, p.target_component) =>

@@ -55,13 +55,13 @@ impl ShieldReports {
         self.stamp.is_some_and(|t| time_ms < t)
     }
 
-    /// Takes a report stamped `time_ms`; `started`: an episode is in
-    /// flight, so from now on the controller's ticks wait for their reports.
-    fn take(&mut self, time_ms: u32, counters: ShieldCounters, started: bool) {
+    /// Takes a report stamped `time_ms`: from now on (this episode) the
+    /// controller's ticks in offboard wait for their reports. A report
+    /// before the episode (the firmware's, stamped 0, with its stream) only
+    /// says so.
+    fn take(&mut self, time_ms: u32, counters: ShieldCounters) {
         self.stamp = Some(time_ms);
-        if started {
-            self.reporting = true;
-        }
+        self.reporting = true;
         self.reported = counters;
     }
 }
@@ -97,7 +97,12 @@ impl Vehicle {
     /// SET_POSITION_TARGET_LOCAL_NED from `peer`: kept as its newest
     /// setpoint when it is valid and in order, and, from the controller, the
     /// answer to the lockstep tick it is stamped with.
-    pub(super) fn on_setpoint(&mut self, peer: usize, sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
+    pub(super) fn on_setpoint(
+        &mut self,
+        peer: usize,
+        sp: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+        sequence: u8,
+    ) {
         let position_bits = sp.type_mask.bits() & 0b111;
         let finite = sp.x.is_finite() && sp.y.is_finite() && sp.z.is_finite();
         if sp.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || position_bits != 0 || !finite {
@@ -137,8 +142,9 @@ impl Vehicle {
         });
         if controller {
             self.answer_ms = Some(sp.time_boot_ms);
-            if sp.time_boot_ms == self.time_ms {
+            if sp.time_boot_ms == self.time_ms && self.last_answer_seq != Some(sequence) {
                 self.tick_answers = self.tick_answers.saturating_add(1);
+                self.last_answer_seq = Some(sequence);
             }
             self.check_answered();
         }
@@ -154,12 +160,15 @@ impl Vehicle {
     ///
     /// The tick that engaged offboard while it waited cannot tell a
     /// decision whose report was lost from a hold (corruption takes one
-    /// frame of a datagram, not always both): it waits for the report even
-    /// before the controller has sent one, and takes a second answer without
-    /// one as a controller that sends none, flown as a hold. The firmware
-    /// sends a decided tick's report again with each answer, so a lost one
-    /// comes with the next; a first decision taken for a hold would leave
-    /// the firmware one decision ahead of the world.
+    /// frame of a datagram, not always both), and a first decision taken
+    /// for a hold would leave the firmware one decision ahead of the world.
+    /// So it waits for the report: always from a controller that has said it
+    /// reports (the firmware sends a report stamped 0 with each setpoint of
+    /// its stream before offboard), else until a second answer without one
+    /// (a second frame, not a duplicated datagram), which is a controller
+    /// that sends none, flown as a hold. The firmware sends a decided tick's
+    /// report again with each answer, and decides a tick it answered with a
+    /// hold once it tracks, so the wait ends.
     pub(super) fn check_answered(&mut self) {
         let now = Some(self.time_ms);
         let flown_by_controller = self.mode == Mode::Offboard;
@@ -192,7 +201,7 @@ impl Vehicle {
             *c = v as u32;
         }
         let counters = ShieldCounters::from_array(counts);
-        self.shield.take(time_ms, counters, self.started);
+        self.shield.take(time_ms, counters);
         self.check_answered();
     }
 }
@@ -351,5 +360,34 @@ mod tests {
             b.tick();
             assert_eq!(b.v.world().tick(), u32::from(decided), "decided: {decided}");
         }
+    }
+
+    /// A controller that said it reports (a report stamped 0 with its
+    /// stream, as the firmware sends): when offboard engages while a tick
+    /// waits, answers without the tick's report leave it waiting however
+    /// many; the answer with the report is the first decision, flown.
+    #[test]
+    fn an_announced_reporters_first_decision_waits_for_its_report() {
+        let mut b = Harness::new(true);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        let here = b.here();
+        b.send(FIRMWARE, &shield_report(0, 0));
+        b.setpoint(FIRMWARE, 0, here);
+        b.tick();
+        let t = b.v.time_ms();
+        assert_eq!(
+            b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for _ in 0..3 {
+            b.setpoint(FIRMWARE, t, here);
+            assert!(!b.v.answered(), "no report for the tick yet");
+        }
+        b.send(FIRMWARE, &shield_report(t, 1));
+        b.setpoint(FIRMWARE, t, here);
+        assert!(b.v.answered());
+        b.tick();
+        assert_eq!(b.v.world().tick(), 1, "the first decision is flown");
     }
 }

@@ -343,6 +343,13 @@ impl Firmware<'_> {
                 self.send_setpoint(t.time_ms, hold, true, out);
             }
             Phase::Stream => {
+                // The vehicle learns that this controller reports its
+                // shield counts before offboard engages: a report stamped
+                // 0 (no tick) with each setpoint of the stream. The tick
+                // that engages it may then be answered by a decision whose
+                // report was lost, and the vehicle waits for the report
+                // rather than take the decision for a hold.
+                self.send_shield_report(0, out);
                 self.send_setpoint(t.time_ms, hold, true, out);
                 self.stream(now_ms, t.time_ms, out);
             }
