@@ -330,32 +330,29 @@ impl BeliefPlanner {
         let horizon = look.futures.len();
         // The shared flight, tick by tick; it stops where no move is safe.
         let mut shared: Vec<Uav> = Vec::with_capacity(horizon);
+        let mut opening = None;
         let mut uav = look.start;
         for k in 0..horizon {
             let buildings = &look.buildings[k];
             let moved = match (k, first) {
                 (0, Some(a)) => {
                     let next = uav.apply(a, s.uav_spec, s.side_m);
-                    (!hits(buildings, &next.position(s.uav_spec))).then_some(next)
+                    (!hits(buildings, &next.position(s.uav_spec))).then_some((a, next))
                 }
                 _ => {
                     let aim = (k + chase.lead).min(horizon - 1);
                     let goal = &look.futures[aim][chase.future];
-                    chase_move(s, buildings, uav, goal, chase).map(|(_, next)| next)
+                    chase_move(s, buildings, uav, goal, chase)
                 }
             };
-            let Some(next) = moved else { break };
+            let Some((action, next)) = moved else { break };
+            opening.get_or_insert(action);
             shared.push(next);
             uav = next;
         }
-        let opening = first.or_else(|| {
-            let next = shared.first()?;
-            s.uav_spec
-                .actions()
-                .iter()
-                .copied()
-                .find(|&a| look.start.apply(a, s.uav_spec, s.side_m) == *next)
-        })?;
+        // An opening `first` the planner finds unsafe still gets its
+        // (lowest) score; the shield may allow it.
+        let opening = first.or(opening)?;
         let mut total = 0.0;
         let mut far = 0.0;
         for j in 0..look.futures[0].len() {

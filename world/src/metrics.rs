@@ -382,15 +382,20 @@ mod tests {
         assert_eq!(Stat::of([5.0].into_iter()).ci95, 0.0);
     }
 
-    #[test]
-    fn tally_tracks_losses_and_first_sight() {
-        let f = StepFacts {
+    /// A step with the target in the footprint, 2 m away, at 10 m.
+    fn in_view() -> StepFacts {
+        StepFacts {
             collided: false,
             occluded: false,
             in_footprint: true,
             dist_xy_m: 2.0,
             alt_m: 10.0,
-        };
+        }
+    }
+
+    #[test]
+    fn tally_tracks_losses_and_first_sight() {
+        let f = in_view();
         let mut t = EpisodeTally::new((5.0, 40.0), 10);
         for b in [
             RewardBranch::NotVisible,
@@ -424,13 +429,7 @@ mod tests {
     /// building in the way, in a building, out of the footprint.
     #[test]
     fn lost_steps_count_to_the_cause_of_their_loss() {
-        let f = StepFacts {
-            collided: false,
-            occluded: false,
-            in_footprint: true,
-            dist_xy_m: 2.0,
-            alt_m: 10.0,
-        };
+        let f = in_view();
         let mut t = EpisodeTally::new((5.0, 40.0), 20);
         let (o, n, v, c) = (
             RewardBranch::Occluded,

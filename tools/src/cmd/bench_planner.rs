@@ -35,19 +35,12 @@ pub struct Args {
 /// `scenario` on this thread, and the visible steps it scored.
 fn time(scenario: &Scenario, policy: &mut dyn Policy, episodes: u64, seed: u64) -> (f64, u64, u64) {
     let mut world = World::new(scenario.clone());
-    let (mut decisions, mut visible) = (0, 0);
     let start = Instant::now();
-    for k in 0..episodes {
-        let m = world::eval::run_episode(
-            &mut world,
-            policy,
-            world::eval::eval_episode_seed(seed, k),
-            None,
-        );
-        decisions += u64::from(m.steps);
-        visible += u64::from(m.visible_steps);
-    }
-    (start.elapsed().as_secs_f64(), decisions, visible)
+    let eps = world::eval::evaluate(&mut world, policy, episodes, seed, |_| {});
+    let secs = start.elapsed().as_secs_f64();
+    let decisions = eps.iter().map(|m| u64::from(m.steps)).sum();
+    let visible = eps.iter().map(|m| u64::from(m.visible_steps)).sum();
+    (secs, decisions, visible)
 }
 
 /// Runs `tfdqn bench planner`.
