@@ -23,17 +23,20 @@ fn policy() -> String {
 #[test]
 fn lockstep_sitl_gives_exactly_eval_s_metrics() {
     let policy = policy();
-    // The network alone too: the switch reaches the firmware's agent. And
-    // the multicopter: in wind with an estimate error and a late camera at
+    // The network alone too: the switch reaches the firmware's agent. The
+    // belief-guided sweep: the road map flashed beside the blob. And the
+    // multicopter: in wind with an estimate error and a late camera at
     // 10 Hz, and paper-n5-multicopter's own (4 Hz): the firmware's setpoint
     // and feed-forward are the ones `eval` flies.
-    for (scenario, seed, sweep, dynamics) in [
-        ("paper-n3", "5", true, None),
-        ("paper-n5", "9", true, None),
-        ("paper-n3", "5", false, None),
-        ("paper-n5", "9", true, Some("windy")),
-        ("paper-n5-multicopter", "3", true, None),
+    for (scenario, seed, search, dynamics) in [
+        ("paper-n3", "5", None, None),
+        ("paper-n5", "9", None, None),
+        ("paper-n3", "5", Some("--no-sweep"), None),
+        ("paper-n5", "9", Some("--belief-sweep"), None),
+        ("paper-n5", "9", None, Some("windy")),
+        ("paper-n5-multicopter", "3", None, None),
     ] {
+        let sweep = search != Some("--no-sweep");
         let mut common = vec![
             "--scenario",
             scenario,
@@ -46,9 +49,7 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
             "--json",
             "-",
         ];
-        if !sweep {
-            common.push("--no-sweep");
-        }
+        common.extend(search);
         if let Some(d) = dynamics {
             common.extend(["--dynamics", d]);
         }
@@ -63,7 +64,7 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
         assert_eq!(eval["dynamics"], want, "{scenario}");
         let eval = eval.as_object().unwrap();
         for (key, want) in eval {
-            assert_eq!(&sitl[key], want, "{scenario}, sweep {sweep}: field `{key}`");
+            assert_eq!(&sitl[key], want, "{scenario}, {search:?}: field `{key}`");
         }
         let link = &sitl["sitl"];
         let ticks = link["ticks"].as_u64().unwrap();
@@ -122,6 +123,34 @@ fn sitl_refuses_what_it_cannot_fly() {
             "1.5",
         ],
         &["probability"],
+    );
+    // A family drawing its roads per episode has no one map to flash.
+    check_err(
+        &[
+            "sitl",
+            "run",
+            "--scenario",
+            "city-family",
+            "--policy",
+            &policy,
+            "--episodes",
+            "3",
+            "--belief-sweep",
+        ],
+        &["--belief-sweep", "episode", "roads per episode", "one area"],
+    );
+    check_err(
+        &[
+            "sitl",
+            "firmware",
+            "--policy",
+            &policy,
+            "--roads",
+            "city-family",
+            "--max-s",
+            "1",
+        ],
+        &["--roads city-family", "roads per episode"],
     );
     // A scenario whose multicopter decides at 4 Hz, ticked at 10 Hz.
     check_err(

@@ -14,18 +14,33 @@ use runtime::{Agent, Blob};
 /// How often the state machine is polled when nothing arrives.
 const POLL: Duration = Duration::from_millis(2);
 
-/// Flies the policy in `blob` against the vehicle at `vehicle` from a socket
+/// What a flight controller boots with: the policy partition's contents,
+/// the blob already loaded.
+#[derive(Clone, Debug)]
+pub struct Flashed<'a> {
+    /// The validated blob.
+    pub blob: Blob<'a>,
+    /// The road map beside it, if any (`runtime::link::Partition::road_map`).
+    pub road_map: Option<&'a [u8]>,
+    /// The firmware's settings.
+    pub cfg: FirmwareConfig,
+}
+
+/// Flies what is `flashed` against the vehicle at `vehicle` from a socket
 /// bound to `bind`, until the vehicle powers off, `stop` is set, or
 /// `wall_limit` passes.
 pub fn fly(
-    blob: Blob<'_>,
+    flashed: Flashed<'_>,
     bind: SocketAddr,
     vehicle: SocketAddr,
-    cfg: FirmwareConfig,
     stop: &AtomicBool,
     wall_limit: Duration,
 ) -> anyhow::Result<FirmwareReport> {
-    let mut fw = Firmware::new(Agent::new(blob), cfg);
+    let mut fw = Firmware::new(Agent::new(flashed.blob), flashed.cfg);
+    if let Some(map) = flashed.road_map {
+        fw.set_road_map(map)
+            .map_err(|e| anyhow::anyhow!("the flashed road map is refused: {e}"))?;
+    }
     let socket = UdpSocket::bind(bind)?;
     socket.connect(vehicle)?;
     socket.set_read_timeout(Some(POLL))?;

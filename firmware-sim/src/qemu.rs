@@ -30,8 +30,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use runtime::link::{
-    FirmwareConfig, FirmwareReport, Partition, RxCounters, SerialFramer, MPS2_PARTITION_ADDR,
-    MPS2_PARTITION_LEN,
+    FirmwareReport, Partition, RxCounters, SerialFramer, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN,
 };
 
 /// How long QEMU may take to boot and connect its UART.
@@ -94,12 +93,12 @@ pub struct QemuReport {
     pub pil: PilCounters,
 }
 
-/// Flies the policy in `blob` from QEMU against the vehicle at `vehicle`
-/// until the vehicle powers off, `stop` is set, or `wall_limit` passes.
+/// Flies the policy `partition` holds from QEMU against the vehicle at
+/// `vehicle` until the vehicle powers off, `stop` is set, or `wall_limit`
+/// passes.
 pub fn fly(
     qemu: &Qemu,
-    blob: &[u8],
-    cfg: FirmwareConfig,
+    partition: &Partition<'_>,
     vehicle: SocketAddr,
     stop: &AtomicBool,
     wall_limit: Duration,
@@ -110,7 +109,7 @@ pub fn fly(
          (or `cargo build --release` in runtime/mcu; both need rustup's thumbv7em-none-eabihf target)",
         qemu.image.display()
     );
-    let partition = Partition { config: cfg, blob }.to_vec();
+    let partition = partition.to_vec();
     anyhow::ensure!(
         partition.len() <= MPS2_PARTITION_LEN,
         "the policy partition is {} bytes; the board's holds {MPS2_PARTITION_LEN}",

@@ -11,13 +11,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use runtime::link::FirmwareConfig;
+use runtime::link::{FirmwareConfig, Partition};
 use runtime::PolicyBlob;
 use world::metrics::EpisodeMetrics;
 use world::Scenario;
 
 use crate::fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
-use crate::firmware_udp::{fly, FirmwareReport};
+use crate::firmware_udp::{fly, FirmwareReport, Flashed};
 use crate::qemu::{self, PilCounters, Qemu};
 use crate::vehicle::{serve, Clock, FenceFrames, Vehicle, VehicleConfig, VehicleCounters};
 
@@ -57,6 +57,10 @@ pub struct SitlConfig {
     /// The fence's frame as the vehicle serves it (the firmware's peer
     /// gets the local frame unless this is [`FenceFrames::Global`]).
     pub fence_frames: FenceFrames,
+    /// The road map flashed beside the blob (`perception::flashed_road_map`
+    /// of the scenario), if the firmware flies with one: its sweep then
+    /// searches the belief (`eval --belief-sweep`).
+    pub road_map: Option<Vec<u8>>,
 }
 
 impl SitlConfig {
@@ -73,6 +77,7 @@ impl SitlConfig {
             processor: Processor::Host,
             wall_limit: Duration::from_secs(600),
             fence_frames: FenceFrames::ByPeer,
+            road_map: None,
         }
     }
 }
@@ -137,16 +142,27 @@ pub fn run_with(
         let limit = cfg.wall_limit + Duration::from_secs(5);
         let processor = &cfg.processor;
         let bytes = cfg.blob.bytes();
+        let road_map = cfg.road_map.as_deref();
         let firmware = std::thread::Builder::new()
             .name("firmware".into())
             .spawn_scoped(s, move || {
                 let flown = match processor {
                     Processor::Host => {
                         let bind: SocketAddr = ([127, 0, 0, 1], 0).into();
-                        fly(blob, bind, firmware_target, fw_cfg, &fw_stop, limit).map(|f| (f, None))
+                        let flashed = Flashed {
+                            blob,
+                            road_map,
+                            cfg: fw_cfg,
+                        };
+                        fly(flashed, bind, firmware_target, &fw_stop, limit).map(|f| (f, None))
                     }
                     Processor::Qemu(q) => {
-                        qemu::fly(q, bytes, fw_cfg, firmware_target, &fw_stop, limit)
+                        let partition = Partition {
+                            config: fw_cfg,
+                            blob: bytes,
+                            road_map,
+                        };
+                        qemu::fly(q, &partition, firmware_target, &fw_stop, limit)
                             .map(|r| (r.firmware, Some(r.pil)))
                     }
                 };

@@ -5,7 +5,7 @@ use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use firmware_sim::firmware_udp::fly;
+use firmware_sim::firmware_udp::{fly, Flashed};
 use firmware_sim::vehicle::{serve, Clock, Datagram, Outgoing, Vehicle, VehicleConfig};
 use proptest::prelude::*;
 use runtime::host::{default_blob, DEFAULT_SEED};
@@ -196,11 +196,15 @@ fn the_firmware_drops_garbage_and_keeps_flying() {
     let stop = AtomicBool::new(false);
     let report = std::thread::scope(|s| {
         let fw = s.spawn(|| {
+            let flashed = Flashed {
+                blob: Blob::load(&blob).unwrap(),
+                road_map: None,
+                cfg: FirmwareConfig::default(),
+            };
             fly(
-                Blob::load(&blob).unwrap(),
+                flashed,
                 "127.0.0.1:0".parse().unwrap(),
                 addr,
-                FirmwareConfig::default(),
                 &stop,
                 Duration::from_secs(30),
             )

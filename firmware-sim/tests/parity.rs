@@ -3,7 +3,7 @@
 //! and seeds.
 
 use firmware_sim::{session, SitlConfig};
-use perception::BlobPolicy;
+use perception::{BlobPolicy, FlashedMapError, Search};
 use runtime::host::{default_blob, DEFAULT_SEED};
 use runtime::{ActionSet, PolicyBlob};
 use world::eval::{eval_episode_seed, evaluate};
@@ -82,6 +82,44 @@ fn a_fleet_blob_flies_each_of_its_vehicles_without_force() {
         let report = session::run(cfg).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         assert_eq!(report.episodes, expected, "{name}");
     }
+}
+
+/// With the scenario's road map in its partition, the firmware updates the
+/// belief every tick and its sweep searches it: exactly `eval
+/// --belief-sweep`, and not the grid's flight (the test would pass with
+/// the map ignored otherwise).
+#[test]
+fn lockstep_with_a_flashed_road_map_matches_eval_belief_sweep() {
+    let mut scenario = Scenario::load("authors-sim").unwrap();
+    scenario.t_max = 400;
+    let (episodes, seed) = (2, 9);
+    let (_, _, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
+    let blob = PolicyBlob::from_vec("random.tfdqn", bytes).unwrap();
+    let mut world = World::new(scenario.clone());
+    let mut fly = |search| {
+        let mut policy = BlobPolicy::new(&blob).with_search(search);
+        evaluate(&mut world, &mut policy, episodes, seed, |_| {})
+    };
+    let (expected, grid) = (fly(Search::Belief), fly(Search::Grid));
+    assert_ne!(expected, grid, "the belief must change the flight");
+
+    let seeds: Vec<u64> = (0..episodes).map(|k| eval_episode_seed(seed, k)).collect();
+    let map = perception::flashed_road_map(&scenario, &seeds).unwrap();
+    let mut cfg = SitlConfig::lockstep(scenario, blob, seeds);
+    cfg.firmware.force_envelope = true;
+    cfg.road_map = Some(map);
+    let report = session::run(cfg).unwrap();
+    assert_eq!(report.episodes, expected);
+}
+
+/// A family that draws its roads per episode has no one map to flash.
+#[test]
+fn a_family_drawing_its_roads_has_no_map_to_flash() {
+    let scenario = Scenario::load("city-family").unwrap();
+    let seeds: Vec<u64> = (0..4).map(|k| eval_episode_seed(1, k)).collect();
+    let e = perception::flashed_road_map(&scenario, &seeds).unwrap_err();
+    assert!(matches!(e, FlashedMapError::RoadsVary { .. }), "{e:?}");
+    assert!(e.to_string().contains("one area"), "{e}");
 }
 
 /// The firmware reads the vehicle's `TRK_*` parameters and refuses to arm a

@@ -14,8 +14,8 @@ use std::time::Duration;
 
 use firmware_sim::qemu::{self, Qemu};
 use firmware_sim::{session, FaultConfig, Processor, SitlConfig};
-use perception::BlobPolicy;
-use runtime::link::FirmwareConfig;
+use perception::{BlobPolicy, Search};
+use runtime::link::{FirmwareConfig, Partition};
 use runtime::PolicyBlob;
 use world::eval::{eval_episode_seed, evaluate};
 use world::{Scenario, World};
@@ -151,6 +151,33 @@ fn lockstep_on_the_cortex_m4f_matches_eval_with_moving_buildings() {
     );
 }
 
+/// With the road map in the partition, the target runs the belief every
+/// tick (512 particles on the Cortex-M4F) and its sweep searches it: the
+/// episodes are `eval --belief-sweep`'s, bit for bit.
+#[test]
+fn lockstep_on_the_cortex_m4f_with_a_road_map_matches_eval_belief_sweep() {
+    let scenario = short("authors-sim", 300);
+    let (_, _, bytes) = runtime::host::default_blob(runtime::ActionSet::Paper, 1);
+    let blob = PolicyBlob::from_vec("random.tfdqn", bytes).unwrap();
+    let mut world = World::new(scenario.clone());
+    let mut fly = |search| {
+        let mut policy = BlobPolicy::new(&blob).with_search(search);
+        evaluate(&mut world, &mut policy, 1, 9, |_| {})
+    };
+    let expected = fly(Search::Belief);
+    assert_ne!(
+        expected,
+        fly(Search::Grid),
+        "the belief must change the flight"
+    );
+    let mut cfg = pil_config(scenario.clone(), blob, 1, 9);
+    cfg.road_map = Some(perception::flashed_road_map(&scenario, &cfg.seeds).unwrap());
+    cfg.firmware.force_envelope = true;
+    let report = session::run(cfg).unwrap();
+    assert_eq!(report.episodes, expected);
+    assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
+}
+
 /// The target checks its flash as the host checks a file: a blob with a
 /// flipped byte is refused with the loader's error, over semihosting.
 #[test]
@@ -160,10 +187,14 @@ fn a_corrupt_blob_in_flash_is_refused_by_the_target() {
     bytes[k] ^= 0x10;
     let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let stop = std::sync::atomic::AtomicBool::new(false);
+    let partition = Partition {
+        config: FirmwareConfig::default(),
+        blob: &bytes,
+        road_map: None,
+    };
     let e = qemu::fly(
         &machine(),
-        &bytes,
-        FirmwareConfig::default(),
+        &partition,
         vehicle.local_addr().unwrap(),
         &stop,
         Duration::from_secs(60),

@@ -21,8 +21,10 @@ pub enum Search {
     Grid,
     /// The sweep flown to where a road-map belief of the target
     /// (`runtime::belief`) puts the most probability mass; the grid until
-    /// the first sighting. Host only so far: the firmware has no road map
-    /// yet (`eval --belief-sweep`).
+    /// the first sighting (`eval --belief-sweep`). The firmware flies the
+    /// same with a road map in its partition (`sitl run --belief-sweep`):
+    /// the same settings (`BeliefConfig::for_envelope`) and seed, at every
+    /// episode's start.
     Belief,
 }
 
@@ -46,7 +48,6 @@ pub struct BlobPolicy {
     /// first tick after each reset: a family draws its roads per episode)
     /// and the belief on it.
     belief: Option<(Vec<u8>, Belief)>,
-    episode_seed: u64,
 }
 
 impl BlobPolicy {
@@ -57,7 +58,6 @@ impl BlobPolicy {
             agent: Agent::new(policy.blob().clone()),
             search: Search::Grid,
             belief: None,
-            episode_seed: 0,
         }
     }
 
@@ -73,32 +73,19 @@ impl BlobPolicy {
         self
     }
 
-    /// The belief's settings: the target speeds the blob was trained for
-    /// (its envelope; the paper's range if it records none), the rest
-    /// `BeliefConfig`'s defaults, seeded by the episode.
-    fn belief_config(&self) -> BeliefConfig {
-        let [lo, hi] = self.agent.blob().metadata().envelope.target_speed;
-        let (lo, hi) = if hi > 0.0 && hi >= lo {
-            (lo, hi)
-        } else {
-            (0.5, 1.5)
-        };
-        let mut cfg = BeliefConfig::for_speeds(lo, hi);
-        cfg.seed = self.episode_seed;
-        cfg
-    }
-
     /// This tick's search goal from the belief, updated with `sensed`.
     fn search_goal(&mut self, sensed: &Sensed<'_>, p: &runtime::Perception) -> Option<[f32; 2]> {
         let arena = Arena::square(sensed.side_m as f32);
         if self.belief.is_none() {
             let bytes = road_map_of(sensed.roads);
             let map = RoadMap::load(&bytes, &arena).ok()?;
-            let belief = Belief::new(&map, self.belief_config());
+            let cfg = BeliefConfig::for_envelope(&self.agent.blob().metadata().envelope);
+            let belief = Belief::new(&map, cfg);
             self.belief = Some((bytes, belief));
         }
         let (bytes, belief) = self.belief.as_mut()?;
-        // Checked when it was built; loading again only borrows the bytes.
+        // Checked when it was built; checking the same bytes again costs less
+        // than the belief's update.
         let map = RoadMap::load(bytes, &arena).ok()?;
         belief.update(&map, p);
         belief.search_goal(&map, p)
@@ -121,11 +108,12 @@ impl Policy for BlobPolicy {
         self.name.clone()
     }
 
-    fn reset(&mut self, episode_seed: u64) {
-        // The runtime is deterministic; only its memory needs clearing.
+    fn reset(&mut self, _episode_seed: u64) {
+        // The runtime is deterministic; only its memory needs clearing. The
+        // belief starts from its fixed seed, as the firmware's does: a
+        // flight controller never learns the simulator's episode seed.
         self.agent.reset();
         self.belief = None;
-        self.episode_seed = episode_seed;
     }
 
     fn act(&mut self, sensed: &Sensed<'_>) -> Action {

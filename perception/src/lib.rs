@@ -96,6 +96,70 @@ pub fn road_map_of(roads: &RoadGraph) -> Vec<u8> {
     runtime::roadmap::write_road_map(&nodes, &edges)
 }
 
+/// Why a scenario's roads cannot be flashed as one road map
+/// ([`flashed_road_map`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum FlashedMapError {
+    /// No episodes to fly.
+    NoEpisodes,
+    /// Episode `episode` drives other roads than the first (a family that
+    /// draws its roads): a flight controller holds the map of one area.
+    RoadsVary {
+        /// The episode, counted from 0.
+        episode: usize,
+    },
+    /// The runtime refuses the map of episode `episode`.
+    Refused {
+        /// The episode, counted from 0.
+        episode: usize,
+        /// Why.
+        error: runtime::roadmap::RoadMapError,
+    },
+}
+
+impl std::fmt::Display for FlashedMapError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FlashedMapError::NoEpisodes => write!(f, "no episodes, so no road map to flash"),
+            FlashedMapError::RoadsVary { episode } => write!(
+                f,
+                "episode {episode} drives other roads than episode 0 (the scenario draws its \
+                 roads per episode), and a flight controller holds the road map of one area: \
+                 fly a scenario whose roads are fixed"
+            ),
+            FlashedMapError::Refused { episode, error } => {
+                write!(f, "the road map of episode {episode} is refused: {error}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for FlashedMapError {}
+
+/// The one road map that every episode of `scenario` with `seeds` (as
+/// `world::eval::eval_episode_seed` derives them) flies over, in file form:
+/// what a vehicle flashes beside its blob for `tfdqn sitl --belief-sweep`.
+/// Checked as the runtime checks it, against each episode's arena.
+pub fn flashed_road_map(scenario: &Scenario, seeds: &[u64]) -> Result<Vec<u8>, FlashedMapError> {
+    let mut first: Option<Vec<u8>> = None;
+    for (episode, &seed) in seeds.iter().enumerate() {
+        let flown = match &scenario.family {
+            Some(family) => std::borrow::Cow::Owned(family.episode(seed)),
+            None => std::borrow::Cow::Borrowed(scenario),
+        };
+        let bytes = road_map_of(&flown.roads);
+        if let Some(first) = &first {
+            if *first != bytes {
+                return Err(FlashedMapError::RoadsVary { episode });
+            }
+        }
+        runtime::roadmap::RoadMap::load(&bytes, &Arena::square(flown.side_m as f32))
+            .map_err(|error| FlashedMapError::Refused { episode, error })?;
+        first.get_or_insert(bytes);
+    }
+    first.ok_or(FlashedMapError::NoEpisodes)
+}
+
 /// The runtime's perception of what the world says the vehicle senses.
 ///
 /// A perception holds at most [`MAX_OBSTACLES`] obstacles. When the world has

@@ -35,6 +35,7 @@
 
 use base::rng::SplitMix64;
 
+use crate::format::Envelope;
 use crate::limits::MAX_PARTICLES;
 use crate::perception::{Obstacle, Perception};
 use crate::roadmap::RoadMap;
@@ -106,6 +107,20 @@ impl BeliefConfig {
             seed: 0,
         }
     }
+
+    /// [`BeliefConfig::for_speeds`] with the target speeds a blob was
+    /// trained for (`envelope.target_speed`), or the paper's 0.5-1.5 m per
+    /// tick for an envelope that records none; seed 0. The host's
+    /// belief-guided sweep and the firmware's both start here, so SITL
+    /// flies what `eval --belief-sweep` does, bit for bit.
+    pub fn for_envelope(envelope: &Envelope) -> BeliefConfig {
+        let [lo, hi] = envelope.target_speed;
+        if hi > 0.0 && hi >= lo {
+            BeliefConfig::for_speeds(lo, hi)
+        } else {
+            BeliefConfig::for_speeds(0.5, 1.5)
+        }
+    }
 }
 
 /// One hypothesis: a place on a road, heading one way, at a speed.
@@ -139,7 +154,18 @@ pub struct Belief {
 impl Belief {
     /// A belief on `map`, spread over it.
     pub fn new(map: &RoadMap<'_>, cfg: BeliefConfig) -> Belief {
-        let mut b = Belief {
+        let mut b = Belief::unplaced(cfg);
+        b.reset(map);
+        b
+    }
+
+    /// Storage for a belief set up by `cfg`, with no particle placed yet:
+    /// [`Belief::reset`] places them on a map before anything else is
+    /// called. The firmware keeps one from boot, so that a new flight
+    /// spreads the particles in place instead of building a second belief
+    /// on a flight controller's stack.
+    pub(crate) fn unplaced(cfg: BeliefConfig) -> Belief {
+        Belief {
             cfg,
             rng: SplitMix64::new(cfg.seed),
             particles: [Particle::default(); MAX_PARTICLES],
@@ -147,15 +173,17 @@ impl Belief {
             n: cfg.particles.clamp(1, MAX_PARTICLES),
             last_tick: None,
             anchored: false,
-        };
-        b.spread(map);
-        b
+        }
     }
 
-    /// Forgets everything (a new episode on `map`), and starts the
-    /// generator again.
+    /// Forgets everything (a new episode on `map`) and starts the generator
+    /// again: the belief [`Belief::new`] gives, made in place.
     pub fn reset(&mut self, map: &RoadMap<'_>) {
-        *self = Belief::new(map, self.cfg);
+        self.rng = SplitMix64::new(self.cfg.seed);
+        self.n = self.cfg.particles.clamp(1, MAX_PARTICLES);
+        self.last_tick = None;
+        self.anchored = false;
+        self.spread(map);
     }
 
     /// The particles.

@@ -4,15 +4,25 @@
 //! settings live in a partition of their own, so a new blob is flashed (or,
 //! in QEMU, loaded at the partition's address) without relinking. The
 //! partition is [`PARTITION_MAGIC`] followed by a postcard-encoded
-//! [`Partition`]. The blob is borrowed in place, never copied to RAM, and
-//! [`Blob::load`](crate::Blob::load) checks it as it checks any other.
+//! [`Partition`]: the settings, the blob and, optionally, the road map of
+//! the area the vehicle flies (`crate::roadmap`). The blob and the map are
+//! borrowed in place, never copied to RAM; [`Blob::load`](crate::Blob::load)
+//! checks the blob as it checks any other, and
+//! [`Firmware::set_road_map`](crate::link::Firmware::set_road_map) the map.
+//!
+//! Layout version 2 added the road map; a partition of another version is
+//! refused with both versions named ([`PartitionError::Version`]).
 
 use serde::{Deserialize, Serialize};
 
 use crate::link::FirmwareConfig;
 
-/// The partition's first bytes: "TFDQN", "FW", and the layout's version.
-pub const PARTITION_MAGIC: [u8; 8] = *b"TFDQNFW\x01";
+/// The partition's first bytes: "TFDQN", "FW", and the layout's version
+/// ([`PARTITION_VERSION`]).
+pub const PARTITION_MAGIC: [u8; 8] = *b"TFDQNFW\x02";
+
+/// The layout version this firmware reads: the magic's last byte.
+pub const PARTITION_VERSION: u8 = PARTITION_MAGIC[7];
 
 /// Where the partition sits on the board the processor-in-the-loop runs
 /// (QEMU's MPS2-AN386): the top MiB of its 4 MiB code memory, which the
@@ -29,6 +39,12 @@ pub struct Partition<'a> {
     /// The `.tfdqn` policy blob, as written by `tfdqn export`.
     #[serde(borrow)]
     pub blob: &'a [u8],
+    /// The road map the target drives on (`crate::roadmap`'s file form, as
+    /// `perception::road_map_of` writes it), if the vehicle flies with one:
+    /// the lost-target sweep then searches a belief of where the target is
+    /// on it instead of flying its grid.
+    #[serde(borrow)]
+    pub road_map: Option<&'a [u8]>,
 }
 
 /// Why a partition was refused.
@@ -41,8 +57,15 @@ pub enum PartitionError {
         /// The first bytes found (zero-padded when the partition is shorter).
         found: [u8; 8],
     },
-    /// The magic is there but the contents do not decode (cut short, or
-    /// written by another version).
+    /// A partition of another layout version (written by another
+    /// release of `tfdqn`).
+    Version {
+        /// The version found.
+        found: u8,
+        /// [`PARTITION_VERSION`].
+        supported: u8,
+    },
+    /// The magic is there but the contents do not decode (cut short).
     Malformed,
 }
 
@@ -53,9 +76,12 @@ impl core::fmt::Display for PartitionError {
                 f,
                 "no policy partition: it starts with {found:02x?}, not {PARTITION_MAGIC:02x?}"
             ),
-            PartitionError::Malformed => {
-                write!(f, "the policy partition is cut short or of another version")
-            }
+            PartitionError::Version { found, supported } => write!(
+                f,
+                "the policy partition has layout version {found}, this firmware reads version \
+                 {supported}: write it again with this release's `tfdqn`"
+            ),
+            PartitionError::Malformed => write!(f, "the policy partition is cut short"),
         }
     }
 }
@@ -69,6 +95,13 @@ impl<'a> Partition<'a> {
         let mut found = [0u8; 8];
         for (f, b) in found.iter_mut().zip(flash) {
             *f = *b;
+        }
+        let [.., version] = found;
+        if found[..7] == PARTITION_MAGIC[..7] && version != PARTITION_VERSION {
+            return Err(PartitionError::Version {
+                found: version,
+                supported: PARTITION_VERSION,
+            });
         }
         let rest = flash
             .strip_prefix(&PARTITION_MAGIC[..])
@@ -98,15 +131,44 @@ mod tests {
             sweep: false,
             ..FirmwareConfig::default()
         };
-        let mut flash = Partition {
-            config,
-            blob: &blob,
+        let map = [9u8; 40];
+        for road_map in [None, Some(&map[..])] {
+            let mut flash = Partition {
+                config,
+                blob: &blob,
+                road_map,
+            }
+            .to_vec();
+            flash.extend([0xFF; 64]);
+            let p = Partition::parse(&flash).unwrap();
+            assert_eq!(p.config, config);
+            assert_eq!(p.blob, &blob);
+            assert_eq!(p.road_map, road_map);
+        }
+    }
+
+    #[test]
+    fn a_partition_of_another_layout_version_is_refused_naming_both() {
+        let mut old = Partition {
+            config: FirmwareConfig::default(),
+            blob: &[1, 2, 3],
+            road_map: None,
         }
         .to_vec();
-        flash.extend([0xFF; 64]);
-        let p = Partition::parse(&flash).unwrap();
-        assert_eq!(p.config, config);
-        assert_eq!(p.blob, &blob);
+        old[7] = 1;
+        let err = Partition::parse(&old).unwrap_err();
+        assert_eq!(
+            err,
+            PartitionError::Version {
+                found: 1,
+                supported: 2
+            }
+        );
+        let text = err.to_string();
+        assert!(
+            text.contains("version 1") && text.contains("version 2"),
+            "{text}"
+        );
     }
 
     #[test]
@@ -119,6 +181,7 @@ mod tests {
         let full = Partition {
             config: FirmwareConfig::default(),
             blob: &[7; 100],
+            road_map: Some(&[8; 30]),
         }
         .to_vec();
         assert_eq!(

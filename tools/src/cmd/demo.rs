@@ -158,6 +158,7 @@ fn fly_in_sitl(args: &Args, shipped: Option<&str>) -> anyhow::Result<()> {
         quiet: true,
         force: false,
         no_sweep: false,
+        belief_sweep: false,
         firmware: crate::cmd::sitl::FirmwareOn::Host,
         qemu_image: None,
         qemu: "qemu-system-arm".into(),

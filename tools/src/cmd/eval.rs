@@ -35,8 +35,8 @@ pub struct Args {
     #[arg(long)]
     pub no_sweep: bool,
     /// Fly a `.tfdqn` policy's sweep to where a road-map belief of the
-    /// target puts it (`runtime::belief`), instead of along its grid: the
-    /// search the firmware does not fly yet, measured on the host.
+    /// target puts it (`runtime::belief`), instead of along its grid, as
+    /// the firmware does with a road map (`sitl run --belief-sweep`).
     #[arg(long, conflicts_with = "no_sweep")]
     pub belief_sweep: bool,
     /// Fly a `.tfdqn` policy on a vehicle other than the one it was trained

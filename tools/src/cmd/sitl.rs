@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use firmware_sim::fault_proxy::FaultConfig;
-use firmware_sim::firmware_udp::fly;
+use firmware_sim::firmware_udp::{fly, Flashed};
 use firmware_sim::vehicle::{
     serve, Clock, GeoOrigin, ServeError, Vehicle, VehicleConfig, VehicleReport,
 };
@@ -177,6 +177,12 @@ pub struct FirmwareArgs {
     /// Fly without the runtime's lost-target sweep (as `eval --no-sweep`).
     #[arg(long)]
     pub no_sweep: bool,
+    /// Flash the road map of SCENARIO's roads (a shipped name or a TOML
+    /// path) beside the blob: the sweep then searches a belief of where the
+    /// target is on it (as `eval --belief-sweep`). The firmware refuses to
+    /// fly if the vehicle's fence is another area.
+    #[arg(long, value_name = "SCENARIO", conflicts_with = "no_sweep")]
+    pub roads: Option<String>,
     /// Fly even when the vehicle's `TRK_*` parameters are not the vehicle
     /// the blob was trained for (the firmware refuses to arm it otherwise).
     #[arg(long)]
@@ -310,6 +316,13 @@ pub struct RunArgs {
     /// Fly without the runtime's lost-target sweep (as `eval --no-sweep`).
     #[arg(long)]
     pub no_sweep: bool,
+    /// Flash the scenario's road map beside the blob, so that the
+    /// firmware's sweep searches a belief of where the target is on the
+    /// roads (as `eval --belief-sweep`, bit for bit in lockstep). Every
+    /// episode must drive the same roads: a flight controller holds the map
+    /// of one area.
+    #[arg(long, conflicts_with = "no_sweep")]
+    pub belief_sweep: bool,
     /// Fly the policy on a vehicle other than the one it was trained for,
     /// with a warning (as `eval --force`).
     #[arg(long)]
@@ -601,6 +614,10 @@ fn vehicle_summary(
     Ok(())
 }
 
+/// Episodes of `sitl firmware --roads SCENARIO` checked to drive the same
+/// roads, since the firmware does not know which the vehicle flies.
+const ROADS_PROBE_EPISODES: u64 = 32;
+
 fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
     let policy = read_policy(&a.policy)?;
     crate::outln!(
@@ -615,20 +632,36 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         );
     }
     let signing = a.signing.key()?;
+    let road_map = match &a.roads {
+        Some(name) => {
+            // The vehicle's seeds are its own: a scenario whose roads vary
+            // over these episodes varies over the vehicle's too.
+            let scenario = Scenario::load(name)?;
+            let seeds: Vec<u64> = (0..ROADS_PROBE_EPISODES)
+                .map(|k| eval_episode_seed(0, k))
+                .collect();
+            let map = perception::flashed_road_map(&scenario, &seeds)
+                .with_context(|| format!("--roads {name}"))?;
+            crate::outln!(
+                "road map: {name}'s roads ({} bytes) beside the blob; the sweep searches the belief",
+                map.len()
+            )?;
+            Some(map)
+        }
+        None => None,
+    };
     let stop = AtomicBool::new(false);
-    let r = fly(
-        policy.blob().clone(),
-        a.bind,
-        a.connect,
-        FirmwareConfig {
+    let flashed = Flashed {
+        blob: policy.blob().clone(),
+        road_map: road_map.as_deref(),
+        cfg: FirmwareConfig {
             sweep: !a.no_sweep,
             force_envelope: a.force,
             signing,
             ..FirmwareConfig::default()
         },
-        &stop,
-        wall_limit(a.max_s)?,
-    )?;
+    };
+    let r = fly(flashed, a.bind, a.connect, &stop, wall_limit(a.max_s)?)?;
     crate::outln!("stopped in phase {:?}", r.phase)?;
     crate::outln!("{}", firmware_stats_line(&r.counters))?;
     // A firmware that never heard its vehicle flew nothing: a failure, not
@@ -667,10 +700,16 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     let scenario = a.clock.flown(scenario, clock, tick_ms)?;
     let envelope = crate::policies::check_envelope(&blob, &scenario, a.force)?;
     let name = blob.name().to_owned();
-    let seeds = (0..a.episodes)
+    let seeds: Vec<u64> = (0..a.episodes)
         .map(|k| eval_episode_seed(a.seed, k))
         .collect();
+    let road_map = if a.belief_sweep {
+        Some(perception::flashed_road_map(&scenario, &seeds).context("--belief-sweep")?)
+    } else {
+        None
+    };
     let mut cfg = SitlConfig::lockstep(scenario.clone(), blob, seeds);
+    cfg.road_map = road_map;
     cfg.clock = clock;
     cfg.tick_ms = tick_ms;
     cfg.faults = a.faults()?;
@@ -709,7 +748,11 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         episodes: report.episodes.clone(),
         seed: a.seed,
         sweep: Some(cfg.firmware.sweep),
-        search: Some(cfg.firmware.sweep.into()),
+        search: Some(if cfg.road_map.is_some() {
+            perception::Search::Belief
+        } else {
+            cfg.firmware.sweep.into()
+        }),
         export_gate: Some(cfg.blob.blob().metadata().gate),
         envelope: Some(envelope),
         planner: None,

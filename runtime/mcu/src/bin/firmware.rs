@@ -3,15 +3,16 @@
 //! loop. `tfdqn sitl run --firmware qemu` runs it in QEMU's MPS2-AN386 with
 //! UART0 bridged to the simulated vehicle.
 //!
-//! At boot it reads the policy partition at [`MPS2_PARTITION_ADDR`] (the blob
-//! and the firmware's settings, [`Partition`]) and loads the blob in place.
+//! At boot it reads the policy partition at [`MPS2_PARTITION_ADDR`] (the blob,
+//! the firmware's settings and perhaps a road map, [`Partition`]) and loads
+//! the blob and the map in place.
 //! Then it loops: let time pass ([`Firmware::poll`]), and cut the received
 //! bytes into frames ([`SerialFramer`]), each handed to
 //! [`Firmware::on_datagram`]; what the firmware answers goes out on the
 //! UART. Time is a millisecond count kept by the SysTick interrupt.
 //!
 //! It reports over semihosting, one line each:
-//! - `pil: error: ...` when the partition or the blob is refused (the
+//! - `pil: error: ...` when the partition, the blob or the map is refused (the
 //!   loader's error, as on the host), then exits with a failure;
 //! - `pil: wrong vehicle: ...` when the vehicle is not the one the blob was
 //!   trained for (the firmware never arms it);
@@ -149,6 +150,11 @@ fn main() -> ! {
     };
 
     let mut fw = Firmware::new(Agent::new(blob), partition.config);
+    if let Some(map) = partition.road_map {
+        if let Err(e) = fw.set_road_map(map) {
+            fail(&format_args!("the road map is refused: {e}"));
+        }
+    }
     let mut framer = SerialFramer::new();
     let mut out = Outbox::new();
     let mut clock = Clock { last: 0, ms: 0 };

@@ -445,6 +445,8 @@ impl Firmware<'_> {
             }
             None => None,
         };
+        let goal = self.roads.search_goal(&p);
+        self.agent.set_search_goal(goal);
         let decision = self.agent.step(&p);
         let target = move_target(t.uav_m, decision.action, &spec);
         let clamped = clamp_to_envelope(target, bounded.then_some(&arena), &spec);

@@ -56,6 +56,7 @@ use mavlink::dialects::common::{
 };
 
 use crate::agent::{Agent, Decision};
+use crate::belief::{Belief, BeliefConfig};
 use crate::link::command::{CommandEvent, CommandSender};
 use crate::link::fence::{FenceClient, FenceEvent, Map};
 use crate::link::frame::{Encoder, Frames, RawFrame};
@@ -63,6 +64,7 @@ use crate::link::params::{ParamClient, ParamEvent};
 use crate::link::signing::Verifier;
 use crate::link::wire::{self, Param};
 use crate::perception::VehicleSpec;
+use crate::roadmap::RoadMapError;
 
 mod answer;
 mod config;
@@ -71,9 +73,11 @@ pub(crate) mod harness;
 mod phase;
 mod port;
 mod report;
+mod roads;
 mod setup;
 
 use answer::Ticks;
+use roads::FlashedRoads;
 use setup::{Vehicle, VehicleCheck, VehicleEvent};
 
 pub use crate::limits::{MAX_FRAMES_PER_CALL, OUTBOX_CAPACITY};
@@ -82,6 +86,7 @@ pub use config::FirmwareConfig;
 pub use phase::{Phase, SetupFailure, SetupStep};
 pub(crate) use port::Port;
 pub use report::{FirmwareCounters, FirmwareReport};
+pub use roads::ROAD_MAP_SLACK_M;
 pub use setup::Autopilot;
 
 /// One outgoing datagram: frames appended by a call, sent by the caller.
@@ -121,6 +126,9 @@ pub struct Firmware<'a> {
     command: CommandSender,
     /// The map of the last completed fence download.
     map: Option<Map>,
+    /// The road map flashed beside the blob, if any, and the belief on it
+    /// ([`Firmware::set_road_map`]).
+    roads: FlashedRoads<'a>,
     /// Tick answering: telemetry, camera, the answers given.
     ticks: Ticks,
     last_decision: Option<Decision>,
@@ -131,6 +139,7 @@ impl<'a> Firmware<'a> {
     /// agent's sweep is switched as `cfg.sweep` says.
     pub fn new(mut agent: Agent<'a>, cfg: FirmwareConfig) -> Firmware<'a> {
         agent.set_sweep(cfg.sweep);
+        let belief = BeliefConfig::for_envelope(&agent.blob().metadata().envelope);
         let mut enc = Encoder::new(wire::VEHICLE_SYSTEM, wire::FIRMWARE_COMPONENT);
         if let Some(key) = cfg.signing {
             enc.sign_with(key);
@@ -154,9 +163,28 @@ impl<'a> Firmware<'a> {
             fence: FenceClient::new(),
             command: CommandSender::new(),
             map: None,
+            roads: FlashedRoads::unflashed(belief),
             ticks: Ticks::new(),
             last_decision: None,
         }
+    }
+
+    /// Flies with the road map in `bytes` (`crate::roadmap`'s file form,
+    /// from the policy partition): every tick then updates a belief of
+    /// where the target is on the roads (`crate::belief`, set up by
+    /// [`BeliefConfig::for_envelope`] from the blob), and the lost-target
+    /// sweep flies to where it puts the mass instead of along its grid.
+    /// The map is checked now for everything but its place, and against
+    /// each fence's arena as it arrives (a map of another area fails the
+    /// set-up, [`SetupFailure::RoadMapOutsideFence`]).
+    pub fn set_road_map(&mut self, bytes: &'a [u8]) -> Result<(), RoadMapError> {
+        self.roads.flash(bytes)
+    }
+
+    /// The belief of where the target is, when the firmware flies with a
+    /// road map and a fence has placed it.
+    pub fn belief(&self) -> Option<&Belief> {
+        self.roads.belief()
     }
 
     /// The current phase.
@@ -454,7 +482,13 @@ impl<'a> Firmware<'a> {
     fn on_fence_event(&mut self, now_ms: u64, event: Option<FenceEvent>, out: &mut Outbox) {
         match event {
             Some(FenceEvent::Done(map)) => {
+                let (arena, bounded) = (map.arena, map.bounded);
                 self.map = Some(map);
+                let new_flight = self.phase == Phase::Fence;
+                if let Err(node) = self.roads.on_fence(arena, bounded, new_flight) {
+                    self.fail(now_ms, SetupFailure::RoadMapOutsideFence { node });
+                    return;
+                }
                 match self.phase {
                     Phase::Fence => {
                         // A new flight: forget the last one (but not the

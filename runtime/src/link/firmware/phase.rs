@@ -55,6 +55,13 @@ pub enum SetupFailure {
     },
     /// The parameters describe no vehicle (the lowest level above the highest).
     BadVehicle,
+    /// A junction of the flashed road map lies outside the fence's arena
+    /// (by more than [`ROAD_MAP_SLACK_M`](super::ROAD_MAP_SLACK_M)): the map
+    /// is of another area.
+    RoadMapOutsideFence {
+        /// The junction (`nodes[node]` of the map).
+        node: u16,
+    },
 }
 
 impl core::fmt::Display for SetupFailure {
@@ -78,6 +85,11 @@ impl core::fmt::Display for SetupFailure {
             SetupFailure::BadVehicle => write!(
                 f,
                 "the vehicle's parameters describe no vehicle (lowest level not below the highest)"
+            ),
+            SetupFailure::RoadMapOutsideFence { node } => write!(
+                f,
+                "road map `nodes[{node}]` lies outside the fence's arena: the flashed road map is \
+                 of another area"
             ),
         }
     }
