@@ -176,16 +176,51 @@ fn sitl_refuses_what_it_cannot_fly() {
         ],
         &["rocket"],
     );
-    check_err(
-        &[
+}
+
+/// Under a multicopter the oracle flies the hop that bounds it, and on
+/// each episode sees at least what every flight through the dynamics
+/// sees: the baselines, the belief planner (flown through the dynamics
+/// too) and the blob trained there.
+#[test]
+fn under_a_multicopter_the_oracle_is_the_hop_bound_above_every_flight() {
+    let eval = |policy: &str| {
+        json(&[
             "eval",
             "--scenario",
             "paper-n5-multicopter",
             "--policy",
-            "oracle",
-        ],
-        &["oracle", "multicopter"],
-    );
+            policy,
+            "--episodes",
+            "3",
+            "--seed",
+            "4",
+            "--quiet",
+            "--json",
+            "-",
+        ])
+    };
+    let bound = eval("oracle");
+    assert_eq!(bound["dynamics"], "hop-bound");
+    // sqrt(2) x 12 m/s x 0.25 s.
+    let step = bound["hop_bound_step_m"].as_f64().unwrap();
+    assert!((step - 4.2426).abs() < 1e-3, "{step}");
+    let ceiling = bound["per_episode"]["visible_steps"]
+        .as_array()
+        .unwrap()
+        .clone();
+    let blob = repo_path("policies/experiments/paper-n5-multicopter.tfdqn");
+    for policy in ["greedy", "lookahead", "belief", blob.to_str().unwrap()] {
+        let flown = eval(policy);
+        assert_eq!(flown["dynamics"], "multicopter", "{policy}");
+        let seen = flown["per_episode"]["visible_steps"].as_array().unwrap();
+        for (k, (s, c)) in seen.iter().zip(&ceiling).enumerate() {
+            assert!(
+                s.as_u64() <= c.as_u64(),
+                "{policy}, episode {k}: {s} over {c}"
+            );
+        }
+    }
 }
 
 /// `--firmware qemu` without the image, or without QEMU, says which is

@@ -48,6 +48,15 @@
 //! it gives up: it never plans to look first and decide later, so it values
 //! information only through the belief it replans from and the follow rule.
 //!
+//! Under a multicopter it plans the same way, the hop's moves from where
+//! the estimate puts the vehicle, and its first move is flown as a
+//! setpoint through the dynamics like any policy's; replanning every tick
+//! absorbs the lag. A version whose flights modelled the lag (a velocity
+//! and acceleration step a tick, the limits of `MulticopterSpec`) flew
+//! lower and lost the target out of the footprint more often on a
+//! development seed, so it was dropped: the planner is the causal ceiling
+//! of the hop, and only a baseline under a multicopter.
+//!
 //! The cost of a decision is a setting ([`PlannerConfig`]): at most
 //! `flights * horizon * hypotheses` sight tests, each a footprint test and,
 //! inside the footprint, one segment test per building, for about

@@ -281,12 +281,6 @@ impl PolicySource {
             "random" => Ok(PolicySource::Random(seed)),
             "greedy" => Ok(PolicySource::Greedy),
             "lookahead" => Ok(PolicySource::Lookahead(Box::new(scenario.clone()))),
-            "oracle" | "belief" if scenario.dynamics.multicopter().is_some() => bail!(
-                "the {arg} planner plans the discrete model's moves and bounds only that model: \
-                 it is no ceiling for a multicopter (scenario {}, dynamics multicopter); \
-                 evaluate it with `--dynamics discrete`",
-                scenario.name
-            ),
             "belief" => {
                 // The planner's belief lives on the road map: one the
                 // runtime refuses (over its capacity) would leave it blind.
@@ -305,6 +299,12 @@ impl PolicySource {
                     flight.planner,
                 ))
             }
+            "oracle" if scenario.dynamics.multicopter().is_some() => bail!(
+                "the oracle plans the discrete hop: under a multicopter its ceiling is the hop \
+                 that bounds the multicopter (world::dynamics::Dynamics::hop_bound), which \
+                 `tfdqn eval --policy oracle` flies (scenario {})",
+                scenario.name
+            ),
             "oracle" => Ok(PolicySource::Oracle(Box::new(scenario.clone()))),
             path if is_blob(path) => {
                 let blob = read_blob(path)?;

@@ -71,15 +71,40 @@ pub enum Dynamics {
     Discrete,
     /// A point-mass multicopter under PX4-like position control.
     Multicopter(MulticopterSpec),
+    /// The discrete hop relaxed to bound this multicopter: the clairvoyant
+    /// oracle's world under a multicopter ([`Dynamics::hop_bound`]). Each
+    /// episode flies the hop with a move of
+    /// [`MulticopterSpec::hop_bound_step_m`] and a hold allowed.
+    HopBound(MulticopterSpec),
 }
 
 impl Dynamics {
     /// The multicopter's settings, if it is one.
     pub fn multicopter(&self) -> Option<&MulticopterSpec> {
         match self {
-            Dynamics::Discrete => None,
+            Dynamics::Discrete | Dynamics::HopBound(_) => None,
             Dynamics::Multicopter(m) => Some(m),
         }
+    }
+
+    /// The hop that bounds this multicopter, or `None` for the hop itself.
+    ///
+    /// In one decision period the body covers at most
+    /// `v = xy_vel_max_m_s * tick_s` over the ground; over `k` periods, a
+    /// disk of radius `k v`.
+    /// The hop moves along one axis at a time, so `k` moves of length `s`
+    /// reach (on their grid) the diamond `|dx| + |dy| <= k s`, which holds
+    /// that disk once `s = sqrt(2) v`. With a hold allowed, and a level a
+    /// tick (more than any shipped multicopter climbs in a period), the hop
+    /// can be wherever the body can, and the oracle flying it (which knows
+    /// the target's path and flies truth, no estimate error, no camera
+    /// latency) sees at least what any flight of the multicopter sees on
+    /// the same episode. A relaxation, not a proof: the hop's places are a
+    /// grid `s` apart, so the body can stand between two of them, and gusts
+    /// can push the body past its speed limit for a moment
+    /// (docs/dynamics.md, "The ceiling under a multicopter").
+    pub fn hop_bound(&self) -> Option<Dynamics> {
+        self.multicopter().map(|m| Dynamics::HopBound(m.clone()))
     }
 
     /// `"discrete"` or `"multicopter"`.
@@ -87,6 +112,7 @@ impl Dynamics {
         match self {
             Dynamics::Discrete => "discrete",
             Dynamics::Multicopter(_) => "multicopter",
+            Dynamics::HopBound(_) => "hop-bound",
         }
     }
 
@@ -233,6 +259,12 @@ impl MulticopterSpec {
     /// One decision period, seconds.
     pub fn tick_s(&self) -> f64 {
         f64::from(self.tick_ms) / 1000.0
+    }
+
+    /// The move of the hop that bounds this multicopter, metres:
+    /// `sqrt(2) * xy_vel_max_m_s * tick_s` ([`Dynamics::hop_bound`] says why).
+    pub fn hop_bound_step_m(&self) -> f64 {
+        std::f64::consts::SQRT_2 * self.xy_vel_max_m_s * self.tick_s()
     }
 }
 

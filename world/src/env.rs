@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use base::Setpoint;
 use nalgebra::Vector3;
 
-use crate::dynamics::{Body, Seen, Target as FlyTarget};
+use crate::dynamics::{Body, Dynamics, Seen, Target as FlyTarget};
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
@@ -135,6 +135,11 @@ impl World {
             let dynamics = std::mem::take(&mut self.scenario.dynamics);
             self.scenario = family.episode(seed);
             self.scenario.dynamics = dynamics;
+        }
+        if let Dynamics::HopBound(m) = &self.scenario.dynamics {
+            // The hop that bounds the multicopter, on this episode's vehicle.
+            self.scenario.uav.step_m = m.hop_bound_step_m();
+            self.scenario.uav.hold_enabled = true;
         }
         let s = &self.scenario;
         self.target_rng = Rng::new(derive_seed(seed, stream::TARGET));

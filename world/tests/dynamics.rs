@@ -219,3 +219,42 @@ fn collision_prevention_keeps_even_a_random_policy_off_every_building() {
         }
     }
 }
+
+/// The hop that bounds a multicopter: each episode of a family flies its
+/// own vehicle with the bound's move and a hold, with no body, and the
+/// target drives exactly the path it drives under the multicopter.
+#[test]
+fn the_hop_bound_flies_the_multicopters_episodes_with_the_bounding_move() {
+    let mut flown = flying("city-fleet", "windy");
+    let m = flown.scenario().dynamics.multicopter().unwrap().clone();
+    let step = m.hop_bound_step_m();
+    assert!((step - std::f64::consts::SQRT_2 * 12.0 * 0.1).abs() < 1e-12);
+    let mut bound = {
+        let mut s = Scenario::load("city-fleet").unwrap();
+        s.dynamics = flown.scenario().dynamics.hop_bound().unwrap();
+        World::new(s)
+    };
+    assert_eq!(bound.scenario().dynamics.name(), "hop-bound");
+    assert!(bound.scenario().dynamics.hop_bound().is_none());
+    for seed in 0..3 {
+        flown.reset(seed);
+        bound.reset(seed);
+        let (a, b) = (flown.scenario(), bound.scenario());
+        assert_eq!(b.uav.step_m, step, "seed {seed}");
+        assert!(b.uav.hold_enabled);
+        assert_eq!(
+            (a.vehicle.as_deref(), a.side_m),
+            (b.vehicle.as_deref(), b.side_m)
+        );
+        assert!(bound.body().is_none() && flown.body().is_some());
+        for _ in 0..50 {
+            flown.step(Action::Up);
+            bound.step(Action::Up);
+            assert_eq!(
+                flown.target_position(),
+                bound.target_position(),
+                "seed {seed}"
+            );
+        }
+    }
+}

@@ -3,8 +3,9 @@
 //!
 //! Per scenario (every shipped one unless named): each blob (with its sweep
 //! on the grid, and steered by the road-map belief), greedy, lookahead, the
-//! belief planner (the causal ceiling) and the oracle (the clairvoyant one)
-//! fly the same held-out episodes. The blobs are
+//! belief planner (the causal ceiling) and the oracle (the clairvoyant one;
+//! under a multicopter the hop that bounds it, `oracle_dynamics`) fly the
+//! same held-out episodes. The blobs are
 //! one recipe trained with different seeds, so the recipe's figure is the
 //! mean of their means with a 95 % interval over training seeds (Student's
 //! t, as every interval here; one blob has no such interval, and its
@@ -81,14 +82,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let visible = |e: &Evaluation| e.summary().visible_steps;
         let greedy = visible(&fly("greedy")?);
         let lookahead = visible(&fly("lookahead")?);
-        // Both ceilings plan the discrete hop only, and say so.
-        let (belief, oracle) = match scenario.dynamics.multicopter() {
-            None => (
-                Some(visible(&fly("belief")?)),
-                Some(visible(&fly("oracle")?)),
-            ),
-            Some(_) => (None, None),
-        };
+        // Under a multicopter the planner flies through it, and the oracle
+        // is the hop that bounds it (eval's rule).
+        let (belief, oracle) = (
+            Some(visible(&fly("belief")?)),
+            Some(visible(&fly("oracle")?)),
+        );
         let mut blobs = Vec::new();
         for policy in &args.policies {
             blobs.push(match fly(policy) {
@@ -137,6 +136,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "lookahead": lookahead,
             "belief": belief,
             "oracle": oracle,
+            // Under a multicopter the oracle is the hop that bounds it.
+            "oracle_dynamics": scenario.dynamics.hop_bound().map(|d| d.name()),
             "of_oracle": recipe.zip(oracle).map(|(r, o)| r.mean / o.mean),
             "of_belief": recipe.zip(belief).map(|(r, b)| r.mean / b.mean),
             "belief_of_oracle": belief.zip(oracle).map(|(b, o)| b.mean / o.mean),

@@ -44,13 +44,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // integer path), if the repository has one: shipped, or an experiment
     // such as paper-n5-multicopter's.
     let shipped = crate::policies::find_named_blob(&args.scenario);
-    // Both ceilings plan the discrete hop only: a scenario that flies a
-    // multicopter has no ceiling to show.
+    // Under a multicopter the belief planner flies through it and the
+    // oracle is the hop that bounds it (`eval`'s rule).
     let scenario = world::Scenario::load(&args.scenario)?;
     let multicopter = scenario.dynamics.multicopter().is_some();
     let mut policies: Vec<String> = crate::policies::BASELINES
         .iter()
-        .filter(|&&b| !(multicopter && matches!(b, "oracle" | "belief")))
         .map(|s| s.to_string())
         .collect();
     if let Some(shipped) = &shipped {

@@ -147,6 +147,15 @@ pub fn evaluate_with(
 ) -> anyhow::Result<Evaluation> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let search = flight.search;
+    // The oracle plans the hop: under a multicopter its ceiling is the hop
+    // that bounds the multicopter, flown on the same episodes.
+    let scenario = match scenario.dynamics.hop_bound() {
+        Some(bound) if policy_arg == "oracle" => Scenario {
+            dynamics: bound,
+            ..scenario
+        },
+        _ => scenario,
+    };
     let (source, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
@@ -265,6 +274,9 @@ impl Evaluation {
         if let Some(drawn) = self.drawn() {
             j["per_episode"]["drawn"] = drawn;
         }
+        if let world::dynamics::Dynamics::HopBound(m) = &self.scenario.dynamics {
+            j["hop_bound_step_m"] = json!(m.hop_bound_step_m());
+        }
         j
     }
 
@@ -309,6 +321,13 @@ impl Evaluation {
             "{} on {} — {} episodes, seed {}, t_max {}\n",
             self.policy, self.scenario.name, s.episodes, self.seed, self.scenario.t_max
         );
+        if let world::dynamics::Dynamics::HopBound(m) = &self.scenario.dynamics {
+            out += &format!(
+                "  (the multicopter's ceiling: the hop that bounds it, {:.2} m moves and a hold, \
+                 flown by the oracle on the same episodes; docs/dynamics.md)\n",
+                m.hop_bound_step_m()
+            );
+        }
         out += &row(
             "visible steps",
             &s.visible_steps,

@@ -549,7 +549,10 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
                 Err(_) => "not measured".to_string(),
             })
         };
-        let (belief, oracle) = (ceiling("belief")?, ceiling("oracle")?);
+        let (belief, mut oracle) = (ceiling("belief")?, ceiling("oracle")?);
+        if let Ok(Value::String(d)) = query(r, "oracle_dynamics") {
+            oracle += &format!(" ({d})");
+        }
         write!(
             t,
             "\n| {name} | {recipe} | {} | {} | {} | {} | {belief} | {oracle} | {} |",
@@ -596,11 +599,14 @@ fn render_ceiling(s: &mut Sources) -> anyhow::Result<String> {
             let name = query(r, "scenario")?
                 .as_str()
                 .context("scenario is not a string")?;
+            let mut oracle = mean(query(r, "oracle")?)?;
+            if let Ok(Value::String(d)) = query(r, "oracle_dynamics") {
+                oracle += &format!(" ({d})");
+            }
             write!(
                 t,
-                "\n| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "\n| {name} | {} | {oracle} | {} | {} | {} | {} | {} | {} | {} |",
                 number(query(bench, "seed")?)?,
-                mean(query(r, "oracle")?)?,
                 mean(query(r, "belief")?)?,
                 share(query(r, "belief_of_oracle")?),
                 mean(query(r, "recipe")?)?,
