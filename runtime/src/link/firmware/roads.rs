@@ -61,7 +61,12 @@ impl<'a> FlashedRoads<'a> {
     /// (within [`ROAD_MAP_SLACK_M`]; an unbounded fence bounds nothing)
     /// and, for a new flight or the first placing, the belief spread over
     /// it afresh. The error is the first junction outside.
-    pub(super) fn on_fence(&mut self, arena: Arena, bounded: bool, new_flight: bool) -> Result<(), u16> {
+    pub(super) fn on_fence(
+        &mut self,
+        arena: Arena,
+        bounded: bool,
+        new_flight: bool,
+    ) -> Result<(), u16> {
         let Some(map) = self.map else {
             return Ok(());
         };
