@@ -58,7 +58,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for policy in &policies {
         let policy = policy.as_str();
         let e = eval::evaluate(&args.scenario, policy, args.episodes, args.seed, args.quiet)?;
-        row(policy, &e.summary(), "")?;
+        let label = match (multicopter, policy) {
+            (true, "oracle") => "oracle (hop bound)",
+            _ => policy,
+        };
+        row(label, &e.summary(), "")?;
     }
     crate::outln!(
         "{:<24} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
