@@ -24,8 +24,11 @@ for p in greedy lookahead policies/paper-n5.tfdqn; do
 done
 # At 4 Hz (paper-n5-multicopter: the move is 8 m/s), calm and windy, with
 # the blob trained there.
+# The belief planner flies through the dynamics too; the oracle flies the
+# hop that bounds the multicopter (docs/dynamics.md, "The ceiling under a
+# multicopter").
 for d in multicopter windy; do
-  for p in greedy lookahead policies/paper-n5.tfdqn policies/experiments/paper-n5-multicopter.tfdqn; do
+  for p in greedy lookahead belief oracle policies/paper-n5.tfdqn policies/experiments/paper-n5-multicopter.tfdqn; do
     ev --scenario paper-n5-multicopter --policy "$p" --dynamics "$d" \
       --json "$out/paper-n5-4hz-$d-$(basename "$p" .tfdqn).json"
   done
