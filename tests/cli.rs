@@ -271,7 +271,8 @@ fn demo_runs() {
         out.status.success() && text.contains("the same, multicopter"),
         "{text}"
     );
-    // A multicopter scenario: no ceiling rows (both plan the hop only), and no crash.
+    // A multicopter scenario: the planner flown through the dynamics, and
+    // the oracle's row the hop that bounds the multicopter.
     let out = tfdqn_ok(&[
         "demo",
         "--scenario",
@@ -281,7 +282,7 @@ fn demo_runs() {
         "--quiet",
     ]);
     assert!(
-        out.contains("lookahead") && !out.contains("oracle") && !out.contains("belief"),
+        out.contains("lookahead") && out.contains("oracle (hop bound)") && out.contains("belief"),
         "{out}"
     );
 }
@@ -794,14 +795,9 @@ fn eval_flies_the_belief_planner_and_reports_its_budget() {
     assert_eq!(default["planner"]["horizon"], 24);
     for (policy, extra, expected) in [
         (
-            "belief",
-            ["--dynamics", "multicopter"],
-            &["belief", "multicopter", "--dynamics discrete"][..],
-        ),
-        (
             "greedy",
             ["--planner-horizon", "9"],
-            &["--planner-horizon", "--policy belief", "greedy"],
+            &["--planner-horizon", "--policy belief", "greedy"][..],
         ),
         (
             "belief",
