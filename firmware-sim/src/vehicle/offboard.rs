@@ -21,6 +21,18 @@ use world::policy::ShieldCounters;
 use super::{Mode, Vehicle};
 use crate::peers::ReceivedSetpoint;
 
+/// Answers without a report to the tick that engaged offboard after which a
+/// controller that never said it reports is taken for one that sends none,
+/// and the answer for a hold. Corruption can take an answer's report and
+/// leave its setpoint; the decision is mistaken for a hold only if that
+/// happens to every one of these answers, and to the stream's
+/// announcements before them (a link cut that swallows the stream). With
+/// two answers (the rule before stop 44) the fault proptest still failed so
+/// now and then; each answer more makes it rarer by the same factor. A
+/// controller that sends no reports pays the retransmissions once a
+/// flight.
+pub(super) const SILENT_ANSWERS: u32 = 4;
+
 /// The controller's shield reports this episode; a new episode rebuilds them.
 #[derive(Debug)]
 pub(super) struct ShieldReports {
@@ -164,15 +176,17 @@ impl Vehicle {
     /// for a hold would leave the firmware one decision ahead of the world.
     /// So it waits for the report: always from a controller that has said it
     /// reports (the firmware sends a report stamped 0 with each setpoint of
-    /// its stream before offboard), else until a second answer without one
-    /// (a second frame, not a duplicated datagram), which is a controller
+    /// its stream before offboard), else until the [`SILENT_ANSWERS`]-th
+    /// answer without one (each a new frame, not a duplicated datagram),
+    /// which is a controller
     /// that sends none, flown as a hold. The firmware sends a decided tick's
     /// report again with each answer, and decides a tick it answered with a
     /// hold once it tracks, so the wait ends.
     pub(super) fn check_answered(&mut self) {
         let now = Some(self.time_ms);
         let flown_by_controller = self.mode == Mode::Offboard;
-        let report_due = self.shield.reporting || (self.engaged_mid_tick && self.tick_answers < 2);
+        let report_due =
+            self.shield.reporting || (self.engaged_mid_tick && self.tick_answers < SILENT_ANSWERS);
         self.answered = self.answer_ms == now
             && (!flown_by_controller || !report_due || self.shield.stamped(now));
     }
@@ -328,7 +342,8 @@ mod tests {
     /// Offboard engaged while a tick waits for its answer (a retried
     /// request): an answer with the controller's shield reports is the controller's
     /// first decision, and the world flies it, even when the report comes
-    /// only with a second answer; a hold (no reports, twice) is not flown,
+    /// only with a later answer; a hold (no reports, [`SILENT_ANSWERS`]
+    /// times) is not flown,
     /// and the first decision is the next tick's, as when offboard comes
     /// with the tick's answer.
     #[test]
@@ -350,10 +365,16 @@ mod tests {
             // a decision whose report was lost, or a hold; it waits.
             b.setpoint(FIRMWARE, t, here);
             assert!(!b.v.answered(), "decided: {decided}");
-            // The answer again (lockstep asked again), with the report
-            // that a decision always carries.
+            // The answer again (lockstep asked again): a decision's with
+            // the report it always carries, a hold's without, until the
+            // vehicle takes the controller for one that sends none.
             if decided {
                 b.send(FIRMWARE, &shield_report(t, 1));
+            } else {
+                for _ in 2..SILENT_ANSWERS {
+                    b.setpoint(FIRMWARE, t, here);
+                    assert!(!b.v.answered(), "still waiting for a report");
+                }
             }
             b.setpoint(FIRMWARE, t, here);
             assert!(b.v.answered());
