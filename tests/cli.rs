@@ -643,6 +643,35 @@ fn bench_generalise_reports_a_recipe_over_its_seeds() {
     let one = run(&[&n3]);
     assert!(one["rows"][0]["recipe"]["ci95"].is_null());
     assert_eq!(one["rows"][0]["recipe"]["mean"].as_f64().unwrap(), means[0]);
+    assert_eq!(one["rows"][0]["dynamics"], "discrete");
+    // Every row flown by the multicopter: the oracle is the hop bound,
+    // above the recipe and the planner flown through the dynamics.
+    let flown: serde_json::Value = serde_json::from_str(&tfdqn_ok(&[
+        "bench",
+        "generalise",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        &n3,
+        "--episodes",
+        "1",
+        "--dynamics",
+        "multicopter",
+        "--quiet",
+        "--json",
+        "-",
+    ]))
+    .unwrap();
+    let row = &flown["rows"][0];
+    assert_eq!(
+        (&flown["dynamics"], &row["dynamics"]),
+        (&"multicopter".into(), &"multicopter".into())
+    );
+    assert_eq!(row["oracle_dynamics"], "hop-bound");
+    let bound = row["oracle"]["mean"].as_f64().unwrap();
+    for key in ["recipe", "belief", "greedy"] {
+        assert!(row[key]["mean"].as_f64().unwrap() <= bound, "{key}: {row}");
+    }
 }
 
 /// `bench sweep`: each blob flies the same episodes with and without its

@@ -50,6 +50,12 @@ pub struct Args {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// How the UAV flies between decisions in every row, as `eval
+    /// --dynamics` does, at each scenario's own decision rate (default:
+    /// each scenario's own dynamics). Under a multicopter the oracle is the
+    /// hop that bounds it.
+    #[arg(long, value_name = "MODEL", value_parser = crate::cmd::dynamics_parser())]
+    pub dynamics: Option<String>,
 }
 
 /// Runs `tfdqn bench generalise`.
@@ -65,7 +71,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let mut rows = Vec::new();
     for name in &names {
-        let scenario = Scenario::load(name)?;
+        let loaded = Scenario::load(name)?;
+        let tick_ms = crate::cmd::own_tick_ms(&loaded);
+        let scenario = crate::cmd::with_dynamics(loaded, args.dynamics.as_deref(), tick_ms)?;
         let fly_searching = |policy: &str, search: perception::Search| {
             evaluate_with(
                 scenario.clone(),
@@ -127,6 +135,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         };
         rows.push(json!({
             "scenario": scenario.name,
+            "dynamics": scenario.dynamics.name(),
             "blobs": blobs,
             "flown": means.len(),
             "recipe": recipe_json(recipe),
@@ -149,6 +158,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "policies": args.policies,
         "episodes": args.episodes,
         "seed": args.seed,
+        "dynamics": args.dynamics,
         "rows": rows,
     });
     output::table_and_json(args.json.as_deref(), || table(&report), &report)
