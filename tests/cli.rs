@@ -268,7 +268,8 @@ fn demo_runs() {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        out.status.success() && text.contains("the same, multicopter"),
+        // At a decision rate the multicopter can fly the paper's 2 m move.
+        out.status.success() && text.contains("multicopter, 4 Hz"),
         "{text}"
     );
     // A multicopter scenario: the planner flown through the dynamics, and

@@ -72,8 +72,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         160.4
     )?;
     if let (false, Some(shipped)) = (multicopter, &shipped) {
-        // The same blob when the moves are flown, not hopped (docs/dynamics.md).
-        let flown = crate::cmd::with_dynamics(scenario, Some("multicopter"), 100)?;
+        // The same blob when the moves are flown, not hopped
+        // (docs/dynamics.md), at a decision rate the vehicle can fly them.
+        let tick_ms = flyable_tick_ms(scenario.uav.step_m);
+        let flown = crate::cmd::with_dynamics(scenario, Some("multicopter"), tick_ms)?;
         let jobs = crate::cmd::default_jobs();
         let e = eval::evaluate_with(
             flown,
@@ -85,10 +87,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             false,
             jobs,
         )?;
+        let hz = 1000.0 / f64::from(tick_ms);
         row(
-            "  the same, multicopter",
+            &format!("  multicopter, {hz:.0} Hz"),
             &e.summary(),
-            "  (flown by a multicopter within PX4's limits at 10 Hz: docs/dynamics.md)",
+            &format!(
+                "  (flown by a multicopter within PX4's limits, a move every {tick_ms} ms: docs/dynamics.md)"
+            ),
         )?;
     }
     fly_in_sitl(args, shipped.as_deref())?;
@@ -99,6 +104,26 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.scenario
     )?;
     Ok(())
+}
+
+/// Decision periods the demo's multicopter row may fly, milliseconds.
+const DEMO_TICKS_MS: [u32; 6] = [100, 125, 200, 250, 500, 1000];
+
+/// The share of the multicopter's speed limit a move may ask for in the
+/// demo's row: the rest is room to accelerate within the tick.
+const FLYABLE_SHARE: f64 = 2.0 / 3.0;
+
+/// The shortest period of [`DEMO_TICKS_MS`] in which the default
+/// multicopter flies a move of `step_m` at no more than [`FLYABLE_SHARE`]
+/// of its speed limit (4 Hz for the paper's 2 m move: 8 m/s of 12); the
+/// paper's world has no time unit, and at SITL's 10 Hz its move is 20 m/s,
+/// which no PX4 multicopter flies.
+fn flyable_tick_ms(step_m: f64) -> u32 {
+    let v_max = world::dynamics::MulticopterSpec::default().xy_vel_max_m_s;
+    DEMO_TICKS_MS
+        .into_iter()
+        .find(|&ms| step_m / (f64::from(ms) / 1000.0) <= FLYABLE_SHARE * v_max)
+        .unwrap_or(1000)
 }
 
 /// One row of the demo's table: `label`, then `s`'s figures, then `note`.
