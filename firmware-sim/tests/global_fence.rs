@@ -15,13 +15,29 @@ use world::eval::eval_episode_seed;
 use world::Scenario;
 
 fn fly(frames: FenceFrames) -> session::SitlReport {
+    session::run(config(frames)).unwrap()
+}
+
+fn config(frames: FenceFrames) -> SitlConfig {
     let scenario = Scenario::load("paper-n3").unwrap();
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../policies/paper-n3.tfdqn");
     let blob = PolicyBlob::read(std::path::Path::new(path)).unwrap();
     let seeds = (0..3).map(|k| eval_episode_seed(11, k)).collect();
     let mut cfg = SitlConfig::lockstep(scenario, blob, seeds);
     cfg.fence_frames = frames;
-    session::run(cfg).unwrap()
+    cfg
+}
+
+/// The arena a global fence gives is the local one to within the wire's
+/// rounding: a flashed road map whose junctions lie on the arena's edge is
+/// placed in it (`ROAD_MAP_SLACK_M`), and the belief flies every episode.
+#[test]
+fn a_global_fence_places_a_flashed_road_map() {
+    let mut cfg = config(FenceFrames::Global);
+    cfg.road_map = Some(perception::flashed_road_map(&cfg.scenario, &cfg.seeds).unwrap());
+    let r = session::run(cfg).unwrap();
+    assert_eq!(r.episodes.len(), 3);
+    assert_eq!(r.firmware.counters.decisions, r.vehicle.ticks);
 }
 
 #[test]
