@@ -178,6 +178,36 @@ fn lockstep_on_the_cortex_m4f_with_a_road_map_matches_eval_belief_sweep() {
     assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
 }
 
+/// A road map in the partition that fails its checks (here a junction
+/// index past the map, under a good CRC: `roadmap.rs` writes what it is
+/// given) is refused on the target with the loader's error, naming the
+/// field, before anything flies.
+#[test]
+fn a_broken_road_map_in_flash_is_refused_by_the_target() {
+    let bytes = shipped("paper-n3.tfdqn").bytes().to_vec();
+    let map = runtime::roadmap::write_road_map(&[[0.0, 0.0], [10.0, 0.0]], &[[0, 5]]);
+    let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let partition = Partition {
+        config: FirmwareConfig::default(),
+        blob: &bytes,
+        road_map: Some(&map),
+    };
+    let e = qemu::fly(
+        &machine(),
+        &partition,
+        vehicle.local_addr().unwrap(),
+        &stop,
+        Duration::from_secs(60),
+    )
+    .unwrap_err();
+    let text = format!("{e:#}");
+    assert!(
+        text.contains("the road map is refused:") && text.contains("`edges[0]`"),
+        "{text}"
+    );
+}
+
 /// The target checks its flash as the host checks a file: a blob with a
 /// flipped byte is refused with the loader's error, over semihosting.
 #[test]
