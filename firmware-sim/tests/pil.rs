@@ -178,6 +178,21 @@ fn lockstep_on_the_cortex_m4f_with_a_road_map_matches_eval_belief_sweep() {
     assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
 }
 
+/// What the target prints when it refuses `partition`'s contents at boot.
+fn refusal(partition: &Partition<'_>) -> String {
+    let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let e = qemu::fly(
+        &machine(),
+        partition,
+        vehicle.local_addr().unwrap(),
+        &stop,
+        Duration::from_secs(60),
+    )
+    .unwrap_err();
+    format!("{e:#}")
+}
+
 /// A road map in the partition that fails its checks (here a junction
 /// index past the map, under a good CRC: `roadmap.rs` writes what it is
 /// given) is refused on the target with the loader's error, naming the
@@ -186,22 +201,11 @@ fn lockstep_on_the_cortex_m4f_with_a_road_map_matches_eval_belief_sweep() {
 fn a_broken_road_map_in_flash_is_refused_by_the_target() {
     let bytes = shipped("paper-n3.tfdqn").bytes().to_vec();
     let map = runtime::roadmap::write_road_map(&[[0.0, 0.0], [10.0, 0.0]], &[[0, 5]]);
-    let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let partition = Partition {
+    let text = refusal(&Partition {
         config: FirmwareConfig::default(),
         blob: &bytes,
         road_map: Some(&map),
-    };
-    let e = qemu::fly(
-        &machine(),
-        &partition,
-        vehicle.local_addr().unwrap(),
-        &stop,
-        Duration::from_secs(60),
-    )
-    .unwrap_err();
-    let text = format!("{e:#}");
+    });
     assert!(
         text.contains("the road map is refused:") && text.contains("`edges[0]`"),
         "{text}"
@@ -215,22 +219,11 @@ fn a_corrupt_blob_in_flash_is_refused_by_the_target() {
     let mut bytes = shipped("paper-n3.tfdqn").bytes().to_vec();
     let k = bytes.len() / 2;
     bytes[k] ^= 0x10;
-    let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let partition = Partition {
+    let text = refusal(&Partition {
         config: FirmwareConfig::default(),
         blob: &bytes,
         road_map: None,
-    };
-    let e = qemu::fly(
-        &machine(),
-        &partition,
-        vehicle.local_addr().unwrap(),
-        &stop,
-        Duration::from_secs(60),
-    )
-    .unwrap_err();
-    let text = format!("{e:#}");
+    });
     assert!(
         text.contains("the firmware refused to fly: the blob is refused:") && text.contains("CRC"),
         "{text}"

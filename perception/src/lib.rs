@@ -145,6 +145,8 @@ pub fn flashed_road_map(scenario: &Scenario, seeds: &[u64]) -> Result<Vec<u8>, F
     for (episode, &seed) in seeds.iter().enumerate() {
         let flown = match &scenario.family {
             Some(family) => std::borrow::Cow::Owned(family.episode(seed)),
+            // Every episode of a scenario without a family is this one.
+            None if episode > 0 => break,
             None => std::borrow::Cow::Borrowed(scenario),
         };
         let bytes = road_map_of(&flown.roads);

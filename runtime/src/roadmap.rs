@@ -269,6 +269,12 @@ impl core::fmt::Display for RoadMapError {
     }
 }
 
+/// Whether `at` lies in `arena`, its edges included.
+fn inside(arena: &Arena, at: [f32; 2]) -> bool {
+    (arena.min_m[0]..=arena.max_m[0]).contains(&at[0])
+        && (arena.min_m[1]..=arena.max_m[1]).contains(&at[1])
+}
+
 /// A checked road map, borrowed from the bytes it was loaded from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RoadMap<'a> {
@@ -393,13 +399,18 @@ impl<'a> RoadMap<'a> {
             if !(at[0].is_finite() && at[1].is_finite()) {
                 return Err(RoadMapError::NodeNotFinite { node });
             }
-            let inside = (arena.min_m[0]..=arena.max_m[0]).contains(&at[0])
-                && (arena.min_m[1]..=arena.max_m[1]).contains(&at[1]);
-            if !inside {
+            if !inside(arena, at) {
                 return Err(RoadMapError::NodeOutsideArena { node, at });
             }
         }
         Ok(())
+    }
+
+    /// The first junction outside `arena` (its edges included), if any: the
+    /// check [`RoadMap::load`] makes, for a map loaded before its arena was
+    /// known (the firmware places its flashed map in each fence's arena).
+    pub fn first_node_outside(&self, arena: &Arena) -> Option<usize> {
+        (0..self.n_nodes).find(|&node| !inside(arena, self.node(node)))
     }
 
     fn check_edges(&self) -> Result<(), RoadMapError> {

@@ -92,10 +92,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let lookahead = visible(&fly("lookahead")?);
         // Under a multicopter the planner flies through it, and the oracle
         // is the hop that bounds it (eval's rule).
-        let (belief, oracle) = (
-            Some(visible(&fly("belief")?)),
-            Some(visible(&fly("oracle")?)),
-        );
+        let (belief, oracle) = (visible(&fly("belief")?), visible(&fly("oracle")?));
         let mut blobs = Vec::new();
         for policy in &args.policies {
             blobs.push(match fly(policy) {
@@ -147,9 +144,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "oracle": oracle,
             // Under a multicopter the oracle is the hop that bounds it.
             "oracle_dynamics": scenario.dynamics.hop_bound().map(|d| d.name()),
-            "of_oracle": recipe.zip(oracle).map(|(r, o)| r.mean / o.mean),
-            "of_belief": recipe.zip(belief).map(|(r, b)| r.mean / b.mean),
-            "belief_of_oracle": belief.zip(oracle).map(|(b, o)| b.mean / o.mean),
+            "of_oracle": recipe.map(|r| r.mean / oracle.mean),
+            "of_belief": recipe.map(|r| r.mean / belief.mean),
+            "belief_of_oracle": belief.mean / oracle.mean,
             "of_best_baseline": recipe.map(|r| r.mean / best_baseline),
             "collision_episodes": blobs.iter().filter_map(|b| b["collision_episodes"].as_u64()).sum::<u64>(),
         }));

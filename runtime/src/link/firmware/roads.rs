@@ -29,7 +29,8 @@ pub const ROAD_MAP_SLACK_M: f32 = 1.0;
 pub(super) struct FlashedRoads<'a> {
     /// Checked at boot for everything but the arena.
     map: Option<RoadMap<'a>>,
-    /// Whether the last completed fence's arena holds every junction.
+    /// Whether the last completed fence's arena holds every junction of
+    /// the flashed map (never without one).
     placed: bool,
     belief: Belief,
 }
@@ -70,13 +71,11 @@ impl<'a> FlashedRoads<'a> {
         let Some(map) = self.map else {
             return Ok(());
         };
-        let outside = |at: [f32; 2]| {
-            (0..2).any(|i| {
-                !(arena.min_m[i] - ROAD_MAP_SLACK_M..=arena.max_m[i] + ROAD_MAP_SLACK_M)
-                    .contains(&at[i])
-            })
+        let around = Arena {
+            min_m: arena.min_m.map(|v| v - ROAD_MAP_SLACK_M),
+            max_m: arena.max_m.map(|v| v + ROAD_MAP_SLACK_M),
         };
-        let stray = (0..map.n_nodes()).find(|&n| bounded && outside(map.node(n)));
+        let stray = bounded.then(|| map.first_node_outside(&around)).flatten();
         let was_placed = self.placed;
         self.placed = stray.is_none();
         if let Some(node) = stray {
@@ -100,7 +99,7 @@ impl<'a> FlashedRoads<'a> {
 
     /// The belief, once a fence has placed a flashed map.
     pub(super) fn belief(&self) -> Option<&Belief> {
-        (self.map.is_some() && self.placed).then_some(&self.belief)
+        self.placed.then_some(&self.belief)
     }
 }
 
