@@ -7,13 +7,18 @@
 //! [`runtime::encode`] makes the observation: exactly the vector
 //! `runtime::Pilot::prepare` hands a network, without the shield's mask or
 //! the lost-target sweep, which are the flown agent's business, not the
-//! environment's.
+//! environment's. The environment observes through contract v1 (its first
+//! [`OBS_LEN`] features): v2's own motion and belief need the pilot's
+//! memory, which Python does not drive yet.
 
 use perception::perceive;
-use runtime::{encode, Observation, Tracker, OBS_LEN};
+use runtime::{encode, Context, Contract, Observation, Tracker};
 use world::reward::RewardBranch;
 use world::scenario::CollisionMode;
 use world::{Action, Scenario, World};
+
+/// Features of the environment's observation: contract v1's.
+pub const OBS_LEN: usize = Contract::V1.len();
 
 /// What one step did, for Gymnasium's `step` tuple and `info`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -90,7 +95,7 @@ impl Episode {
         let mut e = Episode {
             world: World::new(scenario),
             tracker: Tracker::new(),
-            obs: Observation([0.0; OBS_LEN]),
+            obs: Observation([0.0; runtime::OBS_LEN]),
             actions,
             end_on_collision,
         };
@@ -152,12 +157,12 @@ impl Episode {
     fn observe(&mut self) {
         let p = perceive(&self.world.sense());
         self.tracker.update(&p);
-        self.obs = encode(&p, &self.tracker);
+        self.obs = encode(&p, &self.tracker, &Context::default());
     }
 
     /// The current observation.
-    pub fn obs(&self) -> &[f32; OBS_LEN] {
-        &self.obs.0
+    pub fn obs(&self) -> &[f32] {
+        &self.obs.0[..OBS_LEN]
     }
 
     /// The world.

@@ -70,12 +70,15 @@ fn derive_seed(seed: u64, stream: u64) -> u64 {
 /// The Python module `tfdqn._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add("OBS_LEN", runtime::OBS_LEN)?;
+    m.add("OBS_LEN", episode::OBS_LEN)?;
     m.add("MAX_NUM_ENVS", vector::MAX_NUM_ENVS)?;
-    m.add("OBS_SPEC_ID", runtime::OBS_SPEC_ID)?;
-    m.add("OBS_SPEC", runtime::observation::OBS_SPEC)?;
+    m.add("OBS_SPEC_ID", runtime::Contract::V1.id())?;
+    m.add("OBS_SPEC", runtime::Contract::V1.spec())?;
     m.add("FEATURE_LIMIT", runtime::observation::FEATURE_LIMIT)?;
-    m.add("FEATURE_NAMES", runtime::FEATURE_NAMES.to_vec())?;
+    m.add(
+        "FEATURE_NAMES",
+        runtime::Contract::V1.feature_names().to_vec(),
+    )?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;
     m.add_function(wrap_pyfunction!(eval_episode_seed, m)?)?;
     m.add_function(wrap_pyfunction!(training_episode_seed, m)?)?;

@@ -13,10 +13,10 @@
 //! autoresets (`base::rng::derive_seed`), so a vector run is reproducible
 //! from its reset seeds alone.
 
+use crate::episode::OBS_LEN;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use runtime::OBS_LEN;
 use world::rng::derive_seed;
 
 use crate::episode::{Episode, StepError, StepReport};

@@ -71,6 +71,12 @@ impl<'a> Agent<'a> {
         self.pilot.set_search_goal(goal);
     }
 
+    /// What a road-map belief says of the target this tick: see
+    /// [`Pilot::set_belief`].
+    pub fn set_belief(&mut self, belief: Option<crate::BeliefSummary>) {
+        self.pilot.set_belief(belief);
+    }
+
     /// Whether the sweep is on.
     pub fn sweep(&self) -> bool {
         self.pilot.sweep()

@@ -37,6 +37,7 @@ use base::rng::SplitMix64;
 
 use crate::format::Envelope;
 use crate::limits::MAX_PARTICLES;
+use crate::observation::BeliefSummary;
 use crate::perception::{Obstacle, Perception};
 use crate::roadmap::RoadMap;
 
@@ -273,6 +274,28 @@ impl Belief {
             }
         }
         best.map(|(at, _)| at)
+    }
+
+    /// What contract v2 encodes of the belief from `p`'s position
+    /// ([`crate::observation`]): the mass inside the footprint (per axis
+    /// within its half-width), the search goal and the spread.
+    pub fn summary(&self, map: &RoadMap<'_>, p: &Perception) -> BeliefSummary {
+        let fov = p.vehicle.fov_half_width_m(p.uav_m[2]);
+        let mass_in_view = self
+            .particles()
+            .iter()
+            .zip(self.weights())
+            .filter(|(q, _)| {
+                let q = self.position(map, q);
+                (q[0] - p.uav_m[0]).abs() <= fov && (q[1] - p.uav_m[1]).abs() <= fov
+            })
+            .map(|(_, w)| *w)
+            .sum();
+        BeliefSummary {
+            mass_in_view,
+            goal_m: self.search_goal(map, p),
+            spread_m: self.spread_m(map),
+        }
     }
 
     /// One tick: predict from the last perception's tick to `p`'s, then

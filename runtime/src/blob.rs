@@ -19,7 +19,7 @@ use crate::format::{
     CRC_LEN, MAX_INPUT_SCALE, MIN_INPUT_SCALE,
 };
 use crate::limits::{MAX_ENVELOPE_VEHICLES, MAX_LAYERS, MAX_WIDTH};
-use crate::observation::{OBS_LEN, OBS_SPEC_ID};
+use crate::observation::Contract;
 use crate::quant::requant_params_valid;
 
 fn postcard_error(err: postcard::Error, len: usize) -> LoadError {
@@ -188,6 +188,7 @@ impl<'a> DenseLayer<'a> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Blob<'a> {
     header: Header,
+    contract: Contract,
     action_set: ActionSet,
     input: InputQuant<'a>,
     layers: heapless::Vec<DenseLayer<'a>, MAX_LAYERS>,
@@ -355,28 +356,26 @@ impl<'a> Blob<'a> {
             layers,
             metadata,
         } = raw.body;
-        if header.spec_id != OBS_SPEC_ID {
-            return Err(LoadError::SpecMismatch {
-                found: header.spec_id,
-                expected: OBS_SPEC_ID,
-            });
-        }
-        if usize::from(header.obs_len) != OBS_LEN {
+        let contract = Contract::from_id(header.spec_id).ok_or(LoadError::SpecMismatch {
+            found: header.spec_id,
+        })?;
+        let obs_len = contract.len();
+        if usize::from(header.obs_len) != obs_len {
             return Err(LoadError::ObsLenMismatch {
                 found: usize::from(header.obs_len),
-                expected: OBS_LEN,
+                expected: obs_len,
             });
         }
         let action_set =
             ActionSet::from_wire(header.action_set).ok_or(LoadError::UnknownActionSet {
                 found: header.action_set,
             })?;
-        check_len(0, LayerField::InputScales, input.scales.len(), 4 * OBS_LEN)?;
+        check_len(0, LayerField::InputScales, input.scales.len(), 4 * obs_len)?;
         check_len(
             0,
             LayerField::InputZeroPoints,
             input.zero_points.len(),
-            OBS_LEN,
+            obs_len,
         )?;
         for (feature, scale) in input.scales.chunks_exact(4).map(le_f32).enumerate() {
             if !(scale_ok(scale) && (MIN_INPUT_SCALE..=MAX_INPUT_SCALE).contains(&scale)) {
@@ -397,7 +396,7 @@ impl<'a> Blob<'a> {
         }
 
         let n_layers = layers.kept.len();
-        let mut fed = OBS_LEN;
+        let mut fed = obs_len;
         // The scale of the layer's input: 1 for the first layer, whose
         // weight scales fold the input scales in (see `InputQuant`).
         let mut s_in = 1.0f32;
@@ -561,6 +560,7 @@ impl<'a> Blob<'a> {
         }
         Ok(Blob {
             header,
+            contract,
             action_set,
             input,
             layers: out,
@@ -606,6 +606,12 @@ impl<'a> Blob<'a> {
     /// Provenance.
     pub fn metadata(&self) -> Metadata<'a> {
         self.metadata
+    }
+
+    /// The observation contract its network reads: the first
+    /// [`Contract::len`] features of an encoded observation.
+    pub fn contract(&self) -> Contract {
+        self.contract
     }
 
     /// The verified CRC.

@@ -74,18 +74,18 @@ pub enum LoadError {
         /// How many.
         count: usize,
     },
-    /// The blob was made for another observation contract.
+    /// The blob was made for an observation contract this runtime does not
+    /// fly (not one of [`crate::Contract::ALL`]).
     SpecMismatch {
-        /// Spec id in the blob.
+        /// Contract id in the blob.
         found: u32,
-        /// [`crate::OBS_SPEC_ID`].
-        expected: u32,
     },
-    /// The header's observation length is not [`crate::OBS_LEN`].
+    /// The header's observation length is not its contract's
+    /// ([`crate::Contract::len`]).
     ObsLenMismatch {
         /// Length in the blob.
         found: usize,
-        /// [`crate::OBS_LEN`].
+        /// Its contract's.
         expected: usize,
     },
     /// The action-set byte is not one this runtime knows.
@@ -271,12 +271,16 @@ impl fmt::Display for LoadError {
                 write!(f, "blob is corrupt: stored CRC {stored:#010x}, computed {computed:#010x}")
             }
             TrailingBytes { count } => write!(f, "blob has {count} unexpected bytes after its CRC"),
-            SpecMismatch { found, expected } => write!(
-                f,
-                "blob was made for observation spec {found:#010x}, this runtime encodes spec {expected:#010x}"
-            ),
+            SpecMismatch { found } => {
+                write!(f, "blob was made for observation contract {found:#010x}; this runtime flies ")?;
+                for (i, c) in crate::Contract::ALL.iter().enumerate() {
+                    let sep = if i == 0 { "" } else { " and " };
+                    write!(f, "{sep}{} ({:#010x})", c.name(), c.id())?;
+                }
+                Ok(())
+            }
             ObsLenMismatch { found, expected } => {
-                write!(f, "blob expects {found} observation features, this runtime encodes {expected}")
+                write!(f, "blob expects {found} observation features, its contract has {expected}")
             }
             UnknownActionSet { found } => write!(f, "unknown action set {found}"),
             NoLayers => write!(f, "blob has no layers"),

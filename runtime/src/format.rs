@@ -47,7 +47,7 @@ pub struct Header {
     pub magic: [u8; 4],
     /// Always [`FORMAT_VERSION`] for blobs this runtime reads.
     pub version: u16,
-    /// The observation contract the network was trained on ([`crate::OBS_SPEC_ID`]).
+    /// The observation contract the network was trained on ([`crate::Contract::id`]).
     pub spec_id: u32,
     /// Length of the observation vector ([`crate::OBS_LEN`]).
     pub obs_len: u16,

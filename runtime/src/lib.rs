@@ -17,8 +17,9 @@
 //!    its age `t_nv`, a velocity estimate.
 //! 3. [`observation`]: the observation contract. [`encode`] makes the
 //!    fixed-length, egocentric, normalised feature vector the network sees,
-//!    and [`OBS_SPEC_ID`] names the contract so a blob made for another one
-//!    is refused. The trainer, the evaluator and the SITL firmware all call
+//!    and [`Contract`] names the contracts this runtime flies (v1, and v2
+//!    with the vehicle's own motion and the belief), so a blob made for
+//!    another one is refused. The trainer, the evaluator and the SITL firmware all call
 //!    this one function.
 //! 4. [`format`](mod@format) and [`blob`]: the `.tfdqn` format and its loader. A blob is
 //!    decoded zero-copy from a `&'static [u8]` and validated completely
@@ -111,7 +112,9 @@ pub use error::{LayerField, LoadError};
 pub use host::PolicyBlob;
 pub use limits::{DEFAULT_HIDDEN, K_NEAREST, MAX_ACTIONS, MAX_LAYERS, MAX_OBSTACLES, MAX_WIDTH};
 pub use network::QValues;
-pub use observation::{encode, Observation, FEATURE_NAMES, OBS_LEN, OBS_SPEC_ID};
+pub use observation::{
+    encode, BeliefSummary, Context, Contract, Observation, FEATURE_NAMES, OBS_LEN, V1_LEN, V2_LEN,
+};
 pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
 pub use pilot::{Choice, Pilot, Prepared};
 pub use sweep::Sweep;

@@ -15,7 +15,7 @@
 
 use crate::action::{Action, ActionMask, ActionSet};
 use crate::motion::ObstacleMotion;
-use crate::observation::{encode, Observation};
+use crate::observation::{encode, BeliefSummary, Context, Observation};
 use crate::perception::Perception;
 use crate::shield::{assess, Hazard};
 use crate::sweep::Sweep;
@@ -78,6 +78,21 @@ pub struct Pilot {
     /// Where the sweep searches this tick, if a belief says
     /// ([`Pilot::set_search_goal`]).
     search_goal: Option<[f32; 2]>,
+    /// What contract v2 encodes beyond the perception: the belief as set
+    /// ([`Pilot::set_belief`]), the own motion as remembered.
+    context: Context,
+    /// The last decision's position, tick, and the move's steps: where
+    /// the next tick's own motion and setpoint lag are measured from.
+    last: Option<Decided>,
+}
+
+/// What [`Pilot::prepare`] remembers of its tick for the next one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Decided {
+    tick: u32,
+    uav_m: [f32; 3],
+    step_m: f32,
+    level_step_m: f32,
 }
 
 impl Pilot {
@@ -93,7 +108,34 @@ impl Pilot {
             sweep_on: true,
             sweep: Sweep::new(),
             search_goal: None,
+            context: Context::default(),
+            last: None,
         }
+    }
+
+    /// What a road-map belief says of the target this tick
+    /// (`crate::belief::Belief::summary`), or `None` without one: contract
+    /// v2's belief features. Set before [`Pilot::prepare`]; it lasts until
+    /// set again.
+    pub fn set_belief(&mut self, belief: Option<BeliefSummary>) {
+        self.context.belief = belief;
+    }
+
+    /// What it encoded beyond the perception at its last
+    /// [`Pilot::prepare`]: the own motion and the belief.
+    pub fn context(&self) -> &Context {
+        &self.context
+    }
+
+    /// The move flown after [`Pilot::prepare`]: remembered as the setpoint
+    /// the next tick's lag is measured to (`Action::target_from` of the
+    /// prepared position, as the firmware sends it). [`Pilot::finish`]
+    /// calls it; a caller that picks the move itself (the trainer) calls
+    /// it with that move.
+    pub fn flown(&mut self, action: Action) {
+        self.context.last_setpoint_m = self
+            .last
+            .map(|d| action.target_from(d.uav_m, d.step_m, d.level_step_m));
     }
 
     /// Where the sweep flies this tick when it flies: a belief's search
@@ -155,6 +197,8 @@ impl Pilot {
         self.counters = ShieldCounters::default();
         self.sweep.reset();
         self.search_goal = None;
+        self.context = Context::default();
+        self.last = None;
     }
 
     /// The first half of a tick: remember `p`, encode it, mask the moves,
@@ -165,7 +209,18 @@ impl Pilot {
     pub fn prepare(&mut self, p: &Perception) -> Prepared {
         self.tracker.update(p);
         self.motion.update(p);
-        let obs = encode(p, &self.tracker);
+        self.context.velocity_m_per_tick = self.last.map(|d| {
+            // Ticks the firmware missed spread the change over them.
+            let ticks = p.tick.saturating_sub(d.tick).max(1) as f32;
+            [0, 1, 2].map(|i| (p.uav_m[i] - d.uav_m[i]) / ticks)
+        });
+        self.last = Some(Decided {
+            tick: p.tick,
+            uav_m: p.uav_m,
+            step_m: p.vehicle.step_m,
+            level_step_m: p.vehicle.level_step_m(),
+        });
+        let obs = encode(p, &self.tracker, &self.context);
         let mut available = ActionMask::of_set(self.set);
         if !p.vehicle.hold_enabled {
             available = available.without(Action::Hold);
@@ -219,6 +274,7 @@ impl Pilot {
             self.counters.forced = self.counters.forced.saturating_add(1);
         }
         if let Some(action) = prepared.forced {
+            self.flown(action);
             return Choice {
                 action,
                 greedy,
@@ -247,12 +303,78 @@ impl Pilot {
                 *n = n.saturating_add(1);
             }
         }
+        let action = chosen.or(greedy).unwrap_or(Action::Hold);
+        self.flown(action);
         Choice {
-            action: chosen.or(greedy).unwrap_or(Action::Hold),
+            action,
             greedy,
             shielded,
             shield_gave_up: prepared.shield_gave_up,
             swept: false,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observation::{BELIEF_BASE, MOTION_BASE, V1_LEN};
+    use crate::perception::{Arena, VehicleSpec};
+
+    fn at(tick: u32, uav_m: [f32; 3]) -> Perception {
+        let spec = VehicleSpec {
+            step_m: 2.0,
+            h_min_m: 5.0,
+            h_max_m: 40.0,
+            n_levels: 8,
+            fov_half_angle_rad: 0.5,
+            margin_m: 0.0,
+            hold_enabled: false,
+        };
+        Perception::new(tick, uav_m, Arena::square(100.0), spec)
+    }
+
+    #[test]
+    fn v2_reads_its_own_motion_and_the_setpoint_it_flew() {
+        let mut pilot = Pilot::new(ActionSet::Paper);
+        pilot.set_shield(false);
+        let first = pilot.prepare(&at(0, [50.0, 50.0, 20.0]));
+        assert_eq!(
+            first.obs.0[MOTION_BASE..BELIEF_BASE],
+            [0.0; 6],
+            "nothing to measure yet"
+        );
+        // East asks for (52, 50, 20); the vehicle got 1.5 m of it.
+        pilot.finish(&first, |_| Some(Action::East));
+        assert_eq!(pilot.context().last_setpoint_m, Some([52.0, 50.0, 20.0]));
+        let second = pilot.prepare(&at(1, [51.5, 50.0, 20.0]));
+        let motion = &second.obs.0[MOTION_BASE..BELIEF_BASE];
+        // 1.5 m over a 2 m move; 0.5 m short of the setpoint.
+        assert_eq!(motion, [0.75, 0.0, 0.0, 0.25, 0.0, 0.0]);
+        // A tick the firmware missed: the change is spread over both.
+        pilot.flown(Action::North);
+        let third = pilot.prepare(&at(3, [51.5, 54.0, 20.0]));
+        assert_eq!(
+            third.obs.0[MOTION_BASE + 1],
+            1.0,
+            "4 m over two ticks of 2 m moves"
+        );
+        assert_eq!(
+            third.obs.0[MOTION_BASE + 4],
+            -1.0,
+            "2 m past the setpoint (51.5, 52)"
+        );
+        // A belief set before the tick is read; v1's features never change.
+        pilot.set_belief(Some(BeliefSummary::default()));
+        let fourth = pilot.prepare(&at(4, [51.5, 54.0, 20.0]));
+        assert_eq!(fourth.obs.0[BELIEF_BASE], 1.0);
+        pilot.reset();
+        let fresh = pilot.prepare(&at(0, [50.0, 50.0, 20.0]));
+        assert_eq!(
+            fresh.obs.0[V1_LEN..],
+            first.obs.0[V1_LEN..],
+            "reset forgets the motion and the belief"
+        );
+        assert_eq!(fresh.obs, first.obs);
     }
 }

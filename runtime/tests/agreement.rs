@@ -7,7 +7,7 @@ use runtime::host::{
     argmax_f32, default_blob, quantize, reference, sample_observations, BlobMetadata, FloatNetwork,
     SplitMix64, DEFAULT_SEED,
 };
-use runtime::{ActionSet, Blob, Observation, OBS_LEN};
+use runtime::{ActionSet, Blob, Observation, OBS_LEN, V1_LEN};
 
 /// Fraction of `observations` where the blob and the float network pick the
 /// same action; also checks every accumulator against the reference.
@@ -37,8 +37,9 @@ fn uniform_observations(seed: u64, n: usize) -> Vec<Observation> {
     let mut rng = SplitMix64::new(seed);
     (0..n)
         .map(|_| {
+            // The default network reads contract v1's features.
             let mut o = [0.0f32; OBS_LEN];
-            for v in o.iter_mut() {
+            for v in o.iter_mut().take(V1_LEN) {
                 *v = rng.range_f32(-1.0, 1.0);
             }
             Observation(o)

@@ -263,7 +263,7 @@ fn encode_survives_extreme_perceptions() {
         p.tick = p.tick.wrapping_add(3);
         p.target_from_uav_m = None;
         tracker.update(&p);
-        let obs = encode(&p, &tracker);
+        let obs = encode(&p, &tracker, &runtime::Context::default());
         prop_assert!(obs.0.iter().all(|v| v.is_finite() && v.abs() <= runtime::observation::FEATURE_LIMIT));
         let _ = runtime::shield::safe_actions(&p, runtime::ActionSet::WithHold);
         let blob = Blob::load(GOLDEN).unwrap();

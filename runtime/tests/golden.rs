@@ -2,7 +2,7 @@
 //! exactly as it did when it was written. Nothing here regenerates the files
 //! (`examples/make_golden.rs` does, on purpose only).
 
-use runtime::{format, ActionSet, Blob, Observation, RawBlob, OBS_LEN, OBS_SPEC_ID};
+use runtime::{format, ActionSet, Blob, Contract, Observation, RawBlob, OBS_LEN, V1_LEN};
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
 static VECTORS: &str = include_str!("data/golden_vectors.txt");
@@ -10,6 +10,9 @@ static VECTORS: &str = include_str!("data/golden_vectors.txt");
 /// weights with error feedback (round to nearest): same format, older
 /// weights. A blob already in the field must keep loading and deciding
 /// exactly as it did.
+/// A network on observation contract v2 (60 features) and its vectors.
+static GOLDEN_V2: &[u8] = include_bytes!("data/golden_v2.tfdqn");
+static VECTORS_V2: &str = include_str!("data/golden_v2_vectors.txt");
 static LEGACY: &[u8] = include_bytes!("data/legacy_nearest.tfdqn");
 static LEGACY_VECTORS: &str = include_str!("data/legacy_nearest_vectors.txt");
 
@@ -33,8 +36,9 @@ fn parse_vectors(text: &str) -> Vec<Vector> {
                 .split_whitespace()
                 .map(|h| f32::from_bits(u32::from_str_radix(h, 16).unwrap()))
                 .collect();
+            // A blob's vectors: its contract's first features.
             let mut obs = [0.0f32; OBS_LEN];
-            obs.copy_from_slice(&feats);
+            obs[..feats.len()].copy_from_slice(&feats);
             Vector {
                 obs: Observation(obs),
                 q: parts[1]
@@ -53,17 +57,15 @@ fn golden_blob_loads_with_the_expected_header() {
     let h = blob.header();
     assert_eq!(h.magic, format::MAGIC);
     assert_eq!(h.version, format::FORMAT_VERSION);
-    assert_eq!(h.spec_id, OBS_SPEC_ID);
+    assert_eq!(h.spec_id, Contract::V1.id());
+    assert_eq!(blob.contract(), Contract::V1);
     assert_eq!(blob.action_set(), ActionSet::Paper);
     let shapes: Vec<(usize, usize, bool)> = blob
         .layers()
         .iter()
         .map(|l| (l.in_len(), l.out_len(), l.relu()))
         .collect();
-    assert_eq!(
-        shapes,
-        [(OBS_LEN, 64, true), (64, 64, true), (64, 6, false)]
-    );
+    assert_eq!(shapes, [(V1_LEN, 64, true), (64, 64, true), (64, 6, false)]);
     assert_eq!(blob.metadata().scenario, "golden");
     assert_eq!(blob.crc(), 0xb0bb_cdf3);
     assert_eq!(blob.len_bytes(), 9206);
@@ -73,7 +75,7 @@ fn golden_blob_loads_with_the_expected_header() {
 fn golden_blob_starts_with_the_documented_bytes() {
     // magic, version 3 (varint), spec id (varint), obs_len 41, action set 0.
     let mut expected = b"TFDQ\x03".to_vec();
-    let mut id = OBS_SPEC_ID;
+    let mut id = Contract::V1.id();
     while id >= 0x80 {
         expected.push((id as u8 & 0x7f) | 0x80);
         id >>= 7;
@@ -109,6 +111,34 @@ fn golden_vectors_match_bit_for_bit() {
     }
     // A constant network would pass trivially; this one does not.
     assert!(actions.len() >= 3, "golden decisions use only {actions:?}");
+}
+
+/// The v2 golden blob decides as the host did when it was written, and
+/// refuses nothing a v1 blob would not: its 60-wide first layer is the
+/// one the Cortex-M4F check also runs (`runtime/mcu`).
+#[test]
+fn v2_golden_vectors_match_bit_for_bit() {
+    let blob = Blob::load(GOLDEN_V2).unwrap();
+    assert_eq!(blob.contract(), Contract::V2);
+    assert_eq!(blob.header().obs_len, 60);
+    let vectors = parse_vectors(VECTORS_V2);
+    assert_eq!(vectors.len(), 64);
+    let mut actions = std::collections::BTreeSet::new();
+    for (i, v) in vectors.iter().enumerate() {
+        let q = blob.q_values(&v.obs);
+        assert_eq!(q.raw(), &v.q[..], "vector {i}");
+        assert_eq!(q.argmax(), v.action, "vector {i}");
+        actions.insert(v.action);
+    }
+    assert!(actions.len() >= 3, "golden decisions use only {actions:?}");
+    // v2's own features move its Q-values: the vectors do not all agree
+    // with the same features past v1's zeroed.
+    let moved = vectors.iter().filter(|v| {
+        let mut cut = v.obs;
+        cut.0[V1_LEN..].fill(0.0);
+        blob.q_values(&cut).raw() != &v.q[..]
+    });
+    assert!(moved.count() > 32);
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use runtime::format::{Body, Layer};
 use runtime::host::rewrite;
-use runtime::{Blob, LayerField, LoadError, RawBlob, OBS_LEN, OBS_SPEC_ID};
+use runtime::{Blob, Contract, LayerField, LoadError, RawBlob, V1_LEN};
 
 static GOLDEN: &[u8] = include_bytes!("data/golden.tfdqn");
 
@@ -37,15 +37,23 @@ fn header_checks() {
     check(
         |b| b.header.spec_id ^= 1,
         LoadError::SpecMismatch {
-            found: OBS_SPEC_ID ^ 1,
-            expected: OBS_SPEC_ID,
+            found: Contract::V1.id() ^ 1,
         },
     );
+    // The refusal names what this runtime flies.
+    let bytes = rewrite(&RawBlob::parse(GOLDEN).unwrap(), |b| b.header.spec_id ^= 1);
+    let e = Blob::load(&bytes).unwrap_err().to_string();
+    for c in Contract::ALL {
+        assert!(
+            e.contains(&format!("{} ({:#010x})", c.name(), c.id())),
+            "{e}"
+        );
+    }
     check(
         |b| b.header.obs_len = 40,
         LoadError::ObsLenMismatch {
             found: 40,
-            expected: OBS_LEN,
+            expected: V1_LEN,
         },
     );
     check(
@@ -81,7 +89,7 @@ fn swapped_layers_are_shape_mismatches() {
         |b| b.layers.swap(0, 1),
         LoadError::ShapeMismatch {
             layer: 0,
-            expected: OBS_LEN,
+            expected: V1_LEN,
             found: 64,
         },
     );
@@ -182,7 +190,7 @@ fn buffer_length_checks() {
         LoadError::BufferLength {
             layer: 0,
             field: LayerField::InputZeroPoints,
-            expected: OBS_LEN,
+            expected: V1_LEN,
             found: 3,
         },
     );
@@ -190,7 +198,7 @@ fn buffer_length_checks() {
 
 #[test]
 fn scale_checks() {
-    let mut scales = vec![0.01f32; OBS_LEN];
+    let mut scales = vec![0.01f32; V1_LEN];
     scales[5] = -2.0;
     let negative = f32s(&scales);
     check(

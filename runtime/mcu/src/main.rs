@@ -33,10 +33,13 @@ use cortex_m_semihosting::{debug, hprintln};
 use runtime::{Agent, Arena, Blob, Observation, Obstacle, Perception, OBS_LEN};
 use tfdqn_mcu::stack;
 
-/// The golden blob, in flash.
+/// The golden blob, in flash: a network on observation contract v1.
 static GOLDEN: &[u8] = include_bytes!("../../tests/data/golden.tfdqn");
 /// What the host computed for it.
 static VECTORS: &str = include_str!("../../tests/data/golden_vectors.txt");
+/// The golden blob on contract v2 (60 features), and its vectors.
+static GOLDEN_V2: &[u8] = include_bytes!("../../tests/data/golden_v2.tfdqn");
+static VECTORS_V2: &str = include_str!("../../tests/data/golden_v2_vectors.txt");
 
 /// Bytes of free stack painted below the caller's frame: well past the
 /// deepest path (`Blob::load`, about 7.5 KiB of frames on x86-64).
@@ -58,12 +61,13 @@ fn systick_ticks(syst: &mut cortex_m::peripheral::SYST, f: impl FnOnce()) -> u32
     start.wrapping_sub(end) & 0x00FF_FFFF
 }
 
-/// One golden line: 41 features as f32 bits in hex, the int32 Q-values, the move.
-fn parse_vector(line: &str) -> Option<(Observation, [i32; 6], usize)> {
+/// One golden line: `width` features as f32 bits in hex, the int32
+/// Q-values, the move.
+fn parse_vector(line: &str, width: usize) -> Option<(Observation, [i32; 6], usize)> {
     let mut parts = line.split('|');
     let mut obs = [0.0f32; OBS_LEN];
     let mut features = parts.next()?.split_whitespace();
-    for v in obs.iter_mut() {
+    for v in obs.iter_mut().take(width) {
         *v = f32::from_bits(u32::from_str_radix(features.next()?, 16).ok()?);
     }
     let mut q = [0i32; 6];
@@ -75,15 +79,17 @@ fn parse_vector(line: &str) -> Option<(Observation, [i32; 6], usize)> {
     Some((Observation(obs), q, action))
 }
 
-/// The golden vectors that match bit for bit, and how many there are.
-fn check_golden(blob: &Blob<'_>) -> (usize, usize) {
+/// The golden vectors in `vectors` that match bit for bit on `blob`, and
+/// how many there are.
+fn check_golden(blob: &Blob<'_>, vectors: &str) -> (usize, usize) {
+    let width = blob.contract().len();
     let (mut matched, mut total) = (0, 0);
-    for line in VECTORS
+    for line in vectors
         .lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
     {
         total += 1;
-        let Some((obs, q, action)) = parse_vector(line) else {
+        let Some((obs, q, action)) = parse_vector(line, width) else {
             continue;
         };
         let got = blob.q_values(&obs);
@@ -110,7 +116,20 @@ fn main() -> ! {
         tfdqn_mcu::halt()
     };
 
-    let (matched, total) = check_golden(&blob);
+    let (mut matched, mut total) = check_golden(&blob, VECTORS);
+    // Both contracts' widths: a v2 blob's first layer reads 60 features.
+    match Blob::load(GOLDEN_V2) {
+        Ok(v2) => {
+            let (m, t) = check_golden(&v2, VECTORS_V2);
+            matched += m;
+            total += t;
+        }
+        Err(_) => {
+            hprintln!("error=the v2 golden blob is refused");
+            debug::exit(debug::EXIT_FAILURE);
+            tfdqn_mcu::halt()
+        }
+    }
     hprintln!("golden={}/{}", matched, total);
 
     // One tick of the paper's vehicle with a building near, measured alone.
@@ -163,7 +182,7 @@ fn main() -> ! {
             .lines()
             .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
             .nth(i)
-            .and_then(parse_vector)
+            .and_then(|l| parse_vector(l, blob.contract().len()))
             .map_or(Observation([0.0; OBS_LEN]), |v| v.0)
     });
     let infer = systick_ticks(&mut core.SYST, || {

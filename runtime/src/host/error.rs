@@ -3,7 +3,7 @@
 use core::fmt;
 
 use crate::limits::{MAX_LAYERS, MAX_WIDTH};
-use crate::observation::OBS_LEN;
+use crate::observation::Contract;
 
 /// Why a network could not be turned into a blob.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,6 +56,12 @@ pub enum BuildError {
         /// Hidden-layer ranges given.
         hidden: usize,
     },
+    /// The first layer reads a number of features that is no observation
+    /// contract's ([`Contract::len`]).
+    InputWidth {
+        /// Its input width.
+        found: usize,
+    },
 }
 
 impl fmt::Display for BuildError {
@@ -94,8 +100,19 @@ impl fmt::Display for BuildError {
             BuildError::RangeCount { input, hidden } => write!(
                 f,
                 "{input} input and {hidden} hidden-layer ranges given, \
-                 the network needs {OBS_LEN} and one per hidden layer"
+                 the network needs one per input feature and one per hidden layer"
             ),
+            BuildError::InputWidth { found } => {
+                write!(
+                    f,
+                    "the network reads {found} features; an observation contract has "
+                )?;
+                for (i, c) in Contract::ALL.iter().enumerate() {
+                    let sep = if i == 0 { "" } else { " or " };
+                    write!(f, "{sep}{} ({})", c.len(), c.name())?;
+                }
+                Ok(())
+            }
         }
     }
 }

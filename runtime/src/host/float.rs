@@ -4,7 +4,7 @@
 
 use crate::action::ActionSet;
 use crate::limits::DEFAULT_HIDDEN;
-use crate::observation::OBS_LEN;
+use crate::observation::Contract;
 
 use super::{BuildError, SplitMix64};
 
@@ -98,9 +98,10 @@ pub struct FloatNetwork {
 }
 
 impl FloatNetwork {
-    /// `[OBS_LEN, DEFAULT_HIDDEN..., actions]`: the default network's widths.
+    /// `[contract v1's length, DEFAULT_HIDDEN..., actions]`: the default
+    /// network's widths.
     pub fn default_shape(set: ActionSet) -> Vec<usize> {
-        let mut shape = vec![OBS_LEN];
+        let mut shape = vec![Contract::V1.len()];
         shape.extend_from_slice(&DEFAULT_HIDDEN);
         shape.push(set.len());
         shape

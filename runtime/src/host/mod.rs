@@ -78,14 +78,14 @@ pub fn default_blob(set: ActionSet, seed: u64) -> (FloatNetwork, QuantNetwork, V
 mod tests {
     use super::*;
     use crate::blob::Blob;
-    use crate::observation::OBS_LEN;
+    use crate::observation::V1_LEN;
 
     #[test]
     fn default_blob_loads_and_matches_the_reference() {
         let (_, qnet, bytes) = default_blob(ActionSet::Paper, DEFAULT_SEED);
         let blob = Blob::load(&bytes).unwrap();
         assert_eq!(blob.macs(), qnet.macs());
-        assert_eq!(blob.macs(), OBS_LEN * 64 + 64 * 64 + 64 * 6);
+        assert_eq!(blob.macs(), V1_LEN * 64 + 64 * 64 + 64 * 6);
         for obs in sample_observations(9, 200) {
             assert_eq!(
                 blob.q_values(&obs).raw(),

@@ -5,7 +5,7 @@
 use crate::action::ActionSet;
 use crate::format::QuantParams;
 use crate::limits::{MAX_LAYERS, MAX_WIDTH};
-use crate::observation::{Observation, OBS_LEN};
+use crate::observation::{Contract, Observation, OBS_LEN};
 
 use super::rounding::{covariance, inverse_cholesky, round_row};
 use super::{BuildError, FloatNetwork};
@@ -46,6 +46,11 @@ pub struct QuantNetwork {
 }
 
 impl QuantNetwork {
+    /// The observation contract it reads, by its input width.
+    pub fn contract(&self) -> Option<Contract> {
+        Contract::of_len(self.input.len())
+    }
+
     /// Multiply-accumulates per decision.
     pub fn macs(&self) -> usize {
         self.layers.iter().map(|l| l.in_len * l.out_len).sum()
@@ -135,23 +140,27 @@ impl Ranges {
             a.pop();
             a
         });
+        let width = net.layers.first().map_or(0, |l| l.in_len).min(OBS_LEN);
         Ranges::of(
-            calibration.iter().map(|o| &o.0[..]),
+            width,
+            calibration.iter().map(|o| &o.0[..width]),
             hidden_acts,
             net.layers.len().saturating_sub(1),
         )
     }
 
-    /// The ranges of `inputs` (each an observation) and of `hidden` (each
-    /// sample's hidden layers, `n_hidden` of them in turn).
+    /// The ranges of `inputs` (each an observation's first `width`
+    /// features) and of `hidden` (each sample's hidden layers, `n_hidden`
+    /// of them in turn).
     pub fn of<'a, H: AsRef<[f32]>>(
+        width: usize,
         inputs: impl Iterator<Item = &'a [f32]>,
         hidden: impl Iterator<Item = H>,
         n_hidden: usize,
     ) -> Ranges {
         let widen = |r: &mut (f32, f32), v: f32| *r = (r.0.min(v), r.1.max(v));
         let empty = (f32::INFINITY, f32::NEG_INFINITY);
-        let mut input = vec![empty; OBS_LEN];
+        let mut input = vec![empty; width];
         for x in inputs {
             for (r, &v) in input.iter_mut().zip(x) {
                 widen(r, v);
@@ -184,7 +193,7 @@ pub fn quantize_with_ranges(
     if calibration.is_empty() {
         return Err(BuildError::EmptyCalibration);
     }
-    if ranges.input.len() != OBS_LEN || ranges.hidden.len() + 1 != net.layers.len() {
+    if ranges.input.len() != net.layers[0].in_len || ranges.hidden.len() + 1 != net.layers.len() {
         return Err(BuildError::RangeCount {
             input: ranges.input.len(),
             hidden: ranges.hidden.len(),
@@ -342,7 +351,10 @@ fn check_float_shape(net: &FloatNetwork, set: ActionSet) -> Result<(), BuildErro
     if n == 0 || n > MAX_LAYERS {
         return Err(BuildError::LayerCount { found: n });
     }
-    let mut fed = OBS_LEN;
+    let mut fed = net.layers[0].in_len;
+    if Contract::of_len(fed).is_none() {
+        return Err(BuildError::InputWidth { found: fed });
+    }
     for (idx, l) in net.layers.iter().enumerate() {
         if l.in_len != fed {
             return Err(BuildError::ShapeMismatch {

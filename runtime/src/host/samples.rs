@@ -1,7 +1,7 @@
 //! Synthetic observations for calibration, tests and benches: short random
 //! episodes in paper-like arenas, encoded by the runtime's own [`encode`].
 
-use crate::observation::{encode, Observation};
+use crate::observation::{encode, Context, Observation};
 use crate::perception::{Arena, Obstacle, Perception, VehicleSpec};
 use crate::tracker::Tracker;
 
@@ -53,6 +53,7 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
             ));
         }
         let mut tracker = Tracker::new();
+        let mut prev: Option<[f32; 3]> = None;
         for tick in 0..EPISODE as u32 {
             let alt = spec.h_min_m + spec.level_step_m() * level as f32;
             let rel = [target[0] - uav[0], target[1] - uav[1], -alt];
@@ -63,7 +64,16 @@ pub fn sample_perceptions(seed: u64, n: usize) -> Vec<(Perception, Observation)>
             // Half the episodes start near the target, so detections are common.
             p.target_from_uav_m = seen.then_some(rel);
             tracker.update(&p);
-            let obs = encode(&p, &tracker);
+            // Contract v2's own motion, from the last tick's position; no
+            // draw of the generator, so v1's features stay as they were.
+            let here = p.uav_m;
+            let ctx = Context {
+                velocity_m_per_tick: prev.map(|q| [0, 1, 2].map(|i| here[i] - q[i])),
+                last_setpoint_m: prev.map(|_| here),
+                belief: None,
+            };
+            prev = Some(here);
+            let obs = encode(&p, &tracker, &ctx);
             out.push((p, obs));
             if out.len() == n {
                 break;

@@ -3,7 +3,7 @@
 
 use crate::blob::RawBlob;
 use crate::format::{self, Body, Envelope, Gate, Header, InputQuant, Metadata, CRC32};
-use crate::observation::{OBS_LEN, OBS_SPEC_ID};
+use crate::observation::Contract;
 
 use super::QuantNetwork;
 
@@ -136,8 +136,11 @@ impl QuantNetwork {
             header: Header {
                 magic: format::MAGIC,
                 version: format::FORMAT_VERSION,
-                spec_id: OBS_SPEC_ID,
-                obs_len: OBS_LEN as u16,
+                // A network of no contract's width is written with id 0,
+                // which no runtime loads (`check_float_shape` refuses one
+                // on the way in).
+                spec_id: self.contract().map_or(0, Contract::id),
+                obs_len: self.input.len() as u16,
                 action_set: self.action_set.to_wire(),
             },
             input: InputQuant {

@@ -22,6 +22,7 @@ use super::{Firmware, Outbox, Phase};
 use crate::action::{Action, Setpoint};
 use crate::link::fence::Moves;
 use crate::link::wire;
+use crate::observation::Contract;
 use crate::perception::{Arena, Perception, VehicleSpec};
 
 /// Largest position coordinate accepted from the autopilot, metres: beyond
@@ -445,8 +446,11 @@ impl Firmware<'_> {
             }
             None => None,
         };
-        let goal = self.roads.search_goal(&p);
-        self.agent.set_search_goal(goal);
+        let v2 = self.agent.blob().contract() == Contract::V2;
+        let belief = self.roads.update(&p, v2);
+        self.agent.set_search_goal(belief.and_then(|b| b.goal_m));
+        // A v1 blob reads no belief feature; v2 reads them all.
+        self.agent.set_belief(belief.filter(|_| v2));
         let decision = self.agent.step(&p);
         let target = move_target(t.uav_m, decision.action, &spec);
         let clamped = clamp_to_envelope(target, bounded.then_some(&arena), &spec);

@@ -7,11 +7,13 @@
 //! arena ([`FlashedRoads::on_fence`]), and a map of another area is refused
 //! there, so the firmware never flies a belief on roads it is not over.
 //! Each tick the belief is updated with what the camera saw or did not see,
-//! before the agent decides, exactly as the host's `eval --belief-sweep`
+//! and gives the sweep its goal (and a v2 blob its belief features) before
+//! the agent decides, exactly as the host's `eval --belief-sweep`
 //! does (`perception::BlobPolicy`), from the same settings
 //! ([`BeliefConfig::for_envelope`]) and seed.
 
 use crate::belief::{Belief, BeliefConfig};
+use crate::observation::BeliefSummary;
 use crate::perception::{Arena, Perception};
 use crate::roadmap::{RoadMap, RoadMapError};
 
@@ -88,13 +90,21 @@ impl<'a> FlashedRoads<'a> {
         Ok(())
     }
 
-    /// This tick's search goal: the belief updated with `p`, then where it
-    /// puts the most mass ([`Belief::search_goal`]). `None` without a map
-    /// placed by a fence, and before the first sighting.
-    pub(super) fn search_goal(&mut self, p: &Perception) -> Option<[f32; 2]> {
+    /// The belief updated with `p`, and what it says this tick: with
+    /// `summary`, all that contract v2 encodes ([`Belief::summary`]), else
+    /// only the search goal ([`Belief::search_goal`], which a v1 blob's
+    /// sweep flies to). `None` without a map placed by a fence.
+    pub(super) fn update(&mut self, p: &Perception, summary: bool) -> Option<BeliefSummary> {
         let map = self.map.filter(|_| self.placed)?;
         self.belief.update(&map, p);
-        self.belief.search_goal(&map, p)
+        Some(if summary {
+            self.belief.summary(&map, p)
+        } else {
+            BeliefSummary {
+                goal_m: self.belief.search_goal(&map, p),
+                ..BeliefSummary::default()
+            }
+        })
     }
 
     /// The belief, once a fence has placed a flashed map.
