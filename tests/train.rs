@@ -340,7 +340,7 @@ fn bad_input_is_a_clear_error() {
     // blob would carry this build's contract id.
     let good = std::fs::read_to_string(&state).unwrap();
     let mut other: serde_json::Value = serde_json::from_str(&good).unwrap();
-    other["obs_spec_id"] = serde_json::json!(runtime::OBS_SPEC_ID ^ 1);
+    other["obs_spec_id"] = serde_json::json!(runtime::Contract::V1.id() ^ 1);
     // So is a state that is not JSON; either way export writes no blob.
     let out = root.join("p.tfdqn");
     for (content, cause) in [

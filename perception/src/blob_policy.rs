@@ -1,13 +1,12 @@
 //! A `.tfdqn` blob flying in the simulator through the runtime's integer
 //! path: the exact code that would run on the flight controller.
 
-use runtime::belief::{Belief, BeliefConfig};
-use runtime::roadmap::RoadMap;
-use runtime::{Agent, Arena, Blob, PolicyBlob};
+use runtime::belief::BeliefConfig;
+use runtime::{Agent, Blob, Contract, PolicyBlob};
 use world::policy::{Policy, ShieldCounters};
 use world::{Action, Sensed};
 
-use crate::{perceive, road_map_of};
+use crate::{perceive, EpisodeBelief};
 
 /// How a blob searches once the target has been lost for long
 /// (`runtime::sweep`).
@@ -16,7 +15,8 @@ pub enum Search {
     /// Not at all: the network flies on (`eval --no-sweep`).
     Off,
     /// The runtime's sweep along its waypoint grid (the default, and what
-    /// the firmware flies).
+    /// the firmware flies without a road map). A contract v2 blob reads the
+    /// road-map belief, and so flies [`Search::Belief`] instead.
     #[default]
     Grid,
     /// The sweep flown to where a road-map belief of the target
@@ -26,6 +26,17 @@ pub enum Search {
     /// the same settings (`BeliefConfig::for_envelope`) and seed, at every
     /// episode's start.
     Belief,
+}
+
+impl Search {
+    /// How `blob` flies when asked to search this way: a contract v2 blob
+    /// reads the belief, so its sweep searches it instead of the grid.
+    pub fn flown_by(self, blob: &Blob<'_>) -> Search {
+        match self {
+            Search::Grid if blob.contract() == Contract::V2 => Search::Belief,
+            other => other,
+        }
+    }
 }
 
 impl From<bool> for Search {
@@ -44,20 +55,20 @@ pub struct BlobPolicy {
     name: String,
     agent: Agent<'static>,
     search: Search,
-    /// With [`Search::Belief`]: the episode's road map (rebuilt at the
-    /// first tick after each reset: a family draws its roads per episode)
-    /// and the belief on it.
-    belief: Option<(Vec<u8>, Belief)>,
+    /// The road-map belief of the target, updated each tick for a
+    /// [`Search::Belief`] sweep and for a contract v2 blob, which reads it.
+    belief: EpisodeBelief,
 }
 
 impl BlobPolicy {
     /// A policy flying `policy`, with the shield and the sweep on.
     pub fn new(policy: &PolicyBlob) -> BlobPolicy {
+        let cfg = BeliefConfig::for_envelope(&policy.blob().metadata().envelope);
         BlobPolicy {
             name: policy.name().to_owned(),
             agent: Agent::new(policy.blob().clone()),
             search: Search::Grid,
-            belief: None,
+            belief: EpisodeBelief::new(cfg),
         }
     }
 
@@ -71,24 +82,6 @@ impl BlobPolicy {
         self.agent.set_sweep(search != Search::Off);
         self.search = search;
         self
-    }
-
-    /// This tick's search goal from the belief, updated with `sensed`.
-    fn search_goal(&mut self, sensed: &Sensed<'_>, p: &runtime::Perception) -> Option<[f32; 2]> {
-        let arena = Arena::square(sensed.side_m as f32);
-        if self.belief.is_none() {
-            let bytes = road_map_of(sensed.roads);
-            let map = RoadMap::load(&bytes, &arena).ok()?;
-            let cfg = BeliefConfig::for_envelope(&self.agent.blob().metadata().envelope);
-            let belief = Belief::new(&map, cfg);
-            self.belief = Some((bytes, belief));
-        }
-        let (bytes, belief) = self.belief.as_mut()?;
-        // Checked when it was built; checking the same bytes again costs less
-        // than the belief's update.
-        let map = RoadMap::load(bytes, &arena).ok()?;
-        belief.update(&map, p);
-        belief.search_goal(&map, p)
     }
 
     /// Turns the action shield on (the default) or off.
@@ -113,14 +106,23 @@ impl Policy for BlobPolicy {
         // belief starts from its fixed seed, as the firmware's does: a
         // flight controller never learns the simulator's episode seed.
         self.agent.reset();
-        self.belief = None;
+        self.belief.reset();
     }
 
     fn act(&mut self, sensed: &Sensed<'_>) -> Action {
         let p = perceive(sensed);
-        if self.search == Search::Belief {
-            let goal = self.search_goal(sensed, &p);
-            self.agent.set_search_goal(goal);
+        let v2 = self.agent.blob().contract() == Contract::V2;
+        // A v2 blob flies with its belief, so its sweep searches where the
+        // belief says, as the firmware's does with a flashed road map.
+        let sweep_to_it = self.search.flown_by(self.agent.blob()) == Search::Belief;
+        if sweep_to_it || v2 {
+            // The firmware's order: the belief, then the sweep's goal and
+            // the features, then the decision.
+            let belief = self.belief.update(sensed, &p, v2);
+            if sweep_to_it {
+                self.agent.set_search_goal(belief.and_then(|b| b.goal_m));
+            }
+            self.agent.set_belief(belief.filter(|_| v2));
         }
         self.agent.step(&p).action
     }

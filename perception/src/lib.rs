@@ -15,9 +15,11 @@
 //! blobs without the trainer (and candle).
 
 pub mod blob_policy;
+pub mod episode_belief;
 pub mod planner;
 
 pub use blob_policy::{BlobPolicy, Search};
+pub use episode_belief::EpisodeBelief;
 pub use planner::{BeliefPlanner, PlannerConfig};
 
 use runtime::fence_grid::quantize_m;

@@ -35,7 +35,7 @@ pub const FORMAT: &str = "tfdqn-checkpoint-v1";
 pub struct State {
     /// Always [`FORMAT`].
     pub format: String,
-    /// The observation contract the network reads (`runtime::OBS_SPEC_ID`).
+    /// The observation contract the network reads (`runtime::Contract::id`).
     pub obs_spec_id: u32,
     /// Network widths.
     pub shape: Vec<usize>,
@@ -132,15 +132,22 @@ fn safetensors_bytes(map: &HashMap<String, Tensor>) -> anyhow::Result<Vec<u8>> {
     Ok(safetensors::tensor::serialize(map, None)?)
 }
 
-fn replay_bytes(r: &Replay) -> Vec<u8> {
-    let mut b = Vec::with_capacity(r.len * (2 * runtime::OBS_LEN * 4 + 10));
+/// The replay buffer's bytes, each observation as its first `width`
+/// features (the run's contract's: the rest are never read).
+fn replay_bytes(r: &Replay, width: usize) -> Vec<u8> {
+    let mut b = Vec::with_capacity(r.len * (2 * width * 4 + 10));
     let f32s = |b: &mut Vec<u8>, xs: &[f32]| {
         xs.iter()
             .for_each(|x| b.extend_from_slice(&x.to_le_bytes()))
     };
+    let rows = |b: &mut Vec<u8>, xs: &[f32]| {
+        for row in xs.chunks_exact(runtime::OBS_LEN) {
+            f32s(b, &row[..width]);
+        }
+    };
     let n = r.len;
-    f32s(&mut b, &r.obs[..n * runtime::OBS_LEN]);
-    f32s(&mut b, &r.next_obs[..n * runtime::OBS_LEN]);
+    rows(&mut b, &r.obs[..n * runtime::OBS_LEN]);
+    rows(&mut b, &r.next_obs[..n * runtime::OBS_LEN]);
     b.extend_from_slice(&r.action[..n]);
     f32s(&mut b, &r.reward[..n]);
     f32s(&mut b, &r.discount[..n]);
@@ -159,8 +166,9 @@ fn restore_replay(
     len: usize,
     pos: usize,
     max_priority: f64,
+    width: usize,
 ) -> anyhow::Result<()> {
-    let o = runtime::OBS_LEN;
+    let o = width;
     let want = len * (2 * o * 4 + 1 + 4 + 4 + 1) + if r.tree.is_some() { len * 8 } else { 0 };
     ensure!(
         len <= r.capacity && pos < r.capacity.max(1),
@@ -183,8 +191,16 @@ fn restore_replay(
             *d = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
         }
     };
-    f32s(take(len * o * 4), &mut r.obs[..len * o]);
-    f32s(take(len * o * 4), &mut r.next_obs[..len * o]);
+    let rows = |s: &[u8], dst: &mut [f32]| {
+        for (d, c) in dst
+            .chunks_exact_mut(runtime::OBS_LEN)
+            .zip(s.chunks_exact(o * 4))
+        {
+            f32s(c, &mut d[..o]);
+        }
+    };
+    rows(take(len * o * 4), &mut r.obs[..len * runtime::OBS_LEN]);
+    rows(take(len * o * 4), &mut r.next_obs[..len * runtime::OBS_LEN]);
     r.action[..len].copy_from_slice(take(len));
     f32s(take(len * 4), &mut r.reward[..len]);
     f32s(take(len * 4), &mut r.discount[..len]);
@@ -222,13 +238,16 @@ pub fn save(t: &Trainer, run_dir: &Path, keep: usize) -> anyhow::Result<PathBuf>
     }
     let weights = safetensors_bytes(&map)?;
     write_atomic(&tmp_dir.join("weights.safetensors"), &weights)?;
-    let replay = t.cfg.save_replay.then(|| replay_bytes(&t.replay));
+    let replay = t
+        .cfg
+        .save_replay
+        .then(|| replay_bytes(&t.replay, t.obs_len()));
     if let Some(r) = &replay {
         write_atomic(&tmp_dir.join("replay.bin"), r)?;
     }
     let state = State {
         format: FORMAT.into(),
-        obs_spec_id: runtime::OBS_SPEC_ID,
+        obs_spec_id: t.cfg.observation.contract().id(),
         shape: t.online.shape.clone(),
         dueling: t.online.dueling,
         env_steps: t.env_steps,
@@ -407,15 +426,15 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
         "{}",
         corrupt(&format!("format `{}`, expected `{FORMAT}`", state.format))
     );
-    ensure!(
-        state.obs_spec_id == runtime::OBS_SPEC_ID,
-        "checkpoint {} was trained on observation contract {:#010x}, this build reads {:#010x}",
-        dir.display(),
-        state.obs_spec_id,
-        runtime::OBS_SPEC_ID
-    );
     let config =
         Config::from_toml(&state.config).with_context(|| corrupt("its config is invalid"))?;
+    let contract = config.observation.contract();
+    ensure!(
+        state.obs_spec_id == contract.id(),
+        "checkpoint {} was trained on observation contract {:#010x}, its config's {contract} is not it",
+        dir.display(),
+        state.obs_spec_id,
+    );
     let weights = std::fs::read(dir.join("weights.safetensors"))
         .with_context(|| corrupt("cannot read weights.safetensors"))?;
     ensure!(
@@ -455,7 +474,7 @@ pub fn load(arg: &Path) -> anyhow::Result<Loaded> {
     let fake_quant = match &state.qat_ranges {
         Some(r) => {
             ensure!(
-                r.input.len() == runtime::OBS_LEN
+                Some(&r.input.len()) == state.shape.first()
                     && r.hidden.len() + 2 == state.shape.len()
                     && r.input
                         .iter()
@@ -531,12 +550,14 @@ pub fn restore(t: &mut Trainer, l: &Loaded) -> anyhow::Result<()> {
             "checkpoint {} is corrupt: replay.bin does not match its hash in state.json",
             l.dir.display()
         );
+        let width = t.obs_len();
         restore_replay(
             &mut t.replay,
             &bytes,
             l.state.replay_len,
             l.state.replay_pos,
             l.state.replay_max_priority,
+            width,
         )
         .with_context(|| format!("checkpoint {} is corrupt", l.dir.display()))?;
     }

@@ -56,6 +56,53 @@ pub enum Objective {
     Paper,
 }
 
+/// The observation contract the network reads (`runtime::Contract`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObsContract {
+    /// The paper world's 41 features.
+    #[default]
+    V1,
+    /// v1, the vehicle's own motion, the road-map belief and the
+    /// obstacles' nearest wall points: 60 features.
+    V2,
+}
+
+impl ObsContract {
+    /// The runtime's contract.
+    pub fn contract(self) -> runtime::Contract {
+        match self {
+            ObsContract::V1 => runtime::Contract::V1,
+            ObsContract::V2 => runtime::Contract::V2,
+        }
+    }
+}
+
+/// A group of contract v2's features that a run may leave out
+/// (`drop_features`), to measure what it pays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FeatureGroup {
+    /// The vehicle's own motion: `own_*` and `lag_*`.
+    Motion,
+    /// The road-map belief: `belief_*`.
+    Belief,
+    /// The obstacles' nearest wall points: `obs*_wall_*`.
+    Walls,
+}
+
+impl FeatureGroup {
+    /// Its features' indices in the observation.
+    pub fn features(self) -> std::ops::Range<usize> {
+        use runtime::observation::{BELIEF_BASE, MOTION_BASE, V2_LEN, WALL_POINT_BASE};
+        match self {
+            FeatureGroup::Motion => MOTION_BASE..BELIEF_BASE,
+            FeatureGroup::Belief => BELIEF_BASE..WALL_POINT_BASE,
+            FeatureGroup::Walls => WALL_POINT_BASE..V2_LEN,
+        }
+    }
+}
+
 /// Every setting of a training run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -114,6 +161,17 @@ pub struct Config {
     /// runs trained.
     #[serde(default)]
     pub objective: Objective,
+    /// The observation contract the network reads: `v1` or `v2`
+    /// (docs/observation.md). Missing from a config written before it
+    /// existed: `v1`, as those runs trained.
+    #[serde(default)]
+    pub observation: ObsContract,
+    /// Contract v2's feature groups the network never sees (`motion`,
+    /// `belief`, `walls`): zeros in training, so the exported network
+    /// gives them no weight and ignores them in flight. An ablation's
+    /// switch; empty by default.
+    #[serde(default)]
+    pub drop_features: Vec<FeatureGroup>,
     /// Double DQN (TF-DDQN): the online network picks the next action, the target network values it.
     pub double: bool,
     /// Dueling head `Q = V + A - mean(A)` (folded into one dense layer at export).
@@ -230,6 +288,8 @@ impl Config {
             reward_scale: 1e-3,
             reward_clip: 0.1,
             objective: Objective::Visible,
+            observation: ObsContract::V1,
+            drop_features: Vec::new(),
             double: true,
             dueling: true,
             n_step: 3,
@@ -294,6 +354,11 @@ impl Config {
     pub fn validate(&self) -> anyhow::Result<()> {
         use anyhow::ensure;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
+        ensure!(
+            self.drop_features.is_empty() || self.observation == ObsContract::V2,
+            "config drop_features = {:?} names contract v2's features: set observation = \"v2\"",
+            self.drop_features
+        );
         ensure!(
             (1..=MAX_TOTAL_STEPS).contains(&self.total_steps),
             "config total_steps must be in 1..={MAX_TOTAL_STEPS}, not {}",
@@ -456,7 +521,7 @@ impl Config {
 
     /// Network widths `[obs, hidden..., actions]`.
     pub fn shape(&self, n_actions: usize) -> Vec<usize> {
-        let mut s = vec![runtime::OBS_LEN];
+        let mut s = vec![self.observation.contract().len()];
         s.extend_from_slice(&self.hidden);
         s.push(n_actions);
         s

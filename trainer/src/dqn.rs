@@ -153,7 +153,9 @@ impl Trainer {
         let adam = Adam::new(&online);
         let envs = (0..cfg.n_envs)
             .map(|j| {
-                let env = Env::new(&scenario).with_sweep(cfg.sweep);
+                let env = Env::new(&scenario, cfg.observation.contract())
+                    .without(&cfg.drop_features)
+                    .with_sweep(cfg.sweep);
                 if j < cfg.demo_envs {
                     env.with_oracle()
                 } else {
@@ -190,12 +192,18 @@ impl Trainer {
                 t.shape.first() == self.online.shape.first() && t.n_actions() == self.set.len(),
                 "teacher {k} has widths {:?} but this run needs {} inputs and {} moves",
                 t.shape,
-                OBS_LEN,
+                self.obs_len(),
                 self.set.len()
             );
         }
         self.teachers = teachers;
         Ok(())
+    }
+
+    /// Features the network reads: its contract's (the first of each
+    /// stored [`OBS_LEN`]-wide observation).
+    pub fn obs_len(&self) -> usize {
+        self.cfg.observation.contract().len()
     }
 
     /// Whether the step budget is spent.
@@ -241,15 +249,16 @@ impl Trainer {
     fn start_qat(&mut self) {
         let len = self.replay.len;
         let stride = len.div_ceil(QAT_CALIBRATION).max(1);
+        let w = self.obs_len();
         let x: Vec<f32> = (0..len)
             .step_by(stride)
             .flat_map(|i| {
-                self.replay.obs[i * OBS_LEN..(i + 1) * OBS_LEN]
+                self.replay.obs[i * OBS_LEN..i * OBS_LEN + w]
                     .iter()
                     .copied()
             })
             .collect();
-        let k = x.len() / OBS_LEN;
+        let k = x.len() / w;
         self.online.start_qat(&x, k);
         self.target.copy_from(&self.online);
         tracing::info!(
@@ -267,7 +276,11 @@ impl Trainer {
         let n = self.cfg.select_episodes as usize;
         let n_actions = self.set.len();
         let mut envs: Vec<Env> = (0..n)
-            .map(|_| Env::new(&self.scenario).with_sweep(self.cfg.sweep))
+            .map(|_| {
+                Env::new(&self.scenario, self.cfg.observation.contract())
+                    .without(&self.cfg.drop_features)
+                    .with_sweep(self.cfg.sweep)
+            })
             .collect();
         for (k, env) in envs.iter_mut().enumerate() {
             env.reset(
@@ -276,11 +289,12 @@ impl Trainer {
             );
         }
         let mut active: Vec<usize> = (0..n).collect();
-        let mut x = Vec::with_capacity(n * OBS_LEN);
+        let w = self.obs_len();
+        let mut x = Vec::with_capacity(n * w);
         while !active.is_empty() {
             x.clear();
             for &j in &active {
-                x.extend_from_slice(&envs[j].obs);
+                x.extend_from_slice(&envs[j].obs[..w]);
             }
             let q = self.online.q_values(&x, active.len());
             for (row, &j) in active.iter().enumerate() {
@@ -324,7 +338,8 @@ impl Trainer {
             );
         }
         let mut active: Vec<usize> = (0..n).collect();
-        let mut x = Vec::with_capacity(n * OBS_LEN);
+        let w = self.obs_len();
+        let mut x = Vec::with_capacity(n * w);
         let mut out = Vec::new();
         let (mut loss_sum, mut loss_n) = (0.0f64, 0u64);
         let gamma = self.cfg.gamma as f32;
@@ -332,7 +347,7 @@ impl Trainer {
         while !active.is_empty() {
             x.clear();
             for &j in &active {
-                x.extend_from_slice(&self.envs[j].obs);
+                x.extend_from_slice(&self.envs[j].obs[..w]);
             }
             let q = self.online.q_values(&x, active.len());
             let before = self.env_steps;
@@ -446,9 +461,10 @@ impl Trainer {
         let batch = self
             .replay
             .sample(b, self.cfg.per_beta(self.env_steps), &mut self.sample_rng);
-        let mut x = Vec::with_capacity(b * OBS_LEN);
+        let w = self.obs_len();
+        let mut x = Vec::with_capacity(b * w);
         for &i in &batch.idx {
-            x.extend_from_slice(&self.replay.obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
+            x.extend_from_slice(&self.replay.obs[i * OBS_LEN..i * OBS_LEN + w]);
         }
         let cache = self.online.forward(&x, b);
         let w = self.cfg.distill_weight as f32;
@@ -514,9 +530,10 @@ impl Trainer {
     fn td_loss(&self, batch: &Batch, cache: &Cache) -> (f64, Vec<f32>, Vec<f32>) {
         let b = batch.idx.len();
         let a_n = self.set.len();
-        let mut nx = Vec::with_capacity(b * OBS_LEN);
+        let w = self.obs_len();
+        let mut nx = Vec::with_capacity(b * w);
         for &i in &batch.idx {
-            nx.extend_from_slice(&self.replay.next_obs[i * OBS_LEN..(i + 1) * OBS_LEN]);
+            nx.extend_from_slice(&self.replay.next_obs[i * OBS_LEN..i * OBS_LEN + w]);
         }
         let qt = self.target.q_values(&nx, b);
         let qn = if self.cfg.double {
@@ -745,7 +762,12 @@ mod tests {
         t.set_teachers(vec![a.clone(), b.clone()]).unwrap();
         let gap = |t: &Trainer| {
             let k = t.replay.len.min(500);
-            let x = &t.replay.obs[..k * OBS_LEN];
+            let w = t.obs_len();
+            let x: Vec<f32> = t.replay.obs[..k * OBS_LEN]
+                .chunks_exact(OBS_LEN)
+                .flat_map(|row| row[..w].iter().copied())
+                .collect();
+            let x = &x[..];
             let (q, qa, qb) = (t.online.q_values(x, k), a.q_values(x, k), b.q_values(x, k));
             q.iter()
                 .zip(qa.iter().zip(&qb))
@@ -760,7 +782,7 @@ mod tests {
         let after = gap(&t);
         assert!(after < 0.2 * before, "gap {before} -> {after}");
 
-        let three_moves = QNet::new(&[OBS_LEN, 8, 3], false, 0);
+        let three_moves = QNet::new(&[runtime::V1_LEN, 8, 3], false, 0);
         let e = t.set_teachers(vec![three_moves]).unwrap_err().to_string();
         assert!(e.contains("teacher 0"), "{e}");
     }

@@ -8,13 +8,18 @@
 //! whether it flies. Only the forward pass differs from flight: the trainer
 //! scores with its float network instead of the blob's integer one. With
 //! the sweep off (the trainer's default) the network flies the long-loss
-//! ticks itself.
+//! ticks itself. On observation contract v2 each environment also keeps
+//! the road-map belief a v2 blob flies with (`perception::EpisodeBelief`),
+//! updated before each decision as the firmware does.
 
-use runtime::{ActionMask, Pilot, OBS_LEN};
+use runtime::belief::BeliefConfig;
+use runtime::{ActionMask, Contract, Pilot, OBS_LEN};
 use world::policy::{Oracle, Policy};
 use world::{Action, Scenario, World};
 
-use perception::perceive;
+use perception::{perceive, EpisodeBelief};
+
+use crate::config::FeatureGroup;
 
 /// One environment: a world and the agent-side decide path that goes with it.
 #[derive(Clone, Debug)]
@@ -23,7 +28,12 @@ pub struct Env {
     pub world: World,
     /// The runtime's decide path around the network (reset with the world).
     pub pilot: Pilot,
-    /// The observation of the current state.
+    /// On contract v2, the road-map belief the network reads.
+    pub belief: Option<EpisodeBelief>,
+    /// Features zeroed in every observation (`Config::drop_features`).
+    pub dropped: Vec<std::ops::Range<usize>>,
+    /// The observation of the current state (every contract's features;
+    /// the network reads its contract's first ones).
     pub obs: [f32; OBS_LEN],
     /// The moves the policy may take now (shield applied if on).
     pub mask: ActionMask,
@@ -36,11 +46,22 @@ pub struct Env {
 }
 
 impl Env {
-    /// A world on `scenario`, with the sweep on.
-    pub fn new(scenario: &Scenario) -> Env {
+    /// A world on `scenario` for a network on `contract`, with the sweep on.
+    pub fn new(scenario: &Scenario, contract: Contract) -> Env {
+        let belief = (contract == Contract::V2).then(|| {
+            // The settings the exported blob's firmware will use: from the
+            // envelope this scenario exports.
+            let cfg = crate::export::envelope(scenario)
+                .map_or(BeliefConfig::for_speeds(0.5, 1.5), |e| {
+                    BeliefConfig::for_envelope(&e)
+                });
+            EpisodeBelief::new(cfg)
+        });
         let mut e = Env {
             world: World::new(scenario.clone()),
             pilot: Pilot::new(scenario.uav.action_set()),
+            belief,
+            dropped: Vec::new(),
             obs: [0.0; OBS_LEN],
             mask: ActionMask::NONE,
             forced: None,
@@ -48,6 +69,13 @@ impl Env {
         };
         e.observe(true);
         e
+    }
+
+    /// The same, with `groups` of features zeroed in every observation.
+    pub fn without(mut self, groups: &[FeatureGroup]) -> Env {
+        self.dropped = groups.iter().map(|g| g.features()).collect();
+        self.observe(true);
+        self
     }
 
     /// The same, with the sweep on or off.
@@ -70,15 +98,28 @@ impl Env {
             o.reset(seed);
         }
         self.pilot.reset();
+        if let Some(b) = &mut self.belief {
+            b.reset();
+        }
         self.observe(shield);
     }
 
     /// Sense and prepare the decision, as the agent does.
     pub fn observe(&mut self, shield: bool) {
-        let p = perceive(&self.world.sense());
+        let sensed = self.world.sense();
+        let p = perceive(&sensed);
+        if let Some(b) = &mut self.belief {
+            // As `perception::BlobPolicy` flies a v2 blob.
+            let summary = b.update(&sensed, &p, true);
+            self.pilot.set_search_goal(summary.and_then(|s| s.goal_m));
+            self.pilot.set_belief(summary);
+        }
         self.pilot.set_shield(shield);
         let prepared = self.pilot.prepare(&p);
         self.obs = prepared.obs.0;
+        for r in &self.dropped {
+            self.obs[r.clone()].fill(0.0);
+        }
         self.mask = prepared.allowed;
         self.forced = prepared.forced;
     }
@@ -98,6 +139,7 @@ impl Env {
     /// this world's action set.
     pub fn step(&mut self, action: usize, shield: bool) -> Option<world::StepOutcome> {
         let action = *self.pilot.action_set().actions().get(action)?;
+        self.pilot.flown(action);
         let out = self.world.step(action);
         self.observe(shield);
         Some(out)
@@ -130,7 +172,7 @@ mod tests {
 
     #[test]
     fn a_move_outside_the_action_set_is_refused() {
-        let mut env = Env::new(&Scenario::load("paper-n3").unwrap());
+        let mut env = Env::new(&Scenario::load("paper-n3").unwrap(), Contract::V1);
         env.reset(0, true);
         assert!(
             env.step(Action::Hold.index(), true).is_none(),
@@ -142,11 +184,55 @@ mod tests {
 
     #[test]
     fn without_the_sweep_nothing_is_forced() {
-        let mut env = Env::new(&Scenario::load("paper-n3").unwrap()).with_sweep(false);
+        let mut env =
+            Env::new(&Scenario::load("paper-n3").unwrap(), Contract::V1).with_sweep(false);
         env.reset(0, true);
         while !env.world.done() {
             assert_eq!(env.forced, None);
             env.step(0, true).unwrap();
+        }
+    }
+
+    /// A v2 network flown through the trainer's environment (its own
+    /// belief, its own motion memory) flies exactly the episodes `eval`
+    /// flies with the blob (`perception::BlobPolicy`), under the
+    /// multicopter: the network learns on what it will see.
+    #[test]
+    fn a_v2_environment_sees_what_the_flown_blob_sees() {
+        use runtime::host::{quantize, sample_observations, BlobMetadata, FloatNetwork};
+        use runtime::{Blob, Observation, PolicyBlob};
+
+        let scenario = Scenario::load("paper-n5-multicopter").unwrap();
+        let set = scenario.uav.action_set();
+        let net = FloatNetwork::random(&[Contract::V2.len(), 32, 32, set.len()], 3);
+        let qnet = quantize(&net, set, &sample_observations(4, 500)).unwrap();
+        let envelope = crate::export::envelope(&scenario).unwrap();
+        let bytes = qnet.to_blob(&BlobMetadata::new("v2-random", 0, "test", envelope));
+        let policy = PolicyBlob::from_vec("v2-random.tfdqn", bytes.clone()).unwrap();
+        let blob = Blob::load(&bytes).unwrap();
+        assert_eq!(blob.contract(), Contract::V2);
+
+        let mut flown = perception::BlobPolicy::new(&policy);
+        let mut world = World::new(scenario.clone());
+        let mut env = Env::new(&scenario, Contract::V2);
+        for seed in [3, 8] {
+            let m = world::eval::run_episode(&mut world, &mut flown, seed, None);
+            env.reset(seed, true);
+            let mut path = Vec::new();
+            while !env.world.done() {
+                let q = blob.q_values(&Observation(env.obs));
+                let mask = env.mask;
+                let a = env.flown(|| q.best_in(mask).unwrap_or(0));
+                env.step(a, true).unwrap();
+                path.push(env.world.uav_position());
+            }
+            let mine = env.world.tally().metrics(flown.counters());
+            assert_eq!(format!("{mine:?}"), format!("{m:?}"), "seed {seed}");
+            assert!(
+                env.obs[runtime::observation::BELIEF_BASE] == 1.0,
+                "the belief is read"
+            );
+            assert!(path.windows(2).any(|w| w[0] != w[1]), "it flew");
         }
     }
 }

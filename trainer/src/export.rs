@@ -15,7 +15,7 @@ use anyhow::Context as _;
 use runtime::format::{Envelope, Gate, TrainedVehicle};
 use runtime::host::{argmax_f32, quantize_with_ranges, BlobMetadata, FloatNetwork, Ranges};
 use runtime::limits::MAX_ENVELOPE_VEHICLES;
-use runtime::{ActionMask, Blob, Observation, OBS_LEN};
+use runtime::{ActionMask, Blob, Contract, Observation, OBS_LEN};
 use serde::Serialize;
 use world::Scenario;
 
@@ -102,15 +102,22 @@ pub fn envelope(scenario: &Scenario) -> anyhow::Result<Envelope> {
 }
 
 /// Observations of greedy shielded rollouts of `net` on `scenario`, with the
-/// lost-target sweep if `sweep` (as the run trained), and the moves the agent
-/// may take in each: every `stride`-th tick until `n` are collected.
+/// lost-target sweep if `sweep` and the feature groups `dropped` zeroed (as
+/// the run trained), and the moves the agent may take in each: every
+/// `stride`-th tick until `n` are collected. A dropped feature is constant,
+/// so the export folds it away and the blob gives it no weight.
 pub fn calibration_states(
     net: &QNet,
     scenario: &Scenario,
     n: usize,
     sweep: bool,
+    dropped: &[crate::config::FeatureGroup],
 ) -> (Vec<Observation>, Vec<ActionMask>) {
-    let mut env = Env::new(scenario).with_sweep(sweep);
+    let contract = Contract::of_len(net.shape[0]).unwrap_or_default();
+    let w = contract.len();
+    let mut env = Env::new(scenario, contract)
+        .without(dropped)
+        .with_sweep(sweep);
     let n_actions = scenario.uav.action_set().len();
     let stride = 4;
     let mut out = Vec::with_capacity(n);
@@ -124,7 +131,7 @@ pub fn calibration_states(
                 out.push(Observation(env.obs));
                 masks.push(env.mask);
             }
-            let q = net.q_values(&env.obs, 1);
+            let q = net.q_values(&env.obs[..w], 1);
             let mask = env.mask;
             let a = env.flown(|| masked_argmax(&q[..n_actions], mask));
             env.step(a, true)
@@ -146,8 +153,9 @@ pub fn fold_constant_inputs(net: &mut FloatNetwork, calibration: &[Observation])
     if calibration.is_empty() {
         return 0;
     }
-    let inputs = calibration.iter().map(|o| &o.0[..]);
-    let ranges = Ranges::of(inputs, std::iter::empty::<&[f32]>(), 0);
+    let width = net.layers.first().map_or(0, |l| l.in_len).min(OBS_LEN);
+    let inputs = calibration.iter().map(|o| &o.0[..width]);
+    let ranges = Ranges::of(width, inputs, std::iter::empty::<&[f32]>(), 0);
     fold_constant_features(net, &ranges)
 }
 
@@ -336,9 +344,11 @@ pub fn export(
         "one action mask per calibration state"
     );
     anyhow::ensure!(
-        net.shape[0] == OBS_LEN,
-        "the network reads {} features, the observation has {OBS_LEN}",
-        net.shape[0]
+        Contract::of_len(net.shape[0]).is_some(),
+        "the network reads {} features; an observation contract has {} (v1) or {} (v2)",
+        net.shape[0],
+        Contract::V1.len(),
+        Contract::V2.len()
     );
     let (float, ranges) = match &net.fake_quant {
         Some(ranges) => {
@@ -357,8 +367,9 @@ pub fn export(
         }
     };
     // What the int8 network is compared with: the network as trained.
+    let w = net.shape[0];
     let reference = |o: &Observation| match net.fake_quant {
-        Some(_) => net.q_values(&o.0, 1),
+        Some(_) => net.q_values(&o.0[..w], 1),
         None => float.forward(&o.0),
     };
     let unquantised = net.fake_quant.is_some().then(|| {
@@ -394,7 +405,7 @@ pub fn export(
             agree += 1;
         }
         if let Some(u) = &unquantised {
-            if q.best_in(mask) == Some(masked_argmax(&u.q_values(&o.0, 1), mask)) {
+            if q.best_in(mask) == Some(masked_argmax(&u.q_values(&o.0[..w], 1), mask)) {
                 agree_unquantised += 1;
             }
         }
@@ -457,7 +468,7 @@ mod tests {
 
     #[test]
     fn equalize_keeps_q_and_evens_ranges() {
-        let mut net = QNet::new(&[OBS_LEN, 16, 16, 6], false, 5);
+        let mut net = QNet::new(&[runtime::V1_LEN, 16, 16, 6], false, 5);
         // Make one unit's range a hundred times the others'.
         net.params[0]
             .iter_mut()
@@ -492,7 +503,7 @@ mod tests {
     /// Balancing the head keeps the function and shrinks an outlier column.
     #[test]
     fn balance_head_keeps_q_and_shrinks_outlier_columns() {
-        let net = QNet::new(&[OBS_LEN, 16, 16, 6], false, 7);
+        let net = QNet::new(&[runtime::V1_LEN, 16, 16, 6], false, 7);
         let obs = runtime::host::sample_observations(5, 200);
         let mut float = net.to_float();
         equalize(&mut float, &obs);
@@ -524,7 +535,7 @@ mod tests {
     /// a network with an always-empty feature still agrees and fits the budget.
     #[test]
     fn rewrites_keep_the_argmax_and_export_agrees() {
-        let net = QNet::new(&[OBS_LEN, 32, 32, 6], false, 11);
+        let net = QNet::new(&[runtime::V1_LEN, 32, 32, 6], false, 11);
         let mut obs = runtime::host::sample_observations(4, 300);
         for o in &mut obs {
             o.0[40] = 0.0; // an empty obstacle slot, as on paper-n3
@@ -575,12 +586,15 @@ mod tests {
     /// forward pass used) and its blob picks the moves its forward pass picks.
     #[test]
     fn quantisation_aware_network_exports_as_it_trained() {
-        let mut net = QNet::new(&[OBS_LEN, 32, 32, 6], true, 13);
+        let mut net = QNet::new(&[runtime::V1_LEN, 32, 32, 6], true, 13);
         let mut obs = runtime::host::sample_observations(6, 400);
         for o in &mut obs {
             o.0[40] = 0.0; // a constant feature, left out of the grid and folded
         }
-        let x: Vec<f32> = obs.iter().flat_map(|o| o.0).collect();
+        let x: Vec<f32> = obs
+            .iter()
+            .flat_map(|o| o.0[..runtime::V1_LEN].to_vec())
+            .collect();
         net.start_qat(&x, obs.len());
         let ranges = net.fake_quant.clone().unwrap();
         assert_eq!(ranges.input[40], (0.0, 0.0));

@@ -305,7 +305,7 @@ impl QNet {
                 .map(move |(h, &w)| &h[b * w..(b + 1) * w])
         });
         let k = self.shape[0];
-        self.fake_quant = Some(Ranges::of(x.chunks_exact(k), hidden, n_hidden));
+        self.fake_quant = Some(Ranges::of(k, x.chunks_exact(k), hidden, n_hidden));
         self.sync();
     }
 

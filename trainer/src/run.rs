@@ -546,7 +546,7 @@ mod tests {
         );
         // Another observation contract is named as such, not as corruption.
         state = serde_json::from_str(&good).unwrap();
-        state["obs_spec_id"] = serde_json::json!(runtime::OBS_SPEC_ID ^ 1);
+        state["obs_spec_id"] = serde_json::json!(runtime::Contract::V1.id() ^ 1);
         std::fs::write(&state_path, state.to_string()).unwrap();
         let e = format!("{:#}", prepare(&b, cfg(), &resume).unwrap_err());
         assert!(
