@@ -28,20 +28,27 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
     // multicopter: in wind with an estimate error and a late camera at
     // 10 Hz, and paper-n5-multicopter's own (4 Hz): the firmware's setpoint
     // and feed-forward are the ones `eval` flies.
-    for (scenario, seed, search, dynamics) in [
-        ("paper-n3", "5", None, None),
-        ("paper-n5", "9", None, None),
-        ("paper-n3", "5", Some("--no-sweep"), None),
-        ("paper-n5", "9", Some("--belief-sweep"), None),
-        ("paper-n5", "9", None, Some("windy")),
-        ("paper-n5-multicopter", "3", None, None),
+    // A blob on observation contract v2 reads its own motion, which the
+    // firmware measures from telemetry, and the belief on the road map it
+    // flies with in flash.
+    let v2 = repo_path("policies/experiments/paper-n5-multicopter-v2.tfdqn");
+    let v2 = v2.to_str().unwrap();
+    for (policy, scenario, seed, search, dynamics) in [
+        (policy.as_str(), "paper-n3", "5", None, None),
+        (&policy, "paper-n5", "9", None, None),
+        (&policy, "paper-n3", "5", Some("--no-sweep"), None),
+        (&policy, "paper-n5", "9", Some("--belief-sweep"), None),
+        (&policy, "paper-n5", "9", None, Some("windy")),
+        (&policy, "paper-n5-multicopter", "3", None, None),
+        (v2, "paper-n5-multicopter", "3", None, None),
+        (v2, "paper-n5", "9", None, Some("windy")),
     ] {
         let sweep = search != Some("--no-sweep");
         let mut common = vec![
             "--scenario",
             scenario,
             "--policy",
-            policy.as_str(),
+            policy,
             "--episodes",
             "4",
             "--seed",
@@ -56,6 +63,9 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
         let eval = json(&[&["eval", "--quiet"][..], &common[..]].concat());
         let sitl = json(&[&["sitl", "run", "--lockstep"][..], &common[..]].concat());
         assert_eq!(eval["sweep"], sweep);
+        if policy == v2 {
+            assert_eq!(eval["search"], "belief", "a v2 blob searches its belief");
+        }
         let want = if scenario.ends_with("multicopter") || dynamics.is_some() {
             "multicopter"
         } else {

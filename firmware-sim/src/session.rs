@@ -64,14 +64,19 @@ pub struct SitlConfig {
 }
 
 impl SitlConfig {
-    /// Lockstep at 10 Hz vehicle time, no faults, a generous wall limit.
+    /// Lockstep at the scenario's own decision rate (a multicopter's
+    /// `tick_ms`, else 10 Hz vehicle time), no faults, a generous wall
+    /// limit. The firmware's velocity feed-forward covers the move in one
+    /// tick of this period, so a multicopter flown at another one flies
+    /// other episodes than `eval`.
     pub fn lockstep(scenario: Scenario, blob: PolicyBlob, seeds: Vec<u64>) -> SitlConfig {
+        let tick_ms = scenario.dynamics.multicopter().map_or(100, |m| m.tick_ms);
         SitlConfig {
             scenario,
             blob,
             seeds,
             clock: Clock::Lockstep { retransmit_ms: 50 },
-            tick_ms: 100,
+            tick_ms,
             faults: None,
             firmware: FirmwareConfig::default(),
             processor: Processor::Host,

@@ -178,6 +178,24 @@ fn lockstep_on_the_cortex_m4f_with_a_road_map_matches_eval_belief_sweep() {
     assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
 }
 
+/// A blob on observation contract v2 under a multicopter: the target
+/// measures the vehicle's own motion from the telemetry it is sent and
+/// reads the belief on the road map in its partition; the episode is
+/// eval's, bit for bit.
+#[test]
+fn lockstep_on_the_cortex_m4f_flies_a_v2_blob_under_a_multicopter_as_eval() {
+    let scenario = short("paper-n5-multicopter", 120);
+    let blob = shipped("experiments/paper-n5-multicopter-v2.tfdqn");
+    assert_eq!(blob.blob().contract(), runtime::Contract::V2);
+    let mut world = World::new(scenario.clone());
+    let expected = evaluate(&mut world, &mut BlobPolicy::new(&blob), 1, 4, |_| {});
+    let mut cfg = pil_config(scenario.clone(), blob, 1, 4);
+    cfg.road_map = Some(perception::flashed_road_map(&scenario, &cfg.seeds).unwrap());
+    let report = session::run(cfg).unwrap();
+    assert_eq!(report.episodes, expected);
+    assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
+}
+
 /// What the target prints when it refuses `partition`'s contents at boot.
 fn refusal(partition: &Partition<'_>) -> String {
     let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();

@@ -156,9 +156,11 @@ pub fn evaluate_with(
         },
         _ => scenario,
     };
+    let mut flown_search = None;
     let (source, export_gate, envelope) = if policies::is_blob(policy_arg) {
         let blob = policies::read_blob(policy_arg)?;
         let gate = blob.blob().metadata().gate;
+        flown_search = Some(search.flown_by(blob.blob()));
         let (_, envelope) = policies::blob_policy(&blob, &scenario, search, force)?;
         (
             policies::PolicySource::blob(blob, search),
@@ -186,7 +188,7 @@ pub fn evaluate_with(
         episodes: eps,
         seed,
         sweep: policies::is_blob(policy_arg).then_some(search != perception::Search::Off),
-        search: policies::is_blob(policy_arg).then_some(search),
+        search: flown_search,
         export_gate,
         envelope,
         planner: (policy_arg == "belief").then_some(flight.planner),

@@ -66,6 +66,7 @@ pub fn export(
         &scenario,
         states.unwrap_or(loaded.config.calibration_states),
         loaded.config.sweep,
+        &loaded.config.drop_features,
     );
     let meta = BlobMetadata::new(
         &loaded.config.scenario,

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use runtime::format::{Activation, Footprint, LayerKind};
-use runtime::{ActionSet, Blob, RawBlob, OBS_LEN, OBS_SPEC_ID};
+use runtime::{ActionSet, Blob, Contract, RawBlob, OBS_LEN};
 use serde_json::json;
 
 /// Arguments of `tfdqn inspect`.
@@ -124,7 +124,8 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
         "file_bytes": file_bytes,
         "format_version": h.version,
         "spec_id": format!("{:#010x}", h.spec_id),
-        "spec_id_matches_runtime": h.spec_id == OBS_SPEC_ID,
+        "spec_id_matches_runtime": Contract::from_id(h.spec_id).is_some(),
+        "contract": Contract::from_id(h.spec_id).map(Contract::name),
         "obs_len": h.obs_len,
         "action_set": ActionSet::from_wire(h.action_set).map_or_else(|| format!("unknown({})", h.action_set), |s| s.name().to_string()),
         "n_actions": ActionSet::from_wire(h.action_set).map(ActionSet::len),

@@ -320,7 +320,8 @@ pub struct RunArgs {
     /// firmware's sweep searches a belief of where the target is on the
     /// roads (as `eval --belief-sweep`, bit for bit in lockstep). Every
     /// episode must drive the same roads: a flight controller holds the map
-    /// of one area.
+    /// of one area. A blob on observation contract v2 reads the belief and
+    /// always flies with the map.
     #[arg(long, conflicts_with = "no_sweep")]
     pub belief_sweep: bool,
     /// Fly the policy on a vehicle other than the one it was trained for,
@@ -703,8 +704,16 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..a.episodes)
         .map(|k| eval_episode_seed(a.seed, k))
         .collect();
-    let road_map = if a.belief_sweep {
-        Some(perception::flashed_road_map(&scenario, &seeds).context("--belief-sweep")?)
+    // A v2 blob reads the road-map belief, so its firmware flies with the
+    // map in flash, as eval flies it with the belief.
+    let v2 = blob.blob().contract() == runtime::Contract::V2;
+    let road_map = if a.belief_sweep || v2 {
+        let why = if a.belief_sweep {
+            "--belief-sweep".to_string()
+        } else {
+            format!("{name} reads the road-map belief (observation contract v2), so its firmware flies with the scenario's road map in flash")
+        };
+        Some(perception::flashed_road_map(&scenario, &seeds).context(why)?)
     } else {
         None
     };
@@ -748,10 +757,10 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         episodes: report.episodes.clone(),
         seed: a.seed,
         sweep: Some(cfg.firmware.sweep),
-        search: Some(if cfg.road_map.is_some() {
-            perception::Search::Belief
-        } else {
-            cfg.firmware.sweep.into()
+        search: Some(match (cfg.firmware.sweep, cfg.road_map.is_some()) {
+            (false, _) => perception::Search::Off,
+            (true, true) => perception::Search::Belief,
+            (true, false) => perception::Search::Grid,
         }),
         export_gate: Some(cfg.blob.blob().metadata().gate),
         envelope: Some(envelope),
