@@ -162,6 +162,47 @@ fn train_writes_a_run_folder_and_a_flyable_blob() {
     assert!(!bad.exists());
 }
 
+/// The shipped flying recipe trains a v2 network in its domain, and a run
+/// repeats bit for bit: the episodes' dynamics are their seeds' draws.
+#[test]
+fn the_flying_recipe_trains_a_v2_blob_repeatably() {
+    let root = scratch_dir("train-flying");
+    let recipe = common::repo_path("policies/recipes/flying.config.toml");
+    let recipe = recipe.to_str().unwrap();
+    let mut blobs = Vec::new();
+    for name in ["a", "b"] {
+        let dir = root.join(name);
+        train(&dir, &["--config", recipe]);
+        let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+        assert!(
+            config.contains("observation = \"v2\"") && config.contains("[domain]"),
+            "{config}"
+        );
+        blobs.push(std::fs::read(dir.join("policy.tfdqn")).unwrap());
+    }
+    assert!(blobs[0] == blobs[1], "the same run twice, other bytes");
+    let blob = root.join("a/policy.tfdqn").display().to_string();
+    let report: serde_json::Value =
+        serde_json::from_str(&tfdqn_ok(&["inspect", &blob, "--json", "-"])).unwrap();
+    assert_eq!(report["contract"], "v2", "{report}");
+    assert_eq!(report["obs_len"], 60);
+    // A domain field that does not exist is refused by name.
+    let bad = root.join("bad.toml");
+    std::fs::write(&bad, "[domain]\nhop_fraction = 0.5\nwind = [0.0, 1.0]\n").unwrap();
+    check_err(
+        &[
+            "train",
+            "--scenario",
+            "paper-n3",
+            "--out",
+            &root.join("bad").display().to_string(),
+            "--config",
+            &bad.display().to_string(),
+        ],
+        &["wind"],
+    );
+}
+
 #[test]
 fn resumed_run_ends_with_the_same_weights() {
     // With the default config: exact resume must not need a flag.

@@ -172,6 +172,11 @@ pub struct Config {
     /// switch; empty by default.
     #[serde(default)]
     pub drop_features: Vec<FeatureGroup>,
+    /// The flying world (`[domain]`, `crate::domain`): each training
+    /// episode's dynamics drawn from ranges, or the hop; `None` flies the
+    /// scenario's own dynamics in every episode.
+    #[serde(default)]
+    pub domain: Option<crate::domain::Domain>,
     /// Double DQN (TF-DDQN): the online network picks the next action, the target network values it.
     pub double: bool,
     /// Dueling head `Q = V + A - mean(A)` (folded into one dense layer at export).
@@ -290,6 +295,7 @@ impl Config {
             objective: Objective::Visible,
             observation: ObsContract::V1,
             drop_features: Vec::new(),
+            domain: None,
             double: true,
             dueling: true,
             n_step: 3,
@@ -315,6 +321,10 @@ impl Config {
             select_episodes: 50,
         }
     }
+
+    /// The fields a config may leave unset (`None` writes nothing): a file
+    /// or `--set` may still name them.
+    pub const OPTIONAL_FIELDS: &'static [&'static str] = &["domain"];
 
     /// The paper's settings as closely as its text allows: gamma 0.1, lr 0.01,
     /// squared loss, plain DQN, its exploration with Search-Space, and the
@@ -354,6 +364,9 @@ impl Config {
     pub fn validate(&self) -> anyhow::Result<()> {
         use anyhow::ensure;
         let unit = |x: f64| (0.0..=1.0).contains(&x);
+        if let Some(d) = &self.domain {
+            d.validate()?;
+        }
         ensure!(
             self.drop_features.is_empty() || self.observation == ObsContract::V2,
             "config drop_features = {:?} names contract v2's features: set observation = \"v2\"",

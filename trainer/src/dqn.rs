@@ -153,9 +153,7 @@ impl Trainer {
         let adam = Adam::new(&online);
         let envs = (0..cfg.n_envs)
             .map(|j| {
-                let env = Env::new(&scenario, cfg.observation.contract())
-                    .without(&cfg.drop_features)
-                    .with_sweep(cfg.sweep);
+                let env = Env::for_run(&scenario, &cfg);
                 if j < cfg.demo_envs {
                     env.with_oracle()
                 } else {
@@ -276,11 +274,7 @@ impl Trainer {
         let n = self.cfg.select_episodes as usize;
         let n_actions = self.set.len();
         let mut envs: Vec<Env> = (0..n)
-            .map(|_| {
-                Env::new(&self.scenario, self.cfg.observation.contract())
-                    .without(&self.cfg.drop_features)
-                    .with_sweep(self.cfg.sweep)
-            })
+            .map(|_| Env::for_run(&self.scenario, &self.cfg))
             .collect();
         for (k, env) in envs.iter_mut().enumerate() {
             env.reset(

@@ -19,7 +19,8 @@ use world::{Action, Scenario, World};
 
 use perception::{perceive, EpisodeBelief};
 
-use crate::config::FeatureGroup;
+use crate::config::{Config, FeatureGroup};
+use crate::domain::Domain;
 
 /// One environment: a world and the agent-side decide path that goes with it.
 #[derive(Clone, Debug)]
@@ -32,6 +33,9 @@ pub struct Env {
     pub belief: Option<EpisodeBelief>,
     /// Features zeroed in every observation (`Config::drop_features`).
     pub dropped: Vec<std::ops::Range<usize>>,
+    /// The flying world's ranges, if each episode draws its dynamics
+    /// (`Config::domain`).
+    pub domain: Option<Domain>,
     /// The observation of the current state (every contract's features;
     /// the network reads its contract's first ones).
     pub obs: [f32; OBS_LEN],
@@ -62,6 +66,7 @@ impl Env {
             pilot: Pilot::new(scenario.uav.action_set()),
             belief,
             dropped: Vec::new(),
+            domain: None,
             obs: [0.0; OBS_LEN],
             mask: ActionMask::NONE,
             forced: None,
@@ -69,6 +74,16 @@ impl Env {
         };
         e.observe(true);
         e
+    }
+
+    /// The environment a run on `scenario` with `cfg` trains in: its
+    /// contract, its dropped features, its domain and its sweep.
+    pub fn for_run(scenario: &Scenario, cfg: &Config) -> Env {
+        let mut env = Env::new(scenario, cfg.observation.contract())
+            .without(&cfg.drop_features)
+            .with_sweep(cfg.sweep);
+        env.domain = cfg.domain.clone();
+        env
     }
 
     /// The same, with `groups` of features zeroed in every observation.
@@ -93,6 +108,13 @@ impl Env {
 
     /// Start an episode from `seed`.
     pub fn reset(&mut self, seed: u64, shield: bool) {
+        if let Some(domain) = &self.domain {
+            // The episode's vehicle (a fleet draws it) sets how fast its
+            // move may be asked; then the episode flies its own dynamics.
+            self.world.reset(seed);
+            let step_m = self.world.scenario().uav.step_m;
+            self.world.set_dynamics(domain.draw(seed, step_m));
+        }
         self.world.reset(seed);
         if let Some(o) = &mut self.oracle {
             o.reset(seed);

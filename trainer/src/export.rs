@@ -101,23 +101,19 @@ pub fn envelope(scenario: &Scenario) -> anyhow::Result<Envelope> {
     })
 }
 
-/// Observations of greedy shielded rollouts of `net` on `scenario`, with the
-/// lost-target sweep if `sweep` and the feature groups `dropped` zeroed (as
-/// the run trained), and the moves the agent may take in each: every
+/// Observations of greedy shielded rollouts of `net` on `scenario`, in the
+/// environment the run `cfg` trained in (its contract, sweep, dropped
+/// features and domain), and the moves the agent may take in each: every
 /// `stride`-th tick until `n` are collected. A dropped feature is constant,
 /// so the export folds it away and the blob gives it no weight.
 pub fn calibration_states(
     net: &QNet,
     scenario: &Scenario,
     n: usize,
-    sweep: bool,
-    dropped: &[crate::config::FeatureGroup],
+    cfg: &crate::config::Config,
 ) -> (Vec<Observation>, Vec<ActionMask>) {
-    let contract = Contract::of_len(net.shape[0]).unwrap_or_default();
-    let w = contract.len();
-    let mut env = Env::new(scenario, contract)
-        .without(dropped)
-        .with_sweep(sweep);
+    let w = net.shape[0];
+    let mut env = Env::for_run(scenario, cfg);
     let n_actions = scenario.uav.action_set().len();
     let stride = 4;
     let mut out = Vec::with_capacity(n);

@@ -6,6 +6,7 @@
 //!   on candle matmuls, seeded initialisation, Adam with open moments;
 //! - [`replay_buffer`]: the replay buffer (uniform or prioritized) and n-step returns;
 //! - [`envs`]: worlds driven through the runtime's own decide path (`runtime::Pilot`);
+//! - [`domain`]: the flying world's domain randomisation (`[domain]`);
 //! - [`dqn`]: the learner and the lockstep acting loop;
 //! - [`checkpoint`]: atomic, verified checkpoints and exact resume;
 //! - [`output_file`]: the workspace's one way to write a file: atomic for a
@@ -22,6 +23,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod domain;
 pub mod dqn;
 pub mod envs;
 pub mod export;

@@ -261,6 +261,29 @@ impl MulticopterSpec {
         f64::from(self.tick_ms) / 1000.0
     }
 
+    /// The share of the speed limit a flyable move asks for: the rest is
+    /// room to accelerate and brake within the tick.
+    pub const FLYABLE_SHARE: f64 = 2.0 / 3.0;
+
+    /// The shortest decision period, whole milliseconds, in which this
+    /// multicopter flies a move of `step_m` at no more than
+    /// [`MulticopterSpec::FLYABLE_SHARE`] of its speed limit (250 ms for
+    /// the paper's 2 m move at PX4's 12 m/s).
+    pub fn flyable_tick_ms(&self, step_m: f64) -> u32 {
+        self.least_tick_ms(step_m, Self::FLYABLE_SHARE)
+    }
+
+    /// The shortest decision period, whole milliseconds, in which a move
+    /// of `step_m` asks at most `share` of the speed limit.
+    pub fn least_tick_ms(&self, step_m: f64, share: f64) -> u32 {
+        let v = share * self.xy_vel_max_m_s;
+        // A hair under, so that a period the arithmetic lands on exactly
+        // (250.000...01 ms) is not rounded up past it.
+        (1000.0 * step_m / v * (1.0 - 1e-12))
+            .ceil()
+            .clamp(1.0, f64::from(u32::MAX)) as u32
+    }
+
     /// The move of the hop that bounds this multicopter, metres:
     /// `sqrt(2) * xy_vel_max_m_s * tick_s` ([`Dynamics::hop_bound`] says why).
     pub fn hop_bound_step_m(&self) -> f64 {

@@ -126,6 +126,12 @@ impl World {
         w
     }
 
+    /// How the vehicle flies from the next [`World::reset`] on (a family's
+    /// draw keeps it, as it keeps dynamics set after loading).
+    pub fn set_dynamics(&mut self, dynamics: Dynamics) {
+        self.scenario.dynamics = dynamics;
+    }
+
     /// Start a new episode from `seed`: for a scenario family, in the city
     /// `seed` draws from it ([`World::scenario`] is then that city's).
     pub fn reset(&mut self, seed: u64) {

@@ -51,9 +51,11 @@ pub struct Args {
     #[arg(long)]
     pub quiet: bool,
     /// How the UAV flies between decisions in every row, as `eval
-    /// --dynamics` does, at each scenario's own decision rate (default:
-    /// each scenario's own dynamics). Under a multicopter the oracle is the
-    /// hop that bounds it.
+    /// --dynamics` does, at each scenario's own decision rate, or slower
+    /// where its longest move would ask more than two thirds of the
+    /// multicopter's speed limit (the paper's 2 m moves at 4 Hz; each row
+    /// records its `tick_ms`). Default: each scenario's own dynamics.
+    /// Under a multicopter the oracle is the hop that bounds it.
     #[arg(long, value_name = "MODEL", value_parser = crate::cmd::dynamics_parser())]
     pub dynamics: Option<String>,
 }
@@ -72,7 +74,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for name in &names {
         let loaded = Scenario::load(name)?;
-        let tick_ms = crate::cmd::own_tick_ms(&loaded);
+        let tick_ms = match args.dynamics {
+            Some(_) => flyable_rate(&loaded)?,
+            None => crate::cmd::own_tick_ms(&loaded),
+        };
         let scenario = crate::cmd::with_dynamics(loaded, args.dynamics.as_deref(), tick_ms)?;
         let fly_searching = |policy: &str, search: perception::Search| {
             evaluate_with(
@@ -98,7 +103,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             blobs.push(match fly(policy) {
                 Ok(e) => {
                     let s = e.summary();
-                    let steered = fly_searching(policy, perception::Search::Belief)?.summary();
+                    // A v2 blob searches its belief already: once is enough.
+                    let steered = match e.search {
+                        Some(perception::Search::Belief) => s,
+                        _ => fly_searching(policy, perception::Search::Belief)?.summary(),
+                    };
                     json!({
                         "policy": policy,
                         "visible_steps": s.visible_steps,
@@ -133,6 +142,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         rows.push(json!({
             "scenario": scenario.name,
             "dynamics": scenario.dynamics.name(),
+            "tick_ms": tick_ms,
             "blobs": blobs,
             "flown": means.len(),
             "recipe": recipe_json(recipe),
@@ -220,4 +230,20 @@ fn table(report: &serde_json::Value) -> String {
             planner (the causal ceiling), of the oracle, and of the better of greedy and \
             lookahead; the last share is the belief planner's of the oracle\n";
     out
+}
+
+/// The decision period a multicopter flies `scenario` at in this bench:
+/// its own, raised where that asks a move faster than the default
+/// multicopter flies it (`MulticopterSpec::flyable_tick_ms`) for the
+/// longest move of its vehicles, so every row flies moves a vehicle can
+/// make in one tick (the paper's 2 m moves at 4 Hz, not SITL's 10).
+fn flyable_rate(scenario: &Scenario) -> anyhow::Result<u32> {
+    let envelope = trainer::export::envelope(scenario)?;
+    let longest = envelope
+        .vehicles()
+        .iter()
+        .map(|v| f64::from(v.step_m))
+        .fold(0.0, f64::max);
+    let least = world::dynamics::MulticopterSpec::default().flyable_tick_ms(longest);
+    Ok(crate::cmd::own_tick_ms(scenario).max(least))
 }

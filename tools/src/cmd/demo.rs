@@ -109,20 +109,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// Decision periods the demo's multicopter row may fly, milliseconds.
 const DEMO_TICKS_MS: [u32; 6] = [100, 125, 200, 250, 500, 1000];
 
-/// The share of the multicopter's speed limit a move may ask for in the
-/// demo's row: the rest is room to accelerate within the tick.
-const FLYABLE_SHARE: f64 = 2.0 / 3.0;
-
 /// The shortest period of [`DEMO_TICKS_MS`] in which the default
-/// multicopter flies a move of `step_m` at no more than [`FLYABLE_SHARE`]
-/// of its speed limit (4 Hz for the paper's 2 m move: 8 m/s of 12); the
-/// paper's world has no time unit, and at SITL's 10 Hz its move is 20 m/s,
-/// which no PX4 multicopter flies.
+/// multicopter flies a move of `step_m` (`MulticopterSpec::flyable_tick_ms`:
+/// 4 Hz for the paper's 2 m move, 8 m/s of 12); the paper's world has no
+/// time unit, and at SITL's 10 Hz its move is 20 m/s, which no PX4
+/// multicopter flies.
 fn flyable_tick_ms(step_m: f64) -> u32 {
-    let v_max = world::dynamics::MulticopterSpec::default().xy_vel_max_m_s;
+    let least = world::dynamics::MulticopterSpec::default().flyable_tick_ms(step_m);
     DEMO_TICKS_MS
         .into_iter()
-        .find(|&ms| step_m / (f64::from(ms) / 1000.0) <= FLYABLE_SHARE * v_max)
+        .find(|&ms| ms >= least)
         .unwrap_or(1000)
 }
 

@@ -65,8 +65,7 @@ pub fn export(
         &policy,
         &scenario,
         states.unwrap_or(loaded.config.calibration_states),
-        loaded.config.sweep,
-        &loaded.config.drop_features,
+        &loaded.config,
     );
     let meta = BlobMetadata::new(
         &loaded.config.scenario,

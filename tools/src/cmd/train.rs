@@ -95,7 +95,8 @@ pub struct Args {
 pub fn overlay(cfg: &Config, overlay: &toml::Table, origin: &str) -> anyhow::Result<Config> {
     let mut table = toml::Table::try_from(cfg).context("config to TOML")?;
     for (k, v) in overlay {
-        if !table.contains_key(k) {
+        // An optional field left unset is not in the table.
+        if !table.contains_key(k) && !Config::OPTIONAL_FIELDS.contains(&k.as_str()) {
             bail!("{origin}: unknown config field `{k}` (see docs/training.md for the fields)");
         }
         table.insert(k.clone(), v.clone());
