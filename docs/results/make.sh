@@ -82,6 +82,22 @@ with_and_without_sweep city-family policies/city-fleet-distilled.tfdqn \
 "$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
   --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn \
   --episodes 100 --seed 2027 --quiet --json docs/results/generalisation/gen2-seed-2027.json > /dev/null
+# The flying recipe (contract v2, trained in the flying world; docs/training.md,
+# "Training in the flying world"), its three seeds, on the hop and in wind on
+# the same episodes; the second generation and the fleet recipe in the same
+# wind, to compare.
+flying="--policy policies/experiments/flying.tfdqn --policy policies/experiments/flying-seed-1.tfdqn \
+  --policy policies/experiments/flying-seed-2.tfdqn"
+"$tfdqn" bench generalise $flying --episodes 100 --seed 2026 --quiet \
+  --json docs/results/generalisation/flying.json > /dev/null
+"$tfdqn" bench generalise $flying --dynamics windy --episodes 100 --seed 2026 --quiet \
+  --json docs/results/generalisation/flying-windy.json > /dev/null
+"$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
+  --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn --dynamics windy \
+  --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2-windy.json > /dev/null
+"$tfdqn" bench generalise --policy policies/city-fleet.tfdqn \
+  --policy policies/experiments/city-fleet-seed-1.tfdqn --dynamics windy \
+  --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/fleet-windy.json > /dev/null
 # The network alone against the network with its sweep, paired episode by
 # episode on 2,000 held-out episodes of each family, for the fleet's three
 # recipes (`tfdqn bench sweep`; the learned search's goal, docs/training.md,

@@ -649,7 +649,16 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
             )?;
             Some(map)
         }
-        None => None,
+        None => {
+            if policy.blob().contract() == runtime::Contract::V2 {
+                eprintln!(
+                    "note: {} reads the road-map belief (observation contract v2); without \
+                     --roads its belief features read zero and it flies off what it was trained on",
+                    policy.name()
+                );
+            }
+            None
+        }
     };
     let stop = AtomicBool::new(false);
     let flashed = Flashed {

@@ -32,7 +32,7 @@ macro_rules! generalise {
 }
 
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 10] = [
+pub(super) const RENDERERS: [Renderer; 11] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/measured/general.json, docs/results/baselines/random-n5-*.json",
@@ -57,6 +57,11 @@ pub(super) const RENDERERS: [Renderer; 10] = [
     generalise!("generalise-fleet", "docs/results/generalisation/fleet.json"),
     generalise!("generalise-distilled", "docs/results/generalisation/distilled.json"),
     generalise!("generalise-gen2", "docs/results/generalisation/gen2.json"),
+    Renderer {
+        name: "flying",
+        sources: "docs/results/generalisation/flying.json, docs/results/generalisation/flying-windy.json",
+        render: render_flying,
+    },
     Renderer {
         name: "ceiling",
         sources: "docs/results/generalisation/gen2.json, docs/results/generalisation/gen2-seed-2027.json",
@@ -561,6 +566,78 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
             pm(query(r, "greedy")?, 1)?,
             pm(query(r, "lookahead")?, 1)?,
             number(query(r, "collision_episodes")?)?,
+        )?;
+    }
+    Ok(t)
+}
+
+/// The flying recipe's two benches, per scenario: the recipe under the
+/// hop and in wind on the same episodes, what it keeps, and the baselines
+/// and ceilings in wind ([`FLYING`]: hop first).
+const FLYING: [&str; 2] = [
+    "docs/results/generalisation/flying.json",
+    "docs/results/generalisation/flying-windy.json",
+];
+
+/// docs/training.md, "Training in the flying world": the table of
+/// [`FLYING`].
+fn render_flying(s: &mut Sources) -> anyhow::Result<String> {
+    let hop = s.json(FLYING[0])?;
+    let windy = s.json(FLYING[1])?;
+    let seeds = query(&windy, "policies")?
+        .as_array()
+        .context("policies is not an array")?
+        .len();
+    let mut t = format!(
+        "| scenario | in wind, decisions every | recipe ({seeds} training seeds), hop | in wind | kept in wind | of the belief planner in wind | greedy in wind | lookahead in wind | belief planner in wind | hop bound | collision episodes, both |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|",
+    );
+    let mean = |v: &Value| -> anyhow::Result<f64> { number(query(v, "mean")?) };
+    let stat = |v: &Value| -> anyhow::Result<String> {
+        match v.get("ci95").map(Value::is_null) {
+            Some(false) => pm(v, 1),
+            _ => Ok(format!("{:.1}", mean(v)?)),
+        }
+    };
+    let n_rows = query(&windy, "rows")?
+        .as_array()
+        .context("rows is not an array")?
+        .len();
+    for i in 0..n_rows {
+        let (h, w) = (
+            query(&hop, &format!("rows[{i}]"))?,
+            query(&windy, &format!("rows[{i}]"))?,
+        );
+        let name = query(w, "scenario")?
+            .as_str()
+            .context("scenario is not a string")?;
+        anyhow::ensure!(
+            query(h, "scenario")?.as_str() == Some(name),
+            "the two benches fly other scenarios in row {i}"
+        );
+        let (rh, rw) = (query(h, "recipe")?, query(w, "recipe")?);
+        let (kept, of_belief) = match (rh, rw) {
+            (Value::Null, _) | (_, Value::Null) => ("-".to_string(), "-".to_string()),
+            _ => (
+                format!("{:.1} %", 100.0 * mean(rw)? / mean(rh)?),
+                format!("{:.1} %", 100.0 * mean(rw)? / mean(query(w, "belief")?)?),
+            ),
+        };
+        let or_refused = |v: &Value| match v {
+            Value::Null => Ok("refused".to_string()),
+            v => stat(v),
+        };
+        write!(
+            t,
+            "\n| {name} | {} ms | {} | {} | {kept} | {of_belief} | {} | {} | {:.1} | {:.1} | {} |",
+            number(query(w, "tick_ms")?)?,
+            or_refused(rh)?,
+            or_refused(rw)?,
+            pm(query(w, "greedy")?, 1)?,
+            pm(query(w, "lookahead")?, 1)?,
+            mean(query(w, "belief")?)?,
+            mean(query(w, "oracle")?)?,
+            number(query(h, "collision_episodes")?)? + number(query(w, "collision_episodes")?)?,
         )?;
     }
     Ok(t)
