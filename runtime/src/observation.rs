@@ -152,8 +152,10 @@ impl Contract {
     }
 
     /// How many features a network on it reads (the first of [`OBS_LEN`]).
-    // No contract is empty, so there is no `is_empty` to go with it.
-    #[allow(clippy::len_without_is_empty)]
+    #[allow(
+        clippy::len_without_is_empty,
+        reason = "no contract is empty, so there is no `is_empty` to go with it"
+    )]
     pub const fn len(self) -> usize {
         match self {
             Contract::V1 => V1_LEN,
