@@ -208,24 +208,14 @@ impl Belief {
 
     /// The weighted mean position, metres.
     pub fn mean(&self, map: &RoadMap<'_>) -> [f32; 2] {
-        let mut m = [0.0; 2];
-        for (p, w) in self.particles().iter().zip(self.weights()) {
-            let q = self.position(map, p);
-            m[0] += w * q[0];
-            m[1] += w * q[1];
-        }
-        m
+        let mut places = [[0.0; 2]; MAX_PARTICLES];
+        weighted_mean(self.places_into(map, &mut places), self.weights())
     }
 
     /// The weighted root-mean-square distance from the mean, metres.
     pub fn spread_m(&self, map: &RoadMap<'_>) -> f32 {
-        let m = self.mean(map);
-        let mut s = 0.0;
-        for (p, w) in self.particles().iter().zip(self.weights()) {
-            let q = self.position(map, p);
-            s += w * ((q[0] - m[0]) * (q[0] - m[0]) + (q[1] - m[1]) * (q[1] - m[1]));
-        }
-        libm::sqrtf(s)
+        let mut places = [[0.0; 2]; MAX_PARTICLES];
+        weighted_spread(self.places_into(map, &mut places), self.weights())
     }
 
     /// The distance from `at` to the nearest particle, metres.
@@ -250,14 +240,30 @@ impl Belief {
         if !self.anchored {
             return None;
         }
-        let radius = p.vehicle.fov_half_width_m(p.vehicle.h_max_m).max(1.0);
-        let here = [p.uav_m[0], p.uav_m[1]];
-        // Every particle's place once, not once per candidate.
-        let mut places = [[0.0f32; 2]; MAX_PARTICLES];
-        for (place, p) in places.iter_mut().zip(self.particles()) {
+        let mut places = [[0.0; 2]; MAX_PARTICLES];
+        self.goal_among(self.places_into(map, &mut places), p)
+    }
+
+    /// Every particle's place, written into `out` (the caller's, so that
+    /// no copy of its 4 KiB is returned on a flight controller's stack)
+    /// once for what reads them all: the first [`Belief::particles`]
+    /// slots.
+    fn places_into<'o>(
+        &self,
+        map: &RoadMap<'_>,
+        out: &'o mut [[f32; 2]; MAX_PARTICLES],
+    ) -> &'o [[f32; 2]] {
+        for (place, p) in out.iter_mut().zip(self.particles()) {
             *place = self.position(map, p);
         }
-        let places = &places[..self.n];
+        &out[..self.n]
+    }
+
+    /// [`Belief::search_goal`] of an anchored belief whose particles lie
+    /// at `places`.
+    fn goal_among(&self, places: &[[f32; 2]], p: &Perception) -> Option<[f32; 2]> {
+        let radius = p.vehicle.fov_half_width_m(p.vehicle.h_max_m).max(1.0);
+        let here = [p.uav_m[0], p.uav_m[1]];
         let every = (self.n / SEARCH_CANDIDATES).max(1);
         let mut best: Option<([f32; 2], f32)> = None;
         for &at in places.iter().step_by(every) {
@@ -278,23 +284,23 @@ impl Belief {
 
     /// What contract v2 encodes of the belief from `p`'s position
     /// ([`crate::observation`]): the mass inside the footprint (per axis
-    /// within its half-width), the search goal and the spread.
+    /// within its half-width), the search goal and the spread
+    /// ([`Belief::search_goal`] and [`Belief::spread_m`], from one pass
+    /// over the particles' places).
     pub fn summary(&self, map: &RoadMap<'_>, p: &Perception) -> BeliefSummary {
+        let mut all = [[0.0; 2]; MAX_PARTICLES];
+        let places = self.places_into(map, &mut all);
         let fov = p.vehicle.fov_half_width_m(p.uav_m[2]);
-        let mass_in_view = self
-            .particles()
+        let mass_in_view = places
             .iter()
             .zip(self.weights())
-            .filter(|(q, _)| {
-                let q = self.position(map, q);
-                (q[0] - p.uav_m[0]).abs() <= fov && (q[1] - p.uav_m[1]).abs() <= fov
-            })
+            .filter(|(q, _)| (q[0] - p.uav_m[0]).abs() <= fov && (q[1] - p.uav_m[1]).abs() <= fov)
             .map(|(_, w)| *w)
             .sum();
         BeliefSummary {
             mass_in_view,
-            goal_m: self.search_goal(map, p),
-            spread_m: self.spread_m(map),
+            goal_m: self.anchored.then(|| self.goal_among(places, p)).flatten(),
+            spread_m: weighted_spread(places, self.weights()),
         }
     }
 
@@ -608,6 +614,27 @@ fn hides(o: &Obstacle, uav: [f32; 3], g: [f32; 2]) -> bool {
     };
     let c = [f[0] + s * d[0], f[1] + s * d[1]];
     c[0] * c[0] + c[1] * c[1] <= r * r
+}
+
+/// The mean of `places` weighted by `weights`, metres.
+fn weighted_mean(places: &[[f32; 2]], weights: &[f32]) -> [f32; 2] {
+    let mut m = [0.0; 2];
+    for (q, w) in places.iter().zip(weights) {
+        m[0] += w * q[0];
+        m[1] += w * q[1];
+    }
+    m
+}
+
+/// The root-mean-square distance of `places` from their mean, weighted by
+/// `weights`, metres.
+fn weighted_spread(places: &[[f32; 2]], weights: &[f32]) -> f32 {
+    let m = weighted_mean(places, weights);
+    let mut s = 0.0;
+    for (q, w) in places.iter().zip(weights) {
+        s += w * ((q[0] - m[0]) * (q[0] - m[0]) + (q[1] - m[1]) * (q[1] - m[1]));
+    }
+    libm::sqrtf(s)
 }
 
 #[cfg(all(test, feature = "std"))]

@@ -123,6 +123,10 @@ const V2_SPEC: &str = "tfdqn-obs-v2;len=60;v1 features 0-40 as tfdqn-obs-v1 (its
 51 belief_spread rms/span;none=0;\
 52+2k obstacle k of the v1 block: nearest wall point (c+r(u-c)/|u-c|-u).xy/span";
 
+/// The contracts' ids, hashed once at compile time.
+const V1_ID: u32 = fnv1a32(V1_SPEC.as_bytes());
+const V2_ID: u32 = fnv1a32(V2_SPEC.as_bytes());
+
 /// An observation contract: which features a network reads.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Contract {
@@ -148,7 +152,10 @@ impl Contract {
 
     /// Its id, stored in every blob: the hash of [`Contract::spec`].
     pub const fn id(self) -> u32 {
-        fnv1a32(self.spec().as_bytes())
+        match self {
+            Contract::V1 => V1_ID,
+            Contract::V2 => V2_ID,
+        }
     }
 
     /// How many features a network on it reads (the first of [`OBS_LEN`]).

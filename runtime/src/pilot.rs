@@ -319,19 +319,11 @@ impl Pilot {
 mod tests {
     use super::*;
     use crate::observation::{BELIEF_BASE, MOTION_BASE, V1_LEN};
-    use crate::perception::{Arena, VehicleSpec};
+    use crate::shield::tests::paper_at;
 
+    /// The paper's vehicle at `uav_m` on `tick`, nothing near.
     fn at(tick: u32, uav_m: [f32; 3]) -> Perception {
-        let spec = VehicleSpec {
-            step_m: 2.0,
-            h_min_m: 5.0,
-            h_max_m: 40.0,
-            n_levels: 8,
-            fov_half_angle_rad: 0.5,
-            margin_m: 0.0,
-            hold_enabled: false,
-        };
-        Perception::new(tick, uav_m, Arena::square(100.0), spec)
+        paper_at(tick, uav_m, &[])
     }
 
     #[test]

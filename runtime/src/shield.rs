@@ -353,7 +353,7 @@ pub fn safe_actions(p: &Perception, set: ActionSet) -> ActionMask {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::perception::{Arena, Obstacle, VehicleSpec};
 
@@ -441,7 +441,7 @@ mod tests {
 
     /// A perception of the paper's vehicle (2 m moves, 8 levels 5-40 m) at
     /// `uav` on `tick`, with `obstacles`.
-    fn paper_at(tick: u32, uav: [f32; 3], obstacles: &[Obstacle]) -> Perception {
+    pub(crate) fn paper_at(tick: u32, uav: [f32; 3], obstacles: &[Obstacle]) -> Perception {
         let spec = VehicleSpec {
             step_m: 2.0,
             h_min_m: 5.0,

@@ -95,7 +95,12 @@ fn golden_blob_starts_with_the_documented_bytes() {
 #[test]
 fn golden_vectors_match_bit_for_bit() {
     let blob = Blob::load(GOLDEN).unwrap();
-    let vectors = vectors();
+    check_vectors(&blob, &vectors());
+}
+
+/// All 64 of `vectors` give `blob`'s Q-values, argmax and decision bit for
+/// bit, and they use at least three moves.
+fn check_vectors(blob: &Blob<'_>, vectors: &[Vector]) {
     assert_eq!(vectors.len(), 64);
     let mut actions = std::collections::BTreeSet::new();
     for (i, v) in vectors.iter().enumerate() {
@@ -113,24 +118,16 @@ fn golden_vectors_match_bit_for_bit() {
     assert!(actions.len() >= 3, "golden decisions use only {actions:?}");
 }
 
-/// The v2 golden blob decides as the host did when it was written, and
-/// refuses nothing a v1 blob would not: its 60-wide first layer is the
-/// one the Cortex-M4F check also runs (`runtime/mcu`).
+/// The v2 golden blob decides as the host did when it was written: its
+/// 60-wide first layer is the one the Cortex-M4F check also runs
+/// (`runtime/mcu`).
 #[test]
 fn v2_golden_vectors_match_bit_for_bit() {
     let blob = Blob::load(GOLDEN_V2).unwrap();
     assert_eq!(blob.contract(), Contract::V2);
     assert_eq!(blob.header().obs_len, 60);
     let vectors = parse_vectors(VECTORS_V2);
-    assert_eq!(vectors.len(), 64);
-    let mut actions = std::collections::BTreeSet::new();
-    for (i, v) in vectors.iter().enumerate() {
-        let q = blob.q_values(&v.obs);
-        assert_eq!(q.raw(), &v.q[..], "vector {i}");
-        assert_eq!(q.argmax(), v.action, "vector {i}");
-        actions.insert(v.action);
-    }
-    assert!(actions.len() >= 3, "golden decisions use only {actions:?}");
+    check_vectors(&blob, &vectors);
     // v2's own features move its Q-values: the vectors do not all agree
     // with the same features past v1's zeroed.
     let moved = vectors.iter().filter(|v| {
