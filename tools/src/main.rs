@@ -7,8 +7,10 @@
 mod cmd;
 mod docs;
 mod output;
-mod policies;
 mod viz;
+
+// `crate::policies`: the policy arguments, shared with the Python package.
+use eval::policies;
 
 use std::process::ExitCode;
 

@@ -434,6 +434,31 @@ pub fn export(
     Ok((bytes, report))
 }
 
+/// The export gate's verdict on `rep`, as `tfdqn export` and
+/// `tfdqn.export_torch` apply it: below [`MIN_AGREEMENT`] a loud warning on
+/// standard error, and an error (nothing to be written) unless `allow_low`.
+pub fn check_gate(
+    rep: &AgreementReport,
+    allow_low: bool,
+    override_flag: &str,
+) -> anyhow::Result<()> {
+    if rep.passed {
+        return Ok(());
+    }
+    eprintln!(
+        "!!! LOW AGREEMENT: the int8 network picks another move than the float network on {:.2} % of states (limit {:.0} %) !!!",
+        100.0 * (1.0 - rep.agreement),
+        100.0 * (1.0 - MIN_AGREEMENT)
+    );
+    anyhow::ensure!(
+        allow_low,
+        "int8 agreement {:.2} % is below {:.0} %: no blob written (pass {override_flag} to write it anyway)",
+        100.0 * rep.agreement,
+        100.0 * MIN_AGREEMENT
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

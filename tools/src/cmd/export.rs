@@ -112,20 +112,7 @@ pub fn export(
         "min_agreement": MIN_AGREEMENT,
         "report": rep,
     });
-    if !rep.passed {
-        eprintln!(
-            "!!! LOW AGREEMENT: the int8 network picks another move than the float network on {:.2} % of states (limit {:.0} %) !!!",
-            100.0 * (1.0 - rep.agreement),
-            100.0 * (1.0 - MIN_AGREEMENT)
-        );
-        if !allow_low {
-            anyhow::bail!(
-                "int8 agreement {:.2} % is below {:.0} %: no blob written (pass --allow-low-agreement to write it anyway)",
-                100.0 * rep.agreement,
-                100.0 * MIN_AGREEMENT
-            );
-        }
-    }
+    trainer::export::check_gate(&rep, allow_low, "--allow-low-agreement")?;
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }

@@ -2,7 +2,6 @@
 
 pub use trainer::config::{MAX_CALIBRATION_STATES, MAX_EPISODES, MAX_TOTAL_STEPS};
 use world::dynamics::Dynamics;
-use world::Scenario;
 
 /// The `--episodes` parser: 1 to [`MAX_EPISODES`], checked before any work.
 pub fn episodes_parser() -> clap::builder::RangedU64ValueParser {
@@ -14,39 +13,7 @@ pub fn dynamics_parser() -> clap::builder::PossibleValuesParser {
     clap::builder::PossibleValuesParser::new(Dynamics::PRESETS)
 }
 
-/// `scenario` with the `--dynamics` preset `preset` (its own `[dynamics]`
-/// when `None`), deciding every `tick_ms`; a scenario whose own multicopter
-/// decides at another period is refused, naming both.
-pub fn with_dynamics(
-    mut scenario: Scenario,
-    preset: Option<&str>,
-    tick_ms: u32,
-) -> anyhow::Result<Scenario> {
-    if let Some(name) = preset {
-        scenario.dynamics = Dynamics::preset(name, tick_ms).ok_or_else(|| {
-            anyhow::anyhow!(
-                "--dynamics: unknown model `{name}` (give one of {})",
-                Dynamics::PRESETS.join(", ")
-            )
-        })?;
-    }
-    if let Some(m) = scenario.dynamics.multicopter() {
-        anyhow::ensure!(
-            m.tick_ms == tick_ms,
-            "scenario {}: its [dynamics] decides every {} ms (tick_ms), but this run ticks every \
-             {tick_ms} ms: give a matching --rate, or --dynamics multicopter",
-            scenario.source,
-            m.tick_ms
-        );
-    }
-    Ok(scenario)
-}
-
-/// The decision period a scenario's own dynamics give, milliseconds (SITL's
-/// 100 ms in the discrete model, which has none).
-pub fn own_tick_ms(scenario: &Scenario) -> u32 {
-    scenario.dynamics.multicopter().map_or(100, |m| m.tick_ms)
-}
+pub use ::eval::{own_tick_ms, with_dynamics};
 
 /// The parser of step counts (`--steps`): 1 to [`MAX_TOTAL_STEPS`].
 pub fn steps_parser() -> clap::builder::RangedU64ValueParser {

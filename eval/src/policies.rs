@@ -353,7 +353,7 @@ mod tests {
     fn named_blobs_are_found_shipped_first_then_among_the_experiments() {
         let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .parent()
-            .expect("tools/ sits in the repository");
+            .expect("eval/ sits in the repository");
         let check = |name: &str, expected: Option<&str>| {
             assert_eq!(
                 find_named_blob_under(repo, name).as_deref(),
