@@ -16,9 +16,12 @@ pub struct Env {
     pub(crate) episode: Episode,
 }
 
-/// The `info` dict of a step (or, with every flag false, of a reset).
-fn info<'py>(py: Python<'py>, r: &StepReport) -> PyResult<Bound<'py, PyDict>> {
+/// The `info` dict of a step (or, with every flag false, of a reset), with
+/// the shield's allowed moves of the tick now (`action_mask`).
+fn info<'py>(py: Python<'py>, e: &Episode, r: &StepReport) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
+    let mask: Vec<bool> = (0..e.n_actions()).map(|i| e.allowed(i)).collect();
+    d.set_item("action_mask", PyArray1::from_vec(py, mask))?;
     d.set_item("visible", r.visible)?;
     d.set_item("occluded", r.occluded)?;
     d.set_item("collided", r.collided)?;
@@ -94,7 +97,7 @@ impl Env {
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
         self.episode.reset(seed);
         let obs = PyArray1::from_slice(py, self.episode.obs());
-        Ok((obs, info(py, &self.episode.report())?))
+        Ok((obs, info(py, &self.episode, &self.episode.report())?))
     }
 
     /// Takes move `action`; returns `(obs, reward, terminated, truncated, info)`.
@@ -115,7 +118,13 @@ impl Env {
             .step(action)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let obs = PyArray1::from_slice(py, self.episode.obs());
-        Ok((obs, r.reward, r.terminated, r.truncated, info(py, &r)?))
+        Ok((
+            obs,
+            r.reward,
+            r.terminated,
+            r.truncated,
+            info(py, &self.episode, &r)?,
+        ))
     }
 
     /// The top-down frame now (`side` x `side` x 3 uint8).

@@ -1,18 +1,19 @@
 //! One world and its observation encoder: a Gymnasium episode in Rust.
 //!
-//! [`Episode`] owns a [`World`] and the runtime's [`Tracker`]. Each tick the
-//! world's `Sensed` becomes a runtime `Perception` through
-//! `perception::perceive` (the conversion the trainer, `tfdqn eval`
-//! and the SITL bridge use), the tracker remembers it, and
-//! [`runtime::encode`] makes the observation: exactly the vector
-//! `runtime::Pilot::prepare` hands a network, without the shield's mask or
-//! the lost-target sweep, which are the flown agent's business, not the
-//! environment's. The environment observes through contract v1 (its first
-//! [`OBS_LEN`] features): v2's own motion and belief need the pilot's
-//! memory, which Python does not drive yet.
+//! [`Episode`] owns a [`World`] and a runtime [`Pilot`] with the shield on
+//! and the sweep off. Each tick the world's `Sensed` becomes a runtime
+//! `Perception` through `perception::perceive` (the conversion the trainer,
+//! `tfdqn eval` and the SITL bridge use), and [`Pilot::prepare`] remembers
+//! it, encodes it and masks the moves: the observation is exactly the vector
+//! the runtime hands a network, and the action mask is the shield's allowed
+//! moves, the ones a blob flying this world may choose from. The sweep,
+//! which flies instead of the network once the target is long lost, is the
+//! flown agent's business (`tfdqn.Policy.decide`), not the environment's.
+//! The environment observes through contract v1 (its first [`OBS_LEN`]
+//! features): v2's own motion and belief need the flown agent's memory.
 
 use perception::perceive;
-use runtime::{encode, Context, Contract, Observation, Tracker};
+use runtime::{ActionMask, Contract, Observation, Pilot};
 use world::reward::RewardBranch;
 use world::scenario::CollisionMode;
 use world::{Action, Scenario, World};
@@ -77,14 +78,22 @@ impl std::fmt::Display for StepError {
 
 impl std::error::Error for StepError {}
 
-/// A world, its tracker and the current observation.
+/// Tells episodes apart: each reset takes the next number, so a
+/// `tfdqn.Policy` flying an environment knows when a new episode began.
+static EPISODES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// A world, the decide path's memory of it, the current observation and
+/// the shield's allowed moves.
 #[derive(Clone, Debug)]
 pub struct Episode {
     world: World,
-    tracker: Tracker,
+    pilot: Pilot,
     obs: Observation,
+    allowed: ActionMask,
     actions: &'static [Action],
     end_on_collision: bool,
+    /// This episode's number among every reset in the process.
+    id: u64,
 }
 
 impl Episode {
@@ -92,12 +101,16 @@ impl Episode {
     pub fn new(scenario: Scenario) -> Episode {
         let actions = scenario.uav.actions();
         let end_on_collision = scenario.on_collision == CollisionMode::End;
+        let mut pilot = Pilot::new(scenario.uav.action_set());
+        pilot.set_sweep(false);
         let mut e = Episode {
             world: World::new(scenario),
-            tracker: Tracker::new(),
+            pilot,
             obs: Observation([0.0; runtime::OBS_LEN]),
+            allowed: ActionMask::NONE,
             actions,
             end_on_collision,
+            id: 0,
         };
         e.reset(0);
         e
@@ -107,7 +120,8 @@ impl Episode {
     /// episode seed (`world::eval::run_episode`).
     pub fn reset(&mut self, seed: u64) {
         self.world.reset(seed);
-        self.tracker.reset();
+        self.pilot.reset();
+        self.id = EPISODES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.observe();
     }
 
@@ -117,6 +131,7 @@ impl Episode {
         if self.world.done() {
             return Err(StepError::EpisodeOver);
         }
+        self.pilot.flown(action);
         let out = self.world.step(action);
         self.observe();
         let collided = out.branch == RewardBranch::Collision;
@@ -155,9 +170,22 @@ impl Episode {
     }
 
     fn observe(&mut self) {
-        let p = perceive(&self.world.sense());
-        self.tracker.update(&p);
-        self.obs = encode(&p, &self.tracker, &Context::default());
+        let prepared = self.pilot.prepare(&perceive(&self.world.sense()));
+        self.obs = prepared.obs;
+        self.allowed = prepared.allowed;
+    }
+
+    /// Whether move `i` (an index into the scenario's moves) is one the
+    /// shield allows now: the moves a blob flying this world chooses from.
+    pub fn allowed(&self, i: usize) -> bool {
+        self.actions
+            .get(i)
+            .is_some_and(|a| self.allowed.contains(a.index()))
+    }
+
+    /// This episode's number among every reset in the process.
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     /// The current observation.

@@ -12,6 +12,10 @@
 //! 4. The Python classes: [`env::Env`], [`vector::VecEnv`] and
 //!    [`baseline::Baseline`]; `tfdqn/__init__.py` and its modules make them
 //!    Gymnasium environments and register one per shipped scenario.
+//! 5. Blobs both ways: [`policy::Policy`] flies a `.tfdqn` blob through the
+//!    runtime, [`policy::evaluate`] is `tfdqn eval --json`, and
+//!    [`export::export_layers`] writes a network trained in Python as a blob
+//!    through `tfdqn export`'s quantiser and gate.
 //!
 //! # Errors
 //!
@@ -29,6 +33,8 @@
 pub mod baseline;
 pub mod env;
 pub mod episode;
+pub mod export;
+pub mod policy;
 pub mod render;
 pub mod vector;
 
@@ -86,5 +92,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::Env>()?;
     m.add_class::<vector::VecEnv>()?;
     m.add_class::<baseline::Baseline>()?;
+    m.add_class::<policy::Policy>()?;
+    m.add_function(wrap_pyfunction!(policy::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(export::export_layers, m)?)?;
+    m.add("MAX_RECIPE_CHARS", export::MAX_RECIPE_CHARS)?;
     Ok(())
 }

@@ -4,6 +4,9 @@
 //! rewards and flags into the caller's buffers (the Python side's
 //! preallocated numpy arrays); [`VecEnv`] runs it with the GIL released.
 //!
+//! The step writes, per world, the shield's allowed moves too
+//! (`Episode::allowed`, the `action_mask` rows).
+//!
 //! Autoreset ("next-step", Gymnasium's default for vector environments): the
 //! step on which world `i` terminates or truncates reports it as usual; on
 //! world `i`'s next step its action is ignored, the world starts a new
@@ -11,7 +14,10 @@
 //! reward 0 and both flags false. World `i` reset with seed `s` flies episode
 //! seed `s`, then `derive_seed(s, 1)`, `derive_seed(s, 2)`, ... on its
 //! autoresets (`base::rng::derive_seed`), so a vector run is reproducible
-//! from its reset seeds alone.
+//! from its reset seeds alone. Stable-Baselines3's adapter asks for
+//! same-step autoreset instead (a `final_obs` buffer, [`Batch::step`]): the
+//! ending step already reports the next episode's first observation, with
+//! the same seeds.
 
 use crate::episode::OBS_LEN;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
@@ -43,6 +49,9 @@ pub struct Buffers<'a> {
     pub detected: &'a mut [bool],
     /// Ticks since the world's episode began.
     pub tick: &'a mut [u32],
+    /// `n x n_actions` row-major: the moves the shield allows each world
+    /// now (`Episode::allowed`).
+    pub action_mask: &'a mut [bool],
 }
 
 impl Buffers<'_> {
@@ -57,7 +66,20 @@ impl Buffers<'_> {
         self.distance_m[i] = r.distance_m;
         self.detected[i] = r.detected;
         self.tick[i] = r.tick;
+        let n = e.n_actions();
+        for (a, m) in self.action_mask[i * n..(i + 1) * n].iter_mut().enumerate() {
+            *m = e.allowed(a);
+        }
     }
+}
+
+/// Where a same-step autoreset puts each ending world's last observation
+/// and action mask (rows as in [`Buffers`]).
+pub struct Finals<'a> {
+    /// `n x OBS_LEN`.
+    pub obs: &'a mut [f32],
+    /// `n x n_actions`.
+    pub action_mask: &'a mut [bool],
 }
 
 /// The worlds and their autoreset state.
@@ -118,6 +140,7 @@ impl Batch {
         &mut self,
         actions: &[i64],
         out: &mut Buffers<'_>,
+        mut final_obs: Option<Finals<'_>>,
     ) -> Result<(), (usize, StepError)> {
         for (i, (&a, e)) in actions.iter().zip(&self.episodes).enumerate() {
             if !self.ended[i] {
@@ -133,7 +156,21 @@ impl Batch {
             } else {
                 // Checked above, and a world that has not ended can step.
                 let r = e.step(a).map_err(|err| (i, err))?;
-                self.ended[i] = r.terminated || r.truncated;
+                let ended = r.terminated || r.truncated;
+                match final_obs.as_mut() {
+                    Some(last) if ended => {
+                        // Same-step autoreset: the last observation and its
+                        // mask aside, the next episode's first in their place.
+                        last.obs[i * OBS_LEN..(i + 1) * OBS_LEN].copy_from_slice(e.obs());
+                        let k = e.n_actions();
+                        for (a, m) in last.action_mask[i * k..(i + 1) * k].iter_mut().enumerate() {
+                            *m = e.allowed(a);
+                        }
+                        self.restarts[i] += 1;
+                        e.reset(derive_seed(self.seeds[i], self.restarts[i]));
+                    }
+                    _ => self.ended[i] = ended,
+                }
                 r
             };
             out.write(i, e, &report);
@@ -186,14 +223,15 @@ struct Arrays<'a, 'py> {
     distance_m: &'a Bound<'py, PyArray1<f64>>,
     detected: &'a Bound<'py, PyArray1<bool>>,
     tick: &'a Bound<'py, PyArray1<u32>>,
+    action_mask: &'a Bound<'py, PyArray2<bool>>,
 }
 
 impl<'a, 'py> Arrays<'a, 'py> {
     /// The ten buffers, in `Buffers`' order, each checked to be the numpy
     /// array it must be; a wrong one is a `TypeError` naming it, the dtype
     /// and shape it wants, and what it got.
-    fn of(b: [&'a Bound<'py, PyAny>; 10]) -> PyResult<Arrays<'a, 'py>> {
-        let [obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected, tick] =
+    fn of(b: [&'a Bound<'py, PyAny>; 11]) -> PyResult<Arrays<'a, 'py>> {
+        let [obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected, tick, action_mask] =
             b;
         Ok(Arrays {
             obs: buffer(obs, "obs", "float32", "(num_envs, OBS_LEN)")?,
@@ -206,6 +244,7 @@ impl<'a, 'py> Arrays<'a, 'py> {
             distance_m: buffer(distance_m, "distance_m", "float64", "(num_envs,)")?,
             detected: buffer(detected, "detected", "bool", "(num_envs,)")?,
             tick: buffer(tick, "tick", "uint32", "(num_envs,)")?,
+            action_mask: buffer(action_mask, "action_mask", "bool", "(num_envs, n_actions)")?,
         })
     }
 }
@@ -234,7 +273,12 @@ fn buffer<'a, 'py, T: numpy::Element, D: numpy::ndarray::Dimension>(
 impl Arrays<'_, '_> {
     /// Runs `f` on the arrays of `n` worlds as [`Buffers`], each checked
     /// for its length, writability and layout first.
-    fn with<R>(&self, n: usize, f: impl FnOnce(&mut Buffers<'_>) -> R) -> PyResult<R> {
+    fn with<R>(
+        &self,
+        n: usize,
+        n_actions: usize,
+        f: impl FnOnce(&mut Buffers<'_>) -> R,
+    ) -> PyResult<R> {
         let Arrays {
             obs,
             reward,
@@ -246,6 +290,7 @@ impl Arrays<'_, '_> {
             distance_m,
             detected,
             tick,
+            action_mask,
         } = self;
         let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
         let mut r = slice_mut!(reward, "reward", n);
@@ -257,6 +302,7 @@ impl Arrays<'_, '_> {
         let mut di = slice_mut!(distance_m, "distance_m", n);
         let mut de = slice_mut!(detected, "detected", n);
         let mut ti = slice_mut!(tick, "tick", n);
+        let mut am = slice_mut!(action_mask, "action_mask", n * n_actions);
         let mut out = Buffers {
             obs: as_mut(&mut o, "obs")?,
             reward: as_mut(&mut r, "reward")?,
@@ -268,6 +314,7 @@ impl Arrays<'_, '_> {
             distance_m: as_mut(&mut di, "distance_m")?,
             detected: as_mut(&mut de, "detected")?,
             tick: as_mut(&mut ti, "tick")?,
+            action_mask: as_mut(&mut am, "action_mask")?,
         };
         Ok(f(&mut out))
     }
@@ -339,6 +386,7 @@ impl VecEnv {
         distance_m: &Bound<'_, PyAny>,
         detected: &Bound<'_, PyAny>,
         tick: &Bound<'_, PyAny>,
+        action_mask: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let n = self.batch.len();
         let seeds = seeds
@@ -352,17 +400,35 @@ impl VecEnv {
         }
         let seeds = seeds.to_vec();
         let arrays = Arrays::of([
-            obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected,
+            obs,
+            reward,
+            terminated,
+            truncated,
+            visible,
+            occluded,
+            collided,
+            distance_m,
+            detected,
             tick,
+            action_mask,
         ])?;
         let batch = &mut self.batch;
-        arrays.with(n, |out| py.detach(|| batch.reset(&seeds, out)))
+        let n_actions = batch.template().n_actions();
+        arrays.with(n, n_actions, |out| py.detach(|| batch.reset(&seeds, out)))
     }
 
     /// Steps every world with `actions[i]` (autoresetting those whose last
     /// step ended) and writes the results into the buffers. Raises
     /// `ValueError` before any world moves if an action is out of range.
+    ///
+    /// With `final_obs` and `final_action_mask` (`n x OBS_LEN` float32 and
+    /// `n x n_actions` bool buffers) the autoreset is same-step instead,
+    /// Stable-Baselines3's: a world whose step ends writes its last
+    /// observation and mask there and starts its next episode at once,
+    /// reporting that episode's first observation and mask with the ending
+    /// step's reward and flags.
     #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (actions, obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected, tick, action_mask, final_obs=None, final_action_mask=None))]
     fn step(
         &mut self,
         py: Python<'_>,
@@ -377,6 +443,9 @@ impl VecEnv {
         distance_m: &Bound<'_, PyAny>,
         detected: &Bound<'_, PyAny>,
         tick: &Bound<'_, PyAny>,
+        action_mask: &Bound<'_, PyAny>,
+        final_obs: Option<&Bound<'_, PyAny>>,
+        final_action_mask: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let n = self.batch.len();
         let actions = actions
@@ -389,12 +458,55 @@ impl VecEnv {
             )));
         }
         let arrays = Arrays::of([
-            obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected,
+            obs,
+            reward,
+            terminated,
+            truncated,
+            visible,
+            occluded,
+            collided,
+            distance_m,
+            detected,
             tick,
+            action_mask,
         ])?;
+        let n_actions = self.batch.template().n_actions();
+        let finals = match (final_obs, final_action_mask) {
+            (Some(o), Some(m)) => Some((
+                buffer::<f32, numpy::Ix2>(o, "final_obs", "float32", "(num_envs, OBS_LEN)")?,
+                buffer::<bool, numpy::Ix2>(
+                    m,
+                    "final_action_mask",
+                    "bool",
+                    "(num_envs, n_actions)",
+                )?,
+            )),
+            (None, None) => None,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "same-step autoreset needs both final_obs and final_action_mask",
+                ))
+            }
+        };
+        let mut rw = match finals {
+            Some((o, m)) => Some((
+                slice_mut!(o, "final_obs", n * OBS_LEN),
+                slice_mut!(m, "final_action_mask", n * n_actions),
+            )),
+            None => None,
+        };
+        let last = match rw.as_mut() {
+            Some((o, m)) => Some(Finals {
+                obs: as_mut(o, "final_obs")?,
+                action_mask: as_mut(m, "final_action_mask")?,
+            }),
+            None => None,
+        };
         let batch = &mut self.batch;
         arrays
-            .with(n, |out| py.detach(|| batch.step(actions, out)))?
+            .with(n, n_actions, |out| {
+                py.detach(|| batch.step(actions, out, last))
+            })?
             .map_err(|(i, e)| PyValueError::new_err(format!("world {i}: {e}")))
     }
 

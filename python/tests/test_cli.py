@@ -102,7 +102,9 @@ def test_a_seed_reproduces_an_episode_bit_for_bit():
         out = [obs.tobytes()]
         for t in range(200):
             obs, r, term, trunc, info = env.step(t % env.action_space.n)
-            out.append((obs.tobytes(), r, term, trunc, tuple(sorted(info.items()))))
+            # The action mask as bytes, so that the traces compare as values.
+            flags = sorted((k, v.tobytes() if k == "action_mask" else v) for k, v in info.items())
+            out.append((obs.tobytes(), r, term, trunc, tuple(flags)))
             if term or trunc:
                 break
         return out

@@ -67,10 +67,11 @@ def test_the_core_checks_buffer_lengths_and_seeds():
     bufs = [
         np.zeros((2, 41), np.float32),
         np.zeros(2),
-        *[np.zeros(2, bool)] * 5,
+        *[np.zeros(2, bool) for _ in range(5)],
         np.zeros(2),
         np.zeros(2, bool),
         np.zeros(2, np.uint32),
+        np.zeros((2, 6), bool),
     ]
     with pytest.raises(ValueError, match="seeds has 3 elements, expected 2"):
         core.reset(np.zeros(3, np.uint64), *bufs)
@@ -79,6 +80,10 @@ def test_the_core_checks_buffer_lengths_and_seeds():
         core.reset(np.zeros(2, np.uint64), *short)
     with pytest.raises(TypeError):
         core.step(np.zeros(2, np.float64), *bufs)
+    with pytest.raises(ValueError, match="action_mask has 10 elements, expected 12"):
+        core.reset(np.zeros(2, np.uint64), *bufs[:-1], np.zeros((2, 5), bool))
+    with pytest.raises(ValueError, match="needs both final_obs and final_action_mask"):
+        core.step(np.zeros(2, np.int64), *bufs, np.zeros((2, 41), np.float32))
     with pytest.raises(ValueError, match="num_envs must be at least 1"):
         tfdqn._core.VecEnv("paper-n3", 0)
     with pytest.raises(ValueError, match="no world 5: there are 2"):

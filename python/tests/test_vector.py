@@ -26,17 +26,26 @@ def test_make_vec_uses_the_native_vector_env():
     obs, rew, term, trunc, infos = envs.step(envs.action_space.sample())
     assert rew.shape == term.shape == trunc.shape == (8,)
     for key in INFO_KEYS:
-        assert infos[key].shape == (8,) and infos["_" + key].all()
+        shape = (8, 6) if key == "action_mask" else (8,)
+        assert infos[key].shape == shape and infos["_" + key].all()
+
+
+def info_values(info, i=None):
+    """The info's values, world `i`'s of a vector env's, as plain values
+    (the action mask as a tuple of bools) so that they compare with `==`."""
+    pick = (lambda v: v) if i is None else (lambda v: v[i])
+    return tuple(tuple(pick(info[k]).tolist()) if k == "action_mask" else pick(info[k]).item() if i is not None
+                 else info[k] for k in INFO_KEYS)
 
 
 def single_episode_trace(scenario, seed, actions):
     """(obs, reward, terminated, truncated, info values) per step of one env."""
     env = tfdqn.make(scenario)
     obs, info = env.reset(seed=seed)
-    out = [(obs, 0.0, False, False, tuple(info[k] for k in INFO_KEYS))]
+    out = [(obs, 0.0, False, False, info_values(info))]
     for a in actions:
         obs, r, term, trunc, info = env.step(a)
-        out.append((obs, r, term, trunc, tuple(info[k] for k in INFO_KEYS)))
+        out.append((obs, r, term, trunc, info_values(info)))
         if term or trunc:
             break
     return out
@@ -77,7 +86,7 @@ def test_vector_worlds_fly_the_single_env_episodes():
     actions = rng.integers(0, 6, size=(steps, n))
     envs = tfdqn.make_vec("paper-n3", num_envs=n)
     obs, infos = envs.reset(seed=7)  # worlds get 7, 8, 9
-    info = lambda i: tuple(infos[k][i].item() for k in INFO_KEYS)
+    info = lambda i: info_values(infos, i)
     vec = [[(obs[i].copy(), 0.0, False, False, info(i))] for i in range(n)]
     for t in range(steps):
         obs, rew, term, trunc, infos = envs.step(actions[t])

@@ -12,6 +12,15 @@ each with a native vector environment as its ``vector_entry_point``::
                         vectorization_mode="vector_entry_point")
     env = tfdqn.make("my-scenario.toml")      # any scenario file
 
+and policy blobs both ways::
+
+    policy = tfdqn.Policy("policies/paper-n3.tfdqn")
+    obs, info = env.reset(seed=7)
+    action = policy.act(obs, info["action_mask"])   # the network, shielded
+    action = policy.decide(env)                     # the whole decide path
+    figures = tfdqn.evaluate(policy, "paper-n3", episodes=100, seed=0)
+    tfdqn.export_torch(q_net, "paper-n3", "mine.tfdqn", steps=100_000)
+
 The world itself runs in Rust (``tfdqn._core``): the observation is the
 runtime's encoded observation (``OBS_LEN`` features, contract ``OBS_SPEC_ID``),
 the reward is the world's Algorithm 1, and ``reset(seed=s)`` flies episode
@@ -32,6 +41,8 @@ from tfdqn._core import (
     training_episode_seed,
 )
 from tfdqn.env import TfdqnEnv
+from tfdqn.export import export_torch
+from tfdqn.policy import Policy, evaluate
 from tfdqn.vector import TfdqnVectorEnv
 
 __all__ = [
@@ -40,12 +51,16 @@ __all__ = [
     "OBS_LEN",
     "OBS_SPEC",
     "OBS_SPEC_ID",
+    "Policy",
     "TfdqnEnv",
     "TfdqnVectorEnv",
     "env_id",
     "eval_episode_seed",
+    "evaluate",
+    "export_torch",
     "make",
     "make_vec",
+    "sb3_vec_env",
     "scenarios",
     "training_episode_seed",
 ]
@@ -69,6 +84,15 @@ def make_vec(scenario: str, num_envs: int, **kwargs) -> TfdqnVectorEnv:
     """``num_envs`` worlds on ``scenario`` (a shipped name or a TOML path),
     stepped together in Rust; ``kwargs`` go to :class:`TfdqnVectorEnv`."""
     return TfdqnVectorEnv(num_envs=num_envs, scenario=str(scenario), **kwargs)
+
+
+def sb3_vec_env(scenario: str, n_envs: int = 8, **kwargs):
+    """``n_envs`` worlds on ``scenario`` as a Stable-Baselines3 ``VecEnv``,
+    stepped together in Rust (:mod:`tfdqn.sb3`, which needs SB3 installed;
+    nothing else in tfdqn does)."""
+    from tfdqn.sb3 import sb3_vec_env as make_sb3
+
+    return make_sb3(scenario, n_envs, **kwargs)
 
 
 def _register() -> None:

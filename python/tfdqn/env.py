@@ -23,7 +23,11 @@ class TfdqnEnv(gymnasium.Env):
       (``on_collision = "end"``); ``truncated``: it reached ``t_max``;
     - ``info``: ``visible`` (Algorithm 1's visible branch), ``occluded``,
       ``collided``, ``detected`` (the camera reported the target),
-      ``distance_m`` (UAV to target, horizontal, ground truth), ``tick``.
+      ``distance_m`` (UAV to target, horizontal, ground truth), ``tick``,
+      and ``action_mask``: one bool per move, the moves the runtime's
+      shield allows now (the ones a blob flying this world chooses from;
+      ``tfdqn.Policy.act(obs, info["action_mask"])``, or a masked learner's
+      mask).
 
     ``reset(seed=s)`` flies episode seed ``s`` (the episode ``tfdqn eval``
     flies for that seed); ``reset()`` without a seed draws the next one from

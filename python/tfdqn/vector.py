@@ -13,7 +13,7 @@ from tfdqn._spaces import RENDER_FPS, draw_seeds, observation_space, seed_u64
 
 # The per-world flags and figures in `infos`, in `_core.VecEnv`'s order
 # (after obs, reward, terminated, truncated).
-INFO_KEYS = ("visible", "occluded", "collided", "distance_m", "detected", "tick")
+INFO_KEYS = ("visible", "occluded", "collided", "distance_m", "detected", "tick", "action_mask")
 
 
 class TfdqnVectorEnv(VectorEnv):
@@ -34,8 +34,10 @@ class TfdqnVectorEnv(VectorEnv):
     so a run is reproduced by its reset seeds alone.
 
     ``infos`` holds, per world, what the single env's ``info`` does:
-    ``visible``, ``occluded``, ``collided``, ``distance_m``, ``detected`` and
-    ``tick`` (each with its Gymnasium ``_key`` mask, all true). With
+    ``visible``, ``occluded``, ``collided``, ``distance_m``, ``detected``,
+    ``tick`` and ``action_mask`` (``num_envs x n_actions``: the moves the
+    shield allows each world now), each with its Gymnasium ``_key`` mask,
+    all true. With
     ``copy=False`` the returned arrays are the internal buffers, overwritten
     by the next step (faster; keep a copy of what you store).
     """
@@ -93,6 +95,7 @@ class TfdqnVectorEnv(VectorEnv):
             "distance_m": np.zeros(n, dtype=np.float64),
             "detected": np.zeros(n, dtype=np.bool_),
             "tick": np.zeros(n, dtype=np.uint32),
+            "action_mask": np.zeros((n, self._core.n_actions), dtype=np.bool_),
         }
         self._mask = np.ones(n, dtype=np.bool_)
         self._actions = np.zeros(n, dtype=np.int64)
