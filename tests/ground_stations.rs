@@ -59,8 +59,8 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
         "10",
         "--remote",
         &format!("127.0.0.1:{port}"),
-        "--episodes",
-        "2",
+        // `sitl vehicle`'s default episodes: many landings, as a
+        // ground-station session has.
         "--max-s",
         "60",
     ]);
@@ -77,16 +77,21 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
             "attitude",
             "landed_state",
             "health",
+            "battery",
+            "param_int",
             "arm",
             "offboard",
             "fly_20m",
+            "velocity",
+            "goto",
             "land",
             "disarm",
+            "second_flight",
         ],
     );
     // Flown, not teleported: 20 m at no more than 12 m/s, with the
     // acceleration and jerk limits, takes seconds and many samples.
-    let fly = &s[9]["detail"];
+    let fly = &s[11]["detail"];
     let moved = fly["moved_m"].as_f64().unwrap();
     assert!((moved - 20.0).abs() < 0.05, "{fly}");
     assert!(fly["moving_samples"].as_u64().unwrap() > 10, "{fly}");
@@ -110,6 +115,7 @@ fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
             "param_set_read_only_refused",
             "fence_list",
             "arm",
+            "body_frame_offboard",
         ],
     );
     // MAVFTP is refused at once: the parameters arrive without its timeouts.

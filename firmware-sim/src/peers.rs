@@ -152,10 +152,12 @@ impl TelemetryStream {
 pub struct ReceivedSetpoint {
     /// Its `time_boot_ms` (the sender's clock, or the tick it answers).
     pub time_ms: u32,
-    /// Position, local NED, metres.
-    pub ned: [f32; 3],
-    /// Velocity feed-forward, local NED, m/s (zero where the type mask
-    /// ignores it).
+    /// Position, local NED, metres, whatever frame it was sent in; `None`
+    /// for a velocity-only setpoint (the type mask ignores the position).
+    pub ned: Option<[f32; 3]>,
+    /// Velocity, local NED, m/s: a position setpoint's feed-forward, or a
+    /// velocity-only setpoint's velocity (zero where the type mask ignores
+    /// it).
     pub vel_ned: [f32; 3],
     /// Vehicle time it arrived, milliseconds.
     pub received_ms: u32,

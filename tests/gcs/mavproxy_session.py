@@ -2,7 +2,8 @@
 vehicle`: it connects, fetches and lists the parameters (MAVFTP is refused
 at once, so it falls back to the parameter protocol), sets a writable one,
 is refused a read-only one, downloads the fence (latitude and longitude,
-the arena's corners and one circle per building) and arms.
+the arena's corners and one circle per building), arms, and flies a
+body-frame position and velocity setpoint in offboard.
 
 Usage: mavproxy_session.py HOST:PORT WORKDIR
 
@@ -34,7 +35,7 @@ def main():
     mavproxy = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
     proc = subprocess.Popen(
         [sys.executable, mavproxy, f"--master=udpout:{addr}", "--source-system=255", "--nowait",
-         "--default-modules=", "--load-module=param,fence,arm,mode,ftp"],
+         "--default-modules=", "--load-module=param,fence,arm,mode,ftp,cmdlong"],
         cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = queue.Queue()
     seen = []
@@ -91,6 +92,19 @@ def main():
                                                  for c in circles]})
         send("arm throttle")
         report("arm", expect(r"COMPONENT_ARM_DISARM: ACCEPTED") is not None and expect(r"^ARMED") is not None)
+        # MAVProxy's `position` (SET_POSITION_TARGET_LOCAL_NED in
+        # MAV_FRAME_BODY_NED, as PX4 takes it): the vehicle keeps it, so
+        # offboard (asked with `long DO_SET_MODE`, MAVProxy's `mode` being
+        # ArduPilot's names) is accepted; `velocity` flies on in offboard.
+        for _ in range(3):
+            send("position 0 0 0")
+            time.sleep(0.2)
+        send("long DO_SET_MODE 1 6")
+        accepted = expect(r"DO_SET_MODE: ACCEPTED")
+        send("velocity 0 -2 0")
+        time.sleep(1.0)
+        refused = [line for line in seen if "Setpoint refused" in line]
+        report("body_frame_offboard", accepted is not None and not refused, {"refused": refused})
         send("exit")
         proc.stdin.close()
     except SystemExit:

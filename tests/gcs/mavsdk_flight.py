@@ -1,9 +1,12 @@
 """MAVSDK (the native `mavsdk` binding, pinned in setup.sh) against
 `tfdqn sitl vehicle --rate 10 --remote 127.0.0.1:PORT`: it listens on PORT
 (udpin, like a ground station waiting for PX4's `-o` stream), reads the
-version, position, home, attitude and landed state, arms, starts offboard
-after one setpoint, flies 20 m south (clear of paper-n3's buildings) never
-faster than the vehicle's speed limit, lands and sees the vehicle disarm.
+version, position, home, attitude, landed state and battery, reads and
+sets an INT32 parameter, arms, starts offboard after one setpoint, flies
+20 m south (clear of paper-n3's buildings) never faster than the vehicle's
+speed limit, flies a velocity setpoint west, goes to a place with
+`goto_location`, lands, sees the vehicle disarm, and arms, takes off and
+lands once more in the same session.
 
 Usage: mavsdk_flight.py PORT XY_VEL_MAX_M_S
 
@@ -19,7 +22,8 @@ import time
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.info import Info
-from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import LandedState, Telemetry
 
 TIMEOUT_S = 10.0
@@ -75,6 +79,21 @@ def main():
     health = until(lambda: (h := telemetry.health()) and h.is_armable and h.is_global_position_ok and h.is_home_position_ok and h)
     report("health", health is not None, str(telemetry.health()))
 
+    battery = until(lambda: (b := telemetry.battery()) and b.remaining_percent > 0 and b)
+    # MAVSDK gives 0-100 (older releases 0-1): a full simulated pack either way.
+    report("battery", battery is not None and battery.remaining_percent in (1.0, 100.0) and battery.voltage_v > 16.0,
+           battery and {"remaining": battery.remaining_percent, "voltage_v": battery.voltage_v})
+
+    # COM_OBL_RC_ACT, an INT32 (PX4's byte-for-byte encoding): 5 (hold),
+    # set to 4 (land) and back.
+    param = Param(system)
+    first, err = attempt(lambda: param.get_param_int("COM_OBL_RC_ACT"))
+    _, err_set = attempt(lambda: param.set_param_int("COM_OBL_RC_ACT", 4))
+    changed, _ = attempt(lambda: param.get_param_int("COM_OBL_RC_ACT"))
+    attempt(lambda: param.set_param_int("COM_OBL_RC_ACT", 5))
+    report("param_int", first == 5 and changed == 4 and err is None and err_set is None,
+           {"read": first, "after_set": changed, "error": err or err_set})
+
     _, err = attempt(action.arm)
     report("arm", err is None and until(telemetry.armed), err)
 
@@ -106,6 +125,28 @@ def main():
            {"moved_m": moved, "max_reported_m_s": top, "limit_m_s": limit, "samples": len(speeds),
             "moving_samples": sum(1 for v in speeds if v > 1.0), "s": time.time() - began})
 
+    # A velocity setpoint (what tracking code sends): 3 m/s west for about
+    # 2 s, then zero; MAVSDK streams it, so no failsafe comes.
+    here = telemetry.position_velocity_ned().position
+    offboard.set_velocity_ned(VelocityNedYaw(0.0, -3.0, 0.0, 0.0))
+    time.sleep(2.0)
+    offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    stopped = until(lambda: math.hypot(*(lambda v: (v.north_m_s, v.east_m_s))(telemetry.position_velocity_ned().velocity)) < 0.05)
+    there = telemetry.position_velocity_ned().position
+    west = here.east_m - there.east_m
+    report("velocity", stopped and 3.0 < west < 12.0 and abs(there.north_m - here.north_m) < 0.5 and offboard.is_active(),
+           {"west_m": west, "north_drift_m": there.north_m - here.north_m})
+
+    # goto_location (DO_REPOSITION): a place 8 m north at the same altitude.
+    pos = telemetry.position()
+    deg_per_m = 1.0 / 111_320.0
+    goal_lat = pos.latitude_deg + 8.0 * deg_per_m
+    _, err = attempt(lambda: action.goto_location(goal_lat, pos.longitude_deg, pos.absolute_altitude_m, 0.0))
+    arrived = until(lambda: (p := telemetry.position()) and abs(p.latitude_deg - goal_lat) / deg_per_m < 0.1
+                    and abs(telemetry.position_velocity_ned().velocity.north_m_s) < 0.05 and p, 3 * TIMEOUT_S)
+    report("goto", err is None and arrived is not None,
+           {"error": err, "off_m": arrived and (arrived.latitude_deg - goal_lat) / deg_per_m})
+
     _, err = attempt(action.land)
     # LANDING lasts the whole descent below, so it shows within TIMEOUT_S.
     in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING)
@@ -114,6 +155,15 @@ def main():
     report("land", err is None and in_air and on_ground, {"error": err, "saw_landing": bool(in_air)})
     disarmed = until(lambda: not telemetry.armed())
     report("disarm", disarmed, "auto-disarm after COM_DISARM_LAND")
+
+    # The same session again: arm, take off, land.
+    _, err = attempt(action.arm)
+    armed = err is None and until(telemetry.armed)
+    _, err_takeoff = attempt(action.takeoff)
+    _, err_land = attempt(action.land)
+    on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND, 4 * TIMEOUT_S)
+    report("second_flight", armed and err_takeoff is None and err_land is None and on_ground,
+           {"error": err or err_takeoff or err_land})
     return 0
 
 

@@ -5,15 +5,15 @@
 //! does not know is still acked MAV_RESULT_UNSUPPORTED, from its raw
 //! payload.
 //!
-//! Arming, takeoff, land, return to launch and the modes (DO_SET_MODE with
-//! PX4's custom modes, offboard by PX4's rule) change the vehicle's flight
-//! state here; the flight itself is [`super::flight`]'s. The receiver has
+//! Arming, takeoff, land, return to launch, a reposition (DO_REPOSITION,
+//! a "go to") and the modes (DO_SET_MODE with PX4's custom modes, offboard
+//! by PX4's rule) change the vehicle's flight state here; the flight itself is [`super::flight`]'s. The receiver has
 //! no state of its own: a command is answered at once, and nothing is
 //! pending between two.
 
 use runtime::link::mavlink::dialects::common::{
-    MavCmd, MavResult, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA,
-    COMMAND_LONG_DATA,
+    MavCmd, MavFrame, MavResult, MavSeverity, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA,
+    COMMAND_INT_DATA, COMMAND_LONG_DATA,
 };
 use runtime::link::mavlink::MessageData;
 use runtime::link::wire::px4;
@@ -29,6 +29,13 @@ use crate::peers::TelemetryStream;
 struct Command {
     id: MavCmd,
     params: [f32; 7],
+    /// A place, latitude and longitude in degrees × 10⁷: COMMAND_INT's x
+    /// and y as they came (params 5 and 6 of COMMAND_LONG, in degrees, are
+    /// converted), for the commands that take one.
+    place_e7: [i64; 2],
+    /// Whether param 7 is an altitude above home (a relative frame) rather
+    /// than above mean sea level.
+    relative_alt: bool,
 }
 
 /// What a command asks to be sent after its ack.
@@ -48,16 +55,24 @@ impl Vehicle {
         frame: &RawFrame<'_>,
         reply: &mut Datagram,
     ) {
+        let e7 = |deg: f32| (f64::from(deg) * 1e7).round() as i64;
         let cmd = Command {
             id: c.command,
             params: [
                 c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
             ],
+            place_e7: [e7(c.param5), e7(c.param6)],
+            // PX4 reads COMMAND_LONG's DO_REPOSITION altitude as AMSL.
+            relative_alt: false,
         };
         self.command(peer, cmd, frame, reply);
     }
 
     /// COMMAND_INT: x and y become params 5 and 6 as numbers, z param 7.
+    #[allow(
+        deprecated,
+        reason = "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: superseded, still sent by older clients"
+    )]
     pub(super) fn on_command_int(
         &mut self,
         peer: usize,
@@ -70,6 +85,12 @@ impl Vehicle {
             params: [
                 c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
             ],
+            place_e7: [i64::from(c.x), i64::from(c.y)],
+            relative_alt: matches!(
+                c.frame,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+                    | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            ),
         };
         self.command(peer, cmd, frame, reply);
     }
@@ -191,6 +212,7 @@ impl Vehicle {
                 }
             }
             MavCmd::MAV_CMD_NAV_TAKEOFF => self.takeoff(),
+            MavCmd::MAV_CMD_DO_REPOSITION => self.reposition(c),
             MavCmd::MAV_CMD_NAV_LAND => self.land(),
             MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.return_to_launch(),
             MavCmd::MAV_CMD_DO_SET_MODE => {
@@ -259,6 +281,48 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 
+    /// MAV_CMD_DO_REPOSITION (MAVSDK's `goto_location`): PX4 switches to
+    /// Hold and flies there. Only armed and in the air, to a place inside
+    /// the fence's arena and the altitude band (a NaN altitude keeps the
+    /// one it has); a refusal says why in a STATUSTEXT. With no episode in
+    /// flight, one begins: the world steps from here on.
+    fn reposition(&mut self, c: &Command) -> MavResult {
+        let refuse = |v: &mut Vehicle, why: &str| {
+            v.statustext = Some((MavSeverity::MAV_SEVERITY_WARNING, why.into()));
+            MavResult::MAV_RESULT_DENIED
+        };
+        if !self.armed || !self.airborne || self.finished {
+            return refuse(self, "Reposition refused: not flying");
+        }
+        let in_range = |v: i64| i32::try_from(v).ok();
+        let (Some(lat), Some(lon)) = (in_range(c.place_e7[0]), in_range(c.place_e7[1])) else {
+            return refuse(self, "Reposition refused: no such place");
+        };
+        let [north, east] = self.origin.offset_m(lat, lon);
+        let here = self.world.estimate();
+        let alt = c.params[6];
+        let height = if alt.is_nan() {
+            here.z
+        } else if c.relative_alt {
+            f64::from(alt)
+        } else {
+            f64::from(alt) - self.cfg.origin.alt_m
+        };
+        let s = &self.cfg.scenario;
+        if !(0.0..=s.side_m).contains(&east) || !(0.0..=s.side_m).contains(&north) {
+            return refuse(self, "Reposition refused: outside the fence");
+        }
+        if !(s.uav.h_min_m..=s.uav.h_max_m).contains(&height) {
+            return refuse(self, "Reposition refused: outside the altitude band");
+        }
+        self.set_mode(Mode::Hold);
+        self.hold_at = Some([east as f32, north as f32, height as f32]);
+        self.state_changed = true;
+        self.start_episode_if_idle();
+        self.check_answered();
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
     /// MAV_CMD_NAV_LAND, or AUTO.LAND: only armed; on the ground it is
     /// accepted and changes nothing.
     fn land(&mut self) -> MavResult {
@@ -306,12 +370,18 @@ impl Vehicle {
         self.airborne = true;
         self.disarm_at_ms = None;
         self.state_changed = true;
+        self.start_episode_if_idle();
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// An episode begins when the vehicle is first flown somewhere (offboard,
+    /// a reposition): the world steps from the next tick on.
+    fn start_episode_if_idle(&mut self) {
         if !self.started {
             self.started = true;
             self.skip_step = true;
             self.engaged_mid_tick = !self.answered;
         }
-        MavResult::MAV_RESULT_ACCEPTED
     }
 }
 
@@ -364,5 +434,75 @@ mod tests {
         assert!(matches!(&r[..], [MavMessage::COMMAND_ACK(a)]
             if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && a.result == MavResult::MAV_RESULT_ACCEPTED));
         assert!(b.v.armed());
+    }
+
+    /// DO_REPOSITION as MAVSDK's `goto_location` sends it: COMMAND_INT in
+    /// the global frame, the place in degrees × 10⁷, the altitude AMSL.
+    fn goto(b: &mut Harness, north_m: f64, east_m: f64, height_m: f32) -> MavResult {
+        let [x, y] = b.v.origin.place_e7(north_m, east_m);
+        let c = COMMAND_INT_DATA {
+            param1: -1.0,
+            param2: 1.0,
+            param3: 0.0,
+            param4: f32::NAN,
+            x,
+            y,
+            z: b.v.cfg.origin.alt_m as f32 + height_m,
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            target_system: 1,
+            target_component: 1,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            current: 0,
+            autocontinue: 0,
+        };
+        match b.send(GCS, &c).first() {
+            Some(MavMessage::COMMAND_ACK(a)) => a.result,
+            other => panic!("no ack: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn reposition_flies_to_a_place_in_the_fence_and_refuses_one_outside() {
+        let mut b = Harness::new(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        assert_eq!(
+            goto(&mut b, 50.0, 50.0, 20.0),
+            MavResult::MAV_RESULT_DENIED,
+            "not flying"
+        );
+        b.result(GCS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        b.result(GCS, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]);
+        let here = b.here();
+        // 10 m south and 6 m west of here, at the height it has.
+        let (north, east) = (f64::from(here[0]) - 10.0, f64::from(here[1]) - 6.0);
+        assert_eq!(
+            goto(&mut b, north, east, -here[2]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(b.v.mode(), Mode::Hold);
+        for _ in 0..12 {
+            b.tick();
+        }
+        let there = b.here();
+        assert_eq!([there[0], there[1]], [here[0] - 10.0, here[1] - 6.0]);
+        assert_eq!(
+            goto(&mut b, -30.0, 20.0, 20.0),
+            MavResult::MAV_RESULT_DENIED
+        );
+        assert_eq!(
+            goto(&mut b, 20.0, 20.0, 500.0),
+            MavResult::MAV_RESULT_DENIED
+        );
+        let texts: Vec<String> = b
+            .tick()
+            .remove(0)
+            .1
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(s) => s.text.to_str().ok().map(str::to_owned),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(texts, ["Reposition refused: outside the altitude band"]);
     }
 }

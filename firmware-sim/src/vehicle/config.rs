@@ -94,6 +94,8 @@ pub struct VehicleConfig {
     /// Disarm this long after landing (PX4's COM_DISARM_LAND), vehicle
     /// milliseconds; `None`: never by itself.
     pub disarm_after_land_ms: Option<u32>,
+    /// What the offboard-loss failsafe does (PX4's COM_OBL_RC_ACT).
+    pub offboard_loss_action: LossAction,
     /// The local frame's place on the Earth.
     pub origin: GeoOrigin,
     /// Sent to from the first tick, before it speaks (PX4's `-o` remote
@@ -108,6 +110,40 @@ pub struct VehicleConfig {
     pub signing: Option<SigningKey>,
 }
 
+/// The offboard-loss failsafe's action: PX4's COM_OBL_RC_ACT values that
+/// need no RC (its default, 0, "position mode", is a pilot's stick mode,
+/// which this vehicle has not: it holds, as PX4 does without RC).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LossAction {
+    /// Return to launch (3).
+    ReturnToLaunch,
+    /// Land (4).
+    Land,
+    /// Hold (5).
+    Hold,
+}
+
+impl LossAction {
+    /// Its COM_OBL_RC_ACT value.
+    pub fn value(self) -> i32 {
+        match self {
+            LossAction::ReturnToLaunch => 3,
+            LossAction::Land => 4,
+            LossAction::Hold => 5,
+        }
+    }
+
+    /// The action of a COM_OBL_RC_ACT value, if this vehicle flies it.
+    pub fn of_value(v: i32) -> Option<LossAction> {
+        match v {
+            3 => Some(LossAction::ReturnToLaunch),
+            4 => Some(LossAction::Land),
+            5 => Some(LossAction::Hold),
+            _ => None,
+        }
+    }
+}
+
 impl VehicleConfig {
     /// Defaults: 10 Hz ticks, 1 s offboard-loss timeout, disarm 2 s after
     /// landing (PX4's defaults), PX4 SITL's origin, no remote, no signing.
@@ -118,6 +154,7 @@ impl VehicleConfig {
             tick_ms: 100,
             offboard_loss_ms: 1000,
             disarm_after_land_ms: Some(2000),
+            offboard_loss_action: LossAction::Hold,
             origin: GeoOrigin::PX4_SITL,
             remote: None,
             fence_frames: FenceFrames::ByPeer,

@@ -45,6 +45,9 @@ impl Vehicle {
     /// Every mode change: whoever asked for it, the failsafe is over (the
     /// failsafe's own sets it again after).
     pub(super) fn set_mode(&mut self, mode: Mode) {
+        // A new mode's hold (or a reposition's) starts where it is set.
+        self.velocity_goal = None;
+        self.hold_at = None;
         self.mode = mode;
         self.failsafe = false;
     }
@@ -109,11 +112,14 @@ impl Vehicle {
         }
         let now = self.world.uav_position();
         let action = match self.mode {
-            Mode::Offboard => self.controller_setpoint().map_or(Action::Hold, |sp| {
-                let t = wire::world_from_ned(sp.ned);
+            Mode::Offboard => self.offboard_goal().map_or(Action::Hold, |(ned, _)| {
+                let t = wire::world_from_ned(ned);
                 self.action_toward([f64::from(t[0]), f64::from(t[1]), f64::from(t[2])])
             }),
-            Mode::Hold => Action::Hold,
+            // A reposition's place, else where it is.
+            Mode::Hold => self.hold_at.map_or(Action::Hold, |h| {
+                self.action_toward([f64::from(h[0]), f64::from(h[1]), f64::from(h[2])])
+            }),
             Mode::Land => Action::Down,
             Mode::ReturnToLaunch => {
                 match self.action_toward([self.home[0], self.home[1], now.z]) {
@@ -152,17 +158,18 @@ impl Vehicle {
     fn fly_world(&mut self) {
         let est = self.world.estimate();
         let here = [est.x as f32, est.y as f32, est.z as f32];
-        let controller = self
-            .controller_setpoint()
-            .filter(|_| self.mode == Mode::Offboard);
+        let controller = match self.mode {
+            Mode::Offboard => self.offboard_goal(),
+            _ => None,
+        };
         // Hold, or offboard without a setpoint yet: stay where that began.
         if controller.is_some() || matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
             self.hold_at = None;
         }
         let sp = match (self.mode, controller) {
-            (Mode::Offboard, Some(sp)) => base::Setpoint {
-                position_m: wire::world_from_ned(sp.ned),
-                velocity_m_s: wire::world_from_ned(sp.vel_ned),
+            (Mode::Offboard, Some((ned, vel_ned))) => base::Setpoint {
+                position_m: wire::world_from_ned(ned),
+                velocity_m_s: wire::world_from_ned(vel_ned),
             },
             (Mode::Offboard | Mode::Hold, _) => {
                 base::Setpoint::hold(*self.hold_at.get_or_insert(here))

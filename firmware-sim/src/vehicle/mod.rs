@@ -56,10 +56,10 @@
 //! | `mod.rs` | [`Vehicle`], its accessors, [`Vehicle::tick`], the router |
 //! | `config.rs` | [`VehicleConfig`], [`GeoOrigin`], [`FenceFrames`], [`Clock`] |
 //! | `counters.rs` | [`VehicleCounters`], one for every service |
-//! | `commander.rs` | COMMAND_LONG and COMMAND_INT: acks, arming, takeoff, land, return to launch, modes, the offboard request |
-//! | `offboard.rs` | setpoints, the lockstep answer, the shield reports (`ShieldReports`), the offboard-loss failsafe |
+//! | `commander.rs` | COMMAND_LONG and COMMAND_INT: acks, arming, takeoff, land, return to launch, a reposition, modes, the offboard request |
+//! | `offboard.rs` | setpoints (PX4's frames, positions and velocities), the lockstep answer, the shield reports (`ShieldReports`), the offboard-loss failsafe |
 //! | `flight.rs` | [`Mode`]: flight by mode, touchdown, auto-disarm, the end of an episode |
-//! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET |
+//! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET; the simulated battery |
 //! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL |
 //! | `output.rs` | a frame out to one peer (signed with a key), the reply budget |
 //! | `params.rs` | the parameter server |
@@ -100,7 +100,7 @@ use world::World;
 pub use crate::peers::MAX_PEERS;
 use crate::peers::{PeerKind, Peers};
 pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
-pub use config::{Clock, FenceFrames, GeoOrigin, VehicleConfig};
+pub use config::{Clock, FenceFrames, GeoOrigin, LossAction, VehicleConfig};
 pub use counters::VehicleCounters;
 pub use flight::Mode;
 pub use handshake::PX4_VERSION;
@@ -176,6 +176,14 @@ pub struct Vehicle {
     velocity_ned: [f32; 3],
     /// Where a multicopter holds (set when a hold begins).
     hold_at: Option<[f32; 3]>,
+    /// A velocity setpoint's goal, local NED: where the vehicle would be
+    /// had it flown the velocity since it began ([`Vehicle::offboard_goal`]).
+    velocity_goal: Option<[f32; 3]>,
+    /// The last reason a setpoint was refused, said once in a STATUSTEXT.
+    setpoint_refusal: Option<&'static str>,
+    /// Vehicle time spent armed, milliseconds: what the simulated battery
+    /// has given ([`Vehicle::battery_percent`]).
+    armed_ms: u64,
     /// When COM_DISARM_LAND disarms it after a touchdown.
     disarm_at_ms: Option<u32>,
     /// The fence in force (its id), served by [`mission`].
@@ -228,6 +236,9 @@ impl Vehicle {
             home: [start.x, start.y],
             velocity_ned: [0.0; 3],
             hold_at: None,
+            velocity_goal: None,
+            setpoint_refusal: None,
+            armed_ms: 0,
             disarm_at_ms: None,
             fence: Fence::new(),
             shield: ShieldReports::new(),
@@ -346,6 +357,11 @@ impl Vehicle {
         }
         self.fly_by_mode();
         self.time_ms = self.time_ms.saturating_add(self.cfg.tick_ms.max(1));
+        if self.armed {
+            self.armed_ms = self
+                .armed_ms
+                .saturating_add(u64::from(self.cfg.tick_ms.max(1)));
+        }
         self.fail_safe_if_setpoints_stopped();
         self.disarm_after_landing();
         self.peers.tick(self.time_ms, self.controller);

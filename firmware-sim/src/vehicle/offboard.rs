@@ -1,8 +1,10 @@
 //! Offboard: the controller's setpoints and its answers to the lockstep ticks.
 //!
-//! Every peer's SET_POSITION_TARGET_LOCAL_NED is checked (local NED,
-//! position not masked, finite, not older than that sender's last) and
-//! kept per peer ([`crate::peers`]); in offboard only the controller's flies
+//! Every peer's SET_POSITION_TARGET_LOCAL_NED is checked (a frame PX4
+//! takes: local NED, local offset, body; a position, a velocity or both;
+//! finite; not older than that sender's last), turned into the local NED
+//! frame and kept per peer ([`crate::peers`]); a refused one is counted and
+//! said in a STATUSTEXT, once per reason; in offboard only the controller's flies
 //! the vehicle, and another peer's is refused and counted. Offboard fails
 //! safe to hold when the controller's setpoints stop for longer than
 //! COM_OF_LOSS_T.
@@ -18,8 +20,22 @@ use runtime::link::mavlink::dialects::common::{
 use runtime::link::wire;
 use world::policy::ShieldCounters;
 
-use super::{Mode, Vehicle};
+use super::{LossAction, Mode, Vehicle};
 use crate::peers::ReceivedSetpoint;
+
+/// A setpoint in the local NED frame: its position (none for a velocity
+/// setpoint) and velocity.
+type SetpointNed = (Option<[f32; 3]>, [f32; 3]);
+
+/// The vehicle's heading, radians from north: it flies without turning.
+pub(super) const HEADING_RAD: f32 = 0.0;
+
+/// `v` (forward, right, down) in the local NED frame of a vehicle heading
+/// `yaw` radians from north.
+fn rotate_by_heading(v: [f32; 3], yaw: f32) -> [f32; 3] {
+    let (s, c) = yaw.sin_cos();
+    [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
+}
 
 /// Answers without a report to the tick that engaged offboard after which a
 /// controller that never said it reports is taken for one that sends none,
@@ -88,14 +104,20 @@ impl Vehicle {
                 .controller_setpoint()
                 .map_or(u32::MAX, |sp| self.time_ms.saturating_sub(sp.received_ms));
             if age > self.cfg.offboard_loss_ms {
-                self.set_mode(Mode::Hold);
+                // COM_OBL_RC_ACT's action; a return or a landing needs the
+                // vehicle in the air, which in offboard it is.
+                let (mode, text) = match self.cfg.offboard_loss_action {
+                    LossAction::Hold => (Mode::Hold, "Failsafe: offboard setpoints lost, holding"),
+                    LossAction::Land => (Mode::Land, "Failsafe: offboard setpoints lost, landing"),
+                    LossAction::ReturnToLaunch => {
+                        (Mode::ReturnToLaunch, "Failsafe: offboard lost, returning")
+                    }
+                };
+                self.set_mode(mode);
                 self.failsafe = true;
                 self.state_changed = true;
                 self.counters.failsafe_events += 1;
-                self.statustext = Some((
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    "Failsafe: offboard setpoints lost, holding".into(),
-                ));
+                self.statustext = Some((MavSeverity::MAV_SEVERITY_WARNING, text.into()));
             }
         }
     }
@@ -115,12 +137,14 @@ impl Vehicle {
         sp: &SET_POSITION_TARGET_LOCAL_NED_DATA,
         sequence: u8,
     ) {
-        let position_bits = sp.type_mask.bits() & 0b111;
-        let finite = sp.x.is_finite() && sp.y.is_finite() && sp.z.is_finite();
-        if sp.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || position_bits != 0 || !finite {
-            self.counters.setpoints_rejected += 1;
-            return;
-        }
+        let (ned, vel_ned) = match self.setpoint_in_ned(sp) {
+            Ok(target) => target,
+            Err(why) => {
+                self.counters.setpoints_rejected += 1;
+                self.refuse_setpoint(why);
+                return;
+            }
+        };
         let p = self.peers.get(peer);
         let addr = p.addr;
         if p.setpoint
@@ -137,18 +161,9 @@ impl Vehicle {
             return;
         }
         self.counters.setpoints += 1;
-        // The velocity feed-forward where the type mask uses it (bits 3-5
-        // clear) and it is finite; else none.
-        let velocity_bits = (sp.type_mask.bits() >> 3) & 0b111;
-        let v_finite = sp.vx.is_finite() && sp.vy.is_finite() && sp.vz.is_finite();
-        let vel_ned = if velocity_bits == 0 && v_finite {
-            [sp.vx, sp.vy, sp.vz]
-        } else {
-            [0.0; 3]
-        };
         self.peers.get_mut(peer).setpoint = Some(ReceivedSetpoint {
             time_ms: sp.time_boot_ms,
-            ned: [sp.x, sp.y, sp.z],
+            ned,
             vel_ned,
             received_ms: self.time_ms,
         });
@@ -159,6 +174,99 @@ impl Vehicle {
                 self.last_answer_seq = Some(sequence);
             }
             self.check_answered();
+        }
+    }
+
+    /// `sp` in the local NED frame, as PX4 reads SET_POSITION_TARGET_LOCAL_NED:
+    /// the position (absolute in MAV_FRAME_LOCAL_NED, an offset from where
+    /// the vehicle is in LOCAL_OFFSET_NED, BODY_NED and BODY_OFFSET_NED,
+    /// the body frames turned by the heading) or none (all three position
+    /// bits of the type mask set: a velocity setpoint), and the velocity
+    /// (its bits clear; zero else), in the body frames turned too. An
+    /// acceleration alone is refused: the vehicle flies positions and
+    /// velocities (PX4's multicopter takes one as a feed-forward only).
+    #[allow(
+        deprecated,
+        reason = "MAV_FRAME_BODY_NED and BODY_OFFSET_NED: superseded by BODY_FRD, still what PX4 takes and MAVProxy sends"
+    )]
+    fn setpoint_in_ned(
+        &self,
+        sp: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+    ) -> Result<SetpointNed, &'static str> {
+        let mask = sp.type_mask.bits();
+        let (position, velocity) = (mask & 0b111, (mask >> 3) & 0b111);
+        if position != 0 && position != 0b111 {
+            return Err("Setpoint refused: x, y and z together, or none");
+        }
+        if velocity != 0 && velocity != 0b111 {
+            return Err("Setpoint refused: vx, vy, vz together, or none");
+        }
+        if position != 0 && velocity != 0 {
+            return Err("Setpoint refused: no position or velocity");
+        }
+        let finite = |v: [f32; 3]| v.iter().all(|c| c.is_finite());
+        let (p, v) = ([sp.x, sp.y, sp.z], [sp.vx, sp.vy, sp.vz]);
+        if (position == 0 && !finite(p)) || (velocity == 0 && !finite(v)) {
+            return Err("Setpoint refused: a value is not finite");
+        }
+        // The vehicle flies without turning: its heading is north (yaw 0,
+        // as ATTITUDE says), so the body frames' axes are the local ones.
+        let (offset, body) = match sp.coordinate_frame {
+            MavFrame::MAV_FRAME_LOCAL_NED => (false, false),
+            MavFrame::MAV_FRAME_LOCAL_OFFSET_NED => (true, false),
+            MavFrame::MAV_FRAME_BODY_NED
+            | MavFrame::MAV_FRAME_BODY_OFFSET_NED
+            | MavFrame::MAV_FRAME_BODY_FRD => (true, true),
+            _ => return Err("Setpoint refused: frame not supported"),
+        };
+        let turn = |v: [f32; 3]| {
+            if body {
+                rotate_by_heading(v, HEADING_RAD)
+            } else {
+                v
+            }
+        };
+        let here = self.position_ned();
+        let ned = (position == 0).then(|| {
+            let p = turn(p);
+            match offset {
+                true => [here[0] + p[0], here[1] + p[1], here[2] + p[2]],
+                false => p,
+            }
+        });
+        let vel = if velocity == 0 { turn(v) } else { [0.0; 3] };
+        Ok((ned, vel))
+    }
+
+    /// A refused setpoint: STATUSTEXT says why to every peer (each reason
+    /// within STATUSTEXT's 50 characters), once for each new reason (a client streaming refused setpoints at 50 Hz is told
+    /// once, not 50 times a second).
+    fn refuse_setpoint(&mut self, why: &'static str) {
+        if self.setpoint_refusal != Some(why) {
+            self.setpoint_refusal = Some(why);
+            self.statustext = Some((MavSeverity::MAV_SEVERITY_WARNING, why.into()));
+        }
+    }
+
+    /// Where offboard flies this tick, local NED: the controller's position
+    /// and its velocity feed-forward, or for a velocity setpoint a goal that
+    /// moves at that velocity from where the vehicle was when it began
+    /// (what PX4's velocity control amounts to: the vehicle follows the
+    /// integrated velocity). `None` without a setpoint.
+    pub(super) fn offboard_goal(&mut self) -> Option<([f32; 3], [f32; 3])> {
+        let sp = self.controller_setpoint()?;
+        match sp.ned {
+            Some(ned) => {
+                self.velocity_goal = None;
+                Some((ned, sp.vel_ned))
+            }
+            None => {
+                let dt = self.cfg.tick_ms as f32 / 1000.0;
+                let from = self.velocity_goal.unwrap_or_else(|| self.position_ned());
+                let goal = [0, 1, 2].map(|i| from[i] + sp.vel_ned[i] * dt);
+                self.velocity_goal = Some(goal);
+                Some((goal, sp.vel_ned))
+            }
         }
     }
 
@@ -410,5 +518,171 @@ mod tests {
         assert!(b.v.answered());
         b.tick();
         assert_eq!(b.v.world().tick(), 1, "the first decision is flown");
+    }
+
+    /// A setpoint in `frame` with `mask`, position `p` and velocity `v`.
+    #[allow(
+        deprecated,
+        reason = "MAV_FRAME_BODY_NED: what PX4 takes and MAVProxy sends"
+    )]
+    fn sent(
+        t: u32,
+        frame: MavFrame,
+        mask: u16,
+        p: [f32; 3],
+        v: [f32; 3],
+    ) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+        use runtime::link::mavlink::dialects::common::PositionTargetTypemask;
+        SET_POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: t,
+            x: p[0],
+            y: p[1],
+            z: p[2],
+            vx: v[0],
+            vy: v[1],
+            vz: v[2],
+            coordinate_frame: frame,
+            type_mask: PositionTargetTypemask::from_bits_truncate(mask),
+            target_system: 1,
+            target_component: 1,
+            ..SET_POSITION_TARGET_LOCAL_NED_DATA::default()
+        }
+    }
+
+    /// Velocity only: x, y, z, accelerations and yaw ignored (MAVSDK's
+    /// `set_velocity_ned`).
+    const VELOCITY_ONLY: u16 = 0b0000_1101_1100_0111;
+
+    /// The STATUSTEXTs of a tick's telemetry to the first peer.
+    fn texts(out: &[(std::net::SocketAddr, Vec<MavMessage>)]) -> Vec<String> {
+        out[0]
+            .1
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(s) => s.text.to_str().ok().map(str::to_owned),
+                _ => None,
+            })
+            .collect()
+    }
+
+    use runtime::link::mavlink::dialects::common::MavMessage;
+
+    #[test]
+    #[allow(
+        deprecated,
+        reason = "MAV_FRAME_BODY_NED: what PX4 takes and MAVProxy sends"
+    )]
+    fn a_velocity_setpoint_flies_the_velocity_and_a_body_offset_is_from_here() {
+        let mut b = flying(false);
+        let start = b.here();
+        // 10 m/s south for a second (10 ticks of 100 ms): the vehicle
+        // follows a goal moving at that speed, in 2 m hops.
+        for _ in 0..10 {
+            let t = b.v.time_ms();
+            b.send(
+                FIRMWARE,
+                &sent(
+                    t,
+                    MavFrame::MAV_FRAME_LOCAL_NED,
+                    VELOCITY_ONLY,
+                    [0.0; 3],
+                    [-10.0, 0.0, 0.0],
+                ),
+            );
+            b.tick();
+        }
+        let moved = start[0] - b.here()[0];
+        assert!((8.0..=10.0).contains(&moved), "moved {moved} m south");
+        assert_eq!(b.here()[1], start[1]);
+        assert_eq!(b.v.counters().failsafe_events, 0);
+        // 4 m forward in the body frame: heading north, 4 m north of here.
+        let here = b.here();
+        let t = b.v.time_ms();
+        let position_only = wire::POSITION_ONLY_TYPE_MASK;
+        b.send(
+            FIRMWARE,
+            &sent(
+                t,
+                MavFrame::MAV_FRAME_BODY_NED,
+                position_only,
+                [4.0, 0.0, 0.0],
+                [0.0; 3],
+            ),
+        );
+        for _ in 0..4 {
+            b.tick();
+        }
+        assert_eq!(b.here()[0], here[0] + 4.0);
+    }
+
+    #[test]
+    fn a_refused_setpoint_is_said_once_per_reason() {
+        let mut b = flying(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        let t = b.v.time_ms();
+        let rejected = b.v.counters().setpoints_rejected;
+        // x and z without y; then the same again; then an unknown frame.
+        b.send(
+            GCS,
+            &sent(
+                t,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                0b0000_1111_1111_1010,
+                [1.0; 3],
+                [0.0; 3],
+            ),
+        );
+        assert_eq!(
+            texts(&b.tick()),
+            ["Setpoint refused: x, y and z together, or none"]
+        );
+        b.send(
+            GCS,
+            &sent(
+                t + 1,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                0b0000_1111_1111_1010,
+                [1.0; 3],
+                [0.0; 3],
+            ),
+        );
+        assert!(texts(&b.tick()).is_empty(), "said once");
+        b.send(
+            GCS,
+            &sent(
+                t + 2,
+                MavFrame::MAV_FRAME_GLOBAL,
+                wire::POSITION_ONLY_TYPE_MASK,
+                [1.0; 3],
+                [0.0; 3],
+            ),
+        );
+        assert_eq!(texts(&b.tick()), ["Setpoint refused: frame not supported"]);
+        // Accelerations alone: nothing to fly.
+        b.send(
+            GCS,
+            &sent(
+                t + 3,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                0b0000_1100_0011_1111,
+                [0.0; 3],
+                [0.0; 3],
+            ),
+        );
+        assert_eq!(
+            texts(&b.tick()),
+            ["Setpoint refused: no position or velocity"]
+        );
+        assert_eq!(b.v.counters().setpoints_rejected, rejected + 4);
+    }
+
+    #[test]
+    fn com_obl_rc_act_chooses_the_failsafe() {
+        let mut b = flying(false);
+        b.v.cfg.offboard_loss_action = LossAction::Land;
+        while b.v.counters().failsafe_events == 0 {
+            b.tick();
+        }
+        assert_eq!(b.v.mode(), Mode::Land);
     }
 }

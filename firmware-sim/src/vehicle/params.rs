@@ -4,8 +4,9 @@
 //!
 //! It serves the world's `TRK_*` rules (the scenario's, read-only: the
 //! firmware checks them against what its policy was trained for), then the
-//! two PX4 parameters the vehicle implements, COM_OF_LOSS_T and
-//! COM_DISARM_LAND, which are writable. The server has no state of its
+//! three PX4 parameters the vehicle implements, COM_OF_LOSS_T,
+//! COM_DISARM_LAND and COM_OBL_RC_ACT (an INT32, encoded byte for byte as
+//! PX4 does), which are writable. The server has no state of its
 //! own: the values are the vehicle's configuration ([`VehicleConfig`]),
 //! read from it and written into it, and like a PX4's parameters they
 //! outlive every episode.
@@ -19,7 +20,7 @@ use runtime::link::mavlink::dialects::common::{
 use runtime::link::wire::Param;
 use runtime::link::RawFrame;
 
-use super::{Datagram, Vehicle};
+use super::{Datagram, LossAction, Vehicle};
 
 /// Fewest ticks COM_OF_LOSS_T may be set to (see `min_offboard_loss_s`).
 pub(super) const MIN_OFFBOARD_LOSS_TICKS: u32 = 3;
@@ -33,16 +34,19 @@ enum VehicleParam {
     OffboardLossS,
     /// COM_DISARM_LAND, seconds (negative: never).
     DisarmLandS,
+    /// COM_OBL_RC_ACT, the offboard-loss action: an INT32.
+    OffboardLossAction,
 }
 
 impl VehicleParam {
-    const COUNT: usize = Param::COUNT + 2;
+    const COUNT: usize = Param::COUNT + 3;
 
     fn at(index: usize) -> Option<VehicleParam> {
         match index.checked_sub(Param::COUNT) {
             None => Param::ALL.get(index).copied().map(VehicleParam::Trk),
             Some(0) => Some(VehicleParam::OffboardLossS),
             Some(1) => Some(VehicleParam::DisarmLandS),
+            Some(2) => Some(VehicleParam::OffboardLossAction),
             Some(_) => None,
         }
     }
@@ -52,6 +56,7 @@ impl VehicleParam {
             VehicleParam::Trk(p) => p.index(),
             VehicleParam::OffboardLossS => Param::COUNT,
             VehicleParam::DisarmLandS => Param::COUNT + 1,
+            VehicleParam::OffboardLossAction => Param::COUNT + 2,
         }
     }
 
@@ -60,6 +65,15 @@ impl VehicleParam {
             VehicleParam::Trk(p) => p.name(),
             VehicleParam::OffboardLossS => "COM_OF_LOSS_T",
             VehicleParam::DisarmLandS => "COM_DISARM_LAND",
+            VehicleParam::OffboardLossAction => "COM_OBL_RC_ACT",
+        }
+    }
+
+    /// Its type, as PX4 declares it.
+    fn kind(self) -> MavParamType {
+        match self {
+            VehicleParam::OffboardLossAction => MavParamType::MAV_PARAM_TYPE_INT32,
+            _ => MavParamType::MAV_PARAM_TYPE_REAL32,
         }
     }
 
@@ -71,7 +85,20 @@ impl VehicleParam {
 }
 
 impl Vehicle {
-    /// The value in force of `param`.
+    /// The value in force of `param` as PARAM_VALUE carries it: a REAL32
+    /// as it is, an INT32 byte for byte in the float's place (PX4's
+    /// encoding, MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE, which
+    /// MAVSDK and QGroundControl decode for a PX4).
+    fn param_wire_value(&self, param: VehicleParam) -> f32 {
+        match param {
+            VehicleParam::OffboardLossAction => {
+                f32::from_bits(self.cfg.offboard_loss_action.value() as u32)
+            }
+            _ => self.param_value(param),
+        }
+    }
+
+    /// The value in force of `param` (an INT32's as a number).
     fn param_value(&self, param: VehicleParam) -> f32 {
         let s = &self.cfg.scenario;
         match param {
@@ -92,17 +119,18 @@ impl Vehicle {
                 .cfg
                 .disarm_after_land_ms
                 .map_or(-1.0, |ms| ms as f32 / 1000.0),
+            VehicleParam::OffboardLossAction => self.cfg.offboard_loss_action.value() as f32,
         }
     }
 
     /// PARAM_VALUE for `param`, within the asker's reply budget.
     fn reply_param(&mut self, peer: usize, param: VehicleParam, reply: &mut Datagram) {
         let pv = PARAM_VALUE_DATA {
-            param_value: self.param_value(param),
+            param_value: self.param_wire_value(param),
             param_count: VehicleParam::COUNT as u16,
             param_index: param.index() as u16,
             param_id: param.name().into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            param_type: param.kind(),
         };
         self.reply_to(peer, &pv, reply);
     }
@@ -182,6 +210,22 @@ impl Vehicle {
                     (value >= 0.0).then(|| (value * 1000.0).round() as u32);
                 None
             }
+            VehicleParam::OffboardLossAction => {
+                // Byte for byte when sent as an INT32 (PX4's encoding); a
+                // client that sends the number as a REAL32 is read too.
+                let v = match set.param_type {
+                    MavParamType::MAV_PARAM_TYPE_INT32 => Some(value.to_bits() as i32),
+                    _ if value.fract() == 0.0 && value.abs() < 1e6 => Some(value as i32),
+                    _ => None,
+                };
+                match v.and_then(LossAction::of_value) {
+                    Some(action) => {
+                        self.cfg.offboard_loss_action = action;
+                        None
+                    }
+                    None => Some(MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
+                }
+            }
             _ => Some(MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
         };
         match error {
@@ -191,6 +235,8 @@ impl Vehicle {
                 self.param_error(peer, id, param.index() as i16, e, frame, reply);
                 let why = if e == MavParamError::MAV_PARAM_ERROR_READ_ONLY {
                     format!("{} is read-only (the scenario's rule)", param.name())
+                } else if param == VehicleParam::OffboardLossAction {
+                    format!("{}: 3 (RTL), 4 (Land) or 5 (Hold)", param.name())
                 } else {
                     format!("{} = {value} is out of range", param.name())
                 };
@@ -269,5 +315,50 @@ mod tests {
         let r = b.send(GCS, &set("COM_OF_LOSS_T", 0.3));
         assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value == 0.3));
         assert_eq!(b.v.cfg.offboard_loss_ms, 300);
+    }
+
+    /// COM_OBL_RC_ACT is an INT32, byte for byte in PARAM_VALUE as a PX4
+    /// sends it; set as an INT32 (or a whole REAL32), one of the actions
+    /// this vehicle flies.
+    #[test]
+    fn an_int32_parameter_is_typed_and_encoded_byte_for_byte() {
+        let mut b = Harness::new(false);
+        let read = PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: 1,
+            target_component: 1,
+            param_id: "COM_OBL_RC_ACT".into(),
+        };
+        let r = b.send(GCS, &read);
+        assert!(
+            matches!(&r[..], [MavMessage::PARAM_VALUE(v)]
+                if v.param_type == MavParamType::MAV_PARAM_TYPE_INT32 && v.param_value.to_bits() == 5),
+            "{r:?}"
+        );
+        let set = |value: f32, param_type| PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: "COM_OBL_RC_ACT".into(),
+            param_type,
+        };
+        let r = b.send(
+            GCS,
+            &set(f32::from_bits(4), MavParamType::MAV_PARAM_TYPE_INT32),
+        );
+        assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value.to_bits() == 4));
+        assert_eq!(b.v.cfg.offboard_loss_action, LossAction::Land);
+        b.send(GCS, &set(3.0, MavParamType::MAV_PARAM_TYPE_REAL32));
+        assert_eq!(b.v.cfg.offboard_loss_action, LossAction::ReturnToLaunch);
+        let r = b.send(
+            GCS,
+            &set(f32::from_bits(0), MavParamType::MAV_PARAM_TYPE_INT32),
+        );
+        assert!(
+            matches!(&r[..], [MavMessage::PARAM_ERROR(e), MavMessage::STATUSTEXT(_), MavMessage::PARAM_VALUE(_)]
+                if e.error == MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
+            "{r:?}"
+        );
+        assert_eq!(b.v.cfg.offboard_loss_action, LossAction::ReturnToLaunch);
     }
 }

@@ -14,6 +14,13 @@ use runtime::link::wire;
 
 use super::{Mode, Vehicle};
 
+/// Armed milliseconds per percent of the simulated battery: a pack that
+/// would last 50 minutes.
+pub(super) const BATTERY_MS_PER_PERCENT: u64 = 30_000;
+
+/// The simulated battery's floor, percent (PX4 SITL's SIM_BAT_MIN_PCT default).
+pub(super) const BATTERY_MIN_PERCENT: i8 = 50;
+
 impl Vehicle {
     /// HEARTBEAT (#0): PX4's custom mode, the armed and guided or auto
     /// flags, and the system state (power off once every episode is flown).
@@ -75,7 +82,7 @@ impl Vehicle {
             onboard_control_sensors_enabled: sensors,
             onboard_control_sensors_health: health,
             load: 0,
-            voltage_battery: 16_800,
+            voltage_battery: self.battery_mv(),
             current_battery: -1,
             drop_rate_comm: 0,
             errors_comm: u16::try_from(self.counters.rx.crc_errors).unwrap_or(u16::MAX),
@@ -83,11 +90,29 @@ impl Vehicle {
             errors_count2: 0,
             errors_count3: 0,
             errors_count4: 0,
-            battery_remaining: -1,
+            battery_remaining: self.battery_percent(),
             onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
             onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
             onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
         }
+    }
+
+    /// The simulated battery's charge, percent: full at boot, 1 % less for
+    /// every [`BATTERY_MS_PER_PERCENT`] armed, and never below
+    /// [`BATTERY_MIN_PERCENT`], as PX4 SITL's battery simulation
+    /// (SIM_BAT_MIN_PCT) holds its charge there, so that a long session
+    /// never trips a low-battery failsafe the world has no model of.
+    pub(super) fn battery_percent(&self) -> i8 {
+        let used = self.armed_ms / BATTERY_MS_PER_PERCENT;
+        100i8
+            .saturating_sub(i8::try_from(used).unwrap_or(i8::MAX))
+            .max(BATTERY_MIN_PERCENT)
+    }
+
+    /// The battery's voltage, millivolts: a 4S pack, 14.0 V empty and
+    /// 16.8 V full, in proportion to the charge.
+    fn battery_mv(&self) -> u16 {
+        14_000 + 28 * u16::try_from(self.battery_percent()).unwrap_or(0)
     }
 
     /// MISSION_CURRENT (#42): no mission, and the fence's id in force.
@@ -281,5 +306,27 @@ impl Vehicle {
                 MavBool::MAV_BOOL_FALSE
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::harness::*;
+    use runtime::link::mavlink::dialects::common::MavCmd;
+
+    #[test]
+    fn the_battery_drains_while_armed_down_to_its_floor() {
+        let mut b = Harness::new(false);
+        assert_eq!(b.v.sys_status().battery_remaining, 100);
+        assert_eq!(b.v.sys_status().voltage_battery, 16_800);
+        b.result(GCS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        let ticks = BATTERY_MS_PER_PERCENT / u64::from(b.v.cfg.tick_ms);
+        for _ in 0..ticks {
+            b.tick();
+        }
+        assert_eq!(b.v.sys_status().battery_remaining, 99);
+        b.v.armed_ms = 10 * 3600 * 1000;
+        assert_eq!(b.v.sys_status().battery_remaining, BATTERY_MIN_PERCENT);
     }
 }

@@ -100,6 +100,10 @@ impl ClockArgs {
     }
 }
 
+/// `sitl vehicle`'s episodes by default: enough landings for any session
+/// by hand (each landing ends one).
+pub const VEHICLE_EPISODES: u64 = 1000;
+
 /// Arguments of `tfdqn sitl vehicle`.
 #[derive(clap::Args, Debug)]
 pub struct VehicleArgs {
@@ -109,8 +113,11 @@ pub struct VehicleArgs {
     /// UDP address to listen on; telemetry goes to every peer that sends to it.
     #[arg(long, default_value = "127.0.0.1:14580")]
     pub listen: SocketAddr,
-    /// Episodes to fly before powering off.
-    #[arg(long, default_value_t = 1, value_parser = crate::cmd::episodes_parser())]
+    /// Episodes to fly before powering off. An episode ends when the
+    /// world's does or when the vehicle lands, so a ground station's
+    /// session of many arm, fly and land cycles needs many; the default
+    /// outlasts any by hand.
+    #[arg(long, default_value_t = VEHICLE_EPISODES, value_parser = crate::cmd::episodes_parser())]
     pub episodes: u64,
     /// Seed; episode seeds derive from it exactly as in `eval`.
     #[arg(long, default_value_t = 0)]
