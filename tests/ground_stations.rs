@@ -114,6 +114,8 @@ fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
             "param_set",
             "param_set_read_only_refused",
             "fence_list",
+            "mission_upload",
+            "fence_upload",
             "arm",
             "body_frame_offboard",
         ],

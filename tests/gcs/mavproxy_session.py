@@ -2,8 +2,10 @@
 vehicle`: it connects, fetches and lists the parameters (MAVFTP is refused
 at once, so it falls back to the parameter protocol), sets a writable one,
 is refused a read-only one, downloads the fence (latitude and longitude,
-the arena's corners and one circle per building), arms, and flies a
-body-frame position and velocity setpoint in offboard.
+the arena's corners and one circle per building), uploads a mission and
+lists it back, sends the fence back (accepted) and a changed one
+(refused), arms, and flies a body-frame position and velocity setpoint in
+offboard.
 
 Usage: mavproxy_session.py HOST:PORT WORKDIR
 
@@ -35,7 +37,7 @@ def main():
     mavproxy = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
     proc = subprocess.Popen(
         [sys.executable, mavproxy, f"--master=udpout:{addr}", "--source-system=255", "--nowait",
-         "--default-modules=", "--load-module=param,fence,arm,mode,ftp,cmdlong"],
+         "--default-modules=", "--load-module=param,fence,arm,mode,ftp,cmdlong,wp"],
         cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = queue.Queue()
     seen = []
@@ -90,6 +92,37 @@ def main():
                and all(abs(i[1] - 47.398) < 0.01 and abs(i[2] - 8.546) < 0.01 for i in items),
                {"items": len(items), "circles": [{"lat": c[1], "lon": c[2], "height_m": c[3], "radius_m": c[4]}
                                                  for c in circles]})
+        # A mission up (QGC WPL 110) and down again; the fence sent back as
+        # downloaded is accepted, one with a building moved is refused.
+        with open(os.path.join(workdir, "mission.txt"), "w") as f:
+            f.write("QGC WPL 110\n")
+            for k, (lat, lon) in enumerate([(47.3980, 8.5460), (47.3982, 8.5462), (47.3984, 8.5460)]):
+                f.write(f"{k}\t0\t3\t16\t0\t0\t0\t0\t{lat}\t{lon}\t20\t1\n")
+        send("wp load mission.txt")
+        sent = expect(r"Sent all 3 waypoints")
+        time.sleep(0.5)
+        send("wp list")
+        listed = expect(r"Saved 3 waypoints")
+        report("mission_upload", sent is not None and listed is not None, listed and listed.group(0))
+        send("fence save fence.txt")
+        saved = expect(r"Saved 7 ")
+        with open(os.path.join(workdir, "fence.txt")) as f:
+            fence_lines = f.read().splitlines()
+        send("fence load fence.txt")
+        back = expect(r"Sent all 7 ")
+        # Saved to 10⁻⁶ degrees (about 0.1 m), still the world's fence.
+        refused_back = expect(r"Fence refused", 2.0)
+        moved = [line.split("\t") for line in fence_lines]
+        # The first circle's radius (param1) one metre larger.
+        circle = next(i for i, f in enumerate(moved) if len(f) > 4 and f[3] == "5004")
+        moved[circle][4] = str(float(moved[circle][4]) + 1.0)
+        with open(os.path.join(workdir, "fence-moved.txt"), "w") as f:
+            f.write("\n".join("\t".join(x) for x in moved) + "\n")
+        send("fence load fence-moved.txt")
+        refused = expect(r"Fence refused: item (\d+) is not the world's")
+        report("fence_upload", saved is not None and back is not None and refused_back is None
+               and refused is not None and int(refused.group(1)) == int(moved[circle][0]),
+               {"sent_back_refused": refused_back and refused_back.group(0), "changed": refused and refused.group(0)})
         send("arm throttle")
         report("arm", expect(r"COMPONENT_ARM_DISARM: ACCEPTED") is not None and expect(r"^ARMED") is not None)
         # MAVProxy's `position` (SET_POSITION_TARGET_LOCAL_NED in

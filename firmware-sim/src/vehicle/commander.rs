@@ -5,8 +5,9 @@
 //! does not know is still acked MAV_RESULT_UNSUPPORTED, from its raw
 //! payload.
 //!
-//! Arming, takeoff, land, return to launch, a reposition (DO_REPOSITION,
-//! a "go to") and the modes (DO_SET_MODE with PX4's custom modes, offboard
+//! Every refusal says why in a STATUSTEXT besides its ack. Arming,
+//! takeoff, land, return to launch, a reposition (DO_REPOSITION, a "go
+//! to") and the modes (DO_SET_MODE with PX4's custom modes, offboard
 //! by PX4's rule) change the vehicle's flight state here; the flight itself is [`super::flight`]'s. The receiver has
 //! no state of its own: a command is answered at once, and nothing is
 //! pending between two.
@@ -22,6 +23,9 @@ use runtime::link::RawFrame;
 use super::output::Sender;
 use super::{Datagram, Mode, Vehicle};
 use crate::peers::TelemetryStream;
+
+/// Why DO_SET_MODE refused a mode: the ones this vehicle flies.
+const MODES_FLOWN: &str = "Mode refused: flies offboard, hold, land, RTL";
 
 /// A command, from COMMAND_LONG or COMMAND_INT (whose x and y become
 /// params 5 and 6 as numbers, z param 7).
@@ -186,7 +190,10 @@ impl Vehicle {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
                 if p1 == 1.0 {
                     if self.finished {
-                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
+                        return (
+                            self.refused("Arming refused: all episodes done"),
+                            Then::Nothing,
+                        );
                     }
                     if !self.armed {
                         self.armed = true;
@@ -198,7 +205,7 @@ impl Vehicle {
                     if self.started || self.airborne {
                         // In the air: PX4 refuses, and a forced disarm would
                         // drop the vehicle out of the episode.
-                        return (MavResult::MAV_RESULT_DENIED, Then::Nothing);
+                        return (self.refused("Disarming refused: in the air"), Then::Nothing);
                     }
                     if self.armed {
                         self.armed = false;
@@ -208,7 +215,7 @@ impl Vehicle {
                     }
                     MavResult::MAV_RESULT_ACCEPTED
                 } else {
-                    MavResult::MAV_RESULT_DENIED
+                    self.refused("Arming refused: param1 is 1 (arm) or 0")
                 }
             }
             MavCmd::MAV_CMD_NAV_TAKEOFF => self.takeoff(),
@@ -219,11 +226,11 @@ impl Vehicle {
                 let custom = (p1 as u32) & 1 == 1;
                 let (main, sub) = (p2 as u32, p3 as u32);
                 if !custom {
-                    MavResult::MAV_RESULT_DENIED
+                    self.refused(MODES_FLOWN)
                 } else if main == u32::from(px4::MAIN_OFFBOARD) {
                     self.request_offboard(peer)
                 } else if main != u32::from(px4::MAIN_AUTO) {
-                    MavResult::MAV_RESULT_DENIED
+                    self.refused(MODES_FLOWN)
                 } else if sub == u32::from(px4::SUB_AUTO_LOITER) {
                     // A pilot's hold, even over the failsafe's.
                     if self.mode != Mode::Hold || self.failsafe {
@@ -238,7 +245,7 @@ impl Vehicle {
                 } else if sub == u32::from(px4::SUB_AUTO_TAKEOFF) {
                     self.takeoff()
                 } else {
-                    MavResult::MAV_RESULT_DENIED
+                    self.refused(MODES_FLOWN)
                 }
             }
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => self.set_interval(peer, p1, p2),
@@ -264,10 +271,17 @@ impl Vehicle {
         (result, Then::Nothing)
     }
 
+    /// A refused command: `why` in a STATUSTEXT to every peer, and
+    /// MAV_RESULT_DENIED for its ack.
+    fn refused(&mut self, why: &str) -> MavResult {
+        self.statustext = Some((MavSeverity::MAV_SEVERITY_WARNING, why.into()));
+        MavResult::MAV_RESULT_DENIED
+    }
+
     /// MAV_CMD_NAV_TAKEOFF, or AUTO.TAKEOFF: only armed.
     fn takeoff(&mut self) -> MavResult {
         if !self.armed || self.finished {
-            return MavResult::MAV_RESULT_DENIED;
+            return self.refused("Takeoff refused: not armed");
         }
         // The world has no ground phase: the UAV hovers at its start
         // level, which is the takeoff altitude; then it holds (PX4's
@@ -287,16 +301,12 @@ impl Vehicle {
     /// one it has); a refusal says why in a STATUSTEXT. With no episode in
     /// flight, one begins: the world steps from here on.
     fn reposition(&mut self, c: &Command) -> MavResult {
-        let refuse = |v: &mut Vehicle, why: &str| {
-            v.statustext = Some((MavSeverity::MAV_SEVERITY_WARNING, why.into()));
-            MavResult::MAV_RESULT_DENIED
-        };
         if !self.armed || !self.airborne || self.finished {
-            return refuse(self, "Reposition refused: not flying");
+            return self.refused("Reposition refused: not flying");
         }
         let in_range = |v: i64| i32::try_from(v).ok();
         let (Some(lat), Some(lon)) = (in_range(c.place_e7[0]), in_range(c.place_e7[1])) else {
-            return refuse(self, "Reposition refused: no such place");
+            return self.refused("Reposition refused: no such place");
         };
         let [north, east] = self.origin.offset_m(lat, lon);
         let here = self.world.estimate();
@@ -310,10 +320,10 @@ impl Vehicle {
         };
         let s = &self.cfg.scenario;
         if !(0.0..=s.side_m).contains(&east) || !(0.0..=s.side_m).contains(&north) {
-            return refuse(self, "Reposition refused: outside the fence");
+            return self.refused("Reposition refused: outside the fence");
         }
         if !(s.uav.h_min_m..=s.uav.h_max_m).contains(&height) {
-            return refuse(self, "Reposition refused: outside the altitude band");
+            return self.refused("Reposition refused: outside the altitude band");
         }
         self.set_mode(Mode::Hold);
         self.hold_at = Some([east as f32, north as f32, height as f32]);
@@ -327,7 +337,7 @@ impl Vehicle {
     /// accepted and changes nothing.
     fn land(&mut self) -> MavResult {
         if !self.armed {
-            return MavResult::MAV_RESULT_DENIED;
+            return self.refused("Landing refused: not armed");
         }
         if self.airborne && self.mode != Mode::Land {
             self.set_mode(Mode::Land);
@@ -340,7 +350,7 @@ impl Vehicle {
     /// MAV_CMD_NAV_RETURN_TO_LAUNCH, or AUTO.RTL: only armed and in the air.
     fn return_to_launch(&mut self) -> MavResult {
         if !self.armed || !self.airborne {
-            return MavResult::MAV_RESULT_DENIED;
+            return self.refused("Return refused: not flying");
         }
         if self.mode != Mode::ReturnToLaunch {
             self.set_mode(Mode::ReturnToLaunch);
@@ -359,7 +369,12 @@ impl Vehicle {
         let recent = p.setpoint.is_some_and(|sp| {
             self.time_ms.saturating_sub(sp.received_ms) <= self.cfg.offboard_loss_ms
         });
-        if !self.armed || !recent || self.finished {
+        if !self.armed || self.finished {
+            self.refused("Offboard refused: not armed");
+            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if !recent {
+            self.refused("Offboard refused: stream setpoints first");
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
         }
         if self.mode == Mode::Offboard && self.controller == Some(addr) {

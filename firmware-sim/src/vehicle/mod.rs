@@ -63,7 +63,7 @@
 //! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL |
 //! | `output.rs` | a frame out to one peer (signed with a key), the reply budget |
 //! | `params.rs` | the parameter server |
-//! | `mission.rs` | the fence over the mission protocol, and its id (`Fence`) |
+//! | `mission.rs` | the mission protocol both ways: the fence and its id (`Fence`), uploads (`Missions`) |
 //! | `handshake.rs` | AUTOPILOT_VERSION, TIMESYNC, PING, the MAVFTP refusal |
 //! | `signing.rs` | MAVLink 2 signing: what is refused unsigned (everything), the signing clock |
 //! | `harness.rs` | the unit tests' bench (tests only) |
@@ -104,7 +104,7 @@ pub use config::{Clock, FenceFrames, GeoOrigin, LossAction, VehicleConfig};
 pub use counters::VehicleCounters;
 pub use flight::Mode;
 pub use handshake::PX4_VERSION;
-use mission::Fence;
+use mission::{Fence, Missions};
 use offboard::ShieldReports;
 use signing::Signing;
 
@@ -188,6 +188,8 @@ pub struct Vehicle {
     disarm_at_ms: Option<u32>,
     /// The fence in force (its id), served by [`mission`].
     fence: Fence,
+    /// The mission uploaded and the upload in progress ([`mission`]).
+    missions: Missions,
     /// The controller's shield reports this episode ([`offboard`]).
     shield: ShieldReports,
     /// The tick the controller's last setpoint answers.
@@ -241,6 +243,7 @@ impl Vehicle {
             armed_ms: 0,
             disarm_at_ms: None,
             fence: Fence::new(),
+            missions: Missions::default(),
             shield: ShieldReports::new(),
             answer_ms: None,
             state_changed: true,
@@ -467,7 +470,7 @@ impl Vehicle {
     /// component, or one no service takes, is counted as ignored.
     #[allow(
         deprecated,
-        reason = "PING (#4): superseded, still sent by ground stations"
+        reason = "PING (#4) and MISSION_ITEM (#39): superseded, still sent by ground stations"
     )]
     fn on_frame(&mut self, peer: usize, frame: &RawFrame<'_>, reply: &mut Datagram) {
         let msg = match frame.decode() {
@@ -523,6 +526,22 @@ impl Vehicle {
                 if Self::for_me(r.target_system, r.target_component) =>
             {
                 self.on_mission_request_int(peer, &r, frame, reply)
+            }
+            MavMessage::MISSION_COUNT(c) if Self::for_me(c.target_system, c.target_component) => {
+                self.on_mission_count(peer, &c, frame, reply)
+            }
+            MavMessage::MISSION_ITEM_INT(i)
+                if Self::for_me(i.target_system, i.target_component) =>
+            {
+                self.on_mission_item_int(peer, &i, frame, reply)
+            }
+            MavMessage::MISSION_ITEM(i) if Self::for_me(i.target_system, i.target_component) => {
+                self.on_mission_item(peer, &i, frame, reply)
+            }
+            MavMessage::MISSION_CLEAR_ALL(c)
+                if Self::for_me(c.target_system, c.target_component) =>
+            {
+                self.on_mission_clear_all(peer, &c, frame, reply)
             }
             MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
                 self.on_timesync_request(peer, &t, frame, reply)

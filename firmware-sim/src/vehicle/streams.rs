@@ -67,6 +67,7 @@ impl Vehicle {
             out.push((self.peers.get(i).addr, Datagram::new()));
             if let Some((_, d)) = out.last_mut() {
                 self.emit(i, &lt, &stamp, &moves, statustext.as_ref(), d);
+                self.upload_retry(i, d);
             }
         }
         self.state_changed = false;

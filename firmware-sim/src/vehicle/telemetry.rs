@@ -115,14 +115,20 @@ impl Vehicle {
         14_000 + 28 * u16::try_from(self.battery_percent()).unwrap_or(0)
     }
 
-    /// MISSION_CURRENT (#42): no mission, and the fence's id in force.
+    /// MISSION_CURRENT (#42): the uploaded mission (never started: the
+    /// vehicle does not fly AUTO.MISSION), and the fence's id in force.
     pub(super) fn mission_current(&self) -> MISSION_CURRENT_DATA {
+        let total = u16::try_from(self.missions.mission.len()).unwrap_or(u16::MAX);
         MISSION_CURRENT_DATA {
             seq: 0,
-            total: 0,
-            mission_state: MissionState::MISSION_STATE_NO_MISSION,
+            total,
+            mission_state: if total == 0 {
+                MissionState::MISSION_STATE_NO_MISSION
+            } else {
+                MissionState::MISSION_STATE_NOT_STARTED
+            },
             mission_mode: 0,
-            mission_id: 0,
+            mission_id: self.missions.mission_id,
             fence_id: self.fence.id,
             rally_points_id: 0,
         }
