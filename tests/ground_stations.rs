@@ -200,6 +200,13 @@ fn a_hostile_ground_station_does_not_disturb_the_lockstep_flight() {
     );
     let v = &stormy["vehicle"];
     assert!(v["setpoints_foreign"].as_u64().unwrap() > 0, "{v}");
+    // The tracker is visible: the vehicle forwards its broadcasts (as a
+    // PX4 forwards its companion's) and reports the setpoint it flies.
+    let seen = &hostile["tracker"];
+    for what in ["heartbeats", "shield_reports", "position_targets"] {
+        assert!(seen[what].as_u64().unwrap() > 0, "{what}: {seen}");
+    }
+    assert!(v["frames_forwarded"].as_u64().unwrap() > 0, "{v}");
     assert!(v["replies_limited"].as_u64().unwrap() > 0, "{v}");
     let (sent, got) = (
         hostile["sent"]["bytes"].as_f64().unwrap(),

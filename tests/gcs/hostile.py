@@ -9,7 +9,9 @@ offboard they are another peer's, and must change nothing.
 Usage: hostile.py HOST:PORT DURATION_S
 
 Prints "ready" once it has spoken and heard the vehicle, then one JSON
-summary: what it sent and what came back (bytes). It stops 1 s after the
+summary: what it sent and what came back (bytes), and what it saw of the
+tracker (its broadcasts, forwarded by the vehicle, and the vehicle's
+POSITION_TARGET_LOCAL_NED). It stops 1 s after the
 vehicle falls silent (it powered off).
 """
 
@@ -24,11 +26,35 @@ from pymavlink import mavutil  # noqa: E402
 mav = mavutil.mavlink
 
 
+def count_tracker(data, tracker):
+    """Counts, from the MAVLink 2 headers alone, what the ground station
+    sees of the tracker: its HEARTBEATs, any NAMED_VALUEs and its shield
+    counters (DEBUG_FLOAT_ARRAY TRK_SHIELD), component 191, forwarded by the
+    vehicle; and the vehicle's POSITION_TARGET_LOCAL_NED."""
+    i = 0
+    while i + 12 <= len(data):
+        if data[i] != 0xFD:
+            i += 1
+            continue
+        length, incompat, comp = data[i + 1], data[i + 2], data[i + 6]
+        msg_id = int.from_bytes(data[i + 7:i + 10], "little")
+        if comp == 191 and msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
+            tracker["heartbeats"] += 1
+        elif comp == 191 and msg_id in (mav.MAVLINK_MSG_ID_NAMED_VALUE_INT, mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT):
+            tracker["values"] += 1
+        elif comp == 191 and msg_id == mav.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY:
+            tracker["shield_reports"] += 1
+        elif comp == 1 and msg_id == mav.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            tracker["position_targets"] += 1
+        i += 12 + length + (13 if incompat & 1 else 0)
+
+
 def main():
     addr, duration = sys.argv[1], float(sys.argv[2])
     conn = mavutil.mavlink_connection("udpout:" + addr, source_system=255, source_component=190)
     sent = {"setpoints": 0, "intervals": 0, "param_lists": 0, "requests": 0, "bytes": 0}
     got = {"bytes": 0, "datagrams": 0}
+    tracker = {"heartbeats": 0, "values": 0, "shield_reports": 0, "position_targets": 0}
     mask = 0x0DF8
     deadline = time.time() + duration
     conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
@@ -66,10 +92,11 @@ def main():
                 break
             got["datagrams"] += 1
             got["bytes"] += len(data)
+            count_tracker(data, tracker)
             heard = time.time()
         time.sleep(0.005)
     sent["bytes"] = conn.mav.total_bytes_sent
-    print(json.dumps({"sent": sent, "received": got}), flush=True)
+    print(json.dumps({"sent": sent, "received": got, "tracker": tracker}), flush=True)
     return 0
 
 

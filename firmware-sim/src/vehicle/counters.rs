@@ -20,6 +20,11 @@ pub struct VehicleCounters {
     pub send_errors: u64,
     /// World ticks flown.
     pub ticks: u64,
+    /// Frames of an onboard peer (the tracker) forwarded to the ground
+    /// stations, as a PX4 forwards its companion computer's.
+    pub frames_forwarded: u64,
+    /// Of those, frames that did not fit the tick's forwarding budget.
+    pub forward_dropped: u64,
     /// Setpoints accepted.
     pub setpoints: u64,
     /// Setpoints refused (wrong frame, type mask, target, non-finite
@@ -68,6 +73,8 @@ impl core::ops::AddAssign for VehicleCounters {
             tx_overflow,
             send_errors,
             ticks,
+            frames_forwarded,
+            forward_dropped,
             setpoints,
             setpoints_rejected,
             setpoints_foreign,
@@ -92,6 +99,8 @@ impl core::ops::AddAssign for VehicleCounters {
         self.tx_overflow += tx_overflow;
         self.send_errors += send_errors;
         self.ticks += ticks;
+        self.frames_forwarded += frames_forwarded;
+        self.forward_dropped += forward_dropped;
         self.setpoints += setpoints;
         self.setpoints_rejected += setpoints_rejected;
         self.setpoints_foreign += setpoints_foreign;

@@ -60,7 +60,7 @@
 //! | `offboard.rs` | setpoints (PX4's frames, positions and velocities), the lockstep answer, the shield reports (`ShieldReports`), the offboard-loss failsafe |
 //! | `flight.rs` | [`Mode`]: flight by mode, touchdown, auto-disarm, the end of an episode |
 //! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET; the simulated battery |
-//! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL |
+//! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL, forwarding the tracker's broadcasts |
 //! | `output.rs` | a frame out to one peer (signed with a key), the reply budget |
 //! | `params.rs` | the parameter server |
 //! | `mission.rs` | the mission protocol both ways: the fence and its id (`Fence`), uploads (`Missions`) |
@@ -113,6 +113,14 @@ pub const DATAGRAM_CAPACITY: usize = 8 * runtime::link::MAX_FRAME_LEN;
 
 /// One outgoing datagram.
 pub type Datagram = heapless::Vec<u8, DATAGRAM_CAPACITY>;
+
+/// The messages of an onboard peer (the tracker) forwarded to the ground
+/// stations: the ones it broadcasts, addressed to nobody (HEARTBEAT,
+/// STATUSTEXT, NAMED_VALUE_FLOAT and _INT, DEBUG_FLOAT_ARRAY). What it
+/// addresses to the autopilot (setpoints, commands, requests) is the
+/// autopilot's; the setpoint the vehicle flies goes to ground stations as
+/// its own POSITION_TARGET_LOCAL_NED, as PX4 reports it.
+pub const FORWARDED_MESSAGES: [u32; 5] = [0, 253, 251, 252, 350];
 
 /// A tick's datagrams, one per peer.
 pub type Outgoing = Vec<(SocketAddr, Datagram)>;
@@ -190,6 +198,9 @@ pub struct Vehicle {
     fence: Fence,
     /// The mission uploaded and the upload in progress ([`mission`]).
     missions: Missions,
+    /// Frames of onboard peers to forward to the ground stations with the
+    /// next tick: at most one datagram's worth a tick.
+    forward: Datagram,
     /// The controller's shield reports this episode ([`offboard`]).
     shield: ShieldReports,
     /// The tick the controller's last setpoint answers.
@@ -244,6 +255,7 @@ impl Vehicle {
             disarm_at_ms: None,
             fence: Fence::new(),
             missions: Missions::default(),
+            forward: Datagram::new(),
             shield: ShieldReports::new(),
             answer_ms: None,
             state_changed: true,
@@ -436,7 +448,12 @@ impl Vehicle {
                     };
                     peer = Some(i);
                     match i {
-                        Some(i) => self.on_frame(i, &frame, reply),
+                        Some(i) => {
+                            // After its service: a first HEARTBEAT has
+                            // said what the peer is.
+                            self.on_frame(i, &frame, reply);
+                            self.forward_if_broadcast(i, &frame);
+                        }
                         None => self.counters.rx.ignored += 1,
                     }
                 }
@@ -444,6 +461,21 @@ impl Vehicle {
             }
         }
         self.counters.rx.garbage_bytes += frames.garbage_bytes();
+    }
+
+    /// An onboard peer's broadcast ([`FORWARDED_MESSAGES`]), kept to go to
+    /// the ground stations with the next tick, byte for byte (its system
+    /// and component ids, sequence and signature as they came).
+    fn forward_if_broadcast(&mut self, peer: usize, frame: &RawFrame<'_>) {
+        if self.peers.get(peer).kind != PeerKind::Onboard
+            || !FORWARDED_MESSAGES.contains(&frame.message_id)
+        {
+            return;
+        }
+        self.counters.frames_forwarded += 1;
+        if self.forward.extend_from_slice(frame.bytes).is_err() {
+            self.counters.forward_dropped += 1;
+        }
     }
 
     /// A peer's HEARTBEAT: what it says it is picks its default streams

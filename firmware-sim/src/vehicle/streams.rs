@@ -4,12 +4,13 @@
 //! [`super::telemetry`]'s.
 
 use runtime::link::mavlink::dialects::common::{
-    MavResult, DEBUG_FLOAT_ARRAY_DATA, LANDING_TARGET_DATA, NAMED_VALUE_INT_DATA, STATUSTEXT_DATA,
+    MavFrame, MavResult, PositionTargetTypemask, DEBUG_FLOAT_ARRAY_DATA, LANDING_TARGET_DATA,
+    NAMED_VALUE_INT_DATA, POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 use runtime::link::wire;
 
 use super::output::Sender;
-use super::{Datagram, Outgoing, Vehicle};
+use super::{Datagram, Mode, Outgoing, Vehicle};
 use crate::peers::{PeerKind, TelemetryStream};
 
 impl Vehicle {
@@ -63,13 +64,23 @@ impl Vehicle {
                 id: 0,
                 chunk_seq: 0,
             });
+        let target = self.position_target();
         for i in 0..self.peers.len() {
             out.push((self.peers.get(i).addr, Datagram::new()));
             if let Some((_, d)) = out.last_mut() {
                 self.emit(i, &lt, &stamp, &moves, statustext.as_ref(), d);
                 self.upload_retry(i, d);
+                if let (Some(t), PeerKind::GroundStation) = (&target, self.peers.get(i).kind) {
+                    self.push_to(i, t, d);
+                }
+            }
+            // The tracker's own broadcasts, as they came, in a datagram of
+            // their own (they are not the autopilot's telemetry).
+            if self.peers.get(i).kind == PeerKind::GroundStation && !self.forward.is_empty() {
+                out.push((self.peers.get(i).addr, self.forward.clone()));
             }
         }
+        self.forward.clear();
         self.state_changed = false;
         self.fence.changed = false;
     }
@@ -140,6 +151,32 @@ impl Vehicle {
         }
     }
 
+    /// POSITION_TARGET_LOCAL_NED (#85), for ground stations in offboard:
+    /// what the controller asked for, as the vehicle flies it (a velocity
+    /// setpoint's moving goal; the position bits cleared, the velocity's
+    /// set where it is used), as PX4 reports its setpoint.
+    fn position_target(&self) -> Option<POSITION_TARGET_LOCAL_NED_DATA> {
+        if self.mode != Mode::Offboard {
+            return None;
+        }
+        let sp = self.controller_setpoint()?;
+        let ned = sp.ned.or(self.velocity_goal)?;
+        Some(POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: self.time_ms,
+            x: ned[0],
+            y: ned[1],
+            z: ned[2],
+            vx: sp.vel_ned[0],
+            vy: sp.vel_ned[1],
+            vz: sp.vel_ned[2],
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            type_mask: PositionTargetTypemask::from_bits_truncate(
+                wire::POSITION_VELOCITY_TYPE_MASK,
+            ),
+            ..POSITION_TARGET_LOCAL_NED_DATA::default()
+        })
+    }
+
     /// MAV_CMD_SET_MESSAGE_INTERVAL: `message`'s interval for `peer` alone
     /// (microseconds; 0 its default, negative off).
     pub(super) fn set_interval(
@@ -199,7 +236,14 @@ mod tests {
             MavResult::MAV_RESULT_ACCEPTED
         );
         let has = |msgs: &[MavMessage], id: u32| msgs.iter().any(|m| m.message_id() == id);
+        // The telemetry datagram of each peer (a ground station's second
+        // one holds the tracker's forwarded broadcasts).
+        let mut seen = Vec::new();
         for (to, msgs) in b.tick() {
+            if seen.contains(&to) {
+                continue;
+            }
+            seen.push(to);
             let lp = has(&msgs, LOCAL_POSITION_NED_DATA::ID);
             let gp = has(&msgs, GLOBAL_POSITION_INT_DATA::ID);
             if to == addr(GCS) {
@@ -214,5 +258,53 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The tracker's broadcasts reach the ground stations as it sent them
+    /// (its component id kept), its requests do not, and the setpoint the
+    /// vehicle flies goes to them as POSITION_TARGET_LOCAL_NED.
+    #[test]
+    fn the_trackers_broadcasts_and_setpoint_reach_the_ground_stations() {
+        use runtime::link::mavlink::dialects::common::{
+            NAMED_VALUE_INT_DATA, PARAM_REQUEST_LIST_DATA,
+        };
+        use runtime::link::Frames;
+        let mut b = flying(false);
+        b.hello(GCS, MavType::MAV_TYPE_GCS);
+        b.tick();
+        let counter = NAMED_VALUE_INT_DATA {
+            time_boot_ms: 1,
+            name: "TRK_LOST".into(),
+            value: 7,
+        };
+        b.send(FIRMWARE, &counter);
+        let list = PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        };
+        b.send(FIRMWARE, &list);
+        let here = b.here();
+        b.setpoint(FIRMWARE, b.v.time_ms(), [here[0] - 4.0, here[1], here[2]]);
+        let out = b.tick_bytes();
+        let to_gcs: Vec<_> = out.iter().filter(|(a, _)| *a == addr(GCS)).collect();
+        assert_eq!(to_gcs.len(), 2, "telemetry, then the tracker's own frames");
+        let forwarded: Vec<_> = Frames::new(&to_gcs[1].1).flatten().collect();
+        assert_eq!(forwarded.len(), 1, "the counter, not the request");
+        assert_eq!(
+            (forwarded[0].system_id, forwarded[0].component_id),
+            (255, 191)
+        );
+        assert!(
+            matches!(forwarded[0].decode(), Ok(MavMessage::NAMED_VALUE_INT(v)) if v.value == 7)
+        );
+        let target = decode(&to_gcs[0].1).into_iter().find_map(|m| match m {
+            MavMessage::POSITION_TARGET_LOCAL_NED(t) => Some(t),
+            _ => None,
+        });
+        assert_eq!(target.map(|t| t.x), Some(here[0] - 4.0));
+        assert_eq!(out.iter().filter(|(a, _)| *a == addr(FIRMWARE)).count(), 1);
+        // The counter, and the firmware's first HEARTBEAT (its kind known
+        // by then), which went with the tick before.
+        assert_eq!(b.v.counters().frames_forwarded, 2);
     }
 }

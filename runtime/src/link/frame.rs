@@ -54,6 +54,9 @@ pub struct RawFrame<'a> {
     /// The signature block of a signed MAVLink 2 frame, not yet checked
     /// ([`Verifier`](crate::link::signing::Verifier) does that).
     pub signature: Option<Signature<'a>>,
+    /// The whole frame as received, start marker to signature: what a
+    /// router forwards unchanged.
+    pub bytes: &'a [u8],
 }
 
 impl RawFrame<'_> {
@@ -356,6 +359,7 @@ pub(crate) fn candidate(buf: &[u8]) -> Result<(RawFrame<'_>, usize), FrameError>
         message_id,
         payload: &frame[header_len..crc_end],
         signature,
+        bytes: frame,
     };
     Ok((frame, total))
 }
