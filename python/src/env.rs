@@ -50,12 +50,27 @@ pub(crate) fn frame_array<'py>(
 
 #[pymethods]
 impl Env {
-    /// A world on `scenario`: a shipped name or a path to a TOML file.
+    /// A world on `scenario` (a shipped name or a path to a TOML file),
+    /// observed through `contract` (`"v1"`, `"v2"`).
     #[new]
-    fn new(scenario: &str) -> PyResult<Env> {
+    #[pyo3(signature = (scenario, contract="v1"))]
+    fn new(scenario: &str, contract: &str) -> PyResult<Env> {
+        let contract = crate::contract_of(contract)?;
         Ok(Env {
-            episode: Episode::new(crate::load_scenario(scenario)?),
+            episode: Episode::with_contract(crate::load_scenario(scenario)?, contract),
         })
+    }
+
+    /// Features of its observation: its contract's.
+    #[getter]
+    fn obs_len(&self) -> usize {
+        self.episode.obs().len()
+    }
+
+    /// Its observation contract's name.
+    #[getter]
+    fn contract(&self) -> &'static str {
+        self.episode.contract().name()
     }
 
     /// Number of moves (the size of the `Discrete` action space).

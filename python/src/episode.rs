@@ -9,16 +9,21 @@
 //! moves, the ones a blob flying this world may choose from. The sweep,
 //! which flies instead of the network once the target is long lost, is the
 //! flown agent's business (`tfdqn.Policy.decide`), not the environment's.
-//! The environment observes through contract v1 (its first [`OBS_LEN`]
-//! features): v2's own motion and belief need the flown agent's memory.
+//! The environment observes through an observation contract: v1 (the
+//! first [`OBS_LEN`] features) by default, or v2, for which it keeps what
+//! a v2 blob flies with: its own motion (the pilot's memory of the moves
+//! flown) and the road-map belief of the target (`perception::EpisodeBelief`,
+//! with the settings of the envelope the scenario exports, as the
+//! trainer's v2 environments do).
 
-use perception::perceive;
+use perception::{perceive, EpisodeBelief};
+use runtime::belief::BeliefConfig;
 use runtime::{ActionMask, Contract, Observation, Pilot};
 use world::reward::RewardBranch;
 use world::scenario::CollisionMode;
 use world::{Action, Scenario, World};
 
-/// Features of the environment's observation: contract v1's.
+/// Features of the environment's observation by default: contract v1's.
 pub const OBS_LEN: usize = Contract::V1.len();
 
 /// What one step did, for Gymnasium's `step` tuple and `info`.
@@ -87,6 +92,9 @@ static EPISODES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::ne
 #[derive(Clone, Debug)]
 pub struct Episode {
     world: World,
+    contract: Contract,
+    /// The road-map belief, for contract v2.
+    belief: Option<EpisodeBelief>,
     pilot: Pilot,
     obs: Observation,
     allowed: ActionMask,
@@ -97,14 +105,28 @@ pub struct Episode {
 }
 
 impl Episode {
-    /// A world on `scenario`, reset with seed 0.
+    /// A world on `scenario` observed through contract v1, reset with seed 0.
     pub fn new(scenario: Scenario) -> Episode {
+        Episode::with_contract(scenario, Contract::V1)
+    }
+
+    /// A world on `scenario` observed through `contract`, reset with seed 0.
+    pub fn with_contract(scenario: Scenario, contract: Contract) -> Episode {
+        let belief = (contract == Contract::V2).then(|| {
+            let cfg = trainer::export::envelope(&scenario)
+                .map_or(BeliefConfig::for_speeds(0.5, 1.5), |e| {
+                    BeliefConfig::for_envelope(&e)
+                });
+            EpisodeBelief::new(cfg)
+        });
         let actions = scenario.uav.actions();
         let end_on_collision = scenario.on_collision == CollisionMode::End;
         let mut pilot = Pilot::new(scenario.uav.action_set());
         pilot.set_sweep(false);
         let mut e = Episode {
             world: World::new(scenario),
+            contract,
+            belief,
             pilot,
             obs: Observation([0.0; runtime::OBS_LEN]),
             allowed: ActionMask::NONE,
@@ -121,6 +143,9 @@ impl Episode {
     pub fn reset(&mut self, seed: u64) {
         self.world.reset(seed);
         self.pilot.reset();
+        if let Some(b) = &mut self.belief {
+            b.reset();
+        }
         self.id = EPISODES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.observe();
     }
@@ -170,7 +195,14 @@ impl Episode {
     }
 
     fn observe(&mut self) {
-        let prepared = self.pilot.prepare(&perceive(&self.world.sense()));
+        let sensed = self.world.sense();
+        let p = perceive(&sensed);
+        if let Some(b) = &mut self.belief {
+            // A v2 blob's order: the belief, then the decision.
+            let summary = b.update(&sensed, &p, true);
+            self.pilot.set_belief(summary);
+        }
+        let prepared = self.pilot.prepare(&p);
         self.obs = prepared.obs;
         self.allowed = prepared.allowed;
     }
@@ -188,9 +220,14 @@ impl Episode {
         self.id
     }
 
-    /// The current observation.
+    /// The current observation: its contract's features.
     pub fn obs(&self) -> &[f32] {
-        &self.obs.0[..OBS_LEN]
+        &self.obs.0[..self.contract.len()]
+    }
+
+    /// Its observation contract.
+    pub fn contract(&self) -> Contract {
+        self.contract
     }
 
     /// The world.

@@ -48,6 +48,26 @@ pub(crate) fn load_scenario(name_or_path: &str) -> PyResult<Scenario> {
     Scenario::load(name_or_path).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
+/// The observation contract named `name` (`"v1"`, `"v2"`), as `ValueError`
+/// for another.
+pub(crate) fn contract_of(name: &str) -> PyResult<runtime::Contract> {
+    runtime::Contract::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "contract {name:?} is not an observation contract: give \"v1\" (the paper's 41 \
+             features) or \"v2\" (60: v1, the vehicle's own motion, the road-map belief, \
+             the obstacles' nearest wall points)"
+        ))
+    })
+}
+
+/// An observation contract's length, hashed id, spec text and feature
+/// names: what `tfdqn.contract(name)` gives.
+#[pyfunction]
+fn contract_info(name: &str) -> PyResult<(usize, u32, &'static str, Vec<&'static str>)> {
+    let c = contract_of(name)?;
+    Ok((c.len(), c.id(), c.spec(), c.feature_names().to_vec()))
+}
+
 /// The shipped scenarios' names, in `tfdqn scenarios` order.
 #[pyfunction]
 fn scenarios() -> Vec<&'static str> {
@@ -86,6 +106,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         runtime::Contract::V1.feature_names().to_vec(),
     )?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(contract_info, m)?)?;
     m.add_function(wrap_pyfunction!(eval_episode_seed, m)?)?;
     m.add_function(wrap_pyfunction!(training_episode_seed, m)?)?;
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;

@@ -2,10 +2,11 @@
 //! function (`tfdqn._core.evaluate`).
 //!
 //! A policy acts two ways:
-//! - [`Policy::act`]: the blob's integer network on one observation, its
-//!   best move among an action mask (the environment's `info["action_mask"]`,
-//!   the shield's allowed moves). A pure function of its arguments, for
-//!   learners and batch scoring.
+//! - [`Policy::act`]: the blob's integer network on one observation (of
+//!   its contract: a v2 blob's from an environment made with
+//!   `contract="v2"`), its best move among an action mask (the
+//!   environment's `info["action_mask"]`, the shield's allowed moves). A
+//!   pure function of its arguments, for learners and batch scoring.
 //! - [`Policy::decide`]: the runtime's whole decide path on an environment's
 //!   current tick, exactly as `tfdqn eval`, SITL and the firmware fly the
 //!   blob: tracker, shield, the lost-target sweep, and for a contract v2
@@ -79,8 +80,7 @@ impl Policy {
             .as_slice()
             .map_err(|e| PyValueError::new_err(format!("obs: {e}")))?;
         let len = self.blob.blob().contract().len();
-        // The environments give contract v1's features; a v2 blob needs its
-        // own motion and belief, which only `decide` has.
+        // An environment observes through one contract; a blob reads its own.
         if obs.len() != len {
             return Err(PyValueError::new_err(format!(
                 "obs has {} features, but {} reads {len} (observation contract {}){}",
@@ -88,9 +88,10 @@ impl Policy {
                 self.blob.name(),
                 self.blob.blob().contract().name(),
                 if len > obs.len() {
-                    ": fly it with decide(env), which keeps the memory those features need"
+                    ": observe through its contract (tfdqn.make(scenario, contract=\"v2\")), \
+                     or fly it with decide(env)"
                 } else {
-                    ""
+                    ": observe through its contract (contract=\"v1\")"
                 }
             )));
         }

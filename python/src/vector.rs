@@ -19,7 +19,6 @@
 //! ending step already reports the next episode's first observation, with
 //! the same seeds.
 
-use crate::episode::OBS_LEN;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -29,7 +28,7 @@ use crate::episode::{Episode, StepError, StepReport};
 
 /// The caller's buffers for one vector step, one row per world.
 pub struct Buffers<'a> {
-    /// `n x OBS_LEN` observations, row-major.
+    /// `n x obs_len` observations, row-major.
     pub obs: &'a mut [f32],
     /// Rewards.
     pub reward: &'a mut [f64],
@@ -56,7 +55,8 @@ pub struct Buffers<'a> {
 
 impl Buffers<'_> {
     fn write(&mut self, i: usize, e: &Episode, r: &StepReport) {
-        self.obs[i * OBS_LEN..(i + 1) * OBS_LEN].copy_from_slice(e.obs());
+        let k = e.obs().len();
+        self.obs[i * k..(i + 1) * k].copy_from_slice(e.obs());
         self.reward[i] = r.reward;
         self.terminated[i] = r.terminated;
         self.truncated[i] = r.truncated;
@@ -76,7 +76,7 @@ impl Buffers<'_> {
 /// Where a same-step autoreset puts each ending world's last observation
 /// and action mask (rows as in [`Buffers`]).
 pub struct Finals<'a> {
-    /// `n x OBS_LEN`.
+    /// `n x obs_len`.
     pub obs: &'a mut [f32],
     /// `n x n_actions`.
     pub action_mask: &'a mut [bool],
@@ -161,7 +161,8 @@ impl Batch {
                     Some(last) if ended => {
                         // Same-step autoreset: the last observation and its
                         // mask aside, the next episode's first in their place.
-                        last.obs[i * OBS_LEN..(i + 1) * OBS_LEN].copy_from_slice(e.obs());
+                        let k = e.obs().len();
+                        last.obs[i * k..(i + 1) * k].copy_from_slice(e.obs());
                         let k = e.n_actions();
                         for (a, m) in last.action_mask[i * k..(i + 1) * k].iter_mut().enumerate() {
                             *m = e.allowed(a);
@@ -234,7 +235,7 @@ impl<'a, 'py> Arrays<'a, 'py> {
         let [obs, reward, terminated, truncated, visible, occluded, collided, distance_m, detected, tick, action_mask] =
             b;
         Ok(Arrays {
-            obs: buffer(obs, "obs", "float32", "(num_envs, OBS_LEN)")?,
+            obs: buffer(obs, "obs", "float32", "(num_envs, obs_len)")?,
             reward: buffer(reward, "reward", "float64", "(num_envs,)")?,
             terminated: buffer(terminated, "terminated", "bool", "(num_envs,)")?,
             truncated: buffer(truncated, "truncated", "bool", "(num_envs,)")?,
@@ -276,7 +277,7 @@ impl Arrays<'_, '_> {
     fn with<R>(
         &self,
         n: usize,
-        n_actions: usize,
+        (obs_len, n_actions): (usize, usize),
         f: impl FnOnce(&mut Buffers<'_>) -> R,
     ) -> PyResult<R> {
         let Arrays {
@@ -292,7 +293,7 @@ impl Arrays<'_, '_> {
             tick,
             action_mask,
         } = self;
-        let mut o = slice_mut!(obs, "obs", n * OBS_LEN);
+        let mut o = slice_mut!(obs, "obs", n * obs_len);
         let mut r = slice_mut!(reward, "reward", n);
         let mut te = slice_mut!(terminated, "terminated", n);
         let mut tr = slice_mut!(truncated, "truncated", n);
@@ -329,7 +330,8 @@ pub const MAX_NUM_ENVS: usize = 4096;
 impl VecEnv {
     /// `num_envs` worlds on the scenario `scenario` (a shipped name or a TOML path).
     #[new]
-    fn new(scenario: &str, num_envs: usize) -> PyResult<VecEnv> {
+    #[pyo3(signature = (scenario, num_envs, contract="v1"))]
+    fn new(scenario: &str, num_envs: usize, contract: &str) -> PyResult<VecEnv> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
@@ -339,10 +341,17 @@ impl VecEnv {
                  run several vector envs for more"
             )));
         }
-        let first = Episode::new(crate::load_scenario(scenario)?);
+        let contract = crate::contract_of(contract)?;
+        let first = Episode::with_contract(crate::load_scenario(scenario)?, contract);
         Ok(VecEnv {
             batch: Batch::new(first, num_envs),
         })
+    }
+
+    /// Features of each world's observation: its contract's.
+    #[getter]
+    fn obs_len(&self) -> usize {
+        self.batch.template().obs().len()
     }
 
     /// The number of worlds.
@@ -414,14 +423,15 @@ impl VecEnv {
         ])?;
         let batch = &mut self.batch;
         let n_actions = batch.template().n_actions();
-        arrays.with(n, n_actions, |out| py.detach(|| batch.reset(&seeds, out)))
+        let widths = (batch.template().obs().len(), n_actions);
+        arrays.with(n, widths, |out| py.detach(|| batch.reset(&seeds, out)))
     }
 
     /// Steps every world with `actions[i]` (autoresetting those whose last
     /// step ended) and writes the results into the buffers. Raises
     /// `ValueError` before any world moves if an action is out of range.
     ///
-    /// With `final_obs` and `final_action_mask` (`n x OBS_LEN` float32 and
+    /// With `final_obs` and `final_action_mask` (`n x obs_len` float32 and
     /// `n x n_actions` bool buffers) the autoreset is same-step instead,
     /// Stable-Baselines3's: a world whose step ends writes its last
     /// observation and mask there and starts its next episode at once,
@@ -471,9 +481,10 @@ impl VecEnv {
             action_mask,
         ])?;
         let n_actions = self.batch.template().n_actions();
+        let obs_len = self.batch.template().obs().len();
         let finals = match (final_obs, final_action_mask) {
             (Some(o), Some(m)) => Some((
-                buffer::<f32, numpy::Ix2>(o, "final_obs", "float32", "(num_envs, OBS_LEN)")?,
+                buffer::<f32, numpy::Ix2>(o, "final_obs", "float32", "(num_envs, obs_len)")?,
                 buffer::<bool, numpy::Ix2>(
                     m,
                     "final_action_mask",
@@ -490,7 +501,7 @@ impl VecEnv {
         };
         let mut rw = match finals {
             Some((o, m)) => Some((
-                slice_mut!(o, "final_obs", n * OBS_LEN),
+                slice_mut!(o, "final_obs", n * obs_len),
                 slice_mut!(m, "final_action_mask", n * n_actions),
             )),
             None => None,
@@ -504,7 +515,7 @@ impl VecEnv {
         };
         let batch = &mut self.batch;
         arrays
-            .with(n, n_actions, |out| {
+            .with(n, (obs_len, n_actions), |out| {
                 py.detach(|| batch.step(actions, out, last))
             })?
             .map_err(|(i, e)| PyValueError::new_err(format!("world {i}: {e}")))

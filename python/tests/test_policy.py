@@ -122,12 +122,29 @@ def test_the_vector_envs_mask_is_the_single_envs():
         masks = [env.step(int(a))[4]["action_mask"] for env, a in zip(singles, actions)]
 
 
-def test_a_v2_blob_needs_the_decide_path_for_an_observation(tmp_path):
-    policy = tfdqn.Policy(V2_BLOB)
-    assert (policy.contract, policy.obs_len, policy.search) == ("v2", 60, "grid")
-    obs, _ = tfdqn.make("paper-n5-multicopter").reset(seed=1)
-    with pytest.raises(ValueError, match="reads 60 .* decide"):
-        policy.act(obs)
+def test_a_v2_env_observes_what_a_v2_blob_flies_on():
+    """A contract v2 environment keeps the vehicle's motion and the belief as
+    the runtime's decide path does: the network's choice on its observation
+    and mask is the move `decide` flies (its sweep off), tick for tick."""
+    policy = tfdqn.Policy(V2_BLOB, search="off")
+    assert (policy.contract, policy.obs_len) == ("v2", 60)
+    env = tfdqn.make("paper-n5-multicopter", contract="v2")
+    assert env.observation_space.shape == (60,) and env.spec_id == tfdqn.contract("v2").id
+    obs, info = env.reset(seed=tfdqn.eval_episode_seed(2, 0))
+    believed = 0
+    for _ in range(300):
+        action = policy.decide(env)
+        assert policy.act(obs, info["action_mask"]) == action
+        believed += obs[tfdqn.contract("v2").feature_names.index("belief_present")] > 0
+        obs, _, terminated, truncated, info = env.step(action)
+        assert not (terminated or truncated)
+    assert believed > 0, "the belief is in the observation"
+    # A v1 observation is refused by a v2 blob, naming the way out.
+    v1_obs, _ = tfdqn.make("paper-n5-multicopter").reset(seed=1)
+    with pytest.raises(ValueError, match='reads 60 .*contract="v2"'):
+        policy.act(v1_obs)
+    with pytest.raises(ValueError, match='contract "v3" is not an observation contract'):
+        tfdqn.make("paper-n3", contract="v3")
 
 
 def test_metadata_and_bad_input():

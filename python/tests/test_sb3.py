@@ -90,6 +90,8 @@ def test_sb3s_algorithms_and_wrappers_run_on_it():
     assert raw.env_is_wrapped(gymnasium.Wrapper) == [False, False]
     with pytest.raises(AttributeError, match="no method 'jump'"):
         raw.env_method("jump")
+    v2 = tfdqn.sb3_vec_env("paper-n5-multicopter", 2, contract="v2")
+    assert v2.observation_space.shape == (60,) and v2.reset().shape == (2, 60)
     with pytest.raises(ValueError, match="n_envs must be"):
         tfdqn.sb3_vec_env("paper-n3", 0)
     with pytest.raises(RuntimeError, match="reset"):

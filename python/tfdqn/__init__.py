@@ -22,11 +22,14 @@ and policy blobs both ways::
     tfdqn.export_torch(q_net, "paper-n3", "mine.tfdqn", steps=100_000)
 
 The world itself runs in Rust (``tfdqn._core``): the observation is the
-runtime's encoded observation (``OBS_LEN`` features, contract ``OBS_SPEC_ID``),
+runtime's encoded observation (by default contract v1: ``OBS_LEN`` features,
+id ``OBS_SPEC_ID``; ``contract="v2"`` gives v2's, see :func:`contract`),
 the reward is the world's Algorithm 1, and ``reset(seed=s)`` flies episode
 seed ``s``: the episode ``tfdqn eval --seed S`` flies as its episode ``k``
 has seed ``eval_episode_seed(S, k)``.
 """
+
+from typing import NamedTuple
 
 import gymnasium
 
@@ -46,6 +49,7 @@ from tfdqn.policy import Policy, evaluate
 from tfdqn.vector import TfdqnVectorEnv
 
 __all__ = [
+    "Contract",
     "FEATURE_LIMIT",
     "FEATURE_NAMES",
     "OBS_LEN",
@@ -54,6 +58,7 @@ __all__ = [
     "Policy",
     "TfdqnEnv",
     "TfdqnVectorEnv",
+    "contract",
     "env_id",
     "eval_episode_seed",
     "evaluate",
@@ -64,6 +69,23 @@ __all__ = [
     "scenarios",
     "training_episode_seed",
 ]
+
+
+class Contract(NamedTuple):
+    """An observation contract: its name, length, hashed id (the one a blob
+    stores), spec text and feature names."""
+
+    name: str
+    obs_len: int
+    id: int
+    spec: str
+    feature_names: list[str]
+
+
+def contract(name: str) -> Contract:
+    """The observation contract ``name``: ``"v1"`` or ``"v2"``."""
+    obs_len, id_, spec, names = _core.contract_info(str(name))
+    return Contract(str(name), obs_len, id_, spec, list(names))
 
 
 def env_id(scenario: str) -> str:

@@ -10,11 +10,12 @@ from tfdqn import _core
 RENDER_FPS = 10
 
 
-def observation_space() -> spaces.Box:
-    """The runtime's observation: ``OBS_LEN`` float32 features, each
-    clamped to ``[-FEATURE_LIMIT, FEATURE_LIMIT]`` by the encoder."""
+def observation_space(obs_len: int = _core.OBS_LEN) -> spaces.Box:
+    """The runtime's observation: ``obs_len`` float32 features (its
+    contract's), each clamped to ``[-FEATURE_LIMIT, FEATURE_LIMIT]`` by the
+    encoder."""
     limit = np.float32(_core.FEATURE_LIMIT)
-    return spaces.Box(low=-limit, high=limit, shape=(_core.OBS_LEN,), dtype=np.float32)
+    return spaces.Box(low=-limit, high=limit, shape=(obs_len,), dtype=np.float32)
 
 
 def action_index(action) -> int:

@@ -14,8 +14,11 @@ from tfdqn._spaces import RENDER_FPS, action_index, draw_seeds, observation_spac
 class TfdqnEnv(gymnasium.Env):
     """One UAV tracking one target in a tfdqn scenario.
 
-    - observation: the runtime's encoded observation, ``float32[OBS_LEN]``
-      (``spec_id`` is its contract's id, the one every policy blob stores);
+    - observation: the runtime's encoded observation through ``contract``
+      (``"v1"``, 41 features, the default; ``"v2"``, 60: v1, the vehicle's
+      own motion, the road-map belief of the target and the obstacles'
+      nearest wall points, kept as a v2 blob flies them); ``spec_id`` is the
+      contract's id, the one every policy blob stores;
     - action: ``Discrete(n)``, the scenario's moves in index order
       (``action_names``);
     - reward: the world's Algorithm 1 reward;
@@ -36,19 +39,21 @@ class TfdqnEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
 
-    def __init__(self, scenario: str = "paper-n3", render_mode: str | None = None, render_side: int = 256):
+    def __init__(self, scenario: str = "paper-n3", render_mode: str | None = None, render_side: int = 256,
+                 contract: str = "v1"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported: give one of {self.metadata['render_modes']} or None"
             )
-        self._core = _core.Env(str(scenario))
+        self._core = _core.Env(str(scenario), str(contract))
         self.render_mode = render_mode
         self.render_side = int(render_side)
-        self.spec_id: int = _core.OBS_SPEC_ID
+        self.contract: str = self._core.contract
+        self.spec_id: int = _core.contract_info(self.contract)[1]
         self.scenario_name: str = self._core.scenario_name
         self.action_names: list[str] = self._core.action_names
         self.t_max: int = self._core.t_max
-        self.observation_space = observation_space()
+        self.observation_space = observation_space(self._core.obs_len)
         self.action_space = spaces.Discrete(self._core.n_actions)
         self._needs_reset = True
         self._closed = False

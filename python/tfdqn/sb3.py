@@ -58,6 +58,7 @@ class TfdqnSb3VecEnv(VecEnv):
         reward_scale: float = 1e-3,
         reward_clip: float = 0.1,
         render_mode: str | None = None,
+        contract: str = "v1",
     ):
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or not 1 <= n_envs <= _core.MAX_NUM_ENVS:
             raise ValueError(f"n_envs must be 1 to {_core.MAX_NUM_ENVS}, got {n_envs!r}")
@@ -67,16 +68,17 @@ class TfdqnSb3VecEnv(VecEnv):
             raise ValueError(f"reward_clip must be >= 0 (0: no clip), got {reward_clip!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} is not supported: give 'rgb_array' or None")
-        self._core = _core.VecEnv(str(scenario), int(n_envs))
+        self._core = _core.VecEnv(str(scenario), int(n_envs), str(contract))
         n, k = int(n_envs), self._core.n_actions
         self.render_mode = render_mode
         self.scenario_name: str = self._core.scenario_name
         self.t_max: int = self._core.t_max
-        self.spec_id: int = _core.OBS_SPEC_ID
+        self.contract: str = str(contract)
+        self.spec_id: int = _core.contract_info(self.contract)[1]
         self.reward_scale = float(reward_scale)
         self.reward_clip = float(reward_clip)
-        self._obs = np.zeros((n, _core.OBS_LEN), dtype=np.float32)
-        self._final = np.zeros((n, _core.OBS_LEN), dtype=np.float32)
+        self._obs = np.zeros((n, self._core.obs_len), dtype=np.float32)
+        self._final = np.zeros((n, self._core.obs_len), dtype=np.float32)
         self._reward = np.zeros(n, dtype=np.float64)
         self._terminated = np.zeros(n, dtype=np.bool_)
         self._truncated = np.zeros(n, dtype=np.bool_)
@@ -102,7 +104,7 @@ class TfdqnSb3VecEnv(VecEnv):
         # Seeds for worlds reset without one; `seed()` reseeds it too.
         self._rng = np.random.default_rng()
         self._started = False
-        super().__init__(n, observation_space(), spaces.Discrete(k))
+        super().__init__(n, observation_space(self._core.obs_len), spaces.Discrete(k))
 
     # -- SB3's VecEnv API ------------------------------------------------
 
@@ -196,7 +198,7 @@ def sb3_vec_env(scenario: str, n_envs: int = 8, **kwargs) -> TfdqnSb3VecEnv:
     """``n_envs`` worlds on ``scenario`` (a shipped name, a TOML path, or a
     registered id ``tfdqn/<scenario>-v0``) as a Stable-Baselines3 ``VecEnv``;
     ``kwargs`` go to :class:`TfdqnSb3VecEnv` (``reward_scale``,
-    ``reward_clip``, ``render_mode``)."""
+    ``reward_clip``, ``render_mode``, ``contract``)."""
     scenario = str(scenario)
     if scenario.startswith("tfdqn/") and scenario.endswith("-v0"):
         scenario = scenario[len("tfdqn/") : -len("-v0")]

@@ -55,6 +55,7 @@ class TfdqnVectorEnv(VectorEnv):
         render_mode: str | None = None,
         render_side: int = 256,
         copy: bool = True,
+        contract: str = "v1",
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -70,21 +71,22 @@ class TfdqnVectorEnv(VectorEnv):
             )
         self._needs_reset = True
         self._closed = False
-        self._core = _core.VecEnv(str(scenario), int(num_envs))
+        self._core = _core.VecEnv(str(scenario), int(num_envs), str(contract))
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
         self.render_side = int(render_side)
         self.copy = bool(copy)
-        self.spec_id: int = _core.OBS_SPEC_ID
+        self.contract: str = str(contract)
+        self.spec_id: int = _core.contract_info(self.contract)[1]
         self.scenario_name: str = self._core.scenario_name
         self.t_max: int = self._core.t_max
-        self.single_observation_space = observation_space()
+        self.single_observation_space = observation_space(self._core.obs_len)
         self.single_action_space = spaces.Discrete(self._core.n_actions)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
         n = self.num_envs
-        self._obs = np.zeros((n, _core.OBS_LEN), dtype=np.float32)
+        self._obs = np.zeros((n, self._core.obs_len), dtype=np.float32)
         self._reward = np.zeros(n, dtype=np.float64)
         self._terminated = np.zeros(n, dtype=np.bool_)
         self._truncated = np.zeros(n, dtype=np.bool_)
