@@ -5,8 +5,8 @@ version, position, home, attitude, landed state and battery, reads and
 sets an INT32 parameter, arms, starts offboard after one setpoint, flies
 20 m south (clear of paper-n3's buildings) never faster than the vehicle's
 speed limit, flies a velocity setpoint west, goes to a place with
-`goto_location`, lands, sees the vehicle disarm, and arms, takes off and
-lands once more in the same session.
+`goto_location`, lands, sees the vehicle disarm, and arms, takes off to
+a takeoff altitude it set and lands once more in the same session.
 
 Usage: mavsdk_flight.py PORT XY_VEL_MAX_M_S
 
@@ -156,14 +156,19 @@ def main():
     disarmed = until(lambda: not telemetry.armed())
     report("disarm", disarmed, "auto-disarm after COM_DISARM_LAND")
 
-    # The same session again: arm, take off, land.
+    # The same session again: arm, take off to 5 m above the start level
+    # (MIS_TAKEOFF_ALT, which set_takeoff_altitude sets), land.
+    start_alt = telemetry.position().relative_altitude_m
+    _, err_alt = attempt(lambda: action.set_takeoff_altitude(start_alt + 5.0))
     _, err = attempt(action.arm)
     armed = err is None and until(telemetry.armed)
     _, err_takeoff = attempt(action.takeoff)
+    climbed = until(lambda: abs(telemetry.position().relative_altitude_m - (start_alt + 5.0)) < 0.1, 3 * TIMEOUT_S)
     _, err_land = attempt(action.land)
     on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND, 4 * TIMEOUT_S)
-    report("second_flight", armed and err_takeoff is None and err_land is None and on_ground,
-           {"error": err or err_takeoff or err_land})
+    error = err_alt or err or err_takeoff or err_land
+    report("second_flight", armed and error is None and climbed and on_ground,
+           {"error": error, "climbed_to_m": telemetry.position().relative_altitude_m if not climbed else start_alt + 5.0})
     return 0
 
 

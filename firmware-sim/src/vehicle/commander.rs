@@ -284,12 +284,22 @@ impl Vehicle {
             return self.refused("Takeoff refused: not armed");
         }
         // The world has no ground phase: the UAV hovers at its start
-        // level, which is the takeoff altitude; then it holds (PX4's
-        // AUTO.TAKEOFF ends in AUTO.LOITER).
+        // level, the takeoff altitude unless MIS_TAKEOFF_ALT names
+        // another; then it holds (PX4's AUTO.TAKEOFF ends in AUTO.LOITER).
+        // The command's own altitude (param 7) is not read: the firmware
+        // sends its local height there, which PX4 would take for AMSL.
         self.airborne = true;
         self.disarm_at_ms = None;
         if self.mode != Mode::Hold {
             self.set_mode(Mode::Hold);
+        }
+        let here = self.world.estimate();
+        if let Some(alt) = self.cfg.takeoff_alt_m {
+            if (f64::from(alt) - here.z).abs() > 0.01 {
+                // Another altitude: flown, so an episode begins.
+                self.hold_at = Some([here.x as f32, here.y as f32, alt]);
+                self.start_episode_if_idle();
+            }
         }
         self.state_changed = true;
         MavResult::MAV_RESULT_ACCEPTED

@@ -96,6 +96,9 @@ pub struct VehicleConfig {
     pub disarm_after_land_ms: Option<u32>,
     /// What the offboard-loss failsafe does (PX4's COM_OBL_RC_ACT).
     pub offboard_loss_action: LossAction,
+    /// The takeoff's height above home, metres (PX4's MIS_TAKEOFF_ALT);
+    /// `None`: the world's start level, where the UAV begins each episode.
+    pub takeoff_alt_m: Option<f32>,
     /// The local frame's place on the Earth.
     pub origin: GeoOrigin,
     /// Sent to from the first tick, before it speaks (PX4's `-o` remote
@@ -155,6 +158,7 @@ impl VehicleConfig {
             offboard_loss_ms: 1000,
             disarm_after_land_ms: Some(2000),
             offboard_loss_action: LossAction::Hold,
+            takeoff_alt_m: None,
             origin: GeoOrigin::PX4_SITL,
             remote: None,
             fence_frames: FenceFrames::ByPeer,

@@ -4,9 +4,9 @@
 //!
 //! It serves the world's `TRK_*` rules (the scenario's, read-only: the
 //! firmware checks them against what its policy was trained for), then the
-//! three PX4 parameters the vehicle implements, COM_OF_LOSS_T,
-//! COM_DISARM_LAND and COM_OBL_RC_ACT (an INT32, encoded byte for byte as
-//! PX4 does), which are writable. The server has no state of its
+//! four PX4 parameters the vehicle implements, COM_OF_LOSS_T,
+//! COM_DISARM_LAND, COM_OBL_RC_ACT (an INT32, encoded byte for byte as
+//! PX4 does) and MIS_TAKEOFF_ALT, which are writable. The server has no state of its
 //! own: the values are the vehicle's configuration ([`VehicleConfig`]),
 //! read from it and written into it, and like a PX4's parameters they
 //! outlive every episode.
@@ -36,10 +36,12 @@ enum VehicleParam {
     DisarmLandS,
     /// COM_OBL_RC_ACT, the offboard-loss action: an INT32.
     OffboardLossAction,
+    /// MIS_TAKEOFF_ALT, metres above home.
+    TakeoffAltM,
 }
 
 impl VehicleParam {
-    const COUNT: usize = Param::COUNT + 3;
+    const COUNT: usize = Param::COUNT + 4;
 
     fn at(index: usize) -> Option<VehicleParam> {
         match index.checked_sub(Param::COUNT) {
@@ -47,6 +49,7 @@ impl VehicleParam {
             Some(0) => Some(VehicleParam::OffboardLossS),
             Some(1) => Some(VehicleParam::DisarmLandS),
             Some(2) => Some(VehicleParam::OffboardLossAction),
+            Some(3) => Some(VehicleParam::TakeoffAltM),
             Some(_) => None,
         }
     }
@@ -57,6 +60,7 @@ impl VehicleParam {
             VehicleParam::OffboardLossS => Param::COUNT,
             VehicleParam::DisarmLandS => Param::COUNT + 1,
             VehicleParam::OffboardLossAction => Param::COUNT + 2,
+            VehicleParam::TakeoffAltM => Param::COUNT + 3,
         }
     }
 
@@ -66,6 +70,7 @@ impl VehicleParam {
             VehicleParam::OffboardLossS => "COM_OF_LOSS_T",
             VehicleParam::DisarmLandS => "COM_DISARM_LAND",
             VehicleParam::OffboardLossAction => "COM_OBL_RC_ACT",
+            VehicleParam::TakeoffAltM => "MIS_TAKEOFF_ALT",
         }
     }
 
@@ -120,6 +125,12 @@ impl Vehicle {
                 .disarm_after_land_ms
                 .map_or(-1.0, |ms| ms as f32 / 1000.0),
             VehicleParam::OffboardLossAction => self.cfg.offboard_loss_action.value() as f32,
+            VehicleParam::TakeoffAltM => self.cfg.takeoff_alt_m.unwrap_or(
+                self.cfg
+                    .scenario
+                    .uav
+                    .altitude_m(self.cfg.scenario.start_level) as f32,
+            ),
         }
     }
 
@@ -210,6 +221,14 @@ impl Vehicle {
                     (value >= 0.0).then(|| (value * 1000.0).round() as u32);
                 None
             }
+            VehicleParam::TakeoffAltM
+                if value.is_finite()
+                    && (self.cfg.scenario.uav.h_min_m..=self.cfg.scenario.uav.h_max_m)
+                        .contains(&f64::from(value)) =>
+            {
+                self.cfg.takeoff_alt_m = Some(value);
+                None
+            }
             VehicleParam::OffboardLossAction => {
                 // Byte for byte when sent as an INT32 (PX4's encoding); a
                 // client that sends the number as a REAL32 is read too.
@@ -237,6 +256,9 @@ impl Vehicle {
                     format!("{} is read-only (the scenario's rule)", param.name())
                 } else if param == VehicleParam::OffboardLossAction {
                     format!("{}: 3 (RTL), 4 (Land) or 5 (Hold)", param.name())
+                } else if param == VehicleParam::TakeoffAltM {
+                    let band = &self.cfg.scenario.uav;
+                    format!("{}: {} to {} m", param.name(), band.h_min_m, band.h_max_m)
                 } else {
                     format!("{} = {value} is out of range", param.name())
                 };
@@ -360,5 +382,31 @@ mod tests {
             "{r:?}"
         );
         assert_eq!(b.v.cfg.offboard_loss_action, LossAction::ReturnToLaunch);
+    }
+
+    /// MIS_TAKEOFF_ALT within the band: a takeoff then climbs there (an
+    /// episode begins, since the world flies); outside the band, refused.
+    #[test]
+    fn mis_takeoff_alt_sets_where_a_takeoff_climbs() {
+        use runtime::link::mavlink::dialects::common::MavCmd;
+        let mut b = Harness::new(false);
+        let set = |value: f32| PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: "MIS_TAKEOFF_ALT".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        let start = -b.here()[2];
+        let r = b.send(GCS, &set(500.0));
+        assert!(matches!(&r[0], MavMessage::PARAM_ERROR(_)), "{r:?}");
+        let r = b.send(GCS, &set(start + 10.0));
+        assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value == start + 10.0));
+        b.result(GCS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        b.result(GCS, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]);
+        for _ in 0..5 {
+            b.tick();
+        }
+        assert_eq!(-b.here()[2], start + 10.0);
     }
 }
