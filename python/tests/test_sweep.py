@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 RAY = Path(sys.executable).parent / "ray"
@@ -229,3 +230,22 @@ def test_a_bad_sweep_file_names_the_file_and_field(tmp_path, tfdqn_bin):
     assert done.returncode == 2
     assert f"{bad}: recipe[0].steps: -1 is not an integer" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_the_statistics_on_known_data():
+    from tfdqn import sweep_stats
+
+    seeds = [np.array([1.0, 2, 3, 4, 100]), np.array([2.0, 3, 4, 5, 6])]
+    figures = sweep_stats.aggregate(seeds)
+    assert figures["mean"]["value"] == pytest.approx(13.0)
+    # The middle half of the ten values 1 2 2 3 3 4 4 5 6 100, cut 2 a side: 2 3 3 4 4 5.
+    assert figures["iqm"]["value"] == pytest.approx(3.5)
+    for f in figures.values():
+        assert f["ci95"][0] <= f["value"] <= f["ci95"][1]
+    assert sweep_stats.aggregate(seeds) == figures  # a seeded bootstrap
+    constant = sweep_stats.aggregate([np.full(4, 7.0), np.full(4, 7.0)])
+    assert constant["iqm"] == {"value": 7.0, "ci95": [7.0, 7.0]}
+    # Two runs each: X beats Y in 3 of the 4 pairs and ties in 1.
+    x, y = [np.array([5.0, 3])], [np.array([3.0, 1])]
+    assert sweep_stats.probability_of_improvement(x, y) == pytest.approx(3.5 / 4)
+    assert sweep_stats.probability_of_improvement(y, x) == pytest.approx(0.5 / 4)

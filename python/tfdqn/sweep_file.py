@@ -99,7 +99,7 @@ class Trial:
         inputs = {}
         train = ["train", "--scenario", _scenario_arg(self.recipe.scenario, inputs)]
         if self.recipe.config_name is not None:
-            inputs[self.recipe.config_name] = self.recipe.config_text
+            _add_input(inputs, self.recipe.config_name, self.recipe.config_text)
             train += ["--config", "@input:" + self.recipe.config_name]
         for override in self.recipe.overrides:
             train += ["--set", override]
@@ -142,8 +142,17 @@ class Sweep:
 def _scenario_arg(scenario: Scenario, inputs: dict) -> str:
     if scenario.name is not None:
         return scenario.name
-    inputs[scenario.file_name] = scenario.text
+    _add_input(inputs, scenario.file_name, scenario.text)
     return "@input:" + scenario.file_name
+
+
+def _add_input(inputs: dict, name: str, text: str) -> None:
+    """A file for the worker's scratch folder, under its own name (so that
+    the trainer's errors name it); two different files of one name cannot
+    both travel."""
+    if inputs.get(name, text) != text:
+        raise SweepFileError(f"two different files named {name} in one trial: rename one")
+    inputs[name] = text
 
 
 def load_sweep(path) -> Sweep:
@@ -169,7 +178,13 @@ def load_sweep(path) -> Sweep:
     for name in names:
         if names.count(name) > 1:
             fail("recipe.name", f"{name!r} names two recipes")
-    return Sweep(path=path, recipes=recipes, seeds=tuple(seeds), held_out=held_out)
+    sweep = Sweep(path=path, recipes=recipes, seeds=tuple(seeds), held_out=held_out)
+    for trial in sweep.trials():
+        try:
+            trial.spec()
+        except SweepFileError as e:
+            fail(f"recipe {trial.recipe.name!r}", str(e))
+    return sweep
 
 
 def _failer(path: Path):
