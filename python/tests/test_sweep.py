@@ -11,7 +11,8 @@ loopback to a reachable address on purpose); the token guards the ports.
 The sweep (two recipes x two seeds, 10,000 steps, and a recipe whose
 override the trainer rejects) runs with `--address`; every finished
 trial's blob must equal, byte for byte, a serial `tfdqn train` of the
-same recipe and seed, and its held-out evaluation a serial `tfdqn eval`.
+same recipe and seed, and its held-out evaluation a serial `tfdqn eval`,
+both run on two threads where the trials ran on one.
 """
 
 import json
@@ -144,13 +145,16 @@ def run_sweep(file: Path, out: Path, binary, env: dict, address: str | None = No
 
 
 def serial(tfdqn_bin, out: Path, seed: int, overrides: list[str]) -> Path:
-    """The trial as a user runs it by hand: `tfdqn train`, then `tfdqn eval`."""
+    """The trial as a user runs it by hand: `tfdqn train`, then `tfdqn eval`,
+    on two threads (the sweep's trials run on one: the bytes must not care)."""
+    env = dict(os.environ, RAYON_NUM_THREADS="2")
     sets = [a for o in overrides for a in ("--set", o)]
     subprocess.run([tfdqn_bin, "train", "--scenario", "paper-n3", *sets, "--steps", str(STEPS), "--seed",
-                    str(seed), "--allow-low-agreement", "--out", out, "--quiet"], check=True, capture_output=True)
+                    str(seed), "--allow-low-agreement", "--out", out, "--quiet"], check=True, capture_output=True,
+                   env=env)
     subprocess.run([tfdqn_bin, "eval", "--policy", out / "policy.tfdqn", "--scenario", "paper-n3", "--episodes",
-                    str(EPISODES), "--seed", str(EVAL_SEED), "--json", out / "held-out.json", "--quiet"],
-                   check=True, capture_output=True)
+                    str(EPISODES), "--seed", str(EVAL_SEED), "--json", out / "held-out.json", "--quiet",
+                    "--jobs", "2"], check=True, capture_output=True, env=env)
     return out
 
 
