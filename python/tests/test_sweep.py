@@ -6,7 +6,10 @@ machine, in its own session so that the fixture ends exactly the processes
 it started. Ray (2.61 here) refuses to start a cluster without an
 authentication token, so the fixture makes one for the cluster's lifetime.
 Ray binds the machine's own address even when told 127.0.0.1 (it resolves
-loopback to a reachable address on purpose); the token guards the ports.
+loopback to a reachable address on purpose), so the cluster and the sweep
+run in a network namespace of the fixture's own, which has only loopback:
+there Ray's address is 127.0.0.1, and nothing it sends leaves the
+namespace (`ip netns`, which needs root, as CI is).
 
 The sweep (two recipes x two seeds, 10,000 steps, and a recipe whose
 override the trainer rejects) runs with `--address`; every finished
@@ -18,6 +21,7 @@ both run on two threads where the trials ran on one.
 import json
 import os
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
@@ -30,6 +34,8 @@ import numpy as np
 import pytest
 
 RAY = Path(sys.executable).parent / "ray"
+# The namespace the cluster runs in: loopback only.
+NETNS = f"tfdqn-sweep-{os.getpid()}"
 STEPS = 10_000
 SEEDS = (3, 4)
 EPISODES = 5
@@ -48,6 +54,11 @@ def sweep_text(recipes: dict) -> str:
         lines += ["[[recipe]]", f'name = "{name}"', 'scenario = "paper-n3"', f"steps = {STEPS}",
                   f"set = {json.dumps(overrides)}", "allow_low_agreement = true"]
     return "\n".join(lines) + "\n"
+
+
+def in_netns(command: list) -> list:
+    """`command` run in the cluster's network namespace."""
+    return ["ip", "netns", "exec", NETNS, *map(str, command)]
 
 
 def free_port() -> int:
@@ -90,6 +101,10 @@ def ray_cluster():
     clients need (the token)."""
     if not RAY.is_file():
         pytest.fail(f"no `ray` beside {sys.executable}: pip install 'ray>=2.9,<3'")
+    made = subprocess.run(["ip", "netns", "add", NETNS], capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.fail(f"cannot make a network namespace for the Ray cluster (`ip netns add`, as root): {made.stderr}")
+    subprocess.run(in_netns(["ip", "link", "set", "lo", "up"]), check=True)
     temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # short: Ray's socket paths have a length limit
     env = dict(os.environ, RAY_AUTH_TOKEN=secrets.token_hex(32), RAY_USAGE_STATS_ENABLED="0")
     address = f"127.0.0.1:{free_port()}"
@@ -107,12 +122,15 @@ def ray_cluster():
         for node in reversed(nodes):
             kill_session(node.pid)
             node.wait()
+        subprocess.run(["ip", "netns", "del", NETNS], check=False)
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 def start_node(command: list, env: dict, log: str) -> subprocess.Popen:
     """One `ray start --block` in a session of its own, its output in `log`."""
     with open(log, "w") as out:
-        return subprocess.Popen(command, env=env, start_new_session=True, stdout=out, stderr=subprocess.STDOUT)
+        return subprocess.Popen(in_netns(command), env=env, start_new_session=True, stdout=out,
+                                stderr=subprocess.STDOUT)
 
 
 def wait_for_nodes(address: str, count: int, env: dict, nodes: list) -> None:
@@ -130,8 +148,8 @@ def wait_for_nodes(address: str, count: int, env: dict, nodes: list) -> None:
         "    assert time.monotonic() < deadline, 'nodes did not join'\n"
         "    time.sleep(0.5)\n"
     )
-    done = subprocess.run([sys.executable, "-c", probe, address, str(count), str(CLUSTER_UP_S)], check=False,
-                          env=env, capture_output=True, text=True, timeout=CLUSTER_UP_S + 60)
+    done = subprocess.run(in_netns([sys.executable, "-c", probe, address, str(count), str(CLUSTER_UP_S)]),
+                          check=False, env=env, capture_output=True, text=True, timeout=CLUSTER_UP_S + 60)
     if done.returncode != 0:
         dead = [n.args[1:3] for n in nodes if n.poll() is not None]
         pytest.fail(f"the Ray cluster did not come up ({count} nodes; exited: {dead}): {done.stderr[-2000:]}")
@@ -140,7 +158,8 @@ def wait_for_nodes(address: str, count: int, env: dict, nodes: list) -> None:
 def run_sweep(file: Path, out: Path, binary, env: dict, address: str | None = None):
     command = [sys.executable, "-m", "tfdqn.sweep", file, "--out", out, "--tfdqn", binary]
     if address:
-        command += ["--address", address]
+        # A client of the cluster: in its namespace.
+        command = in_netns([*command, "--address", address])
     return subprocess.run(command, check=False, env=env, capture_output=True, text=True, timeout=SWEEP_S)
 
 
