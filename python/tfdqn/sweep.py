@@ -65,10 +65,18 @@ def main(argv=None) -> int:
         failures, timing = _run_on_ray(pending, binary, out, args.address, args.workers)
     timing["wall_s"] = time.perf_counter() - wall_start
     report = _report(sweep, trials, out, failures, timing)
-    (out / REPORT).write_text(json.dumps(report, indent=2) + "\n")
+    _write_json_atomically(out / REPORT, report)
     _print_table(report)
     print(f"report: {out / REPORT}")
     return 1 if failures else 0
+
+
+def _write_json_atomically(path: Path, value) -> None:
+    """`value` as JSON at `path`, whole or not at all (a temporary name, then
+    a rename): a sweep killed while writing leaves the last report."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(value, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def _user_error(message: str):
