@@ -52,3 +52,9 @@ pub fn with_dynamics(
 pub fn own_tick_ms(scenario: &Scenario) -> u32 {
     scenario.dynamics.multicopter().map_or(100, |m| m.tick_ms)
 }
+
+/// Threads when none are asked for: every core, as cargo does (one where
+/// the count is unknown).
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}

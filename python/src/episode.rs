@@ -17,7 +17,6 @@
 //! trainer's v2 environments do).
 
 use perception::{perceive, EpisodeBelief};
-use runtime::belief::BeliefConfig;
 use runtime::{ActionMask, Contract, Observation, Pilot};
 use world::reward::RewardBranch;
 use world::scenario::CollisionMode;
@@ -112,13 +111,7 @@ impl Episode {
 
     /// A world on `scenario` observed through `contract`, reset with seed 0.
     pub fn with_contract(scenario: Scenario, contract: Contract) -> Episode {
-        let belief = (contract == Contract::V2).then(|| {
-            let cfg = trainer::export::envelope(&scenario)
-                .map_or(BeliefConfig::for_speeds(0.5, 1.5), |e| {
-                    BeliefConfig::for_envelope(&e)
-                });
-            EpisodeBelief::new(cfg)
-        });
+        let belief = (contract == Contract::V2).then(|| trainer::envs::belief_for(&scenario));
         let actions = scenario.uav.actions();
         let end_on_collision = scenario.on_collision == CollisionMode::End;
         let mut pilot = Pilot::new(scenario.uav.action_set());

@@ -333,7 +333,7 @@ pub fn evaluate(
     let jobs = match jobs {
         Some(0) => return Err(PyValueError::new_err("jobs must be at least 1")),
         Some(n) => n,
-        None => std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+        None => eval::default_jobs(),
     };
     let run = || -> anyhow::Result<serde_json::Value> {
         let scenario = world::Scenario::load(scenario)?;

@@ -40,10 +40,11 @@ except ImportError as e:  # pragma: no cover - the message is the point
 
 from tfdqn import _core
 from tfdqn._spaces import observation_space, seed_u64
+from tfdqn.vector import INFO_KEYS, step_buffers
 
-# The per-world figures copied into every info dict, in `_core.VecEnv`'s
-# buffer order after obs, reward, terminated and truncated.
-_INFO_KEYS = ("visible", "occluded", "collided", "distance_m", "detected", "tick")
+# The per-world figures copied into every info dict (the action mask
+# goes in as an array of its own).
+_INFO_KEYS = tuple(k for k in INFO_KEYS if k != "action_mask")
 
 
 class TfdqnSb3VecEnv(VecEnv):
@@ -77,29 +78,13 @@ class TfdqnSb3VecEnv(VecEnv):
         self.spec_id: int = _core.contract_info(self.contract)[1]
         self.reward_scale = float(reward_scale)
         self.reward_clip = float(reward_clip)
-        self._obs = np.zeros((n, self._core.obs_len), dtype=np.float32)
-        self._final = np.zeros((n, self._core.obs_len), dtype=np.float32)
-        self._reward = np.zeros(n, dtype=np.float64)
-        self._terminated = np.zeros(n, dtype=np.bool_)
-        self._truncated = np.zeros(n, dtype=np.bool_)
-        self._info = {
-            "visible": np.zeros(n, dtype=np.bool_),
-            "occluded": np.zeros(n, dtype=np.bool_),
-            "collided": np.zeros(n, dtype=np.bool_),
-            "distance_m": np.zeros(n, dtype=np.float64),
-            "detected": np.zeros(n, dtype=np.bool_),
-            "tick": np.zeros(n, dtype=np.uint32),
-        }
-        self._mask = np.zeros((n, k), dtype=np.bool_)
-        self._final_mask = np.zeros((n, k), dtype=np.bool_)
-        self._buffers = (
-            self._obs,
-            self._reward,
-            self._terminated,
-            self._truncated,
-            *(self._info[key] for key in _INFO_KEYS),
-            self._mask,
-        )
+        b = step_buffers(self._core)
+        self._obs, self._reward, self._terminated, self._truncated, self._info = b
+        self._mask = self._info["action_mask"]
+        self._buffers = b.arrays
+        # Where a world that ends puts its last observation and mask.
+        self._final = np.zeros_like(self._obs)
+        self._final_mask = np.zeros_like(self._mask)
         self._actions = np.zeros(n, dtype=np.int64)
         # Seeds for worlds reset without one; `seed()` reseeds it too.
         self._rng = np.random.default_rng()

@@ -1,6 +1,6 @@
 """N worlds stepped together in Rust as a ``gymnasium.vector.VectorEnv``."""
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -14,6 +14,42 @@ from tfdqn._spaces import RENDER_FPS, draw_seeds, observation_space, seed_u64
 # The per-world flags and figures in `infos`, in `_core.VecEnv`'s order
 # (after obs, reward, terminated, truncated).
 INFO_KEYS = ("visible", "occluded", "collided", "distance_m", "detected", "tick", "action_mask")
+
+
+class StepBuffers(NamedTuple):
+    """The arrays `_core.VecEnv` resets and steps into, allocated once:
+    ``arrays`` is what its ``reset`` and ``step`` take, in their order."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    info: dict[str, np.ndarray]
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.obs, self.reward, self.terminated, self.truncated, *(self.info[k] for k in INFO_KEYS))
+
+
+def step_buffers(core) -> StepBuffers:
+    """Zeroed buffers for the worlds of ``core`` (a ``_core.VecEnv``), one
+    row each, at its observation's and action set's widths."""
+    n = core.num_envs
+    return StepBuffers(
+        obs=np.zeros((n, core.obs_len), dtype=np.float32),
+        reward=np.zeros(n, dtype=np.float64),
+        terminated=np.zeros(n, dtype=np.bool_),
+        truncated=np.zeros(n, dtype=np.bool_),
+        info={
+            "visible": np.zeros(n, dtype=np.bool_),
+            "occluded": np.zeros(n, dtype=np.bool_),
+            "collided": np.zeros(n, dtype=np.bool_),
+            "distance_m": np.zeros(n, dtype=np.float64),
+            "detected": np.zeros(n, dtype=np.bool_),
+            "tick": np.zeros(n, dtype=np.uint32),
+            "action_mask": np.zeros((n, core.n_actions), dtype=np.bool_),
+        },
+    )
 
 
 class TfdqnVectorEnv(VectorEnv):
@@ -86,28 +122,11 @@ class TfdqnVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
         n = self.num_envs
-        self._obs = np.zeros((n, self._core.obs_len), dtype=np.float32)
-        self._reward = np.zeros(n, dtype=np.float64)
-        self._terminated = np.zeros(n, dtype=np.bool_)
-        self._truncated = np.zeros(n, dtype=np.bool_)
-        self._info = {
-            "visible": np.zeros(n, dtype=np.bool_),
-            "occluded": np.zeros(n, dtype=np.bool_),
-            "collided": np.zeros(n, dtype=np.bool_),
-            "distance_m": np.zeros(n, dtype=np.float64),
-            "detected": np.zeros(n, dtype=np.bool_),
-            "tick": np.zeros(n, dtype=np.uint32),
-            "action_mask": np.zeros((n, self._core.n_actions), dtype=np.bool_),
-        }
+        b = step_buffers(self._core)
+        self._obs, self._reward, self._terminated, self._truncated, self._info = b
+        self._buffers = b.arrays
         self._mask = np.ones(n, dtype=np.bool_)
         self._actions = np.zeros(n, dtype=np.int64)
-        self._buffers = (
-            self._obs,
-            self._reward,
-            self._terminated,
-            self._truncated,
-            *(self._info[k] for k in INFO_KEYS),
-        )
 
     def _seeds(self, seed) -> np.ndarray:
         if seed is None:

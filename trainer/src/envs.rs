@@ -49,18 +49,20 @@ pub struct Env {
     pub oracle: Option<Oracle>,
 }
 
+/// The road-map belief a contract v2 network on `scenario` flies with:
+/// the settings its exported blob's firmware will use, from the envelope
+/// this scenario exports.
+pub fn belief_for(scenario: &Scenario) -> EpisodeBelief {
+    let cfg = crate::export::envelope(scenario).map_or(BeliefConfig::for_speeds(0.5, 1.5), |e| {
+        BeliefConfig::for_envelope(&e)
+    });
+    EpisodeBelief::new(cfg)
+}
+
 impl Env {
     /// A world on `scenario` for a network on `contract`, with the sweep on.
     pub fn new(scenario: &Scenario, contract: Contract) -> Env {
-        let belief = (contract == Contract::V2).then(|| {
-            // The settings the exported blob's firmware will use: from the
-            // envelope this scenario exports.
-            let cfg = crate::export::envelope(scenario)
-                .map_or(BeliefConfig::for_speeds(0.5, 1.5), |e| {
-                    BeliefConfig::for_envelope(&e)
-                });
-            EpisodeBelief::new(cfg)
-        });
+        let belief = (contract == Contract::V2).then(|| belief_for(scenario));
         let mut e = Env {
             world: World::new(scenario.clone()),
             pilot: Pilot::new(scenario.uav.action_set()),

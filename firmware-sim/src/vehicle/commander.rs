@@ -274,8 +274,13 @@ impl Vehicle {
     /// A refused command: `why` in a STATUSTEXT to every peer, and
     /// MAV_RESULT_DENIED for its ack.
     fn refused(&mut self, why: &str) -> MavResult {
+        self.refused_as(MavResult::MAV_RESULT_DENIED, why)
+    }
+
+    /// [`Vehicle::refused`] with another `result` for the ack.
+    fn refused_as(&mut self, result: MavResult, why: &str) -> MavResult {
         self.statustext = Some((MavSeverity::MAV_SEVERITY_WARNING, why.into()));
-        MavResult::MAV_RESULT_DENIED
+        result
     }
 
     /// MAV_CMD_NAV_TAKEOFF, or AUTO.TAKEOFF: only armed.
@@ -380,12 +385,14 @@ impl Vehicle {
             self.time_ms.saturating_sub(sp.received_ms) <= self.cfg.offboard_loss_ms
         });
         if !self.armed || self.finished {
-            self.refused("Offboard refused: not armed");
-            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+            return self.refused_as(
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                "Offboard refused: not armed",
+            );
         }
         if !recent {
-            self.refused("Offboard refused: stream setpoints first");
-            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+            let why = "Offboard refused: stream setpoints first";
+            return self.refused_as(MavResult::MAV_RESULT_TEMPORARILY_REJECTED, why);
         }
         if self.mode == Mode::Offboard && self.controller == Some(addr) {
             return MavResult::MAV_RESULT_ACCEPTED;

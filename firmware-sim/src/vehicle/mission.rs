@@ -116,6 +116,15 @@ pub(super) struct Missions {
     upload: Option<Upload>,
 }
 
+impl Missions {
+    /// `items` become the mission in force, under a new id (never 0, which
+    /// says none was uploaded).
+    fn replace(&mut self, items: Vec<MISSION_ITEM_INT_DATA>) {
+        self.mission = items;
+        self.mission_id = self.mission_id.wrapping_add(1).max(1);
+    }
+}
+
 impl Vehicle {
     /// MISSION_COUNT: an upload begins (the vehicle asks for item 0), or,
     /// for zero items, clears a mission at once; refused with a MISSION_ACK
@@ -167,8 +176,7 @@ impl Vehicle {
         }
         if c.count == 0 {
             if c.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
-                self.missions.mission.clear();
-                self.missions.mission_id = self.missions.mission_id.wrapping_add(1);
+                self.missions.replace(Vec::new());
             }
             self.mission_ack(
                 peer,
@@ -278,8 +286,7 @@ impl Vehicle {
                 }
             },
             _ => {
-                self.missions.mission = up.items;
-                self.missions.mission_id = self.missions.mission_id.wrapping_add(1).max(1);
+                self.missions.replace(up.items);
                 MavMissionResult::MAV_MISSION_ACCEPTED
             }
         };
@@ -304,8 +311,7 @@ impl Vehicle {
                 MavMissionResult::MAV_MISSION_DENIED
             }
             MavMissionType::MAV_MISSION_TYPE_MISSION | MavMissionType::MAV_MISSION_TYPE_ALL => {
-                self.missions.mission.clear();
-                self.missions.mission_id = self.missions.mission_id.wrapping_add(1).max(1);
+                self.missions.replace(Vec::new());
                 MavMissionResult::MAV_MISSION_ACCEPTED
             }
             _ => MavMissionResult::MAV_MISSION_ACCEPTED,

@@ -13,7 +13,7 @@ pub fn dynamics_parser() -> clap::builder::PossibleValuesParser {
     clap::builder::PossibleValuesParser::new(Dynamics::PRESETS)
 }
 
-pub use ::eval::{own_tick_ms, with_dynamics};
+pub use ::eval::{default_jobs, own_tick_ms, with_dynamics};
 
 /// The parser of step counts (`--steps`): 1 to [`MAX_TOTAL_STEPS`].
 pub fn steps_parser() -> clap::builder::RangedU64ValueParser {
@@ -32,12 +32,6 @@ pub const MAX_JOBS: u64 = 1024;
 /// The `--jobs` parser: 1 to [`MAX_JOBS`].
 pub fn jobs_parser() -> clap::builder::RangedU64ValueParser<usize> {
     clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_JOBS)
-}
-
-/// Threads when `--jobs` is not given: every core, as cargo does (one where
-/// the count is unknown).
-pub fn default_jobs() -> usize {
-    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
 }
 
 pub mod bench_generalise;
