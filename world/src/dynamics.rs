@@ -298,6 +298,10 @@ pub struct Target {
     pub position: Vector3<f64>,
     /// Velocity feed-forward, m/s.
     pub velocity: Vector3<f64>,
+    /// Acceleration feed-forward, m/s² (PX4's offboard acceleration
+    /// setpoint): added to what the velocity loop asks, before collision
+    /// prevention and the limits. Zero for every setpoint a move becomes.
+    pub acceleration: Vector3<f64>,
 }
 
 impl From<base::Setpoint> for Target {
@@ -306,6 +310,7 @@ impl From<base::Setpoint> for Target {
         Target {
             position: v(sp.position_m),
             velocity: v(sp.velocity_m_s),
+            acceleration: Vector3::zeros(),
         }
     }
 }
@@ -533,6 +538,11 @@ impl Body {
         a.z = mag_z.copysign(dv.z);
         // Thrust against the drag at this speed, as in still air.
         a += spec.drag_per_s * self.velocity;
+        // Only when there is one: adding a zero could turn a -0.0 into a
+        // +0.0, and every move's flight stays bit for bit what it was.
+        if sp.acceleration != Vector3::zeros() {
+            a += sp.acceleration;
+        }
         self.brake_for(spec, seen, &mut a);
         cap_xy(&mut a, spec.acc_hor_max_m_s2);
         a.z = a.z.clamp(-spec.acc_down_max_m_s2, spec.acc_up_max_m_s2);
@@ -618,6 +628,7 @@ mod tests {
         let sp = Target {
             position: Vector3::new(0.0, 200.0, 20.0),
             velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
         };
         let top = fly(&spec, &mut b, &sp, 40.0);
         assert!(top > 0.99 * spec.xy_vel_max_m_s, "top speed {top}");
@@ -635,6 +646,7 @@ mod tests {
         let sp = Target {
             position: Vector3::new(50.0, -30.0, 35.0),
             velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
         };
         let mut prev = b.acceleration;
         for _ in 0..5_000 {
@@ -668,6 +680,7 @@ mod tests {
         let sp = Target {
             position: here,
             velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
         };
         fly(&spec, &mut b, &sp, 60.0);
         let offset = b.position - here;
@@ -693,6 +706,7 @@ mod tests {
         let sp = Target {
             position: Vector3::new(0.0, 200.0, 20.0),
             velocity: Vector3::new(0.0, 20.0, 0.0),
+            acceleration: Vector3::zeros(),
         };
         let dt = 1.0 / f64::from(spec.physics_hz);
         let mut top = 0.0f64;

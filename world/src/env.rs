@@ -327,6 +327,17 @@ impl World {
     /// the pose at the tick's end. In the discrete model this is one move
     /// toward `sp` ([`World::action_toward`]).
     pub fn fly(&mut self, sp: Setpoint) -> StepOutcome {
+        self.fly_with_acceleration(sp, [0.0; 3])
+    }
+
+    /// [`World::fly`] with an acceleration feed-forward, m/s² (world
+    /// frame): what a vehicle flying PX4's offboard acceleration setpoints
+    /// asks. The discrete model has no acceleration and moves as `fly` does.
+    pub fn fly_with_acceleration(
+        &mut self,
+        sp: Setpoint,
+        acceleration_m_s2: [f32; 3],
+    ) -> StepOutcome {
         let Some(m) = self.scenario.dynamics.multicopter() else {
             let to = FlyTarget::from(sp).position;
             return self.step(self.action_toward(to));
@@ -337,7 +348,11 @@ impl World {
         let Some(body) = self.body.as_mut() else {
             unreachable!("reset gives a multicopter scenario its body");
         };
-        let sp = FlyTarget::from(sp);
+        let a = acceleration_m_s2.map(f64::from);
+        let sp = FlyTarget {
+            acceleration: Vector3::new(a[0], a[1], a[2]),
+            ..FlyTarget::from(sp)
+        };
         let n = m.substeps();
         let dt = m.tick_s() / f64::from(n);
         let t0 = f64::from(self.tick);
