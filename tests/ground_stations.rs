@@ -60,9 +60,11 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
         "--remote",
         &format!("127.0.0.1:{port}"),
         // `sitl vehicle`'s default episodes: many landings, as a
-        // ground-station session has.
+        // ground-station session has. A bound on a hung session, far above
+        // the flight's own length (about 80 s of real time, the climbs and
+        // descents included).
         "--max-s",
-        "60",
+        "300",
     ]);
     let limit = world::dynamics::MulticopterSpec::default().xy_vel_max_m_s;
     let s = steps(
@@ -80,9 +82,12 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
             "battery",
             "param_int",
             "arm",
+            "takeoff",
             "offboard",
             "fly_20m",
             "velocity",
+            "acceleration",
+            "position_velocity_acceleration",
             "goto",
             "land",
             "disarm",
@@ -91,7 +96,7 @@ fn mavsdk_reads_the_vehicle_flies_it_in_offboard_and_lands() {
     );
     // Flown, not teleported: 20 m at no more than 12 m/s, with the
     // acceleration and jerk limits, takes seconds and many samples.
-    let fly = &s[11]["detail"];
+    let fly = &s[12]["detail"];
     let moved = fly["moved_m"].as_f64().unwrap();
     assert!((moved - 20.0).abs() < 0.05, "{fly}");
     assert!(fly["moving_samples"].as_u64().unwrap() > 10, "{fly}");

@@ -153,12 +153,15 @@ pub struct ReceivedSetpoint {
     /// Its `time_boot_ms` (the sender's clock, or the tick it answers).
     pub time_ms: u32,
     /// Position, local NED, metres, whatever frame it was sent in; `None`
-    /// for a velocity-only setpoint (the type mask ignores the position).
+    /// where the type mask ignores it (a velocity or acceleration setpoint).
     pub ned: Option<[f32; 3]>,
-    /// Velocity, local NED, m/s: a position setpoint's feed-forward, or a
-    /// velocity-only setpoint's velocity (zero where the type mask ignores
-    /// it).
-    pub vel_ned: [f32; 3],
+    /// Velocity, local NED, m/s: a position setpoint's feed-forward, or
+    /// what a velocity setpoint flies; `None` where the type mask ignores it.
+    pub vel_ned: Option<[f32; 3]>,
+    /// Acceleration, local NED, m/s²: a feed-forward, or what an
+    /// acceleration setpoint (neither position nor velocity) flies; `None`
+    /// where the type mask ignores it.
+    pub acc_ned: Option<[f32; 3]>,
     /// Vehicle time it arrived, milliseconds.
     pub received_ms: u32,
 }

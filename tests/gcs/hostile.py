@@ -70,6 +70,12 @@ def main():
     i = 0
     while time.time() < deadline and time.time() - heard < 1.0:
         i += 1
+        # Its HEARTBEAT with every round, as a ground station's 1 Hz one in
+        # lockstep's fast vehicle time: a peer silent for PEER_TIMEOUT_MS of
+        # vehicle time expires, and comes back of no known kind until its
+        # next HEARTBEAT says it is a ground station (which is what gets the
+        # tracker's forwarded traffic and the vehicle's setpoint).
+        conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
         guess_ms = int((time.time() - t0) * 1000)
         for stamp in (0, 0xFFFFFFF0, guess_ms):
             conn.mav.set_position_target_local_ned_send(stamp, 1, 1, mav.MAV_FRAME_LOCAL_NED, mask,

@@ -1,12 +1,15 @@
 """MAVSDK (the native `mavsdk` binding, pinned in setup.sh) against
 `tfdqn sitl vehicle --rate 10 --remote 127.0.0.1:PORT`: it listens on PORT
 (udpin, like a ground station waiting for PX4's `-o` stream), reads the
-version, position, home, attitude, landed state and battery, reads and
-sets an INT32 parameter, arms, starts offboard after one setpoint, flies
-20 m south (clear of paper-n3's buildings) never faster than the vehicle's
-speed limit, flies a velocity setpoint west, goes to a place with
-`goto_location`, lands, sees the vehicle disarm, and arms, takes off to
-a takeoff altitude it set and lands once more in the same session.
+version, position (on the ground, 0 m above home), home, attitude, landed
+state and battery, reads and sets an INT32 parameter, arms, takes off
+(AUTO.TAKEOFF climbing from 0 m, then HOLD), starts offboard after one
+setpoint, flies 20 m south (clear of paper-n3's buildings) never faster
+than the vehicle's speed limit, flies a velocity setpoint west, an
+acceleration setpoint north and a position with velocity and acceleration
+feed-forward, goes to a place with `goto_location`, lands (down to 0 m),
+sees the vehicle disarm, and arms, takes off to a takeoff altitude it set
+and lands once more in the same session.
 
 Usage: mavsdk_flight.py PORT XY_VEL_MAX_M_S
 
@@ -22,9 +25,9 @@ import time
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.info import Info
-from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.param import Param
-from mavsdk.plugins.telemetry import LandedState, Telemetry
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 TIMEOUT_S = 10.0
 
@@ -66,7 +69,8 @@ def main():
            err or {"flight_sw": f"{version.flight_sw_major}.{version.flight_sw_minor}.{version.flight_sw_patch}"})
 
     pos = until(lambda: (p := telemetry.position()) and math.isfinite(p.latitude_deg) and p)
-    report("position", pos is not None and abs(pos.latitude_deg - 47.3977) < 0.01 and pos.relative_altitude_m > 0,
+    # On the ground: at home's altitude.
+    report("position", pos is not None and abs(pos.latitude_deg - 47.3977) < 0.01 and abs(pos.relative_altitude_m) < 0.01,
            pos and {"lat": pos.latitude_deg, "lon": pos.longitude_deg, "rel_alt_m": pos.relative_altitude_m})
     home = until(lambda: (h := telemetry.home()) and math.isfinite(h.latitude_deg) and h)
     report("home", home is not None and abs(home.relative_altitude_m) < 0.01,
@@ -96,6 +100,21 @@ def main():
 
     _, err = attempt(action.arm)
     report("arm", err is None and until(telemetry.armed), err)
+
+    # Takeoff: AUTO.TAKEOFF climbs from the ground to the world's start
+    # level no faster than the climb limit (MPC_Z_VEL_MAX_UP, 3 m/s), then
+    # holds there.
+    _, err = attempt(action.takeoff)
+    saw_takeoff = until(lambda: telemetry.flight_mode() == FlightMode.TAKEOFF)
+    climb = []
+    deadline = time.time() + 3 * TIMEOUT_S
+    while time.time() < deadline and telemetry.flight_mode() != FlightMode.HOLD:
+        climb.append(-telemetry.position_velocity_ned().velocity.down_m_s)
+        time.sleep(0.05)
+    top_alt = telemetry.position().relative_altitude_m
+    report("takeoff", err is None and saw_takeoff and telemetry.flight_mode() == FlightMode.HOLD and top_alt > 5.0
+           and max(climb, default=0.0) <= 3.0 + 1e-3 and telemetry.landed_state() == LandedState.IN_AIR,
+           {"error": err, "top_rel_alt_m": top_alt, "fastest_climb_m_s": max(climb, default=None)})
 
     start = telemetry.position_velocity_ned().position
     offboard.set_position_ned(PositionNedYaw(start.north_m, start.east_m, start.down_m, 0.0))
@@ -137,6 +156,30 @@ def main():
     report("velocity", stopped and 3.0 < west < 12.0 and abs(there.north_m - here.north_m) < 0.5 and offboard.is_active(),
            {"west_m": west, "north_drift_m": there.north_m - here.north_m})
 
+    # An acceleration setpoint: 1 m/s² north for about 2 s; the vehicle's
+    # speed grows with it. Then zero velocity stops it.
+    here = telemetry.position_velocity_ned().position
+    offboard.set_acceleration_ned(AccelerationNed(1.0, 0.0, 0.0))
+    time.sleep(2.0)
+    north_speed = telemetry.position_velocity_ned().velocity.north_m_s
+    offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    stopped = until(lambda: math.hypot(*(lambda v: (v.north_m_s, v.east_m_s))(telemetry.position_velocity_ned().velocity)) < 0.05)
+    there = telemetry.position_velocity_ned().position
+    report("acceleration", stopped and 1.0 < north_speed < 3.0 and there.north_m - here.north_m > 1.0 and offboard.is_active(),
+           {"north_m_s_after_2s": north_speed, "north_m": there.north_m - here.north_m})
+
+    # A position 5 m south with velocity and acceleration feed-forward:
+    # flown there and settled.
+    here = telemetry.position_velocity_ned().position
+    goal = here.north_m - 5.0
+    offboard.set_position_velocity_acceleration_ned(PositionNedYaw(goal, here.east_m, here.down_m, 0.0),
+                                                    VelocityNedYaw(0.0, 0.0, 0.0, 0.0),
+                                                    AccelerationNed(0.0, 0.0, 0.0))
+    settled = until(lambda: (pv := telemetry.position_velocity_ned()) and abs(pv.position.north_m - goal) < 0.05
+                    and abs(pv.velocity.north_m_s) < 0.05 and pv, 3 * TIMEOUT_S)
+    report("position_velocity_acceleration", settled is not None,
+           {"off_m": (settled.position.north_m if settled else telemetry.position_velocity_ned().position.north_m) - goal})
+
     # goto_location (DO_REPOSITION): a place 8 m north at the same altitude.
     pos = telemetry.position()
     deg_per_m = 1.0 / 111_320.0
@@ -152,13 +195,16 @@ def main():
     in_air = until(lambda: telemetry.landed_state() == LandedState.LANDING)
     # Down to the floor at MPC_Z_VEL_MAX_DN (1.5 m/s): 15 m on paper-n3.
     on_ground = until(lambda: telemetry.landed_state() == LandedState.ON_GROUND, 4 * TIMEOUT_S)
-    report("land", err is None and in_air and on_ground, {"error": err, "saw_landing": bool(in_air)})
+    # Landed: back at home's altitude (the floor, then down to the ground).
+    landed_alt = telemetry.position().relative_altitude_m
+    report("land", err is None and in_air and on_ground and abs(landed_alt) < 0.01,
+           {"error": err, "saw_landing": bool(in_air), "landed_rel_alt_m": landed_alt})
     disarmed = until(lambda: not telemetry.armed())
     report("disarm", disarmed, "auto-disarm after COM_DISARM_LAND")
 
     # The same session again: arm, take off to 5 m above the start level
     # (MIS_TAKEOFF_ALT, which set_takeoff_altitude sets), land.
-    start_alt = telemetry.position().relative_altitude_m
+    start_alt = top_alt
     _, err_alt = attempt(lambda: action.set_takeoff_altitude(start_alt + 5.0))
     _, err = attempt(action.arm)
     armed = err is None and until(telemetry.armed)

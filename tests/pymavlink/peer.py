@@ -50,7 +50,8 @@ def main():
 
     lp = wait(conn, "LOCAL_POSITION_NED")
     st = wait(conn, "SYS_STATUS")
-    report("telemetry", lp is not None and st is not None and lp.z < 0,
+    # On the ground: at home's level (NED z 0).
+    report("telemetry", lp is not None and st is not None and abs(lp.z) < 1e-3,
            lp and {"x": lp.x, "y": lp.y, "z": lp.z, "time_boot_ms": lp.time_boot_ms})
 
     conn.mav.mission_request_list_send(1, 1, mav.MAV_MISSION_TYPE_FENCE)
@@ -87,8 +88,22 @@ def main():
     armed = wait(conn, "HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
     report("arm", ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED and armed is not None, ack and ack.result)
 
+    # The takeoff climbs from the ground (AUTO.TAKEOFF, main mode 4, sub 2)
+    # and holds at the top (AUTO.LOITER, sub 3): offboard waits for that.
     ack = command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), -lp.z)
-    report("takeoff", ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED, ack and ack.result)
+    def auto(sub):
+        return lambda m: m.get_srcComponent() == 1 and (m.custom_mode >> 16) & 0xFF == 4 \
+            and (m.custom_mode >> 24) & 0xFF == sub
+    climbing = wait(conn, "HEARTBEAT", auto(2))
+    # A ground station's own HEARTBEAT meanwhile (a silent peer expires).
+    holding = None
+    deadline = time.time() + 3 * TIMEOUT_S
+    while holding is None and time.time() < deadline:
+        conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+        holding = wait(conn, "HEARTBEAT", auto(3), timeout=0.25)
+    report("takeoff", ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED and climbing is not None
+           and holding is not None, {"result": ack and ack.result, "climbed": climbing is not None,
+                                     "holding": holding is not None})
 
     mask = 0x0DF8  # position only
 

@@ -288,26 +288,35 @@ impl Vehicle {
         if !self.armed || self.finished {
             return self.refused("Takeoff refused: not armed");
         }
-        // The world has no ground phase: the UAV hovers at its start
-        // level, the takeoff altitude unless MIS_TAKEOFF_ALT names
-        // another; then it holds (PX4's AUTO.TAKEOFF ends in AUTO.LOITER).
-        // The command's own altitude (param 7) is not read: the firmware
-        // sends its local height there, which PX4 would take for AMSL.
-        self.airborne = true;
-        self.disarm_at_ms = None;
-        if self.mode != Mode::Hold {
-            self.set_mode(Mode::Hold);
+        // From the ground (or part of the way up) PX4's AUTO.TAKEOFF
+        // climbs to the world's start level (`ground.rs`), then holds
+        // (AUTO.LOITER), flying on to MIS_TAKEOFF_ALT if it names another
+        // altitude; in the air it holds and flies there at once. The
+        // command's own altitude (param 7) is not read: the firmware sends
+        // its local height there, which PX4 would take for AMSL.
+        self.lift_off();
+        if !self.in_the_world() {
+            self.set_mode(Mode::Takeoff);
+        } else {
+            if self.mode != Mode::Hold {
+                self.set_mode(Mode::Hold);
+            }
+            self.fly_on_to_takeoff_altitude();
         }
+        self.state_changed = true;
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// After a takeoff, at the world's start level: MIS_TAKEOFF_ALT, where
+    /// it names another altitude, is flown, so an episode begins.
+    pub(super) fn fly_on_to_takeoff_altitude(&mut self) {
         let here = self.world.estimate();
         if let Some(alt) = self.cfg.takeoff_alt_m {
             if (f64::from(alt) - here.z).abs() > 0.01 {
-                // Another altitude: flown, so an episode begins.
                 self.hold_at = Some([here.x as f32, here.y as f32, alt]);
                 self.start_episode_if_idle();
             }
         }
-        self.state_changed = true;
-        MavResult::MAV_RESULT_ACCEPTED
     }
 
     /// MAV_CMD_DO_REPOSITION (MAVSDK's `goto_location`): PX4 switches to
@@ -394,22 +403,27 @@ impl Vehicle {
             let why = "Offboard refused: stream setpoints first";
             return self.refused_as(MavResult::MAV_RESULT_TEMPORARILY_REJECTED, why);
         }
+        if self.mode == Mode::Takeoff {
+            // The setpoints streamed meanwhile are from part of the way up.
+            let why = "Offboard refused: taking off";
+            return self.refused_as(MavResult::MAV_RESULT_TEMPORARILY_REJECTED, why);
+        }
         if self.mode == Mode::Offboard && self.controller == Some(addr) {
             return MavResult::MAV_RESULT_ACCEPTED;
         }
         self.set_mode(Mode::Offboard);
         self.controller = Some(addr);
-        self.airborne = true;
-        self.disarm_at_ms = None;
+        self.lift_off();
         self.state_changed = true;
         self.start_episode_if_idle();
         MavResult::MAV_RESULT_ACCEPTED
     }
 
     /// An episode begins when the vehicle is first flown somewhere (offboard,
-    /// a reposition): the world steps from the next tick on.
-    fn start_episode_if_idle(&mut self) {
-        if !self.started {
+    /// a reposition) in the world: the world steps from the next tick on.
+    /// Below the world it begins at the top of the climb (`ground.rs`).
+    pub(super) fn start_episode_if_idle(&mut self) {
+        if !self.started && self.in_the_world() {
             self.started = true;
             self.skip_step = true;
             self.engaged_mid_tick = !self.answered;
@@ -503,7 +517,7 @@ mod tests {
             "not flying"
         );
         b.result(GCS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
-        b.result(GCS, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]);
+        b.take_off(GCS);
         let here = b.here();
         // 10 m south and 6 m west of here, at the height it has.
         let (north, east) = (f64::from(here[0]) - 10.0, f64::from(here[1]) - 6.0);

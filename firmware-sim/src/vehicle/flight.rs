@@ -1,6 +1,8 @@
 //! Flight by mode, one world tick at a time: offboard flies toward the
 //! controller's setpoint, hold stays, land descends, return to launch flies home
-//! at its altitude and then lands. The world's dynamics decide how
+//! at its altitude and then lands; below the world, the ground phase
+//! ([`super::ground`]) flies the takeoff's climb and the landing's last
+//! descent instead. The world's dynamics decide how
 //! ([`world::dynamics`]): one discrete move by the world's rules, or a
 //! multicopter's tick through [`World::fly`]. Here too the episode ends
 //! (the world is done, or the vehicle landed) and the world is reset for
@@ -22,11 +24,14 @@ pub enum Mode {
     Hold,
     /// OFFBOARD: flies the controller's setpoints.
     Offboard,
-    /// AUTO.LAND: descends a level per tick; at the lowest level it
-    /// touches down (the world has no ground phase below it).
+    /// AUTO.LAND: descends a level per tick to the lowest level, then
+    /// below the world to the ground ([`super::ground`]).
     Land,
     /// AUTO.RTL: flies to home at its altitude, then lands.
     ReturnToLaunch,
+    /// AUTO.TAKEOFF: climbs from the ground to the world's start level, then
+    /// holds ([`super::ground`]).
+    Takeoff,
 }
 
 impl Mode {
@@ -37,6 +42,7 @@ impl Mode {
             Mode::Offboard => px4::custom_mode(px4::MAIN_OFFBOARD, 0),
             Mode::Land => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND),
             Mode::ReturnToLaunch => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_RTL),
+            Mode::Takeoff => px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF),
         }
     }
 }
@@ -47,16 +53,21 @@ impl Vehicle {
     pub(super) fn set_mode(&mut self, mode: Mode) {
         // A new mode's hold (or a reposition's) starts where it is set.
         self.velocity_goal = None;
+        self.accel_velocity = None;
         self.hold_at = None;
         self.mode = mode;
         self.failsafe = false;
     }
 
-    /// The tick's flight: the world steps while an episode is in flight
-    /// (but not on the tick that engaged offboard, whose answer is the
-    /// controller's first decision); with none in flight, a landing or a return
-    /// to launch touches down at once.
+    /// The tick's flight: below the world, the ground phase's; else the
+    /// world steps while an episode is in flight (but not on the tick that
+    /// engaged offboard, whose answer is the controller's first decision);
+    /// with none in flight, a landing or a return to launch comes down from
+    /// where the vehicle is.
     pub(super) fn fly_by_mode(&mut self) {
+        if self.fly_ground_phase() {
+            return;
+        }
         if self.started {
             if self.skip_step {
                 // The tick that engaged offboard: the world is still at tick 0,
@@ -77,8 +88,10 @@ impl Vehicle {
             }
         } else if self.airborne && matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
             // No episode in flight: the world is not stepping, so the
-            // vehicle is at home and its start level, and lands at once.
-            self.touchdown();
+            // vehicle is at home and its start level, and comes down from
+            // there.
+            self.set_mode(Mode::Land);
+            self.begin_last_descent();
         }
     }
 
@@ -103,7 +116,7 @@ impl Vehicle {
     /// [`Vehicle::fly_world`], else one discrete move by the world's rules.
     fn step_world(&mut self) {
         if self.mode == Mode::Land && self.at_lowest_level() {
-            self.touchdown();
+            self.begin_last_descent();
             return;
         }
         if self.world.body().is_some() {
@@ -112,12 +125,13 @@ impl Vehicle {
         }
         let now = self.world.uav_position();
         let action = match self.mode {
-            Mode::Offboard => self.offboard_goal().map_or(Action::Hold, |(ned, _)| {
-                let t = wire::world_from_ned(ned);
+            Mode::Offboard => self.offboard_goal().map_or(Action::Hold, |goal| {
+                let t = wire::world_from_ned(goal.ned);
                 self.action_toward([f64::from(t[0]), f64::from(t[1]), f64::from(t[2])])
             }),
-            // A reposition's place, else where it is.
-            Mode::Hold => self.hold_at.map_or(Action::Hold, |h| {
+            // A reposition's place, else where it is (a takeoff is over
+            // before the world flies).
+            Mode::Hold | Mode::Takeoff => self.hold_at.map_or(Action::Hold, |h| {
                 self.action_toward([f64::from(h[0]), f64::from(h[1]), f64::from(h[2])])
             }),
             Mode::Land => Action::Down,
@@ -128,7 +142,7 @@ impl Vehicle {
                         self.set_mode(Mode::Land);
                         self.state_changed = true;
                         if self.at_lowest_level() {
-                            self.touchdown();
+                            self.begin_last_descent();
                             return;
                         }
                         Action::Down
@@ -162,16 +176,17 @@ impl Vehicle {
             Mode::Offboard => self.offboard_goal(),
             _ => None,
         };
+        let acceleration = controller.map_or([0.0; 3], |g| wire::world_from_ned(g.acc));
         // Hold, or offboard without a setpoint yet: stay where that began.
         if controller.is_some() || matches!(self.mode, Mode::Land | Mode::ReturnToLaunch) {
             self.hold_at = None;
         }
         let sp = match (self.mode, controller) {
-            (Mode::Offboard, Some((ned, vel_ned))) => base::Setpoint {
-                position_m: wire::world_from_ned(ned),
-                velocity_m_s: wire::world_from_ned(vel_ned),
+            (Mode::Offboard, Some(goal)) => base::Setpoint {
+                position_m: wire::world_from_ned(goal.ned),
+                velocity_m_s: wire::world_from_ned(goal.vel),
             },
-            (Mode::Offboard | Mode::Hold, _) => {
+            (Mode::Offboard | Mode::Hold | Mode::Takeoff, _) => {
                 base::Setpoint::hold(*self.hold_at.get_or_insert(here))
             }
             (Mode::Land, _) => {
@@ -191,7 +206,7 @@ impl Vehicle {
                 base::Setpoint::hold(home)
             }
         };
-        self.world.fly(sp);
+        self.world.fly_with_acceleration(sp, acceleration);
         self.counters.ticks += 1;
         if let Some(b) = self.world.body() {
             let v = b.velocity;
@@ -215,13 +230,14 @@ impl Vehicle {
 
     /// Landed: the episode in flight (if any) ends here, and the vehicle
     /// disarms after COM_DISARM_LAND.
-    fn touchdown(&mut self) {
+    pub(super) fn touchdown(&mut self) {
         self.counters.landings += 1;
         self.statustext = Some((MavSeverity::MAV_SEVERITY_INFO, "Landing detected".into()));
         if self.started {
             self.end_episode(false);
         }
         self.airborne = false;
+        self.ground = super::Ground::Landed;
         self.set_mode(Mode::Hold);
         self.state_changed = true;
         self.disarm_at_ms = self
@@ -253,6 +269,8 @@ impl Vehicle {
             self.armed = false;
         }
         self.airborne = false;
+        // The reset puts it back on the ground, at the next start.
+        self.ground = super::Ground::Landed;
         self.set_mode(Mode::Hold);
         self.velocity_ned = [0.0; 3];
         // The peers outlive the episode (their streams, sequence numbers
@@ -307,7 +325,8 @@ mod tests {
         while b.v.airborne() {
             b.tick();
             ticks += 1;
-            assert!(ticks < 20, "still in the air");
+            // Down the band to its floor, then to the ground (`ground.rs`).
+            assert!(ticks < 100, "still in the air");
         }
         assert_eq!(b.v.results().len(), 1, "landing ended the episode");
         assert!(b.v.armed());
@@ -388,7 +407,7 @@ mod tests {
             b.result(GCS, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
             MavResult::MAV_RESULT_ACCEPTED
         );
-        for _ in 0..30 {
+        for _ in 0..100 {
             b.tick();
         }
         assert!(!b.v.airborne());

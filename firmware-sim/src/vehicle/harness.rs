@@ -179,6 +179,24 @@ impl Harness {
     pub(super) fn here(&self) -> [f32; 3] {
         self.v.position_ned()
     }
+
+    /// A takeoff from `port`, ticked until its climb is over (each tick
+    /// answered with a hold, as the firmware streams them).
+    pub(super) fn take_off(&mut self, port: u16) {
+        assert_eq!(
+            self.result(port, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for _ in 0..1000 {
+            if self.v.mode() != super::Mode::Takeoff {
+                return;
+            }
+            let (t, here) = (self.v.time_ms(), self.here());
+            self.setpoint(port, t, here);
+            self.tick();
+        }
+        panic!("the takeoff's climb never ended");
+    }
 }
 
 pub(super) fn decode(bytes: &[u8]) -> Vec<MavMessage> {
@@ -191,7 +209,8 @@ pub(super) fn decode(bytes: &[u8]) -> Vec<MavMessage> {
 pub(super) const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
 pub(super) const OFFBOARD: [f32; 7] = [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0];
 
-/// The firmware (port FIRMWARE) armed and in offboard.
+/// The firmware (port FIRMWARE) armed, taken off (the climb flown) and in
+/// offboard, as the firmware flies a PX4.
 pub(super) fn flying(lockstep: bool) -> Harness {
     let mut b = Harness::new(lockstep);
     b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
@@ -199,6 +218,7 @@ pub(super) fn flying(lockstep: bool) -> Harness {
         b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM),
         MavResult::MAV_RESULT_ACCEPTED
     );
+    b.take_off(FIRMWARE);
     let here = b.here();
     b.setpoint(FIRMWARE, 0, here);
     assert_eq!(

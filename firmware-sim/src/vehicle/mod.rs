@@ -57,8 +57,9 @@
 //! | `config.rs` | [`VehicleConfig`], [`GeoOrigin`], [`FenceFrames`], [`Clock`] |
 //! | `counters.rs` | [`VehicleCounters`], one for every service |
 //! | `commander.rs` | COMMAND_LONG and COMMAND_INT: acks, arming, takeoff, land, return to launch, a reposition, modes, the offboard request |
-//! | `offboard.rs` | setpoints (PX4's frames, positions and velocities), the lockstep answer, the shield reports (`ShieldReports`), the offboard-loss failsafe |
+//! | `offboard.rs` | setpoints (PX4's frames, positions, velocities and accelerations), the lockstep answer, the shield reports (`ShieldReports`), the offboard-loss failsafe |
 //! | `flight.rs` | [`Mode`]: flight by mode, touchdown, auto-disarm, the end of an episode |
+//! | `ground.rs` | the ground phase the world lacks: on the ground, the takeoff's climb, the landing's last descent |
 //! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET; the simulated battery |
 //! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL, forwarding the tracker's broadcasts |
 //! | `output.rs` | a frame out to one peer (signed with a key), the reply budget |
@@ -74,6 +75,7 @@ mod commander;
 mod config;
 mod counters;
 mod flight;
+mod ground;
 mod handshake;
 mod mission;
 mod offboard;
@@ -103,6 +105,7 @@ pub use crate::vehicle_udp::{serve, ServeError, VehicleReport};
 pub use config::{Clock, FenceFrames, GeoOrigin, LossAction, VehicleConfig};
 pub use counters::VehicleCounters;
 pub use flight::Mode;
+use ground::Ground;
 pub use handshake::PX4_VERSION;
 use mission::{Fence, Missions};
 use offboard::ShieldReports;
@@ -187,6 +190,14 @@ pub struct Vehicle {
     /// A velocity setpoint's goal, local NED: where the vehicle would be
     /// had it flown the velocity since it began ([`Vehicle::offboard_goal`]).
     velocity_goal: Option<[f32; 3]>,
+    /// An acceleration setpoint's velocity, local NED: what the vehicle's
+    /// velocity had been when it began, plus the acceleration flown since
+    /// ([`Vehicle::offboard_goal`]).
+    accel_velocity: Option<[f32; 3]>,
+    /// Where it is while the world does not fly it: on the ground, climbing
+    /// to the world's start level, or descending from the band's floor
+    /// ([`ground`]).
+    ground: Ground,
     /// The last reason a setpoint was refused, said once in a STATUSTEXT.
     setpoint_refusal: Option<&'static str>,
     /// Vehicle time spent armed, milliseconds: what the simulated battery
@@ -250,6 +261,8 @@ impl Vehicle {
             velocity_ned: [0.0; 3],
             hold_at: None,
             velocity_goal: None,
+            accel_velocity: None,
+            ground: Ground::Landed,
             setpoint_refusal: None,
             armed_ms: 0,
             disarm_at_ms: None,

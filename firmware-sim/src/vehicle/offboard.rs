@@ -1,8 +1,9 @@
 //! Offboard: the controller's setpoints and its answers to the lockstep ticks.
 //!
 //! Every peer's SET_POSITION_TARGET_LOCAL_NED is checked (a frame PX4
-//! takes: local NED, local offset, body; a position, a velocity or both;
-//! finite; not older than that sender's last), turned into the local NED
+//! takes: local NED, local offset, body; a position, a velocity, an
+//! acceleration, or a position or velocity with the later ones as
+//! feed-forward; finite; not older than that sender's last), turned into the local NED
 //! frame and kept per peer ([`crate::peers`]); a refused one is counted and
 //! said in a STATUSTEXT, once per reason; in offboard only the controller's flies
 //! the vehicle, and another peer's is refused and counted. Offboard fails
@@ -23,9 +24,25 @@ use world::policy::ShieldCounters;
 use super::{LossAction, Mode, Vehicle};
 use crate::peers::ReceivedSetpoint;
 
-/// A setpoint in the local NED frame: its position (none for a velocity
-/// setpoint) and velocity.
-type SetpointNed = (Option<[f32; 3]>, [f32; 3]);
+/// A setpoint in the local NED frame: its position, velocity and
+/// acceleration, each `None` where the type mask ignores it.
+type SetpointNed = (Option<[f32; 3]>, Option<[f32; 3]>, Option<[f32; 3]>);
+
+/// Where offboard flies this tick, local NED: a position, with the
+/// velocity and acceleration feed-forward the vehicle flies it with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Goal {
+    /// Where to be, metres.
+    pub(super) ned: [f32; 3],
+    /// Velocity feed-forward, m/s.
+    pub(super) vel: [f32; 3],
+    /// Acceleration feed-forward, m/s².
+    pub(super) acc: [f32; 3],
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED's FORCE_SET bit: the acceleration is a
+/// force, which no PX4 multicopter flies.
+const FORCE_SET: u16 = 1 << 9;
 
 /// The vehicle's heading, radians from north: it flies without turning.
 pub(super) const HEADING_RAD: f32 = 0.0;
@@ -137,7 +154,7 @@ impl Vehicle {
         sp: &SET_POSITION_TARGET_LOCAL_NED_DATA,
         sequence: u8,
     ) {
-        let (ned, vel_ned) = match self.setpoint_in_ned(sp) {
+        let (ned, vel_ned, acc_ned) = match self.setpoint_in_ned(sp) {
             Ok(target) => target,
             Err(why) => {
                 self.counters.setpoints_rejected += 1;
@@ -165,6 +182,7 @@ impl Vehicle {
             time_ms: sp.time_boot_ms,
             ned,
             vel_ned,
+            acc_ned,
             received_ms: self.time_ms,
         });
         if controller {
@@ -180,11 +198,11 @@ impl Vehicle {
     /// `sp` in the local NED frame, as PX4 reads SET_POSITION_TARGET_LOCAL_NED:
     /// the position (absolute in MAV_FRAME_LOCAL_NED, an offset from where
     /// the vehicle is in LOCAL_OFFSET_NED, BODY_NED and BODY_OFFSET_NED,
-    /// the body frames turned by the heading) or none (all three position
-    /// bits of the type mask set: a velocity setpoint), and the velocity
-    /// (its bits clear; zero else), in the body frames turned too. An
-    /// acceleration alone is refused: the vehicle flies positions and
-    /// velocities (PX4's multicopter takes one as a feed-forward only).
+    /// the body frames turned by the heading), the velocity and the
+    /// acceleration, each given by clearing its three bits of the type mask
+    /// (`None` with all three set), in the body frames turned too. At least
+    /// one of them, as PX4 asks; an acceleration as a force (FORCE_SET) is
+    /// refused, as PX4's multicopter refuses it.
     #[allow(
         deprecated,
         reason = "MAV_FRAME_BODY_NED and BODY_OFFSET_NED: superseded by BODY_FRD, still what PX4 takes and MAVProxy sends"
@@ -194,19 +212,33 @@ impl Vehicle {
         sp: &SET_POSITION_TARGET_LOCAL_NED_DATA,
     ) -> Result<SetpointNed, &'static str> {
         let mask = sp.type_mask.bits();
-        let (position, velocity) = (mask & 0b111, (mask >> 3) & 0b111);
+        let (position, velocity, acceleration) =
+            (mask & 0b111, (mask >> 3) & 0b111, (mask >> 6) & 0b111);
         if position != 0 && position != 0b111 {
             return Err("Setpoint refused: x, y and z together, or none");
         }
         if velocity != 0 && velocity != 0b111 {
             return Err("Setpoint refused: vx, vy, vz together, or none");
         }
-        if position != 0 && velocity != 0 {
-            return Err("Setpoint refused: no position or velocity");
+        if acceleration != 0 && acceleration != 0b111 {
+            return Err("Setpoint refused: afx, afy, afz together, or none");
+        }
+        if position != 0 && velocity != 0 && acceleration != 0 {
+            return Err("Setpoint refused: nothing to fly");
+        }
+        if acceleration == 0 && mask & FORCE_SET != 0 {
+            return Err("Setpoint refused: a force, not an acceleration");
         }
         let finite = |v: [f32; 3]| v.iter().all(|c| c.is_finite());
-        let (p, v) = ([sp.x, sp.y, sp.z], [sp.vx, sp.vy, sp.vz]);
-        if (position == 0 && !finite(p)) || (velocity == 0 && !finite(v)) {
+        let (p, v, a) = (
+            [sp.x, sp.y, sp.z],
+            [sp.vx, sp.vy, sp.vz],
+            [sp.afx, sp.afy, sp.afz],
+        );
+        if (position == 0 && !finite(p))
+            || (velocity == 0 && !finite(v))
+            || (acceleration == 0 && !finite(a))
+        {
             return Err("Setpoint refused: a value is not finite");
         }
         // The vehicle flies without turning: its heading is north (yaw 0,
@@ -234,8 +266,9 @@ impl Vehicle {
                 false => p,
             }
         });
-        let vel = if velocity == 0 { turn(v) } else { [0.0; 3] };
-        Ok((ned, vel))
+        let vel = (velocity == 0).then(|| turn(v));
+        let acc = (acceleration == 0).then(|| turn(a));
+        Ok((ned, vel, acc))
     }
 
     /// A refused setpoint: STATUSTEXT says why to every peer (each reason
@@ -248,26 +281,62 @@ impl Vehicle {
         }
     }
 
-    /// Where offboard flies this tick, local NED: the controller's position
-    /// and its velocity feed-forward, or for a velocity setpoint a goal that
-    /// moves at that velocity from where the vehicle was when it began
-    /// (what PX4's velocity control amounts to: the vehicle follows the
-    /// integrated velocity). `None` without a setpoint.
-    pub(super) fn offboard_goal(&mut self) -> Option<([f32; 3], [f32; 3])> {
+    /// Where offboard flies this tick, local NED ([`Goal`]): the
+    /// controller's position with its feed-forward; for a velocity setpoint
+    /// a goal that moves at that velocity from where the vehicle was when it
+    /// began (what PX4's velocity control amounts to: the vehicle follows
+    /// the integrated velocity); for an acceleration setpoint a velocity
+    /// that grows by it each tick from the vehicle's own when it began,
+    /// held within the multicopter's speed limits, and a goal that moves at
+    /// that velocity, with the acceleration as feed-forward (what PX4's
+    /// acceleration control amounts to: the vehicle's acceleration follows
+    /// the setpoint until a speed limit). `None` without a setpoint.
+    pub(super) fn offboard_goal(&mut self) -> Option<Goal> {
         let sp = self.controller_setpoint()?;
-        match sp.ned {
-            Some(ned) => {
-                self.velocity_goal = None;
-                Some((ned, sp.vel_ned))
-            }
-            None => {
-                let dt = self.cfg.tick_ms as f32 / 1000.0;
-                let from = self.velocity_goal.unwrap_or_else(|| self.position_ned());
-                let goal = [0, 1, 2].map(|i| from[i] + sp.vel_ned[i] * dt);
-                self.velocity_goal = Some(goal);
-                Some((goal, sp.vel_ned))
-            }
+        let zero = [0.0; 3];
+        if let Some(ned) = sp.ned {
+            self.velocity_goal = None;
+            self.accel_velocity = None;
+            return Some(Goal {
+                ned,
+                vel: sp.vel_ned.unwrap_or(zero),
+                acc: sp.acc_ned.unwrap_or(zero),
+            });
         }
+        let dt = self.cfg.tick_ms as f32 / 1000.0;
+        let (vel, acc) = match (sp.vel_ned, sp.acc_ned) {
+            (Some(vel), acc) => {
+                self.accel_velocity = None;
+                (vel, acc.unwrap_or(zero))
+            }
+            (None, acc) => {
+                let acc = acc.unwrap_or(zero);
+                let was = self.accel_velocity.unwrap_or(self.velocity_ned);
+                let vel = self.within_speed_limits([0, 1, 2].map(|i| was[i] + acc[i] * dt));
+                self.accel_velocity = Some(vel);
+                // What the limits leave of the acceleration.
+                (vel, [0, 1, 2].map(|i| (vel[i] - was[i]) / dt.max(1e-3)))
+            }
+        };
+        let from = self.velocity_goal.unwrap_or_else(|| self.position_ned());
+        let ned = [0, 1, 2].map(|i| from[i] + vel[i] * dt);
+        self.velocity_goal = Some(ned);
+        Some(Goal { ned, vel, acc })
+    }
+
+    /// `vel` (NED, m/s) within the multicopter's speed limits (the
+    /// scenario's, else the default multicopter's): horizontal, climb and
+    /// descent.
+    fn within_speed_limits(&self, vel: [f32; 3]) -> [f32; 3] {
+        let spec = self.multicopter_spec();
+        let xy = vel[0].hypot(vel[1]);
+        let most = spec.xy_vel_max_m_s as f32;
+        let scale = if xy > most { most / xy } else { 1.0 };
+        let z = vel[2].clamp(
+            -(spec.z_vel_max_up_m_s as f32),
+            spec.z_vel_max_dn_m_s as f32,
+        );
+        [vel[0] * scale, vel[1] * scale, z]
     }
 
     /// A lockstep tick is answered by the controller's setpoint stamped with it
@@ -460,8 +529,9 @@ mod tests {
             let mut b = Harness::new(true);
             b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
             b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+            b.take_off(FIRMWARE);
             let here = b.here();
-            b.setpoint(FIRMWARE, 0, here);
+            b.setpoint(FIRMWARE, b.v.time_ms(), here);
             b.tick();
             let t = b.v.time_ms();
             assert!(!b.v.answered());
@@ -500,9 +570,10 @@ mod tests {
         let mut b = Harness::new(true);
         b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
         b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
-        let here = b.here();
-        b.send(FIRMWARE, &shield_report(0, 0));
-        b.setpoint(FIRMWARE, 0, here);
+        b.take_off(FIRMWARE);
+        let (here, t0) = (b.here(), b.v.time_ms());
+        b.send(FIRMWARE, &shield_report(t0, 0));
+        b.setpoint(FIRMWARE, t0, here);
         b.tick();
         let t = b.v.time_ms();
         assert_eq!(
@@ -615,6 +686,88 @@ mod tests {
         assert_eq!(b.here()[0], here[0] + 4.0);
     }
 
+    /// Acceleration only: position, velocity and yaw ignored (MAVSDK's
+    /// `set_acceleration_ned`).
+    const ACCELERATION_ONLY: u16 = 0b0000_1100_0011_1111;
+
+    /// An acceleration setpoint under the multicopter: the vehicle's speed
+    /// grows at the asked rate (within the jerk limit's lag) until the
+    /// speed limit, and holds there; a position with velocity and
+    /// acceleration feed-forward (MAVSDK's
+    /// `set_position_velocity_acceleration_ned`) is flown to its place.
+    #[test]
+    fn an_acceleration_setpoint_is_flown_to_the_speed_limit() {
+        let mut scenario = world::Scenario::load("paper-n3").unwrap();
+        scenario.dynamics = world::dynamics::Dynamics::preset("multicopter", 100).unwrap();
+        let limit = scenario.dynamics.multicopter().unwrap().xy_vel_max_m_s as f32;
+        let mut b = Harness::flying_as(scenario, false);
+        b.hello(FIRMWARE, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+        b.take_off(FIRMWARE);
+        let home = b.here();
+        b.setpoint(FIRMWARE, b.v.time_ms(), home);
+        b.result(FIRMWARE, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD);
+        b.tick();
+        let accelerate = |b: &mut Harness, a: [f32; 3]| {
+            let mut sp = sent(
+                b.v.time_ms(),
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                ACCELERATION_ONLY,
+                [0.0; 3],
+                [0.0; 3],
+            );
+            (sp.afx, sp.afy, sp.afz) = (a[0], a[1], a[2]);
+            b.send(FIRMWARE, &sp);
+            b.tick();
+        };
+        // 1 m/s² north for 3 s (30 ticks of 100 ms).
+        for _ in 0..30 {
+            accelerate(&mut b, [1.0, 0.0, 0.0]);
+        }
+        let v = b.v.local_position();
+        assert!((2.4..=3.1).contains(&v.vx), "{v:?} after 3 s at 1 m/s²");
+        assert!(v.vy.abs() < 0.05 && v.vz.abs() < 0.05, "{v:?}");
+        // On, to the limit and no faster.
+        let mut fastest = 0.0f32;
+        for _ in 0..200 {
+            accelerate(&mut b, [3.0, 0.0, 0.0]);
+            let v = b.v.local_position();
+            fastest = fastest.max(v.vx.hypot(v.vy));
+            assert!(v.vx.hypot(v.vy) <= limit * (1.0 + 1e-6), "{v:?}");
+            if b.v.world().done() {
+                break;
+            }
+        }
+        assert!(fastest > 0.9 * limit, "{fastest} m/s, the limit {limit}");
+        assert_eq!(b.v.counters().setpoints_rejected, 0);
+    }
+
+    /// A position with velocity and acceleration feed-forward is kept with
+    /// both, and flown to its place.
+    #[test]
+    fn a_position_with_acceleration_feed_forward_is_flown_there() {
+        let mut b = flying(false);
+        let here = b.here();
+        let mut sp = sent(
+            b.v.time_ms(),
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0b0000_1100_0000_0000,
+            [here[0] + 6.0, here[1], here[2]],
+            [1.0, 0.0, 0.0],
+        );
+        sp.afx = 0.5;
+        b.send(FIRMWARE, &sp);
+        let kept = b.v.controller_setpoint().expect("kept");
+        assert_eq!(
+            (kept.vel_ned, kept.acc_ned),
+            (Some([1.0, 0.0, 0.0]), Some([0.5, 0.0, 0.0]))
+        );
+        for _ in 0..6 {
+            b.tick();
+        }
+        assert_eq!(b.here()[0], here[0] + 6.0);
+    }
+
     #[test]
     fn a_refused_setpoint_is_said_once_per_reason() {
         let mut b = flying(false);
@@ -658,22 +811,34 @@ mod tests {
             ),
         );
         assert_eq!(texts(&b.tick()), ["Setpoint refused: frame not supported"]);
-        // Accelerations alone: nothing to fly.
+        // Everything ignored: nothing to fly.
         b.send(
             GCS,
             &sent(
                 t + 3,
                 MavFrame::MAV_FRAME_LOCAL_NED,
-                0b0000_1100_0011_1111,
+                0b0000_1101_1111_1111,
+                [0.0; 3],
+                [0.0; 3],
+            ),
+        );
+        assert_eq!(texts(&b.tick()), ["Setpoint refused: nothing to fly"]);
+        // An acceleration that is a force (FORCE_SET).
+        b.send(
+            GCS,
+            &sent(
+                t + 4,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                0b0000_1110_0011_1111,
                 [0.0; 3],
                 [0.0; 3],
             ),
         );
         assert_eq!(
             texts(&b.tick()),
-            ["Setpoint refused: no position or velocity"]
+            ["Setpoint refused: a force, not an acceleration"]
         );
-        assert_eq!(b.v.counters().setpoints_rejected, rejected + 4);
+        assert_eq!(b.v.counters().setpoints_rejected, rejected + 5);
     }
 
     #[test]

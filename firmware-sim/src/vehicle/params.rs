@@ -397,13 +397,14 @@ mod tests {
             param_id: "MIS_TAKEOFF_ALT".into(),
             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
         };
-        let start = -b.here()[2];
+        // The world's start level: where the takeoff's climb ends.
+        let start = b.v.world().uav_position().z as f32;
         let r = b.send(GCS, &set(500.0));
         assert!(matches!(&r[0], MavMessage::PARAM_ERROR(_)), "{r:?}");
         let r = b.send(GCS, &set(start + 10.0));
         assert!(matches!(&r[..], [MavMessage::PARAM_VALUE(v)] if v.param_value == start + 10.0));
         b.result(GCS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
-        b.result(GCS, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]);
+        b.take_off(GCS);
         for _ in 0..5 {
             b.tick();
         }

@@ -153,22 +153,23 @@ impl Vehicle {
 
     /// POSITION_TARGET_LOCAL_NED (#85), for ground stations in offboard:
     /// what the controller asked for, as the vehicle flies it (a velocity
-    /// setpoint's moving goal; the position bits cleared, the velocity's
-    /// set where it is used), as PX4 reports its setpoint.
+    /// or acceleration setpoint's moving goal and velocity; the position
+    /// and velocity bits cleared), as PX4 reports its setpoint.
     fn position_target(&self) -> Option<POSITION_TARGET_LOCAL_NED_DATA> {
         if self.mode != Mode::Offboard {
             return None;
         }
         let sp = self.controller_setpoint()?;
         let ned = sp.ned.or(self.velocity_goal)?;
+        let vel = sp.vel_ned.or(self.accel_velocity).unwrap_or([0.0; 3]);
         Some(POSITION_TARGET_LOCAL_NED_DATA {
             time_boot_ms: self.time_ms,
             x: ned[0],
             y: ned[1],
             z: ned[2],
-            vx: sp.vel_ned[0],
-            vy: sp.vel_ned[1],
-            vz: sp.vel_ned[2],
+            vx: vel[0],
+            vy: vel[1],
+            vz: vel[2],
             coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
             type_mask: PositionTargetTypemask::from_bits_truncate(
                 wire::POSITION_VELOCITY_TYPE_MASK,

@@ -134,10 +134,19 @@ impl Vehicle {
         }
     }
 
-    /// Where the autopilot believes it is (a multicopter's estimate).
+    /// Where the autopilot believes it is (a multicopter's estimate), less
+    /// how far below the world it is on the ground ([`super::ground`]).
     pub(super) fn position_ned(&self) -> [f32; 3] {
-        let p = self.world.estimate();
+        let p = self.reported();
         wire::ned_from_world([p.x as f32, p.y as f32, p.z as f32])
+    }
+
+    /// The world's estimate of the vehicle's position, less how far below
+    /// the world it is on the ground ([`super::ground`]).
+    fn reported(&self) -> nalgebra::Vector3<f64> {
+        let mut p = self.world.estimate();
+        p.z -= self.below_world_m();
+        p
     }
 
     /// LOCAL_POSITION_NED (#32): the estimate and the velocity, stamped
@@ -158,7 +167,7 @@ impl Vehicle {
     /// The vehicle's place: latitude and longitude (degE7), altitude above
     /// mean sea level and above home (mm).
     fn global(&self) -> ([i32; 2], i32, i32) {
-        let p = self.world.estimate();
+        let p = self.reported();
         let ll = self.origin.place_e7(p.y, p.x);
         let mm = |m: f64| (m * 1000.0).round().clamp(-2.0e9, 2.0e9) as i32;
         (ll, mm(self.cfg.origin.alt_m + p.z), mm(p.z))
@@ -235,6 +244,8 @@ impl Vehicle {
             MavLandedState::MAV_LANDED_STATE_ON_GROUND
         } else if self.mode == Mode::Land {
             MavLandedState::MAV_LANDED_STATE_LANDING
+        } else if self.mode == Mode::Takeoff {
+            MavLandedState::MAV_LANDED_STATE_TAKEOFF
         } else {
             MavLandedState::MAV_LANDED_STATE_IN_AIR
         }

@@ -39,6 +39,9 @@ pub(super) struct Vehicle {
     /// In PX4's AUTO.TAKEOFF or the Hold (AUTO.LOITER) it ends in: where
     /// the firmware's own takeoff leaves the vehicle before offboard.
     pub(super) taking_off: bool,
+    /// In PX4's AUTO.TAKEOFF itself: still climbing, so the setpoint
+    /// stream's holds are from part of the way up, and offboard waits.
+    pub(super) climbing: bool,
     /// In a failsafe: HEARTBEAT.system_status MAV_STATE_CRITICAL or
     /// EMERGENCY ("a non-normal flight mode (failsafe)", as MAVLink
     /// defines them), which is how a failsafe's mode change differs from a
@@ -55,6 +58,7 @@ impl Vehicle {
             armed: false,
             offboard: false,
             taking_off: false,
+            climbing: false,
             failsafe: false,
         }
     }
@@ -153,6 +157,9 @@ impl Firmware<'_> {
             && [px4::SUB_AUTO_TAKEOFF, px4::SUB_AUTO_LOITER]
                 .iter()
                 .any(|&sub| h.custom_mode == px4::custom_mode(px4::MAIN_AUTO, sub));
+        v.climbing = custom
+            && autopilot == Autopilot::Px4
+            && h.custom_mode == px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF);
         v.failsafe = matches!(
             h.system_status,
             MavState::MAV_STATE_CRITICAL | MavState::MAV_STATE_EMERGENCY
@@ -218,13 +225,15 @@ impl Firmware<'_> {
     /// One tick of the setpoint stream, its hold already sent: once the
     /// stream has lasted `offboard_stream_ms` of vehicle time (PX4 accepts
     /// offboard only after a setpoint stream; ArduPilot, in GUIDED already,
-    /// needs none) and no command is in flight, asks for offboard. Until
-    /// the answer, the next tick is in doubt (see `answer.rs`).
+    /// needs none), the takeoff's climb is over (the last heartbeat is not
+    /// AUTO.TAKEOFF: the hold it streams is then where the episode starts)
+    /// and no command is in flight, asks for offboard. Until the answer,
+    /// the next tick is in doubt (see `answer.rs`).
     pub(super) fn stream(&mut self, now_ms: u64, time_ms: u32, out: &mut Outbox) {
         let start = *self.stream_start_ms.get_or_insert(time_ms);
         let streamed = self.vehicle.autopilot == Some(Autopilot::ArduPilot)
             || time_ms.saturating_sub(start) >= self.cfg.offboard_stream_ms;
-        if streamed && self.command.idle() {
+        if streamed && !self.vehicle.climbing && self.command.idle() {
             self.request_mode(now_ms, out);
             self.mode_doubt_since = Some(now_ms);
         }
@@ -379,6 +388,21 @@ mod tests {
         b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, land, false);
         assert_eq!(b.fw.phase(), Phase::Fence, "the next flight");
         assert_eq!(b.fw.counters().flights, 1);
+    }
+
+    /// While the heartbeat shows AUTO.TAKEOFF the climb is not over: the
+    /// stream goes on however long, and offboard is asked only once the
+    /// vehicle holds at the top (AUTO.LOITER).
+    #[test]
+    fn offboard_waits_until_the_takeoffs_climb_is_over() {
+        let cfg = FirmwareConfig::default();
+        let mut b = Harness::px4_streaming(cfg);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_TAKEOFF, ACTIVE);
+        assert!(!asks_offboard(&b.fly_for(0, 5 * cfg.offboard_stream_ms)));
+        assert_eq!(b.fw.phase(), Phase::Stream);
+        b.px4_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER, ACTIVE);
+        let from = 5 * cfg.offboard_stream_ms;
+        assert!(asks_offboard(&b.fly_for(from, 200)));
     }
 
     /// A heartbeat naming another autopilot once the vehicle is known (a
