@@ -8,16 +8,24 @@ array per seed). The figures:
 
 - ``mean`` and ``iqm`` (the interquartile mean: the mean of the middle 50 %,
   ``scipy.stats.trim_mean(x, 0.25)``, rliable's ``aggregate_iqm``) over all
-  seeds' episodes, each with ``ci95``, a stratified bootstrap interval,
-  strata the training seeds: each seed's episodes resampled within that
-  seed. It holds the seeds fixed: it measures how precisely these seeds'
-  blobs are measured on the held-out episodes, not how much a new seed
-  would differ (the per-seed means, ``seed_means`` in the report, show
-  that; with few seeds no resampling of seeds can). Resampling the seeds
+  seeds' episodes, each with two 95 % percentile bootstrap intervals:
+  ``ci95``, stratified, strata the training seeds: each seed's episodes
+  resampled within that seed. It holds the seeds fixed: it measures how
+  precisely these seeds' blobs are measured on the held-out episodes, not
+  how much a new seed would differ. ``ci95_seeds`` resamples the seeds
+  whole (a cluster bootstrap: each resample draws seeds with replacement
+  and pools their episodes): how much the figure moves with the training
+  seeds, which is what a claim about a recipe needs; none below three
+  seeds, where no resampling of seeds can say. Resampling the seeds
   within each episode instead (rliable's runs within a task, with episodes
   as tasks) was tried and dropped: it treats a seed's episodes as
   independent draws of seeds, and gave intervals narrower than the spread
   of two seeds' means;
+- across scenarios (``normalized_aggregate``), rliable's aggregate: the
+  mean and IQM of every seed's mean score divided by the scenario's
+  normaliser (the oracle's, in ``bench_stats``), with a stratified
+  bootstrap over the seeds within each scenario (Agarwal et al.'s runs
+  within tasks);
 - ``probability_of_improvement`` of each recipe over each other:
   P(X > Y) with X and Y a seed's mean score of each recipe, ties counting
   one half, averaged over the held-out scenarios (Agarwal et al.'s
@@ -81,12 +89,61 @@ def stratified_interval(strata: list[np.ndarray], statistic) -> list[float] | No
     return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
 
 
+# Fewest seeds a seed-resampling interval is given for: with two, a
+# resample is one of three pools, and the interval is their spread.
+MIN_SEEDS_TO_RESAMPLE = 3
+
+
+def seed_interval(per_seed: list[np.ndarray], statistic) -> list[float] | None:
+    """A percentile bootstrap interval of ``statistic`` over the episodes of
+    seeds resampled whole (a cluster bootstrap): scipy's ``bootstrap``
+    resamples the seeds' indices, and each resample's statistic pools the
+    episodes of the seeds it drew. None below ``MIN_SEEDS_TO_RESAMPLE``."""
+    if len(per_seed) < MIN_SEEDS_TO_RESAMPLE:
+        return None
+    if all(np.all(s == per_seed[0].flat[0]) for s in per_seed):
+        value = float(per_seed[0].flat[0])
+        return [value, value]
+
+    def pooled(indices):
+        return statistic(*(per_seed[int(i)] for i in indices))
+
+    result = stats.bootstrap(
+        (np.arange(len(per_seed)),),
+        pooled,
+        vectorized=False,
+        confidence_level=CONFIDENCE,
+        n_resamples=N_RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(BOOTSTRAP_SEED),
+    )
+    return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+
+
 def aggregate(per_seed: list[np.ndarray]) -> dict:
     """``mean`` and ``iqm`` of one recipe on one scenario, from one array of
     per-episode scores per training seed (all over the same episodes)."""
     by_seed = list(per_seed)
     return {
-        name: {"value": float(statistic(*by_seed)), "ci95": stratified_interval(by_seed, statistic)}
+        name: {
+            "value": float(statistic(*by_seed)),
+            "ci95": stratified_interval(by_seed, statistic),
+            "ci95_seeds": seed_interval(by_seed, statistic),
+        }
+        for name, statistic in (("mean", mean), ("iqm", iqm))
+    }
+
+
+def normalized_aggregate(seed_means_by_task: list[np.ndarray], normalizers: list[float]) -> dict:
+    """rliable's aggregate over tasks: ``mean`` and ``iqm`` of every seed's
+    mean score on every task, each divided by that task's normaliser, with
+    a 95 % stratified bootstrap interval (scipy's ``bootstrap`` given one
+    sample per task, ``paired=False``: the seeds resampled within each
+    task, Agarwal et al.'s stratified bootstrap). None for an interval when
+    a task has fewer than two seeds."""
+    scaled = [np.asarray(m, dtype=float) / n for m, n in zip(seed_means_by_task, normalizers, strict=True)]
+    return {
+        name: {"value": float(statistic(*scaled)), "ci95": stratified_interval(scaled, statistic)}
         for name, statistic in (("mean", mean), ("iqm", iqm))
     }
 

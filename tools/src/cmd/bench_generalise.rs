@@ -12,6 +12,13 @@
 //! figure then has none). A blob whose vehicle differs from the scenario's is refused as
 //! `eval` refuses it, and its row says why instead of a figure.
 //!
+//! The JSON keeps every blob's per-episode visible steps (with its own
+//! search and steered by the belief), and every baseline's: the field's
+//! statistics over seeds and episodes (interquartile means, bootstrap
+//! intervals, probabilities of improvement, performance profiles) are
+//! computed from them by a library, `python -m tfdqn.bench_stats`
+//! (scipy's bootstrap; docs/sweeps.md, "A bench's statistics"), not here.
+//!
 //! Pick an evaluation seed that was never used while developing: the
 //! episodes are then ones no choice was tuned on.
 
@@ -93,28 +100,34 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         };
         let fly = |policy: &str| fly_searching(policy, perception::Search::Grid);
         let visible = |e: &Evaluation| e.summary().visible_steps;
-        let greedy = visible(&fly("greedy")?);
-        let lookahead = visible(&fly("lookahead")?);
+        let (greedy_e, lookahead_e) = (fly("greedy")?, fly("lookahead")?);
         // Under a multicopter the planner flies through it, and the oracle
         // is the hop that bounds it (eval's rule).
-        let (belief, oracle) = (visible(&fly("belief")?), visible(&fly("oracle")?));
+        let (belief_e, oracle_e) = (fly("belief")?, fly("oracle")?);
+        let (greedy, lookahead) = (visible(&greedy_e), visible(&lookahead_e));
+        let (belief, oracle) = (visible(&belief_e), visible(&oracle_e));
         let mut blobs = Vec::new();
         for policy in &args.policies {
             blobs.push(match fly(policy) {
                 Ok(e) => {
                     let s = e.summary();
                     // A v2 blob searches its belief already: once is enough.
-                    let steered = match e.search {
-                        Some(perception::Search::Belief) => s,
-                        _ => fly_searching(policy, perception::Search::Belief)?.summary(),
+                    let steered_e = match e.search {
+                        Some(perception::Search::Belief) => None,
+                        _ => Some(fly_searching(policy, perception::Search::Belief)?),
                     };
+                    let steered_by = steered_e.as_ref().unwrap_or(&e);
+                    let (steered, steered_episodes) =
+                        (steered_by.summary(), per_episode(steered_by));
                     json!({
                         "policy": policy,
                         "visible_steps": s.visible_steps,
                         "collision_episodes": s.collision_episodes,
+                        "per_episode": per_episode(&e),
                         "belief_sweep": {
                             "visible_steps": steered.visible_steps,
                             "collision_episodes": steered.collision_episodes,
+                            "per_episode": steered_episodes,
                         },
                     })
                 }
@@ -143,6 +156,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "scenario": scenario.name,
             "dynamics": scenario.dynamics.name(),
             "tick_ms": tick_ms,
+            "t_max": scenario.t_max,
             "blobs": blobs,
             "flown": means.len(),
             "recipe": recipe_json(recipe),
@@ -154,6 +168,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "oracle": oracle,
             // Under a multicopter the oracle is the hop that bounds it.
             "oracle_dynamics": scenario.dynamics.hop_bound().map(|d| d.name()),
+            "baselines_per_episode": {
+                "greedy": per_episode(&greedy_e),
+                "lookahead": per_episode(&lookahead_e),
+                "belief": per_episode(&belief_e),
+                "oracle": per_episode(&oracle_e),
+            },
             "of_oracle": recipe.map(|r| r.mean / oracle.mean),
             "of_belief": recipe.map(|r| r.mean / belief.mean),
             "belief_of_oracle": belief.mean / oracle.mean,
@@ -169,6 +189,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "rows": rows,
     });
     output::table_and_json(args.json.as_deref(), || table(&report), &report)
+}
+
+/// An evaluation's per-episode visible steps, in episode order.
+fn per_episode(e: &Evaluation) -> serde_json::Value {
+    json!({ "visible_steps": e.episodes.iter().map(|m| m.visible_steps).collect::<Vec<_>>() })
 }
 
 /// The table `bench generalise` prints.
@@ -228,7 +253,8 @@ fn table(report: &serde_json::Value) -> String {
             (none for one blob); belief sweep: the same blobs, their sweep steered by the \
             road-map belief; of belief, of oracle, of best: the recipe's share of the belief \
             planner (the causal ceiling), of the oracle, and of the better of greedy and \
-            lookahead; the last share is the belief planner's of the oracle\n";
+            lookahead; the last share is the belief planner's of the oracle; IQMs, bootstrap \
+            intervals and probabilities of improvement from --json: python -m tfdqn.bench_stats\n";
     out
 }
 
