@@ -71,13 +71,15 @@ impl Vehicle {
     }
 
     /// A flight begins (a takeoff, offboard, a reposition): in the air from
-    /// now on, climbing first when on the ground.
+    /// now on, climbing first when on the ground or on the way down to it.
     pub(super) fn lift_off(&mut self) {
         self.airborne = true;
         self.disarm_at_ms = None;
-        if self.ground == Ground::Landed {
-            self.ground = Ground::Climbing(self.world.estimate().z);
-        }
+        self.ground = match self.ground {
+            Ground::Landed => Ground::Climbing(self.world.estimate().z),
+            Ground::Descending(below) => Ground::Climbing(below),
+            flying_or_climbing => flying_or_climbing,
+        };
     }
 
     /// The landing's last part: down from where the vehicle is to the
@@ -231,6 +233,34 @@ mod tests {
         let (alt, state) = tick(&mut b);
         assert!(alt.abs() < 1e-3, "landed at {alt} m above home");
         assert_eq!(state, MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+    }
+
+    /// A takeoff during the landing's last descent climbs back up from
+    /// where the vehicle is, and holds at the start level.
+    #[test]
+    fn a_takeoff_during_the_last_descent_climbs_back() {
+        let mut b = armed();
+        b.take_off(GCS);
+        let start = b.v.world().uav_position().z;
+        b.result(GCS, MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]);
+        let mut ticks = 0;
+        while tick(&mut b).0 > 0.5 * start {
+            ticks += 1;
+            assert!(ticks < 1000, "the landing never gets half way");
+        }
+        assert_eq!(
+            b.result(GCS, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        let low = tick(&mut b).0;
+        assert!(low > 0.0 && low < start, "{low} m");
+        while b.v.mode() == Mode::Takeoff {
+            b.tick();
+        }
+        let (alt, state) = tick(&mut b);
+        assert!((alt - start).abs() < 1e-3, "{alt} m");
+        assert_eq!(state, MavLandedState::MAV_LANDED_STATE_IN_AIR);
+        assert_eq!(b.v.counters().landings, 0, "it never touched down");
     }
 
     /// Offboard is refused while a takeoff climbs (the hold setpoints a
