@@ -90,7 +90,10 @@ impl Vehicle {
             // No episode in flight: the world is not stepping, so the
             // vehicle is at home and its start level, and comes down from
             // there.
-            self.set_mode(Mode::Land);
+            if self.mode != Mode::Land {
+                self.set_mode(Mode::Land);
+                self.state_changed = true;
+            }
             self.begin_last_descent();
         }
     }
