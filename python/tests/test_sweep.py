@@ -265,16 +265,19 @@ def test_the_statistics_on_known_data():
     assert figures["iqm"]["value"] == pytest.approx(3.5)
     for f in figures.values():
         assert f["ci95"][0] <= f["value"] <= f["ci95"][1]
-        assert f["ci95_seeds"] is None, "two seeds: no interval over seeds"
+        assert f["ci95_seeds"] is None and f["ci95_seeds_and_episodes"] is None, "two seeds: no interval over seeds"
     assert sweep_stats.aggregate(seeds) == figures  # a seeded bootstrap
     constant = sweep_stats.aggregate([np.full(4, 7.0), np.full(4, 7.0)])
-    assert constant["iqm"] == {"value": 7.0, "ci95": [7.0, 7.0], "ci95_seeds": None}
+    assert constant["iqm"] == {"value": 7.0, "ci95": [7.0, 7.0], "ci95_seeds": None, "ci95_seeds_and_episodes": None}
     # Five seeds, one far off: resampling seeds whole spans it, resampling
     # episodes within the seeds does not.
     five = [np.array([10.0, 11, 12, 13]) + k for k in range(4)] + [np.array([60.0, 61, 62, 63])]
     f = sweep_stats.aggregate(five)["mean"]
     assert f["ci95_seeds"][0] <= f["value"] <= f["ci95_seeds"][1]
     assert f["ci95_seeds"][1] - f["ci95_seeds"][0] > 3 * (f["ci95"][1] - f["ci95"][0])
+    both = f["ci95_seeds_and_episodes"]
+    assert both[0] <= f["value"] <= both[1]
+    assert both[1] - both[0] >= f["ci95_seeds"][1] - f["ci95_seeds"][0] - 1e-9
     # Across tasks: the seeds' means as shares of each task's normaliser.
     n = sweep_stats.normalized_aggregate([np.array([5.0, 7]), np.array([1.0, 3])], [10.0, 2.0])
     assert n["mean"]["value"] == pytest.approx(np.mean([0.5, 0.7, 0.5, 1.5]))

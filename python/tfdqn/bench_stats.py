@@ -7,8 +7,9 @@ profile out, computed by scipy (``tfdqn.sweep_stats``, the sweep's own).
         --json report.json --plot profile.png
 
 Per recipe and scenario: the per-seed means, ``mean`` and ``iqm`` over every
-seed's episodes with ``ci95`` (episodes resampled within each seed) and
-``ci95_seeds`` (seeds resampled whole); across the scenarios, the mean and
+seed's episodes with ``ci95`` (episodes resampled within each seed),
+``ci95_seeds`` (seeds resampled whole) and ``ci95_seeds_and_episodes``
+(both); across the scenarios, the mean and
 IQM of the seeds' scores as a share of the oracle's (under a multicopter
 the hop that bounds it; rliable's normalised aggregate, seeds resampled
 within each scenario); and for every pair of recipes the probability of

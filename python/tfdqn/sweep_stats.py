@@ -16,7 +16,10 @@ array per seed). The figures:
   whole (a cluster bootstrap: each resample draws seeds with replacement
   and pools their episodes): how much the figure moves with the training
   seeds, which is what a claim about a recipe needs; none below three
-  seeds, where no resampling of seeds can say. Resampling the seeds
+  seeds, where no resampling of seeds can say. ``ci95_seeds_and_episodes``
+  resamples both at once (seeds and episodes drawn independently, every
+  seed having flown the same episodes): how the figure would move with
+  other seeds on other episodes, the widest of the three. Resampling the seeds
   within each episode instead (rliable's runs within a task, with episodes
   as tasks) was tried and dropped: it treats a seed's episodes as
   independent draws of seeds, and gave intervals narrower than the spread
@@ -120,6 +123,36 @@ def seed_interval(per_seed: list[np.ndarray], statistic) -> list[float] | None:
     return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
 
 
+def crossed_interval(per_seed: list[np.ndarray], statistic) -> list[float] | None:
+    """A percentile bootstrap interval of ``statistic`` with the seeds and
+    the episodes both resampled (every seed flew the same episodes): scipy's
+    ``bootstrap`` draws seed indices and episode indices independently, and
+    each resample's statistic pools the drawn seeds' scores on the drawn
+    episodes. How the figure would move with other seeds and other
+    episodes. None below ``MIN_SEEDS_TO_RESAMPLE`` seeds, or when the seeds
+    flew different numbers of episodes."""
+    if len(per_seed) < MIN_SEEDS_TO_RESAMPLE or len({len(s) for s in per_seed}) != 1 or len(per_seed[0]) < 2:
+        return None
+    scores = np.stack(per_seed)
+    if np.all(scores == scores.flat[0]):
+        return [float(scores.flat[0])] * 2
+
+    def pooled(seeds, episodes):
+        return statistic(scores[np.ix_(seeds.astype(int), episodes.astype(int))].ravel())
+
+    result = stats.bootstrap(
+        (np.arange(scores.shape[0]), np.arange(scores.shape[1])),
+        pooled,
+        paired=False,
+        vectorized=False,
+        confidence_level=CONFIDENCE,
+        n_resamples=N_RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(BOOTSTRAP_SEED),
+    )
+    return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+
+
 def aggregate(per_seed: list[np.ndarray]) -> dict:
     """``mean`` and ``iqm`` of one recipe on one scenario, from one array of
     per-episode scores per training seed (all over the same episodes)."""
@@ -129,6 +162,7 @@ def aggregate(per_seed: list[np.ndarray]) -> dict:
             "value": float(statistic(*by_seed)),
             "ci95": stratified_interval(by_seed, statistic),
             "ci95_seeds": seed_interval(by_seed, statistic),
+            "ci95_seeds_and_episodes": crossed_interval(by_seed, statistic),
         }
         for name, statistic in (("mean", mean), ("iqm", iqm))
     }
