@@ -847,3 +847,24 @@ fn eval_flies_the_belief_planner_and_reports_its_budget() {
         &["belief planner", "road map", "MAX_MAP_NODES"],
     );
 }
+
+/// `tfdqn sweep` is the Python package's runner; without it on PATH the
+/// error says what to install (the runner itself: python/tests/test_sweep.py).
+#[test]
+fn sweep_without_the_python_runner_says_what_to_install() {
+    let empty = scratch_dir("sweep-no-runner");
+    let out = std::process::Command::new(common::TFDQN)
+        .args(["sweep", "sweeps/quick.toml", "--out", "runs/quick"])
+        .env("PATH", &empty)
+        .output()
+        .expect("tfdqn runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("none on PATH")
+            && err.contains("tfdqn-sweep")
+            && err.contains("`sweep` extra"),
+        "{err}"
+    );
+}

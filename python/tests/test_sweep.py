@@ -1,4 +1,5 @@
-"""`tfdqn-sweep` on a real Ray cluster of two processes, against serial runs.
+"""`tfdqn-sweep` (run by `tfdqn sweep`, and as `python -m tfdqn.sweep`) on a
+real Ray cluster of two processes, against serial runs.
 
 The cluster is a head (`ray start --head --num-cpus 1`) and a second node
 (`ray start --address ... --num-cpus 1`), each a process of its own on this
@@ -155,8 +156,13 @@ def wait_for_nodes(address: str, count: int, env: dict, nodes: list) -> None:
         pytest.fail(f"the Ray cluster did not come up ({count} nodes; exited: {dead}): {done.stderr[-2000:]}")
 
 
-def run_sweep(file: Path, out: Path, binary, env: dict, address: str | None = None):
+def run_sweep(file: Path, out: Path, binary, env: dict, address: str | None = None, cli=None):
+    """The sweep as `python -m tfdqn.sweep`, or with `cli` as `tfdqn sweep`
+    (the binary's subcommand, which runs the wheel's `tfdqn-sweep` from PATH)."""
     command = [sys.executable, "-m", "tfdqn.sweep", file, "--out", out, "--tfdqn", binary]
+    if cli:
+        command = [cli, "sweep", *command[3:]]
+        env = dict(env, PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}")
     if address:
         # A client of the cluster: in its namespace.
         command = in_netns([*command, "--address", address])
@@ -189,7 +195,7 @@ def test_sweep_on_a_cluster_matches_serial_runs_resumes_and_reports_failures(ray
     with_bad.write_text(sweep_text({**RECIPES, BAD[0]: BAD[1]}))
     out = tmp_path / "out"
 
-    first = run_sweep(with_bad, out, tfdqn_bin, env, address)
+    first = run_sweep(with_bad, out, tfdqn_bin, env, address, cli=tfdqn_bin)
     assert first.returncode == 1, first.stdout + first.stderr
     report = json.loads((out / "report.json").read_text())
     assert set(report) == {"sweep", "metric", "held_out", "statistics", "trials", "failed", "results",
@@ -249,10 +255,11 @@ def test_sweep_on_a_cluster_matches_serial_runs_resumes_and_reports_failures(ray
 def test_a_bad_sweep_file_names_the_file_and_field(tmp_path, tfdqn_bin):
     bad = tmp_path / "bad.toml"
     bad.write_text(sweep_text(RECIPES).replace(f"steps = {STEPS}", "steps = -1", 1))
-    done = run_sweep(bad, tmp_path / "out", tfdqn_bin, dict(os.environ))
-    assert done.returncode == 2
-    assert f"{bad}: recipe[0].steps: -1 is not an integer" in done.stderr
-    assert "Traceback" not in done.stderr
+    for cli in (None, tfdqn_bin):
+        done = run_sweep(bad, tmp_path / "out", tfdqn_bin, dict(os.environ), cli=cli)
+        assert done.returncode == 2, (cli, done.stderr)
+        assert f"{bad}: recipe[0].steps: -1 is not an integer" in done.stderr
+        assert "Traceback" not in done.stderr
 
 
 def test_the_statistics_on_known_data():

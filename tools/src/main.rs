@@ -51,6 +51,8 @@ enum Command {
     Plot(cmd::plot::Command),
     /// Write one self-contained HTML page that plays an episode.
     Replay(cmd::replay::Args),
+    /// Recipes x seeds as Ray tasks on this machine or a cluster, with the field's statistics (the Python package's `tfdqn-sweep`).
+    Sweep(cmd::sweep::Args),
     /// Check (`--check`) or rewrite (`--write`) the docs' figures from the JSON files that measured them.
     Docs(cmd::docs::Args),
 }
@@ -94,6 +96,11 @@ fn main() -> ExitCode {
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Docs(a) => cmd::docs::run(a),
+        // The runner's own exit status, which says more than success or not.
+        Command::Sweep(a) => match cmd::sweep::run(a) {
+            Ok(status) => return status,
+            Err(e) => Err(e),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

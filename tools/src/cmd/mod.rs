@@ -52,4 +52,5 @@ pub mod reproduce;
 pub mod scenarios;
 pub mod sitl;
 mod sitl_report;
+pub mod sweep;
 pub mod train;
