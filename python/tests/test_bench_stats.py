@@ -66,6 +66,12 @@ def test_the_figures_are_scipys_on_the_recorded_episodes(benches):
     # Ties count one half: the two directions sum to one.
     p = {(x["recipe"], x["over"]): x["probability"] for x in report["probability_of_improvement"]}
     assert p["fleet", "paper"] + p["paper", "fleet"] == pytest.approx(1.0)
+    # Per scenario: the difference of the seeds' means (no interval: paper has two seeds).
+    (one,) = next(x for x in report["probability_of_improvement"] if x["recipe"] == "fleet")["per_scenario"]
+    paper_means = [np.array(b["per_episode"]["visible_steps"], dtype=float).mean() for b in two["rows"][0]["blobs"]]
+    assert one["scenario"] == "paper-n3" and one["probability"] == pytest.approx(p["fleet", "paper"])
+    assert one["difference"]["value"] == pytest.approx(np.mean(fleet["seed_means"]) - np.mean(paper_means))
+    assert one["difference"]["ci95_seeds"] is None
     oracle = row["oracle"]["mean"]
     shares = [m / oracle for m in fleet["seed_means"]]
     normalized = next(n for n in report["normalized"] if n["recipe"] == "fleet")

@@ -292,3 +292,14 @@ def test_the_statistics_on_known_data():
     x, y = [np.array([5.0, 3])], [np.array([3.0, 1])]
     assert sweep_stats.probability_of_improvement(x, y) == pytest.approx(3.5 / 4)
     assert sweep_stats.probability_of_improvement(y, x) == pytest.approx(0.5 / 4)
+    # The difference of two recipes' means over their seeds: five seeds
+    # apart by 10 with a spread of 2 give an interval above zero; the same
+    # against itself straddles zero; two seeds give no interval.
+    ahead, behind = np.array([20.0, 21, 22, 23, 24]), np.array([10.0, 11, 12, 13, 14])
+    d = sweep_stats.difference(ahead, behind)
+    assert d["value"] == pytest.approx(10.0)
+    low, high = d["ci95_seeds"]
+    assert 0 < low <= 10.0 <= high
+    low, high = sweep_stats.difference(behind, behind)["ci95_seeds"]
+    assert low < 0 < high
+    assert sweep_stats.difference(ahead[:2], behind)["ci95_seeds"] is None

@@ -15,7 +15,10 @@ the hop that bounds it; rliable's normalised aggregate, seeds resampled
 within each scenario); and for every pair of recipes the probability of
 improvement (a seed of one against a seed of the other, averaged over the
 scenarios). The plot has one panel per scenario: the fraction of episodes
-(all seeds) with more than tau visible steps.
+(all seeds) with more than tau visible steps. Per pair and scenario, the
+probability and the difference of the means with its interval over both
+recipes' seeds (``per_scenario``): what a claim that one recipe beats
+another on a scenario needs.
 
 A bench whose blobs a scenario refused (another vehicle) leaves that
 scenario out of the recipe's figures, and out of every comparison that
@@ -109,6 +112,12 @@ def report(benches: list[tuple[str, dict]]) -> tuple[dict, dict]:
                 "recipe": x, "over": y, "scenarios": common,
                 "probability": sweep_stats.probability_of_improvement(
                     [seed_means[x, s] for s in common], [seed_means[y, s] for s in common]),
+                "per_scenario": [
+                    {"scenario": s,
+                     "probability": sweep_stats.probability_of_improvement([seed_means[x, s]], [seed_means[y, s]]),
+                     "difference": sweep_stats.difference(seed_means[x, s], seed_means[y, s])}
+                    for s in common
+                ],
             })
     out = {
         "metric": "per-episode visible steps on the held-out episodes",
@@ -149,6 +158,11 @@ def table(rep: dict) -> str:
                      f"IQM {share(o['iqm'])}, mean {share(o['mean'])}")
     for p in rep["probability_of_improvement"]:
         lines.append(f"P({p['recipe']} > {p['over']}) = {p['probability']:.2f} over {len(p['scenarios'])} scenarios")
+        for c in p["per_scenario"]:
+            d = c["difference"]
+            ci = d["ci95_seeds"]
+            interval = f"[{ci[0]:+.1f}, {ci[1]:+.1f}]" if ci else "[n/a]"
+            lines.append(f"  {c['scenario']:<22} P = {c['probability']:.2f}, mean difference {d['value']:+.1f} {interval}")
     return "\n".join(lines) + "\n"
 
 

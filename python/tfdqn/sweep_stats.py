@@ -33,6 +33,10 @@ array per seed). The figures:
   P(X > Y) with X and Y a seed's mean score of each recipe, ties counting
   one half, averaged over the held-out scenarios (Agarwal et al.'s
   definition, tasks = scenarios), from scipy's Mann-Whitney U;
+- ``difference``: one recipe's mean less another's on one task, from the
+  seeds' means, with an interval over the seeds of both (each resampled
+  on its own): a claim that one recipe beats another there needs the
+  interval above zero;
 - a performance profile: per recipe, the fraction of episodes (all seeds)
   with more than tau visible steps, for every tau.
 
@@ -190,6 +194,34 @@ def probability_of_improvement(x_by_task: list[np.ndarray], y_by_task: list[np.n
         stats.mannwhitneyu(x, y).statistic / (len(x) * len(y)) for x, y in zip(x_by_task, y_by_task, strict=True)
     ]
     return float(np.mean(values))
+
+
+def difference(x_seed_means: np.ndarray, y_seed_means: np.ndarray) -> dict:
+    """The difference of two recipes' means on one task, X's less Y's, from
+    each seed's mean score, with a percentile bootstrap interval over the
+    seeds (scipy's ``bootstrap`` given the two recipes' seeds,
+    ``paired=False``: each recipe's seeds resampled on their own, since
+    the seeds of two recipes are independent training runs). When both flew
+    the same episodes their noise is common to the two and cancels; what is
+    left is the seeds'. None for the interval below
+    ``MIN_SEEDS_TO_RESAMPLE`` seeds on either side."""
+    x, y = (np.asarray(m, dtype=float) for m in (x_seed_means, y_seed_means))
+    value = float(x.mean() - y.mean())
+    if min(len(x), len(y)) < MIN_SEEDS_TO_RESAMPLE:
+        return {"value": value, "ci95_seeds": None}
+    if np.all(x == x[0]) and np.all(y == y[0]):
+        return {"value": value, "ci95_seeds": [value, value]}
+    result = stats.bootstrap(
+        (x, y),
+        lambda a, b, axis=-1: np.mean(a, axis=axis) - np.mean(b, axis=axis),
+        paired=False,
+        vectorized=True,
+        confidence_level=CONFIDENCE,
+        n_resamples=N_RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(BOOTSTRAP_SEED),
+    )
+    return {"value": value, "ci95_seeds": [float(result.confidence_interval.low), float(result.confidence_interval.high)]}
 
 
 def profile(per_seed: list[np.ndarray], t_max: int) -> tuple[np.ndarray, np.ndarray]:
