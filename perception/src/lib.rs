@@ -46,7 +46,7 @@ pub fn scenario_vehicle_spec(scenario: &Scenario) -> VehicleSpec {
 /// The footprint shape a scenario's camera has, as a blob's envelope
 /// stores it: the one conversion the export and the envelope check share.
 pub fn scenario_footprint(scenario: &Scenario) -> Footprint {
-    match scenario.fov.shape {
+    match scenario.fov.shape() {
         FootprintShape::Square => Footprint::Square,
         FootprintShape::Disk => Footprint::Disk,
     }
@@ -58,7 +58,7 @@ fn spec_of(uav: &UavSpec, fov: &Fov) -> VehicleSpec {
         h_min_m: uav.h_min_m as f32,
         h_max_m: uav.h_max_m as f32,
         n_levels: u16::try_from(uav.n_levels).unwrap_or(u16::MAX),
-        fov_half_angle_rad: fov.half_angle_rad as f32,
+        fov_half_angle_rad: fov.half_angle_rad() as f32,
         margin_m: uav.margin_m as f32,
         hold_enabled: uav.hold_enabled,
     }

@@ -77,7 +77,7 @@ pub fn envelope(scenario: &Scenario) -> anyhow::Result<Envelope> {
             h_max_m: s.uav.h_max_m as f32,
             n_levels: s.uav.n_levels as u8,
             footprint: perception::scenario_footprint(s) as u8,
-            fov_half_angle_deg: s.fov.half_angle_rad.to_degrees() as f32,
+            fov_half_angle_deg: s.fov.half_angle_rad().to_degrees() as f32,
         })
         .collect();
     anyhow::ensure!(

@@ -12,18 +12,41 @@ pub enum FootprintShape {
 }
 
 /// The field of view: `d_FOV = 2 z tan(theta)`.
+///
+/// `tan(theta)` is computed once, here: the world asks for the footprint
+/// several times a step, and the tangent was a tenth of a step's time
+/// (`perf` on `tfdqn bench world`). The fields are private so that the
+/// tangent cannot drift from the angle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fov {
-    /// Half-angle `theta` of the camera cone, radians.
-    pub half_angle_rad: f64,
-    /// Footprint shape.
-    pub shape: FootprintShape,
+    half_angle_rad: f64,
+    tan_half_angle: f64,
+    shape: FootprintShape,
 }
 
 impl Fov {
+    /// A camera cone of half-angle `half_angle_rad` (radians) and its footprint's shape.
+    pub fn new(half_angle_rad: f64, shape: FootprintShape) -> Self {
+        Self {
+            half_angle_rad,
+            tan_half_angle: half_angle_rad.tan(),
+            shape,
+        }
+    }
+
+    /// Half-angle `theta` of the camera cone, radians.
+    pub fn half_angle_rad(&self) -> f64 {
+        self.half_angle_rad
+    }
+
+    /// The footprint's shape.
+    pub fn shape(&self) -> FootprintShape {
+        self.shape
+    }
+
     /// Half the footprint width (`d_FOV / 2 = z tan(theta)`) at altitude `alt_m`.
     pub fn half_width_m(&self, alt_m: f64) -> f64 {
-        alt_m.max(0.0) * self.half_angle_rad.tan()
+        alt_m.max(0.0) * self.tan_half_angle
     }
 
     /// Whether a ground point at `target` lies inside the footprint of a camera at `uav`.
@@ -44,10 +67,7 @@ mod tests {
 
     #[test]
     fn fov_width_at_several_altitudes() {
-        let fov = Fov {
-            half_angle_rad: 30f64.to_radians(),
-            shape: FootprintShape::Square,
-        };
+        let fov = Fov::new(30f64.to_radians(), FootprintShape::Square);
         // tan(30 deg) = 0.57735...
         for (alt, expected) in [
             (0.0, 0.0),
@@ -66,14 +86,8 @@ mod tests {
         let corner = Vector3::new(half * 0.9, half * 0.9, 0.0);
         let edge = Vector3::new(half * 0.99, 0.0, 0.0);
         let outside = Vector3::new(half * 1.01, 0.0, 0.0);
-        let sq = Fov {
-            half_angle_rad: 30f64.to_radians(),
-            shape: FootprintShape::Square,
-        };
-        let disk = Fov {
-            shape: FootprintShape::Disk,
-            ..sq
-        };
+        let sq = Fov::new(30f64.to_radians(), FootprintShape::Square);
+        let disk = Fov::new(30f64.to_radians(), FootprintShape::Disk);
         assert!(sq.covers(&uav, &corner));
         assert!(!disk.covers(&uav, &corner));
         assert!(sq.covers(&uav, &edge) && disk.covers(&uav, &edge));

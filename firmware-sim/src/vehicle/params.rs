@@ -112,7 +112,7 @@ impl Vehicle {
                 Param::HMinM => s.uav.h_min_m as f32,
                 Param::HMaxM => s.uav.h_max_m as f32,
                 Param::NLevels => s.uav.n_levels as f32,
-                Param::FovRad => s.fov.half_angle_rad as f32,
+                Param::FovRad => s.fov.half_angle_rad() as f32,
                 Param::MarginM => s.uav.margin_m as f32,
                 Param::Hold => f32::from(u8::from(s.uav.hold_enabled)),
                 Param::TickMs => self.cfg.tick_ms as f32,

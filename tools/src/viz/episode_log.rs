@@ -234,8 +234,8 @@ impl EpisodeLog {
             side_m: scenario.side_m,
             t_max: scenario.t_max,
             fov: LogFov {
-                half_angle_deg: scenario.fov.half_angle_rad.to_degrees(),
-                shape: match scenario.fov.shape {
+                half_angle_deg: scenario.fov.half_angle_rad().to_degrees(),
+                shape: match scenario.fov.shape() {
                     FootprintShape::Square => LogFootprint::Square,
                     FootprintShape::Disk => LogFootprint::Disk,
                 },

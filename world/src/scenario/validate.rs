@@ -428,13 +428,13 @@ impl RawScenario {
             uav,
             dynamics,
             start_level: u.start_level,
-            fov: Fov {
-                half_angle_rad: s.fov_half_angle_deg.to_radians(),
-                shape: match s.footprint {
+            fov: Fov::new(
+                s.fov_half_angle_deg.to_radians(),
+                match s.footprint {
                     RawFootprint::Square => FootprintShape::Square,
                     RawFootprint::Disk => FootprintShape::Disk,
                 },
-            },
+            ),
             sensor: SensorSpec {
                 noise_std_m: s.noise_std_m,
                 miss_probability: s.miss_probability,
