@@ -65,6 +65,23 @@ def mean(*samples, axis=-1):
     return np.mean(np.concatenate(samples, axis=axis), axis=axis)
 
 
+def _percentile_interval(samples: tuple, statistic, **options) -> list[float]:
+    """scipy's percentile bootstrap interval of ``statistic`` over
+    ``samples`` at this module's confidence, resamples and seed (so every
+    report is the same on every run); ``options`` are the call's own
+    (``paired``, ``vectorized``, ``axis``)."""
+    result = stats.bootstrap(
+        samples,
+        statistic,
+        confidence_level=CONFIDENCE,
+        n_resamples=N_RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(BOOTSTRAP_SEED),
+        **options,
+    )
+    return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+
+
 def stratified_interval(strata: list[np.ndarray], statistic) -> list[float] | None:
     """A percentile bootstrap interval of ``statistic`` over the strata's
     values pooled, resampling within each stratum.
@@ -82,18 +99,7 @@ def stratified_interval(strata: list[np.ndarray], statistic) -> list[float] | No
     if all(np.all(s == strata[0].flat[0]) for s in strata):
         value = float(strata[0].flat[0])
         return [value, value]
-    result = stats.bootstrap(
-        tuple(strata),
-        statistic,
-        paired=False,
-        vectorized=True,
-        axis=-1,
-        confidence_level=CONFIDENCE,
-        n_resamples=N_RESAMPLES,
-        method="percentile",
-        rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+    return _percentile_interval(tuple(strata), statistic, paired=False, vectorized=True, axis=-1)
 
 
 # Fewest seeds a seed-resampling interval is given for: with two, a
@@ -115,16 +121,7 @@ def seed_interval(per_seed: list[np.ndarray], statistic) -> list[float] | None:
     def pooled(indices):
         return statistic(*(per_seed[int(i)] for i in indices))
 
-    result = stats.bootstrap(
-        (np.arange(len(per_seed)),),
-        pooled,
-        vectorized=False,
-        confidence_level=CONFIDENCE,
-        n_resamples=N_RESAMPLES,
-        method="percentile",
-        rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+    return _percentile_interval((np.arange(len(per_seed)),), pooled, vectorized=False)
 
 
 def crossed_interval(per_seed: list[np.ndarray], statistic) -> list[float] | None:
@@ -144,17 +141,8 @@ def crossed_interval(per_seed: list[np.ndarray], statistic) -> list[float] | Non
     def pooled(seeds, episodes):
         return statistic(scores[np.ix_(seeds.astype(int), episodes.astype(int))].ravel())
 
-    result = stats.bootstrap(
-        (np.arange(scores.shape[0]), np.arange(scores.shape[1])),
-        pooled,
-        paired=False,
-        vectorized=False,
-        confidence_level=CONFIDENCE,
-        n_resamples=N_RESAMPLES,
-        method="percentile",
-        rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    return [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+    return _percentile_interval((np.arange(scores.shape[0]), np.arange(scores.shape[1])), pooled,
+                                paired=False, vectorized=False)
 
 
 def aggregate(per_seed: list[np.ndarray]) -> dict:
@@ -211,17 +199,10 @@ def difference(x_seed_means: np.ndarray, y_seed_means: np.ndarray) -> dict:
         return {"value": value, "ci95_seeds": None}
     if np.all(x == x[0]) and np.all(y == y[0]):
         return {"value": value, "ci95_seeds": [value, value]}
-    result = stats.bootstrap(
-        (x, y),
-        lambda a, b, axis=-1: np.mean(a, axis=axis) - np.mean(b, axis=axis),
-        paired=False,
-        vectorized=True,
-        confidence_level=CONFIDENCE,
-        n_resamples=N_RESAMPLES,
-        method="percentile",
-        rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    return {"value": value, "ci95_seeds": [float(result.confidence_interval.low), float(result.confidence_interval.high)]}
+    def gap(a, b, axis=-1):
+        return np.mean(a, axis=axis) - np.mean(b, axis=axis)
+
+    return {"value": value, "ci95_seeds": _percentile_interval((x, y), gap, paired=False, vectorized=True)}
 
 
 def profile(per_seed: list[np.ndarray], t_max: int) -> tuple[np.ndarray, np.ndarray]:
