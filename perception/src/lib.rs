@@ -181,21 +181,32 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
     p.target_from_uav_m = s
         .target_from_uav
         .map(|v| [v.x as f32, v.y as f32, v.z as f32]);
-    if s.obstacles.len() <= MAX_OBSTACLES {
-        for c in s.obstacles {
+    // A building over a polygon is seen as its enclosing cylinder (after
+    // the cylinders, in the scenario's order): observation contract v1,
+    // the shield and the fence know only cylinders. Conservative: clear of
+    // the cylinder is clear of the building.
+    let enclosing: Vec<Cylinder> = s
+        .prisms
+        .as_slice()
+        .iter()
+        .map(|p| p.enclosing_cylinder())
+        .collect();
+    let known = || s.obstacles.iter().chain(&enclosing);
+    if s.obstacles.len() + enclosing.len() <= MAX_OBSTACLES {
+        for c in known() {
             // Cannot fail: there are at most MAX_OBSTACLES.
             let _ = p.push_obstacle(obstacle_of(c));
         }
     } else {
-        let mut order: Vec<(f64, usize)> = s
-            .obstacles
+        let all: Vec<&Cylinder> = known().collect();
+        let mut order: Vec<(f64, usize)> = all
             .iter()
             .enumerate()
             .map(|(i, c)| ((s.uav.xy() - c.center).norm() - c.radius_m, i))
             .collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         for &(_, i) in order.iter().take(MAX_OBSTACLES) {
-            let _ = p.push_obstacle(obstacle_of(&s.obstacles[i]));
+            let _ = p.push_obstacle(obstacle_of(all[i]));
         }
     }
     p

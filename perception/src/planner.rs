@@ -70,7 +70,7 @@ use runtime::limits::MAX_PARTICLES;
 use runtime::roadmap::RoadMap;
 use runtime::{Action, ActionMask, ActionSet, Arena, Pilot};
 use rustc_hash::FxHashMap;
-use world::geometry::Cylinder;
+use world::geometry::{Cylinder, Sight};
 use world::policy::{Policy, ShieldCounters};
 use world::uav::Uav;
 use world::{Scenario, Sensed};
@@ -346,7 +346,7 @@ impl BeliefPlanner {
             let moved = match (k, first) {
                 (0, Some(a)) => {
                     let next = uav.apply(a, s.uav_spec, s.side_m);
-                    (!hits(buildings, &next.position(s.uav_spec))).then_some((a, next))
+                    (!hits(s, buildings, &next.position(s.uav_spec))).then_some((a, next))
                 }
                 _ => {
                     let aim = (k + chase.lead).min(horizon - 1);
@@ -459,8 +459,9 @@ impl BeliefPlanner {
         if *judged & bit == 0 {
             let at = uav.position(s.uav_spec);
             let q = &look.futures[k][j];
-            let visible =
-                s.fov.covers(&at, q) && !look.buildings[k].iter().any(|c| c.blocks_segment(&at, q));
+            let visible = s.fov.covers(&at, q)
+                && !look.buildings[k].iter().any(|c| c.blocks_segment(&at, q))
+                && !s.prisms.blocks(&Sight::new(&at, q));
             *judged |= bit;
             if visible {
                 *seen |= bit;
@@ -538,11 +539,11 @@ fn candidate_levels(now: u32, n_levels: u32) -> Vec<u32> {
 
 /// Whether a vehicle at `p` is inside a building or within
 /// [`PLAN_CLEARANCE_M`] of its wall and roof.
-fn hits(buildings: &[Cylinder], p: &Vector3<f64>) -> bool {
+fn hits(s: &Sensed<'_>, buildings: &[Cylinder], p: &Vector3<f64>) -> bool {
     buildings.iter().any(|c| {
         let r = c.radius_m + PLAN_CLEARANCE_M;
         (p.xy() - c.center).norm_squared() <= r * r && p.z <= c.height_m + PLAN_CLEARANCE_M
-    })
+    }) || s.prisms.within(p, PLAN_CLEARANCE_M)
 }
 
 /// `chase`'s move from `uav` toward `goal`: the safe move that leaves the
@@ -566,7 +567,7 @@ fn chase_move(
         if next == uav && a != Action::Hold {
             continue;
         }
-        if hits(buildings, &next.position(s.uav_spec)) {
+        if hits(s, buildings, &next.position(s.uav_spec)) {
             continue;
         }
         let ground = ((goal.x - next.x_m).abs() + (goal.y - next.y_m).abs()) / step;

@@ -8,10 +8,11 @@ use nalgebra::Vector3;
 use crate::dynamics::{Body, Dynamics, Seen, Target as FlyTarget};
 
 use crate::fov::Fov;
-use crate::geometry::Cylinder;
+use crate::geometry::{Cylinder, Sight};
 use crate::layout::episode_layout;
 use crate::metrics::EpisodeTally;
 use crate::obstacles::{Obstacle, LAYOUT_ATTEMPTS};
+use crate::prism::Prisms;
 use crate::reward::RewardBranch;
 use crate::reward::StepFacts;
 use crate::rng::{derive_seed, stream, Rng};
@@ -40,18 +41,24 @@ pub struct Foresight {
     pub target: Vec<Vector3<f64>>,
     /// The buildings at each tick.
     pub obstacles: Vec<Vec<Cylinder>>,
+    /// The buildings over polygons, which stand still.
+    pub prisms: std::sync::Arc<Prisms>,
 }
 
 /// What Algorithm 1 judges of a UAV at `uav` and the target at `target` among
-/// `obstacles`: the one definition the world and the oracle share.
+/// `obstacles` and `prisms`: the one definition the world and the oracle share.
 pub(crate) fn judge(
     fov: &Fov,
     obstacles: &[Cylinder],
+    prisms: &Prisms,
     uav: &Vector3<f64>,
     target: &Vector3<f64>,
 ) -> StepFacts {
-    let collided = obstacles.iter().any(|c| c.contains(uav));
-    let occluded = !collided && obstacles.iter().any(|c| c.blocks_segment(uav, target));
+    let collided = obstacles.iter().any(|c| c.contains(uav)) || prisms.contains(uav);
+    let occluded = !collided && {
+        let sight = Sight::new(uav, target);
+        obstacles.iter().any(|c| c.blocks(&sight)) || prisms.blocks(&sight)
+    };
     StepFacts {
         collided,
         occluded,
@@ -69,6 +76,13 @@ pub struct World {
     layout: Vec<Obstacle>,
     obstacles_now: Vec<Cylinder>,
     any_dynamic: bool,
+    /// For a layout that stands still, whether each road passes under a
+    /// building (`roofed[edge]`); empty when buildings move. See
+    /// [`World::target_hidden`].
+    roofed: Vec<bool>,
+    /// The target's ground position this tick (z = 0), kept as it moves:
+    /// the world reads it several times a tick.
+    target_now: Vector3<f64>,
     uav: Uav,
     target: Target,
     tick: u32,
@@ -103,6 +117,8 @@ impl World {
             layout: Vec::with_capacity(scenario.max_obstacles()),
             obstacles_now: Vec::with_capacity(scenario.max_obstacles()),
             any_dynamic: false,
+            roofed: Vec::new(),
+            target_now: Vector3::zeros(),
             uav: Uav {
                 x_m: 0.0,
                 y_m: 0.0,
@@ -172,6 +188,15 @@ impl World {
             .extend(self.layout.iter().map(|o| o.at(0)));
 
         self.target = Target::new(&s.roads, start, &s.target, &mut self.target_rng);
+        self.roofed.clear();
+        if !self.any_dynamic {
+            let roads = &s.roads;
+            self.roofed.extend(roads.edges().iter().map(|e| {
+                let (a, b) = (roads.nodes()[e.a], roads.nodes()[e.b]);
+                self.obstacles_now.iter().any(|c| c.may_cover_segment(a, b))
+            }));
+        }
+        self.target_now = self.locate_target();
         let p = s.roads.nodes()[start];
         self.uav = Uav {
             x_m: p.x,
@@ -258,6 +283,7 @@ impl World {
     fn advance_world(&mut self) {
         let s = &self.scenario;
         self.target.step(&s.roads, &s.target, &mut self.target_rng);
+        self.target_now = self.locate_target();
         self.tick += 1;
         if self.any_dynamic {
             for (now, o) in self.obstacles_now.iter_mut().zip(&self.layout) {
@@ -282,8 +308,7 @@ impl World {
         let visible = branch == RewardBranch::Visible;
         // A target inside a footprint (its road runs under the building) is
         // hidden from every position: see `EpisodeMetrics::hidden_steps`.
-        let target = self.target_position();
-        let hidden = self.obstacles_now.iter().any(|c| c.contains(&target));
+        let hidden = self.target_hidden();
         self.tally.record(&facts, reward, branch, hidden);
         let seen = self.detect(&facts);
         self.detection = self.report(seen);
@@ -374,6 +399,14 @@ impl World {
                     },
                 }),
         );
+        // Collision prevention knows a polygon by its enclosing cylinder
+        // (`Prism::enclosing_cylinder`): conservative, as a vehicle's
+        // obstacle map of circles would be.
+        self.seen
+            .extend(self.scenario.prisms.as_slice().iter().map(|p| Seen {
+                cylinder: p.enclosing_cylinder(),
+                velocity: Vector3::zeros(),
+            }));
         let mut hit = false;
         for k in 1..=n {
             body.advance(m, &sp, &self.seen, dt, &mut self.air_rng);
@@ -385,7 +418,7 @@ impl World {
                     } else {
                         now.contains(&body.position)
                     }
-                });
+                }) || self.scenario.prisms.contains(&body.position);
             }
         }
         body.drift_estimate(m, &mut self.air_rng);
@@ -440,6 +473,7 @@ impl World {
         judge(
             &self.scenario.fov,
             &self.obstacles_now,
+            &self.scenario.prisms,
             &self.uav_position(),
             &self.target_position(),
         )
@@ -461,6 +495,7 @@ impl World {
         let mut out = Foresight {
             target: Vec::with_capacity(ticks.clone().count()),
             obstacles: Vec::with_capacity(ticks.clone().count()),
+            prisms: std::sync::Arc::default(),
         };
         for tick in ticks {
             if tick > self.tick {
@@ -471,6 +506,7 @@ impl World {
             out.obstacles
                 .push(self.layout.iter().map(|o| o.at(tick)).collect());
         }
+        out.prisms = std::sync::Arc::clone(&s.prisms);
         out
     }
 
@@ -500,9 +536,15 @@ impl World {
             tick: self.tick,
             t_max: s.t_max,
             uav,
-            level: s.uav.level_of(uav.z),
+            // The hop flies whole levels: its level is the state's own,
+            // not a rounding of the altitude made from it.
+            level: match &self.body {
+                Some(_) => s.uav.level_of(uav.z),
+                None => self.uav.level,
+            },
             target_from_uav: self.detection,
             obstacles: &self.obstacles_now,
+            prisms: &s.prisms,
             side_m: s.side_m,
             uav_spec: &s.uav,
             fov: &s.fov,
@@ -545,8 +587,27 @@ impl World {
 
     /// Ground truth: the target's position on the ground (z = 0).
     pub fn target_position(&self) -> Vector3<f64> {
+        self.target_now
+    }
+
+    fn locate_target(&self) -> Vector3<f64> {
         let p = self.target.position(&self.scenario.roads);
         Vector3::new(p.x, p.y, 0.0)
+    }
+
+    /// Whether the target is inside a building's footprint (its road runs
+    /// under the building), which hides it from every position.
+    ///
+    /// A road that passes no footprint, by more than the margin
+    /// [`Cylinder::may_cover_segment`] keeps, cannot have the target inside
+    /// one however its position is rounded, so on a layout that stands still
+    /// only the roads under a roof need the per-building test: most ticks
+    /// skip it.
+    fn target_hidden(&self) -> bool {
+        let target = self.target_now;
+        let under_cylinder = self.roofed.get(self.target.edge) != Some(&false)
+            && self.obstacles_now.iter().any(|c| c.contains(&target));
+        under_cylinder || self.scenario.prisms.covers(target.xy())
     }
 
     /// Ground truth: the target's state.

@@ -25,8 +25,9 @@ impl Cylinder {
 
     /// The paper's collision test `C`: horizontal distance `<= r` and `z <= h`.
     pub fn contains(&self, p: &Vector3<f64>) -> bool {
-        let d2 = (p.xy() - self.center).norm_squared();
-        d2 <= self.radius_m * self.radius_m && p.z <= self.height_m
+        // Height first: a vehicle above the roof needs no distance.
+        p.z <= self.height_m
+            && (p.xy() - self.center).norm_squared() <= self.radius_m * self.radius_m
     }
 
     /// Whether a point moving from `from` to `to` over one tick, while this
@@ -89,6 +90,21 @@ impl Cylinder {
     /// the centre is a quadratic in the segment parameter, so its minimum over
     /// an interval is found in closed form.
     pub fn blocks_segment(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        self.blocks(&Sight::new(a, b))
+    }
+
+    /// [`Cylinder::blocks_segment`] for a segment prepared once for many
+    /// buildings. Inlined, so that the shortcut for the buildings beside the
+    /// line costs no call; the full test is out of line.
+    #[inline]
+    pub fn blocks(&self, sight: &Sight) -> bool {
+        !self.beside(sight) && self.blocks_near(sight)
+    }
+
+    /// The full test of [`Cylinder::blocks`].
+    #[inline(never)]
+    fn blocks_near(&self, sight: &Sight) -> bool {
+        let (a, b) = (&sight.a, &sight.b);
         let d = b - a;
         // Clip to 0 <= z <= h.
         let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
@@ -116,6 +132,98 @@ impl Cylinder {
             (-f.dot(&g) / gg).clamp(t0, t1)
         };
         (f + g * t_star).norm_squared() <= self.radius_m * self.radius_m
+    }
+}
+
+impl Cylinder {
+    /// The margin the shortcuts below keep: a millionth of a metre and a
+    /// billionth of the radius, far above the rounding of the exact tests
+    /// (about 1e-12 m for coordinates of a few kilometres), so that a
+    /// shortcut never changes an answer.
+    fn reach_m(&self) -> f64 {
+        self.radius_m * (1.0 + 1e-9) + 1e-6
+    }
+
+    /// Whether the ground segment `a -> b` may pass through the footprint:
+    /// false when every point of it is farther from the centre than the
+    /// radius plus [`Cylinder::reach_m`]'s margin, so that no point computed
+    /// on it is ever [`Cylinder::contains`]ed.
+    pub(crate) fn may_cover_segment(&self, a: Vector2<f64>, b: Vector2<f64>) -> bool {
+        let d = b - a;
+        let dd = d.norm_squared();
+        let t = if dd > 0.0 {
+            ((self.center - a).dot(&d) / dd).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        // A NaN distance leaves the road covered: the full test decides.
+        let far = (self.center - (a + d * t))
+            .norm()
+            .partial_cmp(&self.reach_m());
+        far != Some(std::cmp::Ordering::Greater)
+    }
+
+    /// Whether the footprint lies wholly beside the sight line seen from
+    /// above: its centre is farther than the radius, plus
+    /// [`Cylinder::reach_m`]'s margin, from the segment's bounding box along
+    /// x or y, or from the line through the segment. Then no point of the
+    /// segment is within the radius, and [`Cylinder::blocks`] says so in a
+    /// few multiplications instead of its full test, which clips to the roof
+    /// with two divisions: most buildings are nowhere near a line of sight.
+    /// The margin keeps the answer the full test's; with a NaN coordinate
+    /// both answer false.
+    #[inline]
+    fn beside(&self, sight: &Sight) -> bool {
+        let reach = self.reach_m();
+        let c = self.center;
+        if c.x < sight.lo.x - reach
+            || c.x > sight.hi.x + reach
+            || c.y < sight.lo.y - reach
+            || c.y > sight.hi.y + reach
+        {
+            return true;
+        }
+        // Distance from the centre to the line: |(c - a) x g| / |g|.
+        let (a, g) = (sight.a.xy(), sight.g);
+        let cross = (c.x - a.x) * g.y - (c.y - a.y) * g.x;
+        cross * cross > reach * reach * sight.gg
+    }
+}
+
+/// A segment (a line of sight, a tick's path) prepared once for the tests
+/// of many buildings against it: its horizontal bounding box and direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sight {
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    lo: Vector2<f64>,
+    hi: Vector2<f64>,
+    g: Vector2<f64>,
+    gg: f64,
+}
+
+impl Sight {
+    /// Where the segment starts.
+    pub fn from(&self) -> Vector3<f64> {
+        self.a
+    }
+
+    /// Where the segment ends.
+    pub fn to(&self) -> Vector3<f64> {
+        self.b
+    }
+
+    /// The segment `a -> b`.
+    pub fn new(a: &Vector3<f64>, b: &Vector3<f64>) -> Sight {
+        let g = b.xy() - a.xy();
+        Sight {
+            a: *a,
+            b: *b,
+            lo: Vector2::new(a.x.min(b.x), a.y.min(b.y)),
+            hi: Vector2::new(a.x.max(b.x), a.y.max(b.y)),
+            g,
+            gg: g.x * g.x + g.y * g.y,
+        }
     }
 }
 

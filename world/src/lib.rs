@@ -1,6 +1,7 @@
 //! A deterministic model of the TF-DQN urban arena (Bhagat & Sujit).
 //!
-//! One UAV tracks one ground vehicle among cylindrical buildings:
+//! One UAV tracks one ground vehicle among buildings, cylinders (the
+//! paper's) or prisms over polygons (a real city's):
 //!
 //! - [`roads`]: the road graph the target drives (a lattice helper builds the
 //!   authors' layout);
@@ -11,6 +12,10 @@
 //!   hop, or a multicopter under PX4-like position control;
 //! - [`fov`] and [`geometry`]: the footprint `d_FOV = 2 z tan(theta)`, the exact
 //!   segment/cylinder occlusion test, the collision test;
+//! - [`prism`]: the same tests for buildings over polygons, and the grid
+//!   that finds the few near a point or a line of sight;
+//! - [`city`]: an OpenStreetMap import (the `osm` crate) as roads the
+//!   target can drive and prisms;
 //! - [`reward`]: Algorithm 1, first matching branch wins;
 //! - [`scenario`]: every setting, from a validated TOML file;
 //! - [`env`](mod@env): [`World`], which resets from a seed and steps one tick per move;
@@ -28,6 +33,7 @@
 //! Determinism: all randomness comes from [`rng::Rng`] seeded by the caller;
 //! nothing reads a clock. The world knows nothing of MAVLink or candle.
 
+pub mod city;
 pub mod dynamics;
 pub mod env;
 pub mod eval;
@@ -37,6 +43,7 @@ pub mod layout;
 pub mod metrics;
 pub mod obstacles;
 pub mod policy;
+pub mod prism;
 pub mod reward;
 pub mod rng;
 pub mod roads;

@@ -112,7 +112,9 @@ impl EpisodeTally {
         self.altitude_sum_m += f.alt_m;
         let (lo, hi) = self.band_m;
         let quarter = match hi > lo {
-            true => ((f.alt_m - lo) / (hi - lo) * 4.0).floor().clamp(0.0, 3.0) as usize,
+            // `as` truncates toward zero and saturates (NaN to 0), which is
+            // the floor clamped to [0, 3] without a call to `floor`.
+            true => (((f.alt_m - lo) / (hi - lo) * 4.0) as usize).min(3),
             false => 0,
         };
         self.altitude_quarters[quarter] += 1;

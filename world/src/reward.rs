@@ -85,7 +85,13 @@ impl RewardSpec {
         *t_nv += 1;
         let t = f64::from(*t_nv);
         let r = match self.not_visible_form {
-            NotVisibleForm::Paper => self.not_visible * (-self.beta * t).exp(),
+            // Below -746 the exponential is 0 in f64 (the least subnormal
+            // is e^-744.4): the same product without the call, for the
+            // long losses where the paper's penalty has long vanished.
+            NotVisibleForm::Paper => match -self.beta * t {
+                x if x < -746.0 => self.not_visible * 0.0,
+                x => self.not_visible * x.exp(),
+            },
             NotVisibleForm::Growing => self.not_visible * (1.0 - (-t / self.growth_ticks).exp()),
         };
         (r, RewardBranch::NotVisible)

@@ -18,6 +18,8 @@ pub struct RoadGraph {
     edges: Vec<Edge>,
     /// For each node, the `(edge index, node at the other end)` pairs.
     adjacency: Vec<Vec<(usize, usize)>>,
+    /// Each edge's length, metres: the target reads it every tick.
+    lengths: Vec<f64>,
 }
 
 /// Most junctions a road graph may have.
@@ -131,10 +133,15 @@ impl RoadGraph {
         if let Some(node) = seen.iter().position(|s| !s) {
             return Err(RoadError::NotConnected { node });
         }
+        let lengths = edges
+            .iter()
+            .map(|e| (nodes[e.b] - nodes[e.a]).norm())
+            .collect();
         Ok(RoadGraph {
             nodes,
             edges,
             adjacency,
+            lengths,
         })
     }
 
@@ -195,8 +202,7 @@ impl RoadGraph {
 
     /// Length of edge `edge`, metres.
     pub fn edge_length(&self, edge: usize) -> f64 {
-        let e = self.edges[edge];
-        (self.nodes[e.b] - self.nodes[e.a]).norm()
+        self.lengths[edge]
     }
 
     /// Distance from the point `p` to the nearest road, metres.

@@ -25,6 +25,7 @@ use serde::Deserialize;
 use crate::dynamics::Dynamics;
 use crate::fov::Fov;
 use crate::obstacles::{LayoutSpec, Obstacle};
+use crate::prism::Prisms;
 use crate::reward::RewardSpec;
 use crate::roads::RoadGraph;
 use crate::target::TargetSpec;
@@ -97,6 +98,9 @@ pub struct Scenario {
     pub obstacles: Vec<Obstacle>,
     /// Constraints for a random layout drawn every episode.
     pub layout: Option<LayoutSpec>,
+    /// Buildings over polygons (`[[polygons]]`), which stand still: a real
+    /// city's footprints. Shared, since every episode's world holds them.
+    pub prisms: std::sync::Arc<Prisms>,
     /// Junctions where an episode may start (the UAV above them clear of every building).
     pub start_nodes: Vec<usize>,
     /// The family this scenario belongs to (a `[family]` table): every
@@ -146,6 +150,11 @@ pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 /// (`layout.n`). Every tick tests each of them against the UAV and the line
 /// of sight, so this bounds a tick's cost.
 pub const MAX_BUILDINGS: usize = 64;
+
+/// Most buildings over polygons a scenario can hold (`[[polygons]]`): a
+/// grid finds the few near the vehicle, so a tick's cost grows with those,
+/// not with this.
+pub const MAX_PRISMS: usize = 8192;
 
 /// Fastest a building may move, metres per tick: a quarter of the paper's
 /// 2 m move, so a UAV can always outrun one, and the bound the runtime's

@@ -4,6 +4,7 @@ use nalgebra::Vector3;
 
 use crate::fov::Fov;
 use crate::geometry::Cylinder;
+use crate::prism::Prisms;
 use crate::roads::RoadGraph;
 use crate::uav::UavSpec;
 
@@ -22,8 +23,10 @@ pub struct Sensed<'a> {
     /// unless the target is visible and the detector did not miss. May carry
     /// the scenario's detection noise.
     pub target_from_uav: Option<Vector3<f64>>,
-    /// The obstacle map: every building at its current position.
+    /// The obstacle map: every cylindrical building at its current position.
     pub obstacles: &'a [Cylinder],
+    /// The buildings over polygons, from the map (they stand still).
+    pub prisms: &'a Prisms,
     /// Side of the square arena, metres; the arena is `[0, side] x [0, side]`.
     pub side_m: f64,
     /// The UAV's motion rules.

@@ -69,7 +69,8 @@ impl Target {
     pub fn position(&self, roads: &RoadGraph) -> Vector2<f64> {
         let a = roads.nodes()[self.from];
         let b = roads.nodes()[self.to];
-        let len = (b - a).norm();
+        // The same bits as `(b - a).norm()`, whichever way the target drives.
+        let len = roads.edge_length(self.edge);
         a + (b - a) * (self.along_m / len)
     }
 

@@ -4,6 +4,7 @@
 use nalgebra::{Vector2, Vector3};
 
 use super::Policy;
+use crate::geometry::Sight;
 use crate::sense::Sensed;
 use crate::uav::{Action, Uav};
 
@@ -62,7 +63,7 @@ pub(crate) fn unsafe_at(s: &Sensed<'_>, p: &Vector3<f64>) -> bool {
     s.obstacles.iter().any(|c| {
         let r = c.radius_m + CLEARANCE_M;
         (p.xy() - c.center).norm_squared() <= r * r && p.z <= c.height_m + CLEARANCE_M
-    })
+    }) || s.prisms.within(p, CLEARANCE_M)
 }
 
 /// The state after `a` from the sensed state.
@@ -125,7 +126,8 @@ impl Greedy {
             let want = Greedy::level_covering(s, need);
             let level_gap = (i64::from(next.level) - i64::from(want)).abs() as f64;
             let in_view = s.fov.covers(&p, &target);
-            let blocked = s.obstacles.iter().any(|c| c.blocks_segment(&p, &target));
+            let blocked = s.obstacles.iter().any(|c| c.blocks_segment(&p, &target))
+                || s.prisms.blocks(&Sight::new(&p, &target));
             -off.norm() - 1.5 * level_gap + if in_view && !blocked { 4.0 } else { 0.0 }
                 - if blocked { 3.0 } else { 0.0 }
         })

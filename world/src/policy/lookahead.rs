@@ -15,6 +15,7 @@ use nalgebra::{Vector2, Vector3};
 
 use super::greedy::{after, unsafe_at, Greedy, TargetMemory};
 use super::Policy;
+use crate::geometry::Sight;
 use crate::reward::{RewardSpec, StepFacts};
 use crate::roads::RoadGraph;
 use crate::scenario::{Family, Scenario};
@@ -168,7 +169,8 @@ impl Lookahead {
             let target = Vector3::new(g.x, g.y, 0.0);
             let facts = StepFacts {
                 collided: false,
-                occluded: s.obstacles.iter().any(|c| c.blocks_segment(p, &target)),
+                occluded: s.obstacles.iter().any(|c| c.blocks_segment(p, &target))
+                    || s.prisms.blocks(&Sight::new(p, &target)),
                 in_footprint: s.fov.covers(p, &target),
                 dist_xy_m: (p.xy() - g).norm(),
                 alt_m: p.z,

@@ -22,8 +22,9 @@ use std::sync::Arc;
 
 use nalgebra::{Vector2, Vector3};
 
-use super::raw::Pair;
+use super::raw::{Pair, RawPolygon};
 use crate::obstacles::Obstacle;
+use crate::prism::{Prism, PrismError, Prisms};
 use crate::roads::{Edge, RoadError, RoadGraph};
 
 /// A road graph as validation uses it: the graph and its shortest road.
@@ -55,6 +56,9 @@ struct StartInput {
     /// The graph, by identity: an entry of [`Derived::roads`].
     graph: Arc<RoadGraph>,
     obstacles: Vec<Obstacle>,
+    /// The buildings over polygons, by identity: an entry of
+    /// [`Derived::prisms`].
+    prisms: Arc<Prisms>,
     /// The UAV's start altitude, as bits.
     start_alt: u64,
     start_node: Option<usize>,
@@ -66,7 +70,12 @@ struct StartInput {
 pub(super) struct Derived {
     roads: Vec<(RoadsInput, Result<Roads, RoadError>)>,
     starts: Vec<(StartInput, Arc<Vec<usize>>)>,
+    prisms: Vec<(Vec<RawPolygon>, PrismsResult)>,
 }
+
+/// The checked buildings of a `[[polygons]]` list, or the first that fails
+/// (its index and why).
+pub(super) type PrismsResult = Result<Arc<Prisms>, (usize, PrismError)>;
 
 impl Derived {
     /// How many road graphs were built: one per distinct input asked for.
@@ -80,6 +89,25 @@ impl Derived {
     #[cfg(test)]
     pub(super) fn start_rules_run(&self) -> usize {
         self.starts.len()
+    }
+
+    /// The buildings of the file's `[[polygons]]`, checked ([`Prism::new`])
+    /// and indexed once per distinct list.
+    pub(super) fn prisms(&mut self, polygons: &[RawPolygon]) -> PrismsResult {
+        if let Some((_, found)) = self.prisms.iter().find(|(p, _)| p.as_slice() == polygons) {
+            return found.clone();
+        }
+        let built = polygons
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let outline: Vec<[f64; 2]> = p.outline.iter().map(|v| v.0).collect();
+                Prism::new(&outline, p.height_m).map_err(|e| (i, e))
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(|all| Arc::new(Prisms::new(all)));
+        self.prisms.push((polygons.to_vec(), built.clone()));
+        built
     }
 
     /// `RoadGraph::lattice(side_m, spacing_m)` and its shortest road.
@@ -158,6 +186,7 @@ impl Derived {
         &mut self,
         graph: &Arc<RoadGraph>,
         obstacles: &[Obstacle],
+        prisms: &Arc<Prisms>,
         start_alt_m: f64,
         start_node: Option<usize>,
     ) -> Arc<Vec<usize>> {
@@ -167,6 +196,7 @@ impl Derived {
                 && i.start_alt == start_alt
                 && i.start_node == start_node
                 && i.obstacles == obstacles
+                && Arc::ptr_eq(&i.prisms, prisms)
         });
         if let Some((_, nodes)) = found {
             return Arc::clone(nodes);
@@ -174,9 +204,8 @@ impl Derived {
         let nodes: Vec<usize> = (0..graph.nodes().len())
             .filter(|&n| {
                 let p = graph.nodes()[n];
-                obstacles
-                    .iter()
-                    .all(|o| !o.at(0).contains(&Vector3::new(p.x, p.y, start_alt_m)))
+                let start = Vector3::new(p.x, p.y, start_alt_m);
+                obstacles.iter().all(|o| !o.at(0).contains(&start)) && !prisms.contains(&start)
             })
             .filter(|&n| start_node.is_none_or(|s| s == n))
             .collect();
@@ -184,6 +213,7 @@ impl Derived {
         let input = StartInput {
             graph: Arc::clone(graph),
             obstacles: obstacles.to_vec(),
+            prisms: Arc::clone(prisms),
             start_alt,
             start_node,
         };
@@ -232,11 +262,12 @@ mod tests {
             moves_to: None,
             speed: 0.0,
         }];
-        assert_eq!(d.start_nodes(&graph, &tower, 5.0, Some(0)).len(), 0);
-        assert_eq!(d.start_nodes(&graph, &tower, 20.0, Some(0)).len(), 1);
-        assert_eq!(d.start_nodes(&graph, &tower, 5.0, None).len(), 24);
-        assert_eq!(d.start_nodes(&graph, &[], 5.0, Some(0)).len(), 1);
-        assert_eq!(d.start_nodes(&graph, &tower, 5.0, Some(0)).len(), 0);
+        let none = Arc::new(Prisms::default());
+        assert_eq!(d.start_nodes(&graph, &tower, &none, 5.0, Some(0)).len(), 0);
+        assert_eq!(d.start_nodes(&graph, &tower, &none, 20.0, Some(0)).len(), 1);
+        assert_eq!(d.start_nodes(&graph, &tower, &none, 5.0, None).len(), 24);
+        assert_eq!(d.start_nodes(&graph, &[], &none, 5.0, Some(0)).len(), 1);
+        assert_eq!(d.start_nodes(&graph, &tower, &none, 5.0, Some(0)).len(), 0);
         assert_eq!(d.start_rules_run(), 4);
     }
 }

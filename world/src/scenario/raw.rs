@@ -48,6 +48,8 @@ pub(super) struct RawScenario {
     pub(super) episode: RawEpisode,
     #[serde(default)]
     pub(super) obstacles: Vec<RawObstacle>,
+    #[serde(default)]
+    pub(super) polygons: Vec<RawPolygon>,
     pub(super) layout: Option<RawLayout>,
     pub(super) dynamics: Option<RawDynamics>,
 }
@@ -140,6 +142,13 @@ pub(super) struct RawObstacle {
     pub(super) height_m: f64,
     pub(super) moves_to: Option<Pair<f64>>,
     pub(super) speed: Option<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPolygon {
+    pub(super) outline: Vec<Pair<f64>>,
+    pub(super) height_m: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]

@@ -18,12 +18,13 @@ use nalgebra::Vector2;
 
 use super::derived::Derived;
 use super::raw::{RawFootprint, RawNotVisible, RawScenario};
-use super::{Scenario, ScenarioError, SensorSpec, MAX_BUILDINGS, MAX_BUILDING_SPEED};
+use super::{Scenario, ScenarioError, SensorSpec, MAX_BUILDINGS, MAX_BUILDING_SPEED, MAX_PRISMS};
 use crate::dynamics::Dynamics;
 use crate::fov::{FootprintShape, Fov};
 use crate::geometry::Cylinder;
 use crate::layout::{LAYOUT_PROBES, LAYOUT_PROBE_ATTEMPTS};
 use crate::obstacles::{LayoutSpec, Obstacle, LAYOUT_ATTEMPTS};
+use crate::prism::Prisms;
 use crate::reward::{NotVisibleForm, RewardSpec};
 use crate::roads::RoadGraph;
 use crate::target::TargetSpec;
@@ -64,6 +65,7 @@ pub(super) struct Checked {
     uav: UavSpec,
     dynamics: Dynamics,
     obstacles: Vec<Obstacle>,
+    prisms: Arc<Prisms>,
     layout: Option<LayoutSpec>,
     start_nodes: Arc<Vec<usize>>,
 }
@@ -279,7 +281,48 @@ impl RawScenario {
             });
         }
 
+        if !v.check(self.polygons.len() <= MAX_PRISMS, "polygons", || {
+            format!(
+                "{} buildings over polygons, more than a scenario can hold ({MAX_PRISMS})",
+                self.polygons.len()
+            )
+        }) {
+            return None;
+        }
+        // A building may reach past the arena (a real city's window cuts
+        // through blocks), within one side of it.
+        let near = |p: [f64; 2]| p.iter().all(|c| (-side..=2.0 * side).contains(c));
+        for (i, p) in self.polygons.iter().enumerate() {
+            v.range(
+                p.height_m,
+                0.1,
+                10_000.0,
+                &format!("polygons[{i}].height_m"),
+            );
+            if let Some(far) = p.outline.iter().find(|q| !near(q.0)) {
+                v.check(false, &format!("polygons[{i}].outline"), || {
+                    format!(
+                        "{:?} lies farther than one side from the arena [0, {side}]^2",
+                        far.0
+                    )
+                });
+            }
+        }
+        if v.error.is_some() {
+            return None;
+        }
+        let prisms = match derived.prisms(&self.polygons) {
+            Ok(prisms) => prisms,
+            Err((i, e)) => {
+                v.check(false, &format!("polygons[{i}].outline"), || e.to_string());
+                return None;
+            }
+        };
+
         let layout = self.layout.as_ref().map(|l| {
+            v.check(self.polygons.is_empty(), "layout", || {
+                "give either `polygons` or a random `layout`, not both".into()
+            });
             v.check(self.obstacles.is_empty(), "layout", || {
                 "give either a fixed `obstacles` list or a random `layout`, not both".into()
             });
@@ -381,7 +424,7 @@ impl RawScenario {
         // The start rule (`Derived::start_nodes`): junctions where the UAV
         // starts clear of every building.
         let start_alt = uav.altitude_m(u.start_level);
-        let start_nodes = derived.start_nodes(&roads, &obstacles, start_alt, t.start_node);
+        let start_nodes = derived.start_nodes(&roads, &obstacles, &prisms, start_alt, t.start_node);
         v.check(!start_nodes.is_empty(), "target.start_node", || {
             "no junction is clear of buildings at the UAV's start altitude".into()
         });
@@ -393,6 +436,7 @@ impl RawScenario {
             uav,
             dynamics,
             obstacles,
+            prisms,
             layout,
             start_nodes,
         })
@@ -407,6 +451,7 @@ impl RawScenario {
             uav,
             dynamics,
             obstacles,
+            prisms,
             layout,
             start_nodes,
         } = checked;
@@ -456,6 +501,7 @@ impl RawScenario {
             t_max: self.episode.t_max,
             on_collision: self.episode.on_collision,
             obstacles,
+            prisms,
             layout,
             start_nodes: Arc::unwrap_or_clone(start_nodes),
             family: None,

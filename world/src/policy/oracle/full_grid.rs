@@ -54,7 +54,7 @@ pub(super) fn solve_full_grid(world: &World) -> (Vec<Action>, u32) {
     let future = world.foresee();
     let ticks = future.target.len() - 1;
     let ends = s.on_collision == CollisionMode::End;
-    let mut marks = Marks::new(n);
+    let mut marks = Marks::new(&grid, &future.prisms);
     let mut later = vec![0i32; n];
     let mut now = vec![0i32; n];
     let mut choice = vec![0u8; ticks * n];

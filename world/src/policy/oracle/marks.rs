@@ -8,6 +8,7 @@ use nalgebra::Vector3;
 use super::grid::{span, Grid, Stamped, SLACK_M};
 use crate::env::judge;
 use crate::geometry::Cylinder;
+use crate::prism::Prisms;
 use crate::reward::RewardBranch;
 use crate::scenario::Scenario;
 
@@ -24,7 +25,7 @@ pub(super) fn judged(
     uav: &Vector3<f64>,
     target: &Vector3<f64>,
 ) -> u8 {
-    let facts = judge(&s.fov, obstacles, uav, target);
+    let facts = judge(&s.fov, obstacles, &s.prisms, uav, target);
     match s.reward.reward(&facts, &mut 0).1 {
         RewardBranch::Visible => VISIBLE,
         RewardBranch::Collision => COLLIDED,
@@ -98,13 +99,34 @@ impl Sights {
 pub(super) struct Marks {
     held: Stamped,
     tick: u32,
+    /// The cells inside a building over a polygon: the same every tick,
+    /// since those stand still.
+    in_prisms: Vec<u32>,
 }
 
 impl Marks {
-    pub(super) fn new(cells: usize) -> Marks {
+    pub(super) fn new(grid: &Grid, prisms: &Prisms) -> Marks {
+        let mut in_prisms = Vec::new();
+        for (l, &alt) in grid.alts.iter().enumerate() {
+            for p in prisms
+                .as_slice()
+                .iter()
+                .filter(|p| alt <= p.height_m() + SLACK_M)
+            {
+                let (lo, hi) = p.bounds();
+                for iy in span(&grid.ys, lo.y, hi.y) {
+                    for ix in span(&grid.xs, lo.x, hi.x) {
+                        if p.contains(&grid.position((ix, iy, l))) {
+                            in_prisms.push(grid.index(ix, iy, l) as u32);
+                        }
+                    }
+                }
+            }
+        }
         Marks {
-            held: Stamped::new(cells),
+            held: Stamped::new(grid.cells()),
             tick: 0,
+            in_prisms,
         }
     }
 
@@ -141,6 +163,9 @@ impl Marks {
                     }
                 }
             }
+        }
+        for &i in &self.in_prisms {
+            self.held.set(i as usize, self.tick, COLLIDED.into());
         }
     }
 
@@ -180,6 +205,15 @@ impl Marks {
                     span(&grid.ys, o.center.y - r, o.center.y + r),
                     l,
                 );
+            }
+            for p in s
+                .prisms
+                .as_slice()
+                .iter()
+                .filter(|p| alt <= p.height_m() + SLACK_M)
+            {
+                let (lo, hi) = p.bounds();
+                judge_box(span(&grid.xs, lo.x, hi.x), span(&grid.ys, lo.y, hi.y), l);
             }
         }
     }

@@ -35,6 +35,7 @@ impl<'w> Problem<'w> {
         let alts: Vec<f64> = (0..spec.n_levels).map(|l| spec.altitude_m(l)).collect();
         let grid = Grid { xs, ys, alts };
         let future = world.foresee();
+        let marks = Marks::new(&grid, &future.prisms);
         Problem {
             sights: Sights::new(&grid, s, &future),
             world,
@@ -43,7 +44,7 @@ impl<'w> Problem<'w> {
             future,
             ends: s.on_collision == CollisionMode::End,
             actions: spec.actions(),
-            marks: Marks::new(grid.cells()),
+            marks,
             sweeps: Sweeps::new(grid.cells()),
             grid,
         }
