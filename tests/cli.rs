@@ -868,3 +868,69 @@ fn sweep_without_the_python_runner_says_what_to_install() {
         "{err}"
     );
 }
+
+#[test]
+fn import_osm_writes_a_city_that_eval_flies_and_refuses_bad_maps() {
+    let dir = scratch_dir("cli_import_osm");
+    let out = dir.join("kaartinkaupunki.toml");
+    let out_s = out.to_str().unwrap();
+    let window = "60.1655,24.9440,60.1682,24.9494";
+    let said = tfdqn_ok(&[
+        "import-osm",
+        "builtin:helsinki",
+        "--bbox",
+        window,
+        "--out",
+        out_s,
+    ]);
+    assert!(said.contains("buildings"), "{said}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.contains("OpenStreetMap contributors, ODbL"),
+        "the file carries the attribution"
+    );
+    assert!(text.contains("[[polygons]]"));
+    let v = eval_json(out_s, "greedy", "2", &[]);
+    assert_eq!(v["collision_episodes"], 0);
+    assert!(v["avg_visible_steps"].as_f64().unwrap() > 0.0, "{v}");
+
+    // Bad windows, files and options: clear errors, and the file stays as it was.
+    let not_pbf = dir.join("not.osm.pbf");
+    std::fs::write(&not_pbf, b"<osm version=\"0.6\"></osm>").unwrap();
+    let not_pbf = not_pbf.to_str().unwrap();
+    let far = "10.0,10.0,10.003,10.004";
+    let cases: [(Vec<&str>, &[&str]); 6] = [
+        (
+            vec!["--bbox", "60.17,24.94,60.16"],
+            &["--bbox", "four numbers"],
+        ),
+        (
+            vec!["--bbox", "60.18,24.94,60.17,24.95"],
+            &["--bbox", "south"],
+        ),
+        (
+            vec!["--bbox", "60.0,24.0,61.0,25.0"],
+            &["--bbox", "10000 m at most"],
+        ),
+        (vec!["--bbox", far], &["no drivable road"]),
+        (
+            vec!["--bbox", window, "--min-road-m", "-2"],
+            &["minimum road length"],
+        ),
+        (vec!["--bbox", window, "--like", "city-family"], &["family"]),
+    ];
+    for (extra, expected) in cases {
+        let mut args = vec!["import-osm", "builtin:helsinki", "--out", out_s];
+        args.extend(extra);
+        check_err(&args, expected);
+    }
+    check_err(
+        &["import-osm", not_pbf, "--bbox", window, "--out", out_s],
+        &["cannot import", "not.osm.pbf"],
+    );
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        text,
+        "nothing overwritten"
+    );
+}

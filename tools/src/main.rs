@@ -49,6 +49,9 @@ enum Command {
     /// Training curves and trajectory plots, as PNG or SVG.
     #[command(subcommand)]
     Plot(cmd::plot::Command),
+    /// A window of an OpenStreetMap extract (`.osm.pbf`) as a scenario: its drivable roads and its buildings as polygons with heights.
+    #[command(name = "import-osm")]
+    ImportOsm(cmd::import_osm::Args),
     /// Write one self-contained HTML page that plays an episode.
     Replay(cmd::replay::Args),
     /// Recipes x seeds as Ray tasks on this machine or a cluster, with the field's statistics (the Python package's `tfdqn-sweep`).
@@ -95,6 +98,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Planner(a)) => cmd::bench_planner::run(a),
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::ImportOsm(a) => cmd::import_osm::run(a),
         Command::Docs(a) => cmd::docs::run(a),
         // The runner's own exit status, which says more than success or not.
         Command::Sweep(a) => match cmd::sweep::run(a) {

@@ -45,6 +45,7 @@ pub mod demo;
 pub mod docs;
 pub mod eval;
 pub mod export;
+pub mod import_osm;
 pub mod inspect;
 pub mod plot;
 pub mod replay;

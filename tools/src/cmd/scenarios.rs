@@ -21,6 +21,7 @@ pub fn run(_args: &Args) -> anyhow::Result<()> {
         let n = span([n_lo as f64, n_hi as f64]);
         let layout = match &s.layout {
             Some(_) => format!("{n} random"),
+            None if !s.prisms.is_empty() => format!("{} polygon", s.prisms.len()),
             None => format!("{n} fixed"),
         };
         crate::outln!(

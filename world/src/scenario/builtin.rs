@@ -20,5 +20,6 @@ builtin!(
     "urban-hard",
     "city-family",
     "paper-n5-multicopter",
-    "city-fleet"
+    "city-fleet",
+    "helsinki-south"
 );
