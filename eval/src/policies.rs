@@ -183,6 +183,12 @@ pub fn check_envelope(
             e.buildings
         ),
     );
+    soft(
+        scenario.prisms.is_empty() && scenario.windows.is_none(),
+        "buildings over polygons, which it sees as their enclosing cylinders (trained on \
+         cylinders only)"
+            .into(),
+    );
     let [speed_lo, speed_hi] = scenario.target_speed_range();
     soft(
         within(speed_lo, e.target_speed) && within(speed_hi, e.target_speed),

@@ -145,8 +145,8 @@ impl std::error::Error for FlashedMapError {}
 pub fn flashed_road_map(scenario: &Scenario, seeds: &[u64]) -> Result<Vec<u8>, FlashedMapError> {
     let mut first: Option<Vec<u8>> = None;
     for (episode, &seed) in seeds.iter().enumerate() {
-        let flown = match &scenario.family {
-            Some(family) => std::borrow::Cow::Owned(family.episode(seed)),
+        let flown = match scenario.drawn_episode(seed) {
+            Some(drawn) => std::borrow::Cow::Owned(drawn),
             // Every episode of a scenario without a family is this one.
             None if episode > 0 => break,
             None => std::borrow::Cow::Borrowed(scenario),

@@ -197,6 +197,16 @@ fn contract(
     (kept, edges)
 }
 
+/// [`contract`] without its report: a window's roads, cut from a map that
+/// was contracted once already.
+pub(crate) fn contract_roads(
+    nodes: Vec<Vector2<f64>>,
+    edges: Vec<(usize, usize)>,
+    min_m: f64,
+) -> (Vec<Vector2<f64>>, Vec<(usize, usize)>) {
+    contract(nodes, edges, min_m, &mut CityReport::default())
+}
+
 /// Drop loops and repeated roads (either way round), keeping first ones.
 fn dedupe(edges: Vec<(usize, usize)>, report: &mut CityReport) -> Vec<(usize, usize)> {
     let mut seen = std::collections::HashSet::with_capacity(edges.len());

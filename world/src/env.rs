@@ -158,6 +158,12 @@ impl World {
             self.scenario = family.episode(seed);
             self.scenario.dynamics = dynamics;
         }
+        if let Some(windows) = self.scenario.windows.clone() {
+            // As for a family: the window varies, the dynamics carry over.
+            let dynamics = std::mem::take(&mut self.scenario.dynamics);
+            self.scenario = windows.episode(seed);
+            self.scenario.dynamics = dynamics;
+        }
         if let Dynamics::HopBound(m) = &self.scenario.dynamics {
             // The hop that bounds the multicopter, on this episode's vehicle.
             self.scenario.uav.step_m = m.hop_bound_step_m();

@@ -37,8 +37,10 @@ mod dynamics;
 mod family;
 mod raw;
 mod validate;
+mod windows;
 pub use builtin::BUILTIN;
 pub use family::{Family, FamilyField, MAX_VEHICLES};
+pub use windows::{CityWindows, MIN_WINDOW_ROADS, WINDOW_ATTEMPTS, WINDOW_PROBES};
 
 use raw::RawScenario;
 use validate::Validator;
@@ -106,6 +108,9 @@ pub struct Scenario {
     /// The family this scenario belongs to (a `[family]` table): every
     /// episode flies its own draw of it ([`Family::episode`]).
     pub family: Option<std::sync::Arc<Family>>,
+    /// The map whose windows every episode flies (a `[city]` table): each
+    /// episode flies its own ([`CityWindows::episode`]).
+    pub windows: Option<std::sync::Arc<CityWindows>>,
     /// The values this scenario drew from its family, in draw order (empty
     /// for a scenario without one; the family's low corner as loaded).
     pub drawn: Vec<(FamilyField, f64)>,
@@ -201,6 +206,9 @@ impl Scenario {
             if table.contains_key("family") {
                 return family::load(table, file);
             }
+            if table.contains_key("city") {
+                return windows::load(table, file);
+            }
         }
         let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError {
             file: file.to_string(),
@@ -218,6 +226,15 @@ impl Scenario {
                 reason: "invalid scenario".to_string(),
             }),
         }
+    }
+
+    /// The scenario episode `seed` flies when it is not this one: a
+    /// family's draw or a city window (`None` otherwise).
+    pub fn drawn_episode(&self, seed: u64) -> Option<Scenario> {
+        if let Some(family) = &self.family {
+            return Some(family.episode(seed));
+        }
+        self.windows.as_ref().map(|w| w.episode(seed))
     }
 
     /// Whether every episode draws a new layout.
@@ -241,6 +258,9 @@ impl Scenario {
 
     /// The arena sides episodes fly, metres: `[side_m, side_m]` but for a family.
     pub fn side_range_m(&self) -> [f64; 2] {
+        if let Some(w) = &self.windows {
+            return w.window_m;
+        }
         self.family_range(FamilyField::SideM, self.side_m)
     }
 

@@ -29,7 +29,7 @@ fn the_shipped_family_varies_what_the_issue_asks_and_nothing_else_does() {
     // (city-family's cities with the shipped vehicles), stay fixed.
     for (name, _) in BUILTIN
         .iter()
-        .filter(|(n, _)| !["city-family", "city-fleet"].contains(n))
+        .filter(|(n, _)| !["city-family", "city-fleet", "helsinki-windows"].contains(n))
     {
         let s = Scenario::load(name).unwrap();
         assert!(s.family.is_none() && s.drawn.is_empty(), "{name}");

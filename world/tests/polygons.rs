@@ -170,3 +170,118 @@ fn bad_polygons_name_the_building_and_the_reason() {
         "{shown}"
     );
 }
+
+#[test]
+fn city_windows_differ_by_episode_and_repeat_by_seed() {
+    let s = Scenario::load("helsinki-windows").unwrap();
+    let windows = s.windows.clone().expect("a [city] scenario");
+    assert_eq!(s.side_range_m(), [300.0, 450.0]);
+    let mut sides = Vec::new();
+    for seed in 0..6 {
+        let e = windows.episode(seed);
+        assert!(
+            (300.0..450.0).contains(&e.side_m),
+            "seed {seed}: {}",
+            e.side_m
+        );
+        assert!(e.roads.edges().len() >= world::scenario::MIN_WINDOW_ROADS);
+        for p in e.roads.nodes() {
+            assert!(p.x >= 0.0 && p.y >= 0.0 && p.x <= e.side_m && p.y <= e.side_m);
+        }
+        let again = windows.episode(seed);
+        assert_eq!(
+            (&e.roads, &e.prisms),
+            (&again.roads, &again.prisms),
+            "seed {seed}"
+        );
+        sides.push(e.side_m);
+    }
+    sides.dedup();
+    assert_eq!(sides.len(), 6, "every episode its own window");
+    // A world flies each episode's window; the same seed, the same episode.
+    let mut world = World::new(s.clone());
+    let a = run_episode(&mut world, &mut Greedy::new(), 4, None);
+    assert_eq!(world.scenario().side_m, windows.episode(4).side_m);
+    let b = run_episode(&mut world, &mut Greedy::new(), 4, None);
+    assert_eq!(a, b);
+    assert_eq!(a.collision_steps, 0);
+}
+
+#[test]
+fn bad_city_tables_name_the_field_and_reason() {
+    let good = BUILTIN
+        .iter()
+        .find(|(n, _)| *n == "helsinki-windows")
+        .unwrap()
+        .1;
+    let check = |from: &str, to: &str, field: &str, reason_has: &str| {
+        assert!(good.contains(from), "{from}");
+        let shown = refuse(&good.replace(from, to)).to_string();
+        assert!(shown.contains(field), "`{shown}` should name `{field}`");
+        assert!(
+            shown.contains(reason_has),
+            "`{shown}` should say `{reason_has}`"
+        );
+    };
+    check(
+        "window_m = [300.0, 450.0]",
+        "window_m = [300.0, 5000.0]",
+        "city.window_m",
+        "region",
+    );
+    check(
+        "window_m = [300.0, 450.0]",
+        "window_m = [450.0, 300.0]",
+        "city.window_m",
+        "min <= max",
+    );
+    check(
+        "window_m = [300.0, 450.0]",
+        "window_m = 300.0",
+        "city.window_m",
+        "[min, max]",
+    );
+    check(
+        "bbox = \"60.1641551,",
+        "bbox = \"61.1641551,",
+        "city.bbox",
+        "south",
+    );
+    check(
+        "osm = \"builtin:helsinki\"",
+        "osm = \"no-such.osm.pbf\"",
+        "city.osm",
+        "no-such.osm.pbf",
+    );
+    check(
+        "osm = \"builtin:helsinki\"",
+        "osm = 3",
+        "city.osm",
+        "string",
+    );
+    check(
+        "min_road_m = 4.0",
+        "min_road_m = 4.0\nzoom = 3",
+        "city.zoom",
+        "unknown key",
+    );
+    check(
+        "min_road_m = 4.0",
+        "min_road_m = -1.0",
+        "city",
+        "minimum road length",
+    );
+    check(
+        "[arena]",
+        "[roads]\nlattice_spacing_m = 25.0\n\n[arena]",
+        "roads",
+        "from the map",
+    );
+    // A target faster than the shortest road a window can have.
+    check(
+        "speed_max = 2.5",
+        "speed_max = 6.0",
+        "target.speed_max",
+        "shortest road",
+    );
+}

@@ -18,7 +18,7 @@ use super::Policy;
 use crate::geometry::Sight;
 use crate::reward::{RewardSpec, StepFacts};
 use crate::roads::RoadGraph;
-use crate::scenario::{Family, Scenario};
+use crate::scenario::{CityWindows, Family, Scenario};
 use crate::sense::Sensed;
 use crate::uav::{Action, Uav};
 
@@ -39,6 +39,8 @@ pub struct Lookahead {
     /// planner knows as it knows a fixed scenario's (the roads of the
     /// episode `reset` names).
     family: Option<Arc<Family>>,
+    /// A map's windows, whose roads vary as a family's do.
+    windows: Option<Arc<CityWindows>>,
 }
 
 impl Lookahead {
@@ -60,6 +62,7 @@ impl Lookahead {
             fallback: Greedy::new(),
             paths: Vec::new(),
             family: None,
+            windows: None,
         }
     }
 
@@ -74,6 +77,7 @@ impl Lookahead {
             horizon,
         );
         l.family = scenario.family.clone();
+        l.windows = scenario.windows.clone();
         l
     }
 
@@ -222,6 +226,8 @@ impl Policy for Lookahead {
             let city = family.episode(seed);
             self.speed_guess = 0.5 * (city.target.speed_min + city.target.speed_max);
             self.roads = city.roads;
+        } else if let Some(windows) = &self.windows {
+            self.roads = windows.episode(seed).roads;
         }
     }
 

@@ -21,5 +21,6 @@ builtin!(
     "city-family",
     "paper-n5-multicopter",
     "city-fleet",
-    "helsinki-south"
+    "helsinki-south",
+    "helsinki-windows"
 );

@@ -505,6 +505,7 @@ impl RawScenario {
             layout,
             start_nodes: Arc::unwrap_or_clone(start_nodes),
             family: None,
+            windows: None,
             drawn: Vec::new(),
             vehicle: None,
         }
