@@ -203,6 +203,11 @@ pub struct Sight {
 }
 
 impl Sight {
+    /// The segment's horizontal bounding box, `(south-west, north-east)`.
+    pub fn bounds(&self) -> (Vector2<f64>, Vector2<f64>) {
+        (self.lo, self.hi)
+    }
+
     /// Where the segment starts.
     pub fn from(&self) -> Vector3<f64> {
         self.a

@@ -254,7 +254,17 @@ impl Prism {
     /// The segment is clipped to the slab `0 <= z <= h` as for a cylinder;
     /// the clipped part, seen from above, meets the footprint when one of
     /// its ends is inside or it crosses an edge.
+    #[inline]
     pub fn blocks(&self, sight: &Sight) -> bool {
+        // Beside the footprint's box seen from above: no division needed.
+        let (lo, hi) = sight.bounds();
+        let beside = hi.x < self.lo.x || lo.x > self.hi.x || hi.y < self.lo.y || lo.y > self.hi.y;
+        !beside && self.blocks_near(sight)
+    }
+
+    /// The rest of [`Prism::blocks`], out of line.
+    #[inline(never)]
+    fn blocks_near(&self, sight: &Sight) -> bool {
         let (a, b) = (sight.from(), sight.to());
         let d = b - a;
         let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
@@ -281,11 +291,29 @@ impl Prism {
         {
             return false;
         }
-        if self.covers(p) || self.covers(q) {
-            return true;
+        // The outline wholly on one side of the segment's line: no point
+        // of the segment is in the footprint.
+        let side = |v: &Vector2<f64>| orient(p, q, *v);
+        let (mut above, mut below) = (false, false);
+        for v in &self.outline {
+            let o = side(v);
+            above |= o >= 0.0;
+            below |= o <= 0.0;
         }
+        if !(above && below) {
+            return false;
+        }
+        // Only an edge whose ends are not strictly on one side can meet it;
+        // without a meeting, both ends of the segment are inside or both
+        // outside.
         let n = self.outline.len();
-        (0..n).any(|i| segments_meet(p, q, self.outline[i], self.outline[(i + 1) % n]))
+        let meets = (0..n).any(|i| {
+            let (a, b) = (self.outline[i], self.outline[(i + 1) % n]);
+            let (sa, sb) = (side(&a), side(&b));
+            let apart = (sa > 0.0 && sb > 0.0) || (sa < 0.0 && sb < 0.0);
+            !apart && segments_meet(p, q, a, b)
+        });
+        meets || self.covers(p)
     }
 }
 
@@ -362,6 +390,17 @@ fn first_crossing(pts: &[Vector2<f64>]) -> Option<(usize, usize)> {
 /// Side of a grid cell, metres: about a city block's building, so that a
 /// cell lists a few.
 pub const GRID_CELL_M: f64 = 16.0;
+
+/// Most prisms whose tests a query of [`Prisms`] remembers, so that a
+/// building listed in several cells is tested once: a bitset of 128 bytes
+/// on the stack, cleared each query (a larger one cost more to clear than
+/// it saved). A city window holds a few hundred buildings; past this each
+/// is tested in every cell that lists it, the same answers a little slower.
+pub const MAX_PRISMS_REMEMBERED: usize = 1024;
+
+/// Up to this many buildings a line of sight tests each one's box in turn
+/// rather than walking the grid: cheaper for a window's hundred.
+const LINEAR_SCAN_MAX: usize = 128;
 
 /// Most cells a grid may have; a larger city gets larger cells.
 const MAX_GRID_CELLS: usize = 1 << 16;
@@ -529,6 +568,9 @@ impl Prisms {
         }
         let p = a.xy() + d.xy() * t0 - self.origin;
         let q = a.xy() + d.xy() * t1 - self.origin;
+        if self.prisms.len() <= LINEAR_SCAN_MAX {
+            return self.prisms.iter().any(|pr| pr.blocks(sight));
+        }
         if !(p.x.is_finite() && p.y.is_finite() && q.x.is_finite() && q.y.is_finite()) {
             // Not a segment a vehicle flies; test every prism.
             return self.prisms.iter().any(|pr| pr.blocks(sight));
@@ -542,6 +584,13 @@ impl Prisms {
         if c_lo > c_hi {
             return false;
         }
+        // Which buildings this query tested, one bit each: a building listed
+        // in several cells is tested once. On the stack, and only the words
+        // the scenario's buildings need are cleared.
+        let mut bits = [0u64; MAX_PRISMS_REMEMBERED / 64];
+        let words = self.prisms.len().div_ceil(64);
+        let tested = bits.get_mut(..words);
+        let mut tested = tested;
         // Nearly vertical seen from above: one column, the whole y range.
         let steep = q.x - p.x < 1e-6;
         let y_at = |x: f64| p.y + (q.y - p.y) * ((x - p.x) / (q.x - p.x)).clamp(0.0, 1.0);
@@ -562,12 +611,18 @@ impl Prisms {
                 continue;
             }
             for r in r_lo as usize..=r_hi as usize {
-                let listed = &self.cells[r * self.cols + c];
-                if listed
-                    .iter()
-                    .any(|&i| self.prisms[i as usize].blocks(sight))
-                {
-                    return true;
+                for &i in &self.cells[r * self.cols + c] {
+                    // A building spans several cells: test it once.
+                    if let Some(tested) = tested.as_deref_mut() {
+                        let (word, bit) = (i as usize / 64, 1u64 << (i % 64));
+                        if tested[word] & bit != 0 {
+                            continue;
+                        }
+                        tested[word] |= bit;
+                    }
+                    if self.prisms[i as usize].blocks(sight) {
+                        return true;
+                    }
                 }
             }
         }

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Real cities (docs/results.md, "Real cities"): every policy on the same
+# 100 held-out windows of central Helsinki (helsinki-windows, seed 2026,
+# never used in development), and the world's steps per second with
+# polygons beside paper-n7's, on one core.
+#
+#   bash docs/results/osm/make.sh [eval] [bench]
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+tfdqn=${TFDQN:-target/release/tfdqn}
+out=docs/results/osm
+parts=${*:-eval bench}
+for part in $parts; do
+  case $part in
+    eval)
+      for p in greedy lookahead belief oracle \
+               policies/general.tfdqn policies/city-fleet-distilled.tfdqn policies/city-family.tfdqn; do
+        name=$(basename "$p" .tfdqn)
+        "$tfdqn" eval --scenario helsinki-windows --policy "$p" --episodes 100 --seed 2026 \
+          --jobs 2 --quiet --json "$out/windows-$name.json"
+      done
+      ;;
+    bench)
+      # The whole shipped extract as one scenario (446 buildings over
+      # 1012 x 1666 m), beside the 400 m window and the windows family.
+      whole=$(mktemp -d)/helsinki-whole.toml
+      "$tfdqn" import-osm builtin:helsinki --out "$whole" \
+        --bbox 60.1641551,24.9351766,60.1791074,24.9534132
+      # Alternated, so that all see the same machine.
+      for run in 1 2 3; do
+        for s in paper-n7 helsinki-south helsinki-windows "$whole"; do
+          name=$(basename "$s" .toml)
+          "$tfdqn" bench world --scenario "$s" --steps 3000000 --json "$out/bench-$name-$run.json"
+        done
+      done
+      rm -r "$(dirname "$whole")"
+      ;;
+    *) echo "unknown part $part (eval, bench)" >&2; exit 2 ;;
+  esac
+done
