@@ -4,7 +4,9 @@
 # never used in development), and the world's steps per second with
 # polygons beside paper-n7's, on one core.
 #
-#   bash docs/results/osm/make.sh [eval] [bench]
+#   bash docs/results/osm/make.sh [eval] [bench] [summary]
+#
+# (`summary` rewrites windows.json from the eval files alone.)
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 tfdqn=${TFDQN:-target/release/tfdqn}
@@ -19,6 +21,29 @@ for part in $parts; do
         "$tfdqn" eval --scenario helsinki-windows --policy "$p" --episodes 100 --seed 2026 \
           --jobs 2 --quiet --json "$out/windows-$name.json"
       done
+      ;;&
+    eval|summary)
+      # Each policy's share of the oracle's and of the belief planner's
+      # visible steps, for the docs' table.
+      python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+names = ["greedy", "lookahead", "belief", "oracle", "general", "city-fleet-distilled", "city-family"]
+runs = {n: json.load(open(f"{out}/windows-{n}.json")) for n in names}
+ref = {k: runs[k]["avg_visible_steps"] for k in ("oracle", "belief")}
+summary = {
+    n: {
+        "visible_steps": r["avg_visible_steps"],
+        "ci95": r["ci95"]["avg_visible_steps"],
+        "collision_episodes": r["collision_episodes"],
+        "of_oracle": r["avg_visible_steps"] / ref["oracle"],
+        "of_belief": r["avg_visible_steps"] / ref["belief"],
+    }
+    for n, r in runs.items()
+}
+json.dump({"scenario": "helsinki-windows", "episodes": 100, "seed": 2026, "policies": summary},
+          open(f"{out}/windows.json", "w"), indent=2)
+PY
       ;;
     bench)
       # The whole shipped extract as one scenario (446 buildings over
@@ -35,6 +60,6 @@ for part in $parts; do
       done
       rm -r "$(dirname "$whole")"
       ;;
-    *) echo "unknown part $part (eval, bench)" >&2; exit 2 ;;
+    *) echo "unknown part $part (eval, bench, summary)" >&2; exit 2 ;;
   esac
 done

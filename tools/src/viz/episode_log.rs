@@ -54,6 +54,10 @@ pub struct EpisodeLog {
     pub roads: LogRoads,
     /// The buildings at tick 0.
     pub obstacles: Vec<LogObstacle>,
+    /// The buildings over polygons (they stand still); absent when there
+    /// are none, as in every log written before they existed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub polygons: Vec<LogPolygon>,
     /// Positions at tick 0, before the first move.
     pub start: LogState,
     /// One entry per tick, in order, ticks 1, 2, ...
@@ -114,6 +118,19 @@ pub struct LogObstacle {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub moves_to: Option<[f64; 2]>,
 }
+
+/// A building over a polygon: a vertical prism from the ground.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogPolygon {
+    /// The footprint, `[[x, y], ...]` metres, counter-clockwise.
+    pub outline: Vec<[f64; 2]>,
+    /// Height of the roof, metres.
+    pub height_m: f64,
+}
+
+/// Most vertices a log's polygon may have (`world::prism::MAX_PRISM_VERTICES`).
+pub const MAX_LOG_POLYGON_VERTICES: usize = world::prism::MAX_PRISM_VERTICES;
 
 /// Positions at one instant.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -257,6 +274,15 @@ impl EpisodeLog {
                     moves_to: o.moves_to.filter(|_| o.is_dynamic()).map(|p| [p.x, p.y]),
                 })
                 .collect(),
+            polygons: scenario
+                .prisms
+                .as_slice()
+                .iter()
+                .map(|p| LogPolygon {
+                    outline: p.outline().iter().map(|v| [v.x, v.y]).collect(),
+                    height_m: p.height_m(),
+                })
+                .collect(),
             start: LogState {
                 uav: xyz(&start.0),
                 target: xyz(&start.1),
@@ -353,6 +379,18 @@ impl EpisodeLog {
                 && o.height_m > 0.0;
             if !ok || o.moves_to.is_some_and(|m| !finite(&m)) {
                 bail!("`obstacles[{i}]` needs a finite centre and a positive radius and height");
+            }
+        }
+        for (i, p) in self.polygons.iter().enumerate() {
+            let ok = (3..=MAX_LOG_POLYGON_VERTICES).contains(&p.outline.len())
+                && p.outline.iter().all(|v| finite(v))
+                && p.height_m.is_finite()
+                && p.height_m > 0.0;
+            if !ok {
+                bail!(
+                    "`polygons[{i}]` needs 3 to {MAX_LOG_POLYGON_VERTICES} finite vertices and a \
+                     positive height"
+                );
             }
         }
         if !finite(&self.start.uav) || !finite(&self.start.target) {
@@ -495,6 +533,22 @@ mod tests {
         let log = greedy_log("paper-n5", 1);
         let back = EpisodeLog::from_json(&log.to_json()).unwrap();
         assert!(back == log, "the log changed in a JSON round trip");
+    }
+
+    #[test]
+    fn polygons_are_logged_and_checked() {
+        let s = Scenario::load("helsinki-south").unwrap();
+        let log = greedy_log("helsinki-south", 2);
+        assert_eq!(log.polygons.len(), s.prisms.len());
+        assert_eq!(log.polygons[0].outline.len(), s.prisms.as_slice()[0].outline().len());
+        let back = EpisodeLog::from_json(&log.to_json()).unwrap();
+        assert!(back == log, "the log changed in a JSON round trip");
+        // A log without polygons says nothing of them.
+        assert!(!greedy_log("paper-n3", 2).to_json().contains("polygons"));
+        let mut bad = log.clone();
+        bad.polygons[3].outline.truncate(2);
+        let err = EpisodeLog::from_json(&bad.to_json()).unwrap_err().to_string();
+        assert!(err.contains("polygons[3]"), "{err}");
     }
 
     #[test]

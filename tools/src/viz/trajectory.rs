@@ -159,6 +159,7 @@ impl Trajectory<'_> {
             .obstacles
             .iter()
             .map(|o| o.height_m)
+            .chain(self.log.polygons.iter().map(|p| p.height_m))
             .fold(0.0, f64::max);
         let flown = self.log.uav_path().map(|p| p[2]).fold(0.0, f64::max);
         self.log.uav.h_max_m.max(tallest).max(flown).max(1.0)
@@ -228,8 +229,28 @@ impl Trajectory<'_> {
             }
         }
 
-        // Buildings: discs shaded by height, labelled with it.
+        // Buildings: discs (and polygons) shaded by height, labelled with it.
         let z_max = self.z_max();
+        for (i, p) in log.polygons.iter().enumerate() {
+            let colour = obstacle_colour(p.height_m, z_max);
+            let ring: Vec<(f64, f64)> = p.outline.iter().map(|v| (v[0], v[1])).collect();
+            let series = chart
+                .draw_series(std::iter::once(Polygon::new(ring.clone(), colour.filled())))
+                .map_err(draw_error)?;
+            if i == 0 && log.obstacles.is_empty() {
+                series
+                    .label("building (darker = taller)")
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 6, colour.filled()));
+            }
+            let mut outline = ring;
+            outline.push(outline[0]);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    outline,
+                    RGBColor(20, 90, 30).stroke_width(1),
+                )))
+                .map_err(draw_error)?;
+        }
         for (i, o) in log.obstacles.iter().enumerate() {
             draw_disc(&mut chart, o, o.center, z_max, i == 0)?;
             if let Some(end) = o.moves_to {
