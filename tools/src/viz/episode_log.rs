@@ -540,14 +540,19 @@ mod tests {
         let s = Scenario::load("helsinki-south").unwrap();
         let log = greedy_log("helsinki-south", 2);
         assert_eq!(log.polygons.len(), s.prisms.len());
-        assert_eq!(log.polygons[0].outline.len(), s.prisms.as_slice()[0].outline().len());
+        assert_eq!(
+            log.polygons[0].outline.len(),
+            s.prisms.as_slice()[0].outline().len()
+        );
         let back = EpisodeLog::from_json(&log.to_json()).unwrap();
         assert!(back == log, "the log changed in a JSON round trip");
         // A log without polygons says nothing of them.
         assert!(!greedy_log("paper-n3", 2).to_json().contains("polygons"));
         let mut bad = log.clone();
         bad.polygons[3].outline.truncate(2);
-        let err = EpisodeLog::from_json(&bad.to_json()).unwrap_err().to_string();
+        let err = EpisodeLog::from_json(&bad.to_json())
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("polygons[3]"), "{err}");
     }
 
