@@ -933,4 +933,19 @@ fn import_osm_writes_a_city_that_eval_flies_and_refuses_bad_maps() {
         text,
         "nothing overwritten"
     );
+    // SITL's fence carries cylinders only: a real city is refused, not
+    // flown against another map.
+    check_err(
+        &[
+            "sitl",
+            "run",
+            "--scenario",
+            out_s,
+            "--policy",
+            GOLDEN,
+            "--episodes",
+            "1",
+        ],
+        &["polygons", "tfdqn eval"],
+    );
 }

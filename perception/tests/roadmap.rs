@@ -24,9 +24,16 @@ fn check(s: &Scenario) {
     }
     for (i, e) in roads.edges().iter().enumerate() {
         assert_eq!(map.edge(i), [e.a, e.b], "{}", s.name);
-        let relative =
-            (f64::from(map.edge_length(i)) - roads.edge_length(i)).abs() / roads.edge_length(i);
-        assert!(relative < 1e-5, "{}: road {i}", s.name);
+        // Junctions are put on the fence's 0.1 mm grid (half of it off, at
+        // worst, in x and y at both ends: 0.14 mm) and stored as f32: a
+        // real city's short roads off that grid are that far from the
+        // world's, lattice roads on it as exact as f32 allows.
+        let error = (f64::from(map.edge_length(i)) - roads.edge_length(i)).abs();
+        assert!(
+            error < 2e-4 || error / roads.edge_length(i) < 1e-6,
+            "{}: road {i} is {error} m off",
+            s.name
+        );
     }
     for node in 0..roads.nodes().len() {
         let mut ours: Vec<(usize, usize)> = map.roads_at(node).collect();

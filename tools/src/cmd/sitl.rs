@@ -461,7 +461,18 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Refuses a family of vehicles (`[[family.vehicles]]`): a SITL session is
 /// one airframe, whose parameters the firmware reads once at set-up, so
 /// its episodes cannot each fly another vehicle.
+///
+/// Refuses buildings over polygons too (`[[polygons]]`, `[city]`): the
+/// fence the vehicle uploads carries cylinders only, so the firmware
+/// would fly a different city than the vehicle's.
 pub(crate) fn one_vehicle(scenario: &Scenario) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        scenario.prisms.is_empty() && scenario.windows.is_none(),
+        "scenario {} has buildings over polygons, which the SITL fence does not carry yet \
+         (it uploads cylinders only; MAVLink's polygon exclusion items are not sent): fly it \
+         with `tfdqn eval`",
+        scenario.name
+    );
     let names = scenario
         .family
         .as_ref()
