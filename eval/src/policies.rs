@@ -185,8 +185,8 @@ pub fn check_envelope(
     );
     soft(
         scenario.prisms.is_empty() && scenario.windows.is_none(),
-        "buildings over polygons, which it sees as their enclosing cylinders (trained on \
-         cylinders only)"
+        "buildings over polygons, which it sees as their enclosing cylinders (an envelope \
+         does not record whether it trained on them)"
             .into(),
     );
     let [speed_lo, speed_hi] = scenario.target_speed_range();

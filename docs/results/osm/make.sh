@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Real cities (docs/results.md, "Real cities"): every policy on the same
 # 100 held-out windows of central Helsinki (helsinki-windows, seed 2026,
-# never used in development), and the world's steps per second with
-# polygons beside paper-n7's, on one core.
+# never used in development), the blobs trained there included
+# (policies/README.md), and the world's steps per second with polygons
+# beside paper-n7's, on one core.
 #
 #   bash docs/results/osm/make.sh [eval] [bench] [summary]
 #
@@ -16,7 +17,8 @@ for part in $parts; do
   case $part in
     eval)
       for p in greedy lookahead belief oracle \
-               policies/general.tfdqn policies/city-fleet-distilled.tfdqn policies/city-family.tfdqn; do
+               policies/general.tfdqn policies/city-fleet-distilled.tfdqn policies/city-family.tfdqn \
+               policies/experiments/helsinki-windows.tfdqn policies/experiments/helsinki-windows-seed-1.tfdqn; do
         name=$(basename "$p" .tfdqn)
         "$tfdqn" eval --scenario helsinki-windows --policy "$p" --episodes 100 --seed 2026 \
           --jobs 2 --quiet --json "$out/windows-$name.json"
@@ -28,7 +30,8 @@ for part in $parts; do
       python3 - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
-names = ["greedy", "lookahead", "belief", "oracle", "general", "city-fleet-distilled", "city-family"]
+names = ["greedy", "lookahead", "belief", "oracle", "general", "city-fleet-distilled", "city-family",
+         "helsinki-windows", "helsinki-windows-seed-1"]
 runs = {n: json.load(open(f"{out}/windows-{n}.json")) for n in names}
 ref = {k: runs[k]["avg_visible_steps"] for k in ("oracle", "belief")}
 summary = {
