@@ -185,13 +185,8 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
     // the cylinders, in the scenario's order): observation contract v1,
     // the shield and the fence know only cylinders. Conservative: clear of
     // the cylinder is clear of the building.
-    let enclosing: Vec<Cylinder> = s
-        .prisms
-        .as_slice()
-        .iter()
-        .map(|p| p.enclosing_cylinder())
-        .collect();
-    let known = || s.obstacles.iter().chain(&enclosing);
+    let enclosing = s.prisms.enclosing();
+    let known = || s.obstacles.iter().chain(enclosing);
     if s.obstacles.len() + enclosing.len() <= MAX_OBSTACLES {
         for c in known() {
             // Cannot fail: there are at most MAX_OBSTACLES.

@@ -21,6 +21,8 @@
 //! ([`Prism::new`], stricter than the import's: no edge may touch another)
 //! is left out and counted.
 
+use std::path::Path;
+
 use nalgebra::Vector2;
 
 use crate::prism::{Prism, PrismError};
@@ -97,6 +99,20 @@ impl std::fmt::Display for CityError {
 }
 
 impl std::error::Error for CityError {}
+
+/// What names the extract shipped in the `osm` crate (central Helsinki)
+/// wherever a map's file is asked for.
+pub const BUILTIN_HELSINKI: &str = "builtin:helsinki";
+
+/// The window `bbox` of the map `source`: [`BUILTIN_HELSINKI`], or an
+/// `.osm.pbf` file's path, relative to the folder `base` (a scenario's).
+pub fn import(source: &str, base: &Path, bbox: &osm::Bbox) -> Result<osm::City, osm::ImportError> {
+    let opts = osm::ImportOptions::default();
+    match source {
+        BUILTIN_HELSINKI => osm::import_bytes(osm::HELSINKI_PBF, bbox, &opts),
+        path => osm::import_file(&base.join(path), bbox, &opts),
+    }
+}
 
 /// The world's city from an import.
 pub fn city_map(city: &osm::City, opts: &CityOptions) -> Result<CityMap, CityError> {

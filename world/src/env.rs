@@ -409,8 +409,8 @@ impl World {
         // (`Prism::enclosing_cylinder`): conservative, as a vehicle's
         // obstacle map of circles would be.
         self.seen
-            .extend(self.scenario.prisms.as_slice().iter().map(|p| Seen {
-                cylinder: p.enclosing_cylinder(),
+            .extend(self.scenario.prisms.enclosing().iter().map(|&c| Seen {
+                cylinder: c,
                 velocity: Vector3::zeros(),
             }));
         let mut hit = false;

@@ -104,24 +104,10 @@ impl Cylinder {
     /// The full test of [`Cylinder::blocks`].
     #[inline(never)]
     fn blocks_near(&self, sight: &Sight) -> bool {
-        let (a, b) = (&sight.a, &sight.b);
-        let d = b - a;
-        // Clip to 0 <= z <= h.
-        let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
-        if d.z.abs() < 1e-12 {
-            if a.z < 0.0 || a.z > self.height_m {
-                return false;
-            }
-        } else {
-            let ta = (0.0 - a.z) / d.z;
-            let tb = (self.height_m - a.z) / d.z;
-            let (lo, hi) = if ta < tb { (ta, tb) } else { (tb, ta) };
-            t0 = t0.max(lo);
-            t1 = t1.min(hi);
-            if t0 > t1 {
-                return false;
-            }
-        }
+        let Some((t0, t1)) = sight.slab(self.height_m, 0.0) else {
+            return false;
+        };
+        let (a, d) = (&sight.a, sight.b - sight.a);
         // Minimise |a.xy + t d.xy - c|^2 over [t0, t1].
         let f = a.xy() - self.center;
         let g = d.xy();
@@ -206,6 +192,22 @@ impl Sight {
     /// The segment's horizontal bounding box, `(south-west, north-east)`.
     pub fn bounds(&self) -> (Vector2<f64>, Vector2<f64>) {
         (self.lo, self.hi)
+    }
+
+    /// The part `[t0, t1]` of the segment (as fractions of it) in the slab
+    /// `0 <= z <= top_m`, each end widened by `widen`, or `None` when it
+    /// misses the slab: the clip every building's occlusion test starts
+    /// with. `t0` and `t1` are never NaN (`max` and `min` drop a NaN).
+    pub fn slab(&self, top_m: f64, widen: f64) -> Option<(f64, f64)> {
+        let (a, d) = (&self.a, self.b - self.a);
+        if d.z.abs() < 1e-12 {
+            return (a.z >= 0.0 && a.z <= top_m).then_some((0.0, 1.0));
+        }
+        let ta = (0.0 - a.z) / d.z;
+        let tb = (top_m - a.z) / d.z;
+        let (lo, hi) = if ta < tb { (ta, tb) } else { (tb, ta) };
+        let (t0, t1) = (0.0_f64.max(lo - widen), 1.0_f64.min(hi + widen));
+        (t0 <= t1).then_some((t0, t1))
     }
 
     /// Where the segment starts.

@@ -265,23 +265,10 @@ impl Prism {
     /// The rest of [`Prism::blocks`], out of line.
     #[inline(never)]
     fn blocks_near(&self, sight: &Sight) -> bool {
-        let (a, b) = (sight.from(), sight.to());
-        let d = b - a;
-        let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
-        if d.z.abs() < 1e-12 {
-            if a.z < 0.0 || a.z > self.height_m {
-                return false;
-            }
-        } else {
-            let ta = (0.0 - a.z) / d.z;
-            let tb = (self.height_m - a.z) / d.z;
-            let (lo, hi) = if ta < tb { (ta, tb) } else { (tb, ta) };
-            t0 = t0.max(lo);
-            t1 = t1.min(hi);
-            if t0.partial_cmp(&t1).is_none_or(|o| o.is_gt()) {
-                return false;
-            }
-        }
+        let Some((t0, t1)) = sight.slab(self.height_m, 0.0) else {
+            return false;
+        };
+        let (a, d) = (sight.from(), sight.to() - sight.from());
         let p = a.xy() + d.xy() * t0;
         let q = a.xy() + d.xy() * t1;
         if p.x.max(q.x) < self.lo.x
@@ -418,6 +405,9 @@ pub struct Prisms {
     cells: Vec<Vec<u32>>,
     /// The tallest roof, metres: a segment above it meets nothing.
     top_m: f64,
+    /// Each prism's [`Prism::enclosing_cylinder`], computed once: the map
+    /// as the shield and collision prevention know it, every tick.
+    enclosing: Vec<Cylinder>,
 }
 
 impl Prisms {
@@ -454,6 +444,7 @@ impl Prisms {
             rows,
             cells: vec![Vec::new(); cols * rows],
             top_m: prisms.iter().map(Prism::height_m).fold(0.0, f64::max),
+            enclosing: Vec::new(),
         };
         for (idx, p) in prisms.iter().enumerate() {
             let (c0, r0) = grid.cell_of(p.lo);
@@ -464,8 +455,14 @@ impl Prisms {
                 }
             }
         }
+        grid.enclosing = prisms.iter().map(Prism::enclosing_cylinder).collect();
         grid.prisms = prisms;
         grid
+    }
+
+    /// Each prism's [`Prism::enclosing_cylinder`], in order.
+    pub fn enclosing(&self) -> &[Cylinder] {
+        &self.enclosing
     }
 
     /// The prisms, in the order given.
@@ -544,33 +541,17 @@ impl Prisms {
     /// lowest and highest y the segment reaches there (widened by a
     /// micrometre against rounding) are visited, and their prisms tested.
     pub fn blocks(&self, sight: &Sight) -> bool {
-        if self.prisms.is_empty() {
-            return false;
-        }
-        let (a, b) = (sight.from(), sight.to());
-        let d = b - a;
-        // Clip to 0 <= z <= top, as each prism clips to its own roof.
-        let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
-        if d.z.abs() < 1e-12 {
-            if a.z < 0.0 || a.z > self.top_m {
-                return false;
-            }
-        } else {
-            let ta = (0.0 - a.z) / d.z;
-            let tb = (self.top_m - a.z) / d.z;
-            let (lo, hi) = if ta < tb { (ta, tb) } else { (tb, ta) };
-            // Widened a little: the cells only choose which prisms to test.
-            t0 = t0.max(lo - 1e-9);
-            t1 = t1.min(hi + 1e-9);
-            if t0.partial_cmp(&t1).is_none_or(|o| o.is_gt()) {
-                return false;
-            }
-        }
-        let p = a.xy() + d.xy() * t0 - self.origin;
-        let q = a.xy() + d.xy() * t1 - self.origin;
         if self.prisms.len() <= LINEAR_SCAN_MAX {
             return self.prisms.iter().any(|pr| pr.blocks(sight));
         }
+        // Clip to 0 <= z <= top, as each prism clips to its own roof;
+        // widened a little, since the cells only choose which to test.
+        let Some((t0, t1)) = sight.slab(self.top_m, 1e-9) else {
+            return false;
+        };
+        let (a, d) = (sight.from(), sight.to() - sight.from());
+        let p = a.xy() + d.xy() * t0 - self.origin;
+        let q = a.xy() + d.xy() * t1 - self.origin;
         if !(p.x.is_finite() && p.y.is_finite() && q.x.is_finite() && q.y.is_finite()) {
             // Not a segment a vehicle flies; test every prism.
             return self.prisms.iter().any(|pr| pr.blocks(sight));
@@ -589,8 +570,7 @@ impl Prisms {
         // the scenario's buildings need are cleared.
         let mut bits = [0u64; MAX_PRISMS_REMEMBERED / 64];
         let words = self.prisms.len().div_ceil(64);
-        let tested = bits.get_mut(..words);
-        let mut tested = tested;
+        let mut tested = bits.get_mut(..words);
         // Nearly vertical seen from above: one column, the whole y range.
         let steep = q.x - p.x < 1e-6;
         let y_at = |x: f64| p.y + (q.y - p.y) * ((x - p.x) / (q.x - p.x)).clamp(0.0, 1.0);

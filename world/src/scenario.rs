@@ -146,6 +146,16 @@ impl std::fmt::Display for ScenarioError {
 
 impl std::error::Error for ScenarioError {}
 
+/// The error of file `file` at `field`: the one spelling the family and
+/// city loaders share.
+fn error(file: &str, field: &str, reason: String) -> ScenarioError {
+    ScenarioError {
+        file: file.to_string(),
+        field: field.to_string(),
+        reason,
+    }
+}
+
 /// Largest scenario file read, bytes: the shipped ones are under 4 KiB, and
 /// an explicit road graph of [`crate::roads::MAX_ROAD_NODES`] junctions
 /// fits well inside.

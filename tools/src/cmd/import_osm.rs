@@ -53,12 +53,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .bbox
         .parse()
         .with_context(|| format!("--bbox {}", args.bbox))?;
-    let opts = osm::ImportOptions::default();
-    let city = match args.file.as_str() {
-        "builtin:helsinki" => osm::import_bytes(osm::HELSINKI_PBF, &bbox, &opts),
-        path => osm::import_file(Path::new(path), &bbox, &opts),
-    }
-    .with_context(|| format!("cannot import {}", args.file))?;
+    let city = world::city::import(&args.file, Path::new(""), &bbox)
+        .with_context(|| format!("cannot import {}", args.file))?;
     let map = city_map(
         &city,
         &CityOptions {
@@ -116,10 +112,8 @@ fn scenario_text(
     let like_text = match BUILTIN.iter().chain([&template]).find(|(n, _)| *n == like) {
         Some((_, text)) => (*text).to_owned(),
         None => {
-            let bytes =
-                base::input_file::read(Path::new(like), world::scenario::MAX_SCENARIO_BYTES)
-                    .with_context(|| format!("--like {like}"))?;
-            String::from_utf8(bytes).with_context(|| format!("--like {like}: not UTF-8 text"))?
+            base::input_file::read_to_string(Path::new(like), world::scenario::MAX_SCENARIO_BYTES)
+                .with_context(|| format!("--like {like}"))?
         }
     };
     let mut t: Table = toml::from_str(&like_text).with_context(|| format!("--like {like}"))?;

@@ -232,24 +232,9 @@ impl Trajectory<'_> {
         // Buildings: discs (and polygons) shaded by height, labelled with it.
         let z_max = self.z_max();
         for (i, p) in log.polygons.iter().enumerate() {
-            let colour = obstacle_colour(p.height_m, z_max);
-            let ring: Vec<(f64, f64)> = p.outline.iter().map(|v| (v[0], v[1])).collect();
-            let series = chart
-                .draw_series(std::iter::once(Polygon::new(ring.clone(), colour.filled())))
-                .map_err(draw_error)?;
-            if i == 0 && log.obstacles.is_empty() {
-                series
-                    .label("building (darker = taller)")
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 6, colour.filled()));
-            }
-            let mut outline = ring;
-            outline.push(outline[0]);
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    outline,
-                    RGBColor(20, 90, 30).stroke_width(1),
-                )))
-                .map_err(draw_error)?;
+            let ring = p.outline.iter().map(|v| (v[0], v[1])).collect();
+            let with_label = i == 0 && log.obstacles.is_empty();
+            draw_footprint(&mut chart, ring, p.height_m, z_max, with_label)?;
         }
         for (i, o) in log.obstacles.iter().enumerate() {
             draw_disc(&mut chart, o, o.center, z_max, i == 0)?;
@@ -558,23 +543,23 @@ impl Trajectory<'_> {
     }
 }
 
-/// One building in the top view: a disc shaded by height, outlined, labelled.
-fn draw_disc<DB: DrawingBackend>(
+/// A building's footprint in the top view, `ring` its outline: filled and
+/// shaded by height, outlined, in the legend if `with_label`.
+fn draw_footprint<DB: DrawingBackend>(
     chart: &mut ChartContext<
         '_,
         DB,
         Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
     >,
-    o: &LogObstacle,
-    center: [f64; 2],
+    ring: Vec<(f64, f64)>,
+    height_m: f64,
     z_max: f64,
     with_label: bool,
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
-    let colour = obstacle_colour(o.height_m, z_max);
-    let ring = circle_points(center[0], center[1], o.radius_m, 48);
+    let colour = obstacle_colour(height_m, z_max);
     let series = chart
         .draw_series(std::iter::once(Polygon::new(ring.clone(), colour.filled())))
         .map_err(draw_error)?;
@@ -591,6 +576,26 @@ where
             RGBColor(20, 90, 30).stroke_width(1),
         )))
         .map_err(draw_error)?;
+    Ok(())
+}
+
+/// One building in the top view: a disc shaded by height, outlined, labelled.
+fn draw_disc<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    o: &LogObstacle,
+    center: [f64; 2],
+    z_max: f64,
+    with_label: bool,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let ring = circle_points(center[0], center[1], o.radius_m, 48);
+    draw_footprint(chart, ring, o.height_m, z_max, with_label)?;
     let text_colour = if o.height_m / z_max > 0.7 {
         WHITE
     } else {

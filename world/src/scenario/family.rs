@@ -90,7 +90,7 @@ use serde::Deserialize;
 use super::derived::Derived;
 use super::raw::{Pair, RawFootprint, RawScenario, RawUav};
 use super::validate::Validator;
-use super::{Scenario, ScenarioError};
+use super::{error, Scenario, ScenarioError};
 
 /// The seed stream of an episode's family draw (the world's layout, target
 /// and sensor streams are 1, 2 and 3).
@@ -452,14 +452,6 @@ fn outcome<T>(
         (Some(e), _) => Err(e),
         (None, Some(s)) => Ok(s),
         (None, None) => Err(error(file, "", "invalid scenario".into())),
-    }
-}
-
-fn error(file: &str, field: &str, reason: String) -> ScenarioError {
-    ScenarioError {
-        file: file.to_string(),
-        field: field.to_string(),
-        reason,
     }
 }
 

@@ -31,7 +31,7 @@ use std::sync::Arc;
 use nalgebra::Vector2;
 
 use super::raw::{Pair, RawPolygon, RawScenario};
-use super::{Scenario, ScenarioError};
+use super::{error, Scenario, ScenarioError};
 use crate::city::{city_map, contract_roads, CityMap, CityOptions};
 use crate::rng::{derive_seed, Rng};
 
@@ -63,14 +63,6 @@ pub struct CityWindows {
     file: String,
     /// The first probe's window: `(side, corner)`.
     fallback: (f64, Vector2<f64>),
-}
-
-fn error(file: &str, field: &str, reason: String) -> ScenarioError {
-    ScenarioError {
-        file: file.to_string(),
-        field: field.to_string(),
-        reason,
-    }
 }
 
 /// Load a scenario with a `[city]` table.
@@ -133,15 +125,9 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
             ));
         }
     }
-    let opts = osm::ImportOptions::default();
-    let imported = match source.as_str() {
-        "builtin:helsinki" => osm::import_bytes(osm::HELSINKI_PBF, &bbox, &opts),
-        path => {
-            let base = Path::new(file).parent().unwrap_or(Path::new(""));
-            osm::import_file(&base.join(path), &bbox, &opts)
-        }
-    }
-    .map_err(|e| error(file, "city.osm", e.to_string()))?;
+    let base = Path::new(file).parent().unwrap_or(Path::new(""));
+    let imported = crate::city::import(&source, base, &bbox)
+        .map_err(|e| error(file, "city.osm", e.to_string()))?;
     let map = city_map(&imported, &CityOptions { min_road_m })
         .map_err(|e| error(file, "city", e.to_string()))?;
     let [w, h] = map.size_m;
@@ -207,7 +193,7 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
             }
         })
     });
-    let Some((window, _)) = found else {
+    let Some((window, mut s)) = found else {
         let why = first_error.map_or_else(String::new, |e| format!(": {e}"));
         return Err(error(
             file,
@@ -216,9 +202,7 @@ pub(super) fn load(mut table: toml::Table, file: &str) -> Result<Scenario, Scena
         ));
     };
     windows.fallback = window;
-    let windows = Arc::new(windows);
-    let mut s = windows.crop(window)?;
-    s.windows = Some(windows);
+    s.windows = Some(Arc::new(windows));
     Ok(s)
 }
 
