@@ -10,6 +10,8 @@
 //! - [`shield`]: what the action shield did in a flight ([`ShieldCounters`]),
 //!   counted by the runtime and reported by the world's metrics, and the
 //!   margin it keeps from walls and roofs ([`WALL_CLEARANCE_M`]).
+//! - [`footprint`]: the circle a building over a polygon is known by where
+//!   only cylinders are, which the world and the firmware compute alike.
 //! - [`rng`]: the seeded generators (SplitMix64 and xoshiro256**). Every
 //!   random draw in the workspace, from a building's position to a weight's
 //!   initial value or a dropped datagram, comes from one of them.
@@ -24,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod action;
+pub mod footprint;
 #[cfg(any(test, feature = "std"))]
 pub mod input_file;
 pub mod rng;

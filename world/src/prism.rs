@@ -15,6 +15,12 @@
 //! query visits the cells the point or the segment crosses and tests only
 //! the prisms listed there. The answers are those of testing every prism
 //! (a property test checks it); only the cost changes.
+//!
+//! Outlines lie on a 0.1 mm grid ([`OUTLINE_UNITS_PER_M`]): [`Prism::new`]
+//! rounds each vertex to it. It is the grid a vehicle's fence carries
+//! local coordinates on, so a fence describes the world's buildings
+//! exactly and the firmware builds the same [`Prism::enclosing_cylinder`]
+//! from them as the world (`base::footprint`).
 
 use nalgebra::{Vector2, Vector3};
 
@@ -84,6 +90,16 @@ impl std::fmt::Display for PrismError {
 
 impl std::error::Error for PrismError {}
 
+/// The outline grid: vertices are whole multiples of 1 / this, metres (the
+/// fence's fixed point, `runtime::fence_grid::FENCE_UNITS_PER_M`, which a
+/// test in `tfdqn-perception` holds it to).
+pub const OUTLINE_UNITS_PER_M: f64 = 1e4;
+
+/// A coordinate, metres, on the outline grid.
+pub fn on_outline_grid(m: f64) -> f64 {
+    (m * OUTLINE_UNITS_PER_M).round() / OUTLINE_UNITS_PER_M
+}
+
 /// Smallest area an outline may enclose, square metres.
 pub const MIN_PRISM_AREA_M2: f64 = 0.01;
 
@@ -100,8 +116,9 @@ pub struct Prism {
 
 impl Prism {
     /// A prism over `outline` (either orientation; a repeated closing vertex
-    /// and repeated consecutive vertices are dropped), checked: finite, at
-    /// least three vertices, some area, no edge crossing another.
+    /// and repeated consecutive vertices are dropped), its vertices rounded
+    /// to the outline grid, checked: finite, at least three vertices, some
+    /// area, no edge crossing another.
     pub fn new(outline: &[[f64; 2]], height_m: f64) -> Result<Prism, PrismError> {
         if outline.len() > MAX_PRISM_VERTICES + 1 {
             return Err(PrismError::TooManyVertices {
@@ -116,7 +133,11 @@ impl Prism {
         }
         let mut pts: Vec<Vector2<f64>> = Vec::with_capacity(outline.len());
         for &[x, y] in outline {
-            let p = Vector2::new(x, y);
+            let p = Vector2::new(on_outline_grid(x), on_outline_grid(y));
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                // Past 10^304 m, the grid's scaling overflows.
+                return Err(PrismError::NotFinite);
+            }
             if pts.last() != Some(&p) {
                 pts.push(p);
             }
@@ -180,16 +201,13 @@ impl Prism {
     /// conservative (a vehicle clear of it is clear of the building) and
     /// loose for long, thin footprints.
     pub fn enclosing_cylinder(&self) -> Cylinder {
-        let center = (self.lo + self.hi) * 0.5;
-        let radius_m = self
-            .outline
-            .iter()
-            .map(|p| (p - center).norm())
-            .fold(0.0, f64::max);
+        let vertices = self.outline.iter().map(|v| [v.x, v.y]);
+        // Cannot fail: an outline has at least three vertices.
+        let (center, radius_m) =
+            base::footprint::enclosing_circle(vertices, f64::sqrt).unwrap_or(([0.0; 2], 0.0));
         Cylinder {
-            center,
-            // Rounding must not leave a vertex outside.
-            radius_m: radius_m * (1.0 + 1e-12),
+            center: Vector2::from(center),
+            radius_m,
             height_m: self.height_m,
         }
     }
