@@ -24,7 +24,7 @@ pub use planner::{BeliefPlanner, PlannerConfig};
 
 use runtime::fence_grid::quantize_m;
 use runtime::format::Footprint;
-use runtime::{Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
+use runtime::{keep_nearest, Arena, Obstacle, Perception, VehicleSpec, MAX_OBSTACLES};
 use world::fov::{FootprintShape, Fov};
 use world::geometry::Cylinder;
 use world::roads::RoadGraph;
@@ -167,8 +167,9 @@ pub fn flashed_road_map(scenario: &Scenario, seeds: &[u64]) -> Result<Vec<u8>, F
 /// The runtime's perception of what the world says the vehicle senses.
 ///
 /// A perception holds at most [`MAX_OBSTACLES`] obstacles. When the world has
-/// more, the nearest ones (by horizontal clearance from the vehicle, ties to
-/// the lower index) are kept: they are the ones the encoder describes and
+/// more, the nearest ones are kept (`runtime::keep_nearest`, by horizontal
+/// clearance from the vehicle, ties to the lower index), as the firmware
+/// keeps them of its fence: they are the ones the encoder describes and
 /// the shield can hit, and the choice is deterministic.
 pub fn perceive(s: &Sensed<'_>) -> Perception {
     let uav_m = [s.uav.x as f32, s.uav.y as f32, s.uav.z as f32];
@@ -182,27 +183,19 @@ pub fn perceive(s: &Sensed<'_>) -> Perception {
         .target_from_uav
         .map(|v| [v.x as f32, v.y as f32, v.z as f32]);
     // A building over a polygon is seen as its enclosing cylinder (after
-    // the cylinders, in the scenario's order): observation contract v1,
-    // the shield and the fence know only cylinders. Conservative: clear of
-    // the cylinder is clear of the building.
-    let enclosing = s.prisms.enclosing();
-    let known = || s.obstacles.iter().chain(enclosing);
-    if s.obstacles.len() + enclosing.len() <= MAX_OBSTACLES {
-        for c in known() {
+    // the cylinders, in the scenario's order), which the firmware builds
+    // alike from the fence's polygon: observation contract v1 and the
+    // shield know only cylinders. Conservative: clear of the cylinder is
+    // clear of the building.
+    let known = s.obstacles.iter().chain(s.prisms.enclosing());
+    if s.obstacles.len() + s.prisms.len() <= MAX_OBSTACLES {
+        for c in known {
             // Cannot fail: there are at most MAX_OBSTACLES.
             let _ = p.push_obstacle(obstacle_of(c));
         }
     } else {
-        let all: Vec<&Cylinder> = known().collect();
-        let mut order: Vec<(f64, usize)> = all
-            .iter()
-            .enumerate()
-            .map(|(i, c)| ((s.uav.xy() - c.center).norm() - c.radius_m, i))
-            .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        for &(_, i) in order.iter().take(MAX_OBSTACLES) {
-            let _ = p.push_obstacle(obstacle_of(all[i]));
-        }
+        let all: Vec<Obstacle> = known.map(obstacle_of).collect();
+        p.obstacles = keep_nearest(&all, [uav_m[0], uav_m[1]]);
     }
     p
 }
@@ -254,5 +247,37 @@ mod tests {
             .map(|o| o.center_m[0])
             .fold(f32::MIN, f32::max);
         assert_eq!(farthest, (ux + 10.0 + (MAX_OBSTACLES - 1) as f64) as f32);
+    }
+
+    /// The world keeps outlines on the fence's grid, and the firmware's
+    /// cylinder for a fence polygon is the one `perceive` gives: every
+    /// building of a real city, bit for bit.
+    #[test]
+    fn a_fence_polygon_is_seen_as_the_world_sees_it() {
+        use runtime::fence_grid::{fence_from_m, FENCE_UNITS_PER_M};
+        assert_eq!(world::prism::OUTLINE_UNITS_PER_M, FENCE_UNITS_PER_M);
+        let scenario = Scenario::load("helsinki-south").unwrap();
+        assert!(scenario.prisms.len() > MAX_OBSTACLES);
+        for (prism, cylinder) in scenario
+            .prisms
+            .as_slice()
+            .iter()
+            .zip(scenario.prisms.enclosing())
+        {
+            // The vertices as a local-frame fence carries them, and back.
+            let units: Vec<[i32; 2]> = prism
+                .outline()
+                .iter()
+                .map(|v| [fence_from_m(v.x), fence_from_m(v.y)])
+                .collect();
+            let back = units
+                .iter()
+                .map(|u| u.map(|u| f64::from(u) / FENCE_UNITS_PER_M));
+            for (v, b) in prism.outline().iter().zip(back.clone()) {
+                assert_eq!([v.x, v.y], b);
+            }
+            let fenced = Obstacle::enclosing(back, prism.height_m() as f32).unwrap();
+            assert_eq!(fenced, obstacle_of(cylinder));
+        }
     }
 }

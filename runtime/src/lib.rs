@@ -115,7 +115,7 @@ pub use network::QValues;
 pub use observation::{
     encode, BeliefSummary, Context, Contract, Observation, FEATURE_NAMES, OBS_LEN, V1_LEN, V2_LEN,
 };
-pub use perception::{Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
+pub use perception::{keep_nearest, Arena, Obstacle, ObstaclesFull, Perception, VehicleSpec};
 pub use pilot::{Choice, Pilot, Prepared};
 pub use sweep::Sweep;
 pub use tracker::Tracker;

@@ -56,13 +56,28 @@ pub const K_NEAREST: usize = 4;
 #[cfg(feature = "mavlink")]
 pub const MAX_FRAMES_PER_CALL: usize = 12;
 
-/// Most items a fence download may announce (MISSION_COUNT): the 64
-/// buildings a scenario may hold (`world::scenario::MAX_BUILDINGS`), of
-/// which a perception keeps the nearest [`MAX_OBSTACLES`], plus the arena's
-/// polygon, with room for a foreign autopilot's. A larger count is refused
-/// with MAV_MISSION_NO_SPACE rather than requested item by item.
+/// Most items a fence download may announce (MISSION_COUNT): the arena's
+/// polygon and the buildings, a circle each or a polygon of a vertex an
+/// item (a 450 m window of central Helsinki has about 2,000). A larger
+/// count is refused with MAV_MISSION_NO_SPACE rather than requested item by
+/// item.
 #[cfg(feature = "mavlink")]
-pub const MAX_FENCE_ITEMS: usize = 128;
+pub const MAX_FENCE_ITEMS: usize = 4096;
+
+/// Most buildings the firmware's map keeps from a fence (16 bytes of RAM
+/// each, twice while a download completes), of which each tick's
+/// perception keeps the nearest [`MAX_OBSTACLES`] (`perception::keep_nearest`):
+/// the 64 a cylinder scenario may hold, or the 91 of the densest 400 m
+/// window of the shipped Helsinki, with room to spare. One more is refused
+/// with MAV_MISSION_NO_SPACE: a map without a building would fly into it.
+#[cfg(feature = "mavlink")]
+pub const MAX_FENCE_OBSTACLES: usize = 256;
+
+/// Most vertices of one exclusion polygon in a fence (8 bytes of RAM each,
+/// kept until its last vertex arrives and its enclosing circle is known):
+/// real footprints have tens, the largest a few hundred.
+#[cfg(feature = "mavlink")]
+pub const MAX_FENCE_POLYGON_VERTICES: usize = 512;
 
 /// Signed streams (link id, system, component) whose timestamps the
 /// firmware tracks: the vehicle's autopilot and camera, and room for a few

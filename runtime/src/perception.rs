@@ -53,6 +53,32 @@ impl Obstacle {
         dx * dx + dy * dy < wall * wall && pos_m[2] < self.height_m + margin_m
     }
 
+    /// The cylinder a building over the polygon `vertices` (x east, y
+    /// north, metres, at least three) is known by, `height_m` high: the
+    /// circle [`base::footprint::enclosing_circle`] gives, its centre on
+    /// the fence's grid as every obstacle's is
+    /// ([`crate::fence_grid::quantize_m`]). `None` for no vertices.
+    pub fn enclosing<I>(vertices: I, height_m: f32) -> Option<Obstacle>
+    where
+        I: Iterator<Item = [f64; 2]> + Clone,
+    {
+        let (c, r) = base::footprint::enclosing_circle(vertices, libm::sqrt)?;
+        Some(Obstacle::new(
+            crate::fence_grid::quantize_m(c[0]),
+            crate::fence_grid::quantize_m(c[1]),
+            r as f32,
+            height_m,
+        ))
+    }
+
+    /// Horizontal clearance from `xy_m` to the wall, metres (negative
+    /// inside): how [`keep_nearest`] ranks obstacles.
+    pub fn clearance_m(&self, xy_m: [f32; 2]) -> f32 {
+        let dx = xy_m[0] - self.center_m[0];
+        let dy = xy_m[1] - self.center_m[1];
+        libm::sqrtf(dx * dx + dy * dy) - self.radius_m
+    }
+
     /// Whether every field is a finite number.
     pub fn is_finite(&self) -> bool {
         self.center_m[0].is_finite()
@@ -60,6 +86,52 @@ impl Obstacle {
             && self.radius_m.is_finite()
             && self.height_m.is_finite()
     }
+}
+
+/// The obstacles a perception at `xy_m` keeps of `all`: every one, in
+/// order, when they fit in [`MAX_OBSTACLES`]; else the nearest by
+/// [`Obstacle::clearance_m`], nearest first (NaN as if infinitely far),
+/// ties to the lower index. They are the ones the encoder describes and the shield can
+/// hit. `eval` (through `tfdqn-perception`) and the firmware both choose
+/// with this, so they see the same obstacles on any map.
+pub fn keep_nearest(all: &[Obstacle], xy_m: [f32; 2]) -> heapless::Vec<Obstacle, MAX_OBSTACLES> {
+    keep_nearest_of(all.len(), |i| all[i], xy_m)
+}
+
+/// [`keep_nearest`] of the `n` obstacles `get` gives by index: the
+/// firmware's map, with the tick's moving buildings where they are now,
+/// without a copy of it.
+pub(crate) fn keep_nearest_of(
+    n: usize,
+    get: impl Fn(usize) -> Obstacle,
+    xy_m: [f32; 2],
+) -> heapless::Vec<Obstacle, MAX_OBSTACLES> {
+    if n <= MAX_OBSTACLES {
+        // Cannot fail: they fit.
+        return (0..n).map(get).collect();
+    }
+    // The nearest so far, sorted: an insertion scan, which needs no buffer
+    // as long as the obstacles and costs MAX_OBSTACLES comparisons an
+    // obstacle at most.
+    let mut nearest: heapless::Vec<(f32, usize), MAX_OBSTACLES> = heapless::Vec::new();
+    for i in 0..n {
+        let c = get(i).clearance_m(xy_m);
+        let c = if c.is_nan() { f32::INFINITY } else { c };
+        // After every kept one at most as near: the lower index wins a tie.
+        let at = nearest
+            .iter()
+            .position(|&(k, _)| c < k)
+            .unwrap_or(nearest.len());
+        if at == MAX_OBSTACLES {
+            continue;
+        }
+        if nearest.is_full() {
+            nearest.pop();
+        }
+        // Cannot fail: there is room now, and `at` is at most the length.
+        let _ = nearest.insert(at, (c, i));
+    }
+    nearest.iter().map(|&(_, i)| get(i)).collect()
 }
 
 /// The rectangle the vehicle must track in, metres.
@@ -261,5 +333,34 @@ mod tests {
         assert!(c.within([50.0, 50.0, 30.009], 0.01));
         assert!(!c.within([50.0, 50.0, 30.011], 0.01));
         assert!(!c.within([f32::NAN, 50.0, 10.0], 0.01));
+    }
+    #[test]
+    fn a_perception_keeps_the_nearest_obstacles_nearest_first() {
+        // Obstacle i stands 10 + i metres east of the origin, listed
+        // farthest first; a broken one, and one 12 m north (a tie with
+        // the one 12 m east, listed before it).
+        let mut all: heapless::Vec<Obstacle, 32> = (0..MAX_OBSTACLES + 4)
+            .rev()
+            .map(|i| Obstacle::new(10.0 + i as f32, 0.0, 1.0, 20.0))
+            .collect();
+        all.insert(3, Obstacle::new(f32::NAN, 0.0, 1.0, 20.0))
+            .unwrap();
+        all.insert(5, Obstacle::new(0.0, 12.0, 1.0, 20.0)).unwrap();
+        let kept = keep_nearest(&all, [0.0, 0.0]);
+        assert_eq!(kept.len(), MAX_OBSTACLES);
+        let xs: heapless::Vec<f32, MAX_OBSTACLES> = kept.iter().map(|o| o.center_m[0]).collect();
+        assert_eq!(
+            &xs[..4],
+            &[10.0, 11.0, 0.0, 12.0],
+            "the tie to the lower index"
+        );
+        assert_eq!(xs[MAX_OBSTACLES - 1], 10.0 + (MAX_OBSTACLES - 2) as f32);
+        assert!(
+            kept.iter().all(Obstacle::is_finite),
+            "the broken one is farthest"
+        );
+        // When they fit, all of them in their order.
+        let fit = &all[4..4 + MAX_OBSTACLES];
+        assert_eq!(&keep_nearest(fit, [0.0, 0.0])[..], fit);
     }
 }

@@ -11,11 +11,18 @@
 //! changed, it was busy) starts the download again.
 //!
 //! The arena is the inclusion polygon's bounding box; every circular
-//! exclusion is a building. Items in the local NED frame are placed as
+//! exclusion is a building, and so is every exclusion polygon
+//! (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: consecutive items, a vertex
+//! each, `param1` the vertex count; its height in `z` as for a circle),
+//! which the map knows by its enclosing cylinder
+//! ([`Obstacle::enclosing`]), as the world's perception does. The map keeps
+//! up to [`MAX_FENCE_OBSTACLES`] buildings; each tick flies the nearest
+//! [`MAX_OBSTACLES`] of them ([`Map::perceived`]). Items in the local NED frame are placed as
 //! they are; items in a global frame are placed through the home position
 //! (HOME_POSITION, #242), which the client keeps, and which it reports
 //! [`FenceEvent::NeedsHome`] for until it has it. A fence it cannot use
-//! (too many items, a frame it cannot place, a circle that cannot be one)
+//! (too many items or buildings, a frame it cannot place, a circle or a
+//! polygon that cannot be one)
 //! is refused with a NAK to the vehicle and [`FenceEvent::Refused`]. How
 //! long a download may take is the firmware's (the set-up timeout of its
 //! fence phase; a download while tracking has none).
@@ -24,7 +31,7 @@
 //! marked ([`wire::MOVING_ITEM_PARAM2`]), the [`Map`] remembers which of
 //! its obstacles they are, and each tick the vehicle sends where they are
 //! now ([`Moves`], DEBUG_FLOAT_ARRAY `TRK_MOVES`): the map's positions are
-//! replaced by the tick's ([`Map::obstacles_at`]), and a tick is answered
+//! replaced by the tick's ([`Map::perceived`]), and a tick is answered
 //! only once its moves have arrived ([`Map::moves_ready`]).
 
 use mavlink::dialects::common::{
@@ -33,10 +40,13 @@ use mavlink::dialects::common::{
     MISSION_REQUEST_LIST_DATA,
 };
 
-use crate::limits::{MAX_FENCE_ITEMS, MAX_OBSTACLES};
+use crate::fence_grid::{fence_from_m, FENCE_UNITS_PER_M};
+use crate::limits::{
+    MAX_FENCE_ITEMS, MAX_FENCE_OBSTACLES, MAX_FENCE_POLYGON_VERTICES, MAX_OBSTACLES,
+};
 use crate::link::firmware::{FirmwareCounters, Outbox, Port, SetupFailure};
 use crate::link::wire;
-use crate::perception::{Arena, Obstacle};
+use crate::perception::{keep_nearest_of, Arena, Obstacle};
 
 /// Largest fence circle accepted, metres of radius.
 pub(crate) const MAX_FENCE_RADIUS_M: f32 = 10_000.0;
@@ -46,13 +56,15 @@ pub(crate) const NO_FLY_HEIGHT_M: f32 = 10_000.0;
 
 /// What a download tells the firmware.
 #[derive(Clone, Debug)]
-#[allow(
-    clippy::large_enum_variant,
-    reason = "no allocator to box the map in, and the event is consumed at once, never stored"
-)]
 pub(crate) enum FenceEvent {
-    /// The download is complete (and acknowledged): the vehicle's map.
-    Done(Map),
+    /// The download is complete (and acknowledged): the vehicle's map is
+    /// [`FenceClient::map`], with this arena.
+    Done {
+        /// The inclusion polygon's bounding box.
+        arena: Arena,
+        /// Whether the fence had an inclusion polygon.
+        bounded: bool,
+    },
     /// A global-frame item came before the home position: the firmware
     /// should ask for HOME_POSITION; the retry asks for the item again.
     NeedsHome,
@@ -71,8 +83,9 @@ pub(crate) struct Map {
     /// Whether the fence had an inclusion polygon (else `arena` is the
     /// runtime's degenerate one and bounds nothing).
     pub(crate) bounded: bool,
-    /// The exclusion circles, the first [`MAX_OBSTACLES`] of them.
-    pub(crate) obstacles: heapless::Vec<Obstacle, MAX_OBSTACLES>,
+    /// The buildings, in fence order: the exclusion circles, and the
+    /// exclusion polygons as their enclosing cylinders.
+    pub(crate) obstacles: heapless::Vec<Obstacle, MAX_FENCE_OBSTACLES>,
     /// Which of `obstacles` move, by index, in fence order: the `j`-th is
     /// the `j`-th centre of each tick's [`Moves`].
     pub(crate) moving: heapless::Vec<u8, MAX_OBSTACLES>,
@@ -87,21 +100,26 @@ impl Map {
             || moves.is_some_and(|m| m.time_ms == time_ms && m.centres.len() >= self.moving.len())
     }
 
-    /// The obstacles, each moving one at its centre in `moves` (as
-    /// downloaded where `moves` has none for it).
-    pub(crate) fn obstacles_at(
+    /// The obstacles a perception at `xy_m` keeps
+    /// ([`keep_nearest`](crate::keep_nearest)),
+    /// each moving one at its centre in `moves` (as downloaded where
+    /// `moves` has none for it).
+    pub(crate) fn perceived(
         &self,
         moves: Option<&Moves>,
+        xy_m: [f32; 2],
     ) -> heapless::Vec<Obstacle, MAX_OBSTACLES> {
-        let mut obstacles = self.obstacles.clone();
-        if let Some(m) = moves {
-            for (&i, centre) in self.moving.iter().zip(&m.centres) {
-                if let Some(o) = obstacles.get_mut(usize::from(i)) {
-                    o.center_m = *centre;
-                }
+        // Without a copy of the map: it is 4 KiB, the stack a flight
+        // controller's.
+        let moved = |i: usize| {
+            let mut o = self.obstacles[i];
+            let j = self.moving.iter().position(|&k| usize::from(k) == i);
+            if let Some(c) = j.and_then(|j| moves?.centres.get(j)) {
+                o.center_m = *c;
             }
-        }
-        obstacles
+            o
+        };
+        keep_nearest_of(self.obstacles.len(), moved, xy_m)
     }
 }
 
@@ -167,6 +185,27 @@ impl Home {
     }
 }
 
+/// An exclusion polygon whose vertices are still arriving.
+#[derive(Clone, Debug)]
+struct Polygon {
+    /// Its vertex count (`param1` of every vertex).
+    count: u16,
+    /// Its height, metres (of the first vertex; every vertex repeats it).
+    height_m: f32,
+    /// The vertices so far, on the fence's grid (metres times 10⁴), as the
+    /// world keeps outlines: its enclosing cylinder is then the world's.
+    vertices: heapless::Vec<[i32; 2], MAX_FENCE_POLYGON_VERTICES>,
+}
+
+impl Polygon {
+    /// The vertices, metres, exactly as the world's outline grid has them.
+    fn vertices_m(&self) -> impl Iterator<Item = [f64; 2]> + Clone + '_ {
+        self.vertices
+            .iter()
+            .map(|v| v.map(|u| f64::from(u) / FENCE_UNITS_PER_M))
+    }
+}
+
 /// A download in progress, and the map it is building.
 #[derive(Clone, Debug)]
 struct Download {
@@ -179,9 +218,14 @@ struct Download {
     arena_min: [f32; 2],
     arena_max: [f32; 2],
     vertices: u16,
-    obstacles: heapless::Vec<Obstacle, MAX_OBSTACLES>,
+    /// The exclusion polygon being received, if any.
+    polygon: Option<Polygon>,
+    obstacles: heapless::Vec<Obstacle, MAX_FENCE_OBSTACLES>,
     moving: heapless::Vec<u8, MAX_OBSTACLES>,
 }
+
+// A moving building's index is a `u8`.
+const _: () = assert!(MAX_FENCE_OBSTACLES <= 256);
 
 impl Download {
     fn new(now_ms: u64) -> Download {
@@ -193,49 +237,115 @@ impl Download {
             arena_min: [f32::INFINITY; 2],
             arena_max: [f32::NEG_INFINITY; 2],
             vertices: 0,
+            polygon: None,
             obstacles: heapless::Vec::new(),
             moving: heapless::Vec::new(),
         }
     }
+
+    /// Starts again from nothing, in place.
+    fn restart(&mut self, now_ms: u64) {
+        let Download {
+            count,
+            next,
+            opaque_id,
+            sent_ms,
+            arena_min,
+            arena_max,
+            vertices,
+            polygon,
+            obstacles,
+            moving,
+        } = self;
+        (*count, *next, *opaque_id, *sent_ms) = (None, 0, 0, now_ms);
+        (*arena_min, *arena_max) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        *vertices = 0;
+        *polygon = None;
+        obstacles.clear();
+        moving.clear();
+    }
 }
 
-/// The download in progress, if any, and the home position it places
-/// global items with.
+/// The download in progress, if any, the last map it completed, and the
+/// home position it places global items with.
+///
+/// The download and the map are kept in place, never moved: they are
+/// kilobytes each, and a flight controller's stack is tens of them.
 #[derive(Clone, Debug)]
 pub(crate) struct FenceClient {
-    download: Option<Download>,
+    /// The download's state, in use while `active`.
+    download: Download,
+    active: bool,
+    /// The map the last completed download gave, while `has_map`.
+    map: Map,
+    has_map: bool,
     home: Option<Home>,
 }
 
 impl FenceClient {
-    /// A client with no download and no home position.
+    /// A client with no download, no map and no home position.
     pub(crate) fn new() -> FenceClient {
         FenceClient {
-            download: None,
+            download: Download::new(0),
+            active: false,
+            map: Map {
+                fence_id: 0,
+                arena: Arena::square(0.0),
+                bounded: false,
+                obstacles: heapless::Vec::new(),
+                moving: heapless::Vec::new(),
+            },
+            has_map: false,
             home: None,
         }
     }
 
+    /// Forgets everything, as [`FenceClient::new`] but in place (after an
+    /// autopilot reboot).
+    pub(crate) fn reset(&mut self) {
+        self.active = false;
+        self.has_map = false;
+        self.map.obstacles.clear();
+        self.map.moving.clear();
+        self.home = None;
+    }
+
+    /// The map of the last completed download, if any.
+    pub(crate) fn map(&self) -> Option<&Map> {
+        self.has_map.then_some(&self.map)
+    }
+
+    /// The download in progress.
+    fn live(&self) -> Option<&Download> {
+        self.active.then_some(&self.download)
+    }
+
+    /// The download in progress.
+    fn live_mut(&mut self) -> Option<&mut Download> {
+        self.active.then_some(&mut self.download)
+    }
+
     /// Whether a download is in progress.
     pub(crate) fn downloading(&self) -> bool {
-        self.download.is_some()
+        self.active
     }
 
     /// Starts a download from scratch (replacing any in progress).
     pub(crate) fn start(&mut self, now_ms: u64, port: &mut Port, out: &mut Outbox) {
-        self.download = Some(Download::new(now_ms));
+        self.download.restart(now_ms);
+        self.active = true;
         self.request(now_ms, port, out);
     }
 
     /// Drops the download in progress (the firmware stopped); the home
     /// position stays.
     pub(crate) fn cancel(&mut self) {
-        self.download = None;
+        self.active = false;
     }
 
     /// Lets time pass: an unanswered request goes out again after `retry_ms`.
     pub(crate) fn poll(&mut self, now_ms: u64, retry_ms: u64, port: &mut Port, out: &mut Outbox) {
-        if let Some(d) = &self.download {
+        if let Some(d) = self.live() {
             if now_ms.saturating_sub(d.sent_ms) >= retry_ms {
                 port.counters.retries += 1;
                 self.request(now_ms, port, out);
@@ -264,7 +374,7 @@ impl FenceClient {
         port: &mut Port,
         out: &mut Outbox,
     ) -> Option<FenceEvent> {
-        let Some(d) = self.download.as_mut() else {
+        let Some(d) = self.live_mut() else {
             port.counters.rx.ignored += 1;
             return None;
         };
@@ -298,7 +408,7 @@ impl FenceClient {
         port: &mut Port,
         out: &mut Outbox,
     ) -> Option<FenceEvent> {
-        let Some(d) = self.download.as_ref() else {
+        let Some(d) = self.live() else {
             port.counters.rx.ignored += 1;
             return None;
         };
@@ -318,9 +428,14 @@ impl FenceClient {
                 | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
                 | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
         );
-        let (place, height) = if item.frame == MavFrame::MAV_FRAME_LOCAL_NED {
+        // Where, on the fence's grid too: a polygon's vertices are kept there.
+        let (place, grid, height) = if item.frame == MavFrame::MAV_FRAME_LOCAL_NED {
             // NED z is down: the top of the building is at -z.
-            ([wire::fence_m(item.y), wire::fence_m(item.x)], -item.z)
+            (
+                [wire::fence_m(item.y), wire::fence_m(item.x)],
+                [item.y, item.x],
+                -item.z,
+            )
         } else if global {
             let Some(home) = self.home else {
                 // Wait for the home position (which the firmware asks for);
@@ -332,7 +447,9 @@ impl FenceClient {
             } else {
                 NO_FLY_HEIGHT_M
             };
-            (home.local(item.x, item.y), height)
+            let place = home.local(item.x, item.y);
+            let grid = place.map(|m| fence_from_m(f64::from(m)));
+            (place, grid, height)
         } else {
             let why = SetupFailure::FenceFrame {
                 seq: item.seq,
@@ -341,7 +458,14 @@ impl FenceClient {
             let nak = MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME;
             return Some(self.refuse(nak, why, port, out));
         };
-        let d = self.download.as_mut()?;
+        let d = self.live_mut()?;
+        let vertex = MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION;
+        if d.polygon.is_some() && item.command != vertex {
+            // A polygon's vertices come together.
+            let why = SetupFailure::FencePolygon { seq: item.seq };
+            let nak = MavMissionResult::MAV_MISSION_INVALID_SEQUENCE;
+            return Some(self.refuse(nak, why, port, out));
+        }
         match item.command {
             MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION => {
                 d.vertices += 1;
@@ -358,16 +482,53 @@ impl FenceClient {
                 let obstacle = Obstacle::new(place[0], place[1], r, height);
                 let index = d.obstacles.len() as u8;
                 if d.obstacles.push(obstacle).is_err() {
-                    port.counters.fence_items_dropped += 1;
-                } else if item.param2 == wire::MOVING_ITEM_PARAM2 {
-                    // Cannot fail: there are no more moving than obstacles.
+                    return Some(self.too_many_buildings(port, out));
+                }
+                if item.param2 == wire::MOVING_ITEM_PARAM2 {
+                    // Beyond the MAX_OBSTACLES first, a moving building
+                    // stays where the fence put it.
                     let _ = d.moving.push(index);
+                }
+            }
+            MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION => {
+                let n = item.param1;
+                // A whole number of vertices (no `f32::fract` without std).
+                let whole = f32::from(n as u16) == n;
+                let fits = n >= 3.0 && n <= MAX_FENCE_POLYGON_VERTICES as f32 && whole;
+                // Built in place: a polygon is 4 KiB, too much to pass around
+                // on a flight controller's stack.
+                let polygon = d.polygon.get_or_insert_with(|| Polygon {
+                    count: n as u16,
+                    height_m: height,
+                    vertices: heapless::Vec::new(),
+                });
+                let agrees = f32::from(polygon.count) == n && polygon.height_m == height;
+                if !(fits && agrees && height.is_finite()) {
+                    let why = SetupFailure::FencePolygon { seq: item.seq };
+                    let nak = MavMissionResult::MAV_MISSION_INVALID_PARAM1;
+                    return Some(self.refuse(nak, why, port, out));
+                }
+                // Cannot fail: `count` is at most the capacity, and the
+                // polygon ends when it has them all.
+                let _ = polygon.vertices.push(grid);
+                if polygon.vertices.len() == usize::from(polygon.count) {
+                    let enclosing = Obstacle::enclosing(polygon.vertices_m(), polygon.height_m)?;
+                    d.polygon = None;
+                    if d.obstacles.push(enclosing).is_err() {
+                        return Some(self.too_many_buildings(port, out));
+                    }
                 }
             }
             _ => port.counters.rx.ignored += 1,
         }
         d.next += 1;
         if Some(d.next) == d.count {
+            if d.polygon.is_some() {
+                // The fence ended inside a polygon.
+                let why = SetupFailure::FencePolygon { seq: item.seq };
+                let nak = MavMissionResult::MAV_MISSION_INVALID_SEQUENCE;
+                return Some(self.refuse(nak, why, port, out));
+            }
             self.finish(port, out)
         } else {
             self.request(now_ms, port, out);
@@ -400,7 +561,7 @@ impl FenceClient {
 
     /// Sends the download's next request: the list, or the next item.
     fn request(&mut self, now_ms: u64, port: &mut Port, out: &mut Outbox) {
-        let Some(d) = self.download.as_mut() else {
+        let Some(d) = self.live_mut() else {
             return;
         };
         d.sent_ms = now_ms;
@@ -435,13 +596,25 @@ impl FenceClient {
         out: &mut Outbox,
     ) -> FenceEvent {
         send_ack(result, 0, port, out);
-        self.download = None;
+        self.active = false;
         FenceEvent::Refused(why)
+    }
+
+    /// Ends a download with more buildings than the map holds: flying on
+    /// a map without some of them could fly into one.
+    fn too_many_buildings(&mut self, port: &mut Port, out: &mut Outbox) -> FenceEvent {
+        let why = SetupFailure::FenceBuildings {
+            max: MAX_FENCE_OBSTACLES as u16,
+        };
+        self.refuse(MavMissionResult::MAV_MISSION_NO_SPACE, why, port, out)
     }
 
     /// Ends the download that has every item: acknowledged, and its map.
     fn finish(&mut self, port: &mut Port, out: &mut Outbox) -> Option<FenceEvent> {
-        let d = self.download.take()?;
+        if !self.active {
+            return None;
+        }
+        let d = &mut self.download;
         send_ack(
             MavMissionResult::MAV_MISSION_ACCEPTED,
             d.opaque_id,
@@ -459,13 +632,14 @@ impl FenceClient {
             // No inclusion fence: the runtime's degenerate arena, which it handles.
             Arena::square(0.0)
         };
-        Some(FenceEvent::Done(Map {
-            fence_id: d.opaque_id,
-            arena,
-            bounded,
-            obstacles: d.obstacles,
-            moving: d.moving,
-        }))
+        // Swapped, not moved: the buildings are 4 KiB.
+        let map = &mut self.map;
+        (map.fence_id, map.arena, map.bounded) = (d.opaque_id, arena, bounded);
+        core::mem::swap(&mut map.obstacles, &mut d.obstacles);
+        core::mem::swap(&mut map.moving, &mut d.moving);
+        self.has_map = true;
+        self.active = false;
+        Some(FenceEvent::Done { arena, bounded })
     }
 }
 
@@ -489,7 +663,7 @@ mod tests {
     };
 
     use super::{FenceClient, FenceEvent, Map, Moves, NO_FLY_HEIGHT_M};
-    use crate::limits::MAX_FENCE_ITEMS;
+    use crate::limits::{MAX_FENCE_ITEMS, MAX_FENCE_OBSTACLES, MAX_FENCE_POLYGON_VERTICES};
     use crate::link::firmware::harness::{port, Harness};
     use crate::link::firmware::{FirmwareConfig, Outbox, Phase, SetupFailure};
     use crate::link::wire;
@@ -543,9 +717,10 @@ mod tests {
         assert_eq!(port.counters.rx.ignored, 1, "the duplicate");
         out.clear();
         let done = fence.on_item(6, &item(1), &mut port, &mut out);
-        let Some(FenceEvent::Done(map)) = done else {
+        let Some(FenceEvent::Done { .. }) = done else {
             panic!("{done:?}");
         };
+        let map = fence.map().unwrap();
         assert_eq!(
             (map.fence_id, map.obstacles.len(), map.bounded),
             (7, 2, false)
@@ -633,6 +808,116 @@ mod tests {
         ));
     }
 
+    /// A PX4 with its parameters read, asking for a fence of `count` items.
+    fn fence_of(count: u16) -> Harness {
+        let cfg = FirmwareConfig::default();
+        let mut b = Harness::new(cfg);
+        b.heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, 0, false);
+        b.poll(cfg.params_timeout_ms);
+        b.fence_count(count);
+        b
+    }
+
+    /// Sends `vertices` (east, north, metres) as one exclusion polygon of
+    /// `count` from item `first`, `height_m` high, in the local frame.
+    fn polygon(b: &mut Harness, first: u16, vertices: &[[f64; 2]], count: f32, height_m: f32) {
+        let vertex = MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION;
+        for (i, &[east, north]) in vertices.iter().enumerate() {
+            let (x, y) = (wire::fence_from_m(north), wire::fence_from_m(east));
+            let seq = first + i as u16;
+            b.fence_item(
+                seq,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                vertex,
+                x,
+                y,
+                count,
+                -height_m,
+            );
+        }
+    }
+
+    /// An exclusion polygon is a building: its enclosing cylinder, after
+    /// the circle before it, with its height.
+    #[test]
+    fn an_exclusion_polygon_becomes_its_enclosing_cylinder() {
+        let mut b = fence_of(6);
+        let circle = MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION;
+        let local = MavFrame::MAV_FRAME_LOCAL_NED;
+        b.fence_item(0, local, circle, 500_000, 300_000, 2.0, -10.0);
+        // An L, 4 x 3 m, whose box centre is (12, 21.5), 2.5 m from a corner.
+        let ell = [
+            [10.0, 20.0],
+            [14.0, 20.0],
+            [14.0, 21.0],
+            [11.0, 21.0],
+            [11.0, 23.0],
+        ];
+        polygon(&mut b, 1, &ell, 5.0, 25.0);
+        assert_eq!(b.fw.phase(), Phase::Arm);
+        let map = b.map().unwrap();
+        assert_eq!(map.obstacles.len(), 2);
+        let o = map.obstacles[1];
+        assert_eq!((o.center_m, o.height_m), ([12.0, 21.5], 25.0));
+        let far = (2.0f32 * 2.0 + 1.5 * 1.5).sqrt();
+        assert!((far..far + 1e-5).contains(&o.radius_m), "{o:?}");
+    }
+
+    #[test]
+    fn a_polygon_that_cannot_be_one_is_refused() {
+        let square = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]];
+        let refused = |b: &Harness, seq: u16| {
+            assert_eq!(
+                b.fw.phase(),
+                Phase::Failed(SetupFailure::FencePolygon { seq })
+            );
+        };
+        // Too few vertices, a count that is not whole, too many.
+        for count in [2.0, 3.5, (MAX_FENCE_POLYGON_VERTICES + 1) as f32, f32::NAN] {
+            let mut b = fence_of(4);
+            polygon(&mut b, 0, &square[..1], count, 10.0);
+            refused(&b, 0);
+        }
+        // A vertex that disagrees on the count, or on the height.
+        let mut b = fence_of(4);
+        polygon(&mut b, 0, &square[..2], 4.0, 10.0);
+        polygon(&mut b, 2, &square[2..3], 5.0, 10.0);
+        refused(&b, 2);
+        let mut b = fence_of(4);
+        polygon(&mut b, 0, &square[..2], 4.0, 10.0);
+        polygon(&mut b, 2, &square[2..3], 4.0, 12.0);
+        refused(&b, 2);
+        // A circle between its vertices, or the fence's end.
+        let mut b = fence_of(5);
+        polygon(&mut b, 0, &square[..2], 4.0, 10.0);
+        let circle = MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION;
+        b.fence_item(2, MavFrame::MAV_FRAME_LOCAL_NED, circle, 0, 0, 2.0, -10.0);
+        refused(&b, 2);
+        let mut b = fence_of(3);
+        polygon(&mut b, 0, &square[..3], 4.0, 10.0);
+        refused(&b, 2);
+    }
+
+    /// A fence with more buildings than the map holds is refused whole:
+    /// a map without one of them could fly into it.
+    #[test]
+    fn more_buildings_than_the_map_holds_are_refused() {
+        let n = MAX_FENCE_OBSTACLES as u16 + 1;
+        let mut b = fence_of(n);
+        let circle = MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION;
+        let mut last = Vec::new();
+        for seq in 0..n {
+            last = b.fence_item(seq, MavFrame::MAV_FRAME_LOCAL_NED, circle, 0, 0, 1.0, -5.0);
+        }
+        assert!(last.iter().any(|m| matches!(m, MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_NO_SPACE)), "{last:?}");
+        assert_eq!(
+            b.fw.phase(),
+            Phase::Failed(SetupFailure::FenceBuildings {
+                max: MAX_FENCE_OBSTACLES as u16
+            })
+        );
+    }
+
     #[test]
     fn a_ticks_moves_replace_the_moving_centres_and_nothing_else() {
         let mut map = Map {
@@ -670,7 +955,7 @@ mod tests {
             "another tick's moves do not do"
         );
         assert!(map.moves_ready(Some(&m), 100));
-        let o = map.obstacles_at(Some(&m));
+        let o = map.perceived(Some(&m), [0.0, 0.0]);
         assert_eq!(o[0], map.obstacles[0]);
         assert_eq!((o[1].center_m, o[2].center_m), ([21.5, 6.0], [31.0, 7.25]));
         assert_eq!((o[1].radius_m, o[1].height_m), (2.0, 30.0));

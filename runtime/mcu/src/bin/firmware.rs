@@ -41,8 +41,10 @@ const CORE_HZ: u32 = 25_000_000;
 const RX_BURST: usize = 512;
 
 /// Stack painted at boot, well past the flight's deepest path (the
-/// `Firmware` and its agent live in `main`'s frame, above the paint).
-const PAINT_BYTES: usize = 32 * 1024;
+/// `Firmware` and its agent live in `main`'s frame, above the paint; the
+/// deepest path is the set-up, whose fence client, 12 KiB of a real city's
+/// buildings and one polygon's vertices, is built before it moves there).
+const PAINT_BYTES: usize = 64 * 1024;
 
 /// Milliseconds since boot, counted by the SysTick interrupt.
 static MILLIS: AtomicU32 = AtomicU32::new(0);

@@ -391,7 +391,7 @@ impl Firmware<'_> {
         } else {
             self.ticks.vehicle_fence_id
         };
-        let map_current = self.map.as_ref().is_some_and(|m| m.fence_id == fence_id);
+        let map_current = self.fence.map().is_some_and(|m| m.fence_id == fence_id);
         if !map_current && fence_id != 0 {
             // Answer once the map is current, so the decision sees it.
             if !self.fence.downloading() {
@@ -403,8 +403,8 @@ impl Firmware<'_> {
         // tick's own positions, as for its camera report.
         let moves = self.ticks.moves.as_ref();
         let moved = self
-            .map
-            .as_ref()
+            .fence
+            .map()
             .is_none_or(|m| m.moves_ready(moves, t.time_ms));
         if self.params.tick_reports() && !moved {
             return;
@@ -427,11 +427,11 @@ impl Firmware<'_> {
             next
         });
         let spec = self.vehicle_spec();
-        let (arena, bounded, obstacles) = match &self.map {
+        let (arena, bounded, obstacles) = match self.fence.map() {
             Some(m) => (
                 m.arena,
                 m.bounded,
-                m.obstacles_at(self.ticks.moves.as_ref()),
+                m.perceived(self.ticks.moves.as_ref(), [t.uav_m[0], t.uav_m[1]]),
             ),
             None => (Arena::square(0.0), false, heapless::Vec::new()),
         };
@@ -500,7 +500,7 @@ impl Firmware<'_> {
     /// counted.
     fn hold_at(&mut self, uav_m: [f32; 3]) -> Setpoint {
         let spec = self.vehicle_spec();
-        let arena = match &self.map {
+        let arena = match self.fence.map() {
             Some(m) if m.bounded => m.arena,
             _ => {
                 let side = self.agent.blob().metadata().envelope.side_m[1];

@@ -284,7 +284,7 @@ impl Harness {
 
     /// The map of the last completed fence download.
     pub(crate) fn map(&self) -> Option<&Map> {
-        self.fw.map.as_ref()
+        self.fw.fence.map()
     }
 }
 

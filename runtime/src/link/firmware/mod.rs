@@ -58,7 +58,7 @@ use mavlink::dialects::common::{
 use crate::agent::{Agent, Decision};
 use crate::belief::{Belief, BeliefConfig};
 use crate::link::command::{CommandEvent, CommandSender};
-use crate::link::fence::{FenceClient, FenceEvent, Map};
+use crate::link::fence::{FenceClient, FenceEvent};
 use crate::link::frame::{Encoder, Frames, RawFrame};
 use crate::link::params::{ParamClient, ParamEvent};
 use crate::link::signing::Verifier;
@@ -124,8 +124,6 @@ pub struct Firmware<'a> {
     params: ParamClient,
     fence: FenceClient,
     command: CommandSender,
-    /// The map of the last completed fence download.
-    map: Option<Map>,
     /// The road map flashed beside the blob, if any, and the belief on it
     /// ([`Firmware::set_road_map`]).
     roads: FlashedRoads<'a>,
@@ -162,7 +160,6 @@ impl<'a> Firmware<'a> {
             params: ParamClient::new(),
             fence: FenceClient::new(),
             command: CommandSender::new(),
-            map: None,
             roads: FlashedRoads::unflashed(belief),
             ticks: Ticks::new(),
             last_decision: None,
@@ -481,9 +478,7 @@ impl<'a> Firmware<'a> {
 
     fn on_fence_event(&mut self, now_ms: u64, event: Option<FenceEvent>, out: &mut Outbox) {
         match event {
-            Some(FenceEvent::Done(map)) => {
-                let (arena, bounded) = (map.arena, map.bounded);
-                self.map = Some(map);
+            Some(FenceEvent::Done { arena, bounded }) => {
                 let new_flight = self.phase == Phase::Fence;
                 if let Err(node) = self.roads.on_fence(arena, bounded, new_flight) {
                     self.fail(now_ms, SetupFailure::RoadMapOutsideFence { node });
@@ -556,8 +551,7 @@ impl<'a> Firmware<'a> {
         self.port.counters.reboots += 1;
         self.agent.reset();
         self.envelope_mismatch = None;
-        self.map = None;
-        self.fence = FenceClient::new();
+        self.fence.reset();
         self.command = CommandSender::new();
         self.ticks = Ticks::new();
         self.set_phase(now_ms, Phase::Params);

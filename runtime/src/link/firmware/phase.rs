@@ -53,6 +53,20 @@ pub enum SetupFailure {
         /// The item.
         seq: u16,
     },
+    /// An exclusion polygon that cannot be one: a vertex count (`param1`)
+    /// other than a whole 3 to
+    /// [`MAX_FENCE_POLYGON_VERTICES`](crate::limits::MAX_FENCE_POLYGON_VERTICES)
+    /// or not the polygon's, a height not the polygon's or not finite, or
+    /// another item (or the fence's end) before its last vertex.
+    FencePolygon {
+        /// The item.
+        seq: u16,
+    },
+    /// More buildings than the map holds.
+    FenceBuildings {
+        /// [`MAX_FENCE_OBSTACLES`](crate::limits::MAX_FENCE_OBSTACLES).
+        max: u16,
+    },
     /// The parameters describe no vehicle (the lowest level above the highest).
     BadVehicle,
     /// A junction of the flashed road map lies outside the fence's arena
@@ -81,6 +95,18 @@ impl core::fmt::Display for SetupFailure {
             ),
             SetupFailure::FenceItem { seq } => {
                 write!(f, "fence item {seq} has a radius that cannot be a fence")
+            }
+            SetupFailure::FencePolygon { seq } => write!(
+                f,
+                "fence item {seq} breaks its exclusion polygon (a vertex count of 3 to \
+                 {} that every vertex repeats, one height, and its vertices together)",
+                crate::limits::MAX_FENCE_POLYGON_VERTICES
+            ),
+            SetupFailure::FenceBuildings { max } => {
+                write!(
+                    f,
+                    "the fence has more buildings than the firmware holds ({max})"
+                )
             }
             SetupFailure::BadVehicle => write!(
                 f,

@@ -47,8 +47,6 @@ pub struct FirmwareCounters {
     pub retries: u64,
     /// Fence downloads completed.
     pub fence_downloads: u64,
-    /// Fence circles beyond [`MAX_OBSTACLES`](crate::limits::MAX_OBSTACLES), not kept.
-    pub fence_items_dropped: u64,
     /// Commands the vehicle refused.
     pub commands_refused: u64,
     /// Flights completed (armed, tracked, disarmed by the vehicle).
@@ -102,7 +100,6 @@ impl core::ops::AddAssign for FirmwareCounters {
             offboard_engaged,
             retries,
             fence_downloads,
-            fence_items_dropped,
             commands_refused,
             flights,
             rejected_telemetry,
@@ -133,7 +130,6 @@ impl core::ops::AddAssign for FirmwareCounters {
         self.offboard_engaged += offboard_engaged;
         self.retries += retries;
         self.fence_downloads += fence_downloads;
-        self.fence_items_dropped += fence_items_dropped;
         self.commands_refused += commands_refused;
         self.flights += flights;
         self.rejected_telemetry += rejected_telemetry;
