@@ -933,19 +933,46 @@ fn import_osm_writes_a_city_that_eval_flies_and_refuses_bad_maps() {
         text,
         "nothing overwritten"
     );
-    // SITL's fence carries cylinders only: a real city is refused, not
-    // flown against another map.
+    // SITL flies the city (its buildings as fence polygons); the whole
+    // extract has more buildings than the firmware's fence holds, and is
+    // refused before a vehicle starts.
+    let flown = tfdqn_ok(&[
+        "sitl",
+        "run",
+        "--scenario",
+        out_s,
+        "--policy",
+        GOLDEN,
+        "--episodes",
+        "1",
+        "--force",
+    ]);
+    assert!(
+        flown.contains("collision episodes              0 of 1"),
+        "{flown}"
+    );
+    let whole = dir.join("whole.toml");
+    let whole_s = whole.to_str().unwrap();
+    let bbox = "60.1641551,24.9351766,60.1791074,24.9534132";
+    tfdqn_ok(&[
+        "import-osm",
+        "builtin:helsinki",
+        "--bbox",
+        bbox,
+        "--out",
+        whole_s,
+    ]);
     check_err(
         &[
             "sitl",
             "run",
             "--scenario",
-            out_s,
+            whole_s,
             "--policy",
             GOLDEN,
             "--episodes",
             "1",
         ],
-        &["polygons", "tfdqn eval"],
+        &["buildings", "the firmware holds 256"],
     );
 }

@@ -13,7 +13,7 @@ use std::net::UdpSocket;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use common::{python, repo_path, scratch_dir, vehicle, Killed, TFDQN};
+use common::{python, repo_path, scratch_dir, vehicle, vehicle_on, Killed, TFDQN};
 
 /// Runs `script ARGS` and returns its JSON steps, each checked `ok`, by name.
 fn steps(py: &Path, script: &str, args: &[&str], expected: &[&str]) -> Vec<serde_json::Value> {
@@ -128,6 +128,32 @@ fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
     // MAVFTP is refused at once: the parameters arrive without its timeouts.
     let fetch_s = s[1]["detail"]["s"].as_f64().unwrap();
     assert!(fetch_s < 8.0, "parameters took {fetch_s} s");
+}
+
+/// A real city's fence in a ground station: MAVProxy lists helsinki-south's
+/// 91 buildings as exclusion polygons, placed over Helsinki by the
+/// vehicle's `--origin` (the window's south-west corner).
+#[test]
+fn mavproxy_lists_a_real_citys_buildings_as_exclusion_polygons() {
+    let py = python("MAVProxy");
+    let origin = "60.1650,24.9430,10";
+    let args = ["--origin", origin, "--rate", "10", "--max-s", "120"];
+    let (_vehicle, addr, _lines) = vehicle_on("helsinki-south", &args);
+    let work = scratch_dir("mavproxy-city");
+    // The window's bounding box, as import-osm was given it, and a little
+    // more: the arena is 402 m square, the box 400 x 401 m.
+    let bbox = "60.1649,24.9429,60.1687,24.9503";
+    let buildings = world::Scenario::load("helsinki-south")
+        .unwrap()
+        .prisms
+        .len();
+    let s = steps(
+        &py,
+        "tests/gcs/mavproxy_fence.py",
+        &[&addr, work.to_str().unwrap(), bbox, &buildings.to_string()],
+        &["connect", "fence_polygons"],
+    );
+    assert_eq!(s[1]["detail"]["polygons"], buildings, "{}", s[1]);
 }
 
 /// One lockstep flight of the firmware (3 episodes of paper-n3), with or

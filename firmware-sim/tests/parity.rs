@@ -67,6 +67,15 @@ fn lockstep_matches_eval_on_a_scenario_family() {
 /// A blob trained on a family of vehicles (`city-fleet`) lists them all in
 /// its envelope: the firmware accepts each vehicle's `TRK_*` parameters
 /// without `force_envelope`, and flies each as the evaluator does.
+/// Real cities: each building crosses the link as a fence polygon, the
+/// firmware keeps the nearest 16 of their enclosing cylinders each tick as
+/// `eval` does, and each window of the family is a new fence.
+#[test]
+fn lockstep_matches_eval_over_real_cities() {
+    check("helsinki-south", 2, 3);
+    check("helsinki-windows", 3, 11);
+}
+
 #[test]
 fn a_fleet_blob_flies_each_of_its_vehicles_without_force() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../policies/city-fleet.tfdqn");

@@ -120,9 +120,9 @@ fn check_parity(scenario: Scenario, blob: PolicyBlob, episodes: u64, seed: u64, 
         "bridged {bridged}, heard {heard}, holds {holds}"
     );
     assert_eq!(pil.from_firmware.dropped(), 0);
-    // Measured by painting 32 KiB: a figure inside it, not the whole of it.
+    // Measured by painting 64 KiB: a figure inside it, not the whole of it.
     let stack = pil.stack_peak_bytes.expect("the target's peak stack");
-    assert!((1024..32 * 1024).contains(&stack), "{stack}");
+    assert!((1024..64 * 1024).contains(&stack), "{stack}");
 }
 
 #[test]
@@ -147,6 +147,20 @@ fn lockstep_on_the_cortex_m4f_matches_eval_with_moving_buildings() {
         shipped("city-fleet.tfdqn"),
         1,
         2,
+        false,
+    );
+}
+
+/// A real city: Helsinki's buildings cross the UART as exclusion polygons
+/// (about 1,200 fence items), and the target flies the nearest 16 of their
+/// enclosing cylinders each tick, as `eval` does.
+#[test]
+fn lockstep_on_the_cortex_m4f_matches_eval_over_a_real_city() {
+    check_parity(
+        short("helsinki-south", 150),
+        shipped("experiments/helsinki-windows.tfdqn"),
+        1,
+        5,
         false,
     );
 }

@@ -114,12 +114,20 @@ impl Drop for Killed {
 /// and returns it, the address it bound (its first line says) and the rest
 /// of its standard output.
 pub fn vehicle(args: &[&str]) -> (Killed, String, Lines<BufReader<ChildStdout>>) {
+    vehicle_on("paper-n3", args)
+}
+
+/// [`vehicle`] flying `scenario`.
+pub fn vehicle_on(
+    scenario: &str,
+    args: &[&str],
+) -> (Killed, String, Lines<BufReader<ChildStdout>>) {
     let mut child = Command::new(TFDQN)
         .args([
             "sitl",
             "vehicle",
             "--scenario",
-            "paper-n3",
+            scenario,
             "--listen",
             "127.0.0.1:0",
         ])

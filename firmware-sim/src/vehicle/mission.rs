@@ -2,7 +2,9 @@
 //!
 //! Download (MISSION_REQUEST_LIST, then MISSION_REQUEST_INT per item): for
 //! MAV_MISSION_TYPE_FENCE, the world's fence, the arena's four corners as
-//! an inclusion polygon, then one circular exclusion per building, in the
+//! an inclusion polygon, then one circular exclusion per cylinder and one
+//! exclusion polygon per building over a polygon (a vertex an item,
+//! `param1` the vertex count, the roof's height in `z` as for a circle), in the
 //! local frame to the firmware and in latitude and longitude to ground
 //! stations ([`FenceFrames`]); for a mission, the one uploaded last.
 //!
@@ -529,9 +531,13 @@ impl Vehicle {
     }
 
     /// Fence items: the arena's four corners as an inclusion polygon, then
-    /// one circular exclusion per building.
+    /// one circular exclusion per cylinder, then each building over a
+    /// polygon as its exclusion polygon's vertices. SITL refuses a scenario
+    /// whose fence would not fit in a `u16` (`tools`' `sitl` checks).
     fn fence_len(&self) -> u16 {
-        u16::try_from(4 + self.world.obstacles().len()).unwrap_or(u16::MAX)
+        let prisms = &self.world.scenario().prisms;
+        let vertices: usize = prisms.as_slice().iter().map(|p| p.outline().len()).sum();
+        u16::try_from(4 + self.world.obstacles().len() + vertices).unwrap_or(u16::MAX)
     }
 
     /// Fence item `seq`, in the local frame (x, y: metres × 10⁴; z: −height)
@@ -559,7 +565,7 @@ impl Vehicle {
                 0.0,
                 false,
             ),
-            i => {
+            i if i - 4 < self.world.obstacles().len() => {
                 let c = self.world.obstacles().get(i - 4)?;
                 let moving = self
                     .world
@@ -573,6 +579,27 @@ impl Vehicle {
                     c.radius_m as f32,
                     c.height_m as f32,
                     moving,
+                )
+            }
+            i => {
+                // The building whose outline holds vertex `j` of them all.
+                let mut j = i - 4 - self.world.obstacles().len();
+                let prisms = self.world.scenario().prisms.as_slice();
+                let prism = prisms.iter().find(|p| {
+                    let here = j < p.outline().len();
+                    if !here {
+                        j -= p.outline().len();
+                    }
+                    here
+                })?;
+                let v = prism.outline()[j];
+                (
+                    MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+                    v.x,
+                    v.y,
+                    prism.outline().len() as f32,
+                    prism.height_m() as f32,
+                    false,
                 )
             }
         };

@@ -462,17 +462,10 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// one airframe, whose parameters the firmware reads once at set-up, so
 /// its episodes cannot each fly another vehicle.
 ///
-/// Refuses buildings over polygons too (`[[polygons]]`, `[city]`): the
-/// fence the vehicle uploads carries cylinders only, so the firmware
-/// would fly a different city than the vehicle's.
+/// Refuses a city whose fence the firmware cannot hold too
+/// ([`fence_fits`]).
 pub(crate) fn one_vehicle(scenario: &Scenario) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        scenario.prisms.is_empty() && scenario.windows.is_none(),
-        "scenario {} has buildings over polygons, which the SITL fence does not carry yet \
-         (it uploads cylinders only; MAVLink's polygon exclusion items are not sent): fly it \
-         with `tfdqn eval`",
-        scenario.name
-    );
+    fence_fits(scenario)?;
     let names = scenario
         .family
         .as_ref()
@@ -487,6 +480,49 @@ pub(crate) fn one_vehicle(scenario: &Scenario) -> anyhow::Result<()> {
         names.len(),
         names.join(", ")
     );
+    Ok(())
+}
+
+/// Refuses buildings over polygons the firmware's fence cannot hold
+/// (`runtime::limits`): a polygon of more vertices than it keeps, or more
+/// buildings or items than it takes (counting the most cylinders a
+/// scenario may have, `world::scenario::MAX_BUILDINGS`). It would refuse
+/// the download; this names the scenario first. A `[city]` scenario's
+/// windows differ by episode: its polygons are checked here, and a window
+/// with more buildings than the firmware holds is refused by it, with
+/// the reason.
+fn fence_fits(scenario: &Scenario) -> anyhow::Result<()> {
+    use runtime::limits::{MAX_FENCE_ITEMS, MAX_FENCE_OBSTACLES, MAX_FENCE_POLYGON_VERTICES};
+    let city = scenario.windows.as_ref().map(|w| &w.map.prisms[..]);
+    let prisms = || {
+        scenario
+            .prisms
+            .as_slice()
+            .iter()
+            .chain(city.unwrap_or_default())
+    };
+    if let Some((i, p)) = prisms()
+        .enumerate()
+        .find(|(_, p)| p.outline().len() > MAX_FENCE_POLYGON_VERTICES)
+    {
+        anyhow::bail!(
+            "scenario {}: building {i} has {} vertices, and the firmware's fence holds \
+             polygons of at most {MAX_FENCE_POLYGON_VERTICES}",
+            scenario.name,
+            p.outline().len()
+        );
+    }
+    if scenario.windows.is_none() {
+        let cylinders = world::scenario::MAX_BUILDINGS;
+        let buildings = cylinders + scenario.prisms.len();
+        let items = 4 + cylinders + prisms().map(|p| p.outline().len()).sum::<usize>();
+        anyhow::ensure!(
+            buildings <= MAX_FENCE_OBSTACLES && items <= MAX_FENCE_ITEMS,
+            "scenario {}: its fence may need {buildings} buildings in {items} items, and the \
+             firmware holds {MAX_FENCE_OBSTACLES} buildings in {MAX_FENCE_ITEMS} items",
+            scenario.name
+        );
+    }
     Ok(())
 }
 
