@@ -130,19 +130,28 @@ fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
     assert!(fetch_s < 8.0, "parameters took {fetch_s} s");
 }
 
+/// helsinki-south's window, as import-osm was given it, and a little more
+/// (the arena is 402 m square, the box 400 x 401 m): the vehicle's
+/// `--origin` is its south-west corner, so that the fence lies over
+/// Helsinki.
+const HELSINKI_SOUTH_BBOX: &str = "60.1649,24.9429,60.1687,24.9503";
+const HELSINKI_SOUTH_ORIGIN: &str = "60.1650,24.9430,10";
+
 /// A real city's fence in a ground station: MAVProxy lists helsinki-south's
-/// 91 buildings as exclusion polygons, placed over Helsinki by the
-/// vehicle's `--origin` (the window's south-west corner).
+/// 91 buildings as exclusion polygons over Helsinki.
 #[test]
 fn mavproxy_lists_a_real_citys_buildings_as_exclusion_polygons() {
     let py = python("MAVProxy");
-    let origin = "60.1650,24.9430,10";
-    let args = ["--origin", origin, "--rate", "10", "--max-s", "120"];
+    let args = [
+        "--origin",
+        HELSINKI_SOUTH_ORIGIN,
+        "--rate",
+        "10",
+        "--max-s",
+        "120",
+    ];
     let (_vehicle, addr, _lines) = vehicle_on("helsinki-south", &args);
     let work = scratch_dir("mavproxy-city");
-    // The window's bounding box, as import-osm was given it, and a little
-    // more: the arena is 402 m square, the box 400 x 401 m.
-    let bbox = "60.1649,24.9429,60.1687,24.9503";
     let buildings = world::Scenario::load("helsinki-south")
         .unwrap()
         .prisms
@@ -150,10 +159,46 @@ fn mavproxy_lists_a_real_citys_buildings_as_exclusion_polygons() {
     let s = steps(
         &py,
         "tests/gcs/mavproxy_fence.py",
-        &[&addr, work.to_str().unwrap(), bbox, &buildings.to_string()],
+        &[
+            &addr,
+            work.to_str().unwrap(),
+            HELSINKI_SOUTH_BBOX,
+            &buildings.to_string(),
+        ],
         &["connect", "fence_polygons"],
     );
     assert_eq!(s[1]["detail"]["polygons"], buildings, "{}", s[1]);
+}
+
+/// The same fence through MAVSDK's geofence plugin: the arena's inclusion
+/// polygon and the 91 exclusion polygons.
+#[test]
+fn mavsdk_downloads_a_real_citys_buildings_as_exclusion_polygons() {
+    let py = python("mavsdk");
+    let port = free_port().to_string();
+    let remote = format!("127.0.0.1:{port}");
+    let args = [
+        "--origin",
+        HELSINKI_SOUTH_ORIGIN,
+        "--rate",
+        "10",
+        "--remote",
+        &remote,
+        "--max-s",
+        "120",
+    ];
+    let (_vehicle, _addr, _lines) = vehicle_on("helsinki-south", &args);
+    let buildings = world::Scenario::load("helsinki-south")
+        .unwrap()
+        .prisms
+        .len();
+    let s = steps(
+        &py,
+        "tests/gcs/mavsdk_fence.py",
+        &[&port, HELSINKI_SOUTH_BBOX, &buildings.to_string()],
+        &["connect", "geofence"],
+    );
+    assert_eq!(s[1]["detail"]["exclusion"], buildings, "{}", s[1]);
 }
 
 /// One lockstep flight of the firmware (3 episodes of paper-n3), with or

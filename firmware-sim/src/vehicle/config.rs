@@ -70,8 +70,9 @@ impl GeoOrigin {
 /// In which frame fence items are served.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FenceFrames {
-    /// Local NED (exact, on the 0.1 mm grid) to everyone but ground
-    /// stations (HEARTBEAT type GCS), which get latitude and longitude.
+    /// Local NED (exact, on the 0.1 mm grid) to onboard peers (HEARTBEAT
+    /// type ONBOARD_CONTROLLER: the firmware); latitude and longitude to
+    /// everyone else, a peer not yet heard from included.
     ByPeer,
     /// Latitude and longitude to everyone (the firmware then places them
     /// through HOME_POSITION).

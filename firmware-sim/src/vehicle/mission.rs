@@ -464,8 +464,10 @@ impl Vehicle {
         reply: &mut Datagram,
     ) {
         let kind = self.peers.get(peer).kind;
-        let global =
-            self.cfg.fence_frames == FenceFrames::Global || kind == PeerKind::GroundStation;
+        // Local only to the firmware: a peer whose heartbeat has not come
+        // yet is served as PX4 serves everyone, so that a ground station
+        // asking at once never gets a fence of two frames.
+        let global = self.cfg.fence_frames == FenceFrames::Global || kind != PeerKind::Onboard;
         let item = match r.mission_type {
             MavMissionType::MAV_MISSION_TYPE_FENCE => {
                 let target = (frame.system_id, frame.component_id);
