@@ -100,6 +100,20 @@ pub fn on_outline_grid(m: f64) -> f64 {
     (m * OUTLINE_UNITS_PER_M).round() / OUTLINE_UNITS_PER_M
 }
 
+/// `v.floor()` for finite `v` (saturating past 2⁶³, which the grid's
+/// clamps make no different), inlined: the baseline x86-64 target has no
+/// SSE4.1 rounding instruction, so `f64::floor` is a library call, and a
+/// line of sight takes several.
+#[inline]
+fn floor(v: f64) -> f64 {
+    let t = v as i64 as f64;
+    if t > v {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
 /// Smallest area an outline may enclose, square metres.
 pub const MIN_PRISM_AREA_M2: f64 = 0.01;
 
@@ -500,7 +514,8 @@ impl Prisms {
 
     /// The cell holding `p`, clamped to the grid.
     fn cell_of(&self, p: Vector2<f64>) -> (usize, usize) {
-        let f = |v: f64, n: usize| ((v / self.cell_m).floor().max(0.0) as usize).min(n - 1);
+        // `as` truncates, which for the non-negative is the floor.
+        let f = |v: f64, n: usize| ((v / self.cell_m).max(0.0) as usize).min(n - 1);
         let rel = p - self.origin;
         (f(rel.x, self.cols), f(rel.y, self.rows))
     }
@@ -519,8 +534,17 @@ impl Prisms {
         &self.cells[r * self.cols + c]
     }
 
+    // The four queries below are inlined down to the emptiness test: a
+    // scenario without polygons (every paper arena) asks them every tick,
+    // and paid a call for nothing each time.
+
     /// Whether a prism [`Prism::contains`] `p`.
+    #[inline]
     pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        !self.prisms.is_empty() && self.contains_any(p)
+    }
+
+    fn contains_any(&self, p: &Vector3<f64>) -> bool {
         p.z <= self.top_m
             && self
                 .near(p.xy())
@@ -529,8 +553,13 @@ impl Prisms {
     }
 
     /// Whether `p` is [`Prism::within`] `clearance_m` of a prism.
+    #[inline]
     pub fn within(&self, p: &Vector3<f64>, clearance_m: f64) -> bool {
-        if self.prisms.is_empty() || p.z > self.top_m + clearance_m {
+        !self.prisms.is_empty() && self.within_any(p, clearance_m)
+    }
+
+    fn within_any(&self, p: &Vector3<f64>, clearance_m: f64) -> bool {
+        if p.z > self.top_m + clearance_m {
             return false;
         }
         let c = Vector2::new(clearance_m, clearance_m);
@@ -546,7 +575,12 @@ impl Prisms {
     }
 
     /// Whether a prism's footprint [`Prism::covers`] the ground point `p`.
+    #[inline]
     pub fn covers(&self, p: Vector2<f64>) -> bool {
+        !self.prisms.is_empty() && self.covers_any(p)
+    }
+
+    fn covers_any(&self, p: Vector2<f64>) -> bool {
         self.near(p)
             .iter()
             .any(|&i| self.prisms[i as usize].covers(p))
@@ -558,7 +592,12 @@ impl Prisms {
     /// column by column of the grid; in each column, the cells between the
     /// lowest and highest y the segment reaches there (widened by a
     /// micrometre against rounding) are visited, and their prisms tested.
+    #[inline]
     pub fn blocks(&self, sight: &Sight) -> bool {
+        !self.prisms.is_empty() && self.blocks_any(sight)
+    }
+
+    fn blocks_any(&self, sight: &Sight) -> bool {
         if self.prisms.len() <= LINEAR_SCAN_MAX {
             return self.prisms.iter().any(|pr| pr.blocks(sight));
         }
@@ -577,7 +616,7 @@ impl Prisms {
         let (p, q) = if p.x <= q.x { (p, q) } else { (q, p) };
         let eps = 1e-6;
         let cell = self.cell_m;
-        let col_of = |x: f64| (x / cell).floor();
+        let col_of = |x: f64| floor(x / cell);
         let (c_lo, c_hi) = (col_of(p.x - eps), col_of(q.x + eps));
         let (c_lo, c_hi) = (c_lo.max(0.0), c_hi.min(self.cols as f64 - 1.0));
         if c_lo > c_hi {
@@ -602,8 +641,8 @@ impl Prisms {
             };
             let (y0, y1) = (ya.min(yb) - eps, ya.max(yb) + eps);
             let (r_lo, r_hi) = (
-                (y0 / cell).floor().max(0.0),
-                (y1 / cell).floor().min(self.rows as f64 - 1.0),
+                floor(y0 / cell).max(0.0),
+                floor(y1 / cell).min(self.rows as f64 - 1.0),
             );
             if r_lo > r_hi {
                 continue;
