@@ -6,8 +6,12 @@
 # beside paper-n7's, on one core.
 #
 #   bash docs/results/osm/make.sh [eval] [bench] [summary]
+#   OLD_TFDQN=/path/to/old/tfdqn bash docs/results/osm/make.sh versus
 #
-# (`summary` rewrites windows.json from the eval files alone.)
+# (`summary` rewrites windows.json from the eval files alone. `versus`
+# sets paper-n7's world step beside another build's, OLD_TFDQN, which the
+# docs name: eight alternated runs of 5 M steps each on one core, and
+# callgrind's instruction counts of 300 k steps, into versus.json.)
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 tfdqn=${TFDQN:-target/release/tfdqn}
@@ -63,6 +67,38 @@ PY
       done
       rm -r "$(dirname "$whole")"
       ;;
-    *) echo "unknown part $part (eval, bench, summary)" >&2; exit 2 ;;
+    versus)
+      old=${OLD_TFDQN:?set OLD_TFDQN to the tfdqn of the other build}
+      tmp=$(mktemp -d)
+      for run in 1 2 3 4 5 6 7 8; do
+        for side in old new; do
+          bin=$tfdqn; [ "$side" = old ] && bin=$old
+          "$bin" bench world --scenario paper-n7 --steps 5000000 --json "$tmp/$side-$run.json" > "$tmp/log" 2>&1
+        done
+      done
+      for side in old new; do
+        bin=$tfdqn; [ "$side" = old ] && bin=$old
+        valgrind --tool=callgrind --callgrind-out-file="$tmp/cg-$side.out" \
+          "$bin" bench world --scenario paper-n7 --steps 300000 > "$tmp/cg-$side.log" 2>&1
+      done
+      python3 - "$tmp" "$out" "$old" <<'PY'
+import json, re, statistics, sys
+tmp, out, old = sys.argv[1:]
+def runs(side):
+    return [json.load(open(f"{tmp}/{side}-{r}.json"))["steps_per_second"] for r in range(1, 9)]
+def instructions(side):
+    text = open(f"{tmp}/cg-{side}.log").read()
+    return int(re.search(r"I\s+refs:\s+([\d,]+)", text).group(1).replace(",", ""))
+result = {"scenario": "paper-n7", "old_build": old}
+for side in ("old", "new"):
+    r = runs(side)
+    result[side] = {"steps_per_second": r, "median": statistics.median(r), "instructions_300k_steps": instructions(side)}
+result["median_ratio"] = result["new"]["median"] / result["old"]["median"]
+result["instruction_ratio"] = result["new"]["instructions_300k_steps"] / result["old"]["instructions_300k_steps"]
+json.dump(result, open(f"{out}/versus.json", "w"), indent=2)
+PY
+      rm -r "$tmp"
+      ;;
+    *) echo "unknown part $part (eval, bench, summary, versus)" >&2; exit 2 ;;
   esac
 done
