@@ -137,6 +137,14 @@ fn mavproxy_lists_and_sets_parameters_downloads_the_fence_and_arms() {
 const HELSINKI_SOUTH_BBOX: &str = "60.1649,24.9429,60.1687,24.9503";
 const HELSINKI_SOUTH_ORIGIN: &str = "60.1650,24.9430,10";
 
+/// helsinki-south's buildings, each one exclusion polygon of its fence.
+fn helsinki_south_buildings() -> usize {
+    world::Scenario::load("helsinki-south")
+        .unwrap()
+        .prisms
+        .len()
+}
+
 /// A real city's fence in a ground station: MAVProxy lists helsinki-south's
 /// 91 buildings as exclusion polygons over Helsinki.
 #[test]
@@ -152,10 +160,7 @@ fn mavproxy_lists_a_real_citys_buildings_as_exclusion_polygons() {
     ];
     let (_vehicle, addr, _lines) = vehicle_on("helsinki-south", &args);
     let work = scratch_dir("mavproxy-city");
-    let buildings = world::Scenario::load("helsinki-south")
-        .unwrap()
-        .prisms
-        .len();
+    let buildings = helsinki_south_buildings();
     let s = steps(
         &py,
         "tests/gcs/mavproxy_fence.py",
@@ -188,10 +193,7 @@ fn mavsdk_downloads_a_real_citys_buildings_as_exclusion_polygons() {
         "120",
     ];
     let (_vehicle, _addr, _lines) = vehicle_on("helsinki-south", &args);
-    let buildings = world::Scenario::load("helsinki-south")
-        .unwrap()
-        .prisms
-        .len();
+    let buildings = helsinki_south_buildings();
     let s = steps(
         &py,
         "tests/gcs/mavsdk_fence.py",

@@ -11,23 +11,15 @@ Prints one JSON object per step ({"step", "ok", "detail"}); exits 1 at the
 first failed step.
 """
 
-import json
-import os
-import queue
-import re
-import subprocess
 import sys
-import threading
 import time
+
+from peer_steps import MavProxy, report
 
 # A fence of a thousand items, each asked for and answered in turn.
 TIMEOUT_S = 60.0
-
-
-def report(step, ok, detail=None):
-    print(json.dumps({"step": step, "ok": bool(ok), "detail": detail}), flush=True)
-    if not ok:
-        sys.exit(1)
+# A listed item: its command, latitude, longitude, z and param1 (not its frame).
+ITEM = r"^(500[124]) \d+ ([-\d.]+) ([-\d.]+) ([-\d.]+) p1=([-\d.]+)"
 
 
 def polygons_of(items):
@@ -50,41 +42,20 @@ def polygons_of(items):
 def main():
     addr, workdir, bbox, expected = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
     south, west, north, east = (float(v) for v in bbox.split(","))
-    mavproxy = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
-    proc = subprocess.Popen(
-        [sys.executable, mavproxy, f"--master=udpout:{addr}", "--source-system=255", "--nowait",
-         "--default-modules=", "--load-module=fence"],
-        cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = queue.Queue()
-    seen = []
-    threading.Thread(target=lambda: [lines.put(l.rstrip("\n")) for l in proc.stdout], daemon=True).start()
+    mp = MavProxy(addr, workdir, "fence", TIMEOUT_S)
+    expect = mp.expect
 
-    def expect(pattern, timeout):
-        """The first new output line matching `pattern`, or None."""
-        deadline = time.time() + timeout
-        while time.time() < deadline:
-            try:
-                line = lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            seen.append(line)
-            m = re.search(pattern, line)
-            if m:
-                return m
-        return None
-
-    try:
+    with mp.session():
         report("connect", expect(r"Detected vehicle 1:1", 10.0) is not None)
-        proc.stdin.write("fence list\n")
-        proc.stdin.flush()
+        mp.send("fence list")
         t0 = time.time()
         # The listing is printed once the whole fence has arrived.
         items = []
-        first = expect(r"^(500[124]) \d+ ([-\d.]+) ([-\d.]+) ([-\d.]+) p1=([-\d.]+)", TIMEOUT_S)
+        first = expect(ITEM, TIMEOUT_S)
         if first:
             items.append([float(g) for g in first.groups()])
             while True:
-                m = expect(r"^(500[124]) \d+ ([-\d.]+) ([-\d.]+) ([-\d.]+) p1=([-\d.]+)", 2.0)
+                m = expect(ITEM, 2.0)
                 if not m:
                     break
                 items.append([float(g) for g in m.groups()])
@@ -97,14 +68,7 @@ def main():
                and sum(1 for i in items if i[0] == 5001) == 4,
                {"items": len(items), "polygons": len(polygons), "over_bbox": inside,
                 "heights_m": heights[:3] + heights[-3:], "s": round(time.time() - t0, 2)})
-        proc.stdin.write("exit\n")
-        proc.stdin.close()
-    except SystemExit:
-        print("\n".join(seen[-30:]), file=sys.stderr)
-        raise
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        mp.exit()
     return 0
 
 

@@ -14,54 +14,21 @@ time and waits (bounded) for MAVProxy's own output. Prints one JSON object
 per step ({"step", "ok", "detail"}); exits 1 at the first failed step.
 """
 
-import json
 import os
-import queue
-import re
-import subprocess
 import sys
-import threading
 import time
+
+from peer_steps import MavProxy, report
 
 TIMEOUT_S = 10.0
 
 
-def report(step, ok, detail=None):
-    print(json.dumps({"step": step, "ok": bool(ok), "detail": detail}), flush=True)
-    if not ok:
-        sys.exit(1)
-
-
 def main():
     addr, workdir = sys.argv[1], sys.argv[2]
-    mavproxy = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
-    proc = subprocess.Popen(
-        [sys.executable, mavproxy, f"--master=udpout:{addr}", "--source-system=255", "--nowait",
-         "--default-modules=", "--load-module=param,fence,arm,mode,ftp,cmdlong,wp"],
-        cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = queue.Queue()
-    seen = []
-    threading.Thread(target=lambda: [lines.put(l.rstrip("\n")) for l in proc.stdout], daemon=True).start()
+    mp = MavProxy(addr, workdir, "param,fence,arm,mode,ftp,cmdlong,wp", TIMEOUT_S)
+    seen, expect, send = mp.seen, mp.expect, mp.send
 
-    def expect(pattern, timeout=TIMEOUT_S):
-        """The first new output line matching `pattern`, or None."""
-        deadline = time.time() + timeout
-        while time.time() < deadline:
-            try:
-                line = lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            seen.append(line)
-            m = re.search(pattern, line)
-            if m:
-                return m
-        return None
-
-    def send(cmd):
-        proc.stdin.write(cmd + "\n")
-        proc.stdin.flush()
-
-    try:
+    with mp.session():
         t0 = time.time()
         report("connect", expect(r"Detected vehicle 1:1") is not None)
         m = expect(r"Received (\d+) parameters")
@@ -138,14 +105,7 @@ def main():
         time.sleep(1.0)
         refused = [line for line in seen if "Setpoint refused" in line]
         report("body_frame_offboard", accepted is not None and not refused, {"refused": refused})
-        send("exit")
-        proc.stdin.close()
-    except SystemExit:
-        print("\n".join(seen[-30:]), file=sys.stderr)
-        raise
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        mp.exit()
     return 0
 
 

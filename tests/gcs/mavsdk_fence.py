@@ -11,20 +11,14 @@ Prints one JSON object per step ({"step", "ok", "detail"}); exits 1 at the
 first failed step. Every wait is bounded.
 """
 
-import json
 import sys
 import time
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.geofence import FenceType, Geofence
+from peer_steps import report
 
 TIMEOUT_S = 10.0
-
-
-def report(step, ok, detail=None):
-    print(json.dumps({"step": step, "ok": bool(ok), "detail": detail}, default=str), flush=True)
-    if not ok:
-        sys.exit(1)
 
 
 def main():

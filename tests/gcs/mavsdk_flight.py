@@ -17,7 +17,6 @@ Prints one JSON object per step ({"step", "ok", "detail"}); exits 1 at the
 first failed step. Every wait is bounded.
 """
 
-import json
 import math
 import sys
 import time
@@ -28,14 +27,9 @@ from mavsdk.plugins.info import Info
 from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
+from peer_steps import report
 
 TIMEOUT_S = 10.0
-
-
-def report(step, ok, detail=None):
-    print(json.dumps({"step": step, "ok": bool(ok), "detail": detail}, default=str), flush=True)
-    if not ok:
-        sys.exit(1)
 
 
 def until(cond, timeout=TIMEOUT_S, every=0.05):

@@ -46,7 +46,7 @@ use crate::limits::{
 };
 use crate::link::firmware::{FirmwareCounters, Outbox, Port, SetupFailure};
 use crate::link::wire;
-use crate::perception::{keep_nearest_of, Arena, Obstacle};
+use crate::perception::{keep_nearest, keep_nearest_of, Arena, Obstacle};
 
 /// Largest fence circle accepted, metres of radius.
 pub(crate) const MAX_FENCE_RADIUS_M: f32 = 10_000.0;
@@ -100,8 +100,7 @@ impl Map {
             || moves.is_some_and(|m| m.time_ms == time_ms && m.centres.len() >= self.moving.len())
     }
 
-    /// The obstacles a perception at `xy_m` keeps
-    /// ([`keep_nearest`](crate::keep_nearest)),
+    /// The obstacles a perception at `xy_m` keeps ([`keep_nearest`]),
     /// each moving one at its centre in `moves` (as downloaded where
     /// `moves` has none for it).
     pub(crate) fn perceived(
@@ -109,6 +108,9 @@ impl Map {
         moves: Option<&Moves>,
         xy_m: [f32; 2],
     ) -> heapless::Vec<Obstacle, MAX_OBSTACLES> {
+        if self.moving.is_empty() {
+            return keep_nearest(&self.obstacles, xy_m);
+        }
         // Without a copy of the map: it is 4 KiB, the stack a flight
         // controller's.
         let moved = |i: usize| {
