@@ -394,11 +394,31 @@ fn dots(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH]) {
 /// slices (and `quantize_f32` without branches) so that LLVM vectorises it.
 fn quantize_input(blob: &Blob<'_>, obs: &Observation, centered: &mut Input) {
     let input = blob.input_arrays();
-    let params = input.scales.chunks_exact(4).zip(input.zero_points);
-    for ((dst, &x), (scale, &zp)) in centered[LEAD..].iter_mut().zip(&obs.0).zip(params) {
-        let scale = <[u8; 4]>::try_from(scale).map_or(1.0, f32::from_le_bytes);
+    // Arrays (`as_chunks`), not `chunks_exact`: see `dense_requant`.
+    let params = input
+        .scales
+        .as_chunks::<4>()
+        .0
+        .iter()
+        .zip(input.zero_points);
+    for ((dst, &x), (&scale, &zp)) in centered[LEAD..].iter_mut().zip(&obs.0).zip(params) {
+        let scale = f32::from_le_bytes(scale);
         let zp = i8::from_le_bytes([zp]);
         *dst = i16::from(quantize_f32(x, scale, zp)) - i16::from(zp);
+    }
+}
+
+/// `bias + dot`, saturating as the reference does. With the headroom a
+/// plain add is the same, and the check is loop-invariant (LLVM unswitches
+/// it on x86-64). On the Cortex-M4F the saturating add is one `QADD`, and
+/// the flag would hold a register in the requantisation loop, which has
+/// none to spare.
+#[inline(always)]
+fn add_bias(headroom: bool, bias: i32, sum: i32) -> i32 {
+    if headroom && !cfg!(tfdqn_arm_dsp) {
+        bias.wrapping_add(sum)
+    } else {
+        bias.saturating_add(sum)
     }
 }
 
@@ -429,13 +449,7 @@ fn dense_requant(layer: &DenseLayer<'_>, x: &mut Input, acc: &mut [i32; MAX_WIDT
     let (lo, hi) = (lo - zp_out, i32::from(i8::MAX) - zp_out);
     for ((dst, &sum), ((bias, mult), &shift)) in x[LEAD..].iter_mut().zip(acc.iter()).zip(params) {
         let (bias, mult) = (i32::from_le_bytes(*bias), i32::from_le_bytes(*mult));
-        // The reference saturates `bias + dot`; with the headroom a plain
-        // add is the same, and the check is loop-invariant (LLVM unswitches).
-        let acc = if layer.bias_headroom {
-            bias.wrapping_add(sum)
-        } else {
-            bias.saturating_add(sum)
-        };
+        let acc = add_bias(layer.bias_headroom, bias, sum);
         let scaled = requantize(acc, mult, i8::from_le_bytes([shift]));
         // In [-255, 255]: fits i16.
         *dst = scaled.max(lo).min(hi) as i16;

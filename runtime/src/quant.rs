@@ -87,10 +87,19 @@ pub fn requantize(x: i32, multiplier: i32, shift: i8) -> i32 {
     }
     // Valid shifts are at least -31, so the mask changes nothing for them.
     let right = u32::from(shift.unsigned_abs()) & 31;
-    let high = (i64::from(x) * i64::from(multiplier) + (1 << 30)) >> 31;
-    // Half away from zero: `(2 high + 2^right) >> (right + 1)` rounds half
-    // up; one less below zero turns the ties down.
-    ((2 * high + (1i64 << right) - i64::from(high < 0)) >> (right + 1)) as i32
+    // With a multiplier below 2^31, `|x M / 2^31| < |x|`: the rounded high
+    // half fits i32 (an invalid pair wraps here, and gives some value).
+    let high = ((i64::from(x) * i64::from(multiplier) + (1 << 30)) >> 31) as i32;
+    // Rounding half away from zero, as `multiply_by_quantized_multiplier`'s
+    // `RoundingDivideByPOT`, in i32 without its overflow: one below zero
+    // turns the ties down, then half up is one more shift. `high` is within
+    // `i32::MAX - 1`, so the `+ 1` cannot overflow for a valid pair
+    // (wrapping keeps an invalid one from panicking).
+    if right == 0 {
+        return high;
+    }
+    let lowered = high + (high >> 31);
+    (lowered >> (right - 1)).wrapping_add(1) >> 1
 }
 
 /// The left-shift side of [`requantize`] (multipliers of one and more),
@@ -108,14 +117,30 @@ fn requantize_left(x: i32, multiplier: i32, shift: i8) -> i32 {
 /// into an extreme activation.
 #[inline]
 pub fn quantize_f32(x: f32, scale: f32, zero_point: i8) -> i8 {
+    let (v, zp) = (x / scale, i32::from(zero_point));
+    // Within +-512, the magic add's value takes a plain add.
+    #[cfg(not(target_arch = "arm"))]
+    let q = round_by_magic(v) + zp;
+    #[cfg(target_arch = "arm")]
+    let q = round_by_conversion(v).saturating_add(zp);
+    q.clamp(-128, 127) as i8
+}
+
+/// `roundf(v)` for `|v|` up to 512 (beyond, 512 of `v`'s sign; NaN:
+/// 0), by the magic add, on x86-64: no libm
+/// call, no branch and no float-to-int conversion (each was a large part
+/// of a decision's instructions), so the loop over features vectorises.
+/// Its twin, [`round_by_conversion`], gives the same quantised values (a
+/// unit test compares them); each is slow on the other's target.
+#[cfg_attr(target_arch = "arm", allow(dead_code))]
+#[inline(always)]
+fn round_by_magic(v: f32) -> i32 {
     /// `1.5 * 2^23`: adding it leaves `v` rounded to an integer (to nearest,
     /// ties to even) in the low mantissa bits, for `|v| < 2^22`.
     const MAGIC: f32 = 12_582_912.0;
-    // No libm call and no float-to-int conversion (each was a large part of
-    // a decision's instructions, and neither vectorises): NaN becomes real 0
-    // by a select, the value is clamped (beyond +-512 it saturates either
-    // way), rounded by the magic add, and read back from the bits.
-    let v = x / scale;
+    // NaN becomes real 0 by a select, the value is clamped (beyond +-512 it
+    // saturates either way), rounded by the magic add, and read back from
+    // the bits.
     let v = if v.is_nan() {
         0.0
     } else {
@@ -128,8 +153,25 @@ pub fn quantize_f32(x: f32, scale: f32, zero_point: i8) -> i8 {
     // that went to the even integer towards zero moves one step away from
     // zero, which makes this `roundf`, bit for bit.
     let d = v - (y - MAGIC);
-    let rounded = nearest_even + i32::from(d >= 0.5 && v > 0.0) - i32::from(d <= -0.5 && v < 0.0);
-    (rounded + i32::from(zero_point)).clamp(-128, 127) as i8
+    nearest_even + i32::from(d >= 0.5 && v > 0.0) - i32::from(d <= -0.5 && v < 0.0)
+}
+
+/// `roundf(v)` saturated to the i32 range (NaN: 0), on the Cortex-M4F:
+/// each `as i32` is one VCVT, whose semantics Rust's saturating cast has
+/// (towards zero, saturating, NaN to 0), where the magic add's compares
+/// cost a VMRS each.
+#[cfg_attr(not(target_arch = "arm"), allow(dead_code))]
+#[inline(always)]
+fn round_by_conversion(v: f32) -> i32 {
+    let truncated = v as i32;
+    // Exact: below 2^23 `v` and its truncation share an exponent (or the
+    // truncation is 0); from 2^23 to 2^31 `v` is an integer and `d` is 0;
+    // beyond, `truncated` has saturated and `d` has `v`'s sign.
+    let d = v - truncated as f32;
+    // `2d` is exact too: 1 where the dropped fraction is at least a half,
+    // -1 where it is at most minus a half, else 0 (NaN: 0): ties away from
+    // zero, as `roundf`.
+    truncated.saturating_add((d + d) as i32)
 }
 
 #[cfg(test)]
@@ -261,6 +303,57 @@ mod tests {
             let x = i as f32 * 0.000_731;
             let want = (libm::roundf(x / 0.01) + 5.0).clamp(-128.0, 127.0) as i8;
             assert_eq!(quantize_f32(x, 0.01, 5), want, "{x}");
+        }
+    }
+
+    /// Any bit pattern, and the values next to each half and to the ends
+    /// of the i32 range: `roundf`, clamped, NaN to the zero point.
+    #[test]
+    fn quantize_is_roundf_everywhere() {
+        let want = |v: f32, zp: i8| {
+            if v.is_nan() {
+                zp
+            } else {
+                (libm::roundf(v) + f32::from(zp)).clamp(-128.0, 127.0) as i8
+            }
+        };
+        // Both spellings, whichever this target flies.
+        let twins = |v: f32, zp: i8| {
+            let zp = i32::from(zp);
+            let q = |r: i32| r.saturating_add(zp).clamp(-128, 127) as i8;
+            (q(round_by_magic(v)), q(round_by_conversion(v)))
+        };
+        let mut rng = base::SplitMix64::new(0xf10a7);
+        for _ in 0..2_000_000 {
+            let r = rng.next_u64();
+            let v = f32::from_bits(r as u32);
+            let zp = (r >> 32) as i8;
+            assert_eq!(quantize_f32(v, 1.0, zp), want(v, zp), "{v:e} {zp}");
+            assert_eq!(twins(v, zp), (want(v, zp), want(v, zp)), "{v:e} {zp}");
+        }
+        let edges = [
+            0.5f32,
+            1.5,
+            127.5,
+            128.5,
+            8_388_607.5,
+            2_147_483_648.0,
+            3e9,
+            f32::MAX,
+        ];
+        for e in edges {
+            for v in [e.next_down(), e, e.next_up()] {
+                for v in [v, -v] {
+                    for zp in [-128, -1, 0, 1, 127] {
+                        assert_eq!(quantize_f32(v, 1.0, zp), want(v, zp), "{v:e} {zp}");
+                        assert_eq!(twins(v, zp), (want(v, zp), want(v, zp)), "{v:e} {zp}");
+                    }
+                }
+            }
+        }
+        for v in [f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE, -0.0] {
+            assert_eq!(quantize_f32(v, 1.0, 3), want(v, 3), "{v:e}");
+            assert_eq!(twins(v, 3), (want(v, 3), want(v, 3)), "{v:e}");
         }
     }
 
