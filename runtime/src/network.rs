@@ -118,11 +118,9 @@ fn step(acc: &mut [i32; LANES], w: &[u8], x: &[i16]) {
 /// slow, while four scalar sums over the elements are loop-vectorised to
 /// `vpmovsxbd`/`vpmulld` at half an instruction per MAC. On Arm (the
 /// Cortex-M4F) the lane-wise form's 64 accumulators spill from the 13
-/// registers; the four scalar sums take 36.6k instructions per forward pass
-/// against 58.7k (`runtime/mcu/check.sh`, opt-level 3), bit for bit the
-/// same. On the Cortex-M4F itself neither runs: `dsp`'s `SMLAD` kernel
-/// takes 27.3k instructions per forward pass (3.84 per MAC) where the four
-/// scalar sums took 39.3k (5.54), at the build's opt-level `s`.
+/// registers, and the four scalar sums took fewer instructions, bit for bit
+/// the same (`runtime/mcu/check.sh`; runtime/README.md keeps the figures).
+/// On the Cortex-M4F itself neither runs: `dsp`'s `SMLAD` kernel does.
 #[cfg(not(any(target_feature = "avx2", target_arch = "arm")))]
 #[inline(always)]
 fn dot4(rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
