@@ -39,7 +39,12 @@ impl SplitMix64 {
 
     /// Uniform in `[0, 1)` with 24 bits of precision.
     pub fn next_f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+        // Below 2^24, so both conversions are exact and the scaling by a
+        // power of two is too: through u32 a Cortex-M4F converts with one
+        // VCVT where u64 takes a library call (`__aeabi_ul2f`), for the
+        // same value bit for bit.
+        let bits = (self.next_u64() >> 40) as u32;
+        bits as f32 * (1.0 / (1u32 << 24) as f32)
     }
 
     /// Uniform in `[lo, hi)`.
@@ -186,6 +191,18 @@ mod tests {
         let zs: Vec<u64> = (0..16).map(|_| c.next_u64()).collect();
         assert_eq!(xs, ys);
         assert_ne!(xs, zs);
+    }
+
+    /// The f32 draw is the top 24 bits over 2^24, bit for bit the value
+    /// the u64 conversion and division gave (which every stored figure
+    /// was drawn with).
+    #[test]
+    fn next_f32_is_the_top_bits_over_two_to_the_24() {
+        let (mut a, mut b) = (SplitMix64::new(3), SplitMix64::new(3));
+        for _ in 0..1_000_000 {
+            let want = (b.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
+            assert_eq!(a.next_f32().to_bits(), want.to_bits());
+        }
     }
 
     #[test]
