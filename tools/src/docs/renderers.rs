@@ -31,8 +31,20 @@ macro_rules! generalise {
     };
 }
 
+/// A flying recipe's table from its two benches, hop and in wind
+/// ([`render_flying`]), named once for the marker and the renderer both.
+macro_rules! flying {
+    ($name:literal, $hop:literal, $windy:literal) => {
+        Renderer {
+            name: $name,
+            sources: concat!($hop, ", ", $windy),
+            render: |s| render_flying(s, [$hop, $windy]),
+        }
+    };
+}
+
 /// Every renderer of generated blocks.
-pub(super) const RENDERERS: [Renderer; 11] = [
+pub(super) const RENDERERS: [Renderer; 12] = [
     Renderer {
         name: "in-short",
         sources: "docs/results/table.json, policies/measured/general.json, docs/results/baselines/random-n5-*.json",
@@ -57,11 +69,16 @@ pub(super) const RENDERERS: [Renderer; 11] = [
     generalise!("generalise-fleet", "docs/results/generalisation/fleet.json"),
     generalise!("generalise-distilled", "docs/results/generalisation/distilled.json"),
     generalise!("generalise-gen2", "docs/results/generalisation/gen2.json"),
-    Renderer {
-        name: "flying",
-        sources: "docs/results/generalisation/flying.json, docs/results/generalisation/flying-windy.json",
-        render: render_flying,
-    },
+    flying!(
+        "flying",
+        "docs/results/generalisation/flying.json",
+        "docs/results/generalisation/flying-windy.json"
+    ),
+    flying!(
+        "flying-distilled",
+        "docs/results/generalisation/flying-distilled.json",
+        "docs/results/generalisation/flying-distilled-windy.json"
+    ),
     Renderer {
         name: "ceiling",
         sources: "docs/results/generalisation/gen2.json, docs/results/generalisation/gen2-seed-2027.json",
@@ -98,8 +115,9 @@ const GOALS: [(&str, f64); 4] = [
 const FINE_TUNE_GOAL: f64 = 0.95;
 
 /// The shipped policies in the order the docs list them: the six rows of
-/// Table II, then the general policies (random-n5's, the family's, the
-/// fleet's, the fleet's distilled and its second generation). These are the
+/// Table II, then the general policies (the flying recipe's distilled, the
+/// family's, the fleet's, the fleet's distilled and its second
+/// generation). These are the
 /// blobs at the top of `policies/`, their evaluations and export reports in
 /// `policies/measured/`; every other blob is an experiment, in
 /// `policies/experiments/` (policies/README.md).
@@ -244,10 +262,12 @@ fn render_in_short(s: &mut Sources) -> anyhow::Result<String> {
 
 /// `240000` as `240 k`, `2400000` as `2.4 M`.
 fn steps_text(n: f64) -> String {
+    // A run stops at the end of the round that passes its budget, so its
+    // count is rounded: to 0.1 M, or to 1 k.
     if n >= 1e6 {
-        format!("{} M", n / 1e6)
+        format!("{} M", (n / 1e5).round() / 10.0)
     } else {
-        format!("{} k", n / 1e3)
+        format!("{} k", (n / 1e3).round())
     }
 }
 
@@ -571,19 +591,13 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
     Ok(t)
 }
 
-/// The flying recipe's two benches, per scenario: the recipe under the
-/// hop and in wind on the same episodes, what it keeps, and the baselines
-/// and ceilings in wind ([`FLYING`]: hop first).
-const FLYING: [&str; 2] = [
-    "docs/results/generalisation/flying.json",
-    "docs/results/generalisation/flying-windy.json",
-];
-
-/// docs/training.md, "Training in the flying world": the table of
-/// [`FLYING`].
-fn render_flying(s: &mut Sources) -> anyhow::Result<String> {
-    let hop = s.json(FLYING[0])?;
-    let windy = s.json(FLYING[1])?;
+/// docs/training.md, "Training in the flying world": a flying recipe's two
+/// benches (`benches`: hop first, then in wind, on the same episodes), per
+/// scenario: the recipe under the hop and in wind, what it keeps, and the
+/// baselines and ceilings in wind.
+fn render_flying(s: &mut Sources, benches: [&str; 2]) -> anyhow::Result<String> {
+    let hop = s.json(benches[0])?;
+    let windy = s.json(benches[1])?;
     let seeds = query(&windy, "policies")?
         .as_array()
         .context("policies is not an array")?
