@@ -221,17 +221,19 @@ fn bench_sweep_pairs_the_network_alone_with_its_sweep() {
         ],
         &["greedy", ".tfdqn"],
     );
+    // A blob trained for the paper's vehicle alone.
+    let paper_n5 = repo_path("policies/paper-n5.tfdqn").display().to_string();
     check_err(
         &[
             "bench",
             "sweep",
             "--policy",
-            &general,
+            &paper_n5,
             "--scenario",
             "urban-hard",
             "--episodes",
             "1",
         ],
-        &["general.tfdqn on urban-hard", "another vehicle"],
+        &["paper-n5.tfdqn on urban-hard", "another vehicle"],
     );
 }

@@ -23,6 +23,9 @@ for name in paper-n3 paper-n5 paper-n7 paper-n3-to-n5 paper-n5-to-n7 paper-n3-to
   "$tfdqn" eval --scenario "$scenario" --policy "policies/$name.tfdqn" --episodes 100 --seed 0 --quiet \
     --no-sweep --json "docs/results/no-sweep/$name.json" > /dev/null
 done
+# The general blob shipped before the flying world's (policies/README.md).
+"$tfdqn" eval --scenario random-n5 --policy policies/experiments/general-random-n5.tfdqn --episodes 100 \
+  --seed 0 --quiet --no-sweep --json docs/results/no-sweep/general-random-n5.json > /dev/null
 # Generalisation: the family's held-out cities (seed 2026, never used in
 # development), every policy on the same 200 episodes, with and without the
 # lost-target sweep (docs/training.md, "Families").
@@ -47,7 +50,8 @@ with_and_without_sweep() {
     done
   done
 }
-with_and_without_sweep city-family policies/city-family.tfdqn policies/general.tfdqn policies/paper-n5.tfdqn
+with_and_without_sweep city-family policies/city-family.tfdqn policies/experiments/general-random-n5.tfdqn \
+  policies/paper-n5.tfdqn
 # The city-family recipe over its two training seeds on every shipped
 # scenario's held-out episodes, against greedy, lookahead and the oracle
 # (`tfdqn bench generalise`; docs/experiments.md, "Families").
@@ -92,6 +96,14 @@ flying="--policy policies/experiments/flying.tfdqn --policy policies/experiments
   --json docs/results/generalisation/flying.json > /dev/null
 "$tfdqn" bench generalise $flying --dynamics windy --episodes 100 --seed 2026 --quiet \
   --json docs/results/generalisation/flying-windy.json > /dev/null
+# The flying recipe distilled, the general blob's: each blob one network
+# distilled in the flying world from three flying runs of its own
+# (docs/training.md, "Distilling the flying runs"), on the same episodes.
+flying_distilled="--policy policies/general.tfdqn --policy policies/experiments/general-seed-1.tfdqn"
+"$tfdqn" bench generalise $flying_distilled --episodes 100 --seed 2026 --quiet \
+  --json docs/results/generalisation/flying-distilled.json > /dev/null
+"$tfdqn" bench generalise $flying_distilled --dynamics windy --episodes 100 --seed 2026 --quiet \
+  --json docs/results/generalisation/flying-distilled-windy.json > /dev/null
 "$tfdqn" bench generalise --policy policies/city-fleet-gen2.tfdqn \
   --policy policies/experiments/city-fleet-gen2-seed-1.tfdqn --dynamics windy \
   --episodes 100 --seed 2026 --quiet --json docs/results/generalisation/gen2-windy.json > /dev/null
