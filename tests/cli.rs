@@ -219,8 +219,11 @@ fn demo_runs() {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        // At a decision rate the multicopter can fly the paper's 2 m move.
-        out.status.success() && text.contains("multicopter, 4 Hz"),
+        // At a decision rate the multicopter can fly the paper's 2 m move:
+        // the scenario's blob, then the general blob.
+        out.status.success()
+            && text.matches("multicopter, 4 Hz").count() == 2
+            && text.contains("policies/general.tfdqn"),
         "{text}"
     );
     // A multicopter scenario: the planner flown through the dynamics, and

@@ -64,6 +64,34 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         };
         row(label, &e.summary(), "")?;
     }
+    if let (false, Some(shipped)) = (multicopter, &shipped) {
+        flown_row(args, &scenario, shipped)?;
+    }
+    // The one general blob, trained for every shipped vehicle on the hop and
+    // in the flying world, beside the scenario's own: on the hop, then flown.
+    let general = "policies/general.tfdqn";
+    if shipped.as_deref() != Some(general) && std::path::Path::new(general).is_file() {
+        match eval::evaluate(
+            &args.scenario,
+            general,
+            args.episodes,
+            args.seed,
+            args.quiet,
+        ) {
+            Ok(e) => {
+                row(
+                    general,
+                    &e.summary(),
+                    "  (the general blob: docs/training.md)",
+                )?;
+                if !multicopter {
+                    flown_row(args, &scenario, general)?;
+                }
+            }
+            // A scenario outside its envelope: say so, and go on.
+            Err(e) => crate::outln!("{general:<24} not flown here: {e:#}")?,
+        }
+    }
     crate::outln!(
         "{:<24} {:>9.1}        {:>8.1}       {:>12.1}  (paper Table II, 3 obstacles)",
         "TF-DQN paper",
@@ -71,31 +99,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         24.6,
         160.4
     )?;
-    if let (false, Some(shipped)) = (multicopter, &shipped) {
-        // The same blob when the moves are flown, not hopped
-        // (docs/dynamics.md), at a decision rate the vehicle can fly them.
-        let tick_ms = flyable_tick_ms(scenario.uav.step_m);
-        let flown = crate::cmd::with_dynamics(scenario, Some("multicopter"), tick_ms)?;
-        let jobs = crate::cmd::default_jobs();
-        let e = eval::evaluate_with(
-            flown,
-            shipped,
-            args.episodes,
-            args.seed,
-            args.quiet,
-            crate::policies::Flight::default(),
-            false,
-            jobs,
-        )?;
-        let hz = 1000.0 / f64::from(tick_ms);
-        row(
-            &format!("  multicopter, {hz:.0} Hz"),
-            &e.summary(),
-            &format!(
-                "  (flown by a multicopter within PX4's limits, a move every {tick_ms} ms: docs/dynamics.md)"
-            ),
-        )?;
-    }
     fly_in_sitl(args, shipped.as_deref())?;
     crate::outln!(
         "\nTrained policies: `tfdqn train --scenario {}` learns one, `tfdqn reproduce` rebuilds Table II;\n\
@@ -104,6 +107,31 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.scenario
     )?;
     Ok(())
+}
+
+/// `blob` on the scenario again, its moves flown by the multicopter
+/// (docs/dynamics.md) at a decision rate the vehicle can fly them.
+fn flown_row(args: &Args, scenario: &world::Scenario, blob: &str) -> anyhow::Result<()> {
+    let tick_ms = flyable_tick_ms(scenario.uav.step_m);
+    let flown = crate::cmd::with_dynamics(scenario.clone(), Some("multicopter"), tick_ms)?;
+    let e = eval::evaluate_with(
+        flown,
+        blob,
+        args.episodes,
+        args.seed,
+        args.quiet,
+        crate::policies::Flight::default(),
+        false,
+        crate::cmd::default_jobs(),
+    )?;
+    let hz = 1000.0 / f64::from(tick_ms);
+    row(
+        &format!("  multicopter, {hz:.0} Hz"),
+        &e.summary(),
+        &format!(
+            "  (flown by a multicopter within PX4's limits, a move every {tick_ms} ms: docs/dynamics.md)"
+        ),
+    )
 }
 
 /// Decision periods the demo's multicopter row may fly, milliseconds.
