@@ -53,6 +53,23 @@ pub fn own_tick_ms(scenario: &Scenario) -> u32 {
     scenario.dynamics.multicopter().map_or(100, |m| m.tick_ms)
 }
 
+/// The decision period a multicopter flies `scenario` at when a run asks
+/// for dynamics but names no rate (`bench generalise --dynamics`, the
+/// demo's flown rows): its own ([`own_tick_ms`]), raised where that asks
+/// the longest move of its vehicles to be flown faster than the default
+/// multicopter flies it (`MulticopterSpec::flyable_tick_ms`), so every
+/// move is one a vehicle can make in one tick: the paper's 2 m moves at
+/// 4 Hz, not SITL's 10 Hz, where they would ask 20 m/s.
+pub fn flyable_tick_ms(scenario: &Scenario) -> u32 {
+    let longest = scenario
+        .vehicle_scenarios()
+        .iter()
+        .map(|s| s.uav.step_m)
+        .fold(0.0, f64::max);
+    let least = world::dynamics::MulticopterSpec::default().flyable_tick_ms(longest);
+    own_tick_ms(scenario).max(least)
+}
+
 /// Threads when none are asked for: every core, as cargo does (one where
 /// the count is unknown).
 pub fn default_jobs() -> usize {

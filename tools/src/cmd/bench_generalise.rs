@@ -82,7 +82,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for name in &names {
         let loaded = Scenario::load(name)?;
         let tick_ms = match args.dynamics {
-            Some(_) => flyable_rate(&loaded)?,
+            Some(_) => crate::cmd::flyable_tick_ms(&loaded),
             None => crate::cmd::own_tick_ms(&loaded),
         };
         let scenario = crate::cmd::with_dynamics(loaded, args.dynamics.as_deref(), tick_ms)?;
@@ -256,20 +256,4 @@ fn table(report: &serde_json::Value) -> String {
             lookahead; the last share is the belief planner's of the oracle; IQMs, bootstrap \
             intervals and probabilities of improvement from --json: python -m tfdqn.bench_stats\n";
     out
-}
-
-/// The decision period a multicopter flies `scenario` at in this bench:
-/// its own, raised where that asks a move faster than the default
-/// multicopter flies it (`MulticopterSpec::flyable_tick_ms`) for the
-/// longest move of its vehicles, so every row flies moves a vehicle can
-/// make in one tick (the paper's 2 m moves at 4 Hz, not SITL's 10).
-fn flyable_rate(scenario: &Scenario) -> anyhow::Result<u32> {
-    let envelope = trainer::export::envelope(scenario)?;
-    let longest = envelope
-        .vehicles()
-        .iter()
-        .map(|v| f64::from(v.step_m))
-        .fold(0.0, f64::max);
-    let least = world::dynamics::MulticopterSpec::default().flyable_tick_ms(longest);
-    Ok(crate::cmd::own_tick_ms(scenario).max(least))
 }

@@ -112,7 +112,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// `blob` on the scenario again, its moves flown by the multicopter
 /// (docs/dynamics.md) at a decision rate the vehicle can fly them.
 fn flown_row(args: &Args, scenario: &world::Scenario, blob: &str) -> anyhow::Result<()> {
-    let tick_ms = flyable_tick_ms(scenario.uav.step_m);
+    let tick_ms = crate::cmd::flyable_tick_ms(scenario);
     let flown = crate::cmd::with_dynamics(scenario.clone(), Some("multicopter"), tick_ms)?;
     let e = eval::evaluate_with(
         flown,
@@ -132,22 +132,6 @@ fn flown_row(args: &Args, scenario: &world::Scenario, blob: &str) -> anyhow::Res
             "  (flown by a multicopter within PX4's limits, a move every {tick_ms} ms: docs/dynamics.md)"
         ),
     )
-}
-
-/// Decision periods the demo's multicopter row may fly, milliseconds.
-const DEMO_TICKS_MS: [u32; 6] = [100, 125, 200, 250, 500, 1000];
-
-/// The shortest period of [`DEMO_TICKS_MS`] in which the default
-/// multicopter flies a move of `step_m` (`MulticopterSpec::flyable_tick_ms`:
-/// 4 Hz for the paper's 2 m move, 8 m/s of 12); the paper's world has no
-/// time unit, and at SITL's 10 Hz its move is 20 m/s, which no PX4
-/// multicopter flies.
-fn flyable_tick_ms(step_m: f64) -> u32 {
-    let least = world::dynamics::MulticopterSpec::default().flyable_tick_ms(step_m);
-    DEMO_TICKS_MS
-        .into_iter()
-        .find(|&ms| ms >= least)
-        .unwrap_or(1000)
 }
 
 /// One row of the demo's table: `label`, then `s`'s figures, then `note`.

@@ -52,6 +52,13 @@ pub struct Args {
     /// own `[dynamics]` (see docs/scenarios.md).
     #[arg(long, value_name = "MODEL", value_parser = crate::cmd::dynamics_parser())]
     pub dynamics: Option<String>,
+    /// The decision period `--dynamics` flies, milliseconds (default: the
+    /// scenario's own, 100 for the hop); `bench generalise --dynamics`
+    /// records the one each of its rows flew as `tick_ms`, so a row can be
+    /// flown again here.
+    #[arg(long, value_name = "MS", requires = "dynamics",
+          value_parser = clap::value_parser!(u32).range(1..=60_000))]
+    pub tick_ms: Option<u32>,
     /// The belief planner's budget per decision (`--policy belief` only).
     #[command(flatten)]
     pub planner: PlannerArgs,
@@ -148,7 +155,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.policy
     );
     let scenario = Scenario::load(&args.scenario)?;
-    let tick_ms = crate::cmd::own_tick_ms(&scenario);
+    let tick_ms = args
+        .tick_ms
+        .unwrap_or_else(|| crate::cmd::own_tick_ms(&scenario));
     let scenario = crate::cmd::with_dynamics(scenario, args.dynamics.as_deref(), tick_ms)?;
     let e = evaluate_with(
         scenario,

@@ -13,7 +13,7 @@ pub fn dynamics_parser() -> clap::builder::PossibleValuesParser {
     clap::builder::PossibleValuesParser::new(Dynamics::PRESETS)
 }
 
-pub use ::eval::{default_jobs, own_tick_ms, with_dynamics};
+pub use ::eval::{default_jobs, flyable_tick_ms, own_tick_ms, with_dynamics};
 
 /// The parser of step counts (`--steps`): 1 to [`MAX_TOTAL_STEPS`].
 pub fn steps_parser() -> clap::builder::RangedU64ValueParser {
