@@ -379,3 +379,95 @@ fn logs_from_sitl_replay_and_plot() {
         &["the episode log", "absent.json", "No such file"],
     );
 }
+
+#[test]
+fn render_writes_frames_a_person_can_open_and_refuses_to_write_over_them() {
+    let dir = scratch_dir("render");
+    let out = dir.join("frames");
+    let sheet = dir.join("sheet.png");
+    let args = [
+        "render",
+        "--scenario",
+        "paper-n3",
+        "--seed",
+        "2",
+        "--frames",
+        "3",
+        "--every",
+        "4",
+        "--traffic",
+        "5",
+        "--sheet",
+        s(&sheet),
+        "--out",
+        s(&out),
+    ];
+    let said = tfdqn_ok(&args);
+    assert!(said.contains("wrote 3 frames of 96 x 96 pixels"), "{said}");
+    let labels = std::fs::read_to_string(out.join("labels.csv")).unwrap();
+    let rows: Vec<&str> = labels.lines().collect();
+    assert_eq!(rows.len(), 4, "{labels}");
+    assert!(rows[0].starts_with("file,tick,"), "{labels}");
+    for (row, tick) in rows[1..].iter().zip([4, 8, 12]) {
+        let file = format!("frame-{tick:05}.png");
+        assert!(row.starts_with(&format!("{file},{tick},")), "{row}");
+        assert_eq!(is_png(&out.join(&file)), (96, 96));
+    }
+    // Three frames a row, 4 pixels apart.
+    assert_eq!(is_png(&sheet), (3 * 96 + 2 * 4, 96));
+    // The same seed draws the same frames, bit for bit.
+    let again = dir.join("again");
+    tfdqn_ok(&[&args[..args.len() - 1], &[s(&again)]].concat());
+    for tick in [4, 8, 12] {
+        let file = format!("frame-{tick:05}.png");
+        assert_eq!(
+            std::fs::read(out.join(&file)).unwrap(),
+            std::fs::read(again.join(&file)).unwrap()
+        );
+    }
+    assert_eq!(
+        labels,
+        std::fs::read_to_string(again.join("labels.csv")).unwrap()
+    );
+    // A folder with frames in it is never written over.
+    check_err(&args, &["not empty"]);
+    check_err(
+        &[
+            "render",
+            "--scenario",
+            "paper-n3",
+            "--frames",
+            "0",
+            "--out",
+            s(&dir.join("zero")),
+        ],
+        &["--frames"],
+    );
+    check_err(
+        &[
+            "render",
+            "--scenario",
+            "paper-n3",
+            "--traffic",
+            "99",
+            "--out",
+            s(&dir.join("many")),
+        ],
+        &["--traffic"],
+    );
+    check_err(
+        &[
+            "render",
+            "--scenario",
+            "paper-n3",
+            "--frames",
+            "65",
+            "--sheet",
+            s(&sheet),
+            "--out",
+            s(&dir.join("big")),
+        ],
+        &["--sheet holds at most 64 frames"],
+    );
+    assert!(!dir.join("zero").exists() && !dir.join("many").exists() && !dir.join("big").exists());
+}

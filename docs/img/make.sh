@@ -52,6 +52,13 @@ for n in 3 5 7; do
     screenshot "$img/replay-$scenario.html" 150 "$img/replay-$scenario.png"
 done
 
+# The downward camera (docs/camera.md): eight frames of a city-family
+# episode, the general blob flying, eight look-alike cars on the roads.
+frames=$(mktemp -d)
+run "$TFDQN" render --scenario city-family --policy policies/general.tfdqn --seed 3 --traffic 8 \
+    --frames 8 --every 25 --out "$frames/frames" --sheet "$img/camera-city-family.png"
+rm -r "$frames"
+
 # The training runs of the shipped policies: `reproduce` writes them (see
 # policies/README.md); it takes long, so this script does not start it.
 RUNS=${RUNS:-"runs/reproduce-full/paper-n3 runs/reproduce-full/paper-n5 runs/reproduce-full/paper-n7"}

@@ -54,6 +54,8 @@ enum Command {
     ImportOsm(cmd::import_osm::Args),
     /// Write one self-contained HTML page that plays an episode.
     Replay(cmd::replay::Args),
+    /// The downward camera's frames of one episode as PNG, with labels.csv (what each shows).
+    Render(cmd::render::Args),
     /// Recipes x seeds as Ray tasks on this machine or a cluster, with the field's statistics (the Python package's `tfdqn-sweep`).
     Sweep(cmd::sweep::Args),
     /// Check (`--check`) or rewrite (`--write`) the docs' figures from the JSON files that measured them.
@@ -98,6 +100,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Planner(a)) => cmd::bench_planner::run(a),
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Render(a) => cmd::render::run(a),
         Command::ImportOsm(a) => cmd::import_osm::run(a),
         Command::Docs(a) => cmd::docs::run(a),
         // The runner's own exit status, which says more than success or not.

@@ -20,6 +20,8 @@
 //! - [`scenario`]: every setting, from a validated TOML file;
 //! - [`env`](mod@env): [`World`], which resets from a seed and steps one tick per move;
 //! - [`sense`]: what a real vehicle knows — the only thing policies see;
+//! - [`camera`]: the downward camera's picture at the true pose, for a
+//!   detector to learn from (no policy sees it yet);
 //! - [`policy`]: the trait, the `random`, `greedy` and `lookahead` baselines,
 //!   and the clairvoyant `oracle` that bounds them all;
 //! - [`metrics`] and [`eval`]: per-episode metrics, averages with 95 % intervals,
@@ -33,6 +35,7 @@
 //! Determinism: all randomness comes from [`rng::Rng`] seeded by the caller;
 //! nothing reads a clock. The world knows nothing of MAVLink or candle.
 
+pub mod camera;
 pub mod city;
 pub mod dynamics;
 pub mod env;

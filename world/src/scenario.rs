@@ -90,6 +90,8 @@ pub struct Scenario {
     pub fov: Fov,
     /// Detection noise and misses.
     pub sensor: SensorSpec,
+    /// The rendered camera's frame size and traffic (`[camera]`).
+    pub camera: crate::camera::CameraSpec,
     /// Reward constants.
     pub reward: RewardSpec,
     /// Episode length `t_max`, ticks.

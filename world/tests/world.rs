@@ -287,6 +287,12 @@ fn bad_scenarios_name_the_file_field_and_reason() {
         "target.speed_max",
         "shortest road",
     );
+    let camera = |table: &str| paper() + "\n[camera]\n" + table + "\n";
+    check(camera("pixels = 4"), "camera.pixels", "out of range");
+    check(camera("pixels = 100000"), "camera.pixels", "out of range");
+    check(camera("traffic = 33"), "camera.traffic", "out of range");
+    check(camera("traffic = -1"), "traffic", "invalid value");
+    check(camera("lens = 3"), "lens", "unknown field");
     check("this is = not toml [".to_string(), "", "TOML");
     // Values that used to panic or allocate without bound stop validation
     // at the first error.

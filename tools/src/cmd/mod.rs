@@ -48,6 +48,7 @@ pub mod export;
 pub mod import_osm;
 pub mod inspect;
 pub mod plot;
+pub mod render;
 pub mod replay;
 pub mod reproduce;
 pub mod scenarios;

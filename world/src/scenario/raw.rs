@@ -52,6 +52,7 @@ pub(super) struct RawScenario {
     pub(super) polygons: Vec<RawPolygon>,
     pub(super) layout: Option<RawLayout>,
     pub(super) dynamics: Option<RawDynamics>,
+    pub(super) camera: Option<RawCameraSection>,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -95,6 +96,14 @@ pub(super) struct RawUav {
 pub(super) enum RawFootprint {
     Square,
     Disk,
+}
+
+/// `[camera]`: the rendered camera (`world::camera`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCameraSection {
+    pub(super) pixels: Option<u32>,
+    pub(super) traffic: Option<u32>,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]

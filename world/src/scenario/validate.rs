@@ -19,6 +19,7 @@ use nalgebra::Vector2;
 use super::derived::Derived;
 use super::raw::{RawFootprint, RawNotVisible, RawScenario};
 use super::{Scenario, ScenarioError, SensorSpec, MAX_BUILDINGS, MAX_BUILDING_SPEED, MAX_PRISMS};
+use crate::camera::CameraSpec;
 use crate::dynamics::Dynamics;
 use crate::fov::{FootprintShape, Fov};
 use crate::geometry::Cylinder;
@@ -215,6 +216,21 @@ impl RawScenario {
         v.range(s.fov_half_angle_deg, 1.0, 89.0, "sensor.fov_half_angle_deg");
         v.range(s.noise_std_m, 0.0, side, "sensor.noise_std_m");
         v.range(s.miss_probability, 0.0, 1.0, "sensor.miss_probability");
+
+        if let Some(c) = &self.camera {
+            let range = crate::camera::PIXELS_RANGE;
+            if let Some(n) = c.pixels {
+                v.check(range.contains(&n), "camera.pixels", || {
+                    format!("{n} is out of range [{}, {}]", range.start(), range.end())
+                });
+            }
+            if let Some(n) = c.traffic {
+                let most = crate::camera::MAX_TRAFFIC;
+                v.check(n <= most, "camera.traffic", || {
+                    format!("{n} is out of range [0, {most}]")
+                });
+            }
+        }
 
         let r = &self.reward;
         v.range(r.collision, -1e9, 0.0, "reward.collision");
@@ -483,6 +499,14 @@ impl RawScenario {
             sensor: SensorSpec {
                 noise_std_m: s.noise_std_m,
                 miss_probability: s.miss_probability,
+            },
+            camera: {
+                let d = CameraSpec::default();
+                let c = self.camera.as_ref();
+                CameraSpec {
+                    pixels: c.and_then(|c| c.pixels).unwrap_or(d.pixels),
+                    traffic: c.and_then(|c| c.traffic).unwrap_or(d.traffic),
+                }
             },
             reward: RewardSpec {
                 collision: r.collision,
