@@ -34,9 +34,12 @@
 //!   `MPC_JERK_MAX` per second;
 //! - the air pushes back: `a = a_cmd - k (v - w)` with the wind `w` (a mean
 //!   plus seeded gusts, a first-order Gauss-Markov process per axis). The
-//!   controller knows its drag at zero wind but not the wind, and has no
-//!   integrator, so a steady wind leaves a hover offset of
-//!   `k |w| / (P_v P)` (0.7 m in 5 m/s with the defaults).
+//!   controller thrusts against its drag and the mean wind, which is what
+//!   PX4's velocity integrator (`MPC_XY_VEL_I_ACC`) settles to in a steady
+//!   wind; the gusts it does not cancel, so a gust `g` leaves a hover
+//!   offset of `k |g| / (P_v P)` (0.3 m in a 2 m/s gust with the
+//!   defaults), and collision prevention budgets its braking against
+//!   the gust's push.
 //!
 //! What the vehicle believes (its position estimate, which the policy sees
 //! and the setpoint starts from) is the truth plus a Gauss-Markov error of
@@ -49,7 +52,7 @@
 //! The defaults are PX4 v1.14's multicopter parameter defaults, named after
 //! them. Not modelled: attitude dynamics (the tilt follows the commanded
 //! acceleration at once), motor limits, ground effect, the velocity loop's
-//! integrator, yaw.
+//! integrator (only its steady state in a mean wind), yaw.
 
 use nalgebra::Vector3;
 
@@ -429,6 +432,16 @@ impl Body {
         (gap - closing.max(0.0) * acc / spec.jerk_max_m_s3).max(0.0)
     }
 
+    /// The gust's push toward a wall in direction `u`, m/s² (zero when it
+    /// blows away from it): the drag the controller leaves uncancelled
+    /// (it thrusts against the mean wind, not the gusts). Collision
+    /// prevention budgets its braking against it, as a vehicle that
+    /// measures the push (its accelerometer against the thrust it
+    /// commands, as EKF2's drag fusion does) but cannot fly against it.
+    fn gust_push(&self, spec: &MulticopterSpec, u: &Vector3<f64>) -> f64 {
+        (spec.drag_per_s * self.gust.dot(u)).max(0.0)
+    }
+
     /// `v_sp` with its closing speed on every building in `seen` capped so
     /// that the vehicle can stop `spec.collision_prevention_m` short of it,
     /// and no descent inside a wall's clearance.
@@ -442,7 +455,8 @@ impl Body {
                 Facing::Wall { u, gap } => {
                     let closing_now = (self.velocity - o.velocity).dot(&u);
                     let room = Self::usable(gap, closing_now, spec.acc_hor_max_m_s2, spec);
-                    let cap = (spec.acc_hor_max_m_s2 * room).sqrt();
+                    let left = (spec.acc_hor_max_m_s2 - self.gust_push(spec, &u)).max(0.0);
+                    let cap = (left * room).sqrt();
                     let closing = (*v_sp - o.velocity).dot(&u);
                     if closing > cap {
                         *v_sp -= u * (closing - cap);
@@ -478,10 +492,19 @@ impl Body {
                     let closing = (self.velocity - o.velocity).dot(&u);
                     let acc = spec.acc_hor_max_m_s2;
                     let want = needed(closing, Self::usable(gap, closing, acc, spec));
-                    if closing > 0.0 && want >= 0.25 * acc {
+                    let push = self.gust_push(spec, &u);
+                    // Inside the clearance it holds against any gust, or
+                    // the push would creep it in below the braking
+                    // threshold.
+                    let creeping = push > 0.0 && gap <= 0.0;
+                    if closing > 0.0 && (want >= 0.25 * (acc - push) || creeping) {
+                        // Only when a gust pushes: adding a zero could
+                        // turn a -0.0 into a +0.0, and calm flights stay
+                        // bit for bit what they were.
+                        let hold = if push > 0.0 { want + push } else { want };
                         let along = a.dot(&u);
-                        if along > -want {
-                            *a -= u * (along + want);
+                        if along > -hold {
+                            *a -= u * (along + hold);
                         }
                     }
                 }
@@ -536,8 +559,15 @@ impl Body {
         }
         let mag_z = (spec.z_vel_p * dv.z.abs()).min((2.0 * j * dv.z.abs()).sqrt());
         a.z = mag_z.copysign(dv.z);
-        // Thrust against the drag at this speed, as in still air.
+        // Thrust against the drag at this speed and the mean wind: what
+        // PX4's velocity integrator settles to in a steady wind (the
+        // integrator itself, and so the gusts, are not modelled).
         a += spec.drag_per_s * self.velocity;
+        let wind = spec.wind.mean();
+        // Only in wind, for the same reason as below.
+        if wind != Vector3::zeros() {
+            a -= spec.drag_per_s * wind;
+        }
         // Only when there is one: adding a zero could turn a -0.0 into a
         // +0.0, and every move's flight stays bit for bit what it was.
         if sp.acceleration != Vector3::zeros() {
@@ -665,7 +695,7 @@ mod tests {
     }
 
     #[test]
-    fn a_steady_wind_leaves_the_documented_hover_offset() {
+    fn a_steady_wind_is_held_against_as_px4_s_integrator_would() {
         let spec = MulticopterSpec {
             wind: WindSpec {
                 mean_m_s: 5.0,
@@ -683,14 +713,68 @@ mod tests {
             acceleration: Vector3::zeros(),
         };
         fly(&spec, &mut b, &sp, 60.0);
+        // Without the mean wind's feed-forward it would hover downwind by
+        // k |w| / (P_v P).
         let offset = b.position - here;
-        let expected = spec.drag_per_s * 5.0 / (spec.xy_p * spec.xy_vel_p);
-        // Blown east (from the west), by the offset in the module docs.
+        assert!(offset.norm() < 1e-3, "{offset:?}");
+    }
+
+    #[test]
+    fn a_gust_the_controller_does_not_cancel_leaves_the_documented_hover_offset() {
+        let spec = MulticopterSpec::default();
+        let mut rng = Rng::new(0);
+        let here = Vector3::new(50.0, 50.0, 20.0);
+        let mut b = Body::at_rest(here, &spec, &mut rng);
+        // A gust that holds (its spread is zero, so it is never redrawn).
+        b.gust = Vector3::new(2.0, 0.0, 0.0);
+        let sp = Target {
+            position: here,
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+        };
+        fly(&spec, &mut b, &sp, 60.0);
+        let offset = b.position - here;
+        let expected = spec.drag_per_s * 2.0 / (spec.xy_p * spec.xy_vel_p);
+        // Blown east, by the offset in the module docs.
         assert!(
             (offset.x - expected).abs() < 0.01,
             "{offset:?} vs {expected}"
         );
         assert!(offset.y.abs() < 1e-6 && offset.z.abs() < 1e-6, "{offset:?}");
+    }
+
+    #[test]
+    fn a_gust_toward_a_wall_never_creeps_the_vehicle_into_it() {
+        // A gust that holds (its spread is zero) blows toward the tower;
+        // the vehicle is told to hold where it is every quarter second, as
+        // a move's setpoint starts from the estimate. The push is below
+        // the braking threshold at a creep, so without the hold inside
+        // the clearance it drifts into the wall within a minute.
+        let spec = MulticopterSpec::default();
+        let dt = 1.0 / f64::from(spec.physics_hz);
+        let tower = Seen {
+            cylinder: Cylinder::new(0.0, 100.0, 5.0, 60.0),
+            velocity: Vector3::zeros(),
+        };
+        let wall = 95.0;
+        for gust in [2.0, 4.0, 6.0] {
+            let mut rng = Rng::new(0);
+            let mut b = Body::at_rest(Vector3::new(0.0, wall - 2.0, 20.0), &spec, &mut rng);
+            b.gust = Vector3::new(0.0, gust, 0.0);
+            let mut nearest = f64::INFINITY;
+            for _ in 0..4 * 120 {
+                let sp = Target {
+                    position: b.position,
+                    velocity: Vector3::zeros(),
+                    acceleration: Vector3::zeros(),
+                };
+                for _ in 0..spec.physics_hz / 4 {
+                    b.advance(&spec, &sp, &[tower], dt, &mut rng);
+                    nearest = nearest.min(wall - b.position.y);
+                }
+            }
+            assert!(nearest > 0.0, "a {gust} m/s gust: {:?}", b.position);
+        }
     }
 
     #[test]

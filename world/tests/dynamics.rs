@@ -198,10 +198,16 @@ fn collision_prevention_keeps_even_a_random_policy_off_every_building() {
     // brakes short of every wall and roof it knows.
     use world::eval::{eval_episode_seed, run_episode};
     use world::policy::{Greedy, Policy, RandomPolicy};
-    for (scenario, preset) in [("urban-hard", "windy"), ("paper-n5-multicopter", "")] {
+    // Urban-hard at SITL's 10 Hz and at the 4 Hz its moves fly at (the
+    // bench's rate, where a gust once crept a vehicle into a wall).
+    for (scenario, preset, tick_ms) in [
+        ("urban-hard", "windy", 100),
+        ("urban-hard", "windy", 250),
+        ("paper-n5-multicopter", "", 0),
+    ] {
         let mut s = Scenario::load(scenario).unwrap();
         if !preset.is_empty() {
-            s.dynamics = Dynamics::preset(preset, 100).unwrap();
+            s.dynamics = Dynamics::preset(preset, tick_ms).unwrap();
         }
         let mut w = World::new(s);
         let policies: [Box<dyn Policy>; 2] =
@@ -212,7 +218,7 @@ fn collision_prevention_keeps_even_a_random_policy_off_every_building() {
                 assert_eq!(
                     m.collision_steps,
                     0,
-                    "{scenario} {preset} {} episode {k}",
+                    "{scenario} {preset} {tick_ms} ms {} episode {k}",
                     p.name()
                 );
             }

@@ -33,6 +33,10 @@ for d in multicopter windy; do
       --json "$out/paper-n5-4hz-$d-$(basename "$p" .tfdqn).json"
   done
 done
+# The one collision known in wind (docs/dynamics.md, "Collision
+# prevention"): a random policy at the flyable 4 Hz, 500 episodes.
+"$tfdqn" eval --scenario paper-n7 --policy random --dynamics windy --tick-ms 250 --seed 31 \
+  --episodes 500 --quiet --jobs 2 --json "$out/paper-n7-4hz-windy-random-seed-31.json" > /dev/null
 # The same flights through SITL in real time (the firmware against the
 # clock, 10 episodes, ten times faster than real time).
 for d in multicopter windy; do

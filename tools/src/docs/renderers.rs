@@ -594,7 +594,7 @@ fn render_generalise(s: &mut Sources, path: &str) -> anyhow::Result<String> {
 /// docs/training.md, "Training in the flying world": a flying recipe's two
 /// benches (`benches`: hop first, then in wind, on the same episodes), per
 /// scenario: the recipe under the hop and in wind, what it keeps, and the
-/// baselines and ceilings in wind.
+/// baselines and ceilings in wind, for the scenarios both flew.
 fn render_flying(s: &mut Sources, benches: [&str; 2]) -> anyhow::Result<String> {
     let hop = s.json(benches[0])?;
     let windy = s.json(benches[1])?;
@@ -613,22 +613,25 @@ fn render_flying(s: &mut Sources, benches: [&str; 2]) -> anyhow::Result<String> 
             _ => Ok(format!("{:.1}", mean(v)?)),
         }
     };
-    let n_rows = query(&windy, "rows")?
-        .as_array()
-        .context("rows is not an array")?
-        .len();
-    for i in 0..n_rows {
-        let (h, w) = (
-            query(&hop, &format!("rows[{i}]"))?,
-            query(&windy, &format!("rows[{i}]"))?,
-        );
+    let rows = |v: &Value| -> anyhow::Result<Vec<Value>> {
+        Ok(query(v, "rows")?
+            .as_array()
+            .context("rows is not an array")?
+            .clone())
+    };
+    let hop_rows = rows(&hop)?;
+    // The scenarios both benches flew, paired by name (a bench made before
+    // a scenario shipped lacks its row).
+    for w in &rows(&windy)? {
         let name = query(w, "scenario")?
             .as_str()
             .context("scenario is not a string")?;
-        anyhow::ensure!(
-            query(h, "scenario")?.as_str() == Some(name),
-            "the two benches fly other scenarios in row {i}"
-        );
+        let Some(h) = hop_rows
+            .iter()
+            .find(|h| h.get("scenario").and_then(Value::as_str) == Some(name))
+        else {
+            continue;
+        };
         let (rh, rw) = (query(h, "recipe")?, query(w, "recipe")?);
         let (kept, of_belief) = match (rh, rw) {
             (Value::Null, _) | (_, Value::Null) => ("-".to_string(), "-".to_string()),
