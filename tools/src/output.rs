@@ -80,6 +80,27 @@ pub fn table_and_json(
 /// checkpoints need it and it cannot depend on this binary).
 pub use trainer::checkpoint::write_atomic;
 
+/// `dir` for a command's outputs (its `--out`): created, with its
+/// parents, if it does not exist; refused if it is not a folder or holds
+/// anything, so that no earlier run's files are replaced or mixed in.
+pub fn fresh_dir(dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() {
+        anyhow::ensure!(
+            dir.is_dir(),
+            "{} is not a folder: give another --out",
+            dir.display()
+        );
+        let mut entries = std::fs::read_dir(dir)
+            .with_context(|| format!("cannot read the folder {}", dir.display()))?;
+        anyhow::ensure!(
+            entries.next().is_none(),
+            "{} already exists and is not empty: give another --out",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+}
+
 /// A progress bar on standard error, hidden with `quiet`.
 pub fn progress(len: u64, quiet: bool, what: &str) -> indicatif::ProgressBar {
     if quiet {

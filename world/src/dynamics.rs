@@ -521,12 +521,14 @@ impl Body {
         }
     }
 
-    /// The acceleration the controller asks for toward `sp` (before the jerk limit).
+    /// The acceleration the controller asks for toward `sp` (before the
+    /// jerk limit), in the mean wind `mean_wind` (`spec.wind.mean()`).
     fn acceleration_setpoint(
         &self,
         spec: &MulticopterSpec,
         sp: &Target,
         seen: &[Seen],
+        mean_wind: Vector3<f64>,
     ) -> Vector3<f64> {
         let e = sp.position - self.estimate();
         let mut v_sp = Vector3::new(
@@ -563,10 +565,9 @@ impl Body {
         // PX4's velocity integrator settles to in a steady wind (the
         // integrator itself, and so the gusts, are not modelled).
         a += spec.drag_per_s * self.velocity;
-        let wind = spec.wind.mean();
         // Only in wind, for the same reason as below.
-        if wind != Vector3::zeros() {
-            a -= spec.drag_per_s * wind;
+        if mean_wind != Vector3::zeros() {
+            a -= spec.drag_per_s * mean_wind;
         }
         // Only when there is one: adding a zero could turn a -0.0 into a
         // +0.0, and every move's flight stays bit for bit what it was.
@@ -589,7 +590,8 @@ impl Body {
         dt: f64,
         rng: &mut Rng,
     ) {
-        let a_sp = self.acceleration_setpoint(spec, sp, seen);
+        let mean_wind = spec.wind.mean();
+        let a_sp = self.acceleration_setpoint(spec, sp, seen, mean_wind);
         let change = a_sp - self.acceleration;
         let most = spec.jerk_max_m_s3 * dt;
         let n = change.norm();
@@ -603,7 +605,7 @@ impl Body {
             self.gust.x = markov(self.gust.x, std, dt, tau, rng);
             self.gust.y = markov(self.gust.y, std, dt, tau, rng);
         }
-        let wind = spec.wind.mean() + self.gust;
+        let wind = mean_wind + self.gust;
         let a = self.acceleration - spec.drag_per_s * (self.velocity - wind);
         // Semi-implicit Euler: the new velocity moves the position.
         self.velocity += a * dt;
@@ -694,6 +696,22 @@ mod tests {
         assert!((b.position - sp.position).norm() < 0.05, "{:?}", b.position);
     }
 
+    /// Where a vehicle told to hold `here` for a minute ends, from `here`,
+    /// with its gust held at `gust` (a spread of zero never redraws it).
+    fn hover_offset(spec: &MulticopterSpec, gust: Vector3<f64>) -> Vector3<f64> {
+        let mut rng = Rng::new(0);
+        let here = Vector3::new(50.0, 50.0, 20.0);
+        let mut b = Body::at_rest(here, spec, &mut rng);
+        b.gust = gust;
+        let sp = Target {
+            position: here,
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+        };
+        fly(spec, &mut b, &sp, 60.0);
+        b.position - here
+    }
+
     #[test]
     fn a_steady_wind_is_held_against_as_px4_s_integrator_would() {
         let spec = MulticopterSpec {
@@ -704,36 +722,16 @@ mod tests {
             },
             ..MulticopterSpec::default()
         };
-        let mut rng = Rng::new(0);
-        let here = Vector3::new(50.0, 50.0, 20.0);
-        let mut b = Body::at_rest(here, &spec, &mut rng);
-        let sp = Target {
-            position: here,
-            velocity: Vector3::zeros(),
-            acceleration: Vector3::zeros(),
-        };
-        fly(&spec, &mut b, &sp, 60.0);
         // Without the mean wind's feed-forward it would hover downwind by
         // k |w| / (P_v P).
-        let offset = b.position - here;
+        let offset = hover_offset(&spec, Vector3::zeros());
         assert!(offset.norm() < 1e-3, "{offset:?}");
     }
 
     #[test]
     fn a_gust_the_controller_does_not_cancel_leaves_the_documented_hover_offset() {
         let spec = MulticopterSpec::default();
-        let mut rng = Rng::new(0);
-        let here = Vector3::new(50.0, 50.0, 20.0);
-        let mut b = Body::at_rest(here, &spec, &mut rng);
-        // A gust that holds (its spread is zero, so it is never redrawn).
-        b.gust = Vector3::new(2.0, 0.0, 0.0);
-        let sp = Target {
-            position: here,
-            velocity: Vector3::zeros(),
-            acceleration: Vector3::zeros(),
-        };
-        fly(&spec, &mut b, &sp, 60.0);
-        let offset = b.position - here;
+        let offset = hover_offset(&spec, Vector3::new(2.0, 0.0, 0.0));
         let expected = spec.drag_per_s * 2.0 / (spec.xy_p * spec.xy_vel_p);
         // Blown east, by the offset in the module docs.
         assert!(

@@ -1,7 +1,7 @@
 //! `tfdqn render`: the downward camera's frames of one episode, as PNG
 //! files a person can look at, with what each frame shows in `labels.csv`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context as _;
 use world::camera::{Camera, Frame};
@@ -64,7 +64,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
         crate::viz::check_out_dir(sheet)?;
     }
-    prepare_dir(&args.out)?;
+    output::fresh_dir(&args.out)?;
     let mut spec = scenario.camera;
     if let Some(n) = args.traffic {
         spec.traffic = n;
@@ -143,23 +143,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         n = spec.pixels,
     )?;
     Ok(())
-}
-
-/// `dir`, created if it does not exist; refused if it holds anything, so
-/// that no earlier run's frames are replaced or mixed in.
-fn prepare_dir(dir: &Path) -> anyhow::Result<()> {
-    if dir.exists() {
-        anyhow::ensure!(dir.is_dir(), "--out {}: not a folder", dir.display());
-        let mut entries = std::fs::read_dir(dir)
-            .with_context(|| format!("--out {}: cannot read the folder", dir.display()))?;
-        anyhow::ensure!(
-            entries.next().is_none(),
-            "--out {}: the folder is not empty (frames are never written over)",
-            dir.display()
-        );
-        return Ok(());
-    }
-    std::fs::create_dir(dir).with_context(|| format!("--out {}: cannot create it", dir.display()))
 }
 
 /// `frames` side by side, [`SHEET_COLUMNS`] a row, on white: the pixels,
