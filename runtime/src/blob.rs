@@ -403,7 +403,7 @@ impl<'a> Blob<'a> {
         let mut out = heapless::Vec::<DenseLayer<'a>, MAX_LAYERS>::new();
         for (idx, l) in layers.kept.iter().enumerate() {
             let last = idx + 1 == n_layers;
-            if LayerKind::from_wire(l.kind).is_none() {
+            if LayerKind::from_wire(l.kind) != Some(LayerKind::Dense) {
                 return Err(LoadError::UnsupportedLayer {
                     layer: idx,
                     kind: l.kind,

@@ -89,6 +89,9 @@ pub struct InputQuant<'a> {
 pub enum LayerKind {
     /// Fully connected: `y = W x + b`.
     Dense = 0,
+    /// A 2-D convolution (the detector's, [`crate::detector::format::ConvLayer`]);
+    /// a policy blob refuses it.
+    Conv2d = 1,
 }
 
 impl LayerKind {
@@ -96,6 +99,7 @@ impl LayerKind {
     pub fn from_wire(byte: u8) -> Option<LayerKind> {
         match byte {
             0 => Some(LayerKind::Dense),
+            1 => Some(LayerKind::Conv2d),
             _ => None,
         }
     }

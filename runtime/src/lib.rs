@@ -83,6 +83,7 @@ pub mod action;
 pub mod agent;
 pub mod belief;
 pub mod blob;
+pub mod detector;
 pub mod error;
 pub mod fence_grid;
 pub mod format;

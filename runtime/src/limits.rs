@@ -97,6 +97,34 @@ pub const MAX_FRAME_LEN: usize = 280;
 #[cfg(feature = "mavlink")]
 pub const OUTBOX_CAPACITY: usize = MAX_FRAMES_PER_CALL * MAX_FRAME_LEN;
 
+/// Most convolution layers a detector blob may have.
+pub const MAX_CONV_LAYERS: usize = 8;
+
+/// Most channels a detector layer may read or write. With
+/// [`MAX_CONV_KERNEL`] it bounds an accumulator: `3 * 3 * 64` products of
+/// at most `128 * 255` each stay far below `i32::MAX`.
+pub const MAX_CONV_CHANNELS: usize = 64;
+
+/// Widest convolution window, pixels a side (windows are 1 or 3).
+pub const MAX_CONV_KERNEL: usize = 3;
+
+/// Longest window of one output pixel, values: the kernel's area times
+/// the input channels. It sizes the stack buffer a convolution gathers
+/// each window into.
+pub const MAX_CONV_PATCH: usize = MAX_CONV_KERNEL * MAX_CONV_KERNEL * MAX_CONV_CHANNELS;
+
+/// Largest cell of a detector's heat map, input pixels a side (the
+/// product of its layers' strides).
+pub const MAX_CELL_PX: usize = 32;
+
+/// Smallest and largest input side a detector runs on, pixels: the
+/// camera's frame sizes (`world::camera::PIXELS_RANGE` is 16-256), and
+/// down to 8 for a frame resampled from a low altitude.
+pub const DETECTOR_SIDE_RANGE: core::ops::RangeInclusive<usize> = 8..=256;
+
+/// Most cars one detection reports: the strongest cells.
+pub const MAX_DETECTIONS: usize = 8;
+
 /// Hidden-layer widths of the default network. The trainer builds networks of
 /// this shape, and the budgets in the README are measured on it.
 pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];

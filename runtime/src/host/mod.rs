@@ -29,8 +29,11 @@
 //! - `writer.rs`: [`QuantNetwork::to_blob`] and [`write_blob`];
 //! - `error.rs`: [`BuildError`];
 //! - [`reference`](mod@reference): the integer arithmetic the runtime is held to;
+//! - [`detector`](mod@detector): the camera's car detector, float and int8,
+//!   its quantiser, its `.tfdet` writer and its reference forward pass;
 //! - `samples.rs`: [`sample_observations`], synthetic calibration and test data.
 
+pub mod detector;
 mod error;
 mod float;
 pub mod policy_blob;

@@ -68,7 +68,7 @@ fn report(raw: &RawBlob<'_>, file_bytes: usize) -> serde_json::Value {
             let out = l.output;
             json!({
                 "index": idx,
-                "kind": match LayerKind::from_wire(l.kind) { Some(LayerKind::Dense) => "dense".to_string(), None => format!("unknown({})", l.kind) },
+                "kind": match LayerKind::from_wire(l.kind) { Some(LayerKind::Dense) => "dense".to_string(), Some(LayerKind::Conv2d) => "conv2d".to_string(), None => format!("unknown({})", l.kind) },
                 "activation": match Activation::from_wire(l.activation) {
                     Some(Activation::Identity) => "none".to_string(),
                     Some(Activation::Relu) => "relu".to_string(),
