@@ -147,6 +147,20 @@ pub struct Frame {
     pub target_centroid: Option<[f64; 2]>,
     /// Pixels that show a look-alike car.
     pub traffic_pixels: u32,
+    /// Every car that shows, the target's first if it does: what a
+    /// detector of cars should find (labels for training and judging one).
+    pub cars: Vec<CarInView>,
+}
+
+/// A car that shows in a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CarInView {
+    /// The centroid of its visible pixels, `[row, column]` pixel indices.
+    pub centroid: [f64; 2],
+    /// Its visible pixels.
+    pub pixels: u32,
+    /// Whether it is the target (else one of the traffic).
+    pub target: bool,
 }
 
 /// A car on the roads: the target or one of the traffic.
@@ -236,8 +250,14 @@ impl Camera {
 
     /// The picture at the UAV's true pose now, into `frame`.
     pub fn render(&self, world: &World, frame: &mut Frame) {
+        self.render_from(world, world.uav_position(), frame);
+    }
+
+    /// The picture a camera at `eye` would take now (the world as it is
+    /// at this tick), into `frame`: how a detector's trainer sees the
+    /// episode's cars from poses the flying policy did not take.
+    pub fn render_from(&self, world: &World, eye: Vector3<f64>, frame: &mut Frame) {
         let s = world.scenario();
-        let eye = world.uav_position();
         let n = self.spec.pixels as usize;
         let half = s.fov.half_width_m(eye.z);
         let target = Car::on(&s.roads, world.target());
@@ -249,7 +269,7 @@ impl Camera {
         ));
         let mut levels = vec![0.0f64; n * n];
         let (mut count, mut sum) = (0u32, [0.0f64; 2]);
-        let mut traffic_count = 0u32;
+        let mut traffic_sums = vec![(0u32, [0.0f64; 2]); traffic.len()];
         let pitch = 2.0 * half / n as f64;
         for r in 0..n {
             for c in 0..n {
@@ -268,8 +288,15 @@ impl Camera {
                             sum[0] += r as f64;
                             sum[1] += c as f64;
                             car_level(look, a)
-                        } else if let Some(a) = traffic.iter().find_map(|t| t.along(&p)) {
-                            traffic_count += 1;
+                        } else if let Some((i, a)) = traffic
+                            .iter()
+                            .enumerate()
+                            .find_map(|(i, t)| t.along(&p).map(|a| (i, a)))
+                        {
+                            let (n, s) = &mut traffic_sums[i];
+                            *n += 1;
+                            s[0] += r as f64;
+                            s[1] += c as f64;
                             car_level(look, a)
                         } else if s.roads.distance_to_road(&p) <= ROAD_HALF_WIDTH_M {
                             look.road + 0.3 * texture(&p, look.texture)
@@ -294,7 +321,24 @@ impl Camera {
         frame.target_pixels = count;
         frame.target_centroid =
             (count > 0).then(|| [sum[0] / f64::from(count), sum[1] / f64::from(count)]);
-        frame.traffic_pixels = traffic_count;
+        frame.cars.clear();
+        let centroid = |n: u32, s: [f64; 2]| [s[0] / f64::from(n), s[1] / f64::from(n)];
+        if count > 0 {
+            frame.cars.push(CarInView {
+                centroid: centroid(count, sum),
+                pixels: count,
+                target: true,
+            });
+        }
+        frame.traffic_pixels = 0;
+        for &(n, s) in traffic_sums.iter().filter(|(n, _)| *n > 0) {
+            frame.traffic_pixels += n;
+            frame.cars.push(CarInView {
+                centroid: centroid(n, s),
+                pixels: n,
+                target: false,
+            });
+        }
     }
 }
 
@@ -500,6 +544,51 @@ mod tests {
         assert_eq!(a, frames(3));
         assert_ne!(a, frames(4));
         assert!(a.iter().all(|f| f.pixels.len() == 96 * 96));
+    }
+
+    /// Every car that shows is listed once, the target first, with its
+    /// share of the pixels; from a pose over another place the list holds
+    /// the cars there.
+    #[test]
+    fn a_frame_lists_the_cars_it_shows() {
+        let spec = CameraSpec {
+            traffic: 12,
+            ..CameraSpec::default()
+        };
+        let mut w = world("city-family", 5);
+        let mut cam = Camera::new(spec, &w, 5);
+        let mut f = Frame::default();
+        let (mut traffic_seen, mut target_seen, mut over) = (0, 0, 0);
+        for _ in 0..120 {
+            w.step(crate::Action::Hold);
+            cam.step(&w);
+            cam.render(&w, &mut f);
+            let targets: Vec<_> = f.cars.iter().filter(|c| c.target).collect();
+            assert_eq!(targets.len(), usize::from(f.target_pixels > 0));
+            if let (Some(t), Some(c)) = (targets.first(), f.target_centroid) {
+                assert!(f.cars[0].target);
+                assert_eq!((t.pixels, t.centroid), (f.target_pixels, c));
+            }
+            let traffic: u32 = f.cars.iter().filter(|c| !c.target).map(|c| c.pixels).sum();
+            assert_eq!(traffic, f.traffic_pixels);
+            traffic_seen += f.cars.iter().filter(|c| !c.target).count();
+            target_seen += targets.len();
+            // From straight over the target, it shows near the centre
+            // (when nothing hides part of it: 62 pixels at 30 m).
+            let t = w.target_position();
+            cam.render_from(&w, Vector3::new(t.x, t.y, 30.0), &mut f);
+            if let Some(car) = f.cars.iter().find(|c| c.target && c.pixels >= 58) {
+                let centre = f.side as f64 / 2.0 - 0.5;
+                assert!(
+                    (car.centroid[0] - centre).abs() < 3.0
+                        && (car.centroid[1] - centre).abs() < 3.0
+                );
+            }
+        }
+        assert!(
+            traffic_seen > 0 && target_seen > 0,
+            "{traffic_seen} {target_seen}"
+        );
     }
 
     #[test]

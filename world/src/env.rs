@@ -68,6 +68,29 @@ pub(crate) fn judge(
     }
 }
 
+/// A sensor of the target in place of the scenario's `[sensor]` (which
+/// hands the policy the target's true offset, with its noise and misses):
+/// for instance a camera and a detector outside the world
+/// (`perception::camera_sensor`). The world asks it once a tick, after the
+/// tick's moves, for the target's offset from the UAV's true position as
+/// the sensor reports it (`None`: not found); camera latency and a
+/// collision's blindness still apply. It must draw only from its own seed
+/// streams, so that the episode is the same as with any other sensor.
+pub trait TargetSensor: std::fmt::Debug + Send + Sync {
+    /// A new episode, `seed` the world's, the world already reset.
+    fn reset(&mut self, world: &World, seed: u64);
+    /// What it reports of the target this tick.
+    fn sense(&mut self, world: &World) -> Option<Vector3<f64>>;
+    /// A copy, for a cloned world.
+    fn clone_box(&self) -> Box<dyn TargetSensor>;
+}
+
+impl Clone for Box<dyn TargetSensor> {
+    fn clone(&self) -> Box<dyn TargetSensor> {
+        self.clone_box()
+    }
+}
+
 /// The simulator. Deterministic: [`World::reset`] with one seed gives the same
 /// episode bit for bit, whatever the policy's own randomness or the thread.
 #[derive(Clone, Debug)]
@@ -90,6 +113,8 @@ pub struct World {
     target_rng: Rng,
     sensor_rng: Rng,
     detection: Option<Vector3<f64>>,
+    /// The sensor in place of the scenario's, if any ([`World::set_sensor`]).
+    sensor: Option<Box<dyn TargetSensor>>,
     /// The multicopter, under [`crate::dynamics::Dynamics::Multicopter`].
     body: Option<Body>,
     /// Gusts and the position estimate's error.
@@ -130,6 +155,7 @@ impl World {
             target_rng: Rng::new(0),
             sensor_rng: Rng::new(0),
             detection: None,
+            sensor: None,
             body: None,
             air_rng: Rng::new(0),
             in_flight: VecDeque::new(),
@@ -219,9 +245,19 @@ impl World {
         self.t_nv = 0;
         self.done = false;
         self.tally = EpisodeTally::new((s.uav.h_min_m, s.uav.h_max_m), s.t_max);
+        if let Some(mut sensor) = self.sensor.take() {
+            sensor.reset(self, seed);
+            self.sensor = Some(sensor);
+        }
         let facts = self.facts();
         let seen = self.detect(&facts);
         self.detection = self.report(seen);
+    }
+
+    /// Sense the target with `sensor` instead of the scenario's `[sensor]`
+    /// from the next [`World::reset`] on (`None`: the scenario's again).
+    pub fn set_sensor(&mut self, sensor: Option<Box<dyn TargetSensor>>) {
+        self.sensor = sensor;
     }
 
     /// The camera's report reaching the policy now, given what it sees now:
@@ -519,6 +555,13 @@ impl World {
     /// The camera's report for a state: the target only when visible, and
     /// then with the scenario's noise and misses.
     fn detect(&mut self, f: &StepFacts) -> Option<Vector3<f64>> {
+        if let Some(mut sensor) = self.sensor.take() {
+            // A collision blinds any sensor; otherwise it is the sensor's
+            // to say (occlusion and the footprint are in its picture).
+            let seen = sensor.sense(self).filter(|_| !f.collided);
+            self.sensor = Some(sensor);
+            return seen;
+        }
         if f.collided || f.occluded || !f.in_footprint {
             return None;
         }

@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::Vector3;
 
-use crate::env::World;
+use crate::env::{TargetSensor, World};
 use crate::metrics::EpisodeMetrics;
 use crate::policy::Policy;
 use crate::reward::RewardBranch;
@@ -103,9 +103,37 @@ pub fn evaluate_jobs(
     jobs: usize,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<EpisodeMetrics> {
+    evaluate_jobs_sensed(
+        scenario,
+        make_policy,
+        &|| None,
+        episodes,
+        seed,
+        jobs,
+        progress,
+    )
+}
+
+/// [`evaluate_jobs`] with each worker's world sensing the target with the
+/// sensor `make_sensor` makes ([`World::set_sensor`]; `None`: the
+/// scenario's own).
+pub fn evaluate_jobs_sensed(
+    scenario: &Scenario,
+    make_policy: &(dyn Fn() -> Box<dyn Policy> + Sync),
+    make_sensor: &(dyn Fn() -> Option<Box<dyn TargetSensor>> + Sync),
+    episodes: u64,
+    seed: u64,
+    jobs: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<EpisodeMetrics> {
+    let new_world = || {
+        let mut world = World::new(scenario.clone());
+        world.set_sensor(make_sensor());
+        world
+    };
     let workers = jobs.clamp(1, usize::try_from(episodes).unwrap_or(usize::MAX).max(1));
     if workers == 1 {
-        let mut world = World::new(scenario.clone());
+        let mut world = new_world();
         return evaluate(&mut world, make_policy().as_mut(), episodes, seed, progress);
     }
     // Workers take the next episode as they finish one, so a slow episode
@@ -116,7 +144,7 @@ pub fn evaluate_jobs(
         let handles: Vec<_> = (0..workers)
             .map(|_| {
                 scope.spawn(|| {
-                    let mut world = World::new(scenario.clone());
+                    let mut world = new_world();
                     let mut policy = make_policy();
                     let mut mine = Vec::new();
                     loop {

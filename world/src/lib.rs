@@ -55,7 +55,7 @@ pub mod sense;
 pub mod target;
 pub mod uav;
 
-pub use env::{StepOutcome, World};
+pub use env::{StepOutcome, TargetSensor, World};
 pub use scenario::Scenario;
 pub use sense::Sensed;
 pub use uav::Action;
