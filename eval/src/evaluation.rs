@@ -29,6 +29,8 @@ pub struct Evaluation {
     pub envelope: Option<policies::EnvelopeCheck>,
     /// The belief planner's budget per decision; `None` for other policies.
     pub planner: Option<perception::PlannerConfig>,
+    /// What sensed the target.
+    pub sensor: policies::Sensor,
 }
 
 /// Flies `policy_arg` (a baseline's name or a `.tfdqn` path) on `episodes`
@@ -74,8 +76,16 @@ pub fn evaluate_with(
         (source, None, None)
     };
     let name = source.make().name();
-    let eps =
-        world::eval::evaluate_jobs(&scenario, &|| source.make(), episodes, seed, jobs, progress);
+    let sensor = flight.sensor;
+    let eps = world::eval::evaluate_jobs_sensed(
+        &scenario,
+        &|| source.make(),
+        &|| sensor.make(),
+        episodes,
+        seed,
+        jobs,
+        progress,
+    );
     Ok(Evaluation {
         scenario,
         policy: name,
@@ -86,6 +96,7 @@ pub fn evaluate_with(
         export_gate,
         envelope,
         planner: (policy_arg == "belief").then_some(flight.planner),
+        sensor,
     })
 }
 
@@ -172,6 +183,11 @@ impl Evaluation {
         }
         if let world::dynamics::Dynamics::HopBound(m) = &self.scenario.dynamics {
             j["hop_bound_step_m"] = json!(m.hop_bound_step_m());
+        }
+        // Only a camera's run says so: every earlier result is the truth's.
+        if let policies::Sensor::Camera { traffic, .. } = self.sensor {
+            j["sensor"] = json!("camera");
+            j["traffic"] = json!(traffic.unwrap_or(self.scenario.camera.traffic));
         }
         j
     }

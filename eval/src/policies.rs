@@ -234,6 +234,67 @@ pub struct Flight {
     pub search: Search,
     /// How hard `belief` thinks per decision.
     pub planner: PlannerConfig,
+    /// What senses the target.
+    pub sensor: Sensor,
+}
+
+/// The bytes of the detector blob file at `path` (a regular file of at
+/// most the policy blob's size cap), not yet validated.
+pub fn read_detector_file(path: &std::path::Path) -> anyhow::Result<Vec<u8>> {
+    base::input_file::read(path, runtime::host::policy_blob::MAX_BLOB_FILE_BYTES)
+        .map_err(|e| anyhow::anyhow!("detector blob: {e}"))
+}
+
+/// What senses the target (`--sensor`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Sensor {
+    /// The scenario's `[sensor]`: the target's true offset, with its noise
+    /// and misses.
+    #[default]
+    Truth,
+    /// The camera's frames through a detector blob
+    /// (`perception::CameraSensor`), with look-alike traffic.
+    Camera {
+        /// The detector blob's bytes, validated.
+        detector: &'static [u8],
+        /// Look-alike cars (`None`: the scenario's `[camera] traffic`).
+        traffic: Option<u32>,
+    },
+}
+
+impl Sensor {
+    /// The camera sensor of the detector blob at `path`, checked.
+    pub fn camera(path: &std::path::Path, traffic: Option<u32>) -> anyhow::Result<Sensor> {
+        let bytes = read_detector_file(path)?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        runtime::detector::Detector::load(bytes)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(Sensor::Camera {
+            detector: bytes,
+            traffic,
+        })
+    }
+
+    /// The sensor's name in tables and JSON.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Sensor::Truth => "truth",
+            Sensor::Camera { .. } => "camera",
+        }
+    }
+
+    /// A world sensor for one worker (`None`: the scenario's own).
+    pub fn make(&self) -> Option<Box<dyn world::TargetSensor>> {
+        match *self {
+            Sensor::Truth => None,
+            Sensor::Camera { detector, traffic } => {
+                runtime::detector::Detector::load(detector).ok().map(|d| {
+                    Box::new(perception::CameraSensor::new(d, traffic))
+                        as Box<dyn world::TargetSensor>
+                })
+            }
+        }
+    }
 }
 
 impl From<Search> for Flight {

@@ -15,10 +15,12 @@
 //! blobs without the trainer (and candle).
 
 pub mod blob_policy;
+pub mod camera_sensor;
 pub mod episode_belief;
 pub mod planner;
 
 pub use blob_policy::{BlobPolicy, Search};
+pub use camera_sensor::CameraSensor;
 pub use episode_belief::EpisodeBelief;
 pub use planner::{BeliefPlanner, PlannerConfig};
 

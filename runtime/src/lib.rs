@@ -35,6 +35,10 @@
 //! 8. [`agent`]: one tick of the flight loop, all of the above
 //!    ([`Agent::step`]).
 //!
+//! Beside them, [`detector`]: the camera's int8 car detector (a FOMO-style
+//! network of convolutions from its own `.tfdet` blob, run in a scratch
+//! buffer the caller provides), which finds the cars a frame shows.
+//!
 //! With the `std` feature, [`host`] adds the host side, never flashed: float
 //! networks and the dueling fold, the quantiser (GPTQ-style rounding, with
 //! nalgebra's Cholesky) and the blob writer the trainer exports through, the

@@ -210,7 +210,7 @@ use dsp::Kernel;
 /// whose other `cfg`s are the same, has no DSP extension in rustc's target
 /// and an assembler that refuses these instructions.
 #[cfg(tfdqn_arm_dsp)]
-mod dsp {
+pub(crate) mod dsp {
     use super::{LANES, MAX_WIDTH, ROWS};
 
     // A kernel step is whole iterations of `dot2` (eight inputs).
@@ -265,7 +265,7 @@ mod dsp {
     /// the count and four operands, so nothing spills; out of line, one
     /// copy serves both views.
     #[inline(never)]
-    fn dot2(r0: &[u8], r1: &[u8], pairs: &[[u32; 2]]) -> (i32, i32) {
+    pub(crate) fn dot2(r0: &[u8], r1: &[u8], pairs: &[[u32; 2]]) -> (i32, i32) {
         let (r0, r1) = (r0.as_chunks::<8>().0, r1.as_chunks::<8>().0);
         let word = |w: &[u8; 8], k: usize| u32::from_le_bytes([w[k], w[k + 1], w[k + 2], w[k + 3]]);
         let (mut s0, mut s1) = (0i32, 0i32);

@@ -351,12 +351,12 @@ fn every_loader_check_refuses_its_mutation() {
         BufferLength {
             layer: 3,
             field: LayerField::Shifts,
-            expected: 16,
+            expected: 32,
             found: 0,
         },
     );
     check(
-        |b| b.layers[2].weight_scales = &[0u8; 64],
+        |b| b.layers[2].weight_scales = &[0u8; 128],
         BadWeightScale {
             layer: 2,
             channel: 0,
@@ -450,4 +450,44 @@ fn hostile_bytes_never_panic() {
             let _ = det.detect(&f, 96, 40.0, &mut scratch, &mut out);
         };
     }
+}
+
+/// The shipped detector on its golden frames gives, on this host, the
+/// heat maps and detections `detector_vectors.txt` keeps (which the
+/// Cortex-M4F check compares too): a change to the arithmetic, the
+/// resampling or the peaks shows here first.
+#[test]
+fn the_shipped_detector_gives_its_golden_vectors() {
+    static DETECTOR: &[u8] = include_bytes!("../../policies/detector.tfdet");
+    static FRAMES: &[u8] = include_bytes!("data/detector_frames.bin");
+    static VECTORS: &str = include_str!("data/detector_vectors.txt");
+    let det = Detector::load(DETECTOR).unwrap();
+    let mut scratch = vec![0i8; det.scratch_len()];
+    let mut found = Detections::new();
+    let lines: Vec<&str> = VECTORS.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(lines.len(), FRAMES.len() / (96 * 96));
+    let mut any = 0;
+    for (line, frame) in lines.iter().zip(FRAMES.chunks_exact(96 * 96)) {
+        let parts: Vec<&str> = line.split('|').map(str::trim).collect();
+        let footprint = f32::from_bits(u32::from_str_radix(parts[0], 16).unwrap());
+        let (heat, _, _) = det.heat_map(frame, 96, footprint, &mut scratch).unwrap();
+        let digest = detector::fnv1a(heat.iter().map(|&v| v as u8));
+        assert_eq!(format!("{digest:08x}"), parts[1], "{line}");
+        det.detect(frame, 96, footprint, &mut scratch, &mut found)
+            .unwrap();
+        let got: Vec<String> = found
+            .iter()
+            .map(|d| {
+                format!(
+                    "{:08x} {:08x} {}",
+                    d.row_px.to_bits(),
+                    d.col_px.to_bits(),
+                    d.level
+                )
+            })
+            .collect();
+        assert_eq!(got.join(" "), parts[2], "{line}");
+        any += found.len();
+    }
+    assert!(any > 0, "the golden frames show cars");
 }

@@ -56,6 +56,9 @@ enum Command {
     Replay(cmd::replay::Args),
     /// The downward camera's frames of one episode as PNG, with labels.csv (what each shows).
     Render(cmd::render::Args),
+    /// Train the camera's int8 car detector on rendered frames and export it as a `.tfdet` blob.
+    #[command(name = "train-detector")]
+    TrainDetector(cmd::train_detector::Args),
     /// Recipes x seeds as Ray tasks on this machine or a cluster, with the field's statistics (the Python package's `tfdqn-sweep`).
     Sweep(cmd::sweep::Args),
     /// Check (`--check`) or rewrite (`--write`) the docs' figures from the JSON files that measured them.
@@ -78,6 +81,8 @@ enum BenchCommand {
     Sweep(cmd::bench_sweep::Args),
     /// The belief planner's wall time per decision on one core at a budget, beside the oracle on the same episodes.
     Planner(cmd::bench_planner::Args),
+    /// A detector blob on held-out rendered frames: recall, precision and false alarms a frame.
+    Detector(cmd::bench_detector::Args),
 }
 
 fn main() -> ExitCode {
@@ -101,6 +106,8 @@ fn main() -> ExitCode {
         Command::Plot(p) => cmd::plot::run(p),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Render(a) => cmd::render::run(a),
+        Command::TrainDetector(a) => cmd::train_detector::run(a),
+        Command::Bench(BenchCommand::Detector(a)) => cmd::bench_detector::run(a),
         Command::ImportOsm(a) => cmd::import_osm::run(a),
         Command::Docs(a) => cmd::docs::run(a),
         // The runner's own exit status, which says more than success or not.

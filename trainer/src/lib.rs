@@ -13,7 +13,9 @@
 //!   regular file, straight through for a device or FIFO, never replacing one;
 //! - [`run`]: the run directory (config, `metrics.csv`, checkpoints, blob);
 //! - [`metrics`]: the rows of `metrics.csv` and `validation.csv`, one serde type each;
-//! - [`export`]: int8 export with calibration and the agreement report.
+//! - [`export`]: int8 export with calibration and the agreement report;
+//! - [`detector`]: the camera's car detector: frames from the world, training,
+//!   export, and the score `tfdqn bench detector` reports.
 //!
 //! What the network sees comes from the `tfdqn-perception` crate's
 //! `perceive`, the conversion `tfdqn eval` and SITL use too.
@@ -23,6 +25,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod detector;
 pub mod domain;
 pub mod dqn;
 pub mod envs;

@@ -8,8 +8,57 @@
 //! dense layer's ([`crate::quant::requantize`]), so the host's reference
 //! (`runtime::host::detector`) gives the same bytes.
 
-use crate::limits::MAX_CONV_PATCH;
+use crate::limits::{MAX_CONV_CHANNELS, MAX_CONV_PATCH};
 use crate::quant::requantize;
+
+/// Each output channel's dot product of its weight row (`plen` int8 values,
+/// rows one after another in `weights`) with the window `x`, into `acc`.
+/// At most 576 products of 128 * 255 each: no sum overflows.
+#[cfg(not(tfdqn_arm_dsp))]
+fn dots(weights: &[u8], plen: usize, x: &[i16], acc: &mut [i32]) {
+    for (a, w) in acc.iter_mut().zip(weights.chunks_exact(plen.max(1))) {
+        *a = w.iter().zip(x).fold(0i32, |s, (&w, &x)| {
+            s + i32::from(i8::from_le_bytes([w])) * i32::from(x)
+        });
+    }
+}
+
+/// The same sums on the Cortex-M4F: the window packed once as `SMLAD`
+/// operands, then two rows at a time through the dense layers' kernel
+/// (`network::dsp::dot2`), which needs whole steps of eight values; a
+/// window of another length (the first layer's nine) takes the plain sums.
+#[cfg(tfdqn_arm_dsp)]
+fn dots(weights: &[u8], plen: usize, x: &[i16], acc: &mut [i32]) {
+    let plain = |w: &[u8]| {
+        w.iter().zip(x).fold(0i32, |s, (&w, &x)| {
+            s + i32::from(i8::from_le_bytes([w])) * i32::from(x)
+        })
+    };
+    let rows = weights.chunks_exact(plen.max(1));
+    if !plen.is_multiple_of(8) {
+        for (a, w) in acc.iter_mut().zip(rows) {
+            *a = plain(w);
+        }
+        return;
+    }
+    let mut pairs = [[0u32; 2]; MAX_CONV_PATCH / 4];
+    let half = |v: i16| u32::from(v.cast_unsigned());
+    for (pair, &[x0, x1, x2, x3]) in pairs.iter_mut().zip(x.as_chunks::<4>().0) {
+        *pair = [half(x0) | half(x2) << 16, half(x1) | half(x3) << 16];
+    }
+    let pairs = &pairs[..(plen / 4).min(MAX_CONV_PATCH / 4)];
+    let mut rows = rows;
+    let mut acc = acc.iter_mut();
+    while let Some(r0) = rows.next() {
+        let Some(a0) = acc.next() else { return };
+        match (rows.next(), acc.next()) {
+            (Some(r1), Some(a1)) => {
+                (*a0, *a1) = crate::network::dsp::dot2(r0, r1, pairs);
+            }
+            _ => *a0 = crate::network::dsp::dot2(r0, r0, pairs).0,
+        }
+    }
+}
 
 /// A validated convolution layer, its arrays borrowed from the blob.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,18 +145,19 @@ impl Conv<'_> {
                 let Some(pixel) = out.next() else {
                     return out_side;
                 };
-                let x = &patch[..plen];
+                let mut acc = [0i32; MAX_CONV_CHANNELS];
+                let acc = &mut acc[..self.out_ch.min(MAX_CONV_CHANNELS)];
+                dots(self.weights, plen, &patch[..plen], acc);
                 let params = self
-                    .weights
-                    .chunks_exact(plen.max(1))
-                    .zip(self.bias.as_chunks::<4>().0)
+                    .bias
+                    .as_chunks::<4>()
+                    .0
+                    .iter()
                     .zip(self.multipliers.as_chunks::<4>().0)
                     .zip(self.shifts);
-                for (d, (((w, bias), mult), &shift)) in pixel.iter_mut().zip(params) {
-                    // At most 576 products of 128 * 255: no overflow.
-                    let dot = w.iter().zip(x).fold(0i32, |s, (&w, &x)| {
-                        s + i32::from(i8::from_le_bytes([w])) * i32::from(x)
-                    });
+                for ((d, &dot), ((bias, mult), &shift)) in
+                    pixel.iter_mut().zip(acc.iter()).zip(params)
+                {
                     let acc = i32::from_le_bytes(*bias).saturating_add(dot);
                     let q = requantize(acc, i32::from_le_bytes(*mult), i8::from_le_bytes([shift]));
                     *d = q.saturating_add(zp_out).clamp(lo, i32::from(i8::MAX)) as i8;

@@ -476,61 +476,124 @@ impl<'a> Detector<'a> {
     ) -> Result<(), DetectError> {
         out.clear();
         let (heat, cells, m) = self.heat_map(frame, side, footprint_m, scratch)?;
-        let at = |r: isize, c: isize| -> Option<i8> {
-            let n = cells as isize;
-            (r >= 0 && c >= 0 && r < n && c < n)
-                .then(|| heat.get(r as usize * cells + c as usize).copied())
-                .flatten()
+        let geometry = Geometry {
+            cell_px: self.cell_px,
+            input_side: m,
+            frame_side: side,
+            footprint_m,
         };
-        let t = self.threshold;
-        // Frame pixels per network pixel, and ground metres per frame pixel.
-        let to_frame = side as f32 / m as f32;
-        let pitch_m = footprint_m / side as f32;
-        for r in 0..cells as isize {
-            for c in 0..cells as isize {
-                let Some(v) = at(r, c).filter(|&v| v >= t) else {
-                    continue;
-                };
-                // The peak of its neighbourhood; ties go to the first in
-                // raster order.
-                let mut peak = true;
-                let (mut w_sum, mut r_sum, mut c_sum) = (0f32, 0f32, 0f32);
-                for dr in -1..=1isize {
-                    for dc in -1..=1isize {
-                        let Some(u) = at(r + dr, c + dc) else {
-                            continue;
-                        };
-                        let before = dr < 0 || (dr == 0 && dc < 0);
-                        if u > v || (before && u == v) {
-                            peak = false;
-                        }
-                        if u >= t {
-                            let w = f32::from(i16::from(u) - i16::from(t) + 1);
-                            w_sum += w;
-                            r_sum += w * (r + dr) as f32;
-                            c_sum += w * (c + dc) as f32;
-                        }
-                    }
-                }
-                if !peak {
-                    continue;
-                }
-                let cell = self.cell_px as f32;
-                let row_px = (cell * r_sum / w_sum + 0.5) * to_frame;
-                let col_px = (cell * c_sum / w_sum + 0.5) * to_frame;
-                let half = side as f32 / 2.0;
-                let d = Detection {
-                    row_px,
-                    col_px,
-                    east_m: (col_px - half) * pitch_m,
-                    north_m: (half - row_px) * pitch_m,
-                    level: v,
-                };
-                insert_strongest(out, d);
-            }
-        }
+        find_peaks(heat, cells, self.threshold, &geometry, out);
         Ok(())
     }
+}
+
+/// Where a heat map lies on its frame and on the ground.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Geometry {
+    /// A cell's side, network input pixels.
+    pub cell_px: usize,
+    /// The network input's side, pixels.
+    pub input_side: usize,
+    /// The frame's side, pixels.
+    pub frame_side: usize,
+    /// The footprint's side, metres.
+    pub footprint_m: f32,
+}
+
+/// The cars on a heat map (`cells x cells` int8 logits): each cell at or
+/// above `threshold` that is the largest of its 3 x 3 neighbourhood (ties
+/// go to the first in raster order), placed at the weighted centre of the
+/// neighbourhood's cells above the threshold (weight `level - threshold +
+/// 1`), into `out`, strongest first. [`Detector::detect`]'s last step,
+/// public so a trainer can choose the threshold on heat maps it computed
+/// once.
+pub fn find_peaks(
+    heat: &[i8],
+    cells: usize,
+    threshold: i8,
+    geometry: &Geometry,
+    out: &mut Detections,
+) {
+    out.clear();
+    let at = |r: isize, c: isize| -> Option<i8> {
+        let n = cells as isize;
+        (r >= 0 && c >= 0 && r < n && c < n)
+            .then(|| heat.get(r as usize * cells + c as usize).copied())
+            .flatten()
+    };
+    let side = geometry.frame_side as f32;
+    // Frame pixels per network pixel, and ground metres per frame pixel.
+    let to_frame = side / geometry.input_side.max(1) as f32;
+    let pitch_m = geometry.footprint_m / side;
+    let cell = geometry.cell_px as f32;
+    for r in 0..cells as isize {
+        for c in 0..cells as isize {
+            let Some(v) = at(r, c).filter(|&v| v >= threshold) else {
+                continue;
+            };
+            let mut peak = true;
+            let (mut w_sum, mut r_sum, mut c_sum) = (0f32, 0f32, 0f32);
+            for dr in -1..=1isize {
+                for dc in -1..=1isize {
+                    let Some(u) = at(r + dr, c + dc) else {
+                        continue;
+                    };
+                    let before = dr < 0 || (dr == 0 && dc < 0);
+                    if u > v || (before && u == v) {
+                        peak = false;
+                    }
+                    if u >= threshold {
+                        let w = f32::from(i16::from(u) - i16::from(threshold) + 1);
+                        w_sum += w;
+                        r_sum += w * (r + dr) as f32;
+                        c_sum += w * (c + dc) as f32;
+                    }
+                }
+            }
+            if !peak {
+                continue;
+            }
+            let row_px = (cell * r_sum / w_sum + 0.5) * to_frame;
+            let col_px = (cell * c_sum / w_sum + 0.5) * to_frame;
+            let d = Detection {
+                row_px,
+                col_px,
+                east_m: (col_px - side / 2.0) * pitch_m,
+                north_m: (side / 2.0 - row_px) * pitch_m,
+                level: v,
+            };
+            insert_strongest(out, d);
+        }
+    }
+}
+
+/// Which of `found` is the target: the detection nearest `expected` (the
+/// target's predicted ground offset from the camera, metres east and
+/// north) within `gate_m` of it, or with no prediction the strongest.
+/// `None` when nothing is close enough: a car far from where the target
+/// can be is another car. The gate is the caller's: how far the target
+/// can have driven since it was last seen, and the prediction's error.
+pub fn associate(found: &Detections, expected: Option<[f32; 2]>, gate_m: f32) -> Option<Detection> {
+    let Some([east, north]) = expected else {
+        return found.first().copied();
+    };
+    let dist2 = |d: &Detection| {
+        (d.east_m - east) * (d.east_m - east) + (d.north_m - north) * (d.north_m - north)
+    };
+    found
+        .iter()
+        .filter(|d| dist2(d) <= gate_m * gate_m)
+        .min_by(|a, b| dist2(a).total_cmp(&dist2(b)))
+        .copied()
+}
+
+/// FNV-1a (32 bits) of `bytes`: the digest the golden detector vectors
+/// (`runtime/tests/data/detector_vectors.txt`) keep of each heat map, so
+/// that the host and the Cortex-M4F compare them in a line.
+pub fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u32 {
+    bytes.into_iter().fold(0x811c_9dc5u32, |h, b| {
+        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
+    })
 }
 
 /// Puts `d` into `out` by level, strongest first (ties keep the earlier),

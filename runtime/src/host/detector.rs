@@ -105,14 +105,16 @@ pub struct FloatDetector {
 
 /// The shipped detector's layers, `(in_ch, out_ch, kernel, stride, relu)`:
 /// FOMO's shape at a small width. Three stride-2 layers make 8-pixel cells;
-/// a cell's receptive field is 27 pixels, three car lengths at 0.5 m a
-/// pixel; the last layer is the 1 x 1 head.
+/// the channels widen where the picture is small, so that most of the
+/// work is at a quarter and an eighth of the input's side; a cell's
+/// receptive field is 39 pixels, four car lengths at 0.5 m a pixel. The
+/// last layer is the 1 x 1 head.
 pub const FOMO_LAYERS: [(usize, usize, usize, usize, bool); 6] = [
     (1, 8, 3, 2, true),
-    (8, 16, 3, 1, true),
-    (16, 16, 3, 2, true),
-    (16, 16, 3, 1, true),
-    (16, 32, 3, 2, true),
+    (8, 16, 3, 2, true),
+    (16, 32, 3, 1, true),
+    (32, 32, 3, 2, true),
+    (32, 32, 3, 1, true),
     (32, 1, 1, 1, false),
 ];
 

@@ -59,6 +59,22 @@ pub struct Args {
     #[arg(long, value_name = "MS", requires = "dynamics",
           value_parser = clap::value_parser!(u32).range(1..=60_000))]
     pub tick_ms: Option<u32>,
+    /// What senses the target: `truth` (the scenario's `[sensor]`) or
+    /// `camera` (the camera's frames through `--detector`, with look-alike
+    /// traffic; docs/camera.md).
+    #[arg(long, default_value = "truth", value_parser = ["truth", "camera"])]
+    pub sensor: String,
+    /// The detector blob `--sensor camera` flies.
+    #[arg(
+        long,
+        default_value = "policies/detector.tfdet",
+        value_name = "FILE.tfdet"
+    )]
+    pub detector: std::path::PathBuf,
+    /// Look-alike cars on the roads under `--sensor camera` (default: the
+    /// scenario's `[camera] traffic`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
+    pub traffic: Option<u32>,
     /// The belief planner's budget per decision (`--policy belief` only).
     #[command(flatten)]
     pub planner: PlannerArgs,
@@ -172,6 +188,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 (false, false) => perception::Search::Grid,
             },
             planner: args.planner.config(),
+            sensor: match args.sensor.as_str() {
+                "camera" => policies::Sensor::camera(&args.detector, args.traffic)?,
+                _ => {
+                    anyhow::ensure!(
+                        args.traffic.is_none(),
+                        "--traffic puts look-alike cars in the camera's frames: it needs --sensor camera"
+                    );
+                    policies::Sensor::Truth
+                }
+            },
         },
         args.force,
         args.jobs.unwrap_or_else(crate::cmd::default_jobs),

@@ -34,6 +34,7 @@ pub fn jobs_parser() -> clap::builder::RangedU64ValueParser<usize> {
     clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_JOBS)
 }
 
+pub mod bench_detector;
 pub mod bench_generalise;
 pub mod bench_planner;
 pub mod bench_runtime;
@@ -56,3 +57,4 @@ pub mod sitl;
 mod sitl_report;
 pub mod sweep;
 pub mod train;
+pub mod train_detector;

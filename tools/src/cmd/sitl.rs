@@ -638,6 +638,7 @@ fn vehicle_summary(
         export_gate: None,
         envelope: None,
         planner: None,
+        sensor: eval::policies::Sensor::Truth,
     };
     let to_stdout = a.json.as_deref() == Some("-");
     if !to_stdout {
@@ -828,6 +829,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         export_gate: Some(cfg.blob.blob().metadata().gate),
         envelope: Some(envelope),
         planner: None,
+        sensor: eval::policies::Sensor::Truth,
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);
