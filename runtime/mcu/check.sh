@@ -71,6 +71,12 @@ if [ -z "$golden" ] || [ "${golden%/*}" != "${golden#*/}" ]; then
     echo "mcu-check: FAILED: golden vectors differ from the host's" >&2
     exit 1
 fi
+detector="$(field detector)"
+echo "mcu-check: the shipped detector's golden frames bit-exact on Cortex-M4F (heat maps and detections): $detector"
+if [ -z "$detector" ] || [ "${detector%/*}" != "${detector#*/}" ]; then
+    echo "mcu-check: FAILED: the detector's golden frames differ from the host's" >&2
+    exit 1
+fi
 
 # The host's no_std program runs the same decide path and exits with its move.
 bash "$repo/runtime/nostd-check/check.sh" >/dev/null
@@ -159,6 +165,20 @@ if [ $((belief_instructions + step_instructions)) -gt 250000 ] || [ $((belief_ra
     exit 1
 fi
 
+# The detector: instructions for one frame from the highest golden
+# altitude (the largest network input), its RAM (scratch and stack), and
+# its blob beside the general policy's in flash.
+detector_instructions="$(awk -v c="$calibration" -v n="$(field detect_repeats)" -v d="$(field systick_detect)" \
+    'BEGIN { printf "%.0f", d * (2000000 / c) / n }')"
+detector_macs="$(field detector_macs)"
+detector_ram=$(($(field detector_scratch) + $(field stack_detect)))
+detector_blob_bytes="$(stat -c %s "$repo/policies/detector.tfdet")"
+general_blob_bytes="$(stat -c %s "$repo/policies/general.tfdqn")"
+awk -v i="$detector_instructions" -v m="$detector_macs" -v s="$(field detector_side)" -v r="$detector_ram" \
+    -v b="$detector_blob_bytes" -v g="$general_blob_bytes" 'BEGIN {
+    printf "mcu-check: detector, a %d x %d network input: %.0f instructions a frame (%.2f per MAC, %d MACs), %.1f frames/s at 168 MHz at one instruction a cycle; RAM %d bytes (scratch and stack); blob %d bytes, with general.tfdqn %d bytes of flash\n", s, s, i, i / m, m, 168e6 / i, r, b, b + g
+}'
+
 if [ -n "$json_out" ]; then
     cat >"$json_out" <<JSON
 {
@@ -190,7 +210,18 @@ if [ -n "$json_out" ]; then
   "belief_instructions": $belief_instructions,
   "belief_instructions_per_particle": $(awk -v b="$belief_instructions" -v p="$particles" 'BEGIN { printf "%.2f", b / p }'),
   "tick_with_belief_instructions": $(awk -v b="$belief_instructions" -v s="$step_instructions" 'BEGIN { printf "%.0f", b + s }'),
-  "tick_with_belief_ram_bytes": $((belief_ram + decision_ram))
+  "tick_with_belief_ram_bytes": $((belief_ram + decision_ram)),
+  "detector_golden_frames_matched": ${detector%/*},
+  "detector_golden_frames": ${detector#*/},
+  "detector_input_side": $(field detector_side),
+  "detector_macs": $detector_macs,
+  "detector_instructions": $detector_instructions,
+  "detector_instructions_per_mac": $(awk -v i="$detector_instructions" -v m="$detector_macs" 'BEGIN { printf "%.4f", i / m }'),
+  "detector_scratch_bytes": $(field detector_scratch),
+  "stack_detect_bytes": $(field stack_detect),
+  "detector_ram_bytes": $detector_ram,
+  "detector_blob_bytes": $detector_blob_bytes,
+  "detector_and_general_blob_bytes": $((detector_blob_bytes + general_blob_bytes))
 }
 JSON
     echo "mcu-check: figures written to $json_out"

@@ -15,6 +15,14 @@
 //!   (`tfdqn_nostd_check::belief_digest`), which `check.sh` compares with
 //!   the host's; `belief_bytes`, `belief_particles` and `stack_belief`, its
 //!   size, its particles and the peak stack of one update;
+//! - `detector`: the shipped detector's golden frames, each heat map's
+//!   digest and detections compared bit for bit with the ones the x86-64
+//!   host computed (`runtime/tests/data/detector_vectors.txt`);
+//!   `detector_scratch`, `stack_detect`, `detector_macs`, `detector_side`:
+//!   its scratch, the peak stack of one detection, and the MACs and
+//!   network input side of the frame `systick_detect` times;
+//! - `systick_detect`: SysTick ticks of [`DETECT_REPEATS`] detections of the
+//!   golden frame from the highest altitude (the largest network input);
 //! - `systick_infer`, `systick_step`, `systick_belief`: SysTick ticks (the
 //!   board's 25 MHz core clock) of [`REPEATS`] forward passes over the
 //!   golden vectors, of as many `Agent::step` ticks, and of as many belief
@@ -40,6 +48,42 @@ static VECTORS: &str = include_str!("../../tests/data/golden_vectors.txt");
 /// The golden blob on contract v2 (60 features), and its vectors.
 static GOLDEN_V2: &[u8] = include_bytes!("../../tests/data/golden_v2.tfdqn");
 static VECTORS_V2: &str = include_str!("../../tests/data/golden_v2_vectors.txt");
+
+/// The shipped car detector, in flash, and its golden frames (96 x 96).
+static DETECTOR: &[u8] = include_bytes!("../../../policies/detector.tfdet");
+static DETECTOR_FRAMES: &[u8] = include_bytes!("../../tests/data/detector_frames.bin");
+static DETECTOR_VECTORS: &str = include_str!("../../tests/data/detector_vectors.txt");
+/// The golden frames' side.
+const FRAME_SIDE: usize = 96;
+/// The detector's scratch, on the stack of `main`: more than it declares.
+const DETECTOR_SCRATCH: usize = 48 * 1024;
+/// Detections timed (each is millions of instructions: four stay far from
+/// SysTick's 671 M-instruction wrap).
+const DETECT_REPEATS: u32 = 4;
+
+/// One golden detector line: the footprint, the heat map's digest, and
+/// the detections as text (each its row and column as f32 bits, and its
+/// level).
+fn parse_detections(line: &str) -> Option<(f32, u32, &str)> {
+    let mut parts = line.split('|');
+    let footprint = f32::from_bits(u32::from_str_radix(parts.next()?.trim(), 16).ok()?);
+    let digest = u32::from_str_radix(parts.next()?.trim(), 16).ok()?;
+    Some((footprint, digest, parts.next()?))
+}
+
+/// Whether `found` is the detections `text` lists, in order.
+fn same_detections(found: &runtime::detector::Detections, text: &str) -> bool {
+    let mut words = text.split_whitespace();
+    for d in found {
+        let row = words.next().and_then(|w| u32::from_str_radix(w, 16).ok());
+        let col = words.next().and_then(|w| u32::from_str_radix(w, 16).ok());
+        let level = words.next().and_then(|w| w.parse::<i8>().ok());
+        if (row, col, level) != (Some(d.row_px.to_bits()), Some(d.col_px.to_bits()), Some(d.level)) {
+            return false;
+        }
+    }
+    words.next().is_none()
+}
 
 /// Bytes of free stack painted below the caller's frame: well past the
 /// deepest path (`Blob::load`, about 7.5 KiB of frames on x86-64).
@@ -132,6 +176,49 @@ fn main() -> ! {
     }
     hprintln!("golden={}/{}", matched, total);
 
+    // The detector on its golden frames.
+    let Ok(detector) = runtime::detector::Detector::load(DETECTOR) else {
+        hprintln!("error=the shipped detector is refused");
+        debug::exit(debug::EXIT_FAILURE);
+        tfdqn_mcu::halt()
+    };
+    let mut scratch = [0i8; DETECTOR_SCRATCH];
+    let mut found = runtime::detector::Detections::new();
+    let (mut det_matched, mut det_total, mut highest) = (0, 0, (0.0f32, 0usize));
+    let lines = DETECTOR_VECTORS
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    let frames = DETECTOR_FRAMES.chunks_exact(FRAME_SIDE * FRAME_SIDE);
+    let mut stack_detect = 0;
+    for (k, (line, frame)) in lines.zip(frames).enumerate() {
+        det_total += 1;
+        let Some((footprint, digest, want)) = parse_detections(line) else {
+            continue;
+        };
+        if footprint > highest.0 {
+            highest = (footprint, k);
+        }
+        let same_heat = detector
+            .heat_map(frame, FRAME_SIDE, footprint, &mut scratch)
+            .is_ok_and(|(heat, _, _)| runtime::detector::fnv1a(heat.iter().map(|&v| v as u8)) == digest);
+        let painted = stack::paint(PAINT_BYTES);
+        let ran = detector.detect(frame, FRAME_SIDE, footprint, &mut scratch, &mut found);
+        stack_detect = stack_detect.max(painted.used_below());
+        if ran.is_ok() && same_heat && same_detections(&found, want) {
+            det_matched += 1;
+        }
+    }
+    hprintln!("detector={}/{}", det_matched, det_total);
+    hprintln!("detector_scratch={}", detector.scratch_len());
+    hprintln!("stack_detect={}", stack_detect);
+    let timed = DETECTOR_FRAMES
+        .chunks_exact(FRAME_SIDE * FRAME_SIDE)
+        .nth(highest.1)
+        .unwrap_or(&[]);
+    let side = runtime::detector::input_side(FRAME_SIDE, highest.0, detector.gsd_m(), detector.max_side());
+    hprintln!("detector_side={}", side);
+    hprintln!("detector_macs={}", detector.macs(side));
+
     // One tick of the paper's vehicle with a building near, measured alone.
     let vehicle = tfdqn_nostd_check::PAPER_VEHICLE;
     let mut p = Perception::new(1, [50.0, 50.0, 20.0], Arena::square(100.0), vehicle);
@@ -211,6 +298,18 @@ fn main() -> ! {
         }
         black_box(belief.particles().len());
     });
+    let detect_ticks = systick_ticks(&mut core.SYST, || {
+        for _ in 0..DETECT_REPEATS {
+            let _ = black_box(&detector).detect(
+                black_box(timed),
+                FRAME_SIDE,
+                highest.0,
+                &mut scratch,
+                &mut found,
+            );
+        }
+        black_box(found.len());
+    });
     // The calibration: a loop of exactly two instructions per iteration.
     let calibration = systick_ticks(&mut core.SYST, || {
         let n: u32 = 1_000_000;
@@ -226,7 +325,9 @@ fn main() -> ! {
     hprintln!("systick_infer={}", infer);
     hprintln!("systick_step={}", step);
     hprintln!("systick_belief={}", belief_ticks);
-    debug::exit(if matched == total && total > 0 {
+    hprintln!("detect_repeats={}", DETECT_REPEATS);
+    hprintln!("systick_detect={}", detect_ticks);
+    debug::exit(if matched == total && total > 0 && det_matched == det_total && det_total > 0 {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE
