@@ -20,20 +20,20 @@ pub struct Args {
     /// Scenarios whose episodes give the frames, in turn (repeat the flag).
     #[arg(long = "scenario", default_values_t = ["city-family".to_string(), "random-n5".to_string(), "helsinki-windows".to_string()])]
     pub scenarios: Vec<String>,
-    /// Training frames.
-    #[arg(long, default_value_t = 6000, value_parser = clap::value_parser!(u64).range(16..=200_000))]
+    /// Training frames (the defaults are the shipped detector's recipe).
+    #[arg(long, default_value_t = 60_000, value_parser = clap::value_parser!(u64).range(16..=200_000))]
     pub frames: u64,
     /// Validation frames, from episodes of their own (they pick the threshold).
     #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(16..=50_000))]
     pub validation_frames: u64,
     /// Gradient steps.
-    #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    #[arg(long, default_value_t = 30_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub steps: u64,
     /// Frames a gradient step.
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub batch: u64,
-    /// Adam's learning rate.
-    #[arg(long, default_value_t = 2e-3)]
+    /// Adam's learning rate (it falls linearly to a tenth over the run).
+    #[arg(long, default_value_t = 3e-3)]
     pub lr: f32,
     /// Look-alike cars on the roads, drawn per episode from 0 to this.
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
