@@ -573,21 +573,28 @@ mod tests {
             assert_eq!(traffic, f.traffic_pixels);
             traffic_seen += f.cars.iter().filter(|c| !c.target).count();
             target_seen += targets.len();
-            // From straight over the target, it shows near the centre
-            // (when nothing hides part of it: 62 pixels at 30 m).
+            // From straight over the target, it shows at the centre
+            // (when nothing hides most of it).
+            let pitch = 2.0 * w.scenario().fov.half_width_m(30.0) / f.side as f64;
+            let whole = CAR_SIZE_M[0] * CAR_SIZE_M[1] / (pitch * pitch);
             let t = w.target_position();
             cam.render_from(&w, Vector3::new(t.x, t.y, 30.0), &mut f);
-            if let Some(car) = f.cars.iter().find(|c| c.target && c.pixels >= 58) {
+            if let Some(car) = f
+                .cars
+                .iter()
+                .find(|c| c.target && f64::from(c.pixels) >= 0.7 * whole)
+            {
                 let centre = f.side as f64 / 2.0 - 0.5;
                 assert!(
                     (car.centroid[0] - centre).abs() < 3.0
                         && (car.centroid[1] - centre).abs() < 3.0
                 );
+                over += 1;
             }
         }
         assert!(
-            traffic_seen > 0 && target_seen > 0,
-            "{traffic_seen} {target_seen}"
+            traffic_seen > 0 && target_seen > 0 && over > 60,
+            "{traffic_seen} {target_seen} {over}"
         );
     }
 
