@@ -548,36 +548,50 @@ pub struct Body<'a, L> {
 ///
 /// Counting instead of failing inside the deserializer lets the loader say
 /// `TooManyLayers { found, max }` with the real number.
-#[derive(Clone, Debug, PartialEq, Default)]
-pub struct Layers<'a> {
-    /// The first layers, at most [`MAX_LAYERS`].
-    pub kept: heapless::Vec<Layer<'a>, MAX_LAYERS>,
-    /// How many layers the blob holds.
+pub type Layers<'a> = Counted<Layer<'a>, MAX_LAYERS>;
+
+/// A sequence read from a blob: its first `N` items kept, every item
+/// parsed and counted (a policy's [`Layers`], a detector's
+/// [`crate::detector::format::ConvLayers`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Counted<T, const N: usize> {
+    /// The first `N` items.
+    pub kept: heapless::Vec<T, N>,
+    /// How many items the blob holds.
     pub found: usize,
 }
 
-impl<'de: 'a, 'a> Deserialize<'de> for Layers<'a> {
+impl<T, const N: usize> Default for Counted<T, N> {
+    fn default() -> Self {
+        Counted {
+            kept: heapless::Vec::new(),
+            found: 0,
+        }
+    }
+}
+
+impl<'de, T: Deserialize<'de>, const N: usize> Deserialize<'de> for Counted<T, N> {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        struct Visit<'a>(core::marker::PhantomData<&'a ()>);
-        impl<'de: 'a, 'a> serde::de::Visitor<'de> for Visit<'a> {
-            type Value = Layers<'a>;
+        struct Visit<T, const N: usize>(core::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>, const N: usize> serde::de::Visitor<'de> for Visit<T, N> {
+            type Value = Counted<T, N>;
             fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
                 f.write_str("a sequence of layers")
             }
             fn visit_seq<A: serde::de::SeqAccess<'de>>(
                 self,
                 mut seq: A,
-            ) -> Result<Layers<'a>, A::Error> {
-                let mut layers = Layers::default();
-                while let Some(layer) = seq.next_element::<Layer<'de>>()? {
-                    // A full buffer drops the layer; `found` still counts it.
-                    let _ = layers.kept.push(layer);
-                    layers.found += 1;
+            ) -> Result<Counted<T, N>, A::Error> {
+                let mut items = Counted::default();
+                while let Some(item) = seq.next_element::<T>()? {
+                    // A full buffer drops the item; `found` still counts it.
+                    let _ = items.kept.push(item);
+                    items.found += 1;
                 }
-                Ok(layers)
+                Ok(items)
             }
         }
-        deserializer.deserialize_seq(Visit(core::marker::PhantomData))
+        deserializer.deserialize_seq(Visit::<T, N>(core::marker::PhantomData))
     }
 }
 

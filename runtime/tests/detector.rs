@@ -2,11 +2,11 @@
 //! check by one mutation, hostile bytes, and where a detection lands.
 #![cfg(feature = "std")]
 
-use runtime::detector::format::{ConvLayer, DetectorBody, DetectorHeader, DetectorMetadata};
+use runtime::detector::format::{ConvLayer, DetectorBody, DetectorMetadata};
 use runtime::detector::{self, DetectError, Detections, Detector, DetectorLoadError};
-use runtime::format::{LayerKind, QuantParams};
+use runtime::format::QuantParams;
 use runtime::host::detector::{
-    quantize_detector, write_detector_blob, FloatConv, FloatDetector, QuantDetector, FOMO_LAYERS,
+    quantize_detector, FloatConv, FloatDetector, QuantDetector, FOMO_LAYERS,
 };
 use runtime::host::SplitMix64;
 use runtime::LayerField;
@@ -201,80 +201,20 @@ fn bad_frames_and_scratch_are_errors() {
     );
 }
 
-/// The quantised detector's blob after `mutate`, written with a fresh CRC:
-/// loading it must fail with `expected`.
+/// The quantised detector's blob after `mutate`, written with a fresh CRC
+/// (`QuantDetector::to_blob_with`): loading it must fail with `expected`.
 fn check(
     mutate: impl FnOnce(&mut DetectorBody<'_, Vec<ConvLayer<'_>>>),
     expected: DetectorLoadError,
 ) {
     let q = quantised(3);
-    let bytes = q.to_blob(META);
-    let det = Detector::load(&bytes).unwrap();
-    // Rebuild the body from the quantiser's arrays, then mutate it.
-    let arrays: Vec<[Vec<u8>; 5]> = q
-        .layers
-        .iter()
-        .map(|l| {
-            [
-                l.weights.iter().map(|&w| w as u8).collect(),
-                l.weight_scales
-                    .iter()
-                    .flat_map(|v| v.to_le_bytes())
-                    .collect(),
-                l.bias.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                l.multipliers.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                l.shifts.iter().map(|&s| s as u8).collect(),
-            ]
-        })
-        .collect();
-    let layers: Vec<ConvLayer<'_>> = q
-        .layers
-        .iter()
-        .zip(&arrays)
-        .map(|(l, [w, ws, b, m, s])| ConvLayer {
-            kind: LayerKind::Conv2d as u8,
-            activation: u8::from(l.relu),
-            in_ch: l.in_ch as u16,
-            out_ch: l.out_ch as u16,
-            kernel: l.kernel as u8,
-            stride: l.stride as u8,
-            weights: w,
-            weight_scales: ws,
-            bias: b,
-            multipliers: m,
-            shifts: s,
-            output: l.output,
-        })
-        .collect();
-    let mut body = DetectorBody {
-        header: DetectorHeader {
-            magic: *b"TFDV",
-            version: 1,
-        },
-        max_side: 96,
-        gsd_m: 0.5,
-        threshold: q.threshold,
-        scratch_len: det.scratch_len() as u32,
-        layers,
-        metadata: META,
-    };
-    assert_eq!(write(&body), bytes, "the rebuilt body is the quantiser's");
-    mutate(&mut body);
-    let bytes = write(&body);
+    assert!(
+        Detector::load(&q.to_blob(META)).is_ok(),
+        "unmutated, it loads"
+    );
+    let bytes = q.to_blob_with(META, mutate);
     assert_eq!(Detector::load(&bytes), Err(expected), "expected {expected}");
     assert!(expected.to_string().len() > 10);
-}
-
-fn write(b: &DetectorBody<'_, Vec<ConvLayer<'_>>>) -> Vec<u8> {
-    write_detector_blob(&DetectorBody {
-        header: b.header,
-        max_side: b.max_side,
-        gsd_m: b.gsd_m,
-        threshold: b.threshold,
-        scratch_len: b.scratch_len,
-        layers: b.layers.as_slice(),
-        metadata: b.metadata,
-    })
 }
 
 #[test]

@@ -261,63 +261,55 @@ fn to_vec(t: candle_core::Result<Tensor>) -> Vec<f32> {
         .expect("matmul of matching shapes")
 }
 
-/// The windows of every output pixel of `l` over a batch of `x`.
-fn im2col(l: &FloatConv, x: &[f32], batch: usize, side: usize) -> (Vec<f32>, usize) {
+/// Every tap of `l`'s windows over a batch of `side`-pixel inputs with
+/// `os`-pixel outputs that falls inside the input (padding taps are
+/// zeros, so both passes skip them): `f(at_in_cols, at_in_input)`, each
+/// the start of `in_ch` values.
+fn for_each_tap(
+    l: &FloatConv,
+    batch: usize,
+    side: usize,
+    os: usize,
+    mut f: impl FnMut(usize, usize),
+) {
     let (k, s, pad, ch) = (l.kernel, l.stride, l.kernel / 2, l.in_ch);
-    let os = l.out_side(side);
     let plen = k * k * ch;
-    let mut cols = vec![0f32; batch * os * os * plen];
+    let inside = |o: usize, t: usize| (o * s + t).checked_sub(pad).filter(|&v| v < side);
     for b in 0..batch {
-        let img = &x[b * side * side * ch..(b + 1) * side * side * ch];
         for oy in 0..os {
             for ox in 0..os {
                 let row = ((b * os + oy) * os + ox) * plen;
                 for ky in 0..k {
-                    let Some(iy) = (oy * s + ky).checked_sub(pad).filter(|&y| y < side) else {
-                        continue;
-                    };
+                    let Some(iy) = inside(oy, ky) else { continue };
                     for kx in 0..k {
-                        let Some(ix) = (ox * s + kx).checked_sub(pad).filter(|&v| v < side) else {
-                            continue;
-                        };
-                        let dst = row + (ky * k + kx) * ch;
-                        let src = (iy * side + ix) * ch;
-                        cols[dst..dst + ch].copy_from_slice(&img[src..src + ch]);
+                        let Some(ix) = inside(ox, kx) else { continue };
+                        f(row + (ky * k + kx) * ch, ((b * side + iy) * side + ix) * ch);
                     }
                 }
             }
         }
     }
+}
+
+/// The windows of every output pixel of `l` over a batch of `x`.
+fn im2col(l: &FloatConv, x: &[f32], batch: usize, side: usize) -> (Vec<f32>, usize) {
+    let (os, ch) = (l.out_side(side), l.in_ch);
+    let mut cols = vec![0f32; batch * os * os * l.kernel * l.kernel * ch];
+    for_each_tap(l, batch, side, os, |col, px| {
+        cols[col..col + ch].copy_from_slice(&x[px..px + ch]);
+    });
     (cols, os)
 }
 
 /// The gradient of the input from that of its windows.
 fn col2im(l: &FloatConv, dcols: &[f32], batch: usize, side: usize, os: usize) -> Vec<f32> {
-    let (k, s, pad, ch) = (l.kernel, l.stride, l.kernel / 2, l.in_ch);
-    let plen = k * k * ch;
+    let ch = l.in_ch;
     let mut dx = vec![0f32; batch * side * side * ch];
-    for b in 0..batch {
-        for oy in 0..os {
-            for ox in 0..os {
-                let row = ((b * os + oy) * os + ox) * plen;
-                for ky in 0..k {
-                    let Some(iy) = (oy * s + ky).checked_sub(pad).filter(|&y| y < side) else {
-                        continue;
-                    };
-                    for kx in 0..k {
-                        let Some(ix) = (ox * s + kx).checked_sub(pad).filter(|&v| v < side) else {
-                            continue;
-                        };
-                        let src = row + (ky * k + kx) * ch;
-                        let dst = ((b * side + iy) * side + ix) * ch;
-                        for c in 0..ch {
-                            dx[dst + c] += dcols[src + c];
-                        }
-                    }
-                }
-            }
+    for_each_tap(l, batch, side, os, |col, px| {
+        for (d, g) in dx[px..px + ch].iter_mut().zip(&dcols[col..col + ch]) {
+            *d += g;
         }
-    }
+    });
     dx
 }
 
@@ -573,6 +565,22 @@ pub struct DetectorScore {
     pub false_alarms: usize,
 }
 
+impl std::ops::AddAssign for DetectorScore {
+    /// The counts of two sets of frames together.
+    fn add_assign(&mut self, o: DetectorScore) {
+        self.frames += o.frames;
+        self.frames_in_view += o.frames_in_view;
+        self.target_found += o.target_found;
+        self.in_view_whole += o.in_view_whole;
+        self.whole_found += o.whole_found;
+        self.detections += o.detections;
+        self.on_a_car += o.on_a_car;
+        self.on_traffic += o.on_traffic;
+        self.false_alarms_out_of_view += o.false_alarms_out_of_view;
+        self.false_alarms += o.false_alarms;
+    }
+}
+
 impl DetectorScore {
     /// Frames in view with the target found, over frames in view.
     pub fn recall(&self) -> f64 {
@@ -646,29 +654,44 @@ pub fn judge(f: &LabelledFrame, found: &Detections, cell_frame_px: f32, score: &
     score.whole_found += usize::from(whole && target);
 }
 
-/// One heat-map cell in `f`'s own pixels, for a detector of `cell_px`
-/// cells at `gsd_m` a pixel.
-pub fn cell_in_frame_px(f: &LabelledFrame, gsd_m: f32, max_side: usize, cell_px: usize) -> f32 {
-    let side = f.frame.side;
-    let m = detector::input_side(side, f.footprint_m, gsd_m, max_side);
-    cell_px as f32 * side as f32 / m as f32
+/// One heat-map cell of `cell_px` network pixels in a frame of
+/// `frame_side` pixels whose network input is `input_side` a side: the
+/// radius within which a detection takes a car.
+pub fn cell_frame_px(cell_px: usize, frame_side: usize, input_side: usize) -> f32 {
+    (cell_px * frame_side) as f32 / input_side.max(1) as f32
+}
+
+/// `det` on each frame, each judged alone (sum them for a set).
+pub fn score_each(
+    det: &Detector<'_>,
+    frames: &[LabelledFrame],
+) -> anyhow::Result<Vec<DetectorScore>> {
+    let mut scratch = vec![0i8; det.scratch_len()];
+    let mut found = Detections::new();
+    frames
+        .iter()
+        .map(|f| {
+            let side = f.frame.side;
+            det.detect(
+                &f.frame.pixels,
+                side,
+                f.footprint_m,
+                &mut scratch,
+                &mut found,
+            )?;
+            let m = detector::input_side(side, f.footprint_m, det.gsd_m(), det.max_side());
+            let mut s = DetectorScore::default();
+            judge(f, &found, cell_frame_px(det.cell_px(), side, m), &mut s);
+            Ok(s)
+        })
+        .collect()
 }
 
 /// `det` on every frame, judged.
 pub fn score(det: &Detector<'_>, frames: &[LabelledFrame]) -> anyhow::Result<DetectorScore> {
-    let mut scratch = vec![0i8; det.scratch_len()];
-    let mut found = Detections::new();
     let mut total = DetectorScore::default();
-    for f in frames {
-        det.detect(
-            &f.frame.pixels,
-            f.frame.side,
-            f.footprint_m,
-            &mut scratch,
-            &mut found,
-        )?;
-        let cell = cell_in_frame_px(f, det.gsd_m(), det.max_side(), det.cell_px());
-        judge(f, &found, cell, &mut total);
+    for s in score_each(det, frames)? {
+        total += s;
     }
     Ok(total)
 }
@@ -732,8 +755,7 @@ pub fn choose_threshold(
                 footprint_m: f.footprint_m,
             };
             find_peaks(heat, *cells, level, &geometry, &mut found);
-            let cell = (cell_px * f.frame.side) as f32 / *m as f32;
-            judge(f, &found, cell, &mut s);
+            judge(f, &found, cell_frame_px(cell_px, f.frame.side, *m), &mut s);
         }
         if s.precision() >= TARGET_PRECISION {
             best = Some((level, s));

@@ -125,35 +125,4 @@ pub struct DetectorBody<'a, L> {
 
 /// The layers as decoded: up to [`MAX_CONV_LAYERS`] kept, all counted,
 /// so a blob with too many is refused by name rather than as malformed.
-#[derive(Clone, Debug, PartialEq, Default)]
-pub struct ConvLayers<'a> {
-    /// The first [`MAX_CONV_LAYERS`] layers.
-    pub kept: heapless::Vec<ConvLayer<'a>, MAX_CONV_LAYERS>,
-    /// How many layers the blob holds.
-    pub found: usize,
-}
-
-impl<'de: 'a, 'a> Deserialize<'de> for ConvLayers<'a> {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        struct Visit<'a>(core::marker::PhantomData<&'a ()>);
-        impl<'de: 'a, 'a> serde::de::Visitor<'de> for Visit<'a> {
-            type Value = ConvLayers<'a>;
-            fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-                f.write_str("a sequence of convolution layers")
-            }
-            fn visit_seq<A: serde::de::SeqAccess<'de>>(
-                self,
-                mut seq: A,
-            ) -> Result<ConvLayers<'a>, A::Error> {
-                let mut layers = ConvLayers::default();
-                while let Some(layer) = seq.next_element::<ConvLayer<'de>>()? {
-                    // A full buffer drops the layer; `found` still counts it.
-                    let _ = layers.kept.push(layer);
-                    layers.found += 1;
-                }
-                Ok(layers)
-            }
-        }
-        deserializer.deserialize_seq(Visit(core::marker::PhantomData))
-    }
-}
+pub type ConvLayers<'a> = crate::format::Counted<ConvLayer<'a>, MAX_CONV_LAYERS>;

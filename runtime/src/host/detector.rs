@@ -295,6 +295,17 @@ fn le<T: Copy, const N: usize>(xs: &[T], f: impl Fn(T) -> [u8; N]) -> Vec<u8> {
 impl QuantDetector {
     /// The blob's bytes, with its CRC.
     pub fn to_blob(&self, metadata: DetectorMetadata<'_>) -> Vec<u8> {
+        self.to_blob_with(metadata, |_| {})
+    }
+
+    /// The blob's bytes after `mutate` changed its body, with a fresh CRC:
+    /// how tests craft blobs the quantiser never would (a valid CRC over
+    /// nonsense).
+    pub fn to_blob_with(
+        &self,
+        metadata: DetectorMetadata<'_>,
+        mutate: impl FnOnce(&mut DetectorBody<'_, Vec<ConvLayer<'_>>>),
+    ) -> Vec<u8> {
         let arrays: Vec<[Vec<u8>; 5]> = self
             .layers
             .iter()
@@ -331,7 +342,7 @@ impl QuantDetector {
                 output: l.output,
             })
             .collect();
-        let body = DetectorBody {
+        let mut body = DetectorBody {
             header: DetectorHeader {
                 magic: DETECTOR_MAGIC,
                 version: DETECTOR_FORMAT_VERSION,
@@ -340,10 +351,19 @@ impl QuantDetector {
             gsd_m: self.gsd_m,
             threshold: self.threshold,
             scratch_len: self.scratch_len() as u32,
-            layers: layers.as_slice(),
+            layers,
             metadata,
         };
-        write_detector_blob(&body)
+        mutate(&mut body);
+        write_detector_blob(&DetectorBody {
+            header: body.header,
+            max_side: body.max_side,
+            gsd_m: body.gsd_m,
+            threshold: body.threshold,
+            scratch_len: body.scratch_len,
+            layers: body.layers.as_slice(),
+            metadata: body.metadata,
+        })
     }
 
     /// The scratch its runtime twin needs.

@@ -60,27 +60,27 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.seed,
         &options,
     );
-    let score = det::score(&detector, &frames)?;
-    // The same by the footprint's side (the altitude), in bands of 10 m.
-    let mut bands: std::collections::BTreeMap<u32, Vec<det::LabelledFrame>> = Default::default();
-    for f in &frames {
-        bands
-            .entry((f.footprint_m / 10.0) as u32)
-            .or_default()
-            .push(f.clone());
+    // Each frame detected and judged once; the totals, and the same by
+    // the footprint's side (the altitude) in bands of 10 m.
+    let mut score = det::DetectorScore::default();
+    let mut bands: std::collections::BTreeMap<u32, det::DetectorScore> = Default::default();
+    for (f, s) in frames.iter().zip(det::score_each(&detector, &frames)?) {
+        score += s;
+        *bands.entry((f.footprint_m / 10.0) as u32).or_default() += s;
     }
-    let mut by_footprint = Vec::new();
-    for (band, fs) in &bands {
-        let s = det::score(&detector, fs)?;
-        by_footprint.push(json!({
-            "footprint_m": [band * 10, band * 10 + 10],
-            "frames": s.frames,
-            "frames_in_view": s.frames_in_view,
-            "recall": s.recall(),
-            "precision": s.precision(),
-            "false_alarms_per_frame": s.false_alarms_per_frame(),
-        }));
-    }
+    let by_footprint: Vec<_> = bands
+        .iter()
+        .map(|(band, s)| {
+            json!({
+                "footprint_m": [band * 10, band * 10 + 10],
+                "frames": s.frames,
+                "frames_in_view": s.frames_in_view,
+                "recall": s.recall(),
+                "precision": s.precision(),
+                "false_alarms_per_frame": s.false_alarms_per_frame(),
+            })
+        })
+        .collect();
     let out_of_view = score.frames - score.frames_in_view;
     let v = json!({
         "bench": "detector",
