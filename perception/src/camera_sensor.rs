@@ -1,24 +1,57 @@
 //! The camera as the target's sensor: `world::camera` draws the frame at
 //! the vehicle's true pose, the runtime's int8 detector
-//! ([`runtime::detector`]) finds the cars in it, and a gated nearest-car
-//! track picks which of them is the target. It takes the place of the
+//! ([`runtime::detector`]) finds the cars in it, and the road-map belief
+//! picks which of them is the target. It takes the place of the
 //! scenario's `[sensor]` through [`world::TargetSensor`], so every policy
 //! flies on what the detector found: its misses, its false alarms and the
 //! look-alike cars it cannot tell from the target (`[camera] traffic`).
 //!
-//! Association ([`runtime::detector::associate`]): the detection nearest
-//! where the track predicts the target (its last place plus its velocity
-//! times the ticks since), within a gate that grows by the target's top
-//! speed each tick unseen; with no track (the episode's start, or
-//! [`TRACK_TIMEOUT_TICKS`] unseen) the car nearest the vehicle. An episode
-//! starts over the target, so the first frame's nearest car is it.
+//! Association ([`runtime::belief::Belief::associate`]): the sensor keeps
+//! its own belief of the target on the episode's road map, advanced each
+//! tick, and takes the detection where the belief holds the most mass,
+//! unless the target is likelier somewhere the camera cannot see than in
+//! that detection, with [`CLUTTER_PER_FOOTPRINT`] other cars expected in
+//! a footprint. The belief is then updated with the detection taken (or
+//! with none), so that a car rejected as another is evidence that the
+//! target is not there. An episode starts over the target, so the first
+//! frame's car nearest the vehicle is it.
+//!
+//! Roads the runtime's map cannot hold ([`runtime::roadmap::RoadMap::load`]
+//! refuses them) fall back to a gated nearest-car track
+//! ([`runtime::detector::associate`]): the detection nearest where the
+//! track predicts the target, within a gate that grows by the target's top
+//! speed each tick unseen.
+//!
+//! The belief's speeds are the scenario's target speeds, the rest
+//! [`BeliefConfig::for_speeds`]'s guesses. On a flight controller the
+//! tracker's belief would be this one; on the host the policy keeps its
+//! own ([`crate::EpisodeBelief`]), fed by what this sensor reports.
 
 use nalgebra::{Vector2, Vector3};
-use runtime::detector::{associate, Detections, Detector};
+use runtime::belief::{Belief, BeliefConfig, Clutter};
+use runtime::detector::{associate, Detection, Detections, Detector};
+use runtime::roadmap::RoadMap;
+use runtime::Arena;
 use world::camera::{Camera, Frame};
+use world::rng::derive_seed;
 use world::{TargetSensor, World};
 
-/// Ticks unseen after which the track is dropped and the nearest car taken.
+use crate::{perceive, road_map_of};
+
+/// The detector's false alarms a frame that the association expects
+/// ([`Clutter`]); the look-alikes it expects are the scenario's traffic.
+pub const FALSE_ALARMS_PER_FRAME: f32 = 0.01;
+
+/// The chance the belief gives the detector of missing a car in view: its
+/// misses come in runs (a car at the footprint's edge, a high altitude),
+/// so a few frames without it must not rule the target out.
+pub const MISS_PROBABILITY: f32 = 0.5;
+
+/// The belief's seed stream, from the episode's seed.
+const BELIEF_STREAM: u64 = 0xCA_0010;
+
+/// Ticks unseen after which the fallback track is dropped and the nearest
+/// car taken.
 pub const TRACK_TIMEOUT_TICKS: u32 = 60;
 
 /// The gate around the prediction when the target was seen last tick,
@@ -35,6 +68,15 @@ struct Track {
     velocity: Vector2<f64>,
 }
 
+/// The episode's road map and the belief on it.
+#[derive(Clone, Debug)]
+struct RoadBelief {
+    map: Vec<u8>,
+    arena: Arena,
+    belief: Belief,
+    clutter: Clutter,
+}
+
 /// The camera and the detector as a [`TargetSensor`].
 #[derive(Clone, Debug)]
 pub struct CameraSensor {
@@ -45,6 +87,8 @@ pub struct CameraSensor {
     scratch: Vec<i8>,
     found: Detections,
     last_tick: u32,
+    /// `None` for roads the runtime's map cannot hold: then `track`.
+    belief: Option<RoadBelief>,
     track: Option<Track>,
 }
 
@@ -60,42 +104,38 @@ impl CameraSensor {
             frame: Frame::default(),
             found: Detections::new(),
             last_tick: 0,
+            belief: None,
             track: None,
         }
     }
-}
 
-impl TargetSensor for CameraSensor {
-    fn reset(&mut self, world: &World, seed: u64) {
-        let mut spec = world.scenario().camera;
-        if let Some(n) = self.traffic {
-            spec.traffic = n;
-        }
-        self.camera = Some(Camera::new(spec, world, seed));
-        self.last_tick = world.tick();
-        self.track = None;
+    /// Which of the detections is the target, by the belief (module docs),
+    /// which then takes what was decided.
+    fn by_belief(b: &mut RoadBelief, world: &World, found: &Detections) -> Option<Detection> {
+        let map = RoadMap::load(&b.map, &b.arena).ok()?;
+        let eye = world.uav_position();
+        let sensed = world.sense();
+        let mut p = perceive(&sensed);
+        // The camera's own pose: the detections are offsets from it.
+        p.uav_m = [eye.x as f32, eye.y as f32, eye.z as f32];
+        let places: Vec<[f32; 2]> = found
+            .iter()
+            .map(|d| [p.uav_m[0] + d.east_m, p.uav_m[1] + d.north_m])
+            .collect();
+        b.belief.advance(&map, p.tick);
+        let taken = b
+            .belief
+            .associate(&map, &p, &places, &b.clutter)
+            .map(|i| found[i]);
+        p.target_from_uav_m = taken.map(|d| [d.east_m, d.north_m, -p.uav_m[2]]);
+        b.belief.update(&map, &p);
+        taken
     }
 
-    fn sense(&mut self, world: &World) -> Option<Vector3<f64>> {
-        let camera = self.camera.as_mut()?;
-        // The traffic drives once a tick (the world asks once a tick).
-        while self.last_tick < world.tick() {
-            camera.step(world);
-            self.last_tick += 1;
-        }
-        camera.render(world, &mut self.frame);
+    /// Which of the detections is the target, by the gated track (module
+    /// docs), which then moves to it.
+    fn by_track(&mut self, world: &World) -> Option<Detection> {
         let eye = world.uav_position();
-        let footprint_m = 2.0 * world.scenario().fov.half_width_m(eye.z);
-        let side = self.frame.side;
-        self.detector
-            .detect(
-                &self.frame.pixels,
-                side,
-                footprint_m as f32,
-                &mut self.scratch,
-                &mut self.found,
-            )
-            .ok()?;
         let tick = world.tick();
         let track = self
             .track
@@ -124,6 +164,66 @@ impl TargetSensor for CameraSensor {
             _ => Vector2::zeros(),
         };
         self.track = Some(Track { at, tick, velocity });
+        Some(d)
+    }
+}
+
+impl TargetSensor for CameraSensor {
+    fn reset(&mut self, world: &World, seed: u64) {
+        let scenario = world.scenario();
+        let mut spec = scenario.camera;
+        if let Some(n) = self.traffic {
+            spec.traffic = n;
+        }
+        self.camera = Some(Camera::new(spec, world, seed));
+        self.last_tick = world.tick();
+        self.track = None;
+        // A family draws its roads per episode: the map is the episode's.
+        let map = road_map_of(&scenario.roads);
+        let arena = Arena::square(scenario.side_m as f32);
+        let t = &scenario.target;
+        let mut cfg = BeliefConfig::for_speeds(t.speed_min as f32, t.speed_max as f32);
+        cfg.seed = derive_seed(seed, BELIEF_STREAM);
+        cfg.miss_probability = MISS_PROBABILITY;
+        let clutter = Clutter {
+            look_alikes: spec.traffic as f32,
+            false_alarms_per_frame: FALSE_ALARMS_PER_FRAME,
+        };
+        let belief = RoadMap::load(&map, &arena)
+            .ok()
+            .map(|m| Belief::new(&m, cfg));
+        self.belief = belief.map(|belief| RoadBelief {
+            map,
+            arena,
+            belief,
+            clutter,
+        });
+    }
+
+    fn sense(&mut self, world: &World) -> Option<Vector3<f64>> {
+        let camera = self.camera.as_mut()?;
+        // The traffic drives once a tick (the world asks once a tick).
+        while self.last_tick < world.tick() {
+            camera.step(world);
+            self.last_tick += 1;
+        }
+        camera.render(world, &mut self.frame);
+        let eye = world.uav_position();
+        let footprint_m = 2.0 * world.scenario().fov.half_width_m(eye.z);
+        let side = self.frame.side;
+        self.detector
+            .detect(
+                &self.frame.pixels,
+                side,
+                footprint_m as f32,
+                &mut self.scratch,
+                &mut self.found,
+            )
+            .ok()?;
+        let d = match self.belief.as_mut() {
+            Some(b) => CameraSensor::by_belief(b, world, &self.found)?,
+            None => self.by_track(world)?,
+        };
         Some(Vector3::new(
             f64::from(d.east_m),
             f64::from(d.north_m),

@@ -124,6 +124,37 @@ impl BeliefConfig {
     }
 }
 
+/// What else the camera reports as a car, for [`Belief::associate`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Clutter {
+    /// Cars that look like the target on the map's roads.
+    pub look_alikes: f32,
+    /// The detector's false alarms in a frame.
+    pub false_alarms_per_frame: f32,
+}
+
+impl Clutter {
+    /// The expected clutter at a detection on a road, in the units of
+    /// [`Belief::associate`]'s masses: its density times a detection's
+    /// Gaussian (`2 pi sigma^2` of ground, `sigma` the detection's error).
+    /// Look-alikes spread evenly along the map's roads, `sigma` across
+    /// them (a density of `n / (L sqrt(2 pi) sigma)` a square metre, `L`
+    /// the roads' length); false alarms evenly over the footprint's
+    /// square.
+    pub fn odds(&self, map: &RoadMap<'_>, p: &Perception, sigma_m: f32) -> f32 {
+        let gaussian = 2.0 * core::f32::consts::PI * sigma_m * sigma_m;
+        let roads: f32 = (0..map.n_edges()).map(|e| map.edge_length(e)).sum();
+        let on_roads = if roads > 0.0 {
+            self.look_alikes * gaussian
+                / (roads * libm::sqrtf(2.0 * core::f32::consts::PI) * sigma_m.max(1e-3))
+        } else {
+            0.0
+        };
+        let fov = p.vehicle.fov_half_width_m(p.uav_m[2]).max(1.0);
+        on_roads + self.false_alarms_per_frame * gaussian / (4.0 * fov * fov)
+    }
+}
+
 /// One hypothesis: a place on a road, heading one way, at a speed.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Particle {
@@ -307,17 +338,96 @@ impl Belief {
     /// One tick: predict from the last perception's tick to `p`'s, then
     /// weigh by what `p` says the camera saw (module docs).
     pub fn update(&mut self, map: &RoadMap<'_>, p: &Perception) {
-        let ticks = self
-            .last_tick
-            .map_or(0, |t| p.tick.saturating_sub(t).min(MAX_PREDICT_TICKS));
-        self.last_tick = Some(p.tick);
-        for _ in 0..ticks {
-            self.predict(map);
-        }
+        self.advance(map, p.tick);
         match p.target_from_uav_m {
             Some(rel) => self.detected(map, [p.uav_m[0] + rel[0], p.uav_m[1] + rel[1]]),
             None => self.not_seen(map, p),
         }
+    }
+
+    /// The prediction half of [`Belief::update`]: drives the particles on
+    /// from the last perception's tick to `tick` (at most
+    /// [`MAX_PREDICT_TICKS`]), so that [`Belief::associate`] weighs
+    /// detections against where the target can be now. An update at
+    /// `tick` after this predicts nothing more.
+    pub fn advance(&mut self, map: &RoadMap<'_>, tick: u32) {
+        let ticks = self
+            .last_tick
+            .map_or(0, |t| tick.saturating_sub(t).min(MAX_PREDICT_TICKS));
+        self.last_tick = Some(tick);
+        for _ in 0..ticks {
+            self.predict(map);
+        }
+    }
+
+    /// Whether a detection has placed the particles since the last reset
+    /// (or since everywhere they could be was seen empty).
+    pub fn anchored(&self) -> bool {
+        self.anchored
+    }
+
+    /// Which of `places` (detections on the ground, metres) is the target,
+    /// by the belief advanced to `p`'s tick ([`Belief::advance`]); `None`
+    /// when none of them is likelier the target than another car.
+    ///
+    /// Each place is weighed by the belief's mass near it: each particle's
+    /// weight times a Gaussian of its distance
+    /// ([`BeliefConfig::detection_sigma_m`]), 1 on the particle. "None of
+    /// them" is weighed by the mass the camera could not have seen from
+    /// `p` (outside the footprint's inscribed disk or hidden by a
+    /// building, as [`Belief::update`] judges it) plus the mass it could
+    /// have, times [`BeliefConfig::miss_probability`]. The likeliest place
+    /// wins over "none" when its mass is more than that times the odds of
+    /// `clutter` there (probabilistic data association's odds, decided for
+    /// the likeliest place; [`Clutter::odds`]).
+    ///
+    /// Before the first detection (not [`Belief::anchored`]) the belief
+    /// says nothing: the place nearest the camera wins, as the target
+    /// starts below the vehicle.
+    pub fn associate(
+        &self,
+        map: &RoadMap<'_>,
+        p: &Perception,
+        places: &[[f32; 2]],
+        clutter: &Clutter,
+    ) -> Option<usize> {
+        let nearest_camera = |a: &[f32; 2]| libm::hypotf(a[0] - p.uav_m[0], a[1] - p.uav_m[1]);
+        if !self.anchored {
+            return (0..places.len()).min_by(|&a, &b| {
+                nearest_camera(&places[a]).total_cmp(&nearest_camera(&places[b]))
+            });
+        }
+        let mut all = [[0.0; 2]; MAX_PARTICLES];
+        let here = self.places_into(map, &mut all);
+        let s2 = (2.0 * self.cfg.detection_sigma_m * self.cfg.detection_sigma_m).max(1e-6);
+        let mass_near = |at: &[f32; 2]| -> f32 {
+            here.iter()
+                .zip(self.weights())
+                .map(|(q, w)| {
+                    let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
+                    w * libm::expf(-d2 / s2)
+                })
+                .sum()
+        };
+        let (best, mass) = places
+            .iter()
+            .enumerate()
+            .map(|(i, at)| (i, mass_near(at)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        let radius = p.vehicle.fov_half_width_m(p.uav_m[2]);
+        let unseen: f32 = here
+            .iter()
+            .zip(self.weights())
+            .map(|(q, w)| {
+                if would_see(p, radius, *q) {
+                    w * self.cfg.miss_probability
+                } else {
+                    *w
+                }
+            })
+            .sum();
+        let odds = clutter.odds(map, p, self.cfg.detection_sigma_m);
+        (mass > odds * unseen).then_some(best)
     }
 
     /// The junctions particle `p` left and drives to.
@@ -499,11 +609,7 @@ impl Belief {
         let mut total = 0.0;
         for i in 0..self.n {
             let q = self.position(map, &self.particles[i]);
-            let dx = q[0] - p.uav_m[0];
-            let dy = q[1] - p.uav_m[1];
-            let in_view = dx * dx + dy * dy <= radius * radius
-                && p.obstacles.iter().all(|o| !hides(o, p.uav_m, q));
-            if in_view {
+            if would_see(p, radius, q) {
                 self.weights[i] *= self.cfg.miss_probability;
             }
             total += self.weights[i];
@@ -590,6 +696,16 @@ fn nearest_on(map: &RoadMap<'_>, edge: usize, at: [f32; 2]) -> (f32, f32) {
         libm::hypotf(at[0] - q[0], at[1] - q[1]),
         s * libm::sqrtf(len2),
     )
+}
+
+/// Whether the camera at `p`'s position would see a target at the ground
+/// point `q`: inside the footprint's inscribed disk of `radius` (the
+/// caller's, worked out once for all the particles), and no known
+/// building ([`hides`]) in the way.
+fn would_see(p: &Perception, radius: f32, q: [f32; 2]) -> bool {
+    let dx = q[0] - p.uav_m[0];
+    let dy = q[1] - p.uav_m[1];
+    dx * dx + dy * dy <= radius * radius && p.obstacles.iter().all(|o| !hides(o, p.uav_m, q))
 }
 
 /// Whether building `o`, widened by [`SIGHT_MARGIN_M`], hides the ground
@@ -729,5 +845,59 @@ mod tests {
         };
         let back = b.turn(&map, north);
         assert_eq!((back.edge, b.ends(&map, &back)), (2, [3, 1]));
+    }
+
+    #[test]
+    fn association_takes_the_car_the_belief_expects_and_none_while_it_hides() {
+        let bytes = t_map();
+        let map = RoadMap::load(&bytes, &Arena::square(100.0)).unwrap();
+        let cfg = BeliefConfig::for_speeds(0.5, 1.5);
+        let none = Clutter::default();
+        let traffic = Clutter {
+            look_alikes: 8.0,
+            false_alarms_per_frame: 0.01,
+        };
+        let camera = [20.0, 50.0, 30.0];
+        // Before any sighting: the car nearest the camera.
+        let fresh = Belief::new(&map, cfg);
+        let cars = [[35.0, 50.0], [22.0, 50.0], [50.0, 60.0]];
+        let p = perception(0, camera, None);
+        assert_eq!(fresh.associate(&map, &p, &cars, &traffic), Some(1));
+        // Seen at (20, 50): a tick on, the car a move away is the target,
+        // not one 15 m down the road, and not one off every road.
+        let mut b = Belief::new(&map, cfg);
+        b.update(&map, &perception(0, camera, Some([20.0, 50.0])));
+        b.advance(&map, 1);
+        let p = perception(1, camera, None);
+        let cars = [[35.0, 50.0], [20.0, 60.0], [21.0, 50.0]];
+        assert_eq!(b.associate(&map, &p, &cars, &traffic), Some(2));
+        // Under a roof at (20, 50), the target is likelier hidden there
+        // than the car 15 m away, with traffic about; with no clutter
+        // expected, that car is the best there is.
+        let mut roofed = perception(1, camera, None);
+        roofed
+            .push_obstacle(Obstacle::new(20.0, 50.0, 5.0, 20.0))
+            .unwrap();
+        let far = [[35.0, 50.0]];
+        assert_eq!(b.associate(&map, &roofed, &far, &traffic), None);
+        assert_eq!(b.associate(&map, &roofed, &far, &none), Some(0));
+        assert_eq!(b.associate(&map, &roofed, &[], &none), None);
+    }
+
+    #[test]
+    fn advancing_first_changes_nothing_an_update_would_do() {
+        let bytes = t_map();
+        let map = RoadMap::load(&bytes, &Arena::square(100.0)).unwrap();
+        let cfg = BeliefConfig::for_speeds(0.5, 1.5);
+        let (mut a, mut b) = (Belief::new(&map, cfg), Belief::new(&map, cfg));
+        let camera = [20.0, 50.0, 30.0];
+        for tick in 0..30 {
+            let seen = (tick % 3 == 0).then_some([20.0 + tick as f32, 50.0]);
+            let p = perception(tick * 2, camera, seen);
+            a.update(&map, &p);
+            b.advance(&map, p.tick);
+            b.update(&map, &p);
+            assert_eq!((a.particles(), a.weights()), (b.particles(), b.weights()));
+        }
     }
 }
