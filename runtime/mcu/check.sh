@@ -171,12 +171,19 @@ fi
 detector_instructions="$(awk -v c="$calibration" -v n="$(field detect_repeats)" -v d="$(field systick_detect)" \
     'BEGIN { printf "%.0f", d * (2000000 / c) / n }')"
 detector_macs="$(field detector_macs)"
+# The convolutions alone on the same network input (no resampling, no
+# peaks): the figure cmsis-nn/bench.sh sets beside CMSIS-NN's kernels.
+detector_conv_instructions="$(awk -v c="$calibration" -v n="$(field detect_repeats)" -v d="$(field systick_convs)" \
+    'BEGIN { printf "%.0f", d * (2000000 / c) / n }')"
 detector_ram=$(($(field detector_scratch) + $(field stack_detect)))
 detector_blob_bytes="$(stat -c %s "$repo/policies/detector.tfdet")"
 general_blob_bytes="$(stat -c %s "$repo/policies/general.tfdqn")"
 awk -v i="$detector_instructions" -v m="$detector_macs" -v s="$(field detector_side)" -v r="$detector_ram" \
     -v b="$detector_blob_bytes" -v g="$general_blob_bytes" 'BEGIN {
     printf "mcu-check: detector, a %d x %d network input: %.0f instructions a frame (%.2f per MAC, %d MACs), %.1f frames/s at 168 MHz at one instruction a cycle; RAM %d bytes (scratch and stack); blob %d bytes, with general.tfdqn %d bytes of flash\n", s, s, i, i / m, m, 168e6 / i, r, b, b + g
+}'
+awk -v c="$detector_conv_instructions" -v m="$detector_macs" 'BEGIN {
+    printf "mcu-check: the detector'"'"'s convolutions alone: %.0f instructions (%.2f per MAC)\n", c, c / m
 }'
 
 if [ -n "$json_out" ]; then
@@ -217,6 +224,8 @@ if [ -n "$json_out" ]; then
   "detector_macs": $detector_macs,
   "detector_instructions": $detector_instructions,
   "detector_instructions_per_mac": $(awk -v i="$detector_instructions" -v m="$detector_macs" 'BEGIN { printf "%.4f", i / m }'),
+  "detector_conv_instructions": $detector_conv_instructions,
+  "detector_conv_digest": "$(field conv_digest)",
   "detector_scratch_bytes": $(field detector_scratch),
   "stack_detect_bytes": $(field stack_detect),
   "detector_ram_bytes": $detector_ram,

@@ -701,7 +701,11 @@ fn nearest_on(map: &RoadMap<'_>, edge: usize, at: [f32; 2]) -> (f32, f32) {
 /// Whether the camera at `p`'s position would see a target at the ground
 /// point `q`: inside the footprint's inscribed disk of `radius` (the
 /// caller's, worked out once for all the particles), and no known
-/// building ([`hides`]) in the way.
+/// building ([`hides`]) in the way. It and `hides` are inlined by force:
+/// once [`Belief::associate`] called them too, the Cortex-M4F's opt-level
+/// `s` kept them out of line, a call per particle and building in every
+/// update (runtime/mcu/check.sh, `belief_instructions`, 4 % more).
+#[inline(always)]
 fn would_see(p: &Perception, radius: f32, q: [f32; 2]) -> bool {
     let dx = q[0] - p.uav_m[0];
     let dy = q[1] - p.uav_m[1];
@@ -712,6 +716,7 @@ fn would_see(p: &Perception, radius: f32, q: [f32; 2]) -> bool {
 /// point `g` from the camera at `uav`: the segment between them passes
 /// through it (a point under its roof included). The world's test
 /// (`world::geometry::Cylinder::blocks_segment`), in `f32`.
+#[inline(always)]
 fn hides(o: &Obstacle, uav: [f32; 3], g: [f32; 2]) -> bool {
     if !o.is_finite() {
         return false;

@@ -23,6 +23,9 @@
 //!   network input side of the frame `systick_detect` times;
 //! - `systick_detect`: SysTick ticks of [`DETECT_REPEATS`] detections of the
 //!   golden frame from the highest altitude (the largest network input);
+//! - `systick_convs`, `conv_digest`: SysTick ticks of as many runs of the
+//!   detector's convolutions alone on that frame's network input, and the
+//!   heat map's digest (what `cmsis-nn/bench.sh` holds CMSIS-NN to);
 //! - `systick_infer`, `systick_step`, `systick_belief`: SysTick ticks (the
 //!   board's 25 MHz core clock) of [`REPEATS`] forward passes over the
 //!   golden vectors, of as many `Agent::step` ticks, and of as many belief
@@ -57,6 +60,9 @@ static DETECTOR_VECTORS: &str = include_str!("../../tests/data/detector_vectors.
 const FRAME_SIDE: usize = 96;
 /// The detector's scratch, on the stack of `main`: more than it declares.
 const DETECTOR_SCRATCH: usize = 48 * 1024;
+/// Each buffer of the convolutions' count (network input, and each
+/// layer's output): the shipped detector's largest activation is 18 KiB.
+const CONV_BUFFER: usize = 24 * 1024;
 /// Detections timed (each is millions of instructions: four stay far from
 /// SysTick's 671 M-instruction wrap).
 const DETECT_REPEATS: u32 = 4;
@@ -78,7 +84,13 @@ fn same_detections(found: &runtime::detector::Detections, text: &str) -> bool {
         let row = words.next().and_then(|w| u32::from_str_radix(w, 16).ok());
         let col = words.next().and_then(|w| u32::from_str_radix(w, 16).ok());
         let level = words.next().and_then(|w| w.parse::<i8>().ok());
-        if (row, col, level) != (Some(d.row_px.to_bits()), Some(d.col_px.to_bits()), Some(d.level)) {
+        if (row, col, level)
+            != (
+                Some(d.row_px.to_bits()),
+                Some(d.col_px.to_bits()),
+                Some(d.level),
+            )
+        {
             return false;
         }
     }
@@ -200,7 +212,9 @@ fn main() -> ! {
         }
         let same_heat = detector
             .heat_map(frame, FRAME_SIDE, footprint, &mut scratch)
-            .is_ok_and(|(heat, _, _)| runtime::detector::fnv1a(heat.iter().map(|&v| v as u8)) == digest);
+            .is_ok_and(|(heat, _, _)| {
+                runtime::detector::fnv1a(heat.iter().map(|&v| v as u8)) == digest
+            });
         let painted = stack::paint(PAINT_BYTES);
         let ran = detector.detect(frame, FRAME_SIDE, footprint, &mut scratch, &mut found);
         stack_detect = stack_detect.max(painted.used_below());
@@ -215,7 +229,8 @@ fn main() -> ! {
         .chunks_exact(FRAME_SIDE * FRAME_SIDE)
         .nth(highest.1)
         .unwrap_or(&[]);
-    let side = runtime::detector::input_side(FRAME_SIDE, highest.0, detector.gsd_m(), detector.max_side());
+    let side =
+        runtime::detector::input_side(FRAME_SIDE, highest.0, detector.gsd_m(), detector.max_side());
     hprintln!("detector_side={}", side);
     hprintln!("detector_macs={}", detector.macs(side));
 
@@ -310,6 +325,46 @@ fn main() -> ! {
         }
         black_box(found.len());
     });
+    // The convolutions alone (no resampling, no peaks) on the timed
+    // frame's network input, which stays in its own buffer while the
+    // layers ping-pong between two others: what
+    // runtime/mcu/cmsis-nn/bench.sh runs CMSIS-NN's kernels on.
+    let mut conv_in = [0i8; CONV_BUFFER];
+    let mut ping = [0i8; CONV_BUFFER];
+    let mut pong = [0i8; CONV_BUFFER];
+    let fits = side * side <= CONV_BUFFER
+        && detector
+            .layers()
+            .iter()
+            .scan(side, |s, l| {
+                *s = l.out_side(*s);
+                Some(*s * *s * l.out_ch)
+            })
+            .all(|n| n <= CONV_BUFFER);
+    if fits {
+        runtime::detector::resample(timed, FRAME_SIDE, side, &mut conv_in[..side * side]);
+    }
+    let mut conv_digest = 0;
+    let conv_ticks = systick_ticks(&mut core.SYST, || {
+        for _ in 0..DETECT_REPEATS {
+            if !fits {
+                break;
+            }
+            let mut cur = side;
+            let mut into_ping = true;
+            for (i, l) in black_box(&detector).layers().iter().enumerate() {
+                cur = match (i, into_ping) {
+                    (0, _) => l.run(&conv_in, cur, &mut ping),
+                    (_, true) => l.run(&pong, cur, &mut ping),
+                    (_, false) => l.run(&ping, cur, &mut pong),
+                };
+                into_ping = !into_ping;
+            }
+            // The last layer wrote the buffer before the flip.
+            let heat = if into_ping { &pong } else { &ping };
+            conv_digest = runtime::detector::fnv1a(heat[..cur * cur].iter().map(|&v| v as u8));
+        }
+    });
     // The calibration: a loop of exactly two instructions per iteration.
     let calibration = systick_ticks(&mut core.SYST, || {
         let n: u32 = 1_000_000;
@@ -327,11 +382,15 @@ fn main() -> ! {
     hprintln!("systick_belief={}", belief_ticks);
     hprintln!("detect_repeats={}", DETECT_REPEATS);
     hprintln!("systick_detect={}", detect_ticks);
-    debug::exit(if matched == total && total > 0 && det_matched == det_total && det_total > 0 {
-        debug::EXIT_SUCCESS
-    } else {
-        debug::EXIT_FAILURE
-    });
+    hprintln!("systick_convs={}", conv_ticks);
+    hprintln!("conv_digest={:08x}", conv_digest);
+    debug::exit(
+        if matched == total && total > 0 && det_matched == det_total && det_total > 0 {
+            debug::EXIT_SUCCESS
+        } else {
+            debug::EXIT_FAILURE
+        },
+    );
     tfdqn_mcu::halt()
 }
 
