@@ -249,6 +249,104 @@ fn resumed_run_ends_with_the_same_weights() {
 }
 
 #[test]
+fn a_run_trains_and_is_judged_on_the_camera() {
+    let dir = scratch_dir("train-camera").join("run");
+    // The camera renders every tick: the smallest run that exports.
+    let d = dir.display().to_string();
+    tfdqn_ok(&[
+        "train",
+        "--scenario",
+        "paper-n3",
+        "--out",
+        &d,
+        "--quiet",
+        "--allow-low-agreement",
+        "--steps",
+        "600",
+        "--n-envs",
+        "2",
+        "--hidden",
+        "16,16",
+        "--set",
+        "learning_starts=200",
+        "--set",
+        "eval_episodes=1",
+        "--set",
+        "calibration_states=50",
+        "--set",
+        "select_episodes=1",
+        "--sensor",
+        "camera",
+        "--detector",
+        &common::repo_path("policies/detector.tfdet")
+            .display()
+            .to_string(),
+        "--traffic",
+        "3",
+    ]);
+    let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(
+        config.contains("[camera]") && config.contains("traffic = 3"),
+        "{config}"
+    );
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(eval["sensor"], "camera", "the blob is judged on its sensor");
+    assert_eq!(eval["traffic"], 3);
+    // A run on the truth writes no [camera] (older configs read the same).
+    let truth = scratch_dir("train-camera-truth").join("run");
+    train(&truth, &["--no-export"]);
+    let config = std::fs::read_to_string(truth.join("config.toml")).unwrap();
+    assert!(!config.contains("camera"), "{config}");
+    let o = scratch_dir("train-camera-bad")
+        .join("x")
+        .display()
+        .to_string();
+    let base = ["train", "--scenario", "paper-n3", "--out", &o];
+    let with = |extra: &[&str]| -> Vec<String> {
+        base.iter().chain(extra).map(|s| s.to_string()).collect()
+    };
+    let check = |extra: &[&str], want: &[&str]| {
+        let args = with(extra);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        check_err(&args, want);
+    };
+    check(&["--traffic", "3"], &["--traffic", "--sensor camera"]);
+    check(
+        &["--sensor", "sonar"],
+        &["--sensor sonar", "truth", "camera"],
+    );
+    let detector = common::repo_path("policies/detector.tfdet")
+        .display()
+        .to_string();
+    check(
+        &[
+            "--sensor",
+            "camera",
+            "--detector",
+            &detector,
+            "--traffic",
+            "99",
+        ],
+        &["camera.traffic", "at most 32"],
+    );
+    check(
+        &["--sensor", "camera", "--detector", "no-such.tfdet"],
+        &["--detector no-such.tfdet"],
+    );
+    let policy = common::repo_path("policies/paper-n3.tfdqn");
+    check(
+        &[
+            "--sensor",
+            "camera",
+            "--detector",
+            &policy.display().to_string(),
+        ],
+        &["camera.detector", "not a tfdqn detector blob"],
+    );
+}
+
+#[test]
 fn bad_input_is_a_clear_error() {
     let root = scratch_dir("train-bad");
     let o = root.join("x").display().to_string();

@@ -177,6 +177,14 @@ pub struct Config {
     /// scenario's own dynamics in every episode.
     #[serde(default)]
     pub domain: Option<crate::domain::Domain>,
+    /// What senses the target in training, validation and calibration
+    /// (`[camera]`, docs/camera.md): `None`, the scenario's `[sensor]` (the
+    /// target's true offset, with its noise and misses); set, the camera's
+    /// frames through a detector blob, as `eval --sensor camera` flies.
+    /// Missing from a config written before it existed, and left out of
+    /// one written without it: the truth, as those runs trained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraSensing>,
     /// Double DQN (TF-DDQN): the online network picks the next action, the target network values it.
     pub double: bool,
     /// Dueling head `Q = V + A - mean(A)` (folded into one dense layer at export).
@@ -257,6 +265,54 @@ pub struct Config {
     pub select_episodes: u64,
 }
 
+/// A run's camera sensor (`Config::camera`): `perception::CameraSensor`
+/// on the detector blob at `detector`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSensing {
+    /// The detector blob (`.tfdet`), as given (relative to where the run
+    /// starts, or absolute).
+    pub detector: String,
+    /// Look-alike cars on the roads (at most `world::camera::MAX_TRAFFIC`);
+    /// `None`: the scenario's `[camera] traffic`.
+    #[serde(default)]
+    pub traffic: Option<u32>,
+}
+
+impl CameraSensing {
+    /// A world sensor on the detector: the blob is read and checked once a
+    /// process (`Config::validate` does it first, so a bad file is an error
+    /// before training starts) and then kept, since every camera sensor
+    /// borrows its weights for the process's lifetime.
+    pub fn sensor(&self) -> anyhow::Result<Box<dyn world::TargetSensor>> {
+        use std::collections::HashMap;
+        use std::sync::{Mutex, OnceLock};
+        static BLOBS: OnceLock<Mutex<HashMap<String, &'static [u8]>>> = OnceLock::new();
+        let mut blobs = BLOBS
+            .get_or_init(Mutex::default)
+            .lock()
+            .map_err(|_| anyhow::anyhow!("the detector cache was poisoned by a panic"))?;
+        let bytes = match blobs.get(&self.detector) {
+            Some(&b) => b,
+            None => {
+                let path = std::path::Path::new(&self.detector);
+                let b =
+                    base::input_file::read(path, runtime::host::policy_blob::MAX_BLOB_FILE_BYTES)
+                        .map_err(|e| anyhow::anyhow!("config camera.detector: {e}"))?;
+                let b: &'static [u8] = Box::leak(b.into_boxed_slice());
+                blobs.insert(self.detector.clone(), b);
+                b
+            }
+        };
+        let detector = runtime::detector::Detector::load(bytes)
+            .map_err(|e| anyhow::anyhow!("config camera.detector {}: {e}", self.detector))?;
+        Ok(Box::new(perception::CameraSensor::new(
+            detector,
+            self.traffic,
+        )))
+    }
+}
+
 fn default_distill_weight() -> f64 {
     1.0
 }
@@ -296,6 +352,7 @@ impl Config {
             observation: ObsContract::V1,
             drop_features: Vec::new(),
             domain: None,
+            camera: None,
             double: true,
             dueling: true,
             n_step: 3,
@@ -366,6 +423,15 @@ impl Config {
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         if let Some(d) = &self.domain {
             d.validate()?;
+        }
+        if let Some(c) = &self.camera {
+            ensure!(
+                c.traffic.is_none_or(|n| n <= world::camera::MAX_TRAFFIC),
+                "config camera.traffic = {:?}: at most {} look-alike cars",
+                c.traffic,
+                world::camera::MAX_TRAFFIC
+            );
+            c.sensor()?;
         }
         ensure!(
             self.drop_features.is_empty() || self.observation == ObsContract::V2,

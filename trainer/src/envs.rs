@@ -85,6 +85,10 @@ impl Env {
             .without(&cfg.drop_features)
             .with_sweep(cfg.sweep);
         env.domain = cfg.domain.clone();
+        // `Config::validate` has read the detector already: here it cannot
+        // fail, and a run is only built from a validated config.
+        let sensor = cfg.camera.as_ref().and_then(|c| c.sensor().ok());
+        env.world.set_sensor(sensor);
         env
     }
 

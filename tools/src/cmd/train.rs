@@ -69,6 +69,21 @@ pub struct Args {
     /// TD loss: `squared` or `huber`.
     #[arg(long)]
     pub loss: Option<String>,
+    /// What senses the target in training: `truth` (the scenario's
+    /// `[sensor]`) or `camera` (the camera's frames through `--detector`,
+    /// config `[camera]`; docs/camera.md). Training on the camera renders
+    /// every tick's frame, several times slower.
+    #[arg(long)]
+    pub sensor: Option<String>,
+    /// The detector blob `--sensor camera` trains on (default
+    /// `policies/detector.tfdet`; recorded in the config as an absolute
+    /// path).
+    #[arg(long, value_name = "FILE.tfdet")]
+    pub detector: Option<PathBuf>,
+    /// Look-alike cars on the roads under `--sensor camera` (default: the
+    /// scenario's `[camera] traffic`).
+    #[arg(long)]
+    pub traffic: Option<u32>,
     /// Any config field, `FIELD=VALUE` (VALUE in TOML syntax); repeatable.
     #[arg(long = "set", value_name = "FIELD=VALUE")]
     pub set: Vec<String>,
@@ -172,6 +187,7 @@ pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
     if cfg.lr_floor > cfg.lr {
         cfg.lr_floor = cfg.lr;
     }
+    cfg.camera = camera_sensing(a, cfg.camera.take())?;
     if let Some(l) = &a.loss {
         let mut t = toml::Table::new();
         t.insert("loss".into(), toml::Value::String(l.clone()));
@@ -180,6 +196,56 @@ pub fn resolve_config(a: &Args) -> anyhow::Result<Config> {
     cfg.validate()?;
     world::Scenario::load(&cfg.scenario)?;
     Ok(cfg)
+}
+
+/// The run's camera sensor from `--sensor`, `--detector` and `--traffic`
+/// over what the config gave (`given`).
+fn camera_sensing(
+    a: &Args,
+    given: Option<trainer::config::CameraSensing>,
+) -> anyhow::Result<Option<trainer::config::CameraSensing>> {
+    let flags = a.detector.is_some() || a.traffic.is_some();
+    match a.sensor.as_deref() {
+        Some("truth") => {
+            anyhow::ensure!(
+                !flags,
+                "--detector and --traffic set the camera: they need --sensor camera, not truth"
+            );
+            Ok(None)
+        }
+        Some("camera") | None => {
+            if a.sensor.is_none() && given.is_none() {
+                anyhow::ensure!(
+                    !flags,
+                    "--detector and --traffic set the camera: they need --sensor camera"
+                );
+                return Ok(None);
+            }
+            // A detector named here (or the default) is recorded as an
+            // absolute path, as teachers are: `--resume` finds it again
+            // from anywhere.
+            let named = match (&a.detector, &given) {
+                (Some(p), _) => Some(p.clone()),
+                (None, None) => Some(PathBuf::from("policies/detector.tfdet")),
+                (None, Some(_)) => None,
+            };
+            let detector = match named {
+                Some(p) => std::fs::canonicalize(&p)
+                    .with_context(|| format!("--detector {}", p.display()))?
+                    .to_string_lossy()
+                    .into_owned(),
+                None => given
+                    .as_ref()
+                    .map(|c| c.detector.clone())
+                    .unwrap_or_default(),
+            };
+            Ok(Some(trainer::config::CameraSensing {
+                detector,
+                traffic: a.traffic.or(given.and_then(|c| c.traffic)),
+            }))
+        }
+        Some(other) => bail!("--sensor {other}: one of `truth` or `camera`"),
+    }
 }
 
 /// What a finished `train` produced.
@@ -233,6 +299,9 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
             ("--n-step", a.n_step.is_some()),
             ("--prioritized", a.prioritized.is_some()),
             ("--loss", a.loss.is_some()),
+            ("--sensor", a.sensor.is_some()),
+            ("--detector", a.detector.is_some()),
+            ("--traffic", a.traffic.is_some()),
         ]
         .into_iter()
         .filter_map(|(flag, on)| on.then_some(flag))
@@ -352,13 +421,24 @@ pub fn train(a: &Args) -> anyhow::Result<Trained> {
         None,
         a.allow_low_agreement,
     )?;
-    // The blob flies as the firmware flies it, with the sweep, however it trained.
-    let e = eval::evaluate(
-        &config.scenario,
+    // The blob flies as the firmware flies it, with the sweep, however it
+    // trained, on the sensor it trained on.
+    let sensor = match &config.camera {
+        Some(c) => ::eval::policies::Sensor::camera(Path::new(&c.detector), c.traffic)?,
+        None => ::eval::policies::Sensor::Truth,
+    };
+    let e = eval::evaluate_with(
+        world::Scenario::load(&config.scenario)?,
         &blob.display().to_string(),
         config.eval_episodes,
         0,
         a.quiet,
+        ::eval::policies::Flight {
+            sensor,
+            ..Default::default()
+        },
+        false,
+        crate::cmd::default_jobs(),
     )?;
     output::write_json(&dir.join("eval.json").display().to_string(), &e.to_json())?;
     Ok(Trained {
