@@ -101,6 +101,16 @@ pub struct DenseLayer<'a> {
     /// range, so `bias + dot` cannot overflow and needs no saturation
     /// (decided once, at load).
     pub(crate) bias_headroom: bool,
+    /// Whether every shift is a right shift (`-31..=-1`), so each channel
+    /// takes [`crate::quant::requantize_right`] with no test of its shift
+    /// (decided once, at load).
+    pub(crate) right_shifts: bool,
+    /// Whether every bias is at most [`MAX_DOT`] inside `±2^30`, so
+    /// `bias + dot` stays below `2^30` in magnitude and doubles without
+    /// overflow: on the Cortex-M4F requantisation's high multiply is then one
+    /// `SMMULR` ([`crate::quant::requantize_right_small`]; decided once, at
+    /// load).
+    pub(crate) small_sums: bool,
 }
 
 /// Largest `|dot product|` of a layer: `MAX_WIDTH` products of an int8
@@ -478,11 +488,19 @@ impl<'a> Blob<'a> {
                 shifts: l.shifts,
                 output: l.output,
                 bias_headroom: false,
+                right_shifts: l
+                    .shifts
+                    .iter()
+                    .all(|&s| (-31..=-1).contains(&i8::from_le_bytes([s]))),
+                small_sums: false,
             };
             let layer = DenseLayer {
                 bias_headroom: layer
                     .biases()
                     .all(|b| (i32::MIN + MAX_DOT..=i32::MAX - MAX_DOT).contains(&b)),
+                small_sums: layer
+                    .biases()
+                    .all(|b| (-(1 << 30) + 1 + MAX_DOT..=(1 << 30) - 1 - MAX_DOT).contains(&b)),
                 ..layer
             };
             let first_scale = layer.weight_scales().next().unwrap_or(1.0);

@@ -11,7 +11,7 @@ use crate::action::{Action, ActionMask};
 use crate::blob::{Blob, DenseLayer};
 use crate::limits::{MAX_ACTIONS, MAX_WIDTH};
 use crate::observation::Observation;
-use crate::quant::{quantize_f32, requantize};
+use crate::quant::{quantize_f32, requantize, requantize_right, requantize_right_small};
 
 /// The last layer's accumulators: the quantised Q-values of one observation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -171,6 +171,8 @@ impl Kernel {
         Kernel
     }
 
+    fn forget(&mut self) {}
+
     #[inline(always)]
     fn dot4(&mut self, rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
         dot4(rows, x)
@@ -219,29 +221,37 @@ pub(crate) mod dsp {
     /// A view of a layer's input packed as `SMLAD` operands: for each four
     /// inputs `x0..x3`, the words `x0 | x2 << 16` and `x1 | x3 << 16`.
     ///
-    /// One lives for one call of [`dots`](super::dots): the next layer
-    /// rewrites the buffer in place, so the same view then holds other
-    /// numbers.
-    pub(super) struct Kernel<'a> {
-        /// The view `pairs` was packed from (empty before the first).
-        view: &'a [i16],
+    /// One serves a whole forward pass, so that its buffer is cleared once
+    /// rather than once a layer; [`Kernel::forget`] starts each layer, since
+    /// the layer before rewrote the input in place and the same view then
+    /// holds other numbers.
+    pub(super) struct Kernel {
+        /// Where the view `pairs` was packed from starts, and its length
+        /// (`(0, 0)`: none yet). An address, not a borrow: the buffer it
+        /// points into is rewritten between layers.
+        view: (usize, usize),
         pairs: [[u32; 2]; MAX_WIDTH / 4],
     }
 
-    impl<'a> Kernel<'a> {
+    impl Kernel {
         pub(super) fn new() -> Self {
             Kernel {
-                view: &[],
+                view: (0, 0),
                 pairs: [[0; 2]; MAX_WIDTH / 4],
             }
+        }
+
+        /// A new layer: nothing packed is current.
+        pub(super) fn forget(&mut self) {
+            self.view = (0, 0);
         }
 
         /// The sums of the other targets' `dot4`. `x` is packed unless it is
         /// the view packed last: `dots` reads one view, then the other, and
         /// never goes back.
         #[inline(always)]
-        pub(super) fn dot4(&mut self, rows: [&[u8]; ROWS], x: &'a [i16]) -> [i32; ROWS] {
-            if !core::ptr::eq(self.view, x) {
+        pub(super) fn dot4(&mut self, rows: [&[u8]; ROWS], x: &[i16]) -> [i32; ROWS] {
+            if self.view != (x.as_ptr() as usize, x.len()) {
                 self.pack(x);
             }
             let pairs = self.pairs.get(..x.len() / 4).unwrap_or(&[]);
@@ -251,12 +261,12 @@ pub(crate) mod dsp {
             [s0, s1, s2, s3]
         }
 
-        fn pack(&mut self, x: &'a [i16]) {
+        fn pack(&mut self, x: &[i16]) {
             let half = |v: i16| u32::from(v.cast_unsigned());
             for (pair, &[x0, x1, x2, x3]) in self.pairs.iter_mut().zip(x.as_chunks::<4>().0) {
                 *pair = [half(x0) | half(x2) << 16, half(x1) | half(x3) << 16];
             }
-            self.view = x;
+            self.view = (x.as_ptr() as usize, x.len());
         }
     }
 
@@ -347,7 +357,7 @@ fn four_rows<'a>(
 /// Sums cannot overflow: at most `MAX_WIDTH` products of at most
 /// `128 * 255` each, and int32 addition without overflow is associative, so
 /// the lane order gives the reference's sums bit for bit.
-fn dots(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH]) {
+fn dots(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH], kernel: &mut Kernel) {
     let (in_len, out_len) = (layer.in_len.min(MAX_WIDTH), layer.out_len.min(MAX_WIDTH));
     let span = padded(in_len).min(MAX_WIDTH);
     // `pad < LANES = LEAD`, so both views stay inside the buffer.
@@ -360,7 +370,7 @@ fn dots(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH]) {
         let end = (c + 1) * in_len;
         w.get(end.checked_sub(span)?..end)
     };
-    let mut kernel = Kernel::new();
+    kernel.forget();
     let mut c = 0;
     while c < out_len {
         let first = c.min(out_len.saturating_sub(ROWS));
@@ -423,14 +433,54 @@ fn add_bias(headroom: bool, bias: i32, sum: i32) -> i32 {
 /// A hidden layer: requantised, saturated, optionally clamped (ReLU) int8
 /// out, written back into `x` already centred on the output zero point (the
 /// next layer's input), zero up to the padded width.
-fn dense_requant(layer: &DenseLayer<'_>, x: &mut Input, acc: &mut [i32; MAX_WIDTH]) {
-    dots(layer, x, acc);
+fn dense_requant(
+    layer: &DenseLayer<'_>,
+    x: &mut Input,
+    acc: &mut [i32; MAX_WIDTH],
+    kernel: &mut Kernel,
+) {
+    dots(layer, x, acc, kernel);
     let zp_out = i32::from(layer.output.zero_point);
     let lo = if layer.relu {
         zp_out
     } else {
         i32::from(i8::MIN)
     };
+    // `clamp(scaled + zp, lo, 127) - zp` is `clamp(scaled, lo - zp, 127 - zp)`,
+    // saturation included: the centred value the next layer reads, directly.
+    let (lo, hi) = (lo - zp_out, i32::from(i8::MAX) - zp_out);
+    // Two loops, not a test per channel: a layer of right shifts (every
+    // layer the builder writes) needs no test of each shift.
+    // A ReLU layer whose zero point is -128 (the builder's) clamps to
+    // `[0, 255]`: one `USAT` on the Cortex-M4F, where bounds read from the
+    // layer take six instructions.
+    let clamp = move |v: i32| v.max(lo).min(hi);
+    match (layer.right_shifts, layer.small_sums) {
+        (true, true) if [lo, hi] == [0, 255] => {
+            requant_into::<2>(layer, acc, x, |v| v.clamp(0, 255))
+        }
+        (true, true) => requant_into::<2>(layer, acc, x, clamp),
+        (true, false) => requant_into::<1>(layer, acc, x, clamp),
+        _ => requant_into::<0>(layer, acc, x, clamp),
+    }
+    let n_out = layer.out_len.min(MAX_WIDTH);
+    if let Some(pad) = x.get_mut(LEAD + n_out..LEAD + padded(n_out).min(MAX_WIDTH)) {
+        pad.fill(0);
+    }
+}
+
+/// `layer`'s sums `acc`, biased, requantised and clamped (`clamp`), into
+/// `x` (centred on the output zero point). `HOW` is what the layer allows,
+/// decided at load: 2, right shifts and sums below `2^30`
+/// ([`requantize_right_small`]); 1, right shifts ([`requantize_right`]);
+/// 0, any ([`requantize`]). All three give the same values.
+#[inline(always)]
+fn requant_into<const HOW: u8>(
+    layer: &DenseLayer<'_>,
+    acc: &[i32; MAX_WIDTH],
+    x: &mut Input,
+    clamp: impl Fn(i32) -> i32,
+) {
     // Read as arrays (`as_chunks`), not `chunks_exact`: at opt-level `s`
     // LLVM stopped inlining `ChunksExact`'s iterator here once the link
     // grew (a call per channel, more instructions per forward pass on the
@@ -442,25 +492,29 @@ fn dense_requant(layer: &DenseLayer<'_>, x: &mut Input, acc: &mut [i32; MAX_WIDT
         .iter()
         .zip(layer.multipliers.as_chunks::<4>().0)
         .zip(layer.shifts.iter());
-    // `clamp(scaled + zp, lo, 127) - zp` is `clamp(scaled, lo - zp, 127 - zp)`,
-    // saturation included: the centred value the next layer reads, directly.
-    let (lo, hi) = (lo - zp_out, i32::from(i8::MAX) - zp_out);
     for ((dst, &sum), ((bias, mult), &shift)) in x[LEAD..].iter_mut().zip(acc.iter()).zip(params) {
         let (bias, mult) = (i32::from_le_bytes(*bias), i32::from_le_bytes(*mult));
         let acc = add_bias(layer.bias_headroom, bias, sum);
-        let scaled = requantize(acc, mult, i8::from_le_bytes([shift]));
+        let shift = i8::from_le_bytes([shift]);
+        let scaled = match HOW {
+            2 => requantize_right_small(acc, mult, shift),
+            1 => requantize_right(acc, mult, shift),
+            _ => requantize(acc, mult, shift),
+        };
         // In [-255, 255]: fits i16.
-        *dst = scaled.max(lo).min(hi) as i16;
-    }
-    let n_out = layer.out_len.min(MAX_WIDTH);
-    if let Some(pad) = x.get_mut(LEAD + n_out..LEAD + padded(n_out).min(MAX_WIDTH)) {
-        pad.fill(0);
+        *dst = clamp(scaled) as i16;
     }
 }
 
 /// The last layer: raw int32 accumulators.
-fn dense_acc(layer: &DenseLayer<'_>, x: &Input, acc: &mut [i32; MAX_WIDTH], output: &mut [i32]) {
-    dots(layer, x, acc);
+fn dense_acc(
+    layer: &DenseLayer<'_>,
+    x: &Input,
+    acc: &mut [i32; MAX_WIDTH],
+    output: &mut [i32],
+    kernel: &mut Kernel,
+) {
+    dots(layer, x, acc, kernel);
     for ((dst, &sum), bias) in output
         .iter_mut()
         .zip(acc.iter())
@@ -491,10 +545,11 @@ impl Blob<'_> {
         let Some((last, hidden)) = layers.split_last() else {
             return q;
         };
+        let mut kernel = Kernel::new();
         for layer in hidden {
-            dense_requant(layer, &mut centered, &mut acc);
+            dense_requant(layer, &mut centered, &mut acc, &mut kernel);
         }
-        dense_acc(last, &centered, &mut acc, &mut q.acc);
+        dense_acc(last, &centered, &mut acc, &mut q.acc, &mut kernel);
         q.scale = last.output.scale;
         q
     }

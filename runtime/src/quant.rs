@@ -102,6 +102,62 @@ pub fn requantize(x: i32, multiplier: i32, shift: i8) -> i32 {
     (lowered >> (right - 1)).wrapping_add(1) >> 1
 }
 
+/// [`requantize`] for a right shift (`shift` in `-31..=-1`), bit for bit,
+/// with no test of the shift: `right - 1` is `!shift`. A layer whose
+/// shifts are all right shifts (checked once, at load) takes it for every
+/// channel; other shifts give some value, never a panic.
+#[inline(always)]
+pub fn requantize_right(x: i32, multiplier: i32, shift: i8) -> i32 {
+    let high = ((i64::from(x) * i64::from(multiplier) + (1 << 30)) >> 31) as i32;
+    let lowered = high.wrapping_add(high >> 31);
+    lowered
+        .wrapping_shr(u32::from((!shift).cast_unsigned()))
+        .wrapping_add(1)
+        >> 1
+}
+
+/// [`requantize_right`] for `|x| < 2^30`, bit for bit: the rounded high
+/// half `(x M + 2^30) >> 31` is `(2x M + 2^31) >> 32`, the rounded high
+/// word of `2x` times `M`, which the Cortex-M4F's `SMMULR` gives in one
+/// instruction (elsewhere the same sum in `i64`). A layer whose sums stay
+/// below `2^30` (its biases checked once, at load) takes it; for a larger
+/// `x` it gives some value, never a panic.
+#[inline(always)]
+pub fn requantize_right_small(x: i32, multiplier: i32, shift: i8) -> i32 {
+    let high = rounded_high_word(x.wrapping_shl(1), multiplier);
+    let lowered = high.wrapping_add(high >> 31);
+    lowered
+        .wrapping_shr(u32::from((!shift).cast_unsigned()))
+        .wrapping_add(1)
+        >> 1
+}
+
+/// `(a b + 2^31) >> 32`: `SMMULR` on the Cortex-M4F.
+#[cfg(tfdqn_arm_dsp)]
+#[inline(always)]
+#[allow(unsafe_code, reason = "SMMULR has no stable intrinsic")]
+fn rounded_high_word(a: i32, b: i32) -> i32 {
+    let high;
+    // SAFETY: one register-only instruction: no memory, no stack, no flags.
+    unsafe {
+        core::arch::asm!(
+            "smmulr {h}, {a}, {b}",
+            h = out(reg) high,
+            a = in(reg) a,
+            b = in(reg) b,
+            options(pure, nomem, nostack, preserves_flags),
+        );
+    }
+    high
+}
+
+/// `(a b + 2^31) >> 32`, in `i64`.
+#[cfg(not(tfdqn_arm_dsp))]
+#[inline(always)]
+fn rounded_high_word(a: i32, b: i32) -> i32 {
+    ((i64::from(a) * i64::from(b) + (1 << 31)) >> 32) as i32
+}
+
 /// The left-shift side of [`requantize`] (multipliers of one and more),
 /// which the builder never writes: kept out of the hot loop.
 #[cold]
@@ -262,6 +318,34 @@ mod tests {
                     multiply_by_quantized_multiplier(x, m, shift),
                     "{x} {m} {shift}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn the_right_shift_paths_are_requantize() {
+        let mut rng = base::SplitMix64::new(0x51de);
+        let mut next = move || rng.next_u64();
+        let small = 1 << 30;
+        let edges = [-small + 1, -small / 2, -1, 0, 1, small / 2, small - 1];
+        let mults = [0, MIN_MULTIPLIER, MIN_MULTIPLIER + 1, i32::MAX];
+        for shift in MIN_SHIFT..=-1 {
+            let check = |x: i32, m: i32| {
+                let want = requantize(x, m, shift);
+                assert_eq!(requantize_right(x, m, shift), want, "{x} {m} {shift}");
+                if x.unsigned_abs() < 1 << 30 {
+                    assert_eq!(requantize_right_small(x, m, shift), want, "{x} {m} {shift}");
+                }
+            };
+            for &x in edges.iter().chain(&[i32::MIN, i32::MAX]) {
+                for &m in &mults {
+                    check(x, m);
+                }
+            }
+            for _ in 0..20_000 {
+                let r = next();
+                let m = MIN_MULTIPLIER + (r as i32 & (MIN_MULTIPLIER - 1));
+                check((r >> 32) as i32 >> (r & 7), m);
             }
         }
     }

@@ -11,7 +11,7 @@
 //! (`runtime::host::detector`) gives the same bytes.
 
 use crate::limits::{MAX_CONV_CHANNELS, MAX_CONV_PATCH};
-use crate::quant::requantize;
+use crate::quant::{requantize, requantize_right_small};
 
 /// Each output channel's dot product of its weight row (`plen` int8 values,
 /// rows one after another in `weights`) with the window `x`, into `acc`.
@@ -172,6 +172,7 @@ impl Conv<'_> {
         let mut pairs = [[0u32; 2]; MAX_CONV_PATCH / 4];
         let mut acc = [0i32; MAX_CONV_CHANNELS];
         let acc = &mut acc[..self.out_ch.min(MAX_CONV_CHANNELS)];
+        let fast = self.fast_requant();
         // On the Cortex-M4F, windows of whole groups of four channels and
         // whole kernel steps are packed straight from the int8 input.
         #[cfg(tfdqn_arm_dsp)]
@@ -191,7 +192,11 @@ impl Conv<'_> {
                         return out_side;
                     };
                     dots_packed(self.weights, plen, &pairs[..plen / 4], acc);
-                    self.requantize_into(pixel, acc, zp_out, lo);
+                    if fast {
+                        self.requantize_into::<true>(pixel, acc, zp_out, lo);
+                    } else {
+                        self.requantize_into::<false>(pixel, acc, zp_out, lo);
+                    }
                     continue;
                 }
                 self.gather(src, side, [oy, ox], &mut patch);
@@ -202,7 +207,11 @@ impl Conv<'_> {
                 dots(self.weights, plen, &patch[..plen], acc);
                 #[cfg(tfdqn_arm_dsp)]
                 dots_with_tail(self.weights, plen, &patch[..plen], &mut pairs, acc);
-                self.requantize_into(pixel, acc, zp_out, lo);
+                if fast {
+                    self.requantize_into::<true>(pixel, acc, zp_out, lo);
+                } else {
+                    self.requantize_into::<false>(pixel, acc, zp_out, lo);
+                }
             }
         }
         out_side
@@ -260,9 +269,41 @@ impl Conv<'_> {
         }
     }
 
+    /// Whether [`Conv::requantize_into`] may take its fast path: every
+    /// shift a right shift, every bias far enough inside `±2^30` that a
+    /// sum stays below it ([`crate::quant::requantize_right_small`]), and
+    /// a ReLU at zero point -128, whose clamp is to `[0, 255]` before the
+    /// zero point (one `USAT` on the Cortex-M4F). The builder writes such
+    /// layers; others take the general path, with the same values.
+    fn fast_requant(&self) -> bool {
+        // The largest window sum: MAX_CONV_PATCH products of 128 * 255.
+        const MAX_SUM: i32 = (MAX_CONV_PATCH * 128 * 255) as i32;
+        let small = (-(1 << 30) + 1 + MAX_SUM)..=((1 << 30) - 1 - MAX_SUM);
+        self.relu
+            && self.zp_out == i8::MIN
+            && self
+                .shifts
+                .iter()
+                .all(|&s| (-31..=-1).contains(&i8::from_le_bytes([s])))
+            && self
+                .bias
+                .as_chunks::<4>()
+                .0
+                .iter()
+                .all(|b| small.contains(&i32::from_le_bytes(*b)))
+    }
+
     /// One output pixel from its channels' sums: bias, requantisation,
-    /// the output zero point and the clamp (ReLU at `lo`).
-    fn requantize_into(&self, pixel: &mut [i8], acc: &[i32], zp_out: i32, lo: i32) {
+    /// the output zero point and the clamp (ReLU at `lo`); `FAST` when
+    /// [`Conv::fast_requant`] holds.
+    #[inline(always)]
+    fn requantize_into<const FAST: bool>(
+        &self,
+        pixel: &mut [i8],
+        acc: &[i32],
+        zp_out: i32,
+        lo: i32,
+    ) {
         let params = self
             .bias
             .as_chunks::<4>()
@@ -272,8 +313,13 @@ impl Conv<'_> {
             .zip(self.shifts);
         for ((d, &dot), ((bias, mult), &shift)) in pixel.iter_mut().zip(acc.iter()).zip(params) {
             let acc = i32::from_le_bytes(*bias).saturating_add(dot);
-            let q = requantize(acc, i32::from_le_bytes(*mult), i8::from_le_bytes([shift]));
-            *d = q.saturating_add(zp_out).clamp(lo, i32::from(i8::MAX)) as i8;
+            let (mult, shift) = (i32::from_le_bytes(*mult), i8::from_le_bytes([shift]));
+            *d = if FAST {
+                (requantize_right_small(acc, mult, shift).clamp(0, 255) - 128) as i8
+            } else {
+                let q = requantize(acc, mult, shift);
+                q.saturating_add(zp_out).clamp(lo, i32::from(i8::MAX)) as i8
+            };
         }
     }
 
