@@ -1,9 +1,10 @@
-/* The shipped detector's convolutions through CMSIS-NN's int8 kernels on
-   the Cortex-M4F, counted the way runtime/mcu/check.sh counts tfdqn's
-   (SysTick under qemu -icount shift=0, calibrated by a two-instruction
-   loop). The layers and the network input come from
-   tools/examples/detector_c_header.rs; the heat map must equal the one the
-   host computed, byte for byte, or the image fails. bench.sh builds and
+/* The shipped detector's convolutions, and the default network's forward
+   pass, through CMSIS-NN's int8 kernels on the Cortex-M4F, counted the way
+   runtime/mcu/check.sh counts tfdqn's (SysTick under qemu -icount shift=0,
+   calibrated by a two-instruction loop). The layers and inputs come from
+   tools/examples/detector_c_header.rs and policy_c_header.rs; the heat map
+   must equal the one the host computed, byte for byte, and each timed
+   observation's move the host's, or the image fails. bench.sh builds and
    runs it. Prints key=value lines:
      systick_2m_instructions   the calibration loop's ticks
      repeats                   runs timed of each pass
@@ -11,12 +12,21 @@
      systick_wrapper_s8        arm_convolve_wrapper_s8 (CMSIS-NN's own
                                choice of kernel per layer)
      exact_convolve_s8, exact_wrapper_s8   1 when the heat map matched
-     buffer_bytes              the largest im2col buffer asked for */
+     buffer_bytes              the largest im2col buffer asked for
+     dense_repeats, systick_dense   forward passes timed (the timed
+                               observations in turn), and their ticks:
+                               roundf quantisation of the input,
+                               arm_fully_connected_per_channel_s8 for each
+                               layer, the argmax
+     dense_moves_matched       timed observations whose move is the host's */
 #include <stdint.h>
 #include <string.h>
 
 #include "arm_nnfunctions.h"
 #include "detector_layers.h"
+#include "policy_layers.h"
+
+#include <math.h>
 
 void put(const char *s);
 void put_u32(const char *key, uint32_t v);
@@ -104,10 +114,67 @@ static uint32_t timed(int wrapper, int *exact) {
     return ticks;
 }
 
+#define DENSE_REPEATS 1024
+
+static int8_t dense_a[WIDEST];
+static int8_t dense_b[WIDEST];
+
+/* One decision: the input quantised as TFLM's quantize op does (roundf,
+   then the zero point, saturated), the layers, the argmax (ties to the
+   lowest, as tfdqn's). */
+static int decide(const float *obs) {
+    for (int i = 0; i < N_IN; i++) {
+        int32_t q = (int32_t)roundf(obs[i] / IN_SCALE[i]) + IN_ZP[i];
+        dense_a[i] = (int8_t)(q < -128 ? -128 : q > 127 ? 127 : q);
+    }
+    const int8_t *in = dense_a;
+    int in_zp = 0; /* the first layer's zero points are in its biases */
+    for (int i = 0; i < N_DENSE; i++) {
+        const struct dense *l = &DENSE[i];
+        int8_t *out = in == dense_a ? dense_b : dense_a;
+        cmsis_nn_fc_params fc = {
+            .input_offset = -in_zp,
+            .filter_offset = 0,
+            .output_offset = l->zp_out,
+            .activation = {l->relu ? l->zp_out : -128, 127},
+        };
+        cmsis_nn_per_channel_quant_params quant = {l->m, l->s};
+        cmsis_nn_dims input = {1, 1, 1, l->in};
+        cmsis_nn_dims filter = {l->in, 1, 1, l->out};
+        cmsis_nn_dims bias = {1, 1, 1, l->out};
+        cmsis_nn_dims output = {1, 1, 1, l->out};
+        cmsis_nn_context ctx = {0, 0};
+        if (arm_fully_connected_per_channel_s8(&ctx, &fc, &quant, &input, in, &filter, l->w, &bias, l->b,
+                                               &output, out) != ARM_CMSIS_NN_SUCCESS) {
+            return -1;
+        }
+        in = out;
+        in_zp = l->zp_out;
+    }
+    int best = 0;
+    for (int i = 1; i < DENSE[N_DENSE - 1].out; i++) {
+        if (in[i] > in[best]) {
+            best = i;
+        }
+    }
+    return best;
+}
+
 int main(void) {
     int exact_plain = 0, exact_wrapper = 0;
     uint32_t plain = timed(0, &exact_plain);
     uint32_t wrapped = timed(1, &exact_wrapper);
+    uint32_t matched = 0;
+    for (int k = 0; k < N_TIMED; k++) {
+        matched += decide(&OBS[k * N_IN]) == BEST[k];
+    }
+    volatile int sink = 0;
+    uint32_t td = start();
+    for (int r = 0; r < DENSE_REPEATS; r++) {
+        sink += decide(&OBS[(r % N_TIMED) * N_IN]);
+    }
+    uint32_t dense = stop(td);
+    (void)sink;
     uint32_t t = start();
     uint32_t n = 1000000;
     __asm__ volatile("1: subs %0, %0, #1\n bne 1b" : "+r"(n) : : "cc");
@@ -120,5 +187,10 @@ int main(void) {
     put_u32("exact_convolve_s8", (uint32_t)exact_plain);
     put_u32("exact_wrapper_s8", (uint32_t)exact_wrapper);
     put_u32("buffer_bytes", (uint32_t)buffer_bytes);
-    return exact_plain && exact_wrapper ? 0 : 1;
+    put_u32("dense_macs", DENSE_MACS);
+    put_u32("dense_repeats", DENSE_REPEATS);
+    put_u32("systick_dense", dense);
+    put_u32("dense_moves_matched", matched);
+    put_u32("dense_moves", N_TIMED);
+    return exact_plain && exact_wrapper && matched == N_TIMED ? 0 : 1;
 }
