@@ -35,8 +35,12 @@ use runtime::link::{
 
 /// How long QEMU may take to boot and connect its UART.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
-/// How long the firmware may take to report once the vehicle is done.
-const REPORT_GRACE: Duration = Duration::from_secs(5);
+/// How long the firmware may take to report once the vehicle is done, at
+/// least: only a firmware that never ends should meet it. 5 s was met by a
+/// healthy flight in `.ci/run`, with eight PIL tests' QEMUs sharing two
+/// cores (`pil.rs`, `garbage_on_the_uart_is_counted_and_dropped`, which
+/// takes 3 s alone).
+const REPORT_GRACE: Duration = Duration::from_secs(30);
 /// How often the bridge and the supervisor look at their stop flags.
 const POLL: Duration = Duration::from_millis(5);
 
@@ -244,8 +248,8 @@ pub fn fly(
     let (firmware, stack) = parse_output(&out).with_context(|| match status {
         Some(s) => format!("the firmware on QEMU ({s}); qemu said: {}", err.trim()),
         None => format!(
-            "the firmware on QEMU did not finish within the longer of {:.0} s and the flight's own time \
-             after the vehicle, and was stopped",
+            "the firmware on QEMU did not finish within the longer of {:.0} s and twice the flight's own \
+             time after the vehicle, and was stopped",
             REPORT_GRACE.as_secs_f64()
         ),
     })?;
@@ -307,11 +311,11 @@ fn accept(listener: &TcpListener, child: &mut Child) -> anyhow::Result<TcpStream
 }
 
 /// How long the firmware may take to finish once the vehicle has: at least
-/// [`REPORT_GRACE`], or as long as the flight itself took, so that a machine
-/// slowed by other work (which slows QEMU's flight and its ending alike)
-/// gets more time instead of a spurious failure.
+/// [`REPORT_GRACE`], or twice as long as the flight itself took, so that a
+/// machine slowed by other work (which slows QEMU's flight and its ending
+/// alike) gets more time instead of a spurious failure.
 fn report_grace(flight: Duration) -> Duration {
-    REPORT_GRACE.max(flight)
+    REPORT_GRACE.max(2 * flight)
 }
 
 /// Reads a pipe to its end on a thread of its own (so QEMU never blocks
