@@ -172,7 +172,12 @@ detector_instructions="$(awk -v c="$calibration" -v n="$(field detect_repeats)" 
     'BEGIN { printf "%.0f", d * (2000000 / c) / n }')"
 detector_macs="$(field detector_macs)"
 # The convolutions alone on the same network input (no resampling, no
-# peaks): the figure cmsis-nn/bench.sh sets beside CMSIS-NN's kernels.
+# peaks): the figure cmsis-nn/bench.sh sets beside CMSIS-NN's kernels,
+# counted only if they gave that frame's golden heat map.
+if [ "$(field conv_matched)" != 1 ]; then
+    echo "mcu-check: FAILED: the detector's convolutions alone did not give the golden heat map (digest $(field conv_digest))" >&2
+    exit 1
+fi
 detector_conv_instructions="$(awk -v c="$calibration" -v n="$(field detect_repeats)" -v d="$(field systick_convs)" \
     'BEGIN { printf "%.0f", d * (2000000 / c) / n }')"
 detector_ram=$(($(field detector_scratch) + $(field stack_detect)))

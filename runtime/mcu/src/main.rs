@@ -23,9 +23,10 @@
 //!   network input side of the frame `systick_detect` times;
 //! - `systick_detect`: SysTick ticks of [`DETECT_REPEATS`] detections of the
 //!   golden frame from the highest altitude (the largest network input);
-//! - `systick_convs`, `conv_digest`: SysTick ticks of as many runs of the
-//!   detector's convolutions alone on that frame's network input, and the
-//!   heat map's digest (what `cmsis-nn/bench.sh` holds CMSIS-NN to);
+//! - `systick_convs`, `conv_digest`, `conv_matched`: SysTick ticks of as
+//!   many runs of the detector's convolutions alone on that frame's network
+//!   input (what `cmsis-nn/bench.sh` sets CMSIS-NN's kernels beside), the
+//!   heat map's digest, and whether it is that frame's golden one;
 //! - `systick_infer`, `systick_step`, `systick_belief`: SysTick ticks (the
 //!   board's 25 MHz core clock) of [`REPEATS`] forward passes over the
 //!   golden vectors, of as many `Agent::step` ticks, and of as many belief
@@ -196,7 +197,7 @@ fn main() -> ! {
     };
     let mut scratch = [0i8; DETECTOR_SCRATCH];
     let mut found = runtime::detector::Detections::new();
-    let (mut det_matched, mut det_total, mut highest) = (0, 0, (0.0f32, 0usize));
+    let (mut det_matched, mut det_total, mut highest) = (0, 0, (0.0f32, 0usize, 0u32));
     let lines = DETECTOR_VECTORS
         .lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
@@ -208,7 +209,7 @@ fn main() -> ! {
             continue;
         };
         if footprint > highest.0 {
-            highest = (footprint, k);
+            highest = (footprint, k, digest);
         }
         let same_heat = detector
             .heat_map(frame, FRAME_SIDE, footprint, &mut scratch)
@@ -384,8 +385,16 @@ fn main() -> ! {
     hprintln!("systick_detect={}", detect_ticks);
     hprintln!("systick_convs={}", conv_ticks);
     hprintln!("conv_digest={:08x}", conv_digest);
+    // The convolutions alone must give that frame's golden heat map.
+    let conv_matched = conv_digest == highest.2;
+    hprintln!("conv_matched={}", u8::from(conv_matched));
     debug::exit(
-        if matched == total && total > 0 && det_matched == det_total && det_total > 0 {
+        if matched == total
+            && total > 0
+            && det_matched == det_total
+            && det_total > 0
+            && conv_matched
+        {
             debug::EXIT_SUCCESS
         } else {
             debug::EXIT_FAILURE
