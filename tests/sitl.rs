@@ -89,6 +89,52 @@ fn lockstep_sitl_gives_exactly_eval_s_metrics() {
     }
 }
 
+/// With a camera on board the vehicle sends each tick's frame over
+/// MAVLink's image transmission protocol and the firmware finds the
+/// target in it: the detector, the association among look-alike cars and
+/// the road map's belief on the firmware give exactly what `eval --sensor
+/// camera` gives (which flies the same belief-guided sweep).
+#[test]
+fn lockstep_sitl_with_the_camera_on_board_gives_eval_s_metrics() {
+    let policy = repo_path("policies/general.tfdqn");
+    let detector = repo_path("policies/detector.tfdet");
+    let common = [
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--detector",
+        detector.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--seed",
+        "11",
+        "--sensor",
+        "camera",
+        "--traffic",
+        "4",
+        "--json",
+        "-",
+    ];
+    let eval = json(&[&["eval", "--quiet", "--belief-sweep"][..], &common[..]].concat());
+    let sitl = json(&[&["sitl", "run", "--lockstep"][..], &common[..]].concat());
+    assert_eq!(eval["sensor"], "camera");
+    for (key, want) in eval.as_object().unwrap() {
+        assert_eq!(&sitl[key], want, "field `{key}`");
+    }
+    let link = &sitl["sitl"];
+    let ticks = link["ticks"].as_u64().unwrap();
+    let images = &link["firmware"]["images"];
+    // Every decided tick's frame came whole and was looked at.
+    assert!(ticks > 0 && link["firmware"]["decisions"].as_u64().unwrap() == ticks);
+    assert!(images["whole"].as_u64().unwrap() >= ticks, "{images}");
+    assert_eq!(images["missing"], 0, "{images}");
+    assert_eq!(images["refused"], 0, "{images}");
+    assert!(link["vehicle"]["frames_to_firmware"].as_u64().unwrap() >= ticks);
+    // A 96-pixel frame is 37 packets of 253 bytes a tick.
+    assert!(link["bytes_to_firmware_per_tick"].as_f64().unwrap() > 37.0 * 253.0);
+}
+
 #[test]
 fn bench_sitl_prints_a_figure() {
     let v = json(&["bench", "sitl", "--episodes", "1", "--json", "-"]);
@@ -133,6 +179,31 @@ fn sitl_refuses_what_it_cannot_fly() {
             "1.5",
         ],
         &["probability"],
+    );
+    // A camera on board: not behind a late camera; look-alike traffic only
+    // in the camera's frames.
+    let detector = repo_path("policies/detector.tfdet");
+    let camera = [
+        "sitl",
+        "run",
+        "--scenario",
+        "paper-n5",
+        "--policy",
+        &policy,
+        "--episodes",
+        "1",
+        "--detector",
+        detector.to_str().unwrap(),
+        "--sensor",
+        "camera",
+    ];
+    check_err(
+        &[&camera[..], &["--dynamics", "windy"]].concat(),
+        &["--sensor camera", "ticks late"],
+    );
+    check_err(
+        &[&camera[..10], &["--traffic", "3"]].concat(),
+        &["--traffic", "--sensor camera"],
     );
     // A family drawing its roads per episode has no one map to flash.
     check_err(

@@ -7,6 +7,10 @@ use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use runtime::belief::{Belief, BeliefConfig, Clutter};
+use runtime::detector::Detector;
+use runtime::limits::MAX_IMAGE_SIDE;
+use runtime::link::firmware::OnboardCamera;
 pub use runtime::link::FirmwareReport;
 use runtime::link::{Firmware, FirmwareConfig, Outbox, Phase};
 use runtime::{Agent, Blob};
@@ -24,6 +28,22 @@ pub struct Flashed<'a> {
     pub road_map: Option<&'a [u8]>,
     /// The firmware's settings.
     pub cfg: FirmwareConfig,
+    /// A camera on board, if the vehicle sends its frames.
+    pub camera: Option<FlashedCamera<'a>>,
+}
+
+/// The camera on board: the detector blob and the association's settings
+/// (`perception::camera_sensor::association`). The frame buffer, the
+/// detector's scratch and the belief are the firmware's memory, made at
+/// boot.
+#[derive(Clone, Copy, Debug)]
+pub struct FlashedCamera<'a> {
+    /// The detector blob's bytes.
+    pub detector: &'a [u8],
+    /// The association's belief settings.
+    pub belief: BeliefConfig,
+    /// The other cars it expects.
+    pub clutter: Clutter,
 }
 
 /// Flies what is `flashed` against the vehicle at `vehicle` from a socket
@@ -36,10 +56,35 @@ pub fn fly(
     stop: &AtomicBool,
     wall_limit: Duration,
 ) -> anyhow::Result<FirmwareReport> {
+    // The camera's memory first: the firmware borrows it for its life.
+    let detector = match flashed.camera {
+        Some(c) => Some(
+            Detector::load(c.detector)
+                .map_err(|e| anyhow::anyhow!("the flashed detector is refused: {e}"))?,
+        ),
+        None => None,
+    };
+    let mut frame = vec![0u8; MAX_IMAGE_SIDE * MAX_IMAGE_SIDE];
+    let mut scratch = vec![0i8; detector.as_ref().map_or(0, Detector::scratch_len)];
+    let mut belief = Box::new(Belief::unplaced(
+        flashed
+            .camera
+            .map_or(BeliefConfig::for_speeds(0.0, 0.0), |c| c.belief),
+    ));
     let mut fw = Firmware::new(Agent::new(flashed.blob), flashed.cfg);
     if let Some(map) = flashed.road_map {
         fw.set_road_map(map)
             .map_err(|e| anyhow::anyhow!("the flashed road map is refused: {e}"))?;
+    }
+    if let (Some(detector), Some(c)) = (detector, flashed.camera) {
+        fw.set_camera(OnboardCamera {
+            detector,
+            frame: &mut frame,
+            scratch: &mut scratch,
+            belief: &mut belief,
+            clutter: c.clutter,
+        })
+        .map_err(|e| anyhow::anyhow!("the camera on board is refused: {e}"))?;
     }
     let socket = UdpSocket::bind(bind)?;
     socket.connect(vehicle)?;

@@ -28,5 +28,5 @@ pub mod vehicle_udp;
 
 pub use fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
 pub use qemu::Qemu;
-pub use session::{run, Processor, SitlConfig, SitlReport};
+pub use session::{run, Processor, SitlCamera, SitlConfig, SitlReport};
 pub use vehicle::{Clock, Vehicle, VehicleConfig, VehicleCounters};

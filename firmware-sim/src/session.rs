@@ -11,15 +11,19 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use runtime::link::{FirmwareConfig, Partition};
+use runtime::link::{FirmwareConfig, Partition, PartitionCamera};
 use runtime::PolicyBlob;
 use world::metrics::EpisodeMetrics;
 use world::Scenario;
 
 use crate::fault_proxy::{FaultConfig, FaultProxy, ProxyCounters};
-use crate::firmware_udp::{fly, FirmwareReport, Flashed};
+use crate::firmware_udp::{fly, FirmwareReport, Flashed, FlashedCamera};
 use crate::qemu::{self, PilCounters, Qemu};
 use crate::vehicle::{serve, Clock, FenceFrames, Vehicle, VehicleConfig, VehicleCounters};
+
+/// The lockstep vehicle's wait before it sends a tick again to a firmware
+/// on QEMU with a camera on board, milliseconds (see `run_with`).
+pub const QEMU_CAMERA_RETRANSMIT_MS: u64 = 3000;
 
 /// Where the firmware runs.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -61,6 +65,24 @@ pub struct SitlConfig {
     /// of the scenario), if the firmware flies with one: its sweep then
     /// searches the belief (`eval --belief-sweep`).
     pub road_map: Option<Vec<u8>>,
+    /// A camera on board (`sitl run --sensor camera`): the vehicle sends
+    /// its frames and the firmware detects the target in them. Needs
+    /// `road_map`.
+    pub camera: Option<SitlCamera>,
+}
+
+/// The camera of a SITL run with the firmware detecting.
+#[derive(Clone, Debug)]
+pub struct SitlCamera {
+    /// The camera the vehicle draws with, its look-alike traffic included.
+    pub spec: world::camera::CameraSpec,
+    /// The detector blob flashed beside the policy.
+    pub detector: Vec<u8>,
+    /// The association's belief settings and clutter
+    /// (`perception::camera_sensor::association`).
+    pub belief: runtime::belief::BeliefConfig,
+    /// The other cars the association expects.
+    pub clutter: runtime::belief::Clutter,
 }
 
 impl SitlConfig {
@@ -83,6 +105,7 @@ impl SitlConfig {
             wall_limit: Duration::from_secs(600),
             fence_frames: FenceFrames::ByPeer,
             road_map: None,
+            camera: None,
         }
     }
 }
@@ -137,8 +160,27 @@ pub fn run_with(
     vcfg.tick_ms = cfg.tick_ms;
     vcfg.fence_frames = cfg.fence_frames;
     vcfg.signing = cfg.firmware.signing;
+    vcfg.camera = cfg.camera.as_ref().map(|c| c.spec);
     let lockstep = matches!(cfg.clock, Clock::Lockstep { .. });
     let vehicle = Vehicle::new(vcfg, lockstep);
+    let clock = match cfg.clock {
+        // QEMU's UART takes a byte at a time, tens of kilobytes a second:
+        // a tick with its camera frame (about 11 KB) takes a few tenths of
+        // a second to cross it. Sent again every 50 ms, the tick would
+        // pile copies of its frame up in the line faster than the target
+        // reads them, and the fence download's replies would wait behind
+        // them until its set-up gave up. The bridge's line is TCP and
+        // loses nothing, so the tick is only sent again after a wait the
+        // line can never take.
+        Clock::Lockstep { retransmit_ms }
+            if cfg.camera.is_some() && matches!(cfg.processor, Processor::Qemu(_)) =>
+        {
+            Clock::Lockstep {
+                retransmit_ms: retransmit_ms.max(QEMU_CAMERA_RETRANSMIT_MS),
+            }
+        }
+        clock => clock,
+    };
 
     let (vehicle_result, firmware_result) = std::thread::scope(|s| {
         let fw_stop = stop.clone();
@@ -148,6 +190,11 @@ pub fn run_with(
         let processor = &cfg.processor;
         let bytes = cfg.blob.bytes();
         let road_map = cfg.road_map.as_deref();
+        let camera = cfg.camera.as_ref().map(|c| FlashedCamera {
+            detector: &c.detector,
+            belief: c.belief,
+            clutter: c.clutter,
+        });
         let firmware = std::thread::Builder::new()
             .name("firmware".into())
             .spawn_scoped(s, move || {
@@ -158,6 +205,7 @@ pub fn run_with(
                             blob,
                             road_map,
                             cfg: fw_cfg,
+                            camera,
                         };
                         fly(flashed, bind, firmware_target, &fw_stop, limit).map(|f| (f, None))
                     }
@@ -166,6 +214,11 @@ pub fn run_with(
                             config: fw_cfg,
                             blob: bytes,
                             road_map,
+                            camera: camera.map(|c| PartitionCamera {
+                                detector: c.detector,
+                                belief: c.belief,
+                                clutter: c.clutter,
+                            }),
                         };
                         qemu::fly(q, &partition, firmware_target, &fw_stop, limit)
                             .map(|r| (r.firmware, Some(r.pil)))
@@ -179,14 +232,7 @@ pub fn run_with(
                 flown
             })
             .map_err(anyhow::Error::from);
-        let v = serve(
-            &socket,
-            vehicle,
-            cfg.clock,
-            &stop,
-            cfg.wall_limit,
-            on_episode,
-        );
+        let v = serve(&socket, vehicle, clock, &stop, cfg.wall_limit, on_episode);
         stop.store(true, Ordering::Relaxed);
         let f = match firmware {
             Ok(h) => h

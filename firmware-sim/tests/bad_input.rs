@@ -200,6 +200,7 @@ fn the_firmware_drops_garbage_and_keeps_flying() {
                 blob: Blob::load(&blob).unwrap(),
                 road_map: None,
                 cfg: FirmwareConfig::default(),
+                camera: None,
             };
             fly(
                 flashed,

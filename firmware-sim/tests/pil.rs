@@ -210,6 +210,49 @@ fn lockstep_on_the_cortex_m4f_flies_a_v2_blob_under_a_multicopter_as_eval() {
     assert_eq!(report.firmware.counters.decisions, report.vehicle.ticks);
 }
 
+/// A camera on board: the vehicle's frames cross the UART over MAVLink's
+/// image transmission protocol, and the target detects the cars in each
+/// (the int8 detector) and picks the target among look-alikes with its own
+/// road-map belief: the episode is `eval --sensor camera
+/// --belief-sweep`'s, bit for bit.
+#[test]
+fn lockstep_on_the_cortex_m4f_with_the_camera_on_board_matches_eval() {
+    let scenario = short("paper-n3", 60);
+    let blob = shipped("general.tfdqn");
+    let detector: &'static [u8] = Box::leak(
+        std::fs::read(repo().join("policies/detector.tfdet"))
+            .unwrap()
+            .into_boxed_slice(),
+    );
+    let traffic = 4;
+    let mut world = World::new(scenario.clone());
+    let sensor = perception::CameraSensor::new(
+        runtime::detector::Detector::load(detector).unwrap(),
+        Some(traffic),
+    );
+    world.set_sensor(Some(Box::new(sensor)));
+    let mut policy = BlobPolicy::new(&blob).with_search(Search::Belief);
+    let expected = evaluate(&mut world, &mut policy, 1, 6, |_| {});
+    let mut cfg = pil_config(scenario.clone(), blob, 1, 6);
+    cfg.road_map = Some(perception::flashed_road_map(&scenario, &cfg.seeds).unwrap());
+    let mut spec = scenario.camera;
+    spec.traffic = traffic;
+    let (belief, clutter) = perception::camera_sensor::association(&scenario, traffic);
+    cfg.camera = Some(firmware_sim::SitlCamera {
+        spec,
+        detector: detector.to_vec(),
+        belief,
+        clutter,
+    });
+    let report = session::run(cfg).unwrap();
+    assert_eq!(report.episodes, expected);
+    let fw = &report.firmware.counters;
+    assert_eq!(fw.decisions, report.vehicle.ticks);
+    assert!(fw.images.whole >= report.vehicle.ticks, "{:?}", fw.images);
+    assert_eq!(fw.images.missing, 0, "{:?}", fw.images);
+    assert_eq!(report.firmware.serial.unwrap().dropped(), 0);
+}
+
 /// What the target prints when it refuses `partition`'s contents at boot.
 fn refusal(partition: &Partition<'_>) -> String {
     let vehicle = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -237,6 +280,7 @@ fn a_broken_road_map_in_flash_is_refused_by_the_target() {
         config: FirmwareConfig::default(),
         blob: &bytes,
         road_map: Some(&map),
+        camera: None,
     });
     assert!(
         text.contains("the road map is refused:") && text.contains("`edges[0]`"),
@@ -255,6 +299,7 @@ fn a_corrupt_blob_in_flash_is_refused_by_the_target() {
         config: FirmwareConfig::default(),
         blob: &bytes,
         road_map: None,
+        camera: None,
     });
     assert!(
         text.contains("the firmware refused to fly: the blob is refused:") && text.contains("CRC"),

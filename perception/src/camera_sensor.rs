@@ -22,19 +22,21 @@
 //! track predicts the target, within a gate that grows by the target's top
 //! speed each tick unseen.
 //!
-//! The belief's speeds are the scenario's target speeds, the rest
-//! [`BeliefConfig::for_speeds`]'s guesses. On a flight controller the
-//! tracker's belief would be this one; on the host the policy keeps its
-//! own ([`crate::EpisodeBelief`]), fed by what this sensor reports.
+//! The belief's settings are [`association`]'s, the frame is judged from
+//! what the vehicle knows (its position estimate and the buildings near
+//! it, [`perceive`]), and the association is [`Belief::take`]: the
+//! firmware does exactly this with the frames the vehicle's camera sends
+//! it over MAVLink (`tfdqn sitl run --sensor camera`). The policy keeps
+//! its own belief ([`crate::EpisodeBelief`]), fed by what this sensor
+//! reports, as the firmware keeps the flashed road map's.
 
 use nalgebra::{Vector2, Vector3};
 use runtime::belief::{Belief, BeliefConfig, Clutter};
 use runtime::detector::{associate, Detection, Detections, Detector};
 use runtime::roadmap::RoadMap;
-use runtime::Arena;
+use runtime::{Arena, Perception};
 use world::camera::{Camera, Frame};
-use world::rng::derive_seed;
-use world::{TargetSensor, World};
+use world::{Scenario, TargetSensor, World};
 
 use crate::{perceive, road_map_of};
 
@@ -47,9 +49,6 @@ pub const FALSE_ALARMS_PER_FRAME: f32 = 0.01;
 /// so a few frames without it must not rule the target out.
 pub const MISS_PROBABILITY: f32 = 0.5;
 
-/// The belief's seed stream, from the episode's seed.
-const BELIEF_STREAM: u64 = 0xCA_0010;
-
 /// Ticks unseen after which the fallback track is dropped and the nearest
 /// car taken.
 pub const TRACK_TIMEOUT_TICKS: u32 = 60;
@@ -57,6 +56,23 @@ pub const TRACK_TIMEOUT_TICKS: u32 = 60;
 /// The gate around the prediction when the target was seen last tick,
 /// metres: a cell of the heat map and the detection's error, with room.
 pub const GATE_BASE_M: f64 = 4.0;
+
+/// The association's belief settings and clutter for `scenario` with
+/// `look_alikes` cars that look like the target: the scenario's target
+/// speeds, [`BeliefConfig::for_speeds`]' guesses but for
+/// [`MISS_PROBABILITY`], seed 0 (a flight controller knows no episode
+/// seed), and [`FALSE_ALARMS_PER_FRAME`]. `eval --sensor camera` and the
+/// firmware SITL flashes for `sitl run --sensor camera` both take these.
+pub fn association(scenario: &Scenario, look_alikes: u32) -> (BeliefConfig, Clutter) {
+    let t = &scenario.target;
+    let mut cfg = BeliefConfig::for_speeds(t.speed_min as f32, t.speed_max as f32);
+    cfg.miss_probability = MISS_PROBABILITY;
+    let clutter = Clutter {
+        look_alikes: look_alikes as f32,
+        false_alarms_per_frame: FALSE_ALARMS_PER_FRAME,
+    };
+    (cfg, clutter)
+}
 
 #[derive(Clone, Copy, Debug)]
 struct Track {
@@ -110,26 +126,11 @@ impl CameraSensor {
     }
 
     /// Which of the detections is the target, by the belief (module docs),
-    /// which then takes what was decided.
-    fn by_belief(b: &mut RoadBelief, world: &World, found: &Detections) -> Option<Detection> {
+    /// which then takes what was decided ([`Belief::take`], as the
+    /// firmware does with the frames it receives).
+    fn by_belief(b: &mut RoadBelief, p: &mut Perception, found: &Detections) -> Option<Detection> {
         let map = RoadMap::load(&b.map, &b.arena).ok()?;
-        let eye = world.uav_position();
-        let sensed = world.sense();
-        let mut p = perceive(&sensed);
-        // The camera's own pose: the detections are offsets from it.
-        p.uav_m = [eye.x as f32, eye.y as f32, eye.z as f32];
-        let places: Vec<[f32; 2]> = found
-            .iter()
-            .map(|d| [p.uav_m[0] + d.east_m, p.uav_m[1] + d.north_m])
-            .collect();
-        b.belief.advance(&map, p.tick);
-        let taken = b
-            .belief
-            .associate(&map, &p, &places, &b.clutter)
-            .map(|i| found[i]);
-        p.target_from_uav_m = taken.map(|d| [d.east_m, d.north_m, -p.uav_m[2]]);
-        b.belief.update(&map, &p);
-        taken
+        b.belief.take(&map, p, found, &b.clutter)
     }
 
     /// Which of the detections is the target, by the gated track (module
@@ -181,14 +182,7 @@ impl TargetSensor for CameraSensor {
         // A family draws its roads per episode: the map is the episode's.
         let map = road_map_of(&scenario.roads);
         let arena = Arena::square(scenario.side_m as f32);
-        let t = &scenario.target;
-        let mut cfg = BeliefConfig::for_speeds(t.speed_min as f32, t.speed_max as f32);
-        cfg.seed = derive_seed(seed, BELIEF_STREAM);
-        cfg.miss_probability = MISS_PROBABILITY;
-        let clutter = Clutter {
-            look_alikes: spec.traffic as f32,
-            false_alarms_per_frame: FALSE_ALARMS_PER_FRAME,
-        };
+        let (cfg, clutter) = association(scenario, spec.traffic);
         let belief = RoadMap::load(&map, &arena)
             .ok()
             .map(|m| Belief::new(&m, cfg));
@@ -208,26 +202,29 @@ impl TargetSensor for CameraSensor {
             self.last_tick += 1;
         }
         camera.render(world, &mut self.frame);
-        let eye = world.uav_position();
-        let footprint_m = 2.0 * world.scenario().fov.half_width_m(eye.z);
+        // What the vehicle knows: its position estimate, the altitude the
+        // detector projects with, the buildings near it (the firmware's
+        // perception of the same tick).
+        let mut p = perceive(&world.sense());
+        let footprint_m = 2.0 * p.vehicle.fov_half_width_m(p.uav_m[2]);
         let side = self.frame.side;
         self.detector
             .detect(
                 &self.frame.pixels,
                 side,
-                footprint_m as f32,
+                footprint_m,
                 &mut self.scratch,
                 &mut self.found,
             )
             .ok()?;
         let d = match self.belief.as_mut() {
-            Some(b) => CameraSensor::by_belief(b, world, &self.found)?,
+            Some(b) => CameraSensor::by_belief(b, &mut p, &self.found)?,
             None => self.by_track(world)?,
         };
         Some(Vector3::new(
             f64::from(d.east_m),
             f64::from(d.north_m),
-            -eye.z,
+            -f64::from(p.uav_m[2]),
         ))
     }
 

@@ -35,8 +35,9 @@
 
 use base::rng::SplitMix64;
 
+use crate::detector::{Detection, Detections};
 use crate::format::Envelope;
-use crate::limits::MAX_PARTICLES;
+use crate::limits::{MAX_DETECTIONS, MAX_PARTICLES};
 use crate::observation::BeliefSummary;
 use crate::perception::{Obstacle, Perception};
 use crate::roadmap::RoadMap;
@@ -68,7 +69,7 @@ pub const MAX_PREDICT_TICKS: u32 = 8;
 pub const SIGHT_MARGIN_M: f32 = 0.5;
 
 /// How the filter models the target and the camera.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BeliefConfig {
     /// Particles flown (at most [`MAX_PARTICLES`]).
     pub particles: usize,
@@ -125,7 +126,7 @@ impl BeliefConfig {
 }
 
 /// What else the camera reports as a car, for [`Belief::associate`].
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Clutter {
     /// Cars that look like the target on the map's roads.
     pub look_alikes: f32,
@@ -196,7 +197,7 @@ impl Belief {
     /// called. The firmware keeps one from boot, so that a new flight
     /// spreads the particles in place instead of building a second belief
     /// on a flight controller's stack.
-    pub(crate) fn unplaced(cfg: BeliefConfig) -> Belief {
+    pub fn unplaced(cfg: BeliefConfig) -> Belief {
         Belief {
             cfg,
             rng: SplitMix64::new(cfg.seed),
@@ -428,6 +429,33 @@ impl Belief {
             .sum();
         let odds = clutter.odds(map, p, self.cfg.detection_sigma_m);
         (mass > odds * unseen).then_some(best)
+    }
+
+    /// One camera frame's cars, `found` (offsets from the camera at
+    /// `p.uav_m`): the one [`Belief::associate`] takes for the target,
+    /// after [`Belief::advance`] to `p`'s tick. `p.target_from_uav_m`
+    /// becomes it (at the camera's depth) or `None`, and the belief is
+    /// updated with that: a car turned down as another one is evidence
+    /// that the target is not there. The camera's association on the host
+    /// (`perception::CameraSensor`) and on the firmware is this call.
+    pub fn take(
+        &mut self,
+        map: &RoadMap<'_>,
+        p: &mut Perception,
+        found: &Detections,
+        clutter: &Clutter,
+    ) -> Option<Detection> {
+        let places: heapless::Vec<[f32; 2], MAX_DETECTIONS> = found
+            .iter()
+            .map(|d| [p.uav_m[0] + d.east_m, p.uav_m[1] + d.north_m])
+            .collect();
+        self.advance(map, p.tick);
+        let taken = self
+            .associate(map, p, &places, clutter)
+            .and_then(|i| found.get(i).copied());
+        p.target_from_uav_m = taken.map(|d| [d.east_m, d.north_m, -p.uav_m[2]]);
+        self.update(map, p);
+        taken
     }
 
     /// The junctions particle `p` left and drives to.

@@ -125,6 +125,14 @@ pub const DETECTOR_SIDE_RANGE: core::ops::RangeInclusive<usize> = 8..=256;
 /// Most cars one detection reports: the strongest cells.
 pub const MAX_DETECTIONS: usize = 8;
 
+/// Largest camera frame the firmware's image receiver takes, pixels a
+/// side: the largest a detector runs on.
+pub const MAX_IMAGE_SIDE: usize = 256;
+
+/// Most ENCAPSULATED_DATA packets of one frame: a [`MAX_IMAGE_SIDE`]
+/// square at the protocol's 253 bytes a packet.
+pub const MAX_IMAGE_PACKETS: usize = (MAX_IMAGE_SIDE * MAX_IMAGE_SIDE).div_ceil(253);
+
 /// Hidden-layer widths of the default network. The trainer builds networks of
 /// this shape, and the budgets in the README are measured on it.
 pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];
@@ -133,3 +141,4 @@ pub const DEFAULT_HIDDEN: [usize; 2] = [64, 64];
 const _: () = assert!(DEFAULT_HIDDEN.len() < MAX_LAYERS);
 const _: () = assert!(DEFAULT_HIDDEN[0] <= MAX_WIDTH && DEFAULT_HIDDEN[1] <= MAX_WIDTH);
 const _: () = assert!(K_NEAREST <= MAX_OBSTACLES);
+const _: () = assert!(MAX_IMAGE_SIDE == *DETECTOR_SIDE_RANGE.end());

@@ -112,6 +112,11 @@ pub struct VehicleConfig {
     /// signed with the key and newer than its stream's last; nothing
     /// passes unsigned (`signing.rs`).
     pub signing: Option<SigningKey>,
+    /// The downward camera's pictures for onboard peers, drawn as this
+    /// spec says (its traffic included): then the firmware detects the
+    /// target itself and LANDING_TARGET carries no position (`camera.rs`).
+    /// `None`: LANDING_TARGET reports what the world's sensor saw.
+    pub camera: Option<world::camera::CameraSpec>,
 }
 
 /// The offboard-loss failsafe's action: PX4's COM_OBL_RC_ACT values that
@@ -150,7 +155,8 @@ impl LossAction {
 
 impl VehicleConfig {
     /// Defaults: 10 Hz ticks, 1 s offboard-loss timeout, disarm 2 s after
-    /// landing (PX4's defaults), PX4 SITL's origin, no remote, no signing.
+    /// landing (PX4's defaults), PX4 SITL's origin, no remote, no signing,
+    /// the world's sensor in LANDING_TARGET.
     pub fn new(scenario: Scenario, seeds: Vec<u64>) -> VehicleConfig {
         VehicleConfig {
             scenario,
@@ -164,6 +170,7 @@ impl VehicleConfig {
             remote: None,
             fence_frames: FenceFrames::ByPeer,
             signing: None,
+            camera: None,
         }
     }
 }

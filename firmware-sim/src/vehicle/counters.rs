@@ -60,6 +60,9 @@ pub struct VehicleCounters {
     pub peers_refused: u64,
     /// Reply frames not sent because the asker had used its reply budget.
     pub replies_limited: u64,
+    /// Camera frames sent to onboard peers (`--sensor camera`), each over
+    /// the image transmission protocol.
+    pub frames_to_firmware: u64,
 }
 
 /// Counts of several runs (sessions) added up, field by field.
@@ -92,6 +95,7 @@ impl core::ops::AddAssign for VehicleCounters {
             peers_evicted,
             peers_refused,
             replies_limited,
+            frames_to_firmware,
         } = other;
         self.rx += rx;
         self.frames_sent += frames_sent;
@@ -118,5 +122,6 @@ impl core::ops::AddAssign for VehicleCounters {
         self.peers_evicted += peers_evicted;
         self.peers_refused += peers_refused;
         self.replies_limited += replies_limited;
+        self.frames_to_firmware += frames_to_firmware;
     }
 }

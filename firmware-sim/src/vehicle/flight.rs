@@ -288,6 +288,7 @@ impl Vehicle {
         match self.cfg.seeds.get(self.episode) {
             Some(&seed) => {
                 self.world.reset(seed);
+                self.camera = Vehicle::camera_for(self.cfg.camera, &self.world, seed);
                 let start = self.world.uav_position();
                 self.home = [start.x, start.y];
                 self.fence.replaced();

@@ -61,6 +61,7 @@
 //! | `flight.rs` | [`Mode`]: flight by mode, touchdown, auto-disarm, the end of an episode |
 //! | `ground.rs` | the ground phase the world lacks: on the ground, the takeoff's climb, the landing's last descent |
 //! | `telemetry.rs` | the message builders, HEARTBEAT to LANDING_TARGET; the simulated battery |
+//! | `camera.rs` | the downward camera's frames for the tracker over the image transmission protocol (`--sensor camera`) |
 //! | `streams.rs` | the per-tick scheduler, SET_MESSAGE_INTERVAL, forwarding the tracker's broadcasts |
 //! | `output.rs` | a frame out to one peer (signed with a key), the reply budget |
 //! | `params.rs` | the parameter server |
@@ -71,6 +72,7 @@
 //!
 //! The socket loop, [`serve`], is [`crate::vehicle_udp`]'s.
 
+mod camera;
 mod commander;
 mod config;
 mod counters;
@@ -227,6 +229,9 @@ pub struct Vehicle {
     signing: Option<Signing>,
     /// What happened, for link statistics.
     counters: VehicleCounters,
+    /// The camera whose frames onboard peers get, if it sends them
+    /// ([`VehicleConfig::camera`]).
+    camera: Option<camera::CameraFeed>,
 }
 
 impl Vehicle {
@@ -236,6 +241,8 @@ impl Vehicle {
         if let Some(&seed) = cfg.seeds.first() {
             world.reset(seed);
         }
+        let seed = cfg.seeds.first().copied().unwrap_or(0);
+        let camera = Vehicle::camera_for(cfg.camera, &world, seed);
         let start = world.uav_position();
         let tick = cfg.tick_ms.max(1);
         Vehicle {
@@ -276,6 +283,7 @@ impl Vehicle {
             answered: false,
             signing: cfg.signing.as_ref().map(Signing::new),
             counters: VehicleCounters::default(),
+            camera,
             cfg,
         }
     }

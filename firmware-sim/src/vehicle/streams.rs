@@ -65,6 +65,8 @@ impl Vehicle {
                 chunk_seq: 0,
             });
         let target = self.position_target();
+        // The camera's frame before the telemetry that stamps it.
+        self.push_frames(out);
         for i in 0..self.peers.len() {
             out.push((self.peers.get(i).addr, Datagram::new()));
             if let Some((_, d)) = out.last_mut() {

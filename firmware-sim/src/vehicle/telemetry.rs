@@ -290,9 +290,11 @@ impl Vehicle {
 
     /// The camera's report this tick: the target's offset from the vehicle
     /// (NED) when the world says it is visible, else `position_valid` 0.
+    /// A camera that sends its frames (`camera.rs`) reports no position:
+    /// the report is the frame's stamp.
     pub(super) fn landing_target(&self) -> LANDING_TARGET_DATA {
         let sensed = self.world.sense();
-        let rel = sensed.target_from_uav;
+        let rel = sensed.target_from_uav.filter(|_| self.camera.is_none());
         let rel_world = rel.map_or([0.0; 3], |r| [r.x as f32, r.y as f32, r.z as f32]);
         let ned = wire::ned_from_world(rel_world);
         let (angle_x, angle_y, distance) = rel.map_or((0.0, 0.0, 0.0), |r| {

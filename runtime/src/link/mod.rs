@@ -28,7 +28,9 @@
 //!    frames ([`SerialFramer`]), one datagram each for the state machine;
 //!    [`partition`] is the flash partition the policy blob and the
 //!    firmware's settings are read from at boot ([`Partition`]).
-//! 5. [`signing`]: MAVLink 2 message signing ([`SigningKey`], [`Verifier`]),
+//! 5. [`image`]: the camera's frames over MAVLink's image transmission
+//!    protocol, sent and put back together ([`ImageReceiver`]).
+//! 6. [`signing`]: MAVLink 2 message signing ([`SigningKey`], [`Verifier`]),
 //!    on when the firmware's configuration holds a key.
 //!
 //! The `mavlink` crate is used without `std` (its `embedded` feature) and only
@@ -43,6 +45,7 @@ mod command;
 mod fence;
 pub mod firmware;
 pub mod frame;
+pub mod image;
 mod params;
 pub mod partition;
 pub mod serial;
@@ -53,8 +56,10 @@ pub use firmware::{
     Firmware, FirmwareConfig, FirmwareCounters, FirmwareReport, Outbox, Phase, OUTBOX_CAPACITY,
 };
 pub use frame::{Encoder, FrameError, Frames, OutboxFull, RawFrame, RxCounters, MAX_FRAME_LEN};
+pub use image::{ImageCounters, ImageReceiver, ImageRefused};
 pub use partition::{
-    Partition, PartitionError, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN, PARTITION_MAGIC,
+    Partition, PartitionCamera, PartitionError, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN,
+    PARTITION_MAGIC,
 };
 pub use serial::SerialFramer;
 pub use signing::{SignatureError, SigningKey, Verifier};

@@ -10,16 +10,18 @@
 //! checks the blob as it checks any other, and
 //! [`Firmware::set_road_map`](crate::link::Firmware::set_road_map) the map.
 //!
-//! Layout version 2 added the road map; a partition of another version is
-//! refused with both versions named ([`PartitionError::Version`]).
+//! Layout version 2 added the road map, version 3 the camera on board (the
+//! detector blob and the association's settings); a partition of another
+//! version is refused with both versions named ([`PartitionError::Version`]).
 
 use serde::{Deserialize, Serialize};
 
+use crate::belief::{BeliefConfig, Clutter};
 use crate::link::FirmwareConfig;
 
 /// The partition's first bytes: "TFDQN", "FW", and the layout's version
 /// ([`PARTITION_VERSION`]).
-pub const PARTITION_MAGIC: [u8; 8] = *b"TFDQNFW\x02";
+pub const PARTITION_MAGIC: [u8; 8] = *b"TFDQNFW\x03";
 
 /// The layout version this firmware reads: the magic's last byte.
 pub const PARTITION_VERSION: u8 = PARTITION_MAGIC[7];
@@ -32,7 +34,7 @@ pub const MPS2_PARTITION_ADDR: usize = 0x0030_0000;
 pub const MPS2_PARTITION_LEN: usize = 0x0010_0000;
 
 /// What the partition holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Partition<'a> {
     /// The firmware's settings (the sweep, the envelope override, timing).
     pub config: FirmwareConfig,
@@ -45,6 +47,23 @@ pub struct Partition<'a> {
     /// on it instead of flying its grid.
     #[serde(borrow)]
     pub road_map: Option<&'a [u8]>,
+    /// The camera on board, if the vehicle sends its frames
+    /// ([`Firmware::set_camera`](crate::link::Firmware::set_camera)).
+    #[serde(borrow)]
+    pub camera: Option<PartitionCamera<'a>>,
+}
+
+/// The camera on board as the partition holds it: the detector blob
+/// (`.tfdet`, borrowed in place) and the association's settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PartitionCamera<'a> {
+    /// The detector blob.
+    #[serde(borrow)]
+    pub detector: &'a [u8],
+    /// The association's belief settings.
+    pub belief: BeliefConfig,
+    /// The other cars it expects.
+    pub clutter: Clutter,
 }
 
 /// Why a partition was refused.
@@ -132,11 +151,20 @@ mod tests {
             ..FirmwareConfig::default()
         };
         let map = [9u8; 40];
-        for road_map in [None, Some(&map[..])] {
+        let camera = PartitionCamera {
+            detector: &[5u8; 20],
+            belief: BeliefConfig::for_speeds(0.5, 1.5),
+            clutter: Clutter {
+                look_alikes: 4.0,
+                false_alarms_per_frame: 0.01,
+            },
+        };
+        for (road_map, camera) in [(None, None), (Some(&map[..]), Some(camera))] {
             let mut flash = Partition {
                 config,
                 blob: &blob,
                 road_map,
+                camera,
             }
             .to_vec();
             flash.extend([0xFF; 64]);
@@ -144,6 +172,7 @@ mod tests {
             assert_eq!(p.config, config);
             assert_eq!(p.blob, &blob);
             assert_eq!(p.road_map, road_map);
+            assert_eq!(p.camera, camera);
         }
     }
 
@@ -153,20 +182,21 @@ mod tests {
             config: FirmwareConfig::default(),
             blob: &[1, 2, 3],
             road_map: None,
+            camera: None,
         }
         .to_vec();
-        old[7] = 1;
+        old[7] = 2;
         let err = Partition::parse(&old).unwrap_err();
         assert_eq!(
             err,
             PartitionError::Version {
-                found: 1,
-                supported: 2
+                found: 2,
+                supported: 3
             }
         );
         let text = err.to_string();
         assert!(
-            text.contains("version 1") && text.contains("version 2"),
+            text.contains("version 2") && text.contains("version 3"),
             "{text}"
         );
     }
@@ -182,6 +212,7 @@ mod tests {
             config: FirmwareConfig::default(),
             blob: &[7; 100],
             road_map: Some(&[8; 30]),
+            camera: None,
         }
         .to_vec();
         assert_eq!(

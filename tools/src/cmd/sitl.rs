@@ -16,7 +16,7 @@ use firmware_sim::firmware_udp::{fly, Flashed};
 use firmware_sim::vehicle::{
     serve, Clock, GeoOrigin, ServeError, Vehicle, VehicleConfig, VehicleReport,
 };
-use firmware_sim::{session, Processor, Qemu, SitlConfig, SitlReport};
+use firmware_sim::{session, Processor, Qemu, SitlCamera, SitlConfig, SitlReport};
 use runtime::link::{FirmwareConfig, SigningKey};
 use runtime::PolicyBlob;
 use serde_json::json;
@@ -331,6 +331,25 @@ pub struct RunArgs {
     /// always flies with the map.
     #[arg(long, conflicts_with = "no_sweep")]
     pub belief_sweep: bool,
+    /// What senses the target: `truth` (the vehicle's camera reports the
+    /// world's detection in LANDING_TARGET) or `camera` (the vehicle sends
+    /// the camera's frames over MAVLink's image transmission protocol and
+    /// the firmware detects the target with `--detector`; it flashes the
+    /// road map, as `--belief-sweep` does, for the association: `eval
+    /// --sensor camera --belief-sweep` flies the same episodes).
+    #[arg(long, default_value = "truth", value_parser = ["truth", "camera"])]
+    pub sensor: String,
+    /// The detector blob the firmware flies under `--sensor camera`.
+    #[arg(
+        long,
+        default_value = "policies/detector.tfdet",
+        value_name = "FILE.tfdet"
+    )]
+    pub detector: PathBuf,
+    /// Look-alike cars on the roads under `--sensor camera` (default: the
+    /// scenario's `[camera] traffic`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
+    pub traffic: Option<u32>,
     /// Fly the policy on a vehicle other than the one it was trained for,
     /// with a warning (as `eval --force`).
     #[arg(long)]
@@ -719,6 +738,7 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
     let flashed = Flashed {
         blob: policy.blob().clone(),
         road_map: road_map.as_deref(),
+        camera: None,
         cfg: FirmwareConfig {
             sweep: !a.no_sweep,
             force_envelope: a.force,
@@ -768,14 +788,30 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..a.episodes)
         .map(|k| eval_episode_seed(a.seed, k))
         .collect();
+    let sensor = match a.sensor.as_str() {
+        "camera" => eval::policies::Sensor::camera(&a.detector, a.traffic)?,
+        _ => {
+            anyhow::ensure!(
+                a.traffic.is_none(),
+                "--traffic puts look-alike cars in the camera's frames: it needs --sensor camera"
+            );
+            eval::policies::Sensor::Truth
+        }
+    };
+    let camera = onboard_camera(&scenario, sensor)?;
     // A v2 blob reads the road-map belief, so its firmware flies with the
-    // map in flash, as eval flies it with the belief.
+    // map in flash, as eval flies it with the belief; so does a camera on
+    // board, whose association judges the cars on the roads.
     let v2 = blob.blob().contract() == runtime::Contract::V2;
-    let road_map = if a.belief_sweep || v2 {
+    let road_map = if a.belief_sweep || v2 || camera.is_some() {
         let why = if a.belief_sweep {
             "--belief-sweep".to_string()
-        } else {
+        } else if v2 {
             format!("{name} reads the road-map belief (observation contract v2), so its firmware flies with the scenario's road map in flash")
+        } else {
+            "--sensor camera: the firmware's association judges the cars on the road map, so it \
+             flies with the scenario's road map in flash"
+                .to_string()
         };
         Some(perception::flashed_road_map(&scenario, &seeds).context(why)?)
     } else {
@@ -783,6 +819,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     };
     let mut cfg = SitlConfig::lockstep(scenario.clone(), blob, seeds);
     cfg.road_map = road_map;
+    cfg.camera = camera;
     cfg.clock = clock;
     cfg.tick_ms = tick_ms;
     cfg.faults = a.faults()?;
@@ -829,7 +866,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         export_gate: Some(cfg.blob.blob().metadata().gate),
         envelope: Some(envelope),
         planner: None,
-        sensor: eval::policies::Sensor::Truth,
+        sensor,
     };
     let mut value = e.to_json();
     value["sitl"] = sitl_json(&report, &cfg);
@@ -841,6 +878,43 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
         output::write_json(dest, &value).with_context(|| format!("writing {dest}"))?;
     }
     Ok(())
+}
+
+/// The camera on board for `sensor` over `scenario`: the vehicle's camera
+/// with its traffic, the detector flashed beside the blob, and the
+/// association `eval --sensor camera` judges with. Refused where the
+/// firmware could not fly what `eval` flies: a camera whose reports come
+/// late (the firmware would look at a frame ticks after `eval`'s sensor
+/// did), or a firmware on QEMU (it does not take frames yet).
+fn onboard_camera(
+    scenario: &Scenario,
+    sensor: eval::policies::Sensor,
+) -> anyhow::Result<Option<SitlCamera>> {
+    let eval::policies::Sensor::Camera { detector, traffic } = sensor else {
+        return Ok(None);
+    };
+    let latency = scenario
+        .dynamics
+        .multicopter()
+        .map_or(0, |m| m.camera_latency_ticks);
+    anyhow::ensure!(
+        latency == 0,
+        "--sensor camera: {}'s camera reports {latency} ticks late, and the firmware looks at \
+         each frame as it comes; fly it with a camera of no latency (eval --sensor camera \
+         flies it)",
+        scenario.name
+    );
+    let mut spec = scenario.camera;
+    if let Some(n) = traffic {
+        spec.traffic = n;
+    }
+    let (belief, clutter) = perception::camera_sensor::association(scenario, spec.traffic);
+    Ok(Some(SitlCamera {
+        spec,
+        detector: detector.to_vec(),
+        belief,
+        clutter,
+    }))
 }
 
 /// `cfg`'s episodes in `jobs` sessions at once, each a contiguous share of

@@ -4,8 +4,10 @@
 //! UART0 bridged to the simulated vehicle.
 //!
 //! At boot it reads the policy partition at [`MPS2_PARTITION_ADDR`] (the blob,
-//! the firmware's settings and perhaps a road map, [`Partition`]) and loads
-//! the blob and the map in place.
+//! the firmware's settings and perhaps a road map and a camera on board,
+//! [`Partition`]) and loads the blob, the map and the detector in place;
+//! the camera's frame buffer, the detector's scratch and the association's
+//! belief are statics ([`camera_memory`]).
 //! Then it loops: let time pass ([`Firmware::poll`]), and cut the received
 //! bytes into frames ([`SerialFramer`]), each handed to
 //! [`Firmware::on_datagram`]; what the firmware answers goes out on the
@@ -24,11 +26,16 @@
 #![no_std]
 #![no_main]
 
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 use core::sync::atomic::{AtomicU32, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::{debug, hprint, hprintln};
+use runtime::belief::{Belief, BeliefConfig};
+use runtime::detector::Detector;
+use runtime::link::firmware::OnboardCamera;
 use runtime::link::{
     Firmware, Outbox, Partition, SerialFramer, MPS2_PARTITION_ADDR, MPS2_PARTITION_LEN,
 };
@@ -118,6 +125,38 @@ impl Clock {
     }
 }
 
+/// Largest camera frame the firmware takes, pixels a side: the camera's
+/// 96 by default, with room.
+const FRAME_SIDE: usize = 128;
+/// The detector's scratch: more than the shipped detector declares (a
+/// detector that needs more is refused at boot, naming both).
+const DETECTOR_SCRATCH: usize = 48 * 1024;
+
+static mut FRAME: [u8; FRAME_SIDE * FRAME_SIDE] = [0; FRAME_SIDE * FRAME_SIDE];
+static mut SCRATCH: [i8; DETECTOR_SCRATCH] = [0; DETECTOR_SCRATCH];
+static mut BELIEF: MaybeUninit<Belief> = MaybeUninit::uninit();
+
+/// The camera's memory, in RAM outside the stack: the frame buffer, the
+/// detector's scratch and the association's belief (set up by `cfg`).
+/// Called once, at boot.
+fn camera_memory(
+    cfg: BeliefConfig,
+) -> (
+    &'static mut [u8],
+    &'static mut [i8],
+    &'static mut Belief,
+) {
+    // SAFETY: `main` calls this once, before the firmware runs and with
+    // no interrupt touching these statics (SysTick counts milliseconds
+    // only), so each `&'static mut` is the only reference there ever is.
+    unsafe {
+        let frame = &mut *addr_of_mut!(FRAME);
+        let scratch = &mut *addr_of_mut!(SCRATCH);
+        let belief = (*addr_of_mut!(BELIEF)).write(Belief::unplaced(cfg));
+        (frame, scratch, belief)
+    }
+}
+
 fn fail(what: &dyn core::fmt::Display) -> ! {
     hprintln!("pil: error: {}", what);
     debug::exit(debug::EXIT_FAILURE);
@@ -155,6 +194,23 @@ fn main() -> ! {
     if let Some(map) = partition.road_map {
         if let Err(e) = fw.set_road_map(map) {
             fail(&format_args!("the road map is refused: {e}"));
+        }
+    }
+    if let Some(camera) = partition.camera {
+        let detector = match Detector::load(camera.detector) {
+            Ok(d) => d,
+            Err(e) => fail(&format_args!("the detector is refused: {e}")),
+        };
+        let (frame, scratch, belief) = camera_memory(camera.belief);
+        let onboard = OnboardCamera {
+            detector,
+            frame,
+            scratch,
+            belief,
+            clutter: camera.clutter,
+        };
+        if let Err(e) = fw.set_camera(onboard) {
+            fail(&format_args!("the camera is refused: {e}"));
         }
     }
     let mut framer = SerialFramer::new();

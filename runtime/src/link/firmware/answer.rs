@@ -46,12 +46,22 @@ pub(super) struct Telemetry {
     pub(super) rx_ms: u64,
 }
 
-/// The camera's report for one instant: the target's offset from the
-/// vehicle (world frame), or `None` when it says the target is not seen.
+/// The camera's report for one instant.
 #[derive(Clone, Copy, Debug)]
 struct CameraReport {
     time_ms: u32,
-    target_from_uav_m: Option<[f32; 3]>,
+    seen: Seen,
+}
+
+/// What a camera report says.
+#[derive(Clone, Copy, Debug)]
+enum Seen {
+    /// The target's offset from the vehicle (world frame), or `None` when
+    /// the camera says it is not seen.
+    Offset(Option<[f32; 3]>),
+    /// The frame the camera sent (the image receiver's frame id), whole,
+    /// to be looked at on board (`camera.rs`).
+    Frame(u32),
 }
 
 /// Tick answering's state for one autopilot session, rebuilt whole when
@@ -105,6 +115,15 @@ impl Ticks {
             older_streak: None,
             last_hold_ms: 0,
         }
+    }
+
+    /// The camera's frame `frame_id`, whole, is the report of the tick at
+    /// `time_ms`.
+    pub(super) fn camera_frame(&mut self, time_ms: u32, frame_id: u32) {
+        self.camera = Some(CameraReport {
+            time_ms,
+            seen: Seen::Frame(frame_id),
+        });
     }
 
     /// A new flight counts its ticks from its own first one; the answer to
@@ -197,9 +216,19 @@ impl Firmware<'_> {
             return;
         }
         let time_ms = (lt.time_usec / 1000).min(u64::from(u32::MAX)) as u32;
+        let newest = self.ticks.camera.is_none_or(|c| time_ms >= c.time_ms);
+        if self.eyes.is_some() {
+            // With a camera on board the report is the stamp of a frame.
+            if !newest {
+                self.port.counters.rejected_camera += 1;
+            } else if let Some(frame_id) = self.on_frame_stamp(time_ms) {
+                self.ticks.camera_frame(time_ms, frame_id);
+                self.try_decide(now_ms, out);
+            }
+            return;
+        }
         let seen = lt.position_valid.bits() != 0;
         let rel = [lt.x, lt.y, lt.z];
-        let newest = self.ticks.camera.is_none_or(|c| time_ms >= c.time_ms);
         if (seen
             && !rel
                 .iter()
@@ -211,7 +240,7 @@ impl Firmware<'_> {
         }
         self.ticks.camera = Some(CameraReport {
             time_ms,
-            target_from_uav_m: seen.then(|| wire::world_from_ned(rel)),
+            seen: Seen::Offset(seen.then(|| wire::world_from_ned(rel))),
         });
         self.try_decide(now_ms, out);
     }
@@ -439,7 +468,13 @@ impl Firmware<'_> {
         p.obstacles = obstacles;
         let tol = self.cfg.camera_tolerance_ms;
         p.target_from_uav_m = match self.ticks.camera {
-            Some(c) if c.time_ms.abs_diff(t.time_ms) <= tol => c.target_from_uav_m,
+            Some(c) if c.time_ms.abs_diff(t.time_ms) <= tol => match c.seen {
+                Seen::Offset(offset) => offset,
+                Seen::Frame(frame_id) => {
+                    self.look(&mut p, frame_id);
+                    p.target_from_uav_m
+                }
+            },
             Some(_) => {
                 self.port.counters.camera_unmatched += 1;
                 None

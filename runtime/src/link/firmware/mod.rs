@@ -67,6 +67,7 @@ use crate::perception::VehicleSpec;
 use crate::roadmap::RoadMapError;
 
 mod answer;
+mod camera;
 mod config;
 #[cfg(all(test, feature = "std"))]
 pub(crate) mod harness;
@@ -77,11 +78,13 @@ mod roads;
 mod setup;
 
 use answer::Ticks;
+use camera::Eyes;
 use roads::FlashedRoads;
 use setup::{Vehicle, VehicleCheck, VehicleEvent};
 
 pub use crate::limits::{MAX_FRAMES_PER_CALL, OUTBOX_CAPACITY};
 pub use answer::{clamp_to_envelope, move_target};
+pub use camera::{CameraError, OnboardCamera};
 pub use config::FirmwareConfig;
 pub use phase::{Phase, SetupFailure, SetupStep};
 pub(crate) use port::Port;
@@ -93,7 +96,7 @@ pub use setup::Autopilot;
 pub type Outbox = heapless::Vec<u8, OUTBOX_CAPACITY>;
 
 /// The tracking firmware: an [`Agent`] behind a MAVLink link.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct Firmware<'a> {
     cfg: FirmwareConfig,
     agent: Agent<'a>,
@@ -127,6 +130,8 @@ pub struct Firmware<'a> {
     /// The road map flashed beside the blob, if any, and the belief on it
     /// ([`Firmware::set_road_map`]).
     roads: FlashedRoads<'a>,
+    /// The camera on board, if any ([`Firmware::set_camera`]).
+    eyes: Option<Eyes<'a>>,
     /// Tick answering: telemetry, camera, the answers given.
     ticks: Ticks,
     last_decision: Option<Decision>,
@@ -161,6 +166,7 @@ impl<'a> Firmware<'a> {
             fence: FenceClient::new(),
             command: CommandSender::new(),
             roads: FlashedRoads::unflashed(belief),
+            eyes: None,
             ticks: Ticks::new(),
             last_decision: None,
         }
@@ -320,6 +326,7 @@ impl<'a> Firmware<'a> {
             return;
         }
         let from_autopilot = frame.component_id == wire::AUTOPILOT_COMPONENT;
+        let from_camera = frame.component_id == wire::CAMERA_COMPONENT;
         match msg {
             MavMessage::HEARTBEAT(h) if from_autopilot => {
                 if let Some(event) = self.on_heartbeat(&h) {
@@ -378,6 +385,12 @@ impl<'a> Firmware<'a> {
                 }
             }
             MavMessage::LANDING_TARGET(lt) => self.on_landing_target(now_ms, &lt, out),
+            MavMessage::DATA_TRANSMISSION_HANDSHAKE(h) if from_camera => {
+                self.on_image_handshake(&h)
+            }
+            MavMessage::ENCAPSULATED_DATA(d) if from_camera => {
+                self.on_image_packet(now_ms, &d, out)
+            }
             MavMessage::LOCAL_POSITION_NED(lp) if from_autopilot => {
                 self.on_telemetry(now_ms, &lp, out)
             }
@@ -480,9 +493,12 @@ impl<'a> Firmware<'a> {
         match event {
             Some(FenceEvent::Done { arena, bounded }) => {
                 let new_flight = self.phase == Phase::Fence;
-                if let Err(node) = self.roads.on_fence(arena, bounded, new_flight) {
-                    self.fail(now_ms, SetupFailure::RoadMapOutsideFence { node });
-                    return;
+                match self.roads.on_fence(arena, bounded, new_flight) {
+                    Ok(spread) => self.camera_on_fence(spread),
+                    Err(node) => {
+                        self.fail(now_ms, SetupFailure::RoadMapOutsideFence { node });
+                        return;
+                    }
                 }
                 match self.phase {
                     Phase::Fence => {

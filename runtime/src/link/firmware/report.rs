@@ -3,6 +3,7 @@
 
 use super::Phase;
 use crate::link::frame::RxCounters;
+use crate::link::image::ImageCounters;
 
 /// What the firmware did, for link statistics.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -77,6 +78,9 @@ pub struct FirmwareCounters {
     /// `TRK_*` parameters the autopilot did not have, taken from the blob's
     /// envelope or the documented defaults.
     pub params_defaulted: u64,
+    /// The camera's frames, with a camera on board
+    /// ([`Firmware::set_camera`](super::Firmware::set_camera)).
+    pub images: ImageCounters,
 }
 
 /// Counts of several runs (sessions) added up, field by field.
@@ -113,6 +117,7 @@ impl core::ops::AddAssign for FirmwareCounters {
             reboots,
             mission_errors,
             params_defaulted,
+            images,
         } = other;
         self.rx += rx;
         self.frames_sent += frames_sent;
@@ -143,6 +148,7 @@ impl core::ops::AddAssign for FirmwareCounters {
         self.reboots += reboots;
         self.mission_errors += mission_errors;
         self.params_defaulted += params_defaulted;
+        self.images += images;
     }
 }
 

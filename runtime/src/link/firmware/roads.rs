@@ -63,15 +63,16 @@ impl<'a> FlashedRoads<'a> {
     /// A fence download completed: the map checked against its arena
     /// (within [`ROAD_MAP_SLACK_M`]; an unbounded fence bounds nothing)
     /// and, for a new flight or the first placing, the belief spread over
-    /// it afresh. The error is the first junction outside.
+    /// it afresh (then `Ok(true)`). The error is the first junction
+    /// outside.
     pub(super) fn on_fence(
         &mut self,
         arena: Arena,
         bounded: bool,
         new_flight: bool,
-    ) -> Result<(), u16> {
+    ) -> Result<bool, u16> {
         let Some(map) = self.map else {
-            return Ok(());
+            return Ok(false);
         };
         let around = Arena {
             min_m: arena.min_m.map(|v| v - ROAD_MAP_SLACK_M),
@@ -84,10 +85,21 @@ impl<'a> FlashedRoads<'a> {
             // MAX_MAP_NODES fits a u16 (limits.rs checks it).
             return Err(node as u16);
         }
-        if new_flight || !was_placed {
+        let spread = new_flight || !was_placed;
+        if spread {
             self.belief.reset(&map);
         }
-        Ok(())
+        Ok(spread)
+    }
+
+    /// Whether a road map is flashed.
+    pub(super) fn flashed(&self) -> bool {
+        self.map.is_some()
+    }
+
+    /// The flashed map, once a fence has placed it.
+    pub(super) fn placed_map(&self) -> Option<RoadMap<'a>> {
+        self.map.filter(|_| self.placed)
     }
 
     /// The belief updated with `p`, and what it says this tick: with
