@@ -465,3 +465,96 @@ fn sitl_vehicle_writes_its_json_on_sigterm_and_sighup() {
         assert_eq!(v["ended"], "interrupted", "SIG{signal}: {v}");
     }
 }
+
+/// The camera on board as two processes, as a PX4 and a companion
+/// computer would run: `sitl vehicle --sensor camera` sends its frames,
+/// `sitl firmware --detector` detects in them, and the episode is `eval
+/// --sensor camera --belief-sweep`'s.
+#[test]
+fn sitl_vehicle_and_firmware_fly_the_camera_as_two_processes() {
+    let dir = scratch_dir("sitl-camera-two");
+    let json_file = dir.join("vehicle.json");
+    let (policy, detector) = (
+        repo_path("policies/general.tfdqn"),
+        repo_path("policies/detector.tfdet"),
+    );
+    let mut vehicle = Command::new(TFDQN)
+        .args([
+            "sitl",
+            "vehicle",
+            "--scenario",
+            "paper-n3",
+            "--listen",
+            "127.0.0.1:0",
+        ])
+        .args([
+            "--episodes",
+            "1",
+            "--seed",
+            "8",
+            "--lockstep",
+            "--max-s",
+            "300",
+        ])
+        .args(["--sensor", "camera", "--traffic", "3", "--json"])
+        .arg(&json_file)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(vehicle.stdout.take().unwrap());
+    let mut first = String::new();
+    out.read_line(&mut first).unwrap();
+    let addr = first
+        .split("on udp ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .unwrap_or_else(|| panic!("no address in {first:?}"))
+        .to_owned();
+    let firmware = Command::new(TFDQN)
+        .args(["sitl", "firmware", "--policy"])
+        .arg(&policy)
+        .args(["--connect", &addr, "--roads", "paper-n3", "--traffic", "3"])
+        .args(["--max-s", "300", "--detector"])
+        .arg(&detector)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&firmware.stdout);
+    assert!(firmware.status.success(), "{said}");
+    assert!(said.contains("camera on board"), "{said}");
+    let mut rest = String::new();
+    out.read_to_string(&mut rest).unwrap();
+    assert!(vehicle.wait().unwrap().success(), "{rest}");
+    let flown: Value = serde_json::from_slice(&std::fs::read(&json_file).unwrap()).unwrap();
+    let eval = json(&[
+        "eval",
+        "--quiet",
+        "--belief-sweep",
+        "--scenario",
+        "paper-n3",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--detector",
+        detector.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--seed",
+        "8",
+        "--sensor",
+        "camera",
+        "--traffic",
+        "3",
+        "--json",
+        "-",
+    ]);
+    let episode = &flown["episodes"][0];
+    assert_eq!(
+        episode["visible_steps"],
+        eval["per_episode"]["visible_steps"][0]
+    );
+    assert_eq!(
+        episode["longest_loss"],
+        eval["per_episode"]["longest_loss"][0]
+    );
+    assert!(flown["vehicle"]["frames_to_firmware"].as_u64().unwrap() >= 500);
+}

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use firmware_sim::fault_proxy::FaultConfig;
-use firmware_sim::firmware_udp::{fly, Flashed};
+use firmware_sim::firmware_udp::{fly, Flashed, FlashedCamera};
 use firmware_sim::vehicle::{
     serve, Clock, GeoOrigin, ServeError, Vehicle, VehicleConfig, VehicleReport,
 };
@@ -142,6 +142,16 @@ pub struct VehicleArgs {
     /// episodes flown, Ctrl-C, or `--max-s`.
     #[arg(long, value_name = "FILE")]
     pub json: Option<String>,
+    /// What the camera sends an onboard peer: `truth` (the world's
+    /// detection in LANDING_TARGET) or `camera` (its frames over MAVLink's
+    /// image transmission protocol, for a firmware that detects the target
+    /// itself: `sitl firmware --detector`; docs/mavlink.md).
+    #[arg(long, default_value = "truth", value_parser = ["truth", "camera"])]
+    pub sensor: String,
+    /// Look-alike cars on the roads in the camera's frames (`--sensor
+    /// camera`; default: the scenario's `[camera] traffic`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
+    pub traffic: Option<u32>,
     #[command(flatten)]
     pub signing: SigningArgs,
 }
@@ -190,6 +200,15 @@ pub struct FirmwareArgs {
     /// fly if the vehicle's fence is another area.
     #[arg(long, value_name = "SCENARIO", conflicts_with = "no_sweep")]
     pub roads: Option<String>,
+    /// A camera on board: detect the target with this detector blob in
+    /// the frames the vehicle sends (`sitl vehicle --sensor camera`),
+    /// judged on `--roads`' map with its target speeds.
+    #[arg(long, value_name = "FILE.tfdet", requires = "roads")]
+    pub detector: Option<PathBuf>,
+    /// The look-alike cars the camera's association expects (default:
+    /// the `--roads` scenario's `[camera] traffic`).
+    #[arg(long, requires = "detector", value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
+    pub traffic: Option<u32>,
     /// Fly even when the vehicle's `TRK_*` parameters are not the vehicle
     /// the blob was trained for (the firmware refuses to arm it otherwise).
     #[arg(long)]
@@ -562,6 +581,20 @@ fn vehicle(a: &VehicleArgs) -> anyhow::Result<()> {
     cfg.remote = a.remote;
     cfg.origin = a.origin;
     cfg.signing = signing;
+    cfg.camera = match a.sensor.as_str() {
+        "camera" => {
+            let mut spec = scenario.camera;
+            spec.traffic = a.traffic.unwrap_or(spec.traffic);
+            Some(spec)
+        }
+        _ => {
+            anyhow::ensure!(
+                a.traffic.is_none(),
+                "--traffic puts look-alike cars in the camera's frames: it needs --sensor camera"
+            );
+            None
+        }
+    };
     let lockstep = matches!(clock, Clock::Lockstep { .. });
     // With `--json -` standard output is the JSON: the progress goes to stderr.
     let json_out = a.json.as_deref() == Some("-");
@@ -707,11 +740,25 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
         );
     }
     let signing = a.signing.key()?;
+    let mut camera = None;
     let road_map = match &a.roads {
         Some(name) => {
             // The vehicle's seeds are its own: a scenario whose roads vary
             // over these episodes varies over the vehicle's too.
             let scenario = Scenario::load(name)?;
+            if let Some(path) = &a.detector {
+                let bytes = eval::policies::read_detector_file(path)?;
+                runtime::detector::Detector::load(&bytes)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                let traffic = a.traffic.unwrap_or(scenario.camera.traffic);
+                let (belief, clutter) = perception::camera_sensor::association(&scenario, traffic);
+                crate::outln!(
+                    "camera on board: {} finds the target in the vehicle's frames, {traffic} \
+                     look-alike cars expected",
+                    path.display()
+                )?;
+                camera = Some((bytes, belief, clutter));
+            }
             let seeds: Vec<u64> = (0..ROADS_PROBE_EPISODES)
                 .map(|k| eval_episode_seed(0, k))
                 .collect();
@@ -738,7 +785,13 @@ fn firmware(a: &FirmwareArgs) -> anyhow::Result<()> {
     let flashed = Flashed {
         blob: policy.blob().clone(),
         road_map: road_map.as_deref(),
-        camera: None,
+        camera: camera
+            .as_ref()
+            .map(|(detector, belief, clutter)| FlashedCamera {
+                detector,
+                belief: *belief,
+                clutter: *clutter,
+            }),
         cfg: FirmwareConfig {
             sweep: !a.no_sweep,
             force_envelope: a.force,
