@@ -236,7 +236,8 @@ fn main() -> ! {
     }
     let mut report = fw.report();
     report.serial = Some(*framer.counters());
-    let mut buf = [0u8; 256];
+    // Every counter at its longest varint (ten bytes) fits.
+    let mut buf = [0u8; 1024];
     match postcard::to_slice(&report, &mut buf) {
         Ok(bytes) => {
             hprint!("pil-report ");
