@@ -23,7 +23,7 @@ use crate::vehicle::{serve, Clock, FenceFrames, Vehicle, VehicleConfig, VehicleC
 
 /// The lockstep vehicle's wait before it sends a tick again to a firmware
 /// on QEMU with a camera on board, milliseconds (see `run_with`).
-pub const QEMU_CAMERA_RETRANSMIT_MS: u64 = 3000;
+pub const QEMU_CAMERA_RETRANSMIT_MS: u64 = 15_000;
 
 /// Where the firmware runs.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -163,29 +163,33 @@ pub fn run_with(
     vcfg.camera = cfg.camera.as_ref().map(|c| c.spec);
     let lockstep = matches!(cfg.clock, Clock::Lockstep { .. });
     let vehicle = Vehicle::new(vcfg, lockstep);
+    // QEMU's UART takes a byte at a time, tens of kilobytes a second: a
+    // tick with its camera frame (about 11 KB) takes a few tenths of a
+    // second to cross it. Sent again every 50 ms, the tick would pile
+    // copies of its frame up in the line faster than the target reads
+    // them, and the fence download's replies would wait behind them until
+    // its set-up gave up; and a tick sent again while the line is slow
+    // (a loaded host) puts another frame in it, which slows it further.
+    // The bridge's line is TCP and loses nothing, so the tick is only
+    // sent again after a wait the line never takes; and
+    // the firmware takes telemetry for stale only after twice that wait,
+    // as it otherwise does after ten resend periods: a lockstep vehicle
+    // that waits for its answer is not a vehicle that went silent.
+    let slow_line = cfg.camera.is_some() && matches!(cfg.processor, Processor::Qemu(_));
     let clock = match cfg.clock {
-        // QEMU's UART takes a byte at a time, tens of kilobytes a second:
-        // a tick with its camera frame (about 11 KB) takes a few tenths of
-        // a second to cross it. Sent again every 50 ms, the tick would
-        // pile copies of its frame up in the line faster than the target
-        // reads them, and the fence download's replies would wait behind
-        // them until its set-up gave up. The bridge's line is TCP and
-        // loses nothing, so the tick is only sent again after a wait the
-        // line can never take.
-        Clock::Lockstep { retransmit_ms }
-            if cfg.camera.is_some() && matches!(cfg.processor, Processor::Qemu(_)) =>
-        {
-            Clock::Lockstep {
-                retransmit_ms: retransmit_ms.max(QEMU_CAMERA_RETRANSMIT_MS),
-            }
-        }
+        Clock::Lockstep { retransmit_ms } if slow_line => Clock::Lockstep {
+            retransmit_ms: retransmit_ms.max(QEMU_CAMERA_RETRANSMIT_MS),
+        },
         clock => clock,
     };
+    let mut fw_cfg = cfg.firmware;
+    if slow_line {
+        fw_cfg.stale_ms = fw_cfg.stale_ms.max(2 * QEMU_CAMERA_RETRANSMIT_MS);
+    }
 
     let (vehicle_result, firmware_result) = std::thread::scope(|s| {
         let fw_stop = stop.clone();
         let blob = cfg.blob.blob().clone();
-        let fw_cfg = cfg.firmware;
         let limit = cfg.wall_limit + Duration::from_secs(5);
         let processor = &cfg.processor;
         let bytes = cfg.blob.bytes();

@@ -1,7 +1,7 @@
 //! The downward camera's pictures for the tracking firmware (`tfdqn sitl
-//! run --sensor camera`): each tick, the frame `world::camera` draws at
-//! the vehicle's true pose goes to every onboard peer over MAVLink's
-//! image transmission protocol (`runtime::link::image`: one
+//! run --sensor camera`): each tick in offboard, the frame
+//! `world::camera` draws at the vehicle's true pose goes to every onboard
+//! peer over MAVLink's image transmission protocol (`runtime::link::image`: one
 //! DATA_TRANSMISSION_HANDSHAKE, then its ENCAPSULATED_DATA packets, in
 //! datagrams of their own before the tick's telemetry), from the camera
 //! component, and the camera's LANDING_TARGET carries no position: it is
@@ -15,7 +15,7 @@ use world::camera::{Camera, CameraSpec, Frame};
 use world::World;
 
 use super::output::Sender;
-use super::{Datagram, Outgoing, Vehicle, DATAGRAM_CAPACITY};
+use super::{Datagram, Mode, Outgoing, Vehicle, DATAGRAM_CAPACITY};
 use crate::peers::PeerKind;
 
 /// The episode's camera and its latest frame.
@@ -65,8 +65,16 @@ impl Vehicle {
     }
 
     /// This tick's frame for each onboard peer, in datagrams of its own,
-    /// appended to `out` (before the tick's telemetry).
+    /// appended to `out` (before the tick's telemetry), while the vehicle
+    /// flies in offboard: only a controller that flies it decides on
+    /// frames, and on a slow line (a UART) the set-up and the takeoff's
+    /// climb go faster without them. The tick that engages offboard was
+    /// sent without its frame; the controller waits for it, and the tick
+    /// sent again (lockstep) or the next one brings one.
     pub(super) fn push_frames(&mut self, out: &mut Outgoing) {
+        if self.mode != Mode::Offboard {
+            return;
+        }
         let Some(feed) = self.camera.as_mut() else {
             return;
         };
