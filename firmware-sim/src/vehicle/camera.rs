@@ -39,14 +39,20 @@ impl CameraFeed {
     }
 
     /// The frame at the world's state now, the traffic driven on to its
-    /// tick first (once a tick, as the world asks its sensor).
-    fn render(&mut self, world: &World) -> &Frame {
+    /// tick first (once a tick, as the world asks its sensor), taken out
+    /// of the feed: hand it back with [`CameraFeed::put_back`] so that the
+    /// next frame reuses its buffer.
+    fn render(&mut self, world: &World) -> Frame {
         while self.driven_to < world.tick() {
             self.camera.step(world);
             self.driven_to += 1;
         }
         self.camera.render(world, &mut self.frame);
-        &self.frame
+        std::mem::take(&mut self.frame)
+    }
+
+    fn put_back(&mut self, frame: Frame) {
+        self.frame = frame;
     }
 }
 
@@ -79,10 +85,18 @@ impl Vehicle {
             return;
         };
         let frame = feed.render(&self.world);
+        self.send_frames(&frame, out);
+        if let Some(feed) = self.camera.as_mut() {
+            feed.put_back(frame);
+        }
+    }
+
+    /// `frame` to each onboard peer, in datagrams of its own.
+    fn send_frames(&mut self, frame: &Frame, out: &mut Outgoing) {
         let Some(handshake) = handshake_for(frame.side) else {
             return;
         };
-        let pixels = frame.pixels.clone();
+        let pixels = &frame.pixels;
         let packets = usize::from(handshake.packets);
         for i in 0..self.peers.len() {
             if self.peers.get(i).kind != PeerKind::Onboard {
@@ -99,7 +113,7 @@ impl Vehicle {
                     out.push((addr, std::mem::take(&mut d)));
                     in_datagram = 0;
                 }
-                if let Some(p) = packet_of(&pixels, seq) {
+                if let Some(p) = packet_of(pixels, seq) {
                     self.send_frame(i, Sender::Camera, &mut d, |enc, out| enc.push(&p, out));
                     in_datagram += 1;
                 }

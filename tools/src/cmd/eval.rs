@@ -59,9 +59,25 @@ pub struct Args {
     #[arg(long, value_name = "MS", requires = "dynamics",
           value_parser = clap::value_parser!(u32).range(1..=60_000))]
     pub tick_ms: Option<u32>,
-    /// What senses the target: `truth` (the scenario's `[sensor]`) or
+    #[command(flatten)]
+    pub sensor: SensorArgs,
+    /// The belief planner's budget per decision (`--policy belief` only).
+    #[command(flatten)]
+    pub planner: PlannerArgs,
+}
+
+/// `--policy belief`'s budget per decision (perception::PlannerConfig).
+/// What senses the target (`--sensor`, `--detector`, `--traffic`): the
+/// flags `eval` and `sitl run` share.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SensorArgs {
+    /// What senses the target: `truth` (the scenario's `[sensor]`; in SITL
+    /// the camera's LANDING_TARGET reports the world's detection) or
     /// `camera` (the camera's frames through `--detector`, with look-alike
-    /// traffic; docs/camera.md).
+    /// traffic; docs/camera.md; in SITL the frames go over MAVLink's image
+    /// transmission protocol and the firmware detects, with the road map
+    /// flashed for the association: `eval --sensor camera --belief-sweep`
+    /// flies the same episodes).
     #[arg(long, default_value = "truth", value_parser = ["truth", "camera"])]
     pub sensor: String,
     /// The detector blob `--sensor camera` flies.
@@ -75,12 +91,23 @@ pub struct Args {
     /// scenario's `[camera] traffic`).
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
     pub traffic: Option<u32>,
-    /// The belief planner's budget per decision (`--policy belief` only).
-    #[command(flatten)]
-    pub planner: PlannerArgs,
 }
 
-/// `--policy belief`'s budget per decision (perception::PlannerConfig).
+impl SensorArgs {
+    /// The sensor these flags name, the detector read and checked;
+    /// `--traffic` without `--sensor camera` is refused.
+    pub fn sensor(&self) -> anyhow::Result<policies::Sensor> {
+        if self.sensor == "camera" {
+            return policies::Sensor::camera(&self.detector, self.traffic);
+        }
+        anyhow::ensure!(
+            self.traffic.is_none(),
+            "--traffic puts look-alike cars in the camera's frames: it needs --sensor camera"
+        );
+        Ok(policies::Sensor::Truth)
+    }
+}
+
 #[derive(clap::Args, Debug)]
 pub struct PlannerArgs {
     /// Sampled futures of the target each candidate flight is scored against.
@@ -188,16 +215,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 (false, false) => perception::Search::Grid,
             },
             planner: args.planner.config(),
-            sensor: match args.sensor.as_str() {
-                "camera" => policies::Sensor::camera(&args.detector, args.traffic)?,
-                _ => {
-                    anyhow::ensure!(
-                        args.traffic.is_none(),
-                        "--traffic puts look-alike cars in the camera's frames: it needs --sensor camera"
-                    );
-                    policies::Sensor::Truth
-                }
-            },
+            sensor: args.sensor.sensor()?,
         },
         args.force,
         args.jobs.unwrap_or_else(crate::cmd::default_jobs),

@@ -350,25 +350,8 @@ pub struct RunArgs {
     /// always flies with the map.
     #[arg(long, conflicts_with = "no_sweep")]
     pub belief_sweep: bool,
-    /// What senses the target: `truth` (the vehicle's camera reports the
-    /// world's detection in LANDING_TARGET) or `camera` (the vehicle sends
-    /// the camera's frames over MAVLink's image transmission protocol and
-    /// the firmware detects the target with `--detector`; it flashes the
-    /// road map, as `--belief-sweep` does, for the association: `eval
-    /// --sensor camera --belief-sweep` flies the same episodes).
-    #[arg(long, default_value = "truth", value_parser = ["truth", "camera"])]
-    pub sensor: String,
-    /// The detector blob the firmware flies under `--sensor camera`.
-    #[arg(
-        long,
-        default_value = "policies/detector.tfdet",
-        value_name = "FILE.tfdet"
-    )]
-    pub detector: PathBuf,
-    /// Look-alike cars on the roads under `--sensor camera` (default: the
-    /// scenario's `[camera] traffic`).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=world::camera::MAX_TRAFFIC as i64))]
-    pub traffic: Option<u32>,
+    #[command(flatten)]
+    pub sensor: crate::cmd::eval::SensorArgs,
     /// Fly the policy on a vehicle other than the one it was trained for,
     /// with a warning (as `eval --force`).
     #[arg(long)]
@@ -841,16 +824,7 @@ pub fn run_policy(a: &RunArgs, blob: PolicyBlob) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..a.episodes)
         .map(|k| eval_episode_seed(a.seed, k))
         .collect();
-    let sensor = match a.sensor.as_str() {
-        "camera" => eval::policies::Sensor::camera(&a.detector, a.traffic)?,
-        _ => {
-            anyhow::ensure!(
-                a.traffic.is_none(),
-                "--traffic puts look-alike cars in the camera's frames: it needs --sensor camera"
-            );
-            eval::policies::Sensor::Truth
-        }
-    };
+    let sensor = a.sensor.sensor()?;
     let camera = onboard_camera(&scenario, sensor)?;
     // A v2 blob reads the road-map belief, so its firmware flies with the
     // map in flash, as eval flies it with the belief; so does a camera on
