@@ -24,6 +24,7 @@ fn main() -> anyhow::Result<()> {
         random_share: 0.0,
         eval_stream: false,
         drawn_poses: true,
+        look_per_frame: false,
     };
     let frames = collect_frames(std::slice::from_ref(&scenario), 40, 0x601D, &options);
     // Frames that show the target, at spread altitudes.

@@ -29,7 +29,7 @@ use runtime::detector::format::DetectorMetadata;
 use runtime::detector::{self, find_peaks, Detections, Detector, Geometry};
 use runtime::format::QuantParams;
 use runtime::host::detector::{quantize_detector, FloatConv, FloatDetector, QuantDetector};
-use world::camera::{Camera, CameraSpec, CarInView, Frame, CAR_SIZE_M};
+use world::camera::{Camera, CameraSpec, CarInView, Frame, Look, CAR_SIZE_M};
 use world::policy::{Greedy, Policy, RandomPolicy};
 use world::rng::{derive_seed, Rng};
 use world::{Scenario, World};
@@ -92,6 +92,12 @@ pub struct FrameOptions {
     /// policies that fly keep the target near the frame's centre and at
     /// a few altitudes; a detector trained only there learns both.
     pub drawn_poses: bool,
+    /// Whether each frame draws its own look ([`Look`]) instead of the
+    /// episode's. An episode's hundred-odd frames share one palette, so a
+    /// run of episode looks meets only a few hundred palettes, and the
+    /// detector trained that way missed held-out cars in plain view for
+    /// whole episodes (docs/camera.md, "How it is trained").
+    pub look_per_frame: bool,
 }
 
 /// `n` frames from episodes of `scenarios` in turn, run seed `seed`.
@@ -152,6 +158,9 @@ pub fn collect_frames(
             } else {
                 (world.uav_position(), Some(step.visible))
             };
+            if options.look_per_frame {
+                camera.set_look(Look::draw(&mut draws));
+            }
             camera.render_from(world, eye, &mut frame);
             let mut f = LabelledFrame {
                 frame: frame.clone(),
@@ -883,5 +892,43 @@ mod tests {
                 assert!((u - v).abs() < 1e-4, "{u} vs {v}");
             }
         }
+    }
+
+    /// Training frames of one episode each wear a look of their own; the
+    /// frames a flight (or `bench detector`) takes share the episode's.
+    #[test]
+    fn training_frames_draw_a_look_each_and_flights_keep_the_episode_s() {
+        let scenario = Scenario::load("paper-n3").unwrap();
+        let options = FrameOptions {
+            every: 1,
+            traffic: (0, 0),
+            random_share: 0.0,
+            eval_stream: false,
+            drawn_poses: false,
+            look_per_frame: false,
+        };
+        // How much the frames' median level (the road's or the ground's,
+        // mostly) typically changes from one frame to the next.
+        let change = |options: &FrameOptions| {
+            let frames = collect_frames(std::slice::from_ref(&scenario), 40, 3, options);
+            assert_eq!(frames.len(), 40);
+            let medians: Vec<i32> = frames
+                .iter()
+                .map(|f| {
+                    let mut levels = f.frame.pixels.clone();
+                    levels.sort_unstable();
+                    i32::from(levels[levels.len() / 2])
+                })
+                .collect();
+            let mut steps: Vec<i32> = medians.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+            steps.sort_unstable();
+            steps[steps.len() / 2]
+        };
+        let episode = change(&options);
+        let each = change(&FrameOptions {
+            look_per_frame: true,
+            ..options
+        });
+        assert!(episode <= 2 && each >= 8, "{each} vs {episode}");
     }
 }

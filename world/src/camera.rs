@@ -243,6 +243,12 @@ impl Camera {
         &self.look
     }
 
+    /// Pictures from now on look like `look` (a detector's trainer draws
+    /// one for each frame; an episode's camera keeps the one it drew).
+    pub fn set_look(&mut self, look: Look) {
+        self.look = look;
+    }
+
     /// The camera's spec.
     pub fn spec(&self) -> CameraSpec {
         self.spec

@@ -53,6 +53,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         random_share: 0.3,
         eval_stream: true,
         drawn_poses: false,
+        look_per_frame: false,
     };
     let frames = det::collect_frames(
         std::slice::from_ref(&scenario),

@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(16..=50_000))]
     pub validation_frames: u64,
     /// Gradient steps.
-    #[arg(long, default_value_t = 30_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    #[arg(long, default_value_t = 40_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub steps: u64,
     /// Frames a gradient step.
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=256))]
@@ -89,14 +89,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         random_share: 0.3,
         eval_stream: false,
         drawn_poses: true,
+        look_per_frame: true,
     };
     let frames = det::collect_frames(&scenarios, args.frames as usize, args.seed, &options);
     let n_frames = frames.len();
+    // Validation keeps each episode's look, as the flights the threshold
+    // serves do.
     let validation = det::collect_frames(
         &scenarios,
         args.validation_frames as usize,
         derive_seed(args.seed, 1),
-        &options,
+        &FrameOptions {
+            look_per_frame: false,
+            ..options
+        },
     );
     let rendered_s = start.elapsed().as_secs_f64();
     let mut net = det::new_detector(args.gsd, max_side, args.seed);
