@@ -7,7 +7,7 @@
 # The training run that made the shipped blob wrote train.json:
 #   tfdqn train-detector --out policies/detector.tfdet \
 #     --json docs/results/detector/train.json
-# (its defaults: 60,000 frames, 30,000 steps, a learning rate of 3e-3)
+# (its defaults: 60,000 frames, 40,000 steps, a learning rate of 3e-3)
 # (then `cargo run --release -p tfdqn-tools --example make_detector_golden`
 # for the golden frames the runtime and the Cortex-M4F check hold it to).
 set -euo pipefail
