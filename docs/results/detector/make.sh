@@ -17,7 +17,7 @@ out=docs/results/detector
 # Trained on city-family, random-n5 and helsinki-windows (the training
 # episode stream); judged on other scenarios' evaluation episodes.
 for s in urban-hard authors-sim paper-n7 city-fleet helsinki-south; do
-  "$tfdqn" bench detector --scenario "$s" --frames 2000 --seed 2026 --traffic 8 --json "$out/bench-$s.json"
+  "$tfdqn" bench detector --scenario "$s" --frames 8000 --seed 2026 --traffic 8 --json "$out/bench-$s.json"
 done
 # Tracking: the truth sensor, then the camera alone and with 8
 # look-alike cars, for greedy and the general blob.
