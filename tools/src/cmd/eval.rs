@@ -66,7 +66,6 @@ pub struct Args {
     pub planner: PlannerArgs,
 }
 
-/// `--policy belief`'s budget per decision (perception::PlannerConfig).
 /// What senses the target (`--sensor`, `--detector`, `--traffic`): the
 /// flags `eval` and `sitl run` share.
 #[derive(clap::Args, Debug, Clone)]
@@ -108,6 +107,7 @@ impl SensorArgs {
     }
 }
 
+/// `--policy belief`'s budget per decision (perception::PlannerConfig).
 #[derive(clap::Args, Debug)]
 pub struct PlannerArgs {
     /// Sampled futures of the target each candidate flight is scored against.
