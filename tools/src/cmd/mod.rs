@@ -54,6 +54,7 @@ pub mod replay;
 pub mod reproduce;
 pub mod scenarios;
 pub mod sitl;
+mod sitl_args;
 mod sitl_report;
 pub mod sweep;
 pub mod train;
